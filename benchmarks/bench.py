@@ -1,0 +1,109 @@
+"""``make bench``: speed of the exhaustive search against a brute-force statsmodels loop.
+
+Measured in one process on this machine: the full default search (max_delay 25,
+max_order 15: 152,100 structures per output) over the six simulated experiments plus the
+general model, both outputs; the structures scored per second; and the ratio against a
+brute-force loop that fits one statsmodels OLS per structure (timed on a subgrid, per
+structure). Also runs the recovery benchmark. Writes a Markdown report (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import statsmodels.api as sm
+
+from gtawid.files import write_text
+from gtawid.identify import Settings, identify
+from gtawid.paper import load_paper
+from gtawid.plant import simulate_experiments
+from gtawid.recovery import recovery_benchmark
+from gtawid.regressors import stack
+from gtawid.search import Grid, rss_table
+from gtawid.tables import render
+
+
+def best_of(fn, repeat: int) -> float:
+    """The fastest of ``repeat`` wall-clock runs of ``fn()`` (s)."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="results/bench.md")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=20, help="recovery benchmark seeds")
+    ap.add_argument("--ols-structures", type=int, default=400,
+                    help="structures of the brute-force statsmodels loop")
+    args = ap.parse_args(argv)
+
+    paper = load_paper()
+    grid = Grid()
+    exps = simulate_experiments(paper, seed=0)
+    outputs = exps[0].output_names
+    datas = [stack([e], o, grid.max_lag) for e in exps for o in outputs]
+    datas += [stack(exps, o, grid.max_lag) for o in outputs]
+    n_struct = sum(grid.n_structures(len(d.inputs)) for d in datas)
+
+    # 1. the RSS tables alone, one thread, then the whole identify (2 threads)
+    t_tables = best_of(lambda: [rss_table(d, grid) for d in datas], args.repeat)
+    settings = Settings(grid=grid, threads=2)
+    t_identify = best_of(lambda: identify(exps, settings), args.repeat)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    # 2. brute force: one statsmodels OLS per structure, on a subgrid of one output
+    d = datas[0]
+    cands = list(itertools.product(range(grid.max_delay + 1), range(1, grid.max_order + 1),
+                                   repeat=2))
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(cands), size=min(args.ols_structures, len(cands)), replace=False)
+    ones = np.ones((d.n, 1))
+    def brute():
+        for i in pick:
+            d1, m1, d2, m2 = cands[i]
+            x = np.hstack([ones, d.columns({"current": (d1, m1), "arc_length": (d2, m2)})])
+            sm.OLS(d.y, x).fit().ssr
+    t_ols = best_of(brute, 2) / len(pick)
+    per_struct = t_identify / n_struct
+    rows = [
+        ("structures scored (6 experiments + general, 2 outputs)", f"{n_struct:,}"),
+        ("RSS tables, 1 thread (s)", f"{t_tables:.3f}"),
+        ("full `identify` (search + fits + diagnostics, 2 threads) (s)", f"{t_identify:.3f}"),
+        ("structures per second (full identify)", f"{n_struct / t_identify:,.0f}"),
+        ("statsmodels OLS per structure (ms)", f"{1e3 * t_ols:.3f}"),
+        ("brute-force loop for the same grid, extrapolated (s)", f"{t_ols * n_struct:,.0f}"),
+        ("speed-up per structure vs statsmodels loop (x)", f"{t_ols / per_struct:,.0f}"),
+        ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
+        ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
+    ]
+    import pandas as pd
+
+    speed = pd.DataFrame(rows, columns=["measure", "value"])
+    print(render(speed, "text"), end="", flush=True)
+
+    rec = recovery_benchmark(paper, range(args.seeds), grid=grid)
+    print(render(rec.to_frame(), "text"), end="")
+    env = (f"Python {platform.python_version()}, numpy {np.__version__}, "
+           f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
+    text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
+            "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    write_text(args.out, text, force=True)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,15 @@
+"""gtawid: dynamic identification of the gas tungsten arc welding (GTAW) process.
+
+A library and command-line tool that reproduces and extends Zhang, Kovacevic and Wu
+(1996): excitation design, an HDF5 experiment store, multi-input moving-average models
+with per-channel delays, an exhaustive structure search, and the process analysis
+(static gains, relative gains, zeros, inertia, delays).
+"""
+
+__version__ = "0.1.0"
+
+INPUTS: tuple[str, ...] = ("current", "arc_length")
+"""Canonical input names: welding current (A) and arc length (mm)."""
+
+OUTPUTS: tuple[str, ...] = ("depression", "width")
+"""Canonical output names: weld depression h (pixel_y) and top-side width b (pixel_x)."""

@@ -1,0 +1,84 @@
+"""The ``gtawid`` command line: a click group whose commands are thin library calls.
+
+Each command module in this package parses options, makes one library call and prints or
+writes the result. Library errors (:class:`gtawid.errors.GtawidError`) become one line on
+standard error and exit code 2 through :func:`library_errors`; warnings of class
+:class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import sys
+import warnings
+from collections.abc import Iterator
+
+import click
+
+from .. import __version__
+from ..errors import GtawidError, GtawidWarning
+
+
+class CliError(click.ClickException):
+    """A user error: printed as ``Error: <message>``, exit code 2."""
+
+    exit_code = 2
+
+
+@contextlib.contextmanager
+def library_errors() -> Iterator[None]:
+    """Turn library errors into :class:`CliError` and warnings into stderr lines."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"warning: {message}", err=True)
+
+    old = warnings.showwarning
+    warnings.showwarning = show
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", GtawidWarning)
+            warnings.showwarning = show
+            yield
+    except GtawidError as e:
+        raise CliError(str(e)) from None
+    except (OSError, ValueError) as e:  # file system or validation errors from libraries
+        raise CliError(f"{type(e).__name__}: {e}") from None
+    finally:
+        warnings.showwarning = old
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"],
+                               "max_content_width": 100})
+@click.version_option(__version__, prog_name="gtawid")
+@click.option("-v", "--verbose", count=True, help="More log output (repeat for debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors and the results.")
+def main(verbose: int, quiet: bool) -> None:
+    """Dynamic identification of the GTAW process (Zhang, Kovacevic & Wu 1996).
+
+    Inputs are welding current (A) and arc length (mm); outputs weld depression
+    (pixel_y = 0.0436 mm) and top-side width (pixel_x = 0.05 mm). Typical flow:
+
+    \b
+      gtawid excite   --out store.h5          design the excitation
+      gtawid simulate --out store.h5          emulate the six experiments of Table 1
+      gtawid load a.csv b.csv --out store.h5  or import real logs
+      gtawid fit store.h5 --out models.json   delay/order search, individual + general
+      gtawid rga models.json                  static gains, relative gains, pairing
+      gtawid analyze models.json              inertia, delays, zeros, MA vs ARX
+    """
+    level = logging.WARNING if quiet else (logging.INFO if verbose == 1 else
+                                           logging.DEBUG if verbose > 1 else logging.WARNING)
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
+    logging.getLogger("gtawid").setLevel(level)
+
+
+def _register() -> None:
+    """Import the command modules; each adds its command to :data:`main`."""
+    import importlib
+    import pkgutil
+
+    for mod in sorted(m.name for m in pkgutil.iter_modules(__path__)):
+        importlib.import_module(f"{__name__}.{mod}")
+
+
+_register()

@@ -1,0 +1,99 @@
+"""``gtawid excite``: design the input sequences of an identification weld (Fig. 5)."""
+
+from __future__ import annotations
+
+import click
+
+from . import CliError, library_errors, main
+from ..excitation import (KINDS, ExcitationSpec, design_excitation, plot_excitation,
+                          require_matplotlib)
+from ..files import check_writable, write_text
+from ..store import write_experiments
+from ..tables import render
+
+PAPER = "experiments/paper1996.toml"
+
+
+@main.command()
+@click.option("--kind", type=click.Choice(KINDS), default="gbn", show_default=True,
+              help="Sequence: random multilevel steps, PRBS (m-sequence) or GBN.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the random draws (int >= 0).")
+@click.option("--samples", type=int, default=None, show_default=f"the paper's, {PAPER}",
+              help="Record length in samples (>= 20).")
+@click.option("--period", type=float, default=None, show_default=f"the paper's, {PAPER}",
+              help="Sampling period T in s.")
+@click.option("--min-hold", type=float, default=None,
+              show_default="T95/T rule: t95_ratio[0] * period",
+              help="Shortest hold of a level in s, rounded up to whole samples (GBN: the "
+                   "mean hold).")
+@click.option("--levels", type=int, default=5, show_default=True,
+              help="Number of evenly spaced levels of --kind multilevel (>= 2).")
+@click.option("--amplitude", type=float, default=1.0, show_default=True,
+              help="Fraction (0 < A <= 1) of each side of the permitted range used.")
+@click.option("--max-xcorr", type=float, default=0.3, show_default=True,
+              help="Bound on |cross-correlation| of current and arc length (0 < X <= 1).")
+@click.option("--max-lag", type=int, default=20, show_default=True,
+              help="Lags -N..N (samples) at which --max-xcorr is checked.")
+@click.option("--max-draws", type=int, default=1000, show_default=True,
+              help="Draws tried before giving up on --max-xcorr.")
+@click.option("--out", type=click.Path(dir_okay=False), default=None,
+              help="HDF5 store to write the design into (outputs unmeasured). Default: none.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None,
+              help="CSV to write: t (s), current (A), arc_length (mm), absolute, full "
+                   "precision. Default: none.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+              help="Figure to draw like Fig. 5 (needs matplotlib). Default: none.")
+@click.option("--name", default="excitation", show_default=True,
+              help="Experiment name in the --out store.")
+@click.option("--append", is_flag=True, default=False, show_default=True,
+              help="Add to an existing --out store, keeping its experiments.")
+@click.option("--force", is_flag=True, default=False, show_default=True,
+              help="Overwrite existing files (with --append: an experiment of that name).")
+def excite(kind: str, seed: int, samples: int | None, period: float | None,
+           min_hold: float | None, levels: int, amplitude: float, max_xcorr: float,
+           max_lag: int, max_draws: int, out: str | None, csv_path: str | None,
+           plot_path: str | None, name: str, append: bool, force: bool) -> None:
+    """Design current (A) and arc-length (mm) excitation inside the permitted range.
+
+    The two sequences step around the operating point, hold each level at least
+    --min-hold s and are redrawn (deterministically from --seed) until their
+    cross-correlation stays within --max-xcorr. Prints one row per input (range, levels,
+    switches, mean hold, persistence order) and the largest |xcorr|; writes only what
+    --out, --csv and --plot ask for, never over an existing file without --force.
+
+    \b
+      gtawid excite
+      gtawid excite --kind prbs --seed 3 --csv prbs.csv --plot prbs.png
+      gtawid excite --out store.h5 --name design1
+    """
+    if append and out is None:
+        raise CliError("--append needs --out")
+    with library_errors():
+        for path in (csv_path, plot_path, None if append else out):
+            if path is not None:
+                check_writable(path, force)
+        if plot_path is not None:
+            require_matplotlib()
+        from ..paper import load_paper  # the CLI, not the library, reads the paper
+
+        paper = load_paper()
+        spec = ExcitationSpec(
+            kind=kind, samples=paper.samples if samples is None else samples,
+            period=paper.period if period is None else period, min_hold=min_hold,
+            levels=levels, amplitude=amplitude, seed=seed, max_xcorr=max_xcorr,
+            max_lag=max_lag, max_draws=max_draws)
+        exc = design_excitation(spec, paper)
+        click.echo(render(exc.summary_frame(), "text"), nl=False)
+        click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "
+                   f"{exc.max_xcorr_lag} (lags -{spec.max_lag}..{spec.max_lag}, bound "
+                   f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
+                   f"to {exc.pe_max_order}); {exc.draws} draw(s)")
+        if out is not None:  # first: with --append the store can still refuse
+            written = write_experiments(out, [exc.to_experiment(name)], force=force,
+                                        append=append)
+            click.echo(f"wrote experiment {name!r} to {written}")
+        if csv_path is not None:
+            click.echo(f"wrote {write_text(csv_path, exc.to_csv(), force)}")
+        if plot_path is not None:
+            click.echo(f"wrote {plot_excitation(exc, plot_path, force)}")

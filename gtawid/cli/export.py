@@ -1,0 +1,30 @@
+"""``gtawid export``: write the experiments of a store as CSV files."""
+
+from __future__ import annotations
+
+import click
+
+from . import library_errors, main
+from ..store import export_store
+
+
+@main.command()
+@click.argument("store", type=click.Path(dir_okay=False))
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.option("--experiments", default=None, show_default=True, metavar="A,B,...",
+              help="Comma-separated experiment names. Default: all, in store order.")
+@click.option("--force", is_flag=True, default=False, show_default=True,
+              help="Overwrite existing CSV files.")
+def export(store: str, directory: str, experiments: str | None, force: bool) -> None:
+    """Write DIRECTORY/<name>.csv for each experiment of STORE (the format `load` reads).
+
+    Times and inputs are written with full precision; missing outputs as empty cells,
+    so `gtawid load` of the files gives back the same data. Nothing is written when a
+    name is unknown or a file exists without --force.
+    """
+    names = None if experiments is None else [
+        k.strip() for k in experiments.split(",") if k.strip()]
+    with library_errors():
+        paths = export_store(store, directory, names=names, force=force)
+    for p in paths:
+        click.echo(str(p))

@@ -1,0 +1,74 @@
+"""``gtawid fit``: delay/order search and least-squares fits into ``models.json``."""
+
+from __future__ import annotations
+
+import click
+
+from . import library_errors, main
+from ..identify import Settings, identify
+from ..search import CRITERIA, DEFAULT_CRITERION, Grid
+from ..store import read_experiments
+from ..tables import render
+
+
+def _names(value: str | None) -> list[str] | None:
+    return None if value is None else [v.strip() for v in value.split(",") if v.strip()]
+
+
+@main.command()
+@click.argument("store", type=click.Path(dir_okay=False))
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
+              help="models.json to write (format gtawid.models/1, see README).")
+@click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
+              show_default=True,
+              help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
+                   "the classical order test run from the BIC optimum (README).")
+@click.option("--alpha", type=float, default=0.05, show_default=True,
+              help="Significance level of the F-tests (--criterion ftest).")
+@click.option("--max-delay", type=int, default=25, show_default=True,
+              help="Largest delay d per input channel, samples.")
+@click.option("--max-order", type=int, default=15, show_default=True,
+              help="Largest order M per input channel, samples.")
+@click.option("--general/--no-general", default=True, show_default=True,
+              help="Also fit the pooled general model of all experiments (Eq. 8).")
+@click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",
+              show_default=True,
+              help="General model offsets: joint = one intercept per experiment estimated "
+                   "with the shared coefficients; individual = subtract each experiment's "
+                   "own b0 first (the paper's two-stage way).")
+@click.option("--validate", type=float, default=None, metavar="FRACTION",
+              help="Hold out this fraction of each experiment's end and report k-step-ahead "
+                   "prediction errors (k = 1..20) on it.")
+@click.option("--experiments", default=None, metavar="A,B,...",
+              help="Fit only these experiments of the store. Default: all.")
+@click.option("--top", type=int, default=10, show_default=True,
+              help="Ranked candidate structures kept per output in models.json.")
+@click.option("--threads", type=int, default=2, show_default=True,
+              help="Worker threads for the searches.")
+@click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
+def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
+        general: bool, offsets: str, validate: float | None, experiments: str | None,
+        top: int, threads: int, force: bool) -> None:
+    """Find each output's delay and order per input, fit individual and general models.
+
+    Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
+    each input channel: 152,100 per output by default) is scored on the same samples,
+    from shared factorizations; the chosen one is fitted by least squares. Inputs enter
+    in deviation from the operating point (A, mm).
+
+    \b
+      gtawid fit store.h5 --out models.json
+      gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
+    """
+    with library_errors():
+        from ..files import check_writable
+
+        check_writable(out, force)
+        settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
+                            alpha=alpha, general=general, offsets=offsets,
+                            validate=validate, top=top, threads=threads)
+        result = identify(read_experiments(store, _names(experiments)), settings)
+        result.save(out, force)
+    click.echo(render(result.to_frame(), "text"), nl=False)
+    click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
+               f"-> {out}")

@@ -1,0 +1,67 @@
+"""``gtawid load``: import CSV logs into an HDF5 experiment store."""
+
+from __future__ import annotations
+
+import click
+
+from . import CliError, library_errors, main
+from ..paper import load_paper
+from ..store import CSV_COLUMNS, load_csvs
+
+
+def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for pair in pairs:
+        canon, sep, col = pair.partition("=")
+        if not sep or not canon.strip() or not col.strip():
+            raise CliError(f"--column must be CANONICAL=FILE_COLUMN (e.g. current=I_A), "
+                           f"got {pair!r}")
+        out[canon.strip()] = col.strip()
+    return out
+
+
+@main.command()
+@click.argument("csv_files", nargs=-1, required=True, metavar="CSV...",
+                type=click.Path(dir_okay=False))
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
+              help="The HDF5 store to write (required).")
+@click.option("--force", is_flag=True, default=False, show_default=True,
+              help="Overwrite an existing store; with --append, replace experiments "
+                   "of the same name.")
+@click.option("--append", is_flag=True, default=False, show_default=True,
+              help="Add to an existing store, keeping its experiments.")
+@click.option("--strict", is_flag=True, default=False, show_default=True,
+              help="Make inputs outside the paper's permitted range (A, mm; "
+                   "experiments/paper1996.toml) an error instead of a warning.")
+@click.option("--column", "columns", multiple=True, metavar="NAME=COLUMN",
+              help=f"File column for a canonical one ({', '.join(CSV_COLUMNS)}); "
+                   f"repeatable. Default: the canonical names.")
+@click.option("--tolerance", type=float, default=0.01, show_default=True,
+              help="Allowed relative deviation of a sampling interval from the period.")
+@click.option("--period", type=float, default=None, show_default=True,
+              help="Sampling period in s. Default: the median interval of the t column.")
+@click.option("--min-samples", type=int, default=20, show_default=True,
+              help="Fewest samples (rows) accepted per file.")
+def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool, strict: bool,
+         columns: tuple[str, ...], tolerance: float, period: float | None,
+         min_samples: int) -> None:
+    """Import CSV logs (one experiment per file, named by the file stem) into a store.
+
+    Each CSV has a header and the columns t (s), current (A), arc_length (mm),
+    depression (pixel_y) and width (pixel_x); an empty or NaN output cell is a missing
+    measurement. All files are checked before anything is written.
+
+    \b
+      gtawid load w1.csv w2.csv --out store.h5
+      gtawid load run.csv --out store.h5 --append --column current=I_A
+    """
+    mapping = _parse_columns(columns)
+    with library_errors():
+        paper = load_paper()  # the operating point and permitted range (A, mm)
+        exps = load_csvs(csv_files, out=out, force=force, append=append, columns=mapping,
+                         period=period, tolerance=tolerance, min_samples=min_samples,
+                         operating_point=paper.operating_point,
+                         permitted_range=paper.permitted_range, strict=strict)
+    for e in exps:
+        click.echo(f"{e.name}: {e.n} samples, period {e.period:g} s, "
+                   f"{e.n_measured} measured -> {out}")

@@ -1,0 +1,29 @@
+"""``gtawid report``: Table 2 and Eq. 8 reproduced beside the paper's printed values."""
+
+from __future__ import annotations
+
+import click
+
+from . import library_errors, main
+from ..model import ModelSet
+from ..paper import load_paper
+from ..report import reproduction_report
+
+
+@main.command()
+@click.argument("models", type=click.Path(dir_okay=False))
+@click.option("--out-dir", type=click.Path(file_okay=False), default=None,
+              help="Write table2_<output>.csv/.md/.tex and reproduction.md here.")
+@click.option("--force", is_flag=True, help="Overwrite existing files in --out-dir.")
+def report(models: str, out_dir: str | None, force: bool) -> None:
+    """Set the fitted models of MODELS (models.json) beside Table 2 and Eq. 8.
+
+    Experiments must be named 1..6 as in Table 1 (as `gtawid simulate` names them).
+    Units: static gains phi in pixel/A and pixel/mm, b0 and sigma in pixel.
+    """
+    with library_errors():
+        rep = reproduction_report(ModelSet.load(models), load_paper())
+        written = rep.write(out_dir, force) if out_dir else []
+    click.echo(rep.to_markdown(), nl=False)
+    for p in written:
+        click.echo(f"wrote {p}", err=True)

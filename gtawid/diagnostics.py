@@ -1,0 +1,136 @@
+"""Residual diagnostics of a fitted output model.
+
+- whiteness: the Ljung-Box test of the residuals (statsmodels ``acorr_ljungbox``), per
+  experiment, reporting the smallest p-value;
+- input-residual cross-correlation at lags 0..``max_lag`` with its 95 % band
+  ``1.96 / sqrt(n)`` (a well-specified model leaves none outside it but by chance);
+- k-step-ahead prediction error on held-out data: for a moving-average model the
+  prediction of ``y(k+j)`` made at ``k`` uses only inputs (known or planned), so the error
+  does not grow with the horizon ``j`` (the paper's reason for MA models).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from statsmodels.stats.diagnostic import acorr_ljungbox
+
+from .fit import OutputFit
+from .model import OutputModel
+from .store import Experiment
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """Residual checks of one fitted output.
+
+    Attributes
+    ----------
+    ljung_box_lags : int
+        Lags of the Ljung-Box statistic.
+    ljung_box_stat : float
+        The statistic of the experiment with the smallest p-value.
+    ljung_box_pvalue : float
+        Smallest Ljung-Box p-value over the experiments (small: residuals not white).
+    xcorr_bound : float
+        The 95 % band of a sample correlation, ``1.96 / sqrt(n)``.
+    xcorr_max : dict of str to float
+        Per input, the largest |corr(e(k), u(k-m))| over m = 0..max_lag.
+    xcorr_lag : dict of str to int
+        The lag m where it is reached.
+    validation : dict or None
+        ``{"fraction", "n_samples", "horizons", "rms"}``: RMS k-step prediction error on
+        held-out data (output units) for horizons 1..20.
+    """
+
+    ljung_box_lags: int
+    ljung_box_stat: float
+    ljung_box_pvalue: float
+    xcorr_bound: float
+    xcorr_max: dict
+    xcorr_lag: dict
+    validation: dict | None = None
+
+    def to_dict(self) -> dict:
+        return {"ljung_box": {"lags": self.ljung_box_lags, "stat": self.ljung_box_stat,
+                              "pvalue": self.ljung_box_pvalue},
+                "input_residual_xcorr": {"bound": self.xcorr_bound, "max": self.xcorr_max,
+                                         "lag": self.xcorr_lag},
+                "validation": self.validation}
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = a - a.mean(), b - b.mean()
+    den = np.sqrt((a @ a) * (b @ b))
+    return float(a @ b / den) if den > 0 else 0.0
+
+
+def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
+                         max_lag: int = 20, lb_lags: int = 10) -> Diagnostics:
+    """Whiteness and input-residual cross-correlation of a fit.
+
+    Parameters
+    ----------
+    fit : OutputFit
+        The fit (its residuals, rows and experiments).
+    experiments : list of Experiment
+        The experiments it was fitted on (for the input signals).
+    max_lag : int
+        Largest lag m of the cross-correlation (samples).
+    lb_lags : int
+        Lags of the Ljung-Box statistic.
+    """
+    by_name = {e.name: e for e in experiments}
+    best = (np.inf, 1.0)
+    xmax = {i: 0.0 for i in fit.model.inputs}
+    xlag = {i: 0 for i in fit.model.inputs}
+    for name in dict.fromkeys(fit.experiment_of_row.tolist()):
+        sel = fit.experiment_of_row == name
+        e, k = fit.residuals[sel], fit.sample_index[sel]
+        lags = min(lb_lags, max(1, e.size // 5))
+        lb = acorr_ljungbox(e, lags=[lags])
+        p = float(lb["lb_pvalue"].iloc[0])
+        if p < best[1] or not np.isfinite(best[0]):
+            best = (float(lb["lb_stat"].iloc[0]), p)
+        u = by_name[name].input_deviations()
+        for c, inp in enumerate(fit.model.inputs):
+            for m in range(0, max_lag + 1):
+                ok = k - m >= 0
+                r = abs(_corr(e[ok], u[c, k[ok] - m]))
+                if r > xmax[inp]:
+                    xmax[inp], xlag[inp] = r, m
+    return Diagnostics(ljung_box_lags=lb_lags, ljung_box_stat=best[0],
+                       ljung_box_pvalue=best[1],
+                       xcorr_bound=float(1.96 / np.sqrt(fit.n_samples)),
+                       xcorr_max=xmax, xcorr_lag=xlag)
+
+
+def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,
+                 rows: dict[str, np.ndarray], horizons: int = 20) -> dict:
+    """RMS k-step-ahead prediction error of an MA model on the given samples.
+
+    The prediction of ``y(k)`` made ``j`` steps earlier is the model's output at ``k``
+    computed from the inputs (all known: past ones measured, future ones planned); it
+    uses no past output, so it is the same for every ``j``. Returned per horizon anyway,
+    so that it can be set beside models whose error does grow (ARX).
+
+    Parameters
+    ----------
+    rows : dict of str to ndarray of int
+        Per experiment, the held-out samples ``k``.
+    """
+    errs = []
+    for exp in experiments:
+        k = rows.get(exp.name)
+        if k is None or k.size == 0:
+            continue
+        icpt = (model.intercept_for(exp.name) if isinstance(model.intercept, dict)
+                else model.intercept_for(None))
+        yhat = model.predict(exp.input_deviations(), icpt)
+        y = exp.outputs[exp.output_names.index(output)]
+        errs.append(y[k] - yhat[k])
+    e = np.concatenate(errs) if errs else np.zeros(0)
+    rms = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+    return {"n_samples": int(e.size), "horizons": list(range(1, horizons + 1)),
+            "rms": [rms] * horizons}

@@ -1,0 +1,682 @@
+"""Excitation design: the two input sequences of an identification weld (the paper's Fig. 5).
+
+Current ``i`` (A) and arc length ``l`` (mm) are stepped between levels inside the permitted
+range around the operating point (Section 4.2), each level held at least ``min_hold``
+seconds, and the two sequences are drawn so that they are mutually uncorrelated. Three
+kinds of sequence are offered:
+
+``multilevel``
+    Random steps between ``levels`` evenly spaced values; each hold is drawn uniformly
+    from ``h .. MAX_HOLD_FACTOR * h`` samples (``h`` = ``min_hold`` rounded up to whole
+    samples) and every step goes to a different level.
+``prbs``
+    A maximum-length binary sequence (m-sequence) of a linear feedback shift register
+    with a primitive polynomial from :data:`PRIMITIVE_POLYNOMIALS`, one bit lasting ``h``
+    samples. Current uses the polynomial, arc length its reciprocal (also primitive: the
+    time-reversed m-sequence), each from a random non-zero initial state.
+``gbn``
+    Tulleken's (1990) generalized binary noise: at every sample the signal switches with
+    probability ``p_sw = period / min_hold``, so holds are geometric with mean
+    ``min_hold`` (single holds may be shorter: that is GBN's design).
+
+Default hold (``min_hold=None``): the paper picks the sampling period by the rule
+``T95 / T = 5 .. 15`` (``T95``, the 95 % settling time). So the fastest response the
+sampling is meant to resolve settles in no fewer than ``5 T``; holding every level at
+least that long lets that response settle before the next step, so each step shows as a
+whole transient (and the static gain is visible), while shorter holds would put the
+power above the process bandwidth. The lower ratio is read from the limits object's
+``t95_ratio`` when it has one (the :class:`gtawid.paper.Paper` does), else
+:data:`T95_RATIO_MIN`. With ``T = 0.5 s`` this gives 2.5 s, close to the ``T95`` of about
+3 s of the paper's fastest channels (time constant 1 s, arc length to h and b).
+
+Uncorrelated inputs: the normalized sample cross-correlation of the two sequences (of
+their deviations from their means) is computed at lags ``-max_lag .. max_lag``; draws are
+repeated deterministically (random streams ``[seed, draw]``) until its largest magnitude
+is at most ``max_xcorr``.
+
+Persistent excitation: :func:`persistence_order` gives the largest order ``n`` for which
+the regressors ``u(k-1) .. u(k-n)`` (of one input, or of both together) are linearly
+independent over the record, i.e. for which an FIR model of ``n`` taps per input and an
+intercept can be estimated (Soderstrom & Stoica 1989, Section 5.4, with sample moments).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
+
+from . import INPUTS, OUTPUTS
+from .errors import GtawidError
+from .files import atomic_output
+from .store import UNITS, Experiment
+
+log = logging.getLogger("gtawid")
+
+KINDS: tuple[str, ...] = ("multilevel", "prbs", "gbn")
+"""The kinds of excitation sequence."""
+
+T95_RATIO_MIN: float = 5.0
+"""Lower end of the rule ``T95 / T = 5 .. 15`` (Section 4.2), used when the limits object
+has no ``t95_ratio``: the default hold is this many sampling periods."""
+
+MAX_HOLD_FACTOR: int = 3
+"""Multilevel holds are drawn uniformly from ``h .. MAX_HOLD_FACTOR * h`` samples."""
+
+PE_MAX_ORDER: int = 50
+"""Persistence orders are checked up to ``min(samples // 4, PE_MAX_ORDER)``: beyond the
+longest lag span of the paper's models (``d + M`` up to 30) and cheap to check."""
+
+PE_TOL: float = 1e-10
+"""Relative rank tolerance of :func:`persistence_order`: eigenvalues of the sample
+covariance matrix at most ``PE_TOL`` times the largest count as zero (singular values of
+the regressor matrix below ``1e-5`` of the largest; inputs scaled to unit RMS first)."""
+
+PRIMITIVE_POLYNOMIALS: dict[int, tuple[int, ...]] = {
+    2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
+    9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
+    14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4),
+}
+"""Primitive polynomials over GF(2) by degree ``n``, as the exponents of their non-zero
+terms other than 1: ``(5, 3)`` is ``x^5 + x^3 + 1``. Each gives an m-sequence of period
+``2^n - 1`` (checked in the tests by running the register)."""
+
+
+class Limits(Protocol):
+    """What :func:`design_excitation` needs: a :class:`gtawid.paper.Paper` or look-alike."""
+
+    operating_point: Mapping[str, float]
+    permitted_range: Mapping[str, tuple[float, float]]
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_real(x: Any) -> bool:
+    return (isinstance(x, (int, float, np.integer, np.floating))
+            and not isinstance(x, (bool, np.bool_)) and math.isfinite(x))
+
+
+@dataclass(frozen=True)
+class ExcitationSpec:
+    """What excitation to design.
+
+    Parameters
+    ----------
+    kind : {"multilevel", "prbs", "gbn"}
+        The kind of sequence (see the module docstring).
+    samples : int
+        Record length n in samples (>= 20).
+    period : float
+        Sampling period T in s.
+    min_hold : float or None
+        Shortest hold of a level in s (rounded up to whole samples; for GBN the mean
+        hold). None: ``t95_ratio[0] * period`` (the T95/T rule, see the module docstring).
+    levels : int
+        Number of evenly spaced levels of a multilevel sequence (>= 2).
+    amplitude : float
+        Fraction of each side of the permitted range (operating point to bound) used,
+        ``0 < amplitude <= 1``.
+    seed : int
+        Seed of the random streams (>= 0).
+    max_xcorr : float
+        Bound on the normalized cross-correlation of current and arc length at lags
+        ``-max_lag .. max_lag`` (``0 < max_xcorr <= 1``).
+    max_lag : int
+        Largest lag in samples of the cross-correlation check (``0 .. samples // 2``).
+    max_draws : int
+        How many draws to try before giving up (>= 1).
+    """
+
+    kind: str = "gbn"
+    samples: int = 200
+    period: float = 0.5
+    min_hold: float | None = None
+    levels: int = 5
+    amplitude: float = 1.0
+    seed: int = 0
+    max_xcorr: float = 0.3
+    max_lag: int = 20
+    max_draws: int = 1000
+
+    def __post_init__(self) -> None:
+        def bad(name: str, expected: str) -> GtawidError:
+            return GtawidError(f"{name} must be {expected}, got {getattr(self, name)!r}")
+
+        if self.kind not in KINDS:
+            raise bad("kind", "one of " + ", ".join(KINDS))
+        if not _is_int(self.samples) or self.samples < 20:
+            raise bad("samples", "an int >= 20")
+        if not _is_real(self.period) or self.period <= 0:
+            raise bad("period", "a finite number > 0 (s)")
+        record = self.samples * self.period
+        if self.min_hold is not None and (not _is_real(self.min_hold) or self.min_hold <= 0
+                                          or self.min_hold > record / 4):
+            raise bad("min_hold", f"None or a number > 0 and <= samples*period/4 = "
+                                  f"{record / 4:g} s (at least four holds per record)")
+        if not _is_int(self.levels) or self.levels < 2:
+            raise bad("levels", "an int >= 2")
+        if not _is_real(self.amplitude) or not 0 < self.amplitude <= 1:
+            raise bad("amplitude", "a number with 0 < amplitude <= 1")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise bad("seed", "an int >= 0")
+        if not _is_real(self.max_xcorr) or not 0 < self.max_xcorr <= 1:
+            raise bad("max_xcorr", "a number with 0 < max_xcorr <= 1")
+        if not _is_int(self.max_lag) or not 0 <= self.max_lag <= self.samples // 2:
+            raise bad("max_lag", f"an int in 0..samples//2 = 0..{self.samples // 2}")
+        if not _is_int(self.max_draws) or self.max_draws < 1:
+            raise bad("max_draws", "an int >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-able dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "ExcitationSpec":
+        """Inverse of :meth:`to_dict`; unknown keys raise :class:`GtawidError`."""
+        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise GtawidError(f"excitation spec: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def cross_correlation(x: np.ndarray, y: np.ndarray, max_lag: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Normalized sample cross-correlation ``r(k) = corr(x(t+k), y(t))``.
+
+    ``r(k) = sum_t (x(t+k) - mx)(y(t) - my) / (n sx sy)`` with the means ``mx, my`` and
+    the standard deviations ``sx, sy`` (divisor n) of the whole records, so
+    ``|r(k)| <= 1`` (the convention of ``statsmodels.tsa.stattools.ccf`` with
+    ``adjusted=False``, extended to negative lags).
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (n,)
+        Two signals of equal length.
+    max_lag : int
+        Lags ``-max_lag .. max_lag`` (samples) are returned.
+
+    Returns
+    -------
+    lags : ndarray of int, shape (2 max_lag + 1,)
+    r : ndarray, shape (2 max_lag + 1,)
+        NaN everywhere when ``x`` or ``y`` is constant.
+
+    Examples
+    --------
+    >>> lags, r = cross_correlation(np.array([0, 0, 1, 0.]), np.array([1, 0, 0, 0.]), 2)
+    >>> int(lags[np.argmax(r)])
+    2
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = x.shape[0]
+    lags = np.arange(-max_lag, max_lag + 1)
+    xd, yd = x - x.mean(), y - y.mean()
+    scale = n * x.std() * y.std()
+    if scale == 0:
+        return lags, np.full(lags.shape, np.nan)
+    full = np.correlate(xd, yd, "full")  # full[i] is the sum at lag i - (n - 1)
+    return lags, np.clip(full[lags + n - 1] / scale, -1.0, 1.0)  # rounding past 1
+
+
+def _lagged(u: np.ndarray, order: int) -> np.ndarray:
+    """Rows ``[u_c(k-1..k-order) for each input c]`` for ``k = order .. n-1``."""
+    return np.hstack([sliding_window_view(row[:-1], order) for row in u])
+
+
+def persistence_order(u: np.ndarray, max_order: int | None = None, *,
+                      centered: bool = True, tol: float = PE_TOL) -> int:
+    """Order up to which a signal (or several jointly) is persistently exciting.
+
+    ``u`` is PE of order ``n`` here when the sample second-moment matrix of the regressor
+    ``phi(k) = [u_c(k-1), .., u_c(k-n) for every input c]`` over ``k = n .. N-1`` has
+    full rank: with ``centered=True`` its covariance (the regressors of a model with an
+    intercept), with ``centered=False`` the raw moments (Soderstrom & Stoica's
+    definition). The rank counts eigenvalues of that matrix above ``tol`` times the
+    largest, each input scaled to unit RMS first; an input whose RMS is below ``1e-12``
+    of its largest magnitude counts as zero. Full rank at ``n`` implies it at ``n - 1``, so the
+    order is found by bisection.
+
+    Hand-checkable cases: a non-zero constant has order 1 uncentered and 0 centered; a
+    sum of ``m`` sinusoids of distinct frequencies has order ``2m``; an m-sequence of
+    period ``N`` repeated has order ``N`` uncentered and ``N - 1`` centered.
+
+    Parameters
+    ----------
+    u : ndarray, shape (N,) or (n_inputs, N)
+        One signal, or several judged jointly.
+    max_order : int, optional
+        Largest order checked (default and cap: the largest order with more sample rows
+        than regressors). A result equal to it means "at least".
+    centered : bool
+        Remove the means (default) or not.
+    tol : float
+        Relative eigenvalue tolerance (default :data:`PE_TOL`).
+
+    Returns
+    -------
+    int
+        The order, 0 when even ``n = 1`` is rank deficient (e.g. a constant, centered).
+
+    Examples
+    --------
+    >>> persistence_order(np.sin(0.3 * np.arange(100)), centered=False)
+    2
+    """
+    u = np.atleast_2d(np.asarray(u, dtype=float))
+    m, n = u.shape
+    cap = (n - 1) // (m + 1)  # rows n - order must exceed the m * order (+1) regressors
+    max_order = cap if max_order is None else min(int(max_order), cap)
+    size = np.max(np.abs(u), axis=1)
+    if centered:
+        u = u - u.mean(axis=1, keepdims=True)
+    rms = np.sqrt(np.mean(u * u, axis=1))
+    if max_order < 1 or np.any(rms <= 1e-12 * size) or np.any(size == 0):
+        return 0
+    u = u / rms[:, None]
+
+    def full_rank(order: int) -> bool:
+        x = _lagged(u, order)
+        if centered:
+            x = x - x.mean(axis=0)
+        w = np.linalg.eigvalsh(x.T @ x / x.shape[0])  # ascending
+        return bool(w[0] > tol * w[-1])
+
+    if not full_rank(1):
+        return 0
+    lo, hi = 1, max_order  # full_rank(lo) holds; find the largest such order
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if full_rank(mid) else (lo, mid - 1)
+    return lo
+
+
+def run_lengths(u: np.ndarray) -> np.ndarray:
+    """Lengths in samples of the runs of equal values of ``u`` (the holds), in order.
+
+    Examples
+    --------
+    >>> run_lengths(np.array([1, 1, 2, 2, 2, 1.])).tolist()
+    [2, 3, 1]
+    """
+    u = np.asarray(u)
+    edges = np.flatnonzero(np.diff(u) != 0) + 1
+    return np.diff(np.concatenate([[0], edges, [u.shape[0]]]))
+
+
+# ------------------------------------------------------------------------- generators
+
+
+def lfsr_bits(taps: tuple[int, ...], state: int, count: int) -> np.ndarray:
+    """Output bits of a Fibonacci linear feedback shift register.
+
+    Parameters
+    ----------
+    taps : tuple of int
+        Exponents of the feedback polynomial without the 1 (``(5, 3)``: ``x^5+x^3+1``);
+        the first is the register length ``n``.
+    state : int
+        Initial register content, ``1 .. 2^n - 1``.
+    count : int
+        Number of bits.
+
+    Returns
+    -------
+    ndarray of uint8, shape (count,)
+        With a primitive polynomial, periodic with period ``2^n - 1``.
+
+    Examples
+    --------
+    >>> lfsr_bits((3, 2), 1, 8).tolist()
+    [1, 0, 0, 1, 0, 1, 1, 1]
+    """
+    n = taps[0]
+    if not 1 <= state < 2 ** n:
+        raise GtawidError(f"state must be in 1..{2 ** n - 1}, got {state}")
+    shifts = [n - t for t in taps]
+    out = np.empty(count, dtype=np.uint8)
+    for k in range(count):
+        out[k] = state & 1
+        fb = 0
+        for s in shifts:
+            fb ^= state >> s
+        state = (state >> 1) | ((fb & 1) << (n - 1))
+    return out
+
+
+def reciprocal(taps: tuple[int, ...]) -> tuple[int, ...]:
+    """Exponents of the reciprocal polynomial ``x^n p(1/x)`` (primitive if ``p`` is)."""
+    n = taps[0]
+    return (n,) + tuple(sorted((n - t for t in taps[1:]), reverse=True))
+
+
+def _multilevel(rng: np.random.Generator, n: int, hold: int, values: np.ndarray
+                ) -> np.ndarray:
+    out = np.empty(n)
+    k, level = 0, int(rng.integers(values.size))
+    while k < n:
+        length = int(rng.integers(hold, MAX_HOLD_FACTOR * hold + 1))
+        out[k:k + length] = values[level]
+        k += length
+        level = (level + int(rng.integers(1, values.size))) % values.size
+    return out
+
+
+def _prbs(rng: np.random.Generator, n: int, hold: int, values: np.ndarray,
+          taps: tuple[int, ...]) -> np.ndarray:
+    bits = lfsr_bits(taps, int(rng.integers(1, 2 ** taps[0])), -(-n // hold))
+    return np.repeat(values[bits], hold)[:n]
+
+
+def _gbn(rng: np.random.Generator, n: int, p_switch: float, values: np.ndarray
+         ) -> np.ndarray:
+    switched = np.concatenate([[0], np.cumsum(rng.random(n - 1) < p_switch)])
+    return values[(int(rng.integers(2)) + switched) % 2]
+
+
+def prbs_degree(bits: int) -> int:
+    """Smallest register length of the table whose period ``2^n - 1`` covers ``bits``
+    (the largest of the table when none does: the sequence then repeats)."""
+    return next((d for d in sorted(PRIMITIVE_POLYNOMIALS) if 2 ** d - 1 >= bits),
+                max(PRIMITIVE_POLYNOMIALS))
+
+
+# ------------------------------------------------------------------------------ design
+
+
+@dataclass(frozen=True, eq=False)
+class Excitation:
+    """A designed pair of input sequences (absolute values) and their checks.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time in s, ``k * period``.
+    inputs : ndarray, shape (2, n)
+        Current (A) and arc length (mm), absolute.
+    input_names : tuple of str
+        :data:`gtawid.INPUTS`.
+    period : float
+        Sampling period in s.
+    spec : ExcitationSpec
+        What was asked for.
+    xcorr, lags : ndarray, shape (2 max_lag + 1,)
+        ``corr(current(t+k), arc_length(t))`` at lags ``k`` (samples).
+    max_abs_xcorr : float
+        Largest ``|xcorr|``.
+    pe_order : dict of str to int
+        Centered persistence order (:func:`persistence_order`) of each input and of both
+        (``"joint"``), checked up to ``pe_max_order`` (a value equal to it means "at
+        least").
+    draws : int
+        Draws needed to meet ``max_xcorr`` (1 = the first).
+    min_hold : float
+        The hold in s actually used (the default resolved), before rounding up.
+    hold_samples : int
+        ``min_hold`` rounded up to whole samples (PRBS bit length).
+    operating_point, permitted_range : dict
+        The limits the design was made for (A, mm).
+    pe_max_order : int
+        Largest order checked, ``min(n // 4, PE_MAX_ORDER)``.
+    """
+
+    t: np.ndarray
+    inputs: np.ndarray
+    input_names: tuple[str, ...]
+    period: float
+    spec: ExcitationSpec
+    xcorr: np.ndarray
+    lags: np.ndarray
+    max_abs_xcorr: float
+    pe_order: dict[str, int]
+    draws: int
+    min_hold: float
+    hold_samples: int
+    operating_point: dict[str, float] = field(default_factory=dict)
+    permitted_range: dict[str, tuple[float, float]] = field(default_factory=dict)
+    pe_max_order: int = 0
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.shape[0])
+
+    @property
+    def max_xcorr_lag(self) -> int:
+        """The lag (samples) of the largest ``|xcorr|``."""
+        return int(self.lags[np.argmax(np.abs(self.xcorr))])
+
+    def to_frame(self) -> pd.DataFrame:
+        """Columns ``t`` (s), ``current`` (A), ``arc_length`` (mm)."""
+        return pd.DataFrame({"t": self.t, **dict(zip(self.input_names, self.inputs))})
+
+    def to_csv(self) -> str:
+        """The :meth:`to_frame` columns as CSV text, every value at full precision."""
+        lines = [",".join(("t",) + self.input_names)]
+        lines += [",".join(repr(float(v)) for v in row)
+                  for row in zip(self.t, *self.inputs)]
+        return "\n".join(lines) + "\n"
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict (see :meth:`from_dict`)."""
+        return {
+            "spec": self.spec.to_dict(), "period": self.period, "t": self.t.tolist(),
+            "inputs": {k: v.tolist() for k, v in zip(self.input_names, self.inputs)},
+            "lags": self.lags.tolist(), "xcorr": self.xcorr.tolist(),
+            "max_abs_xcorr": self.max_abs_xcorr, "pe_order": dict(self.pe_order),
+            "pe_max_order": self.pe_max_order, "draws": self.draws,
+            "min_hold": self.min_hold, "hold_samples": self.hold_samples,
+            "operating_point": dict(self.operating_point),
+            "permitted_range": {k: list(v) for k, v in self.permitted_range.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "Excitation":
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(
+                t=np.asarray(d["t"], dtype=float),
+                inputs=np.array([d["inputs"][k] for k in INPUTS], dtype=float),
+                input_names=INPUTS, period=float(d["period"]),
+                spec=ExcitationSpec.from_dict(d["spec"]),
+                xcorr=np.asarray(d["xcorr"], dtype=float),
+                lags=np.asarray(d["lags"], dtype=int),
+                max_abs_xcorr=float(d["max_abs_xcorr"]), pe_order=dict(d["pe_order"]),
+                draws=int(d["draws"]), min_hold=float(d["min_hold"]),
+                hold_samples=int(d["hold_samples"]),
+                operating_point=dict(d["operating_point"]),
+                permitted_range={k: tuple(v) for k, v in d["permitted_range"].items()},
+                pe_max_order=int(d["pe_max_order"]))
+        except (KeyError, TypeError) as e:
+            raise GtawidError(f"excitation dict: missing or malformed field {e}") from None
+
+    def summary_frame(self) -> pd.DataFrame:
+        """One row per input: kind, min, max, mean, levels used, switches, mean hold (s:
+        record length over segments), PE order, and the pair's max ``|xcorr|``."""
+        rows = []
+        for name, u in zip(self.input_names, self.inputs):
+            holds = run_lengths(u)
+            rows.append({
+                "input": name, "unit": UNITS.get(name, ""), "kind": self.spec.kind,
+                "min": float(u.min()), "max": float(u.max()), "mean": float(u.mean()),
+                "levels": int(np.unique(u).size), "switches": int(holds.size - 1),
+                "mean_hold_s": self.n * self.period / holds.size,
+                "pe_order": self.pe_order[name], "max_abs_xcorr": self.max_abs_xcorr})
+        return pd.DataFrame(rows)
+
+    def to_experiment(self, name: str = "excitation") -> Experiment:
+        """The design as an :class:`~gtawid.store.Experiment` with nothing measured.
+
+        Outputs are all NaN and ``measured`` all False; ``attrs`` hold the source, the
+        spec (``"excitation"``) and the main checks.
+        """
+        n_out = len(OUTPUTS)
+        attrs = {"source": "gtawid excite", "excitation": self.spec.to_dict(),
+                 "min_hold": self.min_hold, "max_abs_xcorr": self.max_abs_xcorr,
+                 "draws": self.draws}
+        return Experiment(
+            name=name, period=self.period, inputs=self.inputs.copy(),
+            outputs=np.full((n_out, self.n), np.nan),
+            measured=np.zeros((n_out, self.n), dtype=bool), t=self.t.copy(),
+            input_names=self.input_names, output_names=OUTPUTS,
+            operating_point=dict(self.operating_point), attrs=attrs)
+
+
+def _limits(obj: Any) -> tuple[dict[str, float], dict[str, tuple[float, float]]]:
+    """Validated operating point and permitted range of every input."""
+    op_in = getattr(obj, "operating_point", None)
+    rng_in = getattr(obj, "permitted_range", None)
+    if not isinstance(op_in, Mapping) or not isinstance(rng_in, Mapping):
+        raise GtawidError("limits must have mappings operating_point and permitted_range, "
+                          f"got {type(obj).__name__}")
+    op, ranges = {}, {}
+    for name in INPUTS:
+        x, r = op_in.get(name), rng_in.get(name)
+        if not _is_real(x):
+            raise GtawidError(f"operating_point[{name!r}] must be a finite number, got {x!r}")
+        if (not isinstance(r, (tuple, list)) or len(r) != 2
+                or not all(_is_real(v) for v in r) or not r[0] < r[1]):
+            raise GtawidError(f"permitted_range[{name!r}] must be (low, high) with "
+                              f"low < high, got {r!r}")
+        if not r[0] <= x <= r[1]:
+            raise GtawidError(f"operating_point[{name!r}] = {x} is outside the permitted "
+                              f"range {r[0]}..{r[1]}")
+        op[name], ranges[name] = float(x), (float(r[0]), float(r[1]))
+    return op, ranges
+
+
+def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitation:
+    """Draw current and arc-length sequences inside the permitted range, uncorrelated.
+
+    Parameters
+    ----------
+    spec : ExcitationSpec
+        The kind, length, hold, levels, amplitude, seed and the correlation bound.
+    paper_or_limits : Paper or object
+        Anything with ``operating_point`` (A, mm) and ``permitted_range`` (low, high)
+        mappings keyed by :data:`gtawid.INPUTS`; an optional ``t95_ratio`` sets the
+        default hold.
+
+    Returns
+    -------
+    Excitation
+
+    Raises
+    ------
+    GtawidError
+        Bad limits, a default hold too long for the record, or no draw out of
+        ``spec.max_draws`` meeting ``spec.max_xcorr``.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> lim = SimpleNamespace(operating_point={"current": 120.0, "arc_length": 3.0},
+    ...     permitted_range={"current": (105.0, 135.0), "arc_length": (1.0, 5.0)})
+    >>> exc = design_excitation(ExcitationSpec(seed=1), lim)
+    >>> exc.inputs.shape, bool(exc.max_abs_xcorr <= 0.3)
+    ((2, 200), True)
+    """
+    op, ranges = _limits(paper_or_limits)
+    min_hold = spec.min_hold
+    if min_hold is None:
+        ratio = getattr(paper_or_limits, "t95_ratio", None)
+        min_hold = (float(ratio[0]) if ratio else T95_RATIO_MIN) * spec.period
+        if min_hold > spec.samples * spec.period / 4:
+            raise GtawidError(f"the default min_hold {min_hold:g} s (T95/T rule) exceeds "
+                              f"a quarter of the record; give min_hold or more samples")
+    hold = max(1, math.ceil(min_hold / spec.period - 1e-9))
+    values = []
+    for name in INPUTS:
+        (lo, hi), x, a = ranges[name], op[name], spec.amplitude
+        span = np.array([x - a * (x - lo), x + a * (hi - x)])
+        count = spec.levels if spec.kind == "multilevel" else 2
+        values.append(np.clip(np.linspace(span[0], span[1], count), lo, hi))
+    taps = PRIMITIVE_POLYNOMIALS[prbs_degree(-(-spec.samples // hold))]
+    generators = {
+        "multilevel": lambda g, v, i: _multilevel(g, spec.samples, hold, v),
+        "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v,
+                                      taps if i == 0 else reciprocal(taps)),
+        "gbn": lambda g, v, i: _gbn(g, spec.samples, min(1.0, spec.period / min_hold), v),
+    }
+    best = math.inf
+    for draw in range(spec.max_draws):
+        gen = np.random.default_rng([spec.seed, draw])
+        inputs = np.array([generators[spec.kind](gen, v, i) for i, v in enumerate(values)])
+        lags, r = cross_correlation(inputs[0], inputs[1], spec.max_lag)
+        worst = float(np.max(np.abs(r)))
+        if math.isfinite(worst) and worst <= spec.max_xcorr:
+            break
+        best = min(best, worst) if math.isfinite(worst) else best
+    else:
+        raise GtawidError(
+            f"no {spec.kind} excitation with max |xcorr| <= {spec.max_xcorr:g} at lags "
+            f"-{spec.max_lag}..{spec.max_lag} in {spec.max_draws} draws (best {best:.3g}): "
+            f"the bound is too tight for {spec.samples} samples with holds of "
+            f"{hold * spec.period:g} s; raise max_xcorr, samples or max_draws, or change "
+            f"min_hold")
+    pe_max = min(spec.samples // 4, PE_MAX_ORDER)
+    pe = {name: persistence_order(u, pe_max) for name, u in zip(INPUTS, inputs)}
+    pe["joint"] = persistence_order(inputs, pe_max)
+    log.info("excitation %s: %d draw(s), max |xcorr| %.3g, PE orders %s",
+             spec.kind, draw + 1, worst, pe)
+    return Excitation(
+        t=np.arange(spec.samples) * spec.period, inputs=inputs, input_names=INPUTS,
+        period=spec.period, spec=spec, xcorr=r, lags=lags, max_abs_xcorr=worst,
+        pe_order=pe, draws=draw + 1, min_hold=float(min_hold), hold_samples=hold,
+        operating_point=op, permitted_range=ranges, pe_max_order=pe_max)
+
+
+def require_matplotlib() -> None:
+    """Raise :class:`GtawidError` unless matplotlib can be imported (for ``--plot``)."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise GtawidError("--plot needs matplotlib: pip install 'gtawid[plot]'") from None
+
+
+def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = False) -> Path:
+    """Draw the two sequences against time like the paper's Fig. 5 and save the figure.
+
+    Uses matplotlib's Agg canvas (no display, no global backend change); the format
+    follows the file suffix (png, pdf, svg, ...). The permitted range is drawn dashed and
+    the operating point dotted.
+
+    Raises
+    ------
+    GtawidError
+        matplotlib is not installed, or ``path`` exists and ``force`` is false.
+    """
+    require_matplotlib()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(exc.input_names), 1, sharex=True)
+    for ax, name, u in zip(axes, exc.input_names, exc.inputs):
+        ax.step(exc.t, u, where="post", color="k", lw=1.0)
+        for bound in exc.permitted_range.get(name, ()):
+            ax.axhline(bound, color="0.5", ls="--", lw=0.8)
+        if name in exc.operating_point:
+            ax.axhline(exc.operating_point[name], color="0.5", ls=":", lw=0.8)
+        ax.set_ylabel(f"{name.replace('_', ' ')} ({UNITS.get(name, '')})")
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title(f"{exc.spec.kind} excitation, seed {exc.spec.seed}, "
+                      f"max |xcorr| {exc.max_abs_xcorr:.2f}")
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    with atomic_output(path, force, mode=None) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=120)
+    return Path(path)

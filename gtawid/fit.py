@@ -1,0 +1,209 @@
+"""Least-squares fits of moving-average models on a given structure.
+
+:func:`fit_output` fits one output on a fixed structure ``{input: (delay, order)}``;
+offsets decide the intercepts:
+
+- ``"joint"``: one intercept per experiment, estimated with the shared coefficients (for a
+  single experiment, the ordinary intercept ``b0``);
+- ``"individual"``: the paper's two-stage way (Section 5.2): each experiment's own ``b0``
+  (``base``) is subtracted first, then the coefficients are fitted without intercept;
+- ``"none"``: no intercept.
+
+The result (:class:`OutputFit`) keeps the parameters, their covariance
+``sigma^2 (X'X)^-1`` with ``sigma^2 = RSS / (n - p)``, the residuals and the design, so
+that the analysis can bootstrap and the diagnostics can test the residuals.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SearchError
+from .model import Channel, OutputModel
+from .regressors import LaggedData, stack
+from .store import Experiment
+
+OFFSETS = ("joint", "individual", "none")
+
+
+@dataclass(frozen=True, eq=False)
+class OutputFit:
+    """A least-squares fit of one output on one structure.
+
+    Attributes
+    ----------
+    output : str
+        Output name.
+    structure : dict of str to (int, int)
+        ``{input: (delay, order)}``.
+    model : OutputModel
+        The fitted model (coefficients, intercept(s), sigma, n_samples).
+    params : ndarray, shape (p,)
+        Estimated parameters, named by ``param_names``.
+    param_names : tuple of str
+        ``"b0"`` (or ``"b0[<experiment>]"``), then ``"<input>[j]"``, j = 1..M.
+    covariance : ndarray, shape (p, p)
+        Parameter covariance ``sigma^2 (X'X)^-1``.
+    sigma : float
+        Residual standard deviation ``sqrt(RSS / (n - p))`` (output units).
+    rss : float
+        Residual sum of squares (output units squared).
+    residuals, fitted, y : ndarray, shape (n,)
+        Residuals, fitted values and the fitted target (after any base subtraction).
+    design : ndarray, shape (n, p)
+        The regressor matrix.
+    experiment_of_row : ndarray of str, shape (n,)
+        Experiment name of each row.
+    sample_index : ndarray of int, shape (n,)
+        Sample ``k`` of each row within its experiment.
+    """
+
+    output: str
+    structure: dict[str, tuple[int, int]]
+    model: OutputModel
+    params: np.ndarray
+    param_names: tuple[str, ...]
+    covariance: np.ndarray
+    sigma: float
+    rss: float
+    residuals: np.ndarray
+    fitted: np.ndarray
+    y: np.ndarray
+    design: np.ndarray
+    experiment_of_row: np.ndarray
+    sample_index: np.ndarray
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.y.shape[0])
+
+    def standard_errors(self) -> np.ndarray:
+        """Standard errors of ``params`` (same units as the parameters)."""
+        return np.sqrt(np.diag(self.covariance))
+
+    def to_dict(self) -> dict:
+        """The model's ``models.json`` entry plus ``parameters`` and ``covariance``."""
+        d = self.model.to_dict()
+        d["parameters"] = list(self.param_names)
+        d["covariance"] = self.covariance.tolist()
+        return d
+
+
+def offset_design(data: LaggedData, offsets: str) -> tuple[np.ndarray, list[str]]:
+    """The intercept columns for ``offsets`` and their parameter names."""
+    if offsets not in OFFSETS:
+        raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
+    if offsets != "joint":
+        return np.zeros((data.n, 0)), []
+    if len(data.experiments) == 1:
+        return np.ones((data.n, 1)), ["b0"]
+    return data.offsets(), [f"b0[{e}]" for e in data.experiments]
+
+
+def target(data: LaggedData, offsets: str, base: Mapping[str, float] | None) -> np.ndarray:
+    """The fitted target: ``y``, or ``y - base[experiment]`` for ``individual`` offsets."""
+    if offsets != "individual":
+        return data.y
+    if base is None:
+        raise SearchError("offsets 'individual' needs each experiment's base value b0")
+    missing = [e for e in data.experiments if e not in base]
+    if missing:
+        raise SearchError(f"offsets 'individual': no base value b0 for experiment(s) {missing}")
+    b = np.array([base[e] for e in data.experiments])
+    return data.y - b[data.group]
+
+
+def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
+               offsets: str = "joint", base: Mapping[str, float] | None = None,
+               criterion: str | None = None) -> OutputFit:
+    """Fit ``structure`` on prepared :class:`LaggedData` (see :func:`fit_output`)."""
+    structure = {k: (int(structure[k][0]), int(structure[k][1])) for k in data.inputs}
+    z, znames = offset_design(data, offsets)
+    x = np.hstack([z, data.columns(structure)])
+    names = znames + [f"{i}[{j}]" for i in data.inputs for j in range(1, structure[i][1] + 1)]
+    n, p = x.shape
+    if n <= p:
+        raise SearchError(f"{data.output}: {n} samples cannot fit {p} parameters")
+    y = target(data, offsets, base)
+    q, r = np.linalg.qr(x)
+    if np.min(np.abs(np.diag(r))) <= 1e-10 * np.max(np.abs(np.diag(r))):
+        raise SearchError(f"{data.output}: the regressors are collinear for structure "
+                          f"{structure}")
+    beta = np.linalg.solve(r, q.T @ y)
+    fitted = x @ beta
+    resid = y - fitted
+    rss = float(resid @ resid)
+    s2 = rss / (n - p)
+    rinv = np.linalg.solve(r, np.eye(p))
+    cov = s2 * (rinv @ rinv.T)
+    nz = len(znames)
+    coefs = beta[nz:]
+    channels, at = {}, 0
+    for name in data.inputs:
+        d, m = structure[name]
+        channels[name] = Channel(d, m, tuple(coefs[at:at + m]))
+        at += m
+    if offsets == "joint":
+        icpt = (float(beta[0]) if len(data.experiments) == 1 else
+                {e: float(b) for e, b in zip(data.experiments, beta[:nz])})
+    elif offsets == "individual":
+        icpt = {e: float(base[e]) for e in data.experiments}
+    else:
+        icpt = 0.0
+    model = OutputModel(channels=channels, intercept=icpt, sigma=float(np.sqrt(s2)),
+                        n_samples=n, criterion=criterion)
+    return OutputFit(output=data.output, structure=structure, model=model, params=beta,
+                     param_names=tuple(names), covariance=cov, sigma=float(np.sqrt(s2)),
+                     rss=rss, residuals=resid, fitted=fitted, y=y, design=x,
+                     experiment_of_row=np.array(data.experiments)[data.group],
+                     sample_index=data.rows)
+
+
+def fit_output(experiments: Sequence[Experiment], output: str,
+               structure: Mapping[str, tuple[int, int]], *, offsets: str = "joint",
+               base: Mapping[str, float] | None = None, max_lag: int | None = None,
+               criterion: str | None = None) -> OutputFit:
+    """Least-squares fit of one output of one or more experiments on a fixed structure.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        The recordings (rows are stacked; no lag crosses a recording).
+    output : str
+        Output name, e.g. ``"depression"``.
+    structure : mapping of str to (int, int)
+        ``{input: (delay, order)}`` in samples.
+    offsets : {"joint", "individual", "none"}
+        Intercept handling (module docstring).
+    base : mapping of str to float, optional
+        Each experiment's ``b0`` for ``offsets="individual"`` (output units).
+    max_lag : int, optional
+        Score the samples ``k >= max_lag`` (the common sample of a search grid); default
+        the structure's own longest lag.
+    criterion : str, optional
+        Recorded in the model.
+
+    Returns
+    -------
+    OutputFit
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gtawid.store import Experiment
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.normal(size=(2, 300))
+    >>> y = 5 + np.r_[0, 0, u[0, :-2]] * 0.5 - np.r_[0, u[1, :-1]]
+    >>> exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, 300), bool),
+    ...                  np.arange(300) * 0.5)
+    >>> f = fit_output([exp], "depression", {"current": (1, 1), "arc_length": (0, 1)})
+    >>> np.round(f.params, 6).tolist()
+    [5.0, 0.5, -1.0]
+    """
+    if max_lag is None:
+        max_lag = max(d + m for d, m in structure.values())
+    data = stack(experiments, output, max_lag)
+    return fit_lagged(data, structure, offsets=offsets, base=base, criterion=criterion)

@@ -1,0 +1,251 @@
+"""Identification of a store's experiments: individual and general (pooled) models.
+
+For every experiment and every output, :func:`identify` scores the whole delay/order grid
+(:mod:`gtawid.search`), fits the chosen structure by least squares on the same common
+sample (:mod:`gtawid.fit`) and checks the residuals (:mod:`gtawid.diagnostics`). The
+general model pools all experiments into one structure and one set of coefficients with
+each experiment's own offsets (Section 5.2 of the paper): ``joint`` (one intercept per
+experiment estimated with the coefficients) or ``individual`` (subtract each experiment's
+individual ``b0`` first, then fit without intercept).
+
+:class:`Identification` writes ``models.json`` (format ``gtawid.models/1``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .diagnostics import Diagnostics, kstep_errors, residual_diagnostics
+from .errors import SearchError
+from .files import write_json
+from .fit import OFFSETS, OutputFit, fit_lagged
+from .model import MODELS_FORMAT, MAModel, ModelSet
+from .regressors import scored_rows, stack
+from .search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
+from .store import Experiment
+
+GENERAL = "general"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to identify.
+
+    Parameters
+    ----------
+    grid : Grid
+        Delays 0..max_delay and orders 1..max_order per channel (samples).
+    criterion : {"bic", "aic", "ftest"}
+        Structure selection rule.
+    alpha : float
+        F-test significance level.
+    general : bool
+        Also fit the pooled general model over all experiments.
+    offsets : {"joint", "individual"}
+        Offsets of the general model.
+    validate : float or None
+        Hold out this fraction (0 < f < 1) of each experiment's end for k-step-ahead
+        prediction errors; the search and fit use the rest.
+    top : int
+        Ranked candidates kept per output.
+    threads : int
+        Worker threads for the searches (numpy releases the GIL in its kernels).
+    """
+
+    grid: Grid = Grid()
+    criterion: str = DEFAULT_CRITERION
+    alpha: float = 0.05
+    general: bool = True
+    offsets: str = "joint"
+    validate: float | None = None
+    top: int = 10
+    threads: int = 2
+
+    def __post_init__(self) -> None:
+        if self.criterion not in CRITERIA:
+            raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, "
+                              f"got {self.criterion!r}")
+        if self.offsets not in OFFSETS[:2]:
+            raise SearchError(f"offsets must be joint or individual, got {self.offsets!r}")
+        if not 0 < self.alpha < 1:
+            raise SearchError(f"alpha must be in (0, 1), got {self.alpha}")
+        if self.validate is not None and not 0 < self.validate < 1:
+            raise SearchError(f"validate must be a fraction in (0, 1), got {self.validate}")
+        if self.top < 1 or self.threads < 1:
+            raise SearchError("top and threads must be >= 1")
+
+    def to_dict(self) -> dict:
+        return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
+                "criterion": self.criterion, "alpha": self.alpha, "general": self.general,
+                "offsets": self.offsets, "validate": self.validate}
+
+
+@dataclass(frozen=True, eq=False)
+class OutputResult:
+    """Search, fit and diagnostics of one output of one model."""
+
+    search: SearchResult
+    fit: OutputFit
+    diagnostics: Diagnostics
+
+    def to_dict(self, top: int = 10) -> dict:
+        d = self.fit.to_dict()
+        d["standard_errors"] = self.fit.standard_errors().tolist()
+        d["search"] = self.search.to_dict(top)
+        d["diagnostics"] = self.diagnostics.to_dict()
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class ModelFit:
+    """All outputs of one model (an experiment's individual model, or the general one)."""
+
+    name: str
+    experiments: tuple[str, ...]
+    outputs: dict[str, OutputResult]
+
+    @property
+    def model(self) -> MAModel:
+        return MAModel(outputs={k: r.fit.model for k, r in self.outputs.items()},
+                       experiments=self.experiments)
+
+
+@dataclass(frozen=True, eq=False)
+class Identification:
+    """The result of :func:`identify`: every model, and what it took.
+
+    Attributes
+    ----------
+    models : dict of str to ModelFit
+        Keyed by experiment name, plus ``"general"``.
+    settings : Settings
+    operating_point : dict of str to float
+    seconds : float
+        Wall time of the searches and fits (s).
+    """
+
+    models: dict[str, ModelFit]
+    settings: Settings
+    operating_point: dict[str, float]
+    seconds: float = 0.0
+    n_structures: int = 0
+
+    def to_dict(self) -> dict:
+        """The ``models.json`` document."""
+        return {"format": MODELS_FORMAT, "operating_point": dict(self.operating_point),
+                "models": {name: {"experiments": list(m.experiments),
+                                  "outputs": {o: r.to_dict(self.settings.top)
+                                              for o, r in m.outputs.items()}}
+                           for name, m in self.models.items()},
+                "settings": self.settings.to_dict()}
+
+    def model_set(self) -> ModelSet:
+        return ModelSet(models={k: m.model for k, m in self.models.items()},
+                        operating_point=dict(self.operating_point))
+
+    def save(self, path, force: bool = False):
+        """Write ``models.json`` atomically."""
+        return write_json(path, self.to_dict(), force)
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per model, output and input channel."""
+        rows = []
+        for name, m in self.models.items():
+            for out, r in m.outputs.items():
+                for inp, ch in r.fit.model.channels.items():
+                    icpt = r.fit.model.intercept
+                    rows.append({"model": name, "output": out, "input": inp,
+                                 "delay": ch.delay, "order": ch.order,
+                                 "static_gain": ch.static_gain,
+                                 "b0": icpt if not isinstance(icpt, dict) else np.nan,
+                                 "sigma": r.fit.sigma, "n_samples": r.fit.n_samples,
+                                 "lb_pvalue": r.diagnostics.ljung_box_pvalue})
+        return pd.DataFrame(rows)
+
+
+def _split(exp: Experiment, fraction: float | None) -> tuple[Experiment, np.ndarray]:
+    """The training part of ``exp`` and the held-out sample indices (last ``fraction``)."""
+    if fraction is None:
+        return exp, np.zeros(0, dtype=int)
+    cut = int(round(exp.n * (1 - fraction)))
+    train = dataclasses.replace(exp, inputs=exp.inputs[:, :cut], outputs=exp.outputs[:, :cut],
+                                measured=exp.measured[:, :cut], t=exp.t[:cut])
+    return train, np.arange(cut, exp.n)
+
+
+def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
+         base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
+    data = stack(experiments, output, settings.grid.max_lag)
+    res = search_output(data, settings.grid, criterion=settings.criterion,
+                        alpha=settings.alpha, offsets=offsets, base=base)
+    fit = fit_lagged(data, res.structure, offsets=offsets, base=base,
+                     criterion=settings.criterion)
+    diag = residual_diagnostics(fit, experiments)
+    if settings.validate is not None:
+        j = full[0].output_names.index(output)
+        rows = {e.name: k[(k >= settings.grid.max_lag) & e.measured[j, k]]
+                for e in full for k in [held[e.name]]}
+        val = kstep_errors(fit.model, full, output, rows)
+        diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
+    return OutputResult(search=res, fit=fit, diagnostics=diag)
+
+
+def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
+             ) -> Identification:
+    """Search, fit and check individual models (and the general model) of all outputs.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        The recordings, sharing inputs, outputs and operating point.
+    settings : Settings
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    SearchError
+        Inconsistent experiments, a grid too large for the data, a dead input.
+    """
+    experiments = list(experiments)
+    if not experiments:
+        raise SearchError("the store holds no experiments")
+    ops = {tuple(sorted(e.operating_point.items())) for e in experiments}
+    if len(ops) != 1:
+        raise SearchError("experiments have different operating points; fit them apart")
+    names = [e.name for e in experiments]
+    if len(set(names)) != len(names) or GENERAL in names:
+        raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
+    outputs = experiments[0].output_names
+    t0 = time.perf_counter()
+    split = [_split(e, settings.validate) for e in experiments]
+    train = [s[0] for s in split]
+    held = {e.name: s[1] for e, s in zip(experiments, split)}
+    jobs = [(e, f, o) for e, f in zip(train, experiments) for o in outputs]
+    with ThreadPoolExecutor(settings.threads) as pool:
+        done = list(pool.map(lambda j: _one([j[0]], j[2], settings, "joint", None,
+                                            [j[1]], held), jobs))
+        models = {}
+        for (e, _, o), r in zip(jobs, done):
+            models.setdefault(e.name, {})[o] = r
+        fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
+        if settings.general:
+            def general(o: str) -> OutputResult:
+                base = ({n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names}
+                        if settings.offsets == "individual" else None)
+                return _one(train, o, settings, settings.offsets, base, experiments, held)
+            gen = dict(zip(outputs, pool.map(general, outputs)))
+            fits[GENERAL] = ModelFit(GENERAL, tuple(names), gen)
+    n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
+    return Identification(models=fits, settings=settings,
+                          operating_point=dict(experiments[0].operating_point),
+                          seconds=time.perf_counter() - t0, n_structures=n_struct)

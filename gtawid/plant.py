@@ -1,0 +1,302 @@
+"""Emulated welds: the paper's six experiments as plants driven by an excitation (Sec. 8.2).
+
+The plant of experiment k is its Table 2 individual model (both outputs, corrections
+applied; ``plant="individual"``) or the general model of Eq. 8 with experiment k's own
+intercepts b10, b20 from Table 2 (``plant="general"``). It is driven by the input
+deviations from the operating point (zero before the first sample), white Gaussian noise
+with the Table 2 sigma of the experiment is added, and outputs before
+``paper.unmeasured_start`` (the laser stripe is 20 mm behind the electrode, plus the bead
+formation delay) are NaN and marked not measured.
+
+Along the seam (``seam=True``), experiments 4 (varying argon flow, Fig. 6) and 5 (disturbed
+heat transfer) follow the profiles of ``[seam]`` in the paper's TOML. ASSUMPTIONS, not the
+paper's numbers: the profile value v is piecewise linear in the electrode's travel distance
+x = torch_speed * t (mm), and with dv = v(x) - reference each output is::
+
+    y(k) = b0 + sensitivity.intercept * dv(k) + (1 + sensitivity.gain * dv(k)) * y_ma(k)
+
+with ``y_ma`` the moving-average part (intercept excluded). Section 8.3 gives only the
+directions, which the TOML's sensitivities follow: less argon, smaller depression and a
+slightly wider bead; less heat lost to the fixture, a larger depression and width. With
+``seam=False`` (or at the reference) the plant is exactly the stored ``true_model``.
+
+Each experiment's noise comes from ``np.random.default_rng([seed, index])``, ``index`` its
+1-based position in Table 1, so its data do not depend on which others are simulated.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import INPUTS, OUTPUTS
+from .errors import GtawidError, GtawidWarning
+from .model import MAModel
+from .paper import Paper, SeamProfile
+from .store import Experiment, read_csv, read_experiments
+
+PLANTS: tuple[str, ...] = ("individual", "general")
+"""The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
+
+
+class PlantError(GtawidError):
+    """Bad arguments to the plant (experiments, plant kind, seed, excitation)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SeamEffect:
+    """What a seam profile does over one record (ASSUMPTION, see the module docstring).
+
+    Attributes
+    ----------
+    profile : SeamProfile
+        The profile and sensitivities from the paper's TOML.
+    distance : ndarray, shape (n,)
+        Travel distance of the electrode, torch_speed * t (mm).
+    value : ndarray, shape (n,)
+        The seam variable at each sample (``profile.unit``).
+    intercept_shift : ndarray, shape (n_outputs, n)
+        Added to b0 (output units).
+    gain_scale : ndarray, shape (n_outputs, n)
+        Multiplies the moving-average part (1 at the reference).
+    """
+
+    profile: SeamProfile
+    distance: np.ndarray
+    value: np.ndarray
+    intercept_shift: np.ndarray
+    gain_scale: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        """The profile and the per-sample value, shift and scale, as JSON-able lists."""
+        return {"profile": self.profile.to_dict(), "value": self.value.tolist(),
+                "intercept_shift": dict(zip(OUTPUTS, self.intercept_shift.tolist())),
+                "gain_scale": dict(zip(OUTPUTS, self.gain_scale.tolist()))}
+
+
+def seam_effect(profile: SeamProfile, t: np.ndarray, torch_speed: float) -> SeamEffect:
+    """Evaluate ``profile`` at times ``t`` (s) for a torch moving at ``torch_speed`` (mm/s).
+
+    Examples
+    --------
+    >>> from gtawid.paper import load_paper
+    >>> paper = load_paper()
+    >>> eff = seam_effect(paper.seam["4"], np.array([0.0, 50.0]), paper.torch_speed)
+    >>> eff.value.tolist(), eff.intercept_shift[0].tolist()
+    ([15.0, 5.0], [0.0, -1.0])
+    """
+    distance = torch_speed * np.asarray(t, dtype=float)
+    value = profile.at(distance)
+    dv = value - profile.reference
+    sens = [profile.sensitivity[o] for o in OUTPUTS]
+    return SeamEffect(profile=profile, distance=distance, value=value,
+                      intercept_shift=np.array([s.intercept * dv for s in sens]),
+                      gain_scale=np.array([1.0 + s.gain * dv for s in sens]))
+
+
+def plant_model(paper: Paper, experiment: str, plant: str = "individual") -> MAModel:
+    """The model that generates experiment ``experiment``'s data (at the seam reference).
+
+    ``"individual"``: its Table 2 model. ``"general"``: Eq. 8 with the experiment's Table 2
+    intercepts and sigmas (the noise is the experiment's, not the pooled residual's).
+    """
+    own = paper.individual[experiment]
+    if plant == "individual":
+        return own
+    return MAModel(outputs={o: replace(m, intercept=own.outputs[o].intercept_for(None),
+                                       sigma=own.outputs[o].sigma)
+                            for o, m in paper.general.outputs.items()},
+                   experiments=(experiment,))
+
+
+def _check_inputs(paper: Paper, inputs: Any) -> np.ndarray:
+    try:
+        u = np.array(inputs, dtype=float)
+    except (TypeError, ValueError):
+        raise PlantError(f"excitation_inputs must be a numeric array of shape "
+                         f"({len(INPUTS)}, n), got {type(inputs).__name__}") from None
+    if u.ndim != 2 or u.shape[0] != len(INPUTS) or u.shape[1] < 1:
+        raise PlantError(f"excitation_inputs must have shape ({len(INPUTS)}, n) with "
+                         f"n >= 1 ({', '.join(INPUTS)}, absolute); got {u.shape}")
+    bad = np.argwhere(~np.isfinite(u))
+    if bad.size:
+        c, k = bad[0]
+        raise PlantError(f"excitation_inputs: {INPUTS[c]} is not finite at sample {k} "
+                         f"(0-based): {u[c, k]!r}")
+    for name, row in zip(INPUTS, u):
+        lo, hi = paper.permitted_range[name]
+        out = int(np.count_nonzero((row < lo) | (row > hi)))
+        if out:
+            warnings.warn(f"excitation {name} spans {row.min():g}..{row.max():g}, outside "
+                          f"the permitted range [{lo:g}, {hi:g}] at {out} sample(s)",
+                          GtawidWarning, stacklevel=3)
+    return u
+
+
+def _check_names(paper: Paper, experiments: Iterable[str | int] | None) -> list[str]:
+    known = list(paper.conditions)
+    if experiments is None:
+        return known
+    if isinstance(experiments, (str, int)):
+        experiments = [experiments]
+    names: list[str] = []
+    for e in experiments:
+        name = str(e).strip()
+        if name not in known:
+            raise PlantError(f"experiments must be names from {', '.join(known)}; "
+                             f"got {e!r}")
+        if name in names:
+            raise PlantError(f"experiments must not repeat; {name!r} is given twice")
+        names.append(name)
+    if not names:
+        raise PlantError(f"experiments must name at least one of {', '.join(known)}; "
+                         f"got none")
+    return names
+
+
+def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
+                        seed: int = 0, plant: str = "individual", seam: bool = True,
+                        noise: bool = True) -> Experiment:
+    """Emulate one experiment; see :func:`simulate_experiments` (checked arguments)."""
+    n = inputs.shape[1]
+    t = np.arange(n) * paper.period
+    op = np.array([paper.operating_point[i] for i in INPUTS])
+    u = inputs - op[:, None]
+    model = plant_model(paper, experiment, plant)
+    profile = paper.seam.get(experiment) if seam else None
+    effect = None if profile is None else seam_effect(profile, t, paper.torch_speed)
+    if effect is None:
+        y = model.predict(u)
+    else:
+        y = np.vstack([m.intercept_for(None) + effect.intercept_shift[r]
+                       + effect.gain_scale[r] * m.predict(u, intercept=0.0)
+                       for r, m in enumerate(model.outputs.values())])
+    sigma = np.array([m.sigma for m in model.outputs.values()])
+    if noise:
+        index = list(paper.conditions).index(experiment) + 1
+        rng = np.random.default_rng([seed, index])
+        y = y + rng.standard_normal(y.shape) * sigma[:, None]
+    measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
+                               y.shape).copy()
+    attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": plant, "seed": seed,
+                             "noise": noise, "noise_sigma": dict(zip(OUTPUTS, sigma.tolist())),
+                             "seam": effect is not None,
+                             "unmeasured_start": paper.unmeasured_start}
+    if effect is not None:
+        attrs["seam_profile"] = effect.to_dict()
+    return Experiment(name=experiment, period=paper.period, inputs=inputs.copy(),
+                      outputs=np.where(measured, y, np.nan), measured=measured, t=t,
+                      condition=paper.conditions[experiment].to_dict(), true_model=model,
+                      operating_point=dict(paper.operating_point), attrs=attrs)
+
+
+def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = None, *,
+                         seed: int = 0, experiments: Iterable[str | int] | None = None,
+                         plant: str = "individual", seam: bool = True,
+                         noise: bool = True) -> list[Experiment]:
+    """Emulate the paper's experiments, all driven by the same excitation (Fig. 5).
+
+    Parameters
+    ----------
+    paper : Paper
+        From :func:`gtawid.paper.load_paper`.
+    excitation_inputs : ndarray, shape (2, n), optional
+        Current (A) and arc length (mm), absolute, sampled at ``paper.period``. Default:
+        ``design_excitation(ExcitationSpec(seed=seed, samples=paper.samples,
+        period=paper.period), paper)``. Values outside the permitted range warn.
+    seed : int, default 0
+        Seed (>= 0) of the noise (and of the default excitation).
+    experiments : iterable of str, optional
+        Names from Table 1 (``"1"``..``"6"``), all by default, in the order given.
+    plant : {"individual", "general"}, default "individual"
+        Table 2 models, or Eq. 8 with each experiment's Table 2 intercepts.
+    seam : bool, default True
+        Apply the seam profiles (experiments 4 and 5; ASSUMPTIONS, module docstring).
+    noise : bool, default True
+        Add white Gaussian noise with the experiment's Table 2 sigma (pixel_y, pixel_x).
+
+    Returns
+    -------
+    list of Experiment
+        ``t = k * period`` (s); outputs NaN and not measured for
+        ``t < paper.unmeasured_start``; ``true_model`` the plant at the seam reference
+        (``intercept`` b0, ``sigma`` the noise level); ``attrs`` hold ``plant``, ``seed``,
+        ``noise``, ``noise_sigma``, ``seam`` and, where a profile acts,
+        ``seam_profile`` (:meth:`SeamEffect.to_dict`).
+
+    Raises
+    ------
+    PlantError
+        Unknown or repeated experiment, unknown plant, bad seed, or excitation of the
+        wrong shape or not finite.
+
+    Examples
+    --------
+    >>> from gtawid.paper import load_paper
+    >>> paper = load_paper()
+    >>> u = np.tile([[120.0], [3.0]], 200)   # the operating point throughout
+    >>> e, = simulate_experiments(paper, u, experiments=["1"], noise=False)
+    >>> e.n, e.n_measured, float(e.outputs[0, -1])
+    (200, 179, 8.0)
+    """
+    if plant not in PLANTS:
+        raise PlantError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise PlantError(f"seed must be an int >= 0, got {seed!r}")
+    names = _check_names(paper, experiments)
+    if excitation_inputs is None:
+        from .excitation import ExcitationSpec, design_excitation
+
+        spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=paper.period)
+        excitation_inputs = design_excitation(spec, paper).inputs
+    u = _check_inputs(paper, excitation_inputs)
+    return [simulate_experiment(paper, k, u, seed=int(seed), plant=plant, seam=bool(seam),
+                                noise=bool(noise)) for k in names]
+
+
+def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
+    """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
+
+    From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
+    by :func:`gtawid.store.read_csv`. Its period must be ``paper.period``.
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        e = read_csv(p, operating_point=paper.operating_point)
+    else:
+        found = read_experiments(p)
+        if not found:
+            raise PlantError(f"{p}: the store holds no experiment to take inputs from")
+        e = next((x for x in found if x.name == "excitation"), found[0])
+    if not math.isclose(e.period, paper.period, rel_tol=1e-9):
+        raise PlantError(f"{p}: experiment {e.name!r} is sampled every {e.period:g} s; "
+                         f"the plant needs the paper's period {paper.period:g} s")
+    if tuple(e.input_names) != INPUTS:
+        raise PlantError(f"{p}: experiment {e.name!r} has inputs {list(e.input_names)}, "
+                         f"expected {list(INPUTS)}")
+    return e.inputs
+
+
+def summary_frame(experiments: Sequence[Experiment]) -> pd.DataFrame:
+    """One row per experiment: name, condition, samples, measured samples and, per
+    output, the min and max of its measured values (output units)."""
+    rows = []
+    for e in experiments:
+        row: dict[str, Any] = {
+            "experiment": e.name,
+            "condition": ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                   for k, v in e.condition.items()) or "-",
+            "samples": e.n, "measured": e.n_measured}
+        for o, y, m in zip(e.output_names, e.outputs, e.measured):
+            vals = y[m]
+            row[f"{o}_min"] = float(vals.min()) if vals.size else math.nan
+            row[f"{o}_max"] = float(vals.max()) if vals.size else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,136 @@
+"""The recovery benchmark: how often each criterion finds the true structure.
+
+The six Table 2 models are simulated (:mod:`gtawid.plant`, no seam variation, Table 2
+noise) over many seeds, each seed with its own excitation of each kind compared (the
+default GBN, and the paper's multilevel steps); for every output the whole grid
+is scored once (:func:`gtawid.search.rss_table`) and each criterion chooses from the same
+table. Reported per criterion: the share of channels whose (delay, order) is recovered
+exactly, the share of exact delays, and the static gain error of the chosen structure's
+least-squares fit against least squares on the true structure (same data).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .excitation import ExcitationSpec, design_excitation
+from .fit import fit_lagged
+from .paper import Paper
+from .plant import simulate_experiments
+from .regressors import stack
+from .search import CRITERIA, Grid, choose, n_offsets, rss_table
+
+
+@dataclass(frozen=True)
+class RecoveryResult:
+    """Per-channel outcomes of the recovery benchmark.
+
+    Attributes
+    ----------
+    records : pandas.DataFrame
+        One row per excitation kind, seed, experiment, output, input and criterion:
+        ``exact`` (d and M),
+        ``delay_exact``, ``gain`` (chosen fit), ``gain_true_ls`` (LS on the true
+        structure), ``gain_true`` (the plant's).
+    seeds : tuple of int
+    grid : Grid
+    """
+
+    records: pd.DataFrame
+    seeds: tuple[int, ...]
+    grid: Grid
+
+    def to_frame(self) -> pd.DataFrame:
+        """Per criterion: exact structure %, exact delay %, gain error % (median, mean)."""
+        r = self.records.assign(
+            gain_err=lambda d: 100 * (d.gain - d.gain_true_ls).abs() / d.gain_true.abs())
+        g = r.groupby(["excitation", "criterion"], sort=False)
+        keys = list(g.groups)
+        return pd.DataFrame({
+            "excitation": [k[0] for k in keys], "criterion": [k[1] for k in keys],
+            "channels": g.size().to_numpy(),
+            "exact_structure_pct": (100 * g.exact.mean()).to_numpy(),
+            "exact_delay_pct": (100 * g.delay_exact.mean()).to_numpy(),
+            "gain_error_median_pct": g.gain_err.median().to_numpy(),
+            "gain_error_mean_pct": g.gain_err.mean().to_numpy()})
+
+    def by_channel(self) -> pd.DataFrame:
+        """Exact-structure % per criterion and subsystem channel (output, input)."""
+        t = (self.records.groupby(["excitation", "output", "input", "criterion"],
+                                  sort=False).exact.mean() * 100).unstack("criterion")
+        return t.reset_index()
+
+    def best(self) -> str:
+        """The criterion with the highest exact-structure share (ties: more exact delays)
+        on the first excitation kind (the default one)."""
+        f = self.to_frame()
+        f = f[f.excitation == self.records.excitation.iloc[0]]
+        f = f.sort_values(["exact_structure_pct", "exact_delay_pct"], ascending=False,
+                          kind="stable")
+        return str(f.criterion.iloc[0])
+
+    def to_markdown(self) -> str:
+        from .tables import render
+
+        return ("# Structure recovery benchmark\n\n"
+                f"Six Table 2 models simulated with Table 2 noise, {len(self.seeds)} seeds "
+                f"(each its own excitation of each kind), grid max_delay "
+                f"{self.grid.max_delay}, max_order {self.grid.max_order}; "
+                f"{len(self.seeds) * 24} channels per excitation and criterion. Gain "
+                "error: |phi(chosen) - phi(LS on the true structure)| / |phi(true)|.\n\n" + render(self.to_frame(), "md") +
+                "\nExact structure % per channel:\n\n" + render(self.by_channel(), "md") +
+                f"\nBest: **{self.best()}**.\n")
+
+
+def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
+                       grid: Grid = Grid(), criteria: Sequence[str] = CRITERIA,
+                       alpha: float = 0.05,
+                       excitations: Sequence[str] = ("gbn", "multilevel")) -> RecoveryResult:
+    """Run the recovery benchmark (module docstring).
+
+    Parameters
+    ----------
+    paper : Paper
+        Table 2 models, noise levels, excitation limits.
+    seeds : sequence of int
+        Seeds of the excitation and noise.
+    grid : Grid
+        The search grid.
+    criteria : sequence of str
+        Criteria to compare on the same RSS tables.
+    alpha : float
+        F-test level.
+    excitations : sequence of str
+        Excitation kinds (:data:`gtawid.excitation.KINDS`), each with its default options;
+        the first is the one :meth:`RecoveryResult.best` judges on.
+    """
+    recs = []
+    for kind, seed in ((k, s) for k in excitations for s in seeds):
+        spec = ExcitationSpec(kind=kind, seed=int(seed), samples=paper.samples,
+                              period=paper.period)
+        u = design_excitation(spec, paper).inputs
+        for exp in simulate_experiments(paper, u, seed=int(seed), seam=False):
+            truth = exp.true_model
+            for out in exp.output_names:
+                data = stack([exp], out, grid.max_lag)
+                table = rss_table(data, grid)
+                true_s = {i: (c.delay, c.order) for i, c in truth.outputs[out].channels.items()}
+                true_fit = fit_lagged(data, true_s)
+                for crit in criteria:
+                    flat, _ = choose(table, grid, data.n, n_offsets(data, "joint"), crit, alpha)
+                    s = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
+                    f = fit_lagged(data, s)
+                    for i in data.inputs:
+                        recs.append({"excitation": kind, "seed": int(seed), "experiment": exp.name, "output": out,
+                                     "input": i, "criterion": crit,
+                                     "exact": s[i] == true_s[i],
+                                     "delay_exact": s[i][0] == true_s[i][0],
+                                     "gain": f.model.channels[i].static_gain,
+                                     "gain_true_ls": true_fit.model.channels[i].static_gain,
+                                     "gain_true": truth.outputs[out].channels[i].static_gain})
+    return RecoveryResult(records=pd.DataFrame(recs), seeds=tuple(int(s) for s in seeds),
+                          grid=grid)

@@ -1,0 +1,527 @@
+"""The exhaustive delay/order search, scored from shared factorizations.
+
+For one output and a grid ``d in [0, max_delay]``, ``M in [1, max_order]`` per input
+channel, every structure (one window of lags ``d+1 .. d+M`` per channel) is scored on the
+same samples: those ``k`` at which the longest lag of the grid, ``L = max_delay +
+max_order``, exists and the output is measured. No regression is run per candidate.
+
+How the residual sums of squares (RSS) are obtained, for two channels ``u1, u2``::
+
+    A = [ u1(k-1) .. u1(k-L) | u2(k-1) .. u2(k-L) | y(k) ]     (N x (2L+1), centred per
+                                                                 experiment for intercepts)
+    G = A' A                                    one Gram matrix, columns scaled to unit norm
+
+    for every window w1 of u1 (390 of them on the default grid), batched by order M1:
+        S(w1) = G[r, r] - G[r, w1] G[w1, w1]^-1 G[w1, r]     (Schur complement: u1's window
+                                                             partialled out; r = u2 lags, y)
+    for every start d2 of u2, one Cholesky factor of
+        S(w1)[[d2+1 .. d2+max_order, y], [d2+1 .. d2+max_order, y]]  = R R'
+        gives RSS(w1, d2, M2) = S_yy - sum_{j<=M2} R[y, j]^2  for all M2 at once,
+    all (w1, d2) pairs in one batched Cholesky call.
+
+More channels recurse: the window of the first channel is partialled out in turn, and the
+remaining channels are searched on the Schur complement. Intercepts are removed exactly by
+centring (one per experiment for pooled ``joint`` offsets) before the Gram matrix is formed.
+
+Criteria on the RSS table (``n`` scored samples, ``p`` estimated parameters)::
+
+    aic = n ln(RSS/n) + 2 p          bic = n ln(RSS/n) + p ln(n)
+
+and ``ftest``, the classical order test (the paper's, ref. 25) run as a procedure on the
+table, see :func:`ftest_select`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .errors import SearchError
+from .fit import OFFSETS, target
+from .regressors import LaggedData
+
+log = logging.getLogger("gtawid")
+
+CRITERIA = ("bic", "aic", "ftest")
+DEFAULT_CRITERION = "bic"
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The search grid: delays ``0..max_delay`` and orders ``1..max_order`` per channel.
+
+    Parameters
+    ----------
+    max_delay : int
+        Largest delay d (samples), >= 0.
+    max_order : int
+        Largest order M (samples), >= 1.
+    """
+
+    max_delay: int = 25
+    max_order: int = 15
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_delay, bool) or int(self.max_delay) != self.max_delay \
+                or self.max_delay < 0:
+            raise SearchError(f"max_delay must be an int >= 0, got {self.max_delay}")
+        if isinstance(self.max_order, bool) or int(self.max_order) != self.max_order \
+                or self.max_order < 1:
+            raise SearchError(f"max_order must be an int >= 1, got {self.max_order}")
+
+    @property
+    def max_lag(self) -> int:
+        """The longest lag of the grid, ``max_delay + max_order`` (samples)."""
+        return self.max_delay + self.max_order
+
+    @property
+    def n_windows(self) -> int:
+        """Candidate (d, M) windows per channel."""
+        return (self.max_delay + 1) * self.max_order
+
+    def n_structures(self, n_inputs: int) -> int:
+        """Structures scored per output."""
+        return self.n_windows ** n_inputs
+
+
+# ----------------------------------------------------------------------------- RSS table
+
+def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
+    """RSS of the last channel's windows on a batch of Schur complements.
+
+    ``S`` has shape (B, L+1, L+1): the last channel's L lags, then y. Returns
+    (B, max_delay+1, max_order): RSS for every start d and every order M.
+    """
+    L, m = grid.max_lag, grid.max_order
+    idx = np.arange(grid.max_delay + 1)[:, None] + np.arange(m)[None, :]
+    idx = np.hstack([idx, np.full((idx.shape[0], 1), L)])          # window lags, then y
+    blocks = S[:, idx[:, :, None], idx[:, None, :]]                 # (B, D+1, m+1, m+1)
+    try:
+        chol = np.linalg.cholesky(blocks)
+    except np.linalg.LinAlgError:
+        raise SearchError("the lag columns are singular: an input does not excite "
+                          "enough (constant, too few level changes, or collinear)") from None
+    explained = np.cumsum(chol[..., m, :m] ** 2, axis=-1)
+    return S[:, L, L][:, None, None] - explained
+
+
+def _schur_windows(G: np.ndarray, grid: Grid) -> np.ndarray:
+    """Partial the first channel's every window out of ``G``.
+
+    ``G`` has the first channel's L lag columns first, then the rest. Returns
+    (max_delay+1, max_order, R, R): the Schur complement on the rest for every (d, M).
+    """
+    L = grid.max_lag
+    rest = np.arange(L, G.shape[0])
+    grr = G[np.ix_(rest, rest)]
+    out = np.empty((grid.max_delay + 1, grid.max_order, rest.size, rest.size))
+    starts = np.arange(grid.max_delay + 1)
+    for m in range(1, grid.max_order + 1):
+        w = starts[:, None] + np.arange(m)[None, :]                  # (D+1, m)
+        gww = G[w[:, :, None], w[:, None, :]]
+        gwr = G[w[:, :, None], rest[None, None, :]]                  # (D+1, m, R)
+        try:
+            sol = np.linalg.solve(gww, gwr)
+        except np.linalg.LinAlgError:
+            raise SearchError("the lag columns are singular: an input does not excite "
+                              "enough (constant, too few level changes)") from None
+        out[:, m - 1] = grr[None] - np.matmul(gwr.transpose(0, 2, 1), sol)
+    return out
+
+
+def _table_from_gram(G: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
+    """RSS for every structure, shape ``(max_delay+1, max_order) * n_inputs``."""
+    shape = (grid.max_delay + 1, grid.max_order)
+    if n_inputs == 1:
+        return _nested_chains(G[None], grid)[0]
+    S = _schur_windows(G, grid)                                      # (D+1, m, R, R)
+    if n_inputs == 2:
+        flat = S.reshape(-1, *S.shape[2:])
+        return _nested_chains(flat, grid).reshape(shape + shape)
+    out = np.empty(shape * n_inputs)
+    for d, m in itertools.product(range(shape[0]), range(shape[1])):
+        out[d, m] = _table_from_gram(S[d, m], n_inputs - 1, grid)
+    return out
+
+
+def centred(data: LaggedData, offsets: str, base: Mapping[str, float] | None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Lag columns (N, n_inputs*L) and target (N,) with the intercepts partialled out."""
+    y = target(data, offsets, base)
+    x = data.lags.reshape(data.n, -1)
+    if offsets == "joint":
+        counts = np.bincount(data.group, minlength=len(data.experiments))
+        def demean(a: np.ndarray) -> np.ndarray:
+            sums = np.zeros((len(data.experiments),) + a.shape[1:])
+            np.add.at(sums, data.group, a)
+            return a - (sums / np.maximum(counts, 1).reshape((-1,) + (1,) * (a.ndim - 1))
+                        )[data.group]
+        x, y = demean(x), demean(y)
+    return x, y
+
+
+def n_offsets(data: LaggedData, offsets: str) -> int:
+    """Intercept parameters estimated for ``offsets``."""
+    return len(data.experiments) if offsets == "joint" else 0
+
+
+def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
+    """Stop with a clear message when the grid is too large or an input does not excite.
+
+    Raises
+    ------
+    SearchError
+        More parameters than samples (naming the largest feasible max_delay / max_order),
+        a constant input, or two collinear inputs.
+    """
+    n, c, k0 = data.n, len(data.inputs), n_offsets(data, offsets)
+    p_max = k0 + c * grid.max_order
+    if n <= p_max:
+        # samples of each experiment scale as (len - L): find what would fit
+        lens = _record_lengths(data)
+        def scored(max_lag: int) -> int:
+            return int(sum(max(0, ln - max_lag) for ln in lens))
+        feas_order = max((m for m in range(1, grid.max_order + 1)
+                          if scored(grid.max_delay + m) > k0 + c * m), default=0)
+        feas_delay = max((d for d in range(0, grid.max_delay + 1)
+                          if scored(d + grid.max_order) > p_max), default=-1)
+        hint = []
+        if feas_order:
+            hint.append(f"max_order <= {feas_order} (with max_delay {grid.max_delay})")
+        if feas_delay >= 0:
+            hint.append(f"max_delay <= {feas_delay} (with max_order {grid.max_order})")
+        raise SearchError(
+            f"grid too large for the data: output {data.output!r} has {n} scored samples "
+            f"but the largest candidate has {p_max} parameters; the largest feasible grid "
+            f"is {' or '.join(hint) if hint else 'none: the record is too short'}")
+    x, _ = centred(data, offsets, None if offsets != "individual" else
+                   {e: 0.0 for e in data.experiments})
+    x = x.reshape(n, c, data.max_lag)
+    scale = np.sqrt(np.mean(x ** 2, axis=0))                         # (c, L)
+    for j, name in enumerate(data.inputs):
+        if np.min(scale[j]) <= 1e-9 * max(1.0, float(np.max(np.abs(data.lags[:, j])))):
+            raise SearchError(f"input {name!r} does not excite output {data.output!r}: "
+                              "it is constant over the scored samples")
+    for a, b in itertools.combinations(range(c), 2):
+        r = np.corrcoef(x[:, a, 0], x[:, b, 0])[0, 1]
+        if abs(r) > 1 - 1e-8:
+            raise SearchError(f"input {data.inputs[b]!r} is collinear with "
+                              f"{data.inputs[a]!r} (correlation {r:.6f}); the model "
+                              "cannot tell their effects apart")
+
+
+def _record_lengths(data: LaggedData) -> list[int]:
+    """Approximate record lengths (max scored k + 1) per experiment."""
+    return [int(data.rows[data.group == g].max()) + 1 if np.any(data.group == g)
+            else data.max_lag for g in range(len(data.experiments))]
+
+
+def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
+              base: Mapping[str, float] | None = None) -> np.ndarray:
+    """The residual sum of squares of every structure of the grid.
+
+    Parameters
+    ----------
+    data : LaggedData
+        Stacked lagged regressors, built with ``max_lag >= grid.max_lag``.
+    grid : Grid
+        The delays and orders to score.
+    offsets : {"joint", "individual", "none"}
+        Intercept handling, as in :func:`gtawid.fit.fit_output`.
+    base : mapping, optional
+        Per-experiment ``b0`` for ``offsets="individual"``.
+
+    Returns
+    -------
+    ndarray, shape ``(max_delay+1, max_order) * n_inputs``
+        ``rss[d1, M1-1, d2, M2-1, ...]`` in output units squared.
+    """
+    if offsets not in OFFSETS:
+        raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
+    if data.max_lag != grid.max_lag:
+        data = _trim(data, grid.max_lag)
+    check_data(data, grid, offsets)
+    x, y = centred(data, offsets, base)
+    a = np.hstack([x, y[:, None]])
+    norms = np.sqrt(np.sum(a ** 2, axis=0))
+    if norms[-1] == 0:
+        return np.zeros((grid.max_delay + 1, grid.max_order) * len(data.inputs))
+    a = a / np.where(norms > 0, norms, 1.0)
+    G = a.T @ a
+    table = _table_from_gram(G, len(data.inputs), grid) * norms[-1] ** 2
+    # the floor of double rounding on y'y: an exact fit scores as that, not below zero
+    return np.maximum(table, 1e-13 * norms[-1] ** 2)
+
+
+def _trim(data: LaggedData, max_lag: int) -> LaggedData:
+    """Keep the rows with ``k >= max_lag`` and the first ``max_lag`` lags."""
+    if max_lag > data.max_lag:
+        raise SearchError(f"the data were built for lags up to {data.max_lag}, "
+                          f"the grid needs {max_lag}")
+    keep = data.rows >= max_lag
+    return LaggedData(data.output, data.inputs, data.experiments, data.y[keep],
+                      data.lags[keep][:, :, :max_lag], data.group[keep], data.rows[keep],
+                      max_lag)
+
+
+# ----------------------------------------------------------------------------- criteria
+
+def n_params_table(grid: Grid, n_inputs: int, n_off: int) -> np.ndarray:
+    """Estimated parameters of every structure, broadcastable to the RSS table."""
+    orders = np.arange(1, grid.max_order + 1)
+    p = np.full((1, 1) * n_inputs, float(n_off))
+    for c in range(n_inputs):
+        shape = [1, 1] * n_inputs
+        shape[2 * c + 1] = grid.max_order
+        p = p + orders.reshape(shape)
+    return p
+
+
+def information_criterion(rss: np.ndarray, p: np.ndarray, n: int, kind: str) -> np.ndarray:
+    """``n ln(RSS/n) + penalty * p`` with penalty 2 (aic) or ln(n) (bic)."""
+    penalty = {"aic": 2.0, "bic": float(np.log(n))}[kind]
+    return n * np.log(rss / n) + penalty * p
+
+
+def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
+           n: int) -> tuple[float, float]:
+    """The classical order test of a model nested in a larger one.
+
+    ``F = ((V1 - V2) / V2) * ((n - p2) / (p2 - p1))`` against F(p2 - p1, n - p2), with
+    V the residual sums of squares (the paper's ref. 25; statsmodels ``compare_f_test``).
+
+    Returns
+    -------
+    (float, float)
+        The F statistic and its p-value.
+    """
+    df1, df2 = p_large - p_small, n - p_large
+    if df1 <= 0 or df2 <= 0:
+        raise ValueError(f"not a nested pair: p {p_small} -> {p_large} with n {n}")
+    f = ((rss_small - rss_large) / rss_large) * (df2 / df1)
+    return float(f), float(stats.f.sf(f, df1, df2))
+
+
+def _neighbours(s: tuple[int, ...], grid: Grid, grow: bool) -> list[tuple[int, ...]]:
+    """Structures one lag longer (grow) or shorter at either edge of one channel.
+
+    A structure is a flat tuple ``(d1, M1, d2, M2, ...)`` (M as the order, >= 1).
+    """
+    out = []
+    for c in range(len(s) // 2):
+        d, m = s[2 * c], s[2 * c + 1]
+        if grow:
+            cands = [(d, m + 1), (d - 1, m + 1)]
+        else:
+            cands = [(d, m - 1), (d + 1, m - 1)]
+        for nd, nm in cands:
+            if 0 <= nd <= grid.max_delay and 1 <= nm <= grid.max_order:
+                t = list(s)
+                t[2 * c], t[2 * c + 1] = nd, nm
+                out.append(tuple(t))
+    return out
+
+
+def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
+                 start: tuple[int, ...] | None = None) -> tuple[tuple[int, ...], list[dict]]:
+    """The F-test structure procedure on an RSS table.
+
+    1. Start from the structure that minimizes BIC over the whole grid (an exhaustive,
+       consistent first guess, so the tests below never wander far).
+    2. Edge tests. A window ``d+1 .. d+M`` can grow by one lag at its left edge
+       (``d-1, M+1``) or right edge (``d, M+1``), and shrink by one at either edge. Every
+       one-lag move is a nested pair, tested with :func:`f_test` (one degree of freedom):
+       a. among all one-lag growths, take the most significant; accept it when its
+          p-value < ``alpha`` / (number of growths tried) (Bonferroni over the edges);
+       b. otherwise, among all one-lag shrinks, take the least significant removed lag;
+          accept the shrink when its p-value >= ``alpha``;
+       c. otherwise stop. A structure is never visited twice.
+
+    Returns
+    -------
+    (tuple, list of dict)
+        The chosen flat structure ``(d1, M1, d2, M2, ...)`` and the tests made.
+    """
+    pt = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
+    def at(s):
+        ix = tuple(v - 1 if i % 2 else v for i, v in enumerate(s))
+        return float(rss[ix]), int(pt[ix])
+    if start is None:
+        bic = information_criterion(rss, pt, n, "bic")
+        ix = np.unravel_index(int(np.argmin(bic)), rss.shape)
+        start = tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
+    cur, seen, log_ = start, {start}, []
+    while True:
+        r0, p0 = at(cur)
+        moved = False
+        grows = [g for g in _neighbours(cur, grid, True) if g not in seen]
+        tests = []
+        for g in grows:
+            r1, p1 = at(g)
+            if n - p1 > 0:
+                tests.append((f_test(r0, r1, p0, p1, n)[1], g))
+        if tests:
+            pv, g = min(tests)
+            if pv < alpha / len(tests):
+                log_.append({"from": cur, "to": g, "move": "grow", "p_value": pv})
+                cur, moved = g, True
+        if not moved:
+            tests = []
+            for s in _neighbours(cur, grid, False):
+                if s in seen:
+                    continue
+                r1, p1 = at(s)
+                tests.append((f_test(r1, r0, p1, p0, n)[1], s))
+            if tests:
+                pv, s = max(tests)
+                if pv >= alpha:
+                    log_.append({"from": cur, "to": s, "move": "shrink", "p_value": pv})
+                    cur, moved = s, True
+        if not moved:
+            return cur, log_
+        seen.add(cur)
+
+
+# ----------------------------------------------------------------------------- results
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """The scored grid of one output and the structure a criterion chose.
+
+    Attributes
+    ----------
+    output : str
+        Output name.
+    inputs : tuple of str
+        Input channel names.
+    grid : Grid
+        The grid searched.
+    n_samples : int
+        Scored samples (the common sample of every candidate).
+    n_offsets : int
+        Intercepts estimated with every candidate.
+    rss : ndarray
+        RSS of every structure, ``rss[d1, M1-1, d2, M2-1, ...]`` (output units squared).
+    criterion : str
+        ``bic``, ``aic`` or ``ftest``.
+    alpha : float
+        Significance level of the F-tests.
+    structure : dict of str to (int, int)
+        The chosen ``{input: (delay, order)}``.
+    tests : list of dict
+        The F-tests the ``ftest`` procedure made (empty for aic/bic).
+    """
+
+    output: str
+    inputs: tuple[str, ...]
+    grid: Grid
+    n_samples: int
+    n_offsets: int
+    rss: np.ndarray
+    criterion: str
+    alpha: float
+    structure: dict[str, tuple[int, int]]
+    tests: list = field(default_factory=list)
+
+    @property
+    def n_structures(self) -> int:
+        return int(self.rss.size)
+
+    def params(self) -> np.ndarray:
+        """Estimated parameters of every structure (same shape as ``rss``)."""
+        return np.broadcast_to(n_params_table(self.grid, len(self.inputs), self.n_offsets),
+                               self.rss.shape)
+
+    def criterion_values(self, kind: str) -> np.ndarray:
+        """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
+        return information_criterion(self.rss, self.params(), self.n_samples, kind)
+
+    def top(self, k: int = 10, kind: str | None = None) -> pd.DataFrame:
+        """The ``k`` best structures by ``kind`` (default: bic for ftest), ranked.
+
+        Columns: rank, ``d_<input>``, ``M_<input>`` per channel, p, rss, sigma, aic, bic,
+        and ``chosen`` (the criterion's pick, which for ftest may rank lower).
+        """
+        kind = kind or ("bic" if self.criterion == "ftest" else self.criterion)
+        vals = self.criterion_values(kind).ravel()
+        order = np.argsort(vals, kind="stable")[:k]
+        chosen = tuple(v for i in self.inputs for v in self.structure[i])
+        rows = []
+        aic, bic = self.criterion_values("aic").ravel(), self.criterion_values("bic").ravel()
+        p, r = self.params().ravel(), self.rss.ravel()
+        for rank, flat in enumerate(order, 1):
+            ix = np.unravel_index(flat, self.rss.shape)
+            s = tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
+            row = {"rank": rank}
+            for c, name in enumerate(self.inputs):
+                row[f"d_{name}"], row[f"M_{name}"] = s[2 * c], s[2 * c + 1]
+            row.update(p=int(p[flat]), rss=float(r[flat]),
+                       sigma=float(np.sqrt(r[flat] / (self.n_samples - p[flat]))),
+                       aic=float(aic[flat]), bic=float(bic[flat]), chosen=s == chosen)
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def to_dict(self, k: int = 10) -> dict:
+        return {"output": self.output, "criterion": self.criterion, "alpha": self.alpha,
+                "n_samples": self.n_samples, "n_structures": self.n_structures,
+                "max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
+                "structure": {i: {"delay": d, "order": m}
+                              for i, (d, m) in self.structure.items()},
+                "top": self.top(k).to_dict(orient="records"),
+                "tests": [{**t, "from": list(t["from"]), "to": list(t["to"])}
+                          for t in self.tests]}
+
+
+def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
+           alpha: float = 0.05) -> tuple[tuple[int, ...], list[dict]]:
+    """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table."""
+    if criterion not in CRITERIA:
+        raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if not 0 < alpha < 1:
+        raise SearchError(f"alpha must be in (0, 1), got {alpha}")
+    if criterion == "ftest":
+        return ftest_select(rss, grid, n, n_off, alpha)
+    pt = n_params_table(grid, rss.ndim // 2, n_off)
+    vals = information_criterion(rss, np.broadcast_to(pt, rss.shape), n, criterion)
+    ix = np.unravel_index(int(np.argmin(vals)), rss.shape)
+    return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix)), []
+
+
+def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,
+                  alpha: float = 0.05, offsets: str = "joint",
+                  base: Mapping[str, float] | None = None) -> SearchResult:
+    """Score every structure of ``grid`` for one output and choose one by ``criterion``.
+
+    Parameters
+    ----------
+    data : LaggedData
+        Stacked regressors (``gtawid.regressors.stack(experiments, output, grid.max_lag)``).
+    grid : Grid
+        Delays and orders per channel.
+    criterion : {"bic", "aic", "ftest"}
+        Selection rule (module docstring).
+    alpha : float
+        Significance level of the F-tests (``ftest``).
+    offsets, base
+        Intercept handling, as in :func:`gtawid.fit.fit_output`.
+
+    Returns
+    -------
+    SearchResult
+    """
+    if data.max_lag != grid.max_lag:
+        data = _trim(data, grid.max_lag)
+    table = rss_table(data, grid, offsets=offsets, base=base)
+    k0 = n_offsets(data, offsets)
+    flat, tests = choose(table, grid, data.n, k0, criterion, alpha)
+    structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(data.inputs)}
+    log.info("%s: %s chose %s on %d samples", data.output, criterion, structure, data.n)
+    return SearchResult(output=data.output, inputs=data.inputs, grid=grid, n_samples=data.n,
+                        n_offsets=k0, rss=table, criterion=criterion, alpha=alpha,
+                        structure=structure, tests=tests)

@@ -1,0 +1,787 @@
+"""The experiment store: one HDF5 file holding many experiments, and CSV import/export.
+
+The HDF5 schema (``format = "gtawid.store/1"``)::
+
+    /                                 attrs: format = "gtawid.store/1"
+    |                                        created_by = "gtawid <version>"
+    +-- experiments/                  one group per experiment, in the order written
+        +-- <name>/                   attrs (JSON strings unless noted):
+            |                           inputs           ["current", "arc_length"]
+            |                           outputs          ["depression", "width"]
+            |                           period           0.5  (a float, s)
+            |                           units            {"t": "s", "current": "A", ...}
+            |                           operating_point  {"current": 120.0, ...}
+            |                           condition        {"position": "butt", ...}
+            |                           attrs            {"source": "a.csv", "seed": 1, ...}
+            |                           true_model       MAModel.to_dict() (simulated only)
+            +-- t            float64 (n,)          s, time from arc start
+            +-- current      float64 (n,)          A, absolute   (one dataset per input,
+            +-- arc_length   float64 (n,)          mm             in ``inputs`` order)
+            +-- depression   float64 (n,)          pixel_y, NaN   (one dataset per output,
+            +-- width        float64 (n,)          pixel_x, NaN    in ``outputs`` order)
+            +-- measured     bool (n_outputs, n)   True where an output sample is measured
+
+Attributes hold only JSON strings and numbers (never pickle). Files are written
+deterministically (no timestamps, creation order tracked), so the same experiments give
+the same bytes, and atomically (a temporary file renamed into place), so a failed write
+never damages an existing store.
+
+The CSV format (one experiment per file, the file stem names it) has a header line with
+the columns ``t`` (s), ``current`` (A), ``arc_length`` (mm), ``depression`` (pixel_y)
+and ``width`` (pixel_x); an empty or NaN output cell is a missing measurement.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import numbers
+import os
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from . import INPUTS, OUTPUTS, __version__
+from .errors import DataFileError, GtawidError, GtawidWarning, StoreError
+from .files import atomic_output, check_writable
+from .model import MAModel
+
+UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
+                         "depression": "pixel_y", "width": "pixel_x"}
+
+STORE_FORMAT = "gtawid.store/1"
+"""The value of the root ``format`` attribute of a store."""
+
+CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
+"""The canonical CSV columns, in the order :func:`export_csv` writes them."""
+
+_RESERVED = ("t", "measured")
+_JSON_ATTRS = ("units", "operating_point", "condition", "attrs")
+
+log = logging.getLogger("gtawid")
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """One weld (a recording): inputs, outputs, the measured mask and its condition.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name (a CSV's file stem, or ``"1"``..``"6"`` for the paper's).
+    period : float
+        Sampling period T in s.
+    inputs : ndarray, shape (n_inputs, n)
+        Absolute input values: current (A), arc length (mm).
+    outputs : ndarray, shape (n_outputs, n)
+        Absolute outputs: depression (pixel_y), width (pixel_x); NaN where not measured.
+    measured : ndarray of bool, shape (n_outputs, n)
+        True where the output sample is a measurement.
+    t : ndarray, shape (n,)
+        Time in s from arc start.
+    input_names, output_names : tuple of str
+        Channel names, default :data:`gtawid.INPUTS` and :data:`gtawid.OUTPUTS`.
+    condition : mapping
+        The welding condition (Table 1 fields: position, gap, argon_flow, ...).
+    true_model : MAModel, optional
+        For simulated data: the model that generated it (input deviations from
+        ``operating_point``).
+    operating_point : mapping of str to float
+        Input values deviations refer to (A, mm).
+    attrs : mapping
+        Further metadata (seed, source file, ...).
+    """
+
+    name: str
+    period: float
+    inputs: np.ndarray
+    outputs: np.ndarray
+    measured: np.ndarray
+    t: np.ndarray
+    input_names: tuple[str, ...] = INPUTS
+    output_names: tuple[str, ...] = OUTPUTS
+    condition: Mapping[str, Any] = field(default_factory=dict)
+    true_model: MAModel | None = None
+    operating_point: Mapping[str, float] = field(default_factory=dict)
+    attrs: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.shape[0])
+
+    @property
+    def n_measured(self) -> int:
+        """Number of samples at which every output is measured."""
+        return int(np.asarray(self.measured, dtype=bool).all(axis=0).sum())
+
+    def input_deviations(self) -> np.ndarray:
+        """Inputs minus the operating point, shape (n_inputs, n) (A, mm)."""
+        op = np.array([self.operating_point.get(k, 0.0) for k in self.input_names])
+        return self.inputs - op[:, None]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The signals as a frame: columns ``t``, the inputs, the outputs (NaN if missing).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = Experiment("a", 0.5, np.ones((2, 3)), np.zeros((2, 3)),
+        ...                np.ones((2, 3), bool), np.arange(3) * 0.5)
+        >>> list(e.to_frame().columns)
+        ['t', 'current', 'arc_length', 'depression', 'width']
+        """
+        outs = np.where(self.measured, self.outputs, np.nan)
+        data = {"t": self.t}
+        data.update(zip(self.input_names, self.inputs))
+        data.update(zip(self.output_names, outs))
+        return pd.DataFrame(data)
+
+
+# ----------------------------------------------------------------- validation
+
+def _check_name(name: Any, where: str) -> None:
+    if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
+        raise StoreError(f"{where}: experiment name must be a non-empty string without "
+                         f"'/', got {name!r}")
+
+
+def _check_names(inputs: Sequence[Any], outputs: Sequence[Any], where: str) -> None:
+    chans = list(inputs) + list(outputs)
+    ok = (inputs and outputs and len(set(map(str, chans))) == len(chans)
+          and all(isinstance(k, str) and k and "/" not in k and k not in _RESERVED
+                  for k in chans))
+    if not ok:
+        raise StoreError(f"{where}: channel names must be unique non-empty strings, not "
+                         f"'t' or 'measured'; got inputs {list(inputs)}, outputs "
+                         f"{list(outputs)}")
+
+
+def _check_experiment(e: Experiment, store: str) -> None:
+    """Raise :class:`StoreError` unless the arrays and names of ``e`` fit the schema."""
+    _check_name(e.name, store)
+    where = f"{store}: experiment {e.name!r}"
+    _check_names(e.input_names, e.output_names, where)
+    if not (isinstance(e.period, numbers.Real) and math.isfinite(e.period)
+            and e.period > 0):
+        raise StoreError(f"{where}: period must be a number > 0 (s), got {e.period!r}")
+    n = np.shape(e.t)[0] if np.ndim(e.t) == 1 else None
+    for label, arr, rows in (("t", e.t, None), ("inputs", e.inputs, len(e.input_names)),
+                             ("outputs", e.outputs, len(e.output_names)),
+                             ("measured", e.measured, len(e.output_names))):
+        want = (n,) if rows is None else (rows, n)
+        if n is None or np.shape(arr) != want:
+            raise StoreError(f"{where}: {label} must have shape "
+                             f"{'(n,)' if rows is None else f'({rows}, n)'} with n = "
+                             f"len(t); got {np.shape(arr)}")
+    bad = ~np.isfinite(np.asarray(e.inputs, dtype=float))
+    if bad.any():
+        c, k = np.argwhere(bad)[0]
+        raise StoreError(f"{where}: input {e.input_names[c]!r} is not finite at sample "
+                         f"{k} (0-based): {float(e.inputs[c, k])!r}")
+    meas = np.asarray(e.measured, dtype=bool)
+    bad = meas & ~np.isfinite(np.asarray(e.outputs, dtype=float))
+    if bad.any():
+        c, k = np.argwhere(bad)[0]
+        raise StoreError(f"{where}: output {e.output_names[c]!r} is marked measured but "
+                         f"not finite at sample {k} (0-based)")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (tuple, set, frozenset)):
+        return list(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def _to_json(obj: Any, where: str) -> str:
+    try:
+        return json.dumps(obj, allow_nan=False, default=_json_default)
+    except (TypeError, ValueError) as e:
+        raise StoreError(f"{where}: cannot be stored as JSON ({e})") from None
+
+
+# --------------------------------------------------------------------- writing
+
+def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> None:
+    group.create_dataset(name, data=data, track_times=False)
+
+
+def _write_experiment(parent: h5py.Group, e: Experiment) -> None:
+    """Write one experiment as the group ``parent/<name>`` (see the module schema)."""
+    where = f"experiment {e.name!r}"
+    g = parent.create_group(e.name, track_order=True)
+    g.attrs["inputs"] = json.dumps(list(e.input_names))
+    g.attrs["outputs"] = json.dumps(list(e.output_names))
+    g.attrs["period"] = float(e.period)
+    units = {k: UNITS.get(k, "") for k in ("t",) + tuple(e.input_names + e.output_names)}
+    values = {"units": units, "operating_point": dict(e.operating_point),
+              "condition": dict(e.condition), "attrs": dict(e.attrs)}
+    for key in _JSON_ATTRS:
+        g.attrs[key] = _to_json(values[key], f"{where} {key}")
+    if e.true_model is not None:
+        g.attrs["true_model"] = _to_json(e.true_model.to_dict(), f"{where} true_model")
+    _dataset(g, "t", np.asarray(e.t, dtype=np.float64))
+    for name, row in zip(e.input_names + e.output_names,
+                         np.vstack([e.inputs, e.outputs]).astype(np.float64)):
+        _dataset(g, name, row)
+    _dataset(g, "measured", np.asarray(e.measured, dtype=bool))
+
+
+def _check_target(path: Path, force: bool, append: bool) -> None:
+    if path.is_dir():
+        raise StoreError(f"{path} is a directory, expected a store file path")
+    if path.exists() and not (force or append):
+        raise StoreError(f"{path} exists; use --force to overwrite or --append to add")
+
+
+def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment], *,
+                      force: bool = False, append: bool = False) -> Path:
+    """Write experiments to an HDF5 store atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The store file.
+    experiments : iterable of Experiment
+        Written in the order given; names must be unique.
+    force : bool, default False
+        Replace an existing store; with ``append``, replace experiments of the same
+        name (the others are kept, in place).
+    append : bool, default False
+        Keep the experiments already in the store and add these after them.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    StoreError
+        The file exists without ``force``/``append``, a name is already in the store
+        (append without force), names repeat, or an experiment does not fit the schema.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, pathlib
+    >>> e = Experiment("1", 0.5, np.ones((2, 3)), np.zeros((2, 3)),
+    ...                np.ones((2, 3), bool), np.arange(3) * 0.5)
+    >>> p = write_experiments(pathlib.Path(tempfile.mkdtemp()) / "s.h5", [e])
+    >>> list_experiments(p)
+    ['1']
+    """
+    p = Path(path)
+    new = list(experiments)
+    if not new:
+        raise StoreError(f"{p}: expected at least one experiment to write, got none")
+    for e in new:
+        _check_experiment(e, str(p))
+    names = [e.name for e in new]
+    repeated = sorted({k for k in names if names.count(k) > 1})
+    if repeated:
+        raise StoreError(f"{p}: experiment names must be unique; repeated: "
+                         f"{', '.join(map(repr, repeated))}")
+    _check_target(p, force, append)
+    merged = new
+    if append and p.exists():
+        old = read_experiments(p)
+        clash = [e.name for e in old if e.name in names]
+        if clash and not force:
+            raise StoreError(f"{p}: experiment {', '.join(map(repr, clash))} already in "
+                             f"the store; use --force to replace")
+        by_name = {e.name: e for e in new}
+        merged = [by_name.get(e.name, e) for e in old]
+        merged += [e for e in new if e.name not in clash]
+    with atomic_output(p, force=True, mode=None) as tmp:
+        with h5py.File(tmp, "w", track_order=True) as f:
+            f.attrs["format"] = STORE_FORMAT
+            f.attrs["created_by"] = f"gtawid {__version__}"
+            group = f.create_group("experiments", track_order=True)
+            for e in merged:
+                _write_experiment(group, e)
+    log.info("wrote %d experiment(s) to %s", len(merged), p)
+    return p
+
+
+# --------------------------------------------------------------------- reading
+
+def _attr_str(obj: h5py.HLObject, key: str, where: str) -> str:
+    if key not in obj.attrs:
+        raise StoreError(f"{where} has no attribute {key!r}")
+    v = obj.attrs[key]
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if not isinstance(v, str):
+        raise StoreError(f"{where}: attribute {key!r} must be a string, got {v!r}")
+    return v
+
+
+def _attr_json(g: h5py.Group, key: str, where: str, kind: type) -> Any:
+    text = _attr_str(g, key, where)
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise StoreError(f"{where}: attribute {key!r} is not valid JSON ({e})") from None
+    if not isinstance(value, kind):
+        raise StoreError(f"{where}: attribute {key!r} must be a JSON {kind.__name__}, "
+                         f"got {text[:60]!r}")
+    return value
+
+
+def _open_store(p: Path) -> h5py.File:
+    """Open ``p`` read-only after checking it is a gtawid store."""
+    if not p.is_file():
+        raise StoreError(f"{p}: no such file")
+    if not h5py.is_hdf5(p):
+        raise StoreError(f"{p}: not an HDF5 file")
+    try:
+        f = h5py.File(p, "r")
+    except OSError as e:
+        raise StoreError(f"{p}: cannot be opened as HDF5 ({e})") from None
+    try:
+        fmt = _attr_str(f, "format", str(p))
+        if fmt != STORE_FORMAT:
+            raise StoreError(f"{p}: format is {fmt!r}, expected {STORE_FORMAT!r}")
+        if not isinstance(f.get("experiments"), h5py.Group):
+            raise StoreError(f"{p}: has no group '/experiments'")
+    except StoreError:
+        f.close()
+        raise
+    return f
+
+
+def _read_experiment(g: h5py.Group, name: str, store: str) -> Experiment:
+    """Read and check one experiment group (see the module schema)."""
+    where = f"{store}: experiment {name!r}"
+    ins = tuple(_attr_json(g, "inputs", where, list))
+    outs = tuple(_attr_json(g, "outputs", where, list))
+    _check_names(ins, outs, where)
+    if "period" not in g.attrs:
+        raise StoreError(f"{where} has no attribute 'period'")
+    period = g.attrs["period"]
+    if not (np.isscalar(period) and np.issubdtype(np.asarray(period).dtype, np.number)):
+        raise StoreError(f"{where}: attribute 'period' must be a number (s), "
+                         f"got {period!r}")
+    meta = {key: _attr_json(g, key, where, dict) for key in _JSON_ATTRS}
+    for ds in ("t",) + ins + outs + ("measured",):
+        if not isinstance(g.get(ds), h5py.Dataset):
+            raise StoreError(f"{where} has no dataset {ds!r}")
+    t = np.asarray(g["t"][()], dtype=np.float64)
+    if t.ndim != 1:
+        raise StoreError(f"{where}: dataset 't' must be 1-D, got shape {t.shape}")
+    for ds in ins + outs:
+        if g[ds].shape != t.shape:
+            raise StoreError(f"{where}: dataset {ds!r} has shape {g[ds].shape}, "
+                             f"expected {t.shape} like 't'")
+    if g["measured"].shape != (len(outs), t.shape[0]):
+        raise StoreError(f"{where}: dataset 'measured' has shape {g['measured'].shape}, "
+                         f"expected {(len(outs), t.shape[0])}")
+    true_model = None
+    if "true_model" in g.attrs:
+        try:
+            true_model = MAModel.from_dict(_attr_json(g, "true_model", where, dict),
+                                           f"{where}: true_model")
+        except DataFileError as e:
+            raise StoreError(str(e)) from None
+    e = Experiment(name=name, period=float(period),
+                   inputs=np.vstack([g[k][()] for k in ins]).astype(np.float64),
+                   outputs=np.vstack([g[k][()] for k in outs]).astype(np.float64),
+                   measured=np.asarray(g["measured"][()], dtype=bool), t=t,
+                   input_names=ins, output_names=outs, condition=meta["condition"],
+                   true_model=true_model, operating_point=meta["operating_point"],
+                   attrs=meta["attrs"])
+    _check_experiment(e, store)
+    return e
+
+
+def list_experiments(path: str | os.PathLike) -> list[str]:
+    """The experiment names in a store, in file order.
+
+    Raises
+    ------
+    StoreError
+        The file is missing, not HDF5, or not a ``gtawid.store/1`` store.
+    """
+    p = Path(path)
+    with _open_store(p) as f:
+        return list(f["experiments"].keys())
+
+
+def read_experiments(path: str | os.PathLike,
+                     names: Sequence[str] | None = None) -> list[Experiment]:
+    """Read experiments from a store, in file order, checking the schema.
+
+    Parameters
+    ----------
+    path : path-like
+        The store file.
+    names : sequence of str, optional
+        Only these experiments (all when None); each must be in the store.
+
+    Returns
+    -------
+    list of Experiment
+
+    Raises
+    ------
+    StoreError
+        Naming the file and what is wrong: missing file, not HDF5, wrong or missing
+        ``format``, unknown experiment, missing dataset or attribute, length mismatch,
+        NaN in an input.
+    """
+    p = Path(path)
+    with _open_store(p) as f:
+        group = f["experiments"]
+        have = list(group.keys())
+        unknown = [k for k in (names or ()) if k not in have]
+        if unknown:
+            raise StoreError(f"{p}: no experiment {', '.join(map(repr, unknown))}; "
+                             f"have {', '.join(have) or 'none'}")
+        wanted = have if names is None else [k for k in have if k in set(names)]
+        out = []
+        for name in wanted:
+            g = group[name]
+            if not isinstance(g, h5py.Group):
+                raise StoreError(f"{p}: experiment {name!r} is not a group")
+            out.append(_read_experiment(g, name, str(p)))
+    return out
+
+
+@dataclass(frozen=True)
+class ExperimentInfo:
+    """One row of :class:`StoreInfo`.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name.
+    samples : int
+        Number of samples n.
+    period : float
+        Sampling period (s).
+    measured : int
+        Samples at which every output is measured.
+    condition : str
+        The welding condition as ``key=value`` pairs.
+    source : str
+        ``"simulated"`` when a true model is stored, else the ``source`` attribute.
+    """
+
+    name: str
+    samples: int
+    period: float
+    measured: int
+    condition: str
+    source: str
+
+
+@dataclass(frozen=True)
+class StoreInfo:
+    """What a store holds: one :class:`ExperimentInfo` per experiment, in file order."""
+
+    path: str
+    experiments: tuple[ExperimentInfo, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"path": self.path, "format": STORE_FORMAT,
+                "experiments": [asdict(e) for e in self.experiments]}
+
+    def to_frame(self) -> pd.DataFrame:
+        cols = ["name", "samples", "period", "measured", "condition", "source"]
+        return pd.DataFrame([asdict(e) for e in self.experiments], columns=cols)
+
+
+def store_info(path: str | os.PathLike) -> StoreInfo:
+    """Summarise a store (``gtawid info``): one row per experiment.
+
+    Raises
+    ------
+    StoreError
+        As :func:`read_experiments`.
+    """
+    rows = []
+    for e in read_experiments(path):
+        cond = ", ".join(f"{k}={v}" for k, v in e.condition.items()) or "-"
+        source = ("simulated" if e.true_model is not None
+                  else str(e.attrs.get("source", "-")))
+        rows.append(ExperimentInfo(e.name, e.n, e.period, e.n_measured, cond, source))
+    return StoreInfo(str(path), tuple(rows))
+
+
+# ------------------------------------------------------------------------- CSV
+
+def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """The header and the non-blank data rows of a CSV file, with their file lines."""
+    if not p.is_file():
+        raise DataFileError(f"{p}: no such file")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader
+                    if any(c.strip() for c in r)]
+    except UnicodeDecodeError:
+        raise DataFileError(f"{p}: not a UTF-8 text file") from None
+    except csv.Error as e:
+        raise DataFileError(f"{p}: not a valid CSV file ({e})") from None
+    if not rows:
+        raise DataFileError(f"{p}: empty file; expected a header line with columns "
+                            f"{', '.join(CSV_COLUMNS)}")
+    header = rows[0][1]
+    for line, row in rows[1:]:
+        if len(row) != len(header):
+            raise DataFileError(f"{p} line {line}: {len(row)} fields, the header has "
+                                f"{len(header)}")
+    return header, rows[1:]
+
+
+def _column_index(p: Path, header: list[str],
+                  columns: Mapping[str, str] | None) -> dict[str, tuple[int, str]]:
+    """Map each canonical column to (position in the file, label for messages)."""
+    columns = dict(columns or {})
+    unknown = sorted(set(columns) - set(CSV_COLUMNS))
+    if unknown:
+        raise DataFileError(f"columns: unknown column {', '.join(map(repr, unknown))}; "
+                            f"expected one of {', '.join(CSV_COLUMNS)}")
+    repeated = sorted({h for h in header if header.count(h) > 1})
+    if repeated:
+        raise DataFileError(f"{p} line 1: column {', '.join(map(repr, repeated))} "
+                            f"appears more than once in the header")
+    index = {}
+    for canon in CSV_COLUMNS:
+        col = columns.get(canon, canon)
+        if col not in header:
+            raise DataFileError(f"{p}: no column {col!r}"
+                                + (f" for {canon}" if col != canon else "")
+                                + f" (header: {', '.join(header)})")
+        index[canon] = (header.index(col), col if col == canon else f"{col} ({canon})")
+    return index
+
+
+def _parse_column(p: Path, rows: list[tuple[int, list[str]]], pos: int, label: str,
+                  may_miss: bool) -> np.ndarray:
+    """One column as floats; an empty or NaN cell is NaN when ``may_miss`` else an error."""
+    out = np.empty(len(rows))
+    for k, (line, row) in enumerate(rows):
+        cell = row[pos]
+        try:
+            x = float(cell) if cell else math.nan
+        except ValueError:
+            raise DataFileError(f"{p} line {line}: column {label!r}: {cell!r} is not a "
+                                f"number") from None
+        if not math.isfinite(x) and not (may_miss and math.isnan(x)):
+            what = "empty" if not cell else f"{cell!r} is not a finite number"
+            raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
+                                + ("" if may_miss else " (time and inputs are required)"))
+        out[k] = x
+    return out
+
+
+def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
+                tolerance: float) -> float:
+    """Check strictly increasing, uniform sampling; return the period (s)."""
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise DataFileError(f"{p} line {lines[k]}: time {float(t[k])!r} s is not greater "
+                            f"than the previous {float(t[k - 1])!r} s (time must increase "
+                            f"strictly)")
+    est = float(f"{np.median(dt):.12g}") if period is None else float(period)
+    bad = np.flatnonzero(np.abs(dt - est) > tolerance * est)
+    if bad.size:
+        k = bad[0] + 1
+        raise DataFileError(f"{p} line {lines[k]}: sampling interval {dt[k - 1]:.6g} s "
+                            f"differs from the period {est:.6g} s by more than the "
+                            f"tolerance {tolerance:g} (relative)")
+    return est
+
+
+def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
+                 bounds: Sequence[float], strict: bool) -> None:
+    lo, hi = (float(b) for b in bounds)
+    out = np.flatnonzero((x < lo) | (x > hi))
+    if out.size:
+        k, unit = out[0], UNITS.get(name, "")
+        msg = (f"{p} line {lines[k]}: {name} {x[k]:g} {unit} is outside the permitted "
+               f"range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) outside)")
+        if strict:
+            raise DataFileError(msg)
+        warnings.warn(msg, GtawidWarning, stacklevel=3)
+
+
+def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
+    if period is not None and not (math.isfinite(period) and period > 0):
+        raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise DataFileError(f"tolerance must be a number >= 0 (relative), "
+                            f"got {tolerance!r}")
+    if isinstance(min_samples, bool) or int(min_samples) != min_samples or min_samples < 2:
+        raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
+
+
+def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = None,
+             period: float | None = None, tolerance: float = 0.01, min_samples: int = 20,
+             operating_point: Mapping[str, float] | None = None,
+             permitted_range: Mapping[str, Sequence[float]] | None = None,
+             strict: bool = False) -> Experiment:
+    """Read and validate one CSV log as an :class:`Experiment` named by the file stem.
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file: a header line, then one sample per line.
+    columns : mapping of str to str, optional
+        File column name for a canonical one (``t``, ``current``, ``arc_length``,
+        ``depression``, ``width``), e.g. ``{"current": "I_A"}``; others keep their name.
+    period : float, optional
+        Sampling period (s); default the median sampling interval rounded to 12
+        significant digits.
+    tolerance : float, default 0.01
+        Allowed relative deviation of each sampling interval from the period.
+    min_samples : int, default 20
+        Fewest samples accepted.
+    operating_point : mapping of str to float, optional
+        Stored with the experiment (A, mm); the CLI passes the paper's.
+    permitted_range : mapping of str to (float, float), optional
+        Input bounds (A, mm); inputs outside give a :class:`GtawidWarning`.
+    strict : bool, default False
+        Make inputs outside ``permitted_range`` an error.
+
+    Returns
+    -------
+    Experiment
+        Outputs NaN and ``measured`` False where a cell is empty or NaN.
+
+    Raises
+    ------
+    DataFileError
+        One line naming the file, the file line (1-based, the header is line 1) or the
+        column, and the problem.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "w1.csv"
+    >>> rows = [f"{k * 0.5},120,3,{'' if k < 2 else 8.0},140" for k in range(20)]
+    >>> _ = p.write_text("t,current,arc_length,depression,width\\n" + "\\n".join(rows))
+    >>> e = read_csv(p)
+    >>> e.name, e.n, e.period, e.n_measured
+    ('w1', 20, 0.5, 18)
+    """
+    p = Path(path)
+    _check_csv_options(period, tolerance, min_samples)
+    header, rows = _read_rows(p)
+    index = _column_index(p, header, columns)
+    lines = [line for line, _ in rows]
+    data = {canon: _parse_column(p, rows, pos, label, may_miss=canon in OUTPUTS)
+            for canon, (pos, label) in index.items()}
+    if len(rows) < min_samples:
+        raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
+    t = data["t"]
+    est = _check_time(p, t, lines, period, tolerance)
+    for name, bounds in (permitted_range or {}).items():
+        if name in INPUTS:
+            _check_range(p, name, data[name], lines, bounds, strict)
+    outputs = np.vstack([data[k] for k in OUTPUTS])
+    return Experiment(name=p.stem, period=est, inputs=np.vstack([data[k] for k in INPUTS]),
+                      outputs=outputs, measured=np.isfinite(outputs), t=t,
+                      operating_point=dict(operating_point or {}),
+                      attrs={"source": str(p)})
+
+
+def export_csv(experiment: Experiment, path: str | os.PathLike,
+               force: bool = False) -> Path:
+    """Write an experiment in the CSV format :func:`read_csv` reads, losslessly.
+
+    Floats are written with ``repr`` (shortest exact form); missing outputs as empty
+    cells. Columns are ``t``, the inputs, the outputs, under the experiment's names.
+
+    Returns
+    -------
+    Path
+        The CSV file written.
+
+    Raises
+    ------
+    GtawidError
+        ``path`` exists and ``force`` is false.
+    """
+    e = experiment
+    header = ["t", *e.input_names, *e.output_names]
+    with atomic_output(path, force) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for k in range(e.n):
+            w.writerow([repr(float(e.t[k]))]
+                       + [repr(float(x)) for x in e.inputs[:, k]]
+                       + [repr(float(y)) if m else ""
+                          for y, m in zip(e.outputs[:, k], e.measured[:, k])])
+    return Path(path)
+
+
+def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
+              force: bool = False, append: bool = False, **csv_options: Any
+              ) -> list[Experiment]:
+    """Read and validate every CSV, then write them all to the store ``out``.
+
+    Nothing is written when any file fails. ``csv_options`` go to :func:`read_csv`;
+    ``force`` and ``append`` to :func:`write_experiments`.
+
+    Returns
+    -------
+    list of Experiment
+        The imported experiments, in the order of ``paths``.
+
+    Raises
+    ------
+    DataFileError
+        A CSV is invalid, or two files have the same stem.
+    StoreError
+        The store cannot be written as asked.
+    """
+    if not paths:
+        raise DataFileError("paths: expected at least one CSV file, got none")
+    target = Path(out)
+    _check_target(target, force, append)
+    exps, seen = [], {}
+    for path in paths:
+        e = read_csv(path, **csv_options)
+        if e.name in seen:
+            raise DataFileError(f"{seen[e.name]} and {path} both name experiment "
+                                f"{e.name!r}; rename one")
+        seen[e.name] = path
+        exps.append(e)
+    write_experiments(target, exps, force=force, append=append)
+    return exps
+
+
+def export_store(store: str | os.PathLike, directory: str | os.PathLike, *,
+                 names: Sequence[str] | None = None, force: bool = False) -> list[Path]:
+    """Write ``directory/<name>.csv`` for each experiment of a store (``gtawid export``).
+
+    Every target is checked before the first is written, so an existing file (without
+    ``force``) or an unknown name writes nothing.
+
+    Returns
+    -------
+    list of Path
+        The files written, in store order.
+    """
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise GtawidError(f"{d} exists and is not a directory")
+    exps = read_experiments(store, names)
+    targets = [check_writable(d / f"{e.name}.csv", force) for e in exps]
+    return [export_csv(e, t, force) for e, t in zip(exps, targets)]

@@ -1,0 +1,109 @@
+"""Rendering of result tables in one place: terminal text, Markdown, CSV, LaTeX.
+
+Every result object gives a :class:`pandas.DataFrame` (``to_frame()``); this module turns a
+frame into text. Numbers are formatted with a fixed number of significant digits so that
+the same results give the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+
+FORMATS = ("text", "md", "csv", "latex")
+
+
+def format_value(x: object, digits: int = 4) -> str:
+    """Format one cell: floats with ``digits`` significant digits, NaN/None as ``-``."""
+    if x is None:
+        return "-"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    if isinstance(x, (float, np.floating)):
+        if not math.isfinite(x):
+            return "-" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+        if x == 0:
+            return "0"
+        s = f"{x:.{digits}g}"
+        return "0" if s in ("-0", "0") else s
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return ",".join(format_value(v, digits) for v in x)
+    return str(x)
+
+
+def _cells(df: pd.DataFrame, digits: int) -> tuple[list[str], list[list[str]]]:
+    header = [str(c) for c in df.columns]
+    rows = [[format_value(v, digits) for v in row] for row in df.itertuples(index=False)]
+    return header, rows
+
+
+def to_text(df: pd.DataFrame, digits: int = 4) -> str:
+    """A plain aligned table for the terminal."""
+    header, rows = _cells(df, digits)
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+    line = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths)).rstrip()
+    out = [line(header), "  ".join("-" * w for w in widths)]
+    out += [line(r) for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
+    """A GitHub-flavoured Markdown table."""
+    header, rows = _cells(df, digits)
+    esc = lambda s: s.replace("|", "\\|")
+    out = ["| " + " | ".join(esc(h) for h in header) + " |",
+           "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def to_csv(df: pd.DataFrame, digits: int = 10) -> str:
+    """CSV with ``digits`` significant digits (full precision by default)."""
+    header, rows = _cells(df, digits)
+    buf = io.StringIO()
+    import csv
+
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows([["" if c == "-" else c for c in r] for r in rows])
+    return buf.getvalue()
+
+
+def to_latex(df: pd.DataFrame, digits: int = 4, caption: str | None = None) -> str:
+    """A LaTeX ``tabular`` (booktabs rules) wrapped in a ``table`` environment."""
+    header, rows = _cells(df, digits)
+    tex = lambda s: (s.replace("\\", "\\textbackslash{}").replace("_", "\\_")
+                     .replace("%", "\\%").replace("&", "\\&").replace("#", "\\#"))
+    out = ["\\begin{table}[ht]", "\\centering"]
+    if caption:
+        out.append(f"\\caption{{{tex(caption)}}}")
+    out += ["\\begin{tabular}{" + "r" * len(header) + "}", "\\toprule",
+            " & ".join(tex(h) for h in header) + " \\\\", "\\midrule"]
+    out += [" & ".join(tex(c) for c in r) + " \\\\" for r in rows]
+    out += ["\\bottomrule", "\\end{tabular}", "\\end{table}"]
+    return "\n".join(out) + "\n"
+
+
+RENDERERS: dict[str, Callable[..., str]] = {
+    "text": to_text, "md": to_markdown, "csv": to_csv, "latex": to_latex}
+
+
+def render(df: pd.DataFrame, fmt: str = "text", digits: int | None = None) -> str:
+    """Render ``df`` as ``fmt`` (one of :data:`FORMATS`).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> print(render(pd.DataFrame({"a": [1.23456], "b": ["x"]}), "md"), end="")
+    | a | b |
+    |---|---|
+    | 1.235 | x |
+    """
+    if fmt not in RENDERERS:
+        raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    kw = {} if digits is None else {"digits": digits}
+    return RENDERERS[fmt](df, **kw)

@@ -1,0 +1,161 @@
+"""Shared fixtures of the search/fit tests: synthetic experiments from known models.
+
+The simulation here is an independent oracle for :mod:`gtawid.model`: it evaluates the
+moving-average sum (the paper's Eqs. 6-7) with an explicit loop over samples and lags,
+``y(k) = b0 + sum_c sum_{j=1..M_c} b_c(j) u_c(k - d_c - j) + e(k)``, with ``u`` the input
+deviation (zero before the first sample). Every random draw comes from
+``np.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.model import Channel, MAModel, OutputModel
+from gtawid.store import Experiment, write_experiments
+
+OPERATING_POINT = {"current": 120.0, "arc_length": 3.0}
+"""The paper's operating point (i0 = 120 A, l0 = 3 mm), used for synthetic data."""
+
+
+def step_inputs(rng: np.random.Generator, n: int, n_inputs: int = 2, hold: int = 2,
+                scale: Sequence[float] = (10.0, 1.5)) -> np.ndarray:
+    """Input deviations (n_inputs, n): independent uniform levels held ``hold`` samples."""
+    n_levels = -(-n // hold)
+    u = rng.uniform(-1.0, 1.0, size=(n_inputs, n_levels)).repeat(hold, axis=1)[:, :n]
+    sc = np.resize(np.asarray(scale, dtype=float), n_inputs)
+    return u * sc[:, None]
+
+
+def ma_loop(u: np.ndarray, structure: Mapping[str, tuple[int, int]],
+            coefficients: Mapping[str, Sequence[float]], names: Sequence[str]) -> np.ndarray:
+    """The noise-free MA sum without intercept, evaluated sample by sample."""
+    n = u.shape[1]
+    y = np.zeros(n)
+    for k in range(n):
+        for c, name in enumerate(names):
+            d, m = structure[name]
+            for j in range(1, m + 1):
+                if k - d - j >= 0:
+                    y[k] += coefficients[name][j - 1] * u[c, k - d - j]
+    return y
+
+
+def random_model(rng: np.random.Generator, inputs: Sequence[str] = INPUTS,
+                 outputs: Sequence[str] = OUTPUTS, max_delay: int = 5,
+                 max_order: int = 3, intercept: float = 8.0) -> MAModel:
+    """A model with random structures inside the grid and clear coefficients.
+
+    Each coefficient has magnitude in [0.5, 1.5] per unit of the input's scale (so that
+    every lag is well above the noise used in the tests) and a random sign.
+    """
+    outs = {}
+    for o in outputs:
+        chans = {}
+        for c, name in enumerate(inputs):
+            d = int(rng.integers(0, max_delay + 1))
+            m = int(rng.integers(1, max_order + 1))
+            mag = rng.uniform(0.5, 1.5, m) * rng.choice([-1.0, 1.0], m)
+            chans[name] = Channel(d, m, tuple(mag / (10.0 if c == 0 else 1.5)))
+        outs[o] = OutputModel(chans, intercept)
+    return MAModel(outs)
+
+
+def synthetic_experiment(name: str, model: MAModel, n: int = 200, seed: int = 0, *,
+                         sigma: float = 0.05, intercept: float | None = None,
+                         unmeasured: int = 0, hold: int = 2,
+                         u: np.ndarray | None = None) -> Experiment:
+    """An experiment simulated from ``model`` with seeded Gaussian noise.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name.
+    model : MAModel
+        The true model (coefficients per unit of input deviation).
+    n : int
+        Samples.
+    seed : int
+        Seed of the inputs and the noise.
+    sigma : float
+        Noise standard deviation (output units).
+    intercept : float, optional
+        Overrides every output's b0 (to give experiments their own offsets).
+    unmeasured : int
+        The first ``unmeasured`` output samples are missing (NaN, mask False).
+    hold : int
+        Samples each input level is held.
+    u : ndarray, optional
+        Input deviations to use instead of random steps.
+    """
+    rng = np.random.default_rng(seed)
+    names = model.inputs
+    if u is None:
+        u = step_inputs(rng, n, len(names), hold)
+    op = {k: OPERATING_POINT.get(k, 1.0) for k in names}
+    rows = []
+    for om in model.outputs.values():
+        struct = {k: (ch.delay, ch.order) for k, ch in om.channels.items()}
+        coefs = {k: ch.coefficients for k, ch in om.channels.items()}
+        b0 = om.intercept_for(None) if intercept is None else intercept
+        rows.append(b0 + ma_loop(u, struct, coefs, names) + sigma * rng.standard_normal(n))
+    measured = np.ones((len(rows), n), dtype=bool)
+    measured[:, :unmeasured] = False
+    outputs = np.where(measured, np.vstack(rows), np.nan)
+    return Experiment(name=name, period=0.5,
+                      inputs=u + np.array([op[k] for k in names])[:, None],
+                      outputs=outputs, measured=measured, t=np.arange(n) * 0.5,
+                      input_names=tuple(names), output_names=tuple(model.output_names),
+                      true_model=model, operating_point=op, attrs={"seed": seed})
+
+
+def shared_experiments(model: MAModel, count: int = 3, n: int = 200, seed: int = 0,
+                       sigma: float = 0.05, unmeasured: int = 0) -> list[Experiment]:
+    """``count`` experiments of one true model, each with its own offset b0 = 8 + 1.5 e."""
+    return [synthetic_experiment(str(e + 1), model, n, seed + 101 * e, sigma=sigma,
+                                 intercept=8.0 + 1.5 * e, unmeasured=unmeasured)
+            for e in range(count)]
+
+
+@pytest.fixture
+def store_of(tmp_path: Path):
+    """Write experiments to ``tmp_path/<filename>`` and return the path."""
+    def write(experiments: Sequence[Experiment], filename: str = "store.h5") -> Path:
+        return write_experiments(tmp_path / filename, experiments)
+    return write
+
+
+def brute_design(experiments: Sequence[Experiment], output: str,
+                 structure: Mapping[str, tuple[int, int]], max_lag: int,
+                 offsets: str = "joint", base: Mapping[str, float] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The regression ``(y, X)`` written out row by row, for the statsmodels oracle.
+
+    Rows: every experiment's samples ``k >= max_lag`` whose output is measured, in order.
+    Columns: the intercept(s) of ``offsets`` (one dummy per experiment for ``joint`` with
+    several experiments), then ``u_c(k - d_c - j)``, j = 1..M_c, per input in order.
+    ``individual`` subtracts ``base[experiment]`` from y and has no intercept column.
+    """
+    ys, xs = [], []
+    for g, exp in enumerate(experiments):
+        j_out = exp.output_names.index(output)
+        dev = exp.inputs - np.array([exp.operating_point[k] for k in exp.input_names])[:, None]
+        for k in range(max_lag, exp.n):
+            if not exp.measured[j_out, k]:
+                continue
+            row = []
+            if offsets == "joint":
+                row = ([1.0] if len(experiments) == 1 else
+                       [1.0 if h == g else 0.0 for h in range(len(experiments))])
+            for c, name in enumerate(exp.input_names):
+                d, m = structure[name]
+                row += [dev[c, k - d - j] for j in range(1, m + 1)]
+            xs.append(row)
+            shift = base[exp.name] if offsets == "individual" else 0.0
+            ys.append(exp.outputs[j_out, k] - shift)
+    return np.array(ys), np.array(xs)

@@ -1,0 +1,87 @@
+"""CLI tests of ``gtawid analyze`` (CliRunner, tmp_path).
+
+Oracles: the JSON report read back and compared with the library's
+(:func:`gtawid.analysis.analyze`) and with the models file (delays, orders); the
+Markdown sections the brief asks for; bad input exits 2 with one line and writes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_cli_load import assert_user_error, run
+from test_rga import simulated_case
+
+from gtawid.analysis import analyze
+from gtawid.model import ModelSet
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    return simulated_case(tmp_path_factory.mktemp("analyze"))
+
+
+def test_markdown_report_from_models_alone(case):
+    _, models, _ = case
+    r = run("analyze", models)
+    assert r.exit_code == 0, r.output
+    heads = [line for line in r.stdout.splitlines() if line.startswith("## ")]
+    assert heads == ["## Inertia", "## Delays", "## Nonminimum phase", "## Coupling",
+                     "## Why MA"]
+    assert "T = 0.5 s, torch speed v = 2 mm/s (from the paper)" in r.stdout
+
+
+def test_json_report_matches_models_and_library(case):
+    store, models, _ = case
+    d = json.loads(run("analyze", models, "--store", store, "--model", "1",
+                       "--format", "json").stdout)
+    assert d == json.loads(json.dumps(analyze(models, store=store, model="1").to_dict()))
+    assert list(d["models"]) == ["1"] and d["source"] == "store"
+    m = ModelSet.load(models).models["1"]
+    for o, om in m.outputs.items():
+        for u, c in om.channels.items():
+            ch = d["models"]["1"]["outputs"][o]["channels"][u]
+            assert (ch["delay"], ch["order"]) == (c.delay, c.order)
+            assert ch["delay_s"] == c.delay * 0.5
+    why = d["models"]["1"]["why_ma"]["depression"]
+    assert why["k"] == list(range(1, 21)) and len(set(why["rms_ma"])) == 1
+
+
+def test_plot_and_out(case, tmp_path):
+    store, models, _ = case
+    out, fig = tmp_path / "report.md", tmp_path / "fig"
+    args = ("analyze", models, "--store", store, "--model", "general", "--plot", fig,
+            "--out", out)
+    r = run(*args)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[0] == f"wrote {out}"
+    assert sorted(p.name for p in fig.iterdir()) == ["prediction_error.png",
+                                                     "step_responses.png", "zeros.png"]
+    assert out.read_text().startswith("# Process analysis")
+    out.unlink()
+    assert_user_error(run(*args), "exists; use --force")   # the figures are there
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--model", "nope"], "--model 'nope' is not in the models file"),
+    (["--store", "NOSTORE"], "NOSTORE"),
+    (["--model", "general", "--plot", "AFILE"], "is a file, expected a directory"),
+])
+def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
+    _, models, _ = case
+    (tmp_path / "afile").write_text("x")
+    subst = {"NOSTORE": tmp_path / "NOSTORE.h5", "AFILE": tmp_path / "afile"}
+    out = tmp_path / "out.md"
+    r = run("analyze", models, *[subst.get(a, a) for a in extra], "--out", out)
+    assert_user_error(r, fragment)
+    assert not out.exists()
+
+
+def test_bad_models_file(tmp_path):
+    p = tmp_path / "m.json"
+    p.write_text(json.dumps({"format": "gtawid.models/1", "operating_point": {},
+                             "models": {"general": {"outputs": {}}}}))
+    assert_user_error(run("analyze", p), "outputs: expected a non-empty object")
+    assert_user_error(run("analyze", tmp_path / "none.json"), "no such file")

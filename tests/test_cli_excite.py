@@ -1,0 +1,142 @@
+"""Tests of ``gtawid excite`` through click's CliRunner (library: test_excitation.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gtawid.cli import main
+from gtawid.excitation import ExcitationSpec, design_excitation, run_lengths
+from gtawid.paper import load_paper
+from gtawid.store import list_experiments, read_experiments
+
+
+@pytest.fixture
+def cwd(tmp_path, monkeypatch):
+    """An empty working directory for the command's relative paths."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def run(*args: str):
+    """Invoke ``gtawid excite ARGS`` in the current directory."""
+    return CliRunner().invoke(main, ["excite", *args])
+
+
+def read_csv(path) -> tuple[list[str], np.ndarray]:
+    lines = open(path).read().splitlines()
+    return lines[0].split(","), np.array([ln.split(",") for ln in lines[1:]], dtype=float)
+
+
+def files(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_default_prints_the_summary_and_writes_nothing(cwd):
+    result = run()
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert lines[0].split()[:4] == ["input", "unit", "kind", "min"]
+    assert lines[2].split()[:5] == ["current", "A", "gbn", "105", "135"]
+    assert lines[3].split()[:5] == ["arc_length", "mm", "gbn", "1", "5"]
+    assert lines[4].startswith("max |xcorr(current, arc_length)| = ")
+    assert "bound 0.3" in lines[4] and "lags -20..20" in lines[4]
+    assert files(cwd) == []
+
+
+def test_csv_round_trip_equals_the_library_design(cwd):
+    result = run("--seed", "4", "--csv", "x.csv")
+    assert result.exit_code == 0, result.output
+    header, data = read_csv("x.csv")
+    assert header == ["t", "current", "arc_length"]
+    exc = design_excitation(ExcitationSpec(seed=4), load_paper())
+    np.testing.assert_array_equal(data[:, 0], exc.t)
+    np.testing.assert_array_equal(data[:, 1:].T, exc.inputs)
+    assert f"{exc.max_abs_xcorr:.3g}" in result.output
+
+
+@pytest.mark.parametrize("args, check", [
+    (["--kind", "prbs"], lambda d, out: np.unique(d[:, 1]).tolist() == [105.0, 135.0]),
+    (["--kind", "gbn", "--min-hold", "4"], lambda d, out: "gbn" in out and "mean_hold" in out and np.unique(d[:, 2]).size == 2),
+    (["--samples", "80"], lambda d, out: d.shape == (80, 3)),
+    (["--period", "0.25"], lambda d, out: np.allclose(np.diff(d[:, 0]), 0.25)),
+    (["--kind", "multilevel", "--min-hold", "4"], lambda d, out: all(run_lengths(u)[:-1].min() >= 8
+                                               for u in d[:, 1:].T)),
+    (["--kind", "multilevel", "--levels", "3"], lambda d, out: set(d[:, 1]) <= {105.0, 120.0, 135.0}),
+    (["--amplitude", "0.5"], lambda d, out: d[:, 1].min() >= 112.5 and d[:, 2].max() <= 4),
+    (["--max-xcorr", "0.2"], lambda d, out: "bound 0.2" in out),
+    (["--max-lag", "5"], lambda d, out: "lags -5..5" in out),
+    (["--max-draws", "50"], lambda d, out: d.shape == (200, 3)),
+])
+def test_each_option_reaches_the_design(cwd, args, check):
+    result = run(*args, "--csv", "x.csv")
+    assert result.exit_code == 0, result.output
+    _, data = read_csv("x.csv")
+    assert check(data, result.output)
+
+
+def test_seed_changes_the_design_and_is_reproducible(cwd):
+    for i, seed in enumerate(("1", "1", "2")):
+        assert run("--seed", seed, "--csv", f"x{i}.csv").exit_code == 0
+    data = [read_csv(f"x{i}.csv")[1] for i in range(3)]
+    np.testing.assert_array_equal(data[0], data[1])
+    assert not np.array_equal(data[0], data[2])
+
+
+def test_out_writes_and_appends_to_the_store(cwd):
+    first = run("--out", "s.h5", "--name", "d1")
+    assert first.exit_code == 0, first.output
+    again = run("--out", "s.h5", "--name", "d2")
+    assert again.exit_code == 2 and "exists" in again.output
+    added = run("--out", "s.h5", "--name", "d2", "--append", "--seed", "3")
+    assert added.exit_code == 0, added.output
+    assert list_experiments("s.h5") == ["d1", "d2"]
+    d1, d2 = read_experiments("s.h5")
+    assert np.isnan(d1.outputs).all() and not d1.measured.any()
+    assert d2.attrs["excitation"]["seed"] == 3
+    clash = run("--out", "s.h5", "--name", "d2", "--append", "--csv", "x.csv")
+    assert clash.exit_code == 2 and "already in" in clash.output
+    assert files(cwd) == ["s.h5"]  # the store refused before the CSV was written
+    replaced = run("--out", "s.h5", "--force")
+    assert replaced.exit_code == 0 and list_experiments("s.h5") == ["excitation"]
+
+
+def test_plot_writes_a_png(cwd):
+    result = run("--samples", "40", "--plot", "f.png")
+    assert result.exit_code == 0, result.output
+    assert (cwd / "f.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_no_overwrite_without_force_and_nothing_else_written(cwd):
+    (cwd / "x.csv").write_text("keep\n")
+    refused = run("--csv", "x.csv", "--out", "s.h5", "--plot", "f.png")
+    assert refused.exit_code == 2
+    assert refused.output.strip() == "Error: x.csv exists; use --force to overwrite it"
+    assert (cwd / "x.csv").read_text() == "keep\n" and files(cwd) == ["x.csv"]
+    forced = run("--csv", "x.csv", "--force")
+    assert forced.exit_code == 0 and (cwd / "x.csv").read_text().startswith("t,current,")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--samples", "5"], "Error: samples must be an int >= 20, got 5"),
+    (["--amplitude", "0"], "Error: amplitude must be a number with 0 < amplitude <= 1"),
+    (["--levels", "1"], "Error: levels must be an int >= 2, got 1"),
+    (["--period", "-0.5"], "Error: period must be a finite number > 0 (s), got -0.5"),
+    (["--min-hold", "60"], "Error: min_hold must be None or a number > 0 and <= "),
+    (["--seed", "-1"], "Error: seed must be an int >= 0, got -1"),
+    (["--max-xcorr", "2"], "Error: max_xcorr must be a number with 0 < max_xcorr <= 1"),
+    (["--max-lag", "500"], "Error: max_lag must be an int in 0..samples//2"),
+    (["--max-xcorr", "0.01", "--max-draws", "20"], "Error: no gbn excitation"),
+    (["--append"], "Error: --append needs --out"),
+    (["--kind", "sine"], "Invalid value for '--kind'"),
+])
+def test_bad_values_exit_2_with_one_line_and_write_nothing(cwd, args, message):
+    out = [] if "--append" in args else ["--out", "s.h5"]
+    result = run(*args, "--csv", "x.csv", "--plot", "f.png", *out)
+    assert result.exit_code == 2
+    assert message in result.output
+    assert "Traceback" not in result.output
+    if message.startswith("Error: ") and "Invalid" not in message:
+        assert len(result.output.strip().splitlines()) == 1
+    assert files(cwd) == []

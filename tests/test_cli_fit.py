@@ -1,0 +1,177 @@
+"""CLI tests of ``gtawid fit`` (CliRunner, tmp_path).
+
+Oracles: the written models.json is read back with :class:`gtawid.model.ModelSet` and
+compared with :func:`gtawid.identify.identify` called on the same store; each failure mode
+has its own tiny store on disk (a dataset deleted or a NaN written with h5py, since the
+store writer refuses such files) and must end with exit code 2, one ``Error:`` line that
+names the problem, no traceback, and no file written.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner, Result
+
+from gtawid.cli import main
+from gtawid.identify import Settings, identify
+from gtawid.model import ModelSet
+from gtawid.search import Grid
+from gtawid.store import read_experiments
+
+from conftest import random_model, shared_experiments, synthetic_experiment
+
+SMALL = ("--max-delay", "4", "--max-order", "3")
+
+
+def gtawid(*args) -> Result:
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def failed_cleanly(result, out: Path, fragment: str, usage: bool = False) -> bool:
+    """Exit 2, the message on the last stderr line, no traceback, ``out`` not written.
+
+    Library errors give exactly one stderr line; click's own usage errors (an option
+    value of the wrong type or choice) print the usage and a hint before it.
+    """
+    err = result.stderr.strip().splitlines()
+    return (result.exit_code == 2 and not out.exists() and "Traceback" not in result.output
+            and (usage or len(err) == 1) and err[-1].startswith("Error: ")
+            and fragment in err[-1])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return random_model(np.random.default_rng(12), max_delay=4, max_order=3)
+
+
+@pytest.fixture
+def good_store(store_of, model):
+    return store_of(shared_experiments(model, 2, 80, 12, 0.05, unmeasured=10))
+
+
+def test_fit_writes_models_json(good_store, tmp_path):
+    out = tmp_path / "models.json"
+    r = gtawid("fit", good_store, "--out", out, *SMALL)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[-1].startswith("1,350 structures scored in ")
+    assert r.stdout.rstrip().endswith(f"-> {out}")
+    assert "arc_length" in r.stdout and "general" in r.stdout
+    want = identify(read_experiments(good_store), Settings(grid=Grid(4, 3)))
+    doc = json.loads(out.read_text())
+    assert doc["models"] == json.loads(json.dumps(want.to_dict()))["models"]
+    assert ModelSet.load(out).models == want.model_set().models
+
+
+def test_fit_options_reach_the_library(good_store, tmp_path):
+    out = tmp_path / "m.json"
+    r = gtawid("fit", good_store, "-o", out, *SMALL, "--criterion", "ftest", "--alpha", "0.01",
+               "--offsets", "individual", "--validate", "0.25", "--experiments", "2",
+               "--top", "2")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert list(doc["models"]) == ["2", "general"]
+    assert doc["settings"] == {"max_delay": 4, "max_order": 3, "criterion": "ftest",
+                               "alpha": 0.01, "general": True, "offsets": "individual",
+                               "validate": 0.25}
+    width = doc["models"]["general"]["outputs"]["width"]
+    assert width["criterion"] == "ftest" and len(width["search"]["top"]) == 2
+    assert width["diagnostics"]["validation"]["horizons"] == list(range(1, 21))
+    assert gtawid("fit", good_store, "-o", out, *SMALL, "--no-general").exit_code == 2
+    r = gtawid("fit", good_store, "-o", out, *SMALL, "--no-general", "--force")
+    assert r.exit_code == 0 and list(json.loads(out.read_text())["models"]) == ["1", "2"]
+
+
+def test_existing_out_is_kept_without_force(good_store, tmp_path):
+    out = tmp_path / "models.json"
+    out.write_text("keep me")
+    r = gtawid("fit", good_store, "--out", out, *SMALL)
+    assert out.read_text() == "keep me"
+    out.unlink()                               # so that failed_cleanly can check the rest
+    assert failed_cleanly(r, out, "exists; use --force to overwrite it"), r.output
+
+
+def edit_store(path: Path, edit) -> Path:
+    with h5py.File(path, "r+") as f:
+        edit(f["experiments/1"])
+    return path
+
+
+def set_nan(group):
+    current = group["current"][()]
+    current[5] = np.nan
+    group["current"][...] = current
+
+
+def flat_current(model):
+    exp = synthetic_experiment("1", model, 80, 3)
+    exp.inputs[0] = 125.0
+    return [exp]
+
+
+@pytest.mark.parametrize("name, fragment", [
+    ("missing", "missing.h5: no such file"),
+    ("text", "text.h5: not an HDF5 file"),
+    ("no_dataset", "experiment '1' has no dataset 'width'"),
+    ("nan_input", "input 'current' is not finite at sample 5 (0-based)"),
+    ("too_short", "grid too large for the data: output 'depression' has 0 scored samples"),
+    ("dead_channel", "input 'current' does not excite output 'depression'")])
+def test_bad_stores_fail_cleanly(name, fragment, tmp_path, store_of, model):
+    path = tmp_path / f"{name}.h5"
+    grid = SMALL
+    if name == "text":
+        path.write_text("t,current\n0,120\n")
+    elif name in ("no_dataset", "nan_input"):
+        store_of(shared_experiments(model, 2, 80, 1), path.name)
+        edit_store(path, (lambda g: g.__delitem__("width")) if name == "no_dataset"
+                   else set_nan)
+    elif name == "too_short":
+        store_of(shared_experiments(model, 1, 12, 1), path.name)
+        grid = ()                              # the default grid, 40 lags
+    elif name == "dead_channel":
+        store_of(flat_current(model), path.name)
+    out = tmp_path / "models.json"
+    r = gtawid("fit", path, "--out", out, *grid)
+    assert failed_cleanly(r, out, fragment), r.output
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("--max-delay", "60", "--max-order", "15"), "grid too large for the data"),
+    (("--max-delay", "-1"), "max_delay must be an int >= 0, got -1"),
+    (("--max-order", "0"), "max_order must be an int >= 1, got 0"),
+    (("--alpha", "1.5"), "alpha must be in (0, 1), got 1.5"),
+    (("--alpha", "0"), "alpha must be in (0, 1), got 0.0"),
+    (("--validate", "1.5"), "validate must be a fraction in (0, 1), got 1.5"),
+    (("--validate", "0"), "validate must be a fraction in (0, 1), got 0.0"),
+    (("--top", "0"), "top and threads must be >= 1"),
+    (("--experiments", "9"), "no experiment '9'; have 1, 2")])
+def test_bad_values_fail_with_one_line(good_store, tmp_path, args, fragment):
+    out = tmp_path / "models.json"
+    r = gtawid("fit", good_store, "--out", out, *SMALL, *args)
+    assert failed_cleanly(r, out, fragment), r.output
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("--criterion", "r2"), "Invalid value for '--criterion': 'r2' is not one of"),
+    (("--alpha", "small"), "Invalid value for '--alpha': 'small' is not a valid float"),
+    (("--validate", "half"), "Invalid value for '--validate': 'half' is not a valid float"),
+    (("--offsets", "none"), "Invalid value for '--offsets'"),
+    ((), "Missing option '--out'")])
+def test_bad_option_types_are_usage_errors(good_store, tmp_path, args, fragment):
+    out = tmp_path / "models.json"
+    argv = ("fit", good_store, *SMALL, *args) + (("--out", out) if args else ())
+    r = gtawid(*argv)
+    assert failed_cleanly(r, out, fragment, usage=True), r.output
+
+
+def test_help_states_defaults():
+    r = gtawid("fit", "--help")
+    assert r.exit_code == 0
+    help_text = " ".join(r.stdout.split())
+    for text in ("[default: bic]", "[default: 0.05]", "[default: 25]", "[default: 15]",
+                 "[default: joint]", "152,100 per output"):
+        assert text in help_text, text

@@ -1,0 +1,174 @@
+"""CLI tests of ``gtawid load``, ``gtawid export`` and ``gtawid info`` (CliRunner).
+
+Oracles: what the commands write is read back with the library (``read_experiments``,
+``read_csv``) and compared with the inputs; the paper's operating point and permitted range
+come from :func:`gtawid.paper.load_paper` (experiments/paper1996.toml).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from numpy.testing import assert_array_equal
+
+from gtawid.cli import main
+from gtawid.paper import load_paper
+from gtawid.store import read_csv, read_experiments
+
+BAD = Path(__file__).parent / "data" / "bad"
+
+
+def run(*args: str):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def assert_user_error(result, *fragments: str) -> None:
+    """Exit 2, one line on stderr naming the problem, no traceback."""
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
+    assert "Traceback" not in result.output
+    for f in fragments:
+        assert f in lines[0], lines[0]
+
+
+def write_csv(path: Path, n: int = 24, seed: int = 0,
+              header: str = "t,current,arc_length,depression,width") -> Path:
+    """A valid log: 0.5 s sampling, outputs missing in the first 4 samples."""
+    rng = np.random.default_rng(seed)
+    rows = [f"{k * 0.5},{120 + rng.integers(-10, 11)},{3 + rng.random():.3f},"
+            f"{'' if k < 4 else 8 + rng.random()},{'' if k < 4 else 140 + rng.random()}"
+            for k in range(n)]
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
+@pytest.fixture
+def logs(tmp_path):
+    return [write_csv(tmp_path / "w1.csv"), write_csv(tmp_path / "w2.csv", n=30, seed=1)]
+
+
+def test_load_writes_store_and_prints_one_line_each(tmp_path, logs):
+    out = tmp_path / "s.h5"
+    r = run("load", *logs, "--out", out)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines() == [f"w1: 24 samples, period 0.5 s, 20 measured -> {out}",
+                                     f"w2: 30 samples, period 0.5 s, 26 measured -> {out}"]
+    back = read_experiments(out)
+    assert [e.name for e in back] == ["w1", "w2"]
+    assert_array_equal(back[1].inputs, read_csv(logs[1]).inputs)
+    assert dict(back[0].operating_point) == load_paper().operating_point
+
+
+def test_load_refuses_overwrite_then_append_and_force(tmp_path, logs):
+    out = tmp_path / "s.h5"
+    assert run("load", logs[0], "--out", out).exit_code == 0
+    before = out.read_bytes()
+    assert_user_error(run("load", logs[1], "--out", out),
+                      "exists; use --force to overwrite or --append to add")
+    assert out.read_bytes() == before
+    assert_user_error(run("load", logs[0], "--out", out, "--append"),
+                      "'w1' already in the store")
+    assert run("load", logs[1], "--out", out, "--append").exit_code == 0
+    assert [e.name for e in read_experiments(out)] == ["w1", "w2"]
+    assert run("load", logs[1], "--out", out, "--force").exit_code == 0
+    assert [e.name for e in read_experiments(out)] == ["w2"]
+
+
+@pytest.mark.parametrize("bad, fragment", [
+    ("non_numeric_input.csv", "line 4: column 'current': 'abc' is not a number"),
+    ("time_not_increasing.csv", "line 5: time 1.0 s is not greater"),
+    ("too_few_samples.csv", "3 samples, need at least 4"),
+    ("missing_column.csv", "no column 'width'"),
+])
+def test_load_bad_file_writes_nothing(tmp_path, logs, bad, fragment):
+    out = tmp_path / "s.h5"
+    r = run("load", *logs, BAD / bad, "--out", out, "--min-samples", "4")
+    assert_user_error(r, bad, fragment)
+    assert not out.exists()
+    assert r.stdout == ""
+
+
+def test_load_range_warning_and_strict(tmp_path):
+    out = tmp_path / "s.h5"
+    # the bad file is 6 rows long and has 150 A, outside the paper's permitted range
+    src = BAD / "input_out_of_range.csv"
+    assert not (load_paper().permitted_range["current"][0] <= 150.0
+                <= load_paper().permitted_range["current"][1])
+    r = run("load", src, "--out", out, "--min-samples", "3")
+    assert r.exit_code == 0, r.output
+    assert "warning: " in r.stderr and "current 150 A is outside the permitted range" \
+        in r.stderr
+    assert_user_error(run("load", src, "--out", tmp_path / "t.h5", "--min-samples", "3",
+                          "--strict"), "outside the permitted range")
+    assert not (tmp_path / "t.h5").exists()
+
+
+def test_load_column_mapping_tolerance_and_bad_column_option(tmp_path):
+    src = write_csv(tmp_path / "m.csv", header="time,I_A,arc_length,depression,width")
+    out = tmp_path / "s.h5"
+    r = run("load", src, "--out", out, "--column", "t=time", "--column", "current=I_A")
+    assert r.exit_code == 0, r.output
+    assert_array_equal(read_experiments(out)[0].t, np.arange(24) * 0.5)
+    assert_user_error(run("load", src, "--out", tmp_path / "x.h5", "--column", "current"),
+                      "--column must be CANONICAL=FILE_COLUMN")
+    assert_user_error(run("load", src, "--out", tmp_path / "x.h5", "--column", "t=time",
+                          "--column", "current=I_A", "--period", "0.4", "--tolerance",
+                          "0.1"), "differs from the period 0.4 s")
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_export_then_load_round_trip(tmp_path, logs):
+    store = tmp_path / "s.h5"
+    run("load", *logs, "--out", store)
+    r = run("export", store, tmp_path / "csv")
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines() == [str(tmp_path / "csv" / "w1.csv"),
+                                     str(tmp_path / "csv" / "w2.csv")]
+    for a, b in zip(read_experiments(store), [read_csv(tmp_path / "csv" / f"{k}.csv")
+                                             for k in ("w1", "w2")]):
+        for key in ("t", "inputs", "outputs", "measured"):
+            assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    again = run("load", tmp_path / "csv" / "w1.csv", "--out", tmp_path / "again.h5")
+    assert again.exit_code == 0
+
+
+def test_export_selection_and_errors(tmp_path, logs):
+    store = tmp_path / "s.h5"
+    run("load", *logs, "--out", store)
+    d = tmp_path / "csv"
+    assert run("export", store, d, "--experiments", "w2").exit_code == 0
+    assert os.listdir(d) == ["w2.csv"]
+    assert_user_error(run("export", store, d), "w2.csv exists; use --force")
+    assert os.listdir(d) == ["w2.csv"]
+    assert_user_error(run("export", store, d, "--experiments", "w1,zz"),
+                      "no experiment 'zz'")
+    assert os.listdir(d) == ["w2.csv"]
+    assert run("export", store, d, "--force").exit_code == 0
+    assert sorted(os.listdir(d)) == ["w1.csv", "w2.csv"]
+    assert_user_error(run("export", tmp_path / "none.h5", d), "none.h5: no such file")
+
+
+def test_info_lists_experiments(tmp_path, logs):
+    store = tmp_path / "s.h5"
+    run("load", *logs, "--out", store)
+    r = run("info", store)
+    assert r.exit_code == 0, r.output
+    header, rule, *rows = r.stdout.splitlines()
+    assert header.split() == ["name", "samples", "period", "measured", "condition",
+                              "source"]
+    assert rows[0].split() == ["w1", "24", "0.5", "20", "-", str(logs[0])]
+    r = run("info", store, "--format", "csv")
+    assert r.stdout.splitlines()[2] == f"w2,30,0.5,26,,{logs[1]}"
+    (tmp_path / "x.h5").write_text("not hdf5")
+    assert_user_error(run("info", tmp_path / "x.h5"), "x.h5: not an HDF5 file")
+
+
+@pytest.mark.parametrize("command", ["load", "export", "info"])
+def test_help(command):
+    r = run(command, "--help")
+    assert r.exit_code == 0 and "Usage:" in r.stdout

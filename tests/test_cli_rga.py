@@ -1,0 +1,99 @@
+"""CLI tests of ``gtawid rga`` (CliRunner, tmp_path).
+
+Oracles: the paper's printed Phi -> Lambda = 0.7244 and pairing (Section 7,
+TRANSCRIPTION.md); JSON output read back and compared with the library result
+(:func:`gtawid.rga.run_rga`); every bad input exits 2 with one line and writes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_cli_load import assert_user_error, run
+from test_rga import simulated_case
+
+from gtawid.rga import run_rga
+
+PAPER_PHI = "0.0984,-0.3845;0.4060,4.17"
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    return simulated_case(tmp_path_factory.mktemp("rga"))
+
+
+def test_paper_phi_text_and_json():
+    r = run("rga", "--phi", PAPER_PHI)
+    assert r.exit_code == 0, r.output
+    assert "0.7244" in r.stdout and "current->depression, arc_length->width" in r.stdout
+    d = json.loads(run("rga", "--phi", PAPER_PHI, "--format", "json").stdout)
+    assert [[round(v, 2) for v in row] for row in d["rga"]] == [[0.72, 0.28], [0.28, 0.72]]
+    assert d["pairing"] == {"depression": "current", "width": "arc_length"}
+    assert d["niederlinski"] == pytest.approx(1 / 0.72441, rel=1e-4)
+    assert d["static_gain"] == [[0.0984, -0.3845], [0.406, 4.17]]
+
+
+def test_models_file_formats(case, tmp_path):
+    store, models, _ = case
+    d = json.loads(run("rga", models, "--format", "json").stdout)
+    assert d == json.loads(json.dumps(run_rga(models).to_dict()))
+    assert set(d["intervals"]) == {"delta"}
+    md = run("rga", models, "--format", "md", "--level", "0.9").stdout
+    assert md.startswith("| output | input |") and "delta intervals at level 0.9" in md
+    csv = run("rga", models, "--format", "csv").stdout.splitlines()
+    assert csv[0].startswith("output,input,static_gain") and len(csv) == 5
+    allj = json.loads(run("rga", models, "--model", "all", "--format", "json").stdout)
+    assert [m["name"] for m in allj["models"]] == ["1", "2", "general"]
+    text = run("rga", models, "--model", "all").stdout.splitlines()
+    assert len(text) == 2 + 3 and text[0].split()[0] == "model"
+
+
+def test_bootstrap_and_out_file(case, tmp_path):
+    store, models, _ = case
+    out = tmp_path / "rga.json"
+    args = ("rga", models, "--model", "2", "--bootstrap", "20", "--seed", "3",
+            "--store", store, "--format", "json", "--out", out)
+    r = run(*args)
+    assert r.exit_code == 0, r.output
+    assert r.stdout == f"wrote {out}\n"
+    boot = json.loads(out.read_text())["intervals"]["bootstrap"]
+    assert boot["n_replicates"] == 20 and 0 <= boot["pairing_probability"] <= 1
+    before = out.read_text()
+    assert_user_error(run(*args), "exists; use --force")
+    assert out.read_text() == before
+    assert run(*args, "--force").exit_code == 0
+    assert out.read_text() == before                   # same seed, same bytes
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--phi", "1,2;2,4"], "static gain matrix is singular (cond = "),
+    (["--phi", "1,2;x"], "--phi must be rows of equally many numbers"),
+    (["--phi", "1,2,3;4,5,6"], "--phi must have 2 columns"),
+    (["--level", "0"], "level must be a number in (0, 1), got 0.0"),
+    (["MODELS", "--model", "nope"], "--model 'nope' is not in the models file"),
+    (["MODELS", "--bootstrap", "5"], "--bootstrap needs --store"),
+    (["MODELS", "--bootstrap", "-1", "--store", "STORE"], "bootstrap must be an int >= 1"),
+    ([], "give a models file (MODELS.json) or --phi"),
+    (["NOFILE"], "no such file"),
+    (["V2"], "format is 'gtawid.models/2', expected 'gtawid.models/1'"),
+    (["NOTJSON"], "not valid JSON"),
+])
+def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
+    store, models, _ = case
+    (tmp_path / "v2.json").write_text(json.dumps(
+        {**json.loads(models.read_text()), "format": "gtawid.models/2"}))
+    (tmp_path / "bad.json").write_text("{not json")
+    subst = {"MODELS": models, "STORE": store, "NOFILE": tmp_path / "none.json",
+             "V2": tmp_path / "v2.json", "NOTJSON": tmp_path / "bad.json"}
+    out = tmp_path / "out.txt"
+    if "--level" in extra:
+        extra = [models] + extra
+    r = run("rga", *[subst.get(a, a) for a in extra], "--out", out)
+    assert_user_error(r, fragment)
+    assert not out.exists()
+
+
+def test_phi_and_models_file_together_is_an_error(case):
+    _, models, _ = case
+    assert_user_error(run("rga", models, "--phi", PAPER_PHI), "or --phi, not both")

@@ -1,0 +1,389 @@
+"""Tests of gtawid.excitation: ranges, holds, cross-correlation, PRBS/GBN, PE order.
+
+Oracles: statsmodels' ``ccf`` and a brute-force sum for the cross-correlation; the known
+m-sequence properties (period 2^n - 1, 2^(n-1) ones) checked by running the register;
+hand-checkable persistence orders (constant, sinusoids, repeated m-sequences, a delayed
+copy); a linear rank scan for the bisection; binomial statistics for GBN switching.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from statsmodels.tsa.stattools import ccf
+
+from gtawid.errors import GtawidError
+from gtawid.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
+                               ExcitationSpec, cross_correlation, design_excitation,
+                               lfsr_bits, persistence_order, plot_excitation, prbs_degree,
+                               reciprocal, run_lengths)
+from gtawid.store import read_experiments, write_experiments
+
+# Explicit limits (the paper's Section 4.2 values, written here so the library tests do
+# not depend on the TOML).
+OP = {"current": 120.0, "arc_length": 3.0}
+RANGE = {"current": (105.0, 135.0), "arc_length": (1.0, 5.0)}
+LIMITS = SimpleNamespace(operating_point=OP, permitted_range=RANGE)
+
+
+
+@st.composite
+def specs(draw, kinds=KINDS) -> ExcitationSpec:
+    """Any valid spec (max_xcorr 1: no redraws); holds up to 8 periods."""
+    samples = draw(st.integers(20, 300))
+    period = draw(st.sampled_from([0.1, 0.25, 0.5, 1.0]))
+    longest = min(samples * period / 4, 8 * period)
+    min_hold = draw(st.one_of(st.none(), st.floats(0.05 * period, longest)))
+    return ExcitationSpec(
+        kind=draw(st.sampled_from(kinds)), samples=samples, period=period,
+        min_hold=min_hold, levels=draw(st.integers(2, 9)),
+        amplitude=draw(st.floats(0.01, 1.0)), seed=draw(st.integers(0, 2**32)),
+        max_xcorr=1.0, max_lag=draw(st.integers(0, 10)))
+
+
+def design(**kw) -> Excitation:
+    return design_excitation(ExcitationSpec(**kw), LIMITS)
+
+
+# ------------------------------------------------------------------- validation
+
+@pytest.mark.parametrize("field, value, fragment", [
+    ("kind", "sine", "kind must be one of multilevel, prbs, gbn, got 'sine'"),
+    ("samples", 5, "samples must be an int >= 20, got 5"),
+    ("samples", 20.0, "samples must be an int >= 20, got 20.0"),
+    ("period", 0.0, "period must be a finite number > 0 (s), got 0.0"),
+    ("period", math.nan, "period must be"),
+    ("min_hold", -1.0, "min_hold must be None or a number > 0"),
+    ("min_hold", 26.0, "<= samples*period/4 = 25 s"),
+    ("levels", 1, "levels must be an int >= 2, got 1"),
+    ("amplitude", 0.0, "amplitude must be a number with 0 < amplitude <= 1, got 0.0"),
+    ("amplitude", 1.5, "got 1.5"),
+    ("seed", -1, "seed must be an int >= 0, got -1"),
+    ("max_xcorr", 0.0, "max_xcorr must be a number with 0 < max_xcorr <= 1"),
+    ("max_lag", 101, "max_lag must be an int in 0..samples//2 = 0..100, got 101"),
+    ("max_draws", 0, "max_draws must be an int >= 1, got 0"),
+    ("levels", True, "levels must be an int >= 2, got True"),
+])
+def test_spec_rejects_bad_values(field, value, fragment):
+    with pytest.raises(GtawidError, match=None) as err:
+        ExcitationSpec(**{field: value})
+    assert fragment in str(err.value)
+
+
+def test_spec_dict_round_trip_and_unknown_field():
+    spec = ExcitationSpec(kind="gbn", min_hold=1.5, seed=7)
+    assert ExcitationSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+    with pytest.raises(GtawidError, match="unknown field.*colour"):
+        ExcitationSpec.from_dict({"colour": 1})
+
+
+@pytest.mark.parametrize("limits, fragment", [
+    (SimpleNamespace(operating_point={**OP, "current": 140.0}, permitted_range=RANGE),
+     "operating_point['current'] = 140.0 is outside the permitted range 105.0..135.0"),
+    (SimpleNamespace(operating_point=OP, permitted_range={**RANGE, "arc_length": (5, 1)}),
+     "permitted_range['arc_length'] must be (low, high) with low < high, got (5, 1)"),
+    (SimpleNamespace(operating_point={"current": 120.0}, permitted_range=RANGE),
+     "operating_point['arc_length'] must be a finite number, got None"),
+    (object(), "limits must have mappings operating_point and permitted_range"),
+])
+def test_bad_limits_are_named(limits, fragment):
+    with pytest.raises(GtawidError) as err:
+        design_excitation(ExcitationSpec(), limits)
+    assert fragment in str(err.value)
+
+
+# ----------------------------------------------------------- cross-correlation
+
+def test_cross_correlation_matches_statsmodels_and_brute_force():
+    rng = np.random.default_rng(11)
+    x, y = rng.normal(size=80), rng.normal(size=80) + 0.5 * rng.normal(size=80)
+    lags, r = cross_correlation(x, y, 7)
+    assert lags.tolist() == list(range(-7, 8))
+    np.testing.assert_allclose(r[7:], ccf(x, y, adjusted=False, fft=False)[:8], atol=1e-12)
+    np.testing.assert_allclose(r[7::-1], ccf(y, x, adjusted=False, fft=False)[:8],
+                               atol=1e-12)
+    xd, yd, n = x - x.mean(), y - y.mean(), x.size
+    brute = [sum(xd[t + k] * yd[t] for t in range(n) if 0 <= t + k < n)
+             / (n * x.std() * y.std()) for k in lags]
+    np.testing.assert_allclose(r, brute, atol=1e-12)
+
+
+def test_cross_correlation_of_a_constant_is_nan():
+    _, r = cross_correlation(np.ones(30), np.arange(30.0), 3)
+    assert np.isnan(r).all()
+
+
+# -------------------------------------------------------- persistence of excitation
+
+def mls(degree: int) -> np.ndarray:
+    """One period of the table's m-sequence of this degree, as +-1."""
+    bits = lfsr_bits(PRIMITIVE_POLYNOMIALS[degree], 1, 2 ** degree - 1)
+    return 2.0 * bits - 1.0
+
+
+def test_pe_order_of_a_constant():
+    assert persistence_order(np.full(50, 3.0), centered=False) == 1
+    assert persistence_order(np.full(50, 3.0)) == 0
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_pe_order_of_sinusoids_is_twice_their_number(m):
+    k = np.arange(300)
+    u = sum(np.sin(w * k + w) for w in (0.3, 0.9, 1.7)[:m])
+    assert persistence_order(u, 40, centered=False) == 2 * m
+
+
+@pytest.mark.parametrize("degree", [3, 4, 5])
+def test_pe_order_of_a_repeated_m_sequence_is_its_period(degree):
+    n_period = 2 ** degree - 1
+    u = np.tile(mls(degree), 8)
+    assert persistence_order(u, 3 * n_period, centered=False) == n_period
+    assert persistence_order(u, 3 * n_period) == n_period - 1
+
+
+def test_joint_pe_order_of_an_input_and_its_delayed_copy():
+    w = np.random.default_rng(3).normal(size=400)
+    u = np.vstack([w[3:], w[:-3]])  # u2(k) = u1(k-3): lags 4.. of u2 repeat u1's
+    assert persistence_order(u, 30) == 3
+    assert persistence_order(np.vstack([w, 2 * w])) == 0
+    assert persistence_order(w, 30) == 30  # white noise: every order checked
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(0, 2), min_size=20, max_size=40), st.booleans())
+def test_pe_bisection_matches_a_linear_rank_scan(values, centered):
+    u = np.array(values, dtype=float)
+    got = persistence_order(u, 8, centered=centered)
+    if centered:
+        u = u - u.mean()
+    rms = np.sqrt(np.mean(u ** 2))
+    expected = 0
+    for order in range(1, 9):
+        if rms == 0 or order > (u.size - 1) // 2:
+            break
+        x = np.array([u[k - order:k] for k in range(order, u.size)]) / rms
+        x = x - x.mean(axis=0) if centered else x
+        s = np.linalg.svd(x, compute_uv=False)
+        if s[-1] <= 1e-5 * s[0]:  # PE_TOL = 1e-10 on eigenvalues = 1e-5 on singular values
+            break
+        expected = order
+    assert got == expected
+
+
+def test_run_lengths():
+    assert run_lengths(np.array([1, 1, 2, 2, 2, 1.0])).tolist() == [2, 3, 1]
+    assert run_lengths(np.array([4.0])).tolist() == [1]
+
+
+# -------------------------------------------------------------------------- PRBS
+
+@pytest.mark.parametrize("degree", sorted(PRIMITIVE_POLYNOMIALS))
+def test_table_polynomials_and_reciprocals_give_m_sequences(degree):
+    period = 2 ** degree - 1
+    for taps in (PRIMITIVE_POLYNOMIALS[degree], reciprocal(PRIMITIVE_POLYNOMIALS[degree])):
+        bits = lfsr_bits(taps, 1, 2 * period)
+        assert np.array_equal(bits[:period], bits[period:])
+        for p in range(1, period):  # no shorter period
+            if period % p == 0:
+                assert not np.array_equal(bits[:period - p], bits[p:period])
+        assert int(bits[:period].sum()) == 2 ** (degree - 1)
+
+
+def test_lfsr_hand_case_and_bad_state():
+    # x^3 + x^2 + 1 from state 001, stepped by hand: 001 100 010 101 110 111 011 001
+    assert lfsr_bits((3, 2), 1, 8).tolist() == [1, 0, 0, 1, 0, 1, 1, 1]
+    assert reciprocal((8, 6, 5, 4)) == (8, 4, 3, 2)
+    with pytest.raises(GtawidError, match="state must be in 1..7, got 0"):
+        lfsr_bits((3, 2), 0, 4)
+
+
+def test_prbs_degree_covers_the_bits():
+    assert [prbs_degree(b) for b in (1, 3, 4, 40, 63, 64)] == [2, 2, 3, 6, 6, 7]
+    assert prbs_degree(10 ** 6) == max(PRIMITIVE_POLYNOMIALS)
+
+
+def test_prbs_over_one_full_period_is_balanced():
+    exc = design(kind="prbs", samples=63, period=0.5, min_hold=0.5, max_xcorr=1.0, max_lag=5)
+    for name, u in zip(exc.input_names, exc.inputs):
+        assert int(np.sum(u == u.max())) == 32  # 2^(6-1) ones in a period of 63
+        assert u.max() == RANGE[name][1] and u.min() == RANGE[name][0]
+    assert not np.array_equal(exc.inputs[0] == exc.inputs[0].max(),
+                              exc.inputs[1] == exc.inputs[1].max())
+
+
+# --------------------------------------------------------------------- the design
+
+@settings(max_examples=30, deadline=None)
+@given(specs())
+def test_every_sample_inside_the_permitted_and_amplitude_range(spec):
+    exc = design_excitation(spec, LIMITS)
+    assert exc.inputs.shape == (2, spec.samples)
+    np.testing.assert_allclose(exc.t, np.arange(spec.samples) * spec.period)
+    for name, u in zip(exc.input_names, exc.inputs):
+        lo, hi = RANGE[name]
+        a, x = spec.amplitude, OP[name]
+        assert np.all(u >= lo) and np.all(u <= hi)
+        tol = 1e-9 * (hi - lo)
+        assert np.all(u >= x - a * (x - lo) - tol) and np.all(u <= x + a * (hi - x) + tol)
+        expected_levels = spec.levels if spec.kind == "multilevel" else 2
+        assert np.unique(u).size <= expected_levels
+
+
+@settings(max_examples=30, deadline=None)
+@given(specs(kinds=("multilevel", "prbs")))
+def test_holds_are_at_least_min_hold_except_the_last(spec):
+    exc = design_excitation(spec, LIMITS)
+    h = exc.hold_samples
+    assert h * spec.period >= exc.min_hold - 1e-9 and (h - 1) * spec.period < exc.min_hold
+    for u in exc.inputs:
+        holds = run_lengths(u)[:-1]
+        assert np.all(holds >= h)
+        if spec.kind == "multilevel":
+            assert np.all(holds <= MAX_HOLD_FACTOR * h)
+        else:
+            assert np.all(holds % h == 0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(specs().map(lambda s: ExcitationSpec(**{**s.to_dict(), "samples": s.samples + 100})),
+       st.floats(0.35, 1.0))
+def test_xcorr_bound_holds_and_is_reported_truthfully(spec, bound):
+    spec = ExcitationSpec(**{**spec.to_dict(), "max_xcorr": bound})
+    try:
+        exc = design_excitation(spec, LIMITS)
+    except GtawidError as e:
+        assert "draws" in str(e)
+        return
+    lags, r = cross_correlation(exc.inputs[0], exc.inputs[1], spec.max_lag)
+    np.testing.assert_array_equal(exc.lags, lags)
+    np.testing.assert_allclose(exc.xcorr, r)
+    assert exc.max_abs_xcorr == pytest.approx(np.max(np.abs(r)))
+    assert exc.max_abs_xcorr <= bound
+    assert abs(exc.xcorr[exc.lags == exc.max_xcorr_lag][0]) == exc.max_abs_xcorr
+
+
+@settings(max_examples=15, deadline=None)
+@given(specs())
+def test_same_seed_same_design(spec):
+    a, b = design_excitation(spec, LIMITS), design_excitation(spec, LIMITS)
+    np.testing.assert_array_equal(a.inputs, b.inputs)
+    assert a.draws == b.draws
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_different_seeds_differ(kind):
+    a, b = design(kind=kind, seed=0), design(kind=kind, seed=1)
+    assert not np.array_equal(a.inputs, b.inputs)
+
+
+def test_redraws_are_deterministic_streams_and_give_up_with_a_clear_error():
+    exc = design(kind="multilevel", seed=0, max_xcorr=0.2)
+    assert exc.draws > 1 and exc.max_abs_xcorr <= 0.2
+    same = design(kind="multilevel", seed=0, max_xcorr=0.2, max_draws=exc.draws)
+    np.testing.assert_array_equal(same.inputs, exc.inputs)
+    with pytest.raises(GtawidError, match=rf"in {exc.draws - 1} draws"):
+        design(kind="multilevel", seed=0, max_xcorr=0.2, max_draws=exc.draws - 1)
+
+
+def test_impossible_bound_raises():
+    with pytest.raises(GtawidError) as err:
+        design(kind="multilevel", max_xcorr=0.01, max_draws=200)
+    msg = str(err.value)
+    assert "no multilevel excitation with max |xcorr| <= 0.01" in msg
+    assert "200 draws" in msg and "too tight for 200 samples" in msg
+
+
+def test_gbn_switching_rate_matches_p_sw():
+    p = 0.5 / 2.0  # period / min_hold
+    n, runs = 2000, 3
+    switches = sum(int(np.sum(np.diff(u) != 0))
+                   for seed in range(runs)
+                   for u in design(kind="gbn", samples=n, min_hold=2.0, seed=seed,
+                                   max_xcorr=1.0).inputs)
+    trials = 2 * runs * (n - 1)
+    assert abs(switches - p * trials) < 4 * math.sqrt(trials * p * (1 - p))
+
+
+def test_default_min_hold_follows_the_t95_rule():
+    assert design().min_hold == pytest.approx(5 * 0.5)
+    assert design().hold_samples == 5
+    lim = SimpleNamespace(operating_point=OP, permitted_range=RANGE, t95_ratio=(8.0, 15.0))
+    exc = design_excitation(ExcitationSpec(period=0.25), lim)
+    assert exc.min_hold == pytest.approx(2.0) and exc.hold_samples == 8
+    lim = SimpleNamespace(operating_point=OP, permitted_range=RANGE, t95_ratio=(15.0, 20))
+    with pytest.raises(GtawidError, match="default min_hold 7.5 s"):
+        design_excitation(ExcitationSpec(samples=20, max_lag=5), lim)
+
+
+def test_multilevel_levels_are_evenly_spaced_inside_the_range():
+    exc = design(levels=3, amplitude=0.5, max_xcorr=1.0)
+    assert set(np.unique(exc.inputs[0])) <= {112.5, 120.0, 127.5}
+    assert set(np.unique(exc.inputs[1])) <= {2.0, 3.0, 4.0}
+
+
+def test_design_is_persistently_exciting():
+    exc = design(seed=4)
+    assert exc.pe_max_order == 50
+    assert exc.pe_order == {"current": 50, "arc_length": 50, "joint": 50}
+
+
+# ------------------------------------------------------------- result object
+
+def test_frames_dict_csv_and_experiment():
+    exc = design(kind="gbn", seed=2, samples=60)
+    frame = exc.to_frame()
+    assert list(frame.columns) == ["t", "current", "arc_length"]
+    np.testing.assert_array_equal(frame[["current", "arc_length"]].to_numpy().T, exc.inputs)
+
+    rows = [line.split(",") for line in exc.to_csv().splitlines()]
+    assert rows[0] == ["t", "current", "arc_length"]
+    np.testing.assert_array_equal(np.array(rows[1:], dtype=float),
+                                  np.vstack([exc.t, exc.inputs]).T)
+
+    back = Excitation.from_dict(json.loads(json.dumps(exc.to_dict())))
+    np.testing.assert_array_equal(back.inputs, exc.inputs)
+    np.testing.assert_array_equal(back.xcorr, exc.xcorr)
+    assert back.spec == exc.spec and back.pe_order == exc.pe_order
+    with pytest.raises(GtawidError, match="missing or malformed field"):
+        Excitation.from_dict({"t": []})
+
+    summary = exc.summary_frame()
+    assert summary["input"].tolist() == ["current", "arc_length"]
+    for row, u in zip(summary.itertuples(), exc.inputs):
+        switches = int(np.sum(np.diff(u) != 0))
+        assert (row.min, row.max, row.mean) == (u.min(), u.max(), pytest.approx(u.mean()))
+        assert row.switches == switches and row.levels == np.unique(u).size
+        assert row.mean_hold_s == pytest.approx(60 * 0.5 / (switches + 1))
+        assert row.kind == "gbn" and row.max_abs_xcorr == exc.max_abs_xcorr
+
+
+def test_to_experiment_round_trips_through_the_store(tmp_path):
+    exc = design(seed=5)
+    e = exc.to_experiment("design1")
+    assert e.name == "design1" and e.period == 0.5 and e.n == 200
+    assert np.isnan(e.outputs).all() and not e.measured.any()
+    assert dict(e.operating_point) == OP and e.attrs["excitation"] == exc.spec.to_dict()
+    np.testing.assert_array_equal(e.input_deviations()[0], exc.inputs[0] - 120.0)
+    (back,) = read_experiments(write_experiments(tmp_path / "s.h5", [e]))
+    np.testing.assert_array_equal(back.inputs, exc.inputs)
+    assert back.attrs["excitation"]["seed"] == 5 and back.attrs["draws"] == exc.draws
+
+
+def test_plot_writes_once_and_needs_matplotlib(tmp_path, monkeypatch):
+    exc = design(samples=40)
+    path = plot_excitation(exc, tmp_path / "f.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(GtawidError, match="exists; use --force"):
+        plot_excitation(exc, path)
+    plot_excitation(exc, path, force=True)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    with pytest.raises(GtawidError, match=r"--plot needs matplotlib: pip install 'gtawid\[plot\]'"):
+        plot_excitation(exc, tmp_path / "g.png")
+    assert not (tmp_path / "g.png").exists()

@@ -1,0 +1,391 @@
+"""Tests of gtawid.rga: static gains, relative gains, pairing, Niederlinski, intervals.
+
+Oracles: the paper's printed Phi -> Lambda pair and pairing (Section 7, via
+:func:`gtawid.paper.load_paper`, which reads experiments/paper1996.toml transcribed from
+../shared/paper/TRANSCRIPTION.md); 2x2 cases worked by hand (algebra in the tests); 3x3
+relative gains from cofactors (numpy determinants of the minors) and from np.linalg.inv;
+the delta-method intervals against a residual bootstrap on simulated data.
+
+:func:`simulated_case` (also used by the analysis and CLI tests) writes a store of
+simulated welds and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_output`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
+from gtawid.fit import fit_output
+from gtawid.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.paper import load_paper
+from gtawid.rga import (analyze_gains, analyze_model, bootstrap_intervals,
+                        bootstrap_static_gains, delta_intervals, gain_covariance,
+                        gain_selector, input_half_ranges, niederlinski_index,
+                        normalized_gain, pairing, parse_phi, read_parameter_covariances,
+                        refit_outputs, relative_gain_array, run_rga, static_gain)
+from gtawid.store import Experiment, write_experiments
+
+OP = {"current": 120.0, "arc_length": 3.0}
+
+# The simulated plant: {output: {input: (delay, coefficients)}}, intercepts, noise sigma.
+# Phi = [[0.12, -0.3], [0.3, 4.0]]: lambda11 = 0.48 / 0.57 = 0.842, a clear pairing.
+TRUTH = {"depression": {"current": (3, (0.04, 0.06, 0.02)), "arc_length": (4, (-0.3,))},
+         "width": {"current": (2, (0.2, 0.1)), "arc_length": (3, (4.0,))}}
+B0 = {"depression": 9.0, "width": 140.0}
+NOISE = {"depression": 0.3, "width": 2.0}
+
+
+def true_model() -> MAModel:
+    return MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
+                                   intercept=B0[o]) for o, ch in TRUTH.items()})
+
+
+def simulate(name: str, n: int, rng: np.random.Generator, noise: float = 1.0,
+             unmeasured: int = 6) -> Experiment:
+    """One weld: random steps held 3 samples inside the permitted range, noisy outputs."""
+    hold = 3
+    cur = np.repeat(rng.choice([-15.0, -5.0, 5.0, 15.0], n // hold + 1), hold)[:n]
+    arc = np.repeat(rng.choice([-2.0, -0.7, 0.7, 2.0], n // hold + 1), hold)[:n]
+    u = np.vstack([cur, arc])
+    y = true_model().predict(u)
+    y += noise * np.array([[NOISE[o]] for o in OUTPUTS]) * rng.normal(size=y.shape)
+    measured = np.ones(y.shape, dtype=bool)
+    measured[:, :unmeasured] = False
+    y[~measured] = np.nan
+    op = np.array([[OP[i]] for i in INPUTS])
+    return Experiment(name, 0.5, u + op, y, measured, np.arange(n) * 0.5,
+                      operating_point=OP)
+
+
+def fit_models(experiments: list[Experiment]) -> dict:
+    """models.json content: one model per experiment and the pooled ``general``."""
+    structure = {o: {u: (d, len(c)) for u, (d, c) in ch.items()} for o, ch in TRUTH.items()}
+    groups = {e.name: [e] for e in experiments}
+    groups["general"] = experiments
+    return {"format": "gtawid.models/1", "operating_point": OP,
+            "models": {name: {"experiments": [e.name for e in exps],
+                              "outputs": {o: fit_output(exps, o, structure[o]).to_dict()
+                                          for o in OUTPUTS}}
+                       for name, exps in groups.items()}}
+
+
+def simulated_case(tmp_path: Path, names=("1", "2"), n: int = 150, seed: int = 0,
+                   noise: float = 1.0) -> tuple[Path, Path, list[Experiment]]:
+    """Write ``store.h5`` and ``models.json`` into ``tmp_path``; return their paths."""
+    rng = np.random.default_rng(seed)
+    exps = [simulate(nm, n, rng, noise) for nm in names]
+    store = write_experiments(tmp_path / "store.h5", exps)
+    models = tmp_path / "models.json"
+    models.write_text(json.dumps(fit_models(exps)))
+    return store, models, exps
+
+
+# --------------------------------------------------------------------------- the paper
+
+def test_paper_printed_phi_gives_printed_lambda_and_pairing():
+    paper = load_paper()
+    r = analyze_gains(paper.printed_static_gain)
+    # Section 7: Lambda = [[0.72, 0.28], [0.28, 0.72]] as printed, 0.7244 from the Phi.
+    assert_allclose(r.rga, paper.printed_rga, atol=paper.rga_rounding)
+    assert round(r.rga[0, 0], 4) == 0.7244
+    assert r.pairing == paper.pairing == {"depression": "current", "width": "arc_length"}
+    assert round(r.coupling, 2) == 0.28
+    # 2x2, diagonal pairing: NI = det / (phi11 phi22) = 1 / lambda11.
+    assert r.niederlinski == pytest.approx(1 / r.rga[0, 0])
+    assert not r.pseudo_inverse
+
+
+# --------------------------------------------------------------------------- by hand
+
+def test_hand_computed_2x2_diagonal():
+    # Phi = [[a, b], [c, d]] = [[2, 1], [1, 1]]: D = ad - bc = 1,
+    # lambda11 = ad / D = 2, lambda12 = -bc / D = -1; rows and columns sum to 1.
+    r = analyze_gains(np.array([[2.0, 1.0], [1.0, 1.0]]))
+    assert_allclose(r.rga, [[2.0, -1.0], [-1.0, 2.0]], atol=1e-12)
+    assert r.pairing == {"depression": "current", "width": "arc_length"}
+    assert r.niederlinski == pytest.approx(1 / 2)    # D / (a d) = 1 / 2
+    assert r.coupling == pytest.approx(1.0)          # |lambda12|
+
+
+def test_hand_computed_2x2_off_diagonal_pairing_and_niederlinski_sign():
+    # Phi = [[1, 2], [3, 4]]: D = -2, lambda11 = 4 / -2 = -2, lambda12 = -6 / -2 = 3.
+    # Bristol: pair on the positive 3s (current -> width, arc_length -> depression).
+    # Columns swapped so the pairs are diagonal: [[2, 1], [4, 3]], det 2, diag 2 * 3,
+    # NI = 2 / 6 = 1/3 (the plain det / (phi12 phi21) = -2 / 6 would have the wrong sign).
+    phi = np.array([[1.0, 2.0], [3.0, 4.0]])
+    r = analyze_gains(phi)
+    assert_allclose(r.rga, [[-2.0, 3.0], [3.0, -2.0]], atol=1e-12)
+    assert r.pairing == {"depression": "arc_length", "width": "current"}
+    assert r.niederlinski == pytest.approx(1 / 3)
+    assert niederlinski_index(phi, [(0, 0), (1, 1)]) == pytest.approx(-2 / 4)
+
+
+def test_3x3_against_cofactors_and_numpy_inverse():
+    rng = np.random.default_rng(3)
+    phi = rng.normal(size=(3, 3)) + 3 * np.eye(3)
+    det = np.linalg.det(phi)
+    cof = np.array([[(-1) ** (i + j) * np.linalg.det(np.delete(np.delete(phi, i, 0), j, 1))
+                     for j in range(3)] for i in range(3)])
+    lam = relative_gain_array(phi)
+    assert_allclose(lam, phi * cof / det, rtol=1e-10)
+    assert_allclose(lam, phi * np.linalg.inv(phi).T, rtol=1e-12)
+
+
+def test_3x3_pairing_finds_a_permuted_diagonal():
+    # Columns of a diagonally dominant matrix permuted: the pairing must undo it.
+    base = np.array([[3.0, 0.4, 0.2], [0.3, 2.0, 0.5], [0.1, 0.6, 4.0]])
+    perm = [2, 0, 1]
+    phi = base[:, perm]                       # column j of phi is input perm[j] of base
+    r = analyze_gains(phi, inputs=IN3, outputs=OUT3)
+    want = {o: IN3[perm.index(i)] for i, o in enumerate(OUT3)}
+    assert r.pairing == want
+    assert r.niederlinski == pytest.approx(np.linalg.det(base) / np.prod(np.diag(base)))
+
+
+well_conditioned = st.integers(2, 4).flatmap(lambda n: st.lists(
+    st.floats(-3, 3, allow_nan=False), min_size=n * n, max_size=n * n).map(
+    lambda v: np.array(v).reshape(n, n) + 4 * np.eye(n)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(well_conditioned)
+def test_rows_and_columns_sum_to_one_and_scaling_does_not_matter(phi):
+    lam = relative_gain_array(phi)
+    assert_allclose(lam.sum(axis=0), 1.0, atol=1e-9)
+    assert_allclose(lam.sum(axis=1), 1.0, atol=1e-9)
+    d_out, d_in = np.linspace(0.5, 3.0, phi.shape[0]), np.linspace(2.0, 0.1, phi.shape[1])
+    assert_allclose(relative_gain_array(normalized_gain(phi, d_in, 1 / d_out)), lam,
+                    atol=1e-8)
+
+
+def test_non_square_uses_pseudo_inverse():
+    phi = np.array([[1.0, 0.5, 0.2], [0.3, 2.0, 0.1]])      # 2 outputs, 3 inputs
+    r = analyze_gains(phi, inputs=("a", "b", "c"))
+    assert r.pseudo_inverse
+    assert_allclose(r.rga, phi * np.linalg.pinv(phi).T)
+    assert_allclose(r.rga.sum(axis=1), 1.0)   # Phi pinv(Phi) = I for full row rank
+    assert r.pairing == {"depression": "a", "width": "b"}
+    assert np.isnan(r.niederlinski)
+    assert r.to_dict()["pseudo_inverse"] is True
+
+
+def test_singular_phi_is_an_analysis_error():
+    with pytest.raises(AnalysisError, match=r"static gain matrix is singular \(cond = "):
+        relative_gain_array([[1.0, 2.0], [2.0, 4.0]])
+
+
+IN3, OUT3 = ("a", "b", "c"), ("x", "y", "z")
+
+
+def test_no_positive_pairing_warns():
+    # Every one of the 6 assignments of this RGA holds a negative relative gain
+    # (rows: [-0.08, -0.13, 1.21], [1.76, 1.52, -2.28], [-0.68, -0.39, 2.07]).
+    phi = np.array([[0.6, 0.1, 0.2], [0.5, 0.9, 0.2], [0.3, 1.4, 0.3]])
+    with pytest.warns(GtawidWarning, match="no pairing has all relative gains positive"):
+        r = analyze_gains(phi, inputs=IN3, outputs=OUT3)
+    lam = r.rga
+    assert all(min(lam[i, j] for i, j in enumerate(p)) < 0
+               for p in itertools.permutations(range(3)))
+
+
+def test_negative_niederlinski_warns():
+    # Bristol picks x-a, y-c, z-b (relative gains 24.9, 1.0, 2.1). With the columns
+    # reordered a, c, b the pairs are diagonal; NI = det / product of the diagonal.
+    phi = np.array([[-0.8, 0.8, -0.6], [0.6, -1.5, 0.1], [1.6, -0.6, 1.7]])
+    with pytest.warns(GtawidWarning, match="Niederlinski index -1.67 < 0"):
+        r = analyze_gains(phi, inputs=IN3, outputs=OUT3)
+    assert r.pairing == {"x": "a", "y": "c", "z": "b"}
+    p = phi[:, [0, 2, 1]]
+    assert r.niederlinski == pytest.approx(np.linalg.det(p) / np.prod(np.diag(p)))
+
+
+def test_static_gain_and_normalized_gain():
+    m = true_model()
+    assert_allclose(static_gain(m), [[0.12, -0.3], [0.3, 4.0]])
+    # paper: 105-135 A and 1-5 mm -> half ranges 15 A and 2 mm
+    assert input_half_ranges() == {"current": 15.0, "arc_length": 2.0}
+    assert_allclose(normalized_gain(static_gain(m), [15.0, 2.0], [0.3, 2.0]),
+                    [[0.12 * 15 / 0.3, -0.3 * 2 / 0.3], [0.3 * 15 / 2.0, 4.0 * 2 / 2.0]])
+
+
+@pytest.mark.parametrize("text", ["", "1,2;3", "a,b;c,d", "1,2;3,nan", "1;;2"])
+def test_parse_phi_rejects_malformed(text):
+    with pytest.raises(AnalysisError, match="--phi"):
+        parse_phi(text)
+
+
+# --------------------------------------------------------------------------- uncertainty
+
+def test_gain_covariance_sums_the_coefficient_blocks():
+    names = ["b0", "current[1]", "current[2]", "arc_length[1]"]
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(4, 4))
+    cov = a @ a.T
+    s = gain_selector(names, INPUTS)
+    block = gain_covariance([s, s], [cov, 2 * cov])
+    var_cur = cov[1:3, 1:3].sum()            # var(c1 + c2)
+    cov_cur_arc = cov[1:3, 3].sum()          # cov(c1 + c2, l1)
+    assert block[0, 0] == pytest.approx(var_cur)
+    assert block[0, 1] == pytest.approx(cov_cur_arc)
+    assert block[2, 2] == pytest.approx(2 * var_cur)
+    assert np.all(block[:2, 2:] == 0)        # outputs fitted independently
+
+
+def test_delta_method_matches_hand_derivative():
+    # lambda11 = ad / (ad - bc); with D = ad - bc:
+    # d/da = -bcd/D^2, d/db = acd/D^2, d/dc = abd/D^2, d/dd = -abc/D^2.
+    (a, b), (c, d) = phi = np.array([[0.0984, -0.3845], [0.4060, 4.17]])
+    D = a * d - b * c
+    g = np.array([-b * c * d, a * c * d, a * b * d, -a * b * c]) / D ** 2
+    cov = np.diag([1e-4, 4e-4, 9e-4, 1e-2])
+    iv = delta_intervals(phi, cov, level=0.9)
+    se = np.sqrt(g @ cov @ g)
+    assert iv.rga_se[0, 0] == pytest.approx(se, rel=1e-6)
+    assert_allclose(iv.rga_se, se, rtol=1e-6)   # all four are +-lambda11 + const
+    z90 = 1.6448536269514722
+    assert iv.rga_high[0, 0] - iv.rga_low[0, 0] == pytest.approx(2 * z90 * se, rel=1e-6)
+    assert_allclose(iv.static_gain_se, np.sqrt(np.diag(cov)).reshape(2, 2))
+
+
+def _fits(exps, structure):
+    return [fit_output(exps, o, structure[o]) for o in OUTPUTS]
+
+
+def test_delta_method_agrees_with_bootstrap_on_simulated_data():
+    """Tolerance: bootstrap standard errors within 20 % of the delta method's and the
+    95 % interval ends within 25 % of the delta half-width (400 replicates: the Monte
+    Carlo error of a bootstrap standard deviation is about 1 / sqrt(800) = 3.5 %)."""
+    rng = np.random.default_rng(7)
+    exps = [simulate("a", 400, rng, noise=1.0)]
+    structure = {o: {u: (d, len(c)) for u, (d, c) in ch.items()} for o, ch in TRUTH.items()}
+    fits = _fits(exps, structure)
+    phi = np.array([[c.static_gain for c in f.model.channels.values()] for f in fits])
+    cov = gain_covariance([gain_selector(f.param_names, INPUTS) for f in fits],
+                          [f.covariance for f in fits])
+    delta = delta_intervals(phi, cov)
+    reps = bootstrap_static_gains(fits, INPUTS, 400, np.random.default_rng(1))
+    boot = bootstrap_intervals(reps, pairing(relative_gain_array(phi)))
+    assert_allclose(boot.static_gain_se, delta.static_gain_se, rtol=0.2)
+    assert_allclose(boot.rga_se, delta.rga_se, rtol=0.2)
+    half = delta.rga_high - relative_gain_array(phi)
+    assert np.all(np.abs(boot.rga_low - delta.rga_low) < 0.25 * half)
+    assert np.all(np.abs(boot.rga_high - delta.rga_high) < 0.25 * half)
+    assert boot.pairing_probability == 1.0 and boot.n_singular == 0
+
+
+def test_bootstrap_pairing_probability_is_uncertain_near_one_half():
+    # lambda11 = 0.5 exactly when a d = -b c: both pairings are equally good; the
+    # bootstrap must choose each a fair share of the time.
+    phi = np.array([[1.0, -1.0], [1.0, 1.0]])
+    assert_allclose(relative_gain_array(phi), 0.5)
+    rng = np.random.default_rng(0)
+    reps = phi + 0.05 * rng.normal(size=(400, 2, 2))
+    boot = bootstrap_intervals(reps, pairing(relative_gain_array(phi)))
+    assert 0.3 < boot.pairing_probability < 0.7
+
+
+def test_bootstrap_is_reproducible_with_a_seed():
+    rng = np.random.default_rng(2)
+    exps = [simulate("a", 120, rng)]
+    structure = {o: {u: (d, len(c)) for u, (d, c) in ch.items()} for o, ch in TRUTH.items()}
+    fits = _fits(exps, structure)
+    a = bootstrap_static_gains(fits, INPUTS, 20, np.random.default_rng(5))
+    b = bootstrap_static_gains(fits, INPUTS, 20, np.random.default_rng(5))
+    assert np.array_equal(a, b) and a.shape == (20, 2, 2)
+    assert not np.allclose(a[0], a[1])
+    with pytest.raises(AnalysisError, match="bootstrap must be an int >= 1, got 0"):
+        bootstrap_static_gains(fits, INPUTS, 0, np.random.default_rng(5))
+
+
+# --------------------------------------------------------------------------- files
+
+def test_run_rga_from_models_file_with_covariance(tmp_path):
+    store, models, exps = simulated_case(tmp_path)
+    r = run_rga(models, model="general")
+    fitted = ModelSet.load(models).models["general"]
+    assert_allclose(r.static_gain, fitted.static_gain())
+    assert r.interval("delta") is not None and r.interval("bootstrap") is None
+    params = read_parameter_covariances(models)["general"]
+    var = params["width"][1][-1, -1]          # arc_length[1] is the last parameter
+    assert r.interval("delta").static_gain_se[1, 1] == pytest.approx(np.sqrt(var))
+    d = r.to_dict()
+    assert {"static_gain", "rga", "inputs", "outputs", "pairing", "niederlinski"} <= set(d)
+    assert d["pairing"] == {"depression": "current", "width": "arc_length"}
+    sig = [fitted.outputs[o].sigma for o in OUTPUTS]
+    assert_allclose(r.static_gain_normalized,
+                    normalized_gain(r.static_gain, [15.0, 2.0], sig))
+    table = run_rga(models, model="all")
+    assert list(table.to_frame()["model"]) == ["1", "2", "general"]
+    assert len(table.to_dict()["models"]) == 3
+
+
+def test_run_rga_bootstrap_refits_the_store(tmp_path):
+    store, models, _ = simulated_case(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GtawidWarning)   # the refit reproduces the models
+        a = run_rga(models, model="1", bootstrap=30, seed=4, store=store)
+    b = run_rga(models, model="1", bootstrap=30, seed=4, store=store)
+    ia, ib = a.interval("bootstrap"), b.interval("bootstrap")
+    assert ia.n_replicates == 30 and np.array_equal(ia.rga_low, ib.rga_low)
+    assert a.to_frame().filter(like="_boot").shape[1] == 4
+
+
+def test_refit_warns_when_the_store_is_not_the_one_fitted(tmp_path):
+    store, models, exps = simulated_case(tmp_path)
+    other = [simulate("1", 150, np.random.default_rng(99))]
+    model = ModelSet.load(models).models["1"]
+    with pytest.warns(GtawidWarning, match="is this the store it was fitted on"):
+        refit_outputs(model, "1", other)
+    with pytest.raises(AnalysisError, match=r"experiment\(s\) \['1'\] that are not"):
+        refit_outputs(model, "1", [simulate("x", 50, np.random.default_rng(0))])
+
+
+def test_run_rga_errors(tmp_path):
+    store, models, _ = simulated_case(tmp_path)
+    with pytest.raises(AnalysisError, match="--model 'nope' is not in the models file"):
+        run_rga(models, model="nope")
+    with pytest.raises(AnalysisError, match="--bootstrap needs --store"):
+        run_rga(models, bootstrap=10)
+    with pytest.raises(AnalysisError, match="give a models file"):
+        run_rga(None)
+    with pytest.raises(AnalysisError, match="level must be a number in"):
+        run_rga(models, level=1.5)
+    with pytest.raises(AnalysisError, match="--phi must have 2 columns"):
+        run_rga(phi="1,2,3;4,5,6")
+    bad = json.loads(models.read_text())
+    bad["models"]["general"]["outputs"]["width"]["covariance"] = [[1.0]]
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    with pytest.raises(DataFileError, match="width.covariance: expected a finite"):
+        run_rga(tmp_path / "bad.json")
+    bad["models"]["general"]["outputs"]["width"]["format"] = "x"
+    (tmp_path / "v2.json").write_text(json.dumps({**bad, "format": "gtawid.models/2"}))
+    with pytest.raises(DataFileError, match="format is 'gtawid.models/2'"):
+        run_rga(tmp_path / "v2.json")
+
+
+def test_parameters_must_match_the_channels(tmp_path):
+    _, models, _ = simulated_case(tmp_path)
+    m = ModelSet.load(models).models["general"]
+    names, cov = read_parameter_covariances(models)["general"]["depression"]
+    params = {"depression": (names[:-1], cov[:-1, :-1]),
+              "width": read_parameter_covariances(models)["general"]["width"]}
+    with pytest.raises(DataFileError, match="parameters name 0 coefficients of 'arc_length'"):
+        analyze_model(m, "general", parameters=params)
+
+
+def test_every_assignment_is_considered():
+    # A 3x3 RGA whose best pairing is not the identity and not a single swap.
+    lam = np.full((3, 3), 0.0)
+    for i, j in [(0, 1), (1, 2), (2, 0)]:
+        lam[i, j] = 1.0
+    assert pairing(lam).assignment == ((0, 1), (1, 2), (2, 0))

@@ -1,0 +1,329 @@
+"""Tests of gtawid.search: the RSS table, the criteria and the structure choice.
+
+Oracles:
+- brute force: every structure of a small grid fitted by statsmodels ``OLS`` on the
+  common sample (rows ``k >= max_delay + max_order``), design written out by
+  ``conftest.brute_design``; its ``ssr``, ``aic``, ``bic`` and ``compare_f_test``;
+- hand formulas (``n ln(RSS/n) + p ln n``) and hand-built RSS tables for the F-test
+  procedure, whose every decision is worked out in the test;
+- ground truth: data simulated from random structures with clear coefficients.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+from numpy.testing import assert_allclose
+from scipy import stats
+
+from gtawid.errors import SearchError
+from gtawid.regressors import stack
+from gtawid.search import (Grid, choose, f_test, ftest_select, information_criterion,
+                           rss_table, search_output)
+
+from conftest import (brute_design, random_model, shared_experiments, step_inputs,
+                      synthetic_experiment)
+
+INPUTS3 = ("current", "arc_length", "speed")
+
+
+def windows(grid: Grid):
+    return list(itertools.product(range(grid.max_delay + 1), range(1, grid.max_order + 1)))
+
+
+def brute_force(experiments, output, grid, offsets="joint", base=None):
+    """``{flat structure: statsmodels OLS result}`` for every structure of ``grid``."""
+    names = experiments[0].input_names
+    out = {}
+    for combo in itertools.product(windows(grid), repeat=len(names)):
+        structure = dict(zip(names, combo))
+        y, x = brute_design(experiments, output, structure, grid.max_lag, offsets, base)
+        out[sum(combo, ())] = sm.OLS(y, x).fit()
+    return out
+
+
+def at(table, flat):
+    """``table[d1, M1-1, d2, M2-1, ...]`` for a flat structure ``(d1, M1, d2, M2, ...)``."""
+    return table[tuple(v - 1 if i % 2 else v for i, v in enumerate(flat))]
+
+
+def structure_of(model, output):
+    return {k: (c.delay, c.order) for k, c in model.outputs[output].channels.items()}
+
+
+GRID = Grid(max_delay=4, max_order=3)
+
+
+@pytest.fixture(scope="module")
+def exps():
+    model = random_model(np.random.default_rng(5), max_delay=4, max_order=3)
+    return shared_experiments(model, count=3, n=70, seed=5, sigma=0.5, unmeasured=9)
+
+
+@pytest.mark.parametrize("offsets, count", [("joint", 1), ("joint", 3), ("individual", 3),
+                                            ("none", 2)])
+def test_rss_table_equals_brute_force_ols(exps, offsets, count):
+    sel = exps[:count]
+    base = {"1": 7.9, "2": 9.6, "3": 11.2} if offsets == "individual" else None
+    data = stack(sel, "depression", GRID.max_lag)
+    table = rss_table(data, GRID, offsets=offsets, base=base)
+    assert table.shape == (5, 3, 5, 3)
+    brute = brute_force(sel, "depression", GRID, offsets, base)
+    assert len(brute) == table.size == 225
+    for flat, ols in brute.items():
+        assert ols.nobs == data.n
+        assert_allclose(at(table, flat), ols.ssr, rtol=1e-9, err_msg=str(flat))
+
+
+def test_rss_table_three_inputs_equals_brute_force():
+    rng = np.random.default_rng(8)
+    model = random_model(rng, inputs=INPUTS3, max_delay=1, max_order=2)
+    exp = synthetic_experiment("a", model, n=60, seed=8, sigma=0.3)
+    grid = Grid(max_delay=1, max_order=2)
+    table = rss_table(stack([exp], "width", grid.max_lag), grid)
+    assert table.shape == (2, 2) * 3
+    for flat, ols in brute_force([exp], "width", grid).items():
+        assert_allclose(at(table, flat), ols.ssr, rtol=1e-9, err_msg=str(flat))
+
+
+def test_search_on_data_built_for_longer_lags_scores_their_rows(exps):
+    res = search_output(stack(exps, "width", 12), GRID)
+    assert res.n_samples == 3 * (70 - 12)
+    names = exps[0].input_names
+    for combo in itertools.product(windows(GRID), repeat=2):
+        ols = sm.OLS(*brute_design(exps, "width", dict(zip(names, combo)), 12)).fit()
+        assert_allclose(at(res.rss, sum(combo, ())), ols.ssr, rtol=1e-9)
+
+
+@pytest.mark.parametrize("small, large", [({"current": (2, 2), "arc_length": (0, 1)},
+                                           {"current": (1, 3), "arc_length": (0, 1)}),
+                                          ({"current": (2, 1), "arc_length": (1, 1)},
+                                           {"current": (0, 4), "arc_length": (0, 3)})])
+def test_f_test_equals_statsmodels_compare_f_test(exps, small, large):
+    fits = [sm.OLS(*brute_design(exps, "width", s, 7)).fit() for s in (small, large)]
+    f_sm, p_sm, _ = fits[1].compare_f_test(fits[0])
+    f, p = f_test(fits[0].ssr, fits[1].ssr, fits[0].params.size, fits[1].params.size,
+                  int(fits[0].nobs))
+    assert_allclose([f, p], [f_sm, p_sm], rtol=1e-9)
+    with pytest.raises(ValueError, match="not a nested pair"):
+        f_test(1.0, 1.0, 3, 3, 100)
+
+
+def test_information_criterion_hand_formula_and_statsmodels(exps):
+    rss, p = np.array([10.0, 20.0]), np.array([3, 5])
+    assert_allclose(information_criterion(rss, p, 100, "bic"),
+                    [100 * np.log(0.1) + 3 * np.log(100), 100 * np.log(0.2) + 5 * np.log(100)],
+                    rtol=1e-14)
+    assert_allclose(information_criterion(rss, p, 100, "aic"),
+                    [100 * np.log(0.1) + 6, 100 * np.log(0.2) + 10], rtol=1e-14)
+    # statsmodels' -2 log L differs from n ln(RSS/n) by the constant n (1 + ln 2 pi)
+    res = search_output(stack(exps[:1], "depression", 7), GRID)
+    shift = res.n_samples * (1 + np.log(2 * np.pi))
+    for flat, ols in brute_force(exps[:1], "depression", GRID).items():
+        for kind in ("aic", "bic"):
+            assert_allclose(at(res.criterion_values(kind), flat) + shift, getattr(ols, kind),
+                            rtol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_bic_choice_equals_brute_force_bic(seed):
+    model = random_model(np.random.default_rng(seed), max_delay=4, max_order=3)
+    sel = shared_experiments(model, count=2, n=60, seed=seed, sigma=2.0)
+    for output in ("depression", "width"):
+        brute = brute_force(sel, output, GRID)
+        best = min(brute, key=lambda s: brute[s].bic)
+        res = search_output(stack(sel, output, 7), GRID, criterion="bic")
+        assert sum(res.structure.values(), ()) == best
+
+
+@pytest.mark.parametrize("seed", [21, 22, 23, 24])
+@pytest.mark.parametrize("criterion", ["bic", "ftest"])
+def test_search_recovers_true_structures(seed, criterion):
+    model = random_model(np.random.default_rng(seed), max_delay=6, max_order=4)
+    exp = synthetic_experiment("a", model, n=300, seed=seed, sigma=0.05, unmeasured=20)
+    grid = Grid(max_delay=6, max_order=4)
+    for output in ("depression", "width"):
+        res = search_output(stack([exp], output, grid.max_lag), grid, criterion=criterion)
+        assert res.structure == structure_of(model, output), output
+
+
+# --------------------------------------------------------------- the F-test procedure
+
+def lag_table(grid: Grid, effects: dict[int, float], total: float = 100.0,
+              drift: float = 0.01) -> np.ndarray:
+    """A one-input RSS table: ``total - sum(effects of the lags in the window) - drift*M``."""
+    t = np.empty((grid.max_delay + 1, grid.max_order))
+    for d, m in windows(grid):
+        t[d, m - 1] = total - sum(effects.get(lag, 0.0) for lag in range(d + 1, d + m + 1)) \
+            - drift * m
+    return t
+
+
+def test_ftest_select_grows_when_a_lag_is_significant():
+    grid = Grid(3, 3)
+    table = lag_table(grid, {2: 50.0, 3: 30.0})
+    s, tests = ftest_select(table, grid, n=100, n_off=1, start=(1, 1))
+    # from lag 2: adding lag 3 (d 1, M 2) cuts RSS 30 %, adding lag 1 (d 0, M 2) nothing;
+    # then (1, 3) or (0, 3) add nothing, and removing lag 2 or 3 is significant: stop
+    assert s == (1, 2)
+    assert [(t["from"], t["to"], t["move"]) for t in tests] == [((1, 1), (1, 2), "grow")]
+    assert tests[0]["p_value"] == pytest.approx(f_test(at(table, (1, 1)), at(table, (1, 2)),
+                                                       2, 3, 100)[1], rel=1e-12)
+
+
+def test_ftest_select_shrinks_when_a_lag_is_not_significant():
+    grid = Grid(3, 3)
+    table = lag_table(grid, {2: 50.0})
+    s, tests = ftest_select(table, grid, n=100, n_off=1, start=(0, 3))
+    # (0,3) cannot grow; dropping lag 1 or lag 3 costs nothing -> (1, 2) (ties: the later);
+    # (1,2): growing adds nothing, dropping lag 3 is free -> (1, 1); (1,1) stops
+    assert s == (1, 1)
+    assert [t["to"] for t in tests] == [(1, 2), (1, 1)]
+    assert all(t["move"] == "shrink" and t["p_value"] >= 0.05 for t in tests)
+
+
+@pytest.mark.parametrize("alpha", [0.001, 0.01, 0.05, 0.2])
+def test_ftest_select_grow_threshold_is_bonferroni_over_the_edges(alpha):
+    grid, n = Grid(3, 3), 100
+    table = lag_table(grid, {2: 50.0, 3: 2.5})
+    r0, r1 = at(table, (1, 1)), at(table, (1, 2))
+    pv = stats.f.sf((r0 - r1) / r1 * (n - 3), 1, n - 3)     # lag 3 added to lag 2
+    assert 0.001 < pv / 2 < 0.2                              # the test is a close call
+    s, _ = ftest_select(table, grid, n=n, n_off=1, alpha=alpha, start=(1, 1))
+    assert (s == (1, 1)) == (pv >= alpha / 2)                # two growths were tried
+
+
+def test_ftest_select_starts_from_the_bic_optimum_and_can_leave_it():
+    grid, n = Grid(3, 3), 1000
+    table = lag_table(grid, {2: 50.0, 3: 0.3})
+    # lag 3 gives F = 0.3 / 49.69 * 997 = 6.0 (p 0.014 < 0.05 / 2) but n ln(RSS ratio)
+    # = 6.0 < ln(1000) = 6.9: BIC keeps (1, 1), the F-test then adds lag 3
+    bic = information_criterion(table, np.arange(1, 4)[None, :] + 1, n, "bic")
+    assert np.unravel_index(np.argmin(bic), bic.shape) == (1, 0)
+    s, tests = ftest_select(table, grid, n, 1)
+    assert s == (1, 2)
+    assert [(t["from"], t["to"]) for t in tests] == [((1, 1), (1, 2))]
+
+
+# ----------------------------------------------------------------- errors and results
+
+def short_experiment(n: int = 60, unmeasured: int = 0):
+    """White inputs (hold 1), so that even a grid one sample from the limit is regular."""
+    return synthetic_experiment("a", random_model(np.random.default_rng(4)), n, seed=4,
+                                unmeasured=unmeasured, hold=1)
+
+
+@pytest.mark.parametrize("grid, hint", [
+    (Grid(20, 20), "the largest feasible grid is max_order <= 12 (with max_delay 20)"),
+    (Grid(15, 15), "max_order <= 14 (with max_delay 15) or max_delay <= 13 "
+                   "(with max_order 15)")])
+def test_grid_too_large_names_a_feasible_grid(grid, hint):
+    exp = short_experiment()
+    with pytest.raises(SearchError, match="grid too large for the data") as err:
+        rss_table(stack([exp], "width", grid.max_lag), grid)
+    assert hint in str(err.value)
+    # the hint is the boundary: what it names runs, one step beyond does not
+    fine = [Grid(20, 12)] if grid.max_delay == 20 else [Grid(15, 14), Grid(13, 15)]
+    beyond = [Grid(20, 13)] if grid.max_delay == 20 else [Grid(14, 15)]
+    for g in fine:
+        assert rss_table(stack([exp], "width", g.max_lag), g).size == g.n_structures(2)
+    for g in beyond:
+        with pytest.raises(SearchError, match="grid too large"):
+            rss_table(stack([exp], "width", g.max_lag), g)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: check_data's hint assumes every sample k >= "
+                   "max_lag is scored (_record_lengths), so with unmeasured leading samples "
+                   "it names the failing grid itself as feasible")
+def test_grid_too_large_hint_counts_unmeasured_samples():
+    exp = short_experiment(60, unmeasured=40)        # 20 scored samples for any lag <= 40
+    with pytest.raises(SearchError) as err:
+        rss_table(stack([exp], "width", 15), Grid(5, 10))
+    assert "max_order <= 9 (with max_delay 5)" in str(err.value)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: _record_lengths takes an experiment with no "
+                   "scored row to be max_lag samples long, so a 20-sample record on the "
+                   "default grid is told 'max_order <= 4 (with max_delay 25)', which has "
+                   "no sample either")
+def test_grid_with_no_feasible_smaller_grid_says_so():
+    exp = short_experiment(20)
+    with pytest.raises(SearchError, match="none: the record is too short"):
+        rss_table(stack([exp], "width", 40), Grid(25, 15))
+
+
+def test_constant_input_names_the_channel():
+    exp = short_experiment()
+    flat = exp.inputs.copy()
+    flat[0] = 125.0
+    with pytest.raises(SearchError, match="input 'current' does not excite output 'width'"):
+        search_output(stack([dataclasses.replace(exp, inputs=flat)], "width", 7), GRID)
+
+
+def test_collinear_inputs_name_the_channels():
+    exp = short_experiment()
+    dev = exp.input_deviations()
+    same = np.vstack([exp.inputs[0], 3.0 - dev[0] / 8.0])
+    with pytest.raises(SearchError, match="input 'arc_length' is collinear with 'current'"):
+        search_output(stack([dataclasses.replace(exp, inputs=same)], "depression", 7), GRID)
+
+
+def test_bad_grid_criterion_alpha_offsets():
+    with pytest.raises(SearchError, match="max_delay must be an int >= 0, got -1"):
+        Grid(-1, 3)
+    with pytest.raises(SearchError, match="max_order must be an int >= 1, got 0"):
+        Grid(2, 0)
+    with pytest.raises(SearchError, match="max_order must be an int >= 1, got 2.5"):
+        Grid(2, 2.5)
+    table = np.ones((2, 2, 2, 2))
+    with pytest.raises(SearchError, match="criterion must be one of bic, aic, ftest, got 'r2'"):
+        choose(table, Grid(1, 2), 50, 1, "r2")
+    with pytest.raises(SearchError, match=r"alpha must be in \(0, 1\), got 1.5"):
+        choose(table, Grid(1, 2), 50, 1, "ftest", alpha=1.5)
+    with pytest.raises(SearchError, match="offsets must be one of"):
+        rss_table(stack([short_experiment()], "width", 7), GRID, offsets="pooled")
+
+
+@pytest.mark.parametrize("criterion", ["bic", "aic", "ftest"])
+def test_top_ranking_is_consistent_with_criterion_values(exps, criterion):
+    res = search_output(stack(exps, "width", 7), GRID, criterion=criterion)
+    kind = "bic" if criterion == "ftest" else criterion
+    vals = res.criterion_values(kind)
+    top = res.top(20)
+    assert list(top["rank"]) == list(range(1, 21))
+    assert_allclose(top[kind], np.sort(vals.ravel())[:20], rtol=1e-12)
+    for _, row in top.iterrows():
+        flat = (row["d_current"], row["M_current"], row["d_arc_length"], row["M_arc_length"])
+        assert row["rss"] == at(res.rss, flat)
+        assert row["p"] == 3 + row["M_current"] + row["M_arc_length"]
+        assert row["sigma"] == pytest.approx(np.sqrt(row["rss"] / (res.n_samples - row["p"])))
+        assert row["chosen"] == (flat == sum(res.structure.values(), ()))
+    if criterion != "ftest":
+        assert top["chosen"].iloc[0] and top["chosen"].sum() == 1
+    d = res.to_dict(k=5)
+    assert len(d["top"]) == 5 and d["n_structures"] == 225
+    assert d["structure"] == {k: {"delay": v[0], "order": v[1]}
+                              for k, v in res.structure.items()}
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: noiseless data make the Schur complement of "
+                   "the true window singular in y, so _nested_chains' Cholesky raises "
+                   "'lag columns are singular' instead of scoring the exact fit at the floor")
+def test_exact_fit_scores_at_the_floor_not_below_zero():
+    model = random_model(np.random.default_rng(9), max_delay=4, max_order=3)
+    exp = synthetic_experiment("a", model, n=50, seed=9, sigma=0.0)
+    res = search_output(stack([exp], "width", 7), GRID)
+    assert np.all(res.rss > 0)
+    assert res.structure == structure_of(model, "width")
+
+
+def test_search_recovers_the_structure_with_white_inputs():
+    rng = np.random.default_rng(31)
+    model = random_model(rng, max_delay=4, max_order=3)
+    exp = synthetic_experiment("a", model, 200, 31, sigma=0.05, u=step_inputs(rng, 200, hold=1))
+    res = search_output(stack([exp], "depression", 7), GRID)
+    assert res.structure == structure_of(model, "depression")
