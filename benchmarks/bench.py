@@ -9,19 +9,23 @@ structure). Also runs the recovery benchmark. Writes a Markdown report (``--out`
 
 from __future__ import annotations
 
-import argparse
-import itertools
 import os
-import platform
-import resource
-import sys
-import time
-from pathlib import Path
 
-import numpy as np
-import statsmodels.api as sm
+# as the command line does (gtawid/cli/__init__.py): one BLAS thread, parallel processes
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from gtawid.files import write_text
+import argparse  # noqa: E402
+import itertools  # noqa: E402
+import platform  # noqa: E402
+import resource  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import statsmodels.api as sm  # noqa: E402
+
+from gtawid.files import write_text  # noqa: E402
 from gtawid.identify import Settings, identify
 from gtawid.paper import load_paper
 from gtawid.plant import simulate_experiments
@@ -58,9 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     datas += [stack(exps, o, grid.max_lag) for o in outputs]
     n_struct = sum(grid.n_structures(len(d.inputs)) for d in datas)
 
-    # 1. the RSS tables alone, one thread, then the whole identify (2 threads)
+    # 1. the RSS tables alone, one thread, then the whole identify (2 processes)
     t_tables = best_of(lambda: [rss_table(d, grid) for d in datas], args.repeat)
-    settings = Settings(grid=grid, threads=2)
+    settings = Settings(grid=grid, jobs=2)
     t_identify = best_of(lambda: identify(exps, settings), args.repeat)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
@@ -81,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("structures scored (6 experiments + general, 2 outputs)", f"{n_struct:,}"),
         ("RSS tables, 1 thread (s)", f"{t_tables:.3f}"),
-        ("full `identify` (search + fits + diagnostics, 2 threads) (s)", f"{t_identify:.3f}"),
+        ("full `identify` (search + fits + diagnostics, 2 processes) (s)", f"{t_identify:.3f}"),
         ("structures per second (full identify)", f"{n_struct / t_identify:,.0f}"),
         ("statsmodels OLS per structure (ms)", f"{1e3 * t_ols:.3f}"),
         ("brute-force loop for the same grid, extrapolated (s)", f"{t_ols * n_struct:,.0f}"),

@@ -16,7 +16,9 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+import multiprocessing
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,8 +57,9 @@ class Settings:
         prediction errors; the search and fit use the rest.
     top : int
         Ranked candidates kept per output.
-    threads : int
-        Worker threads for the searches (numpy releases the GIL in its kernels).
+    jobs : int
+        Worker processes for the searches (forked; 1 runs them in this process). The
+        search kernel is many small numpy calls, so threads would contend for the GIL.
     """
 
     grid: Grid = Grid()
@@ -66,7 +69,7 @@ class Settings:
     offsets: str = "joint"
     validate: float | None = None
     top: int = 10
-    threads: int = 2
+    jobs: int = 2
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
@@ -78,8 +81,10 @@ class Settings:
             raise SearchError(f"alpha must be in (0, 1), got {self.alpha}")
         if self.validate is not None and not 0 < self.validate < 1:
             raise SearchError(f"validate must be a fraction in (0, 1), got {self.validate}")
-        if self.top < 1 or self.threads < 1:
-            raise SearchError("top and threads must be >= 1")
+        if self.top < 1:
+            raise SearchError(f"top must be an int >= 1, got {self.top}")
+        if self.jobs < 1:
+            raise SearchError(f"jobs must be an int >= 1, got {self.jobs}")
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
@@ -197,6 +202,16 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
     return OutputResult(search=res, fit=fit, diagnostics=diag)
 
 
+def _run(fn: Callable, args: Iterable[tuple], jobs: int) -> list:
+    """``[fn(*a) for a in args]``, in ``jobs`` forked processes when that is > 1."""
+    args = list(args)
+    if jobs <= 1 or len(args) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [fn(*a) for a in args]
+    with ProcessPoolExecutor(min(jobs, len(args)),
+                             mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(fn, *zip(*args)))
+
+
 def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
              ) -> Identification:
     """Search, fit and check individual models (and the general model) of all outputs.
@@ -231,20 +246,18 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
     jobs = [(e, f, o) for e, f in zip(train, experiments) for o in outputs]
-    with ThreadPoolExecutor(settings.threads) as pool:
-        done = list(pool.map(lambda j: _one([j[0]], j[2], settings, "joint", None,
-                                            [j[1]], held), jobs))
-        models = {}
-        for (e, _, o), r in zip(jobs, done):
-            models.setdefault(e.name, {})[o] = r
-        fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
-        if settings.general:
-            def general(o: str) -> OutputResult:
-                base = ({n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names}
-                        if settings.offsets == "individual" else None)
-                return _one(train, o, settings, settings.offsets, base, experiments, held)
-            gen = dict(zip(outputs, pool.map(general, outputs)))
-            fits[GENERAL] = ModelFit(GENERAL, tuple(names), gen)
+    done = _run(_one, [([e], o, settings, "joint", None, [f], held) for e, f, o in jobs],
+                settings.jobs)
+    models: dict[str, dict[str, OutputResult]] = {}
+    for (e, _, o), r in zip(jobs, done):
+        models.setdefault(e.name, {})[o] = r
+    fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
+    if settings.general:
+        base = {o: ({n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names}
+                    if settings.offsets == "individual" else None) for o in outputs}
+        gen = _run(_one, [(train, o, settings, settings.offsets, base[o], experiments, held)
+                          for o in outputs], settings.jobs)
+        fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
     n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),

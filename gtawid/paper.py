@@ -457,7 +457,8 @@ def _conditions(sec: _Fields) -> dict[str, Condition]:
     return out
 
 
-def _channel_fields(row: _Fields) -> tuple[dict[str, int], dict[str, int], dict[str, tuple[float, ...]]]:
+def _channel_fields(row: _Fields
+                    ) -> tuple[dict[str, int], dict[str, int], dict[str, tuple[float, ...]]]:
     """Per input: delay, order and the coefficients (length checked against the order)."""
     delay = {i: row.integer(f"delay_{i}", 0) for i in INPUTS}
     order = {i: row.integer(f"order_{i}", 1) for i in INPUTS}

@@ -269,7 +269,7 @@ def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
     """
     p = Path(path)
     if p.suffix.lower() == ".csv":
-        e = read_csv(p, operating_point=paper.operating_point)
+        e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
     else:
         found = read_experiments(p)
         if not found:

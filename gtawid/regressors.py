@@ -77,6 +77,9 @@ class LaggedData:
         Sample index ``k`` of each row within its experiment.
     max_lag : int
         Longest lag available (samples).
+    measured : tuple of ndarray of int
+        Per experiment, every sample ``k`` at which the output is measured (whatever the
+        lag), to count the samples a smaller grid would score.
     """
 
     output: str
@@ -87,6 +90,11 @@ class LaggedData:
     group: np.ndarray
     rows: np.ndarray
     max_lag: int
+    measured: tuple[np.ndarray, ...] = ()
+
+    def scored_count(self, max_lag: int) -> int:
+        """Samples a grid whose longest lag is ``max_lag`` would score."""
+        return int(sum(np.count_nonzero(k >= max_lag) for k in self.measured))
 
     @property
     def n(self) -> int:
@@ -121,7 +129,7 @@ def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> Lagge
     if not experiments:
         raise SearchError("no experiments to fit")
     inputs = experiments[0].input_names
-    ys, ls, gs, rs = [], [], [], []
+    ys, ls, gs, rs, ms = [], [], [], [], []
     for g, exp in enumerate(experiments):
         if exp.input_names != inputs:
             raise SearchError(f"experiment {exp.name!r} has inputs {list(exp.input_names)}, "
@@ -129,6 +137,7 @@ def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> Lagge
         if output not in exp.output_names:
             raise SearchError(f"experiment {exp.name!r} has no output {output!r}")
         k = scored_rows(exp, output, max_lag)
+        ms.append(scored_rows(exp, output, 0))
         u = exp.input_deviations()
         if not np.all(np.isfinite(u)):
             raise SearchError(f"experiment {exp.name!r}: inputs contain NaN")
@@ -142,4 +151,5 @@ def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> Lagge
                       experiments=tuple(e.name for e in experiments),
                       y=np.concatenate(ys), lags=np.concatenate(ls),
                       group=np.concatenate(gs).astype(int),
-                      rows=np.concatenate(rs).astype(int), max_lag=max_lag)
+                      rows=np.concatenate(rs).astype(int), max_lag=max_lag,
+                      measured=tuple(ms))

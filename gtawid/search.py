@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from numpy.lib.stride_tricks import as_strided
 from scipy import stats
 
 from .errors import SearchError
@@ -49,6 +50,8 @@ from .regressors import LaggedData
 log = logging.getLogger("gtawid")
 
 CRITERIA = ("bic", "aic", "ftest")
+CHUNKS = 3
+"""First-channel orders are worked in this many groups (cache size vs call overhead)."""
 DEFAULT_CRITERION = "bic"
 
 
@@ -97,56 +100,76 @@ def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
 
     ``S`` has shape (B, L+1, L+1): the last channel's L lags, then y. Returns
     (B, max_delay+1, max_order): RSS for every start d and every order M.
+
+    For every (b, d) the block ``S[b]`` on rows/columns ``[d .. d+max_order-1, y]`` is
+    factored ``R R'`` (Cholesky, Crout order, vectorized over the batch, which is laid
+    out last so that every step is one pass over contiguous memory); the y row of ``R``
+    gives ``RSS(M) = S_yy - sum_{j<=M} R[y, j]^2`` for all M at once. The y pivot itself
+    is never needed, so an exact fit (nothing of y left) factors as well.
     """
     L, m = grid.max_lag, grid.max_order
-    idx = np.arange(grid.max_delay + 1)[:, None] + np.arange(m)[None, :]
-    idx = np.hstack([idx, np.full((idx.shape[0], 1), L)])          # window lags, then y
-    blocks = S[:, idx[:, :, None], idx[:, None, :]]                 # (B, D+1, m+1, m+1)
-    try:
-        chol = np.linalg.cholesky(blocks)
-    except np.linalg.LinAlgError:
-        raise SearchError("the lag columns are singular: an input does not excite "
-                          "enough (constant, too few level changes, or collinear)") from None
-    explained = np.cumsum(chol[..., m, :m] ** 2, axis=-1)
-    return S[:, L, L][:, None, None] - explained
+    S = np.ascontiguousarray(S)
+    n_b, n_d = S.shape[0], grid.max_delay + 1
+    s0, s1, s2 = S.strides
+    # W[p, q, b, d] = S[b, d+p, d+q] for the lags and S[b, d+p, y] in row/column m: the
+    # diagonal blocks are strided views of S, copied once into the batch-last layout.
+    W = np.empty((m + 1, m + 1, n_b, n_d))
+    W[:m, :m] = as_strided(S, (m, m, n_b, n_d), (s1, s2, s0, s1 + s2), writeable=False)
+    ycol = as_strided(S[:, :, L:], (m, n_b, n_d), (s1, s0, s1), writeable=False)
+    W[:m, m] = ycol
+    W[m, :m] = ycol
+    W[m, m] = S[:, L, L][:, None]
+    W = W.reshape(m + 1, m + 1, n_b * n_d)
+    R = np.empty((m + 1, m, W.shape[2]))
+    for j in range(m):
+        acc = W[j:, j] - np.einsum("ikb,kb->ib", R[j:, :j], R[j, :j]) if j else W[:, 0]
+        if not np.all(acc[0] > 1e-13):
+            raise SearchError("the lag columns are singular: an input does not excite "
+                              "enough (constant, too few level changes, or collinear)")
+        piv = np.sqrt(acc[0])
+        R[j, j] = piv
+        R[j + 1:, j] = acc[1:] / piv
+    explained = np.cumsum(R[m] ** 2, axis=0)                            # (m, B*(D+1))
+    rss = S[:, L, L][None, :, None] - explained.reshape(m, n_b, n_d)
+    return rss.transpose(1, 2, 0)
 
 
-def _schur_windows(G: np.ndarray, grid: Grid) -> np.ndarray:
-    """Partial the first channel's every window out of ``G``.
+def _schur_order(G: np.ndarray, grid: Grid, m: int) -> np.ndarray:
+    """Partial the first channel's windows of order ``m`` (every delay) out of ``G``.
 
     ``G`` has the first channel's L lag columns first, then the rest. Returns
-    (max_delay+1, max_order, R, R): the Schur complement on the rest for every (d, M).
+    (max_delay+1, R, R): the Schur complement on the rest for every delay d.
     """
     L = grid.max_lag
     rest = np.arange(L, G.shape[0])
-    grr = G[np.ix_(rest, rest)]
-    out = np.empty((grid.max_delay + 1, grid.max_order, rest.size, rest.size))
-    starts = np.arange(grid.max_delay + 1)
-    for m in range(1, grid.max_order + 1):
-        w = starts[:, None] + np.arange(m)[None, :]                  # (D+1, m)
-        gww = G[w[:, :, None], w[:, None, :]]
-        gwr = G[w[:, :, None], rest[None, None, :]]                  # (D+1, m, R)
-        try:
-            sol = np.linalg.solve(gww, gwr)
-        except np.linalg.LinAlgError:
-            raise SearchError("the lag columns are singular: an input does not excite "
-                              "enough (constant, too few level changes)") from None
-        out[:, m - 1] = grr[None] - np.matmul(gwr.transpose(0, 2, 1), sol)
-    return out
+    w = np.arange(grid.max_delay + 1)[:, None] + np.arange(m)[None, :]    # (D+1, m)
+    gww = G[w[:, :, None], w[:, None, :]]
+    gwr = G[w[:, :, None], rest[None, None, :]]                          # (D+1, m, R)
+    try:
+        sol = np.linalg.solve(gww, gwr)
+    except np.linalg.LinAlgError:
+        raise SearchError("the lag columns are singular: an input does not excite "
+                          "enough (constant, too few level changes)") from None
+    return G[np.ix_(rest, rest)][None] - np.matmul(gwr.transpose(0, 2, 1), sol)
 
 
 def _table_from_gram(G: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
-    """RSS for every structure, shape ``(max_delay+1, max_order) * n_inputs``."""
+    """RSS for every structure, shape ``(max_delay+1, max_order) * n_inputs``.
+
+    Worked one first-channel order at a time, so that the Schur complements and the
+    Cholesky blocks of one order (about 1.5 MB) stay in the processor's cache.
+    """
     shape = (grid.max_delay + 1, grid.max_order)
     if n_inputs == 1:
         return _nested_chains(G[None], grid)[0]
-    S = _schur_windows(G, grid)                                      # (D+1, m, R, R)
-    if n_inputs == 2:
-        flat = S.reshape(-1, *S.shape[2:])
-        return _nested_chains(flat, grid).reshape(shape + shape)
     out = np.empty(shape * n_inputs)
-    for d, m in itertools.product(range(shape[0]), range(shape[1])):
-        out[d, m] = _table_from_gram(S[d, m], n_inputs - 1, grid)
+    for m in range(1, grid.max_order + 1):
+        S = _schur_order(G, grid, m)                                     # (D+1, R, R)
+        if n_inputs == 2:
+            out[:, m - 1] = _nested_chains(S, grid)
+        else:
+            for d in range(shape[0]):
+                out[d, m - 1] = _table_from_gram(S[d], n_inputs - 1, grid)
     return out
 
 
@@ -183,14 +206,10 @@ def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
     n, c, k0 = data.n, len(data.inputs), n_offsets(data, offsets)
     p_max = k0 + c * grid.max_order
     if n <= p_max:
-        # samples of each experiment scale as (len - L): find what would fit
-        lens = _record_lengths(data)
-        def scored(max_lag: int) -> int:
-            return int(sum(max(0, ln - max_lag) for ln in lens))
         feas_order = max((m for m in range(1, grid.max_order + 1)
-                          if scored(grid.max_delay + m) > k0 + c * m), default=0)
+                          if data.scored_count(grid.max_delay + m) > k0 + c * m), default=0)
         feas_delay = max((d for d in range(0, grid.max_delay + 1)
-                          if scored(d + grid.max_order) > p_max), default=-1)
+                          if data.scored_count(d + grid.max_order) > p_max), default=-1)
         hint = []
         if feas_order:
             hint.append(f"max_order <= {feas_order} (with max_delay {grid.max_delay})")
@@ -208,18 +227,17 @@ def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
         if np.min(scale[j]) <= 1e-9 * max(1.0, float(np.max(np.abs(data.lags[:, j])))):
             raise SearchError(f"input {name!r} does not excite output {data.output!r}: "
                               "it is constant over the scored samples")
+    z = (x / scale[None]).reshape(n, -1) / np.sqrt(n)               # unit-variance columns
+    corr = z.T @ z
     for a, b in itertools.combinations(range(c), 2):
-        r = np.corrcoef(x[:, a, 0], x[:, b, 0])[0, 1]
-        if abs(r) > 1 - 1e-8:
+        block = corr[a * data.max_lag:(a + 1) * data.max_lag,
+                     b * data.max_lag:(b + 1) * data.max_lag]
+        i, j = np.unravel_index(int(np.argmax(np.abs(block))), block.shape)
+        if abs(block[i, j]) > 1 - 1e-8:
             raise SearchError(f"input {data.inputs[b]!r} is collinear with "
-                              f"{data.inputs[a]!r} (correlation {r:.6f}); the model "
-                              "cannot tell their effects apart")
-
-
-def _record_lengths(data: LaggedData) -> list[int]:
-    """Approximate record lengths (max scored k + 1) per experiment."""
-    return [int(data.rows[data.group == g].max()) + 1 if np.any(data.group == g)
-            else data.max_lag for g in range(len(data.experiments))]
+                              f"{data.inputs[a]!r} (correlation {block[i, j]:.6f} at lags "
+                              f"{j + 1} and {i + 1}); the model cannot tell their effects "
+                              "apart")
 
 
 def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
@@ -267,7 +285,7 @@ def _trim(data: LaggedData, max_lag: int) -> LaggedData:
     keep = data.rows >= max_lag
     return LaggedData(data.output, data.inputs, data.experiments, data.y[keep],
                       data.lags[keep][:, :, :max_lag], data.group[keep], data.rows[keep],
-                      max_lag)
+                      max_lag, data.measured)
 
 
 # ----------------------------------------------------------------------------- criteria

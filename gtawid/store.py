@@ -546,9 +546,11 @@ def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
     return header, rows[1:]
 
 
-def _column_index(p: Path, header: list[str],
-                  columns: Mapping[str, str] | None) -> dict[str, tuple[int, str]]:
-    """Map each canonical column to (position in the file, label for messages)."""
+def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
+                  optional: Sequence[str] = ()) -> dict[str, tuple[int, str]]:
+    """Map each canonical column to (position in the file, label for messages).
+
+    Columns in ``optional`` may be absent from the header; they are left out."""
     columns = dict(columns or {})
     unknown = sorted(set(columns) - set(CSV_COLUMNS))
     if unknown:
@@ -561,6 +563,8 @@ def _column_index(p: Path, header: list[str],
     index = {}
     for canon in CSV_COLUMNS:
         col = columns.get(canon, canon)
+        if col not in header and canon in optional:
+            continue
         if col not in header:
             raise DataFileError(f"{p}: no column {col!r}"
                                 + (f" for {canon}" if col != canon else "")
@@ -635,7 +639,7 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
              period: float | None = None, tolerance: float = 0.01, min_samples: int = 20,
              operating_point: Mapping[str, float] | None = None,
              permitted_range: Mapping[str, Sequence[float]] | None = None,
-             strict: bool = False) -> Experiment:
+             strict: bool = False, inputs_only: bool = False) -> Experiment:
     """Read and validate one CSV log as an :class:`Experiment` named by the file stem.
 
     Parameters
@@ -658,6 +662,9 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
         Input bounds (A, mm); inputs outside give a :class:`GtawidWarning`.
     strict : bool, default False
         Make inputs outside ``permitted_range`` an error.
+    inputs_only : bool, default False
+        Accept a file without output columns (an excitation design written by
+        ``gtawid excite --csv``): its outputs are all missing.
 
     Returns
     -------
@@ -683,10 +690,12 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
     p = Path(path)
     _check_csv_options(period, tolerance, min_samples)
     header, rows = _read_rows(p)
-    index = _column_index(p, header, columns)
+    index = _column_index(p, header, columns, OUTPUTS if inputs_only else ())
     lines = [line for line, _ in rows]
     data = {canon: _parse_column(p, rows, pos, label, may_miss=canon in OUTPUTS)
             for canon, (pos, label) in index.items()}
+    for canon in OUTPUTS:
+        data.setdefault(canon, np.full(len(rows), np.nan))
     if len(rows) < min_samples:
         raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
     t = data["t"]

@@ -142,8 +142,8 @@ def test_validate_reports_held_out_rms_per_horizon(case):
 
 def test_identification_is_deterministic(case):
     _, exps = case
-    a = identify(exps, Settings(grid=GRID, threads=1))
-    b = identify(exps, Settings(grid=GRID, threads=3))
+    a = identify(exps, Settings(grid=GRID, jobs=1))
+    b = identify(exps, Settings(grid=GRID, jobs=3))
     assert json.dumps(a.to_dict()) == json.dumps(b.to_dict())
     frame = a.to_frame()
     assert len(frame) == 4 * 2 * 2
@@ -177,7 +177,7 @@ def test_identify_errors_name_the_problem(case):
     ({"offsets": "none"}, "offsets must be joint or individual, got 'none'"),
     ({"alpha": 0.0}, r"alpha must be in \(0, 1\), got 0.0"),
     ({"validate": 1.0}, r"validate must be a fraction in \(0, 1\), got 1.0"),
-    ({"top": 0}, "top and threads must be >= 1")])
+    ({"top": 0}, "top must be an int >= 1, got 0")])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SearchError, match=message):
         Settings(**kwargs)

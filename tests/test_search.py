@@ -236,9 +236,6 @@ def test_grid_too_large_names_a_feasible_grid(grid, hint):
             rss_table(stack([exp], "width", g.max_lag), g)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: check_data's hint assumes every sample k >= "
-                   "max_lag is scored (_record_lengths), so with unmeasured leading samples "
-                   "it names the failing grid itself as feasible")
 def test_grid_too_large_hint_counts_unmeasured_samples():
     exp = short_experiment(60, unmeasured=40)        # 20 scored samples for any lag <= 40
     with pytest.raises(SearchError) as err:
@@ -246,10 +243,6 @@ def test_grid_too_large_hint_counts_unmeasured_samples():
     assert "max_order <= 9 (with max_delay 5)" in str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: _record_lengths takes an experiment with no "
-                   "scored row to be max_lag samples long, so a 20-sample record on the "
-                   "default grid is told 'max_order <= 4 (with max_delay 25)', which has "
-                   "no sample either")
 def test_grid_with_no_feasible_smaller_grid_says_so():
     exp = short_experiment(20)
     with pytest.raises(SearchError, match="none: the record is too short"):
@@ -310,9 +303,6 @@ def test_top_ranking_is_consistent_with_criterion_values(exps, criterion):
                               for k, v in res.structure.items()}
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: noiseless data make the Schur complement of "
-                   "the true window singular in y, so _nested_chains' Cholesky raises "
-                   "'lag columns are singular' instead of scoring the exact fit at the floor")
 def test_exact_fit_scores_at_the_floor_not_below_zero():
     model = random_model(np.random.default_rng(9), max_delay=4, max_order=3)
     exp = synthetic_experiment("a", model, n=50, seed=9, sigma=0.0)

@@ -8,13 +8,21 @@ standard error and exit code 2 through :func:`library_errors`; warnings of class
 
 from __future__ import annotations
 
-import contextlib
-import logging
-import sys
+import os
+
+# Every matrix gtawid factors is small (<= a few hundred columns): BLAS threads only spin
+# and fight the worker processes of `gtawid fit --jobs`. The command line owns its process,
+# so it sets one BLAS thread unless the user chose otherwise. Set before numpy is imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import contextlib  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
 import warnings
 from collections.abc import Iterator
 
-import click
+import click  # noqa: E402
 
 from .. import __version__
 from ..errors import GtawidError, GtawidWarning
@@ -45,6 +53,15 @@ def library_errors() -> Iterator[None]:
         raise CliError(f"{type(e).__name__}: {e}") from None
     finally:
         warnings.showwarning = old
+
+
+def store_write_options(func):
+    """The ``--append`` and ``--force`` options of every command that writes a store."""
+    func = click.option("--force", is_flag=True, default=False, show_default=True,
+                        help="Overwrite an existing store; with --append, replace "
+                             "experiments of the same name.")(func)
+    return click.option("--append", is_flag=True, default=False, show_default=True,
+                        help="Add to an existing store, keeping its experiments.")(func)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"],

@@ -38,17 +38,17 @@ def _names(value: str | None) -> list[str] | None:
                    "own b0 first (the paper's two-stage way).")
 @click.option("--validate", type=float, default=None, metavar="FRACTION",
               help="Hold out this fraction of each experiment's end and report k-step-ahead "
-                   "prediction errors (k = 1..20) on it.")
+                   "prediction errors (k = 1..20) on it. Default: no hold-out.")
 @click.option("--experiments", default=None, metavar="A,B,...",
               help="Fit only these experiments of the store. Default: all.")
 @click.option("--top", type=int, default=10, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
-@click.option("--threads", type=int, default=2, show_default=True,
-              help="Worker threads for the searches.")
+@click.option("--jobs", type=int, default=2, show_default=True,
+              help="Worker processes for the searches (1: in this process).")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
         general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, threads: int, force: bool) -> None:
+        top: int, jobs: int, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -66,7 +66,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
         check_writable(out, force)
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
-                            validate=validate, top=top, threads=threads)
+                            validate=validate, top=top, jobs=jobs)
         result = identify(read_experiments(store, _names(experiments)), settings)
         result.save(out, force)
     click.echo(render(result.to_frame(), "text"), nl=False)

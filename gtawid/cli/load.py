@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import CliError, library_errors, main
+from . import CliError, library_errors, main, store_write_options
 from ..paper import load_paper
 from ..store import CSV_COLUMNS, load_csvs
 
@@ -25,11 +25,7 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
                 type=click.Path(dir_okay=False))
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
               help="The HDF5 store to write (required).")
-@click.option("--force", is_flag=True, default=False, show_default=True,
-              help="Overwrite an existing store; with --append, replace experiments "
-                   "of the same name.")
-@click.option("--append", is_flag=True, default=False, show_default=True,
-              help="Add to an existing store, keeping its experiments.")
+@store_write_options
 @click.option("--strict", is_flag=True, default=False, show_default=True,
               help="Make inputs outside the paper's permitted range (A, mm; "
                    "experiments/paper1996.toml) an error instead of a warning.")

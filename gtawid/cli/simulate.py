@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
+from . import library_errors, main, store_write_options
 from ..plant import PLANTS, read_excitation, simulate_experiments, summary_frame
 from ..store import UNITS, write_experiments
 
@@ -30,12 +30,8 @@ PAPER = "experiments/paper1996.toml"
               show_default="designed: gtawid excite --seed SEED",
               help="Inputs (current A, arc length mm, absolute, period 0.5 s) from a store "
                    "(its experiment 'excitation', else the first) or a .csv with columns "
-                   "t, current, arc_length, depression, width.")
-@click.option("--append", is_flag=True, default=False, show_default=True,
-              help="Add to an existing store, keeping its experiments.")
-@click.option("--force", is_flag=True, default=False, show_default=True,
-              help="Overwrite an existing store; with --append, replace experiments of "
-                   "the same name.")
+                   "t, current, arc_length (as gtawid excite --csv writes it).")
+@store_write_options
 def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
              noiseless: bool, excitation: str | None, append: bool, force: bool) -> None:
     """Emulate the welds of Table 1 and write them to a store (Section 8.2).
@@ -48,7 +44,7 @@ def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
     \b
       gtawid simulate --out store.h5
       gtawid simulate --out store.h5 --experiments 1,4 --noiseless --no-seam
-      gtawid excite --out design.h5 && gtawid simulate --excitation design.h5 --out s.h5
+      gtawid excite --csv design.csv && gtawid simulate --excitation design.csv --out s.h5
     """
     names = None if experiments.strip() == "all" else experiments.split(",")
     with library_errors():
