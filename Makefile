@@ -56,9 +56,10 @@ $(R)/reproduction.md: $(R)/models.json
 	@echo "== [4/7] Table 2 and Eq. 8 beside the paper"
 	$(GTAWID) report $< --out-dir $(R) --force > /dev/null
 
-$(R)/rga.md: $(R)/models.json
+$(R)/rga.md: $(R)/models.json $(R)/store.h5
 	@echo "== [5/7] static gains, relative gains, pairing"
-	$(GTAWID) rga $< --model all --format md --out $@ --force
+	$(GTAWID) rga $< --model all --format md --store $(R)/store.h5 --bootstrap 200 --seed $(SEED) \
+	  --out $@ --force
 
 $(R)/analysis.md: $(R)/models.json $(R)/store.h5
 	@echo "== [6/7] process characteristics (Section 7)"

@@ -22,7 +22,12 @@ from .fit import fit_lagged
 from .paper import Paper
 from .plant import simulate_experiments
 from .regressors import stack
-from .search import CRITERIA, Grid, choose, n_offsets, rss_table
+from .search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
+
+NAIVE_FTEST = "ftest-naive"
+"""A reference rule, not offered by ``gtawid fit``: the F-test procedure adding one lag at a
+time at ``alpha`` with no correction (``ftest_select(look_ahead=1, bonferroni=False)``)."""
+BENCH_CRITERIA = CRITERIA + (NAIVE_FTEST,)
 
 
 @dataclass(frozen=True)
@@ -87,7 +92,7 @@ class RecoveryResult:
 
 
 def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
-                       grid: Grid = Grid(), criteria: Sequence[str] = CRITERIA,
+                       grid: Grid = Grid(), criteria: Sequence[str] = BENCH_CRITERIA,
                        alpha: float = 0.05,
                        excitations: Sequence[str] = ("gbn", "multilevel")) -> RecoveryResult:
     """Run the recovery benchmark (module docstring).
@@ -101,7 +106,7 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
     grid : Grid
         The search grid.
     criteria : sequence of str
-        Criteria to compare on the same RSS tables.
+        Criteria to compare on the same RSS tables (:data:`BENCH_CRITERIA`).
     alpha : float
         F-test level.
     excitations : sequence of str
@@ -121,7 +126,10 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                 true_s = {i: (c.delay, c.order) for i, c in truth.outputs[out].channels.items()}
                 true_fit = fit_lagged(data, true_s)
                 for crit in criteria:
-                    flat, _ = choose(table, grid, data.n, n_offsets(data, "joint"), crit, alpha)
+                    k0 = n_offsets(data, "joint")
+                    flat, _ = (ftest_select(table, grid, data.n, k0, alpha, look_ahead=1,
+                                            bonferroni=False) if crit == NAIVE_FTEST else
+                               choose(table, grid, data.n, k0, crit, alpha))
                     s = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
                     f = fit_lagged(data, s)
                     for i in data.inputs:

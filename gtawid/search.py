@@ -28,7 +28,8 @@ Criteria on the RSS table (``n`` scored samples, ``p`` estimated parameters)::
     aic = n ln(RSS/n) + 2 p          bic = n ln(RSS/n) + p ln(n)
 
 and ``ftest``, the classical order test (the paper's, ref. 25) run as a procedure on the
-table, see :func:`ftest_select`.
+table (from single lags, growing with a look-ahead, Bonferroni-corrected), see
+:func:`ftest_select`. The recovery benchmark (:mod:`gtawid.recovery`) measures them.
 """
 
 from __future__ import annotations
@@ -326,8 +327,14 @@ def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
     return float(f), float(stats.f.sf(f, df1, df2))
 
 
-def _neighbours(s: tuple[int, ...], grid: Grid, grow: bool) -> list[tuple[int, ...]]:
-    """Structures one lag longer (grow) or shorter at either edge of one channel.
+LOOK_AHEAD = 4
+"""Lags an F-test growth may add at once (bridges up to three near-zero coefficients)."""
+
+
+def _moves(s: tuple[int, ...], grid: Grid, grow: bool, look_ahead: int = 1
+           ) -> list[tuple[int, ...]]:
+    """Structures ``k = 1..look_ahead`` lags longer (grow) or one lag shorter at either
+    edge of one channel.
 
     A structure is a flat tuple ``(d1, M1, d2, M2, ...)`` (M as the order, >= 1).
     """
@@ -335,7 +342,7 @@ def _neighbours(s: tuple[int, ...], grid: Grid, grow: bool) -> list[tuple[int, .
     for c in range(len(s) // 2):
         d, m = s[2 * c], s[2 * c + 1]
         if grow:
-            cands = [(d, m + 1), (d - 1, m + 1)]
+            cands = [c2 for k in range(1, look_ahead + 1) for c2 in ((d, m + k), (d - k, m + k))]
         else:
             cands = [(d, m - 1), (d + 1, m - 1)]
         for nd, nm in cands:
@@ -346,63 +353,80 @@ def _neighbours(s: tuple[int, ...], grid: Grid, grow: bool) -> list[tuple[int, .
     return out
 
 
-def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
-                 start: tuple[int, ...] | None = None) -> tuple[tuple[int, ...], list[dict]]:
-    """The F-test structure procedure on an RSS table.
+def _flat(ix: tuple) -> tuple[int, ...]:
+    """A table index ``(d1, M1-1, ...)`` as a flat structure ``(d1, M1, ...)``."""
+    return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
 
-    1. Start from the structure that minimizes BIC over the whole grid (an exhaustive,
-       consistent first guess, so the tests below never wander far).
-    2. Edge tests. A window ``d+1 .. d+M`` can grow by one lag at its left edge
-       (``d-1, M+1``) or right edge (``d, M+1``), and shrink by one at either edge. Every
-       one-lag move is a nested pair, tested with :func:`f_test` (one degree of freedom):
-       a. among all one-lag growths, take the most significant; accept it when its
-          p-value < ``alpha`` / (number of growths tried) (Bonferroni over the edges);
-       b. otherwise, among all one-lag shrinks, take the least significant removed lag;
-          accept the shrink when its p-value >= ``alpha``;
-       c. otherwise stop. A structure is never visited twice.
+
+def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
+                 start: tuple[int, ...] | None = None, look_ahead: int = LOOK_AHEAD,
+                 bonferroni: bool = True) -> tuple[tuple[int, ...], list[dict]]:
+    """The F-test structure procedure on an RSS table (the classical order test).
+
+    Every decision is an F-test of a model against one nested in it (:func:`f_test`),
+    the way the paper's ref. 25 increases an order while the increase is significant:
+
+    1. Start from one lag per channel: the pair of single lags (M = 1 each) with the
+       smallest RSS (``start`` overrides).
+    2. Grow. A window ``d+1 .. d+M`` grows at its right edge (``d, M+k``) or its left edge
+       (``d-k, M+k``) by ``k`` lags. For ``k = 1, 2, .. look_ahead`` in turn: of all
+       growths by ``k`` lags of all channels, take the most significant; accept it when
+       its p-value is below ``alpha`` / (number of those growths) (Bonferroni: the best of
+       several tests is not tested at ``alpha``) and go on from it; else try ``k + 1``.
+       A one-lag-at-a-time test stops at the first near-zero coefficient inside an effect
+       interval (the paper's b11 rows have several); the look-ahead steps over up to
+       ``look_ahead - 1`` of them, while the smallest significant ``k`` adds no more lags
+       than needed.
+    3. Otherwise shrink: of all one-lag shrinks at either edge, take the least significant
+       removed lag; accept when its p-value is at least ``alpha``.
+    4. Otherwise stop. A structure is never visited twice.
+
+    ``look_ahead=1, bonferroni=False`` is the naive rule (one lag at a time at ``alpha``),
+    kept for the recovery benchmark's comparison.
 
     Returns
     -------
     (tuple, list of dict)
-        The chosen flat structure ``(d1, M1, d2, M2, ...)`` and the tests made.
+        The chosen flat structure ``(d1, M1, d2, M2, ...)`` and the accepted moves, each
+        ``{"from", "to", "move", "p_value", "tests"}``.
     """
     pt = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
     def at(s):
         ix = tuple(v - 1 if i % 2 else v for i, v in enumerate(s))
         return float(rss[ix]), int(pt[ix])
     if start is None:
-        bic = information_criterion(rss, pt, n, "bic")
-        ix = np.unravel_index(int(np.argmin(bic)), rss.shape)
-        start = tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
-    cur, seen, log_ = start, {start}, []
+        singles = rss[(slice(None), 0) * (rss.ndim // 2)]
+        ix = np.unravel_index(int(np.argmin(singles)), singles.shape)
+        start = tuple(v for d in ix for v in (int(d), 1))
+    cur, seen, log_ = tuple(start), {tuple(start)}, []
     while True:
         r0, p0 = at(cur)
-        moved = False
-        grows = [g for g in _neighbours(cur, grid, True) if g not in seen]
-        tests = []
-        for g in grows:
-            r1, p1 = at(g)
-            if n - p1 > 0:
-                tests.append((f_test(r0, r1, p0, p1, n)[1], g))
-        if tests:
-            pv, g = min(tests)
-            if pv < alpha / len(tests):
-                log_.append({"from": cur, "to": g, "move": "grow", "p_value": pv})
-                cur, moved = g, True
-        if not moved:
+        move = None
+        for k in range(1, look_ahead + 1):          # the fewest lags that are significant
             tests = []
-            for s in _neighbours(cur, grid, False):
-                if s in seen:
-                    continue
-                r1, p1 = at(s)
-                tests.append((f_test(r1, r0, p1, p0, n)[1], s))
+            for g in _moves(cur, grid, True, k):
+                r1, p1 = at(g)
+                if g not in seen and p1 - p0 == k and n - p1 > 0:
+                    tests.append((f_test(r0, r1, p0, p1, n)[1], g))
+            if tests:
+                pv, g = min(tests)
+                if pv < (alpha / len(tests) if bonferroni else alpha):
+                    move = {"move": "grow", "to": g, "p_value": pv, "tests": len(tests)}
+                    break
+        if move is None:
+            tests = []
+            for s in _moves(cur, grid, False):
+                if s not in seen:
+                    r1, p1 = at(s)
+                    tests.append((f_test(r1, r0, p1, p0, n)[1], s))
             if tests:
                 pv, s = max(tests)
                 if pv >= alpha:
-                    log_.append({"from": cur, "to": s, "move": "shrink", "p_value": pv})
-                    cur, moved = s, True
-        if not moved:
+                    move = {"move": "shrink", "to": s, "p_value": pv, "tests": len(tests)}
+        if move is None:
             return cur, log_
+        log_.append({"from": cur, **move})
+        cur = move["to"]
         seen.add(cur)
 
 
@@ -507,8 +531,7 @@ def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
         return ftest_select(rss, grid, n, n_off, alpha)
     pt = n_params_table(grid, rss.ndim // 2, n_off)
     vals = information_criterion(rss, np.broadcast_to(pt, rss.shape), n, criterion)
-    ix = np.unravel_index(int(np.argmin(vals)), rss.shape)
-    return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix)), []
+    return _flat(np.unravel_index(int(np.argmin(vals)), rss.shape)), []
 
 
 def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,

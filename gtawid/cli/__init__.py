@@ -64,6 +64,16 @@ def store_write_options(func):
                         help="Add to an existing store, keeping its experiments.")(func)
 
 
+def grid_options(func):
+    """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``."""
+    func = click.option("--alpha", type=float, default=0.05, show_default=True,
+                        help="Significance level of the F-tests (--criterion ftest).")(func)
+    func = click.option("--max-order", type=int, default=15, show_default=True,
+                        help="Largest order M per input channel, samples.")(func)
+    return click.option("--max-delay", type=int, default=25, show_default=True,
+                        help="Largest delay d per input channel, samples.")(func)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
 @click.version_option(__version__, prog_name="gtawid")

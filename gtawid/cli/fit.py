@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
+from . import grid_options, library_errors, main
 from ..identify import Settings, identify
 from ..search import CRITERIA, DEFAULT_CRITERION, Grid
 from ..store import read_experiments
@@ -23,12 +23,7 @@ def _names(value: str | None) -> list[str] | None:
               show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test run from the BIC optimum (README).")
-@click.option("--alpha", type=float, default=0.05, show_default=True,
-              help="Significance level of the F-tests (--criterion ftest).")
-@click.option("--max-delay", type=int, default=25, show_default=True,
-              help="Largest delay d per input channel, samples.")
-@click.option("--max-order", type=int, default=15, show_default=True,
-              help="Largest order M per input channel, samples.")
+@grid_options
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
 @click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",

@@ -4,23 +4,18 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
+from . import grid_options, library_errors, main
 from ..files import check_writable, write_text
 from ..paper import load_paper
-from ..recovery import recovery_benchmark
-from ..search import CRITERIA, Grid
+from ..recovery import BENCH_CRITERIA, recovery_benchmark
+from ..search import Grid
 from ..tables import render
 
 
 @main.command()
 @click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
-@click.option("--max-delay", type=int, default=25, show_default=True,
-              help="Largest delay per channel, samples.")
-@click.option("--max-order", type=int, default=15, show_default=True,
-              help="Largest order per channel, samples.")
-@click.option("--alpha", type=float, default=0.05, show_default=True,
-              help="F-test significance level (criterion ftest).")
+@grid_options
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Write the Markdown report here.")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
@@ -28,7 +23,8 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
              force: bool) -> None:
     """Simulate the six Table 2 models over SEEDS seeds and score every criterion.
 
-    Reports, per criterion (bic, aic, ftest), the share of channels whose delay and
+    Reports, per excitation kind (gbn, the default; multilevel, the paper's) and per
+    criterion (bic, aic, ftest, and the naive one-lag-at-a-time F-test for reference), the share of channels whose delay and
     order are recovered exactly, the share of exact delays, and the static gain error
     against least squares on the true structure.
     """
@@ -36,7 +32,7 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
         if out:
             check_writable(out, force)
         res = recovery_benchmark(load_paper(), range(seeds), grid=Grid(max_delay, max_order),
-                                 criteria=CRITERIA, alpha=alpha)
+                                 criteria=BENCH_CRITERIA, alpha=alpha)
         if out:
             write_text(out, res.to_markdown(), force)
     click.echo(render(res.to_frame(), "text"), nl=False)
