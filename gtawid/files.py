@@ -69,10 +69,18 @@ def atomic_output(path: str | os.PathLike, force: bool = False,
             newline = "" if "b" not in mode else None
             with open(tmp, mode, newline=newline) as fh:
                 yield fh
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _umask() -> int:
+    """The process's file mode creation mask (read without changing it for long)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_text(path: str | os.PathLike, text: str, force: bool = False) -> Path:

@@ -15,7 +15,7 @@ import json
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from test_rga import simulated_case
+from helpers import simulated_case
 
 from gtawid import OUTPUTS
 from gtawid.analysis import (HORIZONS, ChannelAnalysis, analyze, analyze_channels,

@@ -12,28 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from helpers import assert_user_error, run
 from numpy.testing import assert_array_equal
 
-from gtawid.cli import main
 from gtawid.paper import load_paper
 from gtawid.store import read_csv, read_experiments
 
 BAD = Path(__file__).parent / "data" / "bad"
-
-
-def run(*args: str):
-    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
-
-
-def assert_user_error(result, *fragments: str) -> None:
-    """Exit 2, one line on stderr naming the problem, no traceback."""
-    assert result.exit_code == 2, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
-    assert "Traceback" not in result.output
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 def write_csv(path: Path, n: int = 24, seed: int = 0,

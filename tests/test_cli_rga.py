@@ -10,8 +10,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_cli_load import assert_user_error, run
-from test_rga import simulated_case
+from helpers import assert_user_error, run, simulated_case
 
 from gtawid.rga import run_rga
 

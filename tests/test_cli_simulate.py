@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 from numpy.testing import assert_array_equal
-from test_cli_load import assert_user_error, run
+from helpers import assert_user_error, run
 
 from gtawid.excitation import ExcitationSpec, design_excitation
 from gtawid.paper import load_paper

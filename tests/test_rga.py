@@ -6,7 +6,7 @@ Oracles: the paper's printed Phi -> Lambda pair and pairing (Section 7, via
 relative gains from cofactors (numpy determinants of the minors) and from np.linalg.inv;
 the delta-method intervals against a residual bootstrap on simulated data.
 
-:func:`simulated_case` (also used by the analysis and CLI tests) writes a store of
+:func:`helpers.simulated_case` (also used by the analysis and CLI tests) writes a store of
 simulated welds and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_output`.
 """
 
@@ -15,10 +15,10 @@ from __future__ import annotations
 import itertools
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import TRUTH, simulate, simulated_case, true_model
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -26,68 +26,13 @@ from numpy.testing import assert_allclose
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.fit import fit_output
-from gtawid.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.model import ModelSet
 from gtawid.paper import load_paper
 from gtawid.rga import (analyze_gains, analyze_model, bootstrap_intervals,
                         bootstrap_static_gains, delta_intervals, gain_covariance,
                         gain_selector, input_half_ranges, niederlinski_index,
                         normalized_gain, pairing, parse_phi, read_parameter_covariances,
                         refit_outputs, relative_gain_array, run_rga, static_gain)
-from gtawid.store import Experiment, write_experiments
-
-OP = {"current": 120.0, "arc_length": 3.0}
-
-# The simulated plant: {output: {input: (delay, coefficients)}}, intercepts, noise sigma.
-# Phi = [[0.12, -0.3], [0.3, 4.0]]: lambda11 = 0.48 / 0.57 = 0.842, a clear pairing.
-TRUTH = {"depression": {"current": (3, (0.04, 0.06, 0.02)), "arc_length": (4, (-0.3,))},
-         "width": {"current": (2, (0.2, 0.1)), "arc_length": (3, (4.0,))}}
-B0 = {"depression": 9.0, "width": 140.0}
-NOISE = {"depression": 0.3, "width": 2.0}
-
-
-def true_model() -> MAModel:
-    return MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
-                                   intercept=B0[o]) for o, ch in TRUTH.items()})
-
-
-def simulate(name: str, n: int, rng: np.random.Generator, noise: float = 1.0,
-             unmeasured: int = 6) -> Experiment:
-    """One weld: random steps held 3 samples inside the permitted range, noisy outputs."""
-    hold = 3
-    cur = np.repeat(rng.choice([-15.0, -5.0, 5.0, 15.0], n // hold + 1), hold)[:n]
-    arc = np.repeat(rng.choice([-2.0, -0.7, 0.7, 2.0], n // hold + 1), hold)[:n]
-    u = np.vstack([cur, arc])
-    y = true_model().predict(u)
-    y += noise * np.array([[NOISE[o]] for o in OUTPUTS]) * rng.normal(size=y.shape)
-    measured = np.ones(y.shape, dtype=bool)
-    measured[:, :unmeasured] = False
-    y[~measured] = np.nan
-    op = np.array([[OP[i]] for i in INPUTS])
-    return Experiment(name, 0.5, u + op, y, measured, np.arange(n) * 0.5,
-                      operating_point=OP)
-
-
-def fit_models(experiments: list[Experiment]) -> dict:
-    """models.json content: one model per experiment and the pooled ``general``."""
-    structure = {o: {u: (d, len(c)) for u, (d, c) in ch.items()} for o, ch in TRUTH.items()}
-    groups = {e.name: [e] for e in experiments}
-    groups["general"] = experiments
-    return {"format": "gtawid.models/1", "operating_point": OP,
-            "models": {name: {"experiments": [e.name for e in exps],
-                              "outputs": {o: fit_output(exps, o, structure[o]).to_dict()
-                                          for o in OUTPUTS}}
-                       for name, exps in groups.items()}}
-
-
-def simulated_case(tmp_path: Path, names=("1", "2"), n: int = 150, seed: int = 0,
-                   noise: float = 1.0) -> tuple[Path, Path, list[Experiment]]:
-    """Write ``store.h5`` and ``models.json`` into ``tmp_path``; return their paths."""
-    rng = np.random.default_rng(seed)
-    exps = [simulate(nm, n, rng, noise) for nm in names]
-    store = write_experiments(tmp_path / "store.h5", exps)
-    models = tmp_path / "models.json"
-    models.write_text(json.dumps(fit_models(exps)))
-    return store, models, exps
 
 
 # --------------------------------------------------------------------------- the paper

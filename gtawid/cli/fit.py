@@ -66,4 +66,4 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
         result.save(out, force)
     click.echo(render(result.to_frame(), "text"), nl=False)
     click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
-               f"-> {out}")
+               f"-> {out}", err=True)

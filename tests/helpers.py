@@ -1,0 +1,102 @@
+"""Helpers shared by several test modules (imported as ``from helpers import ...``).
+
+- :func:`run` and :func:`assert_user_error`: invoke the ``gtawid`` CLI through
+  :class:`click.testing.CliRunner` and check the one-line user error (exit code 2).
+- :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
+  and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_output` on the true
+  structure (used by the RGA, analysis and CLI tests).
+- :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
+  model as a :class:`gtawid.model.ModelSet` (used by the report tests).
+
+Every random draw comes from ``np.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.cli import main
+from gtawid.fit import fit_output
+from gtawid.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.paper import Paper
+from gtawid.store import Experiment, write_experiments
+
+
+def run(*args: str):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def assert_user_error(result, *fragments: str) -> None:
+    """Exit 2, one line on stderr naming the problem, no traceback."""
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
+    assert "Traceback" not in result.output
+    for f in fragments:
+        assert f in lines[0], lines[0]
+
+
+OP = {"current": 120.0, "arc_length": 3.0}
+
+# The simulated plant: {output: {input: (delay, coefficients)}}, intercepts, noise sigma.
+# Phi = [[0.12, -0.3], [0.3, 4.0]]: lambda11 = 0.48 / 0.57 = 0.842, a clear pairing.
+TRUTH = {"depression": {"current": (3, (0.04, 0.06, 0.02)), "arc_length": (4, (-0.3,))},
+         "width": {"current": (2, (0.2, 0.1)), "arc_length": (3, (4.0,))}}
+B0 = {"depression": 9.0, "width": 140.0}
+NOISE = {"depression": 0.3, "width": 2.0}
+
+
+def true_model() -> MAModel:
+    return MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
+                                   intercept=B0[o]) for o, ch in TRUTH.items()})
+
+
+def simulate(name: str, n: int, rng: np.random.Generator, noise: float = 1.0,
+             unmeasured: int = 6) -> Experiment:
+    """One weld: random steps held 3 samples inside the permitted range, noisy outputs."""
+    hold = 3
+    cur = np.repeat(rng.choice([-15.0, -5.0, 5.0, 15.0], n // hold + 1), hold)[:n]
+    arc = np.repeat(rng.choice([-2.0, -0.7, 0.7, 2.0], n // hold + 1), hold)[:n]
+    u = np.vstack([cur, arc])
+    y = true_model().predict(u)
+    y += noise * np.array([[NOISE[o]] for o in OUTPUTS]) * rng.normal(size=y.shape)
+    measured = np.ones(y.shape, dtype=bool)
+    measured[:, :unmeasured] = False
+    y[~measured] = np.nan
+    op = np.array([[OP[i]] for i in INPUTS])
+    return Experiment(name, 0.5, u + op, y, measured, np.arange(n) * 0.5,
+                      operating_point=OP)
+
+
+def fit_models(experiments: list[Experiment]) -> dict:
+    """models.json content: one model per experiment and the pooled ``general``."""
+    structure = {o: {u: (d, len(c)) for u, (d, c) in ch.items()} for o, ch in TRUTH.items()}
+    groups = {e.name: [e] for e in experiments}
+    groups["general"] = experiments
+    return {"format": "gtawid.models/1", "operating_point": OP,
+            "models": {name: {"experiments": [e.name for e in exps],
+                              "outputs": {o: fit_output(exps, o, structure[o]).to_dict()
+                                          for o in OUTPUTS}}
+                       for name, exps in groups.items()}}
+
+
+def simulated_case(tmp_path: Path, names=("1", "2"), n: int = 150, seed: int = 0,
+                   noise: float = 1.0) -> tuple[Path, Path, list[Experiment]]:
+    """Write ``store.h5`` and ``models.json`` into ``tmp_path``; return their paths."""
+    rng = np.random.default_rng(seed)
+    exps = [simulate(nm, n, rng, noise) for nm in names]
+    store = write_experiments(tmp_path / "store.h5", exps)
+    models = tmp_path / "models.json"
+    models.write_text(json.dumps(fit_models(exps)))
+    return store, models, exps
+
+
+def paper_model_set(paper: Paper) -> ModelSet:
+    """Table 2's individual models (corrected, named "1".."6") plus Eq. 8 as "general"."""
+    return ModelSet(models={**paper.individual, "general": paper.general},
+                    operating_point=dict(paper.operating_point))
