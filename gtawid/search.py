@@ -96,7 +96,21 @@ class Grid:
 
 # ----------------------------------------------------------------------------- RSS table
 
-def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
+def _buffer(work: dict | None, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """An uninitialized float array of ``shape``, reused from ``work`` when it fits.
+
+    The blocks are about 1.5 MB: allocating them afresh maps new pages from the system
+    each time, and touching those costs more than the arithmetic done in them.
+    """
+    if work is None:
+        return np.empty(shape)
+    buf = work.get(name)
+    if buf is None or buf.shape != shape:
+        buf = work[name] = np.empty(shape)
+    return buf
+
+
+def _nested_chains(S: np.ndarray, grid: Grid, work: dict | None = None) -> np.ndarray:
     """RSS of the last channel's windows on a batch of Schur complements.
 
     ``S`` has shape (B, L+1, L+1): the last channel's L lags, then y. Returns
@@ -106,7 +120,8 @@ def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
     factored ``R R'`` (Cholesky, Crout order, vectorized over the batch, which is laid
     out last so that every step is one pass over contiguous memory); the y row of ``R``
     gives ``RSS(M) = S_yy - sum_{j<=M} R[y, j]^2`` for all M at once. The y pivot itself
-    is never needed, so an exact fit (nothing of y left) factors as well.
+    is never needed, so an exact fit (nothing of y left) factors as well. ``work`` holds
+    buffers reused from call to call.
     """
     L, m = grid.max_lag, grid.max_order
     S = np.ascontiguousarray(S)
@@ -114,14 +129,14 @@ def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
     s0, s1, s2 = S.strides
     # W[p, q, b, d] = S[b, d+p, d+q] for the lags and S[b, d+p, y] in row/column m: the
     # diagonal blocks are strided views of S, copied once into the batch-last layout.
-    W = np.empty((m + 1, m + 1, n_b, n_d))
+    W = _buffer(work, "W", (m + 1, m + 1, n_b, n_d))
     W[:m, :m] = as_strided(S, (m, m, n_b, n_d), (s1, s2, s0, s1 + s2), writeable=False)
     ycol = as_strided(S[:, :, L:], (m, n_b, n_d), (s1, s0, s1), writeable=False)
     W[:m, m] = ycol
     W[m, :m] = ycol
     W[m, m] = S[:, L, L][:, None]
     W = W.reshape(m + 1, m + 1, n_b * n_d)
-    R = np.empty((m + 1, m, W.shape[2]))
+    R = _buffer(work, "R", (m + 1, m, W.shape[2]))
     for j in range(m):
         acc = W[j:, j] - np.einsum("ikb,kb->ib", R[j:, :j], R[j, :j]) if j else W[:, 0]
         if not np.all(acc[0] > 1e-13):
@@ -135,7 +150,8 @@ def _nested_chains(S: np.ndarray, grid: Grid) -> np.ndarray:
     return rss.transpose(1, 2, 0)
 
 
-def _schur_order(G: np.ndarray, grid: Grid, m: int) -> np.ndarray:
+def _schur_order(G: np.ndarray, grid: Grid, m: int, work: dict | None = None
+                 ) -> np.ndarray:
     """Partial the first channel's windows of order ``m`` (every delay) out of ``G``.
 
     ``G`` has the first channel's L lag columns first, then the rest. Returns
@@ -151,7 +167,9 @@ def _schur_order(G: np.ndarray, grid: Grid, m: int) -> np.ndarray:
     except np.linalg.LinAlgError:
         raise SearchError("the lag columns are singular: an input does not excite "
                           "enough (constant, too few level changes)") from None
-    return G[np.ix_(rest, rest)][None] - np.matmul(gwr.transpose(0, 2, 1), sol)
+    out = _buffer(work, "S", (w.shape[0], rest.size, rest.size))
+    np.matmul(gwr.transpose(0, 2, 1), sol, out=out)
+    return np.subtract(G[np.ix_(rest, rest)][None], out, out=out)
 
 
 def _table_from_gram(G: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
@@ -164,10 +182,11 @@ def _table_from_gram(G: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
     if n_inputs == 1:
         return _nested_chains(G[None], grid)[0]
     out = np.empty(shape * n_inputs)
+    work: dict = {}
     for m in range(1, grid.max_order + 1):
-        S = _schur_order(G, grid, m)                                     # (D+1, R, R)
+        S = _schur_order(G, grid, m, work)                               # (D+1, R, R)
         if n_inputs == 2:
-            out[:, m - 1] = _nested_chains(S, grid)
+            out[:, m - 1] = _nested_chains(S, grid, work)
         else:
             for d in range(shape[0]):
                 out[d, m - 1] = _table_from_gram(S[d], n_inputs - 1, grid)
