@@ -50,7 +50,7 @@ $(R)/store.h5: $(R)/excitation.csv
 
 $(R)/models.json: $(R)/store.h5
 	@echo "== [3/7] structure search and fits (individual + general)"
-	$(GTAWID) fit $< --out $@ --force > $(R)/fit.txt
+	$(GTAWID) fit $< --out $@ --report $(R)/diagnostics.md --force > $(R)/fit.txt
 
 $(R)/reproduction.md: $(R)/models.json
 	@echo "== [4/7] Table 2 and Eq. 8 beside the paper"

@@ -24,6 +24,10 @@ class SearchError(GtawidError):
     """A structure search cannot be run on the given data and grid."""
 
 
+class PlantError(GtawidError):
+    """Bad arguments to the plant (experiments, plant kind, seed, excitation)."""
+
+
 class AnalysisError(GtawidError):
     """A model cannot be analysed as asked (singular gain matrix, unknown model, ...)."""
 

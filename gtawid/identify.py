@@ -159,6 +159,45 @@ class Identification:
         """Write ``models.json`` atomically."""
         return write_json(path, self.to_dict(), force)
 
+    def diagnostics_frame(self) -> pd.DataFrame:
+        """One row per model and output: whiteness, input-residual correlation, validation."""
+        rows = []
+        for name, m in self.models.items():
+            for out, r in m.outputs.items():
+                dg = r.diagnostics
+                row = {"model": name, "output": out, "n_samples": r.fit.n_samples,
+                       "sigma": r.fit.sigma, "ljung_box_p": dg.ljung_box_pvalue,
+                       "xcorr_bound": dg.xcorr_bound}
+                for inp in r.fit.model.inputs:
+                    row[f"xcorr_{inp}"] = dg.xcorr_max[inp]
+                    row[f"lag_{inp}"] = dg.xcorr_lag[inp]
+                if dg.validation is not None:
+                    row["validation_rms"] = dg.validation["rms"][0]
+                rows.append(row)
+        return pd.DataFrame(rows)
+
+    def to_markdown(self, top: int = 5) -> str:
+        """Diagnostics and the ranked candidates of every model, as Markdown."""
+        from .tables import render
+
+        s = self.settings
+        out = ["# Structure search and diagnostics", "",
+               f"Grid: delays 0..{s.grid.max_delay}, orders 1..{s.grid.max_order} per input "
+               f"({self.n_structures:,} structures scored); criterion {s.criterion}"
+               + (f" (alpha {s.alpha})" if s.criterion == "ftest" else "")
+               + f"; general-model offsets {s.offsets}.", "",
+               "## Residual diagnostics", "",
+               "Ljung-Box p-value of the residuals (smallest over the experiments; small: "
+               "not white), the largest |corr(e(k), u(k-m))| over m = 0..20 per input and "
+               "the lag where it is, beside the 95 % band 1.96/sqrt(n).", "",
+               render(self.diagnostics_frame(), "md"), "",
+               f"## Top {top} candidates per model and output (ranked by "
+               f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
+        for name, m in self.models.items():
+            for o, r in m.outputs.items():
+                out += [f"### {name}, {o}", "", render(r.search.top(top), "md"), ""]
+        return "\n".join(out)
+
     def to_frame(self) -> pd.DataFrame:
         """One row per model, output and input channel."""
         rows = []

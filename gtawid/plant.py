@@ -37,17 +37,13 @@ import numpy as np
 import pandas as pd
 
 from . import INPUTS, OUTPUTS
-from .errors import GtawidError, GtawidWarning
+from .errors import GtawidWarning, PlantError
 from .model import MAModel
 from .paper import Paper, SeamProfile
 from .store import Experiment, read_csv, read_experiments
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
-
-
-class PlantError(GtawidError):
-    """Bad arguments to the plant (experiments, plant kind, seed, excitation)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from . import grid_options, library_errors, main
+from ..files import check_writable, write_text
 from ..identify import Settings, identify
 from ..search import CRITERIA, DEFAULT_CRITERION, Grid
 from ..store import read_experiments
@@ -40,10 +41,13 @@ def _names(value: str | None) -> list[str] | None:
               help="Ranked candidate structures kept per output in models.json.")
 @click.option("--jobs", type=int, default=2, show_default=True,
               help="Worker processes for the searches (1: in this process).")
-@click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the diagnostics and the ranked candidates as Markdown here. "
+                   "Default: none.")
+@click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
         general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, jobs: int, force: bool) -> None:
+        top: int, jobs: int, report_path: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -56,14 +60,16 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
     """
     with library_errors():
-        from ..files import check_writable
-
         check_writable(out, force)
+        if report_path:
+            check_writable(report_path, force)
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs)
         result = identify(read_experiments(store, _names(experiments)), settings)
         result.save(out, force)
+        if report_path:
+            write_text(report_path, result.to_markdown(), force)
     click.echo(render(result.to_frame(), "text"), nl=False)
     click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
                f"-> {out}", err=True)

@@ -1,0 +1,103 @@
+"""CLI tests of the ``gtawid`` group: version, help of every command, README coverage.
+
+Oracles: pyproject.toml (the version), the click command objects themselves (the options
+each ``--help`` must describe), and README.md at the repository root.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+import click
+import pytest
+from helpers import run
+
+from gtawid import __version__
+from gtawid.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def listed_commands() -> list[str]:
+    """The command names of the ``Commands:`` section of ``gtawid --help``."""
+    r = run("--help")
+    assert r.exit_code == 0, r.output
+    section = r.stdout.split("\nCommands:\n", 1)[1]
+    return [line.split()[0] for line in section.splitlines() if line.startswith("  ")]
+
+
+COMMANDS = sorted(main.commands)
+
+
+def test_version_is_the_one_in_pyproject():
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    r = run("--version")
+    assert r.exit_code == 0
+    assert r.stdout == f"gtawid, version {version}\n"
+    assert __version__ == version
+
+
+def test_help_lists_every_command():
+    assert listed_commands() == COMMANDS
+    assert {"fit", "report", "recovery", "simulate"} <= set(COMMANDS)
+
+
+def option_cases():
+    """(command, option) for every option that takes a value and is not required."""
+    for name in COMMANDS:
+        for p in main.commands[name].params:
+            if isinstance(p, click.Option) and not p.is_flag and not p.required:
+                yield name, p.name
+
+
+# Options with no default value whose help does not say so ("Default: none." as the other
+# commands write it).
+NO_DEFAULT_STATED = {("report", "out_dir"), ("recovery", "out")}
+
+
+def _case(name, opt):
+    marks = ([pytest.mark.xfail(strict=True, reason="BUG: the option's help does not state "
+                                "its default (e.g. 'Default: none.')")]
+             if (name, opt) in NO_DEFAULT_STATED else [])
+    return pytest.param(name, opt, marks=marks, id=f"{name}--{opt}")
+
+
+def normal(text: str) -> str:
+    return re.sub(r"\s+", " ", text).strip()
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_every_command_has_help(name):
+    r = run(name, "--help")
+    assert r.exit_code == 0, r.output
+    assert re.match(rf"Usage: \S+ {name} ", r.stdout), r.stdout
+    doc = main.commands[name].help
+    assert doc and normal(doc.split("\n\n")[0]) in normal(r.stdout)
+
+
+@pytest.mark.parametrize("name, opt", [_case(*c) for c in option_cases()])
+def test_every_option_help_states_its_default(name, opt):
+    cmd = main.commands[name]
+    param = next(p for p in cmd.params if p.name == opt)
+    ctx = click.Context(cmd, info_name=name, parent=click.Context(main, info_name="gtawid"))
+    names, text = param.get_help_record(ctx)
+    assert re.search(r"\[default: [^]]+\]|Default: ", text), f"{names}: {text}"
+    assert normal(text) in normal(run(name, "--help").stdout)     # and --help shows it
+
+
+def test_every_command_is_in_the_readme():
+    readme = ROOT / "README.md"
+    if not readme.is_file():
+        pytest.skip("README.md does not exist yet")
+    text = readme.read_text()
+    missing = [c for c in COMMANDS if not re.search(rf"gtawid {c}\b", text)]
+    assert not missing, f"README.md does not name: {missing}"
+
+
+def test_unknown_command_exits_2():
+    r = run("frobnicate")
+    assert r.exit_code == 2
+    assert "No such command 'frobnicate'" in r.stderr
+    assert "Traceback" not in r.output
