@@ -85,7 +85,8 @@ class RecoveryResult:
                 f"Six Table 2 models simulated with Table 2 noise, {len(self.seeds)} seeds "
                 f"(each its own excitation of each kind), grid max_delay "
                 f"{self.grid.max_delay}, max_order {self.grid.max_order}; "
-                f"{len(self.seeds) * 24} channels per excitation and criterion. Gain "
+                f"{len(self.records) // max(1, self.records.groupby(['excitation', 'criterion']).ngroups)}"
+                " channels per excitation and criterion. Gain "
                 "error: |phi(chosen) - phi(LS on the true structure)| / |phi(true)|.\n\n" + render(self.to_frame(), "md") +
                 "\nExact structure % per channel:\n\n" + render(self.by_channel(), "md") +
                 f"\nBest: **{self.best()}**.\n")

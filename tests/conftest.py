@@ -14,6 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Property tests draw their examples deterministically: the same run every time, in CI too.
+settings.register_profile("gtawid", derandomize=True, deadline=None, print_blob=True)
+settings.load_profile("gtawid")
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.model import Channel, MAModel, OutputModel
@@ -159,3 +164,12 @@ def brute_design(experiments: Sequence[Experiment], output: str,
             shift = base[exp.name] if offsets == "individual" else 0.0
             ys.append(exp.outputs[j_out, k] - shift)
     return np.array(ys), np.array(xs)
+
+
+@pytest.fixture(autouse=True)
+def _no_global_numpy_rng():
+    """Fail a test that draws from numpy's global random state (every draw must be seeded)."""
+    before = np.random.get_state()[1].copy()
+    yield
+    after = np.random.get_state()[1]
+    assert np.array_equal(before, after), "the test touched numpy's global random state"

@@ -58,8 +58,9 @@ def test_fit_writes_models_json(good_store, tmp_path):
     out = tmp_path / "models.json"
     r = gtawid("fit", good_store, "--out", out, *SMALL)
     assert r.exit_code == 0, r.output
-    assert r.stdout.splitlines()[-1].startswith("1,350 structures scored in ")
-    assert r.stdout.rstrip().endswith(f"-> {out}")
+    assert r.stderr.splitlines()[-1].startswith("1,350 structures scored in ")
+    assert r.stderr.rstrip().endswith(f"-> {out}")
+    assert "structures scored" not in r.stdout        # stdout holds only the table
     assert "arc_length" in r.stdout and "general" in r.stdout
     want = identify(read_experiments(good_store), Settings(grid=Grid(4, 3)))
     doc = json.loads(out.read_text())

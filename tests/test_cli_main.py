@@ -54,7 +54,7 @@ def option_cases():
 
 # Options with no default value whose help does not say so ("Default: none." as the other
 # commands write it).
-NO_DEFAULT_STATED = {("report", "out_dir"), ("recovery", "out")}
+NO_DEFAULT_STATED: set[tuple[str, str]] = set()
 
 
 def _case(name, opt):

@@ -99,7 +99,7 @@ def test_3x3_pairing_finds_a_permuted_diagonal():
 
 well_conditioned = st.integers(2, 4).flatmap(lambda n: st.lists(
     st.floats(-3, 3, allow_nan=False), min_size=n * n, max_size=n * n).map(
-    lambda v: np.array(v).reshape(n, n) + 4 * np.eye(n)))
+    lambda v: np.array(v).reshape(n, n) + 4 * n * np.eye(n)))   # diagonally dominant
 
 
 @settings(max_examples=40, deadline=None)

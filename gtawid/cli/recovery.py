@@ -17,7 +17,7 @@ from ..tables import render
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
 @grid_options
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="Write the Markdown report here.")
+              help="Write the Markdown report here. Default: none (print only).")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
 def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str | None,
              force: bool) -> None:

@@ -13,7 +13,8 @@ from ..report import reproduction_report
 @main.command()
 @click.argument("models", type=click.Path(dir_okay=False))
 @click.option("--out-dir", type=click.Path(file_okay=False), default=None,
-              help="Write table2_<output>.csv/.md/.tex and reproduction.md here.")
+              help="Write table2_<output>.csv/.md/.tex and reproduction.md here. Default: none "
+                   "(print only).")
 @click.option("--force", is_flag=True, help="Overwrite existing files in --out-dir.")
 def report(models: str, out_dir: str | None, force: bool) -> None:
     """Set the fitted models of MODELS (models.json) beside Table 2 and Eq. 8.
