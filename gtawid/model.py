@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DataFileError
+from .errors import DataFileError, GtawidError
 from .files import write_json
 
 MODELS_FORMAT = "gtawid.models/1"
@@ -40,6 +40,12 @@ def _number(x: Any, where: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         raise DataFileError(f"{where}: expected a finite number, got {x!r}")
     return float(x)
+
+
+def _count(x: Any, where: str) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+        raise DataFileError(f"{where}: expected an int >= 0, got {x!r}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -61,10 +67,10 @@ class Channel:
     coefficients: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        if int(self.delay) != self.delay or self.delay < 0:
-            raise ValueError(f"delay must be an int >= 0, got {self.delay}")
-        if int(self.order) != self.order or self.order < 1:
-            raise ValueError(f"order must be an int >= 1, got {self.order}")
+        if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
+            raise ValueError(f"delay must be an int >= 0, got {self.delay!r}")
+        if isinstance(self.order, bool) or int(self.order) != self.order or self.order < 1:
+            raise ValueError(f"order must be an int >= 1, got {self.order!r}")
         object.__setattr__(self, "delay", int(self.delay))
         object.__setattr__(self, "order", int(self.order))
         object.__setattr__(self, "coefficients", tuple(float(c) for c in self.coefficients))
@@ -142,8 +148,8 @@ class OutputModel:
         """``b0`` for ``experiment`` (the only one when the intercept is a number)."""
         if isinstance(self.intercept, Mapping):
             if experiment not in self.intercept:
-                raise KeyError(f"no intercept for experiment {experiment!r}; "
-                               f"have {sorted(self.intercept)}")
+                raise GtawidError(f"no intercept for experiment {experiment!r}; "
+                                  f"have {sorted(self.intercept)}")
             return float(self.intercept[experiment])
         return float(self.intercept)
 
@@ -191,7 +197,7 @@ class OutputModel:
                              for k, v in chans.items()},
                    intercept=icpt,
                    sigma=None if sigma is None else _number(sigma, f"{where}.sigma"),
-                   n_samples=None if n is None else int(_number(n, f"{where}.n_samples")),
+                   n_samples=None if n is None else _count(n, f"{where}.n_samples"),
                    criterion=d.get("criterion"))
 
 

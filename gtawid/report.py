@@ -64,8 +64,7 @@ def table2_frame(models: ModelSet, paper: Paper, output: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def equation(model: OutputModel, output: str, digits: int = 4,
-             offsets: str = "b0") -> str:
+def equation(model: OutputModel, output: str, digits: int = 4) -> str:
     """An output model written out as the paper writes Eq. 8.
 
     Examples
@@ -83,7 +82,7 @@ def equation(model: OutputModel, output: str, digits: int = 4,
     text = f"{SYMBOLS.get(output, output)}'(k) = "
     for n, (c, t) in enumerate(terms):
         mag = format_value(abs(c), digits)
-        sign = ("- " if c < 0 else "") if n == 0 else (" - " if c < 0 else " + ")
+        sign = ("-" if c < 0 else "") if n == 0 else (" - " if c < 0 else " + ")
         text += f"{sign}{mag} {t}"
     return text + " + e(k)"
 

@@ -73,11 +73,16 @@ def to_csv(df: pd.DataFrame, digits: int = 10) -> str:
     return buf.getvalue()
 
 
+_TEX = {"\\": "\\textbackslash{}", "_": "\\_", "%": "\\%", "&": "\\&", "#": "\\#",
+        "$": "\\$", "{": "\\{", "}": "\\}", "~": "\\textasciitilde{}",
+        "^": "\\textasciicircum{}"}
+"""LaTeX's special characters and how a table cell writes them."""
+
+
 def to_latex(df: pd.DataFrame, digits: int = 4, caption: str | None = None) -> str:
     """A LaTeX ``tabular`` (booktabs rules) wrapped in a ``table`` environment."""
     header, rows = _cells(df, digits)
-    tex = lambda s: (s.replace("\\", "\\textbackslash{}").replace("_", "\\_")
-                     .replace("%", "\\%").replace("&", "\\&").replace("#", "\\#"))
+    tex = lambda s: "".join(_TEX.get(ch, ch) for ch in s)
     out = ["\\begin{table}[ht]", "\\centering"]
     if caption:
         out.append(f"\\caption{{{tex(caption)}}}")

@@ -91,7 +91,7 @@ def test_pooled_intercepts_per_experiment():
     model = MAModel({"depression": om}, experiments=["1", "2"])
     assert model.experiments == ("1", "2")
     assert_allclose(model.predict(np.array([[1.0, 0.0]]), "2"), [[9.5, 10.5]])
-    with pytest.raises(KeyError, match="no intercept for experiment '3'"):
+    with pytest.raises(GtawidError, match="no intercept for experiment '3'"):
         om.intercept_for("3")
 
 
