@@ -140,7 +140,7 @@ def test_equation_signs_digits_and_other_names():
                      "gas": Channel(3, 1, (-2e-5,))})
     assert equation(m, "depression", digits=2) == \
         "h'(k) = -1.2 i(k-0-1) + 0 i(k-0-2) - 2e-05 gas(k-3-1) + e(k)"
-    assert equation(m, "temperature").startswith("temperature'(k) = - 1.235 i(k-0-1)")
+    assert equation(m, "temperature").startswith("temperature'(k) = -1.235 i(k-0-1)")
 
 
 def test_report_equations_and_markdown(report, paper):
