@@ -1,9 +1,10 @@
 """Residual diagnostics of a fitted output model.
 
 - whiteness: the Ljung-Box test of the residuals (statsmodels ``acorr_ljungbox``), per
-  experiment, reporting the smallest p-value;
-- input-residual cross-correlation at lags 0..``max_lag`` with its 95 % band
-  ``1.96 / sqrt(n)`` (a well-specified model leaves none outside it but by chance);
+  experiment, reporting the smallest p-value, Bonferroni-adjusted over the experiments;
+- input-residual cross-correlation at lags 0..``max_lag``, pooled over the experiments,
+  with its 95 % band ``1.96 / sqrt(n)`` (a well-specified model leaves a lag outside it
+  only by chance: about one lag in twenty);
 - k-step-ahead prediction error on held-out data: for a moving-average model the
   prediction of ``y(k+j)`` made at ``k`` uses only inputs (known or planned), so the error
   does not grow with the horizon ``j`` (the paper's reason for MA models).
@@ -28,11 +29,12 @@ class Diagnostics:
     Attributes
     ----------
     ljung_box_lags : int
-        Lags of the Ljung-Box statistic.
+        Lags of the Ljung-Box statistic (of the experiment reported).
     ljung_box_stat : float
         The statistic of the experiment with the smallest p-value.
     ljung_box_pvalue : float
-        Smallest Ljung-Box p-value over the experiments (small: residuals not white).
+        Smallest Ljung-Box p-value over the experiments times their number (at most 1;
+        small: residuals not white).
     xcorr_bound : float
         The 95 % band of a sample correlation, ``1.96 / sqrt(n)``.
     xcorr_max : dict of str to float
@@ -60,15 +62,16 @@ class Diagnostics:
                 "validation": self.validation}
 
 
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    a, b = a - a.mean(), b - b.mean()
-    den = np.sqrt((a @ a) * (b @ b))
-    return float(a @ b / den) if den > 0 else 0.0
-
-
 def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
                          max_lag: int = 20, lb_lags: int = 10) -> Diagnostics:
     """Whiteness and input-residual cross-correlation of a fit.
+
+    The Ljung-Box test runs on each experiment's residual series (``min(lb_lags, n/5)``
+    lags); the p-value reported is the smallest one times the number of experiments
+    (Bonferroni, at most 1), so a pooled model is not flagged merely for having six
+    series. The cross-correlation ``corr(e(k), u(k-m))`` pools the rows of all
+    experiments (each input centred per experiment, no lag crossing a recording), so
+    its 95 % band is ``1.96 / sqrt(n)`` with ``n`` all rows.
 
     Parameters
     ----------
@@ -79,31 +82,40 @@ def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
     max_lag : int
         Largest lag m of the cross-correlation (samples).
     lb_lags : int
-        Lags of the Ljung-Box statistic.
+        Largest number of lags of the Ljung-Box statistic.
     """
     by_name = {e.name: e for e in experiments}
-    best = (np.inf, 1.0)
-    xmax = {i: 0.0 for i in fit.model.inputs}
-    xlag = {i: 0 for i in fit.model.inputs}
-    for name in dict.fromkeys(fit.experiment_of_row.tolist()):
+    names = list(dict.fromkeys(fit.experiment_of_row.tolist()))
+    best = (np.inf, 1.0, lb_lags)
+    prods = np.zeros((len(fit.model.inputs), max_lag + 1))
+    uu = np.zeros_like(prods)
+    ee = np.zeros_like(prods)
+    for name in names:
         sel = fit.experiment_of_row == name
         e, k = fit.residuals[sel], fit.sample_index[sel]
         lags = min(lb_lags, max(1, e.size // 5))
         lb = acorr_ljungbox(e, lags=[lags])
         p = float(lb["lb_pvalue"].iloc[0])
-        if p < best[1] or not np.isfinite(best[0]):
-            best = (float(lb["lb_stat"].iloc[0]), p)
+        if p <= best[1] or not np.isfinite(best[0]):
+            best = (float(lb["lb_stat"].iloc[0]), p, lags)
         u = by_name[name].input_deviations()
-        for c, inp in enumerate(fit.model.inputs):
-            for m in range(0, max_lag + 1):
+        ec = e - e.mean()
+        for c in range(len(fit.model.inputs)):
+            uc = u[c] - u[c].mean()
+            for m in range(max_lag + 1):
                 ok = k - m >= 0
-                r = abs(_corr(e[ok], u[c, k[ok] - m]))
-                if r > xmax[inp]:
-                    xmax[inp], xlag[inp] = r, m
-    return Diagnostics(ljung_box_lags=lb_lags, ljung_box_stat=best[0],
-                       ljung_box_pvalue=best[1],
+                prods[c, m] += ec[ok] @ uc[k[ok] - m]
+                uu[c, m] += uc[k[ok] - m] @ uc[k[ok] - m]
+                ee[c, m] += ec[ok] @ ec[ok]
+    den = np.sqrt(uu * ee)
+    r = np.abs(np.divide(prods, den, out=np.zeros_like(prods), where=den > 0))
+    at = r.argmax(axis=1)
+    inputs = fit.model.inputs
+    return Diagnostics(ljung_box_lags=best[2], ljung_box_stat=best[0],
+                       ljung_box_pvalue=min(1.0, best[1] * len(names)),
                        xcorr_bound=float(1.96 / np.sqrt(fit.n_samples)),
-                       xcorr_max=xmax, xcorr_lag=xlag)
+                       xcorr_max={i: float(r[c, at[c]]) for c, i in enumerate(inputs)},
+                       xcorr_lag={i: int(at[c]) for c, i in enumerate(inputs)})
 
 
 def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,

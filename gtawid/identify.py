@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Sequence
 import multiprocessing
 from collections.abc import Callable, Iterable
@@ -241,14 +242,30 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
     return OutputResult(search=res, fit=fit, diagnostics=diag)
 
 
+def _recording(fn: Callable, *args) -> tuple:
+    """``fn(*args)`` and the warnings it raised, as (message, category) pairs."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = fn(*args)
+    return out, [(str(w.message), w.category) for w in caught]
+
+
 def _run(fn: Callable, args: Iterable[tuple], jobs: int) -> list:
-    """``[fn(*a) for a in args]``, in ``jobs`` forked processes when that is > 1."""
+    """``[fn(*a) for a in args]``, in ``jobs`` forked processes when that is > 1.
+
+    Warnings raised in a worker are raised again here, in order, so that none is lost.
+    """
     args = list(args)
     if jobs <= 1 or len(args) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        return [fn(*a) for a in args]
-    with ProcessPoolExecutor(min(jobs, len(args)),
-                             mp_context=multiprocessing.get_context("fork")) as pool:
-        return list(pool.map(fn, *zip(*args)))
+        done = [_recording(fn, *a) for a in args]
+    else:
+        with ProcessPoolExecutor(min(jobs, len(args)),
+                                 mp_context=multiprocessing.get_context("fork")) as pool:
+            done = list(pool.map(_recording, [fn] * len(args), *zip(*args)))
+    for _, caught in done:
+        for message, category in caught:
+            warnings.warn(message, category, stacklevel=2)
+    return [out for out, _ in done]
 
 
 def identify(experiments: Sequence[Experiment], settings: Settings = Settings()

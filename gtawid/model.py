@@ -42,6 +42,13 @@ def _number(x: Any, where: str) -> float:
     return float(x)
 
 
+def _nonnegative(x: Any, where: str) -> float:
+    v = _number(x, where)
+    if v < 0:
+        raise DataFileError(f"{where}: expected a number >= 0, got {x!r}")
+    return v
+
+
 def _count(x: Any, where: str) -> int:
     if isinstance(x, bool) or not isinstance(x, int) or x < 0:
         raise DataFileError(f"{where}: expected an int >= 0, got {x!r}")
@@ -196,7 +203,7 @@ class OutputModel:
         return cls(channels={k: Channel.from_dict(v, f"{where}.channels.{k}")
                              for k, v in chans.items()},
                    intercept=icpt,
-                   sigma=None if sigma is None else _number(sigma, f"{where}.sigma"),
+                   sigma=None if sigma is None else _nonnegative(sigma, f"{where}.sigma"),
                    n_samples=None if n is None else _count(n, f"{where}.n_samples"),
                    criterion=d.get("criterion"))
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from .errors import GtawidError
 from .excitation import ExcitationSpec, design_excitation
 from .fit import fit_lagged
 from .paper import Paper
@@ -114,6 +115,12 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
         Excitation kinds (:data:`gtawid.excitation.KINDS`), each with its default options;
         the first is the one :meth:`RecoveryResult.best` judges on.
     """
+    need = max(m.outputs[o].max_lag for m in paper.individual.values() for o in m.outputs)
+    if grid.max_lag < need:
+        raise GtawidError(f"the grid (max_delay {grid.max_delay} + max_order "
+                          f"{grid.max_order} = {grid.max_lag} lags) cannot hold the Table 2 "
+                          f"structures, whose longest lag is {need}; raise max_delay or "
+                          "max_order")
     recs = []
     for kind, seed in ((k, s) for k in excitations for s in seeds):
         spec = ExcitationSpec(kind=kind, seed=int(seed), samples=paper.samples,

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -44,7 +45,7 @@ import pandas as pd
 from numpy.lib.stride_tricks import as_strided
 from scipy import stats
 
-from .errors import SearchError
+from .errors import GtawidWarning, SearchError
 from .fit import OFFSETS, target
 from .regressors import LaggedData
 
@@ -225,6 +226,14 @@ def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
     """
     n, c, k0 = data.n, len(data.inputs), n_offsets(data, offsets)
     p_max = k0 + c * grid.max_order
+    empty = [e for g, e in enumerate(data.experiments) if not np.any(data.group == g)]
+    if empty and n > p_max:
+        raise SearchError(
+            f"experiment {empty[0]!r} has 0 scored samples of output {data.output!r} "
+            f"(measured, and at least the grid's longest lag, {grid.max_lag} samples, into "
+            "the record): the record is too short for the grid or its outputs are never "
+            "measured (an excitation design?); leave it out with --experiments, use a "
+            "smaller grid, or hold out less with --validate")
     if n <= p_max:
         feas_order = max((m for m in range(1, grid.max_order + 1)
                           if data.scored_count(grid.max_delay + m) > k0 + c * m), default=0)
@@ -235,10 +244,18 @@ def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
             hint.append(f"max_order <= {feas_order} (with max_delay {grid.max_delay})")
         if feas_delay >= 0:
             hint.append(f"max_delay <= {feas_delay} (with max_order {grid.max_order})")
+        who = f"experiment {data.experiments[0]!r}: " if len(data.experiments) == 1 else ""
         raise SearchError(
-            f"grid too large for the data: output {data.output!r} has {n} scored samples "
+            f"{who}grid too large for the data: output {data.output!r} has {n} scored samples "
             f"but the largest candidate has {p_max} parameters; the largest feasible grid "
             f"is {' or '.join(hint) if hint else 'none: the record is too short'}")
+    if n < 2 * p_max:
+        ok = max((m for m in range(1, grid.max_order + 1)
+                  if data.scored_count(grid.max_delay + m) >= 2 * (k0 + c * m)), default=0)
+        warnings.warn(f"output {data.output!r}: {n} scored samples for up to {p_max} "
+                      f"parameters leave the largest candidates few residual degrees of "
+                      f"freedom and the criteria overfit"
+                      + (f"; max_order <= {ok} keeps n >= 2p" if ok else ""), GtawidWarning)
     x, _ = centred(data, offsets, None if offsets != "individual" else
                    {e: 0.0 for e in data.experiments})
     x = x.reshape(n, c, data.max_lag)

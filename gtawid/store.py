@@ -628,9 +628,9 @@ def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
 def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
     if period is not None and not (math.isfinite(period) and period > 0):
         raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
-    if not (math.isfinite(tolerance) and tolerance >= 0):
-        raise DataFileError(f"tolerance must be a number >= 0 (relative), "
-                            f"got {tolerance!r}")
+    if not (math.isfinite(tolerance) and 0 <= tolerance <= 0.5):
+        raise DataFileError(f"tolerance must be a number from 0 to 0.5 (relative to the "
+                            f"sampling period), got {tolerance!r}")
     if isinstance(min_samples, bool) or int(min_samples) != min_samples or min_samples < 2:
         raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
 

@@ -119,7 +119,8 @@ def flat_current(model):
     ("text", "text.h5: not an HDF5 file"),
     ("no_dataset", "experiment '1' has no dataset 'width'"),
     ("nan_input", "input 'current' is not finite at sample 5 (0-based)"),
-    ("too_short", "grid too large for the data: output 'depression' has 0 scored samples"),
+    ("too_short", "experiment '1': grid too large for the data: output 'depression' has 0 "
+                  "scored samples"),
     ("dead_channel", "input 'current' does not excite output 'depression'")])
 def test_bad_stores_fail_cleanly(name, fragment, tmp_path, store_of, model):
     path = tmp_path / f"{name}.h5"
@@ -176,3 +177,37 @@ def test_help_states_defaults():
     for text in ("[default: bic]", "[default: 0.05]", "[default: 25]", "[default: 15]",
                  "[default: joint]", "152,100 per output"):
         assert text in help_text, text
+
+
+@pytest.mark.parametrize("value, fragment", [
+    ("", "--experiments must name at least one experiment"),
+    (" , ", "--experiments must name at least one experiment"),
+    ("1,1", "--experiments names '1' more than once")])
+def test_experiments_option_must_name_distinct_experiments(value, fragment, good_store,
+                                                           tmp_path):
+    out = tmp_path / "m.json"
+    r = gtawid("fit", good_store, "--out", out, "--experiments", value, *SMALL)
+    assert failed_cleanly(r, out, fragment), r.output
+
+
+def test_an_experiment_without_scored_samples_is_named(tmp_path, store_of, model):
+    exps = shared_experiments(model, 2, 80, 12, 0.05)
+    exps.append(synthetic_experiment("design", model, 80, 5, unmeasured=80))
+    path = store_of(exps)
+    out = tmp_path / "m.json"
+    r = gtawid("fit", path, "--out", out, *SMALL)
+    assert failed_cleanly(r, out, "experiment 'design': grid too large for the data"), \
+        r.output
+    r = gtawid("fit", path, "--out", out, "--experiments", "1,2,design", "--no-general",
+               *SMALL)
+    assert failed_cleanly(r, out, "experiment 'design'"), r.output
+
+
+def test_a_grid_that_leaves_few_degrees_of_freedom_warns(good_store, tmp_path):
+    out = tmp_path / "m.json"
+    r = gtawid("fit", good_store, "--out", out, "--max-delay", "4", "--max-order", "20",
+               "--no-general", "--experiments", "1")
+    assert r.exit_code == 0, r.output
+    assert "warning: output 'depression': 56 scored samples for up to 41 parameters" \
+        in r.stderr
+    assert "max_order <= 14 keeps n >= 2p" in r.stderr          # 80 - 18 = 62 >= 2 (1 + 28)

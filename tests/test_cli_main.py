@@ -101,3 +101,20 @@ def test_unknown_command_exits_2():
     assert r.exit_code == 2
     assert "No such command 'frobnicate'" in r.stderr
     assert "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["excite", "--kind", "foo"], "Invalid value for '--kind': 'foo' is not one of"),
+    (["excite", "--samples", "abc"], "'abc' is not a valid integer"),
+    (["fit"], "Missing argument 'STORE'"),
+    (["nosuch"], "No such command 'nosuch'")])
+def test_usage_errors_are_one_line_with_exit_code_2(args, fragment):
+    from click.testing import CliRunner
+
+    from gtawid.cli import main
+
+    r = CliRunner().invoke(main, args)
+    lines = r.stderr.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1, r.output
+    assert lines[0].startswith("Error: ") and fragment in lines[0]
+    assert "--help')" in lines[0] and "Traceback" not in r.output

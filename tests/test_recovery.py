@@ -134,3 +134,12 @@ def test_markdown(real):
     assert render(real.to_frame(), "md") in md
     assert render(real.by_channel(), "md") in md
     assert md.endswith("Best: **bic**.\n")
+
+
+def test_a_grid_too_small_for_table2_is_refused():
+    from gtawid.errors import GtawidError
+    from gtawid.paper import load_paper
+
+    with pytest.raises(GtawidError, match="cannot hold the Table 2 structures, whose longest "
+                                          "lag is 25"):
+        recovery_benchmark(load_paper(), [0], grid=Grid(5, 5))

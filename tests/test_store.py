@@ -372,7 +372,8 @@ def test_out_of_range_warns_without_strict():
 
 
 @pytest.mark.parametrize("kw, message", [
-    ({"tolerance": -1.0}, "tolerance must be a number >= 0"),
+    ({"tolerance": -1.0}, "tolerance must be a number from 0 to 0.5"),
+    ({"tolerance": 5.0}, "tolerance must be a number from 0 to 0.5"),
     ({"period": 0.0}, "period must be a number > 0 (s) or None, got 0.0"),
     ({"min_samples": 1}, "min_samples must be an int >= 2, got 1"),
 ])

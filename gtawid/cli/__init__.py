@@ -67,14 +67,38 @@ def store_write_options(func):
 def grid_options(func):
     """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``."""
     func = click.option("--alpha", type=float, default=0.05, show_default=True,
-                        help="Significance level of the F-tests (--criterion ftest).")(func)
+                        help="Significance level of the F-tests (criterion ftest).")(func)
     func = click.option("--max-order", type=int, default=15, show_default=True,
                         help="Largest order M per input channel, samples.")(func)
     return click.option("--max-delay", type=int, default=25, show_default=True,
                         help="Largest delay d per input channel, samples.")(func)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"],
+class OneLineErrors(click.Group):
+    """A click group whose usage errors are one line too (``Error: ...``, exit code 2)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, False, **extra)
+        except click.UsageError as e:
+            where = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
+            msg = " ".join(e.format_message().split())
+            click.echo(f"Error: {msg}{where}", err=True)
+            sys.exit(e.exit_code)
+        except click.ClickException as e:
+            e.show()
+            sys.exit(e.exit_code)
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+@click.group(cls=OneLineErrors,
+             context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
 @click.version_option(__version__, prog_name="gtawid")
 @click.option("-v", "--verbose", count=True, help="More log output (repeat for debug).")
@@ -86,8 +110,9 @@ def main(verbose: int, quiet: bool) -> None:
     (pixel_y = 0.0436 mm) and top-side width (pixel_x = 0.05 mm). Typical flow:
 
     \b
-      gtawid excite   --out store.h5          design the excitation
-      gtawid simulate --out store.h5          emulate the six experiments of Table 1
+      gtawid excite --csv design.csv          design the excitation
+      gtawid simulate --excitation design.csv --out store.h5
+                                              emulate the six experiments of Table 1
       gtawid load a.csv b.csv --out store.h5  or import real logs
       gtawid fit store.h5 --out models.json   delay/order search, individual + general
       gtawid rga models.json                  static gains, relative gains, pairing

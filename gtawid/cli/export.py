@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
+from . import CliError, library_errors, main
 from ..store import export_store
 
 
@@ -24,6 +24,8 @@ def export(store: str, directory: str, experiments: str | None, force: bool) -> 
     """
     names = None if experiments is None else [
         k.strip() for k in experiments.split(",") if k.strip()]
+    if names is not None and not names:
+        raise CliError(f"--experiments must name at least one experiment, got {experiments!r}")
     with library_errors():
         paths = export_store(store, directory, names=names, force=force)
     for p in paths:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import grid_options, library_errors, main
+from . import CliError, grid_options, library_errors, main
 from ..files import check_writable, write_text
 from ..identify import Settings, identify
 from ..search import CRITERIA, DEFAULT_CRITERION, Grid
@@ -13,7 +13,16 @@ from ..tables import render
 
 
 def _names(value: str | None) -> list[str] | None:
-    return None if value is None else [v.strip() for v in value.split(",") if v.strip()]
+    """The experiment names of ``--experiments A,B,...`` (None: all)."""
+    if value is None:
+        return None
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise CliError(f"--experiments must name at least one experiment, got {value!r}")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise CliError(f"--experiments names {', '.join(map(repr, dup))} more than once")
+    return names
 
 
 @main.command()
@@ -23,7 +32,7 @@ def _names(value: str | None) -> list[str] | None:
 @click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
               show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
-                   "the classical order test run from the BIC optimum (README).")
+                   "the classical order test, grown from single lags with a look-ahead (README).")
 @grid_options
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
