@@ -647,6 +647,30 @@ def require_matplotlib() -> None:
         raise GtawidError("--plot needs matplotlib: pip install 'gtawid[plot]'") from None
 
 
+def check_plot_path(path: str | os.PathLike) -> str:
+    """The figure format of ``path`` (its suffix, lower case; ``png`` without one).
+
+    Raises
+    ------
+    GtawidError
+        matplotlib is not installed, or cannot write that format (png, pdf, svg, ...).
+
+    Examples
+    --------
+    >>> check_plot_path("fig5.PDF")
+    'pdf'
+    """
+    require_matplotlib()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    known = FigureCanvasAgg.get_supported_filetypes()
+    if fmt not in known:
+        raise GtawidError(f"--plot {path}: format {fmt!r} is not one matplotlib can "
+                          f"write; expected one of {', '.join(sorted(known))}")
+    return fmt
+
+
 def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = False) -> Path:
     """Draw the two sequences against time like the paper's Fig. 5 and save the figure.
 
@@ -657,9 +681,10 @@ def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = Fals
     Raises
     ------
     GtawidError
-        matplotlib is not installed, or ``path`` exists and ``force`` is false.
+        matplotlib is not installed or cannot write the suffix's format
+        (:func:`check_plot_path`), or ``path`` exists and ``force`` is false.
     """
-    require_matplotlib()
+    fmt = check_plot_path(path)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -676,7 +701,6 @@ def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = Fals
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(f"{exc.spec.kind} excitation, seed {exc.spec.seed}, "
                       f"max |xcorr| {exc.max_abs_xcorr:.2f}")
-    fmt = Path(path).suffix.lstrip(".") or "png"
     with atomic_output(path, force, mode=None) as tmp:
         fig.savefig(tmp, format=fmt, dpi=120)
     return Path(path)

@@ -25,11 +25,13 @@ deviation (pixel).
 
 Uncertainty. ``phi_ij`` is a linear function of output ``i``'s parameters, so its variance
 is exact from the least-squares covariance; the outputs are fitted independently, so
-``Phi``'s covariance is block diagonal over outputs. ``Lambda`` is a smooth function of
-``Phi``; its covariance follows by the delta method (a central-difference Jacobian). A
-residual bootstrap (:func:`bootstrap_static_gains`) refits every output on its fixed
-structure with resampled residuals and gives percentile intervals and the frequency with
-which the recommended pairing is chosen again.
+``Phi``'s covariance is taken block diagonal over outputs. ``Lambda`` is a smooth function
+of ``Phi``; its covariance follows by the delta method (a central-difference Jacobian). The
+delta-method intervals therefore assume the outputs' errors are independent: a correlation
+between the depression and width noise is not in them. A residual bootstrap
+(:func:`bootstrap_static_gains`) refits every output on its fixed structure with resampled,
+rescaled residuals and gives percentile intervals and the frequency with which the
+recommended pairing is chosen again.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ from scipy import stats
 from . import INPUTS, OUTPUTS
 from .errors import AnalysisError, DataFileError, GtawidWarning
 from .fit import fit_output
+from .identify import _split
 from .model import MAModel, ModelSet
 from .paper import load_paper
 from .regressors import scored_rows
@@ -280,7 +283,8 @@ def gain_covariance(selectors: Sequence[np.ndarray],
     """Covariance of ``vec(Phi)`` (row-major: output-major) from per-output covariances.
 
     Outputs are fitted independently, so the result is block diagonal with blocks
-    ``S_i C_i S_i^T`` (units: output unit squared per input unit squared).
+    ``S_i C_i S_i^T`` (units: output unit squared per input unit squared): it assumes
+    the outputs' errors are independent (no covariance between outputs).
     """
     blocks = [s @ np.asarray(c, dtype=float) @ s.T for s, c in zip(selectors, covariances)]
     n = sum(b.shape[0] for b in blocks)
@@ -364,6 +368,9 @@ def delta_intervals(phi: np.ndarray, phi_cov: np.ndarray,
                     level: float = 0.95) -> GainIntervals:
     """Normal-approximation intervals for ``Phi`` (exact variance) and ``Lambda`` (delta).
 
+    With ``phi_cov`` from :func:`gain_covariance` (block diagonal) the intervals assume
+    the outputs are independent.
+
     Parameters
     ----------
     phi : ndarray, shape (n_outputs, n_inputs)
@@ -401,7 +408,11 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
     Each replicate refits every output (``fits``, one :class:`gtawid.fit.OutputFit` per
     output, in output order) by least squares on its fixed design with
     ``y* = fitted + e*``, where ``e*`` resamples the residuals with replacement within
-    each experiment (pooled fits keep each experiment's noise level).
+    each experiment (pooled fits keep each experiment's noise level). The residuals are
+    first centred within each experiment and multiplied by ``sqrt(n / (n - p))`` (``n``
+    rows and ``p`` parameters of the output's fit): least-squares residuals are smaller
+    than the errors (their mean square is ``RSS / n``, not ``sigma^2 = RSS / (n - p)``),
+    and unscaled they would make the intervals too narrow.
 
     Parameters
     ----------
@@ -422,11 +433,16 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
         sel = gain_selector(fit.param_names, inputs)
         groups = [np.flatnonzero(fit.experiment_of_row == e)
                   for e in dict.fromkeys(fit.experiment_of_row.tolist())]
+        rows, p = fit.design.shape                    # rows > p: fit_output checks it
+        residuals = np.array(fit.residuals, dtype=float)
+        for g in groups:
+            residuals[g] -= residuals[g].mean()
+        residuals *= math.sqrt(rows / (rows - p))
         for b in range(int(n)):
-            idx = np.empty(fit.residuals.shape[0], dtype=int)
+            idx = np.empty(rows, dtype=int)
             for g in groups:
                 idx[g] = g[rng.integers(0, g.size, g.size)]
-            y_star = fit.fitted + fit.residuals[idx]
+            y_star = fit.fitted + residuals[idx]
             params = np.linalg.lstsq(fit.design, y_star, rcond=None)[0]
             out[b, i] = sel @ params
     return out
@@ -606,7 +622,9 @@ class RGAResult:
             lines.append(f"{iv.method} intervals at level {iv.level:g}"
                          + (f"; pairing reproduced in {iv.pairing_probability:.1%} of "
                             f"{iv.n_replicates} replicates ({iv.n_singular} singular)"
-                            if iv.method == "bootstrap" else ""))
+                            if iv.method == "bootstrap" else
+                            " (assumes the outputs independent: block-diagonal gain "
+                            "covariance)"))
         sep = "\n\n" if fmt == "md" else "\n"
         return text + sep + ("  \n" if fmt == "md" else "\n").join(lines) + "\n"
 
@@ -732,7 +750,8 @@ def read_parameter_covariances(path: str | os.PathLike
     Raises
     ------
     DataFileError
-        The covariance is not a square matrix matching the parameter names.
+        ``parameters`` is not a list of names, or ``covariance`` is not a square matrix
+        of finite numbers matching them (the message names the key path).
     """
     raw = json.loads(Path(path).read_text())
     out: dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]] = {}
@@ -741,19 +760,44 @@ def read_parameter_covariances(path: str | os.PathLike
             if "parameters" not in o or "covariance" not in o:
                 continue
             where = f"{path}: models.{mname}.outputs.{oname}"
-            names = o["parameters"]
-            try:
-                cov = np.array(o["covariance"], dtype=float)
-            except (TypeError, ValueError):
-                raise DataFileError(f"{where}.covariance: expected a matrix of numbers"
-                                    ) from None
-            if (not isinstance(names, list) or cov.shape != (len(names), len(names))
-                    or not np.all(np.isfinite(cov))):
-                raise DataFileError(f"{where}.covariance: expected a finite "
-                                    f"{len(names)}x{len(names)} matrix matching "
-                                    f"'parameters'; got shape {cov.shape}")
-            out.setdefault(mname, {})[oname] = (tuple(map(str, names)), cov)
+            out.setdefault(mname, {})[oname] = _parameter_covariance(o, where)
     return out
+
+
+def _parameter_covariance(entry: Mapping[str, Any], where: str
+                          ) -> tuple[tuple[str, ...], np.ndarray]:
+    """Check one output's raw ``parameters`` and ``covariance`` (JSON values)."""
+    names = entry["parameters"]
+    if not isinstance(names, list) or not all(isinstance(p, str) for p in names):
+        raise DataFileError(f"{where}.parameters: expected a list of parameter names, "
+                            f"got {_describe(names)}")
+    p, rows = len(names), entry["covariance"]
+    if (not isinstance(rows, list) or len(rows) != p
+            or not all(isinstance(r, list) and len(r) == p for r in rows)):
+        raise DataFileError(f"{where}.covariance: expected a {p}x{p} matrix (a list of {p}"
+                            f" lists of {p} numbers) matching 'parameters', got "
+                            f"{_describe(rows)}")
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise DataFileError(f"{where}.covariance[{i}][{j}]: expected a number, "
+                                    f"got {_describe(v)}")
+    cov = np.array(rows, dtype=float).reshape(p, p)
+    bad = np.argwhere(~np.isfinite(cov))
+    if bad.size:
+        i, j = bad[0]
+        raise DataFileError(f"{where}.covariance: values must be finite, got {cov[i, j]} "
+                            f"at [{i}][{j}]")
+    return tuple(names), cov
+
+
+def _describe(value: Any) -> str:
+    """A short text of a JSON value for an error message."""
+    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+        lengths = ", ".join(map(str, sorted({len(r) for r in value})))
+        return f"{len(value)} rows of length {lengths}"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _check_parameters(names: Sequence[str], model: MAModel, output: str,
@@ -843,6 +887,24 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
     return fits
 
 
+def validate_fraction(models: ModelSet, where: str | os.PathLike) -> float | None:
+    """The held-out fraction ``settings.validate`` of ``gtawid fit --validate`` (or None).
+
+    Raises
+    ------
+    DataFileError
+        It is neither null nor a number in (0, 1).
+    """
+    settings = models.extra.get("settings")
+    value = settings.get("validate") if isinstance(settings, Mapping) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
+        raise DataFileError(f"{where}: settings.validate: expected null or a fraction in "
+                            f"(0, 1), got {value!r}")
+    return float(value)
+
+
 def model_experiments(model: MAModel, name: str, experiments: Sequence[Any]) -> list[Any]:
     """The experiments ``model`` was fitted on (``model.experiments``, else ``[name]``).
 
@@ -912,7 +974,7 @@ def analyze_model(model: MAModel, name: str, *,
 
 def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
             phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
-            seed: int | None = 0, store: str | os.PathLike | None = None
+            seed: int = 0, store: str | os.PathLike | None = None
             ) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
@@ -929,10 +991,14 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         Confidence level of the intervals, default 0.95.
     bootstrap : int
         Residual-bootstrap replicates (0: none); needs ``store``.
-    seed : int, optional
-        Seed of the bootstrap's ``numpy.random.default_rng``.
+    seed : int
+        Seed (>= 0) of the bootstrap. Each model draws from its own stream
+        ``numpy.random.default_rng([seed, *name.encode()])``, so its intervals do not
+        depend on which other models are selected.
     store : path-like, optional
-        The HDF5 store the models were fitted on.
+        The HDF5 store the models were fitted on. When the models file records
+        ``settings.validate = f`` (``gtawid fit --validate``), the refit uses the same
+        training part: each experiment's first ``round(n * (1 - f))`` samples.
 
     Returns
     -------
@@ -944,6 +1010,8 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
     [[0.72, 0.28], [0.28, 0.72]]
     """
     level = _check_level(level)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise AnalysisError(f"--seed must be an int >= 0, got {seed!r}")
     scale = input_half_ranges()
     if phi is not None and models is not None:
         raise AnalysisError(f"give a models file ({models}) or --phi, not both")
@@ -966,12 +1034,13 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
                             "were fitted on")
     experiments = []
     if bootstrap:
-        experiments = read_experiments(store)
-    rng = np.random.default_rng(seed)
+        fraction = validate_fraction(mset, models)
+        experiments = [_split(e, fraction)[0] for e in read_experiments(store)]
     results = []
     for n in names:
         m = mset.models[n]
         fits = refit_outputs(m, n, experiments, params.get(n)) if bootstrap else None
+        rng = np.random.default_rng([int(seed), *n.encode()])
         results.append(analyze_model(m, n, parameters=params.get(n), fits=fits,
                                      bootstrap=bootstrap, rng=rng, level=level,
                                      input_scale=scale))

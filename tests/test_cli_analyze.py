@@ -84,3 +84,20 @@ def test_bad_models_file(tmp_path):
                              "models": {"general": {"outputs": {}}}}))
     assert_user_error(run("analyze", p), "outputs: expected a non-empty object")
     assert_user_error(run("analyze", tmp_path / "none.json"), "no such file")
+
+
+@pytest.mark.parametrize("key, value, fragment", [
+    ("parameters", 5, "parameters: expected a list of parameter names, got 5"),
+    ("covariance", [[1.0, 2.0]], "covariance: expected a 6x6 matrix"),
+    ("covariance", "NAN", "covariance: values must be finite"),
+])
+def test_malformed_covariance_names_the_key(case, tmp_path, key, value, fragment):
+    _, models, _ = case
+    bad = json.loads(models.read_text())
+    out = bad["models"]["general"]["outputs"]["depression"]
+    out[key] = ([[float("nan")] * 6] * 6) if value == "NAN" else value
+    p = tmp_path / "m.json"
+    p.write_text(json.dumps(bad))
+    r = run("analyze", p, "--model", "general", "--out", tmp_path / "out.md")
+    assert_user_error(r, f"{p}: models.general.outputs.depression.{fragment}")
+    assert not (tmp_path / "out.md").exists()

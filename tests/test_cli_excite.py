@@ -140,3 +140,26 @@ def test_bad_values_exit_2_with_one_line_and_write_nothing(cwd, args, message):
     if message.startswith("Error: ") and "Invalid" not in message:
         assert len(result.output.strip().splitlines()) == 1
     assert files(cwd) == []
+
+
+def test_an_unwritable_plot_format_fails_before_anything_is_written(cwd):
+    result = run("--csv", "new.csv", "--out", "new.h5", "--plot", "a.txt")
+    assert result.exit_code == 2
+    assert result.output.startswith("Error: --plot a.txt: format 'txt' is not one "
+                                    "matplotlib can write; expected one of ")
+    assert "png" in result.output and len(result.output.strip().splitlines()) == 1
+    assert files(cwd) == []
+
+
+def test_a_failed_append_prints_no_summary(cwd):
+    (cwd / "text.h5").write_text("not a store\n")
+    result = run("--out", "text.h5", "--append", "--csv", "x.csv")
+    assert result.exit_code == 2
+    assert result.output.startswith("Error: ") and len(result.output.splitlines()) == 1
+    assert files(cwd) == ["text.h5"] and (cwd / "text.h5").read_text() == "not a store\n"
+
+
+def test_the_summary_comes_before_what_was_written(cwd):
+    lines = run("--csv", "x.csv", "--out", "s.h5").output.splitlines()
+    assert lines[4].startswith("max |xcorr(")
+    assert lines[5:] == ["wrote experiment 'excitation' to s.h5", "wrote x.csv"]

@@ -73,6 +73,10 @@ def test_bootstrap_and_out_file(case, tmp_path):
     (["MODELS", "--model", "nope"], "--model 'nope' is not in the models file"),
     (["MODELS", "--bootstrap", "5"], "--bootstrap needs --store"),
     (["MODELS", "--bootstrap", "-1", "--store", "STORE"], "bootstrap must be an int >= 1"),
+    (["MODELS", "--bootstrap", "10", "--seed", "-1", "--store", "STORE"],
+     "--seed must be an int >= 0, got -1"),
+    (["P5"], "p5.json: models.general.outputs.depression.parameters: expected a list of "
+             "parameter names, got 5"),
     ([], "give a models file (MODELS.json) or --phi"),
     (["NOFILE"], "no such file"),
     (["V2"], "format is 'gtawid.models/2', expected 'gtawid.models/1'"),
@@ -83,8 +87,12 @@ def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
     (tmp_path / "v2.json").write_text(json.dumps(
         {**json.loads(models.read_text()), "format": "gtawid.models/2"}))
     (tmp_path / "bad.json").write_text("{not json")
+    p5 = json.loads(models.read_text())
+    p5["models"]["general"]["outputs"]["depression"]["parameters"] = 5
+    (tmp_path / "p5.json").write_text(json.dumps(p5))
     subst = {"MODELS": models, "STORE": store, "NOFILE": tmp_path / "none.json",
-             "V2": tmp_path / "v2.json", "NOTJSON": tmp_path / "bad.json"}
+             "V2": tmp_path / "v2.json", "NOTJSON": tmp_path / "bad.json",
+             "P5": tmp_path / "p5.json"}
     out = tmp_path / "out.txt"
     if "--level" in extra:
         extra = [models] + extra
@@ -96,3 +104,20 @@ def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
 def test_phi_and_models_file_together_is_an_error(case):
     _, models, _ = case
     assert_user_error(run("rga", models, "--phi", PAPER_PHI), "or --phi, not both")
+
+
+def test_a_model_bootstrap_does_not_depend_on_the_other_models(case):
+    """Each model draws from its own stream (seed, model name): model 2's intervals are
+    the same with --model 2 and --model all."""
+    store, models, _ = case
+    args = ("--bootstrap", "12", "--seed", "5", "--store", store, "--format", "json")
+    alone = json.loads(run("rga", models, "--model", "2", *args).stdout)
+    every = json.loads(run("rga", models, "--model", "all", *args).stdout)
+    within = {m["name"]: m for m in every["models"]}["2"]
+    assert alone["intervals"]["bootstrap"] == within["intervals"]["bootstrap"]
+
+
+def test_intervals_are_labelled_with_the_independence_assumption(case):
+    _, models, _ = case
+    md = run("rga", models, "--format", "md").stdout
+    assert "delta intervals at level 0.95 (assumes the outputs independent: " in md

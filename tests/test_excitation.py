@@ -22,8 +22,8 @@ from statsmodels.tsa.stattools import ccf
 from gtawid.errors import GtawidError
 from gtawid.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
                                ExcitationSpec, cross_correlation, design_excitation,
-                               lfsr_bits, persistence_order, plot_excitation, prbs_degree,
-                               reciprocal, run_lengths)
+                               check_plot_path, lfsr_bits, persistence_order, plot_excitation,
+                               prbs_degree, reciprocal, run_lengths)
 from gtawid.store import read_experiments, write_experiments
 
 # Explicit limits (the paper's Section 4.2 values, written here so the library tests do
@@ -387,3 +387,15 @@ def test_plot_writes_once_and_needs_matplotlib(tmp_path, monkeypatch):
     with pytest.raises(GtawidError, match=r"--plot needs matplotlib: pip install 'gtawid\[plot\]'"):
         plot_excitation(exc, tmp_path / "g.png")
     assert not (tmp_path / "g.png").exists()
+
+
+def test_plot_format_is_checked_before_drawing(tmp_path):
+    assert [check_plot_path(f"f.{s}") for s in ("png", "pdf", "svg", "PNG")] == \
+        ["png", "pdf", "svg", "png"]
+    assert check_plot_path("figure") == "png"          # no suffix: PNG, as savefig
+    with pytest.raises(GtawidError, match=r"^--plot a\.txt: format 'txt' is not one "
+                                          r"matplotlib can write; expected one of .*png"):
+        check_plot_path("a.txt")
+    with pytest.raises(GtawidError, match="format 'txt'"):
+        plot_excitation(design(samples=40), tmp_path / "a.txt")
+    assert list(tmp_path.iterdir()) == []

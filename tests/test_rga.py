@@ -12,13 +12,16 @@ simulated welds and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_ou
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
+import re
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from helpers import TRUTH, simulate, simulated_case, true_model
+from helpers import TRUTH, fit_models, simulate, simulated_case, true_model
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -33,6 +36,7 @@ from gtawid.rga import (analyze_gains, analyze_model, bootstrap_intervals,
                         gain_selector, input_half_ranges, niederlinski_index,
                         normalized_gain, pairing, parse_phi, read_parameter_covariances,
                         refit_outputs, relative_gain_array, run_rga, static_gain)
+from gtawid.store import write_experiments
 
 
 # --------------------------------------------------------------------------- the paper
@@ -310,7 +314,7 @@ def test_run_rga_errors(tmp_path):
     bad = json.loads(models.read_text())
     bad["models"]["general"]["outputs"]["width"]["covariance"] = [[1.0]]
     (tmp_path / "bad.json").write_text(json.dumps(bad))
-    with pytest.raises(DataFileError, match="width.covariance: expected a finite"):
+    with pytest.raises(DataFileError, match=r"width.covariance: expected a 5x5 matrix"):
         run_rga(tmp_path / "bad.json")
     bad["models"]["general"]["outputs"]["width"]["format"] = "x"
     (tmp_path / "v2.json").write_text(json.dumps({**bad, "format": "gtawid.models/2"}))
@@ -334,3 +338,127 @@ def test_every_assignment_is_considered():
     for i, j in [(0, 1), (1, 2), (2, 0)]:
         lam[i, j] = 1.0
     assert pairing(lam).assignment == ((0, 1), (1, 2), (2, 0))
+
+
+@pytest.mark.parametrize("key, value, fragment", [
+    ("parameters", 5, "depression.parameters: expected a list of parameter names, got 5"),
+    ("parameters", [1, 2], "depression.parameters: expected a list of parameter names"),
+    ("covariance", 5, "depression.covariance: expected a 6x6 matrix (a list of 6 lists "
+                      "of 6 numbers) matching 'parameters', got 5"),
+    ("covariance", [[1.0]], "depression.covariance: expected a 6x6 matrix"),
+    ("covariance", [[1.0] * 6] * 5 + [[1.0] * 5], "got 6 rows of length 5, 6"),
+    ("covariance", [["x"] * 6] * 6, "depression.covariance[0][0]: expected a number, "
+                                    "got 'x'"),
+    ("covariance", [[True] * 6] * 6, "expected a number, got True"),
+    ("covariance", "NAN", "depression.covariance: values must be finite, got nan at "
+                          "[2][3]"),
+])
+def test_malformed_parameters_or_covariance_name_the_key(tmp_path, key, value, fragment):
+    """Each malformed entry is a DataFileError naming the file and the key path (not a
+    TypeError from ``len(5)``, and a NaN is not reported as a wrong shape)."""
+    _, models, _ = simulated_case(tmp_path)
+    bad = json.loads(models.read_text())
+    out = bad["models"]["general"]["outputs"]["depression"]
+    assert len(out["parameters"]) == 6          # b0[1], b0[2], current[1..3], arc_length[1]
+    if value == "NAN":
+        value = [row[:] for row in out["covariance"]]
+        value[2][3] = float("nan")
+    out[key] = value
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    for call in (lambda: read_parameter_covariances(path), lambda: run_rga(path)):
+        with pytest.raises(DataFileError) as err:
+            call()
+        assert str(err.value).startswith(f"{path}: models.general.outputs.depression.")
+        assert fragment in str(err.value)
+        assert "\n" not in str(err.value)
+
+
+def test_bootstrap_rescales_the_centred_residuals():
+    """The bootstrap variance of a least-squares gain is ``sigma_hat^2 S (X'X)^-1 S'``
+    with ``sigma_hat^2 = RSS / (n - p)`` once the residuals are scaled by
+    ``sqrt(n / (n - p))``; unscaled it would be ``RSS / n`` (here half of it: n = 2p).
+    Tolerance 10 %: 4000 replicates give a Monte Carlo error of about
+    sqrt(2 / 4000) = 2.2 % on a variance."""
+    rng = np.random.default_rng(11)
+    n, p = 24, 12
+    design = np.column_stack([np.ones(n), rng.normal(size=(n, p - 1))])
+    y = design @ rng.normal(size=p) + rng.normal(size=n)
+    params = np.linalg.lstsq(design, y, rcond=None)[0]
+    fitted = design @ params
+    names = ["b0"] + [f"current[{k}]" for k in range(1, 7)] + \
+        [f"arc_length[{k}]" for k in range(1, 6)]
+    fit = SimpleNamespace(design=design, fitted=fitted, residuals=y - fitted,
+                          param_names=names, experiment_of_row=np.array(["a"] * n))
+    reps = bootstrap_static_gains([fit], INPUTS, 4000, np.random.default_rng(3))
+    sel = gain_selector(names, INPUTS)
+    sigma2 = np.sum((y - fitted) ** 2) / (n - p)
+    want = sigma2 * np.diag(sel @ np.linalg.inv(design.T @ design) @ sel.T)
+    assert_allclose(reps[:, 0].var(axis=0), want, rtol=0.1)
+
+
+def test_bootstrap_centres_the_residuals_of_each_experiment():
+    # A fit without intercept whose residuals have mean 1: uncentred, every replicate
+    # would shift the gain by about 1 / mean(u); centred, the replicates scatter around
+    # the estimate.
+    n = 40
+    u = np.linspace(1.0, 2.0, n)[:, None]
+    res = 1.0 + np.tile([0.1, -0.1], n // 2)
+    fit = SimpleNamespace(design=u, fitted=2.0 * u[:, 0], residuals=res,
+                          param_names=["current[1]"], experiment_of_row=np.array(["a"] * n))
+    reps = bootstrap_static_gains([fit], ["current"], 200, np.random.default_rng(0))
+    assert abs(reps[:, 0, 0].mean() - 2.0) < 0.01
+
+
+def test_seed_must_be_a_non_negative_int(tmp_path):
+    store, models, _ = simulated_case(tmp_path)
+    for seed in (-1, 1.5, None):
+        with pytest.raises(AnalysisError, match=rf"--seed must be an int >= 0, got "
+                                                rf"{re.escape(repr(seed))}$"):
+            run_rga(models, model="1", bootstrap=5, seed=seed, store=store)
+
+
+def test_each_model_has_its_own_bootstrap_stream(tmp_path):
+    store, models, _ = simulated_case(tmp_path)
+    one = run_rga(models, model="2", bootstrap=15, seed=8, store=store)
+    table = run_rga(models, model="all", bootstrap=15, seed=8, store=store)
+    two = {r.name: r for r in table.results}["2"]
+    assert one.interval("bootstrap").to_dict() == two.interval("bootstrap").to_dict()
+    other = {r.name: r for r in table.results}["1"]
+    assert not np.array_equal(other.interval("bootstrap").rga_low,
+                              two.interval("bootstrap").rga_low)
+
+
+def test_bootstrap_refits_the_training_part_of_a_validated_fit(tmp_path):
+    """``gtawid fit --validate f`` fits on each experiment's first round(n (1 - f))
+    samples (gtawid.identify._split); the refit must use the same part."""
+    rng = np.random.default_rng(5)
+    exps = [simulate(nm, 150, rng) for nm in ("1", "2")]
+    store = write_experiments(tmp_path / "store.h5", exps)
+    cut = round(150 * (1 - 0.2))
+    train = [dataclasses.replace(e, inputs=e.inputs[:, :cut], outputs=e.outputs[:, :cut],
+                                 measured=e.measured[:, :cut], t=e.t[:cut]) for e in exps]
+    content = fit_models(train)
+    models = tmp_path / "models.json"
+    models.write_text(json.dumps({**content, "settings": {"validate": 0.2}}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GtawidWarning)
+        r = run_rga(models, model="all", bootstrap=5, seed=1, store=store)
+    assert len(r.results) == 3
+    plain = tmp_path / "plain.json"                    # the same models, no settings
+    plain.write_text(json.dumps(content))
+    with pytest.warns(GtawidWarning, match="is this the store it was fitted on"):
+        run_rga(plain, model="1", bootstrap=5, seed=1, store=store)
+    for bad in (1.5, "x", True):
+        models.write_text(json.dumps({**content, "settings": {"validate": bad}}))
+        with pytest.raises(DataFileError, match=r"settings\.validate: expected null or a "
+                                                r"fraction in \(0, 1\), got "):
+            run_rga(models, model="1", bootstrap=5, seed=1, store=store)
+
+
+def test_delta_intervals_say_they_assume_independent_outputs(tmp_path):
+    _, models, _ = simulated_case(tmp_path)
+    for fmt in ("text", "md"):
+        text = run_rga(models).summary(fmt)
+        line = next(ln for ln in text.splitlines() if ln.startswith("delta intervals"))
+        assert "outputs independent" in line

@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from . import CliError, library_errors, main
-from ..excitation import (KINDS, ExcitationSpec, design_excitation, plot_excitation,
-                          require_matplotlib)
+from ..excitation import (KINDS, ExcitationSpec, check_plot_path, design_excitation,
+                          plot_excitation)
 from ..files import check_writable, write_text
 from ..store import write_experiments
 from ..tables import render
@@ -74,7 +74,7 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
             if path is not None:
                 check_writable(path, force)
         if plot_path is not None:
-            require_matplotlib()
+            check_plot_path(plot_path)
         from ..paper import load_paper  # the CLI, not the library, reads the paper
 
         paper = load_paper()
@@ -84,16 +84,19 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
             levels=levels, amplitude=amplitude, seed=seed, max_xcorr=max_xcorr,
             max_lag=max_lag, max_draws=max_draws)
         exc = design_excitation(spec, paper)
-        click.echo(render(exc.summary_frame(), "text"), nl=False)
-        click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "
-                   f"{exc.max_xcorr_lag} (lags -{spec.max_lag}..{spec.max_lag}, bound "
-                   f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
-                   f"to {exc.pe_max_order}); {exc.draws} draw(s)")
+        wrote = []
         if out is not None:  # first: with --append the store can still refuse
             written = write_experiments(out, [exc.to_experiment(name)], force=force,
                                         append=append)
-            click.echo(f"wrote experiment {name!r} to {written}")
+            wrote.append(f"wrote experiment {name!r} to {written}")
         if csv_path is not None:
-            click.echo(f"wrote {write_text(csv_path, exc.to_csv(), force)}")
+            wrote.append(f"wrote {write_text(csv_path, exc.to_csv(), force)}")
         if plot_path is not None:
-            click.echo(f"wrote {plot_excitation(exc, plot_path, force)}")
+            wrote.append(f"wrote {plot_excitation(exc, plot_path, force)}")
+    click.echo(render(exc.summary_frame(), "text"), nl=False)
+    click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "
+               f"{exc.max_xcorr_lag} (lags -{spec.max_lag}..{spec.max_lag}, bound "
+               f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
+               f"to {exc.pe_max_order}); {exc.draws} draw(s)")
+    for line in wrote:
+        click.echo(line)

@@ -38,7 +38,8 @@ def emit(text: str, out: str | None, force: bool) -> None:
 @click.option("--bootstrap", type=int, default=0, show_default=True,
               help="Residual-bootstrap replicates (0: none); needs --store.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the bootstrap's random draws.")
+              help="Seed (int >= 0) of the bootstrap's random draws; each model draws "
+                   "from its own stream of (seed, model name).")
 @click.option("--store", type=click.Path(), default=None,
               help="HDF5 store the models were fitted on (for --bootstrap). Default: none.")
 @click.option("--out", type=click.Path(), default=None,
@@ -55,8 +56,10 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
     the one with positive relative gains closest to 1; the Niederlinski index and the
     coupling (largest off-pairing relative gain) are reported with it. Delta-method
     intervals come from the parameter covariance in MODELS.json (written by gtawid
-    fit); --bootstrap refits every output on the --store data with resampled residuals
-    and reports percentile intervals and how often the pairing is chosen again.
+    fit) and assume the outputs independent; --bootstrap refits every output on the
+    --store data (the training part, if fitted with --validate) with resampled,
+    rescaled residuals and reports percentile intervals and how often the pairing is
+    chosen again.
 
     \b
       gtawid rga models.json
