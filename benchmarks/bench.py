@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     datas += [stack(exps, o, grid.max_lag) for o in outputs]
     n_struct = sum(grid.n_structures(len(d.inputs)) for d in datas)
 
-    # 1. the RSS tables alone, one thread, then the whole identify (2 processes)
+    # 1. the RSS tables alone in this process, then the whole identify (2 processes)
     t_tables = best_of(lambda: [rss_table(d, grid) for d in datas], args.repeat)
     settings = Settings(grid=grid, jobs=2)
     t_identify = best_of(lambda: identify(exps, settings), args.repeat)
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     per_struct = t_identify / n_struct
     rows = [
         ("structures scored (6 experiments + general, 2 outputs)", f"{n_struct:,}"),
-        ("RSS tables, 1 thread (s)", f"{t_tables:.3f}"),
+        ("RSS tables alone, 1 process (s)", f"{t_tables:.3f}"),
         ("full `identify` (search + fits + diagnostics, 2 processes) (s)", f"{t_identify:.3f}"),
         ("structures per second (full identify)", f"{n_struct / t_identify:,.0f}"),
         ("statsmodels OLS per structure (ms)", f"{1e3 * t_ols:.3f}"),

@@ -301,18 +301,26 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     split = [_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
-    jobs = [(e, f, o) for e, f in zip(train, experiments) for o in outputs]
-    done = _run(_one, [([e], o, settings, "joint", None, [f], held) for e, f, o in jobs],
-                settings.jobs)
+    individual = [([e], o, settings, "joint", None, [f], held)
+                  for e, f in zip(train, experiments) for o in outputs]
+    pooled = [(train, o, settings, settings.offsets, None, experiments, held)
+              for o in outputs] if settings.general else []
+    # joint offsets: the general model needs nothing from the individual ones, so all
+    # searches share one pool (pooled first: they are the longest); individual offsets
+    # need each experiment's b0 first
+    together = settings.offsets == "joint"
+    done = _run(_one, (pooled + individual) if together else individual, settings.jobs)
+    gen, done = (done[:len(pooled)], done[len(pooled):]) if together else ([], done)
     models: dict[str, dict[str, OutputResult]] = {}
-    for (e, _, o), r in zip(jobs, done):
-        models.setdefault(e.name, {})[o] = r
+    for job, r in zip(individual, done):
+        models.setdefault(job[0][0].name, {})[job[1]] = r
     fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
+    if settings.general and not together:
+        pooled = [(train, o, settings, settings.offsets,
+                   {n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names},
+                   experiments, held) for o in outputs]
+        gen = _run(_one, pooled, settings.jobs)
     if settings.general:
-        base = {o: ({n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names}
-                    if settings.offsets == "individual" else None) for o in outputs}
-        gen = _run(_one, [(train, o, settings, settings.offsets, base[o], experiments, held)
-                          for o in outputs], settings.jobs)
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
     n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
     return Identification(models=fits, settings=settings,

@@ -196,8 +196,7 @@ def test_an_experiment_without_scored_samples_is_named(tmp_path, store_of, model
     path = store_of(exps)
     out = tmp_path / "m.json"
     r = gtawid("fit", path, "--out", out, *SMALL)
-    assert failed_cleanly(r, out, "experiment 'design': grid too large for the data"), \
-        r.output
+    assert failed_cleanly(r, out, "experiment 'design'"), r.output       # pooled model
     r = gtawid("fit", path, "--out", out, "--experiments", "1,2,design", "--no-general",
                *SMALL)
     assert failed_cleanly(r, out, "experiment 'design'"), r.output
