@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import click
 
-from . import CliError, library_errors, main
-from ..excitation import (KINDS, ExcitationSpec, check_plot_path, design_excitation,
-                          plot_excitation)
-from ..files import check_writable, write_text
-from ..store import write_experiments
+from . import library_errors, main
+from .. import workflows
+from ..excitation import KINDS
 from ..tables import render
 
 PAPER = "experiments/paper1996.toml"
@@ -67,36 +65,17 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
       gtawid excite --kind prbs --seed 3 --csv prbs.csv --plot prbs.png
       gtawid excite --out store.h5 --name design1
     """
-    if append and out is None:
-        raise CliError("--append needs --out")
     with library_errors():
-        for path in (csv_path, plot_path, None if append else out):
-            if path is not None:
-                check_writable(path, force)
-        if plot_path is not None:
-            check_plot_path(plot_path)
-        from ..paper import load_paper  # the CLI, not the library, reads the paper
-
-        paper = load_paper()
-        spec = ExcitationSpec(
-            kind=kind, samples=paper.samples if samples is None else samples,
-            period=paper.period if period is None else period, min_hold=min_hold,
-            levels=levels, amplitude=amplitude, seed=seed, max_xcorr=max_xcorr,
-            max_lag=max_lag, max_draws=max_draws)
-        exc = design_excitation(spec, paper)
-        wrote = []
-        if out is not None:  # first: with --append the store can still refuse
-            written = write_experiments(out, [exc.to_experiment(name)], force=force,
-                                        append=append)
-            wrote.append(f"wrote experiment {name!r} to {written}")
-        if csv_path is not None:
-            wrote.append(f"wrote {write_text(csv_path, exc.to_csv(), force)}")
-        if plot_path is not None:
-            wrote.append(f"wrote {plot_excitation(exc, plot_path, force)}")
+        done = workflows.excite(
+            kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,
+            levels=levels, amplitude=amplitude, max_xcorr=max_xcorr, max_lag=max_lag,
+            max_draws=max_draws, out=out, csv=csv_path, plot=plot_path, name=name,
+            append=append, force=force)
+    exc, spec = done.result, done.result.spec
     click.echo(render(exc.summary_frame(), "text"), nl=False)
     click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "
                f"{exc.max_xcorr_lag} (lags -{spec.max_lag}..{spec.max_lag}, bound "
                f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
                f"to {exc.pe_max_order}); {exc.draws} draw(s)")
-    for line in wrote:
-        click.echo(line)
+    for path in done.files:
+        click.echo(f"wrote {path}")

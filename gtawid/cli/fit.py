@@ -5,10 +5,9 @@ from __future__ import annotations
 import click
 
 from . import CliError, grid_options, library_errors, main
-from ..files import check_writable, write_text
-from ..identify import Settings, identify
+from .. import workflows
+from ..identify import Settings
 from ..search import CRITERIA, DEFAULT_CRITERION, Grid
-from ..store import read_experiments
 from ..tables import render
 
 
@@ -69,16 +68,11 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
     """
     with library_errors():
-        check_writable(out, force)
-        if report_path:
-            check_writable(report_path, force)
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs)
-        result = identify(read_experiments(store, _names(experiments)), settings)
-        result.save(out, force)
-        if report_path:
-            write_text(report_path, result.to_markdown(), force)
+        result = workflows.fit(store, out, settings, experiments=_names(experiments),
+                               report=report_path, force=force).result
     click.echo(render(result.to_frame(), "text"), nl=False)
     click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
                f"-> {out}", err=True)

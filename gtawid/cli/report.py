@@ -5,9 +5,7 @@ from __future__ import annotations
 import click
 
 from . import library_errors, main
-from ..model import ModelSet
-from ..paper import load_paper
-from ..report import reproduction_report
+from .. import workflows
 
 
 @main.command()
@@ -23,8 +21,7 @@ def report(models: str, out_dir: str | None, force: bool) -> None:
     Units: static gains phi in pixel/A and pixel/mm, b0 and sigma in pixel.
     """
     with library_errors():
-        rep = reproduction_report(ModelSet.load(models), load_paper())
-        written = rep.write(out_dir, force) if out_dir else []
-    click.echo(rep.to_markdown(), nl=False)
-    for p in written:
+        done = workflows.report(models, out_dir, force)
+    click.echo(done.result.to_markdown(), nl=False)
+    for p in done.files:
         click.echo(f"wrote {p}", err=True)

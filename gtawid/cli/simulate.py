@@ -5,8 +5,9 @@ from __future__ import annotations
 import click
 
 from . import library_errors, main, store_write_options
-from ..plant import PLANTS, read_excitation, simulate_experiments, summary_frame
-from ..store import UNITS, write_experiments
+from .. import workflows
+from ..plant import PLANTS, summary_frame
+from ..store import UNITS
 
 PAPER = "experiments/paper1996.toml"
 
@@ -48,13 +49,10 @@ def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
     """
     names = None if experiments.strip() == "all" else experiments.split(",")
     with library_errors():
-        from ..paper import load_paper  # the CLI, not the library, reads the paper
-
-        paper = load_paper()
-        inputs = None if excitation is None else read_excitation(excitation, paper)
-        exps = simulate_experiments(paper, inputs, seed=seed, experiments=names,
-                                    plant=plant, seam=not no_seam, noise=not noiseless)
-        written = write_experiments(out, exps, force=force, append=append)
+        done = workflows.simulate(out, excitation=excitation, seed=seed, experiments=names,
+                                  plant=plant, seam=not no_seam, noise=not noiseless,
+                                  append=append, force=force)
+    exps, written = done.result, done.files[0]
     for row in summary_frame(exps).to_dict("records"):
         ranges = ", ".join(f"{o} {row[f'{o}_min']:.4g}..{row[f'{o}_max']:.4g} {UNITS[o]}"
                            for o in exps[0].output_names)

@@ -1,0 +1,138 @@
+"""What each command does, as one library call: read, compute, write, return the result.
+
+The command line (:mod:`gtawid.cli`) parses options and calls one function of this
+module (or of a library module, where one call already does the whole job), then prints.
+These functions check every output path before any work or write, so a failure leaves
+nothing half-written, and they read the paper's defaults (:mod:`gtawid.paper`) where the
+caller gives none. This module sits at the end of the data flow and may import from every
+other module.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from .excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
+    plot_excitation
+from .errors import GtawidError
+from .files import check_writable, write_text
+from .identify import Identification, Settings, identify
+from .model import ModelSet
+from .paper import Paper, load_paper
+from .plant import read_excitation, simulate_experiments
+from .report import ReproductionReport, reproduction_report
+from .store import Experiment, read_experiments, write_experiments
+
+PathLike = str | os.PathLike
+
+
+@dataclass(frozen=True)
+class Written:
+    """A result and the files a command wrote for it (in the order written)."""
+
+    result: object
+    files: tuple[str, ...] = field(default_factory=tuple)
+
+
+def excite(*, samples: int | None = None, period: float | None = None,
+           out: PathLike | None = None, csv: PathLike | None = None,
+           plot: PathLike | None = None, name: str = "excitation", append: bool = False,
+           force: bool = False, paper: Paper | None = None, **spec) -> Written:
+    """Design an excitation and write it to a store, a CSV and a figure, as asked.
+
+    Parameters
+    ----------
+    samples, period : optional
+        Record length (samples) and sampling period (s); default the paper's (200, 0.5 s).
+    out, csv, plot : path-like, optional
+        Store to write the design into (as experiment ``name``), CSV (``t,current,
+        arc_length``) and figure. The store is written first: with ``append`` it is the
+        one output that can still refuse.
+    **spec
+        The other fields of :class:`~gtawid.excitation.ExcitationSpec` (kind, seed, ...).
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.excitation.Excitation`; ``files`` what was written.
+    """
+    if append and out is None:
+        raise GtawidError("--append needs --out (a store to add to)")
+    for path in (csv, plot, None if append else out):
+        if path is not None:
+            check_writable(path, force)
+    if plot is not None:
+        check_plot_path(plot)
+    paper = paper or load_paper()
+    exc: Excitation = design_excitation(ExcitationSpec(
+        samples=paper.samples if samples is None else samples,
+        period=paper.period if period is None else period, **spec), paper)
+    files = []
+    if out is not None:
+        store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append)
+        files.append(f"experiment {name!r} to {store}")
+    if csv is not None:
+        files.append(str(write_text(csv, exc.to_csv(), force)))
+    if plot is not None:
+        files.append(str(plot_excitation(exc, plot, force)))
+    return Written(exc, tuple(files))
+
+
+def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
+             experiments: Sequence[str] | None = None, plant: str = "individual",
+             seam: bool = True, noise: bool = True, append: bool = False,
+             force: bool = False, paper: Paper | None = None) -> Written:
+    """Emulate the paper's experiments (:func:`gtawid.plant.simulate_experiments`) into a
+    store; the excitation is read from ``excitation`` (a store or CSV) or designed.
+
+    Returns
+    -------
+    Written
+        ``result`` the list of :class:`~gtawid.store.Experiment`; ``files`` the store.
+    """
+    if not append:
+        check_writable(out, force)
+    paper = paper or load_paper()
+    inputs = None if excitation is None else read_excitation(excitation, paper)
+    exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,
+                                                  experiments=experiments, plant=plant,
+                                                  seam=seam, noise=noise)
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+
+
+def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
+        experiments: Sequence[str] | None = None, report: PathLike | None = None,
+        force: bool = False) -> Written:
+    """Identify the experiments of ``store`` (:func:`gtawid.identify.identify`) and write
+    ``models.json`` (and, with ``report``, the diagnostics as Markdown).
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.identify.Identification`; ``files`` what was written.
+    """
+    for path in (out, report):
+        if path is not None:
+            check_writable(path, force)
+    result: Identification = identify(read_experiments(store, experiments), settings)
+    files = [str(result.save(out, force))]
+    if report is not None:
+        files.append(str(write_text(report, result.to_markdown(), force)))
+    return Written(result, tuple(files))
+
+
+def report(models: PathLike, out_dir: PathLike | None = None, force: bool = False,
+           paper: Paper | None = None) -> Written:
+    """Set a models file beside Table 2 and Eq. 8; write the tables into ``out_dir``.
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.report.ReproductionReport`; ``files`` what was written.
+    """
+    rep: ReproductionReport = reproduction_report(ModelSet.load(models), paper or load_paper())
+    files = rep.write(out_dir, force) if out_dir is not None else []
+    return Written(rep, tuple(str(p) for p in files))
+

@@ -1,0 +1,50 @@
+"""The command-level calls: every output is checked before anything is written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gtawid import workflows
+from gtawid.errors import GtawidError
+from gtawid.identify import Settings
+from gtawid.search import Grid
+from gtawid.store import list_experiments, read_experiments
+
+
+def test_excite_writes_what_it_says_and_reads_the_paper_defaults(tmp_path):
+    done = workflows.excite(seed=3, out=tmp_path / "s.h5", csv=tmp_path / "d.csv")
+    assert done.result.inputs.shape == (2, 200) and done.result.period == 0.5
+    assert done.files == (f"experiment 'excitation' to {tmp_path / 's.h5'}",
+                          str(tmp_path / "d.csv"))
+    assert list_experiments(tmp_path / "s.h5") == ["excitation"]
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"plot": "fig.txt"}, "txt"),
+    ({"append": True}, "--append needs --out")])
+def test_excite_fails_before_writing_anything(tmp_path, kw, message):
+    kw = {k: (tmp_path / v if k == "plot" else v) for k, v in kw.items()}
+    with pytest.raises(GtawidError, match=message):
+        workflows.excite(csv=tmp_path / "d.csv", **kw)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_then_fit_then_report(tmp_path):
+    sim = workflows.simulate(tmp_path / "s.h5", seed=1, experiments=["1", "2"])
+    assert [e.name for e in sim.result] == ["1", "2"]
+    assert [e.name for e in read_experiments(tmp_path / "s.h5")] == ["1", "2"]
+    (tmp_path / "diag.md").write_text("keep me\n")
+    settings = Settings(grid=Grid(25, 15), jobs=1)
+    with pytest.raises(GtawidError, match="diag.md exists"):
+        workflows.fit(tmp_path / "s.h5", tmp_path / "m.json", settings,
+                      report=tmp_path / "diag.md")
+    assert not (tmp_path / "m.json").exists()                 # checked before the work
+    assert (tmp_path / "diag.md").read_text() == "keep me\n"
+    done = workflows.fit(tmp_path / "s.h5", tmp_path / "m.json", settings,
+                         report=tmp_path / "diag.md", force=True)
+    assert json.loads((tmp_path / "m.json").read_text()) == done.result.to_dict()
+    assert (tmp_path / "diag.md").read_text() == done.result.to_markdown()
+    rep = workflows.report(tmp_path / "m.json", tmp_path / "out")
+    assert len(rep.files) == 7 and set(rep.result.table2) == {"depression", "width"}
