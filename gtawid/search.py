@@ -11,13 +11,13 @@ How the residual sums of squares (RSS) are obtained, for two channels ``u1, u2``
                                                                  experiment for intercepts)
     G = A' A                                    one Gram matrix, columns scaled to unit norm
 
-    for every window w1 of u1 (390 of them on the default grid), batched by order M1:
+    for every order M1 of u1, all delays d1 at once (26 windows w1 on the default grid):
         S(w1) = G[r, r] - G[r, w1] G[w1, w1]^-1 G[w1, r]     (Schur complement: u1's window
                                                              partialled out; r = u2 lags, y)
-    for every start d2 of u2, one Cholesky factor of
-        S(w1)[[d2+1 .. d2+max_order, y], [d2+1 .. d2+max_order, y]]  = R R'
-        gives RSS(w1, d2, M2) = S_yy - sum_{j<=M2} R[y, j]^2  for all M2 at once,
-    all (w1, d2) pairs in one batched Cholesky call.
+        for every start d2 of u2, one Cholesky factor of
+            S(w1)[[d2+1 .. d2+max_order, y], [d2+1 .. d2+max_order, y]]  = R R'
+        gives RSS(w1, d2, M2) = S_yy - sum_{j<=M2} R[y, j]^2  for all M2 at once;
+        the 26 x 26 factorizations of one order run as one vectorized Crout loop.
 
 More channels recurse: the window of the first channel is partialled out in turn, and the
 remaining channels are searched on the Schur complement. Intercepts are removed exactly by
@@ -52,8 +52,6 @@ from .regressors import LaggedData
 log = logging.getLogger("gtawid")
 
 CRITERIA = ("bic", "aic", "ftest")
-CHUNKS = 3
-"""First-channel orders are worked in this many groups (cache size vs call overhead)."""
 DEFAULT_CRITERION = "bic"
 
 
@@ -534,8 +532,7 @@ class SearchResult:
         aic, bic = self.criterion_values("aic").ravel(), self.criterion_values("bic").ravel()
         p, r = self.params().ravel(), self.rss.ravel()
         for rank, flat in enumerate(order, 1):
-            ix = np.unravel_index(flat, self.rss.shape)
-            s = tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
+            s = _flat(np.unravel_index(flat, self.rss.shape))
             row = {"rank": rank}
             for c, name in enumerate(self.inputs):
                 row[f"d_{name}"], row[f"M_{name}"] = s[2 * c], s[2 * c + 1]
