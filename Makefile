@@ -41,7 +41,8 @@ FORCE:
 
 $(R)/excitation.csv: $(STAMP) FORCE
 	@echo "== [1/7] excitation design (Fig. 5)"
-	$(GTAWID) excite --seed $(SEED) --csv $@ --plot $(R)/fig5_excitation.png --force \
+	$(GTAWID) excite --seed $(SEED) --csv $@ --plot $(R)/fig5_excitation.png \
+	  --xcorr $(R)/excitation_xcorr.csv --force \
 	  | tee $(R)/excitation.txt
 
 $(R)/store.h5: $(R)/excitation.csv

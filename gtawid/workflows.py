@@ -14,6 +14,8 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import pandas as pd
+
 from .excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
 from .errors import GtawidError
@@ -24,6 +26,7 @@ from .paper import Paper, load_paper
 from .plant import read_excitation, simulate_experiments
 from .report import ReproductionReport, reproduction_report
 from .store import Experiment, read_experiments, write_experiments
+from .tables import render
 
 PathLike = str | os.PathLike
 
@@ -38,8 +41,9 @@ class Written:
 
 def excite(*, samples: int | None = None, period: float | None = None,
            out: PathLike | None = None, csv: PathLike | None = None,
-           plot: PathLike | None = None, name: str = "excitation", append: bool = False,
-           force: bool = False, paper: Paper | None = None, **spec) -> Written:
+           plot: PathLike | None = None, xcorr: PathLike | None = None,
+           name: str = "excitation", append: bool = False, force: bool = False,
+           paper: Paper | None = None, **spec) -> Written:
     """Design an excitation and write it to a store, a CSV and a figure, as asked.
 
     Parameters
@@ -50,6 +54,9 @@ def excite(*, samples: int | None = None, period: float | None = None,
         Store to write the design into (as experiment ``name``), CSV (``t,current,
         arc_length``) and figure. The store is written first: with ``append`` it is the
         one output that can still refuse.
+    xcorr : path-like, optional
+        CSV of the sample cross-correlation of current and arc length, columns
+        ``lag,xcorr`` (lag in samples, -max_lag..max_lag).
     **spec
         The other fields of :class:`~gtawid.excitation.ExcitationSpec` (kind, seed, ...).
 
@@ -60,7 +67,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
-    for path in (csv, plot, None if append else out):
+    for path in (csv, plot, xcorr, None if append else out):
         if path is not None:
             check_writable(path, force)
     if plot is not None:
@@ -77,6 +84,9 @@ def excite(*, samples: int | None = None, period: float | None = None,
         files.append(str(write_text(csv, exc.to_csv(), force)))
     if plot is not None:
         files.append(str(plot_excitation(exc, plot, force)))
+    if xcorr is not None:
+        table = pd.DataFrame({"lag": exc.lags.astype(int), "xcorr": exc.xcorr})
+        files.append(str(write_text(xcorr, render(table, "csv"), force)))
     return Written(exc, tuple(files))
 
 

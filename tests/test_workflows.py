@@ -48,3 +48,17 @@ def test_simulate_then_fit_then_report(tmp_path):
     assert (tmp_path / "diag.md").read_text() == done.result.to_markdown()
     rep = workflows.report(tmp_path / "m.json", tmp_path / "out")
     assert len(rep.files) == 7 and set(rep.result.table2) == {"depression", "width"}
+
+
+def test_excite_writes_the_cross_correlation_it_reports(tmp_path):
+    import numpy as np
+    import pandas as pd
+
+    from gtawid.excitation import cross_correlation
+
+    done = workflows.excite(seed=2, xcorr=tmp_path / "xc.csv")
+    table = pd.read_csv(tmp_path / "xc.csv")
+    assert table.lag.tolist() == list(range(-20, 21))
+    u = done.result.inputs
+    np.testing.assert_allclose(table.xcorr, cross_correlation(u[0], u[1], 20)[1], rtol=1e-9)
+    assert np.abs(table.xcorr).max() == pytest.approx(done.result.max_abs_xcorr, rel=1e-9)

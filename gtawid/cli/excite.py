@@ -42,6 +42,9 @@ PAPER = "experiments/paper1996.toml"
                    "precision. Default: none.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="Figure to draw like Fig. 5 (needs matplotlib). Default: none.")
+@click.option("--xcorr", "xcorr_path", type=click.Path(dir_okay=False), default=None,
+              help="CSV of the cross-correlation of current and arc length at lags "
+                   "-max-lag..max-lag (columns lag [samples], xcorr). Default: none.")
 @click.option("--name", default="excitation", show_default=True,
               help="Experiment name in the --out store.")
 @click.option("--append", is_flag=True, default=False, show_default=True,
@@ -51,7 +54,8 @@ PAPER = "experiments/paper1996.toml"
 def excite(kind: str, seed: int, samples: int | None, period: float | None,
            min_hold: float | None, levels: int, amplitude: float, max_xcorr: float,
            max_lag: int, max_draws: int, out: str | None, csv_path: str | None,
-           plot_path: str | None, name: str, append: bool, force: bool) -> None:
+           plot_path: str | None, xcorr_path: str | None, name: str, append: bool,
+           force: bool) -> None:
     """Design current (A) and arc-length (mm) excitation inside the permitted range.
 
     The two sequences step around the operating point, hold each level at least
@@ -69,8 +73,8 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
         done = workflows.excite(
             kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,
             levels=levels, amplitude=amplitude, max_xcorr=max_xcorr, max_lag=max_lag,
-            max_draws=max_draws, out=out, csv=csv_path, plot=plot_path, name=name,
-            append=append, force=force)
+            max_draws=max_draws, out=out, csv=csv_path, plot=plot_path, xcorr=xcorr_path,
+            name=name, append=append, force=force)
     exc, spec = done.result, done.result.spec
     click.echo(render(exc.summary_frame(), "text"), nl=False)
     click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "
