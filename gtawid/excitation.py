@@ -17,7 +17,9 @@ kinds of sequence are offered:
 ``gbn``
     Tulleken's (1990) generalized binary noise: at every sample the signal switches with
     probability ``p_sw = period / min_hold``, so holds are geometric with mean
-    ``min_hold`` (single holds may be shorter: that is GBN's design).
+    ``min_hold`` (single holds may be shorter: that is GBN's design). ``min_hold`` must
+    exceed one period: at ``p_sw = 1`` both inputs would be the same deterministic square
+    wave (up to sign), perfectly correlated.
 
 Default hold (``min_hold=None``): the paper picks the sampling period by the rule
 ``T95 / T = 5 .. 15`` (``T95``, the 95 % settling time). So the fastest response the
@@ -183,6 +185,9 @@ class ExcitationSpec:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "ExcitationSpec":
         """Inverse of :meth:`to_dict`; unknown keys raise :class:`GtawidError`."""
+        if not isinstance(d, Mapping):
+            raise GtawidError(f"excitation spec must be a mapping of its fields, got "
+                              f"{type(d).__name__}")
         unknown = sorted(set(d) - set(cls.__dataclass_fields__))
         if unknown:
             raise GtawidError(f"excitation spec: unknown field(s) {', '.join(unknown)}")
@@ -500,7 +505,7 @@ class Excitation:
                 operating_point=dict(d["operating_point"]),
                 permitted_range={k: tuple(v) for k, v in d["permitted_range"].items()},
                 pe_max_order=int(d["pe_max_order"]))
-        except (KeyError, TypeError) as e:
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise GtawidError(f"excitation dict: missing or malformed field {e}") from None
 
     def summary_frame(self) -> pd.DataFrame:
@@ -577,8 +582,8 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
     Raises
     ------
     GtawidError
-        Bad limits, a default hold too long for the record, or no draw out of
-        ``spec.max_draws`` meeting ``spec.max_xcorr``.
+        Bad limits, a default hold too long for the record, a GBN hold of one period
+        or less, or no draw out of ``spec.max_draws`` meeting ``spec.max_xcorr``.
 
     Examples
     --------
@@ -597,6 +602,11 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         if min_hold > spec.samples * spec.period / 4:
             raise GtawidError(f"the default min_hold {min_hold:g} s (T95/T rule) exceeds "
                               f"a quarter of the record; give min_hold or more samples")
+    if spec.kind == "gbn" and min_hold <= spec.period * (1 + 1e-9):
+        raise GtawidError(f"min_hold must be > period = {spec.period:g} s for gbn, got "
+                          f"{min_hold:g} s: the switching probability period/min_hold "
+                          f"would be 1, a deterministic square wave that makes current "
+                          f"and arc length perfectly correlated; lengthen min_hold")
     hold = max(1, math.ceil(min_hold / spec.period - 1e-9))
     values = []
     for name in INPUTS:
@@ -609,7 +619,7 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         "multilevel": lambda g, v, i: _multilevel(g, spec.samples, hold, v),
         "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v,
                                       taps if i == 0 else reciprocal(taps)),
-        "gbn": lambda g, v, i: _gbn(g, spec.samples, min(1.0, spec.period / min_hold), v),
+        "gbn": lambda g, v, i: _gbn(g, spec.samples, spec.period / min_hold, v),
     }
     best = math.inf
     for draw in range(spec.max_draws):

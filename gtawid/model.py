@@ -259,6 +259,8 @@ class MAModel:
         if not isinstance(outs, Mapping) or not outs:
             raise DataFileError(f"{where}.outputs: expected a non-empty object")
         exps = d.get("experiments", [])
+        if not isinstance(exps, list):
+            raise DataFileError(f"{where}.experiments: expected a list of names, got {exps!r}")
         try:
             return cls(outputs={k: OutputModel.from_dict(v, f"{where}.outputs.{k}")
                                 for k, v in outs.items()},

@@ -19,6 +19,7 @@ import math
 import os
 import tomllib
 from collections.abc import Mapping
+from types import MappingProxyType
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -181,19 +182,21 @@ class Illegible:
 class Table2Row:
     """One subsystem row of Table 2: an output of one experiment's individual model.
 
+    The mappings are read-only (``types.MappingProxyType``).
+
     Parameters
     ----------
     output, experiment : str
         Output name and experiment number.
-    delay, order : dict of str to int
+    delay, order : mapping of str to int
         Per input: the subdelay d and suborder M (samples).
     intercept : float
         b10 or b20 (output units: pixel_y, pixel_x).
-    printed_coefficients : dict of str to tuple of float
+    printed_coefficients : mapping of str to tuple of float
         Per input, the coefficients as printed, in the printed unit.
-    scale : dict of str to float
+    scale : mapping of str to float
         Per input, the printed unit in model units (1e-2 for b11).
-    printed_static_gain : dict of str to float
+    printed_static_gain : mapping of str to float
         The printed phi per input (output units per A or per mm).
     sigma : float
         The printed root variance of the residual (output units).
@@ -203,12 +206,12 @@ class Table2Row:
 
     output: str
     experiment: str
-    delay: dict[str, int]
-    order: dict[str, int]
+    delay: Mapping[str, int]
+    order: Mapping[str, int]
     intercept: float
-    printed_coefficients: dict[str, tuple[float, ...]]
-    scale: dict[str, float]
-    printed_static_gain: dict[str, float]
+    printed_coefficients: Mapping[str, tuple[float, ...]]
+    scale: Mapping[str, float]
+    printed_static_gain: Mapping[str, float]
     sigma: float
     corrections: tuple[Correction, ...] = ()
     flags: tuple[Flag, ...] = ()
@@ -280,7 +283,7 @@ class SeamProfile:
     reference: float
     distance: tuple[float, ...]
     value: tuple[float, ...]
-    sensitivity: dict[str, Sensitivity]
+    sensitivity: Mapping[str, Sensitivity]
     note: str
 
     def at(self, distance: np.ndarray) -> np.ndarray:
@@ -302,34 +305,39 @@ class Paper:
     mm. Matrices are (n_outputs, n_inputs) in :data:`gtawid.OUTPUTS` x :data:`gtawid.INPUTS`
     order. ``unmeasured_start`` = stripe_distance / torch_speed + bead_formation_delay:
     outputs are not measured before it.
+
+    :func:`load_paper` caches the default paper and hands the same object to every
+    caller, so its containers are read-only: mappings are ``types.MappingProxyType``,
+    ``table2`` a tuple, the matrices non-writable arrays (``dict(...)`` gives a copy to
+    change).
     """
 
     path: Path
     source: str
-    operating_point: dict[str, float]
-    permitted_range: dict[str, tuple[float, float]]
+    operating_point: Mapping[str, float]
+    permitted_range: Mapping[str, tuple[float, float]]
     period: float
     samples: int
     torch_speed: float
     stripe_distance: float
     bead_formation_delay: float
     unmeasured_start: float
-    pixel_size: dict[str, float]
+    pixel_size: Mapping[str, float]
     t95: tuple[float, float]
     t95_ratio: tuple[float, float]
-    time_constants: dict[tuple[str, str], float]
-    conditions: dict[str, Condition]
-    table2: list[Table2Row]
+    time_constants: Mapping[tuple[str, str], float]
+    conditions: Mapping[str, Condition]
+    table2: tuple[Table2Row, ...]
     static_gain_rounding: float
-    individual: dict[str, MAModel]
+    individual: Mapping[str, MAModel]
     general: MAModel
-    general_sigma: dict[str, float]
+    general_sigma: Mapping[str, float]
     general_illegible: tuple[Illegible, ...]
     printed_static_gain: np.ndarray
     printed_rga: np.ndarray
     rga_rounding: float
-    pairing: dict[str, str]
-    seam: dict[str, SeamProfile]
+    pairing: Mapping[str, str]
+    seam: Mapping[str, SeamProfile]
 
     def table2_row(self, output: str, experiment: str) -> Table2Row:
         """The Table 2 row of ``output`` in ``experiment``."""
@@ -377,7 +385,7 @@ def load_paper(path: str | os.PathLike | None = None) -> Paper:
     Examples
     --------
     >>> paper = load_paper()
-    >>> paper.operating_point
+    >>> dict(paper.operating_point)
     {'current': 120.0, 'arc_length': 3.0}
     >>> paper.individual["1"].outputs["width"].channels["arc_length"].coefficients
     (4.54,)
@@ -416,29 +424,30 @@ def _load(p: Path) -> Paper:
     for o, i in pairing.items():
         if i not in INPUTS:
             raise sec7.sub("pairing").fail(o, f"one of {', '.join(INPUTS)}", i)
+    ro = MappingProxyType
     return Paper(
         path=p, source=top.text("source"),
-        operating_point=proc.per_name("operating_point", INPUTS, "number"),
-        permitted_range=proc.per_name("permitted_range", INPUTS, "interval"),
+        operating_point=ro(proc.per_name("operating_point", INPUTS, "number")),
+        permitted_range=ro(proc.per_name("permitted_range", INPUTS, "interval")),
         period=period, samples=proc.integer("samples", 1), torch_speed=torch_speed,
         stripe_distance=stripe, bead_formation_delay=bead_delay,
         unmeasured_start=stripe / torch_speed + bead_delay,
-        pixel_size=proc.per_name("pixel_size", OUTPUTS, "number"),
+        pixel_size=ro(proc.per_name("pixel_size", OUTPUTS, "number")),
         t95=proc.interval("t95"), t95_ratio=proc.interval("t95_ratio"),
-        time_constants={(o, i): v for o in OUTPUTS
-                        for i, v in tc.per_name(o, INPUTS, "number").items()},
-        conditions=conditions, table2=table2, static_gain_rounding=rounding,
-        individual={k: MAModel(outputs={r.output: r.output_model() for r in table2
-                                        if r.experiment == k}, experiments=(k,))
-                    for k in conditions},
+        time_constants=ro({(o, i): v for o in OUTPUTS
+                           for i, v in tc.per_name(o, INPUTS, "number").items()}),
+        conditions=ro(conditions), table2=tuple(table2), static_gain_rounding=rounding,
+        individual=ro({k: MAModel(outputs={r.output: r.output_model() for r in table2
+                                           if r.experiment == k}, experiments=(k,))
+                       for k in conditions}),
         general=general,
-        general_sigma={o: m.sigma for o, m in general.outputs.items()},
+        general_sigma=ro({o: m.sigma for o, m in general.outputs.items()}),
         general_illegible=illegible,
         printed_static_gain=_matrix(sec7, "static_gain"),
         printed_rga=_matrix(sec7, "relative_gain"),
         rga_rounding=sec7.number("relative_gain_rounding", positive=True),
-        pairing=pairing,
-        seam=_seams(top.sub("seam"), tuple(conditions)),
+        pairing=ro(pairing),
+        seam=ro(_seams(top.sub("seam"), tuple(conditions))),
     )
 
 
@@ -482,11 +491,12 @@ def _table2(sec: _Fields, names: tuple[str, ...]) -> tuple[list[Table2Row], floa
         _per_experiment(fields, names, sec, o)
         for r in fields:
             delay, order, coefs = _channel_fields(r)
+            ro = MappingProxyType
             rows.append(Table2Row(
-                output=o, experiment=r.text("experiment"), delay=delay, order=order,
-                intercept=r.number("intercept"), printed_coefficients=coefs,
-                scale=scales[o],
-                printed_static_gain={i: r.number(f"static_gain_{i}") for i in INPUTS},
+                output=o, experiment=r.text("experiment"), delay=ro(delay),
+                order=ro(order), intercept=r.number("intercept"),
+                printed_coefficients=ro(coefs), scale=ro(scales[o]),
+                printed_static_gain=ro({i: r.number(f"static_gain_{i}") for i in INPUTS}),
                 sigma=r.number("sigma", positive=True),
                 corrections=tuple(_correction(c, coefs, order) for c in r.rows("corrections")),
                 flags=tuple(_flag(f, set(r.table)) for f in r.rows("flags"))))
@@ -579,4 +589,4 @@ def _seam(s: _Fields, name: str) -> SeamProfile:
                 "gain", "small enough that 1 + gain * (value - reference) > 0", v.gain)
     return SeamProfile(experiment=name, variable=s.text("variable"), unit=s.text("unit"),
                        reference=reference, distance=distance, value=value,
-                       sensitivity=sens, note=s.text("note"))
+                       sensitivity=MappingProxyType(sens), note=s.text("note"))

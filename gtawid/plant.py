@@ -170,10 +170,11 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
     effect = None if profile is None else seam_effect(profile, t, paper.torch_speed)
     if effect is None:
         y = model.predict(u)
-    else:
-        y = np.vstack([m.intercept_for(None) + effect.intercept_shift[r]
-                       + effect.gain_scale[r] * m.predict(u, intercept=0.0)
-                       for r, m in enumerate(model.outputs.values())])
+    else:  # the effect's rows follow OUTPUTS, the model's outputs their own order
+        row = {o: OUTPUTS.index(o) for o in model.outputs}
+        y = np.vstack([m.intercept_for(None) + effect.intercept_shift[row[o]]
+                       + effect.gain_scale[row[o]] * m.predict(u, intercept=0.0)
+                       for o, m in model.outputs.items()])
     sigma = np.array([m.sigma for m in model.outputs.values()])
     if noise:
         index = list(paper.conditions).index(experiment) + 1
@@ -182,13 +183,15 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
     measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
                                y.shape).copy()
     attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": plant, "seed": seed,
-                             "noise": noise, "noise_sigma": dict(zip(OUTPUTS, sigma.tolist())),
+                             "noise": noise,
+                             "noise_sigma": dict(zip(model.outputs, sigma.tolist())),
                              "seam": effect is not None,
                              "unmeasured_start": paper.unmeasured_start}
     if effect is not None:
         attrs["seam_profile"] = effect.to_dict()
     return Experiment(name=experiment, period=paper.period, inputs=inputs.copy(),
                       outputs=np.where(measured, y, np.nan), measured=measured, t=t,
+                      output_names=tuple(model.outputs),
                       condition=paper.conditions[experiment].to_dict(), true_model=model,
                       operating_point=dict(paper.operating_point), attrs=attrs)
 

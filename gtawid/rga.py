@@ -297,9 +297,29 @@ def gain_covariance(selectors: Sequence[np.ndarray],
 
 
 def rga_jacobian(phi: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
-    """Jacobian of ``vec(Lambda)`` with respect to ``vec(Phi)`` (central differences)."""
+    """Jacobian of ``vec(Lambda)`` with respect to ``vec(Phi)`` (row-major vec).
+
+    For a square ``Phi`` with ``B = Phi^-1`` it is exact::
+
+        d lambda_ij / d phi_kl = [i = k][j = l] B_ji - phi_ij B_jk B_li
+
+    (from ``dB = -B dPhi B``). A non-square ``Phi`` (pseudo-inverse) uses central
+    differences with steps ``rel_step * max(|phi_kl|, 1e-3 max |phi|)``.
+
+    Examples
+    --------
+    >>> phi = np.array([[0.0984, -0.3845], [0.4060, 4.17]])
+    >>> float(np.abs(rga_jacobian(phi).sum(axis=0)).max()) < 1e-12  # sum(Lambda) = 2
+    True
+    """
     phi = _as_matrix(phi, "phi")
     n = phi.size
+    if phi.shape[0] == phi.shape[1]:
+        relative_gain_array(phi)                      # refuses a singular Phi
+        b = np.linalg.inv(phi)
+        jac = -np.einsum("ij,jk,li->ijkl", phi, b, b).reshape(n, n)
+        jac[np.arange(n), np.arange(n)] += b.T.ravel()
+        return jac
     jac = np.zeros((n, n))
     for k in range(n):
         h = rel_step * max(abs(phi.flat[k]), np.max(np.abs(phi)) * 1e-3)
@@ -750,14 +770,20 @@ def read_parameter_covariances(path: str | os.PathLike
     Raises
     ------
     DataFileError
-        ``parameters`` is not a list of names, or ``covariance`` is not a square matrix
-        of finite numbers matching them (the message names the key path).
+        The file is not JSON, ``parameters`` is not a list of names, or ``covariance``
+        is not a square matrix of finite numbers matching them (the message names the
+        key path). Other malformed parts are left to :meth:`ModelSet.load`.
     """
-    raw = json.loads(Path(path).read_text())
+    try:
+        raw = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DataFileError(f"{path}: cannot be read as JSON ({e})") from None
     out: dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]] = {}
-    for mname, m in raw.get("models", {}).items():
-        for oname, o in m.get("outputs", {}).items():
-            if "parameters" not in o or "covariance" not in o:
+    models = raw.get("models") if isinstance(raw, dict) else None
+    for mname, m in (models.items() if isinstance(models, dict) else ()):
+        outputs = m.get("outputs") if isinstance(m, dict) else None
+        for oname, o in (outputs.items() if isinstance(outputs, dict) else ()):
+            if not isinstance(o, dict) or "parameters" not in o or "covariance" not in o:
                 continue
             where = f"{path}: models.{mname}.outputs.{oname}"
             out.setdefault(mname, {})[oname] = _parameter_covariance(o, where)

@@ -371,13 +371,20 @@ def _read_experiment(g: h5py.Group, name: str, store: str) -> Experiment:
     if "period" not in g.attrs:
         raise StoreError(f"{where} has no attribute 'period'")
     period = g.attrs["period"]
-    if not (np.isscalar(period) and np.issubdtype(np.asarray(period).dtype, np.number)):
-        raise StoreError(f"{where}: attribute 'period' must be a number (s), "
+    if not (np.isscalar(period) and np.issubdtype(np.asarray(period).dtype, np.number)
+            and not np.iscomplexobj(period)):
+        raise StoreError(f"{where}: attribute 'period' must be a real number (s), "
                          f"got {period!r}")
     meta = {key: _attr_json(g, key, where, dict) for key in _JSON_ATTRS}
+    _check_operating_point(meta["operating_point"], ins, where)
     for ds in ("t",) + ins + outs + ("measured",):
         if not isinstance(g.get(ds), h5py.Dataset):
             raise StoreError(f"{where} has no dataset {ds!r}")
+        kind = g[ds].dtype.kind
+        if kind not in ("b" if ds == "measured" else "iuf"):
+            raise StoreError(f"{where}: dataset {ds!r} must hold "
+                             + ("booleans" if ds == "measured" else "real numbers")
+                             + f", got dtype {g[ds].dtype}")
     t = np.asarray(g["t"][()], dtype=np.float64)
     if t.ndim != 1:
         raise StoreError(f"{where}: dataset 't' must be 1-D, got shape {t.shape}")
@@ -404,6 +411,16 @@ def _read_experiment(g: h5py.Group, name: str, store: str) -> Experiment:
                    attrs=meta["attrs"])
     _check_experiment(e, store)
     return e
+
+
+def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
+                           where: str) -> None:
+    """The ``operating_point`` attribute: a finite number (A, mm) per stored input."""
+    for k, v in op.items():
+        if k in inputs and (isinstance(v, bool) or not isinstance(v, (int, float))
+                            or not math.isfinite(v)):
+            raise StoreError(f"{where}: attribute 'operating_point': {k!r} must be a "
+                             f"finite number, got {v!r}")
 
 
 def list_experiments(path: str | os.PathLike) -> list[str]:
@@ -625,13 +642,18 @@ def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
         warnings.warn(msg, GtawidWarning, stacklevel=3)
 
 
+def _real(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
-    if period is not None and not (math.isfinite(period) and period > 0):
+    if period is not None and not (_real(period) and period > 0):
         raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
-    if not (math.isfinite(tolerance) and 0 <= tolerance <= 0.5):
+    if not (_real(tolerance) and 0 <= tolerance <= 0.5):
         raise DataFileError(f"tolerance must be a number from 0 to 0.5 (relative to the "
                             f"sampling period), got {tolerance!r}")
-    if isinstance(min_samples, bool) or int(min_samples) != min_samples or min_samples < 2:
+    if not isinstance(min_samples, numbers.Integral) or isinstance(min_samples, bool) \
+            or min_samples < 2:
         raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
 
 

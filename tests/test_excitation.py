@@ -40,9 +40,11 @@ def specs(draw, kinds=KINDS) -> ExcitationSpec:
     samples = draw(st.integers(20, 300))
     period = draw(st.sampled_from([0.1, 0.25, 0.5, 1.0]))
     longest = min(samples * period / 4, 8 * period)
-    min_hold = draw(st.one_of(st.none(), st.floats(0.05 * period, longest)))
+    kind = draw(st.sampled_from(kinds))
+    shortest = 1.01 * period if kind == "gbn" else 0.05 * period  # gbn: p_sw < 1
+    min_hold = draw(st.one_of(st.none(), st.floats(shortest, max(shortest, longest))))
     return ExcitationSpec(
-        kind=draw(st.sampled_from(kinds)), samples=samples, period=period,
+        kind=kind, samples=samples, period=period,
         min_hold=min_hold, levels=draw(st.integers(2, 9)),
         amplitude=draw(st.floats(0.01, 1.0)), seed=draw(st.integers(0, 2**32)),
         max_xcorr=1.0, max_lag=draw(st.integers(0, 10)))
@@ -399,3 +401,21 @@ def test_plot_format_is_checked_before_drawing(tmp_path):
     with pytest.raises(GtawidError, match="format 'txt'"):
         plot_excitation(design(samples=40), tmp_path / "a.txt")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("min_hold", [0.5, 0.3])
+def test_gbn_refuses_a_hold_of_one_period_or_less(min_hold):
+    # p_sw = period / min_hold >= 1 would be a deterministic square wave: both inputs
+    # perfectly correlated, so 1000 draws failed with misleading advice before.
+    with pytest.raises(GtawidError, match=r"min_hold must be > period = 0.5 s for gbn.*"
+                                          r"deterministic square wave"):
+        design(kind="gbn", period=0.5, min_hold=min_hold)
+    assert design(kind="gbn", period=0.5, min_hold=0.6).max_abs_xcorr <= 0.3
+
+
+@pytest.mark.parametrize("bad", [
+    {"spec": 5}, {"t": ["x"]}, {"permitted_range": [1, 2]}, {"period": "fast"}])
+def test_excitation_from_dict_malformed_fields_raise_gtawid_error(bad):
+    good = design(kind="gbn", seed=2, samples=60).to_dict()
+    with pytest.raises(GtawidError, match="excitation"):
+        Excitation.from_dict({**good, **bad})

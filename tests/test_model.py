@@ -217,6 +217,8 @@ def _set(d: dict, keys: tuple, value) -> None:
      ["models.1.outputs.width.sigma", "expected a number >= 0, got -1.0"]),
     (broken(lambda d: _set(d, ("models", "1", "outputs", "width", "n_samples"), 3.5)),
      ["models.1.outputs.width.n_samples", "expected an int >= 0, got 3.5"]),
+    (broken(lambda d: _set(d, ("models", "1", "experiments"), 5)),
+     ["models.1.experiments", "expected a list of names, got 5"]),
     (broken(lambda d: _set(d, CH + ("delay",), True)),
      ["models.1.outputs.depression.channels.current", "delay must be an int >= 0, got True"]),
     (broken(lambda d: _set(d, CH + ("coefficients",), [0.04, "x", 0.02])),

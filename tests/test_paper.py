@@ -7,6 +7,7 @@ here with numpy, and the relative gains of the printed Phi with numpy's inverse.
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -285,3 +286,22 @@ def test_missing_and_malformed_files(tmp_path):
     bad.write_text("[process\nperiod = 0.5\n")
     with pytest.raises(DataFileError, match="broken.toml: not valid TOML"):
         load_paper(bad)
+
+
+def test_cached_paper_containers_are_read_only():
+    # load_paper() hands every caller the same cached object: a caller writing into
+    # one of its dicts (e.g. paper.operating_point["current"] = 130) changed it for all.
+    paper = load_paper()
+    for mapping in (paper.operating_point, paper.permitted_range, paper.pixel_size,
+                    paper.time_constants, paper.conditions, paper.individual,
+                    paper.general_sigma, paper.pairing, paper.seam,
+                    paper.seam["4"].sensitivity, paper.table2[0].delay,
+                    paper.table2[0].printed_coefficients):
+        with pytest.raises(TypeError):
+            mapping[next(iter(mapping))] = None
+    with pytest.raises(AttributeError):
+        paper.table2.append(paper.table2[0])
+    with pytest.raises(ValueError):
+        paper.printed_static_gain[0, 0] = 1.0
+    assert load_paper().operating_point == {"current": 120.0, "arc_length": 3.0}
+    assert json.loads(json.dumps(dict(paper.operating_point))) == dict(paper.operating_point)

@@ -210,3 +210,23 @@ def test_property_noiseless_equals_brute_force(seed, n, which, plant):
     np.testing.assert_allclose(e.outputs[e.measured],
                                brute_force(e.true_model, e.input_deviations())[e.measured],
                                rtol=1e-12, atol=1e-9)
+
+
+def test_seam_follows_each_output_by_name_not_position(paper, excitation):
+    # A plant whose outputs are stored width-first: the seam shift and scale of the
+    # depression must still act on the depression (they were applied by position).
+    import dataclasses
+
+    from gtawid.model import MAModel
+
+    own = paper.individual["4"]
+    flipped = MAModel(outputs={o: own.outputs[o] for o in reversed(OUTPUTS)},
+                      experiments=own.experiments)
+    other = dataclasses.replace(paper, individual={**paper.individual, "4": flipped})
+    on, = simulate_experiments(paper, excitation, experiments=["4"], noise=False)
+    swapped, = simulate_experiments(other, excitation, experiments=["4"], noise=False)
+    assert swapped.output_names == tuple(reversed(OUTPUTS))
+    for o in OUTPUTS:
+        assert_array_equal(swapped.outputs[swapped.output_names.index(o)],
+                           on.outputs[on.output_names.index(o)])
+    assert swapped.attrs["noise_sigma"] == on.attrs["noise_sigma"]

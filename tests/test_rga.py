@@ -35,7 +35,8 @@ from gtawid.rga import (analyze_gains, analyze_model, bootstrap_intervals,
                         bootstrap_static_gains, delta_intervals, gain_covariance,
                         gain_selector, input_half_ranges, niederlinski_index,
                         normalized_gain, pairing, parse_phi, read_parameter_covariances,
-                        refit_outputs, relative_gain_array, run_rga, static_gain)
+                        refit_outputs, relative_gain_array, rga_jacobian, run_rga,
+                        static_gain)
 from gtawid.store import write_experiments
 
 
@@ -462,3 +463,31 @@ def test_delta_intervals_say_they_assume_independent_outputs(tmp_path):
         text = run_rga(models).summary(fmt)
         line = next(ln for ln in text.splitlines() if ln.startswith("delta intervals"))
         assert "outputs independent" in line
+
+
+@pytest.mark.parametrize("phi", [[[0.0984, -0.3845], [0.4060, 4.17]],
+                                 [[1e-3, 1.0], [1.0, 2e3]],      # cond ~ 4e6
+                                 [[1.0, 0.999], [0.999, 1.0]]])  # nearly singular
+def test_rga_jacobian_matches_the_closed_form_of_lambda_11(phi):
+    # 2x2: lambda_11 = 1 / (1 - kappa), kappa = phi12 phi21 / (phi11 phi22), so
+    # d lambda_11 / d phi_kl = (d kappa / d phi_kl) / (1 - kappa)^2 with
+    # d kappa / d phi = kappa * [[-1/phi11, 1/phi12], [1/phi21, -1/phi22]].
+    # Central differences were off by up to 3e-2 (absolute) on these matrices.
+    phi = np.array(phi)
+    kappa = phi[0, 1] * phi[1, 0] / (phi[0, 0] * phi[1, 1])
+    dkappa = kappa * np.array([[-1, 1], [1, -1]]) / phi
+    want = (dkappa / (1 - kappa) ** 2).ravel()
+    np.testing.assert_allclose(rga_jacobian(phi)[0], want, rtol=1e-9)
+
+
+@pytest.mark.parametrize("text", ["{not json", "[1, 2]", '{"models": [1]}',
+                                  '{"models": {"m": {"outputs": {"width": 3}}}}'])
+def test_read_parameter_covariances_malformed_file(tmp_path, text):
+    # These raised JSONDecodeError/AttributeError/TypeError before.
+    p = tmp_path / "models.json"
+    p.write_text(text)
+    if text.startswith("{not"):
+        with pytest.raises(DataFileError, match="models.json: cannot be read as JSON"):
+            read_parameter_covariances(p)
+    else:
+        assert read_parameter_covariances(p) == {}

@@ -200,6 +200,13 @@ def _edit(p: Path, how: str) -> None:
             del g.attrs["period"]
         elif how == "bad_true_model":
             g.attrs["true_model"] = '{"outputs": {}}'
+        elif how == "text_operating_point":
+            g.attrs["operating_point"] = '{"current": "120 A", "arc_length": 3.0}'
+        elif how == "text_current":
+            del g["current"]
+            g["current"] = np.array([b"120"] * 10)
+        elif how == "complex_period":
+            g.attrs["period"] = 0.5 + 1j
 
 
 @pytest.mark.parametrize("how, message", [
@@ -213,6 +220,11 @@ def _edit(p: Path, how: str) -> None:
     ("bad_json", "{p}: experiment '3': attribute 'condition' is not valid JSON"),
     ("no_period", "{p}: experiment '3' has no attribute 'period'"),
     ("bad_true_model", "{p}: experiment '3': true_model.outputs: expected a non-empty"),
+    # these three escaped as TypeError/ValueError (later, in input_deviations or astype)
+    ("text_operating_point", "{p}: experiment '3': attribute 'operating_point': "
+                             "'current' must be a finite number, got '120 A'"),
+    ("text_current", "{p}: experiment '3': dataset 'current' must hold real numbers"),
+    ("complex_period", "{p}: experiment '3': attribute 'period' must be a real number"),
 ])
 def test_read_errors_name_file_and_problem(tmp_path, how, message):
     p = write_experiments(tmp_path / "store.h5", [make_experiment("3", n=10,
@@ -376,6 +388,9 @@ def test_out_of_range_warns_without_strict():
     ({"tolerance": 5.0}, "tolerance must be a number from 0 to 0.5"),
     ({"period": 0.0}, "period must be a number > 0 (s) or None, got 0.0"),
     ({"min_samples": 1}, "min_samples must be an int >= 2, got 1"),
+    ({"period": "0.5"}, "period must be a number > 0 (s) or None, got '0.5'"),
+    ({"tolerance": None}, "tolerance must be a number from 0 to 0.5"),
+    ({"min_samples": "20"}, "min_samples must be an int >= 2, got '20'"),
 ])
 def test_read_csv_bad_arguments(kw, message):
     with pytest.raises(DataFileError) as err:
