@@ -52,11 +52,12 @@ import pandas as pd
 from .diagnostics import kstep_errors
 from .errors import AnalysisError, GtawidError, GtawidWarning
 from .files import atomic_output, check_writable
+from .gain_uncertainty import model_experiments, read_parameter_covariances
+from .gains import json_float
 from .model import Channel, MAModel, ModelSet
 from .paper import load_paper
 from .regressors import lag_matrix
-from .rga import (RGAResult, analyze_model, input_half_ranges, json_float,
-                  model_experiments, read_parameter_covariances, select_models)
+from .rga import RGAResult, analyze_model, input_half_ranges, select_models
 from .store import read_experiments
 from .tables import render
 

@@ -40,7 +40,8 @@ from . import INPUTS, OUTPUTS
 from .errors import GtawidWarning, PlantError
 from .model import MAModel
 from .paper import Paper, SeamProfile
-from .store import Experiment, read_csv, read_experiments
+from .logs import read_csv
+from .store import Experiment, read_experiments
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -264,7 +265,7 @@ def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
     """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
 
     From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
-    by :func:`gtawid.store.read_csv`. Its period must be ``paper.period``.
+    by :func:`gtawid.logs.read_csv`. Its period must be ``paper.period``.
     """
     p = Path(path)
     if p.suffix.lower() == ".csv":

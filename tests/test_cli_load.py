@@ -15,8 +15,9 @@ import pytest
 from helpers import assert_user_error, run
 from numpy.testing import assert_array_equal
 
+from gtawid.logs import read_csv
 from gtawid.paper import load_paper
-from gtawid.store import read_csv, read_experiments
+from gtawid.store import read_experiments
 
 BAD = Path(__file__).parent / "data" / "bad"
 

@@ -11,9 +11,10 @@ from numpy.testing import assert_array_equal
 from helpers import assert_user_error, run
 
 from gtawid.excitation import ExcitationSpec, design_excitation
+from gtawid.logs import export_csv
 from gtawid.paper import load_paper
 from gtawid.plant import simulate_experiments
-from gtawid.store import export_csv, read_experiments, write_experiments
+from gtawid.store import read_experiments, write_experiments
 
 
 @pytest.fixture(scope="module")

@@ -29,14 +29,15 @@ from numpy.testing import assert_allclose
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.fit import fit_output
+from gtawid.gain_uncertainty import (bootstrap_intervals, bootstrap_static_gains,
+                                     delta_intervals, gain_covariance, gain_selector,
+                                     read_parameter_covariances, refit_outputs,
+                                     rga_jacobian)
+from gtawid.gains import (niederlinski_index, normalized_gain, pairing,
+                          relative_gain_array, static_gain)
 from gtawid.model import ModelSet
 from gtawid.paper import load_paper
-from gtawid.rga import (analyze_gains, analyze_model, bootstrap_intervals,
-                        bootstrap_static_gains, delta_intervals, gain_covariance,
-                        gain_selector, input_half_ranges, niederlinski_index,
-                        normalized_gain, pairing, parse_phi, read_parameter_covariances,
-                        refit_outputs, relative_gain_array, rga_jacobian, run_rga,
-                        static_gain)
+from gtawid.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi, run_rga
 from gtawid.store import write_experiments
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from . import CliError, library_errors, main
-from ..store import export_store
+from ..logs import export_store
 
 
 @main.command()

@@ -6,7 +6,7 @@ import click
 
 from . import CliError, library_errors, main, store_write_options
 from ..paper import load_paper
-from ..store import CSV_COLUMNS, load_csvs
+from ..logs import CSV_COLUMNS, load_csvs
 
 
 def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:

@@ -1,0 +1,330 @@
+"""CSV logs: the file format, reading and validating a log, writing one back.
+
+The CSV format: one experiment per file, the file stem names it. The first non-blank line
+is a header; every further non-blank line is one sample, with as many fields as the header.
+Cells are stripped of spaces; the file is UTF-8 text (a byte-order mark is allowed).
+
+Columns (:data:`CSV_COLUMNS`, in the order :func:`export_csv` writes them)::
+
+    t            s        time from arc start; required, finite
+    current      A        absolute input; required, finite
+    arc_length   mm       absolute input; required, finite
+    depression   pixel_y  output; an empty or NaN cell is a missing measurement
+    width        pixel_x  output; an empty or NaN cell is a missing measurement
+
+Other columns are ignored; ``columns`` maps a canonical column to a file column of
+another name (``{"current": "I_A"}``), and a header may not repeat a column. Time must
+increase strictly and be uniformly sampled: every interval within ``tolerance``
+(relative, default 0.01) of the period, which is given or else the median interval
+(to 12 significant digits). A file needs at least ``min_samples`` (default 20) samples.
+Inputs outside a ``permitted_range`` give a :class:`~gtawid.errors.GtawidWarning`, or an
+error with ``strict``. An excitation design (``inputs_only``) may lack the output columns.
+
+Every problem is a :class:`~gtawid.errors.DataFileError` of one line naming the file,
+the file line (1-based, the header is line 1) or the column, and what is wrong.
+
+This module owns the CSV side: :func:`read_csv` (one file), :func:`export_csv` (one
+experiment, lossless), :func:`load_csvs` (many files into a store, all or nothing) and
+:func:`export_store` (a store to one file per experiment). The HDF5 store itself is
+:mod:`gtawid.store`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import numbers
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import INPUTS, OUTPUTS
+from .errors import DataFileError, GtawidError, GtawidWarning
+from .files import atomic_output, check_writable
+from .store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
+
+CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
+"""The canonical CSV columns, in the order :func:`export_csv` writes them."""
+
+
+def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """The header and the non-blank data rows of a CSV file, with their file lines."""
+    if not p.is_file():
+        raise DataFileError(f"{p}: no such file")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader
+                    if any(c.strip() for c in r)]
+    except UnicodeDecodeError:
+        raise DataFileError(f"{p}: not a UTF-8 text file") from None
+    except csv.Error as e:
+        raise DataFileError(f"{p}: not a valid CSV file ({e})") from None
+    if not rows:
+        raise DataFileError(f"{p}: empty file; expected a header line with columns "
+                            f"{', '.join(CSV_COLUMNS)}")
+    header = rows[0][1]
+    for line, row in rows[1:]:
+        if len(row) != len(header):
+            raise DataFileError(f"{p} line {line}: {len(row)} fields, the header has "
+                                f"{len(header)}")
+    return header, rows[1:]
+
+
+def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
+                  optional: Sequence[str] = ()) -> dict[str, tuple[int, str]]:
+    """Map each canonical column to (position in the file, label for messages).
+
+    Columns in ``optional`` may be absent from the header; they are left out."""
+    columns = dict(columns or {})
+    unknown = sorted(set(columns) - set(CSV_COLUMNS))
+    if unknown:
+        raise DataFileError(f"columns: unknown column {', '.join(map(repr, unknown))}; "
+                            f"expected one of {', '.join(CSV_COLUMNS)}")
+    repeated = sorted({h for h in header if header.count(h) > 1})
+    if repeated:
+        raise DataFileError(f"{p} line 1: column {', '.join(map(repr, repeated))} "
+                            f"appears more than once in the header")
+    index = {}
+    for canon in CSV_COLUMNS:
+        col = columns.get(canon, canon)
+        if col not in header and canon in optional:
+            continue
+        if col not in header:
+            raise DataFileError(f"{p}: no column {col!r}"
+                                + (f" for {canon}" if col != canon else "")
+                                + f" (header: {', '.join(header)})")
+        index[canon] = (header.index(col), col if col == canon else f"{col} ({canon})")
+    return index
+
+
+def _parse_column(p: Path, rows: list[tuple[int, list[str]]], pos: int, label: str,
+                  may_miss: bool) -> np.ndarray:
+    """One column as floats; an empty or NaN cell is NaN when ``may_miss`` else an error."""
+    out = np.empty(len(rows))
+    for k, (line, row) in enumerate(rows):
+        cell = row[pos]
+        try:
+            x = float(cell) if cell else math.nan
+        except ValueError:
+            raise DataFileError(f"{p} line {line}: column {label!r}: {cell!r} is not a "
+                                f"number") from None
+        if not math.isfinite(x) and not (may_miss and math.isnan(x)):
+            what = "empty" if not cell else f"{cell!r} is not a finite number"
+            raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
+                                + ("" if may_miss else " (time and inputs are required)"))
+        out[k] = x
+    return out
+
+
+def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
+                tolerance: float) -> float:
+    """Check strictly increasing, uniform sampling; return the period (s)."""
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise DataFileError(f"{p} line {lines[k]}: time {float(t[k])!r} s is not greater "
+                            f"than the previous {float(t[k - 1])!r} s (time must increase "
+                            f"strictly)")
+    est = float(f"{np.median(dt):.12g}") if period is None else float(period)
+    bad = np.flatnonzero(np.abs(dt - est) > tolerance * est)
+    if bad.size:
+        k = bad[0] + 1
+        raise DataFileError(f"{p} line {lines[k]}: sampling interval {dt[k - 1]:.6g} s "
+                            f"differs from the period {est:.6g} s by more than the "
+                            f"tolerance {tolerance:g} (relative)")
+    return est
+
+
+def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
+                 bounds: Sequence[float], strict: bool) -> None:
+    lo, hi = (float(b) for b in bounds)
+    out = np.flatnonzero((x < lo) | (x > hi))
+    if out.size:
+        k, unit = out[0], UNITS.get(name, "")
+        msg = (f"{p} line {lines[k]}: {name} {x[k]:g} {unit} is outside the permitted "
+               f"range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) outside)")
+        if strict:
+            raise DataFileError(msg)
+        warnings.warn(msg, GtawidWarning, stacklevel=3)
+
+
+def _real(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
+    if period is not None and not (_real(period) and period > 0):
+        raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
+    if not (_real(tolerance) and 0 <= tolerance <= 0.5):
+        raise DataFileError(f"tolerance must be a number from 0 to 0.5 (relative to the "
+                            f"sampling period), got {tolerance!r}")
+    if not isinstance(min_samples, numbers.Integral) or isinstance(min_samples, bool) \
+            or min_samples < 2:
+        raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
+
+
+def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = None,
+             period: float | None = None, tolerance: float = 0.01, min_samples: int = 20,
+             operating_point: Mapping[str, float] | None = None,
+             permitted_range: Mapping[str, Sequence[float]] | None = None,
+             strict: bool = False, inputs_only: bool = False) -> Experiment:
+    """Read and validate one CSV log as an :class:`Experiment` named by the file stem.
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file: a header line, then one sample per line.
+    columns : mapping of str to str, optional
+        File column name for a canonical one (``t``, ``current``, ``arc_length``,
+        ``depression``, ``width``), e.g. ``{"current": "I_A"}``; others keep their name.
+    period : float, optional
+        Sampling period (s); default the median sampling interval rounded to 12
+        significant digits.
+    tolerance : float, default 0.01
+        Allowed relative deviation of each sampling interval from the period.
+    min_samples : int, default 20
+        Fewest samples accepted.
+    operating_point : mapping of str to float, optional
+        Stored with the experiment (A, mm); the CLI passes the paper's.
+    permitted_range : mapping of str to (float, float), optional
+        Input bounds (A, mm); inputs outside give a :class:`GtawidWarning`.
+    strict : bool, default False
+        Make inputs outside ``permitted_range`` an error.
+    inputs_only : bool, default False
+        Accept a file without output columns (an excitation design written by
+        ``gtawid excite --csv``): its outputs are all missing.
+
+    Returns
+    -------
+    Experiment
+        Outputs NaN and ``measured`` False where a cell is empty or NaN.
+
+    Raises
+    ------
+    DataFileError
+        One line naming the file, the file line (1-based, the header is line 1) or the
+        column, and the problem.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "w1.csv"
+    >>> rows = [f"{k * 0.5},120,3,{'' if k < 2 else 8.0},140" for k in range(20)]
+    >>> _ = p.write_text("t,current,arc_length,depression,width\\n" + "\\n".join(rows))
+    >>> e = read_csv(p)
+    >>> e.name, e.n, e.period, e.n_measured
+    ('w1', 20, 0.5, 18)
+    """
+    p = Path(path)
+    _check_csv_options(period, tolerance, min_samples)
+    header, rows = _read_rows(p)
+    index = _column_index(p, header, columns, OUTPUTS if inputs_only else ())
+    lines = [line for line, _ in rows]
+    data = {canon: _parse_column(p, rows, pos, label, may_miss=canon in OUTPUTS)
+            for canon, (pos, label) in index.items()}
+    for canon in OUTPUTS:
+        data.setdefault(canon, np.full(len(rows), np.nan))
+    if len(rows) < min_samples:
+        raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
+    t = data["t"]
+    est = _check_time(p, t, lines, period, tolerance)
+    for name, bounds in (permitted_range or {}).items():
+        if name in INPUTS:
+            _check_range(p, name, data[name], lines, bounds, strict)
+    outputs = np.vstack([data[k] for k in OUTPUTS])
+    return Experiment(name=p.stem, period=est, inputs=np.vstack([data[k] for k in INPUTS]),
+                      outputs=outputs, measured=np.isfinite(outputs), t=t,
+                      operating_point=dict(operating_point or {}),
+                      attrs={"source": str(p)})
+
+
+def export_csv(experiment: Experiment, path: str | os.PathLike,
+               force: bool = False) -> Path:
+    """Write an experiment in the CSV format :func:`read_csv` reads, losslessly.
+
+    Floats are written with ``repr`` (shortest exact form); missing outputs as empty
+    cells. Columns are ``t``, the inputs, the outputs, under the experiment's names.
+
+    Returns
+    -------
+    Path
+        The CSV file written.
+
+    Raises
+    ------
+    GtawidError
+        ``path`` exists and ``force`` is false.
+    """
+    e = experiment
+    header = ["t", *e.input_names, *e.output_names]
+    with atomic_output(path, force) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for k in range(e.n):
+            w.writerow([repr(float(e.t[k]))]
+                       + [repr(float(x)) for x in e.inputs[:, k]]
+                       + [repr(float(y)) if m else ""
+                          for y, m in zip(e.outputs[:, k], e.measured[:, k])])
+    return Path(path)
+
+
+def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
+              force: bool = False, append: bool = False, **csv_options: Any
+              ) -> list[Experiment]:
+    """Read and validate every CSV, then write them all to the store ``out``.
+
+    Nothing is written when any file fails. ``csv_options`` go to :func:`read_csv`;
+    ``force`` and ``append`` to :func:`write_experiments`.
+
+    Returns
+    -------
+    list of Experiment
+        The imported experiments, in the order of ``paths``.
+
+    Raises
+    ------
+    DataFileError
+        A CSV is invalid, or two files have the same stem.
+    StoreError
+        The store cannot be written as asked.
+    """
+    if not paths:
+        raise DataFileError("paths: expected at least one CSV file, got none")
+    target = Path(out)
+    check_store_target(target, force, append)
+    exps, seen = [], {}
+    for path in paths:
+        e = read_csv(path, **csv_options)
+        if e.name in seen:
+            raise DataFileError(f"{seen[e.name]} and {path} both name experiment "
+                                f"{e.name!r}; rename one")
+        seen[e.name] = path
+        exps.append(e)
+    write_experiments(target, exps, force=force, append=append)
+    return exps
+
+
+def export_store(store: str | os.PathLike, directory: str | os.PathLike, *,
+                 names: Sequence[str] | None = None, force: bool = False) -> list[Path]:
+    """Write ``directory/<name>.csv`` for each experiment of a store (``gtawid export``).
+
+    Every target is checked before the first is written, so an existing file (without
+    ``force``) or an unknown name writes nothing.
+
+    Returns
+    -------
+    list of Path
+        The files written, in store order.
+    """
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise GtawidError(f"{d} exists and is not a directory")
+    exps = read_experiments(store, names)
+    targets = [check_writable(d / f"{e.name}.csv", force) for e in exps]
+    return [export_csv(e, t, force) for e, t in zip(exps, targets)]
