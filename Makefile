@@ -26,7 +26,6 @@ help:
 $(STAMP): pyproject.toml
 	@echo "== installing gtawid into $(VENV)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
 	@touch $@
 
