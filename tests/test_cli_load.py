@@ -137,6 +137,11 @@ def test_export_selection_and_errors(tmp_path, logs):
     assert run("export", store, d, "--force").exit_code == 0
     assert sorted(os.listdir(d)) == ["w1.csv", "w2.csv"]
     assert_user_error(run("export", tmp_path / "none.h5", d), "none.h5: no such file")
+    for value, fragment in (("", "must name at least one experiment"),
+                            ("w1,w1", "names 'w1' more than once")):
+        assert_user_error(run("export", store, tmp_path / "e", "--experiments", value),
+                          fragment)
+    assert not (tmp_path / "e").exists()
 
 
 def test_info_lists_experiments(tmp_path, logs):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from . import CliError, library_errors, main
+from . import experiment_names, library_errors, main
 from ..logs import export_store
 
 
@@ -22,11 +22,8 @@ def export(store: str, directory: str, experiments: str | None, force: bool) -> 
     so `gtawid load` of the files gives back the same data. Nothing is written when a
     name is unknown or a file exists without --force.
     """
-    names = None if experiments is None else [
-        k.strip() for k in experiments.split(",") if k.strip()]
-    if names is not None and not names:
-        raise CliError(f"--experiments must name at least one experiment, got {experiments!r}")
     with library_errors():
-        paths = export_store(store, directory, names=names, force=force)
+        paths = export_store(store, directory, names=experiment_names(experiments),
+                             force=force)
     for p in paths:
         click.echo(str(p))

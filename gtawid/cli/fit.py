@@ -4,24 +4,11 @@ from __future__ import annotations
 
 import click
 
-from . import CliError, grid_options, library_errors, main
+from . import experiment_names, grid_options, library_errors, main
 from .. import workflows
 from ..identify import Settings
 from ..search import CRITERIA, DEFAULT_CRITERION, Grid
 from ..tables import render
-
-
-def _names(value: str | None) -> list[str] | None:
-    """The experiment names of ``--experiments A,B,...`` (None: all)."""
-    if value is None:
-        return None
-    names = [v.strip() for v in value.split(",") if v.strip()]
-    if not names:
-        raise CliError(f"--experiments must name at least one experiment, got {value!r}")
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise CliError(f"--experiments names {', '.join(map(repr, dup))} more than once")
-    return names
 
 
 @main.command()
@@ -71,7 +58,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs)
-        result = workflows.fit(store, out, settings, experiments=_names(experiments),
+        result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
                                report=report_path, force=force).result
     click.echo(render(result.to_frame(), "text"), nl=False)
     click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
