@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import pandas as pd
 
@@ -25,7 +26,7 @@ from .model import ModelSet
 from .paper import Paper, load_paper
 from .plant import read_excitation, simulate_experiments
 from .report import ReproductionReport, reproduction_report
-from .store import Experiment, read_experiments, write_experiments
+from .store import Experiment, check_store_target, read_experiments, write_experiments
 from .tables import render
 
 PathLike = str | os.PathLike
@@ -67,9 +68,11 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
-    for path in (csv, plot, xcorr, None if append else out):
+    for path in (csv, plot, xcorr):
         if path is not None:
             check_writable(path, force)
+    if out is not None:
+        check_store_target(Path(out), force, append)
     if plot is not None:
         check_plot_path(plot)
     paper = paper or load_paper()
@@ -102,8 +105,7 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     Written
         ``result`` the list of :class:`~gtawid.store.Experiment`; ``files`` the store.
     """
-    if not append:
-        check_writable(out, force)
+    check_store_target(Path(out), force, append)
     paper = paper or load_paper()
     inputs = None if excitation is None else read_excitation(excitation, paper)
     exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,

@@ -62,3 +62,14 @@ def test_excite_writes_the_cross_correlation_it_reports(tmp_path):
     u = done.result.inputs
     np.testing.assert_allclose(table.xcorr, cross_correlation(u[0], u[1], 20)[1], rtol=1e-9)
     assert np.abs(table.xcorr).max() == pytest.approx(done.result.max_abs_xcorr, rel=1e-9)
+
+
+@pytest.mark.parametrize("call", [
+    lambda out: workflows.simulate(out, experiments=["1"]),
+    lambda out: workflows.excite(out=out)])
+def test_an_existing_store_offers_force_or_append(tmp_path, call):
+    out = tmp_path / "s.h5"
+    out.write_bytes(b"keep")
+    with pytest.raises(GtawidError, match="exists; use --force to overwrite or --append"):
+        call(out)
+    assert out.read_bytes() == b"keep"
