@@ -196,7 +196,7 @@ def centred(data: LaggedData, offsets: str, base: Mapping[str, float] | None
             ) -> tuple[np.ndarray, np.ndarray]:
     """Lag columns (N, n_inputs*L) and target (N,) with the intercepts partialled out."""
     y = target(data, offsets, base)
-    x = data.lags.reshape(data.n, -1)
+    x = data.lags.reshape(data.n, len(data.inputs) * data.max_lag)
     if offsets == "joint":
         counts = np.bincount(data.group, minlength=len(data.experiments))
         def demean(a: np.ndarray) -> np.ndarray:
@@ -213,8 +213,10 @@ def n_offsets(data: LaggedData, offsets: str) -> int:
     return len(data.experiments) if offsets == "joint" else 0
 
 
-def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
+def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> None:
     """Stop with a clear message when the grid is too large or an input does not excite.
+
+    ``x`` holds the lag columns with the intercepts partialled out (:func:`centred`).
 
     Raises
     ------
@@ -254,8 +256,6 @@ def check_data(data: LaggedData, grid: Grid, offsets: str) -> None:
                       f"parameters leave the largest candidates few residual degrees of "
                       f"freedom and the criteria overfit"
                       + (f"; max_order <= {ok} keeps n >= 2p" if ok else ""), GtawidWarning)
-    x, _ = centred(data, offsets, None if offsets != "individual" else
-                   {e: 0.0 for e in data.experiments})
     x = x.reshape(n, c, data.max_lag)
     scale = np.sqrt(np.mean(x ** 2, axis=0))                         # (c, L)
     for j, name in enumerate(data.inputs):
@@ -299,8 +299,8 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
         raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
     if data.max_lag != grid.max_lag:
         data = _trim(data, grid.max_lag)
-    check_data(data, grid, offsets)
     x, y = centred(data, offsets, base)
+    check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
     norms = np.sqrt(np.sum(a ** 2, axis=0))
     if norms[-1] == 0:
