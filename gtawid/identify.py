@@ -215,7 +215,7 @@ class Identification:
         return pd.DataFrame(rows)
 
 
-def _split(exp: Experiment, fraction: float | None) -> tuple[Experiment, np.ndarray]:
+def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment, np.ndarray]:
     """The training part of ``exp`` and the held-out sample indices (last ``fraction``)."""
     if fraction is None:
         return exp, np.zeros(0, dtype=int)
@@ -298,7 +298,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
     outputs = experiments[0].output_names
     t0 = time.perf_counter()
-    split = [_split(e, settings.validate) for e in experiments]
+    split = [training_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
     individual = [([e], o, settings, "joint", None, [f], held)

@@ -26,7 +26,7 @@ from .gain_uncertainty import (GainIntervals, _check_level, _check_parameters,
                                refit_outputs, validate_fraction)
 from .gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
-from .identify import _split
+from .identify import training_split
 from .model import MAModel, ModelSet
 from .paper import load_paper
 from .store import read_experiments
@@ -406,7 +406,7 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
     experiments = []
     if bootstrap:
         fraction = validate_fraction(mset, models)
-        experiments = [_split(e, fraction)[0] for e in read_experiments(store)]
+        experiments = [training_split(e, fraction)[0] for e in read_experiments(store)]
     results = []
     for n in names:
         m = mset.models[n]

@@ -433,7 +433,7 @@ def test_each_model_has_its_own_bootstrap_stream(tmp_path):
 
 def test_bootstrap_refits_the_training_part_of_a_validated_fit(tmp_path):
     """``gtawid fit --validate f`` fits on each experiment's first round(n (1 - f))
-    samples (gtawid.identify._split); the refit must use the same part."""
+    samples (gtawid.identify.training_split); the refit must use the same part."""
     rng = np.random.default_rng(5)
     exps = [simulate(nm, 150, rng) for nm in ("1", "2")]
     store = write_experiments(tmp_path / "store.h5", exps)
