@@ -25,14 +25,14 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import statsmodels.api as sm  # noqa: E402
 
-from gtawid.files import write_text  # noqa: E402
-from gtawid.identify import Settings, identify
-from gtawid.paper import load_paper
-from gtawid.plant import simulate_experiments
-from gtawid.recovery import recovery_benchmark
-from gtawid.regressors import stack
-from gtawid.search import Grid, rss_table
-from gtawid.tables import render
+from gtawid.io.files import write_text  # noqa: E402
+from gtawid.ident.identify import Settings, identify
+from gtawid.io.paper import load_paper
+from gtawid.sim.ma_plant import simulate_experiments
+from gtawid.studies.recovery import recovery_benchmark
+from gtawid.core.regressors import stack
+from gtawid.ident.search import Grid, rss_table
+from gtawid.report.tables import render
 
 
 def best_of(fn, repeat: int) -> float:

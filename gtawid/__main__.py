@@ -1,6 +1,6 @@
 """``python -m gtawid`` runs the command line."""
 
-from .cli import main
+from gtawid.cli import main
 
 if __name__ == "__main__":
     main()

@@ -3,7 +3,7 @@
 The command line (:mod:`gtawid.cli`) parses options and calls one function of this
 module (or of a library module, where one call already does the whole job), then prints.
 These functions check every output path before any work or write, so a failure leaves
-nothing half-written, and they read the paper's defaults (:mod:`gtawid.paper`) where the
+nothing half-written, and they read the paper's defaults (:mod:`gtawid.io.paper`) where the
 caller gives none. This module sits at the end of the data flow and may import from every
 other module.
 """
@@ -17,17 +17,17 @@ from pathlib import Path
 
 import pandas as pd
 
-from .excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
+from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
-from .errors import GtawidError
-from .files import check_writable, write_text
-from .identify import Identification, Settings, identify
-from .model import ModelSet
-from .paper import Paper, load_paper
-from .plant import read_excitation, simulate_experiments
-from .report import ReproductionReport, reproduction_report
-from .store import Experiment, check_store_target, read_experiments, write_experiments
-from .tables import render
+from gtawid.errors import GtawidError
+from gtawid.io.files import check_writable, write_text
+from gtawid.ident.identify import Identification, Settings, identify
+from gtawid.core.model import ModelSet
+from gtawid.io.paper import Paper, load_paper
+from gtawid.sim.ma_plant import read_excitation, simulate_experiments
+from gtawid.report.reproduction import ReproductionReport, reproduction_report
+from gtawid.io.store import Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.report.tables import render
 
 PathLike = str | os.PathLike
 
@@ -59,12 +59,12 @@ def excite(*, samples: int | None = None, period: float | None = None,
         CSV of the sample cross-correlation of current and arc length, columns
         ``lag,xcorr`` (lag in samples, -max_lag..max_lag).
     **spec
-        The other fields of :class:`~gtawid.excitation.ExcitationSpec` (kind, seed, ...).
+        The other fields of :class:`~gtawid.sim.excitation.ExcitationSpec` (kind, seed, ...).
 
     Returns
     -------
     Written
-        ``result`` the :class:`~gtawid.excitation.Excitation`; ``files`` what was written.
+        ``result`` the :class:`~gtawid.sim.excitation.Excitation`; ``files`` what was written.
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
@@ -97,13 +97,13 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
              experiments: Sequence[str] | None = None, plant: str = "individual",
              seam: bool = True, noise: bool = True, append: bool = False,
              force: bool = False, paper: Paper | None = None) -> Written:
-    """Emulate the paper's experiments (:func:`gtawid.plant.simulate_experiments`) into a
+    """Emulate the paper's experiments (:func:`gtawid.sim.ma_plant.simulate_experiments`) into a
     store; the excitation is read from ``excitation`` (a store or CSV) or designed.
 
     Returns
     -------
     Written
-        ``result`` the list of :class:`~gtawid.store.Experiment`; ``files`` the store.
+        ``result`` the list of :class:`~gtawid.core.experiment.Experiment`; ``files`` the store.
     """
     check_store_target(Path(out), force, append)
     paper = paper or load_paper()
@@ -117,13 +117,13 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
         force: bool = False) -> Written:
-    """Identify the experiments of ``store`` (:func:`gtawid.identify.identify`) and write
+    """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
     Returns
     -------
     Written
-        ``result`` the :class:`~gtawid.identify.Identification`; ``files`` what was written.
+        ``result`` the :class:`~gtawid.ident.identify.Identification`; ``files`` what was written.
     """
     for path in (out, report):
         if path is not None:
@@ -142,7 +142,7 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     Returns
     -------
     Written
-        ``result`` the :class:`~gtawid.report.ReproductionReport`; ``files`` what was written.
+        ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
     rep: ReproductionReport = reproduction_report(ModelSet.load(models), paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []

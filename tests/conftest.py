@@ -1,6 +1,6 @@
 """Shared fixtures of the search/fit tests: synthetic experiments from known models.
 
-The simulation here is an independent oracle for :mod:`gtawid.model`: it evaluates the
+The simulation here is an independent oracle for :mod:`gtawid.core.model`: it evaluates the
 moving-average sum (the paper's Eqs. 6-7) with an explicit loop over samples and lags,
 ``y(k) = b0 + sum_c sum_{j=1..M_c} b_c(j) u_c(k - d_c - j) + e(k)``, with ``u`` the input
 deviation (zero before the first sample). Every random draw comes from
@@ -21,8 +21,8 @@ settings.register_profile("gtawid", derandomize=True, deadline=None, print_blob=
 settings.load_profile("gtawid")
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.model import Channel, MAModel, OutputModel
-from gtawid.store import Experiment, write_experiments
+from gtawid.core.model import Channel, MAModel, OutputModel
+from gtawid.io.store import Experiment, write_experiments
 
 OPERATING_POINT = {"current": 120.0, "arc_length": 3.0}
 """The paper's operating point (i0 = 120 A, l0 = 3 mm), used for synthetic data."""

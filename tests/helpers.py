@@ -3,10 +3,10 @@
 - :func:`run` and :func:`assert_user_error`: invoke the ``gtawid`` CLI through
   :class:`click.testing.CliRunner` and check the one-line user error (exit code 2).
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
-  and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_output` on the true
+  and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output` on the true
   structure (used by the RGA, analysis and CLI tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
-  model as a :class:`gtawid.model.ModelSet` (used by the report tests).
+  model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
 Every random draw comes from ``np.random.default_rng(seed)``.
 """
@@ -21,10 +21,10 @@ from click.testing import CliRunner
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.cli import main
-from gtawid.fit import fit_output
-from gtawid.model import Channel, MAModel, ModelSet, OutputModel
-from gtawid.paper import Paper
-from gtawid.store import Experiment, write_experiments
+from gtawid.ident.fit import fit_output
+from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.io.paper import Paper
+from gtawid.io.store import Experiment, write_experiments
 
 
 def run(*args: str):

@@ -1,11 +1,11 @@
-"""Tests of gtawid.analysis: inertia, delays, zeros, MA vs ARX and the report.
+"""Tests of gtawid.analysis.dynamics: inertia, delays, zeros, MA vs ARX and the report.
 
 Oracles: step responses and settling times worked by hand; zeros against numpy.roots and
 by evaluating the FIR polynomial at them; the paper's Section 7 statement that the
 depression subsystem has zeros outside the unit circle (its Table 2 and Eq. 8 models, from
 experiments/paper1996.toml); the k-step ARX predictor against a plain Python loop and on
 noise-free ARX data (where every horizon must predict exactly); the MA error against the
-model simulated with :meth:`gtawid.model.OutputModel.predict`.
+model simulated with :meth:`gtawid.core.model.OutputModel.predict`.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ from numpy.testing import assert_allclose
 from helpers import simulated_case
 
 from gtawid import OUTPUTS
-from gtawid.analysis import (HORIZONS, ChannelAnalysis, analyze, analyze_channels,
+from gtawid.analysis.dynamics import (HORIZONS, ChannelAnalysis, analyze, analyze_channels,
                              arx_kstep, arx_orders, channel_zeros, compare_predictions,
                              delay_spread, settling_time, step_response)
 from gtawid.errors import AnalysisError, GtawidError
-from gtawid.model import Channel, MAModel, ModelSet, OutputModel
-from gtawid.paper import load_paper
-from gtawid.store import Experiment
+from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.io.paper import load_paper
+from gtawid.core.experiment import Experiment
 
 
 def one_output(**channels: Channel) -> MAModel:

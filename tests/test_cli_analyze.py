@@ -1,7 +1,7 @@
 """CLI tests of ``gtawid analyze`` (CliRunner, tmp_path).
 
 Oracles: the JSON report read back and compared with the library's
-(:func:`gtawid.analysis.analyze`) and with the models file (delays, orders); the
+(:func:`gtawid.analysis.dynamics.analyze`) and with the models file (delays, orders); the
 Markdown sections the brief asks for; bad input exits 2 with one line and writes nothing.
 """
 
@@ -12,8 +12,8 @@ import json
 import pytest
 from helpers import assert_user_error, run, simulated_case
 
-from gtawid.analysis import analyze
-from gtawid.model import ModelSet
+from gtawid.analysis.dynamics import analyze
+from gtawid.core.model import ModelSet
 
 
 @pytest.fixture(scope="module")

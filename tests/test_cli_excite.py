@@ -7,9 +7,9 @@ import pytest
 from click.testing import CliRunner
 
 from gtawid.cli import main
-from gtawid.excitation import ExcitationSpec, design_excitation, run_lengths
-from gtawid.paper import load_paper
-from gtawid.store import list_experiments, read_experiments
+from gtawid.sim.excitation import ExcitationSpec, design_excitation, run_lengths
+from gtawid.io.paper import load_paper
+from gtawid.io.store import list_experiments, read_experiments
 
 
 @pytest.fixture

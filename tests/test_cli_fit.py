@@ -1,7 +1,7 @@
 """CLI tests of ``gtawid fit`` (CliRunner, tmp_path).
 
-Oracles: the written models.json is read back with :class:`gtawid.model.ModelSet` and
-compared with :func:`gtawid.identify.identify` called on the same store; each failure mode
+Oracles: the written models.json is read back with :class:`gtawid.core.model.ModelSet` and
+compared with :func:`gtawid.ident.identify.identify` called on the same store; each failure mode
 has its own tiny store on disk (a dataset deleted or a NaN written with h5py, since the
 store writer refuses such files) and must end with exit code 2, one ``Error:`` line that
 names the problem, no traceback, and no file written.
@@ -18,10 +18,10 @@ import pytest
 from click.testing import CliRunner, Result
 
 from gtawid.cli import main
-from gtawid.identify import Settings, identify
-from gtawid.model import ModelSet
-from gtawid.search import Grid
-from gtawid.store import read_experiments
+from gtawid.ident.identify import Settings, identify
+from gtawid.core.model import ModelSet
+from gtawid.ident.search import Grid
+from gtawid.io.store import read_experiments
 
 from conftest import random_model, shared_experiments, synthetic_experiment
 

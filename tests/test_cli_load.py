@@ -2,7 +2,7 @@
 
 Oracles: what the commands write is read back with the library (``read_experiments``,
 ``read_csv``) and compared with the inputs; the paper's operating point and permitted range
-come from :func:`gtawid.paper.load_paper` (experiments/paper1996.toml).
+come from :func:`gtawid.io.paper.load_paper` (experiments/paper1996.toml).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import pytest
 from helpers import assert_user_error, run
 from numpy.testing import assert_array_equal
 
-from gtawid.logs import read_csv
-from gtawid.paper import load_paper
-from gtawid.store import read_experiments
+from gtawid.io.logs import read_csv
+from gtawid.io.paper import load_paper
+from gtawid.io.store import read_experiments
 
 BAD = Path(__file__).parent / "data" / "bad"
 

@@ -1,6 +1,6 @@
 """CLI tests of ``gtawid recovery`` (CliRunner).
 
-Oracle: :func:`gtawid.recovery.recovery_benchmark` run directly with the same seeds and
+Oracle: :func:`gtawid.studies.recovery.recovery_benchmark` run directly with the same seeds and
 grid; the command must print its table and write its Markdown (one seed: ~3 s each).
 """
 
@@ -9,10 +9,10 @@ from __future__ import annotations
 import pytest
 from helpers import assert_user_error, run
 
-from gtawid.paper import load_paper
-from gtawid.recovery import BENCH_CRITERIA, recovery_benchmark
-from gtawid.search import Grid
-from gtawid.tables import render
+from gtawid.io.paper import load_paper
+from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+from gtawid.ident.search import Grid
+from gtawid.report.tables import render
 
 
 @pytest.fixture(scope="module")

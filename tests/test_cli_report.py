@@ -1,6 +1,6 @@
 """CLI tests of ``gtawid report`` (CliRunner).
 
-Oracles: :func:`gtawid.report.reproduction_report` called directly on the same models
+Oracles: :func:`gtawid.report.reproduction.reproduction_report` called directly on the same models
 file (the command must print and write what the library builds), and the paper's own
 models (``helpers.paper_model_set``) whose report against the paper is known
 (tests/test_report.py).
@@ -13,10 +13,10 @@ import json
 import pytest
 from helpers import assert_user_error, paper_model_set, run, simulated_case
 
-from gtawid.model import ModelSet
-from gtawid.paper import load_paper
-from gtawid.report import reproduction_report
-from gtawid.tables import render
+from gtawid.core.model import ModelSet
+from gtawid.io.paper import load_paper
+from gtawid.report.reproduction import reproduction_report
+from gtawid.report.tables import render
 
 FILES = sorted([f"table2_{o}.{e}" for o in ("depression", "width")
                 for e in ("csv", "md", "tex")] + ["reproduction.md"])

@@ -2,7 +2,7 @@
 
 Oracles: the paper's printed Phi -> Lambda = 0.7244 and pairing (Section 7,
 TRANSCRIPTION.md); JSON output read back and compared with the library result
-(:func:`gtawid.rga.run_rga`); every bad input exits 2 with one line and writes nothing.
+(:func:`gtawid.analysis.rga.run_rga`); every bad input exits 2 with one line and writes nothing.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 import pytest
 from helpers import assert_user_error, run, simulated_case
 
-from gtawid.rga import run_rga
+from gtawid.analysis.rga import run_rga
 
 PAPER_PHI = "0.0984,-0.3845;0.4060,4.17"
 

@@ -1,7 +1,7 @@
 """CLI tests of ``gtawid simulate`` (CliRunner).
 
 Oracle: what the command writes is read back with ``read_experiments`` and compared with
-the library call :func:`gtawid.plant.simulate_experiments` on the same arguments.
+the library call :func:`gtawid.sim.ma_plant.simulate_experiments` on the same arguments.
 """
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import pytest
 from numpy.testing import assert_array_equal
 from helpers import assert_user_error, run
 
-from gtawid.excitation import ExcitationSpec, design_excitation
-from gtawid.logs import export_csv
-from gtawid.paper import load_paper
-from gtawid.plant import simulate_experiments
-from gtawid.store import read_experiments, write_experiments
+from gtawid.sim.excitation import ExcitationSpec, design_excitation
+from gtawid.io.logs import export_csv
+from gtawid.io.paper import load_paper
+from gtawid.sim.ma_plant import simulate_experiments
+from gtawid.io.store import read_experiments, write_experiments
 
 
 @pytest.fixture(scope="module")

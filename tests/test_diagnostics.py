@@ -11,8 +11,8 @@ import pytest
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
 from conftest import random_model, shared_experiments
-from gtawid.diagnostics import kstep_errors, residual_diagnostics
-from gtawid.fit import fit_output
+from gtawid.ident.diagnostics import kstep_errors, residual_diagnostics
+from gtawid.ident.fit import fit_output
 
 
 @pytest.fixture(scope="module")

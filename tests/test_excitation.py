@@ -1,4 +1,4 @@
-"""Tests of gtawid.excitation: ranges, holds, cross-correlation, PRBS/GBN, PE order.
+"""Tests of gtawid.sim.excitation: ranges, holds, cross-correlation, PRBS/GBN, PE order.
 
 Oracles: statsmodels' ``ccf`` and a brute-force sum for the cross-correlation; the known
 m-sequence properties (period 2^n - 1, 2^(n-1) ones) checked by running the register;
@@ -20,11 +20,11 @@ from hypothesis import strategies as st
 from statsmodels.tsa.stattools import ccf
 
 from gtawid.errors import GtawidError
-from gtawid.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
+from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
                                ExcitationSpec, cross_correlation, design_excitation,
                                check_plot_path, lfsr_bits, persistence_order, plot_excitation,
                                prbs_degree, reciprocal, run_lengths)
-from gtawid.store import read_experiments, write_experiments
+from gtawid.io.store import read_experiments, write_experiments
 
 # Explicit limits (the paper's Section 4.2 values, written here so the library tests do
 # not depend on the TOML).

@@ -1,4 +1,4 @@
-"""Tests of gtawid.files: atomic writes that never overwrite without ``force``.
+"""Tests of gtawid.io.files: atomic writes that never overwrite without ``force``.
 
 Oracles: the file system itself (contents read back, directory listings for stray
 temporary files) and :func:`json.loads` for the JSON writer.
@@ -14,7 +14,7 @@ import stat
 import pytest
 
 from gtawid.errors import GtawidError
-from gtawid.files import atomic_output, check_writable, write_json, write_text
+from gtawid.io.files import atomic_output, check_writable, write_json, write_text
 
 
 class Boom(Exception):

@@ -1,4 +1,4 @@
-"""Tests of gtawid.fit: least-squares fits of one output on a fixed structure.
+"""Tests of gtawid.ident.fit: least-squares fits of one output on a fixed structure.
 
 Oracles: statsmodels ``OLS(y, X).fit()`` on a design written out row by row
 (``conftest.brute_design``): params, bse, scale, cov_params, ssr to 1e-9 relative; with
@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from gtawid.errors import SearchError
-from gtawid.fit import fit_output
-from gtawid.model import Channel, MAModel, OutputModel
+from gtawid.ident.fit import fit_output
+from gtawid.core.model import Channel, MAModel, OutputModel
 
 from conftest import brute_design, random_model, shared_experiments, synthetic_experiment
 

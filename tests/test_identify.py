@@ -1,8 +1,8 @@
-"""Tests of gtawid.identify: individual and general models, and the models.json document.
+"""Tests of gtawid.ident.identify: individual and general models, and the models.json document.
 
 Oracles: synthetic experiments sharing one true model (``conftest.shared_experiments``,
 each with its own offset b0); the models.json contract written out key by key and read
-back by :class:`gtawid.model.ModelSet`; held-out prediction errors recomputed with the
+back by :class:`gtawid.core.model.ModelSet`; held-out prediction errors recomputed with the
 sample-by-sample MA sum of ``conftest.ma_loop``.
 
 BIC keeps a lag whose true coefficient is zero with probability about 2 % per edge lag at
@@ -19,9 +19,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from gtawid.errors import GtawidError, SearchError
-from gtawid.identify import GENERAL, Settings, identify
-from gtawid.model import ModelSet
-from gtawid.search import Grid
+from gtawid.ident.identify import GENERAL, Settings, identify
+from gtawid.core.model import ModelSet
+from gtawid.ident.search import Grid
 
 from conftest import OPERATING_POINT, ma_loop, random_model, shared_experiments
 

@@ -1,4 +1,4 @@
-"""Tests of gtawid.logs: CSV import and export.
+"""Tests of gtawid.io.logs: CSV import and export.
 
 Oracles: CSV expectations are worked by hand from the tiny files in ``tests/data/bad``
 (line numbers count the header as line 1); a store or CSV written is compared with what
@@ -16,8 +16,8 @@ from numpy.testing import assert_array_equal
 from test_store import assert_same, make_experiment
 
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
-from gtawid.logs import export_csv, export_store, load_csvs, read_csv
-from gtawid.store import read_experiments, write_experiments
+from gtawid.io.logs import export_csv, export_store, load_csvs, read_csv
+from gtawid.io.store import read_experiments, write_experiments
 
 BAD = Path(__file__).parent / "data" / "bad"
 HEADER = "t,current,arc_length,depression,width\n"

@@ -1,4 +1,4 @@
-"""Tests of gtawid.model: channels, the FIR simulation, static gains and models.json.
+"""Tests of gtawid.core.model: channels, the FIR simulation, static gains and models.json.
 
 Oracles: a case worked by hand (below, sample by sample), the explicit loop over samples
 and lags of ``conftest.ma_loop`` (the paper's Eqs. 6-7 written out), ``math.fsum`` and
@@ -20,7 +20,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError, GtawidError
-from gtawid.model import MODELS_FORMAT, Channel, MAModel, ModelSet, OutputModel
+from gtawid.core.model import MODELS_FORMAT, Channel, MAModel, ModelSet, OutputModel
 
 # --------------------------------------------------------------------------- Channel
 

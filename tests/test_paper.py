@@ -1,4 +1,4 @@
-"""Tests of gtawid.paper: the paper's numbers load as printed, and bad TOML fails clearly.
+"""Tests of gtawid.io.paper: the paper's numbers load as printed, and bad TOML fails clearly.
 
 Oracle: the values below are copied from ../shared/paper/TRANSCRIPTION.md (sections named
 beside each), independently of experiments/paper1996.toml; coefficient sums are recomputed
@@ -16,7 +16,7 @@ import pytest
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError
-from gtawid.paper import DEFAULT_PATH, load_paper
+from gtawid.io.paper import DEFAULT_PATH, load_paper
 
 # TRANSCRIPTION.md, "Table 2: individual models", verbatim rows:
 # No. | d_i | d_l | M_i | M_l | b0 | b_i | b_l | phi_i | phi_l | sigma

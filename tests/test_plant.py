@@ -1,4 +1,4 @@
-"""Tests of gtawid.plant: the emulated experiments of Section 8.2.
+"""Tests of gtawid.sim.ma_plant: the emulated experiments of Section 8.2.
 
 Oracles: the model's own simulation (exact equality without seam and noise), a brute-force
 double loop over Eq. 6-7 written here, the Table 2 sigmas (TRANSCRIPTION.md) for the noise,
@@ -15,9 +15,9 @@ from numpy.testing import assert_array_equal
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import GtawidWarning
-from gtawid.excitation import ExcitationSpec, design_excitation
-from gtawid.paper import load_paper
-from gtawid.plant import (PlantError, plant_model, seam_effect, simulate_experiments,
+from gtawid.sim.excitation import ExcitationSpec, design_excitation
+from gtawid.io.paper import load_paper
+from gtawid.sim.ma_plant import (PlantError, plant_model, seam_effect, simulate_experiments,
                           summary_frame)
 
 # TRANSCRIPTION.md Table 2: sigma of the depression and width residuals per experiment
@@ -217,7 +217,7 @@ def test_seam_follows_each_output_by_name_not_position(paper, excitation):
     # depression must still act on the depression (they were applied by position).
     import dataclasses
 
-    from gtawid.model import MAModel
+    from gtawid.core.model import MAModel
 
     own = paper.individual["4"]
     flipped = MAModel(outputs={o: own.outputs[o] for o in reversed(OUTPUTS)},

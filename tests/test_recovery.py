@@ -1,4 +1,4 @@
-"""Tests of gtawid.recovery: the aggregation of the benchmark, and one small real run.
+"""Tests of gtawid.studies.recovery: the aggregation of the benchmark, and one small real run.
 
 Oracles: a records frame made by hand whose percentages, medians and means are worked out
 below; for the real run, the plant's static gains from the paper's Table 2 models
@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 from pandas.testing import assert_frame_equal
 
-from gtawid.paper import load_paper
-from gtawid.recovery import RecoveryResult, recovery_benchmark
-from gtawid.search import Grid
-from gtawid.tables import render
+from gtawid.io.paper import load_paper
+from gtawid.studies.recovery import RecoveryResult, recovery_benchmark
+from gtawid.ident.search import Grid
+from gtawid.report.tables import render
 
 CHANNELS = [("depression", "current"), ("depression", "arc_length"), ("width", "current")]
 
@@ -138,7 +138,7 @@ def test_markdown(real):
 
 def test_a_grid_too_small_for_table2_is_refused():
     from gtawid.errors import GtawidError
-    from gtawid.paper import load_paper
+    from gtawid.io.paper import load_paper
 
     with pytest.raises(GtawidError, match="cannot hold the Table 2 structures, whose longest "
                                           "lag is 25"):

@@ -1,4 +1,4 @@
-"""Tests of gtawid.regressors: lagged regressors per experiment, stacked.
+"""Tests of gtawid.core.regressors: lagged regressors per experiment, stacked.
 
 Oracles: a hand-written double loop for :func:`lag_matrix`; experiments with distinct
 constant inputs, whose every lag must carry its own experiment's constant (a lag that
@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
 from gtawid.errors import SearchError
-from gtawid.regressors import lag_matrix, scored_rows, stack
-from gtawid.store import Experiment
+from gtawid.core.regressors import lag_matrix, scored_rows, stack
+from gtawid.core.experiment import Experiment
 
 from conftest import OPERATING_POINT, random_model, synthetic_experiment
 

@@ -1,4 +1,4 @@
-"""Tests of gtawid.report: Table 2 and Eq. 8 set beside the paper.
+"""Tests of gtawid.report.reproduction: Table 2 and Eq. 8 set beside the paper.
 
 Oracle: the paper's own models (``paper.individual`` and ``paper.general``) reported
 against the paper must agree with themselves everywhere except where the printed static
@@ -17,10 +17,10 @@ import pytest
 from helpers import paper_model_set
 
 from gtawid.errors import AnalysisError, GtawidError
-from gtawid.model import Channel, MAModel, ModelSet, OutputModel
-from gtawid.paper import load_paper
-from gtawid.report import equation, general_frame, reproduction_report, table2_frame
-from gtawid.tables import render
+from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.io.paper import load_paper
+from gtawid.report.reproduction import equation, general_frame, reproduction_report, table2_frame
+from gtawid.report.tables import render
 
 # TRANSCRIPTION.md, Table 2: b11 (printed x1e-2) and b21 per experiment 1..6, as printed.
 B_CURRENT = {

@@ -1,13 +1,13 @@
-"""Tests of gtawid.rga: static gains, relative gains, pairing, Niederlinski, intervals.
+"""Tests of gtawid.analysis.rga: static gains, relative gains, pairing, Niederlinski, intervals.
 
 Oracles: the paper's printed Phi -> Lambda pair and pairing (Section 7, via
-:func:`gtawid.paper.load_paper`, which reads experiments/paper1996.toml transcribed from
+:func:`gtawid.io.paper.load_paper`, which reads experiments/paper1996.toml transcribed from
 ../shared/paper/TRANSCRIPTION.md); 2x2 cases worked by hand (algebra in the tests); 3x3
 relative gains from cofactors (numpy determinants of the minors) and from np.linalg.inv;
 the delta-method intervals against a residual bootstrap on simulated data.
 
 :func:`helpers.simulated_case` (also used by the analysis and CLI tests) writes a store of
-simulated welds and a ``models.json`` fitted on it with :func:`gtawid.fit.fit_output`.
+simulated welds and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output`.
 """
 
 from __future__ import annotations
@@ -28,17 +28,17 @@ from numpy.testing import assert_allclose
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
-from gtawid.fit import fit_output
-from gtawid.gain_uncertainty import (bootstrap_intervals, bootstrap_static_gains,
+from gtawid.ident.fit import fit_output
+from gtawid.analysis.uncertainty import (bootstrap_intervals, bootstrap_static_gains,
                                      delta_intervals, gain_covariance, gain_selector,
                                      read_parameter_covariances, refit_outputs,
                                      rga_jacobian)
-from gtawid.gains import (niederlinski_index, normalized_gain, pairing,
+from gtawid.analysis.gains import (niederlinski_index, normalized_gain, pairing,
                           relative_gain_array, static_gain)
-from gtawid.model import ModelSet
-from gtawid.paper import load_paper
-from gtawid.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi, run_rga
-from gtawid.store import write_experiments
+from gtawid.core.model import ModelSet
+from gtawid.io.paper import load_paper
+from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi, run_rga
+from gtawid.io.store import write_experiments
 
 
 # --------------------------------------------------------------------------- the paper
@@ -433,7 +433,7 @@ def test_each_model_has_its_own_bootstrap_stream(tmp_path):
 
 def test_bootstrap_refits_the_training_part_of_a_validated_fit(tmp_path):
     """``gtawid fit --validate f`` fits on each experiment's first round(n (1 - f))
-    samples (gtawid.identify.training_split); the refit must use the same part."""
+    samples (gtawid.ident.identify.training_split); the refit must use the same part."""
     rng = np.random.default_rng(5)
     exps = [simulate(nm, 150, rng) for nm in ("1", "2")]
     store = write_experiments(tmp_path / "store.h5", exps)

@@ -1,4 +1,4 @@
-"""Tests of gtawid.search: the RSS table, the criteria and the structure choice.
+"""Tests of gtawid.ident.search: the RSS table, the criteria and the structure choice.
 
 Oracles:
 - brute force: every structure of a small grid fitted by statsmodels ``OLS`` on the
@@ -21,8 +21,8 @@ from numpy.testing import assert_allclose
 from scipy import stats
 
 from gtawid.errors import SearchError
-from gtawid.regressors import stack
-from gtawid.search import (Grid, choose, f_test, ftest_select, information_criterion,
+from gtawid.core.regressors import stack
+from gtawid.ident.search import (Grid, choose, f_test, ftest_select, information_criterion,
                            rss_table, search_output)
 
 from conftest import (brute_design, random_model, shared_experiments, step_inputs,

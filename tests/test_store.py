@@ -1,4 +1,4 @@
-"""Tests of gtawid.store: the HDF5 schema and atomic writes.
+"""Tests of gtawid.io.store: the HDF5 schema and atomic writes.
 
 Oracles: arrays written are compared with the arrays read back (``assert_array_equal``,
 NaN equal to NaN); file bytes are compared byte for byte.
@@ -18,10 +18,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
-import gtawid.store as store
+import gtawid.io.store as store
 from gtawid.errors import StoreError
-from gtawid.model import Channel, MAModel, OutputModel
-from gtawid.store import (Experiment, list_experiments, read_experiments, store_info,
+from gtawid.core.model import Channel, MAModel, OutputModel
+from gtawid.io.store import (Experiment, list_experiments, read_experiments, store_info,
                           write_experiments)
 
 

@@ -1,4 +1,4 @@
-"""Tests of gtawid.tables: one small frame in every format, and the cell formatting.
+"""Tests of gtawid.report.tables: one small frame in every format, and the cell formatting.
 
 Oracles: the expected tables are written out by hand below (widths counted, escapes
 applied by hand); Python's own ``format(x, ".4g")`` rules for the numbers.
@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gtawid.tables import FORMATS, format_value, render
+from gtawid.report.tables import FORMATS, format_value, render
 
 
 @pytest.fixture

@@ -8,9 +8,9 @@ import pytest
 
 from gtawid import workflows
 from gtawid.errors import GtawidError
-from gtawid.identify import Settings
-from gtawid.search import Grid
-from gtawid.store import list_experiments, read_experiments
+from gtawid.ident.identify import Settings
+from gtawid.ident.search import Grid
+from gtawid.io.store import list_experiments, read_experiments
 
 
 def test_excite_writes_what_it_says_and_reads_the_paper_defaults(tmp_path):
@@ -54,7 +54,7 @@ def test_excite_writes_the_cross_correlation_it_reports(tmp_path):
     import numpy as np
     import pandas as pd
 
-    from gtawid.excitation import cross_correlation
+    from gtawid.sim.excitation import cross_correlation
 
     done = workflows.excite(seed=2, xcorr=tmp_path / "xc.csv")
     table = pd.read_csv(tmp_path / "xc.csv")

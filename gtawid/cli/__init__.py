@@ -24,8 +24,8 @@ from collections.abc import Iterator
 
 import click  # noqa: E402
 
-from .. import __version__
-from ..errors import GtawidError, GtawidWarning
+from gtawid import __version__
+from gtawid.errors import GtawidError, GtawidWarning
 
 
 class CliError(click.ClickException):

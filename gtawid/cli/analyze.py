@@ -6,10 +6,10 @@ import json
 
 import click
 
-from . import library_errors, main
-from ..analysis import HORIZONS, analyze as run_analysis
-from ..files import check_writable
-from .rga import emit
+from gtawid.cli import library_errors, main
+from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
+from gtawid.io.files import check_writable
+from gtawid.cli.rga import emit
 
 
 @main.command()

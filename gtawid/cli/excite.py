@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
-from .. import workflows
-from ..excitation import KINDS
-from ..tables import render
+from gtawid.cli import library_errors, main
+from gtawid import workflows
+from gtawid.sim.excitation import KINDS
+from gtawid.report.tables import render
 
 PAPER = "experiments/paper1996.toml"
 

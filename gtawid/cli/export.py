@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from . import experiment_names, library_errors, main
-from ..logs import export_store
+from gtawid.cli import experiment_names, library_errors, main
+from gtawid.io.logs import export_store
 
 
 @main.command()

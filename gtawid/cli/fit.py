@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import click
 
-from . import experiment_names, grid_options, library_errors, main
-from .. import workflows
-from ..identify import Settings
-from ..search import CRITERIA, DEFAULT_CRITERION, Grid
-from ..tables import render
+from gtawid.cli import experiment_names, grid_options, library_errors, main
+from gtawid import workflows
+from gtawid.ident.identify import Settings
+from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid
+from gtawid.report.tables import render
 
 
 @main.command()

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
-from ..store import store_info
-from ..tables import FORMATS, render
+from gtawid.cli import library_errors, main
+from gtawid.io.store import store_info
+from gtawid.report.tables import FORMATS, render
 
 
 @main.command()

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from . import CliError, library_errors, main, store_write_options
-from ..paper import load_paper
-from ..logs import CSV_COLUMNS, load_csvs
+from gtawid.cli import CliError, library_errors, main, store_write_options
+from gtawid.io.paper import load_paper
+from gtawid.io.logs import CSV_COLUMNS, load_csvs
 
 
 def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import click
 
-from . import grid_options, library_errors, main
-from ..files import check_writable, write_text
-from ..paper import load_paper
-from ..recovery import BENCH_CRITERIA, recovery_benchmark
-from ..search import Grid
-from ..tables import render
+from gtawid.cli import grid_options, library_errors, main
+from gtawid.io.files import check_writable, write_text
+from gtawid.io.paper import load_paper
+from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+from gtawid.ident.search import Grid
+from gtawid.report.tables import render
 
 
 @main.command()

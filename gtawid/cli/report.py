@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main
-from .. import workflows
+from gtawid.cli import library_errors, main
+from gtawid import workflows
 
 
 @main.command()

@@ -6,9 +6,9 @@ import json
 
 import click
 
-from . import library_errors, main
-from ..files import check_writable, write_text
-from ..rga import run_rga
+from gtawid.cli import library_errors, main
+from gtawid.io.files import check_writable, write_text
+from gtawid.analysis.rga import run_rga
 
 
 def emit(text: str, out: str | None, force: bool) -> None:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from . import library_errors, main, store_write_options
-from .. import workflows
-from ..plant import PLANTS, summary_frame
-from ..store import UNITS
+from gtawid.cli import library_errors, main, store_write_options
+from gtawid import workflows
+from gtawid.sim.ma_plant import PLANTS, summary_frame
+from gtawid.io.store import UNITS
 
 PAPER = "experiments/paper1996.toml"
 

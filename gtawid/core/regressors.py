@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SearchError
-from .store import Experiment
+from gtawid.errors import SearchError
+from gtawid.core.experiment import Experiment
 
 
 def lag_matrix(x: np.ndarray, lags: Sequence[int], rows: np.ndarray) -> np.ndarray:

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
-from .fit import OutputFit
-from .model import OutputModel
-from .store import Experiment
+from gtawid.ident.fit import OutputFit
+from gtawid.core.model import OutputModel
+from gtawid.core.experiment import Experiment
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,8 @@
 This module owns the result types (:class:`RGAResult`, :class:`RGATable`) and the entry
 points :func:`analyze_gains` (a static gain matrix), :func:`analyze_model` (one fitted
 model) and :func:`run_rga` (a models file or ``--phi``). The gains, relative gains and
-pairing are computed by :mod:`gtawid.gains`; their intervals by
-:mod:`gtawid.gain_uncertainty`.
+pairing are computed by :mod:`gtawid.analysis.gains`; their intervals by
+:mod:`gtawid.analysis.uncertainty`.
 """
 
 from __future__ import annotations
@@ -18,19 +18,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import INPUTS, OUTPUTS
-from .errors import AnalysisError, GtawidWarning
-from .gain_uncertainty import (GainIntervals, _check_level, _check_parameters,
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import AnalysisError, GtawidWarning
+from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_parameters,
                                bootstrap_intervals, bootstrap_static_gains, delta_intervals,
                                gain_covariance, gain_selector, read_parameter_covariances,
                                refit_outputs, validate_fraction)
-from .gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
+from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
-from .identify import training_split
-from .model import MAModel, ModelSet
-from .paper import load_paper
-from .store import read_experiments
-from .tables import render
+from gtawid.ident.identify import training_split
+from gtawid.core.model import MAModel, ModelSet
+from gtawid.io.paper import load_paper
+from gtawid.io.store import read_experiments
+from gtawid.report.tables import render
 
 
 # --------------------------------------------------------------------------- results
@@ -140,7 +140,7 @@ class RGAResult:
         return row
 
     def summary(self, fmt: str = "text") -> str:
-        """The table (:func:`gtawid.tables.render`) followed by the pairing verdict."""
+        """The table (:func:`gtawid.report.tables.render`) followed by the pairing verdict."""
         text = render(self.to_frame(), fmt)
         if fmt == "csv":
             return text
@@ -181,7 +181,7 @@ class RGATable:
         return pd.DataFrame([r.summary_row() for r in self.results])
 
     def summary(self, fmt: str = "text") -> str:
-        """The one-row-per-model table (:func:`gtawid.tables.render`)."""
+        """The one-row-per-model table (:func:`gtawid.report.tables.render`)."""
         return render(self.to_frame(), fmt)
 
 

@@ -1,9 +1,9 @@
 """The recovery benchmark: how often each criterion finds the true structure.
 
-The six Table 2 models are simulated (:mod:`gtawid.plant`, no seam variation, Table 2
+The six Table 2 models are simulated (:mod:`gtawid.sim.ma_plant`, no seam variation, Table 2
 noise) over many seeds, each seed with its own excitation of each kind compared (the
 default GBN, and the paper's multilevel steps); for every output the whole grid
-is scored once (:func:`gtawid.search.rss_table`) and each criterion chooses from the same
+is scored once (:func:`gtawid.ident.search.rss_table`) and each criterion chooses from the same
 table. Reported per criterion: the share of channels whose (delay, order) is recovered
 exactly, the share of exact delays, and the static gain error of the chosen structure's
 least-squares fit against least squares on the true structure (same data).
@@ -17,13 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .errors import GtawidError
-from .excitation import ExcitationSpec, design_excitation
-from .fit import fit_lagged
-from .paper import Paper
-from .plant import simulate_experiments
-from .regressors import stack
-from .search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
+from gtawid.errors import GtawidError
+from gtawid.sim.excitation import ExcitationSpec, design_excitation
+from gtawid.ident.fit import fit_lagged
+from gtawid.io.paper import Paper
+from gtawid.sim.ma_plant import simulate_experiments
+from gtawid.core.regressors import stack
+from gtawid.ident.search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
 
 NAIVE_FTEST = "ftest-naive"
 """A reference rule, not offered by ``gtawid fit``: the F-test procedure adding one lag at a
@@ -80,7 +80,7 @@ class RecoveryResult:
         return str(f.criterion.iloc[0])
 
     def to_markdown(self) -> str:
-        from .tables import render
+        from gtawid.report.tables import render
 
         return ("# Structure recovery benchmark\n\n"
                 f"Six Table 2 models simulated with Table 2 noise, {len(self.seeds)} seeds "
@@ -112,7 +112,7 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
     alpha : float
         F-test level.
     excitations : sequence of str
-        Excitation kinds (:data:`gtawid.excitation.KINDS`), each with its default options;
+        Excitation kinds (:data:`gtawid.sim.excitation.KINDS`), each with its default options;
         the first is the one :meth:`RecoveryResult.best` judges on.
     """
     need = max(m.outputs[o].max_lag for m in paper.individual.values() for o in m.outputs)

@@ -27,12 +27,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import INPUTS, OUTPUTS
-from .errors import DataFileError
-from .model import Channel, MAModel, OutputModel
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import DataFileError
+from gtawid.core.model import Channel, MAModel, OutputModel
 
 PAPER_FORMAT = "gtawid.paper/1"
-DEFAULT_PATH = Path(__file__).resolve().parent.parent / "experiments" / "paper1996.toml"
+DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
 """The paper's TOML, located relative to the package."""
 
 

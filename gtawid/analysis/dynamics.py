@@ -5,7 +5,7 @@ For every model, output and input channel (delay ``d``, order ``M``, coefficient
 
 Inertia
     The step response ``s(m) = sum_{l <= m} g(l)`` (``g`` the channel's kernel, see
-    :meth:`gtawid.model.Channel.impulse_response``) to a unit step of the input at
+    :meth:`gtawid.core.model.Channel.impulse_response``) to a unit step of the input at
     ``k = 0``, and its settling times: ``t_p`` is the time from the step until the
     response *enters and stays within* the band ``|s - s_final| <= (1 - p) |s_final|``,
     for ``p`` = 63 % and 95 %. For a monotone response this is the first time it reaches
@@ -21,7 +21,7 @@ Nonminimum phase
     roots of ``c_1 z^(M-1) + ... + c_M``; a channel with a zero outside the unit circle
     (``|z| > 1``) is nonminimum phase, and so is an output with any such channel.
 Coupling
-    The relative gain summary of :mod:`gtawid.rga`.
+    The relative gain summary of :mod:`gtawid.analysis.rga`.
 Why MA (needs the experiments)
     The k-step-ahead prediction error (k = 1..20) of the MA model against an ARX model of
     comparable size fitted by least squares to the same data. The MA model predicts from
@@ -49,17 +49,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .diagnostics import kstep_errors
-from .errors import AnalysisError, GtawidError, GtawidWarning
-from .files import atomic_output, check_writable
-from .gain_uncertainty import model_experiments, read_parameter_covariances
-from .gains import json_float
-from .model import Channel, MAModel, ModelSet
-from .paper import load_paper
-from .regressors import lag_matrix
-from .rga import RGAResult, analyze_model, input_half_ranges, select_models
-from .store import read_experiments
-from .tables import render
+from gtawid.ident.diagnostics import kstep_errors
+from gtawid.errors import AnalysisError, GtawidError, GtawidWarning
+from gtawid.io.files import atomic_output, check_writable
+from gtawid.analysis.uncertainty import model_experiments, read_parameter_covariances
+from gtawid.analysis.gains import json_float
+from gtawid.core.model import Channel, MAModel, ModelSet
+from gtawid.io.paper import load_paper
+from gtawid.core.regressors import lag_matrix
+from gtawid.analysis.rga import RGAResult, analyze_model, input_half_ranges, select_models
+from gtawid.io.store import read_experiments
+from gtawid.report.tables import render
 
 HORIZONS = 20
 """Largest prediction horizon k of the MA/ARX comparison (samples)."""
@@ -290,7 +290,7 @@ def arx_orders(model: MAModel, output: str) -> tuple[int, dict[str, int]]:
 
     Examples
     --------
-    >>> from gtawid.model import OutputModel
+    >>> from gtawid.core.model import OutputModel
     >>> out = OutputModel({"current": Channel(9, 13, (0.1,) * 13),
     ...                    "arc_length": Channel(16, 1, (0.1,))})
     >>> arx_orders(MAModel({"depression": out}), "depression")

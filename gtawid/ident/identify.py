@@ -1,8 +1,8 @@
 """Identification of a store's experiments: individual and general (pooled) models.
 
 For every experiment and every output, :func:`identify` scores the whole delay/order grid
-(:mod:`gtawid.search`), fits the chosen structure by least squares on the same common
-sample (:mod:`gtawid.fit`) and checks the residuals (:mod:`gtawid.diagnostics`). The
+(:mod:`gtawid.ident.search`), fits the chosen structure by least squares on the same common
+sample (:mod:`gtawid.ident.fit`) and checks the residuals (:mod:`gtawid.ident.diagnostics`). The
 general model pools all experiments into one structure and one set of coefficients with
 each experiment's own offsets (Section 5.2 of the paper): ``joint`` (one intercept per
 experiment estimated with the coefficients) or ``individual`` (subtract each experiment's
@@ -25,14 +25,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .diagnostics import Diagnostics, kstep_errors, residual_diagnostics
-from .errors import SearchError
-from .files import write_json
-from .fit import OFFSETS, OutputFit, fit_lagged
-from .model import MODELS_FORMAT, MAModel, ModelSet
-from .regressors import scored_rows, stack
-from .search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
-from .store import Experiment
+from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
+from gtawid.errors import SearchError
+from gtawid.io.files import write_json
+from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
+from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
+from gtawid.core.regressors import scored_rows, stack
+from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
+from gtawid.core.experiment import Experiment
 
 GENERAL = "general"
 
@@ -179,7 +179,7 @@ class Identification:
 
     def to_markdown(self, top: int = 5) -> str:
         """Diagnostics and the ranked candidates of every model, as Markdown."""
-        from .tables import render
+        from gtawid.report.tables import render
 
         s = self.settings
         out = ["# Structure search and diagnostics", "",

@@ -26,7 +26,7 @@ the file line (1-based, the header is line 1) or the column, and what is wrong.
 This module owns the CSV side: :func:`read_csv` (one file), :func:`export_csv` (one
 experiment, lossless), :func:`load_csvs` (many files into a store, all or nothing) and
 :func:`export_store` (a store to one file per experiment). The HDF5 store itself is
-:mod:`gtawid.store`.
+:mod:`gtawid.io.store`.
 """
 
 from __future__ import annotations
@@ -42,10 +42,10 @@ from typing import Any
 
 import numpy as np
 
-from . import INPUTS, OUTPUTS
-from .errors import DataFileError, GtawidError, GtawidWarning
-from .files import atomic_output, check_writable
-from .store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import DataFileError, GtawidError, GtawidWarning
+from gtawid.io.files import atomic_output, check_writable
+from gtawid.io.store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
 
 CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""

@@ -4,7 +4,7 @@ This module owns the gain selectors and the covariance of ``Phi``, the Jacobian 
 relative gain array, delta-method and bootstrap intervals (:class:`GainIntervals`), the
 residual bootstrap with the refits it needs, and reading the parameter covariances and
 the validation fraction of a ``models.json``. It uses the pure functions of
-:mod:`gtawid.gains`; :mod:`gtawid.rga` uses it.
+:mod:`gtawid.analysis.gains`; :mod:`gtawid.analysis.rga` uses it.
 
 Uncertainty. ``phi_ij`` is a linear function of output ``i``'s parameters, so its variance
 is exact from the least-squares covariance; the outputs are fitted independently, so
@@ -31,12 +31,12 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from .errors import AnalysisError, DataFileError, GtawidWarning
-from .fit import fit_output
-from .gains import (Pairing, _as_matrix, _json_array, json_float, pairing,
+from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
+from gtawid.ident.fit import fit_output
+from gtawid.analysis.gains import (Pairing, _as_matrix, _json_array, json_float, pairing,
                     relative_gain_array)
-from .model import MAModel, ModelSet
-from .regressors import scored_rows
+from gtawid.core.model import MAModel, ModelSet
+from gtawid.core.regressors import scored_rows
 
 # --------------------------------------------------------------------------- uncertainty
 
@@ -206,7 +206,7 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
                            rng: np.random.Generator) -> np.ndarray:
     """Residual-bootstrap replicates of ``Phi``, shape (n, n_outputs, n_inputs).
 
-    Each replicate refits every output (``fits``, one :class:`gtawid.fit.OutputFit` per
+    Each replicate refits every output (``fits``, one :class:`gtawid.ident.fit.OutputFit` per
     output, in output order) by least squares on its fixed design with
     ``y* = fitted + e*``, where ``e*`` resamples the residuals with replacement within
     each experiment (pooled fits keep each experiment's noise level). The residuals are
@@ -399,7 +399,7 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
 
     Returns
     -------
-    list of gtawid.fit.OutputFit
+    list of gtawid.ident.fit.OutputFit
         In output order.
     """
     exps = model_experiments(model, name, experiments)

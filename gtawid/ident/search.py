@@ -29,7 +29,7 @@ Criteria on the RSS table (``n`` scored samples, ``p`` estimated parameters)::
 
 and ``ftest``, the classical order test (the paper's, ref. 25) run as a procedure on the
 table (from single lags, growing with a look-ahead, Bonferroni-corrected), see
-:func:`ftest_select`. The recovery benchmark (:mod:`gtawid.recovery`) measures them.
+:func:`ftest_select`. The recovery benchmark (:mod:`gtawid.studies.recovery`) measures them.
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ import pandas as pd
 from numpy.lib.stride_tricks import as_strided
 from scipy import stats
 
-from .errors import GtawidWarning, SearchError
-from .fit import OFFSETS, target
-from .regressors import LaggedData
+from gtawid.errors import GtawidWarning, SearchError
+from gtawid.ident.fit import OFFSETS, target
+from gtawid.core.regressors import LaggedData
 
 log = logging.getLogger("gtawid")
 
@@ -286,7 +286,7 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     grid : Grid
         The delays and orders to score.
     offsets : {"joint", "individual", "none"}
-        Intercept handling, as in :func:`gtawid.fit.fit_output`.
+        Intercept handling, as in :func:`gtawid.ident.fit.fit_output`.
     base : mapping, optional
         Per-experiment ``b0`` for ``offsets="individual"``.
 
@@ -575,7 +575,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     Parameters
     ----------
     data : LaggedData
-        Stacked regressors (``gtawid.regressors.stack(experiments, output, grid.max_lag)``).
+        Stacked regressors (``gtawid.core.regressors.stack(experiments, output, grid.max_lag)``).
     grid : Grid
         Delays and orders per channel.
     criterion : {"bic", "aic", "ftest"}
@@ -583,7 +583,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     alpha : float
         Significance level of the F-tests (``ftest``).
     offsets, base
-        Intercept handling, as in :func:`gtawid.fit.fit_output`.
+        Intercept handling, as in :func:`gtawid.ident.fit.fit_output`.
 
     Returns
     -------

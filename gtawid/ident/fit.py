@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SearchError
-from .model import Channel, OutputModel
-from .regressors import LaggedData, stack
-from .store import Experiment
+from gtawid.errors import SearchError
+from gtawid.core.model import Channel, OutputModel
+from gtawid.core.regressors import LaggedData, stack
+from gtawid.core.experiment import Experiment
 
 OFFSETS = ("joint", "individual", "none")
 
@@ -193,7 +193,7 @@ def fit_output(experiments: Sequence[Experiment], output: str,
     Examples
     --------
     >>> import numpy as np
-    >>> from gtawid.store import Experiment
+    >>> from gtawid.core.experiment import Experiment
     >>> rng = np.random.default_rng(0)
     >>> u = rng.normal(size=(2, 300))
     >>> y = 5 + np.r_[0, 0, u[0, :-2]] * 0.5 - np.r_[0, u[1, :-1]]

@@ -1,7 +1,7 @@
 """The reproduction report: fitted models set beside the paper's Table 2 and Eq. 8.
 
-Builds frames (rendered by :mod:`gtawid.tables`) from a :class:`gtawid.model.ModelSet`
-(``models.json``) and the paper's data (:mod:`gtawid.paper`): one Table 2 per subsystem
+Builds frames (rendered by :mod:`gtawid.report.tables`) from a :class:`gtawid.core.model.ModelSet`
+(``models.json``) and the paper's data (:mod:`gtawid.io.paper`): one Table 2 per subsystem
 (depression, width) with the fitted structure, b0, static gains and sigma next to the
 printed values and their differences, and the general model written out as Eq. 8.
 """
@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import AnalysisError
-from .files import check_writable, write_text
-from .model import MAModel, ModelSet, OutputModel
-from .paper import Paper
-from .tables import format_value, render
+from gtawid.errors import AnalysisError
+from gtawid.io.files import check_writable, write_text
+from gtawid.core.model import MAModel, ModelSet, OutputModel
+from gtawid.io.paper import Paper
+from gtawid.report.tables import format_value, render
 
 SYMBOLS = {"depression": "h", "width": "b", "current": "i", "arc_length": "l"}
 """The paper's one-letter names of the outputs and inputs."""
@@ -69,7 +69,7 @@ def equation(model: OutputModel, output: str, digits: int = 4) -> str:
 
     Examples
     --------
-    >>> from gtawid.model import Channel, OutputModel
+    >>> from gtawid.core.model import Channel, OutputModel
     >>> m = OutputModel({"current": Channel(9, 2, (0.0364, 0.0107)),
     ...                  "arc_length": Channel(16, 1, (-0.3845,))})
     >>> equation(m, "depression")

@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import AnalysisError
-from .model import MAModel
+from gtawid.errors import AnalysisError
+from gtawid.core.model import MAModel
 
 SINGULAR_COND = 1e12
 """Condition number of ``Phi`` above which it is treated as singular."""
@@ -62,7 +62,7 @@ def static_gain(model: MAModel) -> np.ndarray:
 
     Examples
     --------
-    >>> from gtawid.model import Channel, OutputModel, MAModel
+    >>> from gtawid.core.model import Channel, OutputModel, MAModel
     >>> out = OutputModel({"current": Channel(0, 2, (0.1, 0.2)),
     ...                    "arc_length": Channel(1, 1, (-0.5,))})
     >>> static_gain(MAModel({"depression": out})).round(3).tolist()

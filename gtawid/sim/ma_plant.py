@@ -36,12 +36,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import INPUTS, OUTPUTS
-from .errors import GtawidWarning, PlantError
-from .model import MAModel
-from .paper import Paper, SeamProfile
-from .logs import read_csv
-from .store import Experiment, read_experiments
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import GtawidWarning, PlantError
+from gtawid.core.model import MAModel
+from gtawid.io.paper import Paper, SeamProfile
+from gtawid.io.logs import read_csv
+from gtawid.io.store import Experiment, read_experiments
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -83,7 +83,7 @@ def seam_effect(profile: SeamProfile, t: np.ndarray, torch_speed: float) -> Seam
 
     Examples
     --------
-    >>> from gtawid.paper import load_paper
+    >>> from gtawid.io.paper import load_paper
     >>> paper = load_paper()
     >>> eff = seam_effect(paper.seam["4"], np.array([0.0, 50.0]), paper.torch_speed)
     >>> eff.value.tolist(), eff.intercept_shift[0].tolist()
@@ -183,7 +183,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
         y = y + rng.standard_normal(y.shape) * sigma[:, None]
     measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
                                y.shape).copy()
-    attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": plant, "seed": seed,
+    attrs: dict[str, Any] = {"source": "gtawid.sim.ma_plant", "plant": plant, "seed": seed,
                              "noise": noise,
                              "noise_sigma": dict(zip(model.outputs, sigma.tolist())),
                              "seam": effect is not None,
@@ -206,7 +206,7 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
     Parameters
     ----------
     paper : Paper
-        From :func:`gtawid.paper.load_paper`.
+        From :func:`gtawid.io.paper.load_paper`.
     excitation_inputs : ndarray, shape (2, n), optional
         Current (A) and arc length (mm), absolute, sampled at ``paper.period``. Default:
         ``design_excitation(ExcitationSpec(seed=seed, samples=paper.samples,
@@ -239,7 +239,7 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
 
     Examples
     --------
-    >>> from gtawid.paper import load_paper
+    >>> from gtawid.io.paper import load_paper
     >>> paper = load_paper()
     >>> u = np.tile([[120.0], [3.0]], 200)   # the operating point throughout
     >>> e, = simulate_experiments(paper, u, experiments=["1"], noise=False)
@@ -252,7 +252,7 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
         raise PlantError(f"seed must be an int >= 0, got {seed!r}")
     names = _check_names(paper, experiments)
     if excitation_inputs is None:
-        from .excitation import ExcitationSpec, design_excitation
+        from gtawid.sim.excitation import ExcitationSpec, design_excitation
 
         spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=paper.period)
         excitation_inputs = design_excitation(spec, paper).inputs
@@ -265,7 +265,7 @@ def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
     """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
 
     From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
-    by :func:`gtawid.logs.read_csv`. Its period must be ``paper.period``.
+    by :func:`gtawid.io.logs.read_csv`. Its period must be ``paper.period``.
     """
     p = Path(path)
     if p.suffix.lower() == ".csv":

@@ -26,7 +26,7 @@ deterministically (no timestamps, creation order tracked), so the same experimen
 the same bytes, and atomically (a temporary file renamed into place), so a failed write
 never damages an existing store.
 
-CSV logs are read and written by :mod:`gtawid.logs`.
+CSV logs are read and written by :mod:`gtawid.io.logs`.
 """
 
 from __future__ import annotations
@@ -45,10 +45,11 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from . import INPUTS, OUTPUTS, __version__
-from .errors import DataFileError, StoreError
-from .files import atomic_output
-from .model import MAModel
+from gtawid import INPUTS, OUTPUTS, __version__
+from gtawid.errors import DataFileError, StoreError
+from gtawid.io.files import atomic_output
+from gtawid.core.experiment import Experiment
+from gtawid.core.model import MAModel
 
 UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
                          "depression": "pixel_y", "width": "pixel_x"}
@@ -60,83 +61,6 @@ _RESERVED = ("t", "measured")
 _JSON_ATTRS = ("units", "operating_point", "condition", "attrs")
 
 log = logging.getLogger("gtawid")
-
-
-@dataclass(frozen=True, eq=False)
-class Experiment:
-    """One weld (a recording): inputs, outputs, the measured mask and its condition.
-
-    Parameters
-    ----------
-    name : str
-        Experiment name (a CSV's file stem, or ``"1"``..``"6"`` for the paper's).
-    period : float
-        Sampling period T in s.
-    inputs : ndarray, shape (n_inputs, n)
-        Absolute input values: current (A), arc length (mm).
-    outputs : ndarray, shape (n_outputs, n)
-        Absolute outputs: depression (pixel_y), width (pixel_x); NaN where not measured.
-    measured : ndarray of bool, shape (n_outputs, n)
-        True where the output sample is a measurement.
-    t : ndarray, shape (n,)
-        Time in s from arc start.
-    input_names, output_names : tuple of str
-        Channel names, default :data:`gtawid.INPUTS` and :data:`gtawid.OUTPUTS`.
-    condition : mapping
-        The welding condition (Table 1 fields: position, gap, argon_flow, ...).
-    true_model : MAModel, optional
-        For simulated data: the model that generated it (input deviations from
-        ``operating_point``).
-    operating_point : mapping of str to float
-        Input values deviations refer to (A, mm).
-    attrs : mapping
-        Further metadata (seed, source file, ...).
-    """
-
-    name: str
-    period: float
-    inputs: np.ndarray
-    outputs: np.ndarray
-    measured: np.ndarray
-    t: np.ndarray
-    input_names: tuple[str, ...] = INPUTS
-    output_names: tuple[str, ...] = OUTPUTS
-    condition: Mapping[str, Any] = field(default_factory=dict)
-    true_model: MAModel | None = None
-    operating_point: Mapping[str, float] = field(default_factory=dict)
-    attrs: Mapping[str, Any] = field(default_factory=dict)
-
-    @property
-    def n(self) -> int:
-        """Number of samples."""
-        return int(self.t.shape[0])
-
-    @property
-    def n_measured(self) -> int:
-        """Number of samples at which every output is measured."""
-        return int(np.asarray(self.measured, dtype=bool).all(axis=0).sum())
-
-    def input_deviations(self) -> np.ndarray:
-        """Inputs minus the operating point, shape (n_inputs, n) (A, mm)."""
-        op = np.array([self.operating_point.get(k, 0.0) for k in self.input_names])
-        return self.inputs - op[:, None]
-
-    def to_frame(self) -> pd.DataFrame:
-        """The signals as a frame: columns ``t``, the inputs, the outputs (NaN if missing).
-
-        Examples
-        --------
-        >>> import numpy as np
-        >>> e = Experiment("a", 0.5, np.ones((2, 3)), np.zeros((2, 3)),
-        ...                np.ones((2, 3), bool), np.arange(3) * 0.5)
-        >>> list(e.to_frame().columns)
-        ['t', 'current', 'arc_length', 'depression', 'width']
-        """
-        outs = np.where(self.measured, self.outputs, np.nan)
-        data = {"t": self.t}
-        data.update(zip(self.input_names, self.inputs))
-        data.update(zip(self.output_names, outs))
-        return pd.DataFrame(data)
 
 
 # ----------------------------------------------------------------- validation

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DataFileError, GtawidError
-from .files import write_json
+from gtawid.errors import DataFileError, GtawidError
+from gtawid.io.files import write_json
 
 MODELS_FORMAT = "gtawid.models/1"
 

@@ -27,7 +27,7 @@ sampling is meant to resolve settles in no fewer than ``5 T``; holding every lev
 least that long lets that response settle before the next step, so each step shows as a
 whole transient (and the static gain is visible), while shorter holds would put the
 power above the process bandwidth. The lower ratio is read from the limits object's
-``t95_ratio`` when it has one (the :class:`gtawid.paper.Paper` does), else
+``t95_ratio`` when it has one (the :class:`gtawid.io.paper.Paper` does), else
 :data:`T95_RATIO_MIN`. With ``T = 0.5 s`` this gives 2.5 s, close to the ``T95`` of about
 3 s of the paper's fastest channels (time constant 1 s, arc length to h and b).
 
@@ -56,10 +56,10 @@ import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 
-from . import INPUTS, OUTPUTS
-from .errors import GtawidError
-from .files import atomic_output
-from .store import UNITS, Experiment
+from gtawid import INPUTS, OUTPUTS
+from gtawid.errors import GtawidError
+from gtawid.io.files import atomic_output
+from gtawid.io.store import UNITS, Experiment
 
 log = logging.getLogger("gtawid")
 
@@ -93,7 +93,7 @@ terms other than 1: ``(5, 3)`` is ``x^5 + x^3 + 1``. Each gives an m-sequence of
 
 
 class Limits(Protocol):
-    """What :func:`design_excitation` needs: a :class:`gtawid.paper.Paper` or look-alike."""
+    """What :func:`design_excitation` needs: a :class:`gtawid.io.paper.Paper` or look-alike."""
 
     operating_point: Mapping[str, float]
     permitted_range: Mapping[str, tuple[float, float]]
@@ -523,7 +523,7 @@ class Excitation:
         return pd.DataFrame(rows)
 
     def to_experiment(self, name: str = "excitation") -> Experiment:
-        """The design as an :class:`~gtawid.store.Experiment` with nothing measured.
+        """The design as an :class:`~gtawid.core.experiment.Experiment` with nothing measured.
 
         Outputs are all NaN and ``measured`` all False; ``attrs`` hold the source, the
         spec (``"excitation"``) and the main checks.

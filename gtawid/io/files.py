@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from .errors import GtawidError
+from gtawid.errors import GtawidError
 
 
 def check_writable(path: str | os.PathLike, force: bool) -> Path:

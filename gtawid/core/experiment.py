@@ -1,0 +1,96 @@
+"""Signals of one weld: :class:`Experiment`, the recording every layer passes around.
+
+Rows are channels and columns are time (inputs ``(n_inputs, n)``, outputs
+``(n_outputs, n)``), the names travel with the data, and a mask says which output samples
+were measured. No I/O: stores and CSV logs are read and written by :mod:`gtawid.io`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.core.model import MAModel
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """One weld (a recording): inputs, outputs, the measured mask and its condition.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name (a CSV's file stem, or ``"1"``..``"6"`` for the paper's).
+    period : float
+        Sampling period T in s.
+    inputs : ndarray, shape (n_inputs, n)
+        Absolute input values: current (A), arc length (mm).
+    outputs : ndarray, shape (n_outputs, n)
+        Absolute outputs: depression (pixel_y), width (pixel_x); NaN where not measured.
+    measured : ndarray of bool, shape (n_outputs, n)
+        True where the output sample is a measurement.
+    t : ndarray, shape (n,)
+        Time in s from arc start.
+    input_names, output_names : tuple of str
+        Channel names, default :data:`gtawid.INPUTS` and :data:`gtawid.OUTPUTS`.
+    condition : mapping
+        The welding condition (Table 1 fields: position, gap, argon_flow, ...).
+    true_model : MAModel, optional
+        For simulated data: the model that generated it (input deviations from
+        ``operating_point``).
+    operating_point : mapping of str to float
+        Input values deviations refer to (A, mm).
+    attrs : mapping
+        Further metadata (seed, source file, ...).
+    """
+
+    name: str
+    period: float
+    inputs: np.ndarray
+    outputs: np.ndarray
+    measured: np.ndarray
+    t: np.ndarray
+    input_names: tuple[str, ...] = INPUTS
+    output_names: tuple[str, ...] = OUTPUTS
+    condition: Mapping[str, Any] = field(default_factory=dict)
+    true_model: MAModel | None = None
+    operating_point: Mapping[str, float] = field(default_factory=dict)
+    attrs: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.shape[0])
+
+    @property
+    def n_measured(self) -> int:
+        """Number of samples at which every output is measured."""
+        return int(np.asarray(self.measured, dtype=bool).all(axis=0).sum())
+
+    def input_deviations(self) -> np.ndarray:
+        """Inputs minus the operating point, shape (n_inputs, n) (A, mm)."""
+        op = np.array([self.operating_point.get(k, 0.0) for k in self.input_names])
+        return self.inputs - op[:, None]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The signals as a frame: columns ``t``, the inputs, the outputs (NaN if missing).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = Experiment("a", 0.5, np.ones((2, 3)), np.zeros((2, 3)),
+        ...                np.ones((2, 3), bool), np.arange(3) * 0.5)
+        >>> list(e.to_frame().columns)
+        ['t', 'current', 'arc_length', 'depression', 'width']
+        """
+        import pandas as pd
+
+        outs = np.where(self.measured, self.outputs, np.nan)
+        data = {"t": self.t}
+        data.update(zip(self.input_names, self.inputs))
+        data.update(zip(self.output_names, outs))
+        return pd.DataFrame(data)

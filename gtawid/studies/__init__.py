@@ -1,0 +1,2 @@
+"""Monte-Carlo studies that combine simulation and identification (the recovery benchmark).
+"""
