@@ -183,7 +183,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
         y = y + rng.standard_normal(y.shape) * sigma[:, None]
     measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
                                y.shape).copy()
-    attrs: dict[str, Any] = {"source": "gtawid.sim.ma_plant", "plant": plant, "seed": seed,
+    attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": plant, "seed": seed,
                              "noise": noise,
                              "noise_sigma": dict(zip(model.outputs, sigma.tolist())),
                              "seam": effect is not None,
