@@ -1,0 +1,483 @@
+"""The physics plant: a weld that is not a moving-average model.
+
+A Gaussian arc moves at 2 mm/s over a finite 3 mm stainless plate with insulated faces
+(:mod:`gtawid.sim.physics_field` gives the temperature field as a superposition over the
+source's past instants). Per sample interval the inputs set the arc (``arc_state``):
+
+- net power ``Q = eta V(l) I (1 - heat_loss)``, ``V = V0 + E_c l``;
+- Gaussian sigma ``sigma(l)`` from the arc-anode correlations (table, linear), growing
+  slightly with current;
+- peak arc pressure ``P_max(I, l)`` (exponential fit or the I^2 law) times ``c_P``.
+
+The outputs at the laser stripe (``stripe_distance`` behind the torch) are the solidified
+bead there:
+
+- top width ``b``: twice the half-width of the melt isotherm of the *peak* temperature at
+  z = 0 (the temperature is decreasing in |y|, so the widest melt at a position is the
+  isotherm of its peak-temperature profile); back width ``bb`` the same at z = d, zero if
+  the back face never melted;
+- depression ``h``: frozen when the pool tail (the centreline melt boundary at z = 0)
+  passes the position, from the pool's back width ``w_b`` and the arc pressure then, by a
+  surface-tension balance of the full-penetration pool (mean of a parabolic sag), plus
+  the joint gap's volume taken from the pool::
+
+      h = (2/3) (rho g d + c_P P_max) w_b^2 / (16 gamma)  +  gap d / b     (0 if w_b = 0)
+
+Camera units: pixel_y = 0.0436 mm, pixel_x = 0.05 mm; white noise with Eq. 8's sigma.
+Disturbances (argon flow, gap, heat loss, tip angle, arc-length drift) act through the arc
+(``arc_state``) and the gap term; the constants and their sources are in
+``experiments/physics.toml``. Timing: ``step`` applies the inputs over one interval
+``[k T, (k+1) T)`` and returns the outputs measured at ``(k+1) T``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from gtawid import INPUTS
+from gtawid.core.experiment import Experiment
+from gtawid.errors import GtawidWarning, PlantError
+from gtawid.io.paper import Paper, load_paper
+from gtawid.io.physics_params import PhysicsParams, load_physics
+from gtawid.sim.physics_field import field_rise, nodes, thickness_kernel
+
+OUTPUTS_PHYSICS: tuple[str, ...] = ("depression", "width", "back_width")
+"""The physics plant's outputs: h (pixel_y), b (pixel_x) and the back-side width bb (pixel_x)."""
+
+DISTURBANCES: tuple[str, ...] = ("argon_flow", "gap", "heat_loss", "tip_angle",
+                                 "arc_length_drift")
+"""Disturbance names: argon flow (l/min), joint gap (mm), heat-loss factor (1, 0 = none,
+Q is multiplied by 1 - heat_loss), electrode tip angle (deg), arc-length drift (mm added
+to the commanded arc length)."""
+
+
+def no_disturbance(params: PhysicsParams) -> dict[str, float]:
+    """The value of each disturbance that leaves the arc as at the reference."""
+    return {"argon_flow": params.argon_reference, "gap": 0.0, "heat_loss": 0.0,
+            "tip_angle": params.tip_reference, "arc_length_drift": 0.0}
+
+
+def arc_state(current: np.ndarray, arc_length: np.ndarray, dist: Mapping[str, np.ndarray],
+              params: PhysicsParams) -> dict[str, np.ndarray]:
+    """The arc over sample intervals: net power, sigma, pressure, back-face fraction.
+
+    Parameters
+    ----------
+    current, arc_length : array_like
+        Current (A, > 0) and commanded arc length (mm).
+    dist : mapping
+        Every name of :data:`DISTURBANCES` to a value per interval (or a scalar).
+
+    Returns
+    -------
+    dict
+        ``power`` (W), ``sigma`` (mm), ``pressure`` (Pa, c_P included), ``back`` (the
+        share of the power falling into the gap, delivered at the back face), ``gap``
+        (mm) and ``arc_length`` (mm, with the drift).
+
+    Examples
+    --------
+    >>> p = load_physics()
+    >>> s = arc_state(120.0, 3.0, no_disturbance(p), p)
+    >>> round(float(s["power"]), 1), float(s["sigma"]), round(float(s["pressure"]), 1)
+    (700.9, 1.16, 246.1)
+    """
+    i = np.asarray(current, dtype=float)
+    length = np.asarray(arc_length, dtype=float) + np.asarray(dist["arc_length_drift"])
+    flow = np.asarray(dist["argon_flow"], dtype=float) - params.argon_reference
+    tip = np.asarray(dist["tip_angle"], dtype=float) - params.tip_reference
+    gap = np.asarray(dist["gap"], dtype=float)
+    eta = params.efficiency * (1 + params.argon_efficiency * flow)
+    power = (eta * (params.voltage_offset + params.voltage_gradient * length) * i
+             * (1 - np.asarray(dist["heat_loss"], dtype=float)))
+    sigma = (np.interp(length, params.sigma_arc_length, params.sigma)
+             * (1 + params.sigma_current * (i - params.reference_current))
+             * (1 + params.argon_sigma * flow) * (1 + params.tip_sigma * tip))
+    c0, c1, c2 = params.pressure_coefficients
+    if params.pressure_law == "exponential":
+        pmax = np.exp(c0 + c1 * i + c2 * length * 1e-3)
+    else:
+        pmax = (np.exp(c0 + c1 * params.reference_current + c2 * length * 1e-3)
+                * (i / params.reference_current) ** 2)
+    pressure = (params.pressure_fraction * pmax * (1 + params.argon_pressure * flow)
+                * np.exp(params.tip_pressure * tip))
+    from scipy.special import erf
+
+    back = erf(gap / (2 * math.sqrt(2) * sigma))
+    return {"power": power, "sigma": sigma, "pressure": pressure, "back": back,
+            "gap": gap + 0 * power, "arc_length": length + 0 * power}
+
+
+def condition_disturbances(condition: str, n_samples: int, params: PhysicsParams,
+                           paper: Paper | None = None) -> dict[str, np.ndarray]:
+    """The disturbances of a Table 1 condition (``"1"``..``"6"``), per sample.
+
+    Gap ``none`` -> 0, ``natural`` -> ``params.natural_gap``, ``"0.5 mm"`` -> 0.5; argon
+    flow ``varying`` -> the ``argon_flow`` seam profile of the paper's TOML; heat transfer
+    ``disturbed`` -> ``fixture_fraction * (profile - 1)`` with its ``heat_loss`` profile;
+    the tip angle as printed. Profiles are functions of the travel distance ``v k T`` (mm).
+    """
+    paper = paper or load_paper()
+    if condition not in paper.conditions:
+        raise PlantError(f"condition must be one of {', '.join(paper.conditions)}, "
+                         f"got {condition!r}")
+    c = paper.conditions[condition].to_dict()
+    distance = params.torch_speed * params.period * np.arange(n_samples)
+    out = {k: np.full(n_samples, v) for k, v in no_disturbance(params).items()}
+
+    def profile(variable: str) -> np.ndarray:
+        found = [s for s in paper.seam.values() if s.variable == variable]
+        if not found:
+            raise PlantError(f"condition {condition}: the paper's TOML has no "
+                             f"{variable!r} seam profile")
+        return found[0].at(distance)
+
+    gap = str(c.get("gap", "none"))
+    out["gap"][:] = (0.0 if gap == "none" else params.natural_gap if gap == "natural"
+                     else float(gap.removesuffix("mm").strip()))
+    flow = c.get("argon_flow", params.argon_reference)
+    out["argon_flow"] = profile("argon_flow") if flow == "varying" else np.full(n_samples,
+                                                                              float(flow))
+    if c.get("heat_transfer", "normal") != "normal":
+        out["heat_loss"] = params.fixture_fraction * (profile("heat_loss") - 1.0)
+    out["tip_angle"][:] = float(c.get("tip_angle", params.tip_reference))
+    return out
+
+
+def _resolve(condition: str, disturbances: Mapping[str, Any] | None, n_samples: int,
+             params: PhysicsParams) -> dict[str, np.ndarray]:
+    dist = condition_disturbances(condition, n_samples, params)
+    for name, value in (disturbances or {}).items():
+        if name not in DISTURBANCES:
+            raise PlantError(f"unknown disturbance {name!r}; expected one of "
+                             f"{', '.join(DISTURBANCES)}")
+        try:
+            v = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise PlantError(f"disturbance {name} must be a number or an array of "
+                             f"{n_samples} numbers, got {value!r}") from None
+        if v.ndim == 0:
+            v = np.full(n_samples, float(v))
+        if v.shape != (n_samples,) or not np.all(np.isfinite(v)):
+            raise PlantError(f"disturbance {name} must be a finite number or an array "
+                             f"of {n_samples} finite numbers, got shape {v.shape}")
+        dist[name] = v
+    for name, ok, need in (("argon_flow", dist["argon_flow"] > 0, "> 0 l/min"),
+                           ("gap", dist["gap"] >= 0, ">= 0 mm"),
+                           ("tip_angle", (dist["tip_angle"] > 0) & (dist["tip_angle"] < 180),
+                            "in (0, 180) deg")):
+        if not ok.all():
+            k = int(np.argmin(ok))
+            raise PlantError(f"disturbance {name} must be {need}, got {dist[name][k]:g} "
+                             f"at sample {k}")
+    return dist
+
+
+def _half_widths(rise: np.ndarray, melt: float, y: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Half-width (mm) of ``rise >= melt`` along the last axis (decreasing in y), by linear
+    interpolation; and whether any reached the grid's edge."""
+    flat = rise.reshape(-1, len(y))
+    above = (flat >= melt).sum(axis=1)
+    i = np.clip(above - 1, 0, len(y) - 2)
+    rows = np.arange(len(flat))
+    lo, hi = flat[rows, i], flat[rows, i + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.minimum(np.maximum((lo - melt) / (lo - hi), 0.0), 1.0)
+    hw = np.where(above == 0, 0.0, y[i] + frac * (y[i + 1] - y[i]))
+    edge = above == len(y)
+    return np.where(edge, y[-1], hw).reshape(rise.shape[:-1]), bool(edge.any())
+
+
+def _peak(values: np.ndarray) -> float:
+    """The largest of equally spaced samples, refined by the parabola through its neighbours."""
+    m = int(np.argmax(values))
+    best = float(values[m])
+    if 0 < m < len(values) - 1 and best > 0:
+        lo, hi = values[m - 1], values[m + 1]
+        curv = lo - 2 * best + hi
+        if curv < 0:
+            best -= (hi - lo) ** 2 / (8 * curv)
+    return best
+
+
+class PhysicsPlant:
+    """A weld on the physics plant, sample by sample (:meth:`step`) or whole (:meth:`simulate`).
+
+    Parameters
+    ----------
+    params : PhysicsParams, optional
+        Default :func:`gtawid.io.physics_params.load_physics` (``experiments/physics.toml``).
+    condition : str, default "1"
+        The Table 1 condition whose disturbances apply (:func:`condition_disturbances`).
+    disturbances : mapping, optional
+        Name (:data:`DISTURBANCES`) to a value per sample (array of ``n_samples``) or a
+        constant; replaces the condition's value of that name.
+    n_samples : int, default 200
+        Samples the weld can run (and the length of disturbance arrays).
+    seed : int or SeedSequence, optional
+        Seed of the measurement noise (drawn at :meth:`reset`).
+    noise : bool, default True
+        Add white noise with the TOML's sigmas (pixel).
+
+    Raises
+    ------
+    PlantError
+        An unknown disturbance name, a bad value or length, a bad condition.
+
+    Examples
+    --------
+    >>> plant = PhysicsPlant(noise=False, n_samples=60)
+    >>> y = plant.simulate(np.tile([[120.0], [3.0]], 60))   # 120 A, 3 mm for 30 s
+    >>> bool(np.isnan(y[:, 19]).all()), np.round(y[:, -1], 1).tolist()
+    (True, [9.4, 138.0, 121.6])
+    """
+
+    input_names: tuple[str, ...] = INPUTS
+    output_names: tuple[str, ...] = OUTPUTS_PHYSICS
+
+    def __init__(self, params: PhysicsParams | None = None, *, condition: str = "1",
+                 disturbances: Mapping[str, np.ndarray | float] | None = None,
+                 n_samples: int = 200, seed: int | np.random.SeedSequence | None = None,
+                 noise: bool = True) -> None:
+        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
+                or n_samples < 1:
+            raise PlantError(f"n_samples must be an int >= 1, got {n_samples!r}")
+        if seed is not None and not isinstance(seed, np.random.SeedSequence) and (
+                isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise PlantError(f"seed must be an int >= 0 or a SeedSequence, got {seed!r}")
+        self.params = params if params is not None else load_physics()
+        self.condition = str(condition)
+        self.n_samples = int(n_samples)
+        self.disturbances = _resolve(self.condition, disturbances, self.n_samples,
+                                     self.params)
+        self.seed = seed
+        self.noise = bool(noise)
+        p = self.params
+        self.period = p.period
+        self._spacing = p.torch_speed * p.period                 # mm between positions
+        self._y = np.arange(0.0, p.y_max + 1e-9, p.y_step)       # mm
+        self._z = np.array([0.0, p.thickness]) * 1e-3            # m
+        self._melt = p.melting_temperature - p.ambient_temperature
+        self._nodes = [nodes(s * p.period / p.substeps, p) for s in range(1, p.substeps + 1)]
+        d = p.thickness * 1e-3
+        self._kernels = [(thickness_kernel(self._z, at.tau, d, p.alpha),
+                          thickness_kernel(d - self._z, at.tau, d, p.alpha))
+                         for at in self._nodes]
+        self._n_pos = self.n_samples + int(math.ceil(p.window_ahead / self._spacing)) + 3
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to a cold plate before the arc starts; the noise is drawn again from the seed."""
+        n, p = self.n_samples, self.params
+        self.k = 0
+        self._hist = {k: np.zeros(n) for k in ("power", "sigma", "pressure", "back", "gap")}
+        self._peak = np.zeros((self._n_pos, 2, len(self._y)))    # peak rise, top/back (K)
+        self._centre = np.zeros(self._n_pos)                     # last centreline rise (K)
+        self._frozen = np.zeros((3, self._n_pos))                # w_b (mm), P (Pa), gap (mm)
+        self._pool = np.zeros(2)                                 # last (w_b, P)
+        self._low = 0                                            # first position in the window
+        self._warned: set[str] = set()
+        sigmas = np.array([p.noise_depression, p.noise_width, p.noise_back_width])
+        ss = self.seed if isinstance(self.seed, np.random.SeedSequence) else \
+            np.random.SeedSequence(self.seed)
+        draws = np.random.default_rng(ss).standard_normal((3, n))
+        self._noise = draws * sigmas[:, None] if self.noise else np.zeros((3, n))
+
+    def _warn(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(message, GtawidWarning, stacklevel=3)
+
+    def step(self, current: float, arc_length: float) -> np.ndarray:
+        """Apply ``current`` (A) and ``arc_length`` (mm) over the next interval.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            Depression (pixel_y), width and back width (pixel_x) measured at the end of the
+            interval; NaN before ``first_measurement``.
+
+        Raises
+        ------
+        PlantError
+            Inputs not finite, current or arc length (with drift) not > 0, net power not
+            > 0, or more than ``n_samples`` steps.
+        """
+        k, p = self.k, self.params
+        if k >= self.n_samples:
+            raise PlantError(f"the plant was built for n_samples={self.n_samples}; "
+                             f"reset() or build it longer")
+        for name, v in (("current", current), ("arc_length", arc_length)):
+            if not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
+                raise PlantError(f"{name} must be a finite number, got {v!r} at sample {k}")
+        dist = {name: v[k] for name, v in self.disturbances.items()}
+        if current <= 0:
+            raise PlantError(f"current must be > 0 A (a positive power), got {current!r} "
+                             f"at sample {k}")
+        arc = arc_state(float(current), float(arc_length), dist, p)
+        if arc["arc_length"] <= 0:
+            raise PlantError(f"arc_length plus its drift must be > 0 mm, got "
+                             f"{float(arc['arc_length']):g} at sample {k}")
+        if not arc["power"] > 0:
+            raise PlantError(f"net power must be > 0 W, got {float(arc['power']):g} W at "
+                             f"sample {k} (heat_loss={dist['heat_loss']:g})")
+        for name in self._hist:
+            self._hist[name][k] = arc[name]
+        for s, (at, kernels) in enumerate(zip(self._nodes, self._kernels), start=1):
+            self._advance(k * p.period + s * p.period / p.substeps, at, kernels,
+                          arc["pressure"], arc["gap"])
+        self.k = k + 1
+        return self._measure(self.k * p.period, self._noise[:, k])
+
+    def _advance(self, t: float, at, kernels, pressure: float, gap: float) -> None:
+        """Evaluate the field at time ``t`` over the window; update peaks and freezes."""
+        p = self.params
+        torch = p.torch_speed * t
+        lo = max(int(math.ceil((torch - p.window_behind) / self._spacing - 1e-9)), 0)
+        hi = min(int(math.floor((torch + p.window_ahead) / self._spacing + 1e-9)),
+                 self._n_pos - 1)
+        left = np.arange(self._low, lo)
+        if left.size and (self._centre[left] >= self._melt).any():
+            self._warn("tail", f"the pool tail reaches beyond window_behind = "
+                               f"{p.window_behind:g} mm; the depression is frozen there")
+            self._frozen[:, left] = np.where(self._centre[left] >= self._melt,
+                                             np.array([*self._pool, gap])[:, None],
+                                             self._frozen[:, left])
+        self._low = lo
+        pos = np.arange(lo, hi + 1)
+        h = self._hist
+        rise = field_rise(h["power"], h["sigma"] * 1e-3, h["back"], t,
+                          pos * self._spacing * 1e-3, self._y * 1e-3, self._z, p, at, kernels)
+        self._peak[pos] = np.maximum(self._peak[pos], rise.transpose(1, 0, 2))
+        now, edge = _half_widths(rise[1], self._melt, self._y)
+        if edge or (rise[0, :, -1] >= self._melt).any():
+            self._warn("edge", f"the melt reaches y_max = {p.y_max:g} mm; widths are "
+                               f"clipped there")
+        pool = np.array([2 * _peak(now), pressure])
+        centre = rise[0, :, 0]
+        was = self._centre[pos]
+        done = (was >= self._melt) & (centre < self._melt) & (pos * self._spacing < torch)
+        if done.any():
+            frac = (was[done] - self._melt) / (was[done] - centre[done])
+            state = self._pool[:, None] + frac[None, :] * (pool - self._pool)[:, None]
+            self._frozen[:2, pos[done]] = state
+            self._frozen[2, pos[done]] = gap
+        self._centre[pos] = centre
+        self._pool = pool
+
+    def _measure(self, t: float, noise: np.ndarray) -> np.ndarray:
+        p = self.params
+        if t < p.first_measurement - 1e-9 * p.period:
+            return np.full(3, np.nan)
+        x = (p.torch_speed * t - p.stripe_distance) / self._spacing
+        if x < 0:
+            return np.zeros(3) + noise
+        j = min(int(math.floor(x)), self._n_pos - 2)
+        w = np.array([1 - (x - j), x - j])
+        hw, _ = _half_widths(self._peak[j:j + 2], self._melt, self._y)   # (2 pos, 2 faces)
+        top, back = 2 * (w @ hw)
+        w_b, pressure, gap = self._frozen[:, j:j + 2] @ w
+        d = p.thickness * 1e-3
+        sag = (2 / 3) * (p.density * p.gravity * d + pressure) * (w_b * 1e-3) ** 2 \
+            / (16 * p.surface_tension) * 1e3                                # mm
+        depth = sag + (gap * p.thickness / top if w_b > 0 and top > 0 else 0.0)
+        clean = np.array([depth / p.pixel_y, top / p.pixel_x, back / p.pixel_x])
+        out = clean + noise
+        out[2] = max(out[2], 0.0) if back > 0 else 0.0
+        return out
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        """A whole weld from a cold plate: ``inputs`` (2, n) absolute (A, mm) -> (3, n).
+
+        Column k is :meth:`step`'s output for column k (measured at (k+1) T); the plant is
+        :meth:`reset` first, so the same inputs and seed give the same numbers as steps.
+        """
+        u = np.asarray(inputs, dtype=float)
+        if u.ndim != 2 or u.shape[0] != 2 or not 1 <= u.shape[1] <= self.n_samples:
+            raise PlantError(f"inputs must have shape (2, n) with 1 <= n <= "
+                             f"{self.n_samples}; got {u.shape}")
+        self.reset()
+        return np.column_stack([self.step(float(i), float(l)) for i, l in u.T])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plant's parameters and disturbances, JSON-able (a store's attributes)."""
+        return {"params": self.params.to_dict(), "condition": self.condition,
+                "disturbances": {k: v.tolist() for k, v in self.disturbances.items()}}
+
+
+def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int = 0,
+                     conditions: Iterable[str | int] | None = None,
+                     disturbances: Mapping[str, np.ndarray | float] | None = None,
+                     params: PhysicsParams | None = None, noise: bool = True,
+                     paper: Paper | None = None) -> list[Experiment]:
+    """The six Table 1 conditions as physics-plant welds, like
+    :func:`gtawid.sim.ma_plant.simulate_experiments`.
+
+    Parameters
+    ----------
+    excitation_inputs : ndarray, shape (2, n), optional
+        Current (A) and arc length (mm), absolute. Default: the designed excitation of
+        ``seed`` (as the MA plant's).
+    seed : int, default 0
+        Seed of the noise: condition number c draws from child c-1 of
+        ``SeedSequence(seed).spawn(len(Table 1))``, whichever conditions are simulated.
+    conditions : iterable of str, optional
+        Table 1 conditions (``"1"``..``"6"``), all by default.
+    disturbances : mapping, optional
+        As :class:`PhysicsPlant`'s, applied to every condition.
+
+    Returns
+    -------
+    list of Experiment
+        Outputs ``depression, width, back_width``; ``outputs[:, k]`` is measured at
+        ``t = k T`` (the plant's step k-1), NaN and not measured for ``t <
+        first_measurement``; ``true_model`` None; ``attrs`` the plant's parameters,
+        condition and disturbances (:meth:`PhysicsPlant.to_dict`), seed, noise and sigmas.
+
+    Examples
+    --------
+    >>> u = np.tile([[120.0], [3.0]], 200)
+    >>> e, = simulate_physics(u, conditions=["1"], noise=False)
+    >>> e.output_names, e.n_measured
+    (('depression', 'width', 'back_width'), 179)
+    """
+    from gtawid.sim.ma_plant import _check_inputs, _check_names
+
+    paper = paper or load_paper()
+    params = params if params is not None else load_physics()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise PlantError(f"seed must be an int >= 0, got {seed!r}")
+    names = _check_names(paper, conditions)
+    if excitation_inputs is None:
+        from gtawid.sim.excitation import ExcitationSpec, design_excitation
+
+        spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=params.period)
+        excitation_inputs = design_excitation(spec, paper).inputs
+    u = _check_inputs(paper, excitation_inputs)
+    n = u.shape[1]
+    children = np.random.SeedSequence(int(seed)).spawn(len(paper.conditions))
+    t = np.arange(n) * params.period
+    out = []
+    for name in names:
+        plant = PhysicsPlant(params, condition=name, disturbances=disturbances,
+                             n_samples=n, seed=children[list(paper.conditions).index(name)],
+                             noise=noise)
+        y = np.full((3, n), np.nan)
+        y[:, 1:] = plant.simulate(u)[:, :-1]
+        measured = np.isfinite(y)
+        attrs = {"source": "gtawid.plant", "plant": "physics", "seed": int(seed),
+                 "noise": bool(noise),
+                 "noise_sigma": dict(zip(OUTPUTS_PHYSICS, [params.noise_depression,
+                                                          params.noise_width,
+                                                          params.noise_back_width])),
+                 "unmeasured_start": params.first_measurement, **plant.to_dict()}
+        out.append(Experiment(name=name, period=params.period, inputs=u.copy(), outputs=y,
+                              measured=measured, t=t, output_names=OUTPUTS_PHYSICS,
+                              condition=paper.conditions[name].to_dict(),
+                              operating_point=dict(paper.operating_point), attrs=attrs))
+    return out

@@ -1,0 +1,208 @@
+"""The temperature field of a moving Gaussian arc on a finite plate with insulated faces.
+
+The torch moves along x at speed v from x = 0 at t = 0. Over sample interval i
+(``[i T, (i+1) T)``) it delivers the net power ``Q_i`` (W) as a Gaussian surface flux of
+standard deviation ``sigma_i`` (m), a fraction ``f_i`` of it at the back face instead of
+the top (the arc reaching through a joint gap). The temperature rise at (x, y, z) and time
+t is the superposition of all past source instants t' = t - tau::
+
+    T - T0 = (1 / rho c) * integral Q(t') G_xy(x - v t', y, tau, sigma(t')) G_z(z, tau) dt'
+    G_xy = exp(-((x - v t')^2 + y^2) / (4 alpha (tau + t0))) / (4 pi alpha (tau + t0)),
+           t0 = sigma^2 / (2 alpha)        (a Gaussian of variance sigma^2 diffused for tau)
+    G_z  = (1/d) [1 + 2 sum_n exp(-n^2 pi^2 alpha tau / d^2) cos(n pi z / d)]
+         = sum_m 2 exp(-(z - 2 m d)^2 / (4 alpha tau)) / sqrt(4 pi alpha tau)  (images)
+
+(``G_z`` is the series for ``alpha tau / d^2 > 0.25`` and the image sum below, where each
+converges in a few terms). Over each past interval the integral in t' is a Gauss-Legendre
+rule in ``u = sqrt(tau)``, which removes the ``tau^-1/2`` singularity of the newest
+instant at the top face; intervals older than ``history`` are dropped. ``G_xy`` separates
+into a factor of x and one of y, so the field on a grid of positions x_j and offsets y_m is
+one matrix product over the nodes: no per-point Python loop.
+
+:func:`quasi_steady_rise` is the same integral for a constant source in the moving frame,
+integrated adaptively to tau = infinity by :func:`scipy.integrate.quad` (the independent
+path the tests compare with), and :func:`rosenthal_thin_plate` is the line-source limit
+``Q/(2 pi k d) exp(-v xi/(2 alpha)) K0(v r/(2 alpha))``.
+
+Units inside: SI (m, s, W, K). Positions and widths in the plant are in mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gtawid.io.physics_params import PhysicsParams
+
+_SERIES_TERMS = 6   # cosine terms where alpha tau / d^2 > 0.25 (next term < 1e-20)
+_IMAGES = 3         # images m = -3..3 where alpha tau / d^2 <= 0.25 (next < 1e-30)
+
+
+def thickness_kernel(z: np.ndarray, tau: np.ndarray, d: float, alpha: float) -> np.ndarray:
+    """``G_z(z, tau)`` (1/m) of a surface source at z = 0 on a plate 0 <= z <= d.
+
+    Parameters
+    ----------
+    z : ndarray, shape (n_z,)
+        Depths (m).
+    tau : ndarray, shape (n,)
+        Times since the source instant (s, > 0).
+
+    Returns
+    -------
+    ndarray, shape (n, n_z)
+        Integrates to 1 over 0 <= z <= d for every tau.
+
+    Examples
+    --------
+    >>> z = np.linspace(0, 3e-3, 2001)
+    >>> g = thickness_kernel(z, np.array([0.01, 1.0]), 3e-3, 5.27e-6)
+    >>> np.round(np.trapezoid(g, z, axis=1), 6).tolist()
+    [1.0, 1.0]
+    """
+    z = np.asarray(z, dtype=float)[None, :]
+    tau = np.asarray(tau, dtype=float)[:, None]
+    fo = alpha * tau / d ** 2
+    n = np.arange(1, _SERIES_TERMS + 1)[None, None, :]
+    series = (1 + 2 * np.sum(np.exp(-(n * np.pi) ** 2 * fo[..., None])
+                             * np.cos(n * np.pi * z[..., None] / d), axis=-1)) / d
+    m = np.arange(-_IMAGES, _IMAGES + 1)[None, None, :]
+    four_at = 4 * alpha * np.minimum(tau, 0.25 * d ** 2 / alpha)
+    images = np.sum(2 * np.exp(-(z[..., None] - 2 * m * d) ** 2 / four_at[..., None]),
+                    axis=-1) / np.sqrt(np.pi * four_at)
+    return np.where(fo > 0.25, series, images)
+
+
+@dataclass(frozen=True)
+class Nodes:
+    """Quadrature nodes over past source intervals for one evaluation time.
+
+    Attributes
+    ----------
+    lag : ndarray of int
+        Intervals back from the newest one (0 = the interval holding the evaluation time).
+    tau : ndarray
+        Time since the node's instant (s).
+    weight : ndarray
+        Quadrature weight (s).
+    """
+
+    lag: np.ndarray
+    tau: np.ndarray
+    weight: np.ndarray
+
+
+def nodes(elapsed: float, params: PhysicsParams) -> Nodes:
+    """Nodes for an evaluation ``elapsed`` seconds (0 < elapsed <= T) into the newest interval.
+
+    Interval ``lag`` spans ``tau`` in ``[elapsed + (lag-1) T, elapsed + lag T]`` (lag 0 from
+    0); lags with ``tau_end > history`` are left out. Nodes per interval by its age:
+    ``nodes_recent`` while ``tau_end <= recent``, ``nodes_middle`` to ``middle``, then
+    ``nodes_old``.
+    """
+    T = params.period
+    n_lags = int(np.floor((params.history - elapsed) / T)) + 1
+    lags, taus, weights = [], [], []
+    for lag in range(max(n_lags, 1)):
+        a = 0.0 if lag == 0 else elapsed + (lag - 1) * T
+        b = elapsed + lag * T
+        k = (params.nodes_recent if b <= params.recent + 1e-12 else
+             params.nodes_middle if b <= params.middle + 1e-12 else params.nodes_old)
+        x, w = np.polynomial.legendre.leggauss(k)
+        ua, ub = np.sqrt(a), np.sqrt(b)
+        u = 0.5 * (ub - ua) * x + 0.5 * (ub + ua)
+        lags.append(np.full(k, lag))
+        taus.append(u ** 2)
+        weights.append(0.5 * (ub - ua) * w * 2 * u)   # dtau = 2 u du
+    return Nodes(np.concatenate(lags), np.concatenate(taus), np.concatenate(weights))
+
+
+def field_rise(q: np.ndarray, sigma: np.ndarray, back: np.ndarray, t: float,
+               x: np.ndarray, y: np.ndarray, z: np.ndarray, params: PhysicsParams,
+               at: Nodes | None = None,
+               kernels: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Temperature rise T - T0 (K) at time ``t`` on the grid z x x x y.
+
+    Parameters
+    ----------
+    q, sigma, back : ndarray, shape (n_intervals,)
+        Per sample interval from the weld start: net power (W), Gaussian sigma (m) and the
+        fraction of the power delivered at the back face (1). At least
+        ``ceil(t / T)`` entries.
+    t : float
+        Time (s, > 0).
+    x, y, z : ndarray
+        Positions along the seam (m, lab frame), lateral offsets (m), depths (m).
+    at : Nodes, optional
+        Precomputed :func:`nodes` for ``elapsed = t - (ceil(t/T) - 1) T``.
+    kernels : pair of ndarray, optional
+        Precomputed ``thickness_kernel(z, at.tau)`` and ``thickness_kernel(d - z, at.tau)``.
+
+    Returns
+    -------
+    ndarray, shape (len(z), len(x), len(y))
+    """
+    T, alpha, d = params.period, params.alpha, params.thickness * 1e-3
+    newest = int(np.ceil(t / T - 1e-9)) - 1
+    if at is None:
+        at = nodes(t - newest * T, params)
+    i = newest - at.lag
+    keep = i >= 0
+    i, tau, w = i[keep], at.tau[keep], at.weight[keep]
+    s = sigma[i]
+    a4 = 4 * alpha * tau + 2 * s ** 2                      # 4 alpha (tau + t0)
+    amp = w * q[i] / (params.rho_c * np.pi * a4)           # K m (times G_z: K)
+    x_src = params.torch_speed * 1e-3 * (t - tau)
+    ex = np.exp(-(np.asarray(x)[None, :] - x_src[:, None]) ** 2 / a4[:, None])
+    ey = np.exp(-np.asarray(y)[None, :] ** 2 / a4[:, None])
+    z = np.asarray(z, dtype=float)
+    if kernels is None:
+        g_top, g_back = (thickness_kernel(z, tau, d, alpha),
+                         thickness_kernel(d - z, tau, d, alpha))
+    else:
+        g_top, g_back = kernels[0][keep], kernels[1][keep]
+    f = back[i][:, None]
+    gz = (1 - f) * g_top + f * g_back                      # (n, n_z)
+    left = (amp[:, None, None] * gz[:, :, None] * ex[:, None, :])  # (n, n_z, n_x)
+    out = left.reshape(len(tau), -1).T @ ey
+    return out.reshape(len(z), len(x), len(y))
+
+
+def quasi_steady_rise(q: float, sigma: float, xi: float, y: float, z: float,
+                      params: PhysicsParams) -> float:
+    """Quasi-steady rise T - T0 (K) of a constant source, in the moving frame.
+
+    ``xi = x - v t`` (m, negative behind the torch), ``y``, ``z`` in m; the integral over
+    tau from 0 to infinity by :func:`scipy.integrate.quad` in ``u = sqrt(tau)``.
+    """
+    from scipy.integrate import quad
+
+    alpha, d, v = params.alpha, params.thickness * 1e-3, params.torch_speed * 1e-3
+
+    def integrand(u: float) -> float:
+        tau = max(u * u, 1e-300)
+        a4 = 4 * alpha * tau + 2 * sigma ** 2
+        gxy = np.exp(-((xi + v * tau) ** 2 + y ** 2) / a4) / (np.pi * a4)
+        gz = thickness_kernel(np.array([z]), np.array([tau]), d, alpha)[0, 0]
+        return float(gxy * gz * 2 * u)
+
+    knots = [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0]   # sqrt(s): split the range
+    total = sum(quad(integrand, a, b, limit=200, epsabs=0, epsrel=1e-10)[0]
+                for a, b in zip(knots, knots[1:]))
+    total += quad(integrand, knots[-1], np.inf, limit=200)[0]
+    return q / params.rho_c * total
+
+
+def rosenthal_thin_plate(q: float, xi: np.ndarray, y: np.ndarray,
+                         params: PhysicsParams) -> np.ndarray:
+    """Rosenthal's thin-plate (line source) rise ``Q/(2 pi k d) exp(-v xi/2a) K0(v r/2a)`` (K).
+
+    ``xi`` and ``y`` in m (moving frame), ``r = sqrt(xi^2 + y^2) > 0``.
+    """
+    from scipy.special import k0
+
+    alpha, d, v = params.alpha, params.thickness * 1e-3, params.torch_speed * 1e-3
+    r = np.hypot(xi, y)
+    return (q / (2 * np.pi * params.conductivity * d) * np.exp(-v * xi / (2 * alpha))
+            * k0(v * r / (2 * alpha)))
