@@ -148,3 +148,32 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
+
+
+def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
+                     conditions: Sequence[str] | None = None,
+                     disturbances: dict[str, float] | None = None,
+                     params: PathLike | None = None, noise: bool = True,
+                     append: bool = False, force: bool = False,
+                     paper: Paper | None = None) -> Written:
+    """The Table 1 conditions on the physics plant
+    (:func:`gtawid.sim.physics.simulate_physics`) into a store; ``params`` a physics TOML
+    (default ``experiments/physics.toml``), the excitation read or designed as for
+    :func:`simulate`.
+
+    Returns
+    -------
+    Written
+        ``result`` the list of :class:`~gtawid.core.experiment.Experiment` (outputs
+        depression, width, back_width); ``files`` the store.
+    """
+    from gtawid.io.physics_params import load_physics
+    from gtawid.sim.physics import simulate_physics as run
+
+    check_store_target(Path(out), force, append)
+    paper = paper or load_paper()
+    physics = load_physics(params)
+    inputs = None if excitation is None else read_excitation(excitation, paper)
+    exps = run(inputs, seed=seed, conditions=conditions, disturbances=disturbances,
+               params=physics, noise=noise, paper=paper)
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))

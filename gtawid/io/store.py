@@ -52,7 +52,8 @@ from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 
 UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
-                         "depression": "pixel_y", "width": "pixel_x"}
+                         "depression": "pixel_y", "width": "pixel_x",
+                         "back_width": "pixel_x"}
 
 STORE_FORMAT = "gtawid.store/1"
 """The value of the root ``format`` attribute of a store."""

@@ -1,0 +1,227 @@
+"""Tests of the physics plant (gtawid/sim/physics.py, physics_field.py, io/physics_params.py).
+
+Oracles: the quasi-steady moving-frame integral by scipy's adaptive quad (an independent
+path from the plant's Gauss nodes), Rosenthal's thin-plate line source with scipy's K0,
+the energy delivered (Q t) against a brute-force volume integral of the field, and the
+widths computed for ../shared/notes/control-online-physics.md section 5.2 (a separate
+computation by the note's author: b, bb at Q = 500-758 W, sigma = 1.16 mm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from helpers import assert_user_error, run
+
+from gtawid.errors import DataFileError, PlantError
+from gtawid.io.physics_params import load_physics
+from gtawid.io.store import read_experiments, write_experiments
+from gtawid.sim.physics import PhysicsPlant, arc_state, no_disturbance, simulate_physics
+from gtawid.sim.physics_field import field_rise, quasi_steady_rise, rosenthal_thin_plate
+
+P = load_physics()
+
+
+def steady(current: float = 120.0, arc_length: float = 3.0, n: int = 70, **kw) -> np.ndarray:
+    """Noise-free outputs after n samples at constant inputs (h pixel_y, b, bb pixel_x)."""
+    plant = PhysicsPlant(noise=False, n_samples=n, **kw)
+    return plant.simulate(np.tile([[current], [arc_length]], n))[:, -1]
+
+
+def current_for(power: float) -> float:
+    """The current (A) that gives net power ``power`` (W) at 3 mm without disturbance."""
+    per_amp = float(arc_state(1.0, 3.0, no_disturbance(P), P)["power"])
+    return power / per_amp
+
+
+def test_transient_field_equals_quasi_steady_after_a_long_constant_input():
+    n, t = 200, 100.0
+    q, s, back = np.full(n, 700.0), np.full(n, 1.16e-3), np.zeros(n)
+    torch = P.torch_speed * 1e-3 * t
+    xi = np.array([1.0, 0.0, -2.0, -5.0, -8.0]) * 1e-3
+    y = np.array([0.0, 2.0, 3.4]) * 1e-3
+    z = np.array([0.0, 1.5e-3, 3e-3])
+    got = field_rise(q, s, back, t, torch + xi, y, z, P)
+    want = np.array([[[quasi_steady_rise(700.0, 1.16e-3, a, b, c, P) for b in y]
+                      for a in xi] for c in z])
+    # the plant drops sources older than `history` (40 s): < 0.5 K of 1000-4700 K on the
+    # faces the plant reads; mid-plane the newest instants' sharp z-profile costs < 1e-3
+    np.testing.assert_allclose(got[[0, 2]], want[[0, 2]], atol=0.5, rtol=0)
+    np.testing.assert_allclose(got[1], want[1], rtol=1e-3)
+
+
+def test_rosenthal_thin_plate_in_the_far_field():
+    point = 1e-4   # a near point source (sigma 0.1 mm): far away, only the line source is left
+    for xi, y in [(-20e-3, 0.0), (0.0, 15e-3), (-10e-3, 15e-3), (10e-3, 10e-3)]:
+        want = rosenthal_thin_plate(700.0, xi, y, P)
+        for z in (0.0, 3e-3):
+            assert quasi_steady_rise(700.0, point, xi, y, z, P) == pytest.approx(want,
+                                                                                 rel=1e-3)
+    # and the transient plant field, with a history long enough for 20 mm behind
+    long = P.replace(history=120.0)
+    n, t = 400, 200.0
+    got = field_rise(np.full(n, 700.0), np.full(n, point), np.zeros(n), t,
+                     np.array([P.torch_speed * 1e-3 * t - 20e-3]), np.array([0.0, 5e-3]),
+                     np.array([0.0]), long)[0, 0]
+    want = rosenthal_thin_plate(700.0, -20e-3, np.array([0.0, 5e-3]), P)
+    np.testing.assert_allclose(got, want, rtol=2e-3)
+
+
+def test_energy_balance_heat_in_the_plate_equals_the_power_delivered():
+    # 3 s at 700 W from a cold plate (insulated faces: nothing leaves), integrated over a
+    # box wide enough for the heat to stay in it (diffusion length sqrt(4 alpha t) = 8 mm)
+    n, t = 6, 3.0
+    q = np.array([700.0, 700.0, 400.0, 400.0, 900.0, 900.0])
+    x = np.arange(-25.0, 31.0, 0.25) * 1e-3
+    y = np.arange(-25.0, 25.01, 0.25) * 1e-3
+    z = np.linspace(0.0, 3e-3, 61)
+    rise = field_rise(q, np.full(n, 1.16e-3), np.zeros(n), t, x, y, z, P)
+    heat = P.rho_c * np.trapezoid(np.trapezoid(np.trapezoid(rise, y, axis=2), x, axis=1), z)
+    assert heat == pytest.approx(q.sum() * P.period, rel=5e-3)
+
+
+def test_steady_widths_match_the_notes_computed_table():
+    # note 5.2 (computed): Q (W) -> top b, back bb (mm) at d = 3 mm, v = 2 mm/s, sigma 1.16
+    table = {500: (5.09, 0.0), 550: (5.53, 2.75), 600: (5.97, 4.15), 642: (6.35, 5.04),
+             700: (6.91, 6.10), 758: (7.52, 7.04)}
+    flat = {"sigma_current": 0.0, "pressure_fraction": 0.5}  # sigma 1.16 mm at any current
+    plant_params = P.replace(**flat)
+    for power, (b, bb) in table.items():
+        h_, top, back = steady(current_for(power), params=plant_params, n=90)
+        assert top * P.pixel_x == pytest.approx(b, abs=0.08), power
+        assert back * P.pixel_x == pytest.approx(bb, abs=0.12), power
+
+
+def test_no_penetration_at_low_power_gives_zero_back_width_and_depression():
+    h, b, bb = steady(current_for(480.0))
+    assert bb == 0.0 and h == 0.0 and b > 90.0
+
+
+def test_widths_grow_with_current_and_arc_length():
+    by_current = np.array([steady(i) for i in (105.0, 120.0, 135.0)])
+    assert np.all(np.diff(by_current, axis=0) > 0)        # h, b and bb all grow with i
+    by_length = np.array([steady(120.0, length) for length in (2.0, 3.0, 4.0)])
+    assert np.all(np.diff(by_length[:, 1]) > 0)           # b grows with l (V and sigma)
+    assert np.all(np.diff(by_length[:, 2]) > 0)           # so does bb (V wins over sigma)
+
+
+def test_a_current_step_shows_after_the_delays_of_the_pool_geometry():
+    # note 5.2 (computed): the top width is fixed ~2 mm behind the arc, so seen ~18 samples
+    # after its cause; the depression at the tail, ~8 mm behind: ~12 samples
+    n, k0 = 60, 30
+    u = np.tile([[120.0], [3.0]], n)
+    stepped = u.copy()
+    stepped[0, k0:] = 130.0
+    a = PhysicsPlant(noise=False, n_samples=n).simulate(u)
+    b = PhysicsPlant(noise=False, n_samples=n).simulate(stepped)
+    change = b - a                     # column m is measured (m + 1 - k0) samples after
+    first = [int(np.argmax(np.abs(c[k0:]) > 1e-9)) + 1 for c in change]
+    assert first[0] in (12, 13, 14)    # depression
+    assert first[1] in (17, 18, 19)    # width
+    assert first[2] <= first[1]        # the back width forms no earlier than the top's max
+    assert (change[:, k0 + 20:] > 0).all()
+
+
+def test_step_and_batch_give_the_same_numbers_and_the_seed_decides_the_noise():
+    rng = np.random.default_rng(5)
+    n = 40
+    u = np.vstack([rng.uniform(105, 135, n), rng.uniform(1, 5, n)])
+    plant = PhysicsPlant(condition="4", n_samples=n, seed=3)
+    batch = plant.simulate(u)
+    plant.reset()
+    steps = np.column_stack([plant.step(float(i), float(l)) for i, l in u.T])
+    np.testing.assert_array_equal(batch, steps)
+    np.testing.assert_array_equal(PhysicsPlant(condition="4", n_samples=n, seed=3)
+                                  .simulate(u), batch)
+    other = PhysicsPlant(condition="4", n_samples=n, seed=4).simulate(u)
+    assert not np.array_equal(other[:, -1], batch[:, -1])
+    assert np.isnan(batch[:, :20]).all() and np.isfinite(batch[:, 20:]).all()
+
+
+def test_disturbances_act_in_the_directions_of_section_8_3():
+    base = steady()
+    hotter = steady(disturbances={"heat_loss": -0.08})    # less loss to the fixture
+    assert (hotter > base).all()
+    blunt = steady(disturbances={"tip_angle": 60.0})
+    assert blunt[0] < base[0]                              # h much smaller at 60 deg
+    gap = steady(disturbances={"gap": 0.5})
+    assert gap[0] > base[0]                                # drop-through into the gap
+    drift = steady(disturbances={"arc_length_drift": 1.0})
+    np.testing.assert_allclose(drift, steady(120.0, 4.0))
+
+
+def test_simulate_physics_stores_six_conditions_with_back_width(tmp_path):
+    u = np.tile([[120.0], [3.0]], 40)
+    exps = simulate_physics(u, seed=1, conditions=["1", "3"])
+    assert [e.name for e in exps] == ["1", "3"]
+    e = exps[0]
+    assert e.output_names == ("depression", "width", "back_width")
+    assert np.isnan(e.outputs[:, :21]).all() and e.measured[:, 21:].all()
+    assert e.attrs["plant"] == "physics" and e.attrs["params"]["material"]["thickness"] == 3.0
+    back = read_experiments(write_experiments(tmp_path / "s.h5", exps))
+    np.testing.assert_array_equal(back[1].outputs, exps[1].outputs)
+    assert back[1].attrs["disturbances"]["gap"][0] == 0.5
+    # condition 3 alone draws the same noise as in the set of all
+    alone, = simulate_physics(u, seed=1, conditions=["3"])
+    np.testing.assert_array_equal(alone.outputs, exps[1].outputs)
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    ({"disturbances": {"wind": 1.0}}, "unknown disturbance 'wind'"),
+    ({"disturbances": {"gap": -0.1}}, "gap must be >= 0 mm"),
+    ({"disturbances": {"argon_flow": np.ones(3)}}, "array of 10 finite numbers"),
+    ({"condition": "9"}, "condition must be one of"),
+    ({"seed": -1}, "seed must be"),
+])
+def test_bad_plant_arguments_are_plant_errors(kwargs, fragment):
+    with pytest.raises(PlantError, match=fragment):
+        PhysicsPlant(n_samples=10, **kwargs)
+
+
+def test_bad_inputs_and_parameters_are_plant_errors():
+    plant = PhysicsPlant(n_samples=3, disturbances={"heat_loss": 1.5})
+    with pytest.raises(PlantError, match="net power must be > 0 W"):
+        plant.step(120.0, 3.0)
+    with pytest.raises(PlantError, match="current must be > 0 A"):
+        PhysicsPlant(n_samples=3).step(-5.0, 3.0)
+    with pytest.raises(PlantError, match="thickness must be a number > 0, got -1.0"):
+        P.replace(thickness=-1.0)
+    with pytest.raises(PlantError, match=r"1 <= n <= 3; got \(2, 4\)"):
+        PhysicsPlant(n_samples=3, noise=False).simulate(np.ones((2, 4)))
+
+
+def test_a_bad_physics_file_names_its_key(tmp_path):
+    text = (load_physics.__globals__["DEFAULT_PATH"]).read_text()
+    bad = tmp_path / "p.toml"
+    bad.write_text(text.replace("thickness = 3.0", "thickness = -1.0"))
+    with pytest.raises(DataFileError, match=r"material\.thickness must be a number > 0"):
+        load_physics(bad)
+
+
+def test_cli_bad_parameters_are_one_line_exit_2(tmp_path):
+    out = tmp_path / "s.h5"
+    assert_user_error(run("simulate", "--plant", "physics", "--out", out, "--condition",
+                          "1", "--disturbance", "wind=2"), "unknown disturbance 'wind'")
+    assert_user_error(run("simulate", "--plant", "physics", "--out", out, "--condition",
+                          "1", "--disturbance", "heat_loss=1.5"), "net power must be > 0")
+    bad = tmp_path / "p.toml"
+    bad.write_text(load_physics.__globals__["DEFAULT_PATH"].read_text()
+                   .replace("thickness = 3.0", "thickness = -0.5"))
+    assert_user_error(run("simulate", "--plant", "physics", "--out", out,
+                          "--physics-params", bad), "material.thickness must be a number > 0")
+    assert_user_error(run("simulate", "--out", out, "--disturbance", "gap=1"),
+                      "need --plant physics")
+    assert not out.exists()
+
+
+def test_cli_writes_a_physics_store(tmp_path):
+    out = tmp_path / "s.h5"
+    r = run("simulate", "--plant", "physics", "--condition", "6", "--noiseless",
+            "--disturbance", "argon_flow=10", "--out", out)
+    assert r.exit_code == 0, r.output
+    assert "back_width" in r.stdout
+    e, = read_experiments(out)
+    assert e.output_names[-1] == "back_width"
+    assert e.attrs["disturbances"]["argon_flow"][0] == 10.0
+    assert e.attrs["disturbances"]["tip_angle"][0] == 45.0
