@@ -177,3 +177,26 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
     exps = run(inputs, seed=seed, conditions=conditions, disturbances=disturbances,
                params=physics, noise=noise, paper=paper)
     return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+
+
+def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
+                  params: PathLike | None = None, force: bool = False,
+                  paper: Paper | None = None) -> Written:
+    """Set physics-plant welds and the models fitted on them beside the paper
+    (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out``.
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.studies.physics.PhysicsStudy`; ``files`` what was
+        written.
+    """
+    from gtawid.io.physics_params import load_physics
+    from gtawid.studies.physics import physics_study as study
+
+    if out is not None:
+        check_writable(out, force)
+    result = study(read_experiments(store), ModelSet.load(models), load_physics(params),
+                   paper or load_paper())
+    files = (str(write_text(out, result.to_markdown(), force)),) if out is not None else ()
+    return Written(result, files)

@@ -1,0 +1,45 @@
+"""``gtawid physics``: the physics plant's welds and their fitted models beside the paper."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from gtawid.cli import library_errors, main
+from gtawid import workflows
+
+
+@main.command("physics")
+@click.argument("store", type=click.Path(dir_okay=False))
+@click.option("--models", required=True, type=click.Path(dir_okay=False),
+              help="models.json fitted on STORE (gtawid fit STORE --out models.json).")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
+              help="Markdown report to write. Default: none (print only).")
+@click.option("--physics-params", type=click.Path(dir_okay=False), default=None,
+              show_default="experiments/physics.toml",
+              help="The plant's constants file (format gtawid.physics/1), as simulated.")
+@click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
+              show_default=True, help="How the results are printed on stdout.")
+@click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
+def physics(store: str, models: str, out: str | None, physics_params: str | None, fmt: str,
+            force: bool) -> None:
+    """Physics-plant welds beside the paper: steady state against the calibration targets,
+    the fitted MA models against Table 2 and on held-out welds, and bb from (h, b).
+
+    STORE holds welds of `gtawid simulate --plant physics`; held-out welds repeat each
+    condition with the excitation and noise of the store's seed + 1 (about 10 s).
+
+    \b
+      gtawid simulate --plant physics --out p.h5
+      gtawid fit p.h5 --out pm.json
+      gtawid physics p.h5 --models pm.json --out physics.md
+    """
+    with library_errors():
+        done = workflows.physics_study(store, models, out=out, params=physics_params,
+                                       force=force)
+    text = (done.result.to_markdown() if fmt == "md"
+            else json.dumps(done.result.to_dict(), indent=1, default=float))
+    click.echo(text)
+    for f in done.files:
+        click.echo(f"-> {f}", err=True)

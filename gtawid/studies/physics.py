@@ -1,0 +1,378 @@
+"""What the physics plant measures: calibration, identification outside the model class, bb.
+
+:func:`physics_study` sets the physics plant (:mod:`gtawid.sim.physics`) beside the paper:
+
+- **steady state** at constant inputs against the calibration targets of the note
+  (../shared/notes/control-online-physics.md 5.2: b about 6.9 mm at 120 A, full
+  penetration lost below about 540 W, the widest top width 2 mm and the pool tail 8 mm
+  behind the arc, so b seen about 18 and h about 12 samples after the cause) and Table 2's
+  ranges (intercepts, delays, static gains) and Section 2's time constants;
+- **identification**: MA models fitted by ``gtawid fit`` on physics-plant welds (delays,
+  orders, static gains beside Table 2's), their prediction error on held-out welds (new
+  excitation and noise, same conditions), against the noisy and the noise-free truth, and
+  the plant's curvature that a linear MA model cannot follow;
+- **back-side width from (h, b)**: simple least-squares maps fitted on the training welds
+  and tested on the held-out ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from gtawid import INPUTS
+from gtawid.core.experiment import Experiment
+from gtawid.core.model import ModelSet
+from gtawid.errors import GtawidError
+from gtawid.ident.diagnostics import kstep_errors
+from gtawid.io.paper import Paper
+from gtawid.io.physics_params import PhysicsParams
+from gtawid.sim.excitation import ExcitationSpec, design_excitation
+from gtawid.sim.physics import (OUTPUTS_PHYSICS, PhysicsPlant, arc_state,
+                                condition_disturbances, simulate_physics)
+from gtawid.sim.physics_field import field_rise
+
+_OP = {"current": 120.0, "arc_length": 3.0}
+_STEP = {"current": 10.0, "arc_length": 1.0}
+_SYMBOL = {("depression", "current"): "11", ("depression", "arc_length"): "12",
+           ("width", "current"): "21", ("width", "arc_length"): "22"}
+
+
+@dataclass(frozen=True)
+class PhysicsStudy:
+    """The tables of ``results/physics.md`` (each a frame; :meth:`to_markdown`).
+
+    Attributes
+    ----------
+    steady : DataFrame
+        quantity, unit, plant, target (the note's), paper (Table 2 range / Sec. 2).
+    identified : DataFrame
+        Per fitted model, output and input: delay, order, static gain, b0, sigma, beside
+        Table 2's (experiments 1-6; ``-`` for back_width and the general model).
+    prediction : DataFrame
+        Per model and output: RMS prediction error on the held-out welds against the
+        measured (noisy) and the noise-free outputs, the noise sigma, the training sigma.
+    curvature : DataFrame
+        Steady states over the current range: the plant against the general model.
+    soft_sensor : DataFrame
+        Maps bb = f(h, b): RMS error on the held-out welds (pixel_x and mm).
+    """
+
+    steady: pd.DataFrame
+    identified: pd.DataFrame
+    prediction: pd.DataFrame
+    curvature: pd.DataFrame
+    soft_sensor: pd.DataFrame
+    seed: int
+
+    def to_dict(self) -> dict:
+        """The tables as lists of records (JSON)."""
+        return {"seed": self.seed,
+                **{k: getattr(self, k).to_dict("records") for k in
+                   ("steady", "identified", "prediction", "curvature", "soft_sensor")}}
+
+    def to_markdown(self) -> str:
+        """``results/physics.md``: every table with what it shows."""
+        from gtawid.report.tables import render
+
+        parts = [
+            "# The physics plant beside the paper",
+            "",
+            "A moving Gaussian arc on a finite 3 mm stainless plate (README \"The physics "
+            "plant\", constants in experiments/physics.toml). Written by `gtawid physics` "
+            f"(held-out welds from seed {self.seed + 1}).",
+            "",
+            "## Steady state and step responses against the calibration targets",
+            "",
+            "Noise-free, condition 1, at constant inputs. Delays are MA delays d (first "
+            "response d + 1 samples after a step); static gains are steady-state "
+            "differences over +-10 A and +-1 mm; rise is the time from the first response "
+            "to 63 % of the final change.",
+            "",
+            render(self.steady, "md"),
+            "## `gtawid fit` on six physics-plant welds beside Table 2",
+            "",
+            "The six Table 1 conditions as physics, the designed excitation, noise of Eq. 8 "
+            "(bb noise-free). `d`, `M`, `phi` per input; `paper_*` the Table 2 row.",
+            "",
+            render(self.identified, "md"),
+            "## Prediction error of the fitted MA models on held-out welds",
+            "",
+            "Each individual model predicts the held-out weld of its own condition (the "
+            "general model all six, with its per-experiment offsets). An MA prediction of "
+            "y(k) made j steps earlier uses only (known or planned) inputs, so the k-step "
+            "error is the same for every k = 1..20; `rms_measured` is against the noisy "
+            "output, `rms_truth` against the noise-free one (the model error alone).",
+            "",
+            render(self.prediction, "md"),
+            "## Where the MA structure falls short: the plant's curvature",
+            "",
+            "Steady states at 3 mm over the current range: the plant against the general "
+            "model's static prediction (its mean offset plus phi times the deviation). "
+            "h grows as the square of the back width, and bb is clipped at 0 once "
+            "penetration is lost: no linear model follows both ends.",
+            "",
+            render(self.curvature, "md"),
+            "## The back-side width from (h, b)",
+            "",
+            "Least-squares maps fitted on the six training welds, tested on the six "
+            "held-out welds (measured samples).",
+            "",
+            render(self.soft_sensor, "md"),
+        ]
+        return "\n".join(parts)
+
+
+def _steady(params: PhysicsParams, current: float, arc_length: float,
+            n: int = 80) -> np.ndarray:
+    plant = PhysicsPlant(params, noise=False, n_samples=n)
+    return plant.simulate(np.tile([[current], [arc_length]], n))[:, -1]
+
+
+def _threshold(params: PhysicsParams) -> float:
+    """The current (A) below which the back face no longer melts at 3 mm (bisection)."""
+    lo, hi = 60.0, 140.0
+    if _steady(params, lo, 3.0)[2] > 0 or _steady(params, hi, 3.0)[2] == 0:
+        raise GtawidError("the penetration threshold is outside 60-140 A")
+    for _ in range(9):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _steady(params, mid, 3.0)[2] > 0 else (mid, hi)
+    return 0.5 * (lo + hi)
+
+
+def _geometry(params: PhysicsParams) -> dict[str, float]:
+    """Quasi-steady pool at 120 A, 3 mm: where the widths peak and the tail (mm behind)."""
+    from gtawid.sim.physics import _half_widths, no_disturbance
+
+    arc = arc_state(120.0, 3.0, no_disturbance(params), params)
+    n = int(round(2 * params.history / params.period))
+    t = n * params.period
+    torch = params.torch_speed * t
+    behind = np.arange(-3.0, 14.0, 0.05)
+    y = np.arange(0.0, params.y_max + 1e-9, params.y_step)
+    rise = field_rise(np.full(n, float(arc["power"])), np.full(n, float(arc["sigma"]) * 1e-3),
+                      np.zeros(n), t, (torch - behind) * 1e-3, y * 1e-3,
+                      np.array([0.0, params.thickness * 1e-3]), params)
+    melt = params.melting_temperature - params.ambient_temperature
+    top, back = (_half_widths(r, melt, y)[0] for r in rise)
+    return {"top": float(behind[np.argmax(top)]), "back": float(behind[np.argmax(back)]),
+            "tail": float(behind[rise[0, :, 0] >= melt].max())}
+
+
+def _step_response(params: PhysicsParams, input: str, n: int = 90, k0: int = 30
+                   ) -> np.ndarray:
+    """Noise-free change of the outputs after a step of ``_STEP[input]`` at sample k0,
+    as Experiment columns (column k0 + j is measured j samples after the step)."""
+    u = np.tile([[_OP["current"]], [_OP["arc_length"]]], n)
+    stepped = u.copy()
+    stepped[INPUTS.index(input), k0:] += _STEP[input]
+    a = PhysicsPlant(params, noise=False, n_samples=n).simulate(u)
+    b = PhysicsPlant(params, noise=False, n_samples=n).simulate(stepped)
+    return (b - a)[:, k0 - 1:]      # index j: measured j samples after the step
+
+
+def _paper_range(paper: Paper, output: str, get) -> str:
+    values = [get(paper.table2_row(output, e)) for e in paper.conditions]
+    return f"{min(values):.4g} .. {max(values):.4g}"
+
+
+def _steady_table(params: PhysicsParams, paper: Paper) -> pd.DataFrame:
+    op = _steady(params, _OP["current"], _OP["arc_length"])
+    px = {"depression": params.pixel_y, "width": params.pixel_x, "back_width": params.pixel_x}
+    rows = [
+        ("b at 120 A, 3 mm", "pixel_x", op[1], "6.9 mm = 138", _paper_range(
+            paper, "width", lambda r: r.intercept) + " (b20)"),
+        ("b at 120 A, 3 mm", "mm", op[1] * px["width"], "6.9", "6.7 .. 7.5"),
+        ("h at 120 A, 3 mm", "pixel_y", op[0], "in b10 (c_P calibrated)", _paper_range(
+            paper, "depression", lambda r: r.intercept) + " (b10)"),
+        ("bb at 120 A, 3 mm", "mm", op[2] * px["back_width"], "6.10", "-"),
+    ]
+    i_min = _threshold(params)
+    from gtawid.sim.physics import no_disturbance
+
+    q_min = float(arc_state(i_min, 3.0, no_disturbance(params), params)["power"])
+    rows += [("full penetration lost below", "A", i_min, "-", "105 (range floor)"),
+             ("full penetration lost below", "W", q_min, "about 540", "-")]
+    geo = _geometry(params)
+    rows += [("widest top width behind the arc", "mm", geo["top"], "2.0", "-"),
+             ("widest back width behind the arc", "mm", geo["back"], "3.25", "-"),
+             ("pool tail behind the arc", "mm", geo["tail"], "8.0", "-")]
+    target = {("depression", "current"): "11 (12 samples)",
+              ("width", "current"): "17 (18 samples)"}
+    paper_tau = {("depression", "current"): "4", ("depression", "arc_length"): "1",
+                 ("width", "current"): "2", ("width", "arc_length"): "1"}
+    for input in INPUTS:
+        change = _step_response(params, input)
+        for output in ("depression", "width"):
+            c = change[OUTPUTS_PHYSICS.index(output)]
+            first = int(np.argmax(np.abs(c) > 1e-9))
+            sym = _SYMBOL[(output, input)]
+            rows.append((f"delay d{sym} ({output} <- {input})", "samples", first - 1,
+                         target.get((output, input), "-"), _paper_range(
+                             paper, output, lambda r: r.delay[input])))
+            final = c[-1]
+            rise = int(np.argmax(np.abs(c) >= 0.63 * abs(final))) - first
+            rows.append((f"rise ({output} <- {input}, to 63 %)", "s",
+                         rise * params.period, "-", paper_tau[(output, input)]
+                         + " (Sec. 2)"))
+    for input in INPUTS:
+        hi = dict(_OP)
+        lo = dict(_OP)
+        hi[input] += _STEP[input]
+        lo[input] -= _STEP[input]
+        gain = (_steady(params, hi["current"], hi["arc_length"])
+                - _steady(params, lo["current"], lo["arc_length"])) / (2 * _STEP[input])
+        for output in ("depression", "width"):
+            sym = _SYMBOL[(output, input)]
+            rows.append((f"static gain phi{sym}", f"{'pixel_y' if output == 'depression' else 'pixel_x'}"
+                         f"/{'A' if input == 'current' else 'mm'}",
+                         gain[OUTPUTS_PHYSICS.index(output)],
+                         "1.2 pixel_x/A" if sym == "21" else "-",
+                         _paper_range(paper, output,
+                                      lambda r: r.printed_static_gain[input])))
+    return pd.DataFrame(rows, columns=["quantity", "unit", "plant", "target", "paper"])
+
+
+def _identified_table(models: ModelSet, paper: Paper) -> pd.DataFrame:
+    rows = []
+    for name, model in models.models.items():
+        for output, om in model.outputs.items():
+            rec = {"model": name, "output": output}
+            for input in INPUTS:
+                ch = om.channels[input]
+                s = "i" if input == "current" else "l"
+                rec.update({f"d_{s}": ch.delay, f"M_{s}": ch.order,
+                            f"phi_{s}": ch.static_gain})
+            rec["b0"] = om.intercept if not isinstance(om.intercept, dict) else np.nan
+            rec["sigma"] = om.sigma
+            row = (paper.table2_row(output, name) if output in ("depression", "width")
+                   and name in paper.conditions else None)
+            for input in INPUTS:
+                s = "i" if input == "current" else "l"
+                rec[f"paper_d_{s}"] = row.delay[input] if row else None
+                rec[f"paper_M_{s}"] = row.order[input] if row else None
+                rec[f"paper_phi_{s}"] = row.printed_static_gain[input] if row else None
+            rec["paper_b0"] = row.intercept if row else None
+            rec["paper_sigma"] = row.sigma if row else None
+            rows.append(rec)
+    return pd.DataFrame(rows)
+
+
+def _measured_rows(exps: Sequence[Experiment], output: str, max_lag: int
+                   ) -> dict[str, np.ndarray]:
+    j = OUTPUTS_PHYSICS.index(output)
+    return {e.name: np.flatnonzero(e.measured[j] & (np.arange(e.n) >= max_lag))
+            for e in exps}
+
+
+def _prediction_table(models: ModelSet, noisy: Sequence[Experiment],
+                      clean: Sequence[Experiment], params: PhysicsParams) -> pd.DataFrame:
+    sigma = {"depression": params.noise_depression, "width": params.noise_width,
+             "back_width": params.noise_back_width}
+    rows = []
+    for name, model in models.models.items():
+        pick = [e.name for e in noisy if e.name in model.experiments] or [name]
+        for output, om in model.outputs.items():
+            rms = []
+            for held in (noisy, clean):
+                sel = [e for e in held if e.name in pick]
+                rms.append(kstep_errors(om, sel, output,
+                                        _measured_rows(sel, output, om.max_lag))["rms"][0])
+            rows.append({"model": name, "output": output, "rms_measured": rms[0],
+                         "rms_truth": rms[1], "noise_sigma": sigma[output],
+                         "training_sigma": om.sigma})
+    return pd.DataFrame(rows)
+
+
+def _curvature_table(models: ModelSet, params: PhysicsParams) -> pd.DataFrame:
+    general = models.models.get("general") or next(iter(models.models.values()))
+    rows = []
+    for current in (105.0, 112.5, 120.0, 127.5, 135.0):
+        plant = _steady(params, current, 3.0)
+        rec = {"current": current}
+        for output, om in general.outputs.items():
+            b0 = (np.mean(list(om.intercept.values())) if isinstance(om.intercept, dict)
+                  else om.intercept)
+            du = np.array([current - _OP["current"], 0.0])
+            pred = b0 + sum(om.channels[i].static_gain * du[k] for k, i in enumerate(INPUTS))
+            rec[f"{output}_plant"] = plant[OUTPUTS_PHYSICS.index(output)]
+            rec[f"{output}_ma"] = pred
+        rows.append(rec)
+    return pd.DataFrame(rows)
+
+
+def _map_design(e: Experiment, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    ok = e.measured.all(axis=0)
+    h, b, bb = e.outputs[:, ok]
+    cols = [np.ones_like(h), b, h if kind == "linear" else np.sqrt(np.maximum(h, 0.0))]
+    return np.column_stack(cols), bb
+
+
+def _soft_sensor_table(train: Sequence[Experiment], held: Sequence[Experiment],
+                       train_clean: Sequence[Experiment], held_clean: Sequence[Experiment],
+                       params: PhysicsParams) -> pd.DataFrame:
+    rows = []
+    for kind, formula in (("linear", "bb = c0 + c1 b + c2 h"),
+                          ("sqrt", "bb = c0 + c1 b + c2 sqrt(h)")):
+        for label, fit_on, test_on in (("measured (noisy h, b)", train, held),
+                                       ("noise-free h, b", train_clean, held_clean)):
+            x, y = (np.concatenate(a) for a in zip(*(_map_design(e, kind) for e in fit_on)))
+            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            xt, yt = (np.concatenate(a) for a in zip(*(_map_design(e, kind) for e in test_on)))
+            err = np.maximum(xt @ coef, 0.0) - yt
+            rms = float(np.sqrt(np.mean(err ** 2)))
+            rows.append({"map": formula, "inputs": label, "c0": coef[0], "c1": coef[1],
+                         "c2": coef[2], "rms_pixel_x": rms, "rms_mm": rms * params.pixel_x,
+                         "bb_std_pixel_x": float(np.std(yt)), "test_samples": int(yt.size)})
+    return pd.DataFrame(rows)
+
+
+def physics_study(train: Sequence[Experiment], models: ModelSet, params: PhysicsParams,
+                  paper: Paper) -> PhysicsStudy:
+    """The tables of ``results/physics.md``.
+
+    Parameters
+    ----------
+    train : sequence of Experiment
+        The physics-plant welds the models were fitted on (``gtawid simulate --plant
+        physics``), with their condition names.
+    models : ModelSet
+        ``gtawid fit`` on ``train``.
+
+    The held-out welds repeat each stored weld's condition and disturbances with the
+    designed excitation and the noise of the store's seed + 1.
+
+    Raises
+    ------
+    GtawidError
+        ``train`` is not a physics-plant store, or a model has no matching weld.
+    """
+    train = list(train)
+    if not train or any(e.output_names != OUTPUTS_PHYSICS for e in train):
+        raise GtawidError(f"the store must hold physics-plant welds (outputs "
+                          f"{', '.join(OUTPUTS_PHYSICS)}; gtawid simulate --plant physics)")
+    for e in train:
+        condition_disturbances(e.name, 1, params, paper)  # a Table 1 name, or an error
+    seed = int(train[0].attrs.get("seed", 0))
+    spec = ExcitationSpec(seed=seed + 1, samples=train[0].n, period=params.period)
+    u = design_excitation(spec, paper).inputs
+
+    def weld(e: Experiment, inputs: np.ndarray, seed: int, noise: bool) -> Experiment:
+        # the same condition and disturbances as the stored weld
+        return simulate_physics(inputs, seed=seed, conditions=[e.name], params=params,
+                                disturbances=e.attrs.get("disturbances"), paper=paper,
+                                noise=noise)[0]
+
+    held = [weld(e, u, seed + 1, True) for e in train]
+    held_clean = [weld(e, u, seed + 1, False) for e in train]
+    train_clean = [weld(e, e.inputs, seed, False) for e in train]
+    return PhysicsStudy(steady=_steady_table(params, paper),
+                        identified=_identified_table(models, paper),
+                        prediction=_prediction_table(models, held, held_clean, params),
+                        curvature=_curvature_table(models, params),
+                        soft_sensor=_soft_sensor_table(train, held, train_clean, held_clean,
+                                                       params),
+                        seed=seed)
