@@ -70,8 +70,19 @@ $(R)/recovery.md: $(STAMP) FORCE
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md
+reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md $(R)/physics.md
 	@echo "== done: results in $(R)/"
+
+# ---------------------------------------------------------------- the physics plant
+# six Table 1 conditions welded on the physics plant, fitted, set beside the paper
+$(R)/physics.md: $(STAMP) FORCE
+	@echo "== physics plant: simulate, fit, beside the paper and on held-out welds"
+	$(GTAWID) simulate --plant physics --seed $(SEED) --out $(R)/physics_store.h5 --force \
+	  > /dev/null
+	$(GTAWID) fit $(R)/physics_store.h5 --out $(R)/physics_models.json --force \
+	  > $(R)/physics_fit.txt
+	$(GTAWID) physics $(R)/physics_store.h5 --models $(R)/physics_models.json --out $@ \
+	  --force > /dev/null
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md

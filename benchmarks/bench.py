@@ -45,6 +45,56 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+def physics_bench(repeat: int):
+    """The physics plant: a 200-sample weld (batch and step by step) and the cost of one
+    step early and late in the weld, as ratios against one field evaluation (one numpy
+    superposition over the past source instants) timed in the same run."""
+    import pandas as pd
+
+    from gtawid.sim.physics import PhysicsPlant
+    from gtawid.sim.physics_field import field_rise, nodes, thickness_kernel
+
+    n = 200
+    u = np.tile([[120.0], [3.0]], n)
+    plant = PhysicsPlant(n_samples=n, seed=0)
+    plant.simulate(u)                       # warm up; its history feeds the baseline call
+    h, p = plant._hist, plant.params
+    x = np.arange(170.0, 190.0) * 1e-3
+    y = np.arange(0.0, p.y_max + 1e-9, p.y_step) * 1e-3
+    z = np.array([0.0, p.thickness * 1e-3])
+    at = nodes(p.period, p)                 # as the plant: nodes and G_z tabled once
+    d = p.thickness * 1e-3
+    kernels = (thickness_kernel(z, at.tau, d, p.alpha), thickness_kernel(d - z, at.tau, d,
+                                                                        p.alpha))
+    t_field = best_of(lambda: field_rise(h["power"], h["sigma"] * 1e-3, h["back"], 95.0,
+                                         x, y, z, p, at, kernels), repeat * 20)
+    t_batch = best_of(lambda: plant.simulate(u), repeat)
+
+    def steps() -> None:
+        plant.reset()
+        for i, l in u.T:
+            plant.step(float(i), float(l))
+    t_steps = best_of(steps, repeat)
+
+    def one_step(k: int) -> float:
+        plant.reset()
+        for i, l in u[:, :k].T:
+            plant.step(float(i), float(l))
+        t = time.perf_counter()
+        plant.step(120.0, 3.0)
+        return time.perf_counter() - t
+    early = min(one_step(10) for _ in range(repeat))
+    late = min(one_step(190) for _ in range(repeat))
+    rows = [("one field evaluation, 20 positions x 57 offsets x 2 faces (baseline) (ms)",
+             f"{1e3 * t_field:.3f}"),
+            ("200-sample weld, batch `simulate` (s)", f"{t_batch:.3f}"),
+            ("200-sample weld, batch / baseline (x)", f"{t_batch / t_field:.0f}"),
+            ("200-sample weld, 200 `step` calls / batch (x)", f"{t_steps / t_batch:.2f}"),
+            ("one step at k = 190 / one step at k = 10 (x)", f"{late / early:.2f}"),
+            ("one step at k = 190 / baseline (x)", f"{late / t_field:.1f}")]
+    return pd.DataFrame(rows, columns=["measure", "value"])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/bench.md")
@@ -52,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20, help="recovery benchmark seeds")
     ap.add_argument("--ols-structures", type=int, default=400,
                     help="structures of the brute-force statsmodels loop")
+    ap.add_argument("--only", choices=["all", "physics"], default="all",
+                    help="physics: only the physics plant section (printed, not written)")
     args = ap.parse_args(argv)
+    if args.only == "physics":
+        print(render(physics_bench(args.repeat), "text"), end="")
+        return 0
 
     paper = load_paper()
     grid = Grid()
@@ -104,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
     text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
             "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    text += "\n## Physics plant\n\n" + render(physics_bench(args.repeat), "md")
     write_text(args.out, text, force=True)
     print(f"wrote {args.out}")
     return 0
