@@ -225,3 +225,32 @@ def test_cli_writes_a_physics_store(tmp_path):
     assert e.output_names[-1] == "back_width"
     assert e.attrs["disturbances"]["argon_flow"][0] == 10.0
     assert e.attrs["disturbances"]["tip_angle"][0] == 45.0
+
+
+def test_soft_sensor_maps_are_the_least_squares_fits_statsmodels_finds():
+    import statsmodels.api as sm
+
+    from gtawid.studies.physics import _map_design, _soft_sensor_table
+
+    u = np.tile([[120.0], [3.0]], 40)
+    u[0, 25:] = 128.0
+    train = simulate_physics(u, seed=2, conditions=["1", "2"])
+    held = simulate_physics(u, seed=3, conditions=["1", "2"])
+    table = _soft_sensor_table(train, held, train, held, P)
+    row = table.iloc[0]                                 # linear map, measured (h, b)
+    x, y = (np.concatenate(a) for a in zip(*(_map_design(e, "linear") for e in train)))
+    ols = sm.OLS(y, x).fit()
+    np.testing.assert_allclose([row.c0, row.c1, row.c2], ols.params, rtol=1e-8)
+    xt, yt = (np.concatenate(a) for a in zip(*(_map_design(e, "linear") for e in held)))
+    want = np.sqrt(np.mean((np.maximum(ols.predict(xt), 0) - yt) ** 2))
+    assert row.rms_pixel_x == pytest.approx(want, rel=1e-8)
+
+
+def test_cli_physics_study_needs_a_physics_store(tmp_path):
+    store = tmp_path / "ma.h5"
+    assert run("simulate", "--out", store, "--experiments", "1").exit_code == 0
+    models = tmp_path / "m.json"
+    assert run("fit", store, "--out", models, "--max-delay", "3", "--max-order", "2",
+               "--no-general", "--jobs", "1").exit_code == 0
+    assert_user_error(run("physics", store, "--models", models),
+                      "must hold physics-plant welds")

@@ -22,8 +22,8 @@ PAPER = "experiments/paper1996.toml"
 @click.option("--plant", type=click.Choice(PLANTS + ("physics",)), default="individual",
               show_default=True,
               help="Each experiment's Table 2 model, the general model (Eq. 8) with its "
-                   "Table 2 intercepts, or the physics plant (a moving arc on a 3 mm plate; "
-                   "adds the output back_width, pixel_x; README 'The physics plant').")
+                   "Table 2 intercepts, or the physics plant (a moving arc on a 3 mm "
+                   "plate, adding the output back_width in pixel_x).")
 @click.option("--condition", default=None, metavar="LIST",
               help="Physics plant: comma-separated Table 1 conditions to weld (their gap, "
                    "argon flow, heat transfer, tip angle as physics). Default: "
@@ -31,7 +31,7 @@ PAPER = "experiments/paper1996.toml"
 @click.option("--disturbance", "disturbance", multiple=True, metavar="NAME=VALUE",
               help="Physics plant, repeatable: a constant disturbance replacing the "
                    "condition's: argon_flow (l/min), gap (mm), heat_loss (1, 0 = none), "
-                   "tip_angle (deg), arc_length_drift (mm).")
+                   "tip_angle (deg), arc_length_drift (mm). Default: none (the condition's).")
 @click.option("--physics-params", type=click.Path(dir_okay=False), default=None,
               show_default="experiments/physics.toml",
               help="Physics plant: the constants file (format gtawid.physics/1).")
