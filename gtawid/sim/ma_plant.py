@@ -248,17 +248,32 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
     """
     if plant not in PLANTS:
         raise PlantError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    names, u = checked_run(paper, excitation_inputs, seed, experiments, paper.period)
+    return [simulate_experiment(paper, k, u, seed=int(seed), plant=plant, seam=bool(seam),
+                                noise=bool(noise)) for k in names]
+
+
+def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
+                experiments: Iterable[str | int] | None, period: float
+                ) -> tuple[list[str], np.ndarray]:
+    """The checked Table 1 names and inputs (2, n) of a simulated run (any plant).
+
+    ``excitation_inputs`` None: the designed excitation of ``seed`` sampled at ``period``.
+
+    Raises
+    ------
+    PlantError
+        A bad seed, an unknown or repeated name, inputs of the wrong shape or not finite.
+    """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlantError(f"seed must be an int >= 0, got {seed!r}")
     names = _check_names(paper, experiments)
     if excitation_inputs is None:
         from gtawid.sim.excitation import ExcitationSpec, design_excitation
 
-        spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=paper.period)
+        spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=period)
         excitation_inputs = design_excitation(spec, paper).inputs
-    u = _check_inputs(paper, excitation_inputs)
-    return [simulate_experiment(paper, k, u, seed=int(seed), plant=plant, seam=bool(seam),
-                                noise=bool(noise)) for k in names]
+    return names, _check_inputs(paper, excitation_inputs)
 
 
 def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:

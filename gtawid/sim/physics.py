@@ -446,19 +446,11 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
     >>> e.output_names, e.n_measured
     (('depression', 'width', 'back_width'), 179)
     """
-    from gtawid.sim.ma_plant import _check_inputs, _check_names
+    from gtawid.sim.ma_plant import checked_run
 
     paper = paper or load_paper()
     params = params if params is not None else load_physics()
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise PlantError(f"seed must be an int >= 0, got {seed!r}")
-    names = _check_names(paper, conditions)
-    if excitation_inputs is None:
-        from gtawid.sim.excitation import ExcitationSpec, design_excitation
-
-        spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=params.period)
-        excitation_inputs = design_excitation(spec, paper).inputs
-    u = _check_inputs(paper, excitation_inputs)
+    names, u = checked_run(paper, excitation_inputs, seed, conditions, params.period)
     n = u.shape[1]
     children = np.random.SeedSequence(int(seed)).spawn(len(paper.conditions))
     t = np.arange(n) * params.period
