@@ -69,10 +69,52 @@ class PhysicsStudy:
     seed: int
 
     def to_dict(self) -> dict:
-        """The tables as lists of records (JSON)."""
-        return {"seed": self.seed,
-                **{k: getattr(self, k).to_dict("records") for k in
+        """The tables as lists of records (JSON; missing values None)."""
+        def records(df: pd.DataFrame) -> list[dict]:
+            return df.astype(object).where(df.notna(), None).to_dict("records")
+
+        return {"seed": self.seed, "findings": self.findings(),
+                **{k: records(getattr(self, k)) for k in
                    ("steady", "identified", "prediction", "curvature", "soft_sensor")}}
+
+    def findings(self) -> list[str]:
+        """The headline numbers, read off the tables (one sentence each)."""
+        st = self.steady.set_index(["quantity", "unit"])["plant"]
+        pred = self.prediction[self.prediction.model != "general"]
+
+        def span(output: str, col: str) -> str:
+            v = pred.loc[pred.output == output, col]
+            return f"{v.min():.3g}-{v.max():.3g}"
+
+        ident = self.identified[self.identified.model != "general"]
+
+        def got(output: str, col: str) -> str:
+            mine = ident.loc[ident.output == output, col].astype(float)
+            paper = ident.loc[ident.output == output, f"paper_{col}"].astype(float)
+            return (f"{mine.min():.3g}-{mine.max():.3g} (Table 2: "
+                    f"{paper.min():.3g}-{paper.max():.3g})")
+
+        def ratio(output: str) -> str:
+            v = pred.loc[pred.output == output]
+            return f"{(v.rms_truth / v.noise_sigma).median():.2g}"
+
+        soft = self.soft_sensor
+        return [
+            f"b at 120 A, 3 mm: {st[('b at 120 A, 3 mm', 'mm')]:.3g} mm (target 6.9 mm); "
+            f"h {st[('h at 120 A, 3 mm', 'pixel_y')]:.3g} pixel_y; full penetration lost "
+            f"below {st[('full penetration lost below', 'W')]:.0f} W (target about 540 W).",
+            f"Fitted delays d11 {got('depression', 'd_i')}, d21 {got('width', 'd_i')}, "
+            f"d22 {got('width', 'd_l')}; static gains phi21 {got('width', 'phi_i')} "
+            f"pixel_x/A, phi22 {got('width', 'phi_l')} pixel_x/mm.",
+            f"Held-out welds, individual models against the noise-free truth: h "
+            f"{span('depression', 'rms_truth')} pixel_y, b {span('width', 'rms_truth')} "
+            f"pixel_x, bb {span('back_width', 'rms_truth')} pixel_x; the model error alone "
+            f"is (median) {ratio('depression')} and {ratio('width')} times the noise sigma "
+            f"of h and b.",
+            f"bb from (h, b): {soft.rms_pixel_x.min():.3g}-{soft.rms_pixel_x.max():.3g} "
+            f"pixel_x RMS on held-out welds against a spread of "
+            f"{soft.bb_std_pixel_x.iloc[0]:.3g} pixel_x.",
+        ]
 
     def to_markdown(self) -> str:
         """``results/physics.md``: every table with what it shows."""
@@ -84,6 +126,8 @@ class PhysicsStudy:
             "A moving Gaussian arc on a finite 3 mm stainless plate (README \"The physics "
             "plant\", constants in experiments/physics.toml). Written by `gtawid physics` "
             f"(held-out welds from seed {self.seed + 1}).",
+            "",
+            *(f"- {line}" for line in self.findings()),
             "",
             "## Steady state and step responses against the calibration targets",
             "",
