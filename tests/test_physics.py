@@ -81,6 +81,19 @@ def test_energy_balance_heat_in_the_plate_equals_the_power_delivered():
     assert heat == pytest.approx(q.sum() * P.period, rel=5e-3)
 
 
+def test_pressure_laws_scale_with_current_as_written():
+    # oracle: the formulas by hand; [DA21] exp(c0 + c1 I + c2 L) and the I^2 pinch law
+    c0, c1, c2 = P.pressure_coefficients
+    none = no_disturbance(P)
+    expo = [float(arc_state(i, 3.0, none, P)["pressure"]) for i in (105.0, 135.0)]
+    assert expo[1] / expo[0] == pytest.approx(np.exp(c1 * 30.0))
+    assert expo[0] == pytest.approx(P.pressure_fraction * np.exp(c0 + c1 * 105 + c2 * 3e-3))
+    square = P.replace(pressure_law="square")
+    sq = [float(arc_state(i, 3.0, none, square)["pressure"]) for i in (105.0, 120.0, 135.0)]
+    assert sq[2] / sq[0] == pytest.approx((135 / 105) ** 2)
+    assert sq[1] == pytest.approx(P.pressure_fraction * np.exp(c0 + c1 * 120 + c2 * 3e-3))
+
+
 def test_steady_widths_match_the_notes_computed_table():
     # note 5.2 (computed): Q (W) -> top b, back bb (mm) at d = 3 mm, v = 2 mm/s, sigma 1.16
     table = {500: (5.09, 0.0), 550: (5.53, 2.75), 600: (5.97, 4.15), 642: (6.35, 5.04),

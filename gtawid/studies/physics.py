@@ -49,6 +49,9 @@ class PhysicsStudy:
     ----------
     steady : DataFrame
         quantity, unit, plant, target (the note's), paper (Table 2 range / Sec. 2).
+    conditions : DataFrame
+        Per Table 1 condition at 120 A, 3 mm: the outputs' mean and range (from 30 s on)
+        beside Table 2's intercepts of that experiment.
     identified : DataFrame
         Per fitted model, output and input: delay, order, static gain, b0, sigma, beside
         Table 2's (experiments 1-6; ``-`` for back_width and the general model).
@@ -62,6 +65,7 @@ class PhysicsStudy:
     """
 
     steady: pd.DataFrame
+    conditions: pd.DataFrame
     identified: pd.DataFrame
     prediction: pd.DataFrame
     curvature: pd.DataFrame
@@ -75,7 +79,8 @@ class PhysicsStudy:
 
         return {"seed": self.seed, "findings": self.findings(),
                 **{k: records(getattr(self, k)) for k in
-                   ("steady", "identified", "prediction", "curvature", "soft_sensor")}}
+                   ("steady", "conditions", "identified", "prediction", "curvature",
+                    "soft_sensor")}}
 
     def findings(self) -> list[str]:
         """The headline numbers, read off the tables (one sentence each)."""
@@ -137,6 +142,13 @@ class PhysicsStudy:
             "to 63 % of the final change.",
             "",
             render(self.steady, "md"),
+            "## The Table 1 conditions as physics",
+            "",
+            "Noise-free welds at 120 A, 3 mm throughout; mean and range of each output from "
+            "30 s on (conditions 4 and 5 vary along the seam) beside the intercepts b10, b20 "
+            "Table 2 identified for that experiment.",
+            "",
+            render(self.conditions, "md"),
             "## `gtawid fit` on six physics-plant welds beside Table 2",
             "",
             "The six Table 1 conditions as physics, the designed excitation, noise of Eq. 8 "
@@ -280,6 +292,26 @@ def _steady_table(params: PhysicsParams, paper: Paper) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["quantity", "unit", "plant", "target", "paper"])
 
 
+def _conditions_table(params: PhysicsParams, paper: Paper) -> pd.DataFrame:
+    n = paper.samples
+    u = np.tile([[_OP["current"]], [_OP["arc_length"]]], n)
+    start = int(round(30.0 / params.period))
+    rows = []
+    for name, cond in paper.conditions.items():
+        y = PhysicsPlant(params, condition=name, noise=False, n_samples=n).simulate(u)
+        y = y[:, start:]
+        rec = {"condition": name,
+               "what": ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                 for k, v in cond.to_dict().items() if k != "position")}
+        for o, row in zip(OUTPUTS_PHYSICS, y):
+            rec[f"{o}_mean"] = float(row.mean())
+            rec[f"{o}_range"] = f"{row.min():.4g} .. {row.max():.4g}"
+        rec["paper_b10"] = paper.table2_row("depression", name).intercept
+        rec["paper_b20"] = paper.table2_row("width", name).intercept
+        rows.append(rec)
+    return pd.DataFrame(rows)
+
+
 def _identified_table(models: ModelSet, paper: Paper) -> pd.DataFrame:
     rows = []
     for name, model in models.models.items():
@@ -414,6 +446,7 @@ def physics_study(train: Sequence[Experiment], models: ModelSet, params: Physics
     held_clean = [weld(e, u, seed + 1, False) for e in train]
     train_clean = [weld(e, e.inputs, seed, False) for e in train]
     return PhysicsStudy(steady=_steady_table(params, paper),
+                        conditions=_conditions_table(params, paper),
                         identified=_identified_table(models, paper),
                         prediction=_prediction_table(models, held, held_clean, params),
                         curvature=_curvature_table(models, params),
