@@ -76,9 +76,11 @@ def test_energy_balance_heat_in_the_plate_equals_the_power_delivered():
     x = np.arange(-25.0, 31.0, 0.25) * 1e-3
     y = np.arange(-25.0, 25.01, 0.25) * 1e-3
     z = np.linspace(0.0, 3e-3, 61)
-    rise = field_rise(q, np.full(n, 1.16e-3), np.zeros(n), t, x, y, z, P)
-    heat = P.rho_c * np.trapezoid(np.trapezoid(np.trapezoid(rise, y, axis=2), x, axis=1), z)
-    assert heat == pytest.approx(q.sum() * P.period, rel=5e-3)
+    for back in (np.zeros(n), np.array([0.0, 0.0, 0.3, 0.3, 0.1, 0.1])):  # gap: some at z = d
+        rise = field_rise(q, np.full(n, 1.16e-3), back, t, x, y, z, P)
+        heat = P.rho_c * np.trapezoid(np.trapezoid(np.trapezoid(rise, y, axis=2), x, axis=1),
+                                      z)
+        assert heat == pytest.approx(q.sum() * P.period, rel=5e-3)
 
 
 def test_pressure_laws_scale_with_current_as_written():

@@ -178,9 +178,20 @@ def _resolve(condition: str, disturbances: Mapping[str, Any] | None, n_samples: 
     return dist
 
 
-def _half_widths(rise: np.ndarray, melt: float, y: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Half-width (mm) of ``rise >= melt`` along the last axis (decreasing in y), by linear
-    interpolation; and whether any reached the grid's edge."""
+def melt_half_widths(rise: np.ndarray, melt: float, y: np.ndarray
+                     ) -> tuple[np.ndarray, bool]:
+    """Half-width of ``rise >= melt`` along the last axis, and whether any reached the edge.
+
+    ``rise`` (..., len(y)) must decrease along y (as the field does in |y|); the boundary
+    is interpolated linearly between grid points; 0 where nothing melts, ``y[-1]`` where
+    all does.
+
+    Examples
+    --------
+    >>> melt_half_widths(np.array([[5.0, 3.0, 1.0], [0.5, 0.2, 0.1]]), 2.0,
+    ...                  np.array([0.0, 1.0, 2.0]))
+    (array([1.5, 0. ]), False)
+    """
     flat = rise.reshape(-1, len(y))
     above = (flat >= melt).sum(axis=1)
     i = np.clip(above - 1, 0, len(y) - 2)
@@ -354,7 +365,7 @@ class PhysicsPlant:
         rise = field_rise(h["power"], h["sigma"] * 1e-3, h["back"], t,
                           pos * self._spacing * 1e-3, self._y * 1e-3, self._z, p, at, kernels)
         self._peak[pos] = np.maximum(self._peak[pos], rise.transpose(1, 0, 2))
-        now, edge = _half_widths(rise[1], self._melt, self._y)
+        now, edge = melt_half_widths(rise[1], self._melt, self._y)
         if edge or (rise[0, :, -1] >= self._melt).any():
             self._warn("edge", f"the melt reaches y_max = {p.y_max:g} mm; widths are "
                                f"clipped there")
@@ -379,7 +390,7 @@ class PhysicsPlant:
             return np.zeros(3) + noise
         j = min(int(math.floor(x)), self._n_pos - 2)
         w = np.array([1 - (x - j), x - j])
-        hw, _ = _half_widths(self._peak[j:j + 2], self._melt, self._y)   # (2 pos, 2 faces)
+        hw, _ = melt_half_widths(self._peak[j:j + 2], self._melt, self._y)   # (2 pos, 2 faces)
         top, back = 2 * (w @ hw)
         w_b, pressure, gap = self._frozen[:, j:j + 2] @ w
         d = p.thickness * 1e-3

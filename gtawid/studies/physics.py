@@ -201,7 +201,7 @@ def _threshold(params: PhysicsParams) -> float:
 
 def _geometry(params: PhysicsParams) -> dict[str, float]:
     """Quasi-steady pool at 120 A, 3 mm: where the widths peak and the tail (mm behind)."""
-    from gtawid.sim.physics import _half_widths, no_disturbance
+    from gtawid.sim.physics import melt_half_widths, no_disturbance
 
     arc = arc_state(120.0, 3.0, no_disturbance(params), params)
     n = int(round(2 * params.history / params.period))
@@ -213,7 +213,7 @@ def _geometry(params: PhysicsParams) -> dict[str, float]:
                       np.zeros(n), t, (torch - behind) * 1e-3, y * 1e-3,
                       np.array([0.0, params.thickness * 1e-3]), params)
     melt = params.melting_temperature - params.ambient_temperature
-    top, back = (_half_widths(r, melt, y)[0] for r in rise)
+    top, back = (melt_half_widths(r, melt, y)[0] for r in rise)
     return {"top": float(behind[np.argmax(top)]), "back": float(behind[np.argmax(back)]),
             "tail": float(behind[rise[0, :, 0] >= melt].max())}
 
