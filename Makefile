@@ -82,7 +82,7 @@ $(R)/physics.md: $(STAMP) FORCE
 	$(GTAWID) fit $(R)/physics_store.h5 --out $(R)/physics_models.json --force \
 	  > $(R)/physics_fit.txt
 	$(GTAWID) physics $(R)/physics_store.h5 --models $(R)/physics_models.json --out $@ \
-	  --force > /dev/null
+	  --plot $(R)/figures/physics.png --force > /dev/null
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md

@@ -180,10 +180,11 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
 
 
 def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
-                  params: PathLike | None = None, force: bool = False,
-                  paper: Paper | None = None) -> Written:
+                  plot: PathLike | None = None, params: PathLike | None = None,
+                  force: bool = False, paper: Paper | None = None) -> Written:
     """Set physics-plant welds and the models fitted on them beside the paper
-    (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out``.
+    (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out`` and
+    the figure (:func:`gtawid.report.physics_figures.plot_physics`) to ``plot``.
 
     Returns
     -------
@@ -194,9 +195,19 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     from gtawid.io.physics_params import load_physics
     from gtawid.studies.physics import physics_study as study
 
-    if out is not None:
-        check_writable(out, force)
-    result = study(read_experiments(store), ModelSet.load(models), load_physics(params),
+    for path in (out, plot):
+        if path is not None:
+            check_writable(path, force)
+    if plot is not None:
+        check_plot_path(plot)
+    physics = load_physics(params)
+    result = study(read_experiments(store), ModelSet.load(models), physics,
                    paper or load_paper())
-    files = (str(write_text(out, result.to_markdown(), force)),) if out is not None else ()
-    return Written(result, files)
+    files = []
+    if out is not None:
+        files.append(str(write_text(out, result.to_markdown(), force)))
+    if plot is not None:
+        from gtawid.report.physics_figures import plot_physics
+
+        files.append(str(plot_physics(physics, plot, force)))
+    return Written(result, tuple(files))

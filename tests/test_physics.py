@@ -17,7 +17,8 @@ from helpers import assert_user_error, run
 from gtawid.errors import DataFileError, PlantError
 from gtawid.io.physics_params import load_physics
 from gtawid.io.store import read_experiments, write_experiments
-from gtawid.sim.physics import PhysicsPlant, arc_state, no_disturbance, simulate_physics
+from gtawid.sim.physics import (PhysicsPlant, arc_state, no_disturbance, pool_outline,
+                                simulate_physics, step_change)
 from gtawid.sim.physics_field import field_rise, quasi_steady_rise, rosenthal_thin_plate
 
 P = load_physics()
@@ -108,6 +109,18 @@ def test_steady_widths_match_the_notes_computed_table():
         assert back * P.pixel_x == pytest.approx(bb, abs=0.12), power
 
 
+def test_pool_geometry_matches_the_notes_delay_check():
+    # note 5.2 (computed) at 700 W: widest top width 2.0 mm, widest back width 3.25 mm and
+    # the pool tail 8 mm behind the arc
+    pool = pool_outline(P.replace(sigma_current=0.0), current_for(700.0), 3.0)
+    melt = P.melting_temperature - P.ambient_temperature
+    at = pool["behind"]
+    assert at[np.argmax(pool["top"])] == pytest.approx(2.0, abs=0.15)
+    assert at[np.argmax(pool["back"])] == pytest.approx(3.25, abs=0.15)
+    assert at[pool["centre"] >= melt].max() == pytest.approx(8.0, abs=0.2)
+    assert 2 * pool["top"].max() == pytest.approx(6.91, abs=0.08)
+
+
 def test_no_penetration_at_low_power_gives_zero_back_width_and_depression():
     h, b, bb = steady(current_for(480.0))
     assert bb == 0.0 and h == 0.0 and b > 90.0
@@ -136,6 +149,8 @@ def test_a_current_step_shows_after_the_delays_of_the_pool_geometry():
     assert first[1] in (17, 18, 19)    # width
     assert first[2] <= first[1]        # the back width forms no earlier than the top's max
     assert (change[:, k0 + 20:] > 0).all()
+    np.testing.assert_array_equal(step_change(P, "current", 10.0, n=n, k0=k0),
+                                  change[:, k0 - 1:])
 
 
 def test_step_and_batch_give_the_same_numbers_and_the_seed_decides_the_noise():
@@ -269,3 +284,14 @@ def test_cli_physics_study_needs_a_physics_store(tmp_path):
                "--no-general", "--jobs", "1").exit_code == 0
     assert_user_error(run("physics", store, "--models", models),
                       "must hold physics-plant welds")
+
+
+def test_plot_physics_writes_a_figure_and_keeps_an_existing_one(tmp_path):
+    pytest.importorskip("matplotlib")
+    from gtawid.errors import GtawidError
+    from gtawid.report.physics_figures import plot_physics
+
+    path = plot_physics(P, tmp_path / "p.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(GtawidError, match="exists"):
+        plot_physics(P, path)

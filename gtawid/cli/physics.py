@@ -16,14 +16,17 @@ from gtawid import workflows
               help="models.json fitted on STORE (gtawid fit STORE --out models.json).")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
               help="Markdown report to write. Default: none (print only).")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+              help="Also draw the pool outline and the step responses here (png, pdf, "
+                   "svg; needs matplotlib). Default: none.")
 @click.option("--physics-params", type=click.Path(dir_okay=False), default=None,
               show_default="experiments/physics.toml",
               help="The plant's constants file (format gtawid.physics/1), as simulated.")
 @click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
               show_default=True, help="How the results are printed on stdout.")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
-def physics(store: str, models: str, out: str | None, physics_params: str | None, fmt: str,
-            force: bool) -> None:
+def physics(store: str, models: str, out: str | None, plot: str | None,
+            physics_params: str | None, fmt: str, force: bool) -> None:
     """Physics-plant welds beside the paper: steady state against the calibration targets,
     the fitted MA models against Table 2 and on held-out welds, and bb from (h, b).
 
@@ -36,8 +39,8 @@ def physics(store: str, models: str, out: str | None, physics_params: str | None
       gtawid physics p.h5 --models pm.json --out physics.md
     """
     with library_errors():
-        done = workflows.physics_study(store, models, out=out, params=physics_params,
-                                       force=force)
+        done = workflows.physics_study(store, models, out=out, plot=plot,
+                                       params=physics_params, force=force)
     text = (done.result.to_markdown() if fmt == "md"
             else json.dumps(done.result.to_dict(), indent=1, default=float))
     click.echo(text)

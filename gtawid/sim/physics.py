@@ -484,3 +484,47 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
                               condition=paper.conditions[name].to_dict(),
                               operating_point=dict(paper.operating_point), attrs=attrs))
     return out
+
+
+def pool_outline(params: PhysicsParams, current: float = 120.0, arc_length: float = 3.0,
+                 behind: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The quasi-steady pool under constant inputs (no disturbance), in the moving frame.
+
+    Returns
+    -------
+    dict
+        ``behind`` (mm behind the arc; negative ahead), the melt half-widths ``top``
+        (z = 0) and ``back`` (z = d) there (mm), and ``centre`` (the centreline rise at
+        z = 0, K); the field after twice ``history`` at constant input.
+    """
+    arc = arc_state(current, arc_length, no_disturbance(params), params)
+    n = int(round(2 * params.history / params.period))
+    t = n * params.period
+    behind = np.arange(-3.0, 14.0, 0.05) if behind is None else np.asarray(behind)
+    y = np.arange(0.0, params.y_max + 1e-9, params.y_step)
+    rise = field_rise(np.full(n, float(arc["power"])), np.full(n, float(arc["sigma"]) * 1e-3),
+                      np.zeros(n), t, (params.torch_speed * t - behind) * 1e-3, y * 1e-3,
+                      np.array([0.0, params.thickness * 1e-3]), params)
+    melt = params.melting_temperature - params.ambient_temperature
+    top, back = (melt_half_widths(r, melt, y)[0] for r in rise)
+    return {"behind": behind, "top": top, "back": back, "centre": rise[0, :, 0]}
+
+
+def step_change(params: PhysicsParams, input: str, size: float, *, current: float = 120.0,
+                arc_length: float = 3.0, n: int = 90, k0: int = 30) -> np.ndarray:
+    """Noise-free change of (h, b, bb) after a step of ``size`` in ``input`` at sample k0.
+
+    Returns
+    -------
+    ndarray, shape (3, n - k0 + 1)
+        Column j is measured j samples after the step (an MA delay d shows first at
+        j = d + 1).
+    """
+    if input not in INPUTS:
+        raise PlantError(f"input must be one of {', '.join(INPUTS)}, got {input!r}")
+    u = np.tile([[current], [arc_length]], n)
+    stepped = u.copy()
+    stepped[INPUTS.index(input), k0:] += size
+    a = PhysicsPlant(params, noise=False, n_samples=n).simulate(u)
+    b = PhysicsPlant(params, noise=False, n_samples=n).simulate(stepped)
+    return (b - a)[:, k0 - 1:]

@@ -32,8 +32,8 @@ from gtawid.io.paper import Paper
 from gtawid.io.physics_params import PhysicsParams
 from gtawid.sim.excitation import ExcitationSpec, design_excitation
 from gtawid.sim.physics import (OUTPUTS_PHYSICS, PhysicsPlant, arc_state,
-                                condition_disturbances, simulate_physics)
-from gtawid.sim.physics_field import field_rise
+                                condition_disturbances, pool_outline, simulate_physics,
+                                step_change)
 
 _OP = {"current": 120.0, "arc_length": 3.0}
 _STEP = {"current": 10.0, "arc_length": 1.0}
@@ -201,33 +201,11 @@ def _threshold(params: PhysicsParams) -> float:
 
 def _geometry(params: PhysicsParams) -> dict[str, float]:
     """Quasi-steady pool at 120 A, 3 mm: where the widths peak and the tail (mm behind)."""
-    from gtawid.sim.physics import melt_half_widths, no_disturbance
-
-    arc = arc_state(120.0, 3.0, no_disturbance(params), params)
-    n = int(round(2 * params.history / params.period))
-    t = n * params.period
-    torch = params.torch_speed * t
-    behind = np.arange(-3.0, 14.0, 0.05)
-    y = np.arange(0.0, params.y_max + 1e-9, params.y_step)
-    rise = field_rise(np.full(n, float(arc["power"])), np.full(n, float(arc["sigma"]) * 1e-3),
-                      np.zeros(n), t, (torch - behind) * 1e-3, y * 1e-3,
-                      np.array([0.0, params.thickness * 1e-3]), params)
+    pool = pool_outline(params, _OP["current"], _OP["arc_length"])
     melt = params.melting_temperature - params.ambient_temperature
-    top, back = (melt_half_widths(r, melt, y)[0] for r in rise)
-    return {"top": float(behind[np.argmax(top)]), "back": float(behind[np.argmax(back)]),
-            "tail": float(behind[rise[0, :, 0] >= melt].max())}
-
-
-def _step_response(params: PhysicsParams, input: str, n: int = 90, k0: int = 30
-                   ) -> np.ndarray:
-    """Noise-free change of the outputs after a step of ``_STEP[input]`` at sample k0,
-    as Experiment columns (column k0 + j is measured j samples after the step)."""
-    u = np.tile([[_OP["current"]], [_OP["arc_length"]]], n)
-    stepped = u.copy()
-    stepped[INPUTS.index(input), k0:] += _STEP[input]
-    a = PhysicsPlant(params, noise=False, n_samples=n).simulate(u)
-    b = PhysicsPlant(params, noise=False, n_samples=n).simulate(stepped)
-    return (b - a)[:, k0 - 1:]      # index j: measured j samples after the step
+    b = pool["behind"]
+    return {"top": float(b[np.argmax(pool["top"])]), "back": float(b[np.argmax(pool["back"])]),
+            "tail": float(b[pool["centre"] >= melt].max())}
 
 
 def _paper_range(paper: Paper, output: str, get) -> str:
@@ -261,7 +239,7 @@ def _steady_table(params: PhysicsParams, paper: Paper) -> pd.DataFrame:
     paper_tau = {("depression", "current"): "4", ("depression", "arc_length"): "1",
                  ("width", "current"): "2", ("width", "arc_length"): "1"}
     for input in INPUTS:
-        change = _step_response(params, input)
+        change = step_change(params, input, _STEP[input], **_OP)
         for output in ("depression", "width"):
             c = change[OUTPUTS_PHYSICS.index(output)]
             first = int(np.argmax(np.abs(c) > 1e-9))
