@@ -79,7 +79,7 @@ $(R)/physics.md: $(STAMP) FORCE
 	@echo "== physics plant: simulate, fit, beside the paper and on held-out welds"
 	$(GTAWID) simulate --plant physics --seed $(SEED) --out $(R)/physics_store.h5 --force \
 	  > /dev/null
-	$(GTAWID) fit $(R)/physics_store.h5 --out $(R)/physics_models.json --force \
+	$(GTAWID) fit $(R)/physics_store.h5 --out $(R)/physics_models.json --top 3 --force \
 	  > $(R)/physics_fit.txt
 	$(GTAWID) physics $(R)/physics_store.h5 --models $(R)/physics_models.json --out $@ \
 	  --plot $(R)/figures/physics.png --force > /dev/null
