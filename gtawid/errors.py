@@ -28,6 +28,10 @@ class PlantError(GtawidError):
     """Bad arguments to the plant (experiments, plant kind, seed, excitation)."""
 
 
+class OnlineError(GtawidError):
+    """Bad arguments to an on-line estimator or the real-time model (forgetting, window)."""
+
+
 class AnalysisError(GtawidError):
     """A model cannot be analysed as asked (singular gain matrix, unknown model, ...)."""
 
