@@ -35,6 +35,7 @@ semi-definite by construction and a flat prior (``P0 = 1e8 I``) loses no precisi
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
@@ -159,11 +160,12 @@ class _Recursive:
         ndarray, shape (p,)
             A copy of the current estimate.
         """
-        phi = np.asarray(phi, dtype=float).reshape(-1)
+        if not (type(phi) is np.ndarray and phi.dtype == np.float64 and phi.ndim == 1):
+            phi = np.asarray(phi, dtype=float).reshape(-1)
         if phi.size != self.n_params:
             raise OnlineError(f"phi must have {self.n_params} elements, got {phi.size}")
         y = float(y)
-        if np.isfinite(y) and np.all(np.isfinite(phi)):
+        if math.isfinite(y) and math.isfinite(phi @ phi):   # NaN or inf anywhere: skip
             self._step(phi, y)
             self.theta = self._project(self.theta)
             self.n_updates += 1
@@ -230,10 +232,10 @@ class RLS(_SquareRoot):
         Sw = self._S @ w                      # = P phi
         self.theta = self.theta + Sw * ((y - phi @ self.theta) / (mu + xi))
         if xi > 0.0:                          # P <- (P - P phi phi' P / (mu + xi)) / mu
-            a = -np.expm1(0.5 * np.log(mu / (mu + xi))) / xi
-            self._S = self._S - a * np.outer(Sw, w)
-        if mu < 1.0:
-            self._S = self._S / np.sqrt(mu)
+            a = -math.expm1(0.5 * math.log(mu / (mu + xi))) / xi
+            self._S = (self._S - a * (Sw[:, None] * w)) * (1.0 / math.sqrt(mu))
+        elif mu < 1.0:
+            self._S = self._S * (1.0 / math.sqrt(mu))
 
 
 class DirectionalRLS(_SquareRoot):
@@ -270,8 +272,8 @@ class DirectionalRLS(_SquareRoot):
         Sw = self._S @ w                      # = P phi
         self.theta = self.theta + Sw * ((y - phi @ self.theta) / (1.0 + xi))
         if xi > 0.0:                          # P <- P - eps / (mu (1 + xi)) P phi phi' P
-            a = -np.expm1(-0.5 * (np.log(mu) + np.log1p(xi))) / xi
-            self._S = self._S - a * np.outer(Sw, w)
+            a = -math.expm1(-0.5 * (math.log(mu) + math.log1p(xi))) / xi
+            self._S = self._S - a * (Sw[:, None] * w)
 
 
 class WindowLS(_Recursive):
@@ -290,7 +292,7 @@ class WindowLS(_Recursive):
     >>> est = WindowLS([0.0, 0.0], 1e6, window=3)
     >>> for x, y in [(0, 9.0), (1, 1.0), (2, 2.0), (3, 3.0)]:
     ...     _ = est.update([1.0, x], y)
-    >>> np.round(est.theta, 6).tolist()
+    >>> [round(float(x), 6) + 0.0 for x in est.theta]   # x = 1, 2, 3 -> y = x
     [0.0, 1.0]
     """
 
@@ -304,23 +306,35 @@ class WindowLS(_Recursive):
 
     def reset(self) -> None:
         super().reset()
-        self._rows: deque[np.ndarray] = deque(maxlen=self.window)
-        self._ys: deque[float] = deque(maxlen=self.window)
+        self._rows: deque[np.ndarray] = deque()
+        self._ys: deque[float] = deque()
+        p = self.n_params
+        self._info, self._rhs = np.zeros((p, p)), np.zeros(p)
+        self._info0 = np.linalg.inv(self._P0)
+        self._since_refresh = 0
 
     def _step(self, phi: np.ndarray, y: float) -> None:
         self._rows.append(phi)
         self._ys.append(y)
-        X = np.array(self._rows)
-        Y = np.array(self._ys)
-        info = X.T @ X
-        rhs = X.T @ Y
-        if len(Y) < self.window or np.linalg.matrix_rank(info) < self.n_params:
-            info0 = np.linalg.inv(self._P0)
-            info = info + info0
-            rhs = rhs + info0 @ self._theta0
+        self._info += phi[:, None] * phi
+        self._rhs += phi * y
+        if len(self._ys) > self.window:          # downdate the oldest sample
+            old, y_old = self._rows.popleft(), self._ys.popleft()
+            self._info -= old[:, None] * old
+            self._rhs -= old * y_old
+        self._since_refresh += 1
+        if self._since_refresh >= self.window:   # bound the drift of the running sums
+            X, Y = np.array(self._rows), np.array(self._ys)
+            self._info, self._rhs = X.T @ X, X.T @ Y
+            self._since_refresh = 0
+        info, rhs = self._info, self._rhs
+        ev = np.linalg.eigvalsh(info)
+        if len(self._ys) < self.window or ev[0] <= 1e-10 * max(ev[-1], 1e-300):
+            info = info + self._info0
+            rhs = rhs + self._info0 @ self._theta0
         P = np.linalg.inv(info)
         self.P = 0.5 * (P + P.T)
-        self.theta = np.linalg.solve(info, rhs)
+        self.theta = self.P @ rhs
 
 
 def make_estimator(kind: str, theta0, P0, *, forgetting: float | None = None,
