@@ -148,3 +148,102 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
+
+
+def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
+           settings: "OnlineSettings | None" = None,
+           experiments: Sequence[str] | None = None, plot: PathLike | None = None,
+           report: PathLike | None = None, seeds: int = 0, force: bool = False,
+           paper: Paper | None = None) -> Written:
+    """Identify the real-time model of Eq. 10 on-line along every weld of ``store``
+    (:func:`gtawid.online.summary.identify_online`) and write ``online.h5``; with
+    ``plot`` Figs. 8 and 9 into that folder, with ``report`` the Markdown summary (and,
+    with ``seeds`` > 0, the simulated study of :mod:`gtawid.studies.online`).
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.online.summary.OnlineResult`; ``files`` what was
+        written.
+    """
+    from gtawid.online.realtime import OnlineSettings
+    from gtawid.online.summary import identify_online
+    from gtawid.studies.online import online_markdown
+
+    settings = settings or OnlineSettings()
+    figures = []
+    if plot is not None:
+        from gtawid.report.online_plots import FIG8, FIG9
+
+        check_plot_path(Path(plot) / FIG8)
+        figures = [Path(plot) / FIG8, Path(plot) / FIG9]
+    for path in [out, report, *figures]:
+        if path is not None:
+            check_writable(path, force)
+    chosen = _model(models, model)
+    exps = read_experiments(store, experiments)
+    result = identify_online(exps, chosen.models[model], chosen.operating_point, settings,
+                             model_name=model)
+    files = [str(_write_online(result, out, {"store": str(store), "models": str(models)},
+                               force))]
+    if figures:
+        from gtawid.report.online_plots import plot_estimates, plot_predictions
+
+        Path(plot).mkdir(parents=True, exist_ok=True)
+        files.append(str(plot_estimates(result.runs, figures[0], force)))
+        files.append(str(plot_predictions(result.runs, figures[1], 1, force)))
+    if report is not None:
+        files.append(str(write_text(report, online_markdown(result, seeds,
+                                                            paper or load_paper()), force)))
+    return Written(result, tuple(files))
+
+
+ONLINE_FORMAT = "gtawid.online/1"
+"""The ``format`` attribute of ``online.h5``."""
+
+
+def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
+    """``online.h5`` (schema in README): one group per experiment, datasets per output."""
+    from gtawid.io.series import SeriesGroup, write_series
+
+    groups = {}
+    for name, run in result.runs.items():
+        data = {"t": run.t}
+        for i, (o, tr) in enumerate(run.tracks.items()):
+            data.update({f"{o}.y": run.outputs[i], f"{o}.params": tr.params,
+                         f"{o}.bse": tr.bse, f"{o}.predictions": tr.predictions,
+                         f"{o}.errors": tr.errors})
+        attrs = {"method": run.method, "noise_sigma": dict(run.noise_sigma),
+                 "param_names": {o: list(tr.param_names) for o, tr in run.tracks.items()},
+                 "exact": {o: tr.exact for o, tr in run.tracks.items()}}
+        groups[name] = SeriesGroup(name, data, attrs)
+    attrs = {"settings": result.settings.to_dict(), "model": result.model_name, **sources}
+    return write_series(out, ONLINE_FORMAT, groups, attrs, force=force)
+
+
+def _model(models: PathLike, name: str) -> ModelSet:
+    """The models file, checked to hold model ``name``."""
+    from gtawid.errors import OnlineError
+
+    ms = ModelSet.load(models)
+    if name not in ms.models:
+        raise OnlineError(f"--model: {models} has no model {name!r}; it has "
+                          f"{', '.join(ms.models)}")
+    return ms
+
+
+def follow_online(lines, models: PathLike, *, model: str = "general",
+                  settings: "OnlineSettings | None" = None, source: str = "<stdin>",
+                  experiment: str | None = None):
+    """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
+    a time (:func:`gtawid.online.follow.follow`); yields a
+    :class:`~gtawid.online.follow.FollowStep` per sample as its line arrives. The prior
+    offset is ``experiment``'s in the model (a log's file stem), else the mean offset."""
+    from gtawid.online.follow import follow
+    from gtawid.online.realtime import OnlineSettings, OnlineStream
+
+    ms = _model(models, model)
+    settings = settings or OnlineSettings()
+    stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
+                          settings, experiment)
+    return follow(lines, stream, source)

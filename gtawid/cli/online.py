@@ -1,0 +1,144 @@
+"""``gtawid online``: the real-time model of Eq. 10 identified on-line, in batch or live."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from gtawid import workflows
+from gtawid.cli import CliError, experiment_names, library_errors, main
+
+
+def _numbers(values) -> str:
+    return ",".join(f"{v:.6g}" for v in values)
+
+
+def _text_line(fs) -> str:
+    step, parts = fs.step, [f"t={fs.t:g}"]
+    for o, theta in step.params.items():
+        d = step.exact[o]
+        est = " ".join(f"{v:.6g}" for v in theta[:2]) + (" ..." if theta.size > 2 else "")
+        pred = step.predictions[o]
+        held = f" held={_numbers(pred[d:])}" if pred.size > d else ""
+        mark = "" if step.measured[o] else " (not measured)"
+        parts.append(f"{o}{mark}: theta={est} pred={_numbers(pred[:d])}{held}")
+    return " | ".join(parts)
+
+
+def _json_line(fs) -> str:
+    step, names = fs.step, fs.step.param_names
+    out = {"t": fs.t, "line": fs.line, "k": step.k}
+    for o, theta in step.params.items():
+        out[o] = {"measured": step.measured[o],
+                  "params": dict(zip(names[o], theta.tolist())),
+                  "bse": dict(zip(names[o], [None if v != v else v
+                                             for v in step.bse[o].tolist()])),
+                  "predictions": step.predictions[o].tolist(), "exact": step.exact[o]}
+    return json.dumps(out)
+
+
+def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
+    name = "<stdin>" if source == "-" else source
+    try:
+        handle = sys.stdin if source == "-" else open(source, encoding="utf-8-sig")
+    except OSError as e:
+        raise CliError(f"--follow {source}: cannot open ({e.strerror})") from None
+    with handle:
+        steps = workflows.follow_online(iter(handle.readline, ""), models, model=model,
+                                        settings=settings, source=name,
+                                        experiment=None if source == "-" else
+                                        Path(source).stem)
+        first = True
+        for fs in steps:
+            if first:
+                exact = ", ".join(f"{o} 1..{d}" for o, d in fs.step.exact.items())
+                click.echo(f"following {name} ({settings.estimator}): exact horizons {exact}"
+                           f"; beyond, the last input is held ('held=')", err=True)
+                first = False
+            if not any(fs.step.measured.values()):
+                continue
+            click.echo(_json_line(fs) if fmt == "json" else _text_line(fs))
+
+
+@main.command()
+@click.argument("store", required=False, type=click.Path(dir_okay=False))
+@click.option("--models", required=True, type=click.Path(dir_okay=False),
+              help="models.json (from `gtawid fit`) holding the off-line model.")
+@click.option("--model", default="general", show_default=True,
+              help="The model of models.json whose dynamic part h', b' is used.")
+@click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
+              default="directional", show_default=True,
+              help="rls = exponential forgetting; directional = Kulhavy directional "
+                   "forgetting; window = least squares on the last N samples; full = RLS "
+                   "over every coefficient of the model's structure plus b0.")
+@click.option("--forgetting", type=float, default=None, metavar="MU",
+              help="Forgetting factor in (0, 1]. Default 0.98 (rls, directional), "
+                   "1 (full).")
+@click.option("--window", type=int, default=None, metavar="N",
+              help="Window of --estimator window, samples. Default 40.")
+@click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
+              help="Largest prediction horizon, samples (0.5 s each). Horizons above the "
+                   "output's smallest delay hold the last input.")
+@click.option("--p0", type=float, default=1.0, show_default=True,
+              help="Prior covariance P0 = p0 * I (sigma-free; prior theta0 = (offset, 1)).")
+@click.option("--experiments", default=None, metavar="A,B,...",
+              help="Only these experiments of the store. Default: all.")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
+              help="online.h5 to write (format gtawid.online/1, see README); required "
+                   "with a STORE.")
+@click.option("--plot", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Write Fig. 8 (estimates) and Fig. 9 (predictions) into DIR.")
+@click.option("--report", type=click.Path(dir_okay=False), default=None,
+              help="Also write the summary as Markdown here (results/online.md).")
+@click.option("--seeds", type=click.IntRange(min=0), default=0, show_default=True,
+              help="With --report: append the simulated study over this many seeds "
+                   "(fits a general model per seed; ~3 s per seed).")
+@click.option("--follow", "follow", default=None, metavar="LOG.csv|-",
+              help="Live: read a CSV log in the `load` format line by line (- for standard "
+                   "input) and print the estimates and predictions of each measured "
+                   "sample as it arrives. No STORE.")
+@click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text",
+              show_default=True, help="How results are printed (--follow: text or JSON lines).")
+@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+def online(store, models, model, estimator, forgetting, window, horizon, p0, experiments,
+           out, plot, report, seeds, follow, fmt, force) -> None:
+    """Identify the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' (Eq. 10)
+    on-line, sample by sample, and predict 1..K samples ahead.
+
+    h' and b' are the off-line model's dynamic parts driven by the measured input
+    deviations (A, mm). The summary compares the RMS prediction errors (pixel) of the
+    fixed general model (offsets known), the real-time model with each estimator,
+    full-parameter RLS and the noise floor.
+
+    \b
+      gtawid online store.h5 --models models.json --out online.h5 --plot figures
+      tail -f weld.csv | gtawid online --models models.json --follow -
+    """
+    from gtawid.online.realtime import OnlineSettings
+
+    with library_errors():
+        settings = OnlineSettings(estimator, forgetting, window, horizon, p0)
+        if follow is not None:
+            if store is not None or out is not None:
+                raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")
+            _follow(follow, models, model, settings, fmt)
+            return
+        if store is None or out is None:
+            raise CliError("give a STORE and --out online.h5 (or --follow LOG.csv)")
+        done = workflows.online(store, models, out, model=model, settings=settings,
+                                experiments=experiment_names(experiments), plot=plot,
+                                report=report, seeds=seeds, force=force)
+    result = done.result
+    if fmt == "json":
+        click.echo(json.dumps(result.to_dict(), indent=1))
+    else:
+        from gtawid.report.tables import render
+
+        click.echo(render(result.to_frame(), fmt), nl=False)
+    held = ", ".join(f"{o} beyond {d}" for o, d in result.exact.items())
+    click.echo(f"horizons that hold the last input: {held}", err=True)
+    for f in done.files:
+        click.echo(f"wrote {f}", err=True)

@@ -1,0 +1,107 @@
+"""Live use: a CSV log in the ``gtawid load`` format, read line by line as it grows.
+
+:func:`follow` takes the lines of a log (an open file or standard input; it opens nothing
+itself), feeds each sample to an :class:`~gtawid.online.realtime.OnlineStream` as soon as
+its line arrives, and yields one :class:`FollowStep` per sample. The format is the one of
+:mod:`gtawid.io.logs`: a header naming ``t``, the inputs and the outputs (other columns
+ignored), then one sample per line; an empty or NaN output cell is a missing measurement.
+A line with the wrong number of fields (a truncated line), a cell that is not a number,
+a missing time or input, or a time that does not increase is a one-line
+:class:`~gtawid.errors.DataFileError` naming the source and the line (1-based).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+from gtawid.errors import DataFileError
+from gtawid.online.realtime import OnlineStream, StreamStep
+
+
+@dataclass(frozen=True)
+class FollowStep:
+    """One sample of a followed log: its time (s), file line and the stream's step."""
+
+    t: float
+    line: int
+    step: StreamStep
+
+
+def _number(cell: str, where: str, column: str, required: bool) -> float:
+    try:
+        x = float(cell) if cell else math.nan
+    except ValueError:
+        raise DataFileError(f"{where}: column {column!r}: {cell!r} is not a number") from None
+    if required and not math.isfinite(x):
+        raise DataFileError(f"{where}: column {column!r}: "
+                            + ("empty" if not cell else f"{cell!r} is not finite")
+                            + " (time and inputs are required)")
+    return x
+
+
+def follow(lines: Iterable[str], stream: OnlineStream,
+           source: str = "<stdin>") -> Iterator[FollowStep]:
+    """Feed the samples of a CSV log to ``stream`` as their lines arrive.
+
+    Parameters
+    ----------
+    lines : iterable of str
+        The log's lines (a text file or ``sys.stdin``), header first.
+    stream : OnlineStream
+        Receives each sample (absolute inputs in the model's input order, outputs in its
+        output order).
+    source : str
+        The name used in error messages.
+
+    Yields
+    ------
+    FollowStep
+        After each sample line (blank lines are skipped).
+
+    Raises
+    ------
+    DataFileError
+        No header, a header without a needed column, a truncated or malformed line.
+    """
+    model = stream.model
+    needed = ("t",) + tuple(model.inputs) + tuple(model.output_names)
+    header: list[str] | None = None
+    index: list[int] = []
+    last_t = -math.inf
+    for number, text in enumerate(lines, start=1):
+        if not text.strip():
+            continue
+        try:
+            row = [c.strip() for c in next(csv.reader([text]))]
+        except (csv.Error, StopIteration) as e:
+            raise DataFileError(f"{source} line {number}: not a valid CSV line ({e})") from None
+        if number == 1 and row and row[0].startswith("\ufeff"):
+            row[0] = row[0][1:]
+        if header is None:
+            header = row
+            missing = [c for c in needed if c not in header]
+            if missing:
+                raise DataFileError(f"{source} line {number}: no column "
+                                    f"{', '.join(map(repr, missing))} (header: "
+                                    f"{', '.join(header)})")
+            index = [header.index(c) for c in needed]
+            continue
+        where = f"{source} line {number}"
+        if len(row) != len(header):
+            raise DataFileError(f"{where}: {len(row)} fields, the header has {len(header)}"
+                                + (" (truncated line?)" if len(row) < len(header) else ""))
+        n_in = len(model.inputs)
+        values = [_number(row[i], where, c, required=j <= n_in)
+                  for j, (i, c) in enumerate(zip(index, needed))]
+        t = values[0]
+        if not t > last_t:
+            raise DataFileError(f"{where}: time {t!r} s is not greater than the previous "
+                                f"{last_t!r} s (time must increase strictly)")
+        last_t = t
+        yield FollowStep(t, number, stream.step(values[1:1 + n_in], values[1 + n_in:]))
+    if header is None:
+        raise DataFileError(f"{source}: empty input; expected a header line with columns "
+                            f"{', '.join(needed)}")

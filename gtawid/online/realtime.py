@@ -1,0 +1,512 @@
+"""The paper's real-time model (Section 6, Eq. 10), identified sample by sample, and its
+k-step-ahead predictions; full-parameter recursive identification as the comparison.
+
+For each output (h the depression, b the width) the real-time model is::
+
+    h(k) = b10 + lambda1 * h'(k)              b(k) = b20 + lambda2 * b'(k)
+
+with ``h'``, ``b'`` the off-line (general) model's dynamic part, the moving-average sum
+of Eq. 8 *without* its offset, driven by the measured input deviations from the operating
+point (A, mm). The regressor per output is ``phi(k) = [1, h'(k)]`` and ``theta = (b10,
+lambda1)`` is estimated by any :mod:`gtawid.online.estimators` estimator from the prior
+``theta0 = (offset, 1)``: the experiment's own general-model offset where the model has
+one, else the mean of its offsets. Where an output is not measured (the first ~10.5 s of a
+weld, or NaN) nothing is updated.
+
+Methods (:data:`METHODS`): ``rls``, ``directional``, ``window`` (the real-time model with
+that estimator); ``full``: RLS over all coefficients of the model's structure plus b0
+(the paper's "modify all the parameters on-line", started from the model's values);
+``general``: no identification, the offset known a priori (the PRTM of Eq. 9 with the
+Table 2 offsets).
+
+Predictions. At sample k (after the update with y(k)) the inputs known are ``u(..k-1)``
+(u(k) is being chosen). ``y(k+m)`` needs ``u(k+m-d-j)``, j >= 1, so every horizon ``m <=
+d_min`` (the output's smallest channel delay) is exact; beyond it the inputs not yet
+applied are held at ``u(k-1)`` (:attr:`OutputTrack.exact` says up to which horizon
+predictions are exact). All of it is linear in the *held regressor*
+``X[k, m] = [1, u_c(k+m-lag) for each channel c and lag d_c+1..d_c+M_c]`` (held inputs
+substituted), which :func:`held_regressors` builds from the input history: the batch run
+(:func:`run_online`) and the live stream (:class:`OnlineStream`) share it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gtawid.core.experiment import Experiment
+from gtawid.core.model import MAModel, OutputModel
+from gtawid.errors import OnlineError
+from gtawid.online.estimators import KINDS, RecursiveEstimator, make_estimator
+
+METHODS: tuple[str, ...] = ("general",) + KINDS + ("full",)
+"""``general`` (fixed model), the real-time model per estimator kind, ``full``."""
+
+ESTIMATORS: tuple[str, ...] = KINDS + ("full",)
+"""The methods that identify on-line (the ``--estimator`` choices)."""
+
+DEFAULT_FORGETTING: Mapping[str, float] = {"rls": 0.98, "directional": 0.98, "full": 1.0}
+"""Forgetting factor per method when none is given (chosen by ``results/online.md``)."""
+
+DEFAULT_WINDOW = 40
+"""Window length (samples) of the ``window`` estimator when none is given."""
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """How the on-line identification runs.
+
+    Parameters
+    ----------
+    estimator : {"rls", "directional", "window", "full"}, default "directional"
+        The real-time model's estimator, or ``full`` (full-parameter RLS).
+    forgetting : float in (0, 1], optional
+        Forgetting factor; default :data:`DEFAULT_FORGETTING` of the estimator.
+    window : int, optional
+        Window (samples) of ``window``; default :data:`DEFAULT_WINDOW`.
+    horizon : int >= 1, default 15
+        Largest prediction horizon K (samples).
+    p0 : float > 0, default 1
+        Prior sigma-free covariance ``P0 = p0 * I``.
+    gain_bounds : (float, float) or None, default (0.2, 5)
+        Interval the gain modification coefficient lambda is projected into.
+    """
+
+    estimator: str = "directional"
+    forgetting: float | None = None
+    window: int | None = None
+    horizon: int = 15
+    p0: float = 1.0
+    gain_bounds: tuple[float, float] | None = (0.2, 5.0)
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise OnlineError(f"estimator must be one of {', '.join(ESTIMATORS)}; got "
+                              f"{self.estimator!r}")
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
+            raise OnlineError(f"horizon must be an int >= 1 (samples), got {h!r}")
+        if not (isinstance(self.p0, (int, float)) and math.isfinite(self.p0)
+                and self.p0 > 0):
+            raise OnlineError(f"p0 must be a number > 0, got {self.p0!r}")
+        # checked now, so a bad value fails before any work
+        make_estimator("rls" if self.estimator == "full" else self.estimator, [0.0, 1.0],
+                       1.0, forgetting=self.forgetting_for(self.estimator),
+                       window=self.window_length)
+
+    @property
+    def window_length(self) -> int:
+        return DEFAULT_WINDOW if self.window is None else self.window
+
+    def forgetting_for(self, method: str) -> float | None:
+        """The forgetting factor ``method`` uses (None for ``window`` and ``general``)."""
+        if method in ("window", "general"):
+            return None
+        if self.forgetting is not None and method == self.estimator:
+            return self.forgetting
+        return DEFAULT_FORGETTING[method]
+
+    def for_method(self, method: str) -> "OnlineSettings":
+        """These settings with ``method`` as the estimator (its own default forgetting
+        unless it is the chosen estimator)."""
+        if method == "general":
+            return self
+        return OnlineSettings(method, self.forgetting_for(method), self.window,
+                              self.horizon, self.p0, self.gain_bounds)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"estimator": self.estimator,
+                "forgetting": self.forgetting_for(self.estimator),
+                "window": self.window_length if self.estimator == "window" else None,
+                "horizon": int(self.horizon), "p0": float(self.p0),
+                "gain_bounds": None if self.gain_bounds is None else list(self.gain_bounds)}
+
+
+# ------------------------------------------------------------------- held regressors
+def _columns(model: OutputModel) -> tuple[list[int], list[int]]:
+    """Input index and lag of every coefficient column, in channel then lag order."""
+    inputs, lags = [], []
+    for c, ch in enumerate(model.channels.values()):
+        inputs += [c] * ch.order
+        lags += list(ch.lags)
+    return inputs, lags
+
+
+def parameter_names(model: OutputModel, method: str) -> tuple[str, ...]:
+    """``("b0", "lambda")`` for the real-time model, else b0 and ``input[j]`` columns."""
+    if method != "full":
+        return ("b0", "lambda")
+    return ("b0",) + tuple(f"{name}[{j}]" for name, ch in model.channels.items()
+                           for j in range(1, ch.order + 1))
+
+
+def history(u: np.ndarray, length: int) -> np.ndarray:
+    """The past inputs at each sample: ``hist[c, k, i] = u[c, k-1-i]`` (0 before the start).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n_inputs, n)
+        Input deviations (A, mm).
+    length : int
+        How far back (samples): the model's longest lag.
+
+    Returns
+    -------
+    ndarray, shape (n_inputs, n, length)
+    """
+    n_in, n = u.shape
+    padded = np.concatenate([np.zeros((n_in, length)), u], axis=1)
+    win = np.lib.stride_tricks.sliding_window_view(padded, length, axis=1)[:, :n]
+    return win[..., ::-1]
+
+
+def held_regressors(model: OutputModel, hist: np.ndarray, horizon: int) -> np.ndarray:
+    """The regressor rows of ``y(k+m)`` for m = 0..K, inputs after ``u(k-1)`` held.
+
+    Parameters
+    ----------
+    model : OutputModel
+        Gives the structure (delays, orders) of the columns.
+    hist : ndarray, shape (n_inputs, n, L)
+        From :func:`history` with ``L >= model.max_lag``.
+    horizon : int
+        K.
+
+    Returns
+    -------
+    ndarray, shape (n, K+1, 1 + sum of orders)
+        ``X[k, m] = [1, u_c(k+m-lag) ...]`` with ``u(j) = u(k-1)`` for ``j >= k``;
+        ``X[k, 0]`` is the regressor of ``y(k)`` itself (exact: every lag >= 1).
+    """
+    inputs, lags = _columns(model)
+    m = np.arange(horizon + 1)[:, None]
+    idx = np.maximum(np.asarray(lags)[None, :] - m - 1, 0)     # (K+1, p-1)
+    X = hist[np.asarray(inputs)[None, :], :, idx]              # (K+1, p-1, n)
+    X = np.moveaxis(X, 2, 0)
+    return np.concatenate([np.ones(X.shape[:2] + (1,)), X], axis=2)
+
+
+def _coefficients(model: OutputModel) -> np.ndarray:
+    return np.concatenate([np.asarray(ch.coefficients) for ch in model.channels.values()])
+
+
+def prior_offset(model: OutputModel, experiment: str | None) -> float:
+    """The experiment's own offset of ``model``, else the mean of its offsets."""
+    icpt = model.intercept
+    if isinstance(icpt, Mapping):
+        if experiment in icpt:
+            return float(icpt[experiment])
+        return float(np.mean(list(icpt.values())))
+    return float(icpt)
+
+
+# ---------------------------------------------------------------- one output, one method
+class _Tracker:
+    """One output's on-line identification: estimator, prior, the regressor map."""
+
+    def __init__(self, model: OutputModel, method: str, settings: OnlineSettings,
+                 offset: float) -> None:
+        self.method = method
+        self.coef = _coefficients(model)
+        s = settings.for_method(method)
+        if method == "full":
+            theta0 = np.concatenate([[offset], self.coef])
+            self.estimator: RecursiveEstimator | None = make_estimator(
+                "rls", theta0, settings.p0, forgetting=s.forgetting_for("full"))
+        elif method == "general":
+            self.estimator = None
+            self.theta = np.array([offset, 1.0])
+        else:
+            bounds = None if s.gain_bounds is None else [None, tuple(s.gain_bounds)]
+            self.estimator = make_estimator(method, [offset, 1.0], settings.p0,
+                                            forgetting=s.forgetting_for(method),
+                                            window=s.window_length, bounds=bounds)
+        p = len(self.coef) + 1 if method == "full" else 2
+        self.p = p
+        self.ssq, self.n = 0.0, 0
+
+    def rows(self, X: np.ndarray) -> np.ndarray:
+        """The estimator's regressors (..., p) from held regressors (..., p_full)."""
+        if self.method == "full":
+            return X
+        return np.stack([np.ones(X.shape[:-1]), X[..., 1:] @ self.coef], axis=-1)
+
+    def step(self, phi: np.ndarray, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """Update with one sample; return (theta, bse)."""
+        est = self.estimator
+        if est is None:
+            return self.theta, np.zeros(2)
+        if math.isfinite(y):
+            P = est.P
+            e = y - phi @ est.theta
+            self.ssq += e * e / (1.0 + phi @ P @ phi)
+            self.n += 1
+        theta = est.update(phi, y)
+        s2 = self.ssq / max(self.n - self.p, 1) if self.n else math.nan
+        return theta, np.sqrt(np.maximum(np.diag(est.P), 0.0) * s2)
+
+
+# ----------------------------------------------------------------------- batch results
+@dataclass(frozen=True, eq=False)
+class OutputTrack:
+    """One output of one weld identified on-line by one method.
+
+    Attributes
+    ----------
+    output : str
+        Output name (``depression`` pixel_y, ``width`` pixel_x).
+    method : str
+        One of :data:`METHODS`.
+    param_names : tuple of str
+        ``("b0", "lambda")`` or, for ``full``, b0 and the coefficient columns.
+    params : ndarray, shape (n, p)
+        The estimate after sample k (output units; lambda dimensionless).
+    bse : ndarray, shape (n, p)
+        Its standard deviation ``sqrt(s^2 diag P)``, ``s^2`` the mean squared normalised
+        innovation so far (NaN before the first measurement; 0 for ``general``).
+    predictions : ndarray, shape (n, K)
+        ``predictions[k, m-1]`` = the prediction of ``y(k+m)`` made at sample k.
+    errors : ndarray, shape (n, K)
+        ``y(k+m) - predictions[k, m-1]`` where ``y(k+m)`` is measured, else NaN.
+    exact : int
+        Horizons ``1..exact`` need no input after ``u(k-1)`` (the smallest delay);
+        beyond, the last input is held.
+    """
+
+    output: str
+    method: str
+    param_names: tuple[str, ...]
+    params: np.ndarray
+    bse: np.ndarray
+    predictions: np.ndarray
+    errors: np.ndarray
+    exact: int
+
+    @property
+    def horizon(self) -> int:
+        return int(self.predictions.shape[1])
+
+    def rms(self) -> np.ndarray:
+        """RMS prediction error per horizon 1..K over the measured targets (output units)."""
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(np.nanmean(self.errors ** 2, axis=0))
+
+
+@dataclass(frozen=True, eq=False)
+class OnlineRun:
+    """One weld identified on-line: one :class:`OutputTrack` per output.
+
+    Attributes
+    ----------
+    experiment : str
+    method : str
+    t : ndarray, shape (n,)
+        Time from arc start (s).
+    outputs : ndarray, shape (n_outputs, n)
+        The measured outputs (NaN where not measured).
+    tracks : mapping of str to OutputTrack
+        Keyed by output name, in the model's output order.
+    noise_sigma : mapping of str to float
+        The simulated plant's noise sigma per output, where the store knows it.
+    """
+
+    experiment: str
+    method: str
+    t: np.ndarray
+    outputs: np.ndarray
+    tracks: Mapping[str, OutputTrack]
+    noise_sigma: Mapping[str, float] = field(default_factory=dict)
+
+
+def _deviations(experiment: Experiment, model: MAModel,
+                operating_point: Mapping[str, float]) -> np.ndarray:
+    rows = []
+    for name in model.inputs:
+        if name not in experiment.input_names:
+            raise OnlineError(f"experiment {experiment.name!r} has no input {name!r} the "
+                              f"model needs (inputs: {', '.join(experiment.input_names)})")
+        if name not in operating_point:
+            raise OnlineError(f"the models' operating point has no value for input {name!r}")
+        rows.append(experiment.inputs[experiment.input_names.index(name)]
+                    - operating_point[name])
+    return np.vstack(rows)
+
+
+def check_outputs(experiment: Experiment, model: MAModel) -> None:
+    """Raise :class:`OnlineError` when ``experiment`` lacks an output of ``model``."""
+    for o in model.output_names:
+        if o not in experiment.output_names:
+            raise OnlineError(f"experiment {experiment.name!r} has no output {o!r} the "
+                              f"model needs (outputs: {', '.join(experiment.output_names)})")
+
+
+def _errors(y: np.ndarray, predictions: np.ndarray) -> np.ndarray:
+    n, K = predictions.shape
+    target = np.full((n, K), np.nan)
+    for m in range(1, K + 1):
+        target[:n - m, m - 1] = y[m:]
+    return target - predictions
+
+
+def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[str, float],
+               method: str, settings: OnlineSettings = OnlineSettings()) -> OnlineRun:
+    """Identify ``experiment`` on-line, sample by sample, with ``method``.
+
+    Parameters
+    ----------
+    experiment : Experiment
+        Absolute inputs (A, mm) and outputs; unmeasured samples are NaN or masked.
+    model : MAModel
+        The off-line model (the general model of ``models.json``): its dynamic parts and
+        offsets.
+    operating_point : mapping of str to float
+        The input values the model's deviations refer to (A, mm).
+    method : str
+        One of :data:`METHODS`.
+    settings : OnlineSettings
+        Forgetting, window, horizon, prior.
+
+    Returns
+    -------
+    OnlineRun
+
+    Raises
+    ------
+    OnlineError
+        The experiment lacks an input or output of the model; bad settings.
+
+    Examples
+    --------
+    >>> from gtawid.core.model import Channel
+    >>> m = MAModel({"y": OutputModel({"u": Channel(1, 1, (2.0,))}, intercept=1.0)})
+    >>> u = np.array([[0.0, 1.0, 0.0, 0.0, 1.0, 1.0]])
+    >>> e = Experiment("a", 0.5, u, m.predict(u), np.ones((1, 6), bool), np.arange(6) * 0.5,
+    ...                input_names=("u",), output_names=("y",))
+    >>> run = run_online(e, m, {"u": 0.0}, "rls", OnlineSettings("rls", horizon=2))
+    >>> run.tracks["y"].exact, run.tracks["y"].predictions[3].tolist()
+    (1, [1.0, 1.0])
+    """
+    if method not in METHODS:
+        raise OnlineError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    check_outputs(experiment, model)
+    u = _deviations(experiment, model, operating_point)
+    K = int(settings.horizon)
+    L = max(m.max_lag for m in model.outputs.values())
+    hist = history(u, L)
+    measured = np.asarray(experiment.measured, dtype=bool)
+    tracks, ys = {}, []
+    for name, om in model.outputs.items():
+        row = experiment.output_names.index(name)
+        y = np.where(measured[row], experiment.outputs[row], np.nan)
+        ys.append(y)
+        tr = _Tracker(om, method, settings, prior_offset(om, experiment.name))
+        Z = tr.rows(held_regressors(om, hist, K))           # (n, K+1, p)
+        n = y.size
+        params, bse = np.empty((n, tr.p)), np.empty((n, tr.p))
+        for k in range(n):
+            params[k], bse[k] = tr.step(Z[k, 0], y[k])
+        pred = np.einsum("kmp,kp->km", Z[:, 1:], params)
+        tracks[name] = OutputTrack(name, method, parameter_names(om, method), params, bse,
+                                   pred, _errors(y, pred),
+                                   min(ch.delay for ch in om.channels.values()))
+    sigma = experiment.attrs.get("noise_sigma") or {}
+    return OnlineRun(experiment.name, method, np.asarray(experiment.t, dtype=float),
+                     np.vstack(ys), tracks,
+                     {o: float(sigma[o]) for o in model.output_names if o in sigma})
+
+
+# --------------------------------------------------------------------------- live use
+@dataclass(frozen=True)
+class StreamStep:
+    """What :meth:`OnlineStream.step` returns for one sample.
+
+    Attributes
+    ----------
+    k : int
+        Sample index (0-based).
+    measured : mapping of str to bool
+        Whether each output was measured (and so updated) at this sample.
+    params, bse : mapping of str to ndarray
+        Per output, the estimate after the sample and its standard deviation.
+    predictions : mapping of str to ndarray, shape (K,)
+        Per output, the predictions of ``y(k+1) .. y(k+K)``.
+    exact : mapping of str to int
+        Per output, horizons ``1..exact`` are exact; beyond, the last input is held.
+    param_names : mapping of str to tuple of str
+        Per output, the names of ``params``.
+    """
+
+    k: int
+    measured: Mapping[str, bool]
+    params: Mapping[str, np.ndarray]
+    bse: Mapping[str, np.ndarray]
+    predictions: Mapping[str, np.ndarray]
+    exact: Mapping[str, int]
+    param_names: Mapping[str, tuple[str, ...]]
+
+
+class OnlineStream:
+    """The on-line identification fed one sample at a time (live use, the controller).
+
+    Parameters
+    ----------
+    model, operating_point, method, settings
+        As for :func:`run_online`.
+    experiment : str, optional
+        Name whose offset is the prior (else the mean of the model's offsets).
+
+    Examples
+    --------
+    >>> from gtawid.core.model import Channel
+    >>> m = MAModel({"y": OutputModel({"u": Channel(1, 1, (2.0,))}, intercept=1.0)})
+    >>> s = OnlineStream(m, {"u": 0.0}, "rls", OnlineSettings("rls", horizon=2))
+    >>> [s.step([u], [y]).predictions["y"].tolist() for u, y in [(1.0, 1.0), (0.0, 1.0)]]
+    [[1.0, 1.0], [3.0, 3.0]]
+    """
+
+    def __init__(self, model: MAModel, operating_point: Mapping[str, float], method: str,
+                 settings: OnlineSettings = OnlineSettings(),
+                 experiment: str | None = None) -> None:
+        if method not in METHODS:
+            raise OnlineError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+        for name in model.inputs:
+            if name not in operating_point:
+                raise OnlineError(f"the models' operating point has no value for input "
+                                  f"{name!r}")
+        self.model, self.method, self.settings = model, method, settings
+        self._op = np.array([operating_point[i] for i in model.inputs])
+        self._L = max(m.max_lag for m in model.outputs.values())
+        self._past: deque[np.ndarray] = deque([np.zeros(len(self._op))] * self._L,
+                                              maxlen=self._L)
+        self._trackers = {o: _Tracker(om, method, settings, prior_offset(om, experiment))
+                          for o, om in model.outputs.items()}
+        self._exact = {o: min(ch.delay for ch in om.channels.values())
+                       for o, om in model.outputs.items()}
+        self._names = {o: parameter_names(om, method) for o, om in model.outputs.items()}
+        self.k = 0
+
+    def step(self, inputs: Sequence[float], outputs: Sequence[float]) -> StreamStep:
+        """Take sample k: absolute inputs u(k) (A, mm) and outputs y(k) (NaN: not measured).
+
+        The update uses y(k); the predictions use inputs up to u(k-1); u(k) then joins
+        the history.
+        """
+        u = np.asarray(inputs, dtype=float) - self._op
+        hist = np.array(self._past)[::-1].T[:, None, :]        # (n_inputs, 1, L)
+        params, bse, pred, meas = {}, {}, {}, {}
+        for (o, om), y in zip(self.model.outputs.items(), outputs):
+            tr = self._trackers[o]
+            Z = tr.rows(held_regressors(om, hist, self.settings.horizon))[0]
+            y = float(y)
+            params[o], bse[o] = tr.step(Z[0], y)
+            pred[o] = Z[1:] @ params[o]
+            meas[o] = math.isfinite(y)
+        self._past.append(u)
+        step = StreamStep(self.k, meas, params, bse, pred, self._exact, self._names)
+        self.k += 1
+        return step
