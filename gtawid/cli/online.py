@@ -137,7 +137,8 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, exp
     else:
         from gtawid.report.tables import render
 
-        click.echo(render(result.to_frame(), fmt), nl=False)
+        table = render(result.to_frame(), fmt)
+        click.echo(table, nl=not table.endswith("\n"))
     held = ", ".join(f"{o} beyond {d}" for o, d in result.exact.items())
     click.echo(f"horizons that hold the last input: {held}", err=True)
     for f in done.files:
