@@ -70,8 +70,14 @@ $(R)/recovery.md: $(STAMP) FORCE
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md
+reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md $(R)/online.md
 	@echo "== done: results in $(R)/"
+
+# on-line identification (Section 6): online.h5, Figs. 8-9, the study over $(SEEDS) seeds
+$(R)/online.md: $(R)/models.json $(R)/store.h5
+	@echo "== on-line identification: the real-time model of Eq. 10 ($(SEEDS) seeds)"
+	$(GTAWID) online $(R)/store.h5 --models $(R)/models.json --out $(R)/online.h5 \
+	  --plot $(R)/figures --report $@ --seeds $(SEEDS) --force > $(R)/online.txt
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md

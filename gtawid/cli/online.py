@@ -82,8 +82,11 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
 @click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
               help="Largest prediction horizon, samples (0.5 s each). Horizons above the "
                    "output's smallest delay hold the last input.")
-@click.option("--p0", type=float, default=1.0, show_default=True,
+@click.option("--p0", type=float, default=0.01, show_default=True,
               help="Prior covariance P0 = p0 * I (sigma-free; prior theta0 = (offset, 1)).")
+@click.option("--prior", type=click.Choice(["own", "mean"]), default="own", show_default=True,
+              help="Prior offset b10, b20: the experiment's own offset in the model (where "
+                   "it has one: the condition is known) or the mean of its offsets.")
 @click.option("--experiments", default=None, metavar="A,B,...",
               help="Only these experiments of the store. Default: all.")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
@@ -103,7 +106,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
 @click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text",
               show_default=True, help="How results are printed (--follow: text or JSON lines).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
-def online(store, models, model, estimator, forgetting, window, horizon, p0, experiments,
+def online(store, models, model, estimator, forgetting, window, horizon, p0, prior,
+           experiments,
            out, plot, report, seeds, follow, fmt, force) -> None:
     """Identify the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' (Eq. 10)
     on-line, sample by sample, and predict 1..K samples ahead.
@@ -120,7 +124,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, exp
     from gtawid.online.realtime import OnlineSettings
 
     with library_errors():
-        settings = OnlineSettings(estimator, forgetting, window, horizon, p0)
+        settings = OnlineSettings(estimator, forgetting, window, horizon, p0, prior=prior)
         if follow is not None:
             if store is not None or out is not None:
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")

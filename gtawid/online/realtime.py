@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,9 @@ ESTIMATORS: tuple[str, ...] = KINDS + ("full",)
 
 DEFAULT_FORGETTING: Mapping[str, float] = {"rls": 0.98, "directional": 0.98, "full": 1.0}
 """Forgetting factor per method when none is given (chosen by ``results/online.md``)."""
+
+PRIORS: tuple[str, ...] = ("own", "mean")
+"""Where the prior offset comes from (:func:`prior_offset`)."""
 
 DEFAULT_WINDOW = 40
 """Window length (samples) of the ``window`` estimator when none is given."""
@@ -71,20 +74,26 @@ class OnlineSettings:
         Window (samples) of ``window``; default :data:`DEFAULT_WINDOW`.
     horizon : int >= 1, default 15
         Largest prediction horizon K (samples).
-    p0 : float > 0, default 1
+    p0 : float > 0, default 0.01
         Prior sigma-free covariance ``P0 = p0 * I``.
     gain_bounds : (float, float) or None, default (0.2, 5)
         Interval the gain modification coefficient lambda is projected into.
+    prior : {"own", "mean"}, default "own"
+        The prior offset: the experiment's own offset in the model where it has one
+        (the welding condition is known), or the mean of the model's offsets (unknown).
     """
 
     estimator: str = "directional"
     forgetting: float | None = None
     window: int | None = None
     horizon: int = 15
-    p0: float = 1.0
+    p0: float = 0.01
     gain_bounds: tuple[float, float] | None = (0.2, 5.0)
+    prior: str = "own"
 
     def __post_init__(self) -> None:
+        if self.prior not in PRIORS:
+            raise OnlineError(f"prior must be one of {', '.join(PRIORS)}; got {self.prior!r}")
         if self.estimator not in ESTIMATORS:
             raise OnlineError(f"estimator must be one of {', '.join(ESTIMATORS)}; got "
                               f"{self.estimator!r}")
@@ -116,15 +125,15 @@ class OnlineSettings:
         unless it is the chosen estimator)."""
         if method == "general":
             return self
-        return OnlineSettings(method, self.forgetting_for(method), self.window,
-                              self.horizon, self.p0, self.gain_bounds)
+        return replace(self, estimator=method, forgetting=self.forgetting_for(method))
 
     def to_dict(self) -> dict[str, Any]:
         return {"estimator": self.estimator,
                 "forgetting": self.forgetting_for(self.estimator),
                 "window": self.window_length if self.estimator == "window" else None,
                 "horizon": int(self.horizon), "p0": float(self.p0),
-                "gain_bounds": None if self.gain_bounds is None else list(self.gain_bounds)}
+                "gain_bounds": None if self.gain_bounds is None else list(self.gain_bounds),
+                "prior": self.prior}
 
 
 # ------------------------------------------------------------------- held regressors
@@ -195,11 +204,12 @@ def _coefficients(model: OutputModel) -> np.ndarray:
     return np.concatenate([np.asarray(ch.coefficients) for ch in model.channels.values()])
 
 
-def prior_offset(model: OutputModel, experiment: str | None) -> float:
-    """The experiment's own offset of ``model``, else the mean of its offsets."""
+def prior_offset(model: OutputModel, experiment: str | None, prior: str = "own") -> float:
+    """The prior offset: with ``prior="own"`` the experiment's own offset of ``model``
+    where it has one, else (or with ``prior="mean"``) the mean of its offsets."""
     icpt = model.intercept
     if isinstance(icpt, Mapping):
-        if experiment in icpt:
+        if prior == "own" and experiment in icpt:
             return float(icpt[experiment])
         return float(np.mean(list(icpt.values())))
     return float(icpt)
@@ -404,7 +414,7 @@ def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[
         row = experiment.output_names.index(name)
         y = np.where(measured[row], experiment.outputs[row], np.nan)
         ys.append(y)
-        tr = _Tracker(om, method, settings, prior_offset(om, experiment.name))
+        tr = _Tracker(om, method, settings, prior_offset(om, experiment.name, settings.prior))
         Z = tr.rows(held_regressors(om, hist, K))           # (n, K+1, p)
         n = y.size
         params, bse = np.empty((n, tr.p)), np.empty((n, tr.p))
@@ -483,7 +493,8 @@ class OnlineStream:
         self._L = max(m.max_lag for m in model.outputs.values())
         self._past: deque[np.ndarray] = deque([np.zeros(len(self._op))] * self._L,
                                               maxlen=self._L)
-        self._trackers = {o: _Tracker(om, method, settings, prior_offset(om, experiment))
+        self._trackers = {o: _Tracker(om, method, settings,
+                                      prior_offset(om, experiment, settings.prior))
                           for o, om in model.outputs.items()}
         self._exact = {o: min(ch.delay for ch in om.channels.values())
                        for o, om in model.outputs.items()}

@@ -36,30 +36,37 @@ from gtawid.ident.identify import Settings, identify
 from gtawid.ident.search import Grid
 from gtawid.io.paper import Paper
 from gtawid.online.estimators import make_estimator
-from gtawid.online.realtime import ESTIMATORS, METHODS, OnlineSettings, run_online
-from gtawid.online.summary import NOISE, OnlineResult, identify_online, shown_horizons
+from gtawid.online.realtime import ESTIMATORS, METHODS, PRIORS, OnlineSettings, run_online
+from gtawid.online.summary import NOISE, OnlineResult, shown_horizons
 from gtawid.report.tables import render
 from gtawid.sim.ma_plant import simulate_experiments
 
 TEST_SEED_OFFSET = 10_000
 """The fresh welds of seed s are simulated with seed ``s + TEST_SEED_OFFSET``."""
 
-SCAN: tuple[tuple[str, float | int], ...] = (
-    ("rls", 1.0), ("rls", 0.99), ("rls", 0.98), ("rls", 0.95), ("rls", 0.9),
-    ("directional", 0.99), ("directional", 0.98), ("directional", 0.95),
-    ("directional", 0.9), ("window", 20), ("window", 40), ("window", 80),
-    ("full", 1.0), ("full", 0.99), ("full", 0.98))
-"""The estimator settings scanned: (kind, forgetting factor or window length)."""
+SCAN: tuple[tuple[str, float | int, float | None], ...] = (
+    ("rls", 1.0, None), ("rls", 0.99, None), ("rls", 0.98, None), ("rls", 0.95, None),
+    ("rls", 0.9, None), ("directional", 0.99, None), ("directional", 0.98, None),
+    ("directional", 0.95, None), ("directional", 0.9, None),
+    ("window", 20, None), ("window", 40, None), ("window", 80, None),
+    ("full", 1.0, None), ("full", 0.99, None), ("full", 0.98, None),
+    ("rls", 0.98, 0.001), ("rls", 0.98, 0.1), ("rls", 0.98, 1.0),
+    ("directional", 0.98, 0.001), ("directional", 0.98, 0.1), ("directional", 0.98, 1.0),
+    ("full", 1.0, 0.001), ("full", 1.0, 0.1), ("full", 1.0, 1.0))
+"""The settings scanned: (kind, forgetting factor or window length, p0; None: the
+settings' p0)."""
 
 STEP_SAMPLE = 100
 STEP_FRACTION = 0.25
 WINDUP_SAMPLES = (100, 1000, 10_000)
 
 
-def _settings(kind: str, value: float | int, base: OnlineSettings) -> OnlineSettings:
+def _settings(kind: str, value: float | int, p0: float | None,
+              base: OnlineSettings) -> OnlineSettings:
+    p0 = base.p0 if p0 is None else p0
     if kind == "window":
-        return replace(base, estimator=kind, window=int(value), forgetting=None)
-    return replace(base, estimator=kind, forgetting=float(value))
+        return replace(base, estimator=kind, window=int(value), forgetting=None, p0=p0)
+    return replace(base, estimator=kind, forgetting=float(value), p0=p0)
 
 
 class _Pool:
@@ -168,7 +175,7 @@ class OnlineStudy:
             render(self.ratio, "md"),
             "### One-step RMS per experiment", "",
             render(self.per_experiment, "md"),
-            "### Forgetting factor and window scan", "",
+            "### Forgetting factor, window and prior covariance scan (prior `own`)", "",
             render(self.scan, "md"),
             f"### Tracking a +{STEP_FRACTION:.0%} step of b0 at sample {STEP_SAMPLE}", "",
             "Plant: the general model itself (so the true real-time parameters are "
@@ -209,23 +216,23 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
         general = identify(train, Settings(grid=grid or Grid(), jobs=1)).model_set()
         model, op = general.models["general"], general.operating_point
         test = simulate_experiments(paper, seed=seed + TEST_SEED_OFFSET)
-        res = identify_online(test, model, op, settings)
-        exact.update(res.exact)
         for e in test:
-            for method in METHODS:
-                run = run_online(e, model, op, method, settings) if method != \
-                    settings.estimator else res.runs[e.name]
-                for o, tr in run.tracks.items():
-                    pool.add((o, method), tr.errors)
-                    per_exp.add((e.name, o, method), tr.errors[:, :1])
-            for o, sigma in e.attrs["noise_sigma"].items():
-                ok = np.isfinite(run.tracks[o].errors)
-                pool.add((o, NOISE), np.where(ok, sigma, np.nan))
-                per_exp.add((e.name, o, NOISE), np.where(ok[:, :1], sigma, np.nan))
-            for kind, value in SCAN:
-                r = run_online(e, model, op, kind, _settings(kind, value, settings))
+            for prior in PRIORS:
+                base = replace(settings, prior=prior)
+                for method in METHODS:
+                    run = run_online(e, model, op, method, base)
+                    for o, tr in run.tracks.items():
+                        exact[o] = tr.exact
+                        pool.add((prior, o, method), tr.errors)
+                        per_exp.add((prior, e.name, o, method), tr.errors[:, :1])
+                for o, sigma in e.attrs["noise_sigma"].items():
+                    ok = np.isfinite(run.tracks[o].errors)
+                    pool.add((prior, o, NOISE), np.where(ok, sigma, np.nan))
+                    per_exp.add((prior, e.name, o, NOISE), np.where(ok[:, :1], sigma, np.nan))
+            for kind, value, p0 in SCAN:
+                r = run_online(e, model, op, kind, _settings(kind, value, p0, settings))
                 for o, tr in r.tracks.items():
-                    scan_pool.add((kind, value, o), tr.errors)
+                    scan_pool.add((kind, value, p0, o), tr.errors)
         weld, new = _tracking_weld(model, train[0], seed)
         for kind in ESTIMATORS:
             r = run_online(weld, model, op, kind, settings.for_method(kind))
@@ -236,33 +243,36 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
     outputs = list(exact)
     hs = shown_horizons(K)
     err_rows, ratio_rows = [], []
-    for o in outputs:
-        floor = pool.rms((o, NOISE))
-        for method in METHODS + (NOISE,):
-            r = pool.rms((o, method))
-            row = {"output": o, "method": method}
-            row.update({f"m={m}": float(r[m - 1]) for m in hs})
-            row.update({f"/noise m={m}": float(r[m - 1] / floor[m - 1]) for m in (1, K)})
-            err_rows.append(row)
-        full = pool.rms((o, "full"))
-        for method in ("rls", "directional", "window", "general"):
-            r = pool.rms((o, method))
-            row = {"output": o, "real-time": method}
-            row.update({f"m={m}": float(r[m - 1] / full[m - 1]) for m in hs})
-            ratio_rows.append(row)
+    for prior in PRIORS:
+        for o in outputs:
+            floor = pool.rms((prior, o, NOISE))
+            for method in METHODS + (NOISE,):
+                r = pool.rms((prior, o, method))
+                row = {"prior": prior, "output": o, "method": method}
+                row.update({f"m={m}": float(r[m - 1]) for m in hs})
+                row.update({f"/noise m={m}": float(r[m - 1] / floor[m - 1]) for m in (1, K)})
+                err_rows.append(row)
+            full = pool.rms((prior, o, "full"))
+            for method in ("rls", "directional", "window", "general"):
+                r = pool.rms((prior, o, method))
+                row = {"prior": prior, "output": o, "real-time": method}
+                row.update({f"m={m}": float(r[m - 1] / full[m - 1]) for m in hs})
+                ratio_rows.append(row)
     exp_rows = []
-    for e in test:
-        for o in outputs:
-            row = {"experiment": e.name, "output": o}
-            row.update({m: float(per_exp.rms((e.name, o, m))[0])
-                        for m in METHODS + (NOISE,)})
-            exp_rows.append(row)
+    for prior in PRIORS:
+        for e in test:
+            for o in outputs:
+                row = {"prior": prior, "experiment": e.name, "output": o}
+                row.update({m: float(per_exp.rms((prior, e.name, o, m))[0])
+                            for m in METHODS + (NOISE,)})
+                exp_rows.append(row)
     scan_rows = []
-    for kind, value in SCAN:
+    for kind, value, p0 in SCAN:
         row = {"estimator": kind,
-               "setting": f"N={value}" if kind == "window" else f"mu={value:g}"}
+               "setting": f"N={value}" if kind == "window" else f"mu={value:g}",
+               "p0": settings.p0 if p0 is None else p0}
         for o in outputs:
-            r = scan_pool.rms((kind, value, o))
+            r = scan_pool.rms((kind, value, p0, o))
             row[f"{o} m=1"] = float(r[0])
             row[f"{o} m={exact[o]}"] = float(r[min(exact[o], K) - 1])
         scan_rows.append(row)
