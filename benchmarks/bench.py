@@ -104,9 +104,64 @@ def main(argv: list[str] | None = None) -> int:
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
     text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
             "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    online = online_speed(exps, paper, args.repeat)
+    print(render(online, "text"), end="")
+    text += "\n## On-line identification (`gtawid online`)\n\n" + render(online, "md")
     write_text(args.out, text, force=True)
     print(f"wrote {args.out}")
     return 0
+
+
+def online_speed(exps, paper, repeat: int):
+    """Speed of the on-line identification: one estimator update (us), a whole store.
+
+    The baseline is the naive on-line identification: re-solving batch least squares
+    (numpy ``lstsq``) on every sample so far at each new sample, for one weld.
+    """
+    import pandas as pd
+
+    from gtawid.online.estimators import make_estimator
+    from gtawid.online.realtime import METHODS, OnlineSettings
+    from gtawid.online.summary import identify_online
+
+    fitted = identify(exps, Settings(grid=Grid(), jobs=1)).model_set()
+    general, op = fitted.models["general"], fitted.operating_point
+    rng = np.random.default_rng(0)
+    rows = []
+    p_full = 1 + sum(c.order for c in general.outputs["depression"].channels.values())
+    n_updates = 2000
+    for kind, p in [("rls", 2), ("directional", 2), ("window", 2), ("rls", p_full)]:
+        X = np.column_stack([np.ones(n_updates), rng.normal(size=(n_updates, p - 1))])
+        y = X @ np.ones(p) + rng.normal(size=n_updates)
+
+        def updates():
+            est = make_estimator(kind, np.zeros(p), 1.0, forgetting=0.98, window=40)
+            for row, v in zip(X, y):
+                est.update(row, v)
+        t = best_of(updates, repeat) / n_updates
+        name = f"{kind} update, p = {p}" + (" (full-parameter)" if p > 2 else "")
+        rows.append((f"{name} (us)", f"{1e6 * t:.1f}"))
+    X, y = X[:200, :2], y[:200]
+
+    def naive():
+        for k in range(2, 201):
+            np.linalg.lstsq(X[:k], y[:k], rcond=None)
+    t_naive = best_of(naive, repeat) / 199
+    t_rls = float(rows[0][1]) * 1e-6
+    rows.append(("naive: batch lstsq on all samples so far, per sample (us)",
+                 f"{1e6 * t_naive:.1f}"))
+    rows.append(("speed-up of one RLS update vs the naive re-fit (x)",
+                 f"{t_naive / t_rls:.1f}"))
+    settings = OnlineSettings()
+    t_one = best_of(lambda: identify_online(exps, general, op, settings,
+                                            methods=[settings.estimator]), repeat)
+    t_all = best_of(lambda: identify_online(exps, general, op, settings), repeat)
+    n = sum(e.n for e in exps)
+    rows.append((f"whole six-experiment store ({n} samples, 2 outputs), "
+                 f"{settings.estimator} (ms)", f"{1e3 * t_one:.1f}"))
+    rows.append((f"whole store, all {len(METHODS)} methods of the summary table (ms)",
+                 f"{1e3 * t_all:.1f}"))
+    return pd.DataFrame(rows, columns=["measure", "value"])
 
 
 if __name__ == "__main__":

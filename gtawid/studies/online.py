@@ -191,7 +191,9 @@ class OnlineStudy:
 
 def online_study(paper: Paper, seeds: Sequence[int], *,
                  settings: OnlineSettings = OnlineSettings(),
-                 grid: Grid | None = None) -> OnlineStudy:
+                 grid: Grid | None = None,
+                 scan: Sequence[tuple[str, float | int, float | None]] = SCAN
+                 ) -> OnlineStudy:
     """Run the study over ``seeds`` (see the module docstring).
 
     Parameters
@@ -203,6 +205,8 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
         The horizon, prior and bounds (the estimators' own settings are scanned).
     grid : Grid, optional
         The off-line structure search grid (default the full one).
+    scan : sequence of (kind, forgetting or window, p0 or None)
+        The settings scanned (default :data:`SCAN`).
     """
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
@@ -229,7 +233,7 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
                     ok = np.isfinite(run.tracks[o].errors)
                     pool.add((prior, o, NOISE), np.where(ok, sigma, np.nan))
                     per_exp.add((prior, e.name, o, NOISE), np.where(ok[:, :1], sigma, np.nan))
-            for kind, value, p0 in SCAN:
+            for kind, value, p0 in scan:
                 r = run_online(e, model, op, kind, _settings(kind, value, p0, settings))
                 for o, tr in r.tracks.items():
                     scan_pool.add((kind, value, p0, o), tr.errors)
@@ -267,7 +271,7 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
                             for m in METHODS + (NOISE,)})
                 exp_rows.append(row)
     scan_rows = []
-    for kind, value, p0 in SCAN:
+    for kind, value, p0 in scan:
         row = {"estimator": kind,
                "setting": f"N={value}" if kind == "window" else f"mu={value:g}",
                "p0": settings.p0 if p0 is None else p0}

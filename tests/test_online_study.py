@@ -1,0 +1,52 @@
+"""The on-line study (:mod:`gtawid.studies.online`) on one seed and a small search grid.
+
+Oracles: the noise floor is the Table 2 sigmas pooled over the six experiments,
+``sqrt(mean(sigma_i^2))`` (every experiment has the same number of measured targets);
+the windup of exponential forgetting is ``mu**-k`` in the direction orthogonal to the
+regressor (hand computation, P0 = I), directional forgetting keeps P0's largest eigenvalue.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gtawid.ident.search import Grid
+from gtawid.io.paper import load_paper
+from gtawid.online.realtime import METHODS
+from gtawid.studies.online import SCAN, online_study, windup
+
+
+@pytest.fixture(scope="module")
+def study():
+    return online_study(load_paper(), [0], grid=Grid(max_delay=17, max_order=4),
+                        scan=SCAN[:2] + SCAN[-1:])
+
+
+def test_noise_floor_is_the_pooled_table2_sigma(study):
+    paper = load_paper()
+    for o in ("depression", "width"):
+        sig = np.array([paper.individual[e].outputs[o].sigma for e in paper.conditions])
+        row = study.errors.query("prior == 'own' and output == @o and method == 'noise floor'")
+        assert row["m=1"].item() == pytest.approx(np.sqrt(np.mean(sig ** 2)), rel=1e-9)
+
+
+def test_tables_cover_every_method_output_and_setting(study):
+    assert set(study.errors["method"]) == set(METHODS) | {"noise floor"}
+    assert len(study.per_experiment) == 2 * 6 * 2
+    assert len(study.scan) == 3 and study.scan["p0"].tolist() == [0.01, 0.01, 1.0]
+    assert set(study.tracking["estimator"]) == {"rls", "directional", "window", "full"}
+    # every real-time prediction error is above the noise floor (the model is not the plant)
+    errs = study.errors.query("method != 'noise floor'")
+    assert (errs["/noise m=1"] > 1.0).all()
+    md = study.to_markdown()
+    assert "Real-time model / full-parameter RLS" in md and "windup" in md
+
+
+def test_windup_exponential_grows_directional_stays():
+    w = windup(0.98, samples=(100, 1000))
+    rls = w.set_index("estimator").loc["rls"]
+    # orthogonal to phi = [1, 0.5] the exponential one grows as mu^-k (P0 = I)
+    assert rls["k=1,000"] >= 0.98 ** -1000 * (1 - 1e-9)
+    d = w.set_index("estimator").loc["directional"]
+    assert d["k=100"] == pytest.approx(1.0) and d["k=1,000"] == pytest.approx(1.0)
