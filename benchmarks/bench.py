@@ -116,7 +116,7 @@ def online_speed(exps, paper, repeat: int):
     """Speed of the on-line identification: one estimator update (us), a whole store.
 
     The baseline is the naive on-line identification: re-solving batch least squares
-    (numpy ``lstsq``) on every sample so far at each new sample, for one weld.
+    (numpy ``lstsq``) on all samples so far at each new sample (200: one weld; 10,000).
     """
     import pandas as pd
 
@@ -141,17 +141,16 @@ def online_speed(exps, paper, repeat: int):
         t = best_of(updates, repeat) / n_updates
         name = f"{kind} update, p = {p}" + (" (full-parameter)" if p > 2 else "")
         rows.append((f"{name} (us)", f"{1e6 * t:.1f}"))
-    X, y = X[:200, :2], y[:200]
-
-    def naive():
-        for k in range(2, 201):
-            np.linalg.lstsq(X[:k], y[:k], rcond=None)
-    t_naive = best_of(naive, repeat) / 199
     t_rls = float(rows[0][1]) * 1e-6
-    rows.append(("naive: batch lstsq on all samples so far, per sample (us)",
-                 f"{1e6 * t_naive:.1f}"))
-    rows.append(("speed-up of one RLS update vs the naive re-fit (x)",
-                 f"{t_naive / t_rls:.1f}"))
+    X2 = np.column_stack([np.ones(10_000), rng.normal(size=10_000)])
+    y2 = X2 @ np.ones(2) + rng.normal(size=10_000)
+    for hist in (200, 10_000):
+        t_naive = best_of(lambda: np.linalg.lstsq(X2[:hist], y2[:hist], rcond=None),
+                          repeat * 20)
+        rows.append((f"naive re-fit: batch lstsq on the last {hist:,} samples (us)",
+                     f"{1e6 * t_naive:.1f}"))
+        rows.append((f"  ratio naive ({hist:,} samples) / one rls update (x)",
+                     f"{t_naive / t_rls:.1f}"))
     settings = OnlineSettings()
     t_one = best_of(lambda: identify_online(exps, general, op, settings,
                                             methods=[settings.estimator]), repeat)

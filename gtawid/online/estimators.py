@@ -183,9 +183,31 @@ class _SquareRoot(_Recursive):
     positive semi-definite by construction, and a flat prior loses no precision.
     """
 
+    def __init__(self, theta0, P0, forgetting: float, bounds: Bounds = None) -> None:
+        self.forgetting = _forgetting(forgetting)
+        super().__init__(theta0, P0, bounds)
+
     def reset(self) -> None:
         super().reset()
         self._S = np.linalg.cholesky(self._P0)
+
+    def _step(self, phi: np.ndarray, y: float) -> None:
+        w = self._S.T @ phi
+        xi = float(w @ w)
+        Sw = self._S @ w                      # = P phi
+        self.theta = self.theta + Sw * ((y - phi @ self.theta) / self._denominator(xi))
+        if xi > 0.0:
+            self._S = self._S - self._root(xi) * (Sw[:, None] * w)
+        self._after()
+
+    def _denominator(self, xi: float) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _root(self, xi: float) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _after(self) -> None:
+        """A change of ``S`` after the rank-one update (exponential forgetting)."""
 
     @property
     def P(self) -> np.ndarray:
@@ -222,20 +244,17 @@ class RLS(_SquareRoot):
     """
 
     def __init__(self, theta0, P0, forgetting: float = 1.0, bounds: Bounds = None) -> None:
-        self.forgetting = _forgetting(forgetting)
-        super().__init__(theta0, P0, bounds)
+        super().__init__(theta0, P0, forgetting, bounds)
 
-    def _step(self, phi: np.ndarray, y: float) -> None:
-        mu = self.forgetting
-        w = self._S.T @ phi
-        xi = float(w @ w)
-        Sw = self._S @ w                      # = P phi
-        self.theta = self.theta + Sw * ((y - phi @ self.theta) / (mu + xi))
-        if xi > 0.0:                          # P <- (P - P phi phi' P / (mu + xi)) / mu
-            a = -math.expm1(0.5 * math.log(mu / (mu + xi))) / xi
-            self._S = (self._S - a * (Sw[:, None] * w)) * (1.0 / math.sqrt(mu))
-        elif mu < 1.0:
-            self._S = self._S * (1.0 / math.sqrt(mu))
+    def _denominator(self, xi: float) -> float:
+        return self.forgetting + xi
+
+    def _root(self, xi: float) -> float:  # P <- P - P phi phi' P / (mu + xi)
+        return -math.expm1(0.5 * math.log(self.forgetting / (self.forgetting + xi))) / xi
+
+    def _after(self) -> None:                 # ... then P <- P / mu
+        if self.forgetting < 1.0:
+            self._S = self._S * (1.0 / math.sqrt(self.forgetting))
 
 
 class DirectionalRLS(_SquareRoot):
@@ -262,18 +281,13 @@ class DirectionalRLS(_SquareRoot):
     """
 
     def __init__(self, theta0, P0, forgetting: float = 0.98, bounds: Bounds = None) -> None:
-        self.forgetting = _forgetting(forgetting)
-        super().__init__(theta0, P0, bounds)
+        super().__init__(theta0, P0, forgetting, bounds)
 
-    def _step(self, phi: np.ndarray, y: float) -> None:
-        mu = self.forgetting
-        w = self._S.T @ phi
-        xi = float(w @ w)
-        Sw = self._S @ w                      # = P phi
-        self.theta = self.theta + Sw * ((y - phi @ self.theta) / (1.0 + xi))
-        if xi > 0.0:                          # P <- P - eps / (mu (1 + xi)) P phi phi' P
-            a = -math.expm1(-0.5 * (math.log(mu) + math.log1p(xi))) / xi
-            self._S = self._S - a * (Sw[:, None] * w)
+    def _denominator(self, xi: float) -> float:
+        return 1.0 + xi
+
+    def _root(self, xi: float) -> float:  # P <- P - eps / (mu (1 + xi)) P phi phi' P
+        return -math.expm1(-0.5 * (math.log(self.forgetting) + math.log1p(xi))) / xi
 
 
 class WindowLS(_Recursive):
