@@ -41,6 +41,7 @@ def test_tables_cover_every_method_output_and_setting(study):
     assert (errs["/noise m=1"] > 1.0).all()
     md = study.to_markdown()
     assert "Real-time model / full-parameter RLS" in md and "windup" in md
+    assert "**Measured:** One-step RMS of the real-time model" in md
 
 
 def test_windup_exponential_grows_directional_stays():

@@ -159,10 +159,27 @@ class OnlineStudy:
     tracking: pd.DataFrame
     windup: pd.DataFrame
 
+    def headline(self) -> str:
+        """One sentence per output: real-time (directional) / full at horizon 1, both priors."""
+        r = self.ratio[self.ratio["real-time"] == "directional"]
+        parts = []
+        for o in dict.fromkeys(r["output"]):
+            ro = r[r["output"] == o]
+            vals = dict(zip(ro["prior"], ro["m=1"].astype(float)))
+            verdict = ("below 1: the claim holds" if all(v < 1 for v in vals.values())
+                       else "above 1: the claim does not hold" if all(v > 1 for v in
+                                                                      vals.values())
+                       else "on both sides of 1")
+            parts.append(f"{o}: " + ", ".join(f"{v:.3f} (prior {p})" for p, v in vals.items())
+                         + f" -- {verdict}")
+        return ("One-step RMS of the real-time model (directional forgetting) / "
+                "full-parameter RLS: " + "; ".join(parts) + ".")
+
     def to_markdown(self) -> str:
         ex = ", ".join(f"{o} {d}" for o, d in self.exact.items())
         return "\n".join([
             f"## Simulated study: {len(self.seeds)} seeds x 6 fresh welds", "",
+            "**Measured:** " + self.headline(), "",
             "Off-line: the general model fitted on the six experiments of seed s; on-line: "
             f"six new welds (seed s + {TEST_SEED_OFFSET:,}), Table 2 plants, experiments 4 "
             "and 5 varying along the seam. Errors are RMS over every measured target of "
@@ -310,6 +327,9 @@ def online_markdown(result: OnlineResult, seeds: int, paper: Paper) -> str:
             + (f", window {s['window']}" if s["window"] is not None else "")
             + f"; horizons 1..{s['horizon']}; P0 = {s['p0']:g} I.", "",
             "## This store: RMS prediction error per horizon (output units)", "",
+            "In-sample when the models were fitted on this store (as `make reproduce` "
+            "does): `general` then predicts with offsets fitted on these very welds. The "
+            "study below uses fresh welds.", "",
             render(result.to_frame(), "md")]
     if seeds > 0:
         text += [online_study(paper, range(seeds), settings=result.settings).to_markdown()]
