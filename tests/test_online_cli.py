@@ -200,3 +200,17 @@ def test_bad_follow_lines_are_one_line_exit_2(case, name, edit, fragment):
         assert lines.pop(0).startswith("following ")
         assert res.stdout.count("\n") > 0
     assert len(lines) == 1 and lines[0].startswith("Error: ") and fragment in lines[0], lines
+
+
+def test_plot_and_report_are_written(case, tmp_path):
+    tmp, store, models, _ = case
+    res = run("online", store, "--models", models, "--out", tmp_path / "o.h5", "--plot",
+              tmp_path / "figs", "--report", tmp_path / "online.md", "--format", "md",
+              "--experiments", "2")
+    assert res.exit_code == 0, res.output
+    assert res.stdout.startswith("| experiment | output | method |")
+    for f in ("fig8_online_estimates.png", "fig9_online_predictions.png"):
+        assert (tmp_path / "figs" / f).read_bytes()[:4] == b"\x89PNG"
+    md = (tmp_path / "online.md").read_text()
+    assert md.startswith("# On-line identification") and "| 2 | width | full |" in md
+    assert list(read_series(tmp_path / "o.h5").groups) == ["2"]

@@ -75,10 +75,10 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
                    "forgetting; window = least squares on the last N samples; full = RLS "
                    "over every coefficient of the model's structure plus b0.")
 @click.option("--forgetting", type=float, default=None, metavar="MU",
-              help="Forgetting factor in (0, 1]. Default 0.98 (rls, directional), "
+              help="Forgetting factor in (0, 1]. Default: 0.98 (rls, directional), "
                    "1 (full).")
 @click.option("--window", type=int, default=None, metavar="N",
-              help="Window of --estimator window, samples. Default 40.")
+              help="Window of --estimator window, samples. Default: 40.")
 @click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
               help="Largest prediction horizon, samples (0.5 s each). Horizons above the "
                    "output's smallest delay hold the last input.")
@@ -91,18 +91,20 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
               help="Only these experiments of the store. Default: all.")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
               help="online.h5 to write (format gtawid.online/1, see README); required "
-                   "with a STORE.")
+                   "with a STORE. Default: none.")
 @click.option("--plot", type=click.Path(file_okay=False), default=None, metavar="DIR",
-              help="Write Fig. 8 (estimates) and Fig. 9 (predictions) into DIR.")
+              help="Write Fig. 8 (estimates) and Fig. 9 (predictions) into DIR. "
+                   "Default: no figures.")
 @click.option("--report", type=click.Path(dir_okay=False), default=None,
-              help="Also write the summary as Markdown here (results/online.md).")
+              help="Also write the summary as Markdown here (results/online.md). "
+                   "Default: none.")
 @click.option("--seeds", type=click.IntRange(min=0), default=0, show_default=True,
               help="With --report: append the simulated study over this many seeds "
-                   "(fits a general model per seed; ~3 s per seed).")
+                   "(fits a general model per seed; ~3 s of CPU per seed).")
 @click.option("--follow", "follow", default=None, metavar="LOG.csv|-",
               help="Live: read a CSV log in the `load` format line by line (- for standard "
                    "input) and print the estimates and predictions of each measured "
-                   "sample as it arrives. No STORE.")
+                   "sample as it arrives. No STORE. Default: batch mode.")
 @click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text",
               show_default=True, help="How results are printed (--follow: text or JSON lines).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
