@@ -185,3 +185,20 @@ def test_bad_prior_is_a_user_error():
         RLS([0.0, 0.0], np.eye(3))
     with pytest.raises(GtawidError, match="phi must have 2 elements"):
         RLS([0.0, 0.0], 1.0).update([1.0, 2.0, 3.0], 1.0)
+
+
+def test_window_running_sums_do_not_drift():
+    """A huge sample entering and leaving the window (downdating its outer product would
+    cancel catastrophically), then 10^4 steps: still batch LS on the last N."""
+    rng = np.random.default_rng(8)
+    n, window = 10_000, 50
+    X = np.column_stack([np.ones(n), rng.normal(scale=3.0, size=n)])
+    y = X @ np.array([10.0, 2.0]) + rng.normal(size=n)
+    X[100, 1], y[100] = 1e7, 2e7
+    est = WindowLS(np.zeros(2), 1.0, window=window)
+    for k in range(n):
+        est.update(X[k], y[k])
+        if k in (100 + window + 10, n - 1):
+            ref = np.linalg.lstsq(X[k + 1 - window:k + 1], y[k + 1 - window:k + 1],
+                                  rcond=None)[0]
+            np.testing.assert_allclose(est.theta, ref, rtol=1e-9, atol=0)

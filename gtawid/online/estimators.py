@@ -36,7 +36,6 @@ semi-definite by construction and a flat prior (``P0 = 1e8 I``) loses no precisi
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
@@ -320,30 +319,21 @@ class WindowLS(_Recursive):
 
     def reset(self) -> None:
         super().reset()
-        self._rows: deque[np.ndarray] = deque()
-        self._ys: deque[float] = deque()
         p = self.n_params
-        self._info, self._rhs = np.zeros((p, p)), np.zeros(p)
+        self._X, self._y = np.zeros((self.window, p)), np.zeros(self.window)
+        self._filled = 0
         self._info0 = np.linalg.inv(self._P0)
-        self._since_refresh = 0
 
     def _step(self, phi: np.ndarray, y: float) -> None:
-        self._rows.append(phi)
-        self._ys.append(y)
-        self._info += phi[:, None] * phi
-        self._rhs += phi * y
-        if len(self._ys) > self.window:          # downdate the oldest sample
-            old, y_old = self._rows.popleft(), self._ys.popleft()
-            self._info -= old[:, None] * old
-            self._rhs -= old * y_old
-        self._since_refresh += 1
-        if self._since_refresh >= self.window:   # bound the drift of the running sums
-            X, Y = np.array(self._rows), np.array(self._ys)
-            self._info, self._rhs = X.T @ X, X.T @ Y
-            self._since_refresh = 0
-        info, rhs = self._info, self._rhs
+        # a ring buffer of the last N samples; the sums are formed afresh every step (no
+        # downdating, so a large sample leaving the window cancels nothing)
+        slot = self.n_updates % self.window
+        self._X[slot], self._y[slot] = phi, y
+        self._filled = min(self._filled + 1, self.window)
+        X, Y = self._X[:self._filled], self._y[:self._filled]
+        info, rhs = X.T @ X, X.T @ Y
         ev = np.linalg.eigvalsh(info)
-        if len(self._ys) < self.window or ev[0] <= 1e-10 * max(ev[-1], 1e-300):
+        if self._filled < self.window or ev[0] <= 1e-10 * max(ev[-1], 1e-300):
             info = info + self._info0
             rhs = rhs + self._info0 @ self._theta0
         P = np.linalg.inv(info)
