@@ -502,7 +502,8 @@ class OnlineStream:
         self.k = 0
 
     def step(self, inputs: Sequence[float], outputs: Sequence[float]) -> StreamStep:
-        """Take sample k: absolute inputs u(k) (A, mm) and outputs y(k) (NaN: not measured).
+        """Take sample k: absolute inputs u(k) (A, mm) in the model's input order and
+        outputs y(k) in its output order (NaN: not measured).
 
         The update uses y(k); the predictions use inputs up to u(k-1); u(k) then joins
         the history.
