@@ -140,8 +140,8 @@ class _Recursive:
         self.n_updates = 0
 
     def _project(self, theta: np.ndarray) -> np.ndarray:
-        if self._box is not None:
-            np.clip(theta, self._box[0], self._box[1], out=theta)
+        if self._box is not None:   # ufuncs directly: np.clip's dispatch costs ~10 us
+            np.minimum(np.maximum(theta, self._box[0], out=theta), self._box[1], out=theta)
         return theta
 
     def update(self, phi: np.ndarray, y: float) -> np.ndarray:

@@ -252,13 +252,12 @@ class _Tracker:
         if est is None:
             return self.theta, np.zeros(2)
         if math.isfinite(y):
-            P = est.P
             e = y - phi @ est.theta
-            self.ssq += e * e / (1.0 + phi @ P @ phi)
+            self.ssq += e * e / (1.0 + phi @ (est.P @ phi))
             self.n += 1
         theta = est.update(phi, y)
         s2 = self.ssq / max(self.n - self.p, 1) if self.n else math.nan
-        return theta, np.sqrt(np.maximum(np.diag(est.P), 0.0) * s2)
+        return theta, np.sqrt(est.P.diagonal() * s2)     # P is positive semi-definite
 
 
 # ----------------------------------------------------------------------- batch results
