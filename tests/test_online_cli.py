@@ -214,3 +214,18 @@ def test_plot_and_report_are_written(case, tmp_path):
     md = (tmp_path / "online.md").read_text()
     assert md.startswith("# On-line identification") and "| 2 | width | full |" in md
     assert list(read_series(tmp_path / "o.h5").groups) == ["2"]
+
+
+def test_summary_rms_is_the_rms_of_the_stored_errors(case):
+    series, summary = batch(case)
+    rows = {(r["experiment"], r["output"], r["method"]): r["rms"] for r in summary["rms"]}
+    for o in ("depression", "width"):
+        errs = [g.data[f"{o}.errors"] for g in series.groups.values()]
+        for name, e in zip(series.groups, errs):
+            m = np.isfinite(e)
+            want = np.sqrt((np.where(m, e, 0) ** 2).sum(0) / m.sum(0))
+            np.testing.assert_allclose(rows[(name, o, "directional")], want, rtol=1e-12)
+        pooled = np.vstack(errs)
+        m = np.isfinite(pooled)
+        want = np.sqrt((np.where(m, pooled, 0) ** 2).sum(0) / m.sum(0))
+        np.testing.assert_allclose(rows[("all", o, "directional")], want, rtol=1e-12)

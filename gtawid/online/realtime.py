@@ -302,8 +302,13 @@ class OutputTrack:
 
     def rms(self) -> np.ndarray:
         """RMS prediction error per horizon 1..K over the measured targets (output units)."""
-        with np.errstate(invalid="ignore"):
-            return np.sqrt(np.nanmean(self.errors ** 2, axis=0))
+        return rms_by_horizon(self.errors)
+
+
+def rms_by_horizon(errors: np.ndarray) -> np.ndarray:
+    """RMS over the rows of ``errors`` (n, K), NaN (no measured target) left out."""
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(np.nanmean(np.asarray(errors) ** 2, axis=0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,7 +16,8 @@ import numpy as np
 
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
-from gtawid.online.realtime import METHODS, OnlineRun, OnlineSettings, check_outputs, run_online
+from gtawid.online.realtime import (METHODS, OnlineRun, OnlineSettings, check_outputs,
+                                    rms_by_horizon, run_online)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -125,9 +126,8 @@ def identify_online(experiments: Sequence[Experiment], model: MAModel,
             rms[(e.name, o, NOISE)] = np.full(K, sigma)
             pooled.setdefault((o, NOISE), []).append(np.full((1, K), sigma))
     if len(experiments) > 1:
-        with np.errstate(invalid="ignore"):
-            for (o, method), errs in pooled.items():
-                if method == NOISE and len(errs) < len(experiments):
-                    continue
-                rms[("all", o, method)] = np.sqrt(np.nanmean(np.vstack(errs) ** 2, axis=0))
+        for (o, method), errs in pooled.items():
+            if method == NOISE and len(errs) < len(experiments):
+                continue
+            rms[("all", o, method)] = rms_by_horizon(np.vstack(errs))
     return OnlineResult(settings, model_name, runs, rms, exact)
