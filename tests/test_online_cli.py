@@ -175,6 +175,10 @@ def test_bad_input_is_one_line_exit_2(case, tmp_path):
                       "--follow reads a log, not a STORE")
     out.write_text("x")
     assert_user_error(run("online", store, "--models", models, "--out", out), "--force")
+    assert_user_error(run("online", "--models", models, "--follow", tmp_path / "no.csv"),
+                      "no.csv: cannot open")
+    assert_user_error(run("online", "--models", models, "--follow", "-", "--model", "x"),
+                      "has no model 'x'")
 
 
 @pytest.mark.parametrize("name, edit, fragment", [
