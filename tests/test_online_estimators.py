@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 from gtawid.errors import GtawidError
 from gtawid.online.estimators import (RLS, DirectionalRLS, RecursiveEstimator, WindowLS,
@@ -202,3 +203,20 @@ def test_window_running_sums_do_not_drift():
             ref = np.linalg.lstsq(X[k + 1 - window:k + 1], y[k + 1 - window:k + 1],
                                   rcond=None)[0]
             np.testing.assert_allclose(est.theta, ref, rtol=1e-9, atol=0)
+
+
+
+@given(seed=st.integers(0, 10_000), n=st.integers(3, 60), p=st.integers(1, 6),
+       mu=st.sampled_from([1.0, 0.99, 0.9]), p0=st.sampled_from([0.01, 1.0, 100.0]))
+def test_rls_is_the_weighted_regularised_normal_equations(seed, n, p, mu, p0):
+    """For any data, prior and forgetting: theta = (mu^n P0^-1 + sum mu^age phi phi')^-1
+    (mu^n P0^-1 theta0 + sum mu^age phi y), and P is the inverse of that information."""
+    rng = np.random.default_rng(seed)
+    X, y = rng.normal(size=(n, p)), rng.normal(size=n)
+    theta0 = rng.normal(size=p)
+    est = run(RLS(theta0, p0, forgetting=mu), X, y)
+    w = mu ** np.arange(n - 1, -1, -1.0)
+    info = mu ** n * np.eye(p) / p0 + (X * w[:, None]).T @ X
+    ref = np.linalg.solve(info, mu ** n * theta0 / p0 + X.T @ (w * y))
+    np.testing.assert_allclose(est.theta, ref, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(est.P @ info, np.eye(p), atol=1e-7)
