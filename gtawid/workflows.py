@@ -149,7 +149,6 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     return Written(rep, tuple(str(p) for p in files))
 
 
-
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
            settings: "OnlineSettings | None" = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
