@@ -70,7 +70,7 @@ $(R)/recovery.md: $(STAMP) FORCE
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md $(R)/physics.md
+reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md $(R)/physics.md $(R)/online.md
 	@echo "== done: results in $(R)/"
 
 # ---------------------------------------------------------------- the physics plant
@@ -83,6 +83,12 @@ $(R)/physics.md: $(STAMP) FORCE
 	  > $(R)/physics_fit.txt
 	$(GTAWID) physics $(R)/physics_store.h5 --models $(R)/physics_models.json --out $@ \
 	  --plot $(R)/figures/physics.png --force > /dev/null
+
+# on-line identification (Section 6): online.h5, Figs. 8-9, the study over $(SEEDS) seeds
+$(R)/online.md: $(R)/models.json $(R)/store.h5
+	@echo "== on-line identification: the real-time model of Eq. 10 ($(SEEDS) seeds)"
+	$(GTAWID) online $(R)/store.h5 --models $(R)/models.json --out $(R)/online.h5 \
+	  --plot $(R)/figures --report $@ --seeds $(SEEDS) --force > $(R)/online.txt
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md
