@@ -54,7 +54,7 @@ def test_plot_and_out(case, tmp_path):
             "--out", out)
     r = run(*args)
     assert r.exit_code == 0, r.output
-    assert r.stdout.splitlines()[0] == f"wrote {out}"
+    assert r.stdout == "" and r.stderr.splitlines()[0] == f"wrote {out}"
     assert sorted(p.name for p in fig.iterdir()) == ["prediction_error.png",
                                                      "step_responses.png", "zeros.png"]
     assert out.read_text().startswith("# Process analysis")

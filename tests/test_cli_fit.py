@@ -210,3 +210,20 @@ def test_a_grid_that_leaves_few_degrees_of_freedom_warns(good_store, tmp_path):
     assert "warning: output 'depression': 56 scored samples for up to 41 parameters" \
         in r.stderr
     assert "max_order <= 14 keeps n >= 2p" in r.stderr          # 80 - 18 = 62 >= 2 (1 + 28)
+
+
+def test_a_hold_out_with_no_scored_sample_is_refused_before_the_search(good_store,
+                                                                        tmp_path):
+    out = tmp_path / "m.json"
+    r = gtawid("fit", good_store, "--out", out, "--validate", "0.001", *SMALL)
+    assert failed_cleanly(r, out, "validate 0.001"), r.output     # not a NaN in the JSON
+    assert "experiment '1'" in r.stderr
+
+
+def test_a_constant_output_is_refused(tmp_path, store_of, model):
+    exps = shared_experiments(model, 2, 80, 12, 0.05)
+    for e in exps:
+        e.outputs[1][e.measured[1]] = 100.0                  # width never moves
+    out = tmp_path / "m.json"
+    r = gtawid("fit", store_of(exps), "--out", out, *SMALL)
+    assert failed_cleanly(r, out, "output 'width' is constant"), r.output  # not -inf

@@ -113,8 +113,8 @@ def test_export_then_load_round_trip(tmp_path, logs):
     run("load", *logs, "--out", store)
     r = run("export", store, tmp_path / "csv")
     assert r.exit_code == 0, r.output
-    assert r.stdout.splitlines() == [str(tmp_path / "csv" / "w1.csv"),
-                                     str(tmp_path / "csv" / "w2.csv")]
+    assert r.stderr.splitlines() == [f"wrote {tmp_path / 'csv' / 'w1.csv'}",
+                                     f"wrote {tmp_path / 'csv' / 'w2.csv'}"]
     for a, b in zip(read_experiments(store), [read_csv(tmp_path / "csv" / f"{k}.csv")
                                              for k in ("w1", "w2")]):
         for key in ("t", "inputs", "outputs", "measured"):

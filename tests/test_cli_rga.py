@@ -55,7 +55,7 @@ def test_bootstrap_and_out_file(case, tmp_path):
             "--store", store, "--format", "json", "--out", out)
     r = run(*args)
     assert r.exit_code == 0, r.output
-    assert r.stdout == f"wrote {out}\n"
+    assert r.stdout == "" and r.stderr == f"wrote {out}\n"
     boot = json.loads(out.read_text())["intervals"]["bootstrap"]
     assert boot["n_replicates"] == 20 and 0 <= boot["pairing_probability"] <= 1
     before = out.read_text()

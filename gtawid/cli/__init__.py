@@ -1,9 +1,20 @@
 """The ``gtawid`` command line: a click group whose commands are thin library calls.
 
 Each command module in this package parses options, makes one library call and prints or
-writes the result. Library errors (:class:`gtawid.errors.GtawidError`) become one line on
-standard error and exit code 2 through :func:`library_errors`; warnings of class
-:class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
+writes the result; a new module ``gtawid/cli/foo.py`` that does ``@main.command()`` is
+registered by itself. The boundary between the user and the library is here, in one
+place (:class:`Group`, around every command):
+
+- a library error (:class:`gtawid.errors.GtawidError`) or an operating-system error
+  (:class:`OSError`, e.g. a full disk) is one line, ``Error: <message>``, exit code 2;
+- a usage error (a bad option value, a missing argument) is one line too, exit code 2;
+- anything else is a bug and surfaces as a traceback, exit code 1;
+- warnings of class :class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
+
+Results go to standard output; status lines (``wrote x``) go to standard error through
+:func:`status`, which ``-q`` silences; ``-v`` / ``-vv`` show the library's log at INFO /
+DEBUG. Command modules import the library inside their functions, so that ``gtawid
+--help`` starts without numpy, pandas, scipy or h5py.
 """
 
 from __future__ import annotations
@@ -18,14 +29,20 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import contextlib  # noqa: E402
 import logging  # noqa: E402
-import sys  # noqa: E402
-import warnings
-from collections.abc import Iterator
+import time  # noqa: E402
+import warnings  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
 
 import click  # noqa: E402
 
-from gtawid import __version__
-from gtawid.errors import GtawidError, GtawidWarning
+from gtawid import __version__  # noqa: E402
+from gtawid.errors import GtawidError, GtawidWarning  # noqa: E402
+
+log = logging.getLogger("gtawid")
+
+FORMATS = ("text", "md", "csv", "latex")
+"""``--format`` of a printed table (:data:`gtawid.report.tables.FORMATS`, kept here so
+that parsing options imports no pandas; a test checks they agree)."""
 
 
 class CliError(click.ClickException):
@@ -34,25 +51,91 @@ class CliError(click.ClickException):
     exit_code = 2
 
 
+def os_error_message(err: OSError) -> str:
+    """``<path>: [Errno N] <cause>`` for an OSError that names a path, else ``str(err)``.
+
+    >>> os_error_message(OSError(28, "No space left on device", "out.json"))
+    'out.json: [Errno 28] No space left on device'
+    >>> os_error_message(FileNotFoundError(2, "No such file or directory", "a", "b"))
+    'a -> b: [Errno 2] No such file or directory'
+    """
+    if err.filename is None:
+        return str(err)
+    where = str(err.filename) + ("" if err.filename2 is None else f" -> {err.filename2}")
+    cause = err.strerror if err.errno is None else f"[Errno {err.errno}] {err.strerror}"
+    return f"{where}: {cause}"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
 @contextlib.contextmanager
 def library_errors() -> Iterator[None]:
-    """Turn library errors into :class:`CliError` and warnings into stderr lines."""
-    def show(message, category, filename, lineno, file=None, line=None):
-        click.echo(f"warning: {message}", err=True)
+    """Turn library and OS errors into :class:`CliError`, warnings into stderr lines.
 
-    old = warnings.showwarning
-    warnings.showwarning = show
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("always", GtawidWarning)
-            warnings.showwarning = show
+    Only :class:`~gtawid.errors.GtawidError` and :class:`OSError` are user errors; any
+    other exception is a bug and passes through unchanged (a traceback, exit code 1).
+    :class:`Group` applies this around every command; a command may also use it itself.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", GtawidWarning)
+        warnings.showwarning = _show_warning
+        try:
             yield
-    except GtawidError as e:
-        raise CliError(str(e)) from None
-    except (OSError, ValueError) as e:  # file system or validation errors from libraries
-        raise CliError(f"{type(e).__name__}: {e}") from None
-    finally:
-        warnings.showwarning = old
+        except GtawidError as e:
+            raise CliError(str(e)) from None
+        except OSError as e:
+            raise CliError(os_error_message(e)) from None
+
+
+class OneLineUsageError(click.UsageError):
+    """A usage error shown as one line, ``Error: <message> (see 'CMD --help')``."""
+
+    def show(self, file=None) -> None:
+        where = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
+        msg = " ".join(self.format_message().split())
+        click.echo(f"Error: {msg}{where}", err=True, file=file)
+
+
+@contextlib.contextmanager
+def _one_line_usage() -> Iterator[None]:
+    try:
+        yield
+    except OneLineUsageError:
+        raise
+    except click.UsageError as e:
+        raise OneLineUsageError(e.format_message(), e.ctx) from None
+
+
+class Group(click.Group):
+    """The ``gtawid`` group: one-line usage errors, and the error boundary of
+    :func:`library_errors` around every command."""
+
+    def make_context(self, *args, **kwargs) -> click.Context:
+        with _one_line_usage():                 # errors in the group's own options
+            return super().make_context(*args, **kwargs)
+
+    def invoke(self, ctx: click.Context):
+        start = time.perf_counter()
+        with _one_line_usage(), library_errors():    # a command's parsing and its run
+            rv = super().invoke(ctx)
+        log.debug("%s: %.3f s", ctx.invoked_subcommand, time.perf_counter() - start)
+        return rv
+
+
+def status(message: str) -> None:
+    """Print a status line (``wrote x``) on standard error, unless ``gtawid -q``."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is None or not ctx.find_root().meta.get("gtawid.quiet", False):
+        click.echo(message, err=True)
+
+
+class _EchoHandler(logging.Handler):
+    """Log records as lines on the current standard error (click's, so tests see them)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        click.echo(self.format(record), err=True)
 
 
 def experiment_names(value: str | None) -> list[str] | None:
@@ -87,36 +170,17 @@ def grid_options(func):
                         help="Largest delay d per input channel, samples.")(func)
 
 
-class OneLineErrors(click.Group):
-    """A click group whose usage errors are one line too (``Error: ...``, exit code 2)."""
-
-    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
-             **extra):
-        if not standalone_mode:
-            return super().main(args, prog_name, complete_var, False, **extra)
-        try:
-            rv = super().main(args, prog_name, complete_var, False, **extra)
-        except click.UsageError as e:
-            where = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
-            msg = " ".join(e.format_message().split())
-            click.echo(f"Error: {msg}{where}", err=True)
-            sys.exit(e.exit_code)
-        except click.ClickException as e:
-            e.show()
-            sys.exit(e.exit_code)
-        except click.Abort:
-            click.echo("Aborted!", err=True)
-            sys.exit(1)
-        sys.exit(rv if isinstance(rv, int) else 0)
-
-
-@click.group(cls=OneLineErrors,
+@click.group(cls=Group,
              context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
 @click.version_option(__version__, prog_name="gtawid")
-@click.option("-v", "--verbose", count=True, help="More log output (repeat for debug).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors and the results.")
-def main(verbose: int, quiet: bool) -> None:
+@click.option("-v", "--verbose", count=True,
+              help="Show the library's log: -v at INFO (what each step chose), -vv at DEBUG.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No status lines (wrote ..., timings); results, warnings and errors "
+                   "still print.")
+@click.pass_context
+def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Dynamic identification of the GTAW process (Zhang, Kovacevic & Wu 1996).
 
     Inputs are welding current (A) and arc length (mm); outputs weld depression
@@ -131,10 +195,20 @@ def main(verbose: int, quiet: bool) -> None:
       gtawid rga models.json                  static gains, relative gains, pairing
       gtawid analyze models.json              inertia, delays, zeros, MA vs ARX
     """
-    level = logging.WARNING if quiet else (logging.INFO if verbose == 1 else
-                                           logging.DEBUG if verbose > 1 else logging.WARNING)
-    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
-    logging.getLogger("gtawid").setLevel(level)
+    ctx.meta["gtawid.quiet"] = quiet
+    level = (logging.WARNING, logging.INFO)[verbose] if verbose < 2 else logging.DEBUG
+    handler = _EchoHandler()
+    handler.setFormatter(logging.Formatter(
+        "%(message)s" if verbose < 2 else "%(levelname)s %(name)s: %(message)s"))
+    old_level = log.level
+    log.addHandler(handler)
+    log.setLevel(level)
+
+    def restore() -> None:                  # a process may run several commands (tests)
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+
+    ctx.call_on_close(restore)
 
 
 def _register() -> None:

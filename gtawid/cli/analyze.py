@@ -6,7 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, main, status
 from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
 from gtawid.io.files import check_writable
 from gtawid.cli.rga import emit
@@ -55,4 +55,4 @@ def analyze(models: str, store: str | None, model_name: str, fmt: str,
         figures = [] if plot_dir is None else report.write_figures(plot_dir, force)
     emit(text, out, force)
     for f in figures:
-        click.echo(f"wrote {f}")
+        status(f"wrote {f}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, main, status
 from gtawid import workflows
 from gtawid.sim.excitation import KINDS
 from gtawid.report.tables import render
@@ -82,4 +82,4 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
                f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
                f"to {exc.pe_max_order}); {exc.draws} draw(s)")
     for path in done.files:
-        click.echo(f"wrote {path}")
+        status(f"wrote {path}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import experiment_names, library_errors, main
+from gtawid.cli import experiment_names, library_errors, main, status
 from gtawid.io.logs import export_store
 
 
@@ -26,4 +26,4 @@ def export(store: str, directory: str, experiments: str | None, force: bool) -> 
         paths = export_store(store, directory, names=experiment_names(experiments),
                              force=force)
     for p in paths:
-        click.echo(str(p))
+        status(f"wrote {p}")

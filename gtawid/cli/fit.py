@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import experiment_names, grid_options, library_errors, main
+from gtawid.cli import experiment_names, grid_options, library_errors, main, status
 from gtawid import workflows
 from gtawid.ident.identify import Settings
 from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid
@@ -61,5 +61,4 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
         result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
                                report=report_path, force=force).result
     click.echo(render(result.to_frame(), "text"), nl=False)
-    click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
-               f"-> {out}", err=True)
+    status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")

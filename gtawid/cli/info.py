@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
-from gtawid.io.store import store_info
-from gtawid.report.tables import FORMATS, render
+from gtawid.cli import FORMATS, library_errors, main
 
 
 @main.command()
@@ -19,6 +17,9 @@ def info(store: str, fmt: str) -> None:
     Columns: name, samples, period (s), measured (samples with every output measured),
     condition (key=value) and source (the CSV it came from, or "simulated").
     """
+    from gtawid.io.store import store_info
+    from gtawid.report.tables import render
+
     with library_errors():
         result = store_info(store)
     click.echo(render(result.to_frame(), fmt), nl=False)

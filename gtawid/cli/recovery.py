@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import grid_options, library_errors, main
+from gtawid.cli import grid_options, library_errors, main, status
 from gtawid.io.files import check_writable, write_text
 from gtawid.io.paper import load_paper
 from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
@@ -37,3 +37,5 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
             write_text(out, res.to_markdown(), force)
     click.echo(render(res.to_frame(), "text"), nl=False)
     click.echo(f"best: {res.best()}")
+    if out:
+        status(f"wrote {out}")

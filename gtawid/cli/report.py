@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, main, status
 from gtawid import workflows
 
 
@@ -24,4 +24,4 @@ def report(models: str, out_dir: str | None, force: bool) -> None:
         done = workflows.report(models, out_dir, force)
     click.echo(done.result.to_markdown(), nl=False)
     for p in done.files:
-        click.echo(f"wrote {p}", err=True)
+        status(f"wrote {p}")

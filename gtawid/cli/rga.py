@@ -6,7 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, main, status
 from gtawid.io.files import check_writable, write_text
 from gtawid.analysis.rga import run_rga
 
@@ -19,7 +19,7 @@ def emit(text: str, out: str | None, force: bool) -> None:
         return
     with library_errors():
         write_text(out, text, force)
-    click.echo(f"wrote {out}")
+    status(f"wrote {out}")
 
 
 @main.command()

@@ -225,6 +225,13 @@ def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment,
     return train, np.arange(cut, exp.n)
 
 
+def held_rows(exp: Experiment, held: np.ndarray, output: str, max_lag: int) -> np.ndarray:
+    """The held-out samples of ``exp`` on which ``output`` is validated: measured, and at
+    least ``max_lag`` samples into the record (so that every lag is known)."""
+    j = exp.output_names.index(output)
+    return held[(held >= max_lag) & exp.measured[j, held]]
+
+
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
     data = stack(experiments, output, settings.grid.max_lag)
@@ -234,9 +241,7 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
                      criterion=settings.criterion)
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
-        j = full[0].output_names.index(output)
-        rows = {e.name: k[(k >= settings.grid.max_lag) & e.measured[j, k]]
-                for e in full for k in [held[e.name]]}
+        rows = {e.name: held_rows(e, held[e.name], output, settings.grid.max_lag) for e in full}
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
     return OutputResult(search=res, fit=fit, diagnostics=diag)
@@ -301,6 +306,13 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     split = [training_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
+    for e in experiments if settings.validate is not None else ():
+        for o in outputs:
+            if held_rows(e, held[e.name], o, settings.grid.max_lag).size == 0:
+                raise SearchError(f"validate {settings.validate:g} holds out no measured "
+                                  f"sample of output {o!r} in experiment {e.name!r} "
+                                  f"({held[e.name].size} of its {e.n} samples held out); "
+                                  "hold out a larger fraction")
     individual = [([e], o, settings, "joint", None, [f], held)
                   for e, f in zip(train, experiments) for o in outputs]
     pooled = [(train, o, settings, settings.offsets, None, experiments, held)

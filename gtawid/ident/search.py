@@ -222,7 +222,7 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> Non
     ------
     SearchError
         More parameters than samples (naming the largest feasible max_delay / max_order),
-        a constant input, or two collinear inputs.
+        a constant output, a constant input, or two collinear inputs.
     """
     n, c, k0 = data.n, len(data.inputs), n_offsets(data, offsets)
     p_max = k0 + c * grid.max_order
@@ -256,6 +256,11 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> Non
                       f"parameters leave the largest candidates few residual degrees of "
                       f"freedom and the criteria overfit"
                       + (f"; max_order <= {ok} keeps n >= 2p" if ok else ""), GtawidWarning)
+    spread = data.y - (np.bincount(data.group, data.y) / np.bincount(data.group))[data.group]
+    if np.all(np.abs(spread) <= 1e-12 * max(1.0, float(np.max(np.abs(data.y))))):
+        raise SearchError(f"output {data.output!r} is constant over the scored samples of "
+                          f"experiment(s) {', '.join(map(repr, data.experiments))}: there is "
+                          "no response to identify")
     x = x.reshape(n, c, data.max_lag)
     scale = np.sqrt(np.mean(x ** 2, axis=0))                         # (c, L)
     for j, name in enumerate(data.inputs):
