@@ -15,8 +15,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import pandas as pd
-
 from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
 from gtawid.errors import GtawidError
@@ -88,6 +86,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
     if plot is not None:
         files.append(str(plot_excitation(exc, plot, force)))
     if xcorr is not None:
+        import pandas as pd
+
         table = pd.DataFrame({"lag": exc.lags.astype(int), "xcorr": exc.xcorr})
         files.append(str(write_text(xcorr, render(table, "csv"), force)))
     return Written(exc, tuple(files))

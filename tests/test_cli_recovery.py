@@ -34,7 +34,7 @@ def test_one_seed_prints_the_table_and_writes_the_report(tmp_path, library_resul
 def test_existing_out_needs_force_and_is_checked_first(tmp_path, monkeypatch):
     out = tmp_path / "r.md"
     out.write_text("mine")
-    monkeypatch.setattr("gtawid.cli.recovery.recovery_benchmark",
+    monkeypatch.setattr("gtawid.studies.recovery.recovery_benchmark",
                         lambda *a, **k: pytest.fail("ran the benchmark before the check"))
     assert_user_error(run("recovery", "--seeds", 1, "--out", out), "r.md exists", "--force")
     assert out.read_text() == "mine"

@@ -40,6 +40,9 @@ from gtawid.errors import GtawidError, GtawidWarning  # noqa: E402
 
 log = logging.getLogger("gtawid")
 
+PAPER = "experiments/paper1996.toml"
+"""The paper's constants (operating point, permitted range, period, Table 1 and 2)."""
+
 FORMATS = ("text", "md", "csv", "latex")
 """``--format`` of a printed table (:data:`gtawid.report.tables.FORMATS`, kept here so
 that parsing options imports no pandas; a test checks they agree)."""
@@ -56,7 +59,7 @@ def os_error_message(err: OSError) -> str:
 
     >>> os_error_message(OSError(28, "No space left on device", "out.json"))
     'out.json: [Errno 28] No space left on device'
-    >>> os_error_message(FileNotFoundError(2, "No such file or directory", "a", "b"))
+    >>> os_error_message(FileNotFoundError(2, "No such file or directory", "a", None, "b"))
     'a -> b: [Errno 2] No such file or directory'
     """
     if err.filename is None:
@@ -129,6 +132,19 @@ def status(message: str) -> None:
     ctx = click.get_current_context(silent=True)
     if ctx is None or not ctx.find_root().meta.get("gtawid.quiet", False):
         click.echo(message, err=True)
+
+
+def emit(text: str, out: str | None, force: bool) -> None:
+    """Print ``text`` on standard output, or write it to ``out`` (atomically, never over
+    a file without ``force``) and say so in a status line."""
+    if out is None:
+        click.echo(text, nl=False)
+        return
+    from gtawid.io.files import write_text
+
+    with library_errors():
+        write_text(out, text, force)
+    status(f"wrote {out}")
 
 
 class _EchoHandler(logging.Handler):

@@ -6,10 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main, status
-from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
-from gtawid.io.files import check_writable
-from gtawid.cli.rga import emit
+from gtawid.cli import emit, library_errors, main, status
 
 
 @main.command()
@@ -46,6 +43,9 @@ def analyze(models: str, store: str | None, model_name: str, fmt: str,
       gtawid analyze models.json --store store.h5 --plot figures --out report.md
       gtawid analyze models.json --model general --format json
     """
+    from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
+    from gtawid.io.files import check_writable
+
     with library_errors():
         if out is not None:
             check_writable(out, force)

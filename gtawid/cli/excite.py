@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main, status
-from gtawid import workflows
-from gtawid.sim.excitation import KINDS
-from gtawid.report.tables import render
+from gtawid.cli import PAPER, library_errors, main, status
 
-PAPER = "experiments/paper1996.toml"
+KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test checks)
 
 
 @main.command()
@@ -69,6 +66,9 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
       gtawid excite --kind prbs --seed 3 --csv prbs.csv --plot prbs.png
       gtawid excite --out store.h5 --name design1
     """
+    from gtawid import workflows
+    from gtawid.report.tables import render
+
     with library_errors():
         done = workflows.excite(
             kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import experiment_names, library_errors, main, status
-from gtawid.io.logs import export_store
 
 
 @main.command()
@@ -22,6 +21,8 @@ def export(store: str, directory: str, experiments: str | None, force: bool) -> 
     so `gtawid load` of the files gives back the same data. Nothing is written when a
     name is unknown or a file exists without --force.
     """
+    from gtawid.io.logs import export_store
+
     with library_errors():
         paths = export_store(store, directory, names=experiment_names(experiments),
                              force=force)

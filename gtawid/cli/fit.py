@@ -5,10 +5,9 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import experiment_names, grid_options, library_errors, main, status
-from gtawid import workflows
-from gtawid.ident.identify import Settings
-from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid
-from gtawid.report.tables import render
+
+CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
+DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
 
 
 @main.command()
@@ -54,11 +53,16 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
       gtawid fit store.h5 --out models.json
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
     """
+    from gtawid import workflows
+    from gtawid.ident.identify import Settings
+    from gtawid.ident.search import Grid
+    from gtawid.report.tables import render
+
     with library_errors():
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs)
         result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
                                report=report_path, force=force).result
-    click.echo(render(result.to_frame(), "text"), nl=False)
+    click.echo(render(result.to_rows(), "text"), nl=False)      # no pandas: quick
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")

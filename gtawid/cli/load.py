@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import click
 
+from gtawid import INPUTS, OUTPUTS
 from gtawid.cli import CliError, library_errors, main, store_write_options
-from gtawid.io.paper import load_paper
-from gtawid.io.logs import CSV_COLUMNS, load_csvs
+
+CSV_COLUMNS = ("t",) + INPUTS + OUTPUTS     # gtawid.io.logs.CSV_COLUMNS (a test checks)
 
 
 def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
@@ -51,6 +52,9 @@ def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool, strict
       gtawid load w1.csv w2.csv --out store.h5
       gtawid load run.csv --out store.h5 --append --column current=I_A
     """
+    from gtawid.io.logs import load_csvs
+    from gtawid.io.paper import load_paper
+
     mapping = _parse_columns(columns)
     with library_errors():
         paper = load_paper()  # the operating point and permitted range (A, mm)

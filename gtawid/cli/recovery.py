@@ -5,11 +5,6 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import grid_options, library_errors, main, status
-from gtawid.io.files import check_writable, write_text
-from gtawid.io.paper import load_paper
-from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
-from gtawid.ident.search import Grid
-from gtawid.report.tables import render
 
 
 @main.command()
@@ -28,6 +23,12 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
     order are recovered exactly, the share of exact delays, and the static gain error
     against least squares on the true structure.
     """
+    from gtawid.ident.search import Grid
+    from gtawid.io.files import check_writable, write_text
+    from gtawid.io.paper import load_paper
+    from gtawid.report.tables import render
+    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+
     with library_errors():
         if out:
             check_writable(out, force)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import library_errors, main, status
-from gtawid import workflows
 
 
 @main.command()
@@ -20,6 +19,8 @@ def report(models: str, out_dir: str | None, force: bool) -> None:
     Experiments must be named 1..6 as in Table 1 (as `gtawid simulate` names them).
     Units: static gains phi in pixel/A and pixel/mm, b0 and sigma in pixel.
     """
+    from gtawid import workflows
+
     with library_errors():
         done = workflows.report(models, out_dir, force)
     click.echo(done.result.to_markdown(), nl=False)

@@ -6,20 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main, status
-from gtawid.io.files import check_writable, write_text
-from gtawid.analysis.rga import run_rga
-
-
-def emit(text: str, out: str | None, force: bool) -> None:
-    """Write ``text`` to ``out`` (atomically, never over a file without ``force``) and
-    say so, or print it when ``out`` is None."""
-    if out is None:
-        click.echo(text, nl=False)
-        return
-    with library_errors():
-        write_text(out, text, force)
-    status(f"wrote {out}")
+from gtawid.cli import emit, library_errors, main
 
 
 @main.command()
@@ -67,6 +54,9 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
       gtawid rga models.json --bootstrap 500 --seed 1 --store store.h5
     """
+    from gtawid.analysis.rga import run_rga
+    from gtawid.io.files import check_writable
+
     with library_errors():
         if out is not None:
             check_writable(out, force)

@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main, store_write_options
-from gtawid import workflows
-from gtawid.sim.ma_plant import PLANTS, summary_frame
-from gtawid.io.store import UNITS
+from gtawid.cli import PAPER, library_errors, main, store_write_options
 
-PAPER = "experiments/paper1996.toml"
+PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
 
 
 @main.command()
@@ -47,6 +44,10 @@ def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
       gtawid simulate --out store.h5 --experiments 1,4 --noiseless --no-seam
       gtawid excite --csv design.csv && gtawid simulate --excitation design.csv --out s.h5
     """
+    from gtawid import workflows
+    from gtawid.io.store import UNITS
+    from gtawid.sim.ma_plant import summary_frame
+
     names = None if experiments.strip() == "all" else experiments.split(",")
     with library_errors():
         done = workflows.simulate(out, excitation=excitation, seed=seed, experiments=names,

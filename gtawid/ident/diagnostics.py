@@ -1,7 +1,7 @@
 """Residual diagnostics of a fitted output model.
 
-- whiteness: the Ljung-Box test of the residuals (statsmodels ``acorr_ljungbox``), per
-  experiment, reporting the smallest p-value, Bonferroni-adjusted over the experiments;
+- whiteness: the Ljung-Box test of the residuals (:func:`ljung_box`, the closed form that
+  statsmodels' ``acorr_ljungbox`` computes, without its import cost), per experiment, reporting the smallest p-value, Bonferroni-adjusted over the experiments;
 - input-residual cross-correlation at lags 0..``max_lag``, pooled over the experiments,
   with its 95 % band ``1.96 / sqrt(n)`` (a well-specified model leaves a lag outside it
   only by chance: about one lag in twenty);
@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from statsmodels.stats.diagnostic import acorr_ljungbox
+from scipy import special
 
 from gtawid.ident.fit import OutputFit
 from gtawid.core.model import OutputModel
@@ -62,6 +62,41 @@ class Diagnostics:
                 "validation": self.validation}
 
 
+def ljung_box(e: np.ndarray, lags: int) -> tuple[float, float]:
+    """The Ljung-Box statistic of a series and its p-value.
+
+    ``Q = n (n + 2) sum_{k=1..h} r_k^2 / (n - k)`` with ``r_k`` the lag-``k`` sample
+    autocorrelation of the demeaned series and ``h = lags``; the p-value is
+    ``P(chi2(h) > Q)``. A series with no variation (a perfect fit) gives Q = 0, p = 1.
+
+    Parameters
+    ----------
+    e : ndarray, shape (n,)
+        The series (residuals, output units).
+    lags : int
+        ``h``, 1 <= h < n.
+
+    Returns
+    -------
+    (float, float)
+        ``Q`` and its p-value.
+
+    Examples
+    --------
+    >>> q, p = ljung_box(np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0]), 1)
+    >>> round(q, 4), round(p, 6)     # r_1 = -5/6: Q = 6 * 8 * (25/36) / 5
+    (6.6667, 0.009823)
+    """
+    if np.ptp(e) == 0.0:
+        return 0.0, 1.0
+    x = e - e.mean()
+    n, k = x.size, np.arange(1, lags + 1)
+    acov = np.array([x @ x] + [x[j:] @ x[:-j] for j in k]) / n   # statsmodels' order of
+    r = acov[1:] / acov[0]                                       # operations, so that the
+    q = float(n * (n + 2) * np.cumsum(r ** 2 / (n - k))[-1])     # bytes agree too
+    return q, float(special.chdtrc(lags, q))                # = scipy.stats.chi2.sf
+
+
 def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
                          max_lag: int = 20, lb_lags: int = 10) -> Diagnostics:
     """Whiteness and input-residual cross-correlation of a fit.
@@ -94,10 +129,9 @@ def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
         sel = fit.experiment_of_row == name
         e, k = fit.residuals[sel], fit.sample_index[sel]
         lags = min(lb_lags, max(1, e.size // 5))
-        lb = acorr_ljungbox(e, lags=[lags])
-        p = float(lb["lb_pvalue"].iloc[0])
+        q, p = ljung_box(e, lags)
         if p <= best[1] or not np.isfinite(best[0]):
-            best = (float(lb["lb_stat"].iloc[0]), p, lags)
+            best = (q, p, lags)
         u = by_name[name].input_deviations()
         ec = e - e.mean()
         for c in range(len(fit.model.inputs)):

@@ -21,9 +21,9 @@ import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
@@ -33,6 +33,9 @@ from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
 from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 GENERAL = "general"
 
@@ -175,6 +178,8 @@ class Identification:
                 if dg.validation is not None:
                     row["validation_rms"] = dg.validation["rms"][0]
                 rows.append(row)
+        import pandas as pd
+
         return pd.DataFrame(rows)
 
     def to_markdown(self, top: int = 5) -> str:
@@ -201,6 +206,12 @@ class Identification:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per model, output and input channel."""
+        import pandas as pd
+
+        return pd.DataFrame(self.to_rows())
+
+    def to_rows(self) -> list[dict]:
+        """The rows of :meth:`to_frame` as dicts (without importing pandas)."""
         rows = []
         for name, m in self.models.items():
             for out, r in m.outputs.items():
@@ -212,7 +223,7 @@ class Identification:
                                  "b0": icpt if not isinstance(icpt, dict) else np.nan,
                                  "sigma": r.fit.sigma, "n_samples": r.fit.n_samples,
                                  "lb_pvalue": r.diagnostics.ljung_box_pvalue})
-        return pd.DataFrame(rows)
+        return rows
 
 
 def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment, np.ndarray]:

@@ -39,15 +39,18 @@ import logging
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numpy.lib.stride_tricks import as_strided
-from scipy import stats
+from scipy import special
 
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.ident.fit import OFFSETS, target
 from gtawid.core.regressors import LaggedData
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 log = logging.getLogger("gtawid")
 
@@ -363,7 +366,7 @@ def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
     if df1 <= 0 or df2 <= 0:
         raise ValueError(f"not a nested pair: p {p_small} -> {p_large} with n {n}")
     f = ((rss_small - rss_large) / rss_large) * (df2 / df1)
-    return float(f), float(stats.f.sf(f, df1, df2))
+    return float(f), float(special.fdtrc(df1, df2, f))     # = scipy.stats.f.sf
 
 
 LOOK_AHEAD = 4
@@ -390,6 +393,22 @@ def _moves(s: tuple[int, ...], grid: Grid, grow: bool, look_ahead: int = 1
                 t[2 * c], t[2 * c + 1] = nd, nm
                 out.append(tuple(t))
     return out
+
+
+def smallest(values: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` smallest values, ranked: ``np.argsort(values, kind="stable")[:k]``
+    (ties in index order, NaN last) without sorting the whole table.
+
+    >>> smallest(np.array([3.0, 1.0, 2.0, 1.0, np.nan]), 3)
+    array([1, 3, 2])
+    """
+    if k >= values.size:
+        return np.argsort(values, kind="stable")[:k]
+    cut = np.partition(values, k - 1)[k - 1]
+    if np.isnan(cut):
+        return np.argsort(values, kind="stable")[:k]
+    pick = np.flatnonzero(values <= cut)               # the k smallest and their ties
+    return pick[np.argsort(values[pick], kind="stable")][:k]
 
 
 def _flat(ix: tuple) -> tuple[int, ...]:
@@ -529,23 +548,28 @@ class SearchResult:
         Columns: rank, ``d_<input>``, ``M_<input>`` per channel, p, rss, sigma, aic, bic,
         and ``chosen`` (the criterion's pick, which for ftest may rank lower).
         """
+        import pandas as pd
+
+        return pd.DataFrame(self.top_rows(k, kind))
+
+    def top_rows(self, k: int = 10, kind: str | None = None) -> list[dict]:
+        """The rows of :meth:`top` as dicts (without importing pandas)."""
         kind = kind or ("bic" if self.criterion == "ftest" else self.criterion)
-        vals = self.criterion_values(kind).ravel()
-        order = np.argsort(vals, kind="stable")[:k]
+        order = smallest(self.criterion_values(kind).ravel(), k)
         chosen = tuple(v for i in self.inputs for v in self.structure[i])
         rows = []
-        aic, bic = self.criterion_values("aic").ravel(), self.criterion_values("bic").ravel()
-        p, r = self.params().ravel(), self.rss.ravel()
-        for rank, flat in enumerate(order, 1):
-            s = _flat(np.unravel_index(flat, self.rss.shape))
+        p, r = self.params().ravel()[order], self.rss.ravel()[order]
+        aic, bic = (information_criterion(r, p, self.n_samples, c) for c in ("aic", "bic"))
+        for rank, j in enumerate(range(order.size), 1):
+            s = _flat(np.unravel_index(order[j], self.rss.shape))
             row = {"rank": rank}
             for c, name in enumerate(self.inputs):
                 row[f"d_{name}"], row[f"M_{name}"] = s[2 * c], s[2 * c + 1]
-            row.update(p=int(p[flat]), rss=float(r[flat]),
-                       sigma=float(np.sqrt(r[flat] / (self.n_samples - p[flat]))),
-                       aic=float(aic[flat]), bic=float(bic[flat]), chosen=s == chosen)
+            row.update(p=int(p[j]), rss=float(r[j]),
+                       sigma=float(np.sqrt(r[j] / (self.n_samples - p[j]))),
+                       aic=float(aic[j]), bic=float(bic[j]), chosen=s == chosen)
             rows.append(row)
-        return pd.DataFrame(rows)
+        return rows
 
     def to_dict(self, k: int = 10) -> dict:
         return {"output": self.output, "criterion": self.criterion, "alpha": self.alpha,
@@ -553,7 +577,7 @@ class SearchResult:
                 "max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
                 "structure": {i: {"delay": d, "order": m}
                               for i, (d, m) in self.structure.items()},
-                "top": self.top(k).to_dict(orient="records"),
+                "top": self.top_rows(k),
                 "tests": [{**t, "from": list(t["from"]), "to": list(t["to"])}
                           for t in self.tests]}
 

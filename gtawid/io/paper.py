@@ -22,14 +22,16 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError
 from gtawid.core.model import Channel, MAModel, OutputModel
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 PAPER_FORMAT = "gtawid.paper/1"
 DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
@@ -365,6 +367,8 @@ class Paper:
                 rec[f"sum_{i}_corrected"] = r.coefficient_sum(i, corrected=True)
             rec.update(sigma=r.sigma, corrected=r.corrected, flagged=r.flagged)
             recs.append(rec)
+        import pandas as pd
+
         return pd.DataFrame(recs)
 
 

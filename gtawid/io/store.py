@@ -39,17 +39,19 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
-import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS, __version__
 from gtawid.errors import DataFileError, StoreError
 from gtawid.io.files import atomic_output
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
                          "depression": "pixel_y", "width": "pixel_x"}
@@ -435,6 +437,8 @@ class StoreInfo:
 
     def to_frame(self) -> pd.DataFrame:
         cols = ["name", "samples", "period", "measured", "condition", "source"]
+        import pandas as pd
+
         return pd.DataFrame([asdict(e) for e in self.experiments], columns=cols)
 
 

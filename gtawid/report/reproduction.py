@@ -11,15 +11,18 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from gtawid.errors import AnalysisError
 from gtawid.io.files import check_writable, write_text
 from gtawid.core.model import MAModel, ModelSet, OutputModel
 from gtawid.io.paper import Paper
 from gtawid.report.tables import format_value, render
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 SYMBOLS = {"depression": "h", "width": "b", "current": "i", "arc_length": "l"}
 """The paper's one-letter names of the outputs and inputs."""
@@ -61,6 +64,8 @@ def table2_frame(models: ModelSet, paper: Paper, output: str) -> pd.DataFrame:
     if not rows:
         raise AnalysisError(f"no fitted model of output {output!r} matches an experiment "
                             f"of Table 2 (names 1..6)")
+    import pandas as pd
+
     return pd.DataFrame(rows)
 
 
@@ -101,6 +106,8 @@ def general_frame(models: ModelSet, paper: Paper) -> pd.DataFrame:
                          "M": ch.order, "M_paper": pc.order, "phi": ch.static_gain,
                          "phi_paper": pc.static_gain,
                          "sigma": om.sigma, "sigma_paper": paper.general_sigma[out]})
+    import pandas as pd
+
     return pd.DataFrame(rows)
 
 

@@ -1,7 +1,8 @@
 """Rendering of result tables in one place: terminal text, Markdown, CSV, LaTeX.
 
 Every result object gives a :class:`pandas.DataFrame` (``to_frame()``); this module turns a
-frame into text. Numbers are formatted with a fixed number of significant digits so that
+frame, or the same table as a list of row dicts (so that a command can print without
+importing pandas), into text. Numbers are formatted with a fixed number of significant digits so that
 the same results give the same bytes.
 """
 
@@ -9,12 +10,18 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 FORMATS = ("text", "md", "csv", "latex")
+
+Table = "pd.DataFrame | Sequence[Mapping[str, object]]"
+"""A table: a DataFrame, or rows as mappings with the same keys (the columns) in order."""
 
 
 def format_value(x: object, digits: int = 4) -> str:
@@ -35,13 +42,18 @@ def format_value(x: object, digits: int = 4) -> str:
     return str(x)
 
 
-def _cells(df: pd.DataFrame, digits: int) -> tuple[list[str], list[list[str]]]:
-    header = [str(c) for c in df.columns]
-    rows = [[format_value(v, digits) for v in row] for row in df.itertuples(index=False)]
+def _cells(df: Table, digits: int) -> tuple[list[str], list[list[str]]]:
+    if isinstance(df, Sequence):
+        columns = list(df[0]) if len(df) else []
+        values = ([row[c] for c in columns] for row in df)
+    else:
+        columns, values = list(df.columns), df.itertuples(index=False)
+    header = [str(c) for c in columns]
+    rows = [[format_value(v, digits) for v in row] for row in values]
     return header, rows
 
 
-def to_text(df: pd.DataFrame, digits: int = 4) -> str:
+def to_text(df: Table, digits: int = 4) -> str:
     """A plain aligned table for the terminal."""
     header, rows = _cells(df, digits)
     widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
@@ -51,7 +63,7 @@ def to_text(df: pd.DataFrame, digits: int = 4) -> str:
     return "\n".join(out) + "\n"
 
 
-def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
+def to_markdown(df: Table, digits: int = 4) -> str:
     """A GitHub-flavoured Markdown table."""
     header, rows = _cells(df, digits)
     esc = lambda s: s.replace("|", "\\|")
@@ -61,7 +73,7 @@ def to_markdown(df: pd.DataFrame, digits: int = 4) -> str:
     return "\n".join(out) + "\n"
 
 
-def to_csv(df: pd.DataFrame, digits: int = 10) -> str:
+def to_csv(df: Table, digits: int = 10) -> str:
     """CSV with ``digits`` significant digits (full precision by default)."""
     header, rows = _cells(df, digits)
     buf = io.StringIO()
@@ -79,7 +91,7 @@ _TEX = {"\\": "\\textbackslash{}", "_": "\\_", "%": "\\%", "&": "\\&", "#": "\\#
 """LaTeX's special characters and how a table cell writes them."""
 
 
-def to_latex(df: pd.DataFrame, digits: int = 4, caption: str | None = None) -> str:
+def to_latex(df: Table, digits: int = 4, caption: str | None = None) -> str:
     """A LaTeX ``tabular`` (booktabs rules) wrapped in a ``table`` environment."""
     header, rows = _cells(df, digits)
     tex = lambda s: "".join(_TEX.get(ch, ch) for ch in s)
@@ -97,13 +109,17 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "text": to_text, "md": to_markdown, "csv": to_csv, "latex": to_latex}
 
 
-def render(df: pd.DataFrame, fmt: str = "text", digits: int | None = None) -> str:
+def render(df: Table, fmt: str = "text", digits: int | None = None) -> str:
     """Render ``df`` as ``fmt`` (one of :data:`FORMATS`).
 
     Examples
     --------
     >>> import pandas as pd
     >>> print(render(pd.DataFrame({"a": [1.23456], "b": ["x"]}), "md"), end="")
+    | a | b |
+    |---|---|
+    | 1.235 | x |
+    >>> print(render([{"a": 1.23456, "b": "x"}], "md"), end="")
     | a | b |
     |---|---|
     | 1.235 | x |

@@ -50,16 +50,18 @@ import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import GtawidError
 from gtawid.io.files import atomic_output
 from gtawid.io.store import UNITS, Experiment
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 log = logging.getLogger("gtawid")
 
@@ -466,6 +468,8 @@ class Excitation:
 
     def to_frame(self) -> pd.DataFrame:
         """Columns ``t`` (s), ``current`` (A), ``arc_length`` (mm)."""
+        import pandas as pd
+
         return pd.DataFrame({"t": self.t, **dict(zip(self.input_names, self.inputs))})
 
     def to_csv(self) -> str:
@@ -520,6 +524,8 @@ class Excitation:
                 "levels": int(np.unique(u).size), "switches": int(holds.size - 1),
                 "mean_hold_s": self.n * self.period / holds.size,
                 "pe_order": self.pe_order[name], "max_abs_xcorr": self.max_abs_xcorr})
+        import pandas as pd
+
         return pd.DataFrame(rows)
 
     def to_experiment(self, name: str = "excitation") -> Experiment:

@@ -1,5 +1,8 @@
 """Emulated welds: the paper's six experiments as plants driven by an excitation (Sec. 8.2).
 
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
+
 The plant of experiment k is its Table 2 individual model (both outputs, corrections
 applied; ``plant="individual"``) or the general model of Eq. 8 with experiment k's own
 intercepts b10, b20 from Table 2 (``plant="general"``). It is driven by the input
@@ -31,10 +34,9 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import GtawidWarning, PlantError
@@ -299,4 +301,6 @@ def summary_frame(experiments: Sequence[Experiment]) -> pd.DataFrame:
             row[f"{o}_min"] = float(vals.min()) if vals.size else math.nan
             row[f"{o}_max"] = float(vals.max()) if vals.size else math.nan
         rows.append(row)
+    import pandas as pd
+
     return pd.DataFrame(rows)

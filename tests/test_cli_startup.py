@@ -1,0 +1,71 @@
+"""Start-up of the command line: what importing it and running `fit` pull in.
+
+`gtawid --help` and `gtawid excite --help` start in a fraction of a second because the
+command modules import the library inside their functions; `gtawid fit` because the
+library imports pandas where it builds a frame and no longer imports statsmodels
+(benchmarks/bench.py measures the times; here only what is imported is checked). Oracles:
+``sys.modules`` of a fresh interpreter, and the library's own constants for the choices
+that the CLI spells out so as not to import them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import simulated_case
+
+ROOT = Path(__file__).resolve().parent.parent
+HEAVY = ("numpy", "scipy", "pandas", "statsmodels", "h5py", "matplotlib", "dask")
+
+
+def imported_after(code: str, cwd: Path = ROOT) -> set[str]:
+    """The top-level packages of HEAVY in ``sys.modules`` after ``code`` runs afresh."""
+    probe = (f"{code}\nimport json, sys\n"
+             f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & "
+             f"set({list(HEAVY)!r}))))")
+    p = subprocess.run([sys.executable, "-c", probe], cwd=cwd, capture_output=True,
+                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
+    return set(json.loads(p.stdout.strip().splitlines()[-1]))
+
+
+def test_importing_the_cli_imports_no_heavy_library():
+    assert imported_after("import gtawid.cli") == set()
+
+
+@pytest.mark.parametrize("args", [["--help"], ["excite", "--help"], ["fit", "--help"]])
+def test_help_imports_no_heavy_library(args):
+    code = ("from gtawid.cli import main\n"
+            f"try:\n    main({args!r}, prog_name='gtawid')\nexcept SystemExit:\n    pass")
+    assert imported_after(code) == set()
+
+
+def test_fit_imports_neither_pandas_nor_statsmodels(tmp_path):
+    store, _, _ = simulated_case(tmp_path)
+    code = ("from gtawid.cli import main\n"
+            f"try:\n    main(['fit', {str(store)!r}, '--out', 'm.json', '--max-delay', '4', "
+            "'--max-order', '3'], prog_name='gtawid')\nexcept SystemExit as e:\n"
+            "    assert not e.code, e.code")
+    used = imported_after(code, cwd=tmp_path)
+    assert (tmp_path / "m.json").is_file()
+    assert {"numpy", "scipy", "h5py"} <= used
+    assert not used & {"pandas", "statsmodels", "matplotlib", "dask"}
+
+
+def test_the_choices_the_cli_spells_out_are_the_librarys():
+    from gtawid import cli
+    from gtawid.cli import excite, fit, load, simulate
+    from gtawid.ident import search
+    from gtawid.io import logs
+    from gtawid.report import tables
+    from gtawid.sim import excitation, ma_plant
+
+    assert excite.KINDS == excitation.KINDS
+    assert (fit.CRITERIA, fit.DEFAULT_CRITERION) == (search.CRITERIA, search.DEFAULT_CRITERION)
+    assert simulate.PLANTS == ma_plant.PLANTS
+    assert load.CSV_COLUMNS == logs.CSV_COLUMNS
+    assert cli.FORMATS == tables.FORMATS

@@ -1,0 +1,51 @@
+"""Tests of :func:`gtawid.ident.diagnostics.ljung_box` and the F-test p-value.
+
+Oracles: statsmodels' ``acorr_ljungbox`` (the routine gtawid used before; it is not
+imported by gtawid any more, to keep `gtawid fit` quick to start), statsmodels OLS
+``compare_f_test``, and a hand computation (in the doctest of ``ljung_box``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+from hypothesis import given
+from hypothesis import strategies as st
+from statsmodels.stats.diagnostic import acorr_ljungbox
+
+from gtawid.ident.diagnostics import ljung_box
+from gtawid.ident.search import f_test
+
+
+@given(n=st.integers(8, 300), lags=st.integers(1, 20), seed=st.integers(0, 2 ** 32 - 1),
+       ar=st.floats(-0.9, 0.9), level=st.floats(-200, 200))
+def test_ljung_box_equals_statsmodels(n, lags, seed, ar, level):
+    lags = min(lags, n - 1)
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=n)
+    e = np.empty(n)
+    e[0] = w[0]
+    for k in range(1, n):                        # AR(1): p-values far from uniform too
+        e[k] = ar * e[k - 1] + w[k]
+    e += level
+    q, p = ljung_box(e, lags)
+    ref = acorr_ljungbox(e, lags=[lags])
+    # the same operations in the same order: equal to the last bits or so
+    assert q == pytest.approx(float(ref["lb_stat"].iloc[0]), rel=1e-14, abs=1e-300)
+    assert p == pytest.approx(float(ref["lb_pvalue"].iloc[0]), rel=1e-12, abs=1e-300)
+
+
+def test_a_constant_series_is_white():
+    assert ljung_box(np.full(30, 4.2), 5) == (0.0, 1.0)
+
+
+def test_f_test_equals_statsmodels_compare_f_test():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(60, 4))
+    y = x @ [0.5, 0.0, 0.2, 0.1] + rng.normal(size=60)
+    small = sm.OLS(y, sm.add_constant(x[:, :2])).fit()
+    large = sm.OLS(y, sm.add_constant(x)).fit()
+    f_ref, p_ref, _ = large.compare_f_test(small)
+    f, p = f_test(small.ssr, large.ssr, 3, 5, 60)
+    assert f == pytest.approx(f_ref, rel=1e-10) and p == pytest.approx(p_ref, rel=1e-9)
