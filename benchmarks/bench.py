@@ -4,7 +4,10 @@ Measured in one process on this machine: the full default search (max_delay 25,
 max_order 15: 152,100 structures per output) over the six simulated experiments plus the
 general model, both outputs; the structures scored per second; and the ratio against a
 brute-force loop that fits one statsmodels OLS per structure (timed on a subgrid, per
-structure). Also runs the recovery benchmark. Writes a Markdown report (``--out``).
+structure). Start-up: the wall time of `gtawid --help`, `gtawid excite --help` and `gtawid
+fit` of the six experiments, each a fresh process, as a ratio to `python -c pass` (the
+median of ``--startup-runs`` runs), with fit's own time (search + fits + diagnostics)
+beside it. Also runs the recovery benchmark. Writes a Markdown report (``--out``).
 """
 
 from __future__ import annotations
@@ -18,9 +21,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import itertools  # noqa: E402
 import platform  # noqa: E402
+import re  # noqa: E402
 import resource  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import statsmodels.api as sm  # noqa: E402
@@ -45,6 +53,40 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def wall(args: list[str], cwd: str, runs: int) -> tuple[float, str]:
+    """Median wall-clock time (s) of ``runs`` fresh processes ``python args``, and the
+    standard error of the last one."""
+    times, err = [], ""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for _ in range(runs):
+        t = time.perf_counter()
+        p = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True,
+                           text=True, check=True)
+        times.append(time.perf_counter() - t)
+        err = p.stderr
+    return statistics.median(times), err
+
+
+def startup(runs: int) -> list[tuple[str, str]]:
+    """Start-up of the command line against ``python -c pass``, and the six-experiment fit."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base, _ = wall(["-c", "pass"], tmp, runs)
+        rows = [("`python -c pass` (s)", f"{base:.3f}")]
+        for cmd in (["--help"], ["excite", "--help"]):
+            t, _ = wall(["-m", "gtawid", *cmd], tmp, runs)
+            rows.append((f"`gtawid {' '.join(cmd)}` (s; x python)", f"{t:.3f} ({t / base:.1f}x)"))
+        wall(["-m", "gtawid", "simulate", "--out", "s.h5"], tmp, 1)
+        t, err = wall(["-m", "gtawid", "fit", "s.h5", "--out", "m.json", "--force"], tmp, runs)
+        inner = float(re.search(r"scored in ([0-9.]+) s", err).group(1))
+        rows += [("`gtawid fit` of the six experiments, wall (s; x python)",
+                  f"{t:.3f} ({t / base:.1f}x)"),
+                 ("... of which its search + fits + diagnostics (s)", f"{inner:.3f}")]
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/bench.md")
@@ -52,7 +94,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20, help="recovery benchmark seeds")
     ap.add_argument("--ols-structures", type=int, default=400,
                     help="structures of the brute-force statsmodels loop")
+    ap.add_argument("--startup-runs", type=int, default=7,
+                    help="fresh processes per start-up measure (the median is reported)")
+    ap.add_argument("--startup-only", action="store_true",
+                    help="measure the start-up only and print it (write nothing)")
     args = ap.parse_args(argv)
+
+    import pandas as pd
+
+    start = pd.DataFrame(startup(args.startup_runs), columns=["measure", "value"])
+    print(render(start, "text"), end="", flush=True)
+    if args.startup_only:
+        return 0
 
     paper = load_paper()
     grid = Grid()
@@ -93,8 +146,6 @@ def main(argv: list[str] | None = None) -> int:
         ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
         ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
     ]
-    import pandas as pd
-
     speed = pd.DataFrame(rows, columns=["measure", "value"])
     print(render(speed, "text"), end="", flush=True)
 
@@ -103,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     env = (f"Python {platform.python_version()}, numpy {np.__version__}, "
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
     text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
-            "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+            "\n## Start-up (fresh processes, median of " + str(args.startup_runs) +
+            " runs)\n\n" + render(start, "md") + "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
     write_text(args.out, text, force=True)
     print(f"wrote {args.out}")
     return 0
