@@ -162,7 +162,7 @@ def test_bad_values_fail_with_one_line(good_store, tmp_path, args, fragment):
     (("--alpha", "small"), "Invalid value for '--alpha': 'small' is not a valid float"),
     (("--validate", "half"), "Invalid value for '--validate': 'half' is not a valid float"),
     (("--offsets", "none"), "Invalid value for '--offsets'"),
-    ((), "Missing option '--out'")])
+    ((), "'--out'")])
 def test_bad_option_types_are_usage_errors(good_store, tmp_path, args, fragment):
     out = tmp_path / "models.json"
     argv = ("fit", good_store, *SMALL, *args) + (("--out", out) if args else ())

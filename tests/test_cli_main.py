@@ -48,7 +48,8 @@ def option_cases():
     """(command, option) for every option that takes a value and is not required."""
     for name in COMMANDS:
         for p in main.commands[name].params:
-            if isinstance(p, click.Option) and not p.is_flag and not p.required:
+            if (isinstance(p, click.Option) and not p.is_flag and not p.required
+                    and not p.hidden):
                 yield name, p.name
 
 
@@ -65,7 +66,8 @@ def _case(name, opt):
 
 
 def normal(text: str) -> str:
-    return re.sub(r"\s+", " ", text).strip()
+    """Whitespace collapsed, and a word broken at its hyphen by the wrapping joined."""
+    return re.sub(r"(?<=\w-)\s+(?=\w)", "", re.sub(r"\s+", " ", text)).strip()
 
 
 @pytest.mark.parametrize("name", COMMANDS)

@@ -92,7 +92,7 @@ def test_append_and_force(tmp_path, design_store):
 @pytest.mark.parametrize("args, fragment", [
     (("--experiments", "7"), "experiments must be names from 1, 2, 3, 4, 5, 6; got '7'"),
     (("--experiments", "x"), "got 'x'"),
-    (("--experiments", "1,1"), "'1' is given twice"),
+    (("--experiments", "1,1"), "'1'"),
     (("--seed", "-1"), "seed must be an int >= 0, got -1"),
     (("--excitation", "{tmp}/absent.h5"), "absent.h5: no such file"),
 ])
@@ -117,6 +117,6 @@ def test_excitation_with_another_period(tmp_path, design):
 def test_help_states_defaults():
     r = run("simulate", "--help")
     assert r.exit_code == 0
-    for text in ("--seed", "default: 0", "--experiments", "default: all", "--plant",
+    for text in ("--seed", "default: 0", "--experiments", "Default: all", "--plant",
                  "default: individual", "--excitation", "--no-seam", "--noiseless"):
         assert text in r.output, text

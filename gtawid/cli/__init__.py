@@ -28,7 +28,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import contextlib  # noqa: E402
+import json  # noqa: E402
 import logging  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from collections.abc import Iterator  # noqa: E402
@@ -44,8 +46,14 @@ PAPER = "experiments/paper1996.toml"
 """The paper's constants (operating point, permitted range, period, Table 1 and 2)."""
 
 FORMATS = ("text", "md", "csv", "latex")
-"""``--format`` of a printed table (:data:`gtawid.report.tables.FORMATS`, kept here so
-that parsing options imports no pandas; a test checks they agree)."""
+"""The table renderings (:data:`gtawid.report.tables.FORMATS`, kept here so that parsing
+options imports no pandas; a test checks they agree)."""
+
+TABLE_FORMATS = FORMATS + ("json",)
+"""``--format`` of a command that prints a table: a rendering, or the rows as JSON."""
+
+REPORT_FORMATS = ("text", "md", "json")
+"""``--format`` of a command that prints a report (text and Markdown, or its JSON)."""
 
 
 class CliError(click.ClickException):
@@ -155,8 +163,8 @@ class _EchoHandler(logging.Handler):
 
 
 def experiment_names(value: str | None) -> list[str] | None:
-    """The names of an ``--experiments A,B,...`` option (None: all of the store)."""
-    if value is None:
+    """The names of an ``--experiments A,B,...`` option (None or ``all``: all of the store)."""
+    if value is None or value.strip() == "all":
         return None
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
@@ -165,6 +173,85 @@ def experiment_names(value: str | None) -> list[str] | None:
     if dup:
         raise CliError(f"--experiments names {', '.join(map(repr, dup))} more than once")
     return names
+
+
+def experiments_option(what: str = "Comma-separated experiment names"):
+    """The ``--experiments A,B,...`` option (parsed by :func:`experiment_names`)."""
+    return click.option("--experiments", default=None, metavar="A,B,...",
+                        help=f"{what}. Default: all, in store order.")
+
+
+def out_option(what: str, required: bool = False, **path):
+    """The ``-o/--out`` option: the file (or folder) a command writes."""
+    more = " (required)." if required else ". Default: none (print only)."
+    return click.option("-o", "--out", required=required, type=click.Path(**path),
+                        help=what + more)
+
+
+def hidden_alias(name: str, of: str):
+    """An old spelling ``name`` of option ``of`` (e.g. ``--store`` of STORE), still
+    accepted but not shown in --help: scripts that use it keep working."""
+    dest = name.lstrip("-").replace("-", "_") + "_alias"
+    return click.option(name, dest, default=None, hidden=True,
+                        help=f"Old spelling of {of}.")
+
+
+def either(value, alias, name: str, alias_name: str):
+    """``value`` or its old spelling ``alias``; both given and different is an error."""
+    if alias is not None and value is not None and str(alias) != str(value):
+        raise CliError(f"{name} {value!r} and {alias_name} {alias!r} disagree: give one")
+    return value if value is not None else alias
+
+
+def model_option(func):
+    """The ``--model`` option: which model of a models.json (default ``general``)."""
+    return click.option("--model", "model_name", default="general", show_default=True,
+                        help="Model of MODELS.json: general (the pooled model), an "
+                             "experiment's name, or all (every model, in file order).")(func)
+
+
+def format_option(choices: tuple[str, ...] = TABLE_FORMATS, default: str = "text"):
+    """The ``--format`` option of what a command prints on standard output."""
+    return click.option("--format", "fmt", type=click.Choice(choices), default=default,
+                        show_default=True,
+                        help="Output format: " + ", ".join(_FORMAT_HELP[c] for c in choices)
+                             + ".")
+
+
+_FORMAT_HELP = {"text": "text (aligned columns)", "md": "md (Markdown)",
+                "csv": "csv", "latex": "latex (a booktabs table)",
+                "json": "json (the same values, machine-readable)"}
+
+
+def _plain(obj):
+    """``obj`` with NaN as None and numpy scalars as Python numbers (for JSON)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else obj
+    return obj
+
+
+def to_json(obj) -> str:
+    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises)."""
+    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+
+
+def print_table(table, fmt: str, as_json=None) -> None:
+    """Print a table (a DataFrame or a list of row dicts) as ``fmt``; for ``json`` print
+    ``as_json`` if given (a result's ``to_dict()``), else the rows."""
+    if fmt == "json":
+        if as_json is None:
+            as_json = table if isinstance(table, list) else table.to_dict(orient="records")
+        click.echo(to_json(as_json), nl=False)
+        return
+    from gtawid.report.tables import render
+
+    click.echo(render(table, fmt), nl=False)
 
 
 def store_write_options(func):

@@ -32,7 +32,7 @@ KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test ch
               help="Lags -N..N (samples) at which --max-xcorr is checked.")
 @click.option("--max-draws", type=int, default=1000, show_default=True,
               help="Draws tried before giving up on --max-xcorr.")
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="HDF5 store to write the design into (outputs unmeasured). Default: none.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None,
               help="CSV to write: t (s), current (A), arc_length (mm), absolute, full "

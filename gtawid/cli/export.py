@@ -4,27 +4,35 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import experiment_names, library_errors, main, status
+from gtawid.cli import (CliError, either, experiment_names, experiments_option, library_errors,
+                        main, out_option, status)
 
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
-@click.argument("directory", type=click.Path(file_okay=False))
-@click.option("--experiments", default=None, show_default=True, metavar="A,B,...",
-              help="Comma-separated experiment names. Default: all, in store order.")
+@click.argument("directory", required=False, type=click.Path(file_okay=False))
+@out_option("Folder to write <name>.csv into (or give it as DIRECTORY)", file_okay=False)
+@experiments_option()
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite existing CSV files.")
-def export(store: str, directory: str, experiments: str | None, force: bool) -> None:
+def export(store: str, directory: str | None, out: str | None, experiments: str | None,
+           force: bool) -> None:
     """Write DIRECTORY/<name>.csv for each experiment of STORE (the format `load` reads).
 
     Times and inputs are written with full precision; missing outputs as empty cells,
     so `gtawid load` of the files gives back the same data. Nothing is written when a
     name is unknown or a file exists without --force.
+
+    \b
+      gtawid export store.h5 logs
+      gtawid export store.h5 --out logs --experiments 1,4
     """
     from gtawid.io.logs import export_store
 
+    folder = either(out, directory, "--out", "DIRECTORY")
+    if folder is None:
+        raise CliError("export needs a folder to write into: DIRECTORY or --out")
     with library_errors():
-        paths = export_store(store, directory, names=experiment_names(experiments),
-                             force=force)
+        paths = export_store(store, folder, names=experiment_names(experiments), force=force)
     for p in paths:
         status(f"wrote {p}")

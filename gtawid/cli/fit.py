@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import experiment_names, grid_options, library_errors, main, status
+from gtawid.cli import (experiment_names, experiments_option, format_option, grid_options,
+                        library_errors, main, out_option, print_table, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
@@ -12,8 +13,8 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
-@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="models.json to write (format gtawid.models/1, see README).")
+@out_option("models.json to write (format gtawid.models/1, see README)", required=True,
+            dir_okay=False)
 @click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
               show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
@@ -29,8 +30,7 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
 @click.option("--validate", type=float, default=None, metavar="FRACTION",
               help="Hold out this fraction of each experiment's end and report k-step-ahead "
                    "prediction errors (k = 1..20) on it. Default: no hold-out.")
-@click.option("--experiments", default=None, metavar="A,B,...",
-              help="Fit only these experiments of the store. Default: all.")
+@experiments_option("Fit only these experiments of the store")
 @click.option("--top", type=int, default=10, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
 @click.option("--jobs", type=int, default=2, show_default=True,
@@ -38,10 +38,11 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
+@format_option()
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
         general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, jobs: int, report_path: str | None, force: bool) -> None:
+        top: int, jobs: int, report_path: str | None, fmt: str, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -56,7 +57,6 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
     from gtawid import workflows
     from gtawid.ident.identify import Settings
     from gtawid.ident.search import Grid
-    from gtawid.report.tables import render
 
     with library_errors():
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
@@ -64,5 +64,5 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
                             validate=validate, top=top, jobs=jobs)
         result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
                                report=report_path, force=force).result
-    click.echo(render(result.to_rows(), "text"), nl=False)      # no pandas: quick
+    print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import FORMATS, library_errors, main
+from gtawid.cli import format_option, library_errors, main, print_table
 
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="text",
-              show_default=True, help="Table format.")
+@format_option()
 def info(store: str, fmt: str) -> None:
     """List the experiments of STORE: one row per experiment.
 
@@ -18,8 +17,7 @@ def info(store: str, fmt: str) -> None:
     condition (key=value) and source (the CSV it came from, or "simulated").
     """
     from gtawid.io.store import store_info
-    from gtawid.report.tables import render
 
     with library_errors():
         result = store_info(store)
-    click.echo(render(result.to_frame(), fmt), nl=False)
+    print_table(result.to_frame(), fmt, as_json=result.to_dict())

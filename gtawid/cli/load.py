@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.cli import CliError, library_errors, main, store_write_options
+from gtawid.cli import CliError, library_errors, main, out_option, store_write_options
 
 CSV_COLUMNS = ("t",) + INPUTS + OUTPUTS     # gtawid.io.logs.CSV_COLUMNS (a test checks)
 
@@ -24,8 +24,7 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
 @main.command()
 @click.argument("csv_files", nargs=-1, required=True, metavar="CSV...",
                 type=click.Path(dir_okay=False))
-@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="The HDF5 store to write (required).")
+@out_option("The HDF5 store to write", required=True, dir_okay=False)
 @store_write_options
 @click.option("--strict", is_flag=True, default=False, show_default=True,
               help="Make inputs outside the paper's permitted range (A, mm; "

@@ -4,18 +4,19 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import grid_options, library_errors, main, status
+from gtawid.cli import (format_option, grid_options, library_errors, main, out_option,
+                        print_table, status)
 
 
 @main.command()
 @click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
 @grid_options
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="Write the Markdown report here. Default: none (print only).")
+@out_option("Write the Markdown report here", dir_okay=False)
+@format_option()
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
 def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str | None,
-             force: bool) -> None:
+             fmt: str, force: bool) -> None:
     """Simulate the six Table 2 models over SEEDS seeds and score every criterion.
 
     Reports, per excitation kind (gbn, the default; multilevel, the paper's) and per
@@ -26,7 +27,6 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
     from gtawid.ident.search import Grid
     from gtawid.io.files import check_writable, write_text
     from gtawid.io.paper import load_paper
-    from gtawid.report.tables import render
     from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
 
     with library_errors():
@@ -36,7 +36,8 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
                                  criteria=BENCH_CRITERIA, alpha=alpha)
         if out:
             write_text(out, res.to_markdown(), force)
-    click.echo(render(res.to_frame(), "text"), nl=False)
-    click.echo(f"best: {res.best()}")
+    print_table(res.to_frame(), fmt)
+    if fmt != "json":
+        click.echo(f"best: {res.best()}")
     if out:
         status(f"wrote {out}")

@@ -4,25 +4,31 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main, status
+from gtawid.cli import either, hidden_alias, library_errors, main, out_option, status
 
 
 @main.command()
 @click.argument("models", type=click.Path(dir_okay=False))
-@click.option("--out-dir", type=click.Path(file_okay=False), default=None,
-              help="Write table2_<output>.csv/.md/.tex and reproduction.md here. Default: none "
-                   "(print only).")
-@click.option("--force", is_flag=True, help="Overwrite existing files in --out-dir.")
-def report(models: str, out_dir: str | None, force: bool) -> None:
+@out_option("Folder to write table2_<output>.csv/.md/.tex and reproduction.md into",
+            file_okay=False)
+@hidden_alias("--out-dir", "--out")
+@click.option("--force", is_flag=True, help="Overwrite existing files in the --out folder.")
+def report(models: str, out: str | None, out_dir_alias: str | None, force: bool) -> None:
     """Set the fitted models of MODELS (models.json) beside Table 2 and Eq. 8.
 
-    Experiments must be named 1..6 as in Table 1 (as `gtawid simulate` names them).
-    Units: static gains phi in pixel/A and pixel/mm, b0 and sigma in pixel.
+    Prints reproduction.md (Markdown); with --out also writes the tables. Experiments
+    must be named 1..6 as in Table 1 (as `gtawid simulate` names them). Units: static
+    gains phi in pixel/A and pixel/mm, b0 and sigma in pixel.
+
+    \b
+      gtawid report models.json
+      gtawid report models.json --out results
     """
     from gtawid import workflows
 
+    out = either(out, out_dir_alias, "--out", "--out-dir")
     with library_errors():
-        done = workflows.report(models, out_dir, force)
+        done = workflows.report(models, out, force)
     click.echo(done.result.to_markdown(), nl=False)
     for p in done.files:
         status(f"wrote {p}")

@@ -2,40 +2,35 @@
 
 from __future__ import annotations
 
-import json
-
 import click
 
-from gtawid.cli import emit, library_errors, main
+from gtawid.cli import (either, emit, format_option, hidden_alias, library_errors, main,
+                        model_option, out_option, to_json)
 
 
 @main.command()
 @click.argument("models", required=False, type=click.Path())
-@click.option("--model", "model_name", default="general", show_default=True,
-              help="Model of MODELS.json: general, an experiment's name, or all (one row "
-                   "per model).")
+@click.argument("store", required=False, type=click.Path())
+@hidden_alias("--store", "STORE")
+@model_option
 @click.option("--phi", default=None, metavar="A,B;C,D",
               help="A static gain matrix instead of MODELS.json: rows depression "
                    "(pixel_y), width (pixel_x); columns current (pixel/A), arc_length "
                    "(pixel/mm). Default: none.")
-@click.option("--format", "fmt", type=click.Choice(["text", "md", "csv", "json"]),
-              default="text", show_default=True, help="Output format.")
+@format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=0.95, show_default=True,
               help="Confidence level of the intervals (0 < level < 1).")
 @click.option("--bootstrap", type=int, default=0, show_default=True,
-              help="Residual-bootstrap replicates (0: none); needs --store.")
+              help="Residual-bootstrap replicates (0: none); needs STORE.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the bootstrap's random draws; each model draws "
                    "from its own stream of (seed, model name).")
-@click.option("--store", type=click.Path(), default=None,
-              help="HDF5 store the models were fitted on (for --bootstrap). Default: none.")
-@click.option("--out", type=click.Path(), default=None,
-              help="File to write instead of standard output. Default: none.")
+@out_option("File to write instead of standard output")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
-def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: float,
-        bootstrap: int, seed: int, store: str | None, out: str | None,
-        force: bool) -> None:
+def rga(models: str | None, store: str | None, store_alias: str | None, model_name: str,
+        phi: str | None, fmt: str, level: float, bootstrap: int, seed: int,
+        out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
     Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
@@ -44,24 +39,24 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
     coupling (largest off-pairing relative gain) are reported with it. Delta-method
     intervals come from the parameter covariance in MODELS.json (written by gtawid
     fit) and assume the outputs independent; --bootstrap refits every output on the
-    --store data (the training part, if fitted with --validate) with resampled,
-    rescaled residuals and reports percentile intervals and how often the pairing is
-    chosen again.
+    data of STORE (the HDF5 store the models were fitted on; the training part, if
+    fitted with --validate) with resampled, rescaled residuals and reports percentile
+    intervals and how often the pairing is chosen again.
 
     \b
       gtawid rga models.json
       gtawid rga models.json --model all --format md
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
-      gtawid rga models.json --bootstrap 500 --seed 1 --store store.h5
+      gtawid rga models.json store.h5 --bootstrap 500 --seed 1
     """
     from gtawid.analysis.rga import run_rga
     from gtawid.io.files import check_writable
 
+    store = either(store, store_alias, "STORE", "--store")
     with library_errors():
         if out is not None:
             check_writable(out, force)
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store)
-        text = (json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
-                if fmt == "json" else result.summary(fmt))
+        text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)

@@ -4,18 +4,17 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import PAPER, library_errors, main, store_write_options
+from gtawid.cli import (PAPER, experiment_names, experiments_option, library_errors, main,
+                        out_option, store_write_options)
 
 PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
 
 
 @main.command()
-@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="The HDF5 store to write (required).")
+@out_option("The HDF5 store to write", required=True, dir_okay=False)
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the noise and of the designed excitation.")
-@click.option("--experiments", default="all", show_default=True, metavar="LIST",
-              help="Comma-separated Table 1 experiments to emulate, e.g. 1,4.")
+@experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
 @click.option("--plant", type=click.Choice(PLANTS), default="individual", show_default=True,
               help="Each experiment's Table 2 model, or the general model (Eq. 8) with "
                    "its Table 2 intercepts.")
@@ -30,7 +29,7 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "(its experiment 'excitation', else the first) or a .csv with columns "
                    "t, current, arc_length (as gtawid excite --csv writes it).")
 @store_write_options
-def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
+def simulate(out: str, seed: int, experiments: str | None, plant: str, no_seam: bool,
              noiseless: bool, excitation: str | None, append: bool, force: bool) -> None:
     """Emulate the welds of Table 1 and write them to a store (Section 8.2).
 
@@ -48,7 +47,7 @@ def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
     from gtawid.io.store import UNITS
     from gtawid.sim.ma_plant import summary_frame
 
-    names = None if experiments.strip() == "all" else experiments.split(",")
+    names = experiment_names(experiments)
     with library_errors():
         done = workflows.simulate(out, excitation=excitation, seed=seed, experiments=names,
                                   plant=plant, seam=not no_seam, noise=not noiseless,
