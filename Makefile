@@ -3,6 +3,7 @@
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := help
+.DELETE_ON_ERROR:
 MAKEFLAGS += --no-builtin-rules
 
 PYTHON ?= python3
@@ -14,12 +15,13 @@ R := results
 SEED ?= 0
 SEEDS ?= 20
 
-.PHONY: help install test reproduce bench clean FORCE
+.PHONY: help install test reproduce bench clean
 
 help:
-	@echo "make reproduce  run the paper end to end into $(R)/ (installs first)"
+	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
+	@echo "                is out of date with the code, the data or its inputs is redone"
 	@echo "make test       run the test suite (installs first)"
-	@echo "make bench      speed and recovery benchmarks -> $(R)/bench.md"
+	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
 	@echo "make install    create $(VENV) and install gtawid[test,plot] (editable)"
 	@echo "make clean      remove $(VENV) and caches (results/ is kept: it is committed)"
 
@@ -35,45 +37,76 @@ test: $(STAMP)
 	$(BIN)/python -m pytest --doctest-modules gtawid tests
 
 # ---------------------------------------------------------------- the paper, end to end
-# every run of `make reproduce` regenerates all of results/ (FORCE), in dependency order
-FORCE:
+# Every result is a file that depends on the code, the data and its inputs, so `make
+# reproduce` redoes only what is out of date: nothing after no change, everything after
+# a change of the code or of experiments/*.toml (or a fresh install: the stamp is new),
+# the downstream files after a change of an input (results/models.json -> rga.md, ...).
+# `make -B reproduce` redoes all; `make reproduce SEEDS=5` needs -B to take effect.
+CODE := $(wildcard gtawid/*.py gtawid/*/*.py gtawid/*/*/*.py)
+DATA := $(wildcard experiments/*.toml)
+DEPS := $(STAMP) $(CODE) $(DATA)
 
-$(R)/excitation.csv: $(STAMP) FORCE
+EXCITATION := $(addprefix $(R)/,excitation.csv excitation.txt excitation_xcorr.csv \
+                fig5_excitation.png)
+STORE := $(R)/store.h5
+MODELS := $(R)/models.json
+FIT := $(MODELS) $(R)/diagnostics.md $(R)/fit.txt
+TABLE2 := $(foreach o,depression width,$(foreach x,csv md tex,$(R)/table2_$(o).$(x))) \
+          $(R)/reproduction.md
+RGA := $(R)/rga.md
+ANALYSIS := $(R)/analysis.md $(addprefix $(R)/figures/,step_responses.png zeros.png \
+              prediction_error.png)
+RECOVERY := $(R)/recovery.md
+
+$(R):
+	mkdir -p $@
+
+$(EXCITATION) &: $(DEPS) | $(R)
 	@echo "== [1/7] excitation design (Fig. 5)"
-	$(GTAWID) excite --seed $(SEED) --csv $@ --plot $(R)/fig5_excitation.png \
+	$(GTAWID) excite --seed $(SEED) --csv $(R)/excitation.csv --plot $(R)/fig5_excitation.png \
 	  --xcorr $(R)/excitation_xcorr.csv --force \
 	  | tee $(R)/excitation.txt
 
-$(R)/store.h5: $(R)/excitation.csv
+$(STORE): $(R)/excitation.csv $(DEPS) | $(R)
 	@echo "== [2/7] simulate the six experiments of Table 1"
 	$(GTAWID) simulate --excitation $< --seed $(SEED) --out $@ --force
 
-$(R)/models.json: $(R)/store.h5
+$(FIT) &: $(STORE) $(DEPS)
 	@echo "== [3/7] structure search and fits (individual + general)"
-	$(GTAWID) fit $< --out $@ --report $(R)/diagnostics.md --force > $(R)/fit.txt
+	$(GTAWID) fit $< --out $(MODELS) --report $(R)/diagnostics.md --force > $(R)/fit.txt
 
-$(R)/reproduction.md: $(R)/models.json
+$(TABLE2) &: $(MODELS) $(DEPS)
 	@echo "== [4/7] Table 2 and Eq. 8 beside the paper"
-	$(GTAWID) report $< --out-dir $(R) --force > /dev/null
+	$(GTAWID) -q report $< --out $(R) --force > /dev/null
 
-$(R)/rga.md: $(R)/models.json $(R)/store.h5
+$(RGA): $(MODELS) $(STORE) $(DEPS)
 	@echo "== [5/7] static gains, relative gains, pairing"
-	$(GTAWID) rga $< --model all --format md --store $(R)/store.h5 --bootstrap 200 --seed $(SEED) \
+	$(GTAWID) rga $(MODELS) $(STORE) --model all --format md --bootstrap 200 --seed $(SEED) \
 	  --out $@ --force
 
-$(R)/analysis.md: $(R)/models.json $(R)/store.h5
+$(ANALYSIS) &: $(MODELS) $(STORE) $(DEPS)
 	@echo "== [6/7] process characteristics (Section 7)"
-	$(GTAWID) analyze $< --store $(R)/store.h5 --format md --plot $(R)/figures \
-	  --out $@ --force
+	$(GTAWID) analyze $(MODELS) $(STORE) --model all --format md --plot $(R)/figures \
+	  --out $(R)/analysis.md --force
 
-$(R)/recovery.md: $(STAMP) FORCE
+$(RECOVERY): $(DEPS) | $(R)
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md
+# ---------------------------------------------------------------- more results go here
+# A new result is a file target like the ones above: its recipe, its inputs and $(DEPS),
+# `| $(R)` if it is first in the chain, and its name added to RESULTS below, e.g.
+#   $(R)/online.md: $(STORE) $(DEPS)        (gtawid online; the online helper)
+#   $(R)/physics.md: $(DEPS) | $(R)         (the physics plant)
+#   $(R)/control.md: $(MODELS) $(DEPS)      (gtawid control)
+# Keep the `== [n/N]` progress lines in order when adding steps.
+
+RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(RECOVERY)
+
+reproduce: $(RESULTS)
 	@echo "== done: results in $(R)/"
 
-bench: $(STAMP)
+bench: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md
 
 clean:
