@@ -1,7 +1,8 @@
 """Helpers shared by several test modules (imported as ``from helpers import ...``).
 
-- :func:`run` and :func:`assert_user_error`: invoke the ``gtawid`` CLI through
-  :class:`click.testing.CliRunner` and check the one-line user error (exit code 2).
+- :func:`run`, :func:`assert_user_error` and :func:`user_error`: invoke the ``gtawid`` CLI
+  through :class:`click.testing.CliRunner` and check the one-line user error (exit code
+  2), its key facts and, through ``-vv``, the class of the library error.
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
   and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output` on the true
   structure (used by the RGA, analysis and CLI tests).
@@ -29,6 +30,17 @@ from gtawid.io.store import Experiment, write_experiments
 
 def run(*args: str):
     return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def user_error(*args: str) -> tuple[int, str | None, str]:
+    """Run ``gtawid -vv ARGS``: the exit code, the class of the user error (logged at
+    DEBUG as ``user error <Class>``; None for a usage error) and the ``Error:`` line."""
+    r = CliRunner().invoke(main, ["-vv", *map(str, args)], catch_exceptions=False)
+    assert "Traceback" not in r.stdout
+    lines = r.stderr.strip().splitlines()
+    cls = next((ln.split("user error ", 1)[1] for ln in lines
+                if ln.startswith("DEBUG gtawid: user error ")), None)
+    return r.exit_code, cls, lines[-1] if lines else ""
 
 
 def assert_user_error(result, *fragments: str) -> None:

@@ -33,7 +33,7 @@ def test_markdown_report_from_models_alone(case):
 
 def test_json_report_matches_models_and_library(case):
     store, models, _ = case
-    d = json.loads(run("analyze", models, "--store", store, "--model", "1",
+    d = json.loads(run("analyze", models, store, "--model", "1",
                        "--format", "json").stdout)
     assert d == json.loads(json.dumps(analyze(models, store=store, model="1").to_dict()))
     assert list(d["models"]) == ["1"] and d["source"] == "store"
@@ -50,7 +50,7 @@ def test_json_report_matches_models_and_library(case):
 def test_plot_and_out(case, tmp_path):
     store, models, _ = case
     out, fig = tmp_path / "report.md", tmp_path / "fig"
-    args = ("analyze", models, "--store", store, "--model", "general", "--plot", fig,
+    args = ("analyze", models, store, "--model", "general", "--plot", fig,
             "--out", out)
     r = run(*args)
     assert r.exit_code == 0, r.output
@@ -63,18 +63,19 @@ def test_plot_and_out(case, tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("extra, fragment", [
-    (["--model", "nope"], "--model 'nope' is not in the models file"),
-    (["--store", "NOSTORE"], "NOSTORE"),
-    (["--model", "general", "--plot", "AFILE"], "is a file, expected a directory"),
+@pytest.mark.parametrize("extra, facts", [
+    (["--model", "nope"], ("--model", "'nope'", "general")),
+    (["NOSTORE"], ("NOSTORE.h5",)),
+    (["--store", "NOSTORE"], ("NOSTORE.h5",)),
+    (["--model", "general", "--plot", "AFILE"], ("afile", "directory")),
 ])
-def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
+def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, facts):
     _, models, _ = case
     (tmp_path / "afile").write_text("x")
     subst = {"NOSTORE": tmp_path / "NOSTORE.h5", "AFILE": tmp_path / "afile"}
     out = tmp_path / "out.md"
     r = run("analyze", models, *[subst.get(a, a) for a in extra], "--out", out)
-    assert_user_error(r, fragment)
+    assert_user_error(r, *facts)
     assert not out.exists()
 
 
@@ -82,14 +83,14 @@ def test_bad_models_file(tmp_path):
     p = tmp_path / "m.json"
     p.write_text(json.dumps({"format": "gtawid.models/1", "operating_point": {},
                              "models": {"general": {"outputs": {}}}}))
-    assert_user_error(run("analyze", p), "outputs: expected a non-empty object")
-    assert_user_error(run("analyze", tmp_path / "none.json"), "no such file")
+    assert_user_error(run("analyze", p), str(p), "outputs")
+    assert_user_error(run("analyze", tmp_path / "none.json"), "none.json")
 
 
 @pytest.mark.parametrize("key, value, fragment", [
-    ("parameters", 5, "parameters: expected a list of parameter names, got 5"),
-    ("covariance", [[1.0, 2.0]], "covariance: expected a 6x6 matrix"),
-    ("covariance", "NAN", "covariance: values must be finite"),
+    ("parameters", 5, "parameters"),
+    ("covariance", [[1.0, 2.0]], "covariance"),
+    ("covariance", "NAN", "covariance"),
 ])
 def test_malformed_covariance_names_the_key(case, tmp_path, key, value, fragment):
     _, models, _ = case
@@ -99,5 +100,5 @@ def test_malformed_covariance_names_the_key(case, tmp_path, key, value, fragment
     p = tmp_path / "m.json"
     p.write_text(json.dumps(bad))
     r = run("analyze", p, "--model", "general", "--out", tmp_path / "out.md")
-    assert_user_error(r, f"{p}: models.general.outputs.depression.{fragment}")
+    assert_user_error(r, str(p), f"models.general.outputs.depression.{fragment}")
     assert not (tmp_path / "out.md").exists()

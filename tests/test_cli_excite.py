@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import user_error
 
 from gtawid.cli import main
 from gtawid.sim.excitation import ExcitationSpec, design_excitation, run_lengths
@@ -112,42 +113,47 @@ def test_no_overwrite_without_force_and_nothing_else_written(cwd):
     (cwd / "x.csv").write_text("keep\n")
     refused = run("--csv", "x.csv", "--out", "s.h5", "--plot", "f.png")
     assert refused.exit_code == 2
-    assert refused.output.strip() == "Error: x.csv exists; use --force to overwrite it"
+    line = refused.output.strip()
+    assert line.startswith("Error: x.csv ") and "--force" in line and "\n" not in line
     assert (cwd / "x.csv").read_text() == "keep\n" and files(cwd) == ["x.csv"]
     forced = run("--csv", "x.csv", "--force")
     assert forced.exit_code == 0 and (cwd / "x.csv").read_text().startswith("t,current,")
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--samples", "5"], "Error: samples must be an int >= 20, got 5"),
-    (["--amplitude", "0"], "Error: amplitude must be a number with 0 < amplitude <= 1"),
-    (["--levels", "1"], "Error: levels must be an int >= 2, got 1"),
-    (["--period", "-0.5"], "Error: period must be a finite number > 0 (s), got -0.5"),
-    (["--min-hold", "60"], "Error: min_hold must be None or a number > 0 and <= "),
-    (["--seed", "-1"], "Error: seed must be an int >= 0, got -1"),
-    (["--max-xcorr", "2"], "Error: max_xcorr must be a number with 0 < max_xcorr <= 1"),
-    (["--max-lag", "500"], "Error: max_lag must be an int in 0..samples//2"),
-    (["--max-xcorr", "0.01", "--max-draws", "20"], "Error: no gbn excitation"),
-    (["--append"], "Error: --append needs --out"),
-    (["--kind", "sine"], "Invalid value for '--kind'"),
+# (arguments, the class of the library error or None for a usage error, the key facts
+# the one line must name: the argument and the value)
+@pytest.mark.parametrize("args, cls, facts", [
+    (["--samples", "5"], "GtawidError", ("samples", "20", "5")),
+    (["--amplitude", "0"], "GtawidError", ("amplitude", "0.0")),
+    (["--levels", "1"], "GtawidError", ("levels", "2", "1")),
+    (["--period", "-0.5"], "GtawidError", ("period", "-0.5")),
+    (["--min-hold", "60"], "GtawidError", ("min_hold", "60")),
+    (["--seed", "-1"], "GtawidError", ("seed", "-1")),
+    (["--max-xcorr", "2"], "GtawidError", ("max_xcorr", "2.0")),
+    (["--max-lag", "500"], "GtawidError", ("max_lag", "500")),
+    (["--max-xcorr", "0.01", "--max-draws", "20"], "GtawidError", ("0.01", "20")),
+    (["--append"], "GtawidError", ("--append", "--out")),
+    (["--kind", "sine"], None, ("--kind", "'sine'")),
 ])
-def test_bad_values_exit_2_with_one_line_and_write_nothing(cwd, args, message):
+def test_bad_values_exit_2_with_one_line_and_write_nothing(cwd, args, cls, facts):
     out = [] if "--append" in args else ["--out", "s.h5"]
-    result = run(*args, "--csv", "x.csv", "--plot", "f.png", *out)
+    argv = (*args, "--csv", "x.csv", "--plot", "f.png", *out)
+    result = run(*argv)
     assert result.exit_code == 2
-    assert message in result.output
-    assert "Traceback" not in result.output
-    if message.startswith("Error: ") and "Invalid" not in message:
-        assert len(result.output.strip().splitlines()) == 1
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: ") and "Traceback" not in lines[0]
+    assert all(f in lines[0] for f in facts), (facts, lines[0])
+    assert files(cwd) == []
+    assert user_error("excite", *argv)[:2] == (2, cls)
     assert files(cwd) == []
 
 
 def test_an_unwritable_plot_format_fails_before_anything_is_written(cwd):
     result = run("--csv", "new.csv", "--out", "new.h5", "--plot", "a.txt")
     assert result.exit_code == 2
-    assert result.output.startswith("Error: --plot a.txt: format 'txt' is not one "
-                                    "matplotlib can write; expected one of ")
-    assert "png" in result.output and len(result.output.strip().splitlines()) == 1
+    line = result.output.strip()
+    assert line.startswith("Error: ") and "\n" not in line
+    assert all(f in line for f in ("--plot", "a.txt", "'txt'", "png")), line
     assert files(cwd) == []
 
 

@@ -18,6 +18,7 @@ import pytest
 from click.testing import CliRunner, Result
 
 from gtawid.cli import main
+from helpers import user_error
 from gtawid.ident.identify import Settings, identify
 from gtawid.core.model import ModelSet
 from gtawid.ident.search import Grid
@@ -93,7 +94,7 @@ def test_existing_out_is_kept_without_force(good_store, tmp_path):
     r = gtawid("fit", good_store, "--out", out, *SMALL)
     assert out.read_text() == "keep me"
     out.unlink()                               # so that failed_cleanly can check the rest
-    assert failed_cleanly(r, out, "exists; use --force to overwrite it"), r.output
+    assert failed_cleanly(r, out, "--force") and str(out) in r.stderr, r.output
 
 
 def edit_store(path: Path, edit) -> Path:
@@ -114,15 +115,15 @@ def flat_current(model):
     return [exp]
 
 
-@pytest.mark.parametrize("name, fragment", [
-    ("missing", "missing.h5: no such file"),
-    ("text", "text.h5: not an HDF5 file"),
-    ("no_dataset", "experiment '1' has no dataset 'width'"),
-    ("nan_input", "input 'current' is not finite at sample 5 (0-based)"),
-    ("too_short", "experiment '1': grid too large for the data: output 'depression' has 0 "
-                  "scored samples"),
-    ("dead_channel", "input 'current' does not excite output 'depression'")])
-def test_bad_stores_fail_cleanly(name, fragment, tmp_path, store_of, model):
+# (store, the class of the library error, the key facts the one line names)
+@pytest.mark.parametrize("name, cls, facts", [
+    ("missing", "StoreError", ("missing.h5",)),
+    ("text", "StoreError", ("text.h5", "HDF5")),
+    ("no_dataset", "StoreError", ("'1'", "'width'")),
+    ("nan_input", "StoreError", ("'current'", "sample 5")),
+    ("too_short", "SearchError", ("'1'", "'depression'", "0 scored samples")),
+    ("dead_channel", "SearchError", ("'current'", "'depression'"))])
+def test_bad_stores_fail_cleanly(name, cls, facts, tmp_path, store_of, model):
     path = tmp_path / f"{name}.h5"
     grid = SMALL
     if name == "text":
@@ -138,36 +139,38 @@ def test_bad_stores_fail_cleanly(name, fragment, tmp_path, store_of, model):
         store_of(flat_current(model), path.name)
     out = tmp_path / "models.json"
     r = gtawid("fit", path, "--out", out, *grid)
-    assert failed_cleanly(r, out, fragment), r.output
+    assert all(failed_cleanly(r, out, f) for f in facts), r.output
+    assert user_error("fit", path, "--out", out, *grid)[:2] == (2, cls)
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (("--max-delay", "60", "--max-order", "15"), "grid too large for the data"),
-    (("--max-delay", "-1"), "max_delay must be an int >= 0, got -1"),
-    (("--max-order", "0"), "max_order must be an int >= 1, got 0"),
-    (("--alpha", "1.5"), "alpha must be in (0, 1), got 1.5"),
-    (("--alpha", "0"), "alpha must be in (0, 1), got 0.0"),
-    (("--validate", "1.5"), "validate must be a fraction in (0, 1), got 1.5"),
-    (("--validate", "0"), "validate must be a fraction in (0, 1), got 0.0"),
-    (("--top", "0"), "top must be an int >= 1, got 0"),
-    (("--experiments", "9"), "no experiment '9'; have 1, 2")])
-def test_bad_values_fail_with_one_line(good_store, tmp_path, args, fragment):
+@pytest.mark.parametrize("args, cls, facts", [
+    (("--max-delay", "60", "--max-order", "15"), "SearchError", ("max_order", "max_delay")),
+    (("--max-delay", "-1"), "SearchError", ("max_delay", "-1")),
+    (("--max-order", "0"), "SearchError", ("max_order", "0")),
+    (("--alpha", "1.5"), "SearchError", ("alpha", "1.5")),
+    (("--alpha", "0"), "SearchError", ("alpha", "0.0")),
+    (("--validate", "1.5"), "SearchError", ("validate", "1.5")),
+    (("--validate", "0"), "SearchError", ("validate", "0.0")),
+    (("--top", "0"), "SearchError", ("top", "0")),
+    (("--experiments", "9"), "StoreError", ("'9'", "1, 2"))])
+def test_bad_values_fail_with_one_line(good_store, tmp_path, args, cls, facts):
     out = tmp_path / "models.json"
     r = gtawid("fit", good_store, "--out", out, *SMALL, *args)
-    assert failed_cleanly(r, out, fragment), r.output
+    assert all(failed_cleanly(r, out, f) for f in facts), r.output
+    assert user_error("fit", good_store, "--out", out, *SMALL, *args)[:2] == (2, cls)
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (("--criterion", "r2"), "Invalid value for '--criterion': 'r2' is not one of"),
-    (("--alpha", "small"), "Invalid value for '--alpha': 'small' is not a valid float"),
-    (("--validate", "half"), "Invalid value for '--validate': 'half' is not a valid float"),
-    (("--offsets", "none"), "Invalid value for '--offsets'"),
+    (("--criterion", "r2"), "'--criterion': 'r2'"),
+    (("--alpha", "small"), "'--alpha': 'small'"),
+    (("--validate", "half"), "'--validate': 'half'"),
+    (("--offsets", "none"), "'--offsets'"),
     ((), "'--out'")])
 def test_bad_option_types_are_usage_errors(good_store, tmp_path, args, fragment):
     out = tmp_path / "models.json"
     argv = ("fit", good_store, *SMALL, *args) + (("--out", out) if args else ())
     r = gtawid(*argv)
-    assert failed_cleanly(r, out, fragment, usage=True), r.output
+    assert failed_cleanly(r, out, fragment), r.output           # one line, usage errors too
 
 
 def test_help_states_defaults():
@@ -180,9 +183,9 @@ def test_help_states_defaults():
 
 
 @pytest.mark.parametrize("value, fragment", [
-    ("", "--experiments must name at least one experiment"),
-    (" , ", "--experiments must name at least one experiment"),
-    ("1,1", "--experiments names '1' more than once")])
+    ("", "--experiments"),
+    (" , ", "--experiments"),
+    ("1,1", "'1'")])
 def test_experiments_option_must_name_distinct_experiments(value, fragment, good_store,
                                                            tmp_path):
     out = tmp_path / "m.json"

@@ -53,16 +53,32 @@ def option_cases():
                 yield name, p.name
 
 
-# Options with no default value whose help does not say so ("Default: none." as the other
-# commands write it).
-NO_DEFAULT_STATED: set[tuple[str, str]] = set()
+OPTION_CASES = sorted(option_cases())
 
 
-def _case(name, opt):
-    marks = ([pytest.mark.xfail(strict=True, reason="BUG: the option's help does not state "
-                                "its default (e.g. 'Default: none.')")]
-             if (name, opt) in NO_DEFAULT_STATED else [])
-    return pytest.param(name, opt, marks=marks, id=f"{name}--{opt}")
+def test_the_option_cases_cover_every_command_that_has_options():
+    """The parametrized check below cannot pass vacuously: it sees the known options."""
+    assert {("fit", "criterion"), ("excite", "kind"), ("rga", "level"),
+            ("simulate", "seed"), ("analyze", "plot_dir")} <= set(OPTION_CASES)
+    with_options = {name for name in COMMANDS
+                    if any(isinstance(p, click.Option) and not p.is_flag and not p.hidden
+                           for p in main.commands[name].params)}
+    assert {name for name, _ in OPTION_CASES} == with_options
+
+
+def test_a_help_without_its_default_is_caught():
+    """The check itself fails on an option whose help states no default."""
+    bad = click.Option(["--bad"], default=None, help="An option that says nothing more.")
+    cmd = click.Command("x", params=[bad])
+    ctx = click.Context(cmd, info_name="x")
+    assert not states_default(bad.get_help_record(ctx)[1])
+    good = click.Option(["--good"], default=3, show_default=True, help="Three.")
+    assert states_default(good.get_help_record(click.Context(click.Command(
+        "y", params=[good]), info_name="y"))[1])
+
+
+def states_default(text: str) -> bool:
+    return bool(re.search(r"\[default: [^]]+\]|Default: ", text))
 
 
 def normal(text: str) -> str:
@@ -79,21 +95,18 @@ def test_every_command_has_help(name):
     assert doc and normal(doc.split("\n\n")[0]) in normal(r.stdout)
 
 
-@pytest.mark.parametrize("name, opt", [_case(*c) for c in option_cases()])
+@pytest.mark.parametrize("name, opt", OPTION_CASES, ids=[f"{n}--{o}" for n, o in OPTION_CASES])
 def test_every_option_help_states_its_default(name, opt):
     cmd = main.commands[name]
     param = next(p for p in cmd.params if p.name == opt)
     ctx = click.Context(cmd, info_name=name, parent=click.Context(main, info_name="gtawid"))
     names, text = param.get_help_record(ctx)
-    assert re.search(r"\[default: [^]]+\]|Default: ", text), f"{names}: {text}"
+    assert states_default(text), f"{names}: {text}"
     assert normal(text) in normal(run(name, "--help").stdout)     # and --help shows it
 
 
 def test_every_command_is_in_the_readme():
-    readme = ROOT / "README.md"
-    if not readme.is_file():
-        pytest.skip("README.md does not exist yet")
-    text = readme.read_text()
+    text = (ROOT / "README.md").read_text()
     missing = [c for c in COMMANDS if not re.search(rf"gtawid {c}\b", text)]
     assert not missing, f"README.md does not name: {missing}"
 
@@ -101,15 +114,16 @@ def test_every_command_is_in_the_readme():
 def test_unknown_command_exits_2():
     r = run("frobnicate")
     assert r.exit_code == 2
-    assert "No such command 'frobnicate'" in r.stderr
+    assert "'frobnicate'" in r.stderr and len(r.stderr.splitlines()) == 1
     assert "Traceback" not in r.output
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["excite", "--kind", "foo"], "Invalid value for '--kind': 'foo' is not one of"),
-    (["excite", "--samples", "abc"], "'abc' is not a valid integer"),
-    (["fit"], "Missing argument 'STORE'"),
-    (["nosuch"], "No such command 'nosuch'")])
+    (["excite", "--kind", "foo"], "'--kind': 'foo'"),
+    (["excite", "--samples", "abc"], "'abc'"),
+    (["fit"], "'STORE'"),
+    (["--frob"], "'--frob'"),
+    (["nosuch"], "'nosuch'")])
 def test_usage_errors_are_one_line_with_exit_code_2(args, fragment):
     from click.testing import CliRunner
 

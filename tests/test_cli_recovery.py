@@ -40,24 +40,23 @@ def test_existing_out_needs_force_and_is_checked_first(tmp_path, monkeypatch):
     assert out.read_text() == "mine"
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["--seeds", "0"], "Invalid value for '--seeds'"),
-    (["--seeds", "x"], "Invalid value for '--seeds'"),
-    (["--max-order", "1.5"], "Invalid value for '--max-order'"),
+@pytest.mark.parametrize("args, facts", [
+    (["--seeds", "0"], ("'--seeds'", "0")),
+    (["--seeds", "x"], ("'--seeds'", "'x'")),
+    (["--max-order", "1.5"], ("'--max-order'", "'1.5'")),
 ])
-def test_bad_values_are_usage_errors(tmp_path, args, fragment):
+def test_bad_values_are_usage_errors(tmp_path, args, facts):
     r = run("recovery", *args, "--out", tmp_path / "r.md")
-    assert r.exit_code == 2
-    assert fragment in r.stderr and "Traceback" not in r.output
+    assert_user_error(r, *facts)
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["--max-delay", "-1"], "max_delay must be an int >= 0, got -1"),
-    (["--max-order", "0"], "max_order must be an int >= 1, got 0"),
-    (["--alpha", "2"], "alpha must be in (0, 1), got 2.0"),
+@pytest.mark.parametrize("args, facts", [
+    (["--max-delay", "-1"], ("max_delay", "-1")),
+    (["--max-order", "0"], ("max_order", "0")),
+    (["--alpha", "2"], ("alpha", "2.0")),
 ])
-def test_bad_grid_is_a_one_line_error(tmp_path, args, fragment):
+def test_bad_grid_is_a_one_line_error(tmp_path, args, facts):
     assert_user_error(run("recovery", "--seeds", 1, *args, "--out", tmp_path / "r.md"),
-                      fragment)
+                      *facts)
     assert list(tmp_path.iterdir()) == []

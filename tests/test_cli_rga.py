@@ -52,7 +52,7 @@ def test_bootstrap_and_out_file(case, tmp_path):
     store, models, _ = case
     out = tmp_path / "rga.json"
     args = ("rga", models, "--model", "2", "--bootstrap", "20", "--seed", "3",
-            "--store", store, "--format", "json", "--out", out)
+            store, "--format", "json", "--out", out)
     r = run(*args)
     assert r.exit_code == 0, r.output
     assert r.stdout == "" and r.stderr == f"wrote {out}\n"
@@ -65,24 +65,23 @@ def test_bootstrap_and_out_file(case, tmp_path):
     assert out.read_text() == before                   # same seed, same bytes
 
 
-@pytest.mark.parametrize("extra, fragment", [
-    (["--phi", "1,2;2,4"], "static gain matrix is singular (cond = "),
-    (["--phi", "1,2;x"], "--phi must be rows of equally many numbers"),
-    (["--phi", "1,2,3;4,5,6"], "--phi must have 2 columns"),
-    (["--level", "0"], "level must be a number in (0, 1), got 0.0"),
-    (["MODELS", "--model", "nope"], "--model 'nope' is not in the models file"),
-    (["MODELS", "--bootstrap", "5"], "--bootstrap needs --store"),
-    (["MODELS", "--bootstrap", "-1", "--store", "STORE"], "bootstrap must be an int >= 1"),
-    (["MODELS", "--bootstrap", "10", "--seed", "-1", "--store", "STORE"],
-     "--seed must be an int >= 0, got -1"),
-    (["P5"], "p5.json: models.general.outputs.depression.parameters: expected a list of "
-             "parameter names, got 5"),
-    ([], "give a models file (MODELS.json) or --phi"),
-    (["NOFILE"], "no such file"),
-    (["V2"], "format is 'gtawid.models/2', expected 'gtawid.models/1'"),
-    (["NOTJSON"], "not valid JSON"),
+@pytest.mark.parametrize("extra, facts", [
+    (["--phi", "1,2;2,4"], ("singular", "cond")),
+    (["--phi", "1,2;x"], ("--phi",)),
+    (["--phi", "1,2,3;4,5,6"], ("--phi", "2 columns")),
+    (["--level", "0"], ("level", "0.0")),
+    (["MODELS", "--model", "nope"], ("--model", "'nope'")),
+    (["MODELS", "--bootstrap", "5"], ("--bootstrap", "STORE")),
+    (["MODELS", "STORE", "--bootstrap", "-1"], ("bootstrap", "-1")),
+    (["MODELS", "--bootstrap", "-1", "--store", "STORE"], ("bootstrap", "-1")),
+    (["MODELS", "STORE", "--bootstrap", "10", "--seed", "-1"], ("--seed", "-1")),
+    (["P5"], ("p5.json", "models.general.outputs.depression.parameters", "5")),
+    ([], ("MODELS", "--phi")),
+    (["NOFILE"], ("none.json",)),
+    (["V2"], ("'gtawid.models/2'", "'gtawid.models/1'")),
+    (["NOTJSON"], ("bad.json", "JSON")),
 ])
-def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
+def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, facts):
     store, models, _ = case
     (tmp_path / "v2.json").write_text(json.dumps(
         {**json.loads(models.read_text()), "format": "gtawid.models/2"}))
@@ -97,7 +96,7 @@ def test_bad_input_exits_2_and_writes_nothing(case, tmp_path, extra, fragment):
     if "--level" in extra:
         extra = [models] + extra
     r = run("rga", *[subst.get(a, a) for a in extra], "--out", out)
-    assert_user_error(r, fragment)
+    assert_user_error(r, *facts)
     assert not out.exists()
 
 

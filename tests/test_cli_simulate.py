@@ -89,17 +89,17 @@ def test_append_and_force(tmp_path, design_store):
     assert [e.name for e in read_experiments(out)] == ["3"]
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (("--experiments", "7"), "experiments must be names from 1, 2, 3, 4, 5, 6; got '7'"),
-    (("--experiments", "x"), "got 'x'"),
-    (("--experiments", "1,1"), "'1'"),
-    (("--seed", "-1"), "seed must be an int >= 0, got -1"),
-    (("--excitation", "{tmp}/absent.h5"), "absent.h5: no such file"),
+@pytest.mark.parametrize("args, facts", [
+    (("--experiments", "7"), ("experiments", "'7'", "1, 2, 3, 4, 5, 6")),
+    (("--experiments", "x"), ("experiments", "'x'")),
+    (("--experiments", "1,1"), ("--experiments", "'1'")),
+    (("--seed", "-1"), ("seed", "-1")),
+    (("--excitation", "{tmp}/absent.h5"), ("absent.h5",)),
 ])
-def test_bad_input_exit_2_nothing_written(tmp_path, args, fragment):
+def test_bad_input_exit_2_nothing_written(tmp_path, args, facts):
     out = tmp_path / "s.h5"
     r = run("simulate", "--out", out, *(a.format(tmp=tmp_path) for a in args))
-    assert_user_error(r, fragment)
+    assert_user_error(r, *facts)
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 

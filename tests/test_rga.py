@@ -305,7 +305,7 @@ def test_run_rga_errors(tmp_path):
     store, models, _ = simulated_case(tmp_path)
     with pytest.raises(AnalysisError, match="--model 'nope' is not in the models file"):
         run_rga(models, model="nope")
-    with pytest.raises(AnalysisError, match="--bootstrap needs --store"):
+    with pytest.raises(AnalysisError, match="--bootstrap needs STORE"):
         run_rga(models, bootstrap=10)
     with pytest.raises(AnalysisError, match="give a models file"):
         run_rga(None)

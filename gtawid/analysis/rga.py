@@ -401,7 +401,7 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
     names = select_models(mset, model)
     params = read_parameter_covariances(models)
     if bootstrap and store is None:
-        raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
+        raise AnalysisError("--bootstrap needs STORE (the .h5 store) with the data the models "
                             "were fitted on")
     experiments = []
     if bootstrap:

@@ -87,6 +87,7 @@ def library_errors() -> Iterator[None]:
 
     Only :class:`~gtawid.errors.GtawidError` and :class:`OSError` are user errors; any
     other exception is a bug and passes through unchanged (a traceback, exit code 1).
+    With ``-vv`` a user error is logged first with its class and traceback.
     :class:`Group` applies this around every command; a command may also use it itself.
     """
     with warnings.catch_warnings():
@@ -95,8 +96,10 @@ def library_errors() -> Iterator[None]:
         try:
             yield
         except GtawidError as e:
+            log.debug("user error %s", type(e).__name__, exc_info=True)
             raise CliError(str(e)) from None
         except OSError as e:
+            log.debug("user error %s", type(e).__name__, exc_info=True)
             raise CliError(os_error_message(e)) from None
 
 
