@@ -134,3 +134,9 @@ def test_usage_errors_are_one_line_with_exit_code_2(args, fragment):
     assert r.exit_code == 2 and len(lines) == 1, r.output
     assert lines[0].startswith("Error: ") and fragment in lines[0]
     assert "--help')" in lines[0] and "Traceback" not in r.output
+
+
+def test_gtawid_alone_prints_the_help_not_a_one_line_error():
+    r = run()
+    assert r.stderr.startswith("Usage: ") and "\nCommands:\n" in r.stderr
+    assert not r.stderr.startswith("Error") and r.exit_code in (0, 2)

@@ -112,11 +112,15 @@ class OneLineUsageError(click.UsageError):
         click.echo(f"Error: {msg}{where}", err=True, file=file)
 
 
+# `gtawid` alone prints the help (click >= 8.2 raises it as a usage error, exit code 2)
+_HELP_AS_ERROR = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 @contextlib.contextmanager
 def _one_line_usage() -> Iterator[None]:
     try:
         yield
-    except OneLineUsageError:
+    except (OneLineUsageError, _HELP_AS_ERROR):
         raise
     except click.UsageError as e:
         raise OneLineUsageError(e.format_message(), e.ctx) from None
