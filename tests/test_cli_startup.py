@@ -2,7 +2,8 @@
 
 `gtawid --help` and `gtawid excite --help` start in a fraction of a second because the
 command modules import the library inside their functions; `gtawid fit` because the
-library imports pandas where it builds a frame and no longer imports statsmodels
+library imports pandas where it builds a frame and its Ljung-Box test needs neither
+statsmodels nor scipy
 (benchmarks/bench.py measures the times; here only what is imported is checked). Oracles:
 ``sys.modules`` of a fresh interpreter, and the library's own constants for the choices
 that the CLI spells out so as not to import them.
@@ -44,7 +45,7 @@ def test_help_imports_no_heavy_library(args):
     assert imported_after(code) == set()
 
 
-def test_fit_imports_neither_pandas_nor_statsmodels(tmp_path):
+def test_fit_imports_neither_scipy_pandas_nor_statsmodels(tmp_path):
     store, _, _ = simulated_case(tmp_path)
     code = ("from gtawid.cli import main\n"
             f"try:\n    main(['fit', {str(store)!r}, '--out', 'm.json', '--max-delay', '4', "
@@ -52,8 +53,8 @@ def test_fit_imports_neither_pandas_nor_statsmodels(tmp_path):
             "    assert not e.code, e.code")
     used = imported_after(code, cwd=tmp_path)
     assert (tmp_path / "m.json").is_file()
-    assert {"numpy", "scipy", "h5py"} <= used
-    assert not used & {"pandas", "statsmodels", "matplotlib", "dask"}
+    assert {"numpy", "h5py"} <= used
+    assert not used & {"scipy", "pandas", "statsmodels", "matplotlib", "dask"}
 
 
 def test_the_choices_the_cli_spells_out_are_the_librarys():

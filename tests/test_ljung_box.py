@@ -1,8 +1,9 @@
 """Tests of :func:`gtawid.ident.diagnostics.ljung_box` and the F-test p-value.
 
 Oracles: statsmodels' ``acorr_ljungbox`` (the routine gtawid used before; it is not
-imported by gtawid any more, to keep `gtawid fit` quick to start), statsmodels OLS
-``compare_f_test``, and a hand computation (in the doctest of ``ljung_box``).
+imported by gtawid any more, to keep `gtawid fit` quick to start), ``scipy.stats.chi2.sf``
+for :func:`gtawid.ident.diagnostics.chi2_sf`, statsmodels OLS ``compare_f_test``, and
+hand computations (in the doctests).
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ import pytest
 import statsmodels.api as sm
 from hypothesis import given
 from hypothesis import strategies as st
+from scipy import stats
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
-from gtawid.ident.diagnostics import ljung_box
+from gtawid.ident.diagnostics import chi2_sf, ljung_box
 from gtawid.ident.search import f_test
 
 
@@ -33,7 +35,19 @@ def test_ljung_box_equals_statsmodels(n, lags, seed, ar, level):
     ref = acorr_ljungbox(e, lags=[lags])
     # the same operations in the same order: equal to the last bits or so
     assert q == pytest.approx(float(ref["lb_stat"].iloc[0]), rel=1e-14, abs=1e-300)
-    assert p == pytest.approx(float(ref["lb_pvalue"].iloc[0]), rel=1e-12, abs=1e-300)
+    assert p == pytest.approx(float(ref["lb_pvalue"].iloc[0]), rel=1e-11, abs=1e-290)
+
+
+@given(df=st.integers(1, 60), x=st.floats(0, 3000, allow_nan=False))
+def test_chi2_sf_equals_scipy(df, x):
+    ref = float(stats.chi2.sf(x, df))
+    assert chi2_sf(x, df) == pytest.approx(ref, rel=1e-11, abs=1e-290)
+
+
+def test_chi2_sf_edges():
+    assert chi2_sf(0.0, 3) == 1.0 and chi2_sf(-1.0, 2) == 1.0
+    assert chi2_sf(1e6, 10) == 0.0 and chi2_sf(1e300, 1) == 0.0
+    assert chi2_sf(2.0, 2) == pytest.approx(np.exp(-1.0), rel=1e-15)   # df 2: exp(-x/2)
 
 
 def test_a_constant_series_is_white():

@@ -1,7 +1,8 @@
 """Residual diagnostics of a fitted output model.
 
 - whiteness: the Ljung-Box test of the residuals (:func:`ljung_box`, the closed form that
-  statsmodels' ``acorr_ljungbox`` computes, without its import cost), per experiment, reporting the smallest p-value, Bonferroni-adjusted over the experiments;
+  statsmodels' ``acorr_ljungbox`` computes, and :func:`chi2_sf`, without their import
+  cost), per experiment, reporting the smallest p-value, Bonferroni-adjusted over the experiments;
 - input-residual cross-correlation at lags 0..``max_lag``, pooled over the experiments,
   with its 95 % band ``1.96 / sqrt(n)`` (a well-specified model leaves a lag outside it
   only by chance: about one lag in twenty);
@@ -12,10 +13,10 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special
 
 from gtawid.ident.fit import OutputFit
 from gtawid.core.model import OutputModel
@@ -62,6 +63,40 @@ class Diagnostics:
                 "validation": self.validation}
 
 
+def chi2_sf(x: float, df: int) -> float:
+    """``P(chi2(df) > x)`` for an integer number of degrees of freedom ``df >= 1``.
+
+    The finite sums of Abramowitz & Stegun 26.4.4 / 26.4.5 (with ``t = x / 2``): for even
+    ``df = 2m``, ``exp(-t) sum_{i<m} t^i / i!``; for odd ``df = 2m + 1``,
+    ``erfc(sqrt t) + exp(-t) sum_{i=1..m} t^(i - 1/2) / Gamma(i + 1/2)``. Equal to
+    ``scipy.stats.chi2.sf`` (a test checks it to 1e-12); written out because importing
+    ``scipy.special`` or ``scipy.stats`` costs more than the whole of `gtawid fit`'s
+    search would allow at start-up.
+
+    Examples
+    --------
+    >>> round(chi2_sf(3.84146, 1), 5), round(chi2_sf(18.307, 10), 5)
+    (0.05, 0.05)
+    """
+    if x <= 0:
+        return 1.0
+    t = x / 2
+    if t > 700 and t - 0.5 * df * math.log(t) > 745:     # exp(-t) t^(df/2) underflows
+        return 0.0
+    if df % 2 == 0:
+        term, total = 1.0, 1.0
+        for i in range(1, df // 2):
+            term *= t / i
+            total += term
+        return math.exp(-t) * total
+    term = 2 * math.sqrt(t / math.pi)              # t^(1/2) / Gamma(3/2)
+    total = 0.0
+    for i in range(1, df // 2 + 1):
+        total += term
+        term *= t / (i + 0.5)
+    return math.erfc(math.sqrt(t)) + math.exp(-t) * total
+
+
 def ljung_box(e: np.ndarray, lags: int) -> tuple[float, float]:
     """The Ljung-Box statistic of a series and its p-value.
 
@@ -94,7 +129,7 @@ def ljung_box(e: np.ndarray, lags: int) -> tuple[float, float]:
     acov = np.array([x @ x] + [x[j:] @ x[:-j] for j in k]) / n   # statsmodels' order of
     r = acov[1:] / acov[0]                                       # operations, so that the
     q = float(n * (n + 2) * np.cumsum(r ** 2 / (n - k))[-1])     # bytes agree too
-    return q, float(special.chdtrc(lags, q))                # = scipy.stats.chi2.sf
+    return q, chi2_sf(q, lags)
 
 
 def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],

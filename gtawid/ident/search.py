@@ -43,7 +43,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
-from scipy import special
 
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.ident.fit import OFFSETS, target
@@ -365,6 +364,8 @@ def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
     df1, df2 = p_large - p_small, n - p_large
     if df1 <= 0 or df2 <= 0:
         raise ValueError(f"not a nested pair: p {p_small} -> {p_large} with n {n}")
+    from scipy import special      # here, not at import: only the ftest criterion needs it
+
     f = ((rss_small - rss_large) / rss_large) * (df2 / df1)
     return float(f), float(special.fdtrc(df1, df2, f))     # = scipy.stats.f.sf
 
