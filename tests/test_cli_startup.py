@@ -70,3 +70,30 @@ def test_the_choices_the_cli_spells_out_are_the_librarys():
     assert simulate.PLANTS == ma_plant.PLANTS
     assert load.CSV_COLUMNS == logs.CSV_COLUMNS
     assert cli.FORMATS == tables.FORMATS
+
+
+@pytest.mark.parametrize("fmt", ["text", "md", "csv", "latex"])
+def test_rows_render_as_their_dataframe_does(fmt):
+    """`fit` prints its table from row dicts; the bytes are those of the frame."""
+    import numpy as np
+    import pandas as pd
+
+    from gtawid.report.tables import render
+
+    rows = [{"model": "1", "delay": 4, "gain": 0.28151, "b0": 7.98, "ok": True},
+            {"model": "general", "delay": 13, "gain": -0.4, "b0": np.nan, "ok": False}]
+    assert render(rows, fmt) == render(pd.DataFrame(rows), fmt)
+
+
+def test_top_rows_are_the_stable_ranking():
+    """SearchResult.top picks by partition; the oracle is a full stable argsort."""
+    import numpy as np
+
+    from gtawid.ident.search import smallest
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        v = rng.integers(0, 30, size=rng.integers(1, 400)).astype(float)   # many ties
+        v[rng.random(v.size) < 0.05] = np.nan
+        k = int(rng.integers(1, 15))
+        assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])

@@ -16,12 +16,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    from typing import TypeAlias
+
     import pandas as pd
 
-FORMATS = ("text", "md", "csv", "latex")
+    Table: TypeAlias = "pd.DataFrame | Sequence[Mapping[str, object]]"
+    """A table: a DataFrame, or rows as mappings with the same keys (the columns)."""
 
-Table = "pd.DataFrame | Sequence[Mapping[str, object]]"
-"""A table: a DataFrame, or rows as mappings with the same keys (the columns) in order."""
+FORMATS = ("text", "md", "csv", "latex")
 
 
 def format_value(x: object, digits: int = 4) -> str:
