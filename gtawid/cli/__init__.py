@@ -1,9 +1,20 @@
 """The ``gtawid`` command line: a click group whose commands are thin library calls.
 
 Each command module in this package parses options, makes one library call and prints or
-writes the result. Library errors (:class:`gtawid.errors.GtawidError`) become one line on
-standard error and exit code 2 through :func:`library_errors`; warnings of class
-:class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
+writes the result; a new module ``gtawid/cli/foo.py`` that does ``@main.command()`` is
+registered by itself. The boundary between the user and the library is here, in one
+place (:class:`Group`, around every command):
+
+- a library error (:class:`gtawid.errors.GtawidError`) or an operating-system error
+  (:class:`OSError`, e.g. a full disk) is one line, ``Error: <message>``, exit code 2;
+- a usage error (a bad option value, a missing argument) is one line too, exit code 2;
+- anything else is a bug and surfaces as a traceback, exit code 1;
+- warnings of class :class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
+
+Results go to standard output; status lines (``wrote x``) go to standard error through
+:func:`status`, which ``-q`` silences; ``-v`` / ``-vv`` show the library's log at INFO /
+DEBUG. Command modules import the library inside their functions, so that ``gtawid
+--help`` starts without numpy, pandas, scipy or h5py.
 """
 
 from __future__ import annotations
@@ -17,15 +28,32 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import contextlib  # noqa: E402
+import json  # noqa: E402
 import logging  # noqa: E402
-import sys  # noqa: E402
-import warnings
-from collections.abc import Iterator
+import math  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
 
 import click  # noqa: E402
 
-from gtawid import __version__
-from gtawid.errors import GtawidError, GtawidWarning
+from gtawid import __version__  # noqa: E402
+from gtawid.errors import GtawidError, GtawidWarning  # noqa: E402
+
+log = logging.getLogger("gtawid")
+
+PAPER = "experiments/paper1996.toml"
+"""The paper's constants (operating point, permitted range, period, Table 1 and 2)."""
+
+FORMATS = ("text", "md", "csv", "latex")
+"""The table renderings (:data:`gtawid.report.tables.FORMATS`, kept here so that parsing
+options imports no pandas; a test checks they agree)."""
+
+TABLE_FORMATS = FORMATS + ("json",)
+"""``--format`` of a command that prints a table: a rendering, or the rows as JSON."""
+
+REPORT_FORMATS = ("text", "md", "json")
+"""``--format`` of a command that prints a report (text and Markdown, or its JSON)."""
 
 
 class CliError(click.ClickException):
@@ -34,30 +62,116 @@ class CliError(click.ClickException):
     exit_code = 2
 
 
+def os_error_message(err: OSError) -> str:
+    """``<path>: [Errno N] <cause>`` for an OSError that names a path, else ``str(err)``.
+
+    >>> os_error_message(OSError(28, "No space left on device", "out.json"))
+    'out.json: [Errno 28] No space left on device'
+    >>> os_error_message(FileNotFoundError(2, "No such file or directory", "a", None, "b"))
+    'a -> b: [Errno 2] No such file or directory'
+    """
+    if err.filename is None:
+        return str(err)
+    where = str(err.filename) + ("" if err.filename2 is None else f" -> {err.filename2}")
+    cause = err.strerror if err.errno is None else f"[Errno {err.errno}] {err.strerror}"
+    return f"{where}: {cause}"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
 @contextlib.contextmanager
 def library_errors() -> Iterator[None]:
-    """Turn library errors into :class:`CliError` and warnings into stderr lines."""
-    def show(message, category, filename, lineno, file=None, line=None):
-        click.echo(f"warning: {message}", err=True)
+    """Turn library and OS errors into :class:`CliError`, warnings into stderr lines.
 
-    old = warnings.showwarning
-    warnings.showwarning = show
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("always", GtawidWarning)
-            warnings.showwarning = show
+    Only :class:`~gtawid.errors.GtawidError` and :class:`OSError` are user errors; any
+    other exception is a bug and passes through unchanged (a traceback, exit code 1).
+    With ``-vv`` a user error is logged first with its class and traceback.
+    :class:`Group` applies this around every command; a command may also use it itself.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", GtawidWarning)
+        warnings.showwarning = _show_warning
+        try:
             yield
-    except GtawidError as e:
-        raise CliError(str(e)) from None
-    except (OSError, ValueError) as e:  # file system or validation errors from libraries
-        raise CliError(f"{type(e).__name__}: {e}") from None
-    finally:
-        warnings.showwarning = old
+        except GtawidError as e:
+            log.debug("user error %s", type(e).__name__, exc_info=True)
+            raise CliError(str(e)) from None
+        except OSError as e:
+            log.debug("user error %s", type(e).__name__, exc_info=True)
+            raise CliError(os_error_message(e)) from None
+
+
+class OneLineUsageError(click.UsageError):
+    """A usage error shown as one line, ``Error: <message> (see 'CMD --help')``."""
+
+    def show(self, file=None) -> None:
+        where = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
+        msg = " ".join(self.format_message().split())
+        click.echo(f"Error: {msg}{where}", err=True, file=file)
+
+
+# `gtawid` alone prints the help (click >= 8.2 raises it as a usage error, exit code 2)
+_HELP_AS_ERROR = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
+@contextlib.contextmanager
+def _one_line_usage() -> Iterator[None]:
+    try:
+        yield
+    except (OneLineUsageError, _HELP_AS_ERROR):
+        raise
+    except click.UsageError as e:
+        raise OneLineUsageError(e.format_message(), e.ctx) from None
+
+
+class Group(click.Group):
+    """The ``gtawid`` group: one-line usage errors, and the error boundary of
+    :func:`library_errors` around every command."""
+
+    def make_context(self, *args, **kwargs) -> click.Context:
+        with _one_line_usage():                 # errors in the group's own options
+            return super().make_context(*args, **kwargs)
+
+    def invoke(self, ctx: click.Context):
+        start = time.perf_counter()
+        with _one_line_usage(), library_errors():    # a command's parsing and its run
+            rv = super().invoke(ctx)
+        log.debug("%s: %.3f s", ctx.invoked_subcommand, time.perf_counter() - start)
+        return rv
+
+
+def status(message: str) -> None:
+    """Print a status line (``wrote x``) on standard error, unless ``gtawid -q``."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is None or not ctx.find_root().meta.get("gtawid.quiet", False):
+        click.echo(message, err=True)
+
+
+def emit(text: str, out: str | None, force: bool) -> None:
+    """Print ``text`` on standard output, or write it to ``out`` (atomically, never over
+    a file without ``force``) and say so in a status line."""
+    if out is None:
+        click.echo(text, nl=False)
+        return
+    from gtawid.io.files import write_text
+
+    with library_errors():
+        write_text(out, text, force)
+    status(f"wrote {out}")
+
+
+class _EchoHandler(logging.Handler):
+    """Log records as lines on the current standard error (click's, so tests see them)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        click.echo(self.format(record), err=True)
 
 
 def experiment_names(value: str | None) -> list[str] | None:
-    """The names of an ``--experiments A,B,...`` option (None: all of the store)."""
-    if value is None:
+    """The names of an ``--experiments A,B,...`` option (None or ``all``: all of the store)."""
+    if value is None or value.strip() == "all":
         return None
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
@@ -66,6 +180,85 @@ def experiment_names(value: str | None) -> list[str] | None:
     if dup:
         raise CliError(f"--experiments names {', '.join(map(repr, dup))} more than once")
     return names
+
+
+def experiments_option(what: str = "Comma-separated experiment names"):
+    """The ``--experiments A,B,...`` option (parsed by :func:`experiment_names`)."""
+    return click.option("--experiments", default=None, metavar="A,B,...",
+                        help=f"{what}. Default: all, in store order.")
+
+
+def out_option(what: str, required: bool = False, **path):
+    """The ``-o/--out`` option: the file (or folder) a command writes."""
+    more = " (required)." if required else ". Default: none (print only)."
+    return click.option("-o", "--out", required=required, type=click.Path(**path),
+                        help=what + more)
+
+
+def hidden_alias(name: str, of: str):
+    """An old spelling ``name`` of option ``of`` (e.g. ``--store`` of STORE), still
+    accepted but not shown in --help: scripts that use it keep working."""
+    dest = name.lstrip("-").replace("-", "_") + "_alias"
+    return click.option(name, dest, default=None, hidden=True,
+                        help=f"Old spelling of {of}.")
+
+
+def either(value, alias, name: str, alias_name: str):
+    """``value`` or its old spelling ``alias``; both given and different is an error."""
+    if alias is not None and value is not None and str(alias) != str(value):
+        raise CliError(f"{name} {value!r} and {alias_name} {alias!r} disagree: give one")
+    return value if value is not None else alias
+
+
+def model_option(func):
+    """The ``--model`` option: which model of a models.json (default ``general``)."""
+    return click.option("--model", "model_name", default="general", show_default=True,
+                        help="Model of MODELS.json: general (the pooled model), an "
+                             "experiment's name, or all (every model, in file order).")(func)
+
+
+def format_option(choices: tuple[str, ...] = TABLE_FORMATS, default: str = "text"):
+    """The ``--format`` option of what a command prints on standard output."""
+    return click.option("--format", "fmt", type=click.Choice(choices), default=default,
+                        show_default=True,
+                        help="Output format: " + ", ".join(_FORMAT_HELP[c] for c in choices)
+                             + ".")
+
+
+_FORMAT_HELP = {"text": "text (aligned columns)", "md": "md (Markdown)",
+                "csv": "csv", "latex": "latex (a booktabs table)",
+                "json": "json (the same values, machine-readable)"}
+
+
+def _plain(obj):
+    """``obj`` with NaN as None and numpy scalars as Python numbers (for JSON)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else obj
+    return obj
+
+
+def to_json(obj) -> str:
+    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises)."""
+    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+
+
+def print_table(table, fmt: str, as_json=None) -> None:
+    """Print a table (a DataFrame or a list of row dicts) as ``fmt``; for ``json`` print
+    ``as_json`` if given (a result's ``to_dict()``), else the rows."""
+    if fmt == "json":
+        if as_json is None:
+            as_json = table if isinstance(table, list) else table.to_dict(orient="records")
+        click.echo(to_json(as_json), nl=False)
+        return
+    from gtawid.report.tables import render
+
+    click.echo(render(table, fmt), nl=False)
 
 
 def store_write_options(func):
@@ -87,36 +280,17 @@ def grid_options(func):
                         help="Largest delay d per input channel, samples.")(func)
 
 
-class OneLineErrors(click.Group):
-    """A click group whose usage errors are one line too (``Error: ...``, exit code 2)."""
-
-    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
-             **extra):
-        if not standalone_mode:
-            return super().main(args, prog_name, complete_var, False, **extra)
-        try:
-            rv = super().main(args, prog_name, complete_var, False, **extra)
-        except click.UsageError as e:
-            where = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
-            msg = " ".join(e.format_message().split())
-            click.echo(f"Error: {msg}{where}", err=True)
-            sys.exit(e.exit_code)
-        except click.ClickException as e:
-            e.show()
-            sys.exit(e.exit_code)
-        except click.Abort:
-            click.echo("Aborted!", err=True)
-            sys.exit(1)
-        sys.exit(rv if isinstance(rv, int) else 0)
-
-
-@click.group(cls=OneLineErrors,
+@click.group(cls=Group,
              context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
 @click.version_option(__version__, prog_name="gtawid")
-@click.option("-v", "--verbose", count=True, help="More log output (repeat for debug).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors and the results.")
-def main(verbose: int, quiet: bool) -> None:
+@click.option("-v", "--verbose", count=True,
+              help="Show the library's log: -v at INFO (what each step chose), -vv at DEBUG.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No status lines (wrote ..., timings); results, warnings and errors "
+                   "still print.")
+@click.pass_context
+def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Dynamic identification of the GTAW process (Zhang, Kovacevic & Wu 1996).
 
     Inputs are welding current (A) and arc length (mm); outputs weld depression
@@ -131,10 +305,20 @@ def main(verbose: int, quiet: bool) -> None:
       gtawid rga models.json                  static gains, relative gains, pairing
       gtawid analyze models.json              inertia, delays, zeros, MA vs ARX
     """
-    level = logging.WARNING if quiet else (logging.INFO if verbose == 1 else
-                                           logging.DEBUG if verbose > 1 else logging.WARNING)
-    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
-    logging.getLogger("gtawid").setLevel(level)
+    ctx.meta["gtawid.quiet"] = quiet
+    level = (logging.WARNING, logging.INFO)[verbose] if verbose < 2 else logging.DEBUG
+    handler = _EchoHandler()
+    handler.setFormatter(logging.Formatter(
+        "%(message)s" if verbose < 2 else "%(levelname)s %(name)s: %(message)s"))
+    old_level = log.level
+    log.addHandler(handler)
+    log.setLevel(level)
+
+    def restore() -> None:                  # a process may run several commands (tests)
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+
+    ctx.call_on_close(restore)
 
 
 def _register() -> None:

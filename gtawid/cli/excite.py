@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
-from gtawid import workflows
-from gtawid.sim.excitation import KINDS
-from gtawid.report.tables import render
+from gtawid.cli import PAPER, library_errors, main, status
 
-PAPER = "experiments/paper1996.toml"
+KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test checks)
 
 
 @main.command()
@@ -35,7 +32,7 @@ PAPER = "experiments/paper1996.toml"
               help="Lags -N..N (samples) at which --max-xcorr is checked.")
 @click.option("--max-draws", type=int, default=1000, show_default=True,
               help="Draws tried before giving up on --max-xcorr.")
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="HDF5 store to write the design into (outputs unmeasured). Default: none.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None,
               help="CSV to write: t (s), current (A), arc_length (mm), absolute, full "
@@ -69,6 +66,9 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
       gtawid excite --kind prbs --seed 3 --csv prbs.csv --plot prbs.png
       gtawid excite --out store.h5 --name design1
     """
+    from gtawid import workflows
+    from gtawid.report.tables import render
+
     with library_errors():
         done = workflows.excite(
             kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,
@@ -82,4 +82,4 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
                f"{spec.max_xcorr:g}); joint PE order {exc.pe_order['joint']} (checked "
                f"to {exc.pe_max_order}); {exc.draws} draw(s)")
     for path in done.files:
-        click.echo(f"wrote {path}")
+        status(f"wrote {path}")

@@ -4,21 +4,20 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
-from gtawid.io.store import store_info
-from gtawid.report.tables import FORMATS, render
+from gtawid.cli import format_option, library_errors, main, print_table
 
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="text",
-              show_default=True, help="Table format.")
+@format_option()
 def info(store: str, fmt: str) -> None:
     """List the experiments of STORE: one row per experiment.
 
     Columns: name, samples, period (s), measured (samples with every output measured),
     condition (key=value) and source (the CSV it came from, or "simulated").
     """
+    from gtawid.io.store import store_info
+
     with library_errors():
         result = store_info(store)
-    click.echo(render(result.to_frame(), fmt), nl=False)
+    print_table(result.to_frame(), fmt, as_json=result.to_dict())

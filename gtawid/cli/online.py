@@ -8,7 +8,6 @@ from pathlib import Path
 
 import click
 
-from gtawid import workflows
 from gtawid.cli import CliError, experiment_names, library_errors, main
 
 
@@ -41,6 +40,8 @@ def _json_line(fs) -> str:
 
 
 def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
+    from gtawid import workflows
+
     name = "<stdin>" if source == "-" else source
     try:
         handle = sys.stdin if source == "-" else open(source, encoding="utf-8-sig")
@@ -123,6 +124,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
       gtawid online store.h5 --models models.json --out online.h5 --plot figures
       tail -f weld.csv | gtawid online --models models.json --follow -
     """
+    from gtawid import workflows
     from gtawid.online.realtime import OnlineSettings
 
     with library_errors():

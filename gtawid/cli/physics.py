@@ -7,7 +7,6 @@ import json
 import click
 
 from gtawid.cli import library_errors, main
-from gtawid import workflows
 
 
 @main.command("physics")
@@ -38,6 +37,8 @@ def physics(store: str, models: str, out: str | None, plot: str | None,
       gtawid fit p.h5 --out pm.json
       gtawid physics p.h5 --models pm.json --out physics.md
     """
+    from gtawid import workflows
+
     with library_errors():
         done = workflows.physics_study(store, models, out=out, plot=plot,
                                        params=physics_params, force=force)

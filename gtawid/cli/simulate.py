@@ -4,21 +4,17 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import CliError, library_errors, main, store_write_options
-from gtawid import workflows
-from gtawid.sim.ma_plant import PLANTS, summary_frame
-from gtawid.io.store import UNITS
+from gtawid.cli import (PAPER, CliError, experiment_names, experiments_option,
+                        library_errors, main, out_option, store_write_options)
 
-PAPER = "experiments/paper1996.toml"
+PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
 
 
 @main.command()
-@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="The HDF5 store to write (required).")
+@out_option("The HDF5 store to write", required=True, dir_okay=False)
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the noise and of the designed excitation.")
-@click.option("--experiments", default="all", show_default=True, metavar="LIST",
-              help="Comma-separated Table 1 experiments to emulate, e.g. 1,4.")
+@experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
 @click.option("--plant", type=click.Choice(PLANTS + ("physics",)), default="individual",
               show_default=True,
               help="Each experiment's Table 2 model, the general model (Eq. 8) with its "
@@ -46,7 +42,7 @@ PAPER = "experiments/paper1996.toml"
                    "(its experiment 'excitation', else the first) or a .csv with columns "
                    "t, current, arc_length (as gtawid excite --csv writes it).")
 @store_write_options
-def simulate(out: str, seed: int, experiments: str, plant: str, condition: str | None,
+def simulate(out: str, seed: int, experiments: str | None, plant: str, condition: str | None,
              disturbance: tuple[str, ...], physics_params: str | None, no_seam: bool,
              noiseless: bool, excitation: str | None, append: bool, force: bool) -> None:
     """Emulate the welds of Table 1 and write them to a store (Section 8.2).
@@ -62,10 +58,14 @@ def simulate(out: str, seed: int, experiments: str, plant: str, condition: str |
       gtawid excite --csv design.csv && gtawid simulate --excitation design.csv --out s.h5
       gtawid simulate --plant physics --condition 1,3 --disturbance tip_angle=45 --out p.h5
     """
-    names = None if experiments.strip() == "all" else experiments.split(",")
+    from gtawid import workflows
+    from gtawid.io.store import UNITS
+    from gtawid.sim.ma_plant import summary_frame
+
+    names = experiment_names(experiments)
     with library_errors():
         if plant == "physics":
-            conditions = names if condition is None else condition.split(",")
+            conditions = names if condition is None else experiment_names(condition)
             done = workflows.simulate_physics(
                 out, excitation=excitation, seed=seed, conditions=conditions,
                 disturbances=_disturbances(disturbance), params=physics_params,

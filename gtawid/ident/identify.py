@@ -21,9 +21,9 @@ import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
@@ -33,6 +33,9 @@ from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
 from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
+    import pandas as pd
 
 GENERAL = "general"
 
@@ -175,6 +178,8 @@ class Identification:
                 if dg.validation is not None:
                     row["validation_rms"] = dg.validation["rms"][0]
                 rows.append(row)
+        import pandas as pd
+
         return pd.DataFrame(rows)
 
     def to_markdown(self, top: int = 5) -> str:
@@ -201,6 +206,12 @@ class Identification:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per model, output and input channel."""
+        import pandas as pd
+
+        return pd.DataFrame(self.to_rows())
+
+    def to_rows(self) -> list[dict]:
+        """The rows of :meth:`to_frame` as dicts (without importing pandas)."""
         rows = []
         for name, m in self.models.items():
             for out, r in m.outputs.items():
@@ -212,7 +223,7 @@ class Identification:
                                  "b0": icpt if not isinstance(icpt, dict) else np.nan,
                                  "sigma": r.fit.sigma, "n_samples": r.fit.n_samples,
                                  "lb_pvalue": r.diagnostics.ljung_box_pvalue})
-        return pd.DataFrame(rows)
+        return rows
 
 
 def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment, np.ndarray]:
@@ -225,6 +236,13 @@ def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment,
     return train, np.arange(cut, exp.n)
 
 
+def held_rows(exp: Experiment, held: np.ndarray, output: str, max_lag: int) -> np.ndarray:
+    """The held-out samples of ``exp`` on which ``output`` is validated: measured, and at
+    least ``max_lag`` samples into the record (so that every lag is known)."""
+    j = exp.output_names.index(output)
+    return held[(held >= max_lag) & exp.measured[j, held]]
+
+
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
     data = stack(experiments, output, settings.grid.max_lag)
@@ -234,9 +252,7 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
                      criterion=settings.criterion)
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
-        j = full[0].output_names.index(output)
-        rows = {e.name: k[(k >= settings.grid.max_lag) & e.measured[j, k]]
-                for e in full for k in [held[e.name]]}
+        rows = {e.name: held_rows(e, held[e.name], output, settings.grid.max_lag) for e in full}
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
     return OutputResult(search=res, fit=fit, diagnostics=diag)
@@ -301,6 +317,13 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     split = [training_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
+    for e in experiments if settings.validate is not None else ():
+        for o in outputs:
+            if held_rows(e, held[e.name], o, settings.grid.max_lag).size == 0:
+                raise SearchError(f"validate {settings.validate:g} holds out no measured "
+                                  f"sample of output {o!r} in experiment {e.name!r} "
+                                  f"({held[e.name].size} of its {e.n} samples held out); "
+                                  "hold out a larger fraction")
     individual = [([e], o, settings, "joint", None, [f], held)
                   for e, f in zip(train, experiments) for o in outputs]
     pooled = [(train, o, settings, settings.offsets, None, experiments, held)

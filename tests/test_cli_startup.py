@@ -1,0 +1,99 @@
+"""Start-up of the command line: what importing it and running `fit` pull in.
+
+`gtawid --help` and `gtawid excite --help` start in a fraction of a second because the
+command modules import the library inside their functions; `gtawid fit` because the
+library imports pandas where it builds a frame and its Ljung-Box test needs neither
+statsmodels nor scipy
+(benchmarks/bench.py measures the times; here only what is imported is checked). Oracles:
+``sys.modules`` of a fresh interpreter, and the library's own constants for the choices
+that the CLI spells out so as not to import them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import simulated_case
+
+ROOT = Path(__file__).resolve().parent.parent
+HEAVY = ("numpy", "scipy", "pandas", "statsmodels", "h5py", "matplotlib", "dask")
+
+
+def imported_after(code: str, cwd: Path = ROOT) -> set[str]:
+    """The top-level packages of HEAVY in ``sys.modules`` after ``code`` runs afresh."""
+    probe = (f"{code}\nimport json, sys\n"
+             f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & "
+             f"set({list(HEAVY)!r}))))")
+    p = subprocess.run([sys.executable, "-c", probe], cwd=cwd, capture_output=True,
+                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
+    return set(json.loads(p.stdout.strip().splitlines()[-1]))
+
+
+def test_importing_the_cli_imports_no_heavy_library():
+    assert imported_after("import gtawid.cli") == set()
+
+
+@pytest.mark.parametrize("args", [["--help"], ["excite", "--help"], ["fit", "--help"]])
+def test_help_imports_no_heavy_library(args):
+    code = ("from gtawid.cli import main\n"
+            f"try:\n    main({args!r}, prog_name='gtawid')\nexcept SystemExit:\n    pass")
+    assert imported_after(code) == set()
+
+
+def test_fit_imports_neither_scipy_pandas_nor_statsmodels(tmp_path):
+    store, _, _ = simulated_case(tmp_path)
+    code = ("from gtawid.cli import main\n"
+            f"try:\n    main(['fit', {str(store)!r}, '--out', 'm.json', '--max-delay', '4', "
+            "'--max-order', '3'], prog_name='gtawid')\nexcept SystemExit as e:\n"
+            "    assert not e.code, e.code")
+    used = imported_after(code, cwd=tmp_path)
+    assert (tmp_path / "m.json").is_file()
+    assert {"numpy", "h5py"} <= used
+    assert not used & {"scipy", "pandas", "statsmodels", "matplotlib", "dask"}
+
+
+def test_the_choices_the_cli_spells_out_are_the_librarys():
+    from gtawid import cli
+    from gtawid.cli import excite, fit, load, simulate
+    from gtawid.ident import search
+    from gtawid.io import logs
+    from gtawid.report import tables
+    from gtawid.sim import excitation, ma_plant
+
+    assert excite.KINDS == excitation.KINDS
+    assert (fit.CRITERIA, fit.DEFAULT_CRITERION) == (search.CRITERIA, search.DEFAULT_CRITERION)
+    assert simulate.PLANTS == ma_plant.PLANTS
+    assert load.CSV_COLUMNS == logs.CSV_COLUMNS
+    assert cli.FORMATS == tables.FORMATS
+
+
+@pytest.mark.parametrize("fmt", ["text", "md", "csv", "latex"])
+def test_rows_render_as_their_dataframe_does(fmt):
+    """`fit` prints its table from row dicts; the bytes are those of the frame."""
+    import numpy as np
+    import pandas as pd
+
+    from gtawid.report.tables import render
+
+    rows = [{"model": "1", "delay": 4, "gain": 0.28151, "b0": 7.98, "ok": True},
+            {"model": "general", "delay": 13, "gain": -0.4, "b0": np.nan, "ok": False}]
+    assert render(rows, fmt) == render(pd.DataFrame(rows), fmt)
+
+
+def test_top_rows_are_the_stable_ranking():
+    """SearchResult.top picks by partition; the oracle is a full stable argsort."""
+    import numpy as np
+
+    from gtawid.ident.search import smallest
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        v = rng.integers(0, 30, size=rng.integers(1, 400)).astype(float)   # many ties
+        v[rng.random(v.size) < 0.05] = np.nan
+        k = int(rng.integers(1, 15))
+        assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])
