@@ -1,5 +1,7 @@
 """The paper as data: ``experiments/paper1996.toml`` loaded into typed, frozen dataclasses.
 
+An installed package reads the copy shipped as package data (:data:`DEFAULT_PATH`).
+
 Zhang, Kovacevic & Wu (1996) print the process constants (Sections 2 and 4), the six
 welding conditions (Table 1), the twelve individual subsystem models (Table 2), the general
 model (Eq. 8) and the static and relative gain matrices (Section 7). The TOML keeps every
@@ -32,8 +34,25 @@ from gtawid.errors import DataFileError
 from gtawid.core.model import Channel, MAModel, OutputModel
 
 PAPER_FORMAT = "gtawid.paper/1"
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
-"""The paper's TOML, located relative to the package."""
+
+
+def _default_path() -> Path:
+    """The paper's TOML: package data of an installed wheel, else the checkout's file.
+
+    A wheel or sdist carries ``experiments/paper1996.toml`` as ``gtawid/data/paper1996.toml``
+    (``setup.py`` maps it there at build time); an editable install or a plain checkout
+    reads the one source, ``experiments/paper1996.toml``, beside the package.
+    """
+    from importlib.resources import files
+
+    packaged = files("gtawid") / "data" / "paper1996.toml"
+    if packaged.is_file():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
+
+
+DEFAULT_PATH = _default_path()
+"""The paper's TOML read by :func:`load_paper` when no path is given."""
 
 
 class _Fields:

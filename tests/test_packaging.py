@@ -1,0 +1,81 @@
+"""A wheel built from the checkout carries the paper's TOML and works outside the checkout.
+
+The oracle is the wheel itself: its zip listing must hold ``gtawid/data/paper1996.toml``
+with the bytes of ``experiments/paper1996.toml``, and the package installed from it
+(``pip install --no-deps --target``), run from an empty folder with nothing of the
+checkout on the path, must find that file through :mod:`importlib.resources` and run a
+command that needs it. The build runs without network (``--no-isolation``), so it needs
+the ``build`` frontend and ``setuptools>=77`` of the ``test`` extra; it is skipped without.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _build_backend_missing() -> str | None:
+    try:
+        metadata.version("build")
+        major = int(metadata.version("setuptools").split(".")[0])
+    except metadata.PackageNotFoundError as e:
+        return f"needs {e.name} (pip install -e '.[test]')"
+    return None if major >= 77 else "needs setuptools>=77 (pip install -e '.[test]')"
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    why = _build_backend_missing()
+    if why:
+        pytest.skip(why)
+    src = tmp_path_factory.mktemp("src")  # a copy: the build leaves build/ and egg-info
+    for name in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    for name in ("gtawid", "experiments"):
+        shutil.copytree(ROOT / name, src / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.h5"))
+    dist = tmp_path_factory.mktemp("dist")
+    done = subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation",
+                           "--outdir", str(dist), str(src)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    (whl,) = dist.glob("gtawid-*.whl")
+    return whl
+
+
+def test_wheel_carries_the_paper_toml(wheel):
+    with zipfile.ZipFile(wheel) as z:
+        shipped = z.read("gtawid/data/paper1996.toml")
+    assert shipped == (ROOT / "experiments" / "paper1996.toml").read_bytes()
+
+
+def test_installed_wheel_finds_it_from_any_folder(wheel, tmp_path):
+    site, cwd = tmp_path / "site", tmp_path / "empty"
+    cwd.mkdir()
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-compile", "--target", str(site), str(wheel)], check=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(site)
+    code = ("import gtawid, importlib.resources as r; from gtawid.io.paper import "
+            "DEFAULT_PATH, load_paper; f = r.files('gtawid') / 'data' / 'paper1996.toml';"
+            " print(gtawid.__file__); print(DEFAULT_PATH); print(f.is_file());"
+            " print(dict(load_paper().operating_point))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env,
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    assert Path(out[0]).is_relative_to(site)  # the installed copy, not the checkout
+    assert Path(out[1]) == site / "gtawid" / "data" / "paper1996.toml"
+    assert out[2:] == ["True", "{'current': 120.0, 'arc_length': 3.0}"]
+    # a command that reads the TOML (the permitted range) works from the empty folder
+    rga = subprocess.run([sys.executable, "-m", "gtawid", "rga", "--phi",
+                          "0.0984,-0.3845;0.4060,4.17", "--format", "json"], cwd=cwd,
+                         env=env, capture_output=True, text=True)
+    assert rga.returncode == 0, rga.stderr
+    assert '"pairing"' in rga.stdout
