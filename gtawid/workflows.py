@@ -19,14 +19,15 @@ import pandas as pd
 
 from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
-from gtawid.errors import GtawidError
+from gtawid.errors import GtawidError, PlantError
 from gtawid.io.files import check_writable, write_text
 from gtawid.ident.identify import Identification, Settings, identify
 from gtawid.core.model import ModelSet
 from gtawid.io.paper import Paper, load_paper
 from gtawid.sim.ma_plant import read_excitation, simulate_experiments
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
-from gtawid.io.store import Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.io.store import (LOCK_TIMEOUT, Experiment, check_permitted_range,
+                             check_store_target, read_experiments, write_experiments)
 from gtawid.report.tables import render
 
 PathLike = str | os.PathLike
@@ -44,7 +45,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
            out: PathLike | None = None, csv: PathLike | None = None,
            plot: PathLike | None = None, xcorr: PathLike | None = None,
            name: str = "excitation", append: bool = False, force: bool = False,
-           paper: Paper | None = None, **spec) -> Written:
+           paper: Paper | None = None, lock_timeout: float = LOCK_TIMEOUT,
+           **spec) -> Written:
     """Design an excitation and write it to a store, a CSV and a figure, as asked.
 
     Parameters
@@ -81,7 +83,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
         period=paper.period if period is None else period, **spec), paper)
     files = []
     if out is not None:
-        store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append)
+        store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append,
+                                  lock_timeout=lock_timeout)
         files.append(f"experiment {name!r} to {store}")
     if csv is not None:
         files.append(str(write_text(csv, exc.to_csv(), force)))
@@ -96,7 +99,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
 def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
              experiments: Sequence[str] | None = None, plant: str = "individual",
              seam: bool = True, noise: bool = True, append: bool = False,
-             force: bool = False, paper: Paper | None = None) -> Written:
+             force: bool = False, paper: Paper | None = None, strict: bool = False,
+             lock_timeout: float = LOCK_TIMEOUT) -> Written:
     """Emulate the paper's experiments (:func:`gtawid.sim.ma_plant.simulate_experiments`) into a
     store; the excitation is read from ``excitation`` (a store or CSV) or designed.
 
@@ -111,7 +115,12 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,
                                                   experiments=experiments, plant=plant,
                                                   seam=seam, noise=noise)
-    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+    if strict:  # the same inputs drive every experiment; refuse before writing
+        check_permitted_range(exps[0], paper.permitted_range,
+                              f"excitation {excitation or '(designed)'}", strict=True,
+                              error=PlantError)
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
+                                                lock_timeout=lock_timeout)),))
 
 
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,

@@ -117,8 +117,9 @@ def flat_current(model):
 @pytest.mark.parametrize("name, fragment", [
     ("missing", "missing.h5: no such file"),
     ("text", "text.h5: not an HDF5 file"),
-    ("no_dataset", "experiment '1' has no dataset 'width'"),
-    ("nan_input", "input 'current' is not finite at sample 5 (0-based)"),
+    # an h5py edit of a checksummed store (gtawid.store/2) is damage, whatever it changed
+    ("no_dataset", "damaged; experiments '1', '2' cannot be read"),
+    ("nan_input", "damaged; experiments '1', '2' cannot be read"),
     ("too_short", "experiment '1': grid too large for the data: output 'depression' has 0 "
                   "scored samples"),
     ("dead_channel", "input 'current' does not excite output 'depression'")])

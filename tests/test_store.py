@@ -6,8 +6,12 @@ NaN equal to NaN); file bytes are compared byte for byte.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
+import shutil
 import tempfile
+import warnings
 import time
 from pathlib import Path
 
@@ -37,6 +41,7 @@ def make_experiment(name: str = "1", n: int = 30, seed: int = 0, *,
     """An experiment with irregular floats, a NaN mask, and JSON metadata."""
     rng = np.random.default_rng(seed)
     inputs = np.vstack([120 + 10 * rng.standard_normal(n), 3 + rng.standard_normal(n)])
+    inputs = np.clip(inputs, [[105.5], [1.5]], [[134.5], [4.5]])  # the permitted range
     measured = rng.random((2, n)) > 0.3
     values = rng.standard_normal((2, n)) * [[1.0], [10.0]] + [[8.0], [140.0]]
     outputs = np.where(measured, values, np.nan)
@@ -77,14 +82,38 @@ def test_schema_on_disk(tmp_path):
     """The layout documented in the module docstring: datasets, attrs as JSON strings."""
     p = write_experiments(tmp_path / "s.h5", [make_experiment("3", n=7, simulated=True)])
     with h5py.File(p, "r") as f:
-        assert f.attrs["format"] == "gtawid.store/1"
+        assert f.attrs["format"] == "gtawid.store/2"
         assert f.attrs["created_by"].startswith("gtawid ")
         g = f["experiments/3"]
         assert list(g) == ["t", "current", "arc_length", "depression", "width", "measured"]
         assert g["measured"].shape == (2, 7) and g["measured"].dtype == bool
+        assert all(g[k].fletcher32 and g[k].chunks for k in g)
         assert g.attrs["inputs"] == '["current", "arc_length"]'
         assert float(g.attrs["period"]) == 0.5
         assert "pixel_y" in g.attrs["units"] and "true_model" in g.attrs
+        ub = f.userblock_size
+        sha = g.attrs["sha256"]
+        # the digest recomputed by hand with hashlib (the rule in store.digest's docstring)
+        h = hashlib.sha256(b'"3"')
+        for key in sorted(k for k in g.attrs if k != "sha256"):
+            v = g.attrs[key]
+            h.update(f"\n{key}={v.hex() if isinstance(v, float) else v}".encode())
+        for k in g:
+            a = g[k][()]
+            h.update(f"\n{k}:{a.dtype.str}:{a.shape}\n".encode() + a.tobytes())
+        assert h.hexdigest() == sha
+    data = p.read_bytes()
+    header = json.loads(data[:ub])
+    assert ub == 512 and list(header) == ["format", "bytes", "structure_sha256", "chunks",
+                                          "experiments"]
+    assert header["format"] == "gtawid.store/2" and header["experiments"] == {"3": sha}
+    assert header["bytes"] == len(data)
+    # the chunks are the data: their bytes are the arrays (float64 + 4 B Fletcher-32)
+    assert len(header["chunks"]) == 6 and header["chunks"][0][1] == 7 * 8 + 4
+    outside = b"".join(data[a:b] for a, b in zip(
+        [ub] + [o + n for o, n in header["chunks"]],
+        [o for o, _ in header["chunks"]] + [len(data)]))
+    assert hashlib.sha256(outside).hexdigest() == header["structure_sha256"]
 
 
 def test_file_order_not_alphabetical(tmp_path):
@@ -169,12 +198,31 @@ def test_failing_write_leaves_old_file_intact(tmp_path, monkeypatch, kw):
         write_experiments(p, [make_experiment("2"), make_experiment("3")], **kw)
     assert len(calls) == 2
     assert p.read_bytes() == before
-    assert sorted(os.listdir(tmp_path)) == ["s.h5"]  # no temporary file left
+    assert sorted(os.listdir(tmp_path)) == ["s.h5"]  # no temporary file, no lock left
+
+
+def legacy(p: Path) -> Path:
+    """Rewrite the store ``p`` as format 1 (no header, no checksums), as gtawid wrote it
+    before checksums: same groups, datasets and attributes, contiguous datasets."""
+    old = p.with_name("legacy-" + p.name)
+    with h5py.File(p, "r") as src, h5py.File(old, "w", track_order=True) as dst:
+        dst.attrs["format"] = "gtawid.store/1"
+        dst.attrs["created_by"] = src.attrs["created_by"]
+        top = dst.create_group("experiments", track_order=True)
+        for name, g in src["experiments"].items():
+            new = top.create_group(name, track_order=True)
+            for key, value in g.attrs.items():
+                if key != "sha256":
+                    new.attrs[key] = value
+            for key, ds in g.items():
+                new.create_dataset(key, data=ds[()], track_times=False)
+    shutil.move(old, p)
+    return p
 
 
 def _edit(p: Path, how: str) -> None:
-    """Damage a good store in one way (the read-error cases below)."""
-    with h5py.File(p, "r+") as f:
+    """Damage a good (format-1) store in one way (the read-error cases below)."""
+    with h5py.File(legacy(p), "r+") as f:
         g = f["experiments/3"]
         if how == "no_format":
             del f.attrs["format"]
@@ -225,7 +273,8 @@ def test_read_errors_name_file_and_problem(tmp_path, how, message):
     p = write_experiments(tmp_path / "store.h5", [make_experiment("3", n=10,
                                                                   simulated=True)])
     _edit(p, how)
-    with pytest.raises(StoreError) as err:
+    with pytest.raises(StoreError) as err, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # format 1 has no checksums: said as a warning
         read_experiments(p)
     assert str(err.value).startswith(message.format(p=p))
     assert "\n" not in str(err.value)

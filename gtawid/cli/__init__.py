@@ -68,8 +68,18 @@ def experiment_names(value: str | None) -> list[str] | None:
     return names
 
 
+def lock_timeout_option(func):
+    """The ``--lock-timeout`` option of every command that writes a store."""
+    return click.option("--lock-timeout", type=click.FloatRange(min=0), default=60.0,
+                        show_default=True, metavar="SECONDS",
+                        help="Wait this long (s) for another gtawid writing the same "
+                             "store (its lock .STORE.lock), then fail.")(func)
+
+
 def store_write_options(func):
-    """The ``--append`` and ``--force`` options of every command that writes a store."""
+    """The ``--append``, ``--force`` and ``--lock-timeout`` options of every command
+    that writes a store."""
+    func = lock_timeout_option(func)
     func = click.option("--force", is_flag=True, default=False, show_default=True,
                         help="Overwrite an existing store; with --append, replace "
                              "experiments of the same name.")(func)

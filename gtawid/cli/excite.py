@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, lock_timeout_option, main
 from gtawid import workflows
 from gtawid.sim.excitation import KINDS
 from gtawid.report.tables import render
@@ -51,11 +51,12 @@ PAPER = "experiments/paper1996.toml"
               help="Add to an existing --out store, keeping its experiments.")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite existing files (with --append: an experiment of that name).")
+@lock_timeout_option
 def excite(kind: str, seed: int, samples: int | None, period: float | None,
            min_hold: float | None, levels: int, amplitude: float, max_xcorr: float,
            max_lag: int, max_draws: int, out: str | None, csv_path: str | None,
            plot_path: str | None, xcorr_path: str | None, name: str, append: bool,
-           force: bool) -> None:
+           force: bool, lock_timeout: float) -> None:
     """Design current (A) and arc-length (mm) excitation inside the permitted range.
 
     The two sequences step around the operating point, hold each level at least
@@ -74,7 +75,7 @@ def excite(kind: str, seed: int, samples: int | None, period: float | None,
             kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,
             levels=levels, amplitude=amplitude, max_xcorr=max_xcorr, max_lag=max_lag,
             max_draws=max_draws, out=out, csv=csv_path, plot=plot_path, xcorr=xcorr_path,
-            name=name, append=append, force=force)
+            name=name, append=append, force=force, lock_timeout=lock_timeout)
     exc, spec = done.result, done.result.spec
     click.echo(render(exc.summary_frame(), "text"), nl=False)
     click.echo(f"max |xcorr(current, arc_length)| = {exc.max_abs_xcorr:.3g} at lag "

@@ -1,11 +1,11 @@
-"""``gtawid info``: what an experiment store holds."""
+"""``gtawid info``: what an experiment store holds, and (``--verify``) whether it is intact."""
 
 from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, main
-from gtawid.io.store import store_info
+from gtawid.cli import CliError, library_errors, main
+from gtawid.io.store import store_info, verify_store
 from gtawid.report.tables import FORMATS, render
 
 
@@ -13,12 +13,30 @@ from gtawid.report.tables import FORMATS, render
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="text",
               show_default=True, help="Table format.")
-def info(store: str, fmt: str) -> None:
+@click.option("--verify", is_flag=True, default=False, show_default=True,
+              help="Check every experiment's checksums (SHA-256, Fletcher-32) and schema "
+                   "and print one line per experiment; exit 2 if any is damaged.")
+def info(store: str, fmt: str, verify: bool) -> None:
     """List the experiments of STORE: one row per experiment.
 
     Columns: name, samples, period (s), measured (samples with every output measured),
     condition (key=value) and source (the CSV it came from, or "simulated").
+    With --verify: one line per experiment, "NAME: ok, sha256 ..." or
+    "NAME: DAMAGED: <what is wrong>".
+
+    \b
+      gtawid info store.h5
+      gtawid info store.h5 --verify
     """
+    if verify:
+        with library_errors():
+            checked = verify_store(store)
+        click.echo(checked.summary(), nl=False)
+        if not checked.ok:
+            bad = checked.damaged
+            raise CliError(f"{store}: {len(bad)} of {len(checked.experiments)} damaged: "
+                           f"experiment{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))}")
+        return
     with library_errors():
         result = store_info(store)
     click.echo(render(result.to_frame(), fmt), nl=False)

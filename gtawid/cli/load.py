@@ -38,7 +38,8 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
               help="Sampling period in s. Default: the median interval of the t column.")
 @click.option("--min-samples", type=int, default=20, show_default=True,
               help="Fewest samples (rows) accepted per file.")
-def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool, strict: bool,
+def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool,
+         lock_timeout: float, strict: bool,
          columns: tuple[str, ...], tolerance: float, period: float | None,
          min_samples: int) -> None:
     """Import CSV logs (one experiment per file, named by the file stem) into a store.
@@ -57,7 +58,8 @@ def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool, strict
         exps = load_csvs(csv_files, out=out, force=force, append=append, columns=mapping,
                          period=period, tolerance=tolerance, min_samples=min_samples,
                          operating_point=paper.operating_point,
-                         permitted_range=paper.permitted_range, strict=strict)
+                         permitted_range=paper.permitted_range, strict=strict,
+                         lock_timeout=lock_timeout)
     for e in exps:
         click.echo(f"{e.name}: {e.n} samples, period {e.period:g} s, "
                    f"{e.n_measured} measured -> {out}")

@@ -32,9 +32,13 @@ PAPER = "experiments/paper1996.toml"
               help="Inputs (current A, arc length mm, absolute, period 0.5 s) from a store "
                    "(its experiment 'excitation', else the first) or a .csv with columns "
                    "t, current, arc_length (as gtawid excite --csv writes it).")
+@click.option("--strict", is_flag=True, default=False, show_default=True,
+              help="Make excitation outside the paper's permitted range (A, mm; "
+                   f"{PAPER}) an error instead of a warning.")
 @store_write_options
 def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
-             noiseless: bool, excitation: str | None, append: bool, force: bool) -> None:
+             noiseless: bool, excitation: str | None, strict: bool, append: bool,
+             force: bool, lock_timeout: float) -> None:
     """Emulate the welds of Table 1 and write them to a store (Section 8.2).
 
     Each experiment's plant (its Table 2 model, or Eq. 8) is driven by one excitation;
@@ -51,7 +55,8 @@ def simulate(out: str, seed: int, experiments: str, plant: str, no_seam: bool,
     with library_errors():
         done = workflows.simulate(out, excitation=excitation, seed=seed, experiments=names,
                                   plant=plant, seam=not no_seam, noise=not noiseless,
-                                  append=append, force=force)
+                                  append=append, force=force, strict=strict,
+                                  lock_timeout=lock_timeout)
     exps, written = done.result, done.files[0]
     for row in summary_frame(exps).to_dict("records"):
         ranges = ", ".join(f"{o} {row[f'{o}_min']:.4g}..{row[f'{o}_max']:.4g} {UNITS[o]}"

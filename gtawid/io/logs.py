@@ -45,7 +45,7 @@ import numpy as np
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.io.store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.io.store import LOCK_TIMEOUT, UNITS, Experiment, check_store_target, read_experiments, write_experiments
 
 CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""
@@ -275,12 +275,12 @@ def export_csv(experiment: Experiment, path: str | os.PathLike,
 
 
 def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
-              force: bool = False, append: bool = False, **csv_options: Any
-              ) -> list[Experiment]:
+              force: bool = False, append: bool = False,
+              lock_timeout: float = LOCK_TIMEOUT, **csv_options: Any) -> list[Experiment]:
     """Read and validate every CSV, then write them all to the store ``out``.
 
     Nothing is written when any file fails. ``csv_options`` go to :func:`read_csv`;
-    ``force`` and ``append`` to :func:`write_experiments`.
+    ``force``, ``append`` and ``lock_timeout`` to :func:`write_experiments`.
 
     Returns
     -------
@@ -306,7 +306,7 @@ def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
                                 f"{e.name!r}; rename one")
         seen[e.name] = path
         exps.append(e)
-    write_experiments(target, exps, force=force, append=append)
+    write_experiments(target, exps, force=force, append=append, lock_timeout=lock_timeout)
     return exps
 
 

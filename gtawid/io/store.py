@@ -1,8 +1,13 @@
-"""The experiment store: one HDF5 file holding many experiments.
+"""The experiment store: one HDF5 file holding many experiments, checksummed.
 
-The HDF5 schema (``format = "gtawid.store/1"``)::
+The HDF5 schema (``format = "gtawid.store/2"``)::
 
-    /                                 attrs: format = "gtawid.store/1"
+    userblock (512 B, or the next power of two that holds it): the header, JSON padded
+    |   with spaces: {"format": "gtawid.store/2", "bytes": <file size>,
+    |                 "structure_sha256": <SHA-256 of the HDF5 bytes outside the chunks>,
+    |                 "chunks": [[offset, length], ...]   (every dataset chunk, bytes),
+    |                 "experiments": {"<name>": "<sha256>", ...}}   (in file order)
+    /                                 attrs: format = "gtawid.store/2"
     |                                        created_by = "gtawid <version>"
     +-- experiments/                  one group per experiment, in the order written
         +-- <name>/                   attrs (JSON strings unless noted):
@@ -14,6 +19,7 @@ The HDF5 schema (``format = "gtawid.store/1"``)::
             |                           condition        {"position": "butt", ...}
             |                           attrs            {"source": "a.csv", "seed": 1, ...}
             |                           true_model       MAModel.to_dict() (simulated only)
+            |                           sha256           hex digest (see :func:`digest`)
             +-- t            float64 (n,)          s, time from arc start
             +-- current      float64 (n,)          A, absolute   (one dataset per input,
             +-- arc_length   float64 (n,)          mm             in ``inputs`` order)
@@ -21,44 +27,74 @@ The HDF5 schema (``format = "gtawid.store/1"``)::
             +-- width        float64 (n,)          pixel_x, NaN    in ``outputs`` order)
             +-- measured     bool (n_outputs, n)   True where an output sample is measured
 
+Every non-empty dataset is chunked with HDF5's Fletcher-32 filter, the file uses HDF5's
+newest object format (checksummed metadata), and each experiment carries a SHA-256 of its
+name, attributes and arrays, repeated in the header beside the file size and a SHA-256 of
+the file's HDF5 structure (all bytes outside the data chunks), which is checked before
+HDF5 parses a byte of it (a damaged B-tree can send HDF5 into an endless loop). Every
+read verifies them all: a damaged, truncated or edited store is a :class:`StoreError` naming
+the store and the experiment, never silently changed data nor an h5py traceback. Stores
+of format ``gtawid.store/1`` (no header, no checksums) still read, with a
+:class:`GtawidWarning`; rewriting them (``--append``) upgrades them.
+
 Attributes hold only JSON strings and numbers (never pickle). Files are written
 deterministically (no timestamps, creation order tracked), so the same experiments give
-the same bytes, and atomically (a temporary file renamed into place), so a failed write
-never damages an existing store.
+the same bytes; atomically (built in memory, written to a temporary file, renamed into
+place), so a failed write (a full disk) never damages an existing store; and under an
+exclusive lock (``.<name>.lock`` beside the store) held across read, write and rename,
+so concurrent writers to one store never lose each other's experiments (``fcntl.flock``;
+the lock file is removed when the writer is done). Readers take no
+lock: the rename means they see the old store or the new one, never half of one.
 
 CSV logs are read and written by :mod:`gtawid.io.logs`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io
 import json
 import logging
 import math
 import numbers
 import os
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+import warnings
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import h5py
 import numpy as np
-import pandas as pd
 
-from gtawid import INPUTS, OUTPUTS, __version__
-from gtawid.errors import DataFileError, StoreError
+from gtawid import __version__
+from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
 from gtawid.io.files import atomic_output
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 
+if TYPE_CHECKING:
+    import h5py
+    import pandas as pd
+
 UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
                          "depression": "pixel_y", "width": "pixel_x"}
 
-STORE_FORMAT = "gtawid.store/1"
-"""The value of the root ``format`` attribute of a store."""
+STORE_FORMAT = "gtawid.store/2"
+"""The value of the root ``format`` attribute (and of the header) of a new store."""
 
+LEGACY_FORMAT = "gtawid.store/1"
+"""The format before checksums: still read, with a warning."""
+
+LOCK_TIMEOUT = 60.0
+"""Default seconds a writer waits for another writer's lock on the same store."""
+
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _RESERVED = ("t", "measured")
 _JSON_ATTRS = ("units", "operating_point", "condition", "attrs")
+_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, OverflowError,
+                MemoryError, UnicodeError, AttributeError)
+"""What h5py and numpy raise on a damaged file (turned into a StoreError, one line)."""
 
 log = logging.getLogger("gtawid")
 
@@ -129,31 +165,130 @@ def _to_json(obj: Any, where: str) -> str:
         raise StoreError(f"{where}: cannot be stored as JSON ({e})") from None
 
 
+# ------------------------------------------------------------------- checksums
+
+def digest(name: str, attrs: Mapping[str, Any],
+           arrays: Iterable[tuple[str, np.ndarray]]) -> str:
+    """The SHA-256 of one experiment as stored: its name, attributes and arrays.
+
+    Hashed in this order: the name as JSON; each attribute ``key=value`` in key order
+    (a float as :meth:`float.hex`, anything else as ``str``); each array's name, dtype,
+    shape and C-order bytes. The ``sha256`` attribute itself is left out.
+
+    Examples
+    --------
+    >>> digest("1", {"period": 0.5}, [("t", np.arange(3.0))])[:12]
+    'db142afcaf09'
+    """
+    h = hashlib.sha256(json.dumps(name).encode())
+    for key in sorted(k for k in attrs if k != "sha256"):
+        v = attrs[key]
+        text = float(v).hex() if isinstance(v, (float, np.floating)) else str(v)
+        h.update(f"\n{key}={text}".encode("utf-8", "surrogateescape"))
+    for label, arr in arrays:
+        a = np.ascontiguousarray(arr)
+        h.update(f"\n{label}:{a.dtype.str}:{a.shape}\n".encode("utf-8", "surrogateescape"))
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
 # --------------------------------------------------------------------- writing
 
-def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> None:
-    group.create_dataset(name, data=data, track_times=False)
-
-
-def _write_experiment(parent: h5py.Group, e: Experiment) -> None:
-    """Write one experiment as the group ``parent/<name>`` (see the module schema)."""
+def _stored_form(e: Experiment) -> tuple[dict[str, Any], list[tuple[str, np.ndarray]]]:
+    """The attributes and arrays of ``e`` exactly as written (see the module schema)."""
     where = f"experiment {e.name!r}"
-    g = parent.create_group(e.name, track_order=True)
-    g.attrs["inputs"] = json.dumps(list(e.input_names))
-    g.attrs["outputs"] = json.dumps(list(e.output_names))
-    g.attrs["period"] = float(e.period)
+    attrs: dict[str, Any] = {"inputs": json.dumps(list(e.input_names)),
+                             "outputs": json.dumps(list(e.output_names)),
+                             "period": float(e.period)}
     units = {k: UNITS.get(k, "") for k in ("t",) + tuple(e.input_names + e.output_names)}
     values = {"units": units, "operating_point": dict(e.operating_point),
               "condition": dict(e.condition), "attrs": dict(e.attrs)}
     for key in _JSON_ATTRS:
-        g.attrs[key] = _to_json(values[key], f"{where} {key}")
+        attrs[key] = _to_json(values[key], f"{where} {key}")
     if e.true_model is not None:
-        g.attrs["true_model"] = _to_json(e.true_model.to_dict(), f"{where} true_model")
-    _dataset(g, "t", np.asarray(e.t, dtype=np.float64))
-    for name, row in zip(e.input_names + e.output_names,
-                         np.vstack([e.inputs, e.outputs]).astype(np.float64)):
-        _dataset(g, name, row)
-    _dataset(g, "measured", np.asarray(e.measured, dtype=bool))
+        attrs["true_model"] = _to_json(e.true_model.to_dict(), f"{where} true_model")
+    arrays = [("t", np.asarray(e.t, dtype=np.float64))]
+    arrays += list(zip(e.input_names + e.output_names,
+                       np.vstack([e.inputs, e.outputs]).astype(np.float64)))
+    arrays.append(("measured", np.asarray(e.measured, dtype=bool)))
+    return attrs, arrays
+
+
+def _write_experiment(parent: h5py.Group, e: Experiment) -> str:
+    """Write one experiment as the group ``parent/<name>``; return its digest."""
+    attrs, arrays = _stored_form(e)
+    sha = digest(e.name, attrs, arrays)
+    g = parent.create_group(e.name, track_order=True)
+    for key, value in attrs.items():
+        g.attrs[key] = value
+    g.attrs["sha256"] = sha
+    for label, data in arrays:
+        checked = {"chunks": True, "fletcher32": True} if data.size else {}
+        g.create_dataset(label, data=data, track_times=False, **checked)
+    return sha
+
+
+def _data_ranges(data: bytes) -> list[list[int]]:
+    """The ``[offset, length]`` (bytes) of every dataset chunk of an HDF5 file image."""
+    import h5py
+
+    ranges = []
+
+    def collect(_: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset) and obj.chunks is not None:
+            for k in range(obj.id.get_num_chunks()):
+                info = obj.id.get_chunk_info(k)
+                ranges.append([int(info.byte_offset), int(info.size)])
+
+    with h5py.File(io.BytesIO(data), "r") as f:
+        f.visititems(collect)
+    return sorted(ranges)
+
+
+def _structure_digest(data: bytes, userblock: int, ranges: Sequence[Sequence[int]]) -> str:
+    """SHA-256 of the HDF5 part of a store (after the userblock) outside the chunks: its
+    superblock, object headers, B-trees and heaps, checked before HDF5 parses them."""
+    h, at = hashlib.sha256(), userblock
+    for offset, length in ranges:
+        h.update(data[at:offset])
+        at = offset + length
+    h.update(data[at:])
+    return h.hexdigest()
+
+
+def _header(data: bytes, userblock: int, index: Mapping[str, str]) -> bytes:
+    ranges = _data_ranges(data)
+    return json.dumps({"format": STORE_FORMAT, "bytes": len(data),
+                       "structure_sha256": _structure_digest(data, userblock, ranges),
+                       "chunks": ranges, "experiments": dict(index)}).encode()
+
+
+def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
+    """The whole store file, built in memory (so a disk error never reaches HDF5)."""
+    import h5py
+
+    userblock = 512
+    while True:  # the header must fit the userblock, fixed before the file is built
+        buf = io.BytesIO()
+        index = {}
+        with h5py.File(buf, "w", track_order=True, libver="latest",
+                       userblock_size=userblock) as f:
+            f.attrs["format"] = STORE_FORMAT
+            f.attrs["created_by"] = f"gtawid {__version__}"
+            group = f.create_group("experiments", track_order=True)
+            for e in experiments:
+                index[e.name] = _write_experiment(group, e)
+        data = bytearray(buf.getvalue())
+        head = _header(bytes(data), userblock, index)
+        if len(head) < userblock:
+            data[:userblock] = head + b" " * (userblock - len(head) - 1) + b"\n"
+            return bytes(data)
+        userblock = 1 << len(head).bit_length()
 
 
 def check_store_target(path: Path, force: bool, append: bool) -> None:
@@ -164,9 +299,80 @@ def check_store_target(path: Path, force: bool, append: bool) -> None:
         raise StoreError(f"{path} exists; use --force to overwrite or --append to add")
 
 
+def lock_path(path: str | os.PathLike) -> Path:
+    """The lock file of a store: ``.<name>.lock`` in the store's folder (it exists only
+    while a writer holds the lock)."""
+    p = Path(path)
+    return p.with_name(f".{p.name}.lock")
+
+
+def _try_lock(lock: Path) -> int | None:
+    """An open descriptor holding ``flock(LOCK_EX)`` on the file now at ``lock``, or None
+    when another process holds it. The holder unlinks the file before unlocking, so a
+    descriptor locked on a file no longer at ``lock`` is let go and tried again."""
+    import fcntl
+
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        except OSError:
+            os.close(fd)
+            raise
+        try:
+            here = os.stat(lock)
+        except FileNotFoundError:
+            here = None
+        mine = os.fstat(fd)
+        if here is not None and (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino):
+            return fd
+        os.close(fd)  # the previous holder removed it as we locked it: take the new one
+
+
+@contextlib.contextmanager
+def store_lock(path: str | os.PathLike, timeout: float = LOCK_TIMEOUT) -> Iterator[None]:
+    """Hold the exclusive write lock of the store ``path`` (``fcntl.flock`` on
+    :func:`lock_path`), waiting up to ``timeout`` seconds for another writer.
+
+    Raises
+    ------
+    StoreError
+        ``timeout`` is not a number >= 0, the lock is not had in ``timeout`` seconds,
+        or the lock file cannot be made (the folder is not writable).
+    """
+    import time
+
+    if (isinstance(timeout, bool) or not isinstance(timeout, numbers.Real)
+            or not timeout >= 0):
+        raise StoreError(f"--lock-timeout must be a number >= 0 (s), got {timeout!r}")
+    lock = lock_path(path)
+    deadline, pause = time.monotonic() + float(timeout), 0.002
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        while (fd := _try_lock(lock)) is None:
+            if time.monotonic() >= deadline:
+                raise StoreError(f"{path}: another writer held the store's lock {lock} "
+                                 f"for {timeout:g} s; try again or raise --lock-timeout")
+            time.sleep(pause)
+            pause = min(2 * pause, 0.05)
+    except OSError as e:
+        raise StoreError(f"{path}: cannot take the store's lock {lock} "
+                         f"({_one_line(e)})") from None
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)  # closing releases the flock
+
+
 def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment], *,
-                      force: bool = False, append: bool = False) -> Path:
-    """Write experiments to an HDF5 store atomically.
+                      force: bool = False, append: bool = False,
+                      lock_timeout: float = LOCK_TIMEOUT) -> Path:
+    """Write experiments to an HDF5 store atomically, under the store's lock.
 
     Parameters
     ----------
@@ -179,6 +385,8 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
         name (the others are kept, in place).
     append : bool, default False
         Keep the experiments already in the store and add these after them.
+    lock_timeout : float, default :data:`LOCK_TIMEOUT`
+        Seconds to wait for another writer of the same store (:func:`store_lock`).
 
     Returns
     -------
@@ -189,7 +397,9 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
     ------
     StoreError
         The file exists without ``force``/``append``, a name is already in the store
-        (append without force), names repeat, or an experiment does not fit the schema.
+        (append without force), names repeat, an experiment does not fit the schema,
+        the lock is not had in ``lock_timeout`` s, or the file cannot be written (the
+        message names it and the cause; the old store is left as it was).
 
     Examples
     --------
@@ -212,42 +422,38 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
         raise StoreError(f"{p}: experiment names must be unique; repeated: "
                          f"{', '.join(map(repr, repeated))}")
     check_store_target(p, force, append)
-    merged = new
-    if append and p.exists():
-        old = read_experiments(p)
-        clash = [e.name for e in old if e.name in names]
-        if clash and not force:
-            raise StoreError(f"{p}: experiment {', '.join(map(repr, clash))} already in "
-                             f"the store; use --force to replace")
-        by_name = {e.name: e for e in new}
-        merged = [by_name.get(e.name, e) for e in old]
-        merged += [e for e in new if e.name not in clash]
-    with atomic_output(p, force=True, mode=None) as tmp:
-        with h5py.File(tmp, "w", track_order=True) as f:
-            f.attrs["format"] = STORE_FORMAT
-            f.attrs["created_by"] = f"gtawid {__version__}"
-            group = f.create_group("experiments", track_order=True)
-            for e in merged:
-                _write_experiment(group, e)
+    with store_lock(p, lock_timeout):
+        check_store_target(p, force, append)  # again: another writer may have made it
+        merged = new
+        if append and p.exists():
+            old = read_experiments(p, permitted_range=None)
+            clash = [e.name for e in old if e.name in names]
+            if clash and not force:
+                raise StoreError(f"{p}: experiment {', '.join(map(repr, clash))} already "
+                                 f"in the store; use --force to replace")
+            by_name = {e.name: e for e in new}
+            merged = [by_name.get(e.name, e) for e in old]
+            merged += [e for e in new if e.name not in clash]
+        data = _store_bytes(merged)
+        with atomic_output(p, force=True, mode="wb") as fh:
+            fh.write(data)
     log.info("wrote %d experiment(s) to %s", len(merged), p)
     return p
 
 
 # --------------------------------------------------------------------- reading
 
-def _attr_str(obj: h5py.HLObject, key: str, where: str) -> str:
-    if key not in obj.attrs:
+def _attr_str(attrs: Mapping[str, Any], key: str, where: str) -> str:
+    if key not in attrs:
         raise StoreError(f"{where} has no attribute {key!r}")
-    v = obj.attrs[key]
-    if isinstance(v, bytes):
-        v = v.decode("utf-8", "replace")
+    v = attrs[key]
     if not isinstance(v, str):
         raise StoreError(f"{where}: attribute {key!r} must be a string, got {v!r}")
     return v
 
 
-def _attr_json(g: h5py.Group, key: str, where: str, kind: type) -> Any:
-    text = _attr_str(g, key, where)
+def _attr_json(attrs: Mapping[str, Any], key: str, where: str, kind: type) -> Any:
+    text = _attr_str(attrs, key, where)
     try:
         value = json.loads(text)
     except json.JSONDecodeError as e:
@@ -258,72 +464,185 @@ def _attr_json(g: h5py.Group, key: str, where: str, kind: type) -> Any:
     return value
 
 
-def _open_store(p: Path) -> h5py.File:
-    """Open ``p`` read-only after checking it is a gtawid store."""
+def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
+    """The attributes of an HDF5 object, byte strings decoded."""
+    out = {}
+    for key in obj.attrs:
+        v = obj.attrs[key]
+        out[key] = v.decode("utf-8", "surrogateescape") if isinstance(v, bytes) else v
+    return out
+
+
+def _read_header(p: Path) -> dict[str, Any] | None:
+    """The header of a format-2 store (its HDF5 userblock), checked against the file:
+    its size and the SHA-256 of its HDF5 structure. None for format 1."""
+    with open(p, "rb") as fh:
+        if fh.read(8) == _SIGNATURE:
+            return None
+        size, ub = p.stat().st_size, 512
+        while ub < size:  # HDF5 looks for its superblock at 0, 512, 1024, 2048, ...
+            fh.seek(ub)
+            if fh.read(8) == _SIGNATURE:
+                break
+            ub *= 2
+        else:
+            raise StoreError(f"{p}: not an HDF5 file")
+        fh.seek(0)
+        raw = fh.read(ub)
+    try:
+        head = json.loads(raw.decode("utf-8").rstrip(" \n"))
+        ok = (isinstance(head, dict) and head.get("format") == STORE_FORMAT
+              and type(head.get("bytes")) is int and isinstance(head.get("experiments"), dict)
+              and all(isinstance(v, str) for v in head["experiments"].values())
+              and isinstance(head.get("structure_sha256"), str)
+              and isinstance(head.get("chunks"), list)
+              and all(isinstance(r, list) and len(r) == 2
+                      and all(type(x) is int and x >= 0 for x in r) for r in head["chunks"])
+              and head["chunks"] == sorted(head["chunks"]))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        ok = False
+    if not ok:
+        raise StoreError(f"{p}: not a gtawid store, or its header (the first {ub} bytes) "
+                         f"is damaged")
+    if head["bytes"] != size:
+        names = ", ".join(map(repr, head["experiments"])) or "none"
+        raise StoreError(f"{p}: is {size} bytes but was written as {head['bytes']}: "
+                         f"truncated or damaged; experiments {names} cannot be read")
+    if _structure_digest(p.read_bytes(), ub, head["chunks"]) != head["structure_sha256"]:
+        names = ", ".join(map(repr, head["experiments"])) or "none"
+        raise StoreError(f"{p}: its HDF5 structure fails its SHA-256 checksum: the store "
+                         f"is damaged; experiments {names} cannot be read")
+    return head
+
+
+@contextlib.contextmanager
+def _open_store(p: Path) -> Iterator[tuple[h5py.File, dict[str, str] | None]]:
+    """Open ``p`` read-only after checking it is a gtawid store.
+
+    Yields the file and the header's ``{name: sha256}`` index (None for format 1, after
+    warning that it carries no checksums). Closes the file whatever happens; an h5py or
+    OS error anywhere inside becomes a one-line :class:`StoreError` naming ``p``.
+    """
+    import h5py
+
     if not p.is_file():
         raise StoreError(f"{p}: no such file")
-    if not h5py.is_hdf5(p):
-        raise StoreError(f"{p}: not an HDF5 file")
+    f = None
     try:
-        f = h5py.File(p, "r")
-    except OSError as e:
-        raise StoreError(f"{p}: cannot be opened as HDF5 ({e})") from None
-    try:
-        fmt = _attr_str(f, "format", str(p))
-        if fmt != STORE_FORMAT:
-            raise StoreError(f"{p}: format is {fmt!r}, expected {STORE_FORMAT!r}")
+        head = _read_header(p)
+        try:
+            f = h5py.File(p, "r")
+        except _READ_ERRORS as e:
+            names = "" if head is None else (
+                "; experiments " + (", ".join(map(repr, head["experiments"])) or "none")
+                + " cannot be read")
+            raise StoreError(f"{p}: cannot be opened as HDF5 ({_one_line(e)}){names}"
+                             ) from None
+        fmt = _attr_str(_attrs(f), "format", str(p))
+        want = LEGACY_FORMAT if head is None else STORE_FORMAT
+        if fmt != want:
+            raise StoreError(f"{p}: format is {fmt!r}, expected {want!r}" + (
+                f" (or {STORE_FORMAT!r}, with its header)" if head is None else ""))
         if not isinstance(f.get("experiments"), h5py.Group):
             raise StoreError(f"{p}: has no group '/experiments'")
+        index = None if head is None else head["experiments"]
+        if index is not None and list(f["experiments"].keys()) != list(index):
+            raise StoreError(f"{p}: holds experiments {list(f['experiments'].keys())} but "
+                             f"its header lists {list(index)}: the store is damaged")
+        if head is None:
+            warnings.warn(f"{p}: format {LEGACY_FORMAT} carries no checksums, so damage "
+                          f"cannot be detected; rewrite it (e.g. gtawid load/simulate "
+                          f"--append) for {STORE_FORMAT}", GtawidWarning, stacklevel=4)
+        yield f, index
     except StoreError:
-        f.close()
         raise
-    return f
+    except _READ_ERRORS as e:
+        raise StoreError(f"{p}: cannot be read ({_one_line(e)})") from None
+    finally:
+        if f is not None:
+            with contextlib.suppress(*_READ_ERRORS):  # read-only: nothing to lose
+                f.close()
 
 
-def _read_experiment(g: h5py.Group, name: str, store: str) -> Experiment:
-    """Read and check one experiment group (see the module schema)."""
+def _read_experiment(group: h5py.Group, name: str, store: str,
+                     sha: str | None) -> Experiment:
+    """Read and check one experiment group (see the module schema); with ``sha`` (the
+    header's digest, format 2) verify its checksums."""
+    import h5py
+
     where = f"{store}: experiment {name!r}"
-    ins = tuple(_attr_json(g, "inputs", where, list))
-    outs = tuple(_attr_json(g, "outputs", where, list))
-    _check_names(ins, outs, where)
-    if "period" not in g.attrs:
+    try:
+        g = group[name]
+        if not isinstance(g, h5py.Group):
+            raise StoreError(f"{where} is not a group")
+        attrs = _attrs(g)
+        ins = tuple(_attr_json(attrs, "inputs", where, list))
+        outs = tuple(_attr_json(attrs, "outputs", where, list))
+        _check_names(ins, outs, where)
+        arrays = {}
+        for ds in ("t",) + ins + outs + ("measured",):
+            if not isinstance(g.get(ds), h5py.Dataset):
+                raise StoreError(f"{where} has no dataset {ds!r}")
+            kind = g[ds].dtype.kind
+            if kind not in ("b" if ds == "measured" else "iuf"):
+                raise StoreError(f"{where}: dataset {ds!r} must hold "
+                                 + ("booleans" if ds == "measured" else "real numbers")
+                                 + f", got dtype {g[ds].dtype}")
+            if sha is not None and g[ds].size and not g[ds].fletcher32:
+                raise StoreError(f"{where}: dataset {ds!r} has lost its Fletcher-32 "
+                                 f"checksum filter: the store is damaged")
+            try:
+                arrays[ds] = g[ds][()]
+            except _READ_ERRORS as e:
+                raise StoreError(f"{where}: dataset {ds!r} cannot be read, the store is "
+                                 f"damaged ({_one_line(e)})") from None
+    except StoreError:
+        raise
+    except _READ_ERRORS as e:
+        raise StoreError(f"{where} cannot be read, the store is damaged "
+                         f"({_one_line(e)})") from None
+    if sha is not None:
+        got = digest(name, attrs, arrays.items())
+        if not (got == sha == attrs.get("sha256")):
+            raise StoreError(f"{where} fails its SHA-256 checksum (stored {sha[:12]}, "
+                             f"computed {got[:12]}): the store is damaged")
+    return _experiment(name, attrs, arrays, ins, outs, where, store)
+
+
+def _experiment(name: str, attrs: Mapping[str, Any], arrays: Mapping[str, np.ndarray],
+                ins: tuple[str, ...], outs: tuple[str, ...], where: str,
+                store: str) -> Experiment:
+    """Check the values read for one experiment and build it."""
+    if "period" not in attrs:
         raise StoreError(f"{where} has no attribute 'period'")
-    period = g.attrs["period"]
+    period = attrs["period"]
     if not (np.isscalar(period) and np.issubdtype(np.asarray(period).dtype, np.number)
             and not np.iscomplexobj(period)):
         raise StoreError(f"{where}: attribute 'period' must be a real number (s), "
                          f"got {period!r}")
-    meta = {key: _attr_json(g, key, where, dict) for key in _JSON_ATTRS}
+    meta = {key: _attr_json(attrs, key, where, dict) for key in _JSON_ATTRS}
     _check_operating_point(meta["operating_point"], ins, where)
-    for ds in ("t",) + ins + outs + ("measured",):
-        if not isinstance(g.get(ds), h5py.Dataset):
-            raise StoreError(f"{where} has no dataset {ds!r}")
-        kind = g[ds].dtype.kind
-        if kind not in ("b" if ds == "measured" else "iuf"):
-            raise StoreError(f"{where}: dataset {ds!r} must hold "
-                             + ("booleans" if ds == "measured" else "real numbers")
-                             + f", got dtype {g[ds].dtype}")
-    t = np.asarray(g["t"][()], dtype=np.float64)
+    t = np.asarray(arrays["t"], dtype=np.float64)
     if t.ndim != 1:
         raise StoreError(f"{where}: dataset 't' must be 1-D, got shape {t.shape}")
     for ds in ins + outs:
-        if g[ds].shape != t.shape:
-            raise StoreError(f"{where}: dataset {ds!r} has shape {g[ds].shape}, "
+        if arrays[ds].shape != t.shape:
+            raise StoreError(f"{where}: dataset {ds!r} has shape {arrays[ds].shape}, "
                              f"expected {t.shape} like 't'")
-    if g["measured"].shape != (len(outs), t.shape[0]):
-        raise StoreError(f"{where}: dataset 'measured' has shape {g['measured'].shape}, "
-                         f"expected {(len(outs), t.shape[0])}")
+    if arrays["measured"].shape != (len(outs), t.shape[0]):
+        raise StoreError(f"{where}: dataset 'measured' has shape "
+                         f"{arrays['measured'].shape}, expected {(len(outs), t.shape[0])}")
     true_model = None
-    if "true_model" in g.attrs:
+    if "true_model" in attrs:
         try:
-            true_model = MAModel.from_dict(_attr_json(g, "true_model", where, dict),
+            true_model = MAModel.from_dict(_attr_json(attrs, "true_model", where, dict),
                                            f"{where}: true_model")
         except DataFileError as e:
             raise StoreError(str(e)) from None
     e = Experiment(name=name, period=float(period),
-                   inputs=np.vstack([g[k][()] for k in ins]).astype(np.float64),
-                   outputs=np.vstack([g[k][()] for k in outs]).astype(np.float64),
-                   measured=np.asarray(g["measured"][()], dtype=bool), t=t,
+                   inputs=np.vstack([arrays[k] for k in ins]).astype(np.float64),
+                   outputs=np.vstack([arrays[k] for k in outs]).astype(np.float64),
+                   measured=np.asarray(arrays["measured"], dtype=bool), t=t,
                    input_names=ins, output_names=outs, condition=meta["condition"],
                    true_model=true_model, operating_point=meta["operating_point"],
                    attrs=meta["attrs"])
@@ -341,22 +660,58 @@ def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
                              f"finite number, got {v!r}")
 
 
+def check_permitted_range(e: Experiment, permitted_range: Mapping[str, Sequence[float]],
+                          where: str, strict: bool = False,
+                          error: type[GtawidError] = DataFileError) -> None:
+    """Warn (or with ``strict`` raise ``error``) when an input leaves its permitted range.
+
+    Parameters
+    ----------
+    e : Experiment
+        Its inputs named in ``permitted_range`` are checked (absolute, A and mm).
+    permitted_range : mapping of str to (float, float)
+        Inclusive bounds per input (the paper's ``process.permitted_range``).
+    where : str
+        What the message names first (a file, a store's experiment).
+    strict : bool, default False
+        Raise instead of warning (``load --strict``, ``simulate --strict``).
+    """
+    for name, bounds in permitted_range.items():
+        if name not in e.input_names:
+            continue
+        x = e.inputs[e.input_names.index(name)]
+        lo, hi = (float(b) for b in bounds)
+        out = np.flatnonzero((x < lo) | (x > hi))
+        if out.size:
+            k, unit = out[0], UNITS.get(name, "")
+            msg = (f"{where}: {name} {x[k]:g} {unit} at sample {k} (0-based) is outside "
+                   f"the permitted range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) "
+                   f"outside)")
+            if strict:
+                raise error(msg)
+            warnings.warn(msg, GtawidWarning, stacklevel=3)
+
+
+_PAPER_RANGE = object()
+
+
 def list_experiments(path: str | os.PathLike) -> list[str]:
     """The experiment names in a store, in file order.
 
     Raises
     ------
     StoreError
-        The file is missing, not HDF5, or not a ``gtawid.store/1`` store.
+        The file is missing, not HDF5, not a gtawid store, or damaged.
     """
     p = Path(path)
-    with _open_store(p) as f:
+    with _open_store(p) as (f, _):
         return list(f["experiments"].keys())
 
 
-def read_experiments(path: str | os.PathLike,
-                     names: Sequence[str] | None = None) -> list[Experiment]:
-    """Read experiments from a store, in file order, checking the schema.
+def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None, *,
+                     permitted_range: Mapping[str, Sequence[float]] | None | object
+                     = _PAPER_RANGE) -> list[Experiment]:
+    """Read experiments from a store, in file order, verifying checksums and schema.
 
     Parameters
     ----------
@@ -364,6 +719,9 @@ def read_experiments(path: str | os.PathLike,
         The store file.
     names : sequence of str, optional
         Only these experiments (all when None); each must be in the store.
+    permitted_range : mapping of str to (float, float), optional
+        Inputs outside these bounds warn as ``gtawid load`` does
+        (:func:`check_permitted_range`). Default: the paper's; None: no check.
 
     Returns
     -------
@@ -372,12 +730,16 @@ def read_experiments(path: str | os.PathLike,
     Raises
     ------
     StoreError
-        Naming the file and what is wrong: missing file, not HDF5, wrong or missing
-        ``format``, unknown experiment, missing dataset or attribute, length mismatch,
-        NaN in an input.
+        Naming the file (and the experiment) and what is wrong: missing file, not HDF5,
+        wrong or missing ``format``, truncated, a checksum that does not match, unknown
+        experiment, missing dataset or attribute, length mismatch, NaN in an input.
     """
     p = Path(path)
-    with _open_store(p) as f:
+    if permitted_range is _PAPER_RANGE:
+        from gtawid.io.paper import load_paper
+
+        permitted_range = load_paper().permitted_range
+    with _open_store(p) as (f, index):
         group = f["experiments"]
         have = list(group.keys())
         unknown = [k for k in (names or ()) if k not in have]
@@ -385,13 +747,83 @@ def read_experiments(path: str | os.PathLike,
             raise StoreError(f"{p}: no experiment {', '.join(map(repr, unknown))}; "
                              f"have {', '.join(have) or 'none'}")
         wanted = have if names is None else [k for k in have if k in set(names)]
-        out = []
-        for name in wanted:
-            g = group[name]
-            if not isinstance(g, h5py.Group):
-                raise StoreError(f"{p}: experiment {name!r} is not a group")
-            out.append(_read_experiment(g, name, str(p)))
+        out = [_read_experiment(group, name, str(p), None if index is None else index[name])
+               for name in wanted]
+    for e in out:
+        check_permitted_range(e, permitted_range or {}, f"{p}: experiment {e.name!r}")
     return out
+
+
+@dataclass(frozen=True)
+class VerifiedExperiment:
+    """One experiment checked by :func:`verify_store`.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name.
+    ok : bool
+        Its checksums and schema check out.
+    message : str
+        ``"ok"`` with its SHA-256, or what is wrong (one line).
+    """
+
+    name: str
+    ok: bool
+    message: str
+
+
+@dataclass(frozen=True)
+class StoreVerification:
+    """The result of :func:`verify_store`: one row per experiment, in file order."""
+
+    path: str
+    format: str
+    experiments: tuple[VerifiedExperiment, ...]
+
+    @property
+    def ok(self) -> bool:
+        return all(e.ok for e in self.experiments)
+
+    @property
+    def damaged(self) -> list[str]:
+        return [e.name for e in self.experiments if not e.ok]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"path": self.path, "format": self.format, "ok": self.ok,
+                "experiments": [asdict(e) for e in self.experiments]}
+
+    def summary(self) -> str:
+        """One line per experiment: ``<name>: ok ...`` or ``<name>: DAMAGED: ...``."""
+        return "".join(f"{e.name}: {e.message if e.ok else 'DAMAGED: ' + e.message}\n"
+                       for e in self.experiments)
+
+
+def verify_store(path: str | os.PathLike) -> StoreVerification:
+    """Check every experiment of a store: its checksums (format 2) and its schema.
+
+    Raises
+    ------
+    StoreError
+        The store as a whole cannot be read (missing, not a store, truncated, header
+        damaged); a damaged experiment is a row, not an error.
+    """
+    p = Path(path)
+    rows = []
+    with _open_store(p) as (f, index):
+        fmt = LEGACY_FORMAT if index is None else STORE_FORMAT
+        group = f["experiments"]
+        for name in list(group.keys()):
+            sha = None if index is None else index[name]
+            try:
+                _read_experiment(group, name, str(p), sha)
+            except StoreError as e:
+                rows.append(VerifiedExperiment(name, False, str(e)))
+                continue
+            rows.append(VerifiedExperiment(
+                name, True, "ok (no checksums: format 1)" if sha is None
+                else f"ok, sha256 {sha[:16]}, Fletcher-32 on every dataset"))
+    return StoreVerification(str(p), fmt, tuple(rows))
 
 
 @dataclass(frozen=True)
@@ -428,12 +860,15 @@ class StoreInfo:
 
     path: str
     experiments: tuple[ExperimentInfo, ...]
+    format: str = STORE_FORMAT
 
     def to_dict(self) -> dict[str, Any]:
-        return {"path": self.path, "format": STORE_FORMAT,
+        return {"path": self.path, "format": self.format,
                 "experiments": [asdict(e) for e in self.experiments]}
 
     def to_frame(self) -> pd.DataFrame:
+        import pandas as pd
+
         cols = ["name", "samples", "period", "measured", "condition", "source"]
         return pd.DataFrame([asdict(e) for e in self.experiments], columns=cols)
 
@@ -447,9 +882,11 @@ def store_info(path: str | os.PathLike) -> StoreInfo:
         As :func:`read_experiments`.
     """
     rows = []
-    for e in read_experiments(path):
+    experiments = read_experiments(path)
+    fmt = LEGACY_FORMAT if _read_header(Path(path)) is None else STORE_FORMAT
+    for e in experiments:
         cond = ", ".join(f"{k}={v}" for k, v in e.condition.items()) or "-"
         source = ("simulated" if e.true_model is not None
                   else str(e.attrs.get("source", "-")))
         rows.append(ExperimentInfo(e.name, e.n, e.period, e.n_measured, cond, source))
-    return StoreInfo(str(path), tuple(rows))
+    return StoreInfo(str(path), tuple(rows), fmt)
