@@ -119,7 +119,7 @@ def flat_current(model):
     ("text", "text.h5: not an HDF5 file"),
     # an h5py edit of a checksummed store (gtawid.store/2) is damage, whatever it changed
     ("no_dataset", "damaged; experiments '1', '2' cannot be read"),
-    ("nan_input", "damaged; experiments '1', '2' cannot be read"),
+    ("nan_input", "experiment '1' fails its SHA-256 checksum"),
     ("too_short", "experiment '1': grid too large for the data: output 'depression' has 0 "
                   "scored samples"),
     ("dead_channel", "input 'current' does not excite output 'depression'")])
