@@ -19,6 +19,7 @@ import pandas as pd
 
 from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
+from gtawid import INPUTS
 from gtawid.errors import GtawidError, PlantError
 from gtawid.io.files import check_writable, write_text
 from gtawid.ident.identify import Identification, Settings, identify
@@ -112,13 +113,12 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     check_store_target(Path(out), force, append)
     paper = paper or load_paper()
     inputs = None if excitation is None else read_excitation(excitation, paper)
+    if strict and inputs is not None:  # a designed excitation is inside by construction
+        check_permitted_range(inputs, INPUTS, paper.permitted_range,
+                              f"excitation {excitation}", strict=True, error=PlantError)
     exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,
                                                   experiments=experiments, plant=plant,
                                                   seam=seam, noise=noise)
-    if strict:  # the same inputs drive every experiment; refuse before writing
-        check_permitted_range(exps[0], paper.permitted_range,
-                              f"excitation {excitation or '(designed)'}", strict=True,
-                              error=PlantError)
     return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
                                                 lock_timeout=lock_timeout)),))
 

@@ -162,3 +162,22 @@ def test_values_read_back_are_range_checked_like_load(store, tmp_path):
         read_experiments(p)
     result = run("info", p)
     assert result.exit_code == 0 and "warning: " in result.stderr
+
+
+def test_simulate_strict_refuses_excitation_outside_the_range(tmp_path):
+    design = tmp_path / "design.csv"
+    assert run("excite", "--csv", design).exit_code == 0
+    lines = design.read_text().splitlines()
+    cells = lines[11].split(",")          # header + 10 rows: sample 10
+    cells[1] = "150"                      # current, A: above the paper's 135 A
+    lines[11] = ",".join(cells)
+    design.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "s.h5"
+    refused = run("simulate", "--excitation", design, "--out", out, "--experiments", "1",
+                  "--strict")
+    assert_user_error(refused, "current 150 A at sample 10 (0-based) is outside the "
+                               "permitted range [105, 135] A")
+    assert not out.exists()
+    warned = run("simulate", "--excitation", design, "--out", out, "--experiments", "1")
+    assert warned.exit_code == 0 and "outside the permitted range" in warned.stderr
+    assert out.exists()

@@ -660,15 +660,18 @@ def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
                              f"finite number, got {v!r}")
 
 
-def check_permitted_range(e: Experiment, permitted_range: Mapping[str, Sequence[float]],
-                          where: str, strict: bool = False,
+def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
+                          permitted_range: Mapping[str, Sequence[float]], where: str,
+                          strict: bool = False,
                           error: type[GtawidError] = DataFileError) -> None:
     """Warn (or with ``strict`` raise ``error``) when an input leaves its permitted range.
 
     Parameters
     ----------
-    e : Experiment
-        Its inputs named in ``permitted_range`` are checked (absolute, A and mm).
+    inputs : ndarray, shape (len(names), n)
+        Absolute inputs (A, mm); those named in ``permitted_range`` are checked.
+    names : sequence of str
+        The input names, one per row.
     permitted_range : mapping of str to (float, float)
         Inclusive bounds per input (the paper's ``process.permitted_range``).
     where : str
@@ -676,10 +679,11 @@ def check_permitted_range(e: Experiment, permitted_range: Mapping[str, Sequence[
     strict : bool, default False
         Raise instead of warning (``load --strict``, ``simulate --strict``).
     """
+    names = list(names)
     for name, bounds in permitted_range.items():
-        if name not in e.input_names:
+        if name not in names:
             continue
-        x = e.inputs[e.input_names.index(name)]
+        x = np.asarray(inputs)[names.index(name)]
         lo, hi = (float(b) for b in bounds)
         out = np.flatnonzero((x < lo) | (x > hi))
         if out.size:
@@ -750,7 +754,8 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         out = [_read_experiment(group, name, str(p), None if index is None else index[name])
                for name in wanted]
     for e in out:
-        check_permitted_range(e, permitted_range or {}, f"{p}: experiment {e.name!r}")
+        check_permitted_range(e.inputs, e.input_names, permitted_range or {},
+                              f"{p}: experiment {e.name!r}")
     return out
 
 

@@ -271,7 +271,7 @@ def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
     if p.suffix.lower() == ".csv":
         e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
     else:
-        found = read_experiments(p)
+        found = read_experiments(p, permitted_range=None)  # _check_inputs checks it
         if not found:
             raise PlantError(f"{p}: the store holds no experiment to take inputs from")
         e = next((x for x in found if x.name == "excitation"), found[0])
