@@ -2,18 +2,25 @@
 
 Every file gtawid writes goes through :func:`atomic_output`: the content is written to a
 temporary file in the target folder and moved into place with :func:`os.replace`, so a
-failure part-way leaves the old file (or no file) and never a truncated one.
+failure part-way leaves the old file (or no file) and never a truncated one. A failed
+write (a full disk, a read-only folder) is one :class:`~gtawid.errors.GtawidError` line
+naming the file and the cause; the temporary file is removed. HDF5 files are built in
+memory (:func:`hdf5_image`) and written as bytes, so HDF5 itself never meets a disk
+error (which it reports with tracebacks and, at close, can crash on).
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 from gtawid.errors import GtawidError
 
@@ -41,13 +48,27 @@ def check_writable(path: str | os.PathLike, force: bool) -> Path:
     return p
 
 
+def _write_failed(target: Path, existed: bool, err: OSError) -> GtawidError:
+    cause = " ".join(str(err).split()) or type(err).__name__
+    kept = "the existing file is left as it was" if existed else "no file was written"
+    return GtawidError(f"{target}: cannot be written ({cause}); {kept}")
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike, force: bool = False,
-                  mode: str = "w") -> Iterator[Any]:
+                  mode: str | None = "w") -> Iterator[Any]:
     """Open a temporary file beside ``path``; rename it onto ``path`` on success.
 
     With ``mode=None`` the temporary *path* is yielded instead of an open file (for
-    writers such as h5py that open the file themselves).
+    writers such as matplotlib that open the file themselves).
+
+    Raises
+    ------
+    GtawidError
+        ``path`` exists without ``force``, is a directory, or cannot be written: any
+        :class:`OSError` while making, writing, closing or renaming the temporary file
+        (e.g. ``[Errno 28] No space left on device``) becomes one line naming ``path``
+        and the cause. The temporary file is removed and ``path`` is left as it was.
 
     Examples
     --------
@@ -59,10 +80,13 @@ def atomic_output(path: str | os.PathLike, force: bool = False,
     'hello'
     """
     target = check_writable(path, force)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
+    existed = target.exists()
+    tmp = None
     try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                   dir=target.parent)
+        os.close(fd)
         if mode is None:
             yield tmp
         else:
@@ -71,9 +95,12 @@ def atomic_output(path: str | os.PathLike, force: bool = False,
                 yield fh
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
         os.replace(tmp, target)
+    except OSError as e:
+        raise _write_failed(target, existed, e) from None
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if tmp is not None and os.path.exists(tmp):
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 def _umask() -> int:
@@ -88,6 +115,38 @@ def write_text(path: str | os.PathLike, text: str, force: bool = False) -> Path:
     with atomic_output(path, force) as fh:
         fh.write(text)
     return Path(path)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, force: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_output(path, force, mode="wb") as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def hdf5_image(fill: Callable[[Any], T], **file_options: Any) -> tuple[bytes, T]:
+    """Build an HDF5 file in memory: ``fill(h5py.File)`` writes it; returns its bytes
+    (for :func:`write_bytes`) and what ``fill`` returned.
+
+    Parameters
+    ----------
+    fill : callable
+        Writes the groups, datasets and attributes into the open file.
+    **file_options
+        For :class:`h5py.File` (``track_order``, ``libver``, ``userblock_size``, ...).
+
+    Examples
+    --------
+    >>> data, _ = hdf5_image(lambda f: f.create_dataset("x", data=[1.0, 2.0]))
+    >>> data[:8] == b"\\x89HDF\\r\\n\\x1a\\n"
+    True
+    """
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w", **file_options) as f:
+        result = fill(f)
+    return buf.getvalue(), result
 
 
 def write_json(path: str | os.PathLike, obj: Any, force: bool = False) -> Path:

@@ -24,7 +24,7 @@ import numpy as np
 
 from gtawid import __version__
 from gtawid.errors import DataFileError
-from gtawid.io.files import atomic_output
+from gtawid.io.files import check_writable, hdf5_image, write_bytes
 
 
 @dataclass(frozen=True)
@@ -83,26 +83,26 @@ def write_series(path: str | os.PathLike, fmt: str, groups: Mapping[str, SeriesG
     Path
         ``path``.
     """
-    import h5py
+    p = check_writable(path, force)
 
-    p = Path(path)
-    with atomic_output(p, force=force, mode=None) as tmp:
-        with h5py.File(tmp, "w", track_order=True) as f:
-            f.attrs["format"] = fmt
-            f.attrs["created_by"] = f"gtawid {__version__}"
-            for key, value in (attrs or {}).items():
-                f.attrs[key] = _json(value, f"{p}: attribute {key!r}")
-            for name, group in groups.items():
-                g = f.create_group(name, track_order=True)
-                for key, value in group.attrs.items():
-                    g.attrs[key] = _json(value, f"{p}: {name}: attribute {key!r}")
-                for key, array in group.data.items():
-                    a = np.asarray(array)
-                    chunked = a.ndim > 0 and a.size > 0
-                    g.create_dataset(key, data=a, chunks=True if chunked else None,
-                                     compression="gzip" if chunked else None,
-                                     fletcher32=chunked)
-    return p
+    def fill(f: Any) -> None:
+        f.attrs["format"] = fmt
+        f.attrs["created_by"] = f"gtawid {__version__}"
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = _json(value, f"{p}: attribute {key!r}")
+        for name, group in groups.items():
+            g = f.create_group(name, track_order=True)
+            for key, value in group.attrs.items():
+                g.attrs[key] = _json(value, f"{p}: {name}: attribute {key!r}")
+            for key, array in group.data.items():
+                a = np.asarray(array)
+                chunked = a.ndim > 0 and a.size > 0
+                g.create_dataset(key, data=a, chunks=True if chunked else None,
+                                 compression="gzip" if chunked else None,
+                                 fletcher32=chunked)
+
+    # built in memory, then written atomically: a disk error never reaches HDF5
+    return write_bytes(p, hdf5_image(fill, track_order=True)[0], force)
 
 
 def read_series(path: str | os.PathLike, fmt: str | None = None) -> SeriesFile:

@@ -69,7 +69,7 @@ import numpy as np
 
 from gtawid import __version__
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
-from gtawid.io.files import atomic_output
+from gtawid.io.files import hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 
@@ -245,7 +245,7 @@ def _data_ranges(data: bytes) -> list[list[int]]:
                 info = obj.id.get_chunk_info(k)
                 ranges.append([int(info.byte_offset), int(info.size)])
 
-    with h5py.File(io.BytesIO(data), "r") as f:
+    with h5py.File(io.BytesIO(data), "r") as f:  # the image just built, in memory
         f.visititems(collect)
     return sorted(ranges)
 
@@ -268,23 +268,22 @@ def _header(data: bytes, userblock: int, index: Mapping[str, str]) -> bytes:
                        "chunks": ranges, "experiments": dict(index)}).encode()
 
 
+def _fill(f: h5py.File, experiments: Sequence[Experiment]) -> dict[str, str]:
+    """Write the store's groups into ``f``; return the ``{name: sha256}`` index."""
+    f.attrs["format"] = STORE_FORMAT
+    f.attrs["created_by"] = f"gtawid {__version__}"
+    group = f.create_group("experiments", track_order=True)
+    return {e.name: _write_experiment(group, e) for e in experiments}
+
+
 def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
     """The whole store file, built in memory (so a disk error never reaches HDF5)."""
-    import h5py
-
     userblock = 512
     while True:  # the header must fit the userblock, fixed before the file is built
-        buf = io.BytesIO()
-        index = {}
-        with h5py.File(buf, "w", track_order=True, libver="latest",
-                       userblock_size=userblock) as f:
-            f.attrs["format"] = STORE_FORMAT
-            f.attrs["created_by"] = f"gtawid {__version__}"
-            group = f.create_group("experiments", track_order=True)
-            for e in experiments:
-                index[e.name] = _write_experiment(group, e)
-        data = bytearray(buf.getvalue())
-        head = _header(bytes(data), userblock, index)
+        image, index = hdf5_image(lambda f: _fill(f, experiments), track_order=True,
+                                  libver="latest", userblock_size=userblock)
+        data = bytearray(image)
+        head = _header(image, userblock, index)
         if len(head) < userblock:
             data[:userblock] = head + b" " * (userblock - len(head) - 1) + b"\n"
             return bytes(data)
@@ -434,9 +433,7 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
             by_name = {e.name: e for e in new}
             merged = [by_name.get(e.name, e) for e in old]
             merged += [e for e in new if e.name not in clash]
-        data = _store_bytes(merged)
-        with atomic_output(p, force=True, mode="wb") as fh:
-            fh.write(data)
+        write_bytes(p, _store_bytes(merged), force=True)
     log.info("wrote %d experiment(s) to %s", len(merged), p)
     return p
 
