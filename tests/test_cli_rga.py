@@ -68,7 +68,7 @@ def test_bootstrap_and_out_file(case, tmp_path):
 @pytest.mark.parametrize("extra, fragment", [
     (["--phi", "1,2;2,4"], "static gain matrix is singular (cond = "),
     (["--phi", "1,2;x"], "--phi must be rows of equally many numbers"),
-    (["--phi", "1,2,3;4,5,6"], "--phi must have 2 columns"),
+    (["--phi", "1,2,3;4,5,6", "--inputs", "a,b"], "--inputs must give 3 distinct names"),
     (["--level", "0"], "level must be a number in (0, 1), got 0.0"),
     (["MODELS", "--model", "nope"], "--model 'nope' is not in the models file"),
     (["MODELS", "--bootstrap", "5"], "--bootstrap needs --store"),

@@ -311,8 +311,8 @@ def test_run_rga_errors(tmp_path):
         run_rga(None)
     with pytest.raises(AnalysisError, match="level must be a number in"):
         run_rga(models, level=1.5)
-    with pytest.raises(AnalysisError, match="--phi must have 2 columns"):
-        run_rga(phi="1,2,3;4,5,6")
+    with pytest.raises(AnalysisError, match="--inputs must give 3 distinct names"):
+        run_rga(phi="1,2,3;4,5,6", inputs=["a", "b"])  # any size is fine, not the names
     bad = json.loads(models.read_text())
     bad["models"]["general"]["outputs"]["width"]["covariance"] = [[1.0]]
     (tmp_path / "bad.json").write_text(json.dumps(bad))

@@ -252,6 +252,19 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
         condition_number=float(np.linalg.cond(phi)), intervals=tuple(intervals))
 
 
+def _phi_names(names: Sequence[str] | None, paper: Sequence[str] | None, prefix: str,
+               count: int, option: str, what: str) -> tuple[str, ...]:
+    """The row or column names of a ``--phi`` matrix (given, the paper's, or numbered)."""
+    if names is None:
+        return tuple(paper) if paper is not None else tuple(f"{prefix}{k}"
+                                                            for k in range(1, count + 1))
+    names = tuple(names)
+    if len(names) != count or len(set(names)) != count or not all(names):
+        raise AnalysisError(f"{option} must give {count} distinct names, one per {what[:-1]}"
+                            f" of --phi; got {list(names)}")
+    return names
+
+
 def parse_phi(text: str) -> np.ndarray:
     """Parse ``"a,b;c,d"`` (rows separated by ``;``) into a matrix.
 
@@ -345,7 +358,8 @@ def analyze_model(model: MAModel, name: str, *,
 
 def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
             phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
-            seed: int = 0, store: str | os.PathLike | None = None
+            seed: int = 0, store: str | os.PathLike | None = None,
+            inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
             ) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
@@ -356,8 +370,12 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
     model : str
         ``"general"``, an experiment's name, or ``"all"`` (one row per model).
     phi : str, optional
-        A static gain matrix ``"a,b;c,d"`` (rows: depression, width; columns: current,
-        arc_length) instead of a models file.
+        A static gain matrix ``"a,b;c,d"`` (rows separated by ``;``) of any size instead
+        of a models file; a non-square one uses the pseudo-inverse.
+    inputs, outputs : sequence of str, optional
+        With ``phi``: the column and row names. Default: the paper's (current,
+        arc_length; depression, width) for 2 columns and at most 2 rows, else
+        ``u1, u2, ...`` and ``y1, y2, ...``.
     level : float
         Confidence level of the intervals, default 0.95.
     bootstrap : int
@@ -388,13 +406,15 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         raise AnalysisError(f"give a models file ({models}) or --phi, not both")
     if phi is not None:
         mat = parse_phi(phi)
-        if mat.shape[1] != len(INPUTS) or mat.shape[0] > len(OUTPUTS):
-            raise AnalysisError(f"--phi must have {len(INPUTS)} columns ({', '.join(INPUTS)})"
-                                f" and at most {len(OUTPUTS)} rows; got shape {mat.shape}")
         if bootstrap:
             raise AnalysisError("--bootstrap needs a models file and --store, not --phi")
-        return analyze_gains(mat, inputs=INPUTS, outputs=OUTPUTS[:mat.shape[0]],
-                             input_scale=[scale.get(u, np.nan) for u in INPUTS])
+        paper = mat.shape[1] == len(INPUTS) and mat.shape[0] <= len(OUTPUTS)
+        ins = _phi_names(inputs, INPUTS if paper else None, "u", mat.shape[1], "--inputs",
+                         "columns")
+        outs = _phi_names(outputs, OUTPUTS[:mat.shape[0]] if paper else None, "y",
+                          mat.shape[0], "--outputs", "rows")
+        return analyze_gains(mat, inputs=ins, outputs=outs,
+                             input_scale=[scale.get(u, np.nan) for u in ins])
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     mset = ModelSet.load(models)

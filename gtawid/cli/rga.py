@@ -6,7 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import CliError, library_errors, main
 from gtawid.io.files import check_writable, write_text
 from gtawid.analysis.rga import run_rga
 
@@ -28,9 +28,17 @@ def emit(text: str, out: str | None, force: bool) -> None:
               help="Model of MODELS.json: general, an experiment's name, or all (one row "
                    "per model).")
 @click.option("--phi", default=None, metavar="A,B;C,D",
-              help="A static gain matrix instead of MODELS.json: rows depression "
-                   "(pixel_y), width (pixel_x); columns current (pixel/A), arc_length "
-                   "(pixel/mm). Default: none.")
+              help="A static gain matrix of any size instead of MODELS.json, rows "
+                   "separated by ';' (non-square: pseudo-inverse). A 2-column matrix "
+                   "of at most 2 rows is the paper's: rows depression (pixel_y), width "
+                   "(pixel_x); columns current (pixel/A), arc_length (pixel/mm). "
+                   "Default: none.")
+@click.option("--inputs", "input_names", default=None, metavar="NAME,...",
+              help="With --phi: the column names. Default: the paper's for 2 columns, "
+                   "else u1,u2,...")
+@click.option("--outputs", "output_names", default=None, metavar="NAME,...",
+              help="With --phi: the row names. Default: the paper's for 2 columns, "
+                   "else y1,y2,...")
 @click.option("--format", "fmt", type=click.Choice(["text", "md", "csv", "json"]),
               default="text", show_default=True, help="Output format.")
 @click.option("--level", type=float, default=0.95, show_default=True,
@@ -46,9 +54,9 @@ def emit(text: str, out: str | None, force: bool) -> None:
               help="File to write instead of standard output. Default: none.")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
-def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: float,
-        bootstrap: int, seed: int, store: str | None, out: str | None,
-        force: bool) -> None:
+def rga(models: str | None, model_name: str, phi: str | None, input_names: str | None,
+        output_names: str | None, fmt: str, level: float, bootstrap: int, seed: int,
+        store: str | None, out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
     Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
@@ -65,13 +73,19 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
       gtawid rga models.json
       gtawid rga models.json --model all --format md
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
+      gtawid rga --phi "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3" --inputs a,b,c
       gtawid rga models.json --bootstrap 500 --seed 1 --store store.h5
     """
     with library_errors():
         if out is not None:
             check_writable(out, force)
+        if phi is None and (input_names or output_names):
+            raise CliError("--inputs and --outputs name the rows and columns of --phi; "
+                           "give --phi")
+        names = {k: None if v is None else [n.strip() for n in v.split(",")]
+                 for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
-                         bootstrap=bootstrap, seed=seed, store=store)
+                         bootstrap=bootstrap, seed=seed, store=store, **names)
         text = (json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
                 if fmt == "json" else result.summary(fmt))
     emit(text, out, force)
