@@ -35,7 +35,6 @@ import csv
 import math
 import numbers
 import os
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,9 +42,10 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.errors import DataFileError, GtawidError, GtawidWarning
+from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.io.store import LOCK_TIMEOUT, UNITS, Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
+                             check_store_target, read_experiments, write_experiments)
 
 CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""
@@ -143,15 +143,8 @@ def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
 
 def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
                  bounds: Sequence[float], strict: bool) -> None:
-    lo, hi = (float(b) for b in bounds)
-    out = np.flatnonzero((x < lo) | (x > hi))
-    if out.size:
-        k, unit = out[0], UNITS.get(name, "")
-        msg = (f"{p} line {lines[k]}: {name} {x[k]:g} {unit} is outside the permitted "
-               f"range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) outside)")
-        if strict:
-            raise DataFileError(msg)
-        warnings.warn(msg, GtawidWarning, stacklevel=3)
+    check_permitted_range(x[np.newaxis], [name], {name: bounds}, str(p), strict,
+                          locate=lambda k: f"{p} line {lines[k]}")
 
 
 def _real(x: Any) -> bool:

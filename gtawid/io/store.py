@@ -60,7 +60,7 @@ import math
 import numbers
 import os
 import warnings
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -553,7 +553,7 @@ def _open_store(p: Path) -> Iterator[tuple[h5py.File, dict[str, str] | None]]:
         yield f, index
     except StoreError:
         raise
-    except _READ_ERRORS as e:
+    except (OSError, KeyError, RuntimeError) as e:  # h5py on a damaged file
         raise StoreError(f"{p}: cannot be read ({_one_line(e)})") from None
     finally:
         if f is not None:
@@ -660,7 +660,8 @@ def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
 def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
                           permitted_range: Mapping[str, Sequence[float]], where: str,
                           strict: bool = False,
-                          error: type[GtawidError] = DataFileError) -> None:
+                          error: type[GtawidError] = DataFileError,
+                          locate: Callable[[int], str] | None = None) -> None:
     """Warn (or with ``strict`` raise ``error``) when an input leaves its permitted range.
 
     Parameters
@@ -675,6 +676,19 @@ def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
         What the message names first (a file, a store's experiment).
     strict : bool, default False
         Raise instead of warning (``load --strict``, ``simulate --strict``).
+    error : GtawidError subclass
+        Raised with ``strict``.
+    locate : callable, optional
+        ``locate(k)`` names the first sample outside in place of ``where`` and its index
+        (e.g. a CSV's file and line).
+
+    Examples
+    --------
+    >>> check_permitted_range(np.array([[120.0, 140.0]]), ["current"],
+    ...                       {"current": (105, 135)}, "run.csv", strict=True)
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.DataFileError: run.csv: current 140 A at sample 1 (0-based) is outside the permitted range [105, 135] A (1 sample(s) outside)
     """
     names = list(names)
     for name, bounds in permitted_range.items():
@@ -685,9 +699,10 @@ def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
         out = np.flatnonzero((x < lo) | (x > hi))
         if out.size:
             k, unit = out[0], UNITS.get(name, "")
-            msg = (f"{where}: {name} {x[k]:g} {unit} at sample {k} (0-based) is outside "
-                   f"the permitted range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) "
-                   f"outside)")
+            at = (f"{where}: {name} {x[k]:g} {unit} at sample {k} (0-based)" if locate is None
+                  else f"{locate(k)}: {name} {x[k]:g} {unit}")
+            msg = (f"{at} is outside the permitted range [{lo:g}, {hi:g}] {unit} "
+                   f"({out.size} sample(s) outside)")
             if strict:
                 raise error(msg)
             warnings.warn(msg, GtawidWarning, stacklevel=3)
