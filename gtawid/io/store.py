@@ -578,18 +578,19 @@ def _read_experiment(group: h5py.Group, name: str, store: str,
         _check_names(ins, outs, where)
         arrays = {}
         for ds in ("t",) + ins + outs + ("measured",):
-            if not isinstance(g.get(ds), h5py.Dataset):
+            d = g.get(ds)
+            if not isinstance(d, h5py.Dataset):
                 raise StoreError(f"{where} has no dataset {ds!r}")
-            kind = g[ds].dtype.kind
-            if kind not in ("b" if ds == "measured" else "iuf"):
+            dtype = d.dtype
+            if dtype.kind not in ("b" if ds == "measured" else "iuf"):
                 raise StoreError(f"{where}: dataset {ds!r} must hold "
                                  + ("booleans" if ds == "measured" else "real numbers")
-                                 + f", got dtype {g[ds].dtype}")
-            if sha is not None and g[ds].size and not g[ds].fletcher32:
+                                 + f", got dtype {dtype}")
+            if sha is not None and d.size and not d.fletcher32:
                 raise StoreError(f"{where}: dataset {ds!r} has lost its Fletcher-32 "
                                  f"checksum filter: the store is damaged")
             try:
-                arrays[ds] = g[ds][()]
+                arrays[ds] = d[()]
             except _READ_ERRORS as e:
                 raise StoreError(f"{where}: dataset {ds!r} cannot be read, the store is "
                                  f"damaged ({_one_line(e)})") from None
