@@ -17,14 +17,16 @@ from pathlib import Path
 
 from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
     plot_excitation
-from gtawid.errors import GtawidError
+from gtawid import INPUTS
+from gtawid.errors import GtawidError, PlantError
 from gtawid.io.files import check_writable, write_text
 from gtawid.ident.identify import Identification, Settings, identify
 from gtawid.core.model import ModelSet
 from gtawid.io.paper import Paper, load_paper
 from gtawid.sim.ma_plant import read_excitation, simulate_experiments
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
-from gtawid.io.store import Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.io.store import (LOCK_TIMEOUT, Experiment, check_permitted_range,
+                             check_store_target, read_experiments, write_experiments)
 from gtawid.report.tables import render
 
 PathLike = str | os.PathLike
@@ -42,7 +44,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
            out: PathLike | None = None, csv: PathLike | None = None,
            plot: PathLike | None = None, xcorr: PathLike | None = None,
            name: str = "excitation", append: bool = False, force: bool = False,
-           paper: Paper | None = None, **spec) -> Written:
+           paper: Paper | None = None, lock_timeout: float = LOCK_TIMEOUT,
+           **spec) -> Written:
     """Design an excitation and write it to a store, a CSV and a figure, as asked.
 
     Parameters
@@ -79,7 +82,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
         period=paper.period if period is None else period, **spec), paper)
     files = []
     if out is not None:
-        store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append)
+        store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append,
+                                  lock_timeout=lock_timeout)
         files.append(f"experiment {name!r} to {store}")
     if csv is not None:
         files.append(str(write_text(csv, exc.to_csv(), force)))
@@ -96,7 +100,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
 def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
              experiments: Sequence[str] | None = None, plant: str = "individual",
              seam: bool = True, noise: bool = True, append: bool = False,
-             force: bool = False, paper: Paper | None = None) -> Written:
+             force: bool = False, paper: Paper | None = None, strict: bool = False,
+             lock_timeout: float = LOCK_TIMEOUT) -> Written:
     """Emulate the paper's experiments (:func:`gtawid.sim.ma_plant.simulate_experiments`) into a
     store; the excitation is read from ``excitation`` (a store or CSV) or designed.
 
@@ -107,11 +112,22 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     """
     check_store_target(Path(out), force, append)
     paper = paper or load_paper()
-    inputs = None if excitation is None else read_excitation(excitation, paper)
+    inputs = _excitation_inputs(excitation, paper, strict)
     exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,
                                                   experiments=experiments, plant=plant,
                                                   seam=seam, noise=noise)
-    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
+                                                lock_timeout=lock_timeout)),))
+
+
+def _excitation_inputs(excitation: PathLike | None, paper: Paper, strict: bool):
+    """The inputs read from ``excitation`` (a store or CSV), or None to design them; with
+    ``strict``, inputs outside the permitted range are a :class:`PlantError`."""
+    inputs = None if excitation is None else read_excitation(excitation, paper)
+    if strict and inputs is not None:  # a designed excitation is inside by construction
+        check_permitted_range(inputs, INPUTS, paper.permitted_range,
+                              f"excitation {excitation}", strict=True, error=PlantError)
+    return inputs
 
 
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
@@ -155,7 +171,8 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
                      disturbances: dict[str, float] | None = None,
                      params: PathLike | None = None, noise: bool = True,
                      append: bool = False, force: bool = False,
-                     paper: Paper | None = None) -> Written:
+                     paper: Paper | None = None, strict: bool = False,
+                     lock_timeout: float = LOCK_TIMEOUT) -> Written:
     """The Table 1 conditions on the physics plant
     (:func:`gtawid.sim.physics.simulate_physics`) into a store; ``params`` a physics TOML
     (default ``experiments/physics.toml``), the excitation read or designed as for
@@ -173,10 +190,11 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
     check_store_target(Path(out), force, append)
     paper = paper or load_paper()
     physics = load_physics(params)
-    inputs = None if excitation is None else read_excitation(excitation, paper)
+    inputs = _excitation_inputs(excitation, paper, strict)
     exps = run(inputs, seed=seed, conditions=conditions, disturbances=disturbances,
                params=physics, noise=noise, paper=paper)
-    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
+                                                lock_timeout=lock_timeout)),))
 
 
 def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,

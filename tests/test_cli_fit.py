@@ -115,12 +115,13 @@ def flat_current(model):
     return [exp]
 
 
-# (store, the class of the library error, the key facts the one line names)
+# (store, the class of the library error, the key facts the one line names); an h5py
+# edit of a checksummed store (gtawid.store/2) is damage, whatever it changed
 @pytest.mark.parametrize("name, cls, facts", [
     ("missing", "StoreError", ("missing.h5",)),
     ("text", "StoreError", ("text.h5", "HDF5")),
-    ("no_dataset", "StoreError", ("'1'", "'width'")),
-    ("nan_input", "StoreError", ("'current'", "sample 5")),
+    ("no_dataset", "StoreError", ("damaged", "'1'")),
+    ("nan_input", "StoreError", ("'1'", "SHA-256")),
     ("too_short", "SearchError", ("'1'", "'depression'", "0 scored samples")),
     ("dead_channel", "SearchError", ("'current'", "'depression'"))])
 def test_bad_stores_fail_cleanly(name, cls, facts, tmp_path, store_of, model):

@@ -68,7 +68,7 @@ def test_bootstrap_and_out_file(case, tmp_path):
 @pytest.mark.parametrize("extra, facts", [
     (["--phi", "1,2;2,4"], ("singular", "cond")),
     (["--phi", "1,2;x"], ("--phi",)),
-    (["--phi", "1,2,3;4,5,6"], ("--phi", "2 columns")),
+    (["--phi", "1,2,3;4,5,6", "--inputs", "a,b"], ("--inputs", "3")),
     (["--level", "0"], ("level", "0.0")),
     (["MODELS", "--model", "nope"], ("--model", "'nope'")),
     (["MODELS", "--bootstrap", "5"], ("--bootstrap", "STORE")),

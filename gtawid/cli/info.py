@@ -1,23 +1,41 @@
-"""``gtawid info``: what an experiment store holds."""
+"""``gtawid info``: what an experiment store holds, and (``--verify``) whether it is intact."""
 
 from __future__ import annotations
 
 import click
 
-from gtawid.cli import format_option, library_errors, main, print_table
+from gtawid.cli import CliError, format_option, library_errors, main, print_table
 
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @format_option()
-def info(store: str, fmt: str) -> None:
+@click.option("--verify", is_flag=True, default=False, show_default=True,
+              help="Check every experiment's checksums (SHA-256, Fletcher-32) and schema "
+                   "and print one line per experiment; exit 2 if any is damaged.")
+def info(store: str, fmt: str, verify: bool) -> None:
     """List the experiments of STORE: one row per experiment.
 
     Columns: name, samples, period (s), measured (samples with every output measured),
     condition (key=value) and source (the CSV it came from, or "simulated").
-    """
-    from gtawid.io.store import store_info
+    With --verify: one line per experiment, "NAME: ok, sha256 ..." or
+    "NAME: DAMAGED: <what is wrong>".
 
+    \b
+      gtawid info store.h5
+      gtawid info store.h5 --verify
+    """
+    from gtawid.io.store import store_info, verify_store
+
+    if verify:
+        with library_errors():
+            checked = verify_store(store)
+        click.echo(checked.summary(), nl=False)
+        if not checked.ok:
+            bad = checked.damaged
+            raise CliError(f"{store}: {len(bad)} of {len(checked.experiments)} damaged: "
+                           f"experiment{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))}")
+        return
     with library_errors():
         result = store_info(store)
     print_table(result.to_frame(), fmt, as_json=result.to_dict())

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import (either, emit, format_option, hidden_alias, library_errors, main,
-                        model_option, out_option, to_json)
+from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
+                        main, model_option, out_option, to_json)
 
 
 @main.command()
@@ -14,9 +14,17 @@ from gtawid.cli import (either, emit, format_option, hidden_alias, library_error
 @hidden_alias("--store", "STORE")
 @model_option
 @click.option("--phi", default=None, metavar="A,B;C,D",
-              help="A static gain matrix instead of MODELS.json: rows depression "
-                   "(pixel_y), width (pixel_x); columns current (pixel/A), arc_length "
-                   "(pixel/mm). Default: none.")
+              help="A static gain matrix of any size instead of MODELS.json, rows "
+                   "separated by ';' (non-square: pseudo-inverse). A 2-column matrix "
+                   "of at most 2 rows is the paper's: rows depression (pixel_y), width "
+                   "(pixel_x); columns current (pixel/A), arc_length (pixel/mm). "
+                   "Default: none.")
+@click.option("--inputs", "input_names", default=None, metavar="NAME,...",
+              help="With --phi: the column names. Default: the paper's for 2 columns, "
+                   "else u1,u2,...")
+@click.option("--outputs", "output_names", default=None, metavar="NAME,...",
+              help="With --phi: the row names. Default: the paper's for 2 columns, "
+                   "else y1,y2,...")
 @format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=0.95, show_default=True,
               help="Confidence level of the intervals (0 < level < 1).")
@@ -29,8 +37,8 @@ from gtawid.cli import (either, emit, format_option, hidden_alias, library_error
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
 def rga(models: str | None, store: str | None, store_alias: str | None, model_name: str,
-        phi: str | None, fmt: str, level: float, bootstrap: int, seed: int,
-        out: str | None, force: bool) -> None:
+        phi: str | None, input_names: str | None, output_names: str | None, fmt: str,
+        level: float, bootstrap: int, seed: int, out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
     Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
@@ -48,6 +56,7 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
       gtawid rga models.json --model all --format md
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
       gtawid rga models.json store.h5 --bootstrap 500 --seed 1
+      gtawid rga --phi "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3" --inputs a,b,c
     """
     from gtawid.analysis.rga import run_rga
     from gtawid.io.files import check_writable
@@ -56,7 +65,12 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     with library_errors():
         if out is not None:
             check_writable(out, force)
+        if phi is None and (input_names or output_names):
+            raise CliError("--inputs and --outputs name the rows and columns of --phi; "
+                           "give --phi")
+        names = {k: None if v is None else [n.strip() for n in v.split(",")]
+                 for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
-                         bootstrap=bootstrap, seed=seed, store=store)
+                         bootstrap=bootstrap, seed=seed, store=store, **names)
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)

@@ -35,7 +35,6 @@ import csv
 import math
 import numbers
 import os
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,9 +42,10 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.errors import DataFileError, GtawidError, GtawidWarning
+from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.io.store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
+from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
+                             check_store_target, read_experiments, write_experiments)
 
 CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""
@@ -143,15 +143,8 @@ def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
 
 def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
                  bounds: Sequence[float], strict: bool) -> None:
-    lo, hi = (float(b) for b in bounds)
-    out = np.flatnonzero((x < lo) | (x > hi))
-    if out.size:
-        k, unit = out[0], UNITS.get(name, "")
-        msg = (f"{p} line {lines[k]}: {name} {x[k]:g} {unit} is outside the permitted "
-               f"range [{lo:g}, {hi:g}] {unit} ({out.size} sample(s) outside)")
-        if strict:
-            raise DataFileError(msg)
-        warnings.warn(msg, GtawidWarning, stacklevel=3)
+    check_permitted_range(x[np.newaxis], [name], {name: bounds}, str(p), strict,
+                          locate=lambda k: f"{p} line {lines[k]}")
 
 
 def _real(x: Any) -> bool:
@@ -275,12 +268,12 @@ def export_csv(experiment: Experiment, path: str | os.PathLike,
 
 
 def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
-              force: bool = False, append: bool = False, **csv_options: Any
-              ) -> list[Experiment]:
+              force: bool = False, append: bool = False,
+              lock_timeout: float = LOCK_TIMEOUT, **csv_options: Any) -> list[Experiment]:
     """Read and validate every CSV, then write them all to the store ``out``.
 
     Nothing is written when any file fails. ``csv_options`` go to :func:`read_csv`;
-    ``force`` and ``append`` to :func:`write_experiments`.
+    ``force``, ``append`` and ``lock_timeout`` to :func:`write_experiments`.
 
     Returns
     -------
@@ -306,7 +299,7 @@ def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
                                 f"{e.name!r}; rename one")
         seen[e.name] = path
         exps.append(e)
-    write_experiments(target, exps, force=force, append=append)
+    write_experiments(target, exps, force=force, append=append, lock_timeout=lock_timeout)
     return exps
 
 
