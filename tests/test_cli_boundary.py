@@ -92,8 +92,7 @@ def test_an_os_error_names_the_path_and_the_cause(case, tmp_path, monkeypatch):
 
     monkeypatch.setattr("gtawid.io.files.os.replace", full_disk)
     r = invoke("rga", models, "--out", out)
-    assert_user_error(r)
-    assert r.stderr == f"Error: {out}: [Errno 28] {os.strerror(errno.ENOSPC)}\n"
+    assert_user_error(r, str(out), "[Errno 28]", os.strerror(errno.ENOSPC))
     assert list(tmp_path.iterdir()) == []          # no temporary file left behind
 
 
