@@ -6,7 +6,9 @@ default GBN, and the paper's multilevel steps); for every output the whole grid
 is scored once (:func:`gtawid.ident.search.rss_table`) and each criterion chooses from the same
 table. Reported per criterion: the share of channels whose (delay, order) is recovered
 exactly, the share of exact delays, and the static gain error of the chosen structure's
-least-squares fit against least squares on the true structure (same data).
+least-squares fit against least squares on the true structure (same data). With
+``intervals=True`` the same tables also feed the interval benchmark
+(:mod:`gtawid.studies.intervals`): coverage of the gain intervals after BIC's choice.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from gtawid.io.paper import Paper
 from gtawid.sim.ma_plant import simulate_experiments
 from gtawid.core.regressors import stack
 from gtawid.ident.search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
+from gtawid.studies.intervals import IntervalTable, output_records
 
 NAIVE_FTEST = "ftest-naive"
 """A reference rule, not offered by ``gtawid fit``: the F-test procedure adding one lag at a
@@ -44,11 +47,14 @@ class RecoveryResult:
         structure), ``gain_true`` (the plant's).
     seeds : tuple of int
     grid : Grid
+    intervals : IntervalTable or None
+        The interval benchmark on the same simulations (``intervals=True``).
     """
 
     records: pd.DataFrame
     seeds: tuple[int, ...]
     grid: Grid
+    intervals: IntervalTable | None = None
 
     def to_frame(self) -> pd.DataFrame:
         """Per criterion: exact structure %, exact delay %, gain error % (median, mean)."""
@@ -90,13 +96,15 @@ class RecoveryResult:
                 " channels per excitation and criterion. Gain "
                 "error: |phi(chosen) - phi(LS on the true structure)| / |phi(true)|.\n\n" + render(self.to_frame(), "md") +
                 "\nExact structure % per channel:\n\n" + render(self.by_channel(), "md") +
-                f"\nBest: **{self.best()}**.\n")
+                f"\nBest: **{self.best()}**.\n"
+                + ("" if self.intervals is None else "\n" + self.intervals.to_markdown()))
 
 
 def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                        grid: Grid = Grid(), criteria: Sequence[str] = BENCH_CRITERIA,
                        alpha: float = 0.05,
-                       excitations: Sequence[str] = ("gbn", "multilevel")) -> RecoveryResult:
+                       excitations: Sequence[str] = ("gbn", "multilevel"),
+                       intervals: bool = False) -> RecoveryResult:
     """Run the recovery benchmark (module docstring).
 
     Parameters
@@ -114,6 +122,9 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
     excitations : sequence of str
         Excitation kinds (:data:`gtawid.sim.excitation.KINDS`), each with its default options;
         the first is the one :meth:`RecoveryResult.best` judges on.
+    intervals : bool
+        Also run the interval benchmark (:mod:`gtawid.studies.intervals`) on BIC's choice;
+        its bootstrap draws from ``SeedSequence([seed, excitation, experiment, output])``.
     """
     need = max(m.outputs[o].max_lag for m in paper.individual.values() for o in m.outputs)
     if grid.max_lag < need:
@@ -121,14 +132,14 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                           f"{grid.max_order} = {grid.max_lag} lags) cannot hold the Table 2 "
                           f"structures, whose longest lag is {need}; raise max_delay or "
                           "max_order")
-    recs = []
+    recs, ivs = [], []
     for kind, seed in ((k, s) for k in excitations for s in seeds):
         spec = ExcitationSpec(kind=kind, seed=int(seed), samples=paper.samples,
                               period=paper.period)
         u = design_excitation(spec, paper).inputs
-        for exp in simulate_experiments(paper, u, seed=int(seed), seam=False):
+        for e, exp in enumerate(simulate_experiments(paper, u, seed=int(seed), seam=False)):
             truth = exp.true_model
-            for out in exp.output_names:
+            for o, out in enumerate(exp.output_names):
                 data = stack([exp], out, grid.max_lag)
                 table = rss_table(data, grid)
                 true_s = {i: (c.delay, c.order) for i, c in truth.outputs[out].channels.items()}
@@ -140,6 +151,13 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                                choose(table, grid, data.n, k0, crit, alpha))
                     s = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
                     f = fit_lagged(data, s)
+                    if intervals and crit == "bic":
+                        rng = np.random.default_rng(np.random.SeedSequence(
+                            [int(seed), list(excitations).index(kind), e, o]))
+                        gains = {i: c.static_gain for i, c in truth.outputs[out].channels.items()}
+                        ivs += [{"excitation": kind, "seed": int(seed), "experiment": exp.name,
+                                 **r} for r in output_records(data, table, grid, s, f,
+                                                              true_fit, gains, rng)]
                     for i in data.inputs:
                         recs.append({"excitation": kind, "seed": int(seed), "experiment": exp.name, "output": out,
                                      "input": i, "criterion": crit,
@@ -149,4 +167,5 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                                      "gain_true_ls": true_fit.model.channels[i].static_gain,
                                      "gain_true": truth.outputs[out].channels[i].static_gain})
     return RecoveryResult(records=pd.DataFrame(recs), seeds=tuple(int(s) for s in seeds),
-                          grid=grid)
+                          grid=grid,
+                          intervals=IntervalTable(pd.DataFrame(ivs)) if intervals else None)

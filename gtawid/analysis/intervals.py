@@ -1,0 +1,325 @@
+"""Static-gain intervals that know the structure was chosen from the data.
+
+The delta interval of :mod:`gtawid.analysis.uncertainty` treats the selected structure as
+known. When the search drops small edge coefficients of an effect interval, the gain is
+biased and that interval is too narrow (the benchmark, :mod:`gtawid.studies.intervals`).
+This module owns the per-output gain estimates and covariances of the methods that
+account for it, on one output's :class:`gtawid.core.regressors.LaggedData`:
+
+- ``window-pad`` (:func:`window_pad`): every selected window ``d+1 .. d+M`` widened by
+  ``k`` lags on each side (clipped to lags ``1 .. L`` of the grid, flagged when clipped),
+  least squares and the delta method on that window;
+- ``average`` (:func:`model_average`): the gain averaged over all structures of the grid
+  with BIC weights ``w_s = exp(-BIC_s/2) / sum exp(-BIC/2)`` from the search's RSS table,
+  and the standard error of Buckland, Burnham and Augustin (1997, Biometrics 53, 603)
+  ``SE = sum_s w_s sqrt(Var_s + (g_s - g)^2)``; only the structures holding all but
+  :data:`AVERAGE_TAIL` of the weight are refitted (from one Gram matrix);
+- ``posterior`` (:func:`posterior`): the posterior of the gain under the kernel-regularized
+  FIR of :mod:`gtawid.ident.kernel`, ``a'theta +- z sqrt(sigma^2 a' M^-1 a)``.
+
+Each returns :class:`OutputGains` (one output's gains, their covariance, the interval);
+:func:`gain_intervals` turns one per output into the :class:`GainIntervals` that
+``gtawid rga`` reports (with the relative-gain intervals by the delta method).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from gtawid.analysis.uncertainty import GainIntervals, delta_intervals, gain_covariance
+from gtawid.core.regressors import LaggedData
+from gtawid.errors import AnalysisError
+from gtawid.ident.fit import fit_lagged
+from gtawid.ident.search import Grid, centred, information_criterion, n_params_table
+
+METHODS = ("delta", "window-pad", "average", "posterior", "bootstrap")
+"""Interval methods of ``gtawid rga --intervals``."""
+DEFAULT_PAD = 2
+"""Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
+AVERAGE_TAIL = 1e-3
+"""BIC weight left out of the average (the least-weighted structures)."""
+AVERAGE_MAX = 5000
+"""At most this many structures are refitted for the average."""
+
+
+@dataclass(frozen=True, eq=False)
+class OutputGains:
+    """One output's static gains by one interval method.
+
+    Attributes
+    ----------
+    output : str
+    inputs : tuple of str
+    method : str
+        One of :data:`METHODS`.
+    static_gain : ndarray (n_inputs,)
+        Point estimates (output unit per input unit).
+    cov_params_ : ndarray (n_inputs, n_inputs)
+        Their covariance (``average``: scaled so that the diagonal is the Buckland SE^2).
+    level : float
+    info : dict
+        Method details: ``window-pad`` ``{"pad", "structure", "hit_edge"}``; ``average``
+        ``{"n_averaged", "weight_kept", "top_weight"}``; ``posterior`` ``{"kernel",
+        "delays", "sigma"}``.
+    """
+
+    output: str
+    inputs: tuple[str, ...]
+    method: str
+    static_gain: np.ndarray
+    cov_params_: np.ndarray
+    level: float = 0.95
+    info: dict = field(default_factory=dict)
+
+    def cov_params(self) -> np.ndarray:
+        return self.cov_params_
+
+    @property
+    def bse(self) -> np.ndarray:
+        """Standard errors of the gains."""
+        return np.sqrt(np.clip(np.diag(self.cov_params_), 0, None))
+
+    def conf_int(self) -> np.ndarray:
+        """(n_inputs, 2): the normal interval ``gain +- z bse`` at ``level``."""
+        z = float(stats.norm.ppf(0.5 + self.level / 2))
+        return np.column_stack([self.static_gain - z * self.bse,
+                                self.static_gain + z * self.bse])
+
+    def to_dict(self) -> dict:
+        ci = self.conf_int()
+        return {"output": self.output, "method": self.method, "level": self.level,
+                "static_gain": dict(zip(self.inputs, self.static_gain.tolist())),
+                "bse": dict(zip(self.inputs, self.bse.tolist())),
+                "static_gain_low": dict(zip(self.inputs, ci[:, 0].tolist())),
+                "static_gain_high": dict(zip(self.inputs, ci[:, 1].tolist())),
+                "info": self.info}
+
+
+def _check_pad(pad: int) -> int:
+    if isinstance(pad, bool) or not isinstance(pad, (int, np.integer)) or pad < 0:
+        raise AnalysisError(f"pad must be an int >= 0, got {pad!r}")
+    return int(pad)
+
+
+# --------------------------------------------------------------------------- window-pad
+
+def pad_structure(structure: Mapping[str, tuple[int, int]], grid: Grid, pad: int
+                  ) -> tuple[dict[str, tuple[int, int]], dict[str, bool]]:
+    """Each window ``d+1 .. d+M`` widened to ``d+1-pad .. d+M+pad``, within lags 1..L.
+
+    Returns
+    -------
+    (dict, dict)
+        The widened ``{input: (delay, order)}`` and, per input, whether the grid's edge
+        (lag 1 or lag ``grid.max_lag``) cut the widening short.
+
+    Examples
+    --------
+    >>> pad_structure({"current": (7, 11), "arc_length": (0, 1)}, Grid(25, 15), 2)
+    ({'current': (5, 15), 'arc_length': (0, 3)}, {'current': False, 'arc_length': True})
+    """
+    pad = _check_pad(pad)
+    out, edge = {}, {}
+    for name, (d, m) in structure.items():
+        lo, hi = d + 1 - pad, d + m + pad
+        edge[name] = lo < 1 or hi > grid.max_lag
+        lo, hi = max(lo, 1), min(hi, grid.max_lag)
+        out[name] = (lo - 1, hi - lo + 1)
+    return out, edge
+
+
+def window_pad(data: LaggedData, structure: Mapping[str, tuple[int, int]], grid: Grid,
+               pad: int = DEFAULT_PAD, *, offsets: str = "joint",
+               base: Mapping[str, float] | None = None, level: float = 0.95) -> OutputGains:
+    """Least squares and the delta method on the selected windows widened by ``pad`` lags.
+
+    Parameters
+    ----------
+    data : LaggedData
+        One output's regressors, built for the grid (``max_lag >= grid.max_lag``): the
+        fit uses the search's common sample.
+    structure : mapping of str to (int, int)
+        The selected ``{input: (delay, order)}``.
+    grid : Grid
+        The grid searched (its longest lag bounds the widening).
+    pad : int
+        Lags added on each side (>= 0).
+    offsets, base
+        As in :func:`gtawid.ident.fit.fit_output`.
+    level : float
+        Confidence level.
+    """
+    padded, edge = pad_structure(structure, grid, pad)
+    fit = fit_lagged(data, padded, offsets=offsets, base=base)
+    sel = _selector(fit.param_names, data.inputs)
+    return OutputGains(data.output, data.inputs, "window-pad", sel @ fit.params,
+                       sel @ fit.covariance @ sel.T, level,
+                       {"pad": int(pad), "structure": {k: list(v) for k, v in padded.items()},
+                        "hit_edge": edge})
+
+
+def _selector(names: Sequence[str], inputs: Sequence[str]) -> np.ndarray:
+    from gtawid.analysis.uncertainty import gain_selector
+    return gain_selector(names, inputs)
+
+
+# --------------------------------------------------------------------------- average
+
+def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = AVERAGE_TAIL,
+                max_structures: int = AVERAGE_MAX) -> tuple[np.ndarray, np.ndarray, float]:
+    """The structures that hold all but ``tail`` of the BIC weight, and their weights.
+
+    Returns
+    -------
+    (ndarray, ndarray, float)
+        Flat structures (S, 2 n_inputs) ``(d1, M1, d2, M2, ...)``, best first; their
+        weights renormalised to sum 1; the share of the whole weight they held.
+    """
+    p = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
+    bic = information_criterion(rss, p, n, "bic").ravel()
+    w = np.exp(-(bic - bic.min()) / 2)
+    # only structures above 1e-12 of the best can matter (152,100 of them add < 2e-7)
+    big = np.flatnonzero(w > 1e-12)
+    order = big[np.argsort(-w[big], kind="stable")]
+    cum = np.cumsum(w[order]) / w.sum()
+    keep = min(int(np.searchsorted(cum, 1 - tail)) + 1, max_structures, order.size)
+    ix = np.array(np.unravel_index(order[:keep], rss.shape)).T
+    ix[:, 1::2] += 1                                  # table index M-1 -> order M
+    kept = w[order[:keep]]
+    return ix, kept / kept.sum(), float(cum[keep - 1])
+
+
+def structure_gains(data: LaggedData, structures: np.ndarray, *, offsets: str = "joint",
+                    base: Mapping[str, float] | None = None, max_lag: int | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares gains and their covariances of many structures from one Gram matrix.
+
+    With the intercepts partialled out (:func:`gtawid.ident.search.centred`), the slope
+    coefficients and their covariance equal those of the full regression (Frisch-Waugh);
+    ``sigma_s^2 = RSS_s / (n - p_s)`` with the intercepts counted in ``p_s``.
+
+    Parameters
+    ----------
+    structures : ndarray (S, 2 n_inputs)
+        Flat ``(d1, M1, d2, M2, ...)``.
+
+    Returns
+    -------
+    (ndarray (S, n_inputs), ndarray (S, n_inputs, n_inputs))
+    """
+    L = data.max_lag if max_lag is None else max_lag
+    x, y = centred(data, offsets, base)
+    x = x.reshape(data.n, len(data.inputs), data.max_lag)[:, :, :L].reshape(data.n, -1)
+    gram, b, yy = x.T @ x, x.T @ y, float(y @ y)
+    n_off = len(data.experiments) if offsets == "joint" else 0
+    s = np.asarray(structures, dtype=int).reshape(-1, 2 * len(data.inputs))
+    nin = len(data.inputs)
+    gains = np.empty((s.shape[0], nin))
+    covs = np.empty((s.shape[0], nin, nin))
+    orders = [tuple(r) for r in s[:, 1::2]]
+    for key in dict.fromkeys(orders):
+        rows = np.flatnonzero([o == key for o in orders])
+        base_ix = np.concatenate([c * L + np.arange(m) for c, m in enumerate(key)])
+        shift = np.concatenate([np.full(m, c) for c, m in enumerate(key)])
+        idx = base_ix[None, :] + s[rows][:, 0::2][:, shift]          # (B, p)
+        sel = (shift[None, :] == np.arange(nin)[:, None]).astype(float)  # (C, p)
+        g = gram[idx[:, :, None], idx[:, None, :]]
+        rhs = np.concatenate([b[idx][:, :, None],
+                              np.broadcast_to(sel.T, (rows.size,) + sel.T.shape)], axis=2)
+        sol = np.linalg.solve(g, rhs)
+        beta = sol[:, :, 0]
+        rss = yy - np.einsum("bp,bp->b", b[idx], beta)
+        s2 = rss / (data.n - idx.shape[1] - n_off)
+        gains[rows] = beta @ sel.T
+        covs[rows] = s2[:, None, None] * np.einsum("cp,bpd->bcd", sel, sol[:, :, 1:])
+    return gains, covs
+
+
+def buckland(gains: np.ndarray, covs: np.ndarray, weights: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The model-averaged gains and their covariance, Buckland et al. (1997).
+
+    ``g = sum_s w_s g_s``; ``SE_c = sum_s w_s sqrt(Var_s,c + (g_s,c - g_c)^2)``. The
+    off-diagonal follows the mixture covariance ``sum_s w_s (V_s + (g_s - g)(g_s - g)')``
+    rescaled to those standard errors.
+
+    Parameters
+    ----------
+    gains : ndarray (S, C)
+    covs : ndarray (S, C, C)
+    weights : ndarray (S,), summing to 1
+
+    Returns
+    -------
+    (ndarray (C,), ndarray (C, C))
+    """
+    w = np.asarray(weights, dtype=float)
+    g = w @ gains
+    dev = gains - g
+    var = np.diagonal(covs, axis1=1, axis2=2)
+    se = w @ np.sqrt(np.clip(var, 0, None) + dev ** 2)
+    mix = np.einsum("s,scd->cd", w, covs + dev[:, :, None] * dev[:, None, :])
+    d = np.sqrt(np.clip(np.diag(mix), 1e-300, None))
+    return g, mix / np.outer(d, d) * np.outer(se, se)
+
+
+def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str = "joint",
+                  base: Mapping[str, float] | None = None, level: float = 0.95,
+                  tail: float = AVERAGE_TAIL) -> OutputGains:
+    """BIC-weight model averaging of the gains with Buckland's standard error.
+
+    Parameters
+    ----------
+    data : LaggedData
+        One output's regressors built for ``grid``.
+    rss : ndarray
+        The search's RSS table of the grid (:func:`gtawid.ident.search.rss_table`, or
+        ``SearchResult.rss``).
+    grid : Grid
+    offsets, base, level
+        As in :func:`window_pad`.
+    tail : float
+        BIC weight that may be left out (the least-weighted structures).
+    """
+    n_off = len(data.experiments) if offsets == "joint" else 0
+    s, w, kept = bic_weights(rss, grid, data.n, n_off, tail)
+    gains, covs = structure_gains(data, s, offsets=offsets, base=base, max_lag=grid.max_lag)
+    g, cov = buckland(gains, covs, w)
+    return OutputGains(data.output, data.inputs, "average", g, cov, level,
+                       {"n_averaged": int(w.size), "weight_kept": kept,
+                        "top_weight": float(w[0])})
+
+
+# --------------------------------------------------------------------------- posterior
+
+def posterior(data: LaggedData, grid: Grid, kernel: str = "tc", *,
+              start: Mapping[str, int] | None = None, offsets: str = "joint",
+              base: Mapping[str, float] | None = None, level: float = 0.95) -> OutputGains:
+    """The gain's posterior under the delay-shifted kernel FIR (:func:`kernel_fit`)."""
+    from gtawid.ident.kernel import kernel_fit
+
+    kf = kernel_fit(data, grid, kernel, offsets=offsets, base=base, start=start)
+    a = kf.gain_selector()
+    return OutputGains(data.output, data.inputs, "posterior", kf.static_gain,
+                       a @ kf.cov_params() @ a.T, level,
+                       {"kernel": kernel, "delays": dict(kf.delays), "sigma": kf.sigma})
+
+
+# --------------------------------------------------------------------------- for rga
+
+def gain_intervals(per_output: Sequence[OutputGains], level: float = 0.95) -> GainIntervals:
+    """The :class:`GainIntervals` of one method from each output's gains (in output
+    order): the gain intervals of :meth:`OutputGains.conf_int`, the relative-gain ones by
+    the delta method on the block-diagonal gain covariance."""
+    if not per_output:
+        raise AnalysisError("no outputs to make intervals of")
+    method = per_output[0].method
+    phi = np.vstack([o.static_gain for o in per_output])
+    cov = gain_covariance([np.eye(phi.shape[1])] * phi.shape[0],
+                          [o.cov_params() for o in per_output])
+    return dataclasses.replace(delta_intervals(phi, cov, level), method=method)

@@ -1,0 +1,444 @@
+"""Kernel-regularized FIR estimation: TC, DC and stable-spline priors, shifted by a delay.
+
+Every input channel ``c`` gets the taps ``d_c+1 .. L`` (``L`` the grid's longest lag,
+``d_c`` a delay of the grid) with a Gaussian prior ``theta_c ~ N(0, c_c K_c)`` and unit
+indices ``i, j = 1 .. L - d_c`` counted from the delay::
+
+    tc  K(i, j) = lambda^max(i, j)
+    dc  K(i, j) = lambda^((i+j)/2) rho^|i-j|
+    ss  K(i, j) = lambda^(i+j+max(i, j)) / 2 - lambda^(3 max(i, j)) / 6   (stable spline)
+
+With the intercepts partialled out (:func:`gtawid.ident.search.centred`: a flat prior on
+them) and ``Y = Phi theta + e``, ``e ~ N(0, sigma^2 I)``, the marginal likelihood is that of
+``Y ~ N(0, S)``, ``S = Phi P Phi' + sigma^2 I`` with ``P`` block diagonal over channels. It
+is evaluated on the ``p x p`` Gram matrix ``G = Phi'Phi``, ``b = Phi'Y`` (no ``n x n``
+matrix, and ``P`` is never inverted)::
+
+    A = sigma^2 I + G P                       (p x p)
+    Y'S^-1 Y   = (Y'Y - b' P A^-1 b) / sigma^2
+    log det S  = (n - p) log sigma^2 + log det A
+    posterior mean        theta = P A^-1 b = M^-1 Phi'Y,   M = Phi'Phi + sigma^2 P^-1
+    posterior covariance  sigma^2 P A^-1 = sigma^2 M^-1
+
+(the push-through identity ``(sigma^2 I + Phi P Phi')^-1 = (I - Phi P A^-1 Phi')/sigma^2``).
+The hyperparameters ``c_c, lambda_c (, rho_c)`` minimise the negative log marginal likelihood
+with ``sigma^2`` profiled out (``sigma^2 = Y'(Phi P~ Phi' + I)^-1 Y / n`` for ``P = sigma^2
+P~``), by BFGS on log scale, logit lambda (and artanh rho), clipped to :data:`BOUNDS`, from
+several starts of lambda (scipy.optimize). The delays are chosen by
+marginal likelihood over the grid's delays, one channel at a time (coordinate search, twice
+round at most): every delay of a channel is scored at the current hyperparameters, then the
+hyperparameters are fitted again at the delays chosen.
+
+Where it is unsuitable: the kernels decay from the first tap after the delay, so an impulse
+response that rises before it decays (the depression-current channels) or a single tap (the
+arc-length channels) is shrunk toward the wrong shape; the benchmark
+(:mod:`gtawid.studies.intervals`) measures the cost.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+from gtawid.core.model import Channel, OutputModel
+from gtawid.core.regressors import LaggedData
+from gtawid.errors import SearchError
+from gtawid.ident.fit import OutputFit, offset_design, target
+from gtawid.ident.search import Grid, centred
+
+KERNELS = ("tc", "dc", "ss")
+ESTIMATORS = ("ls",) + KERNELS
+LAMBDA_STARTS = (0.5, 0.8, 0.95)
+"""Starting decay rates of the multi-start hyperparameter search."""
+ROUNDS = 2
+"""Rounds of the coordinate delay search."""
+BOUNDS = [(-40.0, 40.0), (-7.0, 7.0), (-3.0, 3.0)]
+"""Of log scale, logit lambda (lambda in 0.001 .. 0.999) and artanh rho, per channel."""
+
+
+def kernel_matrix(kind: str, n: int, lam: float, rho: float = 0.0) -> np.ndarray:
+    """The unit-scale kernel ``K`` (n x n) of ``kind`` (module docstring).
+
+    Examples
+    --------
+    >>> kernel_matrix("tc", 3, 0.5).tolist()
+    [[0.5, 0.25, 0.125], [0.25, 0.25, 0.125], [0.125, 0.125, 0.125]]
+    """
+    if kind not in KERNELS:
+        raise SearchError(f"kernel must be one of {', '.join(KERNELS)}, got {kind!r}")
+    mx, sm, df = _index_grids(n)
+    if kind == "tc":
+        return lam ** mx
+    if kind == "dc":
+        return lam ** (sm / 2) * rho ** df
+    return lam ** (sm + mx) / 2 - lam ** (3 * mx) / 6
+
+
+def kernel_derivatives(kind: str, n: int, lam: float, rho: float = 0.0) -> list[np.ndarray]:
+    """``dK/d logit(lambda)`` (and ``dK/d artanh(rho)`` for dc) of :func:`kernel_matrix`."""
+    mx, sm, df = _index_grids(n)
+    if kind == "tc":
+        return [mx * lam ** mx * (1 - lam)]
+    if kind == "dc":
+        k = lam ** (sm / 2) * rho ** df
+        drho = df * lam ** (sm / 2) * rho ** np.maximum(df - 1, 0) * (1 - rho ** 2)
+        return [sm / 2 * (1 - lam) * k, drho]
+    return [(1 - lam) * ((sm + mx) * lam ** (sm + mx) / 2 - mx * lam ** (3 * mx) / 2)]
+
+
+@functools.lru_cache(maxsize=256)
+def _index_grids(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``max(i, j)``, ``i + j`` and ``|i - j|`` for ``i, j = 1..n`` (read-only)."""
+    i = np.arange(1, n + 1, dtype=float)
+    out = (np.maximum(i[:, None], i[None, :]), i[:, None] + i[None, :],
+           np.abs(i[:, None] - i[None, :]))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def neg_log_marginal(gram: np.ndarray, b: np.ndarray, yy: float, n: int, prior: np.ndarray,
+                     sigma2: float | None = None) -> tuple[float, float]:
+    """``1/2 Y'S^-1 Y + 1/2 log det S + n/2 log 2 pi`` from the Gram matrix, and sigma^2.
+
+    Parameters
+    ----------
+    gram, b, yy : ndarray, ndarray, float
+        ``Phi'Phi``, ``Phi'Y`` and ``Y'Y``.
+    n : int
+        Rows of ``Phi``.
+    prior : ndarray (p, p)
+        ``P``; with ``sigma2=None`` it is ``P / sigma^2`` and sigma^2 is profiled out.
+    sigma2 : float, optional
+        The noise variance (output units squared).
+
+    Returns
+    -------
+    (float, float)
+        The negative log marginal likelihood and the sigma^2 it used.
+    """
+    p = gram.shape[0]
+    s2 = 1.0 if sigma2 is None else float(sigma2)
+    a = gram @ prior
+    a[np.diag_indices(p)] += s2
+    try:
+        lu, piv = linalg.lu_factor(a, check_finite=False)
+    except (ValueError, linalg.LinAlgError):
+        return np.inf, s2
+    # A is similar to s2 I + P^1/2 G P^1/2 (positive definite): det A = prod |u_ii|
+    logdet = float(np.sum(np.log(np.abs(np.diag(lu)))))
+    quad = (yy - b @ prior @ linalg.lu_solve((lu, piv), b, check_finite=False)) / s2
+    if not np.isfinite(logdet) or not np.isfinite(quad):
+        return np.inf, s2
+    if sigma2 is None:                        # profile: S = s2 (Phi P~ Phi' + I)
+        s2 = max(quad / n, 1e-300)
+        return 0.5 * (n * np.log(s2) + logdet + n + n * np.log(2 * np.pi)), s2
+    return 0.5 * (quad + (n - p) * np.log(s2) + logdet + n * np.log(2 * np.pi)), s2
+
+
+def _unpack(kind: str, z: np.ndarray) -> list[tuple[float, float, float]]:
+    """Per channel (scale, lambda, rho) from unconstrained parameters."""
+    k = 3 if kind == "dc" else 2
+    out = []
+    for c in range(len(z) // k):
+        s, lam = np.exp(z[k * c]), 1 / (1 + np.exp(-z[k * c + 1]))
+        out.append((float(s), float(lam), float(np.tanh(z[k * c + 2])) if k == 3 else 0.0))
+    return out
+
+
+def _block_prior(kind: str, sizes: Sequence[int], hyper: Sequence[tuple]) -> np.ndarray:
+    p = np.zeros((sum(sizes),) * 2)
+    at = 0
+    for m, (s, lam, rho) in zip(sizes, hyper):
+        p[at:at + m, at:at + m] = s * kernel_matrix(kind, m, lam, rho)
+        at += m
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class KernelFit:
+    """A kernel-regularized FIR fit of one output.
+
+    Attributes
+    ----------
+    output : str
+    inputs : tuple of str
+    kernel : str
+        ``tc``, ``dc`` or ``ss``.
+    delays : dict of str to int
+        The delay of each channel; its taps are lags ``d+1 .. max_lag``.
+    max_lag : int
+        The longest lag fitted (samples).
+    hyperparameters : dict of str to dict
+        Per channel ``{"scale", "lambda"(, "rho")}``; scale in (output unit per input
+        unit) squared.
+    sigma : float
+        Noise standard deviation (ML, output units).
+    params : ndarray
+        Posterior mean of the taps, channel after channel.
+    cov_params_ : ndarray
+        Posterior covariance ``sigma^2 M^-1``.
+    nll : float
+        Negative log marginal likelihood at the optimum.
+    n_samples : int
+    """
+
+    output: str
+    inputs: tuple[str, ...]
+    kernel: str
+    delays: dict[str, int]
+    max_lag: int
+    hyperparameters: dict[str, dict[str, float]]
+    sigma: float
+    params: np.ndarray
+    cov_params_: np.ndarray
+    nll: float
+    n_samples: int
+
+    def cov_params(self) -> np.ndarray:
+        return self.cov_params_
+
+    @property
+    def bse(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov_params_))
+
+    def gain_selector(self) -> np.ndarray:
+        """(n_inputs, p): rows sum each channel's taps."""
+        s, at = np.zeros((len(self.inputs), self.params.size)), 0
+        for c, name in enumerate(self.inputs):
+            m = self.max_lag - self.delays[name]
+            s[c, at:at + m] = 1.0
+            at += m
+        return s
+
+    @property
+    def static_gain(self) -> np.ndarray:
+        """Posterior mean of each channel's gain (output unit per input unit)."""
+        return self.gain_selector() @ self.params
+
+    @property
+    def static_gain_se(self) -> np.ndarray:
+        """Posterior standard deviation of each gain, ``sqrt(sigma^2 a' M^-1 a)``."""
+        a = self.gain_selector()
+        return np.sqrt(np.clip(np.einsum("ip,pq,iq->i", a, self.cov_params_, a), 0, None))
+
+
+def _gram(data: LaggedData, offsets: str, base: Mapping[str, float] | None):
+    x, y = centred(data, offsets, base)
+    return x.T @ x, x.T @ y, float(y @ y)
+
+
+def _index(delays: Sequence[int], max_lag: int) -> np.ndarray:
+    return np.concatenate([c * max_lag + np.arange(d, max_lag) for c, d in enumerate(delays)])
+
+
+def _profiled(kind: str, z: np.ndarray, g: np.ndarray, b: np.ndarray, yy: float, n: int,
+              sizes: Sequence[int]) -> tuple[float, np.ndarray]:
+    """The profiled negative log marginal likelihood and its gradient in ``z``.
+
+    With ``A = I + G P~``, ``v = A^-1 b`` and ``q = Y'Y - b' P~ v``:
+    ``d NLL = -(n/2) v' dP~ v / q + 1/2 tr(A^-1 G dP~)``.
+    """
+    hyper = _unpack(kind, z)
+    prior = _block_prior(kind, sizes, hyper)
+    p = prior.shape[0]
+    a = g @ prior
+    a[np.diag_indices(p)] += 1.0
+    sign, logdet = np.linalg.slogdet(a)
+    if sign <= 0:
+        return np.inf, np.zeros_like(z)
+    ainv = np.linalg.inv(a)       # small (p <= 2 L): inv beats lu_solve with p columns
+    v = ainv @ b
+    q = yy - b @ prior @ v
+    if not (np.isfinite(logdet) and np.isfinite(q)) or q <= 0:
+        return np.inf, np.zeros_like(z)
+    nll = 0.5 * (n * np.log(q / n) + logdet + n + n * np.log(2 * np.pi))
+    aig = ainv @ g                                              # A^-1 G
+    grad, at = [], 0
+    for m, (sc, lam, rho) in zip(sizes, hyper):
+        blk = slice(at, at + m)
+        vb, tb = v[blk], aig[blk, blk]
+        ders = [prior[blk, blk]] + [sc * d for d in kernel_derivatives(kind, m, lam, rho)]
+        grad += [-0.5 * n * (vb @ d @ vb) / q + 0.5 * float(np.sum(tb * d.T)) for d in ders]
+        at += m
+    return float(nll), np.array(grad)
+
+
+def _optimise(kind, gram, b, yy, n, delays, max_lag, starts):
+    """Minimise the profiled NLL over the hyperparameters (BFGS with the analytic
+    gradient, from each start; the best optimum)."""
+    from scipy.optimize import minimize
+
+    idx = _index(delays, max_lag)
+    g, bb = gram[np.ix_(idx, idx)], b[idx]
+    sizes = [max_lag - d for d in delays]
+    k = 3 if kind == "dc" else 2
+    lo, hi = (np.array([bd[j] for bd in BOUNDS[:k]] * len(delays)) for j in (0, 1))
+    best = None
+    for z0 in starts:
+        def f(z):
+            zc = np.clip(z, lo, hi)
+            val, grad = _profiled(kind, zc, g, bb, yy, n, sizes)
+            return val, np.where((z == zc), grad, 0.0)
+        res = minimize(f, np.clip(np.asarray(z0, dtype=float), lo, hi), jac=True,
+                       method="BFGS", options={"gtol": 1e-5})
+        z = np.clip(res.x, lo, hi)
+        val = _profiled(kind, z, g, bb, yy, n, sizes)[0]
+        if best is None or val < best[0]:
+            best = (val, z)
+    return best
+
+
+def _starts(kind: str, gram, delays, max_lag, n) -> list[np.ndarray]:
+    """One start per lambda of :data:`LAMBDA_STARTS`: scales that give the prior output
+    variance about that of the data (``trace(G P~) / n = 1``, split over the channels)."""
+    out = []
+    for lam in LAMBDA_STARTS:
+        z = []
+        for c, d in enumerate(delays):
+            m = max_lag - d
+            ix = c * max_lag + np.arange(d, max_lag)
+            t = float(np.trace(gram[np.ix_(ix, ix)] @ kernel_matrix(kind, m, lam, 0.5)))
+            z += [np.log(n / max(t, 1e-300) / len(delays)), np.log(lam / (1 - lam))]
+            if kind == "dc":
+                z.append(np.arctanh(0.5))
+        out.append(np.array(z))
+    return out
+
+
+def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
+               offsets: str = "joint", base: Mapping[str, float] | None = None,
+               delays: Mapping[str, int] | None = None,
+               start: Mapping[str, int] | None = None, shift: bool = True) -> KernelFit:
+    """Kernel-regularized FIR fit of one output (module docstring).
+
+    Parameters
+    ----------
+    data : LaggedData
+        Stacked regressors with ``max_lag >= grid.max_lag``.
+    grid : Grid
+        Taps up to lag ``grid.max_lag``; delays searched over ``0 .. grid.max_delay``.
+    kernel : {"tc", "dc", "ss"}
+    offsets, base
+        Intercept handling, as in :func:`gtawid.ident.fit.fit_output`.
+    delays : mapping, optional
+        Fixed delays per input (no delay search).
+    start : mapping, optional
+        Delays to start the delay search from (e.g. the structure search's); default 0.
+    shift : bool
+        Choose the delays by marginal likelihood (default); False: every delay 0 (the
+        plain kernel FIR of ``max_lag`` taps).
+
+    Returns
+    -------
+    KernelFit
+    """
+    if kernel not in KERNELS:
+        raise SearchError(f"estimator kernel must be one of {', '.join(KERNELS)}, "
+                          f"got {kernel!r}")
+    if data.max_lag < grid.max_lag:
+        raise SearchError(f"the data were built for lags up to {data.max_lag}, "
+                          f"the grid needs {grid.max_lag}")
+    L, nin = grid.max_lag, len(data.inputs)
+    if data.max_lag != L:
+        from gtawid.ident.search import _trim
+        data = _trim(data, L)
+    gram, b, yy = _gram(data, offsets, base)
+    n = data.n
+    given = delays if delays is not None else start if shift else None
+    ds = [0] * nin if given is None else [int(given[i]) for i in data.inputs]
+    for i, d in zip(data.inputs, ds):
+        if not 0 <= d <= grid.max_delay:
+            raise SearchError(f"delay of {i!r} must be in 0..{grid.max_delay}, got {d}")
+    val, z = _optimise(kernel, gram, b, yy, n, ds, L, _starts(kernel, gram, ds, L, n))
+    if shift and delays is None:
+        for _ in range(ROUNDS):
+            moved = False
+            for c in range(nin):
+                scores = []
+                for d in range(grid.max_delay + 1):
+                    trial = list(ds)
+                    trial[c] = d
+                    idx = _index(trial, L)
+                    prior = _block_prior(kernel, [L - t for t in trial], _unpack(kernel, z))
+                    scores.append(neg_log_marginal(gram[np.ix_(idx, idx)], b[idx], yy, n,
+                                                   prior)[0])
+                d = int(np.argmin(scores))
+                moved |= d != ds[c]
+                ds[c] = d
+            if not moved:
+                break
+            val, z = _optimise(kernel, gram, b, yy, n, ds, L, [z])
+    idx = _index(ds, L)
+    g, bb = gram[np.ix_(idx, idx)], b[idx]
+    sizes = [L - d for d in ds]
+    hyper = _unpack(kernel, z)
+    ptil = _block_prior(kernel, sizes, hyper)
+    nll, s2 = neg_log_marginal(g, bb, yy, n, ptil)
+    a = np.eye(len(idx)) + g @ ptil
+    theta = ptil @ np.linalg.solve(a, bb)
+    cov = s2 * ptil @ np.linalg.inv(a)
+    cov = (cov + cov.T) / 2
+    names = ("scale", "lambda", "rho") if kernel == "dc" else ("scale", "lambda")
+    hp = {i: dict(zip(names, (h[0] * s2, h[1], h[2]))) for i, h in zip(data.inputs, hyper)}
+    return KernelFit(output=data.output, inputs=data.inputs, kernel=kernel,
+                     delays=dict(zip(data.inputs, ds)), max_lag=L, hyperparameters=hp,
+                     sigma=float(np.sqrt(s2)), params=theta, cov_params_=cov,
+                     nll=float(nll), n_samples=n)
+
+
+def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
+                  base: Mapping[str, float] | None = None) -> OutputFit:
+    """The kernel fit as an :class:`gtawid.ident.fit.OutputFit` (for ``models.json``).
+
+    The structure is ``(d_c, max_lag - d_c)`` per channel with the posterior mean as
+    coefficients. The intercepts have a flat prior: ``b0_e = mean(y_e) - mean(x_e) theta``
+    with variance ``sigma^2 / n_e + mean(x_e)' C mean(x_e)`` (C the posterior covariance of
+    the taps).
+    """
+    structure = {i: (kf.delays[i], kf.max_lag - kf.delays[i]) for i in kf.inputs}
+    if data.max_lag != kf.max_lag:
+        from gtawid.ident.search import _trim
+        data = _trim(data, kf.max_lag)
+    x = data.columns(structure)
+    y = target(data, offsets, base)
+    z, znames = offset_design(data, offsets)
+    s2 = kf.sigma ** 2
+    nz, p = z.shape[1], kf.params.size
+    cov = np.zeros((nz + p, nz + p))
+    cov[nz:, nz:] = kf.cov_params_
+    b0 = np.zeros(nz)
+    for e in range(nz):
+        rows = data.group == e if nz > 1 else np.ones(data.n, bool)
+        xm = x[rows].mean(axis=0)
+        b0[e] = y[rows].mean() - xm @ kf.params
+        cov[e, nz:] = cov[nz:, e] = -xm @ kf.cov_params_
+        cov[e, e] = s2 / rows.sum() + xm @ kf.cov_params_ @ xm
+    beta = np.concatenate([b0, kf.params])
+    design = np.hstack([z, x])
+    fitted = design @ beta
+    resid = y - fitted
+    channels, at = {}, 0
+    for name in kf.inputs:
+        d, m = structure[name]
+        channels[name] = Channel(d, m, tuple(float(v) for v in kf.params[at:at + m]))
+        at += m
+    if offsets == "joint":
+        icpt = (float(b0[0]) if len(data.experiments) == 1 else
+                {e: float(v) for e, v in zip(data.experiments, b0)})
+    elif offsets == "individual":
+        icpt = {e: float(base[e]) for e in data.experiments}
+    else:
+        icpt = 0.0
+    model = OutputModel(channels=channels, intercept=icpt, sigma=kf.sigma,
+                        n_samples=data.n, criterion=kf.kernel)
+    names = znames + [f"{i}[{j}]" for i in kf.inputs for j in range(1, structure[i][1] + 1)]
+    return OutputFit(output=data.output, structure=structure, model=model, params=beta,
+                     param_names=tuple(names), covariance=cov, sigma=kf.sigma,
+                     rss=float(resid @ resid), residuals=resid, fitted=fitted, y=y,
+                     design=design, experiment_of_row=np.array(data.experiments)[data.group],
+                     sample_index=data.rows)

@@ -1,0 +1,162 @@
+"""The interval benchmark: coverage of the static-gain intervals after structure selection.
+
+Run inside the recovery benchmark (:func:`gtawid.studies.recovery.recovery_benchmark`,
+which simulates the six Table 2 models and scores every output's grid once): for every
+output :func:`output_records` takes the RSS table and the BIC-selected structure and makes
+the 95 % interval of each channel's static gain by every method of :data:`METHODS`:
+
+- ``ls-true``: least squares on the true structure, delta (the reference: it is not
+  available on real data);
+- ``delta``: least squares on the BIC structure, delta (the interval that ignores the
+  selection);
+- ``bootstrap``: the fixed-structure residual bootstrap of the BIC fit, percentile (it
+  ignores the selection too);
+- ``window-pad-k``: the BIC windows widened by k lags on each side (:func:`window_pad`);
+- ``average``: BIC-weight model averaging with Buckland's SE (:func:`model_average`);
+- ``posterior-tc``: the TC kernel FIR shifted by marginal-likelihood delays, posterior
+  interval (:func:`posterior`, the delay search started at BIC's delays).
+
+:class:`IntervalTable` aggregates per excitation, channel type (output, input) and method:
+coverage of the true gain with its Monte-Carlo standard error ``sqrt(c (1 - c) / n)``, the
+mean width, the gain RMSE against the true gain and its ratio to that of ``ls-true``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from gtawid.analysis.intervals import OutputGains, model_average, posterior, window_pad
+from gtawid.analysis.uncertainty import bootstrap_static_gains, gain_selector
+from gtawid.core.regressors import LaggedData
+from gtawid.ident.fit import OutputFit
+from gtawid.ident.search import Grid
+
+PADS = (1, 2, 3)
+BOOTSTRAP = 200
+REFERENCE = "ls-true"
+METHODS = (REFERENCE, "delta", "bootstrap") + tuple(f"window-pad-{k}" for k in PADS) + (
+    "average", "posterior-tc")
+GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
+"""The issue's goal: 95 % coverage within 93-97 % and gain RMSE within 1.2x of ls-true."""
+
+
+def _from_fit(fit: OutputFit, inputs: Sequence[str], method: str, level: float
+              ) -> OutputGains:
+    sel = gain_selector(fit.param_names, inputs)
+    return OutputGains(fit.output, tuple(inputs), method, sel @ fit.params,
+                       sel @ fit.covariance @ sel.T, level)
+
+
+def output_records(data: LaggedData, table: np.ndarray, grid: Grid,
+                   chosen: Mapping[str, tuple[int, int]], chosen_fit: OutputFit,
+                   true_fit: OutputFit, gain_true: Mapping[str, float],
+                   rng: np.random.Generator, *, level: float = 0.95,
+                   bootstrap: int = BOOTSTRAP) -> list[dict]:
+    """The interval of every method for every channel of one output (module docstring).
+
+    Returns
+    -------
+    list of dict
+        ``{"output", "input", "method", "gain", "low", "high", "gain_true"}`` per channel
+        and method.
+    """
+    inputs = data.inputs
+    est = [_from_fit(true_fit, inputs, REFERENCE, level),
+           _from_fit(chosen_fit, inputs, "delta", level)]
+    est += [_renamed(window_pad(data, chosen, grid, k, level=level), f"window-pad-{k}")
+            for k in PADS]
+    est.append(model_average(data, table, grid, level=level))
+    est.append(_renamed(posterior(data, grid, "tc", start={i: d for i, (d, _) in
+                                                            chosen.items()}, level=level),
+                        "posterior-tc"))
+    rows = []
+    for g in est:
+        ci = g.conf_int()
+        rows += [{"output": data.output, "input": i, "method": g.method,
+                  "gain": float(g.static_gain[c]), "low": float(ci[c, 0]),
+                  "high": float(ci[c, 1]), "gain_true": float(gain_true[i])}
+                 for c, i in enumerate(inputs)]
+    reps = bootstrap_static_gains([chosen_fit], inputs, bootstrap, rng)[:, 0]
+    lo, hi = np.percentile(reps, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    gains = gain_selector(chosen_fit.param_names, inputs) @ chosen_fit.params
+    rows += [{"output": data.output, "input": i, "method": "bootstrap",
+              "gain": float(gains[c]), "low": float(lo[c]), "high": float(hi[c]),
+              "gain_true": float(gain_true[i])} for c, i in enumerate(inputs)]
+    return rows
+
+
+def _renamed(g: OutputGains, method: str) -> OutputGains:
+    import dataclasses
+    return dataclasses.replace(g, method=method)
+
+
+@dataclass(frozen=True)
+class IntervalTable:
+    """Per-channel intervals of the benchmark, and their aggregates.
+
+    Attributes
+    ----------
+    records : pandas.DataFrame
+        One row per excitation, seed, experiment, output, input and method: ``gain``,
+        ``low``, ``high``, ``gain_true``.
+    level : float
+    """
+
+    records: pd.DataFrame
+    level: float = 0.95
+
+    def to_frame(self) -> pd.DataFrame:
+        """Per excitation, channel type and method: n, coverage % and its MC SE, mean
+        width, RMSE and RMSE / RMSE(ls-true)."""
+        r = self.records.assign(
+            covered=lambda d: (d.low <= d.gain_true) & (d.gain_true <= d.high),
+            width=lambda d: d.high - d.low, sq=lambda d: (d.gain - d.gain_true) ** 2)
+        keys = ["excitation", "output", "input", "method"]
+        g = r.groupby(keys, sort=False)
+        out = g.agg(n=("covered", "size"), coverage_pct=("covered", "mean"),
+                    width=("width", "mean"), rmse=("sq", "mean")).reset_index()
+        c = out.coverage_pct
+        out["coverage_se_pct"] = 100 * np.sqrt(c * (1 - c) / out.n)
+        out["coverage_pct"] = 100 * c
+        out["rmse"] = np.sqrt(out.rmse)
+        ref = out[out.method == REFERENCE].set_index(keys[:3]).rmse
+        out["rmse_ratio"] = out.rmse / ref.reindex(
+            pd.MultiIndex.from_frame(out[keys[:3]])).to_numpy()
+        out["goal"] = ((out.coverage_pct >= GOAL["coverage_low"])
+                       & (out.coverage_pct <= GOAL["coverage_high"])
+                       & (out.rmse_ratio <= GOAL["rmse_ratio"]))
+        return out[keys + ["n", "coverage_pct", "coverage_se_pct", "width", "rmse",
+                           "rmse_ratio", "goal"]]
+
+    def overall(self) -> pd.DataFrame:
+        """Per excitation and method: pooled coverage %, the worst channel type's
+        coverage %, mean width, the worst RMSE ratio and the channel types meeting the
+        goal."""
+        f = self.to_frame()
+        g = f.groupby(["excitation", "method"], sort=False)
+        rec = self.records.assign(
+            covered=lambda d: (d.low <= d.gain_true) & (d.gain_true <= d.high))
+        pooled = rec.groupby(["excitation", "method"], sort=False).covered.mean() * 100
+        out = g.agg(worst_coverage_pct=("coverage_pct", "min"),
+                    max_rmse_ratio=("rmse_ratio", "max"), goal_met=("goal", "sum"),
+                    channel_types=("goal", "size")).reset_index()
+        out.insert(2, "coverage_pct", pooled.to_numpy())
+        return out
+
+    def to_markdown(self) -> str:
+        from gtawid.report.tables import render
+
+        return ("## Gain intervals after structure selection\n\n"
+                f"Intervals of each static gain at level {self.level:g}, after BIC chose "
+                "the structure (methods: gtawid.studies.intervals). Coverage of the "
+                "true gain with its Monte-Carlo standard error; RMSE of the gain against "
+                "the true gain and its ratio to least squares on the true structure "
+                f"(ls-true). Goal: coverage {GOAL['coverage_low']:g}-"
+                f"{GOAL['coverage_high']:g} % with RMSE ratio <= {GOAL['rmse_ratio']:g}."
+                "\n\nPer excitation and method (worst: over the four channel types):\n\n"
+                + render(self.overall(), "md")
+                + "\nPer channel type:\n\n" + render(self.to_frame(), "md"))
