@@ -41,6 +41,8 @@ METHODS = ("delta", "window-pad", "average", "posterior", "bootstrap")
 """Interval methods of ``gtawid rga --intervals``."""
 DEFAULT_PAD = 2
 """Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
+DEFAULT_METHOD = "window-pad"
+"""The interval ``gtawid rga`` reports with ``--store`` when none is asked (README)."""
 AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
 AVERAGE_MAX = 5000
@@ -102,7 +104,7 @@ class OutputGains:
 
 def _check_pad(pad: int) -> int:
     if isinstance(pad, bool) or not isinstance(pad, (int, np.integer)) or pad < 0:
-        raise AnalysisError(f"pad must be an int >= 0, got {pad!r}")
+        raise AnalysisError(f"--pad must be an int >= 0, got {pad!r}")
     return int(pad)
 
 
@@ -183,8 +185,9 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
     p = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
     bic = information_criterion(rss, p, n, "bic").ravel()
     w = np.exp(-(bic - bic.min()) / 2)
-    # only structures above 1e-12 of the best can matter (152,100 of them add < 2e-7)
-    big = np.flatnonzero(w > 1e-12)
+    # only structures above tail * 1e-9 of the best can matter (152,100 of them would
+    # add < 2e-4 of the tail)
+    big = np.flatnonzero(w > tail * 1e-9)
     order = big[np.argsort(-w[big], kind="stable")]
     cum = np.cumsum(w[order]) / w.sum()
     keep = min(int(np.searchsorted(cum, 1 - tail)) + 1, max_structures, order.size)
@@ -323,3 +326,80 @@ def gain_intervals(per_output: Sequence[OutputGains], level: float = 0.95) -> Ga
     cov = gain_covariance([np.eye(phi.shape[1])] * phi.shape[0],
                           [o.cov_params() for o in per_output])
     return dataclasses.replace(delta_intervals(phi, cov, level), method=method)
+
+
+SELECTION_AWARE = ("window-pad", "average", "posterior")
+"""The methods that refit on the store's data (``gtawid rga --intervals``)."""
+
+
+def settings_grid(settings: Mapping | None, where: str) -> Grid:
+    """The search grid a models file records (``settings.max_delay``, ``max_order``).
+
+    Raises
+    ------
+    AnalysisError
+        The models file does not record them (the message names it).
+    """
+    try:
+        return Grid(int(settings["max_delay"]), int(settings["max_order"]))
+    except (TypeError, KeyError, ValueError):
+        raise AnalysisError(f"{where}: settings.max_delay and settings.max_order are "
+                            "needed for selection-aware intervals (a models file written "
+                            "by gtawid fit)") from None
+
+
+def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
+                        method: str, *, offsets: Mapping[str, tuple[str, Mapping | None]],
+                        pad: int = DEFAULT_PAD, kernel: str = "tc",
+                        level: float = 0.95) -> GainIntervals:
+    """``window-pad``, ``average`` or ``posterior`` intervals of one fitted model.
+
+    Every output is stacked on the search's common sample (lags up to ``grid.max_lag``)
+    of ``experiments`` (those the model was fitted on) and treated as in the module
+    docstring; a widened window that reaches the grid's edge is warned about.
+
+    Parameters
+    ----------
+    model : MAModel
+    name : str
+        Its name (for messages).
+    experiments : sequence of Experiment
+    grid : Grid
+        The grid the structure was searched on.
+    method : {"window-pad", "average", "posterior"}
+    offsets : mapping
+        ``{output: (offsets, base)}`` as the output was fitted.
+    pad, kernel, level
+        Lags added by ``window-pad``; kernel of ``posterior``; confidence level.
+    """
+    import warnings
+
+    from gtawid.core.regressors import stack
+    from gtawid.errors import GtawidWarning
+    from gtawid.ident.search import rss_table
+
+    if method not in SELECTION_AWARE:
+        raise AnalysisError(f"method must be one of {', '.join(SELECTION_AWARE)}, "
+                            f"got {method!r}")
+    pad = _check_pad(pad)
+    per_output = []
+    for output, om in model.outputs.items():
+        structure = {u: (c.delay, c.order) for u, c in om.channels.items()}
+        off, base = offsets[output]
+        data = stack(list(experiments), output, grid.max_lag)
+        if method == "window-pad":
+            g = window_pad(data, structure, grid, pad, offsets=off, base=base, level=level)
+            for u, hit in g.info["hit_edge"].items():
+                if hit:
+                    warnings.warn(f"model {name!r}, {output}: the window of {u} widened by "
+                                  f"{pad} lags reaches the grid's edge (lag 1 or "
+                                  f"{grid.max_lag}); taps beyond it are not in the "
+                                  "interval", GtawidWarning, stacklevel=2)
+        elif method == "average":
+            g = model_average(data, rss_table(data, grid, offsets=off, base=base), grid,
+                              offsets=off, base=base, level=level)
+        else:
+            g = posterior(data, grid, kernel, start={u: d for u, (d, _) in structure.items()},
+                          offsets=off, base=base, level=level)
+        per_output.append(g)
+    return gain_intervals(per_output, level)

@@ -9,6 +9,7 @@ pairing are computed by :mod:`gtawid.analysis.gains`; their intervals by
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -26,6 +27,9 @@ from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_par
                                refit_outputs, validate_fraction)
 from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
+from gtawid.analysis.intervals import (DEFAULT_METHOD, DEFAULT_PAD, METHODS, SELECTION_AWARE,
+                                       _check_pad, selection_intervals, settings_grid)
+from gtawid.analysis.uncertainty import _offsets, model_experiments
 from gtawid.ident.identify import training_split
 from gtawid.core.model import MAModel, ModelSet
 from gtawid.io.paper import load_paper
@@ -65,7 +69,11 @@ class RGAResult:
     condition_number : float
         2-norm condition number of ``Phi`` (in its physical units).
     intervals : tuple of GainIntervals
-        Delta-method and/or bootstrap intervals (empty when no covariance was given).
+        Delta-method and/or bootstrap intervals (empty when no covariance was given), and
+        the selection-aware ones of :mod:`gtawid.analysis.intervals`.
+    default_interval : str or None
+        The method the tables lead with when none was asked for (``intervals`` ->
+        ``default`` in JSON).
     """
 
     name: str
@@ -82,6 +90,7 @@ class RGAResult:
     coupling: float
     condition_number: float
     intervals: tuple[GainIntervals, ...] = field(default_factory=tuple)
+    default_interval: str | None = None
 
     def interval(self, method: str) -> GainIntervals | None:
         """The intervals of ``method`` (``"delta"`` or ``"bootstrap"``), if computed."""
@@ -101,7 +110,9 @@ class RGAResult:
             "niederlinski": json_float(self.niederlinski),
             "coupling": json_float(self.coupling),
             "condition_number": json_float(self.condition_number),
-            "intervals": {iv.method: iv.to_dict() for iv in self.intervals}}
+            "intervals": {**{iv.method: iv.to_dict() for iv in self.intervals},
+                          **({"default": self.default_interval or self.intervals[0].method}
+                             if self.intervals else {})}}
 
     def to_frame(self) -> pd.DataFrame:
         """One row per (output, input): gains, relative gains, pairing and intervals."""
@@ -153,6 +164,7 @@ class RGAResult:
             lines.append("Phi is not square: relative gains use the pseudo-inverse")
         for iv in self.intervals:
             lines.append(f"{iv.method} intervals at level {iv.level:g}"
+                         + (" [default]" if iv.method == self.default_interval else "")
                          + (f"; pairing reproduced in {iv.pairing_probability:.1%} of "
                             f"{iv.n_replicates} replicates ({iv.n_singular} singular)"
                             if iv.method == "bootstrap" else
@@ -252,6 +264,18 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
         condition_number=float(np.linalg.cond(phi)), intervals=tuple(intervals))
 
 
+def _interval_methods(intervals: Sequence[str], pad: int) -> list[str]:
+    """The asked interval methods, checked (in the order asked, once each)."""
+    _check_pad(pad)
+    if isinstance(intervals, str):
+        intervals = [intervals]
+    for m in intervals:
+        if m not in METHODS:
+            raise AnalysisError(f"--intervals must be one of {', '.join(METHODS)}, "
+                                f"got {m!r}")
+    return list(dict.fromkeys(intervals))
+
+
 def parse_phi(text: str) -> np.ndarray:
     """Parse ``"a,b;c,d"`` (rows separated by ``;``) into a matrix.
 
@@ -345,7 +369,8 @@ def analyze_model(model: MAModel, name: str, *,
 
 def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
             phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
-            seed: int = 0, store: str | os.PathLike | None = None
+            seed: int = 0, store: str | os.PathLike | None = None,
+            intervals: Sequence[str] = (), pad: int = DEFAULT_PAD
             ) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
@@ -370,6 +395,15 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         The HDF5 store the models were fitted on. When the models file records
         ``settings.validate = f`` (``gtawid fit --validate``), the refit uses the same
         training part: each experiment's first ``round(n * (1 - f))`` samples.
+    intervals : sequence of str
+        Interval methods (:data:`gtawid.analysis.intervals.METHODS`); ``window-pad``,
+        ``average`` and ``posterior`` refit on ``store``, ``bootstrap`` uses ``bootstrap``
+        replicates (200 when 0). None asked: the delta method, the bootstrap when
+        ``bootstrap`` > 0, and with ``store`` the default
+        :data:`gtawid.analysis.intervals.DEFAULT_METHOD` (README, "Gain intervals and
+        model selection").
+    pad : int
+        Lags added on each side by ``window-pad`` (>= 0).
 
     Returns
     -------
@@ -393,18 +427,30 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
                                 f" and at most {len(OUTPUTS)} rows; got shape {mat.shape}")
         if bootstrap:
             raise AnalysisError("--bootstrap needs a models file and --store, not --phi")
+        if _interval_methods(intervals, pad):
+            raise AnalysisError("--intervals needs a models file, not --phi")
         return analyze_gains(mat, inputs=INPUTS, outputs=OUTPUTS[:mat.shape[0]],
                              input_scale=[scale.get(u, np.nan) for u in INPUTS])
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
+    asked = _interval_methods(intervals, pad)
+    if "bootstrap" in asked and not bootstrap:
+        bootstrap = 200
     mset = ModelSet.load(models)
     names = select_models(mset, model)
     params = read_parameter_covariances(models)
+    refit = [m for m in asked if m in SELECTION_AWARE]
+    if not asked and store is not None:
+        refit = [DEFAULT_METHOD]
+    if refit and store is None:
+        raise AnalysisError(f"--intervals {refit[0]} needs --store STORE.h5 with the data "
+                            "the models were fitted on")
+    grid = settings_grid(mset.extra.get("settings"), str(models)) if refit else None
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
                             "were fitted on")
     experiments = []
-    if bootstrap:
+    if bootstrap or refit:
         fraction = validate_fraction(mset, models)
         experiments = [training_split(e, fraction)[0] for e in read_experiments(store)]
     results = []
@@ -412,7 +458,18 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         m = mset.models[n]
         fits = refit_outputs(m, n, experiments, params.get(n)) if bootstrap else None
         rng = np.random.default_rng([int(seed), *n.encode()])
-        results.append(analyze_model(m, n, parameters=params.get(n), fits=fits,
-                                     bootstrap=bootstrap, rng=rng, level=level,
-                                     input_scale=scale))
+        r = analyze_model(m, n, parameters=params.get(n), fits=fits,
+                          bootstrap=bootstrap, rng=rng, level=level, input_scale=scale)
+        extra = []
+        if refit:
+            exps = model_experiments(m, n, experiments)
+            offs = {o: _offsets(m, o, params.get(n, {}).get(o, (None,))[0])
+                    for o in m.output_names}
+            extra = [selection_intervals(m, n, exps, grid, meth, offsets=offs, pad=pad,
+                                         level=level) for meth in refit]
+        shown = [iv for iv in r.intervals + tuple(extra)
+                 if iv.method == "delta" or not asked or iv.method in asked]
+        results.append(dataclasses.replace(
+            r, intervals=tuple(shown),
+            default_interval=(asked[0] if asked else refit[0] if refit else "delta")))
     return RGATable(tuple(results)) if model == "all" else results[0]

@@ -16,24 +16,31 @@ from gtawid.report.tables import render
 @click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
 @grid_options
+@click.option("--intervals/--no-intervals", default=True, show_default=True,
+              help="Also measure the 95 % gain intervals after BIC's choice (coverage, "
+                   "width, RMSE per method and channel type).")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Write the Markdown report here. Default: none (print only).")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
-def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str | None,
-             force: bool) -> None:
+def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals: bool,
+             out: str | None, force: bool) -> None:
     """Simulate the six Table 2 models over SEEDS seeds and score every criterion.
 
     Reports, per excitation kind (gbn, the default; multilevel, the paper's) and per
     criterion (bic, aic, ftest, and the naive one-lag-at-a-time F-test for reference), the share of channels whose delay and
     order are recovered exactly, the share of exact delays, and the static gain error
-    against least squares on the true structure.
+    against least squares on the true structure. With --intervals (default) it also
+    measures every gain interval method after BIC's choice: coverage of the true gain
+    (with its Monte-Carlo SE), mean width and RMSE, per channel type and excitation.
     """
     with library_errors():
         if out:
             check_writable(out, force)
         res = recovery_benchmark(load_paper(), range(seeds), grid=Grid(max_delay, max_order),
-                                 criteria=BENCH_CRITERIA, alpha=alpha)
+                                 criteria=BENCH_CRITERIA, alpha=alpha, intervals=intervals)
         if out:
             write_text(out, res.to_markdown(), force)
     click.echo(render(res.to_frame(), "text"), nl=False)
     click.echo(f"best: {res.best()}")
+    if res.intervals is not None:
+        click.echo(render(res.intervals.overall(), "text"), nl=False)

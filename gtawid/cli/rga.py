@@ -8,6 +8,7 @@ import click
 
 from gtawid.cli import library_errors, main
 from gtawid.io.files import check_writable, write_text
+from gtawid.analysis.intervals import DEFAULT_METHOD, DEFAULT_PAD, METHODS
 from gtawid.analysis.rga import run_rga
 
 
@@ -42,13 +43,25 @@ def emit(text: str, out: str | None, force: bool) -> None:
                    "from its own stream of (seed, model name).")
 @click.option("--store", type=click.Path(), default=None,
               help="HDF5 store the models were fitted on (for --bootstrap). Default: none.")
+@click.option("--intervals", "intervals", multiple=True, type=click.Choice(METHODS),
+              help="Interval method of the static gains (repeatable): delta (the selected "
+                   "structure taken as known), window-pad (selected windows widened by "
+                   "--pad lags, LS + delta), average (BIC-weight model averaging, Buckland "
+                   "SE), posterior (TC kernel FIR with marginal-likelihood delays), "
+                   "bootstrap (fixed-structure residual bootstrap, --bootstrap N or 200). "
+                   "window-pad, average and posterior refit on --store. Default: delta, "
+                   f"and {DEFAULT_METHOD} with --store (README: Gain intervals and model "
+                   "selection).")
+@click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
+              help="Lags (samples, >= 0) added on each side of every selected window by "
+                   "--intervals window-pad.")
 @click.option("--out", type=click.Path(), default=None,
               help="File to write instead of standard output. Default: none.")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
 def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: float,
-        bootstrap: int, seed: int, store: str | None, out: str | None,
-        force: bool) -> None:
+        bootstrap: int, seed: int, store: str | None, intervals: tuple[str, ...], pad: int,
+        out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
     Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
@@ -59,19 +72,22 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
     fit) and assume the outputs independent; --bootstrap refits every output on the
     --store data (the training part, if fitted with --validate) with resampled,
     rescaled residuals and reports percentile intervals and how often the pairing is
-    chosen again.
+    chosen again. Delta and bootstrap take the selected structure as known and are too
+    narrow after selection; --intervals window-pad|average|posterior account for it.
 
     \b
       gtawid rga models.json
       gtawid rga models.json --model all --format md
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
       gtawid rga models.json --bootstrap 500 --seed 1 --store store.h5
+      gtawid rga models.json --store store.h5 --intervals window-pad --pad 2
     """
     with library_errors():
         if out is not None:
             check_writable(out, force)
         result = run_rga(models, model=model_name, phi=phi, level=level,
-                         bootstrap=bootstrap, seed=seed, store=store)
+                         bootstrap=bootstrap, seed=seed, store=store,
+                         intervals=intervals, pad=pad)
         text = (json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
                 if fmt == "json" else result.summary(fmt))
     emit(text, out, force)

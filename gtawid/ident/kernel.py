@@ -140,6 +140,21 @@ def neg_log_marginal(gram: np.ndarray, b: np.ndarray, yy: float, n: int, prior: 
     return 0.5 * (quad + (n - p) * np.log(s2) + logdet + n * np.log(2 * np.pi)), s2
 
 
+def posterior_mean_cov(gram: np.ndarray, b: np.ndarray, prior: np.ndarray, sigma2: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and covariance of the taps.
+
+    With ``prior`` ``P~ = P / sigma^2`` and ``A~ = I + G P~``: the mean is ``P~ A~^-1 b``
+    and the covariance ``sigma^2 P~ A~^-1 = sigma^2 M^-1``, ``M = G + sigma^2 P^-1``
+    (symmetrised). ``P`` is never inverted.
+    """
+    a = gram @ prior
+    a[np.diag_indices(a.shape[0])] += 1.0
+    ainv = np.linalg.inv(a)
+    cov = sigma2 * prior @ ainv
+    return prior @ (ainv @ b), (cov + cov.T) / 2
+
+
 def _unpack(kind: str, z: np.ndarray) -> list[tuple[float, float, float]]:
     """Per channel (scale, lambda, rho) from unconstrained parameters."""
     k = 3 if kind == "dc" else 2
@@ -379,10 +394,7 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
     hyper = _unpack(kernel, z)
     ptil = _block_prior(kernel, sizes, hyper)
     nll, s2 = neg_log_marginal(g, bb, yy, n, ptil)
-    a = np.eye(len(idx)) + g @ ptil
-    theta = ptil @ np.linalg.solve(a, bb)
-    cov = s2 * ptil @ np.linalg.inv(a)
-    cov = (cov + cov.T) / 2
+    theta, cov = posterior_mean_cov(g, bb, ptil, s2)
     names = ("scale", "lambda", "rho") if kernel == "dc" else ("scale", "lambda")
     hp = {i: dict(zip(names, (h[0] * s2, h[1], h[2]))) for i, h in zip(data.inputs, hyper)}
     return KernelFit(output=data.output, inputs=data.inputs, kernel=kernel,

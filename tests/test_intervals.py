@@ -1,0 +1,158 @@
+"""Tests of gtawid.analysis.intervals: window-pad, BIC model averaging, Buckland's SE.
+
+Oracles: statsmodels OLS on hand-built lag columns (the widened window, each averaged
+structure, the brute-force BIC of every structure of a small grid); a hand computation of
+Buckland's standard error on three structures; the identity "one structure holds all the
+weight, so the average is that structure's fit" (against gtawid.ident.fit.fit_lagged).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+
+from gtawid.analysis.intervals import (bic_weights, buckland, model_average, pad_structure,
+                                       posterior, structure_gains, window_pad)
+from gtawid.core.experiment import Experiment
+from gtawid.core.regressors import stack
+from gtawid.errors import AnalysisError
+from gtawid.ident.fit import fit_lagged
+from gtawid.ident.search import Grid, rss_table
+
+GRID = Grid(6, 5)                      # lags 1..11
+N = 260
+# y(k) = 2 + sum_j b_j u1(k-j) + sum_j c_j u2(k-j) + e: current lags 3..6, arc lag 2
+B = {3: 0.05, 4: 0.4, 5: 0.3, 6: 0.02}
+C = {2: -0.8}
+
+
+def simulate(seed: int = 0, sigma: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    u = np.sign(rng.normal(size=(2, N)))
+    y = np.full(N, 2.0) + sigma * rng.normal(size=N)
+    for j, b in B.items():
+        y[j:] += b * u[0, :-j]
+    for j, c in C.items():
+        y[j:] += c * u[1, :-j]
+    return u, y
+
+
+def lagged(u: np.ndarray, y: np.ndarray, grid: Grid = GRID):
+    exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, N), bool),
+                     np.arange(N) * 0.5)
+    return stack([exp], "depression", grid.max_lag)
+
+
+def columns(u: np.ndarray, lags: dict[int, range], start: int) -> np.ndarray:
+    """Hand-built lag columns u_c(k - j), rows k = start .. N-1."""
+    return np.column_stack([u[c, start - j:N - j] for c, js in lags.items() for j in js])
+
+
+@pytest.fixture(scope="module")
+def case():
+    u, y = simulate()
+    return u, y, lagged(u, y)
+
+
+def test_pad_structure_clips_and_flags():
+    s, edge = pad_structure({"current": (2, 4), "arc_length": (1, 1)}, GRID, 2)
+    assert s == {"current": (0, 8), "arc_length": (0, 4)}       # lags 1..8 and 1..4
+    assert edge == {"current": False, "arc_length": True}        # lag 0 would be needed
+    s, edge = pad_structure({"current": (6, 5)}, GRID, 1)
+    assert s == {"current": (5, 6)} and edge == {"current": True}   # lags 6..11, 12 cut
+    assert pad_structure({"current": (3, 2)}, GRID, 0)[0] == {"current": (3, 2)}
+    with pytest.raises(AnalysisError, match="--pad must be an int >= 0, got -1"):
+        pad_structure({"current": (3, 2)}, GRID, -1)
+
+
+def test_window_pad_equals_statsmodels_ols_on_the_widened_window(case):
+    u, y, data = case
+    g = window_pad(data, {"current": (3, 2), "arc_length": (2, 1)}, GRID, 2)
+    assert g.info["structure"] == {"current": [1, 6], "arc_length": [0, 5]}
+    x = columns(u, {0: range(2, 8), 1: range(1, 6)}, GRID.max_lag)
+    ols = sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit()
+    a = np.zeros((2, 12))
+    a[0, 1:7], a[1, 7:] = 1, 1
+    np.testing.assert_allclose(g.static_gain, a @ ols.params, rtol=1e-10)
+    np.testing.assert_allclose(g.cov_params(), a @ ols.cov_params() @ a.T, rtol=1e-9)
+    ci = np.asarray(sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit().t_test(a)
+                    .conf_int(alpha=0.05))               # t quantiles: a little wider
+    half = (g.conf_int()[:, 1] - g.conf_int()[:, 0]) / 2
+    np.testing.assert_allclose(half, (ci[:, 1] - ci[:, 0]) / 2, rtol=0.02)
+    np.testing.assert_allclose(g.conf_int().mean(axis=1), ci.mean(axis=1), rtol=1e-9)
+
+
+def test_structure_gains_match_one_fit_per_structure(case):
+    u, y, data = case
+    structures = np.array([[2, 4, 1, 1], [0, 5, 4, 3], [3, 2, 1, 1], [5, 5, 0, 2]])
+    gains, covs = structure_gains(data, structures)
+    for s, g, c in zip(structures, gains, covs):
+        f = fit_lagged(data, {"current": (s[0], s[1]), "arc_length": (s[2], s[3])})
+        x = columns(u, {0: range(s[0] + 1, s[0] + s[1] + 1),
+                        1: range(s[2] + 1, s[2] + s[3] + 1)}, GRID.max_lag)
+        ols = sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit()
+        a = np.zeros((2, x.shape[1] + 1))
+        a[0, 1:1 + s[1]], a[1, 1 + s[1]:] = 1, 1
+        np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
+        np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8)
+        assert g[0] == pytest.approx(f.model.channels["current"].static_gain, rel=1e-9)
+
+
+def test_bic_weights_equal_a_brute_force_over_a_small_grid(case):
+    u, y, _ = case
+    grid = Grid(2, 2)
+    data = lagged(u, y, grid)
+    s, w, kept = bic_weights(rss_table(data, grid), grid, data.n, 1, tail=0.0)
+    assert kept == pytest.approx(1.0) and len(w) == (3 * 2) ** 2
+    brute = {}
+    for d1, m1, d2, m2 in itertools.product(range(3), (1, 2), range(3), (1, 2)):
+        x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
+                    grid.max_lag)
+        ols = sm.OLS(y[grid.max_lag:], sm.add_constant(x)).fit()
+        n = ols.nobs
+        brute[(d1, m1, d2, m2)] = n * np.log(ols.ssr / n) + (m1 + m2 + 1) * np.log(n)
+    bic = np.array(list(brute.values()))
+    ref = np.exp(-(bic - bic.min()) / 2)
+    ref = dict(zip(brute, ref / ref.sum()))
+    for row, wt in zip(s, w):
+        assert wt == pytest.approx(ref[tuple(int(v) for v in row)], rel=1e-8, abs=1e-15)
+    assert np.all(np.diff(w) <= 0)                                  # best first
+
+
+def test_buckland_by_hand_on_three_structures():
+    gains = np.array([[1.0], [1.2], [0.7]])
+    covs = np.array([[[0.01]], [[0.04]], [[0.09]]])
+    w = np.array([0.5, 0.3, 0.2])
+    g, cov = buckland(gains, covs, w)
+    # g = 0.5 + 0.36 + 0.14 = 1.0; deviations 0, 0.2, -0.3
+    # SE = 0.5 sqrt(0.01) + 0.3 sqrt(0.04 + 0.04) + 0.2 sqrt(0.09 + 0.09)
+    se = 0.5 * 0.1 + 0.3 * np.sqrt(0.08) + 0.2 * np.sqrt(0.18)
+    assert g[0] == pytest.approx(1.0)
+    assert np.sqrt(cov[0, 0]) == pytest.approx(se) == pytest.approx(0.2197056, abs=1e-7)
+
+
+def test_average_with_one_dominant_structure_is_that_structures_fit(case):
+    _, _, data = case
+    table = rss_table(data, GRID).copy()
+    table[2, 3, 1, 0] *= 1e-4                       # (d 2, M 4) and (d 1, M 1): the truth
+    g = model_average(data, table, GRID)
+    assert g.info["top_weight"] > 1 - 1e-12
+    f = fit_lagged(data, {"current": (2, 4), "arc_length": (1, 1)})
+    a = np.zeros((2, 6))
+    a[0, 1:5], a[1, 5] = 1, 1
+    np.testing.assert_allclose(g.static_gain, a @ f.params, rtol=1e-9)
+    np.testing.assert_allclose(g.bse, np.sqrt(np.diag(a @ f.covariance @ a.T)), rtol=1e-6)
+
+
+def test_every_method_gives_the_same_bytes_twice(case):
+    _, _, data = case
+    table = rss_table(data, GRID)
+    s = {"current": (3, 2), "arc_length": (1, 1)}
+    make = [lambda: window_pad(data, s, GRID, 1), lambda: model_average(data, table, GRID),
+            lambda: posterior(data, GRID, "tc", start={"current": 3, "arc_length": 1})]
+    for f in make:
+        assert json.dumps(f().to_dict()) == json.dumps(f().to_dict())

@@ -1,0 +1,121 @@
+"""Tests of gtawid.ident.kernel: kernel-regularized FIR with marginal-likelihood delays.
+
+Oracles: scipy.stats.multivariate_normal.logpdf of Y ~ N(0, Phi P Phi' + sigma^2 I) formed
+densely (n x n); the kernels' formulas evaluated element by element; least squares
+(numpy lstsq and statsmodels OLS) on the same window as the prior scale grows without
+bound; central differences of the marginal likelihood for its gradient.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+from scipy import stats
+from scipy.optimize import approx_fprime
+
+from gtawid.core.experiment import Experiment
+from gtawid.core.regressors import stack
+from gtawid.errors import SearchError
+from gtawid.ident import kernel as K
+from gtawid.ident.search import Grid, centred
+
+GRID = Grid(6, 6)                                  # taps up to lag 12
+N = 240
+
+
+@pytest.fixture(scope="module")
+def case():
+    rng = np.random.default_rng(3)
+    u = np.sign(rng.normal(size=(2, N)))
+    y = 1.5 + 0.3 * rng.normal(size=N)
+    for j, b in {5: 0.3, 6: 0.25, 7: 0.15, 8: 0.08, 9: 0.04}.items():  # current: delay 4
+        y[j:] += b * u[0, :-j]
+    y[3:] += -0.6 * u[1, :-3]                                          # arc: delay 2
+    exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, N), bool),
+                     np.arange(N) * 0.5)
+    return u, y, stack([exp], "depression", GRID.max_lag)
+
+
+@pytest.mark.parametrize("kind", K.KERNELS)
+def test_kernel_matrices_element_by_element(kind):
+    lam, rho = 0.7, 0.4
+    k = K.kernel_matrix(kind, 5, lam, rho)
+    for i in range(1, 6):
+        for j in range(1, 6):
+            ref = {"tc": lam ** max(i, j),
+                   "dc": lam ** ((i + j) / 2) * rho ** abs(i - j),
+                   "ss": lam ** (i + j + max(i, j)) / 2 - lam ** (3 * max(i, j)) / 6}[kind]
+            assert k[i - 1, j - 1] == pytest.approx(ref, rel=1e-12)
+    assert np.all(np.linalg.eigvalsh(k) > 0)
+
+
+@pytest.mark.parametrize("kind", K.KERNELS)
+def test_marginal_likelihood_equals_dense_logpdf(case, kind):
+    _, _, data = case
+    x, y = centred(data, "joint", None)
+    phi = x[:, :12]                                   # the current channel, lags 1..12
+    prior = 0.02 * K.kernel_matrix(kind, 12, 0.8, 0.5)
+    s2 = 0.11
+    nll, _ = K.neg_log_marginal(phi.T @ phi, phi.T @ y, float(y @ y), data.n, prior, s2)
+    dense = phi @ prior @ phi.T + s2 * np.eye(data.n)
+    ref = stats.multivariate_normal(np.zeros(data.n), dense).logpdf(y)
+    assert -nll == pytest.approx(ref, rel=1e-10)
+    # profiled: P = sigma^2 P~ with the sigma^2 it returns
+    nll_p, s2_hat = K.neg_log_marginal(phi.T @ phi, phi.T @ y, float(y @ y), data.n, prior)
+    ref = stats.multivariate_normal(np.zeros(data.n),
+                                    s2_hat * (phi @ prior @ phi.T + np.eye(data.n))).logpdf(y)
+    assert -nll_p == pytest.approx(ref, rel=1e-10)
+
+
+@pytest.mark.parametrize("kind", K.KERNELS)
+def test_gradient_matches_central_differences(case, kind):
+    _, _, data = case
+    x, y = centred(data, "joint", None)
+    idx = K._index([4, 2], GRID.max_lag)
+    g, b = x[:, idx].T @ x[:, idx], x[:, idx].T @ y
+    z = np.array([0.3, 1.1, -0.2, 0.5, 0.4, 0.1] if kind == "dc" else [0.3, 1.1, 0.5, 0.4])
+    f = lambda zz: K._profiled(kind, zz, g, b, float(y @ y), data.n, [8, 10])[0]
+    np.testing.assert_allclose(K._profiled(kind, z, g, b, float(y @ y), data.n, [8, 10])[1],
+                               approx_fprime(z, f, 1e-6), rtol=1e-4, atol=1e-4)
+
+
+def test_huge_prior_scale_gives_least_squares_on_the_same_window(case):
+    u, y, data = case
+    x, yc = centred(data, "joint", None)
+    idx = K._index([4, 2], GRID.max_lag)              # lags 5..12 and 3..12
+    g, b = x[:, idx].T @ x[:, idx], x[:, idx].T @ yc
+    prior = K._block_prior("tc", [8, 10], [(1e10, 0.9, 0.0), (1e10, 0.9, 0.0)])
+    theta, cov = K.posterior_mean_cov(g, b, prior / 0.09, 0.09)
+    L = GRID.max_lag
+    cols = np.column_stack([u[0, L - j:N - j] for j in range(5, 13)]
+                           + [u[1, L - j:N - j] for j in range(3, 13)])
+    ols = sm.OLS(y[L:], sm.add_constant(cols)).fit()
+    lstsq = np.linalg.lstsq(np.column_stack([np.ones(N - L), cols]), y[L:], rcond=None)[0]
+    np.testing.assert_allclose(theta, ols.params[1:], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(theta, lstsq[1:], rtol=1e-6, atol=1e-9)
+    # posterior covariance -> 0.09 (X'X)^-1 of the slopes
+    ref = 0.09 * np.linalg.inv(cols.T @ cols - np.outer(cols.sum(0), cols.sum(0)) / (N - L))
+    np.testing.assert_allclose(cov, ref, rtol=1e-5)
+
+
+def test_kernel_fit_finds_the_delays_and_the_gains(case):
+    _, _, data = case
+    kf = K.kernel_fit(data, GRID, "tc")
+    assert kf.delays == {"current": 4, "arc_length": 2}
+    assert kf.static_gain == pytest.approx([0.82, -0.6], abs=3 * kf.static_gain_se.max())
+    # the optimum is no worse than the fixed delays of the truth at the starts
+    assert kf.nll <= K.kernel_fit(data, GRID, "tc", delays={"current": 4,
+                                                            "arc_length": 2}).nll + 1e-6
+    fit = K.as_output_fit(kf, data)
+    assert fit.structure == {"current": (4, 8), "arc_length": (2, 10)}
+    np.testing.assert_allclose(fit.residuals, fit.y - fit.design @ fit.params)
+    assert fit.residuals.mean() == pytest.approx(0, abs=1e-12)      # the intercept
+
+
+def test_bad_kernel_and_delay_are_one_line_errors(case):
+    _, _, data = case
+    with pytest.raises(SearchError, match="kernel must be one of tc, dc, ss, got 'xx'"):
+        K.kernel_fit(data, GRID, "xx")
+    with pytest.raises(SearchError, match="delay of 'current' must be in 0..6, got 9"):
+        K.kernel_fit(data, GRID, "tc", delays={"current": 9, "arc_length": 0})
