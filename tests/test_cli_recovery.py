@@ -23,12 +23,37 @@ def library_result():
 
 def test_one_seed_prints_the_table_and_writes_the_report(tmp_path, library_result):
     out = tmp_path / "r.md"
-    r = run("recovery", "--seeds", 1, "--max-delay", 25, "--max-order", 15, "--out", out)
+    r = run("recovery", "--seeds", 1, "--max-delay", 25, "--max-order", 15, "--out", out,
+            "--no-intervals")
     assert r.exit_code == 0, r.output
     assert r.stdout == (render(library_result.to_frame(), "text")
                         + f"best: {library_result.best()}\n")
     assert out.read_text() == library_result.to_markdown()
     assert len(library_result.to_frame()) == 2 * len(BENCH_CRITERIA)   # gbn, multilevel
+
+
+def test_intervals_are_on_by_default_and_printed(tmp_path, monkeypatch, library_result):
+    import dataclasses
+
+    import pandas as pd
+
+    from gtawid.studies.intervals import IntervalTable
+
+    table = IntervalTable(pd.DataFrame(
+        [{"excitation": "gbn", "seed": 0, "experiment": "1", "output": "width",
+          "input": "current", "method": m, "gain": 1.0, "low": 0.5, "high": 1.5,
+          "gain_true": 1.2} for m in ("ls-true", "average")]))
+    seen = {}
+    def fake(*args, **kwargs):
+        seen.update(kwargs)
+        return dataclasses.replace(library_result, intervals=table)
+    monkeypatch.setattr("gtawid.cli.recovery.recovery_benchmark", fake)
+    out = tmp_path / "r.md"
+    r = run("recovery", "--seeds", 1, "--out", out)
+    assert r.exit_code == 0, r.output
+    assert seen["intervals"] is True
+    assert r.stdout.endswith(render(table.overall(), "text"))
+    assert out.read_text().endswith(table.to_markdown())
 
 
 def test_existing_out_needs_force_and_is_checked_first(tmp_path, monkeypatch):

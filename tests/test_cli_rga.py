@@ -37,7 +37,7 @@ def test_models_file_formats(case, tmp_path):
     store, models, _ = case
     d = json.loads(run("rga", models, "--format", "json").stdout)
     assert d == json.loads(json.dumps(run_rga(models).to_dict()))
-    assert set(d["intervals"]) == {"delta"}
+    assert set(d["intervals"]) == {"delta", "default"} and d["intervals"]["default"] == "delta"
     md = run("rga", models, "--format", "md", "--level", "0.9").stdout
     assert md.startswith("| output | input |") and "delta intervals at level 0.9" in md
     csv = run("rga", models, "--format", "csv").stdout.splitlines()

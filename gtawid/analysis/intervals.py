@@ -9,7 +9,7 @@ account for it, on one output's :class:`gtawid.core.regressors.LaggedData`:
 - ``window-pad`` (:func:`window_pad`): every selected window ``d+1 .. d+M`` widened by
   ``k`` lags on each side (clipped to lags ``1 .. L`` of the grid, flagged when clipped),
   least squares and the delta method on that window;
-- ``average`` (:func:`model_average`): the gain averaged over all structures of the grid
+- ``average`` (:func:`model_average`; ``average-aic`` with Akaike weights): the gain averaged over all structures of the grid
   with BIC weights ``w_s = exp(-BIC_s/2) / sum exp(-BIC/2)`` from the search's RSS table,
   and the standard error of Buckland, Burnham and Augustin (1997, Biometrics 53, 603)
   ``SE = sum_s w_s sqrt(Var_s + (g_s - g)^2)``; only the structures holding all but
@@ -33,11 +33,11 @@ from scipy import stats
 
 from gtawid.analysis.uncertainty import GainIntervals, delta_intervals, gain_covariance
 from gtawid.core.regressors import LaggedData
-from gtawid.errors import AnalysisError
+from gtawid.errors import AnalysisError, GtawidError
 from gtawid.ident.fit import fit_lagged
 from gtawid.ident.search import Grid, centred, information_criterion, n_params_table
 
-METHODS = ("delta", "window-pad", "average", "posterior", "bootstrap")
+METHODS = ("delta", "window-pad", "average", "average-aic", "posterior", "bootstrap")
 """Interval methods of ``gtawid rga --intervals``."""
 DEFAULT_PAD = 2
 """Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
@@ -47,6 +47,8 @@ AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
 AVERAGE_MAX = 5000
 """At most this many structures are refitted for the average."""
+WEIGHTS = ("bic", "aic")
+"""Criteria whose weights ``exp(-criterion/2)`` the average may use."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,8 +175,12 @@ def _selector(names: Sequence[str], inputs: Sequence[str]) -> np.ndarray:
 # --------------------------------------------------------------------------- average
 
 def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = AVERAGE_TAIL,
-                max_structures: int = AVERAGE_MAX) -> tuple[np.ndarray, np.ndarray, float]:
+                max_structures: int = AVERAGE_MAX, kind: str = "bic"
+                ) -> tuple[np.ndarray, np.ndarray, float]:
     """The structures that hold all but ``tail`` of the BIC weight, and their weights.
+
+    ``kind="aic"`` uses Akaike weights ``exp(-AIC/2)`` instead (Buckland et al. 1997 use
+    both); they spread over longer windows.
 
     Returns
     -------
@@ -183,7 +189,9 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
         weights renormalised to sum 1; the share of the whole weight they held.
     """
     p = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
-    bic = information_criterion(rss, p, n, "bic").ravel()
+    if kind not in WEIGHTS:
+        raise AnalysisError(f"weights must be one of {', '.join(WEIGHTS)}, got {kind!r}")
+    bic = information_criterion(rss, p, n, kind).ravel()
     w = np.exp(-(bic - bic.min()) / 2)
     # only structures above tail * 1e-9 of the best can matter (152,100 of them would
     # add < 2e-4 of the tail)
@@ -273,8 +281,8 @@ def buckland(gains: np.ndarray, covs: np.ndarray, weights: np.ndarray
 
 def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str = "joint",
                   base: Mapping[str, float] | None = None, level: float = 0.95,
-                  tail: float = AVERAGE_TAIL) -> OutputGains:
-    """BIC-weight model averaging of the gains with Buckland's standard error.
+                  tail: float = AVERAGE_TAIL, weights: str = "bic") -> OutputGains:
+    """BIC-weight (or AIC-weight) model averaging of the gains with Buckland's SE.
 
     Parameters
     ----------
@@ -287,14 +295,16 @@ def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str
     offsets, base, level
         As in :func:`window_pad`.
     tail : float
-        BIC weight that may be left out (the least-weighted structures).
+        Weight that may be left out (the least-weighted structures).
+    weights : {"bic", "aic"}
+        The criterion of the weights.
     """
     n_off = len(data.experiments) if offsets == "joint" else 0
-    s, w, kept = bic_weights(rss, grid, data.n, n_off, tail)
+    s, w, kept = bic_weights(rss, grid, data.n, n_off, tail, kind=weights)
     gains, covs = structure_gains(data, s, offsets=offsets, base=base, max_lag=grid.max_lag)
     g, cov = buckland(gains, covs, w)
     return OutputGains(data.output, data.inputs, "average", g, cov, level,
-                       {"n_averaged": int(w.size), "weight_kept": kept,
+                       {"weights": weights, "n_averaged": int(w.size), "weight_kept": kept,
                         "top_weight": float(w[0])})
 
 
@@ -328,8 +338,15 @@ def gain_intervals(per_output: Sequence[OutputGains], level: float = 0.95) -> Ga
     return dataclasses.replace(delta_intervals(phi, cov, level), method=method)
 
 
-SELECTION_AWARE = ("window-pad", "average", "posterior")
+SELECTION_AWARE = ("window-pad", "average", "average-aic", "posterior")
 """The methods that refit on the store's data (``gtawid rga --intervals``)."""
+
+
+def has_grid(settings: Mapping | None) -> bool:
+    """Whether a models file's ``settings`` record the search grid."""
+    return isinstance(settings, Mapping) and all(
+        isinstance(settings.get(k), int) and not isinstance(settings.get(k), bool)
+        for k in ("max_delay", "max_order"))
 
 
 def settings_grid(settings: Mapping | None, where: str) -> Grid:
@@ -340,12 +357,14 @@ def settings_grid(settings: Mapping | None, where: str) -> Grid:
     AnalysisError
         The models file does not record them (the message names it).
     """
-    try:
-        return Grid(int(settings["max_delay"]), int(settings["max_order"]))
-    except (TypeError, KeyError, ValueError):
-        raise AnalysisError(f"{where}: settings.max_delay and settings.max_order are "
-                            "needed for selection-aware intervals (a models file written "
-                            "by gtawid fit)") from None
+    if has_grid(settings):
+        try:
+            return Grid(settings["max_delay"], settings["max_order"])
+        except GtawidError as e:
+            raise AnalysisError(f"{where}: settings: {e}") from None
+    raise AnalysisError(f"{where}: settings.max_delay and settings.max_order are "
+                        "needed for selection-aware intervals (a models file written "
+                        "by gtawid fit)")
 
 
 def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
@@ -366,7 +385,7 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
     experiments : sequence of Experiment
     grid : Grid
         The grid the structure was searched on.
-    method : {"window-pad", "average", "posterior"}
+    method : {"window-pad", "average", "average-aic", "posterior"}
     offsets : mapping
         ``{output: (offsets, base)}`` as the output was fitted.
     pad, kernel, level
@@ -395,9 +414,11 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
                                   f"{pad} lags reaches the grid's edge (lag 1 or "
                                   f"{grid.max_lag}); taps beyond it are not in the "
                                   "interval", GtawidWarning, stacklevel=2)
-        elif method == "average":
+        elif method in ("average", "average-aic"):
             g = model_average(data, rss_table(data, grid, offsets=off, base=base), grid,
-                              offsets=off, base=base, level=level)
+                              offsets=off, base=base, level=level,
+                              weights="aic" if method == "average-aic" else "bic")
+            g = dataclasses.replace(g, method=method)
         else:
             g = posterior(data, grid, kernel, start={u: d for u, (d, _) in structure.items()},
                           offsets=off, base=base, level=level)

@@ -28,7 +28,8 @@ from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_par
 from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
 from gtawid.analysis.intervals import (DEFAULT_METHOD, DEFAULT_PAD, METHODS, SELECTION_AWARE,
-                                       _check_pad, selection_intervals, settings_grid)
+                                       _check_pad, has_grid, selection_intervals,
+                                       settings_grid)
 from gtawid.analysis.uncertainty import _offsets, model_experiments
 from gtawid.ident.identify import training_split
 from gtawid.core.model import MAModel, ModelSet
@@ -164,12 +165,13 @@ class RGAResult:
             lines.append("Phi is not square: relative gains use the pseudo-inverse")
         for iv in self.intervals:
             lines.append(f"{iv.method} intervals at level {iv.level:g}"
-                         + (" [default]" if iv.method == self.default_interval else "")
                          + (f"; pairing reproduced in {iv.pairing_probability:.1%} of "
                             f"{iv.n_replicates} replicates ({iv.n_singular} singular)"
                             if iv.method == "bootstrap" else
                             " (assumes the outputs independent: block-diagonal gain "
-                            "covariance)"))
+                            "covariance)")
+                         + (" [default]" if iv.method == self.default_interval
+                            and len(self.intervals) > 1 else ""))
         sep = "\n\n" if fmt == "md" else "\n"
         return text + sep + ("  \n" if fmt == "md" else "\n").join(lines) + "\n"
 
@@ -399,9 +401,9 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         Interval methods (:data:`gtawid.analysis.intervals.METHODS`); ``window-pad``,
         ``average`` and ``posterior`` refit on ``store``, ``bootstrap`` uses ``bootstrap``
         replicates (200 when 0). None asked: the delta method, the bootstrap when
-        ``bootstrap`` > 0, and with ``store`` the default
-        :data:`gtawid.analysis.intervals.DEFAULT_METHOD` (README, "Gain intervals and
-        model selection").
+        ``bootstrap`` > 0, and with ``store`` (and the grid recorded in the models file's
+        settings) the default :data:`gtawid.analysis.intervals.DEFAULT_METHOD` (README,
+        "Gain intervals and model selection").
     pad : int
         Lags added on each side by ``window-pad`` (>= 0).
 
@@ -440,12 +442,13 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
     names = select_models(mset, model)
     params = read_parameter_covariances(models)
     refit = [m for m in asked if m in SELECTION_AWARE]
-    if not asked and store is not None:
-        refit = [DEFAULT_METHOD]
     if refit and store is None:
         raise AnalysisError(f"--intervals {refit[0]} needs --store STORE.h5 with the data "
                             "the models were fitted on")
-    grid = settings_grid(mset.extra.get("settings"), str(models)) if refit else None
+    settings = mset.extra.get("settings")
+    grid = settings_grid(settings, str(models)) if refit else None
+    if not asked and store is not None and has_grid(settings):
+        refit, grid = [DEFAULT_METHOD], settings_grid(settings, str(models))
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
                             "were fitted on")

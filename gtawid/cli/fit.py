@@ -36,13 +36,20 @@ from gtawid.report.tables import render
               help="Ranked candidate structures kept per output in models.json.")
 @click.option("--jobs", type=int, default=2, show_default=True,
               help="Worker processes for the searches (1: in this process).")
+@click.option("--estimator", type=click.Choice(["ls", "tc", "dc", "ss"]), default="ls",
+              show_default=True,
+              help="ls = least squares on the chosen structure; tc, dc, ss = kernel-"
+                   "regularized FIR (tuned/correlated, diagonal/correlated, stable spline) "
+                   "from a marginal-likelihood delay to lag max-delay + max-order, "
+                   "posterior mean and covariance (README: Gain intervals and model "
+                   "selection).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
         general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, jobs: int, report_path: str | None, force: bool) -> None:
+        top: int, jobs: int, estimator: str, report_path: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -57,7 +64,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
     with library_errors():
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
-                            validate=validate, top=top, jobs=jobs)
+                            validate=validate, top=top, jobs=jobs, estimator=estimator)
         result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
                                report=report_path, force=force).result
     click.echo(render(result.to_frame(), "text"), nl=False)

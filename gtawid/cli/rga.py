@@ -47,9 +47,10 @@ def emit(text: str, out: str | None, force: bool) -> None:
               help="Interval method of the static gains (repeatable): delta (the selected "
                    "structure taken as known), window-pad (selected windows widened by "
                    "--pad lags, LS + delta), average (BIC-weight model averaging, Buckland "
-                   "SE), posterior (TC kernel FIR with marginal-likelihood delays), "
+                   "SE), average-aic (the same with Akaike weights), posterior (TC kernel "
+                   "FIR with marginal-likelihood delays), "
                    "bootstrap (fixed-structure residual bootstrap, --bootstrap N or 200). "
-                   "window-pad, average and posterior refit on --store. Default: delta, "
+                   "window-pad, average(-aic) and posterior refit on --store. Default: delta, "
                    f"and {DEFAULT_METHOD} with --store (README: Gain intervals and model "
                    "selection).")
 @click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
@@ -73,7 +74,7 @@ def rga(models: str | None, model_name: str, phi: str | None, fmt: str, level: f
     --store data (the training part, if fitted with --validate) with resampled,
     rescaled residuals and reports percentile intervals and how often the pairing is
     chosen again. Delta and bootstrap take the selected structure as known and are too
-    narrow after selection; --intervals window-pad|average|posterior account for it.
+    narrow after selection; --intervals window-pad|average|average-aic|posterior account for it.
 
     \b
       gtawid rga models.json

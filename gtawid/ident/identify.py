@@ -61,6 +61,10 @@ class Settings:
     jobs : int
         Worker processes for the searches (forked; 1 runs them in this process). The
         search kernel is many small numpy calls, so threads would contend for the GIL.
+    estimator : {"ls", "tc", "dc", "ss"}
+        ``ls``: least squares on the chosen structure. A kernel: the kernel-regularized
+        FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
+        at the search's, to the grid's longest lag; posterior mean and covariance).
     """
 
     grid: Grid = Grid()
@@ -71,8 +75,13 @@ class Settings:
     validate: float | None = None
     top: int = 10
     jobs: int = 2
+    estimator: str = "ls"
 
     def __post_init__(self) -> None:
+        from gtawid.ident.kernel import ESTIMATORS
+        if self.estimator not in ESTIMATORS:
+            raise SearchError(f"estimator must be one of {', '.join(ESTIMATORS)}, "
+                              f"got {self.estimator!r}")
         if self.criterion not in CRITERIA:
             raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, "
                               f"got {self.criterion!r}")
@@ -90,7 +99,8 @@ class Settings:
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
                 "criterion": self.criterion, "alpha": self.alpha, "general": self.general,
-                "offsets": self.offsets, "validate": self.validate}
+                "offsets": self.offsets, "validate": self.validate,
+                **({} if self.estimator == "ls" else {"estimator": self.estimator})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,8 +240,15 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
     data = stack(experiments, output, settings.grid.max_lag)
     res = search_output(data, settings.grid, criterion=settings.criterion,
                         alpha=settings.alpha, offsets=offsets, base=base)
-    fit = fit_lagged(data, res.structure, offsets=offsets, base=base,
-                     criterion=settings.criterion)
+    if settings.estimator == "ls":
+        fit = fit_lagged(data, res.structure, offsets=offsets, base=base,
+                         criterion=settings.criterion)
+    else:
+        from gtawid.ident.kernel import as_output_fit, kernel_fit
+        kf = kernel_fit(data, settings.grid, settings.estimator, offsets=offsets, base=base,
+                        start={i: d for i, (d, _) in res.structure.items()})
+        fit = as_output_fit(kf, data, offsets=offsets, base=base,
+                            criterion=settings.criterion)
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
         j = full[0].output_names.index(output)

@@ -404,13 +404,15 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
 
 
 def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
-                  base: Mapping[str, float] | None = None) -> OutputFit:
+                  base: Mapping[str, float] | None = None,
+                  criterion: str | None = None) -> OutputFit:
     """The kernel fit as an :class:`gtawid.ident.fit.OutputFit` (for ``models.json``).
 
     The structure is ``(d_c, max_lag - d_c)`` per channel with the posterior mean as
     coefficients. The intercepts have a flat prior: ``b0_e = mean(y_e) - mean(x_e) theta``
     with variance ``sigma^2 / n_e + mean(x_e)' C mean(x_e)`` (C the posterior covariance of
-    the taps).
+    the taps). ``criterion`` (the structure search's, whose delays started the kernel's
+    delay search) is recorded in the model.
     """
     structure = {i: (kf.delays[i], kf.max_lag - kf.delays[i]) for i in kf.inputs}
     if data.max_lag != kf.max_lag:
@@ -447,7 +449,7 @@ def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
     else:
         icpt = 0.0
     model = OutputModel(channels=channels, intercept=icpt, sigma=kf.sigma,
-                        n_samples=data.n, criterion=kf.kernel)
+                        n_samples=data.n, criterion=criterion)
     names = znames + [f"{i}[{j}]" for i in kf.inputs for j in range(1, structure[i][1] + 1)]
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
                      param_names=tuple(names), covariance=cov, sigma=kf.sigma,

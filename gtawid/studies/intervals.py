@@ -13,6 +13,7 @@ the 95 % interval of each channel's static gain by every method of :data:`METHOD
   ignores the selection too);
 - ``window-pad-k``: the BIC windows widened by k lags on each side (:func:`window_pad`);
 - ``average``: BIC-weight model averaging with Buckland's SE (:func:`model_average`);
+- ``average-aic``: the same with Akaike weights;
 - ``posterior-tc``: the TC kernel FIR shifted by marginal-likelihood delays, posterior
   interval (:func:`posterior`, the delay search started at BIC's delays).
 
@@ -39,7 +40,7 @@ PADS = (1, 2, 3)
 BOOTSTRAP = 200
 REFERENCE = "ls-true"
 METHODS = (REFERENCE, "delta", "bootstrap") + tuple(f"window-pad-{k}" for k in PADS) + (
-    "average", "posterior-tc")
+    "average", "average-aic", "posterior-tc")
 GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
 """The issue's goal: 95 % coverage within 93-97 % and gain RMSE within 1.2x of ls-true."""
 
@@ -70,6 +71,8 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid,
     est += [_renamed(window_pad(data, chosen, grid, k, level=level), f"window-pad-{k}")
             for k in PADS]
     est.append(model_average(data, table, grid, level=level))
+    est.append(_renamed(model_average(data, table, grid, level=level, weights="aic"),
+                        "average-aic"))
     est.append(_renamed(posterior(data, grid, "tc", start={i: d for i, (d, _) in
                                                             chosen.items()}, level=level),
                         "posterior-tc"))

@@ -1,0 +1,100 @@
+"""CLI tests of ``gtawid rga --intervals`` and ``gtawid fit --estimator`` (CliRunner).
+
+Oracles: the library results (:func:`gtawid.analysis.intervals.window_pad` on the same
+stacked data, :func:`gtawid.analysis.rga.run_rga`) read back from the JSON; the same
+command twice gives the same bytes; ``--estimator ls`` gives the bytes of no option; every
+bad input exits 2 with one line.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from helpers import assert_user_error, run, simulated_case
+
+from gtawid.analysis.intervals import DEFAULT_METHOD, METHODS, window_pad
+from gtawid.core.model import ModelSet
+from gtawid.core.regressors import stack
+from gtawid.ident.search import Grid
+from gtawid.io.store import read_experiments
+
+GRID = ("--max-delay", "4", "--max-order", "4")
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("intervals")
+    store, _, _ = simulated_case(tmp)
+    models = tmp / "fitted.json"
+    r = run("fit", store, "--out", models, *GRID, "--jobs", "1")
+    assert r.exit_code == 0, r.output
+    return store, models, tmp
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_each_method_json_keys_and_same_bytes_twice(case, method):
+    store, models, _ = case
+    args = ("rga", models, "--model", "1", "--store", store, "--intervals", method,
+            "--seed", "2", "--format", "json")
+    r = run(*args)
+    assert r.exit_code == 0, r.output
+    iv = json.loads(r.stdout)["intervals"]
+    assert iv["default"] == method and set(iv) == {"default", "delta", method}
+    lo, hi = iv[method]["static_gain_low"], iv[method]["static_gain_high"]
+    assert all(a < b for ra, rb in zip(lo, hi) for a, b in zip(ra, rb))
+    assert run(*args).stdout == r.stdout
+
+
+def test_window_pad_json_is_the_library_result(case):
+    store, models, _ = case
+    d = json.loads(run("rga", models, "--model", "2", "--store", store, "--intervals",
+                       "window-pad", "--pad", "1", "--format", "json").stdout)
+    exp = [e for e in read_experiments(store) if e.name == "2"]
+    structure = ModelSet.load(models).models["2"].outputs
+    for i, out in enumerate(("depression", "width")):
+        s = {u: (c.delay, c.order) for u, c in structure[out].channels.items()}
+        g = window_pad(stack(exp, out, 8), s, Grid(4, 4), 1)
+        assert d["intervals"]["window-pad"]["static_gain_low"][i] == pytest.approx(
+            g.conf_int()[:, 0].tolist(), rel=1e-12)
+
+
+def test_default_names_the_method_shown(case):
+    store, models, _ = case
+    d = json.loads(run("rga", models, "--format", "json").stdout)
+    assert d["intervals"]["default"] == "delta"
+    d = json.loads(run("rga", models, "--store", store, "--format", "json").stdout)
+    assert d["intervals"]["default"] == DEFAULT_METHOD
+    assert set(d["intervals"]) == {"default", "delta", DEFAULT_METHOD}
+    text = run("rga", models, "--store", store).stdout
+    line = next(x for x in text.splitlines() if x.startswith(f"{DEFAULT_METHOD} intervals"))
+    assert line.endswith("[default]")
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--intervals", "nope"], "Invalid value for '--intervals'"),
+    (["--intervals", "window-pad", "--pad", "-1", "--store", "STORE"],
+     "--pad must be an int >= 0, got -1"),
+    (["--intervals", "average"], "--intervals average needs --store STORE.h5"),
+])
+def test_bad_interval_input_is_one_line(case, extra, fragment):
+    store, models, _ = case
+    args = [str(store) if a == "STORE" else a for a in extra]
+    assert_user_error(run("rga", models, *args), fragment)
+
+
+def test_fit_estimator(case):
+    store, models, tmp = case
+    ls = tmp / "ls.json"
+    assert run("fit", store, "--out", ls, *GRID, "--jobs", "1",
+               "--estimator", "ls").exit_code == 0
+    assert ls.read_bytes() == models.read_bytes()                   # ls is the default
+    tc = tmp / "tc.json"
+    r = run("fit", store, "--out", tc, *GRID, "--jobs", "1", "--estimator", "tc")
+    assert r.exit_code == 0, r.output
+    d = json.loads(tc.read_text())
+    assert d["settings"]["estimator"] == "tc"
+    ch = d["models"]["1"]["outputs"]["depression"]["channels"]["current"]
+    assert ch["delay"] + ch["order"] == 8                           # taps to the grid's end
+    assert_user_error(run("fit", store, "--out", tmp / "x.json", "--estimator", "nope"),
+                      "Invalid value for '--estimator'")

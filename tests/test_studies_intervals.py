@@ -1,0 +1,72 @@
+"""Tests of gtawid.studies.intervals: the aggregation of the interval benchmark, and one
+small real run inside the recovery benchmark.
+
+Oracles: a records frame made by hand whose coverage, Monte-Carlo SE, width, RMSE and
+RMSE ratio are worked out below; for the real run, the recovery records of the same
+simulations (LS on the true structure and on BIC's choice are the same numbers whichever
+way they are reached) and the same seeds giving the same bytes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gtawid.io.paper import load_paper
+from gtawid.studies.intervals import METHODS, IntervalTable
+from gtawid.studies.recovery import recovery_benchmark
+
+
+def hand_records() -> pd.DataFrame:
+    """gbn, width/current: ls-true covers 4 of 4, average 2 of 4 (true gain 1.0)."""
+    rows = []
+    for m, intervals in {"ls-true": [(0.9, 1.1, 1.0), (0.8, 1.2, 1.1), (0.95, 1.05, 1.0),
+                                     (0.5, 1.5, 0.9)],
+                         "average": [(1.1, 1.3, 1.2), (0.8, 1.2, 1.0), (0.0, 0.9, 0.5),
+                                     (0.9, 1.3, 1.1)]}.items():
+        for seed, (lo, hi, g) in enumerate(intervals):
+            rows.append({"excitation": "gbn", "seed": seed, "experiment": "1",
+                         "output": "width", "input": "current", "method": m, "gain": g,
+                         "low": lo, "high": hi, "gain_true": 1.0})
+    return pd.DataFrame(rows)
+
+
+def test_aggregates_by_hand():
+    f = IntervalTable(hand_records()).to_frame().set_index("method")
+    assert f.loc["ls-true", "coverage_pct"] == 100 and f.loc["average", "coverage_pct"] == 50
+    assert f.loc["average", "coverage_se_pct"] == pytest.approx(100 * np.sqrt(0.25 / 4))
+    assert f.loc["ls-true", "coverage_se_pct"] == 0
+    assert f.loc["ls-true", "width"] == pytest.approx((0.2 + 0.4 + 0.1 + 1.0) / 4)
+    # errors: ls-true 0, .1, 0, -.1 -> rmse sqrt(.02/4); average .2, 0, -.5, .1
+    assert f.loc["ls-true", "rmse"] == pytest.approx(np.sqrt(0.02 / 4))
+    assert f.loc["average", "rmse"] == pytest.approx(np.sqrt(0.30 / 4))
+    assert f.loc["average", "rmse_ratio"] == pytest.approx(np.sqrt(15))
+    assert not f.loc["average", "goal"] and not f.loc["ls-true", "goal"]   # 100 % > 97 %
+    o = IntervalTable(hand_records()).overall().set_index("method")
+    assert o.loc["average", "coverage_pct"] == 50 and o.loc["average", "goal_met"] == 0
+
+
+@pytest.fixture(scope="module")
+def real():
+    return recovery_benchmark(load_paper(), seeds=[0], criteria=("bic",),
+                              excitations=("gbn",), intervals=True)
+
+
+def test_real_run_matches_the_recovery_records(real):
+    iv = real.intervals.records
+    assert list(dict.fromkeys(iv.method)) == [m for m in METHODS if m != "bootstrap"] + [
+        "bootstrap"]
+    assert len(iv) == 24 * len(METHODS)          # 6 experiments x 2 outputs x 2 inputs
+    rec = real.records.set_index(["experiment", "output", "input"])
+    for m, col in (("ls-true", "gain_true_ls"), ("delta", "gain")):
+        x = iv[iv.method == m].set_index(["experiment", "output", "input"])
+        np.testing.assert_allclose(x.gain, rec.loc[x.index, col], rtol=1e-9)
+        np.testing.assert_allclose(x.gain_true, rec.loc[x.index, "gain_true"])
+    assert (iv.low < iv.high).all()
+
+
+def test_real_run_same_bytes_twice(real):
+    again = recovery_benchmark(load_paper(), seeds=[0], criteria=("bic",),
+                               excitations=("gbn",), intervals=True)
+    assert again.to_markdown() == real.to_markdown()
