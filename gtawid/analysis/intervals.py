@@ -39,9 +39,9 @@ from gtawid.ident.search import Grid, centred, information_criterion, n_params_t
 
 METHODS = ("delta", "window-pad", "average", "average-aic", "posterior", "bootstrap")
 """Interval methods of ``gtawid rga --intervals``."""
-DEFAULT_PAD = 2
+DEFAULT_PAD = 3
 """Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
-DEFAULT_METHOD = "window-pad"
+DEFAULT_METHOD = "average-aic"
 """The interval ``gtawid rga`` reports with ``--store`` when none is asked (README)."""
 AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
@@ -232,9 +232,9 @@ def structure_gains(data: LaggedData, structures: np.ndarray, *, offsets: str = 
     nin = len(data.inputs)
     gains = np.empty((s.shape[0], nin))
     covs = np.empty((s.shape[0], nin, nin))
-    orders = [tuple(r) for r in s[:, 1::2]]
-    for key in dict.fromkeys(orders):
-        rows = np.flatnonzero([o == key for o in orders])
+    keys, which = np.unique(s[:, 1::2], axis=0, return_inverse=True)
+    for k, key in enumerate(keys.tolist()):
+        rows = np.flatnonzero(which.ravel() == k)
         base_ix = np.concatenate([c * L + np.arange(m) for c, m in enumerate(key)])
         shift = np.concatenate([np.full(m, c) for c, m in enumerate(key)])
         idx = base_ix[None, :] + s[rows][:, 0::2][:, shift]          # (B, p)
