@@ -44,18 +44,18 @@ def emit(text: str, out: str | None, force: bool) -> None:
 @click.option("--store", type=click.Path(), default=None,
               help="HDF5 store the models were fitted on (for --bootstrap). Default: none.")
 @click.option("--intervals", "intervals", multiple=True, type=click.Choice(METHODS),
-              help="Interval method of the static gains (repeatable): delta (the selected "
-                   "structure taken as known), window-pad (selected windows widened by "
-                   "--pad lags, LS + delta), average (BIC-weight model averaging, Buckland "
-                   "SE), average-aic (the same with Akaike weights), posterior (TC kernel "
-                   "FIR with marginal-likelihood delays), "
-                   "bootstrap (fixed-structure residual bootstrap, --bootstrap N or 200). "
-                   "window-pad, average(-aic) and posterior refit on --store. Default: delta, "
-                   f"and {DEFAULT_METHOD} with --store (README: Gain intervals and model "
+              help="Interval method of the static gains (repeatable). delta: the "
+                   "selected structure taken as known. window-pad: the selected windows "
+                   "widened by --pad lags, LS and delta. average: BIC weight model "
+                   "averaging with Buckland's SE; average-aic: Akaike weights. posterior: "
+                   "TC kernel FIR, delays by marginal likelihood. bootstrap: residual "
+                   "bootstrap of the fixed structure (--bootstrap N, or 200). All but "
+                   "delta and bootstrap refit on --store. Default: delta, and "
+                   f"{DEFAULT_METHOD} with --store (README: Gain intervals and model "
                    "selection).")
 @click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
-              help="Lags (samples, >= 0) added on each side of every selected window by "
-                   "--intervals window-pad.")
+              help="Lags (samples, >= 0) that window-pad adds on each side of every "
+                   "selected window.")
 @click.option("--out", type=click.Path(), default=None,
               help="File to write instead of standard output. Default: none.")
 @click.option("--force", is_flag=True, default=False, show_default=True,
