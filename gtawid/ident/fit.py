@@ -116,6 +116,29 @@ def target(data: LaggedData, offsets: str, base: Mapping[str, float] | None) -> 
     return data.y - b[data.group]
 
 
+def output_model(data: LaggedData, structure: Mapping[str, tuple[int, int]],
+                 beta: np.ndarray, n_intercepts: int, *, offsets: str,
+                 base: Mapping[str, float] | None, sigma: float,
+                 criterion: str | None) -> OutputModel:
+    """The :class:`OutputModel` of estimated parameters ``beta`` (intercepts first, then
+    each channel's coefficients in input order)."""
+    coefs = beta[n_intercepts:]
+    channels, at = {}, 0
+    for name in data.inputs:
+        d, m = structure[name]
+        channels[name] = Channel(d, m, tuple(coefs[at:at + m]))
+        at += m
+    if offsets == "joint":
+        icpt = (float(beta[0]) if len(data.experiments) == 1 else
+                {e: float(b) for e, b in zip(data.experiments, beta[:n_intercepts])})
+    elif offsets == "individual":
+        icpt = {e: float(base[e]) for e in data.experiments}
+    else:
+        icpt = 0.0
+    return OutputModel(channels=channels, intercept=icpt, sigma=sigma,
+                       n_samples=data.n, criterion=criterion)
+
+
 def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
                offsets: str = "joint", base: Mapping[str, float] | None = None,
                criterion: str | None = None) -> OutputFit:
@@ -139,22 +162,8 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     s2 = rss / (n - p)
     rinv = np.linalg.solve(r, np.eye(p))
     cov = s2 * (rinv @ rinv.T)
-    nz = len(znames)
-    coefs = beta[nz:]
-    channels, at = {}, 0
-    for name in data.inputs:
-        d, m = structure[name]
-        channels[name] = Channel(d, m, tuple(coefs[at:at + m]))
-        at += m
-    if offsets == "joint":
-        icpt = (float(beta[0]) if len(data.experiments) == 1 else
-                {e: float(b) for e, b in zip(data.experiments, beta[:nz])})
-    elif offsets == "individual":
-        icpt = {e: float(base[e]) for e in data.experiments}
-    else:
-        icpt = 0.0
-    model = OutputModel(channels=channels, intercept=icpt, sigma=float(np.sqrt(s2)),
-                        n_samples=n, criterion=criterion)
+    model = output_model(data, structure, beta, len(znames), offsets=offsets, base=base,
+                         sigma=float(np.sqrt(s2)), criterion=criterion)
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
                      param_names=tuple(names), covariance=cov, sigma=float(np.sqrt(s2)),
                      rss=rss, residuals=resid, fitted=fitted, y=y, design=x,

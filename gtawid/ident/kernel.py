@@ -44,10 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import SearchError
-from gtawid.ident.fit import OutputFit, offset_design, target
+from gtawid.ident.fit import OutputFit, offset_design, output_model, target
 from gtawid.ident.search import Grid, centred
 
 KERNELS = ("tc", "dc", "ss")
@@ -436,20 +435,8 @@ def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
     design = np.hstack([z, x])
     fitted = design @ beta
     resid = y - fitted
-    channels, at = {}, 0
-    for name in kf.inputs:
-        d, m = structure[name]
-        channels[name] = Channel(d, m, tuple(float(v) for v in kf.params[at:at + m]))
-        at += m
-    if offsets == "joint":
-        icpt = (float(b0[0]) if len(data.experiments) == 1 else
-                {e: float(v) for e, v in zip(data.experiments, b0)})
-    elif offsets == "individual":
-        icpt = {e: float(base[e]) for e in data.experiments}
-    else:
-        icpt = 0.0
-    model = OutputModel(channels=channels, intercept=icpt, sigma=kf.sigma,
-                        n_samples=data.n, criterion=criterion)
+    model = output_model(data, structure, beta, nz, offsets=offsets, base=base,
+                         sigma=kf.sigma, criterion=criterion)
     names = znames + [f"{i}[{j}]" for i in kf.inputs for j in range(1, structure[i][1] + 1)]
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
                      param_names=tuple(names), covariance=cov, sigma=kf.sigma,
