@@ -4,7 +4,8 @@ Measured in one process on this machine: the full default search (max_delay 25,
 max_order 15: 152,100 structures per output) over the six simulated experiments plus the
 general model, both outputs; the structures scored per second; and the ratio against a
 brute-force loop that fits one statsmodels OLS per structure (timed on a subgrid, per
-structure). Also runs the recovery benchmark. Writes a Markdown report (``--out``).
+structure); model averaging's refits from one Gram matrix against one least-squares fit
+per structure. Also runs the recovery benchmark. Writes a Markdown report (``--out``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from gtawid.studies.recovery import recovery_benchmark
 from gtawid.core.regressors import stack
 from gtawid.ident.search import Grid, rss_table
 from gtawid.report.tables import render
+from gtawid.analysis.intervals import bic_weights, structure_gains
+from gtawid.ident.fit import fit_lagged
 
 
 def best_of(fn, repeat: int) -> float:
@@ -92,6 +95,20 @@ def main(argv: list[str] | None = None) -> int:
         ("speed-up per structure vs statsmodels loop (x)", f"{t_ols / per_struct:,.0f}"),
         ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
         ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
+    ]
+    # 3. model averaging: every weighted structure's gains from one Gram matrix, against
+    #    one least-squares fit per structure
+    s_avg = bic_weights(rss_table(d, grid), grid, d.n, 1, kind="aic")[0]
+    t_gram = best_of(lambda: structure_gains(d, s_avg, max_lag=grid.max_lag),
+                     args.repeat) / len(s_avg)
+    sub = s_avg[:200]
+    t_fit = best_of(lambda: [fit_lagged(d, {"current": (a, b), "arc_length": (c, e)})
+                             for a, b, c, e in sub], 2) / len(sub)
+    rows += [
+        ("structures refitted for AIC-weight averaging (experiment 1, depression)",
+         f"{len(s_avg):,}"),
+        ("gains and covariance per structure from one Gram matrix (ms)", f"{1e3 * t_gram:.3f}"),
+        ("speed-up vs one fit_lagged per structure (x)", f"{t_fit / t_gram:,.1f}"),
     ]
     import pandas as pd
 
