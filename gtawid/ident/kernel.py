@@ -23,11 +23,12 @@ matrix, and ``P`` is never inverted)::
 (the push-through identity ``(sigma^2 I + Phi P Phi')^-1 = (I - Phi P A^-1 Phi')/sigma^2``).
 The hyperparameters ``c_c, lambda_c (, rho_c)`` minimise the negative log marginal likelihood
 with ``sigma^2`` profiled out (``sigma^2 = Y'(Phi P~ Phi' + I)^-1 Y / n`` for ``P = sigma^2
-P~``), by BFGS on log scale, logit lambda (and artanh rho), clipped to :data:`BOUNDS`, from
-several starts of lambda (scipy.optimize). The delays are chosen by
-marginal likelihood over the grid's delays, one channel at a time (coordinate search, twice
-round at most): every delay of a channel is scored at the current hyperparameters, then the
-hyperparameters are fitted again at the delays chosen.
+P~``), by BFGS with the analytic gradient (:func:`_profiled`) on log scale, logit lambda
+(and artanh rho), clipped to :data:`BOUNDS`, from the starts :data:`LAMBDA_STARTS`
+(scipy.optimize). The delays are chosen by marginal likelihood over the grid's delays, one
+channel at a time, starting from the given delays (the structure search's), at most
+:data:`ROUNDS` times round: every delay of a channel is scored at the current
+hyperparameters, then the hyperparameters are fitted again at the delays chosen.
 
 Where it is unsuitable: the kernels decay from the first tap after the delay, so an impulse
 response that rises before it decays (the depression-current channels) or a single tap (the
@@ -42,7 +43,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import SearchError
@@ -120,23 +120,31 @@ def neg_log_marginal(gram: np.ndarray, b: np.ndarray, yy: float, n: int, prior: 
     (float, float)
         The negative log marginal likelihood and the sigma^2 it used.
     """
+    return _marginal(gram, b, yy, n, prior, sigma2)[:2]
+
+
+def _marginal(gram: np.ndarray, b: np.ndarray, yy: float, n: int, prior: np.ndarray,
+              sigma2: float | None) -> tuple:
+    """:func:`neg_log_marginal`, and ``A^-1``, ``v = A^-1 b`` and ``q`` for its gradient
+    (None when ``A`` is not positive)."""
     p = gram.shape[0]
     s2 = 1.0 if sigma2 is None else float(sigma2)
     a = gram @ prior
     a[np.diag_indices(p)] += s2
-    try:
-        lu, piv = linalg.lu_factor(a, check_finite=False)
-    except (ValueError, linalg.LinAlgError):
-        return np.inf, s2
-    # A is similar to s2 I + P^1/2 G P^1/2 (positive definite): det A = prod |u_ii|
-    logdet = float(np.sum(np.log(np.abs(np.diag(lu)))))
-    quad = (yy - b @ prior @ linalg.lu_solve((lu, piv), b, check_finite=False)) / s2
-    if not np.isfinite(logdet) or not np.isfinite(quad):
-        return np.inf, s2
+    sign, logdet = np.linalg.slogdet(a)
+    if sign <= 0:
+        return np.inf, s2, None, None, None
+    ainv = np.linalg.inv(a)       # small (p <= 2 L): inv beats lu_solve with p columns
+    v = ainv @ b
+    q = yy - b @ prior @ v
+    if not (np.isfinite(logdet) and np.isfinite(q)) or q <= 0:
+        return np.inf, s2, None, None, None
     if sigma2 is None:                        # profile: S = s2 (Phi P~ Phi' + I)
-        s2 = max(quad / n, 1e-300)
-        return 0.5 * (n * np.log(s2) + logdet + n + n * np.log(2 * np.pi)), s2
-    return 0.5 * (quad + (n - p) * np.log(s2) + logdet + n * np.log(2 * np.pi)), s2
+        s2 = q / n
+        nll = 0.5 * (n * np.log(s2) + logdet + n + n * np.log(2 * np.pi))
+    else:
+        nll = 0.5 * (q / s2 + (n - p) * np.log(s2) + logdet + n * np.log(2 * np.pi))
+    return float(nll), s2, ainv, v, q
 
 
 def posterior_mean_cov(gram: np.ndarray, b: np.ndarray, prior: np.ndarray, sigma2: float
@@ -259,18 +267,9 @@ def _profiled(kind: str, z: np.ndarray, g: np.ndarray, b: np.ndarray, yy: float,
     """
     hyper = _unpack(kind, z)
     prior = _block_prior(kind, sizes, hyper)
-    p = prior.shape[0]
-    a = g @ prior
-    a[np.diag_indices(p)] += 1.0
-    sign, logdet = np.linalg.slogdet(a)
-    if sign <= 0:
+    nll, _, ainv, v, q = _marginal(g, b, yy, n, prior, None)
+    if ainv is None:
         return np.inf, np.zeros_like(z)
-    ainv = np.linalg.inv(a)       # small (p <= 2 L): inv beats lu_solve with p columns
-    v = ainv @ b
-    q = yy - b @ prior @ v
-    if not (np.isfinite(logdet) and np.isfinite(q)) or q <= 0:
-        return np.inf, np.zeros_like(z)
-    nll = 0.5 * (n * np.log(q / n) + logdet + n + n * np.log(2 * np.pi))
     aig = ainv @ g                                              # A^-1 G
     grad, at = [], 0
     for m, (sc, lam, rho) in zip(sizes, hyper):
