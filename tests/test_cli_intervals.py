@@ -98,3 +98,24 @@ def test_fit_estimator(case):
     assert ch["delay"] + ch["order"] == 8                           # taps to the grid's end
     assert_user_error(run("fit", store, "--out", tmp / "x.json", "--estimator", "nope"),
                       "Invalid value for '--estimator'")
+
+
+def test_library_bad_input_names_the_value(case):
+    from gtawid.analysis.rga import run_rga
+    from gtawid.errors import AnalysisError
+
+    store, models, tmp = case
+    with pytest.raises(AnalysisError, match="--intervals must be one of delta, window-pad, "
+                                            "average, average-aic, posterior, bootstrap, "
+                                            "got 'nope'"):
+        run_rga(models, intervals=["nope"])
+    with pytest.raises(AnalysisError, match="--pad must be an int >= 0, got -2"):
+        run_rga(models, intervals=["window-pad"], store=store, pad=-2)
+    bare = tmp / "bare.json"                   # no settings: the grid is not recorded
+    d = json.loads(models.read_text())
+    d.pop("settings")
+    bare.write_text(json.dumps(d))
+    with pytest.raises(AnalysisError, match="bare.json: settings.max_delay and "
+                                            "settings.max_order are needed"):
+        run_rga(bare, intervals=["average"], store=store)
+    assert run_rga(bare, store=store).default_interval == "delta"   # no default refit
