@@ -24,7 +24,7 @@ mean width, the gain RMSE against the true gain and its ratio to that of ``ls-tr
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,8 +33,9 @@ import pandas as pd
 from gtawid.analysis.intervals import OutputGains, model_average, posterior, window_pad
 from gtawid.analysis.uncertainty import bootstrap_static_gains, gain_selector
 from gtawid.core.regressors import LaggedData
-from gtawid.ident.fit import OutputFit
-from gtawid.ident.search import Grid
+from gtawid.core.model import OutputModel
+from gtawid.ident.fit import OutputFit, fit_lagged
+from gtawid.ident.search import Grid, choose, n_offsets
 
 PADS = (1, 2, 3)
 BOOTSTRAP = 200
@@ -52,12 +53,24 @@ def _from_fit(fit: OutputFit, inputs: Sequence[str], method: str, level: float
                        sel @ fit.covariance @ sel.T, level)
 
 
-def output_records(data: LaggedData, table: np.ndarray, grid: Grid,
-                   chosen: Mapping[str, tuple[int, int]], chosen_fit: OutputFit,
-                   true_fit: OutputFit, gain_true: Mapping[str, float],
-                   rng: np.random.Generator, *, level: float = 0.95,
+def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: OutputFit,
+                   truth: OutputModel, rng: np.random.Generator, *, level: float = 0.95,
                    bootstrap: int = BOOTSTRAP) -> list[dict]:
     """The interval of every method for every channel of one output (module docstring).
+
+    Parameters
+    ----------
+    data : LaggedData
+        One output's regressors, built for ``grid``.
+    table : ndarray
+        Its RSS table (:func:`gtawid.ident.search.rss_table`); BIC chooses from it.
+    grid : Grid
+    true_fit : OutputFit
+        Least squares on the true structure (the reference).
+    truth : OutputModel
+        The plant's model of the output (its static gains are the targets).
+    rng : numpy.random.Generator
+        Source of the bootstrap's draws.
 
     Returns
     -------
@@ -65,6 +78,10 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid,
         ``{"output", "input", "method", "gain", "low", "high", "gain_true"}`` per channel
         and method.
     """
+    flat, _ = choose(table, grid, data.n, n_offsets(data, "joint"), "bic")
+    chosen = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
+    chosen_fit = fit_lagged(data, chosen)
+    gain_true = {i: c.static_gain for i, c in truth.channels.items()}
     inputs = data.inputs
     est = [_from_fit(true_fit, inputs, REFERENCE, level),
            _from_fit(chosen_fit, inputs, "delta", level)]

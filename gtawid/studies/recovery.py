@@ -144,20 +144,13 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                 table = rss_table(data, grid)
                 true_s = {i: (c.delay, c.order) for i, c in truth.outputs[out].channels.items()}
                 true_fit = fit_lagged(data, true_s)
+                k0 = n_offsets(data, "joint")
                 for crit in criteria:
-                    k0 = n_offsets(data, "joint")
                     flat, _ = (ftest_select(table, grid, data.n, k0, alpha, look_ahead=1,
                                             bonferroni=False) if crit == NAIVE_FTEST else
                                choose(table, grid, data.n, k0, crit, alpha))
                     s = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
                     f = fit_lagged(data, s)
-                    if intervals and crit == "bic":
-                        rng = np.random.default_rng(np.random.SeedSequence(
-                            [int(seed), list(excitations).index(kind), e, o]))
-                        gains = {i: c.static_gain for i, c in truth.outputs[out].channels.items()}
-                        ivs += [{"excitation": kind, "seed": int(seed), "experiment": exp.name,
-                                 **r} for r in output_records(data, table, grid, s, f,
-                                                              true_fit, gains, rng)]
                     for i in data.inputs:
                         recs.append({"excitation": kind, "seed": int(seed), "experiment": exp.name, "output": out,
                                      "input": i, "criterion": crit,
@@ -166,6 +159,12 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                                      "gain": f.model.channels[i].static_gain,
                                      "gain_true_ls": true_fit.model.channels[i].static_gain,
                                      "gain_true": truth.outputs[out].channels[i].static_gain})
+                if intervals:
+                    rng = np.random.default_rng(np.random.SeedSequence(
+                        [int(seed), list(excitations).index(kind), e, o]))
+                    ivs += [{"excitation": kind, "seed": int(seed), "experiment": exp.name,
+                             **r} for r in output_records(data, table, grid, true_fit,
+                                                          truth.outputs[out], rng)]
     return RecoveryResult(records=pd.DataFrame(recs), seeds=tuple(int(s) for s in seeds),
                           grid=grid,
                           intervals=IntervalTable(pd.DataFrame(ivs)) if intervals else None)
