@@ -410,10 +410,11 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
             g = window_pad(data, structure, grid, pad, offsets=off, base=base, level=level)
             for u, hit in g.info["hit_edge"].items():
                 if hit:
+                    d, m = g.info["structure"][u]
                     warnings.warn(f"model {name!r}, {output}: the window of {u} widened by "
-                                  f"{pad} lags reaches the grid's edge (lag 1 or "
-                                  f"{grid.max_lag}); taps beyond it are not in the "
-                                  "interval", GtawidWarning, stacklevel=2)
+                                  f"{pad} lags is cut at the grid's edge (lags {d + 1}.."
+                                  f"{d + m} of 1..{grid.max_lag}); taps beyond it are not "
+                                  "in the interval", GtawidWarning, stacklevel=2)
         elif method in ("average", "average-aic"):
             g = model_average(data, rss_table(data, grid, offsets=off, base=base), grid,
                               offsets=off, base=base, level=level,
