@@ -119,3 +119,11 @@ def test_library_bad_input_names_the_value(case):
                                             "settings.max_order are needed"):
         run_rga(bare, intervals=["average"], store=store)
     assert run_rga(bare, store=store).default_interval == "delta"   # no default refit
+
+
+def test_window_pad_at_the_grid_edge_warns(case):
+    store, models, _ = case
+    r = run("rga", models, "--model", "1", "--store", store, "--intervals", "window-pad",
+            "--pad", "8")
+    assert r.exit_code == 0, r.output
+    assert "is cut at the grid's edge (lags 1..8 of 1..8)" in r.stderr
