@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from gtawid.analysis.uncertainty import GainIntervals, delta_intervals, gain_covariance
+from gtawid.analysis.uncertainty import (GainIntervals, delta_intervals, gain_covariance,
+                                         gain_selector)
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.ident.fit import fit_lagged
@@ -160,16 +161,11 @@ def window_pad(data: LaggedData, structure: Mapping[str, tuple[int, int]], grid:
     """
     padded, edge = pad_structure(structure, grid, pad)
     fit = fit_lagged(data, padded, offsets=offsets, base=base)
-    sel = _selector(fit.param_names, data.inputs)
+    sel = gain_selector(fit.param_names, data.inputs)
     return OutputGains(data.output, data.inputs, "window-pad", sel @ fit.params,
                        sel @ fit.covariance @ sel.T, level,
                        {"pad": int(pad), "structure": {k: list(v) for k, v in padded.items()},
                         "hit_edge": edge})
-
-
-def _selector(names: Sequence[str], inputs: Sequence[str]) -> np.ndarray:
-    from gtawid.analysis.uncertainty import gain_selector
-    return gain_selector(names, inputs)
 
 
 # --------------------------------------------------------------------------- average
