@@ -24,6 +24,7 @@ mean width, the gain RMSE against the true gain and its ratio to that of ``ls-tr
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -110,7 +111,6 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
 
 
 def _renamed(g: OutputGains, method: str) -> OutputGains:
-    import dataclasses
     return dataclasses.replace(g, method=method)
 
 
