@@ -161,11 +161,18 @@ def window_pad(data: LaggedData, structure: Mapping[str, tuple[int, int]], grid:
     """
     padded, edge = pad_structure(structure, grid, pad)
     fit = fit_lagged(data, padded, offsets=offsets, base=base)
-    sel = gain_selector(fit.param_names, data.inputs)
-    return OutputGains(data.output, data.inputs, "window-pad", sel @ fit.params,
-                       sel @ fit.covariance @ sel.T, level,
-                       {"pad": int(pad), "structure": {k: list(v) for k, v in padded.items()},
-                        "hit_edge": edge})
+    return from_fit(fit, data.inputs, "window-pad", level,
+                    {"pad": int(pad), "structure": {k: list(v) for k, v in padded.items()},
+                     "hit_edge": edge})
+
+
+def from_fit(fit, inputs: Sequence[str], method: str, level: float = 0.95,
+             info: dict | None = None) -> OutputGains:
+    """The gains of a least-squares :class:`gtawid.ident.fit.OutputFit` and their delta
+    covariance ``S C S'`` (``S`` the gain selector)."""
+    sel = gain_selector(fit.param_names, inputs)
+    return OutputGains(fit.output, tuple(inputs), method, sel @ fit.params,
+                       sel @ fit.covariance @ sel.T, level, info or {})
 
 
 # --------------------------------------------------------------------------- average

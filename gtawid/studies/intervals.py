@@ -31,8 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from gtawid.analysis.intervals import OutputGains, model_average, posterior, window_pad
-from gtawid.analysis.uncertainty import bootstrap_static_gains, gain_selector
+from gtawid.analysis.intervals import (OutputGains, from_fit, model_average, posterior,
+                                       window_pad)
+from gtawid.analysis.uncertainty import bootstrap_static_gains
 from gtawid.core.regressors import LaggedData
 from gtawid.core.model import OutputModel
 from gtawid.ident.fit import OutputFit, fit_lagged
@@ -45,13 +46,6 @@ METHODS = (REFERENCE, "delta", "bootstrap") + tuple(f"window-pad-{k}" for k in P
     "average", "average-aic", "posterior-tc")
 GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
 """The issue's goal: 95 % coverage within 93-97 % and gain RMSE within 1.2x of ls-true."""
-
-
-def _from_fit(fit: OutputFit, inputs: Sequence[str], method: str, level: float
-              ) -> OutputGains:
-    sel = gain_selector(fit.param_names, inputs)
-    return OutputGains(fit.output, tuple(inputs), method, sel @ fit.params,
-                       sel @ fit.covariance @ sel.T, level)
 
 
 def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: OutputFit,
@@ -84,8 +78,8 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
     chosen_fit = fit_lagged(data, chosen)
     gain_true = {i: c.static_gain for i, c in truth.channels.items()}
     inputs = data.inputs
-    est = [_from_fit(true_fit, inputs, REFERENCE, level),
-           _from_fit(chosen_fit, inputs, "delta", level)]
+    est = [from_fit(true_fit, inputs, REFERENCE, level),
+           from_fit(chosen_fit, inputs, "delta", level)]
     est += [_renamed(window_pad(data, chosen, grid, k, level=level), f"window-pad-{k}")
             for k in PADS]
     est.append(model_average(data, table, grid, level=level))
@@ -103,7 +97,7 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
                  for c, i in enumerate(inputs)]
     reps = bootstrap_static_gains([chosen_fit], inputs, bootstrap, rng)[:, 0]
     lo, hi = np.percentile(reps, [50 * (1 - level), 50 * (1 + level)], axis=0)
-    gains = gain_selector(chosen_fit.param_names, inputs) @ chosen_fit.params
+    gains = est[1].static_gain                        # the BIC fit's (delta's centre)
     rows += [{"output": data.output, "input": i, "method": "bootstrap",
               "gain": float(gains[c]), "low": float(lo[c]), "high": float(hi[c]),
               "gain_true": float(gain_true[i])} for c, i in enumerate(inputs)]
