@@ -7,7 +7,8 @@ brute-force loop that fits one statsmodels OLS per structure (timed on a subgrid
 structure). Start-up: the wall time of `gtawid --help`, `gtawid excite --help` and `gtawid
 fit` of the six experiments, each a fresh process, as a ratio to `python -c pass` (the
 median of ``--startup-runs`` runs), with fit's own time (search + fits + diagnostics)
-beside it. Also runs the recovery benchmark. Writes a Markdown report (``--out``).
+beside it; model averaging's refits from one Gram matrix against one least-squares fit
+per structure. Also runs the recovery benchmark. Writes a Markdown report (``--out``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from gtawid.studies.recovery import recovery_benchmark
 from gtawid.core.regressors import stack
 from gtawid.ident.search import Grid, rss_table
 from gtawid.report.tables import render
+from gtawid.analysis.intervals import bic_weights, structure_gains
+from gtawid.ident.fit import fit_lagged
 
 
 def best_of(fn, repeat: int) -> float:
@@ -201,6 +204,22 @@ def main(argv: list[str] | None = None) -> int:
         ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
         ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
     ]
+    # 3. model averaging: every weighted structure's gains from one Gram matrix, against
+    #    one least-squares fit per structure
+    s_avg = bic_weights(rss_table(d, grid), grid, d.n, 1, kind="aic")[0]
+    t_gram = best_of(lambda: structure_gains(d, s_avg, max_lag=grid.max_lag),
+                     args.repeat) / len(s_avg)
+    sub = s_avg[:200]
+    t_fit = best_of(lambda: [fit_lagged(d, {"current": (a, b), "arc_length": (c, e)})
+                             for a, b, c, e in sub], 2) / len(sub)
+    rows += [
+        ("structures refitted for AIC-weight averaging (experiment 1, depression)",
+         f"{len(s_avg):,}"),
+        ("gains and covariance per structure from one Gram matrix (ms)", f"{1e3 * t_gram:.3f}"),
+        ("speed-up vs one fit_lagged per structure (x)", f"{t_fit / t_gram:,.1f}"),
+    ]
+    import pandas as pd
+
     speed = pd.DataFrame(rows, columns=["measure", "value"])
     print(render(speed, "text"), end="", flush=True)
 

@@ -59,7 +59,8 @@ def test_fit_imports_neither_scipy_pandas_nor_statsmodels(tmp_path):
 
 def test_the_choices_the_cli_spells_out_are_the_librarys():
     from gtawid import cli
-    from gtawid.cli import excite, fit, load, simulate
+    from gtawid.analysis import intervals
+    from gtawid.cli import excite, fit, load, rga, simulate
     from gtawid.ident import search
     from gtawid.io import logs
     from gtawid.report import tables
@@ -70,6 +71,9 @@ def test_the_choices_the_cli_spells_out_are_the_librarys():
     assert simulate.PLANTS == ma_plant.PLANTS
     assert load.CSV_COLUMNS == logs.CSV_COLUMNS
     assert cli.FORMATS == tables.FORMATS
+    assert rga.INTERVALS == intervals.METHODS
+    assert (rga.DEFAULT_INTERVAL, rga.DEFAULT_PAD) == (intervals.DEFAULT_METHOD,
+                                                       intervals.DEFAULT_PAD)
 
 
 @pytest.mark.parametrize("fmt", ["text", "md", "csv", "latex"])

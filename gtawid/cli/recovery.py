@@ -12,17 +12,22 @@ from gtawid.cli import (format_option, grid_options, library_errors, main, out_o
 @click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
 @grid_options
+@click.option("--intervals/--no-intervals", default=True, show_default=True,
+              help="Also measure the 95 % gain intervals after BIC's choice (coverage, "
+                   "width, RMSE per method and channel type).")
 @out_option("Write the Markdown report here", dir_okay=False)
 @format_option()
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
-def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str | None,
-             fmt: str, force: bool) -> None:
+def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals: bool,
+             out: str | None, fmt: str, force: bool) -> None:
     """Simulate the six Table 2 models over SEEDS seeds and score every criterion.
 
     Reports, per excitation kind (gbn, the default; multilevel, the paper's) and per
     criterion (bic, aic, ftest, and the naive one-lag-at-a-time F-test for reference), the share of channels whose delay and
     order are recovered exactly, the share of exact delays, and the static gain error
-    against least squares on the true structure.
+    against least squares on the true structure. With --intervals (default) it also
+    measures every gain interval method after BIC's choice: coverage of the true gain
+    (with its Monte-Carlo SE), mean width and RMSE, per channel type and excitation.
     """
     from gtawid.ident.search import Grid
     from gtawid.io.files import check_writable, write_text
@@ -33,11 +38,13 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, out: str 
         if out:
             check_writable(out, force)
         res = recovery_benchmark(load_paper(), range(seeds), grid=Grid(max_delay, max_order),
-                                 criteria=BENCH_CRITERIA, alpha=alpha)
+                                 criteria=BENCH_CRITERIA, alpha=alpha, intervals=intervals)
         if out:
             write_text(out, res.to_markdown(), force)
     print_table(res.to_frame(), fmt)
     if fmt != "json":
         click.echo(f"best: {res.best()}")
+        if res.intervals is not None:
+            print_table(res.intervals.overall(), fmt)
     if out:
         status(f"wrote {out}")

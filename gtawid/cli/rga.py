@@ -7,6 +7,10 @@ import click
 from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
                         main, model_option, out_option, to_json)
 
+INTERVALS = ("delta", "window-pad", "average", "average-aic", "posterior",
+             "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
+DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, DEFAULT_PAD
+
 
 @main.command()
 @click.argument("models", required=False, type=click.Path())
@@ -33,12 +37,26 @@ from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, lib
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the bootstrap's random draws; each model draws "
                    "from its own stream of (seed, model name).")
+@click.option("--intervals", "intervals", multiple=True, type=click.Choice(INTERVALS),
+              help="Interval method of the static gains (repeatable). delta: the "
+                   "selected structure taken as known. window-pad: the selected windows "
+                   "widened by --pad lags, LS and delta. average: BIC weight model "
+                   "averaging with Buckland's SE; average-aic: Akaike weights. posterior: "
+                   "TC kernel FIR, delays by marginal likelihood. bootstrap: residual "
+                   "bootstrap of the fixed structure (--bootstrap N, or 200). All but "
+                   "delta and bootstrap refit on STORE. Default: delta, and "
+                   f"{DEFAULT_INTERVAL} with STORE (README: Gain intervals and model "
+                   "selection).")
+@click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
+              help="Lags (samples, >= 0) that window-pad adds on each side of every "
+                   "selected window.")
 @out_option("File to write instead of standard output")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
 def rga(models: str | None, store: str | None, store_alias: str | None, model_name: str,
         phi: str | None, input_names: str | None, output_names: str | None, fmt: str,
-        level: float, bootstrap: int, seed: int, out: str | None, force: bool) -> None:
+        level: float, bootstrap: int, seed: int, intervals: tuple[str, ...], pad: int,
+        out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
     Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
@@ -49,7 +67,9 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     fit) and assume the outputs independent; --bootstrap refits every output on the
     data of STORE (the HDF5 store the models were fitted on; the training part, if
     fitted with --validate) with resampled, rescaled residuals and reports percentile
-    intervals and how often the pairing is chosen again.
+    intervals and how often the pairing is chosen again. Delta and bootstrap take the
+    selected structure as known and are too narrow after selection; --intervals
+    window-pad|average|average-aic|posterior account for it.
 
     \b
       gtawid rga models.json
@@ -57,6 +77,7 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
       gtawid rga --phi "0.0984,-0.3845;0.4060,4.17"
       gtawid rga models.json store.h5 --bootstrap 500 --seed 1
       gtawid rga --phi "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3" --inputs a,b,c
+      gtawid rga models.json store.h5 --intervals window-pad --pad 2
     """
     from gtawid.analysis.rga import run_rga
     from gtawid.io.files import check_writable
@@ -71,6 +92,7 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
         names = {k: None if v is None else [n.strip() for n in v.split(",")]
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
-                         bootstrap=bootstrap, seed=seed, store=store, **names)
+                         bootstrap=bootstrap, seed=seed, store=store, **names,
+                         intervals=intervals, pad=pad)
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)
