@@ -47,7 +47,7 @@ def test_intervals_are_on_by_default_and_printed(tmp_path, monkeypatch, library_
     def fake(*args, **kwargs):
         seen.update(kwargs)
         return dataclasses.replace(library_result, intervals=table)
-    monkeypatch.setattr("gtawid.cli.recovery.recovery_benchmark", fake)
+    monkeypatch.setattr("gtawid.studies.recovery.recovery_benchmark", fake)
     out = tmp_path / "r.md"
     r = run("recovery", "--seeds", 1, "--out", out)
     assert r.exit_code == 0, r.output
