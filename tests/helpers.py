@@ -56,6 +56,19 @@ def true_model() -> MAModel:
                                    intercept=B0[o]) for o, ch in TRUTH.items()})
 
 
+def truth_outputs(u: np.ndarray) -> np.ndarray:
+    """Noise-free outputs of :data:`TRUTH` for input deviations ``u`` (2, n), written out as
+    ``y(k) = b0 + sum_c sum_j c_j u_c(k - d_c - j)`` (not through the library's predict)."""
+    n = u.shape[1]
+    y = np.empty((len(OUTPUTS), n))
+    for i, o in enumerate(OUTPUTS):
+        for k in range(n):
+            y[i, k] = B0[o] + sum(c * u[INPUTS.index(inp), k - d - j]
+                                  for inp, (d, coefs) in TRUTH[o].items()
+                                  for j, c in enumerate(coefs, 1) if k - d - j >= 0)
+    return y
+
+
 def simulate(name: str, n: int, rng: np.random.Generator, noise: float = 1.0,
              unmeasured: int = 6) -> Experiment:
     """One weld: random steps held 3 samples inside the permitted range, noisy outputs."""
@@ -63,7 +76,7 @@ def simulate(name: str, n: int, rng: np.random.Generator, noise: float = 1.0,
     cur = np.repeat(rng.choice([-15.0, -5.0, 5.0, 15.0], n // hold + 1), hold)[:n]
     arc = np.repeat(rng.choice([-2.0, -0.7, 0.7, 2.0], n // hold + 1), hold)[:n]
     u = np.vstack([cur, arc])
-    y = true_model().predict(u)
+    y = truth_outputs(u)
     y += noise * np.array([[NOISE[o]] for o in OUTPUTS]) * rng.normal(size=y.shape)
     measured = np.ones(y.shape, dtype=bool)
     measured[:, :unmeasured] = False

@@ -76,7 +76,8 @@ def test_fit_options_reach_the_library(good_store, tmp_path):
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert list(doc["models"]) == ["2", "general"]
-    assert doc["settings"] == {"max_delay": 4, "max_order": 3, "criterion": "ftest",
+    assert doc["settings"] == {"max_delay": 4, "max_order": 3, "max_lag": 7,
+                               "criterion": "ftest",
                                "alpha": 0.01, "general": True, "offsets": "individual",
                                "validate": 0.25}
     width = doc["models"]["general"]["outputs"]["width"]

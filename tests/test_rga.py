@@ -31,8 +31,8 @@ from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.ident.fit import fit_output
 from gtawid.analysis.uncertainty import (bootstrap_intervals, bootstrap_static_gains,
                                      delta_intervals, gain_covariance, gain_selector,
-                                     read_parameter_covariances, refit_outputs,
-                                     rga_jacobian)
+                                     refit_outputs, rga_jacobian)
+from gtawid.io.models import read_parameter_covariances
 from gtawid.analysis.gains import (niederlinski_index, normalized_gain, pairing,
                           relative_gain_array, static_gain)
 from gtawid.core.model import ModelSet
@@ -488,7 +488,7 @@ def test_read_parameter_covariances_malformed_file(tmp_path, text):
     p = tmp_path / "models.json"
     p.write_text(text)
     if text.startswith("{not"):
-        with pytest.raises(DataFileError, match="models.json: cannot be read as JSON"):
+        with pytest.raises(DataFileError, match="models.json: not valid JSON"):
             read_parameter_covariances(p)
     else:
         assert read_parameter_covariances(p) == {}

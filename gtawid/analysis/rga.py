@@ -20,15 +20,15 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
-from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_parameters,
+from gtawid.analysis.uncertainty import (GainIntervals, _check_level, check_parameters,
                                bootstrap_intervals, bootstrap_static_gains, delta_intervals,
-                               gain_covariance, gain_selector, read_parameter_covariances,
-                               refit_outputs, validate_fraction)
+                               gain_covariance, gain_selector, refit_outputs)
 from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
 from gtawid.ident.identify import training_split
 from gtawid.core.model import MAModel, ModelSet
 from gtawid.io.paper import load_paper
+from gtawid.io.models import read_models
 from gtawid.io.store import read_experiments
 from gtawid.report.tables import render
 
@@ -329,7 +329,7 @@ def analyze_model(model: MAModel, name: str, *,
     phi_cov = None
     if parameters and all(o in parameters for o in outputs):
         for o in outputs:
-            _check_parameters(parameters[o][0], model, o, f"model {name!r}, {o}")
+            check_parameters(parameters[o][0], model, o, f"model {name!r}, {o}")
         phi_cov = gain_covariance([gain_selector(parameters[o][0], inputs) for o in outputs],
                                   [parameters[o][1] for o in outputs])
     replicates = None
@@ -397,20 +397,20 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
                              input_scale=[scale.get(u, np.nan) for u in INPUTS])
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
-    mset = ModelSet.load(models)
+    mfile = read_models(models)
+    mset, params = mfile.models, mfile.covariances
     names = select_models(mset, model)
-    params = read_parameter_covariances(models)
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
                             "were fitted on")
     experiments = []
     if bootstrap:
-        fraction = validate_fraction(mset, models)
-        experiments = [training_split(e, fraction)[0] for e in read_experiments(store)]
+        experiments = [training_split(e, mfile.validate)[0] for e in read_experiments(store)]
     results = []
     for n in names:
         m = mset.models[n]
-        fits = refit_outputs(m, n, experiments, params.get(n)) if bootstrap else None
+        fits = (refit_outputs(m, n, experiments, params.get(n), mfile.max_lags.get(n))
+                if bootstrap else None)
         rng = np.random.default_rng([int(seed), *n.encode()])
         results.append(analyze_model(m, n, parameters=params.get(n), fits=fits,
                                      bootstrap=bootstrap, rng=rng, level=level,

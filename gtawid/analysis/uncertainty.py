@@ -2,8 +2,8 @@
 
 This module owns the gain selectors and the covariance of ``Phi``, the Jacobian of the
 relative gain array, delta-method and bootstrap intervals (:class:`GainIntervals`), the
-residual bootstrap with the refits it needs, and reading the parameter covariances and
-the validation fraction of a ``models.json``. It uses the pure functions of
+residual bootstrap with the refits it needs. It reads no file: the parameter covariances
+and the search's max lag come from :mod:`gtawid.io.models`. It uses the pure functions of
 :mod:`gtawid.analysis.gains`; :mod:`gtawid.analysis.rga` uses it.
 
 Uncertainty. ``phi_ij`` is a linear function of output ``i``'s parameters, so its variance
@@ -19,13 +19,10 @@ recommended pairing is chosen again.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,8 +32,7 @@ from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.ident.fit import fit_output
 from gtawid.analysis.gains import (Pairing, _as_matrix, _json_array, json_float, pairing,
                     relative_gain_array)
-from gtawid.core.model import MAModel, ModelSet
-from gtawid.core.regressors import scored_rows
+from gtawid.core.model import MAModel
 
 # --------------------------------------------------------------------------- uncertainty
 
@@ -289,79 +285,11 @@ def bootstrap_intervals(replicates: np.ndarray, recommended: Pairing,
                          pairing_probability=same / reps.shape[0])
 
 
-# --------------------------------------------------------------------------- models.json
+# --------------------------------------------------------------------------- refits
 
-def read_parameter_covariances(path: str | os.PathLike
-                               ) -> dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]:
-    """The ``parameters`` and ``covariance`` of every output model in a models.json.
-
-    Returns
-    -------
-    dict
-        ``{model: {output: (parameter names, covariance (p, p))}}``; outputs without
-        both keys are left out.
-
-    Raises
-    ------
-    DataFileError
-        The file is not JSON, ``parameters`` is not a list of names, or ``covariance``
-        is not a square matrix of finite numbers matching them (the message names the
-        key path). Other malformed parts are left to :meth:`ModelSet.load`.
-    """
-    try:
-        raw = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DataFileError(f"{path}: cannot be read as JSON ({e})") from None
-    out: dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]] = {}
-    models = raw.get("models") if isinstance(raw, dict) else None
-    for mname, m in (models.items() if isinstance(models, dict) else ()):
-        outputs = m.get("outputs") if isinstance(m, dict) else None
-        for oname, o in (outputs.items() if isinstance(outputs, dict) else ()):
-            if not isinstance(o, dict) or "parameters" not in o or "covariance" not in o:
-                continue
-            where = f"{path}: models.{mname}.outputs.{oname}"
-            out.setdefault(mname, {})[oname] = _parameter_covariance(o, where)
-    return out
-
-
-def _parameter_covariance(entry: Mapping[str, Any], where: str
-                          ) -> tuple[tuple[str, ...], np.ndarray]:
-    """Check one output's raw ``parameters`` and ``covariance`` (JSON values)."""
-    names = entry["parameters"]
-    if not isinstance(names, list) or not all(isinstance(p, str) for p in names):
-        raise DataFileError(f"{where}.parameters: expected a list of parameter names, "
-                            f"got {_describe(names)}")
-    p, rows = len(names), entry["covariance"]
-    if (not isinstance(rows, list) or len(rows) != p
-            or not all(isinstance(r, list) and len(r) == p for r in rows)):
-        raise DataFileError(f"{where}.covariance: expected a {p}x{p} matrix (a list of {p}"
-                            f" lists of {p} numbers) matching 'parameters', got "
-                            f"{_describe(rows)}")
-    for i, row in enumerate(rows):
-        for j, v in enumerate(row):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise DataFileError(f"{where}.covariance[{i}][{j}]: expected a number, "
-                                    f"got {_describe(v)}")
-    cov = np.array(rows, dtype=float).reshape(p, p)
-    bad = np.argwhere(~np.isfinite(cov))
-    if bad.size:
-        i, j = bad[0]
-        raise DataFileError(f"{where}.covariance: values must be finite, got {cov[i, j]} "
-                            f"at [{i}][{j}]")
-    return tuple(names), cov
-
-
-def _describe(value: Any) -> str:
-    """A short text of a JSON value for an error message."""
-    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
-        lengths = ", ".join(map(str, sorted({len(r) for r in value})))
-        return f"{len(value)} rows of length {lengths}"
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def _check_parameters(names: Sequence[str], model: MAModel, output: str,
-                      where: str) -> None:
+def check_parameters(names: Sequence[str], model: MAModel, output: str,
+                     where: str) -> None:
+    """Refuse parameter names that do not name each channel's ``order`` coefficients."""
     ch = model.outputs[output].channels
     for u in model.inputs:
         n = sum(p.startswith(f"{u}[") for p in names)
@@ -370,11 +298,13 @@ def _check_parameters(names: Sequence[str], model: MAModel, output: str,
                                 f"the channel has order {ch[u].order}")
 
 
-# --------------------------------------------------------------------------- refits
-
-def _offsets(model: MAModel, output: str,
+def fitted_offsets(model: MAModel, output: str,
              names: Sequence[str] | None) -> tuple[str, dict[str, float] | None]:
-    """How ``output`` was fitted: joint intercepts, given per-experiment bases, or none."""
+    """The offset mode ``output`` was fitted with, and the bases it subtracted.
+
+    ``"joint"`` (intercepts estimated: the parameter names hold ``b0``), ``"individual"``
+    (each experiment's given ``b0``), or ``"none"``.
+    """
     om = model.outputs[output]
     if names is None or any(p.startswith("b0") for p in names):
         return "joint", None
@@ -386,16 +316,17 @@ def _offsets(model: MAModel, output: str,
 
 
 def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
-                  parameters: Mapping[str, tuple[tuple[str, ...], np.ndarray]] | None = None
-                  ) -> list[Any]:
+                  parameters: Mapping[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
+                  max_lags: Mapping[str, int] | None = None) -> list[Any]:
     """Refit every output of ``model`` on its fixed structure (for the bootstrap).
 
     The experiments are those the model names (``model.experiments``; for an individual
     model without them, the experiment called ``name``). The intercept handling follows
-    the stored parameter names; the scored sample is the one that gives the model's
-    ``n_samples`` (a search may have used a longer common lag). A refit whose static
-    gains differ from the model's by more than 1e-6 (relative) is warned about: the data
-    are then not the ones the model was fitted on.
+    the stored parameter names; the scored sample starts at ``max_lags[output]`` (the
+    search grid's longest lag, :attr:`gtawid.io.models.ModelsFile.max_lags`), else at the
+    structure's own longest lag. A refit whose static gains differ from the model's by
+    more than 1e-6 (relative) is warned about: the data are then not the ones the model
+    was fitted on.
 
     Returns
     -------
@@ -406,13 +337,9 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
     fits = []
     for output, om in model.outputs.items():
         structure = {u: (c.delay, c.order) for u, c in om.channels.items()}
-        offsets, base = _offsets(model, output, (parameters or {}).get(output, (None,))[0])
-        max_lag = max(d + m for d, m in structure.values())
-        if om.n_samples is not None:
-            for lag in range(max_lag, max(e.n for e in exps)):
-                if sum(scored_rows(e, output, lag).size for e in exps) <= om.n_samples:
-                    max_lag = lag
-                    break
+        offsets, base = fitted_offsets(model, output,
+                                       (parameters or {}).get(output, (None,))[0])
+        max_lag = (max_lags or {}).get(output, om.max_lag)
         fit = fit_output(exps, output, structure, offsets=offsets, base=base,
                          max_lag=max_lag)
         gain = np.array([c.static_gain for c in fit.model.channels.values()])
@@ -424,24 +351,6 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
                           "fitted on?", GtawidWarning, stacklevel=2)
         fits.append(fit)
     return fits
-
-
-def validate_fraction(models: ModelSet, where: str | os.PathLike) -> float | None:
-    """The held-out fraction ``settings.validate`` of ``gtawid fit --validate`` (or None).
-
-    Raises
-    ------
-    DataFileError
-        It is neither null nor a number in (0, 1).
-    """
-    settings = models.extra.get("settings")
-    value = settings.get("validate") if isinstance(settings, Mapping) else None
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
-        raise DataFileError(f"{where}: settings.validate: expected null or a fraction in "
-                            f"(0, 1), got {value!r}")
-    return float(value)
 
 
 def model_experiments(model: MAModel, name: str, experiments: Sequence[Any]) -> list[Any]:

@@ -7,12 +7,12 @@ One output ``y`` of the process is modelled (the paper's Eqs. 6-7) as::
 with ``u_c`` the input ``c`` in deviation from the operating point (A, mm), ``d_c`` the
 channel's delay (samples) and ``M_c`` its order (the effect interval, samples). This
 module owns these types (:class:`Channel`, :class:`OutputModel`, :class:`MAModel`), their
-simulation, and the ``models.json`` file format (:class:`ModelSet`, ``gtawid.models/1``).
+simulation, and the dict form of ``models.json`` (:class:`ModelSet`, ``gtawid.models/1``);
+reading and writing the file is :mod:`gtawid.io.models`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from gtawid.errors import DataFileError, GtawidError
-from gtawid.io.files import write_json
 
 MODELS_FORMAT = "gtawid.models/1"
 
@@ -313,17 +312,14 @@ class ModelSet:
                    extra=extra)
 
     def save(self, path: str | os.PathLike, force: bool = False) -> Path:
-        """Write ``models.json`` atomically (refuses to overwrite without ``force``)."""
-        return write_json(path, self.to_dict(), force)
+        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
+        from gtawid.io.models import write_models
+
+        return write_models(path, self.to_dict(), force)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ModelSet":
-        """Read and validate a ``models.json``; errors name the file and the key."""
-        p = Path(path)
-        if not p.is_file():
-            raise DataFileError(f"{p}: no such file")
-        try:
-            d = json.loads(p.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DataFileError(f"{p}: not valid JSON ({e})") from None
-        return cls.from_dict(d, where=str(p))
+        """Read and validate a ``models.json`` (:func:`gtawid.io.models.load_models`)."""
+        from gtawid.io.models import load_models
+
+        return load_models(path)

@@ -27,9 +27,8 @@ import pandas as pd
 
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
-from gtawid.io.files import write_json
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
-from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
+from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
 from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
@@ -89,7 +88,7 @@ class Settings:
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "criterion": self.criterion, "alpha": self.alpha, "general": self.general,
+                "max_lag": self.grid.max_lag, "criterion": self.criterion, "alpha": self.alpha, "general": self.general,
                 "offsets": self.offsets, "validate": self.validate}
 
 
@@ -144,21 +143,25 @@ class Identification:
     n_structures: int = 0
 
     def to_dict(self) -> dict:
-        """The ``models.json`` document."""
-        return {"format": MODELS_FORMAT, "operating_point": dict(self.operating_point),
-                "models": {name: {"experiments": list(m.experiments),
-                                  "outputs": {o: r.to_dict(self.settings.top)
-                                              for o, r in m.outputs.items()}}
-                           for name, m in self.models.items()},
-                "settings": self.settings.to_dict()}
+        """The ``models.json`` document: :meth:`ModelSet.to_dict` of the models, each
+        output with its fit (parameters, covariance), search and diagnostics, and the
+        settings."""
+        doc = self.model_set().to_dict()
+        for name, m in self.models.items():
+            for o, r in m.outputs.items():
+                doc["models"][name]["outputs"][o].update(r.to_dict(self.settings.top))
+        doc["settings"] = self.settings.to_dict()
+        return doc
 
     def model_set(self) -> ModelSet:
         return ModelSet(models={k: m.model for k, m in self.models.items()},
                         operating_point=dict(self.operating_point))
 
     def save(self, path, force: bool = False):
-        """Write ``models.json`` atomically."""
-        return write_json(path, self.to_dict(), force)
+        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
+        from gtawid.io.models import write_models
+
+        return write_models(path, self.to_dict(), force)
 
     def diagnostics_frame(self) -> pd.DataFrame:
         """One row per model and output: whiteness, input-residual correlation, validation."""

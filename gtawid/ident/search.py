@@ -546,7 +546,7 @@ class SearchResult:
         return {"output": self.output, "criterion": self.criterion, "alpha": self.alpha,
                 "n_samples": self.n_samples, "n_structures": self.n_structures,
                 "max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "structure": {i: {"delay": d, "order": m}
+                "max_lag": self.grid.max_lag, "structure": {i: {"delay": d, "order": m}
                               for i, (d, m) in self.structure.items()},
                 "top": self.top(k).to_dict(orient="records"),
                 "tests": [{**t, "from": list(t["from"]), "to": list(t["to"])}

@@ -1,0 +1,218 @@
+"""``models.json`` (format ``gtawid.models/1``): the one reader and the one writer.
+
+:func:`write_models` writes a models document (from :meth:`gtawid.core.model.ModelSet.to_dict`
+or :meth:`gtawid.ident.identify.Identification.to_dict`) atomically; :func:`read_models`
+reads and validates a file once and returns a :class:`ModelsFile`: the models
+(:class:`~gtawid.core.model.ModelSet`), each output's parameter names and covariance, the
+longest lag of the search that scored it, and the held-out validation fraction. The dict
+layer (``to_dict``/``from_dict``) stays with the types in :mod:`gtawid.core.model`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gtawid.core.model import MODELS_FORMAT, ModelSet
+from gtawid.errors import DataFileError
+from gtawid.io.files import write_json
+
+Covariances = dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]
+"""``{model: {output: (parameter names, covariance (p, p))}}``."""
+
+
+@dataclass(frozen=True, eq=False)
+class ModelsFile:
+    """What a ``models.json`` holds, read and checked.
+
+    Attributes
+    ----------
+    path : str
+        The file read.
+    models : ModelSet
+        The models and the operating point.
+    covariances : dict
+        ``{model: {output: (parameter names, covariance)}}`` for the outputs that carry
+        ``parameters`` and ``covariance`` (a fitted models file does; a hand-written or
+        paper models file may not).
+    max_lags : dict
+        ``{model: {output: L}}``: the longest lag of the grid whose common sample the
+        output was fitted on (``search.max_lag``; for files written before it was stored,
+        ``settings.max_delay + settings.max_order``). Outputs without either are left out.
+    validate : float or None
+        ``settings.validate``: the held-out end fraction of ``gtawid fit --validate``.
+    """
+
+    path: str
+    models: ModelSet
+    covariances: Covariances = field(default_factory=dict)
+    max_lags: dict[str, dict[str, int]] = field(default_factory=dict)
+    validate: float | None = None
+
+
+def _read_json(path: str | os.PathLike) -> Any:
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(f"{p}: no such file")
+    try:
+        return json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DataFileError(f"{p}: not valid JSON ({e})") from None
+    except OSError as e:
+        raise DataFileError(f"{p}: cannot be read ({e.strerror})") from None
+
+
+def _outputs(doc: Any):
+    """``(model, output, entry)`` for every output entry that is an object."""
+    models = doc.get("models") if isinstance(doc, dict) else None
+    for mname, m in (models.items() if isinstance(models, dict) else ()):
+        outputs = m.get("outputs") if isinstance(m, dict) else None
+        for oname, o in (outputs.items() if isinstance(outputs, dict) else ()):
+            if isinstance(o, dict):
+                yield mname, oname, o
+
+
+def parameter_covariances(doc: Any, where: str = "models.json") -> Covariances:
+    """The ``parameters`` and ``covariance`` of every output of a models document.
+
+    Outputs without both keys are left out; anything else malformed is left to
+    :meth:`ModelSet.from_dict`.
+
+    Raises
+    ------
+    DataFileError
+        ``parameters`` is not a list of names, or ``covariance`` is not a square matrix
+        of finite numbers matching them (the message names the key path).
+    """
+    out: Covariances = {}
+    for mname, oname, o in _outputs(doc):
+        if "parameters" in o and "covariance" in o:
+            key = f"{where}: models.{mname}.outputs.{oname}"
+            out.setdefault(mname, {})[oname] = _parameter_covariance(o, key)
+    return out
+
+
+def read_parameter_covariances(path: str | os.PathLike) -> Covariances:
+    """:func:`parameter_covariances` of the file ``path``."""
+    return parameter_covariances(_read_json(path), str(path))
+
+
+def _parameter_covariance(entry: Mapping[str, Any], where: str
+                          ) -> tuple[tuple[str, ...], np.ndarray]:
+    """Check one output's raw ``parameters`` and ``covariance`` (JSON values)."""
+    names = entry["parameters"]
+    if not isinstance(names, list) or not all(isinstance(p, str) for p in names):
+        raise DataFileError(f"{where}.parameters: expected a list of parameter names, "
+                            f"got {_describe(names)}")
+    p, rows = len(names), entry["covariance"]
+    if (not isinstance(rows, list) or len(rows) != p
+            or not all(isinstance(r, list) and len(r) == p for r in rows)):
+        raise DataFileError(f"{where}.covariance: expected a {p}x{p} matrix (a list of {p}"
+                            f" lists of {p} numbers) matching 'parameters', got "
+                            f"{_describe(rows)}")
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise DataFileError(f"{where}.covariance[{i}][{j}]: expected a number, "
+                                    f"got {_describe(v)}")
+    cov = np.array(rows, dtype=float).reshape(p, p)
+    bad = np.argwhere(~np.isfinite(cov))
+    if bad.size:
+        i, j = bad[0]
+        raise DataFileError(f"{where}.covariance: values must be finite, got {cov[i, j]} "
+                            f"at [{i}][{j}]")
+    return tuple(names), cov
+
+
+def _describe(value: Any) -> str:
+    """A short text of a JSON value for an error message."""
+    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+        lengths = ", ".join(map(str, sorted({len(r) for r in value})))
+        return f"{len(value)} rows of length {lengths}"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _lag(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise DataFileError(f"{where}: expected an int >= 0, got {value!r}")
+    return value
+
+
+def _max_lags(doc: Mapping[str, Any], where: str) -> dict[str, dict[str, int]]:
+    settings = doc.get("settings") if isinstance(doc, Mapping) else None
+    settings = settings if isinstance(settings, Mapping) else {}
+    grid = None
+    if "max_lag" in settings:
+        grid = _lag(settings["max_lag"], f"{where}: settings.max_lag")
+    elif {"max_delay", "max_order"} <= set(settings):       # written before max_lag was
+        grid = (_lag(settings["max_delay"], f"{where}: settings.max_delay")
+                + _lag(settings["max_order"], f"{where}: settings.max_order"))
+    out: dict[str, dict[str, int]] = {}
+    for mname, oname, o in _outputs(doc):
+        search = o.get("search")
+        if isinstance(search, Mapping) and "max_lag" in search:
+            lag = _lag(search["max_lag"],
+                       f"{where}: models.{mname}.outputs.{oname}.search.max_lag")
+        elif grid is not None:
+            lag = grid
+        else:
+            continue
+        out.setdefault(mname, {})[oname] = lag
+    return out
+
+
+def validate_fraction(doc: Mapping[str, Any], where: str | os.PathLike) -> float | None:
+    """The held-out fraction ``settings.validate`` of ``gtawid fit --validate`` (or None).
+
+    Raises
+    ------
+    DataFileError
+        It is neither null nor a number in (0, 1).
+    """
+    settings = doc.get("settings")
+    value = settings.get("validate") if isinstance(settings, Mapping) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
+        raise DataFileError(f"{where}: settings.validate: expected null or a fraction in "
+                            f"(0, 1), got {value!r}")
+    return float(value)
+
+
+def read_models(path: str | os.PathLike) -> ModelsFile:
+    """Read and validate a ``models.json``; errors name the file and the key path.
+
+    Raises
+    ------
+    DataFileError
+        The file is missing, not JSON, of another format, or a key is malformed.
+    """
+    doc = _read_json(path)
+    where = str(path)
+    models = ModelSet.from_dict(doc, where=where)
+    return ModelsFile(path=where, models=models, covariances=parameter_covariances(doc, where),
+                      max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where))
+
+
+def load_models(path: str | os.PathLike) -> ModelSet:
+    """Only the :class:`ModelSet` of :func:`read_models`."""
+    return read_models(path).models
+
+
+def write_models(path: str | os.PathLike, document: Mapping[str, Any],
+                 force: bool = False) -> Path:
+    """Write a models document atomically (refuses to overwrite without ``force``).
+
+    ``document`` is what ``to_dict()`` of a :class:`ModelSet` or an
+    :class:`~gtawid.ident.identify.Identification` gives.
+    """
+    if document.get("format") != MODELS_FORMAT:    # a bug in the caller, not user input
+        raise ValueError(f"not a {MODELS_FORMAT} document: format {document.get('format')!r}")
+    return write_json(path, document, force)
