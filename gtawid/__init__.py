@@ -13,3 +13,7 @@ INPUTS: tuple[str, ...] = ("current", "arc_length")
 
 OUTPUTS: tuple[str, ...] = ("depression", "width")
 """Canonical output names: weld depression h (pixel_y) and top-side width b (pixel_x)."""
+
+UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
+                         "depression": "pixel_y", "width": "pixel_x"}
+"""Units of the time axis and of every canonical channel."""

@@ -17,17 +17,27 @@ from pathlib import Path
 
 import pandas as pd
 
-from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, design_excitation, \
-    plot_excitation
-from gtawid.errors import GtawidError
+import numpy as np
+
+from gtawid.analysis.arx import HORIZONS
+from gtawid.analysis.dynamics import AnalysisReport, analyze_models
+from gtawid.analysis.rga import (RGAResult, RGATable, check_seed, input_half_ranges,
+                                 rga_of_models, rga_of_phi, select_models)
+from gtawid.analysis.uncertainty import check_level
+from gtawid.core.experiment import Experiment
+from gtawid.core.model import GENERAL
+from gtawid.errors import AnalysisError, GtawidError, PlantError
+from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_writable, write_text
-from gtawid.ident.identify import Identification, Settings, identify
-from gtawid.core.model import ModelSet
+from gtawid.io.logs import read_csv
+from gtawid.io.models import load_models, read_models
 from gtawid.io.paper import Paper, load_paper
-from gtawid.sim.ma_plant import read_excitation, simulate_experiments
+from gtawid.io.store import check_store_target, read_experiments, write_experiments
+from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
-from gtawid.io.store import Experiment, check_store_target, read_experiments, write_experiments
 from gtawid.report.tables import render
+from gtawid.sim.excitation import Excitation, ExcitationSpec, design_excitation
+from gtawid.sim.ma_plant import excitation_inputs, simulate_experiments
 
 PathLike = str | os.PathLike
 
@@ -93,6 +103,24 @@ def excite(*, samples: int | None = None, period: float | None = None,
     return Written(exc, tuple(files))
 
 
+def read_excitation(path: PathLike, paper: Paper) -> np.ndarray:
+    """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
+
+    From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
+    by :func:`gtawid.io.logs.read_csv`. Its period must be ``paper.period``
+    (:func:`gtawid.sim.ma_plant.excitation_inputs`).
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
+    else:
+        found = read_experiments(p)
+        if not found:
+            raise PlantError(f"{p}: the store holds no experiment to take inputs from")
+        e = next((x for x in found if x.name == "excitation"), found[0])
+    return excitation_inputs(e, paper, str(p))
+
+
 def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
              experiments: Sequence[str] | None = None, plant: str = "individual",
              seam: bool = True, noise: bool = True, append: bool = False,
@@ -144,7 +172,91 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     Written
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
-    rep: ReproductionReport = reproduction_report(ModelSet.load(models), paper or load_paper())
+    rep: ReproductionReport = reproduction_report(load_models(models), paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
+
+def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
+            phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
+            seed: int = 0, store: PathLike | None = None, paper: Paper | None = None
+            ) -> RGAResult | RGATable:
+    """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
+
+    Parameters
+    ----------
+    models : path-like, optional
+        A ``models.json`` (``gtawid.models/1``); not needed with ``phi``.
+    model : str
+        ``"general"``, an experiment's name, or ``"all"`` (one row per model).
+    phi : str, optional
+        A static gain matrix ``"a,b;c,d"`` (rows: depression, width; columns: current,
+        arc_length) instead of a models file.
+    level : float
+        Confidence level of the intervals, default 0.95.
+    bootstrap : int
+        Residual-bootstrap replicates (0: none); needs ``store``.
+    seed : int
+        Seed (>= 0) of the bootstrap (:func:`gtawid.analysis.rga.rga_of_models`).
+    store : path-like, optional
+        The HDF5 store the models were fitted on. When the models file records
+        ``settings.validate = f`` (``gtawid fit --validate``), the refit uses the same
+        training part: each experiment's first ``round(n * (1 - f))`` samples.
+    paper : Paper, optional
+        The input ranges of the normalized gains; default :func:`load_paper`.
+
+    Returns
+    -------
+    RGAResult, or RGATable for ``model="all"``.
+
+    Examples
+    --------
+    >>> run_rga(phi="0.0984,-0.3845;0.4060,4.17").rga.round(2).tolist()
+    [[0.72, 0.28], [0.28, 0.72]]
+    """
+    level = check_level(level)
+    check_seed(seed)
+    scale = input_half_ranges(paper or load_paper())
+    if phi is not None and models is not None:
+        raise AnalysisError(f"give a models file ({models}) or --phi, not both")
+    if phi is not None:
+        if bootstrap:
+            raise AnalysisError("--bootstrap needs a models file and --store, not --phi")
+        return rga_of_phi(phi, scale, level)
+    if models is None:
+        raise AnalysisError("give a models file (MODELS.json) or --phi")
+    mfile = read_models(models)
+    select_models(mfile.models, model)
+    if bootstrap and store is None:
+        raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
+                            "were fitted on")
+    experiments = ([training_split(e, mfile.validate)[0] for e in read_experiments(store)]
+                   if bootstrap else [])
+    return rga_of_models(mfile.models, model, covariances=mfile.covariances,
+                         max_lags=mfile.max_lags, experiments=experiments, level=level,
+                         bootstrap=bootstrap, seed=seed, input_scale=scale)
+
+
+def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "all",
+            horizons: int = HORIZONS, paper: Paper | None = None) -> AnalysisReport:
+    """The ``gtawid analyze`` computation (:func:`gtawid.analysis.dynamics.analyze_models`).
+
+    Parameters
+    ----------
+    models : path-like
+        A ``models.json`` (``gtawid.models/1``).
+    store : path-like, optional
+        The HDF5 store the models were fitted on: gives T, the torch speed and the MA vs
+        ARX comparison.
+    model : str
+        ``"all"`` (default), ``"general"`` or an experiment's name.
+    horizons : int
+        Largest prediction horizon k (samples).
+    paper : Paper, optional
+        Default :func:`load_paper`.
+    """
+    mfile = read_models(models)
+    experiments = read_experiments(store) if store is not None else []
+    return analyze_models(mfile.models, paper or load_paper(), model=model,
+                          covariances=mfile.covariances, experiments=experiments,
+                          horizons=horizons)

@@ -18,9 +18,10 @@ from numpy.testing import assert_allclose
 from helpers import simulated_case
 
 from gtawid import OUTPUTS
-from gtawid.analysis.dynamics import (HORIZONS, ChannelAnalysis, analyze, analyze_channels,
-                             arx_kstep, arx_orders, channel_zeros, compare_predictions,
-                             delay_spread, settling_time, step_response)
+from gtawid.analysis.arx import HORIZONS, arx_kstep, arx_orders, compare_predictions
+from gtawid.analysis.dynamics import (ChannelAnalysis, analyze_channels, channel_zeros,
+                                      delay_spread, settling_time, step_response)
+from gtawid.workflows import analyze
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
 from gtawid.io.paper import load_paper

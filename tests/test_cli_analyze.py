@@ -12,7 +12,7 @@ import json
 import pytest
 from helpers import assert_user_error, run, simulated_case
 
-from gtawid.analysis.dynamics import analyze
+from gtawid.workflows import analyze
 from gtawid.core.model import ModelSet
 
 

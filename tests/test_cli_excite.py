@@ -7,7 +7,8 @@ import pytest
 from click.testing import CliRunner
 
 from gtawid.cli import main
-from gtawid.sim.excitation import ExcitationSpec, design_excitation, run_lengths
+from gtawid.sim.excitation import ExcitationSpec, design_excitation
+from gtawid.sim.persistence import run_lengths
 from gtawid.io.paper import load_paper
 from gtawid.io.store import list_experiments, read_experiments
 

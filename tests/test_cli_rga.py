@@ -12,7 +12,7 @@ import json
 import pytest
 from helpers import assert_user_error, run, simulated_case
 
-from gtawid.analysis.rga import run_rga
+from gtawid.workflows import run_rga
 
 PAPER_PHI = "0.0984,-0.3845;0.4060,4.17"
 

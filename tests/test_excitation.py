@@ -20,10 +20,11 @@ from hypothesis import strategies as st
 from statsmodels.tsa.stattools import ccf
 
 from gtawid.errors import GtawidError
+from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
-                               ExcitationSpec, cross_correlation, design_excitation,
-                               check_plot_path, lfsr_bits, persistence_order, plot_excitation,
-                               prbs_degree, reciprocal, run_lengths)
+                                   ExcitationSpec, design_excitation, lfsr_bits, prbs_degree,
+                                   reciprocal)
+from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 from gtawid.io.store import read_experiments, write_experiments
 
 # Explicit limits (the paper's Section 4.2 values, written here so the library tests do

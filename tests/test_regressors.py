@@ -73,7 +73,7 @@ def test_stack_never_lets_a_lag_cross_an_experiment_boundary():
     assert_array_equal(data.lags[data.group == 0], np.broadcast_to([[10.0], [1.0]], (9, 2, 3)))
     assert_array_equal(data.lags[data.group == 1], np.broadcast_to([[-10.0], [-1.5]], (6, 2, 3)))
     assert_array_equal(data.y, np.r_[np.arange(3, 12), np.arange(3, 9)])
-    assert_array_equal(data.offsets(), np.c_[data.group == 0, data.group == 1].astype(float))
+    assert_array_equal(data.offset_matrix(), np.c_[data.group == 0, data.group == 1].astype(float))
 
 
 def test_stack_excludes_masked_and_nan_outputs():

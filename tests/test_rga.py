@@ -37,7 +37,8 @@ from gtawid.analysis.gains import (niederlinski_index, normalized_gain, pairing,
                           relative_gain_array, static_gain)
 from gtawid.core.model import ModelSet
 from gtawid.io.paper import load_paper
-from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi, run_rga
+from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi
+from gtawid.workflows import run_rga
 from gtawid.io.store import write_experiments
 
 
@@ -164,7 +165,7 @@ def test_static_gain_and_normalized_gain():
     m = true_model()
     assert_allclose(static_gain(m), [[0.12, -0.3], [0.3, 4.0]])
     # paper: 105-135 A and 1-5 mm -> half ranges 15 A and 2 mm
-    assert input_half_ranges() == {"current": 15.0, "arc_length": 2.0}
+    assert input_half_ranges(load_paper()) == {"current": 15.0, "arc_length": 2.0}
     assert_allclose(normalized_gain(static_gain(m), [15.0, 2.0], [0.3, 2.0]),
                     [[0.12 * 15 / 0.3, -0.3 * 2 / 0.3], [0.3 * 15 / 2.0, 4.0 * 2 / 2.0]])
 

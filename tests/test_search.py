@@ -22,8 +22,8 @@ from scipy import stats
 
 from gtawid.errors import SearchError
 from gtawid.core.regressors import stack
-from gtawid.ident.search import (Grid, choose, f_test, ftest_select, information_criterion,
-                           rss_table, search_output)
+from gtawid.ident.criteria import choose, f_test, ftest_select, information_criterion
+from gtawid.ident.search import Grid, rss_table, search_output
 
 from conftest import (brute_design, random_model, shared_experiments, step_inputs,
                       synthetic_experiment)

@@ -54,7 +54,7 @@ def test_excite_writes_the_cross_correlation_it_reports(tmp_path):
     import numpy as np
     import pandas as pd
 
-    from gtawid.sim.excitation import cross_correlation
+    from gtawid.sim.persistence import cross_correlation
 
     done = workflows.excite(seed=2, xcorr=tmp_path / "xc.csv")
     table = pd.read_csv(tmp_path / "xc.csv")

@@ -89,7 +89,7 @@ def normalized_gain(phi: np.ndarray, input_scale: Sequence[float],
     >>> normalized_gain(np.array([[0.1, -0.4]]), [15.0, 2.0], [1.2]).round(3).tolist()
     [[1.25, -0.667]]
     """
-    phi = _as_matrix(phi, "phi")
+    phi = as_matrix(phi, "phi")
     r = np.asarray(input_scale, dtype=float)
     s = np.asarray(output_scale, dtype=float)
     if r.shape != (phi.shape[1],) or s.shape != (phi.shape[0],):
@@ -98,7 +98,8 @@ def normalized_gain(phi: np.ndarray, input_scale: Sequence[float],
     return phi * r[None, :] / s[:, None]
 
 
-def _as_matrix(phi: Any, name: str) -> np.ndarray:
+def as_matrix(phi: Any, name: str) -> np.ndarray:
+    """``phi`` as a finite, non-empty 2-D float array, else an :class:`AnalysisError`."""
     a = np.asarray(phi, dtype=float)
     if a.ndim != 2 or a.size == 0:
         raise AnalysisError(f"{name} must be a non-empty 2-D matrix; got shape {a.shape}")
@@ -133,7 +134,7 @@ def relative_gain_array(phi: np.ndarray) -> np.ndarray:
     >>> relative_gain_array([[0.0984, -0.3845], [0.4060, 4.17]]).round(4).tolist()
     [[0.7244, 0.2756], [0.2756, 0.7244]]
     """
-    phi = _as_matrix(phi, "phi")
+    phi = as_matrix(phi, "phi")
     cond = float(np.linalg.cond(phi))
     if not math.isfinite(cond) or cond > SINGULAR_COND:
         raise AnalysisError(f"static gain matrix is singular (cond = {cond:.3g}); "
@@ -220,7 +221,7 @@ def pairing(rga: np.ndarray, static_gain: np.ndarray | None = None) -> Pairing:
     >>> p.assignment, round(p.coupling, 2)
     (((0, 1), (1, 0)), 0.28)
     """
-    lam = _as_matrix(rga, "rga")
+    lam = as_matrix(rga, "rga")
     best, best_key = None, None
     for a in _assignments(*lam.shape):
         paired = np.array([lam[i, j] for i, j in a])
@@ -232,7 +233,7 @@ def pairing(rga: np.ndarray, static_gain: np.ndarray | None = None) -> Pairing:
         off[i, j] = False
     coupling = float(np.max(np.abs(lam[off]))) if off.any() else float("nan")
     ni = (float("nan") if static_gain is None
-          else niederlinski_index(_as_matrix(static_gain, "static_gain"), best))
+          else niederlinski_index(as_matrix(static_gain, "static_gain"), best))
     return Pairing(assignment=best, niederlinski=ni, coupling=coupling,
                    all_positive=not best_key[0])
 
@@ -244,7 +245,8 @@ def json_float(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def _json_array(a: np.ndarray | None) -> list | None:
+def json_array(a: np.ndarray | None) -> list | None:
+    """A matrix as nested lists of JSON numbers (:func:`json_float`); None for None."""
     if a is None:
         return None
     return [[json_float(v) for v in row] for row in np.asarray(a, dtype=float)]

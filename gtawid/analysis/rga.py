@@ -2,14 +2,14 @@
 
 This module owns the result types (:class:`RGAResult`, :class:`RGATable`) and the entry
 points :func:`analyze_gains` (a static gain matrix), :func:`analyze_model` (one fitted
-model) and :func:`run_rga` (a models file or ``--phi``). The gains, relative gains and
+model), :func:`rga_of_models` (the models of a models file) and :func:`rga_of_phi`
+(``--phi``). It reads no file: :func:`gtawid.workflows.run_rga` does. The gains, relative gains and
 pairing are computed by :mod:`gtawid.analysis.gains`; their intervals by
 :mod:`gtawid.analysis.uncertainty`.
 """
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,17 +20,12 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
-from gtawid.analysis.uncertainty import (GainIntervals, _check_level, check_parameters,
+from gtawid.analysis.uncertainty import (GainIntervals, check_level, check_parameters,
                                bootstrap_intervals, bootstrap_static_gains, delta_intervals,
                                gain_covariance, gain_selector, refit_outputs)
-from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
+from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
-from gtawid.ident.identify import training_split
-from gtawid.core.model import MAModel, ModelSet
-from gtawid.io.paper import load_paper
-from gtawid.io.models import read_models
-from gtawid.io.store import read_experiments
-from gtawid.report.tables import render
+from gtawid.core.model import GENERAL, MAModel, ModelSet
 
 
 # --------------------------------------------------------------------------- results
@@ -91,12 +86,12 @@ class RGAResult:
         scale = lambda s: None if s is None else [json_float(v) for v in s]
         return {
             "name": self.name, "inputs": list(self.inputs), "outputs": list(self.outputs),
-            "static_gain": _json_array(self.static_gain),
-            "static_gain_normalized": _json_array(self.static_gain_normalized),
+            "static_gain": json_array(self.static_gain),
+            "static_gain_normalized": json_array(self.static_gain_normalized),
             "normalization": {"input_scale": scale(self.input_scale),
                               "output_scale": scale(self.output_scale),
                               "meaning": "phi_ij * input half-range_j / output sigma_i"},
-            "rga": _json_array(self.rga), "pseudo_inverse": self.pseudo_inverse,
+            "rga": json_array(self.rga), "pseudo_inverse": self.pseudo_inverse,
             "pairing": dict(self.pairing),
             "niederlinski": json_float(self.niederlinski),
             "coupling": json_float(self.coupling),
@@ -141,6 +136,8 @@ class RGAResult:
 
     def summary(self, fmt: str = "text") -> str:
         """The table (:func:`gtawid.report.tables.render`) followed by the pairing verdict."""
+        from gtawid.report.tables import render
+
         text = render(self.to_frame(), fmt)
         if fmt == "csv":
             return text
@@ -182,6 +179,8 @@ class RGATable:
 
     def summary(self, fmt: str = "text") -> str:
         """The one-row-per-model table (:func:`gtawid.report.tables.render`)."""
+        from gtawid.report.tables import render
+
         return render(self.to_frame(), fmt)
 
 
@@ -219,7 +218,7 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
     >>> r.pairing, round(r.coupling, 2)
     ({'depression': 'current', 'width': 'arc_length'}, 0.28)
     """
-    phi = _as_matrix(phi, "phi")
+    phi = as_matrix(phi, "phi")
     inputs, outputs = tuple(inputs), tuple(outputs)
     if phi.shape != (len(outputs), len(inputs)):
         raise AnalysisError(f"phi must have shape ({len(outputs)}, {len(inputs)}) for "
@@ -270,17 +269,18 @@ def parse_phi(text: str) -> np.ndarray:
     return np.array(rows)
 
 
-# --------------------------------------------------------------------------- from files
+# --------------------------------------------------------------------------- models
 
-def input_half_ranges() -> dict[str, float]:
-    """Half of each input's permitted range (A, mm), from the paper's TOML.
+def input_half_ranges(paper: Any) -> dict[str, float]:
+    """Half of each input's permitted range (A, mm) of ``paper`` (a :class:`Paper`).
 
     Examples
     --------
-    >>> input_half_ranges()
+    >>> from gtawid.io.paper import load_paper
+    >>> input_half_ranges(load_paper())
     {'current': 15.0, 'arc_length': 2.0}
     """
-    return {u: (hi - lo) / 2 for u, (lo, hi) in load_paper().permitted_range.items()}
+    return {u: (hi - lo) / 2 for u, (lo, hi) in paper.permitted_range.items()}
 
 
 def select_models(models: ModelSet, name: str) -> list[str]:
@@ -343,76 +343,79 @@ def analyze_model(model: MAModel, name: str, *,
                          replicates=replicates, level=level)
 
 
-def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
-            phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
-            seed: int = 0, store: str | os.PathLike | None = None
-            ) -> RGAResult | RGATable:
-    """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
+def check_seed(seed: Any, option: str = "--seed") -> int:
+    """``seed`` as an int >= 0, else an :class:`AnalysisError` naming ``option``."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise AnalysisError(f"{option} must be an int >= 0, got {seed!r}")
+    return int(seed)
+
+
+def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95
+               ) -> RGAResult:
+    """Relative gains and pairing of a static gain matrix given as text ``"a,b;c,d"``.
+
+    Rows are outputs (depression, width), columns the inputs (current, arc_length).
+
+    Examples
+    --------
+    >>> rga_of_phi("0.0984,-0.3845;0.4060,4.17", {}).rga.round(2).tolist()
+    [[0.72, 0.28], [0.28, 0.72]]
+    """
+    check_level(level)
+    mat = parse_phi(phi)
+    if mat.shape[1] != len(INPUTS) or mat.shape[0] > len(OUTPUTS):
+        raise AnalysisError(f"--phi must have {len(INPUTS)} columns ({', '.join(INPUTS)})"
+                            f" and at most {len(OUTPUTS)} rows; got shape {mat.shape}")
+    return analyze_gains(mat, inputs=INPUTS, outputs=OUTPUTS[:mat.shape[0]],
+                         input_scale=[input_scale.get(u, np.nan) for u in INPUTS])
+
+
+def rga_of_models(models: ModelSet, model: str = GENERAL, *,
+                  covariances: Mapping[str, Mapping[str, Any]] | None = None,
+                  max_lags: Mapping[str, Mapping[str, int]] | None = None,
+                  experiments: Sequence[Any] = (), level: float = 0.95,
+                  bootstrap: int = 0, seed: int = 0,
+                  input_scale: Mapping[str, float] | None = None
+                  ) -> RGAResult | RGATable:
+    """Gains, relative gains, pairing and intervals of the models of a models file.
 
     Parameters
     ----------
-    models : path-like, optional
-        A ``models.json`` (``gtawid.models/1``); not needed with ``phi``.
+    models : ModelSet
+        The models.
     model : str
         ``"general"``, an experiment's name, or ``"all"`` (one row per model).
-    phi : str, optional
-        A static gain matrix ``"a,b;c,d"`` (rows: depression, width; columns: current,
-        arc_length) instead of a models file.
+    covariances, max_lags : mapping, optional
+        From :class:`gtawid.io.models.ModelsFile`: the parameter covariances (delta-method
+        intervals) and the longest lag of each output's search (for the refits).
+    experiments : sequence of Experiment
+        The (training) data the models were fitted on; needed for ``bootstrap``.
     level : float
         Confidence level of the intervals, default 0.95.
     bootstrap : int
-        Residual-bootstrap replicates (0: none); needs ``store``.
+        Residual-bootstrap replicates (0: none).
     seed : int
-        Seed (>= 0) of the bootstrap. Each model draws from its own stream
-        ``numpy.random.default_rng([seed, *name.encode()])``, so its intervals do not
-        depend on which other models are selected.
-    store : path-like, optional
-        The HDF5 store the models were fitted on. When the models file records
-        ``settings.validate = f`` (``gtawid fit --validate``), the refit uses the same
-        training part: each experiment's first ``round(n * (1 - f))`` samples.
+        Seed (>= 0) of the bootstrap; each model draws from its own child of the seed
+        tree (:func:`gtawid.core.seeds.bootstrap_rng`), so its intervals do not depend on
+        which other models are selected.
+    input_scale : mapping of str to float, optional
+        Half range of each input (A, mm) for the normalized gains.
 
     Returns
     -------
     RGAResult, or RGATable for ``model="all"``.
-
-    Examples
-    --------
-    >>> run_rga(phi="0.0984,-0.3845;0.4060,4.17").rga.round(2).tolist()
-    [[0.72, 0.28], [0.28, 0.72]]
     """
-    level = _check_level(level)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise AnalysisError(f"--seed must be an int >= 0, got {seed!r}")
-    scale = input_half_ranges()
-    if phi is not None and models is not None:
-        raise AnalysisError(f"give a models file ({models}) or --phi, not both")
-    if phi is not None:
-        mat = parse_phi(phi)
-        if mat.shape[1] != len(INPUTS) or mat.shape[0] > len(OUTPUTS):
-            raise AnalysisError(f"--phi must have {len(INPUTS)} columns ({', '.join(INPUTS)})"
-                                f" and at most {len(OUTPUTS)} rows; got shape {mat.shape}")
-        if bootstrap:
-            raise AnalysisError("--bootstrap needs a models file and --store, not --phi")
-        return analyze_gains(mat, inputs=INPUTS, outputs=OUTPUTS[:mat.shape[0]],
-                             input_scale=[scale.get(u, np.nan) for u in INPUTS])
-    if models is None:
-        raise AnalysisError("give a models file (MODELS.json) or --phi")
-    mfile = read_models(models)
-    mset, params = mfile.models, mfile.covariances
-    names = select_models(mset, model)
-    if bootstrap and store is None:
-        raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
-                            "were fitted on")
-    experiments = []
-    if bootstrap:
-        experiments = [training_split(e, mfile.validate)[0] for e in read_experiments(store)]
+    level = check_level(level)
+    seed = check_seed(seed)
+    names = select_models(models, model)
+    covariances, max_lags = covariances or {}, max_lags or {}
     results = []
     for n in names:
-        m = mset.models[n]
-        fits = (refit_outputs(m, n, experiments, params.get(n), mfile.max_lags.get(n))
+        m = models.models[n]
+        fits = (refit_outputs(m, n, experiments, covariances.get(n), max_lags.get(n))
                 if bootstrap else None)
-        rng = np.random.default_rng([int(seed), *n.encode()])
-        results.append(analyze_model(m, n, parameters=params.get(n), fits=fits,
+        rng = np.random.default_rng([seed, *n.encode()])
+        results.append(analyze_model(m, n, parameters=covariances.get(n), fits=fits,
                                      bootstrap=bootstrap, rng=rng, level=level,
-                                     input_scale=scale))
+                                     input_scale=input_scale))
     return RGATable(tuple(results)) if model == "all" else results[0]

@@ -30,7 +30,7 @@ from scipy import stats
 
 from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.ident.fit import fit_output
-from gtawid.analysis.gains import (Pairing, _as_matrix, _json_array, json_float, pairing,
+from gtawid.analysis.gains import (Pairing, as_matrix, json_array, json_float, pairing,
                     relative_gain_array)
 from gtawid.core.model import MAModel
 
@@ -89,7 +89,7 @@ def rga_jacobian(phi: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
     >>> float(np.abs(rga_jacobian(phi).sum(axis=0)).max()) < 1e-12  # sum(Lambda) = 2
     True
     """
-    phi = _as_matrix(phi, "phi")
+    phi = as_matrix(phi, "phi")
     n = phi.size
     if phi.shape[0] == phi.shape[1]:
         relative_gain_array(phi)                      # refuses a singular Phi
@@ -148,14 +148,15 @@ class GainIntervals:
         d: dict[str, Any] = {"method": self.method, "level": self.level}
         for k in ("static_gain_se", "static_gain_low", "static_gain_high",
                   "rga_se", "rga_low", "rga_high"):
-            d[k] = _json_array(getattr(self, k))
+            d[k] = json_array(getattr(self, k))
         if self.method == "bootstrap":
             d.update(n_replicates=self.n_replicates, n_singular=self.n_singular,
                      pairing_probability=json_float(self.pairing_probability))
         return d
 
 
-def _check_level(level: float) -> float:
+def check_level(level: float) -> float:
+    """``level`` as a float in (0, 1), else an :class:`AnalysisError`."""
     if not (isinstance(level, (int, float)) and 0 < level < 1):
         raise AnalysisError(f"level must be a number in (0, 1), got {level!r}")
     return float(level)
@@ -183,8 +184,8 @@ def delta_intervals(phi: np.ndarray, phi_cov: np.ndarray,
     >>> iv.static_gain_se.round(4).tolist()
     [[0.01, 0.01], [0.01, 0.01]]
     """
-    level = _check_level(level)
-    phi = _as_matrix(phi, "phi")
+    level = check_level(level)
+    phi = as_matrix(phi, "phi")
     cov = np.asarray(phi_cov, dtype=float)
     if cov.shape != (phi.size, phi.size):
         raise AnalysisError(f"phi_cov must have shape ({phi.size}, {phi.size}); "
@@ -259,7 +260,7 @@ def bootstrap_intervals(replicates: np.ndarray, recommended: Pairing,
     level : float
         Confidence level in (0, 1).
     """
-    level = _check_level(level)
+    level = check_level(level)
     reps = np.asarray(replicates, dtype=float)
     q = [50 * (1 - level), 50 * (1 + level)]
     lams, same = [], 0

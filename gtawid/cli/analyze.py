@@ -7,7 +7,7 @@ import json
 import click
 
 from gtawid.cli import library_errors, main
-from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
+from gtawid.workflows import HORIZONS, analyze as run_analysis
 from gtawid.io.files import check_writable
 from gtawid.cli.rga import emit
 

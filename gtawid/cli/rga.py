@@ -8,7 +8,7 @@ import click
 
 from gtawid.cli import library_errors, main
 from gtawid.io.files import check_writable, write_text
-from gtawid.analysis.rga import run_rga
+from gtawid.workflows import run_rga
 
 
 def emit(text: str, out: str | None, force: bool) -> None:

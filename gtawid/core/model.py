@@ -26,6 +26,9 @@ from gtawid.errors import DataFileError, GtawidError
 
 MODELS_FORMAT = "gtawid.models/1"
 
+GENERAL = "general"
+"""The name of the pooled (general) model of a :class:`ModelSet`, beside the experiments'."""
+
 
 def _need(d: Mapping, key: str, where: str) -> Any:
     if not isinstance(d, Mapping):

@@ -111,7 +111,7 @@ class LaggedData:
             blocks.append(self.lags[:, c, d:d + m])
         return np.hstack(blocks)
 
-    def offsets(self) -> np.ndarray:
+    def offset_matrix(self) -> np.ndarray:
         """One-hot experiment indicator columns, shape (N, n_experiments)."""
         z = np.zeros((self.n, len(self.experiments)))
         z[np.arange(self.n), self.group] = 1.0

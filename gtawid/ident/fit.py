@@ -100,7 +100,7 @@ def offset_design(data: LaggedData, offsets: str) -> tuple[np.ndarray, list[str]
         return np.zeros((data.n, 0)), []
     if len(data.experiments) == 1:
         return np.ones((data.n, 1)), ["b0"]
-    return data.offsets(), [f"b0[{e}]" for e in data.experiments]
+    return data.offset_matrix(), [f"b0[{e}]" for e in data.experiments]
 
 
 def target(data: LaggedData, offsets: str, base: Mapping[str, float] | None) -> np.ndarray:

@@ -28,12 +28,11 @@ import pandas as pd
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
-from gtawid.core.model import MAModel, ModelSet
+from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
-from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
+from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
+from gtawid.ident.search import Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
-
-GENERAL = "general"
 
 
 @dataclass(frozen=True)

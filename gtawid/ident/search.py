@@ -23,13 +23,10 @@ More channels recurse: the window of the first channel is partialled out in turn
 remaining channels are searched on the Schur complement. Intercepts are removed exactly by
 centring (one per experiment for pooled ``joint`` offsets) before the Gram matrix is formed.
 
-Criteria on the RSS table (``n`` scored samples, ``p`` estimated parameters)::
-
-    aic = n ln(RSS/n) + 2 p          bic = n ln(RSS/n) + p ln(n)
-
-and ``ftest``, the classical order test (the paper's, ref. 25) run as a procedure on the
-table (from single lags, growing with a look-ahead, Bonferroni-corrected), see
-:func:`ftest_select`. The recovery benchmark (:mod:`gtawid.studies.recovery`) measures them.
+This module owns the grid (:class:`Grid`), the RSS kernel (:func:`rss_table`), the
+search of one output (:func:`search_output`) and its result (:class:`SearchResult`). The
+criteria that choose from the RSS table (aic, bic, the F-test procedure) are
+:mod:`gtawid.ident.criteria`.
 """
 
 from __future__ import annotations
@@ -43,16 +40,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import as_strided
-from scipy import stats
 
-from gtawid.errors import GtawidWarning, SearchError
-from gtawid.ident.fit import OFFSETS, target
 from gtawid.core.regressors import LaggedData
+from gtawid.errors import GtawidWarning, SearchError
+from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, flat_structure,
+                                   information_criterion, n_params_table)
+from gtawid.ident.fit import OFFSETS, target
+
+__all__ = ["CRITERIA", "DEFAULT_CRITERION", "Grid", "SearchResult", "check_data", "centred",
+           "n_offsets", "rss_table", "search_output"]
 
 log = logging.getLogger("gtawid")
 
-CRITERIA = ("bic", "aic", "ftest")
-DEFAULT_CRITERION = "bic"
 
 
 @dataclass(frozen=True)
@@ -323,147 +322,6 @@ def _trim(data: LaggedData, max_lag: int) -> LaggedData:
                       max_lag, data.measured)
 
 
-# ----------------------------------------------------------------------------- criteria
-
-def n_params_table(grid: Grid, n_inputs: int, n_off: int) -> np.ndarray:
-    """Estimated parameters of every structure, broadcastable to the RSS table."""
-    orders = np.arange(1, grid.max_order + 1)
-    p = np.full((1, 1) * n_inputs, float(n_off))
-    for c in range(n_inputs):
-        shape = [1, 1] * n_inputs
-        shape[2 * c + 1] = grid.max_order
-        p = p + orders.reshape(shape)
-    return p
-
-
-def information_criterion(rss: np.ndarray, p: np.ndarray, n: int, kind: str) -> np.ndarray:
-    """``n ln(RSS/n) + penalty * p`` with penalty 2 (aic) or ln(n) (bic)."""
-    penalty = {"aic": 2.0, "bic": float(np.log(n))}[kind]
-    return n * np.log(rss / n) + penalty * p
-
-
-def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
-           n: int) -> tuple[float, float]:
-    """The classical order test of a model nested in a larger one.
-
-    ``F = ((V1 - V2) / V2) * ((n - p2) / (p2 - p1))`` against F(p2 - p1, n - p2), with
-    V the residual sums of squares (the paper's ref. 25; statsmodels ``compare_f_test``).
-
-    Returns
-    -------
-    (float, float)
-        The F statistic and its p-value.
-    """
-    df1, df2 = p_large - p_small, n - p_large
-    if df1 <= 0 or df2 <= 0:
-        raise ValueError(f"not a nested pair: p {p_small} -> {p_large} with n {n}")
-    f = ((rss_small - rss_large) / rss_large) * (df2 / df1)
-    return float(f), float(stats.f.sf(f, df1, df2))
-
-
-LOOK_AHEAD = 4
-"""Lags an F-test growth may add at once (bridges up to three near-zero coefficients)."""
-
-
-def _moves(s: tuple[int, ...], grid: Grid, grow: bool, look_ahead: int = 1
-           ) -> list[tuple[int, ...]]:
-    """Structures ``k = 1..look_ahead`` lags longer (grow) or one lag shorter at either
-    edge of one channel.
-
-    A structure is a flat tuple ``(d1, M1, d2, M2, ...)`` (M as the order, >= 1).
-    """
-    out = []
-    for c in range(len(s) // 2):
-        d, m = s[2 * c], s[2 * c + 1]
-        if grow:
-            cands = [c2 for k in range(1, look_ahead + 1) for c2 in ((d, m + k), (d - k, m + k))]
-        else:
-            cands = [(d, m - 1), (d + 1, m - 1)]
-        for nd, nm in cands:
-            if 0 <= nd <= grid.max_delay and 1 <= nm <= grid.max_order:
-                t = list(s)
-                t[2 * c], t[2 * c + 1] = nd, nm
-                out.append(tuple(t))
-    return out
-
-
-def _flat(ix: tuple) -> tuple[int, ...]:
-    """A table index ``(d1, M1-1, ...)`` as a flat structure ``(d1, M1, ...)``."""
-    return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
-
-
-def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
-                 start: tuple[int, ...] | None = None, look_ahead: int = LOOK_AHEAD,
-                 bonferroni: bool = True) -> tuple[tuple[int, ...], list[dict]]:
-    """The F-test structure procedure on an RSS table (the classical order test).
-
-    Every decision is an F-test of a model against one nested in it (:func:`f_test`),
-    the way the paper's ref. 25 increases an order while the increase is significant:
-
-    1. Start from one lag per channel: the pair of single lags (M = 1 each) with the
-       smallest RSS (``start`` overrides).
-    2. Grow. A window ``d+1 .. d+M`` grows at its right edge (``d, M+k``) or its left edge
-       (``d-k, M+k``) by ``k`` lags. For ``k = 1, 2, .. look_ahead`` in turn: of all
-       growths by ``k`` lags of all channels, take the most significant; accept it when
-       its p-value is below ``alpha`` / (number of those growths) (Bonferroni: the best of
-       several tests is not tested at ``alpha``) and go on from it; else try ``k + 1``.
-       A one-lag-at-a-time test stops at the first near-zero coefficient inside an effect
-       interval (the paper's b11 rows have several); the look-ahead steps over up to
-       ``look_ahead - 1`` of them, while the smallest significant ``k`` adds no more lags
-       than needed.
-    3. Otherwise shrink: of all one-lag shrinks at either edge, take the least significant
-       removed lag; accept when its p-value is at least ``alpha``.
-    4. Otherwise stop. A structure is never visited twice.
-
-    ``look_ahead=1, bonferroni=False`` is the naive rule (one lag at a time at ``alpha``),
-    kept for the recovery benchmark's comparison.
-
-    Returns
-    -------
-    (tuple, list of dict)
-        The chosen flat structure ``(d1, M1, d2, M2, ...)`` and the accepted moves, each
-        ``{"from", "to", "move", "p_value", "tests"}``.
-    """
-    pt = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
-    def at(s):
-        ix = tuple(v - 1 if i % 2 else v for i, v in enumerate(s))
-        return float(rss[ix]), int(pt[ix])
-    if start is None:
-        singles = rss[(slice(None), 0) * (rss.ndim // 2)]
-        ix = np.unravel_index(int(np.argmin(singles)), singles.shape)
-        start = tuple(v for d in ix for v in (int(d), 1))
-    cur, seen, log_ = tuple(start), {tuple(start)}, []
-    while True:
-        r0, p0 = at(cur)
-        move = None
-        for k in range(1, look_ahead + 1):          # the fewest lags that are significant
-            tests = []
-            for g in _moves(cur, grid, True, k):
-                r1, p1 = at(g)
-                if g not in seen and p1 - p0 == k and n - p1 > 0:
-                    tests.append((f_test(r0, r1, p0, p1, n)[1], g))
-            if tests:
-                pv, g = min(tests)
-                if pv < (alpha / len(tests) if bonferroni else alpha):
-                    move = {"move": "grow", "to": g, "p_value": pv, "tests": len(tests)}
-                    break
-        if move is None:
-            tests = []
-            for s in _moves(cur, grid, False):
-                if s not in seen:
-                    r1, p1 = at(s)
-                    tests.append((f_test(r1, r0, p1, p0, n)[1], s))
-            if tests:
-                pv, s = max(tests)
-                if pv >= alpha:
-                    move = {"move": "shrink", "to": s, "p_value": pv, "tests": len(tests)}
-        if move is None:
-            return cur, log_
-        log_.append({"from": cur, **move})
-        cur = move["to"]
-        seen.add(cur)
-
-
 # ----------------------------------------------------------------------------- results
 
 @dataclass(frozen=True, eq=False)
@@ -532,7 +390,7 @@ class SearchResult:
         aic, bic = self.criterion_values("aic").ravel(), self.criterion_values("bic").ravel()
         p, r = self.params().ravel(), self.rss.ravel()
         for rank, flat in enumerate(order, 1):
-            s = _flat(np.unravel_index(flat, self.rss.shape))
+            s = flat_structure(np.unravel_index(flat, self.rss.shape))
             row = {"rank": rank}
             for c, name in enumerate(self.inputs):
                 row[f"d_{name}"], row[f"M_{name}"] = s[2 * c], s[2 * c + 1]
@@ -551,20 +409,6 @@ class SearchResult:
                 "top": self.top(k).to_dict(orient="records"),
                 "tests": [{**t, "from": list(t["from"]), "to": list(t["to"])}
                           for t in self.tests]}
-
-
-def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
-           alpha: float = 0.05) -> tuple[tuple[int, ...], list[dict]]:
-    """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table."""
-    if criterion not in CRITERIA:
-        raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    if not 0 < alpha < 1:
-        raise SearchError(f"alpha must be in (0, 1), got {alpha}")
-    if criterion == "ftest":
-        return ftest_select(rss, grid, n, n_off, alpha)
-    pt = n_params_table(grid, rss.ndim // 2, n_off)
-    vals = information_criterion(rss, np.broadcast_to(pt, rss.shape), n, criterion)
-    return _flat(np.unravel_index(int(np.argmin(vals)), rss.shape)), []
 
 
 def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,

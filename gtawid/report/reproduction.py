@@ -17,14 +17,12 @@ import pandas as pd
 
 from gtawid.errors import AnalysisError
 from gtawid.io.files import check_writable, write_text
-from gtawid.core.model import MAModel, ModelSet, OutputModel
+from gtawid.core.model import GENERAL, MAModel, ModelSet, OutputModel
 from gtawid.io.paper import Paper
 from gtawid.report.tables import format_value, render
 
 SYMBOLS = {"depression": "h", "width": "b", "current": "i", "arc_length": "l"}
 """The paper's one-letter names of the outputs and inputs."""
-
-GENERAL = "general"
 
 
 def table2_frame(models: ModelSet, paper: Paper, output: str) -> pd.DataFrame:

@@ -36,30 +36,27 @@ their deviations from their means) is computed at lags ``-max_lag .. max_lag``; 
 repeated deterministically (random streams ``[seed, draw]``) until its largest magnitude
 is at most ``max_xcorr``.
 
-Persistent excitation: :func:`persistence_order` gives the largest order ``n`` for which
-the regressors ``u(k-1) .. u(k-n)`` (of one input, or of both together) are linearly
-independent over the record, i.e. for which an FIR model of ``n`` taps per input and an
-intercept can be estimated (Soderstrom & Stoica 1989, Section 5.4, with sample moments).
+The cross-correlation and persistence-of-excitation checks are
+:mod:`gtawid.sim.persistence`; the Fig. 5 plot is :func:`gtawid.report.plots.plot_excitation`.
+This module owns the spec (:class:`ExcitationSpec`), the generators and the design
+(:func:`design_excitation`, :class:`Excitation`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
-from numpy.lib.stride_tricks import sliding_window_view
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, UNITS
+from gtawid.core.experiment import Experiment
 from gtawid.errors import GtawidError
-from gtawid.io.files import atomic_output
-from gtawid.io.store import UNITS, Experiment
+from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 
 log = logging.getLogger("gtawid")
 
@@ -76,11 +73,6 @@ MAX_HOLD_FACTOR: int = 3
 PE_MAX_ORDER: int = 50
 """Persistence orders are checked up to ``min(samples // 4, PE_MAX_ORDER)``: beyond the
 longest lag span of the paper's models (``d + M`` up to 30) and cheap to check."""
-
-PE_TOL: float = 1e-10
-"""Relative rank tolerance of :func:`persistence_order`: eigenvalues of the sample
-covariance matrix at most ``PE_TOL`` times the largest count as zero (singular values of
-the regressor matrix below ``1e-5`` of the largest; inputs scaled to unit RMS first)."""
 
 PRIMITIVE_POLYNOMIALS: dict[int, tuple[int, ...]] = {
     2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
@@ -192,134 +184,6 @@ class ExcitationSpec:
         if unknown:
             raise GtawidError(f"excitation spec: unknown field(s) {', '.join(unknown)}")
         return cls(**d)
-
-
-# --------------------------------------------------------------------------- analysis
-
-
-def cross_correlation(x: np.ndarray, y: np.ndarray, max_lag: int
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Normalized sample cross-correlation ``r(k) = corr(x(t+k), y(t))``.
-
-    ``r(k) = sum_t (x(t+k) - mx)(y(t) - my) / (n sx sy)`` with the means ``mx, my`` and
-    the standard deviations ``sx, sy`` (divisor n) of the whole records, so
-    ``|r(k)| <= 1`` (the convention of ``statsmodels.tsa.stattools.ccf`` with
-    ``adjusted=False``, extended to negative lags).
-
-    Parameters
-    ----------
-    x, y : ndarray, shape (n,)
-        Two signals of equal length.
-    max_lag : int
-        Lags ``-max_lag .. max_lag`` (samples) are returned.
-
-    Returns
-    -------
-    lags : ndarray of int, shape (2 max_lag + 1,)
-    r : ndarray, shape (2 max_lag + 1,)
-        NaN everywhere when ``x`` or ``y`` is constant.
-
-    Examples
-    --------
-    >>> lags, r = cross_correlation(np.array([0, 0, 1, 0.]), np.array([1, 0, 0, 0.]), 2)
-    >>> int(lags[np.argmax(r)])
-    2
-    """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    n = x.shape[0]
-    lags = np.arange(-max_lag, max_lag + 1)
-    xd, yd = x - x.mean(), y - y.mean()
-    scale = n * x.std() * y.std()
-    if scale == 0:
-        return lags, np.full(lags.shape, np.nan)
-    full = np.correlate(xd, yd, "full")  # full[i] is the sum at lag i - (n - 1)
-    return lags, np.clip(full[lags + n - 1] / scale, -1.0, 1.0)  # rounding past 1
-
-
-def _lagged(u: np.ndarray, order: int) -> np.ndarray:
-    """Rows ``[u_c(k-1..k-order) for each input c]`` for ``k = order .. n-1``."""
-    return np.hstack([sliding_window_view(row[:-1], order) for row in u])
-
-
-def persistence_order(u: np.ndarray, max_order: int | None = None, *,
-                      centered: bool = True, tol: float = PE_TOL) -> int:
-    """Order up to which a signal (or several jointly) is persistently exciting.
-
-    ``u`` is PE of order ``n`` here when the sample second-moment matrix of the regressor
-    ``phi(k) = [u_c(k-1), .., u_c(k-n) for every input c]`` over ``k = n .. N-1`` has
-    full rank: with ``centered=True`` its covariance (the regressors of a model with an
-    intercept), with ``centered=False`` the raw moments (Soderstrom & Stoica's
-    definition). The rank counts eigenvalues of that matrix above ``tol`` times the
-    largest, each input scaled to unit RMS first; an input whose RMS is below ``1e-12``
-    of its largest magnitude counts as zero. Full rank at ``n`` implies it at ``n - 1``, so the
-    order is found by bisection.
-
-    Hand-checkable cases: a non-zero constant has order 1 uncentered and 0 centered; a
-    sum of ``m`` sinusoids of distinct frequencies has order ``2m``; an m-sequence of
-    period ``N`` repeated has order ``N`` uncentered and ``N - 1`` centered.
-
-    Parameters
-    ----------
-    u : ndarray, shape (N,) or (n_inputs, N)
-        One signal, or several judged jointly.
-    max_order : int, optional
-        Largest order checked (default and cap: the largest order with more sample rows
-        than regressors). A result equal to it means "at least".
-    centered : bool
-        Remove the means (default) or not.
-    tol : float
-        Relative eigenvalue tolerance (default :data:`PE_TOL`).
-
-    Returns
-    -------
-    int
-        The order, 0 when even ``n = 1`` is rank deficient (e.g. a constant, centered).
-
-    Examples
-    --------
-    >>> persistence_order(np.sin(0.3 * np.arange(100)), centered=False)
-    2
-    """
-    u = np.atleast_2d(np.asarray(u, dtype=float))
-    m, n = u.shape
-    cap = (n - 1) // (m + 1)  # rows n - order must exceed the m * order (+1) regressors
-    max_order = cap if max_order is None else min(int(max_order), cap)
-    size = np.max(np.abs(u), axis=1)
-    if centered:
-        u = u - u.mean(axis=1, keepdims=True)
-    rms = np.sqrt(np.mean(u * u, axis=1))
-    if max_order < 1 or np.any(rms <= 1e-12 * size) or np.any(size == 0):
-        return 0
-    u = u / rms[:, None]
-
-    def full_rank(order: int) -> bool:
-        x = _lagged(u, order)
-        if centered:
-            x = x - x.mean(axis=0)
-        w = np.linalg.eigvalsh(x.T @ x / x.shape[0])  # ascending
-        return bool(w[0] > tol * w[-1])
-
-    if not full_rank(1):
-        return 0
-    lo, hi = 1, max_order  # full_rank(lo) holds; find the largest such order
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        lo, hi = (mid, hi) if full_rank(mid) else (lo, mid - 1)
-    return lo
-
-
-def run_lengths(u: np.ndarray) -> np.ndarray:
-    """Lengths in samples of the runs of equal values of ``u`` (the holds), in order.
-
-    Examples
-    --------
-    >>> run_lengths(np.array([1, 1, 2, 2, 2, 1.])).tolist()
-    [2, 3, 1]
-    """
-    u = np.asarray(u)
-    edges = np.flatnonzero(np.diff(u) != 0) + 1
-    return np.diff(np.concatenate([[0], edges, [u.shape[0]]]))
 
 
 # ------------------------------------------------------------------------- generators
@@ -647,70 +511,3 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         period=spec.period, spec=spec, xcorr=r, lags=lags, max_abs_xcorr=worst,
         pe_order=pe, draws=draw + 1, min_hold=float(min_hold), hold_samples=hold,
         operating_point=op, permitted_range=ranges, pe_max_order=pe_max)
-
-
-def require_matplotlib() -> None:
-    """Raise :class:`GtawidError` unless matplotlib can be imported (for ``--plot``)."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise GtawidError("--plot needs matplotlib: pip install 'gtawid[plot]'") from None
-
-
-def check_plot_path(path: str | os.PathLike) -> str:
-    """The figure format of ``path`` (its suffix, lower case; ``png`` without one).
-
-    Raises
-    ------
-    GtawidError
-        matplotlib is not installed, or cannot write that format (png, pdf, svg, ...).
-
-    Examples
-    --------
-    >>> check_plot_path("fig5.PDF")
-    'pdf'
-    """
-    require_matplotlib()
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    known = FigureCanvasAgg.get_supported_filetypes()
-    if fmt not in known:
-        raise GtawidError(f"--plot {path}: format {fmt!r} is not one matplotlib can "
-                          f"write; expected one of {', '.join(sorted(known))}")
-    return fmt
-
-
-def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = False) -> Path:
-    """Draw the two sequences against time like the paper's Fig. 5 and save the figure.
-
-    Uses matplotlib's Agg canvas (no display, no global backend change); the format
-    follows the file suffix (png, pdf, svg, ...). The permitted range is drawn dashed and
-    the operating point dotted.
-
-    Raises
-    ------
-    GtawidError
-        matplotlib is not installed or cannot write the suffix's format
-        (:func:`check_plot_path`), or ``path`` exists and ``force`` is false.
-    """
-    fmt = check_plot_path(path)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(len(exc.input_names), 1, sharex=True)
-    for ax, name, u in zip(axes, exc.input_names, exc.inputs):
-        ax.step(exc.t, u, where="post", color="k", lw=1.0)
-        for bound in exc.permitted_range.get(name, ()):
-            ax.axhline(bound, color="0.5", ls="--", lw=0.8)
-        if name in exc.operating_point:
-            ax.axhline(exc.operating_point[name], color="0.5", ls=":", lw=0.8)
-        ax.set_ylabel(f"{name.replace('_', ' ')} ({UNITS.get(name, '')})")
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(f"{exc.spec.kind} excitation, seed {exc.spec.seed}, "
-                      f"max |xcorr| {exc.max_abs_xcorr:.2f}")
-    with atomic_output(path, force, mode=None) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=120)
-    return Path(path)

@@ -40,8 +40,7 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import GtawidWarning, PlantError
 from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
-from gtawid.io.logs import read_csv
-from gtawid.io.store import Experiment, read_experiments
+from gtawid.core.experiment import Experiment
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -261,25 +260,21 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
                                 noise=bool(noise)) for k in names]
 
 
-def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
-    """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
+def excitation_inputs(e: Experiment, paper: Paper, where: str = "excitation"
+                      ) -> np.ndarray:
+    """The inputs (2, n) of an excitation recording, checked for the plant.
 
-    From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
-    by :func:`gtawid.io.logs.read_csv`. Its period must be ``paper.period``.
+    Raises
+    ------
+    PlantError
+        Its period is not ``paper.period`` or its inputs are not :data:`gtawid.INPUTS`
+        (``where`` names the source in the message).
     """
-    p = Path(path)
-    if p.suffix.lower() == ".csv":
-        e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
-    else:
-        found = read_experiments(p)
-        if not found:
-            raise PlantError(f"{p}: the store holds no experiment to take inputs from")
-        e = next((x for x in found if x.name == "excitation"), found[0])
     if not math.isclose(e.period, paper.period, rel_tol=1e-9):
-        raise PlantError(f"{p}: experiment {e.name!r} is sampled every {e.period:g} s; "
+        raise PlantError(f"{where}: experiment {e.name!r} is sampled every {e.period:g} s; "
                          f"the plant needs the paper's period {paper.period:g} s")
     if tuple(e.input_names) != INPUTS:
-        raise PlantError(f"{p}: experiment {e.name!r} has inputs {list(e.input_names)}, "
+        raise PlantError(f"{where}: experiment {e.name!r} has inputs {list(e.input_names)}, "
                          f"expected {list(INPUTS)}")
     return e.inputs
 

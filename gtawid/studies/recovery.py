@@ -23,7 +23,8 @@ from gtawid.ident.fit import fit_lagged
 from gtawid.io.paper import Paper
 from gtawid.sim.ma_plant import simulate_experiments
 from gtawid.core.regressors import stack
-from gtawid.ident.search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
+from gtawid.ident.criteria import CRITERIA, choose, ftest_select
+from gtawid.ident.search import Grid, n_offsets, rss_table
 
 NAIVE_FTEST = "ftest-naive"
 """A reference rule, not offered by ``gtawid fit``: the F-test procedure adding one lag at a
