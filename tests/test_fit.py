@@ -30,14 +30,19 @@ STRUCTURE = {"current": (3, 4), "arc_length": (1, 2)}
 def assert_matches_ols(fit, ols) -> None:
     """Every fitted quantity of ``fit`` equals statsmodels' to 1e-9 relative."""
     assert_allclose(fit.params, ols.params, rtol=RTOL)
-    assert_allclose(fit.standard_errors(), ols.bse, rtol=RTOL)
-    assert_allclose(fit.covariance, ols.cov_params(), rtol=RTOL, atol=1e-12 * ols.scale)
+    assert_allclose(fit.bse, ols.bse, rtol=RTOL)
+    assert_allclose(fit.cov_params(), ols.cov_params(), rtol=RTOL, atol=1e-12 * ols.scale)
     assert_allclose(fit.sigma, np.sqrt(ols.scale), rtol=RTOL)
     assert_allclose(fit.rss, ols.ssr, rtol=RTOL)
     assert_allclose(fit.sigma, np.sqrt(ols.ssr / (ols.nobs - ols.params.size)), rtol=RTOL)
     assert_allclose(fit.residuals, ols.resid, rtol=RTOL, atol=1e-9 * np.sqrt(ols.scale))
-    assert fit.n_samples == ols.nobs
+    assert fit.n_samples == ols.nobs and fit.df_resid == ols.df_resid
     assert fit.model.sigma == fit.sigma and fit.model.n_samples == fit.n_samples
+    assert_allclose(fit.tvalues, ols.tvalues, rtol=1e-8)
+    assert_allclose(fit.pvalues, ols.pvalues, rtol=1e-6, atol=1e-300)
+    for alpha in (0.05, 0.1, 0.01):
+        assert_allclose(fit.conf_int(alpha), ols.conf_int(alpha), rtol=RTOL,
+                        atol=1e-9 * np.sqrt(ols.scale))
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +103,7 @@ def test_to_dict_is_the_model_entry_with_parameters_and_covariance(three):
     d = fit.to_dict()
     assert OutputModel.from_dict(d) == fit.model
     assert d["parameters"] == list(fit.param_names)
-    assert_allclose(d["covariance"], fit.covariance)
+    assert_allclose(d["covariance"], fit.cov_params())
 
 
 @settings(max_examples=25, deadline=None)
@@ -147,3 +152,19 @@ def test_refitting_gives_the_same_model(three):
     b = fit_output(three, "width", STRUCTURE)
     assert a.model == b.model
     assert MAModel({"width": a.model}).to_dict() == MAModel({"width": b.model}).to_dict()
+
+
+def test_to_frame_summary_and_bad_alpha(three):
+    fit = fit_output(three[:1], "depression", STRUCTURE)
+    frame = fit.to_frame(alpha=0.1)
+    assert list(frame.index) == list(fit.param_names)
+    assert list(frame.columns) == ["coef", "std_err", "t", "p_value", "ci_low", "ci_high"]
+    assert_allclose(frame[["ci_low", "ci_high"]].to_numpy(), fit.conf_int(0.1))
+    assert_allclose(frame["coef"], fit.params)
+    text = fit.summary()
+    assert text.splitlines()[0].startswith("depression: current: d=3, M=4")
+    assert all(name in text for name in fit.param_names)
+    for bad in (0, 1, 1.5, True, "0.05"):
+        with pytest.raises(SearchError) as err:
+            fit.conf_int(bad)
+        assert "alpha" in str(err.value) and repr(bad) in str(err.value)

@@ -52,7 +52,7 @@ def test_individual_and_general_models_recover_the_shared_structure(case, offset
         true = model.outputs[output].channels
         got = np.concatenate([fit.model.channels[k].coefficients for k in true])
         want = np.concatenate([true[k].coefficients for k in true])
-        se = fit.standard_errors()[-want.size:]
+        se = fit.bse[-want.size:]
         assert np.all(np.abs(got - want) < 5 * se), output
         assert fit.n_samples == 3 * 180
         icpt = fit.model.intercept

@@ -46,7 +46,7 @@ def test_grid_and_max_lag_are_stored_and_read(fitted):
     names, cov = mf.covariances["general"]["width"]
     fit = res.models["general"].outputs["width"].fit
     assert names == fit.param_names
-    np.testing.assert_array_equal(cov, fit.covariance)
+    np.testing.assert_array_equal(cov, fit.cov_params())
 
 
 def _strip(doc: dict, settings: bool) -> dict:

@@ -223,7 +223,7 @@ def test_delta_method_agrees_with_bootstrap_on_simulated_data():
     fits = _fits(exps, structure)
     phi = np.array([[c.static_gain for c in f.model.channels.values()] for f in fits])
     cov = gain_covariance([gain_selector(f.param_names, INPUTS) for f in fits],
-                          [f.covariance for f in fits])
+                          [f.cov_params() for f in fits])
     delta = delta_intervals(phi, cov)
     reps = bootstrap_static_gains(fits, INPUTS, 400, np.random.default_rng(1))
     boot = bootstrap_intervals(reps, pairing(relative_gain_array(phi)))

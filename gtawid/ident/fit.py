@@ -9,9 +9,12 @@ offsets decide the intercepts:
   (``base``) is subtracted first, then the coefficients are fitted without intercept;
 - ``"none"``: no intercept.
 
-The result (:class:`OutputFit`) keeps the parameters, their covariance
-``sigma^2 (X'X)^-1`` with ``sigma^2 = RSS / (n - p)``, the residuals and the design, so
-that the analysis can bootstrap and the diagnostics can test the residuals.
+The result (:class:`OutputFit`) is named as a statsmodels ``RegressionResults``:
+``params``, ``bse``, ``cov_params()`` (``scale * normalized_cov_params`` =
+``sigma^2 (X'X)^-1`` with ``sigma^2 = RSS / (n - p)``), ``tvalues``, ``pvalues``,
+``conf_int(alpha)`` (t distribution with ``n - p`` degrees of freedom), ``summary()``,
+``to_frame()`` and ``to_dict()``. It keeps the residuals and the design, so that the
+analysis can bootstrap and the diagnostics can test the residuals.
 """
 
 from __future__ import annotations
@@ -45,8 +48,8 @@ class OutputFit:
         Estimated parameters, named by ``param_names``.
     param_names : tuple of str
         ``"b0"`` (or ``"b0[<experiment>]"``), then ``"<input>[j]"``, j = 1..M.
-    covariance : ndarray, shape (p, p)
-        Parameter covariance ``sigma^2 (X'X)^-1``.
+    normalized_cov_params : ndarray, shape (p, p)
+        ``(X'X)^-1``; :meth:`cov_params` is ``scale`` times it.
     sigma : float
         Residual standard deviation ``sqrt(RSS / (n - p))`` (output units).
     rss : float
@@ -66,7 +69,7 @@ class OutputFit:
     model: OutputModel
     params: np.ndarray
     param_names: tuple[str, ...]
-    covariance: np.ndarray
+    normalized_cov_params: np.ndarray
     sigma: float
     rss: float
     residuals: np.ndarray
@@ -80,15 +83,76 @@ class OutputFit:
     def n_samples(self) -> int:
         return int(self.y.shape[0])
 
-    def standard_errors(self) -> np.ndarray:
+    @property
+    def df_resid(self) -> int:
+        """Residual degrees of freedom ``n - p``."""
+        return int(self.design.shape[0] - self.design.shape[1])
+
+    @property
+    def scale(self) -> float:
+        """``sigma^2 = RSS / (n - p)`` (output units squared)."""
+        return self.rss / self.df_resid
+
+    def cov_params(self) -> np.ndarray:
+        """Parameter covariance ``sigma^2 (X'X)^-1``, shape (p, p)."""
+        return self.scale * self.normalized_cov_params
+
+    @property
+    def bse(self) -> np.ndarray:
         """Standard errors of ``params`` (same units as the parameters)."""
-        return np.sqrt(np.diag(self.covariance))
+        return np.sqrt(np.diag(self.cov_params()))
+
+    @property
+    def tvalues(self) -> np.ndarray:
+        """``params / bse``."""
+        return self.params / self.bse
+
+    @property
+    def pvalues(self) -> np.ndarray:
+        """Two-sided p-values of ``tvalues`` (t distribution, ``df_resid``)."""
+        from scipy import stats
+
+        return 2 * stats.t.sf(np.abs(self.tvalues), self.df_resid)
+
+    def conf_int(self, alpha: float = 0.05) -> np.ndarray:
+        """``1 - alpha`` confidence intervals of ``params``, shape (p, 2): low, high.
+
+        ``params -+ t(1 - alpha/2, n - p) bse``, as statsmodels OLS ``conf_int``.
+        """
+        from scipy import stats
+
+        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) \
+                or not 0 < alpha < 1:
+            raise SearchError(f"alpha must be a number in (0, 1), got {alpha!r}")
+        q = stats.t.ppf(1 - alpha / 2, self.df_resid)
+        return np.column_stack([self.params - q * self.bse, self.params + q * self.bse])
+
+    def to_frame(self, alpha: float = 0.05) -> "pd.DataFrame":
+        """One row per parameter (index ``param_names``): coef, std_err, t, p_value and
+        the ``1 - alpha`` interval ci_low, ci_high."""
+        import pandas as pd
+
+        ci = self.conf_int(alpha)
+        return pd.DataFrame({"coef": self.params, "std_err": self.bse, "t": self.tvalues,
+                             "p_value": self.pvalues, "ci_low": ci[:, 0],
+                             "ci_high": ci[:, 1]},
+                            index=pd.Index(self.param_names, name="parameter"))
+
+    def summary(self, fmt: str = "text", alpha: float = 0.05) -> str:
+        """A heading (output, structure, n, sigma) and the :meth:`to_frame` table
+        (:func:`gtawid.report.tables.render`, ``fmt`` text, md, csv or latex)."""
+        from gtawid.report.tables import render
+
+        struct = ", ".join(f"{u}: d={d}, M={m}" for u, (d, m) in self.structure.items())
+        head = (f"{self.output}: {struct}; n = {self.n_samples}, p = {len(self.params)}, "
+                f"sigma = {self.sigma:.4g}")
+        return head + "\n" + render(self.to_frame(alpha).reset_index(), fmt)
 
     def to_dict(self) -> dict:
         """The model's ``models.json`` entry plus ``parameters`` and ``covariance``."""
         d = self.model.to_dict()
         d["parameters"] = list(self.param_names)
-        d["covariance"] = self.covariance.tolist()
+        d["covariance"] = self.cov_params().tolist()
         return d
 
 
@@ -138,7 +202,6 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     rss = float(resid @ resid)
     s2 = rss / (n - p)
     rinv = np.linalg.solve(r, np.eye(p))
-    cov = s2 * (rinv @ rinv.T)
     nz = len(znames)
     coefs = beta[nz:]
     channels, at = {}, 0
@@ -156,7 +219,8 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     model = OutputModel(channels=channels, intercept=icpt, sigma=float(np.sqrt(s2)),
                         n_samples=n, criterion=criterion)
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
-                     param_names=tuple(names), covariance=cov, sigma=float(np.sqrt(s2)),
+                     param_names=tuple(names), normalized_cov_params=rinv @ rinv.T,
+                     sigma=float(np.sqrt(s2)),
                      rss=rss, residuals=resid, fitted=fitted, y=y, design=x,
                      experiment_of_row=np.array(data.experiments)[data.group],
                      sample_index=data.rows)

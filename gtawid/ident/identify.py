@@ -101,7 +101,7 @@ class OutputResult:
 
     def to_dict(self, top: int = 10) -> dict:
         d = self.fit.to_dict()
-        d["standard_errors"] = self.fit.standard_errors().tolist()
+        d["standard_errors"] = self.fit.bse.tolist()
         d["search"] = self.search.to_dict(top)
         d["diagnostics"] = self.diagnostics.to_dict()
         return d

@@ -367,14 +367,14 @@ class SearchResult:
     def n_structures(self) -> int:
         return int(self.rss.size)
 
-    def params(self) -> np.ndarray:
-        """Estimated parameters of every structure (same shape as ``rss``)."""
+    def n_params(self) -> np.ndarray:
+        """The number of estimated parameters of every structure (same shape as ``rss``)."""
         return np.broadcast_to(n_params_table(self.grid, len(self.inputs), self.n_offsets),
                                self.rss.shape)
 
     def criterion_values(self, kind: str) -> np.ndarray:
         """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
-        return information_criterion(self.rss, self.params(), self.n_samples, kind)
+        return information_criterion(self.rss, self.n_params(), self.n_samples, kind)
 
     def top(self, k: int = 10, kind: str | None = None) -> pd.DataFrame:
         """The ``k`` best structures by ``kind`` (default: bic for ftest), ranked.
@@ -388,7 +388,7 @@ class SearchResult:
         chosen = tuple(v for i in self.inputs for v in self.structure[i])
         rows = []
         aic, bic = self.criterion_values("aic").ravel(), self.criterion_values("bic").ravel()
-        p, r = self.params().ravel(), self.rss.ravel()
+        p, r = self.n_params().ravel(), self.rss.ravel()
         for rank, flat in enumerate(order, 1):
             s = flat_structure(np.unravel_index(flat, self.rss.shape))
             row = {"rank": rank}
