@@ -287,12 +287,12 @@ def test_different_seeds_differ(kind):
 
 
 def test_redraws_are_deterministic_streams_and_give_up_with_a_clear_error():
-    exc = design(kind="multilevel", seed=0, max_xcorr=0.2)
-    assert exc.draws > 1 and exc.max_abs_xcorr <= 0.2
-    same = design(kind="multilevel", seed=0, max_xcorr=0.2, max_draws=exc.draws)
+    exc = design(kind="multilevel", seed=0, max_xcorr=0.18)
+    assert exc.draws > 1 and exc.max_abs_xcorr <= 0.18
+    same = design(kind="multilevel", seed=0, max_xcorr=0.18, max_draws=exc.draws)
     np.testing.assert_array_equal(same.inputs, exc.inputs)
     with pytest.raises(GtawidError, match=rf"in {exc.draws - 1} draws"):
-        design(kind="multilevel", seed=0, max_xcorr=0.2, max_draws=exc.draws - 1)
+        design(kind="multilevel", seed=0, max_xcorr=0.18, max_draws=exc.draws - 1)
 
 
 def test_impossible_bound_raises():

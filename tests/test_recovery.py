@@ -112,7 +112,10 @@ def test_real_run_shape_and_invariants(real, paper):
     assert sorted(set(r.experiment)) == ["1", "2", "3", "4", "5", "6"]
     assert (r.excitation == "gbn").all() and (r.criterion == "bic").all()
     assert (~r.exact | r.delay_exact).all()                      # exact implies delay
-    same = r[r.exact]
+    # where the whole structure of an output is exact (every input), the chosen fit is
+    # the true-structure fit; "exact" alone is per input, the other channel may differ
+    whole = r.groupby(["experiment", "output"]).exact.transform("all")
+    same = r[whole]
     assert len(same) > 0 and (same.gain == same.gain_true_ls).all()
     for row in r.itertuples():
         ch = paper.individual[row.experiment].outputs[row.output].channels[row.input]

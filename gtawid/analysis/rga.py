@@ -26,6 +26,7 @@ from gtawid.analysis.uncertainty import (GainIntervals, check_level, check_param
 from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
 from gtawid.core.model import GENERAL, MAModel, ModelSet
+from gtawid.core.seeds import bootstrap_stream
 
 
 # --------------------------------------------------------------------------- results
@@ -396,7 +397,7 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         Residual-bootstrap replicates (0: none).
     seed : int
         Seed (>= 0) of the bootstrap; each model draws from its own child of the seed
-        tree (:func:`gtawid.core.seeds.bootstrap_rng`), so its intervals do not depend on
+        tree (:func:`gtawid.core.seeds.bootstrap_stream`), so its intervals do not depend on
         which other models are selected.
     input_scale : mapping of str to float, optional
         Half range of each input (A, mm) for the normalized gains.
@@ -414,7 +415,7 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         m = models.models[n]
         fits = (refit_outputs(m, n, experiments, covariances.get(n), max_lags.get(n))
                 if bootstrap else None)
-        rng = np.random.default_rng([seed, *n.encode()])
+        rng = bootstrap_stream(seed, n)
         results.append(analyze_model(m, n, parameters=covariances.get(n), fits=fits,
                                      bootstrap=bootstrap, rng=rng, level=level,
                                      input_scale=input_scale))

@@ -33,7 +33,8 @@ power above the process bandwidth. The lower ratio is read from the limits objec
 
 Uncorrelated inputs: the normalized sample cross-correlation of the two sequences (of
 their deviations from their means) is computed at lags ``-max_lag .. max_lag``; draws are
-repeated deterministically (random streams ``[seed, draw]``) until its largest magnitude
+repeated deterministically (draw ``d`` from the stream
+:func:`gtawid.core.seeds.excitation_stream` ``(seed, d)``) until its largest magnitude
 is at most ``max_xcorr``.
 
 The cross-correlation and persistence-of-excitation checks are
@@ -55,6 +56,7 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS, UNITS
 from gtawid.core.experiment import Experiment
+from gtawid.core.seeds import excitation_stream
 from gtawid.errors import GtawidError
 from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 
@@ -487,7 +489,7 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
     }
     best = math.inf
     for draw in range(spec.max_draws):
-        gen = np.random.default_rng([spec.seed, draw])
+        gen = excitation_stream(spec.seed, draw)
         inputs = np.array([generators[spec.kind](gen, v, i) for i, v in enumerate(values)])
         lags, r = cross_correlation(inputs[0], inputs[1], spec.max_lag)
         worst = float(np.max(np.abs(r)))

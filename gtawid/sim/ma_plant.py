@@ -20,8 +20,10 @@ directions, which the TOML's sensitivities follow: less argon, smaller depressio
 slightly wider bead; less heat lost to the fixture, a larger depression and width. With
 ``seam=False`` (or at the reference) the plant is exactly the stored ``true_model``.
 
-Each experiment's noise comes from ``np.random.default_rng([seed, index])``, ``index`` its
-1-based position in Table 1, so its data do not depend on which others are simulated.
+Each experiment's noise comes from its own branch of the seed tree,
+:func:`gtawid.core.seeds.noise_stream` ``(seed, index)`` with ``index`` its 1-based position
+in Table 1, so its data do not depend on which others are simulated, and never share a
+stream with an excitation draw.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from gtawid.errors import GtawidWarning, PlantError
 from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
 from gtawid.core.experiment import Experiment
+from gtawid.core.seeds import noise_stream
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -178,7 +181,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
     sigma = np.array([m.sigma for m in model.outputs.values()])
     if noise:
         index = list(paper.conditions).index(experiment) + 1
-        rng = np.random.default_rng([seed, index])
+        rng = noise_stream(seed, index)
         y = y + rng.standard_normal(y.shape) * sigma[:, None]
     measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
                                y.shape).copy()
