@@ -21,9 +21,8 @@ from statsmodels.tsa.stattools import ccf
 
 from gtawid.errors import GtawidError
 from gtawid.report.plots import check_plot_path, plot_excitation
-from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRIMITIVE_POLYNOMIALS, Excitation,
-                                   ExcitationSpec, design_excitation, lfsr_bits, prbs_degree,
-                                   reciprocal)
+from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRBS_DEGREES, Excitation,
+                                   ExcitationSpec, design_excitation, prbs_bits, prbs_degree)
 from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 from gtawid.io.store import read_experiments, write_experiments
 
@@ -118,6 +117,24 @@ def test_cross_correlation_matches_statsmodels_and_brute_force():
     np.testing.assert_allclose(r, brute, atol=1e-12)
 
 
+def old_cross_correlation(x, y, max_lag):
+    """gtawid's hand-written version before scipy.signal.correlate (the oracle)."""
+    n, lags = x.shape[0], np.arange(-max_lag, max_lag + 1)
+    xd, yd = x - x.mean(), y - y.mean()
+    full = np.correlate(xd, yd, "full")
+    return lags, np.clip(full[lags + n - 1] / (n * x.std() * y.std()), -1.0, 1.0)
+
+
+@pytest.mark.parametrize("n, max_lag", [(200, 20), (31, 30), (64, 5)])
+def test_cross_correlation_equals_the_old_implementation(n, max_lag):
+    rng = np.random.default_rng(n)
+    x, y = rng.normal(size=n), rng.normal(size=n).cumsum()
+    lags, r = cross_correlation(x, y, max_lag)
+    old_lags, old = old_cross_correlation(x, y, max_lag)
+    np.testing.assert_array_equal(lags, old_lags)
+    np.testing.assert_array_equal(r, old)         # bit for bit: results/ keep their bytes
+
+
 def test_cross_correlation_of_a_constant_is_nan():
     _, r = cross_correlation(np.ones(30), np.arange(30.0), 3)
     assert np.isnan(r).all()
@@ -126,8 +143,8 @@ def test_cross_correlation_of_a_constant_is_nan():
 # -------------------------------------------------------- persistence of excitation
 
 def mls(degree: int) -> np.ndarray:
-    """One period of the table's m-sequence of this degree, as +-1."""
-    bits = lfsr_bits(PRIMITIVE_POLYNOMIALS[degree], 1, 2 ** degree - 1)
+    """One period of the m-sequence of this degree, as +-1."""
+    bits = prbs_bits(degree, 1, 2 ** degree - 1)
     return 2.0 * bits - 1.0
 
 
@@ -187,29 +204,62 @@ def test_run_lengths():
 
 # -------------------------------------------------------------------------- PRBS
 
-@pytest.mark.parametrize("degree", sorted(PRIMITIVE_POLYNOMIALS))
-def test_table_polynomials_and_reciprocals_give_m_sequences(degree):
-    period = 2 ** degree - 1
-    for taps in (PRIMITIVE_POLYNOMIALS[degree], reciprocal(PRIMITIVE_POLYNOMIALS[degree])):
-        bits = lfsr_bits(taps, 1, 2 * period)
-        assert np.array_equal(bits[:period], bits[period:])
-        for p in range(1, period):  # no shorter period
-            if period % p == 0:
-                assert not np.array_equal(bits[:period - p], bits[p:period])
-        assert int(bits[:period].sum()) == 2 ** (degree - 1)
+# The hand-written register gtawid used before scipy.signal.max_len_seq, kept here as the
+# oracle, with its table of primitive polynomials (exponents of the non-zero terms but 1).
+OLD_POLYNOMIALS = {
+    2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
+    9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
+    14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4)}
 
 
-def test_lfsr_hand_case_and_bad_state():
+def old_lfsr_bits(taps: tuple[int, ...], state: int, count: int) -> np.ndarray:
+    n, out = taps[0], np.empty(count, dtype=np.uint8)
+    for k in range(count):
+        out[k] = state & 1
+        fb = 0
+        for s in (n - t for t in taps):
+            fb ^= state >> s
+        state = (state >> 1) | ((fb & 1) << (n - 1))
+    return out
+
+
+def cyclic_shift_of(a: np.ndarray, b: np.ndarray) -> bool:
+    twice = np.concatenate([b, b])
+    return any(np.array_equal(a, twice[k:k + a.size]) for k in range(a.size))
+
+
+def test_the_old_register_hand_case():
     # x^3 + x^2 + 1 from state 001, stepped by hand: 001 100 010 101 110 111 011 001
-    assert lfsr_bits((3, 2), 1, 8).tolist() == [1, 0, 0, 1, 0, 1, 1, 1]
-    assert reciprocal((8, 6, 5, 4)) == (8, 4, 3, 2)
-    with pytest.raises(GtawidError, match="state must be in 1..7, got 0"):
-        lfsr_bits((3, 2), 0, 4)
+    assert old_lfsr_bits((3, 2), 1, 8).tolist() == [1, 0, 0, 1, 0, 1, 1, 1]
+
+
+@pytest.mark.parametrize("degree", list(PRBS_DEGREES))
+def test_prbs_is_an_m_sequence_and_matches_the_old_register(degree):
+    period = 2 ** degree - 1
+    for reverse in (False, True):
+        bits = prbs_bits(degree, 1, 2 * period, reverse)
+        assert np.array_equal(bits[:period], bits[period:])
+        # every non-zero register content once per period: the definition of an m-sequence
+        windows = {tuple(np.resize(np.roll(bits[:period], -k), degree)) for k in range(period)}
+        assert len(windows) == period and (0,) * degree not in windows
+        assert int(bits[:period].sum()) == 2 ** (degree - 1)
+    if degree != 8:     # scipy's polynomial is the reciprocal of the old one, but at 8
+        old = old_lfsr_bits(OLD_POLYNOMIALS[degree], 1, period)
+        assert cyclic_shift_of(prbs_bits(degree, 1, period, reverse=True), old)
+        # every initial state is one phase of the same sequence
+        for state in (2, period // 3 + 1, period):
+            assert cyclic_shift_of(prbs_bits(degree, state, period), old[::-1])
+
+
+def test_prbs_bad_state():
+    with pytest.raises(GtawidError) as err:
+        prbs_bits(3, 0, 4)
+    assert "state" in str(err.value) and "1..7" in str(err.value) and "got 0" in str(err.value)
 
 
 def test_prbs_degree_covers_the_bits():
     assert [prbs_degree(b) for b in (1, 3, 4, 40, 63, 64)] == [2, 2, 3, 6, 6, 7]
-    assert prbs_degree(10 ** 6) == max(PRIMITIVE_POLYNOMIALS)
+    assert prbs_degree(10 ** 6) == max(PRBS_DEGREES)
 
 
 def test_prbs_over_one_full_period_is_balanced():

@@ -193,6 +193,56 @@ def test_gain_covariance_sums_the_coefficient_blocks():
     assert np.all(block[:2, 2:] == 0)        # outputs fitted independently
 
 
+def old_gain_covariance(selectors, covariances):
+    """The hand-written block assembly before scipy.linalg.block_diag (the oracle)."""
+    blocks = [s @ c @ s.T for s, c in zip(selectors, covariances)]
+    n = sum(b.shape[0] for b in blocks)
+    out, at = np.zeros((n, n)), 0
+    for b in blocks:
+        out[at:at + b.shape[0], at:at + b.shape[0]] = b
+        at += b.shape[0]
+    return out
+
+
+@pytest.mark.parametrize("n_outputs", [1, 2, 3])
+def test_gain_covariance_equals_the_old_assembly(n_outputs):
+    rng = np.random.default_rng(n_outputs)
+    sels, covs = [], []
+    for k in range(n_outputs):
+        names = ["b0"] + [f"current[{j}]" for j in range(1, k + 2)] + ["arc_length[1]"]
+        a = rng.normal(size=(len(names), len(names)))
+        sels.append(gain_selector(names, INPUTS))
+        covs.append(a @ a.T)
+    np.testing.assert_array_equal(gain_covariance(sels, covs),
+                                  old_gain_covariance(sels, covs))
+
+
+def old_niederlinski(phi, assignment):
+    """Permutation sign times det(phi) over the paired product (the old code, the oracle)."""
+    cols = [j for _, j in sorted(assignment)]
+    sign, seen = 1, list(cols)
+    for i in range(len(seen)):
+        while seen[i] != i:
+            j = seen[i]
+            seen[i], seen[j] = seen[j], seen[i]
+            sign = -sign
+    return sign * np.linalg.det(phi) / np.prod([phi[i, j] for i, j in assignment])
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_niederlinski_equals_the_old_sign_times_product(n):
+    import itertools
+
+    phi = np.random.default_rng(n).normal(size=(n, n))
+    for cols in itertools.permutations(range(n)):
+        assignment = list(zip(range(n), cols))
+        assert niederlinski_index(phi, assignment) == pytest.approx(
+            old_niederlinski(phi, assignment), rel=1e-10)
+    # a hand case: 2x2 off-diagonal pairing, NI = det / (phi12 phi21) with det's sign
+    m = np.array([[1.0, 2.0], [3.0, 4.0]])
+    assert niederlinski_index(m, [(0, 1), (1, 0)]) == pytest.approx((4 - 6) / -6)
+
+
 def test_delta_method_matches_hand_derivative():
     # lambda11 = ad / (ad - bc); with D = ad - bc:
     # d/da = -bcd/D^2, d/db = acd/D^2, d/dc = abd/D^2, d/dd = -abc/D^2.

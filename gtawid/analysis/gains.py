@@ -176,16 +176,6 @@ def _assignments(n_out: int, n_in: int) -> list[tuple[tuple[int, int], ...]]:
             for rows in itertools.permutations(range(n_out), n_in)]
 
 
-def _perm_sign(cols: Sequence[int]) -> int:
-    sign, seen = 1, list(cols)
-    for i in range(len(seen)):
-        while seen[i] != i:
-            j = seen[i]
-            seen[i], seen[j] = seen[j], seen[i]
-            sign = -sign
-    return sign
-
-
 def niederlinski_index(phi: np.ndarray, assignment: Sequence[tuple[int, int]]) -> float:
     """Niederlinski index of a square ``phi`` paired as ``assignment`` (NaN otherwise).
 
@@ -198,11 +188,11 @@ def niederlinski_index(phi: np.ndarray, assignment: Sequence[tuple[int, int]]) -
     phi = np.asarray(phi, dtype=float)
     if phi.shape[0] != phi.shape[1]:
         return float("nan")
-    cols = [j for _, j in sorted(assignment)]
-    diag = np.prod([phi[i, j] for i, j in assignment])
+    paired = phi[:, [j for _, j in sorted(assignment)]]   # the pairs on the diagonal
+    diag = np.prod(np.diag(paired))
     if diag == 0:
         return float("nan")
-    return float(_perm_sign(cols) * np.linalg.det(phi) / diag)
+    return float(np.linalg.det(paired) / diag)
 
 
 def pairing(rga: np.ndarray, static_gain: np.ndarray | None = None) -> Pairing:

@@ -63,14 +63,10 @@ def gain_covariance(selectors: Sequence[np.ndarray],
     ``S_i C_i S_i^T`` (units: output unit squared per input unit squared): it assumes
     the outputs' errors are independent (no covariance between outputs).
     """
-    blocks = [s @ np.asarray(c, dtype=float) @ s.T for s, c in zip(selectors, covariances)]
-    n = sum(b.shape[0] for b in blocks)
-    out, at = np.zeros((n, n)), 0
-    for b in blocks:
-        k = b.shape[0]
-        out[at:at + k, at:at + k] = b
-        at += k
-    return out
+    from scipy.linalg import block_diag
+
+    return block_diag(*(s @ np.asarray(c, dtype=float) @ s.T
+                        for s, c in zip(selectors, covariances)))
 
 
 def rga_jacobian(phi: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:

@@ -10,10 +10,10 @@ kinds of sequence are offered:
     from ``h .. MAX_HOLD_FACTOR * h`` samples (``h`` = ``min_hold`` rounded up to whole
     samples) and every step goes to a different level.
 ``prbs``
-    A maximum-length binary sequence (m-sequence) of a linear feedback shift register
-    with a primitive polynomial from :data:`PRIMITIVE_POLYNOMIALS`, one bit lasting ``h``
-    samples. Current uses the polynomial, arc length its reciprocal (also primitive: the
-    time-reversed m-sequence), each from a random non-zero initial state.
+    A maximum-length binary sequence (m-sequence, :func:`scipy.signal.max_len_seq`) of
+    the shortest register that covers the record, one bit lasting ``h`` samples.
+    Current uses the sequence, arc length its time reverse (the m-sequence of the
+    reciprocal polynomial), each from a random non-zero initial register state.
 ``gbn``
     Tulleken's (1990) generalized binary noise: at every sample the signal switches with
     probability ``p_sw = period / min_hold``, so holds are geometric with mean
@@ -72,19 +72,13 @@ has no ``t95_ratio``: the default hold is this many sampling periods."""
 MAX_HOLD_FACTOR: int = 3
 """Multilevel holds are drawn uniformly from ``h .. MAX_HOLD_FACTOR * h`` samples."""
 
+PRBS_DEGREES: range = range(2, 17)
+"""Register lengths ``n`` of the PRBS (period ``2^n - 1``); the longest repeats beyond
+``2^16 - 1`` bits."""
+
 PE_MAX_ORDER: int = 50
 """Persistence orders are checked up to ``min(samples // 4, PE_MAX_ORDER)``: beyond the
 longest lag span of the paper's models (``d + M`` up to 30) and cheap to check."""
-
-PRIMITIVE_POLYNOMIALS: dict[int, tuple[int, ...]] = {
-    2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
-    9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
-    14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4),
-}
-"""Primitive polynomials over GF(2) by degree ``n``, as the exponents of their non-zero
-terms other than 1: ``(5, 3)`` is ``x^5 + x^3 + 1``. Each gives an m-sequence of period
-``2^n - 1`` (checked in the tests by running the register)."""
-
 
 class Limits(Protocol):
     """What :func:`design_excitation` needs: a :class:`gtawid.io.paper.Paper` or look-alike."""
@@ -191,49 +185,6 @@ class ExcitationSpec:
 # ------------------------------------------------------------------------- generators
 
 
-def lfsr_bits(taps: tuple[int, ...], state: int, count: int) -> np.ndarray:
-    """Output bits of a Fibonacci linear feedback shift register.
-
-    Parameters
-    ----------
-    taps : tuple of int
-        Exponents of the feedback polynomial without the 1 (``(5, 3)``: ``x^5+x^3+1``);
-        the first is the register length ``n``.
-    state : int
-        Initial register content, ``1 .. 2^n - 1``.
-    count : int
-        Number of bits.
-
-    Returns
-    -------
-    ndarray of uint8, shape (count,)
-        With a primitive polynomial, periodic with period ``2^n - 1``.
-
-    Examples
-    --------
-    >>> lfsr_bits((3, 2), 1, 8).tolist()
-    [1, 0, 0, 1, 0, 1, 1, 1]
-    """
-    n = taps[0]
-    if not 1 <= state < 2 ** n:
-        raise GtawidError(f"state must be in 1..{2 ** n - 1}, got {state}")
-    shifts = [n - t for t in taps]
-    out = np.empty(count, dtype=np.uint8)
-    for k in range(count):
-        out[k] = state & 1
-        fb = 0
-        for s in shifts:
-            fb ^= state >> s
-        state = (state >> 1) | ((fb & 1) << (n - 1))
-    return out
-
-
-def reciprocal(taps: tuple[int, ...]) -> tuple[int, ...]:
-    """Exponents of the reciprocal polynomial ``x^n p(1/x)`` (primitive if ``p`` is)."""
-    n = taps[0]
-    return (n,) + tuple(sorted((n - t for t in taps[1:]), reverse=True))
-
-
 def _multilevel(rng: np.random.Generator, n: int, hold: int, values: np.ndarray
                 ) -> np.ndarray:
     out = np.empty(n)
@@ -246,9 +197,31 @@ def _multilevel(rng: np.random.Generator, n: int, hold: int, values: np.ndarray
     return out
 
 
+def prbs_bits(degree: int, state: int, count: int, reverse: bool = False) -> np.ndarray:
+    """``count`` bits of the m-sequence of register length ``degree``, repeated.
+
+    The m-sequence is :func:`scipy.signal.max_len_seq` with its default primitive
+    polynomial, started from the register content ``state`` (``1 .. 2^degree - 1``, bit
+    ``i`` the register's cell ``i``); ``reverse`` runs one period backwards, which is the
+    m-sequence of the reciprocal polynomial (also primitive).
+
+    Examples
+    --------
+    >>> prbs_bits(3, 1, 8).tolist()
+    [1, 0, 0, 1, 1, 1, 0, 1]
+    """
+    from scipy.signal import max_len_seq
+
+    if not 1 <= state < 2 ** degree:
+        raise GtawidError(f"state must be in 1..{2 ** degree - 1}, got {state}")
+    cells = np.array([(state >> i) & 1 for i in range(degree)], dtype=np.int8)
+    period = max_len_seq(degree, state=cells)[0]
+    return np.resize(period[::-1] if reverse else period, count).astype(np.uint8)
+
+
 def _prbs(rng: np.random.Generator, n: int, hold: int, values: np.ndarray,
-          taps: tuple[int, ...]) -> np.ndarray:
-    bits = lfsr_bits(taps, int(rng.integers(1, 2 ** taps[0])), -(-n // hold))
+          degree: int, reverse: bool) -> np.ndarray:
+    bits = prbs_bits(degree, int(rng.integers(1, 2 ** degree)), -(-n // hold), reverse)
     return np.repeat(values[bits], hold)[:n]
 
 
@@ -259,10 +232,9 @@ def _gbn(rng: np.random.Generator, n: int, p_switch: float, values: np.ndarray
 
 
 def prbs_degree(bits: int) -> int:
-    """Smallest register length of the table whose period ``2^n - 1`` covers ``bits``
-    (the largest of the table when none does: the sequence then repeats)."""
-    return next((d for d in sorted(PRIMITIVE_POLYNOMIALS) if 2 ** d - 1 >= bits),
-                max(PRIMITIVE_POLYNOMIALS))
+    """Smallest register length of :data:`PRBS_DEGREES` whose period ``2^n - 1`` covers
+    ``bits`` (the largest when none does: the sequence then repeats)."""
+    return next((d for d in PRBS_DEGREES if 2 ** d - 1 >= bits), max(PRBS_DEGREES))
 
 
 # ------------------------------------------------------------------------------ design
@@ -480,11 +452,10 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         span = np.array([x - a * (x - lo), x + a * (hi - x)])
         count = spec.levels if spec.kind == "multilevel" else 2
         values.append(np.clip(np.linspace(span[0], span[1], count), lo, hi))
-    taps = PRIMITIVE_POLYNOMIALS[prbs_degree(-(-spec.samples // hold))]
+    degree = prbs_degree(-(-spec.samples // hold))
     generators = {
         "multilevel": lambda g, v, i: _multilevel(g, spec.samples, hold, v),
-        "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v,
-                                      taps if i == 0 else reciprocal(taps)),
+        "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v, degree, reverse=i > 0),
         "gbn": lambda g, v, i: _gbn(g, spec.samples, spec.period / min_hold, v),
     }
     best = math.inf

@@ -55,8 +55,11 @@ def cross_correlation(x: np.ndarray, y: np.ndarray, max_lag: int
     scale = n * x.std() * y.std()
     if scale == 0:
         return lags, np.full(lags.shape, np.nan)
-    full = np.correlate(xd, yd, "full")  # full[i] is the sum at lag i - (n - 1)
-    return lags, np.clip(full[lags + n - 1] / scale, -1.0, 1.0)  # rounding past 1
+    from scipy.signal import correlate, correlation_lags
+
+    full = correlate(xd, yd, mode="full", method="direct")
+    at = np.searchsorted(correlation_lags(n, n, mode="full"), lags)
+    return lags, np.clip(full[at] / scale, -1.0, 1.0)  # rounding past 1
 
 
 def _lagged(u: np.ndarray, order: int) -> np.ndarray:
