@@ -121,13 +121,13 @@ def test_no_overwrite_without_force_and_nothing_else_written(cwd):
 
 @pytest.mark.parametrize("args, message", [
     (["--samples", "5"], "Error: samples must be an int >= 20, got 5"),
-    (["--amplitude", "0"], "Error: amplitude must be a number with 0 < amplitude <= 1"),
+    (["--amplitude", "0"], "Error: amplitude must be a number in (0, 1], got 0.0"),
     (["--levels", "1"], "Error: levels must be an int >= 2, got 1"),
-    (["--period", "-0.5"], "Error: period must be a finite number > 0 (s), got -0.5"),
+    (["--period", "-0.5"], "Error: period must be a number > 0 (s), got -0.5"),
     (["--min-hold", "60"], "Error: min_hold must be None or a number > 0 and <= "),
     (["--seed", "-1"], "Error: seed must be an int >= 0, got -1"),
-    (["--max-xcorr", "2"], "Error: max_xcorr must be a number with 0 < max_xcorr <= 1"),
-    (["--max-lag", "500"], "Error: max_lag must be an int in 0..samples//2"),
+    (["--max-xcorr", "2"], "Error: max_xcorr must be a number in (0, 1], got 2.0"),
+    (["--max-lag", "500"], "Error: max_lag must be an int in 0..100, got 500"),
     (["--max-xcorr", "0.01", "--max-draws", "20"], "Error: no gbn excitation"),
     (["--append"], "Error: --append needs --out"),
     (["--kind", "sine"], "Invalid value for '--kind'"),

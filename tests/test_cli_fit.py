@@ -146,10 +146,10 @@ def test_bad_stores_fail_cleanly(name, fragment, tmp_path, store_of, model):
     (("--max-delay", "60", "--max-order", "15"), "grid too large for the data"),
     (("--max-delay", "-1"), "max_delay must be an int >= 0, got -1"),
     (("--max-order", "0"), "max_order must be an int >= 1, got 0"),
-    (("--alpha", "1.5"), "alpha must be in (0, 1), got 1.5"),
-    (("--alpha", "0"), "alpha must be in (0, 1), got 0.0"),
-    (("--validate", "1.5"), "validate must be a fraction in (0, 1), got 1.5"),
-    (("--validate", "0"), "validate must be a fraction in (0, 1), got 0.0"),
+    (("--alpha", "1.5"), "alpha must be a number in (0, 1), got 1.5"),
+    (("--alpha", "0"), "alpha must be a number in (0, 1), got 0.0"),
+    (("--validate", "1.5"), "validate must be a number in (0, 1), got 1.5"),
+    (("--validate", "0"), "validate must be a number in (0, 1), got 0.0"),
     (("--top", "0"), "top must be an int >= 1, got 0"),
     (("--experiments", "9"), "no experiment '9'; have 1, 2")])
 def test_bad_values_fail_with_one_line(good_store, tmp_path, args, fragment):

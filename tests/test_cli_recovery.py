@@ -55,7 +55,7 @@ def test_bad_values_are_usage_errors(tmp_path, args, fragment):
 @pytest.mark.parametrize("args, fragment", [
     (["--max-delay", "-1"], "max_delay must be an int >= 0, got -1"),
     (["--max-order", "0"], "max_order must be an int >= 1, got 0"),
-    (["--alpha", "2"], "alpha must be in (0, 1), got 2.0"),
+    (["--alpha", "2"], "alpha must be a number in (0, 1), got 2.0"),
 ])
 def test_bad_grid_is_a_one_line_error(tmp_path, args, fragment):
     assert_user_error(run("recovery", "--seeds", 1, *args, "--out", tmp_path / "r.md"),

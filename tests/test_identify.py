@@ -174,9 +174,9 @@ def test_identify_errors_name_the_problem(case):
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"criterion": "r2"}, "criterion must be one of bic, aic, ftest, got 'r2'"),
-    ({"offsets": "none"}, "offsets must be joint or individual, got 'none'"),
-    ({"alpha": 0.0}, r"alpha must be in \(0, 1\), got 0.0"),
-    ({"validate": 1.0}, r"validate must be a fraction in \(0, 1\), got 1.0"),
+    ({"offsets": "none"}, "offsets must be one of joint, individual, got 'none'"),
+    ({"alpha": 0.0}, r"alpha must be a number in \(0, 1\), got 0.0"),
+    ({"validate": 1.0}, r"validate must be a number in \(0, 1\), got 1.0"),
     ({"top": 0}, "top must be an int >= 1, got 0")])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SearchError, match=message):

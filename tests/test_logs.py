@@ -106,12 +106,12 @@ def test_out_of_range_warns_without_strict():
 
 
 @pytest.mark.parametrize("kw, message", [
-    ({"tolerance": -1.0}, "tolerance must be a number from 0 to 0.5"),
-    ({"tolerance": 5.0}, "tolerance must be a number from 0 to 0.5"),
-    ({"period": 0.0}, "period must be a number > 0 (s) or None, got 0.0"),
+    ({"tolerance": -1.0}, "tolerance must be a number in [0, 0.5]"),
+    ({"tolerance": 5.0}, "tolerance must be a number in [0, 0.5]"),
+    ({"period": 0.0}, "period must be a number > 0 (s), got 0.0"),
     ({"min_samples": 1}, "min_samples must be an int >= 2, got 1"),
-    ({"period": "0.5"}, "period must be a number > 0 (s) or None, got '0.5'"),
-    ({"tolerance": None}, "tolerance must be a number from 0 to 0.5"),
+    ({"period": "0.5"}, "period must be a number > 0 (s), got '0.5'"),
+    ({"tolerance": None}, "tolerance must be a number in [0, 0.5]"),
     ({"min_samples": "20"}, "min_samples must be an int >= 2, got '20'"),
 ])
 def test_read_csv_bad_arguments(kw, message):

@@ -212,11 +212,11 @@ def _set(d: dict, keys: tuple, value) -> None:
      ["models.1.outputs.depression.channels.current",
       "a channel of order 3 needs 3 coefficients, got 1"]),
     (broken(lambda d: _set(d, ("models", "1", "outputs", "width", "sigma"), "big")),
-     ["models.1.outputs.width.sigma", "expected a finite number, got 'big'"]),
+     ["models.1.outputs.width.sigma", "sigma must be a number >= 0, got 'big'"]),
     (broken(lambda d: _set(d, ("models", "1", "outputs", "width", "sigma"), -1.0)),
-     ["models.1.outputs.width.sigma", "expected a number >= 0, got -1.0"]),
+     ["models.1.outputs.width.sigma", "sigma must be a number >= 0, got -1.0"]),
     (broken(lambda d: _set(d, ("models", "1", "outputs", "width", "n_samples"), 3.5)),
-     ["models.1.outputs.width.n_samples", "expected an int >= 0, got 3.5"]),
+     ["models.1.outputs.width.n_samples", "n_samples must be an int >= 0, got 3.5"]),
     (broken(lambda d: _set(d, ("models", "1", "experiments"), 5)),
      ["models.1.experiments", "expected a list of names, got 5"]),
     (broken(lambda d: _set(d, CH + ("delay",), True)),
@@ -226,7 +226,7 @@ def _set(d: dict, keys: tuple, value) -> None:
     (broken(lambda d: _set(d, CH + ("delay",), -2)),
      ["models.1.outputs.depression.channels.current", "delay must be an int >= 0, got -2"]),
     (broken(lambda d: _set(d, ("operating_point", "current"), None)),
-     ["operating_point.current", "expected a finite number, got None"]),
+     ["operating_point.current", "current must be a finite number, got None"]),
     ("[1, 2]", ["expected an object, got list"]),
 ])
 def test_load_errors_name_the_file_and_the_key(tmp_path, content, fragments):
@@ -252,7 +252,7 @@ def test_nan_in_the_file_is_refused(tmp_path):
     # json.loads accepts the NaN token; a model coefficient must still be finite.
     path = tmp_path / "models.json"
     path.write_text(json.dumps(good_dict()).replace("0.06", "NaN"))
-    with pytest.raises(DataFileError, match="expected a finite number, got nan"):
+    with pytest.raises(DataFileError, match="must be a finite number, got nan"):
         ModelSet.load(path)
     assert math.isnan(json.loads(path.read_text())["models"]["1"]["outputs"]["depression"]
                       ["channels"]["current"]["coefficients"][1])

@@ -275,7 +275,7 @@ def test_bad_grid_criterion_alpha_offsets():
     table = np.ones((2, 2, 2, 2))
     with pytest.raises(SearchError, match="criterion must be one of bic, aic, ftest, got 'r2'"):
         choose(table, Grid(1, 2), 50, 1, "r2")
-    with pytest.raises(SearchError, match=r"alpha must be in \(0, 1\), got 1.5"):
+    with pytest.raises(SearchError, match=r"alpha must be a number in \(0, 1\), got 1.5"):
         choose(table, Grid(1, 2), 50, 1, "ftest", alpha=1.5)
     with pytest.raises(SearchError, match="offsets must be one of"):
         rss_table(stack([short_experiment()], "width", 7), GRID, offsets="pooled")

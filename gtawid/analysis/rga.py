@@ -27,6 +27,7 @@ from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized
                     relative_gain_array, static_gain)
 from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.seeds import bootstrap_stream
+from gtawid.core.validate import check_int
 
 
 # --------------------------------------------------------------------------- results
@@ -346,9 +347,7 @@ def analyze_model(model: MAModel, name: str, *,
 
 def check_seed(seed: Any, option: str = "--seed") -> int:
     """``seed`` as an int >= 0, else an :class:`AnalysisError` naming ``option``."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise AnalysisError(f"{option} must be an int >= 0, got {seed!r}")
-    return int(seed)
+    return check_int(seed, option, 0, error=AnalysisError)
 
 
 def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95

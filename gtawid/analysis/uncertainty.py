@@ -33,6 +33,7 @@ from gtawid.ident.fit import fit_output
 from gtawid.analysis.gains import (Pairing, as_matrix, json_array, json_float, pairing,
                     relative_gain_array)
 from gtawid.core.model import MAModel
+from gtawid.core.validate import check_fraction, check_int
 
 # --------------------------------------------------------------------------- uncertainty
 
@@ -153,9 +154,7 @@ class GainIntervals:
 
 def check_level(level: float) -> float:
     """``level`` as a float in (0, 1), else an :class:`AnalysisError`."""
-    if not (isinstance(level, (int, float)) and 0 < level < 1):
-        raise AnalysisError(f"level must be a number in (0, 1), got {level!r}")
-    return float(level)
+    return check_fraction(level, "level", error=AnalysisError)
 
 
 def delta_intervals(phi: np.ndarray, phi_cov: np.ndarray,
@@ -220,8 +219,7 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
     rng : numpy.random.Generator
         The source of every random draw.
     """
-    if int(n) != n or n < 1:
-        raise AnalysisError(f"bootstrap must be an int >= 1, got {n!r}")
+    n = check_int(n, "bootstrap", 1, error=AnalysisError)
     out = np.empty((int(n), len(fits), len(inputs)))
     for i, fit in enumerate(fits):
         sel = gain_selector(fit.param_names, inputs)

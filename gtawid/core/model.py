@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError
 
 MODELS_FORMAT = "gtawid.models/1"
@@ -39,22 +40,15 @@ def _need(d: Mapping, key: str, where: str) -> Any:
 
 
 def _number(x: Any, where: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise DataFileError(f"{where}: expected a finite number, got {x!r}")
-    return float(x)
+    return check_real(x, where, error=DataFileError)
 
 
 def _nonnegative(x: Any, where: str) -> float:
-    v = _number(x, where)
-    if v < 0:
-        raise DataFileError(f"{where}: expected a number >= 0, got {x!r}")
-    return v
+    return check_real(x, where, 0, error=DataFileError)
 
 
 def _count(x: Any, where: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, int) or x < 0:
-        raise DataFileError(f"{where}: expected an int >= 0, got {x!r}")
-    return x
+    return check_int(x, where, 0, error=DataFileError)
 
 
 @dataclass(frozen=True)
@@ -76,12 +70,10 @@ class Channel:
     coefficients: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
-            raise ValueError(f"delay must be an int >= 0, got {self.delay!r}")
-        if isinstance(self.order, bool) or int(self.order) != self.order or self.order < 1:
-            raise ValueError(f"order must be an int >= 1, got {self.order!r}")
-        object.__setattr__(self, "delay", int(self.delay))
-        object.__setattr__(self, "order", int(self.order))
+        object.__setattr__(self, "delay", check_int(self.delay, "delay", 0, whole=True,
+                                                          error=ValueError))
+        object.__setattr__(self, "order", check_int(self.order, "order", 1, whole=True,
+                                                          error=ValueError))
         object.__setattr__(self, "coefficients", tuple(float(c) for c in self.coefficients))
         if len(self.coefficients) != self.order:
             raise ValueError(f"a channel of order {self.order} needs {self.order} "

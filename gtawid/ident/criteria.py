@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
+from gtawid.core.validate import check_choice, check_fraction
 from gtawid.errors import SearchError
 
 if TYPE_CHECKING:
@@ -171,10 +172,8 @@ def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float =
 def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
            alpha: float = 0.05) -> tuple[tuple[int, ...], list[dict]]:
     """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table."""
-    if criterion not in CRITERIA:
-        raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    if not 0 < alpha < 1:
-        raise SearchError(f"alpha must be in (0, 1), got {alpha}")
+    check_choice(criterion, "criterion", CRITERIA, error=SearchError)
+    check_fraction(alpha, "alpha", error=SearchError)
     if criterion == "ftest":
         return ftest_select(rss, grid, n, n_off, alpha)
     pt = n_params_table(grid, rss.ndim // 2, n_off)

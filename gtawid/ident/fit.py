@@ -27,6 +27,7 @@ import numpy as np
 from gtawid.errors import SearchError
 from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import LaggedData, stack
+from gtawid.core.validate import check_fraction
 from gtawid.core.experiment import Experiment
 
 OFFSETS = ("joint", "individual", "none")
@@ -121,9 +122,7 @@ class OutputFit:
         """
         from scipy import stats
 
-        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) \
-                or not 0 < alpha < 1:
-            raise SearchError(f"alpha must be a number in (0, 1), got {alpha!r}")
+        check_fraction(alpha, "alpha", error=SearchError)
         q = stats.t.ppf(1 - alpha / 2, self.df_resid)
         return np.column_stack([self.params - q * self.bse, self.params + q * self.bse])
 

@@ -30,6 +30,7 @@ from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
 from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
+from gtawid.core.validate import check_choice, check_fraction, check_int
 from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
 from gtawid.ident.search import Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
@@ -71,19 +72,13 @@ class Settings:
     jobs: int = 2
 
     def __post_init__(self) -> None:
-        if self.criterion not in CRITERIA:
-            raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, "
-                              f"got {self.criterion!r}")
-        if self.offsets not in OFFSETS[:2]:
-            raise SearchError(f"offsets must be joint or individual, got {self.offsets!r}")
-        if not 0 < self.alpha < 1:
-            raise SearchError(f"alpha must be in (0, 1), got {self.alpha}")
-        if self.validate is not None and not 0 < self.validate < 1:
-            raise SearchError(f"validate must be a fraction in (0, 1), got {self.validate}")
-        if self.top < 1:
-            raise SearchError(f"top must be an int >= 1, got {self.top}")
-        if self.jobs < 1:
-            raise SearchError(f"jobs must be an int >= 1, got {self.jobs}")
+        check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
+        check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
+        check_fraction(self.alpha, "alpha", error=SearchError)
+        if self.validate is not None:
+            check_fraction(self.validate, "validate", error=SearchError)
+        check_int(self.top, "top", 1, error=SearchError)
+        check_int(self.jobs, "jobs", 1, error=SearchError)
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,

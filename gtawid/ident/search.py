@@ -42,6 +42,7 @@ import pandas as pd
 from numpy.lib.stride_tricks import as_strided
 
 from gtawid.core.regressors import LaggedData
+from gtawid.core.validate import check_int
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, flat_structure,
                                    information_criterion, n_params_table)
@@ -70,12 +71,12 @@ class Grid:
     max_order: int = 15
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_delay, bool) or int(self.max_delay) != self.max_delay \
-                or self.max_delay < 0:
-            raise SearchError(f"max_delay must be an int >= 0, got {self.max_delay}")
-        if isinstance(self.max_order, bool) or int(self.max_order) != self.max_order \
-                or self.max_order < 1:
-            raise SearchError(f"max_order must be an int >= 1, got {self.max_order}")
+        object.__setattr__(self, "max_delay",
+                           check_int(self.max_delay, "max_delay", 0, whole=True,
+                                     error=SearchError))
+        object.__setattr__(self, "max_order",
+                           check_int(self.max_order, "max_order", 1, whole=True,
+                                     error=SearchError))
 
     @property
     def max_lag(self) -> int:

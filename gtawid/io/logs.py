@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import csv
 import math
-import numbers
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -43,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
+from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning
 from gtawid.io.files import atomic_output, check_writable
 from gtawid.io.store import UNITS, Experiment, check_store_target, read_experiments, write_experiments
@@ -154,19 +154,12 @@ def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
         warnings.warn(msg, GtawidWarning, stacklevel=3)
 
 
-def _real(x: Any) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
-    if period is not None and not (_real(period) and period > 0):
-        raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
-    if not (_real(tolerance) and 0 <= tolerance <= 0.5):
-        raise DataFileError(f"tolerance must be a number from 0 to 0.5 (relative to the "
-                            f"sampling period), got {tolerance!r}")
-    if not isinstance(min_samples, numbers.Integral) or isinstance(min_samples, bool) \
-            or min_samples < 2:
-        raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
+    if period is not None:
+        check_real(period, "period", 0, low_open=True, unit="s", error=DataFileError)
+    check_real(tolerance, "tolerance", 0, 0.5, unit="relative to the sampling period",
+               error=DataFileError)
+    check_int(min_samples, "min_samples", 2, error=DataFileError)
 
 
 def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = None,

@@ -57,6 +57,7 @@ import pandas as pd
 from gtawid import INPUTS, OUTPUTS, UNITS
 from gtawid.core.experiment import Experiment
 from gtawid.core.seeds import excitation_stream
+from gtawid.core.validate import check_choice, check_int, check_real, invalid, is_real
 from gtawid.errors import GtawidError
 from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 
@@ -85,15 +86,6 @@ class Limits(Protocol):
 
     operating_point: Mapping[str, float]
     permitted_range: Mapping[str, tuple[float, float]]
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def _is_real(x: Any) -> bool:
-    return (isinstance(x, (int, float, np.integer, np.floating))
-            and not isinstance(x, (bool, np.bool_)) and math.isfinite(x))
 
 
 @dataclass(frozen=True)
@@ -139,32 +131,21 @@ class ExcitationSpec:
     max_draws: int = 1000
 
     def __post_init__(self) -> None:
-        def bad(name: str, expected: str) -> GtawidError:
-            return GtawidError(f"{name} must be {expected}, got {getattr(self, name)!r}")
-
-        if self.kind not in KINDS:
-            raise bad("kind", "one of " + ", ".join(KINDS))
-        if not _is_int(self.samples) or self.samples < 20:
-            raise bad("samples", "an int >= 20")
-        if not _is_real(self.period) or self.period <= 0:
-            raise bad("period", "a finite number > 0 (s)")
+        check_choice(self.kind, "kind", KINDS)
+        check_int(self.samples, "samples", 20)
+        check_real(self.period, "period", 0, low_open=True, unit="s")
         record = self.samples * self.period
-        if self.min_hold is not None and (not _is_real(self.min_hold) or self.min_hold <= 0
+        if self.min_hold is not None and (not is_real(self.min_hold) or self.min_hold <= 0
                                           or self.min_hold > record / 4):
-            raise bad("min_hold", f"None or a number > 0 and <= samples*period/4 = "
-                                  f"{record / 4:g} s (at least four holds per record)")
-        if not _is_int(self.levels) or self.levels < 2:
-            raise bad("levels", "an int >= 2")
-        if not _is_real(self.amplitude) or not 0 < self.amplitude <= 1:
-            raise bad("amplitude", "a number with 0 < amplitude <= 1")
-        if not _is_int(self.seed) or self.seed < 0:
-            raise bad("seed", "an int >= 0")
-        if not _is_real(self.max_xcorr) or not 0 < self.max_xcorr <= 1:
-            raise bad("max_xcorr", "a number with 0 < max_xcorr <= 1")
-        if not _is_int(self.max_lag) or not 0 <= self.max_lag <= self.samples // 2:
-            raise bad("max_lag", f"an int in 0..samples//2 = 0..{self.samples // 2}")
-        if not _is_int(self.max_draws) or self.max_draws < 1:
-            raise bad("max_draws", "an int >= 1")
+            raise invalid("min_hold", f"None or a number > 0 and <= samples*period/4 = "
+                                      f"{record / 4:g} s (at least four holds per record)",
+                          self.min_hold)
+        check_int(self.levels, "levels", 2)
+        check_real(self.amplitude, "amplitude", 0, 1, low_open=True)
+        check_int(self.seed, "seed", 0)
+        check_real(self.max_xcorr, "max_xcorr", 0, 1, low_open=True)
+        check_int(self.max_lag, "max_lag", 0, self.samples // 2)
+        check_int(self.max_draws, "max_draws", 1)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-able dict."""
@@ -388,10 +369,10 @@ def _limits(obj: Any) -> tuple[dict[str, float], dict[str, tuple[float, float]]]
     op, ranges = {}, {}
     for name in INPUTS:
         x, r = op_in.get(name), rng_in.get(name)
-        if not _is_real(x):
+        if not is_real(x):
             raise GtawidError(f"operating_point[{name!r}] must be a finite number, got {x!r}")
         if (not isinstance(r, (tuple, list)) or len(r) != 2
-                or not all(_is_real(v) for v in r) or not r[0] < r[1]):
+                or not all(is_real(v) for v in r) or not r[0] < r[1]):
             raise GtawidError(f"permitted_range[{name!r}] must be (low, high) with "
                               f"low < high, got {r!r}")
         if not r[0] <= x <= r[1]:

@@ -44,6 +44,7 @@ from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
 from gtawid.core.experiment import Experiment
 from gtawid.core.seeds import noise_stream
+from gtawid.core.validate import check_choice, check_int
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -248,10 +249,8 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
     >>> e.n, e.n_measured, float(e.outputs[0, -1])
     (200, 179, 8.0)
     """
-    if plant not in PLANTS:
-        raise PlantError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise PlantError(f"seed must be an int >= 0, got {seed!r}")
+    check_choice(plant, "plant", PLANTS, error=PlantError)
+    seed = check_int(seed, "seed", 0, error=PlantError)
     names = _check_names(paper, experiments)
     if excitation_inputs is None:
         from gtawid.sim.excitation import ExcitationSpec, design_excitation
