@@ -154,7 +154,8 @@ def _experiment(name, u, y, unmeasured=5):
     measured = np.ones(y.shape, dtype=bool)
     measured[:, :unmeasured] = False
     y = np.where(measured, y, np.nan)
-    return Experiment(name, 0.5, u, y, measured, np.arange(u.shape[1]) * 0.5)
+    return Experiment(name, 0.5, u, y, measured, np.arange(u.shape[1]) * 0.5,
+                      operating_point={"current": 0.0, "arc_length": 0.0})
 
 
 def test_noise_free_arx_data_is_predicted_exactly_at_every_horizon():
@@ -264,3 +265,21 @@ def test_singular_gains_are_reported_not_fatal(tmp_path):
     assert "singular" in rep.markdown()
     assert isinstance(rep.models["general"].outputs["width"].channels["current"],
                       ChannelAnalysis)
+
+
+def test_a_malformed_covariance_is_an_error_not_a_note(tmp_path):
+    """It was turned into a coupling note before; a broken file must stop the analysis."""
+    import json
+
+    from gtawid.errors import DataFileError
+
+    _, models, _ = simulated_case(tmp_path)
+    doc = json.loads(models.read_text())
+    out = doc["models"]["general"]["outputs"]["width"]
+    out["parameters"] = out["parameters"][:-1]                 # drop arc_length[1]
+    out["covariance"] = [row[:-1] for row in out["covariance"][:-1]]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(DataFileError) as err:
+        analyze(bad, model="general")
+    assert "'general'" in str(err.value) and "'arc_length'" in str(err.value)

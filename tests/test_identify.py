@@ -181,3 +181,61 @@ def test_identify_errors_name_the_problem(case):
 def test_bad_settings(kwargs, message):
     with pytest.raises(SearchError, match=message):
         Settings(**kwargs)
+
+
+# ------------------------------------------- data that cannot be identified: named early
+
+def _stopwatch(monkeypatch):
+    """Fail if any search starts (the check must come first)."""
+    import gtawid.ident.identify as ident
+
+    def no_search(*a, **k):
+        raise AssertionError("a search ran before the data were checked")
+
+    monkeypatch.setattr(ident, "search_output", no_search)
+
+
+def test_a_constant_output_is_refused_before_the_search(monkeypatch):
+    exps = shared_experiments(random_model(np.random.default_rng(2)), count=2, n=120)
+    out = exps[1].outputs.copy()
+    out[1] = np.where(exps[1].measured[1], 140.0, np.nan)
+    flat = dataclasses.replace(exps[1], outputs=out)
+    _stopwatch(monkeypatch)
+    with pytest.raises(SearchError) as err:
+        identify([exps[0], flat], Settings(grid=GRID, jobs=1))
+    msg = str(err.value)
+    assert repr(flat.name) in msg and "'width'" in msg and "constant" in msg
+
+
+def test_the_search_kernel_refuses_a_constant_output_too():
+    from gtawid.core.regressors import stack
+    from gtawid.ident.search import rss_table
+
+    e = shared_experiments(random_model(np.random.default_rng(2)), count=1, n=120)[0]
+    out = e.outputs.copy()
+    out[0] = np.where(e.measured[0], 3.0, np.nan)
+    data = stack([dataclasses.replace(e, outputs=out)], "depression", GRID.max_lag)
+    with pytest.raises(SearchError, match="'depression' is constant"):
+        rss_table(data, GRID)
+
+
+@pytest.mark.parametrize("fraction", [0.001, 0.02])
+def test_a_validation_fraction_leaving_too_few_samples_is_refused_first(monkeypatch, fraction):
+    exps = shared_experiments(random_model(np.random.default_rng(2)), count=2, n=150)
+    _stopwatch(monkeypatch)
+    with pytest.raises(SearchError) as err:
+        identify(exps, Settings(grid=GRID, validate=fraction, jobs=1))
+    msg = str(err.value)
+    assert f"validate = {fraction:g}" in msg and repr(exps[0].name) in msg
+
+
+def test_the_smallest_accepted_validation_fraction_gives_finite_errors():
+    import math
+
+    exps = shared_experiments(random_model(np.random.default_rng(2)), count=2, n=150)
+    res = identify(exps, Settings(grid=GRID, validate=0.04, jobs=1))
+    for m in res.models.values():
+        for r in m.outputs.values():
+            v = r.diagnostics.validation
+            assert v["n_samples"] >= 5 and all(math.isfinite(x) for x in v["rms"])
+    json.dumps(res.to_dict(), allow_nan=False)              # the -inf/NaN case is gone

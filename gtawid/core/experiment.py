@@ -15,6 +15,7 @@ import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.core.model import MAModel
+from gtawid.errors import GtawidError
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,8 +73,20 @@ class Experiment:
         return int(np.asarray(self.measured, dtype=bool).all(axis=0).sum())
 
     def input_deviations(self) -> np.ndarray:
-        """Inputs minus the operating point, shape (n_inputs, n) (A, mm)."""
-        op = np.array([self.operating_point.get(k, 0.0) for k in self.input_names])
+        """Inputs minus the operating point, shape (n_inputs, n) (A, mm).
+
+        Raises
+        ------
+        GtawidError
+            The operating point has no value for an input (naming the experiment and
+            the input): a missing value is not taken as 0.
+        """
+        missing = [k for k in self.input_names if k not in self.operating_point]
+        if missing:
+            raise GtawidError(f"experiment {self.name!r} has no operating point for input "
+                              f"{missing[0]!r} (have {sorted(self.operating_point)}); the "
+                              "input deviations need one for every input")
+        op = np.array([float(self.operating_point[k]) for k in self.input_names])
         return self.inputs - op[:, None]
 
     def to_frame(self) -> pd.DataFrame:

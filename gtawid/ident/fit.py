@@ -261,7 +261,8 @@ def fit_output(experiments: Sequence[Experiment], output: str,
     >>> u = rng.normal(size=(2, 300))
     >>> y = 5 + np.r_[0, 0, u[0, :-2]] * 0.5 - np.r_[0, u[1, :-1]]
     >>> exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, 300), bool),
-    ...                  np.arange(300) * 0.5)
+    ...                  np.arange(300) * 0.5, operating_point={"current": 0.0,
+    ...                                                         "arc_length": 0.0})
     >>> f = fit_output([exp], "depression", {"current": (1, 1), "arc_length": (0, 1)})
     >>> np.round(f.params, 6).tolist()
     [5.0, 0.5, -1.0]

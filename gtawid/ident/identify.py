@@ -14,6 +14,7 @@ individual ``b0`` first, then fit without intercept).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -222,6 +223,41 @@ def training_split(exp: Experiment, fraction: float | None) -> tuple[Experiment,
     return train, np.arange(cut, exp.n)
 
 
+MIN_HELD_OUT = 5
+"""Fewest held-out samples per experiment and output that ``validate`` must leave (the
+k-step RMS error of fewer is not worth reporting)."""
+
+
+def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> None:
+    """Refuse data that cannot be identified, before any search starts.
+
+    Raises
+    ------
+    SearchError
+        An output is constant over an experiment's (training) samples, so every structure
+        fits it exactly and the criteria are ``-inf``; or ``settings.validate`` holds out
+        fewer than :data:`MIN_HELD_OUT` scored samples of an experiment.
+    """
+    for e in experiments:
+        train, held = training_split(e, settings.validate)
+        for j, o in enumerate(e.output_names):
+            rows = scored_rows(train, o, settings.grid.max_lag)
+            y = train.outputs[j, rows]
+            if rows.size and np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
+                raise SearchError(f"experiment {e.name!r}: output {o!r} is constant "
+                                  f"({float(y[0]):g}) over its {rows.size} scored samples; "
+                                  "there is no dynamics to identify (leave the experiment "
+                                  "out with --experiments)")
+            if settings.validate is not None:
+                n_held = int(np.sum(e.measured[j, held] & (held >= settings.grid.max_lag)))
+                if n_held < MIN_HELD_OUT:
+                    raise SearchError(
+                        f"validate = {settings.validate:g} holds out {n_held} measured "
+                        f"sample(s) of output {o!r} of experiment {e.name!r} ({e.n} "
+                        f"samples); at least {MIN_HELD_OUT} are needed: raise --validate "
+                        f"to >= {math.ceil(MIN_HELD_OUT / e.n * 1000) / 1000:g}")
+
+
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
     data = stack(experiments, output, settings.grid.max_lag)
@@ -294,6 +330,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     if len(set(names)) != len(names) or GENERAL in names:
         raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
     outputs = experiments[0].output_names
+    check_experiments(experiments, settings)
     t0 = time.perf_counter()
     split = [training_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]

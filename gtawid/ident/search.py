@@ -303,8 +303,9 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
     norms = np.sqrt(np.sum(a ** 2, axis=0))
-    if norms[-1] == 0:
-        return np.zeros((grid.max_delay + 1, grid.max_order) * len(data.inputs))
+    if norms[-1] == 0:          # every structure fits exactly: the criteria would be -inf
+        raise SearchError(f"output {data.output!r} is constant over the scored samples "
+                          f"(after the offsets); there is no dynamics to identify")
     a = a / np.where(norms > 0, norms, 1.0)
     G = a.T @ a
     table = _table_from_gram(G, len(data.inputs), grid) * norms[-1] ** 2
