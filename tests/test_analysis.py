@@ -192,7 +192,19 @@ def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
     for o in OUTPUTS:
         p = res[o]
         assert p.horizons.tolist() == list(range(1, HORIZONS + 1))
-        assert np.ptp(p.rms_ma) == 0
+        assert p.n_targets == sum(t.size for t in p.targets.values()) > 0
+        # the MA error at every k from a direct computation on the scored targets
+        # (tests/test_diagnostics.py: direct_kstep_prediction, by hand)
+        from test_diagnostics import direct_kstep_prediction
+
+        om = m.outputs[o]
+        j_out = exps[0].output_names.index(o)
+        for k_ahead in (1, 7, HORIZONS):
+            err = [e.outputs[j_out, s] - direct_kstep_prediction(om, e, s, k_ahead)
+                   for e in exps for s in p.targets[e.name]]
+            assert p.rms_ma[k_ahead - 1] == pytest.approx(np.sqrt(np.mean(np.square(err))),
+                                                          rel=1e-12)
+        assert p.rms_arx[0] != pytest.approx(p.rms_arx[-1], rel=1e-6)   # ARX uses y
         # data from an MA plant: the MA model is at least as good as the ARX at k = 20
         assert p.rms_ma[0] <= p.rms_arx[-1]
         assert p.n_params_arx in (p.n_params_ma, p.n_params_ma + 1)

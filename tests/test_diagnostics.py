@@ -70,11 +70,52 @@ def test_an_omitted_lag_shows_in_the_cross_correlation(case):
     assert d.xcorr_max[first] > d.xcorr_bound
 
 
-def test_kstep_error_of_an_ma_model_is_the_same_at_every_horizon(case):
+def direct_kstep_prediction(model, exp, k: int, j: int) -> float:
+    """The prediction of y(k) made at the origin t = k - j, written out by hand.
+
+    At the origin the outputs y(..t) are known and the inputs are known throughout (the
+    past measured, the future planned). The MA model's prediction is
+    b0 + sum_c sum_m c_m (u_c(k - d_c - m) - u0_c): it takes no output, so the origin,
+    and hence j, does not enter. An input before the record is at the operating point.
+    """
+    t = k - j
+    assert t >= 0
+    icpt = model.intercept
+    b0 = icpt[exp.name] if isinstance(icpt, dict) else icpt
+    pred = b0
+    for c, name in enumerate(exp.input_names):
+        ch = model.channels[name]
+        for m, coef in enumerate(ch.coefficients, 1):
+            s = k - ch.delay - m
+            if s >= 0:
+                pred += coef * (exp.inputs[c, s] - exp.operating_point[name])
+    return pred
+
+
+def test_kstep_error_of_an_ma_model_equals_a_direct_computation_at_every_horizon(case):
     _, exps, fit = case
     rows = {e.name: np.arange(80, 120) for e in exps}
-    v = kstep_errors(fit.model, exps, "width", rows)
-    assert v["horizons"] == list(range(1, 21)) and len(set(v["rms"])) == 1
-    err = np.concatenate([e.outputs[1, 80:] - fit.model.predict(
-        e.input_deviations(), fit.model.intercept_for(e.name))[80:] for e in exps])
-    assert v["rms"][0] == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-12)
+    v = kstep_errors(fit.model, exps, "width", rows, horizons=6)
+    assert v["horizons"] == list(range(1, 7)) and v["n_samples"] == 3 * 40
+    for j in range(1, 7):
+        err = [e.outputs[1, k] - direct_kstep_prediction(fit.model, e, k, j)
+               for e in exps for k in rows[e.name]]
+        assert v["rms"][j - 1] == pytest.approx(np.sqrt(np.mean(np.square(err))), rel=1e-12)
+
+
+def test_a_predictor_that_uses_past_outputs_does_depend_on_the_horizon(case):
+    # The claim "the same at every k" holds only because the MA predictor takes no output:
+    # add the last known residual, weighted by its lag-j autocorrelation (a predictor that
+    # does use y(..t)), and the error changes with j.
+    _, exps, fit = case
+    rows = {e.name: np.arange(80, 120) for e in exps}
+    rms = []
+    for j in (1, 5):
+        err = []
+        for e in exps:
+            res = e.outputs[1] - np.array([direct_kstep_prediction(fit.model, e, k, 0)
+                                           for k in range(e.n)])
+            for k in rows[e.name]:
+                err.append(res[k] - 0.5 ** j * res[k - j])
+        rms.append(np.sqrt(np.mean(np.square(err))))
+    assert rms[0] != pytest.approx(rms[1], rel=1e-6)

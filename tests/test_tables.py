@@ -54,8 +54,14 @@ def test_render_small_frame(frame, fmt, expected):
     assert render(frame, fmt) == expected
 
 
-def test_formats_are_the_four_renderers():
-    assert FORMATS == ("text", "md", "csv", "latex")
+def test_every_listed_format_renders_and_no_other(frame):
+    # each name in FORMATS gives its own rendering (the four hand-written tables above),
+    # and a name outside it is refused, naming the value
+    outputs = {fmt: render(frame, fmt) for fmt in FORMATS}
+    assert outputs == {"text": TEXT, "md": MD, "csv": CSV, "latex": LATEX}
+    with pytest.raises(ValueError) as err:
+        render(frame, "html")
+    assert "'html'" in str(err.value) and all(f in str(err.value) for f in FORMATS)
 
 
 def test_digits_option():

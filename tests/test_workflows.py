@@ -44,8 +44,33 @@ def test_simulate_then_fit_then_report(tmp_path):
     assert (tmp_path / "diag.md").read_text() == "keep me\n"
     done = workflows.fit(tmp_path / "s.h5", tmp_path / "m.json", settings,
                          report=tmp_path / "diag.md", force=True)
-    assert json.loads((tmp_path / "m.json").read_text()) == done.result.to_dict()
-    assert (tmp_path / "diag.md").read_text() == done.result.to_markdown()
+    # the file holds the models of the store's experiments, fitted on the store's data:
+    # refitting each stored structure by plain least squares gives the stored gains
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert list(doc["models"]) == ["1", "2", "general"]
+    assert doc["settings"]["max_delay"] == 25 and doc["settings"]["max_order"] == 15
+    import numpy as np
+
+    stored = {e.name: e for e in read_experiments(tmp_path / "s.h5")}
+    for name in ("1", "2"):
+        for o, entry in doc["models"][name]["outputs"].items():
+            e, j = stored[name], stored[name].output_names.index(o)
+            cols, L = [np.ones(e.n)], 40
+            for c, (inp, ch) in enumerate(entry["channels"].items()):
+                u = e.inputs[c] - e.operating_point[inp]
+                for m in range(1, ch["order"] + 1):
+                    lag = ch["delay"] + m
+                    cols.append(np.r_[np.zeros(lag), u[:-lag]])
+            x = np.column_stack(cols)
+            rows = np.flatnonzero(e.measured[j] & (np.arange(e.n) >= L))
+            beta = np.linalg.lstsq(x[rows], e.outputs[j, rows], rcond=None)[0]
+            want = [c for ch in entry["channels"].values() for c in ch["coefficients"]]
+            np.testing.assert_allclose(beta[1:], want, rtol=1e-8, atol=1e-10)
+            assert entry["n_samples"] == rows.size
+    diag = (tmp_path / "diag.md").read_text()
+    assert diag.startswith("# Structure search and diagnostics")
+    assert all(f"### {m}, {o}" in diag for m in ("1", "2", "general")
+               for o in ("depression", "width"))
     rep = workflows.report(tmp_path / "m.json", tmp_path / "out")
     assert len(rep.files) == 7 and set(rep.result.table2) == {"depression", "width"}
 
@@ -54,13 +79,15 @@ def test_excite_writes_the_cross_correlation_it_reports(tmp_path):
     import numpy as np
     import pandas as pd
 
-    from gtawid.sim.persistence import cross_correlation
-
     done = workflows.excite(seed=2, xcorr=tmp_path / "xc.csv")
     table = pd.read_csv(tmp_path / "xc.csv")
     assert table.lag.tolist() == list(range(-20, 21))
     u = done.result.inputs
-    np.testing.assert_allclose(table.xcorr, cross_correlation(u[0], u[1], 20)[1], rtol=1e-9)
+    # brute force: r(k) = sum_t (x(t+k) - mx)(y(t) - my) / (n sx sy)
+    x, y, n = u[0] - u[0].mean(), u[1] - u[1].mean(), u.shape[1]
+    want = [sum(x[t + k] * y[t] for t in range(max(0, -k), min(n, n - k)))
+            / (n * u[0].std() * u[1].std()) for k in range(-20, 21)]
+    np.testing.assert_allclose(table.xcorr, want, rtol=1e-9, atol=1e-12)
     assert np.abs(table.xcorr).max() == pytest.approx(done.result.max_abs_xcorr, rel=1e-9)
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -69,6 +69,8 @@ class PredictionComparison:
         Dynamic parameters (coefficients, not intercepts) of each model.
     n_targets : int
         Samples scored at every k.
+    targets : mapping of str to ndarray of int
+        Per experiment, the samples scored (the same at every k).
     """
 
     output: str
@@ -80,6 +82,7 @@ class PredictionComparison:
     n_params_ma: int
     n_params_arx: int
     n_targets: int
+    targets: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {"k": self.horizons.tolist(), "rms_ma": self.rms_ma.tolist(),
@@ -234,5 +237,6 @@ def compare_predictions(model: MAModel, name: str, experiments: Sequence[Any],
             output=o, horizons=np.arange(1, horizons + 1), rms_ma=np.array(ma["rms"]),
             rms_arx=np.array([np.sqrt(np.mean(np.concatenate(p) ** 2)) for p in err_arx]),
             na=na, nb=nb, n_params_ma=sum(c.order for c in om.channels.values()),
-            n_params_arx=na + sum(nb.values()), n_targets=int(ma["n_samples"]))
+            n_params_arx=na + sum(nb.values()), n_targets=int(ma["n_samples"]),
+            targets={s.name: s.targets for s in series})
     return out
