@@ -174,3 +174,56 @@ def test_export_store_checks_all_targets_first(tmp_path):
     paths = export_store(p, d, force=True)
     assert [q.name for q in paths] == ["1.csv", "2.csv"]
     assert_array_equal(read_csv(paths[1]).outputs, make_experiment("2").outputs)
+
+
+def _old_parse_column(p, rows, pos, label, may_miss):
+    """The per-cell ``float()`` loop before pandas.to_numeric (the oracle)."""
+    import math
+
+    out = np.empty(len(rows))
+    for k, (line, row) in enumerate(rows):
+        cell = row[pos]
+        try:
+            x = float(cell) if cell else math.nan
+        except ValueError:
+            raise DataFileError(f"{p} line {line}: column {label!r}: {cell!r} is not a "
+                                f"number") from None
+        if not math.isfinite(x) and not (may_miss and math.isnan(x)):
+            what = "empty" if not cell else f"{cell!r} is not a finite number"
+            raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
+                                + ("" if may_miss else " (time and inputs are required)"))
+        out[k] = x
+    return out
+
+
+CELLS = ["1", "-2.5", "1e3", ".5", "5.", "+3", "1E-7", "nan", "NaN", "-nan", "inf",
+         "-Infinity", "abc", "", "1.5e", "0x1", "1,5", "--1"]
+
+
+@pytest.mark.parametrize("may_miss", [True, False])
+@pytest.mark.parametrize("cell", CELLS)
+def test_column_parsing_equals_the_old_per_cell_loop(cell, may_miss):
+    from gtawid.io.logs import _parse_column
+
+    rows = [(2, ["0.5"]), (3, [cell]), (5, ["7"])]
+    outcome = []
+    for parse in (_parse_column, _old_parse_column):
+        try:
+            outcome.append(("ok", parse("f.csv", rows, 0, "width", may_miss).tolist()))
+        except DataFileError as e:
+            outcome.append(("error", str(e)))
+    new, old = outcome
+    if new[0] == old[0] == "ok":
+        np.testing.assert_array_equal(new[1], old[1])
+    else:
+        assert new == old
+
+
+@pytest.mark.parametrize("cell", ["1_000", "\u0661\u0662"])
+def test_python_only_spellings_are_not_numbers_any_more(cell):
+    # float() took these (underscores, non-ASCII digits); a CSV log does not
+    from gtawid.io.logs import _parse_column
+
+    with pytest.raises(DataFileError) as err:
+        _parse_column("f.csv", [(2, [cell])], 0, "t", False)
+    assert "f.csv line 2" in str(err.value) and repr(cell) in str(err.value)

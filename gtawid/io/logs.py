@@ -2,7 +2,8 @@
 
 The CSV format: one experiment per file, the file stem names it. The first non-blank line
 is a header; every further non-blank line is one sample, with as many fields as the header.
-Cells are stripped of spaces; the file is UTF-8 text (a byte-order mark is allowed).
+Cells are stripped of spaces and parsed by :func:`pandas.to_numeric` (decimal numbers in
+ASCII; ``nan`` is a missing value); the file is UTF-8 text (a byte-order mark is allowed).
 
 Columns (:data:`CSV_COLUMNS`, in the order :func:`export_csv` writes them)::
 
@@ -32,7 +33,6 @@ experiment, lossless), :func:`load_csvs` (many files into a store, all or nothin
 from __future__ import annotations
 
 import csv
-import math
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -104,21 +104,31 @@ def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
 
 def _parse_column(p: Path, rows: list[tuple[int, list[str]]], pos: int, label: str,
                   may_miss: bool) -> np.ndarray:
-    """One column as floats; an empty or NaN cell is NaN when ``may_miss`` else an error."""
-    out = np.empty(len(rows))
-    for k, (line, row) in enumerate(rows):
-        cell = row[pos]
-        try:
-            x = float(cell) if cell else math.nan
-        except ValueError:
+    """One column as floats (:func:`pandas.to_numeric`); an empty or NaN cell is NaN when
+    ``may_miss``, else an error naming the file line."""
+    import pandas as pd
+
+    cells = pd.Series([row[pos] for _, row in rows], dtype=object)
+    x = pd.to_numeric(cells.replace("", np.nan), errors="coerce").to_numpy(dtype=float)
+    nan_token = cells.str.lower().isin(("nan", "+nan", "-nan")).to_numpy()
+    bad = np.isnan(x) & (cells != "").to_numpy() & ~nan_token   # did not parse
+    if not may_miss:
+        bad |= ~np.isfinite(x)
+    else:
+        bad |= np.isinf(x)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        line, cell = rows[k][0], cells.iloc[k]
+        if not np.isnan(x[k]) or nan_token[k]:
+            what = f"{cell!r} is not a finite number"
+        elif cell == "":
+            what = "empty"
+        else:
             raise DataFileError(f"{p} line {line}: column {label!r}: {cell!r} is not a "
-                                f"number") from None
-        if not math.isfinite(x) and not (may_miss and math.isnan(x)):
-            what = "empty" if not cell else f"{cell!r} is not a finite number"
-            raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
-                                + ("" if may_miss else " (time and inputs are required)"))
-        out[k] = x
-    return out
+                                "number")
+        raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
+                            + ("" if may_miss else " (time and inputs are required)"))
+    return x
 
 
 def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
