@@ -44,12 +44,15 @@ from numpy.lib.stride_tricks import as_strided
 from gtawid.core.regressors import LaggedData
 from gtawid.core.validate import check_int
 from gtawid.errors import GtawidWarning, SearchError
-from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, flat_structure,
-                                   information_criterion, n_params_table)
+from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, f_test,
+                                   flat_structure, ftest_select, information_criterion,
+                                   n_params_table)
 from gtawid.ident.fit import OFFSETS, target
 
+# the criteria lived here before ident.criteria; their names still import from here
 __all__ = ["CRITERIA", "DEFAULT_CRITERION", "Grid", "SearchResult", "check_data", "centred",
-           "n_offsets", "rss_table", "search_output"]
+           "choose", "f_test", "ftest_select", "information_criterion", "n_offsets",
+           "rss_table", "search_output"]
 
 log = logging.getLogger("gtawid")
 
