@@ -15,7 +15,6 @@ The TOML also holds the seam profiles the plant uses for experiments 4 and 5
 from __future__ import annotations
 
 import functools
-import math
 import os
 import tomllib
 from collections.abc import Mapping
@@ -30,6 +29,7 @@ import pandas as pd
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError
 from gtawid.core.model import Channel, MAModel, OutputModel
+from gtawid.core.validate import is_int, is_real
 
 PAPER_FORMAT = "gtawid.paper/1"
 DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
@@ -67,7 +67,7 @@ class _Fields:
 
     def integer(self, key: str, minimum: int) -> int:
         value = self.raw(key, f"an int >= {minimum}")
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        if not is_int(value) or value < minimum:
             raise self.fail(key, f"an int >= {minimum}", value)
         return value
 
@@ -104,8 +104,7 @@ class _Fields:
 
 
 def _number(value: Any, positive: bool, fail) -> float:
-    if (isinstance(value, bool) or not isinstance(value, (int, float))
-            or not math.isfinite(value) or (positive and value <= 0)):
+    if not is_real(value) or (positive and value <= 0):
         raise fail(value)
     return float(value)
 
