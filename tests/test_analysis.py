@@ -18,9 +18,10 @@ from numpy.testing import assert_allclose
 from helpers import simulated_case
 
 from gtawid import OUTPUTS
-from gtawid.analysis.dynamics import (HORIZONS, ChannelAnalysis, analyze, analyze_channels,
-                             arx_kstep, arx_orders, channel_zeros, compare_predictions,
-                             delay_spread, settling_time, step_response)
+from gtawid.analysis.arx import HORIZONS, arx_kstep, arx_orders, compare_predictions
+from gtawid.analysis.dynamics import (ChannelAnalysis, analyze_channels, channel_zeros,
+                                      delay_spread, settling_time, step_response)
+from gtawid.workflows import analyze
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
 from gtawid.io.paper import load_paper
@@ -153,7 +154,8 @@ def _experiment(name, u, y, unmeasured=5):
     measured = np.ones(y.shape, dtype=bool)
     measured[:, :unmeasured] = False
     y = np.where(measured, y, np.nan)
-    return Experiment(name, 0.5, u, y, measured, np.arange(u.shape[1]) * 0.5)
+    return Experiment(name, 0.5, u, y, measured, np.arange(u.shape[1]) * 0.5,
+                      operating_point={"current": 0.0, "arc_length": 0.0})
 
 
 def test_noise_free_arx_data_is_predicted_exactly_at_every_horizon():
@@ -190,7 +192,19 @@ def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
     for o in OUTPUTS:
         p = res[o]
         assert p.horizons.tolist() == list(range(1, HORIZONS + 1))
-        assert np.ptp(p.rms_ma) == 0
+        assert p.n_targets == sum(t.size for t in p.targets.values()) > 0
+        # the MA error at every k from a direct computation on the scored targets
+        # (tests/test_diagnostics.py: direct_kstep_prediction, by hand)
+        from test_diagnostics import direct_kstep_prediction
+
+        om = m.outputs[o]
+        j_out = exps[0].output_names.index(o)
+        for k_ahead in (1, 7, HORIZONS):
+            err = [e.outputs[j_out, s] - direct_kstep_prediction(om, e, s, k_ahead)
+                   for e in exps for s in p.targets[e.name]]
+            assert p.rms_ma[k_ahead - 1] == pytest.approx(np.sqrt(np.mean(np.square(err))),
+                                                          rel=1e-12)
+        assert p.rms_arx[0] != pytest.approx(p.rms_arx[-1], rel=1e-6)   # ARX uses y
         # data from an MA plant: the MA model is at least as good as the ARX at k = 20
         assert p.rms_ma[0] <= p.rms_arx[-1]
         assert p.n_params_arx in (p.n_params_ma, p.n_params_ma + 1)
@@ -263,3 +277,21 @@ def test_singular_gains_are_reported_not_fatal(tmp_path):
     assert "singular" in rep.markdown()
     assert isinstance(rep.models["general"].outputs["width"].channels["current"],
                       ChannelAnalysis)
+
+
+def test_a_malformed_covariance_is_an_error_not_a_note(tmp_path):
+    """It was turned into a coupling note before; a broken file must stop the analysis."""
+    import json
+
+    from gtawid.errors import DataFileError
+
+    _, models, _ = simulated_case(tmp_path)
+    doc = json.loads(models.read_text())
+    out = doc["models"]["general"]["outputs"]["width"]
+    out["parameters"] = out["parameters"][:-1]                 # drop arc_length[1]
+    out["covariance"] = [row[:-1] for row in out["covariance"][:-1]]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(DataFileError) as err:
+        analyze(bad, model="general")
+    assert "'general'" in str(err.value) and "'arc_length'" in str(err.value)

@@ -145,7 +145,7 @@ def test_average_with_one_dominant_structure_is_that_structures_fit(case):
     a = np.zeros((2, 6))
     a[0, 1:5], a[1, 5] = 1, 1
     np.testing.assert_allclose(g.static_gain, a @ f.params, rtol=1e-9)
-    np.testing.assert_allclose(g.bse, np.sqrt(np.diag(a @ f.covariance @ a.T)), rtol=1e-6)
+    np.testing.assert_allclose(g.bse, np.sqrt(np.diag(a @ f.cov_params() @ a.T)), rtol=1e-6)
 
 
 def test_every_method_gives_the_same_bytes_twice(case):

@@ -31,13 +31,14 @@ from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.ident.fit import fit_output
 from gtawid.analysis.uncertainty import (bootstrap_intervals, bootstrap_static_gains,
                                      delta_intervals, gain_covariance, gain_selector,
-                                     read_parameter_covariances, refit_outputs,
-                                     rga_jacobian)
+                                     refit_outputs, rga_jacobian)
+from gtawid.io.models import read_parameter_covariances
 from gtawid.analysis.gains import (niederlinski_index, normalized_gain, pairing,
                           relative_gain_array, static_gain)
 from gtawid.core.model import ModelSet
 from gtawid.io.paper import load_paper
-from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi, run_rga
+from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi
+from gtawid.workflows import run_rga
 from gtawid.io.store import write_experiments
 
 
@@ -164,7 +165,7 @@ def test_static_gain_and_normalized_gain():
     m = true_model()
     assert_allclose(static_gain(m), [[0.12, -0.3], [0.3, 4.0]])
     # paper: 105-135 A and 1-5 mm -> half ranges 15 A and 2 mm
-    assert input_half_ranges() == {"current": 15.0, "arc_length": 2.0}
+    assert input_half_ranges(load_paper()) == {"current": 15.0, "arc_length": 2.0}
     assert_allclose(normalized_gain(static_gain(m), [15.0, 2.0], [0.3, 2.0]),
                     [[0.12 * 15 / 0.3, -0.3 * 2 / 0.3], [0.3 * 15 / 2.0, 4.0 * 2 / 2.0]])
 
@@ -190,6 +191,56 @@ def test_gain_covariance_sums_the_coefficient_blocks():
     assert block[0, 1] == pytest.approx(cov_cur_arc)
     assert block[2, 2] == pytest.approx(2 * var_cur)
     assert np.all(block[:2, 2:] == 0)        # outputs fitted independently
+
+
+def old_gain_covariance(selectors, covariances):
+    """The hand-written block assembly before scipy.linalg.block_diag (the oracle)."""
+    blocks = [s @ c @ s.T for s, c in zip(selectors, covariances)]
+    n = sum(b.shape[0] for b in blocks)
+    out, at = np.zeros((n, n)), 0
+    for b in blocks:
+        out[at:at + b.shape[0], at:at + b.shape[0]] = b
+        at += b.shape[0]
+    return out
+
+
+@pytest.mark.parametrize("n_outputs", [1, 2, 3])
+def test_gain_covariance_equals_the_old_assembly(n_outputs):
+    rng = np.random.default_rng(n_outputs)
+    sels, covs = [], []
+    for k in range(n_outputs):
+        names = ["b0"] + [f"current[{j}]" for j in range(1, k + 2)] + ["arc_length[1]"]
+        a = rng.normal(size=(len(names), len(names)))
+        sels.append(gain_selector(names, INPUTS))
+        covs.append(a @ a.T)
+    np.testing.assert_array_equal(gain_covariance(sels, covs),
+                                  old_gain_covariance(sels, covs))
+
+
+def old_niederlinski(phi, assignment):
+    """Permutation sign times det(phi) over the paired product (the old code, the oracle)."""
+    cols = [j for _, j in sorted(assignment)]
+    sign, seen = 1, list(cols)
+    for i in range(len(seen)):
+        while seen[i] != i:
+            j = seen[i]
+            seen[i], seen[j] = seen[j], seen[i]
+            sign = -sign
+    return sign * np.linalg.det(phi) / np.prod([phi[i, j] for i, j in assignment])
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_niederlinski_equals_the_old_sign_times_product(n):
+    import itertools
+
+    phi = np.random.default_rng(n).normal(size=(n, n))
+    for cols in itertools.permutations(range(n)):
+        assignment = list(zip(range(n), cols))
+        assert niederlinski_index(phi, assignment) == pytest.approx(
+            old_niederlinski(phi, assignment), rel=1e-10)
+    # a hand case: 2x2 off-diagonal pairing, NI = det / (phi12 phi21) with det's sign
+    m = np.array([[1.0, 2.0], [3.0, 4.0]])
+    assert niederlinski_index(m, [(0, 1), (1, 0)]) == pytest.approx((4 - 6) / -6)
 
 
 def test_delta_method_matches_hand_derivative():
@@ -222,7 +273,7 @@ def test_delta_method_agrees_with_bootstrap_on_simulated_data():
     fits = _fits(exps, structure)
     phi = np.array([[c.static_gain for c in f.model.channels.values()] for f in fits])
     cov = gain_covariance([gain_selector(f.param_names, INPUTS) for f in fits],
-                          [f.covariance for f in fits])
+                          [f.cov_params() for f in fits])
     delta = delta_intervals(phi, cov)
     reps = bootstrap_static_gains(fits, INPUTS, 400, np.random.default_rng(1))
     boot = bootstrap_intervals(reps, pairing(relative_gain_array(phi)))
@@ -488,7 +539,7 @@ def test_read_parameter_covariances_malformed_file(tmp_path, text):
     p = tmp_path / "models.json"
     p.write_text(text)
     if text.startswith("{not"):
-        with pytest.raises(DataFileError, match="models.json: cannot be read as JSON"):
+        with pytest.raises(DataFileError, match="models.json: not valid JSON"):
             read_parameter_covariances(p)
     else:
         assert read_parameter_covariances(p) == {}

@@ -105,7 +105,7 @@ class OutputGains:
                 "info": self.info}
 
 
-def _check_pad(pad: int) -> int:
+def check_pad(pad: int) -> int:
     if isinstance(pad, bool) or not isinstance(pad, (int, np.integer)) or pad < 0:
         raise AnalysisError(f"--pad must be an int >= 0, got {pad!r}")
     return int(pad)
@@ -128,7 +128,7 @@ def pad_structure(structure: Mapping[str, tuple[int, int]], grid: Grid, pad: int
     >>> pad_structure({"current": (7, 11), "arc_length": (0, 1)}, Grid(25, 15), 2)
     ({'current': (5, 15), 'arc_length': (0, 3)}, {'current': False, 'arc_length': True})
     """
-    pad = _check_pad(pad)
+    pad = check_pad(pad)
     out, edge = {}, {}
     for name, (d, m) in structure.items():
         lo, hi = d + 1 - pad, d + m + pad
@@ -172,7 +172,7 @@ def from_fit(fit, inputs: Sequence[str], method: str, level: float = 0.95,
     covariance ``S C S'`` (``S`` the gain selector)."""
     sel = gain_selector(fit.param_names, inputs)
     return OutputGains(fit.output, tuple(inputs), method, sel @ fit.params,
-                       sel @ fit.covariance @ sel.T, level, info or {})
+                       sel @ fit.cov_params() @ sel.T, level, info or {})
 
 
 # --------------------------------------------------------------------------- average
@@ -403,7 +403,7 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
     if method not in SELECTION_AWARE:
         raise AnalysisError(f"method must be one of {', '.join(SELECTION_AWARE)}, "
                             f"got {method!r}")
-    pad = _check_pad(pad)
+    pad = check_pad(pad)
     per_output = []
     for output, om in model.outputs.items():
         structure = {u: (c.delay, c.order) for u, c in om.channels.items()}

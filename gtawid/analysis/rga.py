@@ -2,7 +2,8 @@
 
 This module owns the result types (:class:`RGAResult`, :class:`RGATable`) and the entry
 points :func:`analyze_gains` (a static gain matrix), :func:`analyze_model` (one fitted
-model) and :func:`run_rga` (a models file or ``--phi``). The gains, relative gains and
+model), :func:`rga_of_models` (the models of a models file) and :func:`rga_of_phi`
+(``--phi``). It reads no file: :func:`gtawid.workflows.run_rga` does. The gains, relative gains and
 pairing are computed by :mod:`gtawid.analysis.gains`; their intervals by
 :mod:`gtawid.analysis.uncertainty`.
 """
@@ -10,7 +11,6 @@ pairing are computed by :mod:`gtawid.analysis.gains`; their intervals by
 from __future__ import annotations
 
 import dataclasses
-import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -21,21 +21,17 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
-from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_parameters,
+from gtawid.analysis.uncertainty import (GainIntervals, check_level, check_parameters,
                                bootstrap_intervals, bootstrap_static_gains, delta_intervals,
-                               gain_covariance, gain_selector, read_parameter_covariances,
-                               refit_outputs, validate_fraction)
-from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
+                               gain_covariance, gain_selector, refit_outputs)
+from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
-from gtawid.analysis.intervals import (DEFAULT_METHOD, DEFAULT_PAD, METHODS, SELECTION_AWARE,
-                                       _check_pad, has_grid, selection_intervals,
-                                       settings_grid)
-from gtawid.analysis.uncertainty import _offsets, model_experiments
-from gtawid.ident.identify import training_split
-from gtawid.core.model import MAModel, ModelSet
-from gtawid.io.paper import load_paper
-from gtawid.io.store import read_experiments
-from gtawid.report.tables import render
+from gtawid.analysis.intervals import (DEFAULT_PAD, METHODS, SELECTION_AWARE, check_pad,
+                                       selection_intervals)
+from gtawid.analysis.uncertainty import fitted_offsets, model_experiments
+from gtawid.core.model import GENERAL, MAModel, ModelSet
+from gtawid.core.seeds import bootstrap_stream
+from gtawid.core.validate import check_int
 
 
 # --------------------------------------------------------------------------- results
@@ -101,12 +97,12 @@ class RGAResult:
         scale = lambda s: None if s is None else [json_float(v) for v in s]
         return {
             "name": self.name, "inputs": list(self.inputs), "outputs": list(self.outputs),
-            "static_gain": _json_array(self.static_gain),
-            "static_gain_normalized": _json_array(self.static_gain_normalized),
+            "static_gain": json_array(self.static_gain),
+            "static_gain_normalized": json_array(self.static_gain_normalized),
             "normalization": {"input_scale": scale(self.input_scale),
                               "output_scale": scale(self.output_scale),
                               "meaning": "phi_ij * input half-range_j / output sigma_i"},
-            "rga": _json_array(self.rga), "pseudo_inverse": self.pseudo_inverse,
+            "rga": json_array(self.rga), "pseudo_inverse": self.pseudo_inverse,
             "pairing": dict(self.pairing),
             "niederlinski": json_float(self.niederlinski),
             "coupling": json_float(self.coupling),
@@ -153,6 +149,8 @@ class RGAResult:
 
     def summary(self, fmt: str = "text") -> str:
         """The table (:func:`gtawid.report.tables.render`) followed by the pairing verdict."""
+        from gtawid.report.tables import render
+
         text = render(self.to_frame(), fmt)
         if fmt == "csv":
             return text
@@ -196,6 +194,8 @@ class RGATable:
 
     def summary(self, fmt: str = "text") -> str:
         """The one-row-per-model table (:func:`gtawid.report.tables.render`)."""
+        from gtawid.report.tables import render
+
         return render(self.to_frame(), fmt)
 
 
@@ -233,7 +233,7 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
     >>> r.pairing, round(r.coupling, 2)
     ({'depression': 'current', 'width': 'arc_length'}, 0.28)
     """
-    phi = _as_matrix(phi, "phi")
+    phi = as_matrix(phi, "phi")
     inputs, outputs = tuple(inputs), tuple(outputs)
     if phi.shape != (len(outputs), len(inputs)):
         raise AnalysisError(f"phi must have shape ({len(outputs)}, {len(inputs)}) for "
@@ -279,9 +279,9 @@ def _phi_names(names: Sequence[str] | None, paper: Sequence[str] | None, prefix:
     return names
 
 
-def _interval_methods(intervals: Sequence[str], pad: int) -> list[str]:
+def interval_methods(intervals: Sequence[str], pad: int) -> list[str]:
     """The asked interval methods, checked (in the order asked, once each)."""
-    _check_pad(pad)
+    check_pad(pad)
     if isinstance(intervals, str):
         intervals = [intervals]
     for m in intervals:
@@ -309,17 +309,18 @@ def parse_phi(text: str) -> np.ndarray:
     return np.array(rows)
 
 
-# --------------------------------------------------------------------------- from files
+# --------------------------------------------------------------------------- models
 
-def input_half_ranges() -> dict[str, float]:
-    """Half of each input's permitted range (A, mm), from the paper's TOML.
+def input_half_ranges(paper: Any) -> dict[str, float]:
+    """Half of each input's permitted range (A, mm) of ``paper`` (a :class:`Paper`).
 
     Examples
     --------
-    >>> input_half_ranges()
+    >>> from gtawid.io.paper import load_paper
+    >>> input_half_ranges(load_paper())
     {'current': 15.0, 'arc_length': 2.0}
     """
-    return {u: (hi - lo) / 2 for u, (lo, hi) in load_paper().permitted_range.items()}
+    return {u: (hi - lo) / 2 for u, (lo, hi) in paper.permitted_range.items()}
 
 
 def select_models(models: ModelSet, name: str) -> list[str]:
@@ -368,7 +369,7 @@ def analyze_model(model: MAModel, name: str, *,
     phi_cov = None
     if parameters and all(o in parameters for o in outputs):
         for o in outputs:
-            _check_parameters(parameters[o][0], model, o, f"model {name!r}, {o}")
+            check_parameters(parameters[o][0], model, o, f"model {name!r}, {o}")
         phi_cov = gain_covariance([gain_selector(parameters[o][0], inputs) for o in outputs],
                                   [parameters[o][1] for o in outputs])
     replicates = None
@@ -382,111 +383,101 @@ def analyze_model(model: MAModel, name: str, *,
                          replicates=replicates, level=level)
 
 
-def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
-            phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
-            seed: int = 0, store: str | os.PathLike | None = None,
-            inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
-            intervals: Sequence[str] = (), pad: int = DEFAULT_PAD
-            ) -> RGAResult | RGATable:
-    """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
+def check_seed(seed: Any, option: str = "--seed") -> int:
+    """``seed`` as an int >= 0, else an :class:`AnalysisError` naming ``option``."""
+    return check_int(seed, option, 0, error=AnalysisError)
+
+
+def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95, *,
+               inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
+               ) -> RGAResult:
+    """Relative gains and pairing of a static gain matrix given as text ``"a,b;c,d"``.
+
+    Rows (separated by ``;``) are outputs, columns inputs; any size, a non-square matrix
+    uses the pseudo-inverse. ``inputs``/``outputs`` name the columns and rows; default the
+    paper's (current, arc_length; depression, width) for 2 columns and at most 2 rows,
+    else ``u1, u2, ...`` and ``y1, y2, ...``.
+
+    Examples
+    --------
+    >>> rga_of_phi("0.0984,-0.3845;0.4060,4.17", {}).rga.round(2).tolist()
+    [[0.72, 0.28], [0.28, 0.72]]
+    """
+    check_level(level)
+    mat = parse_phi(phi)
+    paper = mat.shape[1] == len(INPUTS) and mat.shape[0] <= len(OUTPUTS)
+    ins = _phi_names(inputs, INPUTS if paper else None, "u", mat.shape[1], "--inputs",
+                     "columns")
+    outs = _phi_names(outputs, OUTPUTS[:mat.shape[0]] if paper else None, "y",
+                      mat.shape[0], "--outputs", "rows")
+    return analyze_gains(mat, inputs=ins, outputs=outs,
+                         input_scale=[input_scale.get(u, np.nan) for u in ins])
+
+
+def rga_of_models(models: ModelSet, model: str = GENERAL, *,
+                  covariances: Mapping[str, Mapping[str, Any]] | None = None,
+                  max_lags: Mapping[str, Mapping[str, int]] | None = None,
+                  experiments: Sequence[Any] = (), level: float = 0.95,
+                  bootstrap: int = 0, seed: int = 0,
+                  input_scale: Mapping[str, float] | None = None,
+                  intervals: Sequence[str] = (), refit: Sequence[str] = (),
+                  grid: Any = None, pad: int = DEFAULT_PAD) -> RGAResult | RGATable:
+    """Gains, relative gains, pairing and intervals of the models of a models file.
 
     Parameters
     ----------
-    models : path-like, optional
-        A ``models.json`` (``gtawid.models/1``); not needed with ``phi``.
+    models : ModelSet
+        The models.
     model : str
         ``"general"``, an experiment's name, or ``"all"`` (one row per model).
-    phi : str, optional
-        A static gain matrix ``"a,b;c,d"`` (rows separated by ``;``) of any size instead
-        of a models file; a non-square one uses the pseudo-inverse.
-    inputs, outputs : sequence of str, optional
-        With ``phi``: the column and row names. Default: the paper's (current,
-        arc_length; depression, width) for 2 columns and at most 2 rows, else
-        ``u1, u2, ...`` and ``y1, y2, ...``.
+    covariances, max_lags : mapping, optional
+        From :class:`gtawid.io.models.ModelsFile`: the parameter covariances (delta-method
+        intervals) and the longest lag of each output's search (for the refits).
+    experiments : sequence of Experiment
+        The (training) data the models were fitted on; needed for ``bootstrap`` and
+        ``refit``.
     level : float
         Confidence level of the intervals, default 0.95.
     bootstrap : int
-        Residual-bootstrap replicates (0: none); needs ``store``.
+        Residual-bootstrap replicates (0: none).
     seed : int
-        Seed (>= 0) of the bootstrap. Each model draws from its own stream
-        ``numpy.random.default_rng([seed, *name.encode()])``, so its intervals do not
-        depend on which other models are selected.
-    store : path-like, optional
-        The HDF5 store the models were fitted on. When the models file records
-        ``settings.validate = f`` (``gtawid fit --validate``), the refit uses the same
-        training part: each experiment's first ``round(n * (1 - f))`` samples.
+        Seed (>= 0) of the bootstrap; each model draws from its own child of the seed
+        tree (:func:`gtawid.core.seeds.bootstrap_stream`), so its intervals do not depend on
+        which other models are selected.
+    input_scale : mapping of str to float, optional
+        Half range of each input (A, mm) for the normalized gains.
     intervals : sequence of str
-        Interval methods (:data:`gtawid.analysis.intervals.METHODS`); ``window-pad``,
-        ``average`` and ``posterior`` refit on ``store``, ``bootstrap`` uses ``bootstrap``
-        replicates (200 when 0). None asked: the delta method, the bootstrap when
-        ``bootstrap`` > 0, and with ``store`` (and the grid recorded in the models file's
-        settings) the default :data:`gtawid.analysis.intervals.DEFAULT_METHOD` (README,
-        "Gain intervals and model selection").
+        The interval methods asked (:data:`gtawid.analysis.intervals.METHODS`); the tables
+        show the first (``default`` in the JSON). None asked: every method computed, the
+        first selection-aware one of ``refit`` (else delta) the default.
+    refit : sequence of str
+        Selection-aware methods (window-pad, average, average-aic, posterior) to compute
+        by refitting on ``experiments`` over ``grid`` (:class:`gtawid.ident.search.Grid`).
     pad : int
         Lags added on each side by ``window-pad`` (>= 0).
 
     Returns
     -------
     RGAResult, or RGATable for ``model="all"``.
-
-    Examples
-    --------
-    >>> run_rga(phi="0.0984,-0.3845;0.4060,4.17").rga.round(2).tolist()
-    [[0.72, 0.28], [0.28, 0.72]]
     """
-    level = _check_level(level)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise AnalysisError(f"--seed must be an int >= 0, got {seed!r}")
-    scale = input_half_ranges()
-    if phi is not None and models is not None:
-        raise AnalysisError(f"give a models file ({models}) or --phi, not both")
-    if phi is not None:
-        mat = parse_phi(phi)
-        if bootstrap:
-            raise AnalysisError("--bootstrap needs a models file and --store, not --phi")
-        if _interval_methods(intervals, pad):
-            raise AnalysisError("--intervals needs a models file, not --phi")
-        paper = mat.shape[1] == len(INPUTS) and mat.shape[0] <= len(OUTPUTS)
-        ins = _phi_names(inputs, INPUTS if paper else None, "u", mat.shape[1], "--inputs",
-                         "columns")
-        outs = _phi_names(outputs, OUTPUTS[:mat.shape[0]] if paper else None, "y",
-                          mat.shape[0], "--outputs", "rows")
-        return analyze_gains(mat, inputs=ins, outputs=outs,
-                             input_scale=[scale.get(u, np.nan) for u in ins])
-    if models is None:
-        raise AnalysisError("give a models file (MODELS.json) or --phi")
-    asked = _interval_methods(intervals, pad)
-    if "bootstrap" in asked and not bootstrap:
-        bootstrap = 200
-    mset = ModelSet.load(models)
-    names = select_models(mset, model)
-    params = read_parameter_covariances(models)
-    refit = [m for m in asked if m in SELECTION_AWARE]
-    if refit and store is None:
-        raise AnalysisError(f"--intervals {refit[0]} needs --store STORE.h5 with the data "
-                            "the models were fitted on")
-    settings = mset.extra.get("settings")
-    grid = settings_grid(settings, str(models)) if refit else None
-    if not asked and store is not None and has_grid(settings):
-        refit, grid = [DEFAULT_METHOD], settings_grid(settings, str(models))
-    if bootstrap and store is None:
-        raise AnalysisError("--bootstrap needs STORE (the .h5 store) with the data the models "
-                            "were fitted on")
-    experiments = []
-    if bootstrap or refit:
-        fraction = validate_fraction(mset, models)
-        experiments = [training_split(e, fraction)[0] for e in read_experiments(store)]
+    level = check_level(level)
+    seed = check_seed(seed)
+    names = select_models(models, model)
+    covariances, max_lags = covariances or {}, max_lags or {}
+    asked = interval_methods(intervals, pad)
     results = []
     for n in names:
-        m = mset.models[n]
-        fits = refit_outputs(m, n, experiments, params.get(n)) if bootstrap else None
-        rng = np.random.default_rng([int(seed), *n.encode()])
-        r = analyze_model(m, n, parameters=params.get(n), fits=fits,
-                          bootstrap=bootstrap, rng=rng, level=level, input_scale=scale)
+        m = models.models[n]
+        fits = (refit_outputs(m, n, experiments, covariances.get(n), max_lags.get(n))
+                if bootstrap else None)
+        rng = bootstrap_stream(seed, n)
+        r = analyze_model(m, n, parameters=covariances.get(n), fits=fits,
+                          bootstrap=bootstrap, rng=rng, level=level,
+                          input_scale=input_scale)
         extra = []
         if refit:
             exps = model_experiments(m, n, experiments)
-            offs = {o: _offsets(m, o, params.get(n, {}).get(o, (None,))[0])
+            offs = {o: fitted_offsets(m, o, covariances.get(n, {}).get(o, (None,))[0])
                     for o in m.output_names}
             extra = [selection_intervals(m, n, exps, grid, meth, offsets=offs, pad=pad,
                                          level=level) for meth in refit]
@@ -495,4 +486,5 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
         results.append(dataclasses.replace(
             r, intervals=tuple(shown),
             default_interval=(asked[0] if asked else refit[0] if refit else "delta")))
+    return RGATable(tuple(results)) if model == "all" else results[0]
     return RGATable(tuple(results)) if model == "all" else results[0]

@@ -7,12 +7,12 @@ One output ``y`` of the process is modelled (the paper's Eqs. 6-7) as::
 with ``u_c`` the input ``c`` in deviation from the operating point (A, mm), ``d_c`` the
 channel's delay (samples) and ``M_c`` its order (the effect interval, samples). This
 module owns these types (:class:`Channel`, :class:`OutputModel`, :class:`MAModel`), their
-simulation, and the ``models.json`` file format (:class:`ModelSet`, ``gtawid.models/1``).
+simulation, and the dict form of ``models.json`` (:class:`ModelSet`, ``gtawid.models/1``);
+reading and writing the file is :mod:`gtawid.io.models`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -22,10 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError
-from gtawid.io.files import write_json
 
 MODELS_FORMAT = "gtawid.models/1"
+
+GENERAL = "general"
+"""The name of the pooled (general) model of a :class:`ModelSet`, beside the experiments'."""
 
 
 def _need(d: Mapping, key: str, where: str) -> Any:
@@ -37,22 +40,15 @@ def _need(d: Mapping, key: str, where: str) -> Any:
 
 
 def _number(x: Any, where: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise DataFileError(f"{where}: expected a finite number, got {x!r}")
-    return float(x)
+    return check_real(x, where, error=DataFileError)
 
 
 def _nonnegative(x: Any, where: str) -> float:
-    v = _number(x, where)
-    if v < 0:
-        raise DataFileError(f"{where}: expected a number >= 0, got {x!r}")
-    return v
+    return check_real(x, where, 0, error=DataFileError)
 
 
 def _count(x: Any, where: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, int) or x < 0:
-        raise DataFileError(f"{where}: expected an int >= 0, got {x!r}")
-    return x
+    return check_int(x, where, 0, error=DataFileError)
 
 
 @dataclass(frozen=True)
@@ -74,12 +70,10 @@ class Channel:
     coefficients: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        if isinstance(self.delay, bool) or int(self.delay) != self.delay or self.delay < 0:
-            raise ValueError(f"delay must be an int >= 0, got {self.delay!r}")
-        if isinstance(self.order, bool) or int(self.order) != self.order or self.order < 1:
-            raise ValueError(f"order must be an int >= 1, got {self.order!r}")
-        object.__setattr__(self, "delay", int(self.delay))
-        object.__setattr__(self, "order", int(self.order))
+        object.__setattr__(self, "delay", check_int(self.delay, "delay", 0, whole=True,
+                                                          error=ValueError))
+        object.__setattr__(self, "order", check_int(self.order, "order", 1, whole=True,
+                                                          error=ValueError))
         object.__setattr__(self, "coefficients", tuple(float(c) for c in self.coefficients))
         if len(self.coefficients) != self.order:
             raise ValueError(f"a channel of order {self.order} needs {self.order} "
@@ -313,17 +307,14 @@ class ModelSet:
                    extra=extra)
 
     def save(self, path: str | os.PathLike, force: bool = False) -> Path:
-        """Write ``models.json`` atomically (refuses to overwrite without ``force``)."""
-        return write_json(path, self.to_dict(), force)
+        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
+        from gtawid.io.models import write_models
+
+        return write_models(path, self.to_dict(), force)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ModelSet":
-        """Read and validate a ``models.json``; errors name the file and the key."""
-        p = Path(path)
-        if not p.is_file():
-            raise DataFileError(f"{p}: no such file")
-        try:
-            d = json.loads(p.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DataFileError(f"{p}: not valid JSON ({e})") from None
-        return cls.from_dict(d, where=str(p))
+        """Read and validate a ``models.json`` (:func:`gtawid.io.models.load_models`)."""
+        from gtawid.io.models import load_models
+
+        return load_models(path)

@@ -9,9 +9,12 @@ offsets decide the intercepts:
   (``base``) is subtracted first, then the coefficients are fitted without intercept;
 - ``"none"``: no intercept.
 
-The result (:class:`OutputFit`) keeps the parameters, their covariance
-``sigma^2 (X'X)^-1`` with ``sigma^2 = RSS / (n - p)``, the residuals and the design, so
-that the analysis can bootstrap and the diagnostics can test the residuals.
+The result (:class:`OutputFit`) is named as a statsmodels ``RegressionResults``:
+``params``, ``bse``, ``cov_params()`` (``scale * normalized_cov_params`` =
+``sigma^2 (X'X)^-1`` with ``sigma^2 = RSS / (n - p)``), ``tvalues``, ``pvalues``,
+``conf_int(alpha)`` (t distribution with ``n - p`` degrees of freedom), ``summary()``,
+``to_frame()`` and ``to_dict()``. It keeps the residuals and the design, so that the
+analysis can bootstrap and the diagnostics can test the residuals.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import numpy as np
 from gtawid.errors import SearchError
 from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import LaggedData, stack
+from gtawid.core.validate import check_fraction
 from gtawid.core.experiment import Experiment
 
 OFFSETS = ("joint", "individual", "none")
@@ -45,8 +49,8 @@ class OutputFit:
         Estimated parameters, named by ``param_names``.
     param_names : tuple of str
         ``"b0"`` (or ``"b0[<experiment>]"``), then ``"<input>[j]"``, j = 1..M.
-    covariance : ndarray, shape (p, p)
-        Parameter covariance ``sigma^2 (X'X)^-1``.
+    normalized_cov_params : ndarray, shape (p, p)
+        ``(X'X)^-1``; :meth:`cov_params` is ``scale`` times it.
     sigma : float
         Residual standard deviation ``sqrt(RSS / (n - p))`` (output units).
     rss : float
@@ -66,7 +70,7 @@ class OutputFit:
     model: OutputModel
     params: np.ndarray
     param_names: tuple[str, ...]
-    covariance: np.ndarray
+    normalized_cov_params: np.ndarray
     sigma: float
     rss: float
     residuals: np.ndarray
@@ -80,15 +84,74 @@ class OutputFit:
     def n_samples(self) -> int:
         return int(self.y.shape[0])
 
-    def standard_errors(self) -> np.ndarray:
+    @property
+    def df_resid(self) -> int:
+        """Residual degrees of freedom ``n - p``."""
+        return int(self.design.shape[0] - self.design.shape[1])
+
+    @property
+    def scale(self) -> float:
+        """``sigma^2 = RSS / (n - p)`` (output units squared)."""
+        return self.rss / self.df_resid
+
+    def cov_params(self) -> np.ndarray:
+        """Parameter covariance ``sigma^2 (X'X)^-1``, shape (p, p)."""
+        return self.scale * self.normalized_cov_params
+
+    @property
+    def bse(self) -> np.ndarray:
         """Standard errors of ``params`` (same units as the parameters)."""
-        return np.sqrt(np.diag(self.covariance))
+        return np.sqrt(np.diag(self.cov_params()))
+
+    @property
+    def tvalues(self) -> np.ndarray:
+        """``params / bse``."""
+        return self.params / self.bse
+
+    @property
+    def pvalues(self) -> np.ndarray:
+        """Two-sided p-values of ``tvalues`` (t distribution, ``df_resid``)."""
+        from scipy import stats
+
+        return 2 * stats.t.sf(np.abs(self.tvalues), self.df_resid)
+
+    def conf_int(self, alpha: float = 0.05) -> np.ndarray:
+        """``1 - alpha`` confidence intervals of ``params``, shape (p, 2): low, high.
+
+        ``params -+ t(1 - alpha/2, n - p) bse``, as statsmodels OLS ``conf_int``.
+        """
+        from scipy import stats
+
+        check_fraction(alpha, "alpha", error=SearchError)
+        q = stats.t.ppf(1 - alpha / 2, self.df_resid)
+        return np.column_stack([self.params - q * self.bse, self.params + q * self.bse])
+
+    def to_frame(self, alpha: float = 0.05) -> "pd.DataFrame":
+        """One row per parameter (index ``param_names``): coef, std_err, t, p_value and
+        the ``1 - alpha`` interval ci_low, ci_high."""
+        import pandas as pd
+
+        ci = self.conf_int(alpha)
+        return pd.DataFrame({"coef": self.params, "std_err": self.bse, "t": self.tvalues,
+                             "p_value": self.pvalues, "ci_low": ci[:, 0],
+                             "ci_high": ci[:, 1]},
+                            index=pd.Index(self.param_names, name="parameter"))
+
+    def summary(self, fmt: str = "text", alpha: float = 0.05) -> str:
+        """A heading (output, structure, n, sigma) and the :meth:`to_frame` table
+        (:func:`gtawid.report.tables.render`, ``fmt`` text, md, csv or latex)."""
+        from gtawid.report.tables import render
+
+        struct = ", ".join(f"{u}: d={d}, M={m}" for u, (d, m) in self.structure.items())
+        head = (f"{self.output}: {struct}; n = {self.n_samples}, p = {len(self.params)}, "
+                f"sigma = {self.sigma:.4g}")
+        return head + "\n" + render(self.to_frame(alpha).reset_index(), fmt)
 
     def to_dict(self) -> dict:
         """The model's ``models.json`` entry plus ``parameters`` and ``covariance``."""
         d = self.model.to_dict()
         d["parameters"] = list(self.param_names)
-        d["covariance"] = self.covariance.tolist()
+        d["covariance"] = self.cov_params().tolist()
         return d
 
 
@@ -100,7 +163,7 @@ def offset_design(data: LaggedData, offsets: str) -> tuple[np.ndarray, list[str]
         return np.zeros((data.n, 0)), []
     if len(data.experiments) == 1:
         return np.ones((data.n, 1)), ["b0"]
-    return data.offsets(), [f"b0[{e}]" for e in data.experiments]
+    return data.offset_matrix(), [f"b0[{e}]" for e in data.experiments]
 
 
 def target(data: LaggedData, offsets: str, base: Mapping[str, float] | None) -> np.ndarray:
@@ -161,11 +224,11 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     rss = float(resid @ resid)
     s2 = rss / (n - p)
     rinv = np.linalg.solve(r, np.eye(p))
-    cov = s2 * (rinv @ rinv.T)
     model = output_model(data, structure, beta, len(znames), offsets=offsets, base=base,
                          sigma=float(np.sqrt(s2)), criterion=criterion)
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
-                     param_names=tuple(names), covariance=cov, sigma=float(np.sqrt(s2)),
+                     param_names=tuple(names), normalized_cov_params=rinv @ rinv.T,
+                     sigma=float(np.sqrt(s2)),
                      rss=rss, residuals=resid, fitted=fitted, y=y, design=x,
                      experiment_of_row=np.array(data.experiments)[data.group],
                      sample_index=data.rows)
@@ -207,7 +270,8 @@ def fit_output(experiments: Sequence[Experiment], output: str,
     >>> u = rng.normal(size=(2, 300))
     >>> y = 5 + np.r_[0, 0, u[0, :-2]] * 0.5 - np.r_[0, u[1, :-1]]
     >>> exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, 300), bool),
-    ...                  np.arange(300) * 0.5)
+    ...                  np.arange(300) * 0.5, operating_point={"current": 0.0,
+    ...                                                         "arc_length": 0.0})
     >>> f = fit_output([exp], "depression", {"current": (1, 1), "arc_length": (0, 1)})
     >>> np.round(f.params, 6).tolist()
     [5.0, 0.5, -1.0]

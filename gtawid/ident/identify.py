@@ -14,6 +14,7 @@ individual ``b0`` first, then fit without intercept).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -27,17 +28,16 @@ import numpy as np
 
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
-from gtawid.io.files import write_json
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
-from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
+from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.regressors import scored_rows, stack
-from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid, SearchResult, search_output
+from gtawid.core.validate import check_choice, check_fraction, check_int
+from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
+from gtawid.ident.search import Grid, SearchResult, search_output
 from gtawid.core.experiment import Experiment
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
-
-GENERAL = "general"
 
 
 @dataclass(frozen=True)
@@ -82,27 +82,21 @@ class Settings:
 
     def __post_init__(self) -> None:
         from gtawid.ident.kernel import ESTIMATORS
-        if self.estimator not in ESTIMATORS:
-            raise SearchError(f"estimator must be one of {', '.join(ESTIMATORS)}, "
-                              f"got {self.estimator!r}")
-        if self.criterion not in CRITERIA:
-            raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, "
-                              f"got {self.criterion!r}")
-        if self.offsets not in OFFSETS[:2]:
-            raise SearchError(f"offsets must be joint or individual, got {self.offsets!r}")
-        if not 0 < self.alpha < 1:
-            raise SearchError(f"alpha must be in (0, 1), got {self.alpha}")
-        if self.validate is not None and not 0 < self.validate < 1:
-            raise SearchError(f"validate must be a fraction in (0, 1), got {self.validate}")
-        if self.top < 1:
-            raise SearchError(f"top must be an int >= 1, got {self.top}")
-        if self.jobs < 1:
-            raise SearchError(f"jobs must be an int >= 1, got {self.jobs}")
+
+        check_choice(self.estimator, "estimator", ESTIMATORS, error=SearchError)
+        check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
+        check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
+        check_fraction(self.alpha, "alpha", error=SearchError)
+        if self.validate is not None:
+            check_fraction(self.validate, "validate", error=SearchError)
+        check_int(self.top, "top", 1, error=SearchError)
+        check_int(self.jobs, "jobs", 1, error=SearchError)
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "criterion": self.criterion, "alpha": self.alpha, "general": self.general,
-                "offsets": self.offsets, "validate": self.validate,
+                "max_lag": self.grid.max_lag, "criterion": self.criterion,
+                "alpha": self.alpha, "general": self.general, "offsets": self.offsets,
+                "validate": self.validate,
                 **({} if self.estimator == "ls" else {"estimator": self.estimator})}
 
 
@@ -116,7 +110,7 @@ class OutputResult:
 
     def to_dict(self, top: int = 10) -> dict:
         d = self.fit.to_dict()
-        d["standard_errors"] = self.fit.standard_errors().tolist()
+        d["standard_errors"] = self.fit.bse.tolist()
         d["search"] = self.search.to_dict(top)
         d["diagnostics"] = self.diagnostics.to_dict()
         return d
@@ -157,21 +151,25 @@ class Identification:
     n_structures: int = 0
 
     def to_dict(self) -> dict:
-        """The ``models.json`` document."""
-        return {"format": MODELS_FORMAT, "operating_point": dict(self.operating_point),
-                "models": {name: {"experiments": list(m.experiments),
-                                  "outputs": {o: r.to_dict(self.settings.top)
-                                              for o, r in m.outputs.items()}}
-                           for name, m in self.models.items()},
-                "settings": self.settings.to_dict()}
+        """The ``models.json`` document: :meth:`ModelSet.to_dict` of the models, each
+        output with its fit (parameters, covariance), search and diagnostics, and the
+        settings."""
+        doc = self.model_set().to_dict()
+        for name, m in self.models.items():
+            for o, r in m.outputs.items():
+                doc["models"][name]["outputs"][o].update(r.to_dict(self.settings.top))
+        doc["settings"] = self.settings.to_dict()
+        return doc
 
     def model_set(self) -> ModelSet:
         return ModelSet(models={k: m.model for k, m in self.models.items()},
                         operating_point=dict(self.operating_point))
 
     def save(self, path, force: bool = False):
-        """Write ``models.json`` atomically."""
-        return write_json(path, self.to_dict(), force)
+        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
+        from gtawid.io.models import write_models
+
+        return write_models(path, self.to_dict(), force)
 
     def diagnostics_frame(self) -> pd.DataFrame:
         """One row per model and output: whiteness, input-residual correlation, validation."""
@@ -253,6 +251,41 @@ def held_rows(exp: Experiment, held: np.ndarray, output: str, max_lag: int) -> n
     return held[(held >= max_lag) & exp.measured[j, held]]
 
 
+MIN_HELD_OUT = 5
+"""Fewest held-out samples per experiment and output that ``validate`` must leave (the
+k-step RMS error of fewer is not worth reporting)."""
+
+
+def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> None:
+    """Refuse data that cannot be identified, before any search starts.
+
+    Raises
+    ------
+    SearchError
+        An output is constant over an experiment's (training) samples, so every structure
+        fits it exactly and the criteria are ``-inf``; or ``settings.validate`` holds out
+        fewer than :data:`MIN_HELD_OUT` scored samples of an experiment.
+    """
+    for e in experiments:
+        train, held = training_split(e, settings.validate)
+        for j, o in enumerate(e.output_names):
+            rows = scored_rows(train, o, settings.grid.max_lag)
+            y = train.outputs[j, rows]
+            if rows.size and np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
+                raise SearchError(f"experiment {e.name!r}: output {o!r} is constant "
+                                  f"({float(y[0]):g}) over its {rows.size} scored samples; "
+                                  "there is no dynamics to identify (leave the experiment "
+                                  "out with --experiments)")
+            if settings.validate is not None:
+                n_held = held_rows(e, held, o, settings.grid.max_lag).size
+                if n_held < MIN_HELD_OUT:
+                    raise SearchError(
+                        f"validate = {settings.validate:g} holds out {n_held} measured "
+                        f"sample(s) of output {o!r} of experiment {e.name!r} ({e.n} "
+                        f"samples); at least {MIN_HELD_OUT} are needed: raise --validate "
+                        f"to >= {math.ceil(MIN_HELD_OUT / e.n * 1000) / 1000:g}")
+
+
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
     data = stack(experiments, output, settings.grid.max_lag)
@@ -330,17 +363,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     if len(set(names)) != len(names) or GENERAL in names:
         raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
     outputs = experiments[0].output_names
+    check_experiments(experiments, settings)
     t0 = time.perf_counter()
     split = [training_split(e, settings.validate) for e in experiments]
     train = [s[0] for s in split]
     held = {e.name: s[1] for e, s in zip(experiments, split)}
-    for e in experiments if settings.validate is not None else ():
-        for o in outputs:
-            if held_rows(e, held[e.name], o, settings.grid.max_lag).size == 0:
-                raise SearchError(f"validate {settings.validate:g} holds out no measured "
-                                  f"sample of output {o!r} in experiment {e.name!r} "
-                                  f"({held[e.name].size} of its {e.n} samples held out); "
-                                  "hold out a larger fraction")
     individual = [([e], o, settings, "joint", None, [f], held)
                   for e, f in zip(train, experiments) for o in outputs]
     pooled = [(train, o, settings, settings.offsets, None, experiments, held)

@@ -435,8 +435,10 @@ def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
     model = output_model(data, structure, beta, nz, offsets=offsets, base=base,
                          sigma=kf.sigma, criterion=criterion)
     names = znames + [f"{i}[{j}]" for i in kf.inputs for j in range(1, structure[i][1] + 1)]
+    rss = float(resid @ resid)
+    scale = rss / (design.shape[0] - design.shape[1])   # OutputFit.scale: cov_params() = cov
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
-                     param_names=tuple(names), covariance=cov, sigma=kf.sigma,
-                     rss=float(resid @ resid), residuals=resid, fitted=fitted, y=y,
+                     param_names=tuple(names), normalized_cov_params=cov / scale,
+                     sigma=kf.sigma, rss=rss, residuals=resid, fitted=fitted, y=y,
                      design=design, experiment_of_row=np.array(data.experiments)[data.group],
                      sample_index=data.rows)

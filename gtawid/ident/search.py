@@ -23,13 +23,10 @@ More channels recurse: the window of the first channel is partialled out in turn
 remaining channels are searched on the Schur complement. Intercepts are removed exactly by
 centring (one per experiment for pooled ``joint`` offsets) before the Gram matrix is formed.
 
-Criteria on the RSS table (``n`` scored samples, ``p`` estimated parameters)::
-
-    aic = n ln(RSS/n) + 2 p          bic = n ln(RSS/n) + p ln(n)
-
-and ``ftest``, the classical order test (the paper's, ref. 25) run as a procedure on the
-table (from single lags, growing with a look-ahead, Bonferroni-corrected), see
-:func:`ftest_select`. The recovery benchmark (:mod:`gtawid.studies.recovery`) measures them.
+This module owns the grid (:class:`Grid`), the RSS kernel (:func:`rss_table`), the
+search of one output (:func:`search_output`) and its result (:class:`SearchResult`). The
+criteria that choose from the RSS table (aic, bic, the F-test procedure) are
+:mod:`gtawid.ident.criteria`.
 """
 
 from __future__ import annotations
@@ -44,17 +41,24 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-from gtawid.errors import GtawidWarning, SearchError
-from gtawid.ident.fit import OFFSETS, target
 from gtawid.core.regressors import LaggedData
+from gtawid.core.validate import check_int
+from gtawid.errors import GtawidWarning, SearchError
+from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, f_test,
+                                   flat_structure, ftest_select, information_criterion,
+                                   n_params_table)
+from gtawid.ident.fit import OFFSETS, target
+
+# the criteria lived here before ident.criteria; their names still import from here
+__all__ = ["CRITERIA", "DEFAULT_CRITERION", "Grid", "SearchResult", "check_data", "centred",
+           "choose", "f_test", "ftest_select", "information_criterion", "n_offsets",
+           "rss_table", "search_output"]
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
 
 log = logging.getLogger("gtawid")
 
-CRITERIA = ("bic", "aic", "ftest")
-DEFAULT_CRITERION = "bic"
 
 
 @dataclass(frozen=True)
@@ -73,12 +77,12 @@ class Grid:
     max_order: int = 15
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_delay, bool) or int(self.max_delay) != self.max_delay \
-                or self.max_delay < 0:
-            raise SearchError(f"max_delay must be an int >= 0, got {self.max_delay}")
-        if isinstance(self.max_order, bool) or int(self.max_order) != self.max_order \
-                or self.max_order < 1:
-            raise SearchError(f"max_order must be an int >= 1, got {self.max_order}")
+        object.__setattr__(self, "max_delay",
+                           check_int(self.max_delay, "max_delay", 0, whole=True,
+                                     error=SearchError))
+        object.__setattr__(self, "max_order",
+                           check_int(self.max_order, "max_order", 1, whole=True,
+                                     error=SearchError))
 
     @property
     def max_lag(self) -> int:
@@ -310,8 +314,9 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
     norms = np.sqrt(np.sum(a ** 2, axis=0))
-    if norms[-1] == 0:
-        return np.zeros((grid.max_delay + 1, grid.max_order) * len(data.inputs))
+    if norms[-1] == 0:          # every structure fits exactly: the criteria would be -inf
+        raise SearchError(f"output {data.output!r} is constant over the scored samples "
+                          f"(after the offsets); there is no dynamics to identify")
     a = a / np.where(norms > 0, norms, 1.0)
     G = a.T @ a
     table = _table_from_gram(G, len(data.inputs), grid) * norms[-1] ** 2
@@ -330,72 +335,6 @@ def _trim(data: LaggedData, max_lag: int) -> LaggedData:
                       max_lag, data.measured)
 
 
-# ----------------------------------------------------------------------------- criteria
-
-def n_params_table(grid: Grid, n_inputs: int, n_off: int) -> np.ndarray:
-    """Estimated parameters of every structure, broadcastable to the RSS table."""
-    orders = np.arange(1, grid.max_order + 1)
-    p = np.full((1, 1) * n_inputs, float(n_off))
-    for c in range(n_inputs):
-        shape = [1, 1] * n_inputs
-        shape[2 * c + 1] = grid.max_order
-        p = p + orders.reshape(shape)
-    return p
-
-
-def information_criterion(rss: np.ndarray, p: np.ndarray, n: int, kind: str) -> np.ndarray:
-    """``n ln(RSS/n) + penalty * p`` with penalty 2 (aic) or ln(n) (bic)."""
-    penalty = {"aic": 2.0, "bic": float(np.log(n))}[kind]
-    return n * np.log(rss / n) + penalty * p
-
-
-def f_test(rss_small: float, rss_large: float, p_small: int, p_large: int,
-           n: int) -> tuple[float, float]:
-    """The classical order test of a model nested in a larger one.
-
-    ``F = ((V1 - V2) / V2) * ((n - p2) / (p2 - p1))`` against F(p2 - p1, n - p2), with
-    V the residual sums of squares (the paper's ref. 25; statsmodels ``compare_f_test``).
-
-    Returns
-    -------
-    (float, float)
-        The F statistic and its p-value.
-    """
-    df1, df2 = p_large - p_small, n - p_large
-    if df1 <= 0 or df2 <= 0:
-        raise ValueError(f"not a nested pair: p {p_small} -> {p_large} with n {n}")
-    from scipy import special      # here, not at import: only the ftest criterion needs it
-
-    f = ((rss_small - rss_large) / rss_large) * (df2 / df1)
-    return float(f), float(special.fdtrc(df1, df2, f))     # = scipy.stats.f.sf
-
-
-LOOK_AHEAD = 4
-"""Lags an F-test growth may add at once (bridges up to three near-zero coefficients)."""
-
-
-def _moves(s: tuple[int, ...], grid: Grid, grow: bool, look_ahead: int = 1
-           ) -> list[tuple[int, ...]]:
-    """Structures ``k = 1..look_ahead`` lags longer (grow) or one lag shorter at either
-    edge of one channel.
-
-    A structure is a flat tuple ``(d1, M1, d2, M2, ...)`` (M as the order, >= 1).
-    """
-    out = []
-    for c in range(len(s) // 2):
-        d, m = s[2 * c], s[2 * c + 1]
-        if grow:
-            cands = [c2 for k in range(1, look_ahead + 1) for c2 in ((d, m + k), (d - k, m + k))]
-        else:
-            cands = [(d, m - 1), (d + 1, m - 1)]
-        for nd, nm in cands:
-            if 0 <= nd <= grid.max_delay and 1 <= nm <= grid.max_order:
-                t = list(s)
-                t[2 * c], t[2 * c + 1] = nd, nm
-                out.append(tuple(t))
-    return out
-
-
 def smallest(values: np.ndarray, k: int) -> np.ndarray:
     """Indices of the ``k`` smallest values, ranked: ``np.argsort(values, kind="stable")[:k]``
     (ties in index order, NaN last) without sorting the whole table.
@@ -410,83 +349,6 @@ def smallest(values: np.ndarray, k: int) -> np.ndarray:
         return np.argsort(values, kind="stable")[:k]
     pick = np.flatnonzero(values <= cut)               # the k smallest and their ties
     return pick[np.argsort(values[pick], kind="stable")][:k]
-
-
-def _flat(ix: tuple) -> tuple[int, ...]:
-    """A table index ``(d1, M1-1, ...)`` as a flat structure ``(d1, M1, ...)``."""
-    return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
-
-
-def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
-                 start: tuple[int, ...] | None = None, look_ahead: int = LOOK_AHEAD,
-                 bonferroni: bool = True) -> tuple[tuple[int, ...], list[dict]]:
-    """The F-test structure procedure on an RSS table (the classical order test).
-
-    Every decision is an F-test of a model against one nested in it (:func:`f_test`),
-    the way the paper's ref. 25 increases an order while the increase is significant:
-
-    1. Start from one lag per channel: the pair of single lags (M = 1 each) with the
-       smallest RSS (``start`` overrides).
-    2. Grow. A window ``d+1 .. d+M`` grows at its right edge (``d, M+k``) or its left edge
-       (``d-k, M+k``) by ``k`` lags. For ``k = 1, 2, .. look_ahead`` in turn: of all
-       growths by ``k`` lags of all channels, take the most significant; accept it when
-       its p-value is below ``alpha`` / (number of those growths) (Bonferroni: the best of
-       several tests is not tested at ``alpha``) and go on from it; else try ``k + 1``.
-       A one-lag-at-a-time test stops at the first near-zero coefficient inside an effect
-       interval (the paper's b11 rows have several); the look-ahead steps over up to
-       ``look_ahead - 1`` of them, while the smallest significant ``k`` adds no more lags
-       than needed.
-    3. Otherwise shrink: of all one-lag shrinks at either edge, take the least significant
-       removed lag; accept when its p-value is at least ``alpha``.
-    4. Otherwise stop. A structure is never visited twice.
-
-    ``look_ahead=1, bonferroni=False`` is the naive rule (one lag at a time at ``alpha``),
-    kept for the recovery benchmark's comparison.
-
-    Returns
-    -------
-    (tuple, list of dict)
-        The chosen flat structure ``(d1, M1, d2, M2, ...)`` and the accepted moves, each
-        ``{"from", "to", "move", "p_value", "tests"}``.
-    """
-    pt = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
-    def at(s):
-        ix = tuple(v - 1 if i % 2 else v for i, v in enumerate(s))
-        return float(rss[ix]), int(pt[ix])
-    if start is None:
-        singles = rss[(slice(None), 0) * (rss.ndim // 2)]
-        ix = np.unravel_index(int(np.argmin(singles)), singles.shape)
-        start = tuple(v for d in ix for v in (int(d), 1))
-    cur, seen, log_ = tuple(start), {tuple(start)}, []
-    while True:
-        r0, p0 = at(cur)
-        move = None
-        for k in range(1, look_ahead + 1):          # the fewest lags that are significant
-            tests = []
-            for g in _moves(cur, grid, True, k):
-                r1, p1 = at(g)
-                if g not in seen and p1 - p0 == k and n - p1 > 0:
-                    tests.append((f_test(r0, r1, p0, p1, n)[1], g))
-            if tests:
-                pv, g = min(tests)
-                if pv < (alpha / len(tests) if bonferroni else alpha):
-                    move = {"move": "grow", "to": g, "p_value": pv, "tests": len(tests)}
-                    break
-        if move is None:
-            tests = []
-            for s in _moves(cur, grid, False):
-                if s not in seen:
-                    r1, p1 = at(s)
-                    tests.append((f_test(r1, r0, p1, p0, n)[1], s))
-            if tests:
-                pv, s = max(tests)
-                if pv >= alpha:
-                    move = {"move": "shrink", "to": s, "p_value": pv, "tests": len(tests)}
-        if move is None:
-            return cur, log_
-        log_.append({"from": cur, **move})
-        cur = move["to"]
-        seen.add(cur)
 
 
 # ----------------------------------------------------------------------------- results
@@ -534,14 +396,14 @@ class SearchResult:
     def n_structures(self) -> int:
         return int(self.rss.size)
 
-    def params(self) -> np.ndarray:
-        """Estimated parameters of every structure (same shape as ``rss``)."""
+    def n_params(self) -> np.ndarray:
+        """The number of estimated parameters of every structure (same shape as ``rss``)."""
         return np.broadcast_to(n_params_table(self.grid, len(self.inputs), self.n_offsets),
                                self.rss.shape)
 
     def criterion_values(self, kind: str) -> np.ndarray:
         """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
-        return information_criterion(self.rss, self.params(), self.n_samples, kind)
+        return information_criterion(self.rss, self.n_params(), self.n_samples, kind)
 
     def top(self, k: int = 10, kind: str | None = None) -> pd.DataFrame:
         """The ``k`` best structures by ``kind`` (default: bic for ftest), ranked.
@@ -559,10 +421,10 @@ class SearchResult:
         order = smallest(self.criterion_values(kind).ravel(), k)
         chosen = tuple(v for i in self.inputs for v in self.structure[i])
         rows = []
-        p, r = self.params().ravel()[order], self.rss.ravel()[order]
+        p, r = self.n_params().ravel()[order], self.rss.ravel()[order]
         aic, bic = (information_criterion(r, p, self.n_samples, c) for c in ("aic", "bic"))
         for rank, j in enumerate(range(order.size), 1):
-            s = _flat(np.unravel_index(order[j], self.rss.shape))
+            s = flat_structure(np.unravel_index(order[j], self.rss.shape))
             row = {"rank": rank}
             for c, name in enumerate(self.inputs):
                 row[f"d_{name}"], row[f"M_{name}"] = s[2 * c], s[2 * c + 1]
@@ -576,25 +438,11 @@ class SearchResult:
         return {"output": self.output, "criterion": self.criterion, "alpha": self.alpha,
                 "n_samples": self.n_samples, "n_structures": self.n_structures,
                 "max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "structure": {i: {"delay": d, "order": m}
+                "max_lag": self.grid.max_lag, "structure": {i: {"delay": d, "order": m}
                               for i, (d, m) in self.structure.items()},
                 "top": self.top_rows(k),
                 "tests": [{**t, "from": list(t["from"]), "to": list(t["to"])}
                           for t in self.tests]}
-
-
-def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
-           alpha: float = 0.05) -> tuple[tuple[int, ...], list[dict]]:
-    """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table."""
-    if criterion not in CRITERIA:
-        raise SearchError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    if not 0 < alpha < 1:
-        raise SearchError(f"alpha must be in (0, 1), got {alpha}")
-    if criterion == "ftest":
-        return ftest_select(rss, grid, n, n_off, alpha)
-    pt = n_params_table(grid, rss.ndim // 2, n_off)
-    vals = information_criterion(rss, np.broadcast_to(pt, rss.shape), n, criterion)
-    return _flat(np.unravel_index(int(np.argmin(vals)), rss.shape)), []
 
 
 def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,

@@ -2,7 +2,8 @@
 
 The CSV format: one experiment per file, the file stem names it. The first non-blank line
 is a header; every further non-blank line is one sample, with as many fields as the header.
-Cells are stripped of spaces; the file is UTF-8 text (a byte-order mark is allowed).
+Cells are stripped of spaces and parsed by :func:`pandas.to_numeric` (decimal numbers in
+ASCII; ``nan`` is a missing value); the file is UTF-8 text (a byte-order mark is allowed).
 
 Columns (:data:`CSV_COLUMNS`, in the order :func:`export_csv` writes them)::
 
@@ -32,8 +33,6 @@ experiment, lossless), :func:`load_csvs` (many files into a store, all or nothin
 from __future__ import annotations
 
 import csv
-import math
-import numbers
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
+from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable
 from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
@@ -104,21 +104,31 @@ def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
 
 def _parse_column(p: Path, rows: list[tuple[int, list[str]]], pos: int, label: str,
                   may_miss: bool) -> np.ndarray:
-    """One column as floats; an empty or NaN cell is NaN when ``may_miss`` else an error."""
-    out = np.empty(len(rows))
-    for k, (line, row) in enumerate(rows):
-        cell = row[pos]
-        try:
-            x = float(cell) if cell else math.nan
-        except ValueError:
+    """One column as floats (:func:`pandas.to_numeric`); an empty or NaN cell is NaN when
+    ``may_miss``, else an error naming the file line."""
+    import pandas as pd
+
+    cells = pd.Series([row[pos] for _, row in rows], dtype=object)
+    x = pd.to_numeric(cells.replace("", np.nan), errors="coerce").to_numpy(dtype=float)
+    nan_token = cells.str.lower().isin(("nan", "+nan", "-nan")).to_numpy()
+    bad = np.isnan(x) & (cells != "").to_numpy() & ~nan_token   # did not parse
+    if not may_miss:
+        bad |= ~np.isfinite(x)
+    else:
+        bad |= np.isinf(x)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        line, cell = rows[k][0], cells.iloc[k]
+        if not np.isnan(x[k]) or nan_token[k]:
+            what = f"{cell!r} is not a finite number"
+        elif cell == "":
+            what = "empty"
+        else:
             raise DataFileError(f"{p} line {line}: column {label!r}: {cell!r} is not a "
-                                f"number") from None
-        if not math.isfinite(x) and not (may_miss and math.isnan(x)):
-            what = "empty" if not cell else f"{cell!r} is not a finite number"
-            raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
-                                + ("" if may_miss else " (time and inputs are required)"))
-        out[k] = x
-    return out
+                                "number")
+        raise DataFileError(f"{p} line {line}: column {label!r}: {what}"
+                            + ("" if may_miss else " (time and inputs are required)"))
+    return x
 
 
 def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
@@ -147,19 +157,12 @@ def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
                           locate=lambda k: f"{p} line {lines[k]}")
 
 
-def _real(x: Any) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
-    if period is not None and not (_real(period) and period > 0):
-        raise DataFileError(f"period must be a number > 0 (s) or None, got {period!r}")
-    if not (_real(tolerance) and 0 <= tolerance <= 0.5):
-        raise DataFileError(f"tolerance must be a number from 0 to 0.5 (relative to the "
-                            f"sampling period), got {tolerance!r}")
-    if not isinstance(min_samples, numbers.Integral) or isinstance(min_samples, bool) \
-            or min_samples < 2:
-        raise DataFileError(f"min_samples must be an int >= 2, got {min_samples!r}")
+    if period is not None:
+        check_real(period, "period", 0, low_open=True, unit="s", error=DataFileError)
+    check_real(tolerance, "tolerance", 0, 0.5, unit="relative to the sampling period",
+               error=DataFileError)
+    check_int(min_samples, "min_samples", 2, error=DataFileError)
 
 
 def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = None,

@@ -9,7 +9,7 @@ import numpy as np
 
 from gtawid.io.files import atomic_output
 from gtawid.io.physics_params import PhysicsParams
-from gtawid.sim.excitation import check_plot_path
+from gtawid.report.plots import check_plot_path
 from gtawid.sim.physics import OUTPUTS_PHYSICS, pool_outline, step_change
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from gtawid.errors import AnalysisError
 from gtawid.io.files import check_writable, write_text
-from gtawid.core.model import MAModel, ModelSet, OutputModel
+from gtawid.core.model import GENERAL, MAModel, ModelSet, OutputModel
 from gtawid.io.paper import Paper
 from gtawid.report.tables import format_value, render
 
@@ -26,8 +26,6 @@ if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
 
 SYMBOLS = {"depression": "h", "width": "b", "current": "i", "arc_length": "l"}
 """The paper's one-letter names of the outputs and inputs."""
-
-GENERAL = "general"
 
 
 def table2_frame(models: ModelSet, paper: Paper, output: str) -> pd.DataFrame:

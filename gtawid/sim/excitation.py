@@ -10,10 +10,10 @@ kinds of sequence are offered:
     from ``h .. MAX_HOLD_FACTOR * h`` samples (``h`` = ``min_hold`` rounded up to whole
     samples) and every step goes to a different level.
 ``prbs``
-    A maximum-length binary sequence (m-sequence) of a linear feedback shift register
-    with a primitive polynomial from :data:`PRIMITIVE_POLYNOMIALS`, one bit lasting ``h``
-    samples. Current uses the polynomial, arc length its reciprocal (also primitive: the
-    time-reversed m-sequence), each from a random non-zero initial state.
+    A maximum-length binary sequence (m-sequence, :func:`scipy.signal.max_len_seq`) of
+    the shortest register that covers the record, one bit lasting ``h`` samples.
+    Current uses the sequence, arc length its time reverse (the m-sequence of the
+    reciprocal polynomial), each from a random non-zero initial register state.
 ``gbn``
     Tulleken's (1990) generalized binary noise: at every sample the signal switches with
     probability ``p_sw = period / min_hold``, so holds are geometric with mean
@@ -33,32 +33,32 @@ power above the process bandwidth. The lower ratio is read from the limits objec
 
 Uncorrelated inputs: the normalized sample cross-correlation of the two sequences (of
 their deviations from their means) is computed at lags ``-max_lag .. max_lag``; draws are
-repeated deterministically (random streams ``[seed, draw]``) until its largest magnitude
+repeated deterministically (draw ``d`` from the stream
+:func:`gtawid.core.seeds.excitation_stream` ``(seed, d)``) until its largest magnitude
 is at most ``max_xcorr``.
 
-Persistent excitation: :func:`persistence_order` gives the largest order ``n`` for which
-the regressors ``u(k-1) .. u(k-n)`` (of one input, or of both together) are linearly
-independent over the record, i.e. for which an FIR model of ``n`` taps per input and an
-intercept can be estimated (Soderstrom & Stoica 1989, Section 5.4, with sample moments).
+The cross-correlation and persistence-of-excitation checks are
+:mod:`gtawid.sim.persistence`; the Fig. 5 plot is :func:`gtawid.report.plots.plot_excitation`.
+This module owns the spec (:class:`ExcitationSpec`), the generators and the design
+(:func:`design_excitation`, :class:`Excitation`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, UNITS
+from gtawid.core.experiment import Experiment
+from gtawid.core.seeds import excitation_stream
+from gtawid.core.validate import check_choice, check_int, check_real, invalid, is_real
 from gtawid.errors import GtawidError
-from gtawid.io.files import atomic_output
-from gtawid.io.store import UNITS, Experiment
+from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
@@ -75,39 +75,19 @@ has no ``t95_ratio``: the default hold is this many sampling periods."""
 MAX_HOLD_FACTOR: int = 3
 """Multilevel holds are drawn uniformly from ``h .. MAX_HOLD_FACTOR * h`` samples."""
 
+PRBS_DEGREES: range = range(2, 17)
+"""Register lengths ``n`` of the PRBS (period ``2^n - 1``); the longest repeats beyond
+``2^16 - 1`` bits."""
+
 PE_MAX_ORDER: int = 50
 """Persistence orders are checked up to ``min(samples // 4, PE_MAX_ORDER)``: beyond the
 longest lag span of the paper's models (``d + M`` up to 30) and cheap to check."""
-
-PE_TOL: float = 1e-10
-"""Relative rank tolerance of :func:`persistence_order`: eigenvalues of the sample
-covariance matrix at most ``PE_TOL`` times the largest count as zero (singular values of
-the regressor matrix below ``1e-5`` of the largest; inputs scaled to unit RMS first)."""
-
-PRIMITIVE_POLYNOMIALS: dict[int, tuple[int, ...]] = {
-    2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
-    9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
-    14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4),
-}
-"""Primitive polynomials over GF(2) by degree ``n``, as the exponents of their non-zero
-terms other than 1: ``(5, 3)`` is ``x^5 + x^3 + 1``. Each gives an m-sequence of period
-``2^n - 1`` (checked in the tests by running the register)."""
-
 
 class Limits(Protocol):
     """What :func:`design_excitation` needs: a :class:`gtawid.io.paper.Paper` or look-alike."""
 
     operating_point: Mapping[str, float]
     permitted_range: Mapping[str, tuple[float, float]]
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def _is_real(x: Any) -> bool:
-    return (isinstance(x, (int, float, np.integer, np.floating))
-            and not isinstance(x, (bool, np.bool_)) and math.isfinite(x))
 
 
 @dataclass(frozen=True)
@@ -153,32 +133,21 @@ class ExcitationSpec:
     max_draws: int = 1000
 
     def __post_init__(self) -> None:
-        def bad(name: str, expected: str) -> GtawidError:
-            return GtawidError(f"{name} must be {expected}, got {getattr(self, name)!r}")
-
-        if self.kind not in KINDS:
-            raise bad("kind", "one of " + ", ".join(KINDS))
-        if not _is_int(self.samples) or self.samples < 20:
-            raise bad("samples", "an int >= 20")
-        if not _is_real(self.period) or self.period <= 0:
-            raise bad("period", "a finite number > 0 (s)")
+        check_choice(self.kind, "kind", KINDS)
+        check_int(self.samples, "samples", 20)
+        check_real(self.period, "period", 0, low_open=True, unit="s")
         record = self.samples * self.period
-        if self.min_hold is not None and (not _is_real(self.min_hold) or self.min_hold <= 0
+        if self.min_hold is not None and (not is_real(self.min_hold) or self.min_hold <= 0
                                           or self.min_hold > record / 4):
-            raise bad("min_hold", f"None or a number > 0 and <= samples*period/4 = "
-                                  f"{record / 4:g} s (at least four holds per record)")
-        if not _is_int(self.levels) or self.levels < 2:
-            raise bad("levels", "an int >= 2")
-        if not _is_real(self.amplitude) or not 0 < self.amplitude <= 1:
-            raise bad("amplitude", "a number with 0 < amplitude <= 1")
-        if not _is_int(self.seed) or self.seed < 0:
-            raise bad("seed", "an int >= 0")
-        if not _is_real(self.max_xcorr) or not 0 < self.max_xcorr <= 1:
-            raise bad("max_xcorr", "a number with 0 < max_xcorr <= 1")
-        if not _is_int(self.max_lag) or not 0 <= self.max_lag <= self.samples // 2:
-            raise bad("max_lag", f"an int in 0..samples//2 = 0..{self.samples // 2}")
-        if not _is_int(self.max_draws) or self.max_draws < 1:
-            raise bad("max_draws", "an int >= 1")
+            raise invalid("min_hold", f"None or a number > 0 and <= samples*period/4 = "
+                                      f"{record / 4:g} s (at least four holds per record)",
+                          self.min_hold)
+        check_int(self.levels, "levels", 2)
+        check_real(self.amplitude, "amplitude", 0, 1, low_open=True)
+        check_int(self.seed, "seed", 0)
+        check_real(self.max_xcorr, "max_xcorr", 0, 1, low_open=True)
+        check_int(self.max_lag, "max_lag", 0, self.samples // 2)
+        check_int(self.max_draws, "max_draws", 1)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-able dict."""
@@ -196,178 +165,7 @@ class ExcitationSpec:
         return cls(**d)
 
 
-# --------------------------------------------------------------------------- analysis
-
-
-def cross_correlation(x: np.ndarray, y: np.ndarray, max_lag: int
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Normalized sample cross-correlation ``r(k) = corr(x(t+k), y(t))``.
-
-    ``r(k) = sum_t (x(t+k) - mx)(y(t) - my) / (n sx sy)`` with the means ``mx, my`` and
-    the standard deviations ``sx, sy`` (divisor n) of the whole records, so
-    ``|r(k)| <= 1`` (the convention of ``statsmodels.tsa.stattools.ccf`` with
-    ``adjusted=False``, extended to negative lags).
-
-    Parameters
-    ----------
-    x, y : ndarray, shape (n,)
-        Two signals of equal length.
-    max_lag : int
-        Lags ``-max_lag .. max_lag`` (samples) are returned.
-
-    Returns
-    -------
-    lags : ndarray of int, shape (2 max_lag + 1,)
-    r : ndarray, shape (2 max_lag + 1,)
-        NaN everywhere when ``x`` or ``y`` is constant.
-
-    Examples
-    --------
-    >>> lags, r = cross_correlation(np.array([0, 0, 1, 0.]), np.array([1, 0, 0, 0.]), 2)
-    >>> int(lags[np.argmax(r)])
-    2
-    """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    n = x.shape[0]
-    lags = np.arange(-max_lag, max_lag + 1)
-    xd, yd = x - x.mean(), y - y.mean()
-    scale = n * x.std() * y.std()
-    if scale == 0:
-        return lags, np.full(lags.shape, np.nan)
-    full = np.correlate(xd, yd, "full")  # full[i] is the sum at lag i - (n - 1)
-    return lags, np.clip(full[lags + n - 1] / scale, -1.0, 1.0)  # rounding past 1
-
-
-def _lagged(u: np.ndarray, order: int) -> np.ndarray:
-    """Rows ``[u_c(k-1..k-order) for each input c]`` for ``k = order .. n-1``."""
-    return np.hstack([sliding_window_view(row[:-1], order) for row in u])
-
-
-def persistence_order(u: np.ndarray, max_order: int | None = None, *,
-                      centered: bool = True, tol: float = PE_TOL) -> int:
-    """Order up to which a signal (or several jointly) is persistently exciting.
-
-    ``u`` is PE of order ``n`` here when the sample second-moment matrix of the regressor
-    ``phi(k) = [u_c(k-1), .., u_c(k-n) for every input c]`` over ``k = n .. N-1`` has
-    full rank: with ``centered=True`` its covariance (the regressors of a model with an
-    intercept), with ``centered=False`` the raw moments (Soderstrom & Stoica's
-    definition). The rank counts eigenvalues of that matrix above ``tol`` times the
-    largest, each input scaled to unit RMS first; an input whose RMS is below ``1e-12``
-    of its largest magnitude counts as zero. Full rank at ``n`` implies it at ``n - 1``, so the
-    order is found by bisection.
-
-    Hand-checkable cases: a non-zero constant has order 1 uncentered and 0 centered; a
-    sum of ``m`` sinusoids of distinct frequencies has order ``2m``; an m-sequence of
-    period ``N`` repeated has order ``N`` uncentered and ``N - 1`` centered.
-
-    Parameters
-    ----------
-    u : ndarray, shape (N,) or (n_inputs, N)
-        One signal, or several judged jointly.
-    max_order : int, optional
-        Largest order checked (default and cap: the largest order with more sample rows
-        than regressors). A result equal to it means "at least".
-    centered : bool
-        Remove the means (default) or not.
-    tol : float
-        Relative eigenvalue tolerance (default :data:`PE_TOL`).
-
-    Returns
-    -------
-    int
-        The order, 0 when even ``n = 1`` is rank deficient (e.g. a constant, centered).
-
-    Examples
-    --------
-    >>> persistence_order(np.sin(0.3 * np.arange(100)), centered=False)
-    2
-    """
-    u = np.atleast_2d(np.asarray(u, dtype=float))
-    m, n = u.shape
-    cap = (n - 1) // (m + 1)  # rows n - order must exceed the m * order (+1) regressors
-    max_order = cap if max_order is None else min(int(max_order), cap)
-    size = np.max(np.abs(u), axis=1)
-    if centered:
-        u = u - u.mean(axis=1, keepdims=True)
-    rms = np.sqrt(np.mean(u * u, axis=1))
-    if max_order < 1 or np.any(rms <= 1e-12 * size) or np.any(size == 0):
-        return 0
-    u = u / rms[:, None]
-
-    def full_rank(order: int) -> bool:
-        x = _lagged(u, order)
-        if centered:
-            x = x - x.mean(axis=0)
-        w = np.linalg.eigvalsh(x.T @ x / x.shape[0])  # ascending
-        return bool(w[0] > tol * w[-1])
-
-    if not full_rank(1):
-        return 0
-    lo, hi = 1, max_order  # full_rank(lo) holds; find the largest such order
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        lo, hi = (mid, hi) if full_rank(mid) else (lo, mid - 1)
-    return lo
-
-
-def run_lengths(u: np.ndarray) -> np.ndarray:
-    """Lengths in samples of the runs of equal values of ``u`` (the holds), in order.
-
-    Examples
-    --------
-    >>> run_lengths(np.array([1, 1, 2, 2, 2, 1.])).tolist()
-    [2, 3, 1]
-    """
-    u = np.asarray(u)
-    edges = np.flatnonzero(np.diff(u) != 0) + 1
-    return np.diff(np.concatenate([[0], edges, [u.shape[0]]]))
-
-
 # ------------------------------------------------------------------------- generators
-
-
-def lfsr_bits(taps: tuple[int, ...], state: int, count: int) -> np.ndarray:
-    """Output bits of a Fibonacci linear feedback shift register.
-
-    Parameters
-    ----------
-    taps : tuple of int
-        Exponents of the feedback polynomial without the 1 (``(5, 3)``: ``x^5+x^3+1``);
-        the first is the register length ``n``.
-    state : int
-        Initial register content, ``1 .. 2^n - 1``.
-    count : int
-        Number of bits.
-
-    Returns
-    -------
-    ndarray of uint8, shape (count,)
-        With a primitive polynomial, periodic with period ``2^n - 1``.
-
-    Examples
-    --------
-    >>> lfsr_bits((3, 2), 1, 8).tolist()
-    [1, 0, 0, 1, 0, 1, 1, 1]
-    """
-    n = taps[0]
-    if not 1 <= state < 2 ** n:
-        raise GtawidError(f"state must be in 1..{2 ** n - 1}, got {state}")
-    shifts = [n - t for t in taps]
-    out = np.empty(count, dtype=np.uint8)
-    for k in range(count):
-        out[k] = state & 1
-        fb = 0
-        for s in shifts:
-            fb ^= state >> s
-        state = (state >> 1) | ((fb & 1) << (n - 1))
-    return out
-
-
-def reciprocal(taps: tuple[int, ...]) -> tuple[int, ...]:
-    """Exponents of the reciprocal polynomial ``x^n p(1/x)`` (primitive if ``p`` is)."""
-    n = taps[0]
-    return (n,) + tuple(sorted((n - t for t in taps[1:]), reverse=True))
 
 
 def _multilevel(rng: np.random.Generator, n: int, hold: int, values: np.ndarray
@@ -382,9 +180,31 @@ def _multilevel(rng: np.random.Generator, n: int, hold: int, values: np.ndarray
     return out
 
 
+def prbs_bits(degree: int, state: int, count: int, reverse: bool = False) -> np.ndarray:
+    """``count`` bits of the m-sequence of register length ``degree``, repeated.
+
+    The m-sequence is :func:`scipy.signal.max_len_seq` with its default primitive
+    polynomial, started from the register content ``state`` (``1 .. 2^degree - 1``, bit
+    ``i`` the register's cell ``i``); ``reverse`` runs one period backwards, which is the
+    m-sequence of the reciprocal polynomial (also primitive).
+
+    Examples
+    --------
+    >>> prbs_bits(3, 1, 8).tolist()
+    [1, 0, 0, 1, 1, 1, 0, 1]
+    """
+    from scipy.signal import max_len_seq
+
+    if not 1 <= state < 2 ** degree:
+        raise GtawidError(f"state must be in 1..{2 ** degree - 1}, got {state}")
+    cells = np.array([(state >> i) & 1 for i in range(degree)], dtype=np.int8)
+    period = max_len_seq(degree, state=cells)[0]
+    return np.resize(period[::-1] if reverse else period, count).astype(np.uint8)
+
+
 def _prbs(rng: np.random.Generator, n: int, hold: int, values: np.ndarray,
-          taps: tuple[int, ...]) -> np.ndarray:
-    bits = lfsr_bits(taps, int(rng.integers(1, 2 ** taps[0])), -(-n // hold))
+          degree: int, reverse: bool) -> np.ndarray:
+    bits = prbs_bits(degree, int(rng.integers(1, 2 ** degree)), -(-n // hold), reverse)
     return np.repeat(values[bits], hold)[:n]
 
 
@@ -395,10 +215,9 @@ def _gbn(rng: np.random.Generator, n: int, p_switch: float, values: np.ndarray
 
 
 def prbs_degree(bits: int) -> int:
-    """Smallest register length of the table whose period ``2^n - 1`` covers ``bits``
-    (the largest of the table when none does: the sequence then repeats)."""
-    return next((d for d in sorted(PRIMITIVE_POLYNOMIALS) if 2 ** d - 1 >= bits),
-                max(PRIMITIVE_POLYNOMIALS))
+    """Smallest register length of :data:`PRBS_DEGREES` whose period ``2^n - 1`` covers
+    ``bits`` (the largest when none does: the sequence then repeats)."""
+    return next((d for d in PRBS_DEGREES if 2 ** d - 1 >= bits), max(PRBS_DEGREES))
 
 
 # ------------------------------------------------------------------------------ design
@@ -556,10 +375,10 @@ def _limits(obj: Any) -> tuple[dict[str, float], dict[str, tuple[float, float]]]
     op, ranges = {}, {}
     for name in INPUTS:
         x, r = op_in.get(name), rng_in.get(name)
-        if not _is_real(x):
+        if not is_real(x):
             raise GtawidError(f"operating_point[{name!r}] must be a finite number, got {x!r}")
         if (not isinstance(r, (tuple, list)) or len(r) != 2
-                or not all(_is_real(v) for v in r) or not r[0] < r[1]):
+                or not all(is_real(v) for v in r) or not r[0] < r[1]):
             raise GtawidError(f"permitted_range[{name!r}] must be (low, high) with "
                               f"low < high, got {r!r}")
         if not r[0] <= x <= r[1]:
@@ -620,16 +439,15 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         span = np.array([x - a * (x - lo), x + a * (hi - x)])
         count = spec.levels if spec.kind == "multilevel" else 2
         values.append(np.clip(np.linspace(span[0], span[1], count), lo, hi))
-    taps = PRIMITIVE_POLYNOMIALS[prbs_degree(-(-spec.samples // hold))]
+    degree = prbs_degree(-(-spec.samples // hold))
     generators = {
         "multilevel": lambda g, v, i: _multilevel(g, spec.samples, hold, v),
-        "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v,
-                                      taps if i == 0 else reciprocal(taps)),
+        "prbs": lambda g, v, i: _prbs(g, spec.samples, hold, v, degree, reverse=i > 0),
         "gbn": lambda g, v, i: _gbn(g, spec.samples, spec.period / min_hold, v),
     }
     best = math.inf
     for draw in range(spec.max_draws):
-        gen = np.random.default_rng([spec.seed, draw])
+        gen = excitation_stream(spec.seed, draw)
         inputs = np.array([generators[spec.kind](gen, v, i) for i, v in enumerate(values)])
         lags, r = cross_correlation(inputs[0], inputs[1], spec.max_lag)
         worst = float(np.max(np.abs(r)))
@@ -653,70 +471,3 @@ def design_excitation(spec: ExcitationSpec, paper_or_limits: Limits) -> Excitati
         period=spec.period, spec=spec, xcorr=r, lags=lags, max_abs_xcorr=worst,
         pe_order=pe, draws=draw + 1, min_hold=float(min_hold), hold_samples=hold,
         operating_point=op, permitted_range=ranges, pe_max_order=pe_max)
-
-
-def require_matplotlib() -> None:
-    """Raise :class:`GtawidError` unless matplotlib can be imported (for ``--plot``)."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise GtawidError("--plot needs matplotlib: pip install 'gtawid[plot]'") from None
-
-
-def check_plot_path(path: str | os.PathLike) -> str:
-    """The figure format of ``path`` (its suffix, lower case; ``png`` without one).
-
-    Raises
-    ------
-    GtawidError
-        matplotlib is not installed, or cannot write that format (png, pdf, svg, ...).
-
-    Examples
-    --------
-    >>> check_plot_path("fig5.PDF")
-    'pdf'
-    """
-    require_matplotlib()
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    known = FigureCanvasAgg.get_supported_filetypes()
-    if fmt not in known:
-        raise GtawidError(f"--plot {path}: format {fmt!r} is not one matplotlib can "
-                          f"write; expected one of {', '.join(sorted(known))}")
-    return fmt
-
-
-def plot_excitation(exc: Excitation, path: str | os.PathLike, force: bool = False) -> Path:
-    """Draw the two sequences against time like the paper's Fig. 5 and save the figure.
-
-    Uses matplotlib's Agg canvas (no display, no global backend change); the format
-    follows the file suffix (png, pdf, svg, ...). The permitted range is drawn dashed and
-    the operating point dotted.
-
-    Raises
-    ------
-    GtawidError
-        matplotlib is not installed or cannot write the suffix's format
-        (:func:`check_plot_path`), or ``path`` exists and ``force`` is false.
-    """
-    fmt = check_plot_path(path)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(len(exc.input_names), 1, sharex=True)
-    for ax, name, u in zip(axes, exc.input_names, exc.inputs):
-        ax.step(exc.t, u, where="post", color="k", lw=1.0)
-        for bound in exc.permitted_range.get(name, ()):
-            ax.axhline(bound, color="0.5", ls="--", lw=0.8)
-        if name in exc.operating_point:
-            ax.axhline(exc.operating_point[name], color="0.5", ls=":", lw=0.8)
-        ax.set_ylabel(f"{name.replace('_', ' ')} ({UNITS.get(name, '')})")
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(f"{exc.spec.kind} excitation, seed {exc.spec.seed}, "
-                      f"max |xcorr| {exc.max_abs_xcorr:.2f}")
-    with atomic_output(path, force, mode=None) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=120)
-    return Path(path)

@@ -23,8 +23,10 @@ directions, which the TOML's sensitivities follow: less argon, smaller depressio
 slightly wider bead; less heat lost to the fixture, a larger depression and width. With
 ``seam=False`` (or at the reference) the plant is exactly the stored ``true_model``.
 
-Each experiment's noise comes from ``np.random.default_rng([seed, index])``, ``index`` its
-1-based position in Table 1, so its data do not depend on which others are simulated.
+Each experiment's noise comes from its own branch of the seed tree,
+:func:`gtawid.core.seeds.noise_stream` ``(seed, index)`` with ``index`` its 1-based position
+in Table 1, so its data do not depend on which others are simulated, and never share a
+stream with an excitation draw.
 """
 
 from __future__ import annotations
@@ -33,7 +35,6 @@ import math
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -42,8 +43,9 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import GtawidWarning, PlantError
 from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
-from gtawid.io.logs import read_csv
-from gtawid.io.store import Experiment, read_experiments
+from gtawid.core.experiment import Experiment
+from gtawid.core.seeds import noise_stream
+from gtawid.core.validate import check_choice, check_int
 
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
@@ -181,7 +183,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
     sigma = np.array([m.sigma for m in model.outputs.values()])
     if noise:
         index = list(paper.conditions).index(experiment) + 1
-        rng = np.random.default_rng([seed, index])
+        rng = noise_stream(seed, index)
         y = y + rng.standard_normal(y.shape) * sigma[:, None]
     measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
                                y.shape).copy()
@@ -248,8 +250,7 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
     >>> e.n, e.n_measured, float(e.outputs[0, -1])
     (200, 179, 8.0)
     """
-    if plant not in PLANTS:
-        raise PlantError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    check_choice(plant, "plant", PLANTS, error=PlantError)
     names, u = checked_run(paper, excitation_inputs, seed, experiments, paper.period)
     return [simulate_experiment(paper, k, u, seed=int(seed), plant=plant, seam=bool(seam),
                                 noise=bool(noise)) for k in names]
@@ -267,8 +268,7 @@ def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
     PlantError
         A bad seed, an unknown or repeated name, inputs of the wrong shape or not finite.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise PlantError(f"seed must be an int >= 0, got {seed!r}")
+    seed = check_int(seed, "seed", 0, error=PlantError)
     names = _check_names(paper, experiments)
     if excitation_inputs is None:
         from gtawid.sim.excitation import ExcitationSpec, design_excitation
@@ -278,25 +278,21 @@ def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
     return names, _check_inputs(paper, excitation_inputs)
 
 
-def read_excitation(path: str | Path, paper: Paper) -> np.ndarray:
-    """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
+def excitation_inputs(e: Experiment, paper: Paper, where: str = "excitation"
+                      ) -> np.ndarray:
+    """The inputs (2, n) of an excitation recording, checked for the plant.
 
-    From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
-    by :func:`gtawid.io.logs.read_csv`. Its period must be ``paper.period``.
+    Raises
+    ------
+    PlantError
+        Its period is not ``paper.period`` or its inputs are not :data:`gtawid.INPUTS`
+        (``where`` names the source in the message).
     """
-    p = Path(path)
-    if p.suffix.lower() == ".csv":
-        e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
-    else:
-        found = read_experiments(p, permitted_range=None)  # _check_inputs checks it
-        if not found:
-            raise PlantError(f"{p}: the store holds no experiment to take inputs from")
-        e = next((x for x in found if x.name == "excitation"), found[0])
     if not math.isclose(e.period, paper.period, rel_tol=1e-9):
-        raise PlantError(f"{p}: experiment {e.name!r} is sampled every {e.period:g} s; "
+        raise PlantError(f"{where}: experiment {e.name!r} is sampled every {e.period:g} s; "
                          f"the plant needs the paper's period {paper.period:g} s")
     if tuple(e.input_names) != INPUTS:
-        raise PlantError(f"{p}: experiment {e.name!r} has inputs {list(e.input_names)}, "
+        raise PlantError(f"{where}: experiment {e.name!r} has inputs {list(e.input_names)}, "
                          f"expected {list(INPUTS)}")
     return e.inputs
 

@@ -25,7 +25,8 @@ from gtawid.ident.fit import fit_lagged
 from gtawid.io.paper import Paper
 from gtawid.sim.ma_plant import simulate_experiments
 from gtawid.core.regressors import stack
-from gtawid.ident.search import CRITERIA, Grid, choose, ftest_select, n_offsets, rss_table
+from gtawid.ident.criteria import CRITERIA, choose, ftest_select
+from gtawid.ident.search import Grid, n_offsets, rss_table
 from gtawid.studies.intervals import IntervalTable, output_records
 
 NAIVE_FTEST = "ftest-naive"
