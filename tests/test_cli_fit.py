@@ -221,7 +221,7 @@ def test_a_hold_out_with_no_scored_sample_is_refused_before_the_search(good_stor
                                                                         tmp_path):
     out = tmp_path / "m.json"
     r = gtawid("fit", good_store, "--out", out, "--validate", "0.001", *SMALL)
-    assert failed_cleanly(r, out, "validate 0.001"), r.output     # not a NaN in the JSON
+    assert all(failed_cleanly(r, out, f) for f in ("validate", "0.001")), r.output  # no NaN
     assert "experiment '1'" in r.stderr
 
 

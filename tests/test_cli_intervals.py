@@ -75,7 +75,7 @@ def test_default_names_the_method_shown(case):
     (["--intervals", "nope"], "Invalid value for '--intervals'"),
     (["--intervals", "window-pad", "--pad", "-1", "--store", "STORE"],
      "--pad must be an int >= 0, got -1"),
-    (["--intervals", "average"], "--intervals average needs --store STORE.h5"),
+    (["--intervals", "average"], "--intervals average needs STORE"),
 ])
 def test_bad_interval_input_is_one_line(case, extra, fragment):
     store, models, _ = case
@@ -101,7 +101,7 @@ def test_fit_estimator(case):
 
 
 def test_library_bad_input_names_the_value(case):
-    from gtawid.analysis.rga import run_rga
+    from gtawid.workflows import run_rga
     from gtawid.errors import AnalysisError
 
     store, models, tmp = case

@@ -43,7 +43,7 @@ def simulate(seed: int = 0, sigma: float = 0.3) -> tuple[np.ndarray, np.ndarray]
 
 def lagged(u: np.ndarray, y: np.ndarray, grid: Grid = GRID):
     exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, N), bool),
-                     np.arange(N) * 0.5)
+                     np.arange(N) * 0.5, operating_point={"current": 0.0, "arc_length": 0.0})
     return stack([exp], "depression", grid.max_lag)
 
 

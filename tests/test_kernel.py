@@ -33,7 +33,7 @@ def case():
         y[j:] += b * u[0, :-j]
     y[3:] += -0.6 * u[1, :-3]                                          # arc: delay 2
     exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, N), bool),
-                     np.arange(N) * 0.5)
+                     np.arange(N) * 0.5, operating_point={"current": 0.0, "arc_length": 0.0})
     return u, y, stack([exp], "depression", GRID.max_lag)
 
 

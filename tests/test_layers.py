@@ -76,13 +76,18 @@ def test_analysis_and_sim_open_no_files(path):
     bad = _imports(path) & readers
     assert not bad, f"{path.name} imports {bad}"
     code = _code(path)
-    for call in ("open(", "read_text(", "load_paper(", "read_experiments(", "read_csv("):
+    for call in ("open(", "read_text(", "read_experiments(", "read_csv("):
         assert call not in code, f"{path.name} calls {call}"
+    # the packaged constants (the paper's, the physics plant's) may be the default of a
+    # parameter, read without a path; a file the user names is read by gtawid.io/workflows
+    for loader in ("load_paper(", "load_physics("):
+        assert code.count(loader) == code.count(f"{loader})"), \
+            f"{path.name} calls {loader}PATH)"
 
 
 @pytest.mark.parametrize("room, below", [
     ("core", {"core"}), ("ident", {"core", "ident"}),
-    ("sim", {"core", "sim", "io.paper"}),
+    ("sim", {"core", "sim", "io.paper", "io.physics_params"}),   # packaged constants
     ("analysis", {"core", "ident", "analysis"}),
 ])
 def test_rooms_import_only_from_below(room, below):

@@ -40,14 +40,14 @@ def analyze(models: str, store: str | None, store_alias: str | None, model_name:
       gtawid analyze models.json store.h5 --model all --plot figures --out report.md
       gtawid analyze models.json --format json
     """
-    from gtawid.analysis.dynamics import HORIZONS, analyze as run_analysis
+    from gtawid.workflows import analyze as run_analysis
     from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")
     with library_errors():
         if out is not None:
             check_writable(out, force)
-        report = run_analysis(models, store=store, model=model_name, horizons=HORIZONS)
+        report = run_analysis(models, store=store, model=model_name)
         text = to_json(report.to_dict()) if fmt == "json" else report.markdown()
         figures = [] if plot_dir is None else report.write_figures(plot_dir, force)
     emit(text, out, force)

@@ -79,7 +79,7 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
       gtawid rga --phi "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3" --inputs a,b,c
       gtawid rga models.json store.h5 --intervals window-pad --pad 2
     """
-    from gtawid.analysis.rga import run_rga
+    from gtawid.workflows import run_rga
     from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")

@@ -38,22 +38,22 @@ if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
 PAPER_FORMAT = "gtawid.paper/1"
 
 
-def _default_path() -> Path:
-    """The paper's TOML: package data of an installed wheel, else the checkout's file.
+def data_file(name: str) -> Path:
+    """A TOML of ``experiments/``: package data of an installed wheel, else the checkout's.
 
-    A wheel or sdist carries ``experiments/paper1996.toml`` as ``gtawid/data/paper1996.toml``
-    (``setup.py`` maps it there at build time); an editable install or a plain checkout
-    reads the one source, ``experiments/paper1996.toml``, beside the package.
+    A wheel or sdist carries ``experiments/*.toml`` as ``gtawid/data/*.toml`` (``setup.py``
+    maps it there at build time); an editable install or a plain checkout reads the one
+    source, ``experiments/NAME``, beside the package.
     """
     from importlib.resources import files
 
-    packaged = files("gtawid") / "data" / "paper1996.toml"
+    packaged = files("gtawid") / "data" / name
     if packaged.is_file():
         return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "experiments" / "paper1996.toml"
+    return Path(__file__).resolve().parents[2] / "experiments" / name
 
 
-DEFAULT_PATH = _default_path()
+DEFAULT_PATH = data_file("paper1996.toml")
 """The paper's TOML read by :func:`load_paper` when no path is given."""
 
 

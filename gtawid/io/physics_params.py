@@ -21,10 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from gtawid.errors import DataFileError, PlantError
+from gtawid.io.paper import data_file
 
 PHYSICS_FORMAT = "gtawid.physics/1"
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "physics.toml"
-"""The physics plant's TOML, located relative to the package (as the paper's)."""
+DEFAULT_PATH = data_file("physics.toml")
+"""The physics plant's TOML (package data of a wheel, else the checkout's, as the paper's)."""
 
 PRESSURE_LAWS: tuple[str, ...] = ("exponential", "square")
 
