@@ -256,21 +256,39 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> Non
                       f"parameters leave the largest candidates few residual degrees of "
                       f"freedom and the criteria overfit"
                       + (f"; max_order <= {ok} keeps n >= 2p" if ok else ""), GtawidWarning)
-    x = x.reshape(n, c, data.max_lag)
-    scale = np.sqrt(np.mean(x ** 2, axis=0))                         # (c, L)
-    for j, name in enumerate(data.inputs):
-        if np.min(scale[j]) <= 1e-9 * max(1.0, float(np.max(np.abs(data.lags[:, j])))):
-            raise SearchError(f"input {name!r} does not excite output {data.output!r}: "
+    check_excitation(x.T @ x, n, np.max(np.abs(data.lags), axis=(0, 2)), data.inputs,
+                     data.output)
+
+
+def check_excitation(gram: np.ndarray, n: int, peak: np.ndarray, inputs: tuple[str, ...],
+                     output: str) -> None:
+    """Stop when an input is constant or two inputs are collinear over the scored samples.
+
+    ``gram`` is ``x'x`` of the lag columns with the intercepts partialled out (shape
+    ``(c L, c L)``, input-major), ``n`` the scored samples and ``peak`` the largest
+    ``|u_c|`` of each input over them (A, mm): a pooled model passes the sum of its
+    experiments' Gram matrices.
+
+    Raises
+    ------
+    SearchError
+        Naming the constant input, or the collinear pair and their lags.
+    """
+    c = len(inputs)
+    lag = gram.shape[0] // c
+    scale = np.sqrt(np.maximum(np.diag(gram), 0.0) / n).reshape(c, lag)     # (c, L)
+    for j, name in enumerate(inputs):
+        if np.min(scale[j]) <= 1e-9 * max(1.0, float(peak[j])):
+            raise SearchError(f"input {name!r} does not excite output {output!r}: "
                               "it is constant over the scored samples")
-    z = (x / scale[None]).reshape(n, -1) / np.sqrt(n)               # unit-variance columns
-    corr = z.T @ z
+    s = scale.ravel()
+    corr = gram / (n * np.outer(s, s))                                # unit-variance columns
     for a, b in itertools.combinations(range(c), 2):
-        block = corr[a * data.max_lag:(a + 1) * data.max_lag,
-                     b * data.max_lag:(b + 1) * data.max_lag]
+        block = corr[a * lag:(a + 1) * lag, b * lag:(b + 1) * lag]
         i, j = np.unravel_index(int(np.argmax(np.abs(block))), block.shape)
         if abs(block[i, j]) > 1 - 1e-8:
-            raise SearchError(f"input {data.inputs[b]!r} is collinear with "
-                              f"{data.inputs[a]!r} (correlation {block[i, j]:.6f} at lags "
+            raise SearchError(f"input {inputs[b]!r} is collinear with "
+                              f"{inputs[a]!r} (correlation {block[i, j]:.6f} at lags "
                               f"{j + 1} and {i + 1}); the model cannot tell their effects "
                               "apart")
 
@@ -303,11 +321,28 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
     norms = np.sqrt(np.sum(a ** 2, axis=0))
-    if norms[-1] == 0:
-        return np.zeros((grid.max_delay + 1, grid.max_order) * len(data.inputs))
     a = a / np.where(norms > 0, norms, 1.0)
-    G = a.T @ a
-    table = _table_from_gram(G, len(data.inputs), grid) * norms[-1] ** 2
+    return gram_table(a.T @ a, norms, len(data.inputs), grid)
+
+
+def gram_table(G: np.ndarray, norms: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
+    """The RSS table from the Gram matrix of the unit-norm columns ``[lags..., y]``.
+
+    Parameters
+    ----------
+    G : ndarray, shape (n_inputs*L + 1, n_inputs*L + 1)
+        ``a'a`` with ``a`` the centred lag columns and target, each divided by its norm.
+    norms : ndarray, shape (n_inputs*L + 1,)
+        The column norms (the last is ``|y|``, output units).
+
+    Returns
+    -------
+    ndarray
+        As :func:`rss_table`.
+    """
+    if norms[-1] == 0:
+        return np.zeros((grid.max_delay + 1, grid.max_order) * n_inputs)
+    table = _table_from_gram(G, n_inputs, grid) * norms[-1] ** 2
     # the floor of double rounding on y'y: an exact fit scores as that, not below zero
     return np.maximum(table, 1e-13 * norms[-1] ** 2)
 
