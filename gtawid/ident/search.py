@@ -627,10 +627,18 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     if data.max_lag != grid.max_lag:
         data = _trim(data, grid.max_lag)
     table = rss_table(data, grid, offsets=offsets, base=base)
-    k0 = n_offsets(data, offsets)
-    flat, tests = choose(table, grid, data.n, k0, criterion, alpha)
-    structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(data.inputs)}
-    log.info("%s: %s chose %s on %d samples", data.output, criterion, structure, data.n)
-    return SearchResult(output=data.output, inputs=data.inputs, grid=grid, n_samples=data.n,
-                        n_offsets=k0, rss=table, criterion=criterion, alpha=alpha,
+    return search_table(table, data.output, data.inputs, grid, data.n,
+                        n_offsets(data, offsets), criterion=criterion, alpha=alpha)
+
+
+def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: Grid,
+                 n: int, n_off: int, *, criterion: str = DEFAULT_CRITERION,
+                 alpha: float = 0.05) -> SearchResult:
+    """Choose a structure from an RSS table scored on ``n`` samples with ``n_off``
+    intercepts (by :func:`rss_table`, or from a pooled Gram matrix)."""
+    flat, tests = choose(table, grid, n, n_off, criterion, alpha)
+    structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(inputs)}
+    log.info("%s: %s chose %s on %d samples", output, criterion, structure, n)
+    return SearchResult(output=output, inputs=tuple(inputs), grid=grid, n_samples=n,
+                        n_offsets=n_off, rss=table, criterion=criterion, alpha=alpha,
                         structure=structure, tests=tests)
