@@ -135,6 +135,33 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     return Written(result, tuple(files))
 
 
+def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
+              experiments: Sequence[str] | None = None, executor: str = "processes",
+              scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
+              progress=None) -> Written:
+    """Identify every weld of ``store`` with bounded memory
+    (:func:`gtawid.ident.batch.identify_batch`) into a batch results file
+    (:mod:`gtawid.io.batch`), written model by model.
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.ident.batch.BatchResult`; ``files`` the file.
+    """
+    from gtawid.ident.batch import identify_batch
+    from gtawid.io.batch import BatchWriter
+
+    check_writable(out, force)
+    with BatchWriter(out, force) as writer:
+        result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
+                                experiments=experiments, executor=executor,
+                                scheduler=scheduler, fail_fast=fail_fast, progress=progress)
+        writer.attrs(operating_point=result.operating_point, settings=settings.to_dict(),
+                     summary={"welds": result.welds, "fitted": result.fitted,
+                              "failed": len(result.failed)})
+    return Written(result, (str(out),))
+
+
 def report(models: PathLike, out_dir: PathLike | None = None, force: bool = False,
            paper: Paper | None = None) -> Written:
     """Set a models file beside Table 2 and Eq. 8; write the tables into ``out_dir``.

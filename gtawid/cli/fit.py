@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import time
+from collections.abc import Callable, Iterator
+
 import click
 
-from gtawid.cli import experiment_names, grid_options, library_errors, main
+from gtawid.cli import CliError, experiment_names, grid_options, library_errors, main
 from gtawid import workflows
 from gtawid.ident.identify import Settings
 from gtawid.ident.search import CRITERIA, DEFAULT_CRITERION, Grid
@@ -14,7 +18,9 @@ from gtawid.report.tables import render
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="models.json to write (format gtawid.models/1, see README).")
+              help="models.json to write (format gtawid.models/1, see README); a name "
+                   "ending in .h5 writes a batch results file instead (gtawid.batch/1: "
+                   "bounded memory for thousands of welds, see README).")
 @click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
               show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
@@ -35,14 +41,26 @@ from gtawid.report.tables import render
 @click.option("--top", type=int, default=10, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
 @click.option("--jobs", type=int, default=2, show_default=True,
-              help="Worker processes for the searches (1: in this process).")
+              help="Worker processes for the searches (1: in this process); with "
+                   "--executor dask, the LocalCluster's workers.")
+@click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
+              show_default=True,
+              help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "
+                   "on a LocalCluster, or on --scheduler (needs gtawid[dask]).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Dask scheduler of an existing cluster, e.g. tcp://host:8786. Default: "
+                   "$DASK_SCHEDULER_ADDRESS, else a LocalCluster of --jobs workers.")
+@click.option("--fail-fast", is_flag=True,
+              help="Batch only: stop at the first weld that fails (exit 2, nothing "
+                   "written) instead of reporting it and going on (exit 1 at the end).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
         general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, jobs: int, report_path: str | None, force: bool) -> None:
+        top: int, jobs: int, executor: str, scheduler: str | None, fail_fast: bool,
+        report_path: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -53,7 +71,15 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
     \b
       gtawid fit store.h5 --out models.json
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
+      gtawid fit welds.h5 --out results.h5 --executor dask --jobs 4
     """
+    from gtawid.io.batch import is_batch_path
+
+    if is_batch_path(out):
+        return _fit_batch(store, out, locals())
+    if executor != "processes" or scheduler is not None or fail_fast:
+        raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
+                       "--out a name ending in .h5 (README, batch identification)")
     with library_errors():
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
@@ -63,3 +89,55 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
     click.echo(render(result.to_frame(), "text"), nl=False)
     click.echo(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s "
                f"-> {out}", err=True)
+
+
+def _fit_batch(store: str, out: str, opts: dict) -> None:
+    """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
+    if opts["report_path"] is not None:
+        raise CliError("--report is for models.json; for a batch use gtawid batch-report")
+    with library_errors(), progress_bar() as progress:
+        settings = Settings(grid=Grid(opts["max_delay"], opts["max_order"]),
+                            criterion=opts["criterion"], alpha=opts["alpha"],
+                            general=opts["general"], offsets=opts["offsets"],
+                            validate=opts["validate"], top=opts["top"], jobs=opts["jobs"])
+        result = workflows.fit_batch(store, out, settings,
+                                     experiments=experiment_names(opts["experiments"]),
+                                     executor=opts["executor"], scheduler=opts["scheduler"],
+                                     fail_fast=opts["fail_fast"], force=opts["force"],
+                                     progress=progress).result
+    if result.general:
+        click.echo(render(result.to_frame(), "text"), nl=False)
+    click.echo(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}",
+               err=True)
+    if result.failed:
+        click.get_current_context().exit(1)
+
+
+@contextlib.contextmanager
+def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
+    """A ``progress(done, total)`` callback drawing welds done, rate and time left on
+    stderr when it is a terminal and ``-q`` is not given; else None (silent)."""
+    ctx = click.get_current_context(silent=True)
+    quiet = bool(ctx and ctx.find_root().params.get("quiet"))
+    stream = click.get_text_stream("stderr")
+    if quiet or not stream.isatty():
+        yield None
+        return
+    state: dict = {}
+    t0 = time.monotonic()
+
+    def progress(done: int, total: int) -> None:
+        if "bar" not in state:
+            state["bar"] = click.progressbar(length=total, label="welds", file=stream,
+                                             show_pos=True, show_eta=True,
+                                             item_show_func=lambda rate: rate)
+            state["bar"].__enter__()
+        bar = state["bar"]
+        rate = done / max(time.monotonic() - t0, 1e-9)
+        bar.update(done - bar.pos, f"{rate:.1f} welds/s")
+
+    try:
+        yield progress
+    finally:
+        if "bar" in state:
+            state["bar"].__exit__(None, None, None)

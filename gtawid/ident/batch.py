@@ -1,0 +1,320 @@
+"""Batch identification of a store's welds with bounded memory (``gtawid fit ... -o x.h5``).
+
+The welds are split into chunks of :data:`CHUNK` experiments, in store order. A task
+(:func:`identify_chunk`) reads its chunk from the store itself, and for every weld runs the
+same individual identification as :func:`gtawid.ident.identify.identify` (search, fit,
+diagnostics; its ``models.json`` entry) and adds the weld's term to the pooled Gram matrix
+of the general model (:mod:`gtawid.ident.pooled`). A weld that fails (a dead channel, a
+record too short for the grid, a damaged group in the store) is reported by name and
+left out of the general model; the batch goes on. The executor
+(:mod:`gtawid.ident.executor`) hands the weld results back in store order, to be written
+one by one and dropped, and sums the Gram matrices along a fixed tree. The general model
+is searched and fitted from the sum at the end.
+
+Memory: a chunk's experiments and results, one Gram matrix per output and per tree level,
+and per weld its sample count and lag means (``n_inputs * max_lag + 2`` numbers per
+output): nothing grows with the number of welds but these and the results themselves.
+The chunks, and so the rounding of every sum, do not depend on the executor or the
+number of workers: the results are the same bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import pandas as pd
+
+from gtawid.core.experiment import Experiment
+from gtawid.errors import GtawidError, SearchError
+from gtawid.ident.executor import DEFAULT_EXECUTOR, check_executor, map_reduce
+from gtawid.ident.identify import GENERAL, Settings, identify, training_split
+from gtawid.ident.pooled import PooledFit, PooledGram, WeldMoments, accumulate, fit_pooled, \
+    pooled_search
+from gtawid.ident.search import SearchResult
+from gtawid.io.store import list_experiments, read_experiments
+
+log = logging.getLogger("gtawid")
+
+CHUNK = 16
+"""Welds per task: large enough that a task's overhead (a Dask round trip, opening the
+store) is small beside its work (about 0.2 s per weld on the default grid), small enough
+that the progress and the memory stay fine-grained."""
+
+
+@dataclass(frozen=True, eq=False)
+class WeldResult:
+    """One weld's individual model, or why it failed.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name.
+    entry : dict or None
+        Its ``models.json`` entry (``experiments``, ``outputs``); None if it failed.
+    error : str or None
+        The one-line reason it failed.
+    warnings : tuple of (str, type)
+        Warnings its identification raised: message and category.
+    operating_point : dict of str to float
+        The weld's operating point (A, mm).
+    moments : dict of str to WeldMoments
+        Per output, what the general model's offsets need.
+    """
+
+    name: str
+    entry: dict | None = None
+    error: str | None = None
+    warnings: tuple[tuple[str, type], ...] = ()
+    operating_point: dict = field(default_factory=dict)
+    moments: dict = field(default_factory=dict)
+
+
+def _read_chunk(store: str, names: Sequence[str]) -> list[tuple[str, Experiment | str]]:
+    """The chunk's experiments, or for each one that cannot be read, the reason."""
+    try:
+        return [(e.name, e) for e in read_experiments(store, list(names))]
+    except GtawidError:
+        pass
+    out: list[tuple[str, Experiment | str]] = []
+    for name in names:
+        try:
+            out.append((name, read_experiments(store, [name])[0]))
+        except GtawidError as e:
+            out.append((name, str(e)))
+    return out
+
+
+def _identify_weld(exp: Experiment, settings: Settings
+                   ) -> tuple[WeldResult, dict[str, PooledGram]]:
+    """The individual identification of one weld and its terms of the pooled Gram."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        one = identify([exp], dataclasses.replace(settings, general=False, jobs=1))
+    fitted = one.models[exp.name]
+    grams, moments = {}, {}
+    if settings.general:
+        train = training_split(exp, settings.validate)[0]
+        for o, r in fitted.outputs.items():
+            base = r.fit.model.intercept_for(None) if settings.offsets == "individual" else None
+            grams[o], moments[o] = accumulate(train, o, settings.grid.max_lag,
+                                              settings.offsets, base)
+    return WeldResult(exp.name, one.to_dict()["models"][exp.name],
+                      warnings=tuple((str(w.message), w.category) for w in caught),
+                      operating_point=dict(exp.operating_point), moments=moments), grams
+
+
+def add_grams(a: dict | None, b: dict | None) -> dict | None:
+    """Sum two ``{output: PooledGram}`` (None is the empty sum)."""
+    if a is None or b is None:
+        return a if b is None else b
+    return {o: a[o] + b[o] for o in a}
+
+
+def identify_chunk(store: str, names: Sequence[str], settings: Settings
+                   ) -> tuple[list[WeldResult], dict[str, PooledGram] | None]:
+    """Identify the welds ``names`` of ``store`` (a task: it reads them itself).
+
+    Returns
+    -------
+    (list of WeldResult, dict or None)
+        One result per name, in order, and the chunk's sum of the pooled Gram matrices
+        per output (None when no weld of the chunk was fitted).
+    """
+    results, total = [], None
+    for name, exp in _read_chunk(store, names):
+        if isinstance(exp, str):
+            results.append(WeldResult(name, error=exp))
+            continue
+        try:
+            weld, grams = _identify_weld(exp, settings)
+        except GtawidError as e:
+            results.append(WeldResult(name, error=str(e)))
+            continue
+        results.append(weld)
+        total = add_grams(total, grams or None)
+    return results, total
+
+
+@dataclass(frozen=True, eq=False)
+class GeneralOutput:
+    """The general model of one output from the pooled Gram matrix."""
+
+    search: SearchResult
+    fit: PooledFit
+
+    def to_dict(self, top: int = 10) -> dict:
+        return {**self.fit.to_dict(), "search": self.search.to_dict(top),
+                "diagnostics": None}
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """What :func:`identify_batch` did.
+
+    Attributes
+    ----------
+    welds : int
+        Welds in the batch.
+    fitted : int
+        Welds whose individual model was fitted.
+    failed : dict of str to str
+        ``{weld: reason}`` of those that failed, in store order.
+    general : dict of str to GeneralOutput
+        The general model per output (empty with ``general=False`` or no weld fitted).
+    settings : Settings
+    operating_point : dict of str to float
+        The welds' common operating point (A, mm).
+    seconds : float
+        Wall time (s).
+    n_structures : int
+        Structures scored over all searches.
+    """
+
+    welds: int
+    fitted: int
+    failed: dict[str, str]
+    general: dict[str, GeneralOutput]
+    settings: Settings
+    operating_point: dict[str, float]
+    seconds: float
+    n_structures: int
+
+    @property
+    def rate(self) -> float:
+        """Welds per second."""
+        return self.welds / self.seconds if self.seconds > 0 else float("nan")
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per output and input of the general model (as ``gtawid fit`` prints)."""
+        rows = []
+        for o, g in self.general.items():
+            for inp, ch in g.fit.model.channels.items():
+                rows.append({"model": GENERAL, "output": o, "input": inp,
+                             "delay": ch.delay, "order": ch.order,
+                             "static_gain": ch.static_gain, "sigma": g.fit.sigma,
+                             "n_samples": g.fit.n_samples})
+        return pd.DataFrame(rows)
+
+    def summary(self) -> str:
+        """One line, then one line per failed weld."""
+        head = (f"{self.fitted} of {self.welds} welds identified in {self.seconds:.1f} s "
+                f"({self.rate:.2f} welds/s)")
+        if not self.failed:
+            return head
+        lines = [f"{head}; {len(self.failed)} failed:"]
+        lines += [f"  {name}: {why}" for name, why in self.failed.items()]
+        return "\n".join(lines)
+
+
+def identify_batch(store: str, settings: Settings = Settings(), *,
+                   write: Callable[[str, dict], None], fail: Callable[[str, str], None],
+                   experiments: Sequence[str] | None = None,
+                   executor: str = DEFAULT_EXECUTOR, scheduler: str | None = None,
+                   fail_fast: bool = False, chunk: int = CHUNK,
+                   progress: Callable[[int, int], None] | None = None) -> BatchResult:
+    """Identify every weld of ``store`` and the general model, streaming the results.
+
+    Parameters
+    ----------
+    store : str
+        The HDF5 store (its path travels to the tasks, never its arrays).
+    settings : Settings
+        As for :func:`gtawid.ident.identify.identify`; ``settings.jobs`` workers.
+    write : callable
+        ``write(name, entry)`` for each fitted model in store order, then ``"general"``.
+    fail : callable
+        ``fail(name, reason)`` for each weld that failed.
+    experiments : sequence of str, optional
+        Only these welds (default: all, in store order).
+    executor : {"processes", "dask"}
+        :mod:`gtawid.ident.executor`.
+    scheduler : str, optional
+        A Dask scheduler address (``tcp://host:8786``).
+    fail_fast : bool
+        Stop at the first weld that fails (raising :class:`SearchError`) instead of
+        going on.
+    chunk : int
+        Welds per task.
+    progress : callable, optional
+        ``progress(done, total)`` after every chunk (welds).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    SearchError
+        No welds; with ``fail_fast`` the first failure; welds with different operating
+        points; a general model that cannot be fitted.
+    StoreError
+        The store cannot be opened or lacks a named weld.
+    """
+    check_executor(executor, settings.jobs, scheduler)
+    t0 = time.perf_counter()
+    store = str(store)
+    names = list_experiments(store)
+    if experiments is not None:
+        missing = [n for n in experiments if n not in set(names)]
+        if missing:
+            raise SearchError(f"{store}: no experiment {', '.join(map(repr, missing))}")
+        keep = set(experiments)
+        names = [n for n in names if n in keep]
+    if not names:
+        raise SearchError("the store holds no experiments")
+    tasks = [(store, names[i:i + chunk], settings) for i in range(0, len(names), chunk)]
+    failed: dict[str, str] = {}
+    moments: dict[str, list[WeldMoments]] = {}
+    bases: dict[str, dict[str, float]] = {}           # each weld's own b0 (individual)
+    fitted: list[str] = []
+    state = {"done": 0, "op": None, "structures": 0}
+
+    def consume(welds: list[WeldResult]) -> None:
+        for w in welds:
+            if w.error is not None:
+                if fail_fast:
+                    raise SearchError(f"weld {w.name!r} failed: {w.error}")
+                failed[w.name] = w.error
+                fail(w.name, w.error)
+                log.warning("weld %s failed: %s", w.name, w.error)
+                continue
+            for message, category in w.warnings:
+                warnings.warn(f"weld {w.name}: {message}", category, stacklevel=2)
+            if state["op"] is None:
+                state["op"] = w.operating_point
+            elif w.operating_point != state["op"]:
+                raise SearchError(f"weld {w.name!r} has operating point {w.operating_point}, "
+                                  f"the batch {state['op']}; fit them apart (--experiments)")
+            fitted.append(w.name)
+            for o, m in w.moments.items():
+                moments.setdefault(o, []).append(m)
+                bases.setdefault(o, {})[w.name] = w.entry["outputs"][o]["intercept"]
+            state["structures"] += sum(o["search"]["n_structures"]
+                                       for o in w.entry["outputs"].values())
+            write(w.name, w.entry)
+        state["done"] += len(welds)
+        if progress is not None:
+            progress(state["done"], len(names))
+
+    grams = map_reduce(identify_chunk, tasks, add_grams, consume, executor=executor,
+                       jobs=settings.jobs, scheduler=scheduler)
+    general: dict[str, GeneralOutput] = {}
+    if settings.general and grams is not None:
+        for o, g in grams.items():
+            res = pooled_search(g, settings.grid, criterion=settings.criterion,
+                                alpha=settings.alpha)
+            general[o] = GeneralOutput(res, fit_pooled(g, moments[o], res.structure,
+                                                       base=bases[o],
+                                                       criterion=settings.criterion))
+            state["structures"] += res.n_structures
+        write(GENERAL, {"experiments": fitted,
+                        "outputs": {o: g.to_dict(settings.top) for o, g in general.items()}})
+    return BatchResult(welds=len(names), fitted=len(fitted), failed=failed, general=general,
+                       settings=settings, operating_point=dict(state["op"] or {}),
+                       seconds=time.perf_counter() - t0,
+                       n_structures=state["structures"])

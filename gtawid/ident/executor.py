@@ -1,0 +1,210 @@
+"""Where batch work runs: a local process pool (``processes``) or a Dask cluster (``dask``).
+
+Both run the same tasks with the same contract (:func:`map_reduce`): every task returns a
+pair ``(item, part)``; the items reach the caller one by one in task order (to be written
+and dropped), and the parts are summed by a fixed binary tree over the task order::
+
+    parts  p0  p1  p2  p3  p4  p5        level 0, in task order
+            \\  /    \\  /    \\  /
+           p0+p1   p2+p3   p4+p5       level 1: each pair as soon as both are done
+               \\     /        |
+            (p0+p1)+(p2+p3)    |       level 2, ...
+                       \\      /
+                         sum           the rest, right to left, at the end
+
+The tree depends only on the number of tasks, so floating-point sums are the same bytes
+whichever executor, worker count or completion order. With ``processes`` the tree is
+summed in this process; with ``dask`` every ``+`` is a task on the cluster (a tree
+reduction: the driver never holds more than one part per level). Tasks receive only
+their arguments (for gtawid a store path and experiment names: each task reads its own
+data), never arrays from the driver.
+
+``dask`` needs the optional extra (``pip install 'gtawid[dask]'``). It runs on a
+``distributed.LocalCluster`` of ``jobs`` single-threaded worker processes, or on an existing
+cluster when a scheduler address is given (``tcp://host:8786``) or set in
+``DASK_SCHEDULER_ADDRESS``.
+"""
+
+from __future__ import annotations
+
+import collections
+import multiprocessing
+import operator
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from gtawid.errors import GtawidError
+
+EXECUTORS = ("processes", "dask")
+DEFAULT_EXECUTOR = "processes"
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+
+
+class TreeSum:
+    """Sum values pushed in order along the fixed binary tree of the module docstring.
+
+    ``add`` combines two values (for Dask it submits the sum as a task and returns the
+    future). At most one pending value per level is held.
+
+    Examples
+    --------
+    >>> t = TreeSum(lambda a, b: f"({a}+{b})")
+    >>> for v in "abcde":
+    ...     t.push(v)
+    >>> t.result()
+    '(((a+b)+(c+d))+e)'
+    """
+
+    def __init__(self, add: Callable[[Any, Any], Any]) -> None:
+        self._add = add
+        self._stack: list[tuple[int, Any]] = []       # (level, value), levels decreasing
+
+    def push(self, value: Any) -> None:
+        level = 0
+        while self._stack and self._stack[-1][0] == level:
+            value = self._add(self._stack.pop()[1], value)
+            level += 1
+        self._stack.append((level, value))
+
+    def result(self) -> Any:
+        """The sum of everything pushed (None when nothing was)."""
+        if not self._stack:
+            return None
+        value = self._stack[-1][1]
+        for _, left in reversed(self._stack[:-1]):
+            value = self._add(left, value)
+        return value
+
+
+def check_executor(executor: str, jobs: int, scheduler: str | None) -> None:
+    """Raise :class:`GtawidError` for an unknown executor, ``jobs < 1`` or a scheduler
+    address without ``dask``."""
+    if executor not in EXECUTORS:
+        raise GtawidError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise GtawidError(f"jobs must be an int >= 1, got {jobs!r}")
+    if scheduler is not None and executor != "dask":
+        raise GtawidError(f"a scheduler address ({scheduler}) needs --executor dask")
+
+
+def map_reduce(fn: Callable[..., tuple[Any, Any]], tasks: Sequence[tuple],
+               add: Callable[[Any, Any], Any], consume: Callable[[Any], None], *,
+               executor: str = DEFAULT_EXECUTOR, jobs: int = 2,
+               scheduler: str | None = None, window: int | None = None) -> Any:
+    """Run ``fn(*task)`` for every task; hand each item to ``consume``; tree-sum the parts.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (it is pickled) returning ``(item, part)``.
+    tasks : sequence of tuple
+        Arguments of each call (small: paths and names).
+    add : callable
+        ``add(part, part) -> part``, module level (for Dask it runs on the cluster).
+    consume : callable
+        Called with each item in task order, in this process. If it raises, the tasks
+        not yet started are cancelled and the exception propagates.
+    executor : {"processes", "dask"}
+        Local forked processes (``jobs == 1``: this process), or Dask.
+    jobs : int
+        Worker processes (of the local pool, or of the LocalCluster).
+    scheduler : str, optional
+        Address of an existing Dask scheduler; default ``$DASK_SCHEDULER_ADDRESS``, else a
+        LocalCluster is started and closed again.
+    window : int, optional
+        Tasks in flight at once (default ``4 * jobs``): finished items wait for
+        ``consume`` in order, so this bounds the memory they hold.
+
+    Returns
+    -------
+    The tree sum of the parts (None when there are no tasks).
+    """
+    check_executor(executor, jobs, scheduler)
+    window = max(1, window or 4 * jobs)
+    if executor == "dask":
+        return _dask(fn, list(tasks), add, consume, jobs, scheduler, window)
+    total = TreeSum(add)
+    results = _local(fn, list(tasks), jobs, window)
+    try:
+        for item, part in results:
+            consume(item)
+            total.push(part)
+    finally:
+        results.close()
+    return total.result()
+
+
+def _local(fn: Callable, tasks: list[tuple], jobs: int, window: int) -> Iterator[Any]:
+    """``fn(*t)`` for each task in order, in ``jobs`` forked processes when > 1."""
+    if jobs <= 1 or len(tasks) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for t in tasks:
+            yield fn(*t)
+        return
+    with ProcessPoolExecutor(min(jobs, len(tasks)),
+                             mp_context=multiprocessing.get_context("fork")) as pool:
+        pending: collections.deque = collections.deque()
+        todo = iter(tasks)
+        try:
+            for t in todo:
+                pending.append(pool.submit(fn, *t))
+                if len(pending) >= window:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
+
+
+def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
+    """A ``distributed.Client`` and the LocalCluster it started (None on an existing one).
+
+    Raises
+    ------
+    GtawidError
+        Dask is not installed, or the scheduler cannot be reached.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise GtawidError("--executor dask needs Dask: pip install 'gtawid[dask]'") from None
+    address = scheduler or os.environ.get(SCHEDULER_ENV) or None
+    if address:
+        try:
+            return Client(address, timeout="10s"), None
+        except (OSError, TimeoutError) as e:
+            raise GtawidError(f"cannot reach the Dask scheduler at {address} ({e})") from None
+    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _dask(fn: Callable, tasks: list[tuple], add: Callable, consume: Callable, jobs: int,
+          scheduler: str | None, window: int) -> Any:
+    """:func:`map_reduce` on a Dask cluster: tasks, item gathers and a tree of sums."""
+    client, cluster = dask_client(jobs, scheduler)
+    try:
+        total = TreeSum(lambda a, b: client.submit(add, a, b, pure=False))
+        pending: collections.deque = collections.deque()
+        def submit(t: tuple) -> None:
+            both = client.submit(fn, *t, pure=False)
+            pending.append(client.submit(operator.itemgetter(0), both, pure=False))
+            total.push(client.submit(operator.itemgetter(1), both, pure=False))
+        try:
+            for t in tasks:
+                submit(t)
+                if len(pending) >= window:
+                    consume(pending.popleft().result())
+            while pending:
+                consume(pending.popleft().result())
+        except BaseException:
+            client.cancel(list(pending))
+            raise
+        result = total.result()
+        return None if result is None else result.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

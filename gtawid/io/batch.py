@@ -1,0 +1,275 @@
+"""The batch results file: thousands of fitted models, read one at a time.
+
+``models.json`` is one JSON document: every reader parses all of it, which is right for a
+handful of models and wrong for ten thousand (about 70 kB of JSON per weld). A batch
+(``gtawid fit STORE --out results.h5``) writes this HDF5 file instead, laid out like the
+experiment store (``format = "gtawid.batch/1"``)::
+
+    /                        attrs: format = "gtawid.batch/1", created_by = "gtawid <v>"
+    |                               operating_point  JSON {"current": 120.0, ...}
+    |                               settings         JSON, as models.json's "settings"
+    |                               summary          JSON {"welds", "fitted", "failed"}
+    +-- models/              one scalar UTF-8 string dataset per model, in the order
+    |   +-- <name>           written: the JSON of models.json's ``models.<name>`` entry
+    |   +-- general            ({"experiments": [...], "outputs": {...}})
+    +-- failed/              one scalar UTF-8 string dataset per weld that failed:
+        +-- <name>             the reason (one line)
+
+HDF5 rather than JSON Lines because a model is found by name in the file's own index
+(the group's B-tree) and read alone, the other models' bytes never touched; JSON Lines
+would need a second index file or a scan of every line before the one wanted. h5py is
+already a dependency, ``h5ls``/``h5dump`` show the file, and it is written like the
+store: to a temporary file renamed into place, with no timestamps, so the same batch
+gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from gtawid import __version__
+from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
+from gtawid.errors import DataFileError, GtawidError
+from gtawid.io.files import atomic_output, check_writable
+
+BATCH_FORMAT = "gtawid.batch/1"
+"""The value of the root ``format`` attribute of a batch results file."""
+
+BATCH_SUFFIXES = (".h5", ".hdf5")
+"""``gtawid fit --out`` writes a batch results file for these suffixes, else models.json."""
+
+
+def is_batch_path(path: str | os.PathLike) -> bool:
+    """Whether ``gtawid fit --out path`` writes a batch results file (by its suffix)."""
+    return Path(path).suffix.lower() in BATCH_SUFFIXES
+
+
+def _encode(entry: Mapping[str, Any], where: str) -> str:
+    try:
+        return json.dumps(entry, allow_nan=False, separators=(",", ":"))
+    except (TypeError, ValueError) as e:
+        raise GtawidError(f"{where}: cannot be stored as JSON ({e})") from None
+
+
+def _decode(raw: Any, where: str) -> Any:
+    """One JSON value read from the file (every model is read through here)."""
+    text = raw.decode("utf-8") if isinstance(raw, bytes) else str(raw)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise DataFileError(f"{where}: not valid JSON ({e})") from None
+
+
+class BatchWriter:
+    """Write a batch results file model by model (a context manager).
+
+    Models and failures are added as they are fitted; :meth:`close` writes the root
+    attributes and renames the file into place. An exception inside the ``with`` block
+    leaves no file (and any old one untouched).
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write (refused if it exists, unless ``force``).
+    force : bool
+        Replace an existing file.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "b.h5"
+    >>> with BatchWriter(p) as w:
+    ...     w.add("a", {"experiments": ["a"], "outputs": {}})
+    ...     w.fail("b", "too short")
+    ...     w.attrs(operating_point={"current": 120.0}, settings={})
+    >>> with BatchResults(p) as r:
+    ...     r.names(), r.failed()
+    (['a'], {'b': 'too short'})
+    """
+
+    def __init__(self, path: str | os.PathLike, force: bool = False) -> None:
+        self.path = check_writable(path, force)
+        self._force = force
+        self._root: dict[str, Any] = {}
+        self._done = 0
+
+    def __enter__(self) -> "BatchWriter":
+        import h5py
+
+        self._ctx = atomic_output(self.path, force=self._force, mode=None)
+        tmp = self._ctx.__enter__()
+        try:
+            self._file = h5py.File(tmp, "w", track_order=True)
+            self._models = self._file.create_group("models", track_order=True)
+            self._failed = self._file.create_group("failed", track_order=True)
+        except BaseException as e:
+            self._ctx.__exit__(type(e), e, e.__traceback__)
+            raise
+        return self
+
+    def _string(self, group: Any, name: str, text: str) -> None:
+        import h5py
+
+        if name in group:
+            raise GtawidError(f"{self.path}: {name!r} written twice")
+        group.create_dataset(name, data=text, dtype=h5py.string_dtype("utf-8"),
+                             track_times=False)
+
+    def add(self, name: str, entry: Mapping[str, Any]) -> None:
+        """Add model ``name``: its ``models.json`` entry (``experiments``, ``outputs``)."""
+        self._string(self._models, name, _encode(entry, f"model {name!r}"))
+        self._done += 1
+
+    def fail(self, name: str, reason: str) -> None:
+        """Record that weld ``name`` failed, and why (one line)."""
+        self._string(self._failed, name, " ".join(str(reason).split()))
+
+    def attrs(self, **values: Any) -> None:
+        """Root attributes (JSON values) written on close, e.g. ``operating_point``."""
+        self._root.update(values)
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        error = None
+        try:
+            if kind is None:
+                f = self._file
+                f.attrs["format"] = BATCH_FORMAT
+                f.attrs["created_by"] = f"gtawid {__version__}"
+                for key, value in self._root.items():
+                    f.attrs[key] = _encode(value, f"attribute {key!r}")
+        except BaseException as e:
+            error = e
+        finally:
+            self._file.close()
+        if error is not None:
+            self._ctx.__exit__(type(error), error, error.__traceback__)
+            raise error
+        return bool(self._ctx.__exit__(kind, exc, tb))
+
+
+class BatchResults:
+    """Read a batch results file model by model (a context manager).
+
+    Only what is asked for is read: :meth:`names` lists the index, :meth:`entry` reads one
+    model's dataset, :meth:`iter_entries` one model at a time.
+
+    Raises
+    ------
+    DataFileError
+        The file is missing, not HDF5, or not a ``gtawid.batch/1`` file.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+
+    def __enter__(self) -> "BatchResults":
+        import h5py
+
+        p = self.path
+        if not p.is_file():
+            raise DataFileError(f"{p}: no such file")
+        if not h5py.is_hdf5(p):
+            raise DataFileError(f"{p}: not an HDF5 file")
+        self._file = h5py.File(p, "r")
+        fmt = self._file.attrs.get("format")
+        fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+        if fmt != BATCH_FORMAT or not isinstance(self._file.get("models"), h5py.Group):
+            self._file.close()
+            raise DataFileError(f"{p}: format is {fmt!r}, expected {BATCH_FORMAT!r}")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._file.close()
+
+    def attr(self, key: str, default: Any = None) -> Any:
+        """A root attribute, decoded from JSON (``operating_point``, ``settings``, ...)."""
+        if key not in self._file.attrs:
+            return default
+        return _decode(self._file.attrs[key], f"{self.path}: attribute {key!r}")
+
+    def names(self) -> list[str]:
+        """The model names, in the order written (the welds, then ``general``)."""
+        return list(self._file["models"].keys())
+
+    def failed(self) -> dict[str, str]:
+        """``{weld: reason}`` of the welds that failed."""
+        g = self._file.get("failed")
+        return {} if g is None else {k: g[k].asstr()[()] for k in g}
+
+    def entry(self, name: str) -> dict:
+        """Model ``name``'s entry (as in ``models.json``), read alone."""
+        models = self._file["models"]
+        if name not in models:
+            have = self.names()
+            raise DataFileError(f"{self.path}: no model {name!r}; have "
+                                f"{', '.join(have[:5])}{', ...' if len(have) > 5 else ''} "
+                                f"({len(have)} models)")
+        value = _decode(models[name][()], f"{self.path}: models.{name}")
+        if not isinstance(value, dict):
+            raise DataFileError(f"{self.path}: models.{name}: expected an object")
+        return value
+
+    def model(self, name: str) -> MAModel:
+        """Model ``name`` as an :class:`~gtawid.core.model.MAModel`."""
+        return MAModel.from_dict(self.entry(name), f"{self.path}: models.{name}")
+
+    def iter_entries(self, names: Sequence[str] | None = None
+                     ) -> Iterator[tuple[str, dict]]:
+        """``(name, entry)`` for every model (or ``names``), one read at a time."""
+        for name in (self.names() if names is None else names):
+            yield name, self.entry(name)
+
+    def document(self, names: Sequence[str]) -> dict:
+        """A ``models.json`` document holding only the models ``names``."""
+        return {"format": MODELS_FORMAT, "operating_point": self.attr("operating_point", {}),
+                "models": {n: e for n, e in self.iter_entries(names)},
+                "settings": self.attr("settings", {})}
+
+
+def is_batch_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is an existing batch results file (an HDF5 file; models.json is
+    JSON)."""
+    import h5py
+
+    p = Path(path)
+    return p.is_file() and h5py.is_hdf5(p)
+
+
+def models_document(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict:
+    """The ``models.json`` document of a models file or of selected models of a batch file.
+
+    A batch file is read model by model: with ``names`` only those are read (``None``
+    reads them all). A ``models.json`` is parsed whole, then cut to ``names``.
+
+    Raises
+    ------
+    DataFileError
+        A missing file or model, or a file of neither format.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(f"{p}: no such file")
+    if is_batch_file(p):
+        with BatchResults(p) as r:
+            return r.document(r.names() if names is None else names)
+    try:
+        doc = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DataFileError(f"{p}: not valid JSON ({e})") from None
+    if names is not None and isinstance(doc, dict) and isinstance(doc.get("models"), dict):
+        missing = [n for n in names if n not in doc["models"]]
+        if missing:
+            raise DataFileError(f"{p}: no model {', '.join(map(repr, missing))}; have "
+                                f"{', '.join(doc['models'])}")
+        doc = {**doc, "models": {n: doc["models"][n] for n in names}}
+    return doc
+
+
+def load_model_set(path: str | os.PathLike, names: Sequence[str] | None = None) -> ModelSet:
+    """:class:`~gtawid.core.model.ModelSet` of a models file or a batch file (``names``
+    only, read alone from a batch file)."""
+    return ModelSet.from_dict(models_document(path, names), where=str(path))
