@@ -26,7 +26,7 @@ help:
 $(STAMP): pyproject.toml
 	@echo "== installing gtawid into $(VENV)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
+	$(BIN)/python -m pip install --quiet -e '.[test,plot,dask]'
 	@touch $@
 
 install: $(STAMP)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
 from collections.abc import Callable, Iterator
 
@@ -119,7 +120,7 @@ def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
     stderr when it is a terminal and ``-q`` is not given; else None (silent)."""
     ctx = click.get_current_context(silent=True)
     quiet = bool(ctx and ctx.find_root().params.get("quiet"))
-    stream = click.get_text_stream("stderr")
+    stream = sys.stderr
     if quiet or not stream.isatty():
         yield None
         return

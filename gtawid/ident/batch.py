@@ -281,7 +281,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                     raise SearchError(f"weld {w.name!r} failed: {w.error}")
                 failed[w.name] = w.error
                 fail(w.name, w.error)
-                log.warning("weld %s failed: %s", w.name, w.error)
+                log.info("weld %s failed: %s", w.name, w.error)
                 continue
             for message, category in w.warnings:
                 warnings.warn(f"weld {w.name}: {message}", category, stacklevel=2)

@@ -1,0 +1,211 @@
+"""Batch identification: the streamed general model, the executors, the results file.
+
+Oracles: the stacked general model of :func:`gtawid.ident.identify.identify` (one row per
+sample, one intercept column per weld, fitted by QR and itself checked against
+statsmodels in test_fit.py) for the streamed one; the local pool's bytes for Dask; the
+entries written for the results file read back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import reduce
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import assert_user_error, run
+from conftest import random_model, shared_experiments, synthetic_experiment
+from gtawid.core.regressors import stack
+from gtawid.errors import SearchError
+from gtawid.ident.batch import identify_batch
+from gtawid.ident.executor import TreeSum, map_reduce
+from gtawid.ident.fit import fit_lagged
+from gtawid.ident.identify import Settings, identify
+from gtawid.ident.pooled import accumulate, fit_pooled, pooled_search
+from gtawid.ident.search import Grid, search_output
+from gtawid.io import batch as batch_io
+from gtawid.io.batch import BatchResults, BatchWriter, load_model_set
+from gtawid.io.store import write_experiments
+
+GRID = Grid(5, 3)
+GRID_ARGS = ("--max-delay", 5, "--max-order", 3)
+
+
+@pytest.fixture(scope="module")
+def welds() -> list:
+    model = random_model(np.random.default_rng(11), max_delay=4, max_order=3)
+    return shared_experiments(model, count=7, n=120, sigma=0.2, unmeasured=5)
+
+
+@pytest.mark.parametrize("offsets", ["joint", "individual"])
+def test_streamed_general_model_equals_the_stacked_one(welds, offsets):
+    for o in welds[0].output_names:
+        data = stack(welds, o, GRID.max_lag)
+        base = None
+        if offsets == "individual":
+            base = {e.name: fit_lagged(stack([e], o, GRID.max_lag),
+                                       search_output(stack([e], o, GRID.max_lag), GRID)
+                                       .structure).model.intercept_for(None) for e in welds}
+        stacked = search_output(data, GRID, offsets=offsets, base=base)
+        parts = [accumulate(e, o, GRID.max_lag, offsets, None if base is None else base[e.name])
+                 for e in welds]
+        pooled = reduce(lambda a, b: a + b, [g for g, _ in parts])
+        streamed = pooled_search(pooled, GRID)
+        assert streamed.structure == stacked.structure
+        assert streamed.n_samples == stacked.n_samples and pooled.n_offsets == stacked.n_offsets
+        np.testing.assert_allclose(streamed.rss, stacked.rss, rtol=1e-10)
+        ref = fit_lagged(data, stacked.structure, offsets=offsets, base=base)
+        fit = fit_pooled(pooled, [m for _, m in parts], streamed.structure, base=base)
+        k = len(welds) if offsets == "joint" else 0
+        np.testing.assert_allclose(fit.params, ref.params[k:], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(fit.bse, ref.standard_errors()[k:], rtol=1e-9)
+        np.testing.assert_allclose(fit.cov_params(), ref.covariance[k:, k:], atol=1e-12)
+        assert fit.sigma == pytest.approx(ref.sigma, rel=1e-10)
+        assert fit.rss == pytest.approx(ref.rss, rel=1e-9)
+        b0 = ref.model.intercept
+        assert list(fit.offsets) == [e.name for e in welds]
+        np.testing.assert_allclose(list(fit.offsets.values()), list(b0.values()), atol=1e-10)
+        if offsets == "joint":
+            np.testing.assert_allclose(list(fit.offsets_bse.values()),
+                                       ref.standard_errors()[:k], rtol=1e-9)
+
+
+def test_tree_sum_pairs_by_position_whatever_the_count():
+    for n in range(1, 12):
+        t = TreeSum(lambda a, b: (a, b))
+        for v in range(n):
+            t.push(v)
+        got = t.result()
+        # the level-by-level pairing it promises, computed directly
+        level = list(range(n))
+        while len(level) > 1:
+            nxt = [(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
+            if len(level) % 2:
+                nxt.append(level[-1])
+            level = nxt
+        if n & (n - 1) == 0:                       # powers of two: exactly the same tree
+            assert got == level[0]
+        flat = lambda x: [x] if isinstance(x, int) else flat(x[0]) + flat(x[1])
+        assert flat(got) == list(range(n))
+
+
+def _square(x: int) -> tuple[int, int]:
+    return x, x * x
+
+
+def _plus(a: int, b: int) -> int:
+    return a + b
+
+
+def test_local_map_reduce_keeps_order_and_stops_on_a_consumer_error():
+    seen = []
+    assert map_reduce(_square, [(i,) for i in range(9)], _plus, seen.append, jobs=2,
+                      window=2) == sum(i * i for i in range(9))
+    assert seen == list(range(9))
+    def stop(item):
+        if item == 3:
+            raise SearchError("stop at 3")
+    with pytest.raises(SearchError, match="stop at 3"):
+        map_reduce(_square, [(i,) for i in range(50)], _plus, stop, jobs=2)
+
+
+def test_batch_equals_identify_per_weld_and_general(welds, tmp_path):
+    store = write_experiments(tmp_path / "s.h5", welds)
+    settings = Settings(grid=GRID, jobs=2)
+    written = {}
+    res = identify_batch(str(store), settings, write=written.__setitem__,
+                         fail=lambda *a: pytest.fail(str(a)), chunk=3)
+    ref = identify(welds, settings)
+    doc = ref.to_dict()["models"]
+    for e in welds:
+        assert written[e.name] == doc[e.name]
+    assert list(written) == [e.name for e in welds] + ["general"]
+    for o, g in res.general.items():
+        r = ref.models["general"].outputs[o].fit
+        assert g.fit.structure == r.structure
+        np.testing.assert_allclose(g.fit.params, r.params[len(welds):], atol=1e-10)
+        assert written["general"]["outputs"][o]["intercept"] == g.fit.offsets
+    assert res.fitted == res.welds == len(welds) and not res.failed
+
+
+def test_results_file_round_trips_and_reads_one_model_alone(tmp_path, monkeypatch):
+    entries = {f"w{i}": {"experiments": [f"w{i}"],
+                         "outputs": {"depression": {"criterion": "bic", "n_samples": 100 + i,
+                                                    "sigma": 0.5 * i, "intercept": 8.0 + i,
+                                                    "channels": {"current": {
+                                                        "delay": i, "order": 1,
+                                                        "coefficients": [0.1 * i]}}}}}
+               for i in range(5)}
+    path = tmp_path / "b.h5"
+    with BatchWriter(path) as w:
+        for name, entry in entries.items():
+            w.add(name, entry)
+        w.fail("bad", "input 'current' does not excite\noutput 'width'")
+        w.attrs(operating_point={"current": 120.0}, settings={"validate": None})
+    with BatchResults(path) as r:
+        assert r.names() == list(entries)
+        assert r.failed() == {"bad": "input 'current' does not excite output 'width'"}
+        assert dict(r.iter_entries()) == entries
+        assert r.attr("operating_point") == {"current": 120.0}
+    reads = []
+    real = batch_io._decode
+    monkeypatch.setattr(batch_io, "_decode",
+                        lambda raw, where: reads.append(where) or real(raw, where))
+    mset = load_model_set(path, ["w3"])
+    assert list(mset.models) == ["w3"]
+    assert mset.models["w3"].outputs["depression"].channels["current"].delay == 3
+    assert [w for w in reads if "models." in w] == [f"{path}: models.w3"]
+    with pytest.raises(batch_io.DataFileError, match="no model 'nope'"):
+        load_model_set(path, ["nope"])
+    with pytest.raises(batch_io.GtawidError, match="exists"):
+        BatchWriter(path)
+
+
+def _dead_and_short(welds):
+    dead = dataclasses.replace(welds[1], name="dead",
+                               inputs=np.vstack([np.full(welds[1].n, 120.0),
+                                                 welds[1].inputs[1]]))
+    short = synthetic_experiment("short", welds[0].true_model, n=12, seed=5)
+    return [welds[0], dead, welds[2], short, welds[3]]
+
+
+def test_failed_welds_are_named_and_the_batch_goes_on(welds, tmp_path):
+    store = write_experiments(tmp_path / "s.h5", _dead_and_short(welds))
+    out = tmp_path / "r.h5"
+    r = run("fit", store, "--out", out, *GRID_ARGS, "--jobs", 1)
+    assert r.exit_code == 1, r.output
+    assert "3 of 5 welds identified" in r.stderr and "2 failed" in r.stderr
+    assert "dead: input 'current' does not excite" in r.stderr
+    assert "short: experiment 'short': grid too large" in r.stderr
+    with BatchResults(out) as b:
+        assert b.names() == [welds[0].name, welds[2].name, welds[3].name, "general"]
+        assert set(b.failed()) == {"dead", "short"}
+        assert b.entry("general")["experiments"] == [welds[0].name, welds[2].name,
+                                                    welds[3].name]
+    again = run("fit", store, "--out", tmp_path / "ff.h5", *GRID_ARGS, "--fail-fast")
+    assert_user_error(again, "weld 'dead' failed", "does not excite")
+    assert not (tmp_path / "ff.h5").exists()
+
+
+def test_batch_options_need_a_batch_file(welds, tmp_path):
+    store = write_experiments(tmp_path / "s.h5", welds[:2])
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.json", "--executor", "dask"),
+                      "give --out a name ending in .h5")
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.h5", "--scheduler",
+                          "tcp://127.0.0.1:1"), "needs --executor dask")
+
+
+def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    store = write_experiments(tmp_path / "s.h5", welds)
+    local = tmp_path / "local.h5"
+    assert run("fit", store, "--out", local, *GRID_ARGS, "--jobs", 2).exit_code == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = tmp_path / "dask.h5"
+        r = run("fit", store, "--out", remote, *GRID_ARGS, "--executor", "dask",
+                "--scheduler", cluster.scheduler_address)
+        assert r.exit_code == 0, r.output
+    assert remote.read_bytes() == local.read_bytes()
