@@ -163,15 +163,21 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
 
 
 def report(models: PathLike, out_dir: PathLike | None = None, force: bool = False,
-           paper: Paper | None = None) -> Written:
+           paper: Paper | None = None, names: Sequence[str] | None = None) -> Written:
     """Set a models file beside Table 2 and Eq. 8; write the tables into ``out_dir``.
+
+    ``models`` is a ``models.json`` or a batch results file; ``names`` selects models
+    (from a batch file only those are read). Default: all.
 
     Returns
     -------
     Written
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
-    rep: ReproductionReport = reproduction_report(ModelSet.load(models), paper or load_paper())
+    from gtawid.io.batch import load_model_set
+
+    rep: ReproductionReport = reproduction_report(load_model_set(models, names),
+                                                  paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 

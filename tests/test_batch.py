@@ -9,6 +9,7 @@ entries written for the results file read back.
 from __future__ import annotations
 
 import dataclasses
+import json
 from functools import reduce
 from pathlib import Path
 
@@ -209,3 +210,24 @@ def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
                 "--scheduler", cluster.scheduler_address)
         assert r.exit_code == 0, r.output
     assert remote.read_bytes() == local.read_bytes()
+
+
+def test_rga_analyze_report_read_one_model_of_a_batch_file(tmp_path):
+    store, grid = tmp_path / "s.h5", ("--max-delay", 8, "--max-order", 5)
+    assert run("simulate", "--out", store, "--seed", 1).exit_code == 0
+    assert run("fit", store, "--out", tmp_path / "m.json", *grid).exit_code == 0
+    assert run("fit", store, "--out", tmp_path / "b.h5", *grid).exit_code == 0
+    for args in (("rga", "--model", "3", "--format", "json"),
+                 ("rga", "--model", "general"),
+                 ("analyze", "--model", "2", "--format", "json"),
+                 ("report", "--model", "1,2,3,4,5,6,general")):
+        a = run(args[0], tmp_path / "m.json", *args[1:])
+        b = run(args[0], tmp_path / "b.h5", *args[1:])
+        assert a.exit_code == b.exit_code == 0, b.output
+        if args[0] == "analyze":           # the delay spread covers the models read
+            a_doc, b_doc = json.loads(a.stdout), json.loads(b.stdout)
+            assert b_doc.pop("delay_spread") != a_doc.pop("delay_spread")
+            assert b_doc == a_doc
+        else:
+            assert b.stdout == a.stdout, args
+    assert_user_error(run("rga", tmp_path / "b.h5", "--model", "nope"), "no model 'nope'")

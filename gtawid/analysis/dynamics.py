@@ -52,7 +52,7 @@ import pandas as pd
 from gtawid.ident.diagnostics import kstep_errors
 from gtawid.errors import AnalysisError, GtawidError, GtawidWarning
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.analysis.uncertainty import model_experiments, read_parameter_covariances
+from gtawid.analysis.uncertainty import model_experiments, read_models
 from gtawid.analysis.gains import json_float
 from gtawid.core.model import Channel, MAModel, ModelSet
 from gtawid.io.paper import load_paper
@@ -760,14 +760,13 @@ def analyze(models: str | os.PathLike, *, store: str | os.PathLike | None = None
     -------
     AnalysisReport
     """
-    mset = ModelSet.load(models)
+    mset, params = read_models(models, model)
     names = select_models(mset, model)
     experiments = read_experiments(store) if store is not None else []
     period, speed, source = _period_and_speed(experiments)
     tc: dict[str, dict[str, float]] = {}
     for (o, u), v in load_paper().time_constants.items():
         tc.setdefault(o, {})[u] = v
-    params = read_parameter_covariances(models)
     scale = input_half_ranges()
     out = {}
     for n in names:

@@ -22,7 +22,7 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
 from gtawid.analysis.uncertainty import (GainIntervals, _check_level, _check_parameters,
                                bootstrap_intervals, bootstrap_static_gains, delta_intervals,
-                               gain_covariance, gain_selector, read_parameter_covariances,
+                               gain_covariance, gain_selector, read_models,
                                refit_outputs, validate_fraction)
 from gtawid.analysis.gains import (_as_matrix, _json_array, json_float, normalized_gain, pairing,
                     relative_gain_array, static_gain)
@@ -397,9 +397,8 @@ def run_rga(models: str | os.PathLike | None = None, *, model: str = "general",
                              input_scale=[scale.get(u, np.nan) for u in INPUTS])
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
-    mset = ModelSet.load(models)
+    mset, params = read_models(models, model)
     names = select_models(mset, model)
-    params = read_parameter_covariances(models)
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs --store STORE.h5 with the data the models "
                             "were fitted on")

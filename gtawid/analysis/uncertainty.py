@@ -312,6 +312,25 @@ def read_parameter_covariances(path: str | os.PathLike
         raw = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise DataFileError(f"{path}: cannot be read as JSON ({e})") from None
+    return parameter_covariances(raw, path)
+
+
+def read_models(path: str | os.PathLike, model: str = "all"
+                ) -> tuple[ModelSet, dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]]:
+    """The models and their parameter covariances (:func:`read_parameter_covariances`)
+    of a ``models.json``, or of a batch results file (``gtawid fit -o X.h5``), from which
+    only the model ``model`` is read (every model for ``"all"``)."""
+    from gtawid.io.batch import is_batch_file, models_document
+
+    if not is_batch_file(path):
+        return ModelSet.load(path), read_parameter_covariances(path)
+    doc = models_document(path, None if model == "all" else [model])
+    return ModelSet.from_dict(doc, str(path)), parameter_covariances(doc, path)
+
+
+def parameter_covariances(raw: Any, path: str | os.PathLike
+                          ) -> dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]:
+    """:func:`read_parameter_covariances` of a document already parsed."""
     out: dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]] = {}
     models = raw.get("models") if isinstance(raw, dict) else None
     for mname, m in (models.items() if isinstance(models, dict) else ()):

@@ -55,16 +55,16 @@ def library_errors() -> Iterator[None]:
         warnings.showwarning = old
 
 
-def experiment_names(value: str | None) -> list[str] | None:
+def experiment_names(value: str | None, option: str = "--experiments") -> list[str] | None:
     """The names of an ``--experiments A,B,...`` option (None: all of the store)."""
     if value is None:
         return None
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
-        raise CliError(f"--experiments must name at least one experiment, got {value!r}")
+        raise CliError(f"{option} must name at least one experiment, got {value!r}")
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise CliError(f"--experiments names {', '.join(map(repr, dup))} more than once")
+        raise CliError(f"{option} names {', '.join(map(repr, dup))} more than once")
     return names
 
 
