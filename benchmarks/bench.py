@@ -52,7 +52,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20, help="recovery benchmark seeds")
     ap.add_argument("--ols-structures", type=int, default=400,
                     help="structures of the brute-force statsmodels loop")
+    ap.add_argument("--batch-welds", default="60,600,6000",
+                    help="store sizes of the batch section (welds, comma-separated; '' skips)")
+    ap.add_argument("--batch-grid", default="12,8", help="max_delay,max_order of the batch section")
+    ap.add_argument("--stacked-max", type=int, default=600,
+                    help="largest batch also fitted the stacked way (models.json)")
+    ap.add_argument("--only-batch", action="store_true", help="run only the batch section")
     args = ap.parse_args(argv)
+    if args.only_batch:
+        text = batch_section(args)
+        write_text(args.out, "# Benchmarks\n\n" + text, force=True)
+        print(f"wrote {args.out}")
+        return 0
 
     paper = load_paper()
     grid = Grid()
@@ -104,9 +115,115 @@ def main(argv: list[str] | None = None) -> int:
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
     text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
             "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    if args.batch_welds:
+        text += "\n" + batch_section(args)
     write_text(args.out, text, force=True)
     print(f"wrote {args.out}")
     return 0
+
+
+# ------------------------------------------------------------------------------- batch
+
+def batch_store(path: str, welds: int) -> str:
+    """A store of ``welds`` simulated welds (the six Table 1 plants, one seed per six)."""
+    import dataclasses
+
+    from gtawid.io.store import write_experiments
+
+    paper = load_paper()
+    exps = [dataclasses.replace(e, name=f"{s}.{e.name}")
+            for s in range(-(-welds // 6)) for e in simulate_experiments(paper, seed=s)]
+    write_experiments(path, exps[:welds], force=True)
+    return path
+
+
+def _tree_rss(pid: int) -> int:
+    """Resident memory (bytes) of ``pid`` and all its descendants, from /proc."""
+    children: dict[int, list[int]] = {}
+    rss: dict[int, int] = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(d))
+        rss[int(d)] = int(fields[21]) * os.sysconf("SC_PAGE_SIZE")
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        total += rss.get(p, 0)
+        todo += children.get(p, [])
+    return total
+
+
+def measure(cmd: list[str]) -> tuple[float, float]:
+    """Wall time (s) and peak resident memory of the process tree (MB) of ``cmd``."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak = 0
+    while proc.poll() is None:
+        peak = max(peak, _tree_rss(proc.pid))
+        time.sleep(0.1)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.read().decode()[-500:]}")
+    return wall, peak / 2 ** 20
+
+
+def batch_section(args) -> str:
+    """Batch identification (README, "Batch identification"): welds per second and peak
+    memory of the streamed batch (``--out X.h5``) beside the stacked models.json path,
+    and Dask LocalClusters of 1 and 2 workers against the local pool."""
+    import tempfile
+
+    import pandas as pd
+
+    sizes = [int(v) for v in args.batch_welds.split(",") if v.strip()]
+    d, m = (int(v) for v in args.batch_grid.split(","))
+    gtawid = [sys.executable, "-m", "gtawid", "-q", "fit"]
+    grid = ["--max-delay", str(d), "--max-order", str(m), "--force"]
+    rows, dask_rows = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            store = batch_store(f"{tmp}/s{n}.h5", n)
+            runs = [("batch (.h5), processes x2", [store, "-o", f"{tmp}/b.h5", "--jobs", "2"])]
+            if n <= args.stacked_max:
+                runs.append(("stacked (models.json), processes x2",
+                             [store, "-o", f"{tmp}/m.json", "--jobs", "2"]))
+            if n == 600 or (600 not in sizes and n == sizes[-1]):
+                runs += [(f"batch, dask LocalCluster x{j}",
+                          [store, "-o", f"{tmp}/d{j}.h5", "--executor", "dask", "--jobs", str(j)])
+                         for j in (1, 2)]
+            for label, cmd in runs:
+                wall, mb = measure(gtawid + cmd + grid)
+                size = os.path.getsize(cmd[2]) / 2 ** 20
+                rows.append({"welds": n, "path": label, "wall_s": round(wall, 1),
+                             "welds_per_s": round(n / wall, 2), "peak_rss_mb": round(mb),
+                             "result_mb": round(size, 1)})
+                print(rows[-1], flush=True)
+                if "dask" in label:
+                    dask_rows.append(rows[-1])
+    table = pd.DataFrame(rows)
+    lines = ["## Batch identification", "",
+             f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
+             f"(the stacked general model) on stores of simulated 200-sample welds, grid "
+             f"max_delay {d}, max_order {m}; peak RSS of the whole process tree (workers and "
+             f"Dask cluster included), wall time including start-up.", "",
+             render(table, "md")]
+    local = [r for r in rows if r["path"].startswith("batch (") and
+             any(r["welds"] == q["welds"] for q in dask_rows)]
+    if len(dask_rows) == 2 and local:
+        one, two = dask_rows
+        lines += ["", f"Dask: 2 workers / 1 worker throughput {two['welds_per_s'] / one['welds_per_s']:.2f}; "
+                  f"Dask x2 / local pool x2 wall time {two['wall_s'] / local[0]['wall_s']:.2f} "
+                  f"({two['wall_s'] - local[0]['wall_s']:+.1f} s of cluster start, "
+                  f"scheduling and transfer)."]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -231,3 +231,37 @@ def test_rga_analyze_report_read_one_model_of_a_batch_file(tmp_path):
         else:
             assert b.stdout == a.stdout, args
     assert_user_error(run("rga", tmp_path / "b.h5", "--model", "nope"), "no model 'nope'")
+
+
+def test_batch_report_names_the_welds_that_stand_out(welds, tmp_path):
+    base = welds[0].true_model
+    odd_model = dataclasses.replace(base, outputs={
+        o: dataclasses.replace(m, channels={
+            k: dataclasses.replace(ch, coefficients=tuple(5 * c for c in ch.coefficients))
+            if k == "arc_length" and o == "width" else ch for k, ch in m.channels.items()})
+        for o, m in base.outputs.items()})
+    odd = synthetic_experiment("odd", odd_model, n=120, seed=77, sigma=0.2, intercept=9.0)
+    store = write_experiments(tmp_path / "s.h5", welds + [odd] + _dead_and_short(welds)[1:2])
+    out = tmp_path / "r.h5"
+    assert run("fit", store, "--out", out, *GRID_ARGS).exit_code == 1
+    r = run("batch-report", out, "--out", tmp_path / "rep.md", "--plot", tmp_path / "fig")
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "rep.md").read_text()
+    assert "8 welds identified, 1 failed" in text
+    assert "| dead | input 'current' does not excite" in text
+    doc = json.loads(run("batch-report", out, "--format", "json").stdout)
+    flagged = {(o["weld"], o["output"], o["input"], o["quantity"]) for o in doc["outliers"]}
+    assert ("odd", "width", "arc_length", "static_gain") in flagged
+    assert all(w == "odd" for w, *_ in flagged), flagged
+    # the range it states, recomputed from the file's models with numpy
+    with BatchResults(out) as b:
+        gains = [sum(b.entry(n)["outputs"]["width"]["channels"]["arc_length"]["coefficients"])
+                 for n in b.names() if n != "general"]
+    q1, q3 = np.percentile(gains, [25, 75])
+    row = next(d for d in doc["distribution"] if (d["output"], d["input"], d["quantity"])
+               == ("width", "arc_length", "static_gain"))
+    assert row["low"] == pytest.approx(q1 - 3 * (q3 - q1)) and row["n"] == 8
+    assert row["high"] == pytest.approx(q3 + 3 * (q3 - q1))
+    assert q3 + 3 * (q3 - q1) < 2 * np.median(gains)      # the odd weld's gain is ~5x
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
+        "delays.png", "orders.png", "sigma.png", "static_gains.png"]

@@ -273,3 +273,25 @@ def load_model_set(path: str | os.PathLike, names: Sequence[str] | None = None) 
     """:class:`~gtawid.core.model.ModelSet` of a models file or a batch file (``names``
     only, read alone from a batch file)."""
     return ModelSet.from_dict(models_document(path, names), where=str(path))
+
+
+def iter_model_entries(path: str | os.PathLike) -> Iterator[tuple[str, dict]]:
+    """``(name, entry)`` of every model of a batch file (read one at a time) or of a
+    ``models.json`` (parsed whole), in file order."""
+    if is_batch_file(path):
+        with BatchResults(path) as r:
+            yield from r.iter_entries()
+        return
+    doc = models_document(path)
+    models = doc.get("models") if isinstance(doc, dict) else None
+    if not isinstance(models, dict):
+        raise DataFileError(f"{path}: no 'models' object")
+    yield from models.items()
+
+
+def failed_welds(path: str | os.PathLike) -> dict[str, str]:
+    """``{weld: reason}`` of a batch file's failed welds (a models.json has none)."""
+    if not is_batch_file(path):
+        return {}
+    with BatchResults(path) as r:
+        return r.failed()

@@ -1,0 +1,260 @@
+"""The population report of a batch (``gtawid batch-report``): distributions and outliers.
+
+The individual models of a batch results file (or a ``models.json``) are read one at a
+time into one row per weld, output and input: delay d and order M (samples), static gain
+phi (pixel/A, pixel/mm), sigma (pixel) and the Ljung-Box p-value of the residuals. The
+report gives their distributions (quantiles, and the delays and orders by count) and the
+welds that stand out, each with its reason:
+
+- a static gain or sigma outside the population's robust range ``[Q1 - k IQR, Q3 + k IQR]``
+  (``k = fence``, default 3: Tukey's "far out"; a normal population puts about 2 in a
+  million outside it);
+- a delay or order outside the same range widened to at least ``STRUCTURE_SLACK``
+  samples beyond the quartiles (delays and orders are integers, often with an IQR of 0);
+- residuals that fail the whiteness test: Ljung-Box p below ``alpha / welds``
+  (Bonferroni over the population, so that a good batch of 10,000 flags none by chance);
+- the welds whose identification failed, with the reason the batch recorded.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gtawid.errors import GtawidError
+from gtawid.io.batch import failed_welds, iter_model_entries
+from gtawid.io.files import atomic_output, check_writable
+from gtawid.report.tables import render
+
+GENERAL = "general"
+STRUCTURE_SLACK = 2
+"""Samples beyond the quartiles a delay or order may lie before it stands out."""
+UNITS = {"depression": "pixel_y", "width": "pixel_x", "current": "A", "arc_length": "mm"}
+
+
+def population_frame(path: str | os.PathLike) -> pd.DataFrame:
+    """One row per individual model, output and input of a results file (read one model
+    at a time; ``general`` is left out).
+
+    Columns: weld, output, input, delay, order, static_gain, sigma, n_samples, lb_pvalue.
+    """
+    rows = []
+    for name, entry in iter_model_entries(path):
+        if name == GENERAL:
+            continue
+        for out, o in entry.get("outputs", {}).items():
+            lb = ((o.get("diagnostics") or {}).get("ljung_box") or {}).get("pvalue")
+            for inp, ch in o["channels"].items():
+                rows.append({"weld": name, "output": out, "input": inp,
+                             "delay": int(ch["delay"]), "order": int(ch["order"]),
+                             "static_gain": float(np.sum(ch["coefficients"])),
+                             "sigma": o.get("sigma"), "n_samples": o.get("n_samples"),
+                             "lb_pvalue": np.nan if lb is None else float(lb)})
+    cols = ["weld", "output", "input", "delay", "order", "static_gain", "sigma",
+            "n_samples", "lb_pvalue"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def robust_range(values: pd.Series, fence: float, slack: float = 0.0) -> tuple[float, float]:
+    """``[Q1 - w, Q3 + w]`` with ``w = max(fence * IQR, slack)``.
+
+    Examples
+    --------
+    >>> robust_range(pd.Series([1.0, 2.0, 3.0, 4.0, 5.0]), 1.5)
+    (-1.0, 7.0)
+    """
+    q1, q3 = float(values.quantile(0.25)), float(values.quantile(0.75))
+    w = max(fence * (q3 - q1), slack)
+    return q1 - w, q3 + w
+
+
+@dataclass(frozen=True, eq=False)
+class BatchReport:
+    """Distributions and outliers of a batch (module docstring).
+
+    Attributes
+    ----------
+    source : str
+        The results file.
+    frame : DataFrame
+        :func:`population_frame`.
+    failed : dict of str to str
+        Welds that failed and why.
+    outliers : DataFrame
+        weld, output, input (or ``-``), quantity, value, reason.
+    fence, alpha : float
+        The robust-range factor and the whiteness test level.
+    """
+
+    source: str
+    frame: pd.DataFrame
+    failed: dict[str, str]
+    outliers: pd.DataFrame
+    fence: float
+    alpha: float
+
+    @property
+    def n_welds(self) -> int:
+        return int(self.frame["weld"].nunique())
+
+    def distribution(self) -> pd.DataFrame:
+        """Quantiles of delay, order and static gain per output and input, and sigma per
+        output."""
+        rows = []
+        def add(out, inp, q, s):
+            lo, hi = robust_range(s, self.fence, STRUCTURE_SLACK if q in ("delay", "order")
+                                  else 0.0)
+            rows.append({"output": out, "input": inp, "quantity": q, "n": int(s.size),
+                         "min": s.min(), "q1": s.quantile(0.25), "median": s.median(),
+                         "q3": s.quantile(0.75), "max": s.max(), "low": lo, "high": hi})
+        for (out, inp), g in self.frame.groupby(["output", "input"], sort=False):
+            for q in ("delay", "order", "static_gain"):
+                add(out, inp, q, g[q])
+        for out, g in self.frame.drop_duplicates(["weld", "output"]).groupby("output",
+                                                                           sort=False):
+            add(out, "-", "sigma", g["sigma"].astype(float))
+        return pd.DataFrame(rows)
+
+    def structure_counts(self) -> pd.DataFrame:
+        """How many welds have each (delay, order) per output and input, most common first."""
+        c = (self.frame.groupby(["output", "input", "delay", "order"], sort=False).size()
+             .rename("welds").reset_index())
+        return c.sort_values(["output", "input", "welds"], ascending=[True, True, False],
+                             kind="stable").groupby(["output", "input"], sort=False).head(5)
+
+    def to_dict(self) -> dict:
+        clean = lambda df: df.astype(object).where(df.notna(), None).to_dict(orient="records")
+        return {"source": self.source, "welds": self.n_welds, "failed": self.failed,
+                "fence": self.fence, "alpha": self.alpha,
+                "distribution": clean(self.distribution()),
+                "structures": clean(self.structure_counts()),
+                "outliers": clean(self.outliers)}
+
+    def markdown(self) -> str:
+        s = [f"# Batch report: {self.source}", "",
+             f"{self.n_welds} welds identified, {len(self.failed)} failed. Units: delay and "
+             f"order in samples, static gains in pixel per A (current) and per mm "
+             f"(arc_length), sigma in pixel.", "",
+             "## Distributions", "",
+             f"Robust range [low, high] = [Q1 - {self.fence:g} IQR, Q3 + {self.fence:g} IQR] "
+             f"(delays and orders: at least {STRUCTURE_SLACK} samples beyond the quartiles).",
+             "", render(self.distribution(), "md"), "",
+             "## Most common structures", "", render(self.structure_counts(), "md"), "",
+             "## Welds that stand out", "",
+             f"Outside the robust range, or residuals not white (Ljung-Box p < "
+             f"{self.alpha:g} / {self.n_welds} welds).", ""]
+        s += [render(self.outliers, "md") if len(self.outliers) else "None.", ""]
+        if self.failed:
+            s += ["## Welds that failed", "",
+                  render(pd.DataFrame({"weld": list(self.failed),
+                                       "reason": list(self.failed.values())}), "md"), ""]
+        return "\n".join(s)
+
+    def write_figures(self, directory: str | os.PathLike, force: bool = False) -> list[Path]:
+        """Histograms ``delays.png``, ``orders.png``, ``static_gains.png`` (one panel per
+        output and input) and ``sigma.png`` (one per output) into ``directory``."""
+        from matplotlib.figure import Figure
+
+        d = Path(directory)
+        if d.exists() and not d.is_dir():
+            raise GtawidError(f"--plot {d}: is a file, expected a directory")
+        names = {"delay": "delays.png", "order": "orders.png",
+                 "static_gain": "static_gains.png", "sigma": "sigma.png"}
+        for f in names.values():
+            check_writable(d / f, force)
+        outs = list(dict.fromkeys(self.frame["output"]))
+        ins = list(dict.fromkeys(self.frame["input"]))
+        paths = []
+        for q, fname in names.items():
+            cols = ["-"] if q == "sigma" else ins
+            fig = Figure(figsize=(4 * len(cols), 3 * len(outs)), layout="constrained")
+            axes = np.atleast_2d(fig.subplots(len(outs), len(cols), squeeze=False))
+            for i, out in enumerate(outs):
+                for j, inp in enumerate(cols):
+                    g = self.frame[self.frame["output"] == out]
+                    g = g.drop_duplicates("weld") if q == "sigma" else g[g["input"] == inp]
+                    v = g[q].astype(float).to_numpy()
+                    bins = (np.arange(v.min(), v.max() + 2) - 0.5 if q in ("delay", "order")
+                            else min(50, max(5, int(np.sqrt(v.size)))))
+                    axes[i, j].hist(v, bins=bins, color="tab:blue")
+                    unit = (UNITS.get(out, "") if q == "sigma" else
+                            f"{UNITS.get(out, '')}/{UNITS.get(inp, '')}" if q == "static_gain"
+                            else "samples")
+                    axes[i, j].set_title(f"{out}" + ("" if q == "sigma" else f", {inp}"))
+                    axes[i, j].set_xlabel(f"{q} ({unit})")
+                    axes[i, j].set_ylabel("welds")
+            with atomic_output(d / fname, force, mode=None) as tmp:
+                fig.savefig(tmp, format="png", dpi=90)
+            paths.append(d / fname)
+        return paths
+
+
+def _outliers(frame: pd.DataFrame, fence: float, alpha: float) -> pd.DataFrame:
+    rows = []
+    n_welds = max(1, frame["weld"].nunique())
+    for (out, inp), g in frame.groupby(["output", "input"], sort=False):
+        for q, slack, unit in (("static_gain", 0.0, f"{UNITS.get(out, '')}/"
+                                                    f"{UNITS.get(inp, '')}"),
+                               ("delay", STRUCTURE_SLACK, "samples"),
+                               ("order", STRUCTURE_SLACK, "samples")):
+            lo, hi = robust_range(g[q], fence, slack)
+            for _, r in g[(g[q] < lo) | (g[q] > hi)].iterrows():
+                what = "structure unlike the rest: " if q != "static_gain" else ""
+                rows.append({"weld": r["weld"], "output": out, "input": inp, "quantity": q,
+                             "value": r[q],
+                             "reason": f"{what}{q} {r[q]:.4g} {unit} outside the "
+                                       f"population's range [{lo:.4g}, {hi:.4g}] (median "
+                                       f"{g[q].median():.4g})"})
+    per_output = frame.drop_duplicates(["weld", "output"])
+    for out, g in per_output.groupby("output", sort=False):
+        lo, hi = robust_range(g["sigma"].astype(float), fence)
+        for _, r in g[g["sigma"].astype(float) > hi].iterrows():
+            rows.append({"weld": r["weld"], "output": out, "input": "-", "quantity": "sigma",
+                         "value": r["sigma"],
+                         "reason": f"sigma {r['sigma']:.4g} {UNITS.get(out, '')} above the "
+                                   f"population's range (high {hi:.4g}, median "
+                                   f"{g['sigma'].median():.4g})"})
+        bad = g[g["lb_pvalue"] < alpha / n_welds]
+        for _, r in bad.iterrows():
+            rows.append({"weld": r["weld"], "output": out, "input": "-",
+                         "quantity": "lb_pvalue", "value": r["lb_pvalue"],
+                         "reason": f"residuals not white: Ljung-Box p {r['lb_pvalue']:.2g} < "
+                                   f"{alpha:g}/{n_welds}"})
+    cols = ["weld", "output", "input", "quantity", "value", "reason"]
+    out = pd.DataFrame(rows, columns=cols)
+    order = {w: i for i, w in enumerate(dict.fromkeys(frame["weld"]))}
+    return out.sort_values("weld", key=lambda s: s.map(order), kind="stable").reset_index(
+        drop=True)
+
+
+def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
+                 alpha: float = 0.05) -> BatchReport:
+    """The population report of a batch results file or a ``models.json``.
+
+    Parameters
+    ----------
+    path : path-like
+        ``gtawid fit ... -o X.h5`` (read one model at a time) or a ``models.json``.
+    fence : float
+        Robust range factor k (> 0).
+    alpha : float
+        Whiteness test level over the population, 0 < alpha < 1 (Bonferroni).
+
+    Raises
+    ------
+    GtawidError
+        Bad ``fence`` or ``alpha``, or no individual model in the file.
+    """
+    if not fence > 0:
+        raise GtawidError(f"fence must be a number > 0, got {fence}")
+    if not 0 < alpha < 1:
+        raise GtawidError(f"alpha must be in (0, 1), got {alpha}")
+    frame = population_frame(path)
+    if frame.empty:
+        raise GtawidError(f"{path}: holds no individual model to report on")
+    return BatchReport(str(path), frame, failed_welds(path), _outliers(frame, fence, alpha),
+                       fence, alpha)
