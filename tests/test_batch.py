@@ -112,9 +112,10 @@ def test_local_map_reduce_keeps_order_and_stops_on_a_consumer_error():
         map_reduce(_square, [(i,) for i in range(50)], _plus, stop, jobs=2)
 
 
-def test_batch_equals_identify_per_weld_and_general(welds, tmp_path):
+@pytest.mark.parametrize("validate", [None, 0.25])
+def test_batch_equals_identify_per_weld_and_general(welds, tmp_path, validate):
     store = write_experiments(tmp_path / "s.h5", welds)
-    settings = Settings(grid=GRID, jobs=2)
+    settings = Settings(grid=GRID, jobs=2, validate=validate)
     written = {}
     res = identify_batch(str(store), settings, write=written.__setitem__,
                          fail=lambda *a: pytest.fail(str(a)), chunk=3)
@@ -128,6 +129,19 @@ def test_batch_equals_identify_per_weld_and_general(welds, tmp_path):
         assert g.fit.structure == r.structure
         np.testing.assert_allclose(g.fit.params, r.params[len(welds):], atol=1e-10)
         assert written["general"]["outputs"][o]["intercept"] == g.fit.offsets
+        d, d_ref = g.diagnostics, ref.models["general"].outputs[o].diagnostics
+        assert (d.ljung_box_lags, d.xcorr_lag) == (d_ref.ljung_box_lags, d_ref.xcorr_lag)
+        assert d.ljung_box_pvalue == pytest.approx(d_ref.ljung_box_pvalue, rel=1e-6)
+        assert d.ljung_box_stat == pytest.approx(d_ref.ljung_box_stat, rel=1e-8)
+        for i in d.xcorr_max:
+            assert d.xcorr_max[i] == pytest.approx(d_ref.xcorr_max[i], rel=1e-8)
+        assert d.xcorr_bound == d_ref.xcorr_bound
+        if validate is None:
+            assert d.validation is None and d_ref.validation is None
+        else:
+            assert d.validation["n_samples"] == d_ref.validation["n_samples"] > 0
+            np.testing.assert_allclose(d.validation["rms"], d_ref.validation["rms"],
+                                       rtol=1e-9)
     assert res.fitted == res.welds == len(welds) and not res.failed
 
 

@@ -134,6 +134,7 @@ def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
                                              item_show_func=lambda rate: rate)
             state["bar"].__enter__()
         bar = state["bar"]
+        bar.length = total                       # the general model's pass adds welds
         rate = done / max(time.monotonic() - t0, 1e-9)
         bar.update(done - bar.pos, f"{rate:.1f} welds/s")
 

@@ -27,11 +27,15 @@ import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import pandas as pd
 
 from gtawid.core.experiment import Experiment
 from gtawid.errors import GtawidError, SearchError
-from gtawid.ident.executor import DEFAULT_EXECUTOR, check_executor, map_reduce
+from gtawid.core.model import OutputModel
+from gtawid.core.regressors import stack
+from gtawid.ident.diagnostics import Diagnostics, ResidualTerms, kstep_errors, residual_terms
+from gtawid.ident.executor import DEFAULT_EXECUTOR, Executor, check_executor
 from gtawid.ident.identify import GENERAL, Settings, identify, training_split
 from gtawid.ident.pooled import PooledFit, PooledGram, WeldMoments, accumulate, fit_pooled, \
     pooled_search
@@ -140,16 +144,51 @@ def identify_chunk(store: str, names: Sequence[str], settings: Settings
     return results, total
 
 
+def diagnose_chunk(store: str, names: Sequence[str], settings: Settings,
+                   models: dict[str, OutputModel]
+                   ) -> tuple[list[tuple[str, dict, dict]], None]:
+    """The general model's residual terms on the welds ``names`` (a task of the second
+    pass; ``models`` carries the intercepts of these welds only).
+
+    Returns
+    -------
+    (list, None)
+        Per weld ``(name, {output: ResidualTerms}, {output: (n, rms)})``, the last the
+        held-out prediction errors (empty without ``settings.validate``).
+    """
+    out = []
+    for name, exp in _read_chunk(store, names):
+        if isinstance(exp, str):
+            raise SearchError(f"weld {name!r} cannot be read again: {exp}")
+        train, held = training_split(exp, settings.validate)
+        terms, errors = {}, {}
+        for o, om in models.items():
+            data = stack([train], o, settings.grid.max_lag)
+            x = data.columns({k: (c.delay, c.order) for k, c in om.channels.items()})
+            coefs = np.concatenate([c.coefficients for c in om.channels.values()])
+            resid = data.y - om.intercept_for(name) - x @ coefs
+            terms[o] = residual_terms(resid, data.rows, train.input_deviations())
+            if settings.validate is not None:
+                j = exp.output_names.index(o)
+                k = held[(held >= settings.grid.max_lag) & exp.measured[j, held]]
+                v = kstep_errors(om, [exp], o, {name: k})
+                errors[o] = (v["n_samples"], v["rms"][0])
+        out.append((name, terms, errors))
+    return out, None
+
+
 @dataclass(frozen=True, eq=False)
 class GeneralOutput:
     """The general model of one output from the pooled Gram matrix."""
 
     search: SearchResult
     fit: PooledFit
+    diagnostics: Diagnostics | None = None
 
     def to_dict(self, top: int = 10) -> dict:
         return {**self.fit.to_dict(), "search": self.search.to_dict(top),
-                "diagnostics": None}
+                "diagnostics": None if self.diagnostics is None else
+                self.diagnostics.to_dict()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,20 +340,66 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
         if progress is not None:
             progress(state["done"], len(names))
 
-    grams = map_reduce(identify_chunk, tasks, add_grams, consume, executor=executor,
-                       jobs=settings.jobs, scheduler=scheduler)
     general: dict[str, GeneralOutput] = {}
-    if settings.general and grams is not None:
-        for o, g in grams.items():
-            res = pooled_search(g, settings.grid, criterion=settings.criterion,
-                                alpha=settings.alpha)
-            general[o] = GeneralOutput(res, fit_pooled(g, moments[o], res.structure,
-                                                       base=bases[o],
-                                                       criterion=settings.criterion))
-            state["structures"] += res.n_structures
-        write(GENERAL, {"experiments": fitted,
-                        "outputs": {o: g.to_dict(settings.top) for o, g in general.items()}})
+    with Executor(executor, settings.jobs, scheduler) as pool:
+        grams = pool.map_reduce(identify_chunk, tasks, add_grams, consume)
+        if settings.general and grams is not None:
+            for o, g in grams.items():
+                res = pooled_search(g, settings.grid, criterion=settings.criterion,
+                                    alpha=settings.alpha)
+                general[o] = GeneralOutput(res, fit_pooled(g, moments[o], res.structure,
+                                                           base=bases[o],
+                                                           criterion=settings.criterion))
+                state["structures"] += res.n_structures
+            general = _diagnose_general(pool, store, fitted, general, settings, chunk,
+                                        progress, len(names))
+            write(GENERAL, {"experiments": fitted,
+                            "outputs": {o: g.to_dict(settings.top)
+                                        for o, g in general.items()}})
     return BatchResult(welds=len(names), fitted=len(fitted), failed=failed, general=general,
                        settings=settings, operating_point=dict(state["op"] or {}),
                        seconds=time.perf_counter() - t0,
                        n_structures=state["structures"])
+
+
+def _diagnose_general(pool: Executor, store: str, fitted: list[str],
+                      general: dict[str, GeneralOutput], settings: Settings, chunk: int,
+                      progress: Callable[[int, int], None] | None,
+                      done: int) -> dict[str, GeneralOutput]:
+    """The second pass: the general model's residual diagnostics (and held-out errors),
+    summed weld by weld in store order as :func:`residual_diagnostics` sums them."""
+    def models_for(names: list[str]) -> dict[str, OutputModel]:
+        return {o: dataclasses.replace(g.fit.model,
+                                       intercept={n: g.fit.offsets[n] for n in names})
+                for o, g in general.items()}
+    tasks = [(store, fitted[i:i + chunk], settings, models_for(fitted[i:i + chunk]))
+             for i in range(0, len(fitted), chunk)]
+    terms: dict[str, ResidualTerms] = {}
+    errors = {o: [0.0, 0] for o in general}
+    total = done + len(fitted)
+
+    def consume(welds: list) -> None:
+        nonlocal done
+        for _, t, e in welds:
+            for o, term in t.items():
+                terms[o] = term if o not in terms else terms[o].then(term)
+            for o, (n, rms) in e.items():
+                if n:
+                    errors[o][0] += rms ** 2 * n
+                    errors[o][1] += n
+        done += len(welds)
+        if progress is not None:
+            progress(done, total)
+
+    pool.map_reduce(diagnose_chunk, tasks, add_grams, consume)
+    out = {}
+    for o, g in general.items():
+        diag = terms[o].diagnostics(g.fit.model.inputs, g.fit.n_samples)
+        if settings.validate is not None:
+            n = errors[o][1]
+            rms = float(np.sqrt(errors[o][0] / n)) if n else float("nan")
+            diag = dataclasses.replace(diag, validation={
+                "fraction": settings.validate, "n_samples": n,
+                "horizons": list(range(1, 21)), "rms": [rms] * 20})
+        out[o] = dataclasses.replace(g, diagnostics=diag)
+    return out

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,36 +88,74 @@ def residual_diagnostics(fit: OutputFit, experiments: list[Experiment],
     """
     by_name = {e.name: e for e in experiments}
     names = list(dict.fromkeys(fit.experiment_of_row.tolist()))
-    best = (np.inf, 1.0, lb_lags)
-    prods = np.zeros((len(fit.model.inputs), max_lag + 1))
-    uu = np.zeros_like(prods)
-    ee = np.zeros_like(prods)
+    terms = []
     for name in names:
         sel = fit.experiment_of_row == name
-        e, k = fit.residuals[sel], fit.sample_index[sel]
-        lags = min(lb_lags, max(1, e.size // 5))
-        lb = acorr_ljungbox(e, lags=[lags])
-        p = float(lb["lb_pvalue"].iloc[0])
-        if p <= best[1] or not np.isfinite(best[0]):
-            best = (float(lb["lb_stat"].iloc[0]), p, lags)
-        u = by_name[name].input_deviations()
-        ec = e - e.mean()
-        for c in range(len(fit.model.inputs)):
-            uc = u[c] - u[c].mean()
-            for m in range(max_lag + 1):
-                ok = k - m >= 0
-                prods[c, m] += ec[ok] @ uc[k[ok] - m]
-                uu[c, m] += uc[k[ok] - m] @ uc[k[ok] - m]
-                ee[c, m] += ec[ok] @ ec[ok]
-    den = np.sqrt(uu * ee)
-    r = np.abs(np.divide(prods, den, out=np.zeros_like(prods), where=den > 0))
-    at = r.argmax(axis=1)
-    inputs = fit.model.inputs
-    return Diagnostics(ljung_box_lags=best[2], ljung_box_stat=best[0],
-                       ljung_box_pvalue=min(1.0, best[1] * len(names)),
-                       xcorr_bound=float(1.96 / np.sqrt(fit.n_samples)),
-                       xcorr_max={i: float(r[c, at[c]]) for c, i in enumerate(inputs)},
-                       xcorr_lag={i: int(at[c]) for c, i in enumerate(inputs)})
+        terms.append(residual_terms(fit.residuals[sel], fit.sample_index[sel],
+                                    by_name[name].input_deviations(), max_lag, lb_lags))
+    return combine_terms(terms, fit.model.inputs, fit.n_samples)
+
+
+@dataclass(frozen=True, eq=False)
+class ResidualTerms:
+    """Experiments' share of :func:`residual_diagnostics`: the Ljung-Box test with the
+    smallest p-value (the last of equals, or any after a failed one), the experiments
+    counted, and the sums of the
+    pooled input-residual cross-correlation (each shape (n_inputs, max_lag+1))."""
+
+    lb_stat: float
+    lb_pvalue: float
+    lb_lags: int
+    prods: np.ndarray
+    uu: np.ndarray
+    ee: np.ndarray
+    count: int = 1
+
+    def then(self, other: "ResidualTerms") -> "ResidualTerms":
+        """These experiments followed by ``other``'s."""
+        better = other.lb_pvalue <= self.lb_pvalue or not np.isfinite(self.lb_stat)
+        best = other if better else self
+        return ResidualTerms(best.lb_stat, best.lb_pvalue, best.lb_lags,
+                             self.prods + other.prods, self.uu + other.uu,
+                             self.ee + other.ee, self.count + other.count)
+
+    def diagnostics(self, inputs: Sequence[str], n_samples: int) -> Diagnostics:
+        """The :class:`Diagnostics` of these experiments (``n_samples`` rows in all)."""
+        den = np.sqrt(self.uu * self.ee)
+        r = np.abs(np.divide(self.prods, den, out=np.zeros_like(den), where=den > 0))
+        at = r.argmax(axis=1)
+        return Diagnostics(ljung_box_lags=self.lb_lags, ljung_box_stat=self.lb_stat,
+                           ljung_box_pvalue=min(1.0, self.lb_pvalue * self.count),
+                           xcorr_bound=float(1.96 / np.sqrt(n_samples)),
+                           xcorr_max={i: float(r[c, at[c]]) for c, i in enumerate(inputs)},
+                           xcorr_lag={i: int(at[c]) for c, i in enumerate(inputs)})
+
+
+def residual_terms(e: np.ndarray, k: np.ndarray, u: np.ndarray, max_lag: int = 20,
+                   lb_lags: int = 10) -> ResidualTerms:
+    """The terms of one experiment: residuals ``e`` at samples ``k``, input deviations
+    ``u`` (n_inputs, n) of the recording (A, mm)."""
+    lags = min(lb_lags, max(1, e.size // 5))
+    lb = acorr_ljungbox(e, lags=[lags])
+    prods = np.zeros((u.shape[0], max_lag + 1))
+    uu = np.zeros_like(prods)
+    ee = np.zeros_like(prods)
+    ec = e - e.mean()
+    for c in range(u.shape[0]):
+        uc = u[c] - u[c].mean()
+        for m in range(max_lag + 1):
+            ok = k - m >= 0
+            prods[c, m] += ec[ok] @ uc[k[ok] - m]
+            uu[c, m] += uc[k[ok] - m] @ uc[k[ok] - m]
+            ee[c, m] += ec[ok] @ ec[ok]
+    return ResidualTerms(float(lb["lb_stat"].iloc[0]), float(lb["lb_pvalue"].iloc[0]), lags,
+                         prods, uu, ee)
+
+
+def combine_terms(terms: Iterable[ResidualTerms], inputs: Sequence[str],
+                  n_samples: int) -> Diagnostics:
+    """The :class:`Diagnostics` of the experiments whose terms are given, in order."""
+    return functools.reduce(ResidualTerms.then, terms).diagnostics(inputs, n_samples)
 
 
 def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,

@@ -95,67 +95,106 @@ def map_reduce(fn: Callable[..., tuple[Any, Any]], tasks: Sequence[tuple],
                scheduler: str | None = None, window: int | None = None) -> Any:
     """Run ``fn(*task)`` for every task; hand each item to ``consume``; tree-sum the parts.
 
+    One :class:`Executor` for one call (see :meth:`Executor.map_reduce`).
+    """
+    with Executor(executor, jobs, scheduler) as ex:
+        return ex.map_reduce(fn, tasks, add, consume, window=window)
+
+
+class Executor:
+    """A pool of workers for one or more :meth:`map_reduce` calls (a context manager).
+
     Parameters
     ----------
-    fn : callable
-        A module-level function (it is pickled) returning ``(item, part)``.
-    tasks : sequence of tuple
-        Arguments of each call (small: paths and names).
-    add : callable
-        ``add(part, part) -> part``, module level (for Dask it runs on the cluster).
-    consume : callable
-        Called with each item in task order, in this process. If it raises, the tasks
-        not yet started are cancelled and the exception propagates.
     executor : {"processes", "dask"}
         Local forked processes (``jobs == 1``: this process), or Dask.
     jobs : int
         Worker processes (of the local pool, or of the LocalCluster).
     scheduler : str, optional
         Address of an existing Dask scheduler; default ``$DASK_SCHEDULER_ADDRESS``, else a
-        LocalCluster is started and closed again.
-    window : int, optional
-        Tasks in flight at once (default ``4 * jobs``): finished items wait for
-        ``consume`` in order, so this bounds the memory they hold.
-
-    Returns
-    -------
-    The tree sum of the parts (None when there are no tasks).
+        LocalCluster is started on entry and closed on exit.
     """
-    check_executor(executor, jobs, scheduler)
-    window = max(1, window or 4 * jobs)
-    if executor == "dask":
-        return _dask(fn, list(tasks), add, consume, jobs, scheduler, window)
-    total = TreeSum(add)
-    results = _local(fn, list(tasks), jobs, window)
-    try:
-        for item, part in results:
-            consume(item)
-            total.push(part)
-    finally:
-        results.close()
-    return total.result()
+
+    def __init__(self, executor: str = DEFAULT_EXECUTOR, jobs: int = 2,
+                 scheduler: str | None = None) -> None:
+        check_executor(executor, jobs, scheduler)
+        self.executor, self.jobs, self.scheduler = executor, jobs, scheduler
+        self._client = self._cluster = self._pool = None
+
+    def __enter__(self) -> "Executor":
+        if self.executor == "dask":
+            self._client, self._cluster = dask_client(self.jobs, self.scheduler)
+        elif self.jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
+            self._pool = ProcessPoolExecutor(self.jobs,
+                                             mp_context=multiprocessing.get_context("fork"))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def map_reduce(self, fn: Callable[..., tuple[Any, Any]], tasks: Sequence[tuple],
+                   add: Callable[[Any, Any], Any], consume: Callable[[Any], None], *,
+                   window: int | None = None) -> Any:
+        """Run ``fn(*task)`` for every task; hand each item to ``consume``; tree-sum the
+        parts.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (it is pickled) returning ``(item, part)``.
+        tasks : sequence of tuple
+            Arguments of each call (small: paths and names).
+        add : callable
+            ``add(part, part) -> part``, module level (for Dask it runs on the cluster).
+        consume : callable
+            Called with each item in task order, in this process. If it raises, the tasks
+            not yet started are cancelled and the exception propagates.
+        window : int, optional
+            Tasks in flight at once (default ``4 * jobs``): finished items wait for
+            ``consume`` in order, so this bounds the memory they hold.
+
+        Returns
+        -------
+        The tree sum of the parts (None when there are no tasks).
+        """
+        window = max(1, window or 4 * self.jobs)
+        tasks = list(tasks)
+        if self._client is not None:
+            return _dask(self._client, fn, tasks, add, consume, window)
+        total = TreeSum(add)
+        results = _local(self._pool, fn, tasks, window)
+        try:
+            for item, part in results:
+                consume(item)
+                total.push(part)
+        finally:
+            results.close()
+        return total.result()
 
 
-def _local(fn: Callable, tasks: list[tuple], jobs: int, window: int) -> Iterator[Any]:
-    """``fn(*t)`` for each task in order, in ``jobs`` forked processes when > 1."""
-    if jobs <= 1 or len(tasks) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+def _local(pool: ProcessPoolExecutor | None, fn: Callable, tasks: list[tuple],
+           window: int) -> Iterator[Any]:
+    """``fn(*t)`` for each task in order, in ``pool`` (None: in this process)."""
+    if pool is None or len(tasks) <= 1:
         for t in tasks:
             yield fn(*t)
         return
-    with ProcessPoolExecutor(min(jobs, len(tasks)),
-                             mp_context=multiprocessing.get_context("fork")) as pool:
-        pending: collections.deque = collections.deque()
-        todo = iter(tasks)
-        try:
-            for t in todo:
-                pending.append(pool.submit(fn, *t))
-                if len(pending) >= window:
-                    yield pending.popleft().result()
-            while pending:
+    pending: collections.deque = collections.deque()
+    try:
+        for t in tasks:
+            pending.append(pool.submit(fn, *t))
+            if len(pending) >= window:
                 yield pending.popleft().result()
-        finally:
-            for f in pending:
-                f.cancel()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        for f in pending:
+            f.cancel()
 
 
 def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
@@ -181,30 +220,22 @@ def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
     return Client(cluster), cluster
 
 
-def _dask(fn: Callable, tasks: list[tuple], add: Callable, consume: Callable, jobs: int,
-          scheduler: str | None, window: int) -> Any:
-    """:func:`map_reduce` on a Dask cluster: tasks, item gathers and a tree of sums."""
-    client, cluster = dask_client(jobs, scheduler)
+def _dask(client: Any, fn: Callable, tasks: list[tuple], add: Callable,
+          consume: Callable, window: int) -> Any:
+    """:meth:`Executor.map_reduce` on a Dask cluster: tasks, item gathers, a tree of sums."""
+    total = TreeSum(lambda a, b: client.submit(add, a, b, pure=False))
+    pending: collections.deque = collections.deque()
     try:
-        total = TreeSum(lambda a, b: client.submit(add, a, b, pure=False))
-        pending: collections.deque = collections.deque()
-        def submit(t: tuple) -> None:
+        for t in tasks:
             both = client.submit(fn, *t, pure=False)
             pending.append(client.submit(operator.itemgetter(0), both, pure=False))
             total.push(client.submit(operator.itemgetter(1), both, pure=False))
-        try:
-            for t in tasks:
-                submit(t)
-                if len(pending) >= window:
-                    consume(pending.popleft().result())
-            while pending:
+            if len(pending) >= window:
                 consume(pending.popleft().result())
-        except BaseException:
-            client.cancel(list(pending))
-            raise
-        result = total.result()
-        return None if result is None else result.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        while pending:
+            consume(pending.popleft().result())
+    except BaseException:
+        client.cancel(list(pending))
+        raise
+    result = total.result()
+    return None if result is None else result.result()
