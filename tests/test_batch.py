@@ -223,7 +223,15 @@ def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
         r = run("fit", store, "--out", remote, *GRID_ARGS, "--executor", "dask",
                 "--scheduler", cluster.scheduler_address)
         assert r.exit_code == 0, r.output
+        with pytest.MonkeyPatch.context() as mp:          # the address from the environment
+            mp.setenv("DASK_SCHEDULER_ADDRESS", cluster.scheduler_address)
+            r = run("fit", store, "--out", tmp_path / "env.h5", *GRID_ARGS,
+                    "--executor", "dask", "--experiments", ",".join(e.name for e in welds[:3]))
+            assert r.exit_code == 0, r.output
     assert remote.read_bytes() == local.read_bytes()
+    with BatchResults(tmp_path / "env.h5") as b, BatchResults(local) as a:
+        assert b.names() == [e.name for e in welds[:3]] + ["general"]
+        assert b.entry(welds[1].name) == a.entry(welds[1].name)
 
 
 def test_rga_analyze_report_read_one_model_of_a_batch_file(tmp_path):

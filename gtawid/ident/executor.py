@@ -120,10 +120,13 @@ class Executor:
         check_executor(executor, jobs, scheduler)
         self.executor, self.jobs, self.scheduler = executor, jobs, scheduler
         self._client = self._cluster = self._pool = None
+        self.slots = jobs
 
     def __enter__(self) -> "Executor":
         if self.executor == "dask":
             self._client, self._cluster = dask_client(self.jobs, self.scheduler)
+            # on an existing cluster, keep all of its worker threads busy
+            self.slots = max(self.jobs, sum(self._client.nthreads().values()))
         elif self.jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
             self._pool = ProcessPoolExecutor(self.jobs,
                                              mp_context=multiprocessing.get_context("fork"))
@@ -155,14 +158,15 @@ class Executor:
             Called with each item in task order, in this process. If it raises, the tasks
             not yet started are cancelled and the exception propagates.
         window : int, optional
-            Tasks in flight at once (default ``4 * jobs``): finished items wait for
-            ``consume`` in order, so this bounds the memory they hold.
+            Tasks in flight at once (default 4 per worker: ``jobs``, or the threads of
+            an existing Dask cluster): finished items wait for ``consume`` in order, so
+            this bounds the memory they hold.
 
         Returns
         -------
         The tree sum of the parts (None when there are no tasks).
         """
-        window = max(1, window or 4 * self.jobs)
+        window = max(1, window or 4 * self.slots)
         tasks = list(tasks)
         if self._client is not None:
             return _dask(self._client, fn, tasks, add, consume, window)
