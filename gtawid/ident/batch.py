@@ -202,7 +202,8 @@ class BatchResult:
     fitted : int
         Welds whose individual model was fitted.
     failed : dict of str to str
-        ``{weld: reason}`` of those that failed, in store order.
+        ``{weld: reason}`` of those that failed, in store order (and ``general`` when the
+        general model could not be fitted).
     general : dict of str to GeneralOutput
         The general model per output (empty with ``general=False`` or no weld fitted).
     settings : Settings
@@ -299,7 +300,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     store = str(store)
     names = list_experiments(store)
     if experiments is not None:
-        missing = [n for n in experiments if n not in set(names)]
+        have = set(names)
+        missing = [n for n in experiments if n not in have]
         if missing:
             raise SearchError(f"{store}: no experiment {', '.join(map(repr, missing))}")
         keep = set(experiments)
@@ -344,18 +346,24 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     with Executor(executor, settings.jobs, scheduler) as pool:
         grams = pool.map_reduce(identify_chunk, tasks, add_grams, consume)
         if settings.general and grams is not None:
-            for o, g in grams.items():
-                res = pooled_search(g, settings.grid, criterion=settings.criterion,
-                                    alpha=settings.alpha)
-                general[o] = GeneralOutput(res, fit_pooled(g, moments[o], res.structure,
-                                                           base=bases[o],
-                                                           criterion=settings.criterion))
-                state["structures"] += res.n_structures
-            general = _diagnose_general(pool, store, fitted, general, settings, chunk,
-                                        progress, len(names))
-            write(GENERAL, {"experiments": fitted,
-                            "outputs": {o: g.to_dict(settings.top)
-                                        for o, g in general.items()}})
+            try:
+                for o, g in grams.items():
+                    res = pooled_search(g, settings.grid, criterion=settings.criterion,
+                                        alpha=settings.alpha)
+                    general[o] = GeneralOutput(res, fit_pooled(
+                        g, moments[o], res.structure, base=bases[o],
+                        criterion=settings.criterion))
+                    state["structures"] += res.n_structures
+            except GtawidError as e:           # the individual models are kept
+                general = {}
+                failed[GENERAL] = str(e)
+                fail(GENERAL, str(e))
+            if general:
+                general = _diagnose_general(pool, store, fitted, general, settings, chunk,
+                                            progress, len(names))
+                write(GENERAL, {"experiments": fitted,
+                                "outputs": {o: g.to_dict(settings.top)
+                                            for o, g in general.items()}})
     return BatchResult(welds=len(names), fitted=len(fitted), failed=failed, general=general,
                        settings=settings, operating_point=dict(state["op"] or {}),
                        seconds=time.perf_counter() - t0,
