@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch-grid", default="12,8", help="max_delay,max_order of the batch section")
     ap.add_argument("--stacked-max", type=int, default=600,
                     help="largest batch also fitted the stacked way (models.json)")
+    ap.add_argument("--dask-welds", type=int, default=600,
+                    help="batch size also run on Dask LocalClusters of 1 and 2 workers (0: none)")
     ap.add_argument("--only-batch", action="store_true", help="run only the batch section")
     args = ap.parse_args(argv)
     if args.only_batch:
@@ -195,7 +197,7 @@ def batch_section(args) -> str:
             if n <= args.stacked_max:
                 runs.append(("stacked (models.json), processes x2",
                              [store, "-o", f"{tmp}/m.json", "--jobs", "2"]))
-            if n == 600 or (600 not in sizes and n == sizes[-1]):
+            if n == args.dask_welds:
                 runs += [(f"batch, dask LocalCluster x{j}",
                           [store, "-o", f"{tmp}/d{j}.h5", "--executor", "dask", "--jobs", str(j)])
                          for j in (1, 2)]

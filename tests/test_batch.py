@@ -112,10 +112,11 @@ def test_local_map_reduce_keeps_order_and_stops_on_a_consumer_error():
         map_reduce(_square, [(i,) for i in range(50)], _plus, stop, jobs=2)
 
 
-@pytest.mark.parametrize("validate", [None, 0.25])
-def test_batch_equals_identify_per_weld_and_general(welds, tmp_path, validate):
+@pytest.mark.parametrize("validate, offsets", [(None, "joint"), (0.25, "joint"),
+                                               (None, "individual")])
+def test_batch_equals_identify_per_weld_and_general(welds, tmp_path, validate, offsets):
     store = write_experiments(tmp_path / "s.h5", welds)
-    settings = Settings(grid=GRID, jobs=2, validate=validate)
+    settings = Settings(grid=GRID, jobs=2, validate=validate, offsets=offsets)
     written = {}
     res = identify_batch(str(store), settings, write=written.__setitem__,
                          fail=lambda *a: pytest.fail(str(a)), chunk=3)
@@ -127,7 +128,10 @@ def test_batch_equals_identify_per_weld_and_general(welds, tmp_path, validate):
     for o, g in res.general.items():
         r = ref.models["general"].outputs[o].fit
         assert g.fit.structure == r.structure
-        np.testing.assert_allclose(g.fit.params, r.params[len(welds):], atol=1e-10)
+        k = len(welds) if offsets == "joint" else 0
+        np.testing.assert_allclose(g.fit.params, r.params[k:], atol=1e-10)
+        np.testing.assert_allclose(list(g.fit.offsets.values()),
+                                   list(r.model.intercept.values()), atol=1e-10)
         assert written["general"]["outputs"][o]["intercept"] == g.fit.offsets
         d, d_ref = g.diagnostics, ref.models["general"].outputs[o].diagnostics
         assert (d.ljung_box_lags, d.xcorr_lag) == (d_ref.ljung_box_lags, d_ref.xcorr_lag)
