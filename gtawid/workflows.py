@@ -22,7 +22,6 @@ from gtawid.sim.excitation import Excitation, ExcitationSpec, check_plot_path, d
 from gtawid.errors import GtawidError
 from gtawid.io.files import check_writable, write_text
 from gtawid.ident.identify import Identification, Settings, identify
-from gtawid.core.model import ModelSet
 from gtawid.io.paper import Paper, load_paper
 from gtawid.sim.ma_plant import read_excitation, simulate_experiments
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
