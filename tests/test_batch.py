@@ -290,3 +290,30 @@ def test_batch_report_names_the_welds_that_stand_out(welds, tmp_path):
     assert q3 + 3 * (q3 - q1) < 2 * np.median(gains)      # the odd weld's gain is ~5x
     assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
         "delays.png", "orders.png", "sigma.png", "static_gains.png"]
+
+
+def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
+    import io
+    import sys
+
+    import click
+
+    from gtawid.cli import main
+    from gtawid.cli.fit import progress_bar
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+    tty = Terminal()
+    monkeypatch.setattr(sys, "stderr", tty)
+    with progress_bar() as progress:
+        progress(4, 10)
+        progress(10, 10)
+    assert "10/10" in tty.getvalue() and "welds/s" in tty.getvalue()
+    with click.Context(main) as ctx:
+        ctx.params["quiet"] = True
+        with progress_bar() as progress:
+            assert progress is None
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    with progress_bar() as progress:
+        assert progress is None
