@@ -180,16 +180,49 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     return Written(result, tuple(files))
 
 
+def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
+              experiments: Sequence[str] | None = None, executor: str = "processes",
+              scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
+              progress=None) -> Written:
+    """Identify every weld of ``store`` with bounded memory
+    (:func:`gtawid.ident.batch.identify_batch`) into a batch results file
+    (:mod:`gtawid.io.batch`), written model by model.
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.ident.batch.BatchResult`; ``files`` the file.
+    """
+    from gtawid.ident.batch import identify_batch
+    from gtawid.io.batch import BatchWriter
+
+    check_writable(out, force)
+    with BatchWriter(out, force) as writer:
+        result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
+                                experiments=experiments, executor=executor,
+                                scheduler=scheduler, fail_fast=fail_fast, progress=progress)
+        writer.attrs(operating_point=result.operating_point, settings=settings.to_dict(),
+                     summary={"welds": result.welds, "fitted": result.fitted,
+                              "failed": len(result.failed)})
+    return Written(result, (str(out),))
+
+
 def report(models: PathLike, out_dir: PathLike | None = None, force: bool = False,
-           paper: Paper | None = None) -> Written:
+           paper: Paper | None = None, names: Sequence[str] | None = None) -> Written:
     """Set a models file beside Table 2 and Eq. 8; write the tables into ``out_dir``.
+
+    ``models`` is a ``models.json`` or a batch results file; ``names`` selects models
+    (from a batch file only those are read). Default: all.
 
     Returns
     -------
     Written
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
-    rep: ReproductionReport = reproduction_report(load_models(models), paper or load_paper())
+    from gtawid.io.batch import load_model_set
+
+    rep: ReproductionReport = reproduction_report(load_model_set(models, names),
+                                                  paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
@@ -269,7 +302,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
         bootstrap = 200
-    mfile = read_models(models)
+    mfile = read_models(models, None if model == "all" else [model])
     select_models(mfile.models, model)
     refit = [m for m in asked if m in SELECTION_AWARE]
     if refit and store is None:
@@ -312,7 +345,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
     from gtawid.analysis.arx import HORIZONS
     from gtawid.analysis.dynamics import analyze_models
 
-    mfile = read_models(models)
+    mfile = read_models(models, None if model == "all" else [model])
     experiments = read_experiments(store) if store is not None else []
     return analyze_models(mfile.models, paper or load_paper(), model=model,
                           covariances=mfile.covariances, experiments=experiments,

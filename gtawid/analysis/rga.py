@@ -487,4 +487,3 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
             r, intervals=tuple(shown),
             default_interval=(asked[0] if asked else refit[0] if refit else "delta")))
     return RGATable(tuple(results)) if model == "all" else results[0]
-    return RGATable(tuple(results)) if model == "all" else results[0]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import either, hidden_alias, library_errors, main, out_option, status
+from gtawid.cli import (either, experiment_names, hidden_alias, library_errors, main,
+                        out_option, status)
 
 
 @main.command()
@@ -12,8 +13,12 @@ from gtawid.cli import either, hidden_alias, library_errors, main, out_option, s
 @out_option("Folder to write table2_<output>.csv/.md/.tex and reproduction.md into",
             file_okay=False)
 @hidden_alias("--out-dir", "--out")
+@click.option("--model", "model_names", default=None, metavar="A,B,...",
+              help="Only these models of MODELS (of a batch results file, only these are "
+                   "read). Default: all.")
 @click.option("--force", is_flag=True, help="Overwrite existing files in the --out folder.")
-def report(models: str, out: str | None, out_dir_alias: str | None, force: bool) -> None:
+def report(models: str, out: str | None, out_dir_alias: str | None, model_names: str | None,
+           force: bool) -> None:
     """Set the fitted models of MODELS (models.json) beside Table 2 and Eq. 8.
 
     Prints reproduction.md (Markdown); with --out also writes the tables. Experiments
@@ -28,7 +33,8 @@ def report(models: str, out: str | None, out_dir_alias: str | None, force: bool)
 
     out = either(out, out_dir_alias, "--out", "--out-dir")
     with library_errors():
-        done = workflows.report(models, out, force)
+        done = workflows.report(models, out, force,
+                                names=experiment_names(model_names, "--model"))
     click.echo(done.result.to_markdown(), nl=False)
     for p in done.files:
         status(f"wrote {p}")

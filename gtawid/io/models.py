@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Sequence, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -186,15 +186,19 @@ def validate_fraction(doc: Mapping[str, Any], where: str | os.PathLike) -> float
     return float(value)
 
 
-def read_models(path: str | os.PathLike) -> ModelsFile:
-    """Read and validate a ``models.json``; errors name the file and the key path.
+def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> ModelsFile:
+    """Read and validate a ``models.json``, or the models ``names`` of a batch results file
+    (``gtawid fit -o X.h5``: read model by model, the others are not read); errors name the
+    file and the key path.
 
     Raises
     ------
     DataFileError
         The file is missing, not JSON, of another format, or a key is malformed.
     """
-    doc = _read_json(path)
+    from gtawid.io.batch import is_batch_file, models_document
+
+    doc = models_document(path, names) if is_batch_file(path) else _read_json(path)
     where = str(path)
     models = ModelSet.from_dict(doc, where=where)
     return ModelsFile(path=where, models=models, covariances=parameter_covariances(doc, where),

@@ -1,0 +1,319 @@
+"""Batch identification: the streamed general model, the executors, the results file.
+
+Oracles: the stacked general model of :func:`gtawid.ident.identify.identify` (one row per
+sample, one intercept column per weld, fitted by QR and itself checked against
+statsmodels in test_fit.py) for the streamed one; the local pool's bytes for Dask; the
+entries written for the results file read back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import reduce
+
+import numpy as np
+import pytest
+
+from helpers import assert_user_error, run
+from conftest import random_model, shared_experiments, synthetic_experiment
+from gtawid.core.regressors import stack
+from gtawid.errors import SearchError
+from gtawid.ident.batch import identify_batch
+from gtawid.ident.executor import TreeSum, map_reduce
+from gtawid.ident.fit import fit_lagged
+from gtawid.ident.identify import Settings, identify
+from gtawid.ident.pooled import accumulate, fit_pooled, pooled_search
+from gtawid.ident.search import Grid, search_output
+from gtawid.io import batch as batch_io
+from gtawid.io.batch import BatchResults, BatchWriter, load_model_set
+from gtawid.io.store import write_experiments
+
+GRID = Grid(5, 3)
+GRID_ARGS = ("--max-delay", 5, "--max-order", 3)
+
+
+@pytest.fixture(scope="module")
+def welds() -> list:
+    model = random_model(np.random.default_rng(11), max_delay=4, max_order=3)
+    return shared_experiments(model, count=7, n=120, sigma=0.2, unmeasured=5)
+
+
+@pytest.mark.parametrize("offsets", ["joint", "individual"])
+def test_streamed_general_model_equals_the_stacked_one(welds, offsets):
+    for o in welds[0].output_names:
+        data = stack(welds, o, GRID.max_lag)
+        base = None
+        if offsets == "individual":
+            base = {e.name: fit_lagged(stack([e], o, GRID.max_lag),
+                                       search_output(stack([e], o, GRID.max_lag), GRID)
+                                       .structure).model.intercept_for(None) for e in welds}
+        stacked = search_output(data, GRID, offsets=offsets, base=base)
+        parts = [accumulate(e, o, GRID.max_lag, offsets, None if base is None else base[e.name])
+                 for e in welds]
+        pooled = reduce(lambda a, b: a + b, [g for g, _ in parts])
+        streamed = pooled_search(pooled, GRID)
+        assert streamed.structure == stacked.structure
+        assert streamed.n_samples == stacked.n_samples and pooled.n_offsets == stacked.n_offsets
+        np.testing.assert_allclose(streamed.rss, stacked.rss, rtol=1e-10)
+        ref = fit_lagged(data, stacked.structure, offsets=offsets, base=base)
+        fit = fit_pooled(pooled, [m for _, m in parts], streamed.structure, base=base)
+        k = len(welds) if offsets == "joint" else 0
+        np.testing.assert_allclose(fit.params, ref.params[k:], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(fit.bse, ref.bse[k:], rtol=1e-9)
+        np.testing.assert_allclose(fit.cov_params(), ref.cov_params()[k:, k:], atol=1e-12)
+        assert fit.sigma == pytest.approx(ref.sigma, rel=1e-10)
+        assert fit.rss == pytest.approx(ref.rss, rel=1e-9)
+        b0 = ref.model.intercept
+        assert list(fit.offsets) == [e.name for e in welds]
+        np.testing.assert_allclose(list(fit.offsets.values()), list(b0.values()), atol=1e-10)
+        if offsets == "joint":
+            np.testing.assert_allclose(list(fit.offsets_bse.values()),
+                                       ref.bse[:k], rtol=1e-9)
+
+
+def test_tree_sum_pairs_by_position_whatever_the_count():
+    for n in range(1, 12):
+        t = TreeSum(lambda a, b: (a, b))
+        for v in range(n):
+            t.push(v)
+        got = t.result()
+        # the level-by-level pairing it promises, computed directly
+        level = list(range(n))
+        while len(level) > 1:
+            nxt = [(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
+            if len(level) % 2:
+                nxt.append(level[-1])
+            level = nxt
+        if n & (n - 1) == 0:                       # powers of two: exactly the same tree
+            assert got == level[0]
+        flat = lambda x: [x] if isinstance(x, int) else flat(x[0]) + flat(x[1])
+        assert flat(got) == list(range(n))
+
+
+def _square(x: int) -> tuple[int, int]:
+    return x, x * x
+
+
+def _plus(a: int, b: int) -> int:
+    return a + b
+
+
+def test_local_map_reduce_keeps_order_and_stops_on_a_consumer_error():
+    seen = []
+    assert map_reduce(_square, [(i,) for i in range(9)], _plus, seen.append, jobs=2,
+                      window=2) == sum(i * i for i in range(9))
+    assert seen == list(range(9))
+    def stop(item):
+        if item == 3:
+            raise SearchError("stop at 3")
+    with pytest.raises(SearchError, match="stop at 3"):
+        map_reduce(_square, [(i,) for i in range(50)], _plus, stop, jobs=2)
+
+
+@pytest.mark.parametrize("validate, offsets", [(None, "joint"), (0.25, "joint"),
+                                               (None, "individual")])
+def test_batch_equals_identify_per_weld_and_general(welds, tmp_path, validate, offsets):
+    store = write_experiments(tmp_path / "s.h5", welds)
+    settings = Settings(grid=GRID, jobs=2, validate=validate, offsets=offsets)
+    written = {}
+    res = identify_batch(str(store), settings, write=written.__setitem__,
+                         fail=lambda *a: pytest.fail(str(a)), chunk=3)
+    ref = identify(welds, settings)
+    doc = ref.to_dict()["models"]
+    for e in welds:
+        assert written[e.name] == doc[e.name]
+    assert list(written) == [e.name for e in welds] + ["general"]
+    for o, g in res.general.items():
+        r = ref.models["general"].outputs[o].fit
+        assert g.fit.structure == r.structure
+        k = len(welds) if offsets == "joint" else 0
+        np.testing.assert_allclose(g.fit.params, r.params[k:], atol=1e-10)
+        np.testing.assert_allclose(list(g.fit.offsets.values()),
+                                   list(r.model.intercept.values()), atol=1e-10)
+        assert written["general"]["outputs"][o]["intercept"] == g.fit.offsets
+        d, d_ref = g.diagnostics, ref.models["general"].outputs[o].diagnostics
+        assert (d.ljung_box_lags, d.xcorr_lag) == (d_ref.ljung_box_lags, d_ref.xcorr_lag)
+        assert d.ljung_box_pvalue == pytest.approx(d_ref.ljung_box_pvalue, rel=1e-6)
+        assert d.ljung_box_stat == pytest.approx(d_ref.ljung_box_stat, rel=1e-8)
+        for i in d.xcorr_max:
+            assert d.xcorr_max[i] == pytest.approx(d_ref.xcorr_max[i], rel=1e-8)
+        assert d.xcorr_bound == d_ref.xcorr_bound
+        if validate is None:
+            assert d.validation is None and d_ref.validation is None
+        else:
+            assert d.validation["n_samples"] == d_ref.validation["n_samples"] > 0
+            np.testing.assert_allclose(d.validation["rms"], d_ref.validation["rms"],
+                                       rtol=1e-9)
+    assert res.fitted == res.welds == len(welds) and not res.failed
+
+
+def test_results_file_round_trips_and_reads_one_model_alone(tmp_path, monkeypatch):
+    entries = {f"w{i}": {"experiments": [f"w{i}"],
+                         "outputs": {"depression": {"criterion": "bic", "n_samples": 100 + i,
+                                                    "sigma": 0.5 * i, "intercept": 8.0 + i,
+                                                    "channels": {"current": {
+                                                        "delay": i, "order": 1,
+                                                        "coefficients": [0.1 * i]}}}}}
+               for i in range(5)}
+    path = tmp_path / "b.h5"
+    with BatchWriter(path) as w:
+        for name, entry in entries.items():
+            w.add(name, entry)
+        w.fail("bad", "input 'current' does not excite\noutput 'width'")
+        w.attrs(operating_point={"current": 120.0}, settings={"validate": None})
+    with BatchResults(path) as r:
+        assert r.names() == list(entries)
+        assert r.failed() == {"bad": "input 'current' does not excite output 'width'"}
+        assert dict(r.iter_entries()) == entries
+        assert r.attr("operating_point") == {"current": 120.0}
+    reads = []
+    real = batch_io._decode
+    monkeypatch.setattr(batch_io, "_decode",
+                        lambda raw, where: reads.append(where) or real(raw, where))
+    mset = load_model_set(path, ["w3"])
+    assert list(mset.models) == ["w3"]
+    assert mset.models["w3"].outputs["depression"].channels["current"].delay == 3
+    assert [w for w in reads if "models." in w] == [f"{path}: models.w3"]
+    with pytest.raises(batch_io.DataFileError, match="no model 'nope'"):
+        load_model_set(path, ["nope"])
+    with pytest.raises(batch_io.GtawidError, match="exists"):
+        BatchWriter(path)
+
+
+def _dead_and_short(welds):
+    dead = dataclasses.replace(welds[1], name="dead",
+                               inputs=np.vstack([np.full(welds[1].n, 120.0),
+                                                 welds[1].inputs[1]]))
+    short = synthetic_experiment("short", welds[0].true_model, n=12, seed=5)
+    return [welds[0], dead, welds[2], short, welds[3]]
+
+
+def test_failed_welds_are_named_and_the_batch_goes_on(welds, tmp_path):
+    store = write_experiments(tmp_path / "s.h5", _dead_and_short(welds))
+    out = tmp_path / "r.h5"
+    r = run("fit", store, "--out", out, *GRID_ARGS, "--jobs", 1)
+    assert r.exit_code == 1, r.output
+    assert "3 of 5 welds identified" in r.stderr and "2 failed" in r.stderr
+    assert "dead: input 'current' does not excite" in r.stderr
+    assert "short: experiment 'short': grid too large" in r.stderr
+    with BatchResults(out) as b:
+        assert b.names() == [welds[0].name, welds[2].name, welds[3].name, "general"]
+        assert set(b.failed()) == {"dead", "short"}
+        assert b.entry("general")["experiments"] == [welds[0].name, welds[2].name,
+                                                    welds[3].name]
+    again = run("fit", store, "--out", tmp_path / "ff.h5", *GRID_ARGS, "--fail-fast")
+    assert_user_error(again, "weld 'dead' failed", "does not excite")
+    assert not (tmp_path / "ff.h5").exists()
+
+
+def test_batch_options_need_a_batch_file(welds, tmp_path):
+    store = write_experiments(tmp_path / "s.h5", welds[:2])
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.json", "--executor", "dask"),
+                      "give --out a name ending in .h5")
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.h5", "--scheduler",
+                          "tcp://127.0.0.1:1"), "needs --executor dask")
+
+
+def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    store = write_experiments(tmp_path / "s.h5", welds)
+    local = tmp_path / "local.h5"
+    assert run("fit", store, "--out", local, *GRID_ARGS, "--jobs", 2).exit_code == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = tmp_path / "dask.h5"
+        r = run("fit", store, "--out", remote, *GRID_ARGS, "--executor", "dask",
+                "--scheduler", cluster.scheduler_address)
+        assert r.exit_code == 0, r.output
+        with pytest.MonkeyPatch.context() as mp:          # the address from the environment
+            mp.setenv("DASK_SCHEDULER_ADDRESS", cluster.scheduler_address)
+            r = run("fit", store, "--out", tmp_path / "env.h5", *GRID_ARGS,
+                    "--executor", "dask", "--experiments", ",".join(e.name for e in welds[:3]))
+            assert r.exit_code == 0, r.output
+    assert remote.read_bytes() == local.read_bytes()
+    with BatchResults(tmp_path / "env.h5") as b, BatchResults(local) as a:
+        assert b.names() == [e.name for e in welds[:3]] + ["general"]
+        assert b.entry(welds[1].name) == a.entry(welds[1].name)
+
+
+def test_rga_analyze_report_read_one_model_of_a_batch_file(tmp_path):
+    store, grid = tmp_path / "s.h5", ("--max-delay", 8, "--max-order", 5)
+    assert run("simulate", "--out", store, "--seed", 1).exit_code == 0
+    assert run("fit", store, "--out", tmp_path / "m.json", *grid).exit_code == 0
+    assert run("fit", store, "--out", tmp_path / "b.h5", *grid).exit_code == 0
+    for args in (("rga", "--model", "3", "--format", "json"),
+                 ("rga", "--model", "general"),
+                 ("analyze", "--model", "2", "--format", "json"),
+                 ("report", "--model", "1,2,3,4,5,6,general")):
+        a = run(args[0], tmp_path / "m.json", *args[1:])
+        b = run(args[0], tmp_path / "b.h5", *args[1:])
+        assert a.exit_code == b.exit_code == 0, b.output
+        if args[0] == "analyze":           # the delay spread covers the models read
+            a_doc, b_doc = json.loads(a.stdout), json.loads(b.stdout)
+            assert b_doc.pop("delay_spread") != a_doc.pop("delay_spread")
+            assert b_doc == a_doc
+        else:
+            assert b.stdout == a.stdout, args
+    assert_user_error(run("rga", tmp_path / "b.h5", "--model", "nope"), "no model 'nope'")
+
+
+def test_batch_report_names_the_welds_that_stand_out(welds, tmp_path):
+    base = welds[0].true_model
+    odd_model = dataclasses.replace(base, outputs={
+        o: dataclasses.replace(m, channels={
+            k: dataclasses.replace(ch, coefficients=tuple(5 * c for c in ch.coefficients))
+            if k == "arc_length" and o == "width" else ch for k, ch in m.channels.items()})
+        for o, m in base.outputs.items()})
+    odd = synthetic_experiment("odd", odd_model, n=120, seed=77, sigma=0.2, intercept=9.0)
+    store = write_experiments(tmp_path / "s.h5", welds + [odd] + _dead_and_short(welds)[1:2])
+    out = tmp_path / "r.h5"
+    assert run("fit", store, "--out", out, *GRID_ARGS).exit_code == 1
+    r = run("batch-report", out, "--out", tmp_path / "rep.md", "--plot", tmp_path / "fig")
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "rep.md").read_text()
+    assert "8 welds identified, 1 failed" in text
+    assert "| dead | input 'current' does not excite" in text
+    doc = json.loads(run("batch-report", out, "--format", "json").stdout)
+    flagged = {(o["weld"], o["output"], o["input"], o["quantity"]) for o in doc["outliers"]}
+    assert ("odd", "width", "arc_length", "static_gain") in flagged
+    assert all(w == "odd" for w, *_ in flagged), flagged
+    # the range it states, recomputed from the file's models with numpy
+    with BatchResults(out) as b:
+        gains = [sum(b.entry(n)["outputs"]["width"]["channels"]["arc_length"]["coefficients"])
+                 for n in b.names() if n != "general"]
+    q1, q3 = np.percentile(gains, [25, 75])
+    row = next(d for d in doc["distribution"] if (d["output"], d["input"], d["quantity"])
+               == ("width", "arc_length", "static_gain"))
+    assert row["low"] == pytest.approx(q1 - 3 * (q3 - q1)) and row["n"] == 8
+    assert row["high"] == pytest.approx(q3 + 3 * (q3 - q1))
+    assert q3 + 3 * (q3 - q1) < 2 * np.median(gains)      # the odd weld's gain is ~5x
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
+        "delays.png", "orders.png", "sigma.png", "static_gains.png"]
+
+
+def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
+    import io
+    import sys
+
+    import click
+
+    from gtawid.cli import main
+    from gtawid.cli.fit import progress_bar
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+    tty = Terminal()
+    monkeypatch.setattr(sys, "stderr", tty)
+    with progress_bar() as progress:
+        progress(4, 10)
+        progress(10, 10)
+    assert "10/10" in tty.getvalue() and "welds/s" in tty.getvalue()
+    with click.Context(main) as ctx:
+        ctx.params["quiet"] = True
+        with progress_bar() as progress:
+            assert progress is None
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    with progress_bar() as progress:
+        assert progress is None
