@@ -93,7 +93,7 @@ def test_analysis_and_sim_open_no_files(path):
 def test_rooms_import_only_from_below(room, below):
     """At import time; a few documented convenience methods (``ModelSet.load``/``save``,
     ``AnalysisReport.markdown``/``write_figures``, ``Identification.save``, the results'
-    ``summary()``) import the
+    ``summary()``, a batch task reading its own chunk of the store) import the
     room that does the work inside the method."""
     for path in _modules(room):
         for m in _imports(path, top_level=True):

@@ -40,7 +40,6 @@ from gtawid.ident.identify import GENERAL, Settings, identify, training_split
 from gtawid.ident.pooled import PooledFit, PooledGram, WeldMoments, accumulate, fit_pooled, \
     pooled_search
 from gtawid.ident.search import SearchResult
-from gtawid.io.store import list_experiments, read_experiments
 
 log = logging.getLogger("gtawid")
 
@@ -79,7 +78,13 @@ class WeldResult:
 
 
 def _read_chunk(store: str, names: Sequence[str]) -> list[tuple[str, Experiment | str]]:
-    """The chunk's experiments, or for each one that cannot be read, the reason."""
+    """The chunk's experiments, or for each one that cannot be read, the reason.
+
+    A task reads its own chunk (the store path travels, not the arrays): the one place
+    in ``ident`` that opens a file, imported here so that the room stays free of I/O.
+    """
+    from gtawid.io.store import read_experiments
+
     try:
         return [(e.name, e) for e in read_experiments(store, list(names))]
     except GtawidError:
@@ -297,6 +302,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     """
     check_executor(executor, settings.jobs, scheduler)
     t0 = time.perf_counter()
+    from gtawid.io.store import list_experiments
+
     store = str(store)
     names = list_experiments(store)
     if experiments is not None:
