@@ -34,3 +34,7 @@ class AnalysisError(GtawidError):
 
 class GtawidWarning(UserWarning):
     """Warnings raised by gtawid (inputs outside the permitted range, short data, ...)."""
+
+
+class ControlError(GtawidError):
+    """Bad controller settings, plant or scenario (unknown name, horizon, constraint)."""

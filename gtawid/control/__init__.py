@@ -1,0 +1,1 @@
+"""Predictive control of the process (Section 8): GPC and DMC, decoupling, the closed loop."""

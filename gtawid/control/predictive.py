@@ -1,0 +1,366 @@
+"""Multivariable GPC on the moving-average model (= DMC), constraints, predictive decoupling.
+
+For the paper's FIR model with the CARIMA disturbance ``C = 1`` GPC is dynamic matrix
+control (:mod:`gtawid.control.gpc` shows the identity). This module owns that form for
+``n_out`` outputs and ``n_in`` inputs:
+
+- :class:`FIRModel`: kernels ``g[o, c, m]``, the weight of input deviation ``u_c(k-m)`` on
+  output ``y_o(k)``; the dynamic part with the inputs frozen from ``k`` on (the free
+  response before the offset) and the step responses ``S[o, c, m] = sum_{l<=m} g[o, c, l]``.
+- :func:`dynamic_matrix`: the stacked forced-response matrix of the costed rows
+  ``j = N1_o..N2_o`` of every output and the moves ``Delta u_c(k+i)``, ``i < Nu``.
+- :func:`plan_moves`: the receding-horizon optimum of::
+
+      J = sum_o q_o sum_{j=N1_o..N2_o} (y^_o(k+j) - w_o(k+j))^2 + sum_c lambda_c sum_{i<Nu} Delta u_c(k+i)^2
+
+  unconstrained (least squares), with the permitted ranges as bounds (an exact bounded
+  least-squares problem in the future absolute inputs, ``scipy.optimize.lsq_linear``,
+  method ``bvls``), with rate limits too (a QP solved by OSQP), or by clipping the
+  unconstrained law; jointly (full MIMO GPC) or loop by loop (predictive decoupling).
+
+Predictive decoupling: each input has its own loop, paired with one output (the RGA
+pairing, i -> h and l -> b). A loop optimises its own moves with the other loops' latest
+planned moves inside its prediction, and the loops are iterated (Gauss-Seidel). With
+``loop_cost="all"`` each loop's cost holds every output, so the iteration is block
+coordinate descent on J and converges to the full MIMO optimum; with
+``loop_cost="paired"`` (the default of the decoupling controller) each loop costs only its
+own output and the iteration reaches the point where no loop can improve its own output
+(a Nash point), which differs from the MIMO optimum when the cross gains matter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gtawid.core.model import MAModel
+from gtawid.errors import ControlError
+
+CONSTRAINT_MODES = ("qp", "clip", "none")
+"""How the permitted ranges and rate limits are imposed on the moves."""
+
+LOOP_COSTS = ("paired", "all")
+"""What a decoupled loop costs: its paired output only, or every output."""
+
+
+@dataclass(frozen=True, eq=False)
+class FIRModel:
+    """A multi-input moving-average model as kernels (the paper's Eqs. 6-8).
+
+    Attributes
+    ----------
+    kernels : ndarray, shape (n_out, n_in, L)
+        ``kernels[o, c, m]`` weighs ``u_c(k - m)`` (deviation from the operating point,
+        A or mm) in ``y_o(k)`` (pixel); ``kernels[..., 0] == 0`` for an MA model.
+    intercept : ndarray, shape (n_out,)
+        ``b0`` per output (pixel).
+    """
+
+    kernels: np.ndarray
+    intercept: np.ndarray
+
+    @classmethod
+    def from_model(cls, model: MAModel, experiment: str | None = None,
+                   length: int | None = None) -> "FIRModel":
+        """The kernels of ``model`` (its outputs and inputs in their own order).
+
+        ``experiment`` picks the intercept of a pooled model (default: the mean of its
+        intercepts); ``length`` pads the kernels (default the longest lag + 1).
+        """
+        outs = list(model.outputs.values())
+        L = max(max(m.max_lag for m in outs) + 1, length or 0)
+        g = np.zeros((len(outs), len(model.inputs), L))
+        for o, m in enumerate(outs):
+            for c, name in enumerate(model.inputs):
+                h = m.channels[name].impulse_response()
+                g[o, c, :h.size] = h
+        b0 = []
+        for m in outs:
+            if experiment is None and not isinstance(m.intercept, (int, float)):
+                b0.append(float(np.mean(list(m.intercept.values()))))
+            else:
+                b0.append(m.intercept_for(experiment))
+        return cls(kernels=g, intercept=np.array(b0))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.kernels.shape[0], self.kernels.shape[1]
+
+    @property
+    def delays(self) -> np.ndarray:
+        """The MA delay ``d`` of every channel, shape (n_out, n_in): first lag - 1."""
+        nz = np.abs(self.kernels) > 0
+        first = np.where(nz.any(axis=2), nz.argmax(axis=2), self.kernels.shape[2])
+        return first - 1
+
+    def step_responses(self, horizon: int) -> np.ndarray:
+        """``S[o, c, m]`` for ``m = 0..horizon``: the response at ``k+m`` to a unit step at k."""
+        g = self.kernels
+        if g.shape[2] < horizon + 1:
+            g = np.pad(g, ((0, 0), (0, 0), (0, horizon + 1 - g.shape[2])))
+        return np.cumsum(g[:, :, :horizon + 1], axis=2)
+
+    def free_dynamic(self, past: np.ndarray, horizon: int) -> np.ndarray:
+        """The dynamic part (intercept excluded) at ``k, k+1, .., k+horizon`` with the
+        inputs frozen at their last value, shape (n_out, horizon + 1).
+
+        Parameters
+        ----------
+        past : ndarray, shape (n_in, k)
+            Input deviations ``u(0..k-1)``; inputs before 0 are 0 (operating point).
+        """
+        L = self.kernels.shape[2]
+        n_in = self.kernels.shape[1]
+        past = np.asarray(past, dtype=float).reshape(n_in, -1)
+        tail = past[:, -L:]
+        last = tail[:, -1:] if tail.shape[1] else np.zeros((n_in, 1))
+        seq = np.concatenate([np.zeros((n_in, L - tail.shape[1])), tail,
+                              np.repeat(last, horizon + 1, axis=1)], axis=1)
+        win = np.lib.stride_tricks.sliding_window_view(seq, L, axis=1)[:, 1:, ::-1]
+        return np.einsum("cjm,ocm->oj", win, self.kernels)
+
+
+@dataclass(frozen=True)
+class Horizons:
+    """Costing horizons per output and the control horizon (samples).
+
+    Attributes
+    ----------
+    first, last : tuple of int
+        ``N1_o`` and ``N2_o`` per output.
+    control : int
+        ``Nu``, moves per input.
+    """
+
+    first: tuple[int, ...]
+    last: tuple[int, ...]
+    control: int
+
+    def check(self, fir: FIRModel, names: Sequence[str] = ()) -> None:
+        """Each output's ``N2`` must pass the smallest delay of its channels."""
+        from gtawid.control.gpc import check_horizons
+
+        n_out = fir.shape[0]
+        if len(self.first) != n_out or len(self.last) != n_out:
+            raise ControlError(f"horizons need one first/last per output ({n_out}), got "
+                               f"{len(self.first)}/{len(self.last)}")
+        d = fir.delays.min(axis=1)
+        for o in range(n_out):
+            name = names[o] if o < len(names) else str(o)
+            check_horizons(self.first[o], self.last[o], self.control, delay=int(d[o]),
+                           where=f"{name}: ")
+
+    @property
+    def longest(self) -> int:
+        return max(self.last)
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Permitted ranges and rate limits of the inputs, and how they are imposed.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (n_in,)
+        Absolute bounds (A, mm); ``-inf``/``inf`` for none.
+    rate : ndarray, shape (n_in,) or None
+        Largest ``|Delta u|`` per sample (A, mm); None for no rate limit.
+    mode : {"qp", "clip", "none"}
+        Exact QP, clipping of the unconstrained first move, or unconstrained.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    rate: np.ndarray | None = None
+    mode: str = "qp"
+
+    def __post_init__(self) -> None:
+        lo = np.asarray(self.lower, float)
+        hi = np.asarray(self.upper, float)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        if self.mode not in CONSTRAINT_MODES:
+            raise ControlError(f"constraint mode must be one of "
+                               f"{', '.join(CONSTRAINT_MODES)}, got {self.mode!r}")
+        if lo.shape != hi.shape or np.any(np.isnan(lo)) or np.any(np.isnan(hi)) \
+                or np.any(lo >= hi):
+            raise ControlError(f"infeasible constraint: permitted range lower {lo.tolist()} "
+                               f"must be below upper {hi.tolist()}")
+        if self.rate is not None:
+            r = np.asarray(self.rate, float)
+            if r.shape != lo.shape or not np.all(r > 0):
+                raise ControlError(f"infeasible constraint: rate limits must be > 0 per "
+                                   f"input, got {r.tolist()}")
+            object.__setattr__(self, "rate", r)
+
+    def check_start(self, u: np.ndarray, names: Sequence[str]) -> None:
+        """The initial inputs must lie in the permitted range (else no move is feasible)."""
+        for c, v in enumerate(np.asarray(u, float)):
+            if not self.lower[c] <= v <= self.upper[c]:
+                raise ControlError(f"infeasible constraint: initial {names[c]} {v:g} is "
+                                   f"outside the permitted range [{self.lower[c]:g}, "
+                                   f"{self.upper[c]:g}]")
+
+
+def dynamic_matrix(step: np.ndarray, horizons: Horizons, scale: np.ndarray | None = None,
+                   inputs: Sequence[int] | None = None) -> np.ndarray:
+    """The forced-response matrix of the costed rows and the moves.
+
+    Parameters
+    ----------
+    step : ndarray, shape (n_out, n_in, >= N2 + 1)
+        Step responses (:meth:`FIRModel.step_responses`).
+    horizons : Horizons
+    scale : ndarray, shape (n_out,), optional
+        Multiplies each output's rows (the real-time model's lambda).
+    inputs : sequence of int, optional
+        The manipulated inputs (columns), default all.
+
+    Returns
+    -------
+    ndarray, shape (sum_o (N2_o - N1_o + 1), len(inputs) * Nu)
+        Row ``(o, j)``, column ``(c, i)``: ``scale_o * S[o, c, j - i]`` (0 for j < i).
+    """
+    n_out, n_in = step.shape[:2]
+    cols = list(range(n_in)) if inputs is None else list(inputs)
+    nu = horizons.control
+    sc = np.ones(n_out) if scale is None else np.asarray(scale, float)
+    blocks = []
+    for o in range(n_out):
+        j = np.arange(horizons.first[o], horizons.last[o] + 1)[:, None]
+        lag = j - np.arange(nu)[None, :]
+        row = [np.where(lag >= 0, step[o, c][np.clip(lag, 0, None)], 0.0) for c in cols]
+        blocks.append(sc[o] * np.hstack(row))
+    return np.vstack(blocks)
+
+
+def reference(y: np.ndarray, setpoint: np.ndarray, alpha: np.ndarray,
+              horizons: Horizons) -> np.ndarray:
+    """Smoothed reference ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r`` of the costed rows."""
+    parts = []
+    for o in range(len(setpoint)):
+        a = float(alpha[o]) ** np.arange(horizons.first[o], horizons.last[o] + 1)
+        parts.append(a * y[o] + (1 - a) * setpoint[o])
+    return np.concatenate(parts)
+
+
+def costed(free: np.ndarray, horizons: Horizons) -> np.ndarray:
+    """The costed rows ``j = N1_o..N2_o`` of a per-output response (n_out, >= N2 + 1)."""
+    return np.concatenate([free[o, horizons.first[o]:horizons.last[o] + 1]
+                           for o in range(free.shape[0])])
+
+
+def _row_owner(horizons: Horizons) -> np.ndarray:
+    return np.concatenate([np.full(b - a + 1, o) for o, (a, b)
+                           in enumerate(zip(horizons.first, horizons.last))])
+
+
+def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
+                 cons: Constraints | None) -> np.ndarray:
+    """Minimise ``||A x - rhs||`` over the moves x (blocks of ``nu`` per input)."""
+    if cons is None or cons.mode == "none":
+        return np.linalg.lstsq(A, rhs, rcond=None)[0]
+    if cons.mode == "clip":
+        x = np.linalg.lstsq(A, rhs, rcond=None)[0].reshape(n_blocks, nu)
+        first = x[:, 0]
+        if cons.rate is not None:
+            first = np.clip(first, -cons.rate, cons.rate)
+        first = np.clip(u_prev + first, cons.lower, cons.upper) - u_prev
+        x[:, 0] = first
+        return x.ravel()
+    # absolute future inputs z: x = D z - e u_prev (D: first differences per input block)
+    D1 = np.eye(nu) - np.eye(nu, k=-1)
+    D = np.kron(np.eye(n_blocks), D1)
+    e = np.kron(u_prev, np.eye(nu)[:, 0])
+    AD = A @ D
+    b = rhs + A @ e
+    lo = np.repeat(cons.lower, nu)
+    hi = np.repeat(cons.upper, nu)
+    if cons.rate is None:
+        from scipy.optimize import lsq_linear
+
+        z = lsq_linear(AD, b, bounds=(lo, hi), method="bvls", tol=1e-12).x
+        return D @ z - e
+    import osqp
+    from scipy import sparse
+
+    r = np.repeat(cons.rate, nu)
+    Cm = sparse.csc_matrix(np.vstack([np.eye(D.shape[0]), D]))
+    prob = osqp.OSQP()
+    prob.setup(P=sparse.csc_matrix(AD.T @ AD), q=-(AD.T @ b), A=Cm,
+               l=np.concatenate([lo, e - r]), u=np.concatenate([hi, e + r]),
+               eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, polish=True, verbose=False)
+    res = prob.solve()
+    if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+        raise ControlError(f"infeasible constraint: the QP with rate limits "
+                           f"{cons.rate.tolist()} and ranges {cons.lower.tolist()}.."
+                           f"{cons.upper.tolist()} has no solution ({res.info.status})")
+    return D @ res.x - e
+
+
+def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight: np.ndarray,
+               input_weight: np.ndarray, horizons: Horizons, u_prev: np.ndarray,
+               constraints: Constraints | None = None, pairing: Sequence[int] | None = None,
+               loop_cost: str = "paired", iterations: int = 2,
+               start: np.ndarray | None = None) -> np.ndarray:
+    """The planned moves ``Delta u_c(k+i)``, shape (n_manipulated, Nu).
+
+    Parameters
+    ----------
+    G : ndarray
+        :func:`dynamic_matrix` of the manipulated inputs.
+    free, w : ndarray
+        Free response and reference of the costed rows (:func:`costed`, :func:`reference`).
+    output_weight : ndarray, shape (n_out,)
+        ``q_o`` per output (per squared pixel).
+    input_weight : ndarray, shape (n_manipulated,)
+        ``lambda_c`` per input (per squared A or mm).
+    horizons : Horizons
+    u_prev : ndarray, shape (n_manipulated,)
+        ``u(k-1)``, absolute (A, mm).
+    constraints : Constraints, optional
+        Of the manipulated inputs; None: unconstrained.
+    pairing : sequence of int, optional
+        The output of each manipulated input's loop: predictive decoupling. None: full
+        MIMO GPC.
+    loop_cost : {"paired", "all"}
+        Outputs in a decoupled loop's cost (module docstring).
+    iterations : int, default 2
+        Gauss-Seidel sweeps over the loops.
+    start : ndarray, shape (n_manipulated, Nu), optional
+        Initial plan of the loops (default zero moves).
+    """
+    nu = horizons.control
+    n_c = G.shape[1] // nu
+    owner = _row_owner(horizons)
+    sq = np.sqrt(np.asarray(output_weight, float))[owner]
+    lam = np.sqrt(np.repeat(np.asarray(input_weight, float), nu))
+    A = np.vstack([sq[:, None] * G, np.diag(lam)])
+    rhs = np.concatenate([sq * (w - free), np.zeros(n_c * nu)])
+    if pairing is None:
+        return _solve_block(A, rhs, n_c, nu, u_prev, constraints).reshape(n_c, nu)
+    if loop_cost not in LOOP_COSTS:
+        raise ControlError(f"loop_cost must be one of {', '.join(LOOP_COSTS)}, "
+                           f"got {loop_cost!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ControlError(f"decoupling iterations must be an int >= 1, got {iterations!r}")
+    x = np.zeros((n_c, nu)) if start is None else np.array(start, float).reshape(n_c, nu)
+    n_rows = G.shape[0]
+    for _ in range(iterations):
+        for c in range(n_c):
+            cols = slice(c * nu, (c + 1) * nu)
+            others = np.ones(n_c * nu, bool)
+            others[cols] = False
+            rows = np.ones(A.shape[0], bool)
+            if loop_cost == "paired":
+                rows[:n_rows] = owner == pairing[c]
+            rows[n_rows:] = ~others
+            r = rhs - A[:, others] @ x.ravel()[others]
+            sub = None if constraints is None else Constraints(
+                constraints.lower[c:c + 1], constraints.upper[c:c + 1],
+                None if constraints.rate is None else constraints.rate[c:c + 1],
+                constraints.mode)
+            x[c] = _solve_block(A[rows][:, cols], r[rows], 1, nu, u_prev[c:c + 1], sub)
+    return x
