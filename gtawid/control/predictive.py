@@ -37,6 +37,7 @@ import numpy as np
 
 from gtawid.core.model import MAModel
 from gtawid.errors import ControlError
+from gtawid.sim.plants import kernels
 
 CONSTRAINT_MODES = ("qp", "clip", "none")
 """How the permitted ranges and rate limits are imposed on the moves."""
@@ -69,13 +70,10 @@ class FIRModel:
         ``experiment`` picks the intercept of a pooled model (default: the mean of its
         intercepts); ``length`` pads the kernels (default the longest lag + 1).
         """
+        g = kernels(model)
+        if length is not None and length > g.shape[2]:
+            g = np.pad(g, ((0, 0), (0, 0), (0, length - g.shape[2])))
         outs = list(model.outputs.values())
-        L = max(max(m.max_lag for m in outs) + 1, length or 0)
-        g = np.zeros((len(outs), len(model.inputs), L))
-        for o, m in enumerate(outs):
-            for c, name in enumerate(model.inputs):
-                h = m.channels[name].impulse_response()
-                g[o, c, :h.size] = h
         b0 = []
         for m in outs:
             if experiment is None and not isinstance(m.intercept, (int, float)):
