@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -193,6 +194,11 @@ class Constraints:
                                    f"input, got {r.tolist()}")
             object.__setattr__(self, "rate", r)
 
+    def limits(self, idx: Sequence[int] | slice = slice(None)) -> "_Limits":
+        """The limits of the inputs ``idx`` (unchecked, for the solver's inner loops)."""
+        return _Limits(self.lower[idx], self.upper[idx],
+                       None if self.rate is None else self.rate[idx], self.mode)
+
     def check_start(self, u: np.ndarray, names: Sequence[str]) -> None:
         """The initial inputs must lie in the permitted range (else no move is feasible)."""
         for c, v in enumerate(np.asarray(u, float)):
@@ -200,6 +206,13 @@ class Constraints:
                 raise ControlError(f"infeasible constraint: initial {names[c]} {v:g} is "
                                    f"outside the permitted range [{self.lower[c]:g}, "
                                    f"{self.upper[c]:g}]")
+
+
+class _Limits(NamedTuple):
+    lower: np.ndarray
+    upper: np.ndarray
+    rate: np.ndarray | None
+    mode: str
 
 
 def dynamic_matrix(step: np.ndarray, horizons: Horizons, scale: np.ndarray | None = None,
@@ -255,23 +268,51 @@ def _row_owner(horizons: Horizons) -> np.ndarray:
                            in enumerate(zip(horizons.first, horizons.last))])
 
 
-def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
-                 cons: Constraints | None) -> np.ndarray:
-    """Minimise ``||A x - rhs||`` over the moves x (blocks of ``nu`` per input)."""
-    if cons is None or cons.mode == "none":
+def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``argmin ||A x - rhs||`` (normal equations; lstsq if they are singular)."""
+    try:
+        return np.linalg.solve(A.T @ A, A.T @ rhs)
+    except np.linalg.LinAlgError:
         return np.linalg.lstsq(A, rhs, rcond=None)[0]
+
+
+def _feasible(x: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
+              cons: _Limits) -> bool:
+    moves = x.reshape(n_blocks, nu)
+    u = u_prev[:, None] + np.cumsum(moves, axis=1)
+    ok = np.all(u >= cons.lower[:, None]) and np.all(u <= cons.upper[:, None])
+    if cons.rate is not None:
+        ok = ok and bool(np.all(np.abs(moves) <= cons.rate[:, None]))
+    return bool(ok)
+
+
+def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
+                 cons: _Limits | None) -> np.ndarray:
+    """Minimise ``||A x - rhs||`` over the moves x (blocks of ``nu`` per input).
+
+    With ``mode="qp"`` the unconstrained optimum is returned when it is feasible (the
+    problem is convex, so it is then the constrained optimum too); otherwise the exact
+    bounded least-squares (no rate limits) or the QP (rate limits) is solved.
+    """
+    x = _least_squares(A, rhs)
+    if cons is None or cons.mode == "none":
+        return x
     if cons.mode == "clip":
-        x = np.linalg.lstsq(A, rhs, rcond=None)[0].reshape(n_blocks, nu)
+        x = x.reshape(n_blocks, nu)
         first = x[:, 0]
         if cons.rate is not None:
             first = np.clip(first, -cons.rate, cons.rate)
         first = np.clip(u_prev + first, cons.lower, cons.upper) - u_prev
         x[:, 0] = first
         return x.ravel()
+    if _feasible(x, n_blocks, nu, u_prev, cons):
+        return x
     # absolute future inputs z: x = D z - e u_prev (D: first differences per input block)
-    D1 = np.eye(nu) - np.eye(nu, k=-1)
-    D = np.kron(np.eye(n_blocks), D1)
-    e = np.kron(u_prev, np.eye(nu)[:, 0])
+    n = n_blocks * nu
+    D = np.eye(n) - np.eye(n, k=-1)
+    D[np.arange(nu, n, nu), np.arange(nu, n, nu) - 1] = 0.0
+    e = np.zeros(n)
+    e[::nu] = u_prev
     AD = A @ D
     b = rhs + A @ e
     lo = np.repeat(cons.lower, nu)
@@ -285,7 +326,7 @@ def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev:
     from scipy import sparse
 
     r = np.repeat(cons.rate, nu)
-    Cm = sparse.csc_matrix(np.vstack([np.eye(D.shape[0]), D]))
+    Cm = sparse.csc_matrix(np.vstack([np.eye(n), D]))
     prob = osqp.OSQP()
     prob.setup(P=sparse.csc_matrix(AD.T @ AD), q=-(AD.T @ b), A=Cm,
                l=np.concatenate([lo, e - r]), u=np.concatenate([hi, e + r]),
@@ -338,7 +379,8 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
     A = np.vstack([sq[:, None] * G, np.diag(lam)])
     rhs = np.concatenate([sq * (w - free), np.zeros(n_c * nu)])
     if pairing is None:
-        return _solve_block(A, rhs, n_c, nu, u_prev, constraints).reshape(n_c, nu)
+        lim = None if constraints is None else constraints.limits()
+        return _solve_block(A, rhs, n_c, nu, u_prev, lim).reshape(n_c, nu)
     if loop_cost not in LOOP_COSTS:
         raise ControlError(f"loop_cost must be one of {', '.join(LOOP_COSTS)}, "
                            f"got {loop_cost!r}")
@@ -356,9 +398,6 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
                 rows[:n_rows] = owner == pairing[c]
             rows[n_rows:] = ~others
             r = rhs - A[:, others] @ x.ravel()[others]
-            sub = None if constraints is None else Constraints(
-                constraints.lower[c:c + 1], constraints.upper[c:c + 1],
-                None if constraints.rate is None else constraints.rate[c:c + 1],
-                constraints.mode)
+            sub = None if constraints is None else constraints.limits(slice(c, c + 1))
             x[c] = _solve_block(A[rows][:, cols], r[rows], 1, nu, u_prev[c:c + 1], sub)
     return x

@@ -1,0 +1,143 @@
+"""The closed loop: a stepping plant, a controller, the time series and their metrics.
+
+Sample k: the controller reads the outputs measured at k (NaN until the laser stripe
+reaches the bead, ~10.5 s: open loop with the a priori inputs), sets u(k), and the plant
+returns the outputs at k+1. The loop is closed from the first measured sample on; every
+metric is computed from there to the end (``close``):
+
+- ``rms_<o>``, ``iae_<o>``: RMS (pixel) and integral of the absolute error (pixel s) of
+  output o against its setpoint;
+- ``t10_<o>``: time (s) from loop closing until a 5-sample (2.5 s) moving average of the
+  error first lies within 10 % of the setpoint; ``t10_<o>_event<i>`` the same from each
+  scenario event (NaN: never);
+- ``tv_<input>``: total variation of the input, sum |Delta u| (A, mm);
+- ``at_constraint``: samples with an input at a bound of the permitted range (or moving at
+  a rate limit);
+- with a back-side width (physics plant): ``bb_mean`` and ``bb_std`` (pixel_x), the
+  uniformity of the back-side width, the paper's final objective.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gtawid import INPUTS, OUTPUTS
+
+SHORT = {"depression": "h", "width": "b"}
+SMOOTH = 5
+"""Samples of the moving average in the time-to-within-10 % metric."""
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopRun:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time of each sample (s).
+    setpoint : ndarray, shape (n_out,)
+        h*, b* (pixel_y, pixel_x).
+    outputs : ndarray, shape (3, n)
+        Measured depression, width, back-side width (NaN: not measured / no such output).
+    inputs : ndarray, shape (2, n)
+        Current (A) and arc length (mm) applied over each interval (commanded).
+    clean : ndarray or None, shape (n_out, n)
+        Noise-free outputs (MA plants).
+    estimates : dict of str to ndarray
+        On-line estimates per sample (controller-dependent).
+    close : int
+        First sample of the closed loop.
+    events : tuple of float
+        Scenario event times (s).
+    metrics : dict
+        See the module docstring.
+    attrs : dict
+        Plant, scenario, controller, seed, settings.
+    """
+
+    t: np.ndarray
+    setpoint: np.ndarray
+    outputs: np.ndarray
+    inputs: np.ndarray
+    clean: np.ndarray | None
+    estimates: dict[str, np.ndarray]
+    close: int
+    events: tuple[float, ...]
+    metrics: dict[str, float]
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+
+def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
+                    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                    rate: np.ndarray | None = None, attrs: dict | None = None
+                    ) -> ClosedLoopRun:
+    """Run ``n`` samples of ``plant`` (``step(current, arc_length)``) under ``controller``
+    (``update(y) -> u``), both reset first; ``bounds`` and ``rate`` for the metrics."""
+    plant.reset()
+    controller.reset()
+    y = np.full((3, n), np.nan)
+    u = np.zeros((len(INPUTS), n))
+    meas = np.full(3, np.nan)
+    for k in range(n):
+        y[:, k] = meas
+        u[:, k] = controller.update(meas)
+        if k + 1 < n:
+            meas = np.asarray(plant.step(*u[:, k]), float)
+    clean = getattr(plant, "clean", None)
+    clean = None if clean is None else np.asarray(clean)[:, :n]
+    t = np.arange(n) * plant.period
+    ok = np.all(np.isfinite(y[:len(OUTPUTS)]), axis=0)
+    close = int(np.argmax(ok)) if ok.any() else n
+    sp = np.asarray(setpoint, float)
+    metrics = closed_loop_metrics(t, y, u, sp, close, tuple(events), bounds, rate)
+    return ClosedLoopRun(t=t, setpoint=sp, outputs=y, inputs=u, clean=clean,
+                         estimates=controller.estimates(), close=close,
+                         events=tuple(events), metrics=metrics, attrs=dict(attrs or {}))
+
+
+def time_within(t: np.ndarray, error: np.ndarray, band: float, start: float) -> float:
+    """Seconds from ``start`` until the 5-sample moving average of ``|error|``'s signed
+    mean first lies within ``band`` (NaN: never)."""
+    ma = np.convolve(error, np.ones(SMOOTH) / SMOOTH, mode="full")[:error.size]
+    ma[:SMOOTH - 1] = np.nan
+    idx = np.nonzero((t >= start) & (np.abs(ma) <= band))[0]
+    return float(t[idx[0]] - start) if idx.size else float("nan")
+
+
+def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=None
+                        ) -> dict[str, float]:
+    """The metrics of the module docstring from sample ``close`` on."""
+    m: dict[str, float] = {}
+    sl = slice(close, None)
+    T = float(t[1] - t[0]) if t.size > 1 else 1.0
+    for o, name in enumerate(OUTPUTS):
+        s = SHORT[name]
+        e = y[o, sl] - setpoint[o]
+        e = e[np.isfinite(e)]
+        m[f"rms_{s}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+        m[f"iae_{s}"] = float(np.sum(np.abs(e)) * T) if e.size else float("nan")
+        err = np.where(np.isfinite(y[o]), y[o] - setpoint[o], np.nan)
+        band = 0.1 * abs(setpoint[o])
+        m[f"t10_{s}"] = time_within(t, err, band, t[close] if close < t.size else np.inf)
+        for i, ev in enumerate(events, 1):
+            m[f"t10_{s}_event{i}"] = time_within(t, err, band, max(ev, t[min(close, t.size - 1)]))
+    du = np.abs(np.diff(u[:, max(close - 1, 0):], axis=1))
+    for c, name in enumerate(INPUTS):
+        m[f"tv_{name}"] = float(du[c].sum())
+    at = np.zeros(u.shape[1] - close, bool)
+    if bounds is not None:
+        lo, hi = bounds
+        uu = u[:, sl]
+        at |= np.any((uu <= lo[:, None] + 1e-9) | (uu >= hi[:, None] - 1e-9), axis=0)
+    if rate is not None and du.shape[1]:
+        at[:du.shape[1]] |= np.any(du >= np.asarray(rate)[:, None] - 1e-9, axis=0)[-at.size:]
+    m["at_constraint"] = int(at.sum())
+    bb = y[2, sl]
+    if np.isfinite(bb).any():
+        m["bb_mean"] = float(np.nanmean(bb))
+        m["bb_std"] = float(np.nanstd(bb))
+    return m

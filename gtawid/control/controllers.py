@@ -1,0 +1,406 @@
+"""The controllers of ``gtawid control``: adaptive GPC with predictive decoupling, and baselines.
+
+Every controller has the same one-sample API: ``update(y) -> u`` takes the outputs
+measured at sample k (pixel; NaN before the first measurement) and returns the absolute
+inputs u(k) (A, mm) to apply over the next interval; ``reset()`` starts again. Until the
+outputs are measured the inputs stay at the a priori initial values (open loop).
+
+- ``adaptive-decoupling`` (the paper's scheme, Sections 6 and 8): the real-time model of
+  Eq. 10, ``y_o(k) = b0_o + lambda_o y'_o(k)`` with ``y'_o`` the general model's dynamic
+  part, its ``(b0_o, lambda_o)`` updated every sample by an on-line estimator
+  (:func:`gtawid.online.estimators.make_estimator`), and GPC on it with predictive
+  decoupling (one loop per input on the RGA pairing, :func:`~gtawid.control.predictive.
+  plan_moves`). The offset is the estimated ``b0`` (no extra ``d(k)``), and the forced
+  response is scaled by the estimated ``lambda``, so the gain follows it every sample.
+- ``adaptive-mimo``: the same estimator, full MIMO GPC.
+- ``fixed``: the general model as it is, with the DMC offset ``d(k) = y(k) - y_m(k)``.
+- ``full-rls``: every parameter of the general model's structure (b0 and all taps)
+  estimated on-line by the same estimator, GPC with predictive decoupling (Fig. 11).
+- ``pi``: a decentralized PI pair on the pairing, tuned by the SIMC rule (Skogestad 2003)
+  on a first-order-plus-delay fit of each paired channel's step response.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gtawid.control.predictive import (Constraints, FIRModel, Horizons, costed,
+                                       dynamic_matrix, plan_moves, reference)
+from gtawid.errors import ControlError
+
+CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls",
+                                "pi")
+"""The controllers, in the order of the results tables."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Settings of the predictive controllers (per output: depression, width; per input:
+    current, arc length). ``None`` picks the default written beside it.
+
+    Attributes
+    ----------
+    first : tuple of int, optional
+        ``N1`` per output; default the smallest channel delay + 1 (h: 10, b: 16 for Eq. 8).
+    horizon : tuple of int, optional
+        ``N2`` per output; default the longest lag of the output's channels + 5 samples.
+    control_horizon : int, default 2
+        ``Nu`` moves per input.
+    input_weight : tuple of float, default (0.02, 0.5)
+        ``lambda`` per input, per A^2 and per mm^2 (in the units of the output weights).
+    output_weight : tuple of float, optional
+        ``q`` per output; default ``1 / sigma^2`` of the general model (per pixel^2).
+    alpha : tuple of float, default (0.7, 0.7)
+        Reference smoothing per output, ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r``.
+    constraint : {"qp", "clip", "none"}, default "qp"
+        How the permitted ranges (and ``rate``) are imposed.
+    rate : tuple of float, optional
+        Rate limits ``|Delta u|`` per sample (A, mm); default none.
+    iterations : int, default 2
+        Gauss-Seidel sweeps of the decoupled loops.
+    loop_cost : {"paired", "all"}, default "paired"
+        Outputs in a decoupled loop's cost.
+    estimator : {"directional", "rls", "window"}, default "directional"
+        On-line estimator of the adaptive controllers.
+    forgetting : float, default 0.98
+        Its forgetting factor (``window``: ``window`` samples instead).
+    window : int, default 40
+        Samples of the ``window`` estimator.
+    scale_bounds : tuple of float, default (0.3, 3.0)
+        Bounds of the real-time model's ``lambda``.
+    """
+
+    first: tuple[int, ...] | None = None
+    horizon: tuple[int, ...] | None = None
+    control_horizon: int = 2
+    input_weight: tuple[float, ...] = (0.02, 0.5)
+    output_weight: tuple[float, ...] | None = None
+    alpha: tuple[float, ...] = (0.7, 0.7)
+    constraint: str = "qp"
+    rate: tuple[float, ...] | None = None
+    iterations: int = 2
+    loop_cost: str = "paired"
+    estimator: str = "directional"
+    forgetting: float = 0.98
+    window: int = 40
+    scale_bounds: tuple[float, float] = (0.3, 3.0)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def default_horizons(fir: FIRModel, settings: Settings) -> Horizons:
+    """The horizons of ``settings`` with the defaults filled in from the model's delays."""
+    d = fir.delays
+    nz = np.abs(fir.kernels) > 0
+    last_lag = np.array([np.nonzero(nz[o].any(axis=0))[0].max() for o in range(d.shape[0])])
+    first = settings.first or tuple(int(x) + 1 for x in d.min(axis=1))
+    last = settings.horizon or tuple(int(x) + 5 for x in last_lag)
+    return Horizons(tuple(first), tuple(last), settings.control_horizon)
+
+
+class _Base:
+    """Input bookkeeping shared by every controller."""
+
+    name = ""
+
+    def __init__(self, *, setpoint: Sequence[float], u0: Sequence[float],
+                 operating_point: Sequence[float], constraints: Constraints,
+                 manipulated: Sequence[int], pairing: Sequence[int], n_samples: int,
+                 names: Sequence[str] = ("current", "arc_length")) -> None:
+        self.setpoint = np.asarray(setpoint, float)
+        self.u0 = np.asarray(u0, float)
+        self.op = np.asarray(operating_point, float)
+        self.constraints = constraints
+        self.manipulated = list(manipulated)
+        self.pairing = list(pairing)
+        self.n_samples = int(n_samples)
+        constraints.check_start(self.u0, names)
+        if not self.manipulated:
+            raise ControlError("a controller needs at least one manipulated input")
+
+    def reset(self) -> None:
+        self.k = 0
+        self.u = np.zeros((self.u0.size, self.n_samples))
+        self.u_prev = self.u0.copy()
+
+    def _apply(self, u: np.ndarray) -> np.ndarray:
+        self.u[:, self.k] = u
+        self.u_prev = u
+        self.k += 1
+        return u.copy()
+
+    def estimates(self) -> dict[str, np.ndarray]:
+        """Arrays of the on-line estimates per sample (empty for fixed controllers)."""
+        return {}
+
+
+class GPC(_Base):
+    """GPC on an FIR model, full MIMO (``pairing=None`` in the solver) or decoupled.
+
+    Parameters
+    ----------
+    fir : FIRModel
+        The a priori (general) model; its intercept is the prior b0.
+    settings : Settings
+    adapt : {"none", "realtime", "full"}
+        Fixed model with the DMC offset, the real-time model (b0, lambda) or every
+        parameter estimated on-line.
+    decoupled : bool
+        Predictive decoupling (one loop per manipulated input) or full MIMO GPC.
+    sigma : sequence of float
+        Residual sigma of each output of the a priori model (pixel), for the default
+        output weights and the estimators' priors.
+    **kw
+        Of :class:`_Base` (setpoint, u0, operating_point, constraints, manipulated,
+        pairing, n_samples).
+    """
+
+    def __init__(self, fir: FIRModel, settings: Settings, *, adapt: str, decoupled: bool,
+                 sigma: Sequence[float], **kw) -> None:
+        super().__init__(**kw)
+        self.fir = fir
+        self.settings = settings
+        self.adapt = adapt
+        self.decoupled = decoupled
+        self.sigma = np.asarray(sigma, float)
+        self.horizons = default_horizons(fir, settings)
+        self.horizons.check(fir, ("depression", "width"))
+        n_out = fir.shape[0]
+        self.q = (np.asarray(settings.output_weight, float) if settings.output_weight
+                  else 1.0 / self.sigma ** 2)
+        self.lam = np.asarray(settings.input_weight, float)[self.manipulated]
+        self.alpha = np.asarray(settings.alpha, float)
+        for name, v, n in (("output_weight", self.q, n_out), ("alpha", self.alpha, n_out)):
+            if v.shape != (n_out,):
+                raise ControlError(f"{name} needs {n_out} values, got {v.tolist()}")
+        if np.any(self.q < 0) or np.any(self.lam < 0) or np.any((self.alpha < 0)
+                                                                | (self.alpha >= 1)):
+            raise ControlError("weights must be >= 0 and alpha in [0, 1)")
+        self._step = fir.step_responses(self.horizons.longest)
+        self._G = dynamic_matrix(self._step, self.horizons, inputs=self.manipulated)
+        self._owner = np.concatenate([np.full(b - a + 1, o) for o, (a, b) in
+                                      enumerate(zip(self.horizons.first, self.horizons.last))])
+        m = self.manipulated
+        c = self.constraints
+        self._cons = Constraints(c.lower[m], c.upper[m], None if c.rate is None else c.rate[m],
+                                 settings.constraint)
+        self._structure = np.abs(fir.kernels) > 0
+        self.reset()
+
+    # -- estimators --------------------------------------------------------------------
+    def _make_estimators(self) -> list:
+        from gtawid.online.estimators import make_estimator
+
+        s = self.settings
+        ests = []
+        for o in range(self.fir.shape[0]):
+            if self.adapt == "realtime":
+                theta0 = [self.fir.intercept[o], 1.0]
+                sd = np.array([2.0 * self.sigma[o], 0.5])
+                bounds = [None, tuple(s.scale_bounds)]
+            else:
+                taps = self.fir.kernels[o][self._structure[o]]
+                theta0 = np.concatenate([[self.fir.intercept[o]], taps])
+                sd = np.concatenate([[2.0 * self.sigma[o]],
+                                     np.concatenate([np.full(int(m.sum()),
+                                                             max(np.abs(row[m]).max(), 1e-6))
+                                                     for row, m in zip(self.fir.kernels[o],
+                                                                       self._structure[o])
+                                                     if m.any()])])
+                bounds = None
+            P0 = np.diag((sd / self.sigma[o]) ** 2)
+            ests.append(make_estimator(s.estimator, theta0, P0,
+                                       forgetting=None if s.estimator == "window"
+                                       else s.forgetting,
+                                       window=s.window if s.estimator == "window" else None,
+                                       bounds=bounds))
+        return ests
+
+    def reset(self) -> None:
+        super().reset()
+        n_out = self.fir.shape[0]
+        self.estimators = self._make_estimators() if self.adapt != "none" else []
+        self._theta_log = [np.full((len(e.theta), self.n_samples), np.nan)
+                           for e in self.estimators]
+        self.offset_log = np.full((n_out, self.n_samples), np.nan)
+        self._plan = None
+
+    def _model(self) -> FIRModel:
+        if self.adapt != "full":
+            return self.fir
+        g = np.zeros_like(self.fir.kernels)
+        for o, e in enumerate(self.estimators):
+            g[o][self._structure[o]] = e.theta[1:]
+        return FIRModel(g, np.array([e.theta[0] for e in self.estimators]))
+
+    def update(self, y: Sequence[float]) -> np.ndarray:
+        """u(k) for the outputs ``y(k)`` (see the module docstring)."""
+        y = np.asarray(y, float)[:self.fir.shape[0]]
+        k = self.k
+        past = self.u[:, :k] - self.op[:, None]
+        measured = bool(np.all(np.isfinite(y)))
+        if self.adapt == "full" and measured:
+            for o, e in enumerate(self.estimators):
+                lagged = np.zeros(self._structure.shape[1:])
+                L = lagged.shape[1]
+                tail = past[:, max(0, k - L):][:, ::-1]           # u(k-1), u(k-2), ...
+                lagged[:, 1:1 + tail.shape[1]] = tail[:, :L - 1]
+                e.update(np.concatenate([[1.0], lagged[self._structure[o]]]), y[o])
+        model = self._model()
+        dyn = model.free_dynamic(past, self.horizons.longest)
+        if self.adapt == "realtime" and measured:
+            for o, e in enumerate(self.estimators):
+                e.update(np.array([1.0, dyn[o, 0]]), y[o])
+        for o, e in enumerate(self.estimators):
+            self._theta_log[o][:, k] = e.theta
+        if not measured:
+            return self._apply(self.u_prev.copy())
+        if self.adapt == "none":
+            offset, scale = y - dyn[:, 0], np.ones(len(y))          # DMC: d(k) = y - y_m
+            G = self._G
+        elif self.adapt == "realtime":
+            th = np.array([e.theta for e in self.estimators])
+            offset, scale = th[:, 0], th[:, 1]
+            G = scale[self._owner][:, None] * self._G
+        else:
+            offset, scale = model.intercept, np.ones(len(y))
+            G = dynamic_matrix(model.step_responses(self.horizons.longest), self.horizons,
+                               inputs=self.manipulated)
+        self.offset_log[:, k] = offset
+        free = costed(offset[:, None] + scale[:, None] * dyn, self.horizons)
+        w = reference(y, self.setpoint, self.alpha, self.horizons)
+        start = None
+        if self._plan is not None:
+            start = np.hstack([self._plan[:, 1:], np.zeros((self._plan.shape[0], 1))])
+        m = self.manipulated
+        cons = self._cons
+        plan = plan_moves(G, free, w, output_weight=self.q, input_weight=self.lam,
+                          horizons=self.horizons, u_prev=self.u_prev[m], constraints=cons,
+                          pairing=[self.pairing[c] for c in m] if self.decoupled else None,
+                          loop_cost=self.settings.loop_cost,
+                          iterations=self.settings.iterations, start=start)
+        self._plan = plan
+        u = self.u_prev.copy()
+        u[m] = u[m] + plan[:, 0]
+        if self.settings.constraint != "none":   # guard rounding of the solvers only
+            u[m] = np.clip(u[m], cons.lower, cons.upper)
+        return self._apply(u)
+
+    def estimates(self) -> dict[str, np.ndarray]:
+        out = {"offset": self.offset_log}
+        if self.adapt == "realtime":
+            th = np.array(self._theta_log)            # (n_out, 2, n)
+            out.update(b0=th[:, 0], scale=th[:, 1])
+        elif self.adapt == "full":
+            out["b0"] = np.array([t[0] for t in self._theta_log])
+            gains = np.zeros((len(self._theta_log), self._structure.shape[1],
+                              self.n_samples))
+            for o, t in enumerate(self._theta_log):
+                idx = np.cumsum([0] + [int(m.sum()) for m in self._structure[o]])
+                for c in range(self._structure.shape[1]):
+                    gains[o, c] = t[1 + idx[c]:1 + idx[c + 1]].sum(axis=0)
+            out["static_gain"] = gains
+        return out
+
+
+@dataclass(frozen=True)
+class FOPDT:
+    """A first-order-plus-delay fit ``K (1 - exp(-(t - theta)/tau))`` of a step response."""
+
+    gain: float
+    delay: float
+    time_constant: float
+
+
+def fit_fopdt(step: np.ndarray, period: float) -> FOPDT:
+    """Fit ``delay`` and ``time_constant`` (s) to a step response (``step[m]`` at
+    ``t = m * period``); ``gain`` is its final value. Least squares (scipy)."""
+    from scipy.optimize import least_squares
+
+    t = np.arange(step.size) * period
+    K = float(step[-1])
+    if K == 0:
+        raise ControlError("cannot tune a PI loop on a channel of zero static gain")
+
+    def resid(p):
+        th, tau = p
+        return np.where(t > th, K * (1 - np.exp(-(t - th) / tau)), 0.0) - step
+
+    first = float(np.argmax(np.abs(step) > 0) * period)
+    res = least_squares(resid, x0=[max(first - period, 0.0), 2.0],
+                        bounds=([0.0, 1e-3], [t[-1], 100.0]))
+    return FOPDT(K, float(res.x[0]), float(res.x[1]))
+
+
+@dataclass(frozen=True)
+class PITuning:
+    """SIMC PI tuning of one loop: ``Kc = tau / (K (tau_c + theta))``,
+    ``tau_I = min(tau, 4 (tau_c + theta))``, with ``tau_c = theta`` (tight control)."""
+
+    fopdt: FOPDT
+    gain: float
+    integral_time: float
+
+    @classmethod
+    def simc(cls, fopdt: FOPDT, tau_c: float | None = None) -> "PITuning":
+        tc = fopdt.delay if tau_c is None else tau_c
+        kc = fopdt.time_constant / (fopdt.gain * (tc + fopdt.delay))
+        return cls(fopdt, kc, min(fopdt.time_constant, 4 * (tc + fopdt.delay)))
+
+
+class PI(_Base):
+    """Decentralized PI (velocity form) on the pairing, SIMC-tuned on the a priori model.
+
+    ``Delta u_c(k) = Kc (e(k) - e(k-1)) + Kc T / tau_I e(k)``, ``e = r - y`` of the paired
+    output; the inputs are clipped to the permitted range (and rate limits).
+    """
+
+    def __init__(self, fir: FIRModel, period: float, **kw) -> None:
+        super().__init__(**kw)
+        self.period = period
+        step = fir.step_responses(fir.kernels.shape[2] + 20)
+        self.tuning = [PITuning.simc(fit_fopdt(step[self.pairing[c], c], period))
+                       for c in range(fir.shape[1])]
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self._e_prev = None
+
+    def update(self, y: Sequence[float]) -> np.ndarray:
+        y = np.asarray(y, float)
+        if not np.all(np.isfinite(y[:len(self.setpoint)])):
+            return self._apply(self.u_prev.copy())
+        e = self.setpoint - y[:len(self.setpoint)]
+        e_prev = e if self._e_prev is None else self._e_prev
+        self._e_prev = e
+        u = self.u_prev.copy()
+        for c in self.manipulated:
+            tu, o = self.tuning[c], self.pairing[c]
+            du = tu.gain * (e[o] - e_prev[o]) + tu.gain * self.period / tu.integral_time * e[o]
+            if self.constraints.rate is not None:
+                du = float(np.clip(du, -self.constraints.rate[c], self.constraints.rate[c]))
+            u[c] = float(np.clip(u[c] + du, self.constraints.lower[c],
+                                 self.constraints.upper[c]))
+        return self._apply(u)
+
+
+def make_controller(name: str, fir: FIRModel, settings: Settings, *, sigma, period: float,
+                    **kw) -> _Base:
+    """A controller by name (:data:`CONTROLLERS`); ``kw`` as for :class:`GPC`."""
+    if name == "pi":
+        return PI(fir, period, **kw)
+    spec = {"adaptive-decoupling": ("realtime", True), "adaptive-mimo": ("realtime", False),
+            "fixed": ("none", True), "full-rls": ("full", True)}
+    if name not in spec:
+        raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
+                           f"got {name!r}")
+    adapt, decoupled = spec[name]
+    ctrl = GPC(fir, settings, adapt=adapt, decoupled=decoupled, sigma=sigma, **kw)
+    ctrl.name = name
+    return ctrl
