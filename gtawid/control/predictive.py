@@ -330,8 +330,8 @@ def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev:
     prob = osqp.OSQP()
     prob.setup(P=sparse.csc_matrix(AD.T @ AD), q=-(AD.T @ b), A=Cm,
                l=np.concatenate([lo, e - r]), u=np.concatenate([hi, e + r]),
-               eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, polish=True, verbose=False)
-    res = prob.solve()
+               eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, polishing=True, verbose=False)
+    res = prob.solve(raise_error=False)
     if res.info.status_val not in (1, 2):  # solved, solved inaccurate
         raise ControlError(f"infeasible constraint: the QP with rate limits "
                            f"{cons.rate.tolist()} and ranges {cons.lower.tolist()}.."

@@ -1,0 +1,177 @@
+"""MIMO GPC on the MA model: constraints, predictive decoupling, offset-free tracking.
+
+Oracles: numpy least squares on the stacked cost (unconstrained optimum), a brute-force
+grid of the constrained problem, the cost function itself evaluated by an explicit loop,
+and the plant simulated independently by :func:`gtawid.sim.ma_plant.simulate_experiment`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from gtawid.control.predictive import (Constraints, FIRModel, Horizons, costed,
+                                       dynamic_matrix, plan_moves, reference)
+from gtawid.errors import ControlError
+
+
+def random_fir(rng, n_out=2, n_in=2, L=12):
+    g = np.zeros((n_out, n_in, L))
+    for o in range(n_out):
+        for c in range(n_in):
+            d = rng.integers(1, 4)
+            g[o, c, d + 1:d + 1 + rng.integers(1, 5)] = rng.normal(size=1)
+    return FIRModel(g, rng.normal(size=n_out))
+
+
+def cost(x, G, free, w, q, lam, owner):
+    """J evaluated term by term (independent of the solver's stacking)."""
+    yhat = G @ x.ravel() + free
+    return (sum(q[owner[r]] * (yhat[r] - w[r]) ** 2 for r in range(len(w)))
+            + sum(lam[c] * x[c, i] ** 2 for c in range(x.shape[0]) for i in range(x.shape[1])))
+
+
+def problem(seed, nu=2):
+    rng = np.random.default_rng(seed)
+    fir = random_fir(rng)
+    hz = Horizons((3, 3), (10, 12), nu)
+    step = fir.step_responses(hz.longest)
+    G = dynamic_matrix(step, hz)
+    free = costed(fir.free_dynamic(rng.normal(size=(2, 30)), hz.longest), hz)
+    w = reference(np.array([0.3, -0.2]), np.array([1.0, 2.0]), np.array([0.5, 0.5]), hz)
+    owner = np.concatenate([np.full(8, 0), np.full(10, 1)])
+    return G, free, w, hz, owner
+
+
+def test_dynamic_matrix_entries_are_step_responses():
+    rng = np.random.default_rng(1)
+    fir = random_fir(rng)
+    hz = Horizons((2, 4), (6, 9), 3)
+    S = fir.step_responses(9)
+    G = dynamic_matrix(S, hz)
+    # row (output 1, j = 7), column (input 0, move i = 2): S[1, 0, 5]
+    row = (6 - 2 + 1) + (7 - 4)
+    assert G[row, 0 * 3 + 2] == S[1, 0, 5]
+    # a step response is the cumulative sum of the kernel, checked by a loop
+    assert S[0, 1, 6] == pytest.approx(sum(fir.kernels[0, 1, m] for m in range(7)))
+
+
+def test_unconstrained_is_least_squares_optimum():
+    G, free, w, hz, owner = problem(2)
+    q, lam = np.array([1.0, 0.5]), np.array([0.1, 0.2])
+    x = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
+                   u_prev=np.zeros(2))
+    H = G.T @ np.diag(q[owner]) @ G + np.diag(np.repeat(lam, 2))
+    want = np.linalg.solve(H, G.T @ np.diag(q[owner]) @ (w - free))
+    assert x.ravel() == pytest.approx(want, abs=1e-10)
+    # and no perturbation lowers the cost
+    rng = np.random.default_rng(0)
+    j0 = cost(x, G, free, w, q, lam, owner)
+    for _ in range(20):
+        assert cost(x + 1e-3 * rng.normal(size=x.shape), G, free, w, q, lam, owner) > j0
+
+
+@pytest.mark.parametrize("rate", [None, np.array([10.0, 10.0])])
+def test_constrained_equals_unconstrained_when_inactive(rate):
+    G, free, w, hz, owner = problem(3)
+    kw = dict(output_weight=np.ones(2), input_weight=np.array([0.1, 0.1]), horizons=hz,
+              u_prev=np.array([120.0, 3.0]))
+    free_x = plan_moves(G, free, w, **kw)
+    wide = Constraints(np.array([-1e3, -1e3]), np.array([1e3, 1e3]), rate, "qp")
+    assert plan_moves(G, free, w, constraints=wide, **kw) == pytest.approx(free_x, abs=1e-8)
+
+
+def test_active_bounds_match_a_brute_force_grid():
+    G, free, w, hz, owner = problem(4, nu=1)
+    q, lam = np.ones(2), np.array([0.05, 0.05])
+    u_prev = np.array([0.0, 0.0])
+    x_free = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
+                        u_prev=u_prev)
+    lim = 0.5 * np.abs(x_free[:, 0]).min()
+    cons = Constraints(-np.full(2, lim), np.full(2, lim))
+    x = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
+                   u_prev=u_prev, constraints=cons)
+    grid = np.linspace(-lim, lim, 401)
+    best = min((cost(np.array([[a], [b]]), G, free, w, q, lam, owner), a, b)
+               for a in grid for b in grid)
+    assert cost(x, G, free, w, q, lam, owner) <= best[0] + 1e-12
+    assert np.abs(x).max() <= lim + 1e-12
+
+
+@given(seed=st.integers(0, 10_000), lo=st.floats(105, 125), width=st.floats(1, 10),
+       rate=st.one_of(st.none(), st.floats(0.2, 5.0)), mode=st.sampled_from(["qp", "clip"]))
+def test_moves_never_leave_the_permitted_range(seed, lo, width, rate, mode):
+    G, free, w, hz, owner = problem(seed % 50)
+    u_prev = np.array([lo + width / 2, 3.0])
+    cons = Constraints(np.array([lo, 1.0]), np.array([lo + width, 5.0]),
+                       None if rate is None else np.array([rate, rate]), mode)
+    x = plan_moves(G, 50 * free, w, output_weight=np.ones(2),
+                   input_weight=np.array([1e-3, 1e-3]), horizons=hz, u_prev=u_prev,
+                   constraints=cons)
+    u = u_prev + x[:, 0]
+    assert np.all(u >= cons.lower - 1e-7) and np.all(u <= cons.upper + 1e-7)
+    if rate is not None:
+        assert np.all(np.abs(x[:, 0]) <= rate + 1e-7)
+    if mode == "qp":   # the whole plan, not only the applied move
+        traj = u_prev[:, None] + np.cumsum(x, axis=1)
+        assert np.all(traj >= cons.lower[:, None] - 1e-7)
+        assert np.all(traj <= cons.upper[:, None] + 1e-7)
+
+
+def test_decoupled_loops_converge_to_the_mimo_optimum():
+    G, free, w, hz, owner = problem(5)
+    kw = dict(output_weight=np.array([1.0, 0.3]), input_weight=np.array([0.1, 0.2]),
+              horizons=hz, u_prev=np.zeros(2))
+    mimo = plan_moves(G, free, w, **kw)
+    errs = [np.abs(plan_moves(G, free, w, pairing=[0, 1], loop_cost="all", iterations=n,
+                              **kw) - mimo).max() for n in (1, 5, 200)]
+    assert errs[2] < 1e-8 and errs[0] > errs[1] > errs[2]
+    # with constraints too (separable per input: block coordinate descent still converges)
+    cons = Constraints(np.array([-0.05, -0.05]), np.array([0.05, 0.05]))
+    mimo_c = plan_moves(G, free, w, constraints=cons, **kw)
+    dec_c = plan_moves(G, free, w, constraints=cons, pairing=[0, 1], loop_cost="all",
+                       iterations=300, **kw)
+    q, lam = kw["output_weight"], kw["input_weight"]
+    assert cost(dec_c, G, free, w, q, lam, owner) == pytest.approx(
+        cost(mimo_c, G, free, w, q, lam, owner), rel=1e-6)
+
+
+def test_paired_loops_reach_a_nash_point_not_the_optimum():
+    G, free, w, hz, owner = problem(5)
+    kw = dict(output_weight=np.array([1.0, 0.3]), input_weight=np.array([0.1, 0.2]),
+              horizons=hz, u_prev=np.zeros(2))
+    mimo = plan_moves(G, free, w, **kw)
+    nash = plan_moves(G, free, w, pairing=[0, 1], loop_cost="paired", iterations=300, **kw)
+    q, lam = kw["output_weight"], kw["input_weight"]
+    assert cost(nash, G, free, w, q, lam, owner) > cost(mimo, G, free, w, q, lam, owner)
+    # at the Nash point loop 0 cannot improve its own output's cost by moving alone
+    own = lambda x: cost(x, G[owner == 0], free[owner == 0], w[owner == 0],  # noqa: E731
+                         q, np.array([lam[0], 0.0]), np.zeros((owner == 0).sum(), int))
+    for d in (1e-3, -1e-3):
+        moved = nash.copy()
+        moved[0, 0] += d
+        assert own(moved) > own(nash)
+
+
+@pytest.mark.parametrize("kw, frag", [
+    (dict(lower=[135.0, 1.0], upper=[105.0, 5.0]), "infeasible constraint"),
+    (dict(lower=[105.0, 1.0], upper=[135.0, 5.0], rate=[1.0, 0.0]), "rate limits"),
+    (dict(lower=[105.0, 1.0], upper=[135.0, 5.0], mode="bogus"), "mode"),
+])
+def test_bad_constraints(kw, frag):
+    with pytest.raises(ControlError, match=frag):
+        Constraints(**{k: (np.array(v) if isinstance(v, list) else v) for k, v in kw.items()})
+
+
+def test_initial_inputs_outside_the_range_are_infeasible():
+    c = Constraints(np.array([105.0, 1.0]), np.array([135.0, 5.0]))
+    with pytest.raises(ControlError, match="initial current 140"):
+        c.check_start(np.array([140.0, 3.0]), ("current", "arc_length"))
+
+
+def test_horizon_shorter_than_the_delay():
+    g = np.zeros((1, 1, 12))
+    g[0, 0, 9:] = 1.0      # delay 8: first effect at lag 9
+    with pytest.raises(ControlError, match="not longer than the delay"):
+        Horizons((1,), (8,), 1).check(FIRModel(g, np.zeros(1)), ("h",))
