@@ -148,3 +148,122 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
+
+
+def _control_models(models: PathLike | None, paper: Paper):
+    from gtawid.control.study import Models
+
+    if models is None:
+        return Models.from_paper(paper)
+    return Models.from_set(ModelSet.load(models), str(models))
+
+
+def control(*, plant: str = "individual:3", scenario: str = "none",
+            controller: str = "adaptive-decoupling", models: PathLike | None = None,
+            out: PathLike | None = None, seed: int = 0, plot: PathLike | None = None,
+            settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
+            plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
+            controllers: Sequence[str] | None = None, seeds: int = 10,
+            report: PathLike | None = None, command: str = "", force: bool = False,
+            paper: Paper | None = None) -> Written:
+    """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
+    every controller on every plant and scenario over ``seeds`` replicates.
+
+    Parameters
+    ----------
+    plant, scenario, controller : str
+        See :mod:`gtawid.control.study`; ignored with ``all_runs`` (``plants``,
+        ``scenarios``, ``controllers`` select; default every one).
+    models : path-like, optional
+        ``models.json`` with the individual models and ``general`` (default: the paper's
+        Table 2 and Eq. 8).
+    out : path-like, optional
+        One run: the series file ``run.h5`` (format ``gtawid.control/1``).
+    report : path-like, optional
+        With ``all_runs``: the Markdown report (``results/control.md``).
+    plot : path-like, optional
+        A directory for the figures (one run: ``run.png``; all: Figs. 10/11 and one per
+        scenario).
+    settings : gtawid.control.controllers.Settings, optional
+    seed : int
+        Noise seed (replicate 0 of it for one run).
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.control.closed_loop.ClosedLoopRun` or the
+        :class:`~gtawid.control.study.ControlTable`; ``files`` what was written.
+    """
+    from gtawid.control.controllers import CONTROLLERS, Settings
+    from gtawid.control.study import control_run, physics_available, run_table
+
+    settings = settings or Settings()
+    for path in (out, report):
+        if path is not None:
+            check_writable(path, force)
+    plot_dir = None if plot is None else Path(plot)
+    if plot_dir is not None:
+        if plot_dir.exists() and not plot_dir.is_dir():
+            raise GtawidError(f"--plot {plot_dir}: not a directory")
+        check_plot_path(plot_dir / "x.png")
+    paper = paper or load_paper()
+    mods = _control_models(models, paper)
+    files: list[str] = []
+    if not all_runs:
+        run = control_run(plant, scenario, controller, paper=paper, models=mods,
+                          settings=settings, seed=seed, setpoint=setpoint, noise=noise)
+        if out is not None:
+            files.append(str(write_run(out, run, force)))
+        if plot_dir is not None:
+            from gtawid.report.control_plots import plot_run
+
+            plot_dir.mkdir(parents=True, exist_ok=True)
+            files.append(str(plot_run(run, plot_dir / "run.png", force)))
+        return Written(run, tuple(files))
+    table = run_table(paper=paper, models=mods, plants=plants, scenarios=scenarios,
+                      controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
+                      settings=settings)
+    figures: list[str] = []
+    if plot_dir is not None:
+        from gtawid.report.control_plots import plot_plants, plot_run
+
+        plot_dir.mkdir(parents=True, exist_ok=True)
+        ind = [p for p in dict.fromkeys(table.runs["plant"]) if p.startswith("individual:")]
+        if ind:
+            pair = {c: [control_run(p, "none", c, paper=paper, models=mods,
+                                    settings=settings, seed=seed) for p in ind]
+                    for c in ("adaptive-decoupling", "full-rls")}
+            figures.append(str(plot_plants(pair, plot_dir / "fig10_11_plants.png", force)))
+        fig_plant = "physics" if physics_available() else "general"
+        for sc in dict.fromkeys(table.runs["scenario"]):
+            run = control_run(fig_plant, sc, "adaptive-decoupling", paper=paper,
+                              models=mods, settings=settings, seed=seed)
+            figures.append(str(plot_run(run, plot_dir / f"scenario_{sc}.png", force)))
+    if report is not None:
+        from gtawid.report.control_report import control_markdown
+
+        files.append(str(write_text(report, control_markdown(
+            table, command=command, figures=tuple(figures)), force)))
+    return Written(table, tuple(files + figures))
+
+
+def write_run(path: PathLike, run, force: bool = False) -> Path:
+    """Write one closed-loop run as a series file (``gtawid.control/1``): group ``run``
+    with ``t`` (s), ``setpoint``, ``outputs`` (depression, width, back_width), ``inputs``
+    (current, arc_length), ``clean`` (noise-free outputs, MA plants) and
+    ``estimate_<name>`` arrays; attributes ``metrics``, ``close``, ``events`` and the
+    run's settings (plant, scenario, controller, seed, horizons, ...)."""
+    from gtawid.io.series import SeriesGroup, write_series
+
+    data = {"t": run.t, "setpoint": run.setpoint, "outputs": run.outputs,
+            "inputs": run.inputs}
+    if run.clean is not None:
+        data["clean"] = run.clean
+    data.update({f"estimate_{k}": v for k, v in run.estimates.items()})
+    metrics = {k: (None if isinstance(v, float) and v != v else v)
+               for k, v in run.metrics.items()}          # NaN (never) as null
+    attrs = dict(run.attrs, metrics=metrics, close=run.close, events=list(run.events),
+                 outputs=["depression", "width", "back_width"],
+                 inputs=["current", "arc_length"])
+    return write_series(path, "gtawid.control/1", {"run": SeriesGroup("run", data, attrs)},
+                        {"command": "control"}, force=force)

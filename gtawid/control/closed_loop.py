@@ -3,7 +3,9 @@
 Sample k: the controller reads the outputs measured at k (NaN until the laser stripe
 reaches the bead, ~10.5 s: open loop with the a priori inputs), sets u(k), and the plant
 returns the outputs at k+1. The loop is closed from the first measured sample on; every
-metric is computed from there to the end (``close``):
+metric is computed from there to the end (``close``), on the noise-free outputs where the
+plant exposes them (the MA plants' ``clean``; measurement noise is not a control error),
+else on the measured ones (the physics plant):
 
 - ``rms_<o>``, ``iae_<o>``: RMS (pixel) and integral of the absolute error (pixel s) of
   output o against its setpoint;
@@ -93,7 +95,10 @@ def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
     ok = np.all(np.isfinite(y[:len(OUTPUTS)]), axis=0)
     close = int(np.argmax(ok)) if ok.any() else n
     sp = np.asarray(setpoint, float)
-    metrics = closed_loop_metrics(t, y, u, sp, close, tuple(events), bounds, rate)
+    scored = y.copy()
+    if clean is not None:     # score the true outputs: measurement noise is not an error
+        scored[:clean.shape[0]] = np.where(np.isfinite(y[:clean.shape[0]]), clean, np.nan)
+    metrics = closed_loop_metrics(t, scored, u, sp, close, tuple(events), bounds, rate)
     return ClosedLoopRun(t=t, setpoint=sp, outputs=y, inputs=u, clean=clean,
                          estimates=controller.estimates(), close=close,
                          events=tuple(events), metrics=metrics, attrs=dict(attrs or {}))

@@ -1,0 +1,179 @@
+"""``gtawid control``: the closed loop of Section 8 (adaptive GPC with predictive decoupling)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import click
+
+from gtawid import workflows
+from gtawid.cli import CliError, library_errors, main
+
+CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
+
+
+def _numbers(value: str | None, name: str, n: int, cast=float) -> tuple | None:
+    if value is None:
+        return None
+    try:
+        out = tuple(cast(v) for v in value.split(","))
+    except ValueError:
+        raise CliError(f"{name} must be {n} comma-separated numbers, got {value!r}") from None
+    if len(out) != n or not all(math.isfinite(v) for v in out):
+        raise CliError(f"{name} must be {n} comma-separated finite numbers, got {value!r}")
+    return out
+
+
+def _names(value: str | None) -> list[str] | None:
+    return None if value is None else [v.strip() for v in value.split(",") if v.strip()]
+
+
+@main.command("control")
+@click.option("--plant", default="individual:3", show_default=True,
+              help="The plant: individual:N (experiment N's model), general[:N] (the "
+                   "general model, mean or experiment N's intercepts) or physics[:N] (the "
+                   "physics plant under welding condition N).")
+@click.option("--scenario", default="none", show_default=True,
+              help="A scenario of experiments/scenarios.toml: none, gas-step, gap-ramp, "
+                   "heat-transfer, arc-drift-gas-step, tip-angle.")
+@click.option("--controller", type=click.Choice(CONTROLLERS), default="adaptive-decoupling",
+              show_default=True, help="The controller.")
+@click.option("--models", type=click.Path(dir_okay=False), default=None,
+              show_default="the paper's Table 2 and Eq. 8",
+              help="models.json (gtawid fit) with the individual models and 'general'.")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
+              help="One run: the HDF5 series file to write (run.h5). With --all: the "
+                   "report (Markdown with --format md). Default: none.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Noise seed (int >= 0); replicate r draws from "
+                   "SeedSequence(seed).spawn(r + 1)[r].")
+@click.option("--plot", type=click.Path(file_okay=False), default=None,
+              help="Directory for the figures (run.png; with --all Figs. 10/11 and one "
+                   "per scenario). Default: none.")
+@click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text",
+              show_default=True, help="Output format of the printed results.")
+@click.option("--all", "all_runs", is_flag=True, default=False,
+              help="Every controller on every plant and scenario, --seeds replicates.")
+@click.option("--seeds", type=int, default=10, show_default=True,
+              help="With --all: noise replicates per plant, scenario and controller.")
+@click.option("--plants", default=None, metavar="LIST",
+              help="With --all: comma-separated plants (default every individual model, "
+                   "general, and physics when installed).")
+@click.option("--scenarios", default=None, metavar="LIST",
+              help="With --all: comma-separated scenarios (default all).")
+@click.option("--controllers", default=None, metavar="LIST",
+              help="With --all: comma-separated controllers (default all).")
+@click.option("--setpoint", default=None, metavar="H,B",
+              help="Setpoints h* (pixel_y), b* (pixel_x). Default: the general model at "
+                   "the operating point.")
+@click.option("--horizon", default=None, metavar="N2H,N2B",
+              help="Last costed step per output, samples. Default: longest lag + 5.")
+@click.option("--first", default=None, metavar="N1H,N1B",
+              help="First costed step per output, samples. Default: smallest delay + 1.")
+@click.option("--control-horizon", type=int, default=2, show_default=True,
+              help="Nu, moves per input.")
+@click.option("--weights", default="0.02,0.5", show_default=True, metavar="LI,LL",
+              help="Control weights lambda per input (per A^2, per mm^2; outputs weighted "
+                   "by 1/sigma^2).")
+@click.option("--alpha", default="0.7,0.7", show_default=True, metavar="AH,AB",
+              help="Reference smoothing per output, 0 <= alpha < 1.")
+@click.option("--constraint", type=click.Choice(["qp", "clip", "none"]), default="qp",
+              show_default=True,
+              help="Permitted ranges (105-135 A, 1-5 mm) and --rate: exact QP, clipping, "
+                   "or none.")
+@click.option("--rate", default=None, metavar="A,MM",
+              help="Rate limits |delta u| per sample (A, mm). Default: none.")
+@click.option("--loop-cost", type=click.Choice(["paired", "all"]), default="paired",
+              show_default=True,
+              help="Decoupled loops: cost the paired output only, or every output (then "
+                   "the loops converge to the MIMO optimum).")
+@click.option("--iterations", type=int, default=2, show_default=True,
+              help="Gauss-Seidel sweeps of the decoupled loops per sample.")
+@click.option("--estimator", type=click.Choice(["directional", "rls", "window"]),
+              default="directional", show_default=True,
+              help="On-line estimator of the adaptive controllers.")
+@click.option("--forgetting", type=float, default=0.98, show_default=True,
+              help="Its forgetting factor, 0 < f <= 1.")
+@click.option("--noiseless", is_flag=True, default=False, help="No measurement noise.")
+@click.option("--force", is_flag=True, default=False, help="Overwrite existing files.")
+def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs, seeds,
+            plants, scenarios, controllers, setpoint, horizon, first, control_horizon,
+            weights, alpha, constraint, rate, loop_cost, iterations, estimator, forgetting,
+            noiseless, force) -> None:
+    """Closed-loop control of h and b by current and arc length (Section 8).
+
+    The a priori model is the general model; the plant an individual model, the general
+    model or the physics plant, under a scenario of disturbances along the seam. Open
+    loop until the first measurement (10.5 s), then the controller: GPC (= DMC on the MA
+    model) on the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' adapted on
+    line, with predictive decoupling (adaptive-decoupling) or full MIMO (adaptive-mimo);
+    the fixed general model (fixed); every parameter adapted by RLS (full-rls); or a
+    SIMC-tuned PI pair (pi). Prints the metrics; --all prints the table of every
+    controller on every plant and scenario.
+
+    \b
+      gtawid control --plant individual:3 --scenario gas-step --out run.h5 --plot figs
+      gtawid control --all --seeds 10 --format md --out results/control.md
+    """
+    from gtawid.control.controllers import Settings
+
+    with library_errors():
+        settings = Settings(
+            first=_numbers(first, "--first", 2, int), horizon=_numbers(horizon, "--horizon",
+                                                                      2, int),
+            control_horizon=control_horizon, input_weight=_numbers(weights, "--weights", 2),
+            alpha=_numbers(alpha, "--alpha", 2), constraint=constraint,
+            rate=_numbers(rate, "--rate", 2), iterations=iterations, loop_cost=loop_cost,
+            estimator=estimator, forgetting=forgetting)
+        done = workflows.control(
+            plant=plant, scenario=scenario, controller=controller, models=models,
+            out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
+            setpoint=_numbers(setpoint, "--setpoint", 2), noise=not noiseless,
+            all_runs=all_runs, plants=_names(plants), scenarios=_names(scenarios),
+            controllers=_names(controllers), seeds=seeds,
+            report=out if all_runs and fmt == "md" else None,
+            command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force)
+        if all_runs and out is not None and fmt != "md":
+            from gtawid.io.files import write_text
+
+            write_text(out, _table_text(done.result, fmt), force)
+    for f in done.files:
+        click.echo(f"wrote {f}", err=True)
+    if all_runs:
+        if out is None:
+            click.echo(_table_text(done.result, fmt), nl=False)
+        return
+    _print_run(done.result, fmt)
+
+
+def _table_text(table, fmt: str) -> str:
+    from gtawid.report.control_report import control_markdown
+    from gtawid.report.tables import render
+
+    if fmt == "json":
+        return json.dumps(table.to_dict(), indent=2, allow_nan=False) + "\n"
+    if fmt == "md":
+        return control_markdown(table)
+    return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
+
+
+def _print_run(run, fmt: str) -> None:
+    import pandas as pd
+
+    from gtawid.report.tables import render
+
+    if fmt == "json":
+        m = {k: (None if isinstance(v, float) and v != v else v)
+             for k, v in run.metrics.items()}
+        click.echo(json.dumps({"plant": run.attrs["plant"],
+                               "scenario": run.attrs["scenario"]["name"],
+                               "controller": run.attrs["controller"],
+                               "seed": run.attrs["seed"], "metrics": m}, indent=2))
+        return
+    frame = pd.DataFrame({"metric": list(run.metrics), "value": list(run.metrics.values())})
+    click.echo(f"{run.attrs['controller']} on {run.attrs['plant']}, scenario "
+               f"{run.attrs['scenario']['name']}, seed {run.attrs['seed']}: loop closed "
+               f"at t = {run.t[min(run.close, run.t.size - 1)]:g} s", err=True)
+    click.echo(render(frame, fmt), nl=False)

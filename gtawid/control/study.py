@@ -1,0 +1,318 @@
+"""Closed-loop runs by name: plant, scenario and controller, and the table over seeds.
+
+``plant`` names: ``individual:N`` (experiment N's model of the models file, or Table 2),
+``general`` (the general model with the mean of its intercepts), ``general:N`` (with
+experiment N's intercepts), ``physics`` or ``physics:N`` (the physics plant of
+:mod:`gtawid.sim.physics` under welding condition N, default 1). The controller's a priori
+model is always the general model (mean intercepts; sigma its residual sigma); the default
+setpoints are its outputs at the operating point and the a priori initial inputs the
+operating point. Noise: replicate r of seed S draws from
+``numpy.random.SeedSequence(S).spawn(r + 1)[r]``; every controller meets the same noise on
+the same plant and scenario (common random numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.control.closed_loop import ClosedLoopRun, run_closed_loop
+from gtawid.control.controllers import CONTROLLERS, Settings, default_horizons, make_controller
+from gtawid.control.predictive import Constraints, FIRModel
+from gtawid.core.model import MAModel, ModelSet
+from gtawid.errors import ControlError
+from gtawid.io.paper import Paper
+from gtawid.sim.plants import MAPlant
+from gtawid.sim.scenarios import Scenario, load_scenarios, scenario as get_scenario
+
+
+@dataclass(frozen=True, eq=False)
+class Models:
+    """The models a run uses: individual ones by experiment and the general model."""
+
+    individual: Mapping[str, MAModel]
+    general: MAModel
+    source: str
+
+    @classmethod
+    def from_paper(cls, paper: Paper) -> "Models":
+        """Table 2 and Eq. 8 (intercept: the mean of Table 2's; sigma: Eq. 8's)."""
+        b0 = {o: float(np.mean([m.outputs[o].intercept_for(None)
+                                for m in paper.individual.values()])) for o in OUTPUTS}
+        gen = MAModel({o: replace(m, intercept=b0[o], sigma=paper.general_sigma[o])
+                       for o, m in paper.general.outputs.items()}, paper.general.experiments)
+        return cls(dict(paper.individual), gen, "paper (Table 2, Eq. 8)")
+
+    @classmethod
+    def from_set(cls, models: ModelSet, source: str) -> "Models":
+        if "general" not in models.models:
+            raise ControlError(f"{source}: the models file has no 'general' model "
+                               f"(write it with gtawid fit)")
+        ind = {k: v for k, v in models.models.items() if k != "general"}
+        return cls(ind, models.models["general"], source)
+
+    def prior(self) -> tuple[FIRModel, np.ndarray]:
+        """The a priori model (mean intercepts) and its residual sigma per output."""
+        fir = FIRModel.from_model(self.general)
+        sigma = np.array([self.general.outputs[o].sigma or 1.0 for o in OUTPUTS])
+        return fir, sigma
+
+
+PLANT_KINDS = ("individual", "general", "physics")
+
+
+def plant_names(models: Models, physics: bool | None = None) -> list[str]:
+    """Every plant of ``--all``: each individual model, the general model, and the physics
+    plant when it is installed (``physics=None``) or asked for."""
+    names = [f"individual:{k}" for k in models.individual] + ["general"]
+    if physics is None:
+        physics = physics_available()
+    return names + (["physics"] if physics else [])
+
+
+def physics_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("gtawid.sim.physics") is not None
+
+
+def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, seed,
+               n_samples: int, noise: bool = True):
+    """The stepping plant called ``name`` (module docstring) under ``scenario``."""
+    kind, _, arg = str(name).partition(":")
+    if kind not in PLANT_KINDS:
+        raise ControlError(f"plant must be individual:N, general[:N] or physics[:N]; "
+                           f"got {name!r}")
+    if kind == "individual":
+        if arg not in models.individual:
+            raise ControlError(f"plant {name!r}: no individual model {arg!r} in "
+                               f"{models.source} (have {', '.join(models.individual)})")
+        return MAPlant(models.individual[arg], paper, scenario=scenario,
+                       n_samples=n_samples, seed=seed, noise=noise)
+    if kind == "general":
+        icpt = None
+        if arg:
+            try:
+                icpt = [models.general.outputs[o].intercept_for(arg) if isinstance(
+                    models.general.outputs[o].intercept, Mapping)
+                    else models.individual[arg].outputs[o].intercept_for(None)
+                    for o in OUTPUTS]
+            except Exception:
+                raise ControlError(f"plant {name!r}: no intercepts of experiment {arg!r} "
+                                   f"in {models.source}") from None
+        return MAPlant(models.general, paper, intercept=icpt, scenario=scenario,
+                       n_samples=n_samples, seed=seed, noise=noise)
+    if not physics_available():
+        raise ControlError("plant 'physics' needs gtawid.sim.physics, which this "
+                           "installation does not have")
+    from gtawid.sim.physics import PhysicsPlant
+
+    return PhysicsPlant(condition=arg or "1",
+                        disturbances=scenario.physics_disturbances(n_samples, paper.period),
+                        n_samples=n_samples, seed=seed, noise=noise)
+
+
+def rga_pairing(model: MAModel) -> list[int]:
+    """The output paired with each input by Bristol's rule on the model's static gains
+    (i -> h, l -> b for the paper's general model)."""
+    from gtawid.analysis.gains import pairing, relative_gain_array
+
+    phi = model.static_gain()
+    out = [0] * phi.shape[1]
+    for o, c in pairing(relative_gain_array(phi), phi).assignment:
+        out[c] = o
+    return out
+
+
+def replicate_seed(seed: int, replicate: int) -> np.random.SeedSequence:
+    """Replicate ``replicate`` (0-based) of ``seed``: a spawned child of its SeedSequence."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ControlError(f"seed must be an int >= 0, got {seed!r}")
+    return np.random.SeedSequence(int(seed)).spawn(replicate + 1)[replicate]
+
+
+def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
+                models: Models, settings: Settings = Settings(), seed: int = 0,
+                replicate: int = 0, setpoint: Sequence[float] | None = None,
+                noise: bool = True, scenarios: Mapping[str, Scenario] | None = None
+                ) -> ClosedLoopRun:
+    """One closed-loop run of ``controller`` on ``plant`` under ``scenario``.
+
+    Parameters
+    ----------
+    plant, scenario, controller : str
+        Names (module docstring; :data:`~gtawid.control.controllers.CONTROLLERS`;
+        ``experiments/scenarios.toml``).
+    paper : Paper
+        Period, operating point, permitted ranges, measurement start.
+    models : Models
+        Plants and the a priori general model.
+    settings : Settings
+        Of the predictive controllers.
+    seed, replicate : int
+        Noise of :func:`replicate_seed`.
+    setpoint : sequence of float, optional
+        h*, b* (pixel_y, pixel_x); default the a priori model at the operating point.
+    noise : bool, default True
+        Measurement noise (the model's sigma).
+    """
+    if controller not in CONTROLLERS:
+        raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
+                           f"got {controller!r}")
+    sc = get_scenario(scenario, scenarios or load_scenarios())
+    n = paper.samples
+    fir, sigma = models.prior()
+    sp = fir.intercept.copy() if setpoint is None else np.asarray(setpoint, float)
+    if sp.shape != (len(OUTPUTS),) or not np.all(np.isfinite(sp)):
+        raise ControlError(f"setpoint must be {len(OUTPUTS)} finite numbers (h* pixel_y, "
+                           f"b* pixel_x), got {setpoint!r}")
+    op = np.array([paper.operating_point[i] for i in INPUTS])
+    lo = np.array([paper.permitted_range[i][0] for i in INPUTS])
+    hi = np.array([paper.permitted_range[i][1] for i in INPUTS])
+    rate = None if settings.rate is None else np.asarray(settings.rate, float)
+    cons = Constraints(lo, hi, rate, settings.constraint)
+    ss = replicate_seed(seed, replicate)
+    pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise)
+    ctrl = make_controller(controller, fir, settings, sigma=sigma, period=paper.period,
+                           setpoint=sp, u0=op, operating_point=op, constraints=cons,
+                           manipulated=[INPUTS.index(m) for m in sc.manipulated],
+                           pairing=rga_pairing(models.general),
+                           n_samples=n)
+    hz = default_horizons(fir, settings)
+    attrs = {"plant": plant, "scenario": sc.to_dict(), "controller": controller,
+             "seed": int(seed), "replicate": int(replicate), "noise": bool(noise),
+             "settings": settings.to_dict(), "horizons": {
+                 "first": list(hz.first), "last": list(hz.last), "control": hz.control},
+             "models": models.source, "permitted_range": {i: list(paper.permitted_range[i])
+                                                         for i in INPUTS}}
+    return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events, bounds=(lo, hi),
+                           rate=rate, attrs=attrs)
+
+
+SCORE = "score"
+"""Ranking metric: mean of rms_h / sigma_h and rms_b / sigma_b (a priori model sigma)."""
+
+
+def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
+                  scenarios: Sequence[str] | None = None,
+                  controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
+                  settings: Settings = Settings()) -> pd.DataFrame:
+    """Every controller on every plant and scenario, ``seeds`` replicates each.
+
+    Returns
+    -------
+    DataFrame
+        One row per run: plant, scenario, controller, replicate, the metrics and
+        :data:`SCORE`.
+    """
+    all_sc = load_scenarios()
+    plants = plant_names(models) if plants is None else list(plants)
+    scenarios = list(all_sc) if scenarios is None else list(scenarios)
+    for s in scenarios:
+        get_scenario(s, all_sc)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
+                               f"got {c!r}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ControlError(f"seeds must be an int >= 1, got {seeds!r}")
+    _, sigma = models.prior()
+    rows = []
+    for p in plants:
+        for s in scenarios:
+            for c in controllers:
+                for r in range(seeds):
+                    run = control_run(p, s, c, paper=paper, models=models,
+                                      settings=settings, seed=seed, replicate=r,
+                                      scenarios=all_sc)
+                    m = run.metrics
+                    rows.append({"plant": p, "scenario": s, "controller": c,
+                                 "replicate": r, **m,
+                                 SCORE: 0.5 * (m["rms_h"] / sigma[0] + m["rms_b"] / sigma[1])})
+    return pd.DataFrame(rows)
+
+
+def best_controllers(table: pd.DataFrame) -> pd.DataFrame:
+    """Per plant and scenario: the controller with the lowest mean score, the runner-up,
+    the margin (runner-up minus best, in % of the best) and a paired t statistic of the
+    per-replicate score differences (common random numbers)."""
+    out = []
+    for (p, s), g in table.groupby(["plant", "scenario"], sort=False):
+        mean = g.groupby("controller", sort=False)[SCORE].mean().sort_values()
+        best, second = mean.index[0], mean.index[1] if len(mean) > 1 else None
+        row: dict[str, Any] = {"plant": p, "scenario": s, "best": best,
+                               "score": float(mean.iloc[0])}
+        if second is not None:
+            a = g[g.controller == best].set_index("replicate")[SCORE]
+            b = g[g.controller == second].set_index("replicate")[SCORE]
+            d = (b - a).dropna()
+            se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
+            row.update(runner_up=second, margin_pct=100 * float(mean.iloc[1] / mean.iloc[0] - 1),
+                       t=float(d.mean() / se) if se and se > 0 else float("nan"))
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+SUMMARY_METRICS = ("score", "rms_h", "rms_b", "iae_h", "iae_b", "t10_h", "t10_b",
+                   "tv_current", "tv_arc_length", "at_constraint")
+"""The metrics the summary tables average over replicates."""
+
+
+@dataclass(frozen=True, eq=False)
+class ControlTable:
+    """Every controller on every plant and scenario over replicates (``--all``).
+
+    Attributes
+    ----------
+    runs : DataFrame
+        One row per run (:func:`control_table`).
+    seeds, seed : int
+        Replicates per cell and the base seed.
+    settings : Settings
+    models : str
+        Where the plants and the a priori model came from.
+    """
+
+    runs: pd.DataFrame
+    seeds: int
+    seed: int
+    settings: Settings
+    models: str
+
+    def to_frame(self) -> pd.DataFrame:
+        """Mean of :data:`SUMMARY_METRICS` (and the event times) per plant, scenario and
+        controller, in the order run."""
+        cols = [c for c in self.runs.columns
+                if c in SUMMARY_METRICS or c.startswith("t10_") or c.startswith("bb_")]
+        keys = ["plant", "scenario", "controller"]
+        return self.runs.groupby(keys, sort=False)[cols].mean().reset_index()
+
+    def best(self) -> pd.DataFrame:
+        """:func:`best_controllers` of the runs."""
+        return best_controllers(self.runs)
+
+    def to_dict(self) -> dict[str, Any]:
+        frame = self.to_frame()
+        clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731
+        return {"seeds": self.seeds, "seed": self.seed, "models": self.models,
+                "settings": self.settings.to_dict(),
+                "summary": [{k: clean(v) for k, v in r.items()}
+                            for r in frame.to_dict("records")],
+                "best": [{k: clean(v) for k, v in r.items()}
+                         for r in self.best().to_dict("records")]}
+
+
+def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
+              scenarios: Sequence[str] | None = None,
+              controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
+              settings: Settings = Settings()) -> ControlTable:
+    """:func:`control_table` as a :class:`ControlTable`."""
+    runs = control_table(paper=paper, models=models, plants=plants, scenarios=scenarios,
+                         controllers=controllers, seeds=seeds, seed=seed, settings=settings)
+    return ControlTable(runs, seeds, seed, settings, models.source)

@@ -1,0 +1,96 @@
+"""Figures of ``gtawid control``: one closed-loop run (like the paper's Figs. 13-19) and the
+six individual plants under two controllers (like Figs. 10 and 11).
+
+matplotlib's Agg canvas only (no display, no global backend change); the format follows
+the file suffix.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from gtawid.control.closed_loop import ClosedLoopRun
+from gtawid.io.files import atomic_output
+from gtawid.sim.excitation import check_plot_path
+
+LABELS = (("depression", "h (pixel_y)"), ("width", "b (pixel_x)"))
+INPUT_LABELS = (("current", "i (A)"), ("arc_length", "l (mm)"))
+
+
+def _figure(rows: int, cols: int, size: tuple[float, float]):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(rows, cols, sharex=True, squeeze=False)
+
+
+def _save(fig, path: str | os.PathLike, force: bool) -> Path:
+    fmt = check_plot_path(path)
+    with atomic_output(path, force, mode=None) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=110)
+    return Path(path)
+
+
+def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -> Path:
+    """Outputs against their setpoints and the inputs against the permitted range.
+
+    The open-loop range (before the first measurement) is shaded; scenario events are
+    dotted vertical lines.
+    """
+    fig, ax = _figure(4, 1, (7.0, 7.5))
+    t0 = run.t[min(run.close, run.t.size - 1)]
+    for k, (name, label) in enumerate(LABELS):
+        a = ax[k, 0]
+        a.plot(run.t, run.outputs[k], color="0.6", lw=0.8, label="measured")
+        if run.clean is not None:
+            a.plot(run.t, np.where(np.isfinite(run.outputs[k]), run.clean[k], np.nan),
+                   color="k", lw=1.2, label="noise-free")
+        a.axhline(run.setpoint[k], color="tab:red", ls="--", lw=0.9, label="setpoint")
+        a.set_ylabel(label)
+    if np.isfinite(run.outputs[2]).any():
+        ax[1, 0].plot(run.t, run.outputs[2], color="tab:blue", lw=0.9, label="back width")
+    ax[0, 0].legend(loc="lower right", fontsize=7, ncol=3)
+    rng = run.attrs.get("permitted_range", {})
+    for k, (name, label) in enumerate(INPUT_LABELS):
+        a = ax[2 + k, 0]
+        a.step(run.t, run.inputs[k], where="post", color="k", lw=1.0)
+        for bound in rng.get(name, ()):
+            a.axhline(bound, color="0.5", ls="--", lw=0.8)
+        a.set_ylabel(label)
+    for a in ax[:, 0]:
+        a.axvspan(run.t[0], t0, color="0.92", lw=0)
+        for ev in run.events:
+            a.axvline(ev, color="tab:blue", ls=":", lw=0.9)
+    ax[-1, 0].set_xlabel("t (s)")
+    sc = run.attrs.get("scenario", {})
+    ax[0, 0].set_title(f"{run.attrs.get('controller', '')} on {run.attrs.get('plant', '')}, "
+                       f"scenario {sc.get('name', '')} (seed {run.attrs.get('seed', '')})",
+                       fontsize=9)
+    return _save(fig, path, force)
+
+
+def plot_plants(runs: Mapping[str, Sequence[ClosedLoopRun]], path: str | os.PathLike,
+                force: bool = False) -> Path:
+    """h and b of every plant (rows) under each controller (columns: the mapping's keys),
+    noise-free outputs where the plant gives them, with the setpoints dashed."""
+    names = list(runs)
+    n_plants = len(next(iter(runs.values())))
+    fig, ax = _figure(2, len(names), (4.0 * len(names), 5.5))
+    for j, ctrl in enumerate(names):
+        for r in runs[ctrl]:
+            for k, (_, label) in enumerate(LABELS):
+                y = r.clean[k] if r.clean is not None else r.outputs[k]
+                y = np.where(np.isfinite(r.outputs[k]), y, np.nan)
+                ax[k, j].plot(r.t, y, lw=0.9, label=r.attrs.get("plant", ""))
+                ax[k, j].axhline(r.setpoint[k], color="k", ls="--", lw=0.6)
+                ax[k, j].set_ylabel(label)
+        ax[0, j].set_title(f"{ctrl} ({n_plants} plants)", fontsize=9)
+        ax[1, j].set_xlabel("t (s)")
+    ax[0, 0].legend(fontsize=6, ncol=2)
+    return _save(fig, path, force)

@@ -1,0 +1,170 @@
+"""The closed loop: the stepping MA plant, offset-free tracking, the run file, the CLI.
+
+Oracles: :func:`gtawid.sim.ma_plant.simulate_experiment` (the open-loop plant, computed by
+convolution) for the stepping plant; for tracking, the static gain of the model (the
+steady state the inputs must reach is the solution of Phi du = r - b0, numpy).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from helpers import assert_user_error, run
+
+from gtawid import INPUTS, OUTPUTS
+from gtawid.control.controllers import CONTROLLERS, Settings, fit_fopdt, PITuning
+from gtawid.control.study import Models, control_run, make_plant, replicate_seed
+from gtawid.errors import ControlError
+from gtawid.io.paper import load_paper
+from gtawid.io.series import read_series
+from gtawid.sim.ma_plant import simulate_experiment
+from gtawid.sim.plants import MAPlant
+from gtawid.sim.scenarios import load_scenarios
+
+PAPER = load_paper()
+MODELS = Models.from_paper(PAPER)
+
+
+def test_stepping_plant_matches_the_open_loop_simulation():
+    rng = np.random.default_rng(0)
+    u = np.vstack([rng.uniform(105, 135, 200), rng.uniform(1, 5, 200)])
+    for e in ("1", "6"):
+        want = simulate_experiment(PAPER, e, u, plant="individual", seam=False,
+                                   noise=False).outputs
+        pl = MAPlant(PAPER.individual[e], PAPER, noise=False)
+        got = np.array([pl.step(*u[:, k]) for k in range(199)]).T
+        assert np.isnan(got[2]).all()
+        m = np.isfinite(want[:, 1:])
+        assert np.array_equal(np.isfinite(got[:2]), m)
+        assert np.abs(got[:2][m] - want[:, 1:][m]).max() < 1e-12
+
+
+def test_scenario_effect_follows_the_seam_formula():
+    sc = load_scenarios()["gas-step"]
+    pl = MAPlant(PAPER.individual["1"], PAPER, scenario=sc, noise=False)
+    for _ in range(199):
+        y = pl.step(130.0, 3.0)
+    # at the end: dv = 5 - 10 = -5 l/min; h = b0 + 0.4 dv + (1 + 0.02 dv) * 10 A * phi11
+    m = PAPER.individual["1"].outputs["depression"]
+    phi = m.channels["current"].static_gain
+    assert y[0] == pytest.approx(m.intercept_for(None) - 2.0 + 0.9 * 10 * phi, abs=1e-12)
+
+
+def test_drift_adds_to_the_arc_length():
+    sc = load_scenarios()["arc-drift-gas-step"]
+    pl = MAPlant(PAPER.individual["2"], PAPER, scenario=sc, noise=False)
+    assert pl.input_offset[1, 100] == pytest.approx(0.5)        # 50 s of a 100 s ramp
+
+
+@pytest.mark.parametrize("controller", ["adaptive-decoupling", "adaptive-mimo", "fixed",
+                                        "full-rls"])
+def test_plant_equal_to_model_tracks_a_setpoint_step_without_offset(controller):
+    """Plant = the a priori (general) model, no noise, setpoints off the operating point."""
+    sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
+    r = control_run("general", "none", controller, paper=PAPER, models=MODELS,
+                    setpoint=sp, noise=False, settings=Settings(forgetting=1.0))
+    assert r.clean[:, -1] == pytest.approx(sp, abs=1e-3)
+    # the inputs reach the static solution Phi du = r - b0
+    phi = MODELS.general.static_gain()
+    du = np.linalg.solve(phi, sp - MODELS.prior()[0].intercept)
+    assert r.inputs[:, -1] == pytest.approx(np.array([120.0, 3.0]) + du, abs=1e-2)
+
+
+def test_pi_integrates_the_error_away():
+    sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
+    r = control_run("general", "none", "pi", paper=PAPER, models=MODELS, setpoint=sp,
+                    noise=False)
+    e = np.abs(r.clean[:, -20:] - sp[:, None]).max(axis=1)
+    assert np.all(e < 0.2 * np.abs([0.8, 6.0]))
+
+
+def test_inputs_stay_in_the_permitted_range_under_a_hard_setpoint():
+    sp = MODELS.prior()[0].intercept + np.array([6.0, 40.0])    # beyond 135 A
+    r = control_run("individual:2", "none", "adaptive-decoupling", paper=PAPER,
+                    models=MODELS, setpoint=sp)
+    assert r.inputs[0].max() <= 135.0 + 1e-9 and r.inputs[1].max() <= 5.0 + 1e-9
+    assert r.inputs[0].max() == pytest.approx(135.0) and r.metrics["at_constraint"] > 50
+
+
+def test_rate_limits_hold_in_closed_loop():
+    st = Settings(rate=(1.0, 0.1))
+    r = control_run("individual:4", "gas-step", "adaptive-mimo", paper=PAPER,
+                    models=MODELS, settings=st)
+    assert np.abs(np.diff(r.inputs[0])).max() <= 1.0 + 1e-6
+    assert np.abs(np.diff(r.inputs[1])).max() <= 0.1 + 1e-6
+
+
+def test_arc_length_not_manipulated_in_the_drift_scenario():
+    r = control_run("individual:5", "arc-drift-gas-step", "adaptive-decoupling",
+                    paper=PAPER, models=MODELS)
+    assert np.all(r.inputs[1] == 3.0) and np.ptp(r.inputs[0]) > 1.0
+
+
+def test_same_seed_same_run_and_common_noise_across_controllers():
+    a = control_run("individual:1", "gas-step", "fixed", paper=PAPER, models=MODELS, seed=3)
+    b = control_run("individual:1", "gas-step", "fixed", paper=PAPER, models=MODELS, seed=3)
+    assert np.array_equal(a.outputs, b.outputs, equal_nan=True)
+    pl = [make_plant("individual:1", MODELS, PAPER, load_scenarios()["none"],
+                     seed=replicate_seed(3, r), n_samples=200) for r in (0, 1)]
+    assert not np.array_equal(pl[0]._noise, pl[1]._noise)
+
+
+def test_fopdt_fit_and_simc_rule_by_hand():
+    t = np.arange(200) * 0.5
+    step = np.where(t > 2.0, 3.0 * (1 - np.exp(-(t - 2.0) / 4.0)), 0.0)
+    f = fit_fopdt(step, 0.5)
+    assert (f.gain, f.delay, f.time_constant) == pytest.approx((step[-1], 2.0, 4.0), rel=1e-3)
+    tu = PITuning.simc(f)
+    # SIMC, tau_c = theta: Kc = tau / (K (2 theta)), tau_I = min(tau, 8 theta)
+    assert tu.gain == pytest.approx(4.0 / (step[-1] * 4.0), rel=1e-3)
+    assert tu.integral_time == pytest.approx(4.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("args, frag", [
+    (("--plant", "bogus:1"), "plant must be"),
+    (("--plant", "individual:9"), "no individual model '9'"),
+    (("--scenario", "earthquake"), "scenario must be one of"),
+    (("--controller", "lqr"), "lqr"),
+    (("--horizon", "5,30"), "not longer than the delay"),
+    (("--seed", "-1"), "seed must be"),
+    (("--rate", "0,1"), "infeasible constraint"),
+    (("--weights", "a,b"), "--weights"),
+])
+def test_cli_bad_input_is_one_line(args, frag):
+    assert_user_error(run("control", *args), frag)
+
+
+def test_cli_writes_run_h5_and_prints_json(tmp_path):
+    out = tmp_path / "run.h5"
+    res = run("control", "--plant", "individual:3", "--scenario", "gas-step", "--out", out,
+              "--format", "json", "--seed", "2")
+    assert res.exit_code == 0, res.output
+    printed = json.loads(res.stdout)
+    f = read_series(out, "gtawid.control/1")
+    g = f.groups["run"]
+    assert g.data["outputs"].shape == (3, 200) and g.data["inputs"].shape == (2, 200)
+    assert g.attrs["metrics"]["rms_h"] == pytest.approx(printed["metrics"]["rms_h"])
+    assert g.attrs["scenario"]["name"] == "gas-step" and "estimate_b0" in g.data
+    again = run("control", "--plant", "individual:3", "--out", out)
+    assert_user_error(again, str(out))
+
+
+def test_cli_all_small_table(tmp_path):
+    out = tmp_path / "control.md"
+    res = run("control", "--all", "--plants", "individual:1,general", "--scenarios",
+              "none", "--controllers", "fixed,pi", "--seeds", "2", "--format", "md",
+              "--out", out)
+    assert res.exit_code == 0, res.output
+    text = out.read_text()
+    assert "## Best controller per plant and scenario" in text
+    assert text.count("| individual:1 | none |") >= 2
+
+
+def test_cli_choices_match_the_library():
+    from gtawid.cli.control import CONTROLLERS as CLI
+
+    assert CLI == CONTROLLERS
