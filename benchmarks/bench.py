@@ -104,9 +104,40 @@ def main(argv: list[str] | None = None) -> int:
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
     text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
             "\n" + rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    text += control_section(paper, args.repeat)
     write_text(args.out, text, force=True)
     print(f"wrote {args.out}")
     return 0
+
+
+# ------------------------------------------------------------------------- control
+def control_section(paper, repeat: int) -> str:
+    """One 200-sample closed-loop run per controller (ms, best of ``repeat``), against the
+    same plant stepped open loop with fixed inputs in this process (the baseline)."""
+    from gtawid.control.controllers import CONTROLLERS
+    from gtawid.control.study import Models, control_run, make_plant
+    from gtawid.sim.scenarios import load_scenarios
+
+    models = Models.from_paper(paper)
+    sc = load_scenarios()["gas-step"]
+
+    def open_loop():
+        pl = make_plant("individual:3", models, paper, sc, seed=0, n_samples=paper.samples)
+        for _ in range(paper.samples - 1):
+            pl.step(120.0, 3.0)
+
+    control_run("individual:3", "gas-step", "pi", paper=paper, models=models)  # imports
+    base = best_of(open_loop, repeat)
+    rows = [("open-loop plant, 200 steps (baseline)", f"{1e3 * base:.1f}", "1")]
+    for c in CONTROLLERS:
+        t = best_of(lambda: control_run("individual:3", "gas-step", c, paper=paper,
+                                        models=models), repeat)
+        rows.append((f"closed loop, {c}", f"{1e3 * t:.1f}", f"{t / base:.1f}"))
+    import pandas as pd
+
+    frame = pd.DataFrame(rows, columns=["run (individual:3, gas-step)", "ms", "x baseline"])
+    print(render(frame, "text"), end="", flush=True)
+    return ("\n## Control: one 200-sample closed-loop run\n\n" + render(frame, "md"))
 
 
 if __name__ == "__main__":

@@ -164,8 +164,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
             controllers: Sequence[str] | None = None, seeds: int = 10,
-            report: PathLike | None = None, command: str = "", force: bool = False,
-            paper: Paper | None = None) -> Written:
+            report: PathLike | None = None, command: str = "", jobs: int = 1,
+            force: bool = False, paper: Paper | None = None) -> Written:
     """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
     every controller on every plant and scenario over ``seeds`` replicates.
 
@@ -185,6 +185,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         A directory for the figures (one run: ``run.png``; all: Figs. 10/11 and one per
         scenario).
     settings : gtawid.control.controllers.Settings, optional
+    jobs : int, default 1
+        With ``all_runs``: processes for the (plant, scenario) cells.
     seed : int
         Noise seed (replicate 0 of it for one run).
 
@@ -222,7 +224,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         return Written(run, tuple(files))
     table = run_table(paper=paper, models=mods, plants=plants, scenarios=scenarios,
                       controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
-                      settings=settings)
+                      settings=settings, jobs=jobs)
     figures: list[str] = []
     if plot_dir is not None:
         from gtawid.report.control_plots import plot_plants, plot_run

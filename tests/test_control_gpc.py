@@ -84,3 +84,23 @@ def test_fir_gpc_free_response_equals_dmc():
 def test_bad_designs(kw, frag):
     with pytest.raises(ControlError, match=frag):
         siso_gpc([1, -0.5], [1.0], **kw)
+
+
+def test_t_filter_on_an_fir_plant_is_dmc_with_a_smoothed_offset():
+    """GPC with C = 1 - c q^-1 on an FIR plant = DMC with d^ = EWMA(y - y_m), factor c
+    (the identity the ``fixed`` controller's t_filter relies on)."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(1)
+    d, taps, c, n2 = 2, rng.normal(size=5), 0.7, 6
+    g = siso_gpc([1.0], taps, delay=d + 1, horizon=n2, c=[1, -c], first=1)
+    u, y = rng.normal(size=30), rng.normal(size=31)          # u(0..29), y(0..30), k = 30
+    du = np.diff(np.concatenate([[0.0], u]))
+    gpc = g.free_response(lfilter([1], [1, -c], y)[::-1], lfilter([1], [1, -c], du)[::-1])
+    kern = np.zeros((1, 1, d + 1 + taps.size))
+    kern[0, 0, d + 1:] = taps
+    fir = FIRModel(kern, np.zeros(1))
+    y_m = np.array([fir.free_dynamic(u[None, :t], 0)[0, 0] for t in range(31)])
+    d_hat = lfilter([1 - c], [1, -c], y - y_m)[-1]
+    dmc = fir.free_dynamic(u[None, :], n2)[0, 1:] + d_hat
+    assert np.max(np.abs(gpc - dmc)) < 1e-12

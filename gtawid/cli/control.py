@@ -74,7 +74,7 @@ def _names(value: str | None) -> list[str] | None:
               help="First costed step per output, samples. Default: smallest delay + 1.")
 @click.option("--control-horizon", type=int, default=2, show_default=True,
               help="Nu, moves per input.")
-@click.option("--weights", default="0.02,0.5", show_default=True, metavar="LI,LL",
+@click.option("--weights", default="0.02,2.0", show_default=True, metavar="LI,LL",
               help="Control weights lambda per input (per A^2, per mm^2; outputs weighted "
                    "by 1/sigma^2).")
 @click.option("--alpha", default="0.7,0.7", show_default=True, metavar="AH,AB",
@@ -94,14 +94,19 @@ def _names(value: str | None) -> list[str] | None:
 @click.option("--estimator", type=click.Choice(["directional", "rls", "window"]),
               default="directional", show_default=True,
               help="On-line estimator of the adaptive controllers.")
-@click.option("--forgetting", type=float, default=0.98, show_default=True,
+@click.option("--forgetting", type=float, default=0.95, show_default=True,
               help="Its forgetting factor, 0 < f <= 1.")
+@click.option("--t-filter", "t_filter", type=float, default=0.9, show_default=True,
+              help="fixed: c of the T-filter C = 1 - c q^-1 (smooths the DMC offset), "
+                   "0 <= c < 1.")
+@click.option("--jobs", type=int, default=1, show_default=True,
+              help="With --all: processes for the (plant, scenario) cells.")
 @click.option("--noiseless", is_flag=True, default=False, help="No measurement noise.")
 @click.option("--force", is_flag=True, default=False, help="Overwrite existing files.")
 def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs, seeds,
             plants, scenarios, controllers, setpoint, horizon, first, control_horizon,
             weights, alpha, constraint, rate, loop_cost, iterations, estimator, forgetting,
-            noiseless, force) -> None:
+            t_filter, jobs, noiseless, force) -> None:
     """Closed-loop control of h and b by current and arc length (Section 8).
 
     The a priori model is the general model; the plant an individual model, the general
@@ -126,13 +131,13 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             control_horizon=control_horizon, input_weight=_numbers(weights, "--weights", 2),
             alpha=_numbers(alpha, "--alpha", 2), constraint=constraint,
             rate=_numbers(rate, "--rate", 2), iterations=iterations, loop_cost=loop_cost,
-            estimator=estimator, forgetting=forgetting)
+            estimator=estimator, forgetting=forgetting, t_filter=t_filter)
         done = workflows.control(
             plant=plant, scenario=scenario, controller=controller, models=models,
             out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
             setpoint=_numbers(setpoint, "--setpoint", 2), noise=not noiseless,
             all_runs=all_runs, plants=_names(plants), scenarios=_names(scenarios),
-            controllers=_names(controllers), seeds=seeds,
+            controllers=_names(controllers), seeds=seeds, jobs=jobs,
             report=out if all_runs and fmt == "md" else None,
             command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force)
         if all_runs and out is not None and fmt != "md":

@@ -40,7 +40,9 @@ CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed",
 @dataclass(frozen=True)
 class Settings:
     """Settings of the predictive controllers (per output: depression, width; per input:
-    current, arc length). ``None`` picks the default written beside it.
+    current, arc length). ``None`` picks the default written beside it. The defaults
+    were chosen by simulation on the six individual plants (scenarios none and gas-step,
+    2 replicates; a coarse one-at-a-time sweep), as the paper chose its own (Sec. 8.2).
 
     Attributes
     ----------
@@ -50,7 +52,7 @@ class Settings:
         ``N2`` per output; default the longest lag of the output's channels + 5 samples.
     control_horizon : int, default 2
         ``Nu`` moves per input.
-    input_weight : tuple of float, default (0.02, 0.5)
+    input_weight : tuple of float, default (0.02, 2.0)
         ``lambda`` per input, per A^2 and per mm^2 (in the units of the output weights).
     output_weight : tuple of float, optional
         ``q`` per output; default ``1 / sigma^2`` of the general model (per pixel^2).
@@ -66,18 +68,24 @@ class Settings:
         Outputs in a decoupled loop's cost.
     estimator : {"directional", "rls", "window"}, default "directional"
         On-line estimator of the adaptive controllers.
-    forgetting : float, default 0.98
+    forgetting : float, default 0.95
         Its forgetting factor (``window``: ``window`` samples instead).
     window : int, default 40
         Samples of the ``window`` estimator.
     scale_bounds : tuple of float, default (0.3, 3.0)
         Bounds of the real-time model's ``lambda``.
+    t_filter : float, default 0.9
+        ``c`` of the T-filter ``C = 1 - c q^-1`` of the ``fixed`` controller's CARIMA
+        disturbance. On an FIR model GPC with this filter is DMC with the offset
+        ``d(k) = y(k) - y_m(k)`` smoothed as ``d^(k) = (1 - c) d(k) + c d^(k-1)`` (the
+        IMA(1,1) forecast; the tests check the identity against the polynomial GPC).
+        ``d^`` starts at the first measured ``d``; 0: no filter.
     """
 
     first: tuple[int, ...] | None = None
     horizon: tuple[int, ...] | None = None
     control_horizon: int = 2
-    input_weight: tuple[float, ...] = (0.02, 0.5)
+    input_weight: tuple[float, ...] = (0.02, 2.0)
     output_weight: tuple[float, ...] | None = None
     alpha: tuple[float, ...] = (0.7, 0.7)
     constraint: str = "qp"
@@ -85,9 +93,10 @@ class Settings:
     iterations: int = 2
     loop_cost: str = "paired"
     estimator: str = "directional"
-    forgetting: float = 0.98
+    forgetting: float = 0.95
     window: int = 40
     scale_bounds: tuple[float, float] = (0.3, 3.0)
+    t_filter: float = 0.9
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -178,6 +187,8 @@ class GPC(_Base):
         for name, v, n in (("output_weight", self.q, n_out), ("alpha", self.alpha, n_out)):
             if v.shape != (n_out,):
                 raise ControlError(f"{name} needs {n_out} values, got {v.tolist()}")
+        if not 0 <= settings.t_filter < 1:
+            raise ControlError(f"t_filter must be in [0, 1), got {settings.t_filter!r}")
         if np.any(self.q < 0) or np.any(self.lam < 0) or np.any((self.alpha < 0)
                                                                 | (self.alpha >= 1)):
             raise ControlError("weights must be >= 0 and alpha in [0, 1)")
@@ -229,6 +240,7 @@ class GPC(_Base):
                            for e in self.estimators]
         self.offset_log = np.full((n_out, self.n_samples), np.nan)
         self._plan = None
+        self._dhat = None
 
     def _model(self) -> FIRModel:
         if self.adapt != "full":
@@ -261,7 +273,10 @@ class GPC(_Base):
         if not measured:
             return self._apply(self.u_prev.copy())
         if self.adapt == "none":
-            offset, scale = y - dyn[:, 0], np.ones(len(y))          # DMC: d(k) = y - y_m
+            d = y - dyn[:, 0]                                          # DMC: d(k) = y - y_m
+            c = self.settings.t_filter
+            self._dhat = d if self._dhat is None else (1 - c) * d + c * self._dhat
+            offset, scale = self._dhat, np.ones(len(y))
             G = self._G
         elif self.adapt == "realtime":
             th = np.array([e.theta for e in self.estimators])

@@ -30,6 +30,7 @@ own output and the iteration reaches the point where no loop can improve its own
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -117,8 +118,13 @@ class FIRModel:
         last = tail[:, -1:] if tail.shape[1] else np.zeros((n_in, 1))
         seq = np.concatenate([np.zeros((n_in, L - tail.shape[1])), tail,
                               np.repeat(last, horizon + 1, axis=1)], axis=1)
-        win = np.lib.stride_tricks.sliding_window_view(seq, L, axis=1)[:, 1:, ::-1]
-        return np.einsum("cjm,ocm->oj", win, self.kernels)
+        # seq[:, i] is u(k - L + i); y(k + j) weighs u(k + j - m) = seq[:, L + j - m]
+        return np.einsum("cjm,ocm->oj", seq[:, _hankel(L, horizon)], self.kernels)
+
+
+@functools.lru_cache(maxsize=64)
+def _hankel(L: int, horizon: int) -> np.ndarray:
+    return L + np.arange(horizon + 1)[:, None] - np.arange(L)[None, :]
 
 
 @dataclass(frozen=True)
@@ -240,10 +246,11 @@ def dynamic_matrix(step: np.ndarray, horizons: Horizons, scale: np.ndarray | Non
     sc = np.ones(n_out) if scale is None else np.asarray(scale, float)
     blocks = []
     for o in range(n_out):
-        j = np.arange(horizons.first[o], horizons.last[o] + 1)[:, None]
-        lag = j - np.arange(nu)[None, :]
-        row = [np.where(lag >= 0, step[o, c][np.clip(lag, 0, None)], 0.0) for c in cols]
-        blocks.append(sc[o] * np.hstack(row))
+        lag = (np.arange(horizons.first[o], horizons.last[o] + 1)[:, None]
+               - np.arange(nu)[None, :])
+        vals = step[o][cols][:, np.clip(lag, 0, None)]           # (n_c, rows, nu)
+        vals = np.where(lag >= 0, vals, 0.0)
+        blocks.append(sc[o] * vals.transpose(1, 0, 2).reshape(lag.shape[0], -1))
     return np.vstack(blocks)
 
 
@@ -279,11 +286,10 @@ def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 def _feasible(x: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
               cons: _Limits) -> bool:
     moves = x.reshape(n_blocks, nu)
-    u = u_prev[:, None] + np.cumsum(moves, axis=1)
-    ok = np.all(u >= cons.lower[:, None]) and np.all(u <= cons.upper[:, None])
-    if cons.rate is not None:
-        ok = ok and bool(np.all(np.abs(moves) <= cons.rate[:, None]))
-    return bool(ok)
+    u = u_prev[:, None] + moves.cumsum(axis=1)
+    if (u < cons.lower[:, None]).any() or (u > cons.upper[:, None]).any():
+        return False
+    return cons.rate is None or not (np.abs(moves) > cons.rate[:, None]).any()
 
 
 def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
@@ -388,16 +394,18 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
         raise ControlError(f"decoupling iterations must be an int >= 1, got {iterations!r}")
     x = np.zeros((n_c, nu)) if start is None else np.array(start, float).reshape(n_c, nu)
     n_rows = G.shape[0]
+    loops = []
+    for c in range(n_c):
+        cols = np.zeros(n_c * nu, bool)
+        cols[c * nu:(c + 1) * nu] = True
+        rows = np.ones(A.shape[0], bool)
+        if loop_cost == "paired":
+            rows[:n_rows] = owner == pairing[c]
+        rows[n_rows:] = cols
+        sub = None if constraints is None else constraints.limits(slice(c, c + 1))
+        loops.append((cols, rows, A[rows][:, cols], A[rows][:, ~cols], rhs[rows], sub))
     for _ in range(iterations):
-        for c in range(n_c):
-            cols = slice(c * nu, (c + 1) * nu)
-            others = np.ones(n_c * nu, bool)
-            others[cols] = False
-            rows = np.ones(A.shape[0], bool)
-            if loop_cost == "paired":
-                rows[:n_rows] = owner == pairing[c]
-            rows[n_rows:] = ~others
-            r = rhs - A[:, others] @ x.ravel()[others]
-            sub = None if constraints is None else constraints.limits(slice(c, c + 1))
-            x[c] = _solve_block(A[rows][:, cols], r[rows], 1, nu, u_prev[c:c + 1], sub)
+        for c, (cols, rows, A_own, A_other, r, sub) in enumerate(loops):
+            x[c] = _solve_block(A_own, r - A_other @ x.ravel()[~cols], 1, nu,
+                                u_prev[c:c + 1], sub)
     return x

@@ -202,8 +202,9 @@ SCORE = "score"
 def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
                   scenarios: Sequence[str] | None = None,
                   controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
-                  settings: Settings = Settings()) -> pd.DataFrame:
-    """Every controller on every plant and scenario, ``seeds`` replicates each.
+                  settings: Settings = Settings(), jobs: int = 1) -> pd.DataFrame:
+    """Every controller on every plant and scenario, ``seeds`` replicates each; the
+    (plant, scenario) cells in ``jobs`` forked processes. The same table for any ``jobs``.
 
     Returns
     -------
@@ -222,20 +223,38 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
                                f"got {c!r}")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ControlError(f"seeds must be an int >= 1, got {seeds!r}")
-    _, sigma = models.prior()
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ControlError(f"jobs must be an int >= 1, got {jobs!r}")
+    from gtawid.ident.identify import _run   # forked workers, warnings passed on
+
+    global _CONTEXT
+    _CONTEXT = dict(paper=paper, models=models, controllers=tuple(controllers),
+                    seeds=seeds, seed=seed, settings=settings, scenarios=all_sc)
+    try:
+        cells = _run(_cell, [(p, s) for p in plants for s in scenarios], jobs)
+    finally:
+        _CONTEXT = None
+    return pd.DataFrame([row for cell in cells for row in cell])
+
+
+_CONTEXT: dict | None = None
+"""What every cell of :func:`control_table` shares (read by forked workers)."""
+
+
+def _cell(plant: str, scenario: str) -> list[dict[str, Any]]:
+    ctx = _CONTEXT
+    _, sigma = ctx["models"].prior()
     rows = []
-    for p in plants:
-        for s in scenarios:
-            for c in controllers:
-                for r in range(seeds):
-                    run = control_run(p, s, c, paper=paper, models=models,
-                                      settings=settings, seed=seed, replicate=r,
-                                      scenarios=all_sc)
-                    m = run.metrics
-                    rows.append({"plant": p, "scenario": s, "controller": c,
-                                 "replicate": r, **m,
-                                 SCORE: 0.5 * (m["rms_h"] / sigma[0] + m["rms_b"] / sigma[1])})
-    return pd.DataFrame(rows)
+    for c in ctx["controllers"]:
+        for r in range(ctx["seeds"]):
+            run = control_run(plant, scenario, c, paper=ctx["paper"], models=ctx["models"],
+                              settings=ctx["settings"], seed=ctx["seed"], replicate=r,
+                              scenarios=ctx["scenarios"])
+            m = run.metrics
+            rows.append({"plant": plant, "scenario": scenario, "controller": c,
+                         "replicate": r, **m,
+                         SCORE: 0.5 * (m["rms_h"] / sigma[0] + m["rms_b"] / sigma[1])})
+    return rows
 
 
 def best_controllers(table: pd.DataFrame) -> pd.DataFrame:
@@ -311,8 +330,9 @@ class ControlTable:
 def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
               scenarios: Sequence[str] | None = None,
               controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
-              settings: Settings = Settings()) -> ControlTable:
+              settings: Settings = Settings(), jobs: int = 1) -> ControlTable:
     """:func:`control_table` as a :class:`ControlTable`."""
     runs = control_table(paper=paper, models=models, plants=plants, scenarios=scenarios,
-                         controllers=controllers, seeds=seeds, seed=seed, settings=settings)
+                         controllers=controllers, seeds=seeds, seed=seed, settings=settings,
+                         jobs=jobs)
     return ControlTable(runs, seeds, seed, settings, models.source)
