@@ -70,7 +70,7 @@ $(R)/recovery.md: $(STAMP) FORCE
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md
+reproduce: $(R)/reproduction.md $(R)/rga.md $(R)/analysis.md $(R)/recovery.md $(R)/control.md
 	@echo "== done: results in $(R)/"
 
 bench: $(STAMP)
@@ -79,3 +79,12 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+
+# ---------------------------------------------------------------- closed-loop control (Sec. 8)
+# every controller on the six individual plants (Figs. 10-11) under every scenario
+# (Figs. 13-19), 10 noise replicates; figures in $(R)/control/
+CONTROL_PLANTS ?= individual:1,individual:2,individual:3,individual:4,individual:5,individual:6
+$(R)/control.md: $(STAMP) FORCE
+	@echo "== control: every controller, plant and scenario (10 seeds)"
+	$(GTAWID) control --all --plants $(CONTROL_PLANTS) --seeds 10 --seed $(SEED) --jobs 2 \
+	  --format md --plot $(R)/control --out $@ --force

@@ -168,3 +168,16 @@ def test_cli_choices_match_the_library():
     from gtawid.cli.control import CONTROLLERS as CLI
 
     assert CLI == CONTROLLERS
+
+
+def test_models_file_gives_the_same_runs_as_the_paper(tmp_path):
+    """--models with Table 2 + Eq. 8 written as models.json (helpers.paper_model_set)."""
+    from helpers import paper_model_set
+
+    path = paper_model_set(PAPER).save(tmp_path / "models.json")
+    a = run("control", "--plant", "individual:4", "--scenario", "gap-ramp", "--format",
+            "json", "--models", path)
+    b = run("control", "--plant", "individual:4", "--scenario", "gap-ramp", "--format",
+            "json")
+    assert a.exit_code == 0 and a.stdout == b.stdout
+    assert_user_error(run("control", "--models", tmp_path / "none.json"), "none.json")

@@ -42,10 +42,8 @@ class Models:
 
     @classmethod
     def from_paper(cls, paper: Paper) -> "Models":
-        """Table 2 and Eq. 8 (intercept: the mean of Table 2's; sigma: Eq. 8's)."""
-        b0 = {o: float(np.mean([m.outputs[o].intercept_for(None)
-                                for m in paper.individual.values()])) for o in OUTPUTS}
-        gen = MAModel({o: replace(m, intercept=b0[o], sigma=paper.general_sigma[o])
+        """Table 2 and Eq. 8 (sigma: Eq. 8's root variances)."""
+        gen = MAModel({o: replace(m, sigma=paper.general_sigma[o])
                        for o, m in paper.general.outputs.items()}, paper.general.experiments)
         return cls(dict(paper.individual), gen, "paper (Table 2, Eq. 8)")
 
@@ -57,9 +55,27 @@ class Models:
         ind = {k: v for k, v in models.models.items() if k != "general"}
         return cls(ind, models.models["general"], source)
 
+    def intercepts(self) -> np.ndarray:
+        """The a priori b0 per output: the mean of the general model's per-experiment
+        intercepts; for a single intercept (Eq. 8 as printed: h' = h - b10, no b0 of
+        its own), the mean of the listed experiments' individual intercepts when they
+        are all known, else that intercept."""
+        out = []
+        for o in OUTPUTS:
+            icpt = self.general.outputs[o].intercept
+            exps = [e for e in self.general.experiments if e in self.individual]
+            if isinstance(icpt, Mapping):
+                out.append(float(np.mean(list(icpt.values()))))
+            elif exps and len(exps) == len(self.general.experiments):
+                out.append(float(np.mean([self.individual[e].outputs[o].intercept_for(None)
+                                          for e in exps])))
+            else:
+                out.append(float(icpt))
+        return np.array(out)
+
     def prior(self) -> tuple[FIRModel, np.ndarray]:
-        """The a priori model (mean intercepts) and its residual sigma per output."""
-        fir = FIRModel.from_model(self.general)
+        """The a priori model (b0 of :meth:`intercepts`) and its residual sigma per output."""
+        fir = replace(FIRModel.from_model(self.general), intercept=self.intercepts())
         sigma = np.array([self.general.outputs[o].sigma or 1.0 for o in OUTPUTS])
         return fir, sigma
 
@@ -96,7 +112,7 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
         return MAPlant(models.individual[arg], paper, scenario=scenario,
                        n_samples=n_samples, seed=seed, noise=noise)
     if kind == "general":
-        icpt = None
+        icpt = models.intercepts()
         if arg:
             try:
                 icpt = [models.general.outputs[o].intercept_for(arg) if isinstance(
