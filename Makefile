@@ -81,10 +81,10 @@ clean:
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
 # ---------------------------------------------------------------- closed-loop control (Sec. 8)
-# every controller on the six individual plants (Figs. 10-11) under every scenario
-# (Figs. 13-19), 10 noise replicates; figures in $(R)/control/
-CONTROL_PLANTS ?= individual:1,individual:2,individual:3,individual:4,individual:5,individual:6
+# every controller on the six individual plants without disturbance (Figs. 10-11), then
+# every scenario on CONTROL_PLANT (Figs. 13-19); 10 noise replicates; figures in $(R)/control/
+CONTROL_PLANT ?= individual:3
 $(R)/control.md: $(STAMP) FORCE
-	@echo "== control: every controller, plant and scenario (10 seeds)"
-	$(GTAWID) control --all --plants $(CONTROL_PLANTS) --seeds 10 --seed $(SEED) --jobs 2 \
-	  --format md --plot $(R)/control --out $@ --force
+	@echo "== control: every controller on the paper's cells (10 seeds)"
+	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds 10 --seed $(SEED) \
+	  --jobs 2 --format md --plot $(R)/control --out $@ --force

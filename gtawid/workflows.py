@@ -165,7 +165,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
             controllers: Sequence[str] | None = None, seeds: int = 10,
             report: PathLike | None = None, command: str = "", jobs: int = 1,
-            force: bool = False, paper: Paper | None = None) -> Written:
+            paper_set: bool = False, force: bool = False,
+            paper: Paper | None = None) -> Written:
     """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
     every controller on every plant and scenario over ``seeds`` replicates.
 
@@ -187,6 +188,10 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     settings : gtawid.control.controllers.Settings, optional
     jobs : int, default 1
         With ``all_runs``: processes for the (plant, scenario) cells.
+    paper_set : bool, default False
+        With ``all_runs``: instead of the product of plants and scenarios, the paper's
+        comparison (:func:`gtawid.control.study.paper_cells`): every individual plant
+        without disturbance, then every scenario on ``plant``.
     seed : int
         Noise seed (replicate 0 of it for one run).
 
@@ -197,7 +202,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         :class:`~gtawid.control.study.ControlTable`; ``files`` what was written.
     """
     from gtawid.control.controllers import CONTROLLERS, Settings
-    from gtawid.control.study import control_run, physics_available, run_table
+    from gtawid.control.study import control_run, paper_cells, physics_available, run_table
 
     settings = settings or Settings()
     for path in (out, report):
@@ -224,7 +229,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         return Written(run, tuple(files))
     table = run_table(paper=paper, models=mods, plants=plants, scenarios=scenarios,
                       controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
-                      settings=settings, jobs=jobs)
+                      settings=settings, jobs=jobs,
+                      cells=paper_cells(mods, plant, scenarios) if paper_set else None)
     figures: list[str] = []
     if plot_dir is not None:
         from gtawid.report.control_plots import plot_plants, plot_run
@@ -236,7 +242,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
                                     settings=settings, seed=seed) for p in ind]
                     for c in ("adaptive-decoupling", "full-rls")}
             figures.append(str(plot_plants(pair, plot_dir / "fig10_11_plants.png", force)))
-        fig_plant = "physics" if physics_available() else "general"
+        fig_plant = plant if paper_set else ("physics" if physics_available() else "general")
         for sc in dict.fromkeys(table.runs["scenario"]):
             run = control_run(fig_plant, sc, "adaptive-decoupling", paper=paper,
                               models=mods, settings=settings, seed=seed)

@@ -56,6 +56,10 @@ def _names(value: str | None) -> list[str] | None:
               show_default=True, help="Output format of the printed results.")
 @click.option("--all", "all_runs", is_flag=True, default=False,
               help="Every controller on every plant and scenario, --seeds replicates.")
+@click.option("--paper-set", "paper_set", is_flag=True, default=False,
+              help="With --all: the paper's comparison instead of every plant x scenario: "
+                   "each individual plant without disturbance (Figs. 10-11), then every "
+                   "scenario on --plant (Figs. 13-19).")
 @click.option("--seeds", type=int, default=10, show_default=True,
               help="With --all: noise replicates per plant, scenario and controller.")
 @click.option("--plants", default=None, metavar="LIST",
@@ -103,7 +107,8 @@ def _names(value: str | None) -> list[str] | None:
               help="With --all: processes for the (plant, scenario) cells.")
 @click.option("--noiseless", is_flag=True, default=False, help="No measurement noise.")
 @click.option("--force", is_flag=True, default=False, help="Overwrite existing files.")
-def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs, seeds,
+def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs, paper_set,
+            seeds,
             plants, scenarios, controllers, setpoint, horizon, first, control_horizon,
             weights, alpha, constraint, rate, loop_cost, iterations, estimator, forgetting,
             t_filter, jobs, noiseless, force) -> None:
@@ -137,7 +142,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
             setpoint=_numbers(setpoint, "--setpoint", 2), noise=not noiseless,
             all_runs=all_runs, plants=_names(plants), scenarios=_names(scenarios),
-            controllers=_names(controllers), seeds=seeds, jobs=jobs,
+            controllers=_names(controllers), seeds=seeds, jobs=jobs, paper_set=paper_set,
             report=out if all_runs and fmt == "md" else None,
             command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force)
         if all_runs and out is not None and fmt != "md":

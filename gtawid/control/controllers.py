@@ -22,6 +22,7 @@ outputs are measured the inputs stay at the a priori initial values (open loop).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -334,9 +335,16 @@ class FOPDT:
 
 def fit_fopdt(step: np.ndarray, period: float) -> FOPDT:
     """Fit ``delay`` and ``time_constant`` (s) to a step response (``step[m]`` at
-    ``t = m * period``); ``gain`` is its final value. Least squares (scipy)."""
+    ``t = m * period``); ``gain`` is its final value. Least squares (scipy); cached, as
+    every PI run of a table tunes on the same a priori model."""
+    return _fit_fopdt(tuple(float(v) for v in step), float(period))
+
+
+@functools.lru_cache(maxsize=32)
+def _fit_fopdt(step_values: tuple[float, ...], period: float) -> FOPDT:
     from scipy.optimize import least_squares
 
+    step = np.array(step_values)
     t = np.arange(step.size) * period
     K = float(step[-1])
     if K == 0:

@@ -393,19 +393,28 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ControlError(f"decoupling iterations must be an int >= 1, got {iterations!r}")
     x = np.zeros((n_c, nu)) if start is None else np.array(start, float).reshape(n_c, nu)
-    n_rows = G.shape[0]
+    loops = _loop_masks(n_c, nu, G.shape[0], tuple(owner), tuple(pairing), loop_cost)
+    for _ in range(iterations):
+        for c, (cols, other, rows) in enumerate(loops):
+            A_r = A[rows]
+            sub = None if constraints is None else constraints.limits(slice(c, c + 1))
+            x[c] = _solve_block(A_r[:, cols], rhs[rows] - A_r[:, other] @ x.ravel()[other],
+                                1, nu, u_prev[c:c + 1], sub)
+    return x
+
+
+@functools.lru_cache(maxsize=64)
+def _loop_masks(n_c: int, nu: int, n_rows: int, owner: tuple[int, ...],
+                pairing: tuple[int, ...], loop_cost: str) -> list[tuple[np.ndarray, ...]]:
+    """Per decoupled loop: its columns, the other loops' columns, the rows of its cost."""
+    own = np.asarray(owner)
     loops = []
     for c in range(n_c):
         cols = np.zeros(n_c * nu, bool)
         cols[c * nu:(c + 1) * nu] = True
-        rows = np.ones(A.shape[0], bool)
+        rows = np.ones(n_rows + n_c * nu, bool)
         if loop_cost == "paired":
-            rows[:n_rows] = owner == pairing[c]
+            rows[:n_rows] = own == pairing[c]
         rows[n_rows:] = cols
-        sub = None if constraints is None else constraints.limits(slice(c, c + 1))
-        loops.append((cols, rows, A[rows][:, cols], A[rows][:, ~cols], rhs[rows], sub))
-    for _ in range(iterations):
-        for c, (cols, rows, A_own, A_other, r, sub) in enumerate(loops):
-            x[c] = _solve_block(A_own, r - A_other @ x.ravel()[~cols], 1, nu,
-                                u_prev[c:c + 1], sub)
-    return x
+        loops.append((cols, ~cols, rows))
+    return loops

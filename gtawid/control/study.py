@@ -218,9 +218,13 @@ SCORE = "score"
 def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
                   scenarios: Sequence[str] | None = None,
                   controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
-                  settings: Settings = Settings(), jobs: int = 1) -> pd.DataFrame:
+                  settings: Settings = Settings(), jobs: int = 1,
+                  cells: Sequence[tuple[str, str]] | None = None) -> pd.DataFrame:
     """Every controller on every plant and scenario, ``seeds`` replicates each; the
     (plant, scenario) cells in ``jobs`` forked processes. The same table for any ``jobs``.
+
+    ``cells``, if given, lists the (plant, scenario) pairs instead of the product of
+    ``plants`` and ``scenarios`` (:func:`paper_cells`).
 
     Returns
     -------
@@ -231,7 +235,9 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
     all_sc = load_scenarios()
     plants = plant_names(models) if plants is None else list(plants)
     scenarios = list(all_sc) if scenarios is None else list(scenarios)
-    for s in scenarios:
+    cells = ([(p, s) for p in plants for s in scenarios] if cells is None
+             else [(str(p), str(s)) for p, s in cells])
+    for _, s in cells:
         get_scenario(s, all_sc)
     for c in controllers:
         if c not in CONTROLLERS:
@@ -247,10 +253,19 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
     _CONTEXT = dict(paper=paper, models=models, controllers=tuple(controllers),
                     seeds=seeds, seed=seed, settings=settings, scenarios=all_sc)
     try:
-        cells = _run(_cell, [(p, s) for p in plants for s in scenarios], jobs)
+        done = _run(_cell, cells, jobs)
     finally:
         _CONTEXT = None
-    return pd.DataFrame([row for cell in cells for row in cell])
+    return pd.DataFrame([row for cell in done for row in cell])
+
+
+def paper_cells(models: Models, plant: str,
+                scenarios: Sequence[str] | None = None) -> list[tuple[str, str]]:
+    """The paper's comparison: every individual plant without disturbance (Figs. 10-11),
+    then every scenario on ``plant`` (Figs. 13-19)."""
+    scenarios = list(load_scenarios()) if scenarios is None else list(scenarios)
+    cells = [(f"individual:{k}", "none") for k in models.individual]
+    return cells + [(plant, s) for s in scenarios if (plant, s) not in cells]
 
 
 _CONTEXT: dict | None = None
@@ -346,9 +361,10 @@ class ControlTable:
 def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
               scenarios: Sequence[str] | None = None,
               controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
-              settings: Settings = Settings(), jobs: int = 1) -> ControlTable:
+              settings: Settings = Settings(), jobs: int = 1,
+              cells: Sequence[tuple[str, str]] | None = None) -> ControlTable:
     """:func:`control_table` as a :class:`ControlTable`."""
     runs = control_table(paper=paper, models=models, plants=plants, scenarios=scenarios,
                          controllers=controllers, seeds=seeds, seed=seed, settings=settings,
-                         jobs=jobs)
+                         jobs=jobs, cells=cells)
     return ControlTable(runs, seeds, seed, settings, models.source)
