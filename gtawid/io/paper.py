@@ -400,16 +400,23 @@ def _load_default() -> Paper:
     return _load(DEFAULT_PATH)
 
 
-def _load(p: Path) -> Paper:
+def read_toml(p: Path, fmt: str, what: str) -> "_Fields":
+    """The top table of the TOML file ``p`` whose ``format`` must be ``fmt``, for typed
+    reads; a missing file, bad TOML or another format is a :class:`DataFileError`."""
     if not p.is_file():
-        raise DataFileError(f"{p}: no such file (expected the paper TOML)")
+        raise DataFileError(f"{p}: no such file (expected {what})")
     try:
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise DataFileError(f"{p.name}: not valid TOML ({e})") from None
     top = _Fields(p.name, "", doc)
-    if top.text("format") != PAPER_FORMAT:
-        raise top.fail("format", repr(PAPER_FORMAT), doc["format"])
+    if top.text("format") != fmt:
+        raise top.fail("format", repr(fmt), doc["format"])
+    return top
+
+
+def _load(p: Path) -> Paper:
+    top = read_toml(p, PAPER_FORMAT, "the paper TOML")
     proc = top.sub("process")
     period = proc.number("period", positive=True)
     torch_speed = proc.number("torch_speed", positive=True)

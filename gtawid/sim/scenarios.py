@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import functools
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,8 +22,8 @@ from types import MappingProxyType
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.errors import ControlError, DataFileError
-from gtawid.io.paper import SeamProfile, Sensitivity, _Fields  # the paper's typed reader
+from gtawid.errors import ControlError
+from gtawid.io.paper import SeamProfile, Sensitivity, _Fields, read_toml
 
 SCENARIOS_FORMAT = "gtawid.scenarios/1"
 DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "scenarios.toml"
@@ -134,15 +133,7 @@ def scenario(name: str, scenarios: Mapping[str, Scenario] | None = None) -> Scen
 
 
 def _load(p: Path) -> Mapping[str, Scenario]:
-    if not p.is_file():
-        raise DataFileError(f"{p}: no such file (expected the scenarios TOML)")
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise DataFileError(f"{p.name}: not valid TOML ({e})") from None
-    top = _Fields(p.name, "", doc)
-    if top.text("format") != SCENARIOS_FORMAT:
-        raise top.fail("format", repr(SCENARIOS_FORMAT), doc.get("format"))
+    top = read_toml(p, SCENARIOS_FORMAT, "the scenarios TOML")
     sec = top.sub("scenarios")
     return MappingProxyType({name: _scenario(sec.sub(name), name) for name in sec.table})
 
