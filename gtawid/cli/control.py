@@ -35,11 +35,10 @@ def _names(value: str | None) -> list[str] | None:
               help="The plant: individual:N (experiment N's model), general[:N] (the "
                    "general model, mean or experiment N's intercepts) or physics[:N] (the "
                    "physics plant under welding condition N).")
-@click.option("--scenario", default="none", show_default=True,
-              help="A scenario of experiments/scenarios.toml: none, gas-step, gap-ramp, "
-                   "heat-transfer, arc-drift-gas-step, tip-angle.")
+@click.option("--scenario", default="none", show_default=True, metavar="NAME",
+              help="A scenario of experiments/scenarios.toml (listed above).")
 @click.option("--controller", type=click.Choice(CONTROLLERS), default="adaptive-decoupling",
-              show_default=True, help="The controller.")
+              show_default=True, metavar="NAME", help="A controller (listed above).")
 @click.option("--models", type=click.Path(dir_okay=False), default=None,
               show_default="the paper's Table 2 and Eq. 8",
               help="models.json (gtawid fit) with the individual models and 'general'.")
@@ -63,12 +62,12 @@ def _names(value: str | None) -> list[str] | None:
 @click.option("--seeds", type=int, default=10, show_default=True,
               help="With --all: noise replicates per plant, scenario and controller.")
 @click.option("--plants", default=None, metavar="LIST",
-              help="With --all: comma-separated plants (default every individual model, "
-                   "general, and physics when installed).")
+              help="With --all: comma-separated plants. Default: every individual "
+                   "model, general, and physics when installed.")
 @click.option("--scenarios", default=None, metavar="LIST",
-              help="With --all: comma-separated scenarios (default all).")
+              help="With --all: comma-separated scenarios. Default: all.")
 @click.option("--controllers", default=None, metavar="LIST",
-              help="With --all: comma-separated controllers (default all).")
+              help="With --all: comma-separated controllers. Default: all.")
 @click.option("--setpoint", default=None, metavar="H,B",
               help="Setpoints h* (pixel_y), b* (pixel_x). Default: the general model at "
                    "the operating point.")
@@ -116,12 +115,20 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
 
     The a priori model is the general model; the plant an individual model, the general
     model or the physics plant, under a scenario of disturbances along the seam. Open
-    loop until the first measurement (10.5 s), then the controller: GPC (= DMC on the MA
-    model) on the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' adapted on
-    line, with predictive decoupling (adaptive-decoupling) or full MIMO (adaptive-mimo);
-    the fixed general model (fixed); every parameter adapted by RLS (full-rls); or a
-    SIMC-tuned PI pair (pi). Prints the metrics; --all prints the table of every
-    controller on every plant and scenario.
+    loop until the first measurement (10.5 s), then the controller. Prints the metrics;
+    --all prints the table of every controller on every plant and scenario.
+
+    \b
+    Controllers (--controller):
+      adaptive-decoupling  GPC (= DMC on the MA model) on the real-time model
+                           h = b10 + lambda1 h', b = b20 + lambda2 b', adapted on
+                           line, with predictive decoupling (the paper's scheme)
+      adaptive-mimo        the same with full MIMO GPC
+      fixed                GPC on the fixed general model (DMC offset, T-filter)
+      full-rls             GPC with every model parameter adapted by RLS
+      pi                   a SIMC-tuned decentralized PI pair
+    Scenarios (--scenario): none, gas-step, gap-ramp, heat-transfer,
+      arc-drift-gas-step, tip-angle.
 
     \b
       gtawid control --plant individual:3 --scenario gas-step --out run.h5 --plot figs
