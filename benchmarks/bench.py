@@ -126,16 +126,26 @@ def control_section(paper, repeat: int) -> str:
         for _ in range(paper.samples - 1):
             pl.step(120.0, 3.0)
 
+    def cpu(fn) -> float:
+        t = time.process_time()
+        for _ in range(repeat):
+            fn()
+        return (time.process_time() - t) / repeat
+
     control_run("individual:3", "gas-step", "pi", paper=paper, models=models)  # imports
     base = best_of(open_loop, repeat)
-    rows = [("open-loop plant, 200 steps (baseline)", f"{1e3 * base:.1f}", "1")]
+    rows = [("open-loop plant, 200 steps (baseline)", f"{1e3 * base:.1f}",
+             f"{1e3 * cpu(open_loop):.1f}", "1")]
     for c in CONTROLLERS:
-        t = best_of(lambda: control_run("individual:3", "gas-step", c, paper=paper,
-                                        models=models), repeat)
-        rows.append((f"closed loop, {c}", f"{1e3 * t:.1f}", f"{t / base:.1f}"))
+        fn = lambda: control_run("individual:3", "gas-step", c, paper=paper,  # noqa: E731
+                                 models=models)
+        t = best_of(fn, repeat)
+        rows.append((f"closed loop, {c}", f"{1e3 * t:.1f}", f"{1e3 * cpu(fn):.1f}",
+                     f"{t / base:.1f}"))
     import pandas as pd
 
-    frame = pd.DataFrame(rows, columns=["run (individual:3, gas-step)", "ms", "x baseline"])
+    frame = pd.DataFrame(rows, columns=["run (individual:3, gas-step)", "ms (best wall)",
+                                        "ms CPU (mean)", "x baseline"])
     print(render(frame, "text"), end="", flush=True)
     return ("\n## Control: one 200-sample closed-loop run\n\n" + render(frame, "md"))
 

@@ -181,3 +181,13 @@ def test_models_file_gives_the_same_runs_as_the_paper(tmp_path):
             "json")
     assert a.exit_code == 0 and a.stdout == b.stdout
     assert_user_error(run("control", "--models", tmp_path / "none.json"), "none.json")
+
+
+def test_all_twice_gives_the_same_bytes(tmp_path):
+    args = ("control", "--all", "--paper-set", "--plant", "individual:2", "--scenarios",
+            "gas-step", "--controllers", "adaptive-decoupling,pi", "--seeds", "1",
+            "--format", "md")
+    a, b = run(*args, "--out", tmp_path / "a.md"), run(*args, "--out", tmp_path / "b.md")
+    assert a.exit_code == b.exit_code == 0, a.output
+    assert (tmp_path / "a.md").read_bytes() == (tmp_path / "b.md").read_bytes()
+    assert "| individual:2 | gas-step |" in (tmp_path / "a.md").read_text()
