@@ -191,3 +191,17 @@ def test_all_twice_gives_the_same_bytes(tmp_path):
     assert a.exit_code == b.exit_code == 0, a.output
     assert (tmp_path / "a.md").read_bytes() == (tmp_path / "b.md").read_bytes()
     assert "| individual:2 | gas-step |" in (tmp_path / "a.md").read_text()
+
+
+def test_a_priori_inputs_reach_the_setpoint_on_the_model():
+    """Plant = model, no noise: the a priori inputs already hold the setpoint, so the
+    controller barely moves them (only the smoothed reference, which starts from the
+    output still in its start transient at the loop closing, asks for a trace)."""
+    fir = MODELS.prior()[0]
+    sp = fir.intercept + np.array([0.5, -4.0])
+    r = control_run("general", "none", "fixed", paper=PAPER, models=MODELS, setpoint=sp,
+                    noise=False)
+    du = np.linalg.solve(MODELS.general.static_gain(), sp - fir.intercept)
+    assert r.inputs[:, 0] == pytest.approx(np.array([120.0, 3.0]) + du)
+    assert r.clean[:, -1] == pytest.approx(sp, abs=1e-6)
+    assert np.ptp(r.inputs, axis=1) == pytest.approx([0.0, 0.0], abs=1e-3)

@@ -5,8 +5,9 @@
 experiment N's intercepts), ``physics`` or ``physics:N`` (the physics plant of
 :mod:`gtawid.sim.physics` under welding condition N, default 1). The controller's a priori
 model is always the general model (mean intercepts; sigma its residual sigma); the default
-setpoints are its outputs at the operating point and the a priori initial inputs the
-operating point. Noise: replicate r of seed S draws from
+setpoints are its outputs at the operating point, and the a priori initial inputs those
+its static gains say reach the setpoints (:func:`a_priori_inputs`; the operating point for
+the default setpoints). Noise: replicate r of seed S draws from
 ``numpy.random.SeedSequence(S).spawn(r + 1)[r]``; every controller meets the same noise on
 the same plant and scenario (common random numbers).
 """
@@ -134,6 +135,22 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
                         n_samples=n_samples, seed=seed, noise=noise)
 
 
+def a_priori_inputs(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.ndarray,
+                    hi: np.ndarray, manipulated: Sequence[int], pairing: Sequence[int]
+                    ) -> np.ndarray:
+    """The initial inputs (A, mm) the a priori model says reach the setpoints in steady
+    state (the paper's "initial welding parameters"): ``Phi_p du = r_p - b0_p`` over the
+    manipulated inputs and their paired outputs, clipped to the permitted range; the
+    other inputs stay at the operating point."""
+    phi = fir.step_responses(fir.kernels.shape[2])[:, :, -1]
+    m = list(manipulated)
+    rows = [pairing[c] for c in m]
+    du = np.linalg.solve(phi[np.ix_(rows, m)], (setpoint - fir.intercept)[rows])
+    u = op.astype(float).copy()
+    u[m] = np.clip(op[m] + du, lo[m], hi[m])
+    return u
+
+
 def rga_pairing(model: MAModel) -> list[int]:
     """The output paired with each input by Bristol's rule on the model's static gains
     (i -> h, l -> b for the paper's general model)."""
@@ -193,12 +210,14 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
     hi = np.array([paper.permitted_range[i][1] for i in INPUTS])
     rate = None if settings.rate is None else np.asarray(settings.rate, float)
     cons = Constraints(lo, hi, rate, settings.constraint)
+    pairing = rga_pairing(models.general)
+    manipulated = [INPUTS.index(m) for m in sc.manipulated]
+    u0 = a_priori_inputs(fir, sp, op, lo, hi, manipulated, pairing)
     ss = replicate_seed(seed, replicate)
     pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise)
     ctrl = make_controller(controller, fir, settings, sigma=sigma, period=paper.period,
-                           setpoint=sp, u0=op, operating_point=op, constraints=cons,
-                           manipulated=[INPUTS.index(m) for m in sc.manipulated],
-                           pairing=rga_pairing(models.general),
+                           setpoint=sp, u0=u0, operating_point=op, constraints=cons,
+                           manipulated=manipulated, pairing=pairing,
                            n_samples=n)
     hz = default_horizons(fir, settings)
     attrs = {"plant": plant, "scenario": sc.to_dict(), "controller": controller,
