@@ -110,6 +110,12 @@ class FIRModel:
         ----------
         past : ndarray, shape (n_in, k)
             Input deviations ``u(0..k-1)``; inputs before 0 are 0 (operating point).
+
+        Examples
+        --------
+        >>> g = np.zeros((1, 1, 3)); g[0, 0, 1:] = [0.5, 0.25]   # y(k) = .5u(k-1) + .25u(k-2)
+        >>> FIRModel(g, np.zeros(1)).free_dynamic(np.array([[2.0]]), 2).tolist()
+        [[1.0, 1.5, 1.5]]
         """
         L = self.kernels.shape[2]
         n_in = self.kernels.shape[1]

@@ -194,6 +194,15 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         h*, b* (pixel_y, pixel_x); default the a priori model at the operating point.
     noise : bool, default True
         Measurement noise (the model's sigma).
+
+    Examples
+    --------
+    >>> from gtawid.io.paper import load_paper
+    >>> paper = load_paper()
+    >>> run = control_run("individual:1", "none", "adaptive-decoupling", paper=paper,
+    ...                   models=Models.from_paper(paper), noise=False)
+    >>> run.close, float(run.t[run.close]), abs(run.clean[0, -1] - run.setpoint[0]) < 0.01
+    (21, 10.5, True)
     """
     if controller not in CONTROLLERS:
         raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
