@@ -201,7 +201,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
     >>> paper = load_paper()
     >>> run = control_run("individual:1", "none", "adaptive-decoupling", paper=paper,
     ...                   models=Models.from_paper(paper), noise=False)
-    >>> run.close, float(run.t[run.close]), abs(run.clean[0, -1] - run.setpoint[0]) < 0.01
+    >>> run.close, float(run.t[run.close]), bool(abs(run.clean[0, -1] - run.setpoint[0]) < 0.01)
     (21, 10.5, True)
     """
     if controller not in CONTROLLERS:
