@@ -275,3 +275,66 @@ def write_run(path: PathLike, run, force: bool = False) -> Path:
                  inputs=["current", "arc_length"])
     return write_series(path, "gtawid.control/1", {"run": SeriesGroup("run", data, attrs)},
                         {"command": "control"}, force=force)
+
+
+def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
+                     conditions: Sequence[str] | None = None,
+                     disturbances: dict[str, float] | None = None,
+                     params: PathLike | None = None, noise: bool = True,
+                     append: bool = False, force: bool = False,
+                     paper: Paper | None = None) -> Written:
+    """The Table 1 conditions on the physics plant
+    (:func:`gtawid.sim.physics.simulate_physics`) into a store; ``params`` a physics TOML
+    (default ``experiments/physics.toml``), the excitation read or designed as for
+    :func:`simulate`.
+
+    Returns
+    -------
+    Written
+        ``result`` the list of :class:`~gtawid.core.experiment.Experiment` (outputs
+        depression, width, back_width); ``files`` the store.
+    """
+    from gtawid.io.physics_params import load_physics
+    from gtawid.sim.physics import simulate_physics as run
+
+    check_store_target(Path(out), force, append)
+    paper = paper or load_paper()
+    physics = load_physics(params)
+    inputs = None if excitation is None else read_excitation(excitation, paper)
+    exps = run(inputs, seed=seed, conditions=conditions, disturbances=disturbances,
+               params=physics, noise=noise, paper=paper)
+    return Written(exps, (str(write_experiments(out, exps, force=force, append=append)),))
+
+
+def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
+                  plot: PathLike | None = None, params: PathLike | None = None,
+                  force: bool = False, paper: Paper | None = None) -> Written:
+    """Set physics-plant welds and the models fitted on them beside the paper
+    (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out`` and
+    the figure (:func:`gtawid.report.physics_figures.plot_physics`) to ``plot``.
+
+    Returns
+    -------
+    Written
+        ``result`` the :class:`~gtawid.studies.physics.PhysicsStudy`; ``files`` what was
+        written.
+    """
+    from gtawid.io.physics_params import load_physics
+    from gtawid.studies.physics import physics_study as study
+
+    for path in (out, plot):
+        if path is not None:
+            check_writable(path, force)
+    if plot is not None:
+        check_plot_path(plot)
+    physics = load_physics(params)
+    result = study(read_experiments(store), ModelSet.load(models), physics,
+                   paper or load_paper())
+    files = []
+    if out is not None:
+        files.append(str(write_text(out, result.to_markdown(), force)))
+    if plot is not None:
+        from gtawid.report.physics_figures import plot_physics
+
+        files.append(str(plot_physics(physics, plot, force)))
+    return Written(result, tuple(files))
