@@ -205,3 +205,17 @@ def test_a_priori_inputs_reach_the_setpoint_on_the_model():
     assert r.inputs[:, 0] == pytest.approx(np.array([120.0, 3.0]) + du)
     assert r.clean[:, -1] == pytest.approx(sp, abs=1e-6)
     assert np.ptp(r.inputs, axis=1) == pytest.approx([0.0, 0.0], abs=1e-3)
+
+
+def test_physics_plant_in_closed_loop(tmp_path):
+    """--plant physics (gtawid.sim.physics): the back-side width is measured and scored."""
+    pytest.importorskip("gtawid.sim.physics")
+    out = tmp_path / "run.h5"
+    res = run("control", "--plant", "physics", "--scenario", "tip-angle", "--controller",
+              "fixed", "--format", "json", "--out", out)
+    assert res.exit_code == 0, res.output
+    m = json.loads(res.stdout)["metrics"]
+    assert m["bb_mean"] > 0 and m["bb_std"] >= 0
+    g = read_series(out, "gtawid.control/1").groups["run"]
+    assert np.isfinite(g.data["outputs"][2, 30:]).all() and "clean" not in g.data
+    assert np.all((g.data["inputs"][0] >= 105) & (g.data["inputs"][0] <= 135))
