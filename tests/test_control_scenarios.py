@@ -47,3 +47,18 @@ def test_malformed_files_name_the_field(tmp_path, body, frag):
     p.write_text(body)
     with pytest.raises(DataFileError, match=frag):
         load_scenarios(p)
+
+
+def test_the_physics_plant_takes_every_scenario():
+    """Each scenario's values are valid physics-plant disturbances (names, units, range)."""
+    pytest.importorskip("gtawid.sim.physics")
+    from gtawid.control.study import Models, make_plant
+    from gtawid.io.paper import load_paper
+
+    paper = load_paper()
+    for sc in load_scenarios().values():
+        plant = make_plant("physics", Models.from_paper(paper), paper, sc, seed=0,
+                           n_samples=200, noise=False)
+        for _ in range(199):
+            y = plant.step(120.0, 3.0)
+        assert np.isfinite(y).all(), sc.name
