@@ -93,13 +93,9 @@ $(RECOVERY): $(DEPS) | $(R)
 	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
-# ---------------------------------------------------------------- more results go here
+# ---------------------------------------------------------------- beyond the paper's tables
 # A new result is a file target like the ones above: its recipe, its inputs and $(DEPS),
-# `| $(R)` if it is first in the chain, and its name added to RESULTS below, e.g.
-#   $(R)/online.md: $(STORE) $(DEPS)        (gtawid online; the online helper)
-#   $(R)/physics.md: $(DEPS) | $(R)         (the physics plant)
-#   $(R)/control.md: $(MODELS) $(DEPS)      (gtawid control)
-# Keep the `== [n/N]` progress lines in order when adding steps.
+# `| $(R)` if it is first in the chain, and its name added to RESULTS below.
 
 # the physics plant: six Table 1 conditions welded on it, fitted, set beside the paper
 PHYSICS := $(addprefix $(R)/,physics.md physics_store.h5 physics_models.json physics_fit.txt \
@@ -121,8 +117,19 @@ $(ONLINE) &: $(MODELS) $(STORE) $(DEPS)
 	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online.h5 \
 	  --plot $(R)/figures --report $(R)/online.md --seeds $(SEEDS) --force > $(R)/online.txt
 
+# ---------------------------------------------------------------- closed-loop control (Sec. 8)
+# every controller on the six individual plants without disturbance (Figs. 10-11), then
+# every scenario on CONTROL_PLANT (Figs. 13-19); 10 noise replicates; figures in $(R)/control/
+CONTROL_PLANT ?= individual:3
+CONTROL := $(R)/control.md
+
+$(CONTROL): $(DEPS) | $(R)
+	@echo "== control: every controller on the paper's cells (10 seeds); figures in $(R)/control/"
+	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds 10 --seed $(SEED) \
+	  --jobs 2 --format md --plot $(R)/control --out $@ --force
+
 RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(RECOVERY) \
-           $(PHYSICS) $(ONLINE)
+           $(PHYSICS) $(ONLINE) $(CONTROL)
 
 reproduce: $(RESULTS)
 	@echo "== done: results in $(R)/"
@@ -133,3 +140,4 @@ bench: $(STAMP) | $(R)
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+

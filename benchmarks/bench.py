@@ -246,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
             "\n## Start-up (fresh processes, median of " + str(args.startup_runs) +
             " runs)\n\n" + render(start, "md") + "\n" +
             rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
+    text += control_section(paper, args.repeat)
     text += "\n## Physics plant\n\n" + render(physics_bench(args.repeat), "md")
 
     online = online_speed(exps, paper, args.repeat)
@@ -411,6 +412,45 @@ def batch_section(args) -> str:
                   f"({two['wall_s'] - local[0]['wall_s']:+.1f} s of cluster start, "
                   f"scheduling and transfer)."]
     return "\n".join(lines) + "\n"
+
+# ------------------------------------------------------------------------- control
+def control_section(paper, repeat: int) -> str:
+    """One 200-sample closed-loop run per controller (ms, best of ``repeat``), against the
+    same plant stepped open loop with fixed inputs in this process (the baseline)."""
+    from gtawid.control.controllers import CONTROLLERS
+    from gtawid.control.study import Models, control_run, make_plant
+    from gtawid.sim.scenarios import load_scenarios
+
+    models = Models.from_paper(paper)
+    sc = load_scenarios()["gas-step"]
+
+    def open_loop():
+        pl = make_plant("individual:3", models, paper, sc, seed=0, n_samples=paper.samples)
+        for _ in range(paper.samples - 1):
+            pl.step(120.0, 3.0)
+
+    def cpu(fn) -> float:
+        t = time.process_time()
+        for _ in range(repeat):
+            fn()
+        return (time.process_time() - t) / repeat
+
+    control_run("individual:3", "gas-step", "pi", paper=paper, models=models)  # imports
+    base = best_of(open_loop, repeat)
+    rows = [("open-loop plant, 200 steps (baseline)", f"{1e3 * base:.1f}",
+             f"{1e3 * cpu(open_loop):.1f}", "1")]
+    for c in CONTROLLERS:
+        fn = lambda: control_run("individual:3", "gas-step", c, paper=paper,  # noqa: E731
+                                 models=models)
+        t = best_of(fn, repeat)
+        rows.append((f"closed loop, {c}", f"{1e3 * t:.1f}", f"{1e3 * cpu(fn):.1f}",
+                     f"{t / base:.1f}"))
+    import pandas as pd
+
+    frame = pd.DataFrame(rows, columns=["run (individual:3, gas-step)", "ms (best wall)",
+                                        "ms CPU (mean)", "x baseline"])
+    print(render(frame, "text"), end="", flush=True)
+    return ("\n## Control: one 200-sample closed-loop run\n\n" + render(frame, "md"))
 
 
 if __name__ == "__main__":

@@ -38,3 +38,7 @@ class AnalysisError(GtawidError):
 
 class GtawidWarning(UserWarning):
     """Warnings raised by gtawid (inputs outside the permitted range, short data, ...)."""
+
+
+class ControlError(GtawidError):
+    """Bad controller settings, plant or scenario (unknown name, horizon, constraint)."""
