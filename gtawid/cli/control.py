@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import click
 
-from gtawid import workflows
-from gtawid.cli import CliError, library_errors, main
+from gtawid.cli import CliError, library_errors, main, status, to_json
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
 
@@ -134,6 +132,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
       gtawid control --plant individual:3 --scenario gas-step --out run.h5 --plot figs
       gtawid control --all --seeds 10 --format md --out results/control.md
     """
+    from gtawid import workflows
     from gtawid.control.controllers import Settings
 
     with library_errors():
@@ -157,7 +156,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
 
             write_text(out, _table_text(done.result, fmt), force)
     for f in done.files:
-        click.echo(f"wrote {f}", err=True)
+        status(f"wrote {f}")
     if all_runs:
         if out is None:
             click.echo(_table_text(done.result, fmt), nl=False)
@@ -170,7 +169,7 @@ def _table_text(table, fmt: str) -> str:
     from gtawid.report.tables import render
 
     if fmt == "json":
-        return json.dumps(table.to_dict(), indent=2, allow_nan=False) + "\n"
+        return to_json(table.to_dict())
     if fmt == "md":
         return control_markdown(table)
     return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
@@ -182,15 +181,14 @@ def _print_run(run, fmt: str) -> None:
     from gtawid.report.tables import render
 
     if fmt == "json":
-        m = {k: (None if isinstance(v, float) and v != v else v)
-             for k, v in run.metrics.items()}
-        click.echo(json.dumps({"plant": run.attrs["plant"],
-                               "scenario": run.attrs["scenario"]["name"],
-                               "controller": run.attrs["controller"],
-                               "seed": run.attrs["seed"], "metrics": m}, indent=2))
+        click.echo(to_json({"plant": run.attrs["plant"],
+                            "scenario": run.attrs["scenario"]["name"],
+                            "controller": run.attrs["controller"],
+                            "seed": run.attrs["seed"], "metrics": dict(run.metrics)}),
+                   nl=False)
         return
     frame = pd.DataFrame({"metric": list(run.metrics), "value": list(run.metrics.values())})
-    click.echo(f"{run.attrs['controller']} on {run.attrs['plant']}, scenario "
-               f"{run.attrs['scenario']['name']}, seed {run.attrs['seed']}: loop closed "
-               f"at t = {run.t[min(run.close, run.t.size - 1)]:g} s", err=True)
+    status(f"{run.attrs['controller']} on {run.attrs['plant']}, scenario "
+           f"{run.attrs['scenario']['name']}, seed {run.attrs['seed']}: loop closed "
+           f"at t = {run.t[min(run.close, run.t.size - 1)]:g} s")
     click.echo(render(frame, fmt), nl=False)
