@@ -233,3 +233,17 @@ def test_summary_rms_is_the_rms_of_the_stored_errors(case):
         m = np.isfinite(pooled)
         want = np.sqrt((np.where(m, pooled, 0) ** 2).sum(0) / m.sum(0))
         np.testing.assert_allclose(rows[("all", o, "directional")], want, rtol=1e-12)
+
+
+def test_a_last_line_cut_before_its_end_is_truncated_not_a_sample(case):
+    tmp, _, models, exps = case
+    text = export_csv(exps[0], tmp / "cut.csv", force=True).read_text()
+    last = text.rstrip("\n").rsplit("\n", 1)[1]
+    cut = tmp / "cut.csv"
+    cut.write_text(text.rstrip("\n")[:-3])     # right field count, last cell cut short
+    assert last.count(",") == cut.read_text().rsplit("\n", 1)[1].count(",")
+    n = text.count("\n")
+    res = run("online", "--models", models, "--follow", cut)
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    err = res.stderr.strip().splitlines()[-1]
+    assert err.startswith("Error: ") and f"line {n}: input ended before the end" in err

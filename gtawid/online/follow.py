@@ -5,8 +5,9 @@ itself), feeds each sample to an :class:`~gtawid.online.realtime.OnlineStream` a
 its line arrives, and yields one :class:`FollowStep` per sample. The format is the one of
 :mod:`gtawid.io.logs`: a header naming ``t``, the inputs and the outputs (other columns
 ignored), then one sample per line; an empty or NaN output cell is a missing measurement.
-A line with the wrong number of fields (a truncated line), a cell that is not a number,
-a missing time or input, or a time that does not increase is a one-line
+A line with the wrong number of fields (a truncated line), a last line cut before its
+end of line (a writer stopped mid-line: its last cell may be cut short), a cell that is
+not a number, a missing time or input, or a time that does not increase is a one-line
 :class:`~gtawid.errors.DataFileError` naming the source and the line (1-based).
 """
 
@@ -71,6 +72,7 @@ def follow(lines: Iterable[str], stream: OnlineStream,
     header: list[str] | None = None
     index: list[int] = []
     last_t = -math.inf
+    ended = False             # the header ended with a newline: every full line must
     for number, text in enumerate(lines, start=1):
         if not text.strip():
             continue
@@ -88,8 +90,12 @@ def follow(lines: Iterable[str], stream: OnlineStream,
                                     f"{', '.join(map(repr, missing))} (header: "
                                     f"{', '.join(header)})")
             index = [header.index(c) for c in needed]
+            ended = text.endswith("\n")
             continue
         where = f"{source} line {number}"
+        if ended and not text.endswith("\n"):
+            raise DataFileError(f"{where}: input ended before the end of this line "
+                                f"(truncated line?)")
         if len(row) != len(header):
             raise DataFileError(f"{where}: {len(row)} fields, the header has {len(header)}"
                                 + (" (truncated line?)" if len(row) < len(header) else ""))
