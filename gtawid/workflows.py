@@ -488,10 +488,12 @@ def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
 
 
 def _model(models: PathLike, name: str) -> ModelSet:
-    """The models file, checked to hold model ``name``."""
+    """Model ``name`` alone (with the operating point) of a ``models.json`` or of a batch
+    results file, where it is read without the other models
+    (:func:`gtawid.io.models.read_models`)."""
     from gtawid.errors import OnlineError
 
-    ms = ModelSet.load(models)
+    ms = read_models(models, [name]).models          # a models.json is parsed whole
     if name not in ms.models:
         raise OnlineError(f"--model: {models} has no model {name!r}; it has "
                           f"{', '.join(ms.models)}")

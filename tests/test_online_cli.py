@@ -247,3 +247,34 @@ def test_a_last_line_cut_before_its_end_is_truncated_not_a_sample(case):
     assert res.exit_code == 2 and "Traceback" not in res.output
     err = res.stderr.strip().splitlines()[-1]
     assert err.startswith("Error: ") and f"line {n}: input ended before the end" in err
+
+
+def test_a_batch_results_file_is_read_by_model_alone(case, tmp_path, monkeypatch):
+    """``--models X.h5`` (``gtawid fit -o X.h5``): only ``--model``'s entry is read, and
+    the run is the one on the same model in a models.json."""
+    from gtawid.io import batch as batch_io
+    from gtawid.io.batch import BatchWriter
+
+    tmp, store, models, _ = case
+    doc = json.loads(Path(models).read_text())
+    results = tmp_path / "b.h5"
+    with BatchWriter(results) as w:
+        for name, entry in doc["models"].items():
+            w.add(name, entry)
+        w.attrs(operating_point=doc["operating_point"], settings=doc.get("settings", {}))
+    series, printed = batch(case, "--model", "1", name="json.h5")
+    reads = []
+    real = batch_io._decode
+    monkeypatch.setattr(batch_io, "_decode",
+                        lambda raw, where: reads.append(where) or real(raw, where))
+    res = run("online", store, "--models", results, "--model", "1", "--out",
+              tmp_path / "b_on.h5", "--format", "json", "--horizon", "6")
+    assert res.exit_code == 0, res.output
+    assert [w for w in reads if "models." in w] == [f"{results}: models.1"]
+    assert json.loads(res.stdout) == printed
+    got = read_series(tmp_path / "b_on.h5", "gtawid.online/1")
+    for name, group in series.groups.items():
+        for key, value in group.data.items():
+            np.testing.assert_array_equal(got.groups[name].data[key], value)
+    assert_user_error(run("online", store, "--models", results, "--model", "nope",
+                          "--out", tmp_path / "x.h5"), "no model 'nope'")

@@ -67,7 +67,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
 @main.command()
 @click.argument("store", required=False, type=click.Path(dir_okay=False))
 @click.option("--models", required=True, type=click.Path(dir_okay=False),
-              help="models.json (from `gtawid fit`) holding the off-line model.")
+              help="models.json (from `gtawid fit`) holding the off-line model, or a batch "
+                   "results file (fit -o X.h5; only --model is read).")
 @click.option("--model", default="general", show_default=True,
               help="The model of models.json whose dynamic part h', b' is used.")
 @click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
