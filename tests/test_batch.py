@@ -309,7 +309,12 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
     with progress_bar() as progress:
         progress(4, 10)
         progress(10, 10)
-    assert "10/10" in tty.getvalue() and "welds/s" in tty.getvalue()
+        progress(14, 18)                  # the general model's 2nd pass over 8 welds
+        progress(18, 18)
+    text = tty.getvalue()
+    assert "welds " in text and "10/10" in text and "welds/s" in text
+    assert "general model, 2nd pass" in text and "4/8" in text and "8/8" in text
+    assert "18/18" not in text            # DONE/TOTAL counts welds, not passes
     with click.Context(main) as ctx:
         ctx.params["quiet"] = True
         with progress_bar() as progress:

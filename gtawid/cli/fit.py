@@ -138,19 +138,24 @@ def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
     if quiet or not stream.isatty():
         yield None
         return
-    state: dict = {}
-    t0 = time.monotonic()
+    state: dict = {"last": time.monotonic()}
 
     def progress(done: int, total: int) -> None:
-        if "bar" not in state:
-            state["bar"] = click.progressbar(length=total, label="welds", file=stream,
-                                             show_pos=True, show_eta=True,
-                                             item_show_func=lambda rate: rate)
+        # the welds, then (total grows) the general model's second pass over them: one
+        # bar each, so that DONE/TOTAL counts welds, not passes
+        first = state.setdefault("welds", total)
+        offset = 0 if total == first else first
+        if state.get("offset") != offset:
+            if "bar" in state:
+                state["bar"].__exit__(None, None, None)
+            label = "welds" if offset == 0 else "general model, 2nd pass"
+            state.update(offset=offset, t0=state["last"], bar=click.progressbar(
+                length=total - offset, label=label, file=stream, show_pos=True,
+                show_eta=True, item_show_func=lambda rate: rate))
             state["bar"].__enter__()
-        bar = state["bar"]
-        bar.length = total                       # the general model's pass adds welds
-        rate = done / max(time.monotonic() - t0, 1e-9)
-        bar.update(done - bar.pos, f"{rate:.1f} welds/s")
+        bar, state["last"] = state["bar"], time.monotonic()
+        rate = (done - offset) / max(state["last"] - state["t0"], 1e-9)
+        bar.update(done - offset - bar.pos, f"{rate:.1f} welds/s")
 
     try:
         yield progress
