@@ -215,6 +215,16 @@ def test_batch_options_need_a_batch_file(welds, tmp_path):
                           "tcp://127.0.0.1:1"), "needs --executor dask")
 
 
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://host:abc", "foo://x:1"])
+def test_a_malformed_scheduler_address_is_one_line_exit_2(welds, tmp_path, address):
+    pytest.importorskip("distributed")
+    store = write_experiments(tmp_path / "s.h5", welds[:2])
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.h5", *GRID_ARGS,
+                          "--executor", "dask", "--scheduler", address),
+                      f"--scheduler: {address!r} is not a scheduler address")
+    assert not (tmp_path / "m.h5").exists()
+
+
 def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
     distributed = pytest.importorskip("distributed")
     store = write_experiments(tmp_path / "s.h5", welds)

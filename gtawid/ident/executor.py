@@ -207,7 +207,7 @@ def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
     Raises
     ------
     GtawidError
-        Dask is not installed, or the scheduler cannot be reached.
+        Dask is not installed, the scheduler address is malformed or cannot be reached.
     """
     try:
         from distributed import Client, LocalCluster
@@ -219,6 +219,9 @@ def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
             return Client(address, timeout="10s"), None
         except (OSError, TimeoutError) as e:
             raise GtawidError(f"cannot reach the Dask scheduler at {address} ({e})") from None
+        except ValueError as e:             # distributed's address parsing
+            raise GtawidError(f"--scheduler: {address!r} is not a scheduler address, "
+                              f"expected tcp://HOST:PORT ({e})") from None
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     return Client(cluster), cluster
