@@ -295,3 +295,19 @@ def test_plot_physics_writes_a_figure_and_keeps_an_existing_one(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(GtawidError, match="exists"):
         plot_physics(P, path)
+
+
+def test_the_stored_condition_names_the_disturbances_that_replace_it(tmp_path):
+    out = tmp_path / "d.h5"
+    r = run("simulate", "--plant", "physics", "--condition", "1", "--noiseless",
+            "--disturbance", "tip_angle=45", "--disturbance", "gap=0.2",
+            "--disturbance", "heat_loss=0.1", "--out", out)
+    assert r.exit_code == 0, r.output
+    assert "gap=0.2 mm" in r.stdout and "tip_angle=45" in r.stdout
+    e, = read_experiments(out)
+    assert e.condition["tip_angle"] == 45.0 and e.condition["gap"] == "0.2 mm"
+    assert e.condition["heat_loss"] == 0.1 and e.condition["position"] == "bead-on-plate"
+    n = 40
+    varying, = simulate_physics(np.tile([[120.0], [3.0]], n), conditions=["1"], noise=False,
+                                disturbances={"argon_flow": np.linspace(10, 15, n)})
+    assert varying.condition["argon_flow"] == "varying"

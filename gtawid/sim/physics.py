@@ -481,8 +481,21 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
                  "unmeasured_start": params.first_measurement, **plant.to_dict()}
         out.append(Experiment(name=name, period=params.period, inputs=u.copy(), outputs=y,
                               measured=measured, t=t, output_names=OUTPUTS_PHYSICS,
-                              condition=paper.conditions[name].to_dict(),
+                              condition=_condition(paper.conditions[name].to_dict(),
+                                                   disturbances),
                               operating_point=dict(paper.operating_point), attrs=attrs))
+    return out
+
+
+def _condition(condition: Mapping[str, Any],
+               disturbances: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The Table 1 condition as stored and printed, with the (validated) disturbances that
+    replace it: a constant as its value (``gap`` in mm), one that varies as "varying"."""
+    out = dict(condition)
+    for name, value in (disturbances or {}).items():
+        v = np.asarray(value, dtype=float).ravel()
+        shown: Any = float(v[0]) if np.all(v == v[0]) else "varying"
+        out[name] = f"{shown:g} mm" if name == "gap" and shown != "varying" else shown
     return out
 
 
