@@ -278,3 +278,15 @@ def test_a_batch_results_file_is_read_by_model_alone(case, tmp_path, monkeypatch
             np.testing.assert_array_equal(got.groups[name].data[key], value)
     assert_user_error(run("online", store, "--models", results, "--model", "nope",
                           "--out", tmp_path / "x.h5"), "no model 'nope'")
+
+
+def test_a_horizon_past_the_last_measured_sample_is_one_line_exit_2(case, tmp_path):
+    tmp, store, models, exps = case
+    last = int(np.flatnonzero(exps[0].measured.any(axis=0))[-1])
+    assert_user_error(run("online", store, "--models", models, "--out", tmp_path / "h.h5",
+                          "--horizon", str(last + 1)),
+                      f"--horizon {last + 1}: experiment '1' has no measured output",
+                      f"give at most {last}")
+    res = run("online", store, "--models", models, "--out", tmp_path / "ok.h5", "--horizon",
+              str(last), "--experiments", "1")
+    assert res.exit_code == 0, res.output

@@ -362,7 +362,7 @@ def check_outputs(experiment: Experiment, model: MAModel) -> None:
 def _errors(y: np.ndarray, predictions: np.ndarray) -> np.ndarray:
     n, K = predictions.shape
     target = np.full((n, K), np.nan)
-    for m in range(1, K + 1):
+    for m in range(1, min(K, n) + 1):         # a horizon past the weld's end has no target
         target[:n - m, m - 1] = y[m:]
     return target - predictions
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
+from gtawid.errors import OnlineError
 from gtawid.online.realtime import (METHODS, OnlineRun, OnlineSettings, check_outputs,
                                     rms_by_horizon, run_online)
 
@@ -106,6 +107,11 @@ def identify_online(experiments: Sequence[Experiment], model: MAModel,
     """
     for e in experiments:
         check_outputs(e, model)
+        last = np.flatnonzero(e.measured.any(axis=0))
+        if last.size and settings.horizon > last[-1]:
+            raise OnlineError(f"--horizon {settings.horizon}: experiment {e.name!r} has no "
+                              f"measured output that far ahead (its last is sample "
+                              f"{last[-1]}); give at most {last[-1]}")
     chosen = settings.estimator
     methods = list(dict.fromkeys(list(methods) + [chosen]))
     runs: dict[str, OnlineRun] = {}
