@@ -215,6 +215,16 @@ def test_batch_options_need_a_batch_file(welds, tmp_path):
                           "tcp://127.0.0.1:1"), "needs --executor dask")
 
 
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://host:abc", "foo://x:1"])
+def test_a_malformed_scheduler_address_is_one_line_exit_2(welds, tmp_path, address):
+    pytest.importorskip("distributed")
+    store = write_experiments(tmp_path / "s.h5", welds[:2])
+    assert_user_error(run("fit", store, "--out", tmp_path / "m.h5", *GRID_ARGS,
+                          "--executor", "dask", "--scheduler", address),
+                      f"--scheduler: {address!r} is not a scheduler address")
+    assert not (tmp_path / "m.h5").exists()
+
+
 def test_dask_on_a_two_worker_cluster_gives_the_local_bytes(welds, tmp_path):
     distributed = pytest.importorskip("distributed")
     store = write_experiments(tmp_path / "s.h5", welds)
@@ -309,7 +319,12 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
     with progress_bar() as progress:
         progress(4, 10)
         progress(10, 10)
-    assert "10/10" in tty.getvalue() and "welds/s" in tty.getvalue()
+        progress(14, 18)                  # the general model's 2nd pass over 8 welds
+        progress(18, 18)
+    text = tty.getvalue()
+    assert "welds " in text and "10/10" in text and "welds/s" in text
+    assert "general model, 2nd pass" in text and "4/8" in text and "8/8" in text
+    assert "18/18" not in text            # DONE/TOTAL counts welds, not passes
     with click.Context(main) as ctx:
         ctx.params["quiet"] = True
         with progress_bar() as progress:
