@@ -6,9 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main
-from gtawid.cli.rga import emit
-from gtawid.io.files import check_writable
+from gtawid.cli import emit, library_errors, main, status
 
 
 @main.command("batch-report")
@@ -34,6 +32,7 @@ def batch_report(models: str, out: str | None, fmt: str, plot_dir: str | None,
     \b
       gtawid batch-report results.h5 --out report.md --plot figures
     """
+    from gtawid.io.files import check_writable
     from gtawid.report.batch import batch_report as run_report
 
     with library_errors():
@@ -45,4 +44,4 @@ def batch_report(models: str, out: str | None, fmt: str, plot_dir: str | None,
         figures = [] if plot_dir is None else rep.write_figures(plot_dir, force)
     emit(text, out, force)
     for f in figures:
-        click.echo(f"wrote {f}", err=True)
+        status(f"wrote {f}")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from gtawid.cli import CliError, experiment_names, library_errors, main
+from gtawid.cli import CliError, experiment_names, library_errors, main, status
 
 
 def _numbers(values) -> str:
@@ -56,8 +56,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
         for fs in steps:
             if first:
                 exact = ", ".join(f"{o} 1..{d}" for o, d in fs.step.exact.items())
-                click.echo(f"following {name} ({settings.estimator}): exact horizons {exact}"
-                           f"; beyond, the last input is held ('held=')", err=True)
+                status(f"following {name} ({settings.estimator}): exact horizons {exact}"
+                       f"; beyond, the last input is held ('held=')")
                 first = False
             if not any(fs.step.measured.values()):
                 continue
@@ -148,6 +148,6 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
         table = render(result.to_frame(), fmt)
         click.echo(table, nl=not table.endswith("\n"))
     held = ", ".join(f"{o} beyond {d}" for o, d in result.exact.items())
-    click.echo(f"horizons that hold the last input: {held}", err=True)
+    status(f"horizons that hold the last input: {held}")
     for f in done.files:
-        click.echo(f"wrote {f}", err=True)
+        status(f"wrote {f}")

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from gtawid.cli import library_errors, main
+from gtawid.cli import library_errors, main, status
 
 
 @main.command("physics")
@@ -46,4 +46,4 @@ def physics(store: str, models: str, out: str | None, plot: str | None,
             else json.dumps(done.result.to_dict(), indent=1, default=float))
     click.echo(text)
     for f in done.files:
-        click.echo(f"-> {f}", err=True)
+        status(f"wrote {f}")
