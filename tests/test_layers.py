@@ -89,6 +89,7 @@ def test_analysis_and_sim_open_no_files(path):
     ("core", {"core"}), ("ident", {"core", "ident"}),
     ("sim", {"core", "sim", "io.paper", "io.physics_params"}),   # packaged constants
     ("analysis", {"core", "ident", "analysis"}),
+    ("online", {"core", "ident", "analysis", "sim", "online"}),
 ])
 def test_rooms_import_only_from_below(room, below):
     """At import time; a few documented convenience methods (``ModelSet.load``/``save``,
