@@ -79,3 +79,43 @@ def test_installed_wheel_finds_it_from_any_folder(wheel, tmp_path):
                          env=env, capture_output=True, text=True)
     assert rga.returncode == 0, rga.stderr
     assert '"pairing"' in rga.stdout
+
+
+def test_wheel_carries_every_experiments_toml(wheel):
+    with zipfile.ZipFile(wheel) as z:
+        for src in sorted((ROOT / "experiments").glob("*.toml")):
+            assert z.read(f"gtawid/data/{src.name}") == src.read_bytes(), src.name
+
+
+def test_installed_wheel_runs_the_commands_from_an_empty_folder(wheel, tmp_path):
+    """The chain a new user runs first, every command on its own output, in the installed
+    copy (recovery and the physics study take 10 s or more each: `.ci/run` and the
+    README's wheel check cover them); the physics constants are found as package data."""
+    site, cwd = tmp_path / "site", tmp_path / "empty"
+    cwd.mkdir()
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-compile", "--target", str(site), str(wheel)], check=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(site)
+    grid = ["--max-delay", "4", "--max-order", "3"]
+    chain = [["excite", "--csv", "x.csv"],
+             ["simulate", "--excitation", "x.csv", "--experiments", "1,2", "--out", "s.h5"],
+             ["info", "s.h5", "--verify"],
+             ["fit", "s.h5", "--out", "m.json", *grid],
+             ["rga", "m.json", "s.h5", "--bootstrap", "5"],
+             ["rga", "--phi", "1,2,0;0,1,3;2,0,1"],
+             ["analyze", "m.json", "s.h5"],
+             ["report", "m.json"],
+             ["export", "s.h5", "--out", "csv"],
+             ["load", "csv/1.csv", "--out", "l.h5"],
+             ["online", "s.h5", "--models", "m.json", "--out", "o.h5"],
+             ["batch-report", "m.json"]]
+    for args in chain:
+        r = subprocess.run([sys.executable, "-m", "gtawid", "-q", *args], cwd=cwd, env=env,
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and "Error" not in r.stderr, (args, r.stderr[-2000:])
+    code = ("from gtawid.io.physics_params import DEFAULT_PATH, load_physics; "
+            "print(DEFAULT_PATH); load_physics()")
+    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env,
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert Path(out[0]) == site / "gtawid" / "data" / "physics.toml"
