@@ -16,7 +16,7 @@ from helpers import assert_user_error, run, simulated_case
 from gtawid.cli import main
 
 WRITERS = ("excite", "simulate", "load", "fit", "rga", "analyze", "report", "recovery",
-           "export")
+           "export", "online", "physics", "batch-report")
 
 
 @pytest.fixture(scope="module")
