@@ -111,13 +111,16 @@ def test_installed_wheel_runs_the_commands_from_an_empty_folder(wheel, tmp_path)
              ["export", "s.h5", "--out", "csv"],
              ["load", "csv/1.csv", "--out", "l.h5"],
              ["online", "s.h5", "--models", "m.json", "--out", "o.h5"],
-             ["batch-report", "m.json"]]
+             ["batch-report", "m.json"],
+             ["control", "--plant", "individual:1", "--controller", "pi", "--out", "r.h5"]]
     for args in chain:
         r = subprocess.run([sys.executable, "-m", "gtawid", "-q", *args], cwd=cwd, env=env,
                            capture_output=True, text=True)
         assert r.returncode == 0 and "Error" not in r.stderr, (args, r.stderr[-2000:])
     code = ("from gtawid.io.physics_params import DEFAULT_PATH, load_physics; "
-            "print(DEFAULT_PATH); load_physics()")
+            "from gtawid.sim.scenarios import DEFAULT_PATH as S, load_scenarios; "
+            "print(DEFAULT_PATH); print(S); load_physics(); load_scenarios()")
     out = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env,
                          capture_output=True, text=True, check=True).stdout.split()
     assert Path(out[0]) == site / "gtawid" / "data" / "physics.toml"
+    assert Path(out[1]) == site / "gtawid" / "data" / "scenarios.toml"

@@ -23,10 +23,10 @@ import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import ControlError
-from gtawid.io.paper import SeamProfile, Sensitivity, _Fields, read_toml
+from gtawid.io.paper import SeamProfile, Sensitivity, _Fields, read_toml, data_file
 
 SCENARIOS_FORMAT = "gtawid.scenarios/1"
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "experiments" / "scenarios.toml"
+DEFAULT_PATH = data_file("scenarios.toml")
 
 
 @dataclass(frozen=True)
