@@ -248,7 +248,8 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     level : float
         Confidence level of the intervals, default 0.95.
     bootstrap : int
-        Residual-bootstrap replicates (0: none); needs ``store``.
+        Residual-bootstrap replicates (>= 0; 0: none); needs ``store``. Shown beside
+        the ``intervals`` asked, if ``"bootstrap"`` is not among them.
     seed : int
         Seed (>= 0) of the bootstrap (:func:`gtawid.analysis.rga.rga_of_models`).
     store : path-like, optional
@@ -285,9 +286,12 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
                                      rga_of_models, rga_of_phi, select_models)
     from gtawid.analysis.uncertainty import check_level
 
+    from gtawid.core.validate import check_int
+
     pad = DEFAULT_PAD if pad is None else pad
     level = check_level(level)
     check_seed(seed)
+    bootstrap = check_int(bootstrap, "--bootstrap", 0, error=AnalysisError)
     scale = input_half_ranges(paper or load_paper())
     if phi is not None and models is not None:
         raise AnalysisError(f"give a models file ({models}) or --phi, not both")
@@ -302,6 +306,8 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
         bootstrap = 200
+    if bootstrap and asked and "bootstrap" not in asked:
+        asked.append("bootstrap")    # --bootstrap N asks for it too: shown, not dropped
     mfile = read_models(models, None if model == "all" else [model])
     select_models(mfile.models, model)
     refit = [m for m in asked if m in SELECTION_AWARE]

@@ -76,6 +76,7 @@ def test_default_names_the_method_shown(case):
     (["--intervals", "window-pad", "--pad", "-1", "--store", "STORE"],
      "--pad must be an int >= 0, got -1"),
     (["--intervals", "average"], "--intervals average needs STORE"),
+    (["STORE", "--bootstrap", "-3"], "--bootstrap must be an int >= 0, got -3"),
 ])
 def test_bad_interval_input_is_one_line(case, extra, fragment):
     store, models, _ = case
@@ -127,3 +128,16 @@ def test_window_pad_at_the_grid_edge_warns(case):
             "--pad", "8")
     assert r.exit_code == 0, r.output
     assert "is cut at the grid's edge (lags 1..8 of 1..8)" in r.stderr
+
+
+def test_bootstrap_replicates_are_shown_beside_the_asked_method(case):
+    """``--bootstrap N --intervals M``: both are reported (the bootstrap is not dropped),
+    the bootstrap's bytes those of ``--intervals bootstrap`` alone, M the default."""
+    store, models, _ = case
+    common = ("rga", models, store, "--model", "1", "--bootstrap", "30", "--seed", "1",
+              "--format", "json")
+    both = json.loads(run(*common, "--intervals", "window-pad").stdout)["intervals"]
+    alone = json.loads(run(*common, "--intervals", "bootstrap").stdout)["intervals"]
+    assert set(both) == {"default", "delta", "bootstrap", "window-pad"}
+    assert both["default"] == "window-pad"
+    assert both["bootstrap"] == alone["bootstrap"]
