@@ -1,14 +1,23 @@
 """``make bench``: speed of the exhaustive search against a brute-force statsmodels loop.
 
-Measured in one process on this machine: the full default search (max_delay 25,
-max_order 15: 152,100 structures per output) over the six simulated experiments plus the
-general model, both outputs; the structures scored per second; and the ratio against a
-brute-force loop that fits one statsmodels OLS per structure (timed on a subgrid, per
-structure). Start-up: the wall time of `gtawid --help`, `gtawid excite --help` and `gtawid
-fit` of the six experiments, each a fresh process, as a ratio to `python -c pass` (the
-median of ``--startup-runs`` runs), with fit's own time (search + fits + diagnostics)
-beside it; model averaging's refits from one Gram matrix against one least-squares fit
-per structure. Also runs the recovery benchmark. Writes a Markdown report (``--out``).
+A small registry of named sections (:data:`SECTIONS`, in run order). Each returns a table
+(a DataFrame, its ``attrs["note"]`` a paragraph above it and ``attrs["footer"]`` one
+below) that is printed and written to ``--out`` under its heading; ``--only NAME[,NAME]``
+runs some of them (written only when ``--out`` is given). Measured in one process on this
+machine, as ratios against a baseline timed in the same run:
+
+- ``startup``: the wall time of ``gtawid --help``, ``gtawid excite --help`` and ``gtawid
+  fit`` of the six experiments, each a fresh process, against ``python -c pass`` (median
+  of ``--startup-runs`` runs), with fit's own time (search + fits + diagnostics) beside it;
+- ``speed``: the full default search (max_delay 25, max_order 15: 152,100 structures per
+  output) over the six simulated experiments plus the general model, both outputs, against
+  a brute-force loop of one statsmodels OLS per structure (timed on a subgrid);
+- ``intervals``: model averaging's refits from one Gram matrix against one least-squares
+  fit per structure;
+- ``recovery``: the structure recovery benchmark (``--seeds`` seeds);
+- ``physics``: the physics plant against one field evaluation;
+- ``online``: the on-line estimators against a naive batch re-fit;
+- ``batch``: streamed batch identification, welds per second and peak memory.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import itertools  # noqa: E402
 import platform  # noqa: E402
 import re  # noqa: E402
@@ -29,21 +39,67 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-import statsmodels.api as sm  # noqa: E402
+import pandas as pd  # noqa: E402
 
+from gtawid.analysis.intervals import bic_weights, structure_gains  # noqa: E402
+from gtawid.core.regressors import stack  # noqa: E402
+from gtawid.ident.fit import fit_lagged  # noqa: E402
+from gtawid.ident.identify import Settings, identify  # noqa: E402
+from gtawid.ident.search import Grid, rss_table  # noqa: E402
 from gtawid.io.files import write_text  # noqa: E402
-from gtawid.ident.identify import Settings, identify
-from gtawid.io.paper import load_paper
-from gtawid.sim.ma_plant import simulate_experiments
-from gtawid.studies.recovery import recovery_benchmark
-from gtawid.core.regressors import stack
-from gtawid.ident.search import Grid, rss_table
-from gtawid.report.tables import render
-from gtawid.analysis.intervals import bic_weights, structure_gains
-from gtawid.ident.fit import fit_lagged
+from gtawid.io.paper import load_paper  # noqa: E402
+from gtawid.report.tables import render  # noqa: E402
+from gtawid.sim.ma_plant import simulate_experiments  # noqa: E402
+from gtawid.studies.recovery import recovery_benchmark  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def measures(rows, note: str | None = None) -> pd.DataFrame:
+    """A two-column ``measure, value`` table of ``rows`` (pairs), ``note`` above it."""
+    frame = pd.DataFrame(list(rows), columns=["measure", "value"])
+    if note:
+        frame.attrs["note"] = note
+    return frame
+
+
+# ------------------------------------------------------------------------------ registry
+
+class Bench:
+    """What the sections share: the options and, computed once when first used, the six
+    simulated experiments, the default grid and the stacked data of every search."""
+
+    def __init__(self, args: argparse.Namespace):
+        self.args = args
+        self.paper = load_paper()
+        self.grid = Grid()
+
+    @functools.cached_property
+    def exps(self):
+        return simulate_experiments(self.paper, seed=0)
+
+    @functools.cached_property
+    def datas(self):
+        """Each experiment's and the general model's stacked data, both outputs."""
+        outputs = self.exps[0].output_names
+        return ([stack([e], o, self.grid.max_lag) for e in self.exps for o in outputs]
+                + [stack(self.exps, o, self.grid.max_lag) for o in outputs])
+
+
+SECTIONS: dict[str, tuple[str, Callable[[Bench], pd.DataFrame | None]]] = {}
+"""``{name: (heading, section(bench) -> table or None to skip)}``, in run order."""
+
+
+def section(name: str, heading: str):
+    """Register the decorated ``fn(bench) -> DataFrame`` as section ``name``."""
+    def register(fn):
+        SECTIONS[name] = (heading, fn)
+        return fn
+    return register
 
 
 def best_of(fn, repeat: int) -> float:
@@ -60,8 +116,6 @@ def physics_bench(repeat: int):
     """The physics plant: a 200-sample weld (batch and step by step) and the cost of one
     step early and late in the weld, as ratios against one field evaluation (one numpy
     superposition over the past source instants) timed in the same run."""
-    import pandas as pd
-
     from gtawid.sim.physics import PhysicsPlant
     from gtawid.sim.physics_field import field_rise, nodes, thickness_kernel
 
@@ -105,8 +159,6 @@ def physics_bench(repeat: int):
             ("one step at k = 190 / baseline (x)", f"{late / t_field:.1f}")]
     return pd.DataFrame(rows, columns=["measure", "value"])
 
-ROOT = Path(__file__).resolve().parent.parent
-
 
 def wall(args: list[str], cwd: str, runs: int) -> tuple[float, str]:
     """Median wall-clock time (s) of ``runs`` fresh processes ``python args``, and the
@@ -139,9 +191,105 @@ def startup(runs: int) -> list[tuple[str, str]]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
+@section("startup", "Start-up (fresh processes)")
+def startup_section(bench: Bench) -> pd.DataFrame:
+    return measures(startup(bench.args.startup_runs),
+                    f"Median of {bench.args.startup_runs} runs.")
+
+
+@section("speed", "Speed")
+def speed_section(bench: Bench) -> pd.DataFrame:
+    """The RSS tables and the whole ``identify`` against one statsmodels OLS per
+    structure (timed on a random subgrid of one output, extrapolated)."""
+    import statsmodels.api as sm
+
+    args, grid, datas = bench.args, bench.grid, bench.datas
+    n_struct = sum(grid.n_structures(len(d.inputs)) for d in datas)
+    t_tables = best_of(lambda: [rss_table(d, grid) for d in datas], args.repeat)
+    settings = Settings(grid=grid, jobs=2)
+    t_identify = best_of(lambda: identify(bench.exps, settings), args.repeat)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    d = datas[0]
+    cands = list(itertools.product(range(grid.max_delay + 1), range(1, grid.max_order + 1),
+                                   repeat=2))
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(cands), size=min(args.ols_structures, len(cands)), replace=False)
+    ones = np.ones((d.n, 1))
+
+    def brute():
+        for i in pick:
+            d1, m1, d2, m2 = cands[i]
+            x = np.hstack([ones, d.columns({"current": (d1, m1), "arc_length": (d2, m2)})])
+            sm.OLS(d.y, x).fit().ssr
+    t_ols = best_of(brute, 2) / len(pick)
+    per_struct = t_identify / n_struct
+    return measures([
+        ("structures scored (6 experiments + general, 2 outputs)", f"{n_struct:,}"),
+        ("RSS tables alone, 1 process (s)", f"{t_tables:.3f}"),
+        ("full `identify` (search + fits + diagnostics, 2 processes) (s)", f"{t_identify:.3f}"),
+        ("structures per second (full identify)", f"{n_struct / t_identify:,.0f}"),
+        ("statsmodels OLS per structure (ms)", f"{1e3 * t_ols:.3f}"),
+        ("brute-force loop for the same grid, extrapolated (s)", f"{t_ols * n_struct:,.0f}"),
+        ("speed-up per structure vs statsmodels loop (x)", f"{t_ols / per_struct:,.0f}"),
+        ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
+        ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
+    ])
+
+
+@section("intervals", "Model averaging (`rga --intervals average|average-aic`)")
+def intervals_section(bench: Bench) -> pd.DataFrame:
+    """Every weighted structure's gains from one Gram matrix, against one least-squares
+    fit per structure (experiment 1, depression, Akaike weights)."""
+    d, grid, repeat = bench.datas[0], bench.grid, bench.args.repeat
+    s_avg = bic_weights(rss_table(d, grid), grid, d.n, 1, kind="aic")[0]
+    t_gram = best_of(lambda: structure_gains(d, s_avg, max_lag=grid.max_lag),
+                     repeat) / len(s_avg)
+    sub = s_avg[:200]
+    t_fit = best_of(lambda: [fit_lagged(d, {"current": (a, b), "arc_length": (c, e)})
+                             for a, b, c, e in sub], 2) / len(sub)
+    return measures([
+        ("structures refitted for AIC-weight averaging (experiment 1, depression)",
+         f"{len(s_avg):,}"),
+        ("gains and covariance per structure from one Gram matrix (ms)", f"{1e3 * t_gram:.3f}"),
+        ("speed-up vs one fit_lagged per structure (x)", f"{t_fit / t_gram:,.1f}"),
+    ])
+
+
+@section("recovery", "Structure recovery")
+def recovery_section(bench: Bench) -> pd.DataFrame:
+    rec = recovery_benchmark(bench.paper, range(bench.args.seeds), grid=bench.grid)
+    frame = rec.to_frame()
+    frame.attrs["note"] = (f"`gtawid recovery --seeds {bench.args.seeds}` (README, the "
+                           "recovery benchmark; results/recovery.md has the full report).")
+    return frame
+
+
+@section("physics", "Physics plant")
+def physics_section(bench: Bench) -> pd.DataFrame:
+    return physics_bench(bench.args.repeat)
+
+
+@section("online", "On-line identification (`gtawid online`)")
+def online_section(bench: Bench) -> pd.DataFrame:
+    return online_speed(bench.exps, bench.paper, bench.args.repeat)
+
+
+@section("batch", "Batch identification")
+def batch_table(bench: Bench) -> pd.DataFrame | None:
+    return batch_section(bench.args) if bench.args.batch_welds.strip() else None
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The options; ``--startup-only`` and ``--only-batch`` are kept as aliases of
+    ``--only startup`` and ``--only batch``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="results/bench.md")
+    ap.add_argument("--only", default=None, metavar="NAME[,NAME]",
+                    help=f"run only these sections (of {', '.join(SECTIONS)}); they are "
+                         "printed, and written only when --out is given. Default: all, "
+                         "written to results/bench.md")
+    ap.add_argument("--out", default=None,
+                    help="Markdown report (default results/bench.md when every section runs)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=20, help="recovery benchmark seeds")
     ap.add_argument("--ols-structures", type=int, default=400,
@@ -153,108 +301,49 @@ def main(argv: list[str] | None = None) -> int:
                     help="largest batch also fitted the stacked way (models.json)")
     ap.add_argument("--dask-welds", type=int, default=600,
                     help="batch size also run on Dask LocalClusters of 1 and 2 workers (0: none)")
-    ap.add_argument("--only-batch", action="store_true", help="run only the batch section")
-
     ap.add_argument("--startup-runs", type=int, default=7,
                     help="fresh processes per start-up measure (the median is reported)")
-    ap.add_argument("--startup-only", action="store_true",
-                    help="measure the start-up only and print it (write nothing)")
-
-    ap.add_argument("--only", choices=["all", "physics", "batch"], default="all",
-                    help="physics: only the physics plant section (printed, not written); "
-                         "batch: only the batch section (written)")
+    ap.add_argument("--startup-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--only-batch", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.only == "physics":
-        print(render(physics_bench(args.repeat), "text"), end="")
-        return 0
-    if args.only == "batch" or args.only_batch:
-        text = batch_section(args)
-        write_text(args.out, "# Benchmarks\n\n" + text, force=True)
-        print(f"wrote {args.out}")
-        return 0
+    aliases = [n for n, flag in (("startup", args.startup_only), ("batch", args.only_batch))
+               if flag]
+    if args.only is not None and aliases:
+        ap.error(f"give --only or --{'startup-only' if aliases[0] == 'startup' else 'only-batch'}, "
+                 "not both")
+    names = aliases or ([] if args.only in (None, "all") else
+                        [n.strip() for n in args.only.split(",") if n.strip()])
+    unknown = [n for n in names if n not in SECTIONS]
+    if unknown or (args.only is not None and args.only != "all" and not names):
+        ap.error(f"--only: unknown section {', '.join(unknown) or repr(args.only)}; "
+                 f"choose from {', '.join(SECTIONS)}")
+    args.sections = names or list(SECTIONS)
+    if args.out is None and not names:
+        args.out = "results/bench.md"
+    return args
 
-    import pandas as pd
 
-    start = pd.DataFrame(startup(args.startup_runs), columns=["measure", "value"])
-    print(render(start, "text"), end="", flush=True)
-    if args.startup_only:
-        return 0
-
-    paper = load_paper()
-    grid = Grid()
-    exps = simulate_experiments(paper, seed=0)
-    outputs = exps[0].output_names
-    datas = [stack([e], o, grid.max_lag) for e in exps for o in outputs]
-    datas += [stack(exps, o, grid.max_lag) for o in outputs]
-    n_struct = sum(grid.n_structures(len(d.inputs)) for d in datas)
-
-    # 1. the RSS tables alone in this process, then the whole identify (2 processes)
-    t_tables = best_of(lambda: [rss_table(d, grid) for d in datas], args.repeat)
-    settings = Settings(grid=grid, jobs=2)
-    t_identify = best_of(lambda: identify(exps, settings), args.repeat)
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-    # 2. brute force: one statsmodels OLS per structure, on a subgrid of one output
-    d = datas[0]
-    cands = list(itertools.product(range(grid.max_delay + 1), range(1, grid.max_order + 1),
-                                   repeat=2))
-    rng = np.random.default_rng(0)
-    pick = rng.choice(len(cands), size=min(args.ols_structures, len(cands)), replace=False)
-    ones = np.ones((d.n, 1))
-    def brute():
-        for i in pick:
-            d1, m1, d2, m2 = cands[i]
-            x = np.hstack([ones, d.columns({"current": (d1, m1), "arc_length": (d2, m2)})])
-            sm.OLS(d.y, x).fit().ssr
-    t_ols = best_of(brute, 2) / len(pick)
-    per_struct = t_identify / n_struct
-    rows = [
-        ("structures scored (6 experiments + general, 2 outputs)", f"{n_struct:,}"),
-        ("RSS tables alone, 1 process (s)", f"{t_tables:.3f}"),
-        ("full `identify` (search + fits + diagnostics, 2 processes) (s)", f"{t_identify:.3f}"),
-        ("structures per second (full identify)", f"{n_struct / t_identify:,.0f}"),
-        ("statsmodels OLS per structure (ms)", f"{1e3 * t_ols:.3f}"),
-        ("brute-force loop for the same grid, extrapolated (s)", f"{t_ols * n_struct:,.0f}"),
-        ("speed-up per structure vs statsmodels loop (x)", f"{t_ols / per_struct:,.0f}"),
-        ("speed-up, RSS tables alone (x)", f"{t_ols / (t_tables / n_struct):,.0f}"),
-        ("peak resident memory of this process (MB)", f"{peak_mb:.0f}"),
-    ]
-    # 3. model averaging: every weighted structure's gains from one Gram matrix, against
-    #    one least-squares fit per structure
-    s_avg = bic_weights(rss_table(d, grid), grid, d.n, 1, kind="aic")[0]
-    t_gram = best_of(lambda: structure_gains(d, s_avg, max_lag=grid.max_lag),
-                     args.repeat) / len(s_avg)
-    sub = s_avg[:200]
-    t_fit = best_of(lambda: [fit_lagged(d, {"current": (a, b), "arc_length": (c, e)})
-                             for a, b, c, e in sub], 2) / len(sub)
-    rows += [
-        ("structures refitted for AIC-weight averaging (experiment 1, depression)",
-         f"{len(s_avg):,}"),
-        ("gains and covariance per structure from one Gram matrix (ms)", f"{1e3 * t_gram:.3f}"),
-        ("speed-up vs one fit_lagged per structure (x)", f"{t_fit / t_gram:,.1f}"),
-    ]
-    import pandas as pd
-
-    speed = pd.DataFrame(rows, columns=["measure", "value"])
-    print(render(speed, "text"), end="", flush=True)
-
-    rec = recovery_benchmark(paper, range(args.seeds), grid=grid)
-    print(render(rec.to_frame(), "text"), end="")
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    bench = Bench(args)
     env = (f"Python {platform.python_version()}, numpy {np.__version__}, "
            f"{os.cpu_count()} cores, {platform.machine()}; best of {args.repeat} runs.")
-    text = ("# Benchmarks\n\n" + env + "\n\n## Speed\n\n" + render(speed, "md") +
-            "\n## Start-up (fresh processes, median of " + str(args.startup_runs) +
-            " runs)\n\n" + render(start, "md") + "\n" +
-            rec.to_markdown().replace("# Structure recovery", "## Structure recovery"))
-    text += "\n## Physics plant\n\n" + render(physics_bench(args.repeat), "md")
-
-    online = online_speed(exps, paper, args.repeat)
-    print(render(online, "text"), end="")
-    text += "\n## On-line identification (`gtawid online`)\n\n" + render(online, "md")
-    if args.batch_welds:
-        text += "\n" + batch_section(args)
-    write_text(args.out, text, force=True)
-    print(f"wrote {args.out}")
+    parts = ["# Benchmarks\n\n" + env + "\n"]
+    for name in args.sections:                       # in the order asked (registry order: all)
+        heading, run = SECTIONS[name]
+        table = run(bench)
+        if table is None:
+            continue
+        note, footer = table.attrs.get("note"), table.attrs.get("footer")
+        print(f"== {heading}\n" + render(table, "text"), end="", flush=True)
+        parts.append("\n".join(p for p in (f"## {heading}\n", note and note + "\n",
+                                           render(table, "md"), footer and footer + "\n")
+                               if p))
+        if footer:
+            print(footer, flush=True)
+    if args.out is not None:
+        write_text(args.out, "\n".join(parts), force=True)
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -264,8 +353,6 @@ def online_speed(exps, paper, repeat: int):
     The baseline is the naive on-line identification: re-solving batch least squares
     (numpy ``lstsq``) on all samples so far at each new sample (200: one weld; 10,000).
     """
-    import pandas as pd
-
     from gtawid.online.estimators import make_estimator
     from gtawid.online.realtime import METHODS, OnlineSettings
     from gtawid.online.summary import identify_online
@@ -348,8 +435,6 @@ def _tree_rss(pid: int) -> int:
 
 def measure(cmd: list[str]) -> tuple[float, float]:
     """Wall time (s) and peak resident memory of the process tree (MB) of ``cmd``."""
-    import subprocess
-
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     peak = 0
@@ -362,14 +447,10 @@ def measure(cmd: list[str]) -> tuple[float, float]:
     return wall, peak / 2 ** 20
 
 
-def batch_section(args) -> str:
+def batch_section(args) -> pd.DataFrame:
     """Batch identification (README, "Batch identification"): welds per second and peak
     memory of the streamed batch (``--out X.h5``) beside the stacked models.json path,
     and Dask LocalClusters of 1 and 2 workers against the local pool."""
-    import tempfile
-
-    import pandas as pd
-
     sizes = [int(v) for v in args.batch_welds.split(",") if v.strip()]
     d, m = (int(v) for v in args.batch_grid.split(","))
     gtawid = [sys.executable, "-m", "gtawid", "-q", "fit"]
@@ -396,21 +477,22 @@ def batch_section(args) -> str:
                 if "dask" in label:
                     dask_rows.append(rows[-1])
     table = pd.DataFrame(rows)
-    lines = ["## Batch identification", "",
-             f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
-             f"(the stacked general model) on stores of simulated 200-sample welds, grid "
-             f"max_delay {d}, max_order {m}; peak RSS of the whole process tree (workers and "
-             f"Dask cluster included), wall time including start-up.", "",
-             render(table, "md")]
+    table.attrs["note"] = (
+        f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
+        f"(the stacked general model) on stores of simulated 200-sample welds, grid "
+        f"max_delay {d}, max_order {m}; peak RSS of the whole process tree (workers and "
+        f"Dask cluster included), wall time including start-up.")
     local = [r for r in rows if r["path"].startswith("batch (") and
              any(r["welds"] == q["welds"] for q in dask_rows)]
     if len(dask_rows) == 2 and local:
         one, two = dask_rows
-        lines += ["", f"Dask: 2 workers / 1 worker throughput {two['welds_per_s'] / one['welds_per_s']:.2f}; "
-                  f"Dask x2 / local pool x2 wall time {two['wall_s'] / local[0]['wall_s']:.2f} "
-                  f"({two['wall_s'] - local[0]['wall_s']:+.1f} s of cluster start, "
-                  f"scheduling and transfer)."]
-    return "\n".join(lines) + "\n"
+        table.attrs["footer"] = (
+            f"Dask: 2 workers / 1 worker throughput "
+            f"{two['welds_per_s'] / one['welds_per_s']:.2f}; Dask x2 / local pool x2 wall "
+            f"time {two['wall_s'] / local[0]['wall_s']:.2f} "
+            f"({two['wall_s'] - local[0]['wall_s']:+.1f} s of cluster start, scheduling and "
+            f"transfer).")
+    return table
 
 
 if __name__ == "__main__":
