@@ -26,7 +26,7 @@ from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_writable, write_text
 from gtawid.io.logs import read_csv
-from gtawid.io.models import load_models, read_models
+from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              read_experiments, write_experiments)

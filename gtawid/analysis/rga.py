@@ -21,14 +21,14 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
-from gtawid.analysis.uncertainty import (GainIntervals, check_level, check_parameters,
-                               bootstrap_intervals, bootstrap_static_gains, delta_intervals,
-                               gain_covariance, gain_selector, refit_outputs)
-from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain, pairing,
-                    relative_gain_array, static_gain)
-from gtawid.analysis.intervals import (DEFAULT_PAD, METHODS, SELECTION_AWARE, check_pad,
-                                       selection_intervals)
-from gtawid.analysis.uncertainty import fitted_offsets, model_experiments
+from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain,
+                                   pairing, relative_gain_array, static_gain)
+from gtawid.analysis.intervals import DEFAULT_PAD, METHODS, check_pad, selection_intervals
+from gtawid.analysis.uncertainty import (GainIntervals, bootstrap_intervals,
+                                         bootstrap_static_gains, check_level,
+                                         check_parameters, delta_intervals, fitted_offsets,
+                                         gain_covariance, gain_selector, model_experiments,
+                                         refit_outputs)
 from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.seeds import bootstrap_stream
 from gtawid.core.validate import check_int
@@ -90,7 +90,8 @@ class RGAResult:
     default_interval: str | None = None
 
     def interval(self, method: str) -> GainIntervals | None:
-        """The intervals of ``method`` (``"delta"`` or ``"bootstrap"``), if computed."""
+        """The intervals of ``method`` (one of
+        :data:`gtawid.analysis.intervals.METHODS`), if computed."""
         return next((iv for iv in self.intervals if iv.method == method), None)
 
     def to_dict(self) -> dict[str, Any]:

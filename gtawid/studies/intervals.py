@@ -25,7 +25,6 @@ mean width, the gain RMSE against the true gain and its ratio to that of ``ls-tr
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
