@@ -242,7 +242,7 @@ def test_report_from_the_model_file_alone(tmp_path):
     heads = [line for line in md.splitlines() if line.startswith("## ")]
     assert heads == ["## Inertia", "## Delays", "## Nonminimum phase", "## Coupling",
                      "## Why MA"]
-    assert "--store" in md.split("## Why MA")[1]
+    assert "give STORE" in md.split("## Why MA")[1]
     assert set(rep.to_frame()["model"]) == {"general"} and len(rep.to_frame()) == 4
 
 

@@ -43,7 +43,7 @@ METHODS = ("delta", "window-pad", "average", "average-aic", "posterior", "bootst
 DEFAULT_PAD = 3
 """Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
 DEFAULT_METHOD = "average-aic"
-"""The interval ``gtawid rga`` reports with ``--store`` when none is asked (README)."""
+"""The interval ``gtawid rga`` reports with STORE when none is asked (README)."""
 AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
 AVERAGE_MAX = 5000

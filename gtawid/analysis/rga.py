@@ -377,7 +377,7 @@ def analyze_model(model: MAModel, name: str, *,
     if bootstrap:
         if fits is None or rng is None:
             raise AnalysisError("bootstrap needs the refitted outputs and a random "
-                                "generator (--store STORE.h5 and --seed)")
+                                "generator (STORE and --seed)")
         replicates = bootstrap_static_gains(fits, inputs, bootstrap, rng)
     return analyze_gains(phi, name=name, inputs=inputs, outputs=outputs,
                          input_scale=scale, output_scale=output_scale, phi_cov=phi_cov,
