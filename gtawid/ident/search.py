@@ -60,7 +60,6 @@ if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
 log = logging.getLogger("gtawid")
 
 
-
 @dataclass(frozen=True)
 class Grid:
     """The search grid: delays ``0..max_delay`` and orders ``1..max_order`` per channel.
@@ -331,10 +330,7 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     x, y = centred(data, offsets, base)
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
-    norms = np.sqrt(np.sum(a ** 2, axis=0))
-    if norms[-1] == 0:          # every structure fits exactly: the criteria would be -inf
-        raise SearchError(f"output {data.output!r} is constant over the scored samples "
-                          f"(after the offsets); there is no dynamics to identify")
+    norms = np.sqrt(np.sum(a ** 2, axis=0))   # |y| > 0: check_data refused a constant one
     a = a / np.where(norms > 0, norms, 1.0)
     return gram_table(a.T @ a, norms, len(data.inputs), grid)
 
