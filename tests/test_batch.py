@@ -311,7 +311,7 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
         progress(10, 10)
     assert "10/10" in tty.getvalue() and "welds/s" in tty.getvalue()
     with click.Context(main) as ctx:
-        ctx.params["quiet"] = True
+        ctx.meta["gtawid.quiet"] = True      # what `gtawid -q` sets
         with progress_bar() as progress:
             assert progress is None
     monkeypatch.setattr(sys, "stderr", io.StringIO())

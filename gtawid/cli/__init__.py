@@ -142,10 +142,15 @@ class Group(click.Group):
         return rv
 
 
+def quiet() -> bool:
+    """``gtawid -q`` was given (no status lines, no progress bar)."""
+    ctx = click.get_current_context(silent=True)
+    return ctx is not None and ctx.find_root().meta.get("gtawid.quiet", False)
+
+
 def status(message: str) -> None:
     """Print a status line (``wrote x``) on standard error, unless ``gtawid -q``."""
-    ctx = click.get_current_context(silent=True)
-    if ctx is None or not ctx.find_root().meta.get("gtawid.quiet", False):
+    if not quiet():
         click.echo(message, err=True)
 
 

@@ -10,7 +10,8 @@ from collections.abc import Callable, Iterator
 import click
 
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
-                        grid_options, library_errors, main, out_option, print_table, status)
+                        grid_options, library_errors, main, out_option, print_table, quiet,
+                        status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
@@ -132,10 +133,8 @@ def _fit_batch(store: str, out: str, opts: dict) -> None:
 def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
     """A ``progress(done, total)`` callback drawing welds done, rate and time left on
     stderr when it is a terminal and ``-q`` is not given; else None (silent)."""
-    ctx = click.get_current_context(silent=True)
-    quiet = bool(ctx and ctx.find_root().params.get("quiet"))
     stream = sys.stderr
-    if quiet or not stream.isatty():
+    if quiet() or not stream.isatty():
         yield None
         return
     state: dict = {}
