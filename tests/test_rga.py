@@ -360,7 +360,7 @@ def test_run_rga_errors(tmp_path):
         run_rga(models, bootstrap=10)
     with pytest.raises(AnalysisError, match="give a models file"):
         run_rga(None)
-    with pytest.raises(AnalysisError, match="level must be a number in"):
+    with pytest.raises(AnalysisError, match="--level must be a number in \\(0, 1\\), got 1.5"):
         run_rga(models, level=1.5)
     with pytest.raises(AnalysisError, match="--inputs must give 3 distinct names"):
         run_rga(phi="1,2,3;4,5,6", inputs=["a", "b"])  # any size is fine, not the names

@@ -152,9 +152,10 @@ class GainIntervals:
         return d
 
 
-def check_level(level: float) -> float:
-    """``level`` as a float in (0, 1), else an :class:`AnalysisError`."""
-    return check_fraction(level, "level", error=AnalysisError)
+def check_level(level: float, option: str = "--level") -> float:
+    """``level`` as a float in (0, 1), else an :class:`AnalysisError` naming ``option``
+    (as :func:`gtawid.analysis.rga.check_seed` and ``check_pad`` name theirs)."""
+    return check_fraction(level, option, error=AnalysisError)
 
 
 def delta_intervals(phi: np.ndarray, phi_cov: np.ndarray,
