@@ -141,3 +141,32 @@ def test_bootstrap_replicates_are_shown_beside_the_asked_method(case):
     assert set(both) == {"default", "delta", "bootstrap", "window-pad"}
     assert both["default"] == "window-pad"
     assert both["bootstrap"] == alone["bootstrap"]
+
+
+
+def test_window_pad_cut_only_at_lag_1_does_not_warn(case):
+    """A window at delay 0 widened below lag 1 loses no tap (the model has none there):
+    no warning; the same window cut at the grid's longest lag warns."""
+    import dataclasses
+    import warnings
+
+    from gtawid.analysis.intervals import selection_intervals
+    from gtawid.core.model import Channel
+    from gtawid.errors import GtawidWarning
+
+    store, models, _ = case
+    model = ModelSet.load(models).models["1"]
+    exps = [e for e in read_experiments(store) if e.name == "1"]
+    om = model.outputs["width"]
+    low = dataclasses.replace(om, channels={**om.channels,
+                                            "arc_length": Channel(0, 2, (0.5, 0.5))})
+    m = dataclasses.replace(model, outputs={"width": low})
+
+    def warned(pad: int) -> list[str]:
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", GtawidWarning)
+            selection_intervals(m, "1", exps, Grid(4, 4), "window-pad",
+                                offsets={"width": ("joint", None)}, pad=pad)
+        return [str(x.message) for x in w if "arc_length" in str(x.message)]
+    assert warned(2) == []                                   # lags -1..4 -> 1..4: none lost
+    assert "lags 1..8 of 1..8" in warned(7)[0]               # lags 1..9 -> cut at lag 8

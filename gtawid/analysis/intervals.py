@@ -378,7 +378,8 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
 
     Every output is stacked on the search's common sample (lags up to ``grid.max_lag``)
     of ``experiments`` (those the model was fitted on) and treated as in the module
-    docstring; a widened window that reaches the grid's edge is warned about.
+    docstring; a widened window cut at the grid's longest lag is warned about (one cut at lag 1
+    loses no tap: the model has none below it).
 
     Parameters
     ----------
@@ -411,8 +412,9 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
         data = stack(list(experiments), output, grid.max_lag)
         if method == "window-pad":
             g = window_pad(data, structure, grid, pad, offsets=off, base=base, level=level)
-            for u, hit in g.info["hit_edge"].items():
-                if hit:
+            for u, (d0, m0) in structure.items():
+                # only the longest lag can cut true taps off: none lies below lag 1
+                if g.info["hit_edge"][u] and d0 + m0 + pad > grid.max_lag:
                     d, m = g.info["structure"][u]
                     warnings.warn(f"model {name!r}, {output}: the window of {u} widened by "
                                   f"{pad} lags is cut at the grid's edge (lags {d + 1}.."
