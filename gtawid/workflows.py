@@ -39,6 +39,7 @@ from gtawid.sim.ma_plant import excitation_inputs, simulate_experiments
 if TYPE_CHECKING:  # the analysis modules are imported by the commands that use them
     from gtawid.analysis.dynamics import AnalysisReport
     from gtawid.analysis.rga import RGAResult, RGATable
+    from gtawid.online.realtime import OnlineSettings
 
 PathLike = str | os.PathLike
 
@@ -225,7 +226,6 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
                                                   paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
-
 
 
 def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
@@ -422,8 +422,9 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
         files.append(str(plot_physics(physics, plot, force)))
     return Written(result, tuple(files))
 
+
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
-           settings: "OnlineSettings | None" = None,
+           settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
            report: PathLike | None = None, seeds: int = 0, force: bool = False,
            paper: Paper | None = None) -> Written:
@@ -505,7 +506,7 @@ def _model(models: PathLike, name: str) -> ModelSet:
 
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
-                  settings: "OnlineSettings | None" = None, source: str = "<stdin>",
+                  settings: OnlineSettings | None = None, source: str = "<stdin>",
                   experiment: str | None = None):
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
     a time (:func:`gtawid.online.follow.follow`); yields a
