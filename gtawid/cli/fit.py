@@ -86,41 +86,39 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
     from gtawid.ident.search import Grid
     from gtawid.io.batch import is_batch_path
 
-    if is_batch_path(out):
-        return _fit_batch(store, out, locals())
-    if executor != "processes" or scheduler is not None or fail_fast:
+    batch = is_batch_path(out)
+    if batch and report_path is not None:
+        raise CliError("--report is for models.json; for a batch use gtawid batch-report")
+    if batch and estimator != "ls":
+        raise CliError("--estimator is for models.json; a batch fits by least squares")
+    if not batch and (executor != "processes" or scheduler is not None or fail_fast):
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")
     with library_errors():
         settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator)
-        result = workflows.fit(store, out, settings, experiments=experiment_names(experiments),
+        names = experiment_names(experiments)
+    if batch:
+        return _fit_batch(store, out, settings, names, executor=executor,
+                          scheduler=scheduler, fail_fast=fail_fast, force=force)
+    with library_errors():
+        result = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force).result
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
 
 
-def _fit_batch(store: str, out: str, opts: dict) -> None:
+def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
+               executor: str, scheduler: str | None, fail_fast: bool, force: bool) -> None:
     """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
-    if opts["report_path"] is not None:
-        raise CliError("--report is for models.json; for a batch use gtawid batch-report")
     from gtawid import workflows
-    from gtawid.ident.identify import Settings
-    from gtawid.ident.search import Grid
     from gtawid.report.tables import render
 
-    if opts["estimator"] != "ls":
-        raise CliError("--estimator is for models.json; a batch fits by least squares")
     with library_errors(), progress_bar() as progress:
-        settings = Settings(grid=Grid(opts["max_delay"], opts["max_order"]),
-                            criterion=opts["criterion"], alpha=opts["alpha"],
-                            general=opts["general"], offsets=opts["offsets"],
-                            validate=opts["validate"], top=opts["top"], jobs=opts["jobs"])
-        result = workflows.fit_batch(store, out, settings,
-                                     experiments=experiment_names(opts["experiments"]),
-                                     executor=opts["executor"], scheduler=opts["scheduler"],
-                                     fail_fast=opts["fail_fast"], force=opts["force"],
+        result = workflows.fit_batch(store, out, settings, experiments=experiments,
+                                     executor=executor, scheduler=scheduler,
+                                     fail_fast=fail_fast, force=force,
                                      progress=progress).result
     if result.general:
         click.echo(render(result.to_frame(), "text"), nl=False)
