@@ -26,7 +26,7 @@ from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_writable, write_text
 from gtawid.io.logs import read_csv
-from gtawid.io.models import load_models, read_models
+from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              read_experiments, write_experiments)
@@ -39,6 +39,7 @@ from gtawid.sim.ma_plant import excitation_inputs, simulate_experiments
 if TYPE_CHECKING:  # the analysis modules are imported by the commands that use them
     from gtawid.analysis.dynamics import AnalysisReport
     from gtawid.analysis.rga import RGAResult, RGATable
+    from gtawid.online.realtime import OnlineSettings
 
 PathLike = str | os.PathLike
 
@@ -227,7 +228,6 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     return Written(rep, tuple(str(p) for p in files))
 
 
-
 def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
             seed: int = 0, store: PathLike | None = None,
@@ -248,7 +248,8 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     level : float
         Confidence level of the intervals, default 0.95.
     bootstrap : int
-        Residual-bootstrap replicates (0: none); needs ``store``.
+        Residual-bootstrap replicates (>= 0; 0: none); needs ``store``. Shown beside
+        the ``intervals`` asked, if ``"bootstrap"`` is not among them.
     seed : int
         Seed (>= 0) of the bootstrap (:func:`gtawid.analysis.rga.rga_of_models`).
     store : path-like, optional
@@ -285,9 +286,12 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
                                      rga_of_models, rga_of_phi, select_models)
     from gtawid.analysis.uncertainty import check_level
 
+    from gtawid.core.validate import check_int
+
     pad = DEFAULT_PAD if pad is None else pad
     level = check_level(level)
     check_seed(seed)
+    bootstrap = check_int(bootstrap, "--bootstrap", 0, error=AnalysisError)
     scale = input_half_ranges(paper or load_paper())
     if phi is not None and models is not None:
         raise AnalysisError(f"give a models file ({models}) or --phi, not both")
@@ -302,6 +306,8 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
         bootstrap = 200
+    if bootstrap and asked and "bootstrap" not in asked:
+        asked.append("bootstrap")    # --bootstrap N asks for it too: shown, not dropped
     mfile = read_models(models, None if model == "all" else [model])
     select_models(mfile.models, model)
     refit = [m for m in asked if m in SELECTION_AWARE]
@@ -542,8 +548,9 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
         files.append(str(plot_physics(physics, plot, force)))
     return Written(result, tuple(files))
 
+
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
-           settings: "OnlineSettings | None" = None,
+           settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
            report: PathLike | None = None, seeds: int = 0, force: bool = False,
            paper: Paper | None = None) -> Written:
@@ -627,7 +634,7 @@ def _model(models: PathLike, name: str) -> ModelSet:
 
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
-                  settings: "OnlineSettings | None" = None, source: str = "<stdin>",
+                  settings: OnlineSettings | None = None, source: str = "<stdin>",
                   experiment: str | None = None):
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
     a time (:func:`gtawid.online.follow.follow`); yields a

@@ -326,7 +326,7 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
     assert "general model, 2nd pass" in text and "4/8" in text and "8/8" in text
     assert "18/18" not in text            # DONE/TOTAL counts welds, not passes
     with click.Context(main) as ctx:
-        ctx.params["quiet"] = True
+        ctx.meta["gtawid.quiet"] = True      # what `gtawid -q` sets
         with progress_bar() as progress:
             assert progress is None
     monkeypatch.setattr(sys, "stderr", io.StringIO())

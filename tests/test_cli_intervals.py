@@ -76,6 +76,7 @@ def test_default_names_the_method_shown(case):
     (["--intervals", "window-pad", "--pad", "-1", "--store", "STORE"],
      "--pad must be an int >= 0, got -1"),
     (["--intervals", "average"], "--intervals average needs STORE"),
+    (["STORE", "--bootstrap", "-3"], "--bootstrap must be an int >= 0, got -3"),
 ])
 def test_bad_interval_input_is_one_line(case, extra, fragment):
     store, models, _ = case
@@ -127,3 +128,45 @@ def test_window_pad_at_the_grid_edge_warns(case):
             "--pad", "8")
     assert r.exit_code == 0, r.output
     assert "is cut at the grid's edge (lags 1..8 of 1..8)" in r.stderr
+
+
+def test_bootstrap_replicates_are_shown_beside_the_asked_method(case):
+    """``--bootstrap N --intervals M``: both are reported (the bootstrap is not dropped),
+    the bootstrap's bytes those of ``--intervals bootstrap`` alone, M the default."""
+    store, models, _ = case
+    common = ("rga", models, store, "--model", "1", "--bootstrap", "30", "--seed", "1",
+              "--format", "json")
+    both = json.loads(run(*common, "--intervals", "window-pad").stdout)["intervals"]
+    alone = json.loads(run(*common, "--intervals", "bootstrap").stdout)["intervals"]
+    assert set(both) == {"default", "delta", "bootstrap", "window-pad"}
+    assert both["default"] == "window-pad"
+    assert both["bootstrap"] == alone["bootstrap"]
+
+
+
+def test_window_pad_cut_only_at_lag_1_does_not_warn(case):
+    """A window at delay 0 widened below lag 1 loses no tap (the model has none there):
+    no warning; the same window cut at the grid's longest lag warns."""
+    import dataclasses
+    import warnings
+
+    from gtawid.analysis.intervals import selection_intervals
+    from gtawid.core.model import Channel
+    from gtawid.errors import GtawidWarning
+
+    store, models, _ = case
+    model = ModelSet.load(models).models["1"]
+    exps = [e for e in read_experiments(store) if e.name == "1"]
+    om = model.outputs["width"]
+    low = dataclasses.replace(om, channels={**om.channels,
+                                            "arc_length": Channel(0, 2, (0.5, 0.5))})
+    m = dataclasses.replace(model, outputs={"width": low})
+
+    def warned(pad: int) -> list[str]:
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", GtawidWarning)
+            selection_intervals(m, "1", exps, Grid(4, 4), "window-pad",
+                                offsets={"width": ("joint", None)}, pad=pad)
+        return [str(x.message) for x in w if "arc_length" in str(x.message)]
+    assert warned(2) == []                                   # lags -1..4 -> 1..4: none lost
+    assert "lags 1..8 of 1..8" in warned(7)[0]               # lags 1..9 -> cut at lag 8
