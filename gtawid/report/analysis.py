@@ -76,7 +76,7 @@ def _why_ma_md(report: AnalysisReport) -> str:
                         if k <= p.horizons.size})
             rows.append(row)
     if not rows:
-        return "Needs the experiments: give the STORE after MODELS.\n"
+        return "Needs the experiments: give STORE (gtawid analyze MODELS STORE).\n"
     return ("RMS k-step-ahead prediction error (output units); the MA model uses only "
             "the known inputs, so its error is the same at every k.\n\n"
             + render(pd.DataFrame(rows), "md"))
