@@ -33,8 +33,63 @@ from gtawid.core.experiment import Experiment
 OFFSETS = ("joint", "individual", "none")
 
 
+class LeastSquaresInference:
+    """t statistics, p-values, confidence intervals, the parameter table and the summary
+    of a least-squares fit, as statsmodels names them.
+
+    A fit class mixes this in and provides ``params``, ``bse``, ``df_resid``,
+    ``param_names``, ``output``, ``structure``, ``n_samples`` and ``sigma``
+    (:class:`OutputFit`; the streamed general model's
+    :class:`gtawid.ident.pooled.PooledFit`).
+    """
+
+    @property
+    def tvalues(self) -> np.ndarray:
+        """``params / bse``."""
+        return self.params / self.bse
+
+    @property
+    def pvalues(self) -> np.ndarray:
+        """Two-sided p-values of ``tvalues`` (t distribution, ``df_resid``)."""
+        from scipy import stats
+
+        return 2 * stats.t.sf(np.abs(self.tvalues), self.df_resid)
+
+    def conf_int(self, alpha: float = 0.05) -> np.ndarray:
+        """``1 - alpha`` confidence intervals of ``params``, shape (p, 2): low, high.
+
+        ``params -+ t(1 - alpha/2, n - p) bse``, as statsmodels OLS ``conf_int``.
+        """
+        from scipy import stats
+
+        check_fraction(alpha, "alpha", error=SearchError)
+        q = stats.t.ppf(1 - alpha / 2, self.df_resid)
+        return np.column_stack([self.params - q * self.bse, self.params + q * self.bse])
+
+    def to_frame(self, alpha: float = 0.05) -> "pd.DataFrame":
+        """One row per parameter (index ``param_names``): coef, std_err, t, p_value and
+        the ``1 - alpha`` interval ci_low, ci_high."""
+        import pandas as pd
+
+        ci = self.conf_int(alpha)
+        return pd.DataFrame({"coef": self.params, "std_err": self.bse, "t": self.tvalues,
+                             "p_value": self.pvalues, "ci_low": ci[:, 0],
+                             "ci_high": ci[:, 1]},
+                            index=pd.Index(self.param_names, name="parameter"))
+
+    def summary(self, fmt: str = "text", alpha: float = 0.05) -> str:
+        """A heading (output, structure, n, sigma) and the :meth:`to_frame` table
+        (:func:`gtawid.report.tables.render`, ``fmt`` text, md, csv or latex)."""
+        from gtawid.report.tables import render
+
+        struct = ", ".join(f"{u}: d={d}, M={m}" for u, (d, m) in self.structure.items())
+        head = (f"{self.output}: {struct}; n = {self.n_samples}, p = {len(self.params)}, "
+                f"sigma = {self.sigma:.4g}")
+        return head + "\n" + render(self.to_frame(alpha).reset_index(), fmt)
+
+
 @dataclass(frozen=True, eq=False)
-class OutputFit:
+class OutputFit(LeastSquaresInference):
     """A least-squares fit of one output on one structure.
 
     Attributes
@@ -102,50 +157,6 @@ class OutputFit:
     def bse(self) -> np.ndarray:
         """Standard errors of ``params`` (same units as the parameters)."""
         return np.sqrt(np.diag(self.cov_params()))
-
-    @property
-    def tvalues(self) -> np.ndarray:
-        """``params / bse``."""
-        return self.params / self.bse
-
-    @property
-    def pvalues(self) -> np.ndarray:
-        """Two-sided p-values of ``tvalues`` (t distribution, ``df_resid``)."""
-        from scipy import stats
-
-        return 2 * stats.t.sf(np.abs(self.tvalues), self.df_resid)
-
-    def conf_int(self, alpha: float = 0.05) -> np.ndarray:
-        """``1 - alpha`` confidence intervals of ``params``, shape (p, 2): low, high.
-
-        ``params -+ t(1 - alpha/2, n - p) bse``, as statsmodels OLS ``conf_int``.
-        """
-        from scipy import stats
-
-        check_fraction(alpha, "alpha", error=SearchError)
-        q = stats.t.ppf(1 - alpha / 2, self.df_resid)
-        return np.column_stack([self.params - q * self.bse, self.params + q * self.bse])
-
-    def to_frame(self, alpha: float = 0.05) -> "pd.DataFrame":
-        """One row per parameter (index ``param_names``): coef, std_err, t, p_value and
-        the ``1 - alpha`` interval ci_low, ci_high."""
-        import pandas as pd
-
-        ci = self.conf_int(alpha)
-        return pd.DataFrame({"coef": self.params, "std_err": self.bse, "t": self.tvalues,
-                             "p_value": self.pvalues, "ci_low": ci[:, 0],
-                             "ci_high": ci[:, 1]},
-                            index=pd.Index(self.param_names, name="parameter"))
-
-    def summary(self, fmt: str = "text", alpha: float = 0.05) -> str:
-        """A heading (output, structure, n, sigma) and the :meth:`to_frame` table
-        (:func:`gtawid.report.tables.render`, ``fmt`` text, md, csv or latex)."""
-        from gtawid.report.tables import render
-
-        struct = ", ".join(f"{u}: d={d}, M={m}" for u, (d, m) in self.structure.items())
-        head = (f"{self.output}: {struct}; n = {self.n_samples}, p = {len(self.params)}, "
-                f"sigma = {self.sigma:.4g}")
-        return head + "\n" + render(self.to_frame(alpha).reset_index(), fmt)
 
     def to_dict(self) -> dict:
         """The model's ``models.json`` entry plus ``parameters`` and ``covariance``."""

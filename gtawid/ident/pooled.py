@@ -34,6 +34,7 @@ from gtawid.core.experiment import Experiment
 from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import stack
 from gtawid.errors import SearchError
+from gtawid.ident.fit import LeastSquaresInference
 from gtawid.ident.search import (DEFAULT_CRITERION, Grid, SearchResult, centred,
                                  check_excitation, gram_table, search_table)
 
@@ -177,7 +178,7 @@ def pooled_search(pooled: PooledGram, grid: Grid, *, criterion: str = DEFAULT_CR
 
 
 @dataclass(frozen=True, eq=False)
-class PooledFit:
+class PooledFit(LeastSquaresInference):
     """A least-squares fit of one output of a pooled model, from its Gram matrix.
 
     Attributes
@@ -202,6 +203,10 @@ class PooledFit:
         Each experiment's ``b0`` (output units).
     offsets_bse : dict of str to float
         Their standard errors (joint offsets; 0 for given ``individual`` bases).
+    df_resid : int
+        Residual degrees of freedom ``n - E - p`` (joint offsets) or ``n - p``; with
+        ``bse`` they give ``tvalues``, ``pvalues``, ``conf_int()``, ``to_frame()`` and
+        ``summary()`` (:class:`gtawid.ident.fit.LeastSquaresInference`).
     """
 
     output: str
@@ -214,6 +219,7 @@ class PooledFit:
     n_samples: int
     offsets: dict[str, float]
     offsets_bse: dict[str, float]
+    df_resid: int
     _cov: np.ndarray = field(repr=False)
 
     def cov_params(self) -> np.ndarray:
@@ -327,4 +333,4 @@ def fit_pooled(pooled: PooledGram, moments: Sequence[WeldMoments],
     pnames = tuple(f"{i}[{j}]" for i in pooled.inputs for j in range(1, structure[i][1] + 1))
     return PooledFit(output=pooled.output, structure=structure, model=model, params=beta,
                      param_names=pnames, sigma=sigma, rss=rss, n_samples=n,
-                     offsets=offsets, offsets_bse=bse, _cov=cov)
+                     offsets=offsets, offsets_bse=bse, df_resid=n - p, _cov=cov)
