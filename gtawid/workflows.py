@@ -21,13 +21,16 @@ import numpy as np
 
 from gtawid import INPUTS
 from gtawid.core.experiment import Experiment
+from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, ModelSet
 from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_writable, write_text
 from gtawid.io.logs import read_csv
 from gtawid.io.models import read_models
+from gtawid.io.logs import load_csvs
 from gtawid.io.paper import Paper, load_paper
+from gtawid.io.process import read_process
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
@@ -50,6 +53,34 @@ class Written:
 
     result: object
     files: tuple[str, ...] = field(default_factory=tuple)
+
+
+def given_process(process_file: PathLike | None) -> Process | None:
+    """The process of ``--process FILE`` (None when not given: the data's, or the
+    paper's, is used)."""
+    return None if process_file is None else read_process(process_file)
+
+
+def process_or_default(process_file: PathLike | None) -> Process:
+    """The process of ``--process FILE``, else the paper's (for commands that read no data)."""
+    return read_process(process_file)
+
+
+def load(csv_files: Sequence[PathLike], out: PathLike, *,
+         process_file: PathLike | None = None, **options) -> Written:
+    """Import CSV logs into a store (:func:`gtawid.io.logs.load_csvs`) under a process:
+    its inputs and outputs are the columns, its operating point and permitted range
+    apply, and the store records it.
+
+    Returns
+    -------
+    Written
+        ``result`` the list of :class:`~gtawid.core.experiment.Experiment`; ``files`` the store.
+    """
+    process = process_or_default(process_file)
+    exps = load_csvs(csv_files, out=out, operating_point=process.operating_point,
+                     permitted_range=process.permitted_range, process=process, **options)
+    return Written(exps, (str(out),))
 
 
 def excite(*, samples: int | None = None, period: float | None = None,
@@ -162,9 +193,19 @@ def _excitation_inputs(excitation: PathLike | None, paper: Paper, strict: bool):
 
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
-        force: bool = False) -> Written:
+        force: bool = False, process_file: PathLike | None = None,
+        max_delay: int | None = None, max_order: int | None = None) -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
+
+    Parameters
+    ----------
+    process_file : path-like, optional
+        ``--process``: the store must record this process (else a ProcessError naming
+        both); default the one it records.
+    max_delay, max_order : int, optional
+        The grid (samples); when given they replace ``settings.grid``'s, and when
+        ``settings`` is the default, the process's ``[process.search]`` defaults apply.
 
     Returns
     -------
@@ -174,17 +215,46 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
-    result: Identification = identify(read_experiments(store, experiments), settings)
-    files = [str(result.save(out, force))]
+    exps, process = _store_data(store, experiments, process_file)
+    settings = with_grid(settings, process, max_delay, max_order)
+    result: Identification = identify(exps, settings)
+    files = [str(result.save(out, force, process))]
     if report is not None:
         files.append(str(write_text(report, result.to_markdown(), force)))
     return Written(result, tuple(files))
 
 
+def _store_data(store: PathLike, experiments: Sequence[str] | None,
+                process_file: PathLike | None) -> tuple[list[Experiment], Process | None]:
+    """The experiments of a store and the process they record, checked against
+    ``--process`` (:func:`gtawid.io.store.read_experiments`)."""
+    from gtawid.io.store import store_process
+
+    exps = read_experiments(store, experiments, process=given_process(process_file),
+                            process_from=str(process_file))
+    return exps, store_process(exps)
+
+
+def with_grid(settings: Settings, process: Process | None, max_delay: int | None,
+              max_order: int | None) -> Settings:
+    """``settings`` with the grid asked (``--max-delay``, ``--max-order``), the rest from
+    the process's ``[process.search]``, else from ``settings``."""
+    from dataclasses import replace
+
+    from gtawid.ident.search import Grid
+
+    search = dict(process.search) if process is not None else {}
+    grid = Grid(search.get("max_delay", settings.grid.max_delay) if max_delay is None
+                else max_delay,
+                search.get("max_order", settings.grid.max_order) if max_order is None
+                else max_order)
+    return settings if grid == settings.grid else replace(settings, grid=grid)
+
+
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
               experiments: Sequence[str] | None = None, executor: str = "processes",
               scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
-              progress=None) -> Written:
+              progress=None, process_file: PathLike | None = None) -> Written:
     """Identify every weld of ``store`` with bounded memory
     (:func:`gtawid.ident.batch.identify_batch`) into a batch results file
     (:mod:`gtawid.io.batch`), written model by model.
@@ -196,8 +266,12 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     """
     from gtawid.ident.batch import identify_batch
     from gtawid.io.batch import BatchWriter
+    from gtawid.io.process import is_default_process
+    from gtawid.io.store import list_experiments
 
     check_writable(out, force)
+    first = (experiments or list_experiments(store))[:1]
+    process = _store_data(store, first, process_file)[1] if first else None
     with BatchWriter(out, force) as writer:
         result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
                                 experiments=experiments, executor=executor,
@@ -205,6 +279,8 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
         writer.attrs(operating_point=result.operating_point, settings=settings.to_dict(),
                      summary={"welds": result.welds, "fitted": result.fitted,
                               "failed": len(result.failed)})
+        if process is not None and not is_default_process(process):
+            writer.attrs(process=process.to_dict())
     return Written(result, (str(out),))
 
 

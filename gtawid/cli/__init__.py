@@ -265,6 +265,17 @@ def print_table(table, fmt: str, as_json=None) -> None:
 
     click.echo(render(table, fmt), nl=False)
 
+def process_option(func):
+    """The ``--process FILE`` option: the process definition (README, "Process
+    definitions")."""
+    return click.option("--process", "process_file", type=click.Path(dir_okay=False),
+                        default=None, metavar="FILE",
+                        help="Process definition (TOML, gtawid.process/1): inputs and "
+                             "outputs with units, operating point, permitted ranges, "
+                             "period. Default: the one the data records, else the paper's "
+                             "(gtawid process show). Data made with another is refused.")(func)
+
+
 def lock_timeout_option(func):
     """The ``--lock-timeout`` option of every command that writes a store."""
     return click.option("--lock-timeout", type=click.FloatRange(min=0), default=60.0,
@@ -288,10 +299,12 @@ def grid_options(func):
     """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``."""
     func = click.option("--alpha", type=float, default=0.05, show_default=True,
                         help="Significance level of the F-tests (criterion ftest).")(func)
-    func = click.option("--max-order", type=int, default=15, show_default=True,
-                        help="Largest order M per input channel, samples.")(func)
-    return click.option("--max-delay", type=int, default=25, show_default=True,
-                        help="Largest delay d per input channel, samples.")(func)
+    func = click.option("--max-order", type=int, default=None,
+                        help="Largest order M per input channel, samples. Default: the "
+                             "process's [process.search], else 15.")(func)
+    return click.option("--max-delay", type=int, default=None,
+                        help="Largest delay d per input channel, samples. Default: the "
+                             "process's [process.search], else 25.")(func)
 
 
 @click.group(cls=Group,

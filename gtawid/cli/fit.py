@@ -10,8 +10,8 @@ from collections.abc import Callable, Iterator
 import click
 
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
-                        grid_options, library_errors, main, out_option, print_table, quiet,
-                        status)
+                        grid_options, library_errors, main, out_option, print_table,
+                        process_option, quiet, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
@@ -64,11 +64,13 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
 @format_option()
+@process_option
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
-def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_order: int,
-        general: bool, offsets: str, validate: float | None, experiments: str | None,
-        top: int, jobs: int, estimator: str, executor: str, scheduler: str | None,
-        fail_fast: bool, report_path: str | None, fmt: str, force: bool) -> None:
+def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
+        max_order: int | None, general: bool, offsets: str, validate: float | None,
+        experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
+        scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
+        process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
@@ -95,22 +97,29 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int, max_
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")
     with library_errors():
-        settings = Settings(grid=Grid(max_delay, max_order), criterion=criterion,
+        grid = Grid() if max_delay is None or max_order is None else Grid(max_delay,
+                                                                          max_order)
+        settings = Settings(grid=grid, criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator)
         names = experiment_names(experiments)
     if batch:
+        with library_errors():
+            settings = workflows.with_grid(settings, None, max_delay, max_order)
         return _fit_batch(store, out, settings, names, executor=executor,
-                          scheduler=scheduler, fail_fast=fail_fast, force=force)
+                          scheduler=scheduler, fail_fast=fail_fast, force=force,
+                          process_file=process_file)
     with library_errors():
         result = workflows.fit(store, out, settings, experiments=names,
-                               report=report_path, force=force).result
+                               report=report_path, force=force, process_file=process_file,
+                               max_delay=max_delay, max_order=max_order).result
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
 
 
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
-               executor: str, scheduler: str | None, fail_fast: bool, force: bool) -> None:
+               executor: str, scheduler: str | None, fail_fast: bool, force: bool,
+               process_file: str | None = None) -> None:
     """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
     from gtawid import workflows
     from gtawid.report.tables import render
@@ -119,7 +128,7 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
         result = workflows.fit_batch(store, out, settings, experiments=experiments,
                                      executor=executor, scheduler=scheduler,
                                      fail_fast=fail_fast, force=force,
-                                     progress=progress).result
+                                     progress=progress, process_file=process_file).result
     if result.general:
         click.echo(render(result.to_frame(), "text"), nl=False)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")

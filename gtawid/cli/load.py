@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from gtawid import INPUTS, OUTPUTS
-from gtawid.cli import CliError, library_errors, main, out_option, store_write_options
+from gtawid.cli import (CliError, library_errors, main, out_option, process_option,
+                        status, store_write_options)
 
 CSV_COLUMNS = ("t",) + INPUTS + OUTPUTS     # gtawid.io.logs.CSV_COLUMNS (a test checks)
 
@@ -26,12 +27,14 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
                 type=click.Path(dir_okay=False))
 @out_option("The HDF5 store to write", required=True, dir_okay=False)
 @store_write_options
+@process_option
 @click.option("--strict", is_flag=True, default=False, show_default=True,
-              help="Make inputs outside the paper's permitted range (A, mm; "
-                   "experiments/paper1996.toml) an error instead of a warning.")
+              help="Make inputs outside the process's permitted range (the paper's: "
+                   "105-135 A, 1-5 mm) an error instead of a warning.")
 @click.option("--column", "columns", multiple=True, metavar="NAME=COLUMN",
-              help=f"File column for a canonical one ({', '.join(CSV_COLUMNS)}); "
-                   f"repeatable. Default: the canonical names.")
+              help=f"File column for a canonical one (the paper's: {', '.join(CSV_COLUMNS)};"
+                   f" with --process, t and its inputs and outputs); repeatable. Default: "
+                   f"the canonical names.")
 @click.option("--tolerance", type=float, default=0.01, show_default=True,
               help="Allowed relative deviation of a sampling interval from the period.")
 @click.option("--period", type=float, default=None, show_default=True,
@@ -39,30 +42,30 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
 @click.option("--min-samples", type=int, default=20, show_default=True,
               help="Fewest samples (rows) accepted per file.")
 def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool,
-         lock_timeout: float, strict: bool,
+         lock_timeout: float, process_file: str | None, strict: bool,
          columns: tuple[str, ...], tolerance: float, period: float | None,
          min_samples: int) -> None:
     """Import CSV logs (one experiment per file, named by the file stem) into a store.
 
-    Each CSV has a header and the columns t (s), current (A), arc_length (mm),
-    depression (pixel_y) and width (pixel_x); an empty or NaN output cell is a missing
-    measurement. All files are checked before anything is written.
+    Each CSV has a header and the columns t (s) and the process's inputs and outputs;
+    the paper's process: current (A), arc_length (mm), depression (pixel_y) and width
+    (pixel_x). An empty or NaN output cell is a missing measurement. Inputs are taken
+    in deviation from the process's operating point, and the store records the process.
+    All files are checked before anything is written.
 
     \b
       gtawid load w1.csv w2.csv --out store.h5
       gtawid load run.csv --out store.h5 --append --column current=I_A
+      gtawid load s*.csv --out speed.h5 --process experiments/travel_speed.toml
     """
-    from gtawid.io.logs import load_csvs
-    from gtawid.io.paper import load_paper
+    from gtawid import workflows
 
     mapping = _parse_columns(columns)
     with library_errors():
-        paper = load_paper()  # the operating point and permitted range (A, mm)
-        exps = load_csvs(csv_files, out=out, force=force, append=append, columns=mapping,
-                         period=period, tolerance=tolerance, min_samples=min_samples,
-                         operating_point=paper.operating_point,
-                         permitted_range=paper.permitted_range, strict=strict,
-                         lock_timeout=lock_timeout)
+        exps = workflows.load(csv_files, out, process_file=process_file, force=force,
+                              append=append, columns=mapping, period=period,
+                              tolerance=tolerance, min_samples=min_samples, strict=strict,
+                              lock_timeout=lock_timeout).result
     for e in exps:
         click.echo(f"{e.name}: {e.n} samples, period {e.period:g} s, "
                    f"{e.n_measured} measured -> {out}")

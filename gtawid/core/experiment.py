@@ -15,6 +15,7 @@ import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.core.model import MAModel
+from gtawid.core.process import Process
 from gtawid.errors import GtawidError
 
 
@@ -47,6 +48,9 @@ class Experiment:
         Input values deviations refer to (A, mm).
     attrs : mapping
         Further metadata (seed, source file, ...).
+    process : Process, optional
+        The process definition the weld was made under (:mod:`gtawid.core.process`);
+        stores record it. None: not recorded (data written before processes were).
     """
 
     name: str
@@ -61,6 +65,7 @@ class Experiment:
     true_model: MAModel | None = None
     operating_point: Mapping[str, float] = field(default_factory=dict)
     attrs: Mapping[str, Any] = field(default_factory=dict)
+    process: Process | None = None
 
     @property
     def n(self) -> int:

@@ -164,11 +164,12 @@ class Identification:
         return ModelSet(models={k: m.model for k, m in self.models.items()},
                         operating_point=dict(self.operating_point))
 
-    def save(self, path, force: bool = False):
-        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
+    def save(self, path, force: bool = False, process=None):
+        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`), with
+        the process the data was made under (a :class:`~gtawid.core.process.Process`)."""
         from gtawid.io.models import write_models
 
-        return write_models(path, self.to_dict(), force)
+        return write_models(path, self.to_dict(), force, process)
 
     def diagnostics_frame(self) -> pd.DataFrame:
         """One row per model and output: whiteness, input-residual correlation, validation."""

@@ -9,6 +9,8 @@ experiment store (``format = "gtawid.batch/1"``)::
     |                               operating_point  JSON {"current": 120.0, ...}
     |                               settings         JSON, as models.json's "settings"
     |                               summary          JSON {"welds", "fitted", "failed"}
+    |                               process          JSON Process.to_dict(); absent: the
+    |                                                paper's (the default)
     +-- models/              one scalar UTF-8 string dataset per model, in the order
     |   +-- <name>           written: the JSON of models.json's ``models.<name>`` entry
     |   +-- general            ({"experiments": [...], "outputs": {...}})
@@ -225,9 +227,13 @@ class BatchResults:
 
     def document(self, names: Sequence[str]) -> dict:
         """A ``models.json`` document holding only the models ``names``."""
-        return {"format": MODELS_FORMAT, "operating_point": self.attr("operating_point", {}),
-                "models": {n: e for n, e in self.iter_entries(names)},
-                "settings": self.attr("settings", {})}
+        doc = {"format": MODELS_FORMAT, "operating_point": self.attr("operating_point", {}),
+               "models": {n: e for n, e in self.iter_entries(names)},
+               "settings": self.attr("settings", {})}
+        process = self.attr("process")
+        if process is not None:
+            doc["process"] = process
+        return doc
 
 
 def is_batch_file(path: str | os.PathLike) -> bool:

@@ -5,7 +5,8 @@ is a header; every further non-blank line is one sample, with as many fields as 
 Cells are stripped of spaces and parsed by :func:`pandas.to_numeric` (decimal numbers in
 ASCII; ``nan`` is a missing value); the file is UTF-8 text (a byte-order mark is allowed).
 
-Columns (:data:`CSV_COLUMNS`, in the order :func:`export_csv` writes them)::
+Columns of the paper's process (:data:`CSV_COLUMNS`, in the order :func:`export_csv` writes
+them); with another process (``process=``), ``t`` then its inputs and outputs, by name::
 
     t            s        time from arc start; required, finite
     current      A        absolute input; required, finite
@@ -41,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
+from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable
@@ -51,7 +53,8 @@ CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""
 
 
-def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
+def _read_rows(p: Path, canonical: Sequence[str] = CSV_COLUMNS
+               ) -> tuple[list[str], list[tuple[int, list[str]]]]:
     """The header and the non-blank data rows of a CSV file, with their file lines."""
     if not p.is_file():
         raise DataFileError(f"{p}: no such file")
@@ -66,7 +69,7 @@ def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
         raise DataFileError(f"{p}: not a valid CSV file ({e})") from None
     if not rows:
         raise DataFileError(f"{p}: empty file; expected a header line with columns "
-                            f"{', '.join(CSV_COLUMNS)}")
+                            f"{', '.join(canonical)}")
     header = rows[0][1]
     for line, row in rows[1:]:
         if len(row) != len(header):
@@ -76,21 +79,22 @@ def _read_rows(p: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
 
 
 def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
-                  optional: Sequence[str] = ()) -> dict[str, tuple[int, str]]:
+                  optional: Sequence[str] = (), canonical: Sequence[str] = CSV_COLUMNS
+                  ) -> dict[str, tuple[int, str]]:
     """Map each canonical column to (position in the file, label for messages).
 
     Columns in ``optional`` may be absent from the header; they are left out."""
     columns = dict(columns or {})
-    unknown = sorted(set(columns) - set(CSV_COLUMNS))
+    unknown = sorted(set(columns) - set(canonical))
     if unknown:
         raise DataFileError(f"columns: unknown column {', '.join(map(repr, unknown))}; "
-                            f"expected one of {', '.join(CSV_COLUMNS)}")
+                            f"expected one of {', '.join(canonical)}")
     repeated = sorted({h for h in header if header.count(h) > 1})
     if repeated:
         raise DataFileError(f"{p} line 1: column {', '.join(map(repr, repeated))} "
                             f"appears more than once in the header")
     index = {}
-    for canon in CSV_COLUMNS:
+    for canon in canonical:
         col = columns.get(canon, canon)
         if col not in header and canon in optional:
             continue
@@ -152,9 +156,10 @@ def _check_time(p: Path, t: np.ndarray, lines: list[int], period: float | None,
 
 
 def _check_range(p: Path, name: str, x: np.ndarray, lines: list[int],
-                 bounds: Sequence[float], strict: bool) -> None:
+                 bounds: Sequence[float], strict: bool,
+                 units: Mapping[str, str] | None = None) -> None:
     check_permitted_range(x[np.newaxis], [name], {name: bounds}, str(p), strict,
-                          locate=lambda k: f"{p} line {lines[k]}")
+                          locate=lambda k: f"{p} line {lines[k]}", units=units)
 
 
 def _check_csv_options(period: float | None, tolerance: float, min_samples: int) -> None:
@@ -169,7 +174,8 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
              period: float | None = None, tolerance: float = 0.01, min_samples: int = 20,
              operating_point: Mapping[str, float] | None = None,
              permitted_range: Mapping[str, Sequence[float]] | None = None,
-             strict: bool = False, inputs_only: bool = False) -> Experiment:
+             strict: bool = False, inputs_only: bool = False,
+             process: Process | None = None) -> Experiment:
     """Read and validate one CSV log as an :class:`Experiment` named by the file stem.
 
     Parameters
@@ -195,6 +201,10 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
     inputs_only : bool, default False
         Accept a file without output columns (an excitation design written by
         ``gtawid excite --csv``): its outputs are all missing.
+    process : Process, optional
+        The process of the log (:mod:`gtawid.core.process`): its inputs and outputs are
+        the canonical columns (``t`` first), and the experiment records it; default the
+        paper's columns (:data:`CSV_COLUMNS`), no process recorded.
 
     Returns
     -------
@@ -219,25 +229,30 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
     """
     p = Path(path)
     _check_csv_options(period, tolerance, min_samples)
-    header, rows = _read_rows(p)
-    index = _column_index(p, header, columns, OUTPUTS if inputs_only else ())
+    ins, outs = ((INPUTS, OUTPUTS) if process is None
+                 else (process.input_names, process.output_names))
+    canonical = ("t",) + ins + outs
+    header, rows = _read_rows(p, canonical)
+    index = _column_index(p, header, columns, outs if inputs_only else (), canonical)
     lines = [line for line, _ in rows]
-    data = {canon: _parse_column(p, rows, pos, label, may_miss=canon in OUTPUTS)
+    data = {canon: _parse_column(p, rows, pos, label, may_miss=canon in outs)
             for canon, (pos, label) in index.items()}
-    for canon in OUTPUTS:
+    for canon in outs:
         data.setdefault(canon, np.full(len(rows), np.nan))
     if len(rows) < min_samples:
         raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
     t = data["t"]
     est = _check_time(p, t, lines, period, tolerance)
+    units = None if process is None else process.units
     for name, bounds in (permitted_range or {}).items():
-        if name in INPUTS:
-            _check_range(p, name, data[name], lines, bounds, strict)
-    outputs = np.vstack([data[k] for k in OUTPUTS])
-    return Experiment(name=p.stem, period=est, inputs=np.vstack([data[k] for k in INPUTS]),
+        if name in ins:
+            _check_range(p, name, data[name], lines, bounds, strict, units)
+    outputs = np.vstack([data[k] for k in outs])
+    return Experiment(name=p.stem, period=est, inputs=np.vstack([data[k] for k in ins]),
                       outputs=outputs, measured=np.isfinite(outputs), t=t,
+                      input_names=ins, output_names=outs,
                       operating_point=dict(operating_point or {}),
-                      attrs={"source": str(p)})
+                      attrs={"source": str(p)}, process=process)
 
 
 def export_csv(experiment: Experiment, path: str | os.PathLike,

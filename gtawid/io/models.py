@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from gtawid.core.model import MODELS_FORMAT, ModelSet
+from gtawid.core.process import Process, ProcessError, check_same_process
+from gtawid.io.process import default_process_for, is_default_process
 from gtawid.errors import DataFileError
 from gtawid.io.files import write_json
 
@@ -47,6 +49,9 @@ class ModelsFile:
         ``settings.max_delay + settings.max_order``). Outputs without either are left out.
     validate : float or None
         ``settings.validate``: the held-out end fraction of ``gtawid fit --validate``.
+    process : Process or None
+        The process the models were identified under: the ``process`` key, else the
+        paper's when the models have its channels, else None (unknown).
     """
 
     path: str
@@ -54,6 +59,36 @@ class ModelsFile:
     covariances: Covariances = field(default_factory=dict)
     max_lags: dict[str, dict[str, int]] = field(default_factory=dict)
     validate: float | None = None
+    process: Process | None = None
+
+    def check_process(self, given: Process | None, given_from: str) -> Process | None:
+        """The process of these models, checked against ``given`` (``--process``): a
+        :class:`~gtawid.core.process.ProcessError` naming both when they differ."""
+        if given is None:
+            return self.process
+        if self.process is None:
+            model = next(iter(self.models.models.values()), None)
+            if model is not None and (tuple(model.inputs), tuple(model.output_names)) != (
+                    given.input_names, given.output_names):
+                raise ProcessError(f"{self.path}: models with inputs {list(model.inputs)} "
+                                   f"and outputs {list(model.output_names)} are not of "
+                                   f"process {given.describe()} from {given_from}")
+            return given
+        check_same_process(self.process, given, self.path, given_from)
+        return given
+
+
+def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | None:
+    """The ``process`` of a models document, or the default for its channels."""
+    if "process" in doc:
+        try:
+            return Process.from_dict(doc["process"], f"{where}: process")
+        except ProcessError as e:
+            raise DataFileError(str(e)) from None
+    model = next(iter(models.models.values()), None)
+    if model is None:
+        return None
+    return default_process_for(model.inputs, model.output_names)
 
 
 def _read_json(path: str | os.PathLike) -> Any:
@@ -202,7 +237,8 @@ def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> 
     where = str(path)
     models = ModelSet.from_dict(doc, where=where)
     return ModelsFile(path=where, models=models, covariances=parameter_covariances(doc, where),
-                      max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where))
+                      max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where),
+                      process=_process(doc, models, where))
 
 
 def load_models(path: str | os.PathLike) -> ModelSet:
@@ -211,12 +247,15 @@ def load_models(path: str | os.PathLike) -> ModelSet:
 
 
 def write_models(path: str | os.PathLike, document: Mapping[str, Any],
-                 force: bool = False) -> Path:
+                 force: bool = False, process: Process | None = None) -> Path:
     """Write a models document atomically (refuses to overwrite without ``force``).
 
     ``document`` is what ``to_dict()`` of a :class:`ModelSet` or an
-    :class:`~gtawid.ident.identify.Identification` gives.
+    :class:`~gtawid.ident.identify.Identification` gives; ``process``, when it is not the
+    paper's (the default, recorded by its absence), is added as the key ``process``.
     """
     if document.get("format") != MODELS_FORMAT:    # a bug in the caller, not user input
         raise ValueError(f"not a {MODELS_FORMAT} document: format {document.get('format')!r}")
+    if process is not None and not is_default_process(process):
+        document = {**document, "process": process.to_dict()}
     return write_json(path, document, force)

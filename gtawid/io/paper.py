@@ -35,6 +35,8 @@ from gtawid.core.validate import is_int, is_real
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
 
+    from gtawid.core.process import Process
+
 PAPER_FORMAT = "gtawid.paper/1"
 
 
@@ -334,6 +336,7 @@ class Paper:
 
     path: Path
     source: str
+    process: Process
     operating_point: Mapping[str, float]
     permitted_range: Mapping[str, tuple[float, float]]
     period: float
@@ -438,12 +441,30 @@ def read_toml(p: Path, fmt: str, what: str) -> "_Fields":
 
 
 def _load(p: Path) -> Paper:
+    from gtawid.core.process import Process, ProcessError
+
     top = read_toml(p, PAPER_FORMAT, "the paper TOML")
-    proc = top.sub("process")
-    period = proc.number("period", positive=True)
+    try:
+        process = Process.from_table(top.raw("process", "a table (the process definition)"),
+                                     f"{p.name}: [process]")
+    except ProcessError as e:
+        raise DataFileError(str(e)) from None
+    if process.input_names != INPUTS or process.output_names != OUTPUTS:
+        raise DataFileError(f"{p.name}: the paper's process must have inputs "
+                            f"{list(INPUTS)} and outputs {list(OUTPUTS)}, got "
+                            f"{list(process.input_names)}, {list(process.output_names)}")
+    proc = top.sub("setup")
+    period = process.period
     torch_speed = proc.number("torch_speed", positive=True)
     stripe = proc.number("stripe_distance", positive=True)
     bead_delay = proc.number("bead_formation_delay")
+    if abs(stripe / torch_speed + bead_delay - process.dead_time) > 1e-9:
+        raise DataFileError(f"{p.name}: process.dead_time = {process.dead_time:g} s must be "
+                            f"setup.stripe_distance / torch_speed + bead_formation_delay = "
+                            f"{stripe / torch_speed + bead_delay:g} s")
+    for key in ("samples", "t95", "t95_ratio"):
+        if key not in process.excitation:
+            raise DataFileError(f"{p.name}: process.excitation.{key} is missing")
     tc = proc.sub("time_constants")
     conditions = _conditions(top.sub("conditions"))
     table2, rounding = _table2(top.sub("table2"), tuple(conditions))
@@ -456,13 +477,13 @@ def _load(p: Path) -> Paper:
     ro = MappingProxyType
     return Paper(
         path=p, source=top.text("source"),
-        operating_point=ro(proc.per_name("operating_point", INPUTS, "number")),
-        permitted_range=ro(proc.per_name("permitted_range", INPUTS, "interval")),
-        period=period, samples=proc.integer("samples", 1), torch_speed=torch_speed,
+        process=process, operating_point=process.operating_point,
+        permitted_range=process.permitted_range,
+        period=period, samples=process.excitation["samples"], torch_speed=torch_speed,
         stripe_distance=stripe, bead_formation_delay=bead_delay,
-        unmeasured_start=stripe / torch_speed + bead_delay,
+        unmeasured_start=process.dead_time,
         pixel_size=ro(proc.per_name("pixel_size", OUTPUTS, "number")),
-        t95=proc.interval("t95"), t95_ratio=proc.interval("t95_ratio"),
+        t95=process.excitation["t95"], t95_ratio=process.excitation["t95_ratio"],
         time_constants=ro({(o, i): v for o in OUTPUTS
                            for i, v in tc.per_name(o, INPUTS, "number").items()}),
         conditions=ro(conditions), table2=tuple(table2), static_gain_rounding=rounding,

@@ -19,6 +19,8 @@ The HDF5 schema (``format = "gtawid.store/2"``)::
             |                           condition        {"position": "butt", ...}
             |                           attrs            {"source": "a.csv", "seed": 1, ...}
             |                           true_model       MAModel.to_dict() (simulated only)
+            |                           process          Process.to_dict() (gtawid.core.process);
+            |                                            absent: the paper's (the default)
             |                           sha256           hex digest (see :func:`digest`)
             +-- t            float64 (n,)          s, time from arc start
             +-- current      float64 (n,)          A, absolute   (one dataset per input,
@@ -61,7 +63,7 @@ import numbers
 import os
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -72,6 +74,8 @@ from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
 from gtawid.io.files import hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
+from gtawid.core.process import Process, ProcessError, check_same_process
+from gtawid.io.process import default_process_for, is_default_process
 
 if TYPE_CHECKING:
     import h5py
@@ -141,6 +145,11 @@ def _check_experiment(e: Experiment, store: str) -> None:
         c, k = np.argwhere(bad)[0]
         raise StoreError(f"{where}: input {e.input_names[c]!r} is not finite at sample "
                          f"{k} (0-based): {float(e.inputs[c, k])!r}")
+    if e.process is not None and (tuple(e.input_names) != e.process.input_names
+                                  or tuple(e.output_names) != e.process.output_names):
+        raise StoreError(f"{where}: channels {list(e.input_names)}, {list(e.output_names)} "
+                         f"are not those of its process {e.process.describe()}: "
+                         f"{list(e.process.input_names)}, {list(e.process.output_names)}")
     meas = np.asarray(e.measured, dtype=bool)
     bad = meas & ~np.isfinite(np.asarray(e.outputs, dtype=float))
     if bad.any():
@@ -206,13 +215,16 @@ def _stored_form(e: Experiment) -> tuple[dict[str, Any], list[tuple[str, np.ndar
     attrs: dict[str, Any] = {"inputs": json.dumps(list(e.input_names)),
                              "outputs": json.dumps(list(e.output_names)),
                              "period": float(e.period)}
-    units = {k: UNITS.get(k, "") for k in ("t",) + tuple(e.input_names + e.output_names)}
+    known = e.process.units if e.process is not None else UNITS
+    units = {k: known.get(k, "") for k in ("t",) + tuple(e.input_names + e.output_names)}
     values = {"units": units, "operating_point": dict(e.operating_point),
               "condition": dict(e.condition), "attrs": dict(e.attrs)}
     for key in _JSON_ATTRS:
         attrs[key] = _to_json(values[key], f"{where} {key}")
     if e.true_model is not None:
         attrs["true_model"] = _to_json(e.true_model.to_dict(), f"{where} true_model")
+    if e.process is not None and not is_default_process(e.process):
+        attrs["process"] = _to_json(e.process.to_dict(), f"{where} process")
     arrays = [("t", np.asarray(e.t, dtype=np.float64))]
     arrays += list(zip(e.input_names + e.output_names,
                        np.vstack([e.inputs, e.outputs]).astype(np.float64)))
@@ -417,6 +429,7 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
     for e in new:
         _check_experiment(e, str(p))
     names = [e.name for e in new]
+    _check_one_process([], new, str(p))
     repeated = sorted({k for k in names if names.count(k) > 1})
     if repeated:
         raise StoreError(f"{p}: experiment names must be unique; repeated: "
@@ -432,11 +445,33 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
                 raise StoreError(f"{p}: experiment {', '.join(map(repr, clash))} already "
                                  f"in the store; use --force to replace")
             by_name = {e.name: e for e in new}
+            kept = [e for e in old if e.name not in by_name]
+            _check_one_process(kept, new, str(p))
             merged = [by_name.get(e.name, e) for e in old]
             merged += [e for e in new if e.name not in clash]
         write_bytes(p, _store_bytes(merged), force=True)
     log.info("wrote %d experiment(s) to %s", len(merged), p)
     return p
+
+
+def _check_one_process(old: Sequence[Experiment], new: Sequence[Experiment],
+                       store: str) -> None:
+    """One store, one process: every experiment that records one records the same."""
+    first = next((e for e in list(old) + list(new) if e.process is not None), None)
+    if first is None:
+        return
+    for e in list(old) + list(new):
+        if e.process is not None and e.process != first.process:
+            what = "the store holds" if first in old else f"experiment {first.name!r} has"
+            raise ProcessError(f"{store}: experiment {e.name!r} was made with process "
+                               f"{e.process.describe()}, but {what} process "
+                               f"{first.process.describe()}; one store holds one process "
+                               f"(write another store)")
+
+
+def store_process(experiments: Sequence[Experiment]) -> Process | None:
+    """The process the experiments of one store record (None: none records one)."""
+    return next((e.process for e in experiments if e.process is not None), None)
 
 
 # --------------------------------------------------------------------- reading
@@ -638,13 +673,20 @@ def _experiment(name: str, attrs: Mapping[str, Any], arrays: Mapping[str, np.nda
                                            f"{where}: true_model")
         except DataFileError as e:
             raise StoreError(str(e)) from None
+    process = default_process_for(ins, outs)
+    if "process" in attrs:
+        try:
+            process = Process.from_dict(_attr_json(attrs, "process", where, dict),
+                                        f"{where}: process")
+        except ProcessError as e:
+            raise StoreError(str(e)) from None
     e = Experiment(name=name, period=float(period),
                    inputs=np.vstack([arrays[k] for k in ins]).astype(np.float64),
                    outputs=np.vstack([arrays[k] for k in outs]).astype(np.float64),
                    measured=np.asarray(arrays["measured"], dtype=bool), t=t,
                    input_names=ins, output_names=outs, condition=meta["condition"],
                    true_model=true_model, operating_point=meta["operating_point"],
-                   attrs=meta["attrs"])
+                   attrs=meta["attrs"], process=process)
     _check_experiment(e, store)
     return e
 
@@ -663,7 +705,8 @@ def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
                           permitted_range: Mapping[str, Sequence[float]], where: str,
                           strict: bool = False,
                           error: type[GtawidError] = DataFileError,
-                          locate: Callable[[int], str] | None = None) -> None:
+                          locate: Callable[[int], str] | None = None,
+                          units: Mapping[str, str] | None = None) -> None:
     """Warn (or with ``strict`` raise ``error``) when an input leaves its permitted range.
 
     Parameters
@@ -683,6 +726,8 @@ def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
     locate : callable, optional
         ``locate(k)`` names the first sample outside in place of ``where`` and its index
         (e.g. a CSV's file and line).
+    units : mapping of str to str, optional
+        The unit of each input in the message (a process's ``units``); default the paper's.
 
     Examples
     --------
@@ -700,7 +745,7 @@ def check_permitted_range(inputs: np.ndarray, names: Sequence[str],
         lo, hi = (float(b) for b in bounds)
         out = np.flatnonzero((x < lo) | (x > hi))
         if out.size:
-            k, unit = out[0], UNITS.get(name, "")
+            k, unit = out[0], (UNITS if units is None else units).get(name, "")
             at = (f"{where}: {name} {x[k]:g} {unit} at sample {k} (0-based)" if locate is None
                   else f"{locate(k)}: {name} {x[k]:g} {unit}")
             msg = (f"{at} is outside the permitted range [{lo:g}, {hi:g}] {unit} "
@@ -728,7 +773,8 @@ def list_experiments(path: str | os.PathLike) -> list[str]:
 
 def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None, *,
                      permitted_range: Mapping[str, Sequence[float]] | None | object
-                     = _PAPER_RANGE) -> list[Experiment]:
+                     = _PAPER_RANGE, process: Process | None = None,
+                     process_from: str = "--process") -> list[Experiment]:
     """Read experiments from a store, in file order, verifying checksums and schema.
 
     Parameters
@@ -739,7 +785,14 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         Only these experiments (all when None); each must be in the store.
     permitted_range : mapping of str to (float, float), optional
         Inputs outside these bounds warn as ``gtawid load`` does
-        (:func:`check_permitted_range`). Default: the paper's; None: no check.
+        (:func:`check_permitted_range`). Default: those of the process the store records
+        (else of ``process``, else the paper's); None: no check.
+    process : Process, optional
+        The process the caller expects (``--process FILE``): a store that records another
+        is a :class:`~gtawid.core.process.ProcessError` naming both; one that records
+        none must have its channels. Experiments that record none take it.
+    process_from : str
+        Where ``process`` came from, for the message (a file).
 
     Returns
     -------
@@ -753,10 +806,6 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         experiment, missing dataset or attribute, length mismatch, NaN in an input.
     """
     p = Path(path)
-    if permitted_range is _PAPER_RANGE:
-        from gtawid.io.paper import load_paper
-
-        permitted_range = load_paper().permitted_range
     with _open_store(p) as (f, index):
         group = f["experiments"]
         have = list(group.keys())
@@ -767,10 +816,37 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         wanted = have if names is None else [k for k in have if k in set(names)]
         out = [_read_experiment(group, name, str(p), None if index is None else index[name])
                for name in wanted]
+    if process is not None:
+        out = [_with_process(e, process, f"{p}: experiment {e.name!r}", process_from)
+               for e in out]
+    if permitted_range is _PAPER_RANGE:
+        recorded = store_process(out)
+        if recorded is None:
+            from gtawid.io.process import paper_process
+
+            recorded = paper_process()
+        permitted_range = recorded.permitted_range
     for e in out:
         check_permitted_range(e.inputs, e.input_names, permitted_range or {},
-                              f"{p}: experiment {e.name!r}")
+                              f"{p}: experiment {e.name!r}",
+                              units=None if e.process is None else e.process.units)
     return out
+
+
+def _with_process(e: Experiment, process: Process, where: str, given_from: str
+                  ) -> Experiment:
+    """``e`` checked against the process asked for; one that records none takes it when
+    its channels are the process's."""
+    if e.process is not None:
+        check_same_process(e.process, process, where, given_from)
+        return e
+    if (tuple(e.input_names), tuple(e.output_names)) != (process.input_names,
+                                                         process.output_names):
+        raise ProcessError(f"{where} has inputs {list(e.input_names)} and outputs "
+                           f"{list(e.output_names)}, not those of process "
+                           f"{process.describe()} from {given_from}: "
+                           f"{list(process.input_names)}, {list(process.output_names)}")
+    return replace(e, process=process)
 
 
 @dataclass(frozen=True)

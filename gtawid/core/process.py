@@ -1,0 +1,444 @@
+"""The process definition: what a weld's inputs and outputs are, as data (no I/O).
+
+A :class:`Process` names the manipulated inputs and the measured outputs (name, symbol,
+unit, description), the operating point and the permitted range of each input, the
+sampling period, the dead time before the first measurement, and optionally the
+excitation defaults and the search grid. Every command takes its channel names, units,
+labels, limits and defaults from one; the paper's (Zhang, Kovacevic and Wu 1996) is the
+default and is read from the ``[process]`` table of ``experiments/paper1996.toml``
+(:mod:`gtawid.io.process` reads files).
+
+:func:`process_problems` lists every problem of a table as it was read from TOML, one
+line each; :meth:`Process.from_table` builds a process or raises :class:`ProcessError`
+with them all. The TOML schema (README, "Process definitions")::
+
+    [process]
+    name = "paper1996"           # a short identifier (letters, digits, _ . -)
+    description = "..."          # optional
+    period = 0.5                 # s, sampling period T (> 0)
+    dead_time = 10.5             # s, before the first output measurement (>= 0)
+
+    [[process.inputs]]           # one table per manipulated input, in order
+    name = "current"             # a column name of the CSV logs
+    symbol = "i"                 # the symbol of equations and figure labels
+    unit = "A"
+    description = "welding current"
+
+    [[process.outputs]]          # one table per measured output, in order
+    name = "depression"
+    symbol = "h"
+    unit = "pixel_y"
+    description = "..."
+
+    [process.operating_point]    # every input: the value deviations are taken from
+    current = 120.0
+    [process.permitted_range]    # every input: [low, high], low <= operating point <= high
+    current = [105.0, 135.0]
+
+    [process.excitation]         # optional: defaults of ``gtawid excite``
+    samples = 200                # record length (samples, >= 20)
+    t95_ratio = [5.0, 15.0]      # the T95/T rule: the default hold is t95_ratio[0] * T
+    kind = "gbn"                 # also: min_hold (s), levels, amplitude, max_xcorr, max_lag
+
+    [process.search]             # optional: the default grid of ``gtawid fit``
+    max_delay = 25               # samples
+    max_order = 15               # samples
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from gtawid.core.validate import is_int, is_real
+from gtawid.errors import GtawidError
+
+PROCESS_FORMAT = "gtawid.process/1"
+"""The ``format`` of a stand-alone process file (a paper file ``gtawid.paper/1`` also
+holds one, in its ``[process]`` table)."""
+
+RESERVED = ("t", "measured")
+"""Names no channel may take (the time column, the store's mask)."""
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
+_TOP = {"name": "a string", "description": "a string", "period": "a number > 0 (s)",
+        "dead_time": "a number >= 0 (s)", "inputs": "an array of tables",
+        "outputs": "an array of tables", "operating_point": "a table",
+        "permitted_range": "a table", "excitation": "a table", "search": "a table"}
+_REQUIRED = ("name", "period", "dead_time", "inputs", "outputs", "operating_point",
+             "permitted_range")
+_VARIABLE = ("name", "symbol", "unit", "description")
+_KINDS = ("multilevel", "prbs", "gbn")  # the kinds of gtawid.sim.excitation (a test checks)
+_EXCITATION = {"samples": ("int", 20), "kind": ("choice", _KINDS), "min_hold": ("real>", 0),
+               "levels": ("int", 2), "amplitude": ("fraction", None),
+               "max_xcorr": ("fraction", None), "max_lag": ("int", 0),
+               "t95": ("interval", None), "t95_ratio": ("interval", None)}
+_SEARCH = {"max_delay": ("int", 0), "max_order": ("int", 1)}
+
+
+class ProcessError(GtawidError):
+    """A process definition is malformed, or does not match the one data was made with.
+
+    ``problems`` lists every problem found (one line each); the message is the first,
+    with a count of the others.
+    """
+
+    def __init__(self, problems: list[str] | str, where: str = "") -> None:
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        first = self.problems[0] if self.problems else "invalid process"
+        more = len(self.problems) - 1
+        text = f"{where}: {first}" if where else first
+        if more:
+            text += (f" (and {more} more problem{'s' if more > 1 else ''}; "
+                     f"`gtawid process check` lists them)")
+        super().__init__(text)
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One input or output of a process.
+
+    Parameters
+    ----------
+    name : str
+        Its name in CSV logs, stores and models (``current``).
+    symbol : str
+        Its symbol in equations and figure labels (``i``).
+    unit : str
+        Its unit (``A``).
+    description : str
+        What it is, in words.
+    """
+
+    name: str
+    symbol: str
+    unit: str
+    description: str = ""
+
+    @property
+    def label(self) -> str:
+        """``"symbol (unit)"``, the axis label of figures (``"i (A)"``)."""
+        return f"{self.symbol} ({self.unit})"
+
+    def to_dict(self) -> dict[str, str]:
+        return {"name": self.name, "symbol": self.symbol, "unit": self.unit,
+                "description": self.description}
+
+
+@dataclass(frozen=True, eq=False)
+class Process:
+    """A process definition (see the module docstring for the fields and units).
+
+    Two processes are equal when their :meth:`to_dict` are (:meth:`differences` says
+    where they are not).
+
+    Examples
+    --------
+    >>> p = Process.from_table({"name": "one", "period": 1.0, "dead_time": 0.0,
+    ...     "inputs": [{"name": "u", "symbol": "u", "unit": "V", "description": "drive"}],
+    ...     "outputs": [{"name": "y", "symbol": "y", "unit": "mm", "description": "gap"}],
+    ...     "operating_point": {"u": 2.0}, "permitted_range": {"u": [0.0, 5.0]}})
+    >>> p.input_names, p.units["y"], p.half_range("u")
+    (('u',), 'mm', 2.5)
+    """
+
+    name: str
+    inputs: tuple[Variable, ...]
+    outputs: tuple[Variable, ...]
+    operating_point: Mapping[str, float]
+    permitted_range: Mapping[str, tuple[float, float]]
+    period: float
+    dead_time: float
+    description: str = ""
+    excitation: Mapping[str, Any] = field(default_factory=dict)
+    search: Mapping[str, int] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ access
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.inputs)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.outputs)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """The unit of ``t`` (s) and of every channel, keyed by name."""
+        return {"t": "s", **{v.name: v.unit for v in self.inputs + self.outputs}}
+
+    def variable(self, name: str) -> Variable:
+        """The input or output called ``name`` (a :class:`ProcessError` if none is)."""
+        for v in self.inputs + self.outputs:
+            if v.name == name:
+                return v
+        raise ProcessError(f"process {self.name!r} has no input or output {name!r}; it has "
+                           f"{', '.join(self.input_names + self.output_names)}")
+
+    def unit(self, name: str) -> str:
+        """The unit of a channel, ``""`` for a name the process does not define."""
+        return self.units.get(name, "")
+
+    def symbol(self, name: str) -> str:
+        """The symbol of a channel, the name itself for a name the process does not define."""
+        return next((v.symbol for v in self.inputs + self.outputs if v.name == name), name)
+
+    def label(self, name: str) -> str:
+        """``"symbol (unit)"`` of a channel."""
+        return self.variable(name).label
+
+    def half_range(self, name: str) -> float:
+        """Half the permitted range of an input (its unit): the scale of normalized gains."""
+        lo, hi = self.permitted_range[name]
+        return (hi - lo) / 2.0
+
+    @property
+    def samples(self) -> int | None:
+        """The default record length of ``excite`` (samples), None if not declared."""
+        return self.excitation.get("samples")
+
+    # ---------------------------------------------------------------- identity
+    def to_dict(self) -> dict[str, Any]:
+        """The definition as a JSON-able dict, the form stores record (``process``)."""
+        return {"name": self.name, "description": self.description,
+                "period": self.period, "dead_time": self.dead_time,
+                "inputs": [v.to_dict() for v in self.inputs],
+                "outputs": [v.to_dict() for v in self.outputs],
+                "operating_point": dict(self.operating_point),
+                "permitted_range": {k: list(v) for k, v in self.permitted_range.items()},
+                "excitation": {k: (list(v) if isinstance(v, tuple) else v)
+                               for k, v in self.excitation.items()},
+                "search": dict(self.search)}
+
+    @property
+    def digest(self) -> str:
+        """The first 12 hex digits of the SHA-256 of :meth:`to_dict` (sorted JSON)."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def __reduce__(self):  # read-only mappings do not pickle: rebuild from the dict
+        return _from_dict, (self.to_dict(),)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Process) and self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(self.digest)
+
+    def differences(self, other: "Process") -> list[str]:
+        """What differs between two processes, one phrase per field (empty when equal).
+
+        Examples
+        --------
+        >>> a = Process("a", (Variable("u", "u", "V"),), (Variable("y", "y", "mm"),),
+        ...             {"u": 0.0}, {"u": (-1.0, 1.0)}, 1.0, 0.0)
+        >>> b = Process("a", (Variable("u", "u", "V"),), (Variable("y", "y", "m"),),
+        ...             {"u": 0.0}, {"u": (-1.0, 1.0)}, 1.0, 0.0)
+        >>> a.differences(b)
+        ["outputs: [{'name': 'y', 'symbol': 'y', 'unit': 'mm', 'description': ''}] vs [{'name': 'y', 'symbol': 'y', 'unit': 'm', 'description': ''}]"]
+        """
+        mine, theirs = self.to_dict(), other.to_dict()
+        return [f"{k}: {mine[k]!r} vs {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]
+
+    def describe(self) -> str:
+        """``"'name' (digest)"``, how messages name a process."""
+        return f"{self.name!r} ({self.digest})"
+
+    # -------------------------------------------------------------- building
+    @classmethod
+    def from_table(cls, table: Any, where: str = "") -> "Process":
+        """Build a process from its TOML table (or :meth:`to_dict`); every problem found
+        is listed in the :class:`ProcessError` (see :func:`process_problems`)."""
+        problems = process_problems(table)
+        if problems:
+            raise ProcessError(problems, where)
+        return _build(table)
+
+    from_dict = from_table
+
+
+def _from_dict(d: Mapping[str, Any]) -> Process:
+    return Process.from_table(d)
+
+
+def _build(t: Mapping[str, Any]) -> Process:
+    ro = MappingProxyType
+    variables = {side: tuple(Variable(str(v["name"]), str(v["symbol"]), str(v["unit"]),
+                                      str(v.get("description", ""))) for v in t[side])
+                 for side in ("inputs", "outputs")}
+    names = [v.name for v in variables["inputs"]]
+    exc = {k: (tuple(float(x) for x in v) if _EXCITATION[k][0] == "interval"
+               else float(v) if _EXCITATION[k][0] in ("real>", "fraction") else v)
+           for k, v in (t.get("excitation") or {}).items()}
+    return Process(
+        name=t["name"], description=str(t.get("description", "")),
+        period=float(t["period"]), dead_time=float(t["dead_time"]),
+        inputs=variables["inputs"], outputs=variables["outputs"],
+        operating_point=ro({n: float(t["operating_point"][n]) for n in names}),
+        permitted_range=ro({n: (float(t["permitted_range"][n][0]),
+                                float(t["permitted_range"][n][1])) for n in names}),
+        excitation=ro(exc), search=ro(dict(t.get("search") or {})))
+
+
+def process_problems(table: Any) -> list[str]:
+    """Every problem of a process table, one line each (empty: the table is valid).
+
+    Examples
+    --------
+    >>> process_problems({"name": "x", "period": 0.5, "dead_time": 0,
+    ...     "inputs": [{"name": "u", "symbol": "u", "description": "drive"}],
+    ...     "outputs": [{"name": "u", "symbol": "y", "unit": "mm", "description": "gap"}],
+    ...     "operating_point": {"u": 9.0}, "permitted_range": {"u": [0.0, 5.0]}})
+    ... # doctest: +NORMALIZE_WHITESPACE
+    ['inputs[0] (u): unit is missing (expected a string)',
+     "outputs[0]: name 'u' is used twice (inputs[0] too)",
+     'operating_point.u = 9 is outside permitted_range.u [0, 5]']
+    """
+    if not isinstance(table, Mapping):
+        return [f"the process must be a table, got {type(table).__name__}"]
+    out = [f"{k} is missing (expected {_TOP[k]})" for k in _REQUIRED if k not in table]
+    out += [f"{k} is not a field of a process (known: {', '.join(_TOP)})"
+            for k in table if k not in _TOP]
+    name = table.get("name")
+    if "name" in table and not (isinstance(name, str) and _ID.match(name)):
+        out.append(f"name must be a short identifier (letters, digits, _ . -), got {name!r}")
+    if "description" in table and not isinstance(table["description"], str):
+        out.append(f"description must be a string, got {table['description']!r}")
+    if "period" in table and not (is_real(table["period"]) and table["period"] > 0):
+        out.append(f"period must be a number > 0 (s), got {table['period']!r}")
+    if "dead_time" in table and not (is_real(table["dead_time"]) and table["dead_time"] >= 0):
+        out.append(f"dead_time must be a number >= 0 (s), got {table['dead_time']!r}")
+    seen: dict[str, str] = {}
+    inputs: list[str] = []
+    for side in ("inputs", "outputs"):
+        rows = table.get(side)
+        if side in table and not (isinstance(rows, list) and rows):
+            out.append(f"{side} must be a non-empty array of tables "
+                       f"([[process.{side}]]), got {rows!r}")
+            continue
+        for k, row in enumerate(rows or []):
+            out += _variable_problems(row, f"{side}[{k}]", seen,
+                                      inputs if side == "inputs" else None)
+    out += _limit_problems(table, inputs)
+    for key, schema in (("excitation", _EXCITATION), ("search", _SEARCH)):
+        if key in table:
+            out += _options_problems(table[key], key, schema)
+    return out
+
+
+def _variable_problems(row: Any, where: str, seen: dict[str, str],
+                       inputs: list[str] | None) -> list[str]:
+    if not isinstance(row, Mapping):
+        return [f"{where} must be a table (name, symbol, unit, description), got {row!r}"]
+    name = row.get("name")
+    label = f"{where} ({name})" if isinstance(name, str) else where
+    out = [f"{label}: {k} is not a field of an input or output (known: "
+           f"{', '.join(_VARIABLE)})" for k in row if k not in _VARIABLE]
+    for key in _VARIABLE:
+        if key not in row:
+            out.append(f"{label}: {key} is missing (expected a string)")
+        elif not isinstance(row[key], str) or (key != "description" and not row[key].strip()):
+            out.append(f"{label}: {key} must be a non-empty string, got {row[key]!r}")
+    if isinstance(name, str):
+        if not _NAME.match(name) or name in RESERVED:
+            out.append(f"{label}: name must be letters, digits and _ (not starting with a "
+                       f"digit) and not {' or '.join(RESERVED)}, got {name!r}")
+        elif name in seen:
+            out.append(f"{where}: name {name!r} is used twice ({seen[name]} too)")
+        else:
+            seen[name] = where
+            if inputs is not None:
+                inputs.append(name)
+    return out
+
+
+def _limit_problems(table: Mapping[str, Any], inputs: list[str]) -> list[str]:
+    out = []
+    op, rng = table.get("operating_point"), table.get("permitted_range")
+    for key, value in (("operating_point", op), ("permitted_range", rng)):
+        if key in table and not isinstance(value, Mapping):
+            out.append(f"{key} must be a table keyed by input name, got {value!r}")
+    op = op if isinstance(op, Mapping) else {}
+    rng = rng if isinstance(rng, Mapping) else {}
+    for key, value in (("operating_point", op), ("permitted_range", rng)):
+        out += [f"{key}.{k}: no input is called {k!r} (inputs: {', '.join(inputs)})"
+                for k in value if k not in inputs]
+    for name in inputs:
+        x, r = op.get(name), rng.get(name)
+        x_ok = is_real(x)
+        if name not in op and "operating_point" in table:
+            out.append(f"operating_point.{name} is missing (expected a number)")
+        elif "operating_point" in table and not x_ok:
+            out.append(f"operating_point.{name} must be a number, got {x!r}")
+        r_ok = (isinstance(r, list) and len(r) == 2 and all(is_real(v) for v in r)
+                and r[0] < r[1])
+        if name not in rng and "permitted_range" in table:
+            out.append(f"permitted_range.{name} is missing (expected [low, high])")
+        elif "permitted_range" in table and not r_ok:
+            out.append(f"permitted_range.{name} must be [low, high] with low < high, "
+                       f"got {r!r}")
+        if x_ok and r_ok and not r[0] <= x <= r[1]:
+            out.append(f"operating_point.{name} = {x:g} is outside permitted_range.{name} "
+                       f"[{r[0]:g}, {r[1]:g}]")
+    return out
+
+
+def _options_problems(value: Any, key: str, schema: Mapping[str, tuple]) -> list[str]:
+    if not isinstance(value, Mapping):
+        return [f"{key} must be a table, got {value!r}"]
+    out = []
+    for k, v in value.items():
+        if k not in schema:
+            out.append(f"{key}.{k} is not a field of {key} (known: {', '.join(schema)})")
+            continue
+        kind, arg = schema[k]
+        ok, expected = _option_check(kind, arg, v)
+        if not ok:
+            out.append(f"{key}.{k} must be {expected}, got {v!r}")
+    return out
+
+
+def _option_check(kind: str, arg: Any, v: Any) -> tuple[bool, str]:
+    """Whether an option value fits its kind, and what that kind expects."""
+    if kind == "int":
+        return is_int(v) and v >= arg, f"an int >= {arg}"
+    if kind == "choice":
+        return isinstance(v, str) and v in arg, "one of " + ", ".join(arg)
+    if kind == "real>":
+        return is_real(v) and v > arg, f"a number > {arg}"
+    if kind == "fraction":
+        return is_real(v) and 0 < v <= 1, "a number in (0, 1]"
+    return (isinstance(v, (list, tuple)) and len(v) == 2 and all(is_real(x) for x in v)
+            and 0 < v[0] <= v[1], "[low, high] with 0 < low <= high")
+
+
+def check_same_process(recorded: Process | None, given: Process, where: str,
+                       given_from: str) -> None:
+    """Refuse data made with another process than ``given``.
+
+    Parameters
+    ----------
+    recorded : Process or None
+        The process a store (or models file) records; None: it records none (made before
+        processes were recorded), which is taken as matching ``given``'s channels only.
+    given : Process
+        The process asked for (``--process FILE``, or the default).
+    where, given_from : str
+        What recorded it (``"store run.h5"``) and where ``given`` came from (a file).
+
+    Raises
+    ------
+    ProcessError
+        Naming both processes and the first field that differs.
+    """
+    if recorded is None or recorded == given:
+        return
+    diff = recorded.differences(given)
+    raise ProcessError(f"{where} was written with process {recorded.describe()}, not "
+                       f"{given.describe()} from {given_from}; they differ in {diff[0]}")

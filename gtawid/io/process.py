@@ -1,0 +1,112 @@
+"""Process files: read a process definition (TOML) and the paper's default.
+
+A process file is a TOML whose ``[process]`` table follows the schema of
+:mod:`gtawid.core.process`, with ``format = "gtawid.process/1"`` at the top; the paper's
+data file (``gtawid.paper/1``, ``experiments/paper1996.toml``) is one too, and its
+``[process]`` table is the default process of every command. :func:`process_file_problems`
+lists every problem of a file (``gtawid process check``); :func:`read_process` raises the
+first (a :class:`~gtawid.core.process.ProcessError`, exit 2 at the command line).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from gtawid.core.process import PROCESS_FORMAT, Process, ProcessError, process_problems
+from gtawid.io.paper import PAPER_FORMAT, data_file
+
+FORMATS = (PROCESS_FORMAT, PAPER_FORMAT)
+"""The ``format`` values of a file that holds a process."""
+
+PAPER_PROCESS = "paper1996.toml"
+"""The data file (``experiments/``, package data of a wheel) of the default process."""
+
+
+def _table(path: Path) -> tuple[Any, list[str]]:
+    """The ``[process]`` table of a file, or None and the problems that prevent reading it."""
+    if not path.is_file():
+        return None, [f"no such file (expected a process TOML, format {PROCESS_FORMAT!r})"]
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        return None, [f"not valid TOML ({e})"]
+    problems = []
+    if doc.get("format") not in FORMATS:
+        problems.append(f"format must be {PROCESS_FORMAT!r}, got {doc.get('format')!r}")
+    if "process" not in doc:
+        return None, problems + ["[process] is missing (the process definition)"]
+    return doc["process"], problems
+
+
+def process_file_problems(path: str | os.PathLike) -> list[str]:
+    """Every problem of a process file, one line each, prefixed with the file's name.
+
+    Examples
+    --------
+    >>> process_file_problems(data_file(PAPER_PROCESS))
+    []
+    """
+    p = Path(path)
+    table, problems = _table(p)
+    if table is not None:
+        problems += process_problems(table)
+    return [f"{p}: {x}" for x in problems]
+
+
+def read_process(path: str | os.PathLike | None = None) -> Process:
+    """The process of a file (default: the paper's, cached).
+
+    Raises
+    ------
+    ProcessError
+        The file is missing, not TOML, of another format, or its process has problems;
+        the message is the first, with the count of the others.
+
+    Examples
+    --------
+    >>> p = read_process()
+    >>> p.name, p.input_names, p.output_names, p.units["current"]
+    ('paper1996', ('current', 'arc_length'), ('depression', 'width'), 'A')
+    """
+    if path is None:
+        return paper_process()
+    return _read(Path(path))
+
+
+@functools.lru_cache(maxsize=1)
+def paper_process() -> Process:
+    """The paper's process, the ``[process]`` table of ``experiments/paper1996.toml``."""
+    return _read(data_file(PAPER_PROCESS))
+
+
+def _read(p: Path) -> Process:
+    table, problems = _table(p)
+    if table is not None:
+        problems += process_problems(table)
+    if problems:
+        raise ProcessError(problems, str(p))
+    return Process.from_table(table, str(p))
+
+
+def process_source(path: str | os.PathLike | None) -> str:
+    """How messages name where a process came from: the file, or the default."""
+    return str(path) if path is not None else f"the default ({PAPER_PROCESS})"
+
+
+def is_default_process(process: Process) -> bool:
+    """True for the paper's process, which stores and models files record by leaving the
+    ``process`` key out (so the paper's outputs are those of versions before processes)."""
+    return process == paper_process()
+
+
+def default_process_for(inputs, outputs) -> Process | None:
+    """The process of data that records none: the paper's when the channels are its
+    (``inputs``, ``outputs`` as sequences of names), else None (unknown)."""
+    paper = paper_process()
+    if (tuple(inputs), tuple(outputs)) == (paper.input_names, paper.output_names):
+        return paper
+    return None
