@@ -179,7 +179,7 @@ def test_help_states_defaults():
     r = gtawid("fit", "--help")
     assert r.exit_code == 0
     help_text = " ".join(r.stdout.split())
-    for text in ("[default: bic]", "[default: 0.05]", "[default: 25]", "[default: 15]",
+    for text in ("[default: bic]", "[default: 0.05]", "search], else 25", "search], else 15",
                  "[default: joint]", "152,100 per output"):
         assert text in help_text, text
 

@@ -252,7 +252,7 @@ ROW4 = '[[table2.depression]]\nexperiment = "4"\ndelay_current = 10\n'
     (ROW4, ROW4.replace("delay_current = 10\n", ""),
      "paper1996.toml: table2.depression[3].delay_current is missing (expected an int >= 0)"),
     ("period = 0.5 ", 'period = "half" ',
-     "paper1996.toml: process.period must be a number > 0, got 'half'"),
+     "paper1996.toml: process.period must be a number > 0 (s), got 'half'"),
     ("sigma = 1.12\n", "sigma = 0.0\n",
      "paper1996.toml: table2.depression[3].sigma must be a number > 0, got 0.0"),
     ("intercept = 9.63\n", "intercept = true\n",

@@ -295,16 +295,25 @@ def store_write_options(func):
                         help="Add to an existing store, keeping its experiments.")(func)
 
 
-def grid_options(func):
-    """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``."""
+def grid_options(func=None, *, from_process: bool = True):
+    """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``; with
+    ``from_process`` their defaults are None (the process's ``[process.search]``, else
+    25 and 15, resolved by :func:`gtawid.workflows.with_grid`)."""
+    if func is None:
+        return lambda f: grid_options(f, from_process=from_process)
+    where = "the process's [process.search], else " if from_process else ""
     func = click.option("--alpha", type=float, default=0.05, show_default=True,
                         help="Significance level of the F-tests (criterion ftest).")(func)
-    func = click.option("--max-order", type=int, default=None,
-                        help="Largest order M per input channel, samples. Default: the "
-                             "process's [process.search], else 15.")(func)
-    return click.option("--max-delay", type=int, default=None,
-                        help="Largest delay d per input channel, samples. Default: the "
-                             "process's [process.search], else 25.")(func)
+    func = click.option("--max-order", type=int, default=None if from_process else 15,
+                        show_default=not from_process,
+                        help=f"Largest order M per input channel, samples. Default: "
+                             f"{where}15." if from_process else
+                             "Largest order M per input channel, samples.")(func)
+    return click.option("--max-delay", type=int, default=None if from_process else 25,
+                        show_default=not from_process,
+                        help=f"Largest delay d per input channel, samples. Default: "
+                             f"{where}25." if from_process else
+                             "Largest delay d per input channel, samples.")(func)
 
 
 @click.group(cls=Group,

@@ -11,7 +11,7 @@ from gtawid.cli import (format_option, grid_options, library_errors, main, out_o
 @main.command()
 @click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
-@grid_options
+@grid_options(from_process=False)
 @click.option("--intervals/--no-intervals", default=True, show_default=True,
               help="Also measure the 95 % gain intervals after BIC's choice (coverage, "
                    "width, RMSE per method and channel type).")

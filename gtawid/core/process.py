@@ -252,10 +252,11 @@ class Process:
 
     # -------------------------------------------------------------- building
     @classmethod
-    def from_table(cls, table: Any, where: str = "") -> "Process":
+    def from_table(cls, table: Any, where: str = "", prefix: str = "") -> "Process":
         """Build a process from its TOML table (or :meth:`to_dict`); every problem found
-        is listed in the :class:`ProcessError` (see :func:`process_problems`)."""
-        problems = process_problems(table)
+        is listed in the :class:`ProcessError` (see :func:`process_problems`), each
+        field named with ``prefix`` first (``"process."`` for a file's table)."""
+        problems = [prefix + x for x in process_problems(table)]
         if problems:
             raise ProcessError(problems, where)
         return _build(table)

@@ -446,7 +446,7 @@ def _load(p: Path) -> Paper:
     top = read_toml(p, PAPER_FORMAT, "the paper TOML")
     try:
         process = Process.from_table(top.raw("process", "a table (the process definition)"),
-                                     f"{p.name}: [process]")
+                                     p.name, prefix="process.")
     except ProcessError as e:
         raise DataFileError(str(e)) from None
     if process.input_names != INPUTS or process.output_names != OUTPUTS:

@@ -22,6 +22,9 @@ from gtawid.io.paper import PAPER_FORMAT, data_file
 FORMATS = (PROCESS_FORMAT, PAPER_FORMAT)
 """The ``format`` values of a file that holds a process."""
 
+FIELD_PREFIX = "process."
+"""Problems name fields by their TOML path: ``process.inputs[0] (current): unit ...``."""
+
 PAPER_PROCESS = "paper1996.toml"
 """The data file (``experiments/``, package data of a wheel) of the default process."""
 
@@ -53,7 +56,7 @@ def process_file_problems(path: str | os.PathLike) -> list[str]:
     p = Path(path)
     table, problems = _table(p)
     if table is not None:
-        problems += process_problems(table)
+        problems += [FIELD_PREFIX + x for x in process_problems(table)]
     return [f"{p}: {x}" for x in problems]
 
 
@@ -86,7 +89,7 @@ def paper_process() -> Process:
 def _read(p: Path) -> Process:
     table, problems = _table(p)
     if table is not None:
-        problems += process_problems(table)
+        problems += [FIELD_PREFIX + x for x in process_problems(table)]
     if problems:
         raise ProcessError(problems, str(p))
     return Process.from_table(table, str(p))

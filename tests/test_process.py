@@ -1,0 +1,365 @@
+"""Issue 13, the process as data: process files, ``gtawid process show|check``, stores
+that record their process, and ``load -> fit`` for a process other than the paper's.
+
+Oracles: the paper's printed process (TRANSCRIPTION.md, Sections 2 and 4), statsmodels
+OLS on lagged regressors built here with numpy, and hand-written bad files.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gtawid.core.process import Process, ProcessError, process_problems
+from gtawid.io.process import paper_process, process_file_problems, read_process
+from gtawid.io.store import read_experiments, write_experiments
+from helpers import run as gtawid
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "experiments" / "paper1996.toml"
+SPEED = ROOT / "experiments" / "travel_speed.toml"
+
+GOOD = """format = "gtawid.process/1"
+[process]
+name = "small"
+period = 1.0
+dead_time = 2.0
+[[process.inputs]]
+name = "power"
+symbol = "P"
+unit = "W"
+description = "arc power"
+[[process.outputs]]
+name = "gap"
+symbol = "g"
+unit = "mm"
+description = "gap"
+[process.operating_point]
+power = 500.0
+[process.permitted_range]
+power = [400.0, 600.0]
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "p.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# ------------------------------------------------------------------ the paper's process
+
+def test_the_default_process_is_the_papers_as_printed():
+    """Sections 2 and 4: i0 = 120 A, l0 = 3 mm, 105-135 A, 1-5 mm, T = 0.5 s, 200 samples,
+    outputs h (pixel_y) and b (pixel_x), outputs unmeasured for 20 mm / 2 mm/s + 0.5 s."""
+    p = read_process()
+    assert p.name == "paper1996"
+    assert [(v.name, v.symbol, v.unit) for v in p.inputs] == [("current", "i", "A"),
+                                                                ("arc_length", "l", "mm")]
+    assert [(v.name, v.symbol, v.unit) for v in p.outputs] == [
+        ("depression", "h", "pixel_y"), ("width", "b", "pixel_x")]
+    assert dict(p.operating_point) == {"current": 120.0, "arc_length": 3.0}
+    assert dict(p.permitted_range) == {"current": (105.0, 135.0), "arc_length": (1.0, 5.0)}
+    assert (p.period, p.dead_time, p.samples) == (0.5, 20.0 / 2.0 + 0.5, 200)
+    assert read_process(PAPER) == p          # the file is the default, read the same way
+
+
+def test_process_show_prints_the_definition_and_json_round_trips(tmp_path):
+    r = gtawid("process", "show")
+    assert r.exit_code == 0, r.output
+    for text in ("paper1996", "current", "arc_length", "pixel_y", "105", "135", "10.5 s"):
+        assert text in r.stdout, text
+    r = gtawid("process", "show", str(SPEED), "--format", "json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert [v["name"] for v in doc["inputs"]] == ["current", "arc_length", "travel_speed"]
+    assert Process.from_dict(doc) == read_process(SPEED)
+
+
+def test_shipped_processes_check_clean():
+    for path in (PAPER, SPEED):
+        assert process_file_problems(path) == []
+        r = gtawid("process", "check", str(path))
+        assert r.exit_code == 0 and "valid process" in r.stdout, r.output
+
+
+# ------------------------------------------------------------------- bad process files
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda t: t.replace('unit = "W"\n', ""), "process.inputs[0] (power): unit is missing"),
+    (lambda t: t.replace("power = 500.0", "power = 700.0"),
+     "process.operating_point.power = 700 is outside permitted_range.power [400, 600]"),
+    (lambda t: t.replace('name = "gap"', 'name = "power"'),
+     "process.outputs[0]: name 'power' is used twice (inputs[0] too)"),
+    (lambda t: t.replace("period = 1.0", "period = 0"), "process.period must be a number > 0"),
+    (lambda t: t.replace("power = [400.0, 600.0]", "power = [600.0, 400.0]"),
+     "process.permitted_range.power must be [low, high] with low < high"),
+    (lambda t: t.replace("dead_time = 2.0", "dead_tme = 2.0"), "process.dead_time is missing"),
+])
+def test_one_bad_field_is_one_line_exit_2(tmp_path, edit, needle):
+    p = _write(tmp_path, edit(GOOD))
+    r = gtawid("process", "check", str(p))
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert any(needle in line for line in lines), r.stderr
+    assert all(line.startswith(f"Error: {p}: process.") for line in lines), r.stderr
+    assert "Traceback" not in r.output
+
+
+def test_three_problems_are_three_lines(tmp_path):
+    text = (GOOD.replace('unit = "W"\n', "").replace("power = 500.0", "power = 700.0")
+            .replace('name = "gap"', 'name = "power"'))
+    p = _write(tmp_path, text)
+    r = gtawid("process", "check", str(p))
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 3, r.stderr
+    assert ["unit is missing" in lines[0], "used twice" in lines[1],
+            "is outside permitted_range" in lines[2]] == [True] * 3
+    # a command given the file stops at the first, in one line, and points to check
+    r = gtawid("process", "show", str(p))
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "2 more problems" in r.stderr and "gtawid process check" in r.stderr
+
+
+def test_not_toml_missing_file_and_wrong_format(tmp_path):
+    bad = _write(tmp_path, "this is = not [toml")
+    assert "not valid TOML" in process_file_problems(bad)[0]
+    assert "no such file" in process_file_problems(tmp_path / "none.toml")[0]
+    other = _write(tmp_path, GOOD.replace("gtawid.process/1", "gtawid.models/1"))
+    assert "format must be 'gtawid.process/1'" in process_file_problems(other)[0]
+    for path in (bad, tmp_path / "none.toml", other):
+        r = gtawid("process", "check", str(path))
+        assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1, r.output
+
+
+def test_unknown_keys_are_problems_not_ignored():
+    table = dict(read_process(SPEED).to_dict(), colour="red")
+    table["inputs"][0]["unti"] = "A"
+    table["excitation"] = {"sample": 400}
+    problems = process_problems(table)
+    assert any("colour is not a field" in p for p in problems)
+    assert any("unti is not a field" in p for p in problems)
+    assert any("excitation.sample is not a field" in p for p in problems)
+
+
+def test_excitation_kinds_are_the_generators():
+    from gtawid.core.process import _KINDS
+    from gtawid.sim.excitation import KINDS
+
+    assert _KINDS == KINDS
+
+
+# ------------------------------------------------------------- store <-> process
+
+def _experiment(process: Process, name: str, n: int, seed: int, truth=None,
+                noise: float = 0.05):
+    """A weld of ``process``: binary random inputs at the range edges (mean hold 3
+    samples), outputs from ``truth[o] = (b0, {input: (delay, coefficients)})`` computed
+    here with a plain loop, unmeasured before the dead time."""
+    from gtawid.core.experiment import Experiment
+
+    rng = np.random.default_rng(seed)
+    ins = process.input_names
+    u = np.empty((len(ins), n))
+    for c, name_c in enumerate(ins):
+        lo, hi = process.permitted_range[name_c]
+        level = rng.integers(2, size=n)
+        hold = np.repeat(level[::3], 3)[:n]
+        u[c] = np.where(hold == 1, hi, lo)
+    dev = u - np.array([process.operating_point[k] for k in ins])[:, None]
+    y = np.zeros((len(process.outputs), n))
+    for j, o in enumerate(process.output_names):
+        b0, chans = truth[o] if truth else (1.0, {})
+        for k in range(n):
+            y[j, k] = b0 + noise * rng.standard_normal()
+            for inp, (d, coefs) in chans.items():
+                c = ins.index(inp)
+                for m, b in enumerate(coefs, start=d + 1):
+                    if k - m >= 0:
+                        y[j, k] += b * dev[c, k - m]
+    t = np.arange(n) * process.period
+    measured = np.repeat((t >= process.dead_time)[None, :], len(process.outputs), axis=0)
+    return Experiment(name, process.period, u, np.where(measured, y, np.nan), measured, t,
+                      input_names=ins, output_names=process.output_names,
+                      operating_point=dict(process.operating_point), process=process)
+
+
+def test_store_records_a_non_default_process_and_refuses_another(tmp_path):
+    speed = read_process(SPEED)
+    store = tmp_path / "speed.h5"
+    write_experiments(store, [_experiment(speed, "1", 60, 1)])
+    back = read_experiments(store)[0]
+    assert back.process == speed                         # recorded, read back
+    with pytest.raises(ProcessError) as err:
+        read_experiments(store, process=paper_process(), process_from=str(PAPER))
+    msg = str(err.value)
+    assert "'travel_speed'" in msg and "'paper1996'" in msg and str(PAPER) in msg
+    # the command line says it in one line, exit 2
+    r = gtawid("fit", str(store), "-o", str(tmp_path / "m.json"), "--process", str(PAPER))
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1, r.output
+    assert "travel_speed" in r.stderr and "paper1996" in r.stderr
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_a_paper_store_is_refused_under_another_process(tmp_path):
+    store = tmp_path / "paper.h5"
+    assert gtawid("simulate", "-o", str(store), "--experiments", "1").exit_code == 0
+    r = gtawid("fit", str(store), "-o", str(tmp_path / "m.json"), "--process", str(SPEED))
+    assert r.exit_code == 2 and "paper1996" in r.stderr and "travel_speed" in r.stderr
+
+
+def test_one_store_holds_one_process(tmp_path):
+    speed = read_process(SPEED)
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(speed, "1", 60, 1)])
+    moved = Process.from_dict(dict(speed.to_dict(), operating_point={
+        "current": 125.0, "arc_length": 3.0, "travel_speed": 2.0}))
+    with pytest.raises(ProcessError, match="one store holds one process"):
+        write_experiments(store, [_experiment(moved, "2", 60, 2)], append=True)
+    assert [e.name for e in read_experiments(store)] == ["1"]      # nothing lost
+
+
+def test_the_papers_store_records_no_process_attribute(tmp_path):
+    """The default is recorded by its absence: the paper's stores keep their bytes."""
+    import h5py
+
+    store = tmp_path / "paper.h5"
+    assert gtawid("simulate", "-o", str(store), "--experiments", "1").exit_code == 0
+    with h5py.File(store, "r") as f:
+        assert "process" not in f["experiments/1"].attrs
+    assert read_experiments(store)[0].process == paper_process()
+
+
+# ----------------------------------------------------- load -> fit, checked against OLS
+
+TRUTH = {"depression": (8.0, {"current": (2, (0.05, 0.03)), "arc_length": (1, (-0.4,)),
+                              "travel_speed": (0, (-2.0, -1.0))}),
+         "width": (150.0, {"current": (1, (0.8,)), "arc_length": (0, (4.0, 2.0)),
+                           "travel_speed": (2, (-20.0,))}),
+         "back_width": (90.0, {"current": (3, (1.2, 0.6)), "arc_length": (2, (1.0,)),
+                               "travel_speed": (1, (-30.0, -10.0))})}
+
+
+def _csvs(tmp_path: Path, process: Process, n: int = 160, welds: int = 2) -> list[str]:
+    from gtawid.io.logs import export_csv
+
+    paths = []
+    for w in range(welds):
+        p = tmp_path / f"weld{w + 1}.csv"
+        export_csv(_experiment(process, p.stem, n, 10 + w, TRUTH, noise=0.3), p)
+        paths.append(str(p))
+    return paths
+
+
+def test_three_inputs_load_fit_match_statsmodels_ols(tmp_path):
+    """``load --process`` of CSV logs with three inputs and three outputs, then ``fit``:
+    the chosen structure's coefficients, intercept and sigma for one output equal
+    statsmodels OLS on lagged regressors built here (inputs in deviation from the
+    process's operating point, lags d+1..d+M, rows k >= max_delay + max_order that are
+    measured)."""
+    import statsmodels.api as sm
+
+    speed = read_process(SPEED)
+    files = _csvs(tmp_path, speed)
+    store, models = tmp_path / "s.h5", tmp_path / "m.json"
+    r = gtawid("load", *files, "-o", str(store), "--process", str(SPEED))
+    assert r.exit_code == 0, r.output
+    r = gtawid("fit", str(store), "-o", str(models), "--max-delay", "4", "--max-order", "3",
+               "--jobs", "1", "--no-general")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(models.read_text())
+    assert Process.from_dict(doc["process"]) == speed          # the models file records it
+    out = doc["models"]["weld1"]["outputs"]["back_width"]
+    L = doc["settings"]["max_lag"]
+    assert L == 7
+    e = read_experiments(store, ["weld1"])[0]
+    dev = e.inputs - np.array([speed.operating_point[k] for k in speed.input_names])[:, None]
+    j = e.output_names.index("back_width")
+    rows = [k for k in range(L, e.n) if e.measured[j, k]]
+    cols, names = [], []
+    for c, inp in enumerate(speed.input_names):
+        ch = out["channels"][inp]
+        for m in range(ch["delay"] + 1, ch["delay"] + ch["order"] + 1):
+            cols.append([dev[c, k - m] for k in rows])
+            names.append(f"{inp}[{m}]")
+    X = sm.add_constant(np.array(cols).T)
+    ols = sm.OLS(np.array([e.outputs[j, k] for k in rows]), X).fit()
+    coefs = [b for inp in speed.input_names for b in out["channels"][inp]["coefficients"]]
+    np.testing.assert_allclose([out["intercept"], *coefs], ols.params, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(out["sigma"], np.sqrt(ols.ssr / ols.df_resid), rtol=1e-9)
+    chosen = next(t for t in out["search"]["top"] if t["chosen"])
+    np.testing.assert_allclose(chosen["rss"], ols.ssr, rtol=1e-9)
+    # and the truth is found: every channel's delay and order
+    for inp, (d, coefs_true) in TRUTH["back_width"][1].items():
+        assert (out["channels"][inp]["delay"], out["channels"][inp]["order"]) == (
+            d, len(coefs_true)), inp
+
+
+def test_load_checks_the_process_columns_and_ranges(tmp_path):
+    speed = read_process(SPEED)
+    files = _csvs(tmp_path, speed, n=40, welds=1)
+    # the paper's columns are not those of the file: the missing one is named
+    r = gtawid("load", *files, "-o", str(tmp_path / "a.h5"))
+    assert r.exit_code == 0, r.output          # extra columns are ignored under the paper's
+    assert read_experiments(tmp_path / "a.h5")[0].input_names == ("current", "arc_length")
+    text = Path(files[0]).read_text().replace("travel_speed", "speed")
+    Path(files[0]).write_text(text)
+    r = gtawid("load", *files, "-o", str(tmp_path / "b.h5"), "--process", str(SPEED))
+    assert r.exit_code == 2 and "no column 'travel_speed'" in r.stderr, r.output
+    r = gtawid("load", *files, "-o", str(tmp_path / "b.h5"), "--process", str(SPEED),
+               "--column", "travel_speed=speed", "--strict")
+    assert r.exit_code == 0, r.output
+    # a speed outside 1.5..2.5 mm/s is named with its unit, from the process
+    lines = Path(files[0]).read_text().splitlines()
+    head = lines[0].split(",")
+    cells = lines[5].split(",")
+    cells[head.index("speed")] = "3.0"
+    lines[5] = ",".join(cells)
+    Path(files[0]).write_text("\n".join(lines) + "\n")
+    r = gtawid("load", *files, "-o", str(tmp_path / "c.h5"), "--process", str(SPEED),
+               "--column", "travel_speed=speed", "--strict")
+    assert r.exit_code == 2 and "3 mm/s" in r.stderr and "[1.5, 2.5] mm/s" in r.stderr
+
+
+def test_one_input_one_output_process_loads_and_fits(tmp_path):
+    small = _write(tmp_path, GOOD, "small.toml")
+    proc = read_process(small)
+    truth = {"gap": (0.2, {"power": (1, (0.002, 0.001))})}
+    from gtawid.io.logs import export_csv
+
+    files = []
+    for w in range(2):
+        p = tmp_path / f"r{w}.csv"
+        export_csv(_experiment(proc, p.stem, 80, w, truth, noise=0.01), p)
+        files.append(str(p))
+    store, models = tmp_path / "s.h5", tmp_path / "m.json"
+    assert gtawid("load", *files, "-o", str(store), "--process", str(small)).exit_code == 0
+    r = gtawid("fit", str(store), "-o", str(models), "--max-delay", "3", "--max-order", "3",
+               "--jobs", "1")
+    assert r.exit_code == 0, r.output
+    general = json.loads(models.read_text())["models"]["general"]["outputs"]["gap"]
+    assert (general["channels"]["power"]["delay"], general["channels"]["power"]["order"]) \
+        == (1, 2)
+    np.testing.assert_allclose(general["channels"]["power"]["coefficients"],
+                               [0.002, 0.001], atol=3e-4)
+
+
+def test_the_process_search_grid_is_the_fit_default(tmp_path):
+    speed = read_process(SPEED)
+    grid = {"max_delay": 2, "max_order": 2}
+    proc = Process.from_dict(dict(speed.to_dict(), search=grid, name="small_grid"))
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(proc, "1", 60, 3, TRUTH)])
+    models = tmp_path / "m.json"
+    assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1",
+                  "--no-general").exit_code == 0
+    settings = json.loads(models.read_text())["settings"]
+    assert (settings["max_delay"], settings["max_order"]) == (2, 2)
+    assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1", "--no-general",
+                  "--max-order", "1", "--force").exit_code == 0
+    settings = json.loads(models.read_text())["settings"]
+    assert (settings["max_delay"], settings["max_order"]) == (2, 1)
