@@ -270,10 +270,11 @@ def process_option(func):
     definitions")."""
     return click.option("--process", "process_file", type=click.Path(dir_okay=False),
                         default=None, metavar="FILE",
-                        help="Process definition (TOML, gtawid.process/1): inputs and "
-                             "outputs with units, operating point, permitted ranges, "
-                             "period. Default: the one the data records, else the paper's "
-                             "(gtawid process show). Data made with another is refused.")(func)
+                        help="Process definition (TOML, gtawid.process/1), or a shipped "
+                             "one by name (paper1996, travel_speed): inputs and outputs "
+                             "with units, operating point, permitted ranges, period. "
+                             "Default: the one the data records, else the paper's (gtawid "
+                             "process show). Data made under another is refused.")(func)
 
 
 def lock_timeout_option(func):
@@ -329,8 +330,10 @@ def grid_options(func=None, *, from_process: bool = True):
 def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Dynamic identification of the GTAW process (Zhang, Kovacevic & Wu 1996).
 
-    Inputs are welding current (A) and arc length (mm); outputs weld depression
-    (pixel_y = 0.0436 mm) and top-side width (pixel_x = 0.05 mm). Typical flow:
+    By default the paper's process: inputs welding current (A) and arc length (mm);
+    outputs weld depression (pixel_y = 0.0436 mm) and top-side width (pixel_x = 0.05
+    mm). Any other is a process file, given with --process (gtawid process --help).
+    Typical flow:
 
     \b
       gtawid excite --csv design.csv          design the excitation

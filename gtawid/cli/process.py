@@ -15,9 +15,11 @@ def process() -> None:
     every command what the channels of a weld are. The default is the paper's, the
     [process] table of experiments/paper1996.toml.
 
+    A shipped process is found by its name from any folder: paper1996, travel_speed.
+
     \b
       gtawid process show                      the paper's process
-      gtawid process show experiments/travel_speed.toml --format json
+      gtawid process show travel_speed --format json
       gtawid process check my_process.toml     one line per problem, exit 2 if any
     """
 
@@ -26,7 +28,8 @@ def process() -> None:
 @click.argument("file", required=False, type=click.Path(dir_okay=False))
 @format_option(REPORT_FORMATS)
 def show(file: str | None, fmt: str) -> None:
-    """Print the process definition of FILE (default: the paper's)."""
+    """Print the process definition of FILE, or of a shipped process by name (default:
+    the paper's)."""
     from gtawid.io.process import read_process
     from gtawid.report.process import process_text
 

@@ -45,6 +45,26 @@ def _table(path: Path) -> tuple[Any, list[str]]:
     return doc["process"], problems
 
 
+SHIPPED = ("paper1996", "travel_speed")
+"""Processes shipped with gtawid (``experiments/NAME.toml``, package data of a wheel):
+``--process NAME`` finds them from any folder."""
+
+
+def resolve(path: str | os.PathLike) -> Path:
+    """The file of ``--process``: the path itself, or a shipped process by its name
+    (:data:`SHIPPED`) when no such file exists.
+
+    Examples
+    --------
+    >>> resolve("travel_speed").name
+    'travel_speed.toml'
+    """
+    p = Path(path)
+    if not p.exists() and str(path) in SHIPPED:
+        return data_file(f"{path}.toml")
+    return p
+
+
 def process_file_problems(path: str | os.PathLike) -> list[str]:
     """Every problem of a process file, one line each, prefixed with the file's name.
 
@@ -53,7 +73,7 @@ def process_file_problems(path: str | os.PathLike) -> list[str]:
     >>> process_file_problems(data_file(PAPER_PROCESS))
     []
     """
-    p = Path(path)
+    p = resolve(path)
     table, problems = _table(p)
     if table is not None:
         problems += [FIELD_PREFIX + x for x in process_problems(table)]
@@ -61,7 +81,8 @@ def process_file_problems(path: str | os.PathLike) -> list[str]:
 
 
 def read_process(path: str | os.PathLike | None = None) -> Process:
-    """The process of a file (default: the paper's, cached).
+    """The process of a file, or of a shipped process by name (:func:`resolve`); default
+    the paper's (cached).
 
     Raises
     ------
@@ -77,7 +98,7 @@ def read_process(path: str | os.PathLike | None = None) -> Process:
     """
     if path is None:
         return paper_process()
-    return _read(Path(path))
+    return _read(resolve(path))
 
 
 @functools.lru_cache(maxsize=1)
