@@ -363,3 +363,13 @@ def test_the_process_search_grid_is_the_fit_default(tmp_path):
                   "--max-order", "1", "--force").exit_code == 0
     settings = json.loads(models.read_text())["settings"]
     assert (settings["max_delay"], settings["max_order"]) == (2, 1)
+
+
+def test_the_package_defaults_are_the_papers_process():
+    """``gtawid.INPUTS``/``OUTPUTS``/``UNITS`` (the defaults of an Experiment) name the
+    channels of experiments/paper1996.toml's process, with its units."""
+    from gtawid import INPUTS, OUTPUTS, UNITS
+
+    p = paper_process()
+    assert (INPUTS, OUTPUTS) == (p.input_names, p.output_names)
+    assert UNITS == p.units
