@@ -666,20 +666,9 @@ def _experiment(name: str, attrs: Mapping[str, Any], arrays: Mapping[str, np.nda
     if arrays["measured"].shape != (len(outs), t.shape[0]):
         raise StoreError(f"{where}: dataset 'measured' has shape "
                          f"{arrays['measured'].shape}, expected {(len(outs), t.shape[0])}")
-    true_model = None
-    if "true_model" in attrs:
-        try:
-            true_model = MAModel.from_dict(_attr_json(attrs, "true_model", where, dict),
-                                           f"{where}: true_model")
-        except DataFileError as e:
-            raise StoreError(str(e)) from None
-    process = default_process_for(ins, outs)
-    if "process" in attrs:
-        try:
-            process = Process.from_dict(_attr_json(attrs, "process", where, dict),
-                                        f"{where}: process")
-        except ProcessError as e:
-            raise StoreError(str(e)) from None
+    true_model = _typed_attr(attrs, "true_model", MAModel, DataFileError, where, None)
+    process = _typed_attr(attrs, "process", Process, ProcessError, where,
+                          default_process_for(ins, outs))
     e = Experiment(name=name, period=float(period),
                    inputs=np.vstack([arrays[k] for k in ins]).astype(np.float64),
                    outputs=np.vstack([arrays[k] for k in outs]).astype(np.float64),
@@ -689,6 +678,18 @@ def _experiment(name: str, attrs: Mapping[str, Any], arrays: Mapping[str, np.nda
                    attrs=meta["attrs"], process=process)
     _check_experiment(e, store)
     return e
+
+
+def _typed_attr(attrs: Mapping[str, Any], key: str, kind: type, error: type[Exception],
+                where: str, default: Any) -> Any:
+    """The JSON attribute ``key`` as ``kind.from_dict`` builds it (``default`` when absent);
+    a malformed one is a :class:`StoreError`."""
+    if key not in attrs:
+        return default
+    try:
+        return kind.from_dict(_attr_json(attrs, key, where, dict), f"{where}: {key}")
+    except error as e:
+        raise StoreError(str(e)) from None
 
 
 def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
