@@ -285,21 +285,32 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
 
 
 def report(models: PathLike, out_dir: PathLike | None = None, force: bool = False,
-           paper: Paper | None = None, names: Sequence[str] | None = None) -> Written:
+           paper: Paper | None = None, names: Sequence[str] | None = None,
+           process_file: PathLike | None = None) -> Written:
     """Set a models file beside Table 2 and Eq. 8; write the tables into ``out_dir``.
 
     ``models`` is a ``models.json`` or a batch results file; ``names`` selects models
-    (from a batch file only those are read). Default: all.
+    (from a batch file only those are read). Default: all. The comparison is the paper's:
+    models of another process (recorded, or ``process_file``, which the models must match)
+    are refused, naming it (``gtawid rga``, ``analyze`` and ``batch-report`` take any).
 
     Returns
     -------
     Written
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
+    from gtawid.core.process import ProcessError
     from gtawid.io.batch import load_model_set
+    from gtawid.io.process import is_default_process
 
-    rep: ReproductionReport = reproduction_report(load_model_set(models, names),
-                                                  paper or load_paper())
+    chosen = load_model_set(models, names)
+    process = _models_process(models, list(chosen.models)[:1], process_file)[1]
+    if process is not None and not is_default_process(process):
+        raise ProcessError(f"{models}: gtawid report sets models beside the paper's Table 2 "
+                           f"and Eq. 8, but these models are of process "
+                           f"{process.describe()}, not the paper's; use gtawid rga, "
+                           f"analyze or batch-report")
+    rep: ReproductionReport = reproduction_report(chosen, paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
 
@@ -309,7 +320,8 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
-            paper: Paper | None = None) -> RGAResult | RGATable:
+            paper: Paper | None = None, process_file: PathLike | None = None
+            ) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
     Parameters
@@ -345,7 +357,15 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         Lags added on each side by ``window-pad`` (>= 0); default
         :data:`gtawid.analysis.intervals.DEFAULT_PAD`.
     paper : Paper, optional
-        The input ranges of the normalized gains; default :func:`load_paper`.
+        Unused (the input ranges of the normalized gains are the process's); kept for
+        callers that pass it.
+    process_file : path-like, optional
+        ``--process``: the models (and ``store``) must be of this process, else a
+        :class:`~gtawid.core.process.ProcessError` naming both. Default the process the
+        models record (the paper's when they record none and have its channels). Its
+        permitted ranges scale the normalized gains, and for another process than the
+        paper's the tables state each gain's unit. With ``phi``: the default row and
+        column names and the input ranges (default the paper's).
 
     Returns
     -------
@@ -368,7 +388,6 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     level = check_level(level)
     check_seed(seed)
     bootstrap = check_int(bootstrap, "--bootstrap", 0, error=AnalysisError)
-    scale = input_half_ranges(paper or load_paper())
     if phi is not None and models is not None:
         raise AnalysisError(f"give a models file ({models}) or --phi, not both")
     asked = interval_methods(intervals, pad)
@@ -377,14 +396,17 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             raise AnalysisError("--bootstrap needs a models file and STORE, not --phi")
         if asked:
             raise AnalysisError("--intervals needs a models file, not --phi")
-        return rga_of_phi(phi, scale, level, inputs=inputs, outputs=outputs)
+        process = process_or_default(process_file)
+        return rga_of_phi(phi, input_half_ranges(process), level, inputs=inputs,
+                          outputs=outputs, process=process, units=_stated_units(process))
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
         bootstrap = 200
     if bootstrap and asked and "bootstrap" not in asked:
         asked.append("bootstrap")    # --bootstrap N asks for it too: shown, not dropped
-    mfile = read_models(models, None if model == "all" else [model])
+    mfile, process = _models_process(models, None if model == "all" else [model],
+                                     process_file)
     select_models(mfile.models, model)
     refit = [m for m in asked if m in SELECTION_AWARE]
     if refit and store is None:
@@ -397,16 +419,43 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs STORE (the .h5 store) with the data the "
                             "models were fitted on")
-    experiments = ([training_split(e, mfile.validate)[0] for e in read_experiments(store)]
+    fitted_on = _fitted_on(store, process, models) if store is not None else []
+    experiments = ([training_split(e, mfile.validate)[0] for e in fitted_on]
                    if bootstrap or refit else [])
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
                          max_lags=mfile.max_lags, experiments=experiments, level=level,
-                         bootstrap=bootstrap, seed=seed, input_scale=scale,
-                         intervals=asked, refit=refit, grid=grid, pad=pad)
+                         bootstrap=bootstrap, seed=seed,
+                         input_scale=None if process is None else input_half_ranges(process),
+                         intervals=asked, refit=refit, grid=grid, pad=pad,
+                         units=_stated_units(process))
+
+
+def _models_process(models: PathLike, names: Sequence[str] | None,
+                    process_file: PathLike | None):
+    """A models file (:func:`gtawid.io.models.read_models`) and its process, checked
+    against ``--process`` (:meth:`gtawid.io.models.ModelsFile.check_process`)."""
+    mfile = read_models(models, names)
+    return mfile, mfile.check_process(given_process(process_file), str(process_file))
+
+
+def _fitted_on(store: PathLike, process: Process | None,
+               models: PathLike) -> list[Experiment]:
+    """The experiments of the store the models were fitted on; a store of another process
+    than the models' is a :class:`~gtawid.core.process.ProcessError` naming both."""
+    return read_experiments(store, process=process, process_from=f"models file {models}")
+
+
+def _stated_units(process: Process | None) -> dict[str, str] | None:
+    """The units the tables state: a process's, except the paper's (whose tables stay
+    those of the versions before processes) and an unknown one."""
+    from gtawid.io.process import is_default_process
+
+    return None if process is None or is_default_process(process) else process.units
 
 
 def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "all",
-            horizons: int | None = None, paper: Paper | None = None) -> AnalysisReport:
+            horizons: int | None = None, paper: Paper | None = None,
+            process_file: PathLike | None = None) -> AnalysisReport:
     """The ``gtawid analyze`` computation (:func:`gtawid.analysis.dynamics.analyze_models`).
 
     Parameters
@@ -422,15 +471,24 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
         Largest prediction horizon k (samples); default
         :data:`gtawid.analysis.arx.HORIZONS`.
     paper : Paper, optional
-        Default :func:`load_paper`.
+        The paper's constants (time constants, torch speed), used for the paper's
+        process only; default :func:`load_paper`.
+    process_file : path-like, optional
+        ``--process``: as for :func:`run_rga`. Another process than the paper's takes T
+        from the store or the process, and its report leaves the paper's torch speed and
+        time constants out.
     """
     from gtawid.analysis.arx import HORIZONS
     from gtawid.analysis.dynamics import analyze_models
+    from gtawid.io.process import is_default_process
 
-    mfile = read_models(models, None if model == "all" else [model])
-    experiments = read_experiments(store) if store is not None else []
-    return analyze_models(mfile.models, paper or load_paper(), model=model,
-                          covariances=mfile.covariances, experiments=experiments,
+    mfile, process = _models_process(models, None if model == "all" else [model],
+                                     process_file)
+    experiments = _fitted_on(store, process, models) if store is not None else []
+    own = process is not None and is_default_process(process)
+    return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
+                          else None, model=model, covariances=mfile.covariances,
+                          experiments=experiments, units=_stated_units(process),
                           horizons=HORIZONS if horizons is None else horizons)
 
 def _control_models(models: PathLike | None, paper: Paper):

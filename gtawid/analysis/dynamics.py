@@ -11,11 +11,12 @@ Inertia
     for ``p`` = 63 % and 95 %. For a monotone response this is the first time it reaches
     ``p`` of its final value. The time counts from the step, so it includes the dead time
     ``d T``; ``t_p - d T`` (the time after the response starts) is what compares with the
-    paper's time constants (h-i 4 s, h-l 1 s, b-i 2 s, b-l 1 s). A channel with a zero
-    static gain has no settling time (NaN).
+    paper's time constants (h-i 4 s, h-l 1 s, b-i 2 s, b-l 1 s; the paper's process
+    only). A channel with a zero static gain has no settling time (NaN).
 Delays
-    ``d`` in samples, seconds (``d T``) and mm of torch travel (``d T v``), and the spread
-    of ``d`` over the individual models (every model but ``general``).
+    ``d`` in samples, seconds (``d T``) and, when the torch speed ``v`` is known, mm of
+    torch travel (``d T v``), and the spread of ``d`` over the individual models (every
+    model but ``general``).
 Nonminimum phase
     The zeros of the FIR polynomial ``c_1 + c_2 z^-1 + ... + c_M z^-(M-1)``, i.e. the
     roots of ``c_1 z^(M-1) + ... + c_M``; a channel with a zero outside the unit circle
@@ -32,8 +33,11 @@ Why MA (needs the experiments)
     steps ahead by feeding back its own predictions of ``y``. Both are scored on the same
     targets: samples whose every origin (k = 1..20) has a measured history.
 
-The sampling period ``T`` and torch speed ``v`` come from the experiments when given, else
-the paper's (``experiments/paper1996.toml``: 0.5 s, 2 mm/s).
+The sampling period ``T`` comes from the experiments when given, else from the process
+(:class:`~gtawid.core.process.Process`; the paper's: 0.5 s). The torch speed ``v`` and the
+printed time constants are the paper's (``experiments/paper1996.toml``: 2 mm/s) and apply
+to the paper's process only: for another process ``v`` is the experiments' recorded
+``torch_speed`` if any, else unknown (no delays in mm), and no time constants are shown.
 
 This module owns the channel characteristics and :class:`AnalysisReport`; it reads no
 file (:func:`gtawid.workflows.analyze` does). The ARX model and the comparison are
@@ -57,6 +61,7 @@ from gtawid.analysis.arx import HORIZONS, PredictionComparison, compare_predicti
 from gtawid.analysis.gains import json_float
 from gtawid.analysis.rga import RGAResult, analyze_model, input_half_ranges, select_models
 from gtawid.core.model import GENERAL, Channel, MAModel, ModelSet
+from gtawid.core.process import Process
 from gtawid.errors import AnalysisError, GtawidWarning
 
 UNIT_CIRCLE_TOL = 1e-9
@@ -137,8 +142,8 @@ class ChannelAnalysis:
         Step response, ``step[m]`` at ``m`` samples after a unit step.
     period : float
         T (s).
-    torch_speed : float
-        v (mm/s).
+    torch_speed : float or None
+        v (mm/s); None when unknown (``delay_mm`` is NaN).
     zeros : ndarray of complex
         Zeros of the FIR polynomial.
     paper_time_constant : float or None
@@ -151,7 +156,7 @@ class ChannelAnalysis:
     static_gain: float
     step: np.ndarray
     period: float
-    torch_speed: float
+    torch_speed: float | None
     zeros: np.ndarray
     paper_time_constant: float | None = None
 
@@ -161,6 +166,9 @@ class ChannelAnalysis:
 
     @property
     def delay_mm(self) -> float:
+        """``d T v`` (mm of torch travel); NaN when the torch speed is unknown."""
+        if self.torch_speed is None:
+            return float("nan")
         return self.delay * self.period * self.torch_speed
 
     @property
@@ -182,7 +190,7 @@ class ChannelAnalysis:
     def to_dict(self) -> dict[str, Any]:
         return {"delay": self.delay, "order": self.order,
                 "static_gain": self.static_gain,
-                "delay_s": self.delay_s, "delay_mm": self.delay_mm,
+                "delay_s": self.delay_s, "delay_mm": json_float(self.delay_mm),
                 "t63_s": json_float(self.t63_s), "t95_s": json_float(self.t95_s),
                 "t63_after_delay_s": json_float(self.t63_s - self.delay_s),
                 "t95_after_delay_s": json_float(self.t95_s - self.delay_s),
@@ -210,7 +218,7 @@ class OutputAnalysis:
                 "channels": {k: c.to_dict() for k, c in self.channels.items()}}
 
 
-def analyze_channels(model: MAModel, period: float, torch_speed: float,
+def analyze_channels(model: MAModel, period: float, torch_speed: float | None,
                      time_constants: Mapping[str, Mapping[str, float]] | None = None
                      ) -> dict[str, OutputAnalysis]:
     """Inertia, delay and zeros of every channel of ``model``.
@@ -221,8 +229,8 @@ def analyze_channels(model: MAModel, period: float, torch_speed: float,
         The model.
     period : float
         Sampling period T (s).
-    torch_speed : float
-        Torch travel speed v (mm/s).
+    torch_speed : float or None
+        Torch travel speed v (mm/s); None when unknown.
     time_constants : mapping, optional
         ``{output: {input: seconds}}``, the paper's, reported beside the settling times.
     """
@@ -258,8 +266,9 @@ class DelaySpread:
                 for r in self.frame.to_dict(orient="records")]
 
 
-def delay_spread(models: ModelSet, period: float, torch_speed: float) -> DelaySpread:
-    """Delays of every channel over the individual models (all models but ``general``)."""
+def delay_spread(models: ModelSet, period: float, torch_speed: float | None) -> DelaySpread:
+    """Delays of every channel over the individual models (all models but ``general``);
+    ``mean_mm`` is NaN when the torch speed is None (unknown)."""
     rows = []
     general = models.models.get(GENERAL)
     individual = [m for n, m in models.models.items() if n != GENERAL]
@@ -274,7 +283,9 @@ def delay_spread(models: ModelSet, period: float, torch_speed: float) -> DelaySp
             rows.append({"output": o, "input": u, "n_models": int(d.size),
                          "min": stat(np.min), "max": stat(np.max), "mean": stat(np.mean),
                          "std": stat(np.std), "mean_s": stat(np.mean) * period,
-                         "mean_mm": stat(np.mean) * period * torch_speed, "general": g})
+                         "mean_mm": (float("nan") if torch_speed is None
+                                     else stat(np.mean) * period * torch_speed),
+                         "general": g})
     return DelaySpread(pd.DataFrame(rows))
 
 
@@ -323,21 +334,33 @@ class AnalysisReport:
         The spread of the delays over the individual models of the file.
     period : float
         Sampling period T (s).
-    torch_speed : float
-        Torch speed v (mm/s).
+    torch_speed : float or None
+        Torch speed v (mm/s); None when unknown (another process than the paper's, with
+        experiments that record none).
     source : str
-        Where ``period`` and ``torch_speed`` come from (``"store"`` or ``"paper"``).
+        Where ``period`` and ``torch_speed`` come from (``"store"``, ``"paper"`` or
+        ``"process"``).
+    process : Process or None
+        The process of the models (None: unknown, the models record none).
+    paper_constants : bool
+        The paper's torch speed and time constants apply (the paper's process); the
+        report is then that of the versions before processes.
     """
 
     models: Mapping[str, ModelAnalysis]
     delays: DelaySpread
     period: float
-    torch_speed: float
+    torch_speed: float | None
     source: str
+    process: Process | None = None
+    paper_constants: bool = True
 
     def to_dict(self) -> dict[str, Any]:
+        process = ({} if self.paper_constants else {"process": {
+            "name": None if self.process is None else self.process.name,
+            "dead_time": None if self.process is None else self.process.dead_time}})
         return {"period": self.period, "torch_speed": self.torch_speed,
-                "source": self.source,
+                "source": self.source, **process,
                 "models": {k: m.to_dict() for k, m in self.models.items()},
                 "delay_spread": self.delays.to_dict()}
 
@@ -384,31 +407,46 @@ class AnalysisReport:
         return write_analysis_figures(self, directory, force)
 
 
-def _period_and_speed(experiments: Sequence[Any], paper: Any) -> tuple[float, float, str]:
+def _period_and_speed(experiments: Sequence[Any], process: Process | None, paper: Any
+                      ) -> tuple[float, float | None, str]:
+    """T (s), v (mm/s or None) and where they come from (module docstring)."""
     if not experiments:
-        return paper.period, paper.torch_speed, "paper"
+        if paper is not None:
+            return paper.period, paper.torch_speed, "paper"
+        if process is None:
+            raise AnalysisError("the models record no process and their channels are not "
+                                "the paper's, so the sampling period is unknown: give "
+                                "--process FILE or the STORE they were fitted on")
+        return process.period, None, "process"
     periods = sorted({float(e.period) for e in experiments})
     if len(periods) > 1:
         warnings.warn(f"the experiments have different periods {periods} s; using "
                       f"{periods[0]} s", GtawidWarning, stacklevel=3)
     speeds = [e.attrs.get("torch_speed") for e in experiments]
-    speed = next((float(v) for v in speeds if v is not None), paper.torch_speed)
+    speed = next((float(v) for v in speeds if v is not None),
+                 None if paper is None else paper.torch_speed)
     return periods[0], speed, "store"
 
 
-def analyze_models(models: ModelSet, paper: Any, *, model: str = "all",
+def analyze_models(models: ModelSet, process: Process | None, *, paper: Any = None,
+                   model: str = "all",
                    covariances: Mapping[str, Mapping[str, Any]] | None = None,
-                   experiments: Sequence[Any] = (), horizons: int = HORIZONS
-                   ) -> AnalysisReport:
+                   experiments: Sequence[Any] = (), horizons: int = HORIZONS,
+                   units: Mapping[str, str] | None = None) -> AnalysisReport:
     """The Section 7 analysis of fitted models (module docstring).
 
     Parameters
     ----------
     models : ModelSet
         The models (:func:`gtawid.io.models.read_models`).
-    paper : Paper
-        The paper's constants (:func:`gtawid.io.paper.load_paper`): the time constants,
-        the input ranges and, without experiments, T and the torch speed.
+    process : Process or None
+        Their process: the input ranges of the normalized gains and, without
+        experiments, T. None: unknown (the models record none); then ``experiments``
+        must give T, and the gains are not normalized.
+    paper : Paper, optional
+        The paper's constants (:func:`gtawid.io.paper.load_paper`), given for the
+        paper's process only: its time constants, torch speed and (without experiments)
+        T; the report is then the one of the versions before processes.
     model : str
         ``"all"`` (default), ``"general"`` or an experiment's name.
     covariances : mapping, optional
@@ -419,6 +457,9 @@ def analyze_models(models: ModelSet, paper: Any, *, model: str = "all",
         comparison (none: the paper's T and speed, no comparison).
     horizons : int
         Largest prediction horizon k (samples).
+    units : mapping of str to str, optional
+        The unit of every channel, stated in the coupling table
+        (:attr:`gtawid.analysis.rga.RGAResult.units`).
 
     Returns
     -------
@@ -431,21 +472,24 @@ def analyze_models(models: ModelSet, paper: Any, *, model: str = "all",
     """
     names = select_models(models, model)
     experiments = list(experiments)
-    period, speed, source = _period_and_speed(experiments, paper)
+    if process is None and paper is not None:
+        process = paper.process
+    period, speed, source = _period_and_speed(experiments, process, paper)
     tc: dict[str, dict[str, float]] = {}
-    for (o, u), v in paper.time_constants.items():
+    for (o, u), v in (paper.time_constants.items() if paper is not None else ()):
         tc.setdefault(o, {})[u] = v
     covariances = covariances or {}
-    scale = input_half_ranges(paper)
+    scale = None if process is None else input_half_ranges(process)
     out = {}
     for n in names:
         m = models.models[n]
         try:
             coupling, note = analyze_model(m, n, parameters=covariances.get(n),
-                                           input_scale=scale), ""
+                                           input_scale=scale, units=units), ""
         except AnalysisError as e:          # e.g. a singular Phi: reported, not fatal
             coupling, note = None, str(e)
         preds = compare_predictions(m, n, experiments, horizons) if experiments else {}
         out[n] = ModelAnalysis(n, analyze_channels(m, period, speed, tc), coupling, note,
                                preds)
-    return AnalysisReport(out, delay_spread(models, period, speed), period, speed, source)
+    return AnalysisReport(out, delay_spread(models, period, speed), period, speed, source,
+                          process, paper is not None)

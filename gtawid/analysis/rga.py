@@ -30,6 +30,7 @@ from gtawid.analysis.uncertainty import (GainIntervals, bootstrap_intervals,
                                          gain_covariance, gain_selector, model_experiments,
                                          refit_outputs)
 from gtawid.core.model import GENERAL, MAModel, ModelSet
+from gtawid.core.process import Process
 from gtawid.core.seeds import bootstrap_stream
 from gtawid.core.validate import check_int
 
@@ -46,13 +47,13 @@ class RGAResult:
     inputs, outputs : tuple of str
         Column and row labels.
     static_gain : ndarray, shape (n_outputs, n_inputs)
-        ``Phi`` in output units per input unit (pixel/A, pixel/mm).
+        ``Phi`` in output units per input unit (the paper's: pixel/A, pixel/mm).
     static_gain_normalized : ndarray or None
         ``phi_ij * input_scale_j / output_scale_i`` (dimensionless); None when an output
         scale is unknown.
     input_scale, output_scale : tuple of float or None
-        The scales used: half the permitted input range (A, mm); each output's residual
-        standard deviation (pixel).
+        The scales used: half the permitted input range (input units); each output's
+        residual standard deviation (output units).
     rga : ndarray
         Relative gain array (dimensionless).
     pseudo_inverse : bool
@@ -71,6 +72,10 @@ class RGAResult:
     default_interval : str or None
         The method the tables lead with when none was asked for (``intervals`` ->
         ``default`` in JSON).
+    units : mapping of str to str or None
+        The unit of every input and output (a process's ``units``): the tables then state
+        the unit of each gain (output unit per input unit). None: not stated (the paper's
+        process, whose tables are those of the versions before processes).
     """
 
     name: str
@@ -88,6 +93,14 @@ class RGAResult:
     condition_number: float
     intervals: tuple[GainIntervals, ...] = field(default_factory=tuple)
     default_interval: str | None = None
+    units: Mapping[str, str] | None = None
+
+    def gain_unit(self, output: str, input: str) -> str:
+        """The unit of ``phi[output, input]``: ``"output unit/input unit"`` (``""``
+        when the units are not stated)."""
+        if self.units is None:
+            return ""
+        return f"{self.units.get(output, '')}/{self.units.get(input, '')}"
 
     def interval(self, method: str) -> GainIntervals | None:
         """The intervals of ``method`` (one of
@@ -96,6 +109,11 @@ class RGAResult:
 
     def to_dict(self) -> dict[str, Any]:
         scale = lambda s: None if s is None else [json_float(v) for v in s]
+        units = ({} if self.units is None else
+                 {"units": {"static_gain": [[self.gain_unit(o, u) for u in self.inputs]
+                                            for o in self.outputs],
+                            **{n: self.units.get(n, "")
+                               for n in self.inputs + self.outputs}}})
         return {
             "name": self.name, "inputs": list(self.inputs), "outputs": list(self.outputs),
             "static_gain": json_array(self.static_gain),
@@ -110,15 +128,17 @@ class RGAResult:
             "condition_number": json_float(self.condition_number),
             "intervals": {**{iv.method: iv.to_dict() for iv in self.intervals},
                           **({"default": self.default_interval or self.intervals[0].method}
-                             if self.intervals else {})}}
+                             if self.intervals else {})}, **units}
 
     def to_frame(self) -> pd.DataFrame:
-        """One row per (output, input): gains, relative gains, pairing and intervals."""
+        """One row per (output, input): gains (with their ``unit`` when the units are
+        stated), relative gains, pairing and intervals."""
         rows = []
         for i, o in enumerate(self.outputs):
             for j, u in enumerate(self.inputs):
+                unit = {} if self.units is None else {"unit": self.gain_unit(o, u)}
                 row: dict[str, Any] = {
-                    "output": o, "input": u, "static_gain": self.static_gain[i, j],
+                    "output": o, "input": u, **unit, "static_gain": self.static_gain[i, j],
                     "normalized": (np.nan if self.static_gain_normalized is None
                                    else self.static_gain_normalized[i, j]),
                     "rga": self.rga[i, j], "paired": self.pairing.get(o) == u}
@@ -132,11 +152,13 @@ class RGAResult:
         return pd.DataFrame(rows)
 
     def summary_row(self) -> dict[str, Any]:
-        """One flat row (for :class:`RGATable`): gains, relative gains, pairing, NI."""
+        """One flat row (for :class:`RGATable`): gains (``phi output/input``, with the
+        gain's unit in parentheses when stated), relative gains, pairing, NI."""
         row: dict[str, Any] = {"model": self.name}
         for i, o in enumerate(self.outputs):
             for j, u in enumerate(self.inputs):
-                row[f"phi {o}/{u}"] = self.static_gain[i, j]
+                unit = f" ({self.gain_unit(o, u)})" if self.units is not None else ""
+                row[f"phi {o}/{u}{unit}"] = self.static_gain[i, j]
         for i, o in enumerate(self.outputs):
             for j, u in enumerate(self.inputs):
                 row[f"lambda {o}/{u}"] = self.rga[i, j]
@@ -208,17 +230,19 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
                   output_scale: Sequence[float] | None = None,
                   phi_cov: np.ndarray | None = None,
                   replicates: np.ndarray | None = None,
-                  level: float = 0.95) -> RGAResult:
+                  level: float = 0.95,
+                  units: Mapping[str, str] | None = None) -> RGAResult:
     """Relative gains, pairing and (optional) intervals of a static gain matrix.
 
     Parameters
     ----------
     phi : ndarray, shape (n_outputs, n_inputs)
-        Static gains (pixel/A, pixel/mm).
+        Static gains (output unit per input unit).
     name : str
         Label of the result.
     inputs, outputs : sequence of str
-        Labels of the columns and rows.
+        Labels of the columns and rows; default the paper's (the package's vocabulary,
+        :data:`gtawid.INPUTS`, :data:`gtawid.OUTPUTS`).
     input_scale, output_scale : sequence of float, optional
         For :func:`normalized_gain`; the normalized gains are None without both.
     phi_cov : ndarray, optional
@@ -227,6 +251,8 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
         Bootstrap replicates of ``phi``: adds percentile intervals.
     level : float
         Confidence level, default 0.95.
+    units : mapping of str to str, optional
+        The unit of every input and output (:attr:`RGAResult.units`).
 
     Examples
     --------
@@ -264,15 +290,16 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
         rga=lam, pseudo_inverse=phi.shape[0] != phi.shape[1],
         pairing={outputs[i]: inputs[j] for i, j in best.assignment},
         niederlinski=best.niederlinski, coupling=best.coupling,
-        condition_number=float(np.linalg.cond(phi)), intervals=tuple(intervals))
+        condition_number=float(np.linalg.cond(phi)), intervals=tuple(intervals),
+        units=None if units is None else dict(units))
 
 
-def _phi_names(names: Sequence[str] | None, paper: Sequence[str] | None, prefix: str,
+def _phi_names(names: Sequence[str] | None, default: Sequence[str] | None, prefix: str,
                count: int, option: str, what: str) -> tuple[str, ...]:
-    """The row or column names of a ``--phi`` matrix (given, the paper's, or numbered)."""
+    """The row or column names of a ``--phi`` matrix (given, the process's, or numbered)."""
     if names is None:
-        return tuple(paper) if paper is not None else tuple(f"{prefix}{k}"
-                                                            for k in range(1, count + 1))
+        return tuple(default) if default is not None else tuple(f"{prefix}{k}"
+                                                                for k in range(1, count + 1))
     names = tuple(names)
     if len(names) != count or len(set(names)) != count or not all(names):
         raise AnalysisError(f"{option} must give {count} distinct names, one per {what[:-1]}"
@@ -312,8 +339,10 @@ def parse_phi(text: str) -> np.ndarray:
 
 # --------------------------------------------------------------------------- models
 
-def input_half_ranges(paper: Any) -> dict[str, float]:
-    """Half of each input's permitted range (A, mm) of ``paper`` (a :class:`Paper`).
+def input_half_ranges(process: Any) -> dict[str, float]:
+    """Half of each input's permitted range (input units) of a
+    :class:`~gtawid.core.process.Process` (or of anything with its ``permitted_range``,
+    such as the paper): the input scale of the normalized gains.
 
     Examples
     --------
@@ -321,7 +350,7 @@ def input_half_ranges(paper: Any) -> dict[str, float]:
     >>> input_half_ranges(load_paper())
     {'current': 15.0, 'arc_length': 2.0}
     """
-    return {u: (hi - lo) / 2 for u, (lo, hi) in paper.permitted_range.items()}
+    return {u: (hi - lo) / 2 for u, (lo, hi) in process.permitted_range.items()}
 
 
 def select_models(models: ModelSet, name: str) -> list[str]:
@@ -338,7 +367,8 @@ def analyze_model(model: MAModel, name: str, *,
                   parameters: Mapping[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
                   fits: Sequence[Any] | None = None, bootstrap: int = 0,
                   rng: np.random.Generator | None = None, level: float = 0.95,
-                  input_scale: Mapping[str, float] | None = None) -> RGAResult:
+                  input_scale: Mapping[str, float] | None = None,
+                  units: Mapping[str, str] | None = None) -> RGAResult:
     """Static gains, relative gains, pairing and intervals of one fitted model.
 
     Parameters
@@ -359,7 +389,9 @@ def analyze_model(model: MAModel, name: str, *,
     level : float
         Confidence level, default 0.95.
     input_scale : mapping of str to float, optional
-        Half range of each input (A, mm) for the normalized gains.
+        Half range of each input (input units) for the normalized gains.
+    units : mapping of str to str, optional
+        The unit of every channel, stated in the tables (:attr:`RGAResult.units`).
     """
     outputs, inputs = model.output_names, model.inputs
     phi = static_gain(model)
@@ -381,7 +413,7 @@ def analyze_model(model: MAModel, name: str, *,
         replicates = bootstrap_static_gains(fits, inputs, bootstrap, rng)
     return analyze_gains(phi, name=name, inputs=inputs, outputs=outputs,
                          input_scale=scale, output_scale=output_scale, phi_cov=phi_cov,
-                         replicates=replicates, level=level)
+                         replicates=replicates, level=level, units=units)
 
 
 def check_seed(seed: Any, option: str = "--seed") -> int:
@@ -390,14 +422,17 @@ def check_seed(seed: Any, option: str = "--seed") -> int:
 
 
 def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95, *,
-               inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
+               inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
+               process: Process | None = None, units: Mapping[str, str] | None = None
                ) -> RGAResult:
     """Relative gains and pairing of a static gain matrix given as text ``"a,b;c,d"``.
 
     Rows (separated by ``;``) are outputs, columns inputs; any size, a non-square matrix
-    uses the pseudo-inverse. ``inputs``/``outputs`` name the columns and rows; default the
-    paper's (current, arc_length; depression, width) for 2 columns and at most 2 rows,
-    else ``u1, u2, ...`` and ``y1, y2, ...``.
+    uses the pseudo-inverse. ``inputs``/``outputs`` name the columns and rows; default
+    those of ``process`` (default the paper's: current, arc_length; depression, width)
+    when the matrix has a column per input of the process and at most a row per output,
+    else ``u1, u2, ...`` and ``y1, y2, ...``. ``units`` (a process's ``units``) are
+    stated in the tables when they name every row and column.
 
     Examples
     --------
@@ -406,13 +441,17 @@ def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95, 
     """
     check_level(level)
     mat = parse_phi(phi)
-    paper = mat.shape[1] == len(INPUTS) and mat.shape[0] <= len(OUTPUTS)
-    ins = _phi_names(inputs, INPUTS if paper else None, "u", mat.shape[1], "--inputs",
+    known_in, known_out = ((INPUTS, OUTPUTS) if process is None
+                           else (process.input_names, process.output_names))
+    fits = mat.shape[1] == len(known_in) and mat.shape[0] <= len(known_out)
+    ins = _phi_names(inputs, known_in if fits else None, "u", mat.shape[1], "--inputs",
                      "columns")
-    outs = _phi_names(outputs, OUTPUTS[:mat.shape[0]] if paper else None, "y",
+    outs = _phi_names(outputs, known_out[:mat.shape[0]] if fits else None, "y",
                       mat.shape[0], "--outputs", "rows")
+    if units is not None and not set(ins + outs) <= set(units):
+        units = None
     return analyze_gains(mat, inputs=ins, outputs=outs,
-                         input_scale=[input_scale.get(u, np.nan) for u in ins])
+                         input_scale=[input_scale.get(u, np.nan) for u in ins], units=units)
 
 
 def rga_of_models(models: ModelSet, model: str = GENERAL, *,
@@ -422,7 +461,8 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
                   bootstrap: int = 0, seed: int = 0,
                   input_scale: Mapping[str, float] | None = None,
                   intervals: Sequence[str] = (), refit: Sequence[str] = (),
-                  grid: Any = None, pad: int = DEFAULT_PAD) -> RGAResult | RGATable:
+                  grid: Any = None, pad: int = DEFAULT_PAD,
+                  units: Mapping[str, str] | None = None) -> RGAResult | RGATable:
     """Gains, relative gains, pairing and intervals of the models of a models file.
 
     Parameters
@@ -446,7 +486,8 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         tree (:func:`gtawid.core.seeds.bootstrap_stream`), so its intervals do not depend on
         which other models are selected.
     input_scale : mapping of str to float, optional
-        Half range of each input (A, mm) for the normalized gains.
+        Half range of each input (input units) for the normalized gains: the process's
+        (:func:`input_half_ranges`).
     intervals : sequence of str
         The interval methods asked (:data:`gtawid.analysis.intervals.METHODS`); the tables
         show the first (``default`` in the JSON). None asked: every method computed, the
@@ -456,6 +497,8 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         by refitting on ``experiments`` over ``grid`` (:class:`gtawid.ident.search.Grid`).
     pad : int
         Lags added on each side by ``window-pad`` (>= 0).
+    units : mapping of str to str, optional
+        The unit of every channel, stated in the tables (:attr:`RGAResult.units`).
 
     Returns
     -------
@@ -474,7 +517,7 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         rng = bootstrap_stream(seed, n)
         r = analyze_model(m, n, parameters=covariances.get(n), fits=fits,
                           bootstrap=bootstrap, rng=rng, level=level,
-                          input_scale=input_scale)
+                          input_scale=input_scale, units=units)
         extra = []
         if refit:
             exps = model_experiments(m, n, experiments)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
-                        main, model_option, out_option, to_json)
+                        main, model_option, out_option, process_option, to_json)
 
 INTERVALS = ("delta", "window-pad", "average", "average-aic", "posterior",
              "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
@@ -19,16 +19,16 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
 @model_option
 @click.option("--phi", default=None, metavar="A,B;C,D",
               help="A static gain matrix of any size instead of MODELS.json, rows "
-                   "separated by ';' (non-square: pseudo-inverse). A 2-column matrix "
-                   "of at most 2 rows is the paper's: rows depression (pixel_y), width "
-                   "(pixel_x); columns current (pixel/A), arc_length (pixel/mm). "
-                   "Default: none.")
+                   "separated by ';' (non-square: pseudo-inverse), in output unit per "
+                   "input unit. A matrix with a column per input of the process (--process,"
+                   " default the paper's: current, arc_length) and at most a row per "
+                   "output takes its names. Default: none.")
 @click.option("--inputs", "input_names", default=None, metavar="NAME,...",
-              help="With --phi: the column names. Default: the paper's for 2 columns, "
-                   "else u1,u2,...")
+              help="With --phi: the column names. Default: the process's when the "
+                   "columns are its inputs, else u1,u2,...")
 @click.option("--outputs", "output_names", default=None, metavar="NAME,...",
-              help="With --phi: the row names. Default: the paper's for 2 columns, "
-                   "else y1,y2,...")
+              help="With --phi: the row names. Default: the process's when the "
+                   "columns are its inputs, else y1,y2,...")
 @format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=0.95, show_default=True,
               help="Confidence level of the intervals (0 < level < 1).")
@@ -50,19 +50,24 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
 @click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
               help="Lags (samples, >= 0) that window-pad adds on each side of every "
                    "selected window.")
+@process_option
 @out_option("File to write instead of standard output")
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite an existing --out file.")
 def rga(models: str | None, store: str | None, store_alias: str | None, model_name: str,
         phi: str | None, input_names: str | None, output_names: str | None, fmt: str,
         level: float, bootstrap: int, seed: int, intervals: tuple[str, ...], pad: int,
-        out: str | None, force: bool) -> None:
+        process_file: str | None, out: str | None, force: bool) -> None:
     """Static gains Phi, Bristol's relative gain array and the recommended pairing.
 
-    Phi[i, j] is the sum of the coefficients of output i's channel j (pixel per A or
-    mm); Lambda = Phi * (Phi^-1)^T. The pairing takes, over all one-to-one assignments,
+    Phi[i, j] is the sum of the coefficients of output i's channel j (output unit per
+    input unit; the paper's: pixel per A or mm); Lambda = Phi * (Phi^-1)^T, for any
+    number of inputs and outputs. The pairing takes, over all one-to-one assignments,
     the one with positive relative gains closest to 1; the Niederlinski index and the
-    coupling (largest off-pairing relative gain) are reported with it. Delta-method
+    coupling (largest off-pairing relative gain) are reported with it. The process
+    (recorded in MODELS.json, checked against --process and STORE) gives the input
+    ranges of the normalized gains and, for another process than the paper's, the unit
+    of every gain in the tables. Delta-method
     intervals come from the parameter covariance in MODELS.json (written by gtawid
     fit) and assume the outputs independent; --bootstrap refits every output on the
     data of STORE (the HDF5 store the models were fitted on; the training part, if
@@ -78,6 +83,7 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
       gtawid rga models.json store.h5 --bootstrap 500 --seed 1
       gtawid rga --phi "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3" --inputs a,b,c
       gtawid rga models.json store.h5 --intervals window-pad --pad 2
+      gtawid rga models.json --process experiments/travel_speed.toml
     """
     from gtawid.workflows import run_rga
     from gtawid.io.files import check_writable
@@ -93,6 +99,6 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store, **names,
-                         intervals=intervals, pad=pad)
+                         intervals=intervals, pad=pad, process_file=process_file)
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)

@@ -19,23 +19,30 @@ if TYPE_CHECKING:
 
 
 def analysis_markdown(report: AnalysisReport) -> str:
-    """The report as Markdown: Inertia, Delays, Nonminimum phase, Coupling, Why MA."""
+    """The report as Markdown: Inertia, Delays, Nonminimum phase, Coupling, Why MA.
+
+    For the paper's process (``report.paper_constants``) the report of the versions
+    before processes; for another, the header names the process, its period and dead
+    time, and the paper's quantities (the torch-speed conversion to mm, unless the
+    experiments record a torch speed, and the printed time constants) are left out.
+    """
     ch = report.to_frame()
-    parts = ["# Process analysis", "",
-             f"Sampling period T = {report.period:g} s, torch speed v = "
-             f"{report.torch_speed:g} mm/s (from the {report.source}).", "",
+    mm = report.torch_speed is not None
+    tc = ["paper_time_constant_s"] if report.paper_constants else []
+    parts = ["# Process analysis", "", _header(report), "",
              "## Inertia", "",
              "Settling time t_p: from a unit input step until the step response enters "
              "and stays within (1 - p) of its final value; 'after delay' subtracts the "
-             "dead time d T, which is what the paper's time constants describe.", "",
+             "dead time d T" + (", which is what the paper's time constants describe."
+                                if report.paper_constants else "."), "",
              render(ch[["model", "output", "input", "order", "t63_s", "t95_s",
-                        "t63_after_delay_s", "t95_after_delay_s",
-                        "paper_time_constant_s"]], "md"),
+                        "t63_after_delay_s", "t95_after_delay_s", *tc]], "md"),
              "## Delays", "",
-             render(ch[["model", "output", "input", "delay", "delay_s", "delay_mm"]],
-                    "md"),
+             render(ch[["model", "output", "input", "delay", "delay_s",
+                        *(["delay_mm"] if mm else [])]], "md"),
              "Spread of the delay (samples) over the individual models:", "",
-             render(report.delays.frame, "md"),
+             render(report.delays.frame if mm else
+                    report.delays.frame.drop(columns="mean_mm"), "md"),
              "## Nonminimum phase", "",
              "Zeros of c_1 + c_2 z^-1 + ... + c_M z^-(M-1); a zero with |z| > 1 makes "
              "the channel nonminimum phase.", "",
@@ -43,6 +50,26 @@ def analysis_markdown(report: AnalysisReport) -> str:
              "## Coupling", "", _coupling_md(report),
              "## Why MA", "", _why_ma_md(report)]
     return "\n".join(parts).rstrip() + "\n"
+
+
+def _header(report: AnalysisReport) -> str:
+    """The line under the title: T, v and where they come from (and, for another process
+    than the paper's, which, and its dead time)."""
+    if report.paper_constants:
+        return (f"Sampling period T = {report.period:g} s, torch speed v = "
+                f"{report.torch_speed:g} mm/s (from the {report.source}).")
+    p = report.process
+    name = ("unknown (the models record none)" if p is None else
+            f"{p.describe()}" + (f", {p.description}" if p.description else ""))
+    text = f"Process {name}.  \nSampling period T = {report.period:g} s (from the "
+    text += f"{'process definition' if report.source == 'process' else report.source})"
+    if p is not None:
+        text += f"; outputs measured from {p.dead_time:g} s (the process's dead time)"
+    if report.torch_speed is not None:
+        return text + f"; torch speed v = {report.torch_speed:g} mm/s (from the store)."
+    return text + (".  \nDelays are in samples and s: the conversion to mm of torch "
+                   "travel and the printed time constants are the paper's "
+                   "(process paper1996) and are not shown for another process.")
 
 
 def _zeros_frame(report: AnalysisReport) -> pd.DataFrame:
