@@ -2,7 +2,9 @@
 
 The individual models of a batch results file (or a ``models.json``) are read one at a
 time into one row per weld, output and input: delay d and order M (samples), static gain
-phi (pixel/A, pixel/mm), sigma (pixel) and the Ljung-Box p-value of the residuals. The
+phi (output unit per input unit; the paper's pixel/A, pixel/mm), sigma (output unit) and
+the Ljung-Box p-value of the residuals. The units are those of the file's process (the
+paper's when it records none and has the paper's channels; unknown, and left out, else). The
 report gives their distributions (quantiles, and the delays and orders by count) and the
 welds that stand out, each with its reason:
 
@@ -19,21 +21,27 @@ welds that stand out, each with its reason:
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from gtawid.core.process import Process
 from gtawid.errors import GtawidError
 from gtawid.io.batch import failed_welds, iter_model_entries
 from gtawid.io.files import atomic_output, check_writable
+from gtawid.io.models import read_models
+from gtawid.io.process import is_default_process
 from gtawid.report.tables import render
 
 GENERAL = "general"
 STRUCTURE_SLACK = 2
 """Samples beyond the quartiles a delay or order may lie before it stands out."""
-UNITS = {"depression": "pixel_y", "width": "pixel_x", "current": "A", "arc_length": "mm"}
+PAPER_UNITS = ("static gains in pixel per A (current) and per mm (arc_length), sigma in "
+               "pixel")
+"""How the report states the units of the paper's process (as before processes)."""
 
 
 def population_frame(path: str | os.PathLike) -> pd.DataFrame:
@@ -88,6 +96,8 @@ class BatchReport:
         weld, output, input (or ``-``), quantity, value, reason.
     fence, alpha : float
         The robust-range factor and the whiteness test level.
+    process : Process or None
+        The process of the file (None: unknown); its ``units`` label the report.
     """
 
     source: str
@@ -96,6 +106,25 @@ class BatchReport:
     outliers: pd.DataFrame
     fence: float
     alpha: float
+    process: Process | None = None
+
+    @property
+    def units(self) -> Mapping[str, str]:
+        """The unit of every channel (empty when the process is unknown)."""
+        return {} if self.process is None else self.process.units
+
+    def units_text(self) -> str:
+        """The units of the static gains and sigma, in words."""
+        if self.process is not None and is_default_process(self.process):
+            return PAPER_UNITS
+        if self.process is None:
+            return ("static gains in output unit per input unit, sigma in output units "
+                    "(the file records no process: units unknown)")
+        p = self.process
+        outs = ", ".join(f"{v.name} {v.unit}" for v in p.outputs)
+        ins = ", ".join(f"{v.name} {v.unit}" for v in p.inputs)
+        return (f"static gains in output unit per input unit ({outs}; per {ins}), sigma "
+                f"in output units (process {p.describe()})")
 
     @property
     def n_welds(self) -> int:
@@ -137,8 +166,7 @@ class BatchReport:
     def markdown(self) -> str:
         s = [f"# Batch report: {self.source}", "",
              f"{self.n_welds} welds identified, {len(self.failed)} failed. Units: delay and "
-             f"order in samples, static gains in pixel per A (current) and per mm "
-             f"(arc_length), sigma in pixel.", "",
+             f"order in samples, {self.units_text()}.", "",
              "## Distributions", "",
              f"Robust range [low, high] = [Q1 - {self.fence:g} IQR, Q3 + {self.fence:g} IQR] "
              f"(delays and orders: at least {STRUCTURE_SLACK} samples beyond the quartiles).",
@@ -181,8 +209,8 @@ class BatchReport:
                     bins = (np.arange(v.min(), v.max() + 2) - 0.5 if q in ("delay", "order")
                             else min(50, max(5, int(np.sqrt(v.size)))))
                     axes[i, j].hist(v, bins=bins, color="tab:blue")
-                    unit = (UNITS.get(out, "") if q == "sigma" else
-                            f"{UNITS.get(out, '')}/{UNITS.get(inp, '')}" if q == "static_gain"
+                    unit = (self.units.get(out, "") if q == "sigma" else
+                            _gain_unit(self.units, out, inp) if q == "static_gain"
                             else "samples")
                     axes[i, j].set_title(f"{out}" + ("" if q == "sigma" else f", {inp}"))
                     axes[i, j].set_xlabel(f"{q} ({unit})")
@@ -193,12 +221,18 @@ class BatchReport:
         return paths
 
 
-def _outliers(frame: pd.DataFrame, fence: float, alpha: float) -> pd.DataFrame:
+def _gain_unit(units: Mapping[str, str], output: str, input: str) -> str:
+    """``"output unit/input unit"`` (``""`` when neither is known)."""
+    o, i = units.get(output, ""), units.get(input, "")
+    return f"{o}/{i}" if o or i else ""
+
+
+def _outliers(frame: pd.DataFrame, fence: float, alpha: float,
+              units: Mapping[str, str]) -> pd.DataFrame:
     rows = []
     n_welds = max(1, frame["weld"].nunique())
     for (out, inp), g in frame.groupby(["output", "input"], sort=False):
-        for q, slack, unit in (("static_gain", 0.0, f"{UNITS.get(out, '')}/"
-                                                    f"{UNITS.get(inp, '')}"),
+        for q, slack, unit in (("static_gain", 0.0, _gain_unit(units, out, inp)),
                                ("delay", STRUCTURE_SLACK, "samples"),
                                ("order", STRUCTURE_SLACK, "samples")):
             lo, hi = robust_range(g[q], fence, slack)
@@ -215,7 +249,7 @@ def _outliers(frame: pd.DataFrame, fence: float, alpha: float) -> pd.DataFrame:
         for _, r in g[g["sigma"].astype(float) > hi].iterrows():
             rows.append({"weld": r["weld"], "output": out, "input": "-", "quantity": "sigma",
                          "value": r["sigma"],
-                         "reason": f"sigma {r['sigma']:.4g} {UNITS.get(out, '')} above the "
+                         "reason": f"sigma {r['sigma']:.4g} {units.get(out, '')} above the "
                                    f"population's range (high {hi:.4g}, median "
                                    f"{g['sigma'].median():.4g})"})
         bad = g[g["lb_pvalue"] < alpha / n_welds]
@@ -256,5 +290,7 @@ def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
     frame = population_frame(path)
     if frame.empty:
         raise GtawidError(f"{path}: holds no individual model to report on")
-    return BatchReport(str(path), frame, failed_welds(path), _outliers(frame, fence, alpha),
-                       fence, alpha)
+    process = read_models(path, [str(frame["weld"].iloc[0])]).process
+    units = {} if process is None else process.units
+    return BatchReport(str(path), frame, failed_welds(path),
+                       _outliers(frame, fence, alpha, units), fence, alpha, process)
