@@ -4,8 +4,9 @@ This module owns the pure functions of a static gain matrix ``Phi`` (no files, n
 intervals), and the JSON form of its numbers shared by the result types.
 
 The static gain ``phi_ij`` of output ``i`` to input ``j`` is the sum of the channel's
-coefficients (the paper's Section 7): the change of output ``i`` (pixel) after a unit step
-of input ``j`` (A or mm) once the moving-average kernel has passed. With the static gain
+coefficients (the paper's Section 7): the change of output ``i`` (its unit; the paper's
+pixel) after a unit step of input ``j`` (its unit; the paper's A or mm) once the
+moving-average kernel has passed, in output unit per input unit (:func:`gain_unit`). With the static gain
 matrix ``Phi`` (outputs x inputs) the relative gain array is (Bristol 1966)::
 
     Lambda = Phi * (Phi^-1)^T          (element-wise product)
@@ -22,9 +23,9 @@ The coupling is the largest absolute relative gain off the pairing (0.28 for the
 Normalized gains. ``Lambda`` does not depend on the units of the signals, but ``Phi`` does.
 :func:`normalized_gain` states ``Phi`` as "output change in residual standard deviations
 per half of the permitted input range": ``phi_ij * r_j / sigma_i`` with ``r_j`` the input's
-half range (the paper's 105-135 A and 1-5 mm: 15 A and 2 mm, read from
-``experiments/paper1996.toml``) and ``sigma_i`` the output model's residual standard
-deviation (pixel).
+half range in the process's ``permitted_range`` (the paper's 105-135 A and 1-5 mm: 15 A
+and 2 mm, read from ``experiments/paper1996.toml``) and ``sigma_i`` the output model's
+residual standard deviation (output unit).
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ def static_gain(model: MAModel) -> np.ndarray:
     Returns
     -------
     ndarray
-        ``phi_ij = sum_j c_ij`` in output units per input unit (pixel/A, pixel/mm).
+        ``phi_ij = sum_j c_ij`` in output units per input unit (the paper's pixel/A,
+        pixel/mm).
 
     Examples
     --------
@@ -71,6 +73,22 @@ def static_gain(model: MAModel) -> np.ndarray:
     return model.static_gain()
 
 
+def gain_unit(output_unit: str, input_unit: str) -> str:
+    """The unit of a static gain, output unit per input unit; a compound input unit is
+    parenthesized. ``""`` when neither unit is known.
+
+    Examples
+    --------
+    >>> gain_unit("pixel_y", "A"), gain_unit("pixel_x", "mm/s"), gain_unit("", "")
+    ('pixel_y/A', 'pixel_x/(mm/s)', '')
+    """
+    if not output_unit and not input_unit:
+        return ""
+    if any(c in input_unit for c in "/* "):
+        input_unit = f"({input_unit})"
+    return f"{output_unit}/{input_unit}"
+
+
 def normalized_gain(phi: np.ndarray, input_scale: Sequence[float],
                     output_scale: Sequence[float]) -> np.ndarray:
     """``phi_ij * input_scale_j / output_scale_i`` (dimensionless).
@@ -80,9 +98,9 @@ def normalized_gain(phi: np.ndarray, input_scale: Sequence[float],
     phi : ndarray, shape (n_outputs, n_inputs)
         Static gains in output units per input unit.
     input_scale : sequence of float
-        One per input, in input units (A, mm); e.g. half the permitted range.
+        One per input, in input units; e.g. half the permitted range.
     output_scale : sequence of float
-        One per output, in output units (pixel); e.g. the residual standard deviation.
+        One per output, in output units; e.g. the residual standard deviation.
 
     Examples
     --------

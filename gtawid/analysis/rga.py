@@ -21,8 +21,8 @@ import pandas as pd
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import AnalysisError, GtawidWarning
-from gtawid.analysis.gains import (as_matrix, json_array, json_float, normalized_gain,
-                                   pairing, relative_gain_array, static_gain)
+from gtawid.analysis.gains import (as_matrix, gain_unit, json_array, json_float,
+                                   normalized_gain, pairing, relative_gain_array, static_gain)
 from gtawid.analysis.intervals import DEFAULT_PAD, METHODS, check_pad, selection_intervals
 from gtawid.analysis.uncertainty import (GainIntervals, bootstrap_intervals,
                                          bootstrap_static_gains, check_level,
@@ -100,7 +100,7 @@ class RGAResult:
         when the units are not stated)."""
         if self.units is None:
             return ""
-        return f"{self.units.get(output, '')}/{self.units.get(input, '')}"
+        return gain_unit(self.units.get(output, ""), self.units.get(input, ""))
 
     def interval(self, method: str) -> GainIntervals | None:
         """The intervals of ``method`` (one of

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from gtawid.analysis.gains import gain_unit
 from gtawid.core.process import Process
 from gtawid.errors import GtawidError
 from gtawid.io.batch import failed_welds, iter_model_entries
@@ -222,9 +223,8 @@ class BatchReport:
 
 
 def _gain_unit(units: Mapping[str, str], output: str, input: str) -> str:
-    """``"output unit/input unit"`` (``""`` when neither is known)."""
-    o, i = units.get(output, ""), units.get(input, "")
-    return f"{o}/{i}" if o or i else ""
+    """The unit of a static gain (:func:`gtawid.analysis.gains.gain_unit`)."""
+    return gain_unit(units.get(output, ""), units.get(input, ""))
 
 
 def _outliers(frame: pd.DataFrame, fence: float, alpha: float,
