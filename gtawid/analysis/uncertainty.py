@@ -11,7 +11,7 @@ is exact from the least-squares covariance; the outputs are fitted independently
 ``Phi``'s covariance is taken block diagonal over outputs. ``Lambda`` is a smooth function
 of ``Phi``; its covariance follows by the delta method (a central-difference Jacobian). The
 delta-method intervals therefore assume the outputs' errors are independent: a correlation
-between the depression and width noise is not in them. A residual bootstrap
+between the outputs' noise (the paper's depression and width) is not in them. A residual bootstrap
 (:func:`bootstrap_static_gains`) refits every output on its fixed structure with resampled,
 rescaled residuals and gives percentile intervals and the frequency with which the
 recommended pairing is chosen again.
