@@ -364,7 +364,9 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         :class:`~gtawid.core.process.ProcessError` naming both. Default the process the
         models record (the paper's when they record none and have its channels). Its
         permitted ranges scale the normalized gains, and for another process than the
-        paper's the tables state each gain's unit. With ``phi``: the default row and
+        paper's the tables state each gain's unit. Models that record none and have
+        other channels (files written before processes, e.g. the physics plant's three
+        outputs) are treated as before: the paper's ranges for the inputs it names. With ``phi``: the default row and
         column names and the input ranges (default the paper's).
 
     Returns
@@ -425,7 +427,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
                          max_lags=mfile.max_lags, experiments=experiments, level=level,
                          bootstrap=bootstrap, seed=seed,
-                         input_scale=None if process is None else input_half_ranges(process),
+                         input_scale=input_half_ranges(process or process_or_default(None)),
                          intervals=asked, refit=refit, grid=grid, pad=pad,
                          units=_stated_units(process))
 
@@ -476,7 +478,8 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
     process_file : path-like, optional
         ``--process``: as for :func:`run_rga`. Another process than the paper's takes T
         from the store or the process, and its report leaves the paper's torch speed and
-        time constants out.
+        time constants out. Models that record no process are analysed as before
+        processes (the paper's constants for the channels it names).
     """
     from gtawid.analysis.arx import HORIZONS
     from gtawid.analysis.dynamics import analyze_models
@@ -485,7 +488,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
     mfile, process = _models_process(models, None if model == "all" else [model],
                                      process_file)
     experiments = _fitted_on(store, process, models) if store is not None else []
-    own = process is not None and is_default_process(process)
+    own = process is None or is_default_process(process)    # None: as before processes
     return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
                           else None, model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
