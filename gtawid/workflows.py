@@ -320,8 +320,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
-            paper: Paper | None = None, process_file: PathLike | None = None
-            ) -> RGAResult | RGATable:
+            process_file: PathLike | None = None) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
     Parameters
@@ -356,9 +355,6 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     pad : int, optional
         Lags added on each side by ``window-pad`` (>= 0); default
         :data:`gtawid.analysis.intervals.DEFAULT_PAD`.
-    paper : Paper, optional
-        Unused (the input ranges of the normalized gains are the process's); kept for
-        callers that pass it.
     process_file : path-like, optional
         ``--process``: the models (and ``store``) must be of this process, else a
         :class:`~gtawid.core.process.ProcessError` naming both. Default the process the
@@ -366,8 +362,9 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
         permitted ranges scale the normalized gains, and for another process than the
         paper's the tables state each gain's unit. Models that record none and have
         other channels (files written before processes, e.g. the physics plant's three
-        outputs) are treated as before: the paper's ranges for the inputs it names. With ``phi``: the default row and
-        column names and the input ranges (default the paper's).
+        outputs) are treated as before: the paper's ranges for the inputs it names.
+        With ``phi``: the default row and column names and the input ranges (default
+        the paper's).
 
     Returns
     -------
