@@ -270,3 +270,16 @@ def test_the_papers_rga_and_analysis_do_not_change_with_its_process_file(tmp_pat
             assert r.exit_code == 0, r.output
             outs.append(out.read_bytes())
         assert outs[0] == outs[1] == (results / name).read_bytes()
+
+
+def test_batch_report_and_phi_take_names_and_units_from_the_process(three):
+    md = run("batch-report", three["models"]).stdout
+    assert ("static gains in output unit per input unit (depression pixel_y, width pixel_x, "
+            "back_width pixel_x; per current A, arc_length mm, travel_speed mm/s)") in md
+    assert "pixel per A (current)" not in md
+    r = run("rga", "--phi", "1,0.2,0.1;0.3,2,0.4;0.1,0.5,3", "--process", TRAVEL,
+            "--format", "json")
+    got = json.loads(r.stdout)
+    assert got["inputs"] == ["current", "arc_length", "travel_speed"]
+    assert got["outputs"] == ["depression", "width", "back_width"]
+    assert got["normalization"]["input_scale"] == [15.0, 2.0, 0.5]
