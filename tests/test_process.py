@@ -373,3 +373,16 @@ def test_the_package_defaults_are_the_papers_process():
     p = paper_process()
     assert (INPUTS, OUTPUTS) == (p.input_names, p.output_names)
     assert UNITS == p.units
+
+
+def test_info_names_a_stores_process(tmp_path):
+    speed = read_process(SPEED)
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(speed, "1", 40, 1)])
+    r = gtawid("info", str(store))
+    assert r.exit_code == 0 and r.stdout.startswith("process 'travel_speed'"), r.output
+    doc = json.loads(gtawid("info", str(store), "--format", "json").stdout)
+    assert Process.from_dict(doc["process"]) == speed
+    paper = tmp_path / "p.h5"
+    assert gtawid("simulate", "-o", str(paper), "--experiments", "1").exit_code == 0
+    assert gtawid("info", str(paper)).stdout.startswith("name")      # as it always read

@@ -17,7 +17,8 @@ def info(store: str, fmt: str, verify: bool) -> None:
     """List the experiments of STORE: one row per experiment.
 
     Columns: name, samples, period (s), measured (samples with every output measured),
-    condition (key=value) and source (the CSV it came from, or "simulated").
+    condition (key=value) and source (the CSV it came from, or "simulated"); a store of
+    a process other than the paper's first names it (the JSON has it as "process").
     With --verify: one line per experiment, "NAME: ok, sha256 ..." or
     "NAME: DAMAGED: <what is wrong>".
 
@@ -38,4 +39,6 @@ def info(store: str, fmt: str, verify: bool) -> None:
         return
     with library_errors():
         result = store_info(store)
+    if fmt == "text":
+        click.echo(result.heading(), nl=False)
     print_table(result.to_frame(), fmt, as_json=result.to_dict())

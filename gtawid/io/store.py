@@ -957,10 +957,21 @@ class StoreInfo:
     path: str
     experiments: tuple[ExperimentInfo, ...]
     format: str = STORE_FORMAT
+    process: Process | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"path": self.path, "format": self.format,
+                "process": None if self.process is None else self.process.to_dict(),
                 "experiments": [asdict(e) for e in self.experiments]}
+
+    def heading(self) -> str:
+        """``process 'name' (digest): description`` for a process other than the paper's
+        (the paper's store reads as it always did), else ``""``."""
+        p = self.process
+        if p is None or is_default_process(p):
+            return ""
+        return (f"process {p.describe()}: inputs {', '.join(p.input_names)}; outputs "
+                f"{', '.join(p.output_names)}\n")
 
     def to_frame(self) -> pd.DataFrame:
         import pandas as pd
@@ -985,4 +996,4 @@ def store_info(path: str | os.PathLike) -> StoreInfo:
         source = ("simulated" if e.true_model is not None
                   else str(e.attrs.get("source", "-")))
         rows.append(ExperimentInfo(e.name, e.n, e.period, e.n_measured, cond, source))
-    return StoreInfo(str(path), tuple(rows), fmt)
+    return StoreInfo(str(path), tuple(rows), fmt, store_process(experiments))
