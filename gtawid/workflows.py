@@ -629,11 +629,18 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
            settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
            report: PathLike | None = None, seeds: int = 0, force: bool = False,
-           paper: Paper | None = None) -> Written:
+           paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Identify the real-time model of Eq. 10 on-line along every weld of ``store``
     (:func:`gtawid.online.summary.identify_online`) and write ``online.h5``; with
     ``plot`` Figs. 8 and 9 into that folder, with ``report`` the Markdown summary (and,
     with ``seeds`` > 0, the simulated study of :mod:`gtawid.studies.online`).
+
+    The process is the one the store and the models file record (they must agree, and
+    ``process_file``, ``--process``, when given, must agree with both: a
+    :class:`~gtawid.core.process.ProcessError` naming both otherwise); figure labels,
+    units and the attributes of ``online.h5`` come from it. The simulated study is the
+    paper's (its Table 2 plants): ``seeds`` > 0 with another process is an
+    :class:`~gtawid.errors.OnlineError`.
 
     Returns
     -------
@@ -643,7 +650,7 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     """
     from gtawid.online.realtime import OnlineSettings
     from gtawid.online.summary import identify_online
-    from gtawid.studies.online import online_markdown
+    from gtawid.studies.online import check_study_process, online_markdown
 
     settings = settings or OnlineSettings()
     figures = []
@@ -655,30 +662,60 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     for path in [out, report, *figures]:
         if path is not None:
             check_writable(path, force)
-    chosen = _model(models, model)
-    exps = read_experiments(store, experiments)
+    mfile = _model(models, model)
+    given = given_process(process_file)
+    exps = read_experiments(store, experiments, process=given,
+                            process_from=str(process_file))
+    process = _online_process(mfile, given, process_file, exps, store)
+    if report is not None and seeds > 0:
+        check_study_process(process)
+    chosen = mfile.models
     result = identify_online(exps, chosen.models[model], chosen.operating_point, settings,
                              model_name=model)
     files = [str(_write_online(result, out, {"store": str(store), "models": str(models)},
-                               force))]
+                               force, process))]
     if figures:
         from gtawid.report.online_plots import plot_estimates, plot_predictions
 
+        units = None if process is None else process.units
         Path(plot).mkdir(parents=True, exist_ok=True)
-        files.append(str(plot_estimates(result.runs, figures[0], force)))
-        files.append(str(plot_predictions(result.runs, figures[1], 1, force)))
+        files.append(str(plot_estimates(result.runs, figures[0], force, units=units)))
+        files.append(str(plot_predictions(result.runs, figures[1], 1, force, units=units)))
     if report is not None:
         files.append(str(write_text(report, online_markdown(result, seeds,
-                                                            paper or load_paper()), force)))
+                                                            paper or load_paper(),
+                                                            process=process), force)))
     return Written(result, tuple(files))
+
+
+def _online_process(mfile, given: Process | None, process_file: PathLike | None,
+                    experiments: Sequence[Experiment] = (),
+                    store: PathLike | None = None) -> Process | None:
+    """The process of ``online``: the models file's and the store's (which must agree),
+    both checked against ``--process`` (``given``) when it is given; None when neither
+    records one and the channels are not the paper's."""
+    from gtawid.core.process import check_same_process
+    from gtawid.io.store import store_process
+
+    from_models = mfile.check_process(given, str(process_file))
+    from_store = store_process(experiments)
+    if from_store is not None and from_models is not None:
+        check_same_process(from_store, from_models, f"store {store}", mfile.path)
+    return given or from_store or from_models
 
 
 ONLINE_FORMAT = "gtawid.online/1"
 """The ``format`` attribute of ``online.h5``."""
 
 
-def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
-    """``online.h5`` (schema in README): one group per experiment, datasets per output."""
+def _write_online(result, out: PathLike, sources: dict, force: bool,
+                  process: Process | None = None) -> Path:
+    """``online.h5`` (schema in README): one group per experiment, datasets per output.
+
+    A process other than the paper's is recorded in the root attributes ``process`` (its
+    definition) and ``labels`` (``{name: "symbol (unit)"}`` of every input and output);
+    the paper's, by their absence."""
+    from gtawid.io.process import is_default_process
     from gtawid.io.series import SeriesGroup, write_series
 
     groups = {}
@@ -693,34 +730,42 @@ def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
                  "exact": {o: tr.exact for o, tr in run.tracks.items()}}
         groups[name] = SeriesGroup(name, data, attrs)
     attrs = {"settings": result.settings.to_dict(), "model": result.model_name, **sources}
+    if process is not None and not is_default_process(process):
+        attrs.update(process=process.to_dict(),
+                     labels={v.name: v.label for v in process.inputs + process.outputs})
     return write_series(out, ONLINE_FORMAT, groups, attrs, force=force)
 
 
-def _model(models: PathLike, name: str) -> ModelSet:
-    """Model ``name`` alone (with the operating point) of a ``models.json`` or of a batch
-    results file, where it is read without the other models
-    (:func:`gtawid.io.models.read_models`)."""
+def _model(models: PathLike, name: str):
+    """The models file (:class:`~gtawid.io.models.ModelsFile`) holding model ``name``
+    alone (with the operating point) of a ``models.json`` or of a batch results file,
+    where it is read without the other models (:func:`gtawid.io.models.read_models`)."""
     from gtawid.errors import OnlineError
 
-    ms = read_models(models, [name]).models          # a models.json is parsed whole
-    if name not in ms.models:
+    mfile = read_models(models, [name])               # a models.json is parsed whole
+    if name not in mfile.models.models:
         raise OnlineError(f"--model: {models} has no model {name!r}; it has "
-                          f"{', '.join(ms.models)}")
-    return ms
+                          f"{', '.join(mfile.models.models)}")
+    return mfile
 
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
                   settings: OnlineSettings | None = None, source: str = "<stdin>",
-                  experiment: str | None = None):
+                  experiment: str | None = None, process_file: PathLike | None = None):
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
     a time (:func:`gtawid.online.follow.follow`); yields a
     :class:`~gtawid.online.follow.FollowStep` per sample as its line arrives. The prior
-    offset is ``experiment``'s in the model (a log's file stem), else the mean offset."""
+    offset is ``experiment``'s in the model (a log's file stem), else the mean offset.
+    The log's columns are ``t`` and the process's inputs and outputs (the models file's
+    process, checked against ``--process`` when given)."""
     from gtawid.online.follow import follow
     from gtawid.online.realtime import OnlineSettings, OnlineStream
 
-    ms = _model(models, model)
+    mfile = _model(models, model)
+    process = _online_process(mfile, given_process(process_file), process_file)
+    ms = mfile.models
     settings = settings or OnlineSettings()
     stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
                           settings, experiment)
-    return follow(lines, stream, source)
+    columns = None if process is None else process.input_names + process.output_names
+    return follow(lines, stream, source, columns=columns)

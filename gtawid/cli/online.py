@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from gtawid.cli import CliError, experiment_names, library_errors, main, status
+from gtawid.cli import (CliError, experiment_names, library_errors, main, process_option,
+                        status)
 
 
 def _numbers(values) -> str:
@@ -39,7 +40,8 @@ def _json_line(fs) -> str:
     return json.dumps(out)
 
 
-def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
+def _follow(source: str, models: str, model: str, settings, fmt: str,
+            process_file: str | None) -> None:
     from gtawid import workflows
 
     name = "<stdin>" if source == "-" else source
@@ -51,7 +53,7 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
         steps = workflows.follow_online(iter(handle.readline, ""), models, model=model,
                                         settings=settings, source=name,
                                         experiment=None if source == "-" else
-                                        Path(source).stem)
+                                        Path(source).stem, process_file=process_file)
         first = True
         for fs in steps:
             if first:
@@ -102,24 +104,29 @@ def _follow(source: str, models: str, model: str, settings, fmt: str) -> None:
                    "Default: none.")
 @click.option("--seeds", type=click.IntRange(min=0), default=0, show_default=True,
               help="With --report: append the simulated study over this many seeds "
-                   "(fits a general model per seed; ~3 s of CPU per seed).")
+                   "(fits a general model per seed; ~3 s of CPU per seed). The paper's "
+                   "process only.")
 @click.option("--follow", "follow", default=None, metavar="LOG.csv|-",
-              help="Live: read a CSV log in the `load` format line by line (- for standard "
-                   "input) and print the estimates and predictions of each measured "
-                   "sample as it arrives. No STORE. Default: batch mode.")
+              help="Live: read a CSV log in the `load` format (columns t, the process's "
+                   "inputs and outputs) line by line (- for standard input) and print the "
+                   "estimates and predictions of each measured sample as it arrives. No "
+                   "STORE. Default: batch mode.")
 @click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text",
               show_default=True, help="How results are printed (--follow: text or JSON lines).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
+@process_option
 def online(store, models, model, estimator, forgetting, window, horizon, p0, prior,
            experiments,
-           out, plot, report, seeds, follow, fmt, force) -> None:
+           out, plot, report, seeds, follow, fmt, force, process_file) -> None:
     """Identify the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' (Eq. 10)
     on-line, sample by sample, and predict 1..K samples ahead.
 
     h' and b' are the off-line model's dynamic parts driven by the measured input
     deviations (A, mm). The summary compares the RMS prediction errors (pixel) of the
     fixed general model (offsets known), the real-time model with each estimator,
-    full-parameter RLS and the noise floor.
+    full-parameter RLS and the noise floor. For another process (--process, or the one
+    the store and models record) the same is done per output y = b0 + lambda y' over
+    all its inputs, in its units; --seeds is the paper's study only.
 
     \b
       gtawid online store.h5 --models models.json --out online.h5 --plot figures
@@ -133,13 +140,14 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
         if follow is not None:
             if store is not None or out is not None:
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")
-            _follow(follow, models, model, settings, fmt)
+            _follow(follow, models, model, settings, fmt, process_file)
             return
         if store is None or out is None:
             raise CliError("give a STORE and --out online.h5 (or --follow LOG.csv)")
         done = workflows.online(store, models, out, model=model, settings=settings,
                                 experiments=experiment_names(experiments), plot=plot,
-                                report=report, seeds=seeds, force=force)
+                                report=report, seeds=seeds, force=force,
+                                process_file=process_file)
     result = done.result
     if fmt == "json":
         click.echo(json.dumps(result.to_dict(), indent=1))

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 from gtawid.errors import DataFileError
@@ -43,8 +43,8 @@ def _number(cell: str, where: str, column: str, required: bool) -> float:
     return x
 
 
-def follow(lines: Iterable[str], stream: OnlineStream,
-           source: str = "<stdin>") -> Iterator[FollowStep]:
+def follow(lines: Iterable[str], stream: OnlineStream, source: str = "<stdin>", *,
+           columns: Sequence[str] | None = None) -> Iterator[FollowStep]:
     """Feed the samples of a CSV log to ``stream`` as their lines arrive.
 
     Parameters
@@ -56,6 +56,9 @@ def follow(lines: Iterable[str], stream: OnlineStream,
         output order).
     source : str
         The name used in error messages.
+    columns : sequence of str, optional
+        The process's inputs then outputs (the columns read after ``t``); they must be the
+        model's. Default the model's inputs and outputs.
 
     Yields
     ------
@@ -69,6 +72,9 @@ def follow(lines: Iterable[str], stream: OnlineStream,
     """
     model = stream.model
     needed = ("t",) + tuple(model.inputs) + tuple(model.output_names)
+    if columns is not None and tuple(columns) != needed[1:]:
+        raise DataFileError(f"{source}: the process's columns {', '.join(columns)} are not "
+                            f"the model's inputs and outputs {', '.join(needed[1:])}")
     header: list[str] | None = None
     index: list[int] = []
     last_t = -math.inf

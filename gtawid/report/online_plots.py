@@ -5,6 +5,9 @@
 - :func:`plot_predictions` (Fig. 9): the outputs predicted ``m`` samples ahead with the
   estimates of the moment, against the measured ones, one panel per condition and output.
 
+Both draw every output of the runs (any number); the units of the labels are the
+process's (default the paper's).
+
 Matplotlib's Agg canvas is used (no display, no global backend change); figures are
 written atomically and never overwrite a file without ``force``.
 """
@@ -41,7 +44,7 @@ def _save(fig, path: Path, force: bool) -> Path:
 
 
 def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
-                   force: bool = False) -> Path:
+                   force: bool = False, units: Mapping[str, str] | None = None) -> Path:
     """Fig. 8: each output's first two parameters (b0, lambda) against time, per weld.
 
     Parameters
@@ -52,6 +55,9 @@ def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
         The PNG to write.
     force : bool
         Replace an existing file.
+    units : mapping of str to str, optional
+        The unit of each output (the process's, :attr:`gtawid.core.process.Process.units`);
+        default the paper's.
     """
     p = check_writable(path, force)
     first = next(iter(runs.values()))
@@ -64,7 +70,7 @@ def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
             ax = axes[i, j]
             for name, run in runs.items():
                 ax.plot(run.t, run.tracks[o].params[:, j], lw=1.0, label=name)
-            unit = UNITS.get(o, "") if j == 0 else "-"
+            unit = (units or UNITS).get(o, "") if j == 0 else "-"
             ax.set_ylabel(f"{o}: {names[j]} ({unit})")
         axes[i, 1].axhline(1.0, color="0.5", ls=":", lw=0.8)
     for ax in axes[-1]:
@@ -75,10 +81,12 @@ def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
 
 
 def plot_predictions(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
-                     horizon: int = 1, force: bool = False) -> Path:
+                     horizon: int = 1, force: bool = False,
+                     units: Mapping[str, str] | None = None) -> Path:
     """Fig. 9: the outputs predicted ``horizon`` samples ahead against the measured ones.
 
-    The prediction of ``y(k+m)`` made at sample k is drawn at ``t(k+m)``.
+    The prediction of ``y(k+m)`` made at sample k is drawn at ``t(k+m)``; ``units`` as
+    for :func:`plot_estimates`.
     """
     p = check_writable(path, force)
     first = next(iter(runs.values()))
@@ -93,7 +101,7 @@ def plot_predictions(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
             pred = run.tracks[o].predictions[:, m - 1]
             ax.plot(run.t[m:], pred[:-m], color="tab:red", lw=0.9,
                     label=f"predicted {m} ahead")
-            ax.set_ylabel(f"{name}: {o}\n({UNITS.get(o, '')})", fontsize=8)
+            ax.set_ylabel(f"{name}: {o}\n({(units or UNITS).get(o, '')})", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=7)

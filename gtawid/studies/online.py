@@ -31,6 +31,7 @@ import pandas as pd
 
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
+from gtawid.core.process import Process
 from gtawid.errors import OnlineError
 from gtawid.ident.identify import Settings, identify
 from gtawid.ident.search import Grid
@@ -318,15 +319,37 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
                        windup(settings.forgetting_for("directional")))
 
 
-def online_markdown(result: OnlineResult, seeds: int, paper: Paper) -> str:
-    """``results/online.md``: the summary of ``result`` and, with ``seeds`` > 0, the study."""
+def check_study_process(process: Process | None) -> None:
+    """Refuse the simulated study for a process other than the paper's: it simulates the
+    paper's six welds on its Table 2 plants (an :class:`OnlineError` naming the process)."""
+    from gtawid.io.process import is_default_process
+
+    if process is not None and not is_default_process(process):
+        raise OnlineError(f"--seeds: the simulated study is the paper's (its Table 1 welds "
+                          f"on the Table 2 plants); process {process.describe()} has no "
+                          f"such plants: give --seeds 0")
+
+
+def online_markdown(result: OnlineResult, seeds: int, paper: Paper,
+                    process: Process | None = None) -> str:
+    """``results/online.md``: the summary of ``result`` and, with ``seeds`` > 0, the study
+    (the paper's process only, :func:`check_study_process`). A process other than the
+    paper's is named, with the units of its outputs."""
+    from gtawid.io.process import is_default_process
+
+    check_study_process(process if seeds > 0 else None)
     s = result.settings.to_dict()
     text = ["# On-line identification: the real-time model (Eq. 10)", "",
             f"Model `{result.model_name}`; estimator `{s['estimator']}`"
             + (f", forgetting {s['forgetting']:g}" if s["forgetting"] is not None else "")
             + (f", window {s['window']}" if s["window"] is not None else "")
-            + f"; horizons 1..{s['horizon']}; P0 = {s['p0']:g} I.", "",
-            "## This store: RMS prediction error per horizon (output units)", "",
+            + f"; horizons 1..{s['horizon']}; P0 = {s['p0']:g} I.", ""]
+    if process is not None and not is_default_process(process):
+        text += [f"Process {process.describe()}: outputs "
+                 + ", ".join(f"{v.name} ({v.label})" for v in process.outputs)
+                 + "; inputs " + ", ".join(f"{v.name} ({v.label})" for v in process.inputs)
+                 + ".", ""]
+    text += ["## This store: RMS prediction error per horizon (output units)", "",
             "In-sample when the models were fitted on this store (as `make reproduce` "
             "does): `general` then predicts with offsets fitted on these very welds. The "
             "study below uses fresh welds.", "",
