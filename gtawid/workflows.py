@@ -433,12 +433,25 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
                           covariances=mfile.covariances, experiments=experiments,
                           horizons=HORIZONS if horizons is None else horizons)
 
-def _control_models(models: PathLike | None, paper: Paper):
+def _control_models(models: PathLike | None, paper: Paper,
+                    process_file: PathLike | None = None):
+    """The plants and a priori model of ``control`` and their process: the paper's Table 2
+    and Eq. 8 without ``models``, else the models file's process, checked against
+    ``--process`` when given (a :class:`~gtawid.core.process.ProcessError` naming both)."""
     from gtawid.control.study import Models
+    from gtawid.io.process import paper_process, process_source
 
+    given = given_process(process_file)
     if models is None:
-        return Models.from_paper(paper)
-    return Models.from_set(ModelSet.load(models), str(models))
+        if given is not None:
+            from gtawid.core.process import check_same_process
+
+            check_same_process(paper_process(), given, "the paper's Table 2 and Eq. 8 "
+                               "(no --models)", process_source(process_file))
+        return Models.from_paper(paper), paper_process()
+    mfile = read_models(models)
+    process = mfile.check_process(given, str(process_file)) or paper_process()
+    return Models.from_set(mfile.models, str(models)), process
 
 
 def control(*, plant: str = "individual:3", scenario: str = "none",
@@ -449,7 +462,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             controllers: Sequence[str] | None = None, seeds: int = 10,
             report: PathLike | None = None, command: str = "", jobs: int = 1,
             paper_set: bool = False, force: bool = False,
-            paper: Paper | None = None) -> Written:
+            paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
     every controller on every plant and scenario over ``seeds`` replicates.
 
@@ -477,6 +490,10 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         without disturbance, then every scenario on ``plant``.
     seed : int
         Noise seed (replicate 0 of it for one run).
+    process_file : path-like, optional
+        ``--process``: the process controlled; it must be the models file's (default:
+        the models file's, else the paper's). Another process than the paper's runs the
+        MA plants under scenario ``none`` (:func:`gtawid.control.study.check_loop_process`).
 
     Returns
     -------
@@ -486,6 +503,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     """
     from gtawid.control.controllers import CONTROLLERS, Settings
     from gtawid.control.study import control_run, paper_cells, physics_available, run_table
+    from gtawid.io.process import is_default_process
 
     settings = settings or Settings()
     for path in (out, report):
@@ -497,11 +515,18 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             raise GtawidError(f"--plot {plot_dir}: not a directory")
         check_plot_path(plot_dir / "x.png")
     paper = paper or load_paper()
-    mods = _control_models(models, paper)
+    mods, process = _control_models(models, paper, process_file)
+    mods.check_process(process)
+    paper_like = is_default_process(process)
+    settings = settings.resolved(*zip(*(process.permitted_range[i]
+                                        for i in process.input_names)),
+                                 len(process.outputs), paper=paper_like,
+                                 names=process.input_names)
+    run_args = dict(paper=paper, models=mods, settings=settings, process=process)
     files: list[str] = []
     if not all_runs:
-        run = control_run(plant, scenario, controller, paper=paper, models=mods,
-                          settings=settings, seed=seed, setpoint=setpoint, noise=noise)
+        run = control_run(plant, scenario, controller, seed=seed, setpoint=setpoint,
+                          noise=noise, **run_args)
         if out is not None:
             files.append(str(write_run(out, run, force)))
         if plot_dir is not None:
@@ -510,10 +535,11 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             plot_dir.mkdir(parents=True, exist_ok=True)
             files.append(str(plot_run(run, plot_dir / "run.png", force)))
         return Written(run, tuple(files))
-    table = run_table(paper=paper, models=mods, plants=plants, scenarios=scenarios,
+    table = run_table(plants=plants, scenarios=scenarios,
                       controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
-                      settings=settings, jobs=jobs,
-                      cells=paper_cells(mods, plant, scenarios) if paper_set else None)
+                      jobs=jobs,
+                      cells=paper_cells(mods, plant, scenarios, process) if paper_set
+                      else None, **run_args)
     figures: list[str] = []
     if plot_dir is not None:
         from gtawid.report.control_plots import plot_plants, plot_run
@@ -521,14 +547,13 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         plot_dir.mkdir(parents=True, exist_ok=True)
         ind = [p for p in dict.fromkeys(table.runs["plant"]) if p.startswith("individual:")]
         if ind:
-            pair = {c: [control_run(p, "none", c, paper=paper, models=mods,
-                                    settings=settings, seed=seed) for p in ind]
+            pair = {c: [control_run(p, "none", c, seed=seed, **run_args) for p in ind]
                     for c in ("adaptive-decoupling", "full-rls")}
             figures.append(str(plot_plants(pair, plot_dir / "fig10_11_plants.png", force)))
-        fig_plant = plant if paper_set else ("physics" if physics_available() else "general")
+        fig_plant = plant if paper_set else ("physics" if paper_like and physics_available()
+                                             else "general")
         for sc in dict.fromkeys(table.runs["scenario"]):
-            run = control_run(fig_plant, sc, "adaptive-decoupling", paper=paper,
-                              models=mods, settings=settings, seed=seed)
+            run = control_run(fig_plant, sc, "adaptive-decoupling", seed=seed, **run_args)
             figures.append(str(plot_run(run, plot_dir / f"scenario_{sc}.png", force)))
     if report is not None:
         from gtawid.report.control_report import control_markdown
@@ -542,8 +567,10 @@ def write_run(path: PathLike, run, force: bool = False) -> Path:
     """Write one closed-loop run as a series file (``gtawid.control/1``): group ``run``
     with ``t`` (s), ``setpoint``, ``outputs`` (depression, width, back_width), ``inputs``
     (current, arc_length), ``clean`` (noise-free outputs, MA plants) and
-    ``estimate_<name>`` arrays; attributes ``metrics``, ``close``, ``events`` and the
-    run's settings (plant, scenario, controller, seed, horizons, ...)."""
+    ``estimate_<name>`` arrays; attributes ``metrics``, ``close``, ``events``, ``outputs``
+    and ``inputs`` (the names of the rows: the process's for another process, which the
+    attribute ``process`` then records) and the run's settings (plant, scenario,
+    controller, seed, horizons, ...)."""
     from gtawid.io.series import SeriesGroup, write_series
 
     data = {"t": run.t, "setpoint": run.setpoint, "outputs": run.outputs,
@@ -554,8 +581,7 @@ def write_run(path: PathLike, run, force: bool = False) -> Path:
     metrics = {k: (None if isinstance(v, float) and v != v else v)
                for k, v in run.metrics.items()}          # NaN (never) as null
     attrs = dict(run.attrs, metrics=metrics, close=run.close, events=list(run.events),
-                 outputs=["depression", "width", "back_width"],
-                 inputs=["current", "arc_length"])
+                 outputs=list(run.measured), inputs=list(run.input_names))
     return write_series(path, "gtawid.control/1", {"run": SeriesGroup("run", data, attrs)},
                         {"command": "control"}, force=force)
 

@@ -7,20 +7,23 @@ import sys
 
 import click
 
-from gtawid.cli import CliError, library_errors, main, status, to_json
+from gtawid.cli import CliError, library_errors, main, process_option, status, to_json
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
 
 
-def _numbers(value: str | None, name: str, n: int, cast=float) -> tuple | None:
+def _numbers(value: str | None, name: str, cast=float) -> tuple | None:
+    """Comma-separated numbers, one per input or output of the process (the library
+    checks the count against the process)."""
     if value is None:
         return None
     try:
         out = tuple(cast(v) for v in value.split(","))
     except ValueError:
-        raise CliError(f"{name} must be {n} comma-separated numbers, got {value!r}") from None
-    if len(out) != n or not all(math.isfinite(v) for v in out):
-        raise CliError(f"{name} must be {n} comma-separated finite numbers, got {value!r}")
+        raise CliError(f"{name} must be comma-separated numbers (one per input or "
+                       f"output), got {value!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise CliError(f"{name} must be comma-separated finite numbers, got {value!r}")
     return out
 
 
@@ -67,25 +70,26 @@ def _names(value: str | None) -> list[str] | None:
 @click.option("--controllers", default=None, metavar="LIST",
               help="With --all: comma-separated controllers. Default: all.")
 @click.option("--setpoint", default=None, metavar="H,B",
-              help="Setpoints h* (pixel_y), b* (pixel_x). Default: the general model at "
-                   "the operating point.")
+              help="Setpoints, one per output of the process: h* (pixel_y), b* (pixel_x) "
+                   "for the paper's. Default: the general model at the operating point.")
 @click.option("--horizon", default=None, metavar="N2H,N2B",
               help="Last costed step per output, samples. Default: longest lag + 5.")
 @click.option("--first", default=None, metavar="N1H,N1B",
               help="First costed step per output, samples. Default: smallest delay + 1.")
 @click.option("--control-horizon", type=int, default=2, show_default=True,
               help="Nu, moves per input.")
-@click.option("--weights", default="0.02,2.0", show_default=True, metavar="LI,LL",
+@click.option("--weights", default=None, metavar="LI,LL",
               help="Control weights lambda per input (per A^2, per mm^2; outputs weighted "
-                   "by 1/sigma^2).")
-@click.option("--alpha", default="0.7,0.7", show_default=True, metavar="AH,AB",
-              help="Reference smoothing per output, 0 <= alpha < 1.")
+                   "by 1/sigma^2). Default: 0.02,2.0 for the paper's process; for another, "
+                   "4.5 / r^2 per input, r its half permitted range.")
+@click.option("--alpha", default=None, metavar="AH,AB",
+              help="Reference smoothing per output, 0 <= alpha < 1. Default: 0.7 each.")
 @click.option("--constraint", type=click.Choice(["qp", "clip", "none"]), default="qp",
               show_default=True,
-              help="Permitted ranges (105-135 A, 1-5 mm) and --rate: exact QP, clipping, "
-                   "or none.")
+              help="Permitted ranges of the process (105-135 A, 1-5 mm) and --rate: exact "
+                   "QP, clipping, or none.")
 @click.option("--rate", default=None, metavar="A,MM",
-              help="Rate limits |delta u| per sample (A, mm). Default: none.")
+              help="Rate limits |delta u| per sample, per input (A, mm). Default: none.")
 @click.option("--loop-cost", type=click.Choice(["paired", "all"]), default="paired",
               show_default=True,
               help="Decoupled loops: cost the paired output only, or every output (then "
@@ -104,12 +108,14 @@ def _names(value: str | None) -> list[str] | None:
               help="With --all: processes for the (plant, scenario) cells.")
 @click.option("--noiseless", is_flag=True, default=False, help="No measurement noise.")
 @click.option("--force", is_flag=True, default=False, help="Overwrite existing files.")
+@process_option
 def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs, paper_set,
             seeds,
             plants, scenarios, controllers, setpoint, horizon, first, control_horizon,
             weights, alpha, constraint, rate, loop_cost, iterations, estimator, forgetting,
-            t_filter, jobs, noiseless, force) -> None:
-    """Closed-loop control of h and b by current and arc length (Section 8).
+            t_filter, jobs, noiseless, force, process_file) -> None:
+    """Closed-loop control of h and b by current and arc length (Section 8), or of the
+    outputs of another square process by its inputs (--process, or the --models file's).
 
     The a priori model is the general model; the plant an individual model, the general
     model or the physics plant, under a scenario of disturbances along the seam. Open
@@ -137,20 +143,20 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
 
     with library_errors():
         settings = Settings(
-            first=_numbers(first, "--first", 2, int), horizon=_numbers(horizon, "--horizon",
-                                                                      2, int),
-            control_horizon=control_horizon, input_weight=_numbers(weights, "--weights", 2),
-            alpha=_numbers(alpha, "--alpha", 2), constraint=constraint,
-            rate=_numbers(rate, "--rate", 2), iterations=iterations, loop_cost=loop_cost,
+            first=_numbers(first, "--first", int), horizon=_numbers(horizon, "--horizon", int),
+            control_horizon=control_horizon, input_weight=_numbers(weights, "--weights"),
+            alpha=_numbers(alpha, "--alpha"), constraint=constraint,
+            rate=_numbers(rate, "--rate"), iterations=iterations, loop_cost=loop_cost,
             estimator=estimator, forgetting=forgetting, t_filter=t_filter)
         done = workflows.control(
             plant=plant, scenario=scenario, controller=controller, models=models,
             out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
-            setpoint=_numbers(setpoint, "--setpoint", 2), noise=not noiseless,
+            setpoint=_numbers(setpoint, "--setpoint"), noise=not noiseless,
             all_runs=all_runs, plants=_names(plants), scenarios=_names(scenarios),
             controllers=_names(controllers), seeds=seeds, jobs=jobs, paper_set=paper_set,
             report=out if all_runs and fmt == "md" else None,
-            command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force)
+            command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force,
+            process_file=process_file)
         if all_runs and out is not None and fmt != "md":
             from gtawid.io.files import write_text
 

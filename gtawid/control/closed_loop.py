@@ -8,7 +8,8 @@ plant exposes them (the MA plants' ``clean``; measurement noise is not a control
 else on the measured ones (the physics plant):
 
 - ``rms_<o>``, ``iae_<o>``: RMS (pixel) and integral of the absolute error (pixel s) of
-  output o against its setpoint;
+  output o against its setpoint (o the output's symbol: ``h``, ``b`` for the paper's;
+  a process's own symbols and units otherwise);
 - ``t10_<o>``: time (s) from loop closing until a 5-sample (2.5 s) moving average of the
   error first lies within 10 % of the setpoint; ``t10_<o>_event<i>`` the same from each
   scenario event (NaN: never);
@@ -17,6 +18,9 @@ else on the measured ones (the physics plant):
   a rate limit);
 - with a back-side width (physics plant): ``bb_mean`` and ``bb_std`` (pixel_x), the
   uniformity of the back-side width, the paper's final objective.
+
+The channels are the paper's unless a :class:`~gtawid.core.process.Process` is given:
+then its inputs and outputs, any number of each.
 """
 
 from __future__ import annotations
@@ -27,8 +31,10 @@ from typing import Any
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
+from gtawid.core.process import Process
 
 SHORT = {"depression": "h", "width": "b"}
+"""The symbols of the paper's outputs (the metrics' names when no process is given)."""
 SMOOTH = 5
 """Samples of the moving average in the time-to-within-10 % metric."""
 
@@ -42,11 +48,13 @@ class ClosedLoopRun:
     t : ndarray, shape (n,)
         Time of each sample (s).
     setpoint : ndarray, shape (n_out,)
-        h*, b* (pixel_y, pixel_x).
-    outputs : ndarray, shape (3, n)
-        Measured depression, width, back-side width (NaN: not measured / no such output).
-    inputs : ndarray, shape (2, n)
-        Current (A) and arc length (mm) applied over each interval (commanded).
+        h*, b* (pixel_y, pixel_x), or one per output of the process.
+    outputs : ndarray, shape (len(measured), n)
+        Measured depression, width, back-side width (NaN: not measured / no such output);
+        or the process's outputs.
+    inputs : ndarray, shape (n_in, n)
+        Current (A) and arc length (mm), or the process's inputs, applied over each
+        interval (commanded).
     clean : ndarray or None, shape (n_out, n)
         Noise-free outputs (MA plants).
     estimates : dict of str to ndarray
@@ -59,6 +67,10 @@ class ClosedLoopRun:
         See the module docstring.
     attrs : dict
         Plant, scenario, controller, seed, settings.
+    process : Process or None
+        The process whose inputs and outputs these are (None: the paper's channels).
+    measured : tuple of str
+        The names of the rows of ``outputs`` (the controlled outputs first).
     """
 
     t: np.ndarray
@@ -71,19 +83,46 @@ class ClosedLoopRun:
     events: tuple[float, ...]
     metrics: dict[str, float]
     attrs: dict[str, Any] = field(default_factory=dict)
+    process: Process | None = None
+    measured: tuple[str, ...] = (*OUTPUTS, "back_width")
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """The controlled outputs."""
+        return OUTPUTS if self.process is None else self.process.output_names
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return INPUTS if self.process is None else self.process.input_names
+
+    def label(self, name: str) -> str:
+        """``"symbol (unit)"`` of an input or output (the paper's without a process)."""
+        if self.process is None:
+            return PAPER_LABELS[name]
+        return self.process.label(name)
+
+
+PAPER_LABELS = {"depression": "h (pixel_y)", "width": "b (pixel_x)",
+                "current": "i (A)", "arc_length": "l (mm)"}
+"""The axis labels of the paper's channels."""
 
 
 def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
                     bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                    rate: np.ndarray | None = None, attrs: dict | None = None
-                    ) -> ClosedLoopRun:
-    """Run ``n`` samples of ``plant`` (``step(current, arc_length)``) under ``controller``
-    (``update(y) -> u``), both reset first; ``bounds`` and ``rate`` for the metrics."""
+                    rate: np.ndarray | None = None, attrs: dict | None = None,
+                    process: Process | None = None) -> ClosedLoopRun:
+    """Run ``n`` samples of ``plant`` (``step(current, arc_length)``, or ``step(*u)`` in
+    the order of ``process``'s inputs) under ``controller`` (``update(y) -> u``), both
+    reset first; ``bounds`` and ``rate`` for the metrics. The plant returns its
+    ``measured_names`` (default depression, width, back-side width)."""
     plant.reset()
     controller.reset()
-    y = np.full((3, n), np.nan)
-    u = np.zeros((len(INPUTS), n))
-    meas = np.full(3, np.nan)
+    names = tuple(getattr(plant, "measured_names", (*OUTPUTS, "back_width")))
+    inputs = INPUTS if process is None else process.input_names
+    outputs = OUTPUTS if process is None else process.output_names
+    y = np.full((len(names), n), np.nan)
+    u = np.zeros((len(inputs), n))
+    meas = np.full(len(names), np.nan)
     for k in range(n):
         y[:, k] = meas
         u[:, k] = controller.update(meas)
@@ -92,16 +131,18 @@ def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
     clean = getattr(plant, "clean", None)
     clean = None if clean is None else np.asarray(clean)[:, :n]
     t = np.arange(n) * plant.period
-    ok = np.all(np.isfinite(y[:len(OUTPUTS)]), axis=0)
+    ok = np.all(np.isfinite(y[:len(outputs)]), axis=0)
     close = int(np.argmax(ok)) if ok.any() else n
     sp = np.asarray(setpoint, float)
     scored = y.copy()
     if clean is not None:     # score the true outputs: measurement noise is not an error
         scored[:clean.shape[0]] = np.where(np.isfinite(y[:clean.shape[0]]), clean, np.nan)
-    metrics = closed_loop_metrics(t, scored, u, sp, close, tuple(events), bounds, rate)
+    metrics = closed_loop_metrics(t, scored, u, sp, close, tuple(events), bounds, rate,
+                                  process=process, measured=names)
     return ClosedLoopRun(t=t, setpoint=sp, outputs=y, inputs=u, clean=clean,
                          estimates=controller.estimates(), close=close,
-                         events=tuple(events), metrics=metrics, attrs=dict(attrs or {}))
+                         events=tuple(events), metrics=metrics, attrs=dict(attrs or {}),
+                         process=process, measured=names)
 
 
 def time_within(t: np.ndarray, error: np.ndarray, band: float, start: float) -> float:
@@ -113,14 +154,19 @@ def time_within(t: np.ndarray, error: np.ndarray, band: float, start: float) -> 
     return float(t[idx[0]] - start) if idx.size else float("nan")
 
 
-def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=None
+def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=None, *,
+                        process: Process | None = None,
+                        measured: tuple[str, ...] = (*OUTPUTS, "back_width")
                         ) -> dict[str, float]:
-    """The metrics of the module docstring from sample ``close`` on."""
+    """The metrics of the module docstring from sample ``close`` on; ``y`` rows are
+    ``measured`` (the controlled outputs first), ``u`` rows the inputs (the paper's, or
+    ``process``'s)."""
     m: dict[str, float] = {}
     sl = slice(close, None)
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
-    for o, name in enumerate(OUTPUTS):
-        s = SHORT[name]
+    outputs = OUTPUTS if process is None else process.output_names
+    for o, name in enumerate(outputs):
+        s = SHORT[name] if process is None else process.symbol(name)
         e = y[o, sl] - setpoint[o]
         e = e[np.isfinite(e)]
         m[f"rms_{s}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
@@ -131,7 +177,7 @@ def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=N
         for i, ev in enumerate(events, 1):
             m[f"t10_{s}_event{i}"] = time_within(t, err, band, max(ev, t[min(close, t.size - 1)]))
     du = np.abs(np.diff(u[:, max(close - 1, 0):], axis=1))
-    for c, name in enumerate(INPUTS):
+    for c, name in enumerate(INPUTS if process is None else process.input_names):
         m[f"tv_{name}"] = float(du[c].sum())
     at = np.zeros(u.shape[1] - close, bool)
     if bounds is not None:
@@ -141,7 +187,9 @@ def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=N
     if rate is not None and du.shape[1]:
         at[:du.shape[1]] |= np.any(du >= np.asarray(rate)[:, None] - 1e-9, axis=0)[-at.size:]
     m["at_constraint"] = int(at.sum())
-    bb = y[2, sl]
+    extra = measured[len(outputs):]         # measured but not controlled
+    bb = y[len(outputs) + extra.index("back_width"), sl] if "back_width" in extra \
+        else np.array([])
     if np.isfinite(bb).any():
         m["bb_mean"] = float(np.nanmean(bb))
         m["bb_std"] = float(np.nanstd(bb))

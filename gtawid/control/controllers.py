@@ -37,6 +37,17 @@ CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed",
                                 "pi")
 """The controllers, in the order of the results tables."""
 
+PAPER_INPUT_WEIGHT: tuple[float, float] = (0.02, 2.0)
+"""``lambda`` of the paper's inputs (per A^2, per mm^2), chosen by simulation (:class:`Settings`)."""
+
+NORMALIZED_INPUT_WEIGHT = 4.5
+"""``lambda`` of an input of another process per squared half permitted range: the
+paper's current weight, 0.02 A^-2 x (15 A)^2 (so ``lambda_c = 4.5 / r_c^2``, ``r_c`` the
+half range in the input's unit)."""
+
+DEFAULT_ALPHA = 0.7
+"""Reference smoothing of every output when none is given."""
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -53,12 +64,15 @@ class Settings:
         ``N2`` per output; default the longest lag of the output's channels + 5 samples.
     control_horizon : int, default 2
         ``Nu`` moves per input.
-    input_weight : tuple of float, default (0.02, 2.0)
-        ``lambda`` per input, per A^2 and per mm^2 (in the units of the output weights).
+    input_weight : tuple of float, optional
+        ``lambda`` per input, per A^2 and per mm^2 (in the units of the output weights);
+        default (:meth:`resolved`) :data:`PAPER_INPUT_WEIGHT` for the paper's inputs,
+        else :data:`NORMALIZED_INPUT_WEIGHT` / (half permitted range)^2 per input.
     output_weight : tuple of float, optional
         ``q`` per output; default ``1 / sigma^2`` of the general model (per pixel^2).
-    alpha : tuple of float, default (0.7, 0.7)
-        Reference smoothing per output, ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r``.
+    alpha : tuple of float, optional
+        Reference smoothing per output, ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r``;
+        default :data:`DEFAULT_ALPHA` for every output.
     constraint : {"qp", "clip", "none"}, default "qp"
         How the permitted ranges (and ``rate``) are imposed.
     rate : tuple of float, optional
@@ -86,9 +100,9 @@ class Settings:
     first: tuple[int, ...] | None = None
     horizon: tuple[int, ...] | None = None
     control_horizon: int = 2
-    input_weight: tuple[float, ...] = (0.02, 2.0)
+    input_weight: tuple[float, ...] | None = None
     output_weight: tuple[float, ...] | None = None
-    alpha: tuple[float, ...] = (0.7, 0.7)
+    alpha: tuple[float, ...] | None = None
     constraint: str = "qp"
     rate: tuple[float, ...] | None = None
     iterations: int = 2
@@ -101,6 +115,26 @@ class Settings:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def resolved(self, lower: Sequence[float], upper: Sequence[float], n_outputs: int,
+                 paper: bool = False, names: Sequence[str] = ()) -> "Settings":
+        """These settings with ``input_weight`` and ``alpha`` filled in (see the
+        attributes) for inputs of permitted ranges ``[lower, upper]`` and ``n_outputs``
+        outputs; ``paper``: the paper's two inputs. A given value of the wrong length is
+        a :class:`ControlError` naming the inputs (``names``) or the count."""
+        from dataclasses import replace
+
+        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+        weight = self.input_weight
+        if weight is None:
+            weight = (PAPER_INPUT_WEIGHT if paper else
+                      tuple(float(NORMALIZED_INPUT_WEIGHT / r ** 2) for r in (hi - lo) / 2))
+        alpha = (DEFAULT_ALPHA,) * n_outputs if self.alpha is None else self.alpha
+        if len(weight) != lo.size:
+            which = f" ({', '.join(names)})" if names else ""
+            raise ControlError(f"input_weight (--weights) needs {lo.size} values, one per "
+                               f"input{which}; got {list(weight)}")
+        return replace(self, input_weight=tuple(weight), alpha=tuple(alpha))
 
 
 def default_horizons(fir: FIRModel, settings: Settings) -> Horizons:
@@ -121,7 +155,8 @@ class _Base:
     def __init__(self, *, setpoint: Sequence[float], u0: Sequence[float],
                  operating_point: Sequence[float], constraints: Constraints,
                  manipulated: Sequence[int], pairing: Sequence[int], n_samples: int,
-                 names: Sequence[str] = ("current", "arc_length")) -> None:
+                 names: Sequence[str] = ("current", "arc_length"),
+                 output_names: Sequence[str] = ("depression", "width")) -> None:
         self.setpoint = np.asarray(setpoint, float)
         self.u0 = np.asarray(u0, float)
         self.op = np.asarray(operating_point, float)
@@ -129,6 +164,7 @@ class _Base:
         self.manipulated = list(manipulated)
         self.pairing = list(pairing)
         self.n_samples = int(n_samples)
+        self.output_names = tuple(output_names)
         constraints.check_start(self.u0, names)
         if not self.manipulated:
             raise ControlError("a controller needs at least one manipulated input")
@@ -173,13 +209,15 @@ class GPC(_Base):
     def __init__(self, fir: FIRModel, settings: Settings, *, adapt: str, decoupled: bool,
                  sigma: Sequence[float], **kw) -> None:
         super().__init__(**kw)
+        c = self.constraints
+        settings = settings.resolved(c.lower, c.upper, fir.shape[0])
         self.fir = fir
         self.settings = settings
         self.adapt = adapt
         self.decoupled = decoupled
         self.sigma = np.asarray(sigma, float)
         self.horizons = default_horizons(fir, settings)
-        self.horizons.check(fir, ("depression", "width"))
+        self.horizons.check(fir, self.output_names)
         n_out = fir.shape[0]
         self.q = (np.asarray(settings.output_weight, float) if settings.output_weight
                   else 1.0 / self.sigma ** 2)

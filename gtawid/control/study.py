@@ -10,6 +10,13 @@ its static gains say reach the setpoints (:func:`a_priori_inputs`; the operating
 the default setpoints). Noise: replicate r of seed S draws from
 ``numpy.random.SeedSequence(S).spawn(r + 1)[r]``; every controller meets the same noise on
 the same plant and scenario (common random numbers).
+
+Any process (:class:`~gtawid.core.process.Process`, default the paper's): the loop
+manipulates its inputs within their permitted ranges about its operating point and
+controls its outputs (as many as it has inputs, for the a priori inputs and the pairing);
+its period and dead time (the open-loop start) apply. The physics plant and the
+disturbance scenarios are the paper's welds: with another process only the MA plants
+(``individual:N``, ``general[:N]``) and scenario ``none`` run (:func:`check_loop_process`).
 """
 
 from __future__ import annotations
@@ -27,8 +34,10 @@ from gtawid.control.closed_loop import ClosedLoopRun, run_closed_loop
 from gtawid.control.controllers import CONTROLLERS, Settings, default_horizons, make_controller
 from gtawid.control.predictive import Constraints, FIRModel
 from gtawid.core.model import MAModel, ModelSet
+from gtawid.core.process import Process
 from gtawid.errors import ControlError
 from gtawid.io.paper import Paper
+from gtawid.io.process import is_default_process, paper_process
 from gtawid.sim.plants import MAPlant
 from gtawid.sim.scenarios import Scenario, load_scenarios, scenario as get_scenario
 
@@ -62,7 +71,7 @@ class Models:
         its own), the mean of the listed experiments' individual intercepts when they
         are all known, else that intercept."""
         out = []
-        for o in OUTPUTS:
+        for o in self.general.output_names:
             icpt = self.general.outputs[o].intercept
             exps = [e for e in self.general.experiments if e in self.individual]
             if isinstance(icpt, Mapping):
@@ -77,8 +86,20 @@ class Models:
     def prior(self) -> tuple[FIRModel, np.ndarray]:
         """The a priori model (b0 of :meth:`intercepts`) and its residual sigma per output."""
         fir = replace(FIRModel.from_model(self.general), intercept=self.intercepts())
-        sigma = np.array([self.general.outputs[o].sigma or 1.0 for o in OUTPUTS])
+        sigma = np.array([self.general.outputs[o].sigma or 1.0
+                          for o in self.general.output_names])
         return fir, sigma
+
+    def check_process(self, process: Process) -> None:
+        """The models must be of ``process``'s inputs and outputs (a :class:`ControlError`
+        naming both otherwise)."""
+        g = self.general
+        if (tuple(g.inputs), tuple(g.output_names)) != (process.input_names,
+                                                        process.output_names):
+            raise ControlError(f"{self.source}: models with inputs {list(g.inputs)} and "
+                               f"outputs {list(g.output_names)} are not of process "
+                               f"{process.describe()} (inputs {list(process.input_names)}, "
+                               f"outputs {list(process.output_names)})")
 
 
 PLANT_KINDS = ("individual", "general", "physics")
@@ -100,8 +121,9 @@ def physics_available() -> bool:
 
 
 def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, seed,
-               n_samples: int, noise: bool = True):
-    """The stepping plant called ``name`` (module docstring) under ``scenario``."""
+               n_samples: int, noise: bool = True, process: Process | None = None):
+    """The stepping plant called ``name`` (module docstring) under ``scenario``; the MA
+    plants step ``process``'s inputs (default the paper's)."""
     kind, _, arg = str(name).partition(":")
     if kind not in PLANT_KINDS:
         raise ControlError(f"plant must be individual:N, general[:N] or physics[:N]; "
@@ -111,7 +133,7 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
             raise ControlError(f"plant {name!r}: no individual model {arg!r} in "
                                f"{models.source} (have {', '.join(models.individual)})")
         return MAPlant(models.individual[arg], paper, scenario=scenario,
-                       n_samples=n_samples, seed=seed, noise=noise)
+                       n_samples=n_samples, seed=seed, noise=noise, process=process)
     if kind == "general":
         icpt = models.intercepts()
         if arg:
@@ -119,12 +141,12 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
                 icpt = [models.general.outputs[o].intercept_for(arg) if isinstance(
                     models.general.outputs[o].intercept, Mapping)
                     else models.individual[arg].outputs[o].intercept_for(None)
-                    for o in OUTPUTS]
+                    for o in models.general.output_names]
             except Exception:
                 raise ControlError(f"plant {name!r}: no intercepts of experiment {arg!r} "
                                    f"in {models.source}") from None
         return MAPlant(models.general, paper, intercept=icpt, scenario=scenario,
-                       n_samples=n_samples, seed=seed, noise=noise)
+                       n_samples=n_samples, seed=seed, noise=noise, process=process)
     if not physics_available():
         raise ControlError("plant 'physics' needs gtawid.sim.physics, which this "
                            "installation does not have")
@@ -173,8 +195,8 @@ def replicate_seed(seed: int, replicate: int) -> np.random.SeedSequence:
 def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                 models: Models, settings: Settings = Settings(), seed: int = 0,
                 replicate: int = 0, setpoint: Sequence[float] | None = None,
-                noise: bool = True, scenarios: Mapping[str, Scenario] | None = None
-                ) -> ClosedLoopRun:
+                noise: bool = True, scenarios: Mapping[str, Scenario] | None = None,
+                process: Process | None = None) -> ClosedLoopRun:
     """One closed-loop run of ``controller`` on ``plant`` under ``scenario``.
 
     Parameters
@@ -191,9 +213,15 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
     seed, replicate : int
         Noise of :func:`replicate_seed`.
     setpoint : sequence of float, optional
-        h*, b* (pixel_y, pixel_x); default the a priori model at the operating point.
+        h*, b* (pixel_y, pixel_x), one per output of the process; default the a priori
+        model at the operating point.
     noise : bool, default True
         Measurement noise (the model's sigma).
+    process : Process, optional
+        The inputs, outputs, operating point, permitted ranges, period and dead time
+        (default the paper's); ``models`` must be of it. Another process than the
+        paper's runs the MA plants under scenario ``none`` only
+        (:func:`check_loop_process`).
 
     Examples
     --------
@@ -208,51 +236,91 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
                            f"got {controller!r}")
     sc = get_scenario(scenario, scenarios or load_scenarios())
+    proc = process or paper_process()
+    models.check_process(proc)
+    paper_like = is_default_process(proc)
+    if not paper_like:
+        check_loop_process(proc, plant, scenario)
+    inputs, outputs = proc.input_names, proc.output_names
     n = paper.samples
     fir, sigma = models.prior()
     sp = fir.intercept.copy() if setpoint is None else np.asarray(setpoint, float)
-    if sp.shape != (len(OUTPUTS),) or not np.all(np.isfinite(sp)):
-        raise ControlError(f"setpoint must be {len(OUTPUTS)} finite numbers (h* pixel_y, "
-                           f"b* pixel_x), got {setpoint!r}")
-    op = np.array([paper.operating_point[i] for i in INPUTS])
-    lo = np.array([paper.permitted_range[i][0] for i in INPUTS])
-    hi = np.array([paper.permitted_range[i][1] for i in INPUTS])
+    if sp.shape != (len(outputs),) or not np.all(np.isfinite(sp)):
+        which = ", ".join(f"{v.symbol}* {v.unit}" for v in proc.outputs)
+        raise ControlError(f"setpoint must be {len(outputs)} finite numbers ({which}), "
+                           f"got {setpoint!r}")
+    op = np.array([proc.operating_point[i] for i in inputs])
+    lo = np.array([proc.permitted_range[i][0] for i in inputs])
+    hi = np.array([proc.permitted_range[i][1] for i in inputs])
+    settings = settings.resolved(lo, hi, len(outputs), paper=paper_like, names=inputs)
     rate = None if settings.rate is None else np.asarray(settings.rate, float)
     cons = Constraints(lo, hi, rate, settings.constraint)
     pairing = rga_pairing(models.general)
-    manipulated = [INPUTS.index(m) for m in sc.manipulated]
+    manipulated = ([inputs.index(m) for m in sc.manipulated] if paper_like
+                   else list(range(len(inputs))))
     u0 = a_priori_inputs(fir, sp, op, lo, hi, manipulated, pairing)
     ss = replicate_seed(seed, replicate)
-    pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise)
-    ctrl = make_controller(controller, fir, settings, sigma=sigma, period=paper.period,
+    pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise,
+                    process=proc)
+    ctrl = make_controller(controller, fir, settings, sigma=sigma, period=proc.period,
                            setpoint=sp, u0=u0, operating_point=op, constraints=cons,
                            manipulated=manipulated, pairing=pairing,
-                           n_samples=n)
+                           n_samples=n, names=inputs, output_names=outputs)
     hz = default_horizons(fir, settings)
     attrs = {"plant": plant, "scenario": sc.to_dict(), "controller": controller,
              "seed": int(seed), "replicate": int(replicate), "noise": bool(noise),
              "settings": settings.to_dict(), "horizons": {
                  "first": list(hz.first), "last": list(hz.last), "control": hz.control},
-             "models": models.source, "permitted_range": {i: list(paper.permitted_range[i])
-                                                         for i in INPUTS}}
+             "models": models.source, "permitted_range": {i: list(proc.permitted_range[i])
+                                                         for i in inputs}}
+    if not paper_like:
+        attrs["process"] = proc.to_dict()
     return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events, bounds=(lo, hi),
-                           rate=rate, attrs=attrs)
+                           rate=rate, attrs=attrs, process=proc)
+
+
+def check_loop_process(process: Process, plant: str, scenario: str) -> None:
+    """Refuse what only the paper's process has: the physics plant (the paper's weld)
+    and the disturbance scenarios (seam profiles acting on its outputs), and a process
+    with more outputs than inputs (the a priori inputs and the pairing need one input
+    per output)."""
+    if str(plant).partition(":")[0] == "physics":
+        raise ControlError(f"plant {plant!r} is the paper's weld (current, arc length -> "
+                           f"depression, width); process {process.describe()} runs the MA "
+                           f"plants individual:N and general[:N] only")
+    if scenario != "none":
+        raise ControlError(f"scenario {scenario!r} disturbs the paper's weld "
+                           f"(experiments/scenarios.toml); process {process.describe()} "
+                           f"runs scenario 'none' only")
+    if len(process.outputs) != len(process.inputs):
+        raise ControlError(f"process {process.describe()} has {len(process.outputs)} "
+                           f"outputs and {len(process.inputs)} inputs; the loop pairs one "
+                           f"input with each output (a square process)")
 
 
 SCORE = "score"
-"""Ranking metric: mean of rms_h / sigma_h and rms_b / sigma_b (a priori model sigma)."""
+"""Ranking metric: mean of rms_h / sigma_h and rms_b / sigma_b (a priori model sigma);
+for another process the mean over its outputs of rms_<symbol> / sigma."""
+
+
+def score(metrics: Mapping[str, float], sigma: Sequence[float],
+          symbols: Sequence[str] = ("h", "b")) -> float:
+    """:data:`SCORE` of one run's metrics: the mean of ``rms_<symbol> / sigma``."""
+    return sum(metrics[f"rms_{s}"] / sg for s, sg in zip(symbols, sigma)) / len(symbols)
 
 
 def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
                   scenarios: Sequence[str] | None = None,
                   controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
                   settings: Settings = Settings(), jobs: int = 1,
-                  cells: Sequence[tuple[str, str]] | None = None) -> pd.DataFrame:
+                  cells: Sequence[tuple[str, str]] | None = None,
+                  process: Process | None = None) -> pd.DataFrame:
     """Every controller on every plant and scenario, ``seeds`` replicates each; the
     (plant, scenario) cells in ``jobs`` forked processes. The same table for any ``jobs``.
 
     ``cells``, if given, lists the (plant, scenario) pairs instead of the product of
-    ``plants`` and ``scenarios`` (:func:`paper_cells`).
+    ``plants`` and ``scenarios`` (:func:`paper_cells`). With a ``process`` other than the
+    paper's the defaults are its MA plants under scenario ``none``.
 
     Returns
     -------
@@ -261,8 +329,11 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
         :data:`SCORE`.
     """
     all_sc = load_scenarios()
-    plants = plant_names(models) if plants is None else list(plants)
-    scenarios = list(all_sc) if scenarios is None else list(scenarios)
+    paper_like = process is None or is_default_process(process)
+    if plants is None:
+        plants = plant_names(models, None if paper_like else False)
+    scenarios = list(all_sc if paper_like else ["none"]) if scenarios is None \
+        else list(scenarios)
     cells = ([(p, s) for p in plants for s in scenarios] if cells is None
              else [(str(p), str(s)) for p, s in cells])
     for _, s in cells:
@@ -279,7 +350,8 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
 
     global _CONTEXT
     _CONTEXT = dict(paper=paper, models=models, controllers=tuple(controllers),
-                    seeds=seeds, seed=seed, settings=settings, scenarios=all_sc)
+                    seeds=seeds, seed=seed, settings=settings, scenarios=all_sc,
+                    process=process)
     try:
         done = _run(_cell, cells, jobs)
     finally:
@@ -287,11 +359,15 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
     return pd.DataFrame([row for cell in done for row in cell])
 
 
-def paper_cells(models: Models, plant: str,
-                scenarios: Sequence[str] | None = None) -> list[tuple[str, str]]:
+def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None,
+                process: Process | None = None) -> list[tuple[str, str]]:
     """The paper's comparison: every individual plant without disturbance (Figs. 10-11),
-    then every scenario on ``plant`` (Figs. 13-19)."""
-    scenarios = list(load_scenarios()) if scenarios is None else list(scenarios)
+    then every scenario on ``plant`` (Figs. 13-19; ``none`` only with another process
+    than the paper's)."""
+    if scenarios is None:
+        paper_like = process is None or is_default_process(process)
+        scenarios = list(load_scenarios()) if paper_like else ["none"]
+    scenarios = list(scenarios)
     cells = [(f"individual:{k}", "none") for k in models.individual]
     return cells + [(plant, s) for s in scenarios if (plant, s) not in cells]
 
@@ -303,16 +379,17 @@ _CONTEXT: dict | None = None
 def _cell(plant: str, scenario: str) -> list[dict[str, Any]]:
     ctx = _CONTEXT
     _, sigma = ctx["models"].prior()
+    proc = ctx["process"] or paper_process()
+    symbols = [v.symbol for v in proc.outputs]
     rows = []
     for c in ctx["controllers"]:
         for r in range(ctx["seeds"]):
             run = control_run(plant, scenario, c, paper=ctx["paper"], models=ctx["models"],
                               settings=ctx["settings"], seed=ctx["seed"], replicate=r,
-                              scenarios=ctx["scenarios"])
+                              scenarios=ctx["scenarios"], process=proc)
             m = run.metrics
             rows.append({"plant": plant, "scenario": scenario, "controller": c,
-                         "replicate": r, **m,
-                         SCORE: 0.5 * (m["rms_h"] / sigma[0] + m["rms_b"] / sigma[1])})
+                         "replicate": r, **m, SCORE: score(m, sigma, symbols)})
     return rows
 
 
@@ -339,7 +416,10 @@ def best_controllers(table: pd.DataFrame) -> pd.DataFrame:
 
 SUMMARY_METRICS = ("score", "rms_h", "rms_b", "iae_h", "iae_b", "t10_h", "t10_b",
                    "tv_current", "tv_arc_length", "at_constraint")
-"""The metrics the summary tables average over replicates."""
+"""The metrics the summary tables average over replicates (the paper's names; for any
+process every ``rms_``, ``iae_``, ``t10_``, ``tv_`` and ``bb_`` metric is averaged)."""
+
+SUMMARY_PREFIXES = ("rms_", "iae_", "t10_", "tv_", "bb_")
 
 
 @dataclass(frozen=True, eq=False)
@@ -355,6 +435,10 @@ class ControlTable:
     settings : Settings
     models : str
         Where the plants and the a priori model came from.
+    process : Process or None
+        The process controlled (None: the paper's).
+    samples : int
+        Samples per run.
     """
 
     runs: pd.DataFrame
@@ -362,12 +446,14 @@ class ControlTable:
     seed: int
     settings: Settings
     models: str
+    process: Process | None = None
+    samples: int = 200
 
     def to_frame(self) -> pd.DataFrame:
         """Mean of :data:`SUMMARY_METRICS` (and the event times) per plant, scenario and
         controller, in the order run."""
         cols = [c for c in self.runs.columns
-                if c in SUMMARY_METRICS or c.startswith("t10_") or c.startswith("bb_")]
+                if c in SUMMARY_METRICS or c.startswith(SUMMARY_PREFIXES)]
         keys = ["plant", "scenario", "controller"]
         return self.runs.groupby(keys, sort=False)[cols].mean().reset_index()
 
@@ -390,9 +476,10 @@ def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = No
               scenarios: Sequence[str] | None = None,
               controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
               settings: Settings = Settings(), jobs: int = 1,
-              cells: Sequence[tuple[str, str]] | None = None) -> ControlTable:
+              cells: Sequence[tuple[str, str]] | None = None,
+              process: Process | None = None) -> ControlTable:
     """:func:`control_table` as a :class:`ControlTable`."""
     runs = control_table(paper=paper, models=models, plants=plants, scenarios=scenarios,
                          controllers=controllers, seeds=seeds, seed=seed, settings=settings,
-                         jobs=jobs, cells=cells)
-    return ControlTable(runs, seeds, seed, settings, models.source)
+                         jobs=jobs, cells=cells, process=process)
+    return ControlTable(runs, seeds, seed, settings, models.source, process, paper.samples)

@@ -2,7 +2,8 @@
 six individual plants under two controllers (like Figs. 10 and 11).
 
 matplotlib's Agg canvas only (no display, no global backend change); the format follows
-the file suffix.
+the file suffix. One panel per output and per input of the run's process, labelled
+``symbol (unit)`` (the paper's: h, b, i, l).
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from gtawid.control.closed_loop import ClosedLoopRun
 from gtawid.io.files import atomic_output
 from gtawid.report.plots import check_plot_path
 
-LABELS = (("depression", "h (pixel_y)"), ("width", "b (pixel_x)"))
-INPUT_LABELS = (("current", "i (A)"), ("arc_length", "l (mm)"))
+PANEL_HEIGHT = 1.875
+"""Height (in) of one panel of :func:`plot_run` (four for the paper: 7.5 in)."""
 
 
 def _figure(rows: int, cols: int, size: tuple[float, float]):
@@ -43,9 +44,13 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
     The open-loop range (before the first measurement) is shaded; scenario events are
     dotted vertical lines.
     """
-    fig, ax = _figure(4, 1, (7.0, 7.5))
+    outputs, inputs = run.output_names, run.input_names
+    n_out = len(outputs)
+    rows = n_out + len(inputs)
+    fig, ax = _figure(rows, 1, (7.0, PANEL_HEIGHT * rows))
     t0 = run.t[min(run.close, run.t.size - 1)]
-    for k, (name, label) in enumerate(LABELS):
+    for k, name in enumerate(outputs):
+        label = run.label(name)
         a = ax[k, 0]
         a.plot(run.t, run.outputs[k], color="0.6", lw=0.8, label="measured")
         if run.clean is not None:
@@ -53,12 +58,17 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
                    color="k", lw=1.2, label="noise-free")
         a.axhline(run.setpoint[k], color="tab:red", ls="--", lw=0.9, label="setpoint")
         a.set_ylabel(label)
-    if np.isfinite(run.outputs[2]).any():
-        ax[1, 0].plot(run.t, run.outputs[2], color="tab:blue", lw=0.9, label="back width")
+    extra = run.measured[n_out:]           # measured, not controlled: the back-side width
+    if "back_width" in extra and "width" in outputs:
+        bb = run.outputs[n_out + extra.index("back_width")]
+        if np.isfinite(bb).any():
+            ax[outputs.index("width"), 0].plot(run.t, bb, color="tab:blue", lw=0.9,
+                                               label="back width")
     ax[0, 0].legend(loc="lower right", fontsize=7, ncol=3)
     rng = run.attrs.get("permitted_range", {})
-    for k, (name, label) in enumerate(INPUT_LABELS):
-        a = ax[2 + k, 0]
+    for k, name in enumerate(inputs):
+        label = run.label(name)
+        a = ax[n_out + k, 0]
         a.step(run.t, run.inputs[k], where="post", color="k", lw=1.0)
         for bound in rng.get(name, ()):
             a.axhline(bound, color="0.5", ls="--", lw=0.8)
@@ -77,20 +87,23 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
 
 def plot_plants(runs: Mapping[str, Sequence[ClosedLoopRun]], path: str | os.PathLike,
                 force: bool = False) -> Path:
-    """h and b of every plant (rows) under each controller (columns: the mapping's keys),
-    noise-free outputs where the plant gives them, with the setpoints dashed."""
+    """h and b (every output) of every plant (rows) under each controller (columns: the
+    mapping's keys), noise-free outputs where the plant gives them, with the setpoints
+    dashed."""
     names = list(runs)
-    n_plants = len(next(iter(runs.values())))
-    fig, ax = _figure(2, len(names), (4.0 * len(names), 5.5))
+    first = next(iter(runs.values()))
+    n_plants = len(first)
+    outputs = first[0].output_names
+    fig, ax = _figure(len(outputs), len(names), (4.0 * len(names), 2.75 * len(outputs)))
     for j, ctrl in enumerate(names):
         for r in runs[ctrl]:
-            for k, (_, label) in enumerate(LABELS):
+            for k, label in enumerate(r.label(o) for o in outputs):
                 y = r.clean[k] if r.clean is not None else r.outputs[k]
                 y = np.where(np.isfinite(r.outputs[k]), y, np.nan)
                 ax[k, j].plot(r.t, y, lw=0.9, label=r.attrs.get("plant", ""))
                 ax[k, j].axhline(r.setpoint[k], color="k", ls="--", lw=0.6)
                 ax[k, j].set_ylabel(label)
         ax[0, j].set_title(f"{ctrl} ({n_plants} plants)", fontsize=9)
-        ax[1, j].set_xlabel("t (s)")
+        ax[-1, j].set_xlabel("t (s)")
     ax[0, 0].legend(fontsize=6, ncol=2)
     return _save(fig, path, force)

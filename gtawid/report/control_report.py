@@ -5,11 +5,27 @@ from __future__ import annotations
 import pandas as pd
 
 from gtawid.control.study import SCORE, ControlTable
+from gtawid.core.process import Process
+from gtawid.io.process import is_default_process, paper_process
 from gtawid.report.tables import render
 
 PAPER_TABLE_COLUMNS = ("plant", "scenario", "controller", "score", "rms_h", "rms_b",
                        "iae_h", "iae_b", "t10_h", "t10_b", "tv_current", "tv_arc_length",
                        "at_constraint")
+
+
+def table_columns(process: Process) -> tuple[str, ...]:
+    """The columns of the metrics table for ``process`` (the paper's:
+    :data:`PAPER_TABLE_COLUMNS`)."""
+    sym = [v.symbol for v in process.outputs]
+    return (("plant", "scenario", "controller", SCORE)
+            + tuple(f"{m}_{s}" for m in ("rms", "iae", "t10") for s in sym)
+            + tuple(f"tv_{i}" for i in process.input_names) + ("at_constraint",))
+
+
+def _and(parts: list[str]) -> str:
+    """``"a, b and c"``."""
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
 def score_pivot(table: ControlTable) -> pd.DataFrame:
@@ -27,27 +43,41 @@ def control_markdown(table: ControlTable, *, command: str = "",
     cell with its margin, the metrics averaged over the plants per scenario, figures."""
     s = table.settings
     frame = table.to_frame()
+    p = table.process or paper_process()
+    units = [v.unit for v in p.inputs]
+    at_op = ", ".join(f"{p.operating_point[i]:g} {u}" for i, u in zip(p.input_names, units))
+    ranges = ", ".join(f"{p.permitted_range[i][0]:g}-{p.permitted_range[i][1]:g} {u}"
+                       for i, u in zip(p.input_names, units))
+    sym = [v.symbol for v in p.outputs]
+    where = ("in pixel, iae in pixel s" if is_default_process(p) else
+             "in the output's unit (" + ", ".join(f"{v.symbol} {v.unit}" for v in p.outputs)
+             + "), iae in that unit x s")
     out = ["# Closed-loop control (Section 8): every controller on every plant and scenario",
            "",
            f"Written by `{command or 'gtawid control --all'}`. Plants and the a priori "
            f"(general) model: {table.models}. {table.seeds} noise replicates per cell "
-           f"(seed {table.seed}; every controller meets the same noise). 200 samples "
-           f"(100 s); open loop with the a priori inputs (120 A, 3 mm) until the first "
-           f"measurement at 10.5 s, then closed loop. Metrics from the loop closing to the "
+           f"(seed {table.seed}; every controller meets the same noise). {table.samples} "
+           f"samples ({table.samples * p.period:g} s); open loop with the a priori inputs "
+           f"({at_op}) until the first "
+           f"measurement at {p.dead_time:g} s, then closed loop. Metrics from the loop "
+           f"closing to the "
            f"end, on the noise-free outputs of the MA plants (the measured ones for the "
            f"physics plant).",
            "",
            f"Settings: N1/N2 per output {s.first or 'default (delay + 1)'} / "
            f"{s.horizon or 'default (longest lag + 5)'}, Nu = {s.control_horizon}, "
-           f"lambda (current, arc length) = {s.input_weight}, alpha = {s.alpha}, "
-           f"constraints {s.constraint} (105-135 A, 1-5 mm; rate {s.rate}), decoupling "
+           f"lambda ({', '.join(i.replace('_', ' ') for i in p.input_names)}) = "
+           f"{s.input_weight}, alpha = {s.alpha}, "
+           f"constraints {s.constraint} ({ranges}; rate {s.rate}), decoupling "
            f"{s.iterations} sweep(s) with loop cost '{s.loop_cost}', estimator "
            f"{s.estimator} (forgetting {s.forgetting}).",
            "",
-           f"**score** = mean of rms_h / sigma_h and rms_b / sigma_b (a priori sigma); lower "
-           f"is better. rms in pixel, iae in pixel s, t10 = time (s) from loop closing until "
+           f"**score** = mean of {_and([f'rms_{x} / sigma_{x}' for x in sym])} (a priori "
+           f"sigma); lower "
+           f"is better. rms {where}, t10 = time (s) from loop closing until "
            f"the 5-sample moving average of the error is within 10 % of the setpoint, tv = "
-           f"total variation of the input (A, mm), at_constraint = samples at a bound.",
+           f"total variation of the input ({', '.join(units)}), at_constraint = samples at "
+           f"a bound.",
            "",
            "## Score per plant and scenario (mean over replicates)",
            "",
@@ -62,7 +92,7 @@ def control_markdown(table: ControlTable, *, command: str = "",
            "## Metrics per scenario and controller (mean over plants and replicates)",
            "",
            render(frame.groupby(["scenario", "controller"], sort=False)
-                  [[c for c in PAPER_TABLE_COLUMNS[3:] if c in frame]].mean().reset_index(),
+                  [[c for c in table_columns(p)[3:] if c in frame]].mean().reset_index(),
                   "md")]
     wins = table.best()["best"].value_counts()
     out += ["## Wins", "", ", ".join(f"{k}: {v}" for k, v in wins.items()) + " (cells won "
