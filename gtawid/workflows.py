@@ -450,7 +450,9 @@ def _control_models(models: PathLike | None, paper: Paper,
                                "(no --models)", process_source(process_file))
         return Models.from_paper(paper), paper_process()
     mfile = read_models(models)
-    process = mfile.check_process(given, str(process_file)) or paper_process()
+    process = mfile.check_process(given, str(process_file))
+    if process is None:      # no process recorded, not the paper's channels
+        process = mfile.check_process(paper_process(), process_source(None))
     return Models.from_set(mfile.models, str(models)), process
 
 
@@ -516,7 +518,6 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         check_plot_path(plot_dir / "x.png")
     paper = paper or load_paper()
     mods, process = _control_models(models, paper, process_file)
-    mods.check_process(process)
     paper_like = is_default_process(process)
     settings = settings.resolved(*zip(*(process.permitted_range[i]
                                         for i in process.input_names)),

@@ -90,17 +90,6 @@ class Models:
                           for o in self.general.output_names])
         return fir, sigma
 
-    def check_process(self, process: Process) -> None:
-        """The models must be of ``process``'s inputs and outputs (a :class:`ControlError`
-        naming both otherwise)."""
-        g = self.general
-        if (tuple(g.inputs), tuple(g.output_names)) != (process.input_names,
-                                                        process.output_names):
-            raise ControlError(f"{self.source}: models with inputs {list(g.inputs)} and "
-                               f"outputs {list(g.output_names)} are not of process "
-                               f"{process.describe()} (inputs {list(process.input_names)}, "
-                               f"outputs {list(process.output_names)})")
-
 
 PLANT_KINDS = ("individual", "general", "physics")
 
@@ -219,7 +208,8 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         Measurement noise (the model's sigma).
     process : Process, optional
         The inputs, outputs, operating point, permitted ranges, period and dead time
-        (default the paper's); ``models`` must be of it. Another process than the
+        (default the paper's); ``models`` must be of it (the plants refuse others).
+        Another process than the
         paper's runs the MA plants under scenario ``none`` only
         (:func:`check_loop_process`).
 
@@ -237,11 +227,14 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                            f"got {controller!r}")
     sc = get_scenario(scenario, scenarios or load_scenarios())
     proc = process or paper_process()
-    models.check_process(proc)
     paper_like = is_default_process(proc)
     if not paper_like:
         check_loop_process(proc, plant, scenario)
     inputs, outputs = proc.input_names, proc.output_names
+    g = models.general
+    if (tuple(g.inputs), tuple(g.output_names)) != (inputs, outputs):
+        raise ControlError(f"{models.source}: the models' channels are not those of "
+                           f"process {proc.describe()}")
     n = paper.samples
     fir, sigma = models.prior()
     sp = fir.intercept.copy() if setpoint is None else np.asarray(setpoint, float)
