@@ -253,3 +253,64 @@ def test_the_paper_process_option_changes_no_byte(tmp_path):
         assert res.exit_code == 0, res.output
     for name in ("online.h5", "run.h5"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+# --------------------------------------------------------------- one input, one output
+ONE = """format = "gtawid.process/1"
+[process]
+name = "one"
+period = 1.0
+dead_time = 2.0
+[[process.inputs]]
+name = "u"
+symbol = "u"
+unit = "V"
+description = "drive"
+[[process.outputs]]
+name = "y"
+symbol = "y"
+unit = "mm"
+description = "gap"
+[process.operating_point]
+u = 2.0
+[process.permitted_range]
+u = [0.0, 5.0]
+"""
+
+
+def test_a_one_input_one_output_process_runs_online_and_control(tmp_path):
+    (tmp_path / "one.toml").write_text(ONE)
+    p = read_process(tmp_path / "one.toml")
+    welds = []
+    for seed, name in ((1, "a"), (2, "b")):
+        rng = np.random.default_rng(seed)
+        dev = np.repeat(rng.choice([-2.0, 2.0], 50), 4)           # V about 2 V
+        y = 5.0 + seed + 0.05 * rng.standard_normal(200)
+        y[2:] += 0.8 * dev[:-2]                                    # delay 1, order 2
+        y[3:] += 0.4 * dev[:-3]
+        t = np.arange(200) * p.period
+        m = (t >= p.dead_time)[None, :]
+        welds.append(Experiment(name, p.period, (2.0 + dev)[None], np.where(m, y, np.nan),
+                                m, t, input_names=("u",), output_names=("y",),
+                                operating_point={"u": 2.0}, process=p))
+    store, models = tmp_path / "s1.h5", tmp_path / "m1.json"
+    write_experiments(store, welds)
+    assert run("fit", store, "-o", models, "--max-delay", "4", "--max-order", "3",
+               "--jobs", "1").exit_code == 0
+    res = run("online", store, "--models", models, "--out", tmp_path / "o.h5")
+    assert res.exit_code == 0, res.output
+    assert read_series(tmp_path / "o.h5", "gtawid.online/1").attrs["labels"] == {
+        "u": "u (V)", "y": "y (mm)"}
+    res = run("control", "--models", models, "--plant", "general", "--controller", "pi",
+              "--setpoint", "8", "--noiseless", "--out", tmp_path / "r.h5")
+    assert res.exit_code == 0, res.output
+    g = read_series(tmp_path / "r.h5", "gtawid.control/1").groups["run"]
+    assert set(g.attrs["metrics"]) == {"rms_y", "iae_y", "t10_y", "tv_u", "at_constraint"}
+    # the plant general: y = mean b0 + K (u - 2), K the sum of the fitted coefficients;
+    # at the setpoint 8 the integral action settles at u = 2 + (8 - b0) / K (by hand)
+    om = read_models(models).models.models["general"].outputs["y"]
+    K = float(np.sum(om.channels["u"].coefficients))
+    b0 = float(np.mean(list(om.intercept.values())))
+    assert abs(g.data["clean"][0, -1] - 8.0) < 0.01
+    assert g.data["inputs"][0, -1] == pytest.approx(2.0 + (8.0 - b0) / K, abs=0.01)
+    assert 0.0 <= g.data["inputs"].min() and g.data["inputs"].max() <= 5.0
