@@ -30,11 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from gtawid import INPUTS, OUTPUTS
 from gtawid.core.process import Process
-
-SHORT = {"depression": "h", "width": "b"}
-"""The symbols of the paper's outputs (the metrics' names when no process is given)."""
+from gtawid.sim.plants import MEASURED
 SMOOTH = 5
 """Samples of the moving average in the time-to-within-10 % metric."""
 
@@ -84,27 +81,29 @@ class ClosedLoopRun:
     metrics: dict[str, float]
     attrs: dict[str, Any] = field(default_factory=dict)
     process: Process | None = None
-    measured: tuple[str, ...] = (*OUTPUTS, "back_width")
+    measured: tuple[str, ...] = MEASURED
 
     @property
     def output_names(self) -> tuple[str, ...]:
         """The controlled outputs."""
-        return OUTPUTS if self.process is None else self.process.output_names
+        return _or_paper(self.process).output_names
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        return INPUTS if self.process is None else self.process.input_names
+        return _or_paper(self.process).input_names
 
     def label(self, name: str) -> str:
-        """``"symbol (unit)"`` of an input or output (the paper's without a process)."""
-        if self.process is None:
-            return PAPER_LABELS[name]
-        return self.process.label(name)
+        """``"symbol (unit)"`` of an input or output."""
+        return _or_paper(self.process).label(name)
 
 
-PAPER_LABELS = {"depression": "h (pixel_y)", "width": "b (pixel_x)",
-                "current": "i (A)", "arc_length": "l (mm)"}
-"""The axis labels of the paper's channels."""
+def _or_paper(process: Process | None) -> Process:
+    """``process``, or the paper's (whose channels a run without one has)."""
+    if process is not None:
+        return process
+    from gtawid.io.process import paper_process
+
+    return paper_process()
 
 
 def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
@@ -117,11 +116,10 @@ def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
     ``measured_names`` (default depression, width, back-side width)."""
     plant.reset()
     controller.reset()
-    names = tuple(getattr(plant, "measured_names", (*OUTPUTS, "back_width")))
-    inputs = INPUTS if process is None else process.input_names
-    outputs = OUTPUTS if process is None else process.output_names
+    names = tuple(getattr(plant, "measured_names", MEASURED))
+    process = _or_paper(process)
     y = np.full((len(names), n), np.nan)
-    u = np.zeros((len(inputs), n))
+    u = np.zeros((len(process.inputs), n))
     meas = np.full(len(names), np.nan)
     for k in range(n):
         y[:, k] = meas
@@ -131,7 +129,7 @@ def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
     clean = getattr(plant, "clean", None)
     clean = None if clean is None else np.asarray(clean)[:, :n]
     t = np.arange(n) * plant.period
-    ok = np.all(np.isfinite(y[:len(outputs)]), axis=0)
+    ok = np.all(np.isfinite(y[:len(process.outputs)]), axis=0)
     close = int(np.argmax(ok)) if ok.any() else n
     sp = np.asarray(setpoint, float)
     scored = y.copy()
@@ -156,17 +154,17 @@ def time_within(t: np.ndarray, error: np.ndarray, band: float, start: float) -> 
 
 def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=None, *,
                         process: Process | None = None,
-                        measured: tuple[str, ...] = (*OUTPUTS, "back_width")
-                        ) -> dict[str, float]:
+                        measured: tuple[str, ...] = MEASURED) -> dict[str, float]:
     """The metrics of the module docstring from sample ``close`` on; ``y`` rows are
     ``measured`` (the controlled outputs first), ``u`` rows the inputs (the paper's, or
     ``process``'s)."""
     m: dict[str, float] = {}
     sl = slice(close, None)
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
-    outputs = OUTPUTS if process is None else process.output_names
+    process = _or_paper(process)
+    outputs = process.output_names
     for o, name in enumerate(outputs):
-        s = SHORT[name] if process is None else process.symbol(name)
+        s = process.symbol(name)
         e = y[o, sl] - setpoint[o]
         e = e[np.isfinite(e)]
         m[f"rms_{s}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
@@ -177,7 +175,7 @@ def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=N
         for i, ev in enumerate(events, 1):
             m[f"t10_{s}_event{i}"] = time_within(t, err, band, max(ev, t[min(close, t.size - 1)]))
     du = np.abs(np.diff(u[:, max(close - 1, 0):], axis=1))
-    for c, name in enumerate(INPUTS if process is None else process.input_names):
+    for c, name in enumerate(process.input_names):
         m[f"tv_{name}"] = float(du[c].sum())
     at = np.zeros(u.shape[1] - close, bool)
     if bounds is not None:

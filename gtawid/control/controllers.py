@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gtawid import INPUTS, OUTPUTS
 from gtawid.control.predictive import (Constraints, FIRModel, Horizons, costed,
                                        dynamic_matrix, plan_moves, reference)
 from gtawid.errors import ControlError
@@ -155,8 +156,8 @@ class _Base:
     def __init__(self, *, setpoint: Sequence[float], u0: Sequence[float],
                  operating_point: Sequence[float], constraints: Constraints,
                  manipulated: Sequence[int], pairing: Sequence[int], n_samples: int,
-                 names: Sequence[str] = ("current", "arc_length"),
-                 output_names: Sequence[str] = ("depression", "width")) -> None:
+                 names: Sequence[str] = INPUTS, output_names: Sequence[str] = OUTPUTS
+                 ) -> None:
         self.setpoint = np.asarray(setpoint, float)
         self.u0 = np.asarray(u0, float)
         self.op = np.asarray(operating_point, float)
