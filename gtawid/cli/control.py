@@ -120,7 +120,11 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
     The a priori model is the general model; the plant an individual model, the general
     model or the physics plant, under a scenario of disturbances along the seam. Open
     loop until the first measurement (10.5 s), then the controller. Prints the metrics;
-    --all prints the table of every controller on every plant and scenario.
+    --all prints the table of every controller on every plant and scenario. Another
+    process (square: as many inputs as outputs) runs the MA plants individual:N and
+    general[:N] of its --models under scenario none only: the physics plant and the
+    scenarios are the paper's weld. Metrics are named by the process's symbols and
+    inputs (rms_<symbol>, iae_<symbol>, t10_<symbol>, tv_<input>).
 
     \b
     Controllers (--controller):
