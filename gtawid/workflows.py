@@ -491,12 +491,27 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
                           experiments=experiments, units=_stated_units(process),
                           horizons=HORIZONS if horizons is None else horizons)
 
-def _control_models(models: PathLike | None, paper: Paper):
+def _control_models(models: PathLike | None, paper: Paper,
+                    process_file: PathLike | None = None):
+    """The plants and a priori model of ``control`` and their process: the paper's Table 2
+    and Eq. 8 without ``models``, else the models file's process, checked against
+    ``--process`` when given (a :class:`~gtawid.core.process.ProcessError` naming both)."""
     from gtawid.control.study import Models
+    from gtawid.io.process import paper_process, process_source
 
+    given = given_process(process_file)
     if models is None:
-        return Models.from_paper(paper)
-    return Models.from_set(ModelSet.load(models), str(models))
+        if given is not None:
+            from gtawid.core.process import check_same_process
+
+            check_same_process(paper_process(), given, "the paper's Table 2 and Eq. 8 "
+                               "(no --models)", process_source(process_file))
+        return Models.from_paper(paper), paper_process()
+    mfile = read_models(models)
+    process = mfile.check_process(given, str(process_file))
+    if process is None:      # no process recorded, not the paper's channels
+        process = mfile.check_process(paper_process(), process_source(None))
+    return Models.from_set(mfile.models, str(models)), process
 
 
 def control(*, plant: str = "individual:3", scenario: str = "none",
@@ -507,7 +522,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             controllers: Sequence[str] | None = None, seeds: int = 10,
             report: PathLike | None = None, command: str = "", jobs: int = 1,
             paper_set: bool = False, force: bool = False,
-            paper: Paper | None = None) -> Written:
+            paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
     every controller on every plant and scenario over ``seeds`` replicates.
 
@@ -535,6 +550,10 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         without disturbance, then every scenario on ``plant``.
     seed : int
         Noise seed (replicate 0 of it for one run).
+    process_file : path-like, optional
+        ``--process``: the process controlled; it must be the models file's (default:
+        the models file's, else the paper's). Another process than the paper's runs the
+        MA plants under scenario ``none`` (:func:`gtawid.control.study.check_loop_process`).
 
     Returns
     -------
@@ -544,6 +563,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     """
     from gtawid.control.controllers import CONTROLLERS, Settings
     from gtawid.control.study import control_run, paper_cells, physics_available, run_table
+    from gtawid.io.process import is_default_process
 
     settings = settings or Settings()
     for path in (out, report):
@@ -555,11 +575,17 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             raise GtawidError(f"--plot {plot_dir}: not a directory")
         check_plot_path(plot_dir / "x.png")
     paper = paper or load_paper()
-    mods = _control_models(models, paper)
+    mods, process = _control_models(models, paper, process_file)
+    paper_like = is_default_process(process)
+    settings = settings.resolved(*zip(*(process.permitted_range[i]
+                                        for i in process.input_names)),
+                                 len(process.outputs), paper=paper_like,
+                                 names=process.input_names)
+    run_args = dict(paper=paper, models=mods, settings=settings, process=process)
     files: list[str] = []
     if not all_runs:
-        run = control_run(plant, scenario, controller, paper=paper, models=mods,
-                          settings=settings, seed=seed, setpoint=setpoint, noise=noise)
+        run = control_run(plant, scenario, controller, seed=seed, setpoint=setpoint,
+                          noise=noise, **run_args)
         if out is not None:
             files.append(str(write_run(out, run, force)))
         if plot_dir is not None:
@@ -568,10 +594,11 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             plot_dir.mkdir(parents=True, exist_ok=True)
             files.append(str(plot_run(run, plot_dir / "run.png", force)))
         return Written(run, tuple(files))
-    table = run_table(paper=paper, models=mods, plants=plants, scenarios=scenarios,
+    table = run_table(plants=plants, scenarios=scenarios,
                       controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
-                      settings=settings, jobs=jobs,
-                      cells=paper_cells(mods, plant, scenarios) if paper_set else None)
+                      jobs=jobs,
+                      cells=paper_cells(mods, plant, scenarios, process) if paper_set
+                      else None, **run_args)
     figures: list[str] = []
     if plot_dir is not None:
         from gtawid.report.control_plots import plot_plants, plot_run
@@ -579,14 +606,13 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         plot_dir.mkdir(parents=True, exist_ok=True)
         ind = [p for p in dict.fromkeys(table.runs["plant"]) if p.startswith("individual:")]
         if ind:
-            pair = {c: [control_run(p, "none", c, paper=paper, models=mods,
-                                    settings=settings, seed=seed) for p in ind]
+            pair = {c: [control_run(p, "none", c, seed=seed, **run_args) for p in ind]
                     for c in ("adaptive-decoupling", "full-rls")}
             figures.append(str(plot_plants(pair, plot_dir / "fig10_11_plants.png", force)))
-        fig_plant = plant if paper_set else ("physics" if physics_available() else "general")
+        fig_plant = plant if paper_set else ("physics" if paper_like and physics_available()
+                                             else "general")
         for sc in dict.fromkeys(table.runs["scenario"]):
-            run = control_run(fig_plant, sc, "adaptive-decoupling", paper=paper,
-                              models=mods, settings=settings, seed=seed)
+            run = control_run(fig_plant, sc, "adaptive-decoupling", seed=seed, **run_args)
             figures.append(str(plot_run(run, plot_dir / f"scenario_{sc}.png", force)))
     if report is not None:
         from gtawid.report.control_report import control_markdown
@@ -600,8 +626,10 @@ def write_run(path: PathLike, run, force: bool = False) -> Path:
     """Write one closed-loop run as a series file (``gtawid.control/1``): group ``run``
     with ``t`` (s), ``setpoint``, ``outputs`` (depression, width, back_width), ``inputs``
     (current, arc_length), ``clean`` (noise-free outputs, MA plants) and
-    ``estimate_<name>`` arrays; attributes ``metrics``, ``close``, ``events`` and the
-    run's settings (plant, scenario, controller, seed, horizons, ...)."""
+    ``estimate_<name>`` arrays; attributes ``metrics``, ``close``, ``events``, ``outputs``
+    and ``inputs`` (the names of the rows: the process's for another process, which the
+    attribute ``process`` then records) and the run's settings (plant, scenario,
+    controller, seed, horizons, ...)."""
     from gtawid.io.series import SeriesGroup, write_series
 
     data = {"t": run.t, "setpoint": run.setpoint, "outputs": run.outputs,
@@ -612,8 +640,7 @@ def write_run(path: PathLike, run, force: bool = False) -> Path:
     metrics = {k: (None if isinstance(v, float) and v != v else v)
                for k, v in run.metrics.items()}          # NaN (never) as null
     attrs = dict(run.attrs, metrics=metrics, close=run.close, events=list(run.events),
-                 outputs=["depression", "width", "back_width"],
-                 inputs=["current", "arc_length"])
+                 outputs=list(run.measured), inputs=list(run.input_names))
     return write_series(path, "gtawid.control/1", {"run": SeriesGroup("run", data, attrs)},
                         {"command": "control"}, force=force)
 
@@ -687,11 +714,18 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
            settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
            report: PathLike | None = None, seeds: int = 0, force: bool = False,
-           paper: Paper | None = None) -> Written:
+           paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Identify the real-time model of Eq. 10 on-line along every weld of ``store``
     (:func:`gtawid.online.summary.identify_online`) and write ``online.h5``; with
     ``plot`` Figs. 8 and 9 into that folder, with ``report`` the Markdown summary (and,
     with ``seeds`` > 0, the simulated study of :mod:`gtawid.studies.online`).
+
+    The process is the one the store and the models file record (they must agree, and
+    ``process_file``, ``--process``, when given, must agree with both: a
+    :class:`~gtawid.core.process.ProcessError` naming both otherwise); figure labels,
+    units and the attributes of ``online.h5`` come from it. The simulated study is the
+    paper's (its Table 2 plants): ``seeds`` > 0 with another process is an
+    :class:`~gtawid.errors.OnlineError`.
 
     Returns
     -------
@@ -701,7 +735,7 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     """
     from gtawid.online.realtime import OnlineSettings
     from gtawid.online.summary import identify_online
-    from gtawid.studies.online import online_markdown
+    from gtawid.studies.online import check_study_process, online_markdown
 
     settings = settings or OnlineSettings()
     figures = []
@@ -713,30 +747,60 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     for path in [out, report, *figures]:
         if path is not None:
             check_writable(path, force)
-    chosen = _model(models, model)
-    exps = read_experiments(store, experiments)
+    mfile = _model(models, model)
+    given = given_process(process_file)
+    exps = read_experiments(store, experiments, process=given,
+                            process_from=str(process_file))
+    process = _online_process(mfile, given, process_file, exps, store)
+    if report is not None and seeds > 0:
+        check_study_process(process)
+    chosen = mfile.models
     result = identify_online(exps, chosen.models[model], chosen.operating_point, settings,
                              model_name=model)
     files = [str(_write_online(result, out, {"store": str(store), "models": str(models)},
-                               force))]
+                               force, process))]
     if figures:
         from gtawid.report.online_plots import plot_estimates, plot_predictions
 
+        units = None if process is None else process.units
         Path(plot).mkdir(parents=True, exist_ok=True)
-        files.append(str(plot_estimates(result.runs, figures[0], force)))
-        files.append(str(plot_predictions(result.runs, figures[1], 1, force)))
+        files.append(str(plot_estimates(result.runs, figures[0], force, units=units)))
+        files.append(str(plot_predictions(result.runs, figures[1], 1, force, units=units)))
     if report is not None:
         files.append(str(write_text(report, online_markdown(result, seeds,
-                                                            paper or load_paper()), force)))
+                                                            paper or load_paper(),
+                                                            process=process), force)))
     return Written(result, tuple(files))
+
+
+def _online_process(mfile, given: Process | None, process_file: PathLike | None,
+                    experiments: Sequence[Experiment] = (),
+                    store: PathLike | None = None) -> Process | None:
+    """The process of ``online``: the models file's and the store's (which must agree),
+    both checked against ``--process`` (``given``) when it is given; None when neither
+    records one and the channels are not the paper's."""
+    from gtawid.core.process import check_same_process
+    from gtawid.io.store import store_process
+
+    from_models = mfile.check_process(given, str(process_file))
+    from_store = store_process(experiments)
+    if from_store is not None and from_models is not None:
+        check_same_process(from_store, from_models, f"store {store}", mfile.path)
+    return given or from_store or from_models
 
 
 ONLINE_FORMAT = "gtawid.online/1"
 """The ``format`` attribute of ``online.h5``."""
 
 
-def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
-    """``online.h5`` (schema in README): one group per experiment, datasets per output."""
+def _write_online(result, out: PathLike, sources: dict, force: bool,
+                  process: Process | None = None) -> Path:
+    """``online.h5`` (schema in README): one group per experiment, datasets per output.
+
+    A process other than the paper's is recorded in the root attributes ``process`` (its
+    definition) and ``labels`` (``{name: "symbol (unit)"}`` of every input and output);
+    the paper's, by their absence."""
+    from gtawid.io.process import is_default_process
     from gtawid.io.series import SeriesGroup, write_series
 
     groups = {}
@@ -751,34 +815,42 @@ def _write_online(result, out: PathLike, sources: dict, force: bool) -> Path:
                  "exact": {o: tr.exact for o, tr in run.tracks.items()}}
         groups[name] = SeriesGroup(name, data, attrs)
     attrs = {"settings": result.settings.to_dict(), "model": result.model_name, **sources}
+    if process is not None and not is_default_process(process):
+        attrs.update(process=process.to_dict(),
+                     labels={v.name: v.label for v in process.inputs + process.outputs})
     return write_series(out, ONLINE_FORMAT, groups, attrs, force=force)
 
 
-def _model(models: PathLike, name: str) -> ModelSet:
-    """Model ``name`` alone (with the operating point) of a ``models.json`` or of a batch
-    results file, where it is read without the other models
-    (:func:`gtawid.io.models.read_models`)."""
+def _model(models: PathLike, name: str):
+    """The models file (:class:`~gtawid.io.models.ModelsFile`) holding model ``name``
+    alone (with the operating point) of a ``models.json`` or of a batch results file,
+    where it is read without the other models (:func:`gtawid.io.models.read_models`)."""
     from gtawid.errors import OnlineError
 
-    ms = read_models(models, [name]).models          # a models.json is parsed whole
-    if name not in ms.models:
+    mfile = read_models(models, [name])               # a models.json is parsed whole
+    if name not in mfile.models.models:
         raise OnlineError(f"--model: {models} has no model {name!r}; it has "
-                          f"{', '.join(ms.models)}")
-    return ms
+                          f"{', '.join(mfile.models.models)}")
+    return mfile
 
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
                   settings: OnlineSettings | None = None, source: str = "<stdin>",
-                  experiment: str | None = None):
+                  experiment: str | None = None, process_file: PathLike | None = None):
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
     a time (:func:`gtawid.online.follow.follow`); yields a
     :class:`~gtawid.online.follow.FollowStep` per sample as its line arrives. The prior
-    offset is ``experiment``'s in the model (a log's file stem), else the mean offset."""
+    offset is ``experiment``'s in the model (a log's file stem), else the mean offset.
+    The log's columns are ``t`` and the process's inputs and outputs (the models file's
+    process, checked against ``--process`` when given)."""
     from gtawid.online.follow import follow
     from gtawid.online.realtime import OnlineSettings, OnlineStream
 
-    ms = _model(models, model)
+    mfile = _model(models, model)
+    process = _online_process(mfile, given_process(process_file), process_file)
+    ms = mfile.models
     settings = settings or OnlineSettings()
     stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
                           settings, experiment)
-    return follow(lines, stream, source)
+    columns = None if process is None else process.input_names + process.output_names
+    return follow(lines, stream, source, columns=columns)
