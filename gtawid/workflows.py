@@ -83,27 +83,54 @@ def load(csv_files: Sequence[PathLike], out: PathLike, *,
     return Written(exps, (str(out),))
 
 
+EXCITATION_DEFAULTS = ("samples", "kind", "min_hold", "levels", "amplitude", "max_xcorr",
+                       "max_lag")
+"""The fields of :class:`~gtawid.sim.excitation.ExcitationSpec` a process's
+``[process.excitation]`` may set (``period`` is the process's own)."""
+
+
+def excitation_spec(process: Process, **given) -> ExcitationSpec:
+    """The spec of a design for ``process``: each field as given, else (None or absent)
+    the process's ``[process.excitation]`` default, else the spec's own; ``period`` the
+    process's. ``min_hold`` left None takes the T95/T rule of the process's
+    ``t95_ratio`` in :func:`~gtawid.sim.excitation.design_excitation`."""
+    fields = {k: v for k, v in given.items() if v is not None}
+    for key in EXCITATION_DEFAULTS:
+        if key not in fields and key in process.excitation:
+            fields[key] = process.excitation[key]
+    fields.setdefault("period", process.period)
+    return ExcitationSpec(**fields)
+
+
 def excite(*, samples: int | None = None, period: float | None = None,
            out: PathLike | None = None, csv: PathLike | None = None,
            plot: PathLike | None = None, xcorr: PathLike | None = None,
            name: str = "excitation", append: bool = False, force: bool = False,
-           paper: Paper | None = None, lock_timeout: float = LOCK_TIMEOUT,
+           process_file: PathLike | None = None, lock_timeout: float = LOCK_TIMEOUT,
            **spec) -> Written:
-    """Design an excitation and write it to a store, a CSV and a figure, as asked.
+    """Design an excitation for a process and write it to a store, a CSV and a figure,
+    as asked.
 
     Parameters
     ----------
     samples, period : optional
-        Record length (samples) and sampling period (s); default the paper's (200, 0.5 s).
+        Record length (samples) and sampling period (s); default the process's
+        (the paper's: 200, 0.5 s).
     out, csv, plot : path-like, optional
-        Store to write the design into (as experiment ``name``), CSV (``t,current,
-        arc_length``) and figure. The store is written first: with ``append`` it is the
-        one output that can still refuse.
+        Store to write the design into (as experiment ``name``, recording the process),
+        CSV (``t`` and the process's inputs) and figure. The store is written first: with
+        ``append`` it is the one output that can still refuse.
     xcorr : path-like, optional
-        CSV of the sample cross-correlation of current and arc length, columns
-        ``lag,xcorr`` (lag in samples, -max_lag..max_lag).
+        CSV of the sample cross-correlation (:meth:`~gtawid.sim.excitation.Excitation.
+        xcorr_frame`: ``lag,xcorr`` of the worst pair, lag in samples,
+        -max_lag..max_lag, and with three or more inputs one column per pair); a process
+        of one input has no pair (an error).
+    process_file : path-like, optional
+        ``--process``: the process (inputs, limits, period, ``[process.excitation]``
+        defaults); default the paper's.
     **spec
-        The other fields of :class:`~gtawid.sim.excitation.ExcitationSpec` (kind, seed, ...).
+        The other fields of :class:`~gtawid.sim.excitation.ExcitationSpec` (kind, seed,
+        ...); None or absent: the process's default (:func:`excitation_spec`).
 
     Returns
     -------
@@ -112,6 +139,10 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
+    process = process_or_default(process_file)
+    if xcorr is not None and len(process.inputs) < 2:
+        raise GtawidError(f"--xcorr {xcorr}: process {process.name!r} has one input "
+                          f"({process.input_names[0]}), no pair to cross-correlate")
     for path in (csv, plot, xcorr):
         if path is not None:
             check_writable(path, force)
@@ -119,10 +150,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
         check_store_target(Path(out), force, append)
     if plot is not None:
         check_plot_path(plot)
-    paper = paper or load_paper()
-    exc: Excitation = design_excitation(ExcitationSpec(
-        samples=paper.samples if samples is None else samples,
-        period=paper.period if period is None else period, **spec), paper)
+    exc: Excitation = design_excitation(
+        excitation_spec(process, samples=samples, period=period, **spec), process)
     files = []
     if out is not None:
         store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append,
@@ -133,10 +162,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
     if plot is not None:
         files.append(str(plot_excitation(exc, plot, force)))
     if xcorr is not None:
-        import pandas as pd
-
-        table = pd.DataFrame({"lag": exc.lags.astype(int), "xcorr": exc.xcorr})
-        files.append(str(write_text(xcorr, render(table, "csv"), force)))
+        files.append(str(write_text(xcorr, render(exc.xcorr_frame(), "csv"), force)))
     return Written(exc, tuple(files))
 
 

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gtawid import UNITS
 from gtawid.errors import GtawidError
 from gtawid.io.files import atomic_output, check_writable
 
@@ -52,7 +51,7 @@ def check_plot_path(path: str | os.PathLike) -> str:
 
 
 def plot_excitation(exc, path: str | os.PathLike, force: bool = False) -> Path:
-    """Draw the two sequences against time like the paper's Fig. 5 and save the figure.
+    """Draw the input sequences against time like the paper's Fig. 5 and save the figure.
 
     Uses matplotlib's Agg canvas (no display, no global backend change); the format
     follows the file suffix (png, pdf, svg, ...). The permitted range is drawn dashed and
@@ -70,14 +69,15 @@ def plot_excitation(exc, path: str | os.PathLike, force: bool = False) -> Path:
 
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(len(exc.input_names), 1, sharex=True)
+    axes = fig.subplots(len(exc.input_names), 1, sharex=True, squeeze=False)[:, 0]
+    units = exc.units                               # the process's, any number of inputs
     for ax, name, u in zip(axes, exc.input_names, exc.inputs):
         ax.step(exc.t, u, where="post", color="k", lw=1.0)
         for bound in exc.permitted_range.get(name, ()):
             ax.axhline(bound, color="0.5", ls="--", lw=0.8)
         if name in exc.operating_point:
             ax.axhline(exc.operating_point[name], color="0.5", ls=":", lw=0.8)
-        ax.set_ylabel(f"{name.replace('_', ' ')} ({UNITS.get(name, '')})")
+        ax.set_ylabel(f"{name.replace('_', ' ')} ({units.get(name, '')})")
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(f"{exc.spec.kind} excitation, seed {exc.spec.seed}, "
                       f"max |xcorr| {exc.max_abs_xcorr:.2f}")
