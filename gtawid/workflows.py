@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gtawid import INPUTS
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, ModelSet
@@ -30,13 +29,13 @@ from gtawid.io.logs import read_csv
 from gtawid.io.models import read_models
 from gtawid.io.logs import load_csvs
 from gtawid.io.paper import Paper, load_paper
-from gtawid.io.process import read_process
+from gtawid.io.process import is_default_process, read_process
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
 from gtawid.report.tables import render
-from gtawid.sim.excitation import Excitation, ExcitationSpec, design_excitation
+from gtawid.sim.excitation import Excitation, design_excitation, spec_for_process
 from gtawid.sim.ma_plant import excitation_inputs, simulate_experiments
 
 if TYPE_CHECKING:  # the analysis modules are imported by the commands that use them
@@ -83,25 +82,6 @@ def load(csv_files: Sequence[PathLike], out: PathLike, *,
     return Written(exps, (str(out),))
 
 
-EXCITATION_DEFAULTS = ("samples", "kind", "min_hold", "levels", "amplitude", "max_xcorr",
-                       "max_lag")
-"""The fields of :class:`~gtawid.sim.excitation.ExcitationSpec` a process's
-``[process.excitation]`` may set (``period`` is the process's own)."""
-
-
-def excitation_spec(process: Process, **given) -> ExcitationSpec:
-    """The spec of a design for ``process``: each field as given, else (None or absent)
-    the process's ``[process.excitation]`` default, else the spec's own; ``period`` the
-    process's. ``min_hold`` left None takes the T95/T rule of the process's
-    ``t95_ratio`` in :func:`~gtawid.sim.excitation.design_excitation`."""
-    fields = {k: v for k, v in given.items() if v is not None}
-    for key in EXCITATION_DEFAULTS:
-        if key not in fields and key in process.excitation:
-            fields[key] = process.excitation[key]
-    fields.setdefault("period", process.period)
-    return ExcitationSpec(**fields)
-
-
 def excite(*, samples: int | None = None, period: float | None = None,
            out: PathLike | None = None, csv: PathLike | None = None,
            plot: PathLike | None = None, xcorr: PathLike | None = None,
@@ -130,7 +110,8 @@ def excite(*, samples: int | None = None, period: float | None = None,
         defaults); default the paper's.
     **spec
         The other fields of :class:`~gtawid.sim.excitation.ExcitationSpec` (kind, seed,
-        ...); None or absent: the process's default (:func:`excitation_spec`).
+        ...); None or absent: the process's default
+        (:func:`~gtawid.sim.excitation.spec_for_process`).
 
     Returns
     -------
@@ -151,7 +132,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
     if plot is not None:
         check_plot_path(plot)
     exc: Excitation = design_excitation(
-        excitation_spec(process, samples=samples, period=period, **spec), process)
+        spec_for_process(process, samples=samples, period=period, **spec), process)
     files = []
     if out is not None:
         store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append,
@@ -166,31 +147,45 @@ def excite(*, samples: int | None = None, period: float | None = None,
     return Written(exc, tuple(files))
 
 
-def read_excitation(path: PathLike, paper: Paper) -> np.ndarray:
-    """The inputs (2, n) of an excitation file: a store or a CSV (suffix ``.csv``).
+def read_excitation(path: PathLike, source: Paper | Process) -> np.ndarray:
+    """The inputs (n_inputs, n) of an excitation file: a store or a CSV (suffix ``.csv``).
 
-    From a store, the experiment named ``"excitation"`` or else the first; a CSV is read
-    by :func:`gtawid.io.logs.read_csv`. Its period must be ``paper.period``
-    (:func:`gtawid.sim.ma_plant.excitation_inputs`).
+    ``source`` is the paper (its inputs and period) or a process (its inputs and period;
+    a store that records another process is refused, naming both). From a store, the
+    experiment named ``"excitation"`` or else the first; a CSV is read by
+    :func:`gtawid.io.logs.read_csv` (columns ``t`` and the inputs). Its period must be
+    the paper's (the process's) (:func:`gtawid.sim.ma_plant.excitation_inputs`).
     """
     p = Path(path)
+    process = None if isinstance(source, Paper) else source
+    op = (source.process if process is None else process).operating_point
     if p.suffix.lower() == ".csv":
-        e = read_csv(p, operating_point=paper.operating_point, inputs_only=True)
+        e = read_csv(p, operating_point=op, inputs_only=True, process=process)
     else:
-        found = read_experiments(p, permitted_range=None)  # excitation_inputs checks it
+        found = read_experiments(p, permitted_range=None,  # excitation_inputs checks it
+                                 process=process, process_from="--process")
         if not found:
             raise PlantError(f"{p}: the store holds no experiment to take inputs from")
         e = next((x for x in found if x.name == "excitation"), found[0])
-    return excitation_inputs(e, paper, str(p))
+    return excitation_inputs(e, source, str(p))
 
 
 def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
              experiments: Sequence[str] | None = None, plant: str = "individual",
              seam: bool = True, noise: bool = True, append: bool = False,
              force: bool = False, paper: Paper | None = None, strict: bool = False,
-             lock_timeout: float = LOCK_TIMEOUT) -> Written:
-    """Emulate the paper's experiments (:func:`gtawid.sim.ma_plant.simulate_experiments`) into a
-    store; the excitation is read from ``excitation`` (a store or CSV) or designed.
+             lock_timeout: float = LOCK_TIMEOUT, process_file: PathLike | None = None,
+             model: PathLike | None = None, truth_model: str | None = None,
+             welds: int | None = None) -> Written:
+    """Emulate welds into a store; the excitation is read from ``excitation`` (a store or
+    CSV) or designed.
+
+    Without ``model``: the paper's experiments
+    (:func:`gtawid.sim.ma_plant.simulate_experiments`; ``process_file``, if given, must
+    be the paper's). With ``model`` (a ``models.json`` in the process's channels, the
+    true model): ``welds`` welds of the process of ``process_file`` (default the one the
+    models file records) on its model ``truth_model`` (default ``general``, else the only
+    one) (:func:`gtawid.sim.welds.simulate_welds`); the store records the process.
 
     Returns
     -------
@@ -198,22 +193,67 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
         ``result`` the list of :class:`~gtawid.core.experiment.Experiment`; ``files`` the store.
     """
     check_store_target(Path(out), force, append)
-    paper = paper or load_paper()
-    inputs = _excitation_inputs(excitation, paper, strict)
-    exps: list[Experiment] = simulate_experiments(paper, inputs, seed=seed,
-                                                  experiments=experiments, plant=plant,
-                                                  seam=seam, noise=noise)
+    if model is not None:
+        exps = _simulate_process(process_file, model, truth_model, excitation, seed=seed,
+                                 welds=welds, noise=noise, strict=strict)
+    else:
+        _paper_only(process_file, truth_model, welds)
+        paper = paper or load_paper()
+        inputs = _excitation_inputs(excitation, paper, strict)
+        exps = simulate_experiments(paper, inputs, seed=seed, experiments=experiments,
+                                    plant=plant, seam=seam, noise=noise)
     return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
                                                 lock_timeout=lock_timeout)),))
 
 
-def _excitation_inputs(excitation: PathLike | None, paper: Paper, strict: bool):
+def _paper_only(process_file: PathLike | None, truth_model: str | None,
+                welds: int | None) -> None:
+    """Refuse the options of a true-model simulation without ``--model``."""
+    for option, value in (("--truth-model", truth_model), ("--welds", welds)):
+        if value is not None:
+            raise PlantError(f"{option} needs --model TRUTH.json (the true model of the "
+                             f"welds); without it the paper's Table 1 experiments are "
+                             f"simulated")
+    process = given_process(process_file)
+    if process is not None and not is_default_process(process):
+        raise PlantError(f"--process {process_file}: process {process.describe()} needs "
+                         f"--model TRUTH.json, the true model of its welds (only the "
+                         f"paper's process has its own plant)")
+
+
+def _simulate_process(process_file: PathLike | None, model: PathLike,
+                      truth_model: str | None, excitation: PathLike | None, *, seed: int,
+                      welds: int | None, noise: bool, strict: bool) -> list[Experiment]:
+    """The welds of a process on a true model read from a models file."""
+    from gtawid.sim.welds import WELDS, simulate_welds
+
+    found = read_models(model)
+    process = found.check_process(given_process(process_file), str(process_file))
+    if process is None:
+        raise PlantError(f"--model {model}: the models record no process and are not the "
+                         f"paper's channels; give --process FILE")
+    names = list(found.models.models)
+    if truth_model is None:
+        truth_model = GENERAL if GENERAL in names or len(names) != 1 else names[0]
+    if truth_model not in names:
+        raise PlantError(f"--truth-model {truth_model!r}: {model} has no such model; it has "
+                         f"{', '.join(names)}")
+    inputs = _excitation_inputs(excitation, process, strict)
+    return simulate_welds(process, found.models.models[truth_model], inputs,
+                          welds=WELDS if welds is None else welds, seed=seed, noise=noise,
+                          where=f"{model}: model {truth_model!r}", model_name=truth_model)
+
+
+def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, strict: bool):
     """The inputs read from ``excitation`` (a store or CSV), or None to design them; with
-    ``strict``, inputs outside the permitted range are a :class:`PlantError`."""
-    inputs = None if excitation is None else read_excitation(excitation, paper)
+    ``strict``, inputs outside the permitted range (the paper's or the process's) are a
+    :class:`PlantError`."""
+    inputs = None if excitation is None else read_excitation(excitation, source)
     if strict and inputs is not None:  # a designed excitation is inside by construction
-        check_permitted_range(inputs, INPUTS, paper.permitted_range,
-                              f"excitation {excitation}", strict=True, error=PlantError)
+        process = source.process if isinstance(source, Paper) else source
+        check_permitted_range(inputs, process.input_names, process.permitted_range,
+                              f"excitation {excitation}", strict=True, error=PlantError,
+                              units=process.units)
     return inputs
 
 

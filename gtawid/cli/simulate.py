@@ -1,11 +1,13 @@
-"""``gtawid simulate``: emulate the paper's six experiments into an HDF5 store."""
+"""``gtawid simulate``: emulate the paper's six experiments, or welds of any process on a
+true model, into an HDF5 store."""
 
 from __future__ import annotations
 
 import click
 
 from gtawid.cli import (PAPER, CliError, experiment_names, experiments_option,
-                        library_errors, main, out_option, store_write_options)
+                        library_errors, main, out_option, process_option,
+                        store_write_options)
 
 PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
 
@@ -35,32 +37,56 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
               help="Leave out the seam variations of experiments 4 (argon flow) and 5 "
                    f"(heat transfer), assumed in {PAPER}.")
 @click.option("--noiseless", is_flag=True, default=False, show_default=True,
-              help="No output noise (default: white, with the Table 2 sigma in pixel).")
+              help="No output noise (default: white, with the Table 2 sigma in pixel; "
+                   "with --model each output's sigma, its unit).")
 @click.option("--excitation", type=click.Path(dir_okay=False), default=None,
-              show_default="designed: gtawid excite --seed SEED",
-              help="Inputs (current A, arc length mm, absolute, period 0.5 s) from a store "
-                   "(its experiment 'excitation', else the first) or a .csv with columns "
-                   "t, current, arc_length (as gtawid excite --csv writes it).")
+              show_default="designed: gtawid excite --seed SEED; with --model one "
+                           "design per weld",
+              help="Inputs of every weld, absolute, at the process's period (the paper's: "
+                   "current A, arc length mm, 0.5 s) from a store (its experiment "
+                   "'excitation', else the first) or a .csv with columns t and the inputs "
+                   "(as gtawid excite [--process FILE] --csv writes it).")
 @click.option("--strict", is_flag=True, default=False, show_default=True,
-              help="Make excitation outside the paper's permitted range (A, mm; "
-                   f"{PAPER}) an error instead of a warning.")
+              help="Make excitation outside the permitted range (the paper's, A and mm, "
+                   f"{PAPER}; with --model the process's) an error instead of a warning.")
+@process_option
+@click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None,
+              metavar="TRUTH.json",
+              help="Weld the process (--process, else the one the file records) on a true "
+                   "model: a models.json (gtawid.models/1) in the process's channels, each "
+                   "output's sigma the noise. Default: none (the paper's Table 1 plants).")
+@click.option("--truth-model", default=None, metavar="NAME",
+              show_default="general, else the file's only model",
+              help="With --model: the model of the file to weld on.")
+@click.option("--welds", type=int, default=None, metavar="N", show_default="6",
+              help="With --model: how many welds (named 1..N), each with its own design "
+                   "from the process's [process.excitation] defaults and --seed, unless "
+                   "--excitation gives the inputs of all.")
 @store_write_options
-def simulate(out: str, seed: int, experiments: str | None, plant: str, condition: str | None,
-             disturbance: tuple[str, ...], physics_params: str | None, no_seam: bool,
-             noiseless: bool, excitation: str | None, strict: bool, append: bool,
-             force: bool, lock_timeout: float) -> None:
-    """Emulate the welds of Table 1 and write them to a store (Section 8.2).
+@click.pass_context
+def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, plant: str,
+             condition: str | None, disturbance: tuple[str, ...],
+             physics_params: str | None, no_seam: bool, noiseless: bool,
+             excitation: str | None, strict: bool, process_file: str | None,
+             model_file: str | None, truth_model: str | None, welds: int | None,
+             append: bool, force: bool, lock_timeout: float) -> None:
+    """Emulate the welds of Table 1, or of any process on a true model, into a store.
 
-    Each experiment's plant (its Table 2 model, or Eq. 8) is driven by one excitation;
-    noise with the Table 2 sigma is added, and outputs are unmeasured until the laser
-    stripe, 20 mm behind the torch, reaches the bead (t >= 10.5 s). Prints one line per
-    experiment: condition, samples, measured samples and the output ranges.
+    The paper's (Section 8.2): each experiment's plant (its Table 2 model, or Eq. 8) is
+    driven by one excitation; noise with the Table 2 sigma is added, and outputs are
+    unmeasured until the laser stripe, 20 mm behind the torch, reaches the bead
+    (t >= 10.5 s). With --model: --welds welds of the process on the true model, its
+    sigma the noise, outputs unmeasured before the process's dead_time; the store records
+    the process. Prints one line per weld: condition, samples, measured samples and the
+    output ranges.
 
     \b
       gtawid simulate --out store.h5
       gtawid simulate --out store.h5 --experiments 1,4 --noiseless --no-seam
       gtawid excite --csv design.csv && gtawid simulate --excitation design.csv --out s.h5
       gtawid simulate --plant physics --condition 1,3 --disturbance tip_angle=45 --out p.h5
+      gtawid simulate --process experiments/travel_speed.toml \\
+        --model experiments/travel_speed_truth.json --out welds3.h5
     """
     from gtawid import workflows
     from gtawid.io.store import UNITS
@@ -68,7 +94,17 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str, condition
 
     names = experiment_names(experiments)
     with library_errors():
-        if plant == "physics":
+        if model_file is not None:
+            _refuse_paper_options(ctx)
+            done = workflows.simulate(out, excitation=excitation, seed=seed,
+                                      noise=not noiseless, append=append, force=force,
+                                      strict=strict, lock_timeout=lock_timeout,
+                                      process_file=process_file, model=model_file,
+                                      truth_model=truth_model, welds=welds)
+        elif plant == "physics":
+            if process_file is not None or truth_model is not None or welds is not None:
+                raise CliError("--process, --truth-model and --welds need --model, not "
+                               "--plant physics")
             conditions = names if condition is None else experiment_names(condition)
             done = workflows.simulate_physics(
                 out, excitation=excitation, seed=seed, conditions=conditions,
@@ -82,10 +118,13 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str, condition
             done = workflows.simulate(out, excitation=excitation, seed=seed,
                                       experiments=names, plant=plant, seam=not no_seam,
                                       noise=not noiseless, append=append, force=force,
-                                      strict=strict, lock_timeout=lock_timeout)
+                                      strict=strict, lock_timeout=lock_timeout,
+                                      process_file=process_file, truth_model=truth_model,
+                                      welds=welds)
     exps, written = done.result, done.files[0]
+    units = UNITS if exps[0].process is None else exps[0].process.units
     for row in summary_frame(exps).to_dict("records"):
-        ranges = ", ".join(f"{o} {row[f'{o}_min']:.4g}..{row[f'{o}_max']:.4g} {UNITS[o]}"
+        ranges = ", ".join(f"{o} {row[f'{o}_min']:.4g}..{row[f'{o}_max']:.4g} {units[o]}"
                            for o in exps[0].output_names)
         click.echo(f"{row['experiment']}: {row['condition']}; {row['samples']} samples, "
                    f"{row['measured']} measured; {ranges} -> {written}")
@@ -103,3 +142,19 @@ def _disturbances(items: tuple[str, ...]) -> dict[str, float]:
         if not eq:
             raise CliError(f"--disturbance must be NAME=VALUE with a number, got {item!r}")
     return out
+
+
+PAPER_OPTIONS = ("experiments", "plant", "condition", "disturbance", "physics_params",
+                 "no_seam")
+"""Options of the paper's plants, which a true-model simulation (--model) has not."""
+
+
+def _refuse_paper_options(ctx: click.Context) -> None:
+    """A usage error for an option of the paper's plants given with ``--model``."""
+    from click.core import ParameterSource
+
+    for p in ctx.command.params:
+        if p.name in PAPER_OPTIONS and ctx.get_parameter_source(p.name) not in (
+                ParameterSource.DEFAULT, None):
+            raise CliError(f"{p.opts[-1]} is an option of the paper's plants, not of "
+                           f"--model (welds on a true model; use --welds)")

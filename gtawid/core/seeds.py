@@ -8,9 +8,13 @@ others are drawn::
     ├── child 0  EXCITATION   child d: excitation draw d (d = 0, 1, ... until the
     │                         cross-correlation bound is met)
     ├── child 1  NOISE        child k: the measurement noise of the paper's experiment k
-    │                         (k = 1..6, its position in Table 1)
-    └── child 2  BOOTSTRAP    child path of the model name's UTF-8 bytes: the residual
-                              bootstrap of that model (``gtawid rga --bootstrap``)
+    │                         (k = 1..6, its position in Table 1), or of weld k (1..N) of
+    │                         a process simulated from a true model
+    ├── child 2  BOOTSTRAP    child path of the model name's UTF-8 bytes: the residual
+    │                         bootstrap of that model (``gtawid rga --bootstrap``)
+    └── child 3  WELD         child k, child d: excitation draw d of weld k (1..N) of a
+                              process simulated from a true model (``gtawid simulate
+                              --process``), each weld its own design
 
 A child is ``SeedSequence(seed, spawn_key=(branch, index, ...))``, exactly the sequence
 ``SeedSequence(seed).spawn(branch + 1)[branch].spawn(index + 1)[index]`` gives (tested),
@@ -24,6 +28,7 @@ import numpy as np
 EXCITATION = 0
 NOISE = 1
 BOOTSTRAP = 2
+WELD = 3
 
 
 def seed_sequence(seed: int, branch: int, *path: int) -> np.random.SeedSequence:
@@ -50,8 +55,14 @@ def excitation_stream(seed: int, draw: int) -> np.random.Generator:
 
 
 def noise_stream(seed: int, experiment: int) -> np.random.Generator:
-    """The noise stream of the paper's experiment number ``experiment`` (1..6)."""
+    """The noise stream of the paper's experiment number ``experiment`` (1..6), or of a
+    simulated process's weld number ``experiment`` (1..N)."""
     return stream(seed, NOISE, experiment)
+
+
+def weld_excitation_stream(seed: int, weld: int, draw: int) -> np.random.Generator:
+    """The stream of excitation draw ``draw`` of weld number ``weld`` (1..N)."""
+    return stream(seed, WELD, weld, draw)
 
 
 def bootstrap_stream(seed: int, model: str) -> np.random.Generator:

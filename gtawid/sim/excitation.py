@@ -177,6 +177,35 @@ class ExcitationSpec:
         return cls(**d)
 
 
+PROCESS_DEFAULTS: tuple[str, ...] = ("samples", "kind", "min_hold", "levels", "amplitude",
+                                     "max_xcorr", "max_lag")
+"""The fields of :class:`ExcitationSpec` a process's ``[process.excitation]`` may set
+(``period`` is the process's own)."""
+
+
+def spec_for_process(process: Process, **given: Any) -> ExcitationSpec:
+    """The spec of a design for ``process``: each field as given, else (None or absent)
+    the process's ``[process.excitation]`` default, else the spec's own; ``period`` the
+    process's unless given.
+
+    ``min_hold`` left None takes the T95/T rule of the process's ``t95_ratio`` in
+    :func:`design_excitation`.
+
+    Examples
+    --------
+    >>> from gtawid.io.process import read_process
+    >>> spec = spec_for_process(read_process(), seed=3, kind=None)
+    >>> spec.samples, spec.period, spec.kind, spec.seed
+    (200, 0.5, 'gbn', 3)
+    """
+    fields = {k: v for k, v in given.items() if v is not None}
+    for key in PROCESS_DEFAULTS:
+        if key not in fields and key in process.excitation:
+            fields[key] = process.excitation[key]
+    fields.setdefault("period", process.period)
+    return ExcitationSpec(**fields)
+
+
 # ------------------------------------------------------------------------- generators
 
 

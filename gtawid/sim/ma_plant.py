@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -44,6 +44,7 @@ from gtawid.errors import GtawidWarning, PlantError
 from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
 from gtawid.core.experiment import Experiment
+from gtawid.core.process import Process
 from gtawid.core.seeds import noise_stream
 from gtawid.core.validate import check_choice, check_int
 
@@ -117,22 +118,32 @@ def plant_model(paper: Paper, experiment: str, plant: str = "individual") -> MAM
                    experiments=(experiment,))
 
 
-def _check_inputs(paper: Paper, inputs: Any) -> np.ndarray:
+def check_inputs(inputs: Any, names: Sequence[str],
+                 permitted_range: Mapping[str, Sequence[float]]) -> np.ndarray:
+    """The inputs (absolute, one row per input ``names``) as a float array, checked: the
+    shape, finite values; values outside ``permitted_range`` warn (:class:`GtawidWarning`).
+
+    Raises
+    ------
+    PlantError
+        Not numeric, of the wrong shape, or not finite (naming the input and sample).
+    """
+    names = tuple(names)
     try:
         u = np.array(inputs, dtype=float)
     except (TypeError, ValueError):
         raise PlantError(f"excitation_inputs must be a numeric array of shape "
-                         f"({len(INPUTS)}, n), got {type(inputs).__name__}") from None
-    if u.ndim != 2 or u.shape[0] != len(INPUTS) or u.shape[1] < 1:
-        raise PlantError(f"excitation_inputs must have shape ({len(INPUTS)}, n) with "
-                         f"n >= 1 ({', '.join(INPUTS)}, absolute); got {u.shape}")
+                         f"({len(names)}, n), got {type(inputs).__name__}") from None
+    if u.ndim != 2 or u.shape[0] != len(names) or u.shape[1] < 1:
+        raise PlantError(f"excitation_inputs must have shape ({len(names)}, n) with "
+                         f"n >= 1 ({', '.join(names)}, absolute); got {u.shape}")
     bad = np.argwhere(~np.isfinite(u))
     if bad.size:
         c, k = bad[0]
-        raise PlantError(f"excitation_inputs: {INPUTS[c]} is not finite at sample {k} "
+        raise PlantError(f"excitation_inputs: {names[c]} is not finite at sample {k} "
                          f"(0-based): {u[c, k]!r}")
-    for name, row in zip(INPUTS, u):
-        lo, hi = paper.permitted_range[name]
+    for name, row in zip(names, u):
+        lo, hi = permitted_range[name]
         out = int(np.count_nonzero((row < lo) | (row > hi)))
         if out:
             warnings.warn(f"excitation {name} spans {row.min():g}..{row.max():g}, outside "
@@ -275,25 +286,32 @@ def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
 
         spec = ExcitationSpec(seed=int(seed), samples=paper.samples, period=period)
         excitation_inputs = design_excitation(spec, paper).inputs
-    return names, _check_inputs(paper, excitation_inputs)
+    return names, check_inputs(excitation_inputs, INPUTS, paper.permitted_range)
 
 
-def excitation_inputs(e: Experiment, paper: Paper, where: str = "excitation"
+def excitation_inputs(e: Experiment, source: Paper | Process, where: str = "excitation"
                       ) -> np.ndarray:
-    """The inputs (2, n) of an excitation recording, checked for the plant.
+    """The inputs (n_inputs, n) of an excitation recording, checked for the plant.
+
+    ``source`` is the paper (its inputs :data:`gtawid.INPUTS` and period) or a process.
 
     Raises
     ------
     PlantError
-        Its period is not ``paper.period`` or its inputs are not :data:`gtawid.INPUTS`
-        (``where`` names the source in the message).
+        Its period is not the paper's (the process's) or its inputs are not the paper's
+        (the process's) inputs (``where`` names the source in the message).
     """
-    if not math.isclose(e.period, paper.period, rel_tol=1e-9):
+    if isinstance(source, Paper):
+        period, names, whose = source.period, INPUTS, "the paper's"
+    else:
+        period, names = source.period, source.input_names
+        whose = f"process {source.name!r}'s"
+    if not math.isclose(e.period, period, rel_tol=1e-9):
         raise PlantError(f"{where}: experiment {e.name!r} is sampled every {e.period:g} s; "
-                         f"the plant needs the paper's period {paper.period:g} s")
-    if tuple(e.input_names) != INPUTS:
+                         f"the plant needs {whose} period {period:g} s")
+    if tuple(e.input_names) != tuple(names):
         raise PlantError(f"{where}: experiment {e.name!r} has inputs {list(e.input_names)}, "
-                         f"expected {list(INPUTS)}")
+                         f"expected {list(names)}")
     return e.inputs
 
 
