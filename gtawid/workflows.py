@@ -147,11 +147,13 @@ def excite(*, samples: int | None = None, period: float | None = None,
     return Written(exc, tuple(files))
 
 
-def read_excitation(path: PathLike, source: Paper | Process) -> np.ndarray:
+def read_excitation(path: PathLike, source: Paper | Process,
+                    source_from: str = "--process") -> np.ndarray:
     """The inputs (n_inputs, n) of an excitation file: a store or a CSV (suffix ``.csv``).
 
     ``source`` is the paper (its inputs and period) or a process (its inputs and period;
-    a store that records another process is refused, naming both). From a store, the
+    a store that records another process is refused, naming both and ``source_from``,
+    where the process came from). From a store, the
     experiment named ``"excitation"`` or else the first; a CSV is read by
     :func:`gtawid.io.logs.read_csv` (columns ``t`` and the inputs). Its period must be
     the paper's (the process's) (:func:`gtawid.sim.ma_plant.excitation_inputs`).
@@ -163,7 +165,7 @@ def read_excitation(path: PathLike, source: Paper | Process) -> np.ndarray:
         e = read_csv(p, operating_point=op, inputs_only=True, process=process)
     else:
         found = read_experiments(p, permitted_range=None,  # excitation_inputs checks it
-                                 process=process, process_from="--process")
+                                 process=process, process_from=source_from)
         if not found:
             raise PlantError(f"{p}: the store holds no experiment to take inputs from")
         e = next((x for x in found if x.name == "excitation"), found[0])
@@ -238,17 +240,20 @@ def _simulate_process(process_file: PathLike | None, model: PathLike,
     if truth_model not in names:
         raise PlantError(f"--truth-model {truth_model!r}: {model} has no such model; it has "
                          f"{', '.join(names)}")
-    inputs = _excitation_inputs(excitation, process, strict)
+    source = f"--process {process_file}" if process_file is not None else f"--model {model}"
+    inputs = _excitation_inputs(excitation, process, strict, source)
     return simulate_welds(process, found.models.models[truth_model], inputs,
                           welds=WELDS if welds is None else welds, seed=seed, noise=noise,
                           where=f"{model}: model {truth_model!r}", model_name=truth_model)
 
 
-def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, strict: bool):
-    """The inputs read from ``excitation`` (a store or CSV), or None to design them; with
-    ``strict``, inputs outside the permitted range (the paper's or the process's) are a
-    :class:`PlantError`."""
-    inputs = None if excitation is None else read_excitation(excitation, source)
+def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, strict: bool,
+                       source_from: str = "--process"):
+    """The inputs read from ``excitation`` (a store or CSV; :func:`read_excitation`), or
+    None to design them; with ``strict``, inputs outside the permitted range (the paper's
+    or the process's) are a :class:`PlantError`."""
+    inputs = (None if excitation is None
+              else read_excitation(excitation, source, source_from))
     if strict and inputs is not None:  # a designed excitation is inside by construction
         process = source.process if isinstance(source, Paper) else source
         check_permitted_range(inputs, process.input_names, process.permitted_range,
