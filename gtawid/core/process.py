@@ -250,6 +250,28 @@ class Process:
         """``"'name' (digest)"``, how messages name a process."""
         return f"{self.name!r} ({self.digest})"
 
+    def check_channels(self, inputs, outputs, where: str, given_from: str | None = None,
+                       error: type[GtawidError] = ProcessError) -> None:
+        """Refuse channels (sequences of names) that are not this process's, in order.
+
+        ``where`` names what has them (a store's experiment, a model), ``given_from``
+        where the process came from (a file; None: not said); ``error`` is raised.
+
+        Examples
+        --------
+        >>> p = Process("a", (Variable("u", "u", "V"),), (Variable("y", "y", "mm"),),
+        ...             {"u": 0.0}, {"u": (-1.0, 1.0)}, 1.0, 0.0)
+        >>> p.check_channels(["u"], ["z"], "model m")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        gtawid.core.process.ProcessError: model m has inputs ['u'] and outputs ['z'], not those of process 'a' (...): ['u'], ['y']
+        """
+        if (tuple(inputs), tuple(outputs)) != (self.input_names, self.output_names):
+            source = "" if given_from is None else f" from {given_from}"
+            raise error(f"{where} has inputs {list(inputs)} and outputs {list(outputs)}, "
+                        f"not those of process {self.describe()}{source}: "
+                        f"{list(self.input_names)}, {list(self.output_names)}")
+
     # -------------------------------------------------------------- building
     @classmethod
     def from_table(cls, table: Any, where: str = "") -> "Process":

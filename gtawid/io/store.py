@@ -840,12 +840,7 @@ def _with_process(e: Experiment, process: Process, where: str, given_from: str
     if e.process is not None:
         check_same_process(e.process, process, where, given_from)
         return e
-    if (tuple(e.input_names), tuple(e.output_names)) != (process.input_names,
-                                                         process.output_names):
-        raise ProcessError(f"{where} has inputs {list(e.input_names)} and outputs "
-                           f"{list(e.output_names)}, not those of process "
-                           f"{process.describe()} from {given_from}: "
-                           f"{list(process.input_names)}, {list(process.output_names)}")
+    process.check_channels(e.input_names, e.output_names, where, given_from)
     return replace(e, process=process)
 
 

@@ -53,12 +53,7 @@ def check_truth_model(model: MAModel, process: Process, where: str = "model",
     PlantError
         Naming ``where`` (the file and model), the channels or the output.
     """
-    if (tuple(model.inputs), tuple(model.output_names)) != (process.input_names,
-                                                           process.output_names):
-        raise PlantError(f"{where} has inputs {list(model.inputs)} and outputs "
-                         f"{list(model.output_names)}, not those of process "
-                         f"{process.describe()}: {list(process.input_names)}, "
-                         f"{list(process.output_names)}")
+    process.check_channels(model.inputs, model.output_names, where, error=PlantError)
     if noise:
         missing = [o for o, m in model.outputs.items() if m.sigma is None]
         if missing:
