@@ -1,3 +1,4 @@
 """Simulation: excitation design and its persistence of excitation, and the plants
-(the paper's MA models; the physics plant and the closed loop join here).
+(the paper's MA models; welds of any process on a true MA model, :mod:`gtawid.sim.welds`;
+the physics plant and the closed loop join here).
 """
