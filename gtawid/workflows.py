@@ -210,16 +210,16 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
 
 def _paper_only(process_file: PathLike | None, truth_model: str | None,
                 welds: int | None) -> None:
-    """Refuse the options of a true-model simulation without ``--model``."""
-    for option, value in (("--truth-model", truth_model), ("--welds", welds)):
+    """Refuse the options of a true-model simulation without ``--models``."""
+    for option, value in (("--model", truth_model), ("--welds", welds)):
         if value is not None:
-            raise PlantError(f"{option} needs --model TRUTH.json (the true model of the "
+            raise PlantError(f"{option} needs --models TRUTH.json (the true model of the "
                              f"welds); without it the paper's Table 1 experiments are "
                              f"simulated")
     process = given_process(process_file)
     if process is not None and not is_default_process(process):
         raise PlantError(f"--process {process_file}: process {process.describe()} needs "
-                         f"--model TRUTH.json, the true model of its welds (only the "
+                         f"--models TRUTH.json, the true model of its welds (only the "
                          f"paper's process has its own plant)")
 
 
@@ -232,15 +232,15 @@ def _simulate_process(process_file: PathLike | None, model: PathLike,
     found = read_models(model)
     process = found.check_process(given_process(process_file), str(process_file))
     if process is None:
-        raise PlantError(f"--model {model}: the models record no process and are not the "
+        raise PlantError(f"--models {model}: the models record no process and are not the "
                          f"paper's channels; give --process FILE")
     names = list(found.models.models)
     if truth_model is None:
         truth_model = GENERAL if GENERAL in names or len(names) != 1 else names[0]
     if truth_model not in names:
-        raise PlantError(f"--truth-model {truth_model!r}: {model} has no such model; it has "
+        raise PlantError(f"--model {truth_model!r}: {model} has no such model; it has "
                          f"{', '.join(names)}")
-    source = f"--process {process_file}" if process_file is not None else f"--model {model}"
+    source = f"--process {process_file}" if process_file is not None else f"--models {model}"
     inputs = _excitation_inputs(excitation, process, strict, source)
     return simulate_welds(process, found.models.models[truth_model], inputs,
                           welds=WELDS if welds is None else welds, seed=seed, noise=noise,

@@ -205,7 +205,7 @@ def truth_prediction(truth: dict, process: Process, inputs: np.ndarray) -> np.nd
 def welds(tmp_path_factory):
     """The worked example's simulate, noisy and noiseless, with seed 3 and three welds."""
     d = tmp_path_factory.mktemp("welds")
-    base = ("simulate", "--process", PROCESS, "--model", TRUTH, "--welds", "3",
+    base = ("simulate", "--process", PROCESS, "--models", TRUTH, "--welds", "3",
             "--seed", "3")
     noisy = run(*base, "-o", d / "noisy.h5")
     clean = run(*base, "--noiseless", "-o", d / "clean.h5")
@@ -265,7 +265,7 @@ def test_excitation_from_a_process_store_drives_every_weld(tmp_path):
     design = tmp_path / "d.h5"
     assert run("excite", "--process", PROCESS, "--seed", "5", "--out", design).exit_code == 0
     out = tmp_path / "s.h5"
-    r = run("simulate", "--process", PROCESS, "--model", TRUTH, "--excitation", design,
+    r = run("simulate", "--process", PROCESS, "--models", TRUTH, "--excitation", design,
             "--welds", "2", "-o", out)
     assert r.exit_code == 0, r.output
     (d,) = read_experiments(design)
@@ -275,7 +275,7 @@ def test_excitation_from_a_process_store_drives_every_weld(tmp_path):
 
 def test_the_worked_example_fit_recovers_the_true_structure(tmp_path, truth):
     store, models = tmp_path / "s.h5", tmp_path / "m.json"
-    assert run("simulate", "--process", PROCESS, "--model", TRUTH, "-o", store).exit_code == 0
+    assert run("simulate", "--process", PROCESS, "--models", TRUTH, "-o", store).exit_code == 0
     r = run("fit", store, "-o", models)
     assert r.exit_code == 0, r.output
     fitted = json.loads(models.read_text())["models"]["general"]["outputs"]
@@ -298,19 +298,19 @@ def _without_sigma(tmp_path, truth) -> Path:
 
 
 @pytest.mark.parametrize("args, facts", [
-    (("--process", ROOT / "experiments" / "paper1996.toml", "--model", TRUTH),
+    (("--process", ROOT / "experiments" / "paper1996.toml", "--models", TRUTH),
      ("travel_speed", "not of process 'paper1996'")),
-    (("--model", TRUTH), ("record no process", "--process")),
-    (("--process", PROCESS, "--model", "{nosigma}"), ("'width' has no sigma", "pixel_x")),
-    (("--process", PROCESS, "--model", TRUTH, "--truth-model", "best"),
-     ("--truth-model 'best'", "it has general")),
+    (("--models", TRUTH), ("record no process", "--process")),
+    (("--process", PROCESS, "--models", "{nosigma}"), ("'width' has no sigma", "pixel_x")),
+    (("--process", PROCESS, "--models", TRUTH, "--model", "best"),
+     ("--model 'best'", "it has general")),
     (("--process", PROCESS), ("'travel_speed'", "needs --model")),
-    (("--process", PROCESS, "--model", TRUTH, "--experiments", "1"), ("--experiments",)),
-    (("--process", PROCESS, "--model", TRUTH, "--welds", "0"), ("welds", "0")),
+    (("--process", PROCESS, "--models", TRUTH, "--experiments", "1"), ("--experiments",)),
+    (("--process", PROCESS, "--models", TRUTH, "--welds", "0"), ("welds", "0")),
     (("--welds", "3"), ("--welds needs --model",)),
-    (("--process", PROCESS, "--model", TRUTH, "--excitation", RESULTS / "excitation.csv"),
+    (("--process", PROCESS, "--models", TRUTH, "--excitation", RESULTS / "excitation.csv"),
      ("no column 'travel_speed'",)),
-    (("--process", PROCESS, "--model", TRUTH, "--excitation", RESULTS / "store.h5"),
+    (("--process", PROCESS, "--models", TRUTH, "--excitation", RESULTS / "store.h5"),
      ("'paper1996'", "'travel_speed'", "travel_speed.toml")),
 ])
 def test_bad_model_and_process_combinations_exit_2_with_one_line(tmp_path, truth, args,
@@ -324,6 +324,6 @@ def test_bad_model_and_process_combinations_exit_2_with_one_line(tmp_path, truth
 
 def test_noiseless_needs_no_sigma(tmp_path, truth):
     out = tmp_path / "s.h5"
-    r = run("simulate", "--process", PROCESS, "--model", _without_sigma(tmp_path, truth),
+    r = run("simulate", "--process", PROCESS, "--models", _without_sigma(tmp_path, truth),
             "--noiseless", "--welds", "1", "-o", out)
     assert r.exit_code == 0, r.output

@@ -38,9 +38,9 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    f"(heat transfer), assumed in {PAPER}.")
 @click.option("--noiseless", is_flag=True, default=False, show_default=True,
               help="No output noise (default: white, with the Table 2 sigma in pixel; "
-                   "with --model each output's sigma, its unit).")
+                   "with --models each output's sigma, its unit).")
 @click.option("--excitation", type=click.Path(dir_okay=False), default=None,
-              show_default="designed: gtawid excite --seed SEED; with --model one "
+              show_default="designed: gtawid excite --seed SEED; with --models one "
                            "design per weld",
               help="Inputs of every weld, absolute, at the process's period (the paper's: "
                    "current A, arc length mm, 0.5 s) from a store (its experiment "
@@ -48,18 +48,18 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "(as gtawid excite [--process FILE] --csv writes it).")
 @click.option("--strict", is_flag=True, default=False, show_default=True,
               help="Make excitation outside the permitted range (the paper's, A and mm, "
-                   f"{PAPER}; with --model the process's) an error instead of a warning.")
+                   f"{PAPER}; with --models the process's) an error instead of a warning.")
 @process_option
-@click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None,
+@click.option("--models", "model_file", type=click.Path(dir_okay=False), default=None,
               metavar="TRUTH.json",
               help="Weld the process (--process, else the one the file records) on a true "
                    "model: a models.json (gtawid.models/1) in the process's channels, each "
                    "output's sigma the noise. Default: none (the paper's Table 1 plants).")
-@click.option("--truth-model", default=None, metavar="NAME",
+@click.option("--model", "truth_model", default=None, metavar="NAME",
               show_default="general, else the file's only model",
-              help="With --model: the model of the file to weld on.")
+              help="With --models: the model of the file to weld on.")
 @click.option("--welds", type=int, default=None, metavar="N", show_default="6",
-              help="With --model: how many welds (named 1..N), each with its own design "
+              help="With --models: how many welds (named 1..N), each with its own design "
                    "from the process's [process.excitation] defaults and --seed, unless "
                    "--excitation gives the inputs of all.")
 @store_write_options
@@ -75,7 +75,7 @@ def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, p
     The paper's (Section 8.2): each experiment's plant (its Table 2 model, or Eq. 8) is
     driven by one excitation; noise with the Table 2 sigma is added, and outputs are
     unmeasured until the laser stripe, 20 mm behind the torch, reaches the bead
-    (t >= 10.5 s). With --model: --welds welds of the process on the true model, its
+    (t >= 10.5 s). With --models: --welds welds of the process on the true model, its
     sigma the noise, outputs unmeasured before the process's dead_time; the store records
     the process. Prints one line per weld: condition, samples, measured samples and the
     output ranges.
@@ -86,7 +86,7 @@ def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, p
       gtawid excite --csv design.csv && gtawid simulate --excitation design.csv --out s.h5
       gtawid simulate --plant physics --condition 1,3 --disturbance tip_angle=45 --out p.h5
       gtawid simulate --process experiments/travel_speed.toml \\
-        --model experiments/travel_speed_truth.json --out welds3.h5
+        --models experiments/travel_speed_truth.json --out welds3.h5
     """
     from gtawid import workflows
     from gtawid.io.store import UNITS
@@ -103,7 +103,7 @@ def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, p
                                       truth_model=truth_model, welds=welds)
         elif plant == "physics":
             if process_file is not None or truth_model is not None or welds is not None:
-                raise CliError("--process, --truth-model and --welds need --model, not "
+                raise CliError("--process, --model and --welds need --models, not "
                                "--plant physics")
             conditions = names if condition is None else experiment_names(condition)
             done = workflows.simulate_physics(
@@ -146,15 +146,15 @@ def _disturbances(items: tuple[str, ...]) -> dict[str, float]:
 
 PAPER_OPTIONS = ("experiments", "plant", "condition", "disturbance", "physics_params",
                  "no_seam")
-"""Options of the paper's plants, which a true-model simulation (--model) has not."""
+"""Options of the paper's plants, which a true-model simulation (--models) has not."""
 
 
 def _refuse_paper_options(ctx: click.Context) -> None:
-    """A usage error for an option of the paper's plants given with ``--model``."""
+    """A usage error for an option of the paper's plants given with ``--models``."""
     from click.core import ParameterSource
 
     for p in ctx.command.params:
         if p.name in PAPER_OPTIONS and ctx.get_parameter_source(p.name) not in (
                 ParameterSource.DEFAULT, None):
             raise CliError(f"{p.opts[-1]} is an option of the paper's plants, not of "
-                           f"--model (welds on a true model; use --welds)")
+                           f"--models (welds on a true model; use --welds)")
