@@ -43,7 +43,7 @@ test: $(STAMP)
 # the downstream files after a change of an input (results/models.json -> rga.md, ...).
 # `make -B reproduce` redoes all; `make reproduce SEEDS=5` needs -B to take effect.
 CODE := $(wildcard gtawid/*.py gtawid/*/*.py gtawid/*/*/*.py)
-DATA := $(wildcard experiments/*.toml)
+DATA := $(wildcard experiments/*.toml experiments/*.json)
 DEPS := $(STAMP) $(CODE) $(DATA)
 
 EXCITATION := $(addprefix $(R)/,excitation.csv excitation.txt excitation_xcorr.csv \
@@ -128,8 +128,30 @@ $(CONTROL): $(DEPS) | $(R)
 	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds 10 --seed $(SEED) \
 	  --jobs 2 --format md --plot $(R)/control --out $@ --force
 
+# ---------------------------------------------------------------- any process: the worked example
+# a 3-input 3-output process (experiments/travel_speed.toml: current, arc length, travel
+# speed -> depression, width, back-side width) welded on its assumed true model
+# (experiments/travel_speed_truth.json), identified end to end, with its 3x3 RGA
+S3 := $(R)/travel_speed
+SPEED := $(addprefix $(S3)/,store.h5 models.json fit.txt rga.md analysis.md control.txt \
+           control_run.h5)
+
+$(SPEED) &: $(DEPS) | $(R)
+	@echo "== any process: the 3-input worked example (experiments/travel_speed.toml)"
+	mkdir -p $(S3)
+	$(GTAWID) -q simulate --process travel_speed --models experiments/travel_speed_truth.json \
+	  --seed $(SEED) --out $(S3)/store.h5 --force > /dev/null
+	$(GTAWID) fit $(S3)/store.h5 --out $(S3)/models.json --top 3 --force > $(S3)/fit.txt
+	$(GTAWID) rga $(S3)/models.json $(S3)/store.h5 --model all --format md \
+	  --out $(S3)/rga.md --force
+	$(GTAWID) analyze $(S3)/models.json $(S3)/store.h5 --format md --plot $(S3)/figures \
+	  --out $(S3)/analysis.md --force
+	$(GTAWID) control --models $(S3)/models.json --plant general --setpoint 10,150,115 \
+	  --seed $(SEED) --out $(S3)/control_run.h5 \
+	  --plot $(S3)/figures --force > $(S3)/control.txt
+
 RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(RECOVERY) \
-           $(PHYSICS) $(ONLINE) $(CONTROL)
+           $(PHYSICS) $(ONLINE) $(CONTROL) $(SPEED)
 
 reproduce: $(RESULTS)
 	@echo "== done: results in $(R)/"

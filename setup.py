@@ -1,4 +1,4 @@
-"""Packaging hook: ship ``experiments/*.toml`` inside the package as ``gtawid/data/``.
+"""Packaging hook: ship ``experiments/*.toml`` (and ``*.json``) in the package as ``gtawid/data/``.
 
 ``experiments/paper1996.toml`` stays the one source, at the top level of the checkout;
 the wheel and the sdist carry it as the package data ``gtawid/data/paper1996.toml``, read
@@ -10,4 +10,4 @@ from setuptools import find_packages, setup
 
 setup(packages=find_packages(include=["gtawid", "gtawid.*"]) + ["gtawid.data"],
       package_dir={"gtawid.data": "experiments"},
-      package_data={"gtawid.data": ["*.toml"]})
+      package_data={"gtawid.data": ["*.toml", "*.json"]})
