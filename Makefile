@@ -142,7 +142,7 @@ $(SPEED) &: $(DEPS) | $(R)
 	$(GTAWID) -q simulate --process travel_speed --models experiments/travel_speed_truth.json \
 	  --seed $(SEED) --out $(S3)/store.h5 --force > /dev/null
 	$(GTAWID) fit $(S3)/store.h5 --out $(S3)/models.json --top 3 --force > $(S3)/fit.txt
-	$(GTAWID) rga $(S3)/models.json $(S3)/store.h5 --model all --format md \
+	$(GTAWID) rga $(S3)/models.json $(S3)/store.h5 --format md \
 	  --out $(S3)/rga.md --force
 	$(GTAWID) analyze $(S3)/models.json $(S3)/store.h5 --format md --plot $(S3)/figures \
 	  --out $(S3)/analysis.md --force
