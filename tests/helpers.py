@@ -43,6 +43,37 @@ def user_error(*args: str) -> tuple[int, str | None, str]:
     return r.exit_code, cls, lines[-1] if lines else ""
 
 
+def one_input_process(path: Path, *, inputs=("power", "P", "W"), outputs=("gap", "g", "mm"),
+                      operating_point: float = 500.0,
+                      permitted_range: tuple[float, float] = (400.0, 600.0),
+                      period: float = 1.0, dead_time: float = 2.0, extra: str = "") -> Path:
+    """Write a 1-input 1-output process file (``gtawid.process/1``) and return its path;
+    ``inputs``/``outputs`` are (name, symbol, unit), ``extra`` TOML appended."""
+    (i, i_sym, i_unit), (o, o_sym, o_unit) = inputs, outputs
+    lo, hi = permitted_range
+    path.write_text(f"""format = "gtawid.process/1"
+[process]
+name = "one"
+period = {period!r}
+dead_time = {dead_time!r}
+[[process.inputs]]
+name = "{i}"
+symbol = "{i_sym}"
+unit = "{i_unit}"
+description = "the input"
+[[process.outputs]]
+name = "{o}"
+symbol = "{o_sym}"
+unit = "{o_unit}"
+description = "the output"
+[process.operating_point]
+{i} = {operating_point!r}
+[process.permitted_range]
+{i} = [{lo!r}, {hi!r}]
+{extra}""")
+    return path
+
+
 def assert_user_error(result, *fragments: str) -> None:
     """Exit 2, one line on stderr naming the problem, no traceback."""
     assert result.exit_code == 2, result.output

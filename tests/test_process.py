@@ -8,6 +8,7 @@ OLS on lagged regressors built here with numpy, and hand-written bad files.
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,32 +17,13 @@ import pytest
 from gtawid.core.process import Process, ProcessError, process_problems
 from gtawid.io.process import paper_process, process_file_problems, read_process
 from gtawid.io.store import read_experiments, write_experiments
-from helpers import run as gtawid
+from helpers import one_input_process, run as gtawid
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "experiments" / "paper1996.toml"
 SPEED = ROOT / "experiments" / "travel_speed.toml"
 
-GOOD = """format = "gtawid.process/1"
-[process]
-name = "small"
-period = 1.0
-dead_time = 2.0
-[[process.inputs]]
-name = "power"
-symbol = "P"
-unit = "W"
-description = "arc power"
-[[process.outputs]]
-name = "gap"
-symbol = "g"
-unit = "mm"
-description = "gap"
-[process.operating_point]
-power = 500.0
-[process.permitted_range]
-power = [400.0, 600.0]
-"""
+GOOD = one_input_process(Path(tempfile.mkdtemp()) / "one.toml").read_text()
 
 
 def _write(tmp_path: Path, text: str, name: str = "p.toml") -> Path:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run, simulated_case
+from helpers import assert_user_error, one_input_process, run, simulated_case
 from numpy.testing import assert_allclose
 
 from gtawid.core.experiment import Experiment
@@ -207,31 +207,12 @@ def test_a_store_of_another_process_is_refused_by_name(three, tmp_path):
     assert_user_error(r, "'travel_speed'", "'paper1996'")
 
 
-ONE = """format = "gtawid.process/1"
-[process]
-name = "one"
-period = 0.2
-dead_time = 0.4
-[[process.inputs]]
-name = "power"
-symbol = "P"
-unit = "kW"
-description = "laser power"
-[[process.outputs]]
-name = "gap"
-symbol = "g"
-unit = "um"
-description = "gap"
-[process.operating_point]
-power = 2.0
-[process.permitted_range]
-power = [1.0, 4.0]
-"""
 
 
 def test_1x1_process_runs_fit_rga_analyze(tmp_path):
-    (tmp_path / "one.toml").write_text(ONE)
-    process = read_process(tmp_path / "one.toml")
+    process = read_process(one_input_process(
+        tmp_path / "one.toml", inputs=("power", "P", "kW"), outputs=("gap", "g", "um"),
+        operating_point=2.0, permitted_range=(1.0, 4.0), period=0.2, dead_time=0.4))
     exps = _welds(process, {"gap": {"power": (1, [0.5, 0.25])}}, 120, 5)
     store = write_experiments(tmp_path / "one.h5", exps)
     models = tmp_path / "models.json"

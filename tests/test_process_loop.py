@@ -29,6 +29,8 @@ from gtawid.io.process import read_process
 from gtawid.io.series import read_series
 from gtawid.io.store import write_experiments
 
+from helpers import one_input_process
+
 ROOT = Path(__file__).resolve().parents[1]
 THREE = ROOT / "experiments" / "travel_speed.toml"
 PAPER = ROOT / "experiments" / "paper1996.toml"
@@ -256,31 +258,12 @@ def test_the_paper_process_option_changes_no_byte(tmp_path):
 
 
 # --------------------------------------------------------------- one input, one output
-ONE = """format = "gtawid.process/1"
-[process]
-name = "one"
-period = 1.0
-dead_time = 2.0
-[[process.inputs]]
-name = "u"
-symbol = "u"
-unit = "V"
-description = "drive"
-[[process.outputs]]
-name = "y"
-symbol = "y"
-unit = "mm"
-description = "gap"
-[process.operating_point]
-u = 2.0
-[process.permitted_range]
-u = [0.0, 5.0]
-"""
 
 
 def test_a_one_input_one_output_process_runs_online_and_control(tmp_path):
-    (tmp_path / "one.toml").write_text(ONE)
-    p = read_process(tmp_path / "one.toml")
+    p = read_process(one_input_process(
+        tmp_path / "one.toml", inputs=("u", "u", "V"), outputs=("y", "y", "mm"),
+        operating_point=2.0, permitted_range=(0.0, 5.0)))
     welds = []
     for seed, name in ((1, "a"), (2, "b")):
         rng = np.random.default_rng(seed)

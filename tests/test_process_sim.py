@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run
+from helpers import assert_user_error, one_input_process, run
 
 from gtawid.core.process import Process
 from gtawid.core.seeds import noise_stream
@@ -42,7 +42,7 @@ def truth() -> dict:
     return json.loads(TRUTH.read_text())
 
 
-def one_input_process(**excitation) -> Process:
+def one_input(**excitation) -> Process:
     table = {"name": "one", "period": 1.0, "dead_time": 3.0,
              "inputs": [{"name": "u", "symbol": "u", "unit": "V", "description": "drive"}],
              "outputs": [{"name": "y", "symbol": "y", "unit": "mm", "description": "gap"}],
@@ -52,29 +52,6 @@ def one_input_process(**excitation) -> Process:
     return Process.from_table(table)
 
 
-ONE_TOML = """format = "gtawid.process/1"
-[process]
-name = "one"
-period = 1.0
-dead_time = 3.0
-[[process.inputs]]
-name = "u"
-symbol = "u"
-unit = "V"
-description = "drive"
-[[process.outputs]]
-name = "y"
-symbol = "y"
-unit = "mm"
-description = "gap"
-[process.operating_point]
-u = 2.0
-[process.permitted_range]
-u = [0.0, 5.0]
-[process.excitation]
-samples = 120
-kind = "prbs"
-"""
 
 
 def lagged_xcorr(x: np.ndarray, y: np.ndarray, max_lag: int) -> np.ndarray:
@@ -125,7 +102,7 @@ def test_the_first_two_inputs_are_drawn_as_the_paper_draws_them(process, kind):
 
 
 def test_one_input_has_no_pair(tmp_path):
-    p = one_input_process()
+    p = one_input()
     exc = design_excitation(ExcitationSpec(kind="gbn", seed=1, samples=80, period=1.0,
                                            min_hold=3.0), p)
     assert exc.inputs.shape == (1, 80) and 0 <= exc.inputs.min() < exc.inputs.max() <= 5
@@ -135,8 +112,10 @@ def test_one_input_has_no_pair(tmp_path):
     e = exc.to_experiment()
     assert e.output_names == ("y",) and e.outputs.shape == (1, 80) and e.process == p
 
-    toml = tmp_path / "one.toml"
-    toml.write_text(ONE_TOML)
+    toml = one_input_process(tmp_path / "one.toml", inputs=("u", "u", "V"),
+                             outputs=("y", "y", "mm"), operating_point=2.0,
+                             permitted_range=(0.0, 5.0), dead_time=3.0,
+                             extra='[process.excitation]\nsamples = 120\nkind = "prbs"\n')
     r = run("excite", "--process", toml, "--csv", tmp_path / "one.csv")
     assert r.exit_code == 0, r.output
     lines = r.stdout.splitlines()
