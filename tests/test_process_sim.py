@@ -278,7 +278,7 @@ def _without_sigma(tmp_path, truth) -> Path:
 
 @pytest.mark.parametrize("args, facts", [
     (("--process", ROOT / "experiments" / "paper1996.toml", "--models", TRUTH),
-     ("travel_speed", "not of process 'paper1996'")),
+     ("travel_speed", "not those of process 'paper1996'")),
     (("--models", TRUTH), ("record no process", "--process")),
     (("--process", PROCESS, "--models", "{nosigma}"), ("'width' has no sigma", "pixel_x")),
     (("--process", PROCESS, "--models", TRUTH, "--model", "best"),

@@ -302,19 +302,16 @@ def grid_options(func=None, *, from_process: bool = True):
     25 and 15, resolved by :func:`gtawid.workflows.with_grid`)."""
     if func is None:
         return lambda f: grid_options(f, from_process=from_process)
-    where = "the process's [process.search], else " if from_process else ""
     func = click.option("--alpha", type=float, default=0.05, show_default=True,
                         help="Significance level of the F-tests (criterion ftest).")(func)
-    func = click.option("--max-order", type=int, default=None if from_process else 15,
-                        show_default=not from_process,
-                        help=f"Largest order M per input channel, samples. Default: "
-                             f"{where}15." if from_process else
-                             "Largest order M per input channel, samples.")(func)
-    return click.option("--max-delay", type=int, default=None if from_process else 25,
-                        show_default=not from_process,
-                        help=f"Largest delay d per input channel, samples. Default: "
-                             f"{where}25." if from_process else
-                             "Largest delay d per input channel, samples.")(func)
+    for name, what, default in (("--max-order", "Largest order M", 15),
+                                ("--max-delay", "Largest delay d", 25)):
+        more = (f" Default: the process's [process.search], else {default}."
+                if from_process else "")
+        func = click.option(name, type=int, default=None if from_process else default,
+                            show_default=not from_process,
+                            help=f"{what} per input channel, samples.{more}")(func)
+    return func
 
 
 @click.group(cls=Group,

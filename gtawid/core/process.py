@@ -448,8 +448,8 @@ def check_same_process(recorded: Process | None, given: Process, where: str,
     Parameters
     ----------
     recorded : Process or None
-        The process a store (or models file) records; None: it records none (made before
-        processes were recorded), which is taken as matching ``given``'s channels only.
+        The process a store (or models file) records; None: it records none and is not
+        checked here (the caller checks its channels, :meth:`Process.check_channels`).
     given : Process
         The process asked for (``--process FILE``, or the default).
     where, given_from : str

@@ -68,11 +68,9 @@ class ModelsFile:
             return self.process
         if self.process is None:
             model = next(iter(self.models.models.values()), None)
-            if model is not None and (tuple(model.inputs), tuple(model.output_names)) != (
-                    given.input_names, given.output_names):
-                raise ProcessError(f"{self.path}: models with inputs {list(model.inputs)} "
-                                   f"and outputs {list(model.output_names)} are not of "
-                                   f"process {given.describe()} from {given_from}")
+            if model is not None:
+                given.check_channels(model.inputs, model.output_names,
+                                     f"{self.path}: the models", given_from)
             return given
         check_same_process(self.process, given, self.path, given_from)
         return given
