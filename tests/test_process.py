@@ -368,3 +368,24 @@ def test_info_names_a_stores_process(tmp_path):
     paper = tmp_path / "p.h5"
     assert gtawid("simulate", "-o", str(paper), "--experiments", "1").exit_code == 0
     assert gtawid("info", str(paper)).stdout.startswith("name")      # as it always read
+
+
+@pytest.mark.parametrize("process", [None, PAPER])
+def test_the_papers_simulate_and_fit_are_todays_bytes(tmp_path, process):
+    """The Makefile's simulate and fit of the paper, with and without ``--process
+    experiments/paper1996.toml``, give the committed ``results/`` store, models.json and
+    fit table byte for byte (written before processes existed, then regenerated
+    unchanged)."""
+    results = ROOT / "results"
+    extra = [] if process is None else ["--process", str(process)]
+    store, models = tmp_path / "store.h5", tmp_path / "models.json"
+    r = gtawid("simulate", "--excitation", results / "excitation.csv", "--seed", "0",
+               "--out", store, *extra)
+    assert r.exit_code == 0, r.output
+    assert store.read_bytes() == (results / "store.h5").read_bytes()
+    r = gtawid("fit", store, "--out", models, "--report", tmp_path / "diagnostics.md", *extra)
+    assert r.exit_code == 0, r.output
+    assert models.read_bytes() == (results / "models.json").read_bytes()
+    assert r.stdout == (results / "fit.txt").read_text()
+    assert (tmp_path / "diagnostics.md").read_bytes() == \
+        (results / "diagnostics.md").read_bytes()
