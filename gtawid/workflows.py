@@ -454,6 +454,9 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
 
     from gtawid.core.validate import check_int
 
+    if pad is not None and "window-pad" not in intervals:
+        raise AnalysisError(f"--pad {pad} is for --intervals window-pad, which was not "
+                            f"asked")
     pad = DEFAULT_PAD if pad is None else pad
     level = check_level(level)
     check_seed(seed)

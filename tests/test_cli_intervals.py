@@ -77,6 +77,8 @@ def test_default_names_the_method_shown(case):
      "--pad must be an int >= 0, got -1"),
     (["--intervals", "average"], "--intervals average needs STORE"),
     (["STORE", "--bootstrap", "-3"], "--bootstrap must be an int >= 0, got -3"),
+    (["STORE", "--intervals", "delta", "--pad", "2"],
+     "--pad 2 is for --intervals window-pad, which was not asked"),
 ])
 def test_bad_interval_input_is_one_line(case, extra, fragment):
     store, models, _ = case

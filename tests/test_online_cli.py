@@ -290,3 +290,20 @@ def test_a_horizon_past_the_last_measured_sample_is_one_line_exit_2(case, tmp_pa
     res = run("online", store, "--models", models, "--out", tmp_path / "ok.h5", "--horizon",
               str(last), "--experiments", "1")
     assert res.exit_code == 0, res.output
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("--estimator", "window", "--forgetting", "0.9"), "does nothing with --estimator window"),
+    (("--estimator", "rls", "--window", "30"), "--window 30 is for --estimator window"),
+])
+def test_an_option_the_estimator_does_not_use_is_refused(case, args, fragment):
+    tmp, store, models, _ = case
+    res = run("online", store, "--models", models, "--out", tmp / "x.h5", *args)
+    assert res.exit_code == 2 and fragment in res.stderr, res.output
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp / "x.h5").exists()
+
+
+def test_follow_refuses_markdown(case):
+    _, _, models, _ = case
+    res = run("online", "--models", models, "--follow", "-", "--format", "md")
+    assert res.exit_code == 2 and "--format text or json" in res.stderr, res.output

@@ -136,7 +136,15 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
     from gtawid.online.realtime import OnlineSettings
 
     with library_errors():
+        if estimator == "window" and forgetting is not None:
+            raise CliError(f"--forgetting {forgetting:g} does nothing with --estimator "
+                           f"window (least squares on the last N samples); give --window N")
+        if estimator != "window" and window is not None:
+            raise CliError(f"--window {window} is for --estimator window, not {estimator}")
         settings = OnlineSettings(estimator, forgetting, window, horizon, p0, prior=prior)
+        if follow is not None and fmt == "md":
+            raise CliError("--follow prints one line per sample: --format text or json, "
+                           "not md")
         if follow is not None:
             if store is not None or out is not None:
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")

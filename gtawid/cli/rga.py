@@ -47,9 +47,10 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
                    "delta and bootstrap refit on STORE. Default: delta, and "
                    f"{DEFAULT_INTERVAL} with STORE (README: Gain intervals and model "
                    "selection).")
-@click.option("--pad", type=int, default=DEFAULT_PAD, show_default=True,
+@click.option("--pad", type=int, default=None,
               help="Lags (samples, >= 0) that window-pad adds on each side of every "
-                   "selected window.")
+                   f"selected window (with --intervals window-pad only). Default: "
+                   f"{DEFAULT_PAD}.")
 @process_option
 @out_option("File to write instead of standard output")
 @click.option("--force", is_flag=True, default=False, show_default=True,
