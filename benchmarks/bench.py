@@ -237,6 +237,34 @@ def speed_section(bench: Bench) -> pd.DataFrame:
     ])
 
 
+@section("process", "Any process: the 3-input worked example (`--process travel_speed`)")
+def process_section(bench: Bench) -> pd.DataFrame:
+    """``identify`` of the worked example's six welds (3 inputs, 3 outputs, the process's
+    grid) against the paper's six (2 inputs, 2 outputs, 25/15), per structure, in this
+    process."""
+    from gtawid.io.models import read_models
+    from gtawid.io.paper import data_file
+    from gtawid.io.process import read_process
+    from gtawid.sim.welds import simulate_welds
+
+    process = read_process("travel_speed")
+    truth = read_models(data_file("travel_speed_truth.json")).models.models["general"]
+    welds = simulate_welds(process, truth, seed=0)
+    grid = Grid(process.search["max_delay"], process.search["max_order"])
+    settings3, settings2 = Settings(grid=grid, jobs=2), Settings(grid=bench.grid, jobs=2)
+    t3 = best_of(lambda: identify(welds, settings3), bench.args.repeat)
+    t2 = best_of(lambda: identify(bench.exps, settings2), bench.args.repeat)
+    n3 = identify(welds, settings3).n_structures
+    n2 = identify(bench.exps, settings2).n_structures
+    return measures([
+        ("structures scored, 3 inputs x 3 outputs, grid 12/6 (6 welds + general)", f"{n3:,}"),
+        ("full `identify`, 3 inputs (s)", f"{t3:.3f}"),
+        ("structures per second, 3 inputs", f"{n3 / t3:,.0f}"),
+        ("structures per second, the paper's 2 inputs (same run)", f"{n2 / t2:,.0f}"),
+        ("ratio 3-input / 2-input structures per second", f"{(n3 / t3) / (n2 / t2):.2f}"),
+    ])
+
+
 @section("intervals", "Model averaging (`rga --intervals average|average-aic`)")
 def intervals_section(bench: Bench) -> pd.DataFrame:
     """Every weighted structure's gains from one Gram matrix, against one least-squares
