@@ -492,7 +492,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     if bootstrap and store is None:
         raise AnalysisError("--bootstrap needs STORE (the .h5 store) with the data the "
                             "models were fitted on")
-    fitted_on = _fitted_on(store, process, models) if store is not None else []
+    fitted_on, process = _fitted_on(store, process, mfile, models)
     experiments = ([training_split(e, mfile.validate)[0] for e in fitted_on]
                    if bootstrap or refit else [])
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
@@ -511,11 +511,29 @@ def _models_process(models: PathLike, names: Sequence[str] | None,
     return mfile, mfile.check_process(given_process(process_file), str(process_file))
 
 
-def _fitted_on(store: PathLike, process: Process | None,
-               models: PathLike) -> list[Experiment]:
-    """The experiments of the store the models were fitted on; a store of another process
-    than the models' is a :class:`~gtawid.core.process.ProcessError` naming both."""
-    return read_experiments(store, process=process, process_from=f"models file {models}")
+def _fitted_on(store: PathLike | None, process: Process | None, mfile,
+               models: PathLike) -> tuple[list[Experiment], Process | None]:
+    """The experiments of the store the models were fitted on, and the process of both: a
+    store of another process than the models' is a
+    :class:`~gtawid.core.process.ProcessError` naming both; models that record no process
+    take the store's, and must have the store's channels."""
+    from gtawid.io.store import store_process
+
+    if store is None:
+        return [], process
+    exps = read_experiments(store, process=process, process_from=f"models file {models}")
+    if process is None and exps:
+        recorded = store_process(exps)
+        if recorded is not None:
+            return exps, mfile.check_process(recorded, f"store {store}")
+        model = next(iter(mfile.models.models.values()), None)
+        if model is not None and (tuple(model.inputs), tuple(model.output_names)) != (
+                exps[0].input_names, exps[0].output_names):
+            raise AnalysisError(f"{models}: models with inputs {list(model.inputs)} and "
+                                f"outputs {list(model.output_names)} were not fitted on "
+                                f"{store}, whose welds have {list(exps[0].input_names)}, "
+                                f"{list(exps[0].output_names)}")
+    return exps, process
 
 
 def _stated_units(process: Process | None) -> dict[str, str] | None:
@@ -558,7 +576,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
 
     mfile, process = _models_process(models, None if model == "all" else [model],
                                      process_file)
-    experiments = _fitted_on(store, process, models) if store is not None else []
+    experiments, process = _fitted_on(store, process, mfile, models)
     own = process is None or is_default_process(process)    # None: as before processes
     return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
                           else None, model=model, covariances=mfile.covariances,

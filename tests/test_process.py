@@ -279,6 +279,18 @@ def test_three_inputs_load_fit_match_statsmodels_ols(tmp_path):
     for inp, (d, coefs_true) in TRUTH["back_width"][1].items():
         assert (out["channels"][inp]["delay"], out["channels"][inp]["order"]) == (
             d, len(coefs_true)), inp
+    # rga and analyze on the loaded store: the 3x3 relative gains are numpy's
+    # G * inv(G)^T of the fitted coefficient sums, the units the process's
+    r = gtawid("rga", models, store, "--model", "weld1", "--format", "json")
+    assert r.exit_code == 0, r.output
+    got = json.loads(r.stdout)
+    weld = doc["models"]["weld1"]["outputs"]
+    G = np.array([[sum(weld[o]["channels"][i]["coefficients"]) for i in speed.input_names]
+                  for o in speed.output_names])
+    np.testing.assert_allclose(got["rga"], G * np.linalg.inv(G).T, rtol=1e-9)
+    assert got["units"]["static_gain"][2][2] == "pixel_x/(mm/s)"
+    r = gtawid("analyze", models, store, "--model", "weld1")
+    assert r.exit_code == 0 and "travel_speed" in r.stdout, r.output
 
 
 def test_load_checks_the_process_columns_and_ranges(tmp_path):
@@ -389,3 +401,99 @@ def test_the_papers_simulate_and_fit_are_todays_bytes(tmp_path, process):
     assert r.stdout == (results / "fit.txt").read_text()
     assert (tmp_path / "diagnostics.md").read_bytes() == \
         (results / "diagnostics.md").read_bytes()
+
+
+# ------------------------------------------------ what the independent review found
+
+def test_simulate_cannot_append_welds_of_another_process(tmp_path):
+    speed = read_process(SPEED)
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(speed, "1", 60, 1), _experiment(speed, "2", 60, 2)])
+    r = gtawid("simulate", "-o", store, "--append", "--experiments", "1", "--force")
+    assert r.exit_code == 2 and "one store holds one process" in r.stderr, r.output
+    assert "'paper1996'" in r.stderr and "'travel_speed'" in r.stderr
+    assert [e.process for e in read_experiments(store)] == [speed, speed]   # untouched
+    paper = tmp_path / "p.h5"
+    assert gtawid("simulate", "-o", paper, "--experiments", "1").exit_code == 0
+    r = gtawid("simulate", "--plant", "physics", "-o", paper, "--append",
+               "--experiments", "3")
+    assert r.exit_code == 2 and "records no process" in r.stderr, r.output
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda t: t.replace('symbol = "g"', 'symbol = "P"'),
+     "process.outputs[0]: symbol 'P' is used twice (inputs[0] too)"),
+    (lambda t: t.replace('unit = "W"', 'unit = "US$ per h"'), "unit must not contain '$'"),
+    (lambda t: t + "[excitation]\nsamples = 400\n",
+     "excitation is not a table of a process file (only format and [process]; did you "
+     "mean [process.excitation]?)"),
+    (lambda t: t.replace("power", "t"), "not t or measured, got 't'"),
+])
+def test_more_bad_fields_are_one_line_each(tmp_path, edit, needle):
+    p = _write(tmp_path, edit(GOOD))
+    r = gtawid("process", "check", p)
+    lines = r.stderr.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_a_table_that_is_not_a_table_is_one_problem():
+    table = dict(read_process(SPEED).to_dict(), operating_point=5)
+    assert process_problems(table) == [
+        "operating_point must be a table keyed by input name, got 5"]
+    table = dict(read_process(SPEED).to_dict(), inputs=["current"])
+    assert process_problems(table) == [
+        "inputs must be a non-empty array of tables ([[process.inputs]]), got ['current']"]
+
+
+def test_load_warns_when_a_log_is_not_at_the_process_period(tmp_path):
+    small = read_process(one_input_process(tmp_path / "one.toml"))     # T = 1 s
+    slow = Process.from_dict(dict(small.to_dict(), period=2.0, dead_time=4.0))
+    from gtawid.io.logs import export_csv
+
+    export_csv(_experiment(slow, "w", 40, 1), tmp_path / "w.csv")
+    r = gtawid("load", tmp_path / "w.csv", "-o", tmp_path / "s.h5", "--process",
+               tmp_path / "one.toml")
+    assert r.exit_code == 0
+    assert "warning: " in r.stderr and "sampled every 2 s, not at the period of process " \
+        "'one', 1 s" in r.stderr, r.stderr
+
+
+def test_models_at_another_operating_point_are_refused(tmp_path):
+    doc = json.loads((ROOT / "results" / "models.json").read_text())
+    doc["operating_point"]["current"] = 125.0
+    bad = tmp_path / "m.json"
+    bad.write_text(json.dumps(doc))
+    r = gtawid("rga", bad)
+    assert r.exit_code == 2 and "operating_point" in r.stderr and "125" in r.stderr, r.output
+    assert "'paper1996'" in r.stderr
+
+
+def test_models_without_a_process_take_the_stores(tmp_path):
+    speed = read_process(SPEED)
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(speed, "1", 80, 1, TRUTH)])
+    models = tmp_path / "m.json"
+    assert gtawid("fit", store, "-o", models, "--max-delay", "3", "--max-order", "2",
+                  "--jobs", "1").exit_code == 0
+    doc = json.loads(models.read_text())
+    del doc["process"]                              # as a hand-written models file
+    models.write_text(json.dumps(doc))
+    r = gtawid("rga", models, store, "--format", "json")
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["units"]["static_gain"][1][2] == "pixel_x/(mm/s)"
+    other = tmp_path / "o.h5"
+    write_experiments(other, [_experiment(read_process(one_input_process(
+        tmp_path / "one.toml")), "1", 40, 1)])
+    r = gtawid("rga", models, other)
+    assert r.exit_code == 2 and "'one'" in r.stderr, r.output
+
+
+def test_simulate_refuses_a_dead_time_beyond_the_record(tmp_path):
+    text = SPEED.read_text()
+    assert "\ndead_time = 10.5 " in text
+    late = _write(tmp_path, text.replace("\ndead_time = 10.5 ", "\ndead_time = 1000.0 "))
+    assert read_process(late).dead_time == 1000.0
+    r = gtawid("simulate", "--process", late, "--models",
+               ROOT / "experiments" / "travel_speed_truth.json", "-o", tmp_path / "s.h5")
+    assert r.exit_code == 2 and "no output would be measured" in r.stderr, r.output
+    assert not (tmp_path / "s.h5").exists()

@@ -145,13 +145,23 @@ def test_excite_takes_the_process_inputs_and_defaults(tmp_path, process):
             "--xcorr", xcorr)
     assert r.exit_code == 0, r.output
     lines = csv.read_text().splitlines()
+    # the process's inputs and record length ([process.excitation] samples = 400)
     assert lines[0] == "t,current,arc_length,travel_speed" and len(lines) == 401
-    want = design_excitation(spec_for_process(process, seed=2), process)
-    np.testing.assert_array_equal(np.array([ln.split(",") for ln in lines[1:]], float)[:, 1:].T,
-                                  want.inputs)
+    data = np.array([ln.split(",") for ln in lines[1:]], float)
+    np.testing.assert_allclose(data[:, 0], np.arange(400) * process.period)
+    # GBN at the edges of each permitted range (amplitude 1), independent of the code:
+    # the two levels are the range's ends, and each input switches about every
+    # t95_ratio[0] * T = 2.5 s (the mean hold of a GBN; 400 samples, so a loose bound)
+    for c, name in enumerate(process.input_names):
+        assert set(data[:, c + 1]) == set(process.permitted_range[name]), name
+        holds = 400 / (1 + np.count_nonzero(np.diff(data[:, c + 1])))
+        assert 2.5 / 2 < holds * process.period < 2.5 * 2, (name, holds)
+    # every pair of inputs within the 0.3 bound at lags -20..20, written out
+    worst = max(np.abs(lagged_xcorr(data[:, i + 1], data[:, j + 1], 20)).max()
+                for i in range(3) for j in range(i + 1, 3))
+    assert worst <= 0.3
     assert "travel_speed  mm/s" in r.stdout and "the worst pair" in r.stdout
-    a, b = want.xcorr_pair
-    assert f"max |xcorr({a}, {b})| = {want.max_abs_xcorr:.3g}" in r.stdout
+    assert f"= {worst:.3g} at lag" in r.stdout
     (e,) = read_experiments(store)
     assert e.process == process and e.output_names == process.output_names
     assert xcorr.read_text().splitlines()[0] == (

@@ -114,8 +114,9 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             plants, scenarios, controllers, setpoint, horizon, first, control_horizon,
             weights, alpha, constraint, rate, loop_cost, iterations, estimator, forgetting,
             t_filter, jobs, noiseless, force, process_file) -> None:
-    """Closed-loop control of h and b by current and arc length (Section 8), or of the
-    outputs of another square process by its inputs (--process, or the --models file's).
+    """Closed-loop control of a process's outputs by its inputs: the paper's h and b by
+    current and arc length (Section 8), or any square process (--process, or the
+    --models file's).
 
     The a priori model is the general model; the plant an individual model, the general
     model or the physics plant, under a scenario of disturbances along the seam. Open

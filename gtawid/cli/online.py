@@ -118,8 +118,9 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
 def online(store, models, model, estimator, forgetting, window, horizon, p0, prior,
            experiments,
            out, plot, report, seeds, follow, fmt, force, process_file) -> None:
-    """Identify the real-time model h = b10 + lambda1 h', b = b20 + lambda2 b' (Eq. 10)
-    on-line, sample by sample, and predict 1..K samples ahead.
+    """Identify the real-time model y = b0 + lambda y' of each output (Eq. 10: the paper's
+    h = b10 + lambda1 h', b = b20 + lambda2 b') on-line, sample by sample, and predict
+    1..K samples ahead.
 
     h' and b' are the off-line model's dynamic parts driven by the measured input
     deviations (A, mm). The summary compares the RMS prediction errors (pixel) of the

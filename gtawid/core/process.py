@@ -337,28 +337,31 @@ def process_problems(table: Any) -> list[str]:
         out.append(f"period must be a number > 0 (s), got {table['period']!r}")
     if "dead_time" in table and not (is_real(table["dead_time"]) and table["dead_time"] >= 0):
         out.append(f"dead_time must be a number >= 0 (s), got {table['dead_time']!r}")
-    seen: dict[str, str] = {}
-    inputs: list[str] = []
+    seen: dict[str, dict[str, str]] = {"name": {}, "symbol": {}}
+    inputs: list[str] | None = []   # every input name given as a string (valid or not)
     for side in ("inputs", "outputs"):
         rows = table.get(side)
-        if side in table and not (isinstance(rows, list) and rows):
+        if side in table and not (isinstance(rows, list) and rows
+                                  and all(isinstance(r, Mapping) for r in rows)):
             out.append(f"{side} must be a non-empty array of tables "
                        f"([[process.{side}]]), got {rows!r}")
+            if side == "inputs":
+                inputs = None       # no names to check the limits against
             continue
         for k, row in enumerate(rows or []):
-            out += _variable_problems(row, f"{side}[{k}]", seen,
-                                      inputs if side == "inputs" else None)
-    out += _limit_problems(table, inputs)
+            out += _variable_problems(row, f"{side}[{k}]", seen)
+            if side == "inputs" and isinstance(row.get("name"), str):
+                inputs.append(row["name"])
+    if inputs is not None:
+        out += _limit_problems(table, inputs)
     for key, schema in (("excitation", _EXCITATION), ("search", _SEARCH)):
         if key in table:
             out += _options_problems(table[key], key, schema)
     return out
 
 
-def _variable_problems(row: Any, where: str, seen: dict[str, str],
-                       inputs: list[str] | None) -> list[str]:
-    if not isinstance(row, Mapping):
-        return [f"{where} must be a table (name, symbol, unit, description), got {row!r}"]
+def _variable_problems(row: Mapping[str, Any], where: str,
+                       seen: dict[str, dict[str, str]]) -> list[str]:
     name = row.get("name")
     label = f"{where} ({name})" if isinstance(name, str) else where
     out = [f"{label}: {k} is not a field of an input or output (known: "
@@ -368,47 +371,60 @@ def _variable_problems(row: Any, where: str, seen: dict[str, str],
             out.append(f"{label}: {key} is missing (expected a string)")
         elif not isinstance(row[key], str) or (key != "description" and not row[key].strip()):
             out.append(f"{label}: {key} must be a non-empty string, got {row[key]!r}")
-    if isinstance(name, str):
-        if not _NAME.match(name) or name in RESERVED:
-            out.append(f"{label}: name must be letters, digits and _ (not starting with a "
-                       f"digit) and not {' or '.join(RESERVED)}, got {name!r}")
-        elif name in seen:
-            out.append(f"{where}: name {name!r} is used twice ({seen[name]} too)")
+        elif key in ("symbol", "unit") and "$" in row[key]:
+            out.append(f"{label}: {key} must not contain '$' (figure labels would read it "
+                       f"as TeX), got {row[key]!r}")
+    if isinstance(name, str) and (not _NAME.match(name) or name in RESERVED):
+        out.append(f"{label}: name must be letters, digits and _ (not starting with a "
+                   f"digit) and not {' or '.join(RESERVED)}, got {name!r}")
+    for key in ("name", "symbol"):      # metrics and labels are keyed by both
+        value = row.get(key)
+        if not isinstance(value, str) or not value.strip():
+            continue
+        if value in seen[key]:
+            out.append(f"{where}: {key} {value!r} is used twice ({seen[key][value]} too)")
         else:
-            seen[name] = where
-            if inputs is not None:
-                inputs.append(name)
+            seen[key][value] = where
     return out
 
 
 def _limit_problems(table: Mapping[str, Any], inputs: list[str]) -> list[str]:
-    out = []
-    op, rng = table.get("operating_point"), table.get("permitted_range")
-    for key, value in (("operating_point", op), ("permitted_range", rng)):
-        if key in table and not isinstance(value, Mapping):
+    """The operating point and permitted range of every input (``inputs``: the names
+    given); a key that is not a table is one problem, not one per input."""
+    out, limits = [], {}
+    for key in ("operating_point", "permitted_range"):
+        value = table.get(key)
+        if key not in table:
+            continue
+        if not isinstance(value, Mapping):
             out.append(f"{key} must be a table keyed by input name, got {value!r}")
-    op = op if isinstance(op, Mapping) else {}
-    rng = rng if isinstance(rng, Mapping) else {}
-    for key, value in (("operating_point", op), ("permitted_range", rng)):
+            continue
+        limits[key] = value
         out += [f"{key}.{k}: no input is called {k!r} (inputs: {', '.join(inputs)})"
                 for k in value if k not in inputs]
-    for name in inputs:
-        x, r = op.get(name), rng.get(name)
-        x_ok = is_real(x)
-        if name not in op and "operating_point" in table:
-            out.append(f"operating_point.{name} is missing (expected a number)")
-        elif "operating_point" in table and not x_ok:
-            out.append(f"operating_point.{name} must be a number, got {x!r}")
-        r_ok = (isinstance(r, list) and len(r) == 2 and all(is_real(v) for v in r)
-                and r[0] < r[1])
-        if name not in rng and "permitted_range" in table:
-            out.append(f"permitted_range.{name} is missing (expected [low, high])")
-        elif "permitted_range" in table and not r_ok:
-            out.append(f"permitted_range.{name} must be [low, high] with low < high, "
-                       f"got {r!r}")
-        if x_ok and r_ok and not r[0] <= x <= r[1]:
-            out.append(f"operating_point.{name} = {x:g} is outside permitted_range.{name} "
-                       f"[{r[0]:g}, {r[1]:g}]")
+    op, rng = limits.get("operating_point"), limits.get("permitted_range")
+    for name in dict.fromkeys(inputs):
+        x_ok = r_ok = False
+        if op is not None:
+            x = op.get(name)
+            x_ok = is_real(x)
+            if name not in op:
+                out.append(f"operating_point.{name} is missing (expected a number)")
+            elif not x_ok:
+                out.append(f"operating_point.{name} must be a number, got {x!r}")
+        if rng is not None:
+            r = rng.get(name)
+            r_ok = (isinstance(r, list) and len(r) == 2 and all(is_real(v) for v in r)
+                    and r[0] < r[1])
+            if name not in rng:
+                out.append(f"permitted_range.{name} is missing (expected [low, high])")
+            elif not r_ok:
+                out.append(f"permitted_range.{name} must be [low, high] with low < high, "
+                           f"got {r!r}")
+        if x_ok and r_ok and not rng[name][0] <= op[name] <= rng[name][1]:
+            lo, hi = rng[name]
+            out.append(f"operating_point.{name} = {op[name]:g} is outside "
+                       f"permitted_range.{name} [{lo:g}, {hi:g}]")
     return out
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import csv
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ import numpy as np
 from gtawid import INPUTS, OUTPUTS
 from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
-from gtawid.errors import DataFileError, GtawidError
+from gtawid.errors import DataFileError, GtawidError, GtawidWarning
 from gtawid.io.files import atomic_output, check_writable
 from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
                              check_store_target, read_experiments, write_experiments)
@@ -243,6 +244,10 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
         raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
     t = data["t"]
     est = _check_time(p, t, lines, period, tolerance)
+    if process is not None and abs(est - process.period) > tolerance * process.period:
+        warnings.warn(f"{p}: sampled every {est:g} s, not at the period of process "
+                      f"{process.name!r}, {process.period:g} s (its delays and orders are "
+                      f"in samples of {est:g} s)", GtawidWarning, stacklevel=2)
     units = None if process is None else process.units
     for name, bounds in (permitted_range or {}).items():
         if name in ins:

@@ -71,22 +71,35 @@ class ModelsFile:
             if model is not None:
                 given.check_channels(model.inputs, model.output_names,
                                      f"{self.path}: the models", given_from)
+            check_operating_point(self.models, given, self.path)
             return given
         check_same_process(self.process, given, self.path, given_from)
         return given
+
+
+def check_operating_point(models: ModelSet, process: Process, where: str) -> None:
+    """The models' ``operating_point`` (the values their input deviations are taken
+    from) must be the process's, where the models give one."""
+    op = dict(models.operating_point)
+    if op and op != dict(process.operating_point):
+        raise ProcessError(f"{where}: operating_point {op} is not that of process "
+                           f"{process.describe()}, {dict(process.operating_point)}")
 
 
 def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | None:
     """The ``process`` of a models document, or the default for its channels."""
     if "process" in doc:
         try:
-            return Process.from_dict(doc["process"], f"{where}: process")
+            process = Process.from_dict(doc["process"], f"{where}: process")
         except ProcessError as e:
             raise DataFileError(str(e)) from None
-    model = next(iter(models.models.values()), None)
-    if model is None:
-        return None
-    return default_process_for(model.inputs, model.output_names)
+    else:
+        model = next(iter(models.models.values()), None)
+        process = (None if model is None
+                   else default_process_for(model.inputs, model.output_names))
+    if process is not None:
+        check_operating_point(models, process, where)
+    return process
 
 
 def _read_json(path: str | os.PathLike) -> Any:

@@ -40,8 +40,15 @@ def _table(path: Path) -> tuple[Any, list[str]]:
     problems = []
     if doc.get("format") not in FORMATS:
         problems.append(f"format must be {PROCESS_FORMAT!r}, got {doc.get('format')!r}")
+    if doc.get("format") == PROCESS_FORMAT:       # a paper file carries its other tables
+        problems += [f"{k} is not a table of a process file (only format and [process]; "
+                     f"did you mean [process.{k}]?)" for k in doc
+                     if k not in ("format", "process")]
     if "process" not in doc:
         return None, problems + ["[process] is missing (the process definition)"]
+    if not isinstance(doc["process"], dict):
+        return None, problems + [f"process must be a table ([process]), got "
+                                 f"{doc['process']!r}"]
     return doc["process"], problems
 
 

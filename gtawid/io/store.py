@@ -456,16 +456,28 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
 
 def _check_one_process(old: Sequence[Experiment], new: Sequence[Experiment],
                        store: str) -> None:
-    """One store, one process: every experiment that records one records the same."""
-    first = next((e for e in list(old) + list(new) if e.process is not None), None)
+    """One store, one process: when the process of any experiment is known (recorded, or
+    the paper's for the paper's channels), every experiment has that same one."""
+    def known(e: Experiment) -> Process | None:
+        return e.process or default_process_for(e.input_names, e.output_names)
+
+    everyone = [(e, known(e)) for e in list(old) + list(new)]
+    first = next(((e, p) for e, p in everyone if p is not None), None)
     if first is None:
         return
-    for e in list(old) + list(new):
-        if e.process is not None and e.process != first.process:
-            what = "the store holds" if first in old else f"experiment {first.name!r} has"
+    for e, p in everyone:
+        what = ("the store holds" if first[0] in old
+                else f"experiment {first[0].name!r} has")
+        if p is None:
+            raise ProcessError(f"{store}: experiment {e.name!r} records no process and its "
+                               f"channels {list(e.input_names)}, {list(e.output_names)} "
+                               f"are not the paper's, but {what} process "
+                               f"{first[1].describe()}; one store holds one process "
+                               f"(write another store)")
+        if p != first[1]:
             raise ProcessError(f"{store}: experiment {e.name!r} was made with process "
-                               f"{e.process.describe()}, but {what} process "
-                               f"{first.process.describe()}; one store holds one process "
+                               f"{p.describe()}, but {what} process "
+                               f"{first[1].describe()}; one store holds one process "
                                f"(write another store)")
 
 

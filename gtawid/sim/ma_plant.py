@@ -302,13 +302,13 @@ def excitation_inputs(e: Experiment, source: Paper | Process, where: str = "exci
         (the process's) inputs (``where`` names the source in the message).
     """
     if isinstance(source, Paper):
-        period, names, whose = source.period, INPUTS, "the paper's"
+        period, names, whose = source.period, INPUTS, "the paper's period"
     else:
         period, names = source.period, source.input_names
-        whose = f"process {source.name!r}'s"
+        whose = f"the period of process {source.name!r},"
     if not math.isclose(e.period, period, rel_tol=1e-9):
         raise PlantError(f"{where}: experiment {e.name!r} is sampled every {e.period:g} s; "
-                         f"the plant needs {whose} period {period:g} s")
+                         f"the plant needs {whose} {period:g} s")
     if tuple(e.input_names) != tuple(names):
         raise PlantError(f"{where}: experiment {e.name!r} has inputs {list(e.input_names)}, "
                          f"expected {list(names)}")

@@ -132,6 +132,12 @@ def _weld(process: Process, model: MAModel, u: np.ndarray, name: str,
           rng: np.random.Generator | None, attrs: Mapping[str, Any]) -> Experiment:
     """:func:`simulate_ma` on checked arguments."""
     t = np.arange(u.shape[1]) * process.period
+    if not (t >= process.dead_time - 1e-9 * process.period).any():
+        raise PlantError(f"weld {name!r}: process {process.name!r} measures nothing before "
+                         f"its dead_time {process.dead_time:g} s, and the record is "
+                         f"{u.shape[1]} samples of {process.period:g} s = "
+                         f"{u.shape[1] * process.period:g} s: no output would be measured; "
+                         f"give more samples")
     op = np.array([process.operating_point[c] for c in process.input_names])
     y = model.predict(u - op[:, None])
     sigma = {o: m.sigma for o, m in model.outputs.items()}
@@ -194,8 +200,8 @@ def simulate_welds(process: Process, model: MAModel, excitation: Any = None, *,
     if excitation is not None:
         excitation = check_inputs(excitation, process.input_names, process.permitted_range)
     elif not math.isclose(spec.period, process.period, rel_tol=1e-9):
-        raise PlantError(f"spec.period {spec.period:g} s is not process "
-                         f"{process.name!r}'s period {process.period:g} s")
+        raise PlantError(f"spec.period {spec.period:g} s is not the period of process "
+                         f"{process.name!r}, {process.period:g} s")
     out = []
     for k in range(1, welds + 1):
         name = str(k)
