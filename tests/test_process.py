@@ -463,9 +463,16 @@ def test_models_at_another_operating_point_are_refused(tmp_path):
     doc["operating_point"]["current"] = 125.0
     bad = tmp_path / "m.json"
     bad.write_text(json.dumps(doc))
-    r = gtawid("rga", bad)
+    r = gtawid("rga", bad, "--process", PAPER)
     assert r.exit_code == 2 and "operating_point" in r.stderr and "125" in r.stderr, r.output
     assert "'paper1996'" in r.stderr
+    # a models file that records its process must sit at that process's operating point
+    speed = read_process(SPEED)
+    doc.update(process=speed.to_dict(), operating_point=dict(speed.operating_point,
+                                                             current=125.0))
+    bad.write_text(json.dumps(doc))
+    r = gtawid("rga", bad)
+    assert r.exit_code == 2 and "not that of process 'travel_speed'" in r.stderr, r.output
 
 
 def test_models_without_a_process_take_the_stores(tmp_path):

@@ -50,8 +50,9 @@ class ModelsFile:
     validate : float or None
         ``settings.validate``: the held-out end fraction of ``gtawid fit --validate``.
     process : Process or None
-        The process the models were identified under: the ``process`` key, else the
-        paper's when the models have its channels, else None (unknown).
+        The process the models were identified under: the ``process`` key (whose
+        operating point the models' must be), else the paper's when the models have its
+        channels and operating point, else None (unknown).
     """
 
     path: str
@@ -93,12 +94,14 @@ def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | 
             process = Process.from_dict(doc["process"], f"{where}: process")
         except ProcessError as e:
             raise DataFileError(str(e)) from None
-    else:
-        model = next(iter(models.models.values()), None)
-        process = (None if model is None
-                   else default_process_for(model.inputs, model.output_names))
-    if process is not None:
         check_operating_point(models, process, where)
+        return process
+    model = next(iter(models.models.values()), None)
+    process = None if model is None else default_process_for(model.inputs,
+                                                             model.output_names)
+    if process is not None and models.operating_point and dict(
+            models.operating_point) != dict(process.operating_point):
+        return None             # the paper's channels about another operating point
     return process
 
 
