@@ -504,3 +504,22 @@ def test_simulate_refuses_a_dead_time_beyond_the_record(tmp_path):
                ROOT / "experiments" / "travel_speed_truth.json", "-o", tmp_path / "s.h5")
     assert r.exit_code == 2 and "no output would be measured" in r.stderr, r.output
     assert not (tmp_path / "s.h5").exists()
+
+
+def test_analysis_figures_label_their_axes_with_the_process_units(tmp_path):
+    from gtawid import workflows
+    from gtawid.report.plots import _prediction_figure, _step_figure
+
+    speed = read_process(SPEED)
+    store, models = tmp_path / "s.h5", tmp_path / "m.json"
+    write_experiments(store, [_experiment(speed, "1", 80, 1, TRUTH),
+                              _experiment(speed, "2", 80, 2, TRUTH)])
+    assert gtawid("fit", store, "-o", models, "--max-delay", "3", "--max-order", "2",
+                  "--jobs", "1").exit_code == 0
+    report = workflows.analyze(models, store=store, model="general")
+    labels = [ax.get_ylabel() for ax in _step_figure(report).axes]
+    assert labels[:3] == ["pixel_y per A of current", "pixel_y per mm of arc_length",
+                          "pixel_y per mm/s of travel_speed"]
+    assert _prediction_figure(report).axes[2].get_ylabel() == "RMS error (pixel_x)"
+    paper = workflows.analyze(ROOT / "results" / "models.json", model="general")
+    assert {ax.get_ylabel() for ax in _step_figure(paper).axes} == {""}   # as before

@@ -128,9 +128,16 @@ def _labels(report) -> tuple[list[str], list[str]]:
     return outs, ins
 
 
+def _units(report):
+    """The process whose units label the y axes: another process than the paper's (the
+    paper's figures stay those of the versions before processes), else None."""
+    return None if report.paper_constants else report.process
+
+
 def _step_figure(report):
     outs, ins = _labels(report)
     fig, axes = _grid(outs, ins)
+    process = _units(report)
     length = max(c.step.size for *_, c, _ in report.channels()) + 2
     for n, o, u, c, _ in report.channels():
         ax = axes[outs.index(o), ins.index(u)]
@@ -138,6 +145,8 @@ def _step_figure(report):
         ax.step(np.arange(length) * report.period, held, where="post", label=n)
         ax.set_title(f"{o} / {u}")
         ax.set_xlabel("time after the step (s)")
+        if process is not None:
+            ax.set_ylabel(f"{process.unit(o)} per {process.unit(u)} of {u}")
     for ax in axes.flat:
         ax.legend(fontsize="x-small")
     return fig
@@ -171,6 +180,8 @@ def _prediction_figure(report):
             ax.plot(p.horizons, p.rms_ma, "-", color=line.get_color(), label=f"{n} MA")
             ax.set_title(f"{o}: k-step-ahead RMS error")
             ax.set_xlabel("horizon k (samples)")
+            if _units(report) is not None:
+                ax.set_ylabel(f"RMS error ({_units(report).unit(o)})")
     for ax in axes.flat:
         ax.legend(fontsize="x-small")
     return fig
