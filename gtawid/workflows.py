@@ -133,6 +133,14 @@ def excite(*, samples: int | None = None, period: float | None = None,
         check_plot_path(plot)
     exc: Excitation = design_excitation(
         spec_for_process(process, samples=samples, period=period, **spec), process)
+    if period is not None and not np.isclose(period, process.period, rtol=1e-9):
+        import warnings
+
+        from gtawid.errors import GtawidWarning
+
+        warnings.warn(f"--period {period:g} s is not the period of process "
+                      f"{process.name!r}, {process.period:g} s: its plants (simulate) "
+                      f"refuse this design", GtawidWarning, stacklevel=2)
     files = []
     if out is not None:
         store = write_experiments(out, [exc.to_experiment(name)], force=force, append=append,
@@ -325,7 +333,8 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
               experiments: Sequence[str] | None = None, executor: str = "processes",
               scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
-              progress=None, process_file: PathLike | None = None) -> Written:
+              progress=None, process_file: PathLike | None = None,
+              max_delay: int | None = None, max_order: int | None = None) -> Written:
     """Identify every weld of ``store`` with bounded memory
     (:func:`gtawid.ident.batch.identify_batch`) into a batch results file
     (:mod:`gtawid.io.batch`), written model by model.
@@ -343,6 +352,7 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     check_writable(out, force)
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None
+    settings = with_grid(settings, process, max_delay, max_order)
     with BatchWriter(out, force) as writer:
         result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
                                 experiments=experiments, executor=executor,
@@ -878,6 +888,8 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
     from_store = store_process(experiments)
     if from_store is not None and from_models is not None:
         check_same_process(from_store, from_models, f"store {store}", mfile.path)
+    elif from_store is not None:           # models that record none take the store's
+        mfile.check_process(from_store, f"store {store}")
     return given or from_store or from_models
 
 

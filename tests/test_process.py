@@ -523,3 +523,74 @@ def test_analysis_figures_label_their_axes_with_the_process_units(tmp_path):
     assert _prediction_figure(report).axes[2].get_ylabel() == "RMS error (pixel_x)"
     paper = workflows.analyze(ROOT / "results" / "models.json", model="general")
     assert {ax.get_ylabel() for ax in _step_figure(paper).axes} == {""}   # as before
+
+
+# --------------------------------------------- what the second review found
+
+@pytest.fixture(scope="module")
+def noiseless3(tmp_path_factory):
+    """Two noiseless welds of the worked example on a truth without sigma, and the
+    models fitted on them (a small grid)."""
+    tmp = tmp_path_factory.mktemp("noiseless3")
+    truth = json.loads((ROOT / "experiments" / "travel_speed_truth.json").read_text())
+    for out in truth["models"]["general"]["outputs"].values():
+        out.pop("sigma", None)
+    (tmp / "truth.json").write_text(json.dumps(truth))
+    store, models = tmp / "s.h5", tmp / "m.json"
+    assert gtawid("simulate", "--process", "travel_speed", "--models", tmp / "truth.json",
+                  "--noiseless", "--welds", "2", "-o", store).exit_code == 0
+    assert gtawid("fit", store, "-o", models, "--jobs", "1").exit_code == 0
+    return tmp, store, models
+
+
+def test_online_of_noiseless_welds_has_a_zero_noise_floor(noiseless3):
+    tmp, store, models = noiseless3
+    r = gtawid("online", store, "--models", models, "--out", tmp / "o.h5", "--format",
+               "json")
+    assert r.exit_code == 0, r.output
+    assert "Traceback" not in r.output
+
+
+def test_online_refuses_models_at_another_operating_point(noiseless3):
+    tmp, store, models = noiseless3
+    doc = json.loads(models.read_text())
+    del doc["process"]
+    doc["operating_point"]["current"] = 125.0
+    (tmp / "moved.json").write_text(json.dumps(doc))
+    r = gtawid("online", store, "--models", tmp / "moved.json", "--out", tmp / "x.h5")
+    assert r.exit_code == 2 and "operating_point" in r.stderr, r.output
+    assert "'travel_speed'" in r.stderr and not (tmp / "x.h5").exists()
+
+
+def test_batch_fit_takes_the_process_grid(noiseless3):
+    from gtawid.io.batch import BatchResults
+
+    tmp, store, _ = noiseless3
+    assert gtawid("fit", store, "-o", tmp / "b.h5", "--jobs", "1").exit_code == 0
+    with BatchResults(tmp / "b.h5") as b:
+        settings = b.attr("settings")
+    assert (settings["max_delay"], settings["max_order"]) == (12, 6)
+
+
+def test_control_refuses_a_dead_time_beyond_the_run(noiseless3, tmp_path):
+    tmp, _, models = noiseless3
+    late = _write(tmp_path, SPEED.read_text().replace("\ndead_time = 10.5 ",
+                                                      "\ndead_time = 150.0 "))
+    doc = json.loads(models.read_text())
+    doc["process"] = read_process(late).to_dict()
+    (tmp_path / "late.json").write_text(json.dumps(doc))
+    r = gtawid("control", "--models", tmp_path / "late.json", "--plant", "general")
+    assert r.exit_code == 2 and "the loop would never close" in r.stderr, r.output
+
+
+def test_control_names_a_wrong_count_of_rate_limits(noiseless3):
+    _, _, models = noiseless3
+    r = gtawid("control", "--models", models, "--plant", "general", "--rate", "1,1")
+    assert r.exit_code == 2 and "need 3 values, one per input" in r.stderr, r.output
+
+
+def test_excite_warns_at_another_period_than_the_process(tmp_path):
+    r = gtawid("excite", "--process", "travel_speed", "--period", "1.0",
+               "--csv", tmp_path / "d.csv")
+    assert r.exit_code == 0 and "--period 1 s is not the period of process " \
+        "'travel_speed', 0.5 s" in r.stderr, r.output

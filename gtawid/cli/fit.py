@@ -104,11 +104,9 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                             validate=validate, top=top, jobs=jobs, estimator=estimator)
         names = experiment_names(experiments)
     if batch:
-        with library_errors():
-            settings = workflows.with_grid(settings, None, max_delay, max_order)
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
-                          process_file=process_file)
+                          process_file=process_file, grid=(max_delay, max_order))
     with library_errors():
         result = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
@@ -119,7 +117,8 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
 
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                executor: str, scheduler: str | None, fail_fast: bool, force: bool,
-               process_file: str | None = None) -> None:
+               process_file: str | None = None,
+               grid: tuple[int | None, int | None] = (None, None)) -> None:
     """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
     from gtawid import workflows
     from gtawid.report.tables import render
@@ -128,7 +127,8 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
         result = workflows.fit_batch(store, out, settings, experiments=experiments,
                                      executor=executor, scheduler=scheduler,
                                      fail_fast=fail_fast, force=force,
-                                     progress=progress, process_file=process_file).result
+                                     progress=progress, process_file=process_file,
+                                     max_delay=grid[0], max_order=grid[1]).result
     if result.general:
         click.echo(render(result.to_frame(), "text"), nl=False)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")

@@ -201,7 +201,10 @@ class Constraints:
                                f"must be below upper {hi.tolist()}")
         if self.rate is not None:
             r = np.asarray(self.rate, float)
-            if r.shape != lo.shape or not np.all(r > 0):
+            if r.shape != lo.shape:
+                raise ControlError(f"rate limits (--rate) need {lo.size} values, one per "
+                                   f"input; got {r.tolist()}")
+            if not np.all(r > 0):
                 raise ControlError(f"infeasible constraint: rate limits must be > 0 per "
                                    f"input, got {r.tolist()}")
             object.__setattr__(self, "rate", r)

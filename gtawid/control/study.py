@@ -119,8 +119,9 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
                            f"got {name!r}")
     if kind == "individual":
         if arg not in models.individual:
+            have = ", ".join(models.individual) or "none: it has only the general model"
             raise ControlError(f"plant {name!r}: no individual model {arg!r} in "
-                               f"{models.source} (have {', '.join(models.individual)})")
+                               f"{models.source} (have {have})")
         return MAPlant(models.individual[arg], paper, scenario=scenario,
                        n_samples=n_samples, seed=seed, noise=noise, process=process)
     if kind == "general":
@@ -236,6 +237,10 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         raise ControlError(f"{models.source}: the models' channels are not those of "
                            f"process {proc.describe()}")
     n = paper.samples
+    if proc.dead_time >= (n - 1) * proc.period:
+        raise ControlError(f"process {proc.name!r}: its dead_time {proc.dead_time:g} s is "
+                           f"not shorter than the run, {n} samples of {proc.period:g} s: "
+                           f"the loop would never close")
     fir, sigma = models.prior()
     sp = fir.intercept.copy() if setpoint is None else np.asarray(setpoint, float)
     if sp.shape != (len(outputs),) or not np.all(np.isfinite(sp)):
@@ -260,7 +265,9 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                            manipulated=manipulated, pairing=pairing,
                            n_samples=n, names=inputs, output_names=outputs)
     hz = default_horizons(fir, settings)
-    attrs = {"plant": plant, "scenario": sc.to_dict(), "controller": controller,
+    scenario_attrs = (sc.to_dict() if paper_like else     # the paper's figure, inputs
+                      dict(sc.to_dict(), figure="", manipulated=list(inputs)))
+    attrs = {"plant": plant, "scenario": scenario_attrs, "controller": controller,
              "seed": int(seed), "replicate": int(replicate), "noise": bool(noise),
              "settings": settings.to_dict(), "horizons": {
                  "first": list(hz.first), "last": list(hz.last), "control": hz.control},

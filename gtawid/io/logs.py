@@ -244,7 +244,8 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
         raise DataFileError(f"{p}: {len(rows)} samples, need at least {min_samples}")
     t = data["t"]
     est = _check_time(p, t, lines, period, tolerance)
-    if process is not None and abs(est - process.period) > tolerance * process.period:
+    if (process is not None and not inputs_only   # an excitation: its plant checks it
+            and abs(est - process.period) > tolerance * process.period):
         warnings.warn(f"{p}: sampled every {est:g} s, not at the period of process "
                       f"{process.name!r}, {process.period:g} s (its delays and orders are "
                       f"in samples of {est:g} s)", GtawidWarning, stacklevel=2)

@@ -71,7 +71,8 @@ class ModelsFile:
             model = next(iter(self.models.models.values()), None)
             if model is not None:
                 given.check_channels(model.inputs, model.output_names,
-                                     f"{self.path}: the models", given_from)
+                                     f"{self.path}: the model {next(iter(self.models.models))!r}",
+                                     given_from)
             check_operating_point(self.models, given, self.path)
             return given
         check_same_process(self.process, given, self.path, given_from)

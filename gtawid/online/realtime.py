@@ -431,7 +431,8 @@ def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[
     sigma = experiment.attrs.get("noise_sigma") or {}
     return OnlineRun(experiment.name, method, np.asarray(experiment.t, dtype=float),
                      np.vstack(ys), tracks,
-                     {o: float(sigma[o]) for o in model.output_names if o in sigma})
+                     {o: float(sigma[o]) for o in model.output_names
+                      if sigma.get(o) is not None})
 
 
 # --------------------------------------------------------------------------- live use

@@ -145,7 +145,8 @@ def _weld(process: Process, model: MAModel, u: np.ndarray, name: str,
         y = y + rng.standard_normal(y.shape) * np.array(list(sigma.values()))[:, None]
     measured = np.broadcast_to(t >= process.dead_time - 1e-9 * process.period,
                                y.shape).copy()
-    meta = {**attrs, "noise": rng is not None, "noise_sigma": sigma,
+    meta = {**attrs, "noise": rng is not None,     # the noise added: none when noiseless
+            "noise_sigma": sigma if rng is not None else {o: 0.0 for o in sigma},
             "unmeasured_start": process.dead_time}
     return Experiment(name=name, period=process.period, inputs=u.copy(),
                       outputs=np.where(measured, y, np.nan), measured=measured, t=t,
