@@ -131,8 +131,12 @@ def excite(*, samples: int | None = None, period: float | None = None,
         check_store_target(Path(out), force, append)
     if plot is not None:
         check_plot_path(plot)
-    exc: Excitation = design_excitation(
-        spec_for_process(process, samples=samples, period=period, **spec), process)
+    design = spec_for_process(process, samples=samples, period=period, **spec)
+    if spec.get("levels") is not None and design.kind != "multilevel":
+        raise GtawidError(f"--levels {spec['levels']} does nothing with --kind "
+                          f"{design.kind} (two levels, the ends of the range); give --kind "
+                          f"multilevel")
+    exc: Excitation = design_excitation(design, process)
     if period is not None and not np.isclose(period, process.period, rtol=1e-9):
         import warnings
 

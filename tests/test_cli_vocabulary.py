@@ -8,6 +8,7 @@ Oracles: the click command objects (which options exist), and each command run b
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 import pytest
@@ -115,3 +116,22 @@ def test_simulate_uses_the_shared_experiments_parser(tmp_path):
                       "--experiments")
     r = run("simulate", "-o", tmp_path / "s.h5", "--experiments", "all", "--noiseless")
     assert r.exit_code == 0 and len(r.stdout.splitlines()) == 6
+
+
+MODELS = str(Path(__file__).resolve().parents[1] / "results" / "models.json")
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("control", "--seeds", "3"), "--seeds does nothing without --all (one run)"),
+    (("control", "--controller", "pi", "--weights", "1,1"),
+     "--weights does nothing with --controller pi"),
+    (("control", "--controller", "fixed", "--estimator", "rls"),
+     "--estimator does nothing with --controller fixed"),
+    (("excite", "--levels", "3"), "--levels 3 does nothing with --kind gbn"),
+    (("online", "--models", MODELS, "--follow", "-", "--seeds", "2"),
+     "--seeds does nothing with --follow"),
+])
+def test_an_option_that_would_do_nothing_is_refused(args, fragment):
+    r = run(*args)
+    assert r.exit_code == 2 and fragment in r.stderr, r.output
+    assert len(r.stderr.strip().splitlines()) == 1

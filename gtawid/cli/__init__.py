@@ -215,6 +215,20 @@ def either(value, alias, name: str, alias_name: str):
     return value if value is not None else alias
 
 
+def refuse_unused(unused: dict[str, str]) -> None:
+    """Refuse options given on the command line that would do nothing: ``unused`` maps a
+    parameter name to why it does nothing here (``"--seeds"`` is read from its name).
+    Only an option the user typed counts, not its default."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    for name, why in unused.items():
+        if ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE:
+            option = next(o for p in ctx.command.params if p.name == name
+                          for o in p.opts if o.startswith("--"))
+            raise CliError(f"{option} does nothing {why}")
+
+
 def model_option(func):
     """The ``--model`` option: which model of a models.json (default ``general``)."""
     return click.option("--model", "model_name", default="general", show_default=True,

@@ -7,7 +7,8 @@ import sys
 
 import click
 
-from gtawid.cli import CliError, library_errors, main, process_option, status, to_json
+from gtawid.cli import (CliError, library_errors, main, process_option, refuse_unused,
+                        status, to_json)
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
 
@@ -147,6 +148,18 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
     from gtawid.control.controllers import Settings
 
     with library_errors():
+        if not all_runs:
+            refuse_unused({k: "without --all (one run)" for k in
+                           ("paper_set", "seeds", "plants", "scenarios", "controllers",
+                            "jobs")})
+        if controller == "pi" and not all_runs:
+            refuse_unused({k: "with --controller pi (a SIMC PI loop per pair)" for k in
+                           ("horizon", "first", "control_horizon", "weights", "alpha",
+                            "t_filter", "loop_cost", "iterations", "estimator",
+                            "forgetting")})
+        if controller == "fixed" and not all_runs:
+            refuse_unused({k: "with --controller fixed (no on-line estimator)"
+                           for k in ("estimator", "forgetting")})
         settings = Settings(
             first=_numbers(first, "--first", int), horizon=_numbers(horizon, "--horizon", int),
             control_horizon=control_horizon, input_weight=_numbers(weights, "--weights"),

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from gtawid.cli import (CliError, experiment_names, library_errors, main, process_option,
-                        status)
+                        refuse_unused, status)
 
 
 def _numbers(values) -> str:
@@ -147,12 +147,16 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
             raise CliError("--follow prints one line per sample: --format text or json, "
                            "not md")
         if follow is not None:
+            refuse_unused({k: "with --follow (one line per sample, nothing written)"
+                           for k in ("plot", "report", "experiments", "seeds")})
             if store is not None or out is not None:
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")
             _follow(follow, models, model, settings, fmt, process_file)
             return
         if store is None or out is None:
             raise CliError("give a STORE and --out online.h5 (or --follow LOG.csv)")
+        if report is None:
+            refuse_unused({"seeds": "without --report (the study is part of the report)"})
         done = workflows.online(store, models, out, model=model, settings=settings,
                                 experiments=experiment_names(experiments), plot=plot,
                                 report=report, seeds=seeds, force=force,
