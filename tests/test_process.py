@@ -594,3 +594,17 @@ def test_excite_warns_at_another_period_than_the_process(tmp_path):
                "--csv", tmp_path / "d.csv")
     assert r.exit_code == 0 and "--period 1 s is not the period of process " \
         "'travel_speed', 0.5 s" in r.stderr, r.output
+
+
+def test_control_warns_of_a_setpoint_the_ranges_cannot_reach():
+    """h = 30 pixel_y, b = 300 pixel_x is far above every Table 2 level: with Eq. 8's
+    gains (all under 0.3 pixel_y/A and 4.2 pixel_x/mm) it needs more than the 15 A and
+    2 mm the ranges leave above the operating point."""
+    import re
+
+    r = gtawid("-q", "control", "--setpoint", "30,300", "--noiseless")
+    assert r.exit_code == 0, r.output
+    assert "warning: setpoint [30.0, 300.0]" in r.stderr, r.stderr
+    need = [float(x) for x in re.search(r"with inputs \[([^]]+)\]", r.stderr)[1].split(",")]
+    assert need[0] > 135 or need[1] > 5
+    assert "warning" not in gtawid("-q", "control", "--noiseless").stderr

@@ -160,6 +160,15 @@ def a_priori_inputs(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.
     du = np.linalg.solve(phi[np.ix_(rows, m)], (setpoint - fir.intercept)[rows])
     u = op.astype(float).copy()
     u[m] = np.clip(op[m] + du, lo[m], hi[m])
+    if not np.allclose(u[m], op[m] + du):
+        import warnings
+
+        from gtawid.errors import GtawidWarning
+
+        warnings.warn(f"setpoint {setpoint.tolist()}: the a priori model reaches it only "
+                      f"with inputs {(op[m] + du).round(4).tolist()}, outside the permitted "
+                      f"range; the inputs start clipped to it, and the setpoint may not be "
+                      f"reached", GtawidWarning, stacklevel=2)
     return u
 
 

@@ -375,8 +375,8 @@ def _variable_problems(row: Mapping[str, Any], where: str,
             out.append(f"{label}: {key} must not contain '$' (figure labels would read it "
                        f"as TeX), got {row[key]!r}")
     if isinstance(name, str) and (not _NAME.match(name) or name in RESERVED):
-        out.append(f"{label}: name must be letters, digits and _ (not starting with a "
-                   f"digit) and not {' or '.join(RESERVED)}, got {name!r}")
+        out.append(f"{label}: name must be ASCII letters, digits and _ (not starting "
+                   f"with a digit) and not {' or '.join(RESERVED)}, got {name!r}")
     for key in ("name", "symbol"):      # metrics and labels are keyed by both
         value = row.get(key)
         if not isinstance(value, str) or not value.strip():
