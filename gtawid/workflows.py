@@ -961,4 +961,5 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
     stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
                           settings, experiment)
     columns = None if process is None else process.input_names + process.output_names
-    return follow(lines, stream, source, columns=columns)
+    return follow(lines, stream, source, columns=columns,
+                  period=None if process is None else process.period)

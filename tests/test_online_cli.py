@@ -307,3 +307,14 @@ def test_follow_refuses_markdown(case):
     _, _, models, _ = case
     res = run("online", "--models", models, "--follow", "-", "--format", "md")
     assert res.exit_code == 2 and "--format text or json" in res.stderr, res.output
+
+
+def test_follow_warns_once_at_another_period(case, tmp_path):
+    _, _, models, exps = case
+    exp = exps[0]
+    log = tmp_path / "slow.csv"
+    export_csv(replace(exp, t=np.arange(exp.n) * 1.0, period=1.0), log)
+    res = run("online", "--models", models, "--follow", log)
+    assert res.exit_code == 0, res.output
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warned) == 1 and "not at the process's period 0.5 s" in warned[0], warned

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-from gtawid.errors import DataFileError
+from gtawid.errors import DataFileError, GtawidWarning
 from gtawid.online.realtime import OnlineStream, StreamStep
 
 
@@ -44,7 +45,8 @@ def _number(cell: str, where: str, column: str, required: bool) -> float:
 
 
 def follow(lines: Iterable[str], stream: OnlineStream, source: str = "<stdin>", *,
-           columns: Sequence[str] | None = None) -> Iterator[FollowStep]:
+           columns: Sequence[str] | None = None, period: float | None = None,
+           tolerance: float = 0.01) -> Iterator[FollowStep]:
     """Feed the samples of a CSV log to ``stream`` as their lines arrive.
 
     Parameters
@@ -59,6 +61,10 @@ def follow(lines: Iterable[str], stream: OnlineStream, source: str = "<stdin>", 
     columns : sequence of str, optional
         The process's inputs then outputs (the columns read after ``t``); they must be the
         model's. Default the model's inputs and outputs.
+    period, tolerance : float, optional
+        The process's sampling period (s): the first interval that differs from it by
+        more than ``tolerance`` (relative) gives a :class:`~gtawid.errors.GtawidWarning`,
+        as ``gtawid load`` does (the model's delays are in samples of ``period``).
 
     Yields
     ------
@@ -112,6 +118,12 @@ def follow(lines: Iterable[str], stream: OnlineStream, source: str = "<stdin>", 
         if not t > last_t:
             raise DataFileError(f"{where}: time {t!r} s is not greater than the previous "
                                 f"{last_t!r} s (time must increase strictly)")
+        if (period is not None and math.isfinite(last_t)
+                and abs(t - last_t - period) > tolerance * period):
+            warnings.warn(f"{where}: sampled {t - last_t:g} s after the previous line, not "
+                          f"at the process's period {period:g} s (the model's delays are "
+                          f"in samples of {period:g} s)", GtawidWarning, stacklevel=2)
+            period = None                  # once: a log at another rate says it every line
         last_t = t
         yield FollowStep(t, number, stream.step(values[1:1 + n_in], values[1 + n_in:]))
     if header is None:
