@@ -84,8 +84,11 @@ def test_pi_integrates_the_error_away():
 
 def test_inputs_stay_in_the_permitted_range_under_a_hard_setpoint():
     sp = MODELS.prior()[0].intercept + np.array([6.0, 40.0])    # beyond 135 A
-    r = control_run("individual:2", "none", "adaptive-decoupling", paper=PAPER,
-                    models=MODELS, setpoint=sp)
+    from gtawid.errors import GtawidWarning
+
+    with pytest.warns(GtawidWarning, match="outside the permitted range"):
+        r = control_run("individual:2", "none", "adaptive-decoupling", paper=PAPER,
+                        models=MODELS, setpoint=sp)
     assert r.inputs[0].max() <= 135.0 + 1e-9 and r.inputs[1].max() <= 5.0 + 1e-9
     assert r.inputs[0].max() == pytest.approx(135.0) and r.metrics["at_constraint"] > 50
 
