@@ -216,14 +216,14 @@ def either(value, alias, name: str, alias_name: str):
 
 
 def refuse_unused(unused: dict[str, str]) -> None:
-    """Refuse options given on the command line that would do nothing: ``unused`` maps a
-    parameter name to why it does nothing here (``"--seeds"`` is read from its name).
-    Only an option the user typed counts, not its default."""
+    """Refuse options given that would do nothing: ``unused`` maps a parameter name to
+    why it does nothing here (``"--seeds"`` is read from its name). An option the user
+    set counts (on the command line, or a default map), not its default."""
     from click.core import ParameterSource
 
     ctx = click.get_current_context()
     for name, why in unused.items():
-        if ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE:
+        if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None):
             option = next(o for p in ctx.command.params if p.name == name
                           for o in p.opts if o.startswith("--"))
             raise CliError(f"{option} does nothing {why}")

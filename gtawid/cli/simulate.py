@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import (PAPER, CliError, experiment_names, experiments_option,
-                        library_errors, main, out_option, process_option,
+                        library_errors, main, out_option, process_option, refuse_unused,
                         store_write_options)
 
 PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
@@ -63,8 +63,7 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "from the process's [process.excitation] defaults and --seed, unless "
                    "--excitation gives the inputs of all.")
 @store_write_options
-@click.pass_context
-def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, plant: str,
+def simulate(out: str, seed: int, experiments: str | None, plant: str,
              condition: str | None, disturbance: tuple[str, ...],
              physics_params: str | None, no_seam: bool, noiseless: bool,
              excitation: str | None, strict: bool, process_file: str | None,
@@ -95,7 +94,8 @@ def simulate(ctx: click.Context, out: str, seed: int, experiments: str | None, p
     names = experiment_names(experiments)
     with library_errors():
         if model_file is not None:
-            _refuse_paper_options(ctx)
+            refuse_unused({k: "with --models: it is an option of the paper's plants "
+                              "(welds on a true model; use --welds)" for k in PAPER_OPTIONS})
             done = workflows.simulate(out, excitation=excitation, seed=seed,
                                       noise=not noiseless, append=append, force=force,
                                       strict=strict, lock_timeout=lock_timeout,
@@ -147,14 +147,3 @@ def _disturbances(items: tuple[str, ...]) -> dict[str, float]:
 PAPER_OPTIONS = ("experiments", "plant", "condition", "disturbance", "physics_params",
                  "no_seam")
 """Options of the paper's plants, which a true-model simulation (--models) has not."""
-
-
-def _refuse_paper_options(ctx: click.Context) -> None:
-    """A usage error for an option of the paper's plants given with ``--models``."""
-    from click.core import ParameterSource
-
-    for p in ctx.command.params:
-        if p.name in PAPER_OPTIONS and ctx.get_parameter_source(p.name) not in (
-                ParameterSource.DEFAULT, None):
-            raise CliError(f"{p.opts[-1]} is an option of the paper's plants, not of "
-                           f"--models (welds on a true model; use --welds)")
