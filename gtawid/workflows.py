@@ -25,11 +25,10 @@ from gtawid.core.model import GENERAL, ModelSet
 from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_writable, write_text
-from gtawid.io.logs import read_csv
+from gtawid.io.logs import load_csvs, read_csv
 from gtawid.io.models import read_models
-from gtawid.io.logs import load_csvs
 from gtawid.io.paper import Paper, load_paper
-from gtawid.io.process import is_default_process, read_process
+from gtawid.io.process import is_default_process, paper_process, read_process
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
@@ -60,11 +59,6 @@ def given_process(process_file: PathLike | None) -> Process | None:
     return None if process_file is None else read_process(process_file)
 
 
-def process_or_default(process_file: PathLike | None) -> Process:
-    """The process of ``--process FILE``, else the paper's (for commands that read no data)."""
-    return read_process(process_file)
-
-
 def load(csv_files: Sequence[PathLike], out: PathLike, *,
          process_file: PathLike | None = None, **options) -> Written:
     """Import CSV logs into a store (:func:`gtawid.io.logs.load_csvs`) under a process:
@@ -76,7 +70,7 @@ def load(csv_files: Sequence[PathLike], out: PathLike, *,
     Written
         ``result`` the list of :class:`~gtawid.core.experiment.Experiment`; ``files`` the store.
     """
-    process = process_or_default(process_file)
+    process = read_process(process_file)
     exps = load_csvs(csv_files, out=out, operating_point=process.operating_point,
                      permitted_range=process.permitted_range, process=process, **options)
     return Written(exps, (str(out),))
@@ -120,7 +114,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
-    process = process_or_default(process_file)
+    process = read_process(process_file)
     if xcorr is not None and len(process.inputs) < 2:
         raise GtawidError(f"--xcorr {xcorr}: process {process.name!r} has one input "
                           f"({process.input_names[0]}), no pair to cross-correlate")
@@ -350,7 +344,6 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     """
     from gtawid.ident.batch import identify_batch
     from gtawid.io.batch import BatchWriter
-    from gtawid.io.process import is_default_process
     from gtawid.io.store import list_experiments
 
     check_writable(out, force)
@@ -386,7 +379,6 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     """
     from gtawid.core.process import ProcessError
     from gtawid.io.batch import load_model_set
-    from gtawid.io.process import is_default_process
 
     chosen = load_model_set(models, names)
     process = _models_process(models, list(chosen.models)[:1], process_file)[1]
@@ -483,7 +475,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             raise AnalysisError("--bootstrap needs a models file and STORE, not --phi")
         if asked:
             raise AnalysisError("--intervals needs a models file, not --phi")
-        process = process_or_default(process_file)
+        process = read_process(process_file)
         return rga_of_phi(phi, input_half_ranges(process), level, inputs=inputs,
                           outputs=outputs, process=process, units=_stated_units(process))
     if models is None:
@@ -512,7 +504,7 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
                          max_lags=mfile.max_lags, experiments=experiments, level=level,
                          bootstrap=bootstrap, seed=seed,
-                         input_scale=input_half_ranges(process or process_or_default(None)),
+                         input_scale=input_half_ranges(process or paper_process()),
                          intervals=asked, refit=refit, grid=grid, pad=pad,
                          units=_stated_units(process))
 
@@ -553,8 +545,6 @@ def _fitted_on(store: PathLike | None, process: Process | None, mfile,
 def _stated_units(process: Process | None) -> dict[str, str] | None:
     """The units the tables state: a process's, except the paper's (whose tables stay
     those of the versions before processes) and an unknown one."""
-    from gtawid.io.process import is_default_process
-
     return None if process is None or is_default_process(process) else process.units
 
 
@@ -586,7 +576,6 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
     """
     from gtawid.analysis.arx import HORIZONS
     from gtawid.analysis.dynamics import analyze_models
-    from gtawid.io.process import is_default_process
 
     mfile, process = _models_process(models, None if model == "all" else [model],
                                      process_file)
@@ -603,7 +592,7 @@ def _control_models(models: PathLike | None, paper: Paper,
     and Eq. 8 without ``models``, else the models file's process, checked against
     ``--process`` when given (a :class:`~gtawid.core.process.ProcessError` naming both)."""
     from gtawid.control.study import Models
-    from gtawid.io.process import paper_process, process_source
+    from gtawid.io.process import process_source
 
     given = given_process(process_file)
     if models is None:
@@ -669,7 +658,6 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     """
     from gtawid.control.controllers import CONTROLLERS, Settings
     from gtawid.control.study import control_run, paper_cells, physics_available, run_table
-    from gtawid.io.process import is_default_process
 
     settings = settings or Settings()
     for path in (out, report):
@@ -884,7 +872,8 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
                     store: PathLike | None = None) -> Process | None:
     """The process of ``online``: the models file's and the store's (which must agree),
     both checked against ``--process`` (``given``) when it is given; None when neither
-    records one and the channels are not the paper's."""
+    records one and the channels are not the paper's. The store is read under ``given``
+    only, so a weld without an output the model needs is named as such (by the run)."""
     from gtawid.core.process import check_same_process
     from gtawid.io.store import store_process
 
@@ -908,7 +897,6 @@ def _write_online(result, out: PathLike, sources: dict, force: bool,
     A process other than the paper's is recorded in the root attributes ``process`` (its
     definition) and ``labels`` (``{name: "symbol (unit)"}`` of every input and output);
     the paper's, by their absence."""
-    from gtawid.io.process import is_default_process
     from gtawid.io.series import SeriesGroup, write_series
 
     groups = {}
