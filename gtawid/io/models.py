@@ -68,11 +68,10 @@ class ModelsFile:
         if given is None:
             return self.process
         if self.process is None:
-            model = next(iter(self.models.models.values()), None)
+            name, model = next(iter(self.models.models.items()), (None, None))
             if model is not None:
                 given.check_channels(model.inputs, model.output_names,
-                                     f"{self.path}: the model {next(iter(self.models.models))!r}",
-                                     given_from)
+                                     f"{self.path}: the model {name!r}", given_from)
             check_operating_point(self.models, given, self.path)
             return given
         check_same_process(self.process, given, self.path, given_from)
@@ -82,10 +81,16 @@ class ModelsFile:
 def check_operating_point(models: ModelSet, process: Process, where: str) -> None:
     """The models' ``operating_point`` (the values their input deviations are taken
     from) must be the process's, where the models give one."""
+    if not _at_operating_point(models, process):
+        raise ProcessError(f"{where}: operating_point {dict(models.operating_point)} is "
+                           f"not that of process {process.describe()}, "
+                           f"{dict(process.operating_point)}")
+
+
+def _at_operating_point(models: ModelSet, process: Process) -> bool:
+    """The models give no operating point, or the process's."""
     op = dict(models.operating_point)
-    if op and op != dict(process.operating_point):
-        raise ProcessError(f"{where}: operating_point {op} is not that of process "
-                           f"{process.describe()}, {dict(process.operating_point)}")
+    return not op or op == dict(process.operating_point)
 
 
 def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | None:
@@ -100,8 +105,7 @@ def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | 
     model = next(iter(models.models.values()), None)
     process = None if model is None else default_process_for(model.inputs,
                                                              model.output_names)
-    if process is not None and models.operating_point and dict(
-            models.operating_point) != dict(process.operating_point):
+    if process is not None and not _at_operating_point(models, process):
         return None             # the paper's channels about another operating point
     return process
 
