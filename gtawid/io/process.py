@@ -81,10 +81,7 @@ def process_file_problems(path: str | os.PathLike) -> list[str]:
     []
     """
     p = resolve(path)
-    table, problems = _table(p)
-    if table is not None:
-        problems += [FIELD_PREFIX + x for x in process_problems(table)]
-    return [f"{p}: {x}" for x in problems]
+    return [f"{p}: {x}" for x in _checked(p)[1]]
 
 
 def read_process(path: str | os.PathLike | None = None) -> Process:
@@ -114,10 +111,16 @@ def paper_process() -> Process:
     return _read(data_file(PAPER_PROCESS))
 
 
-def _read(p: Path) -> Process:
+def _checked(p: Path) -> tuple[Any, list[str]]:
+    """The ``[process]`` table of a file and every problem of the file and the table."""
     table, problems = _table(p)
     if table is not None:
         problems += [FIELD_PREFIX + x for x in process_problems(table)]
+    return table, problems
+
+
+def _read(p: Path) -> Process:
+    table, problems = _checked(p)
     if problems:
         raise ProcessError(problems, str(p))
     return Process.from_table(table, str(p))
