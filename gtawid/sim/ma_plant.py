@@ -173,6 +173,18 @@ def _check_names(paper: Paper, experiments: Iterable[str | int] | None) -> list[
     return names
 
 
+def measure(t: np.ndarray, y: np.ndarray, rng: np.random.Generator | None,
+            sigma: np.ndarray, unmeasured_start: float, period: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """What the camera records of the noise-free outputs ``y`` (n_outputs, n) at times
+    ``t`` (s): with ``rng``, plus white noise of ``sigma`` per output (output units); NaN
+    and not measured before ``unmeasured_start`` (s). Returns the outputs and the mask."""
+    if rng is not None:
+        y = y + rng.standard_normal(y.shape) * np.asarray(sigma, dtype=float)[:, None]
+    measured = np.broadcast_to(t >= unmeasured_start - 1e-9 * period, y.shape).copy()
+    return np.where(measured, y, np.nan), measured
+
+
 def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
                         seed: int = 0, plant: str = "individual", seam: bool = True,
                         noise: bool = True) -> Experiment:
@@ -192,12 +204,9 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
                        + effect.gain_scale[row[o]] * m.predict(u, intercept=0.0)
                        for o, m in model.outputs.items()])
     sigma = np.array([m.sigma for m in model.outputs.values()])
-    if noise:
-        index = list(paper.conditions).index(experiment) + 1
-        rng = noise_stream(seed, index)
-        y = y + rng.standard_normal(y.shape) * sigma[:, None]
-    measured = np.broadcast_to(t >= paper.unmeasured_start - 1e-9 * paper.period,
-                               y.shape).copy()
+    rng = (noise_stream(seed, list(paper.conditions).index(experiment) + 1) if noise
+           else None)
+    y, measured = measure(t, y, rng, sigma, paper.unmeasured_start, paper.period)
     attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": plant, "seed": seed,
                              "noise": noise,
                              "noise_sigma": dict(zip(model.outputs, sigma.tolist())),
@@ -206,8 +215,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
     if effect is not None:
         attrs["seam_profile"] = effect.to_dict()
     return Experiment(name=experiment, period=paper.period, inputs=inputs.copy(),
-                      outputs=np.where(measured, y, np.nan), measured=measured, t=t,
-                      output_names=tuple(model.outputs),
+                      outputs=y, measured=measured, t=t, output_names=tuple(model.outputs),
                       condition=paper.conditions[experiment].to_dict(), true_model=model,
                       operating_point=dict(paper.operating_point), attrs=attrs)
 

@@ -35,7 +35,7 @@ from gtawid.core.seeds import noise_stream, weld_excitation_stream
 from gtawid.core.validate import check_int
 from gtawid.errors import PlantError
 from gtawid.sim.excitation import ExcitationSpec, design_excitation, spec_for_process
-from gtawid.sim.ma_plant import check_inputs
+from gtawid.sim.ma_plant import check_inputs, measure
 
 WELDS: int = 6
 """Welds simulated by default (as many as the paper's Table 1)."""
@@ -132,24 +132,22 @@ def _weld(process: Process, model: MAModel, u: np.ndarray, name: str,
           rng: np.random.Generator | None, attrs: Mapping[str, Any]) -> Experiment:
     """:func:`simulate_ma` on checked arguments."""
     t = np.arange(u.shape[1]) * process.period
-    if not (t >= process.dead_time - 1e-9 * process.period).any():
+    op = np.array([process.operating_point[c] for c in process.input_names])
+    y = model.predict(u - op[:, None])
+    sigma = {o: m.sigma for o, m in model.outputs.items()}
+    y, measured = measure(t, y, rng, list(sigma.values()), process.dead_time,
+                          process.period)
+    if not measured.any():
         raise PlantError(f"weld {name!r}: process {process.name!r} measures nothing before "
                          f"its dead_time {process.dead_time:g} s, and the record is "
                          f"{u.shape[1]} samples of {process.period:g} s = "
                          f"{u.shape[1] * process.period:g} s: no output would be measured; "
                          f"give more samples")
-    op = np.array([process.operating_point[c] for c in process.input_names])
-    y = model.predict(u - op[:, None])
-    sigma = {o: m.sigma for o, m in model.outputs.items()}
-    if rng is not None:
-        y = y + rng.standard_normal(y.shape) * np.array(list(sigma.values()))[:, None]
-    measured = np.broadcast_to(t >= process.dead_time - 1e-9 * process.period,
-                               y.shape).copy()
     meta = {**attrs, "noise": rng is not None,     # the noise added: none when noiseless
             "noise_sigma": sigma if rng is not None else {o: 0.0 for o in sigma},
             "unmeasured_start": process.dead_time}
     return Experiment(name=name, period=process.period, inputs=u.copy(),
-                      outputs=np.where(measured, y, np.nan), measured=measured, t=t,
+                      outputs=y, measured=measured, t=t,
                       input_names=process.input_names, output_names=process.output_names,
                       true_model=model, operating_point=dict(process.operating_point),
                       attrs=meta, process=process)
