@@ -671,10 +671,6 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     paper = paper or load_paper()
     mods, process = _control_models(models, paper, process_file)
     paper_like = is_default_process(process)
-    settings = settings.resolved(*zip(*(process.permitted_range[i]
-                                        for i in process.input_names)),
-                                 len(process.outputs), paper=paper_like,
-                                 names=process.input_names)
     run_args = dict(paper=paper, models=mods, settings=settings, process=process)
     files: list[str] = []
     if not all_runs:

@@ -257,9 +257,8 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         raise ControlError(f"setpoint must be {len(outputs)} finite numbers ({which}), "
                            f"got {setpoint!r}")
     op = np.array([proc.operating_point[i] for i in inputs])
-    lo = np.array([proc.permitted_range[i][0] for i in inputs])
-    hi = np.array([proc.permitted_range[i][1] for i in inputs])
-    settings = settings.resolved(lo, hi, len(outputs), paper=paper_like, names=inputs)
+    lo, hi = (np.array(b) for b in _bounds(proc))
+    settings = resolved_settings(settings, proc)
     rate = None if settings.rate is None else np.asarray(settings.rate, float)
     cons = Constraints(lo, hi, rate, settings.constraint)
     pairing = rga_pairing(models.general)
@@ -286,6 +285,21 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         attrs["process"] = proc.to_dict()
     return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events, bounds=(lo, hi),
                            rate=rate, attrs=attrs, process=proc)
+
+
+def _bounds(process: Process) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The lower and the upper ends of the permitted ranges, in input order."""
+    lower, upper = zip(*(process.permitted_range[i] for i in process.input_names))
+    return lower, upper
+
+
+def resolved_settings(settings: Settings, process: Process | None = None) -> Settings:
+    """``settings`` with the defaults that depend on the process filled in
+    (:meth:`~gtawid.control.controllers.Settings.resolved`: input weights from its
+    permitted ranges, one alpha per output); default the paper's process."""
+    process = process or paper_process()
+    return settings.resolved(*_bounds(process), len(process.outputs),
+                             paper=is_default_process(process), names=process.input_names)
 
 
 def check_loop_process(process: Process, plant: str, scenario: str) -> None:
@@ -487,7 +501,9 @@ def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = No
               settings: Settings = Settings(), jobs: int = 1,
               cells: Sequence[tuple[str, str]] | None = None,
               process: Process | None = None) -> ControlTable:
-    """:func:`control_table` as a :class:`ControlTable`."""
+    """:func:`control_table` as a :class:`ControlTable` (its settings those the runs used,
+    :func:`resolved_settings`)."""
+    settings = resolved_settings(settings, process)
     runs = control_table(paper=paper, models=models, plants=plants, scenarios=scenarios,
                          controllers=controllers, seeds=seeds, seed=seed, settings=settings,
                          jobs=jobs, cells=cells, process=process)
