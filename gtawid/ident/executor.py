@@ -215,16 +215,39 @@ def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
         raise GtawidError("--executor dask needs Dask: pip install 'gtawid[dask]'") from None
     address = scheduler or os.environ.get(SCHEDULER_ENV) or None
     if address:
+        check_scheduler_address(address)
         try:
             return Client(address, timeout="10s"), None
         except (OSError, TimeoutError) as e:
             raise GtawidError(f"cannot reach the Dask scheduler at {address} ({e})") from None
-        except ValueError as e:             # distributed's address parsing
-            raise GtawidError(f"--scheduler: {address!r} is not a scheduler address, "
-                              f"expected tcp://HOST:PORT ({e})") from None
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     return Client(cluster), cluster
+
+
+def check_scheduler_address(address: str) -> None:
+    """Refuse a malformed scheduler address before a Client is started on it.
+
+    Parsed by distributed's own address functions (scheme, then host and port where the
+    scheme has them), so no event loop is started for an address that cannot work.
+
+    Raises
+    ------
+    GtawidError
+        The address has no scheme, an unknown one, or a bad host or port.
+    """
+    from distributed.comm import parse_address
+    from distributed.comm.registry import get_backend
+    try:
+        scheme, location = parse_address(address, strict=True)
+        backend = get_backend(scheme)
+        try:
+            backend.get_address_host_port(location)
+        except NotImplementedError:         # e.g. inproc://: no host and port to check
+            pass
+    except ValueError as e:
+        raise GtawidError(f"--scheduler: {address!r} is not a scheduler address, "
+                          f"expected tcp://HOST:PORT ({e})") from None
 
 
 def _dask(client: Any, fn: Callable, tasks: list[tuple], add: Callable,
