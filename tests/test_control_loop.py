@@ -130,6 +130,7 @@ def test_fopdt_fit_and_simc_rule_by_hand():
 @pytest.mark.parametrize("args, frag", [
     (("--plant", "bogus:1"), "plant must be"),
     (("--plant", "individual:9"), "no individual model '9'"),
+    (("--plant", "general:99"), "no intercepts of experiment '99'"),
     (("--scenario", "earthquake"), "scenario must be one of"),
     (("--controller", "lqr"), "lqr"),
     (("--horizon", "5,30"), "not longer than the delay"),
@@ -139,6 +140,19 @@ def test_fopdt_fit_and_simc_rule_by_hand():
 ])
 def test_cli_bad_input_is_one_line(args, frag):
     assert_user_error(run("control", *args), frag)
+
+
+@pytest.mark.parametrize("args, frag", [
+    (("--setpoint", "1,2"), "--setpoint does nothing with --all"),
+    (("--noiseless",), "--noiseless does nothing with --all"),
+    (("--scenario", "gas-step"), "--scenario does nothing with --all (--scenarios"),
+    (("--controller", "pi"), "--controller does nothing with --all (--controllers"),
+    (("--plant", "individual:2"), "--plant does nothing with --all but without --paper-set"),
+])
+def test_all_refuses_the_one_run_options(args, frag):
+    """--all runs the table at the default setpoints with noise: one-run options would
+    do nothing and are refused (--plant is the --paper-set plant)."""
+    assert_user_error(run("control", "--all", "--seeds", "1", *args), frag)
 
 
 def test_cli_writes_run_h5_and_prints_json(tmp_path):

@@ -181,3 +181,21 @@ def test_simulate_strict_refuses_excitation_outside_the_range(tmp_path):
     warned = run("simulate", "--excitation", design, "--out", out, "--experiments", "1")
     assert warned.exit_code == 0 and "outside the permitted range" in warned.stderr
     assert out.exists()
+
+
+def test_a_bug_in_the_reader_is_not_dressed_as_a_damaged_store(store, monkeypatch):
+    """A TypeError raised by the reader's own code (a bug) propagates as itself; only
+    what h5py raises on damage becomes a StoreError."""
+    def broken(*args, **kwargs):
+        raise TypeError("a bug in _check_names")
+
+    monkeypatch.setattr(store_module, "_check_names", broken)
+    with pytest.raises(TypeError, match="a bug in _check_names"):
+        read_experiments(store)
+
+    def damaged(*args, **kwargs):
+        raise OSError("Can't synchronously read data (wrong B-tree signature)")
+
+    monkeypatch.setattr(store_module, "_check_names", damaged)
+    with pytest.raises(StoreError, match="cannot be read"):
+        read_experiments(store)

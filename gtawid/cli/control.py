@@ -152,6 +152,14 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             refuse_unused({k: "without --all (one run)" for k in
                            ("paper_set", "seeds", "plants", "scenarios", "controllers",
                             "jobs")})
+        else:
+            refuse_unused({"scenario": "with --all (--scenarios selects)",
+                           "controller": "with --all (--controllers selects)",
+                           "setpoint": "with --all (every run holds the default setpoints)",
+                           "noiseless": "with --all (every replicate draws its noise)",
+                           **({} if paper_set else
+                              {"plant": "with --all but without --paper-set (--plants "
+                                        "selects)"})})
         if controller == "pi" and not all_runs:
             refuse_unused({k: "with --controller pi (a SIMC PI loop per pair)" for k in
                            ("horizon", "first", "control_horizon", "weights", "alpha",

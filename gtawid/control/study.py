@@ -35,7 +35,7 @@ from gtawid.control.controllers import CONTROLLERS, Settings, default_horizons, 
 from gtawid.control.predictive import Constraints, FIRModel
 from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.process import Process
-from gtawid.errors import ControlError
+from gtawid.errors import ControlError, GtawidError
 from gtawid.io.paper import Paper
 from gtawid.io.process import is_default_process, paper_process
 from gtawid.sim.plants import MAPlant
@@ -132,7 +132,7 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
                     models.general.outputs[o].intercept, Mapping)
                     else models.individual[arg].outputs[o].intercept_for(None)
                     for o in models.general.output_names]
-            except Exception:
+            except (KeyError, GtawidError):     # no such weld, or no intercept for it
                 raise ControlError(f"plant {name!r}: no intercepts of experiment {arg!r} "
                                    f"in {models.source}") from None
         return MAPlant(models.general, paper, intercept=icpt, scenario=scenario,
@@ -437,10 +437,10 @@ def best_controllers(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-SUMMARY_METRICS = ("score", "rms_h", "rms_b", "iae_h", "iae_b", "t10_h", "t10_b",
-                   "tv_current", "tv_arc_length", "at_constraint")
-"""The metrics the summary tables average over replicates (the paper's names; for any
-process every ``rms_``, ``iae_``, ``t10_``, ``tv_`` and ``bb_`` metric is averaged)."""
+SUMMARY_METRICS = ("score", "at_constraint")
+"""The metrics the summary tables average over replicates, besides every metric that
+starts with one of :data:`SUMMARY_PREFIXES` (``rms_h``, ``tv_current``, ... for the paper;
+the process's symbols and inputs name them)."""
 
 SUMMARY_PREFIXES = ("rms_", "iae_", "t10_", "tv_", "bb_")
 

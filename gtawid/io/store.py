@@ -69,7 +69,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gtawid import __version__
+from gtawid import UNITS as PAPER_UNITS, __version__
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
 from gtawid.io.files import hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
@@ -81,9 +81,9 @@ if TYPE_CHECKING:
     import h5py
     import pandas as pd
 
-UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
-                         "depression": "pixel_y", "width": "pixel_x",
-                         "back_width": "pixel_x"}
+UNITS: dict[str, str] = {**PAPER_UNITS, "back_width": "pixel_x"}
+"""Units of a weld that records no process: the paper's channels, plus the back-side width
+the physics plant measures (pixel_x, like the top-side width)."""
 
 STORE_FORMAT = "gtawid.store/2"
 """The value of the root ``format`` attribute (and of the header) of a new store."""
@@ -97,9 +97,13 @@ LOCK_TIMEOUT = 60.0
 _SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _RESERVED = ("t", "measured")
 _JSON_ATTRS = ("units", "operating_point", "condition", "attrs")
-_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, OverflowError,
-                MemoryError, UnicodeError, AttributeError)
-"""What h5py and numpy raise on a damaged file (turned into a StoreError, one line)."""
+_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, OverflowError, MemoryError,
+                UnicodeError)
+"""What h5py and numpy raise on a damaged file (turned into a StoreError, one line).
+
+TypeError and AttributeError are left out: they are the marks of a bug in the reader, which
+must surface as a bug, not as a damaged store (3,000 random byte corruptions of a store
+raised only OSError, KeyError and RuntimeError inside h5py)."""
 
 log = logging.getLogger("gtawid")
 

@@ -9,14 +9,13 @@ from gtawid.core.process import Process
 from gtawid.io.process import is_default_process, paper_process
 from gtawid.report.tables import render
 
-PAPER_TABLE_COLUMNS = ("plant", "scenario", "controller", "score", "rms_h", "rms_b",
-                       "iae_h", "iae_b", "t10_h", "t10_b", "tv_current", "tv_arc_length",
-                       "at_constraint")
-
 
 def table_columns(process: Process) -> tuple[str, ...]:
-    """The columns of the metrics table for ``process`` (the paper's:
-    :data:`PAPER_TABLE_COLUMNS`)."""
+    """The columns of the metrics table for ``process``.
+
+    >>> table_columns(paper_process())[3:7]
+    ('score', 'rms_h', 'rms_b', 'iae_h')
+    """
     sym = [v.symbol for v in process.outputs]
     return (("plant", "scenario", "controller", SCORE)
             + tuple(f"{m}_{s}" for m in ("rms", "iae", "t10") for s in sym)
