@@ -120,3 +120,38 @@ def test_intervals_are_labelled_with_the_independence_assumption(case):
     _, models, _ = case
     md = run("rga", models, "--format", "md").stdout
     assert "delta intervals at level 0.95 (assumes the outputs independent: " in md
+
+
+def test_model_all_prints_the_intervals_asked(case):
+    """--model all --intervals M: text and Markdown add one row per model, method, output
+    and input, each the model's own interval (the JSON of that model alone); without
+    --intervals the table is the one-row-per-model summary only; CSV cannot hold both."""
+    store, models, _ = case
+    args = ("--intervals", "delta", "--intervals", "bootstrap", "--bootstrap", "12",
+            "--seed", "5", store)
+    text = run("rga", models, "--model", "all", *args)
+    assert text.exit_code == 0, text.output
+    lines = text.stdout.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("Intervals at level 0.95"))
+    assert "(delta, bootstrap)" in lines[at] and "all but the bootstrap" in lines[at]
+    header, rows = lines[at + 1].split(), [line.split() for line in lines[at + 3:]]
+    assert header == ["model", "method", "output", "input", "static_gain", "phi_low",
+                      "phi_high", "rga", "rga_low", "rga_high"]
+    assert len(rows) == 3 * 2 * 4                 # models x methods x (output, input)
+    for name in ("1", "2", "general"):
+        alone = json.loads(run("rga", models, "--model", name, *args, "--format",
+                               "json").stdout)
+        for method in ("delta", "bootstrap"):
+            iv = alone["intervals"][method]
+            mine = [r for r in rows if r[:2] == [name, method]]
+            got = [float(v) for r in mine for v in r[5:7]]
+            want = [v for lo_row, hi_row in zip(iv["static_gain_low"],
+                                                iv["static_gain_high"])
+                    for lo, hi in zip(lo_row, hi_row) for v in (lo, hi)]
+            assert got == pytest.approx(want, rel=1e-3), (name, method)
+    md = run("rga", models, "--model", "all", *args, "--format", "md").stdout
+    assert "\n| model | method | output | input |" in md
+    plain = run("rga", models, "--model", "all").stdout
+    assert "Intervals at level" not in plain
+    assert_user_error(run("rga", models, "--model", "all", *args, "--format", "csv"),
+                      "--model all with --intervals prints two tables")

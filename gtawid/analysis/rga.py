@@ -202,11 +202,18 @@ def pairing_text(p: Mapping[str, str]) -> str:
     return ", ".join(f"{u}->{o}" for o, u in p.items())
 
 
+CSV_TWO_TABLES = ("--model all with --intervals prints two tables, which one CSV cannot "
+                  "hold: use --format text, md or json")
+
+
 @dataclass(frozen=True, eq=False)
 class RGATable:
     """:class:`RGAResult` of several models (``--model all``)."""
 
     results: tuple[RGAResult, ...]
+    shown: tuple[str, ...] = ()
+    """Interval methods asked by name (``--intervals``): :meth:`summary` adds their table
+    (:meth:`intervals_frame`). JSON carries every interval computed, asked or default."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"models": [r.to_dict() for r in self.results]}
@@ -215,11 +222,40 @@ class RGATable:
         """One row per model: how gains, relative gains and the pairing vary."""
         return pd.DataFrame([r.summary_row() for r in self.results])
 
+    def intervals_frame(self, methods: Sequence[str] | None = None) -> pd.DataFrame:
+        """One row per model, interval method (``methods``, default every one computed),
+        output and input: the static gain and the relative gain with their intervals."""
+        rows = []
+        for r in self.results:
+            for iv in r.intervals:
+                if methods is not None and iv.method not in methods:
+                    continue
+                for i, o in enumerate(r.outputs):
+                    for j, u in enumerate(r.inputs):
+                        rows.append({
+                            "model": r.name, "method": iv.method, "output": o, "input": u,
+                            "static_gain": r.static_gain[i, j],
+                            "phi_low": iv.static_gain_low[i, j],
+                            "phi_high": iv.static_gain_high[i, j], "rga": r.rga[i, j],
+                            "rga_low": iv.rga_low[i, j], "rga_high": iv.rga_high[i, j]})
+        return pd.DataFrame(rows)
+
     def summary(self, fmt: str = "text") -> str:
-        """The one-row-per-model table (:func:`gtawid.report.tables.render`)."""
+        """The one-row-per-model table (:func:`gtawid.report.tables.render`), then the
+        intervals of the methods in :attr:`shown` (text and Markdown)."""
         from gtawid.report.tables import render
 
-        return render(self.to_frame(), fmt)
+        text = render(self.to_frame(), fmt)
+        if not self.shown:
+            return text
+        if fmt == "csv":
+            raise AnalysisError(CSV_TWO_TABLES)
+        level = next((iv.level for r in self.results for iv in r.intervals), float("nan"))
+        head = (f"Intervals at level {level:g} ({', '.join(self.shown)}); all but the "
+                f"bootstrap assume the outputs independent (block-diagonal gain "
+                f"covariance):")
+        sep = "\n\n" if fmt == "md" else "\n"
+        return text + sep + head + sep + render(self.intervals_frame(self.shown), fmt)
 
 
 # --------------------------------------------------------------------------- entry points
@@ -530,4 +566,4 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
         results.append(dataclasses.replace(
             r, intervals=tuple(shown),
             default_interval=(asked[0] if asked else refit[0] if refit else "delta")))
-    return RGATable(tuple(results)) if model == "all" else results[0]
+    return RGATable(tuple(results), shown=tuple(asked)) if model == "all" else results[0]

@@ -90,6 +90,10 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")
+    if fmt == "csv" and model_name == "all" and intervals:
+        from gtawid.analysis.rga import CSV_TWO_TABLES
+
+        raise CliError(CSV_TWO_TABLES)       # before any refit
     with library_errors():
         if out is not None:
             check_writable(out, force)
