@@ -30,7 +30,7 @@ from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.process import is_default_process, paper_process, read_process
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
-                             read_experiments, write_experiments)
+                             list_experiments, read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
 from gtawid.report.tables import render
@@ -193,7 +193,11 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     be the paper's). With ``model`` (a ``models.json`` in the process's channels, the
     true model): ``welds`` welds of the process of ``process_file`` (default the one the
     models file records) on its model ``truth_model`` (default ``general``, else the only
-    one) (:func:`gtawid.sim.welds.simulate_welds`); the store records the process.
+    one) (:func:`gtawid.sim.welds.simulate_welds`); the store records the process. They
+    are numbered from 1, but with ``append`` and without ``force`` after the largest
+    integer name in the store (:func:`gtawid.sim.welds.next_weld`: 1..6 there, 7..12
+    added), weld k's data from ``(seed, k)`` alone. The paper's experiments keep their
+    Table 1 names (a name is the experiment's condition and plant).
 
     Returns
     -------
@@ -202,8 +206,13 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     """
     check_store_target(Path(out), force, append)
     if model is not None:
+        first = 1
+        if append and not force and Path(out).exists():
+            from gtawid.sim.welds import next_weld
+
+            first = next_weld(list_experiments(out))
         exps = _simulate_process(process_file, model, truth_model, excitation, seed=seed,
-                                 welds=welds, noise=noise, strict=strict)
+                                 welds=welds, noise=noise, strict=strict, first=first)
     else:
         _paper_only(process_file, truth_model, welds)
         paper = paper or load_paper()
@@ -231,8 +240,9 @@ def _paper_only(process_file: PathLike | None, truth_model: str | None,
 
 def _simulate_process(process_file: PathLike | None, model: PathLike,
                       truth_model: str | None, excitation: PathLike | None, *, seed: int,
-                      welds: int | None, noise: bool, strict: bool) -> list[Experiment]:
-    """The welds of a process on a true model read from a models file."""
+                      welds: int | None, noise: bool, strict: bool,
+                      first: int = 1) -> list[Experiment]:
+    """The welds ``first``.. of a process on a true model read from a models file."""
     from gtawid.sim.welds import WELDS, simulate_welds
 
     found = read_models(model)
@@ -250,7 +260,8 @@ def _simulate_process(process_file: PathLike | None, model: PathLike,
     inputs = _excitation_inputs(excitation, process, strict, source)
     return simulate_welds(process, found.models.models[truth_model], inputs,
                           welds=WELDS if welds is None else welds, seed=seed, noise=noise,
-                          where=f"{model}: model {truth_model!r}", model_name=truth_model)
+                          where=f"{model}: model {truth_model!r}", model_name=truth_model,
+                          first=first)
 
 
 def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, strict: bool,

@@ -11,18 +11,22 @@ with ``u0`` the process's operating point (inputs before the first sample at it)
 white standard normal noise and ``sigma_o`` the output's ``sigma`` in the model. Outputs
 before the process's ``dead_time`` are NaN and not measured.
 
-Welds are named ``"1"`` .. ``"N"``. Each is driven by the excitation given (the same for
-all), else by its own design from the process's ``[process.excitation]`` defaults
+Welds are numbered ``k = first .. first + N - 1`` and named ``str(k)`` (``"1"`` ..
+``"N"`` by default; appending to a store continues after its largest number,
+:func:`next_weld`). Each is driven by the excitation given (the same for all), else by its
+own design from the process's ``[process.excitation]`` defaults
 (:func:`gtawid.sim.excitation.spec_for_process`), drawn from the seed tree's ``WELD``
 branch (:func:`gtawid.core.seeds.weld_excitation_stream` ``(seed, k, d)``); weld ``k``'s
-noise is :func:`gtawid.core.seeds.noise_stream` ``(seed, k)``. So a weld's data do not
-depend on how many others are simulated.
+noise is :func:`gtawid.core.seeds.noise_stream` ``(seed, k)``. So a weld's data depend
+on its number and the seed only, not on how many others are simulated or how it was
+reached (weld 7 appended after 1..6 is weld 7 of one run of 12).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import re
+from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -39,6 +43,16 @@ from gtawid.sim.ma_plant import check_inputs, measure
 
 WELDS: int = 6
 """Welds simulated by default (as many as the paper's Table 1)."""
+
+
+def next_weld(names: Iterable[str]) -> int:
+    """The number of the weld after ``names`` (a store's experiments): one more than the
+    largest name that is a decimal integer, 1 when there is none.
+
+    >>> next_weld(["1", "2", "6", "excitation"]), next_weld(["a"]), next_weld([])
+    (7, 1, 1)
+    """
+    return 1 + max((int(n) for n in names if re.fullmatch("[0-9]+", n)), default=0)
 
 
 def check_truth_model(model: MAModel, process: Process, where: str = "model",
@@ -156,8 +170,9 @@ def _weld(process: Process, model: MAModel, u: np.ndarray, name: str,
 def simulate_welds(process: Process, model: MAModel, excitation: Any = None, *,
                    welds: int = WELDS, seed: int = 0, noise: bool = True,
                    spec: ExcitationSpec | None = None, where: str = "model",
-                   model_name: str = "general") -> list[Experiment]:
-    """Weld ``welds`` welds ``"1"`` .. ``"N"`` of ``process`` on the true ``model``.
+                   model_name: str = "general", first: int = 1) -> list[Experiment]:
+    """Weld ``welds`` welds ``first`` .. ``first + welds - 1`` (named ``str(k)``) of
+    ``process`` on the true ``model``.
 
     Parameters
     ----------
@@ -178,22 +193,25 @@ def simulate_welds(process: Process, model: MAModel, excitation: Any = None, *,
     where, model_name : str
         How messages name the model (``"truth.json: model 'general'"``) and the name
         the welds record (``attrs["truth_model"]``).
+    first : int, default 1
+        The number of the first weld (>= 1): its name, and ``k`` of its streams.
 
     Returns
     -------
     list of Experiment
         ``attrs`` hold ``source``, ``plant`` (``"ma"``), ``truth_model``, ``seed``,
-        ``weld`` (1..N), ``noise``, ``noise_sigma``, ``unmeasured_start`` and, for a
+        ``weld`` (its number k), ``noise``, ``noise_sigma``, ``unmeasured_start`` and, for a
         designed excitation, ``excitation`` (the spec), ``draws`` and ``max_abs_xcorr``.
 
     Raises
     ------
     PlantError
-        A model not of the process (or without sigma with noise), a bad seed or number of
-        welds, excitation of the wrong shape or not finite.
+        A model not of the process (or without sigma with noise), a bad seed, number of
+        welds or first weld, excitation of the wrong shape or not finite.
     """
     seed = check_int(seed, "seed", 0, error=PlantError)
     welds = check_int(welds, "welds", 1, error=PlantError)
+    first = check_int(first, "first", 1, error=PlantError)
     check_truth_model(model, process, where, noise)
     spec = spec or spec_for_process(process, seed=seed)
     if excitation is not None:
@@ -202,7 +220,7 @@ def simulate_welds(process: Process, model: MAModel, excitation: Any = None, *,
         raise PlantError(f"spec.period {spec.period:g} s is not the period of process "
                          f"{process.name!r}, {process.period:g} s")
     out = []
-    for k in range(1, welds + 1):
+    for k in range(first, first + welds):
         name = str(k)
         attrs: dict[str, Any] = {"source": "gtawid.plant", "plant": "ma",
                                  "truth_model": model_name, "seed": seed, "weld": k}

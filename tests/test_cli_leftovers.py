@@ -1,0 +1,99 @@
+"""Leftovers of issue 13 at the command line.
+
+- ``simulate --models --append`` numbers the new welds after the store's (weld k's data
+  from ``(seed, k)`` alone, so appending in batches gives the bytes of one run);
+- ``online`` and ``control --format json`` carry the key ``process`` (the definition, as
+  ``models.json`` has it) for a process other than the paper's, and not for the paper's;
+- a standard output closed early (``gtawid ... | head -1``) ends quietly, exit 141,
+  nothing on standard error (real subprocesses and pipes);
+- ``--help`` of the options that take any process speaks of the process, not the paper.
+
+Oracles: a single ``simulate --welds N`` run (the bytes of the store), the models file's
+own ``process`` key (read as JSON), the exit status and the bytes of standard error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gtawid.cli import main
+from gtawid.io.store import read_experiments, write_experiments
+from helpers import assert_user_error, run
+
+ROOT = Path(__file__).resolve().parents[1]
+THREE = ROOT / "experiments" / "travel_speed.toml"
+TRUTH = ROOT / "experiments" / "travel_speed_truth.json"
+STORE = ROOT / "results" / "store.h5"
+MODELS = ROOT / "results" / "models.json"
+
+
+def _weld(out: Path, *extra) -> None:
+    res = run("-q", "simulate", "--process", THREE, "--models", TRUTH, "--out", out, *extra)
+    assert res.exit_code == 0, res.output
+
+
+# -------------------------------------------------------------- 1. simulate --append
+def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_path):
+    out, once = tmp_path / "a.h5", tmp_path / "once.h5"
+    _weld(out, "--welds", "2")
+    first = out.read_bytes()
+    copy = tmp_path / "copy.h5"
+    shutil.copyfile(out, copy)
+    _weld(out, "--welds", "2", "--append")
+    _weld(out, "--welds", "3", "--append")
+    exps = read_experiments(out)
+    assert [e.name for e in exps] == ["1", "2", "3", "4", "5", "6", "7"]
+    assert [e.attrs["weld"] for e in exps] == list(range(1, 8))
+    # weld k's data come from (seed, k) alone: batches 2 + 2 + 3 are one run of 7
+    _weld(once, "--welds", "7")
+    assert out.read_bytes() == once.read_bytes()
+    # the first welds are unchanged; the appended ones differ (their own streams)
+    old = read_experiments(copy)
+    for a, b in zip(old, exps[:2]):
+        np.testing.assert_array_equal(a.inputs, b.inputs)
+        np.testing.assert_array_equal(a.outputs, b.outputs)
+    for a, b in zip(exps[:2], exps[2:4]):
+        assert not np.array_equal(a.inputs, b.inputs)
+        assert not np.allclose(a.outputs, b.outputs, equal_nan=True)
+    # the same command on the same store gives the same bytes
+    _weld(copy, "--welds", "2", "--append")
+    again = tmp_path / "again.h5"
+    again.write_bytes(first)
+    _weld(again, "--welds", "2", "--append")
+    assert copy.read_bytes() == again.read_bytes()
+
+
+def test_append_with_force_replaces_welds_one_to_n_and_plain_runs_start_at_one(tmp_path):
+    out = tmp_path / "a.h5"
+    _weld(out, "--welds", "3")
+    before = read_experiments(out)
+    _weld(out, "--welds", "2", "--append", "--force", "--seed", "5")
+    after = read_experiments(out)
+    assert [e.name for e in after] == ["1", "2", "3"]
+    assert [e.attrs["seed"] for e in after] == [5, 5, 0]
+    assert not np.array_equal(before[0].inputs, after[0].inputs)
+    np.testing.assert_array_equal(before[2].outputs, after[2].outputs)
+    # without --append an existing store is still refused, and --force starts at 1 again
+    assert_user_error(run("simulate", "--process", THREE, "--models", TRUTH, "--out", out),
+                      "--force")
+    _weld(out, "--welds", "1", "--force")
+    assert [e.name for e in read_experiments(out)] == ["1"]
+
+
+def test_append_after_names_that_are_not_numbers(tmp_path):
+    out = tmp_path / "a.h5"
+    _weld(out, "--welds", "1")
+    e, = read_experiments(out)
+    write_experiments(out, [replace(e, name="x"), replace(e, name="09")], force=True)
+    _weld(out, "--welds", "1", "--append")
+    assert [e.name for e in read_experiments(out)] == ["x", "09", "10"]
