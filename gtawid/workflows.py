@@ -47,10 +47,13 @@ PathLike = str | os.PathLike
 
 @dataclass(frozen=True)
 class Written:
-    """A result and the files a command wrote for it (in the order written)."""
+    """A result and the files a command wrote for it (in the order written); ``process``
+    the process it was made under, where the result does not carry it (None: the
+    paper's, or not said)."""
 
     result: object
     files: tuple[str, ...] = field(default_factory=tuple)
+    process: Process | None = None
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -871,7 +874,7 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
         files.append(str(write_text(report, online_markdown(result, seeds,
                                                             paper or load_paper(),
                                                             process=process), force)))
-    return Written(result, tuple(files))
+    return Written(result, tuple(files), process)
 
 
 def _online_process(mfile, given: Process | None, process_file: PathLike | None,
@@ -939,13 +942,21 @@ def _model(models: PathLike, name: str):
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
                   settings: OnlineSettings | None = None, source: str = "<stdin>",
-                  experiment: str | None = None, process_file: PathLike | None = None):
+                  experiment: str | None = None,
+                  process_file: PathLike | None = None) -> Written:
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
-    a time (:func:`gtawid.online.follow.follow`); yields a
-    :class:`~gtawid.online.follow.FollowStep` per sample as its line arrives. The prior
-    offset is ``experiment``'s in the model (a log's file stem), else the mean offset.
-    The log's columns are ``t`` and the process's inputs and outputs (the models file's
-    process, checked against ``--process`` when given)."""
+    a time (:func:`gtawid.online.follow.follow`). The prior offset is ``experiment``'s in
+    the model (a log's file stem), else the mean offset. The log's columns are ``t`` and
+    the process's inputs and outputs (the models file's process, checked against
+    ``--process`` when given).
+
+    Returns
+    -------
+    Written
+        ``result`` an iterator that yields a :class:`~gtawid.online.follow.FollowStep`
+        per sample as its line arrives; ``process`` the process (None: not recorded, the
+        paper's channels).
+    """
     from gtawid.online.follow import follow
     from gtawid.online.realtime import OnlineSettings, OnlineStream
 
@@ -956,5 +967,6 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
     stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
                           settings, experiment)
     columns = None if process is None else process.input_names + process.output_names
-    return follow(lines, stream, source, columns=columns,
-                  period=None if process is None else process.period)
+    return Written(follow(lines, stream, source, columns=columns,
+                          period=None if process is None else process.period),
+                   process=process)

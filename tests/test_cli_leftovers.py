@@ -97,3 +97,61 @@ def test_append_after_names_that_are_not_numbers(tmp_path):
     write_experiments(out, [replace(e, name="x"), replace(e, name="09")], force=True)
     _weld(out, "--welds", "1", "--append")
     assert [e.name for e in read_experiments(out)] == ["x", "09", "10"]
+
+
+# ------------------------------------------------- 2. the process in online/control JSON
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    """(store, models.json, its ``process`` key, a log CSV) of the worked example."""
+    d = tmp_path_factory.mktemp("three")
+    store, models, log = d / "s.h5", d / "m.json", d / "1.csv"
+    _weld(store, "--welds", "2")
+    res = run("-q", "fit", store, "-o", models, "--max-delay", "4", "--max-order", "2",
+              "--jobs", "1")
+    assert res.exit_code == 0, res.output
+    read_experiments(store)[0].to_frame().to_csv(log, index=False, na_rep="")
+    key = json.loads(models.read_text())["process"]
+    assert key["name"] == "travel_speed"
+    return store, models, key, log
+
+
+def _json(*args):
+    res = run(*args, "--format", "json")
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+def _json_lines(*args):
+    res = run(*args, "--format", "json")
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(x) for x in res.stdout.splitlines()]
+    assert len(lines) > 100             # one object per measured sample
+    return lines
+
+
+def test_online_and_control_json_carry_the_models_process(three, tmp_path):
+    store, models, key, log = three
+    got = _json("online", store, "--models", models, "-o", tmp_path / "o.h5")
+    assert got["process"] == key and {"model", "settings", "rms"} <= set(got)
+    for line in _json_lines("online", "--models", models, "--follow", log):
+        assert line["process"] == key and "back_width" in line
+    got = _json("control", "--models", models, "--plant", "general", "--noiseless")
+    assert got["process"] == key and "iae_bb" in got["metrics"]
+    got = _json("control", "--models", models, "--all", "--seeds", "1", "--plants",
+                "general", "--controllers", "fixed", "--noiseless")
+    assert got["process"] == key and got["summary"]
+
+
+def test_the_paper_json_has_no_process_key(tmp_path):
+    got = _json("online", STORE, "--models", MODELS, "-o", tmp_path / "o.h5",
+                "--experiments", "1")
+    assert "process" not in got and "rms" in got
+    log = tmp_path / "1.csv"
+    read_experiments(STORE, ["1"])[0].to_frame().to_csv(log, index=False, na_rep="")
+    assert all("process" not in line
+               for line in _json_lines("online", "--models", MODELS, "--follow", log))
+    got = _json("control", "--noiseless")
+    assert "process" not in got and "metrics" in got
+    got = _json("control", "--models", MODELS, "--noiseless", "--process",
+                ROOT / "experiments" / "paper1996.toml")
+    assert "process" not in got

@@ -7,8 +7,8 @@ import sys
 
 import click
 
-from gtawid.cli import (CliError, library_errors, main, process_option, refuse_unused,
-                        status, to_json)
+from gtawid.cli import (CliError, library_errors, main, process_entry, process_option,
+                        refuse_unused, status, to_json)
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
 
@@ -193,7 +193,7 @@ def _table_text(table, fmt: str) -> str:
     from gtawid.report.tables import render
 
     if fmt == "json":
-        return to_json(table.to_dict())
+        return to_json({**table.to_dict(), **process_entry(table.process)})
     if fmt == "md":
         return control_markdown(table)
     return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
@@ -208,7 +208,8 @@ def _print_run(run, fmt: str) -> None:
         click.echo(to_json({"plant": run.attrs["plant"],
                             "scenario": run.attrs["scenario"]["name"],
                             "controller": run.attrs["controller"],
-                            "seed": run.attrs["seed"], "metrics": dict(run.metrics)}),
+                            "seed": run.attrs["seed"], "metrics": dict(run.metrics),
+                            **process_entry(run.process)}),
                    nl=False)
         return
     frame = pd.DataFrame({"metric": list(run.metrics), "value": list(run.metrics.values())})

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from gtawid.cli import (CliError, experiment_names, library_errors, main, process_option,
-                        refuse_unused, status)
+from gtawid.cli import (CliError, experiment_names, library_errors, main, process_entry,
+                        process_option, refuse_unused, status)
 
 
 def _numbers(values) -> str:
@@ -28,7 +28,8 @@ def _text_line(fs) -> str:
     return " | ".join(parts)
 
 
-def _json_line(fs) -> str:
+def _json_line(fs, process: dict) -> str:
+    """One sample as one JSON object; ``process`` (:func:`process_entry`) ends each."""
     step, names = fs.step, fs.step.param_names
     out = {"t": fs.t, "line": fs.line, "k": step.k}
     for o, theta in step.params.items():
@@ -37,7 +38,7 @@ def _json_line(fs) -> str:
                   "bse": dict(zip(names[o], [None if v != v else v
                                              for v in step.bse[o].tolist()])),
                   "predictions": step.predictions[o].tolist(), "exact": step.exact[o]}
-    return json.dumps(out)
+    return json.dumps({**out, **process})
 
 
 def _follow(source: str, models: str, model: str, settings, fmt: str,
@@ -50,12 +51,13 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
     except OSError as e:
         raise CliError(f"--follow {source}: cannot open ({e.strerror})") from None
     with handle:
-        steps = workflows.follow_online(iter(handle.readline, ""), models, model=model,
-                                        settings=settings, source=name,
-                                        experiment=None if source == "-" else
-                                        Path(source).stem, process_file=process_file)
+        done = workflows.follow_online(iter(handle.readline, ""), models, model=model,
+                                       settings=settings, source=name,
+                                       experiment=None if source == "-" else
+                                       Path(source).stem, process_file=process_file)
+        process = process_entry(done.process)
         first = True
-        for fs in steps:
+        for fs in done.result:
             if first:
                 exact = ", ".join(f"{o} 1..{d}" for o, d in fs.step.exact.items())
                 status(f"following {name} ({settings.estimator}): exact horizons {exact}"
@@ -63,7 +65,7 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
                 first = False
             if not any(fs.step.measured.values()):
                 continue
-            click.echo(_json_line(fs) if fmt == "json" else _text_line(fs))
+            click.echo(_json_line(fs, process) if fmt == "json" else _text_line(fs))
 
 
 @main.command()
@@ -163,7 +165,8 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
                                 process_file=process_file)
     result = done.result
     if fmt == "json":
-        click.echo(json.dumps(result.to_dict(), indent=1))
+        click.echo(json.dumps({**result.to_dict(), **process_entry(done.process)},
+                              indent=1))
     else:
         from gtawid.report.tables import render
 
