@@ -155,3 +155,65 @@ def test_the_paper_json_has_no_process_key(tmp_path):
     got = _json("control", "--models", MODELS, "--noiseless", "--process",
                 ROOT / "experiments" / "paper1996.toml")
     assert "process" not in got
+
+
+# ------------------------------------------------------- 3. a closed standard output
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
+    [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+GTAWID = [sys.executable, "-m", "gtawid"]
+
+
+def _into_closed_pipe(*args):
+    """Run gtawid with a standard output whose reader closed before the first write."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        return subprocess.run([*GTAWID, *map(str, args)], stdout=w, stderr=subprocess.PIPE,
+                              env=ENV, timeout=120)
+    finally:
+        os.close(w)
+
+
+@pytest.mark.parametrize("args", [("-q", "process", "show", "--format", "json"),
+                                  ("--help",), ("process", "show", "--help")])
+def test_a_closed_stdout_ends_quietly_with_141(args):
+    done = _into_closed_pipe(*args)
+    assert (done.returncode, done.stderr) == (141, b"")
+
+
+def test_follow_piped_into_head_ends_quietly(three):
+    """``tail -f log.csv | gtawid online --follow - | head -1``: the reader goes after the
+    first line, and the next line the command writes ends it."""
+    _, models, _, log = three
+    rows = log.read_text().splitlines(keepends=True)
+    proc = subprocess.Popen([*GTAWID, "-q", "online", "--models", str(models), "--follow",
+                             "-", "--format", "json"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    try:
+        proc.stdin.write("".join(rows[:30]).encode())     # the first measured at row 22
+        proc.stdin.flush()
+        assert json.loads(proc.stdout.readline())["process"]["name"] == "travel_speed"
+        proc.stdout.close()                               # head -1 has its line
+        proc.stdin.write("".join(rows[30:]).encode())
+        proc.stdin.close()
+        assert proc.wait(timeout=120) == 141
+        assert proc.stderr.read() == b""
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_a_broken_pipe_that_is_not_stdout_stays_an_os_error():
+    """A broken pipe with standard output open (an output on a FIFO whose reader went)
+    is an OS error like any other: one ``Error:`` line, exit 2."""
+    script = ("import sys, gtawid.io.process as p\n"
+              "def broken(*a, **k):\n"
+              "    raise BrokenPipeError(32, 'Broken pipe', 'fifo.json')\n"
+              "p.read_process = broken\n"
+              "from gtawid.cli import main\n"
+              "main(['process', 'show', sys.argv[1]], prog_name='gtawid')\n")
+    done = subprocess.run([sys.executable, "-c", script, str(THREE)], env=ENV,
+                          capture_output=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == b"Error: fifo.json: [Errno 32] Broken pipe\n"
+    assert done.stdout == b""

@@ -8,6 +8,8 @@ place (:class:`Group`, around every command):
 - a library error (:class:`gtawid.errors.GtawidError`) or an operating-system error
   (:class:`OSError`, e.g. a full disk) is one line, ``Error: <message>``, exit code 2;
 - a usage error (a bad option value, a missing argument) is one line too, exit code 2;
+- a standard output (or error) whose reader has gone (``gtawid ... | head -1``) ends
+  the command quietly, exit code 141 (:data:`EXIT_READER_GONE`), nothing printed;
 - anything else is a bug and surfaces as a traceback, exit code 1;
 - warnings of class :class:`gtawid.errors.GtawidWarning` become ``warning: ...`` lines.
 
@@ -31,6 +33,7 @@ import contextlib  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from collections.abc import Iterator  # noqa: E402
@@ -77,6 +80,50 @@ def os_error_message(err: OSError) -> str:
     return f"{where}: {cause}"
 
 
+EXIT_READER_GONE = 141
+"""Exit status when standard output's reader has gone (``gtawid ... | head -1``): 128 +
+SIGPIPE, what the shell reports for a C tool the signal ended, so that ``set -o pipefail``
+and ``${PIPESTATUS[@]}`` see it alike; not 2 (nothing the user gave was wrong) nor 1
+(a bug)."""
+
+
+def _reader_gone() -> bool:
+    """Standard output or error is a pipe (or socket) whose reader has closed it: poll
+    reports an error or hang-up on it. A broken pipe elsewhere (an output file on a
+    FIFO) is an OS error like any other."""
+    try:
+        import select
+
+        poller = select.poll()
+    except (ImportError, AttributeError):     # no poll (Windows): take it for ours
+        return True
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            poller.register(stream.fileno(), select.POLLOUT)
+        except (AttributeError, OSError, ValueError):   # no descriptor (CliRunner)
+            continue
+    return any(events & (select.POLLERR | select.POLLHUP)
+               for _, events in poller.poll(0))
+
+
+@contextlib.contextmanager
+def _quiet_when_reader_gone() -> Iterator[None]:
+    """End with :data:`EXIT_READER_GONE` and nothing printed when a write fails because
+    standard output's reader has gone (the Python docs' "Note on SIGPIPE": standard
+    output and error are pointed at devnull, so the final flush cannot fail again)."""
+    try:
+        yield
+    except BrokenPipeError:
+        if not _reader_gone():
+            raise
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(AttributeError, OSError, ValueError):
+                os.dup2(devnull, stream.fileno())
+        os.close(devnull)
+        raise click.exceptions.Exit(EXIT_READER_GONE) from None
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     click.echo(f"warning: {message}", err=True)
 
@@ -87,14 +134,17 @@ def library_errors() -> Iterator[None]:
 
     Only :class:`~gtawid.errors.GtawidError` and :class:`OSError` are user errors; any
     other exception is a bug and passes through unchanged (a traceback, exit code 1).
-    With ``-vv`` a user error is logged first with its class and traceback.
-    :class:`Group` applies this around every command; a command may also use it itself.
+    A broken pipe on standard output is neither: the command ends quietly
+    (:data:`EXIT_READER_GONE`). With ``-vv`` a user error is logged first with its class
+    and traceback. :class:`Group` applies this around every command; a command may also
+    use it itself.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("always", GtawidWarning)
         warnings.showwarning = _show_warning
         try:
-            yield
+            with _quiet_when_reader_gone():
+                yield
         except GtawidError as e:
             log.debug("user error %s", type(e).__name__, exc_info=True)
             raise CliError(str(e)) from None
@@ -131,13 +181,15 @@ class Group(click.Group):
     :func:`library_errors` around every command."""
 
     def make_context(self, *args, **kwargs) -> click.Context:
-        with _one_line_usage():                 # errors in the group's own options
+        # errors in the group's own options; its --help and --version into a closed pipe
+        with _one_line_usage(), _quiet_when_reader_gone():
             return super().make_context(*args, **kwargs)
 
     def invoke(self, ctx: click.Context):
         start = time.perf_counter()
         with _one_line_usage(), library_errors():    # a command's parsing and its run
             rv = super().invoke(ctx)
+            sys.stdout.flush()              # a closed pipe fails here, not at exit
         log.debug("%s: %.3f s", ctx.invoked_subcommand, time.perf_counter() - start)
         return rv
 
