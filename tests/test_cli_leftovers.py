@@ -217,3 +217,30 @@ def test_a_broken_pipe_that_is_not_stdout_stays_an_os_error():
     assert done.returncode == 2, done.stderr
     assert done.stderr == b"Error: fifo.json: [Errno 32] Broken pipe\n"
     assert done.stdout == b""
+
+
+# ------------------------------------------------------- 4. help of any process's options
+PAPER_METAVARS = ("H,B", "N2H,N2B", "N1H,N1B", "AH,AB", "LI,LL", "A,MM")
+
+
+@pytest.mark.parametrize("name, per", [("setpoint", "output"), ("horizon", "output"),
+                                       ("first", "output"), ("alpha", "output"),
+                                       ("weights", "input"), ("rate", "input")])
+def test_control_per_channel_options_speak_of_the_process(name, per):
+    param = next(p for p in main.commands["control"].params if p.name == name)
+    # the paper's two channels (h, b; current, arc length) were the metavars before
+    assert param.metavar.endswith(",...") and param.metavar not in PAPER_METAVARS
+    assert f"one per {per}" in param.help, param.help
+    help_text = " ".join(CliRunner().invoke(main, ["control", "--help"]).stdout.split())
+    assert f"--{name} {param.metavar}" in help_text
+
+
+def test_help_keeps_the_paper_as_the_example_in_words():
+    control = " ".join(run("control", "--help").stdout.split())
+    for text in ("(the paper's: h* in pixel_y, b* in pixel_x)", "(the paper's: A, mm)",
+                 "(the paper's: per A^2, per mm^2;", "(the paper's: 105-135 A, 1-5 mm)"):
+        assert text in control, text
+    online = " ".join(run("online", "--help").stdout.split())
+    for text in ("(the paper's h', b')", "(the paper's b10, b20)", "the paper's 0.5 s"):
+        assert text in online, text
+    assert "(A, mm)" not in online and "(pixel)" not in online

@@ -36,7 +36,7 @@ def _names(value: str | None) -> list[str] | None:
 @click.option("--plant", default="individual:3", show_default=True,
               help="The plant: individual:N (experiment N's model), general[:N] (the "
                    "general model, mean or experiment N's intercepts) or physics[:N] (the "
-                   "physics plant under welding condition N).")
+                   "physics plant under welding condition N; the paper's process only).")
 @click.option("--scenario", default="none", show_default=True, metavar="NAME",
               help="A scenario of experiments/scenarios.toml (listed above).")
 @click.option("--controller", type=click.Choice(CONTROLLERS), default="adaptive-decoupling",
@@ -70,27 +70,33 @@ def _names(value: str | None) -> list[str] | None:
               help="With --all: comma-separated scenarios. Default: all.")
 @click.option("--controllers", default=None, metavar="LIST",
               help="With --all: comma-separated controllers. Default: all.")
-@click.option("--setpoint", default=None, metavar="H,B",
-              help="Setpoints, one per output of the process: h* (pixel_y), b* (pixel_x) "
-                   "for the paper's. Default: the general model at the operating point.")
-@click.option("--horizon", default=None, metavar="N2H,N2B",
-              help="Last costed step per output, samples. Default: longest lag + 5.")
-@click.option("--first", default=None, metavar="N1H,N1B",
-              help="First costed step per output, samples. Default: smallest delay + 1.")
+@click.option("--setpoint", default=None, metavar="Y1,Y2,...",
+              help="Setpoints, one per output of the process, in its units (the paper's: "
+                   "h* in pixel_y, b* in pixel_x). Default: the general model at the "
+                   "operating point.")
+@click.option("--horizon", default=None, metavar="N2,...",
+              help="Last costed step N2, one per output, samples. Default: longest lag "
+                   "+ 5.")
+@click.option("--first", default=None, metavar="N1,...",
+              help="First costed step N1, one per output, samples. Default: smallest "
+                   "delay + 1.")
 @click.option("--control-horizon", type=int, default=2, show_default=True,
               help="Nu, moves per input.")
-@click.option("--weights", default=None, metavar="LI,LL",
-              help="Control weights lambda per input (per A^2, per mm^2; outputs weighted "
-                   "by 1/sigma^2). Default: 0.02,2.0 for the paper's process; for another, "
-                   "4.5 / r^2 per input, r its half permitted range.")
-@click.option("--alpha", default=None, metavar="AH,AB",
-              help="Reference smoothing per output, 0 <= alpha < 1. Default: 0.7 each.")
+@click.option("--weights", default=None, metavar="W1,W2,...",
+              help="Control weights lambda, one per input, per its unit squared (the "
+                   "paper's: per A^2, per mm^2; outputs weighted by 1/sigma^2). Default: "
+                   "0.02,2.0 for the paper's process; for another, 4.5 / r^2 per input, r "
+                   "its half permitted range.")
+@click.option("--alpha", default=None, metavar="ALPHA,...",
+              help="Reference smoothing, one per output, 0 <= alpha < 1. Default: 0.7 "
+                   "each.")
 @click.option("--constraint", type=click.Choice(["qp", "clip", "none"]), default="qp",
               show_default=True,
-              help="Permitted ranges of the process (105-135 A, 1-5 mm) and --rate: exact "
-                   "QP, clipping, or none.")
-@click.option("--rate", default=None, metavar="A,MM",
-              help="Rate limits |delta u| per sample, per input (A, mm). Default: none.")
+              help="Permitted ranges of the process's inputs (the paper's: 105-135 A, 1-5 "
+                   "mm) and --rate: exact QP, clipping, or none.")
+@click.option("--rate", default=None, metavar="R1,R2,...",
+              help="Rate limits |delta u| per sample, one per input, in its unit (the "
+                   "paper's: A, mm). Default: none.")
 @click.option("--loop-cost", type=click.Choice(["paired", "all"]), default="paired",
               show_default=True,
               help="Decoupled loops: cost the paired output only, or every output (then "
@@ -121,7 +127,8 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
 
     The a priori model is the general model; the plant an individual model, the general
     model or the physics plant, under a scenario of disturbances along the seam. Open
-    loop until the first measurement (10.5 s), then the controller. Prints the metrics;
+    loop until the first measurement (the process's dead_time; the paper's 10.5 s), then
+    the controller. Prints the metrics;
     --all prints the table of every controller on every plant and scenario. Another
     process (square: as many inputs as outputs) runs the MA plants individual:N and
     general[:N] of its --models under scenario none only: the physics plant and the

@@ -74,9 +74,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     """Find each output's delay and order per input, fit individual and general models.
 
     Every structure of the grid (a delay 0..max-delay and an order 1..max-order for
-    each input channel: 152,100 per output by default) is scored on the same samples,
-    from shared factorizations; the chosen one is fitted by least squares. Inputs enter
-    in deviation from the operating point (A, mm).
+    each input channel: for the paper's two inputs 152,100 per output by default) is
+    scored on the same samples, from shared factorizations; the chosen one is fitted by
+    least squares. Inputs enter in deviation from the process's operating point (in
+    their units; the paper's A, mm).
 
     \b
       gtawid fit store.h5 --out models.json

@@ -74,7 +74,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
               help="models.json (from `gtawid fit`) holding the off-line model, or a batch "
                    "results file (fit -o X.h5; only --model is read).")
 @click.option("--model", default="general", show_default=True,
-              help="The model of models.json whose dynamic part h', b' is used.")
+              help="The model of models.json whose dynamic part y' of each output (the "
+                   "paper's h', b') is used.")
 @click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
               default="directional", show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
@@ -86,13 +87,15 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
 @click.option("--window", type=int, default=None, metavar="N",
               help="Window of --estimator window, samples. Default: 40.")
 @click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
-              help="Largest prediction horizon, samples (0.5 s each). Horizons above the "
-                   "output's smallest delay hold the last input.")
+              help="Largest prediction horizon, samples (of the process's period; the "
+                   "paper's 0.5 s). Horizons above the output's smallest delay hold the "
+                   "last input.")
 @click.option("--p0", type=float, default=0.01, show_default=True,
               help="Prior covariance P0 = p0 * I (sigma-free; prior theta0 = (offset, 1)).")
 @click.option("--prior", type=click.Choice(["own", "mean"]), default="own", show_default=True,
-              help="Prior offset b10, b20: the experiment's own offset in the model (where "
-                   "it has one: the condition is known) or the mean of its offsets.")
+              help="Prior offset b0 of each output (the paper's b10, b20): the "
+                   "experiment's own offset in the model (where it has one: the condition "
+                   "is known) or the mean of its offsets.")
 @click.option("--experiments", default=None, metavar="A,B,...",
               help="Only these experiments of the store. Default: all.")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
@@ -124,12 +127,12 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
     h = b10 + lambda1 h', b = b20 + lambda2 b') on-line, sample by sample, and predict
     1..K samples ahead.
 
-    h' and b' are the off-line model's dynamic parts driven by the measured input
-    deviations (A, mm). The summary compares the RMS prediction errors (pixel) of the
-    fixed general model (offsets known), the real-time model with each estimator,
-    full-parameter RLS and the noise floor. For another process (--process, or the one
-    the store and models record) the same is done per output y = b0 + lambda y' over
-    all its inputs, in its units; --seeds is the paper's study only.
+    y' (the paper's h', b') is the off-line model's dynamic part, driven by the measured
+    deviations of all the process's inputs (in their units; the paper's A, mm). The
+    summary compares the RMS prediction errors (in the output's unit; the paper's
+    pixel) of the fixed general model (offsets known), the real-time model with each
+    estimator, full-parameter RLS and the noise floor. The process is --process, or the
+    one the store and models record; --seeds is the paper's study only.
 
     \b
       gtawid online store.h5 --models models.json --out online.h5 --plot figures

@@ -59,11 +59,11 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
               show_default="general, else the file's only model",
               help="With --models: the model of the file to weld on.")
 @click.option("--welds", type=int, default=None, metavar="N", show_default="6",
-              help="With --models: how many welds, named 1..N (with --append and no "
-                   "--force: numbered on after the store's largest integer name, 1..6 "
-                   "there -> 7..12), each with its own design from the process's "
-                   "[process.excitation] defaults, and noise, drawn from --seed and its "
-                   "number, unless --excitation gives the inputs of all.")
+              help="With --models: how many welds, named 1..N; with --append (no "
+                   "--force) numbered on after the store's largest integer name (1..6 "
+                   "there: 7..12). Weld k's design (the process's [process.excitation] "
+                   "defaults, unless --excitation gives the inputs of all) and noise are "
+                   "drawn from --seed and k.")
 @store_write_options
 def simulate(out: str, seed: int, experiments: str | None, plant: str,
              condition: str | None, disturbance: tuple[str, ...],
