@@ -42,6 +42,21 @@ def _weld(out: Path, *extra) -> None:
     assert res.exit_code == 0, res.output
 
 
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    """(store, models.json, its ``process`` key, a log CSV) of the worked example."""
+    d = tmp_path_factory.mktemp("three")
+    store, models, log = d / "s.h5", d / "m.json", d / "1.csv"
+    _weld(store, "--welds", "2")
+    res = run("-q", "fit", store, "-o", models, "--max-delay", "4", "--max-order", "2",
+              "--jobs", "1")
+    assert res.exit_code == 0, res.output
+    read_experiments(store)[0].to_frame().to_csv(log, index=False, na_rep="")
+    key = json.loads(models.read_text())["process"]
+    assert key["name"] == "travel_speed"
+    return store, models, key, log
+
+
 # -------------------------------------------------------------- 1. simulate --append
 def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_path):
     out, once = tmp_path / "a.h5", tmp_path / "once.h5"
@@ -99,22 +114,17 @@ def test_append_after_names_that_are_not_numbers(tmp_path):
     assert [e.name for e in read_experiments(out)] == ["x", "09", "10"]
 
 
+def test_append_on_a_pooled_model_names_the_weld_it_has_no_intercept_for(three, tmp_path):
+    store, models, _, _ = three          # fitted on welds 1, 2: an intercept for each
+    out = tmp_path / "a.h5"
+    shutil.copyfile(store, out)
+    before = out.read_bytes()
+    assert_user_error(run("simulate", "--models", models, "--out", out, "--welds", "1",
+                          "--append"), "none for weld '3'", "--append")
+    assert out.read_bytes() == before
+
+
 # ------------------------------------------------- 2. the process in online/control JSON
-@pytest.fixture(scope="module")
-def three(tmp_path_factory):
-    """(store, models.json, its ``process`` key, a log CSV) of the worked example."""
-    d = tmp_path_factory.mktemp("three")
-    store, models, log = d / "s.h5", d / "m.json", d / "1.csv"
-    _weld(store, "--welds", "2")
-    res = run("-q", "fit", store, "-o", models, "--max-delay", "4", "--max-order", "2",
-              "--jobs", "1")
-    assert res.exit_code == 0, res.output
-    read_experiments(store)[0].to_frame().to_csv(log, index=False, na_rep="")
-    key = json.loads(models.read_text())["process"]
-    assert key["name"] == "travel_speed"
-    return store, models, key, log
-
-
 def _json(*args):
     res = run(*args, "--format", "json")
     assert res.exit_code == 0, res.output
@@ -244,3 +254,4 @@ def test_help_keeps_the_paper_as_the_example_in_words():
     for text in ("(the paper's h', b')", "(the paper's b10, b20)", "the paper's 0.5 s"):
         assert text in online, text
     assert "(A, mm)" not in online and "(pixel)" not in online
+

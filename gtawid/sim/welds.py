@@ -91,7 +91,9 @@ def weld_model(model: MAModel, name: str, where: str = "model") -> MAModel:
             if name not in m.intercept:
                 raise PlantError(f"{where}: output {o!r} has one intercept per experiment "
                                  f"({', '.join(sorted(m.intercept))}), none for weld "
-                                 f"{name!r}; use fewer welds or a model with one intercept")
+                                 f"{name!r}; weld only the names it has (fewer welds, or a "
+                                 f"new store instead of --append) or use a model with one "
+                                 f"intercept")
             m = replace(m, intercept=float(m.intercept[name]))
         outputs[o] = m
     return MAModel(outputs=outputs, experiments=(name,))
