@@ -109,7 +109,7 @@ def _reader_gone() -> bool:
 @contextlib.contextmanager
 def _quiet_when_reader_gone() -> Iterator[None]:
     """End with :data:`EXIT_READER_GONE` and nothing printed when a write fails because
-    standard output's reader has gone (the Python docs' "Note on SIGPIPE": standard
+    the reader of standard output (or error) has gone (the Python docs' "Note on SIGPIPE": standard
     output and error are pointed at devnull, so the final flush cannot fail again)."""
     try:
         yield
@@ -134,7 +134,7 @@ def library_errors() -> Iterator[None]:
 
     Only :class:`~gtawid.errors.GtawidError` and :class:`OSError` are user errors; any
     other exception is a bug and passes through unchanged (a traceback, exit code 1).
-    A broken pipe on standard output is neither: the command ends quietly
+    A broken pipe on standard output (or error) is neither: the command ends quietly
     (:data:`EXIT_READER_GONE`). With ``-vv`` a user error is logged first with its class
     and traceback. :class:`Group` applies this around every command; a command may also
     use it itself.
