@@ -30,7 +30,7 @@ from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.process import is_default_process, paper_process, read_process
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
-                             read_experiments, write_experiments)
+                             list_experiments, read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.report.reproduction import ReproductionReport, reproduction_report
 from gtawid.report.tables import render
@@ -47,10 +47,13 @@ PathLike = str | os.PathLike
 
 @dataclass(frozen=True)
 class Written:
-    """A result and the files a command wrote for it (in the order written)."""
+    """A result and the files a command wrote for it (in the order written); ``process``
+    the process it was made under, where the result does not carry it (None: the
+    paper's, or not said)."""
 
     result: object
     files: tuple[str, ...] = field(default_factory=tuple)
+    process: Process | None = None
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -193,7 +196,11 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     be the paper's). With ``model`` (a ``models.json`` in the process's channels, the
     true model): ``welds`` welds of the process of ``process_file`` (default the one the
     models file records) on its model ``truth_model`` (default ``general``, else the only
-    one) (:func:`gtawid.sim.welds.simulate_welds`); the store records the process.
+    one) (:func:`gtawid.sim.welds.simulate_welds`); the store records the process. They
+    are numbered from 1, but with ``append`` and without ``force`` after the largest
+    integer name in the store (:func:`gtawid.sim.welds.next_weld`: 1..6 there, 7..12
+    added), weld k's data from ``(seed, k)`` alone. The paper's experiments keep their
+    Table 1 names (a name is the experiment's condition and plant).
 
     Returns
     -------
@@ -202,8 +209,13 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     """
     check_store_target(Path(out), force, append)
     if model is not None:
+        first = 1
+        if append and not force and Path(out).exists():
+            from gtawid.sim.welds import next_weld
+
+            first = next_weld(list_experiments(out))
         exps = _simulate_process(process_file, model, truth_model, excitation, seed=seed,
-                                 welds=welds, noise=noise, strict=strict)
+                                 welds=welds, noise=noise, strict=strict, first=first)
     else:
         _paper_only(process_file, truth_model, welds)
         paper = paper or load_paper()
@@ -231,8 +243,9 @@ def _paper_only(process_file: PathLike | None, truth_model: str | None,
 
 def _simulate_process(process_file: PathLike | None, model: PathLike,
                       truth_model: str | None, excitation: PathLike | None, *, seed: int,
-                      welds: int | None, noise: bool, strict: bool) -> list[Experiment]:
-    """The welds of a process on a true model read from a models file."""
+                      welds: int | None, noise: bool, strict: bool,
+                      first: int = 1) -> list[Experiment]:
+    """The welds ``first``.. of a process on a true model read from a models file."""
     from gtawid.sim.welds import WELDS, simulate_welds
 
     found = read_models(model)
@@ -250,7 +263,8 @@ def _simulate_process(process_file: PathLike | None, model: PathLike,
     inputs = _excitation_inputs(excitation, process, strict, source)
     return simulate_welds(process, found.models.models[truth_model], inputs,
                           welds=WELDS if welds is None else welds, seed=seed, noise=noise,
-                          where=f"{model}: model {truth_model!r}", model_name=truth_model)
+                          where=f"{model}: model {truth_model!r}", model_name=truth_model,
+                          first=first)
 
 
 def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, strict: bool,
@@ -860,7 +874,7 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
         files.append(str(write_text(report, online_markdown(result, seeds,
                                                             paper or load_paper(),
                                                             process=process), force)))
-    return Written(result, tuple(files))
+    return Written(result, tuple(files), process)
 
 
 def _online_process(mfile, given: Process | None, process_file: PathLike | None,
@@ -928,13 +942,21 @@ def _model(models: PathLike, name: str):
 
 def follow_online(lines, models: PathLike, *, model: str = "general",
                   settings: OnlineSettings | None = None, source: str = "<stdin>",
-                  experiment: str | None = None, process_file: PathLike | None = None):
+                  experiment: str | None = None,
+                  process_file: PathLike | None = None) -> Written:
     """Live use: feed the lines of a growing CSV log to the real-time model, one sample at
-    a time (:func:`gtawid.online.follow.follow`); yields a
-    :class:`~gtawid.online.follow.FollowStep` per sample as its line arrives. The prior
-    offset is ``experiment``'s in the model (a log's file stem), else the mean offset.
-    The log's columns are ``t`` and the process's inputs and outputs (the models file's
-    process, checked against ``--process`` when given)."""
+    a time (:func:`gtawid.online.follow.follow`). The prior offset is ``experiment``'s in
+    the model (a log's file stem), else the mean offset. The log's columns are ``t`` and
+    the process's inputs and outputs (the models file's process, checked against
+    ``--process`` when given).
+
+    Returns
+    -------
+    Written
+        ``result`` an iterator that yields a :class:`~gtawid.online.follow.FollowStep`
+        per sample as its line arrives; ``process`` the process (None: not recorded, the
+        paper's channels).
+    """
     from gtawid.online.follow import follow
     from gtawid.online.realtime import OnlineSettings, OnlineStream
 
@@ -945,5 +967,6 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
     stream = OnlineStream(ms.models[model], ms.operating_point, settings.estimator,
                           settings, experiment)
     columns = None if process is None else process.input_names + process.output_names
-    return follow(lines, stream, source, columns=columns,
-                  period=None if process is None else process.period)
+    return Written(follow(lines, stream, source, columns=columns,
+                          period=None if process is None else process.period),
+                   process=process)

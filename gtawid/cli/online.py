@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from gtawid.cli import (CliError, experiment_names, library_errors, main, process_option,
-                        refuse_unused, status)
+from gtawid.cli import (CliError, experiment_names, library_errors, main, process_entry,
+                        process_option, refuse_unused, status)
 
 
 def _numbers(values) -> str:
@@ -28,7 +28,8 @@ def _text_line(fs) -> str:
     return " | ".join(parts)
 
 
-def _json_line(fs) -> str:
+def _json_line(fs, process: dict) -> str:
+    """One sample as one JSON object; ``process`` (:func:`process_entry`) ends each."""
     step, names = fs.step, fs.step.param_names
     out = {"t": fs.t, "line": fs.line, "k": step.k}
     for o, theta in step.params.items():
@@ -37,7 +38,7 @@ def _json_line(fs) -> str:
                   "bse": dict(zip(names[o], [None if v != v else v
                                              for v in step.bse[o].tolist()])),
                   "predictions": step.predictions[o].tolist(), "exact": step.exact[o]}
-    return json.dumps(out)
+    return json.dumps({**out, **process})
 
 
 def _follow(source: str, models: str, model: str, settings, fmt: str,
@@ -50,12 +51,13 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
     except OSError as e:
         raise CliError(f"--follow {source}: cannot open ({e.strerror})") from None
     with handle:
-        steps = workflows.follow_online(iter(handle.readline, ""), models, model=model,
-                                        settings=settings, source=name,
-                                        experiment=None if source == "-" else
-                                        Path(source).stem, process_file=process_file)
+        done = workflows.follow_online(iter(handle.readline, ""), models, model=model,
+                                       settings=settings, source=name,
+                                       experiment=None if source == "-" else
+                                       Path(source).stem, process_file=process_file)
+        process = process_entry(done.process)
         first = True
-        for fs in steps:
+        for fs in done.result:
             if first:
                 exact = ", ".join(f"{o} 1..{d}" for o, d in fs.step.exact.items())
                 status(f"following {name} ({settings.estimator}): exact horizons {exact}"
@@ -63,7 +65,7 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
                 first = False
             if not any(fs.step.measured.values()):
                 continue
-            click.echo(_json_line(fs) if fmt == "json" else _text_line(fs))
+            click.echo(_json_line(fs, process) if fmt == "json" else _text_line(fs))
 
 
 @main.command()
@@ -72,7 +74,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
               help="models.json (from `gtawid fit`) holding the off-line model, or a batch "
                    "results file (fit -o X.h5; only --model is read).")
 @click.option("--model", default="general", show_default=True,
-              help="The model of models.json whose dynamic part h', b' is used.")
+              help="The model of models.json whose dynamic part y' of each output (the "
+                   "paper's h', b') is used.")
 @click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
               default="directional", show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
@@ -84,13 +87,15 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
 @click.option("--window", type=int, default=None, metavar="N",
               help="Window of --estimator window, samples. Default: 40.")
 @click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
-              help="Largest prediction horizon, samples (0.5 s each). Horizons above the "
-                   "output's smallest delay hold the last input.")
+              help="Largest prediction horizon, samples (of the process's period; the "
+                   "paper's 0.5 s). Horizons above the output's smallest delay hold the "
+                   "last input.")
 @click.option("--p0", type=float, default=0.01, show_default=True,
               help="Prior covariance P0 = p0 * I (sigma-free; prior theta0 = (offset, 1)).")
 @click.option("--prior", type=click.Choice(["own", "mean"]), default="own", show_default=True,
-              help="Prior offset b10, b20: the experiment's own offset in the model (where "
-                   "it has one: the condition is known) or the mean of its offsets.")
+              help="Prior offset b0 of each output (the paper's b10, b20): the "
+                   "experiment's own offset in the model (where it has one: the condition "
+                   "is known) or the mean of its offsets.")
 @click.option("--experiments", default=None, metavar="A,B,...",
               help="Only these experiments of the store. Default: all.")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
@@ -122,12 +127,12 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
     h = b10 + lambda1 h', b = b20 + lambda2 b') on-line, sample by sample, and predict
     1..K samples ahead.
 
-    h' and b' are the off-line model's dynamic parts driven by the measured input
-    deviations (A, mm). The summary compares the RMS prediction errors (pixel) of the
-    fixed general model (offsets known), the real-time model with each estimator,
-    full-parameter RLS and the noise floor. For another process (--process, or the one
-    the store and models record) the same is done per output y = b0 + lambda y' over
-    all its inputs, in its units; --seeds is the paper's study only.
+    y' (the paper's h', b') is the off-line model's dynamic part, driven by the measured
+    deviations of all the process's inputs (in their units; the paper's A, mm). The
+    summary compares the RMS prediction errors (in the output's unit; the paper's
+    pixel) of the fixed general model (offsets known), the real-time model with each
+    estimator, full-parameter RLS and the noise floor. The process is --process, or the
+    one the store and models record; --seeds is the paper's study only.
 
     \b
       gtawid online store.h5 --models models.json --out online.h5 --plot figures
@@ -163,7 +168,8 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
                                 process_file=process_file)
     result = done.result
     if fmt == "json":
-        click.echo(json.dumps(result.to_dict(), indent=1))
+        click.echo(json.dumps({**result.to_dict(), **process_entry(done.process)},
+                              indent=1))
     else:
         from gtawid.report.tables import render
 
