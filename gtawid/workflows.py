@@ -28,7 +28,8 @@ from gtawid.io.files import check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
 from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
-from gtawid.io.process import is_default_process, paper_process, read_process
+from gtawid.io.process import (is_default_process, is_other_process, paper_process,
+                               process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              list_experiments, read_experiments, write_experiments)
 from gtawid.report.plots import check_plot_path, plot_excitation
@@ -235,7 +236,7 @@ def _paper_only(process_file: PathLike | None, truth_model: str | None,
                              f"welds); without it the paper's Table 1 experiments are "
                              f"simulated")
     process = given_process(process_file)
-    if process is not None and not is_default_process(process):
+    if is_other_process(process):
         raise PlantError(f"--process {process_file}: process {process.describe()} needs "
                          f"--models TRUTH.json, the true model of its welds (only the "
                          f"paper's process has its own plant)")
@@ -371,8 +372,7 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
         writer.attrs(operating_point=result.operating_point, settings=settings.to_dict(),
                      summary={"welds": result.welds, "fitted": result.fitted,
                               "failed": len(result.failed)})
-        if process is not None and not is_default_process(process):
-            writer.attrs(process=process.to_dict())
+        writer.attrs(**process_entry(process))
     return Written(result, (str(out),))
 
 
@@ -396,7 +396,7 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
 
     chosen = load_model_set(models, names)
     process = _models_process(models, list(chosen.models)[:1], process_file)[1]
-    if process is not None and not is_default_process(process):
+    if is_other_process(process):
         raise ProcessError(f"{models}: gtawid report sets models beside the paper's Table 2 "
                            f"and Eq. 8, but these models are of process "
                            f"{process.describe()}, not the paper's; use gtawid rga, "
@@ -559,7 +559,7 @@ def _fitted_on(store: PathLike | None, process: Process | None, mfile,
 def _stated_units(process: Process | None) -> dict[str, str] | None:
     """The units the tables state: a process's, except the paper's (whose tables stay
     those of the versions before processes) and an unknown one."""
-    return None if process is None or is_default_process(process) else process.units
+    return process.units if is_other_process(process) else None
 
 
 def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "all",
@@ -594,7 +594,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str = "al
     mfile, process = _models_process(models, None if model == "all" else [model],
                                      process_file)
     experiments, process = _fitted_on(store, process, mfile, models)
-    own = process is None or is_default_process(process)    # None: as before processes
+    own = not is_other_process(process)    # None: as before processes
     return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
                           else None, model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
@@ -921,8 +921,8 @@ def _write_online(result, out: PathLike, sources: dict, force: bool,
                  "exact": {o: tr.exact for o, tr in run.tracks.items()}}
         groups[name] = SeriesGroup(name, data, attrs)
     attrs = {"settings": result.settings.to_dict(), "model": result.model_name, **sources}
-    if process is not None and not is_default_process(process):
-        attrs.update(process=process.to_dict(),
+    if is_other_process(process):
+        attrs.update(**process_entry(process),
                      labels={v.name: v.label for v in process.inputs + process.outputs})
     return write_series(out, ONLINE_FORMAT, groups, attrs, force=force)
 

@@ -148,7 +148,7 @@ def test_online_and_control_json_carry_the_models_process(three, tmp_path):
     got = _json("control", "--models", models, "--plant", "general", "--noiseless")
     assert got["process"] == key and "iae_bb" in got["metrics"]
     got = _json("control", "--models", models, "--all", "--seeds", "1", "--plants",
-                "general", "--controllers", "fixed", "--noiseless")
+                "general", "--controllers", "fixed")
     assert got["process"] == key and got["summary"]
 
 

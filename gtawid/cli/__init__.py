@@ -319,17 +319,6 @@ def to_json(obj) -> str:
     return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
 
 
-def process_entry(process) -> dict:
-    """``{"process": definition}`` (:meth:`~gtawid.core.process.Process.to_dict`, the form
-    of the key ``process`` of models.json) for a process other than the paper's, to add
-    to a JSON result; ``{}`` for the paper's (recorded by its absence) or None."""
-    if process is None:
-        return {}
-    from gtawid.io.process import is_default_process
-
-    return {} if is_default_process(process) else {"process": process.to_dict()}
-
-
 def print_table(table, fmt: str, as_json=None) -> None:
     """Print a table (a DataFrame or a list of row dicts) as ``fmt``; for ``json`` print
     ``as_json`` if given (a result's ``to_dict()``), else the rows."""

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from gtawid.cli import (CliError, library_errors, main, process_entry, process_option,
+from gtawid.cli import (CliError, library_errors, main, process_option,
                         refuse_unused, status, to_json)
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
@@ -204,6 +204,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
 
 
 def _table_text(table, fmt: str) -> str:
+    from gtawid.io.process import process_entry
     from gtawid.report.control_report import control_markdown
     from gtawid.report.tables import render
 
@@ -217,6 +218,7 @@ def _table_text(table, fmt: str) -> str:
 def _print_run(run, fmt: str) -> None:
     import pandas as pd
 
+    from gtawid.io.process import process_entry
     from gtawid.report.tables import render
 
     if fmt == "json":

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from gtawid.cli import (CliError, experiment_names, library_errors, main, process_entry,
+from gtawid.cli import (CliError, experiment_names, library_errors, main,
                         process_option, refuse_unused, status)
 
 
@@ -29,7 +29,7 @@ def _text_line(fs) -> str:
 
 
 def _json_line(fs, process: dict) -> str:
-    """One sample as one JSON object; ``process`` (:func:`process_entry`) ends each."""
+    """One sample as one JSON object; ``process`` (:func:`gtawid.io.process.process_entry`) ends each."""
     step, names = fs.step, fs.step.param_names
     out = {"t": fs.t, "line": fs.line, "k": step.k}
     for o, theta in step.params.items():
@@ -44,6 +44,7 @@ def _json_line(fs, process: dict) -> str:
 def _follow(source: str, models: str, model: str, settings, fmt: str,
             process_file: str | None) -> None:
     from gtawid import workflows
+    from gtawid.io.process import process_entry
 
     name = "<stdin>" if source == "-" else source
     try:
@@ -139,6 +140,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
       tail -f weld.csv | gtawid online --models models.json --follow -
     """
     from gtawid import workflows
+    from gtawid.io.process import process_entry
     from gtawid.online.realtime import OnlineSettings
 
     with library_errors():

@@ -21,7 +21,7 @@ import numpy as np
 
 from gtawid.core.model import MODELS_FORMAT, ModelSet
 from gtawid.core.process import Process, ProcessError, check_same_process
-from gtawid.io.process import default_process_for, is_default_process
+from gtawid.io.process import default_process_for, process_entry
 from gtawid.errors import DataFileError
 from gtawid.io.files import write_json
 
@@ -275,6 +275,5 @@ def write_models(path: str | os.PathLike, document: Mapping[str, Any],
     """
     if document.get("format") != MODELS_FORMAT:    # a bug in the caller, not user input
         raise ValueError(f"not a {MODELS_FORMAT} document: format {document.get('format')!r}")
-    if process is not None and not is_default_process(process):
-        document = {**document, "process": process.to_dict()}
+    document = {**document, **process_entry(process)}
     return write_json(path, document, force)

@@ -137,6 +137,25 @@ def is_default_process(process: Process) -> bool:
     return process == paper_process()
 
 
+def is_other_process(process: Process | None) -> bool:
+    """True for a process that outputs must record: one given that is not the paper's
+    (the paper's, and None, are recorded by leaving the ``process`` key out)."""
+    return process is not None and not is_default_process(process)
+
+
+def process_entry(process: Process | None) -> dict[str, Any]:
+    """``{"process": definition}`` (:meth:`~gtawid.core.process.Process.to_dict`, the
+    form of the key ``process`` of models.json, batch files, stores and series files) for
+    a process other than the paper's; ``{}`` for the paper's or None.
+
+    >>> process_entry(paper_process())
+    {}
+    >>> sorted(process_entry(read_process("travel_speed"))["process"])[:3]
+    ['dead_time', 'description', 'excitation']
+    """
+    return {"process": process.to_dict()} if is_other_process(process) else {}
+
+
 def default_process_for(inputs, outputs) -> Process | None:
     """The process of data that records none: the paper's when the channels are its
     (``inputs``, ``outputs`` as sequences of names), else None (unknown)."""

@@ -75,7 +75,7 @@ from gtawid.io.files import hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process
-from gtawid.io.process import default_process_for, is_default_process
+from gtawid.io.process import default_process_for, is_other_process
 
 if TYPE_CHECKING:
     import h5py
@@ -227,7 +227,7 @@ def _stored_form(e: Experiment) -> tuple[dict[str, Any], list[tuple[str, np.ndar
         attrs[key] = _to_json(values[key], f"{where} {key}")
     if e.true_model is not None:
         attrs["true_model"] = _to_json(e.true_model.to_dict(), f"{where} true_model")
-    if e.process is not None and not is_default_process(e.process):
+    if is_other_process(e.process):
         attrs["process"] = _to_json(e.process.to_dict(), f"{where} process")
     arrays = [("t", np.asarray(e.t, dtype=np.float64))]
     arrays += list(zip(e.input_names + e.output_names,
@@ -979,7 +979,7 @@ class StoreInfo:
         """``process 'name' (digest): description`` for a process other than the paper's
         (the paper's store reads as it always did), else ``""``."""
         p = self.process
-        if p is None or is_default_process(p):
+        if not is_other_process(p):
             return ""
         return (f"process {p.describe()}: inputs {', '.join(p.input_names)}; outputs "
                 f"{', '.join(p.output_names)}\n")

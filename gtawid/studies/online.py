@@ -322,9 +322,9 @@ def online_study(paper: Paper, seeds: Sequence[int], *,
 def check_study_process(process: Process | None) -> None:
     """Refuse the simulated study for a process other than the paper's: it simulates the
     paper's six welds on its Table 2 plants (an :class:`OnlineError` naming the process)."""
-    from gtawid.io.process import is_default_process
+    from gtawid.io.process import is_other_process
 
-    if process is not None and not is_default_process(process):
+    if is_other_process(process):
         raise OnlineError(f"--seeds: the simulated study is the paper's (its Table 1 welds "
                           f"on the Table 2 plants); process {process.describe()} has no "
                           f"such plants: give --seeds 0")
@@ -335,7 +335,7 @@ def online_markdown(result: OnlineResult, seeds: int, paper: Paper,
     """``results/online.md``: the summary of ``result`` and, with ``seeds`` > 0, the study
     (the paper's process only, :func:`check_study_process`). A process other than the
     paper's is named, with the units of its outputs."""
-    from gtawid.io.process import is_default_process
+    from gtawid.io.process import is_other_process
 
     check_study_process(process if seeds > 0 else None)
     s = result.settings.to_dict()
@@ -344,7 +344,7 @@ def online_markdown(result: OnlineResult, seeds: int, paper: Paper,
             + (f", forgetting {s['forgetting']:g}" if s["forgetting"] is not None else "")
             + (f", window {s['window']}" if s["window"] is not None else "")
             + f"; horizons 1..{s['horizon']}; P0 = {s['p0']:g} I.", ""]
-    if process is not None and not is_default_process(process):
+    if is_other_process(process):
         text += [f"Process {process.describe()}: outputs "
                  + ", ".join(f"{v.name} ({v.label})" for v in process.outputs)
                  + "; inputs " + ", ".join(f"{v.name} ({v.label})" for v in process.inputs)
