@@ -145,6 +145,13 @@ def test_online_and_control_json_carry_the_models_process(three, tmp_path):
     assert got["process"] == key and {"model", "settings", "rms"} <= set(got)
     for line in _json_lines("online", "--models", models, "--follow", log):
         assert line["process"] == key and "back_width" in line
+    # the status line: horizons 1..d exact, d an output's smallest delay; none for d = 0
+    general = json.loads(models.read_text())["models"]["general"]["outputs"]
+    want = ", ".join(f"{o} 1..{d}" if d else f"{o} none (delay 0)"
+                     for o, d in ((o, min(c["delay"] for c in v["channels"].values()))
+                                  for o, v in general.items()))
+    res = run("online", "--models", models, "--follow", log)
+    assert f"exact horizons {want};" in res.stderr, res.stderr
     got = _json("control", "--models", models, "--plant", "general", "--noiseless")
     assert got["process"] == key and "iae_bb" in got["metrics"]
     got = _json("control", "--models", models, "--all", "--seeds", "1", "--plants",

@@ -60,7 +60,8 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
         first = True
         for fs in done.result:
             if first:
-                exact = ", ".join(f"{o} 1..{d}" for o, d in fs.step.exact.items())
+                exact = ", ".join(f"{o} 1..{d}" if d >= 1 else f"{o} none (delay 0)"
+                                  for o, d in fs.step.exact.items())
                 status(f"following {name} ({settings.estimator}): exact horizons {exact}"
                        f"; beyond, the last input is held ('held=')")
                 first = False
