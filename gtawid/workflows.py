@@ -671,7 +671,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         :class:`~gtawid.control.study.ControlTable`; ``files`` what was written.
     """
     from gtawid.control.controllers import CONTROLLERS, Settings
-    from gtawid.control.study import control_run, paper_cells, physics_available, run_table
+    from gtawid.control.study import (control_run, paper_cells, physics_available, run_table,
+                                      table_cells)
 
     settings = settings or Settings()
     for path in (out, report):
@@ -688,6 +689,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     run_args = dict(paper=paper, models=mods, settings=settings, process=process)
     files: list[str] = []
     if not all_runs:
+        if plot_dir is not None:
+            check_writable(plot_dir / "run.png", force)
         run = control_run(plant, scenario, controller, seed=seed, setpoint=setpoint,
                           noise=noise, **run_args)
         if out is not None:
@@ -698,24 +701,29 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             plot_dir.mkdir(parents=True, exist_ok=True)
             files.append(str(plot_run(run, plot_dir / "run.png", force)))
         return Written(run, tuple(files))
-    table = run_table(plants=plants, scenarios=scenarios,
-                      controllers=controllers or CONTROLLERS, seeds=seeds, seed=seed,
-                      jobs=jobs,
-                      cells=paper_cells(mods, plant, scenarios, process) if paper_set
-                      else None, **run_args)
+    cells = (paper_cells(mods, plant, scenarios, process) if paper_set
+             else table_cells(mods, plants, scenarios, process))
+    # the figures: Figs. 10/11 of the individual plants, then one per scenario; every
+    # target is checked before the table is run, so none is written if one cannot be
+    ind = [p for p in dict.fromkeys(p for p, _ in cells) if p.startswith("individual:")]
+    scs = list(dict.fromkeys(s for _, s in cells))
+    if plot_dir is not None:
+        for name in (["fig10_11_plants"] if ind else []) + [f"scenario_{sc}" for sc in scs]:
+            check_writable(plot_dir / f"{name}.png", force)
+    table = run_table(controllers=CONTROLLERS if controllers is None else controllers,
+                      seeds=seeds, seed=seed, jobs=jobs, cells=cells, **run_args)
     figures: list[str] = []
     if plot_dir is not None:
         from gtawid.report.control_plots import plot_plants, plot_run
 
         plot_dir.mkdir(parents=True, exist_ok=True)
-        ind = [p for p in dict.fromkeys(table.runs["plant"]) if p.startswith("individual:")]
         if ind:
             pair = {c: [control_run(p, "none", c, seed=seed, **run_args) for p in ind]
                     for c in ("adaptive-decoupling", "full-rls")}
             figures.append(str(plot_plants(pair, plot_dir / "fig10_11_plants.png", force)))
         fig_plant = plant if paper_set else ("physics" if paper_like and physics_available()
                                              else "general")
-        for sc in dict.fromkeys(table.runs["scenario"]):
+        for sc in scs:
             run = control_run(fig_plant, sc, "adaptive-decoupling", seed=seed, **run_args)
             figures.append(str(plot_run(run, plot_dir / f"scenario_{sc}.png", force)))
     if report is not None:

@@ -28,8 +28,19 @@ def _numbers(value: str | None, name: str, cast=float) -> tuple | None:
     return out
 
 
-def _names(value: str | None) -> list[str] | None:
-    return None if value is None else [v.strip() for v in value.split(",") if v.strip()]
+def _names(value: str | None, option: str) -> list[str] | None:
+    """Comma-separated names; an empty list (``''``, ``','``) is refused."""
+    if value is None:
+        return None
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise CliError(f"{option} names none: give comma-separated names, got {value!r}")
+    return names
+
+
+SETTING_OPTIONS = {"weights": "input_weight"}
+"""The option parameters whose :class:`~gtawid.control.controllers.Settings` field has
+another name (the others have the field's)."""
 
 
 @main.command("control")
@@ -152,7 +163,8 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
       gtawid control --all --seeds 10 --format md --out results/control.md
     """
     from gtawid import workflows
-    from gtawid.control.controllers import Settings
+    from gtawid.control.controllers import Settings, unused_settings
+    from gtawid.io.files import check_writable
 
     with library_errors():
         if not all_runs:
@@ -164,17 +176,34 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
                            "controller": "with --all (--controllers selects)",
                            "setpoint": "with --all (every run holds the default setpoints)",
                            "noiseless": "with --all (every replicate draws its noise)",
-                           **({} if paper_set else
+                           **({"plants": "with --paper-set (its cells: every individual "
+                                         "plant, then --plant under --scenarios)"}
+                              if paper_set else
                               {"plant": "with --all but without --paper-set (--plants "
                                         "selects)"})})
-        if controller == "pi" and not all_runs:
-            refuse_unused({k: "with --controller pi (a SIMC PI loop per pair)" for k in
-                           ("horizon", "first", "control_horizon", "weights", "alpha",
-                            "t_filter", "loop_cost", "iterations", "estimator",
-                            "forgetting")})
-        if controller == "fixed" and not all_runs:
-            refuse_unused({k: "with --controller fixed (no on-line estimator)"
-                           for k in ("estimator", "forgetting")})
+        plant_list, scenario_list, controller_list = (
+            _names(plants, "--plants"), _names(scenarios, "--scenarios"),
+            _names(controllers, "--controllers"))
+        # a setting none of the controllers run reads (with --all: every one by default)
+        ran = ([controller] if not all_runs else
+               list(CONTROLLERS) if controller_list is None else controller_list)
+        where = (f"with --controller {controller}" if not all_runs else
+                 f"with --controllers {','.join(ran)}")
+        unused = unused_settings(ran)
+        refuse_unused({param: f"{where} ({unused[SETTING_OPTIONS.get(param, param)]})"
+                       for param in ("first", "horizon", "control_horizon", "weights",
+                                     "alpha", "t_filter", "loop_cost", "iterations",
+                                     "estimator", "forgetting")
+                       if SETTING_OPTIONS.get(param, param) in unused})
+        refuse_unused({**({"forgetting": f"with --estimator window (least squares on the "
+                                         f"last {Settings.window} samples)"}
+                           if estimator == "window" else {}),
+                       **({"rate": "with --constraint none (no constraint is imposed)"}
+                          if constraint == "none" else {}),
+                       **({"seed": "with --noiseless (the seed draws only the measurement "
+                                   "noise)"} if noiseless else {})})
+        if all_runs and out is not None and fmt != "md":
+            check_writable(out, force)      # before the table is run, not after
         settings = Settings(
             first=_numbers(first, "--first", int), horizon=_numbers(horizon, "--horizon", int),
             control_horizon=control_horizon, input_weight=_numbers(weights, "--weights"),
@@ -185,8 +214,8 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             plant=plant, scenario=scenario, controller=controller, models=models,
             out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
             setpoint=_numbers(setpoint, "--setpoint"), noise=not noiseless,
-            all_runs=all_runs, plants=_names(plants), scenarios=_names(scenarios),
-            controllers=_names(controllers), seeds=seeds, jobs=jobs, paper_set=paper_set,
+            all_runs=all_runs, plants=plant_list, scenarios=scenario_list,
+            controllers=controller_list, seeds=seeds, jobs=jobs, paper_set=paper_set,
             report=out if all_runs and fmt == "md" else None,
             command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force,
             process_file=process_file)

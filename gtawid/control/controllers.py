@@ -49,6 +49,34 @@ half range in the input's unit)."""
 DEFAULT_ALPHA = 0.7
 """Reference smoothing of every output when none is given."""
 
+_ADAPTIVE = ("adaptive-decoupling", "adaptive-mimo", "full-rls")
+_DECOUPLED = ("adaptive-decoupling", "fixed", "full-rls")
+_GPCS = tuple(c for c in CONTROLLERS if c != "pi")
+
+SETTING_USERS: dict[str, tuple[tuple[str, ...], str]] = {
+    **{k: (_GPCS, "a SIMC PI loop per pair") for k in
+       ("first", "horizon", "control_horizon", "input_weight", "alpha")},
+    "t_filter": (("fixed",), "only fixed has a T-filter, on its DMC offset"),
+    **{k: (_DECOUPLED, "only the decoupled GPCs " + ", ".join(_DECOUPLED) + " have loops")
+       for k in ("loop_cost", "iterations")},
+    **{k: (_ADAPTIVE, "no on-line estimator: only " + ", ".join(_ADAPTIVE) + " have one")
+       for k in ("estimator", "forgetting")},
+}
+"""The :class:`Settings` fields only some controllers read: field -> (those controllers,
+why the others do not). Every controller reads ``constraint`` and ``rate``."""
+
+
+def unused_settings(controllers: Sequence[str]) -> dict[str, str]:
+    """The :data:`SETTING_USERS` fields none of ``controllers`` reads, with the reason.
+
+    >>> sorted(unused_settings(["adaptive-mimo"]))
+    ['iterations', 'loop_cost', 't_filter']
+    >>> list(unused_settings(["pi", "fixed"]))
+    ['estimator', 'forgetting']
+    """
+    return {k: why for k, (users, why) in SETTING_USERS.items()
+            if not set(users) & set(controllers)}
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -131,10 +159,17 @@ class Settings:
             weight = (PAPER_INPUT_WEIGHT if paper else
                       tuple(float(NORMALIZED_INPUT_WEIGHT / r ** 2) for r in (hi - lo) / 2))
         alpha = (DEFAULT_ALPHA,) * n_outputs if self.alpha is None else self.alpha
+        which = f" ({', '.join(names)})" if names else ""
         if len(weight) != lo.size:
-            which = f" ({', '.join(names)})" if names else ""
             raise ControlError(f"input_weight (--weights) needs {lo.size} values, one per "
                                f"input{which}; got {list(weight)}")
+        if not np.all(np.asarray(weight, float) >= 0):
+            raise ControlError(f"input_weight (--weights) must be >= 0 per input{which}; "
+                               f"got {list(weight)}")
+        a = np.asarray(alpha, float)
+        if not np.all((a >= 0) & (a < 1)):
+            raise ControlError(f"alpha (--alpha) must be in [0, 1) per output; got "
+                               f"{list(alpha)}")
         return replace(self, input_weight=tuple(weight), alpha=tuple(alpha))
 
 
@@ -229,9 +264,8 @@ class GPC(_Base):
                 raise ControlError(f"{name} needs {n_out} values, got {v.tolist()}")
         if not 0 <= settings.t_filter < 1:
             raise ControlError(f"t_filter must be in [0, 1), got {settings.t_filter!r}")
-        if np.any(self.q < 0) or np.any(self.lam < 0) or np.any((self.alpha < 0)
-                                                                | (self.alpha >= 1)):
-            raise ControlError("weights must be >= 0 and alpha in [0, 1)")
+        if not np.all(self.q >= 0):
+            raise ControlError(f"output_weight must be >= 0 per output, got {self.q.tolist()}")
         self._step = fir.step_responses(self.horizons.longest)
         self._G = dynamic_matrix(self._step, self.horizons, inputs=self.manipulated)
         self._owner = np.concatenate([np.full(b - a + 1, o) for o, (a, b) in
@@ -419,7 +453,8 @@ class PI(_Base):
     """Decentralized PI (velocity form) on the pairing, SIMC-tuned on the a priori model.
 
     ``Delta u_c(k) = Kc (e(k) - e(k-1)) + Kc T / tau_I e(k)``, ``e = r - y`` of the paired
-    output; the inputs are clipped to the permitted range (and rate limits).
+    output; the inputs are clipped to the permitted range (and rate limits), for the
+    constraint modes ``qp`` and ``clip`` alike; ``none`` leaves them unbounded.
     """
 
     def __init__(self, fir: FIRModel, period: float, **kw) -> None:
@@ -442,13 +477,16 @@ class PI(_Base):
         e_prev = e if self._e_prev is None else self._e_prev
         self._e_prev = e
         u = self.u_prev.copy()
+        cons = self.constraints
         for c in self.manipulated:
             tu, o = self.tuning[c], self.pairing[c]
             du = tu.gain * (e[o] - e_prev[o]) + tu.gain * self.period / tu.integral_time * e[o]
-            if self.constraints.rate is not None:
-                du = float(np.clip(du, -self.constraints.rate[c], self.constraints.rate[c]))
-            u[c] = float(np.clip(u[c] + du, self.constraints.lower[c],
-                                 self.constraints.upper[c]))
+            if cons.mode == "none":
+                u[c] = u[c] + du
+                continue
+            if cons.rate is not None:
+                du = float(np.clip(du, -cons.rate[c], cons.rate[c]))
+            u[c] = float(np.clip(u[c] + du, cons.lower[c], cons.upper[c]))
         return self._apply(u)
 
 

@@ -179,7 +179,8 @@ class Constraints:
     rate : ndarray, shape (n_in,) or None
         Largest ``|Delta u|`` per sample (A, mm); None for no rate limit.
     mode : {"qp", "clip", "none"}
-        Exact QP, clipping of the unconstrained first move, or unconstrained.
+        Exact QP, clipping of the unconstrained first move, or unconstrained (then
+        ``rate`` must be None: it would not be imposed).
     """
 
     lower: np.ndarray
@@ -207,6 +208,9 @@ class Constraints:
             if not np.all(r > 0):
                 raise ControlError(f"infeasible constraint: rate limits must be > 0 per "
                                    f"input, got {r.tolist()}")
+            if self.mode == "none":
+                raise ControlError(f"rate limits (--rate) {r.tolist()} are not imposed "
+                                   f"with constraint mode 'none'; use qp or clip")
             object.__setattr__(self, "rate", r)
 
     def limits(self, idx: Sequence[int] | slice = slice(None)) -> "_Limits":

@@ -147,6 +147,35 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
                         n_samples=n_samples, seed=seed, noise=noise)
 
 
+SETPOINT_REACH = 10.0
+"""How far beyond the a priori reachable range a setpoint may lie, in spans of that range
+(:func:`check_setpoint`): a plausibility guard (a typo, a wrong unit, 1e300), not a
+statement of what the loop can reach; a setpoint the model cannot reach but within it
+runs, with a warning (:func:`a_priori_inputs`), the inputs at their bounds."""
+
+
+def check_setpoint(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, manipulated: Sequence[int], process: Process) -> None:
+    """Refuse an implausible setpoint: one farther than :data:`SETPOINT_REACH` spans
+    beyond the range the a priori model's static gains reach with the manipulated inputs
+    inside their permitted ranges ``[lo, hi]`` about ``op`` (the paper's: h 3.89..14.02
+    pixel_y, b 112.6..172.6 pixel_x). Its errors would dwarf every metric, or overflow."""
+    m = list(manipulated)
+    phi = fir.step_responses(fir.kernels.shape[2])[:, m, -1]
+    ends = phi * (lo[m] - op[m]), phi * (hi[m] - op[m])
+    low = fir.intercept + np.minimum(*ends).sum(axis=1)
+    high = fir.intercept + np.maximum(*ends).sum(axis=1)
+    span = high - low
+    for o, v in enumerate(process.outputs):
+        if not low[o] - SETPOINT_REACH * span[o] <= setpoint[o] \
+                <= high[o] + SETPOINT_REACH * span[o]:
+            raise ControlError(
+                f"setpoint (--setpoint) {setpoint[o]:g} of {v.name} ({v.symbol}* {v.unit}) "
+                f"is implausible: the a priori model reaches {low[o]:.4g}..{high[o]:.4g} "
+                f"with the manipulated inputs in their permitted ranges; a setpoint more than "
+                f"{SETPOINT_REACH:g} times that span ({span[o]:.4g}) beyond it is refused")
+
+
 def a_priori_inputs(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.ndarray,
                     hi: np.ndarray, manipulated: Sequence[int], pairing: Sequence[int]
                     ) -> np.ndarray:
@@ -264,6 +293,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
     pairing = rga_pairing(models.general)
     manipulated = ([inputs.index(m) for m in sc.manipulated] if paper_like
                    else list(range(len(inputs))))
+    check_setpoint(fir, sp, op, lo, hi, manipulated, proc)
     u0 = a_priori_inputs(fir, sp, op, lo, hi, manipulated, pairing)
     ss = replicate_seed(seed, replicate)
     pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise,
@@ -283,8 +313,10 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                                                          for i in inputs}}
     if not paper_like:
         attrs["process"] = proc.to_dict()
-    return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events, bounds=(lo, hi),
-                           rate=rate, attrs=attrs, process=proc)
+    imposed = settings.constraint != "none"       # at_constraint counts what is imposed
+    return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events,
+                           bounds=(lo, hi) if imposed else None,
+                           rate=rate if imposed else None, attrs=attrs, process=proc)
 
 
 def _bounds(process: Process) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -352,15 +384,15 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
         :data:`SCORE`.
     """
     all_sc = load_scenarios()
-    paper_like = process is None or is_default_process(process)
-    if plants is None:
-        plants = plant_names(models, None if paper_like else False)
-    scenarios = list(all_sc if paper_like else ["none"]) if scenarios is None \
-        else list(scenarios)
-    cells = ([(p, s) for p in plants for s in scenarios] if cells is None
+    cells = (table_cells(models, plants, scenarios, process) if cells is None
              else [(str(p), str(s)) for p, s in cells])
+    if not cells:
+        raise ControlError("no (plant, scenario) cell to run: the plants or the scenarios "
+                           "are none")
     for _, s in cells:
         get_scenario(s, all_sc)
+    if not controllers:
+        raise ControlError("no controller to run: the controllers are none")
     for c in controllers:
         if c not in CONTROLLERS:
             raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
@@ -380,6 +412,20 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
     finally:
         _CONTEXT = None
     return pd.DataFrame([row for cell in done for row in cell])
+
+
+def table_cells(models: Models, plants: Sequence[str] | None = None,
+                scenarios: Sequence[str] | None = None,
+                process: Process | None = None) -> list[tuple[str, str]]:
+    """The (plant, scenario) cells of :func:`control_table` without ``cells``: every one
+    of ``plants`` (default :func:`plant_names`; with another process its MA plants)
+    under every one of ``scenarios`` (default all; with another process ``none``)."""
+    paper_like = process is None or is_default_process(process)
+    if plants is None:
+        plants = plant_names(models, None if paper_like else False)
+    if scenarios is None:
+        scenarios = list(load_scenarios()) if paper_like else ["none"]
+    return [(str(p), str(s)) for p in plants for s in scenarios]
 
 
 def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None,
