@@ -60,7 +60,8 @@ another name (the others have the field's)."""
                    "report (Markdown with --format md). Default: none.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Noise seed (int >= 0); replicate r draws from "
-                   "SeedSequence(seed).spawn(r + 1)[r].")
+                   "SeedSequence(seed).spawn(r + 1)[r]. Not with --noiseless (it draws "
+                   "only the noise).")
 @click.option("--plot", type=click.Path(file_okay=False), default=None,
               help="Directory for the figures (run.png; with --all Figs. 10/11 and one "
                    "per scenario). Default: none.")
@@ -76,7 +77,8 @@ another name (the others have the field's)."""
               help="With --all: noise replicates per plant, scenario and controller.")
 @click.option("--plants", default=None, metavar="LIST",
               help="With --all: comma-separated plants. Default: every individual "
-                   "model, general, and physics when installed.")
+                   "model, general, and physics when installed. Not with --paper-set "
+                   "(its plants are fixed).")
 @click.option("--scenarios", default=None, metavar="LIST",
               help="With --all: comma-separated scenarios. Default: all.")
 @click.option("--controllers", default=None, metavar="LIST",
@@ -84,7 +86,8 @@ another name (the others have the field's)."""
 @click.option("--setpoint", default=None, metavar="Y1,Y2,...",
               help="Setpoints, one per output of the process, in its units (the paper's: "
                    "h* in pixel_y, b* in pixel_x). Default: the general model at the "
-                   "operating point.")
+                   "operating point. A setpoint more than 10 spans beyond the range the "
+                   "general model reaches within the permitted inputs is refused.")
 @click.option("--horizon", default=None, metavar="N2,...",
               help="Last costed step N2, one per output, samples. Default: longest lag "
                    "+ 5.")
@@ -104,21 +107,24 @@ another name (the others have the field's)."""
 @click.option("--constraint", type=click.Choice(["qp", "clip", "none"]), default="qp",
               show_default=True,
               help="Permitted ranges of the process's inputs (the paper's: 105-135 A, 1-5 "
-                   "mm) and --rate: exact QP, clipping, or none.")
+                   "mm) and --rate: exact QP, clipping, or none. pi clips for qp and "
+                   "clip alike.")
 @click.option("--rate", default=None, metavar="R1,R2,...",
               help="Rate limits |delta u| per sample, one per input, in its unit (the "
-                   "paper's: A, mm). Default: none.")
+                   "paper's: A, mm). Default: none. Not with --constraint none.")
 @click.option("--loop-cost", type=click.Choice(["paired", "all"]), default="paired",
               show_default=True,
-              help="Decoupled loops: cost the paired output only, or every output (then "
-                   "the loops converge to the MIMO optimum).")
+              help="Decoupled loops (adaptive-decoupling, fixed, full-rls): cost the "
+                   "paired output only, or every output (then the loops converge to the "
+                   "MIMO optimum).")
 @click.option("--iterations", type=int, default=2, show_default=True,
-              help="Gauss-Seidel sweeps of the decoupled loops per sample.")
+              help="Gauss-Seidel sweeps of the decoupled loops per sample "
+                   "(adaptive-decoupling, fixed, full-rls).")
 @click.option("--estimator", type=click.Choice(["directional", "rls", "window"]),
               default="directional", show_default=True,
               help="On-line estimator of the adaptive controllers.")
 @click.option("--forgetting", type=float, default=0.95, show_default=True,
-              help="Its forgetting factor, 0 < f <= 1.")
+              help="Its forgetting factor, 0 < f <= 1. Not with --estimator window.")
 @click.option("--t-filter", "t_filter", type=float, default=0.9, show_default=True,
               help="fixed: c of the T-filter C = 1 - c q^-1 (smooths the DMC offset), "
                    "0 <= c < 1.")

@@ -15,7 +15,8 @@ else on the measured ones (the physics plant):
   scenario event (NaN: never);
 - ``tv_<input>``: total variation of the input, sum |Delta u| (A, mm);
 - ``at_constraint``: samples with an input at a bound of the permitted range (or moving at
-  a rate limit);
+  a rate limit) of the constraints imposed (0 with constraint mode ``none``: the run's
+  ``bounds`` and ``rate`` are then None);
 - with a back-side width (physics plant): ``bb_mean`` and ``bb_std`` (pixel_x), the
   uniformity of the back-side width, the paper's final objective.
 

@@ -103,7 +103,8 @@ class Settings:
         Reference smoothing per output, ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r``;
         default :data:`DEFAULT_ALPHA` for every output.
     constraint : {"qp", "clip", "none"}, default "qp"
-        How the permitted ranges (and ``rate``) are imposed.
+        How the permitted ranges (and ``rate``) are imposed; the PI loop clips for
+        ``qp`` and ``clip`` alike; ``none``: unbounded (then ``rate`` must be None).
     rate : tuple of float, optional
         Rate limits ``|Delta u|`` per sample (A, mm); default none.
     iterations : int, default 2
