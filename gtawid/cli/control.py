@@ -169,7 +169,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
       gtawid control --all --seeds 10 --format md --out results/control.md
     """
     from gtawid import workflows
-    from gtawid.control.controllers import Settings, unused_settings
+    from gtawid.control.controllers import Settings
     from gtawid.io.files import check_writable
 
     with library_errors():
@@ -190,17 +190,9 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
         plant_list, scenario_list, controller_list = (
             _names(plants, "--plants"), _names(scenarios, "--scenarios"),
             _names(controllers, "--controllers"))
-        # a setting none of the controllers run reads (with --all: every one by default)
-        ran = ([controller] if not all_runs else
-               list(CONTROLLERS) if controller_list is None else controller_list)
-        where = (f"with --controller {controller}" if not all_runs else
-                 f"with --controllers {','.join(ran)}")
-        unused = unused_settings(ran)
-        refuse_unused({param: f"{where} ({unused[SETTING_OPTIONS.get(param, param)]})"
-                       for param in ("first", "horizon", "control_horizon", "weights",
-                                     "alpha", "t_filter", "loop_cost", "iterations",
-                                     "estimator", "forgetting")
-                       if SETTING_OPTIONS.get(param, param) in unused})
+        _refuse_unread_settings([controller] if not all_runs else
+                                list(CONTROLLERS) if controller_list is None
+                                else controller_list, all_runs)
         refuse_unused({**({"forgetting": f"with --estimator window (least squares on the "
                                          f"last {Settings.window} samples)"}
                            if estimator == "window" else {}),
@@ -236,6 +228,23 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
             click.echo(_table_text(done.result, fmt), nl=False)
         return
     _print_run(done.result, fmt)
+
+
+def _refuse_unread_settings(ran: list[str], all_runs: bool) -> None:
+    """Refuse a controller setting that none of the controllers run reads
+    (:data:`~gtawid.control.controllers.SETTING_USERS`; with --all every controller runs
+    unless --controllers selects). An unknown controller is left to the library."""
+    from gtawid.control.controllers import unused_settings
+
+    if not set(ran) <= set(CONTROLLERS):
+        return
+    where = f"with --controllers {','.join(ran)}" if all_runs else f"with --controller {ran[0]}"
+    unused = unused_settings(ran)
+    refuse_unused({param: f"{where} ({unused[SETTING_OPTIONS.get(param, param)]})"
+                   for param in ("first", "horizon", "control_horizon", "weights", "alpha",
+                                 "t_filter", "loop_cost", "iterations", "estimator",
+                                 "forgetting")
+                   if SETTING_OPTIONS.get(param, param) in unused})
 
 
 def _table_text(table, fmt: str) -> str:
