@@ -118,10 +118,17 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
+    _distinct_outputs({"--out": out, "--csv": csv, "--plot": plot, "--xcorr": xcorr})
     process = read_process(process_file)
     if xcorr is not None and len(process.inputs) < 2:
         raise GtawidError(f"--xcorr {xcorr}: process {process.name!r} has one input "
                           f"({process.input_names[0]}), no pair to cross-correlate")
+    if len(process.inputs) < 2:
+        for key in ("max_xcorr", "max_lag", "max_draws"):
+            if spec.get(key) is not None:
+                raise GtawidError(f"--{key.replace('_', '-')} {spec[key]:g} does nothing "
+                                  f"with process {process.name!r}: one input "
+                                  f"({process.input_names[0]}), no pair to cross-correlate")
     for path in (csv, plot, xcorr):
         if path is not None:
             check_writable(path, force)
@@ -155,6 +162,20 @@ def excite(*, samples: int | None = None, period: float | None = None,
     if xcorr is not None:
         files.append(str(write_text(xcorr, render(exc.xcorr_frame(), "csv"), force)))
     return Written(exc, tuple(files))
+
+
+def _distinct_outputs(paths: dict[str, PathLike | None]) -> None:
+    """Refuse two outputs (option -> path, None: not asked for) that name one file: the
+    second would replace the first (or be refused as an existing file)."""
+    seen: dict[Path, str] = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        key = Path(path).resolve()
+        if key in seen:
+            raise GtawidError(f"{seen[key]} and {option} name the same file {path}: give "
+                              f"each output its own path")
+        seen[key] = option
 
 
 def read_excitation(path: PathLike, source: Paper | Process,
@@ -546,14 +567,24 @@ def _fitted_on(store: PathLike | None, process: Process | None, mfile,
         recorded = store_process(exps)
         if recorded is not None:
             return exps, mfile.check_process(recorded, f"store {store}")
-        model = next(iter(mfile.models.models.values()), None)
-        if model is not None and (tuple(model.inputs), tuple(model.output_names)) != (
-                exps[0].input_names, exps[0].output_names):
-            raise AnalysisError(f"{models}: models with inputs {list(model.inputs)} and "
-                                f"outputs {list(model.output_names)} were not fitted on "
-                                f"{store}, whose welds have {list(exps[0].input_names)}, "
-                                f"{list(exps[0].output_names)}")
+        check_fitted_on(mfile.models, exps, models, store)
     return exps, process
+
+
+def check_fitted_on(models: ModelSet, experiments: Sequence[Experiment],
+                    models_from: PathLike, store: PathLike,
+                    error: type[GtawidError] = AnalysisError) -> None:
+    """Refuse models whose channels (inputs and outputs, of the first model) are not
+    those of the welds of ``store`` (its first experiment): they were not fitted on it.
+    An ``error`` naming both files and both sets of channels."""
+    model = next(iter(models.models.values()), None)
+    if model is None or not experiments:
+        return
+    e = experiments[0]
+    if (tuple(model.inputs), tuple(model.output_names)) != (e.input_names, e.output_names):
+        raise error(f"{models_from}: models with inputs {list(model.inputs)} and outputs "
+                    f"{list(model.output_names)} were not fitted on {store}, whose welds "
+                    f"have {list(e.input_names)}, {list(e.output_names)}")
 
 
 def _stated_units(process: Process | None) -> dict[str, str] | None:
@@ -755,11 +786,12 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
                      params: PathLike | None = None, noise: bool = True,
                      append: bool = False, force: bool = False,
                      paper: Paper | None = None, strict: bool = False,
-                     lock_timeout: float = LOCK_TIMEOUT) -> Written:
+                     lock_timeout: float = LOCK_TIMEOUT,
+                     conditions_from: str = "conditions") -> Written:
     """The Table 1 conditions on the physics plant
     (:func:`gtawid.sim.physics.simulate_physics`) into a store; ``params`` a physics TOML
     (default ``experiments/physics.toml``), the excitation read or designed as for
-    :func:`simulate`.
+    :func:`simulate`; ``conditions_from`` names ``conditions`` in errors (the option).
 
     Returns
     -------
@@ -775,7 +807,7 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
     physics = load_physics(params)
     inputs = _excitation_inputs(excitation, paper, strict)
     exps = run(inputs, seed=seed, conditions=conditions, disturbances=disturbances,
-               params=physics, noise=noise, paper=paper)
+               params=physics, noise=noise, paper=paper, names_from=conditions_from)
     return Written(exps, (str(write_experiments(out, exps, force=force, append=append,
                                                 lock_timeout=lock_timeout)),))
 
@@ -794,6 +826,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
         written.
     """
     from gtawid.io.physics_params import load_physics
+    from gtawid.studies.physics import check_physics_welds
     from gtawid.studies.physics import physics_study as study
 
     for path in (out, plot):
@@ -802,8 +835,10 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     if plot is not None:
         check_plot_path(plot)
     physics = load_physics(params)
-    result = study(read_experiments(store), ModelSet.load(models), physics,
-                   paper or load_paper())
+    welds, fitted = read_experiments(store), ModelSet.load(models)
+    check_physics_welds(welds, f"STORE {store}")
+    check_fitted_on(fitted, welds, models, store, PlantError)
+    result = study(welds, fitted, physics, paper or load_paper())
     files = []
     if out is not None:
         files.append(str(write_text(out, result.to_markdown(), force)))
@@ -883,8 +918,10 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
     """The process of ``online``: the models file's and the store's (which must agree),
     both checked against ``--process`` (``given``) when it is given; None when neither
     records one and the channels are not the paper's. The store is read under ``given``
-    only, so a weld without an output the model needs is named as such (by the run)."""
+    only; a store that records no process must have the model's channels
+    (:func:`check_fitted_on`: an :class:`~gtawid.errors.OnlineError` naming both)."""
     from gtawid.core.process import check_same_process
+    from gtawid.errors import OnlineError
     from gtawid.io.store import store_process
 
     from_models = mfile.check_process(given, str(process_file))
@@ -893,6 +930,8 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
         check_same_process(from_store, from_models, f"store {store}", mfile.path)
     elif from_store is not None:           # models that record none take the store's
         mfile.check_process(from_store, f"store {store}")
+    else:                                  # a store that records none: its channels
+        check_fitted_on(mfile.models, experiments, mfile.path, store, OnlineError)
     return given or from_store or from_models
 
 

@@ -169,7 +169,7 @@ def test_bad_input_is_one_line_exit_2(case, tmp_path):
     other = write_experiments(tmp_path / "other.h5", [replace(
         exps[0], output_names=("height", "width"))])
     assert_user_error(run("online", other, "--models", models, "--out", out),
-                      "experiment '1' has no output 'depression' the model needs")
+                      "were not fitted on", "['height', 'width']")
     assert_user_error(run("online", "--models", models), "give a STORE and --out")
     assert_user_error(run("online", store, "--models", models, "--follow", "-"),
                       "--follow reads a log, not a STORE")
@@ -294,7 +294,8 @@ def test_a_horizon_past_the_last_measured_sample_is_one_line_exit_2(case, tmp_pa
 
 @pytest.mark.parametrize("args, fragment", [
     (("--estimator", "window", "--forgetting", "0.9"), "does nothing with --estimator window"),
-    (("--estimator", "rls", "--window", "30"), "--window 30 is for --estimator window"),
+    # --window with another estimator: batch mode uses it (the summary's window rows),
+    # --follow refuses it (tests/test_audit_io.py)
 ])
 def test_an_option_the_estimator_does_not_use_is_refused(case, args, fragment):
     tmp, store, models, _ = case

@@ -176,9 +176,31 @@ def _one_line_usage() -> Iterator[None]:
         raise OneLineUsageError(e.format_message(), e.ctx) from None
 
 
+class Command(click.Command):
+    """A ``gtawid`` command: an empty path (``''``) given to a path argument or option
+    (a :class:`click.Path`) is a usage error naming it, never taken for the current
+    folder (``Path('')`` is ``.``)."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        rest = super().parse_args(ctx, args)
+        for param in self.params:
+            if not isinstance(param.type, click.Path):
+                continue
+            value = ctx.params.get(param.name)
+            if any(v is not None and str(v) == ""
+                   for v in (value if isinstance(value, (tuple, list)) else (value,))):
+                raise click.BadParameter("an empty path names no file or folder",
+                                         ctx=ctx, param=param)
+        return rest
+
+
 class Group(click.Group):
     """The ``gtawid`` group: one-line usage errors, and the error boundary of
-    :func:`library_errors` around every command."""
+    :func:`library_errors` around every command. Its commands are of class
+    :class:`Command` and its subgroups (``gtawid process``) of this class."""
+
+    command_class = Command
+    group_class = type
 
     def make_context(self, *args, **kwargs) -> click.Context:
         # errors in the group's own options; its --help and --version into a closed pipe
@@ -245,9 +267,11 @@ def experiments_option(what: str = "Comma-separated experiment names"):
                         help=f"{what}. Default: all, in store order.")
 
 
-def out_option(what: str, required: bool = False, **path):
-    """The ``-o/--out`` option: the file (or folder) a command writes."""
-    more = " (required)." if required else ". Default: none (print only)."
+def out_option(what: str, required: bool = False, default: str = "none (print only)",
+               **path):
+    """The ``-o/--out`` option: the file (or folder) a command writes; ``default`` says
+    in --help what happens without it."""
+    more = " (required)." if required else f". Default: {default}."
     return click.option("-o", "--out", required=required, type=click.Path(**path),
                         help=what + more)
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import library_errors, lock_timeout_option, main, process_option, status
+from gtawid.cli import (library_errors, lock_timeout_option, main, process_option,
+                        refuse_unused, status)
 
 KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test checks)
 
@@ -37,7 +38,7 @@ def _default(value: str) -> str:
                    "current and arc length; 0 < X <= 1).")
 @click.option("--max-lag", type=int, default=None, show_default=_default("20"),
               help="Lags -N..N (samples) at which --max-xcorr is checked.")
-@click.option("--max-draws", type=int, default=1000, show_default=True,
+@click.option("--max-draws", type=int, default=None, show_default="1000",
               help="Draws tried before giving up on --max-xcorr.")
 @click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="HDF5 store to write the design into (outputs unmeasured; it records "
@@ -61,7 +62,7 @@ def _default(value: str) -> str:
 def excite(process_file: str | None, kind: str | None, seed: int, samples: int | None,
            period: float | None, min_hold: float | None, levels: int | None,
            amplitude: float | None, max_xcorr: float | None, max_lag: int | None,
-           max_draws: int, out: str | None, csv_path: str | None, plot_path: str | None,
+           max_draws: int | None, out: str | None, csv_path: str | None, plot_path: str | None,
            xcorr_path: str | None, name: str, append: bool, force: bool,
            lock_timeout: float) -> None:
     """Design excitation of every input of the process inside its permitted range.
@@ -83,6 +84,9 @@ def excite(process_file: str | None, kind: str | None, seed: int, samples: int |
     from gtawid import workflows
     from gtawid.report.tables import render
 
+    if out is None:
+        refuse_unused({"name": "without --out (it names the experiment in the store)",
+                       "lock_timeout": "without --out (no store is written)"})
     with library_errors():
         done = workflows.excite(
             kind=kind, seed=seed, samples=samples, period=period, min_hold=min_hold,

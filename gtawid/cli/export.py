@@ -11,7 +11,8 @@ from gtawid.cli import (CliError, either, experiment_names, experiments_option, 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @click.argument("directory", required=False, type=click.Path(file_okay=False))
-@out_option("Folder to write <name>.csv into (or give it as DIRECTORY)", file_okay=False)
+@out_option("Folder to write <name>.csv into (or give it as DIRECTORY)", file_okay=False,
+            default="DIRECTORY; one of them is required (export prints nothing)")
 @experiments_option()
 @click.option("--force", is_flag=True, default=False, show_default=True,
               help="Overwrite existing CSV files.")

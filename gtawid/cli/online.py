@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 
 from gtawid.cli import (CliError, experiment_names, library_errors, main,
                         process_option, refuse_unused, status)
@@ -44,6 +45,7 @@ def _json_line(fs, process: dict) -> str:
 def _follow(source: str, models: str, model: str, settings, fmt: str,
             process_file: str | None) -> None:
     from gtawid import workflows
+    from gtawid.io.logs import log_lines
     from gtawid.io.process import process_entry
 
     name = "<stdin>" if source == "-" else source
@@ -52,7 +54,7 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
     except OSError as e:
         raise CliError(f"--follow {source}: cannot open ({e.strerror})") from None
     with handle:
-        done = workflows.follow_online(iter(handle.readline, ""), models, model=model,
+        done = workflows.follow_online(log_lines(handle, name), models, model=model,
                                        settings=settings, source=name,
                                        experiment=None if source == "-" else
                                        Path(source).stem, process_file=process_file)
@@ -87,7 +89,9 @@ def _follow(source: str, models: str, model: str, settings, fmt: str,
               help="Forgetting factor in (0, 1]. Default: 0.98 (rls, directional), "
                    "1 (full).")
 @click.option("--window", type=int, default=None, metavar="N",
-              help="Window of --estimator window, samples. Default: 40.")
+              help="Window of the window estimator, samples: of --estimator window, and "
+                   "in batch mode of the summary's window rows whatever the estimator. "
+                   "Default: 40.")
 @click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
               help="Largest prediction horizon, samples (of the process's period; the "
                    "paper's 0.5 s). Horizons above the output's smallest delay hold the "
@@ -148,15 +152,22 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, pri
         if estimator == "window" and forgetting is not None:
             raise CliError(f"--forgetting {forgetting:g} does nothing with --estimator "
                            f"window (least squares on the last N samples); give --window N")
-        if estimator != "window" and window is not None:
-            raise CliError(f"--window {window} is for --estimator window, not {estimator}")
+        if follow is not None and estimator != "window" and window is not None:
+            raise CliError(f"--window {window} is for --estimator window, not {estimator} "
+                           f"(--follow runs the chosen estimator alone)")
         settings = OnlineSettings(estimator, forgetting, window, horizon, p0, prior=prior)
         if follow is not None and fmt == "md":
             raise CliError("--follow prints one line per sample: --format text or json, "
                            "not md")
         if follow is not None:
             refuse_unused({k: "with --follow (one line per sample, nothing written)"
-                           for k in ("plot", "report", "experiments", "seeds")})
+                           for k in ("plot", "report", "experiments", "seeds", "force")})
+            typed = click.get_current_context().get_parameter_source("prior")
+            if follow == "-" and prior == "own" and typed != ParameterSource.DEFAULT:
+                raise CliError("--prior own does nothing with --follow - (standard input "
+                               "names no experiment, so the prior is the mean offset); "
+                               "give --prior mean, or follow a LOG.csv named after its "
+                               "experiment")
             if store is not None or out is not None:
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")
             _follow(follow, models, model, settings, fmt, process_file)

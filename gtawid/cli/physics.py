@@ -23,7 +23,8 @@ from gtawid.cli import library_errors, main, status
               help="The plant's constants file (format gtawid.physics/1), as simulated.")
 @click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
               show_default=True, help="How the results are printed on stdout.")
-@click.option("--force", is_flag=True, help="Overwrite an existing --out file.")
+@click.option("--force", is_flag=True,
+              help="Overwrite existing --out and --plot files.")
 def physics(store: str, models: str, out: str | None, plot: str | None,
             physics_params: str | None, fmt: str, force: bool) -> None:
     """Physics-plant welds beside the paper: steady state against the calibration targets,

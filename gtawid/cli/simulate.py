@@ -15,7 +15,9 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
 @main.command()
 @out_option("The HDF5 store to write", required=True, dir_okay=False)
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed (int >= 0) of the noise and of the designed excitation.")
+              help="Seed (int >= 0) of the noise and of the designed excitation (so it "
+                   "does nothing with --excitation and --noiseless, but with --plant "
+                   "physics, whose store records it for gtawid physics).")
 @experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
 @click.option("--plant", type=click.Choice(PLANTS + ("physics",)), default="individual",
               show_default=True,
@@ -35,7 +37,8 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
               help="Physics plant: the constants file (format gtawid.physics/1).")
 @click.option("--no-seam", "no_seam", is_flag=True, default=False, show_default=True,
               help="Leave out the seam variations of experiments 4 (argon flow) and 5 "
-                   f"(heat transfer), assumed in {PAPER}.")
+                   f"(heat transfer), assumed in {PAPER} (the Table 2 plants; with "
+                   "--plant physics, --disturbance replaces a condition's).")
 @click.option("--noiseless", is_flag=True, default=False, show_default=True,
               help="No output noise (default: white, with the Table 2 sigma in pixel; "
                    "with --models each output's sigma, its unit).")
@@ -47,8 +50,9 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "'excitation', else the first) or a .csv with columns t and the inputs "
                    "(as gtawid excite [--process FILE] --csv writes it).")
 @click.option("--strict", is_flag=True, default=False, show_default=True,
-              help="Make excitation outside the permitted range (the paper's, A and mm, "
-                   f"{PAPER}; with --models the process's) an error instead of a warning.")
+              help="Make --excitation outside the permitted range (the paper's, A and "
+                   f"mm, {PAPER}; with --models the process's) an error instead of a "
+                   "warning (a designed excitation is inside).")
 @process_option
 @click.option("--models", "model_file", type=click.Path(dir_okay=False), default=None,
               metavar="TRUTH.json",
@@ -94,6 +98,12 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str,
     from gtawid.sim.ma_plant import summary_frame
 
     names = experiment_names(experiments)
+    if excitation is None:
+        refuse_unused({"strict": "without --excitation (a designed excitation stays "
+                                 "inside the permitted range)"})
+    elif noiseless and plant != "physics":
+        refuse_unused({"seed": "with --excitation and --noiseless (it seeds the designed "
+                               "excitation and the noise)"})
     with library_errors():
         if model_file is not None:
             refuse_unused({k: "with --models: it is an option of the paper's plants "
@@ -107,12 +117,20 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str,
             if process_file is not None or truth_model is not None or welds is not None:
                 raise CliError("--process, --model and --welds need --models, not "
                                "--plant physics")
-            conditions = names if condition is None else experiment_names(condition)
+            refuse_unused({"no_seam": "with --plant physics (its conditions 4 and 5 "
+                                      "vary along the seam as Table 1 says; --disturbance "
+                                      "argon_flow=... or heat_loss=0 replaces them)"})
+            if condition is not None and experiments is not None:
+                raise CliError("--experiments and --condition both name the welds of "
+                               "--plant physics: give --condition alone")
+            conditions = names if condition is None else experiment_names(condition,
+                                                                           "--condition")
             done = workflows.simulate_physics(
                 out, excitation=excitation, seed=seed, conditions=conditions,
                 disturbances=_disturbances(disturbance), params=physics_params,
                 noise=not noiseless, append=append, force=force, strict=strict,
-                lock_timeout=lock_timeout)
+                lock_timeout=lock_timeout,
+                conditions_from="--experiments" if condition is None else "--condition")
         else:
             if condition is not None or disturbance or physics_params is not None:
                 raise CliError("--condition, --disturbance and --physics-params need "

@@ -26,8 +26,9 @@ Every problem is a :class:`~gtawid.errors.DataFileError` of one line naming the 
 the file line (1-based, the header is line 1) or the column, and what is wrong.
 
 This module owns the CSV side: :func:`read_csv` (one file), :func:`export_csv` (one
-experiment, lossless), :func:`load_csvs` (many files into a store, all or nothing) and
-:func:`export_store` (a store to one file per experiment). The HDF5 store itself is
+experiment, lossless), :func:`load_csvs` (many files into a store, all or nothing),
+:func:`export_store` (a store to one file per experiment) and :func:`log_lines` (the
+lines of a log as it grows, for ``gtawid online --follow``). The HDF5 store itself is
 :mod:`gtawid.io.store`.
 """
 
@@ -36,9 +37,9 @@ from __future__ import annotations
 import csv
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -54,6 +55,26 @@ CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 """The canonical CSV columns, in the order :func:`export_csv` writes them."""
 
 
+def _not_utf8(source: str | os.PathLike) -> DataFileError:
+    """The error of a log that is not UTF-8 text (a binary file, a bad byte)."""
+    return DataFileError(f"{source}: not a UTF-8 text file")
+
+
+def log_lines(handle: TextIO, source: str) -> Iterator[str]:
+    """The lines of an open text log (a file or standard input) as they arrive, until
+    ``handle.readline()`` returns ``''``; a byte that is not UTF-8 is the
+    :class:`~gtawid.errors.DataFileError` :func:`read_csv` raises, naming ``source``.
+
+    >>> import io
+    >>> list(log_lines(io.StringIO("t,current\\n0,120\\n"), "log.csv"))
+    ['t,current\\n', '0,120\\n']
+    """
+    try:
+        yield from iter(handle.readline, "")
+    except UnicodeDecodeError:
+        raise _not_utf8(source) from None
+
+
 def _read_rows(p: Path, canonical: Sequence[str] = CSV_COLUMNS
                ) -> tuple[list[str], list[tuple[int, list[str]]]]:
     """The header and the non-blank data rows of a CSV file, with their file lines."""
@@ -65,7 +86,7 @@ def _read_rows(p: Path, canonical: Sequence[str] = CSV_COLUMNS
             rows = [(reader.line_num, [c.strip() for c in r]) for r in reader
                     if any(c.strip() for c in r)]
     except UnicodeDecodeError:
-        raise DataFileError(f"{p}: not a UTF-8 text file") from None
+        raise _not_utf8(p) from None
     except csv.Error as e:
         raise DataFileError(f"{p}: not a valid CSV file ({e})") from None
     if not rows:

@@ -130,7 +130,9 @@ class OnlineSettings:
     def to_dict(self) -> dict[str, Any]:
         return {"estimator": self.estimator,
                 "forgetting": self.forgetting_for(self.estimator),
-                "window": self.window_length if self.estimator == "window" else None,
+                # the window estimator's N; with another estimator only a given one
+                # (the summary's window rows use it), so the default records None
+                "window": self.window_length if self.estimator == "window" else self.window,
                 "horizon": int(self.horizon), "p0": float(self.p0),
                 "gain_bounds": None if self.gain_bounds is None else list(self.gain_bounds),
                 "prior": self.prior}

@@ -149,8 +149,26 @@ class ReproductionReport:
         return [write_text(p, text, force) for p, text in files.items()]
 
 
+def check_paper_channels(models: ModelSet, paper: Paper) -> None:
+    """Refuse models with an output or an input that Table 2 does not have (the physics
+    plant's back_width): an :class:`AnalysisError` naming the model and the channel."""
+    ref = paper.general.outputs
+    inputs = list(dict.fromkeys(x for om in ref.values() for x in om.channels))
+    for name, model in models.models.items():
+        for kind, have, known in (("output", model.output_names, list(ref)),
+                                  ("input", model.inputs, inputs)):
+            other = [c for c in have if c not in known]
+            if other:
+                raise AnalysisError(f"model {name!r} has {kind} {other[0]!r}, which Table 2 "
+                                    f"does not have (its {kind}s: {', '.join(known)}); "
+                                    f"physics-plant models are set beside the paper by "
+                                    f"gtawid physics")
+
+
 def reproduction_report(models: ModelSet, paper: Paper) -> ReproductionReport:
-    """Build the :class:`ReproductionReport` of a models file against the paper."""
+    """Build the :class:`ReproductionReport` of a models file against the paper (its
+    channels must be the paper's, :func:`check_paper_channels`)."""
+    check_paper_channels(models, paper)
     outputs = next(iter(models.models.values())).output_names
     table2 = {o: table2_frame(models, paper, o) for o in outputs}
     gen = models.models.get(GENERAL)

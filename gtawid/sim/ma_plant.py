@@ -152,7 +152,9 @@ def check_inputs(inputs: Any, names: Sequence[str],
     return u
 
 
-def _check_names(paper: Paper, experiments: Iterable[str | int] | None) -> list[str]:
+def _check_names(paper: Paper, experiments: Iterable[str | int] | None,
+                 what: str = "experiments") -> list[str]:
+    """The Table 1 names ``experiments`` (all if None); ``what`` names them in errors."""
     known = list(paper.conditions)
     if experiments is None:
         return known
@@ -162,13 +164,13 @@ def _check_names(paper: Paper, experiments: Iterable[str | int] | None) -> list[
     for e in experiments:
         name = str(e).strip()
         if name not in known:
-            raise PlantError(f"experiments must be names from {', '.join(known)}; "
+            raise PlantError(f"{what} must be names from {', '.join(known)}; "
                              f"got {e!r}")
         if name in names:
-            raise PlantError(f"experiments must not repeat; {name!r} is given twice")
+            raise PlantError(f"{what} must not repeat; {name!r} is given twice")
         names.append(name)
     if not names:
-        raise PlantError(f"experiments must name at least one of {', '.join(known)}; "
+        raise PlantError(f"{what} must name at least one of {', '.join(known)}; "
                          f"got none")
     return names
 
@@ -276,11 +278,12 @@ def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = No
 
 
 def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
-                experiments: Iterable[str | int] | None, period: float
-                ) -> tuple[list[str], np.ndarray]:
+                experiments: Iterable[str | int] | None, period: float,
+                names_from: str = "experiments") -> tuple[list[str], np.ndarray]:
     """The checked Table 1 names and inputs (2, n) of a simulated run (any plant).
 
-    ``excitation_inputs`` None: the designed excitation of ``seed`` sampled at ``period``.
+    ``excitation_inputs`` None: the designed excitation of ``seed`` sampled at ``period``;
+    ``names_from`` names ``experiments`` in errors (an option, ``--condition``).
 
     Raises
     ------
@@ -288,7 +291,7 @@ def checked_run(paper: Paper, excitation_inputs: Any, seed: Any,
         A bad seed, an unknown or repeated name, inputs of the wrong shape or not finite.
     """
     seed = check_int(seed, "seed", 0, error=PlantError)
-    names = _check_names(paper, experiments)
+    names = _check_names(paper, experiments, names_from)
     if excitation_inputs is None:
         from gtawid.sim.excitation import ExcitationSpec, design_excitation
 

@@ -161,11 +161,17 @@ def _resolve(condition: str, disturbances: Mapping[str, Any] | None, n_samples: 
         except (TypeError, ValueError):
             raise PlantError(f"disturbance {name} must be a number or an array of "
                              f"{n_samples} numbers, got {value!r}") from None
+        if v.ndim == 0 and not math.isfinite(v):
+            raise PlantError(f"disturbance {name} must be a finite number, got {float(v)}")
         if v.ndim == 0:
             v = np.full(n_samples, float(v))
-        if v.shape != (n_samples,) or not np.all(np.isfinite(v)):
+        if v.shape != (n_samples,):
             raise PlantError(f"disturbance {name} must be a finite number or an array "
                              f"of {n_samples} finite numbers, got shape {v.shape}")
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise PlantError(f"disturbance {name} must be finite; sample {bad[0]} "
+                             f"(0-based) is {v[bad[0]]}")
         dist[name] = v
     for name, ok, need in (("argon_flow", dist["argon_flow"] > 0, "> 0 l/min"),
                            ("gap", dist["gap"] >= 0, ">= 0 mm"),
@@ -425,7 +431,8 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
                      conditions: Iterable[str | int] | None = None,
                      disturbances: Mapping[str, np.ndarray | float] | None = None,
                      params: PhysicsParams | None = None, noise: bool = True,
-                     paper: Paper | None = None) -> list[Experiment]:
+                     paper: Paper | None = None,
+                     names_from: str = "conditions") -> list[Experiment]:
     """The six Table 1 conditions as physics-plant welds, like
     :func:`gtawid.sim.ma_plant.simulate_experiments`.
 
@@ -441,6 +448,8 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
         Table 1 conditions (``"1"``..``"6"``), all by default.
     disturbances : mapping, optional
         As :class:`PhysicsPlant`'s, applied to every condition.
+    names_from : str, default "conditions"
+        What an error calls ``conditions`` (the option they came from, ``--condition``).
 
     Returns
     -------
@@ -461,7 +470,8 @@ def simulate_physics(excitation_inputs: np.ndarray | None = None, *, seed: int =
 
     paper = paper or load_paper()
     params = params if params is not None else load_physics()
-    names, u = checked_run(paper, excitation_inputs, seed, conditions, params.period)
+    names, u = checked_run(paper, excitation_inputs, seed, conditions, params.period,
+                           names_from)
     n = u.shape[1]
     children = np.random.SeedSequence(int(seed)).spawn(len(paper.conditions))
     t = np.arange(n) * params.period

@@ -384,6 +384,27 @@ def _soft_sensor_table(train: Sequence[Experiment], held: Sequence[Experiment],
     return pd.DataFrame(rows)
 
 
+def check_physics_welds(welds: Sequence[Experiment], where: str = "the store") -> None:
+    """Refuse welds that are not of the physics plant (its inputs current and arc length,
+    its outputs depression, width and back_width): a :class:`GtawidError` naming
+    ``where``, the first other weld and its channels.
+
+    >>> check_physics_welds([])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.GtawidError: the store must hold physics-plant welds ...; it holds none
+    """
+    need = (f"{where} must hold physics-plant welds (inputs {', '.join(INPUTS)}; outputs "
+            f"{', '.join(OUTPUTS_PHYSICS)}; gtawid simulate --plant physics)")
+    if not welds:
+        raise GtawidError(f"{need}; it holds none")
+    for e in welds:
+        if (e.input_names, e.output_names) != (INPUTS, OUTPUTS_PHYSICS):
+            raise GtawidError(f"{need}; weld {e.name!r} has inputs "
+                              f"{', '.join(e.input_names)}; outputs "
+                              f"{', '.join(e.output_names)}")
+
+
 def physics_study(train: Sequence[Experiment], models: ModelSet, params: PhysicsParams,
                   paper: Paper) -> PhysicsStudy:
     """The tables of ``results/physics.md``.
@@ -405,9 +426,7 @@ def physics_study(train: Sequence[Experiment], models: ModelSet, params: Physics
         ``train`` is not a physics-plant store, or a model has no matching weld.
     """
     train = list(train)
-    if not train or any(e.output_names != OUTPUTS_PHYSICS for e in train):
-        raise GtawidError(f"the store must hold physics-plant welds (outputs "
-                          f"{', '.join(OUTPUTS_PHYSICS)}; gtawid simulate --plant physics)")
+    check_physics_welds(train)
     for e in train:
         condition_disturbances(e.name, 1, params, paper)  # a Table 1 name, or an error
     seed = int(train[0].attrs.get("seed", 0))
