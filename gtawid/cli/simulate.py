@@ -15,9 +15,10 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
 @main.command()
 @out_option("The HDF5 store to write", required=True, dir_okay=False)
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed (int >= 0) of the noise and of the designed excitation (so it "
-                   "does nothing with --excitation and --noiseless, but with --plant "
-                   "physics, whose store records it for gtawid physics).")
+              help="Seed (int >= 0) of the noise and of the designed excitation; refused "
+                   "with --excitation and --noiseless, where it does nothing (but with "
+                   "--plant physics: the store records it, and gtawid physics draws its "
+                   "held-out welds from it).")
 @experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
 @click.option("--plant", type=click.Choice(PLANTS + ("physics",)), default="individual",
               show_default=True,
