@@ -107,7 +107,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
-                          process_file=process_file, grid=(max_delay, max_order))
+                          process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
     with library_errors():
         result = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
@@ -119,10 +119,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                executor: str, scheduler: str | None, fail_fast: bool, force: bool,
                process_file: str | None = None,
-               grid: tuple[int | None, int | None] = (None, None)) -> None:
-    """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
+               grid: tuple[int | None, int | None] = (None, None), fmt: str = "text") -> None:
+    """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary; the
+    general model's table in ``fmt`` (JSON: its rows, ``[]`` without a general model)."""
     from gtawid import workflows
-    from gtawid.report.tables import render
 
     with library_errors(), progress_bar() as progress:
         result = workflows.fit_batch(store, out, settings, experiments=experiments,
@@ -130,8 +130,8 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                                      fail_fast=fail_fast, force=force,
                                      progress=progress, process_file=process_file,
                                      max_delay=grid[0], max_order=grid[1]).result
-    if result.general:
-        click.echo(render(result.to_frame(), "text"), nl=False)
+    if result.general or fmt == "json":
+        print_table(result.to_frame(), fmt)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")
     if result.failed:
         click.get_current_context().exit(1)

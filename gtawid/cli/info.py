@@ -17,21 +17,28 @@ def info(store: str, fmt: str, verify: bool) -> None:
     """List the experiments of STORE: one row per experiment.
 
     Columns: name, samples, period (s), measured (samples with every output measured),
-    condition (key=value) and source (the CSV it came from, or "simulated"); a store of
-    a process other than the paper's first names it (the JSON has it as "process").
-    With --verify: one line per experiment, "NAME: ok, sha256 ..." or
-    "NAME: DAMAGED: <what is wrong>".
+    condition (key=value) and source (the CSV it came from, or "simulated"). For a
+    store of a process other than the paper's, the text and md formats first name the
+    process on a line of its own; the JSON has it as "process" (csv and latex hold the
+    table only). With --verify: one line per experiment, "NAME: ok, sha256 ..." or
+    "NAME: DAMAGED: <what is wrong>" (text); a table name, ok, message (md, csv, latex);
+    or the JSON path, format, ok, experiments.
 
     \b
       gtawid info store.h5
       gtawid info store.h5 --verify
+      gtawid info store.h5 --verify --format json
     """
     from gtawid.io.store import store_info, verify_store
 
     if verify:
         with library_errors():
             checked = verify_store(store)
-        click.echo(checked.summary(), nl=False)
+        if fmt == "text":
+            click.echo(checked.summary(), nl=False)
+        else:
+            found = checked.to_dict()
+            print_table(found["experiments"], fmt, as_json=found)
         if not checked.ok:
             bad = checked.damaged
             raise CliError(f"{store}: {len(bad)} of {len(checked.experiments)} damaged: "
@@ -39,6 +46,7 @@ def info(store: str, fmt: str, verify: bool) -> None:
         return
     with library_errors():
         result = store_info(store)
-    if fmt == "text":
-        click.echo(result.heading(), nl=False)
+    if fmt in ("text", "md"):
+        click.echo(result.heading() + "\n" * (fmt == "md" and bool(result.heading())),
+                   nl=False)
     print_table(result.to_frame(), fmt, as_json=result.to_dict())

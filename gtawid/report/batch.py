@@ -30,6 +30,7 @@ import pandas as pd
 
 from gtawid.analysis.gains import gain_unit
 from gtawid.core.process import Process
+from gtawid.core.validate import check_real
 from gtawid.errors import GtawidError
 from gtawid.io.batch import failed_welds, iter_model_entries
 from gtawid.io.files import atomic_output, check_writable
@@ -39,6 +40,9 @@ from gtawid.report.tables import render
 
 GENERAL = "general"
 STRUCTURE_SLACK = 2
+MAX_FENCE = 1000.0
+"""Largest ``--fence`` k: wider ranges flag nothing more, and an unbounded k makes the
+range's ends overflow to infinity, which JSON cannot hold."""
 """Samples beyond the quartiles a delay or order may lie before it stands out."""
 PAPER_UNITS = ("static gains in pixel per A (current) and per mm (arc_length), sigma in "
                "pixel")
@@ -274,7 +278,8 @@ def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
     path : path-like
         ``gtawid fit ... -o X.h5`` (read one model at a time) or a ``models.json``.
     fence : float
-        Robust range factor k (> 0).
+        Robust range factor k, 0 < k <= :data:`MAX_FENCE` (a finite number: the range's
+        ends are reported, in JSON too).
     alpha : float
         Whiteness test level over the population, 0 < alpha < 1 (Bonferroni).
 
@@ -283,8 +288,7 @@ def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
     GtawidError
         Bad ``fence`` or ``alpha``, or no individual model in the file.
     """
-    if not fence > 0:
-        raise GtawidError(f"fence must be a number > 0, got {fence}")
+    fence = check_real(fence, "fence", 0, MAX_FENCE, low_open=True)
     if not 0 < alpha < 1:
         raise GtawidError(f"alpha must be in (0, 1), got {alpha}")
     frame = population_frame(path)
