@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import (format_option, grid_options, library_errors, main, out_option,
-                        print_table, status)
+from gtawid.cli import (CliError, format_option, grid_options, library_errors, main,
+                        out_option, print_table, status, to_json)
 
 
 @main.command()
@@ -28,12 +28,19 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals
     against least squares on the true structure. With --intervals (default) it also
     measures every gain interval method after BIC's choice: coverage of the true gain
     (with its Monte-Carlo SE), mean width and RMSE, per channel type and excitation.
+
+    Printed: the criteria table, a line "best: CRITERION" and the intervals table (text,
+    md, latex); one object with keys criteria, best, intervals, seeds, grid (json); the
+    criteria table alone, best on standard error (csv, with --no-intervals only: one CSV
+    holds one table).
     """
     from gtawid.ident.search import Grid
     from gtawid.io.files import check_writable, write_text
     from gtawid.io.paper import load_paper
-    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+    from gtawid.studies.recovery import BENCH_CRITERIA, CSV_TWO_TABLES, recovery_benchmark
 
+    if fmt == "csv" and intervals:
+        raise CliError(CSV_TWO_TABLES)            # before the simulations
     with library_errors():
         if out:
             check_writable(out, force)
@@ -41,9 +48,14 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals
                                  criteria=BENCH_CRITERIA, alpha=alpha, intervals=intervals)
         if out:
             write_text(out, res.to_markdown(), force)
-    print_table(res.to_frame(), fmt)
-    if fmt != "json":
-        click.echo(f"best: {res.best()}")
+    if fmt == "json":
+        click.echo(to_json(res.to_dict()), nl=False)
+    else:
+        print_table(res.to_frame(), fmt)
+        if fmt == "csv":
+            status(f"best: {res.best()}")
+        else:
+            click.echo(f"best: {res.best()}")
         if res.intervals is not None:
             print_table(res.intervals.overall(), fmt)
     if out:

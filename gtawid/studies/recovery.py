@@ -33,6 +33,9 @@ NAIVE_FTEST = "ftest-naive"
 """A reference rule, not offered by ``gtawid fit``: the F-test procedure adding one lag at a
 time at ``alpha`` with no correction (``ftest_select(look_ahead=1, bonferroni=False)``)."""
 BENCH_CRITERIA = CRITERIA + (NAIVE_FTEST,)
+CSV_TWO_TABLES = ("--format csv prints one table, and with --intervals (the default) the "
+                  "recovery benchmark has two: use --format text, md or json, or "
+                  "--no-intervals")
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,19 @@ class RecoveryResult:
         f = f.sort_values(["exact_structure_pct", "exact_delay_pct"], ascending=False,
                           kind="stable")
         return str(f.criterion.iloc[0])
+
+    def to_dict(self) -> dict:
+        """The printed tables as JSON-ready values: ``seeds``, ``grid``, ``criteria`` (the
+        rows of :meth:`to_frame`), ``best`` (:meth:`best`) and ``intervals`` (the rows of
+        :meth:`IntervalTable.overall`, None without the interval benchmark) with
+        ``interval_level``."""
+        rows = lambda df: df.to_dict(orient="records")
+        iv = self.intervals
+        return {"seeds": list(self.seeds),
+                "grid": {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order},
+                "criteria": rows(self.to_frame()), "best": self.best(),
+                "intervals": None if iv is None else rows(iv.overall()),
+                "interval_level": None if iv is None else iv.level}
 
     def to_markdown(self) -> str:
         from gtawid.report.tables import render
