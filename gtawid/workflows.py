@@ -489,6 +489,9 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             raise AnalysisError("--bootstrap needs a models file and STORE, not --phi")
         if asked:
             raise AnalysisError("--intervals needs a models file, not --phi")
+        if store is not None:
+            raise AnalysisError(f"STORE {store} does nothing with --phi: it holds the data "
+                                "a models file was fitted on")
         process = read_process(process_file)
         return rga_of_phi(phi, input_half_ranges(process), level, inputs=inputs,
                           outputs=outputs, process=process, units=_stated_units(process))

@@ -11,7 +11,7 @@ import click
 
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
                         grid_options, library_errors, main, out_option, print_table,
-                        process_option, quiet, status)
+                        process_option, quiet, refuse_unused, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
@@ -89,6 +89,13 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     from gtawid.ident.search import Grid
     from gtawid.io.batch import is_batch_path
 
+    unused = {}
+    if criterion != "ftest":
+        unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
+                           f"level")
+    if not general:
+        unused["offsets"] = "with --no-general: it sets the general model's offsets"
+    refuse_unused(unused)
     batch = is_batch_path(out)
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")

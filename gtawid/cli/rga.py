@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
-                        main, model_option, out_option, process_option, to_json)
+                        main, model_option, out_option, process_option, refuse_unused,
+                        to_json)
 
 INTERVALS = ("delta", "window-pad", "average", "average-aic", "posterior",
              "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
@@ -90,6 +91,14 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")
+    if phi is not None:
+        refuse_unused({name: "with --phi: " + why for name, why in (
+            ("model_name", "it picks a model of MODELS.json"),
+            ("level", "it is the level of the intervals, which need a models file"),
+            ("seed", "it seeds the bootstrap, which needs a models file"))})
+    elif not bootstrap and "bootstrap" not in intervals:
+        refuse_unused({"seed": "without --bootstrap or --intervals bootstrap: only the "
+                               "bootstrap draws at random"})
     if fmt == "csv" and model_name == "all" and intervals:
         from gtawid.analysis.rga import CSV_TWO_TABLES
 
