@@ -200,7 +200,7 @@ def test_failed_welds_are_named_and_the_batch_goes_on(welds, tmp_path):
     store = write_experiments(tmp_path / "s.h5", _dead_and_short(welds))
     out = tmp_path / "r.h5"
     r = run("fit", store, "--out", out, *GRID_ARGS, "--jobs", 1)
-    assert r.exit_code == 1, r.output
+    assert r.exit_code == 3, r.output
     assert "3 of 5 welds identified" in r.stderr and "2 failed" in r.stderr
     assert "dead: input 'current' does not excite" in r.stderr
     assert "short: experiment 'short': grid too large" in r.stderr
@@ -285,7 +285,7 @@ def test_batch_report_names_the_welds_that_stand_out(welds, tmp_path):
     odd = synthetic_experiment("odd", odd_model, n=120, seed=77, sigma=0.2, intercept=9.0)
     store = write_experiments(tmp_path / "s.h5", welds + [odd] + _dead_and_short(welds)[1:2])
     out = tmp_path / "r.h5"
-    assert run("fit", store, "--out", out, *GRID_ARGS).exit_code == 1
+    assert run("fit", store, "--out", out, *GRID_ARGS).exit_code == 3
     r = run("batch-report", out, "--out", tmp_path / "rep.md", "--plot", tmp_path / "fig")
     assert r.exit_code == 0, r.output
     text = (tmp_path / "rep.md").read_text()

@@ -15,6 +15,9 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
+EXIT_WELDS_FAILED = 3
+"""Exit status of a batch in which some welds (or all) failed and were reported: the
+batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
 
 
 @main.command()
@@ -59,7 +62,8 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
                    "$DASK_SCHEDULER_ADDRESS, else a LocalCluster of --jobs workers.")
 @click.option("--fail-fast", is_flag=True,
               help="Batch only: stop at the first weld that fails (exit 2, nothing "
-                   "written) instead of reporting it and going on (exit 1 at the end).")
+                   "written) instead of reporting it and going on (the batch file records "
+                   "it; exit 3 at the end).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
@@ -141,7 +145,7 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
         print_table(result.to_frame(), fmt)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")
     if result.failed:
-        click.get_current_context().exit(1)
+        click.get_current_context().exit(EXIT_WELDS_FAILED)
 
 
 @contextlib.contextmanager

@@ -293,7 +293,10 @@ def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
         raise GtawidError(f"alpha must be in (0, 1), got {alpha}")
     frame = population_frame(path)
     if frame.empty:
-        raise GtawidError(f"{path}: holds no individual model to report on")
+        failed = failed_welds(path)
+        why = (f" (all {len(failed)} welds failed; the first, {next(iter(failed))}: "
+               f"{next(iter(failed.values()))})" if failed else "")
+        raise GtawidError(f"{path}: holds no individual model to report on{why}")
     process = read_models(path, [str(frame["weld"].iloc[0])]).process
     units = {} if process is None else process.units
     return BatchReport(str(path), frame, failed_welds(path),
