@@ -36,7 +36,7 @@ from typing import Any
 from gtawid import __version__
 from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
 from gtawid.errors import DataFileError, GtawidError
-from gtawid.io.files import atomic_output, check_writable
+from gtawid.io.files import atomic_output, check_writable, existing_file
 
 BATCH_FORMAT = "gtawid.batch/1"
 """The value of the root ``format`` attribute of a batch results file."""
@@ -171,9 +171,7 @@ class BatchResults:
     def __enter__(self) -> "BatchResults":
         import h5py
 
-        p = self.path
-        if not p.is_file():
-            raise DataFileError(f"{p}: no such file")
+        p = existing_file(self.path)
         if not h5py.is_hdf5(p):
             raise DataFileError(f"{p}: not an HDF5 file")
         self._file = h5py.File(p, "r")
@@ -181,7 +179,10 @@ class BatchResults:
         fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
         if fmt != BATCH_FORMAT or not isinstance(self._file.get("models"), h5py.Group):
             self._file.close()
-            raise DataFileError(f"{p}: format is {fmt!r}, expected {BATCH_FORMAT!r}")
+            raise DataFileError(f"{p}: format is {fmt!r}, expected a models file: a "
+                                f"models.json ({MODELS_FORMAT!r}, from gtawid fit -o "
+                                f"X.json) or a batch results file ({BATCH_FORMAT!r}, "
+                                f"from gtawid fit -o X.h5)")
         return self
 
     def __exit__(self, *exc) -> None:
@@ -256,9 +257,7 @@ def models_document(path: str | os.PathLike, names: Sequence[str] | None = None)
     DataFileError
         A missing file or model, or a file of neither format.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise DataFileError(f"{p}: no such file")
+    p = existing_file(path)
     if is_batch_file(p):
         with BatchResults(p) as r:
             return r.document(r.names() if names is None else names)

@@ -152,3 +152,84 @@ def hdf5_image(fill: Callable[[Any], T], **file_options: Any) -> tuple[bytes, T]
 def write_json(path: str | os.PathLike, obj: Any, force: bool = False) -> Path:
     """Write ``obj`` as indented, key-ordered-as-given JSON atomically; returns the path."""
     return write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n", force)
+
+
+def existing_file(path: str | os.PathLike) -> Path:
+    """``path`` as a Path if it names an existing file, for the readers of input files.
+
+    Raises
+    ------
+    DataFileError
+        One line saying what is wrong: ``<path>: no such file``, ``<path>: is a directory,
+        expected a file``, or an empty name (which :class:`~pathlib.Path` would read as
+        the current directory).
+
+    Examples
+    --------
+    >>> existing_file(tempfile.mkdtemp())  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.DataFileError: ...: is a directory, expected a file
+    """
+    from gtawid.errors import DataFileError
+
+    if str(path) == "":
+        raise DataFileError("an empty file name was given, expected a file")
+    p = Path(path)
+    if p.is_dir():
+        raise DataFileError(f"{p}: is a directory, expected a file")
+    if not p.is_file():
+        raise DataFileError(f"{p}: no such file")
+    return p
+
+
+def _same_path(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """``a`` and ``b`` name one file: the same absolute path, or (both existing) the same
+    file through a link."""
+    pa, pb = Path(a), Path(b)
+    if pa.resolve() == pb.resolve():
+        return True
+    try:
+        return pa.exists() and pb.exists() and os.path.samefile(pa, pb)
+    except OSError:
+        return False
+
+
+def check_distinct_paths(outputs: dict[str, str | os.PathLike | None],
+                         inputs: dict[str, str | os.PathLike | None] | None = None) -> None:
+    """Refuse, before any work, an output file that is also an input or another output.
+
+    Without this check a command would write the first output and then refuse the second
+    as existing (or, with ``--force``, replace it), or replace its own input.
+
+    Parameters
+    ----------
+    outputs, inputs : dict of str to path-like or None
+        The files written and read, keyed by what names them on the command line
+        (``"--out"``, ``"--report"``, ``"STORE"``); None entries (not given) are skipped.
+
+    Raises
+    ------
+    GtawidError
+        ``--report same.json is also --out: give each output its own file``, or
+        ``--out self.h5 is also the input STORE: write the result elsewhere``.
+
+    Examples
+    --------
+    >>> check_distinct_paths({"--out": "a.json", "--report": "b.md"}, {"STORE": "s.h5"})
+    >>> check_distinct_paths({"--out": "a.json", "--report": "./a.json"})
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.GtawidError: --report ./a.json is also --out: give each output its own file
+    """
+    given = [(k, v) for k, v in outputs.items() if v is not None and str(v) != ""]
+    for i, (name, path) in enumerate(given):
+        for other, was in ((k, v) for k, v in (inputs or {}).items()
+                           if v is not None and str(v) != ""):
+            if _same_path(path, was):
+                raise GtawidError(f"{name} {path} is also the input {other}: write the "
+                                  f"result elsewhere")
+        for other, was in given[:i]:
+            if _same_path(path, was):
+                raise GtawidError(f"{name} {path} is also {other}: give each output its "
+                                  f"own file")

@@ -23,7 +23,7 @@ from gtawid.core.model import MODELS_FORMAT, ModelSet
 from gtawid.core.process import Process, ProcessError, check_same_process
 from gtawid.io.process import default_process_for, process_entry
 from gtawid.errors import DataFileError
-from gtawid.io.files import write_json
+from gtawid.io.files import existing_file, write_json
 
 Covariances = dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]
 """``{model: {output: (parameter names, covariance (p, p))}}``."""
@@ -111,9 +111,7 @@ def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | 
 
 
 def _read_json(path: str | os.PathLike) -> Any:
-    p = Path(path)
-    if not p.is_file():
-        raise DataFileError(f"{p}: no such file")
+    p = existing_file(path)
     try:
         return json.loads(p.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
