@@ -24,7 +24,7 @@ from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, ModelSet
 from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
-from gtawid.io.files import check_writable, write_text
+from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
 from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
@@ -304,6 +304,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     Written
         ``result`` the :class:`~gtawid.ident.identify.Identification`; ``files`` what was written.
     """
+    check_distinct_paths({"--out": out, "--report": report}, {"STORE": store})
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
@@ -361,6 +362,7 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     from gtawid.io.batch import BatchWriter
     from gtawid.io.store import list_experiments
 
+    check_distinct_paths({"--out": out}, {"STORE": store})
     check_writable(out, force)
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None

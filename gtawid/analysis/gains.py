@@ -157,8 +157,27 @@ def relative_gain_array(phi: np.ndarray) -> np.ndarray:
     if not math.isfinite(cond) or cond > SINGULAR_COND:
         raise AnalysisError(f"static gain matrix is singular (cond = {cond:.3g}); "
                             "no relative gain array")
-    inv = np.linalg.inv(phi) if phi.shape[0] == phi.shape[1] else np.linalg.pinv(phi)
-    return phi * inv.T
+    square = phi.shape[0] == phi.shape[1]
+    # Lambda does not change when a column (square) or the whole matrix is scaled; a
+    # power of two scales exactly, so gains of ordinary size give the same bits, and
+    # gains near the ends of the float range (1e-320, 1e200) are inverted near 1
+    scaled = _scaled_by_powers_of_two(phi, per_column=square)
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+        inv = np.linalg.inv(scaled) if square else np.linalg.pinv(scaled)
+        lam = scaled * inv.T
+    if not np.all(np.isfinite(lam)):
+        raise AnalysisError(f"static gain matrix {phi.tolist()} cannot be inverted in "
+                            "floating point (its gains span too many orders of "
+                            "magnitude); no relative gain array")
+    return lam
+
+
+def _scaled_by_powers_of_two(a: np.ndarray, per_column: bool) -> np.ndarray:
+    """``a`` with each column (or, without ``per_column``, the whole matrix) multiplied
+    by the power of two that brings its largest magnitude into [0.5, 1): exact, with no
+    intermediate overflow (:func:`numpy.ldexp`)."""
+    peak = np.max(np.abs(a), axis=0) if per_column else np.max(np.abs(a))
+    return np.ldexp(a, -np.frexp(peak)[1])
 
 
 # --------------------------------------------------------------------------- pairing
@@ -207,10 +226,14 @@ def niederlinski_index(phi: np.ndarray, assignment: Sequence[tuple[int, int]]) -
     if phi.shape[0] != phi.shape[1]:
         return float("nan")
     paired = phi[:, [j for _, j in sorted(assignment)]]   # the pairs on the diagonal
-    diag = np.prod(np.diag(paired))
-    if diag == 0:
+    if np.any(np.diag(paired) == 0):
         return float("nan")
-    return float(np.linalg.det(paired) / diag)
+    # the index does not change when a column is scaled: powers of two (exact) keep the
+    # determinant and the product of the diagonal within the float range
+    paired = _scaled_by_powers_of_two(paired, per_column=True)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        ni = float(np.linalg.det(paired) / np.prod(np.diag(paired)))
+    return ni if math.isfinite(ni) else float("nan")
 
 
 def pairing(rga: np.ndarray, static_gain: np.ndarray | None = None) -> Pairing:
