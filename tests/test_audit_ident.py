@@ -30,7 +30,6 @@ import pytest
 from gtawid.analysis.gains import niederlinski_index, relative_gain_array
 from gtawid.errors import GtawidError
 from gtawid.io.batch import BatchResults
-from gtawid.io.files import check_distinct_paths
 from gtawid.io.store import list_experiments
 from helpers import assert_user_error, run
 
@@ -237,6 +236,8 @@ def test_fit_refuses_to_replace_its_store(tmp_path):
 
 
 def test_check_distinct_paths_sees_links(tmp_path):
+    from gtawid.io.files import check_distinct_paths
+
     real = tmp_path / "a.h5"
     real.write_bytes(b"x")
     link = tmp_path / "link.h5"
