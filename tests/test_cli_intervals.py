@@ -36,7 +36,7 @@ def case(tmp_path_factory):
 def test_each_method_json_keys_and_same_bytes_twice(case, method):
     store, models, _ = case
     args = ("rga", models, "--model", "1", "--store", store, "--intervals", method,
-            "--seed", "2", "--format", "json")
+            *(("--seed", "2") if method == "bootstrap" else ()), "--format", "json")
     r = run(*args)
     assert r.exit_code == 0, r.output
     iv = json.loads(r.stdout)["intervals"]

@@ -244,7 +244,7 @@ def test_load_missing_file(tmp_path):
     path = tmp_path / "nope.json"
     with pytest.raises(DataFileError, match=f"^{re.escape(str(path))}: no such file$"):
         ModelSet.load(path)
-    with pytest.raises(DataFileError, match="no such file"):
+    with pytest.raises(DataFileError, match="is a directory, expected a file"):
         ModelSet.load(tmp_path)          # a directory is not a models file
 
 

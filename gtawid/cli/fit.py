@@ -93,13 +93,6 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     from gtawid.ident.search import Grid
     from gtawid.io.batch import is_batch_path
 
-    unused = {}
-    if criterion != "ftest":
-        unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
-                           f"level")
-    if not general:
-        unused["offsets"] = "with --no-general: it sets the general model's offsets"
-    refuse_unused(unused)
     batch = is_batch_path(out)
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
@@ -115,6 +108,13 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator)
         names = experiment_names(experiments)
+    unused = {}                 # after the values are checked, before any work
+    if criterion != "ftest":
+        unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
+                           f"level")
+    if not general:
+        unused["offsets"] = "with --no-general: it sets the general model's offsets"
+    refuse_unused(unused)
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
