@@ -19,7 +19,8 @@ from gtawid.cli import emit, library_errors, main, status
               help="Directory for the histograms delays.png, orders.png, static_gains.png "
                    "and sigma.png (needs gtawid[plot]). Default: none.")
 @click.option("--fence", type=float, default=3.0, show_default=True,
-              help="Robust range [Q1 - k IQR, Q3 + k IQR]: a weld outside it stands out.")
+              help="Robust range [Q1 - k IQR, Q3 + k IQR]: a weld outside it stands out "
+                   "(0 < k <= 1000).")
 @click.option("--alpha", type=float, default=0.05, show_default=True,
               help="Whiteness test level over the population (Ljung-Box p < alpha / welds).")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file or figures.")

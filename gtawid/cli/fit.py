@@ -36,7 +36,7 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
               show_default=True,
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
-                   "own b0 first (the paper's two-stage way).")
+                   "own b0 first (the paper's two-stage way). Not with --no-general.")
 @click.option("--validate", type=float, default=None, metavar="FRACTION",
               help="Hold out this fraction of each experiment's end and report k-step-ahead "
                    "prediction errors (k = 1..20) on it. Default: no hold-out.")

@@ -32,12 +32,13 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
                    "columns are its inputs, else y1,y2,...")
 @format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=0.95, show_default=True,
-              help="Confidence level of the intervals (0 < level < 1).")
+              help="Confidence level of the intervals (0 < level < 1); not with --phi.")
 @click.option("--bootstrap", type=int, default=0, show_default=True,
               help="Residual-bootstrap replicates (0: none); needs STORE.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the bootstrap's random draws; each model draws "
-                   "from its own stream of (seed, model name).")
+                   "from its own stream of (seed, model name). With --bootstrap or "
+                   "--intervals bootstrap only.")
 @click.option("--intervals", "intervals", multiple=True, type=click.Choice(INTERVALS),
               help="Interval method of the static gains (repeatable). delta: the "
                    "selected structure taken as known. window-pad: the selected windows "
