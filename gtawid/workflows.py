@@ -24,7 +24,7 @@ from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, ModelSet
 from gtawid.errors import AnalysisError, GtawidError, PlantError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
-from gtawid.io.files import check_writable, write_text
+from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
 from gtawid.io.models import read_models
 from gtawid.io.paper import Paper, load_paper
@@ -325,6 +325,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     Written
         ``result`` the :class:`~gtawid.ident.identify.Identification`; ``files`` what was written.
     """
+    check_distinct_paths({"--out": out, "--report": report}, {"STORE": store})
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
@@ -382,6 +383,7 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     from gtawid.io.batch import BatchWriter
     from gtawid.io.store import list_experiments
 
+    check_distinct_paths({"--out": out}, {"STORE": store})
     check_writable(out, force)
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None
@@ -510,6 +512,9 @@ def run_rga(models: PathLike | None = None, *, model: str = GENERAL,
             raise AnalysisError("--bootstrap needs a models file and STORE, not --phi")
         if asked:
             raise AnalysisError("--intervals needs a models file, not --phi")
+        if store is not None:
+            raise AnalysisError(f"STORE {store} does nothing with --phi: it holds the data "
+                                "a models file was fitted on")
         process = read_process(process_file)
         return rga_of_phi(phi, input_half_ranges(process), level, inputs=inputs,
                           outputs=outputs, process=process, units=_stated_units(process))

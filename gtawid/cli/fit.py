@@ -11,10 +11,13 @@ import click
 
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
                         grid_options, library_errors, main, out_option, print_table,
-                        process_option, quiet, status)
+                        process_option, quiet, refuse_unused, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
+EXIT_WELDS_FAILED = 3
+"""Exit status of a batch in which some welds (or all) failed and were reported: the
+batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
 
 
 @main.command()
@@ -33,7 +36,7 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
               show_default=True,
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
-                   "own b0 first (the paper's two-stage way).")
+                   "own b0 first (the paper's two-stage way). Not with --no-general.")
 @click.option("--validate", type=float, default=None, metavar="FRACTION",
               help="Hold out this fraction of each experiment's end and report k-step-ahead "
                    "prediction errors (k = 1..20) on it. Default: no hold-out.")
@@ -59,7 +62,8 @@ DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
                    "$DASK_SCHEDULER_ADDRESS, else a LocalCluster of --jobs workers.")
 @click.option("--fail-fast", is_flag=True,
               help="Batch only: stop at the first weld that fails (exit 2, nothing "
-                   "written) instead of reporting it and going on (exit 1 at the end).")
+                   "written) instead of reporting it and going on (the batch file records "
+                   "it; exit 3 at the end).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the diagnostics and the ranked candidates as Markdown here. "
                    "Default: none.")
@@ -104,10 +108,17 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator)
         names = experiment_names(experiments)
+    unused = {}                 # after the values are checked, before any work
+    if criterion != "ftest":
+        unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
+                           f"level")
+    if not general:
+        unused["offsets"] = "with --no-general: it sets the general model's offsets"
+    refuse_unused(unused)
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
-                          process_file=process_file, grid=(max_delay, max_order))
+                          process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
     with library_errors():
         result = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
@@ -119,10 +130,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                executor: str, scheduler: str | None, fail_fast: bool, force: bool,
                process_file: str | None = None,
-               grid: tuple[int | None, int | None] = (None, None)) -> None:
-    """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary."""
+               grid: tuple[int | None, int | None] = (None, None), fmt: str = "text") -> None:
+    """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary; the
+    general model's table in ``fmt`` (JSON: its rows, ``[]`` without a general model)."""
     from gtawid import workflows
-    from gtawid.report.tables import render
 
     with library_errors(), progress_bar() as progress:
         result = workflows.fit_batch(store, out, settings, experiments=experiments,
@@ -130,11 +141,11 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                                      fail_fast=fail_fast, force=force,
                                      progress=progress, process_file=process_file,
                                      max_delay=grid[0], max_order=grid[1]).result
-    if result.general:
-        click.echo(render(result.to_frame(), "text"), nl=False)
+    if result.general or fmt == "json":
+        print_table(result.to_frame(), fmt)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")
     if result.failed:
-        click.get_current_context().exit(1)
+        click.get_current_context().exit(EXIT_WELDS_FAILED)
 
 
 @contextlib.contextmanager
