@@ -118,7 +118,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
     """
     if append and out is None:
         raise GtawidError("--append needs --out (a store to add to)")
-    _distinct_outputs({"--out": out, "--csv": csv, "--plot": plot, "--xcorr": xcorr})
+    check_distinct_paths({"--out": out, "--csv": csv, "--plot": plot, "--xcorr": xcorr})
     process = read_process(process_file)
     if xcorr is not None and len(process.inputs) < 2:
         raise GtawidError(f"--xcorr {xcorr}: process {process.name!r} has one input "
@@ -162,20 +162,6 @@ def excite(*, samples: int | None = None, period: float | None = None,
     if xcorr is not None:
         files.append(str(write_text(xcorr, render(exc.xcorr_frame(), "csv"), force)))
     return Written(exc, tuple(files))
-
-
-def _distinct_outputs(paths: dict[str, PathLike | None]) -> None:
-    """Refuse two outputs (option -> path, None: not asked for) that name one file: the
-    second would replace the first (or be refused as an existing file)."""
-    seen: dict[Path, str] = {}
-    for option, path in paths.items():
-        if path is None:
-            continue
-        key = Path(path).resolve()
-        if key in seen:
-            raise GtawidError(f"{seen[key]} and {option} name the same file {path}: give "
-                              f"each output its own path")
-        seen[key] = option
 
 
 def read_excitation(path: PathLike, source: Paper | Process,

@@ -177,7 +177,7 @@ def test_fit_batch_with_failed_welds_exits_3_and_keeps_the_record(tmp_path):
 @pytest.mark.parametrize("command", ["rga", "analyze"])
 def test_models_that_are_a_directory_or_empty(tmp_path, command):
     assert_user_error(run(command, tmp_path), f"{tmp_path}: is a directory")
-    assert_user_error(run(command, ""), "empty file name")
+    assert_user_error(run(command, ""), "an empty path names no file or folder")
 
 
 @pytest.mark.parametrize("args", [("rga", STORE), ("analyze", STORE),
@@ -246,3 +246,14 @@ def test_check_distinct_paths_sees_links(tmp_path):
         check_distinct_paths({"--out": link}, {"STORE": real})
     check_distinct_paths({"--out": tmp_path / "b.h5", "--report": None},
                          {"STORE": real})
+
+
+def test_a_directory_given_as_store_says_so(tmp_path):
+    """The store reader shares the model readers' check (gtawid.io.files.existing_file):
+    a directory is named as one, not as a missing file."""
+    from gtawid.errors import StoreError
+    from gtawid.io.store import read_experiments
+
+    with pytest.raises(StoreError, match="is a directory, expected a file"):
+        read_experiments(tmp_path)
+    assert_user_error(run("rga", MODELS, tmp_path), "is a directory, expected a file")

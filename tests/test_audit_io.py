@@ -164,10 +164,10 @@ def test_18_max_draws_still_bounds_a_pair():
 def test_34_two_outputs_with_one_path_are_refused_before_any_write(tmp_path, second):
     same = tmp_path / "same.h5"
     assert_user_error(run("excite", "-o", same, second, tmp_path / "." / "same.h5"),
-                      f"--out and {second} name the same file")
+                      f"{second} ", "is also --out: give each output its own file")
     _nothing_in(tmp_path)
     assert_user_error(run("excite", "--csv", tmp_path / "a.csv", "--xcorr",
-                          tmp_path / "a.csv", "--force"), "--csv and --xcorr")
+                          tmp_path / "a.csv", "--force"), "--xcorr ", "is also --csv")
     _nothing_in(tmp_path)
 
 

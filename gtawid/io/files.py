@@ -154,12 +154,12 @@ def write_json(path: str | os.PathLike, obj: Any, force: bool = False) -> Path:
     return write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n", force)
 
 
-def existing_file(path: str | os.PathLike) -> Path:
+def existing_file(path: str | os.PathLike, error: type[GtawidError] | None = None) -> Path:
     """``path`` as a Path if it names an existing file, for the readers of input files.
 
     Raises
     ------
-    DataFileError
+    DataFileError (or ``error``, e.g. :class:`~gtawid.errors.StoreError`)
         One line saying what is wrong: ``<path>: no such file``, ``<path>: is a directory,
         expected a file``, or an empty name (which :class:`~pathlib.Path` would read as
         the current directory).
@@ -173,13 +173,14 @@ def existing_file(path: str | os.PathLike) -> Path:
     """
     from gtawid.errors import DataFileError
 
+    error = error or DataFileError
     if str(path) == "":
-        raise DataFileError("an empty file name was given, expected a file")
+        raise error("an empty file name was given, expected a file")
     p = Path(path)
     if p.is_dir():
-        raise DataFileError(f"{p}: is a directory, expected a file")
+        raise error(f"{p}: is a directory, expected a file")
     if not p.is_file():
-        raise DataFileError(f"{p}: no such file")
+        raise error(f"{p}: no such file")
     return p
 
 

@@ -71,7 +71,7 @@ import numpy as np
 
 from gtawid import UNITS as PAPER_UNITS, __version__
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
-from gtawid.io.files import hdf5_image, write_bytes
+from gtawid.io.files import existing_file, hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process
@@ -574,8 +574,7 @@ def _open_store(p: Path) -> Iterator[tuple[h5py.File, dict[str, str] | None]]:
     """
     import h5py
 
-    if not p.is_file():
-        raise StoreError(f"{p}: no such file")
+    existing_file(p, StoreError)
     f = None
     try:
         head = _read_header(p)
