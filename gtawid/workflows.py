@@ -256,8 +256,7 @@ def _simulate_process(process_file: PathLike | None, model: PathLike,
     """The welds ``first``.. of a process on a true model read from a models file."""
     from gtawid.sim.welds import WELDS, simulate_welds
 
-    found = read_models(model)
-    process = found.check_process(given_process(process_file), str(process_file))
+    found, process = _models_process(model, None, process_file)
     if process is None:
         raise PlantError(f"--models {model}: the models record no process and are not the "
                          f"paper's channels; give --process FILE")
