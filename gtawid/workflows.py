@@ -548,17 +548,27 @@ def _fitted_on(store: PathLike | None, process: Process | None, mfile,
     store of another process than the models' is a
     :class:`~gtawid.core.process.ProcessError` naming both; models that record no process
     take the store's, and must have the store's channels."""
-    from gtawid.io.store import store_process
-
     if store is None:
         return [], process
     exps = read_experiments(store, process=process, process_from=f"models file {models}")
     if process is None and exps:
-        recorded = store_process(exps)
-        if recorded is not None:
-            return exps, mfile.check_process(recorded, f"store {store}")
-        check_fitted_on(mfile.models, exps, models, store)
+        return exps, _store_decides(mfile, exps, store)
     return exps, process
+
+
+def _store_decides(mfile, experiments: Sequence[Experiment], store: PathLike | None,
+                   error: type[GtawidError] = AnalysisError) -> Process | None:
+    """The process that the store the models were fitted on gives them: the one it
+    records (the models must be of it, :meth:`~gtawid.io.models.ModelsFile.check_process`),
+    else None once its channels are found to be the models' (:func:`check_fitted_on`, an
+    ``error``)."""
+    from gtawid.io.store import store_process
+
+    recorded = store_process(experiments)
+    if recorded is not None:
+        return mfile.check_process(recorded, f"store {store}")
+    check_fitted_on(mfile.models, experiments, mfile.path, store, error)
+    return None
 
 
 def check_fitted_on(models: ModelSet, experiments: Sequence[Experiment],
@@ -926,10 +936,8 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
     from_store = store_process(experiments)
     if from_store is not None and from_models is not None:
         check_same_process(from_store, from_models, f"store {store}", mfile.path)
-    elif from_store is not None:           # models that record none take the store's
-        mfile.check_process(from_store, f"store {store}")
-    else:                                  # a store that records none: its channels
-        check_fitted_on(mfile.models, experiments, mfile.path, store, OnlineError)
+    else:                  # at most one of the two records a process
+        _store_decides(mfile, experiments, store, OnlineError)
     return given or from_store or from_models
 
 
