@@ -40,10 +40,10 @@ from gtawid.report.tables import render
 
 GENERAL = "general"
 STRUCTURE_SLACK = 2
+"""Samples beyond the quartiles a delay or order may lie before it stands out."""
 MAX_FENCE = 1000.0
 """Largest ``--fence`` k: wider ranges flag nothing more, and an unbounded k makes the
 range's ends overflow to infinity, which JSON cannot hold."""
-"""Samples beyond the quartiles a delay or order may lie before it stands out."""
 PAPER_UNITS = ("static gains in pixel per A (current) and per mm (arc_length), sigma in "
                "pixel")
 """How the report states the units of the paper's process (as before processes)."""
