@@ -128,7 +128,7 @@ def _labels(report) -> tuple[list[str], list[str]]:
     return outs, ins
 
 
-def _units(report):
+def _labelling_process(report):
     """The process whose units label the y axes: another process than the paper's (the
     paper's figures stay those of the versions before processes), else None."""
     return None if report.paper_constants else report.process
@@ -137,7 +137,7 @@ def _units(report):
 def _step_figure(report):
     outs, ins = _labels(report)
     fig, axes = _grid(outs, ins)
-    process = _units(report)
+    process = _labelling_process(report)
     length = max(c.step.size for *_, c, _ in report.channels()) + 2
     for n, o, u, c, _ in report.channels():
         ax = axes[outs.index(o), ins.index(u)]
@@ -173,6 +173,7 @@ def _zeros_figure(report):
 def _prediction_figure(report):
     outs = list(dict.fromkeys(o for m in report.models.values() for o in m.predictions))
     fig, axes = _grid(outs, ["k"])
+    process = _labelling_process(report)
     for n, m in report.models.items():
         for o, p in m.predictions.items():
             ax = axes[outs.index(o), 0]
@@ -180,8 +181,8 @@ def _prediction_figure(report):
             ax.plot(p.horizons, p.rms_ma, "-", color=line.get_color(), label=f"{n} MA")
             ax.set_title(f"{o}: k-step-ahead RMS error")
             ax.set_xlabel("horizon k (samples)")
-            if _units(report) is not None:
-                ax.set_ylabel(f"RMS error ({_units(report).unit(o)})")
+            if process is not None:
+                ax.set_ylabel(f"RMS error ({process.unit(o)})")
     for ax in axes.flat:
         ax.legend(fontsize="x-small")
     return fig
