@@ -302,8 +302,9 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         ``--process``: the store must record this process (else a ProcessError naming
         both); default the one it records.
     max_delay, max_order : int, optional
-        The grid (samples); when given they replace ``settings.grid``'s, and when
-        ``settings`` is the default, the process's ``[process.search]`` defaults apply.
+        The grid (samples); when given they replace ``settings.grid``'s. One not given
+        comes from the process's ``[process.search]`` when it has one, else from
+        ``settings.grid`` (:func:`with_grid`).
 
     Returns
     -------
