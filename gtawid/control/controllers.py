@@ -49,14 +49,21 @@ half range in the input's unit)."""
 DEFAULT_ALPHA = 0.7
 """Reference smoothing of every output when none is given."""
 
-_ADAPTIVE = ("adaptive-decoupling", "adaptive-mimo", "full-rls")
-_DECOUPLED = ("adaptive-decoupling", "fixed", "full-rls")
-_GPCS = tuple(c for c in CONTROLLERS if c != "pi")
+GPC_VARIANTS: dict[str, tuple[str, bool]] = {
+    "adaptive-decoupling": ("realtime", True), "adaptive-mimo": ("realtime", False),
+    "fixed": ("none", True), "full-rls": ("full", True)}
+"""The GPC controllers (:data:`CONTROLLERS` but ``pi``): name -> (``adapt``,
+``decoupled``) of :class:`GPC`."""
+
+_GPCS = tuple(GPC_VARIANTS)
+_ADAPTIVE = tuple(c for c, (adapt, _) in GPC_VARIANTS.items() if adapt != "none")
+_DECOUPLED = tuple(c for c, (_, decoupled) in GPC_VARIANTS.items() if decoupled)
+_FIXED = tuple(c for c, (adapt, _) in GPC_VARIANTS.items() if adapt == "none")
 
 SETTING_USERS: dict[str, tuple[tuple[str, ...], str]] = {
     **{k: (_GPCS, "a SIMC PI loop per pair") for k in
        ("first", "horizon", "control_horizon", "input_weight", "alpha")},
-    "t_filter": (("fixed",), "only fixed has a T-filter, on its DMC offset"),
+    "t_filter": (_FIXED, "only fixed has a T-filter, on its DMC offset"),
     **{k: (_DECOUPLED, "only the decoupled GPCs " + ", ".join(_DECOUPLED) + " have loops")
        for k in ("loop_cost", "iterations")},
     **{k: (_ADAPTIVE, "no on-line estimator: only " + ", ".join(_ADAPTIVE) + " have one")
@@ -496,12 +503,10 @@ def make_controller(name: str, fir: FIRModel, settings: Settings, *, sigma, peri
     """A controller by name (:data:`CONTROLLERS`); ``kw`` as for :class:`GPC`."""
     if name == "pi":
         return PI(fir, period, **kw)
-    spec = {"adaptive-decoupling": ("realtime", True), "adaptive-mimo": ("realtime", False),
-            "fixed": ("none", True), "full-rls": ("full", True)}
-    if name not in spec:
+    if name not in GPC_VARIANTS:
         raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
                            f"got {name!r}")
-    adapt, decoupled = spec[name]
+    adapt, decoupled = GPC_VARIANTS[name]
     ctrl = GPC(fir, settings, adapt=adapt, decoupled=decoupled, sigma=sigma, **kw)
     ctrl.name = name
     return ctrl
