@@ -38,8 +38,8 @@ def _names(value: str | None, option: str) -> list[str] | None:
     return names
 
 
-SETTING_OPTIONS = {"weights": "input_weight"}
-"""The option parameters whose :class:`~gtawid.control.controllers.Settings` field has
+SETTING_OPTIONS = {"input_weight": "weights"}
+"""The :class:`~gtawid.control.controllers.Settings` fields whose option parameter has
 another name (the others have the field's)."""
 
 
@@ -239,12 +239,8 @@ def _refuse_unread_settings(ran: list[str], all_runs: bool) -> None:
     if not set(ran) <= set(CONTROLLERS):
         return
     where = f"with --controllers {','.join(ran)}" if all_runs else f"with --controller {ran[0]}"
-    unused = unused_settings(ran)
-    refuse_unused({param: f"{where} ({unused[SETTING_OPTIONS.get(param, param)]})"
-                   for param in ("first", "horizon", "control_horizon", "weights", "alpha",
-                                 "t_filter", "loop_cost", "iterations", "estimator",
-                                 "forgetting")
-                   if SETTING_OPTIONS.get(param, param) in unused})
+    refuse_unused({SETTING_OPTIONS.get(field, field): f"{where} ({why})"
+                   for field, why in unused_settings(ran).items()})
 
 
 def _table_text(table, fmt: str) -> str:

@@ -1,0 +1,41 @@
+"""Guards for the review mends of the control code (branch r1)."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+from gtawid.cli import main
+from gtawid.cli.control import SETTING_OPTIONS, control
+from gtawid.control.controllers import (CONTROLLERS, GPC_VARIANTS, SETTING_USERS,
+                                        make_controller)
+
+
+def test_every_controller_setting_is_an_option_of_control():
+    """The CLI refuses unread settings by their field (SETTING_USERS); a field without an
+    option of the same (or SETTING_OPTIONS') name would never be refused."""
+    params = {p.name for p in control.params}
+    assert {SETTING_OPTIONS.get(f, f) for f in SETTING_USERS} <= params
+
+
+def test_gpc_variants_are_the_controllers_but_pi():
+    assert tuple(GPC_VARIANTS) + ("pi",) == CONTROLLERS
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--controller", "pi", "--alpha", "0.5,0.5", "--t-filter", "0.5"], "--alpha"),
+    (["--controller", "fixed", "--estimator", "rls"], "--estimator"),
+    (["--controller", "adaptive-mimo", "--iterations", "3"], "--iterations"),
+    (["--controller", "adaptive-decoupling", "--t-filter", "0.5"], "--t-filter"),
+])
+def test_unread_setting_refused_first_in_field_order(args, option):
+    r = CliRunner().invoke(main, ["control", *args])
+    assert r.exit_code == 2
+    assert r.output.startswith(f"Error: {option} does nothing with --controller")
+
+
+def test_make_controller_refuses_an_unknown_name():
+    from gtawid.errors import ControlError
+
+    with pytest.raises(ControlError, match="controller must be one of"):
+        make_controller("dmc", None, None, sigma=None, period=0.5)
