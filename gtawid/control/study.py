@@ -37,7 +37,7 @@ from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.process import Process
 from gtawid.errors import ControlError, GtawidError
 from gtawid.io.paper import Paper
-from gtawid.io.process import is_default_process, paper_process
+from gtawid.io.process import is_default_process, is_other_process, paper_process
 from gtawid.sim.plants import MAPlant
 from gtawid.sim.scenarios import Scenario, load_scenarios, scenario as get_scenario
 
@@ -420,12 +420,17 @@ def table_cells(models: Models, plants: Sequence[str] | None = None,
     """The (plant, scenario) cells of :func:`control_table` without ``cells``: every one
     of ``plants`` (default :func:`plant_names`; with another process its MA plants)
     under every one of ``scenarios`` (default all; with another process ``none``)."""
-    paper_like = process is None or is_default_process(process)
     if plants is None:
-        plants = plant_names(models, None if paper_like else False)
+        plants = plant_names(models, False if is_other_process(process) else None)
     if scenarios is None:
-        scenarios = list(load_scenarios()) if paper_like else ["none"]
+        scenarios = _default_scenarios(process)
     return [(str(p), str(s)) for p in plants for s in scenarios]
+
+
+def _default_scenarios(process: Process | None = None) -> list[str]:
+    """The scenarios a table runs by default: all for the paper's process (None), only
+    ``none`` for another (:func:`check_loop_process`)."""
+    return ["none"] if is_other_process(process) else list(load_scenarios())
 
 
 def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None,
@@ -433,10 +438,7 @@ def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = No
     """The paper's comparison: every individual plant without disturbance (Figs. 10-11),
     then every scenario on ``plant`` (Figs. 13-19; ``none`` only with another process
     than the paper's)."""
-    if scenarios is None:
-        paper_like = process is None or is_default_process(process)
-        scenarios = list(load_scenarios()) if paper_like else ["none"]
-    scenarios = list(scenarios)
+    scenarios = _default_scenarios(process) if scenarios is None else list(scenarios)
     cells = [(f"individual:{k}", "none") for k in models.individual]
     return cells + [(plant, s) for s in scenarios if (plant, s) not in cells]
 
