@@ -39,3 +39,16 @@ def test_make_controller_refuses_an_unknown_name():
 
     with pytest.raises(ControlError, match="controller must be one of"):
         make_controller("dmc", None, None, sigma=None, period=0.5)
+
+
+def test_fir_static_gain_is_the_models_sum_of_coefficients():
+    """FIRModel.static_gain (the step responses' final values) against MAModel.static_gain
+    (math.fsum of each channel's coefficients) on the paper's general model."""
+    import numpy as np
+
+    from gtawid.control.predictive import FIRModel
+    from gtawid.io.paper import load_paper
+
+    general = load_paper().general
+    assert np.allclose(FIRModel.from_model(general).static_gain(), general.static_gain(),
+                       rtol=1e-12, atol=0)

@@ -102,6 +102,11 @@ class FIRModel:
             g = np.pad(g, ((0, 0), (0, 0), (0, horizon + 1 - g.shape[2])))
         return np.cumsum(g[:, :, :horizon + 1], axis=2)
 
+    def static_gain(self) -> np.ndarray:
+        """The static gain matrix Phi, shape (n_out, n_in): the final value of each step
+        response, output per input unit (:meth:`gtawid.core.model.MAModel.static_gain`)."""
+        return self.step_responses(self.kernels.shape[2])[:, :, -1]
+
     def free_dynamic(self, past: np.ndarray, horizon: int) -> np.ndarray:
         """The dynamic part (intercept excluded) at ``k, k+1, .., k+horizon`` with the
         inputs frozen at their last value, shape (n_out, horizon + 1).

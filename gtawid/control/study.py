@@ -161,7 +161,7 @@ def check_setpoint(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.n
     inside their permitted ranges ``[lo, hi]`` about ``op`` (the paper's: h 3.89..14.02
     pixel_y, b 112.6..172.6 pixel_x). Its errors would dwarf every metric, or overflow."""
     m = list(manipulated)
-    phi = fir.step_responses(fir.kernels.shape[2])[:, m, -1]
+    phi = fir.static_gain()[:, m]
     ends = phi * (lo[m] - op[m]), phi * (hi[m] - op[m])
     low = fir.intercept + np.minimum(*ends).sum(axis=1)
     high = fir.intercept + np.maximum(*ends).sum(axis=1)
@@ -183,7 +183,7 @@ def a_priori_inputs(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.
     state (the paper's "initial welding parameters"): ``Phi_p du = r_p - b0_p`` over the
     manipulated inputs and their paired outputs, clipped to the permitted range; the
     other inputs stay at the operating point."""
-    phi = fir.step_responses(fir.kernels.shape[2])[:, :, -1]
+    phi = fir.static_gain()
     m = list(manipulated)
     rows = [pairing[c] for c in m]
     du = np.linalg.solve(phi[np.ix_(rows, m)], (setpoint - fir.intercept)[rows])
