@@ -144,6 +144,19 @@ def run_closed_loop(plant, controller, *, n: int, setpoint, events=(),
                          process=process, measured=names)
 
 
+def uncontrolled_row(measured: tuple[str, ...], n_controlled: int, name: str) -> int | None:
+    """The row of output ``name`` among the rows ``measured`` that are measured but not
+    controlled (those after the first ``n_controlled``); None if it is not one of them.
+
+    >>> uncontrolled_row(("depression", "width", "back_width"), 2, "back_width")
+    2
+    >>> uncontrolled_row(("back_width", "width"), 2, "back_width") is None
+    True
+    """
+    extra = measured[n_controlled:]
+    return n_controlled + extra.index(name) if name in extra else None
+
+
 def time_within(t: np.ndarray, error: np.ndarray, band: float, start: float) -> float:
     """Seconds from ``start`` until the 5-sample moving average of ``|error|``'s signed
     mean first lies within ``band`` (NaN: never)."""
@@ -186,9 +199,8 @@ def closed_loop_metrics(t, y, u, setpoint, close, events=(), bounds=None, rate=N
     if rate is not None and du.shape[1]:
         at[:du.shape[1]] |= np.any(du >= np.asarray(rate)[:, None] - 1e-9, axis=0)[-at.size:]
     m["at_constraint"] = int(at.sum())
-    extra = measured[len(outputs):]         # measured but not controlled
-    bb = y[len(outputs) + extra.index("back_width"), sl] if "back_width" in extra \
-        else np.array([])
+    row = uncontrolled_row(measured, len(outputs), "back_width")
+    bb = y[row, sl] if row is not None else np.array([])
     if np.isfinite(bb).any():
         m["bb_mean"] = float(np.nanmean(bb))
         m["bb_std"] = float(np.nanstd(bb))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gtawid.control.closed_loop import ClosedLoopRun
+from gtawid.control.closed_loop import ClosedLoopRun, uncontrolled_row
 from gtawid.io.files import atomic_output
 from gtawid.report.plots import check_plot_path
 
@@ -58,9 +58,9 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
                    color="k", lw=1.2, label="noise-free")
         a.axhline(run.setpoint[k], color="tab:red", ls="--", lw=0.9, label="setpoint")
         a.set_ylabel(label)
-    extra = run.measured[n_out:]           # measured, not controlled: the back-side width
-    if "back_width" in extra and "width" in outputs:
-        bb = run.outputs[n_out + extra.index("back_width")]
+    row = uncontrolled_row(run.measured, n_out, "back_width")
+    if row is not None and "width" in outputs:
+        bb = run.outputs[row]
         if np.isfinite(bb).any():
             ax[outputs.index("width"), 0].plot(run.t, bb, color="tab:blue", lw=0.9,
                                                label="back width")
