@@ -37,7 +37,8 @@ from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.process import Process
 from gtawid.errors import ControlError, GtawidError
 from gtawid.io.paper import Paper
-from gtawid.io.process import is_default_process, is_other_process, paper_process
+from gtawid.io.process import (is_default_process, is_other_process, paper_process,
+                               process_entry)
 from gtawid.sim.plants import MAPlant
 from gtawid.sim.scenarios import Scenario, load_scenarios, scenario as get_scenario
 
@@ -310,9 +311,8 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
              "settings": settings.to_dict(), "horizons": {
                  "first": list(hz.first), "last": list(hz.last), "control": hz.control},
              "models": models.source, "permitted_range": {i: list(proc.permitted_range[i])
-                                                         for i in inputs}}
-    if not paper_like:
-        attrs["process"] = proc.to_dict()
+                                                         for i in inputs},
+             **process_entry(proc)}
     imposed = settings.constraint != "none"       # at_constraint counts what is imposed
     return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events,
                            bounds=(lo, hi) if imposed else None,
