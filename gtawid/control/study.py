@@ -37,7 +37,8 @@ from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.process import Process
 from gtawid.errors import ControlError, GtawidError
 from gtawid.io.paper import Paper
-from gtawid.io.process import is_default_process, paper_process
+from gtawid.io.process import (is_default_process, is_other_process, paper_process,
+                               process_entry)
 from gtawid.sim.plants import MAPlant
 from gtawid.sim.scenarios import Scenario, load_scenarios, scenario as get_scenario
 
@@ -161,7 +162,7 @@ def check_setpoint(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.n
     inside their permitted ranges ``[lo, hi]`` about ``op`` (the paper's: h 3.89..14.02
     pixel_y, b 112.6..172.6 pixel_x). Its errors would dwarf every metric, or overflow."""
     m = list(manipulated)
-    phi = fir.step_responses(fir.kernels.shape[2])[:, m, -1]
+    phi = fir.static_gain()[:, m]
     ends = phi * (lo[m] - op[m]), phi * (hi[m] - op[m])
     low = fir.intercept + np.minimum(*ends).sum(axis=1)
     high = fir.intercept + np.maximum(*ends).sum(axis=1)
@@ -183,7 +184,7 @@ def a_priori_inputs(fir: FIRModel, setpoint: np.ndarray, op: np.ndarray, lo: np.
     state (the paper's "initial welding parameters"): ``Phi_p du = r_p - b0_p`` over the
     manipulated inputs and their paired outputs, clipped to the permitted range; the
     other inputs stay at the operating point."""
-    phi = fir.step_responses(fir.kernels.shape[2])[:, :, -1]
+    phi = fir.static_gain()
     m = list(manipulated)
     rows = [pairing[c] for c in m]
     du = np.linalg.solve(phi[np.ix_(rows, m)], (setpoint - fir.intercept)[rows])
@@ -310,9 +311,8 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
              "settings": settings.to_dict(), "horizons": {
                  "first": list(hz.first), "last": list(hz.last), "control": hz.control},
              "models": models.source, "permitted_range": {i: list(proc.permitted_range[i])
-                                                         for i in inputs}}
-    if not paper_like:
-        attrs["process"] = proc.to_dict()
+                                                         for i in inputs},
+             **process_entry(proc)}
     imposed = settings.constraint != "none"       # at_constraint counts what is imposed
     return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events,
                            bounds=(lo, hi) if imposed else None,
@@ -420,12 +420,17 @@ def table_cells(models: Models, plants: Sequence[str] | None = None,
     """The (plant, scenario) cells of :func:`control_table` without ``cells``: every one
     of ``plants`` (default :func:`plant_names`; with another process its MA plants)
     under every one of ``scenarios`` (default all; with another process ``none``)."""
-    paper_like = process is None or is_default_process(process)
     if plants is None:
-        plants = plant_names(models, None if paper_like else False)
+        plants = plant_names(models, False if is_other_process(process) else None)
     if scenarios is None:
-        scenarios = list(load_scenarios()) if paper_like else ["none"]
+        scenarios = _default_scenarios(process)
     return [(str(p), str(s)) for p in plants for s in scenarios]
+
+
+def _default_scenarios(process: Process | None = None) -> list[str]:
+    """The scenarios a table runs by default: all for the paper's process (None), only
+    ``none`` for another (:func:`check_loop_process`)."""
+    return ["none"] if is_other_process(process) else list(load_scenarios())
 
 
 def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None,
@@ -433,10 +438,7 @@ def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = No
     """The paper's comparison: every individual plant without disturbance (Figs. 10-11),
     then every scenario on ``plant`` (Figs. 13-19; ``none`` only with another process
     than the paper's)."""
-    if scenarios is None:
-        paper_like = process is None or is_default_process(process)
-        scenarios = list(load_scenarios()) if paper_like else ["none"]
-    scenarios = list(scenarios)
+    scenarios = _default_scenarios(process) if scenarios is None else list(scenarios)
     cells = [(f"individual:{k}", "none") for k in models.individual]
     return cells + [(plant, s) for s in scenarios if (plant, s) not in cells]
 
