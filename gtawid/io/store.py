@@ -466,22 +466,17 @@ def _check_one_process(old: Sequence[Experiment], new: Sequence[Experiment],
         return e.process or default_process_for(e.input_names, e.output_names)
 
     everyone = [(e, known(e)) for e in list(old) + list(new)]
-    first = next(((e, p) for e, p in everyone if p is not None), None)
-    if first is None:
+    first, process = next(((e, p) for e, p in everyone if p is not None), (None, None))
+    if process is None:
         return
+    what = "the store holds" if first in old else f"experiment {first.name!r} has"
     for e, p in everyone:
-        what = ("the store holds" if first[0] in old
-                else f"experiment {first[0].name!r} has")
-        if p is None:
-            raise ProcessError(f"{store}: experiment {e.name!r} records no process and its "
-                               f"channels {list(e.input_names)}, {list(e.output_names)} "
-                               f"are not the paper's, but {what} process "
-                               f"{first[1].describe()}; one store holds one process "
-                               f"(write another store)")
-        if p != first[1]:
-            raise ProcessError(f"{store}: experiment {e.name!r} was made with process "
-                               f"{p.describe()}, but {what} process "
-                               f"{first[1].describe()}; one store holds one process "
+        if p != process:
+            made = (f"records no process and its channels {list(e.input_names)}, "
+                    f"{list(e.output_names)} are not the paper's" if p is None
+                    else f"was made with process {p.describe()}")
+            raise ProcessError(f"{store}: experiment {e.name!r} {made}, but {what} process "
+                               f"{process.describe()}; one store holds one process "
                                f"(write another store)")
 
 
