@@ -196,6 +196,11 @@ def _same_path(a: str | os.PathLike, b: str | os.PathLike) -> bool:
         return False
 
 
+def _named(paths: dict[str, str | os.PathLike | None]) -> list[tuple[str, str | os.PathLike]]:
+    """The (name, path) pairs of the paths given (not None, not empty)."""
+    return [(k, v) for k, v in paths.items() if v is not None and str(v) != ""]
+
+
 def check_distinct_paths(outputs: dict[str, str | os.PathLike | None],
                          inputs: dict[str, str | os.PathLike | None] | None = None) -> None:
     """Refuse, before any work, an output file that is also an input or another output.
@@ -223,10 +228,9 @@ def check_distinct_paths(outputs: dict[str, str | os.PathLike | None],
     ...
     gtawid.errors.GtawidError: --report ./a.json is also --out: give each output its own file
     """
-    given = [(k, v) for k, v in outputs.items() if v is not None and str(v) != ""]
+    given, read = _named(outputs), _named(inputs or {})
     for i, (name, path) in enumerate(given):
-        for other, was in ((k, v) for k, v in (inputs or {}).items()
-                           if v is not None and str(v) != ""):
+        for other, was in read:
             if _same_path(path, was):
                 raise GtawidError(f"{name} {path} is also the input {other}: write the "
                                   f"result elsewhere")
