@@ -6,7 +6,7 @@ import click
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.cli import (CliError, library_errors, main, out_option, process_option,
-                        status, store_write_options)
+                        store_write_options)
 
 CSV_COLUMNS = ("t",) + INPUTS + OUTPUTS     # gtawid.io.logs.CSV_COLUMNS (a test checks)
 
