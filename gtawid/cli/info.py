@@ -46,7 +46,7 @@ def info(store: str, fmt: str, verify: bool) -> None:
         return
     with library_errors():
         result = store_info(store)
-    if fmt in ("text", "md"):
-        click.echo(result.heading() + "\n" * (fmt == "md" and bool(result.heading())),
-                   nl=False)
+    heading = result.heading()
+    if heading and fmt in ("text", "md"):
+        click.echo(heading + "\n" * (fmt == "md"), nl=False)
     print_table(result.to_frame(), fmt, as_json=result.to_dict())
