@@ -337,17 +337,10 @@ class Paper:
     path: Path
     source: str
     process: Process
-    operating_point: Mapping[str, float]
-    permitted_range: Mapping[str, tuple[float, float]]
-    period: float
-    samples: int
     torch_speed: float
     stripe_distance: float
     bead_formation_delay: float
-    unmeasured_start: float
     pixel_size: Mapping[str, float]
-    t95: tuple[float, float]
-    t95_ratio: tuple[float, float]
     time_constants: Mapping[tuple[str, str], float]
     conditions: Mapping[str, Condition]
     table2: tuple[Table2Row, ...]
@@ -361,6 +354,35 @@ class Paper:
     rga_rounding: float
     pairing: Mapping[str, str]
     seam: Mapping[str, SeamProfile]
+
+    # what the paper's process (its [process] table) defines, under the paper's names
+    @property
+    def operating_point(self) -> Mapping[str, float]:
+        return self.process.operating_point
+
+    @property
+    def permitted_range(self) -> Mapping[str, tuple[float, float]]:
+        return self.process.permitted_range
+
+    @property
+    def period(self) -> float:
+        return self.process.period
+
+    @property
+    def unmeasured_start(self) -> float:
+        return self.process.dead_time
+
+    @property
+    def samples(self) -> int:
+        return self.process.excitation["samples"]
+
+    @property
+    def t95(self) -> tuple[float, float]:
+        return self.process.excitation["t95"]
+
+    @property
+    def t95_ratio(self) -> tuple[float, float]:
+        return self.process.excitation["t95_ratio"]
 
     def table2_row(self, output: str, experiment: str) -> Table2Row:
         """The Table 2 row of ``output`` in ``experiment``."""
@@ -454,7 +476,6 @@ def _load(p: Path) -> Paper:
                             f"{list(INPUTS)} and outputs {list(OUTPUTS)}, got "
                             f"{list(process.input_names)}, {list(process.output_names)}")
     proc = top.sub("setup")
-    period = process.period
     torch_speed = proc.number("torch_speed", positive=True)
     stripe = proc.number("stripe_distance", positive=True)
     bead_delay = proc.number("bead_formation_delay")
@@ -477,13 +498,9 @@ def _load(p: Path) -> Paper:
     ro = MappingProxyType
     return Paper(
         path=p, source=top.text("source"),
-        process=process, operating_point=process.operating_point,
-        permitted_range=process.permitted_range,
-        period=period, samples=process.excitation["samples"], torch_speed=torch_speed,
-        stripe_distance=stripe, bead_formation_delay=bead_delay,
-        unmeasured_start=process.dead_time,
+        process=process, torch_speed=torch_speed, stripe_distance=stripe,
+        bead_formation_delay=bead_delay,
         pixel_size=ro(proc.per_name("pixel_size", OUTPUTS, "number")),
-        t95=process.excitation["t95"], t95_ratio=process.excitation["t95_ratio"],
         time_constants=ro({(o, i): v for o in OUTPUTS
                            for i, v in tc.per_name(o, INPUTS, "number").items()}),
         conditions=ro(conditions), table2=tuple(table2), static_gain_rounding=rounding,
