@@ -75,7 +75,7 @@ from gtawid.io.files import existing_file, hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process
-from gtawid.io.process import default_process_for, is_other_process
+from gtawid.io.process import default_process_for, is_other_process, paper_process
 
 if TYPE_CHECKING:
     import h5py
@@ -831,12 +831,7 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         out = [_with_process(e, process, f"{p}: experiment {e.name!r}", process_from)
                for e in out]
     if permitted_range is _PAPER_RANGE:
-        recorded = store_process(out)
-        if recorded is None:
-            from gtawid.io.process import paper_process
-
-            recorded = paper_process()
-        permitted_range = recorded.permitted_range
+        permitted_range = (store_process(out) or paper_process()).permitted_range
     for e in out:
         check_permitted_range(e.inputs, e.input_names, permitted_range or {},
                               f"{p}: experiment {e.name!r}",
