@@ -75,7 +75,7 @@ from gtawid.io.files import existing_file, hdf5_image, write_bytes
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process
-from gtawid.io.process import default_process_for, is_other_process
+from gtawid.io.process import default_process_for, is_other_process, paper_process
 
 if TYPE_CHECKING:
     import h5py
@@ -466,22 +466,17 @@ def _check_one_process(old: Sequence[Experiment], new: Sequence[Experiment],
         return e.process or default_process_for(e.input_names, e.output_names)
 
     everyone = [(e, known(e)) for e in list(old) + list(new)]
-    first = next(((e, p) for e, p in everyone if p is not None), None)
-    if first is None:
+    first, process = next(((e, p) for e, p in everyone if p is not None), (None, None))
+    if process is None:
         return
+    what = "the store holds" if first in old else f"experiment {first.name!r} has"
     for e, p in everyone:
-        what = ("the store holds" if first[0] in old
-                else f"experiment {first[0].name!r} has")
-        if p is None:
-            raise ProcessError(f"{store}: experiment {e.name!r} records no process and its "
-                               f"channels {list(e.input_names)}, {list(e.output_names)} "
-                               f"are not the paper's, but {what} process "
-                               f"{first[1].describe()}; one store holds one process "
-                               f"(write another store)")
-        if p != first[1]:
-            raise ProcessError(f"{store}: experiment {e.name!r} was made with process "
-                               f"{p.describe()}, but {what} process "
-                               f"{first[1].describe()}; one store holds one process "
+        if p != process:
+            made = (f"records no process and its channels {list(e.input_names)}, "
+                    f"{list(e.output_names)} are not the paper's" if p is None
+                    else f"was made with process {p.describe()}")
+            raise ProcessError(f"{store}: experiment {e.name!r} {made}, but {what} process "
+                               f"{process.describe()}; one store holds one process "
                                f"(write another store)")
 
 
@@ -836,12 +831,7 @@ def read_experiments(path: str | os.PathLike, names: Sequence[str] | None = None
         out = [_with_process(e, process, f"{p}: experiment {e.name!r}", process_from)
                for e in out]
     if permitted_range is _PAPER_RANGE:
-        recorded = store_process(out)
-        if recorded is None:
-            from gtawid.io.process import paper_process
-
-            recorded = paper_process()
-        permitted_range = recorded.permitted_range
+        permitted_range = (store_process(out) or paper_process()).permitted_range
     for e in out:
         check_permitted_range(e.inputs, e.input_names, permitted_range or {},
                               f"{p}: experiment {e.name!r}",
