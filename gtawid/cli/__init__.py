@@ -312,12 +312,14 @@ def model_option(func):
                              "experiment's name, or all (every model, in file order).")(func)
 
 
-def format_option(choices: tuple[str, ...] = TABLE_FORMATS, default: str = "text"):
-    """The ``--format`` option of what a command prints on standard output."""
+def format_option(choices: tuple[str, ...] = TABLE_FORMATS, default: str = "text",
+                  help: str | None = None):
+    """The ``--format`` option of what a command prints on standard output (``help``:
+    instead of the list of the formats' usual meanings)."""
     return click.option("--format", "fmt", type=click.Choice(choices), default=default,
                         show_default=True,
-                        help="Output format: " + ", ".join(_FORMAT_HELP[c] for c in choices)
-                             + ".")
+                        help=help or "Output format: "
+                        + ", ".join(_FORMAT_HELP[c] for c in choices) + ".")
 
 
 _FORMAT_HELP = {"text": "text (aligned columns)", "md": "md (Markdown)",

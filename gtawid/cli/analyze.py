@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import (REPORT_FORMATS, either, emit, hidden_alias,
+from gtawid.cli import (REPORT_FORMATS, either, emit, format_option, hidden_alias,
                         library_errors, main, model_option, out_option, process_option,
                         status, to_json)
 
@@ -14,10 +14,9 @@ from gtawid.cli import (REPORT_FORMATS, either, emit, hidden_alias,
 @click.argument("store", required=False, type=click.Path())
 @hidden_alias("--store", "STORE")
 @model_option
-@click.option("--format", "fmt", type=click.Choice(REPORT_FORMATS), default="text",
-              show_default=True,
-              help="Output format: text or md (both the same Markdown report), or json "
-                   "(the same values, machine-readable).")
+@format_option(REPORT_FORMATS,
+               help="Output format: text or md (both the same Markdown report), or json "
+                    "(the same values, machine-readable).")
 @click.option("--plot", "plot_dir", type=click.Path(), default=None,
               help="Directory for step_responses.png, zeros.png and (with STORE) "
                    "prediction_error.png. Default: none.")
