@@ -1207,7 +1207,7 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
 def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
                 design: PathLike | None = None, full: bool = False, seeds: int | None = None,
                 jobs: int = 1, command: str = "", force: bool = False,
-                paper: Paper | None = None) -> Written:
+                paper: Paper | None = None, progress=None) -> Written:
     """The penetration study (``gtawid penetration``,
     :func:`gtawid.studies.penetration.penetration_study`): the Markdown report to ``out``,
     the bb model (``bb_model.json``) and the figures of bb along the seam to ``plot``.
@@ -1232,7 +1232,7 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
             check_writable(plot_dir / name, force)
     paper = paper or load_paper()
     result = penetration_study(paper=paper, models=Models.from_paper(paper), design=d,
-                               jobs=jobs)
+                               jobs=jobs, progress=progress)
     files: list[str] = []
     if out is not None:
         files.append(str(write_text(out, penetration_markdown(result, command), force)))

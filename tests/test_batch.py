@@ -309,38 +309,6 @@ def test_batch_report_names_the_welds_that_stand_out(welds, tmp_path):
         "delays.png", "orders.png", "sigma.png", "static_gains.png"]
 
 
-def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch):
-    import io
-    import sys
-
-    import click
-
-    from gtawid.cli import main
-    from gtawid.cli.fit import progress_bar
-
-    class Terminal(io.StringIO):
-        def isatty(self) -> bool:
-            return True
-    tty = Terminal()
-    monkeypatch.setattr(sys, "stderr", tty)
-    with progress_bar() as progress:
-        progress(4, 10)
-        progress(10, 10)
-        progress(14, 18)                  # the general model's 2nd pass over 8 welds
-        progress(18, 18)
-    text = tty.getvalue()
-    assert "welds " in text and "10/10" in text and "welds/s" in text
-    assert "general model, 2nd pass" in text and "4/8" in text and "8/8" in text
-    assert "18/18" not in text            # DONE/TOTAL counts welds, not passes
-    with click.Context(main) as ctx:
-        ctx.meta["gtawid.quiet"] = True      # what `gtawid -q` sets
-        with progress_bar() as progress:
-            assert progress is None
-    monkeypatch.setattr(sys, "stderr", io.StringIO())
-    with progress_bar() as progress:
-        assert progress is None
-
-
 def test_models_json_never_stacks_two_welds(welds, tmp_path, monkeypatch):
     """Issue 18: ``fit --out models.json`` takes the streamed path, so its memory does
     not grow with the welds: no regressor matrix ever holds more than one weld (the

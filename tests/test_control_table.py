@@ -6,9 +6,6 @@ bytes of the report), and the progress calls counted against the cells run.
 
 from __future__ import annotations
 
-import io
-import sys
-
 import pandas as pd
 
 from helpers import run
@@ -39,20 +36,3 @@ def test_jobs_give_the_same_report_bytes(tmp_path):
     assert a.exit_code == b.exit_code == 0, a.output + b.output
     strip = lambda p: p.read_text().split("\n", 3)[3]     # noqa: E731  (the command line)
     assert strip(tmp_path / "a.md") == strip(tmp_path / "b.md")
-
-
-def test_progress_bar_only_on_a_terminal(monkeypatch):
-    from gtawid.cli.control import runs_progress
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    with runs_progress() as cb:             # the test's stderr is not a terminal
-        assert cb is None
-    tty = Tty()
-    monkeypatch.setattr(sys, "stderr", tty)
-    with runs_progress() as cb:
-        cb(5, 10)
-        cb(10, 10)
-    assert "closed-loop runs" in tty.getvalue() and "10/10" in tty.getvalue()

@@ -367,3 +367,31 @@ def test_back_width_metrics_start_later_than_the_loop():
     e = np.array([10.0, -100.0, 25.0])
     assert m["bb_rms_mm"] == pytest.approx(np.sqrt(np.mean(e ** 2)) * 0.05)
     assert m["bb_full"] == pytest.approx(2 / 3)
+
+
+def test_progress_counts_every_run_of_tuning_and_evaluation(monkeypatch):
+    """``penetration --progress``'s total (:func:`n_runs`) is the number of runs the study
+    makes: the last tick of tuning then evaluation is (total, total), counted by hand."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), seeds=2, scenarios=("none", "gas-step"),
+                tuning_scenarios=("none",), replicates=1, move_scale=(0.5, 1.0),
+                offset_memory=(0.9,), alpha=(0.7,), outer_gain=(0.1, 0.2, 0.3),
+                controllers=("open-loop", "pi", "fixed", "back-width"),
+                blend_plants=("blend:1>6@40-60",))
+    monkeypatch.setattr(P, "run_one", lambda *a, **k: SimpleNamespace(
+        t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0, events=()))
+    monkeypatch.setattr(P, "_metrics", lambda ctx, run: {"bb_rms_mm": 1.0, "score": 1.0,
+                                                        "at_bound": 0.0})
+    # tuning: pi 2 points + fixed 2 + back-width 3, one scenario, one replicate = 7;
+    # evaluation: 2 scenarios x 4 controllers x 2 seeds + 1 blend x 3 x 2 = 22
+    assert P.n_runs(d) == 7 + 22
+    ticks = []
+    tally = P._Tally(lambda done, total: ticks.append((done, total)), P.n_runs(d))
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, _ = P.tune(ctx, 1, tally)
+    runs = P.evaluate(ctx, chosen, 1, tally)
+    assert len(runs) == 22 and ticks[-1] == (29, 29)
+    assert [n for n, _ in ticks] == list(range(1, 30))

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
-import time
-from collections.abc import Callable, Iterator
 
 import click
 
-from gtawid.cli import (CliError, library_errors, main, process_option, quiet,
+from gtawid.cli import (CliError, library_errors, main, process_option,
                         refuse_unused, status, to_json)
+from gtawid.cli.progress import progress_bar
 
 CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
 
@@ -281,35 +279,10 @@ def _control_with_progress(workflows, all_runs: bool, kw: dict):
     """``workflows.control(**kw)``, with --all under a progress bar of the runs."""
     if not all_runs:
         return workflows.control(**kw)
-    with runs_progress() as progress:
+    with progress_bar("runs", ("closed-loop runs",)) as progress:
         return workflows.control(progress=progress, **kw)
 
 
-@contextlib.contextmanager
-def runs_progress() -> Iterator[Callable[[int, int], None] | None]:
-    """A ``progress(done, total)`` callback drawing the closed-loop runs done, their rate
-    and the time left on stderr when it is a terminal and ``-q`` is not given; else None."""
-    stream = sys.stderr
-    if quiet() or not stream.isatty():
-        yield None
-        return
-    state: dict = {"t0": time.monotonic()}
-
-    def progress(done: int, total: int) -> None:
-        if "bar" not in state:
-            state["bar"] = click.progressbar(length=total, label="closed-loop runs",
-                                             file=stream, show_pos=True, show_eta=True,
-                                             item_show_func=lambda rate: rate)
-            state["bar"].__enter__()
-        bar = state["bar"]
-        rate = done / max(time.monotonic() - state["t0"], 1e-9)
-        bar.update(done - bar.pos, f"{rate:.1f} runs/s")
-
-    try:
-        yield progress
-    finally:
-        if "bar" in state:
-            state["bar"].__exit__(None, None, None)
 
 
 def _refuse_unread_settings(ran: list[str], all_runs: bool) -> None:

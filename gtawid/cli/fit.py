@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import contextlib
-import sys
-import time
-from collections.abc import Callable, Iterator
-
 import click
 
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
                         grid_options, library_errors, main, out_option, print_table,
-                        process_option, quiet, refuse_unused, status)
+                        process_option, refuse_unused, status)
+from gtawid.cli.progress import progress_bar
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
+WELD_PASSES = ("welds", "general model, 2nd pass")
+"""The progress bar's labels: the welds, then the general model's second pass."""
 EXIT_WELDS_FAILED = 3
 """Exit status of a batch in which some welds (or all) failed and were reported: the
 batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
@@ -137,7 +135,7 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
     general model's table in ``fmt`` (JSON: its rows, ``[]`` without a general model)."""
     from gtawid import workflows
 
-    with library_errors(), progress_bar() as progress:
+    with library_errors(), progress_bar("welds", WELD_PASSES) as progress:
         result = workflows.fit_batch(store, out, settings, experiments=experiments,
                                      executor=executor, scheduler=scheduler,
                                      fail_fast=fail_fast, force=force,
@@ -150,35 +148,3 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
         click.get_current_context().exit(EXIT_WELDS_FAILED)
 
 
-@contextlib.contextmanager
-def progress_bar() -> Iterator[Callable[[int, int], None] | None]:
-    """A ``progress(done, total)`` callback drawing welds done, rate and time left on
-    stderr when it is a terminal and ``-q`` is not given; else None (silent)."""
-    stream = sys.stderr
-    if quiet() or not stream.isatty():
-        yield None
-        return
-    state: dict = {"last": time.monotonic()}
-
-    def progress(done: int, total: int) -> None:
-        # the welds, then (total grows) the general model's second pass over them: one
-        # bar each, so that DONE/TOTAL counts welds, not passes
-        first = state.setdefault("welds", total)
-        offset = 0 if total == first else first
-        if state.get("offset") != offset:
-            if "bar" in state:
-                state["bar"].__exit__(None, None, None)
-            label = "welds" if offset == 0 else "general model, 2nd pass"
-            state.update(offset=offset, t0=state["last"], bar=click.progressbar(
-                length=total - offset, label=label, file=stream, show_pos=True,
-                show_eta=True, item_show_func=lambda rate: rate))
-            state["bar"].__enter__()
-        bar, state["last"] = state["bar"], time.monotonic()
-        rate = (done - offset) / max(state["last"] - state["t0"], 1e-9)
-        bar.update(done - offset - bar.pos, f"{rate:.1f} welds/s")
-
-    try:
-        yield progress
-    finally:
-        if "bar" in state:
-            state["bar"].__exit__(None, None, None)

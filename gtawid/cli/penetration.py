@@ -8,6 +8,7 @@ import sys
 import click
 
 from gtawid.cli import library_errors, main, status
+from gtawid.cli.progress import progress_bar
 
 
 @main.command("penetration")
@@ -38,7 +39,8 @@ def penetration(out, plot, design, full, seeds, jobs, force) -> None:
     Metrics: bb RMS error (mm) against the target, share of the seam within +-10 % of it,
     share with full penetration, h and b RMS (pixel), share of samples at an input bound.
     Scenarios where every closed-loop controller sits at an input bound for more than
-    10 % of the samples are reported out of reach.
+    10 % of the samples are reported out of reach. A progress bar of the runs (done,
+    rate, time left) is drawn on standard error when it is a terminal (not with -q).
 
     \b
       gtawid penetration --out results/penetration.md --plot results/penetration --jobs 2
@@ -46,9 +48,9 @@ def penetration(out, plot, design, full, seeds, jobs, force) -> None:
     from gtawid import workflows
     from gtawid.report.penetration import penetration_markdown
 
-    with library_errors():
+    with library_errors(), progress_bar("runs", ("closed-loop runs",)) as progress:
         done = workflows.penetration(out=out, plot=plot, design=design, full=full,
-                                     seeds=seeds, jobs=jobs, force=force,
+                                     seeds=seeds, jobs=jobs, force=force, progress=progress,
                                      command="gtawid " + " ".join(sys.argv[1:]))
     if out is None:
         click.echo(penetration_markdown(done.result, "gtawid " + " ".join(sys.argv[1:])))

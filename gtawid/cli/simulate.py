@@ -31,8 +31,9 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "--experiments.")
 @click.option("--disturbance", "disturbance", multiple=True, metavar="NAME=VALUE",
               help="Physics plant, repeatable: a constant disturbance replacing the "
-                   "condition's: argon_flow (l/min), gap (mm), heat_loss (1, 0 = none), "
-                   "tip_angle (deg), arc_length_drift (mm). Default: none (the condition's).")
+                   "condition's: argon_flow (l/min), gap (mm), heat_loss (the extra share of "
+                   "the net power to the fixture, 1; 0 = normal), tip_angle (deg), "
+                   "arc_length_drift (mm). Default: none (the condition's).")
 @click.option("--physics-params", type=click.Path(dir_okay=False), default=None,
               show_default="experiments/physics.toml",
               help="Physics plant: the constants file (format gtawid.physics/1).")

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -259,18 +259,49 @@ def _job(controller: str, point: dict, scenario: str, replicate: int, inner: dic
     return row
 
 
-def _runs(ctx: _Context, jobs_list: list[tuple], jobs: int) -> list[dict]:
+class _Tally:
+    """Counts the runs done over the study's stages for ``progress(done, total)``."""
+
+    def __init__(self, progress: Callable[[int, int], None] | None, total: int) -> None:
+        self.progress, self.total, self.done = progress, total, 0
+
+    def stage(self) -> Callable[[int], None] | None:
+        """The ``finished(n)`` callback of one batch of runs, or None without progress."""
+        if self.progress is None:
+            return None
+        base = self.done
+
+        def finished(n: int) -> None:
+            self.done = base + n
+            self.progress(self.done, self.total)
+        return finished
+
+
+def _runs(ctx: _Context, jobs_list: list[tuple], jobs: int, tally: _Tally | None = None
+          ) -> list[dict]:
     from gtawid.ident.identify import _run
 
     global _CTX
     _CTX = ctx
     try:
-        return _run(_job, jobs_list, jobs)
+        return _run(_job, jobs_list, jobs, None if tally is None else tally.stage())
     finally:
         _CTX = None
 
 
-def tune(ctx: _Context, jobs: int = 1) -> tuple[dict[str, dict], pd.DataFrame]:
+def n_runs(design: Design) -> int:
+    """The closed-loop runs of the whole study: tuning (:func:`tune`), then evaluation
+    (:func:`evaluate`), for a progress bar's total."""
+    d = design
+    tuning = sum(len(grid(d, c)) for c in d.controllers if c != "open-loop")
+    tuning *= len(d.tuning_scenarios) * d.replicates
+    closed = [c for c in d.controllers if not c.startswith("back-width")]
+    return tuning + d.seeds * (len(d.scenarios) * len(d.controllers)
+                               + len(d.blend_plants) * len(closed))
+
+
+def tune(ctx: _Context, jobs: int = 1, tally: _Tally | None = None
+         ) -> tuple[dict[str, dict], pd.DataFrame]:
     """Every controller's grid on the training replicates of the tuning scenarios: the
     chosen point per controller and the table of every point's mean bb RMS (mm) and score.
     adaptive-decoupling is tuned first: the back-width controllers run around its point."""
@@ -283,7 +314,7 @@ def tune(ctx: _Context, jobs: int = 1) -> tuple[dict[str, dict], pd.DataFrame]:
         todo = [c for c in order if c.startswith("back-width") == stage and c != "open-loop"]
         args = [(c, p, s, r, chosen.get("adaptive-decoupling", {}), False, None)
                 for c in todo for p in grid(d, c) for s in d.tuning_scenarios for r in reps]
-        done = _runs(ctx, args, jobs)
+        done = _runs(ctx, args, jobs, tally)
         frame = pd.DataFrame(done)
         for c in todo:
             sub = frame[frame.controller == c]
@@ -300,7 +331,8 @@ def tune(ctx: _Context, jobs: int = 1) -> tuple[dict[str, dict], pd.DataFrame]:
     return chosen, pd.DataFrame(rows)
 
 
-def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1) -> pd.DataFrame:
+def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1,
+             tally: _Tally | None = None) -> pd.DataFrame:
     """Every controller at its chosen point on the evaluation replicates of every scenario
     (replicate 0's bb series kept for the figures), then every controller but the
     back-width ones (no bb there) on each blended plant under scenario none."""
@@ -313,7 +345,7 @@ def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1) -> pd.Dat
     args += [(c, chosen[c], "none", r, inner, False, p) for p in d.blend_plants
              for c in d.controllers if not c.startswith("back-width")
              for r in range(d.seeds)]
-    return pd.DataFrame(_runs(ctx, args, jobs))
+    return pd.DataFrame(_runs(ctx, args, jobs, tally))
 
 
 def reach(runs: pd.DataFrame, limit: float) -> pd.DataFrame:
@@ -401,8 +433,10 @@ class PenetrationStudy:
 
 
 def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
-                      models_source: str = "") -> PenetrationStudy:
-    """The study of the module docstring."""
+                      models_source: str = "",
+                      progress: Callable[[int, int], None] | None = None) -> PenetrationStudy:
+    """The study of the module docstring; ``progress(done, total)``, if given, after each
+    closed-loop run (total :func:`n_runs`)."""
     from gtawid.control.study import _bounds
     from gtawid.io.process import paper_process
 
@@ -416,8 +450,9 @@ def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
     ok = line.reachable(current)
     sp = line.at(float(np.clip(current, line.lower, line.upper)))
     ctx = _Context(paper, models, design, model, line, sp)
-    chosen, tuning = tune(ctx, jobs)
-    runs = evaluate(ctx, chosen, jobs)
+    tally = _Tally(progress, n_runs(design))
+    chosen, tuning = tune(ctx, jobs, tally)
+    runs = evaluate(ctx, chosen, jobs, tally)
     return PenetrationStudy(design, model, sp, current, ok, chosen, tuning, runs,
                             comparisons(runs), reach(runs, design.reach),
                             models=models_source or getattr(models, "source", ""))
