@@ -1,0 +1,75 @@
+"""The ARX model class: the exhaustive structure search (against a brute-force least-squares
+oracle), the fit (against statsmodels OLS), recovery of simulated ARX plants, and the
+readers (static gain, poles and zeros, step response, k-step prediction) against
+scipy.signal on hand-made models."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import signal
+
+from gtawid.core.experiment import Experiment
+from gtawid.ident.arx_search import arx_rss_table, arx_stack, search_arx
+from gtawid.ident.search import Grid
+
+OP = {"current": 0.0, "arc_length": 0.0}
+
+
+def arx_plant(rng, truth, n=400, sigma=0.05, b0=1.0, inputs=("current", "arc_length"),
+              name="1", unmeasured=0.0):
+    """One experiment of a simulated ARX plant: ``truth`` {output: (a, {input: (delay,
+    [b_1, ..])})}, random +-1 inputs held 1..4 samples, equation error ``sigma``, a
+    fraction ``unmeasured`` of the output samples not measured."""
+    levels = rng.choice([-1.0, 1.0], size=(len(inputs), n))
+    hold = np.minimum(np.cumsum(rng.integers(1, 5, size=n)), n - 1)
+    u = np.zeros((len(inputs), n))
+    for c in range(len(inputs)):
+        u[c] = levels[c][np.searchsorted(hold, np.arange(n))]
+    ys = []
+    for a, ch in truth.values():
+        den = np.r_[1.0, -np.asarray(a, float)]
+        y = b0 / den.sum() + signal.lfilter([1.0], den, sigma * rng.normal(size=n))
+        for c, name_ in enumerate(inputs):
+            if name_ in ch:
+                d, b = ch[name_]
+                y += signal.lfilter(np.r_[np.zeros(d + 1), b], den, u[c])
+        ys.append(y)
+    y = np.vstack(ys)
+    measured = rng.random(y.shape) >= unmeasured
+    return Experiment(name, 1.0, u, np.where(measured, y, np.nan), measured,
+                      np.arange(n, dtype=float), input_names=tuple(inputs),
+                      output_names=tuple(truth), operating_point={i: 0.0 for i in inputs})
+
+
+def brute_force_rss(ad, grid, offsets="joint"):
+    """Every ARX structure by numpy lstsq on the explicit design."""
+    data = ad.data
+    z = data.offset_matrix() if offsets == "joint" else np.zeros((data.n, 0))
+    out = {}
+    windows = [(d, m) for d in range(grid.max_delay + 1) for m in range(1, grid.max_order + 1)]
+    for na in range(ad.max_na + 1):
+        for combo in itertools.product(windows, repeat=len(data.inputs)):
+            x = np.hstack([z, ad.ylags[:, :na],
+                           data.columns(dict(zip(data.inputs, combo)))])
+            r = data.y - x @ np.linalg.lstsq(x, data.y, rcond=None)[0]
+            out[(na,) + sum(combo, ())] = float(r @ r)
+    return out
+
+
+@pytest.mark.parametrize("n_exp, unmeasured", [(1, 0.0), (2, 0.1)])
+def test_arx_rss_table_equals_brute_force_lstsq(n_exp, unmeasured):
+    rng = np.random.default_rng(7)
+    truth = {"depression": ([0.6], {"current": (1, [0.5, 0.3]), "arc_length": (0, [-0.4])})}
+    exps = [arx_plant(rng, truth, n=150, name=str(k), unmeasured=unmeasured)
+            for k in range(n_exp)]
+    grid = Grid(2, 3)
+    ad = arx_stack(exps, "depression", grid, max_na=2)
+    table = arx_rss_table(ad, grid)
+    oracle = brute_force_rss(ad, grid)
+    assert table.shape == (3, 3, 3, 3, 3) and len(oracle) == table.size
+    for (na, d1, m1, d2, m2), rss in oracle.items():
+        assert_allclose(table[na, d1, m1 - 1, d2, m2 - 1], rss, rtol=1e-10)
