@@ -67,9 +67,56 @@ def test_arx_rss_table_equals_brute_force_lstsq(n_exp, unmeasured):
     exps = [arx_plant(rng, truth, n=150, name=str(k), unmeasured=unmeasured)
             for k in range(n_exp)]
     grid = Grid(2, 3)
-    ad = arx_stack(exps, "depression", grid, max_na=2)
+    ad = arx_stack(exps, "depression", grid.max_lag, max_na=2)
     table = arx_rss_table(ad, grid)
     oracle = brute_force_rss(ad, grid)
     assert table.shape == (3, 3, 3, 3, 3) and len(oracle) == table.size
     for (na, d1, m1, d2, m2), rss in oracle.items():
         assert_allclose(table[na, d1, m1 - 1, d2, m2 - 1], rss, rtol=1e-10)
+
+
+def hand_design(exps, output, fit, na, structure):
+    """The ARX regressors of ``fit``'s rows written out from the experiments: one
+    intercept column per experiment, y(k-1..k-na), u_c(k-d-1 .. k-d-M)."""
+    names = list(dict.fromkeys(fit.experiment_of_row.tolist()))
+    rows = []
+    for e_name, k in zip(fit.experiment_of_row, fit.sample_index):
+        e = next(x for x in exps if x.name == e_name)
+        y = e.outputs[e.output_names.index(output)]
+        u = e.input_deviations()
+        row = [float(e_name == n) for n in names] + [y[k - i] for i in range(1, na + 1)]
+        for c, inp in enumerate(e.input_names):
+            d, m = structure[inp]
+            row += [u[c, k - d - j] for j in range(1, m + 1)]
+        rows.append(row)
+    return np.array(rows)
+
+
+def test_arx_fit_equals_statsmodels_ols_and_models_json_round_trips():
+    import statsmodels.api as sm
+
+    from gtawid.core.model import MAModel
+    from gtawid.ident.identify import Settings, identify
+
+    rng = np.random.default_rng(11)
+    truth = {"depression": ([1.2, -0.4], {"current": (2, [0.5, 0.2]),
+                                          "arc_length": (0, [-0.3])}),
+             "width": ([0.8], {"current": (1, [0.3]), "arc_length": (3, [0.4, 0.2])})}
+    exps = [arx_plant(rng, truth, n=300, name=str(k)) for k in (1, 2)]
+    result = identify(exps, Settings(grid=Grid(4, 3), model_class="arx", max_na=3, jobs=1))
+    doc = result.to_dict()
+    assert doc["settings"]["model_class"] == "arx" and doc["settings"]["max_na"] == 3
+    for name, mf in result.models.items():
+        assert doc["models"][name]["model_class"] == "arx"
+        for out, r in mf.outputs.items():
+            s, f = r.search, r.fit
+            x = hand_design(exps, out, f, s.na, s.structure)
+            ols = sm.OLS(f.y, x).fit()
+            assert_allclose(f.params, ols.params, rtol=1e-8, atol=1e-10)
+            assert_allclose(f.bse, ols.bse, rtol=1e-8)
+            assert_allclose(f.conf_int(), ols.conf_int(), rtol=1e-8, atol=1e-10)
+            assert f.model.na == s.na == len(doc["models"][name]["outputs"][out]["ar"]
+                                             ["coefficients"])
+    back = MAModel.from_dict(doc["models"]["general"])
+    assert back.model_class == "arx"
+    assert_allclose(back.static_gain(), result.models["general"].model.static_gain())

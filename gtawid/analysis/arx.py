@@ -26,7 +26,7 @@ from gtawid.analysis.uncertainty import model_experiments
 from gtawid.core.model import Channel, MAModel
 from gtawid.core.regressors import lag_matrix
 from gtawid.errors import AnalysisError
-from gtawid.ident.diagnostics import kstep_errors
+from gtawid.ident.diagnostics import arx_kstep, kstep_errors  # noqa: F401 (arx_kstep: here too)
 
 HORIZONS = 20
 """Largest prediction horizon k of the MA/ARX comparison (samples)."""
@@ -105,40 +105,6 @@ def _window_measured(y: np.ndarray, width: int) -> np.ndarray:
     """True at ``s`` when ``y(s - width + 1) .. y(s)`` are all measured (finite)."""
     ok = np.isfinite(y).astype(int)
     return np.convolve(ok, np.ones(width, dtype=int))[:y.size] == width
-
-
-def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarray,
-              k: int) -> np.ndarray:
-    """k-step-ahead ARX predictions of ``y`` at ``targets``, feeding back predictions.
-
-    Parameters
-    ----------
-    y : ndarray, shape (n,)
-        The measured output.
-    known : ndarray, shape (n,)
-        The part known in advance at every sample: intercept plus the input terms.
-    a : ndarray, shape (na,)
-        Autoregressive coefficients (``a[i-1]`` multiplies ``y(k-i)``).
-    targets : ndarray of int
-        Samples ``s`` predicted from the origin ``s - k`` (needs ``s - k - na + 1 >= 0``).
-    k : int
-        Horizon (>= 1).
-
-    Returns
-    -------
-    ndarray, shape (len(targets),)
-
-    Examples
-    --------
-    >>> y = np.array([1.0, 0.0, 0.0, 0.0])
-    >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
-    [0.125]
-    """
-    origin = np.asarray(targets, dtype=int) - k
-    buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
-    for h in range(1, k + 1):
-        buf = np.column_stack([known[origin + h] + buf @ a, buf[:, :-1]])
-    return buf[:, 0]
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,14 +5,21 @@ One output ``y`` of the process is modelled (the paper's Eqs. 6-7) as::
     y(k) = b0 + sum_c sum_{j=1..M_c} coefficients_c[j-1] * u_c(k - d_c - j) + e(k)
 
 with ``u_c`` the input ``c`` in deviation from the operating point (A, mm), ``d_c`` the
-channel's delay (samples) and ``M_c`` its order (the effect interval, samples). This
-module owns these types (:class:`Channel`, :class:`OutputModel`, :class:`MAModel`), their
-simulation, and the dict form of ``models.json`` (:class:`ModelSet`, ``gtawid.models/1``);
-reading and writing the file is :mod:`gtawid.io.models`.
+channel's delay (samples) and ``M_c`` its order (the effect interval, samples). An ARX
+output (model class ``arx``, :data:`MODEL_CLASSES`) adds ``na`` output lags::
+
+    y(k) = b0 + sum_{i=1..na} ar[i-1] * y(k-i) + (the channels, as above) + e(k)
+
+so that each channel's transfer function is ``q^-d B(q) / A(q)``, ``A(q) = 1 - sum_i
+ar[i-1] q^-i``, and its static gain ``B(1) / A(1)``. This module owns these types
+(:class:`Channel`, :class:`OutputModel`, :class:`MAModel`), their simulation, and the
+dict form of ``models.json`` (:class:`ModelSet`, ``gtawid.models/1``); reading and
+writing the file is :mod:`gtawid.io.models`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Mapping
@@ -26,6 +33,10 @@ from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError
 
 MODELS_FORMAT = "gtawid.models/1"
+
+MODEL_CLASSES = ("ma", "arx", "fir-kernel")
+"""The model classes ``gtawid fit --model-class`` identifies: moving average (the paper's),
+ARX (output lags, :mod:`gtawid.ident.arx_search`) and the kernel-regularized FIR."""
 
 GENERAL = "general"
 """The name of the pooled (general) model of a :class:`ModelSet`, beside the experiments'."""
@@ -128,6 +139,10 @@ class OutputModel:
         Samples the model was fitted on.
     criterion : str, optional
         How the structure was chosen (``"bic"``, ``"ftest"``, ``"paper"``, ...).
+    ar : tuple of float, optional
+        ARX only: ``a_1 .. a_na``, the weights of ``y(k-1) .. y(k-na)`` (module
+        docstring); None for a moving-average output (``()``: an ARX output with
+        ``na = 0``).
     """
 
     channels: Mapping[str, Channel]
@@ -135,15 +150,35 @@ class OutputModel:
     sigma: float | None = None
     n_samples: int | None = None
     criterion: str | None = None
+    ar: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.ar is not None:
+            object.__setattr__(self, "ar", tuple(float(a) for a in self.ar))
 
     @property
     def inputs(self) -> tuple[str, ...]:
         return tuple(self.channels)
 
     @property
+    def na(self) -> int:
+        """Output lags (0 for a moving-average output)."""
+        return len(self.ar or ())
+
+    @property
+    def denominator(self) -> np.ndarray:
+        """``A(q)`` as coefficients of ``q^0, q^-1, ..``: ``[1, -a_1, .., -a_na]``."""
+        return np.r_[1.0, -np.asarray(self.ar or (), dtype=float)]
+
+    def gain(self, input: str) -> float:
+        """The static gain of the channel ``input``: ``B(1) / A(1)`` (the sum of the
+        coefficients for a moving-average output), output unit per input unit."""
+        return self.channels[input].static_gain / float(math.fsum(self.denominator))
+
+    @property
     def max_lag(self) -> int:
-        """The longest lag of any channel (samples)."""
-        return max(c.delay + c.order for c in self.channels.values())
+        """The longest lag of any channel, or of the output lags (samples)."""
+        return max([c.delay + c.order for c in self.channels.values()] + [self.na])
 
     def intercept_for(self, experiment: str | None = None) -> float:
         """``b0`` for ``experiment`` (the only one when the intercept is a number)."""
@@ -170,6 +205,14 @@ class OutputModel:
                              f"got {u.shape}")
         n = u.shape[1]
         b0 = self.intercept_for(None) if intercept is None else intercept
+        if self.na:             # ARX: from the steady state b0 / A(1) of zero inputs
+            from scipy.signal import lfilter
+
+            den = self.denominator
+            y = np.full(n, float(b0) / float(den.sum()))
+            for row, ch in zip(u, self.channels.values()):
+                y += lfilter(ch.impulse_response(), den, row)
+            return y
         y = np.full(n, float(b0))
         for row, ch in zip(u, self.channels.values()):
             y += np.convolve(row, ch.impulse_response())[:n]
@@ -178,9 +221,12 @@ class OutputModel:
     def to_dict(self) -> dict[str, Any]:
         icpt = (dict(self.intercept) if isinstance(self.intercept, Mapping)
                 else float(self.intercept))
-        return {"criterion": self.criterion, "n_samples": self.n_samples,
-                "sigma": self.sigma, "intercept": icpt,
-                "channels": {k: c.to_dict() for k, c in self.channels.items()}}
+        out = {"criterion": self.criterion, "n_samples": self.n_samples,
+               "sigma": self.sigma, "intercept": icpt,
+               "channels": {k: c.to_dict() for k, c in self.channels.items()}}
+        if self.ar is not None:
+            out["ar"] = {"na": self.na, "coefficients": list(self.ar)}
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping, where: str = "output") -> "OutputModel":
@@ -199,7 +245,21 @@ class OutputModel:
                    intercept=icpt,
                    sigma=None if sigma is None else _nonnegative(sigma, f"{where}.sigma"),
                    n_samples=None if n is None else _count(n, f"{where}.n_samples"),
-                   criterion=d.get("criterion"))
+                   criterion=d.get("criterion"), ar=_ar(d, where))
+
+
+def _ar(d: Mapping, where: str) -> tuple[float, ...] | None:
+    """The output's ``ar`` entry ``{"na": n, "coefficients": [a_1 .. a_n]}``, or None."""
+    if "ar" not in d:
+        return None
+    ar = d["ar"]
+    coefs = _need(ar, "coefficients", f"{where}.ar")
+    if not isinstance(coefs, list):
+        raise DataFileError(f"{where}.ar.coefficients: expected a list of numbers")
+    na = _count(_need(ar, "na", f"{where}.ar"), f"{where}.ar.na")
+    if na != len(coefs):
+        raise DataFileError(f"{where}.ar: na is {na} but {len(coefs)} coefficients given")
+    return tuple(_number(c, f"{where}.ar.coefficients") for c in coefs)
 
 
 @dataclass(frozen=True)
@@ -212,10 +272,14 @@ class MAModel:
         Keyed by output name (``depression``, ``width``); all share the same inputs.
     experiments : tuple of str
         The experiments it was fitted on (or describes).
+    model_class : {"ma", "arx", "fir-kernel"}
+        The class (:data:`MODEL_CLASSES`); an ``arx`` model's outputs carry ``ar``
+        (outputs without it get ``na = 0``), the others' do not.
     """
 
     outputs: Mapping[str, OutputModel]
     experiments: tuple[str, ...] = ()
+    model_class: str = "ma"
 
     def __post_init__(self) -> None:
         if not self.outputs:
@@ -224,6 +288,18 @@ class MAModel:
         if len(ins) != 1:
             raise ValueError(f"all outputs must have the same inputs, got {sorted(ins)}")
         object.__setattr__(self, "experiments", tuple(self.experiments))
+        if self.model_class not in MODEL_CLASSES:
+            raise ValueError(f"model_class must be one of {', '.join(MODEL_CLASSES)}, "
+                             f"got {self.model_class!r}")
+        if self.model_class == "arx":
+            object.__setattr__(self, "outputs", {
+                k: m if m.ar is not None else dataclasses.replace(m, ar=())
+                for k, m in self.outputs.items()})
+        else:
+            bad = [k for k, m in self.outputs.items() if m.ar is not None]
+            if bad:
+                raise ValueError(f"output {bad[0]!r} has output lags (ar) but the model "
+                                 f"class is {self.model_class!r}, not 'arx'")
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -234,8 +310,9 @@ class MAModel:
         return tuple(self.outputs)
 
     def static_gain(self) -> np.ndarray:
-        """The static gain matrix Phi, shape (n_outputs, n_inputs), output per input unit."""
-        return np.array([[m.channels[i].static_gain for i in self.inputs]
+        """The static gain matrix Phi, shape (n_outputs, n_inputs), output per input unit
+        (``B(1) / A(1)`` for ARX)."""
+        return np.array([[m.gain(i) for i in self.inputs]
                          for m in self.outputs.values()])
 
     def predict(self, inputs: np.ndarray, experiment: str | None = None) -> np.ndarray:
@@ -244,8 +321,11 @@ class MAModel:
                           for m in self.outputs.values()])
 
     def to_dict(self) -> dict[str, Any]:
-        return {"experiments": list(self.experiments),
-                "outputs": {k: m.to_dict() for k, m in self.outputs.items()}}
+        out = {"experiments": list(self.experiments),
+               "outputs": {k: m.to_dict() for k, m in self.outputs.items()}}
+        if self.model_class != "ma":            # absent: "ma" (files written before)
+            out["model_class"] = self.model_class
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping, where: str = "model") -> "MAModel":
@@ -258,7 +338,8 @@ class MAModel:
         try:
             return cls(outputs={k: OutputModel.from_dict(v, f"{where}.outputs.{k}")
                                 for k, v in outs.items()},
-                       experiments=tuple(str(e) for e in exps))
+                       experiments=tuple(str(e) for e in exps),
+                       model_class=d.get("model_class", "ma"))
         except ValueError as e:
             raise DataFileError(f"{where}: {e}") from None
 

@@ -88,9 +88,10 @@ class ArxData:
         return self.data.n
 
 
-def arx_stack(experiments: Sequence[Experiment], output: str, grid: Grid,
+def arx_stack(experiments: Sequence[Experiment], output: str, max_lag: int,
               max_na: int = DEFAULT_MAX_NA) -> ArxData:
-    """The ARX common sample of ``output`` over ``experiments`` (module docstring).
+    """The ARX common sample of ``output`` over ``experiments`` (module docstring): input
+    lags ``1 .. max_lag`` (the grid's ``max_lag``) and output lags ``1 .. max_na``.
 
     Raises
     ------
@@ -98,7 +99,7 @@ def arx_stack(experiments: Sequence[Experiment], output: str, grid: Grid,
         As :func:`gtawid.core.regressors.stack`.
     """
     max_na = check_max_na(max_na)
-    start = max(grid.max_lag, max_na)
+    start = max(max_lag, max_na)
     data = stack(experiments, output, start)
     ys = []
     for g, exp in enumerate(experiments):
@@ -108,8 +109,8 @@ def arx_stack(experiments: Sequence[Experiment], output: str, grid: Grid,
     ylags = np.concatenate(ys) if ys else np.zeros((0, max_na))
     keep = np.all(np.isfinite(ylags), axis=1)
     data = LaggedData(data.output, data.inputs, data.experiments, data.y[keep],
-                      data.lags[keep][:, :, :grid.max_lag], data.group[keep],
-                      data.rows[keep], grid.max_lag, data.measured)
+                      data.lags[keep][:, :, :max_lag], data.group[keep],
+                      data.rows[keep], max_lag, data.measured)
     return ArxData(data, ylags[keep])
 
 

@@ -8,11 +8,14 @@
   only by chance: about one lag in twenty);
 - k-step-ahead prediction error on held-out data: for a moving-average model the
   prediction of ``y(k+j)`` made at ``k`` uses only inputs (known or planned), so the error
-  does not grow with the horizon ``j`` (the paper's reason for MA models).
+  does not grow with the horizon ``j`` (the paper's reason for MA models); an ARX
+  model's does (:func:`arx_kstep`, the one ARX predictor, also of
+  :mod:`gtawid.analysis.arx`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Iterable, Sequence
@@ -229,29 +232,78 @@ def combine_terms(terms: Iterable[ResidualTerms], inputs: Sequence[str],
 
 def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,
                  rows: dict[str, np.ndarray], horizons: int = 20) -> dict:
-    """RMS k-step-ahead prediction error of an MA model on the given samples.
+    """RMS k-step-ahead prediction error of a model on the given samples.
 
-    The prediction of ``y(k)`` made ``j`` steps earlier is the model's output at ``k``
-    computed from the inputs (all known: past ones measured, future ones planned); it
-    uses no past output, so it is the same for every ``j``. Returned per horizon anyway,
-    so that it can be set beside models whose error does grow (ARX).
+    MA: the prediction of ``y(k)`` made ``j`` steps earlier is the model's output at
+    ``k`` computed from the inputs (all known: past ones measured, future ones planned);
+    it uses no past output, so it is the same for every ``j``. Returned per horizon
+    anyway, so that it can be set beside models whose error does grow. ARX
+    (``model.ar`` given): :func:`arx_kstep` from the measured outputs up to ``k - j``,
+    on the samples whose outputs ``k - horizons - na + 1 .. k - 1`` are all measured (the
+    same samples at every horizon).
 
     Parameters
     ----------
     rows : dict of str to ndarray of int
         Per experiment, the held-out samples ``k``.
     """
-    errs = []
+    errs = [[] for _ in range(horizons)]
     for exp in experiments:
         k = rows.get(exp.name)
         if k is None or k.size == 0:
             continue
         icpt = (model.intercept_for(exp.name) if isinstance(model.intercept, dict)
                 else model.intercept_for(None))
-        yhat = model.predict(exp.input_deviations(), icpt)
-        y = exp.outputs[exp.output_names.index(output)]
-        errs.append(y[k] - yhat[k])
-    e = np.concatenate(errs) if errs else np.zeros(0)
-    rms = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
-    return {"n_samples": int(e.size), "horizons": list(range(1, horizons + 1)),
-            "rms": [rms] * horizons}
+        j = exp.output_names.index(output)
+        y = exp.outputs[j]
+        if model.ar is None:
+            e = y[k] - model.predict(exp.input_deviations(), icpt)[k]
+            for h in range(horizons):
+                errs[h].append(e)
+            continue
+        ym = np.where(exp.measured[j], y, np.nan)
+        span = horizons + model.na - 1
+        ok = np.array([s - span >= 0 and np.all(np.isfinite(ym[s - span:s])) for s in k],
+                      dtype=bool)
+        k = k[ok]
+        known = dataclasses.replace(model, ar=None).predict(exp.input_deviations(), icpt)
+        for h in range(horizons):
+            errs[h].append(y[k] - arx_kstep(ym, known, np.asarray(model.ar), k, h + 1))
+    e = [np.concatenate(x) if x else np.zeros(0) for x in errs]
+    rms = [float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan") for x in e]
+    return {"n_samples": int(e[0].size) if e else 0,
+            "horizons": list(range(1, horizons + 1)), "rms": rms}
+
+
+def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarray,
+              k: int) -> np.ndarray:
+    """k-step-ahead ARX predictions of ``y`` at ``targets``, feeding back predictions.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n,)
+        The measured output.
+    known : ndarray, shape (n,)
+        The part known in advance at every sample: intercept plus the input terms.
+    a : ndarray, shape (na,)
+        Autoregressive coefficients (``a[i-1]`` multiplies ``y(k-i)``).
+    targets : ndarray of int
+        Samples ``s`` predicted from the origin ``s - k`` (needs ``s - k - na + 1 >= 0``).
+    k : int
+        Horizon (>= 1).
+
+    Returns
+    -------
+    ndarray, shape (len(targets),)
+
+    Examples
+    --------
+    >>> y = np.array([1.0, 0.0, 0.0, 0.0])
+    >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
+    [0.125]
+    """
+    origin = np.asarray(targets, dtype=int) - k
+    buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
+    for h in range(1, k + 1):
+        buf = np.column_stack([known[origin + h] + buf @ a, buf[:, :-1]])
+    return buf[:, 0]

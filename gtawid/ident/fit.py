@@ -1,4 +1,4 @@
-"""Least-squares fits of moving-average models on a given structure.
+"""Least-squares fits of moving-average (and ARX) models on a given structure.
 
 :func:`fit_output` fits one output on a fixed structure ``{input: (delay, order)}``;
 offsets decide the intercepts:
@@ -193,10 +193,12 @@ def target(data: LaggedData, offsets: str, base: Mapping[str, float] | None) -> 
 def output_model(data: LaggedData, structure: Mapping[str, tuple[int, int]],
                  beta: np.ndarray, n_intercepts: int, *, offsets: str,
                  base: Mapping[str, float] | None, sigma: float,
-                 criterion: str | None) -> OutputModel:
+                 criterion: str | None, na: int | None = None) -> OutputModel:
     """The :class:`OutputModel` of estimated parameters ``beta`` (intercepts first, then
-    each channel's coefficients in input order)."""
-    coefs = beta[n_intercepts:]
+    for ARX (``na`` not None) the ``na`` output-lag weights, then each channel's
+    coefficients in input order)."""
+    ar = None if na is None else tuple(beta[n_intercepts:n_intercepts + na])
+    coefs = beta[n_intercepts + (na or 0):]
     channels, at = {}, 0
     for name in data.inputs:
         d, m = structure[name]
@@ -210,17 +212,26 @@ def output_model(data: LaggedData, structure: Mapping[str, tuple[int, int]],
     else:
         icpt = 0.0
     return OutputModel(channels=channels, intercept=icpt, sigma=sigma,
-                       n_samples=data.n, criterion=criterion)
+                       n_samples=data.n, criterion=criterion, ar=ar)
 
 
 def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
                offsets: str = "joint", base: Mapping[str, float] | None = None,
-               criterion: str | None = None) -> OutputFit:
-    """Fit ``structure`` on prepared :class:`LaggedData` (see :func:`fit_output`)."""
+               criterion: str | None = None, ar_lags: np.ndarray | None = None
+               ) -> OutputFit:
+    """Fit ``structure`` on prepared :class:`LaggedData` (see :func:`fit_output`).
+
+    ``ar_lags`` (N, na), for an ARX output: the output-lag columns ``y(k-1) .. y(k-na)``
+    of the same rows (minus each experiment's ``b0`` for ``individual`` offsets,
+    :func:`gtawid.ident.arx_search.individual_lags`); their weights, named
+    ``"<output>[i]"``, follow the intercepts.
+    """
     structure = {k: (int(structure[k][0]), int(structure[k][1])) for k in data.inputs}
     z, znames = offset_design(data, offsets)
-    x = np.hstack([z, data.columns(structure)])
-    names = znames + [f"{i}[{j}]" for i in data.inputs for j in range(1, structure[i][1] + 1)]
+    na = None if ar_lags is None else int(ar_lags.shape[1])
+    x = np.hstack([z] + ([] if ar_lags is None else [ar_lags]) + [data.columns(structure)])
+    names = (znames + [f"{data.output}[{i}]" for i in range(1, (na or 0) + 1)]
+             + [f"{i}[{j}]" for i in data.inputs for j in range(1, structure[i][1] + 1)])
     n, p = x.shape
     if n <= p:
         raise SearchError(f"{data.output}: {n} samples cannot fit {p} parameters")
@@ -236,7 +247,7 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     s2 = rss / (n - p)
     rinv = np.linalg.solve(r, np.eye(p))
     model = output_model(data, structure, beta, len(znames), offsets=offsets, base=base,
-                         sigma=float(np.sqrt(s2)), criterion=criterion)
+                         sigma=float(np.sqrt(s2)), criterion=criterion, na=na)
     return OutputFit(output=data.output, structure=structure, model=model, params=beta,
                      param_names=tuple(names), normalized_cov_params=rinv @ rinv.T,
                      sigma=float(np.sqrt(s2)),

@@ -28,10 +28,11 @@ import numpy as np
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
-from gtawid.core.model import GENERAL, MAModel, ModelSet, OutputModel
+from gtawid.core.model import GENERAL, MODEL_CLASSES, MAModel, ModelSet, OutputModel
 from gtawid.core.regressors import scored_rows, stack
 from gtawid.core.validate import check_choice, check_fraction, check_int
 from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
+from gtawid.ident.arx_search import DEFAULT_MAX_NA, check_max_na
 from gtawid.ident.search import Grid, SearchResult, check_grid, search_output
 from gtawid.core.experiment import Experiment
 
@@ -67,6 +68,12 @@ class Settings:
         ``ls``: least squares on the chosen structure. A kernel: the kernel-regularized
         FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
         at the search's, to the grid's longest lag; posterior mean and covariance).
+    model_class : {"ma", "arx", "fir-kernel"}
+        ``ma``: the paper's moving-average model; ``arx``: output lags ``na = 0 ..
+        max_na`` searched with the inputs' structure (:mod:`gtawid.ident.arx_search`);
+        ``fir-kernel``: the kernel-regularized FIR class (:func:`_fir_kernel`).
+    max_na : int
+        Largest number of output lags of the ARX search (``arx`` only).
     """
 
     grid: Grid = Grid()
@@ -78,11 +85,18 @@ class Settings:
     top: int = 10
     jobs: int = 2
     estimator: str = "ls"
+    model_class: str = "ma"
+    max_na: int = DEFAULT_MAX_NA
 
     def __post_init__(self) -> None:
         from gtawid.ident.kernel import ESTIMATORS
 
         check_choice(self.estimator, "estimator", ESTIMATORS, error=SearchError)
+        check_choice(self.model_class, "model_class", MODEL_CLASSES, error=SearchError)
+        object.__setattr__(self, "max_na", check_max_na(self.max_na))
+        if self.model_class == "arx" and self.estimator != "ls":
+            raise SearchError(f"estimator {self.estimator!r} is a kernel-regularized FIR; "
+                              "the arx model class is fitted by least squares (ls)")
         check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
         check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
         check_fraction(self.alpha, "alpha", error=SearchError)
@@ -96,7 +110,9 @@ class Settings:
                 "max_lag": self.grid.max_lag, "criterion": self.criterion,
                 "alpha": self.alpha, "general": self.general, "offsets": self.offsets,
                 "validate": self.validate,
-                **({} if self.estimator == "ls" else {"estimator": self.estimator})}
+                **({} if self.estimator == "ls" else {"estimator": self.estimator}),
+                **({} if self.model_class == "ma" else {"model_class": self.model_class}),
+                **({"max_na": self.max_na} if self.model_class == "arx" else {})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,11 +182,12 @@ class ModelFit:
     name: str
     experiments: tuple[str, ...]
     outputs: dict[str, OutputResult]
+    model_class: str = "ma"
 
     @property
     def model(self) -> MAModel:
         return MAModel(outputs={k: r.fit.model for k, r in self.outputs.items()},
-                       experiments=self.experiments)
+                       experiments=self.experiments, model_class=self.model_class)
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,8 +421,39 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
             raise SearchError(message if alike else f"experiment {name!r}: {message}")
 
 
+def _fir_kernel(experiments: list[Experiment], output: str, settings: Settings,
+                offsets: str, base: dict | None) -> tuple[SearchResult, OutputFit]:
+    """The fir-kernel model class of one output: its search and fit (the plug-in point
+    of that class; not in this build)."""
+    raise SearchError("--model-class fir-kernel is not available in this build")
+
+
+def _arx(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
+         base: dict | None) -> tuple[SearchResult, OutputFit]:
+    """The ARX search (:func:`gtawid.ident.arx_search.search_arx`) of one output and the
+    least-squares fit of the structure it chose, on its common sample."""
+    from gtawid.ident.arx_search import arx_stack, individual_lags, search_arx
+
+    ad = arx_stack(experiments, output, settings.grid.max_lag, settings.max_na)
+    res = search_arx(ad, settings.grid, criterion=settings.criterion, alpha=settings.alpha,
+                     offsets=offsets, base=base)
+    return res, fit_lagged(ad.data, res.structure, offsets=offsets, base=base,
+                           criterion=settings.criterion,
+                           ar_lags=individual_lags(ad, res.na, offsets, base))
+
+
+MODEL_FITS = {"arx": _arx, "fir-kernel": _fir_kernel}
+"""The search and fit of one output for each model class but ``ma`` (whose path is
+:func:`_one`'s own): ``fn(experiments, output, settings, offsets, base) -> (search
+result, OutputFit)``."""
+
+
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
+    if settings.model_class != "ma":
+        res, fit = MODEL_FITS[settings.model_class](experiments, output, settings, offsets,
+                                                    base)
+        return _checked(res, fit, experiments, output, settings, full, held)
     data = stack(experiments, output, settings.grid.max_lag)
     res = search_output(data, settings.grid, criterion=settings.criterion,
                         alpha=settings.alpha, offsets=offsets, base=base)
@@ -418,14 +466,24 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
                         start={i: d for i, (d, _) in res.structure.items()})
         fit = as_output_fit(kf, data, offsets=offsets, base=base,
                             criterion=settings.criterion)
+    from gtawid.ident.average import output_gram, record
+    return _checked(res, fit, experiments, output, settings, full, held,
+                    record(output_gram(data, offsets, base, settings.grid.max_lag), res))
+
+
+def _checked(res: SearchResult, fit: OutputFit, experiments: list[Experiment], output: str,
+             settings: Settings, full: list[Experiment], held: dict,
+             gain_intervals: dict | None = None) -> OutputResult:
+    """The :class:`OutputResult` of a search and fit, with the residual diagnostics and
+    (``settings.validate``) the k-step errors on the held-out samples."""
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
-        rows = {e.name: held_rows(e, held[e.name], output, settings.grid.max_lag) for e in full}
+        lag = max(settings.grid.max_lag, fit.model.na)
+        rows = {e.name: held_rows(e, held[e.name], output, lag) for e in full}
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
-    from gtawid.ident.average import output_gram, record
-    return OutputResult(search=res, fit=fit, diagnostics=diag, gain_intervals=record(
-        output_gram(data, offsets, base, settings.grid.max_lag), res))
+    return OutputResult(search=res, fit=fit, diagnostics=diag,
+                        gain_intervals=gain_intervals)
 
 
 def _recording(fn: Callable, *args) -> tuple:
@@ -512,14 +570,16 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     models: dict[str, dict[str, OutputResult]] = {}
     for job, r in zip(individual, done):
         models.setdefault(job[0][0].name, {})[job[1]] = r
-    fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
+    fits = {name: ModelFit(name, (name,), outs, settings.model_class)
+            for name, outs in models.items()}
     if settings.general and not together:
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names},
                    experiments, held) for o in outputs]
         gen = _run(_one, pooled, settings.jobs)
     if settings.general:
-        fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
+        fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)),
+                                 settings.model_class)
     n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),
