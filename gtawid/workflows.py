@@ -295,7 +295,8 @@ def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, str
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
         force: bool = False, process_file: PathLike | None = None,
-        max_delay: int | None = None, max_order: int | None = None) -> Written:
+        max_delay: int | None = None, max_order: int | None = None,
+        model_class: str | None = None, max_na: int | None = None) -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
@@ -308,6 +309,11 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         The grid (samples); when given they replace ``settings.grid``'s. One not given
         comes from the process's ``[process.search]`` when it has one, else from
         ``settings.grid`` (:func:`with_grid`).
+    model_class, max_na : optional
+        ``--model-class`` and ``--max-na``: when given they replace ``settings``'s; one
+        not given comes from the process's ``[process.search]`` when it has one. The
+        ``ma`` class by least squares is fitted streamed (:func:`_fit_streamed`), the
+        others in memory (:func:`gtawid.ident.identify.identify`).
 
     Returns
     -------
@@ -318,11 +324,19 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
-    if settings.estimator == "ls":
-        return _fit_streamed(store, out, settings, experiments, report, force,
-                             process_file, max_delay, max_order)
+    args = (store, out, settings, experiments, report, force, process_file, max_delay,
+            max_order, model_class, max_na)
+    if settings.estimator == "ls" and model_class in (None, "ma"):
+        return _fit_streamed(*args)
+    return _fit_in_memory(*args)
+
+
+def _fit_in_memory(store, out, settings, experiments, report, force, process_file,
+                   max_delay, max_order, model_class, max_na) -> Written:
+    """:func:`fit` on the stacked experiments (a kernel estimator, a model class but
+    ``ma``)."""
     exps, process = _store_data(store, experiments, process_file)
-    settings = with_grid(settings, process, max_delay, max_order)
+    settings = with_grid(settings, process, max_delay, max_order, model_class, max_na)
     result: Identification = identify(exps, settings)
     files = [str(result.save(out, force, process))]
     if report is not None:
@@ -331,7 +345,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
 
 
 def _fit_streamed(store, out, settings, experiments, report, force, process_file,
-                  max_delay, max_order) -> Written:
+                  max_delay, max_order, model_class=None, max_na=None) -> Written:
     """:func:`fit` by least squares: the batch's streamed path
     (:func:`gtawid.ident.batch.identify_batch`, the general model from the pooled Gram
     matrices) into ``models.json`` written model by model, so memory is bounded by the
@@ -344,7 +358,11 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
 
     names = experiments or list_experiments(store)
     first = _first_weld(store, names, process_file)
-    settings = with_grid(settings, first.process, max_delay, max_order)
+    chosen = with_grid(settings, first.process, max_delay, max_order, model_class, max_na)
+    if chosen.model_class != "ma":            # the process's default class
+        return _fit_in_memory(store, out, settings, experiments, report, force,
+                              process_file, max_delay, max_order, model_class, max_na)
+    settings = chosen
     # before any file is written; of several welds the first stands for the data
     check_grids([first], settings, stands_for_all=len(names) > 1)
     fitted = ModelsFit(settings)
@@ -387,9 +405,11 @@ def _store_data(store: PathLike, experiments: Sequence[str] | None,
 
 
 def with_grid(settings: Settings, process: Process | None, max_delay: int | None,
-              max_order: int | None) -> Settings:
-    """``settings`` with the grid asked (``--max-delay``, ``--max-order``), the rest from
-    the process's ``[process.search]``, else from ``settings``."""
+              max_order: int | None, model_class: str | None = None,
+              max_na: int | None = None) -> Settings:
+    """``settings`` with the grid asked (``--max-delay``, ``--max-order``) and the model
+    class (``--model-class``, ``--max-na``), the rest from the process's
+    ``[process.search]``, else from ``settings``."""
     from dataclasses import replace
 
     from gtawid.ident.search import Grid
@@ -399,7 +419,12 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
                 else max_delay,
                 search.get("max_order", settings.grid.max_order) if max_order is None
                 else max_order)
-    return settings if grid == settings.grid else replace(settings, grid=grid)
+    cls = search.get("model_class", settings.model_class) if model_class is None \
+        else model_class
+    na = search.get("max_na", settings.max_na) if max_na is None else max_na
+    if (grid, cls, na) == (settings.grid, settings.model_class, settings.max_na):
+        return settings
+    return replace(settings, grid=grid, model_class=cls, max_na=na)
 
 
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
@@ -426,6 +451,10 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None
     settings = with_grid(settings, process, max_delay, max_order)
+    if settings.model_class != "ma":
+        raise SearchError(f"a batch (--out X.h5) fits the ma model class; the process sets "
+                          f"{settings.model_class!r}: write models.json, or give "
+                          "--model-class ma")
     with BatchWriter(out, force) as writer:
         result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
                                 experiments=experiments, executor=executor,

@@ -120,3 +120,45 @@ def test_arx_fit_equals_statsmodels_ols_and_models_json_round_trips():
     back = MAModel.from_dict(doc["models"]["general"])
     assert back.model_class == "arx"
     assert_allclose(back.static_gain(), result.models["general"].model.static_gain())
+
+
+def search_case(truth, n, grid, max_na, seed, sigma=0.05, inputs=("current", "arc_length")):
+    rng = np.random.default_rng(seed)
+    exps = [arx_plant(rng, truth, n=n, sigma=sigma, inputs=inputs, name=str(k))
+            for k in (1, 2)]
+    out = {}
+    for o in truth:
+        ad = arx_stack(exps, o, grid.max_lag, max_na)
+        out[o] = search_arx(ad, grid)
+    return out
+
+
+def want(a, ch, inputs):
+    return len(a), {i: (ch[i][0], len(ch[i][1])) for i in inputs}
+
+
+@pytest.mark.parametrize("tau", [2.0, 10.0, 100.0])
+def test_search_recovers_first_order_channels(tau):
+    p = float(np.exp(-1 / tau))
+    truth = {"depression": ([p], {"current": (2, [1 - p]), "arc_length": (0, [-(1 - p)])})}
+    res = search_case(truth, 800, Grid(4, 3), 3, seed=int(tau))["depression"]
+    assert (res.na, res.structure) == want(*truth["depression"], ("current", "arc_length"))
+
+
+def test_search_recovers_second_order_and_a_nonminimum_phase_channel():
+    # poles 0.9 and 0.6 (time constants about 9.5 and 2 samples); the current channel's
+    # zero is at 1.5, outside the unit circle (nonminimum phase)
+    a = [1.5, -0.54]
+    truth = {"depression": (a, {"current": (1, [-0.4, 0.6]), "arc_length": (3, [0.2])})}
+    res = search_case(truth, 800, Grid(4, 3), 3, seed=5)["depression"]
+    assert (res.na, res.structure) == want(*truth["depression"], ("current", "arc_length"))
+
+
+def test_search_recovers_a_coupled_3x3_plant():
+    ins = ("u1", "u2", "u3")
+    truth = {"y1": ([0.7], {"u1": (0, [0.5]), "u2": (1, [0.3, 0.2]), "u3": (2, [-0.2])}),
+             "y2": ([0.5, 0.2], {"u1": (2, [0.4]), "u2": (0, [0.6]), "u3": (1, [0.3])}),
+             "y3": ([0.85], {"u1": (1, [-0.1, 0.2]), "u2": (2, [0.15]), "u3": (0, [0.3])})}
+    found = search_case(truth, 600, Grid(2, 2), 2, seed=9, inputs=ins)
+    for o, res in found.items():
+        assert (res.na, res.structure) == want(*truth[o], ins), o

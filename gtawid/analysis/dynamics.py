@@ -70,15 +70,53 @@ UNIT_CIRCLE_TOL = 1e-9
 
 # --------------------------------------------------------------------------- channels
 
-def step_response(channel: Channel) -> np.ndarray:
-    """Response to a unit step at ``k = 0``: ``s[m]`` for ``m = 0 .. d+M`` (samples).
+def step_response(channel: Channel, denominator: Sequence[float] | None = None
+                  ) -> np.ndarray:
+    """Response to a unit step at ``k = 0``: ``s[m]`` for ``m = 0 .. d+M`` (samples), or
+    for an ARX channel (``denominator`` ``A = [1, -a_1, ..]``, the output's) that of
+    ``q^-d B(q) / A(q)`` until it has settled (:func:`arx_step_length` samples).
 
     Examples
     --------
     >>> step_response(Channel(1, 2, (0.5, 0.25))).tolist()
     [0.0, 0.0, 0.5, 0.75]
+    >>> step_response(Channel(0, 1, (1.0,)), [1.0, -0.5])[:4].tolist()
+    [0.0, 1.0, 1.5, 1.75]
     """
-    return np.cumsum(channel.impulse_response())
+    if denominator is None or len(denominator) <= 1:
+        return np.cumsum(channel.impulse_response())
+    from scipy.signal import lfilter
+
+    n = arx_step_length(channel, denominator)
+    return lfilter(channel.impulse_response(), np.asarray(denominator, float), np.ones(n))
+
+
+ARX_SETTLE = 1e-6
+"""An ARX step response is computed until its slowest pole has decayed to this share."""
+ARX_MAX_STEP = 5000
+"""Longest ARX step response computed (samples; an unstable or very slow denominator)."""
+
+
+def arx_step_length(channel: Channel, denominator: Sequence[float]) -> int:
+    """Samples of an ARX step response: ``d + M + 1`` plus the time the slowest pole
+    ``rho = max |p|`` takes to decay to :data:`ARX_SETTLE` (``ln ARX_SETTLE / ln rho``),
+    at most :data:`ARX_MAX_STEP`."""
+    base = channel.delay + channel.order + 1
+    rho = float(np.max(np.abs(np.roots(np.asarray(denominator, float)))))
+    if rho >= 1:
+        return ARX_MAX_STEP
+    tail = 0 if rho == 0 else int(np.ceil(np.log(ARX_SETTLE) / np.log(rho)))
+    return int(min(ARX_MAX_STEP, base + tail))
+
+
+def output_poles(denominator: Sequence[float]) -> np.ndarray:
+    """Poles of an ARX output: the roots of ``z^na A(z^-1) = z^na - a_1 z^(na-1) - ..``
+    (complex; none for a moving-average output).
+
+    >>> output_poles([1.0, -0.5]).tolist()
+    [(0.5+0j)]
+    """
+    return np.roots(np.asarray(denominator, dtype=float)).astype(complex)
 
 
 def settling_time(response: np.ndarray, fraction: float, period: float) -> float:
@@ -137,7 +175,7 @@ class ChannelAnalysis:
     delay, order : int
         ``d`` and ``M`` (samples).
     static_gain : float
-        Sum of the coefficients (output unit per input unit).
+        Sum of the coefficients, ``B(1) / A(1)`` for ARX (output unit per input unit).
     step : ndarray
         Step response, ``step[m]`` at ``m`` samples after a unit step.
     period : float
@@ -145,9 +183,12 @@ class ChannelAnalysis:
     torch_speed : float or None
         v (mm/s); None when unknown (``delay_mm`` is NaN).
     zeros : ndarray of complex
-        Zeros of the FIR polynomial.
+        Zeros of the FIR polynomial (of ``B`` for ARX).
     paper_time_constant : float or None
         The paper's step-response time constant of this output-input pair (s).
+    poles : ndarray of complex or None
+        ARX only: the output's poles (:func:`output_poles`); None for a moving-average
+        channel (no ``poles`` key in :meth:`to_dict`).
     """
 
     input: str
@@ -159,6 +200,7 @@ class ChannelAnalysis:
     torch_speed: float | None
     zeros: np.ndarray
     paper_time_constant: float | None = None
+    poles: np.ndarray | None = None
 
     @property
     def delay_s(self) -> float:
@@ -198,7 +240,10 @@ class ChannelAnalysis:
                 "step_response": self.step.tolist(),
                 "zeros": [[float(z.real), float(z.imag)] for z in self.zeros],
                 "outside_unit_circle": [float(abs(z)) for z in self.outside_zeros],
-                "nonminimum_phase": self.nonminimum_phase}
+                "nonminimum_phase": self.nonminimum_phase,
+                **({} if self.poles is None else {
+                    "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+                    "stable": bool(np.all(np.abs(self.poles) < 1))})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,10 +282,12 @@ def analyze_channels(model: MAModel, period: float, torch_speed: float | None,
     tc = time_constants or {}
     out = {}
     for o, om in model.outputs.items():
+        den = None if om.ar is None else om.denominator
         out[o] = OutputAnalysis(o, {
-            u: ChannelAnalysis(u, ch.delay, ch.order, ch.static_gain, step_response(ch),
+            u: ChannelAnalysis(u, ch.delay, ch.order, om.gain(u), step_response(ch, den),
                                period, torch_speed, channel_zeros(ch),
-                               tc.get(o, {}).get(u))
+                               tc.get(o, {}).get(u),
+                               None if den is None else output_poles(den))
             for u, ch in om.channels.items()})
     return out
 

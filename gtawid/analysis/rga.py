@@ -29,7 +29,8 @@ from gtawid.analysis.intervals import (DEFAULT_PAD, METHODS, check_pad, from_rec
 from gtawid.analysis.uncertainty import (GainIntervals, bootstrap_intervals,
                                          bootstrap_static_gains, check_level,
                                          check_parameters, delta_intervals, fitted_offsets,
-                                         gain_covariance, gain_selector, model_experiments,
+                                         gain_covariance, gain_jacobian, gain_selector,
+                                         model_experiments,
                                          refit_outputs)
 from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.core.process import Process
@@ -467,7 +468,7 @@ def analyze_model(model: MAModel, name: str, *,
     if parameters and all(o in parameters for o in outputs):
         for o in outputs:
             check_parameters(parameters[o][0], model, o, f"model {name!r}, {o}")
-        phi_cov = gain_covariance([gain_selector(parameters[o][0], inputs) for o in outputs],
+        phi_cov = gain_covariance([jacobian(model, o, parameters[o][0]) for o in outputs],
                                   [parameters[o][1] for o in outputs])
     replicates = None
     if bootstrap:
@@ -478,6 +479,20 @@ def analyze_model(model: MAModel, name: str, *,
     return analyze_gains(phi, name=name, inputs=inputs, outputs=outputs,
                          input_scale=scale, output_scale=output_scale, phi_cov=phi_cov,
                          replicates=replicates, level=level, units=units)
+
+
+def jacobian(model: MAModel, output: str, names: Sequence[str]) -> np.ndarray:
+    """The delta method's ``d gains / d params`` of ``output`` (parameters ``names``):
+    the gain selector, or for ARX :func:`gtawid.analysis.uncertainty.gain_jacobian` at
+    the model's coefficients."""
+    om = model.outputs[output]
+    if om.ar is None:
+        return gain_selector(names, model.inputs)
+    values = dict(zip([f"{output}[{i}]" for i in range(1, om.na + 1)], om.ar))
+    for u, ch in om.channels.items():
+        values.update(zip([f"{u}[{j}]" for j in range(1, ch.order + 1)], ch.coefficients))
+    params = np.array([values.get(p, 0.0) for p in names])
+    return gain_jacobian(names, model.inputs, output, params)
 
 
 def recorded_gains(model: MAModel, recorded: Mapping[str, Mapping[str, Any]], method: str,

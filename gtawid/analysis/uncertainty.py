@@ -56,6 +56,32 @@ def gain_selector(param_names: Sequence[str], inputs: Sequence[str]) -> np.ndarr
     return s
 
 
+def lag_selector(param_names: Sequence[str], output: str) -> np.ndarray:
+    """``r`` (p,) with ``r @ params`` the sum of an ARX output's lag weights ``a_i``
+    (parameters named ``"<output>[i]"``); zeros for a moving-average output."""
+    return np.array([float(p.startswith(f"{output}[")) for p in param_names])
+
+
+def arx_gains(param_names: Sequence[str], inputs: Sequence[str], output: str,
+              params: np.ndarray) -> np.ndarray:
+    """The static gains ``B_c(1) / A(1)`` of one output from its parameters
+    (``A(1) = 1 - sum a_i``; the coefficient sums of a moving-average output)."""
+    return gain_selector(param_names, inputs) @ params / (
+        1.0 - lag_selector(param_names, output) @ params)
+
+
+def gain_jacobian(param_names: Sequence[str], inputs: Sequence[str], output: str,
+                  params: np.ndarray) -> np.ndarray:
+    """``d gains / d params`` (n_inputs, p) of :func:`arx_gains`, for the delta method:
+    ``(S + g r') / A(1)`` (``S`` :func:`gain_selector`, ``r`` :func:`lag_selector`, ``g``
+    the gains); ``S`` itself for a moving-average output."""
+    sel, r = gain_selector(param_names, inputs), lag_selector(param_names, output)
+    if not r.any():
+        return sel
+    a1 = 1.0 - r @ params
+    return (sel + np.outer(sel @ params / a1, r)) / a1
+
+
 def gain_covariance(selectors: Sequence[np.ndarray],
                     covariances: Sequence[np.ndarray]) -> np.ndarray:
     """Covariance of ``vec(Phi)`` (row-major: output-major) from per-output covariances.
@@ -229,7 +255,6 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
     n = check_int(n, "bootstrap", 1, error=AnalysisError)
     out = np.empty((int(n), len(fits), len(inputs)))
     for i, fit in enumerate(fits):
-        sel = gain_selector(fit.param_names, inputs)
         groups = [np.flatnonzero(fit.experiment_of_row == e)
                   for e in dict.fromkeys(fit.experiment_of_row.tolist())]
         rows, p = fit.design.shape                    # rows > p: fit_output checks it
@@ -243,7 +268,7 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
                 idx[g] = g[rng.integers(0, g.size, g.size)]
             y_star = fit.fitted + residuals[idx]
             params = np.linalg.lstsq(fit.design, y_star, rcond=None)[0]
-            out[b, i] = sel @ params
+            out[b, i] = arx_gains(fit.param_names, inputs, fit.output, params)
     return out
 
 
@@ -342,10 +367,18 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
         offsets, base = fitted_offsets(model, output,
                                        (parameters or {}).get(output, (None,))[0])
         max_lag = (max_lags or {}).get(output, om.max_lag)
-        fit = fit_output(exps, output, structure, offsets=offsets, base=base,
-                         max_lag=max_lag)
-        gain = np.array([c.static_gain for c in fit.model.channels.values()])
-        want = np.array([c.static_gain for c in om.channels.values()])
+        if om.ar is None:
+            fit = fit_output(exps, output, structure, offsets=offsets, base=base,
+                             max_lag=max_lag)
+        else:       # ARX: its output lags too (rows with na measured lags)
+            from gtawid.ident.arx_search import arx_stack, individual_lags
+            from gtawid.ident.fit import fit_lagged
+
+            ad = arx_stack(exps, output, max_lag, om.na)
+            fit = fit_lagged(ad.data, structure, offsets=offsets, base=base,
+                             ar_lags=individual_lags(ad, om.na, offsets, base))
+        gain = np.array([fit.model.gain(u) for u in fit.model.channels])
+        want = np.array([om.gain(u) for u in om.channels])
         if not np.allclose(gain, want, rtol=1e-6, atol=1e-9 * np.max(np.abs(want))):
             warnings.warn(f"model {name!r}, {output}: refitting on the store gives static "
                           f"gains {np.round(gain, 4).tolist()}, the model has "

@@ -14,6 +14,7 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
                         process_option, quiet, refuse_unused, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
+MODEL_CLASSES = ("ma", "arx", "fir-kernel")   # gtawid.core.model.MODEL_CLASSES (a test checks)
 DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
 EXIT_WELDS_FAILED = 3
 """Exit status of a batch in which some welds (or all) failed and were reported: the
@@ -53,6 +54,14 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
                    "from a marginal-likelihood delay to lag max-delay + max-order, "
                    "posterior mean and covariance (README: Gain intervals and model "
                    "selection).")
+@click.option("--model-class", type=click.Choice(MODEL_CLASSES), default=None,
+              help="ma = the paper's moving-average model; arx = also na = 0..max-na "
+                   "output lags, searched exhaustively with the inputs' delays and orders "
+                   "(docs/methods.md); fir-kernel = kernel-regularized FIR. Default: the "
+                   "process's [process.search] model_class, else ma.")
+@click.option("--max-na", type=int, default=None, metavar="NA",
+              help="Largest number of output lags of the arx search (default: the "
+                   "process's max_na, else 4).")
 @click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
               show_default=True,
               help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "
@@ -72,7 +81,8 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
         max_order: int | None, general: bool, offsets: str, validate: float | None,
-        experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
+        experiments: str | None, top: int, jobs: int, estimator: str,
+        model_class: str | None, max_na: int | None, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -98,6 +108,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
     if batch and estimator != "ls":
         raise CliError("--estimator is for models.json; a batch fits by least squares")
+    if batch and model_class not in (None, "ma"):
+        raise CliError("--model-class is for models.json; a batch fits the ma class")
+    if max_na is not None and model_class not in (None, "arx"):
+        raise CliError(f"--max-na is for --model-class arx, not {model_class}")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")
@@ -122,7 +136,8 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     with library_errors():
         result = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
-                               max_delay=max_delay, max_order=max_order).result
+                               max_delay=max_delay, max_order=max_order,
+                               model_class=model_class, max_na=max_na).result
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     if fmt in ("text", "md") and result.edge_notes():   # the table's at_edge in words
         click.echo("\n" + result.edge_summary(fmt))

@@ -273,14 +273,16 @@ class Identification:
 
 def entry_rows(name: str, entry: Mapping) -> list[dict]:
     """The rows ``gtawid fit`` prints for one ``models.json`` entry: one per output and
-    input channel (delay, order, static gain, b0, sigma, samples, Ljung-Box p)."""
+    input channel (for ARX its output lags na, then delay, order, static gain ``B(1) /
+    A(1)``, b0, sigma, samples, Ljung-Box p)."""
     rows = []
     for out, d in entry["outputs"].items():
         m = OutputModel.from_dict(d, f"models.{name}.outputs.{out}")
         for inp, ch in m.channels.items():
             rows.append({"model": name, "output": out, "input": inp,
+                         **({} if m.ar is None else {"na": m.na}),
                          "delay": ch.delay, "order": ch.order,
-                         "static_gain": ch.static_gain,
+                         "static_gain": m.gain(inp),
                          "b0": m.intercept if not isinstance(m.intercept, dict) else np.nan,
                          "sigma": d["sigma"], "n_samples": d["n_samples"],
                          "lb_pvalue": d["diagnostics"]["ljung_box"]["pvalue"],
