@@ -162,3 +162,124 @@ def test_search_recovers_a_coupled_3x3_plant():
     found = search_case(truth, 600, Grid(2, 2), 2, seed=9, inputs=ins)
     for o, res in found.items():
         assert (res.na, res.structure) == want(*truth[o], ins), o
+
+
+def hand_arx():
+    """A hand-made 2x2 ARX model: depression with poles 0.9, 0.5 and a nonminimum-phase
+    current channel; width first order."""
+    from gtawid.core.model import Channel, MAModel, OutputModel
+
+    dep = OutputModel({"current": Channel(2, 2, (-0.3, 0.5)),
+                       "arc_length": Channel(0, 1, (-0.4,))}, intercept=1.0,
+                      ar=(1.4, -0.45))
+    wid = OutputModel({"current": Channel(1, 1, (0.2,)),
+                       "arc_length": Channel(3, 2, (0.5, 0.3))}, intercept=20.0, ar=(0.8,))
+    return MAModel({"depression": dep, "width": wid}, model_class="arx")
+
+
+def tf(om, u):
+    """scipy's (num, den) of one ARX channel, in powers of z^-1 padded to equal length."""
+    ch = om.channels[u]
+    num, den = ch.impulse_response(), om.denominator
+    n = max(num.size, den.size)
+    return np.r_[num, np.zeros(n - num.size)], np.r_[den, np.zeros(n - den.size)]
+
+
+def test_static_gain_is_b1_over_a1_as_scipy_freqz_at_zero_frequency():
+    from gtawid.analysis.gains import relative_gain_array, static_gain
+
+    model = hand_arx()
+    phi = static_gain(model)
+    for i, o in enumerate(model.output_names):
+        for j, u in enumerate(model.inputs):
+            h = signal.freqz(*tf(model.outputs[o], u), worN=[0.0])[1][0]
+            assert_allclose(phi[i, j], h.real, rtol=1e-12)
+    assert_allclose(relative_gain_array(phi), phi * np.linalg.inv(phi).T, rtol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")   # the delays' zeros
+def test_step_response_and_poles_equal_scipy_dlti():
+    from gtawid.analysis.dynamics import analyze_channels
+
+    model = hand_arx()
+    done = analyze_channels(model, 0.5, None)
+    for o, oa in done.items():
+        om = model.outputs[o]
+        for u, ca in oa.channels.items():
+            num, den = tf(om, u)
+            sys_ = signal.dlti(num, den, dt=0.5)
+            step = signal.dstep(sys_, n=ca.step.size)[1][0][:, 0]
+            assert_allclose(ca.step, step, rtol=1e-10, atol=1e-12)
+            assert_allclose(ca.step[-1], om.gain(u), rtol=1e-5)
+            assert_allclose(np.sort_complex(ca.poles),
+                            np.sort_complex(signal.tf2zpk([1.0], om.denominator)[1]),
+                            atol=1e-12)
+            assert ca.to_dict()["stable"]
+    cur = done["depression"].channels["current"]
+    assert cur.nonminimum_phase
+    assert_allclose(cur.zeros, [0.5 / 0.3], rtol=1e-12)     # -0.3 z + 0.5 = 0
+
+
+def test_predict_equals_scipy_lfilter_from_the_steady_state():
+    model = hand_arx()
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(2, 60))
+    y = model.predict(u)
+    for i, (o, om) in enumerate(model.outputs.items()):
+        want_y = om.intercept / om.denominator.sum() + sum(
+            signal.lfilter(om.channels[c].impulse_response(), om.denominator, u[k])
+            for k, c in enumerate(model.inputs))
+        # the recursion written out: y(k) = b0 + sum a_i y(k-i) + sum b u(k-d-j)
+        rec = np.full(60 + 5, om.intercept / om.denominator.sum())
+        for k in range(60):
+            t = k + 5
+            rec[t] = om.intercept + sum(a * rec[t - i] for i, a in enumerate(om.ar, 1))
+            for c, ch in enumerate(om.channels.values()):
+                rec[t] += sum(b * (u[c, k - ch.delay - j] if k - ch.delay - j >= 0 else 0)
+                              for j, b in enumerate(ch.coefficients, 1))
+        assert_allclose(y[i], want_y, rtol=1e-12)
+        assert_allclose(y[i], rec[5:], rtol=1e-10)
+
+
+def test_kstep_errors_of_the_true_arx_one_step_is_the_equation_error():
+    from gtawid.ident.diagnostics import kstep_errors
+
+    model = hand_arx()
+    om = model.outputs["depression"]
+    rng = np.random.default_rng(4)
+    n = 300
+    u = rng.normal(size=(2, n))
+    e = 0.1 * rng.normal(size=n)
+    y = om.intercept / om.denominator.sum() + signal.lfilter([1.0], om.denominator, e) + sum(
+        signal.lfilter(om.channels[c].impulse_response(), om.denominator, u[k])
+        for k, c in enumerate(model.inputs))
+    exp = Experiment("1", 1.0, u, np.vstack([y, y]), np.ones((2, n), bool),
+                     np.arange(n, dtype=float), operating_point=OP)
+    rows = np.arange(100, n)
+    got = kstep_errors(om, [exp], "depression", {"1": rows}, horizons=5)
+    assert got["n_samples"] == rows.size
+    assert_allclose(got["rms"][0], np.sqrt(np.mean(e[rows] ** 2)), rtol=1e-9)
+    # k steps ahead: the error is the equation error filtered by the first k taps of 1/A
+    h = signal.lfilter([1.0], om.denominator, np.r_[1.0, np.zeros(9)])
+    for k in range(1, 6):
+        ek = sum(h[j] * e[rows - j] for j in range(k))
+        assert_allclose(got["rms"][k - 1], np.sqrt(np.mean(ek ** 2)), rtol=1e-9)
+
+
+def test_delta_method_jacobian_equals_finite_differences():
+    from gtawid.analysis.uncertainty import arx_gains, gain_jacobian
+
+    names = ["b0", "depression[1]", "depression[2]", "current[1]", "current[2]",
+             "arc_length[1]"]
+    theta = np.array([1.0, 1.4, -0.45, -0.3, 0.5, -0.4])
+    ins = ("current", "arc_length")
+    jac = gain_jacobian(names, ins, "depression", theta)
+    num = np.empty_like(jac)
+    for p in range(theta.size):
+        step = np.zeros_like(theta)
+        step[p] = 1e-6
+        num[:, p] = (arx_gains(names, ins, "depression", theta + step)
+                     - arx_gains(names, ins, "depression", theta - step)) / 2e-6
+    assert_allclose(jac, num, rtol=1e-6, atol=1e-9)
+    assert_allclose(arx_gains(names, ins, "depression", theta),
+                    hand_arx().static_gain()[0], rtol=1e-12)

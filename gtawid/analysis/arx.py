@@ -6,7 +6,7 @@ The ARX model of one output is::
     y(k) = a0 + sum_{i=1..na} a_i y(k-i) + sum_c sum_{j=1..nb_c} b_cj u_c(k - d_c - j)
 
 (``u_c`` the input deviations, ``d_c`` the delays). :func:`fit_arx` fits it by least
-squares with one intercept per experiment; :func:`arx_kstep` predicts ``k`` steps ahead
+squares with one intercept per experiment (the fit of ``gtawid fit --model-class arx``); :func:`arx_kstep` predicts ``k`` steps ahead
 by feeding back its own predictions of ``y``. :func:`compare_predictions` scores an MA
 model (from the known inputs only) and an ARX model of comparable size
 (:func:`arx_orders`: ``nb_c = ceil(M_c / 2)``, ``na = max(1, sum M_c - sum nb_c)``) on the
@@ -25,7 +25,7 @@ import numpy as np
 from gtawid.analysis.uncertainty import model_experiments
 from gtawid.core.model import Channel, MAModel
 from gtawid.core.regressors import lag_matrix
-from gtawid.errors import AnalysisError
+from gtawid.errors import AnalysisError, SearchError
 from gtawid.ident.diagnostics import arx_kstep, kstep_errors  # noqa: F401 (arx_kstep: here too)
 
 HORIZONS = 20
@@ -109,13 +109,12 @@ def _window_measured(y: np.ndarray, width: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class _Series:
-    """One experiment's output and input deviations, with its fit rows and targets."""
+    """One experiment's output and input deviations, with its prediction targets."""
 
     index: int
     name: str
     y: np.ndarray
     u: np.ndarray
-    fit_rows: np.ndarray
     targets: np.ndarray
 
 
@@ -127,32 +126,34 @@ def _series(exps: Sequence[Any], output: str, inputs: Sequence[str], na: int,
         y = np.where(e.measured[j], e.outputs[j], np.nan)
         u = e.input_deviations()[[e.input_names.index(c) for c in inputs]]
         k = np.arange(y.size)
-        fit_rows = np.flatnonzero(_window_measured(y, na + 1) & (k >= lag_arx))
         targets = np.flatnonzero(_window_measured(y, horizons + na)
                                  & (k >= max(lag_ma, lag_arx + horizons - 1)))
-        out.append(_Series(g, e.name, y, u, fit_rows, targets))
+        out.append(_Series(g, e.name, y, u, targets))
     return out
 
 
-def fit_arx(series: Sequence[_Series], na: int, delays: Sequence[int],
-            nb: Sequence[int]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Least-squares ARX (one intercept per experiment): ``(intercepts, a, [b_c])``."""
-    blocks, ys = [], []
-    for s in series:
-        z = np.zeros((s.fit_rows.size, len(series)))
-        z[:, s.index] = 1.0
-        cols = [z, lag_matrix(s.y, range(1, na + 1), s.fit_rows)]
-        cols += [lag_matrix(s.u[c], range(d + 1, d + m + 1), s.fit_rows)
-                 for c, (d, m) in enumerate(zip(delays, nb))]
-        blocks.append(np.hstack(cols))
-        ys.append(s.y[s.fit_rows])
-    x, y = np.vstack(blocks), np.concatenate(ys)
-    if x.shape[0] <= x.shape[1]:
-        raise AnalysisError(f"{x.shape[0]} samples cannot fit an ARX model of "
-                            f"{x.shape[1]} parameters")
-    theta = np.linalg.lstsq(x, y, rcond=None)[0]
-    ne = len(series)
-    return theta[:ne], theta[ne:ne + na], np.split(theta[ne + na:], np.cumsum(nb)[:-1])
+def fit_arx(exps: Sequence[Any], output: str, inputs: Sequence[str], na: int,
+            delays: Sequence[int], nb: Sequence[int], lag_arx: int
+            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Least-squares ARX (one intercept per experiment): ``(intercepts, a, [b_c])``, by
+    the ARX fit of ``gtawid fit --model-class arx`` (:func:`gtawid.ident.fit.fit_lagged`
+    on :func:`gtawid.ident.arx_search.arx_stack`'s rows: ``k >= lag_arx``, ``y(k-na) ..
+    y(k)`` measured)."""
+    from gtawid.ident.arx_search import arx_stack
+    from gtawid.ident.fit import fit_lagged
+
+    ad = arx_stack(exps, output, lag_arx, na)
+    structure = {u: (d, m) for u, d, m in zip(inputs, delays, nb)}
+    p = len(exps) + na + sum(nb)
+    if ad.n <= p:
+        raise AnalysisError(f"{ad.n} samples cannot fit an ARX model of {p} parameters")
+    try:
+        fit = fit_lagged(ad.data, structure, ar_lags=ad.ylags)
+    except SearchError as e:
+        raise AnalysisError(str(e)) from None
+    om = fit.model
+    return (fit.params[:len(exps)], np.asarray(om.ar),
+            [np.asarray(om.channels[u].coefficients) for u in inputs])
 
 
 def compare_predictions(model: MAModel, name: str, experiments: Sequence[Any],
@@ -187,7 +188,8 @@ def compare_predictions(model: MAModel, name: str, experiments: Sequence[Any],
             raise AnalysisError(f"model {name!r}, {o}: no sample has {horizons + na} "
                                 "measured outputs up to it; cannot score predictions")
         try:
-            intercepts, a, b = fit_arx(series, na, delays, [nb[u] for u in ins])
+            intercepts, a, b = fit_arx(exps, o, ins, na, delays, [nb[u] for u in ins],
+                                       lag_arx)
         except AnalysisError as e:
             raise AnalysisError(f"model {name!r}, {o}: {e}") from None
         ma = kstep_errors(om, exps, o, {s.name: s.targets for s in series}, horizons)

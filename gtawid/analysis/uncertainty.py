@@ -56,10 +56,12 @@ def gain_selector(param_names: Sequence[str], inputs: Sequence[str]) -> np.ndarr
     return s
 
 
-def lag_selector(param_names: Sequence[str], output: str) -> np.ndarray:
+def lag_selector(param_names: Sequence[str], output: str | None) -> np.ndarray:
     """``r`` (p,) with ``r @ params`` the sum of an ARX output's lag weights ``a_i``
-    (parameters named ``"<output>[i]"``); zeros for a moving-average output."""
-    return np.array([float(p.startswith(f"{output}[")) for p in param_names])
+    (parameters named ``"<output>[i]"``); zeros for a moving-average output (or
+    ``output`` None)."""
+    return np.array([float(output is not None and p.startswith(f"{output}["))
+                     for p in param_names])
 
 
 def arx_gains(param_names: Sequence[str], inputs: Sequence[str], output: str,
@@ -255,6 +257,8 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
     n = check_int(n, "bootstrap", 1, error=AnalysisError)
     out = np.empty((int(n), len(fits), len(inputs)))
     for i, fit in enumerate(fits):
+        sel = gain_selector(fit.param_names, inputs)
+        lag = lag_selector(fit.param_names, getattr(fit, "output", None))
         groups = [np.flatnonzero(fit.experiment_of_row == e)
                   for e in dict.fromkeys(fit.experiment_of_row.tolist())]
         rows, p = fit.design.shape                    # rows > p: fit_output checks it
@@ -268,7 +272,9 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
                 idx[g] = g[rng.integers(0, g.size, g.size)]
             y_star = fit.fitted + residuals[idx]
             params = np.linalg.lstsq(fit.design, y_star, rcond=None)[0]
-            out[b, i] = arx_gains(fit.param_names, inputs, fit.output, params)
+            out[b, i] = sel @ params
+            if lag.any():                           # ARX: B(1) / A(1)
+                out[b, i] /= 1.0 - lag @ params
     return out
 
 
