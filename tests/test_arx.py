@@ -283,3 +283,58 @@ def test_delta_method_jacobian_equals_finite_differences():
     assert_allclose(jac, num, rtol=1e-6, atol=1e-9)
     assert_allclose(arx_gains(names, ins, "depression", theta),
                     hand_arx().static_gain()[0], rtol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+def test_controller_model_of_an_arx_is_its_exact_step_response_and_level():
+    from gtawid.control.predictive import FIRModel
+
+    model = hand_arx()
+    fir = FIRModel.from_model(model)
+    assert_allclose(fir.intercept, [om.intercept / om.denominator.sum()
+                                    for om in model.outputs.values()], rtol=1e-12)
+    S = fir.step_responses(60)
+    for o, om in enumerate(model.outputs.values()):
+        for c, u in enumerate(model.inputs):
+            step = signal.dstep(signal.dlti(*tf(om, u), dt=1.0), n=61)[1][0][:, 0]
+            assert_allclose(S[o, c], step, rtol=1e-10, atol=1e-12)
+    assert_allclose(fir.static_gain(), model.static_gain(), rtol=1e-5)
+    # the free response: the model's output with the inputs held from k on
+    rng = np.random.default_rng(8)
+    past = rng.normal(size=(2, 40))
+    held = np.hstack([past, np.repeat(past[:, -1:], 11, axis=1)])
+    free = fir.free_dynamic(past, 10)
+    for o, om in enumerate(model.outputs.values()):
+        y = om.as_fir().predict(held, 0.0)
+        want_y = model.predict(held)[o] - om.intercept / om.denominator.sum()
+        assert_allclose(free[o], want_y[40:51], atol=1e-9)        # y(k .. k+10), k = 40
+        assert_allclose(y, want_y, atol=1e-9)
+
+
+def test_online_tracks_an_arx_model_in_its_moving_average_form():
+    from gtawid.errors import OnlineError
+    from gtawid.online.realtime import OnlineSettings, run_online
+
+    from gtawid.core.model import Channel, MAModel, OutputModel
+
+    # every delay >= 1: y(k+1) needs no input after u(k-1), so its prediction is exact
+    model = MAModel({o: OutputModel({"current": Channel(1, 2, (-0.3, 0.5)),
+                                     "arc_length": Channel(2, 1, (-0.4,))},
+                                    intercept=b0, ar=ar)
+                     for o, b0, ar in (("depression", 1.0, (1.4, -0.45)),
+                                       ("width", 20.0, (0.8,)))}, model_class="arx")
+    rng = np.random.default_rng(12)
+    u = rng.normal(size=(2, 200))
+    y = model.predict(u)                           # noise-free: the model is the truth
+    exp = Experiment("1", 1.0, u, y, np.ones((2, 200), bool), np.arange(200, dtype=float),
+                     operating_point=OP)
+    run = run_online(exp, model, OP, "rls", OnlineSettings("rls", horizon=1))
+    for o, om in model.outputs.items():
+        tr = run.tracks[o]
+        assert tr.exact >= 1
+        # exact but for the truncation of 1/A at a 1e-6 decay of its slowest pole
+        assert np.nanmax(np.abs(tr.errors[50:, 0])) < 1e-4
+        assert_allclose(tr.params[-1], [om.intercept / om.denominator.sum(), 1.0],
+                        rtol=1e-6)
+    with pytest.raises(OnlineError, match="ARX"):
+        run_online(exp, model, OP, "full", OnlineSettings("full", horizon=1))

@@ -60,7 +60,7 @@ import pandas as pd
 from gtawid.analysis.arx import HORIZONS, PredictionComparison, compare_predictions
 from gtawid.analysis.gains import json_float
 from gtawid.analysis.rga import RGAResult, analyze_model, input_half_ranges, select_models
-from gtawid.core.model import GENERAL, Channel, MAModel, ModelSet
+from gtawid.core.model import GENERAL, Channel, MAModel, ModelSet, OutputModel
 from gtawid.core.process import Process
 from gtawid.errors import AnalysisError, GtawidWarning
 
@@ -74,7 +74,8 @@ def step_response(channel: Channel, denominator: Sequence[float] | None = None
                   ) -> np.ndarray:
     """Response to a unit step at ``k = 0``: ``s[m]`` for ``m = 0 .. d+M`` (samples), or
     for an ARX channel (``denominator`` ``A = [1, -a_1, ..]``, the output's) that of
-    ``q^-d B(q) / A(q)`` until it has settled (:func:`arx_step_length` samples).
+    ``q^-d B(q) / A(q)`` until it has settled
+    (:meth:`gtawid.core.model.OutputModel.response_length` samples).
 
     Examples
     --------
@@ -87,26 +88,8 @@ def step_response(channel: Channel, denominator: Sequence[float] | None = None
         return np.cumsum(channel.impulse_response())
     from scipy.signal import lfilter
 
-    n = arx_step_length(channel, denominator)
+    n = OutputModel({"u": channel}, ar=-np.asarray(denominator[1:])).response_length()
     return lfilter(channel.impulse_response(), np.asarray(denominator, float), np.ones(n))
-
-
-ARX_SETTLE = 1e-6
-"""An ARX step response is computed until its slowest pole has decayed to this share."""
-ARX_MAX_STEP = 5000
-"""Longest ARX step response computed (samples; an unstable or very slow denominator)."""
-
-
-def arx_step_length(channel: Channel, denominator: Sequence[float]) -> int:
-    """Samples of an ARX step response: ``d + M + 1`` plus the time the slowest pole
-    ``rho = max |p|`` takes to decay to :data:`ARX_SETTLE` (``ln ARX_SETTLE / ln rho``),
-    at most :data:`ARX_MAX_STEP`."""
-    base = channel.delay + channel.order + 1
-    rho = float(np.max(np.abs(np.roots(np.asarray(denominator, float)))))
-    if rho >= 1:
-        return ARX_MAX_STEP
-    tail = 0 if rho == 0 else int(np.ceil(np.log(ARX_SETTLE) / np.log(rho)))
-    return int(min(ARX_MAX_STEP, base + tail))
 
 
 def output_poles(denominator: Sequence[float]) -> np.ndarray:

@@ -74,12 +74,15 @@ class FIRModel:
         """The kernels of ``model`` (its outputs and inputs in their own order).
 
         ``experiment`` picks the intercept of a pooled model (default: the mean of its
-        intercepts); ``length`` pads the kernels (default the longest lag + 1).
+        intercepts); ``length`` pads the kernels (default the longest lag + 1). An ARX
+        model enters in its moving-average form (:meth:`MAModel.as_fir`: the impulse
+        responses of ``B/A`` until settled, intercepts ``b0 / A(1)``), so that the
+        controller is GPC on ``A, B`` with the disturbance filter ``T = A``.
         """
         g = kernels(model)
         if length is not None and length > g.shape[2]:
             g = np.pad(g, ((0, 0), (0, 0), (0, length - g.shape[2])))
-        outs = list(model.outputs.values())
+        outs = list(model.as_fir().outputs.values())
         b0 = []
         for m in outs:
             if experiment is None and not isinstance(m.intercept, (int, float)):

@@ -38,6 +38,11 @@ MODEL_CLASSES = ("ma", "arx", "fir-kernel")
 """The model classes ``gtawid fit --model-class`` identifies: moving average (the paper's),
 ARX (output lags, :mod:`gtawid.ident.arx_search`) and the kernel-regularized FIR."""
 
+ARX_SETTLE = 1e-6
+"""An ARX impulse response is kept until its slowest pole has decayed to this share."""
+ARX_MAX_LENGTH = 5000
+"""Longest ARX impulse response kept (samples; an unstable or very slow denominator)."""
+
 GENERAL = "general"
 """The name of the pooled (general) model of a :class:`ModelSet`, beside the experiments'."""
 
@@ -175,6 +180,43 @@ class OutputModel:
         coefficients for a moving-average output), output unit per input unit."""
         return self.channels[input].static_gain / float(math.fsum(self.denominator))
 
+    def response_length(self) -> int:
+        """Samples of the truncated impulse responses of an ARX output
+        (:meth:`as_fir`): its longest channel lag + 1 plus the time its slowest pole
+        ``rho = max |p|`` takes to decay to :data:`ARX_SETTLE` (``ln ARX_SETTLE / ln
+        rho``), at most :data:`ARX_MAX_LENGTH`."""
+        base = max(c.delay + c.order for c in self.channels.values()) + 1
+        if not self.na:
+            return base
+        rho = float(np.max(np.abs(np.roots(self.denominator))))
+        if rho >= 1:
+            return ARX_MAX_LENGTH
+        tail = 0 if rho == 0 else int(math.ceil(math.log(ARX_SETTLE) / math.log(rho)))
+        return int(min(ARX_MAX_LENGTH, base + tail))
+
+    def as_fir(self) -> "OutputModel":
+        """The moving-average form of this output: itself when it has no output lags;
+        for ARX the impulse responses of ``q^-d B / A`` truncated at
+        :meth:`response_length` samples (each channel keeps its delay), the intercept
+        ``b0 / A(1)`` (the output level at the operating point) and ``sigma`` the
+        standard deviation of the ARX noise ``e / A`` (white: its colour is lost)."""
+        if not self.na:
+            return self if self.ar is None else dataclasses.replace(self, ar=None)
+        from scipy.signal import lfilter
+
+        den, n = self.denominator, self.response_length()
+        pulse = np.r_[1.0, np.zeros(n - 1)]
+        chans = {}
+        for u, ch in self.channels.items():
+            h = lfilter(ch.impulse_response(), den, pulse)
+            chans[u] = Channel(ch.delay, n - ch.delay - 1, tuple(h[ch.delay + 1:]))
+        a1 = float(den.sum())
+        icpt = ({k: v / a1 for k, v in self.intercept.items()}
+                if isinstance(self.intercept, Mapping) else float(self.intercept) / a1)
+        sigma = (None if self.sigma is None else
+                 float(self.sigma * np.sqrt(np.sum(lfilter([1.0], den, pulse) ** 2))))
+        return OutputModel(chans, icpt, sigma, self.n_samples, self.criterion)
+
     @property
     def max_lag(self) -> int:
         """The longest lag of any channel, or of the output lags (samples)."""
@@ -308,6 +350,14 @@ class MAModel:
     @property
     def output_names(self) -> tuple[str, ...]:
         return tuple(self.outputs)
+
+    def as_fir(self) -> "MAModel":
+        """The moving-average form (:meth:`OutputModel.as_fir`) of every output: the model
+        itself unless it is ARX. What the plant simulation and the predictive controller
+        (DMC, which is GPC on ``A, B`` with the disturbance filter ``T = A``) run on."""
+        if self.model_class != "arx":
+            return self
+        return MAModel({k: m.as_fir() for k, m in self.outputs.items()}, self.experiments)
 
     def static_gain(self) -> np.ndarray:
         """The static gain matrix Phi, shape (n_outputs, n_inputs), output per input unit

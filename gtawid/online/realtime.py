@@ -432,6 +432,28 @@ def _errors(y: np.ndarray, predictions: np.ndarray) -> np.ndarray:
     return target - predictions
 
 
+def moving_average_form(model: MAModel, method: str) -> MAModel:
+    """The model the on-line methods track: an ARX model in its moving-average form
+    (:meth:`~gtawid.core.model.MAModel.as_fir`: the impulse responses of ``B/A`` until
+    settled, offsets ``b0 / A(1)``), whose offset and gain scale ``rls``,
+    ``directional`` and ``window`` follow as for MA.
+
+    Raises
+    ------
+    OnlineError
+        ``full`` on an ARX model (re-estimating the output lags on-line is not in this
+        build).
+    """
+    if model.model_class != "arx":
+        return model
+    if method == "full":
+        raise OnlineError("--estimator full re-estimates a moving-average model's "
+                          "coefficients; on an ARX model (model_class arx) it is not "
+                          "available in this build: use rls, directional or window, "
+                          "which track the ARX model's offset and gain")
+    return model.as_fir()
+
+
 def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[str, float],
                method: str, settings: OnlineSettings = OnlineSettings()) -> OnlineRun:
     """Identify ``experiment`` on-line, sample by sample, with ``method``.
@@ -472,6 +494,7 @@ def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[
     """
     if method not in METHODS:
         raise OnlineError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    model = moving_average_form(model, method)
     check_outputs(experiment, model)
     u = _deviations(experiment, model, operating_point)
     K = int(settings.horizon)
@@ -563,6 +586,7 @@ class OnlineStream:
                  experiment: str | None = None) -> None:
         if method not in METHODS:
             raise OnlineError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+        model = moving_average_form(model, method)
         for name in model.inputs:
             if name not in operating_point:
                 raise OnlineError(f"the models' operating point has no value for input "

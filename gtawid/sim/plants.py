@@ -32,8 +32,9 @@ MEASURED = (*OUTPUTS, "back_width")
 
 def kernels(model: MAModel) -> np.ndarray:
     """``g[o, c, m]``: the weight of input deviation ``u_c(k-m)`` in output ``o`` (outputs
-    and inputs in the model's order), length the longest lag + 1."""
-    outs = list(model.outputs.values())
+    and inputs in the model's order), length the longest lag + 1; of an ARX model its
+    moving-average form (:meth:`gtawid.core.model.MAModel.as_fir`)."""
+    outs = list(model.as_fir().outputs.values())
     L = max(m.max_lag for m in outs) + 1
     g = np.zeros((len(outs), len(model.inputs), L))
     for o, m in enumerate(outs):
@@ -87,6 +88,7 @@ class MAPlant:
         start = paper.unmeasured_start if process is None else process.dead_time
         self.period = src.period
         self.n_samples = int(n_samples)
+        model = model.as_fir()
         self._g = kernels(model)
         if intercept is None:
             intercept = [m.intercept_for(None) if isinstance(m.intercept, (int, float))
