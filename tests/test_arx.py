@@ -338,3 +338,44 @@ def test_online_tracks_an_arx_model_in_its_moving_average_form():
                         rtol=1e-6)
     with pytest.raises(OnlineError, match="ARX"):
         run_online(exp, model, OP, "full", OnlineSettings("full", horizon=1))
+
+
+def test_fit_model_class_from_the_process_and_the_option(tmp_path):
+    import dataclasses
+    import json
+
+    from helpers import assert_user_error, one_input_process, run
+    from gtawid.io.process import read_process
+    from gtawid.io.store import write_experiments
+
+    path = one_input_process(tmp_path / "p.toml", dead_time=0.0, extra=(
+        '[process.search]\nmax_delay = 2\nmax_order = 2\nmodel_class = "arx"\nmax_na = 2\n'))
+    proc = read_process(path)
+    rng = np.random.default_rng(21)
+    truth = {"gap": ([0.8], {"power": (1, [0.01])})}
+    exps = []
+    for k in (1, 2):
+        e = arx_plant(rng, truth, n=200, sigma=0.01, inputs=("power",), name=str(k))
+        exps.append(dataclasses.replace(e, inputs=500 + e.inputs, process=proc,
+                                        operating_point={"power": 500.0}))
+    store = write_experiments(tmp_path / "s.h5", exps)
+    out = tmp_path / "m.json"
+    r = run("fit", store, "-o", out, "--jobs", "1")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert doc["settings"]["model_class"] == "arx" and doc["settings"]["max_na"] == 2
+    gen = doc["models"]["general"]
+    assert gen["model_class"] == "arx" and gen["outputs"]["gap"]["ar"]["na"] == 1
+    assert (gen["outputs"]["gap"]["channels"]["power"]["delay"],
+            gen["outputs"]["gap"]["channels"]["power"]["order"]) == (1, 1)
+    for cmd in (("analyze", out), ("rga", out)):
+        assert run(*cmd).exit_code == 0, cmd
+    r = run("fit", store, "-o", out, "--jobs", "1", "--model-class", "ma", "--force")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert "model_class" not in doc["models"]["general"] and "ar" not in \
+        doc["models"]["general"]["outputs"]["gap"]
+    assert_user_error(run("fit", store, "-o", tmp_path / "k.json", "--model-class",
+                          "fir-kernel"), "fir-kernel", "not available")
+    assert_user_error(run("fit", store, "-o", tmp_path / "k.json", "--model-class", "ma",
+                          "--max-na", "2"), "--max-na")
