@@ -45,31 +45,37 @@ def arx_plant(rng, truth, n=400, sigma=0.05, b0=1.0, inputs=("current", "arc_len
                       output_names=tuple(truth), operating_point={i: 0.0 for i in inputs})
 
 
-def brute_force_rss(ad, grid, offsets="joint"):
-    """Every ARX structure by numpy lstsq on the explicit design."""
+def brute_force_rss(ad, grid, offsets="joint", base=None):
+    """Every ARX structure by numpy lstsq on the explicit design (``individual``: the
+    output and its lags minus each experiment's ``base``, no intercept)."""
     data = ad.data
     z = data.offset_matrix() if offsets == "joint" else np.zeros((data.n, 0))
+    shift = (np.zeros(data.n) if base is None
+             else np.array([base[e] for e in data.experiments])[data.group])
+    y, ylags = data.y - shift, ad.ylags - shift[:, None]
     out = {}
     windows = [(d, m) for d in range(grid.max_delay + 1) for m in range(1, grid.max_order + 1)]
     for na in range(ad.max_na + 1):
         for combo in itertools.product(windows, repeat=len(data.inputs)):
-            x = np.hstack([z, ad.ylags[:, :na],
-                           data.columns(dict(zip(data.inputs, combo)))])
-            r = data.y - x @ np.linalg.lstsq(x, data.y, rcond=None)[0]
+            x = np.hstack([z, ylags[:, :na], data.columns(dict(zip(data.inputs, combo)))])
+            r = y - x @ np.linalg.lstsq(x, y, rcond=None)[0]
             out[(na,) + sum(combo, ())] = float(r @ r)
     return out
 
 
-@pytest.mark.parametrize("n_exp, unmeasured", [(1, 0.0), (2, 0.1)])
-def test_arx_rss_table_equals_brute_force_lstsq(n_exp, unmeasured):
+@pytest.mark.parametrize("n_exp, unmeasured, offsets", [(1, 0.0, "joint"),
+                                                       (2, 0.1, "joint"),
+                                                       (2, 0.0, "individual")])
+def test_arx_rss_table_equals_brute_force_lstsq(n_exp, unmeasured, offsets):
     rng = np.random.default_rng(7)
     truth = {"depression": ([0.6], {"current": (1, [0.5, 0.3]), "arc_length": (0, [-0.4])})}
     exps = [arx_plant(rng, truth, n=150, name=str(k), unmeasured=unmeasured)
             for k in range(n_exp)]
     grid = Grid(2, 3)
     ad = arx_stack(exps, "depression", grid.max_lag, max_na=2)
-    table = arx_rss_table(ad, grid)
-    oracle = brute_force_rss(ad, grid)
+    base = {"0": 2.4, "1": 2.6} if offsets == "individual" else None
+    table = arx_rss_table(ad, grid, offsets=offsets, base=base)
+    oracle = brute_force_rss(ad, grid, offsets, base)
     assert table.shape == (3, 3, 3, 3, 3) and len(oracle) == table.size
     for (na, d1, m1, d2, m2), rss in oracle.items():
         assert_allclose(table[na, d1, m1 - 1, d2, m2 - 1], rss, rtol=1e-10)
@@ -120,6 +126,25 @@ def test_arx_fit_equals_statsmodels_ols_and_models_json_round_trips():
     back = MAModel.from_dict(doc["models"]["general"])
     assert back.model_class == "arx"
     assert_allclose(back.static_gain(), result.models["general"].model.static_gain())
+
+
+def test_ftest_grows_na_by_the_classical_f_test():
+    import statsmodels.api as sm
+
+    p = float(np.exp(-1 / 5))
+    truth = {"depression": ([p], {"current": (1, [1 - p]), "arc_length": (0, [0.5])})}
+    rng = np.random.default_rng(2)
+    exps = [arx_plant(rng, truth, n=400, name="1")]
+    grid = Grid(3, 3)
+    ad = arx_stack(exps, "depression", grid.max_lag, 3)
+    res = search_arx(ad, grid, criterion="ftest")
+    assert (res.na, res.structure) == want(*truth["depression"], ("current", "arc_length"))
+    grow = [t for t in res.tests if t["move"] == "grow na"]
+    assert [t["to"][0] for t in grow] == [1]
+    small = dict(zip(res.inputs, zip(grow[0]["from"][1::2], grow[0]["from"][2::2])))
+    fits = [sm.OLS(ad.data.y, np.hstack([np.ones((ad.n, 1)), ad.ylags[:, :na],
+                                         ad.data.columns(small)])).fit() for na in (0, 1)]
+    assert_allclose(grow[0]["p_value"], fits[1].compare_f_test(fits[0])[1], rtol=1e-8)
 
 
 def search_case(truth, n, grid, max_na, seed, sigma=0.05, inputs=("current", "arc_length")):
@@ -379,3 +404,19 @@ def test_fit_model_class_from_the_process_and_the_option(tmp_path):
                           "fir-kernel"), "fir-kernel", "not available")
     assert_user_error(run("fit", store, "-o", tmp_path / "k.json", "--model-class", "ma",
                           "--max-na", "2"), "--max-na")
+
+
+def test_arx_fit_summary_and_frame_name_the_output_lags():
+    from gtawid.ident.arx_search import individual_lags
+    from gtawid.ident.fit import fit_lagged
+
+    rng = np.random.default_rng(1)
+    truth = {"depression": ([0.5], {"current": (0, [0.4]), "arc_length": (1, [0.2])})}
+    ad = arx_stack([arx_plant(rng, truth, n=120)], "depression", 3, 2)
+    fit = fit_lagged(ad.data, {"current": (0, 1), "arc_length": (1, 1)},
+                     ar_lags=individual_lags(ad, 2, "joint", None))
+    assert fit.param_names == ("b0", "depression[1]", "depression[2]", "current[1]",
+                               "arc_length[1]")
+    assert fit.summary().startswith("depression: na=2, current: d=0, M=1")
+    assert list(fit.to_frame().index) == list(fit.param_names)
+    assert fit.to_dict()["ar"] == {"na": 2, "coefficients": list(fit.params[1:3])}

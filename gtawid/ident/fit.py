@@ -83,6 +83,9 @@ class LeastSquaresInference:
         from gtawid.report.tables import render
 
         struct = ", ".join(f"{u}: d={d}, M={m}" for u, (d, m) in self.structure.items())
+        ar = getattr(getattr(self, "model", None), "ar", None)
+        if ar is not None:                                   # ARX: its output lags too
+            struct = f"na={len(ar)}, {struct}"
         head = (f"{self.output}: {struct}; n = {self.n_samples}, p = {len(self.params)}, "
                 f"sigma = {self.sigma:.4g}")
         return head + "\n" + render(self.to_frame(alpha).reset_index(), fmt)
