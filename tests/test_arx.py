@@ -420,3 +420,19 @@ def test_arx_fit_summary_and_frame_name_the_output_lags():
     assert fit.summary().startswith("depression: na=2, current: d=0, M=1")
     assert list(fit.to_frame().index) == list(fit.param_names)
     assert fit.to_dict()["ar"] == {"na": 2, "coefficients": list(fit.params[1:3])}
+
+
+def test_na_at_max_na_is_flagged_at_the_edge():
+    from gtawid.ident.identify import Settings, identify
+
+    rng = np.random.default_rng(13)
+    truth = {"depression": ([1.5, -0.56], {"current": (0, [0.3]), "arc_length": (0, [0.2])}),
+             "width": ([0.0], {"current": (0, [0.3]), "arc_length": (1, [0.2])})}
+    exp = arx_plant(rng, truth, n=300, name="1")
+    result = identify([exp], Settings(grid=Grid(1, 2), model_class="arx", max_na=1,
+                                      general=False, jobs=1))
+    outs = result.to_dict()["models"]["1"]["outputs"]
+    assert outs["depression"]["ar"] == {**outs["depression"]["ar"], "na": 1,
+                                        "at_edge": ["na"]}
+    assert outs["width"]["ar"]["at_edge"] == []        # na 0 < max_na 1
+    assert any("depression: na 1 = max_na" in n for n in result.edge_notes())

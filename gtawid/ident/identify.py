@@ -141,6 +141,9 @@ def with_edges(entry: dict, search: SearchResult) -> dict:
     ``[]``: neither). Returns ``entry``, changed."""
     for u, edges in search.at_edge().items():
         entry["channels"][u]["at_edge"] = list(edges)
+    if "ar" in entry and hasattr(search, "max_na"):        # ARX: na at max_na too
+        entry["ar"]["at_edge"] = ["na"] if search.max_na and search.na >= search.max_na \
+            else []
     return entry
 
 
@@ -155,6 +158,9 @@ def edge_notes(name: str, entry: Mapping, grid: Grid) -> list[str]:
             if edges:
                 notes.append(f"model {name}, {output} <- {u}: " + ", ".join(
                     f"{k} {ch[k]} = max_{k} {tops[k]}" for k in edges))
+        if d.get("ar", {}).get("at_edge"):
+            notes.append(f"model {name}, {output}: na {d['ar']['na']} = max_na (widen "
+                         "--max-na)")
     return notes
 
 
