@@ -5,6 +5,7 @@ scipy.signal on hand-made models."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -289,6 +290,13 @@ def test_kstep_errors_of_the_true_arx_one_step_is_the_equation_error():
     for k in range(1, 6):
         ek = sum(h[j] * e[rows - j] for j in range(k))
         assert_allclose(got["rms"][k - 1], np.sqrt(np.mean(ek ** 2)), rtol=1e-9)
+    # na = 0: the inputs' part alone, the same at every horizon
+    ma = dataclasses.replace(om, ar=())
+    got = kstep_errors(ma, [exp], "depression", {"1": rows}, horizons=3)
+    want_e = y[rows] - ma.intercept - sum(
+        np.convolve(u[k], om.channels[c].impulse_response())[:n][rows]
+        for k, c in enumerate(model.inputs))
+    assert_allclose(got["rms"], [np.sqrt(np.mean(want_e ** 2))] * 3, rtol=1e-12)
 
 
 def test_delta_method_jacobian_equals_finite_differences():

@@ -238,7 +238,7 @@ def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,
     ``k`` computed from the inputs (all known: past ones measured, future ones planned);
     it uses no past output, so it is the same for every ``j``. Returned per horizon
     anyway, so that it can be set beside models whose error does grow. ARX
-    (``model.ar`` given): :func:`arx_kstep` from the measured outputs up to ``k - j``,
+    (``na > 0`` output lags): :func:`arx_kstep` from the measured outputs up to ``k - j``,
     on the samples whose outputs ``k - horizons - na + 1 .. k - 1`` are all measured (the
     same samples at every horizon).
 
@@ -256,7 +256,7 @@ def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,
                 else model.intercept_for(None))
         j = exp.output_names.index(output)
         y = exp.outputs[j]
-        if model.ar is None:
+        if not model.na:                # MA (or an ARX output with na = 0)
             e = y[k] - model.predict(exp.input_deviations(), icpt)[k]
             for h in range(horizons):
                 errs[h].append(e)
@@ -302,6 +302,8 @@ def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarr
     >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
     [0.125]
     """
+    if not a.size:                      # no output lags: the known part alone
+        return known[np.asarray(targets, dtype=int)]
     origin = np.asarray(targets, dtype=int) - k
     buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
     for h in range(1, k + 1):
