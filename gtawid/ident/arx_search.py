@@ -278,13 +278,9 @@ def search_arx(ad: ArxData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRI
     ----------
     ad : ArxData
         :func:`arx_stack` of the experiments, output, grid and ``max_na``.
-    grid : Grid
-        Delays and orders per input channel.
-    criterion : {"bic", "aic", "ftest"}
-    alpha : float
-        Significance level of the F-tests (``ftest``).
-    offsets, base
-        Intercept handling, as in :func:`gtawid.ident.fit.fit_output`.
+    grid, criterion, alpha, offsets, base
+        As for :func:`gtawid.ident.search.search_output` (the grid of the inputs'
+        delays and orders; the criterion chooses ``na`` too, module docstring).
 
     Returns
     -------
