@@ -444,3 +444,26 @@ def test_na_at_max_na_is_flagged_at_the_edge():
                                         "at_edge": ["na"]}
     assert outs["width"]["ar"]["at_edge"] == []        # na 0 < max_na 1
     assert any("depression: na 1 = max_na" in n for n in result.edge_notes())
+
+
+def test_control_models_of_an_arx_file_are_its_moving_average_form():
+    from gtawid.control.study import Models
+    from gtawid.core.model import ModelSet
+
+    model = hand_arx()
+    general = with_intercepts(model, {"1": 1.0, "2": 2.0})
+    models = Models.from_set(ModelSet({"1": model, "general": general}, OP), "m.json")
+    assert models.general.model_class == "ma"
+    for o, om in general.outputs.items():
+        a1 = om.denominator.sum()
+        assert_allclose(models.intercepts()[list(general.outputs).index(o)],
+                        np.mean([1.0 / a1, 2.0 / a1]), rtol=1e-12)
+    assert_allclose(models.general.static_gain(), general.static_gain(), rtol=1e-5)
+
+
+def with_intercepts(model, icpt):
+    """``model`` as a pooled model of the experiments of ``icpt`` ({name: b0})."""
+    from gtawid.core.model import MAModel
+
+    return MAModel({o: dataclasses.replace(om, intercept=dict(icpt))
+                    for o, om in model.outputs.items()}, tuple(icpt), model_class="arx")

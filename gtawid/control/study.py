@@ -66,8 +66,10 @@ class Models:
         if "general" not in models.models:
             raise ControlError(f"{source}: the models file has no 'general' model "
                                f"(write it with gtawid fit)")
-        ind = {k: v for k, v in models.models.items() if k != "general"}
-        return cls(ind, models.models["general"], source)
+        # an ARX model runs in its moving-average form (MAModel.as_fir: B/A until
+        # settled, levels b0 / A(1)), so that plants, priors and intercepts are MA's
+        ind = {k: v.as_fir() for k, v in models.models.items() if k != "general"}
+        return cls(ind, models.models["general"].as_fir(), source)
 
     def intercepts(self) -> np.ndarray:
         """The a priori b0 per output: the mean of the general model's per-experiment

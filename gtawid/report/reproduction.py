@@ -50,9 +50,9 @@ def table2_frame(models: ModelSet, paper: Paper, output: str) -> pd.DataFrame:
             ch, pc = om.channels[x], ref.channels[x]
             rec.update({f"d_{x}": ch.delay, f"d_{x}_paper": pc.delay,
                         f"M_{x}": ch.order, f"M_{x}_paper": pc.order,
-                        f"phi_{x}": ch.static_gain,
+                        f"phi_{x}": om.gain(x),
                         f"phi_{x}_paper": r.printed_static_gain[x],
-                        f"phi_{x}_diff": ch.static_gain - r.printed_static_gain[x]})
+                        f"phi_{x}_diff": om.gain(x) - r.printed_static_gain[x]})
         rec.update(b0=om.intercept_for(None), b0_paper=r.intercept,
                    sigma=om.sigma, sigma_paper=r.sigma)
         for x in om.channels:
@@ -101,7 +101,7 @@ def general_frame(models: ModelSet, paper: Paper) -> pd.DataFrame:
         for x, ch in om.channels.items():
             pc = pm.channels[x]
             rows.append({"output": out, "input": x, "d": ch.delay, "d_paper": pc.delay,
-                         "M": ch.order, "M_paper": pc.order, "phi": ch.static_gain,
+                         "M": ch.order, "M_paper": pc.order, "phi": om.gain(x),
                          "phi_paper": pc.static_gain,
                          "sigma": om.sigma, "sigma_paper": paper.general_sigma[out]})
     import pandas as pd
