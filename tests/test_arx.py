@@ -467,3 +467,25 @@ def with_intercepts(model, icpt):
 
     return MAModel({o: dataclasses.replace(om, intercept=dict(icpt))
                     for o, om in model.outputs.items()}, tuple(icpt), model_class="arx")
+
+
+def test_general_arx_with_individual_offsets_keeps_each_experiments_level():
+    from gtawid.ident.identify import Settings, identify
+
+    rng = np.random.default_rng(17)
+    truth = {"depression": ([0.7], {"current": (1, [0.3]), "arc_length": (0, [-0.2])}),
+             "width": ([0.5], {"current": (0, [0.4]), "arc_length": (1, [0.3])})}
+    exps = [arx_plant(rng, truth, n=250, b0=b0, name=str(k))
+            for k, b0 in ((1, 1.0), (2, 1.6))]
+    result = identify(exps, Settings(grid=Grid(2, 2), model_class="arx", max_na=2,
+                                     offsets="individual", jobs=1))
+    gen = result.models["general"].model
+    for o, om in gen.outputs.items():
+        assert om.na == 1
+        for e in ("1", "2"):
+            own = result.models[e].model.outputs[o]
+            assert_allclose(om.level_for(e), own.level_for(None), rtol=1e-12)
+        # the true levels b0 / (1 - a): 1/0.3 and 1.6/0.3 (depression), 2 and 3.2 (width)
+        a1 = 1 - truth[o][0][0]
+        assert_allclose([om.level_for(e) for e in ("1", "2")], [1.0 / a1, 1.6 / a1],
+                        rtol=0.05)

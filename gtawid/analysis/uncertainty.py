@@ -336,15 +336,15 @@ def fitted_offsets(model: MAModel, output: str,
     """The offset mode ``output`` was fitted with, and the bases it subtracted.
 
     ``"joint"`` (intercepts estimated: the parameter names hold ``b0``), ``"individual"``
-    (each experiment's given ``b0``), or ``"none"``.
+    (each experiment's given level: ``b0``, ``b0 / A(1)`` for ARX), or ``"none"``.
     """
     om = model.outputs[output]
     if names is None or any(p.startswith("b0") for p in names):
         return "joint", None
     if isinstance(om.intercept, Mapping):
-        return "individual", {k: float(v) for k, v in om.intercept.items()}
+        return "individual", {k: om.level_for(k) for k in om.intercept}
     if om.intercept != 0:
-        return "individual", {e: float(om.intercept) for e in model.experiments}
+        return "individual", {e: om.level_for(None) for e in model.experiments}
     return "none", None
 
 

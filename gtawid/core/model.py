@@ -231,6 +231,11 @@ class OutputModel:
             return float(self.intercept[experiment])
         return float(self.intercept)
 
+    def level_for(self, experiment: str | None = None) -> float:
+        """The output at the operating point (all input deviations 0): ``b0`` for
+        ``experiment`` (:meth:`intercept_for`), over ``A(1)`` for ARX."""
+        return self.intercept_for(experiment) / float(math.fsum(self.denominator))
+
     def predict(self, inputs: np.ndarray, intercept: float | None = None) -> np.ndarray:
         """Noise-free output for input deviations ``inputs`` of shape (n_inputs, n).
 

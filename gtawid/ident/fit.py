@@ -210,8 +210,9 @@ def output_model(data: LaggedData, structure: Mapping[str, tuple[int, int]],
     if offsets == "joint":
         icpt = (float(beta[0]) if len(data.experiments) == 1 else
                 {e: float(b) for e, b in zip(data.experiments, beta[:n_intercepts])})
-    elif offsets == "individual":
-        icpt = {e: float(base[e]) for e in data.experiments}
+    elif offsets == "individual":      # base: each experiment's level; ARX: b0 = level A(1)
+        a1 = 1.0 - float(np.sum(ar or ()))
+        icpt = {e: float(base[e]) * a1 if ar else float(base[e]) for e in data.experiments}
     else:
         icpt = 0.0
     return OutputModel(channels=channels, intercept=icpt, sigma=sigma,
@@ -225,9 +226,11 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
     """Fit ``structure`` on prepared :class:`LaggedData` (see :func:`fit_output`).
 
     ``ar_lags`` (N, na), for an ARX output: the output-lag columns ``y(k-1) .. y(k-na)``
-    of the same rows (minus each experiment's ``b0`` for ``individual`` offsets,
+    of the same rows (minus each experiment's ``base`` for ``individual`` offsets,
     :func:`gtawid.ident.arx_search.individual_lags`); their weights, named
-    ``"<output>[i]"``, follow the intercepts.
+    ``"<output>[i]"``, follow the intercepts. For ARX, ``base`` is each experiment's
+    output level (``b0 / A(1)`` of its own model, what ``individual`` subtracts from the
+    output and its lags) and the intercept recorded is ``base * A(1)``.
     """
     structure = {k: (int(structure[k][0]), int(structure[k][1])) for k in data.inputs}
     z, znames = offset_design(data, offsets)

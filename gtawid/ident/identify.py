@@ -582,7 +582,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
             for name, outs in models.items()}
     if settings.general and not together:
         pooled = [(train, o, settings, settings.offsets,
-                   {n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names},
+                   {n: fits[n].outputs[o].fit.model.level_for(None) for n in names},
                    experiments, held) for o in outputs]
         gen = _run(_one, pooled, settings.jobs)
     if settings.general:
