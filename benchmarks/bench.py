@@ -404,6 +404,39 @@ def online_section(bench: Bench) -> pd.DataFrame:
     return online_speed(bench.exps, bench.paper, bench.args.repeat)
 
 
+@section("arx", "ARX structure search (`fit --model-class arx`)")
+def arx_section(bench: Bench) -> pd.DataFrame:
+    """CPU per output of the ARX search (na 0..4 with the default grid) against the MA
+    search of the same outputs, runs interleaved (the lag sweep forgotten before every
+    search, so that neither reuses the other's)."""
+    from gtawid.ident import search as search_module
+    from gtawid.ident.arx_search import arx_stack, search_arx
+    from gtawid.ident.search import search_output
+
+    grid, max_na = bench.grid, 4
+    groups = [[e] for e in bench.exps] + [bench.exps]
+    outputs = bench.exps[0].output_names
+    arx = [arx_stack(g, o, grid.max_lag, max_na) for g in groups for o in outputs]
+
+    def run(fn, datas):
+        for x in datas:
+            search_module._SWEEP = (None, None)
+            fn(x, grid)
+    t = {"ma": [], "arx": []}
+    for _ in range(bench.args.repeat):
+        t["ma"].append(best_of(lambda: run(search_output, bench.datas), 1, time.process_time))
+        t["arx"].append(best_of(lambda: run(search_arx, arx), 1, time.process_time))
+    ma, ax = (1e3 * min(t[k]) / len(arx) for k in ("ma", "arx"))
+    n_ma = grid.n_structures(2)
+    rows = [("structures per output, MA / ARX (max_na 4)", f"{n_ma:,} / {(max_na + 1) * n_ma:,}"),
+            ("MA search, CPU per output (ms)", f"{ma:.2f}"),
+            ("ARX search, CPU per output (ms)", f"{ax:.2f}"),
+            ("ratio ARX / MA CPU per output (x; the table is 5x larger)", f"{ax / ma:.2f}")]
+    bench.summary.append(("ARX / MA search CPU per output (x, max_na 4)", f"{ax / ma:.2f}"))
+    return measures(rows, "CPU time (best of --repeat, interleaved) per output of the six "
+                    "simulated experiments and the general model; one BLAS thread.")
+
+
 @section("batch", "Batch identification")
 def batch_table(bench: Bench) -> pd.DataFrame | None:
     return batch_section(bench.args, bench) if bench.args.batch_welds.strip() else None
