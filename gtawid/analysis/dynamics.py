@@ -60,7 +60,7 @@ import pandas as pd
 from gtawid.analysis.arx import HORIZONS, PredictionComparison, compare_predictions
 from gtawid.analysis.gains import json_float
 from gtawid.analysis.rga import RGAResult, analyze_model, input_half_ranges, select_models
-from gtawid.core.model import GENERAL, Channel, MAModel, ModelSet
+from gtawid.core.model import GENERAL, Channel, MAModel, ModelSet, OutputModel
 from gtawid.core.process import Process
 from gtawid.errors import AnalysisError, GtawidWarning
 
@@ -70,15 +70,36 @@ UNIT_CIRCLE_TOL = 1e-9
 
 # --------------------------------------------------------------------------- channels
 
-def step_response(channel: Channel) -> np.ndarray:
-    """Response to a unit step at ``k = 0``: ``s[m]`` for ``m = 0 .. d+M`` (samples).
+def step_response(channel: Channel, denominator: Sequence[float] | None = None
+                  ) -> np.ndarray:
+    """Response to a unit step at ``k = 0``: ``s[m]`` for ``m = 0 .. d+M`` (samples), or
+    for an ARX channel (``denominator`` ``A = [1, -a_1, ..]``, the output's) that of
+    ``q^-d B(q) / A(q)`` until it has settled
+    (:meth:`gtawid.core.model.OutputModel.response_length` samples).
 
     Examples
     --------
     >>> step_response(Channel(1, 2, (0.5, 0.25))).tolist()
     [0.0, 0.0, 0.5, 0.75]
+    >>> step_response(Channel(0, 1, (1.0,)), [1.0, -0.5])[:4].tolist()
+    [0.0, 1.0, 1.5, 1.75]
     """
-    return np.cumsum(channel.impulse_response())
+    if denominator is None or len(denominator) <= 1:
+        return np.cumsum(channel.impulse_response())
+    from scipy.signal import lfilter
+
+    n = OutputModel({"u": channel}, ar=-np.asarray(denominator[1:])).response_length()
+    return lfilter(channel.impulse_response(), np.asarray(denominator, float), np.ones(n))
+
+
+def output_poles(denominator: Sequence[float]) -> np.ndarray:
+    """Poles of an ARX output: the roots of ``z^na A(z^-1) = z^na - a_1 z^(na-1) - ..``
+    (complex; none for a moving-average output).
+
+    >>> output_poles([1.0, -0.5]).tolist()
+    [(0.5+0j)]
+    """
+    return np.roots(np.asarray(denominator, dtype=float)).astype(complex)
 
 
 def settling_time(response: np.ndarray, fraction: float, period: float) -> float:
@@ -137,7 +158,7 @@ class ChannelAnalysis:
     delay, order : int
         ``d`` and ``M`` (samples).
     static_gain : float
-        Sum of the coefficients (output unit per input unit).
+        Sum of the coefficients, ``B(1) / A(1)`` for ARX (output unit per input unit).
     step : ndarray
         Step response, ``step[m]`` at ``m`` samples after a unit step.
     period : float
@@ -145,9 +166,12 @@ class ChannelAnalysis:
     torch_speed : float or None
         v (mm/s); None when unknown (``delay_mm`` is NaN).
     zeros : ndarray of complex
-        Zeros of the FIR polynomial.
+        Zeros of the FIR polynomial (of ``B`` for ARX).
     paper_time_constant : float or None
         The paper's step-response time constant of this output-input pair (s).
+    poles : ndarray of complex or None
+        ARX only: the output's poles (:func:`output_poles`); None for a moving-average
+        channel (no ``poles`` key in :meth:`to_dict`).
     """
 
     input: str
@@ -159,6 +183,7 @@ class ChannelAnalysis:
     torch_speed: float | None
     zeros: np.ndarray
     paper_time_constant: float | None = None
+    poles: np.ndarray | None = None
 
     @property
     def delay_s(self) -> float:
@@ -198,7 +223,10 @@ class ChannelAnalysis:
                 "step_response": self.step.tolist(),
                 "zeros": [[float(z.real), float(z.imag)] for z in self.zeros],
                 "outside_unit_circle": [float(abs(z)) for z in self.outside_zeros],
-                "nonminimum_phase": self.nonminimum_phase}
+                "nonminimum_phase": self.nonminimum_phase,
+                **({} if self.poles is None else {
+                    "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+                    "stable": bool(np.all(np.abs(self.poles) < 1))})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,10 +265,12 @@ def analyze_channels(model: MAModel, period: float, torch_speed: float | None,
     tc = time_constants or {}
     out = {}
     for o, om in model.outputs.items():
+        den = None if om.ar is None else om.denominator
         out[o] = OutputAnalysis(o, {
-            u: ChannelAnalysis(u, ch.delay, ch.order, ch.static_gain, step_response(ch),
+            u: ChannelAnalysis(u, ch.delay, ch.order, om.gain(u), step_response(ch, den),
                                period, torch_speed, channel_zeros(ch),
-                               tc.get(o, {}).get(u))
+                               tc.get(o, {}).get(u),
+                               None if den is None else output_poles(den))
             for u, ch in om.channels.items()})
     return out
 
