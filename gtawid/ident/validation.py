@@ -1,0 +1,309 @@
+"""Validation on held-out experiments, as MATLAB's ``compare`` reports it.
+
+For every model of a fitted set and every output, :func:`validate` simulates the held-out
+experiments and scores the simulation by the normalized root-mean-square fit::
+
+    fit % = 100 (1 - ||y - yhat|| / ||y - mean(y)||)
+
+(``compare``'s NRMSE fit: 100 is a perfect fit, 0 no better than the output's mean,
+negative worse than it), over the samples where the output is measured and every lag
+of every compared model is inside the record. It is given for the free run (the
+simulation from the inputs alone) and for the k-step-ahead predictions
+(:data:`HORIZONS`, samples).
+
+A model plugs in through :func:`predict_ahead`: a model with output lags (ARX) gives
+``predict_ahead(inputs, outputs, k, intercept)``, the prediction of ``y(t)`` from the
+outputs up to ``t - k`` and the inputs up to ``t``; a moving-average model
+(:class:`~gtawid.core.model.OutputModel`) has no output lags, so its k-step predictor
+is its free run for every ``k`` (the paper's reason for MA models: the prediction error
+does not grow with the horizon).
+
+The offset ``b0`` of a held-out weld is not known to the model (each weld has its own:
+the paper's general model carries one per experiment). With ``offset="estimated"``
+(default, as ``compare`` estimates initial conditions) it is the one least-squares
+offset that best fits the free run to the held-out record, used for every horizon;
+with ``offset="model"`` it is the model's own (its experiment's, else the mean of the
+general model's). No I/O: the CLI reads the held-out files (``gtawid fit --validate``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gtawid.core.experiment import Experiment
+from gtawid.errors import SearchError
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built
+    import pandas as pd
+
+HORIZONS = (1, 5, 10)
+"""The k-step horizons reported by default (samples), beside the free run."""
+
+OFFSETS = ("estimated", "model")
+
+CRITERION = ("fit % = 100 (1 - ||y - yhat|| / ||y - mean y||) (NRMSE, as MATLAB's "
+             "compare) on held-out data; free = simulation from the inputs alone, k<n> = "
+             "n-step-ahead prediction (an MA model has no output lags: its k-step "
+             "predictor is the free run)")
+"""The criterion in words, printed with the table."""
+
+
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
+    """The NRMSE fit ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` in percent.
+
+    NaN when ``y`` is empty or constant (no variation to explain).
+
+    Examples
+    --------
+    >>> fit_percent(np.array([0.0, 2.0]), np.array([0.5, 1.5]))   # 1 - 0.707/1.414
+    50.0
+    """
+    y, yhat = np.asarray(y, dtype=float), np.asarray(yhat, dtype=float)
+    if y.size == 0:
+        return float("nan")
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0.0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
+
+
+def predict_ahead(model: Any, inputs: np.ndarray, outputs: np.ndarray, k: int | None,
+                  intercept: float) -> np.ndarray:
+    """The ``k``-step-ahead prediction of one output (``k=None``: the free run).
+
+    Parameters
+    ----------
+    model
+        An output model: ``model.predict(inputs, intercept)`` is its free run; a model
+        with output lags also has ``model.predict_ahead(inputs, outputs, k, intercept)``.
+        Without that method the model has no output lags (moving average) and every
+        k-step prediction is the free run. The hook must give a finite prediction at
+        every sample from ``model.max_lag`` on (where the outputs it needs precede the
+        record, the free run), NaN outputs being unmeasured samples.
+    inputs : ndarray, shape (n_inputs, n)
+        Input deviations from the operating point (input units).
+    outputs : ndarray, shape (n,)
+        The measured output (NaN where not measured); unused by an MA model.
+    k : int or None
+        Horizon (samples, >= 1), or None for the free run.
+    intercept : float
+        ``b0`` (output units).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    hook = getattr(model, "predict_ahead", None)
+    if k is None or hook is None:
+        return np.asarray(model.predict(inputs, intercept), dtype=float)
+    return np.asarray(hook(inputs, outputs, k, intercept), dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """Measured and free-run simulated output of one model on one held-out experiment
+    (for the figure): sample times ``t`` (s), ``y`` and ``yhat`` (output units; NaN
+    outside the scored samples)."""
+
+    t: np.ndarray
+    y: np.ndarray
+    yhat: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Validation:
+    """Fit % of every model and output on held-out experiments (:func:`validate`).
+
+    Attributes
+    ----------
+    rows : tuple of dict
+        One per model, output and held-out experiment (and ``experiment="all"``, the
+        experiments pooled, when there are several): ``model``, ``output``,
+        ``experiment``, ``n_samples``, ``offset`` (b0 used, output units), ``fit_free``
+        and ``fit_k<k>`` per horizon (%).
+    horizons : tuple of int
+        The k-step horizons (samples).
+    offset : str
+        ``estimated`` or ``model`` (module docstring).
+    experiments : tuple of str
+        The held-out experiments.
+    source : str or None
+        Where they came from (a file), for the record.
+    traces : dict
+        ``{(model, output, experiment): Trace}``: the free run beside the measurement.
+    """
+
+    rows: tuple[dict, ...]
+    horizons: tuple[int, ...]
+    offset: str
+    experiments: tuple[str, ...]
+    source: str | None = None
+    traces: Mapping[tuple[str, str, str], Trace] = field(default_factory=dict)
+
+    criterion = CRITERION
+
+    def columns(self) -> list[str]:
+        """The fit columns: ``fit_free``, then ``fit_k<k>`` per horizon."""
+        return ["fit_free"] + [f"fit_k{k}" for k in self.horizons]
+
+    def to_rows(self) -> list[dict]:
+        """The rows as dicts (without importing pandas)."""
+        return [dict(r) for r in self.rows]
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per model, output and held-out experiment."""
+        import pandas as pd
+
+        return pd.DataFrame(self.to_rows())
+
+    def to_dict(self) -> dict:
+        """The ``validation`` entry of ``models.json``: criterion, horizons, offset, the
+        held-out experiments and their source, and the rows."""
+        return {"criterion": self.criterion, "horizons": list(self.horizons),
+                "offset": self.offset, "source": self.source,
+                "experiments": list(self.experiments), "rows": self.to_rows()}
+
+    def summary(self) -> str:
+        """The criterion, then per model and output its pooled free-run fit %."""
+        lines = [f"Validation on {len(self.experiments)} held-out experiment(s) "
+                 f"({', '.join(self.experiments)}), offsets {self.offset}.",
+                 f"Criterion: {self.criterion}."]
+        pooled = "all" if len(self.experiments) > 1 else self.experiments[0]
+        for r in self.rows:
+            if r["experiment"] == pooled:
+                lines.append(f"  model {r['model']}, {r['output']}: free run "
+                             f"{r['fit_free']:.1f} %, " + ", ".join(
+                                 f"k={k} {r[f'fit_k{k}']:.1f} %" for k in self.horizons))
+        return "\n".join(lines)
+
+
+def _deviations(exp: Experiment, inputs: Sequence[str], outputs: Sequence[str],
+                operating_point: Mapping[str, float]) -> np.ndarray:
+    """The inputs of ``exp`` in deviation from the models' operating point, after
+    checking its channels and operating point are the models'."""
+    if tuple(exp.input_names) != tuple(inputs) or not set(outputs) <= set(exp.output_names):
+        raise SearchError(f"held-out experiment {exp.name!r} has inputs "
+                          f"{list(exp.input_names)} and outputs {list(exp.output_names)}; "
+                          f"the models have {list(inputs)} and {list(outputs)}")
+    op = {k: float(v) for k, v in exp.operating_point.items()}
+    if any(abs(op.get(k, np.nan) - float(operating_point[k])) > 1e-9 * max(1.0, abs(
+            float(operating_point[k]))) or k not in op for k in inputs):
+        raise SearchError(f"held-out experiment {exp.name!r} has operating point {op}, "
+                          f"the models {dict(operating_point)}; validate on welds of "
+                          "the same operating point")
+    return exp.inputs - np.array([float(operating_point[k]) for k in inputs])[:, None]
+
+
+def _model_offset(model: Any, name: str) -> float:
+    """The model's own b0 for experiment ``name``: its own, else the mean of a pooled
+    model's per-experiment offsets."""
+    icpt = model.intercept
+    if isinstance(icpt, Mapping):
+        return float(icpt[name]) if name in icpt else float(np.mean(list(icpt.values())))
+    return float(icpt)
+
+
+def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
+             operating_point: Mapping[str, float], *,
+             horizons: Sequence[int] = HORIZONS, offset: str = "estimated",
+             source: str | None = None) -> Validation:
+    """Free-run and k-step fit % of every model and output on held-out experiments.
+
+    Parameters
+    ----------
+    models : mapping of str to model
+        Multi-output models by name (e.g. :class:`~gtawid.core.model.MAModel`): each has
+        ``outputs``, a mapping of output name to an output model with ``predict``,
+        ``intercept`` and ``max_lag`` (and, with output lags, ``predict_ahead``:
+        :func:`predict_ahead`).
+    experiments : sequence of Experiment
+        The held-out welds, of the models' inputs, outputs and operating point.
+    operating_point : mapping of str to float
+        The models' operating point (input units).
+    horizons : sequence of int
+        k-step horizons (samples, >= 1).
+    offset : {"estimated", "model"}
+        The held-out welds' b0 (module docstring).
+    source : str, optional
+        Where the experiments came from, for the record.
+
+    Returns
+    -------
+    Validation
+
+    Raises
+    ------
+    SearchError
+        No model or experiment; a bad horizon or offset; an experiment of other
+        channels or another operating point; an output with no scored sample.
+    """
+    if not models:
+        raise SearchError("no model to validate")
+    experiments = list(experiments)
+    if not experiments:
+        raise SearchError("no held-out experiment to validate on")
+    if offset not in OFFSETS:
+        raise SearchError(f"offset must be one of {', '.join(OFFSETS)}; got {offset!r}")
+    horizons = tuple(int(k) for k in horizons)
+    if any(k < 1 for k in horizons):
+        raise SearchError(f"horizons must be >= 1 sample; got {list(horizons)}")
+    first = next(iter(models.values()))
+    outputs = tuple(first.outputs)
+    inputs = tuple(next(iter(first.outputs.values())).inputs)
+    devs = {e.name: _deviations(e, inputs, outputs, operating_point) for e in experiments}
+    keys = [None, *horizons]
+    rows, traces = [], {}
+    for o in outputs:
+        # every model of the output scored on the same samples: each lag inside the record
+        skip = max(m.outputs[o].max_lag for m in models.values())
+        for name, mm in models.items():
+            om = mm.outputs[o]
+            pooled: dict = {"y": [], **{k: [] for k in keys}}
+            for e in experiments:
+                j = e.output_names.index(o)
+                y = np.where(e.measured[j], e.outputs[j], np.nan)
+                rows_k = np.flatnonzero(e.measured[j] & (np.arange(e.n) >= skip))
+                if rows_k.size < 2:
+                    raise SearchError(f"held-out experiment {e.name!r}: output {o!r} has "
+                                      f"{rows_k.size} measured sample(s) after the first "
+                                      f"{skip} (the longest lag); too short to validate on")
+                b0 = (_fitted_offset(om, devs[e.name], y, rows_k) if offset == "estimated"
+                      else _model_offset(om, e.name))
+                preds = {k: predict_ahead(om, devs[e.name], y, k, b0) for k in keys}
+                fits = {k: fit_percent(y[rows_k], preds[k][rows_k]) for k in keys}
+                rows.append(_row(name, o, e.name, rows_k.size, b0, fits, horizons))
+                shown = np.full(e.n, np.nan)
+                shown[rows_k] = preds[None][rows_k]
+                traces[(name, o, e.name)] = Trace(e.t, y, shown)
+                pooled["y"].append(y[rows_k])
+                for k in keys:
+                    pooled[k].append(preds[k][rows_k])
+            if len(experiments) > 1:
+                y_all = np.concatenate(pooled["y"])
+                rows.append(_row(name, o, "all", y_all.size, None,
+                                 {k: fit_percent(y_all, np.concatenate(pooled[k]))
+                                  for k in keys}, horizons))
+    return Validation(rows=tuple(rows), horizons=horizons, offset=offset,
+                      experiments=tuple(e.name for e in experiments), source=source,
+                      traces=traces)
+
+
+def _fitted_offset(model: Any, inputs: np.ndarray, y: np.ndarray, rows: np.ndarray
+                   ) -> float:
+    """The least-squares b0 of the free run on ``rows``: the simulation is affine in b0
+    (``yhat(b) = yhat(0) + b g``, ``g = yhat(1) - yhat(0)``: 1 for an MA model), so
+    ``b = <y - yhat(0), g> / <g, g>``."""
+    y0 = predict_ahead(model, inputs, y, None, 0.0)[rows]
+    g = predict_ahead(model, inputs, y, None, 1.0)[rows] - y0
+    return float((y[rows] - y0) @ g / (g @ g))
+
+
+def _row(model: str, output: str, experiment: str, n: int, b0: float | None, fits: dict,
+         horizons: Sequence[int]) -> dict:
+    return {"model": model, "output": output, "experiment": experiment, "n_samples": int(n),
+            "offset": b0, "fit_free": fits[None],
+            **{f"fit_k{k}": fits[k] for k in horizons}}

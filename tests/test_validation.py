@@ -1,0 +1,139 @@
+"""Validation on held-out data (:mod:`gtawid.ident.validation`, issue 19 item 2).
+
+Oracles: the fit % of a hand-computed case; the MA model's free run simulated
+independently with ``scipy.signal.lfilter`` (an FIR filter ``b = [0]*(d+1) + coefs``)
+and the NRMSE written out; an ARX-like model with a ``predict_ahead`` hook, whose
+k-step predictions the validation must use as given (the hook is the contract for the
+ARX class).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import OPERATING_POINT, synthetic_experiment
+from scipy.signal import lfilter
+
+from gtawid.core.model import Channel, MAModel, OutputModel
+from gtawid.errors import SearchError
+from gtawid.ident.validation import CRITERION, HORIZONS, fit_percent, validate
+
+
+def _plant(b0: float = 9.0) -> MAModel:
+    return MAModel({
+        "depression": OutputModel({"current": Channel(1, 3, (0.05, 0.03, 0.01)),
+                                   "arc_length": Channel(2, 1, (-0.4,))}, b0),
+        "width": OutputModel({"current": Channel(0, 2, (0.2, 0.1)),
+                              "arc_length": Channel(1, 2, (3.0, 1.0))}, 140.0)})
+
+
+def test_fit_percent_by_hand():
+    y = np.array([1.0, 3.0, 2.0, 6.0])          # mean 3; ||y - 3|| = sqrt(4+0+1+9)
+    yhat = np.array([1.0, 2.0, 2.0, 5.0])       # ||y - yhat|| = sqrt(0+1+0+1)
+    assert fit_percent(y, yhat) == pytest.approx(100 * (1 - np.sqrt(2) / np.sqrt(14)))
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, np.full(4, 3.0)) == pytest.approx(0.0)
+    assert np.isnan(fit_percent(np.ones(3), np.zeros(3)))
+
+
+def _lfilter_free_run(om: OutputModel, u: np.ndarray, b0: float) -> np.ndarray:
+    y = np.full(u.shape[1], b0)
+    for row, ch in zip(u, om.channels.values()):
+        y += lfilter(np.r_[np.zeros(ch.delay + 1), ch.coefficients], [1.0], row)
+    return y
+
+
+def test_free_run_fit_matches_an_independent_simulation():
+    truth = _plant()
+    held = [synthetic_experiment("h1", truth, 120, seed=3, sigma=0.3, intercept=7.0),
+            synthetic_experiment("h2", truth, 90, seed=4, sigma=0.3, intercept=11.0)]
+    # a model a little off the truth, so the fit is below 100 %
+    model = MAModel({o: OutputModel({u: Channel(c.delay, c.order,
+                                                tuple(0.9 * x for x in c.coefficients))
+                                     for u, c in om.channels.items()}, om.intercept)
+                     for o, om in truth.outputs.items()})
+    v = validate({"m": model}, held, OPERATING_POINT, offset="model")
+    skip = {o: om.max_lag for o, om in model.outputs.items()}
+    pooled = {o: ([], []) for o in model.outputs}
+    for e in held:
+        u = e.inputs - np.array([OPERATING_POINT[k] for k in e.input_names])[:, None]
+        for j, o in enumerate(e.output_names):
+            om = model.outputs[o]
+            yhat = _lfilter_free_run(om, u, om.intercept)[skip[o]:]
+            y = e.outputs[j, skip[o]:]
+            want = 100 * (1 - np.sqrt(np.sum((y - yhat) ** 2))
+                          / np.sqrt(np.sum((y - y.mean()) ** 2)))
+            row = next(r for r in v.rows if r["experiment"] == e.name and r["output"] == o)
+            assert row["fit_free"] == pytest.approx(want, rel=1e-12)
+            assert row["n_samples"] == e.n - skip[o]
+            # an MA model has no output lags: its k-step predictor is the free run
+            assert all(row[f"fit_k{k}"] == row["fit_free"] for k in HORIZONS)
+            pooled[o][0].append(y)
+            pooled[o][1].append(yhat)
+    for o, (ys, yhats) in pooled.items():
+        y, yhat = np.concatenate(ys), np.concatenate(yhats)
+        row = next(r for r in v.rows if r["experiment"] == "all" and r["output"] == o)
+        assert row["fit_free"] == pytest.approx(
+            100 * (1 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean())), rel=1e-12)
+
+
+def test_estimated_offset_is_the_mean_residual_of_the_free_run():
+    truth = _plant()
+    e = synthetic_experiment("h", truth, 150, seed=5, sigma=0.2, intercept=4.0)
+    v = validate({"m": truth}, [e], OPERATING_POINT)
+    om = truth.outputs["depression"]
+    u = e.inputs - np.array([OPERATING_POINT[k] for k in e.input_names])[:, None]
+    k0 = om.max_lag
+    y = e.outputs[0, k0:]
+    y0 = _lfilter_free_run(om, u, 0.0)[k0:]
+    # the scored samples of depression start after the longest lag of the output
+    row = next(r for r in v.rows if r["output"] == "depression")
+    assert row["offset"] == pytest.approx(np.mean(y - y0), rel=1e-12)
+    assert row["offset"] == pytest.approx(4.0, abs=0.1)
+    assert v.to_dict()["criterion"] == CRITERION and "NRMSE" in v.summary()
+
+
+class _WithOutputLags:
+    """An output model with a k-step hook: it predicts y(t) = y(t - k) (a persistence
+    predictor) and simulates a constant; the validation must use the hook as given."""
+
+    inputs = ("current", "arc_length")
+    max_lag = 1
+    intercept = 0.0
+
+    def predict(self, inputs, intercept):
+        return np.full(inputs.shape[1], intercept)
+
+    def predict_ahead(self, inputs, outputs, k, intercept):
+        out = np.full(outputs.size, float(intercept))   # free run before y is known
+        out[k:] = outputs[:-k]
+        return out
+
+
+def test_a_model_with_output_lags_is_scored_by_its_hook():
+    e = synthetic_experiment("h", _plant(), 200, seed=6, sigma=0.1, hold=20)
+
+    class Model:
+        outputs = {"depression": _WithOutputLags(), "width": _WithOutputLags()}
+
+    v = validate({"p": Model()}, [e], OPERATING_POINT, horizons=(1, 10), offset="model")
+    y = e.outputs[0]
+    row = next(r for r in v.rows if r["output"] == "depression")
+    # the scored samples start at the model's max_lag (1)
+    assert row["fit_k1"] == pytest.approx(fit_percent(y[1:], y[:-1]), rel=1e-12)
+    assert row["fit_k10"] == pytest.approx(fit_percent(y[1:], np.r_[np.zeros(9), y[:-10]]),
+                                           rel=1e-12)
+    assert row["fit_k1"] > row["fit_k10"] > row["fit_free"]
+    assert row["fit_free"] == pytest.approx(fit_percent(y[1:], np.zeros(e.n - 1)))
+
+
+def test_bad_held_out_data_is_refused():
+    truth = _plant()
+    e = synthetic_experiment("h", truth, 60, seed=1)
+    with pytest.raises(SearchError, match="operating point"):
+        validate({"m": truth}, [e], {"current": 100.0, "arc_length": 3.0})
+    with pytest.raises(SearchError, match="horizons"):
+        validate({"m": truth}, [e], OPERATING_POINT, horizons=(0,))
+    with pytest.raises(SearchError, match="too short"):
+        validate({"m": truth}, [synthetic_experiment("s", truth, 4, seed=1)],
+                 OPERATING_POINT)
