@@ -10,6 +10,7 @@ other module.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -21,7 +22,7 @@ import numpy as np
 
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
-from gtawid.core.model import GENERAL, ModelSet
+from gtawid.core.model import GENERAL, MAModel, ModelSet
 from gtawid.errors import AnalysisError, GtawidError, PlantError, SearchError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
@@ -295,12 +296,21 @@ def _excitation_inputs(excitation: PathLike | None, source: Paper | Process, str
 def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
         force: bool = False, process_file: PathLike | None = None,
-        max_delay: int | None = None, max_order: int | None = None) -> Written:
+        max_delay: int | None = None, max_order: int | None = None,
+        held_out: PathLike | None = None, plot: PathLike | None = None) -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
     Parameters
     ----------
+    held_out : path-like, optional
+        ``--validate FILE``: a store or CSV of held-out welds (:func:`read_held_out`);
+        every fitted model is scored on them (:func:`gtawid.ident.validation.validate`),
+        the result kept in ``models.json`` under ``validation``, in the report, and as the
+        result's ``validation``.
+    plot : path-like, optional
+        With ``held_out``: a directory for the measured vs simulated figures
+        (:func:`gtawid.report.plots.write_validation_figures`), checked before any work.
     process_file : path-like, optional
         ``--process``: the store must record this process (else a ProcessError naming
         both); default the one it records.
@@ -314,24 +324,63 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     Written
         ``result`` the :class:`~gtawid.ident.identify.Identification`; ``files`` what was written.
     """
-    check_distinct_paths({"--out": out, "--report": report}, {"STORE": store})
+    check_distinct_paths({"--out": out, "--report": report},
+                         {"STORE": store, "--validate": held_out})
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
+    held = None
+    if held_out is not None:
+        first = _first_weld(store, experiments, process_file)
+        held = read_held_out(held_out, first.process, first.operating_point)
+        if plot is not None:
+            from gtawid.report.plots import validation_figure_paths
+            validation_figure_paths(plot, [e.name for e in held], force)
     if settings.estimator == "ls":
-        return _fit_streamed(store, out, settings, experiments, report, force,
-                             process_file, max_delay, max_order)
-    exps, process = _store_data(store, experiments, process_file)
-    settings = with_grid(settings, process, max_delay, max_order)
-    result: Identification = identify(exps, settings)
-    files = [str(result.save(out, force, process))]
-    if report is not None:
-        files.append(str(write_text(report, result.to_markdown(), force)))
-    return Written(result, tuple(files))
+        done = _fit_streamed(store, out, settings, experiments, report, force,
+                             process_file, max_delay, max_order, held, held_out)
+    else:
+        exps, process = _store_data(store, experiments, process_file)
+        settings = with_grid(settings, process, max_delay, max_order)
+        result: Identification = identify(exps, settings)
+        if held is not None:
+            result = dataclasses.replace(result, validation=_validation(
+                result.model_set().models, held, result.operating_point, held_out))
+        files = [str(result.save(out, force, process))]
+        if report is not None:
+            files.append(str(write_text(report, result.to_markdown(), force)))
+        done = Written(result, tuple(files))
+    validation = getattr(done.result, "validation", None)
+    if plot is not None and validation is not None:
+        from gtawid.report.plots import write_validation_figures
+        done = dataclasses.replace(done, files=done.files + tuple(
+            str(f) for f in write_validation_figures(validation, plot, force)))
+    return done
+
+
+def read_held_out(path: PathLike, process: Process | None,
+                  operating_point) -> list[Experiment]:
+    """The held-out welds of ``fit --validate FILE``: a store's experiments, or one CSV
+    log (suffix ``.csv``, :func:`gtawid.io.logs.read_csv`, given the fitted data's
+    operating point), of the fitted data's process (a store of another is refused)."""
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        return [read_csv(p, operating_point=operating_point, process=process)]
+    found = read_experiments(p, process=process, process_from="the fitted store")
+    if not found:
+        raise SearchError(f"--validate {p}: the store holds no experiment")
+    return found
+
+
+def _validation(models, held: Sequence[Experiment], operating_point, source):
+    """:func:`gtawid.ident.validation.validate` of ``models`` on ``held``."""
+    from gtawid.ident.validation import validate
+
+    return validate(models, held, operating_point, source=str(source))
 
 
 def _fit_streamed(store, out, settings, experiments, report, force, process_file,
-                  max_delay, max_order) -> Written:
+                  max_delay, max_order, held=None, held_out=None) -> Written:
     """:func:`fit` by least squares: the batch's streamed path
     (:func:`gtawid.ident.batch.identify_batch`, the general model from the pooled Gram
     matrices) into ``models.json`` written model by model, so memory is bounded by the
@@ -348,15 +397,21 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
     # before any file is written; of several welds the first stands for the data
     check_grids([first], settings, stands_for_all=len(names) > 1)
     fitted = ModelsFit(settings)
+    models = {}                 # for the validation: channels and offsets only
     with ModelsWriter(out, first.operating_point, force) as writer:
         def write(name: str, entry: dict) -> None:
             writer.add(name, entry)
             fitted.add(name, entry)
+            if held is not None:
+                models[name] = MAModel.from_dict(entry, f"model {name}")
 
         fitted.batch = identify_batch(store, settings, write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
                                       stacked=True)
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
+        if held is not None:
+            fitted.validation = _validation(models, held, first.operating_point, held_out)
+            writer.attrs(validation=fitted.validation.to_dict())
     files = [str(out)]
     if report is not None:
         files.append(str(write_text(report, fitted.to_markdown(), force)))

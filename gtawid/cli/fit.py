@@ -20,6 +20,26 @@ EXIT_WELDS_FAILED = 3
 batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
 
 
+class HeldOut(click.ParamType):
+    """``--validate``: a number (a fraction to hold out, checked by the library) or the
+    path of an existing file of held-out welds."""
+
+    name = "fraction|file"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (float, int)):
+            return float(value)
+        try:
+            return float(value)
+        except ValueError:
+            pass
+        import os
+        if os.path.isfile(value):
+            return value
+        self.fail(f"{value!r} is neither a fraction nor an existing file of held-out "
+                  "welds (a store or a CSV log)", param, ctx)
+
+
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @out_option("models.json to write (format gtawid.models/1, see README); a name ending in "
@@ -37,9 +57,17 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
                    "own b0 first (the paper's two-stage way). Not with --no-general.")
-@click.option("--validate", type=float, default=None, metavar="FRACTION",
-              help="Hold out this fraction of each experiment's end and report k-step-ahead "
-                   "prediction errors (k = 1..20) on it. Default: no hold-out.")
+@click.option("--validate", type=HeldOut(), default=None, metavar="FRACTION|FILE",
+              help="A number: hold out this fraction of each experiment's end and report "
+                   "k-step-ahead RMS prediction errors (k = 1..20) on it. A file (a store, "
+                   "or a CSV log, of held-out welds of the same process): score every "
+                   "fitted model on it as MATLAB's compare does, free-run and k = 1, 5, 10 "
+                   "step fit % = 100 (1 - |y - yhat| / |y - mean y|) per output, printed "
+                   "and kept in models.json under validation. Default: none.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False), default=None,
+              help="With --validate FILE: a directory for validation_<weld>.png, the "
+                   "measured vs simulated (free-run) outputs of each held-out weld "
+                   "(needs matplotlib). Default: none.")
 @experiments_option("Fit only these experiments of the store")
 @click.option("--top", type=int, default=10, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
@@ -71,8 +99,8 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
 @process_option
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
-        max_order: int | None, general: bool, offsets: str, validate: float | None,
-        experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
+        max_order: int | None, general: bool, offsets: str, validate: float | str | None,
+        plot_dir: str | None, experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -94,6 +122,12 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     from gtawid.io.batch import is_batch_path
 
     batch = is_batch_path(out)
+    held_out = validate if isinstance(validate, str) else None
+    if held_out is not None:
+        validate = None
+        if batch:
+            raise CliError("--validate FILE is for models.json; a batch (--out X.h5) "
+                           "takes --validate FRACTION")
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
     if batch and estimator != "ls":
@@ -114,18 +148,29 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                            f"level")
     if not general:
         unused["offsets"] = "with --no-general: it sets the general model's offsets"
+    if plot_dir is not None and held_out is None:
+        unused["plot"] = "without --validate FILE: it draws the held-out welds"
     refuse_unused(unused)
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
                           process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
     with library_errors():
-        result = workflows.fit(store, out, settings, experiments=names,
+        done = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
-                               max_delay=max_delay, max_order=max_order).result
+                               max_delay=max_delay, max_order=max_order,
+                               held_out=held_out, plot=plot_dir)
+    result = done.result
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     if fmt in ("text", "md") and result.edge_notes():   # the table's at_edge in words
         click.echo("\n" + result.edge_summary(fmt))
+    if fmt in ("text", "md") and result.validation is not None:
+        v = result.validation
+        click.echo(f"\nValidation on {v.source} ({len(v.experiments)} held-out weld(s), "
+                   f"offsets {v.offset}). Criterion: {v.criterion}.\n")
+        print_table(v.to_rows(), fmt)
+    for f in done.files[1 + (report_path is not None):]:     # the figures
+        status(f"wrote {f}")
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
 
 

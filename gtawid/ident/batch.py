@@ -290,6 +290,8 @@ class ModelsFit:
     diagnostics: list = field(default_factory=list)
     tops: list = field(default_factory=list)
     edges: list = field(default_factory=list)
+    validation: object | None = None
+    """The :class:`~gtawid.ident.validation.Validation` on held-out welds, if asked."""
 
     REPORT_TOP = 5
     """Candidates per model and output in the report."""
@@ -321,7 +323,7 @@ class ModelsFit:
         from gtawid.ident.identify import models_markdown
 
         return models_markdown(self.settings, self.n_structures, self.diagnostics,
-                               self.tops, self.REPORT_TOP, self.edges)
+                               self.tops, self.REPORT_TOP, self.edges, self.validation)
 
     def edge_notes(self) -> list[str]:
         """A phrase per channel at the grid's edge (as :meth:`Identification.edge_notes`)."""

@@ -192,6 +192,8 @@ class Identification:
     operating_point: dict[str, float]
     seconds: float = 0.0
     n_structures: int = 0
+    validation: object | None = None
+    """The :class:`~gtawid.ident.validation.Validation` on held-out welds, if asked."""
 
     def to_dict(self) -> dict:
         """The ``models.json`` document: :meth:`ModelSet.to_dict` of the models, each
@@ -202,6 +204,8 @@ class Identification:
             for o, r in m.outputs.items():
                 doc["models"][name]["outputs"][o].update(r.to_dict(self.settings.top))
         doc["settings"] = self.settings.to_dict()
+        if self.validation is not None:
+            doc["validation"] = self.validation.to_dict()
         return doc
 
     def model_set(self) -> ModelSet:
@@ -230,7 +234,7 @@ class Identification:
                                [(name, o, r.search.top_rows(top))
                                 for name, m in self.models.items()
                                 for o, r in m.outputs.items()], top,
-                               self.edge_notes())
+                               self.edge_notes(), self.validation)
 
     def edge_notes(self) -> list[str]:
         """A phrase per channel whose chosen delay or order is the grid's largest
@@ -288,10 +292,11 @@ def diagnostics_row(name: str, output: str, d: Mapping) -> dict:
 
 def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mapping],
                     tops: Iterable[tuple[str, str, Sequence[Mapping]]], top: int = 5,
-                    edges: Sequence[str] = ()) -> str:
+                    edges: Sequence[str] = (), validation=None) -> str:
     """``gtawid fit --report``: the diagnostics rows (:func:`diagnostics_row`), the
-    channels at the grid's edge (``edges``, :func:`edge_notes`) and each model's and
-    output's ranked candidates (``(model, output, rows)``), as Markdown."""
+    channels at the grid's edge (``edges``, :func:`edge_notes`), the fit % on held-out
+    welds (``validation``, a :class:`~gtawid.ident.validation.Validation`) and each
+    model's and output's ranked candidates (``(model, output, rows)``), as Markdown."""
     import pandas as pd
 
     from gtawid.report.tables import render
@@ -309,6 +314,10 @@ def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mappin
            "## At the edge of the grid", "",
            edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
            "",
+           *([] if validation is None else
+             ["## Validation on held-out data", "", f"Criterion: {validation.criterion}; "
+              f"offsets {validation.offset}; held out: {validation.source}.", "",
+              render(validation.to_frame(), "md"), ""]),
            f"## Top {top} candidates per model and output (ranked by "
            f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
     for name, o, rows in tops:

@@ -3,7 +3,8 @@
 Matplotlib is imported inside the functions, on the Agg canvas (no display, no global
 backend change). :func:`plot_excitation` draws an excitation like the paper's Fig. 5;
 :func:`write_analysis_figures` draws the step responses, zeros and prediction errors of a
-:class:`gtawid.analysis.dynamics.AnalysisReport`.
+:class:`gtawid.analysis.dynamics.AnalysisReport`; :func:`write_validation_figures` the
+measured vs simulated outputs of held-out experiments (``gtawid fit --validate FILE``).
 """
 
 from __future__ import annotations
@@ -102,11 +103,19 @@ def check_analysis_figures(directory: str | os.PathLike, force: bool = False,
         matplotlib is not installed, ``directory`` is a file, or a figure exists and
         ``force`` is false.
     """
+    return figure_targets(directory, ANALYSIS_FIGURES[:3 if predictions else 2], force)
+
+
+def figure_targets(directory: str | os.PathLike, names: Sequence[str],
+                   force: bool = False) -> list[Path]:
+    """``directory / name`` for each of ``names``, checked before any figure is drawn:
+    matplotlib is installed, ``directory`` is not a file, and no figure exists unless
+    ``force`` (else :class:`GtawidError`)."""
     require_matplotlib()
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise GtawidError(f"--plot {d}: is a file, expected a directory")
-    paths = [d / f for f in ANALYSIS_FIGURES[:3 if predictions else 2]]
+    paths = [d / f for f in names]
     for p in paths:
         check_writable(p, force)
     return paths
@@ -208,3 +217,45 @@ def _prediction_figure(report):
     for ax in axes.flat:
         ax.legend(fontsize="x-small")
     return fig
+
+
+def validation_figure_paths(directory: str | os.PathLike, experiments: Sequence[str],
+                            force: bool = False) -> list[Path]:
+    """The figures :func:`write_validation_figures` writes into ``directory``
+    (``validation_<experiment>.png`` per held-out experiment), checked before any work:
+    matplotlib, ``directory`` not a file, no existing figure without ``force``."""
+    return figure_targets(directory, [f"validation_{name}.png" for name in experiments],
+                          force)
+
+
+def write_validation_figures(validation, directory: str | os.PathLike,
+                             force: bool = False) -> list[Path]:
+    """Measured vs simulated (free-run) output on each held-out experiment of a
+    :class:`~gtawid.ident.validation.Validation`: one figure per experiment, a panel per
+    output, the measurement and the general model's free run (every model's when there
+    is no general model), its fit % in the legend."""
+    from matplotlib.figure import Figure
+
+    targets = validation_figure_paths(directory, validation.experiments, force)
+    fits = {(r["model"], r["output"], r["experiment"]): r["fit_free"]
+            for r in validation.rows}
+    names = list(dict.fromkeys(m for m, _, _ in validation.traces))
+    shown = ["general"] if "general" in names else names
+    outs = list(dict.fromkeys(o for _, o, _ in validation.traces))
+    for target, exp in zip(targets, validation.experiments):
+        fig = Figure(figsize=(9.0, 2.8 * len(outs)))
+        axes = fig.subplots(len(outs), 1, squeeze=False)[:, 0]
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.92, hspace=0.5)
+        for ax, o in zip(axes, outs):
+            first = validation.traces[(shown[0], o, exp)]
+            ax.plot(first.t, first.y, "k-", lw=0.8, label="measured")
+            for m in shown:
+                tr = validation.traces[(m, o, exp)]
+                ax.plot(tr.t, tr.yhat, "-", lw=1.0,
+                        label=f"{m} free run (fit {fits[(m, o, exp)]:.1f} %)")
+            ax.set_title(f"{exp}: {o}, measured vs simulated")
+            ax.set_xlabel("t (s)")
+            ax.legend(fontsize="x-small")
+        with atomic_output(target, force, mode=None) as tmp:
+            fig.savefig(tmp, format="png", dpi=100)
+    return targets
