@@ -23,7 +23,9 @@ import numpy as np
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, MAModel, ModelSet
-from gtawid.errors import AnalysisError, GtawidError, PlantError, SearchError
+from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
+from gtawid.core.validate import check_choice
+from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
@@ -56,6 +58,8 @@ class Written:
     result: object
     files: tuple[str, ...] = field(default_factory=tuple)
     process: Process | None = None
+    notes: tuple[str, ...] = ()
+    """What the command did beyond its result, a line each (``fit --grid auto``)."""
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -297,7 +301,8 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
         force: bool = False, process_file: PathLike | None = None,
         max_delay: int | None = None, max_order: int | None = None,
-        held_out: PathLike | None = None, plot: PathLike | None = None) -> Written:
+        held_out: PathLike | None = None, plot: PathLike | None = None,
+        grid: str = "fixed") -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
@@ -311,6 +316,10 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     plot : path-like, optional
         With ``held_out``: a directory for the measured vs simulated figures
         (:func:`gtawid.report.plots.write_validation_figures`), checked before any work.
+    grid : {"fixed", "auto"}
+        ``auto``: while a chosen delay or order is the grid's largest, widen the grid
+        within its bound and fit again (:mod:`gtawid.ident.autogrid`); the result's
+        ``notes`` say what was done, ``settings.grid_auto`` of models.json records it.
     process_file : path-like, optional
         ``--process``: the store must record this process (else a ProcessError naming
         both); default the one it records.
@@ -336,10 +345,12 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         if plot is not None:
             from gtawid.report.plots import validation_figure_paths
             validation_figure_paths(plot, [e.name for e in held], force)
-    if settings.estimator == "ls":
-        done = _fit_streamed(store, out, settings, experiments, report, force,
-                             process_file, max_delay, max_order, held, held_out)
-    else:
+    check_choice(grid, "grid", GRID_MODES, error=SearchError)
+
+    def once(settings: Settings, max_delay, max_order, force: bool) -> Written:
+        if settings.estimator == "ls":
+            return _fit_streamed(store, out, settings, experiments, report, force,
+                                 process_file, max_delay, max_order, held, held_out)
         exps, process = _store_data(store, experiments, process_file)
         settings = with_grid(settings, process, max_delay, max_order)
         result: Identification = identify(exps, settings)
@@ -349,13 +360,46 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         files = [str(result.save(out, force, process))]
         if report is not None:
             files.append(str(write_text(report, result.to_markdown(), force)))
-        done = Written(result, tuple(files))
+        return Written(result, tuple(files))
+
+    done = once(settings, max_delay, max_order, force)
+    if grid == "auto":
+        done = _grid_auto(done, once, store, experiments, process_file)
     validation = getattr(done.result, "validation", None)
     if plot is not None and validation is not None:
         from gtawid.report.plots import write_validation_figures
         done = dataclasses.replace(done, files=done.files + tuple(
             str(f) for f in write_validation_figures(validation, plot, force)))
     return done
+
+
+def _grid_auto(done: Written, once, store: PathLike, experiments: Sequence[str] | None,
+               process_file: PathLike | None) -> Written:
+    """``fit --grid auto``: fit again on a wider grid while a choice is at its edge
+    (:func:`gtawid.ident.autogrid.extend`, within :func:`~gtawid.ident.autogrid.grid_bound`
+    of the training records); the last fit (its file already written over the earlier
+    ones), with ``notes`` the lines of what was done."""
+    from gtawid.ident.autogrid import GridAuto, edges, extend, grid_bound, stopped_line
+
+    settings = done.result.settings
+    start = grid = settings.grid
+    bound, extensions, stopped = None, [], None
+    while (found := edges(done.result.to_rows()))[0]:
+        at, largest_delay = found
+        if bound is None:
+            exps = _store_data(store, experiments, process_file)[0]
+            bound = grid_bound(training_split(e, settings.validate)[0] for e in exps)
+        step = extend(grid, at, bound, largest_delay)
+        if step is None:
+            stopped = stopped_line(grid, at, bound)
+            break
+        extensions.append(step)
+        grid = step.after
+        record = GridAuto(start, bound, tuple(extensions)).to_dict()
+        done = once(dataclasses.replace(settings, grid=grid, grid_auto=record),
+                    grid.max_delay, grid.max_order, True)
+    lines = GridAuto(start, bound, tuple(extensions), stopped).lines()
+    return dataclasses.replace(done, notes=tuple(lines))
 
 
 def read_held_out(path: PathLike, process: Process | None,
@@ -767,7 +811,8 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
     return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
                           else None, model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
-                          horizons=HORIZONS if horizons is None else horizons)
+                          horizons=HORIZONS if horizons is None else horizons,
+                          orders_at_edge=mfile.orders_at_edge)
 
 def run_analyze(models: PathLike, *, store: PathLike | None = None,
                 model: str | None = None, plot: PathLike | None = None,
@@ -894,6 +939,12 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     plot_dir = _plot_dir(plot)
     paper = paper or load_paper()
     mods, process = _control_models(models, paper, process_file)
+    open_ended = [] if process is None else process.bounded()
+    if open_ended:
+        raise ControlError(f"input {', '.join(map(repr, open_ended))} of process "
+                           f"{process.name!r} has no finite permitted range (unbounded); "
+                           f"the controller keeps each input within its range: give "
+                           f"[process.permitted_range] {open_ended[0]} = [low, high]")
     paper_like = is_default_process(process)
     run_args = dict(paper=paper, models=mods, settings=settings, process=process,
                     faults=tuple(faults))

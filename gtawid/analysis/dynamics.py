@@ -148,6 +148,12 @@ class ChannelAnalysis:
         Zeros of the FIR polynomial.
     paper_time_constant : float or None
         The paper's step-response time constant of this output-input pair (s).
+    order_at_edge : bool
+        The order is the fit grid's largest: the response may be cut off by the grid.
+        Then a settling time reached only at the response's last sample is not a
+        settling time (the response had not settled within the model's span):
+        :meth:`settled` is false, ``to_dict`` gives null with ``not_settled_within_s``
+        (the span, a lower bound) and the report says ``>=``.
     """
 
     input: str
@@ -159,6 +165,23 @@ class ChannelAnalysis:
     torch_speed: float | None
     zeros: np.ndarray
     paper_time_constant: float | None = None
+    order_at_edge: bool = False
+
+    @property
+    def span_s(self) -> float:
+        """The model's span ``(d + M) T`` (s): its step response's last sample."""
+        return (self.step.size - 1) * self.period
+
+    def settled(self, fraction: float) -> bool:
+        """Whether the ``fraction`` settling time is one: false for an order at the
+        grid's edge whose response enters the band only at its last sample."""
+        t = settling_time(self.step, fraction, self.period)
+        return not (self.order_at_edge and self.step.size > 2 and t >= self.span_s)
+
+    def settling(self, fraction: float) -> float:
+        """The ``fraction`` settling time (s), NaN when not :meth:`settled`."""
+        return (settling_time(self.step, fraction, self.period) if self.settled(fraction)
+                else float("nan"))
 
     @property
     def delay_s(self) -> float:
@@ -191,9 +214,14 @@ class ChannelAnalysis:
         return {"delay": self.delay, "order": self.order,
                 "static_gain": self.static_gain,
                 "delay_s": self.delay_s, "delay_mm": json_float(self.delay_mm),
-                "t63_s": json_float(self.t63_s), "t95_s": json_float(self.t95_s),
-                "t63_after_delay_s": json_float(self.t63_s - self.delay_s),
-                "t95_after_delay_s": json_float(self.t95_s - self.delay_s),
+                "t63_s": json_float(self.settling(0.63)),
+                "t95_s": json_float(self.settling(0.95)),
+                "t63_after_delay_s": json_float(self.settling(0.63) - self.delay_s),
+                "t95_after_delay_s": json_float(self.settling(0.95) - self.delay_s),
+                **({} if not self.order_at_edge else {
+                    "order_at_edge": True, "not_settled_within_s": {
+                        f"t{p}": self.span_s for p, f in ((63, 0.63), (95, 0.95))
+                        if not self.settled(f)}}),
                 "paper_time_constant_s": self.paper_time_constant,
                 "step_response": self.step.tolist(),
                 "zeros": [[float(z.real), float(z.imag)] for z in self.zeros],
@@ -219,7 +247,8 @@ class OutputAnalysis:
 
 
 def analyze_channels(model: MAModel, period: float, torch_speed: float | None,
-                     time_constants: Mapping[str, Mapping[str, float]] | None = None
+                     time_constants: Mapping[str, Mapping[str, float]] | None = None,
+                     at_edge: Mapping[str, Any] | None = None
                      ) -> dict[str, OutputAnalysis]:
     """Inertia, delay and zeros of every channel of ``model``.
 
@@ -233,14 +262,18 @@ def analyze_channels(model: MAModel, period: float, torch_speed: float | None,
         Torch travel speed v (mm/s); None when unknown.
     time_constants : mapping, optional
         ``{output: {input: seconds}}``, the paper's, reported beside the settling times.
+    at_edge : mapping, optional
+        ``{output: inputs}`` whose order is the fit grid's largest
+        (:attr:`ChannelAnalysis.order_at_edge`).
     """
     tc = time_constants or {}
+    edge = at_edge or {}
     out = {}
     for o, om in model.outputs.items():
         out[o] = OutputAnalysis(o, {
             u: ChannelAnalysis(u, ch.delay, ch.order, ch.static_gain, step_response(ch),
                                period, torch_speed, channel_zeros(ch),
-                               tc.get(o, {}).get(u))
+                               tc.get(o, {}).get(u), u in edge.get(o, ()))
             for u, ch in om.channels.items()})
     return out
 
@@ -375,9 +408,9 @@ class AnalysisReport:
         """One row per (model, output, input) channel: inertia, delay and zeros."""
         return pd.DataFrame([
             {"model": n, "output": o, "input": u, "delay": c.delay, "order": c.order,
-             "delay_s": c.delay_s, "delay_mm": c.delay_mm, "t63_s": c.t63_s,
-             "t95_s": c.t95_s, "t63_after_delay_s": c.t63_s - c.delay_s,
-             "t95_after_delay_s": c.t95_s - c.delay_s,
+             "delay_s": c.delay_s, "delay_mm": c.delay_mm, "t63_s": c.settling(0.63),
+             "t95_s": c.settling(0.95), "t63_after_delay_s": c.settling(0.63) - c.delay_s,
+             "t95_after_delay_s": c.settling(0.95) - c.delay_s,
              "paper_time_constant_s": (np.nan if c.paper_time_constant is None
                                        else c.paper_time_constant),
              "n_zeros": int(c.zeros.size), "zeros_outside": int(c.outside_zeros.size),
@@ -432,7 +465,9 @@ def analyze_models(models: ModelSet, process: Process | None, *, paper: Any = No
                    model: str = "all",
                    covariances: Mapping[str, Mapping[str, Any]] | None = None,
                    experiments: Sequence[Any] = (), horizons: int = HORIZONS,
-                   units: Mapping[str, str] | None = None) -> AnalysisReport:
+                   units: Mapping[str, str] | None = None,
+                   orders_at_edge: Mapping[str, Mapping[str, Any]] | None = None
+                   ) -> AnalysisReport:
     """The Section 7 analysis of fitted models (module docstring).
 
     Parameters
@@ -460,6 +495,10 @@ def analyze_models(models: ModelSet, process: Process | None, *, paper: Any = No
     units : mapping of str to str, optional
         The unit of every channel, stated in the coupling table
         (:attr:`gtawid.analysis.rga.RGAResult.units`).
+    orders_at_edge : mapping, optional
+        ``{model: {output: inputs}}``: channels whose order is the fit grid's largest
+        (:attr:`gtawid.io.models.ModelsFile.orders_at_edge`); their settling times are
+        said to be not reached where the response settles only at its last sample.
 
     Returns
     -------
@@ -489,7 +528,8 @@ def analyze_models(models: ModelSet, process: Process | None, *, paper: Any = No
         except AnalysisError as e:          # e.g. a singular Phi: reported, not fatal
             coupling, note = None, str(e)
         preds = compare_predictions(m, n, experiments, horizons) if experiments else {}
-        out[n] = ModelAnalysis(n, analyze_channels(m, period, speed, tc), coupling, note,
-                               preds)
+        out[n] = ModelAnalysis(n, analyze_channels(m, period, speed, tc,
+                                                   (orders_at_edge or {}).get(n)),
+                               coupling, note, preds)
     return AnalysisReport(out, delay_spread(models, period, speed), period, speed, source,
                           process, paper is not None)

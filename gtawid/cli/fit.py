@@ -50,6 +50,13 @@ class HeldOut(click.ParamType):
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test, grown from single lags with a look-ahead (README).")
 @grid_options
+@click.option("--grid", "grid_mode", type=click.Choice(["auto", "fixed"]), default=None,
+              help="auto: while a chosen delay or order is the grid's largest, double that "
+                   "dimension and search again, within the record length (>= 4 scored "
+                   "samples per parameter), the excitation's persistence order and 5e6 "
+                   "structures per output; each extension is said and recorded in "
+                   "models.json settings.grid_auto. fixed: the grid as given. Default: "
+                   "auto, unless --max-delay or --max-order is given or --out is a batch.")
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
 @click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",
@@ -99,7 +106,7 @@ class HeldOut(click.ParamType):
 @process_option
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
-        max_order: int | None, general: bool, offsets: str, validate: float | str | None,
+        max_order: int | None, grid_mode: str | None, general: bool, offsets: str, validate: float | str | None,
         plot_dir: str | None, experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
@@ -130,6 +137,12 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                            "takes --validate FRACTION")
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
+    if grid_mode is None:
+        grid_mode = ("fixed" if batch or max_delay is not None or max_order is not None
+                     else "auto")
+    if batch and grid_mode == "auto":
+        raise CliError("--grid auto is for models.json; a batch (--out X.h5) searches the "
+                       "grid as given")
     if batch and estimator != "ls":
         raise CliError("--estimator is for models.json; a batch fits by least squares")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
@@ -159,8 +172,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         done = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
                                max_delay=max_delay, max_order=max_order,
-                               held_out=held_out, plot=plot_dir)
+                               held_out=held_out, plot=plot_dir, grid=grid_mode)
     result = done.result
+    for line in done.notes:
+        click.echo(line, err=True)
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     if fmt in ("text", "md") and result.edge_notes():   # the table's at_edge in words
         click.echo("\n" + result.edge_summary(fmt))

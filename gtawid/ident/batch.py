@@ -399,7 +399,11 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
         names = [n for n in names if n in keep]
     if not names:
         raise SearchError("the store holds no experiments")
-    tasks = [(version, part, [digests[n] for n in part], settings)
+    # one weld, joint offsets: its general model is its individual one (the same
+    # search and fit; only the offset becomes the one weld's): searched once
+    alone = settings.general and stacked and settings.offsets == "joint" and len(names) == 1
+    tasks = [(version, part, [digests[n] for n in part],
+              dataclasses.replace(settings, general=False) if alone else settings)
              for part in _chunks(names, chunk)]
     failed: dict[str, str] = {}
     moments: dict[str, list[WeldMoments]] = {}
@@ -430,6 +434,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
             state["structures"] += sum(o["search"]["n_structures"]
                                        for o in w.entry["outputs"].values())
             write(w.name, w.entry)
+            if alone:
+                write(GENERAL, general_of_one(w.name, w.entry))
         state["done"] += len(welds)
         if progress is not None:
             progress(state["done"], len(names))
@@ -461,6 +467,20 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                        settings=settings, operating_point=dict(state["op"] or {}),
                        seconds=time.perf_counter() - t0,
                        n_structures=state["structures"])
+
+
+def general_of_one(name: str, entry: dict) -> dict:
+    """The general model of a single weld ``name`` from its individual ``models.json``
+    entry: with joint offsets the pooled search and fit of one weld are its own, so the
+    entry is the same but for ``experiments`` and each output's ``intercept``, a mapping
+    ``{name: b0}`` as a general model's is."""
+    import copy
+
+    out = copy.deepcopy(dict(entry))
+    out["experiments"] = [name]
+    for d in out["outputs"].values():
+        d["intercept"] = {name: d["intercept"]}
+    return out
 
 
 def _chunks(names: Sequence[str], chunk: int) -> list[list[str]]:

@@ -78,6 +78,9 @@ class Settings:
     top: int = 10
     jobs: int = 2
     estimator: str = "ls"
+    grid_auto: dict | None = None
+    """What ``--grid auto`` did to reach ``grid`` (:meth:`gtawid.ident.autogrid.GridAuto.to_dict`);
+    None: the grid is the one asked (then ``to_dict`` has no ``grid_auto`` key)."""
 
     def __post_init__(self) -> None:
         from gtawid.ident.kernel import ESTIMATORS
@@ -96,7 +99,8 @@ class Settings:
                 "max_lag": self.grid.max_lag, "criterion": self.criterion,
                 "alpha": self.alpha, "general": self.general, "offsets": self.offsets,
                 "validate": self.validate,
-                **({} if self.estimator == "ls" else {"estimator": self.estimator})}
+                **({} if self.estimator == "ls" else {"estimator": self.estimator}),
+                **({} if self.grid_auto is None else {"grid_auto": self.grid_auto})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -510,8 +514,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     held = {e.name: s[1] for e, s in zip(experiments, split)}
     individual = [([e], o, settings, "joint", None, [f], held)
                   for e, f in zip(train, experiments) for o in outputs]
+    # one experiment, joint offsets: the general model is the individual one (the same
+    # search and fit, its offset the experiment's): searched once
+    alone = settings.general and settings.offsets == "joint" and len(experiments) == 1
     pooled = [(train, o, settings, settings.offsets, None, experiments, held)
-              for o in outputs] if settings.general else []
+              for o in outputs] if settings.general and not alone else []
     # joint offsets: the general model needs nothing from the individual ones, so all
     # searches share one pool (pooled first: they are the longest); individual offsets
     # need each experiment's b0 first
@@ -522,14 +529,19 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     for job, r in zip(individual, done):
         models.setdefault(job[0][0].name, {})[job[1]] = r
     fits = {name: ModelFit(name, (name,), outs) for name, outs in models.items()}
-    if settings.general and not together:
+    if alone:
+        gen = [dataclasses.replace(r, fit=dataclasses.replace(r.fit, model=dataclasses.replace(
+            r.fit.model, intercept={names[0]: r.fit.model.intercept_for(None)})))
+            for r in (fits[names[0]].outputs[o] for o in outputs)]
+    elif settings.general and not together:
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names},
                    experiments, held) for o in outputs]
         gen = _run(_one, pooled, settings.jobs)
     if settings.general:
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
-    n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
+    n_struct = sum(r.search.n_structures for name, m in fits.items()
+                   for r in m.outputs.values() if not (alone and name == GENERAL))
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),
                           seconds=time.perf_counter() - t0, n_structures=n_struct)

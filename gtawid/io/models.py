@@ -67,6 +67,10 @@ class ModelsFile:
     validate: float | None = None
     process: Process | None = None
     gain_intervals: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    orders_at_edge: dict[str, dict[str, set[str]]] = field(default_factory=dict)
+    """``{model: {output: {input, ...}}}``: the channels whose order ``gtawid fit`` chose
+    at the grid's largest (``at_edge`` holds ``order``): their responses may be cut off
+    by the grid. Models and outputs without one are left out."""
 
     def check_process(self, given: Process | None, given_from: str) -> Process | None:
         """The process of these models, checked against ``given`` (``--process``): a
@@ -333,7 +337,21 @@ def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> 
     return ModelsFile(path=where, models=models, covariances=parameter_covariances(doc, where),
                       max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where),
                       process=_process(doc, models, where),
-                      gain_intervals=recorded_intervals(doc, where))
+                      gain_intervals=recorded_intervals(doc, where),
+                      orders_at_edge=orders_at_edge(doc))
+
+
+def orders_at_edge(doc: Any) -> dict[str, dict[str, set[str]]]:
+    """:attr:`ModelsFile.orders_at_edge` of a models document (a malformed or missing
+    ``at_edge`` counts as none: it is a note, not a parameter)."""
+    out: dict[str, dict[str, set[str]]] = {}
+    for mname, oname, o in _outputs(doc):
+        chans = o.get("channels")
+        for u, ch in (chans.items() if isinstance(chans, dict) else ()):
+            edge = ch.get("at_edge") if isinstance(ch, dict) else None
+            if isinstance(edge, list) and "order" in edge:
+                out.setdefault(mname, {}).setdefault(oname, set()).add(u)
+    return out
 
 
 DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "

@@ -37,6 +37,7 @@ def analysis_markdown(report: AnalysisReport) -> str:
                                 if report.paper_constants else "."), "",
              render(ch[["model", "output", "input", "order", "t63_s", "t95_s",
                         "t63_after_delay_s", "t95_after_delay_s", *tc]], "md"),
+             *_not_settled_md(report),
              "## Delays", "",
              render(ch[["model", "output", "input", "delay", "delay_s",
                         *(["delay_mm"] if mm else [])]], "md"),
@@ -50,6 +51,21 @@ def analysis_markdown(report: AnalysisReport) -> str:
              "## Coupling", "", _coupling_md(report),
              "## Why MA", "", _why_ma_md(report)]
     return "\n".join(parts).rstrip() + "\n"
+
+
+def _not_settled_md(report: AnalysisReport) -> list[str]:
+    """The channels whose settling time the table leaves out (an order at the fit
+    grid's edge, its response settled only at its last sample), with the lower bound."""
+    lines = [f"- model {n}, {o} <- {u}: order {c.order} is the grid's largest; "
+             + ", ".join(f"t{p} >= {c.span_s:g} s" for p, f in ((63, 0.63), (95, 0.95))
+                         if not c.settled(f))
+             for n, o, u, c, _ in report.channels()
+             if not (c.settled(0.63) and c.settled(0.95))]
+    if not lines:
+        return []
+    return ["Not settled within the model's span (d + M) T, so no settling time (the "
+            "order may be cut off by the grid: fit again with --grid auto or a larger "
+            "--max-order):", "", *lines, ""]
 
 
 def _header(report: AnalysisReport) -> str:
