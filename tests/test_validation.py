@@ -137,3 +137,101 @@ def test_bad_held_out_data_is_refused():
     with pytest.raises(SearchError, match="too short"):
         validate({"m": truth}, [synthetic_experiment("s", truth, 4, seed=1)],
                  OPERATING_POINT)
+
+
+# ------------------------------------------------------------------ fit --validate FILE
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    from gtawid.io.store import write_experiments
+
+    d = tmp_path_factory.mktemp("validate")
+    truth = _plant()
+    train = write_experiments(d / "train.h5", [
+        synthetic_experiment(str(k), truth, 150, seed=k, sigma=0.1) for k in (1, 2)])
+    held = write_experiments(d / "held.h5", [
+        synthetic_experiment("h1", truth, 100, seed=21, sigma=0.1, intercept=8.0)])
+    return d, train, held
+
+
+SMALL = ("--max-delay", "3", "--max-order", "3", "--jobs", "1")
+
+
+def test_fit_validate_file_prints_and_records_the_fit(stores, tmp_path):
+    import json
+
+    from helpers import run
+
+    from gtawid.core.model import ModelSet
+    from gtawid.io.store import read_experiments
+
+    _, train, held = stores
+    out, report = tmp_path / "m.json", tmp_path / "r.md"
+    r = run("fit", train, "--out", out, *SMALL, "--validate", held, "--report", report)
+    assert r.exit_code == 0, r.output
+    assert "Criterion: fit % = 100 (1 - ||y - yhat|| / ||y - mean y||)" in r.stdout
+    doc = json.loads(out.read_text())
+    v = doc["validation"]
+    assert v["source"] == str(held) and v["experiments"] == ["h1"]
+    assert v["horizons"] == [1, 5, 10] and v["offset"] == "estimated"
+    # the recorded rows are validate() of the written models on the held-out weld
+    ms = ModelSet.load(out)
+    want = validate(ms.models, read_experiments(held), ms.operating_point).to_dict()
+    assert v["rows"] == want["rows"]
+    assert {(r["model"], r["output"]) for r in v["rows"]} == {
+        (m, o) for m in ("1", "2", "general") for o in ("depression", "width")}
+    assert "## Validation on held-out data" in report.read_text()
+    first = v["rows"][0]
+    assert f"{first['fit_free']:.4g}" in r.stdout          # the printed table
+    # a fraction still holds out each weld's end (the option's old meaning)
+    r = run("fit", train, "--out", tmp_path / "f.json", *SMALL, "--validate", "0.2")
+    assert r.exit_code == 0 and "validation" not in json.loads(
+        (tmp_path / "f.json").read_text())
+
+
+def test_fit_validate_csv_and_the_figure(stores, tmp_path):
+    from helpers import run
+
+    from gtawid.io.logs import export_csv
+    from gtawid.io.store import read_experiments
+
+    pytest.importorskip("matplotlib")
+    _, train, held = stores
+    csv = export_csv(read_experiments(held)[0], tmp_path / "h1.csv")
+    out, figs = tmp_path / "m.json", tmp_path / "figs"
+    r = run("fit", train, "--out", out, *SMALL, "--validate", csv, "--plot", figs)
+    assert r.exit_code == 0, r.output
+    assert (figs / "validation_h1.png").stat().st_size > 1000
+    assert f"wrote {figs / 'validation_h1.png'}" in r.stderr
+
+
+@pytest.mark.parametrize("what, fragments", [
+    ("missing", ("'--validate'", "neither a fraction nor an existing file")),
+    ("not_a_store", ("not",)),
+    ("other_channels", ("experiment 'x'", "inputs", "paper1996")),
+    ("plot_without", ("--plot",))])
+def test_bad_held_out_files_fail_with_one_line(stores, tmp_path, what, fragments):
+    from helpers import run
+
+    from gtawid.io.store import write_experiments
+
+    _, train, held = stores
+    args = ["--validate", tmp_path / "nothing.h5"]
+    if what == "not_a_store":
+        (tmp_path / "junk.h5").write_text("junk")
+        args = ["--validate", tmp_path / "junk.h5"]
+    elif what == "other_channels":
+        one = MAModel({"depression": OutputModel({"current": Channel(1, 2, (0.1, 0.1))},
+                                                 9.0)})
+        args = ["--validate", write_experiments(tmp_path / "x.h5", [
+            synthetic_experiment("x", one, 60, seed=2)])]
+    elif what == "plot_without":
+        args = ["--plot", tmp_path / "figs"]
+    out = tmp_path / "m.json"
+    r = run("fit", train, "--out", out, *SMALL, *args)
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.output, r.stderr
+    for f in fragments:
+        assert f in lines[0], lines[0]
+    assert not out.exists()

@@ -162,7 +162,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     if not general:
         unused["offsets"] = "with --no-general: it sets the general model's offsets"
     if plot_dir is not None and held_out is None:
-        unused["plot"] = "without --validate FILE: it draws the held-out welds"
+        unused["plot_dir"] = "without --validate FILE: it draws the held-out welds"
     refuse_unused(unused)
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
