@@ -71,10 +71,11 @@ def test_free_run_fit_matches_an_independent_simulation():
             pooled[o][0].append(y)
             pooled[o][1].append(yhat)
     for o, (ys, yhats) in pooled.items():
-        y, yhat = np.concatenate(ys), np.concatenate(yhats)
+        # pooled: each weld about its own mean (their offsets differ: 7 and 11)
+        num = sum(np.sum((y - h) ** 2) for y, h in zip(ys, yhats))
+        den = sum(np.sum((y - y.mean()) ** 2) for y in ys)
         row = next(r for r in v.rows if r["experiment"] == "all" and r["output"] == o)
-        assert row["fit_free"] == pytest.approx(
-            100 * (1 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean())), rel=1e-12)
+        assert row["fit_free"] == pytest.approx(100 * (1 - np.sqrt(num / den)), rel=1e-12)
 
 
 def test_estimated_offset_is_the_mean_residual_of_the_free_run():

@@ -116,11 +116,14 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     each input channel: for the paper's two inputs 152,100 per output by default) is
     scored on the same samples, from shared factorizations; the chosen one is fitted by
     least squares. Inputs enter in deviation from the process's operating point (in
-    their units; the paper's A, mm).
+    their units; the paper's A, mm). A choice at the grid's edge widens the grid and the
+    search runs again (--grid auto, the default unless --max-delay or --max-order is
+    given).
 
     \b
       gtawid fit store.h5 --out models.json
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
+      gtawid fit store.h5 --out models.json --validate held.h5 --plot figures
       gtawid fit welds.h5 --out results.h5 --executor dask --jobs 4
     """
     from gtawid import workflows

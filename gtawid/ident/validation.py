@@ -28,6 +28,7 @@ general model's). No I/O: the CLI reads the held-out files (``gtawid fit --valid
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -69,6 +70,24 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     if den == 0.0:
         return float("nan")
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
+
+
+def pooled_fit_percent(ys: Sequence[np.ndarray], yhats: Sequence[np.ndarray]) -> float:
+    """The fit % of several records together: ``100 (1 - sqrt(sum ||y_e - yhat_e||^2) /
+    sqrt(sum ||y_e - mean(y_e)||^2))``, each record about its own mean (each weld has its
+    own offset: the spread between the welds' levels is not variation to explain).
+
+    Examples
+    --------
+    >>> pooled_fit_percent([np.array([0.0, 2.0]), np.array([10.0, 12.0])],
+    ...                    [np.array([0.5, 1.5]), np.array([10.5, 11.5])])
+    50.0
+    """
+    num = math.fsum(float(np.sum((y - h) ** 2)) for y, h in zip(ys, yhats))
+    den = math.fsum(float(np.sum((y - y.mean()) ** 2)) for y in ys)
+    if den == 0.0:
+        return float("nan")
+    return float(100.0 * (1.0 - math.sqrt(num) / math.sqrt(den)))
 
 
 def predict_ahead(model: Any, inputs: np.ndarray, outputs: np.ndarray, k: int | None,
@@ -122,7 +141,7 @@ class Validation:
     ----------
     rows : tuple of dict
         One per model, output and held-out experiment (and ``experiment="all"``, the
-        experiments pooled, when there are several): ``model``, ``output``,
+        experiments pooled by :func:`pooled_fit_percent`, when there are several): ``model``, ``output``,
         ``experiment``, ``n_samples``, ``offset`` (b0 used, output units), ``fit_free``
         and ``fit_k<k>`` per horizon (%).
     horizons : tuple of int
@@ -283,9 +302,8 @@ def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
                 for k in keys:
                     pooled[k].append(preds[k][rows_k])
             if len(experiments) > 1:
-                y_all = np.concatenate(pooled["y"])
-                rows.append(_row(name, o, "all", y_all.size, None,
-                                 {k: fit_percent(y_all, np.concatenate(pooled[k]))
+                rows.append(_row(name, o, "all", sum(y.size for y in pooled["y"]), None,
+                                 {k: pooled_fit_percent(pooled["y"], pooled[k])
                                   for k in keys}, horizons))
     return Validation(rows=tuple(rows), horizons=horizons, offset=offset,
                       experiments=tuple(e.name for e in experiments), source=source,
