@@ -193,14 +193,16 @@ def extend(grid: Grid, at_edge: Sequence[str], bound: Bound,
     channel needs. A choice at the narrowed edge widens it again on the next round.
     """
     order, delay, limits = grid.max_order, grid.max_delay, []
-    if "order" in at_edge and "delay" not in at_edge and largest_delay is not None:
-        delay = min(delay, max(NARROW_DELAY, 2 * largest_delay))
     if "order" in at_edge:
+        narrowed = delay
+        if "delay" not in at_edge and largest_delay is not None:
+            narrowed = min(delay, max(NARROW_DELAY, 2 * largest_delay))
         want = max(order + 1, 2 * order)
-        top, why = bound.max_order(delay, want)
+        top, why = bound.max_order(narrowed, want)
         if top < want:
             limits.append(why)
-        order = max(order, min(want, top))
+        if min(want, top) > order:          # narrow the delays only for a longer order
+            order, delay = min(want, top), narrowed
     if "delay" in at_edge:
         top, why = bound.max_delay(order)
         want = max(delay + 1, 2 * delay)
