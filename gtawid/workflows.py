@@ -10,6 +10,7 @@ other module.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -21,8 +22,10 @@ import numpy as np
 
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
-from gtawid.core.model import GENERAL, ModelSet
-from gtawid.errors import AnalysisError, GtawidError, PlantError, SearchError
+from gtawid.core.model import GENERAL, MAModel, ModelSet
+from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
+from gtawid.core.validate import check_choice
+from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
@@ -55,6 +58,8 @@ class Written:
     result: object
     files: tuple[str, ...] = field(default_factory=tuple)
     process: Process | None = None
+    notes: tuple[str, ...] = ()
+    """What the command did beyond its result, a line each (``fit --grid auto``)."""
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -296,12 +301,26 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         experiments: Sequence[str] | None = None, report: PathLike | None = None,
         force: bool = False, process_file: PathLike | None = None,
         max_delay: int | None = None, max_order: int | None = None,
-        model_class: str | None = None, max_na: int | None = None) -> Written:
+        model_class: str | None = None, max_na: int | None = None,
+        held_out: PathLike | None = None, plot: PathLike | None = None,
+        grid: str = "fixed") -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
     Parameters
     ----------
+    held_out : path-like, optional
+        ``--validate FILE``: a store or CSV of held-out welds (:func:`read_held_out`);
+        every fitted model is scored on them (:func:`gtawid.ident.validation.validate`),
+        the result kept in ``models.json`` under ``validation``, in the report, and as the
+        result's ``validation``.
+    plot : path-like, optional
+        With ``held_out``: a directory for the measured vs simulated figures
+        (:func:`gtawid.report.plots.write_validation_figures`), checked before any work.
+    grid : {"fixed", "auto"}
+        ``auto``: while a chosen delay or order is the grid's largest, widen the grid
+        within its bound and fit again (:mod:`gtawid.ident.autogrid`); the result's
+        ``notes`` say what was done, ``settings.grid_auto`` of models.json records it.
     process_file : path-like, optional
         ``--process``: the store must record this process (else a ProcessError naming
         both); default the one it records.
@@ -320,24 +339,99 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     Written
         ``result`` the :class:`~gtawid.ident.identify.Identification`; ``files`` what was written.
     """
-    check_distinct_paths({"--out": out, "--report": report}, {"STORE": store})
+    check_distinct_paths({"--out": out, "--report": report},
+                         {"STORE": store, "--validate": held_out})
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
-    args = (store, out, settings, experiments, report, force, process_file, max_delay,
-            max_order, model_class, max_na)
-    if settings.estimator == "ls" and model_class in (None, "ma"):
-        return _fit_streamed(*args)
-    return _fit_in_memory(*args)
+    held = None
+    if held_out is not None:
+        first = _first_weld(store, experiments, process_file)
+        held = read_held_out(held_out, first.process, first.operating_point)
+        if plot is not None:
+            from gtawid.report.plots import validation_figure_paths
+            validation_figure_paths(plot, [e.name for e in held], force)
+    check_choice(grid, "grid", GRID_MODES, error=SearchError)
+
+    def once(settings: Settings, max_delay, max_order, force: bool) -> Written:
+        args = (store, out, settings, experiments, report, force, process_file, max_delay,
+                max_order, model_class, max_na, held, held_out)
+        if settings.estimator == "ls" and model_class in (None, "ma"):
+            return _fit_streamed(*args)
+        return _fit_in_memory(*args)
+
+    done = once(settings, max_delay, max_order, force)
+    if grid == "auto":
+        done = _grid_auto(done, once, store, experiments, process_file)
+    validation = getattr(done.result, "validation", None)
+    if plot is not None and validation is not None:
+        from gtawid.report.plots import write_validation_figures
+        done = dataclasses.replace(done, files=done.files + tuple(
+            str(f) for f in write_validation_figures(validation, plot, force)))
+    return done
+
+
+def _grid_auto(done: Written, once, store: PathLike, experiments: Sequence[str] | None,
+               process_file: PathLike | None) -> Written:
+    """``fit --grid auto``: fit again on a wider grid while a choice is at its edge
+    (:func:`gtawid.ident.autogrid.extend`, within :func:`~gtawid.ident.autogrid.grid_bound`
+    of the training records); the last fit (its file already written over the earlier
+    ones), with ``notes`` the lines of what was done."""
+    from gtawid.ident.autogrid import GridAuto, edges, extend, grid_bound, stopped_line
+
+    settings = done.result.settings
+    start = grid = settings.grid
+    bound, extensions, stopped = None, [], None
+    while (found := edges(done.result.to_rows()))[0]:
+        at, largest_delay = found
+        if bound is None:
+            exps = _store_data(store, experiments, process_file)[0]
+            bound = grid_bound(training_split(e, settings.validate)[0] for e in exps)
+        step = extend(grid, at, bound, largest_delay)
+        if step is None:
+            stopped = stopped_line(grid, at, bound)
+            break
+        extensions.append(step)
+        grid = step.after
+        record = GridAuto(start, bound, tuple(extensions)).to_dict()
+        done = once(dataclasses.replace(settings, grid=grid, grid_auto=record),
+                    grid.max_delay, grid.max_order, True)
+    lines = GridAuto(start, bound, tuple(extensions), stopped).lines()
+    return dataclasses.replace(done, notes=tuple(lines))
+
+
+def read_held_out(path: PathLike, process: Process | None,
+                  operating_point) -> list[Experiment]:
+    """The held-out welds of ``fit --validate FILE``: a store's experiments, or one CSV
+    log (suffix ``.csv``, :func:`gtawid.io.logs.read_csv`, given the fitted data's
+    operating point), of the fitted data's process (a store of another is refused)."""
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        return [read_csv(p, operating_point=operating_point, process=process)]
+    found = read_experiments(p, process=process, process_from="the fitted store")
+    if not found:
+        raise SearchError(f"--validate {p}: the store holds no experiment")
+    return found
+
+
+def _validation(models, held: Sequence[Experiment], operating_point, source):
+    """:func:`gtawid.ident.validation.validate` of ``models`` on ``held``."""
+    from gtawid.ident.validation import validate
+
+    return validate(models, held, operating_point, source=str(source))
 
 
 def _fit_in_memory(store, out, settings, experiments, report, force, process_file,
-                   max_delay, max_order, model_class, max_na) -> Written:
+                   max_delay, max_order, model_class, max_na, held=None,
+                   held_out=None) -> Written:
     """:func:`fit` on the stacked experiments (a kernel estimator, a model class but
     ``ma``)."""
     exps, process = _store_data(store, experiments, process_file)
     settings = with_grid(settings, process, max_delay, max_order, model_class, max_na)
     result: Identification = identify(exps, settings)
+    if held is not None:
+        result = dataclasses.replace(result, validation=_validation(
+            result.model_set().models, held, result.operating_point, held_out))
     files = [str(result.save(out, force, process))]
     if report is not None:
         files.append(str(write_text(report, result.to_markdown(), force)))
@@ -345,7 +439,8 @@ def _fit_in_memory(store, out, settings, experiments, report, force, process_fil
 
 
 def _fit_streamed(store, out, settings, experiments, report, force, process_file,
-                  max_delay, max_order, model_class=None, max_na=None) -> Written:
+                  max_delay, max_order, model_class=None, max_na=None, held=None,
+                  held_out=None) -> Written:
     """:func:`fit` by least squares: the batch's streamed path
     (:func:`gtawid.ident.batch.identify_batch`, the general model from the pooled Gram
     matrices) into ``models.json`` written model by model, so memory is bounded by the
@@ -361,20 +456,27 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
     chosen = with_grid(settings, first.process, max_delay, max_order, model_class, max_na)
     if chosen.model_class != "ma":            # the process's default class
         return _fit_in_memory(store, out, settings, experiments, report, force,
-                              process_file, max_delay, max_order, model_class, max_na)
+                              process_file, max_delay, max_order, model_class, max_na,
+                              held, held_out)
     settings = chosen
     # before any file is written; of several welds the first stands for the data
     check_grids([first], settings, stands_for_all=len(names) > 1)
     fitted = ModelsFit(settings)
+    models = {}                 # for the validation: channels and offsets only
     with ModelsWriter(out, first.operating_point, force) as writer:
         def write(name: str, entry: dict) -> None:
             writer.add(name, entry)
             fitted.add(name, entry)
+            if held is not None:
+                models[name] = MAModel.from_dict(entry, f"model {name}")
 
         fitted.batch = identify_batch(store, settings, write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
                                       stacked=True)
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
+        if held is not None:
+            fitted.validation = _validation(models, held, first.operating_point, held_out)
+            writer.attrs(validation=fitted.validation.to_dict())
     files = [str(out)]
     if report is not None:
         files.append(str(write_text(report, fitted.to_markdown(), force)))
@@ -741,7 +843,8 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
     return analyze_models(mfile.models, process, paper=(paper or load_paper()) if own
                           else None, model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
-                          horizons=HORIZONS if horizons is None else horizons)
+                          horizons=HORIZONS if horizons is None else horizons,
+                          orders_at_edge=mfile.orders_at_edge)
 
 def run_analyze(models: PathLike, *, store: PathLike | None = None,
                 model: str | None = None, plot: PathLike | None = None,
@@ -868,6 +971,12 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
     plot_dir = _plot_dir(plot)
     paper = paper or load_paper()
     mods, process = _control_models(models, paper, process_file)
+    open_ended = [] if process is None else process.bounded()
+    if open_ended:
+        raise ControlError(f"input {', '.join(map(repr, open_ended))} of process "
+                           f"{process.name!r} has no finite permitted range (unbounded); "
+                           f"the controller keeps each input within its range: give "
+                           f"[process.permitted_range] {open_ended[0]} = [low, high]")
     paper_like = is_default_process(process)
     run_args = dict(paper=paper, models=mods, settings=settings, process=process,
                     faults=tuple(faults))

@@ -19,6 +19,26 @@ EXIT_WELDS_FAILED = 3
 batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
 
 
+class HeldOut(click.ParamType):
+    """``--validate``: a number (a fraction to hold out, checked by the library) or the
+    path of an existing file of held-out welds."""
+
+    name = "fraction|file"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (float, int)):
+            return float(value)
+        try:
+            return float(value)
+        except ValueError:
+            pass
+        import os
+        if os.path.isfile(value):
+            return value
+        self.fail(f"{value!r} is neither a fraction nor an existing file of held-out "
+                  "welds (a store or a CSV log)", param, ctx)
+
+
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
 @out_option("models.json to write (format gtawid.models/1, see README); a name ending in "
@@ -29,6 +49,13 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test, grown from single lags with a look-ahead (README).")
 @grid_options
+@click.option("--grid", "grid_mode", type=click.Choice(["auto", "fixed"]), default=None,
+              help="auto: while a chosen delay or order is the grid's largest, double that "
+                   "dimension and search again, within the record length (>= 4 scored "
+                   "samples per parameter), the excitation's persistence order and 5e6 "
+                   "structures per output; each extension is said and recorded in "
+                   "models.json settings.grid_auto. fixed: the grid as given. Default: "
+                   "auto, unless --max-delay or --max-order is given or --out is a batch.")
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
 @click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",
@@ -36,9 +63,17 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
                    "own b0 first (the paper's two-stage way). Not with --no-general.")
-@click.option("--validate", type=float, default=None, metavar="FRACTION",
-              help="Hold out this fraction of each experiment's end and report k-step-ahead "
-                   "prediction errors (k = 1..20) on it. Default: no hold-out.")
+@click.option("--validate", type=HeldOut(), default=None, metavar="FRACTION|FILE",
+              help="A number: hold out this fraction of each experiment's end and report "
+                   "k-step-ahead RMS prediction errors (k = 1..20) on it. A file (a store, "
+                   "or a CSV log, of held-out welds of the same process): score every "
+                   "fitted model on it as MATLAB's compare does, free-run and k = 1, 5, 10 "
+                   "step fit % = 100 (1 - |y - yhat| / |y - mean y|) per output, printed "
+                   "and kept in models.json under validation. Default: none.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False), default=None,
+              help="With --validate FILE: a directory for validation_<weld>.png, the "
+                   "measured vs simulated (free-run) outputs of each held-out weld "
+                   "(needs matplotlib). Default: none.")
 @experiments_option("Fit only these experiments of the store")
 @click.option("--top", type=int, default=10, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
@@ -78,9 +113,9 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
 @process_option
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
-        max_order: int | None, general: bool, offsets: str, validate: float | None,
-        experiments: str | None, top: int, jobs: int, estimator: str,
-        model_class: str | None, max_na: int | None, executor: str,
+        max_order: int | None, grid_mode: str | None, general: bool, offsets: str,
+        validate: float | str | None, plot_dir: str | None, experiments: str | None, top: int,
+        jobs: int, estimator: str, model_class: str | None, max_na: int | None, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -89,11 +124,14 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     each input channel: for the paper's two inputs 152,100 per output by default) is
     scored on the same samples, from shared factorizations; the chosen one is fitted by
     least squares. Inputs enter in deviation from the process's operating point (in
-    their units; the paper's A, mm).
+    their units; the paper's A, mm). A choice at the grid's edge widens the grid and the
+    search runs again (--grid auto, the default unless --max-delay or --max-order is
+    given).
 
     \b
       gtawid fit store.h5 --out models.json
       gtawid fit store.h5 --out models.json --criterion ftest --offsets individual
+      gtawid fit store.h5 --out models.json --validate held.h5 --plot figures
       gtawid fit welds.h5 --out results.h5 --executor dask --jobs 4
     """
     from gtawid import workflows
@@ -102,8 +140,20 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     from gtawid.io.batch import is_batch_path
 
     batch = is_batch_path(out)
+    held_out = validate if isinstance(validate, str) else None
+    if held_out is not None:
+        validate = None
+        if batch:
+            raise CliError("--validate FILE is for models.json; a batch (--out X.h5) "
+                           "takes --validate FRACTION")
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
+    if grid_mode is None:
+        grid_mode = ("fixed" if batch or max_delay is not None or max_order is not None
+                     else "auto")
+    if batch and grid_mode == "auto":
+        raise CliError("--grid auto is for models.json; a batch (--out X.h5) searches the "
+                       "grid as given")
     if batch and estimator != "ls":
         raise CliError("--estimator is for models.json; a batch fits by least squares")
     if batch and model_class not in (None, "ma"):
@@ -126,19 +176,32 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                            f"level")
     if not general:
         unused["offsets"] = "with --no-general: it sets the general model's offsets"
+    if plot_dir is not None and held_out is None:
+        unused["plot_dir"] = "without --validate FILE: it draws the held-out welds"
     refuse_unused(unused)
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
                           process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
     with library_errors():
-        result = workflows.fit(store, out, settings, experiments=names,
+        done = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
                                max_delay=max_delay, max_order=max_order,
-                               model_class=model_class, max_na=max_na).result
+                               model_class=model_class, max_na=max_na,
+                               held_out=held_out, plot=plot_dir, grid=grid_mode)
+    result = done.result
+    for line in done.notes:
+        click.echo(line, err=True)
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     if fmt in ("text", "md") and result.edge_notes():   # the table's at_edge in words
         click.echo("\n" + result.edge_summary(fmt))
+    if fmt in ("text", "md") and result.validation is not None:
+        v = result.validation
+        click.echo(f"\nValidation on {v.source} ({len(v.experiments)} held-out weld(s), "
+                   f"offsets {v.offset}). Criterion: {v.criterion}.\n")
+        print_table(v.to_rows(), fmt)
+    for f in done.files[1 + (report_path is not None):]:     # the figures
+        status(f"wrote {f}")
     status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
 
 

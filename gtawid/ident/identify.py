@@ -87,6 +87,9 @@ class Settings:
     estimator: str = "ls"
     model_class: str = "ma"
     max_na: int = DEFAULT_MAX_NA
+    grid_auto: dict | None = None
+    """What ``--grid auto`` did to reach ``grid`` (:meth:`gtawid.ident.autogrid.GridAuto.to_dict`);
+    None: the grid is the one asked (then ``to_dict`` has no ``grid_auto`` key)."""
 
     def __post_init__(self) -> None:
         from gtawid.ident.kernel import ESTIMATORS
@@ -112,7 +115,8 @@ class Settings:
                 "validate": self.validate,
                 **({} if self.estimator == "ls" else {"estimator": self.estimator}),
                 **({} if self.model_class == "ma" else {"model_class": self.model_class}),
-                **({"max_na": self.max_na} if self.model_class == "arx" else {})}
+                **({"max_na": self.max_na} if self.model_class == "arx" else {}),
+                **({} if self.grid_auto is None else {"grid_auto": self.grid_auto})}
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,6 +219,8 @@ class Identification:
     operating_point: dict[str, float]
     seconds: float = 0.0
     n_structures: int = 0
+    validation: object | None = None
+    """The :class:`~gtawid.ident.validation.Validation` on held-out welds, if asked."""
 
     def to_dict(self) -> dict:
         """The ``models.json`` document: :meth:`ModelSet.to_dict` of the models, each
@@ -225,6 +231,8 @@ class Identification:
             for o, r in m.outputs.items():
                 doc["models"][name]["outputs"][o].update(r.to_dict(self.settings.top))
         doc["settings"] = self.settings.to_dict()
+        if self.validation is not None:
+            doc["validation"] = self.validation.to_dict()
         return doc
 
     def model_set(self) -> ModelSet:
@@ -253,7 +261,7 @@ class Identification:
                                [(name, o, r.search.top_rows(top))
                                 for name, m in self.models.items()
                                 for o, r in m.outputs.items()], top,
-                               self.edge_notes())
+                               self.edge_notes(), self.validation)
 
     def edge_notes(self) -> list[str]:
         """A phrase per channel whose chosen delay or order is the grid's largest
@@ -313,10 +321,11 @@ def diagnostics_row(name: str, output: str, d: Mapping) -> dict:
 
 def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mapping],
                     tops: Iterable[tuple[str, str, Sequence[Mapping]]], top: int = 5,
-                    edges: Sequence[str] = ()) -> str:
+                    edges: Sequence[str] = (), validation=None) -> str:
     """``gtawid fit --report``: the diagnostics rows (:func:`diagnostics_row`), the
-    channels at the grid's edge (``edges``, :func:`edge_notes`) and each model's and
-    output's ranked candidates (``(model, output, rows)``), as Markdown."""
+    channels at the grid's edge (``edges``, :func:`edge_notes`), the fit % on held-out
+    welds (``validation``, a :class:`~gtawid.ident.validation.Validation`) and each
+    model's and output's ranked candidates (``(model, output, rows)``), as Markdown."""
     import pandas as pd
 
     from gtawid.report.tables import render
@@ -334,6 +343,10 @@ def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mappin
            "## At the edge of the grid", "",
            edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
            "",
+           *([] if validation is None else
+             ["## Validation on held-out data", "", f"Criterion: {validation.criterion}; "
+              f"offsets {validation.offset}; held out: {validation.source}.", "",
+              render(validation.to_frame(), "md"), ""]),
            f"## Top {top} candidates per model and output (ranked by "
            f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
     for name, o, rows in tops:
@@ -567,8 +580,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     held = {e.name: s[1] for e, s in zip(experiments, split)}
     individual = [([e], o, settings, "joint", None, [f], held)
                   for e, f in zip(train, experiments) for o in outputs]
+    # one experiment, joint offsets: the general model is the individual one (the same
+    # search and fit, its offset the experiment's): searched once
+    alone = settings.general and settings.offsets == "joint" and len(experiments) == 1
     pooled = [(train, o, settings, settings.offsets, None, experiments, held)
-              for o in outputs] if settings.general else []
+              for o in outputs] if settings.general and not alone else []
     # joint offsets: the general model needs nothing from the individual ones, so all
     # searches share one pool (pooled first: they are the longest); individual offsets
     # need each experiment's b0 first
@@ -580,7 +596,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         models.setdefault(job[0][0].name, {})[job[1]] = r
     fits = {name: ModelFit(name, (name,), outs, settings.model_class)
             for name, outs in models.items()}
-    if settings.general and not together:
+    if alone:
+        gen = [dataclasses.replace(r, fit=dataclasses.replace(r.fit, model=dataclasses.replace(
+            r.fit.model, intercept={names[0]: r.fit.model.intercept_for(None)})))
+            for r in (fits[names[0]].outputs[o] for o in outputs)]
+    elif settings.general and not together:
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.level_for(None) for n in names},
                    experiments, held) for o in outputs]
@@ -588,7 +608,8 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     if settings.general:
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)),
                                  settings.model_class)
-    n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
+    n_struct = sum(r.search.n_structures for name, m in fits.items()
+                   for r in m.outputs.values() if not (alone and name == GENERAL))
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),
                           seconds=time.perf_counter() - t0, n_structures=n_struct)
