@@ -145,7 +145,12 @@ def test_the_steady_gains_have_the_signs_of_the_general_model_of_table_2():
 
 def test_a_current_step_shows_after_the_delays_of_the_pool_geometry():
     # note 5.2 (computed): the top width is fixed ~2 mm behind the arc, so seen ~18 samples
-    # after its cause; the depression at the tail, ~8 mm behind: ~12 samples
+    # after its cause; the depression where the pool ends, the conduction tail ~8 mm behind
+    # plus solidification_lag (1 s = 2 mm): ~10 samples, in Table 2's d11 range 7-10
+    from gtawid.io.paper import load_paper
+
+    paper = load_paper()
+    d11 = [paper.table2_row("depression", e).delay["current"] for e in paper.conditions]
     n, k0 = 60, 30
     u = np.tile([[120.0], [3.0]], n)
     stepped = u.copy()
@@ -154,7 +159,7 @@ def test_a_current_step_shows_after_the_delays_of_the_pool_geometry():
     b = PhysicsPlant(noise=False, n_samples=n).simulate(stepped)
     change = b - a                     # column m is measured (m + 1 - k0) samples after
     first = [int(np.argmax(np.abs(c[k0:]) > 1e-9)) + 1 for c in change]
-    assert first[0] in (12, 13, 14)    # depression
+    assert min(d11) <= first[0] - 1 <= max(d11)   # depression: MA delay d shows at d + 1
     assert first[1] in (17, 18, 19)    # width
     assert first[2] <= first[1]        # the back width forms no earlier than the top's max
     assert (change[:, k0 + 20:] > 0).all()
@@ -463,3 +468,44 @@ def test_a_small_fit_on_a_physics_weld_has_table_2s_signs_and_delays():
             assert np.sign(ch.static_gain) == np.sign(paper.printed_static_gain[j, k])
             assert min(gains) <= ch.static_gain <= max(gains), (output, input)
             assert min(delays) - 2 <= ch.delay <= max(delays) + 2, (output, input)
+
+
+def test_the_solidification_lag_delays_the_depressions_freeze_by_its_travel():
+    # the depression is taken from the pool solidification_lag after the tail passed: a lag
+    # of 1 s at 0.5 s per sample moves the step response of h about 2 samples earlier
+    # (within 10 % of its final change: the tail is not exactly 2 mm longer at 1 s later),
+    # and a file without the key (older copies of the TOML) loads with no lag
+    import tomllib
+    from pathlib import Path
+
+    from gtawid.io.physics_params import PhysicsParams
+
+    none, one = (step_change(P.replace(solidification_lag=lag), "current", 10.0, n=50,
+                             k0=24)[0] for lag in (0.0, 1.0))
+    assert np.abs(one[:-2] - none[2:]).max() < 0.1 * none[-1]
+    assert np.argmax(one > 1e-9) < np.argmax(none > 1e-9)
+    doc = tomllib.loads(Path("experiments/physics.toml").read_text())
+    del doc["material"]["solidification_lag"]
+    assert PhysicsParams.from_dict(doc).solidification_lag == 0.0
+
+
+def test_the_noise_free_step_gains_lie_in_table_2s_ranges():
+    # proxy of issue 22's Done-when (a full fit per test is too slow): the noise-free
+    # static gains of condition 1 over the designed excitation's levels (the chords a fit
+    # sees: 105 -> 135 A at 3 mm, 1 -> 5 mm at 120 A) inside the range of Table
+    # 2's six printed phi (experiments/paper1996.toml) with Eq. 8's sign, clearly away from
+    # zero (studies.physics.SIGN_MARGIN); tolerance: none beyond the printed range
+    from gtawid.io.paper import load_paper
+    from gtawid.studies.physics import SIGN_MARGIN
+
+    paper = load_paper()
+    for k, (input, start, size) in enumerate((("current", 105.0, 30.0),
+                                              ("arc_length", 1.0, 4.0))):
+        gain = step_change(P, input, size, n=70, k0=24, **{input: start})[:2, -1] / size
+        for j, output in enumerate(("depression", "width")):
+            printed = [paper.table2_row(output, e).printed_static_gain[input]
+                       for e in paper.conditions]
+            general = paper.printed_static_gain[j, k]
+            assert np.sign(gain[j]) == np.sign(general), (output, input)
+            assert abs(gain[j]) >= SIGN_MARGIN * abs(general), (output, input)
+            assert min(printed) <= gain[j] <= max(printed), (output, input, gain[j])

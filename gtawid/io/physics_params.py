@@ -38,6 +38,7 @@ _SCHEMA: dict[str, tuple[str, str, str]] = {
     "density": ("material", "density", "pos"),
     "specific_heat": ("material", "specific_heat", "pos"),
     "melting_temperature": ("material", "melting_temperature", "pos"),
+    "solidification_lag": ("material", "solidification_lag", "nonneg"),
     "ambient_temperature": ("material", "ambient_temperature", "pos"),
     "surface_tension": ("material", "surface_tension", "pos"),
     "gravity": ("material", "gravity", "nonneg"),
@@ -85,6 +86,9 @@ _SCHEMA: dict[str, tuple[str, str, str]] = {
     "fixture_fraction": ("disturbances.heat_loss", "fixture_fraction", "pos"),
     "contact_conductance": ("disturbances.heat_loss", "contact_conductance", "nonneg"),
 }
+
+_OPTIONAL = {"solidification_lag": 0.0}
+"""Keys a file may omit (added after format 1 was first written), with their value then."""
 
 _EXPECTED = {"pos": "a number > 0", "nonneg": "a number >= 0", "num": "a finite number",
              "int": "an int >= 1", "fraction": "a number in [0, 1]", "law": f"one of {', '.join(PRESSURE_LAWS)}",
@@ -181,6 +185,7 @@ class PhysicsParams:
     gap_lost: float
     fixture_fraction: float
     contact_conductance: float
+    solidification_lag: float = 0.0
 
     def __post_init__(self) -> None:
         self.check(lambda name: name, PlantError)
@@ -251,6 +256,9 @@ class PhysicsParams:
             node: Any = doc
             for part in section.split("."):
                 node = node.get(part) if isinstance(node, dict) else None
+            if isinstance(node, dict) and key not in node and f in _OPTIONAL:
+                values[f] = _OPTIONAL[f]     # a key added later: older files keep loading
+                continue
             if not isinstance(node, dict) or key not in node:
                 raise DataFileError(f"{file}: {where(f)} is missing "
                                     f"(expected {_EXPECTED[kind]})")

@@ -347,8 +347,11 @@ class PhysicsPlant:
                                                 "sink")}
         self._peak = np.zeros((self._n_pos, 2, len(self._y)))    # peak rise, top/back (K)
         self._centre = np.zeros(self._n_pos)                     # last centreline rise (K)
-        self._frozen = np.zeros((3, self._n_pos))                # w_b (mm), P (Pa), gap (mm)
+        self._frozen = np.full(self._n_pos, -1e9)                # time the tail passed (s)
         self._pool = np.zeros(2)                                 # last (w_b, P)
+        m = n * p.substeps + 1                                   # (t, w_b, P, gap) per evaluation
+        self._states = np.zeros((4, m))
+        self._n_states = 1
         self._low = 0                                            # first position in the window
         self._warned: set[str] = set()
         sigmas = np.array([p.noise_depression, p.noise_width, p.noise_back_width])
@@ -414,9 +417,8 @@ class PhysicsPlant:
         if left.size and (self._centre[left] >= self._melt).any():
             self._warn("tail", f"the pool tail reaches beyond window_behind = "
                                f"{p.window_behind:g} mm; the depression is frozen there")
-            self._frozen[:, left] = np.where(self._centre[left] >= self._melt,
-                                             np.array([*self._pool, gap])[:, None],
-                                             self._frozen[:, left])
+            self._frozen[left] = np.where(self._centre[left] >= self._melt, t,
+                                          self._frozen[left])
         self._low = lo
         pos = np.arange(lo, hi + 1)
         h = self._hist
@@ -434,11 +436,12 @@ class PhysicsPlant:
         done = (was >= self._melt) & (centre < self._melt) & (pos * self._spacing < torch)
         if done.any():
             frac = (was[done] - self._melt) / (was[done] - centre[done])
-            state = self._pool[:, None] + frac[None, :] * (pool - self._pool)[:, None]
-            self._frozen[:2, pos[done]] = state
-            self._frozen[2, pos[done]] = gap
+            last = self._states[0, self._n_states - 1]
+            self._frozen[pos[done]] = last + frac * (t - last)
         self._centre[pos] = centre
         self._pool = pool
+        self._states[:, self._n_states] = t, *pool, gap
+        self._n_states += 1
 
     def _measure(self, t: float, noise: np.ndarray) -> np.ndarray:
         p = self.params
@@ -451,7 +454,12 @@ class PhysicsPlant:
         w = np.array([1 - (x - j), x - j])
         hw, _ = melt_half_widths(self._peak[j:j + 2], self._melt, self._y)   # (2 pos, 2 faces)
         top, back = 2 * (w @ hw)
-        w_b, pressure, gap = self._frozen[:, j:j + 2] @ w
+        # the pool as it was solidification_lag after the conduction tail passed (the
+        # latent heat keeps the real tail liquid longer: the depression is fixed later)
+        frozen = w @ self._frozen[j:j + 2] + p.solidification_lag
+        n = self._n_states
+        w_b, pressure, gap = (np.interp(frozen, self._states[0, :n], s)
+                              for s in self._states[1:, :n])
         depth = depression(top, w_b, pressure, gap, p)
         clean = np.array([depth / p.pixel_y, top / p.pixel_x, back / p.pixel_x])
         out = clean + noise

@@ -125,6 +125,7 @@ class PhysicsStudy:
         true_change = dist.loc[dist.channel.isin(["d<-c", "d<-a", "w<-c", "w<-a"])]
         big = true_change.loc[true_change.true_phi_change_pct.abs().idxmax()]
         return [
+            f"Done-when of issue 22 on seed {self.seed}: {table2_verdict(chk)}.",
             f"Table 2 check of the fitted models: {int(chk.gain_ok.sum())} of {len(chk)} "
             f"static gains in Table 2's range with the general model's sign, "
             f"{int(chk.delay_ok.sum())} of {len(chk)} delays in Table 2's range +- 2; the "
@@ -214,7 +215,10 @@ class PhysicsStudy:
             "Each channel of h and b of the models above: its static gain against the range "
             "of Table 2's six printed phi, with the sign of the general model (Eq. 8; for "
             "h<-l negative, so the range is cut at 0: experiment 2's +0.25 is the only "
-            "positive row), and its delay against Table 2's range +- 2 samples.",
+            "positive row), and its delay against Table 2's range +- 2 samples. `sign_ok`: "
+            f"the sign of Eq. 8's printed gain and at least {SIGN_MARGIN:g} of its size "
+            "(clearly away from zero). Issue 22's Done-when (every row yes in all three): "
+            f"{table2_verdict(self.table2_check)}.",
             "",
             render(self.table2_check, "md"),
             "## Disturbances as physics: gains and delays before and after",
@@ -443,10 +447,16 @@ def _symbol(output: str, input: str) -> str:
     return f"{output[0]}<-{input[0]}"
 
 
+SIGN_MARGIN = 0.25
+"""A fitted gain has Table 2's sign "clearly away from zero" (issue 22) when it has the sign
+of Eq. 8's printed gain and at least this share of its size (h<-l: below -0.095 pixel_y/mm)."""
+
+
 def _table2_check(models: ModelSet, paper: Paper) -> pd.DataFrame:
-    """Each fitted channel of h and b against Table 2: the gain inside the range of the six
-    printed phi and of the general model's printed sign (Eq. 8), the delay inside Table 2's
-    range +- 2 samples."""
+    """Each fitted channel of h and b against Table 2: the sign of the general model's
+    printed gain (Eq. 8), clearly away from zero (:data:`SIGN_MARGIN`); the gain inside the
+    range of the six printed phi and of that sign; the delay inside Table 2's range +- 2
+    samples (issue 22's Done-when, counted by :func:`table2_verdict`)."""
     phi = paper.printed_static_gain
     rows = []
     for name, model in models.models.items():
@@ -462,15 +472,34 @@ def _table2_check(models: ModelSet, paper: Paper) -> pd.DataFrame:
             lo, hi = min(gains), max(gains)
             if sign < 0:
                 hi = min(hi, 0.0)      # the general model's sign: negative, below zero
+            general = float(phi[("depression", "width").index(output), INPUTS.index(input)])
+            sign_ok = bool(np.sign(ch.static_gain) == sign
+                           and abs(ch.static_gain) >= SIGN_MARGIN * abs(general))
             gain_ok = bool(lo <= ch.static_gain <= hi and np.sign(ch.static_gain) == sign)
             delay_ok = bool(min(delays) - 2 <= ch.delay <= max(delays) + 2)
             rows.append({"model": name, "channel": _symbol(output, input),
                          "phi": ch.static_gain, "table2_phi": f"{lo:.3g} .. {hi:.3g}",
-                         "sign": "+" if sign > 0 else "-", "gain_ok": gain_ok,
+                         "sign": "+" if sign > 0 else "-", "sign_ok": sign_ok,
+                         "gain_ok": gain_ok,
                          "delay": ch.delay, "order": ch.order,
                          "table2_delay": f"{min(delays) - 2} .. {max(delays) + 2}",
                          "delay_ok": delay_ok})
     return pd.DataFrame(rows)
+
+
+def table2_verdict(check: pd.DataFrame) -> str:
+    """Issue 22's Done-when read off :func:`_table2_check`'s table: every channel of every
+    model with Table 2's sign, its gain in range and its delay in range +- 2.
+
+    >>> table2_verdict(pd.DataFrame({"sign_ok": [True, True], "gain_ok": [True, False],
+    ...                              "delay_ok": [True, True]}))
+    "Table 2's signs 2 of 2, gains in range 1 of 2, delays in range +- 2 2 of 2: not met"
+    """
+    n = len(check)
+    counts = [int(check[c].sum()) for c in ("sign_ok", "gain_ok", "delay_ok")]
+    met = all(c == n for c in counts)
+    return (f"Table 2's signs {counts[0]} of {n}, gains in range {counts[1]} of {n}, "
+            f"delays in range +- 2 {counts[2]} of {n}: {'met' if met else 'not met'}")
 
 
 def scenario_windows(scen) -> tuple[dict[str, float], dict[str, float]]:
