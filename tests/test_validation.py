@@ -236,3 +236,33 @@ def test_bad_held_out_files_fail_with_one_line(stores, tmp_path, what, fragments
     for f in fragments:
         assert f in lines[0], lines[0]
     assert not out.exists()
+
+
+def test_arx_k_step_prediction_by_a_hand_written_recursion():
+    """An ARX output (na 2) predicts k steps ahead from the outputs measured k samples
+    before, feeding back its own predictions; checked against a loop written out here,
+    and the free run where a needed past output is unmeasured or before the record."""
+    rng = np.random.default_rng(5)
+    n, b0, a = 60, 2.0, (0.6, -0.2)
+    ch = Channel(delay=1, order=2, coefficients=(0.5, 0.3))
+    om = OutputModel({"u": ch}, b0, ar=a)
+    u = rng.normal(size=(1, n))
+    y = om.predict(u) + rng.normal(scale=0.1, size=n)
+    y[30] = np.nan
+    known = b0 + np.array([sum(c * (u[0, t - ch.delay - 1 - j] if t - ch.delay - 1 - j >= 0
+                                    else 0.0) for j, c in enumerate(ch.coefficients))
+                           for t in range(n)])
+    free = om.predict(u)
+    for k in (1, 3):
+        got = om.predict_ahead(u, y, k)
+        for t in range(n):
+            past = [y[t - k - i] for i in range(len(a)) if t - k - i >= 0]
+            if len(past) < len(a) or not np.all(np.isfinite(past)):
+                assert got[t] == pytest.approx(free[t], abs=1e-12), (k, t)
+                continue
+            hist = {t - k - i: y[t - k - i] for i in range(len(a))}
+            for s in range(t - k + 1, t + 1):
+                hist[s] = known[s] + a[0] * hist[s - 1] + a[1] * hist[s - 2]
+            assert got[t] == pytest.approx(hist[t], abs=1e-12), (k, t)
+    ma = OutputModel({"u": ch}, b0)
+    assert np.array_equal(ma.predict_ahead(u, y, 2), ma.predict(u))   # no output lags

@@ -26,7 +26,8 @@ from gtawid.analysis.uncertainty import model_experiments
 from gtawid.core.model import Channel, MAModel
 from gtawid.core.regressors import lag_matrix
 from gtawid.errors import AnalysisError, SearchError
-from gtawid.ident.diagnostics import arx_kstep, kstep_errors  # noqa: F401 (arx_kstep: here too)
+from gtawid.core.model import arx_kstep  # noqa: F401  (the one ARX predictor; here too)
+from gtawid.ident.diagnostics import kstep_errors
 
 HORIZONS = 20
 """Largest prediction horizon k of the MA/ARX comparison (samples)."""

@@ -265,6 +265,46 @@ class OutputModel:
             y += np.convolve(row, ch.impulse_response())[:n]
         return y
 
+    def predict_ahead(self, inputs: np.ndarray, outputs: np.ndarray, k: int,
+                      intercept: float | None = None) -> np.ndarray:
+        """The ``k``-step-ahead prediction of the output from the measured ``outputs`` up
+        to ``k`` samples before (ARX; a moving average's is its :meth:`predict`).
+
+        Where a past output it needs precedes the record or is not measured (NaN), the
+        prediction is the free run (:meth:`predict`).
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (n_inputs, n)
+            Input deviations from the operating point (input units).
+        outputs : ndarray, shape (n,)
+            The measured output (output units; NaN where not measured).
+        k : int >= 1
+            Horizon (samples).
+        intercept : float, optional
+            ``b0`` (output units); default the model's.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        free = self.predict(inputs, intercept)
+        if not self.na:
+            return free
+        u = np.asarray(inputs, dtype=float)
+        n = u.shape[1]
+        b0 = self.intercept_for(None) if intercept is None else intercept
+        known = np.full(n, float(b0))
+        for row, ch in zip(u, self.channels.values()):
+            known += np.convolve(row, ch.impulse_response())[:n]
+        targets = np.arange(k + self.na - 1, n)
+        out = free.copy()
+        ahead = arx_kstep(np.asarray(outputs, dtype=float), known, np.asarray(self.ar),
+                          targets, k)
+        ok = np.isfinite(ahead)
+        out[targets[ok]] = ahead[ok]
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         icpt = (dict(self.intercept) if isinstance(self.intercept, Mapping)
                 else float(self.intercept))
@@ -307,6 +347,43 @@ def _ar(d: Mapping, where: str) -> tuple[float, ...] | None:
     if na != len(coefs):
         raise DataFileError(f"{where}.ar: na is {na} but {len(coefs)} coefficients given")
     return tuple(_number(c, f"{where}.ar.coefficients") for c in coefs)
+
+
+
+def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarray,
+              k: int) -> np.ndarray:
+    """k-step-ahead ARX predictions of ``y`` at ``targets``, feeding back predictions.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n,)
+        The measured output.
+    known : ndarray, shape (n,)
+        The part known in advance at every sample: intercept plus the input terms.
+    a : ndarray, shape (na,)
+        Autoregressive coefficients (``a[i-1]`` multiplies ``y(k-i)``).
+    targets : ndarray of int
+        Samples ``s`` predicted from the origin ``s - k`` (needs ``s - k - na + 1 >= 0``).
+    k : int
+        Horizon (>= 1).
+
+    Returns
+    -------
+    ndarray, shape (len(targets),)
+
+    Examples
+    --------
+    >>> y = np.array([1.0, 0.0, 0.0, 0.0])
+    >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
+    [0.125]
+    """
+    if not a.size:                      # no output lags: the known part alone
+        return known[np.asarray(targets, dtype=int)]
+    origin = np.asarray(targets, dtype=int) - k
+    buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
+    for h in range(1, k + 1):
+        buf = np.column_stack([known[origin + h] + buf @ a, buf[:, :-1]])
+    return buf[:, 0]
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gtawid.ident.fit import OutputFit
-from gtawid.core.model import OutputModel
+from gtawid.core.model import OutputModel, arx_kstep
 from gtawid.core.experiment import Experiment
 
 
@@ -275,37 +275,3 @@ def kstep_errors(model: OutputModel, experiments: list[Experiment], output: str,
             "horizons": list(range(1, horizons + 1)), "rms": rms}
 
 
-def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarray,
-              k: int) -> np.ndarray:
-    """k-step-ahead ARX predictions of ``y`` at ``targets``, feeding back predictions.
-
-    Parameters
-    ----------
-    y : ndarray, shape (n,)
-        The measured output.
-    known : ndarray, shape (n,)
-        The part known in advance at every sample: intercept plus the input terms.
-    a : ndarray, shape (na,)
-        Autoregressive coefficients (``a[i-1]`` multiplies ``y(k-i)``).
-    targets : ndarray of int
-        Samples ``s`` predicted from the origin ``s - k`` (needs ``s - k - na + 1 >= 0``).
-    k : int
-        Horizon (>= 1).
-
-    Returns
-    -------
-    ndarray, shape (len(targets),)
-
-    Examples
-    --------
-    >>> y = np.array([1.0, 0.0, 0.0, 0.0])
-    >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
-    [0.125]
-    """
-    if not a.size:                      # no output lags: the known part alone
-        return known[np.asarray(targets, dtype=int)]
-    origin = np.asarray(targets, dtype=int) - k
-    buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
-    for h in range(1, k + 1):
-        buf = np.column_stack([known[origin + h] + buf @ a, buf[:, :-1]])
-    return buf[:, 0]
