@@ -26,7 +26,7 @@ from gtawid.errors import AnalysisError, GtawidError, PlantError, SearchError
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
-from gtawid.io.models import read_models
+from gtawid.io.models import load_models, read_models, write_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.process import (is_default_process, is_other_process, paper_process,
                                process_entry, read_process)
@@ -324,7 +324,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     exps, process = _store_data(store, experiments, process_file)
     settings = with_grid(settings, process, max_delay, max_order)
     result: Identification = identify(exps, settings)
-    files = [str(result.save(out, force, process))]
+    files = [str(write_models(out, result.to_dict(), force, process))]
     if report is not None:
         files.append(str(write_text(report, result.to_markdown(), force)))
     return Written(result, tuple(files))
@@ -1029,7 +1029,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     if plot is not None:
         check_plot_path(plot)
     physics = load_physics(params)
-    welds, fitted = read_experiments(store), ModelSet.load(models)
+    welds, fitted = read_experiments(store), load_models(models)
     check_physics_welds(welds, f"STORE {store}")
     check_fitted_on(fitted, welds, models, store, PlantError)
     result = study(welds, fitted, physics, paper or load_paper())

@@ -21,6 +21,7 @@ from gtawid import OUTPUTS
 from gtawid.analysis.arx import HORIZONS, arx_kstep, arx_orders, compare_predictions
 from gtawid.analysis.dynamics import (ChannelAnalysis, analyze_channels, channel_zeros,
                                       delay_spread, settling_time, step_response)
+from gtawid.io.models import load_models, write_models
 from gtawid.workflows import analyze
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
@@ -187,7 +188,7 @@ def test_noise_free_arx_data_is_predicted_exactly_at_every_horizon():
 
 def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
     store, models, exps = simulated_case(tmp_path, n=200)
-    m = ModelSet.load(models).models["general"]
+    m = load_models(models).models["general"]
     res = compare_predictions(m, "general", exps)
     for o in OUTPUTS:
         p = res[o]
@@ -212,7 +213,7 @@ def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
 
 def test_prediction_needs_the_model_experiments_and_enough_data(tmp_path):
     store, models, exps = simulated_case(tmp_path, n=60)
-    m = ModelSet.load(models).models["general"]
+    m = load_models(models).models["general"]
     with pytest.raises(AnalysisError, match=r"experiment\(s\) \['2'\]"):
         compare_predictions(m, "general", exps[:1])
     with pytest.raises(AnalysisError, match="cannot score predictions"):
@@ -270,7 +271,7 @@ def test_singular_gains_are_reported_not_fatal(tmp_path):
         "width": OutputModel({"current": Channel(1, 1, (2.0,)),
                               "arc_length": Channel(1, 1, (4.0,))})})},
         operating_point={"current": 120.0, "arc_length": 3.0})
-    path = ms.save(tmp_path / "m.json")
+    path = write_models(tmp_path / "m.json", ms.to_dict())
     rep = analyze(path)
     assert rep.models["general"].coupling is None
     assert "singular" in rep.to_dict()["models"]["general"]["coupling"]["error"]

@@ -12,8 +12,8 @@ import json
 import pytest
 from helpers import assert_user_error, run, simulated_case
 
+from gtawid.io.models import load_models
 from gtawid.workflows import analyze
-from gtawid.core.model import ModelSet
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def test_json_report_matches_models_and_library(case):
                        "--format", "json").stdout)
     assert d == json.loads(json.dumps(analyze(models, store=store, model="1").to_dict()))
     assert list(d["models"]) == ["1"] and d["source"] == "store"
-    m = ModelSet.load(models).models["1"]
+    m = load_models(models).models["1"]
     for o, om in m.outputs.items():
         for u, c in om.channels.items():
             ch = d["models"]["1"]["outputs"][o]["channels"][u]

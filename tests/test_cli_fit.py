@@ -22,6 +22,7 @@ from helpers import user_error
 from gtawid.ident.identify import Settings, identify
 from gtawid.core.model import ModelSet
 from gtawid.ident.search import Grid
+from gtawid.io.models import load_models
 from gtawid.io.store import read_experiments
 
 from conftest import random_model, shared_experiments, synthetic_experiment
@@ -74,7 +75,7 @@ def test_fit_writes_models_json(good_store, tmp_path):
     assert {k: v for k, v in doc["models"].items() if k != "general"} == \
         {k: v for k, v in ref["models"].items() if k != "general"}
     assert_same_values(doc["models"]["general"], ref["models"]["general"], 1e-9)
-    loaded = ModelSet.load(out).models
+    loaded = load_models(out).models
     assert {k: v for k, v in loaded.items() if k != "general"} == \
         {k: v for k, v in want.model_set().models.items() if k != "general"}
 

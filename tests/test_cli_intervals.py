@@ -14,9 +14,10 @@ import pytest
 from helpers import assert_user_error, run, simulated_case
 
 from gtawid.analysis.intervals import DEFAULT_METHOD, METHODS, window_pad
-from gtawid.core.model import ModelSet
+
 from gtawid.core.regressors import stack
 from gtawid.ident.search import Grid
+from gtawid.io.models import load_models
 from gtawid.io.store import read_experiments
 
 GRID = ("--max-delay", "4", "--max-order", "4")
@@ -51,7 +52,7 @@ def test_window_pad_json_is_the_library_result(case):
     d = json.loads(run("rga", models, "--model", "2", "--store", store, "--intervals",
                        "window-pad", "--pad", "1", "--format", "json").stdout)
     exp = [e for e in read_experiments(store) if e.name == "2"]
-    structure = ModelSet.load(models).models["2"].outputs
+    structure = load_models(models).models["2"].outputs
     for i, out in enumerate(("depression", "width")):
         s = {u: (c.delay, c.order) for u, c in structure[out].channels.items()}
         g = window_pad(stack(exp, out, 8), s, Grid(4, 4), 1)
@@ -147,7 +148,6 @@ def test_bootstrap_replicates_are_shown_beside_the_asked_method(case):
     assert both["bootstrap"] == alone["bootstrap"]
 
 
-
 def test_window_pad_cut_only_at_lag_1_does_not_warn(case):
     """A window at delay 0 widened below lag 1 loses no tap (the model has none there):
     no warning; the same window cut at the grid's longest lag warns."""
@@ -159,7 +159,7 @@ def test_window_pad_cut_only_at_lag_1_does_not_warn(case):
     from gtawid.errors import GtawidWarning
 
     store, models, _ = case
-    model = ModelSet.load(models).models["1"]
+    model = load_models(models).models["1"]
     exps = [e for e in read_experiments(store) if e.name == "1"]
     om = model.outputs["width"]
     low = dataclasses.replace(om, channels={**om.channels,

@@ -13,7 +13,8 @@ import json
 import pytest
 from helpers import assert_user_error, paper_model_set, run, simulated_case
 
-from gtawid.core.model import ModelSet
+
+from gtawid.io.models import load_models, write_models
 from gtawid.io.paper import load_paper
 from gtawid.report.reproduction import reproduction_report
 from gtawid.report.tables import render
@@ -29,14 +30,14 @@ def paper():
 
 @pytest.fixture
 def models(tmp_path, paper):
-    return paper_model_set(paper).save(tmp_path / "models.json")
+    return write_models(tmp_path / "models.json", paper_model_set(paper).to_dict())
 
 
 def test_prints_and_writes_the_library_report(tmp_path, models, paper):
     out = tmp_path / "out"
     r = run("report", models, "--out", out)
     assert r.exit_code == 0, r.output
-    rep = reproduction_report(ModelSet.load(models), paper)
+    rep = reproduction_report(load_models(models), paper)
     assert r.stdout == rep.to_markdown()
     assert sorted(p.name for p in out.iterdir()) == FILES
     assert r.stderr.splitlines() == [f"wrote {out / f}" for f in

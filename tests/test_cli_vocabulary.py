@@ -15,6 +15,7 @@ import pytest
 from helpers import assert_user_error, run, simulated_case
 
 from gtawid.cli import main
+from gtawid.io.models import write_models
 
 WRITERS = ("excite", "simulate", "load", "fit", "rga", "analyze", "report", "recovery",
            "export", "online", "physics", "batch-report")
@@ -76,7 +77,7 @@ def test_report_out_and_its_old_spelling_out_dir(tmp_path):
     from helpers import paper_model_set
 
     models = tmp_path / "models.json"
-    paper_model_set(load_paper()).save(models)
+    write_models(models, paper_model_set(load_paper()).to_dict())
     a, b = run("report", models, "-o", tmp_path / "a"), run("report", models, "--out-dir",
                                                             tmp_path / "b")
     assert a.exit_code == b.exit_code == 0, a.output + b.output

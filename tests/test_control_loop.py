@@ -19,6 +19,7 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.control.controllers import CONTROLLERS, Settings, fit_fopdt, PITuning
 from gtawid.control.study import Models, control_run, make_plant, replicate_seed
 from gtawid.errors import ControlError
+from gtawid.io.models import write_models
 from gtawid.io.paper import load_paper
 from gtawid.io.series import read_series
 from gtawid.sim.ma_plant import simulate_experiment
@@ -191,7 +192,7 @@ def test_models_file_gives_the_same_runs_as_the_paper(tmp_path):
     """--models with Table 2 + Eq. 8 written as models.json (helpers.paper_model_set)."""
     from helpers import paper_model_set
 
-    path = paper_model_set(PAPER).save(tmp_path / "models.json")
+    path = write_models(tmp_path / "models.json", paper_model_set(PAPER).to_dict())
     a = run("control", "--plant", "individual:4", "--scenario", "gap-ramp", "--format",
             "json", "--models", path)
     b = run("control", "--plant", "individual:4", "--scenario", "gap-ramp", "--format",

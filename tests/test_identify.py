@@ -22,6 +22,7 @@ from gtawid.errors import GtawidError, SearchError
 from gtawid.ident.identify import GENERAL, Settings, identify
 from gtawid.core.model import ModelSet
 from gtawid.ident.search import Grid
+from gtawid.io.models import load_models, write_models
 
 from conftest import OPERATING_POINT, ma_loop, random_model, shared_experiments
 
@@ -106,10 +107,10 @@ def test_to_dict_follows_the_models_json_contract(case):
 def test_save_writes_models_json_that_loads(case, tmp_path):
     _, exps = case
     res = identify(exps[:1], Settings(grid=GRID, general=False))
-    path = res.save(tmp_path / "models.json")
-    assert ModelSet.load(path).models == res.model_set().models
+    path = write_models(tmp_path / "models.json", res.to_dict())
+    assert load_models(path).models == res.model_set().models
     with pytest.raises(GtawidError, match="exists; use --force"):
-        res.save(path)
+        write_models(path, res.to_dict())
 
 
 def test_validate_reports_held_out_rms_per_horizon(case):

@@ -2,13 +2,15 @@
 
 ``gtawid.core`` does no I/O and imports no h5py, pandas or matplotlib; only
 ``gtawid.report`` imports matplotlib; ``analysis/`` and ``sim/`` open no files (they
-import no reader of :mod:`gtawid.io` and no h5py).
+import no reader of :mod:`gtawid.io` and no h5py); every module imports only the rooms
+its row of CONTRIBUTING.md's table allows, and no private name of another module.
 """
 
 from __future__ import annotations
 
 import ast
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -85,23 +87,134 @@ def test_analysis_and_sim_open_no_files(path):
             f"{path.name} calls {loader}PATH)"
 
 
-@pytest.mark.parametrize("room, below", [
-    ("core", {"core"}), ("ident", {"core", "ident"}),
-    ("sim", {"core", "sim", "io.paper", "io.physics_params"}),   # packaged constants
-    ("analysis", {"core", "ident", "analysis"}),
-    ("online", {"core", "ident", "analysis", "sim", "online"}),
-])
-def test_rooms_import_only_from_below(room, below):
-    """At import time; a few documented convenience methods (``ModelSet.load``/``save``,
-    ``AnalysisReport.markdown``/``write_figures``, ``Identification.save``, the results'
-    ``summary()``, a batch task reading its own chunk of the store) import the
-    room that does the work inside the method."""
-    for path in _modules(room):
-        for m in _imports(path, top_level=True):
-            if m.startswith("gtawid.") and m != "gtawid.errors":
-                sub = m[len("gtawid."):]
-                assert any(sub == b or sub.startswith(b + ".") for b in below), \
-                    f"{room}/{path.name} imports {m}"
+# --- the table of rooms (CONTRIBUTING.md) -------------------------------------------------
+
+def _table(marker: str) -> list[list[list[str]]]:
+    """The rows of the Markdown table after ``<!-- marker`` in CONTRIBUTING.md: per cell,
+    the names it writes in backquotes (not those of a remark in parentheses or after a
+    colon)."""
+    text = (ROOT / "CONTRIBUTING.md").read_text()
+    body = text.split(f"<!-- {marker}", 1)[1].split("<!-- /", 1)[0]
+    rows = [line for line in body.splitlines() if line.startswith("|")][2:]
+    return [[re.findall(r"`([^`]+)`", re.sub(r"\(.*?\)|: .*", "", cell))
+             for cell in row.strip().strip("|").split("|")] for row in rows]
+
+
+def _rooms() -> dict[str, set[str]]:
+    rooms = {}
+    for cells in _table("layers:"):
+        for room in cells[0]:
+            rooms[room] = set(cells[1])
+    return rooms
+
+
+ROOMS = _rooms()
+EXCEPTIONS = {(cells[0][0], cells[1][0]) for cells in _table("layer exceptions:")}
+
+
+def _module_name(path: Path) -> str:
+    """``gtawid.io.paper`` of gtawid/io/paper.py, ``gtawid.io`` of its ``__init__``."""
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _room(module: str) -> str | None:
+    """The longest room of the table that names ``module`` (``gtawid`` for the package's
+    own names)."""
+    if module == "gtawid":
+        return "gtawid"
+    sub = module[len("gtawid."):]
+    names = [r for r in ROOMS if r != "*" and (sub == r or sub.startswith(r + "."))]
+    return max(names, key=len) if names else None
+
+
+def _is_module(name: str) -> bool:
+    rel = Path(*name.split("."))
+    return (ROOT / rel).with_suffix(".py").is_file() or (ROOT / rel / "__init__.py").is_file()
+
+
+def _gtawid_imports(path: Path) -> list[tuple[str, list[str], int]]:
+    """``(module, names, line)`` of every import of the package in a file, at import time
+    or inside a function; relative imports resolved, ``from gtawid import workflows``
+    read as the module ``gtawid.workflows``."""
+    here = _module_name(path)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, [], node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([module] if module else []))
+            names = [a.name for a in node.names]
+            subs = [n for n in names if _is_module(f"{module}.{n}")]
+            out += [(f"{module}.{n}", [], node.lineno) for n in subs]
+            rest = [n for n in names if n not in subs]
+            if rest or not subs:
+                out.append((module, rest, node.lineno))
+    return [(m, n, line) for m, n, line in out if m == "gtawid" or m.startswith("gtawid.")]
+
+
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+def _violations(path: Path) -> list[str]:
+    here = _module_name(path)
+    room = _room(here)
+    allowed = {room} | ROOMS.get(room, set()) | ROOMS["*"]
+    bad = []
+    for module, names, line in _gtawid_imports(path):
+        key = (str(path.relative_to(PACKAGE)), module[len("gtawid."):])
+        if _room(module) not in allowed and key not in EXCEPTIONS:
+            bad.append(f"{path.relative_to(ROOT)}:{line}: room {room!r} imports {module} "
+                       f"(room {_room(module)!r})")
+        private = [n for n in names if n.startswith("_") and not n.startswith("__")]
+        if private and module != here:
+            bad.append(f"{path.relative_to(ROOT)}:{line}: imports the private "
+                       f"{', '.join(private)} of {module}")
+    return bad
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_every_module_imports_only_what_its_room_may(path):
+    assert _room(_module_name(path)) in ROOMS, \
+        f"{path.relative_to(ROOT)} is in no room of CONTRIBUTING.md's table"
+    assert not _violations(path), "\n".join(_violations(path))
+
+
+def test_the_rooms_form_no_circle():
+    graph = {r: ROOMS[r] - {r} - ROOMS["*"] for r in ROOMS if r != "*"}
+    assert set().union(*graph.values()) <= set(graph), "the table names an unknown room"
+    done: set[str] = set()
+
+    def visit(room: str, path: tuple[str, ...]) -> None:
+        assert room not in path, f"circle: {' -> '.join(path + (room,))}"
+        if room not in done:
+            for r in graph[room]:
+                visit(r, path + (room,))
+            done.add(room)
+
+    for room in graph:
+        visit(room, ())
+
+
+def test_every_exception_is_still_needed():
+    seen = {(str(p.relative_to(PACKAGE)), m[len("gtawid."):])
+            for p in MODULES for m, _, _ in _gtawid_imports(p)}
+    assert not EXCEPTIONS - seen, f"no longer imported: {EXCEPTIONS - seen}"
+
+
+def test_the_check_sees_a_violation(tmp_path, monkeypatch):
+    """A core module importing io, a function importing a private name: both seen."""
+    fake = PACKAGE / "core" / "model.py"
+    src = ("def f():\n    from gtawid.io.models import read_models\n"
+           "    from gtawid.ident.search import _trim\n")
+    monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: src)
+    bad = _violations(fake)
+    assert len(bad) == 3 and "room 'core' imports gtawid.io.models" in bad[0], bad
+    assert "private _trim" in bad[2], bad
 
 
 @pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")),

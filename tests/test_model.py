@@ -21,6 +21,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError, GtawidError
 from gtawid.core.model import MODELS_FORMAT, Channel, MAModel, ModelSet, OutputModel
+from gtawid.io.models import load_models, write_models
 
 # --------------------------------------------------------------------------- Channel
 
@@ -169,15 +170,15 @@ def test_to_dict_from_dict_round_trip(ms):
 
 def test_save_load_and_refuse_overwrite(tmp_path):
     ms = ModelSet({"1": small_model()}, {"current": 120.0, "arc_length": 3.0})
-    path = ms.save(tmp_path / "models.json")
-    assert ModelSet.load(path) == ms
+    path = write_models(tmp_path / "models.json", ms.to_dict())
+    assert load_models(path) == ms
     before = path.read_bytes()
     other = ModelSet({"2": small_model()}, {"current": 110.0, "arc_length": 3.0})
     with pytest.raises(GtawidError, match="exists; use --force"):
-        other.save(path)
+        write_models(path, other.to_dict())
     assert path.read_bytes() == before
-    other.save(path, force=True)
-    assert ModelSet.load(path) == other
+    write_models(path, other.to_dict(), force=True)
+    assert load_models(path) == other
 
 
 # --------------------------------------------------------------------------- load errors
@@ -233,7 +234,7 @@ def test_load_errors_name_the_file_and_the_key(tmp_path, content, fragments):
     path = tmp_path / "models.json"
     path.write_text(content if isinstance(content, str) else json.dumps(content))
     with pytest.raises(DataFileError) as err:
-        ModelSet.load(path)
+        load_models(path)
     msg = str(err.value)
     assert "\n" not in msg
     for f in [str(path)] + fragments:
@@ -243,9 +244,9 @@ def test_load_errors_name_the_file_and_the_key(tmp_path, content, fragments):
 def test_load_missing_file(tmp_path):
     path = tmp_path / "nope.json"
     with pytest.raises(DataFileError, match=f"^{re.escape(str(path))}: no such file$"):
-        ModelSet.load(path)
+        load_models(path)
     with pytest.raises(DataFileError, match="is a directory, expected a file"):
-        ModelSet.load(tmp_path)          # a directory is not a models file
+        load_models(tmp_path)          # a directory is not a models file
 
 
 def test_nan_in_the_file_is_refused(tmp_path):
@@ -253,6 +254,6 @@ def test_nan_in_the_file_is_refused(tmp_path):
     path = tmp_path / "models.json"
     path.write_text(json.dumps(good_dict()).replace("0.06", "NaN"))
     with pytest.raises(DataFileError, match="must be a finite number, got nan"):
-        ModelSet.load(path)
+        load_models(path)
     assert math.isnan(json.loads(path.read_text())["models"]["1"]["outputs"]["depression"]
                       ["channels"]["current"]["coefficients"][1])

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from gtawid.analysis.uncertainty import refit_outputs
-from gtawid.core.model import ModelSet
+
 from gtawid.errors import DataFileError, GtawidWarning
 from gtawid.ident.identify import Settings, identify
 from gtawid.ident.search import Grid
-from gtawid.io.models import read_models, write_models
+from gtawid.io.models import load_models, read_models, write_models
 
 from helpers import simulate
 
@@ -29,7 +29,7 @@ def fitted(tmp_path_factory):
     rng = np.random.default_rng(3)
     exps = [simulate(n, 120, rng) for n in ("1", "2")]
     res = identify(exps, Settings(grid=Grid(6, 4), jobs=1))
-    path = res.save(tmp_path_factory.mktemp("m") / "models.json")
+    path = write_models(tmp_path_factory.mktemp("m") / "models.json", res.to_dict())
     return exps, res, path
 
 
@@ -110,7 +110,7 @@ def test_a_malformed_max_lag_names_the_key(fitted, tmp_path, where, value):
 def test_write_models_is_the_writer_of_model_sets(tmp_path, fitted):
     ms = fitted[1].model_set()
     p = write_models(tmp_path / "m.json", ms.to_dict())
-    assert ModelSet.load(p) == ms
+    assert load_models(p) == ms
     with pytest.raises(ValueError, match="gtawid.models/1"):
         write_models(tmp_path / "x.json", {"format": "other"})
 

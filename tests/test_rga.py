@@ -32,10 +32,10 @@ from gtawid.ident.fit import fit_output
 from gtawid.analysis.uncertainty import (bootstrap_intervals, bootstrap_static_gains,
                                      delta_intervals, gain_covariance, gain_selector,
                                      refit_outputs, rga_jacobian)
-from gtawid.io.models import read_parameter_covariances
+from gtawid.io.models import load_models, read_parameter_covariances
 from gtawid.analysis.gains import (niederlinski_index, normalized_gain, pairing,
                           relative_gain_array, static_gain)
-from gtawid.core.model import ModelSet
+
 from gtawid.io.paper import load_paper
 from gtawid.analysis.rga import analyze_gains, analyze_model, input_half_ranges, parse_phi
 from gtawid.workflows import run_rga
@@ -315,7 +315,7 @@ def test_run_rga_from_models_file_with_covariance(tmp_path):
     store, models, exps = simulated_case(tmp_path)
     assert run_rga(models, model="general").intervals == ()   # delta only when asked
     r = run_rga(models, model="general", intervals=["delta"])
-    fitted = ModelSet.load(models).models["general"]
+    fitted = load_models(models).models["general"]
     assert_allclose(r.static_gain, fitted.static_gain())
     assert r.interval("delta") is not None and r.interval("bootstrap") is None
     params = read_parameter_covariances(models)["general"]
@@ -346,7 +346,7 @@ def test_run_rga_bootstrap_refits_the_store(tmp_path):
 def test_refit_warns_when_the_store_is_not_the_one_fitted(tmp_path):
     store, models, exps = simulated_case(tmp_path)
     other = [simulate("1", 150, np.random.default_rng(99))]
-    model = ModelSet.load(models).models["1"]
+    model = load_models(models).models["1"]
     with pytest.warns(GtawidWarning, match="is this the store it was fitted on"):
         refit_outputs(model, "1", other)
     with pytest.raises(AnalysisError, match=r"experiment\(s\) \['1'\] that are not"):
@@ -378,7 +378,7 @@ def test_run_rga_errors(tmp_path):
 
 def test_parameters_must_match_the_channels(tmp_path):
     _, models, _ = simulated_case(tmp_path)
-    m = ModelSet.load(models).models["general"]
+    m = load_models(models).models["general"]
     names, cov = read_parameter_covariances(models)["general"]["depression"]
     params = {"depression": (names[:-1], cov[:-1, :-1]),
               "width": read_parameter_covariances(models)["general"]["width"]}

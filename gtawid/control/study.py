@@ -313,7 +313,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         raise ControlError(f"setpoint must be {len(outputs)} finite numbers ({which}), "
                            f"got {setpoint!r}")
     op = np.array([proc.operating_point[i] for i in inputs])
-    lo, hi = (np.array(b) for b in _bounds(proc))
+    lo, hi = (np.array(b) for b in input_bounds(proc))
     settings = resolved_settings(settings, proc)
     rate = None if settings.rate is None else np.asarray(settings.rate, float)
     cons = Constraints(lo, hi, rate, settings.constraint)
@@ -356,7 +356,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                            sensor=sensor)
 
 
-def _bounds(process: Process) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def input_bounds(process: Process) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The lower and the upper ends of the permitted ranges, in input order."""
     lower, upper = zip(*(process.permitted_range[i] for i in process.input_names))
     return lower, upper
@@ -367,7 +367,7 @@ def resolved_settings(settings: Settings, process: Process | None = None) -> Set
     (:meth:`~gtawid.control.controllers.Settings.resolved`: input weights from its
     permitted ranges, one alpha per output); default the paper's process."""
     process = process or paper_process()
-    return settings.resolved(*_bounds(process), len(process.outputs),
+    return settings.resolved(*input_bounds(process), len(process.outputs),
                              paper=is_default_process(process), names=process.input_names)
 
 
@@ -441,7 +441,7 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
         raise ControlError(f"seeds must be an int >= 1, got {seeds!r}")
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ControlError(f"jobs must be an int >= 1, got {jobs!r}")
-    from gtawid.ident.identify import _run   # forked workers, warnings passed on
+    from gtawid.ident.identify import run_jobs   # forked workers, warnings passed on
 
     global _CONTEXT
     for name in faults:                   # refused before any cell runs
@@ -451,7 +451,7 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
                     process=process, faults=tuple(faults))
     per, total = len(controllers) * seeds, len(controllers) * seeds * len(cells)
     try:
-        done = _run(_cell, cells, jobs,
+        done = run_jobs(_cell, cells, jobs,
                     None if progress is None else lambda n: progress(n * per, total))
     finally:
         _CONTEXT = None

@@ -14,10 +14,8 @@ reading and writing the file is :mod:`gtawid.io.models`.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -305,16 +303,3 @@ class ModelSet:
                    operating_point={k: _number(v, f"{where}.operating_point.{k}")
                                     for k, v in op.items()},
                    extra=extra)
-
-    def save(self, path: str | os.PathLike, force: bool = False) -> Path:
-        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`)."""
-        from gtawid.io.models import write_models
-
-        return write_models(path, self.to_dict(), force)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "ModelSet":
-        """Read and validate a ``models.json`` (:func:`gtawid.io.models.load_models`)."""
-        from gtawid.io.models import load_models
-
-        return load_models(path)

@@ -208,13 +208,6 @@ class Identification:
         return ModelSet(models={k: m.model for k, m in self.models.items()},
                         operating_point=dict(self.operating_point))
 
-    def save(self, path, force: bool = False, process=None):
-        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`), with
-        the process the data was made under (a :class:`~gtawid.core.process.Process`)."""
-        from gtawid.io.models import write_models
-
-        return write_models(path, self.to_dict(), force, process)
-
     def diagnostics_frame(self) -> pd.DataFrame:
         """One row per model and output: whiteness, input-residual correlation, validation."""
         import pandas as pd
@@ -436,7 +429,7 @@ def _recording(fn: Callable, *args) -> tuple:
     return out, [(str(w.message), w.category) for w in caught]
 
 
-def _run(fn: Callable, args: Iterable[tuple], jobs: int,
+def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
          finished: Callable[[int], None] | None = None) -> list:
     """``[fn(*a) for a in args]``, in ``jobs`` forked processes when that is > 1.
 
@@ -507,7 +500,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     # searches share one pool (pooled first: they are the longest); individual offsets
     # need each experiment's b0 first
     together = settings.offsets == "joint"
-    done = _run(_one, (pooled + individual) if together else individual, settings.jobs)
+    done = run_jobs(_one, (pooled + individual) if together else individual, settings.jobs)
     gen, done = (done[:len(pooled)], done[len(pooled):]) if together else ([], done)
     models: dict[str, dict[str, OutputResult]] = {}
     for job, r in zip(individual, done):
@@ -517,7 +510,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.intercept_for(None) for n in names},
                    experiments, held) for o in outputs]
-        gen = _run(_one, pooled, settings.jobs)
+        gen = run_jobs(_one, pooled, settings.jobs)
     if settings.general:
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
     n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())

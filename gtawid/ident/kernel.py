@@ -47,7 +47,7 @@ import numpy as np
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OutputFit, offset_design, output_model, target
-from gtawid.ident.search import Grid, _trim, centred
+from gtawid.ident.search import Grid, trim, centred
 
 KERNELS = ("tc", "dc", "ss")
 ESTIMATORS = ("ls",) + KERNELS
@@ -358,7 +358,7 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
                           f"the grid needs {grid.max_lag}")
     L, nin = grid.max_lag, len(data.inputs)
     if data.max_lag != L:
-        data = _trim(data, L)
+        data = trim(data, L)
     gram, b, yy = _gram(data, offsets, base)
     n = data.n
     given = delays if delays is not None else start if shift else None
@@ -413,7 +413,7 @@ def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
     """
     structure = {i: (kf.delays[i], kf.max_lag - kf.delays[i]) for i in kf.inputs}
     if data.max_lag != kf.max_lag:
-        data = _trim(data, kf.max_lag)
+        data = trim(data, kf.max_lag)
     x = data.columns(structure)
     y = target(data, offsets, base)
     z, znames = offset_design(data, offsets)

@@ -467,7 +467,7 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     if offsets not in OFFSETS:
         raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
     if data.max_lag != grid.max_lag:
-        data = _trim(data, grid.max_lag)
+        data = trim(data, grid.max_lag)
     x, y = centred(data, offsets, base)
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
@@ -498,7 +498,7 @@ def gram_table(G: np.ndarray, norms: np.ndarray, n_inputs: int, grid: Grid) -> n
     return np.maximum(table, 1e-13 * norms[-1] ** 2)
 
 
-def _trim(data: LaggedData, max_lag: int) -> LaggedData:
+def trim(data: LaggedData, max_lag: int) -> LaggedData:
     """Keep the rows with ``k >= max_lag`` and the first ``max_lag`` lags."""
     if max_lag > data.max_lag:
         raise SearchError(f"the data were built for lags up to {data.max_lag}, "
@@ -659,7 +659,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     SearchResult
     """
     if data.max_lag != grid.max_lag:
-        data = _trim(data, grid.max_lag)
+        data = trim(data, grid.max_lag)
     table = rss_table(data, grid, offsets=offsets, base=base)
     return search_table(table, data.output, data.inputs, grid, data.n,
                         n_offsets(data, offsets), criterion=criterion, alpha=alpha)

@@ -59,7 +59,7 @@ DEFAULT_PATH = data_file("paper1996.toml")
 """The paper's TOML read by :func:`load_paper` when no path is given."""
 
 
-class _Fields:
+class Fields:
     """Typed reads from one TOML table; every error names the file, the field and the need."""
 
     def __init__(self, file: str, where: str, table: Any) -> None:
@@ -79,14 +79,14 @@ class _Fields:
                                 f"(expected {expected})")
         return self.table[key]
 
-    def sub(self, key: str) -> "_Fields":
-        return _Fields(self.file, self.path(key), self.raw(key, "a table"))
+    def sub(self, key: str) -> "Fields":
+        return Fields(self.file, self.path(key), self.raw(key, "a table"))
 
-    def rows(self, key: str) -> list["_Fields"]:
+    def rows(self, key: str) -> list["Fields"]:
         value = self.raw(key, "an array of tables")
         if not isinstance(value, list):
             raise self.fail(key, "an array of tables", value)
-        return [_Fields(self.file, f"{self.path(key)}[{i}]", v) for i, v in enumerate(value)]
+        return [Fields(self.file, f"{self.path(key)}[{i}]", v) for i, v in enumerate(value)]
 
     def integer(self, key: str, minimum: int) -> int:
         value = self.raw(key, f"an int >= {minimum}")
@@ -447,7 +447,7 @@ def _load_default() -> Paper:
     return _load(DEFAULT_PATH)
 
 
-def read_toml(p: Path, fmt: str, what: str) -> "_Fields":
+def read_toml(p: Path, fmt: str, what: str) -> "Fields":
     """The top table of the TOML file ``p`` whose ``format`` must be ``fmt``, for typed
     reads; a missing file, bad TOML or another format is a :class:`DataFileError`."""
     if not p.is_file():
@@ -456,7 +456,7 @@ def read_toml(p: Path, fmt: str, what: str) -> "_Fields":
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise DataFileError(f"{p.name}: not valid TOML ({e})") from None
-    top = _Fields(p.name, "", doc)
+    top = Fields(p.name, "", doc)
     if top.text("format") != fmt:
         raise top.fail("format", repr(fmt), doc["format"])
     return top
@@ -518,7 +518,7 @@ def _load(p: Path) -> Paper:
     )
 
 
-def _conditions(sec: _Fields) -> dict[str, Condition]:
+def _conditions(sec: Fields) -> dict[str, Condition]:
     out = {}
     for name in sec.table:
         c = sec.sub(name)
@@ -533,7 +533,7 @@ def _conditions(sec: _Fields) -> dict[str, Condition]:
     return out
 
 
-def _channel_fields(row: _Fields
+def _channel_fields(row: Fields
                     ) -> tuple[dict[str, int], dict[str, int], dict[str, tuple[float, ...]]]:
     """Per input: delay, order and the coefficients (length checked against the order)."""
     delay = {i: row.integer(f"delay_{i}", 0) for i in INPUTS}
@@ -542,14 +542,14 @@ def _channel_fields(row: _Fields
     return delay, order, coefs
 
 
-def _per_experiment(rows: list[_Fields], names: tuple[str, ...], sec: _Fields, key: str
+def _per_experiment(rows: list[Fields], names: tuple[str, ...], sec: Fields, key: str
                     ) -> None:
     seen = [r.text("experiment") for r in rows]
     if sorted(seen) != sorted(names):
         raise sec.fail(key, f"one row for each experiment {', '.join(names)}", seen)
 
 
-def _table2(sec: _Fields, names: tuple[str, ...]) -> tuple[list[Table2Row], float]:
+def _table2(sec: Fields, names: tuple[str, ...]) -> tuple[list[Table2Row], float]:
     rounding = sec.number("static_gain_rounding", positive=True)
     scales = {o: sec.sub("scale").per_name(o, INPUTS, "number") for o in OUTPUTS}
     rows: list[Table2Row] = []
@@ -570,7 +570,7 @@ def _table2(sec: _Fields, names: tuple[str, ...]) -> tuple[list[Table2Row], floa
     return rows, rounding
 
 
-def _index(f: _Fields, order: Mapping[str, int]) -> tuple[str, int]:
+def _index(f: Fields, order: Mapping[str, int]) -> tuple[str, int]:
     """The ``input`` and 1-based ``j`` of a correction, checked against the orders."""
     inp = f.text("input")
     if inp not in INPUTS:
@@ -581,7 +581,7 @@ def _index(f: _Fields, order: Mapping[str, int]) -> tuple[str, int]:
     return inp, j
 
 
-def _correction(f: _Fields, coefs: Mapping[str, tuple[float, ...]],
+def _correction(f: Fields, coefs: Mapping[str, tuple[float, ...]],
                 order: Mapping[str, int]) -> Correction:
     inp, j = _index(f, order)
     printed = f.number("printed")
@@ -591,14 +591,14 @@ def _correction(f: _Fields, coefs: Mapping[str, tuple[float, ...]],
     return Correction(inp, j, printed, f.number("value"), f.text("note"))
 
 
-def _flag(f: _Fields, row_keys: set[str]) -> Flag:
+def _flag(f: Fields, row_keys: set[str]) -> Flag:
     name = f.text("field")
     if name not in row_keys - {"flags", "corrections"}:
         raise f.fail("field", "a field of this row", name)
     return Flag(name, f.text("note"))
 
 
-def _general(sec: _Fields, names: tuple[str, ...]) -> tuple[MAModel, tuple[Illegible, ...]]:
+def _general(sec: Fields, names: tuple[str, ...]) -> tuple[MAModel, tuple[Illegible, ...]]:
     outputs, illegible = {}, []
     for o in OUTPUTS:
         g = sec.sub(o)
@@ -624,24 +624,24 @@ def _fits_pattern(value: float, pattern: str) -> bool:
         p == c or (p == "?" and c.isdigit()) for p, c in zip(pattern, text))
 
 
-def _matrix(sec: _Fields, key: str) -> np.ndarray:
+def _matrix(sec: Fields, key: str) -> np.ndarray:
     rows = sec.raw(key, f"a {len(OUTPUTS)}x{len(INPUTS)} list of lists of numbers")
     if not isinstance(rows, list) or len(rows) != len(OUTPUTS):
         raise sec.fail(key, f"a {len(OUTPUTS)}x{len(INPUTS)} list of lists of numbers", rows)
-    m = np.array([_Fields(sec.file, sec.path(key), {str(k): r}).numbers(str(k), len(INPUTS))
+    m = np.array([Fields(sec.file, sec.path(key), {str(k): r}).numbers(str(k), len(INPUTS))
                   for k, r in enumerate(rows)])
     m.setflags(write=False)
     return m
 
 
-def _seams(sec: _Fields, names: tuple[str, ...]) -> dict[str, SeamProfile]:
+def _seams(sec: Fields, names: tuple[str, ...]) -> dict[str, SeamProfile]:
     for key in sec.table:
         if key not in names:
             raise sec.fail(key, f"an experiment of [conditions] ({', '.join(names)})", key)
     return {k: _seam(sec.sub(k), k) for k in sec.table}
 
 
-def _seam(s: _Fields, name: str) -> SeamProfile:
+def _seam(s: Fields, name: str) -> SeamProfile:
     distance = s.numbers("distance")
     value = s.numbers("value", len(distance))
     if len(distance) < 2 or any(b <= a for a, b in zip(distance, distance[1:])):

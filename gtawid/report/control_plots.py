@@ -22,7 +22,7 @@ PANEL_HEIGHT = 1.875
 """Height (in) of one panel of :func:`plot_run` (four for the paper: 7.5 in)."""
 
 
-def _figure(rows: int, cols: int, size: tuple[float, float]):
+def figure(rows: int, cols: int, size: tuple[float, float]):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -31,7 +31,7 @@ def _figure(rows: int, cols: int, size: tuple[float, float]):
     return fig, fig.subplots(rows, cols, sharex=True, squeeze=False)
 
 
-def _save(fig, path: str | os.PathLike, force: bool) -> Path:
+def save_figure(fig, path: str | os.PathLike, force: bool) -> Path:
     fmt = check_plot_path(path)
     with atomic_output(path, force, mode=None) as tmp:
         fig.savefig(tmp, format=fmt, dpi=110)
@@ -47,7 +47,7 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
     outputs, inputs = run.output_names, run.input_names
     n_out = len(outputs)
     rows = n_out + len(inputs)
-    fig, ax = _figure(rows, 1, (7.0, PANEL_HEIGHT * rows))
+    fig, ax = figure(rows, 1, (7.0, PANEL_HEIGHT * rows))
     t0 = run.t[min(run.close, run.t.size - 1)]
     for k, name in enumerate(outputs):
         label = run.label(name)
@@ -82,7 +82,7 @@ def plot_run(run: ClosedLoopRun, path: str | os.PathLike, force: bool = False) -
     ax[0, 0].set_title(f"{run.attrs.get('controller', '')} on {run.attrs.get('plant', '')}, "
                        f"scenario {sc.get('name', '')} (seed {run.attrs.get('seed', '')})",
                        fontsize=9)
-    return _save(fig, path, force)
+    return save_figure(fig, path, force)
 
 
 def plot_plants(runs: Mapping[str, Sequence[ClosedLoopRun]], path: str | os.PathLike,
@@ -94,7 +94,7 @@ def plot_plants(runs: Mapping[str, Sequence[ClosedLoopRun]], path: str | os.Path
     first = next(iter(runs.values()))
     n_plants = len(first)
     outputs = first[0].output_names
-    fig, ax = _figure(len(outputs), len(names), (4.0 * len(names), 2.75 * len(outputs)))
+    fig, ax = figure(len(outputs), len(names), (4.0 * len(names), 2.75 * len(outputs)))
     for j, ctrl in enumerate(names):
         for r in runs[ctrl]:
             for k, label in enumerate(r.label(o) for o in outputs):
@@ -106,4 +106,4 @@ def plot_plants(runs: Mapping[str, Sequence[ClosedLoopRun]], path: str | os.Path
         ax[0, j].set_title(f"{ctrl} ({n_plants} plants)", fontsize=9)
         ax[-1, j].set_xlabel("t (s)")
     ax[0, 0].legend(fontsize=6, ncol=2)
-    return _save(fig, path, force)
+    return save_figure(fig, path, force)

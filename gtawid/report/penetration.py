@@ -144,13 +144,13 @@ def penetration_markdown(study, command: str = "") -> str:
 def plot_back_width(study, directory: str | os.PathLike, force: bool = False) -> list[Path]:
     """One figure per scenario: bb (mm) along the seam for every controller (replicate 0),
     the target and its band; the scenario's events marked."""
-    from gtawid.report.control_plots import _figure, _save
+    from gtawid.report.control_plots import figure, save_figure
 
     d = study.design
     out = []
     Path(directory).mkdir(parents=True, exist_ok=True)
     for s in d.scenarios:
-        fig, ax = _figure(1, 1, (7.0, 3.2))
+        fig, ax = figure(1, 1, (7.0, 3.2))
         ax = ax[0, 0]
         rows = study.runs[(study.runs.scenario == s) & (study.runs.replicate == 0)
                           & (study.runs.plant == d.plant)]
@@ -169,7 +169,7 @@ def plot_back_width(study, directory: str | os.PathLike, force: bool = False) ->
         ax.set_title(f"{s}: back-side width (target {d.bb_target_mm:g} mm +- "
                      f"{100 * d.band:g} %)", fontsize=9)
         ax.legend(fontsize=6, ncol=4, loc="lower right")
-        out.append(_save(fig, Path(directory) / f"bb_{s}.png", force))
+        out.append(save_figure(fig, Path(directory) / f"bb_{s}.png", force))
     return out
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import ControlError
-from gtawid.io.paper import SeamProfile, Sensitivity, _Fields, read_toml, data_file
+from gtawid.io.paper import SeamProfile, Sensitivity, Fields, read_toml, data_file
 
 SCENARIOS_FORMAT = "gtawid.scenarios/1"
 DEFAULT_PATH = data_file("scenarios.toml")
@@ -255,7 +255,7 @@ def load_faults(path: str | os.PathLike | None = None) -> Mapping[str, Fault]:
     return MappingProxyType({name: _fault(sec.sub(name), name) for name in sec.table})
 
 
-def _fault(f: _Fields, name: str) -> Fault:
+def _fault(f: Fields, name: str) -> Fault:
     kind = f.text("kind")
     if kind not in FAULT_KINDS:
         raise f.fail("kind", f"one of {', '.join(FAULT_KINDS)}", kind)
@@ -277,7 +277,7 @@ def _load(p: Path) -> Mapping[str, Scenario]:
     return MappingProxyType({name: _scenario(sec.sub(name), name) for name in sec.table})
 
 
-def _scenario(s: _Fields, name: str) -> Scenario:
+def _scenario(s: Fields, name: str) -> Scenario:
     manipulated = tuple(s.table.get("manipulated", INPUTS))
     if not manipulated or any(m not in INPUTS for m in manipulated):
         raise s.fail("manipulated", f"a non-empty list of {', '.join(INPUTS)}",
@@ -289,7 +289,7 @@ def _scenario(s: _Fields, name: str) -> Scenario:
                     disturbances=dist, manipulated=manipulated, events=events)
 
 
-def _disturbance(f: _Fields) -> Disturbance:
+def _disturbance(f: Fields) -> Disturbance:
     time = f.numbers("time")
     value = f.numbers("value", len(time))
     if not time or any(b <= a for a, b in zip(time, time[1:])):

@@ -260,12 +260,12 @@ def _job(controller: str, point: dict, scenario: str, replicate: int, inner: dic
 
 
 def _runs(ctx: _Context, jobs_list: list[tuple], jobs: int) -> list[dict]:
-    from gtawid.ident.identify import _run
+    from gtawid.ident.identify import run_jobs
 
     global _CTX
     _CTX = ctx
     try:
-        return _run(_job, jobs_list, jobs)
+        return run_jobs(_job, jobs_list, jobs)
     finally:
         _CTX = None
 
@@ -306,7 +306,7 @@ def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1) -> pd.Dat
     back-width ones (no bb there) on each blended plant under scenario none."""
     d = ctx.design
     inner = chosen.get("adaptive-decoupling", {})
-    # every job the same 7 fields: _run zips the argument columns (a shorter tuple would
+    # every job the same 7 fields: run_jobs zips the argument columns (a shorter tuple would
     # cut the plant off every job)
     args = [(c, chosen[c], s, r, inner, r == 0, None)
             for s in d.scenarios for c in d.controllers for r in range(d.seeds)]
@@ -403,14 +403,14 @@ class PenetrationStudy:
 def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
                       models_source: str = "") -> PenetrationStudy:
     """The study of the module docstring."""
-    from gtawid.control.study import _bounds
+    from gtawid.control.study import input_bounds
     from gtawid.io.process import paper_process
 
     model = identify_bb_model(design, paper)
     fir, _ = models.prior()
     proc = paper_process()
     op = [proc.operating_point[i] for i in proc.input_names]
-    lo, hi = _bounds(proc)
+    lo, hi = input_bounds(proc)
     line = SetpointLine.from_fir(fir, op, lo, hi)
     current = line.current_for(model, design.target)
     ok = line.reachable(current)
@@ -448,7 +448,7 @@ def back_width_objective(*, paper: Paper, models, bb_model: BackWidthModel | Non
         (h*, b*) of the target, the current clipped to its permitted range.
     model : BackWidthModel
     """
-    from gtawid.control.study import _bounds
+    from gtawid.control.study import input_bounds
     from gtawid.io.process import paper_process
 
     design = design or load_design()
@@ -461,7 +461,7 @@ def back_width_objective(*, paper: Paper, models, bb_model: BackWidthModel | Non
     model = bb_model or identify_bb_model(design, paper)
     fir, _ = models.prior()
     proc = paper_process()
-    lo, hi = _bounds(proc)
+    lo, hi = input_bounds(proc)
     line = SetpointLine.from_fir(fir, [proc.operating_point[i] for i in proc.input_names],
                                  lo, hi)
     current = line.current_for(model, design.target)
