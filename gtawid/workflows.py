@@ -454,9 +454,7 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
     from gtawid.core.process import ProcessError
-    from gtawid.io.batch import load_model_set
-
-    chosen = load_model_set(models, names)
+    chosen = read_models(models, names).models
     process = _models_process(models, list(chosen.models)[:1], process_file)[1]
     if is_other_process(process):
         raise ProcessError(f"{models}: gtawid report sets models beside the paper's Table 2 "
@@ -467,6 +465,24 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     rep: ReproductionReport = reproduction_report(chosen, paper or load_paper())
     files = rep.write(out_dir, force) if out_dir is not None else []
     return Written(rep, tuple(str(p) for p in files))
+
+
+def batch_report(models: PathLike, *, fence: float = 3.0, alpha: float = 0.05):
+    """``gtawid batch-report``: the population report of a batch results file (read one
+    model at a time) or a ``models.json``
+    (:func:`gtawid.report.batch.batch_report`; the options are checked before the file
+    is read)."""
+    from gtawid.io.batch import failed_welds
+    from gtawid.io.models import iter_model_entries
+    from gtawid.report.batch import batch_report as population_report
+    from gtawid.report.batch import check_report_options, population_frame
+
+    check_report_options(fence, alpha)
+    frame = population_frame(iter_model_entries(models))
+    process = (None if frame.empty
+               else read_models(models, [str(frame["weld"].iloc[0])]).process)
+    return population_report(str(models), frame, failed_welds(models), process,
+                             fence=fence, alpha=alpha)
 
 
 def run_rga(models: PathLike | None = None, *, model: str | None = None,

@@ -27,7 +27,8 @@ from gtawid.ident.identify import Settings, identify
 from gtawid.ident.pooled import accumulate, fit_pooled, pooled_search
 from gtawid.ident.search import Grid, search_output
 from gtawid.io import batch as batch_io
-from gtawid.io.batch import BatchResults, BatchWriter, load_model_set
+from gtawid.io.batch import BatchResults, BatchWriter
+from gtawid.io.models import read_models
 from gtawid.io.store import write_experiments
 
 GRID = Grid(5, 3)
@@ -178,12 +179,12 @@ def test_results_file_round_trips_and_reads_one_model_alone(tmp_path, monkeypatc
     real = batch_io._decode
     monkeypatch.setattr(batch_io, "_decode",
                         lambda raw, where: reads.append(where) or real(raw, where))
-    mset = load_model_set(path, ["w3"])
+    mset = read_models(path, ["w3"]).models
     assert list(mset.models) == ["w3"]
     assert mset.models["w3"].outputs["depression"].channels["current"].delay == 3
     assert [w for w in reads if "models." in w] == [f"{path}: models.w3"]
     with pytest.raises(batch_io.DataFileError, match="no model 'nope'"):
-        load_model_set(path, ["nope"])
+        read_models(path, ["nope"])
     with pytest.raises(batch_io.GtawidError, match="exists"):
         BatchWriter(path)
 

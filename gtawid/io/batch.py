@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from gtawid import __version__
-from gtawid.core.model import MODELS_FORMAT, MAModel, ModelSet
+from gtawid.core.model import MODELS_FORMAT, MAModel
 from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable, existing_file
 
@@ -352,54 +352,6 @@ def is_batch_file(path: str | os.PathLike) -> bool:
 
     p = Path(path)
     return p.is_file() and h5py.is_hdf5(p)
-
-
-def models_document(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict:
-    """The ``models.json`` document of a models file or of selected models of a batch file.
-
-    A batch file is read model by model: with ``names`` only those are read (``None``
-    reads them all). A ``models.json`` is parsed whole, then cut to ``names``.
-
-    Raises
-    ------
-    DataFileError
-        A missing file or model, or a file of neither format.
-    """
-    p = existing_file(path)
-    if is_batch_file(p):
-        with BatchResults(p) as r:
-            return r.document(r.names() if names is None else names)
-    try:
-        doc = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DataFileError(f"{p}: not valid JSON ({e})") from None
-    if names is not None and isinstance(doc, dict) and isinstance(doc.get("models"), dict):
-        missing = [n for n in names if n not in doc["models"]]
-        if missing:
-            raise DataFileError(f"{p}: no model {', '.join(map(repr, missing))}; have "
-                                f"{', '.join(doc['models'])}")
-        doc = {**doc, "models": {n: doc["models"][n] for n in names}}
-    return doc
-
-
-def load_model_set(path: str | os.PathLike, names: Sequence[str] | None = None) -> ModelSet:
-    """:class:`~gtawid.core.model.ModelSet` of a models file or a batch file (``names``
-    only, read alone from a batch file)."""
-    return ModelSet.from_dict(models_document(path, names), where=str(path))
-
-
-def iter_model_entries(path: str | os.PathLike) -> Iterator[tuple[str, dict]]:
-    """``(name, entry)`` of every model of a batch file (read one at a time) or of a
-    ``models.json`` (parsed whole), in file order."""
-    if is_batch_file(path):
-        with BatchResults(path) as r:
-            yield from r.iter_entries()
-        return
-    doc = models_document(path)
-    models = doc.get("models") if isinstance(doc, dict) else None
-    if not isinstance(models, dict):
-        raise DataFileError(f"{path}: no 'models' object")
-    yield from models.items()
 
 
 def failed_welds(path: str | os.PathLike) -> dict[str, str]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +24,7 @@ from gtawid.core.model import GENERAL, MODELS_FORMAT, ModelSet
 from gtawid.core.process import Process, ProcessError, check_same_process
 from gtawid.io.process import default_process_for, process_entry
 from gtawid.errors import DataFileError
+from gtawid.io.batch import BatchResults, is_batch_file
 from gtawid.io.files import existing_file, write_json
 
 Covariances = dict[str, dict[str, tuple[tuple[str, ...], np.ndarray]]]
@@ -315,6 +316,47 @@ def validate_fraction(doc: Mapping[str, Any], where: str | os.PathLike) -> float
     return float(value)
 
 
+def models_document(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict:
+    """The ``models.json`` document of a models file or of selected models of a batch file.
+
+    A batch file is read model by model: with ``names`` only those are read (``None``
+    reads them all). A ``models.json`` is parsed whole, then cut to ``names``. Not
+    validated: :func:`read_models` validates it (the one reader of both files), and
+    :func:`iter_model_entries` gives the raw entries one at a time.
+
+    Raises
+    ------
+    DataFileError
+        A missing file or model, or a file of neither format.
+    """
+    p = existing_file(path)
+    if is_batch_file(p):
+        with BatchResults(p) as r:
+            return r.document(r.names() if names is None else names)
+    doc = _read_json(p)
+    if names is not None and isinstance(doc, dict) and isinstance(doc.get("models"), dict):
+        missing = [n for n in names if n not in doc["models"]]
+        if missing:
+            raise DataFileError(f"{p}: no model {', '.join(map(repr, missing))}; have "
+                                f"{', '.join(doc['models'])}")
+        doc = {**doc, "models": {n: doc["models"][n] for n in names}}
+    return doc
+
+
+def iter_model_entries(path: str | os.PathLike) -> Iterator[tuple[str, dict]]:
+    """``(name, entry)`` of every model of a batch file (read one at a time) or of a
+    ``models.json`` (parsed whole), in file order."""
+    if is_batch_file(path):
+        with BatchResults(path) as r:
+            yield from r.iter_entries()
+        return
+    doc = models_document(path)
+    models = doc.get("models") if isinstance(doc, dict) else None
+    if not isinstance(models, dict):
+        raise DataFileError(f"{path}: no 'models' object")
+    yield from models.items()
+
+
 def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> ModelsFile:
     """Read and validate a ``models.json``, or the models ``names`` of a batch results file
     (``gtawid fit -o X.h5``: read model by model, the others are not read); errors name the
@@ -325,8 +367,6 @@ def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> 
     DataFileError
         The file is missing, not JSON, of another format, or a key is malformed.
     """
-    from gtawid.io.batch import is_batch_file, models_document
-
     doc = models_document(path, names) if is_batch_file(path) else _read_json(path)
     where = str(path)
     models = ModelSet.from_dict(doc, where=where)
@@ -363,8 +403,6 @@ def read_chosen(path: str | os.PathLike, model: str | None = None
     ``model`` (an experiment's name, ``general`` or ``all``), or for None the
     :func:`default_model` of the file. A batch results file is read model by model: only
     its index and the model chosen (every model for ``all``)."""
-    from gtawid.io.batch import BatchResults, is_batch_file
-
     if model is None and is_batch_file(path):
         with BatchResults(path) as r:
             model = default_model(r.names())

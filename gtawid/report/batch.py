@@ -21,9 +21,10 @@ welds that stand out, each with its reason:
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -32,9 +33,7 @@ from gtawid.analysis.gains import gain_unit
 from gtawid.core.process import Process
 from gtawid.core.validate import check_real
 from gtawid.errors import GtawidError
-from gtawid.io.batch import failed_welds, iter_model_entries
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.io.models import read_models
 from gtawid.io.process import is_default_process
 from gtawid.report.tables import render
 
@@ -49,14 +48,15 @@ PAPER_UNITS = ("static gains in pixel per A (current) and per mm (arc_length), s
 """How the report states the units of the paper's process (as before processes)."""
 
 
-def population_frame(path: str | os.PathLike) -> pd.DataFrame:
-    """One row per individual model, output and input of a results file (read one model
-    at a time; ``general`` is left out).
+def population_frame(entries: Iterable[tuple[str, Mapping[str, Any]]]) -> pd.DataFrame:
+    """One row per individual model, output and input of ``(name, models.json entry)``
+    pairs (:func:`gtawid.io.models.iter_model_entries`: a batch file read one model at a
+    time; ``general`` is left out).
 
     Columns: weld, output, input, delay, order, static_gain, sigma, n_samples, lb_pvalue.
     """
     rows = []
-    for name, entry in iter_model_entries(path):
+    for name, entry in entries:
         if name == GENERAL:
             continue
         for out, o in entry.get("outputs", {}).items():
@@ -269,14 +269,36 @@ def _outliers(frame: pd.DataFrame, fence: float, alpha: float,
         drop=True)
 
 
-def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
+def check_report_options(fence: float, alpha: float) -> float:
+    """``fence`` checked (0 < k <= :data:`MAX_FENCE`, finite) and ``alpha`` (0 < alpha < 1).
+
+    Raises
+    ------
+    GtawidError
+        Bad ``fence`` or ``alpha``.
+    """
+    fence = check_real(fence, "fence", 0, MAX_FENCE, low_open=True)
+    if not 0 < alpha < 1:
+        raise GtawidError(f"alpha must be in (0, 1), got {alpha}")
+    return fence
+
+
+def batch_report(source: str, frame: pd.DataFrame, failed: Mapping[str, str],
+                 process: Process | None, *, fence: float = 3.0,
                  alpha: float = 0.05) -> BatchReport:
-    """The population report of a batch results file or a ``models.json``.
+    """The population report of the models of a batch results file or a ``models.json``
+    (:func:`gtawid.workflows.batch_report` reads the file).
 
     Parameters
     ----------
-    path : path-like
-        ``gtawid fit ... -o X.h5`` (read one model at a time) or a ``models.json``.
+    source : str
+        The file's name, for the report and the messages.
+    frame : pandas.DataFrame
+        :func:`population_frame` of the file's models.
+    failed : mapping of str to str
+        ``{weld: reason}`` of the welds that failed (a models.json has none).
+    process : Process or None
+        The models' process (None: the paper's).
     fence : float
         Robust range factor k, 0 < k <= :data:`MAX_FENCE` (a finite number: the range's
         ends are reported, in JSON too).
@@ -288,16 +310,11 @@ def batch_report(path: str | os.PathLike, *, fence: float = 3.0,
     GtawidError
         Bad ``fence`` or ``alpha``, or no individual model in the file.
     """
-    fence = check_real(fence, "fence", 0, MAX_FENCE, low_open=True)
-    if not 0 < alpha < 1:
-        raise GtawidError(f"alpha must be in (0, 1), got {alpha}")
-    frame = population_frame(path)
+    fence = check_report_options(fence, alpha)
     if frame.empty:
-        failed = failed_welds(path)
         why = (f" (all {len(failed)} welds failed; the first, {next(iter(failed))}: "
                f"{next(iter(failed.values()))})" if failed else "")
-        raise GtawidError(f"{path}: holds no individual model to report on{why}")
-    process = read_models(path, [str(frame["weld"].iloc[0])]).process
+        raise GtawidError(f"{source}: holds no individual model to report on{why}")
     units = {} if process is None else process.units
-    return BatchReport(str(path), frame, failed_welds(path),
-                       _outliers(frame, fence, alpha, units), fence, alpha, process)
+    return BatchReport(source, frame, dict(failed), _outliers(frame, fence, alpha, units),
+                       fence, alpha, process)
