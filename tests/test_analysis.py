@@ -22,6 +22,8 @@ from gtawid.analysis.arx import HORIZONS, arx_kstep, arx_orders, compare_predict
 from gtawid.analysis.dynamics import (ChannelAnalysis, analyze_channels, channel_zeros,
                                       delay_spread, settling_time, step_response)
 from gtawid.io.models import load_models, write_models
+from gtawid.report.analysis import analysis_markdown
+from gtawid.report.plots import write_analysis_figures
 from gtawid.workflows import analyze
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
@@ -239,7 +241,7 @@ def test_report_from_the_model_file_alone(tmp_path):
     assert d["models"]["general"]["coupling"]["pairing"] == {"depression": "current",
                                                              "width": "arc_length"}
     assert d["models"]["general"]["why_ma"] == {}
-    md = rep.markdown()
+    md = analysis_markdown(rep)
     heads = [line for line in md.splitlines() if line.startswith("## ")]
     assert heads == ["## Inertia", "## Delays", "## Nonminimum phase", "## Coupling",
                      "## Why MA"]
@@ -253,14 +255,14 @@ def test_report_with_store_and_figures(tmp_path):
     assert rep.source == "store" and list(rep.models) == ["1", "2", "general"]
     pf = rep.prediction_frame()
     assert len(pf) == 3 * 2 * HORIZONS
-    assert "| general | width |" in rep.markdown().split("## Why MA")[1]
-    paths = rep.write_figures(tmp_path / "fig")
+    assert "| general | width |" in analysis_markdown(rep).split("## Why MA")[1]
+    paths = write_analysis_figures(rep, tmp_path / "fig")
     assert sorted(p.name for p in paths) == ["prediction_error.png", "step_responses.png",
                                              "zeros.png"]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
     before = [p.stat().st_mtime_ns for p in paths]
     with pytest.raises(GtawidError, match="exists; use --force"):
-        rep.write_figures(tmp_path / "fig")
+        write_analysis_figures(rep, tmp_path / "fig")
     assert [p.stat().st_mtime_ns for p in paths] == before
 
 
@@ -275,7 +277,7 @@ def test_singular_gains_are_reported_not_fatal(tmp_path):
     rep = analyze(path)
     assert rep.models["general"].coupling is None
     assert "singular" in rep.to_dict()["models"]["general"]["coupling"]["error"]
-    assert "singular" in rep.markdown()
+    assert "singular" in analysis_markdown(rep)
     assert isinstance(rep.models["general"].outputs["width"].channels["current"],
                       ChannelAnalysis)
 

@@ -47,11 +47,9 @@ and :mod:`gtawid.report.plots`.
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -393,18 +391,6 @@ class AnalysisReport:
             for n, m in self.models.items() for o, p in m.predictions.items()
             for i, k in enumerate(p.horizons)],
             columns=["model", "output", "k", "rms_ma", "rms_arx"])
-
-    def markdown(self) -> str:
-        """The report as Markdown (:func:`gtawid.report.analysis.analysis_markdown`)."""
-        from gtawid.report.analysis import analysis_markdown
-
-        return analysis_markdown(self)
-
-    def write_figures(self, directory: str | os.PathLike, force: bool = False) -> list[Path]:
-        """Write the figures (:func:`gtawid.report.plots.write_analysis_figures`)."""
-        from gtawid.report.plots import write_analysis_figures
-
-        return write_analysis_figures(self, directory, force)
 
 
 def _period_and_speed(experiments: Sequence[Any], process: Process | None, paper: Any

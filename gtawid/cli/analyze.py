@@ -53,6 +53,7 @@ def analyze(models: str, store: str | None, store_alias: str | None,
       gtawid analyze models.json --format json
       gtawid analyze models.json store.h5 --process experiments/travel_speed.toml
     """
+    from gtawid.report.analysis import analysis_markdown
     from gtawid.workflows import run_analyze
     from gtawid.io.files import check_writable
 
@@ -62,7 +63,8 @@ def analyze(models: str, store: str | None, store_alias: str | None,
             check_writable(out, force)
         done = run_analyze(models, store=store, model=model_name, plot=plot_dir,
                            force=force, process_file=process_file)
-        text = to_json(done.result.to_dict()) if fmt == "json" else done.result.markdown()
+        text = (to_json(done.result.to_dict()) if fmt == "json"
+                else analysis_markdown(done.result))
     emit(text, out, force)
     for f in done.files:
         status(f"wrote {f}")

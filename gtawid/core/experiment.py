@@ -13,10 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, UNITS as PAPER_UNITS
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process
 from gtawid.errors import GtawidError
+
+WELD_UNITS: dict[str, str] = {**PAPER_UNITS, "back_width": "pixel_x"}
+"""Units of a weld that records no process: the paper's channels, plus the back-side width
+the physics plant measures (pixel_x, like the top-side width)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -4,7 +4,7 @@ The CSV format: one experiment per file, the file stem names it. The first non-b
 is a header; every further non-blank line is one sample, with as many fields as the header.
 Cells are stripped of spaces and parsed by :func:`pandas.to_numeric` (decimal numbers in
 ASCII; ``nan`` is a missing value); the file is UTF-8 text (a byte-order mark is allowed).
-One rule, :func:`parse_cells`, reads every cell, here and in ``gtawid online --follow``:
+One rule, :func:`~gtawid.core.cells.parse_cells`, reads every cell, here and in ``gtawid online --follow``:
 an empty or NaN output cell is a missing measurement; an infinite one (``inf``) is an
 error, as in time and inputs, where an empty or NaN cell is an error too.
 
@@ -47,6 +47,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from gtawid import INPUTS, OUTPUTS
+from gtawid.core.cells import parse_cells
 from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning
@@ -129,51 +130,6 @@ def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
                                 + f" (header: {', '.join(header)})")
         index[canon] = (header.index(col), col if col == canon else f"{col} ({canon})")
     return index
-
-
-def parse_cells(cells: Sequence[str], may_miss: bool
-                ) -> tuple[np.ndarray, tuple[int, str] | None]:
-    """The one rule for the cells of a log (:func:`read_csv` and ``online --follow``).
-
-    Parameters
-    ----------
-    cells : sequence of str
-        Stripped cells of one column (or of one line's output columns).
-    may_miss : bool
-        True for outputs: an empty or NaN cell is a missing measurement (NaN). False for
-        time and inputs: it is an error. An infinite cell is an error either way.
-
-    Returns
-    -------
-    values : ndarray of float, shape (len(cells),)
-    problem : (int, str) or None
-        The index of the first bad cell and what is wrong with it, e.g. ``"'inf' is not
-        a finite number"``; None when every cell is good.
-
-    Examples
-    --------
-    >>> parse_cells(["1.5", "", "nan"], may_miss=True)[1] is None
-    True
-    >>> parse_cells(["1.5", "inf"], may_miss=True)[1]
-    (1, "'inf' is not a finite number")
-    >>> parse_cells(["1.5", ""], may_miss=False)[1]
-    (1, 'empty (time and inputs are required)')
-    """
-    import pandas as pd
-
-    cells = pd.Series(list(cells), dtype=object)
-    x = pd.to_numeric(cells.replace("", np.nan), errors="coerce").to_numpy(dtype=float)
-    nan_token = cells.str.lower().isin(("nan", "+nan", "-nan")).to_numpy()
-    bad = np.isnan(x) & (cells != "").to_numpy() & ~nan_token   # did not parse
-    bad |= np.isinf(x) if may_miss else ~np.isfinite(x)
-    if not bad.any():
-        return x, None
-    k = int(np.flatnonzero(bad)[0])
-    cell = cells.iloc[k]
-    if np.isnan(x[k]) and cell != "" and not nan_token[k]:
-        return x, (k, f"{cell!r} is not a number")
-    what = "empty" if cell == "" else f"{cell!r} is not a finite number"
-    return x, (k, what + ("" if may_miss else " (time and inputs are required)"))
 
 
 def _parse_column(p: Path, rows: list[tuple[int, list[str]]], pos: int, label: str,

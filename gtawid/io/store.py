@@ -69,10 +69,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gtawid import UNITS as PAPER_UNITS, __version__
+from gtawid import __version__
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
 from gtawid.io.files import existing_file, hdf5_image, write_bytes
-from gtawid.core.experiment import Experiment
+from gtawid.core.experiment import WELD_UNITS, Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process, is_dimensionless
 from gtawid.io.process import default_process_for, is_other_process, paper_process
@@ -81,9 +81,8 @@ if TYPE_CHECKING:
     import h5py
     import pandas as pd
 
-UNITS: dict[str, str] = {**PAPER_UNITS, "back_width": "pixel_x"}
-"""Units of a weld that records no process: the paper's channels, plus the back-side width
-the physics plant measures (pixel_x, like the top-side width)."""
+UNITS = WELD_UNITS
+"""Units of a weld that records no process (:data:`gtawid.core.experiment.WELD_UNITS`)."""
 
 STORE_FORMAT = "gtawid.store/2"
 """The value of the root ``format`` attribute (and of the header) of a new store."""

@@ -5,7 +5,7 @@ itself), feeds each sample to an :class:`~gtawid.online.realtime.OnlineStream` a
 its line arrives, and yields one :class:`FollowStep` per sample. The format is the one of
 :mod:`gtawid.io.logs`: a header naming ``t``, the inputs and the outputs (other columns
 ignored), then one sample per line, its cells read by the rule of ``gtawid load``
-(:func:`gtawid.io.logs.parse_cells`): an empty or NaN output cell is a missing
+(:func:`gtawid.core.cells.parse_cells`): an empty or NaN output cell is a missing
 measurement, an infinite one an error.
 A line with the wrong number of fields (a truncated line), a last line cut before its
 end of line (a writer stopped mid-line: its last cell may be cut short), a cell that is
@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
+from gtawid.core.cells import parse_cells
 from gtawid.errors import DataFileError, GtawidWarning
 from gtawid.online.realtime import OnlineStream, StreamStep
 
@@ -36,8 +37,6 @@ class FollowStep:
 
 def _numbers(cells: Sequence[str], where: str, columns: Sequence[str],
              may_miss: bool) -> list[float]:
-    from gtawid.io.logs import parse_cells
-
     x, problem = parse_cells(cells, may_miss)
     if problem is not None:
         k, what = problem

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from gtawid.io.files import atomic_output, check_writable
-from gtawid.io.store import UNITS
+from gtawid.core.experiment import WELD_UNITS as UNITS
 from gtawid.online.realtime import OnlineRun
 
 FIG8 = "fig8_online_estimates.png"
