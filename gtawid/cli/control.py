@@ -10,6 +10,7 @@ from collections.abc import Callable, Iterator
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (CliError, library_errors, main, process_option, quiet,
                         refuse_unused, status, to_json)
 
@@ -97,7 +98,7 @@ another name (the others have the field's)."""
 @click.option("--first", default=None, metavar="N1,...",
               help="First costed step N1, one per output, samples. Default: smallest "
                    "delay + 1.")
-@click.option("--control-horizon", type=int, default=2, show_default=True,
+@click.option("--control-horizon", type=int, default=defaults.CONTROL_HORIZON, show_default=True,
               help="Nu, moves per input.")
 @click.option("--weights", default=None, metavar="W1,W2,...",
               help="Control weights lambda, one per input, per its unit squared (the "
@@ -107,7 +108,8 @@ another name (the others have the field's)."""
 @click.option("--alpha", default=None, metavar="ALPHA,...",
               help="Reference smoothing, one per output, 0 <= alpha < 1. Default: 0.7 "
                    "each.")
-@click.option("--constraint", type=click.Choice(["qp", "clip", "none"]), default="qp",
+@click.option("--constraint", type=click.Choice(["qp", "clip", "none"]),
+              default=defaults.CONTROL_CONSTRAINT,
               show_default=True,
               help="Permitted ranges of the process's inputs (the paper's: 105-135 A, 1-5 "
                    "mm) and --rate: exact QP, clipping, or none. pi clips for qp and "
@@ -115,20 +117,22 @@ another name (the others have the field's)."""
 @click.option("--rate", default=None, metavar="R1,R2,...",
               help="Rate limits |delta u| per sample, one per input, in its unit (the "
                    "paper's: A, mm). Default: none. Not with --constraint none.")
-@click.option("--loop-cost", type=click.Choice(["paired", "all"]), default="paired",
+@click.option("--loop-cost", type=click.Choice(["paired", "all"]),
+              default=defaults.CONTROL_LOOP_COST,
               show_default=True,
               help="Decoupled loops (adaptive-decoupling, fixed, full-rls): cost the "
                    "paired output only, or every output (then the loops converge to the "
                    "MIMO optimum).")
-@click.option("--iterations", type=int, default=2, show_default=True,
+@click.option("--iterations", type=int, default=defaults.CONTROL_ITERATIONS, show_default=True,
               help="Gauss-Seidel sweeps of the decoupled loops per sample "
                    "(adaptive-decoupling, fixed, full-rls).")
 @click.option("--estimator", type=click.Choice(["directional", "rls", "window"]),
-              default="directional", show_default=True,
+              default=defaults.CONTROL_ESTIMATOR, show_default=True,
               help="On-line estimator of the adaptive controllers.")
-@click.option("--forgetting", type=float, default=0.95, show_default=True,
+@click.option("--forgetting", type=float, default=defaults.CONTROL_FORGETTING, show_default=True,
               help="Its forgetting factor, 0 < f <= 1. Not with --estimator window.")
-@click.option("--t-filter", "t_filter", type=float, default=0.9, show_default=True,
+@click.option("--t-filter", "t_filter", type=float, default=defaults.CONTROL_T_FILTER,
+              show_default=True,
               help="fixed: c of the T-filter C = 1 - c q^-1 (smooths the DMC offset), "
                    "0 <= c < 1.")
 @click.option("--jobs", type=int, default=1, show_default=True,

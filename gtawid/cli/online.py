@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 from click.core import ParameterSource
 
+from gtawid import defaults
 from gtawid.cli import (CliError, experiment_names, library_errors, main,
                         process_option, refuse_unused, status)
 
@@ -104,6 +105,14 @@ def _gate(text: str) -> float | None:
     return k
 
 
+def _forgetting_defaults() -> str:
+    """``0.98 (rls, directional), 1 (full)``: the methods of each default factor."""
+    by_value: dict[float, list[str]] = {}
+    for method, mu in defaults.ONLINE_FORGETTING.items():
+        by_value.setdefault(mu, []).append(method)
+    return ", ".join(f"{mu:g} ({', '.join(m)})" for mu, m in by_value.items())
+
+
 @main.command()
 @click.argument("store", required=False, type=click.Path(dir_okay=False))
 @click.option("--models", required=True, type=click.Path(dir_okay=False),
@@ -113,33 +122,35 @@ def _gate(text: str) -> float | None:
               help="The model of models.json whose dynamic part y' of each output (the "
                    "paper's h', b') is used.")
 @click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
-              default="directional", show_default=True,
+              default=defaults.ONLINE_ESTIMATOR, show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
                    "forgetting; window = least squares on the last N samples; full = RLS "
                    "over every coefficient of the model's structure plus b0.")
 @click.option("--forgetting", type=float, default=None, metavar="MU",
-              help="Forgetting factor in (0, 1]. Default: 0.98 (rls, directional), "
-                   "1 (full).")
+              help=f"Forgetting factor in (0, 1]. Default: {_forgetting_defaults()}.")
 @click.option("--window", type=int, default=None, metavar="N",
               help="Window of the window estimator, samples: of --estimator window, and "
                    "in batch mode of the summary's window rows whatever the estimator. "
-                   "Default: 40.")
-@click.option("--horizon", type=int, default=15, show_default=True, metavar="K",
+                   f"Default: {defaults.ONLINE_WINDOW}.")
+@click.option("--horizon", type=int, default=defaults.ONLINE_HORIZON, show_default=True,
+              metavar="K",
               help="Largest prediction horizon, samples (of the process's period; the "
                    "paper's 0.5 s). Horizons above the output's smallest delay hold the "
                    "last input.")
-@click.option("--p0", type=float, default=0.01, show_default=True,
+@click.option("--p0", type=float, default=defaults.ONLINE_P0, show_default=True,
               help="Prior covariance P0 = p0 * I (sigma-free; prior theta0 = (offset, 1)).")
-@click.option("--gate", default="5", show_default=True, metavar="K|none",
+@click.option("--gate", default=f"{defaults.GATE_SIGMAS:g}", show_default=True, metavar="K|none",
               help="Innovation gate: a sample whose normalised innovation exceeds K robust "
                    "sigmas (1.4826 x the median |innovation| of the last 50) does not "
                    "update the estimate; after 3 in a row the gate opens (a lasting "
                    "change). none: no gate. Counted in the output (docs/online.md).")
-@click.option("--p-max", type=float, default=1e4, show_default=True, metavar="X",
+@click.option("--p-max", type=float, default=defaults.ONLINE_P_MAX, show_default=True,
+              metavar="X",
               help="Covariance bound: the largest eigenvalue of P is kept at most "
                    "X * p0 (exponential forgetting winds P up where the input stops "
                    "moving); counted in the output. inf: no bound.")
-@click.option("--prior", type=click.Choice(["own", "mean"]), default="own", show_default=True,
+@click.option("--prior", type=click.Choice(["own", "mean"]), default=defaults.ONLINE_PRIOR,
+              show_default=True,
               help="Prior offset b0 of each output (the paper's b10, b20): the "
                    "experiment's own offset in the model (where it has one: the condition "
                    "is known) or the mean of its offsets.")

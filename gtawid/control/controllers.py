@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 from scipy.optimize import least_squares
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, defaults
 from gtawid.control.gate import MeasurementGate
 from gtawid.control.predictive import (Constraints, FIRModel, Horizons, costed,
                                        dynamic_matrix, plan_moves, reference)
@@ -139,19 +139,19 @@ class Settings:
 
     first: tuple[int, ...] | None = None
     horizon: tuple[int, ...] | None = None
-    control_horizon: int = 2
+    control_horizon: int = defaults.CONTROL_HORIZON
     input_weight: tuple[float, ...] | None = None
     output_weight: tuple[float, ...] | None = None
     alpha: tuple[float, ...] | None = None
-    constraint: str = "qp"
+    constraint: str = defaults.CONTROL_CONSTRAINT
     rate: tuple[float, ...] | None = None
-    iterations: int = 2
-    loop_cost: str = "paired"
-    estimator: str = "directional"
-    forgetting: float = 0.95
-    window: int = 40
+    iterations: int = defaults.CONTROL_ITERATIONS
+    loop_cost: str = defaults.CONTROL_LOOP_COST
+    estimator: str = defaults.CONTROL_ESTIMATOR
+    forgetting: float = defaults.CONTROL_FORGETTING
+    window: int = defaults.CONTROL_WINDOW
     scale_bounds: tuple[float, float] = (0.3, 3.0)
-    t_filter: float = 0.9
+    t_filter: float = defaults.CONTROL_T_FILTER
 
     def to_dict(self) -> dict:
         return asdict(self)

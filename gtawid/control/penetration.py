@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.errors import ControlError
 
 TERMS: tuple[str, ...] = ("const", "depression", "width")
@@ -266,7 +267,8 @@ class BackWidthLoop:
     """
 
     def __init__(self, inner, model: BackWidthModel, line: SetpointLine, target: float, *,
-                 gain: float = 0.03, measure_every: int = 0, forgetting: float = 0.8) -> None:
+                 gain: float = 0.03, measure_every: int = 0,
+                 forgetting: float = defaults.BB_FORGETTING) -> None:
         if not 0 < gain <= 1:
             raise ControlError(f"the outer gain must be in (0, 1], got {gain!r}")
         if not 0 < forgetting <= 1:

@@ -60,6 +60,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from gtawid.defaults import DIRECTIONAL_FORGETTING, RLS_FORGETTING
 from gtawid.errors import OnlineError
 
 Bounds = Sequence["tuple[float | None, float | None] | None"] | None
@@ -348,7 +349,7 @@ class RLS(_SquareRoot):
     [2.0, 0.5]
     """
 
-    def __init__(self, theta0, P0, forgetting: float = 1.0, bounds: Bounds = None,
+    def __init__(self, theta0, P0, forgetting: float = RLS_FORGETTING, bounds: Bounds = None,
                  max_variance: float | None = None) -> None:
         super().__init__(theta0, P0, forgetting, bounds, max_variance)
 
@@ -386,7 +387,8 @@ class DirectionalRLS(_SquareRoot):
     0.111111111
     """
 
-    def __init__(self, theta0, P0, forgetting: float = 0.98, bounds: Bounds = None,
+    def __init__(self, theta0, P0, forgetting: float = DIRECTIONAL_FORGETTING,
+                 bounds: Bounds = None,
                  max_variance: float | None = None) -> None:
         super().__init__(theta0, P0, forgetting, bounds, max_variance)
 
@@ -477,11 +479,11 @@ def make_estimator(kind: str, theta0, P0, *, forgetting: float | None = None,
     'DirectionalRLS'
     """
     if kind == "rls":
-        return RLS(theta0, P0, 1.0 if forgetting is None else forgetting, bounds,
-                   max_variance)
+        return RLS(theta0, P0, RLS_FORGETTING if forgetting is None else forgetting,
+                   bounds, max_variance)
     if kind == "directional":
-        return DirectionalRLS(theta0, P0, 0.98 if forgetting is None else forgetting, bounds,
-                              max_variance)
+        return DirectionalRLS(theta0, P0, DIRECTIONAL_FORGETTING if forgetting is None
+                              else forgetting, bounds, max_variance)
     if kind == "window":
         if window is None:
             raise OnlineError("window must be given for the window estimator")

@@ -33,9 +33,10 @@ from collections import deque
 
 import numpy as np
 
+from gtawid.defaults import GATE_SIGMAS
 from gtawid.errors import OnlineError
 
-K_SIGMA = 5.0
+K_SIGMA = GATE_SIGMAS
 """Default threshold, in robust sigmas."""
 
 WINDOW = 50

@@ -39,10 +39,12 @@ import math
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel, OutputModel
 from gtawid.errors import OnlineError
@@ -55,16 +57,16 @@ METHODS: tuple[str, ...] = ("general",) + KINDS + ("full",)
 ESTIMATORS: tuple[str, ...] = KINDS + ("full",)
 """The methods that identify on-line (the ``--estimator`` choices)."""
 
-DEFAULT_FORGETTING: Mapping[str, float] = {"rls": 0.98, "directional": 0.98, "full": 1.0}
+DEFAULT_FORGETTING: Mapping[str, float] = MappingProxyType(defaults.ONLINE_FORGETTING)
 """Forgetting factor per method when none is given (chosen by ``results/online.md``)."""
 
 PRIORS: tuple[str, ...] = ("own", "mean")
 """Where the prior offset comes from (:func:`prior_offset`)."""
 
-DEFAULT_WINDOW = 40
+DEFAULT_WINDOW = defaults.ONLINE_WINDOW
 """Window length (samples) of the ``window`` estimator when none is given."""
 
-DEFAULT_P_MAX = 1e4
+DEFAULT_P_MAX = defaults.ONLINE_P_MAX
 """The largest eigenvalue of P, as a multiple of ``p0``, when none is given."""
 
 EVENTS: tuple[str, ...] = ("gated", "covariance_bounded", "resets")
@@ -102,13 +104,13 @@ class OnlineSettings:
         (None: no bound).
     """
 
-    estimator: str = "directional"
+    estimator: str = defaults.ONLINE_ESTIMATOR
     forgetting: float | None = None
     window: int | None = None
-    horizon: int = 15
-    p0: float = 0.01
+    horizon: int = defaults.ONLINE_HORIZON
+    p0: float = defaults.ONLINE_P0
     gain_bounds: tuple[float, float] | None = (0.2, 5.0)
-    prior: str = "own"
+    prior: str = defaults.ONLINE_PRIOR
     gate: float | None = K_SIGMA
     p_max: float | None = DEFAULT_P_MAX
 

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process
@@ -124,7 +125,8 @@ def windup_shown(table: pd.DataFrame) -> pd.DataFrame:
                      if isinstance(v, float) and v > WINDUP_EXACT else v)
 
 
-def windup(forgetting: float = 0.98, samples: Sequence[int] = WINDUP_SAMPLES,
+def windup(forgetting: float = defaults.ONLINE_FORGETTING["directional"],
+           samples: Sequence[int] = WINDUP_SAMPLES,
            phi: Sequence[float] = (1.0, 0.5)) -> pd.DataFrame:
     """The largest eigenvalue of P (P0 = I) after ``samples`` of a constant regressor
     (the report prints it as :func:`windup_shown`)."""
@@ -132,7 +134,7 @@ def windup(forgetting: float = 0.98, samples: Sequence[int] = WINDUP_SAMPLES,
     x = np.asarray(phi, dtype=float)
     for kind in ("rls", "directional", "window"):
         est = make_estimator(kind, [0.0, 1.0], 1.0, forgetting=forgetting,
-                             window=40)
+                             window=defaults.ONLINE_WINDOW)
         row: dict[str, Any] = {"estimator": kind,
                                "setting": "N=40" if kind == "window" else f"mu={forgetting:g}"}
         for k in range(1, max(samples) + 1):

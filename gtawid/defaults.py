@@ -1,0 +1,59 @@
+"""Every default that the library and the command line share, written once.
+
+The library's dataclass fields and keyword defaults and the CLI's ``click`` options
+(``default=``, and the ``--help`` texts that state a default) read their values here. Pure
+Python constants: the command modules import this module at start-up without numpy.
+
+Three forgetting factors, three settings, because three things differ in what they are
+for: an estimator built alone (:mod:`gtawid.online.estimators`) keeps every sample unless
+asked (plain RLS is least squares), the on-line identification (``gtawid online``) forgets
+at the factor ``results/online.md`` chose, and the adaptive controllers (``gtawid
+control``) at the one chosen by simulation on the six individual plants (Sec. 8.2).
+"""
+
+from __future__ import annotations
+
+# --- recursive estimators built alone (gtawid.online.estimators) -------------------------
+RLS_FORGETTING = 1.0
+""":class:`~gtawid.online.estimators.RLS`'s forgetting factor when none is given: none."""
+DIRECTIONAL_FORGETTING = 0.98
+""":class:`~gtawid.online.estimators.DirectionalRLS`'s when none is given."""
+
+# --- the on-line identification (gtawid online, OnlineSettings) --------------------------
+ONLINE_ESTIMATOR = "directional"
+"""The real-time model's estimator (``--estimator``)."""
+ONLINE_FORGETTING: dict[str, float] = {"rls": 0.98, "directional": 0.98, "full": 1.0}
+"""Forgetting factor per method when none is given (chosen by ``results/online.md``)."""
+ONLINE_WINDOW = 40
+"""Window length (samples) of the ``window`` estimator when none is given."""
+ONLINE_HORIZON = 15
+"""Largest prediction horizon K (samples)."""
+ONLINE_P0 = 0.01
+"""Prior sigma-free covariance ``P0 = p0 * I``."""
+GATE_SIGMAS = 5.0
+"""The innovation gate's threshold, in robust sigmas."""
+ONLINE_P_MAX = 1e4
+"""The largest eigenvalue of P, as a multiple of ``p0``, when none is given."""
+ONLINE_PRIOR = "own"
+"""Where the prior offset comes from (``--prior``)."""
+
+# --- the adaptive controllers (gtawid control, gtawid.control.controllers.Settings) -------
+CONTROL_ESTIMATOR = "directional"
+"""On-line estimator of the adaptive controllers."""
+CONTROL_FORGETTING = 0.95
+"""Its forgetting factor (chosen by simulation on the six individual plants)."""
+CONTROL_WINDOW = 40
+"""Samples of the controllers' ``window`` estimator."""
+CONTROL_HORIZON = 2
+"""``Nu``: moves per input."""
+CONTROL_ITERATIONS = 2
+"""Gauss-Seidel sweeps of the decoupled loops per sample."""
+CONTROL_T_FILTER = 0.9
+"""``c`` of the fixed controller's T-filter ``C = 1 - c q^-1``."""
+CONTROL_CONSTRAINT = "qp"
+"""How the permitted ranges are imposed."""
+CONTROL_LOOP_COST = "paired"
+"""Outputs in a decoupled loop's cost."""
+BB_FORGETTING = 0.8
+"""Of the back-width loop's scalar RLS on c0, per measurement
+(:class:`gtawid.control.penetration.BackWidthLoop`)."""
