@@ -57,3 +57,25 @@ CONTROL_LOOP_COST = "paired"
 BB_FORGETTING = 0.8
 """Of the back-width loop's scalar RLS on c0, per measurement
 (:class:`gtawid.control.penetration.BackWidthLoop`)."""
+
+# --- identification (gtawid fit, gtawid.ident.identify.Settings) -------------------------
+FIT_OFFSETS = "joint"
+"""How the offsets of several experiments are fitted (``--offsets``)."""
+FIT_TOP = 10
+"""Structures per output kept in the search table (``--top``)."""
+FIT_JOBS = 2
+"""Worker processes of ``fit`` (``--jobs``)."""
+
+# --- the gain analysis (gtawid rga, gtawid.analysis.rga) ---------------------------------
+GAIN_LEVEL = 0.95
+"""Confidence level of the gain and relative gain intervals (``--level``)."""
+
+# --- the population report (gtawid batch-report, gtawid.report.batch) --------------------
+BATCH_FENCE = 3.0
+"""Robust range factor k of ``[Q1 - k IQR, Q3 + k IQR]`` (``--fence``)."""
+BATCH_ALPHA = 0.05
+"""Whiteness test level over the population (``--alpha``)."""
+
+# --- the control study (gtawid control --all, gtawid.control.study) ----------------------
+CONTROL_SEEDS = 10
+"""Replicates (noise seeds) per cell of the control table (``--seeds``)."""

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, ModelSet
@@ -467,7 +468,8 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     return Written(rep, tuple(str(p) for p in files))
 
 
-def batch_report(models: PathLike, *, fence: float = 3.0, alpha: float = 0.05):
+def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
+                 alpha: float = defaults.BATCH_ALPHA):
     """``gtawid batch-report``: the population report of a batch results file (read one
     model at a time) or a ``models.json``
     (:func:`gtawid.report.batch.batch_report`; the options are checked before the file
@@ -486,7 +488,7 @@ def batch_report(models: PathLike, *, fence: float = 3.0, alpha: float = 0.05):
 
 
 def run_rga(models: PathLike | None = None, *, model: str | None = None,
-            phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
+            phi: str | None = None, level: float = defaults.GAIN_LEVEL, bootstrap: int = 0,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
@@ -783,7 +785,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             out: PathLike | None = None, seed: int = 0, plot: PathLike | None = None,
             settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
-            controllers: Sequence[str] | None = None, seeds: int = 10,
+            controllers: Sequence[str] | None = None, seeds: int = defaults.CONTROL_SEEDS,
             report: PathLike | None = None, command: str = "", jobs: int = 1,
             paper_set: bool = False, force: bool = False,
             paper: Paper | None = None, process_file: PathLike | None = None,

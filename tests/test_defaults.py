@@ -34,12 +34,28 @@ def _field_defaults(cls) -> dict[str, object]:
       "t_filter")),
     ("online", "gtawid.online.realtime:OnlineSettings",
      ("estimator", "horizon", "p0", "p_max", "prior")),
+    ("fit", "gtawid.ident.identify:Settings", ("offsets", "top", "jobs")),
 ])
 def test_the_cli_defaults_are_the_librarys(command, settings, names):
     module, _, name = settings.partition(":")
     cls = getattr(__import__(module, fromlist=[name]), name)
     cli, lib = _option_defaults(command), _field_defaults(cls)
     assert {n: cli[n] for n in names} == {n: lib[n] for n in names}
+
+
+@pytest.mark.parametrize("command, function, names", [
+    ("rga", "run_rga", {"level": "level"}),
+    ("batch-report", "batch_report", {"fence": "fence", "alpha": "alpha"}),
+    ("control", "control", {"seeds": "seeds"}),
+])
+def test_the_cli_defaults_are_the_workflows(command, function, names):
+    import inspect
+
+    from gtawid import workflows
+
+    params = inspect.signature(getattr(workflows, function)).parameters
+    cli = _option_defaults(command)
+    assert {o: cli[o] for o in names} == {o: params[n].default for o, n in names.items()}
 
 
 def test_the_online_gate_default_is_the_gates():

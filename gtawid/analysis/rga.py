@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, defaults
 from gtawid.errors import AnalysisError, GtawidWarning
 from gtawid.analysis.gains import (as_matrix, gain_unit, json_array, json_float,
                                    normalized_gain, pairing, relative_gain_array, static_gain)
@@ -294,7 +294,7 @@ def analyze_gains(phi: np.ndarray, *, name: str = "phi",
                   output_scale: Sequence[float] | None = None,
                   phi_cov: np.ndarray | None = None,
                   replicates: np.ndarray | None = None,
-                  level: float = 0.95,
+                  level: float = defaults.GAIN_LEVEL,
                   units: Mapping[str, str] | None = None) -> RGAResult:
     """Relative gains, pairing and (optional) intervals of a static gain matrix.
 
@@ -430,7 +430,7 @@ def select_models(models: ModelSet, name: str) -> list[str]:
 def analyze_model(model: MAModel, name: str, *,
                   parameters: Mapping[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
                   fits: Sequence[Any] | None = None, bootstrap: int = 0,
-                  rng: np.random.Generator | None = None, level: float = 0.95,
+                  rng: np.random.Generator | None = None, level: float = defaults.GAIN_LEVEL,
                   input_scale: Mapping[str, float] | None = None,
                   units: Mapping[str, str] | None = None) -> RGAResult:
     """Static gains, relative gains, pairing and intervals of one fitted model.
@@ -497,7 +497,7 @@ def check_seed(seed: Any, option: str = "--seed") -> int:
     return check_int(seed, option, 0, error=AnalysisError)
 
 
-def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95, *,
+def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = defaults.GAIN_LEVEL, *,
                inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
                process: Process | None = None, units: Mapping[str, str] | None = None
                ) -> RGAResult:
@@ -533,7 +533,7 @@ def rga_of_phi(phi: str, input_scale: Mapping[str, float], level: float = 0.95, 
 def rga_of_models(models: ModelSet, model: str = GENERAL, *,
                   covariances: Mapping[str, Mapping[str, Any]] | None = None,
                   max_lags: Mapping[str, Mapping[str, int]] | None = None,
-                  experiments: Sequence[Any] = (), level: float = 0.95,
+                  experiments: Sequence[Any] = (), level: float = defaults.GAIN_LEVEL,
                   bootstrap: int = 0, seed: int = 0,
                   input_scale: Mapping[str, float] | None = None,
                   intervals: Sequence[str] = (), refit: Sequence[str] = (),

@@ -6,6 +6,7 @@ import json
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import emit, library_errors, main, status
 
 
@@ -18,10 +19,10 @@ from gtawid.cli import emit, library_errors, main, status
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False), default=None,
               help="Directory for the histograms delays.png, orders.png, static_gains.png "
                    "and sigma.png (needs gtawid[plot]). Default: none.")
-@click.option("--fence", type=float, default=3.0, show_default=True,
+@click.option("--fence", type=float, default=defaults.BATCH_FENCE, show_default=True,
               help="Robust range [Q1 - k IQR, Q3 + k IQR]: a weld outside it stands out "
                    "(0 < k <= 1000).")
-@click.option("--alpha", type=float, default=0.05, show_default=True,
+@click.option("--alpha", type=float, default=defaults.BATCH_ALPHA, show_default=True,
               help="Whiteness test level over the population (Ljung-Box p < alpha / welds).")
 @click.option("--force", is_flag=True, help="Overwrite an existing --out file or figures.")
 def batch_report(models: str, out: str | None, fmt: str, plot_dir: str | None,

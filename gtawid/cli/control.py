@@ -77,7 +77,7 @@ another name (the others have the field's)."""
               help="With --all: the paper's comparison instead of every plant x scenario: "
                    "each individual plant without disturbance (Figs. 10-11), then every "
                    "scenario on --plant (Figs. 13-19).")
-@click.option("--seeds", type=int, default=10, show_default=True,
+@click.option("--seeds", type=int, default=defaults.CONTROL_SEEDS, show_default=True,
               help="With --all: noise replicates per plant, scenario and controller.")
 @click.option("--plants", default=None, metavar="LIST",
               help="With --all: comma-separated plants. Default: every individual "

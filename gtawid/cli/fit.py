@@ -9,6 +9,7 @@ from collections.abc import Callable, Iterator
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
                         grid_options, library_errors, main, out_option, print_table,
                         process_option, quiet, refuse_unused, status)
@@ -32,7 +33,8 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
 @grid_options
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
-@click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",
+@click.option("--offsets", type=click.Choice(["joint", "individual"]),
+              default=defaults.FIT_OFFSETS,
               show_default=True,
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
@@ -41,9 +43,9 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
               help="Hold out this fraction of each experiment's end and report k-step-ahead "
                    "prediction errors (k = 1..20) on it. Default: no hold-out.")
 @experiments_option("Fit only these experiments of the store")
-@click.option("--top", type=int, default=10, show_default=True,
+@click.option("--top", type=int, default=defaults.FIT_TOP, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
-@click.option("--jobs", type=int, default=2, show_default=True,
+@click.option("--jobs", type=int, default=defaults.FIT_JOBS, show_default=True,
               help="Worker processes for the searches (1: in this process); with "
                    "--executor dask, the LocalCluster's workers.")
 @click.option("--estimator", type=click.Choice(["ls", "tc", "dc", "ss"]), default="ls",

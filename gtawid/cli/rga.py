@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
                         main, model_option, out_option, process_option, refuse_unused,
                         to_json)
@@ -32,7 +33,7 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
               help="With --phi: the row names. Default: the process's when the "
                    "columns are its inputs, else y1,y2,...")
 @format_option(("text", "md", "csv", "json"))
-@click.option("--level", type=float, default=0.95, show_default=True,
+@click.option("--level", type=float, default=defaults.GAIN_LEVEL, show_default=True,
               help="Confidence level of the intervals (0 < level < 1); not with --phi.")
 @click.option("--bootstrap", type=int, default=0, show_default=True,
               help="Residual-bootstrap replicates (0: none); needs STORE.")

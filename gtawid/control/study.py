@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, defaults
 from gtawid.control.closed_loop import ClosedLoopRun, run_closed_loop
 from gtawid.control.controllers import CONTROLLERS, Settings, default_horizons, make_controller
 from gtawid.control.predictive import Constraints, FIRModel
@@ -403,7 +403,8 @@ def score(metrics: Mapping[str, float], sigma: Sequence[float],
 
 def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
                   scenarios: Sequence[str] | None = None,
-                  controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
+                  controllers: Sequence[str] = CONTROLLERS,
+                  seeds: int = defaults.CONTROL_SEEDS, seed: int = 0,
                   settings: Settings = Settings(), jobs: int = 1,
                   cells: Sequence[tuple[str, str]] | None = None,
                   process: Process | None = None, faults: Sequence[str] = (),
@@ -591,7 +592,8 @@ class ControlTable:
 
 def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
               scenarios: Sequence[str] | None = None,
-              controllers: Sequence[str] = CONTROLLERS, seeds: int = 10, seed: int = 0,
+              controllers: Sequence[str] = CONTROLLERS,
+              seeds: int = defaults.CONTROL_SEEDS, seed: int = 0,
               settings: Settings = Settings(), jobs: int = 1,
               cells: Sequence[tuple[str, str]] | None = None,
               process: Process | None = None, faults: Sequence[str] = (),

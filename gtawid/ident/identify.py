@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
@@ -73,10 +74,10 @@ class Settings:
     criterion: str = DEFAULT_CRITERION
     alpha: float = 0.05
     general: bool = True
-    offsets: str = "joint"
+    offsets: str = defaults.FIT_OFFSETS
     validate: float | None = None
-    top: int = 10
-    jobs: int = 2
+    top: int = defaults.FIT_TOP
+    jobs: int = defaults.FIT_JOBS
     estimator: str = "ls"
 
     def __post_init__(self) -> None:

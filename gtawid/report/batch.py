@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.analysis.gains import gain_unit
 from gtawid.core.process import Process
 from gtawid.core.validate import check_real
@@ -284,8 +285,8 @@ def check_report_options(fence: float, alpha: float) -> float:
 
 
 def batch_report(source: str, frame: pd.DataFrame, failed: Mapping[str, str],
-                 process: Process | None, *, fence: float = 3.0,
-                 alpha: float = 0.05) -> BatchReport:
+                 process: Process | None, *, fence: float = defaults.BATCH_FENCE,
+                 alpha: float = defaults.BATCH_ALPHA) -> BatchReport:
     """The population report of the models of a batch results file or a ``models.json``
     (:func:`gtawid.workflows.batch_report` reads the file).
 
