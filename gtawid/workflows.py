@@ -1263,3 +1263,56 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
         files.append(str(write_json(plot_dir / "bb_model.json", result.model.to_dict(),
                                     force)))
     return Written(result, tuple(files))
+
+
+# --- the commands that read or check a file and compute little ---------------------------
+
+def export(store: PathLike, folder: PathLike, *, names: Sequence[str] | None = None,
+           force: bool = False) -> list[Path]:
+    """``gtawid export``: ``folder/<name>.csv`` for each experiment of ``store``
+    (:func:`gtawid.io.logs.export_store`); the paths written."""
+    from gtawid.io.logs import export_store
+
+    return export_store(store, folder, names=names, force=force)
+
+
+def info(store: PathLike, *, verify: bool = False):
+    """``gtawid info``: what ``store`` holds (:func:`gtawid.io.store.store_info`), or with
+    ``verify`` every experiment checked against its digest
+    (:func:`gtawid.io.store.verify_store`)."""
+    from gtawid.io.store import store_info, verify_store
+
+    return verify_store(store) if verify else store_info(store)
+
+
+def process_show(file: PathLike | None = None) -> Process:
+    """``gtawid process show``: the process of ``file``, of a shipped process by name, or
+    (None) the paper's."""
+    return read_process(file)
+
+
+def process_check(file: PathLike) -> tuple[list[str], Process | None]:
+    """``gtawid process check``: every problem of the process file (one line each), and
+    the process when there is none."""
+    from gtawid.io.process import process_file_problems
+
+    problems = process_file_problems(file)
+    return problems, None if problems else read_process(file)
+
+
+def recovery(*, seeds: int, max_delay: int, max_order: int, alpha: float,
+             intervals: bool = True, out: PathLike | None = None, force: bool = False,
+             paper: Paper | None = None) -> Written:
+    """``gtawid recovery``: the structure recovery benchmark on the paper's Table 2 models
+    over ``seeds`` seeds (:func:`gtawid.studies.recovery.recovery_benchmark`), and with
+    ``out`` its Markdown (checked writable before the simulations)."""
+    from gtawid.ident.search import Grid
+    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+
+    if out:
+        check_writable(out, force)
+    res = recovery_benchmark(paper or load_paper(), range(seeds),
+                             grid=Grid(max_delay, max_order), criteria=BENCH_CRITERIA,
+                             alpha=alpha, intervals=intervals)
+    files = (str(write_text(out, res.to_markdown(), force)),) if out else ()
+    return Written(res, files)

@@ -28,12 +28,13 @@ def export(store: str, directory: str | None, out: str | None, experiments: str 
       gtawid export store.h5 logs
       gtawid export store.h5 --out logs --experiments 1,4
     """
-    from gtawid.io.logs import export_store
+    from gtawid import workflows
 
     folder = either(out, directory, "--out", "DIRECTORY")
     if folder is None:
         raise CliError("export needs a folder to write into: DIRECTORY or --out")
     with library_errors():
-        paths = export_store(store, folder, names=experiment_names(experiments), force=force)
+        paths = workflows.export(store, folder, names=experiment_names(experiments),
+                                 force=force)
     for p in paths:
         status(f"wrote {p}")

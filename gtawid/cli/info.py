@@ -29,11 +29,11 @@ def info(store: str, fmt: str, verify: bool) -> None:
       gtawid info store.h5 --verify
       gtawid info store.h5 --verify --format json
     """
-    from gtawid.io.store import store_info, verify_store
+    from gtawid import workflows
 
     if verify:
         with library_errors():
-            checked = verify_store(store)
+            checked = workflows.info(store, verify=True)
         if fmt == "text":
             click.echo(checked.summary(), nl=False)
         else:
@@ -45,7 +45,7 @@ def info(store: str, fmt: str, verify: bool) -> None:
                            f"experiment{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))}")
         return
     with library_errors():
-        result = store_info(store)
+        result = workflows.info(store)
     heading = result.heading()
     if heading and fmt in ("text", "md"):
         click.echo(heading + "\n" * (fmt == "md"), nl=False)

@@ -30,10 +30,10 @@ def process() -> None:
 def show(file: str | None, fmt: str) -> None:
     """Print the process definition of FILE, or of a shipped process by name (default:
     the paper's)."""
-    from gtawid.io.process import read_process
+    from gtawid import workflows
     from gtawid.report.process import process_text
 
-    proc = read_process(file)
+    proc = workflows.process_show(file)
     if fmt == "json":
         click.echo(to_json(proc.to_dict()), nl=False)
     else:
@@ -45,14 +45,13 @@ def show(file: str | None, fmt: str) -> None:
 def check(file: str) -> None:
     """Validate the process file FILE: one line per problem on standard error, exit 2
     if there is any; else one line saying it is valid."""
-    from gtawid.io.process import process_file_problems, read_process
+    from gtawid import workflows
 
-    problems = process_file_problems(file)
+    problems, proc = workflows.process_check(file)
     if problems:
         for line in problems[:-1]:
             click.echo(f"Error: {line}", err=True)
         raise CliError(problems[-1])
-    proc = read_process(file)
     click.echo(f"{file}: valid process {proc.describe()}: {len(proc.inputs)} input(s) "
                f"{', '.join(proc.input_names)}; {len(proc.outputs)} output(s) "
                f"{', '.join(proc.output_names)}")

@@ -34,20 +34,15 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals
     criteria table alone, best on standard error (csv, with --no-intervals only: one CSV
     holds one table).
     """
-    from gtawid.ident.search import Grid
-    from gtawid.io.files import check_writable, write_text
-    from gtawid.io.paper import load_paper
-    from gtawid.studies.recovery import BENCH_CRITERIA, CSV_TWO_TABLES, recovery_benchmark
+    from gtawid import workflows
+    from gtawid.studies.recovery import CSV_TWO_TABLES
 
     if fmt == "csv" and intervals:
         raise CliError(CSV_TWO_TABLES)            # before the simulations
     with library_errors():
-        if out:
-            check_writable(out, force)
-        res = recovery_benchmark(load_paper(), range(seeds), grid=Grid(max_delay, max_order),
-                                 criteria=BENCH_CRITERIA, alpha=alpha, intervals=intervals)
-        if out:
-            write_text(out, res.to_markdown(), force)
+        res = workflows.recovery(seeds=seeds, max_delay=max_delay, max_order=max_order,
+                                 alpha=alpha, intervals=intervals, out=out,
+                                 force=force).result
     if fmt == "json":
         click.echo(to_json(res.to_dict()), nl=False)
     else:
