@@ -59,6 +59,15 @@ BB_FORGETTING = 0.8
 (:class:`gtawid.control.penetration.BackWidthLoop`)."""
 
 # --- identification (gtawid fit, gtawid.ident.identify.Settings) -------------------------
+MAX_DELAY = 25
+"""The search grid's largest delay d per input channel, samples (``--max-delay``; a
+process's ``[process.search]`` may set its own)."""
+MAX_ORDER = 15
+"""The search grid's largest order M per input channel, samples (``--max-order``)."""
+FTEST_ALPHA = 0.05
+"""Significance level of the F-tests of the ``ftest`` criterion (``--alpha``)."""
+FIT_CRITERION = "bic"
+"""The criterion that chooses each output's structure (``--criterion``)."""
 FIT_OFFSETS = "joint"
 """How the offsets of several experiments are fitted (``--offsets``)."""
 FIT_TOP = 10

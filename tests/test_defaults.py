@@ -34,7 +34,8 @@ def _field_defaults(cls) -> dict[str, object]:
       "t_filter")),
     ("online", "gtawid.online.realtime:OnlineSettings",
      ("estimator", "horizon", "p0", "p_max", "prior")),
-    ("fit", "gtawid.ident.identify:Settings", ("offsets", "top", "jobs")),
+    ("fit", "gtawid.ident.identify:Settings", ("offsets", "top", "jobs", "alpha", "criterion")),
+    ("recovery", "gtawid.ident.search:Grid", ("max_delay", "max_order")),
 ])
 def test_the_cli_defaults_are_the_librarys(command, settings, names):
     module, _, name = settings.partition(":")

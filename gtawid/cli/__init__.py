@@ -40,7 +40,7 @@ from collections.abc import Iterator  # noqa: E402
 
 import click  # noqa: E402
 
-from gtawid import __version__  # noqa: E402
+from gtawid import __version__, defaults  # noqa: E402
 from gtawid.errors import GtawidError, GtawidWarning  # noqa: E402
 
 log = logging.getLogger("gtawid")
@@ -397,13 +397,14 @@ def store_write_options(func):
 def grid_options(func=None, *, from_process: bool = True):
     """The search grid options ``--max-delay``, ``--max-order`` and ``--alpha``; with
     ``from_process`` their defaults are None (the process's ``[process.search]``, else
-    25 and 15, resolved by :func:`gtawid.workflows.with_grid`)."""
+    :data:`gtawid.defaults.MAX_DELAY` and ``MAX_ORDER``, resolved by
+    :func:`gtawid.workflows.with_grid`)."""
     if func is None:
         return lambda f: grid_options(f, from_process=from_process)
-    func = click.option("--alpha", type=float, default=0.05, show_default=True,
+    func = click.option("--alpha", type=float, default=defaults.FTEST_ALPHA, show_default=True,
                         help="Significance level of the F-tests (criterion ftest).")(func)
-    for name, what, default in (("--max-order", "Largest order M", 15),
-                                ("--max-delay", "Largest delay d", 25)):
+    for name, what, default in (("--max-order", "Largest order M", defaults.MAX_ORDER),
+                                ("--max-delay", "Largest delay d", defaults.MAX_DELAY)):
         more = (f" Default: the process's [process.search], else {default}."
                 if from_process else "")
         func = click.option(name, type=int, default=None if from_process else default,

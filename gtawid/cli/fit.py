@@ -15,7 +15,7 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
                         process_option, quiet, refuse_unused, status)
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
-DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
+DEFAULT_CRITERION = defaults.FIT_CRITERION
 EXIT_WELDS_FAILED = 3
 """Exit status of a batch in which some welds (or all) failed and were reported: the
 batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""

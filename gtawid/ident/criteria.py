@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.validate import check_choice, check_fraction
 from gtawid.errors import SearchError
 
@@ -26,7 +27,7 @@ if TYPE_CHECKING:
 CRITERIA = ("bic", "aic", "ftest")
 """The selection rules."""
 
-DEFAULT_CRITERION = "bic"
+DEFAULT_CRITERION = defaults.FIT_CRITERION
 
 
 def n_params_table(grid: Grid, n_inputs: int, n_off: int) -> np.ndarray:
@@ -98,7 +99,8 @@ def flat_structure(ix: tuple) -> tuple[int, ...]:
     return tuple(int(v) + 1 if i % 2 else int(v) for i, v in enumerate(ix))
 
 
-def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float = 0.05,
+def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int,
+                 alpha: float = defaults.FTEST_ALPHA,
                  start: tuple[int, ...] | None = None, look_ahead: int = LOOK_AHEAD,
                  bonferroni: bool = True) -> tuple[tuple[int, ...], list[dict]]:
     """The F-test structure procedure on an RSS table (the classical order test).
@@ -171,7 +173,7 @@ def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int, alpha: float =
 
 
 def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
-           alpha: float = 0.05) -> tuple[tuple[int, ...], list[dict]]:
+           alpha: float = defaults.FTEST_ALPHA) -> tuple[tuple[int, ...], list[dict]]:
     """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table."""
     check_choice(criterion, "criterion", CRITERIA, error=SearchError)
     check_fraction(alpha, "alpha", error=SearchError)

@@ -72,7 +72,7 @@ class Settings:
 
     grid: Grid = Grid()
     criterion: str = DEFAULT_CRITERION
-    alpha: float = 0.05
+    alpha: float = defaults.FTEST_ALPHA
     general: bool = True
     offsets: str = defaults.FIT_OFFSETS
     validate: float | None = None

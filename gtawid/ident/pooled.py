@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import stack
@@ -147,7 +148,7 @@ def accumulate(exp: Experiment, output: str, max_lag: int, offsets: str = "joint
 
 
 def pooled_search(pooled: PooledGram, grid: Grid, *, criterion: str = DEFAULT_CRITERION,
-                  alpha: float = 0.05) -> SearchResult:
+                  alpha: float = defaults.FTEST_ALPHA) -> SearchResult:
     """Score every structure of ``grid`` on the pooled samples and choose one.
 
     The same RSS table as :func:`gtawid.ident.search.rss_table` on the stacked rows

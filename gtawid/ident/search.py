@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.regressors import LaggedData
 from gtawid.core.validate import check_int
 from gtawid.errors import GtawidWarning, SearchError
@@ -76,8 +77,8 @@ class Grid:
         Largest order M (samples), >= 1.
     """
 
-    max_delay: int = 25
-    max_order: int = 15
+    max_delay: int = defaults.MAX_DELAY
+    max_order: int = defaults.MAX_ORDER
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_delay",
@@ -637,7 +638,7 @@ class SearchResult:
 
 
 def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,
-                  alpha: float = 0.05, offsets: str = "joint",
+                  alpha: float = defaults.FTEST_ALPHA, offsets: str = defaults.FIT_OFFSETS,
                   base: Mapping[str, float] | None = None) -> SearchResult:
     """Score every structure of ``grid`` for one output and choose one by ``criterion``.
 
@@ -667,7 +668,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
 
 def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: Grid,
                  n: int, n_off: int, *, criterion: str = DEFAULT_CRITERION,
-                 alpha: float = 0.05) -> SearchResult:
+                 alpha: float = defaults.FTEST_ALPHA) -> SearchResult:
     """Choose a structure from an RSS table scored on ``n`` samples with ``n_off``
     intercepts (by :func:`rss_table`, or from a pooled Gram matrix)."""
     flat, tests = choose(table, grid, n, n_off, criterion, alpha)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.errors import GtawidError
 from gtawid.sim.excitation import ExcitationSpec, design_excitation
 from gtawid.ident.fit import fit_lagged
@@ -119,7 +120,7 @@ class RecoveryResult:
 
 def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                        grid: Grid = Grid(), criteria: Sequence[str] = BENCH_CRITERIA,
-                       alpha: float = 0.05,
+                       alpha: float = defaults.FTEST_ALPHA,
                        excitations: Sequence[str] = ("gbn", "multilevel"),
                        intervals: bool = False) -> RecoveryResult:
     """Run the recovery benchmark (module docstring).
