@@ -133,14 +133,15 @@ def _is_module(name: str) -> bool:
     return (ROOT / rel).with_suffix(".py").is_file() or (ROOT / rel / "__init__.py").is_file()
 
 
-def _gtawid_imports(path: Path) -> list[tuple[str, list[str], int]]:
+def _gtawid_imports(path: Path, source: str | None = None
+                    ) -> list[tuple[str, list[str], int]]:
     """``(module, names, line)`` of every import of the package in a file, at import time
     or inside a function; relative imports resolved, ``from gtawid import workflows``
     read as the module ``gtawid.workflows``."""
     here = _module_name(path)
     package = here if path.name == "__init__.py" else here.rpartition(".")[0]
     out = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(ast.parse(path.read_text() if source is None else source)):
         if isinstance(node, ast.Import):
             out += [(a.name, [], node.lineno) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -160,12 +161,12 @@ def _gtawid_imports(path: Path) -> list[tuple[str, list[str], int]]:
 MODULES = sorted(PACKAGE.rglob("*.py"))
 
 
-def _violations(path: Path) -> list[str]:
+def _violations(path: Path, source: str | None = None) -> list[str]:
     here = _module_name(path)
     room = _room(here)
     allowed = {room} | ROOMS.get(room, set()) | ROOMS["*"]
     bad = []
-    for module, names, line in _gtawid_imports(path):
+    for module, names, line in _gtawid_imports(path, source):
         key = (str(path.relative_to(PACKAGE)), module[len("gtawid."):])
         if _room(module) not in allowed and key not in EXCEPTIONS:
             bad.append(f"{path.relative_to(ROOT)}:{line}: room {room!r} imports {module} "
@@ -206,13 +207,12 @@ def test_every_exception_is_still_needed():
     assert not EXCEPTIONS - seen, f"no longer imported: {EXCEPTIONS - seen}"
 
 
-def test_the_check_sees_a_violation(tmp_path, monkeypatch):
+def test_the_check_sees_a_violation():
     """A core module importing io, a function importing a private name: both seen."""
     fake = PACKAGE / "core" / "model.py"
     src = ("def f():\n    from gtawid.io.models import read_models\n"
            "    from gtawid.ident.search import _trim\n")
-    monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: src)
-    bad = _violations(fake)
+    bad = _violations(fake, src)
     assert len(bad) == 3 and "room 'core' imports gtawid.io.models" in bad[0], bad
     assert "private _trim" in bad[2], bad
 
