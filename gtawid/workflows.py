@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, MAModel, ModelSet
@@ -29,7 +30,7 @@ from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
-from gtawid.io.models import read_models
+from gtawid.io.models import load_models, read_models, write_models
 from gtawid.io.paper import Paper, load_paper
 from gtawid.io.process import (is_default_process, is_other_process, paper_process,
                                process_entry, read_process)
@@ -432,7 +433,7 @@ def _fit_in_memory(store, out, settings, experiments, report, force, process_fil
     if held is not None:
         result = dataclasses.replace(result, validation=_validation(
             result.model_set().models, held, result.operating_point, held_out))
-    files = [str(result.save(out, force, process))]
+    files = [str(write_models(out, result.to_dict(), force, process))]
     if report is not None:
         files.append(str(write_text(report, result.to_markdown(), force)))
     return Written(result, tuple(files))
@@ -585,9 +586,7 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
     from gtawid.core.process import ProcessError
-    from gtawid.io.batch import load_model_set
-
-    chosen = load_model_set(models, names)
+    chosen = read_models(models, names).models
     process = _models_process(models, list(chosen.models)[:1], process_file)[1]
     if is_other_process(process):
         raise ProcessError(f"{models}: gtawid report sets models beside the paper's Table 2 "
@@ -600,8 +599,27 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
     return Written(rep, tuple(str(p) for p in files))
 
 
+def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
+                 alpha: float = defaults.BATCH_ALPHA):
+    """``gtawid batch-report``: the population report of a batch results file (read one
+    model at a time) or a ``models.json``
+    (:func:`gtawid.report.batch.batch_report`; the options are checked before the file
+    is read)."""
+    from gtawid.io.batch import failed_welds
+    from gtawid.io.models import iter_model_entries
+    from gtawid.report.batch import batch_report as population_report
+    from gtawid.report.batch import check_report_options, population_frame
+
+    check_report_options(fence, alpha)
+    frame = population_frame(iter_model_entries(models))
+    process = (None if frame.empty
+               else read_models(models, [str(frame["weld"].iloc[0])]).process)
+    return population_report(str(models), frame, failed_welds(models), process,
+                             fence=fence, alpha=alpha)
+
+
 def run_rga(models: PathLike | None = None, *, model: str | None = None,
-            phi: str | None = None, level: float = 0.95, bootstrap: int = 0,
+            phi: str | None = None, level: float = defaults.GAIN_LEVEL, bootstrap: int = 0,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
@@ -899,7 +917,7 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             out: PathLike | None = None, seed: int = 0, plot: PathLike | None = None,
             settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
-            controllers: Sequence[str] | None = None, seeds: int = 10,
+            controllers: Sequence[str] | None = None, seeds: int = defaults.CONTROL_SEEDS,
             report: PathLike | None = None, command: str = "", jobs: int = 1,
             paper_set: bool = False, force: bool = False,
             paper: Paper | None = None, process_file: PathLike | None = None,
@@ -1167,7 +1185,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     if plot is not None:
         check_plot_path(plot)
     physics = load_physics(params)
-    welds, fitted = read_experiments(store), ModelSet.load(models)
+    welds, fitted = read_experiments(store), load_models(models)
     check_physics_welds(welds, f"STORE {store}")
     check_fitted_on(fitted, welds, models, store, PlantError)
     result = study(welds, fitted, physics, paper or load_paper())
@@ -1383,3 +1401,56 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
         files.append(str(write_json(plot_dir / "bb_model.json", result.model.to_dict(),
                                     force)))
     return Written(result, tuple(files))
+
+
+# --- the commands that read or check a file and compute little ---------------------------
+
+def export(store: PathLike, folder: PathLike, *, names: Sequence[str] | None = None,
+           force: bool = False) -> list[Path]:
+    """``gtawid export``: ``folder/<name>.csv`` for each experiment of ``store``
+    (:func:`gtawid.io.logs.export_store`); the paths written."""
+    from gtawid.io.logs import export_store
+
+    return export_store(store, folder, names=names, force=force)
+
+
+def info(store: PathLike, *, verify: bool = False):
+    """``gtawid info``: what ``store`` holds (:func:`gtawid.io.store.store_info`), or with
+    ``verify`` every experiment checked against its digest
+    (:func:`gtawid.io.store.verify_store`)."""
+    from gtawid.io.store import store_info, verify_store
+
+    return verify_store(store) if verify else store_info(store)
+
+
+def process_show(file: PathLike | None = None) -> Process:
+    """``gtawid process show``: the process of ``file``, of a shipped process by name, or
+    (None) the paper's."""
+    return read_process(file)
+
+
+def process_check(file: PathLike) -> tuple[list[str], Process | None]:
+    """``gtawid process check``: every problem of the process file (one line each), and
+    the process when there is none."""
+    from gtawid.io.process import process_file_problems
+
+    problems = process_file_problems(file)
+    return problems, None if problems else read_process(file)
+
+
+def recovery(*, seeds: int, max_delay: int, max_order: int, alpha: float,
+             intervals: bool = True, out: PathLike | None = None, force: bool = False,
+             paper: Paper | None = None) -> Written:
+    """``gtawid recovery``: the structure recovery benchmark on the paper's Table 2 models
+    over ``seeds`` seeds (:func:`gtawid.studies.recovery.recovery_benchmark`), and with
+    ``out`` its Markdown (checked writable before the simulations)."""
+    from gtawid.ident.search import Grid
+    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+
+    if out:
+        check_writable(out, force)
+    res = recovery_benchmark(paper or load_paper(), range(seeds),
+                             grid=Grid(max_delay, max_order), criteria=BENCH_CRITERIA,
+                             alpha=alpha, intervals=intervals)
+    files = (str(write_text(out, res.to_markdown(), force)),) if out else ()
+    return Written(res, files)

@@ -21,6 +21,9 @@ from gtawid import OUTPUTS
 from gtawid.analysis.arx import HORIZONS, arx_kstep, arx_orders, compare_predictions
 from gtawid.analysis.dynamics import (ChannelAnalysis, analyze_channels, channel_zeros,
                                       delay_spread, settling_time, step_response)
+from gtawid.io.models import load_models, write_models
+from gtawid.report.analysis import analysis_markdown
+from gtawid.report.plots import write_analysis_figures
 from gtawid.workflows import analyze
 from gtawid.errors import AnalysisError, GtawidError
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
@@ -187,7 +190,7 @@ def test_noise_free_arx_data_is_predicted_exactly_at_every_horizon():
 
 def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
     store, models, exps = simulated_case(tmp_path, n=200)
-    m = ModelSet.load(models).models["general"]
+    m = load_models(models).models["general"]
     res = compare_predictions(m, "general", exps)
     for o in OUTPUTS:
         p = res[o]
@@ -212,7 +215,7 @@ def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
 
 def test_prediction_needs_the_model_experiments_and_enough_data(tmp_path):
     store, models, exps = simulated_case(tmp_path, n=60)
-    m = ModelSet.load(models).models["general"]
+    m = load_models(models).models["general"]
     with pytest.raises(AnalysisError, match=r"experiment\(s\) \['2'\]"):
         compare_predictions(m, "general", exps[:1])
     with pytest.raises(AnalysisError, match="cannot score predictions"):
@@ -238,7 +241,7 @@ def test_report_from_the_model_file_alone(tmp_path):
     assert d["models"]["general"]["coupling"]["pairing"] == {"depression": "current",
                                                              "width": "arc_length"}
     assert d["models"]["general"]["why_ma"] == {}
-    md = rep.markdown()
+    md = analysis_markdown(rep)
     heads = [line for line in md.splitlines() if line.startswith("## ")]
     assert heads == ["## Inertia", "## Delays", "## Nonminimum phase", "## Coupling",
                      "## Why MA"]
@@ -252,14 +255,14 @@ def test_report_with_store_and_figures(tmp_path):
     assert rep.source == "store" and list(rep.models) == ["1", "2", "general"]
     pf = rep.prediction_frame()
     assert len(pf) == 3 * 2 * HORIZONS
-    assert "| general | width |" in rep.markdown().split("## Why MA")[1]
-    paths = rep.write_figures(tmp_path / "fig")
+    assert "| general | width |" in analysis_markdown(rep).split("## Why MA")[1]
+    paths = write_analysis_figures(rep, tmp_path / "fig")
     assert sorted(p.name for p in paths) == ["prediction_error.png", "step_responses.png",
                                              "zeros.png"]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
     before = [p.stat().st_mtime_ns for p in paths]
     with pytest.raises(GtawidError, match="exists; use --force"):
-        rep.write_figures(tmp_path / "fig")
+        write_analysis_figures(rep, tmp_path / "fig")
     assert [p.stat().st_mtime_ns for p in paths] == before
 
 
@@ -270,11 +273,11 @@ def test_singular_gains_are_reported_not_fatal(tmp_path):
         "width": OutputModel({"current": Channel(1, 1, (2.0,)),
                               "arc_length": Channel(1, 1, (4.0,))})})},
         operating_point={"current": 120.0, "arc_length": 3.0})
-    path = ms.save(tmp_path / "m.json")
+    path = write_models(tmp_path / "m.json", ms.to_dict())
     rep = analyze(path)
     assert rep.models["general"].coupling is None
     assert "singular" in rep.to_dict()["models"]["general"]["coupling"]["error"]
-    assert "singular" in rep.markdown()
+    assert "singular" in analysis_markdown(rep)
     assert isinstance(rep.models["general"].outputs["width"].channels["current"],
                       ChannelAnalysis)
 

@@ -9,7 +9,7 @@ from helpers import user_error
 
 from gtawid.cli import main
 from gtawid.sim.excitation import ExcitationSpec, design_excitation
-from gtawid.sim.persistence import run_lengths
+from gtawid.core.persistence import run_lengths
 from gtawid.io.paper import load_paper
 from gtawid.io.store import list_experiments, read_experiments
 

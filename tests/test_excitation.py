@@ -23,7 +23,7 @@ from gtawid.errors import GtawidError
 from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRBS_DEGREES, Excitation,
                                    ExcitationSpec, design_excitation, prbs_bits, prbs_degree)
-from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
+from gtawid.core.persistence import cross_correlation, persistence_order, run_lengths
 from gtawid.io.store import read_experiments, write_experiments
 
 # Explicit limits (the paper's Section 4.2 values, written here so the library tests do

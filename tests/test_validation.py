@@ -163,7 +163,7 @@ def test_fit_validate_file_prints_and_records_the_fit(stores, tmp_path):
 
     from helpers import run
 
-    from gtawid.core.model import ModelSet
+    from gtawid.io.models import load_models
     from gtawid.io.store import read_experiments
 
     _, train, held = stores
@@ -176,7 +176,7 @@ def test_fit_validate_file_prints_and_records_the_fit(stores, tmp_path):
     assert v["source"] == str(held) and v["experiments"] == ["h1"]
     assert v["horizons"] == [1, 5, 10] and v["offset"] == "estimated"
     # the recorded rows are validate() of the written models on the held-out weld
-    ms = ModelSet.load(out)
+    ms = load_models(out)
     want = validate(ms.models, read_experiments(held), ms.operating_point).to_dict()
     assert v["rows"] == want["rows"]
     assert {(r["model"], r["output"]) for r in v["rows"]} == {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
                         grid_options, library_errors, main, out_option, print_table,
                         process_option, refuse_unused, status)
@@ -11,7 +12,7 @@ from gtawid.cli.progress import progress_bar
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
 MODEL_CLASSES = ("ma", "arx", "fir-kernel")   # gtawid.core.model.MODEL_CLASSES (a test checks)
-DEFAULT_CRITERION = "bic"               # gtawid.ident.search.DEFAULT_CRITERION
+DEFAULT_CRITERION = defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""
 EXIT_WELDS_FAILED = 3
@@ -58,7 +59,8 @@ class HeldOut(click.ParamType):
                    "auto, unless --max-delay or --max-order is given or --out is a batch.")
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
-@click.option("--offsets", type=click.Choice(["joint", "individual"]), default="joint",
+@click.option("--offsets", type=click.Choice(["joint", "individual"]),
+              default=defaults.FIT_OFFSETS,
               show_default=True,
               help="General model offsets: joint = one intercept per experiment estimated "
                    "with the shared coefficients; individual = subtract each experiment's "
@@ -75,9 +77,9 @@ class HeldOut(click.ParamType):
                    "measured vs simulated (free-run) outputs of each held-out weld "
                    "(needs matplotlib). Default: none.")
 @experiments_option("Fit only these experiments of the store")
-@click.option("--top", type=int, default=10, show_default=True,
+@click.option("--top", type=int, default=defaults.FIT_TOP, show_default=True,
               help="Ranked candidate structures kept per output in models.json.")
-@click.option("--jobs", type=int, default=2, show_default=True,
+@click.option("--jobs", type=int, default=defaults.FIT_JOBS, show_default=True,
               help="Worker processes for the searches (1: in this process); with "
                    "--executor dask, the LocalCluster's workers.")
 @click.option("--estimator", type=click.Choice(["ls", "tc", "dc", "ss"]), default="ls",

@@ -11,7 +11,7 @@ first narrows delays no choice comes near, :data:`NARROW_DELAY`), bounded by
   (n_inputs max_order + 1)``;
 - the persistence order of the excitation: an order beyond it cannot be told from a
   shorter one (the lag matrix of the inputs is rank deficient;
-  :func:`gtawid.sim.persistence.persistence_order` of the inputs jointly, the smallest
+  :func:`gtawid.core.persistence.persistence_order` of the inputs jointly, the smallest
   over the experiments, checked only as far as an extension asks);
 - the search cost: at most :data:`MAX_STRUCTURES` structures per output.
 
@@ -66,8 +66,8 @@ class Bound:
     def persistence(self, upto: int) -> int:
         """The persistence order of the inputs (jointly; the smallest over the
         experiments), checked up to ``upto``: a result equal to ``upto`` means at
-        least that (:func:`gtawid.sim.persistence.persistence_order`)."""
-        from gtawid.sim.persistence import persistence_order
+        least that (:func:`gtawid.core.persistence.persistence_order`)."""
+        from gtawid.core.persistence import persistence_order
 
         if upto not in self._checked:
             self._checked[upto] = min((persistence_order(u, upto) for u in self.inputs),

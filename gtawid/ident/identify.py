@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
@@ -78,12 +79,12 @@ class Settings:
 
     grid: Grid = Grid()
     criterion: str = DEFAULT_CRITERION
-    alpha: float = 0.05
+    alpha: float = defaults.FTEST_ALPHA
     general: bool = True
-    offsets: str = "joint"
+    offsets: str = defaults.FIT_OFFSETS
     validate: float | None = None
-    top: int = 10
-    jobs: int = 2
+    top: int = defaults.FIT_TOP
+    jobs: int = defaults.FIT_JOBS
     estimator: str = "ls"
     model_class: str = "ma"
     max_na: int = DEFAULT_MAX_NA
@@ -238,13 +239,6 @@ class Identification:
     def model_set(self) -> ModelSet:
         return ModelSet(models={k: m.model for k, m in self.models.items()},
                         operating_point=dict(self.operating_point))
-
-    def save(self, path, force: bool = False, process=None):
-        """Write ``models.json`` atomically (:func:`gtawid.io.models.write_models`), with
-        the process the data was made under (a :class:`~gtawid.core.process.Process`)."""
-        from gtawid.io.models import write_models
-
-        return write_models(path, self.to_dict(), force, process)
 
     def diagnostics_frame(self) -> pd.DataFrame:
         """One row per model and output: whiteness, input-residual correlation, validation."""
@@ -515,7 +509,7 @@ def _recording(fn: Callable, *args) -> tuple:
     return out, [(str(w.message), w.category) for w in caught]
 
 
-def _run(fn: Callable, args: Iterable[tuple], jobs: int,
+def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
          finished: Callable[[int], None] | None = None) -> list:
     """``[fn(*a) for a in args]``, in ``jobs`` forked processes when that is > 1.
 
@@ -589,7 +583,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     # searches share one pool (pooled first: they are the longest); individual offsets
     # need each experiment's b0 first
     together = settings.offsets == "joint"
-    done = _run(_one, (pooled + individual) if together else individual, settings.jobs)
+    done = run_jobs(_one, (pooled + individual) if together else individual, settings.jobs)
     gen, done = (done[:len(pooled)], done[len(pooled):]) if together else ([], done)
     models: dict[str, dict[str, OutputResult]] = {}
     for job, r in zip(individual, done):
@@ -604,7 +598,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.level_for(None) for n in names},
                    experiments, held) for o in outputs]
-        gen = _run(_one, pooled, settings.jobs)
+        gen = run_jobs(_one, pooled, settings.jobs)
     if settings.general:
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)),
                                  settings.model_class)

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.regressors import LaggedData
 from gtawid.core.validate import check_int
 from gtawid.errors import GtawidWarning, SearchError
@@ -76,8 +77,8 @@ class Grid:
         Largest order M (samples), >= 1.
     """
 
-    max_delay: int = 25
-    max_order: int = 15
+    max_delay: int = defaults.MAX_DELAY
+    max_order: int = defaults.MAX_ORDER
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_delay",
@@ -467,7 +468,7 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     if offsets not in OFFSETS:
         raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
     if data.max_lag != grid.max_lag:
-        data = _trim(data, grid.max_lag)
+        data = trim(data, grid.max_lag)
     x, y = centred(data, offsets, base)
     check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
@@ -498,7 +499,7 @@ def gram_table(G: np.ndarray, norms: np.ndarray, n_inputs: int, grid: Grid) -> n
     return np.maximum(table, 1e-13 * norms[-1] ** 2)
 
 
-def _trim(data: LaggedData, max_lag: int) -> LaggedData:
+def trim(data: LaggedData, max_lag: int) -> LaggedData:
     """Keep the rows with ``k >= max_lag`` and the first ``max_lag`` lags."""
     if max_lag > data.max_lag:
         raise SearchError(f"the data were built for lags up to {data.max_lag}, "
@@ -637,7 +638,7 @@ class SearchResult:
 
 
 def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,
-                  alpha: float = 0.05, offsets: str = "joint",
+                  alpha: float = defaults.FTEST_ALPHA, offsets: str = defaults.FIT_OFFSETS,
                   base: Mapping[str, float] | None = None) -> SearchResult:
     """Score every structure of ``grid`` for one output and choose one by ``criterion``.
 
@@ -659,7 +660,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     SearchResult
     """
     if data.max_lag != grid.max_lag:
-        data = _trim(data, grid.max_lag)
+        data = trim(data, grid.max_lag)
     table = rss_table(data, grid, offsets=offsets, base=base)
     return search_table(table, data.output, data.inputs, grid, data.n,
                         n_offsets(data, offsets), criterion=criterion, alpha=alpha)
@@ -667,7 +668,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
 
 def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: Grid,
                  n: int, n_off: int, *, criterion: str = DEFAULT_CRITERION,
-                 alpha: float = 0.05) -> SearchResult:
+                 alpha: float = defaults.FTEST_ALPHA) -> SearchResult:
     """Choose a structure from an RSS table scored on ``n`` samples with ``n_off``
     intercepts (by :func:`rss_table`, or from a pooled Gram matrix)."""
     flat, tests = choose(table, grid, n, n_off, criterion, alpha)

@@ -47,7 +47,7 @@ input there is no pair: the first draw is taken, ``xcorr`` is empty and
 ``max_abs_xcorr`` 0.
 
 The cross-correlation and persistence-of-excitation checks are
-:mod:`gtawid.sim.persistence`; the Fig. 5 plot is :func:`gtawid.report.plots.plot_excitation`.
+:mod:`gtawid.core.persistence`; the Fig. 5 plot is :func:`gtawid.report.plots.plot_excitation`.
 This module owns the spec (:class:`ExcitationSpec`), the generators and the design
 (:func:`design_excitation`, :class:`Excitation`).
 """
@@ -69,7 +69,7 @@ from gtawid.core.process import Process
 from gtawid.core.seeds import excitation_stream
 from gtawid.core.validate import check_choice, check_int, check_real, invalid, is_real
 from gtawid.errors import GtawidError
-from gtawid.sim.persistence import cross_correlation, persistence_order, run_lengths
+from gtawid.core.persistence import cross_correlation, persistence_order, run_lengths
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd

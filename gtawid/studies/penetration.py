@@ -279,12 +279,12 @@ class _Tally:
 
 def _runs(ctx: _Context, jobs_list: list[tuple], jobs: int, tally: _Tally | None = None
           ) -> list[dict]:
-    from gtawid.ident.identify import _run
+    from gtawid.ident.identify import run_jobs
 
     global _CTX
     _CTX = ctx
     try:
-        return _run(_job, jobs_list, jobs, None if tally is None else tally.stage())
+        return run_jobs(_job, jobs_list, jobs, None if tally is None else tally.stage())
     finally:
         _CTX = None
 
@@ -338,7 +338,7 @@ def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1,
     back-width ones (no bb there) on each blended plant under scenario none."""
     d = ctx.design
     inner = chosen.get("adaptive-decoupling", {})
-    # every job the same 7 fields: _run zips the argument columns (a shorter tuple would
+    # every job the same 7 fields: run_jobs zips the argument columns (a shorter tuple would
     # cut the plant off every job)
     args = [(c, chosen[c], s, r, inner, r == 0, None)
             for s in d.scenarios for c in d.controllers for r in range(d.seeds)]
@@ -437,14 +437,14 @@ def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
                       progress: Callable[[int, int], None] | None = None) -> PenetrationStudy:
     """The study of the module docstring; ``progress(done, total)``, if given, after each
     closed-loop run (total :func:`n_runs`)."""
-    from gtawid.control.study import _bounds
+    from gtawid.control.study import input_bounds
     from gtawid.io.process import paper_process
 
     model = identify_bb_model(design, paper)
     fir, _ = models.prior()
     proc = paper_process()
     op = [proc.operating_point[i] for i in proc.input_names]
-    lo, hi = _bounds(proc)
+    lo, hi = input_bounds(proc)
     line = SetpointLine.from_fir(fir, op, lo, hi)
     current = line.current_for(model, design.target)
     ok = line.reachable(current)
@@ -483,7 +483,7 @@ def back_width_objective(*, paper: Paper, models, bb_model: BackWidthModel | Non
         (h*, b*) of the target, the current clipped to its permitted range.
     model : BackWidthModel
     """
-    from gtawid.control.study import _bounds
+    from gtawid.control.study import input_bounds
     from gtawid.io.process import paper_process
 
     design = design or load_design()
@@ -496,7 +496,7 @@ def back_width_objective(*, paper: Paper, models, bb_model: BackWidthModel | Non
     model = bb_model or identify_bb_model(design, paper)
     fir, _ = models.prior()
     proc = paper_process()
-    lo, hi = _bounds(proc)
+    lo, hi = input_bounds(proc)
     line = SetpointLine.from_fir(fir, [proc.operating_point[i] for i in proc.input_names],
                                  lo, hi)
     current = line.current_for(model, design.target)
