@@ -184,13 +184,10 @@ def posterior(data: LaggedData, grid: Grid, kernel: str = "tc", *,
               start: Mapping[str, int] | None = None, offsets: str = "joint",
               base: Mapping[str, float] | None = None, level: float = 0.95) -> OutputGains:
     """The gain's posterior under the delay-shifted kernel FIR (:func:`kernel_fit`)."""
-    from gtawid.ident.kernel import kernel_fit
+    from gtawid.ident.kernel import kernel_fit, posterior_gains
 
-    kf = kernel_fit(data, grid, kernel, offsets=offsets, base=base, start=start)
-    a = kf.gain_selector()
-    return OutputGains(data.output, data.inputs, "posterior", kf.static_gain,
-                       a @ kf.cov_params() @ a.T, level,
-                       {"kernel": kernel, "delays": dict(kf.delays), "sigma": kf.sigma})
+    return posterior_gains(kernel_fit(data, grid, kernel, offsets=offsets, base=base,
+                                      start=start), level)
 
 
 # --------------------------------------------------------------------------- for rga

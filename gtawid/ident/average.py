@@ -285,4 +285,10 @@ def record(gram: np.ndarray, search, level: float = 0.95) -> dict:
     g = gram_average(gram, search.rss, search.grid, search.output, search.inputs,
                      search.n_samples, search.n_offsets, level=level, weights=weights,
                      shape=shape, method=DEFAULT_METHOD)
-    return {**g.to_dict(), "covariance": g.cov_params().tolist()}
+    return as_record(g)
+
+
+def as_record(gains: OutputGains) -> dict:
+    """What is recorded under :data:`RECORD_KEY` of ``gains``: :meth:`OutputGains.to_dict`
+    plus ``covariance`` (the gains' covariance, a list of rows in input order)."""
+    return {**gains.to_dict(), "covariance": gains.cov_params().tolist()}

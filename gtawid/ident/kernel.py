@@ -249,6 +249,17 @@ class KernelFit:
         return np.sqrt(np.clip(np.einsum("ip,pq,iq->i", a, self.cov_params_, a), 0, None))
 
 
+def posterior_gains(kf: KernelFit, level: float = 0.95):
+    """The :class:`gtawid.ident.average.OutputGains` of the gains' posterior,
+    ``a'theta +- z sqrt(sigma^2 a' M^-1 a)`` (method ``posterior``)."""
+    from gtawid.ident.average import OutputGains
+
+    a = kf.gain_selector()
+    return OutputGains(kf.output, kf.inputs, "posterior", kf.static_gain,
+                       a @ kf.cov_params() @ a.T, level,
+                       {"kernel": kf.kernel, "delays": dict(kf.delays), "sigma": kf.sigma})
+
+
 def _gram(data: LaggedData, offsets: str, base: Mapping[str, float] | None):
     x, y = centred(data, offsets, base)
     return x.T @ x, x.T @ y, float(y @ y)
@@ -306,11 +317,12 @@ def _optimise(kind, gram, b, yy, n, delays, max_lag, starts):
     return best
 
 
-def _starts(kind: str, gram, delays, max_lag, n) -> list[np.ndarray]:
-    """One start per lambda of :data:`LAMBDA_STARTS`: scales that give the prior output
+def _starts(kind: str, gram, delays, max_lag, n, lambdas: Sequence[float] = LAMBDA_STARTS
+            ) -> list[np.ndarray]:
+    """One start per decay rate of ``lambdas``: scales that give the prior output
     variance about that of the data (``trace(G P~) / n = 1``, split over the channels)."""
     out = []
-    for lam in LAMBDA_STARTS:
+    for lam in lambdas:
         z = []
         for c, d in enumerate(delays):
             m = max_lag - d
@@ -326,7 +338,8 @@ def _starts(kind: str, gram, delays, max_lag, n) -> list[np.ndarray]:
 def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
                offsets: str = "joint", base: Mapping[str, float] | None = None,
                delays: Mapping[str, int] | None = None,
-               start: Mapping[str, int] | None = None, shift: bool = True) -> KernelFit:
+               start: Mapping[str, int] | None = None, shift: bool = True,
+               lambda_starts: Sequence[float] = LAMBDA_STARTS) -> KernelFit:
     """Kernel-regularized FIR fit of one output (module docstring).
 
     Parameters
@@ -345,6 +358,8 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
     shift : bool
         Choose the delays by marginal likelihood (default); False: every delay 0 (the
         plain kernel FIR of ``max_lag`` taps).
+    lambda_starts : sequence of float
+        The decay rates the hyperparameter search starts from (one BFGS run each).
 
     Returns
     -------
@@ -366,7 +381,8 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
     for i, d in zip(data.inputs, ds):
         if not 0 <= d <= grid.max_delay:
             raise SearchError(f"delay of {i!r} must be in 0..{grid.max_delay}, got {d}")
-    val, z = _optimise(kernel, gram, b, yy, n, ds, L, _starts(kernel, gram, ds, L, n))
+    val, z = _optimise(kernel, gram, b, yy, n, ds, L,
+                       _starts(kernel, gram, ds, L, n, lambda_starts))
     if shift and delays is None:
         for _ in range(ROUNDS):
             moved = False
@@ -393,7 +409,8 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
     nll, s2 = neg_log_marginal(g, bb, yy, n, ptil)
     theta, cov = posterior_mean_cov(g, bb, ptil, s2)
     names = ("scale", "lambda", "rho") if kernel == "dc" else ("scale", "lambda")
-    hp = {i: dict(zip(names, (h[0] * s2, h[1], h[2]))) for i, h in zip(data.inputs, hyper)}
+    hp = {i: dict(zip(names, (float(h[0] * s2), h[1], h[2])))
+          for i, h in zip(data.inputs, hyper)}
     return KernelFit(output=data.output, inputs=data.inputs, kernel=kernel,
                      delays=dict(zip(data.inputs, ds)), max_lag=L, hyperparameters=hp,
                      sigma=float(np.sqrt(s2)), params=theta, cov_params_=cov,
