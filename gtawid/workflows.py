@@ -318,7 +318,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
-    if settings.estimator == "ls":
+    if settings.estimator == "ls" and settings.model_class == "ma":
         return _fit_streamed(store, out, settings, experiments, report, force,
                              process_file, max_delay, max_order)
     exps, process = _store_data(store, experiments, process_file)

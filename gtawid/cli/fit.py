@@ -53,6 +53,15 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
                    "from a marginal-likelihood delay to lag max-delay + max-order, "
                    "posterior mean and covariance (README: Gain intervals and model "
                    "selection).")
+@click.option("--model-class", type=click.Choice(["ma", "fir-kernel"]), default="ma",
+              show_default=True,
+              help="ma = the searched delay/order MA model; fir-kernel = no search: per "
+                   "input a kernel-regularized FIR of --taps lags, delays 0..max-delay and "
+                   "the kernel's hyperparameters by marginal likelihood, kernel "
+                   "--estimator (ls: tc) (docs/methods.md).")
+@click.option("--taps", type=int, default=None,
+              help="fir-kernel: the longest lag per input (samples). Default 200, at most "
+                   "the shortest record / (inputs + 2).")
 @click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
               show_default=True,
               help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "
@@ -72,7 +81,8 @@ batch file is written and records each failure; not 2 (the batch ran) nor 1 (a b
 @click.option("--force", is_flag=True, help="Overwrite existing --out / --report files.")
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
         max_order: int | None, general: bool, offsets: str, validate: float | None,
-        experiments: str | None, top: int, jobs: int, estimator: str, executor: str,
+        experiments: str | None, top: int, jobs: int, estimator: str, model_class: str,
+        taps: int | None, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -96,8 +106,9 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     batch = is_batch_path(out)
     if batch and report_path is not None:
         raise CliError("--report is for models.json; for a batch use gtawid batch-report")
-    if batch and estimator != "ls":
-        raise CliError("--estimator is for models.json; a batch fits by least squares")
+    if batch and (estimator != "ls" or model_class != "ma"):
+        raise CliError("--estimator and --model-class are for models.json; a batch fits "
+                       "MA models by least squares")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")
@@ -106,12 +117,15 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                                                                           max_order)
         settings = Settings(grid=grid, criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
-                            validate=validate, top=top, jobs=jobs, estimator=estimator)
+                            validate=validate, top=top, jobs=jobs, estimator=estimator,
+                            model_class=model_class, taps=taps)
         names = experiment_names(experiments)
     unused = {}                 # after the values are checked, before any work
     if criterion != "ftest":
         unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
                            f"level")
+    if taps is not None and model_class != "fir-kernel":
+        unused["taps"] = "without --model-class fir-kernel: only a fir-kernel has taps"
     if not general:
         unused["offsets"] = "with --no-general: it sets the general model's offsets"
     refuse_unused(unused)
@@ -126,7 +140,9 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     print_table(result.to_rows(), fmt)          # rows, not a DataFrame: no pandas import
     if fmt in ("text", "md") and result.edge_notes():   # the table's at_edge in words
         click.echo("\n" + result.edge_summary(fmt))
-    status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
+    done = ("fir-kernel models fitted" if settings.fir_kernel
+            else f"{result.n_structures:,} structures scored")
+    status(f"{done} in {result.seconds:.2f} s -> {out}")
 
 
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,

@@ -67,6 +67,13 @@ class Settings:
         ``ls``: least squares on the chosen structure. A kernel: the kernel-regularized
         FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
         at the search's, to the grid's longest lag; posterior mean and covariance).
+        With ``model_class="fir-kernel"``: the kernel (``ls`` means ``tc``).
+    model_class : {"ma", "fir-kernel"}
+        ``ma``: the searched delay/order MA model. ``fir-kernel``: no search, an FIR of
+        ``taps`` lags per input (:mod:`gtawid.ident.firkernel`), delays up to the grid's
+        ``max_delay`` by marginal likelihood.
+    taps : int, optional
+        fir-kernel: the longest lag (samples); default :func:`firkernel.choose_taps`.
     """
 
     grid: Grid = Grid()
@@ -78,11 +85,14 @@ class Settings:
     top: int = 10
     jobs: int = 2
     estimator: str = "ls"
+    model_class: str = "ma"
+    taps: int | None = None
 
     def __post_init__(self) -> None:
         from gtawid.ident.kernel import ESTIMATORS
 
         check_choice(self.estimator, "estimator", ESTIMATORS, error=SearchError)
+        check_choice(self.model_class, "model_class", ("ma", "fir-kernel"), error=SearchError)
         check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
         check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
         check_fraction(self.alpha, "alpha", error=SearchError)
@@ -93,26 +103,49 @@ class Settings:
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "max_lag": self.grid.max_lag, "criterion": self.criterion,
+                "max_lag": self.max_lag, "criterion": self.criterion,
                 "alpha": self.alpha, "general": self.general, "offsets": self.offsets,
                 "validate": self.validate,
-                **({} if self.estimator == "ls" else {"estimator": self.estimator})}
+                **({} if self.estimator == "ls" else {"estimator": self.estimator}),
+                **({} if self.model_class == "ma" else
+                   {"model_class": self.model_class, "taps": self.taps,
+                    "kernel": self.kernel})}
+
+    @property
+    def fir_kernel(self) -> bool:
+        return self.model_class == "fir-kernel"
+
+    @property
+    def kernel(self) -> str:
+        """The fir-kernel's kernel: the estimator's, ``tc`` for ``ls``."""
+        return "tc" if self.estimator == "ls" else self.estimator
+
+    @property
+    def max_lag(self) -> int:
+        """The longest lag fitted: the taps of a fir-kernel, else the grid's."""
+        return self.taps if self.fir_kernel and self.taps else self.grid.max_lag
 
 
 @dataclass(frozen=True, eq=False)
 class OutputResult:
     """Search, fit and diagnostics of one output of one model."""
 
-    search: SearchResult
+    search: SearchResult | None
     fit: OutputFit
     diagnostics: Diagnostics
     gain_intervals: dict | None = None
     """The recorded static-gain intervals (:func:`gtawid.analysis.intervals.record`)."""
+    kernel: dict | None = None
+    """A fir-kernel's ``kernel`` entry (:meth:`FIRKernelFit.to_dict`); it has no search."""
 
     def to_dict(self, top: int = 10) -> dict:
-        d = with_edges(self.fit.to_dict(), self.search)
+        if self.search is None:               # fir-kernel: no covariance of its many taps
+            from gtawid.io.models import fir_kernel_entry
+            d = fir_kernel_entry(self.fit.to_dict(), self.kernel)
+        else:
+            d = with_edges(self.fit.to_dict(), self.search)
+            d["search"] = self.search.to_dict(top)
         d["standard_errors"] = self.fit.bse.tolist()
-        d["search"] = self.search.to_dict(top)
         d["diagnostics"] = self.diagnostics.to_dict()
         if self.gain_intervals is not None:
             d["gain_intervals"] = self.gain_intervals
@@ -201,6 +234,9 @@ class Identification:
         for name, m in self.models.items():
             for o, r in m.outputs.items():
                 doc["models"][name]["outputs"][o].update(r.to_dict(self.settings.top))
+            if self.settings.fir_kernel:
+                from gtawid.io.models import with_model_class
+                with_model_class(doc["models"][name], self.settings.model_class)
         doc["settings"] = self.settings.to_dict()
         return doc
 
@@ -229,7 +265,7 @@ class Identification:
                                self.diagnostics_frame().to_dict("records"),
                                [(name, o, r.search.top_rows(top))
                                 for name, m in self.models.items()
-                                for o, r in m.outputs.items()], top,
+                                for o, r in m.outputs.items() if r.search], top,
                                self.edge_notes())
 
     def edge_notes(self) -> list[str]:
@@ -352,7 +388,7 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
     for e in experiments:
         train, held = training_split(e, settings.validate)
         for j, o in enumerate(e.output_names):
-            rows = scored_rows(train, o, settings.grid.max_lag)
+            rows = scored_rows(train, o, settings.max_lag)
             y = train.outputs[j, rows]
             if rows.size and np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
                 raise SearchError(f"experiment {e.name!r}: output {o!r} is constant "
@@ -360,14 +396,15 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
                                   "there is no dynamics to identify (leave the experiment "
                                   "out with --experiments)")
             if settings.validate is not None:
-                n_held = held_rows(e, held, o, settings.grid.max_lag).size
+                n_held = held_rows(e, held, o, settings.max_lag).size
                 if n_held < MIN_HELD_OUT:
                     raise SearchError(
                         f"validate = {settings.validate:g} holds out {n_held} measured "
                         f"sample(s) of output {o!r} of experiment {e.name!r} ({e.n} "
                         f"samples); at least {MIN_HELD_OUT} are needed: raise --validate "
                         f"to >= {math.ceil(MIN_HELD_OUT / e.n * 1000) / 1000:g}")
-    check_grids(experiments, settings)
+    if not settings.fir_kernel:
+        check_grids(experiments, settings)
 
 
 def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
@@ -406,23 +443,33 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
 
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
-    data = stack(experiments, output, settings.grid.max_lag)
-    res = search_output(data, settings.grid, criterion=settings.criterion,
-                        alpha=settings.alpha, offsets=offsets, base=base)
-    if settings.estimator == "ls":
-        fit = fit_lagged(data, res.structure, offsets=offsets, base=base,
-                         criterion=settings.criterion)
+    fk = None
+    if settings.fir_kernel:
+        from gtawid.ident.firkernel import fit_experiments
+        fk = fit_experiments(experiments, output, settings.taps, settings.grid.max_delay,
+                             settings.kernel, offsets=offsets, base=base)
+        res, fit = None, fk.fit
     else:
-        from gtawid.ident.kernel import as_output_fit, kernel_fit
-        kf = kernel_fit(data, settings.grid, settings.estimator, offsets=offsets, base=base,
-                        start={i: d for i, (d, _) in res.structure.items()})
-        fit = as_output_fit(kf, data, offsets=offsets, base=base,
-                            criterion=settings.criterion)
+        data = stack(experiments, output, settings.grid.max_lag)
+        res = search_output(data, settings.grid, criterion=settings.criterion,
+                            alpha=settings.alpha, offsets=offsets, base=base)
+        if settings.estimator == "ls":
+            fit = fit_lagged(data, res.structure, offsets=offsets, base=base,
+                             criterion=settings.criterion)
+        else:
+            from gtawid.ident.kernel import as_output_fit, kernel_fit
+            kf = kernel_fit(data, settings.grid, settings.estimator, offsets=offsets,
+                            base=base, start={i: d for i, (d, _) in res.structure.items()})
+            fit = as_output_fit(kf, data, offsets=offsets, base=base,
+                                criterion=settings.criterion)
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
-        rows = {e.name: held_rows(e, held[e.name], output, settings.grid.max_lag) for e in full}
+        rows = {e.name: held_rows(e, held[e.name], output, settings.max_lag) for e in full}
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
+    if fk is not None:
+        return OutputResult(search=None, fit=fit, diagnostics=diag,
+                            gain_intervals=fk.gains_record(), kernel=fk.to_dict())
     from gtawid.ident.average import output_gram, record
     return OutputResult(search=res, fit=fit, diagnostics=diag, gain_intervals=record(
         output_gram(data, offsets, base, settings.grid.max_lag), res))
@@ -494,6 +541,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     if len(set(names)) != len(names) or GENERAL in names:
         raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
     outputs = experiments[0].output_names
+    if settings.fir_kernel:
+        from gtawid.ident.firkernel import choose_taps
+        settings = dataclasses.replace(settings, taps=choose_taps(
+            [training_split(e, settings.validate)[0] for e in experiments], settings.taps,
+            settings.grid.max_delay))
     check_experiments(experiments, settings)
     t0 = time.perf_counter()
     split = [training_split(e, settings.validate) for e in experiments]
@@ -520,7 +572,8 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         gen = _run(_one, pooled, settings.jobs)
     if settings.general:
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)))
-    n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values())
+    n_struct = sum(r.search.n_structures for m in fits.values() for r in m.outputs.values()
+                   if r.search)
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),
                           seconds=time.perf_counter() - t0, n_structures=n_struct)

@@ -5,7 +5,9 @@ or :meth:`gtawid.ident.identify.Identification.to_dict`) atomically; :func:`read
 reads and validates a file once and returns a :class:`ModelsFile`: the models
 (:class:`~gtawid.core.model.ModelSet`), each output's parameter names and covariance, the
 longest lag of the search that scored it, the held-out validation fraction and the
-static-gain intervals ``gtawid fit`` recorded (``gain_intervals``). The dict
+static-gain intervals ``gtawid fit`` recorded (``gain_intervals``), and each model's
+class (``model_class``; a ``fir-kernel`` model's outputs also carry their ``kernel``:
+:func:`with_model_class`, :func:`fir_kernel_entry`, :func:`model_classes`). The dict
 layer (``to_dict``/``from_dict``) stays with the types in :mod:`gtawid.core.model`.
 """
 
@@ -67,6 +69,10 @@ class ModelsFile:
     validate: float | None = None
     process: Process | None = None
     gain_intervals: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    model_classes: dict[str, str] = field(default_factory=dict)
+    """``{model: class}``: :data:`MODEL_CLASSES`, ``ma`` where the key is absent."""
+    kernels: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    """``{model: {output: kernel entry}}`` of the fir-kernel models (:func:`kernel_entries`)."""
 
     def check_process(self, given: Process | None, given_from: str) -> Process | None:
         """The process of these models, checked against ``given`` (``--process``): a
@@ -114,6 +120,71 @@ def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | 
     if process is not None and not _at_operating_point(models, process):
         return None             # the paper's channels about another operating point
     return process
+
+
+MODEL_CLASSES = ("ma", "arx", "fir-kernel")
+"""The values of a model entry's ``model_class`` (absent: ``ma``)."""
+MODEL_CLASS_KEY = "model_class"
+
+
+def with_model_class(entry: dict, model_class: str) -> dict:
+    """A model's ``models.json`` entry marked with its class (``ma`` is left unmarked, as
+    files written before the key were). Returns ``entry``, changed."""
+    if model_class not in MODEL_CLASSES:       # a bug in the caller, not user input
+        raise ValueError(f"model_class must be one of {MODEL_CLASSES}, got {model_class!r}")
+    if model_class != "ma":
+        entry[MODEL_CLASS_KEY] = model_class
+    return entry
+
+
+def fir_kernel_entry(entry: dict, kernel: Mapping[str, Any]) -> dict:
+    """A fir-kernel output's entry: its MA channels, intercepts and ``parameters`` as any
+    fit's, ``kernel`` (name, taps, delays, hyperparameters, marginal likelihood) added and
+    the ``covariance`` of its hundreds of taps left out (the gains' posterior covariance is
+    recorded in ``gain_intervals``). Returns ``entry``, changed."""
+    entry.pop("covariance", None)
+    entry["kernel"] = dict(kernel)
+    return entry
+
+
+def model_classes(doc: Any, where: str = "models.json") -> dict[str, str]:
+    """``{model: class}`` of a models document (``ma`` for a model without the key).
+
+    Raises
+    ------
+    DataFileError
+        A ``model_class`` not in :data:`MODEL_CLASSES`.
+    """
+    models = doc.get("models") if isinstance(doc, dict) else None
+    out = {}
+    for mname, m in (models.items() if isinstance(models, dict) else ()):
+        value = m.get(MODEL_CLASS_KEY, "ma") if isinstance(m, dict) else "ma"
+        if value not in MODEL_CLASSES:
+            raise DataFileError(f"{where}: models.{mname}.{MODEL_CLASS_KEY}: expected one "
+                                f"of {', '.join(MODEL_CLASSES)}, got {_describe(value)}")
+        out[mname] = value
+    return out
+
+
+def kernel_entries(doc: Any, where: str = "models.json") -> dict[str, dict[str, dict]]:
+    """The ``kernel`` entry of every output of a models document that has one.
+
+    Raises
+    ------
+    DataFileError
+        ``kernel`` is not an object with ``name`` and ``taps``.
+    """
+    out: dict[str, dict[str, dict]] = {}
+    for mname, oname, o in _outputs(doc):
+        if "kernel" in o:
+            k = o["kernel"]
+            if not isinstance(k, dict) or not isinstance(k.get("name"), str) or isinstance(
+                    k.get("taps"), bool) or not isinstance(k.get("taps"), int):
+                raise DataFileError(f"{where}: models.{mname}.outputs.{oname}.kernel: "
+                                    "expected an object with name and taps, got "
+                                    f"{_describe(k)}")
+            out.setdefault(mname, {})[oname] = k
+    return out
 
 
 def _read_json(path: str | os.PathLike) -> Any:
@@ -285,10 +356,12 @@ def _max_lags(doc: Mapping[str, Any], where: str) -> dict[str, dict[str, int]]:
                 + _lag(settings["max_order"], f"{where}: settings.max_order"))
     out: dict[str, dict[str, int]] = {}
     for mname, oname, o in _outputs(doc):
-        search = o.get("search")
+        search, kernel = o.get("search"), o.get("kernel")
         if isinstance(search, Mapping) and "max_lag" in search:
             lag = _lag(search["max_lag"],
                        f"{where}: models.{mname}.outputs.{oname}.search.max_lag")
+        elif isinstance(kernel, Mapping) and "taps" in kernel:   # fir-kernel: no search
+            lag = _lag(kernel["taps"], f"{where}: models.{mname}.outputs.{oname}.kernel.taps")
         elif grid is not None:
             lag = grid
         else:
@@ -333,7 +406,9 @@ def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> 
     return ModelsFile(path=where, models=models, covariances=parameter_covariances(doc, where),
                       max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where),
                       process=_process(doc, models, where),
-                      gain_intervals=recorded_intervals(doc, where))
+                      gain_intervals=recorded_intervals(doc, where),
+                      model_classes=model_classes(doc, where),
+                      kernels=kernel_entries(doc, where))
 
 
 DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "
