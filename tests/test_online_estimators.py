@@ -220,3 +220,18 @@ def test_rls_is_the_weighted_regularised_normal_equations(seed, n, p, mu, p0):
     ref = np.linalg.solve(info, mu ** n * theta0 / p0 + X.T @ (w * y))
     np.testing.assert_allclose(est.theta, ref, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(est.P @ info, np.eye(p), atol=1e-7)
+
+
+def test_square_root_quadratic_and_variances_without_forming_p():
+    """``phi' P phi`` and ``diag(P)`` from the factor equal those of the dense ``P = S S'``
+    (the on-line loop asks them every sample: O(p^2) for hundreds of fir-kernel taps)."""
+    from gtawid.online.estimators import RLS
+
+    rng = np.random.default_rng(7)
+    est = RLS(np.zeros(5), np.eye(5) * 3.0, 0.98)
+    for _ in range(20):
+        est.update(rng.normal(size=5), float(rng.normal()))
+    phi = rng.normal(size=5)
+    dense = est._S @ est._S.T
+    assert est.quadratic(phi) == pytest.approx(phi @ dense @ phi, rel=1e-12)
+    np.testing.assert_allclose(est.variances(), np.diag(dense), rtol=1e-12)

@@ -144,8 +144,9 @@ class OutputResult:
             d = fir_kernel_entry(self.fit.to_dict(), self.kernel)
         else:
             d = with_edges(self.fit.to_dict(), self.search)
-            d["search"] = self.search.to_dict(top)
         d["standard_errors"] = self.fit.bse.tolist()
+        if self.search is not None:
+            d["search"] = self.search.to_dict(top)
         d["diagnostics"] = self.diagnostics.to_dict()
         if self.gain_intervals is not None:
             d["gain_intervals"] = self.gain_intervals

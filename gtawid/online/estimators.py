@@ -93,6 +93,12 @@ class RecursiveEstimator(Protocol):
     def reset(self) -> None:
         """Go back to the prior."""
 
+    def quadratic(self, phi: np.ndarray) -> float:
+        """``phi' P phi``."""
+
+    def variances(self) -> np.ndarray:
+        """``diag(P)``."""
+
 
 def _prior(theta0, P0) -> tuple[np.ndarray, np.ndarray]:
     theta = np.array(theta0, dtype=float).reshape(-1)
@@ -254,6 +260,14 @@ class _Recursive:
         closer only when it exceeds the bound); not finite if an element is not."""
         return float(np.trace(self.P))
 
+    def quadratic(self, phi: np.ndarray) -> float:
+        """``phi' P phi`` (the estimate's variance along ``phi``, sigma-free)."""
+        return float(phi @ (self.P @ phi))
+
+    def variances(self) -> np.ndarray:
+        """``diag(P)``, shape (p,)."""
+        return self.P.diagonal().copy()
+
     def _bound_variance(self, bound: float) -> bool:
         """Set the eigenvalues of P above ``bound`` to it; True if any was."""
         ev, V = np.linalg.eigh(self.P)
@@ -294,6 +308,13 @@ class _SquareRoot(_Recursive):
     def _trace(self) -> float:
         s = self._S.ravel()                       # trace(P) = |S|_F^2
         return float(s @ s)
+
+    def quadratic(self, phi: np.ndarray) -> float:
+        w = self._S.T @ phi                       # O(p^2): P = S S' is never formed
+        return float(w @ w)
+
+    def variances(self) -> np.ndarray:
+        return np.einsum("ij,ij->i", self._S, self._S)
 
     def _bound_variance(self, bound: float) -> bool:
         U, s, _ = np.linalg.svd(self._S)          # P = U diag(s^2) U'

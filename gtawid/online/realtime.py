@@ -306,7 +306,7 @@ class _Tracker:
             # the gate sees it where the estimate's own uncertainty along phi is below
             # the noise's (phi'P phi <= 1): before, it measures the prior, not the sample
             # (a flat prior's first innovations are ~0 and would shrink the gate's sigma)
-            xi = phi @ (est.P @ phi)
+            xi = est.quadratic(phi)
             e = (y - phi @ est.state) / math.sqrt(1.0 + xi)
             if self.gate is not None and xi <= 1.0 and not self.gate.admit(e):
                 self.gated = True
@@ -316,7 +316,7 @@ class _Tracker:
                 self.n += 1
         theta = est.update(phi, y)
         s2 = self.ssq / max(self.n - self.p, 1) if self.n else math.nan
-        return theta, np.sqrt(est.P.diagonal() * s2)     # P is positive semi-definite
+        return theta, np.sqrt(est.variances() * s2)      # P is positive semi-definite
 
 
 # ----------------------------------------------------------------------- batch results
