@@ -112,3 +112,17 @@ def test_online_and_control_read_it_as_an_ma_model(case, command):
         assert r.exit_code == 0, r.output
         outs.append(json.loads(r.stdout))
     assert outs[0] == outs[1] and "nan" not in json.dumps(outs[0]).lower()
+
+
+def test_bad_fir_kernel_options_are_one_line_errors(case, tmp_path):
+    from helpers import assert_user_error
+
+    _, store, _, _, _ = case
+    out = tmp_path / "m.json"
+    assert_user_error(run("fit", store, "--out", out, "--model-class", "fir-kernel",
+                          "--taps", 500), "taps 500 is too many", "at most 60")
+    assert_user_error(run("fit", store, "--out", out, "--taps", 30),
+                      "--taps does nothing without --model-class fir-kernel")
+    assert_user_error(run("fit", store, "--out", tmp_path / "b.h5", "--model-class",
+                          "fir-kernel"), "--model-class are for models.json")
+    assert not out.exists()
