@@ -333,21 +333,26 @@ def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mappin
 
     from gtawid.report.tables import render
 
+    fitted = (f"fir-kernel models: kernel {s.kernel}, lags up to {s.taps} per input, "
+              f"delays 0..{s.grid.max_delay} and hyperparameters by marginal likelihood (no "
+              "structure search)" if s.fir_kernel else
+              f"Grid: delays 0..{s.grid.max_delay}, orders 1..{s.grid.max_order} per input "
+              f"({n_structures:,} structures scored); criterion {s.criterion}"
+              + (f" (alpha {s.alpha})" if s.criterion == "ftest" else ""))
     out = ["# Structure search and diagnostics", "",
-           f"Grid: delays 0..{s.grid.max_delay}, orders 1..{s.grid.max_order} per input "
-           f"({n_structures:,} structures scored); criterion {s.criterion}"
-           + (f" (alpha {s.alpha})" if s.criterion == "ftest" else "")
-           + f"; general-model offsets {s.offsets}.", "",
+           fitted + f"; general-model offsets {s.offsets}.", "",
            "## Residual diagnostics", "",
            "Ljung-Box p-value of the residuals (smallest over the experiments; small: "
            "not white), the largest |corr(e(k), u(k-m))| over m = 0..20 per input and "
            "the lag where it is, beside the 95 % band 1.96/sqrt(n).", "",
-           render(pd.DataFrame(list(diagnostics)), "md"), "",
-           "## At the edge of the grid", "",
-           edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
-           "",
-           f"## Top {top} candidates per model and output (ranked by "
-           f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
+           render(pd.DataFrame(list(diagnostics)), "md"), ""]
+    if s.fir_kernel:
+        return "\n".join(out)
+    out += ["## At the edge of the grid", "",
+            edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
+            "",
+            f"## Top {top} candidates per model and output (ranked by "
+            f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
     for name, o, rows in tops:
         out += [f"### {name}, {o}", "", render(pd.DataFrame(list(rows)[:top]), "md"), ""]
     return "\n".join(out)
