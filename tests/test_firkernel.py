@@ -1,9 +1,9 @@
 """Tests of gtawid.ident.firkernel: the fir-kernel model class (long kernel-regularized FIRs).
 
-Oracles: the regularized least-squares solution computed directly with numpy in both of its
-forms, ``(Phi'Phi + sigma^2 P^-1)^-1 Phi'y`` and ``P Phi'(Phi P Phi' + sigma^2 I)^-1 y``, at
-the fit's own hyperparameters; scipy.stats.multivariate_normal.logpdf of the dense
-``y ~ N(0, Phi P Phi' + sigma^2 I)`` for the marginal likelihood; scipy.signal.lfilter's
+Oracles: the regularized least-squares solution computed directly with numpy (dense, n x n)
+as ``P Phi'(Phi P Phi' + sigma^2 I)^-1 y`` at the fit's own hyperparameters;
+scipy.stats.multivariate_normal.logpdf of the dense ``y ~ N(0, Phi P Phi' + sigma^2 I)``
+for the marginal likelihood; scipy.signal.lfilter's
 impulse response and dcgain of the simulated plants for recovery, beside least squares on a
 short MA window (statsmodels OLS) as the contender.
 """
@@ -40,9 +40,10 @@ def prbs(rng: np.random.Generator, n_in: int, n: int, hold: int = 12) -> np.ndar
     return np.repeat(np.sign(rng.normal(size=(n_in, n // hold + 1))), hold, axis=1)[:, :n]
 
 
-@pytest.fixture(scope="module")
-def small():
-    """Two experiments of a two-input plant with delays 2 and 0; a 30-tap fir-kernel."""
+@pytest.fixture(scope="module", params=["tc", "dc", "ss"])
+def small(request):
+    """Two experiments of a two-input plant with delays 2 and 0; a 30-tap fir-kernel of
+    each kernel."""
     rng = stream(0, SEED_BRANCH, 0)
     exps = []
     for e, b0 in enumerate((1.0, -2.0)):
@@ -51,7 +52,7 @@ def small():
              + signal.lfilter([0, -0.5], [1, -0.3], u[1]) + 0.05 * rng.normal(size=160))
         exps.append(experiment(f"e{e}", u, y))
     data = stack(exps, "depression", 30)
-    return exps, data, F.fir_kernel_fit(data, 30, 4, "tc")
+    return exps, data, F.fir_kernel_fit(data, 30, 4, request.param)
 
 
 def prior_and_design(fk, data):
@@ -73,17 +74,20 @@ def prior_and_design(fk, data):
 
 
 def test_posterior_mean_is_the_regularized_solution(small):
+    """The regularized solution at the fit's hyperparameters, in the form that needs no
+    ``P^-1``: ``P Phi'(Phi P Phi' + sigma^2 I)^-1 y`` and ``P - P Phi' S^-1 Phi P`` (the
+    kernels' tails make ``P`` numerically singular, cond > 1e27 here, so the form with
+    ``(Phi'Phi + sigma^2 P^-1)^-1`` cannot be formed to the digits compared)."""
     exps, data, fk = small
     prior, phi, y = prior_and_design(fk, data)
     s2 = fk.kernel_fit.sigma ** 2
-    direct = np.linalg.solve(phi.T @ phi + s2 * np.linalg.inv(prior), phi.T @ y)
-    dual = prior @ phi.T @ np.linalg.solve(phi @ prior @ phi.T + s2 * np.eye(len(y)), y)
+    s = phi @ prior @ phi.T + s2 * np.eye(len(y))
+    dual = prior @ phi.T @ np.linalg.solve(s, y)
+    dual_cov = prior - prior @ phi.T @ np.linalg.solve(s, phi @ prior)
     taps = fk.params[2:]                         # two intercepts, then the taps
-    np.testing.assert_allclose(direct, dual, rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(taps, direct, rtol=1e-6, atol=1e-8)
-    cov = s2 * np.linalg.inv(phi.T @ phi + s2 * np.linalg.inv(prior))
-    np.testing.assert_allclose(fk.cov_params()[2:, 2:], cov, rtol=1e-5, atol=1e-12)
-    np.testing.assert_allclose(fk.bse[2:], np.sqrt(np.diag(cov)), rtol=1e-5)
+    np.testing.assert_allclose(taps, dual, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(fk.cov_params()[2:, 2:], dual_cov, rtol=1e-5, atol=1e-10)
+    np.testing.assert_allclose(fk.bse[2:], np.sqrt(np.diag(dual_cov)), rtol=1e-5)
     # one intercept per experiment: its mean residual after the taps (flat prior)
     full = np.hstack([data.lags[:, c, d:] for c, d in enumerate(fk.delays.values())])
     for e in range(2):
@@ -118,7 +122,7 @@ def test_delays_and_hyperparameters_maximise_the_marginal_likelihood(small):
     m = 30 - fk.delays["current"]
     for lam in (h["lambda"] * 0.97, 1 - (1 - h["lambda"]) * 0.97):
         moved = prior.copy()
-        moved[:m, :m] = h["scale"] * kernel_matrix("tc", m, lam)
+        moved[:m, :m] = h["scale"] * kernel_matrix(fk.kernel, m, lam, h.get("rho", 0))
         assert stats.multivariate_normal.logpdf(
             y, np.zeros(len(y)), phi @ moved @ phi.T + s2 * np.eye(len(y))) < best
 
@@ -168,8 +172,9 @@ def test_taps_checked_against_the_record(small):
 def test_result_reads_as_statsmodels_names(small):
     _, _, fk = small
     d = fk.to_dict()
-    assert d["name"] == fk.kernel == "tc" and d["taps"] == 30
-    assert set(d["hyperparameters"]["current"]) == {"scale", "lambda"}
+    assert d["name"] == fk.kernel and d["taps"] == 30
+    assert set(d["hyperparameters"]["current"]) == (
+        {"scale", "lambda", "rho"} if fk.kernel == "dc" else {"scale", "lambda"})
     assert fk.bse.shape == fk.params.shape == (len(fk.param_names),)
     assert "current: delay 2" in fk.summary()
     rec = fk.gains_record()
