@@ -409,7 +409,7 @@ def test_fit_model_class_from_the_process_and_the_option(tmp_path):
     assert "model_class" not in doc["models"]["general"] and "ar" not in \
         doc["models"]["general"]["outputs"]["gap"]
     assert_user_error(run("fit", store, "-o", tmp_path / "k.json", "--model-class",
-                          "fir-kernel"), "fir-kernel", "not available")
+                          "fir-kernel", "--max-na", "2"), "--max-na")
     assert_user_error(run("fit", store, "-o", tmp_path / "k.json", "--model-class", "ma",
                           "--max-na", "2"), "--max-na")
 

@@ -97,6 +97,9 @@ class HeldOut(click.ParamType):
 @click.option("--max-na", type=int, default=None, metavar="NA",
               help="Largest number of output lags of the arx search (default: the "
                    "process's max_na, else 4).")
+@click.option("--taps", type=int, default=None,
+              help="fir-kernel: the longest lag per input (samples). Default 200, at most "
+                   "the shortest record / (inputs + 2).")
 @click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
               show_default=True,
               help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "
@@ -117,7 +120,8 @@ class HeldOut(click.ParamType):
 def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | None,
         max_order: int | None, grid_mode: str | None, general: bool, offsets: str,
         validate: float | str | None, plot_dir: str | None, experiments: str | None, top: int,
-        jobs: int, estimator: str, model_class: str | None, max_na: int | None, executor: str,
+        jobs: int, estimator: str, model_class: str | None, max_na: int | None,
+        taps: int | None, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -170,12 +174,15 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                                                                           max_order)
         settings = Settings(grid=grid, criterion=criterion,
                             alpha=alpha, general=general, offsets=offsets,
-                            validate=validate, top=top, jobs=jobs, estimator=estimator)
+                            validate=validate, top=top, jobs=jobs, estimator=estimator,
+                            taps=taps)
         names = experiment_names(experiments)
     unused = {}                 # after the values are checked, before any work
     if criterion != "ftest":
         unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
                            f"level")
+    if taps is not None and model_class != "fir-kernel":
+        unused["taps"] = "without --model-class fir-kernel: only a fir-kernel has taps"
     if not general:
         unused["offsets"] = "with --no-general: it sets the general model's offsets"
     if plot_dir is not None and held_out is None:
@@ -187,10 +194,10 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                           process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
     with library_errors():
         done = workflows.fit(store, out, settings, experiments=names,
-                               report=report_path, force=force, process_file=process_file,
-                               max_delay=max_delay, max_order=max_order,
-                               model_class=model_class, max_na=max_na,
-                               held_out=held_out, plot=plot_dir, grid=grid_mode)
+                             report=report_path, force=force, process_file=process_file,
+                             max_delay=max_delay, max_order=max_order,
+                             model_class=model_class, max_na=max_na,
+                             held_out=held_out, plot=plot_dir, grid=grid_mode)
     result = done.result
     for line in done.notes:
         click.echo(line, err=True)
@@ -204,7 +211,9 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         print_table(v.to_rows(), fmt)
     for f in done.files[1 + (report_path is not None):]:     # the figures
         status(f"wrote {f}")
-    status(f"{result.n_structures:,} structures scored in {result.seconds:.2f} s -> {out}")
+    what = ("fir-kernel models fitted" if result.settings.fir_kernel
+            else f"{result.n_structures:,} structures scored")
+    status(f"{what} in {result.seconds:.2f} s -> {out}")
 
 
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,

@@ -69,12 +69,17 @@ class Settings:
         ``ls``: least squares on the chosen structure. A kernel: the kernel-regularized
         FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
         at the search's, to the grid's longest lag; posterior mean and covariance).
+        With ``model_class="fir-kernel"``: the kernel (``ls`` means ``tc``).
     model_class : {"ma", "arx", "fir-kernel"}
         ``ma``: the paper's moving-average model; ``arx``: output lags ``na = 0 ..
         max_na`` searched with the inputs' structure (:mod:`gtawid.ident.arx_search`);
-        ``fir-kernel``: the kernel-regularized FIR class (:func:`_fir_kernel`).
+        ``fir-kernel``: no search, an FIR of ``taps`` lags per input
+        (:mod:`gtawid.ident.firkernel`), delays up to the grid's ``max_delay`` by
+        marginal likelihood.
     max_na : int
         Largest number of output lags of the ARX search (``arx`` only).
+    taps : int, optional
+        fir-kernel: the longest lag (samples); default :func:`firkernel.choose_taps`.
     """
 
     grid: Grid = Grid()
@@ -88,6 +93,7 @@ class Settings:
     estimator: str = "ls"
     model_class: str = "ma"
     max_na: int = DEFAULT_MAX_NA
+    taps: int | None = None
     grid_auto: dict | None = None
     """What ``--grid auto`` did to reach ``grid`` (:meth:`gtawid.ident.autogrid.GridAuto.to_dict`);
     None: the grid is the one asked (then ``to_dict`` has no ``grid_auto`` key)."""
@@ -111,29 +117,52 @@ class Settings:
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
-                "max_lag": self.grid.max_lag, "criterion": self.criterion,
+                "max_lag": self.max_lag, "criterion": self.criterion,
                 "alpha": self.alpha, "general": self.general, "offsets": self.offsets,
                 "validate": self.validate,
                 **({} if self.estimator == "ls" else {"estimator": self.estimator}),
                 **({} if self.model_class == "ma" else {"model_class": self.model_class}),
                 **({"max_na": self.max_na} if self.model_class == "arx" else {}),
+                **({"taps": self.taps, "kernel": self.kernel} if self.fir_kernel else {}),
                 **({} if self.grid_auto is None else {"grid_auto": self.grid_auto})}
+
+    @property
+    def fir_kernel(self) -> bool:
+        return self.model_class == "fir-kernel"
+
+    @property
+    def kernel(self) -> str:
+        """The fir-kernel's kernel: the estimator's, ``tc`` for ``ls``."""
+        return "tc" if self.estimator == "ls" else self.estimator
+
+    @property
+    def max_lag(self) -> int:
+        """The longest lag fitted: the taps of a fir-kernel, else the grid's."""
+        return self.taps if self.fir_kernel and self.taps else self.grid.max_lag
 
 
 @dataclass(frozen=True, eq=False)
 class OutputResult:
     """Search, fit and diagnostics of one output of one model."""
 
-    search: SearchResult
+    search: SearchResult | None
     fit: OutputFit
     diagnostics: Diagnostics
     gain_intervals: dict | None = None
     """The recorded static-gain intervals (:func:`gtawid.analysis.intervals.record`)."""
+    kernel: dict | None = None
+    """A fir-kernel's ``kernel`` entry (:meth:`FIRKernelFit.to_dict`); it has no search."""
 
     def to_dict(self, top: int = 10) -> dict:
-        d = with_edges(self.fit.to_dict(), self.search)
+        if self.search is None:   # fir-kernel: its kernel, no covariance of its many taps
+            d = self.fit.to_dict()
+            d.pop("covariance", None)      # the gains' posterior is in gain_intervals
+            d["kernel"] = dict(self.kernel)
+        else:
+            d = with_edges(self.fit.to_dict(), self.search)
         d["standard_errors"] = self.fit.bse.tolist()
-        d["search"] = self.search.to_dict(top)
+        if self.search is not None:
+            d["search"] = self.search.to_dict(top)
         d["diagnostics"] = self.diagnostics.to_dict()
         if self.gain_intervals is not None:
             d["gain_intervals"] = self.gain_intervals
@@ -254,7 +283,7 @@ class Identification:
                                self.diagnostics_frame().to_dict("records"),
                                [(name, o, r.search.top_rows(top))
                                 for name, m in self.models.items()
-                                for o, r in m.outputs.items()], top,
+                                for o, r in m.outputs.items() if r.search], top,
                                self.edge_notes(), self.validation)
 
     def edge_notes(self) -> list[str]:
@@ -324,25 +353,30 @@ def models_markdown(s: Settings, n_structures: int, diagnostics: Sequence[Mappin
 
     from gtawid.report.tables import render
 
+    fitted = (f"fir-kernel models: kernel {s.kernel}, lags up to {s.taps} per input, "
+              f"delays 0..{s.grid.max_delay} and hyperparameters by marginal likelihood (no "
+              "structure search)" if s.fir_kernel else
+              f"Grid: delays 0..{s.grid.max_delay}, orders 1..{s.grid.max_order} per input "
+              f"({n_structures:,} structures scored); criterion {s.criterion}"
+              + (f" (alpha {s.alpha})" if s.criterion == "ftest" else ""))
     out = ["# Structure search and diagnostics", "",
-           f"Grid: delays 0..{s.grid.max_delay}, orders 1..{s.grid.max_order} per input "
-           f"({n_structures:,} structures scored); criterion {s.criterion}"
-           + (f" (alpha {s.alpha})" if s.criterion == "ftest" else "")
-           + f"; general-model offsets {s.offsets}.", "",
+           fitted + f"; general-model offsets {s.offsets}.", "",
            "## Residual diagnostics", "",
            "Ljung-Box p-value of the residuals (smallest over the experiments; small: "
            "not white), the largest |corr(e(k), u(k-m))| over m = 0..20 per input and "
            "the lag where it is, beside the 95 % band 1.96/sqrt(n).", "",
            render(pd.DataFrame(list(diagnostics)), "md"), "",
-           "## At the edge of the grid", "",
-           edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
-           "",
            *([] if validation is None else
              ["## Validation on held-out data", "", f"Criterion: {validation.criterion}; "
               f"offsets {validation.offset}; held out: {validation.source}.", "",
-              render(validation.to_frame(), "md"), ""]),
-           f"## Top {top} candidates per model and output (ranked by "
-           f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
+              render(validation.to_frame(), "md"), ""])]
+    if s.fir_kernel:
+        return "\n".join(out)
+    out += ["## At the edge of the grid", "",
+            edge_summary(edges, "md") or "No chosen delay or order is the grid's largest.",
+            "",
+            f"## Top {top} candidates per model and output (ranked by "
+            f"{'bic' if s.criterion == 'ftest' else s.criterion})", ""]
     for name, o, rows in tops:
         out += [f"### {name}, {o}", "", render(pd.DataFrame(list(rows)[:top]), "md"), ""]
     return "\n".join(out)
@@ -384,7 +418,7 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
     for e in experiments:
         train, held = training_split(e, settings.validate)
         for j, o in enumerate(e.output_names):
-            rows = scored_rows(train, o, settings.grid.max_lag)
+            rows = scored_rows(train, o, settings.max_lag)
             y = train.outputs[j, rows]
             if rows.size and np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
                 raise SearchError(f"experiment {e.name!r}: output {o!r} is constant "
@@ -392,14 +426,15 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
                                   "there is no dynamics to identify (leave the experiment "
                                   "out with --experiments)")
             if settings.validate is not None:
-                n_held = held_rows(e, held, o, settings.grid.max_lag).size
+                n_held = held_rows(e, held, o, settings.max_lag).size
                 if n_held < MIN_HELD_OUT:
                     raise SearchError(
                         f"validate = {settings.validate:g} holds out {n_held} measured "
                         f"sample(s) of output {o!r} of experiment {e.name!r} ({e.n} "
                         f"samples); at least {MIN_HELD_OUT} are needed: raise --validate "
                         f"to >= {math.ceil(MIN_HELD_OUT / e.n * 1000) / 1000:g}")
-    check_grids(experiments, settings)
+    if not settings.fir_kernel:
+        check_grids(experiments, settings)
 
 
 def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
@@ -436,13 +471,6 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
             raise SearchError(message if alike else f"experiment {name!r}: {message}")
 
 
-def _fir_kernel(experiments: list[Experiment], output: str, settings: Settings,
-                offsets: str, base: dict | None) -> tuple[SearchResult, OutputFit]:
-    """The fir-kernel model class of one output: its search and fit (the plug-in point
-    of that class; not in this build)."""
-    raise SearchError("--model-class fir-kernel is not available in this build")
-
-
 def _arx(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None) -> tuple[SearchResult, OutputFit]:
     """The ARX search (:func:`gtawid.ident.arx_search.search_arx`) of one output and the
@@ -457,14 +485,21 @@ def _arx(experiments: list[Experiment], output: str, settings: Settings, offsets
                            ar_lags=individual_lags(ad, res.na, offsets, base))
 
 
-MODEL_FITS = {"arx": _arx, "fir-kernel": _fir_kernel}
-"""The search and fit of one output for each model class but ``ma`` (whose path is
-:func:`_one`'s own): ``fn(experiments, output, settings, offsets, base) -> (search
-result, OutputFit)``."""
+MODEL_FITS = {"arx": _arx}
+"""The search and fit of one output for each searched model class but ``ma`` (whose path
+is :func:`_one`'s own; a fir-kernel has no search): ``fn(experiments, output, settings,
+offsets, base) -> (search result, OutputFit)``."""
 
 
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
+    if settings.fir_kernel:
+        from gtawid.ident.firkernel import fit_experiments
+        fk = fit_experiments(experiments, output, settings.taps, settings.grid.max_delay,
+                             settings.kernel, offsets=offsets, base=base)
+        return dataclasses.replace(
+            _checked(None, fk.fit, experiments, output, settings, full, held,
+                     fk.gains_record()), kernel=fk.to_dict())
     if settings.model_class != "ma":
         res, fit = MODEL_FITS[settings.model_class](experiments, output, settings, offsets,
                                                     base)
@@ -486,14 +521,15 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
                     record(output_gram(data, offsets, base, settings.grid.max_lag), res))
 
 
-def _checked(res: SearchResult, fit: OutputFit, experiments: list[Experiment], output: str,
-             settings: Settings, full: list[Experiment], held: dict,
+def _checked(res: SearchResult | None, fit: OutputFit, experiments: list[Experiment],
+             output: str, settings: Settings, full: list[Experiment], held: dict,
              gain_intervals: dict | None = None) -> OutputResult:
-    """The :class:`OutputResult` of a search and fit, with the residual diagnostics and
-    (``settings.validate``) the k-step errors on the held-out samples."""
+    """The :class:`OutputResult` of a search (None for a fir-kernel) and fit, with the
+    residual diagnostics and (``settings.validate``) the k-step errors on the held-out
+    samples."""
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
-        lag = max(settings.grid.max_lag, fit.model.na)
+        lag = max(settings.max_lag, fit.model.na)
         rows = {e.name: held_rows(e, held[e.name], output, lag) for e in full}
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
@@ -567,6 +603,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     if len(set(names)) != len(names) or GENERAL in names:
         raise SearchError(f"experiment names must be unique and not {GENERAL!r}: {names}")
     outputs = experiments[0].output_names
+    if settings.fir_kernel:
+        from gtawid.ident.firkernel import choose_taps
+        settings = dataclasses.replace(settings, taps=choose_taps(
+            [training_split(e, settings.validate)[0] for e in experiments], settings.taps,
+            settings.grid.max_delay))
     check_experiments(experiments, settings)
     t0 = time.perf_counter()
     split = [training_split(e, settings.validate) for e in experiments]
@@ -603,7 +644,8 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
         fits[GENERAL] = ModelFit(GENERAL, tuple(names), dict(zip(outputs, gen)),
                                  settings.model_class)
     n_struct = sum(r.search.n_structures for name, m in fits.items()
-                   for r in m.outputs.values() if not (alone and name == GENERAL))
+                   for r in m.outputs.values()
+                   if r.search and not (alone and name == GENERAL))
     return Identification(models=fits, settings=settings,
                           operating_point=dict(experiments[0].operating_point),
                           seconds=time.perf_counter() - t0, n_structures=n_struct)

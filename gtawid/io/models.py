@@ -5,7 +5,9 @@ or :meth:`gtawid.ident.identify.Identification.to_dict`) atomically; :func:`read
 reads and validates a file once and returns a :class:`ModelsFile`: the models
 (:class:`~gtawid.core.model.ModelSet`), each output's parameter names and covariance, the
 longest lag of the search that scored it, the held-out validation fraction and the
-static-gain intervals ``gtawid fit`` recorded (``gain_intervals``). The dict
+static-gain intervals ``gtawid fit`` recorded (``gain_intervals``), and each model's
+class (``model_class``, read with the models; a ``fir-kernel`` model's outputs also carry
+their ``kernel``: :func:`kernel_entries`). The dict
 layer (``to_dict``/``from_dict``) stays with the types in :mod:`gtawid.core.model`.
 """
 
@@ -72,6 +74,14 @@ class ModelsFile:
     """``{model: {output: {input, ...}}}``: the channels whose order ``gtawid fit`` chose
     at the grid's largest (``at_edge`` holds ``order``): their responses may be cut off
     by the grid. Models and outputs without one are left out."""
+    kernels: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    """``{model: {output: kernel entry}}`` of the fir-kernel models (:func:`kernel_entries`)."""
+
+    @property
+    def model_classes(self) -> dict[str, str]:
+        """``{model: class}`` (:data:`gtawid.core.model.MODEL_CLASSES`; ``ma`` where the
+        file has no ``model_class``)."""
+        return {name: m.model_class for name, m in self.models.models.items()}
 
     def check_process(self, given: Process | None, given_from: str) -> Process | None:
         """The process of these models, checked against ``given`` (``--process``): a
@@ -119,6 +129,27 @@ def _process(doc: Mapping[str, Any], models: ModelSet, where: str) -> Process | 
     if process is not None and not _at_operating_point(models, process):
         return None             # the paper's channels about another operating point
     return process
+
+
+def kernel_entries(doc: Any, where: str = "models.json") -> dict[str, dict[str, dict]]:
+    """The ``kernel`` entry of every output of a models document that has one.
+
+    Raises
+    ------
+    DataFileError
+        ``kernel`` is not an object with ``name`` and ``taps``.
+    """
+    out: dict[str, dict[str, dict]] = {}
+    for mname, oname, o in _outputs(doc):
+        if "kernel" in o:
+            k = o["kernel"]
+            if not isinstance(k, dict) or not isinstance(k.get("name"), str) or isinstance(
+                    k.get("taps"), bool) or not isinstance(k.get("taps"), int):
+                raise DataFileError(f"{where}: models.{mname}.outputs.{oname}.kernel: "
+                                    "expected an object with name and taps, got "
+                                    f"{_describe(k)}")
+            out.setdefault(mname, {})[oname] = k
+    return out
 
 
 def _read_json(path: str | os.PathLike) -> Any:
@@ -290,10 +321,12 @@ def _max_lags(doc: Mapping[str, Any], where: str) -> dict[str, dict[str, int]]:
                 + _lag(settings["max_order"], f"{where}: settings.max_order"))
     out: dict[str, dict[str, int]] = {}
     for mname, oname, o in _outputs(doc):
-        search = o.get("search")
+        search, kernel = o.get("search"), o.get("kernel")
         if isinstance(search, Mapping) and "max_lag" in search:
             lag = _lag(search["max_lag"],
                        f"{where}: models.{mname}.outputs.{oname}.search.max_lag")
+        elif isinstance(kernel, Mapping) and "taps" in kernel:   # fir-kernel: no search
+            lag = _lag(kernel["taps"], f"{where}: models.{mname}.outputs.{oname}.kernel.taps")
         elif grid is not None:
             lag = grid
         else:
@@ -378,7 +411,8 @@ def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> 
                       max_lags=_max_lags(doc, where), validate=validate_fraction(doc, where),
                       process=_process(doc, models, where),
                       gain_intervals=recorded_intervals(doc, where),
-                      orders_at_edge=orders_at_edge(doc))
+                      orders_at_edge=orders_at_edge(doc),
+                      kernels=kernel_entries(doc, where))
 
 
 def orders_at_edge(doc: Any) -> dict[str, dict[str, set[str]]]:
