@@ -74,6 +74,12 @@ FIT_TOP = 10
 """Structures per output kept in the search table (``--top``)."""
 FIT_JOBS = 2
 """Worker processes of ``fit`` (``--jobs``)."""
+ARX_MAX_NA = 4
+"""Largest number of output lags ``na`` of the ``arx`` search (``--max-na``; a process's
+``[process.search] max_na`` may set its own): one or two poles per channel."""
+FIR_TAPS = 200
+"""Taps per channel of a ``fir-kernel`` model (``--taps``): 4 time constants of a
+50-sample first-order response (1.8 % of its gain beyond the last tap)."""
 
 # --- the gain analysis (gtawid rga, gtawid.analysis.rga) ---------------------------------
 GAIN_LEVEL = 0.95

@@ -95,11 +95,11 @@ class HeldOut(click.ParamType):
                    "(docs/methods.md); fir-kernel = kernel-regularized FIR. Default: the "
                    "process's [process.search] model_class, else ma.")
 @click.option("--max-na", type=int, default=None, metavar="NA",
-              help="Largest number of output lags of the arx search (default: the "
-                   "process's max_na, else 4).")
+              help="Largest number of output lags of the arx search. Default: the "
+                   f"process's [process.search] max_na, else {defaults.ARX_MAX_NA}.")
 @click.option("--taps", type=int, default=None,
-              help="fir-kernel: the longest lag per input (samples). Default 200, at most "
-                   "the shortest record / (inputs + 2).")
+              help=f"fir-kernel: the longest lag per input (samples). Default: "
+                   f"{defaults.FIR_TAPS}, at most the shortest record / (inputs + 2).")
 @click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
               show_default=True,
               help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.regressors import LaggedData, lag_matrix, stack
 from gtawid.core.validate import check_choice, check_fraction, check_int
@@ -51,11 +52,8 @@ from gtawid.ident.search import (Grid, SearchResult, centred, check_data, gram_t
 
 log = logging.getLogger("gtawid")
 
-DEFAULT_MAX_NA = 4
-"""Largest number of output lags ``na`` searched by default: enough for the first- and
-second-order dynamics of a welding channel (one or two poles, a common denominator of
-two outputs' worth of poles), small enough that the search costs ``max_na + 1`` MA
-searches."""
+DEFAULT_MAX_NA = defaults.ARX_MAX_NA
+""":data:`gtawid.defaults.ARX_MAX_NA`."""
 
 
 def check_max_na(max_na: int) -> int:

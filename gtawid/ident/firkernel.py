@@ -33,13 +33,13 @@ from gtawid.core.validate import check_int
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OutputFit
 from gtawid.ident.kernel import KERNELS, KernelFit, as_output_fit, kernel_fit, posterior_gains
+from gtawid import defaults
 from gtawid.ident.search import Grid
 
 MODEL_CLASS = "fir-kernel"
 """The name of the class in ``models.json`` (``model_class``) and ``gtawid fit``."""
-DEFAULT_TAPS = 200
-"""Taps per channel when none are given: 4 time constants of a 50-sample first-order
-response (1.8 % of its gain beyond the last tap)."""
+DEFAULT_TAPS = defaults.FIR_TAPS
+""":data:`gtawid.defaults.FIR_TAPS`."""
 RECORD_SHARE = 2
 """The taps are at most the shortest record over ``n_inputs + RECORD_SHARE`` (samples):
 its scored rows (after the first ``n``) then outnumber the parameters."""
