@@ -90,6 +90,9 @@ def test_analysis_and_sim_open_no_files(path):
     ("sim", {"core", "sim", "io.paper", "io.physics_params"}),   # packaged constants
     ("analysis", {"core", "ident", "analysis"}),
     ("online", {"core", "ident", "analysis", "sim", "online"}),
+    # the controllers' estimators and innovation gate are the on-line identification's
+    ("control", {"core", "ident", "analysis", "sim", "online", "control",
+                 "io.paper", "io.process"}),                       # packaged constants
 ])
 def test_rooms_import_only_from_below(room, below):
     """At import time; a few documented convenience methods (``ModelSet.load``/``save``,
