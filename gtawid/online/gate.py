@@ -1,4 +1,4 @@
-"""The innovation gate, the one rule: a sample whose innovation is an outlier does not update an estimate.
+"""The one innovation gate: a sample whose innovation is an outlier does not update an estimate.
 
 One spike (a width of 1e6 pixel_x, a sensor glitch) taken by recursive least squares moves
 the estimate by ``K e`` and spoils it for the rest of the weld; the gate refuses it. The
