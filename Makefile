@@ -16,7 +16,7 @@ SEED ?= 0
 SEEDS ?= 20
 
 .PHONY: help install test reproduce reproduce-results bench clean constraints docs \
-        penetration-full
+        penetration-full intervals
 
 help:
 	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
@@ -24,6 +24,7 @@ help:
 	@echo "make test       run the test suite (installs first)"
 	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
 	@echo "make penetration-full  the larger penetration study -> $(R)/penetration_full.md"
+	@echo "make intervals  coverage of the recorded gain intervals (3 excitations) -> $(R)/intervals.md"
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask] (editable),"
 	@echo "                every package at the version constraints.txt pins"
 	@echo "make constraints  rewrite constraints.txt from the installed $(VENV)"
@@ -192,6 +193,10 @@ reproduce-results: $(RESULTS)
 
 bench: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md
+
+# the coverage study of the gain intervals fit records (docs/intervals.md): ~6 min CPU
+intervals: $(STAMP) | $(R)
+	$(BIN)/python benchmarks/intervals.py --seeds $(SEEDS) --out $(R)/intervals.md
 
 # the CLI reference, generated from --help (tests/test_docs.py fails when it drifts)
 docs: $(STAMP)

@@ -103,8 +103,12 @@ def test_structure_gains_match_one_fit_per_structure(case):
         assert g[0] == pytest.approx(f.model.channels["current"].static_gain, rel=1e-9)
 
 
-@pytest.mark.parametrize("kind", ["bic", "aic", "hq"])
+@pytest.mark.parametrize("kind", ["bic", "aic", "hq", "aicc"])
 def test_bic_weights_equal_a_brute_force_over_a_small_grid(case, kind):
+    """aicc's oracle is statsmodels' own eval_measures.aicc of each OLS fit, with the noise
+    variance counted among the k = p + 1 parameters (Hurvich and Tsai 1989)."""
+    from statsmodels.tools.eval_measures import aicc
+
     u, y, _ = case
     grid = Grid(2, 2)
     data = lagged(u, y, grid)
@@ -116,8 +120,10 @@ def test_bic_weights_equal_a_brute_force_over_a_small_grid(case, kind):
                     grid.max_lag)
         ols = sm.OLS(y[grid.max_lag:], sm.add_constant(x)).fit()
         n = ols.nobs                 # -2 llf = n ln(RSS/n) + a constant of n only
-        penalty = {"bic": np.log(n), "aic": 2.0, "hq": 2 * np.log(np.log(n))}[kind]
-        brute[(d1, m1, d2, m2)] = -2 * ols.llf + (m1 + m2 + 1) * penalty
+        penalty = {"bic": np.log(n), "aic": 2.0, "hq": 2 * np.log(np.log(n)),
+                   "aicc": None}[kind]
+        brute[(d1, m1, d2, m2)] = (aicc(ols.llf, n, m1 + m2 + 2) if kind == "aicc" else
+                                   -2 * ols.llf + (m1 + m2 + 1) * penalty)
     bic = np.array(list(brute.values()))
     ref = np.exp(-(bic - bic.min()) / 2)
     ref = dict(zip(brute, ref / ref.sum()))
@@ -239,3 +245,55 @@ def test_a_recorded_entry_reads_back_as_the_computed_gains(case, shape):
     else:
         with pytest.raises(AnalysisError, match="at level 0.95, not 0.8; give STORE"):
             from_record(rec, data.inputs, 0.8)
+
+
+def test_the_recorded_default_equals_statsmodels_fits_weighted_by_hand(case):
+    """What gtawid fit records (record(), the default method) against an independent
+    path over a small grid: one statsmodels OLS per structure (gain = the t_test of the
+    sum of its taps, with its variance), the default's weights from statsmodels'
+    criterion of each fit (eval_measures.aicc with k = p + 1, or -2 llf + penalty p),
+    normalised by numpy over the structures record() kept, then Buckland's average
+    and SE sum_s w_s sqrt(Var_s + (g_s - g)^2) and the Wald interval by hand."""
+    from scipy import stats
+    from statsmodels.tools.eval_measures import aicc
+
+    from gtawid.ident.average import output_gram, record
+    from gtawid.ident.search import search_output
+
+    u, y, _ = case
+    grid = Grid(2, 3)
+    data = lagged(u, y, grid)
+    res = search_output(data, grid)
+    rec = record(output_gram(data, "joint", None, grid.max_lag), res)
+    weights, shape = AVERAGES[DEFAULT_METHOD]
+    assert rec["method"] == DEFAULT_METHOD and shape == "wald"
+    n_kept = rec["info"]["n_averaged"]
+    ic, g, v = {}, {}, {}
+    for d1, m1, d2, m2 in itertools.product(range(3), (1, 2, 3), range(3), (1, 2, 3)):
+        x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
+                    grid.max_lag)
+        ols = sm.OLS(y[grid.max_lag:], sm.add_constant(x)).fit()
+        a = np.zeros((2, m1 + m2 + 1))
+        a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
+        t = ols.t_test(a)
+        key = (d1, m1, d2, m2)
+        g[key], v[key] = np.ravel(t.effect), np.ravel(t.sd) ** 2
+        p = m1 + m2 + 1
+        ic[key] = {"aicc": aicc(ols.llf, ols.nobs, p + 1), "aic": -2 * ols.llf + 2 * p,
+                   "bic": -2 * ols.llf + np.log(ols.nobs) * p,
+                   "hq": -2 * ols.llf + 2 * np.log(np.log(ols.nobs)) * p}[weights]
+    order = sorted(ic, key=ic.get)[:n_kept]              # the best n_kept structures
+    w = np.exp(-(np.array([ic[k] for k in order]) - ic[order[0]]) / 2)
+    w /= w.sum()
+    gs, vs = np.array([g[k] for k in order]), np.array([v[k] for k in order])
+    avg = w @ gs
+    se = w @ np.sqrt(vs + (gs - avg) ** 2)
+    z = stats.norm.ppf(0.975)
+    inputs = list(data.inputs)
+    np.testing.assert_allclose([rec["static_gain"][i] for i in inputs], avg, rtol=1e-9)
+    np.testing.assert_allclose([rec["bse"][i] for i in inputs], se, rtol=1e-8)
+    np.testing.assert_allclose([rec["static_gain_low"][i] for i in inputs], avg - z * se,
+                               rtol=1e-8)
+    np.testing.assert_allclose([rec["static_gain_high"][i] for i in inputs], avg + z * se,
+                               rtol=1e-8)
+    assert rec["info"]["weight_kept"] >= 0.999 and 1 < n_kept < len(ic)

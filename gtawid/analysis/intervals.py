@@ -9,7 +9,8 @@ account for it, on one output's :class:`gtawid.core.regressors.LaggedData`:
 - ``window-pad`` (:func:`window_pad`): every selected window ``d+1 .. d+M`` widened by
   ``k`` lags on each side (clipped to lags ``1 .. L`` of the grid, flagged when clipped),
   least squares and the delta method on that window;
-- ``average`` (:func:`model_average`; ``average-aic`` with Akaike weights): the gain
+- ``average`` (:func:`model_average`; ``average-aic``, ``average-aicc`` with Akaike or
+  small-sample Akaike weights): the gain
   averaged over all structures of the grid
   with BIC weights ``w_s = exp(-BIC_s/2) / sum exp(-BIC/2)`` from the search's RSS table,
   and the standard error of Buckland, Burnham and Augustin (1997, Biometrics 53, 603)
@@ -167,7 +168,7 @@ def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str
         As in :func:`window_pad`.
     tail : float
         Weight that may be left out (the least-weighted structures).
-    weights : {"bic", "aic", "hq"}
+    weights : {"bic", "aic", "hq", "aicc"}
         The criterion of the weights (:data:`WEIGHTS`).
     shape : {"wald", "mixture"}
         The interval (:data:`INTERVAL_SHAPES`); the covariance is Buckland's either way.

@@ -9,9 +9,10 @@ from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, lib
                         to_json)
 
 INTERVALS = ("delta", "window-pad", "average", "average-aic", "average-hq",
-             "average-aic-mixture", "average-hq-mixture", "posterior",
+             "average-aicc", "average-aic-mixture", "average-hq-mixture",
+             "average-aicc-mixture", "posterior",
              "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
-DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, DEFAULT_PAD
+DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD, DEFAULT_PAD
 
 
 @main.command()
@@ -45,8 +46,8 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aic", 3    # intervals.DEFAULT_METHOD, 
                    "selected structure taken as known (too narrow after selection; only "
                    "when asked). window-pad: the selected windows widened by --pad lags, "
                    "LS and delta. average: BIC weight model averaging with Buckland's SE, "
-                   "centred on the averaged gain; average-aic, average-hq: Akaike or "
-                   "Hannan-Quinn weights; -mixture: the quantiles of the weighted "
+                   "centred on the averaged gain; average-aic, average-hq, average-aicc: "
+                   "Akaike, Hannan-Quinn or small-sample Akaike (AICc) weights; -mixture: the quantiles of the weighted "
                    "mixture instead of gain +- z SE. posterior: TC kernel FIR, delays by "
                    "marginal likelihood. bootstrap: residual bootstrap of the fixed "
                    "structure (--bootstrap N, or 200). All but delta and bootstrap refit "

@@ -25,23 +25,27 @@ from gtawid.ident.criteria import information_criterion
 from gtawid.ident.search import Grid, centred, n_params_table
 
 AVERAGES = {"average": ("bic", "wald"), "average-aic": ("aic", "wald"),
-            "average-hq": ("hq", "wald"), "average-aic-mixture": ("aic", "mixture"),
-            "average-hq-mixture": ("hq", "mixture")}
+            "average-hq": ("hq", "wald"), "average-aicc": ("aicc", "wald"),
+            "average-aic-mixture": ("aic", "mixture"),
+            "average-hq-mixture": ("hq", "mixture"),
+            "average-aicc-mixture": ("aicc", "mixture")}
 """The model averages of ``gtawid rga --intervals``: ``{method: (weights, shape)}``
 (:data:`WEIGHTS`, :data:`INTERVAL_SHAPES`)."""
 RECORD_KEY = "gain_intervals"
 """The key of each output entry of ``models.json`` under which ``gtawid fit`` records the
 :data:`DEFAULT_METHOD` intervals of its static gains (:func:`record`)."""
-DEFAULT_METHOD = "average-aic"
+DEFAULT_METHOD = "average-aicc"
 """The interval ``gtawid fit`` records and ``gtawid rga`` reports when none is asked
 (docs/intervals.md)."""
 AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
 AVERAGE_MAX = 5000
 """At most this many structures are refitted for the average."""
-WEIGHTS = ("bic", "aic", "hq")
+WEIGHTS = ("bic", "aic", "hq", "aicc")
 """Criteria whose weights ``exp(-criterion/2)`` the average may use (``hq``: Hannan and
-Quinn's penalty ``2 ln ln n`` per parameter, between AIC's 2 and BIC's ``ln n``)."""
+Quinn's penalty ``2 ln ln n`` per parameter, between AIC's 2 and BIC's ``ln n``;
+``aicc``: Hurvich and Tsai's (1989, Biometrika 76, 297) small-sample AIC of a Gaussian
+regression, ``n ln(RSS/n) + n (n + p) / (n - p - 2)``, see :func:`criterion_table`)."""
 INTERVAL_SHAPES = ("wald", "mixture")
 """How ``average`` makes its interval: ``wald`` ``g +- z SE`` (Buckland's SE); ``mixture``
 the quantiles of the weighted mixture of the structures' normal sampling distributions
@@ -109,6 +113,34 @@ class OutputGains:
                 "info": self.info}
 
 
+def criterion_table(rss: np.ndarray, grid: Grid, n: int, n_off: int, kind: str = "bic"
+                    ) -> np.ndarray:
+    """The criterion of every structure of the RSS table whose weights are
+    ``exp(-criterion/2)``, with ``p`` the structure's regression coefficients (taps and
+    ``n_off`` intercepts): ``bic`` and ``aic`` as
+    :func:`gtawid.ident.criteria.information_criterion`; ``hq`` ``n ln(RSS/n) + 2 ln ln n
+    p``; ``aicc`` ``n ln(RSS/n) + n (n + p) / (n - p - 2)`` (Hurvich and Tsai 1989: AIC
+    with the noise variance counted, ``k = p + 1``, plus ``2 k (k + 1) / (n - k - 1)``).
+
+    Raises
+    ------
+    AnalysisError
+        ``kind`` is not one of :data:`WEIGHTS`, or ``aicc`` with ``n - p - 2 <= 0``.
+    """
+    if kind not in WEIGHTS:
+        raise AnalysisError(f"weights must be one of {', '.join(WEIGHTS)}, got {kind!r}")
+    p = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
+    fit = n * np.log(rss / n)
+    if kind == "hq":
+        return fit + 2 * np.log(np.log(n)) * p
+    if kind == "aicc":
+        if n - p.max() - 2 <= 0:
+            raise AnalysisError(f"aicc weights need more samples than coefficients + 2: "
+                                f"{n} samples, up to {int(p.max())} coefficients")
+        return fit + n * (n + p) / (n - p - 2)
+    return information_criterion(rss, p, n, kind)
+
+
 def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = AVERAGE_TAIL,
                 max_structures: int = AVERAGE_MAX, kind: str = "bic"
                 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -123,11 +155,7 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
         Flat structures (S, 2 n_inputs) ``(d1, M1, d2, M2, ...)``, best first; their
         weights renormalised to sum 1; the share of the whole weight they held.
     """
-    p = np.broadcast_to(n_params_table(grid, rss.ndim // 2, n_off), rss.shape)
-    if kind not in WEIGHTS:
-        raise AnalysisError(f"weights must be one of {', '.join(WEIGHTS)}, got {kind!r}")
-    bic = (n * np.log(rss / n) + 2 * np.log(np.log(n)) * p if kind == "hq"
-           else information_criterion(rss, p, n, kind)).ravel()
+    bic = criterion_table(rss, grid, n, n_off, kind).ravel()
     w = np.exp(-(bic - bic.min()) / 2)
     # only structures above tail * 1e-9 of the best can matter (152,100 of them would
     # add < 2e-4 of the tail)

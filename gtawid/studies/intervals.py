@@ -13,7 +13,8 @@ the 95 % interval of each channel's static gain by every method of :data:`METHOD
   ignores the selection too);
 - ``window-pad-k``: the BIC windows widened by k lags on each side (:func:`window_pad`);
 - ``average``: BIC-weight model averaging with Buckland's SE (:func:`model_average`);
-- ``average-aic``, ``average-hq``: the same with Akaike or Hannan-Quinn weights;
+- ``average-aic``, ``average-hq``, ``average-aicc``: the same with Akaike, Hannan-Quinn
+  or small-sample (Hurvich-Tsai) Akaike weights;
 - ``average-*-mixture``: the same averages with the mixture-quantile interval
   (:func:`gtawid.analysis.intervals.mixture_bounds`);
 - ``posterior-tc``: the TC kernel FIR shifted by marginal-likelihood delays, posterior
@@ -36,6 +37,7 @@ import pandas as pd
 from gtawid.analysis.intervals import (OutputGains, from_fit, model_average, posterior,
                                        window_pad)
 from gtawid.analysis.uncertainty import bootstrap_static_gains
+from gtawid.ident.average import AVERAGES as WEIGHTS_OF
 from gtawid.core.regressors import LaggedData
 from gtawid.core.model import OutputModel
 from gtawid.ident.fit import OutputFit, fit_lagged
@@ -44,9 +46,10 @@ from gtawid.ident.search import Grid, choose, n_offsets
 PADS = (1, 2, 3)
 BOOTSTRAP = 200
 REFERENCE = "ls-true"
-AVERAGES = ("average", "average-aic", "average-hq")
-"""The model averages measured (BIC, Akaike and Hannan-Quinn weights), each with a Wald
-and (suffix ``-mixture``) a mixture-quantile interval."""
+AVERAGES = ("average", "average-aic", "average-hq", "average-aicc")
+"""The model averages measured (BIC, Akaike, Hannan-Quinn and small-sample Akaike weights,
+:data:`gtawid.ident.average.WEIGHTS`), each with a Wald and (suffix ``-mixture``) a
+mixture-quantile interval."""
 METHODS = (REFERENCE, "delta", "bootstrap") + tuple(f"window-pad-{k}" for k in PADS) + (
     tuple(m for a in AVERAGES for m in (a, f"{a}-mixture")) + ("posterior-tc",))
 GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
@@ -92,10 +95,10 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
            from_fit(chosen_fit, inputs, "delta", level)]
     est += [_renamed(window_pad(data, chosen, grid, k, level=level), f"window-pad-{k}")
             for k in PADS if f"window-pad-{k}" in want]
-    for name, weights in zip(AVERAGES, ("bic", "aic", "hq")):
+    for name in AVERAGES:
         if want & {name, f"{name}-mixture"}:
-            g = model_average(data, table, grid, level=level, weights=weights,
-                              shape="mixture")
+            g = model_average(data, table, grid, level=level,
+                              weights=WEIGHTS_OF[name][0], shape="mixture")
             est += [dataclasses.replace(g, method=name, bounds=None),
                     _renamed(g, f"{name}-mixture")]
     if "posterior-tc" in want:
@@ -177,6 +180,20 @@ class IntervalTable:
         out.insert(2, "coverage_pct", pooled.to_numpy())
         return out
 
+    def cells(self) -> pd.DataFrame:
+        """Per excitation and method, one column per channel type (``output<-input``):
+        ``coverage +- SE (RMSE ratio x)``, the table of docs/intervals.md, and the
+        number of channel types meeting :data:`GOAL` (``goal_met``)."""
+        f = self.to_frame()
+        f = f.assign(channel=f.output + "<-" + f.input, cell=[
+            f"{c:.1f} ± {se:.1f} ({r:.2f}x)" for c, se, r in
+            zip(f.coverage_pct, f.coverage_se_pct, f.rmse_ratio)])
+        keys = ["excitation", "method"]
+        t = f.pivot(index=keys, columns="channel", values="cell")
+        t = t.reindex(pd.MultiIndex.from_frame(f[keys].drop_duplicates()))
+        t["goal_met"] = f.groupby(keys, sort=False).goal.sum().reindex(t.index)
+        return t.reset_index().rename_axis(columns=None)
+
     def to_markdown(self) -> str:
         from gtawid.report.tables import render
 
@@ -190,3 +207,32 @@ class IntervalTable:
                 "\n\nPer excitation and method (worst: over the four channel types):\n\n"
                 + render(self.overall(), "md")
                 + "\nPer channel type:\n\n" + render(self.to_frame(), "md"))
+
+
+EXCITATIONS = ("multilevel", "gbn", "prbs")
+"""The excitations the product designs (``gtawid excite --kind``), each with its defaults."""
+
+
+def coverage_study(paper, seeds: Sequence[int] = range(34), *, grid: Grid = Grid(),
+                   excitations: Sequence[str] = EXCITATIONS,
+                   methods: Sequence[str] | None = None) -> IntervalTable:
+    """The interval benchmark alone: the recovery benchmark's simulations
+    (:func:`gtawid.studies.recovery.recovery_benchmark`, BIC's choice) under every
+    excitation of :data:`EXCITATIONS`, ``6 len(seeds)`` experiments per (excitation,
+    channel type).
+
+    Parameters
+    ----------
+    paper : gtawid.io.paper.Paper
+    seeds : sequence of int
+        Seeds of the excitations and noise (34: 204 experiments per cell).
+    grid : Grid
+    excitations : sequence of str
+    methods : sequence of str, optional
+        Only these of :data:`METHODS` (and ``ls-true``); default all.
+    """
+    from gtawid.studies.recovery import recovery_benchmark  # it imports this module
+
+    return recovery_benchmark(paper, seeds, grid=grid, criteria=("bic",),
+                              excitations=excitations, intervals=True,
+                              methods=methods).intervals

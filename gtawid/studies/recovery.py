@@ -121,7 +121,8 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                        grid: Grid = Grid(), criteria: Sequence[str] = BENCH_CRITERIA,
                        alpha: float = 0.05,
                        excitations: Sequence[str] = ("gbn", "multilevel"),
-                       intervals: bool = False) -> RecoveryResult:
+                       intervals: bool = False,
+                       methods: Sequence[str] | None = None) -> RecoveryResult:
     """Run the recovery benchmark (module docstring).
 
     Parameters
@@ -142,6 +143,9 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
     intervals : bool
         Also run the interval benchmark (:mod:`gtawid.studies.intervals`) on BIC's choice;
         its bootstrap draws from ``SeedSequence([seed, excitation, experiment, output])``.
+    methods : sequence of str, optional
+        Only these interval methods (:data:`gtawid.studies.intervals.METHODS`; default
+        all).
     """
     need = max(m.outputs[o].max_lag for m in paper.individual.values() for o in m.outputs)
     if grid.max_lag < need:
@@ -181,7 +185,8 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
                         [int(seed), list(excitations).index(kind), e, o]))
                     ivs += [{"excitation": kind, "seed": int(seed), "experiment": exp.name,
                              **r} for r in output_records(data, table, grid, true_fit,
-                                                          truth.outputs[out], rng)]
+                                                          truth.outputs[out], rng,
+                                                          methods=methods)]
     return RecoveryResult(records=pd.DataFrame(recs), seeds=tuple(int(s) for s in seeds),
                           grid=grid,
                           intervals=IntervalTable(pd.DataFrame(ivs)) if intervals else None)

@@ -1,0 +1,92 @@
+"""``make intervals``: the coverage study of the static-gain intervals -> results/intervals.md.
+
+Runs :func:`gtawid.studies.intervals.coverage_study` (the recovery benchmark's simulations:
+the six Table 2 plants, each seed its own excitation of each kind the product designs,
+BIC's search over the default grid, then every interval method on the same RSS table)
+for ``--seeds`` seeds, one process per excitation (``--jobs``), and writes the per-cell
+table (coverage % +- its binomial SE, and the RMSE ratio to least squares on the true
+structure) per excitation and method, then the long table of
+:meth:`gtawid.studies.intervals.IntervalTable.to_frame`. ``--methods`` names the methods
+measured (default :data:`MEASURED`).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+
+import pandas as pd  # noqa: E402
+
+from gtawid.studies.intervals import EXCITATIONS, METHODS  # noqa: E402
+
+MEASURED = ("ls-true", "delta") + tuple(
+    m for a in ("average-aic", "average-hq", "average-aicc") for m in (a, f"{a}-mixture"))
+"""The methods ``make intervals`` measures: the reference, the interval that ignores the
+choice, and the averages whose weights spread wide enough to cover (``gtawid recovery``
+measures the others: BIC averaging, window-pad, the posterior and the bootstrap)."""
+
+
+def one(args: tuple[str, int, tuple[str, ...]]) -> tuple[pd.DataFrame, float]:
+    from gtawid.io.paper import load_paper
+    from gtawid.studies.intervals import coverage_study
+
+    kind, seeds, methods = args
+    t0 = time.process_time()
+    table = coverage_study(load_paper(), range(seeds), excitations=(kind,), methods=methods)
+    return table.records, time.process_time() - t0
+
+
+def main(argv: list[str] | None = None) -> None:
+    from gtawid.analysis.intervals import DEFAULT_METHOD
+    from gtawid.report.tables import render
+    from gtawid.studies.intervals import GOAL, IntervalTable
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--jobs", type=int, default=len(EXCITATIONS))
+    ap.add_argument("--methods", default=",".join(MEASURED))
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--records", default=None,
+                    help="also write the per-channel records here (CSV)")
+    ap.add_argument("--from-records", default=None,
+                    help="render these records (CSV of --records) instead of running")
+    a = ap.parse_args(argv)
+    methods = tuple(m for m in a.methods.split(",") if m)
+    if a.from_records:
+        records, cpu = pd.read_csv(a.from_records), float("nan")
+    else:
+        with ProcessPoolExecutor(a.jobs) as pool:
+            parts = list(pool.map(one, [(k, a.seeds, methods) for k in EXCITATIONS]))
+        records, cpu = (pd.concat([p[0] for p in parts], ignore_index=True),
+                        sum(p[1] for p in parts))
+    if a.records:
+        records.to_csv(a.records, index=False)
+    table = IntervalTable(records)
+    n = 6 * a.seeds
+    text = ("# Coverage of the static-gain intervals after structure selection\n\n"
+            f"`benchmarks/intervals.py --seeds {a.seeds}` (`make intervals`): "
+            f"{a.seeds} seeds x 6 Table 2 plants = {n} experiments per (excitation, "
+            f"channel), excitations {', '.join(EXCITATIONS)} (`gtawid excite --kind`, "
+            "default options), BIC's search over the default grid (25, 15), each method's "
+            "95 % interval of each static gain. Cell: coverage % of the true gain +- its "
+            f"binomial SE `sqrt(c (1 - c) / {n})` (RMSE of the interval's centre / RMSE "
+            f"of ls-true). Goal: {GOAL['coverage_low']:g}-{GOAL['coverage_high']:g} % and "
+            f"<= {GOAL['rmse_ratio']:g}x. `gtawid fit` records `{DEFAULT_METHOD}`. "
+            f"CPU {cpu:.0f} s.\n\n" + render(table.cells(), "md")
+            + "\nPer channel type:\n\n" + render(table.to_frame(), "md"))
+    if a.out:
+        tmp = a.out + ".tmp"
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, a.out)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
