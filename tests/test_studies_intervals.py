@@ -47,6 +47,15 @@ def test_aggregates_by_hand():
     assert o.loc["average", "coverage_pct"] == 50 and o.loc["average", "goal_met"] == 0
 
 
+def test_cells_table_by_hand():
+    """One column per channel: coverage +- binomial SE (RMSE ratio), worked out above."""
+    c = IntervalTable(hand_records()).cells().set_index("method")
+    assert list(c.columns) == ["excitation", "width<-current", "goal_met"]
+    assert c.loc["ls-true", "width<-current"] == "100.0 ± 0.0 (1.00x)"
+    assert c.loc["average", "width<-current"] == "50.0 ± 25.0 (3.87x)"     # sqrt(15)
+    assert c.loc["average", "goal_met"] == 0
+
+
 @pytest.fixture(scope="module")
 def real():
     return recovery_benchmark(load_paper(), seeds=[0], criteria=("bic",),
