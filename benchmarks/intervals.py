@@ -78,7 +78,8 @@ def main(argv: list[str] | None = None) -> None:
             f"binomial SE `sqrt(c (1 - c) / {n})` (RMSE of the interval's centre / RMSE "
             f"of ls-true). Goal: {GOAL['coverage_low']:g}-{GOAL['coverage_high']:g} % and "
             f"<= {GOAL['rmse_ratio']:g}x. `gtawid fit` records `{DEFAULT_METHOD}`. "
-            f"CPU {cpu:.0f} s.\n\n" + render(table.cells(), "md")
+            + ("" if cpu != cpu else f"CPU {cpu:.0f} s (the sum over the processes).")
+            + "\n\n" + render(table.cells(), "md")
             + "\nPer channel type:\n\n" + render(table.to_frame(), "md"))
     if a.out:
         tmp = a.out + ".tmp"

@@ -20,6 +20,8 @@ the 95 % interval of each channel's static gain by every method of :data:`METHOD
 - ``posterior-tc``: the TC kernel FIR shifted by marginal-likelihood delays, posterior
   interval (:func:`posterior`, the delay search started at BIC's delays).
 
+:func:`coverage_study` runs it alone under every excitation the product designs
+(:data:`EXCITATIONS`; ``make intervals``, ``benchmarks/intervals.py``, results/intervals.md).
 :class:`IntervalTable` aggregates per excitation, channel type (output, input) and method:
 coverage of the true gain with its Monte-Carlo standard error ``sqrt(c (1 - c) / n)``, the
 mean width, the gain RMSE against the true gain and its ratio to that of ``ls-true``.
