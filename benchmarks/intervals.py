@@ -38,7 +38,7 @@ def one(args: tuple[str, int, tuple[str, ...]]) -> tuple[pd.DataFrame, float]:
 
     kind, seeds, methods = args
     t0 = time.process_time()
-    table = coverage_study(load_paper(), range(seeds), excitations=(kind,), methods=methods)
+    table = coverage_study(load_paper(), seeds, excitations=(kind,), methods=methods)
     return table.records, time.process_time() - t0
 
 
@@ -49,29 +49,36 @@ def main(argv: list[str] | None = None) -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first", type=int, default=0,
+                    help="first seed (seeds first .. first + seeds - 1)")
     ap.add_argument("--jobs", type=int, default=len(EXCITATIONS))
     ap.add_argument("--methods", default=",".join(MEASURED))
     ap.add_argument("--out", default=None)
     ap.add_argument("--records", default=None,
                     help="also write the per-channel records here (CSV)")
     ap.add_argument("--from-records", default=None,
-                    help="render these records (CSV of --records) instead of running")
+                    help="render these records (CSVs of --records, comma-separated) "
+                         "instead of running")
     a = ap.parse_args(argv)
     methods = tuple(m for m in a.methods.split(",") if m)
     if a.from_records:
-        records, cpu = pd.read_csv(a.from_records), float("nan")
+        records = pd.concat([pd.read_csv(f) for f in a.from_records.split(",")],
+                            ignore_index=True)
+        cpu = float("nan")
     else:
         with ProcessPoolExecutor(a.jobs) as pool:
-            parts = list(pool.map(one, [(k, a.seeds, methods) for k in EXCITATIONS]))
+            seeds = range(a.first, a.first + a.seeds)
+            parts = list(pool.map(one, [(k, seeds, methods) for k in EXCITATIONS]))
         records, cpu = (pd.concat([p[0] for p in parts], ignore_index=True),
                         sum(p[1] for p in parts))
     if a.records:
         records.to_csv(a.records, index=False)
     table = IntervalTable(records)
-    n = 6 * a.seeds
+    n_seeds = records.seed.nunique()
+    n = 6 * n_seeds
     text = ("# Coverage of the static-gain intervals after structure selection\n\n"
-            f"`benchmarks/intervals.py --seeds {a.seeds}` (`make intervals`): "
-            f"{a.seeds} seeds x 6 Table 2 plants = {n} experiments per (excitation, "
+            f"`benchmarks/intervals.py --seeds {n_seeds}` (`make intervals`): "
+            f"{n_seeds} seeds (0..{records.seed.max()}) x 6 Table 2 plants = {n} experiments per (excitation, "
             f"channel), excitations {', '.join(EXCITATIONS)} (`gtawid excite --kind`, "
             "default options), BIC's search over the default grid (25, 15), each method's "
             "95 % interval of each static gain. Cell: coverage % of the true gain +- its "
