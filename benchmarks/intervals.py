@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> None:
     from gtawid.studies.intervals import GOAL, IntervalTable
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seeds", type=int, default=34)
     ap.add_argument("--first", type=int, default=0,
                     help="first seed (seeds first .. first + seeds - 1)")
     ap.add_argument("--jobs", type=int, default=len(EXCITATIONS))
