@@ -369,8 +369,118 @@ def test_online_tracks_an_arx_model_in_its_moving_average_form():
         assert np.nanmax(np.abs(tr.errors[50:, 0])) < 1e-4
         assert_allclose(tr.params[-1], [om.intercept / om.denominator.sum(), 1.0],
                         rtol=1e-6)
-    with pytest.raises(OnlineError, match="ARX"):
-        run_online(exp, model, OP, "full", OnlineSettings("full", horizon=1))
+    with pytest.raises(OnlineError, match="estimator"):
+        run_online(exp, model, OP, "full", OnlineSettings("no-such", horizon=1))
+
+
+# the ARX plant of the full-parameter tests: y = 0.6 y(k-1) - 0.2 y(k-2) + B u + e
+FULL_TRUTH = {"depression": ([0.6, -0.2], {"current": (1, [0.5, -0.3]),
+                                           "arc_length": (2, [0.4])}),
+              "width": ([0.7], {"current": (1, [0.2]), "arc_length": (1, [-0.6, 0.3])})}
+
+
+def full_arx_model(truth, b0=1.0, scale=0.7):
+    """The ARX model of ``truth``'s structure with its coefficients times ``scale`` (a
+    prior that is not the truth)."""
+    from gtawid.core.model import Channel, MAModel, OutputModel
+
+    return MAModel({o: OutputModel({u: Channel(d, len(b), tuple(scale * np.asarray(b)))
+                                    for u, (d, b) in ch.items()},
+                                   intercept=b0, ar=tuple(scale * np.asarray(a)))
+                    for o, (a, ch) in truth.items()}, model_class="arx")
+
+
+def arx_design(u, y, om, level):
+    """The ARX regression ``[1, u_c(k-lag).., y(k-1)..y(k-na)]`` of every sample, built
+    by shifting: inputs 0 and outputs ``level`` before the record."""
+    n = y.size
+
+    def lag(x, j, before):
+        return np.r_[np.full(j, before), x[:n - j]]
+
+    cols = [np.ones(n)]
+    for c, ch in enumerate(om.channels.values()):
+        cols += [lag(u[c], j, 0.0) for j in ch.lags]
+    cols += [lag(y, i, level) for i in range(1, om.na + 1)]
+    return np.column_stack(cols)
+
+
+def test_online_full_on_an_arx_model_is_least_squares_over_its_regressors():
+    import statsmodels.api as sm
+
+    from gtawid.online.realtime import OnlineSettings, run_online
+
+    rng = np.random.default_rng(31)
+    exp = arx_plant(rng, FULL_TRUTH, n=300, sigma=0.05)
+    model = full_arx_model(FULL_TRUTH)
+    # a flat prior and no forgetting: the estimate is the least-squares fit of the ARX
+    # regression on the samples seen (the gate and the bound left off: OLS has neither)
+    s = OnlineSettings("full", forgetting=1.0, p0=1e8, horizon=3, gate=None, p_max=None)
+    run = run_online(exp, model, OP, "full", s)
+    for o, om in model.outputs.items():
+        tr = run.tracks[o]
+        y = exp.outputs[exp.output_names.index(o)]
+        X = arx_design(exp.inputs, y, om, om.intercept / om.denominator.sum())
+        assert tr.param_names[-om.na:] == tuple(f"a[{i}]" for i in range(1, om.na + 1))
+        assert tr.params.shape[1] == X.shape[1]
+        ols = sm.OLS(y, X).fit()
+        assert_allclose(tr.params[-1], ols.params, rtol=1e-8, atol=1e-10)
+        k = 150                                     # and after the first 151 samples
+        assert_allclose(tr.params[k], sm.OLS(y[:k + 1], X[:k + 1]).fit().params,
+                        rtol=1e-7, atol=1e-9)
+        # the truth recovered from the prior 0.7 x truth, within 4 of its standard errors
+        a, chans = FULL_TRUTH[o]
+        want = np.r_[1.0, np.concatenate([b for _, b in chans.values()]), a]
+        assert np.all(np.abs(tr.params[-1] - want) < 4 * tr.bse[-1])
+        assert_allclose(tr.bse[-1], ols.bse, rtol=0.05)
+
+
+def test_online_full_arx_predictions_feed_back_their_predictions():
+    from gtawid.online.realtime import OnlineSettings, OnlineStream, run_online
+
+    rng = np.random.default_rng(32)
+    exp = arx_plant(rng, FULL_TRUTH, n=120, sigma=0.05, unmeasured=0.1)
+    model = full_arx_model(FULL_TRUTH)
+    K = 4
+    s = OnlineSettings("full", horizon=K)
+    run = run_online(exp, model, OP, "full", s)
+    u = exp.inputs
+    for o, om in model.outputs.items():
+        tr = run.tracks[o]
+        row = exp.output_names.index(o)
+        y = exp.outputs[row]
+        q = 1 + sum(ch.order for ch in om.channels.values())
+        # the outputs the tracker regresses on: measured, else the estimate's prediction
+        level = om.intercept / om.denominator.sum()
+        filled = np.empty(y.size)
+        for k in range(y.size):
+            past = [filled[k - i] if k - i >= 0 else level for i in range(1, om.na + 1)]
+            theta = tr.params[k - 1] if k else np.r_[om.intercept, _coefs(om), om.ar]
+            x = np.r_[1.0, [u[c, k - j] if k - j >= 0 else 0.0
+                            for c, ch in enumerate(om.channels.values()) for j in ch.lags]]
+            filled[k] = y[k] if np.isfinite(y[k]) else x @ theta[:q] + past @ theta[q:]
+        for k in (30, 77, 110):                    # hand recursion, inputs held at u(k-1)
+            theta = tr.params[k]
+            hist = {j: filled[j] for j in range(k - om.na + 1, k + 1)}
+            for m in range(1, K + 1):
+                t = k + m
+                x = np.r_[1.0, [u[c, min(t - j, k - 1)]
+                                for c, ch in enumerate(om.channels.values())
+                                for j in ch.lags]]
+                hist[t] = x @ theta[:q] + sum(theta[q + i - 1] * hist[t - i]
+                                              for i in range(1, om.na + 1))
+                assert_allclose(tr.predictions[k, m - 1], hist[t], rtol=1e-12)
+    # the live stream gives the same numbers
+    stream = OnlineStream(model, OP, "full", s, experiment=exp.name)
+    for k in range(exp.n_samples if hasattr(exp, "n_samples") else u.shape[1]):
+        st = stream.step(u[:, k], exp.outputs[:, k])
+        for o in model.outputs:
+            assert_allclose(st.params[o], run.tracks[o].params[k], rtol=1e-12)
+            assert_allclose(st.predictions[o], run.tracks[o].predictions[k], rtol=1e-12)
+
+
+def _coefs(om):
+    return np.concatenate([ch.coefficients for ch in om.channels.values()])
 
 
 def test_fit_model_class_from_the_process_and_the_option(tmp_path):

@@ -351,7 +351,7 @@ def _ar(d: Mapping, where: str) -> tuple[float, ...] | None:
 
 
 def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarray,
-              k: int) -> np.ndarray:
+              k: int, path: bool = False) -> np.ndarray:
     """k-step-ahead ARX predictions of ``y`` at ``targets``, feeding back predictions.
 
     Parameters
@@ -366,10 +366,14 @@ def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarr
         Samples ``s`` predicted from the origin ``s - k`` (needs ``s - k - na + 1 >= 0``).
     k : int
         Horizon (>= 1).
+    path : bool, default False
+        Also return the predictions on the way: of ``s - k + h`` for h = 1..k.
 
     Returns
     -------
-    ndarray, shape (len(targets),)
+    ndarray, shape (len(targets),), or (len(targets), k) with ``path``
+        With ``path``, column ``h - 1`` is the ``h``-step prediction from the origin
+        ``s - k`` (the last column the targets').
 
     Examples
     --------
@@ -377,13 +381,16 @@ def arx_kstep(y: np.ndarray, known: np.ndarray, a: np.ndarray, targets: np.ndarr
     >>> arx_kstep(y, np.zeros(4), np.array([0.5]), np.array([3]), 3).tolist()
     [0.125]
     """
-    if not a.size:                      # no output lags: the known part alone
-        return known[np.asarray(targets, dtype=int)]
     origin = np.asarray(targets, dtype=int) - k
+    if not a.size:                      # no output lags: the known part alone
+        ahead = known[origin[:, None] + np.arange(1, k + 1)[None, :]]
+        return ahead if path else ahead[:, -1]
     buf = y[origin[:, None] - np.arange(a.size)[None, :]]   # y(t), ..., y(t-na+1)
+    ahead = []
     for h in range(1, k + 1):
         buf = np.column_stack([known[origin + h] + buf @ a, buf[:, :-1]])
-    return buf[:, 0]
+        ahead.append(buf[:, 0])
+    return np.column_stack(ahead) if path else ahead[-1]
 
 
 @dataclass(frozen=True)

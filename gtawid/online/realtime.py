@@ -21,7 +21,11 @@ Methods (:data:`METHODS`): ``rls``, ``directional``, ``window`` (the real-time m
 that estimator); ``full``: RLS over all coefficients of the model's structure plus b0
 (the paper's "modify all the parameters on-line", started from the model's values);
 ``general``: no identification, the offset known a priori (the PRTM of Eq. 9 with the
-Table 2 offsets).
+Table 2 offsets). An ARX model (``model_class`` arx) enters every method but ``full`` in
+its moving-average form (:func:`moving_average_form`); ``full`` runs the same RLS over
+its ARX regressors ``[1, u columns, y(k-1) .. y(k-na)]`` (the past outputs measured, or
+where not measured or gated the estimate's prediction of them) and predicts k steps
+ahead by :func:`~gtawid.core.model.arx_kstep`, its predictions fed back.
 
 Predictions. At sample k (after the update with y(k)) the inputs known are ``u(..k-1)``
 (u(k) is being chosen). ``y(k+m)`` needs ``u(k+m-d-j)``, j >= 1, so every horizon ``m <=
@@ -44,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from gtawid.core.experiment import Experiment
-from gtawid.core.model import MAModel, OutputModel
+from gtawid.core.model import MAModel, OutputModel, arx_kstep
 from gtawid.errors import OnlineError
 from gtawid.online.estimators import KINDS, RecursiveEstimator, make_estimator
 from gtawid.online.gate import K_SIGMA, InnovationGate
@@ -184,11 +188,13 @@ def _columns(model: OutputModel) -> tuple[list[int], list[int]]:
 
 
 def parameter_names(model: OutputModel, method: str) -> tuple[str, ...]:
-    """``("b0", "lambda")`` for the real-time model, else b0 and ``input[j]`` columns."""
+    """``("b0", "lambda")`` for the real-time model, else b0, the ``input[j]`` columns
+    and, for an ARX output, its output lags ``a[1] .. a[na]``."""
     if method != "full":
         return ("b0", "lambda")
-    return ("b0",) + tuple(f"{name}[{j}]" for name, ch in model.channels.items()
-                           for j in range(1, ch.order + 1))
+    return (("b0",) + tuple(f"{name}[{j}]" for name, ch in model.channels.items()
+                            for j in range(1, ch.order + 1))
+            + tuple(f"a[{i}]" for i in range(1, model.na + 1)))
 
 
 def history(u: np.ndarray, length: int) -> np.ndarray:
@@ -254,15 +260,22 @@ def prior_offset(model: OutputModel, experiment: str | None, prior: str = "own")
 
 # ---------------------------------------------------------------- one output, one method
 class _Tracker:
-    """One output's on-line identification: estimator, prior, the regressor map."""
+    """One output's on-line identification: estimator, prior, the regressor map.
+
+    ``full`` on an ARX output also keeps the output's last ``na`` values (measured, or
+    where not measured or gated the estimate's prediction of them; before the first
+    sample the prior's level ``b0 / A(1)``): they complete its regressors and start its
+    k-step predictions."""
 
     def __init__(self, model: OutputModel, method: str, settings: OnlineSettings,
                  offset: float) -> None:
         self.method = method
         self.coef = _coefficients(model)
+        self.na = model.na if method == "full" else 0
+        self.past = np.full(self.na, offset / float(model.denominator.sum()))
         s = settings.for_method(method)
         if method == "full":
-            theta0 = np.concatenate([[offset], self.coef])
+            theta0 = np.concatenate([[offset], self.coef, model.ar or ()])
             self.estimator: RecursiveEstimator | None = make_estimator(
                 "rls", theta0, settings.p0, forgetting=s.forgetting_for("full"),
                 max_variance=s.max_variance)
@@ -276,7 +289,7 @@ class _Tracker:
                                             window=s.window_length, bounds=bounds,
                                             max_variance=s.max_variance)
         self.gate = None if self.estimator is None else s.make_gate()
-        p = len(self.coef) + 1 if method == "full" else 2
+        p = len(self.coef) + 1 + self.na if method == "full" else 2
         self.p = p
         self.ssq, self.n = 0.0, 0
         self.gated = False                     # the last sample was refused by the gate
@@ -296,11 +309,16 @@ class _Tracker:
                 "covariance_bounded": est.n_bounded, "resets": est.n_resets}
 
     def step(self, phi: np.ndarray, y: float) -> tuple[np.ndarray, np.ndarray]:
-        """Update with one sample (unless the gate refuses it); return (theta, bse)."""
+        """Update with one sample (unless the gate refuses it); return (theta, bse).
+
+        ``phi`` is the row of :meth:`rows`; an ARX output's past values join it here."""
         est = self.estimator
         self.gated = False
         if est is None:
             return self.theta, np.zeros(2)
+        if self.na:
+            phi = np.concatenate([phi, self.past])
+            fill = float(phi @ est.state)        # where y(k) is not measured or is gated
         if math.isfinite(y):
             # the innovation of the unconstrained state, normalised to variance sigma^2;
             # the gate sees it where the estimate's own uncertainty along phi is below
@@ -315,8 +333,22 @@ class _Tracker:
                 self.ssq += e * e
                 self.n += 1
         theta = est.update(phi, y)
+        if self.na:
+            self.past = np.r_[y if math.isfinite(y) else fill, self.past[:-1]]
         s2 = self.ssq / max(self.n - self.p, 1) if self.n else math.nan
         return theta, np.sqrt(est.P.diagonal() * s2)     # P is positive semi-definite
+
+    def predict(self, Z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The predictions of ``y(k+1) .. y(k+K)`` after sample k from its rows ``Z``
+        (K, p_rows) and the estimate ``theta``; an ARX output's by
+        :func:`~gtawid.core.model.arx_kstep` from its last values, predictions fed back."""
+        if not self.na:
+            return Z @ theta
+        q = Z.shape[1]
+        K = Z.shape[0]
+        y = np.r_[self.past[::-1], np.full(K, np.nan)]       # y(k-na+1) .. y(k), then
+        known = np.r_[np.zeros(self.na), Z @ theta[:q]]      # the known part of k+1..k+K
+        return arx_kstep(y, known, theta[q:], np.array([self.na - 1 + K]), K, path=True)[0]
 
 
 # ----------------------------------------------------------------------- batch results
@@ -331,7 +363,8 @@ class OutputTrack:
     method : str
         One of :data:`METHODS`.
     param_names : tuple of str
-        ``("b0", "lambda")`` or, for ``full``, b0 and the coefficient columns.
+        ``("b0", "lambda")`` or, for ``full``, b0 and the coefficient columns (and an
+        ARX output's ``a[1] .. a[na]``).
     params : ndarray, shape (n, p)
         The estimate after sample k (output units; lambda dimensionless).
     bse : ndarray, shape (n, p)
@@ -433,24 +466,13 @@ def _errors(y: np.ndarray, predictions: np.ndarray) -> np.ndarray:
 
 
 def moving_average_form(model: MAModel, method: str) -> MAModel:
-    """The model the on-line methods track: an ARX model in its moving-average form
+    """The model ``method`` tracks: an ARX model in its moving-average form
     (:meth:`~gtawid.core.model.MAModel.as_fir`: the impulse responses of ``B/A`` until
     settled, offsets ``b0 / A(1)``), whose offset and gain scale ``rls``,
-    ``directional`` and ``window`` follow as for MA.
-
-    Raises
-    ------
-    OnlineError
-        ``full`` on an ARX model (re-estimating the output lags on-line is not in this
-        build).
-    """
-    if model.model_class != "arx":
+    ``directional``, ``window`` and ``general`` follow as for MA; ``full`` takes it as it
+    is (it re-estimates ``b0``, ``B`` and ``A`` over the ARX regressors)."""
+    if model.model_class != "arx" or method == "full":
         return model
-    if method == "full":
-        raise OnlineError("--estimator full re-estimates a moving-average model's "
-                          "coefficients; on an ARX model (model_class arx) it is not "
-                          "available in this build: use rls, directional or window, "
-                          "which track the ARX model's offset and gain")
     return model.as_fir()
 
 
@@ -511,10 +533,14 @@ def run_online(experiment: Experiment, model: MAModel, operating_point: Mapping[
         n = y.size
         params, bse = np.empty((n, tr.p)), np.empty((n, tr.p))
         gated = np.zeros(n, bool)
+        pred = np.empty((n, K)) if tr.na else None
         for k in range(n):
             params[k], bse[k] = tr.step(Z[k, 0], y[k])
             gated[k] = tr.gated
-        pred = np.einsum("kmp,kp->km", Z[:, 1:], params)
+            if tr.na:                    # ARX full: from the outputs up to y(k)
+                pred[k] = tr.predict(Z[k, 1:], params[k])
+        if pred is None:
+            pred = np.einsum("kmp,kp->km", Z[:, 1:], params)
         tracks[name] = OutputTrack(name, method, parameter_names(om, method), params, bse,
                                    pred, _errors(y, pred),
                                    min(ch.delay for ch in om.channels.values()),
@@ -619,7 +645,7 @@ class OnlineStream:
             Z = tr.rows(held_regressors(om, hist, self.settings.horizon))[0]
             y = float(y)
             params[o], bse[o] = tr.step(Z[0], y)
-            pred[o] = Z[1:] @ params[o]
+            pred[o] = tr.predict(Z[1:], params[o])
             meas[o] = math.isfinite(y)
             gated[o], events[o] = tr.gated, tr.events()
         self._past.append(u)
