@@ -599,3 +599,44 @@ def test_general_arx_with_individual_offsets_keeps_each_experiments_level():
         a1 = 1 - truth[o][0][0]
         assert_allclose([om.level_for(e) for e in ("1", "2")], [1.0 / a1, 1.6 / a1],
                         rtol=0.05)
+
+
+def test_online_cli_full_on_an_arx_models_file_is_least_squares(tmp_path):
+    import json
+
+    import statsmodels.api as sm
+    from helpers import OP as PAPER_OP
+    from helpers import TRUTH, run, simulate
+    from gtawid.core.model import Channel, MAModel, OutputModel
+    from gtawid.io.series import read_series
+    from gtawid.io.store import write_experiments
+
+    rng = np.random.default_rng(33)
+    exps = [simulate("1", 150, rng, unmeasured=0)]
+    store = write_experiments(tmp_path / "store.h5", exps)
+    ar = {"depression": (0.3,), "width": (0.2, 0.1)}
+    model = MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
+                                    intercept=5.0, ar=ar[o])
+                     for o, ch in TRUTH.items()}, ("1",), model_class="arx")
+    models = tmp_path / "arx.json"
+    models.write_text(json.dumps({"format": "gtawid.models/1", "operating_point": PAPER_OP,
+                                  "models": {"general": model.to_dict()}}))
+    out = tmp_path / "on.h5"
+    # p0 1e10: the outputs' lags are near-collinear with the constant (condition numbers
+    # 300 and 2300), so a prior of 1e8 still pulls the estimate by 5e-7 relative
+    res = run("online", store, "--models", models, "--out", out, "--estimator", "full",
+              "--forgetting", "1", "--p0", "1e10", "--gate", "none", "--p-max", "inf",
+              "--horizon", "3", "--format", "json")
+    assert res.exit_code == 0, res.output
+    series = read_series(out, "gtawid.online/1")
+    for e in exps:
+        g = series.groups[e.name]
+        u = e.inputs - np.array([[PAPER_OP[i]] for i in e.input_names])
+        for o, om in model.outputs.items():
+            assert g.attrs["param_names"][o][-om.na:] == [f"a[{i}]"
+                                                          for i in range(1, om.na + 1)]
+            y = e.outputs[e.output_names.index(o)]
+            X = arx_design(u, y, om, om.intercept / om.denominator.sum())
+            assert_allclose(g.data[f"{o}.params"][-1], sm.OLS(y, X).fit().params,
+                            rtol=1e-8, atol=1e-10)
+            assert np.isfinite(g.data[f"{o}.predictions"][:-3]).all()
