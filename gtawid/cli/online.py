@@ -116,7 +116,8 @@ def _gate(text: str) -> float | None:
               default="directional", show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
                    "forgetting; window = least squares on the last N samples; full = RLS "
-                   "over every coefficient of the model's structure plus b0.")
+                   "over every coefficient of the model's structure plus b0 (of an ARX "
+                   "model also its output lags a[1..na]).")
 @click.option("--forgetting", type=float, default=None, metavar="MU",
               help="Forgetting factor in (0, 1]. Default: 0.98 (rls, directional), "
                    "1 (full).")
