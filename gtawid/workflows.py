@@ -534,10 +534,15 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
               scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
               progress=None, process_file: PathLike | None = None,
               max_delay: int | None = None, max_order: int | None = None,
-              chunk: int | None = None) -> Written:
+              chunk: int | None = None, model_class: str | None = None,
+              max_na: int | None = None) -> Written:
     """Identify every weld of ``store`` with bounded memory
     (:func:`gtawid.ident.batch.identify_batch`) into a batch results file
     (:mod:`gtawid.io.batch`), written model by model.
+
+    An ARX batch (``model_class`` ``"arx"``, or the process's) fits each weld alone as
+    :func:`fit` does (``settings.general`` must be False: the general model is pooled
+    from moving-average Gram matrices).
 
     Returns
     -------
@@ -552,11 +557,13 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     check_writable(out, force)
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None
-    settings = with_grid(settings, process, max_delay, max_order)
-    if settings.model_class != "ma":
-        raise SearchError(f"a batch (--out X.h5) fits the ma model class; the process sets "
-                          f"{settings.model_class!r}: write models.json, or give "
-                          "--model-class ma")
+    settings = with_grid(settings, process, max_delay, max_order, model_class, max_na)
+    if settings.model_class not in ("ma", "arx") or (settings.model_class == "arx"
+                                                     and settings.general):
+        raise SearchError(f"a batch (--out X.h5) fits the ma model class, or arx with "
+                          f"--no-general (its general model is pooled from moving-average "
+                          f"Gram matrices); the model class is {settings.model_class!r}: "
+                          "write models.json, give --no-general, or give --model-class ma")
     with BatchWriter(out, force) as writer:
         result = identify_batch(store, settings, write=writer.add, fail=writer.fail,
                                 experiments=experiments, executor=executor,

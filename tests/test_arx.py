@@ -640,3 +640,40 @@ def test_online_cli_full_on_an_arx_models_file_is_least_squares(tmp_path):
             assert_allclose(g.data[f"{o}.params"][-1], sm.OLS(y, X).fit().params,
                             rtol=1e-8, atol=1e-10)
             assert np.isfinite(g.data[f"{o}.predictions"][:-3]).all()
+
+
+def test_fit_batch_arx_fits_each_weld_as_the_models_json_fit(tmp_path):
+    import json
+
+    from helpers import assert_user_error, one_input_process, run
+    from gtawid.io.batch import BatchResults
+    from gtawid.io.process import read_process
+    from gtawid.io.store import write_experiments
+
+    path = one_input_process(tmp_path / "p.toml", dead_time=0.0, extra=(
+        '[process.search]\nmax_delay = 2\nmax_order = 2\n'))
+    proc = read_process(path)
+    rng = np.random.default_rng(34)
+    truth = {"gap": ([0.7], {"power": (1, [0.02, 0.01])})}
+    exps = []
+    for k in (1, 2, 3):
+        e = arx_plant(rng, truth, n=150, sigma=0.01, inputs=("power",), name=str(k))
+        exps.append(dataclasses.replace(e, inputs=500 + e.inputs, process=proc,
+                                        operating_point={"power": 500.0}))
+    store = write_experiments(tmp_path / "s.h5", exps)
+    common = ("--model-class", "arx", "--max-na", "2", "--no-general", "--jobs", "1",
+              "--grid", "fixed")
+    r = run("fit", store, "-o", tmp_path / "m.json", *common)
+    assert r.exit_code == 0, r.output
+    want = json.loads((tmp_path / "m.json").read_text())["models"]
+    r = run("fit", store, "--out", tmp_path / "b.h5", *common[:-2])
+    assert r.exit_code == 0, r.output
+    with BatchResults(tmp_path / "b.h5") as b:
+        assert sorted(b.names()) == ["1", "2", "3"]
+        for name in ("1", "2", "3"):
+            got = b.entry(name)
+            assert got["model_class"] == "arx" and got["outputs"]["gap"]["ar"]["na"] == 1
+            assert got == want[name]          # the same search, fit and diagnostics
+    # the general model of a batch is pooled from moving-average Gram matrices
+    assert_user_error(run("fit", store, "--out", tmp_path / "g.h5", "--model-class", "arx",
+                          "--jobs", "1"), "--no-general")

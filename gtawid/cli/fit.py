@@ -156,8 +156,9 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
                        "grid as given")
     if batch and estimator != "ls":
         raise CliError("--estimator is for models.json; a batch fits by least squares")
-    if batch and model_class not in (None, "ma"):
-        raise CliError("--model-class is for models.json; a batch fits the ma class")
+    if batch and model_class not in (None, "ma", "arx"):
+        raise CliError("--model-class is for models.json; a batch fits the ma class, or "
+                       "arx with --no-general")
     if max_na is not None and model_class not in (None, "arx"):
         raise CliError(f"--max-na is for --model-class arx, not {model_class}")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
@@ -182,7 +183,8 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     if batch:
         return _fit_batch(store, out, settings, names, executor=executor,
                           scheduler=scheduler, fail_fast=fail_fast, force=force,
-                          process_file=process_file, grid=(max_delay, max_order), fmt=fmt)
+                          process_file=process_file, grid=(max_delay, max_order), fmt=fmt,
+                          model_class=model_class, max_na=max_na)
     with library_errors():
         done = workflows.fit(store, out, settings, experiments=names,
                                report=report_path, force=force, process_file=process_file,
@@ -208,7 +210,8 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
 def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                executor: str, scheduler: str | None, fail_fast: bool, force: bool,
                process_file: str | None = None,
-               grid: tuple[int | None, int | None] = (None, None), fmt: str = "text") -> None:
+               grid: tuple[int | None, int | None] = (None, None), fmt: str = "text",
+               model_class: str | None = None, max_na: int | None = None) -> None:
     """``gtawid fit STORE --out X.h5``: the streamed batch, its progress and summary; the
     general model's table in ``fmt`` (JSON: its rows, ``[]`` without a general model)."""
     from gtawid import workflows
@@ -218,7 +221,8 @@ def _fit_batch(store: str, out: str, settings, experiments: list[str] | None, *,
                                      executor=executor, scheduler=scheduler,
                                      fail_fast=fail_fast, force=force,
                                      progress=progress, process_file=process_file,
-                                     max_delay=grid[0], max_order=grid[1]).result
+                                     max_delay=grid[0], max_order=grid[1],
+                                     model_class=model_class, max_na=max_na).result
     if result.general or fmt == "json":
         print_table(result.to_frame(), fmt)
     status(f"{result.summary()}\n{result.n_structures:,} structures scored -> {out}")
