@@ -125,7 +125,8 @@ def _forgetting_defaults() -> str:
               default=defaults.ONLINE_ESTIMATOR, show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
                    "forgetting; window = least squares on the last N samples; full = RLS "
-                   "over every coefficient of the model's structure plus b0.")
+                   "over every coefficient of the model's structure plus b0 (of an ARX "
+                   "model also its output lags a[1..na]).")
 @click.option("--forgetting", type=float, default=None, metavar="MU",
               help=f"Forgetting factor in (0, 1]. Default: {_forgetting_defaults()}.")
 @click.option("--window", type=int, default=None, metavar="N",
