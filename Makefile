@@ -13,17 +13,30 @@ GTAWID := $(BIN)/gtawid
 STAMP := $(VENV)/.installed
 R := results
 SEED ?= 0
+# Study sizes (docs/reproducibility.md, "Study sizes"): `make reproduce` runs the paper's
+# chain and every study at a size that answers its question in seconds of CPU (goal: all
+# of it under 60 s on 2 cores); the big studies are their own targets, `make studies`
+# runs them all (many CPU minutes): the recovery benchmark over SEEDS seeds into
+# recovery.md, and the larger sizes of the others beside the small ones as *_full.*.
+# Give a size on the command line with -B (`make -B reproduce CONTROL_SEEDS=3`).
 SEEDS ?= 20
+ONLINE_SEEDS ?= 0
+CONTROL_SEEDS ?= 1
+PENETRATION_SEEDS ?= 1
+FULL_CONTROL_SEEDS ?= 10
 
 .PHONY: help install test reproduce reproduce-results bench clean constraints docs \
-        penetration-full
+        studies recovery online-full control-full penetration-full
 
 help:
 	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
 	@echo "                is out of date with the code, the data or its inputs is redone"
 	@echo "make test       run the test suite (installs first)"
 	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
-	@echo "make penetration-full  the larger penetration study -> $(R)/penetration_full.md"
+	@echo "make studies    the big studies (many CPU minutes), each also its own target:"
+	@echo "                recovery ($(SEEDS) seeds -> $(R)/recovery.md), online-full ($(SEEDS)"
+	@echo "                seeds), control-full ($(FULL_CONTROL_SEEDS) seeds), penetration-full (the"
+	@echo "                design's [full]) -> $(R)/*_full.*"
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask] (editable),"
 	@echo "                every package at the version constraints.txt pins"
 	@echo "make constraints  rewrite constraints.txt from the installed $(VENV)"
@@ -77,35 +90,37 @@ $(R):
 	mkdir -p $@
 
 $(EXCITATION) &: $(DEPS) | $(R)
-	@echo "== [1/7] excitation design (Fig. 5)"
+	@echo "== [1/6] excitation design (Fig. 5)"
 	$(GTAWID) excite --seed $(SEED) --csv $(R)/excitation.csv --plot $(R)/fig5_excitation.png \
 	  --xcorr $(R)/excitation_xcorr.csv --force \
 	  | tee $(R)/excitation.txt
 
 $(STORE): $(R)/excitation.csv $(DEPS) | $(R)
-	@echo "== [2/7] simulate the six experiments of Table 1"
+	@echo "== [2/6] simulate the six experiments of Table 1"
 	$(GTAWID) simulate --excitation $< --seed $(SEED) --out $@ --force
 
 $(FIT) &: $(STORE) $(DEPS)
-	@echo "== [3/7] structure search and fits (individual + general)"
+	@echo "== [3/6] structure search and fits (individual + general)"
 	$(GTAWID) fit $< --out $(MODELS) --report $(R)/diagnostics.md --force > $(R)/fit.txt
 
 $(TABLE2) &: $(MODELS) $(DEPS)
-	@echo "== [4/7] Table 2 and Eq. 8 beside the paper"
+	@echo "== [4/6] Table 2 and Eq. 8 beside the paper"
 	$(GTAWID) -q report $< --out $(R) --force > /dev/null
 
 $(RGA): $(MODELS) $(STORE) $(DEPS)
-	@echo "== [5/7] static gains, relative gains, pairing"
+	@echo "== [5/6] static gains, relative gains, pairing"
 	$(GTAWID) rga $(MODELS) $(STORE) --model all --format md --bootstrap 200 --seed $(SEED) \
 	  --out $@ --force
 
 $(ANALYSIS) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== [6/7] process characteristics (Section 7)"
+	@echo "== [6/6] process characteristics (Section 7)"
 	$(GTAWID) analyze $(MODELS) $(STORE) --model all --format md --plot $(R)/figures \
 	  --out $(R)/analysis.md --force
 
+recovery: $(RECOVERY)
+
 $(RECOVERY): $(DEPS) | $(R)
-	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
+	@echo "== structure recovery benchmark ($(SEEDS) seeds; CPU minutes: make studies)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
 # ---------------------------------------------------------------- beyond the paper's tables
@@ -124,35 +139,52 @@ $(PHYSICS) &: $(DEPS) | $(R)
 	$(GTAWID) -q physics $(R)/physics_store.h5 --models $(R)/physics_models.json \
 	  --out $(R)/physics.md --plot $(R)/figures/physics.png --force > /dev/null
 
-# on-line identification (Section 6): online.h5, Figs. 8-9, the study over $(SEEDS) seeds
+# on-line identification (Section 6): online.h5, Figs. 8-9, this store's errors (the study
+# over ONLINE_SEEDS seeds: none); `make online-full` the study over $(SEEDS) seeds
 ONLINE := $(addprefix $(R)/,online.md online.h5 online.txt)
 
 $(ONLINE) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== on-line identification: the real-time model of Eq. 10 ($(SEEDS) seeds)"
+	@echo "== on-line identification: the real-time model of Eq. 10 ($(ONLINE_SEEDS) seeds)"
 	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online.h5 \
-	  --plot $(R)/figures --report $(R)/online.md --seeds $(SEEDS) --force > $(R)/online.txt
+	  --plot $(R)/figures --report $(R)/online.md --seeds $(ONLINE_SEEDS) --force \
+	  > $(R)/online.txt
+
+online-full: $(STAMP) $(MODELS) $(STORE) | $(R)
+	@echo "== on-line study, $(SEEDS) seeds (CPU minutes) -> $(R)/online_full.md"
+	mkdir -p $(R)/online_full
+	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online_full/online.h5 \
+	  --report $(R)/online_full.md --seeds $(SEEDS) --force > /dev/null
 
 # ---------------------------------------------------------------- closed-loop control (Sec. 8)
 # every controller on the six individual plants without disturbance (Figs. 10-11), then
-# every scenario on CONTROL_PLANT (Figs. 13-19); 10 noise replicates; figures in $(R)/control/
+# every scenario on CONTROL_PLANT (Figs. 13-19); $(CONTROL_SEEDS) noise replicates (`make
+# control-full`: $(FULL_CONTROL_SEEDS) -> control_full.md); figures in $(R)/control/
 CONTROL_PLANT ?= individual:3
 CONTROL := $(R)/control.md
+CONTROL_ALL = $(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seed $(SEED) \
+  --jobs 2 --format md --force
 
 $(CONTROL): $(DEPS) | $(R)
-	@echo "== control: every controller on the paper's cells (10 seeds); figures in $(R)/control/"
-	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds 10 --seed $(SEED) \
-	  --jobs 2 --format md --plot $(R)/control --out $@ --force
+	@echo "== control: every controller on the paper's cells ($(CONTROL_SEEDS) seeds); figures in $(R)/control/"
+	$(CONTROL_ALL) --seeds $(CONTROL_SEEDS) --plot $(R)/control --out $@
+
+control-full: $(STAMP) | $(R)
+	@echo "== control, $(FULL_CONTROL_SEEDS) seeds (CPU minutes) -> $(R)/control_full.md"
+	$(CONTROL_ALL) --seeds $(FULL_CONTROL_SEEDS) --plot $(R)/control_full \
+	  --out $(R)/control_full.md
 
 # ---------------------------------------------------------------- holding full penetration
 # the back-side width bb in the loop on the physics plant: the bb model from physics welds,
 # every controller tuned by one grid procedure, the open loop, the back-width objective,
-# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md);
-# `make penetration-full` is the larger design's [full] (10 seeds, every scenario)
+# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md) over
+# $(PENETRATION_SEEDS) replicate(s); `make penetration-full` is the larger design's [full]
+# (10 seeds, every scenario)
 PENETRATION := $(R)/penetration.md
 
 $(PENETRATION): $(DEPS) | $(R)
 	@echo "== penetration: does a controller hold bb? figures in $(R)/penetration/"
-	$(GTAWID) penetration --jobs 2 --out $@ --plot $(R)/penetration --force
+	$(GTAWID) penetration --seeds $(PENETRATION_SEEDS) --jobs 2 --out $@ \
+	  --plot $(R)/penetration --force
 
 penetration-full: $(STAMP) | $(R)
 	@echo "== penetration, the full design (minutes of CPU) -> $(R)/penetration_full.md"
@@ -181,7 +213,7 @@ $(SPEED) &: $(DEPS) | $(R)
 	  --seed $(SEED) --out $(S3)/control_run.h5 \
 	  --plot $(S3)/figures --force > $(S3)/control.txt
 
-RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(RECOVERY) \
+RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) \
            $(PHYSICS) $(ONLINE) $(CONTROL) $(PENETRATION) $(SPEED)
 
 reproduce: $(STAMP)
@@ -189,6 +221,11 @@ reproduce: $(STAMP)
 
 reproduce-results: $(RESULTS)
 	@echo "== done: results in $(R)/"
+
+# the big studies, each its own target (many CPU minutes in all)
+studies: $(STAMP)
+	@$(TIMED) $(MAKE) --no-print-directory $(RECOVERY) online-full control-full \
+	  penetration-full
 
 bench: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md

@@ -1,4 +1,4 @@
-"""Tests of ``gtawid excite`` through click's CliRunner (library: test_excitation.py)."""
+"""Tests of ``gtawid excite`` through click's CliRunner (library: test_sim_excitation.py)."""
 
 from __future__ import annotations
 

@@ -48,7 +48,7 @@ def test_batch_report_status_lines_go_with_q(case):
 
 
 def test_physics_status_lines_go_with_q(case, monkeypatch):
-    """The study itself takes ~10 s (tests/test_physics.py checks it); here only the CLI's
+    """The study itself takes ~10 s (tests/test_sim_physics.py checks it); here only the CLI's
     printing around it, with the library call replaced."""
     from gtawid import workflows
 

@@ -3,7 +3,7 @@
 Oracles: :func:`gtawid.report.reproduction.reproduction_report` called directly on the same models
 file (the command must print and write what the library builds), and the paper's own
 models (``helpers.paper_model_set``) whose report against the paper is known
-(tests/test_report.py).
+(tests/test_report_reproduction.py).
 """
 
 from __future__ import annotations

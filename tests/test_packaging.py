@@ -10,6 +10,7 @@ the ``build`` frontend and ``setuptools>=77`` of the ``test`` extra; it is skipp
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -113,10 +114,26 @@ def test_installed_wheel_runs_the_commands_from_an_empty_folder(wheel, tmp_path)
              ["online", "s.h5", "--models", "m.json", "--out", "o.h5"],
              ["batch-report", "m.json"],
              ["control", "--plant", "individual:1", "--controller", "pi", "--out", "r.h5"]]
-    for args in chain:
-        r = subprocess.run([sys.executable, "-m", "gtawid", "-q", *args], cwd=cwd, env=env,
-                           capture_output=True, text=True)
-        assert r.returncode == 0 and "Error" not in r.stderr, (args, r.stderr[-2000:])
+    # one interpreter runs the chain (the CLI's main per command, as `python -m gtawid`
+    # does), not one start-up per command: each prints its exit code and standard error
+    probe = ("import contextlib, io, json, sys\n"
+             "from gtawid.cli import main\n"
+             "for args in json.loads(sys.argv[1]):\n"
+             "    err, code = io.StringIO(), None\n"
+             "    with contextlib.redirect_stderr(err):\n"
+             "        try:\n"
+             "            main(['-q', *args], prog_name='gtawid')\n"
+             "        except SystemExit as e:\n"
+             "            code = e.code\n"
+             "    print('@@', json.dumps([args, code, err.getvalue()[-2000:]]))\n")
+    done = subprocess.run([sys.executable, "-c", probe, json.dumps(chain)], cwd=cwd,
+                          env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    ran = [json.loads(line[3:]) for line in done.stdout.splitlines()
+           if line.startswith("@@ ")]
+    assert [args for args, _, _ in ran] == chain, done.stdout[-2000:]
+    for args, code, err in ran:
+        assert code == 0 and "Error" not in err, (args, code, err)
     code = ("from gtawid.io.physics_params import DEFAULT_PATH, load_physics; "
             "from gtawid.sim.scenarios import DEFAULT_PATH as S, load_scenarios; "
             "print(DEFAULT_PATH); print(S); load_physics(); load_scenarios()")

@@ -389,7 +389,7 @@ def test_the_papers_simulate_and_fit_are_the_committed_results(tmp_path, process
     experiments/paper1996.toml``, give the committed ``results/`` store, models.json, fit
     table and diagnostics by value (to ``VALUE_RTOL``: another CPU differs in the last
     bits, so not byte for byte; the same bytes twice on one machine are tested in
-    ``test_seeds``)."""
+    ``test_core_seeds``)."""
     results = ROOT / "results"
     extra = [] if process is None else ["--process", str(process)]
     store, models = tmp_path / "store.h5", tmp_path / "models.json"

@@ -1,4 +1,5 @@
-"""Audit of ``gtawid control`` (findings 2, 4, 10-15, 20, 33, 34 of the 2026-12-16 review).
+"""``gtawid control`` at the command line and the control study's checks (findings 2, 4,
+10-15, 20, 33, 34 of the 2026-12-16 review).
 
 - empty ``--plants``/``--scenarios``/``--controllers`` lists are one-line errors (no
   crash, no silent "every controller");

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
-from test_store import assert_same, make_experiment
+from test_io_store import assert_same, make_experiment
 
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
 from gtawid.io.logs import export_csv, export_store, load_csvs, read_csv

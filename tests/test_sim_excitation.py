@@ -224,8 +224,16 @@ def old_lfsr_bits(taps: tuple[int, ...], state: int, count: int) -> np.ndarray:
 
 
 def cyclic_shift_of(a: np.ndarray, b: np.ndarray) -> bool:
-    twice = np.concatenate([b, b])
-    return any(np.array_equal(a, twice[k:k + a.size]) for k in range(a.size))
+    """``a`` is ``b`` rotated by some k (the bytes of ``a`` found inside ``b`` twice)."""
+    twice = np.concatenate([b, b]).astype(np.uint8)
+    return a.size == b.size and twice.tobytes().find(a.astype(np.uint8).tobytes()) >= 0
+
+
+def register_windows(bits: np.ndarray, degree: int) -> set[tuple[int, ...]]:
+    """The ``degree`` bits from every cyclic start k of one period ``bits``."""
+    wrapped = np.concatenate([bits, bits[:degree - 1]])
+    return set(map(tuple, np.lib.stride_tricks.sliding_window_view(wrapped, degree)
+                   .tolist()))
 
 
 def test_the_old_register_hand_case():
@@ -240,7 +248,7 @@ def test_prbs_is_an_m_sequence_and_matches_the_old_register(degree):
         bits = prbs_bits(degree, 1, 2 * period, reverse)
         assert np.array_equal(bits[:period], bits[period:])
         # every non-zero register content once per period: the definition of an m-sequence
-        windows = {tuple(np.resize(np.roll(bits[:period], -k), degree)) for k in range(period)}
+        windows = register_windows(bits[:period], degree)
         assert len(windows) == period and (0,) * degree not in windows
         assert int(bits[:period].sum()) == 2 ** (degree - 1)
     if degree != 8:     # scipy's polynomial is the reciprocal of the old one, but at 8

@@ -1,4 +1,5 @@
-"""Guards for the review mends of the control code (branch r1)."""
+"""gtawid.control.controllers: the controller names and settings, and the control command's
+refusal of a setting the chosen controller does not read (guards of the r1 review)."""
 
 from __future__ import annotations
 

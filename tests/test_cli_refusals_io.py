@@ -1,5 +1,6 @@
-"""The reviewer's findings on simulate, excite, online, physics, export and report
-(/tmp/auditnotes/report.md, numbers in the test names), at the command line.
+"""Refusals at the command line of simulate, excite, online, physics, export and report:
+options that do nothing, files that do not belong together, empty paths (the numbers in
+the test names are the findings of the 2026-12-16 review that asked for them).
 
 - a log that is not UTF-8 text, followed (``online --follow``), is the one line ``load``
   prints for it (1);

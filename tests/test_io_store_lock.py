@@ -2,12 +2,16 @@
 
 Each round starts several writers at once on one store, each appending a different weld,
 and then counts what the store holds: every writer must exit 0 and every weld must be
-there (the oracle is the set of names each writer was given). The 20 rounds of
+there (the oracle is the set of names each writer was given). The rounds of
 ``gtawid load --append`` and of ``gtawid simulate --append`` run the CLI's ``main`` in
 forked processes released together by one event (separate processes, so the lock is
-contended as between real commands, without paying the interpreter's start-up 320
-times); one more round runs 8 real ``python -m gtawid load`` subprocesses. A writer
+contended as between real commands, without paying the interpreter's start-up each
+time); one more round runs 8 real ``python -m gtawid load`` subprocesses. A writer
 that cannot get the lock in ``--lock-timeout`` seconds fails with one line, exit 2.
+
+:data:`ROUNDS` rounds each (20 before): with :func:`store_lock` replaced by a no-op, every
+one of 10 rounds of 8 load writers lost welds (measured), so one round already fails
+without the lock; the rounds repeat it against an unlucky schedule.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from gtawid.io.store import list_experiments, lock_path, read_experiments, store
 
 ROOT = Path(__file__).resolve().parents[1]
 WRITERS = 8
+ROUNDS = 3
 FORK = multiprocessing.get_context("fork") if hasattr(os, "fork") else None
 
 
@@ -64,9 +69,9 @@ needs_fork = pytest.mark.skipif(FORK is None, reason="needs os.fork")
 
 
 @needs_fork
-def test_20_rounds_of_8_concurrent_load_appends_keep_every_weld(tmp_path):
+def test_rounds_of_8_concurrent_load_appends_keep_every_weld(tmp_path):
     csvs = [str(weld_csv(tmp_path / f"w{k}.csv", seed=k)) for k in range(WRITERS)]
-    for rnd in range(20):
+    for rnd in range(ROUNDS):
         store = tmp_path / f"r{rnd}.h5"
         codes = race([["load", c, "--out", str(store), "--append"] for c in csvs])
         assert codes == [0] * WRITERS, f"round {rnd}: {codes}"
@@ -76,11 +81,11 @@ def test_20_rounds_of_8_concurrent_load_appends_keep_every_weld(tmp_path):
 
 
 @needs_fork
-def test_20_rounds_of_6_concurrent_simulate_appends_keep_every_weld(tmp_path):
+def test_rounds_of_6_concurrent_simulate_appends_keep_every_weld(tmp_path):
     names = [str(k) for k in range(1, 7)]  # Table 1 has six experiments
     design = tmp_path / "design.csv"  # designed once: the writers only simulate and write
     assert run("excite", "--csv", design).exit_code == 0
-    for rnd in range(20):
+    for rnd in range(ROUNDS):
         store = tmp_path / f"r{rnd}.h5"
         codes = race([["simulate", "--out", str(store), "--append", "--experiments", k,
                        "--excitation", str(design), "--seed", str(rnd)] for k in names])

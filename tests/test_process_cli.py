@@ -1,4 +1,5 @@
-"""Leftovers of issue 13 at the command line.
+"""The command line under any process (issue 13): appending welds, the ``process`` key,
+a closed pipe, the help of per-channel options.
 
 - ``simulate --models --append`` numbers the new welds after the store's (weld k's data
   from ``(seed, k)`` alone, so appending in batches gives the bytes of one run);

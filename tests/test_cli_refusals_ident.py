@@ -1,4 +1,5 @@
-"""Audit findings on fit, rga, recovery, batch-report, info and the model readers.
+"""Refusals and ``--format`` at the command line of fit, rga, recovery, batch-report, info
+and the model readers (found by the 2026-12-16 review).
 
 - an option that would do nothing is refused (``fit --alpha`` without ftest, ``fit
   --offsets`` with ``--no-general``, ``rga --phi`` with ``--model``/``--seed``/``--level``/

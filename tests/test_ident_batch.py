@@ -2,7 +2,7 @@
 
 Oracles: the stacked general model of :func:`gtawid.ident.identify.identify` (one row per
 sample, one intercept column per weld, fitted by QR and itself checked against
-statsmodels in test_fit.py) for the streamed one; the local pool's bytes for Dask; the
+statsmodels in test_ident_fit.py) for the streamed one; the local pool's bytes for Dask; the
 entries written for the results file read back.
 """
 

@@ -194,8 +194,8 @@ def test_ma_error_is_flat_and_arx_is_fitted_on_the_same_data(tmp_path):
         assert p.horizons.tolist() == list(range(1, HORIZONS + 1))
         assert p.n_targets == sum(t.size for t in p.targets.values()) > 0
         # the MA error at every k from a direct computation on the scored targets
-        # (tests/test_diagnostics.py: direct_kstep_prediction, by hand)
-        from test_diagnostics import direct_kstep_prediction
+        # (tests/test_ident_diagnostics.py: direct_kstep_prediction, by hand)
+        from test_ident_diagnostics import direct_kstep_prediction
 
         om = m.outputs[o]
         j_out = exps[0].output_names.index(o)

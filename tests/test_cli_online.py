@@ -295,7 +295,7 @@ def test_a_horizon_past_the_last_measured_sample_is_one_line_exit_2(case, tmp_pa
 @pytest.mark.parametrize("args, fragment", [
     (("--estimator", "window", "--forgetting", "0.9"), "does nothing with --estimator window"),
     # --window with another estimator: batch mode uses it (the summary's window rows),
-    # --follow refuses it (tests/test_audit_io.py)
+    # --follow refuses it (tests/test_cli_refusals_io.py)
 ])
 def test_an_option_the_estimator_does_not_use_is_refused(case, args, fragment):
     tmp, store, models, _ = case
