@@ -13,20 +13,19 @@ GTAWID := $(BIN)/gtawid
 STAMP := $(VENV)/.installed
 R := results
 SEED ?= 0
-# Study sizes (docs/reproducibility.md, "Study sizes"): `make reproduce` runs the paper's
-# chain and every study at a size that answers its question in seconds of CPU (goal: all
-# of it under 60 s on 2 cores); the big studies are their own targets, `make studies`
-# runs them all (many CPU minutes): the recovery benchmark over SEEDS seeds into
-# recovery.md, and the larger sizes of the others beside the small ones as *_full.*.
-# Give a size on the command line with -B (`make -B reproduce CONTROL_SEEDS=3`).
+# Study sizes (docs/reproducibility.md, "Study sizes"): `make reproduce` is the fast check
+# (goal: under 60 s of CPU on 2 cores): the paper's chain, the physics plant, this store
+# on-line (ONLINE_SEEDS = 0: no simulated study) and the 3-input worked example. The big
+# studies are their own targets and `make studies` runs them all (many CPU minutes):
+# recovery (SEEDS seeds), online-full (the on-line study over SEEDS seeds), control
+# (CONTROL_SEEDS replicates), penetration (the design's [study]) and penetration-full.
+# Give a size on the command line with -B (`make -B control CONTROL_SEEDS=3`).
 SEEDS ?= 20
 ONLINE_SEEDS ?= 0
-CONTROL_SEEDS ?= 1
-PENETRATION_SEEDS ?= 1
-FULL_CONTROL_SEEDS ?= 10
+CONTROL_SEEDS ?= 10
 
 .PHONY: help install test reproduce reproduce-results bench clean constraints docs \
-        studies recovery online-full control-full penetration-full
+        studies recovery online-full control penetration penetration-full
 
 help:
 	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
@@ -34,9 +33,9 @@ help:
 	@echo "make test       run the test suite (installs first)"
 	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
 	@echo "make studies    the big studies (many CPU minutes), each also its own target:"
-	@echo "                recovery ($(SEEDS) seeds -> $(R)/recovery.md), online-full ($(SEEDS)"
-	@echo "                seeds), control-full ($(FULL_CONTROL_SEEDS) seeds), penetration-full (the"
-	@echo "                design's [full]) -> $(R)/*_full.*"
+	@echo "                recovery ($(SEEDS) seeds), online-full (the on-line study, $(SEEDS)"
+	@echo "                seeds), control ($(CONTROL_SEEDS) replicates), penetration and"
+	@echo "                penetration-full (the design's [study] and [full])"
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask] (editable),"
 	@echo "                every package at the version constraints.txt pins"
 	@echo "make constraints  rewrite constraints.txt from the installed $(VENV)"
@@ -157,34 +156,31 @@ online-full: $(STAMP) $(MODELS) $(STORE) | $(R)
 
 # ---------------------------------------------------------------- closed-loop control (Sec. 8)
 # every controller on the six individual plants without disturbance (Figs. 10-11), then
-# every scenario on CONTROL_PLANT (Figs. 13-19); $(CONTROL_SEEDS) noise replicates (`make
-# control-full`: $(FULL_CONTROL_SEEDS) -> control_full.md); figures in $(R)/control/
+# every scenario on CONTROL_PLANT (Figs. 13-19); CONTROL_SEEDS noise replicates; figures in
+# $(R)/control/; a study of `make studies` (17 s of CPU per replicate), not of reproduce
 CONTROL_PLANT ?= individual:3
 CONTROL := $(R)/control.md
-CONTROL_ALL = $(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seed $(SEED) \
-  --jobs 2 --format md --force
+
+control: $(CONTROL)
 
 $(CONTROL): $(DEPS) | $(R)
 	@echo "== control: every controller on the paper's cells ($(CONTROL_SEEDS) seeds); figures in $(R)/control/"
-	$(CONTROL_ALL) --seeds $(CONTROL_SEEDS) --plot $(R)/control --out $@
-
-control-full: $(STAMP) | $(R)
-	@echo "== control, $(FULL_CONTROL_SEEDS) seeds (CPU minutes) -> $(R)/control_full.md"
-	$(CONTROL_ALL) --seeds $(FULL_CONTROL_SEEDS) --plot $(R)/control_full \
-	  --out $(R)/control_full.md
+	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds $(CONTROL_SEEDS) \
+	  --seed $(SEED) --jobs 2 --format md --plot $(R)/control --out $@ --force
 
 # ---------------------------------------------------------------- holding full penetration
 # the back-side width bb in the loop on the physics plant: the bb model from physics welds,
 # every controller tuned by one grid procedure, the open loop, the back-width objective,
-# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md) over
-# $(PENETRATION_SEEDS) replicate(s); `make penetration-full` is the larger design's [full]
-# (10 seeds, every scenario)
+# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md); `make
+# penetration-full` is the larger design's [full] (10 seeds, every scenario); both studies
+# of `make studies` (minutes of CPU), not of reproduce
 PENETRATION := $(R)/penetration.md
+
+penetration: $(PENETRATION)
 
 $(PENETRATION): $(DEPS) | $(R)
 	@echo "== penetration: does a controller hold bb? figures in $(R)/penetration/"
-	$(GTAWID) penetration --seeds $(PENETRATION_SEEDS) --jobs 2 --out $@ \
-	  --plot $(R)/penetration --force
+	$(GTAWID) penetration --jobs 2 --out $@ --plot $(R)/penetration --force
 
 penetration-full: $(STAMP) | $(R)
 	@echo "== penetration, the full design (minutes of CPU) -> $(R)/penetration_full.md"
@@ -214,7 +210,7 @@ $(SPEED) &: $(DEPS) | $(R)
 	  --plot $(S3)/figures --force > $(S3)/control.txt
 
 RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) \
-           $(PHYSICS) $(ONLINE) $(CONTROL) $(PENETRATION) $(SPEED)
+           $(PHYSICS) $(ONLINE) $(SPEED)
 
 reproduce: $(STAMP)
 	@$(TIMED) $(MAKE) --no-print-directory reproduce-results
@@ -224,8 +220,8 @@ reproduce-results: $(RESULTS)
 
 # the big studies, each its own target (many CPU minutes in all)
 studies: $(STAMP)
-	@$(TIMED) $(MAKE) --no-print-directory $(RECOVERY) online-full control-full \
-	  penetration-full
+	@$(TIMED) $(MAKE) --no-print-directory $(RECOVERY) online-full $(CONTROL) \
+	  $(PENETRATION) penetration-full
 
 bench: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md

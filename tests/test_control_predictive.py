@@ -93,9 +93,14 @@ def test_active_bounds_match_a_brute_force_grid():
     x = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
                    u_prev=u_prev, constraints=cons)
     grid = np.linspace(-lim, lim, 401)
-    best = min((cost(np.array([[a], [b]]), G, free, w, q, lam, owner), a, b)
-               for a in grid for b in grid)
-    assert cost(x, G, free, w, q, lam, owner) <= best[0] + 1e-12
+    # the same J as cost(), term by term, at every point of the 401 x 401 grid at once
+    pts = np.stack(np.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2)  # (a, b)
+    yhat = pts @ G.T + free
+    every = (q[owner] * (yhat - w) ** 2).sum(1) + (lam * pts ** 2).sum(1)
+    k = int(np.argmin(every))
+    assert every[k] == pytest.approx(cost(pts[k][:, None], G, free, w, q, lam, owner),
+                                     rel=1e-12)
+    assert cost(x, G, free, w, q, lam, owner) <= every[k] + 1e-12
     assert np.abs(x).max() <= lim + 1e-12
 
 
