@@ -14,18 +14,19 @@ STAMP := $(VENV)/.installed
 R := results
 SEED ?= 0
 # Study sizes (docs/reproducibility.md, "Study sizes"): `make reproduce` is the fast check
-# (goal: under 60 s of CPU on 2 cores): the paper's chain, the physics plant, this store
-# on-line (ONLINE_SEEDS = 0: no simulated study) and the 3-input worked example. The big
-# studies are their own targets and `make studies` runs them all (many CPU minutes):
-# recovery (SEEDS seeds), online-full (the on-line study over SEEDS seeds), control
-# (CONTROL_SEEDS replicates), penetration (the design's [study]) and penetration-full.
+# (goal: under 60 s of CPU on 2 cores): the paper's chain, this store on-line
+# (ONLINE_SEEDS = 0: no simulated study) and the 3-input worked example. The big studies
+# are their own targets and `make studies` runs them all (many CPU minutes): physics (the
+# physics plant), recovery (SEEDS seeds), online-full (the on-line study over SEEDS
+# seeds), control (CONTROL_SEEDS replicates), penetration (the design's [study]) and
+# penetration-full.
 # Give a size on the command line with -B (`make -B control CONTROL_SEEDS=3`).
 SEEDS ?= 20
 ONLINE_SEEDS ?= 0
 CONTROL_SEEDS ?= 10
 
 .PHONY: help install test reproduce reproduce-results bench clean constraints docs \
-        studies recovery online-full control penetration penetration-full
+        studies physics recovery online-full control penetration penetration-full
 
 help:
 	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
@@ -33,7 +34,7 @@ help:
 	@echo "make test       run the test suite (installs first)"
 	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
 	@echo "make studies    the big studies (many CPU minutes), each also its own target:"
-	@echo "                recovery ($(SEEDS) seeds), online-full (the on-line study, $(SEEDS)"
+	@echo "                physics, recovery ($(SEEDS) seeds), online-full (the on-line study, $(SEEDS)"
 	@echo "                seeds), control ($(CONTROL_SEEDS) replicates), penetration and"
 	@echo "                penetration-full (the design's [study] and [full])"
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask] (editable),"
@@ -126,9 +127,12 @@ $(RECOVERY): $(DEPS) | $(R)
 # A new result is a file target like the ones above: its recipe, its inputs and $(DEPS),
 # `| $(R)` if it is first in the chain, and its name added to RESULTS below.
 
-# the physics plant: six Table 1 conditions welded on it, fitted, set beside the paper
+# the physics plant: six Table 1 conditions welded on it, fitted, set beside the paper;
+# a study of `make studies` (about 70 s of CPU), not of reproduce
 PHYSICS := $(addprefix $(R)/,physics.md physics_store.h5 physics_models.json physics_fit.txt \
              figures/physics.png)
+
+physics: $(PHYSICS)
 
 $(PHYSICS) &: $(DEPS) | $(R)
 	@echo "== physics plant: simulate, fit, beside the paper and on held-out welds"
@@ -209,8 +213,7 @@ $(SPEED) &: $(DEPS) | $(R)
 	  --seed $(SEED) --out $(S3)/control_run.h5 \
 	  --plot $(S3)/figures --force > $(S3)/control.txt
 
-RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) \
-           $(PHYSICS) $(ONLINE) $(SPEED)
+RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(ONLINE) $(SPEED)
 
 reproduce: $(STAMP)
 	@$(TIMED) $(MAKE) --no-print-directory reproduce-results
@@ -220,7 +223,7 @@ reproduce-results: $(RESULTS)
 
 # the big studies, each its own target (many CPU minutes in all)
 studies: $(STAMP)
-	@$(TIMED) $(MAKE) --no-print-directory $(RECOVERY) online-full $(CONTROL) \
+	@$(TIMED) $(MAKE) --no-print-directory $(PHYSICS) $(RECOVERY) online-full $(CONTROL) \
 	  $(PENETRATION) penetration-full
 
 bench: $(STAMP) | $(R)

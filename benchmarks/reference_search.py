@@ -1,7 +1,7 @@
 """The plain reference of the structure search: nested Cholesky in numpy, one BLAS thread.
 
 What ``make bench`` measures gtawid's search kernel (:func:`gtawid.ident.search.rss_table`)
-against, and what ``tests/test_search.py`` checks the kernel's choices and RSS with. It is
+against, and what ``tests/test_ident_search.py`` checks the kernel's choices and RSS with. It is
 written the straightforward way, independently of gtawid's kernel (it shares no code with
 it but the data container), for two input channels::
 
