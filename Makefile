@@ -13,17 +13,31 @@ GTAWID := $(BIN)/gtawid
 STAMP := $(VENV)/.installed
 R := results
 SEED ?= 0
+# Study sizes (docs/reproducibility.md, "Study sizes"): `make reproduce` is the paper's
+# chain (about 50 s of CPU on 2 cores, the goal being 60 s), this store on-line
+# (ONLINE_SEEDS = 0: no simulated study), the 3-input worked example, and the penetration
+# study (the paper's question, does the controller hold bb?, about 2.5 CPU minutes more). The other big studies are
+# their own targets and `make studies` runs them all (many CPU minutes): physics (the
+# physics plant), recovery (SEEDS seeds), online-full (the on-line study over SEEDS
+# seeds), control (CONTROL_SEEDS replicates) and penetration-full.
+# Give a size on the command line with -B (`make -B control CONTROL_SEEDS=3`).
 SEEDS ?= 20
+ONLINE_SEEDS ?= 0
+CONTROL_SEEDS ?= 10
 
 .PHONY: help install test reproduce reproduce-results bench clean constraints docs \
-        penetration-full intervals
+        studies physics recovery online-full control penetration penetration-full intervals
 
 help:
-	@echo "make reproduce  run the paper end to end into $(R)/ (installs first); only what"
-	@echo "                is out of date with the code, the data or its inputs is redone"
+	@echo "make reproduce  run the paper end to end into $(R)/ with the penetration study"
+	@echo "                (installs first); only what is out of date with the code, the"
+	@echo "                data or its inputs is redone"
 	@echo "make test       run the test suite (installs first)"
 	@echo "make bench      speed, start-up and recovery benchmarks -> $(R)/bench.md"
-	@echo "make penetration-full  the larger penetration study -> $(R)/penetration_full.md"
+	@echo "make studies    the big studies (many CPU minutes), each also its own target:"
+	@echo "                physics, recovery ($(SEEDS) seeds), online-full (the on-line study, $(SEEDS)"
+	@echo "                seeds), control ($(CONTROL_SEEDS) replicates), penetration-full (the"
+	@echo "                design's [full]); penetration (its [study]) is also in reproduce"
 	@echo "make intervals  coverage of the recorded gain intervals (3 excitations) -> $(R)/intervals.md"
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask] (editable),"
 	@echo "                every package at the version constraints.txt pins"
@@ -78,44 +92,49 @@ $(R):
 	mkdir -p $@
 
 $(EXCITATION) &: $(DEPS) | $(R)
-	@echo "== [1/7] excitation design (Fig. 5)"
+	@echo "== [1/6] excitation design (Fig. 5)"
 	$(GTAWID) excite --seed $(SEED) --csv $(R)/excitation.csv --plot $(R)/fig5_excitation.png \
 	  --xcorr $(R)/excitation_xcorr.csv --force \
 	  | tee $(R)/excitation.txt
 
 $(STORE): $(R)/excitation.csv $(DEPS) | $(R)
-	@echo "== [2/7] simulate the six experiments of Table 1"
+	@echo "== [2/6] simulate the six experiments of Table 1"
 	$(GTAWID) simulate --excitation $< --seed $(SEED) --out $@ --force
 
 $(FIT) &: $(STORE) $(DEPS)
-	@echo "== [3/7] structure search and fits (individual + general)"
+	@echo "== [3/6] structure search and fits (individual + general)"
 	$(GTAWID) fit $< --out $(MODELS) --report $(R)/diagnostics.md --force > $(R)/fit.txt
 
 $(TABLE2) &: $(MODELS) $(DEPS)
-	@echo "== [4/7] Table 2 and Eq. 8 beside the paper"
+	@echo "== [4/6] Table 2 and Eq. 8 beside the paper"
 	$(GTAWID) -q report $< --out $(R) --force > /dev/null
 
 $(RGA): $(MODELS) $(STORE) $(DEPS)
-	@echo "== [5/7] static gains, relative gains, pairing"
+	@echo "== [5/6] static gains, relative gains, pairing"
 	$(GTAWID) rga $(MODELS) $(STORE) --model all --format md --bootstrap 200 --seed $(SEED) \
 	  --out $@ --force
 
 $(ANALYSIS) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== [6/7] process characteristics (Section 7)"
+	@echo "== [6/6] process characteristics (Section 7)"
 	$(GTAWID) analyze $(MODELS) $(STORE) --model all --format md --plot $(R)/figures \
 	  --out $(R)/analysis.md --force
 
+recovery: $(RECOVERY)
+
 $(RECOVERY): $(DEPS) | $(R)
-	@echo "== [7/7] structure recovery benchmark ($(SEEDS) seeds)"
+	@echo "== structure recovery benchmark ($(SEEDS) seeds; CPU minutes: make studies)"
 	$(GTAWID) recovery --seeds $(SEEDS) --out $@ --force
 
 # ---------------------------------------------------------------- beyond the paper's tables
 # A new result is a file target like the ones above: its recipe, its inputs and $(DEPS),
 # `| $(R)` if it is first in the chain, and its name added to RESULTS below.
 
-# the physics plant: six Table 1 conditions welded on it, fitted, set beside the paper
+# the physics plant: six Table 1 conditions welded on it, fitted, set beside the paper;
+# a study of `make studies` (about 70 s of CPU), not of reproduce
 PHYSICS := $(addprefix $(R)/,physics.md physics_store.h5 physics_models.json physics_fit.txt \
              figures/physics.png)
+
+physics: $(PHYSICS)
 
 $(PHYSICS) &: $(DEPS) | $(R)
 	@echo "== physics plant: simulate, fit, beside the paper and on held-out welds"
@@ -125,31 +144,46 @@ $(PHYSICS) &: $(DEPS) | $(R)
 	$(GTAWID) -q physics $(R)/physics_store.h5 --models $(R)/physics_models.json \
 	  --out $(R)/physics.md --plot $(R)/figures/physics.png --force > /dev/null
 
-# on-line identification (Section 6): online.h5, Figs. 8-9, the study over $(SEEDS) seeds
+# on-line identification (Section 6): online.h5, Figs. 8-9, this store's errors (the study
+# over ONLINE_SEEDS seeds: none); `make online-full` the study over $(SEEDS) seeds
 ONLINE := $(addprefix $(R)/,online.md online.h5 online.txt)
 
 $(ONLINE) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== on-line identification: the real-time model of Eq. 10 ($(SEEDS) seeds)"
+	@echo "== on-line identification: the real-time model of Eq. 10 ($(ONLINE_SEEDS) seeds)"
 	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online.h5 \
-	  --plot $(R)/figures --report $(R)/online.md --seeds $(SEEDS) --force > $(R)/online.txt
+	  --plot $(R)/figures --report $(R)/online.md --seeds $(ONLINE_SEEDS) --force \
+	  > $(R)/online.txt
+
+online-full: $(STAMP) $(MODELS) $(STORE) | $(R)
+	@echo "== on-line study, $(SEEDS) seeds (CPU minutes) -> $(R)/online_full.md"
+	mkdir -p $(R)/online_full
+	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online_full/online.h5 \
+	  --report $(R)/online_full.md --seeds $(SEEDS) --force > /dev/null
 
 # ---------------------------------------------------------------- closed-loop control (Sec. 8)
 # every controller on the six individual plants without disturbance (Figs. 10-11), then
-# every scenario on CONTROL_PLANT (Figs. 13-19); 10 noise replicates; figures in $(R)/control/
+# every scenario on CONTROL_PLANT (Figs. 13-19); CONTROL_SEEDS noise replicates; figures in
+# $(R)/control/; a study of `make studies` (17 s of CPU per replicate), not of reproduce
 CONTROL_PLANT ?= individual:3
 CONTROL := $(R)/control.md
 
+control: $(CONTROL)
+
 $(CONTROL): $(DEPS) | $(R)
-	@echo "== control: every controller on the paper's cells (10 seeds); figures in $(R)/control/"
-	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds 10 --seed $(SEED) \
-	  --jobs 2 --format md --plot $(R)/control --out $@ --force
+	@echo "== control: every controller on the paper's cells ($(CONTROL_SEEDS) seeds); figures in $(R)/control/"
+	$(GTAWID) control --all --paper-set --plant $(CONTROL_PLANT) --seeds $(CONTROL_SEEDS) \
+	  --seed $(SEED) --jobs 2 --format md --plot $(R)/control --out $@ --force
 
 # ---------------------------------------------------------------- holding full penetration
 # the back-side width bb in the loop on the physics plant: the bb model from physics welds,
 # every controller tuned by one grid procedure, the open loop, the back-width objective,
-# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md);
-# `make penetration-full` is the larger design's [full] (10 seeds, every scenario)
+# paired comparisons with Holm (experiments/penetration.toml; docs/penetration.md). The one
+# big study `make reproduce` runs (about 2.5 CPU minutes): it answers the paper's question.
+# `make penetration-full` is the larger design's [full] (10 seeds, every scenario), a study
+# of `make studies`
 PENETRATION := $(R)/penetration.md
+
+penetration: $(PENETRATION)
 
 $(PENETRATION): $(DEPS) | $(R)
 	@echo "== penetration: does a controller hold bb? figures in $(R)/penetration/"
@@ -182,14 +216,19 @@ $(SPEED) &: $(DEPS) | $(R)
 	  --seed $(SEED) --out $(S3)/control_run.h5 \
 	  --plot $(S3)/figures --force > $(S3)/control.txt
 
-RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(RECOVERY) \
-           $(PHYSICS) $(ONLINE) $(CONTROL) $(PENETRATION) $(SPEED)
+RESULTS := $(EXCITATION) $(STORE) $(FIT) $(TABLE2) $(RGA) $(ANALYSIS) $(ONLINE) $(SPEED) \
+           $(PENETRATION)
 
 reproduce: $(STAMP)
 	@$(TIMED) $(MAKE) --no-print-directory reproduce-results
 
 reproduce-results: $(RESULTS)
 	@echo "== done: results in $(R)/"
+
+# the big studies, each its own target (many CPU minutes in all)
+studies: $(STAMP)
+	@$(TIMED) $(MAKE) --no-print-directory $(PHYSICS) $(RECOVERY) online-full $(CONTROL) \
+	  penetration-full
 
 bench: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/bench.py --out $(R)/bench.md
