@@ -166,24 +166,30 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     L = (gram.shape[0] - 1) // nin
     b, yy, gram = gram[:-1, -1], float(gram[-1, -1]), gram[:-1, :-1]
     s = np.asarray(structures, dtype=int).reshape(-1, 2 * nin)
-    gains = np.empty((s.shape[0], nin))
-    covs = np.empty((s.shape[0], nin, nin))
-    keys, which = np.unique(s[:, 1::2], axis=0, return_inverse=True)
-    for k, key in enumerate(keys.tolist()):
-        rows = np.flatnonzero(which.ravel() == k)
-        base_ix = np.concatenate([c * L + np.arange(m) for c, m in enumerate(key)])
-        shift = np.concatenate([np.full(m, c) for c, m in enumerate(key)])
-        idx = base_ix[None, :] + s[rows][:, 0::2][:, shift]          # (B, p)
-        sel = (shift[None, :] == np.arange(nin)[:, None]).astype(float)  # (C, p)
-        g = gram[idx[:, :, None], idx[:, None, :]]
-        rhs = np.concatenate([b[idx][:, :, None],
-                              np.broadcast_to(sel.T, (rows.size,) + sel.T.shape)], axis=2)
-        sol = np.linalg.solve(g, rhs)
-        beta = sol[:, :, 0]
-        rss = yy - np.einsum("bp,bp->b", b[idx], beta)
-        s2 = rss / (n - idx.shape[1] - n_off)
-        gains[rows] = beta @ sel.T
-        covs[rows] = s2[:, None, None] * np.einsum("cp,bpd->bcd", sel, sol[:, :, 1:])
+    delay, order = s[:, 0::2], s[:, 1::2]                              # (S, C)
+    p = order.sum(axis=1)
+    # every structure in one batch of width max(p): its columns first (channel after
+    # channel), then identity rows and columns (zero right-hand sides: zero solutions)
+    j = np.arange(int(p.max()) if p.size else 0)
+    start = np.concatenate([np.zeros((s.shape[0], 1), int), np.cumsum(order, axis=1)],
+                           axis=1)                                     # (S, C+1)
+    real = j[None, :] < p[:, None]                                     # (S, P)
+    chan = np.minimum((j[None, :, None] >= start[:, None, 1:]).sum(axis=2), nin - 1)
+    idx = np.where(real, chan * L + np.take_along_axis(delay, chan, axis=1) + j[None, :]
+                   - np.take_along_axis(start, chan, axis=1), 0)       # (S, P)
+    g = np.where(real[:, :, None] & real[:, None, :], gram[idx[:, :, None], idx[:, None, :]],
+                 0.0)
+    g[:, j, j] += ~real
+    sel = ((chan[:, None, :] == np.arange(nin)[None, :, None])
+           & real[:, None, :]).astype(float)                           # (S, C, P)
+    bs = np.where(real, b[idx], 0.0)
+    sol = np.linalg.solve(g, np.concatenate([bs[:, :, None], sel.transpose(0, 2, 1)],
+                                            axis=2))
+    beta = sol[:, :, 0]
+    rss = yy - np.einsum("bp,bp->b", bs, beta)
+    s2 = rss / (n - p - n_off)
+    gains = np.einsum("bcp,bp->bc", sel, beta)
+    covs = s2[:, None, None] * np.einsum("bcp,bpd->bcd", sel, sol[:, :, 1:])
     return gains, covs
 
 

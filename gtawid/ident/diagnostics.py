@@ -207,17 +207,14 @@ def residual_terms(e: np.ndarray, k: np.ndarray, u: np.ndarray, max_lag: int = 2
     ``u`` (n_inputs, n) of the recording (A, mm)."""
     lags = min(lb_lags, max(1, e.size // 5))
     q, p = ljung_box(e, lags)
-    prods = np.zeros((u.shape[0], max_lag + 1))
-    uu = np.zeros_like(prods)
-    ee = np.zeros_like(prods)
     ec = e - e.mean()
-    for c in range(u.shape[0]):
-        uc = u[c] - u[c].mean()
-        for m in range(max_lag + 1):
-            ok = k - m >= 0
-            prods[c, m] += ec[ok] @ uc[k[ok] - m]
-            uu[c, m] += uc[k[ok] - m] @ uc[k[ok] - m]
-            ee[c, m] += ec[ok] @ ec[ok]
+    uc = u - u.mean(axis=1, keepdims=True)
+    at = k[:, None] - np.arange(max_lag + 1)[None, :]                # (n, max_lag+1)
+    ok = at >= 0
+    lagged = np.where(ok[None], uc[:, np.maximum(at, 0)], 0.0)       # (C, n, max_lag+1)
+    prods = np.einsum("n,cnm->cm", ec, lagged)
+    uu = np.einsum("cnm,cnm->cm", lagged, lagged)
+    ee = np.broadcast_to((ec * ec) @ ok, prods.shape).copy()
     return ResidualTerms(q, p, lags, prods, uu, ee)
 
 
