@@ -166,30 +166,29 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     L = (gram.shape[0] - 1) // nin
     b, yy, gram = gram[:-1, -1], float(gram[-1, -1]), gram[:-1, :-1]
     s = np.asarray(structures, dtype=int).reshape(-1, 2 * nin)
+    gains = np.empty((s.shape[0], nin))
+    covs = np.empty((s.shape[0], nin, nin))
     delay, order = s[:, 0::2], s[:, 1::2]                              # (S, C)
-    p = order.sum(axis=1)
-    # every structure in one batch of width max(p): its columns first (channel after
-    # channel), then identity rows and columns (zero right-hand sides: zero solutions)
-    j = np.arange(int(p.max()) if p.size else 0)
+    size = order.sum(axis=1)
     start = np.concatenate([np.zeros((s.shape[0], 1), int), np.cumsum(order, axis=1)],
                            axis=1)                                     # (S, C+1)
-    real = j[None, :] < p[:, None]                                     # (S, P)
-    chan = np.minimum((j[None, :, None] >= start[:, None, 1:]).sum(axis=2), nin - 1)
-    idx = np.where(real, chan * L + np.take_along_axis(delay, chan, axis=1) + j[None, :]
-                   - np.take_along_axis(start, chan, axis=1), 0)       # (S, P)
-    g = np.where(real[:, :, None] & real[:, None, :], gram[idx[:, :, None], idx[:, None, :]],
-                 0.0)
-    g[:, j, j] += ~real
-    sel = ((chan[:, None, :] == np.arange(nin)[None, :, None])
-           & real[:, None, :]).astype(float)                           # (S, C, P)
-    bs = np.where(real, b[idx], 0.0)
-    sol = np.linalg.solve(g, np.concatenate([bs[:, :, None], sel.transpose(0, 2, 1)],
-                                            axis=2))
-    beta = sol[:, :, 0]
-    rss = yy - np.einsum("bp,bp->b", bs, beta)
-    s2 = rss / (n - p - n_off)
-    gains = np.einsum("bcp,bp->bc", sel, beta)
-    covs = s2[:, None, None] * np.einsum("bcp,bpd->bcd", sel, sol[:, :, 1:])
+    for p in np.unique(size).tolist():       # one batch per parameter count
+        rows = np.flatnonzero(size == p)
+        j = np.arange(p)
+        st = start[rows]
+        chan = (j[None, :, None] >= st[:, None, 1:]).sum(axis=2)        # (B, p)
+        idx = (chan * L + np.take_along_axis(delay[rows], chan, axis=1) + j[None, :]
+               - np.take_along_axis(st, chan, axis=1))                # (B, p)
+        sel = (chan[:, None, :] == np.arange(nin)[None, :, None]).astype(float)  # (B, C, p)
+        g = gram[idx[:, :, None], idx[:, None, :]]
+        bs = b[idx]
+        sol = np.linalg.solve(g, np.concatenate([bs[:, :, None], sel.transpose(0, 2, 1)],
+                                                axis=2))
+        beta = sol[:, :, 0]
+        rss = yy - np.einsum("bp,bp->b", bs, beta)
+        s2 = rss / (n - p - n_off)
+        gains[rows] = np.einsum("bcp,bp->bc", sel, beta)
+        covs[rows] = s2[:, None, None] * np.einsum("bcp,bpd->bcd", sel, sol[:, :, 1:])
     return gains, covs
 
 
