@@ -368,3 +368,32 @@ def test_models_json_never_stacks_two_welds(welds, tmp_path, monkeypatch):
     k = len(welds) + len(g["parameters"]) - len(welds)
     assert g["parameters"][:len(welds)] == [f"b0[{e.name}]" for e in welds]
     assert np.shape(g["covariance"]) == (k, k) and len(g["standard_errors"]) == k
+
+
+def test_models_json_of_many_welds_holds_the_coefficients_covariance(welds, tmp_path,
+                                                                     monkeypatch):
+    """Issue 18 item 2: beyond ``STACKED_COVARIANCE_MAX`` welds the general model's
+    covariance in models.json leaves the welds' intercepts out (it would grow with their
+    square); what it keeps is the full covariance's coefficient block and its offsets'
+    standard errors are the square roots of the full one's diagonal (oracle: the same
+    fit below the threshold, every intercept a parameter)."""
+    from gtawid import workflows
+    from gtawid.ident import batch
+
+    store = write_experiments(tmp_path / "s.h5", welds)
+    settings = Settings(grid=GRID, jobs=1)
+    workflows.fit(store, tmp_path / "full.json", settings)
+    monkeypatch.setattr(batch, "STACKED_COVARIANCE_MAX", len(welds) - 1)
+    workflows.fit(store, tmp_path / "small.json", settings)
+    full, small = (json.loads((tmp_path / f"{n}.json").read_text())["models"]["general"]
+                   for n in ("full", "small"))
+    e = len(welds)
+    for o, f in full["outputs"].items():
+        s = small["outputs"][o]
+        assert s["parameters"] == f["parameters"][e:]
+        np.testing.assert_allclose(s["covariance"], np.array(f["covariance"])[e:, e:],
+                                   rtol=1e-10)
+        np.testing.assert_allclose(s["standard_errors"], f["standard_errors"][e:], rtol=1e-12)
+        np.testing.assert_allclose([s["intercept_se"][w.name] for w in welds],
+                                   np.sqrt(np.diag(f["covariance"])[:e]), rtol=1e-10)
+        assert s["channels"] == f["channels"] and s["intercept"] == f["intercept"]

@@ -57,6 +57,14 @@ store) is small beside its work (about 0.2 s per weld on the default grid), smal
 that the progress and the memory stay fine-grained."""
 
 
+STACKED_COVARIANCE_MAX = 2000
+"""Welds up to which the general model's entry in ``models.json`` holds the covariance
+of all its parameters, every weld's intercept included (``(welds + p)^2`` numbers: about
+80 MB of JSON per output at 2,000 welds, growing with the square). Beyond, it holds the
+coefficients' covariance and the intercepts' standard errors (``intercept_se``), as a
+batch file does: the same keys with the same meaning, over fewer parameters."""
+
+
 @dataclass(frozen=True, eq=False)
 class WeldResult:
     """One weld's individual model, or why it failed.
@@ -199,8 +207,11 @@ class GeneralOutput:
     def to_dict(self, top: int = 10, stacked: bool = False) -> dict:
         """The entry of a batch file (coefficients' covariance, ``intercept_se``), or with
         ``stacked`` that of ``models.json`` (:func:`gtawid.ident.pooled.stacked_entry`:
-        every intercept a parameter, the covariance streamed by rows)."""
-        fit = (stacked_entry(self.fit, self.moments, self.offsets) if stacked
+        every intercept a parameter, the covariance streamed by rows); beyond
+        :data:`STACKED_COVARIANCE_MAX` welds ``models.json`` gets the batch file's entry
+        too (docs/models-json.md)."""
+        fit = (stacked_entry(self.fit, self.moments, self.offsets)
+               if stacked and len(self.moments) <= STACKED_COVARIANCE_MAX
                else self.fit.to_dict())
         return {**with_edges(fit, self.search), "search": self.search.to_dict(top),
                 "diagnostics": None if self.diagnostics is None else
