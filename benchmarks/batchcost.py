@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import sys
 import tempfile
 import time
@@ -39,10 +38,7 @@ def run_fit(store: str, out: str, *, grid: tuple[int, int] = (12, 8), jobs: int 
            *extra]
     if executor != "processes":
         cmd += ["--executor", executor]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    wall, mb = measure(cmd)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    wall, mb, cpu = measure(cmd)
     return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "peak_rss_mb": round(mb)}
 
 

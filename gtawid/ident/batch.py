@@ -56,6 +56,22 @@ CHUNK = 16
 store) is small beside its work (about 0.2 s per weld on the default grid), small enough
 that the progress and the memory stay fine-grained."""
 
+TASKS_MIN = 8
+"""A batch of fewer than ``TASKS_MIN * CHUNK`` welds is cut into at least this many tasks
+(:func:`task_size`), so that a small one (the paper's six experiments) keeps the workers
+busy instead of running as one task."""
+
+
+def task_size(welds: int, chunk: int = CHUNK) -> int:
+    """Welds per task for a batch of ``welds``: ``chunk``, fewer for a small batch (at
+    least :data:`TASKS_MIN` tasks). It depends on the welds alone, never on the workers,
+    so the sums are the same bytes whichever executor runs them.
+
+    >>> task_size(6), task_size(60), task_size(10_000)
+    (1, 8, 16)
+    """
+    return max(1, min(chunk, -(-welds // TASKS_MIN)))
+
 
 STACKED_COVARIANCE_MAX = 2000
 """Welds up to which the general model's entry in ``models.json`` holds the covariance
@@ -349,7 +365,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                    write: Callable[[str, dict], None], fail: Callable[[str, str], None],
                    experiments: Sequence[str] | None = None,
                    executor: str = DEFAULT_EXECUTOR, scheduler: str | None = None,
-                   fail_fast: bool = False, chunk: int = CHUNK,
+                   fail_fast: bool = False, chunk: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    stacked: bool = False) -> BatchResult:
     """Identify every weld of ``store`` and the general model, streaming the results.
@@ -373,8 +389,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     fail_fast : bool
         Stop at the first weld that fails (raising :class:`SearchError`) instead of
         going on.
-    chunk : int
-        Welds per task.
+    chunk : int, optional
+        Welds per task (default :func:`task_size`).
     progress : callable, optional
         ``progress(done, total)`` after every chunk (welds).
     stacked : bool
@@ -408,6 +424,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
         names = [n for n in names if n in keep]
     if not names:
         raise SearchError("the store holds no experiments")
+    chunk = task_size(len(names)) if chunk is None else chunk
     tasks = [(version, part, [digests[n] for n in part], settings)
              for part in _chunks(names, chunk)]
     failed: dict[str, str] = {}

@@ -244,6 +244,18 @@ def _local(pool: ProcessPoolExecutor | None, fn: Callable, tasks: list[tuple],
             f.cancel()
 
 
+QUIET_CLUSTER = {
+    "distributed.admin.tick.interval": "500ms",              # default 20 ms
+    "distributed.admin.system-monitor.interval": "2s",       # default 500 ms
+    "distributed.worker.memory.monitor-interval": "1s",      # default 100 ms
+    "distributed.scheduler.work-stealing": False,
+}
+"""The housekeeping of a LocalCluster gtawid starts, made rarer: every scheduler, nanny
+and worker event loop wakes on these intervals, and on two shared cores each wake-up takes
+the GIL and a core from the searches. The tasks are alike and seconds long (16 welds), so
+moving them between workers (work stealing) gains nothing."""
+
+
 def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
     """A ``distributed.Client`` and the LocalCluster it started (None on an existing one).
 
@@ -267,8 +279,13 @@ def dask_client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
 
     # the workers' statistical profiler samples every thread's stack every 10 ms, holding
     # the GIL the searches need: off in the clusters gtawid starts (nannies pass the
-    # config on to their workers)
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # config on to their workers). The worker processes are forked where the OS can
+    # (as the local pool's): a spawned worker imports numpy, h5py, distributed and gtawid
+    # afresh, seconds of CPU per worker that a batch of minutes never wins back
+    config = {"distributed.worker.profile.enabled": False, **QUIET_CLUSTER}
+    if "fork" in multiprocessing.get_all_start_methods():
+        config["distributed.worker.multiprocessing-method"] = "fork"
+    with dask.config.set(config):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                dashboard_address=None)
     return Client(cluster), cluster

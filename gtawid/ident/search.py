@@ -324,13 +324,14 @@ def centred(data: LaggedData, offsets: str, base: Mapping[str, float] | None
     y = target(data, offsets, base)
     x = data.lags.reshape(data.n, len(data.inputs) * data.max_lag)
     if offsets == "joint":
-        counts = np.bincount(data.group, minlength=len(data.experiments))
-        def demean(a: np.ndarray) -> np.ndarray:
-            sums = np.zeros((len(data.experiments),) + a.shape[1:])
-            np.add.at(sums, data.group, a)
-            return a - (sums / np.maximum(counts, 1).reshape((-1,) + (1,) * (a.ndim - 1))
-                        )[data.group]
-        x, y = demean(x), demean(y)
+        if len(data.experiments) == 1 and data.n:
+            return x - x.mean(axis=0), y - y.mean()
+        x, y = x.copy(), y.copy()
+        for g in range(len(data.experiments)):      # each experiment's rows: its means
+            rows = data.group == g
+            if rows.any():
+                x[rows] -= x[rows].mean(axis=0)
+                y[rows] -= y[rows].mean()
     return x, y
 
 
@@ -339,10 +340,12 @@ def n_offsets(data: LaggedData, offsets: str) -> int:
     return len(data.experiments) if offsets == "joint" else 0
 
 
-def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> None:
+def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray, *,
+               gram: np.ndarray | None = None) -> None:
     """Stop with a clear message when the grid is too large or an input does not excite.
 
-    ``x`` holds the lag columns with the intercepts partialled out (:func:`centred`).
+    ``x`` holds the lag columns with the intercepts partialled out (:func:`centred`);
+    ``gram``, if given, is ``x'x`` already formed.
 
     Raises
     ------
@@ -373,8 +376,8 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray) -> Non
         raise SearchError(f"output {data.output!r} is constant over the scored samples of "
                           f"experiment(s) {', '.join(map(repr, data.experiments))}: there is "
                           "no response to identify")
-    check_excitation(x.T @ x, n, np.max(np.abs(data.lags), axis=(0, 2)), data.inputs,
-                     data.output)
+    check_excitation(x.T @ x if gram is None else gram, n,
+                     np.max(np.abs(data.lags), axis=(0, 2)), data.inputs, data.output)
 
 
 def check_grid(data: LaggedData, grid: Grid, offsets: str, who: str | None = None) -> None:
@@ -469,11 +472,12 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
     if data.max_lag != grid.max_lag:
         data = _trim(data, grid.max_lag)
     x, y = centred(data, offsets, base)
-    check_data(data, grid, offsets, x)
     a = np.hstack([x, y[:, None]])
-    norms = np.sqrt(np.sum(a ** 2, axis=0))   # |y| > 0: check_data refused a constant one
+    norms = np.sqrt(np.sum(a ** 2, axis=0))   # |y| > 0: check_data refuses a constant one
     a = a / np.where(norms > 0, norms, 1.0)
-    return gram_table(a.T @ a, norms, len(data.inputs), grid)
+    G = a.T @ a
+    check_data(data, grid, offsets, x, gram=G[:-1, :-1] * np.outer(norms[:-1], norms[:-1]))
+    return gram_table(G, norms, len(data.inputs), grid)
 
 
 def gram_table(G: np.ndarray, norms: np.ndarray, n_inputs: int, grid: Grid) -> np.ndarray:
