@@ -295,7 +295,14 @@ def _fill(f: h5py.File, experiments: Sequence[Experiment]) -> dict[str, str]:
 
 def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
     """The whole store file, built in memory (so a disk error never reaches HDF5)."""
+    # the header holds the index and one "[offset, length], " (>= 10 characters: every
+    # offset is past the userblock) per chunked dataset, so a userblock no larger than
+    # that would fail: start above it (a store of many welds is built once, not twice)
+    floor = len(json.dumps({"experiments": {e.name: "0" * 64 for e in experiments}})) + 10 * sum(
+        2 + len(e.input_names) + len(e.output_names) for e in experiments if e.t.size)
     userblock = 512
+    while userblock <= floor:
+        userblock *= 2
     while True:  # the header must fit the userblock, fixed before the file is built
         image, index = hdf5_image(lambda f: _fill(f, experiments), track_order=True,
                                   libver="latest", userblock_size=userblock)
