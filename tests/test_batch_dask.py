@@ -28,8 +28,11 @@ GRID_ARGS = ("--max-delay", 5, "--max-order", 3)
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as c, distributed.Client(c) as client:
+    """The LocalCluster gtawid starts itself (forked workers, quiet housekeeping)."""
+    from gtawid.ident.executor import dask_client
+
+    client, c = dask_client(2, None)
+    with c, client:
         client.run(os.chdir, "/")            # the workers run elsewhere than the client
         yield c, client
 
@@ -99,4 +102,4 @@ def test_a_worker_killed_mid_batch_changes_no_byte(cluster, store, tmp_path):
     workflows.fit_batch(store, out, settings, executor="dask", scheduler=c.scheduler_address,
                         progress=progress, chunk=1)
     assert killed and out.read_bytes() == (tmp_path / "l.h5").read_bytes()
-    client.wait_for_workers(2, timeout=30)   # the nanny restarts it, for the next test
+    client.wait_for_workers(2, timeout=120)  # the nanny restarts it, for the next test
