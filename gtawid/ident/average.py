@@ -196,22 +196,27 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     s = np.asarray(structures, dtype=int).reshape(-1, 2 * nin)
     gains = np.empty((s.shape[0], nin))
     covs = np.empty((s.shape[0], nin, nin))
-    keys, which = np.unique(s[:, 1::2], axis=0, return_inverse=True)
-    for k, key in enumerate(keys.tolist()):
-        rows = np.flatnonzero(which.ravel() == k)
-        base_ix = np.concatenate([c * L + np.arange(m) for c, m in enumerate(key)])
-        shift = np.concatenate([np.full(m, c) for c, m in enumerate(key)])
-        idx = base_ix[None, :] + s[rows][:, 0::2][:, shift]          # (B, p)
-        sel = (shift[None, :] == np.arange(nin)[:, None]).astype(float)  # (C, p)
+    delay, order = s[:, 0::2], s[:, 1::2]                              # (S, C)
+    size = order.sum(axis=1)
+    start = np.concatenate([np.zeros((s.shape[0], 1), int), np.cumsum(order, axis=1)],
+                           axis=1)                                     # (S, C+1)
+    for p in np.unique(size).tolist():       # one batch per parameter count
+        rows = np.flatnonzero(size == p)
+        j = np.arange(p)
+        st = start[rows]
+        chan = (j[None, :, None] >= st[:, None, 1:]).sum(axis=2)        # (B, p)
+        idx = (chan * L + np.take_along_axis(delay[rows], chan, axis=1) + j[None, :]
+               - np.take_along_axis(st, chan, axis=1))                # (B, p)
+        sel = (chan[:, None, :] == np.arange(nin)[None, :, None]).astype(float)  # (B, C, p)
         g = gram[idx[:, :, None], idx[:, None, :]]
-        rhs = np.concatenate([b[idx][:, :, None],
-                              np.broadcast_to(sel.T, (rows.size,) + sel.T.shape)], axis=2)
-        sol = np.linalg.solve(g, rhs)
+        bs = b[idx]
+        sol = np.linalg.solve(g, np.concatenate([bs[:, :, None], sel.transpose(0, 2, 1)],
+                                                axis=2))
         beta = sol[:, :, 0]
-        rss = yy - np.einsum("bp,bp->b", b[idx], beta)
-        s2 = rss / (n - idx.shape[1] - n_off)
-        gains[rows] = beta @ sel.T
-        covs[rows] = s2[:, None, None] * np.einsum("cp,bpd->bcd", sel, sol[:, :, 1:])
+        rss = yy - np.einsum("bp,bp->b", bs, beta)
+        s2 = rss / (n - p - n_off)
+        gains[rows] = np.einsum("bcp,bp->bc", sel, beta)
+        covs[rows] = s2[:, None, None] * np.einsum("bcp,bpd->bcd", sel, sol[:, :, 1:])
     return gains, covs
 
 

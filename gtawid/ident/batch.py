@@ -56,6 +56,30 @@ CHUNK = 16
 store) is small beside its work (about 0.2 s per weld on the default grid), small enough
 that the progress and the memory stay fine-grained."""
 
+TASKS_MIN = 8
+"""A batch of fewer than ``TASKS_MIN * CHUNK`` welds is cut into at least this many tasks
+(:func:`task_size`), so that a small one (the paper's six experiments) keeps the workers
+busy instead of running as one task."""
+
+
+def task_size(welds: int, chunk: int = CHUNK) -> int:
+    """Welds per task for a batch of ``welds``: ``chunk``, fewer for a small batch (at
+    least :data:`TASKS_MIN` tasks). It depends on the welds alone, never on the workers,
+    so the sums are the same bytes whichever executor runs them.
+
+    >>> task_size(6), task_size(60), task_size(10_000)
+    (1, 8, 16)
+    """
+    return max(1, min(chunk, -(-welds // TASKS_MIN)))
+
+
+STACKED_COVARIANCE_MAX = 2000
+"""Welds up to which the general model's entry in ``models.json`` holds the covariance
+of all its parameters, every weld's intercept included (``(welds + p)^2`` numbers: about
+80 MB of JSON per output at 2,000 welds, growing with the square). Beyond, it holds the
+coefficients' covariance and the intercepts' standard errors (``intercept_se``), as a
+batch file does: the same keys with the same meaning, over fewer parameters."""
+
 
 @dataclass(frozen=True, eq=False)
 class WeldResult:
@@ -199,8 +223,11 @@ class GeneralOutput:
     def to_dict(self, top: int = 10, stacked: bool = False) -> dict:
         """The entry of a batch file (coefficients' covariance, ``intercept_se``), or with
         ``stacked`` that of ``models.json`` (:func:`gtawid.ident.pooled.stacked_entry`:
-        every intercept a parameter, the covariance streamed by rows)."""
-        fit = (stacked_entry(self.fit, self.moments, self.offsets) if stacked
+        every intercept a parameter, the covariance streamed by rows); beyond
+        :data:`STACKED_COVARIANCE_MAX` welds ``models.json`` gets the batch file's entry
+        too (docs/models-json.md)."""
+        fit = (stacked_entry(self.fit, self.moments, self.offsets)
+               if stacked and len(self.moments) <= STACKED_COVARIANCE_MAX
                else self.fit.to_dict())
         return {**with_edges(fit, self.search), "search": self.search.to_dict(top),
                 "diagnostics": None if self.diagnostics is None else
@@ -340,7 +367,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                    write: Callable[[str, dict], None], fail: Callable[[str, str], None],
                    experiments: Sequence[str] | None = None,
                    executor: str = DEFAULT_EXECUTOR, scheduler: str | None = None,
-                   fail_fast: bool = False, chunk: int = CHUNK,
+                   fail_fast: bool = False, chunk: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    stacked: bool = False) -> BatchResult:
     """Identify every weld of ``store`` and the general model, streaming the results.
@@ -364,8 +391,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     fail_fast : bool
         Stop at the first weld that fails (raising :class:`SearchError`) instead of
         going on.
-    chunk : int
-        Welds per task.
+    chunk : int, optional
+        Welds per task (default :func:`task_size`).
     progress : callable, optional
         ``progress(done, total)`` after every chunk (welds).
     stacked : bool
@@ -402,6 +429,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     # one weld, joint offsets: its general model is its individual one (the same
     # search and fit; only the offset becomes the one weld's): searched once
     alone = settings.general and stacked and settings.offsets == "joint" and len(names) == 1
+    chunk = task_size(len(names)) if chunk is None else chunk
     tasks = [(version, part, [digests[n] for n in part],
               dataclasses.replace(settings, general=False) if alone else settings)
              for part in _chunks(names, chunk)]
