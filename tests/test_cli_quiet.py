@@ -66,4 +66,5 @@ def test_command_modules_import_no_library_module_at_import():
              " and not m.startswith('gtawid.cli')))")
     out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
                          text=True, check=True, env={"PYTHONPATH": str(ROOT)}).stdout
-    assert out.split() == ["['gtawid.errors']"]
+    # gtawid.defaults is pure Python: the options' defaults and --help read it
+    assert out.split() == ["['gtawid.defaults',", "'gtawid.errors']"]

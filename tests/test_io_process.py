@@ -353,7 +353,14 @@ def test_the_process_search_grid_is_the_fit_default(tmp_path):
     assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1",
                   "--no-general").exit_code == 0
     settings = json.loads(models.read_text())["settings"]
+    # --grid auto (the default) starts from the process's grid and records that start
+    start = settings.get("grid_auto", {}).get("start", settings)
+    assert (start["max_delay"], start["max_order"]) == (2, 2)
+    assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1", "--no-general",
+                  "--grid", "fixed", "--force").exit_code == 0
+    settings = json.loads(models.read_text())["settings"]
     assert (settings["max_delay"], settings["max_order"]) == (2, 2)
+    assert "grid_auto" not in settings
     assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1", "--no-general",
                   "--max-order", "1", "--force").exit_code == 0
     settings = json.loads(models.read_text())["settings"]
