@@ -516,7 +516,7 @@ def main(argv: list[str] | None = None) -> int:
     if bench.summary:
         table = measures(bench.summary)
         print("== Summary\n" + render(table, "text"), end="", flush=True)
-        parts.insert(summary_at, "## Summary\n\nThe ratios of issue 20, from the sections "
+        parts.insert(summary_at, "## Summary\n\nThe speed goals as ratios, from the sections "
                      "below (same run).\n\n" + render(table, "md"))
     if args.out is not None:
         write_text(args.out, "\n".join(parts), force=True)

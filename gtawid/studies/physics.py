@@ -125,7 +125,8 @@ class PhysicsStudy:
         true_change = dist.loc[dist.channel.isin(["d<-c", "d<-a", "w<-c", "w<-a"])]
         big = true_change.loc[true_change.true_phi_change_pct.abs().idxmax()]
         return [
-            f"Done-when of issue 22 on seed {self.seed}: {table2_verdict(chk)}.",
+            f"True to Table 2 on seed {self.seed} (every sign, gain and delay of the six "
+            f"fitted models and the general one): {table2_verdict(chk)}.",
             f"Table 2 check of the fitted models: {int(chk.gain_ok.sum())} of {len(chk)} "
             f"static gains in Table 2's range with the general model's sign, "
             f"{int(chk.delay_ok.sum())} of {len(chk)} delays in Table 2's range +- 2; the "
