@@ -61,6 +61,9 @@ class Written:
     process: Process | None = None
     notes: tuple[str, ...] = ()
     """What the command did beyond its result, a line each (``fit --grid auto``)."""
+    source: str | None = None
+    """What the command read where the result does not name it (``online --follow``: the
+    log, ``<stdin>`` for standard input)."""
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -1365,6 +1368,37 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
     return Written(follow(lines, stream, source, columns=columns,
                           period=None if process is None else process.period),
                    process=process)
+
+
+def follow_log(source: str, models: PathLike, *, model: str = "general",
+               settings: OnlineSettings | None = None,
+               process_file: PathLike | None = None) -> Written:
+    """``gtawid online --follow``: :func:`follow_online` on the log ``source`` (a CSV file,
+    or ``"-"`` for standard input, :func:`gtawid.io.logs.open_log`), open until the last
+    step has been taken. The prior offset is the file stem's experiment's.
+
+    Returns
+    -------
+    Written
+        As :func:`follow_online`; ``source`` the name of the log (``<stdin>``).
+    """
+    from gtawid.io.logs import log_lines, open_log
+
+    handle, name = open_log(source)
+    try:
+        done = follow_online(log_lines(handle, name), models, model=model,
+                             settings=settings, source=name,
+                             experiment=None if source == "-" else Path(source).stem,
+                             process_file=process_file)
+    except BaseException:
+        handle.close()
+        raise
+
+    def steps():
+        with handle:
+            yield from done.result
+
+    return dataclasses.replace(done, result=steps(), source=name)
 
 
 def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,

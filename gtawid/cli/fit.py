@@ -142,7 +142,6 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     """
     from gtawid import workflows
     from gtawid.ident.identify import Settings
-    from gtawid.ident.search import Grid
     from gtawid.io.batch import is_batch_path
 
     batch = is_batch_path(out)
@@ -171,9 +170,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")
     with library_errors():
-        grid = Grid() if max_delay is None or max_order is None else Grid(max_delay,
-                                                                          max_order)
-        settings = Settings(grid=grid, criterion=criterion,
+        settings = Settings(criterion=criterion,        # the grid: workflows.with_grid
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator,
                             taps=taps)

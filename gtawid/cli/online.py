@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from pathlib import Path
 
 import click
 from click.core import ParameterSource
@@ -64,31 +62,23 @@ def _json_line(fs, process: dict) -> str:
 def _follow(source: str, models: str, model: str, settings, fmt: str,
             process_file: str | None) -> None:
     from gtawid import workflows
-    from gtawid.io.logs import log_lines
     from gtawid.io.process import process_entry
 
-    name = "<stdin>" if source == "-" else source
-    try:
-        handle = sys.stdin if source == "-" else open(source, encoding="utf-8-sig")
-    except OSError as e:
-        raise CliError(f"--follow {source}: cannot open ({e.strerror})") from None
-    with handle:
-        done = workflows.follow_online(log_lines(handle, name), models, model=model,
-                                       settings=settings, source=name,
-                                       experiment=None if source == "-" else
-                                       Path(source).stem, process_file=process_file)
-        process = process_entry(done.process)
-        first, fs = True, None
-        for fs in done.result:
-            if first:
-                exact = ", ".join(f"{o} 1..{d}" if d >= 1 else f"{o} none (delay 0)"
-                                  for o, d in fs.step.exact.items())
-                status(f"following {name} ({settings.estimator}): exact horizons {exact}"
-                       f"; beyond, the last input is held ('held=')")
-                first = False
-            if not any(fs.step.measured.values()):
-                continue
-            click.echo(_json_line(fs, process) if fmt == "json" else _text_line(fs))
+    done = workflows.follow_log(source, models, model=model, settings=settings,
+                                process_file=process_file)
+    name = done.source
+    process = process_entry(done.process)
+    first, fs = True, None
+    for fs in done.result:
+        if first:
+            exact = ", ".join(f"{o} 1..{d}" if d >= 1 else f"{o} none (delay 0)"
+                              for o, d in fs.step.exact.items())
+            status(f"following {name} ({settings.estimator}): exact horizons {exact}"
+                   f"; beyond, the last input is held ('held=')")
+            first = False
+        if not any(fs.step.measured.values()):
+            continue
+        click.echo(_json_line(fs, process) if fmt == "json" else _text_line(fs))
     if fs is not None:
         status("; ".join(f"{o}: {_events(c)}" for o, c in fs.step.events.items()))
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import csv
 import os
+import sys
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -62,6 +63,18 @@ CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
 def _not_utf8(source: str | os.PathLike) -> DataFileError:
     """The error of a log that is not UTF-8 text (a binary file, a bad byte)."""
     return DataFileError(f"{source}: not a UTF-8 text file")
+
+
+def open_log(source: str) -> tuple[TextIO, str]:
+    """The log ``gtawid online --follow`` reads, open as text, and the name its errors
+    give: a CSV file, or standard input for ``"-"`` (``<stdin>``). A file that cannot be
+    opened is a :class:`~gtawid.errors.DataFileError` naming it."""
+    if source == "-":
+        return sys.stdin, "<stdin>"
+    try:
+        return open(source, encoding="utf-8-sig"), source
+    except OSError as e:
+        raise DataFileError(f"--follow {source}: cannot open ({e.strerror})") from None
 
 
 def log_lines(handle: TextIO, source: str) -> Iterator[str]:
