@@ -633,7 +633,8 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
-            process_file: PathLike | None = None) -> RGAResult | RGATable:
+            process_file: PathLike | None = None,
+            fmt: str | None = None) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
     Parameters
@@ -683,6 +684,9 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
         outputs) are treated as before: the paper's ranges for the inputs it names.
         With ``phi``: the default row and column names and the input ranges (default
         the paper's).
+    fmt : str, optional
+        The format the result will be printed in: ``"csv"`` holds one table, so
+        ``model="all"`` with ``intervals`` is refused before any refit.
 
     Returns
     -------
@@ -695,12 +699,18 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     """
     from gtawid.analysis.intervals import (DEFAULT_METHOD, DEFAULT_PAD, SELECTION_AWARE,
                                            has_grid, settings_grid)
-    from gtawid.analysis.rga import (check_seed, input_half_ranges, interval_methods,
-                                     rga_of_models, rga_of_phi, select_models)
+    from gtawid.analysis.rga import (CSV_TWO_TABLES, check_seed, input_half_ranges,
+                                     interval_methods, rga_of_models, rga_of_phi,
+                                     select_models)
     from gtawid.analysis.uncertainty import check_level
 
     from gtawid.core.validate import check_int
 
+    if fmt == "csv" and model == "all" and intervals:
+        raise AnalysisError(CSV_TWO_TABLES)
+    if phi is None and (inputs or outputs):
+        raise AnalysisError("--inputs and --outputs name the rows and columns of --phi; "
+                            "give --phi")
     if pad is not None and "window-pad" not in intervals:
         raise AnalysisError(f"--pad {pad} is for --intervals window-pad, which was not "
                             f"asked")
@@ -1481,13 +1491,17 @@ def process_check(file: PathLike) -> tuple[list[str], Process | None]:
 
 def recovery(*, seeds: int, max_delay: int, max_order: int, alpha: float,
              intervals: bool = True, out: PathLike | None = None, force: bool = False,
-             paper: Paper | None = None) -> Written:
+             paper: Paper | None = None, fmt: str | None = None) -> Written:
     """``gtawid recovery``: the structure recovery benchmark on the paper's Table 2 models
     over ``seeds`` seeds (:func:`gtawid.studies.recovery.recovery_benchmark`), and with
-    ``out`` its Markdown (checked writable before the simulations)."""
+    ``out`` its Markdown (checked writable before the simulations). ``fmt``: the format
+    the result will be printed in (``"csv"`` holds one table: refused with ``intervals``
+    before the simulations)."""
     from gtawid.ident.search import Grid
-    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+    from gtawid.studies.recovery import BENCH_CRITERIA, CSV_TWO_TABLES, recovery_benchmark
 
+    if fmt == "csv" and intervals:
+        raise GtawidError(CSV_TWO_TABLES)
     if out:
         check_writable(out, force)
     res = recovery_benchmark(paper or load_paper(), range(seeds),

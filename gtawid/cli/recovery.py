@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import (CliError, format_option, grid_options, library_errors, main,
+from gtawid.cli import (format_option, grid_options, library_errors, main,
                         out_option, print_table, status, to_json)
 
 
@@ -35,14 +35,10 @@ def recovery(seeds: int, max_delay: int, max_order: int, alpha: float, intervals
     holds one table).
     """
     from gtawid import workflows
-    from gtawid.studies.recovery import CSV_TWO_TABLES
-
-    if fmt == "csv" and intervals:
-        raise CliError(CSV_TWO_TABLES)            # before the simulations
     with library_errors():
         res = workflows.recovery(seeds=seeds, max_delay=max_delay, max_order=max_order,
                                  alpha=alpha, intervals=intervals, out=out,
-                                 force=force).result
+                                 force=force, fmt=fmt).result
     if fmt == "json":
         click.echo(to_json(res.to_dict()), nl=False)
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from gtawid import defaults
-from gtawid.cli import (CliError, either, emit, format_option, hidden_alias, library_errors,
+from gtawid.cli import (either, emit, format_option, hidden_alias, library_errors,
                         main, model_option, out_option, process_option, refuse_unused,
                         to_json)
 
@@ -109,20 +109,14 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     elif not bootstrap and "bootstrap" not in intervals:
         refuse_unused({"seed": "without --bootstrap or --intervals bootstrap: only the "
                                "bootstrap draws at random"})
-    if fmt == "csv" and model_name == "all" and intervals:
-        from gtawid.analysis.rga import CSV_TWO_TABLES
-
-        raise CliError(CSV_TWO_TABLES)       # before any refit
     with library_errors():
         if out is not None:
             check_writable(out, force)
-        if phi is None and (input_names or output_names):
-            raise CliError("--inputs and --outputs name the rows and columns of --phi; "
-                           "give --phi")
         names = {k: None if v is None else [n.strip() for n in v.split(",")]
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store, **names,
-                         intervals=intervals, pad=pad, process_file=process_file)
+                         intervals=intervals, pad=pad, process_file=process_file,
+                         fmt=fmt)
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)
