@@ -66,6 +66,13 @@ class Written:
     log, ``<stdin>`` for standard input)."""
 
 
+def check_out(out: PathLike | None, force: bool) -> None:
+    """Before any work: ``out`` (None: standard output) may be written, not over an
+    existing file without ``force`` (:func:`gtawid.io.files.check_writable`)."""
+    if out is not None:
+        check_writable(out, force)
+
+
 def given_process(process_file: PathLike | None) -> Process | None:
     """The process of ``--process FILE`` (None when not given: the data's, or the
     paper's, is used)."""
@@ -610,16 +617,19 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
 
 
 def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
-                 alpha: float = defaults.BATCH_ALPHA):
+                 alpha: float = defaults.BATCH_ALPHA, out: PathLike | None = None,
+                 force: bool = False):
     """``gtawid batch-report``: the population report of a batch results file (read one
     model at a time) or a ``models.json``
-    (:func:`gtawid.report.batch.batch_report`; the options are checked before the file
-    is read)."""
+    (:func:`gtawid.report.batch.batch_report`; the options, and that ``out``, the file
+    the caller writes the report to, is writable (:func:`check_out`), are checked before
+    the file is read)."""
     from gtawid.io.batch import failed_welds
     from gtawid.io.models import iter_model_entries
     from gtawid.report.batch import batch_report as population_report
     from gtawid.report.batch import check_report_options, population_frame
 
+    check_out(out, force)
     check_report_options(fence, alpha)
     frame = population_frame(iter_model_entries(models))
     process = (None if frame.empty
@@ -633,8 +643,8 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
-            process_file: PathLike | None = None,
-            fmt: str | None = None) -> RGAResult | RGATable:
+            process_file: PathLike | None = None, fmt: str | None = None,
+            out: PathLike | None = None, force: bool = False) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
     Parameters
@@ -687,6 +697,8 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     fmt : str, optional
         The format the result will be printed in: ``"csv"`` holds one table, so
         ``model="all"`` with ``intervals`` is refused before any refit.
+    out, force : optional
+        The file the caller writes the result to, checked first (:func:`check_out`).
 
     Returns
     -------
@@ -706,6 +718,7 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
 
     from gtawid.core.validate import check_int
 
+    check_out(out, force)
     if fmt == "csv" and model == "all" and intervals:
         raise AnalysisError(CSV_TWO_TABLES)
     if phi is None and (inputs or outputs):
@@ -886,9 +899,11 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
 
 def run_analyze(models: PathLike, *, store: PathLike | None = None,
                 model: str | None = None, plot: PathLike | None = None,
-                force: bool = False, process_file: PathLike | None = None) -> Written:
+                force: bool = False, process_file: PathLike | None = None,
+                out: PathLike | None = None) -> Written:
     """The ``gtawid analyze`` command: :func:`analyze`, and with ``plot`` its figures
-    (:func:`gtawid.report.plots.write_analysis_figures`) in that directory.
+    (:func:`gtawid.report.plots.write_analysis_figures`) in that directory. ``out``, the
+    file the caller writes the report to, is checked first (:func:`check_out`).
 
     The figures are checked before any work: matplotlib must be installed, ``plot`` must
     not be a file, and an existing figure is refused without ``force``
@@ -902,6 +917,7 @@ def run_analyze(models: PathLike, *, store: PathLike | None = None,
     """
     from gtawid.report.plots import check_analysis_figures, write_analysis_figures
 
+    check_out(out, force)
     if plot is not None:
         check_analysis_figures(plot, force, predictions=store is not None)
     report = analyze(models, store=store, model=model, process_file=process_file)

@@ -55,14 +55,11 @@ def analyze(models: str, store: str | None, store_alias: str | None,
     """
     from gtawid.report.analysis import analysis_markdown
     from gtawid.workflows import run_analyze
-    from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")
     with library_errors():
-        if out is not None:
-            check_writable(out, force)
         done = run_analyze(models, store=store, model=model_name, plot=plot_dir,
-                           force=force, process_file=process_file)
+                           force=force, process_file=process_file, out=out)
         text = (to_json(done.result.to_dict()) if fmt == "json"
                 else analysis_markdown(done.result))
     emit(text, out, force)

@@ -34,13 +34,10 @@ def batch_report(models: str, out: str | None, fmt: str, plot_dir: str | None,
     \b
       gtawid batch-report results.h5 --out report.md --plot figures
     """
-    from gtawid.io.files import check_writable
     from gtawid import workflows
 
     with library_errors():
-        if out is not None:
-            check_writable(out, force)
-        rep = workflows.batch_report(models, fence=fence, alpha=alpha)
+        rep = workflows.batch_report(models, fence=fence, alpha=alpha, out=out, force=force)
         text = (json.dumps(rep.to_dict(), indent=2, allow_nan=False) + "\n"
                 if fmt == "json" else rep.markdown())
         figures = [] if plot_dir is None else rep.write_figures(plot_dir, force)

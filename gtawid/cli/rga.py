@@ -98,7 +98,6 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
       gtawid rga models.json --process experiments/travel_speed.toml
     """
     from gtawid.workflows import run_rga
-    from gtawid.io.files import check_writable
 
     store = either(store, store_alias, "STORE", "--store")
     if phi is not None:
@@ -110,13 +109,11 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
         refuse_unused({"seed": "without --bootstrap or --intervals bootstrap: only the "
                                "bootstrap draws at random"})
     with library_errors():
-        if out is not None:
-            check_writable(out, force)
         names = {k: None if v is None else [n.strip() for n in v.split(",")]
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store, **names,
                          intervals=intervals, pad=pad, process_file=process_file,
-                         fmt=fmt)
+                         fmt=fmt, out=out, force=force)
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)
