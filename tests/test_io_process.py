@@ -171,6 +171,16 @@ def _experiment(process: Process, name: str, n: int, seed: int, truth=None,
                       operating_point=dict(process.operating_point), process=process)
 
 
+def test_a_welds_units_are_its_processs_else_the_papers_and_the_back_width():
+    import dataclasses
+
+    e = _experiment(read_process(SPEED), "w", 30, 0)
+    assert (e.units["travel_speed"], e.units["back_width"]) == ("mm/s", "pixel_x")  # toml
+    none = dataclasses.replace(e, process=None).units
+    assert (none["current"], none["arc_length"], none["width"], none["back_width"]) == (
+        "A", "mm", "pixel_x", "pixel_x")
+
+
 def test_store_records_a_non_default_process_and_refuses_another(tmp_path):
     speed = read_process(SPEED)
     store = tmp_path / "speed.h5"

@@ -96,7 +96,6 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str,
         --models experiments/travel_speed_truth.json --out welds3.h5
     """
     from gtawid import workflows
-    from gtawid.io.store import UNITS
     from gtawid.sim.ma_plant import summary_frame
 
     names = experiment_names(experiments)
@@ -144,7 +143,7 @@ def simulate(out: str, seed: int, experiments: str | None, plant: str,
                                       process_file=process_file, truth_model=truth_model,
                                       welds=welds)
     exps, written = done.result, done.files[0]
-    units = UNITS if exps[0].process is None else exps[0].process.units
+    units = exps[0].units
     for row in summary_frame(exps).to_dict("records"):
         ranges = ", ".join(f"{o} {row[f'{o}_min']:.4g}..{row[f'{o}_max']:.4g} {units[o]}"
                            for o in exps[0].output_names)

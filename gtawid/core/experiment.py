@@ -81,6 +81,13 @@ class Experiment:
         """Number of samples at which every output is measured."""
         return int(np.asarray(self.measured, dtype=bool).all(axis=0).sum())
 
+    @property
+    def units(self) -> dict[str, str]:
+        """The unit of each column, by name: the process's, or for a weld that records
+        none :data:`WELD_UNITS` (the paper's channels and the physics plant's back
+        width)."""
+        return self.process.units if self.process is not None else WELD_UNITS
+
     def input_deviations(self) -> np.ndarray:
         """Inputs minus the operating point, shape (n_inputs, n) (A, mm).
 

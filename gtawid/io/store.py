@@ -218,7 +218,7 @@ def _stored_form(e: Experiment) -> tuple[dict[str, Any], list[tuple[str, np.ndar
     attrs: dict[str, Any] = {"inputs": json.dumps(list(e.input_names)),
                              "outputs": json.dumps(list(e.output_names)),
                              "period": float(e.period)}
-    known = e.process.units if e.process is not None else UNITS
+    known = e.units
     units = {k: known.get(k, "") for k in ("t",) + tuple(e.input_names + e.output_names)}
     values = {"units": units, "operating_point": dict(e.operating_point),
               "condition": dict(e.condition), "attrs": dict(e.attrs)}
