@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from gtawid.cli import (library_errors, lock_timeout_option, main, process_option,
-                        refuse_unused, status)
+from gtawid.cli import (library_errors, lock_timeout_option, main, print_table,
+                        process_option, refuse_unused, status)
 
 KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test checks)
 
@@ -82,7 +82,6 @@ def excite(process_file: str | None, kind: str | None, seed: int, samples: int |
       gtawid excite --process experiments/travel_speed.toml --csv design3.csv
     """
     from gtawid import workflows
-    from gtawid.report.tables import render
 
     if out is None:
         refuse_unused({"name": "without --out (it names the experiment in the store)",
@@ -95,7 +94,7 @@ def excite(process_file: str | None, kind: str | None, seed: int, samples: int |
             name=name, append=append, force=force, lock_timeout=lock_timeout,
             process_file=process_file)
     exc, spec = done.result, done.result.spec
-    click.echo(render(exc.summary_frame(), "text"), nl=False)
+    print_table(exc.summary_frame(), "text")
     tail = (f"joint PE order {exc.pe_order['joint']} (checked to {exc.pe_max_order}); "
             f"{exc.draws} draw(s)")
     if exc.xcorr_pair is None:
