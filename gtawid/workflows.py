@@ -64,6 +64,9 @@ class Written:
     source: str | None = None
     """What the command read where the result does not name it (``online --follow``: the
     log, ``<stdin>`` for standard input)."""
+    text: str | None = None
+    """The report as the command prints it, where the library renders it
+    (``penetration``: its Markdown)."""
 
 
 def check_out(out: PathLike | None, force: bool) -> None:
@@ -1439,7 +1442,8 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
     -------
     Written
         ``result`` the :class:`~gtawid.studies.penetration.PenetrationStudy`; ``files``
-        what was written.
+        what was written; ``text`` the Markdown report (``command`` names how it was
+        run).
     """
     from gtawid.control.study import Models
     from gtawid.io.files import write_json
@@ -1457,8 +1461,9 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
     result = penetration_study(paper=paper, models=Models.from_paper(paper), design=d,
                                jobs=jobs, progress=progress)
     files: list[str] = []
+    text = penetration_markdown(result, command)
     if out is not None:
-        files.append(str(write_text(out, penetration_markdown(result, command), force)))
+        files.append(str(write_text(out, text, force)))
     if plot_dir is not None:
         runs = result.runs.drop(columns=["series"]).assign(
             point=result.runs.point.map(lambda p: ", ".join(f"{k} {v:g}" for k, v in
@@ -1467,7 +1472,7 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
         files += [str(p) for p in plot_back_width(result, plot_dir, force)]
         files.append(str(write_json(plot_dir / "bb_model.json", result.model.to_dict(),
                                     force)))
-    return Written(result, tuple(files))
+    return Written(result, tuple(files), text=text)
 
 
 # --- the commands that read or check a file and compute little ---------------------------
@@ -1494,6 +1499,14 @@ def process_show(file: PathLike | None = None) -> Process:
     """``gtawid process show``: the process of ``file``, of a shipped process by name, or
     (None) the paper's."""
     return read_process(file)
+
+
+def process_show_text(file: PathLike | None = None, markdown: bool = False) -> str:
+    """``gtawid process show --format text|md``: :func:`process_show`'s process as text
+    (:func:`gtawid.report.process.process_text`)."""
+    from gtawid.report.process import process_text
+
+    return process_text(process_show(file), markdown=markdown)
 
 
 def process_check(file: PathLike) -> tuple[list[str], Process | None]:

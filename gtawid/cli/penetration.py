@@ -46,13 +46,12 @@ def penetration(out, plot, design, full, seeds, jobs, force) -> None:
       gtawid penetration --out results/penetration.md --plot results/penetration --jobs 2
     """
     from gtawid import workflows
-    from gtawid.report.penetration import penetration_markdown
 
     with library_errors(), progress_bar("runs", ("closed-loop runs",)) as progress:
         done = workflows.penetration(out=out, plot=plot, design=design, full=full,
                                      seeds=seeds, jobs=jobs, force=force, progress=progress,
                                      command="gtawid " + " ".join(sys.argv[1:]))
     if out is None:
-        click.echo(penetration_markdown(done.result, "gtawid " + " ".join(sys.argv[1:])))
+        click.echo(done.text)
     for f in done.files:
         status(f"wrote {f}")

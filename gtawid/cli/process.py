@@ -31,13 +31,10 @@ def show(file: str | None, fmt: str) -> None:
     """Print the process definition of FILE, or of a shipped process by name (default:
     the paper's)."""
     from gtawid import workflows
-    from gtawid.report.process import process_text
-
-    proc = workflows.process_show(file)
     if fmt == "json":
-        click.echo(to_json(proc.to_dict()), nl=False)
+        click.echo(to_json(workflows.process_show(file).to_dict()), nl=False)
     else:
-        click.echo(process_text(proc, markdown=fmt == "md"), nl=False)
+        click.echo(workflows.process_show_text(file, markdown=fmt == "md"), nl=False)
 
 
 @process.command()
