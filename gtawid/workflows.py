@@ -61,6 +61,19 @@ class Written:
     process: Process | None = None
     notes: tuple[str, ...] = ()
     """What the command did beyond its result, a line each (``fit --grid auto``)."""
+    source: str | None = None
+    """What the command read where the result does not name it (``online --follow``: the
+    log, ``<stdin>`` for standard input)."""
+    text: str | None = None
+    """The report as the command prints it, where the library renders it
+    (``penetration``: its Markdown)."""
+
+
+def check_out(out: PathLike | None, force: bool) -> None:
+    """Before any work: ``out`` (None: standard output) may be written, not over an
+    existing file without ``force`` (:func:`gtawid.io.files.check_writable`)."""
+    if out is not None:
+        check_writable(out, force)
 
 
 def given_process(process_file: PathLike | None) -> Process | None:
@@ -607,16 +620,19 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
 
 
 def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
-                 alpha: float = defaults.BATCH_ALPHA):
+                 alpha: float = defaults.BATCH_ALPHA, out: PathLike | None = None,
+                 force: bool = False):
     """``gtawid batch-report``: the population report of a batch results file (read one
     model at a time) or a ``models.json``
-    (:func:`gtawid.report.batch.batch_report`; the options are checked before the file
-    is read)."""
+    (:func:`gtawid.report.batch.batch_report`; the options, and that ``out``, the file
+    the caller writes the report to, is writable (:func:`check_out`), are checked before
+    the file is read)."""
     from gtawid.io.batch import failed_welds
     from gtawid.io.models import iter_model_entries
     from gtawid.report.batch import batch_report as population_report
     from gtawid.report.batch import check_report_options, population_frame
 
+    check_out(out, force)
     check_report_options(fence, alpha)
     frame = population_frame(iter_model_entries(models))
     process = (None if frame.empty
@@ -630,7 +646,8 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
-            process_file: PathLike | None = None) -> RGAResult | RGATable:
+            process_file: PathLike | None = None, fmt: str | None = None,
+            out: PathLike | None = None, force: bool = False) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
 
     Parameters
@@ -680,6 +697,11 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
         outputs) are treated as before: the paper's ranges for the inputs it names.
         With ``phi``: the default row and column names and the input ranges (default
         the paper's).
+    fmt : str, optional
+        The format the result will be printed in: ``"csv"`` holds one table, so
+        ``model="all"`` with ``intervals`` is refused before any refit.
+    out, force : optional
+        The file the caller writes the result to, checked first (:func:`check_out`).
 
     Returns
     -------
@@ -692,12 +714,19 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     """
     from gtawid.analysis.intervals import (DEFAULT_METHOD, DEFAULT_PAD, SELECTION_AWARE,
                                            has_grid, settings_grid)
-    from gtawid.analysis.rga import (check_seed, input_half_ranges, interval_methods,
-                                     rga_of_models, rga_of_phi, select_models)
+    from gtawid.analysis.rga import (CSV_TWO_TABLES, check_seed, input_half_ranges,
+                                     interval_methods, rga_of_models, rga_of_phi,
+                                     select_models)
     from gtawid.analysis.uncertainty import check_level
 
     from gtawid.core.validate import check_int
 
+    check_out(out, force)
+    if fmt == "csv" and model == "all" and intervals:
+        raise AnalysisError(CSV_TWO_TABLES)
+    if phi is None and (inputs or outputs):
+        raise AnalysisError("--inputs and --outputs name the rows and columns of --phi; "
+                            "give --phi")
     if pad is not None and "window-pad" not in intervals:
         raise AnalysisError(f"--pad {pad} is for --intervals window-pad, which was not "
                             f"asked")
@@ -873,9 +902,11 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
 
 def run_analyze(models: PathLike, *, store: PathLike | None = None,
                 model: str | None = None, plot: PathLike | None = None,
-                force: bool = False, process_file: PathLike | None = None) -> Written:
+                force: bool = False, process_file: PathLike | None = None,
+                out: PathLike | None = None) -> Written:
     """The ``gtawid analyze`` command: :func:`analyze`, and with ``plot`` its figures
-    (:func:`gtawid.report.plots.write_analysis_figures`) in that directory.
+    (:func:`gtawid.report.plots.write_analysis_figures`) in that directory. ``out``, the
+    file the caller writes the report to, is checked first (:func:`check_out`).
 
     The figures are checked before any work: matplotlib must be installed, ``plot`` must
     not be a file, and an existing figure is refused without ``force``
@@ -889,6 +920,7 @@ def run_analyze(models: PathLike, *, store: PathLike | None = None,
     """
     from gtawid.report.plots import check_analysis_figures, write_analysis_figures
 
+    check_out(out, force)
     if plot is not None:
         check_analysis_figures(plot, force, predictions=store is not None)
     report = analyze(models, store=store, model=model, process_file=process_file)
@@ -1367,6 +1399,37 @@ def follow_online(lines, models: PathLike, *, model: str = "general",
                    process=process)
 
 
+def follow_log(source: str, models: PathLike, *, model: str = "general",
+               settings: OnlineSettings | None = None,
+               process_file: PathLike | None = None) -> Written:
+    """``gtawid online --follow``: :func:`follow_online` on the log ``source`` (a CSV file,
+    or ``"-"`` for standard input, :func:`gtawid.io.logs.open_log`), open until the last
+    step has been taken. The prior offset is the file stem's experiment's.
+
+    Returns
+    -------
+    Written
+        As :func:`follow_online`; ``source`` the name of the log (``<stdin>``).
+    """
+    from gtawid.io.logs import log_lines, open_log
+
+    handle, name = open_log(source)
+    try:
+        done = follow_online(log_lines(handle, name), models, model=model,
+                             settings=settings, source=name,
+                             experiment=None if source == "-" else Path(source).stem,
+                             process_file=process_file)
+    except BaseException:
+        handle.close()
+        raise
+
+    def steps():
+        with handle:
+            yield from done.result
+
+    return dataclasses.replace(done, result=steps(), source=name)
+
+
 def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
                 design: PathLike | None = None, full: bool = False, seeds: int | None = None,
                 jobs: int = 1, command: str = "", force: bool = False,
@@ -1379,7 +1442,8 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
     -------
     Written
         ``result`` the :class:`~gtawid.studies.penetration.PenetrationStudy`; ``files``
-        what was written.
+        what was written; ``text`` the Markdown report (``command`` names how it was
+        run).
     """
     from gtawid.control.study import Models
     from gtawid.io.files import write_json
@@ -1397,8 +1461,9 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
     result = penetration_study(paper=paper, models=Models.from_paper(paper), design=d,
                                jobs=jobs, progress=progress)
     files: list[str] = []
+    text = penetration_markdown(result, command)
     if out is not None:
-        files.append(str(write_text(out, penetration_markdown(result, command), force)))
+        files.append(str(write_text(out, text, force)))
     if plot_dir is not None:
         runs = result.runs.drop(columns=["series"]).assign(
             point=result.runs.point.map(lambda p: ", ".join(f"{k} {v:g}" for k, v in
@@ -1407,7 +1472,7 @@ def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
         files += [str(p) for p in plot_back_width(result, plot_dir, force)]
         files.append(str(write_json(plot_dir / "bb_model.json", result.model.to_dict(),
                                     force)))
-    return Written(result, tuple(files))
+    return Written(result, tuple(files), text=text)
 
 
 # --- the commands that read or check a file and compute little ---------------------------
@@ -1436,6 +1501,14 @@ def process_show(file: PathLike | None = None) -> Process:
     return read_process(file)
 
 
+def process_show_text(file: PathLike | None = None, markdown: bool = False) -> str:
+    """``gtawid process show --format text|md``: :func:`process_show`'s process as text
+    (:func:`gtawid.report.process.process_text`)."""
+    from gtawid.report.process import process_text
+
+    return process_text(process_show(file), markdown=markdown)
+
+
 def process_check(file: PathLike) -> tuple[list[str], Process | None]:
     """``gtawid process check``: every problem of the process file (one line each), and
     the process when there is none."""
@@ -1447,13 +1520,17 @@ def process_check(file: PathLike) -> tuple[list[str], Process | None]:
 
 def recovery(*, seeds: int, max_delay: int, max_order: int, alpha: float,
              intervals: bool = True, out: PathLike | None = None, force: bool = False,
-             paper: Paper | None = None) -> Written:
+             paper: Paper | None = None, fmt: str | None = None) -> Written:
     """``gtawid recovery``: the structure recovery benchmark on the paper's Table 2 models
     over ``seeds`` seeds (:func:`gtawid.studies.recovery.recovery_benchmark`), and with
-    ``out`` its Markdown (checked writable before the simulations)."""
+    ``out`` its Markdown (checked writable before the simulations). ``fmt``: the format
+    the result will be printed in (``"csv"`` holds one table: refused with ``intervals``
+    before the simulations)."""
     from gtawid.ident.search import Grid
-    from gtawid.studies.recovery import BENCH_CRITERIA, recovery_benchmark
+    from gtawid.studies.recovery import BENCH_CRITERIA, CSV_TWO_TABLES, recovery_benchmark
 
+    if fmt == "csv" and intervals:
+        raise GtawidError(CSV_TWO_TABLES)
     if out:
         check_writable(out, force)
     res = recovery_benchmark(paper or load_paper(), range(seeds),
