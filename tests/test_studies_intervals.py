@@ -75,7 +75,15 @@ def test_real_run_matches_the_recovery_records(real):
     assert (iv.low < iv.high).all()
 
 
-def test_real_run_same_bytes_twice(real):
+def test_real_run_same_numbers_twice(real):
+    """The same seeds give the same numbers: the recovery records and the bootstrap (the
+    one interval method that draws, and the reference; a second run of the deterministic methods is 9 s of
+    CPU). ``methods`` picks methods, it does not move the bootstrap's draws."""
     again = recovery_benchmark(load_paper(), seeds=[0], criteria=("bic",),
-                               excitations=("gbn",), intervals=True)
-    assert again.to_markdown() == real.to_markdown()
+                               excitations=("gbn",), intervals=True, methods=("bootstrap",))
+    pd.testing.assert_frame_equal(again.records, real.records, check_exact=True)
+    for m in ("ls-true", "bootstrap"):      # the reference comes with any choice
+        a, b = again.intervals.records, real.intervals.records
+        pd.testing.assert_frame_equal(a[a.method == m].reset_index(drop=True),
+                                      b[b.method == m].reset_index(drop=True),
+                                      check_exact=True)
