@@ -383,21 +383,35 @@ def test_info_names_a_stores_process(tmp_path):
     assert gtawid("info", str(paper)).stdout.startswith("name")      # as it always read
 
 
-@pytest.mark.parametrize("process", [None, PAPER])
-def test_the_papers_simulate_and_fit_are_the_committed_results(tmp_path, process):
-    """The Makefile's simulate and fit of the paper, with and without ``--process
-    experiments/paper1996.toml``, give the committed ``results/`` store, models.json, fit
-    table and diagnostics by value (to ``VALUE_RTOL``: another CPU differs in the last
-    bits, so not byte for byte; the same bytes twice on one machine are tested in
-    ``test_core_seeds``)."""
+def test_the_papers_simulate_and_fit_are_the_committed_results(tmp_path):
+    """The Makefile's simulate and fit of the paper give the committed ``results/`` store,
+    models.json, fit table and diagnostics by value (to ``VALUE_RTOL``: another CPU
+    differs in the last bits, so not byte for byte; the same bytes twice on one machine
+    are tested in ``test_core_seeds``). With ``--process experiments/paper1996.toml`` the
+    same commands give the same bytes: below, the full simulate and a fit on a small grid
+    (the file has no ``[process.search]``, so the grid is the default either way; a second
+    full fit of the paper is 8 s of CPU)."""
     results = ROOT / "results"
-    extra = [] if process is None else ["--process", str(process)]
-    store, models = tmp_path / "store.h5", tmp_path / "models.json"
-    r = gtawid("simulate", "--excitation", results / "excitation.csv", "--seed", "0",
-               "--out", store, *extra)
-    assert r.exit_code == 0, r.output
+    outs = {}
+    for extra in ([], ["--process", str(PAPER)]):
+        d = tmp_path / str(len(extra))
+        d.mkdir()
+        store = d / "store.h5"
+        r = gtawid("simulate", "--excitation", results / "excitation.csv", "--seed", "0",
+                   "--out", store, *extra)
+        assert r.exit_code == 0, r.output
+        r = gtawid("fit", store, "--out", d / "small.json", "--max-delay", "4",
+                   "--max-order", "2", "--report", d / "small.md", *extra)
+        assert r.exit_code == 0, r.output
+        outs[len(extra)] = d, r.stdout
+    (d0, text0), (d2, text2) = outs[0], outs[2]
+    assert (d0 / "store.h5").read_bytes() == (d2 / "store.h5").read_bytes()
+    assert text0 == text2
+    assert_same_values(d2 / "small.json", d0 / "small.json", rtol=0)
+    assert_same_values(d2 / "small.md", d0 / "small.md")
+    store, models = d0 / "store.h5", d0 / "models.json"
     assert_same_values(store, results / "store.h5")
-    r = gtawid("fit", store, "--out", models, "--report", tmp_path / "diagnostics.md", *extra)
+    r = gtawid("fit", store, "--out", models, "--report", tmp_path / "diagnostics.md")
     assert r.exit_code == 0, r.output
     assert_same_values(models, results / "models.json")
     (tmp_path / "fit.txt").write_text(r.stdout)
@@ -564,14 +578,22 @@ def test_online_refuses_models_at_another_operating_point(noiseless3):
     assert "'travel_speed'" in r.stderr and not (tmp / "x.h5").exists()
 
 
-def test_batch_fit_takes_the_process_grid(noiseless3):
+def test_batch_fit_takes_the_process_grid(tmp_path):
+    """A batch fit (``-o *.h5``) searches the process's ``[process.search]`` grid: here a
+    small one (2, 2) on short welds (the worked example's 12 x 6 on its welds is 8 s of
+    CPU; the grid read is the same)."""
     from gtawid.io.batch import BatchResults
 
-    tmp, store, _ = noiseless3
-    assert gtawid("fit", store, "-o", tmp / "b.h5", "--jobs", "1").exit_code == 0
-    with BatchResults(tmp / "b.h5") as b:
+    speed = read_process(SPEED)
+    proc = Process.from_dict(dict(speed.to_dict(), search={"max_delay": 2, "max_order": 2},
+                                  name="small_grid"))
+    store = tmp_path / "s.h5"
+    write_experiments(store, [_experiment(proc, "1", 60, 3, TRUTH),
+                              _experiment(proc, "2", 60, 4, TRUTH)])
+    assert gtawid("fit", store, "-o", tmp_path / "b.h5", "--jobs", "1").exit_code == 0
+    with BatchResults(tmp_path / "b.h5") as b:
         settings = b.attr("settings")
-    assert (settings["max_delay"], settings["max_order"]) == (12, 6)
+    assert (settings["max_delay"], settings["max_order"]) == (2, 2)
 
 
 def test_control_refuses_a_dead_time_beyond_the_run(noiseless3, tmp_path):
