@@ -65,13 +65,13 @@ def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_pa
     first = out.read_bytes()
     copy = tmp_path / "copy.h5"
     shutil.copyfile(out, copy)
+    _weld(out, "--welds", "1", "--append")
     _weld(out, "--welds", "2", "--append")
-    _weld(out, "--welds", "3", "--append")
     exps = read_experiments(out)
-    assert [e.name for e in exps] == ["1", "2", "3", "4", "5", "6", "7"]
-    assert [e.attrs["weld"] for e in exps] == list(range(1, 8))
-    # weld k's data come from (seed, k) alone: batches 2 + 2 + 3 are one run of 7
-    _weld(once, "--welds", "7")
+    assert [e.name for e in exps] == ["1", "2", "3", "4", "5"]
+    assert [e.attrs["weld"] for e in exps] == list(range(1, 6))
+    # weld k's data come from (seed, k) alone: batches 2 + 1 + 2 are one run of 5
+    _weld(once, "--welds", "5")
     assert out.read_bytes() == once.read_bytes()
     # the first welds are unchanged; the appended ones differ (their own streams)
     old = read_experiments(copy)
@@ -82,10 +82,10 @@ def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_pa
         assert not np.array_equal(a.inputs, b.inputs)
         assert not np.allclose(a.outputs, b.outputs, equal_nan=True)
     # the same command on the same store gives the same bytes
-    _weld(copy, "--welds", "2", "--append")
+    _weld(copy, "--welds", "1", "--append")
     again = tmp_path / "again.h5"
     again.write_bytes(first)
-    _weld(again, "--welds", "2", "--append")
+    _weld(again, "--welds", "1", "--append")
     assert copy.read_bytes() == again.read_bytes()
 
 
@@ -144,14 +144,18 @@ def test_online_and_control_json_carry_the_models_process(three, tmp_path):
     store, models, key, log = three
     got = _json("online", store, "--models", models, "-o", tmp_path / "o.h5")
     assert got["process"] == key and {"model", "settings", "rms"} <= set(got)
-    for line in _json_lines("online", "--models", models, "--follow", log):
+    res = run("online", "--models", models, "--follow", log, "--format", "json")
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(x) for x in res.stdout.splitlines()]
+    assert len(lines) > 100             # one object per measured sample
+    for line in lines:
         assert line["process"] == key and "back_width" in line
-    # the status line: horizons 1..d exact, d an output's smallest delay; none for d = 0
+    # the status line (of the same run): horizons 1..d exact, d an output's smallest
+    # delay; none for d = 0
     general = json.loads(models.read_text())["models"]["general"]["outputs"]
     want = ", ".join(f"{o} 1..{d}" if d else f"{o} none (delay 0)"
                      for o, d in ((o, min(c["delay"] for c in v["channels"].values()))
                                   for o, v in general.items()))
-    res = run("online", "--models", models, "--follow", log)
     assert f"exact horizons {want};" in res.stderr, res.stderr
     got = _json("control", "--models", models, "--plant", "general", "--noiseless")
     assert got["process"] == key and "iae_bb" in got["metrics"]
