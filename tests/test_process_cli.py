@@ -65,13 +65,13 @@ def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_pa
     first = out.read_bytes()
     copy = tmp_path / "copy.h5"
     shutil.copyfile(out, copy)
-    _weld(out, "--welds", "1", "--append")
     _weld(out, "--welds", "2", "--append")
+    _weld(out, "--welds", "3", "--append")
     exps = read_experiments(out)
-    assert [e.name for e in exps] == ["1", "2", "3", "4", "5"]
-    assert [e.attrs["weld"] for e in exps] == list(range(1, 6))
-    # weld k's data come from (seed, k) alone: batches 2 + 1 + 2 are one run of 5
-    _weld(once, "--welds", "5")
+    assert [e.name for e in exps] == ["1", "2", "3", "4", "5", "6", "7"]
+    assert [e.attrs["weld"] for e in exps] == list(range(1, 8))
+    # weld k's data come from (seed, k) alone: batches 2 + 2 + 3 are one run of 7
+    _weld(once, "--welds", "7")
     assert out.read_bytes() == once.read_bytes()
     # the first welds are unchanged; the appended ones differ (their own streams)
     old = read_experiments(copy)
@@ -82,10 +82,10 @@ def test_append_numbers_the_welds_after_the_store_and_gives_one_run_bytes(tmp_pa
         assert not np.array_equal(a.inputs, b.inputs)
         assert not np.allclose(a.outputs, b.outputs, equal_nan=True)
     # the same command on the same store gives the same bytes
-    _weld(copy, "--welds", "1", "--append")
+    _weld(copy, "--welds", "2", "--append")
     again = tmp_path / "again.h5"
     again.write_bytes(first)
-    _weld(again, "--welds", "1", "--append")
+    _weld(again, "--welds", "2", "--append")
     assert copy.read_bytes() == again.read_bytes()
 
 
