@@ -353,7 +353,7 @@ def test_the_process_search_grid_is_the_fit_default(tmp_path):
     assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1",
                   "--no-general").exit_code == 0
     settings = json.loads(models.read_text())["settings"]
-    assert (settings["max_delay"], settings["max_order"]) == (2, 2)
+    assert (settings["max_delay"], settings["max_order"]) == (4, 3)
     assert gtawid("fit", str(store), "-o", str(models), "--jobs", "1", "--no-general",
                   "--max-order", "1", "--force").exit_code == 0
     settings = json.loads(models.read_text())["settings"]
@@ -580,12 +580,12 @@ def test_online_refuses_models_at_another_operating_point(noiseless3):
 
 def test_batch_fit_takes_the_process_grid(tmp_path):
     """A batch fit (``-o *.h5``) searches the process's ``[process.search]`` grid: here a
-    small one (2, 2) on short welds (the worked example's 12 x 6 on its welds is 8 s of
-    CPU; the grid read is the same)."""
+    small one (4, 3) that holds the truth, on short welds (the worked example's 12 x 6 on
+    its welds is 8 s of CPU; the grid read is the same)."""
     from gtawid.io.batch import BatchResults
 
     speed = read_process(SPEED)
-    proc = Process.from_dict(dict(speed.to_dict(), search={"max_delay": 2, "max_order": 2},
+    proc = Process.from_dict(dict(speed.to_dict(), search={"max_delay": 4, "max_order": 3},
                                   name="small_grid"))
     store = tmp_path / "s.h5"
     write_experiments(store, [_experiment(proc, "1", 60, 3, TRUTH),
@@ -593,7 +593,7 @@ def test_batch_fit_takes_the_process_grid(tmp_path):
     assert gtawid("fit", store, "-o", tmp_path / "b.h5", "--jobs", "1").exit_code == 0
     with BatchResults(tmp_path / "b.h5") as b:
         settings = b.attr("settings")
-    assert (settings["max_delay"], settings["max_order"]) == (2, 2)
+    assert (settings["max_delay"], settings["max_order"]) == (4, 3)
 
 
 def test_control_refuses_a_dead_time_beyond_the_run(noiseless3, tmp_path):
