@@ -69,8 +69,8 @@ def test_stable_after_1e4_steps(kind):
     """Symmetric positive P after 10^4 steps, equal to the inverse of the information.
 
     10^4 steps are 200 memories (1 / (1 - mu) = 50 samples): an update that loses symmetry
-    fails ``array_equal`` at its first rounding, and one whose rounding accumulates in the
-    unexcited-free steady state drifts off ``P @ info = I`` (1e-8) long before this."""
+    fails ``array_equal`` at its first rounding, and one whose rounding accumulates in
+    the steady state drifts off ``P @ info = I`` (1e-8) long before this."""
     mu, n, p = 0.98, 10_000, 4
     X, y, theta = regression(3, n, p, noise=0.1)
     est = run(make_estimator(kind, np.zeros(p), 100.0, forgetting=mu), X, y)
