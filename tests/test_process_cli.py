@@ -144,14 +144,18 @@ def test_online_and_control_json_carry_the_models_process(three, tmp_path):
     store, models, key, log = three
     got = _json("online", store, "--models", models, "-o", tmp_path / "o.h5")
     assert got["process"] == key and {"model", "settings", "rms"} <= set(got)
-    for line in _json_lines("online", "--models", models, "--follow", log):
+    res = run("online", "--models", models, "--follow", log, "--format", "json")
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(x) for x in res.stdout.splitlines()]
+    assert len(lines) > 100             # one object per measured sample
+    for line in lines:
         assert line["process"] == key and "back_width" in line
-    # the status line: horizons 1..d exact, d an output's smallest delay; none for d = 0
+    # the status line (of the same run): horizons 1..d exact, d an output's smallest
+    # delay; none for d = 0
     general = json.loads(models.read_text())["models"]["general"]["outputs"]
     want = ", ".join(f"{o} 1..{d}" if d else f"{o} none (delay 0)"
                      for o, d in ((o, min(c["delay"] for c in v["channels"].values()))
                                   for o, v in general.items()))
-    res = run("online", "--models", models, "--follow", log)
     assert f"exact horizons {want};" in res.stderr, res.stderr
     got = _json("control", "--models", models, "--plant", "general", "--noiseless")
     assert got["process"] == key and "iae_bb" in got["metrics"]
