@@ -537,6 +537,9 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
                 else max_order)
     cls = search.get("model_class", settings.model_class) if model_class is None \
         else model_class
+    if max_na is not None and cls != "arx":     # the class may be the process's default
+        raise SearchError(f"--max-na is for the arx model class; the model class is "
+                          f"{cls!r} (give --model-class arx)")
     na = search.get("max_na", settings.max_na) if max_na is None else max_na
     if (grid, cls, na) == (settings.grid, settings.model_class, settings.max_na):
         return settings

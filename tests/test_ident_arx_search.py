@@ -677,3 +677,17 @@ def test_fit_batch_arx_fits_each_weld_as_the_models_json_fit(tmp_path):
     # the general model of a batch is pooled from moving-average Gram matrices
     assert_user_error(run("fit", store, "--out", tmp_path / "g.h5", "--model-class", "arx",
                           "--jobs", "1"), "--no-general")
+
+
+def test_max_na_without_the_arx_class_is_refused_before_any_file(tmp_path):
+    """``--max-na`` given while the class (the option's or the process's default) is not
+    arx did nothing: one line, exit 2, nothing written."""
+    from helpers import assert_user_error, run
+
+    store = tmp_path / "s.h5"
+    assert run("simulate", "--experiments", "1", "--out", store).exit_code == 0
+    out = tmp_path / "m.json"
+    assert_user_error(run("fit", store, "--out", out, "--max-na", "2", "--max-delay", "3",
+                          "--max-order", "2"), "--max-na is for the arx model class",
+                      "'ma'")
+    assert not out.exists()
