@@ -28,7 +28,7 @@ def listed_commands() -> list[str]:
     return [line.split()[0] for line in section.splitlines() if line.startswith("  ")]
 
 
-COMMANDS = sorted(main.commands)
+COMMANDS = main.list_commands(None)
 
 
 def test_version_is_the_one_in_pyproject():
@@ -47,7 +47,7 @@ def test_help_lists_every_command():
 def option_cases():
     """(command, option) for every option that takes a value and is not required."""
     for name in COMMANDS:
-        for p in main.commands[name].params:
+        for p in main.get_command(None, name).params:
             if (isinstance(p, click.Option) and not p.is_flag and not p.required
                     and not p.hidden):
                 yield name, p.name
@@ -62,7 +62,7 @@ def test_the_option_cases_cover_every_command_that_has_options():
             ("simulate", "seed"), ("analyze", "plot_dir")} <= set(OPTION_CASES)
     with_options = {name for name in COMMANDS
                     if any(isinstance(p, click.Option) and not p.is_flag and not p.hidden
-                           for p in main.commands[name].params)}
+                           for p in main.get_command(None, name).params)}
     assert {name for name, _ in OPTION_CASES} == with_options
 
 
@@ -91,13 +91,13 @@ def test_every_command_has_help(name):
     r = run(name, "--help")
     assert r.exit_code == 0, r.output
     assert re.match(rf"Usage: \S+ {name} ", r.stdout), r.stdout
-    doc = main.commands[name].help
+    doc = main.get_command(None, name).help
     assert doc and normal(doc.split("\n\n")[0]) in normal(r.stdout)
 
 
 @pytest.mark.parametrize("name, opt", OPTION_CASES, ids=[f"{n}--{o}" for n, o in OPTION_CASES])
 def test_every_option_help_states_its_default(name, opt):
-    cmd = main.commands[name]
+    cmd = main.get_command(None, name)
     param = next(p for p in cmd.params if p.name == opt)
     ctx = click.Context(cmd, info_name=name, parent=click.Context(main, info_name="gtawid"))
     names, text = param.get_help_record(ctx)
@@ -140,3 +140,22 @@ def test_gtawid_alone_prints_the_help_not_a_one_line_error():
     r = run()
     assert r.stderr.startswith("Usage: ") and "\nCommands:\n" in r.stderr
     assert not r.stderr.startswith("Error") and r.exit_code in (0, 2)
+
+
+def test_a_command_imports_its_own_module_alone():
+    # a fresh interpreter (this one has imported every command): looking up `batch-report`
+    # imports batch_report.py and none of the other command modules; listing imports all
+    import subprocess
+    import sys
+    code = ("import sys; from gtawid.cli import main; "
+            "main.get_command(None, 'batch-report'); "
+            "one = sorted(m for m in sys.modules if m.startswith('gtawid.cli.')); "
+            "main.list_commands(None); "
+            "every = sorted(m for m in sys.modules if m.startswith('gtawid.cli.')); "
+            "print(' '.join(one)); print(' '.join(every))")
+    one, every = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                check=True).stdout.splitlines()
+    assert one.split() == ["gtawid.cli.batch_report"]
+    modules = {p.stem for p in (ROOT / "gtawid" / "cli").glob("*.py")} - {"__init__"}
+    assert set(every.split()) == {f"gtawid.cli.{m}" for m in modules}
+    assert main.get_command(None, "no-such-command") is None

@@ -27,7 +27,7 @@ def case(tmp_path_factory):
 
 
 def option(command: str, name: str) -> click.Option | None:
-    return next((p for p in main.commands[command].params
+    return next((p for p in main.get_command(None, command).params
                  if isinstance(p, click.Option) and name in p.opts), None)
 
 
@@ -39,13 +39,13 @@ def test_every_command_that_writes_a_file_has_o_out(command):
 
 @pytest.mark.parametrize("command", ["rga", "analyze"])
 def test_model_is_the_same_option_with_the_same_default(command):
-    opt = next(p for p in main.commands[command].params if p.name == "model_name")
+    opt = next(p for p in main.get_command(None, command).params if p.name == "model_name")
     from gtawid.io.models import DEFAULT_MODEL_RULE
 
     # no fixed name: the file's general model, else its only model, else all
     assert opt.default is None and opt.show_default == DEFAULT_MODEL_RULE
     assert opt.opts == ["--model"]
-    assert opt.help == next(p for p in main.commands["rga"].params
+    assert opt.help == next(p for p in main.get_command(None, "rga").params
                             if p.name == "model_name").help
 
 

@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "gtawid"
 
 
 def _option_defaults(command: str) -> dict[str, object]:
-    return {p.name: p.default for p in main.commands[command].params}
+    return {p.name: p.default for p in main.get_command(None, command).params}
 
 
 def _field_defaults(cls) -> dict[str, object]:

@@ -23,7 +23,7 @@ def test_the_cli_reference_is_todays_help():
 def test_the_reference_has_every_command():
     text = cli_reference()
     from gtawid.cli import main
-    for name in main.commands:
+    for name in main.list_commands(None):
         assert f"## `gtawid {name}`" in text
 
 

@@ -249,7 +249,7 @@ PAPER_METAVARS = ("H,B", "N2H,N2B", "N1H,N1B", "AH,AB", "LI,LL", "A,MM")
                                        ("first", "output"), ("alpha", "output"),
                                        ("weights", "input"), ("rate", "input")])
 def test_control_per_channel_options_speak_of_the_process(name, per):
-    param = next(p for p in main.commands["control"].params if p.name == name)
+    param = next(p for p in main.get_command(None, "control").params if p.name == name)
     # the paper's two channels (h, b; current, arc length) were the metavars before
     assert param.metavar.endswith(",...") and param.metavar not in PAPER_METAVARS
     assert f"one per {per}" in param.help, param.help

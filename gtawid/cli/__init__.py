@@ -2,7 +2,7 @@
 
 Each command module in this package parses options, makes one library call and prints or
 writes the result; a new module ``gtawid/cli/foo.py`` that does ``@main.command()`` is
-registered by itself (imported when its command is first wanted, :class:`_Commands`). The
+registered by itself (imported when its command is first wanted, :class:`_Main`). The
 boundary between the user and the library is here, in one place (:class:`Group`, around
 every command):
 
@@ -217,6 +217,38 @@ class Group(click.Group):
         return rv
 
 
+class _Main(Group):
+    """The ``gtawid`` group itself: a command's module is imported when the command is
+    first wanted (each module adds its command to :data:`main`), as click's "lazily
+    loading subcommands" pattern does with ``get_command`` and ``list_commands``. A look-up
+    of one name imports the module of that name (``batch-report``: ``batch_report.py``)
+    and, when that adds no such command, all of them; a listing (``gtawid --help``)
+    imports all. So ``gtawid fit`` builds the fit command alone (issue 20). Read the
+    commands through these two methods, not ``main.commands`` (filled as they load)."""
+
+    group_class = Group             # a subgroup (``gtawid process``) loads nothing
+
+    def _import(self, module: str | None = None) -> None:
+        """Import the command module ``module``, or every module of this package."""
+        import importlib
+        import pkgutil
+
+        names = sorted(m.name for m in pkgutil.iter_modules(__path__))
+        for name in names if module is None else [n for n in names if n == module]:
+            importlib.import_module(f"{__name__}.{name}")
+
+    def get_command(self, ctx: click.Context | None, cmd_name: str):
+        if cmd_name not in self.commands:
+            self._import(cmd_name.replace("-", "_"))
+        if cmd_name not in self.commands:
+            self._import()
+        return super().get_command(ctx, cmd_name)
+
+    def list_commands(self, ctx: click.Context | None) -> list[str]:
+        self._import()
+        return super().list_commands(ctx)
+
+
 def quiet() -> bool:
     """``gtawid -q`` was given (no status lines, no progress bar)."""
     ctx = click.get_current_context(silent=True)
@@ -414,7 +446,7 @@ def grid_options(func=None, *, from_process: bool = True):
     return func
 
 
-@click.group(cls=Group,
+@click.group(cls=_Main,
              context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
 @click.version_option(__version__, prog_name="gtawid")
@@ -456,67 +488,3 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 
     ctx.call_on_close(restore)
 
-
-class _Commands(dict):
-    """:data:`main`'s commands, their modules imported when first wanted (each module
-    adds its command to :data:`main`): a look-up of one name imports the module of that
-    name (``batch-report``: ``batch_report.py``) and, when that adds no such command,
-    all of them; a listing (``gtawid --help``, ``sorted(main.commands)``) imports all.
-    So ``gtawid fit`` builds the fit command alone (issue 20)."""
-
-    _all = False
-
-    def _load(self, name: str | None = None) -> None:
-        import importlib
-        import pkgutil
-
-        if self._all:
-            return
-        mods = sorted(m.name for m in pkgutil.iter_modules(__path__))
-        mod = None if name is None else str(name).replace("-", "_")
-        if mod in mods:
-            importlib.import_module(f"{__name__}.{mod}")
-            if dict.__contains__(self, name):
-                return
-        for m in mods:
-            importlib.import_module(f"{__name__}.{m}")
-        self._all = True
-
-    def _wanted(self, name) -> None:
-        if not dict.__contains__(self, name):
-            self._load(name)
-
-    def __getitem__(self, name):
-        self._wanted(name)
-        return dict.__getitem__(self, name)
-
-    def get(self, name, default=None):
-        self._wanted(name)
-        return dict.get(self, name, default)
-
-    def __contains__(self, name) -> bool:
-        self._wanted(name)
-        return dict.__contains__(self, name)
-
-    def __iter__(self):
-        self._load()
-        return dict.__iter__(self)
-
-    def __len__(self) -> int:
-        self._load()
-        return dict.__len__(self)
-
-    def keys(self):
-        self._load()
-        return dict.keys(self)
-
-    def values(self):
-        self._load()
-        return dict.values(self)
-
-    def items(self):
-        self._load()
-        return dict.items(self)
-
-
-main.commands = _Commands(main.commands)
