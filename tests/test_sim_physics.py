@@ -455,6 +455,27 @@ def test_heat_loss_scales_the_fixtures_heat_sink():
     assert float(arc_state(120.0, 3.0, no_disturbance(P), P)["sink"]) == pytest.approx(beta)
 
 
+def test_condition_5s_seam_cuts_the_share_of_the_sink_its_toml_gives():
+    # condition 5's heat-loss profile (paper1996.toml: 0.6 at 60 mm of travel, 1 at 0 and
+    # 100 mm) scales the sink by 1 + seam_share (profile - 1), by hand; a TOML without the
+    # key (older copies) loads with seam_share 1, the whole sink (the plant before)
+    import tomllib
+    from pathlib import Path
+
+    from gtawid.io.physics_params import PhysicsParams
+    from gtawid.sim.physics import condition_disturbances
+
+    beta = P.contact_conductance / (P.density * P.specific_heat * P.thickness * 1e-3)
+    dist = condition_disturbances("5", 200, P)     # sample k at k mm of travel
+    sink = [float(arc_state(120.0, 3.0, {n: v[k] for n, v in dist.items()}, P)["sink"])
+            for k in (0, 60, 100)]
+    np.testing.assert_allclose(sink, [beta, beta * (1 - 0.4 * P.seam_heat_share), beta])
+    assert 0 < P.seam_heat_share < 1
+    doc = tomllib.loads(Path("experiments/physics.toml").read_text())
+    del doc["disturbances"]["heat_loss"]["seam_share"]
+    assert PhysicsParams.from_dict(doc).seam_heat_share == 1.0
+
+
 def test_condition_3_depression_is_in_table_2s_b10_range():
     from gtawid.io.paper import load_paper
 

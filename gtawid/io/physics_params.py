@@ -86,9 +86,10 @@ _SCHEMA: dict[str, tuple[str, str, str]] = {
     "gap_lost": ("disturbances.gap", "lost", "fraction"),
     "fixture_fraction": ("disturbances.heat_loss", "fixture_fraction", "pos"),
     "contact_conductance": ("disturbances.heat_loss", "contact_conductance", "nonneg"),
+    "seam_heat_share": ("disturbances.heat_loss", "seam_share", "fraction"),
 }
 
-_OPTIONAL = {"solidification_lag": 0.0, "voltage_current": 0.0}
+_OPTIONAL = {"solidification_lag": 0.0, "voltage_current": 0.0, "seam_heat_share": 1.0}
 """Keys a file may omit (added after format 1 was first written), with their value then."""
 
 _EXPECTED = {"pos": "a number > 0", "nonneg": "a number >= 0", "num": "a finite number",
@@ -188,6 +189,7 @@ class PhysicsParams:
     contact_conductance: float
     solidification_lag: float = 0.0
     voltage_current: float = 0.0
+    seam_heat_share: float = 1.0
 
     def __post_init__(self) -> None:
         self.check(lambda name: name, PlantError)

@@ -141,7 +141,9 @@ def condition_disturbances(condition: str, n_samples: int, params: PhysicsParams
 
     Gap ``none`` -> 0, ``natural`` -> ``params.natural_gap``, ``"0.5 mm"`` -> 0.5; argon
     flow ``varying`` -> the ``argon_flow`` seam profile of the paper's TOML; heat transfer
-    ``disturbed`` -> ``fixture_fraction * (profile - 1)`` with its ``heat_loss`` profile;
+    ``disturbed`` -> ``seam_heat_share * fixture_fraction * (profile - 1)`` with its
+    ``heat_loss`` profile (the sink's conductance times ``1 + seam_heat_share (profile -
+    1)``: the holes and the cloth cut that share of the fixture's contact);
     the tip angle as printed. Profiles are functions of the travel distance ``v k T`` (mm).
     """
     paper = paper or load_paper()
@@ -166,7 +168,8 @@ def condition_disturbances(condition: str, n_samples: int, params: PhysicsParams
     out["argon_flow"] = profile("argon_flow") if flow == "varying" else np.full(n_samples,
                                                                               float(flow))
     if c.get("heat_transfer", "normal") != "normal":
-        out["heat_loss"] = params.fixture_fraction * (profile("heat_loss") - 1.0)
+        out["heat_loss"] = (params.seam_heat_share * params.fixture_fraction
+                            * (profile("heat_loss") - 1.0))
     out["tip_angle"][:] = float(c.get("tip_angle", params.tip_reference))
     return out
 
