@@ -149,15 +149,43 @@ def _windows(A: np.ndarray, n_d: int, m: int, cols: int | None = None) -> np.nda
     return as_strided(A, A.shape[:-2] + shape, A.strides[:-2] + strides, writeable=False)
 
 
-def _window_cholesky(blocks: np.ndarray) -> np.ndarray:
-    """``np.linalg.cholesky`` of the windows' Gram blocks, refusing singular lag columns."""
+def _window_cholesky(blocks: np.ndarray, bordered: bool = False) -> np.ndarray:
+    """``np.linalg.cholesky`` of the windows' Gram blocks, refusing singular lag columns
+    (with ``bordered``, the blocks of :func:`_bordered_windows`, whose last pivot is not a
+    lag's)."""
     try:
         R = np.linalg.cholesky(blocks)
     except np.linalg.LinAlgError:
         raise SearchError(_SINGULAR) from None
-    if not np.all(np.diagonal(R, axis1=-2, axis2=-1) ** 2 > 1e-13):
+    pivots = np.diagonal(R, axis1=-2, axis2=-1)
+    if not np.all((pivots[..., :-1] if bordered else pivots) ** 2 > 1e-13):
         raise SearchError(_SINGULAR)
     return R
+
+
+_BORDER = 1e3
+"""y's diagonal entry in :func:`_bordered_windows`' blocks: larger than the squared norm
+of any direction of the unit-norm y, so the blocks stay positive definite when y is
+explained exactly (the factor's y row does not depend on it)."""
+
+
+def _bordered_windows(G: np.ndarray, starts: tuple[int, ...], y: int, n_d: int, m: int,
+                      blocks: np.ndarray | None = None) -> np.ndarray:
+    """For every channel whose L lags start at ``starts[j]`` in ``G`` and every delay
+    ``d < n_d``: its window's Gram block ``G[s+d+i, s+d+j]`` (``i, j < m``) bordered by the
+    window's column of y (``G[s+d+i, y]``) and :data:`_BORDER`, shape
+    ``(len(starts), n_d, m+1, m+1)``. The last row of a block's Cholesky factor is
+    ``(C^-1 G[w, y])'``: the window's directions on y. Given ``blocks`` of the same lag
+    columns, only their borders are written."""
+    fresh = blocks is None
+    if fresh:
+        blocks = np.empty((len(starts), n_d, m + 1, m + 1))
+        blocks[:, :, m, m] = _BORDER
+    for j, s in enumerate(starts):
+        if fresh:
+            blocks[j, :, :m, :m] = _windows(G[s:, s:], n_d, m)
+        blocks[j, :, :m, m] = blocks[j, :, m, :m] = _windows(G[s:, y:y + 1], n_d, m, 1)[..., 0]
+    return blocks
 
 
 def _lower_solve(C: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -195,19 +223,23 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
     done_key, kept = getattr(_LOCAL, "kept", (None, None))
     if kept is None or done_key[0] != grid or not np.array_equal(done_key[1], lags):
         kept, _LOCAL.kept = None, (None, None)        # its coefficients are overwritten
-        # u1's and u2's window factors (one batched call) and their inverses (one batched
-        # LAPACK call, so that C^-1 b is one matrix product: the forward substitution of
-        # _lower_solve costs its 2 m numpy calls and their temporaries; scipy's triangular
-        # inverse would be faster but the fit path does not import scipy)
-        F = _window_cholesky(np.stack([_windows(G, n_d, m), _windows(G[L:, L:], n_d, m)]))
-        R = F[1]
-        Ci, Ri = np.linalg.inv(F)
+        # u1's and u2's window factors, one batched call on the windows bordered by y: u2's
+        # last rows are its directions on y, yb = R^-1 G[w, y], without R's inverse
+        blocks = _bordered_windows(G, (0, L), 2 * L, n_d, m)
+        F = _window_cholesky(blocks, bordered=True)
+        R = F[1, :, :m, :m]
+        # u1's directions, C^-1 G[w, rest], by one batched inverse of u1's factors and a
+        # product (the forward substitution of _lower_solve costs its 2 m numpy calls and
+        # their temporaries; scipy's triangular inverse would be faster but the fit path
+        # does not import scipy)
+        Ci = np.linalg.inv(F[0, :, :m, :m])
         piv = np.diagonal(R, axis1=1, axis2=2)                        # (D2, k)
-    else:
-        Ci, Ri, piv = kept
-    # u1's and u2's directions on y (the same products for every output: the same bits)
+    else:                 # the same lag blocks and factors: u2's border refilled with y
+        blocks, Ci, piv = kept
+        F = _window_cholesky(_bordered_windows(G, (L,), 2 * L, n_d, m, blocks[1:]),
+                             bordered=True)
     ya = (Ci @ _windows(G[:, 2 * L:], n_d, m, 1))[..., 0]             # (D1, M1)
-    yb = (Ri @ _windows(G[L:, 2 * L:], n_d, m, 1))[..., 0]            # (D2, k)
+    yb = F[-1, :, m, :m]                                              # (D2, k)
     # column k of u2's undowndated factor times its pivot (the Schur complement's column),
     # (k, rows, D2), and its pivot^2 for every pair b = (d1, d2), (k, B)
     col = np.empty((m, m + 1, n_d))
@@ -216,14 +248,14 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
     if kept is None:                                  # u2's lags d2+1 .. d2+m, then y
         col[:, :m] = (R * piv[:, None, :]).transpose(2, 1, 0)
         X4 = X.reshape(m, m + 1, n_d, n_d)            # (vector M1, row, d1, d2)
-        V = Ci @ _windows(G[:, L:2 * L], n_d, m, L)      # u1's directions on u2's lags
+        V = Ci @ _windows(G[:, L:2 * L], n_d, m, L)     # u1's directions on u2's lags
         X4[:, :m] = sliding_window_view(V, m, axis=2).transpose(1, 3, 0, 2)
     else:                                             # y alone
         X, W = Xy, Wy
     X.reshape(m, -1, n_d, n_d)[:, -1] = ya.T[:, :, None]
     _sweep(X, W, col, p0, E, coefs, fresh=kept is None)
     if kept is None:
-        _LOCAL.kept = ((grid, lags.copy()), (Ci, Ri, piv))
+        _LOCAL.kept = ((grid, lags.copy()), (blocks, Ci, piv))
     syy = G[-1, -1] - np.cumsum(ya ** 2, axis=1)                      # (D1, M1)
     out = np.empty((n_d, m, n_d, m))
     np.subtract(syy[:, :, None, None], E.reshape(m, m, n_d, n_d).transpose(2, 1, 3, 0),
@@ -234,8 +266,8 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
 _LOCAL = threading.local()
 """Per thread: ``sweep``, the scratch and coefficient arrays of :func:`_sweep`
 (:func:`_workspace`); ``kept``, the last two-channel search's lag-only part, ((grid, lag
-block of G), (the inverse factors of u1's and of u2's windows, u2's pivots)), whose
-coefficients are the ones in ``sweep``. The outputs of one recording share their lag
+block of G), (the bordered window blocks of :func:`_bordered_windows`, the inverse factors
+of u1's windows, u2's pivots)), whose coefficients are the ones in ``sweep``. The outputs of one recording share their lag
 columns, so the second output's search reuses the first one's (compared by value)."""
 
 
@@ -383,11 +415,16 @@ def centred(data: LaggedData, offsets: str, base: Mapping[str, float] | None
         if len(data.experiments) == 1 and data.n:
             return x - x.mean(axis=0), y - y.mean()
         x, y = x.copy(), y.copy()
-        for g in range(len(data.experiments)):      # each experiment's rows: its means
-            rows = data.group == g
-            if rows.any():
-                x[rows] -= x[rows].mean(axis=0)
-                y[rows] -= y[rows].mean()
+        g = data.group
+        if g.size and np.all(g[1:] >= g[:-1]):     # stacked in order: runs of rows, slices
+            edges = np.searchsorted(g, np.arange(len(data.experiments) + 1))
+            parts = [slice(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+        else:
+            parts = [rows for rows in (g == e for e in range(len(data.experiments)))
+                     if rows.any()]
+        for rows in parts:                          # each experiment's rows: its means
+            x[rows] -= x[rows].mean(axis=0)
+            y[rows] -= y[rows].mean()
     return x, y
 
 
@@ -434,7 +471,8 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray, *,
         raise SearchError(f"output {data.output!r} is constant over the scored samples of "
                           f"experiment(s) {', '.join(map(repr, data.experiments))}: there is "
                           "no response to identify")
-    peak = np.maximum(np.max(data.lags, axis=(0, 2)), -np.min(data.lags, axis=(0, 2)))
+    lags = data.lags                        # over the rows first: contiguous reductions
+    peak = np.maximum(np.max(lags, axis=0).max(axis=1), -np.min(lags, axis=0).min(axis=1))
     check_excitation(x.T @ x if gram is None else gram, n, peak, data.inputs, data.output)
 
 
