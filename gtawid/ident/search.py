@@ -293,6 +293,15 @@ def _workspace(m: int, n_b: int) -> tuple[np.ndarray, ...]:
     return ws[1:]
 
 
+_SWEEP_BUFSIZE = 1024
+"""numpy's ufunc buffer (elements) during the sweep. The coefficients' broadcast over the
+vectors' rows (``b[:, None, :] * x``) goes through numpy's buffered loop, which copies the
+broadcast operand into buffers of ``np.getbufsize()`` elements: at the default 8192 (64 KB
+per operand, beyond the 32-48 KB L1 cache) that copy made each broadcast product cost about
+twice a contiguous one, at 1024 about 1.4 times. Element-wise results do not depend on it
+(the sweep has no reductions); it is set per thread and restored after the sweep."""
+
+
 def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.ndarray,
            coefs: tuple, fresh: bool) -> None:
     """The downdate sweep of :func:`_two_channels`, one column ``k`` of the factor at a
@@ -330,7 +339,11 @@ def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.
         p2[:, 0] = p0
         g2 = np.ones((m, B))
     with np.errstate(all="ignore"):      # singular columns: refused once, at the end
-        _sweep_columns(X, W, col, E, coefs, g2 if fresh else None)
+        bufsize = np.setbufsize(_SWEEP_BUFSIZE)
+        try:
+            _sweep_columns(X, W, col, E, coefs, g2 if fresh else None)
+        finally:
+            np.setbufsize(bufsize)
     if lag and not np.all(p2[:, 1:] > 1e-13):
         raise SearchError(_SINGULAR)
 
