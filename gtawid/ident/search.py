@@ -219,7 +219,8 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
     """
     L, m, n_d = grid.max_lag, grid.max_order, grid.max_delay + 1
     lags = G[:2 * L, :2 * L]
-    X, W, E, coefs, Xy, Wy = _workspace(m, n_d * n_d)
+    ws = _workspace(m, n_d)
+    X, E, col = ws.X, ws.E, ws.col
     done_key, kept = getattr(_LOCAL, "kept", (None, None))
     if kept is None or done_key[0] != grid or not np.array_equal(done_key[1], lags):
         kept, _LOCAL.kept = None, (None, None)        # its coefficients are overwritten
@@ -242,7 +243,6 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
     yb = F[-1, :, m, :m]                                              # (D2, k)
     # column k of u2's undowndated factor times its pivot (the Schur complement's column),
     # (k, rows, D2), and its pivot^2 for every pair b = (d1, d2), (k, B)
-    col = np.empty((m, m + 1, n_d))
     col[:, m] = (yb * piv).T
     p0 = np.broadcast_to((piv ** 2).T[:, None, :], (m, n_d, n_d)).reshape(m, n_d * n_d)
     if kept is None:                                  # u2's lags d2+1 .. d2+m, then y
@@ -251,9 +251,9 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
         V = Ci @ _windows(G[:, L:2 * L], n_d, m, L)     # u1's directions on u2's lags
         X4[:, :m] = sliding_window_view(V, m, axis=2).transpose(1, 3, 0, 2)
     else:                                             # y alone
-        X, W = Xy, Wy
+        X = ws.Xy
     X.reshape(m, -1, n_d, n_d)[:, -1] = ya.T[:, :, None]
-    _sweep(X, W, col, p0, E, coefs, fresh=kept is None)
+    _sweep(ws, p0, fresh=kept is None)
     if kept is None:
         _LOCAL.kept = ((grid, lags.copy()), (blocks, Ci, piv))
     syy = G[-1, -1] - np.cumsum(ya ** 2, axis=1)                      # (D1, M1)
@@ -276,21 +276,58 @@ def _forget_sweep() -> None:
     _LOCAL.kept = (None, None)
 
 
-def _workspace(m: int, n_b: int) -> tuple[np.ndarray, ...]:
-    """This thread's arrays of :func:`_sweep` for ``m`` orders and ``n_b`` pairs: the
-    downdate vectors (m, m+1, B), their running sums (m+1, m+1, B), y's explained shares
-    (m, m, B), the coefficients ``(alpha, beta, p2)`` and the vectors and sums of y's row
-    alone (m, 1, B), (m+1, 1, B), kept from one search to the next
-    (fresh megabytes cost their page faults in every search: about 1,000 per search of the
-    default grid)."""
+class _Workspace:
+    """This thread's arrays of :func:`_sweep` for ``m`` orders and ``n_d`` delays (``B =
+    n_d^2`` pairs), kept from one search to the next (fresh megabytes cost their page
+    faults in every search: about 1,000 per search of the default grid), and the views of
+    every column's operations on them, made once (indexing and slicing made afresh cost
+    about a quarter of the sweep's CPU: 28 whole-array operations per column, each on
+    views of its own).
+
+    ``X`` (m, m+1, B): the downdate vectors; ``W`` (m+1, m+1, B): their running sums;
+    ``E`` (m, m, B): y's explained shares; ``coefs = (alpha, beta, p2)``; ``Xy``, ``Wy``
+    (m, 1, B), (m+1, 1, B): the vectors and sums of y's row alone; ``col`` (m, m+1, n_d):
+    the columns of u2's factors; ``g2``, ``ratio`` (m, B): the scales and their update.
+    ``lag`` and ``y``: the steps of :func:`_sweep_columns` for a lag sweep and for y's row
+    alone."""
+
+    def __init__(self, m: int, n_d: int):
+        n_b = n_d * n_d
+        self.key = (m, n_d)
+        self.X, self.W = np.empty((m, m + 1, n_b)), np.empty((m + 1, m + 1, n_b))
+        self.E = np.empty((m, m, n_b))
+        self.coefs = (*np.empty((2, m, m, n_b)), np.empty((m, m + 1, n_b)))
+        self.Xy, self.Wy = np.empty((m, 1, n_b)), np.empty((m + 1, 1, n_b))
+        self.col = np.empty((m, m + 1, n_d))
+        self.g2, self.ratio = np.empty((m, n_b)), np.empty((m, n_b))
+        self.lag = [self._step(k, True) for k in range(m)]
+        self.y = [self._step(k, False) for k in range(m)]
+
+    def _step(self, k: int, lag: bool) -> tuple:
+        """The operands of column ``k``'s operations in :func:`_sweep_columns`."""
+        m, n_d = self.key
+        alpha, beta, p2 = self.coefs
+        b, pp, al = beta[k], p2[k], alpha[k]          # pp: pivot^2 after 0 .. m downdates
+        if lag:                   # column k's rows: its pivot's, the rows below, then y
+            x, w, c = self.X[:, k:], self.W[:, :m + 1 - k], self.col[k, k:, None, :]
+            a, bx, ey, pivot = self.X[:, k], b[:, None, :], w[1:, -1], w[1:, 0]
+            move = (al[:, None, :], w[:-1, 1:], self.X[:, k + 1:])
+        else:                     # y alone: (m, B), no broadcasting
+            x, w, c = self.Xy[:, 0], self.Wy[:, 0], self.col[k, m]
+            a, bx, ey, pivot = None, b, w[1:], None
+            move = (al, w[:-1], x)
+        return (a, b, c, w[0].reshape(c.shape[:-2] + (-1, n_d)), bx, x, w[1:],
+                [(w[order + 1], w[order]) for order in range(m)], pivot, pp[1:], pp[:-1],
+                al, ey, self.E[k], self.E[k - 1] if k else None, move if k < m - 1 else None)
+
+
+def _workspace(m: int, n_d: int) -> _Workspace:
+    """This thread's :class:`_Workspace` for ``m`` orders and ``n_d`` delays."""
     ws = getattr(_LOCAL, "sweep", None)
-    if ws is None or ws[0] != (m, n_b):
+    if ws is None or ws.key != (m, n_d):
         _LOCAL.kept = (None, None)
-        ws = ((m, n_b), np.empty((m, m + 1, n_b)), np.empty((m + 1, m + 1, n_b)),
-              np.empty((m, m, n_b)), (*np.empty((2, m, m, n_b)), np.empty((m, m + 1, n_b))),
-              np.empty((m, 1, n_b)), np.empty((m + 1, 1, n_b)))
-        _LOCAL.sweep = ws
-    return ws[1:]
+        ws = _LOCAL.sweep = _Workspace(m, n_d)
+    return ws
 
 
 _SWEEP_BUFSIZE = 1024
@@ -302,18 +339,17 @@ twice a contiguous one, at 1024 about 1.4 times. Element-wise results do not dep
 (the sweep has no reductions); it is set per thread and restored after the sweep."""
 
 
-def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.ndarray,
-           coefs: tuple, fresh: bool) -> None:
+def _sweep(ws: _Workspace, p0: np.ndarray, fresh: bool) -> None:
     """The downdate sweep of :func:`_two_channels`, one column ``k`` of the factor at a
-    time, every order and pair at once.
+    time, every order and pair at once, on the arrays of ``ws`` (:class:`_Workspace`).
 
-    ``X`` (m, R, B): downdate vector ``M = 1..m`` of every pair ``b = (d1, d2)`` on its rows:
-    u2's lags ``d2+1 .. d2+m`` then y (``R = m+1``, ``fresh``: the coefficients ``coefs``
-    are written), or y alone (``R = 1``) with the ``coefs`` of a sweep of the same lag
-    columns; overwritten. ``W`` (m+1, R, B) scratch.
-    ``col`` (k, m+1, D2): column k of u2's undowndated factor times its pivot; ``p0`` (k, B)
-    its pivot^2. Writes ``E[k, M1-1, b]``: y's explained share of ``RSS(d1, M1, d2, M2 = k+1)``
-    (the sum of its squared factor entries on the columns ``0 .. k``).
+    ``ws.X`` (m, m+1, B) (``fresh``: the coefficients ``ws.coefs`` are written) or ``ws.Xy``
+    (m, 1, B) (y alone, with the ``coefs`` of a sweep of the same lag columns): downdate
+    vector ``M = 1..m`` of every pair ``b = (d1, d2)`` on its rows, u2's lags ``d2+1 ..
+    d2+m`` then y, or y alone; overwritten. ``ws.col`` (k, m+1, D2): column k of u2's
+    undowndated factor times its pivot; ``p0`` (k, B) its pivot^2. Writes ``ws.E[k, M1-1,
+    b]``: y's explained share of ``RSS(d1, M1, d2, M2 = k+1)`` (the sum of its squared
+    factor entries on the columns ``0 .. k``).
 
     In the unnormalized form (``c = pivot * column``, the Schur complement's column),
     column ``k`` after ``M`` downdates is
@@ -331,54 +367,46 @@ def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.
     ``coefs = (alpha, beta, p2)``, (k, M1, B) and (k, M1 = 0..m, B): the coefficients, from
     which y's rows follow.
     """
-    m, R, B = X.shape
-    n_d = col.shape[-1]
-    lag = R > 1
-    alpha, beta, p2 = coefs
+    p2 = ws.coefs[2]
     if fresh:
         p2[:, 0] = p0
-        g2 = np.ones((m, B))
+        ws.g2.fill(1.0)
     with np.errstate(all="ignore"):      # singular columns: refused once, at the end
         bufsize = np.setbufsize(_SWEEP_BUFSIZE)
         try:
-            _sweep_columns(X, W, col, E, coefs, g2 if fresh else None)
+            _sweep_columns(ws.lag if fresh else ws.y, ws.g2, ws.ratio)
         finally:
             np.setbufsize(bufsize)
-    if lag and not np.all(p2[:, 1:] > 1e-13):
+    if fresh and not np.all(p2[:, 1:] > 1e-13):
         raise SearchError(_SINGULAR)
 
 
-def _sweep_columns(X: np.ndarray, W: np.ndarray, col: np.ndarray, E: np.ndarray,
-                   coefs: tuple, g2: np.ndarray | None) -> None:
-    """The column loop of :func:`_sweep` (``g2``: the scales ``g^2``, for a lag sweep)."""
-    m, R, _ = X.shape
-    n_d = col.shape[-1]
-    lag = R > 1
-    alpha, beta, p2 = coefs
-    for k in range(m):
-        b, pp, al = beta[k], p2[k], alpha[k]          # pp: pivot^2 after 0 .. m downdates
-        if lag:                   # column k's rows: its pivot's, the rows below, then y
-            a = X[:, k]
-            np.multiply(g2, a, out=b)
-            x, w, c = X[:, k:], W[:, :m + 1 - k], col[k, k:, None, :]
-        else:                     # y alone: (m, B), no broadcasting
-            x, w, c = X[:, 0], W[:, 0], col[k, m]
-        np.negative(c, out=w[0].reshape(c.shape[:-2] + (-1, n_d)))
-        np.multiply(b[:, None, :] if lag else b, x, out=w[1:])
-        for order in range(m):
-            w[order + 1] += w[order]
-        if lag:
-            np.negative(w[1:, 0], out=pp[1:])         # the pivot's row: -p_M
-            np.divide(a, pp[:-1], out=al)
-            g2 *= pp[:-1] / pp[1:]
-        e = np.square(w[1:, -1] if lag else w[1:], out=E[k])
-        e /= pp[1:]
-        if k:
-            e += E[k - 1]
-        if k < m - 1:
-            w, x = (w[:-1, 1:], X[:, k + 1:]) if lag else (w[:-1], x)
-            np.multiply(al[:, None, :] if lag else al, w, out=w)
-            x += w
+def _sweep_columns(steps: list[tuple], g2: np.ndarray, ratio: np.ndarray) -> None:
+    """The column loop of :func:`_sweep` on the views of :meth:`_Workspace._step` (a lag
+    sweep's steps carry the pivot row ``a``; y's alone do not), with ``g2`` the scales
+    ``g^2`` and ``ratio`` their update's scratch."""
+    multiply, add, divide = np.multiply, np.add, np.divide
+    for (a, b, c, w0, bx, x, w1, sums, pivot, pp1, pp0, al, ey, e, e_prev,
+         move) in steps:
+        if a is not None:
+            multiply(g2, a, b)
+        np.negative(c, w0)
+        multiply(bx, x, w1)
+        for total, previous in sums:
+            add(total, previous, total)
+        if a is not None:
+            np.negative(pivot, pp1)                   # the pivot's row: -p_M
+            divide(a, pp0, al)
+            divide(pp0, pp1, ratio)
+            multiply(g2, ratio, g2)
+        np.square(ey, e)
+        divide(e, pp1, e)
+        if e_prev is not None:
+            add(e, e_prev, e)
+        if move is not None:
+            coef, w, x_next = move
+            multiply(coef, w, w)
+            add(x_next, w, x_next)
 
 
 def _schur_order(G: np.ndarray, grid: Grid, m: int) -> np.ndarray:
