@@ -264,10 +264,11 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
 
 
 _LOCAL = threading.local()
-"""Per thread: ``sweep``, the scratch and coefficient arrays of :func:`_sweep`
-(:func:`_workspace`); ``kept``, the last two-channel search's lag-only part, ((grid, lag
-block of G), (the bordered window blocks of :func:`_bordered_windows`, the inverse factors
-of u1's windows, u2's pivots)), whose coefficients are the ones in ``sweep``. The outputs of one recording share their lag
+"""Per thread: ``sweep``, the :class:`_Workspace` of :func:`_sweep` (its arrays, the
+coefficients among them, and the views of every column's operations); ``kept``, the last
+two-channel search's lag-only part, ((grid, lag block of G), (the bordered window blocks
+of :func:`_bordered_windows`, the inverse factors of u1's windows, u2's pivots)), whose
+coefficients are the ones in ``sweep``. The outputs of one recording share their lag
 columns, so the second output's search reuses the first one's (compared by value)."""
 
 
