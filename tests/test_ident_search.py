@@ -352,6 +352,24 @@ def test_kernel_equals_the_plain_reference_search(seed, grid, count, unmeasured)
         assert sum(res.structure.values(), ()) == choice
 
 
+@pytest.mark.parametrize("shuffled", [False, True])
+def test_joint_centring_removes_each_experiments_means(exps, shuffled):
+    """search.centred with joint offsets (the pooled rows as stacked, centred by slices, and
+    shuffled, by masks) against least squares on the experiments' dummies."""
+    from gtawid.ident.search import centred
+
+    data = stack(exps, "width", GRID.max_lag)
+    if shuffled:
+        order = np.random.default_rng(3).permutation(data.n)
+        data = dataclasses.replace(data, y=data.y[order], lags=data.lags[order],
+                                   group=data.group[order], rows=data.rows[order])
+    x, y = centred(data, "joint", None)
+    raw = np.column_stack([data.lags.reshape(data.n, -1), data.y])
+    dummies = (data.group[:, None] == np.arange(len(exps))).astype(float)
+    residual = raw - dummies @ np.linalg.lstsq(dummies, raw, rcond=None)[0]
+    assert_allclose(np.column_stack([x, y]), residual, atol=1e-10)
+
+
 def test_outputs_sharing_lag_columns_reuse_the_sweep_bit_for_bit(exps):
     """The second output of a recording reuses the first one's downdate sweep
     (search._sweep, kept in search._LOCAL): its table is the same, to the bit, as when
