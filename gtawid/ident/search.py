@@ -149,15 +149,43 @@ def _windows(A: np.ndarray, n_d: int, m: int, cols: int | None = None) -> np.nda
     return as_strided(A, A.shape[:-2] + shape, A.strides[:-2] + strides, writeable=False)
 
 
-def _window_cholesky(blocks: np.ndarray) -> np.ndarray:
-    """``np.linalg.cholesky`` of the windows' Gram blocks, refusing singular lag columns."""
+def _window_cholesky(blocks: np.ndarray, bordered: bool = False) -> np.ndarray:
+    """``np.linalg.cholesky`` of the windows' Gram blocks, refusing singular lag columns
+    (with ``bordered``, the blocks of :func:`_bordered_windows`, whose last pivot is not a
+    lag's)."""
     try:
         R = np.linalg.cholesky(blocks)
     except np.linalg.LinAlgError:
         raise SearchError(_SINGULAR) from None
-    if not np.all(np.diagonal(R, axis1=-2, axis2=-1) ** 2 > 1e-13):
+    pivots = np.diagonal(R, axis1=-2, axis2=-1)
+    if not np.all((pivots[..., :-1] if bordered else pivots) ** 2 > 1e-13):
         raise SearchError(_SINGULAR)
     return R
+
+
+_BORDER = 1e3
+"""y's diagonal entry in :func:`_bordered_windows`' blocks: larger than the squared norm
+of any direction of the unit-norm y, so the blocks stay positive definite when y is
+explained exactly (the factor's y row does not depend on it)."""
+
+
+def _bordered_windows(G: np.ndarray, starts: tuple[int, ...], y: int, n_d: int, m: int,
+                      blocks: np.ndarray | None = None) -> np.ndarray:
+    """For every channel whose L lags start at ``starts[j]`` in ``G`` and every delay
+    ``d < n_d``: its window's Gram block ``G[s+d+i, s+d+j]`` (``i, j < m``) bordered by the
+    window's column of y (``G[s+d+i, y]``) and :data:`_BORDER`, shape
+    ``(len(starts), n_d, m+1, m+1)``. The last row of a block's Cholesky factor is
+    ``(C^-1 G[w, y])'``: the window's directions on y. Given ``blocks`` of the same lag
+    columns, only their borders are written."""
+    fresh = blocks is None
+    if fresh:
+        blocks = np.empty((len(starts), n_d, m + 1, m + 1))
+        blocks[:, :, m, m] = _BORDER
+    for j, s in enumerate(starts):
+        if fresh:
+            blocks[j, :, :m, :m] = _windows(G[s:, s:], n_d, m)
+        blocks[j, :, :m, m] = blocks[j, :, m, :m] = _windows(G[s:, y:y + 1], n_d, m, 1)[..., 0]
+    return blocks
 
 
 def _lower_solve(C: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -191,39 +219,43 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
     """
     L, m, n_d = grid.max_lag, grid.max_order, grid.max_delay + 1
     lags = G[:2 * L, :2 * L]
-    X, W, E, coefs, Xy, Wy = _workspace(m, n_d * n_d)
+    ws = _workspace(m, n_d)
+    X, E, col = ws.X, ws.E, ws.col
     done_key, kept = getattr(_LOCAL, "kept", (None, None))
     if kept is None or done_key[0] != grid or not np.array_equal(done_key[1], lags):
         kept, _LOCAL.kept = None, (None, None)        # its coefficients are overwritten
-        # u1's and u2's window factors (one batched call) and their inverses (one batched
-        # LAPACK call, so that C^-1 b is one matrix product: the forward substitution of
-        # _lower_solve costs its 2 m numpy calls and their temporaries; scipy's triangular
-        # inverse would be faster but the fit path does not import scipy)
-        F = _window_cholesky(np.stack([_windows(G, n_d, m), _windows(G[L:, L:], n_d, m)]))
-        R = F[1]
-        Ci, Ri = np.linalg.inv(F)
+        # u1's and u2's window factors, one batched call on the windows bordered by y: u2's
+        # last rows are its directions on y, yb = R^-1 G[w, y], without R's inverse
+        blocks = _bordered_windows(G, (0, L), 2 * L, n_d, m)
+        F = _window_cholesky(blocks, bordered=True)
+        R = F[1, :, :m, :m]
+        # u1's directions, C^-1 G[w, rest], by one batched inverse of u1's factors and a
+        # product (the forward substitution of _lower_solve costs its 2 m numpy calls and
+        # their temporaries; scipy's triangular inverse would be faster but the fit path
+        # does not import scipy)
+        Ci = np.linalg.inv(F[0, :, :m, :m])
         piv = np.diagonal(R, axis1=1, axis2=2)                        # (D2, k)
-    else:
-        Ci, Ri, piv = kept
-    # u1's and u2's directions on y (the same products for every output: the same bits)
+    else:                 # the same lag blocks and factors: u2's border refilled with y
+        blocks, Ci, piv = kept
+        F = _window_cholesky(_bordered_windows(G, (L,), 2 * L, n_d, m, blocks[1:]),
+                             bordered=True)
     ya = (Ci @ _windows(G[:, 2 * L:], n_d, m, 1))[..., 0]             # (D1, M1)
-    yb = (Ri @ _windows(G[L:, 2 * L:], n_d, m, 1))[..., 0]            # (D2, k)
+    yb = F[-1, :, m, :m]                                              # (D2, k)
     # column k of u2's undowndated factor times its pivot (the Schur complement's column),
     # (k, rows, D2), and its pivot^2 for every pair b = (d1, d2), (k, B)
-    col = np.empty((m, m + 1, n_d))
     col[:, m] = (yb * piv).T
     p0 = np.broadcast_to((piv ** 2).T[:, None, :], (m, n_d, n_d)).reshape(m, n_d * n_d)
     if kept is None:                                  # u2's lags d2+1 .. d2+m, then y
         col[:, :m] = (R * piv[:, None, :]).transpose(2, 1, 0)
         X4 = X.reshape(m, m + 1, n_d, n_d)            # (vector M1, row, d1, d2)
-        V = Ci @ _windows(G[:, L:2 * L], n_d, m, L)      # u1's directions on u2's lags
+        V = Ci @ _windows(G[:, L:2 * L], n_d, m, L)     # u1's directions on u2's lags
         X4[:, :m] = sliding_window_view(V, m, axis=2).transpose(1, 3, 0, 2)
     else:                                             # y alone
-        X, W = Xy, Wy
+        X = ws.Xy
     X.reshape(m, -1, n_d, n_d)[:, -1] = ya.T[:, :, None]
-    _sweep(X, W, col, p0, E, coefs, fresh=kept is None)
+    _sweep(ws, p0, fresh=kept is None)
     if kept is None:
-        _LOCAL.kept = ((grid, lags.copy()), (Ci, Ri, piv))
+        _LOCAL.kept = ((grid, lags.copy()), (blocks, Ci, piv))
     syy = G[-1, -1] - np.cumsum(ya ** 2, axis=1)                      # (D1, M1)
     out = np.empty((n_d, m, n_d, m))
     np.subtract(syy[:, :, None, None], E.reshape(m, m, n_d, n_d).transpose(2, 1, 3, 0),
@@ -232,9 +264,10 @@ def _two_channels(G: np.ndarray, grid: Grid) -> np.ndarray:
 
 
 _LOCAL = threading.local()
-"""Per thread: ``sweep``, the scratch and coefficient arrays of :func:`_sweep`
-(:func:`_workspace`); ``kept``, the last two-channel search's lag-only part, ((grid, lag
-block of G), (the inverse factors of u1's and of u2's windows, u2's pivots)), whose
+"""Per thread: ``sweep``, the :class:`_Workspace` of :func:`_sweep` (its arrays, the
+coefficients among them, and the views of every column's operations); ``kept``, the last
+two-channel search's lag-only part, ((grid, lag block of G), (the bordered window blocks
+of :func:`_bordered_windows`, the inverse factors of u1's windows, u2's pivots)), whose
 coefficients are the ones in ``sweep``. The outputs of one recording share their lag
 columns, so the second output's search reuses the first one's (compared by value)."""
 
@@ -244,35 +277,80 @@ def _forget_sweep() -> None:
     _LOCAL.kept = (None, None)
 
 
-def _workspace(m: int, n_b: int) -> tuple[np.ndarray, ...]:
-    """This thread's arrays of :func:`_sweep` for ``m`` orders and ``n_b`` pairs: the
-    downdate vectors (m, m+1, B), their running sums (m+1, m+1, B), y's explained shares
-    (m, m, B), the coefficients ``(alpha, beta, p2)`` and the vectors and sums of y's row
-    alone (m, 1, B), (m+1, 1, B), kept from one search to the next
-    (fresh megabytes cost their page faults in every search: about 1,000 per search of the
-    default grid)."""
+class _Workspace:
+    """This thread's arrays of :func:`_sweep` for ``m`` orders and ``n_d`` delays (``B =
+    n_d^2`` pairs), kept from one search to the next (fresh megabytes cost their page
+    faults in every search: about 1,000 per search of the default grid), and the views of
+    every column's operations on them, made once (indexing and slicing made afresh cost
+    about a quarter of the sweep's CPU: 28 whole-array operations per column, each on
+    views of its own).
+
+    ``X`` (m, m+1, B): the downdate vectors; ``W`` (m+1, m+1, B): their running sums;
+    ``E`` (m, m, B): y's explained shares; ``coefs = (alpha, beta, p2)``; ``Xy``, ``Wy``
+    (m, 1, B), (m+1, 1, B): the vectors and sums of y's row alone; ``col`` (m, m+1, n_d):
+    the columns of u2's factors; ``g2``, ``ratio`` (m, B): the scales and their update.
+    ``lag`` and ``y``: the steps of :func:`_sweep_columns` for a lag sweep and for y's row
+    alone."""
+
+    def __init__(self, m: int, n_d: int):
+        n_b = n_d * n_d
+        self.key = (m, n_d)
+        self.X, self.W = np.empty((m, m + 1, n_b)), np.empty((m + 1, m + 1, n_b))
+        self.E = np.empty((m, m, n_b))
+        self.coefs = (*np.empty((2, m, m, n_b)), np.empty((m, m + 1, n_b)))
+        self.Xy, self.Wy = np.empty((m, 1, n_b)), np.empty((m + 1, 1, n_b))
+        self.col = np.empty((m, m + 1, n_d))
+        self.g2, self.ratio = np.empty((m, n_b)), np.empty((m, n_b))
+        self.lag = [self._step(k, True) for k in range(m)]
+        self.y = [self._step(k, False) for k in range(m)]
+
+    def _step(self, k: int, lag: bool) -> tuple:
+        """The operands of column ``k``'s operations in :func:`_sweep_columns`."""
+        m, n_d = self.key
+        alpha, beta, p2 = self.coefs
+        b, pp, al = beta[k], p2[k], alpha[k]          # pp: pivot^2 after 0 .. m downdates
+        if lag:                   # column k's rows: its pivot's, the rows below, then y
+            x, w, c = self.X[:, k:], self.W[:, :m + 1 - k], self.col[k, k:, None, :]
+            a, bx, ey, pivot = self.X[:, k], b[:, None, :], w[1:, -1], w[1:, 0]
+            move = (al[:, None, :], w[:-1, 1:], self.X[:, k + 1:])
+        else:                     # y alone: (m, B), no broadcasting
+            x, w, c = self.Xy[:, 0], self.Wy[:, 0], self.col[k, m]
+            a, bx, ey, pivot = None, b, w[1:], None
+            move = (al, w[:-1], x)
+        return (a, b, c, w[0].reshape(c.shape[:-2] + (-1, n_d)), bx, x, w[1:],
+                [(w[order + 1], w[order]) for order in range(m)], pivot, pp[1:], pp[:-1],
+                al, ey, self.E[k], self.E[k - 1] if k else None, move if k < m - 1 else None)
+
+
+def _workspace(m: int, n_d: int) -> _Workspace:
+    """This thread's :class:`_Workspace` for ``m`` orders and ``n_d`` delays."""
     ws = getattr(_LOCAL, "sweep", None)
-    if ws is None or ws[0] != (m, n_b):
+    if ws is None or ws.key != (m, n_d):
         _LOCAL.kept = (None, None)
-        ws = ((m, n_b), np.empty((m, m + 1, n_b)), np.empty((m + 1, m + 1, n_b)),
-              np.empty((m, m, n_b)), (*np.empty((2, m, m, n_b)), np.empty((m, m + 1, n_b))),
-              np.empty((m, 1, n_b)), np.empty((m + 1, 1, n_b)))
-        _LOCAL.sweep = ws
-    return ws[1:]
+        ws = _LOCAL.sweep = _Workspace(m, n_d)
+    return ws
 
 
-def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.ndarray,
-           coefs: tuple, fresh: bool) -> None:
+_SWEEP_BUFSIZE = 1024
+"""numpy's ufunc buffer (elements) during the sweep. The coefficients' broadcast over the
+vectors' rows (``b[:, None, :] * x``) goes through numpy's buffered loop, which copies the
+broadcast operand into buffers of ``np.getbufsize()`` elements: at the default 8192 (64 KB
+per operand, beyond the 32-48 KB L1 cache) that copy made each broadcast product cost about
+twice a contiguous one, at 1024 about 1.4 times. Element-wise results do not depend on it
+(the sweep has no reductions); it is set per thread and restored after the sweep."""
+
+
+def _sweep(ws: _Workspace, p0: np.ndarray, fresh: bool) -> None:
     """The downdate sweep of :func:`_two_channels`, one column ``k`` of the factor at a
-    time, every order and pair at once.
+    time, every order and pair at once, on the arrays of ``ws`` (:class:`_Workspace`).
 
-    ``X`` (m, R, B): downdate vector ``M = 1..m`` of every pair ``b = (d1, d2)`` on its rows:
-    u2's lags ``d2+1 .. d2+m`` then y (``R = m+1``, ``fresh``: the coefficients ``coefs``
-    are written), or y alone (``R = 1``) with the ``coefs`` of a sweep of the same lag
-    columns; overwritten. ``W`` (m+1, R, B) scratch.
-    ``col`` (k, m+1, D2): column k of u2's undowndated factor times its pivot; ``p0`` (k, B)
-    its pivot^2. Writes ``E[k, M1-1, b]``: y's explained share of ``RSS(d1, M1, d2, M2 = k+1)``
-    (the sum of its squared factor entries on the columns ``0 .. k``).
+    ``ws.X`` (m, m+1, B) (``fresh``: the coefficients ``ws.coefs`` are written) or ``ws.Xy``
+    (m, 1, B) (y alone, with the ``coefs`` of a sweep of the same lag columns): downdate
+    vector ``M = 1..m`` of every pair ``b = (d1, d2)`` on its rows, u2's lags ``d2+1 ..
+    d2+m`` then y, or y alone; overwritten. ``ws.col`` (k, m+1, D2): column k of u2's
+    undowndated factor times its pivot; ``p0`` (k, B) its pivot^2. Writes ``ws.E[k, M1-1,
+    b]``: y's explained share of ``RSS(d1, M1, d2, M2 = k+1)`` (the sum of its squared
+    factor entries on the columns ``0 .. k``).
 
     In the unnormalized form (``c = pivot * column``, the Schur complement's column),
     column ``k`` after ``M`` downdates is
@@ -290,50 +368,46 @@ def _sweep(X: np.ndarray, W: np.ndarray, col: np.ndarray, p0: np.ndarray, E: np.
     ``coefs = (alpha, beta, p2)``, (k, M1, B) and (k, M1 = 0..m, B): the coefficients, from
     which y's rows follow.
     """
-    m, R, B = X.shape
-    n_d = col.shape[-1]
-    lag = R > 1
-    alpha, beta, p2 = coefs
+    p2 = ws.coefs[2]
     if fresh:
         p2[:, 0] = p0
-        g2 = np.ones((m, B))
+        ws.g2.fill(1.0)
     with np.errstate(all="ignore"):      # singular columns: refused once, at the end
-        _sweep_columns(X, W, col, E, coefs, g2 if fresh else None)
-    if lag and not np.all(p2[:, 1:] > 1e-13):
+        bufsize = np.setbufsize(_SWEEP_BUFSIZE)
+        try:
+            _sweep_columns(ws.lag if fresh else ws.y, ws.g2, ws.ratio)
+        finally:
+            np.setbufsize(bufsize)
+    if fresh and not np.all(p2[:, 1:] > 1e-13):
         raise SearchError(_SINGULAR)
 
 
-def _sweep_columns(X: np.ndarray, W: np.ndarray, col: np.ndarray, E: np.ndarray,
-                   coefs: tuple, g2: np.ndarray | None) -> None:
-    """The column loop of :func:`_sweep` (``g2``: the scales ``g^2``, for a lag sweep)."""
-    m, R, _ = X.shape
-    n_d = col.shape[-1]
-    lag = R > 1
-    alpha, beta, p2 = coefs
-    for k in range(m):
-        b, pp, al = beta[k], p2[k], alpha[k]          # pp: pivot^2 after 0 .. m downdates
-        if lag:                   # column k's rows: its pivot's, the rows below, then y
-            a = X[:, k]
-            np.multiply(g2, a, out=b)
-            x, w, c = X[:, k:], W[:, :m + 1 - k], col[k, k:, None, :]
-        else:                     # y alone: (m, B), no broadcasting
-            x, w, c = X[:, 0], W[:, 0], col[k, m]
-        np.negative(c, out=w[0].reshape(c.shape[:-2] + (-1, n_d)))
-        np.multiply(b[:, None, :] if lag else b, x, out=w[1:])
-        for order in range(m):
-            w[order + 1] += w[order]
-        if lag:
-            np.negative(w[1:, 0], out=pp[1:])         # the pivot's row: -p_M
-            np.divide(a, pp[:-1], out=al)
-            g2 *= pp[:-1] / pp[1:]
-        e = np.square(w[1:, -1] if lag else w[1:], out=E[k])
-        e /= pp[1:]
-        if k:
-            e += E[k - 1]
-        if k < m - 1:
-            w, x = (w[:-1, 1:], X[:, k + 1:]) if lag else (w[:-1], x)
-            np.multiply(al[:, None, :] if lag else al, w, out=w)
-            x += w
+def _sweep_columns(steps: list[tuple], g2: np.ndarray, ratio: np.ndarray) -> None:
+    """The column loop of :func:`_sweep` on the views of :meth:`_Workspace._step` (a lag
+    sweep's steps carry the pivot row ``a``; y's alone do not), with ``g2`` the scales
+    ``g^2`` and ``ratio`` their update's scratch."""
+    multiply, add, divide = np.multiply, np.add, np.divide
+    for (a, b, c, w0, bx, x, w1, sums, pivot, pp1, pp0, al, ey, e, e_prev,
+         move) in steps:
+        if a is not None:
+            multiply(g2, a, b)
+        np.negative(c, w0)
+        multiply(bx, x, w1)
+        for total, previous in sums:
+            add(total, previous, total)
+        if a is not None:
+            np.negative(pivot, pp1)                   # the pivot's row: -p_M
+            divide(a, pp0, al)
+            divide(pp0, pp1, ratio)
+            multiply(g2, ratio, g2)
+        np.square(ey, e)
+        divide(e, pp1, e)
+        if e_prev is not None:
+            add(e, e_prev, e)
+        if move is not None:
+            coef, w, x_next = move
+            multiply(coef, w, w)
+            add(x_next, w, x_next)
 
 
 def _schur_order(G: np.ndarray, grid: Grid, m: int) -> np.ndarray:
@@ -383,11 +457,16 @@ def centred(data: LaggedData, offsets: str, base: Mapping[str, float] | None
         if len(data.experiments) == 1 and data.n:
             return x - x.mean(axis=0), y - y.mean()
         x, y = x.copy(), y.copy()
-        for g in range(len(data.experiments)):      # each experiment's rows: its means
-            rows = data.group == g
-            if rows.any():
-                x[rows] -= x[rows].mean(axis=0)
-                y[rows] -= y[rows].mean()
+        g = data.group
+        if g.size and np.all(g[1:] >= g[:-1]):     # stacked in order: runs of rows, slices
+            edges = np.searchsorted(g, np.arange(len(data.experiments) + 1))
+            parts = [slice(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+        else:
+            parts = [rows for rows in (g == e for e in range(len(data.experiments)))
+                     if rows.any()]
+        for rows in parts:                          # each experiment's rows: its means
+            x[rows] -= x[rows].mean(axis=0)
+            y[rows] -= y[rows].mean()
     return x, y
 
 
@@ -434,7 +513,8 @@ def check_data(data: LaggedData, grid: Grid, offsets: str, x: np.ndarray, *,
         raise SearchError(f"output {data.output!r} is constant over the scored samples of "
                           f"experiment(s) {', '.join(map(repr, data.experiments))}: there is "
                           "no response to identify")
-    peak = np.maximum(np.max(data.lags, axis=(0, 2)), -np.min(data.lags, axis=(0, 2)))
+    lags = data.lags                        # over the rows first: contiguous reductions
+    peak = np.maximum(np.max(lags, axis=0).max(axis=1), -np.min(lags, axis=0).min(axis=1))
     check_excitation(x.T @ x if gram is None else gram, n, peak, data.inputs, data.output)
 
 
