@@ -366,3 +366,69 @@ def test_a_store_that_records_no_process_reads_as_the_papers_for_its_channels(tm
     assert store_process(read_experiments(paper)) == paper_process()
     assert [x.process for x in read_experiments(unknown)] == [None]
     assert store_process(read_experiments(unknown)) is None
+
+
+def test_low_level_attribute_and_dataset_reads_equal_h5py_high_level(tmp_path):
+    """The batch's low-level reads (``_attrs``: its scalar fast path and the fallback;
+    ``_read_all``: its float64 dtype and the others) against h5py's own ``attrs`` and
+    ``dataset[()]`` (the oracle), on every attribute and dataset type a store could
+    meet: variable-length UTF-8 and ASCII strings, fixed-length bytes, floats of both
+    byte orders and widths, ints, bools, arrays, and non-ASCII text."""
+    p = tmp_path / "t.h5"
+    with h5py.File(p, "w") as f:
+        g = f.create_group("g")
+        g.attrs["utf8"] = "größe ✓"
+        g.attrs.create("ascii", "plain", dtype=h5py.string_dtype("ascii"))
+        g.attrs["fixed"] = np.bytes_(b"fixed bytes")
+        g.attrs["f8"] = 0.1
+        g.attrs.create("f8_be", 0.1, dtype=">f8")
+        g.attrs.create("f4", 0.1, dtype="f4")
+        g.attrs["int"] = 7
+        g.attrs["bool"] = np.bool_(True)
+        g.attrs["array"] = np.arange(3.0)
+        g.attrs["strings"] = ["a", "b"]
+        for name, data in (("f8", np.linspace(0, 1, 5)), ("f8_be", np.arange(4, dtype=">f8")),
+                           ("f4", np.arange(3, dtype="f4")), ("i4", np.arange(3, dtype="i4")),
+                           ("b", np.array([[True, False]])), ("scalar", np.float64(2.5)),
+                           ("empty", np.zeros(0))):
+            g.create_dataset(name, data=data, fletcher32=np.ndim(data) > 0 and np.size(data) > 0)
+    with h5py.File(p, "r") as f:
+        g = f["g"]
+        want = {k: v.decode("utf-8") if isinstance(v, bytes) else v
+                for k, v in g.attrs.items()}
+        got = store._attrs(g)
+        assert list(got) == list(want)
+        for k in want:
+            assert type(got[k]) is type(want[k]), k
+            assert_array_equal(got[k], want[k])
+        for name in ("f8", "f8_be", "f4", "i4", "b", "scalar", "empty"):
+            d = store._dataset(g, name)
+            oracle = g[name][()]
+            read = store._read_all(d, d.shape, store._dtype(d))
+            assert np.asarray(read).dtype == oracle.dtype, name
+            assert np.shape(read) == np.shape(oracle) and type(read) is type(oracle), name
+            assert_array_equal(read, oracle)
+        assert store._dataset(g, "missing") is None
+
+
+def test_true_models_kept_by_text_and_a_malformed_one_refused_each_time():
+    """The built true models are kept by their JSON text (the welds of a store share
+    them): a kept one equals a fresh ``MAModel.from_dict`` of the text (the oracle), and
+    a text that fails is never kept, so each experiment holding it is refused naming
+    itself."""
+    from gtawid.errors import DataFileError
+
+    model = MAModel({"width": OutputModel(
+        {"current": Channel(1, 2, (0.5, 0.25))}, 1.0, 0.1)})
+    text = json.dumps(model.to_dict())
+    first = store._typed_attr({"true_model": text}, "true_model", MAModel, DataFileError,
+                              "a", None)
+    again = store._typed_attr({"true_model": text}, "true_model", MAModel, DataFileError,
+                              "b", None)
+    assert again is first
+    assert first.to_dict() == MAModel.from_dict(json.loads(text)).to_dict() == model.to_dict()
+    bad = json.dumps({"outputs": "not a mapping"})
+    for where in ("s.h5: experiment 'a'", "s.h5: experiment 'b'"):
+        with pytest.raises(StoreError, match=where):
+            store._typed_attr({"true_model": bad}, "true_model", MAModel, DataFileError,
+                              where, None)

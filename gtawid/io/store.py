@@ -515,29 +515,56 @@ def _attr_json(attrs: Mapping[str, Any], key: str, where: str, kind: type) -> An
 
 
 def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
-    """The attributes of an HDF5 object, byte strings decoded.
+    """The attributes of an HDF5 object, byte strings decoded, each value once.
 
-    A scalar string or number is read through h5py's low-level calls (what
-    ``obj.attrs[key]`` does, without its per-call layers: a store's experiment has nine
-    such attributes, read for every weld of a batch); anything else through ``attrs``."""
-    from h5py import h5a, h5t
+    A scalar variable-length string or 64-bit float (what a store's experiment holds:
+    nine attributes, read for every weld of a batch) is read through h5py's low-level
+    calls (:func:`_scalar_attr`), its type told from the HDF5 type's class instead of a
+    numpy dtype built for it; anything else through ``attrs`` (whose fixed-length
+    strings come back as bytes, decoded here as UTF-8)."""
+    from h5py import h5a, h5s
 
     out = {}
     manager = obj.attrs
     for key in manager:
         a = h5a.open(obj.id, key.encode("utf-8"))
-        dtype = a.dtype
-        info = h5t.check_string_dtype(dtype)
-        if a.shape == () and (dtype.kind in "biuf" or (info is not None and dtype.kind == "O")):
-            arr = np.empty((), dtype)
-            a.read(arr)
-            v = arr[()]
-            if info is not None and isinstance(v, bytes):
-                v = v.decode(info.encoding, "surrogateescape")
-        else:
+        v = (_scalar_attr(a) if a.get_space().get_simple_extent_type() == h5s.SCALAR
+             else None)
+        if v is None:
             v = manager[key]
         out[key] = v.decode("utf-8", "surrogateescape") if isinstance(v, bytes) else v
     return out
+
+
+_VLEN_TYPES: dict[int, tuple[Any, str]] = {}
+"""Per HDF5 character set, the memory type a variable-length string attribute is read
+with and the encoding it is decoded with (made once per process)."""
+
+
+def _scalar_attr(a: Any) -> Any:
+    """A scalar attribute (an AttrID) as ``attrs[key]`` reads it (a string decoded with
+    its character set's encoding) when it is a variable-length string or a little-endian
+    64-bit float; None for any other type (the caller reads it through ``attrs``)."""
+    import h5py
+    from h5py import h5t
+
+    tid = a.get_type()
+    kind = tid.get_class()
+    if kind == h5t.STRING and tid.is_variable_str():
+        cset = tid.get_cset()
+        if cset not in _VLEN_TYPES:
+            encoding = "utf-8" if cset == h5t.CSET_UTF8 else "ascii"
+            _VLEN_TYPES[cset] = (h5t.py_create(h5py.string_dtype(encoding)), encoding)
+        mtype, encoding = _VLEN_TYPES[cset]
+        arr = np.empty((), object)
+        a.read(arr, mtype=mtype)
+        v = arr[()]
+        return v.decode(encoding, "surrogateescape") if isinstance(v, bytes) else v
+    if kind == h5t.FLOAT and tid.get_size() == 8 and tid.get_order() == h5t.ORDER_LE:
+        arr = np.empty((), "<f8")
+        a.read(arr)
+        return arr[()]
+    return None
 
 
 def _read_header(p: Path, hashed: bool = True) -> dict[str, Any] | None:
@@ -783,7 +810,7 @@ def _read_experiment(group: h5py.Group, name: str, store: str,
             d = _dataset(g, ds)
             if d is None:
                 raise StoreError(f"{where} has no dataset {ds!r}")
-            dtype = d.dtype
+            dtype = _dtype(d)
             if dtype.kind not in ("b" if ds == "measured" else "iuf"):
                 raise StoreError(f"{where}: dataset {ds!r} must hold "
                                  + ("booleans" if ds == "measured" else "real numbers")
@@ -794,7 +821,7 @@ def _read_experiment(group: h5py.Group, name: str, store: str,
                 raise StoreError(f"{where}: dataset {ds!r} has lost its Fletcher-32 "
                                  f"checksum filter: the store is damaged")
             try:
-                arrays[ds] = _read_all(d, shape)
+                arrays[ds] = _read_all(d, shape, dtype)
             except _READ_ERRORS as e:
                 raise StoreError(f"{where}: dataset {ds!r} cannot be read, the store is "
                                  f"damaged ({_one_line(e)})") from None
@@ -824,24 +851,39 @@ def _dataset(group: h5py.Group, name: str):
     return oid if isinstance(oid, h5d.DatasetID) else None
 
 
+_F8 = np.dtype("<f8")
+
+
+def _dtype(d) -> np.dtype:
+    """The numpy dtype of a dataset (a DatasetID) as ``d.dtype`` gives it, without
+    building it from the HDF5 type when that is a little-endian 64-bit float (a store's
+    arrays but ``measured``)."""
+    from h5py import h5t
+
+    tid = d.get_type()
+    if (tid.get_class() == h5t.FLOAT and tid.get_size() == 8
+            and tid.get_order() == h5t.ORDER_LE):
+        return _F8
+    return tid.dtype
+
+
 def _fletcher32(d) -> bool:
     """Whether the dataset (a DatasetID) has the Fletcher-32 checksum filter."""
     from h5py import h5z
 
-    plist = d.get_create_plist()
-    return any(plist.get_filter(i)[0] == h5z.FILTER_FLETCHER32
-               for i in range(plist.get_nfilters()))
+    return d.get_create_plist().get_filter_by_id(h5z.FILTER_FLETCHER32) is not None
 
 
-def _read_all(d, shape: tuple[int, ...] | None) -> Any:
+def _read_all(d, shape: tuple[int, ...] | None, dtype: np.dtype | None = None) -> Any:
     """The whole dataset (a DatasetID) as ``dataset[()]`` reads it: an array of its
-    shape and dtype (a scalar for a scalar dataset)."""
+    shape and dtype (a scalar for a scalar dataset; ``dtype``, :func:`_dtype`'s, when the
+    caller has it)."""
     import h5py
     from h5py import h5s
 
     if shape is None:                   # a null dataspace: h5py's own Empty
         return h5py.Dataset(d)[()]
-    arr = np.empty(shape, d.dtype)
+    arr = np.empty(shape, _dtype(d) if dtype is None else dtype)
     if arr.size:
         d.read(h5s.ALL, h5s.ALL, arr)
     return arr if shape else arr[()]
@@ -890,10 +932,25 @@ def _typed_attr(attrs: Mapping[str, Any], key: str, kind: type, error: type[Exce
     a malformed one is a :class:`StoreError`."""
     if key not in attrs:
         return default
+    text = attrs[key]
+    built = _TYPED.get((kind, text)) if isinstance(text, str) else None
+    if built is not None:
+        return built
     try:
-        return kind.from_dict(_attr_json(attrs, key, where, dict), f"{where}: {key}")
+        built = kind.from_dict(_attr_json(attrs, key, where, dict), f"{where}: {key}")
     except error as e:
         raise StoreError(str(e)) from None
+    if len(_TYPED) >= 64:
+        _TYPED.clear()
+    _TYPED[(kind, text)] = built
+    return built
+
+
+_TYPED: dict[tuple[type, str], Any] = {}
+"""The frozen objects (a true model, a process) :func:`_typed_attr` built, keyed by
+their class and JSON text: the welds of a store mostly share them, so a batch parses and
+checks each text once per process (errors are never kept: a malformed text raises for
+every experiment that holds it, naming it)."""
 
 
 def _check_operating_point(op: Mapping[str, Any], inputs: Sequence[str],
