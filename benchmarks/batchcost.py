@@ -7,7 +7,10 @@ alone on the same welds (for ``make bench``; docs/batch.md says how to read them
 prints one JSON line: ``welds``, ``wall_s``, ``cpu_s`` (user + system of the command and
 all its workers, from ``getrusage(RUSAGE_CHILDREN)`` after it exits: Dask's scheduler and
 workers included, since they are its children), ``cpu_ms_per_weld``, ``peak_rss_mb`` (the
-largest sum over the process tree, sampled every 0.1 s), and with ``--search N`` the CPU
+largest sum over the process tree, sampled every 0.1 s), ``cpu_s_by_depth`` (the CPU of
+the tree's processes by depth below the command, as last sampled: 0 the command, with
+a LocalCluster's scheduler and client; 1 the local pool's workers or the nannies; 2 the
+nannies' workers: what Dask's overhead is made of), and with ``--search N`` the CPU
 per weld of :func:`gtawid.ident.search.search_output` alone on the store's first N welds
 (every output, this process, one thread) and the ratio of the two.
 
@@ -38,8 +41,10 @@ def run_fit(store: str, out: str, *, grid: tuple[int, int] = (12, 8), jobs: int 
            *extra]
     if executor != "processes":
         cmd += ["--executor", executor]
-    wall, mb, cpu = measure(cmd)
-    return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "peak_rss_mb": round(mb)}
+    depth: dict[int, float] = {}
+    wall, mb, cpu = measure(cmd, depth)
+    return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "peak_rss_mb": round(mb),
+            "cpu_s_by_depth": {str(k): round(v, 2) for k, v in sorted(depth.items())}}
 
 
 def search_cpu_per_weld(store: str, n: int, grid: tuple[int, int] = (12, 8)) -> float:

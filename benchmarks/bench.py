@@ -590,10 +590,12 @@ def batch_store(path: str, welds: int) -> str:
     return path
 
 
-def _tree_rss(pid: int) -> int:
-    """Resident memory (bytes) of ``pid`` and all its descendants, from /proc."""
+def _tree(pid: int) -> tuple[int, dict[int, tuple[int, float]]]:
+    """Resident memory (bytes) of ``pid`` and all its descendants, and each one's depth
+    below ``pid`` (0: itself) and CPU time so far (user + system, s), from /proc."""
     children: dict[int, list[int]] = {}
-    rss: dict[int, int] = {}
+    stat: dict[int, tuple[int, float]] = {}
+    tick = os.sysconf("SC_CLK_TCK")
     for d in os.listdir("/proc"):
         if not d.isdigit():
             continue
@@ -603,30 +605,44 @@ def _tree_rss(pid: int) -> int:
         except OSError:
             continue
         children.setdefault(int(fields[1]), []).append(int(d))
-        rss[int(d)] = int(fields[21]) * os.sysconf("SC_PAGE_SIZE")
-    total, todo = 0, [pid]
+        stat[int(d)] = (int(fields[21]) * os.sysconf("SC_PAGE_SIZE"),
+                        (int(fields[11]) + int(fields[12])) / tick)
+    total, cpu, todo = 0, {}, [(pid, 0)]
     while todo:
-        p = todo.pop()
-        total += rss.get(p, 0)
-        todo += children.get(p, [])
-    return total
+        p, depth = todo.pop()
+        rss, seconds = stat.get(p, (0, 0.0))
+        total += rss
+        cpu[p] = (depth, seconds)
+        todo += [(c, depth + 1) for c in children.get(p, [])]
+    return total, cpu
 
 
-def measure(cmd: list[str]) -> tuple[float, float, float]:
+def measure(cmd: list[str], by_depth: dict[int, float] | None = None
+            ) -> tuple[float, float, float]:
     """Wall time (s), peak resident memory of the process tree (MB) and CPU time (user +
-    system of the process and its reaped children, s) of ``cmd``."""
+    system of the process and its reaped children, s) of ``cmd``.
+
+    ``by_depth``, if given, receives the CPU time (s) of the tree's processes by their
+    depth below the command (0: the command itself, with a LocalCluster's scheduler and
+    client; 1: the local pool's workers or the cluster's nannies; 2: the nannies'
+    workers), each process as last seen by the 0.1 s sampling before it exited."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    peak = 0
+    peak, seen = 0, {}
     while proc.poll() is None:
-        peak = max(peak, _tree_rss(proc.pid))
+        rss, cpu = _tree(proc.pid)
+        peak = max(peak, rss)
+        seen.update(cpu)
         time.sleep(0.1)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.read().decode()[-500:]}")
     cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    if by_depth is not None:
+        for depth, seconds in seen.values():
+            by_depth[depth] = by_depth.get(depth, 0.0) + seconds
     return wall, peak / 2 ** 20, cpu
 
 
@@ -708,8 +724,8 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
         footer.append(
             f"Dask x2 / local pool x2 throughput, {len(pairs)} interleaved pair(s): "
             f"{', '.join(f'{r:.2f}' for r in ratios)} (median {ratio:.2f}); CPU per weld "
-            f"Dask / local {cpu:.2f} (the cluster's start, scheduling and the second "
-            f"pass's reads: Dask's workers read every weld again).")
+            f"Dask / local {cpu:.2f} (the cluster's start and close, its event loops and "
+            f"scheduling; each weld is read once on both).")
         summary.append((f"Dask x2 / local pool x2 throughput, {pairs[0][0]['welds']:,} "
                         "welds, interleaved (x; goal 0.9)", f"{ratio:.2f}"))
     if footer:
