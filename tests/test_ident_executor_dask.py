@@ -137,3 +137,26 @@ def test_a_worker_killed_mid_batch_changes_no_byte(cluster, store, tmp_path):
                         progress=progress, chunk=1)
     assert killed and out.read_bytes() == (tmp_path / "l.h5").read_bytes()
     client.wait_for_workers(2, timeout=120)  # the nanny restarts it, for the next test
+
+
+def _square(i: int) -> tuple[int, str]:
+    return i * i, str(i)
+
+
+def test_several_tasks_per_cluster_task_keep_the_order_and_the_tree(cluster):
+    """40 tasks on 2 worker threads run 2 per cluster task (``dask_group``); the items
+    come back in task order and the parts are summed along the local pool's tree (the
+    oracle: the same map in this process, ``jobs=1``)."""
+    from gtawid.ident.executor import Executor, dask_group, map_reduce
+
+    tasks = [(i,) for i in range(40)]
+    add = lambda a, b: f"({a}+{b})"                                  # noqa: E731
+    want_items, got_items = [], []
+    want = map_reduce(_square, tasks, add, want_items.append, executor="processes", jobs=1)
+    with Executor("dask", 2, cluster[0].scheduler_address) as ex:
+        assert dask_group(len(tasks), ex.slots) == 2
+        got = ex.map_reduce(_square, tasks, add, got_items.append)
+        placed = ex.placed
+    assert got_items == want_items == [i * i for i in range(40)]
+    assert got == want
+    assert len(placed) == 40 and all(placed[k] == placed[k + 1] for k in range(0, 40, 2))

@@ -222,7 +222,8 @@ class Executor:
         window : int, optional
             Tasks in flight at once (default 4 per worker: ``jobs``, or the threads of
             an existing Dask cluster): finished items wait for ``consume`` in order, so
-            this bounds the memory they hold.
+            this bounds the memory they hold. On Dask, whose cluster tasks each run
+            :func:`dask_group` tasks, at least two cluster tasks per worker thread.
         where : sequence of str, optional
             On Dask, the worker to run each task on when it is still there (an address of
             :attr:`placed`, e.g. where an earlier task left the data this one wants;
@@ -237,7 +238,7 @@ class Executor:
         if self._client is not None:
             self.placed = []
             return _dask(self._client, fn, tasks, add, consume, window,
-                         list(where or [None] * len(tasks)), self.placed)
+                         list(where or [None] * len(tasks)), self.placed, self.slots)
         total = TreeSum(add)
         results = _local(self._pool, fn, tasks, window)
         try:
@@ -346,28 +347,56 @@ def check_scheduler_address(address: str) -> None:
                           f"expected tcp://HOST:PORT ({e})") from None
 
 
-def _placed(fn: Callable, *args: Any) -> tuple[str, Any]:
-    """``fn(*args)`` on a Dask worker, and the worker's address."""
+DASK_TASKS_PER_SLOT = 8
+"""A Dask map keeps at least this many cluster tasks per worker thread (the last ones'
+imbalance between workers stays small beside the whole), and runs several of the
+caller's tasks in each beyond that (:func:`dask_group`)."""
+
+DASK_GROUP_MAX = 8
+"""At most this many of the caller's tasks run as one cluster task (so that the items
+held in flight stay a few MB: ``window`` cluster tasks of this many items)."""
+
+
+def dask_group(tasks: int, slots: int) -> int:
+    """How many of ``tasks`` consecutive tasks one Dask task runs on ``slots`` worker
+    threads: 1 up to :data:`DASK_TASKS_PER_SLOT` per slot, more beyond (at most
+    :data:`DASK_GROUP_MAX`). Each cluster task costs the client, the scheduler and a
+    worker some ms of CPU whatever it does; the items and parts still come back one per
+    task of the caller, in order, so the sums are the same bytes.
+
+    >>> dask_group(13, 2), dask_group(63, 2), dask_group(625, 2)
+    (1, 3, 8)
+    """
+    return max(1, min(DASK_GROUP_MAX, tasks // (DASK_TASKS_PER_SLOT * max(1, slots))))
+
+
+def _placed(fn: Callable, tasks: list[tuple]) -> tuple[str, list[Any]]:
+    """``fn(*t)`` for each task, in order, on a Dask worker, and the worker's address."""
     from distributed import get_worker
 
-    return get_worker().address, fn(*args)
+    return get_worker().address, [fn(*t) for t in tasks]
 
 
 def _dask(client: Any, fn: Callable, tasks: list[tuple], add: Callable,
-          consume: Callable, window: int, where: list[str | None], placed: list[str]) -> Any:
-    """:meth:`Executor.map_reduce` on a Dask cluster: one task per item, gathered in task
-    order, its part summed here along the same tree as the local pool's; each task's
-    worker appended to ``placed``.
+          consume: Callable, window: int, where: list[str | None], placed: list[str],
+          slots: int = 1) -> Any:
+    """:meth:`Executor.map_reduce` on a Dask cluster: :func:`dask_group` consecutive
+    tasks per cluster task, their items gathered in task order and their parts summed
+    here along the same tree as the local pool's; each task's worker appended to
+    ``placed`` (a group goes where its first task's ``where`` says).
 
-    One task per chunk is all the cluster schedules (each costs the scheduler and a
-    worker a few ms of CPU, more on a loaded machine); the parts (a chunk's Gram
-    matrices, a few kB) travel with the items, and the driver holds at most one per
-    level of the tree, as a tree of sum tasks on the cluster would."""
+    The cluster schedules nothing else (each cluster task costs the client, the
+    scheduler and a worker a few ms of CPU, more on a loaded machine); the parts (a
+    chunk's Gram matrices, a few kB) travel with the items, and the driver holds at most
+    one per level of the tree, as a tree of sum tasks on the cluster would."""
     total = TreeSum(add)
     pending: collections.deque = collections.deque()
+    group = dask_group(len(tasks), slots)
+    window = max(2 * slots, -(-window // group))    # cluster tasks in flight
     try:
-        for t, w in zip(tasks, where):
-            pending.append(client.submit(_placed, fn, *t, pure=False,
+        for i in range(0, len(tasks), group):
+            w = where[i]
+            pending.append(client.submit(_placed, fn, tasks[i:i + group], pure=False,
                                          workers=None if w is None else [w],
                                          allow_other_workers=w is not None))
             if len(pending) >= window:
@@ -382,11 +411,12 @@ def _dask(client: Any, fn: Callable, tasks: list[tuple], add: Callable,
 
 def _dask_take(pending: collections.deque, consume: Callable, total: TreeSum,
                placed: list[str]) -> None:
-    """The oldest task's item to ``consume`` and its part to the tree (its result then
-    released on the cluster)."""
+    """The oldest cluster task's items to ``consume`` and their parts to the tree, in
+    order (its result then released on the cluster)."""
     future = pending.popleft()
-    address, (item, part) = future.result()
+    address, results = future.result()
     future.release()
-    placed.append(address)
-    consume(item)
-    total.push(part)
+    for item, part in results:
+        placed.append(address)
+        consume(item)
+        total.push(part)
