@@ -232,3 +232,24 @@ def test_the_loop_counts_its_fallbacks():
     radius = r.estimates["sweep_radius"]
     assert r.metrics["sweep_fallbacks"] == int(np.sum(radius >= 1)) > 0
     assert np.isfinite(r.inputs).all()
+
+
+@given(seed=st.integers(0, 10_000), n_blocks=st.integers(1, 3), nu=st.integers(1, 4),
+       rate=st.booleans())
+def test_feasibility_in_python_floats_is_the_numpy_test(seed, n_blocks, nu, rate):
+    """_feasible (Python floats) against the array expression it replaced, on plans whose
+    inputs land on, inside and outside the bounds (moves rounded to a coarse grid, so
+    that sums hit a bound exactly)."""
+    from gtawid.control.predictive import _feasible
+
+    rng = np.random.default_rng(seed)
+    x = np.round(rng.normal(scale=0.6, size=n_blocks * nu), 1)
+    u_prev = np.round(rng.uniform(-0.5, 0.5, n_blocks), 1)
+    lo, hi = -np.round(rng.uniform(0, 1, n_blocks), 1), np.round(rng.uniform(0, 1, n_blocks), 1)
+    r = np.round(rng.uniform(0.1, 1.0, n_blocks), 1) if rate else None
+    cons = Constraints(lo - 1e-12, hi, r).limits()
+    moves = x.reshape(n_blocks, nu)
+    u = u_prev[:, None] + moves.cumsum(axis=1)
+    expect = not ((u < cons.lower[:, None]).any() or (u > cons.upper[:, None]).any()
+                  or (r is not None and (np.abs(moves) > r[:, None]).any()))
+    assert _feasible(x, n_blocks, nu, u_prev, cons) == expect

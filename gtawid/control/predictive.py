@@ -294,36 +294,58 @@ def costed(free: np.ndarray, horizons: Horizons) -> np.ndarray:
 
 
 def _row_owner(horizons: Horizons) -> np.ndarray:
-    return np.concatenate([np.full(b - a + 1, o) for o, (a, b)
-                           in enumerate(zip(horizons.first, horizons.last))])
+    return _owner_of(horizons)[0]
 
 
-def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """``argmin ||A x - rhs||`` (normal equations; lstsq if they are singular)."""
+@functools.lru_cache(maxsize=64)
+def _owner_of(horizons: Horizons) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The output of each costed row, as an array (read-only) and as a tuple (a cache
+    key): a controller asks it of the same horizons at every sample."""
+    owner = np.concatenate([np.full(b - a + 1, o) for o, (a, b)
+                            in enumerate(zip(horizons.first, horizons.last))])
+    owner.setflags(write=False)
+    return owner, tuple(int(o) for o in owner)
+
+
+def _least_squares(A: np.ndarray, rhs: np.ndarray, gram: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """``argmin ||A x - rhs||`` (normal equations; lstsq if they are singular); ``gram``
+    is ``A.T @ A`` when the caller has it (the same matrix for every right-hand side)."""
     try:
-        return np.linalg.solve(A.T @ A, A.T @ rhs)
+        return np.linalg.solve(A.T @ A if gram is None else gram, A.T @ rhs)
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
 
 def _feasible(x: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
               cons: _Limits) -> bool:
-    moves = x.reshape(n_blocks, nu)
-    u = u_prev[:, None] + moves.cumsum(axis=1)
-    if (u < cons.lower[:, None]).any() or (u > cons.upper[:, None]).any():
-        return False
-    return cons.rate is None or not (np.abs(moves) > cons.rate[:, None]).any()
+    """Whether the moves ``x`` keep every input in its range and within its rate limit.
+
+    In Python floats (the plans are a few moves: numpy's per-call cost would dominate),
+    with the same sums as ``u_prev + cumsum(moves)``, so the same answer to the bit."""
+    moves = x.reshape(n_blocks, nu).tolist()
+    lower, upper, prev = cons.lower.tolist(), cons.upper.tolist(), u_prev.tolist()
+    rate = None if cons.rate is None else cons.rate.tolist()
+    for c, row in enumerate(moves):
+        total = 0.0
+        for m in row:
+            total += m
+            u = prev[c] + total
+            if u < lower[c] or u > upper[c] or (rate is not None and abs(m) > rate[c]):
+                return False
+    return True
 
 
 def _solve_block(A: np.ndarray, rhs: np.ndarray, n_blocks: int, nu: int, u_prev: np.ndarray,
-                 cons: _Limits | None) -> np.ndarray:
-    """Minimise ``||A x - rhs||`` over the moves x (blocks of ``nu`` per input).
+                 cons: _Limits | None, gram: np.ndarray | None = None) -> np.ndarray:
+    """Minimise ``||A x - rhs||`` over the moves x (blocks of ``nu`` per input); ``gram``,
+    if given, is ``A.T @ A``.
 
     With ``mode="qp"`` the unconstrained optimum is returned when it is feasible (the
     problem is convex, so it is then the constrained optimum too); otherwise the exact
     bounded least-squares (no rate limits) or the QP (rate limits) is solved.
     """
-    x = _least_squares(A, rhs)
+    x = _least_squares(A, rhs, gram)
     if cons is None or cons.mode == "none":
         return x
     if cons.mode == "clip":
@@ -400,7 +422,7 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
     """
     nu = horizons.control
     n_c = G.shape[1] // nu
-    owner = _row_owner(horizons)
+    owner, owner_key = _owner_of(horizons)
     sq = np.sqrt(np.asarray(output_weight, float))[owner]
     lam = np.sqrt(np.repeat(np.asarray(input_weight, float), nu))
     A = np.vstack([sq[:, None] * G, np.diag(lam)])
@@ -416,19 +438,18 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise ControlError(f"decoupling iterations must be an int >= 1, got {iterations!r}")
     x = np.zeros((n_c, nu)) if start is None else np.array(start, float).reshape(n_c, nu)
-    key = (n_c, nu, G.shape[0], tuple(owner), tuple(pairing), loop_cost)
-    loops = _loop_masks(*key)
-    radius = _known_radius(A.tobytes(), A.shape, key)
+    key = (n_c, nu, G.shape[0], owner_key, tuple(int(p) for p in pairing), loop_cost)
+    loops, radius = _known_loops(A.tobytes(), A.shape, key)
     info.update(radius=radius, fallback=not radius < 1.0)
     if info["fallback"]:
         lim = None if constraints is None else constraints.limits()
         return _solve_block(A, rhs, n_c, nu, u_prev, lim).reshape(n_c, nu)
+    flat = x.ravel()                   # a view: each loop's solve updates it in place
     for _ in range(iterations):
-        for c, (cols, other, rows) in enumerate(loops):
-            A_r = A[rows]
+        for c, loop in enumerate(loops):
             sub = None if constraints is None else constraints.limits(slice(c, c + 1))
-            x[c] = _solve_block(A_r[:, cols], rhs[rows] - A_r[:, other] @ x.ravel()[other],
-                                1, nu, u_prev[c:c + 1], sub)
+            x[c] = _solve_block(loop.own, rhs[loop.rows] - loop.cross @ flat[loop.other],
+                                1, nu, u_prev[c:c + 1], sub, loop.gram)
     return x
 
 
@@ -444,7 +465,7 @@ def sweep_radius(A: np.ndarray, loops: Sequence[tuple[np.ndarray, ...]]) -> floa
     """
     n = A.shape[1]
     parts = []
-    for cols, other, rows in loops:
+    for cols, other, rows, *_ in loops:
         Ar = A[rows]
         Ac = Ar[:, cols]
         parts.append((cols, other, np.linalg.lstsq(Ac, -Ar[:, other], rcond=None)[0]))
@@ -454,12 +475,38 @@ def sweep_radius(A: np.ndarray, loops: Sequence[tuple[np.ndarray, ...]]) -> floa
     return float(np.abs(np.linalg.eigvals(M)).max())
 
 
+class _Loop(NamedTuple):
+    """One decoupled loop's part of the stacked least-squares matrix A: its rows and
+    columns (indices), ``own = A[rows][:, cols]``, ``cross = A[rows][:, other]`` and the
+    normal-equations matrix ``gram = own.T @ own`` its solves share."""
+
+    cols: np.ndarray
+    other: np.ndarray
+    rows: np.ndarray
+    own: np.ndarray
+    cross: np.ndarray
+    gram: np.ndarray
+
+
 @functools.lru_cache(maxsize=256)
-def _known_radius(a: bytes, shape: tuple[int, int], key: tuple) -> float:
-    """:func:`sweep_radius` of the matrix with bytes ``a`` and the loops of ``key``
-    (:func:`_loop_masks`'s arguments): a controller whose model does not change (the
-    fixed one) asks it of the same matrix at every sample."""
-    return sweep_radius(np.frombuffer(a).reshape(shape), _loop_masks(*key))
+def _known_loops(a: bytes, shape: tuple[int, int], key: tuple) -> tuple[list[_Loop], float]:
+    """The :class:`_Loop` parts of the matrix with bytes ``a`` for the loops of ``key``
+    (:func:`_loop_masks`'s arguments) and its :func:`sweep_radius`: a controller whose
+    model does not change (the fixed one) asks them of the same matrix at every sample,
+    an adaptive one of a new matrix per sample, for every sweep of that sample."""
+    A = np.frombuffer(a).reshape(shape)
+    loops = []
+    for cols, other, rows in _loop_index(*key):
+        A_r = A[rows]
+        own = A_r[:, cols]
+        loops.append(_Loop(cols, other, rows, own, A_r[:, other], own.T @ own))
+    return loops, sweep_radius(A, loops)
+
+
+@functools.lru_cache(maxsize=64)
+def _loop_index(*key) -> list[tuple[np.ndarray, ...]]:
+    """:func:`_loop_masks` as index arrays (the same rows and columns, in order)."""
+    return [tuple(np.flatnonzero(m) for m in loop) for loop in _loop_masks(*key)]
 
 
 @functools.lru_cache(maxsize=64)
