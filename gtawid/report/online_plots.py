@@ -28,12 +28,24 @@ FIG8 = "fig8_online_estimates.png"
 FIG9 = "fig9_online_predictions.png"
 
 
-def _figure(size):
+def _figure(size, grid: tuple[int, int], left: float = 0.75, wgap: float = 0.85):
+    """A figure of ``size`` (in) with a fixed layout for a ``grid`` (rows, columns) of
+    panels: margins and gaps in inches (the y labels take ``left`` and ``wgap``, the
+    title the top, the x labels the bottom), so that the panels keep their place for
+    any number of rows. Matplotlib's constrained layout would measure every tick label
+    for it, a second of CPU for these two figures; their labels are known in advance."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=size, layout="constrained")
+    fig = Figure(figsize=size)
     FigureCanvasAgg(fig)
+    width, height = size
+    rows, cols = grid
+    right, top, bottom, hgap = 0.1, 0.4, 0.5, 0.2
+    panel_w = (width - left - right - (cols - 1) * wgap) / cols
+    panel_h = (height - top - bottom - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, wspace=wgap / panel_w, hspace=hgap / panel_h)
     return fig
 
 
@@ -62,7 +74,7 @@ def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
     p = check_writable(path, force)
     first = next(iter(runs.values()))
     outputs = list(first.tracks)
-    fig = _figure((9.0, 2.6 * len(outputs)))
+    fig = _figure((9.0, 2.6 * len(outputs)), (len(outputs), 2))
     axes = np.atleast_2d(fig.subplots(len(outputs), 2, sharex=True))
     for i, o in enumerate(outputs):
         names = first.tracks[o].param_names
@@ -76,7 +88,8 @@ def plot_estimates(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(title="experiment", fontsize=7, ncol=3)
-    fig.suptitle(f"On-line estimates of the real-time model ({first.method})")
+    fig.suptitle(f"On-line estimates of the real-time model ({first.method})", y=0.99,
+                 va="top")
     return _save(fig, p, force)
 
 
@@ -91,7 +104,8 @@ def plot_predictions(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
     p = check_writable(path, force)
     first = next(iter(runs.values()))
     outputs = list(first.tracks)
-    fig = _figure((4.2 * len(outputs), 1.9 * len(runs)))
+    fig = _figure((4.2 * len(outputs), 1.9 * len(runs)), (len(runs), len(outputs)),
+                  left=0.7, wgap=0.75)
     axes = np.atleast_2d(fig.subplots(len(runs), len(outputs), sharex=True, squeeze=False))
     m = int(horizon)
     for i, (name, run) in enumerate(runs.items()):
@@ -105,5 +119,6 @@ def plot_predictions(runs: Mapping[str, OnlineRun], path: str | os.PathLike,
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"Outputs predicted with the on-line identified model ({first.method})")
+    fig.suptitle(f"Outputs predicted with the on-line identified model ({first.method})",
+                 y=0.995, va="top")
     return _save(fig, p, force)
