@@ -117,19 +117,27 @@ $(FIT) &: $(STORE) $(DEPS)
 	@echo "== [3/6] structure search and fits (individual + general)"
 	$(GTAWID) fit $< --out $(MODELS) --report $(R)/diagnostics.md --force > $(R)/fit.txt
 
-$(TABLE2) &: $(MODELS) $(DEPS)
-	@echo "== [4/6] Table 2 and Eq. 8 beside the paper"
-	$(GTAWID) -q report $< --out $(R) --force > /dev/null
+# What reads the fitted models, Table 2, the RGA, the process analysis (Section 7) and the
+# on-line identification (Section 6: online.h5, Figs. 8-9, this store's errors; the study
+# over ONLINE_SEEDS seeds: none), is one target run in one process (gtawid.cli.chain):
+# the four as four gtawid processes imported numpy, pandas, scipy, h5py and matplotlib
+# four times (~3-4 s of CPU of the ~13 s of the four). Any of them out of date redoes all
+# four (they all depend on the models, which a change of the code or the data redoes).
+# `make online-full` is the on-line study over $(SEEDS) seeds.
+ONLINE := $(addprefix $(R)/,online.md online.h5 online.txt)
+CHAIN := $(BIN)/python -m gtawid.cli.chain
 
-$(RGA): $(MODELS) $(STORE) $(DEPS)
-	@echo "== [5/6] static gains, relative gains, pairing"
-	$(GTAWID) rga $(MODELS) $(STORE) --model all --format md --bootstrap 200 --seed $(SEED) \
-	  --out $@ --force
-
-$(ANALYSIS) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== [6/6] process characteristics (Section 7)"
-	$(GTAWID) analyze $(MODELS) $(STORE) --model all --format md --plot $(R)/figures \
-	  --out $(R)/analysis.md --force
+$(TABLE2) $(RGA) $(ANALYSIS) $(ONLINE) &: $(MODELS) $(STORE) $(DEPS)
+	@echo "== [4/6] Table 2 and Eq. 8 beside the paper, [5/6] static gains, relative gains,"
+	@echo "   pairing, [6/6] process characteristics (Section 7), and on-line identification:"
+	@echo "   the real-time model of Eq. 10 ($(ONLINE_SEEDS) seeds); one process"
+	$(CHAIN) --stdout /dev/null -q report $(MODELS) --out $(R) --force \
+	  ::: rga $(MODELS) $(STORE) --model all --format md --bootstrap 200 --seed $(SEED) \
+	      --out $(RGA) --force \
+	  ::: analyze $(MODELS) $(STORE) --model all --format md --plot $(R)/figures \
+	      --out $(R)/analysis.md --force \
+	  ::: --stdout $(R)/online.txt online $(STORE) --models $(MODELS) --out $(R)/online.h5 \
+	      --plot $(R)/figures --report $(R)/online.md --seeds $(ONLINE_SEEDS) --force
 
 recovery: $(RECOVERY)
 
@@ -156,16 +164,8 @@ $(PHYSICS) &: $(DEPS) | $(R)
 	$(GTAWID) -q physics $(R)/physics_store.h5 --models $(R)/physics_models.json \
 	  --out $(R)/physics.md --plot $(R)/figures/physics.png --force > /dev/null
 
-# on-line identification (Section 6): online.h5, Figs. 8-9, this store's errors (the study
-# over ONLINE_SEEDS seeds: none); `make online-full` the study over $(SEEDS) seeds
-ONLINE := $(addprefix $(R)/,online.md online.h5 online.txt)
-
-$(ONLINE) &: $(MODELS) $(STORE) $(DEPS)
-	@echo "== on-line identification: the real-time model of Eq. 10 ($(ONLINE_SEEDS) seeds)"
-	$(GTAWID) online $(STORE) --models $(MODELS) --out $(R)/online.h5 \
-	  --plot $(R)/figures --report $(R)/online.md --seeds $(ONLINE_SEEDS) --force \
-	  > $(R)/online.txt
-
+# the on-line study over $(SEEDS) seeds (this store on-line is in the target of the
+# models' readers above)
 online-full: $(STAMP) $(MODELS) $(STORE) | $(R)
 	@echo "== on-line study, $(SEEDS) seeds (CPU minutes) -> $(R)/online_full.md"
 	mkdir -p $(R)/online_full

@@ -1,0 +1,76 @@
+"""Several ``gtawid`` commands in one process: ``python -m gtawid.cli.chain``.
+
+``make reproduce`` runs the steps that read the fitted models (Table 2, the RGA, the
+process analysis, the on-line identification) one after the other; each as its own
+``gtawid`` process would import numpy, pandas, scipy, h5py and matplotlib again (about a
+second of CPU per process). This runs them in one::
+
+    python -m gtawid.cli.chain [--stdout FILE] ARGS... [::: [--stdout FILE] ARGS...]...
+
+Each segment between ``:::`` is the argument list of one ``gtawid`` command, exactly as
+on the command line (``-q report results/models.json --out results``); ``--stdout FILE``
+before it sends that command's standard output to FILE (as the shell's ``> FILE``;
+``/dev/null`` to drop it). The commands run in order, each through the same
+:data:`gtawid.cli.main` as ``gtawid`` itself (the same messages and exit codes); the
+first that fails stops the chain with its exit code. A usage error of the chain itself
+is one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Sequence
+
+SEPARATOR = ":::"
+
+
+def segments(argv: Sequence[str]) -> list[tuple[str | None, list[str]]]:
+    """The ``(stdout file or None, gtawid arguments)`` of each segment of ``argv``.
+
+    >>> segments(["rga", "m.json", ":::", "--stdout", "o.txt", "-q", "online", "s.h5"])
+    [(None, ['rga', 'm.json']), ('o.txt', ['-q', 'online', 's.h5'])]
+    """
+    out: list[tuple[str | None, list[str]]] = []
+    current: list[str] = []
+    for arg in [*argv, SEPARATOR]:
+        if arg != SEPARATOR:
+            current.append(arg)
+            continue
+        target = None
+        if current[:1] == ["--stdout"]:
+            if len(current) < 2:
+                raise ValueError("--stdout needs a file")
+            target, current = current[1], current[2:]
+        if not current:
+            raise ValueError(f"an empty command (nothing between {SEPARATOR!r}s)")
+        out.append((target, current))
+        current = []
+    return out
+
+
+def run(argv: Sequence[str]) -> int:
+    """Run the segments of ``argv`` (module docstring); the exit code."""
+    from gtawid.cli import main
+
+    try:
+        steps = segments(argv)
+    except ValueError as err:
+        print(f"Error: gtawid.cli.chain: {err}", file=sys.stderr)
+        return 2
+    for target, args in steps:
+        with contextlib.ExitStack() as stack:
+            if target is not None:
+                stack.enter_context(contextlib.redirect_stdout(
+                    stack.enter_context(open(target, "w", encoding="utf-8"))))
+            try:
+                main(args, prog_name="gtawid")
+            except SystemExit as done:     # click's standalone mode ends every command so
+                code = done.code
+                if code not in (None, 0):
+                    return code if isinstance(code, int) else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run(sys.argv[1:]))
