@@ -265,26 +265,46 @@ def dynamic_matrix(step: np.ndarray, horizons: Horizons, scale: np.ndarray | Non
     """
     n_out, n_in = step.shape[:2]
     cols = list(range(n_in)) if inputs is None else list(inputs)
-    nu = horizons.control
     sc = np.ones(n_out) if scale is None else np.asarray(scale, float)
     blocks = []
-    for o in range(n_out):
-        lag = (np.arange(horizons.first[o], horizons.last[o] + 1)[:, None]
-               - np.arange(nu)[None, :])
-        vals = step[o][cols][:, np.clip(lag, 0, None)]           # (n_c, rows, nu)
-        vals = np.where(lag >= 0, vals, 0.0)
+    for o, (lag, at, ahead) in enumerate(_lags(horizons)):
+        vals = step[o][cols][:, at]                              # (n_c, rows, nu)
+        vals = np.where(ahead, vals, 0.0)
         blocks.append(sc[o] * vals.transpose(1, 0, 2).reshape(lag.shape[0], -1))
     return np.vstack(blocks)
+
+
+@functools.lru_cache(maxsize=64)
+def _lags(horizons: Horizons) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per output: the lags ``j - i`` of its costed rows j and the moves i, the step
+    response's index of each (0 for a negative lag) and where the lag is >= 0 (the
+    full-parameter controller builds its dynamic matrix anew at every sample)."""
+    out = []
+    for first, last in zip(horizons.first, horizons.last):
+        lag = np.arange(first, last + 1)[:, None] - np.arange(horizons.control)[None, :]
+        out.append((lag, np.clip(lag, 0, None), lag >= 0))
+    return out
 
 
 def reference(y: np.ndarray, setpoint: np.ndarray, alpha: np.ndarray,
               horizons: Horizons) -> np.ndarray:
     """Smoothed reference ``w(k+j) = alpha^j y(k) + (1 - alpha^j) r`` of the costed rows."""
     parts = []
-    for o in range(len(setpoint)):
-        a = float(alpha[o]) ** np.arange(horizons.first[o], horizons.last[o] + 1)
-        parts.append(a * y[o] + (1 - a) * setpoint[o])
+    alphas = tuple(float(alpha[o]) for o in range(len(setpoint)))
+    for o, (a, rest) in enumerate(_powers(alphas, horizons)):
+        parts.append(a * y[o] + rest * setpoint[o])
     return np.concatenate(parts)
+
+
+@functools.lru_cache(maxsize=64)
+def _powers(alpha: tuple[float, ...], horizons: Horizons) -> list[tuple[np.ndarray, ...]]:
+    """Per output: ``alpha^j`` of its costed rows j and ``1 - alpha^j`` (a controller
+    asks them of the same alpha and horizons at every sample)."""
+    out = []
+    for o, x in enumerate(alpha):
+        a = x ** np.arange(horizons.first[o], horizons.last[o] + 1)
+        out.append((a, 1 - a))
+    return out
 
 
 def costed(free: np.ndarray, horizons: Horizons) -> np.ndarray:
