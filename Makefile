@@ -192,7 +192,7 @@ $(CONTROL): $(DEPS) | $(R)
 # (experiments/penetration.toml; docs/penetration.md). `make reproduce` runs the design's
 # small [study]: open loop, fixed, adaptive-decoupling and full-rls (the paper's two claims)
 # on the two in-reach scenarios and two blended plants, 3 seeds: 54 closed-loop runs, 30 on
-# the physics plant (52 s of CPU measured under load). `make penetration-full` is its
+# the physics plant (31 s of CPU measured under load). `make penetration-full` is its
 # [full] (pi and the back-width objective too, every scenario, 10 seeds), a study of
 # `make studies`
 PENETRATION := $(R)/penetration.md
