@@ -1,7 +1,7 @@
 """Shared fixtures of the search/fit tests: synthetic experiments from known models.
 
 The simulation here is an independent oracle for :mod:`gtawid.core.model`: it evaluates the
-moving-average sum (the paper's Eqs. 6-7) with an explicit loop over samples and lags,
+moving-average sum (the paper's Eqs. 6-7) with an explicit loop over channels and lags,
 ``y(k) = b0 + sum_c sum_{j=1..M_c} b_c(j) u_c(k - d_c - j) + e(k)``, with ``u`` the input
 deviation (zero before the first sample). Every random draw comes from
 ``np.random.default_rng(seed)``.
@@ -63,15 +63,17 @@ def step_inputs(rng: np.random.Generator, n: int, n_inputs: int = 2, hold: int =
 
 def ma_loop(u: np.ndarray, structure: Mapping[str, tuple[int, int]],
             coefficients: Mapping[str, Sequence[float]], names: Sequence[str]) -> np.ndarray:
-    """The noise-free MA sum without intercept, evaluated sample by sample."""
+    """The noise-free MA sum without intercept: ``y(k) += b_c(j) u_c(k - d_c - j)`` for
+    every ``k >= d_c + j``, one lag at a time as a shifted slice, channels then lags in
+    order (each sample adds its terms in the order of a loop over samples, so the sums
+    are the same bits; a loop over samples cost ~1 ms per 100 samples in Python)."""
     n = u.shape[1]
     y = np.zeros(n)
-    for k in range(n):
-        for c, name in enumerate(names):
-            d, m = structure[name]
-            for j in range(1, m + 1):
-                if k - d - j >= 0:
-                    y[k] += coefficients[name][j - 1] * u[c, k - d - j]
+    for c, name in enumerate(names):
+        d, m = structure[name]
+        for j in range(1, m + 1):
+            if d + j < n:
+                y[d + j:] += coefficients[name][j - 1] * u[c, :n - d - j]
     return y
 
 
@@ -163,7 +165,8 @@ def brute_design(experiments: Sequence[Experiment], output: str,
                  structure: Mapping[str, tuple[int, int]], max_lag: int,
                  offsets: str = "joint", base: Mapping[str, float] | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The regression ``(y, X)`` written out row by row, for the statsmodels oracle.
+    """The regression ``(y, X)`` written out column by column (each ``u_c(k - d_c - j)``
+    indexed by the rows' k), for the statsmodels oracle (a loop over rows cost ~4 ms a call).
 
     Rows: every experiment's samples ``k >= max_lag`` whose output is measured, in order.
     Columns: the intercept(s) of ``offsets`` (one dummy per experiment for ``joint`` with
@@ -174,20 +177,19 @@ def brute_design(experiments: Sequence[Experiment], output: str,
     for g, exp in enumerate(experiments):
         j_out = exp.output_names.index(output)
         dev = exp.inputs - np.array([exp.operating_point[k] for k in exp.input_names])[:, None]
-        for k in range(max_lag, exp.n):
-            if not exp.measured[j_out, k]:
-                continue
-            row = []
-            if offsets == "joint":
-                row = ([1.0] if len(experiments) == 1 else
-                       [1.0 if h == g else 0.0 for h in range(len(experiments))])
-            for c, name in enumerate(exp.input_names):
-                d, m = structure[name]
-                row += [dev[c, k - d - j] for j in range(1, m + 1)]
-            xs.append(row)
-            shift = base[exp.name] if offsets == "individual" else 0.0
-            ys.append(exp.outputs[j_out, k] - shift)
-    return np.array(ys), np.array(xs)
+        k = np.arange(max_lag, exp.n)
+        k = k[exp.measured[j_out, k]]               # the rows: measured samples k >= max_lag
+        cols = []                                   # column by column, each indexed by k
+        if offsets == "joint":
+            cols = ([np.ones(k.size)] if len(experiments) == 1 else
+                    [np.full(k.size, 1.0 if h == g else 0.0) for h in range(len(experiments))])
+        for c, name in enumerate(exp.input_names):
+            d, m = structure[name]
+            cols += [dev[c, k - d - j] for j in range(1, m + 1)]
+        xs.append(np.column_stack(cols) if cols else np.empty((k.size, 0)))
+        shift = base[exp.name] if offsets == "individual" else 0.0
+        ys.append(exp.outputs[j_out, k] - shift)
+    return np.concatenate(ys), np.vstack(xs)
 
 
 @pytest.fixture(autouse=True)

@@ -7,6 +7,7 @@ workers' directory and whichever worker dies mid-batch.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 
@@ -20,7 +21,11 @@ from gtawid.ident.identify import Settings
 from gtawid.ident.search import Grid
 from gtawid.io.store import write_experiments
 
-distributed = pytest.importorskip("distributed")
+# skipped without distributed; it is imported where the cluster starts (gtawid's
+# dask_client), not at collection, where every pytest-xdist worker imported it (~1 s of
+# CPU, dask with it) although one worker runs this module
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("distributed") is None,
+                                reason="needs distributed")
 
 GRID = Grid(5, 3)
 GRID_ARGS = ("--max-delay", 5, "--max-order", 3)
