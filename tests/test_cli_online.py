@@ -42,8 +42,15 @@ def batch(case, *extra, name="on.h5"):
     return read_series(out, "gtawid.online/1"), json.loads(res.stdout)
 
 
-def test_batch_writes_online_h5_and_the_summary(case):
-    series, summary = batch(case)
+@pytest.fixture(scope="module")
+def batched(case):
+    """``batch(case)`` with the default options, run once for the tests that only read
+    it (three tests ran the same command, ~0.3 s of CPU each)."""
+    return batch(case)
+
+
+def test_batch_writes_online_h5_and_the_summary(batched):
+    series, summary = batched
     assert list(series.groups) == ["1", "2"]
     assert series.attrs["settings"]["estimator"] == "directional"
     assert series.attrs["settings"]["forgetting"] == 0.98
@@ -89,9 +96,9 @@ def assert_same_as_batch(lines: list[dict], group) -> None:
                                        atol=1e-10)
 
 
-def test_follow_a_file_gives_the_batch_numbers(case):
+def test_follow_a_file_gives_the_batch_numbers(case, batched):
     tmp, _, models, exps = case
-    series, _ = batch(case)
+    series, _ = batched
     log = export_csv(exps[0], tmp / "1.csv", force=True)   # stem "1": its own offset prior
     res = run("online", "--models", models, "--follow", log, "--format", "json",
               "--horizon", "6")
@@ -220,8 +227,8 @@ def test_plot_and_report_are_written(case, tmp_path):
     assert list(read_series(tmp_path / "o.h5").groups) == ["2"]
 
 
-def test_summary_rms_is_the_rms_of_the_stored_errors(case):
-    series, summary = batch(case)
+def test_summary_rms_is_the_rms_of_the_stored_errors(batched):
+    series, summary = batched
     rows = {(r["experiment"], r["output"], r["method"]): r["rms"] for r in summary["rms"]}
     for o in ("depression", "width"):
         errs = [g.data[f"{o}.errors"] for g in series.groups.values()]
