@@ -6,7 +6,10 @@ library imports pandas where it builds a frame and its Ljung-Box test needs neit
 statsmodels nor scipy
 (benchmarks/bench.py measures the times; here only what is imported is checked). Oracles:
 ``sys.modules`` of a fresh interpreter, and the library's own constants for the choices
-that the CLI spells out so as not to import them.
+that the CLI spells out so as not to import them. Checks that a module is absent run
+their commands one after the other in one fresh interpreter (:func:`after_each`; modules
+only accumulate), so the six fits share one start-up, as do the three helps and rga with
+analyze.
 """
 
 from __future__ import annotations
@@ -38,11 +41,28 @@ def test_importing_the_cli_imports_no_heavy_library():
     assert imported_after("import gtawid.cli") == set()
 
 
-@pytest.mark.parametrize("args", [["--help"], ["excite", "--help"], ["fit", "--help"]])
-def test_help_imports_no_heavy_library(args):
-    code = ("from gtawid.cli import main\n"
-            f"try:\n    main({args!r}, prog_name='gtawid')\nexcept SystemExit:\n    pass")
-    assert imported_after(code) == set()
+def after_each(steps: list[list[str]], prefixes: tuple[str, ...], cwd: Path) -> list[set[str]]:
+    """The modules starting with one of ``prefixes`` in ``sys.modules`` after each
+    ``gtawid ARGS`` of ``steps`` (each must exit 0), run one after the other in one fresh
+    interpreter. Modules only accumulate, so a module absent after a step was imported by
+    none of the steps up to it: one interpreter's start-up and imports (0.2-1.5 s of CPU
+    each) serve several checks of absence."""
+    probe = ("import contextlib, io, json, sys\nfrom gtawid.cli import main\nseen = []\n"
+             f"for args in {steps!r}:\n"
+             "    with contextlib.redirect_stdout(io.StringIO()):\n"
+             "        try:\n            main(args, prog_name='gtawid')\n"
+             "        except SystemExit as e:\n            assert not e.code, (args, e.code)\n"
+             f"    seen.append(sorted(m for m in sys.modules if m.startswith({prefixes!r})))\n"
+             "print(json.dumps(seen))")
+    p = subprocess.run([sys.executable, "-c", probe], cwd=cwd, capture_output=True,
+                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
+    return [set(step) for step in json.loads(p.stdout.strip().splitlines()[-1])]
+
+
+def test_help_imports_no_heavy_library():
+    # the three helps in one interpreter: nothing heavy after the last, so after none
+    seen = after_each([["--help"], ["excite", "--help"], ["fit", "--help"]], HEAVY, ROOT)
+    assert seen[-1] == set()
 
 
 def cli_modules_after(args: list[str]) -> list[str]:
@@ -69,33 +89,45 @@ def test_a_listing_or_an_unknown_name_imports_every_command_module():
     assert cli_modules_after(["fitt"]) == every            # "Did you mean 'fit'?"
 
 
-@pytest.mark.parametrize("out, more", [("m.json", []), ("b.h5", []),   # and a batch file
-                                       ("m.json", ["--report", "d.md"])])  # make reproduce's
-def test_fit_imports_neither_scipy_pandas_nor_statsmodels(tmp_path, out, more):
-    store, _, _ = simulated_case(tmp_path)
-    code = ("from gtawid.cli import main\n"
-            f"try:\n    main(['fit', {str(store)!r}, '--out', {out!r}, '--max-delay', '4', "
-            f"'--max-order', '3', *{more!r}], prog_name='gtawid')\nexcept SystemExit as e:\n"
-            "    assert not e.code, e.code")
-    used = imported_after(code, cwd=tmp_path)
-    assert all((tmp_path / f).is_file() for f in [out, *more[1:]])
-    assert {"numpy", "h5py"} <= used
-    assert not used & {"scipy", "pandas", "statsmodels", "matplotlib", "dask"}
+FIT = ("--max-delay", "4", "--max-order", "3")
+WATCH = HEAVY + ("multiprocessing.popen_fork", "gtawid.sim", "gtawid.report.reproduction")
 
 
-def test_fit_imports_no_excitation_simulation_or_reproduction_module(tmp_path):
+@pytest.fixture(scope="module")
+def fits(tmp_path_factory) -> tuple[Path, dict[str, set[str]]]:
+    """The modules of :data:`WATCH` loaded after each fit of a small store, run in this
+    order in one fresh interpreter (a fresh one per fit cost ~0.6 s of CPU each): the
+    models.json fits first (with --jobs 1, 2 and the default, and make reproduce's
+    --report), then a batch file with --jobs 2, then one with the default --jobs."""
+    tmp = tmp_path_factory.mktemp("fits")
+    store, _, _ = simulated_case(tmp)
+    steps = {"m.json jobs 1": ["--out", "m1.json", "--jobs", "1"],
+             "m.json jobs 2": ["--out", "m2.json", "--jobs", "2"],
+             "m.json": ["--out", "m.json"],
+             "m.json report": ["--out", "m3.json", "--report", "d.md"],
+             "b.h5 jobs 2": ["--out", "b2.h5", "--jobs", "2"],
+             "b.h5": ["--out", "b.h5"]}
+    seen = after_each([["fit", str(store), *FIT, *a] for a in steps.values()], WATCH, tmp)
+    for f in ("m1.json", "m2.json", "m.json", "m3.json", "d.md", "b2.h5", "b.h5"):
+        assert (tmp / f).is_file(), f
+    return tmp, dict(zip(steps, seen))
+
+
+def test_fit_imports_neither_scipy_pandas_nor_statsmodels(fits):
+    """Every fit above, models.json, a batch file and make reproduce's --report (oracle:
+    the modules loaded after the last of them, which the earlier ones cannot unload)."""
+    _, seen = fits
+    tops = {m.split(".")[0] for m in seen["b.h5"]}
+    assert {"numpy", "h5py"} <= {m.split(".")[0] for m in seen["m.json jobs 1"]}
+    assert not tops & {"scipy", "pandas", "statsmodels", "matplotlib", "dask"}, tops
+
+
+def test_fit_imports_no_excitation_simulation_or_reproduction_module(fits):
     """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim and the
     reproduction report to the commands that use them."""
-    store, _, _ = simulated_case(tmp_path)
-    probe = ("from gtawid.cli import main\n"
-             f"try:\n    main(['fit', {str(store)!r}, '--out', 'm.json', '--max-delay', '4', "
-             "'--max-order', '3', '--jobs', '1'], prog_name='gtawid')\n"
-             "except SystemExit as e:\n    assert not e.code, e.code\n"
-             "import json, sys\nprint(json.dumps(sorted(m for m in sys.modules "
-             "if m.startswith(('gtawid.sim', 'gtawid.report.reproduction')))))")
-    p = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True,
-                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
-    assert json.loads(p.stdout.strip().splitlines()[-1]) == []
+    _, seen = fits
+    assert not {m for m in seen["m.json report"] if m.startswith("gtawid.")}
+    assert "numpy" in seen["m.json jobs 1"]               # the probe sees what is loaded
 
 
 def test_the_choices_the_cli_spells_out_are_the_librarys():
@@ -144,20 +176,14 @@ def test_top_rows_are_the_stable_ranking():
         assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])
 
 
-@pytest.mark.parametrize("out, forks", [("m.json", False), ("b.h5", True)])
-def test_a_small_models_json_fit_starts_no_worker(tmp_path, out, forks):
+def test_a_small_models_json_fit_starts_no_worker(fits):
     """Two workers cost more CPU than the paper's six experiments (1.8 million structures)
     take (gtawid.ident.executor.workers_for); a batch file keeps its pool. Oracle: a
-    forked process imports multiprocessing.popen_fork."""
-    store, _, _ = simulated_case(tmp_path)
-    code = ("from gtawid.cli import main\n"
-            f"try:\n    main(['fit', {str(store)!r}, '--out', {out!r}, '--max-delay', '4', "
-            "'--max-order', '3', '--jobs', '2'], prog_name='gtawid')\n"
-            "except SystemExit as e:\n    assert not e.code, e.code\n"
-            "import sys\nprint('multiprocessing.popen_fork' in sys.modules)")
-    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
-    assert p.stdout.strip().splitlines()[-1] == str(forks)
+    forked process imports multiprocessing.popen_fork (none after the four models.json
+    fits, --jobs 2 among them; loaded by the batch fit with --jobs 2 that follows)."""
+    _, seen = fits
+    assert "multiprocessing.popen_fork" not in seen["m.json report"]
+    assert "multiprocessing.popen_fork" in seen["b.h5 jobs 2"]
 
 
 def modules_after(args: list[str], names: tuple[str, ...], cwd: Path) -> list[str]:
@@ -180,12 +206,15 @@ def test_excite_with_its_cross_correlations_imports_neither_scipy_nor_pandas(tmp
     assert (tmp_path / "x.csv").is_file()
 
 
-@pytest.mark.parametrize("command", [["rga", "--bootstrap", "20"], ["analyze"]])
-def test_rga_and_analyze_import_no_scipy_stats(tmp_path, command):
+def test_rga_and_analyze_import_no_scipy_stats(tmp_path):
     """Their delta-method intervals take the normal quantile from scipy.special (which
-    is what scipy.stats.norm.ppf calls), not the whole of scipy.stats."""
+    is what scipy.stats.norm.ppf calls), not the whole of scipy.stats. rga, then analyze,
+    in one interpreter (one start-up, ~1.5 s of CPU, for both): scipy.special is loaded by
+    rga, and after both neither scipy.stats nor scipy.optimize is."""
     store, models, _ = simulated_case(tmp_path)
-    args = [command[0], str(models), str(store), *command[1:], "--out", "o.md"]
-    used = modules_after(args, ("scipy.special", "scipy.stats", "scipy.optimize"), tmp_path)
-    assert (tmp_path / "o.md").is_file()
-    assert used == ["scipy.special"]
+    rga, both = after_each([["rga", str(models), str(store), "--bootstrap", "20", "--out",
+                             "r.md"], ["analyze", str(models), str(store), "--out", "a.md"]],
+                           ("scipy.special", "scipy.stats", "scipy.optimize"), tmp_path)
+    assert (tmp_path / "r.md").is_file() and (tmp_path / "a.md").is_file()
+    assert "scipy.special" in rga
+    assert not {m for m in both if m.startswith(("scipy.stats", "scipy.optimize"))}, both
