@@ -142,8 +142,11 @@ def _json_lines(*args):
 
 def test_online_and_control_json_carry_the_models_process(three, tmp_path):
     store, models, key, log = three
-    got = _json("online", store, "--models", models, "-o", tmp_path / "o.h5")
+    # one weld of the two (the key does not depend on how many; ~1 s of CPU less)
+    got = _json("online", store, "--models", models, "-o", tmp_path / "o.h5",
+                "--experiments", "1")
     assert got["process"] == key and {"model", "settings", "rms"} <= set(got)
+    assert {r["experiment"] for r in got["rms"]} == {"1"}
     res = run("online", "--models", models, "--follow", log, "--format", "json")
     assert res.exit_code == 0, res.output
     lines = [json.loads(x) for x in res.stdout.splitlines()]
