@@ -757,13 +757,14 @@ def control_section(bench: Bench) -> pd.DataFrame:
             fn()
         return (time.process_time() - t) / repeat
 
-    control_run("individual:3", "gas-step", "pi", paper=paper, models=models)  # imports
+    control_run("individual:3", "gas-step", "pi", paper=paper, process=paper.process,  # imports
+                models=models)
     base = best_of(open_loop, repeat)
     rows = [("open-loop plant, 200 steps (baseline)", f"{1e3 * base:.1f}",
              f"{1e3 * cpu(open_loop):.1f}", "1")]
     for c in CONTROLLERS:
         fn = lambda: control_run("individual:3", "gas-step", c, paper=paper,  # noqa: E731
-                                 models=models)
+                                 process=paper.process, models=models)
         t = best_of(fn, repeat)
         rows.append((f"closed loop, {c}", f"{1e3 * t:.1f}", f"{1e3 * cpu(fn):.1f}",
                      f"{t / base:.1f}"))

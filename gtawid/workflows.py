@@ -1189,8 +1189,8 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
             plot_dir.mkdir(parents=True, exist_ok=True)
             files.append(str(plot_run(run, plot_dir / "run.png", force)))
         return Written(run, tuple(files))
-    cells = (paper_cells(mods, plant, scenarios, process) if paper_set
-             else table_cells(mods, plants, scenarios, process))
+    cells = (paper_cells(mods, plant, scenarios, process=process) if paper_set
+             else table_cells(mods, plants, scenarios, process=process))
     # the figures: Figs. 10/11 of the individual plants, then one per scenario; every
     # target is checked before the table is run, so none is written if one cannot be
     ind = [p for p in dict.fromkeys(p for p, _ in cells) if p.startswith("individual:")]

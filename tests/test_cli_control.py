@@ -56,7 +56,7 @@ def test_empty_lists_are_refused(args, option):
 
 
 def test_library_refuses_an_empty_table():
-    kw = dict(paper=PAPER, models=MODELS, seeds=1)
+    kw = dict(paper=PAPER, models=MODELS, seeds=1, process=PAPER.process)
     with pytest.raises(ControlError, match="no controller"):
         control_table(plants=["individual:1"], scenarios=["none"], controllers=[], **kw)
     with pytest.raises(ControlError, match="no \\(plant, scenario\\) cell"):
@@ -158,7 +158,8 @@ def _hard(controller, constraint):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")       # "outside the permitted range" (a priori)
-        return control_run("general", "none", controller, paper=PAPER, models=MODELS,
+        return control_run("general", "none", controller, paper=PAPER, process=PAPER.process,
+                           models=MODELS,
                            setpoint=HARD, noise=False,
                            settings=Settings(constraint=constraint))
 

@@ -68,7 +68,8 @@ def test_drift_adds_to_the_arc_length():
 def test_plant_equal_to_model_tracks_a_setpoint_step_without_offset(controller):
     """Plant = the a priori (general) model, no noise, setpoints off the operating point."""
     sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
-    r = control_run("general", "none", controller, paper=PAPER, models=MODELS,
+    r = control_run("general", "none", controller, paper=PAPER, process=PAPER.process,
+                    models=MODELS,
                     setpoint=sp, noise=False, settings=Settings(forgetting=1.0))
     assert r.clean[:, -1] == pytest.approx(sp, abs=1e-3)
     # the inputs reach the static solution Phi du = r - b0
@@ -79,7 +80,8 @@ def test_plant_equal_to_model_tracks_a_setpoint_step_without_offset(controller):
 
 def test_pi_integrates_the_error_away():
     sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
-    r = control_run("general", "none", "pi", paper=PAPER, models=MODELS, setpoint=sp,
+    r = control_run("general", "none", "pi", paper=PAPER, process=PAPER.process,
+                    models=MODELS, setpoint=sp,
                     noise=False)
     e = np.abs(r.clean[:, -20:] - sp[:, None]).max(axis=1)
     assert np.all(e < 0.2 * np.abs([0.8, 6.0]))
@@ -91,14 +93,14 @@ def test_inputs_stay_in_the_permitted_range_under_a_hard_setpoint():
 
     with pytest.warns(GtawidWarning, match="outside the permitted range"):
         r = control_run("individual:2", "none", "adaptive-decoupling", paper=PAPER,
-                        models=MODELS, setpoint=sp)
+                        process=PAPER.process, models=MODELS, setpoint=sp)
     assert r.inputs[0].max() <= 135.0 + 1e-9 and r.inputs[1].max() <= 5.0 + 1e-9
     assert r.inputs[0].max() == pytest.approx(135.0) and r.metrics["at_constraint"] > 50
 
 
 def test_rate_limits_hold_in_closed_loop():
     st = Settings(rate=(1.0, 0.1))
-    r = control_run("individual:4", "gas-step", "adaptive-mimo", paper=PAPER,
+    r = control_run("individual:4", "gas-step", "adaptive-mimo", paper=PAPER, process=PAPER.process,
                     models=MODELS, settings=st)
     assert np.abs(np.diff(r.inputs[0])).max() <= 1.0 + 1e-6
     assert np.abs(np.diff(r.inputs[1])).max() <= 0.1 + 1e-6
@@ -106,13 +108,15 @@ def test_rate_limits_hold_in_closed_loop():
 
 def test_arc_length_not_manipulated_in_the_drift_scenario():
     r = control_run("individual:5", "arc-drift-gas-step", "adaptive-decoupling",
-                    paper=PAPER, models=MODELS)
+                    paper=PAPER, process=PAPER.process, models=MODELS)
     assert np.all(r.inputs[1] == 3.0) and np.ptp(r.inputs[0]) > 1.0
 
 
 def test_same_seed_same_run_and_common_noise_across_controllers():
-    a = control_run("individual:1", "gas-step", "fixed", paper=PAPER, models=MODELS, seed=3)
-    b = control_run("individual:1", "gas-step", "fixed", paper=PAPER, models=MODELS, seed=3)
+    a = control_run("individual:1", "gas-step", "fixed", paper=PAPER, process=PAPER.process,
+                    models=MODELS, seed=3)
+    b = control_run("individual:1", "gas-step", "fixed", paper=PAPER, process=PAPER.process,
+                    models=MODELS, seed=3)
     assert np.array_equal(a.outputs, b.outputs, equal_nan=True)
     pl = [make_plant("individual:1", MODELS, PAPER, load_scenarios()["none"],
                      seed=replicate_seed(3, r), n_samples=200, process=PAPER.process)
@@ -224,7 +228,8 @@ def test_a_priori_inputs_reach_the_setpoint_on_the_model():
     output still in its start transient at the loop closing, asks for a trace)."""
     fir = MODELS.prior()[0]
     sp = fir.intercept + np.array([0.5, -4.0])
-    r = control_run("general", "none", "fixed", paper=PAPER, models=MODELS, setpoint=sp,
+    r = control_run("general", "none", "fixed", paper=PAPER, process=PAPER.process,
+                    models=MODELS, setpoint=sp,
                     noise=False)
     du = np.linalg.solve(MODELS.general.static_gain(), sp - fir.intercept)
     assert r.inputs[:, 0] == pytest.approx(np.array([120.0, 3.0]) + du)

@@ -57,7 +57,8 @@ def test_settling_time_varies_across_controllers():
     """Not pinned to a floor (t10_b is 2.0 s in every run of results/control.md)."""
     paper = load_paper()
     models = Models.from_paper(paper)
-    got = {c: control_run("individual:3", "none", c, paper=paper, models=models,
+    got = {c: control_run("individual:3", "none", c, paper=paper, process=paper.process,
+                          models=models,
                           seed=1).metrics for c in ("adaptive-decoupling", "pi")}
     assert got["adaptive-decoupling"]["t10_b"] == got["pi"]["t10_b"] == 2.0
     settle = [m["settle_b"] for m in got.values()]

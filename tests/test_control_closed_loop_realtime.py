@@ -64,7 +64,8 @@ def test_no_import_inside_the_loop(monkeypatch, rate):
     sp = MODELS.prior()[0].intercept + np.array([3.5, 25.0])  # the gas step: l at 5 mm
     controllers = ("adaptive-decoupling", "full-rls", "pi") if rate else ("fixed",)
     for c in controllers:
-        run = control_run("general", "gas-step", c, paper=PAPER, models=MODELS,
+        run = control_run("general", "gas-step", c, paper=PAPER, process=PAPER.process,
+                          models=MODELS,
                           setpoint=sp, settings=Settings(rate=rate), noise=False)
         assert run.metrics["at_constraint"] > 0            # the constrained solvers ran
     assert imports == [] and loaded == set()
@@ -75,7 +76,7 @@ def test_compute_time_is_recorded_per_sample(tmp_path):
     from gtawid.workflows import write_run
 
     run = control_run("individual:1", "none", "adaptive-decoupling", paper=PAPER,
-                      models=MODELS)
+                      process=PAPER.process, models=MODELS)
     assert run.compute.shape == (2, PAPER.samples) and np.all(run.compute >= 0)
     tm = run.timing()
     assert tm["first_s"] == run.compute[0, run.close]

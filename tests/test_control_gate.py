@@ -60,7 +60,8 @@ def test_gate_finds_a_repeated_frame_stale():
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_every_fault_keeps_the_inputs_in_range_and_is_recorded(controller):
-    r = control_run("individual:3", "gas-step", controller, paper=PAPER, models=MODELS,
+    r = control_run("individual:3", "gas-step", controller, paper=PAPER, process=PAPER.process,
+                    models=MODELS,
                     seed=3, faults=ALL)
     assert np.isfinite(r.inputs).all()
     assert np.all((r.inputs[0] >= 105) & (r.inputs[0] <= 135))
@@ -75,7 +76,7 @@ def test_every_fault_keeps_the_inputs_in_range_and_is_recorded(controller):
 
 
 def test_a_gated_spike_leaves_the_estimator_and_the_score_alone():
-    kw = dict(paper=PAPER, models=MODELS, seed=3)
+    kw = dict(paper=PAPER, models=MODELS, seed=3, process=PAPER.process)
     clean = control_run("individual:3", "gas-step", "adaptive-decoupling", **kw)
     spiked = control_run("individual:3", "gas-step", "adaptive-decoupling",
                          faults=("spike",), **kw)

@@ -188,7 +188,7 @@ def test_open_loop_holds_the_a_priori_inputs():
     from gtawid.io.paper import load_paper
 
     paper = load_paper()
-    r = control_run("general", "gas-step", "fixed", paper=paper,
+    r = control_run("general", "gas-step", "fixed", paper=paper, process=paper.process,
                     models=Models.from_paper(paper), setpoint=[9.5, 145.0], wrap=OpenLoop)
     assert np.all(r.inputs == r.inputs[:, :1])
     lo, hi = (105.0, 1.0), (135.0, 5.0)

@@ -227,7 +227,7 @@ def test_the_loop_counts_its_fallbacks():
     from gtawid.io.paper import load_paper
 
     paper = load_paper()
-    r = control_run("individual:6", "gas-step", "full-rls", paper=paper,
+    r = control_run("individual:6", "gas-step", "full-rls", paper=paper, process=paper.process,
                     models=Models.from_paper(paper), seed=1)
     radius = r.estimates["sweep_radius"]
     assert r.metrics["sweep_fallbacks"] == int(np.sum(radius >= 1)) > 0

@@ -20,7 +20,8 @@ CELLS = [("individual:1", "none"), ("individual:2", "gas-step"), ("general", "no
 
 def test_progress_counts_the_runs_and_jobs_do_not_change_the_table():
     calls = {1: [], 2: []}
-    tables = {j: control_table(paper=PAPER, models=MODELS, cells=CELLS, controllers=["pi"],
+    tables = {j: control_table(paper=PAPER, process=PAPER.process,
+                               models=MODELS, cells=CELLS, controllers=["pi"],
                                seeds=2, jobs=j, progress=lambda d, t, j=j: calls[j].append((d, t)))
               for j in (1, 2)}
     assert calls[1] == [(2, 6), (4, 6), (6, 6)]

@@ -39,8 +39,7 @@ from gtawid.core.model import MAModel, ModelSet
 from gtawid.core.process import Process
 from gtawid.errors import ControlError, GtawidError
 from gtawid.io.paper import Paper
-from gtawid.io.process import (is_default_process, is_other_process, paper_process,
-                               process_entry)
+from gtawid.io.process import is_default_process, process_entry
 from gtawid.sim.plants import MAPlant
 from gtawid.sim.scenarios import (FaultySensor, Scenario, load_scenarios,
                                   scenario as get_scenario)
@@ -240,7 +239,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
                 models: Models, settings: Settings = Settings(), seed: int = 0,
                 replicate: int = 0, setpoint: Sequence[float] | None = None,
                 noise: bool = True, scenarios: Mapping[str, Scenario] | None = None,
-                process: Process | None = None, wrap=None, faults: Sequence[str] = ()
+                process: Process, wrap=None, faults: Sequence[str] = ()
                 ) -> ClosedLoopRun:
     """One closed-loop run of ``controller`` on ``plant`` under ``scenario``.
 
@@ -262,9 +261,10 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         model at the operating point.
     noise : bool, default True
         Measurement noise (the model's sigma).
-    process : Process, optional
+    process : Process
         The inputs, outputs, operating point, permitted ranges, period and dead time
-        (default the paper's); ``models`` must be of it (the plants refuse others).
+        (the paper's: ``paper.process``); ``models`` must be of it (the plants refuse
+        others).
         Another process than the
         paper's runs the MA plants under scenario ``none`` only
         (:func:`check_loop_process`).
@@ -281,7 +281,7 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
     >>> from gtawid.io.paper import load_paper
     >>> paper = load_paper()
     >>> run = control_run("individual:1", "none", "adaptive-decoupling", paper=paper,
-    ...                   models=Models.from_paper(paper), noise=False)
+    ...                   process=paper.process, models=Models.from_paper(paper), noise=False)
     >>> run.close, float(run.t[run.close]), bool(abs(run.clean[0, -1] - run.setpoint[0]) < 0.01)
     (21, 10.5, True)
     """
@@ -289,45 +289,44 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
         raise ControlError(f"controller must be one of {', '.join(CONTROLLERS)}, "
                            f"got {controller!r}")
     sc = get_scenario(scenario, scenarios or load_scenarios())
-    proc = process or paper_process()
-    paper_like = is_default_process(proc)
+    paper_like = is_default_process(process)
     if not paper_like:
-        check_loop_process(proc, plant, scenario)
+        check_loop_process(process, plant, scenario)
         if faults:
             raise ControlError(f"faults ({', '.join(faults)}) corrupt the paper's camera "
-                               f"measurements; process {proc.describe()} runs none")
+                               f"measurements; process {process.describe()} runs none")
     if faults:
         sc = sc.with_faults(list(faults))
-    inputs, outputs = proc.input_names, proc.output_names
+    inputs, outputs = process.input_names, process.output_names
     g = models.general
     if (tuple(g.inputs), tuple(g.output_names)) != (inputs, outputs):
         raise ControlError(f"{models.source}: the models' channels are not those of "
-                           f"process {proc.describe()}")
+                           f"process {process.describe()}")
     n = paper.samples
-    if proc.dead_time >= (n - 1) * proc.period:
-        raise ControlError(f"process {proc.name!r}: its dead_time {proc.dead_time:g} s is "
-                           f"not shorter than the run, {n} samples of {proc.period:g} s: "
-                           f"the loop would never close")
+    if process.dead_time >= (n - 1) * process.period:
+        raise ControlError(f"process {process.name!r}: its dead_time "
+                           f"{process.dead_time:g} s is not shorter than the run, {n} "
+                           f"samples of {process.period:g} s: the loop would never close")
     fir, sigma = models.prior()
     sp = fir.intercept.copy() if setpoint is None else np.asarray(setpoint, float)
     if sp.shape != (len(outputs),) or not np.all(np.isfinite(sp)):
-        which = ", ".join(f"{v.symbol}* {v.unit}" for v in proc.outputs)
+        which = ", ".join(f"{v.symbol}* {v.unit}" for v in process.outputs)
         raise ControlError(f"setpoint must be {len(outputs)} finite numbers ({which}), "
                            f"got {setpoint!r}")
-    op = np.array([proc.operating_point[i] for i in inputs])
-    lo, hi = (np.array(b) for b in input_bounds(proc))
-    settings = resolved_settings(settings, proc)
+    op = np.array([process.operating_point[i] for i in inputs])
+    lo, hi = (np.array(b) for b in input_bounds(process))
+    settings = resolved_settings(settings, process)
     rate = None if settings.rate is None else np.asarray(settings.rate, float)
     cons = Constraints(lo, hi, rate, settings.constraint)
     pairing = rga_pairing(models.general)
     manipulated = ([inputs.index(m) for m in sc.manipulated] if paper_like
                    else list(range(len(inputs))))
-    check_setpoint(fir, sp, op, lo, hi, manipulated, proc)
+    check_setpoint(fir, sp, op, lo, hi, manipulated, process)
     u0 = a_priori_inputs(fir, sp, op, lo, hi, manipulated, pairing)
     ss = replicate_seed(seed, replicate)
     pl = make_plant(plant, models, paper, sc, seed=ss, n_samples=n, noise=noise,
-                    process=proc)
-    ctrl = make_controller(controller, fir, settings, sigma=sigma, period=proc.period,
+                    process=process)
+    ctrl = make_controller(controller, fir, settings, sigma=sigma, period=process.period,
                            setpoint=sp, u0=u0, operating_point=op, constraints=cons,
                            manipulated=manipulated, pairing=pairing,
                            n_samples=n, names=inputs, output_names=outputs)
@@ -340,21 +339,21 @@ def control_run(plant: str, scenario: str, controller: str, *, paper: Paper,
              "seed": int(seed), "replicate": int(replicate), "noise": bool(noise),
              "settings": settings.to_dict(), "horizons": {
                  "first": list(hz.first), "last": list(hz.last), "control": hz.control},
-             "models": models.source, "permitted_range": {i: list(proc.permitted_range[i])
+             "models": models.source, "permitted_range": {i: list(process.permitted_range[i])
                                                          for i in inputs},
-             **process_entry(proc)}
+             **process_entry(process)}
     imposed = settings.constraint != "none"       # at_constraint counts what is imposed
     sensor = None
     if sc.faults:          # a spike's sigma: the plant's noise (MA plants), else Eq. 8's
         noise_sigma = np.asarray(getattr(pl, "sigma", sigma), float)
         noise_sigma = noise_sigma if np.all(noise_sigma > 0) else sigma
         names = tuple(getattr(pl, "measured_names", outputs))
-        sensor = FaultySensor(sc.faults, proc.period,
+        sensor = FaultySensor(sc.faults, process.period,
                               np.pad(noise_sigma, (0, len(names) - noise_sigma.size),
                                      constant_values=np.nan), names)
     return run_closed_loop(pl, ctrl, n=n, setpoint=sp, events=sc.events,
                            bounds=(lo, hi) if imposed else None,
-                           rate=rate if imposed else None, attrs=attrs, process=proc,
+                           rate=rate if imposed else None, attrs=attrs, process=process,
                            sensor=sensor)
 
 
@@ -364,11 +363,10 @@ def input_bounds(process: Process) -> tuple[tuple[float, ...], tuple[float, ...]
     return lower, upper
 
 
-def resolved_settings(settings: Settings, process: Process | None = None) -> Settings:
-    """``settings`` with the defaults that depend on the process filled in
+def resolved_settings(settings: Settings, process: Process) -> Settings:
+    """``settings`` with the defaults that depend on ``process`` filled in
     (:meth:`~gtawid.control.controllers.Settings.resolved`: input weights from its
-    permitted ranges, one alpha per output); default the paper's process."""
-    process = process or paper_process()
+    permitted ranges, one alpha per output)."""
     return settings.resolved(*input_bounds(process), len(process.outputs),
                              paper=is_default_process(process), names=process.input_names)
 
@@ -409,7 +407,7 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
                   seeds: int = defaults.CONTROL_SEEDS, seed: int = 0,
                   settings: Settings = Settings(), jobs: int = 1,
                   cells: Sequence[tuple[str, str]] | None = None,
-                  process: Process | None = None, faults: Sequence[str] = (),
+                  process: Process, faults: Sequence[str] = (),
                   progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
     """Every controller on every plant and scenario, ``seeds`` replicates each; the
     (plant, scenario) cells in ``jobs`` forked processes. The same table for any ``jobs``.
@@ -427,7 +425,7 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
         :data:`SCORE`.
     """
     all_sc = load_scenarios()
-    cells = (table_cells(models, plants, scenarios, process) if cells is None
+    cells = (table_cells(models, plants, scenarios, process=process) if cells is None
              else [(str(p), str(s)) for p, s in cells])
     if not cells:
         raise ControlError("no (plant, scenario) cell to run: the plants or the scenarios "
@@ -462,26 +460,26 @@ def control_table(*, paper: Paper, models: Models, plants: Sequence[str] | None 
 
 
 def table_cells(models: Models, plants: Sequence[str] | None = None,
-                scenarios: Sequence[str] | None = None,
-                process: Process | None = None) -> list[tuple[str, str]]:
+                scenarios: Sequence[str] | None = None, *,
+                process: Process) -> list[tuple[str, str]]:
     """The (plant, scenario) cells of :func:`control_table` without ``cells``: every one
     of ``plants`` (default :func:`plant_names`; with another process its MA plants)
     under every one of ``scenarios`` (default all; with another process ``none``)."""
     if plants is None:
-        plants = plant_names(models, False if is_other_process(process) else None)
+        plants = plant_names(models, None if is_default_process(process) else False)
     if scenarios is None:
         scenarios = _default_scenarios(process)
     return [(str(p), str(s)) for p in plants for s in scenarios]
 
 
-def _default_scenarios(process: Process | None = None) -> list[str]:
-    """The scenarios a table runs by default: all for the paper's process (None), only
+def _default_scenarios(process: Process) -> list[str]:
+    """The scenarios a table runs by default: all for the paper's process, only
     ``none`` for another (:func:`check_loop_process`)."""
-    return ["none"] if is_other_process(process) else list(load_scenarios())
+    return list(load_scenarios()) if is_default_process(process) else ["none"]
 
 
-def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None,
-                process: Process | None = None) -> list[tuple[str, str]]:
+def paper_cells(models: Models, plant: str, scenarios: Sequence[str] | None = None, *,
+                process: Process) -> list[tuple[str, str]]:
     """The paper's comparison: every individual plant without disturbance (Figs. 10-11),
     then every scenario on ``plant`` (Figs. 13-19; ``none`` only with another process
     than the paper's)."""
@@ -497,7 +495,7 @@ _CONTEXT: dict | None = None
 def _cell(plant: str, scenario: str) -> list[dict[str, Any]]:
     ctx = _CONTEXT
     _, sigma = ctx["models"].prior()
-    proc = ctx["process"] or paper_process()
+    proc = ctx["process"]
     symbols = [v.symbol for v in proc.outputs]
     rows = []
     for c in ctx["controllers"]:
@@ -555,8 +553,8 @@ class ControlTable:
     settings : Settings
     models : str
         Where the plants and the a priori model came from.
-    process : Process or None
-        The process controlled (None: the paper's).
+    process : Process
+        The process controlled.
     samples : int
         Samples per run.
     """
@@ -566,7 +564,7 @@ class ControlTable:
     seed: int
     settings: Settings
     models: str
-    process: Process | None = None
+    process: Process
     samples: int = 200
 
     def to_frame(self) -> pd.DataFrame:
@@ -598,7 +596,7 @@ def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = No
               seeds: int = defaults.CONTROL_SEEDS, seed: int = 0,
               settings: Settings = Settings(), jobs: int = 1,
               cells: Sequence[tuple[str, str]] | None = None,
-              process: Process | None = None, faults: Sequence[str] = (),
+              process: Process, faults: Sequence[str] = (),
               progress: Callable[[int, int], None] | None = None) -> ControlTable:
     """:func:`control_table` as a :class:`ControlTable` (its settings those the runs used,
     :func:`resolved_settings`)."""

@@ -43,7 +43,7 @@ def control_markdown(table: ControlTable, *, command: str = "",
     cell with its margin, the metrics averaged over the plants per scenario, figures."""
     s = table.settings
     frame = table.to_frame()
-    p = table.process or paper_process()
+    p = table.process
     units = [v.unit for v in p.inputs]
     at_op = ", ".join(f"{p.operating_point[i]:g} {u}" for i, u in zip(p.input_names, units))
     ranges = ", ".join(f"{p.permitted_range[i][0]:g}-{p.permitted_range[i][1]:g} {u}"

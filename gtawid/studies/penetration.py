@@ -227,7 +227,8 @@ def run_one(ctx: _Context, controller: str, point: Mapping[str, float], scenario
             return scale_pi(c, 1.0 / point["move_scale"])
     else:
         settings, wrap = _settings(point), None
-    run = control_run(plant or d.plant, scenario, base, paper=ctx.paper, models=ctx.models,
+    run = control_run(plant or d.plant, scenario, base, paper=ctx.paper, process=ctx.paper.process,
+                      models=ctx.models,
                       settings=settings, seed=d.seed, replicate=replicate,
                       setpoint=ctx.setpoint.tolist(), wrap=wrap)
     return run
