@@ -24,7 +24,7 @@ import numpy as np
 from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
-from gtawid.core.model import GENERAL, MAModel, ModelSet
+from gtawid.core.model import GENERAL, MODEL_CLASSES, RATIONAL_CLASSES, MAModel, ModelSet
 from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
 from gtawid.core.validate import check_choice
 from gtawid.ident.autogrid import GRID_MODES
@@ -436,7 +436,7 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
         done = once(settings, max_delay, max_order, force or sample is not None, **trial)
         start = grid = done.result.settings.grid
         na = start_na = (done.result.settings.max_na
-                         if done.result.settings.model_class == "arx" else None)
+                         if done.result.settings.model_class in RATIONAL_CLASSES else None)
         bound, extensions, stopped = None, [], None
         while (found := edges(done.result.to_rows(), na))[0]:
             at, largest_delay = found
@@ -495,16 +495,30 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
     on the held-out welds kept (:func:`gtawid.ident.validation.choose_class`; the choice
     is ``validation.class_choice`` of models.json). A class but the first (``ma``) that
     cannot be fitted on these data (a grid, ``max_na`` or ``taps`` too large) is left out,
-    its error in ``notes`` and in ``class_choice.skipped``. A model whose outputs are of
-    several classes is written as ``arx`` when one of them is (the others read as ``na =
-    0``), else as the class most outputs chose; ``settings`` are that class's."""
-    from gtawid.core.model import MODEL_CLASSES
-    from gtawid.ident.identify import ModelFit
+    its error in ``notes`` and in ``class_choice.skipped``. The ``oe`` class is the
+    ``arx`` fit refitted as output error (:func:`~gtawid.ident.identify.oe_from_arx`: no
+    second search). A model whose outputs are of several classes is written as ``arx``
+    when one of them is (the others read as ``na = 0``; an ``oe`` output is in the ARX
+    form), else ``oe`` when one is, else as the class most outputs chose; ``settings``
+    are that class's."""
+    from gtawid.ident.identify import ModelFit, oe_from_arx
     from gtawid.ident.validation import choose_class
 
     exps, process = _store_data(store, experiments, process_file)
     fits, notes, skipped = {}, [], {}
     for cls in MODEL_CLASSES:
+        if cls == "oe":
+            if "arx" not in fits:
+                skipped[cls] = "no arx fit to start from"
+                notes.append(f"{cls}: not a candidate: {skipped[cls]}")
+                continue
+            try:
+                fits[cls] = oe_from_arx(fits["arx"], exps)
+            except GtawidError as e:
+                skipped[cls] = str(e)
+                notes.append(f"{cls}: not a candidate: {e}")
+            continue
+
         def once(s: Settings, max_delay, max_order, force: bool, cls=cls, names=None,
                  na=max_na, **_) -> Written:     # names: _grid_auto's sample of the welds
             wanted = None if names is None else set(names)
@@ -529,7 +543,8 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
                               skipped=skipped)
     chosen = validation.choice.chosen
     picks = list(chosen.values())
-    label = "arx" if "arx" in picks else max(MODEL_CLASSES, key=picks.count)
+    label = next((c for c in RATIONAL_CLASSES if c in picks),
+                 max(MODEL_CLASSES, key=picks.count))
     models = {name: ModelFit(name, m.experiments,
                              {o: fits[chosen[o]].models[name].outputs[o] for o in chosen},
                              label)
@@ -654,9 +669,9 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
                 else max_order)
     cls = search.get("model_class", settings.model_class) if model_class is None \
         else model_class
-    if max_na is not None and cls != "arx":     # the class may be the process's default
-        raise SearchError(f"--max-na is for the arx model class; the model class is "
-                          f"{cls!r} (give --model-class arx)")
+    if max_na is not None and cls not in RATIONAL_CLASSES:  # maybe the process's default
+        raise SearchError(f"--max-na is for the arx model class (or oe); the model class "
+                          f"is {cls!r} (give --model-class arx)")
     na = search.get("max_na", settings.max_na) if max_na is None else max_na
     if (grid, cls, na) == (settings.grid, settings.model_class, settings.max_na):
         return settings

@@ -13,7 +13,7 @@ from conftest import OPERATING_POINT, synthetic_experiment
 from helpers import run
 from scipy.signal import lfilter
 
-from gtawid.core.model import Channel, MAModel, OutputModel
+from gtawid.core.model import MODEL_CLASSES, RATIONAL_CLASSES, Channel, MAModel, OutputModel
 from gtawid.ident.validation import choose_class, is_unstable
 from gtawid.io.models import load_models
 from gtawid.io.store import read_experiments, write_experiments
@@ -67,22 +67,26 @@ def test_the_class_of_the_best_held_out_fit_is_chosen(tmp_path, ar, want):
     exp = read_experiments(held)[0]
     ms = load_models(out).models["1"]
     for j, o in enumerate(exp.output_names):
-        n = {scores[o, c]["n_samples"] for c in ("ma", "arx", "fir-kernel")}
+        n = {scores[o, c]["n_samples"] for c in MODEL_CLASSES}
         assert len(n) == 1                      # every class on the same samples
         skip = exp.n - n.pop()
-        best = max(("ma", "arx", "fir-kernel"), key=lambda c: scores[o, c]["fit_free"])
+        best = max(MODEL_CLASSES, key=lambda c: scores[o, c]["fit_free"])
         assert choice["chosen"][o] == best
         # the written model's fit %, recomputed with numpy on the same samples
         assert scores[o, best]["fit_free"] == pytest.approx(
             _numpy_fit(ms.outputs[o], exp, j, skip), abs=1e-8)
-    if want == "arx":
-        assert choice["chosen"]["depression"] == "arx"
-        assert ms.outputs["depression"].na >= 1 and doc["models"]["1"]["model_class"] == "arx"
-        assert scores["depression", "arx"]["fit_free"] > scores["depression", "ma"][
+    if want == "arx":       # a first-order plant: arx, or oe (the same form) within noise
+        cls = choice["chosen"]["depression"]
+        assert cls in RATIONAL_CLASSES
+        assert ms.outputs["depression"].na >= 1
+        assert doc["models"]["1"]["model_class"] in RATIONAL_CLASSES
+        assert abs(scores["depression", "oe"]["fit_free"]
+                   - scores["depression", "arx"]["fit_free"]) < 1.0
+        assert scores["depression", cls]["fit_free"] > scores["depression", "ma"][
             "fit_free"] + 10
     else:                   # a moving average: ma chosen, or the classes within noise
         for o in exp.output_names:
-            fits = [scores[o, c]["fit_free"] for c in ("ma", "arx", "fir-kernel")]
+            fits = [scores[o, c]["fit_free"] for c in MODEL_CLASSES]
             assert choice["chosen"][o] == "ma" or max(fits) - scores[o, "ma"][
                 "fit_free"] < 1.0
     # the validation rows are the chosen models' (named as in the file)
@@ -128,7 +132,7 @@ def test_a_class_that_cannot_be_fitted_is_left_out(tmp_path):
     assert r.exit_code == 0, r.output
     choice = json.loads(out.read_text())["validation"]["class_choice"]
     assert "taps 400 is too many" in choice["skipped"]["fir-kernel"]
-    assert {s["model_class"] for s in choice["scores"]} == {"ma", "arx"}
+    assert {s["model_class"] for s in choice["scores"]} == {"ma", "arx", "oe"}
     assert "not a candidate: fir-kernel" in r.output
 
 

@@ -13,7 +13,7 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
 from gtawid.cli.progress import progress_bar
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
-MODEL_CLASSES = ("ma", "arx", "fir-kernel")   # gtawid.core.model.MODEL_CLASSES (a test checks)
+MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")   # gtawid.core.model.MODEL_CLASSES (a test checks)
 DEFAULT_CRITERION = defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""
@@ -103,10 +103,12 @@ class HeldOut(click.ParamType):
 @click.option("--model-class", type=click.Choice(MODEL_CLASSES), default=None,
               help="ma = the paper's moving-average model; arx = also na = 0..max-na "
                    "output lags, searched exhaustively with the inputs' delays and orders "
-                   "(docs/methods.md); fir-kernel = kernel-regularized FIR. Default: the "
-                   "process's [process.search] model_class, else ma.")
+                   "(docs/methods.md); fir-kernel = kernel-regularized FIR; oe = output error, "
+                   "one first-order denominator per input on the arx search's windows, "
+                   "fitted by free-run prediction error (docs/methods.md). Default: "
+                   "the process's [process.search] model_class, else ma.")
 @click.option("--max-na", type=int, default=None, metavar="NA",
-              help="Largest number of output lags of the arx search. Default: the "
+              help="Largest number of output lags of the arx search (also oe's). Default: the "
                    f"process's [process.search] max_na, else {defaults.ARX_MAX_NA}.")
 @click.option("--taps", type=int, default=None,
               help=f"fir-kernel (also the fir-kernel candidate of --validate FILE "
@@ -174,8 +176,8 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     if batch and model_class not in (None, "ma", "arx"):
         raise CliError("--model-class is for models.json; a batch fits the ma class, or "
                        "arx with --no-general")
-    if max_na is not None and model_class not in (None, "arx"):
-        raise CliError(f"--max-na is for --model-class arx, not {model_class}")
+    if max_na is not None and model_class not in (None, "arx", "oe"):
+        raise CliError(f"--max-na is for --model-class arx or oe, not {model_class}")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
                        "--out a name ending in .h5 (README, batch identification)")

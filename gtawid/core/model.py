@@ -32,9 +32,13 @@ from gtawid.errors import DataFileError, GtawidError
 
 MODELS_FORMAT = "gtawid.models/1"
 
-MODEL_CLASSES = ("ma", "arx", "fir-kernel")
+MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")
 """The model classes ``gtawid fit --model-class`` identifies: moving average (the paper's),
-ARX (output lags, :mod:`gtawid.ident.arx_search`) and the kernel-regularized FIR."""
+ARX (output lags, :mod:`gtawid.ident.arx_search`), the kernel-regularized FIR and the
+output-error model (:mod:`gtawid.ident.oe`, recorded in the ARX form)."""
+
+RATIONAL_CLASSES = ("arx", "oe")
+"""The classes whose outputs carry output lags (``ar``: the ARX form ``q^-d B / A``)."""
 
 ARX_SETTLE = 1e-6
 """An ARX impulse response is kept until its slowest pole has decayed to this share."""
@@ -410,9 +414,10 @@ class MAModel:
         Keyed by output name (``depression``, ``width``); all share the same inputs.
     experiments : tuple of str
         The experiments it was fitted on (or describes).
-    model_class : {"ma", "arx", "fir-kernel"}
-        The class (:data:`MODEL_CLASSES`); an ``arx`` model's outputs carry ``ar``
-        (outputs without it get ``na = 0``), the others' do not.
+    model_class : {"ma", "arx", "fir-kernel", "oe"}
+        The class (:data:`MODEL_CLASSES`); an ``arx`` or ``oe`` model's outputs carry
+        ``ar`` (:data:`RATIONAL_CLASSES`; outputs without it get ``na = 0``), the others'
+        do not.
     """
 
     outputs: Mapping[str, OutputModel]
@@ -429,7 +434,7 @@ class MAModel:
         if self.model_class not in MODEL_CLASSES:
             raise ValueError(f"model_class must be one of {', '.join(MODEL_CLASSES)}, "
                              f"got {self.model_class!r}")
-        if self.model_class == "arx":
+        if self.model_class in RATIONAL_CLASSES:
             object.__setattr__(self, "outputs", {
                 k: m if m.ar is not None else dataclasses.replace(m, ar=())
                 for k, m in self.outputs.items()})
@@ -437,7 +442,7 @@ class MAModel:
             bad = [k for k, m in self.outputs.items() if m.ar is not None]
             if bad:
                 raise ValueError(f"output {bad[0]!r} has output lags (ar) but the model "
-                                 f"class is {self.model_class!r}, not 'arx'")
+                                 f"class is {self.model_class!r}, not 'arx' or 'oe'")
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -449,9 +454,9 @@ class MAModel:
 
     def as_fir(self) -> "MAModel":
         """The moving-average form (:meth:`OutputModel.as_fir`) of every output: the model
-        itself unless it is ARX. What the plant simulation and the predictive controller
+        itself unless it is ARX (or OE, in the ARX form). What the plant simulation and the predictive controller
         (DMC, which is GPC on ``A, B`` with the disturbance filter ``T = A``) run on."""
-        if self.model_class != "arx":
+        if self.model_class not in RATIONAL_CLASSES:
             return self
         return MAModel({k: m.as_fir() for k, m in self.outputs.items()}, self.experiments)
 

@@ -44,7 +44,7 @@ with them all. The TOML schema (README, "Process definitions")::
     [process.search]             # optional: the default grid of ``gtawid fit``
     max_delay = 25               # samples
     max_order = 15               # samples
-    model_class = "ma"           # also "arx" (with max_na = 4 output lags), "fir-kernel"
+    model_class = "ma"           # also "arx" (with max_na = 4 output lags), "fir-kernel", "oe"
 
 A name that is not an identifier (``"Heater power"``, ``"T [degC]"``) is mapped to one
 (:func:`identifier`: ``Heater_power``, ``T_degC``), which stores, models and options use;
@@ -108,7 +108,7 @@ _EXCITATION = {"samples": ("int", 20), "kind": ("choice", _KINDS), "min_hold": (
                "levels": ("int", 2), "amplitude": ("fraction", None),
                "max_xcorr": ("fraction", None), "max_lag": ("int", 0),
                "t95": ("interval", None), "t95_ratio": ("interval", None)}
-_MODEL_CLASSES = ("ma", "arx", "fir-kernel")  # gtawid.core.model.MODEL_CLASSES (a test checks)
+_MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")  # gtawid.core.model.MODEL_CLASSES (a test checks)
 _SEARCH = {"max_delay": ("int", 0), "max_order": ("int", 1),
            "model_class": ("choice", _MODEL_CLASSES), "max_na": ("int", 0)}
 

@@ -30,7 +30,8 @@ from gtawid import defaults
 from gtawid.ident.diagnostics import Diagnostics, kstep_errors, residual_diagnostics
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
-from gtawid.core.model import GENERAL, MODEL_CLASSES, MAModel, ModelSet, OutputModel
+from gtawid.core.model import (GENERAL, MODEL_CLASSES, RATIONAL_CLASSES, MAModel,
+                               ModelSet, OutputModel)
 from gtawid.core.regressors import scored_rows, stack
 from gtawid.core.validate import check_choice, check_fraction, check_int
 from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
@@ -71,14 +72,15 @@ class Settings:
         FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
         at the search's, to the grid's longest lag; posterior mean and covariance).
         With ``model_class="fir-kernel"``: the kernel (``ls`` means ``tc``).
-    model_class : {"ma", "arx", "fir-kernel"}
+    model_class : {"ma", "arx", "fir-kernel", "oe"}
         ``ma``: the paper's moving-average model; ``arx``: output lags ``na = 0 ..
         max_na`` searched with the inputs' structure (:mod:`gtawid.ident.arx_search`);
         ``fir-kernel``: no search, an FIR of ``taps`` lags per input
         (:mod:`gtawid.ident.firkernel`), delays up to the grid's ``max_delay`` by
-        marginal likelihood.
+        marginal likelihood; ``oe``: the ARX search, then an output-error model on its
+        windows by free-run prediction error (:mod:`gtawid.ident.oe`).
     max_na : int
-        Largest number of output lags of the ARX search (``arx`` only).
+        Largest number of output lags of the ARX search (``arx`` and ``oe``).
     taps : int, optional
         fir-kernel: the longest lag (samples); default :func:`firkernel.choose_taps`.
     """
@@ -105,9 +107,10 @@ class Settings:
         check_choice(self.estimator, "estimator", ESTIMATORS, error=SearchError)
         check_choice(self.model_class, "model_class", MODEL_CLASSES, error=SearchError)
         object.__setattr__(self, "max_na", check_max_na(self.max_na))
-        if self.model_class == "arx" and self.estimator != "ls":
+        if self.model_class in RATIONAL_CLASSES and self.estimator != "ls":
             raise SearchError(f"estimator {self.estimator!r} is a kernel-regularized FIR; "
-                              "the arx model class is fitted by least squares (ls)")
+                              f"the {self.model_class} model class is fitted by least "
+                              "squares (ls)")
         check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
         check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
         check_fraction(self.alpha, "alpha", error=SearchError)
@@ -123,7 +126,8 @@ class Settings:
                 "validate": self.validate,
                 **({} if self.estimator == "ls" else {"estimator": self.estimator}),
                 **({} if self.model_class == "ma" else {"model_class": self.model_class}),
-                **({"max_na": self.max_na} if self.model_class == "arx" else {}),
+                **({"max_na": self.max_na} if self.model_class in RATIONAL_CLASSES
+                   else {}),
                 **({"taps": self.taps, "kernel": self.kernel} if self.fir_kernel else {}),
                 **({} if self.grid_auto is None else {"grid_auto": self.grid_auto})}
 
@@ -492,7 +496,17 @@ def _arx(experiments: list[Experiment], output: str, settings: Settings, offsets
                            ar_lags=individual_lags(ad, res.na, offsets, base))
 
 
-MODEL_FITS = {"arx": _arx}
+def _oe(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
+        base: dict | None) -> tuple[SearchResult, OutputFit]:
+    """The ARX search of one output (:func:`_arx`) and the OE fit on its windows and
+    samples (:func:`gtawid.ident.oe.oe_output`)."""
+    from gtawid.ident.oe import oe_output
+
+    res, arx = _arx(experiments, output, settings, offsets, base)
+    return res, oe_output(experiments, arx, offsets=offsets, base=base)
+
+
+MODEL_FITS = {"arx": _arx, "oe": _oe}
 """The search and fit of one output for each searched model class but ``ma`` (whose path
 is :func:`_one`'s own; a fir-kernel has no search): ``fn(experiments, output, settings,
 offsets, base) -> (search result, OutputFit)``."""
@@ -579,6 +593,33 @@ def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
         for message, category in caught:
             warnings.warn(message, category, stacklevel=2)
     return [out for out, _ in done]
+
+
+def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Identification:
+    """The ``oe`` identification of the same data as an ``arx`` one, without a second
+    search: every output of every model refitted as OE on its ARX fit's windows and
+    samples (:func:`gtawid.ident.oe.oe_output`; the general model's offsets are the
+    settings', each experiment's joint), its search record the ARX search's."""
+    from gtawid.ident.oe import MODEL_CLASS, oe_output
+
+    settings = dataclasses.replace(arx.settings, model_class=MODEL_CLASS)
+    split = {e.name: training_split(e, settings.validate) for e in experiments}
+    held = {n: s[1] for n, s in split.items()}
+    t0 = time.perf_counter()
+    models = {}
+    for name, m in arx.models.items():
+        train = [split[n][0] for n in m.experiments]
+        full = [e for e in experiments if e.name in m.experiments]
+        offsets = settings.offsets if name == GENERAL else "joint"
+        outs = {}
+        for o, r in m.outputs.items():
+            base = ({n: models[n].outputs[o].fit.model.level_for(None) for n in m.experiments}
+                    if offsets == "individual" else None)
+            fit = oe_output(train, r.fit, offsets=offsets, base=base)
+            outs[o] = _checked(r.search, fit, train, o, settings, full, held)
+        models[name] = ModelFit(name, m.experiments, outs, MODEL_CLASS)
+    return dataclasses.replace(arx, models=models, settings=settings,
+                               seconds=time.perf_counter() - t0, n_structures=0)
 
 
 def identify(experiments: Sequence[Experiment], settings: Settings = Settings()

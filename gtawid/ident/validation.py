@@ -341,11 +341,11 @@ def _row(model: str, output: str, experiment: str, n: int, b0: float | None, fit
 
 
 CHOICE_RULE = ("per output, the model class (ma, arx, fir-kernel, each with its own "
-               "structure search) whose model has the best free-run fit % on the held-out "
+               "structure search, and oe, the arx fit refitted as output error) whose model has the best free-run fit % on the held-out "
                "welds (the general model's, else the mean of the individual models'), "
                "every class scored on the same samples (after the longest lag of any "
-               "candidate); an unstable ARX candidate (a pole of magnitude >= 1) scores "
-               "as unstable and is never chosen; a tie goes to the earlier class")
+               "candidate); an unstable ARX or OE candidate (a pole of magnitude >= 1) "
+               "scores as unstable and is never chosen; a tie goes to the earlier class")
 """The rule of :func:`choose_class` in words, printed and kept in models.json."""
 
 

@@ -50,6 +50,7 @@ import numpy as np
 
 from gtawid import defaults
 from gtawid.core.experiment import Experiment
+from gtawid.core.model import RATIONAL_CLASSES
 from gtawid.core.model import MAModel, OutputModel, arx_kstep
 from gtawid.errors import OnlineError
 from gtawid.online.estimators import KINDS, RecursiveEstimator, make_estimator
@@ -473,7 +474,7 @@ def moving_average_form(model: MAModel, method: str) -> MAModel:
     settled, offsets ``b0 / A(1)``), whose offset and gain scale ``rls``,
     ``directional``, ``window`` and ``general`` follow as for MA; ``full`` takes it as it
     is (it re-estimates ``b0``, ``B`` and ``A`` over the ARX regressors)."""
-    if model.model_class != "arx" or method == "full":
+    if model.model_class not in RATIONAL_CLASSES or method == "full":
         return model
     return model.as_fir()
 
