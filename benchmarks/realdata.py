@@ -4,9 +4,10 @@ Owns the study of `make realdata` (-> results/realdata.md): each DaISy set (KU L
 Database for the Identification of Systems) named in SETS is split into its first 70 %
 (estimation) and last 30 % (validation), written as the CSV logs `gtawid load` reads
 under the set's process file (experiments/daisy_*.toml), and run through the product as
-a user would (`process check`, `load`, `fit --model-class ma|arx|fir-kernel --validate
-VAL.csv`, and `fit --validate VAL.csv` without `--model-class`, which fits the three
-classes and keeps per output the one of the best free-run fit % on VAL.csv, every class
+a user would (`process check`, `load`, `fit --model-class ma|arx|fir-kernel|oe
+--validate VAL.csv`, and `fit --validate VAL.csv` without `--model-class`, which fits
+the four classes (oe as the arx fit refitted by free-run prediction error) and keeps per
+output the one of the best free-run fit % on VAL.csv, every class
 scored on the same samples). Beside it, two baselines that are no part of the package:
 
 - ARX by BIC: a plain numpy least-squares sweep of MISO ARX(na, nb, nk) per output (nb
@@ -48,7 +49,7 @@ import numpy as np
 import scipy.signal
 
 ROOT = Path(__file__).resolve().parents[1]
-CLASSES = ("ma", "arx", "fir-kernel")
+CLASSES = ("ma", "arx", "fir-kernel", "oe")
 CHOSEN = "validated"      # `fit --validate VAL.csv` without --model-class: the class chosen
 ESTIMATION = 0.7          # the first 70 % estimates, the last 30 % validates
 
@@ -354,30 +355,32 @@ def report(results: list[dict]) -> str:
         "--validate VAL.csv`); fit % = free-run fit on the validation record (MATLAB's "
         "compare). gtawid's numbers are what `fit --validate` prints (model `general`). "
         "`chosen`: `fit --validate VAL.csv` without `--model-class`, which fits ma, arx and "
-        "fir-kernel (each with its own structure search) and keeps per output the class of "
+        "fir-kernel (each with its own structure search) and oe (the arx fit refitted as "
+        "output error by free-run prediction error) and keeps per output the class of "
         "the best free-run fit % on VAL.csv, every class scored on the same samples (those "
         "after the longest lag of any class's model: `n`), an unstable ARX never chosen. "
         "ARX-by-BIC (numpy sweep na 1..15, nb 1..15, nk 0..5) and N4SID (nfoursid, order by "
         "the estimation fit) are scored on the same `n` final samples. The goal (issue 19): "
         "the chosen model within 1 point of the best of ARX-by-BIC and N4SID on every "
         "output, at <= 2x the ARX search's CPU time. CPU: user + system seconds of each "
-        "whole `gtawid fit` command (its default 2 worker processes included) and "
+        "whole `gtawid fit` command (its default 2 worker processes included when the fit "
+        "is worth them) and "
         "`process_time` of the baselines, on the project's 2-core machine shared with "
         "other jobs (so approximate).",
         "",
         f"**The chosen model is within 1 point of the best baseline on {fit_ok} of "
         f"{len(verdicts)} outputs; with the time test too the goal holds on {held} of "
-        f"{len(verdicts)}**: the choice (three fits) takes {min(ratio):.1f}-"
+        f"{len(verdicts)}**: the choice (four fits) takes {min(ratio):.1f}-"
         f"{max(ratio):.1f}x the CPU of gtawid's own ARX search (`fit --model-class arx`). "
         f"The default class alone (`{results[0]['default']}`, no choice) is within 1 point "
         f"on {sum(gap >= -1 for _, gap, _ in default)} of {len(default)} on the same "
         "samples. Chosen per output: " + ", ".join(f"{n}/{o} {c}" for n, o, c in chosen)
-        + ". Read with it: (1) `ma`, `arx`, `fir-kernel` under `on n` are the choice's "
+        + ". Read with it: (1) `ma`, `arx`, `fir-kernel`, `oe` under `on n` are the choice's "
         "scores of each class on the common samples; `(own n)` columns are each class "
         "fitted alone (`--model-class`), scored after its own longest lag; (2) gtawid's "
         "validation fits an output offset, not an initial state, while the baselines' "
         "initial state is fitted as `compare` does, which favours them on slow processes; "
-        "(3) `< -999` is a simulation that diverges, `unstable` an ARX candidate with a "
+        "(3) `< -999` is a simulation that diverges, `unstable` an ARX or OE candidate with a "
         "pole of magnitude >= 1 (never chosen).",
         "",
         PROVENANCE,
@@ -391,8 +394,8 @@ def report(results: list[dict]) -> str:
                   f"DaISy file `{m['file']}` (SHA-256 {m['sha256']}), process "
                   f"`{m['process']}`; gtawid's default class: `{res['default']}`. "
                   f"N4SID order {res['n4sid_order']}.", "",
-                  "| output | n | chosen | chosen fit | ma, arx, fir-kernel on n | "
-                  "ma, arx, fir-kernel (own n) | ARX-BIC (na,nb,nk) | N4SID | best baseline "
+                  "| output | n | chosen | chosen fit | " + ", ".join(CLASSES) + " on n | "
+                  + ", ".join(CLASSES) + " (own n) | ARX-BIC (na,nb,nk) | N4SID | best baseline "
                   "| chosen - best | goal |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         cpu = res["product_cpu"]

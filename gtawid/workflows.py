@@ -523,8 +523,9 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
                  na=max_na, **_) -> Written:     # names: _grid_auto's sample of the welds
             wanted = None if names is None else set(names)
             data = exps if wanted is None else [e for e in exps if e.name in wanted]
-            return Written(identify(data, with_grid(s, process, max_delay, max_order, cls,
-                                                    na if cls == "arx" else None)), ())
+            chosen = with_grid(s, process, max_delay, max_order, cls,
+                               na if cls == "arx" else None)
+            return Written(_identify_in_memory(data, chosen), ())
 
         try:
             done = (_grid_auto(once, settings, max_delay, max_order, force, store,
@@ -559,6 +560,32 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
     return Written(result, tuple(files), notes=tuple(notes))
 
 
+def _identify_in_memory(exps: Sequence[Experiment], settings: Settings) -> Identification:
+    """:func:`identify` in the workers the fit is worth (:func:`_memory_jobs`); the
+    result's settings are those asked (``jobs`` too)."""
+    result = identify(exps, _memory_jobs(settings, exps))
+    return dataclasses.replace(result, settings=dataclasses.replace(result.settings,
+                                                                    jobs=settings.jobs))
+
+
+def _memory_jobs(settings: Settings, exps: Sequence[Experiment]) -> Settings:
+    """``settings`` with the workers an in-memory fit of ``exps`` is worth
+    (:func:`gtawid.ident.executor.workers_for` of the structures its searches score: per
+    output and model, the grid's, times ``max_na + 1`` for arx and oe; a fir-kernel
+    counted as its grid's MA search), the ``jobs`` asked at most: a small fit runs in this
+    process. Forked workers each import what their fit needs again (scipy.optimize, the
+    kernel and diagnostics modules): on the CD player arm (1.3 million structures) the
+    choice of the class took 7.4-9.6 s of CPU with two workers, 4.5-4.9 s in one process."""
+    from gtawid.ident.executor import workers_for
+
+    models = len(exps) + (settings.general and len(exps) > 1)
+    per = settings.grid.n_structures(len(exps[0].input_names))
+    if settings.model_class in RATIONAL_CLASSES:
+        per *= settings.max_na + 1
+    jobs = workers_for(settings.jobs, per * models * len(exps[0].output_names))
+    return settings if jobs == settings.jobs else dataclasses.replace(settings, jobs=jobs)
+
+
 def _fit_in_memory(store, out, settings, experiments, report, force, process_file,
                    max_delay, max_order, model_class, max_na, held=None,
                    held_out=None) -> Written:
@@ -566,7 +593,7 @@ def _fit_in_memory(store, out, settings, experiments, report, force, process_fil
     ``ma``)."""
     exps, process = _store_data(store, experiments, process_file)
     settings = with_grid(settings, process, max_delay, max_order, model_class, max_na)
-    result: Identification = identify(exps, settings)
+    result = _identify_in_memory(exps, settings)
     if held is not None:
         result = dataclasses.replace(result, validation=_validation(
             result.model_set().models, held, result.operating_point, held_out))

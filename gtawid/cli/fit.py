@@ -13,7 +13,8 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
 from gtawid.cli.progress import progress_bar
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
-MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")   # gtawid.core.model.MODEL_CLASSES (a test checks)
+# gtawid.core.model.MODEL_CLASSES (a test checks)
+MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")
 DEFAULT_CRITERION = defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""

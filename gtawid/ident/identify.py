@@ -595,6 +595,14 @@ def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
     return [out for out, _ in done]
 
 
+def _as_general(r: OutputResult, name: str) -> OutputResult:
+    """The general model of one experiment fitted with joint offsets: its individual
+    model, the intercept keyed by the experiment's name."""
+    model = r.fit.model
+    return dataclasses.replace(r, fit=dataclasses.replace(r.fit, model=dataclasses.replace(
+        model, intercept={name: model.intercept_for(None)})))
+
+
 def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Identification:
     """The ``oe`` identification of the same data as an ``arx`` one, without a second
     search: every output of every model refitted as OE on its ARX fit's windows and
@@ -611,6 +619,11 @@ def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Ident
         train = [split[n][0] for n in m.experiments]
         full = [e for e in experiments if e.name in m.experiments]
         offsets = settings.offsets if name == GENERAL else "joint"
+        if name == GENERAL and offsets == "joint" and len(m.experiments) == 1:
+            models[name] = ModelFit(name, m.experiments, {   # identify's: the individual's
+                o: _as_general(r, m.experiments[0])
+                for o, r in models[m.experiments[0]].outputs.items()}, MODEL_CLASS)
+            continue
         outs = {}
         for o, r in m.outputs.items():
             base = ({n: models[n].outputs[o].fit.model.level_for(None) for n in m.experiments}
@@ -680,9 +693,7 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     fits = {name: ModelFit(name, (name,), outs, settings.model_class)
             for name, outs in models.items()}
     if alone:
-        gen = [dataclasses.replace(r, fit=dataclasses.replace(r.fit, model=dataclasses.replace(
-            r.fit.model, intercept={names[0]: r.fit.model.intercept_for(None)})))
-            for r in (fits[names[0]].outputs[o] for o in outputs)]
+        gen = [_as_general(fits[names[0]].outputs[o], names[0]) for o in outputs]
     elif settings.general and not together:
         pooled = [(train, o, settings, settings.offsets,
                    {n: fits[n].outputs[o].fit.model.level_for(None) for n in names},

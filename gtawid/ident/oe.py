@@ -12,9 +12,9 @@ the inputs alone, each recording from rest at its operating point), what ``fit
 --validate`` scores. The input windows are the ARX search's (:func:`oe_output`: the
 search of :mod:`gtawid.ident.arx_search`, then this fit started from it), so the class
 costs the ARX search plus one nonlinear least-squares fit per output
-(``scipy.optimize.least_squares``, trust-region reflective within the pole bounds, the
-Jacobian analytic: the inputs filtered by ``1 / F_c`` and the channel responses filtered
-once more).
+(``scipy.optimize.least_squares``, Levenberg-Marquardt on ``f_c = POLE_BOUND tanh(z_c)``,
+the Jacobian analytic: the inputs filtered by ``1 / F_c`` and the channel responses
+filtered once more).
 
 The model is recorded in the ARX form of :mod:`gtawid.core.model` (``ar`` and
 channels, :func:`arx_form`): ``A(q) = prod_c F_c(q)`` and channel ``c``'s numerator
@@ -83,6 +83,14 @@ class OEFit:
         return {"windows": {k: list(v) for k, v in self.windows.items()},
                 "params": dict(zip(self.param_names, map(float, self.params))),
                 "bse": dict(zip(self.param_names, map(float, self.bse)))}
+
+
+FTOL = 1e-6
+"""The relative decrease of the sum of squares at which the fit stops (least_squares'
+``ftol``): a tenth of a percent of fit % is far below what tells classes apart."""
+MAX_NFEV = 30
+"""The most evaluations of the free-run errors per fit (a slow pole near the bound may
+otherwise take hundreds for a last digit)."""
 
 
 def simulate(f: Sequence[float], b: Sequence[np.ndarray], windows: Sequence[tuple[int, int]],
@@ -230,17 +238,28 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
             jac = np.hstack([np.eye(n_lev)[group], jac])
         return jac
 
-    theta0 = np.zeros(p)
-    lo, hi = np.full(p, -np.inf), np.full(p, np.inf)
     poles = n_lev + np.cumsum([0] + sizes[:-1])       # the f_c among the parameters
-    lo[poles], hi[poles] = -POLE_BOUND, POLE_BOUND
-    theta0[poles] = -float(np.clip(pole, 0.0, 0.99))
     keep = np.ones(p, bool)
     keep[poles] = False
-    theta0[keep] = np.linalg.lstsq(jacobian(theta0)[:, keep], y, rcond=None)[0]
-    res = least_squares(residual, theta0, jac=jacobian, bounds=(lo, hi), method="trf",
-                        x_scale="jac")
-    theta, jac = res.x, jacobian(res.x)
+
+    def theta_of(z):                        # f_c = POLE_BOUND tanh(z_c): stable
+        theta = z.copy()
+        theta[poles] = POLE_BOUND * np.tanh(z[poles])
+        return theta
+
+    def jacobian_z(z):
+        scale = np.ones(p)
+        scale[poles] = POLE_BOUND * (1.0 - np.tanh(z[poles]) ** 2)
+        return jacobian(theta_of(z)) * scale
+
+    z0 = np.zeros(p)
+    z0[poles] = np.arctanh(-float(np.clip(pole, 0.0, 0.99)) / POLE_BOUND)
+    z0[keep] = np.linalg.lstsq(jacobian(theta_of(z0))[:, keep], y, rcond=None)[0]
+    # Levenberg-Marquardt (MINPACK) on the unbounded z
+    res = least_squares(lambda z: residual(theta_of(z)), z0, jac=jacobian_z, method="lm",
+                        x_scale="jac", ftol=FTOL, max_nfev=MAX_NFEV)
+    theta = theta_of(res.x)
+    jac = jacobian(theta)
     resid = -res.fun
     rss = float(resid @ resid)
     s2 = rss / (len(y) - p)
@@ -291,9 +310,9 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
 
 def oe_output(experiments: Sequence[Experiment], arx: OutputFit, *, offsets: str = "joint",
               base: Mapping[str, float] | None = None) -> OutputFit:
-    """The ARX-form record (:attr:`OEFit.fit`) of the OE fit of the output of an ARX fit ``arx`` on the same samples and input
-    windows (its structure), each pole started at the ARX denominator's largest real
-    root (0.9 when it has none in ``[0, 1)``)."""
+    """The ARX-form record (:attr:`OEFit.fit`) of the OE fit of the output of an ARX
+    fit ``arx`` on its samples and input windows (its structure), every pole started at
+    the ARX denominator's largest real root (0.9 when it has none in ``[0, 1)``)."""
     rows = {n: arx.sample_index[arx.experiment_of_row == n] for n in
             dict.fromkeys(arx.experiment_of_row.tolist())}
     roots = np.roots(arx.model.denominator) if arx.model.na else np.zeros(0)
