@@ -155,3 +155,18 @@ def test_choosing_the_class_with_grid_auto_reads_the_training_store_once(tmp_pat
     # listed once and its first weld read once (the held-out file's process, as `fit`
     # does for every class), the welds once for the three classes and their bounds
     assert opened.count(str(train)) == 3
+
+
+def test_a_small_choice_runs_in_this_process(tmp_path, monkeypatch):
+    """`--jobs 2` on a fit of a few thousand structures: no worker pool is started (each
+    worker would import the fits' modules again)."""
+    import gtawid.ident.executor as executor
+
+    def no_pool(jobs):
+        raise AssertionError(f"a pool of {jobs} workers was started")
+
+    train, held = _stores(tmp_path, (0.95,))
+    monkeypatch.setattr(executor, "local_pool", no_pool)
+    r = run("fit", train, "--out", tmp_path / "m.json", "--max-delay", "2", "--max-order",
+            "2", "--no-general", *CHOOSE, "--jobs", "2", "--validate", held)
+    assert r.exit_code == 0, r.output
