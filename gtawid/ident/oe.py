@@ -184,7 +184,8 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
     Raises
     ------
     SearchError
-        Fewer samples than parameters, or a Jacobian of deficient rank.
+        Fewer samples than parameters, an unmeasured output among ``rows``, or a
+        Jacobian of deficient rank.
     """
     from scipy.optimize import least_squares
     from scipy.signal import lfilter
@@ -196,6 +197,8 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
     idx = [np.asarray(rows[n], dtype=int) for n in names]
     y = np.concatenate([r[1][k] for r, k in zip(recs, idx)])
     group = np.concatenate([np.full(len(k), g) for g, k in enumerate(idx)])
+    if not np.all(np.isfinite(y)):
+        raise SearchError(f"{output}: the rows fitted must have the output measured")
     if offsets == "individual":
         if base is None or any(n not in base for n in names):
             raise SearchError("offsets 'individual' needs each experiment's level b0")
