@@ -41,6 +41,10 @@ AVERAGE_TAIL = 1e-3
 """BIC weight left out of the average (the least-weighted structures)."""
 AVERAGE_MAX = 5000
 """At most this many structures are refitted for the average."""
+_BORDER = 1e300
+"""The diagonal ``D`` of the bordered Gram matrix of :func:`gram_gains`: far above the
+squared norm of any ``z`` row of a factorable Gram block, so that the border stays
+positive definite (its own factor is not used)."""
 WEIGHTS = ("bic", "aic", "hq", "aicc")
 """Criteria whose weights ``exp(-criterion/2)`` the average may use (``hq``: Hannan and
 Quinn's penalty ``2 ln ln n`` per parameter, between AIC's 2 and BIC's ``ln n``;
@@ -157,7 +161,9 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
         weights renormalised to sum 1; the share of the whole weight they held.
     """
     bic = criterion_table(rss, grid, n, n_off, kind, fit).ravel()
-    w = np.exp(-(bic - bic.min()) / 2)
+    w = np.subtract(bic, bic.min())   # exp(-(bic - min) / 2) in one array: the same bits
+    w *= -0.5
+    np.exp(w, out=w)
     # only structures above tail * 1e-9 of the best can matter (152,100 of them would
     # add < 2e-4 of the tail)
     big = np.flatnonzero(w > tail * 1e-9)
@@ -197,12 +203,15 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
 
     Structures that differ only in the last input's order share one factor: their
     columns (input major, the last input's window last) are the leading ones of the
-    longest of them, so one Cholesky factor ``G = R R'`` of its Gram block and one
-    forward substitution ``z = R^-1 [b | A]`` (``A`` the channels' indicator columns)
-    give every order at once: with the first ``p`` rows, ``rss = y'y - z_b'z_b``, gains
-    ``z_A' z_b`` and covariance ``s^2 z_A' z_A`` (cumulative sums down the rows). The
-    groups are padded to one size with an identity block (which leaves the factor of
-    the rest unchanged) and factored in one batch.
+    longest of them, so one Cholesky factor ``G = R R'`` of its Gram block and
+    ``z = R^-1 [b | A]`` (``A`` the channels' indicator columns) give every order at
+    once: with the first ``p`` rows, ``rss = y'y - z_b'z_b``, gains ``z_A' z_b`` and
+    covariance ``s^2 z_A' z_A`` (cumulative sums down the rows). ``z`` comes with the
+    factor: the Cholesky factor of the bordered matrix ``[[G, [b | A]], [[b | A]', D]]``
+    has ``z'`` below ``R`` for any ``D`` that keeps it positive definite
+    (:data:`_BORDER`), so one batched factorization replaces a forward substitution.
+    The groups are padded to one size with an identity block (which leaves the factor
+    of the rest unchanged) and factored in one batch.
     """
     nin = int(n_inputs)
     L = (gram.shape[0] - 1) // nin
@@ -224,24 +233,26 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     c = np.minimum(chan, nin - 1)
     idx = np.where(chan < nin, c * L + np.take_along_axis(head[:, 0::2], c, axis=1) + j
                    - np.take_along_axis(start, c, axis=1), m)         # m: the pad slot
-    ext = np.zeros((m + 1, m + 2))          # the Gram without y'y, a zero pad slot
-    ext[:m, :m], ext[:m, m + 1] = gram[:m, :m], gram[:m, m]
-    # g[k, a, b] = ext[idx[k, a], idx[k, b]], by one flat take (the same copies, 1.5x
-    # faster than indexing with two broadcast arrays)
-    g = ext.ravel().take(idx[:, :, None] * (m + 2) + idx[:, None, :])
+    # ext: the lag columns' Gram, a zero pad slot m, then the border [b | A] and D
+    w = m + 2 + nin
+    ext = np.zeros((w, w))
+    ext[:m, :m] = gram[:m, :m]
+    ext[:m, m + 1] = ext[m + 1, :m] = gram[:m, m]
+    ind = (np.arange(m)[:, None] // L == np.arange(nin)).astype(float)
+    ext[:m, m + 2:] = ind
+    ext[m + 2:, :m] = ind.T
+    ext[m + 1:, m + 1:] = np.eye(nin + 1) * _BORDER
+    full = np.concatenate([idx, np.broadcast_to(np.arange(m + 1, w), (key.size, nin + 1))],
+                          axis=1)                                     # (G, P + 1 + C)
+    # g[k, a, b] = ext[full[k, a], full[k, b]], by one flat take
+    g = ext.ravel().take(full[:, :, None] * w + full[:, None, :])
     g[:, j, j] += chan == nin                     # the pad's identity block
-    rhs = np.concatenate([ext[idx, m + 1][:, :, None],
-                          (chan[:, :, None] == np.arange(nin)).astype(float)], axis=2)
     try:
         low = np.linalg.cholesky(g)
     except np.linalg.LinAlgError:
         raise AnalysisError("a structure's lag columns are collinear: its gains cannot "
                             "be estimated") from None
-    z = np.empty_like(rhs)
-    for i in range(size):                          # forward substitution, every group
-        z[:, i] = ((rhs[:, i] - np.einsum("gk,gkc->gc", low[:, i, :i], z[:, :i]))
-                   / low[:, i, i, None])
-    zb, za = z[:, :, 0], z[:, :, 1:]
+    zb, za = low[:, size, :size], low[:, size + 1:, :size].transpose(0, 2, 1)
     row = (inv.ravel(), s[:, 1::2].sum(axis=1) - 1)              # group, p - 1
     p = row[1] + 1
     s2 = (float(gram[m, m]) - np.cumsum(zb ** 2, axis=1)[row]) / (n - p - n_off)
