@@ -32,7 +32,6 @@ from gtawid.ident.identify import Identification, Settings, identify, training_s
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.logs import load_csvs, read_csv
 from gtawid.io.models import load_models, read_models, write_models
-from gtawid.io.paper import Paper, load_paper
 from gtawid.io.process import (is_default_process, is_other_process, paper_process,
                                process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
@@ -41,7 +40,9 @@ from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.report.tables import render
 
 if TYPE_CHECKING:  # the analysis, excitation, simulation and report modules are imported
-    # by the commands that use them (`gtawid fit` starts without them)
+    # by the commands that use them (`gtawid fit` starts without them, and without the
+    # paper's tables: its default process is io.process's)
+    from gtawid.io.paper import Paper
     from gtawid.report.reproduction import ReproductionReport
     from gtawid.sim.excitation import Excitation
     from gtawid.analysis.dynamics import AnalysisReport
@@ -185,9 +186,17 @@ def excite(*, samples: int | None = None, period: float | None = None,
     return Written(exc, tuple(files))
 
 
+def load_paper() -> "Paper":
+    """:func:`gtawid.io.paper.load_paper` (the paper's TOML, cached), imported by the
+    commands that need the paper's tables."""
+    from gtawid.io.paper import load_paper as load
+
+    return load()
+
+
 def _source_process(source: Paper | Process) -> Process:
     """The process of a simulation's source: the paper's (its ``process``), or itself."""
-    return source.process if isinstance(source, Paper) else source
+    return source if isinstance(source, Process) else source.process
 
 
 def read_excitation(path: PathLike, source: Paper | Process,
@@ -202,7 +211,7 @@ def read_excitation(path: PathLike, source: Paper | Process,
     the paper's (the process's) (:func:`gtawid.sim.ma_plant.excitation_inputs`).
     """
     p = Path(path)
-    process = None if isinstance(source, Paper) else source   # None: io reads as recorded
+    process = source if isinstance(source, Process) else None  # None: io reads as recorded
     op = _source_process(source).operating_point
     if p.suffix.lower() == ".csv":
         e = read_csv(p, operating_point=op, inputs_only=True, process=process)

@@ -31,29 +31,12 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.errors import DataFileError
 from gtawid.core.model import Channel, MAModel, OutputModel
 from gtawid.core.validate import is_int, is_real
+from gtawid.io.shipped import PAPER_FORMAT, data_file  # noqa: F401 (also read from here)
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
 
     from gtawid.core.process import Process
-
-PAPER_FORMAT = "gtawid.paper/1"
-
-
-def data_file(name: str) -> Path:
-    """A TOML of ``experiments/``: package data of an installed wheel, else the checkout's.
-
-    A wheel or sdist carries ``experiments/*.toml`` as ``gtawid/data/*.toml`` (``setup.py``
-    maps it there at build time); an editable install or a plain checkout reads the one
-    source, ``experiments/NAME``, beside the package.
-    """
-    from importlib.resources import files
-
-    packaged = files("gtawid") / "data" / name
-    if packaged.is_file():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "experiments" / name
-
 
 DEFAULT_PATH = data_file("paper1996.toml")
 """The paper's TOML read by :func:`load_paper` when no path is given."""

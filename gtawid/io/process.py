@@ -10,13 +10,14 @@ first (a :class:`~gtawid.core.process.ProcessError`, exit 2 at the command line)
 
 from __future__ import annotations
 
+import functools
 import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from gtawid.core.process import PROCESS_FORMAT, Process, ProcessError, process_problems
-from gtawid.io.paper import PAPER_FORMAT, data_file, load_paper
+from gtawid.io.shipped import PAPER_FORMAT, data_file
 
 FORMATS = (PROCESS_FORMAT, PAPER_FORMAT)
 """The ``format`` values of a file that holds a process."""
@@ -104,10 +105,13 @@ def read_process(path: str | os.PathLike | None = None) -> Process:
     return _read(resolve(path))
 
 
+@functools.lru_cache(maxsize=1)
 def paper_process() -> Process:
-    """The paper's process, the ``[process]`` table of ``experiments/paper1996.toml``: the
-    one :func:`~gtawid.io.paper.load_paper` read (cached), so the file is read once."""
-    return load_paper().process
+    """The paper's process, the ``[process]`` table of ``experiments/paper1996.toml``
+    (cached), read as any process file's: the paper's other tables are not built (a
+    command that needs only the default process, ``gtawid fit``, starts quicker).
+    :func:`gtawid.io.paper.load_paper` checks the whole file; its ``process`` is equal."""
+    return _read(data_file(PAPER_PROCESS))
 
 
 def _checked(p: Path) -> tuple[Any, list[str]]:
