@@ -31,6 +31,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import contextlib  # noqa: E402
+import functools  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
@@ -446,6 +447,40 @@ def grid_options(func=None, *, from_process: bool = True):
     return func
 
 
+MALLOC_HEAP_BYTES = 16 << 20
+"""Arrays below this size (bytes) come from glibc's heap, not a mapping of their own
+(``M_MMAP_THRESHOLD``; twice it, ``M_TRIM_THRESHOLD``, is the free heap kept):
+:func:`_keep_heap`."""
+
+
+@functools.cache
+def _keep_heap() -> None:
+    """Keep numpy's temporaries on the heap (glibc only; once per process).
+
+    glibc maps each allocation of 128 kB or more (raised by its dynamic threshold) on
+    its own and unmaps it when freed, so every array of a few MB (the search's tables,
+    the gain intervals' stacks) page-faults its memory in again: about 18,000 of the
+    six-experiment fit's 31,000 minor faults, 0.06 s of system time. With
+    :data:`MALLOC_HEAP_BYTES` they are reused from the heap; peak memory stays the same
+    (85 MB). A user's ``MALLOC_MMAP_THRESHOLD_`` or ``MALLOC_TRIM_THRESHOLD_`` wins;
+    elsewhere than glibc nothing is done. The command line owns its process, as for the
+    BLAS threads above.
+    """
+    if not sys.platform.startswith("linux") or any(
+            v in os.environ for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):      # a C library without mallopt
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3          # glibc's malloc.h
+    mallopt(m_mmap_threshold, MALLOC_HEAP_BYTES)
+    mallopt(m_trim_threshold, 2 * MALLOC_HEAP_BYTES)
+
+
 @click.group(cls=_Main,
              context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
@@ -474,6 +509,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
       gtawid analyze models.json              inertia, delays, zeros, MA vs ARX
     """
     ctx.meta["gtawid.quiet"] = quiet
+    _keep_heap()
     level = (logging.WARNING, logging.INFO)[verbose] if verbose < 2 else logging.DEBUG
     handler = _EchoHandler()
     handler.setFormatter(logging.Formatter(
