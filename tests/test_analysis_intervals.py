@@ -16,8 +16,9 @@ import pytest
 import statsmodels.api as sm
 
 from gtawid.analysis.intervals import (AVERAGES, DEFAULT_METHOD, bic_weights, buckland,
-                                       mixture_bounds, model_average, pad_structure,
-                                       posterior, structure_gains, window_pad)
+                                       gram_gains, mixture_bounds, model_average,
+                                       pad_structure, posterior, structure_gains,
+                                       window_pad)
 from gtawid.core.experiment import Experiment
 from gtawid.core.regressors import stack
 from gtawid.errors import AnalysisError
@@ -119,6 +120,16 @@ def test_structure_gains_of_a_whole_grid_match_one_ols_per_structure(case):
         a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
         np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
         np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
+
+
+def test_gram_gains_refuse_collinear_lag_columns():
+    """Two inputs with the same samples: the structure whose windows coincide has the
+    singular Gram block [[4, 4], [4, 4]] (by hand: x = 1 four times), a one-line
+    AnalysisError, not numpy's LinAlgError, though the bordered factor goes on."""
+    x, y = np.ones((4, 1)), np.arange(4.0)
+    a = np.hstack([x, x, y[:, None]])
+    with pytest.raises(AnalysisError, match="collinear"):
+        gram_gains(a.T @ a, np.array([[0, 1, 0, 1]]), 2, 4, 0)
 
 
 @pytest.mark.parametrize("kind", ["bic", "aic", "hq", "aicc"])

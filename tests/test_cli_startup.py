@@ -84,15 +84,16 @@ def test_fit_imports_neither_scipy_pandas_nor_statsmodels(tmp_path, out, more):
 
 
 def test_fit_imports_no_excitation_simulation_or_reproduction_module(tmp_path):
-    """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim and the
-    reproduction report to the commands that use them."""
+    """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim, the
+    reproduction report and the paper's tables (io.paper) to the commands that use them."""
     store, _, _ = simulated_case(tmp_path)
     probe = ("from gtawid.cli import main\n"
              f"try:\n    main(['fit', {str(store)!r}, '--out', 'm.json', '--max-delay', '4', "
              "'--max-order', '3', '--jobs', '1'], prog_name='gtawid')\n"
              "except SystemExit as e:\n    assert not e.code, e.code\n"
              "import json, sys\nprint(json.dumps(sorted(m for m in sys.modules "
-             "if m.startswith(('gtawid.sim', 'gtawid.report.reproduction')))))")
+             "if m.startswith(('gtawid.sim', 'gtawid.report.reproduction', "
+             "'gtawid.io.paper')))))")
     p = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True,
                        text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
     assert json.loads(p.stdout.strip().splitlines()[-1]) == []

@@ -377,6 +377,16 @@ def test_the_process_search_grid_is_the_fit_default(tmp_path):
     assert (settings["max_delay"], settings["max_order"]) == (2, 1)
 
 
+def test_the_default_process_is_the_one_the_paper_loader_reads():
+    """``paper_process`` reads the paper TOML's ``[process]`` table alone (fit starts
+    without the paper's tables); the paper's own loader, which checks the whole file,
+    gives an equal process, and so does the file read by its shipped name."""
+    from gtawid.io.paper import load_paper
+
+    assert paper_process() == load_paper().process == read_process("paper1996")
+    assert paper_process() is paper_process()                        # cached
+
+
 def test_the_package_defaults_are_the_papers_process():
     """``gtawid.INPUTS``/``OUTPUTS``/``UNITS`` (the defaults of an Experiment) name the
     channels of experiments/paper1996.toml's process, with its units."""
