@@ -19,16 +19,16 @@ def data_file(name: str) -> Path:
 
     A wheel or sdist carries ``experiments/*.toml`` as ``gtawid/data/*.toml`` (``setup.py``
     maps it there at build time); an editable install or a plain checkout reads the one
-    source, ``experiments/NAME``, beside the package.
+    source, ``experiments/NAME``, beside the package. The package's folder is the one
+    this module is in (what ``importlib.resources.files("gtawid")`` gives for a package
+    on disk, without importing it: about 10 ms of every command's start).
 
     Examples
     --------
     >>> data_file("paper1996.toml").name
     'paper1996.toml'
     """
-    from importlib.resources import files
-
-    packaged = files("gtawid") / "data" / name
+    packaged = Path(__file__).parent.parent / "data" / name
     if packaged.is_file():
-        return Path(str(packaged))
+        return packaged
     return Path(__file__).resolve().parents[2] / "experiments" / name
