@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -29,12 +30,39 @@ PAPER_PROCESS = "paper1996.toml"
 """The data file (``experiments/``, package data of a wheel) of the default process."""
 
 
-def _table(path: Path) -> tuple[Any, list[str]]:
-    """The ``[process]`` table of a file, or None and the problems that prevent reading it."""
+_HEADER = re.compile(r"^[ \t]*\[\[?[ \t]*(\S[^\]]*?)[ \t]*\]", re.M)
+"""A table header line and its name."""
+
+
+def _process_head(text: str) -> str | None:
+    """The text of a TOML document up to its first table that is neither ``[process]``
+    nor one of its subtables, when every ``[process...]`` header comes before it (TOML
+    lets a subtable come later); None otherwise. The paper's file holds its process
+    first: its top, at 1/40 of the whole file's parse."""
+    names = [(m.start(), m.group(1)) for m in _HEADER.finditer(text)]
+    own = [n == "process" or n.startswith("process.") for _, n in names]
+    if all(own) or not any(own):
+        return None
+    first_other = own.index(False)
+    return None if any(own[first_other:]) else text[:names[first_other][0]]
+
+
+def _table(path: Path, process_only: bool = False) -> tuple[Any, list[str]]:
+    """The ``[process]`` table of a file, or None and the problems that prevent reading it.
+    ``process_only``: parse the file's top alone when it holds the whole process table
+    (:func:`_process_head`; the whole file when that part does not parse), and check
+    nothing of the other tables (a paper file's: for :func:`paper_process`)."""
     if not path.is_file():
         return None, [f"no such file (expected a process TOML, format {PROCESS_FORMAT!r})"]
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        head = _process_head(text) if process_only else None
+        try:
+            doc = tomllib.loads(text if head is None else head)
+        except tomllib.TOMLDecodeError:
+            if head is None:
+                raise
+            doc = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         return None, [f"not valid TOML ({e})"]
     problems = []
@@ -110,20 +138,22 @@ def paper_process() -> Process:
     """The paper's process, the ``[process]`` table of ``experiments/paper1996.toml``
     (cached), read as any process file's: the paper's other tables are not built (a
     command that needs only the default process, ``gtawid fit``, starts quicker).
-    :func:`gtawid.io.paper.load_paper` checks the whole file; its ``process`` is equal."""
-    return _read(data_file(PAPER_PROCESS))
+    :func:`gtawid.io.paper.load_paper` checks the whole file; its ``process`` is equal.
+    Only the file's top, which holds the process, is parsed (:func:`_process_head`)."""
+    return _read(data_file(PAPER_PROCESS), process_only=True)
 
 
-def _checked(p: Path) -> tuple[Any, list[str]]:
-    """The ``[process]`` table of a file and every problem of the file and the table."""
-    table, problems = _table(p)
+def _checked(p: Path, process_only: bool = False) -> tuple[Any, list[str]]:
+    """The ``[process]`` table of a file and every problem of the file and the table
+    (``process_only`` as for :func:`_table`)."""
+    table, problems = _table(p, process_only)
     if table is not None:
         problems += [FIELD_PREFIX + x for x in process_problems(table)]
     return table, problems
 
 
-def _read(p: Path) -> Process:
-    table, problems = _checked(p)
+def _read(p: Path, process_only: bool = False) -> Process:
+    table, problems = _checked(p, process_only)
     if problems:
         raise ProcessError(problems, str(p))
     return Process.from_table(table, str(p))
