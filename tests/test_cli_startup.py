@@ -90,7 +90,8 @@ def test_a_listing_or_an_unknown_name_imports_every_command_module():
 
 
 FIT = ("--max-delay", "4", "--max-order", "3")
-WATCH = HEAVY + ("multiprocessing.popen_fork", "gtawid.sim", "gtawid.report.reproduction")
+WATCH = HEAVY + ("multiprocessing.popen_fork", "gtawid.sim", "gtawid.report.reproduction",
+                 "gtawid.io.paper")
 
 
 @pytest.fixture(scope="module")
@@ -123,8 +124,8 @@ def test_fit_imports_neither_scipy_pandas_nor_statsmodels(fits):
 
 
 def test_fit_imports_no_excitation_simulation_or_reproduction_module(fits):
-    """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim and the
-    reproduction report to the commands that use them."""
+    """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim, the
+    reproduction report and the paper's tables (io.paper) to the commands that use them."""
     _, seen = fits
     assert not {m for m in seen["m.json report"] if m.startswith("gtawid.")}
     assert "numpy" in seen["m.json jobs 1"]               # the probe sees what is loaded
