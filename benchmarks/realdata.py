@@ -22,7 +22,12 @@ estimated by least squares on the validation record, on the same final samples a
 product's validated choice (those every class can predict: after the longest lag of
 any class's model). CPU times
 are `RUSAGE_CHILDREN` deltas of the product's CLI runs and `process_time` of the
-baselines, reported as ratios to the ARX searches.
+baselines, reported as ratios to the ARX searches. On a machine shared with other jobs a
+single run's CPU time moves by tens of per cent (cache and memory contention), so each
+`fit` command is repeated while its runs have taken less than `TIMING_BUDGET` seconds of
+CPU in all, up to `--repeat` runs, and the least CPU time is reported (the same models
+every run: the fits are deterministic); the evaporator's fits, each over a minute, run
+once.
 
     python benchmarks/realdata.py --data DIR --out results/realdata.md [--work DIR]
 
@@ -242,6 +247,18 @@ def n4sid_by_fit(u: np.ndarray, y: np.ndarray, max_order: int = 10) -> tuple[int
 
 # ---------------------------------------------------------------- the product, as a user
 
+TIMING_BUDGET = 30.0
+"""CPU seconds of one `fit` command's runs after which it is not repeated."""
+
+
+def timed_fit(*args: str, repeat: int) -> float:
+    """The least CPU seconds of up to `repeat` runs of `gtawid ARGS` (module docstring)."""
+    times: list[float] = []
+    while len(times) < max(1, repeat) and sum(times) < TIMING_BUDGET:
+        times.append(gtawid(*args)[0])
+    return min(times)
+
+
 def gtawid(*args: str) -> tuple[float, str]:
     """Run `gtawid ARGS` in a child process: (its CPU seconds, its standard output)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -253,7 +270,8 @@ def gtawid(*args: str) -> tuple[float, str]:
     return (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime), run.stdout
 
 
-def study_set(data: Path, work: Path, name: str, reuse: bool = False) -> dict:
+def study_set(data: Path, work: Path, name: str, reuse: bool = False,
+              repeat: int = 3) -> dict:
     """One set through the product and the baselines. With `reuse`, a class whose
     models file and CPU record (`<set>_<class>.cpu`) are in `work` is not fitted again."""
     u, y, meta = read_set(data, name)
@@ -276,8 +294,8 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False) -> dict:
                 gtawid("load", str(est), "--process", process, "--out", str(store), "--force")
                 loaded = True
             given = () if cls == CHOSEN else ("--model-class", cls)
-            cpu, _ = gtawid("fit", str(store), "--process", process, *given,
-                            "--out", str(out), "--validate", str(val), "--force")
+            cpu = timed_fit("fit", str(store), "--process", process, *given, "--out",
+                            str(out), "--validate", str(val), "--force", repeat=repeat)
             cpu_file.write_text(f"{cpu!r}\n")
         models = json.loads(out.read_text())
         rows = {r["output"]: r for r in models["validation"]["rows"] if r["model"] == "general"}
@@ -364,7 +382,8 @@ def report(results: list[dict]) -> str:
         "the chosen model within 1 point of the best of ARX-by-BIC and N4SID on every "
         "output, at <= 2x the ARX search's CPU time. CPU: user + system seconds of each "
         "whole `gtawid fit` command (its default 2 worker processes included when the fit "
-        "is worth them) and "
+        "is worth them), the least of up to `--repeat` (default 3) runs while they take under "
+        f"{TIMING_BUDGET:g} s of CPU in all (the evaporator's fits run once), and "
         "`process_time` of the baselines, on the project's 2-core machine shared with "
         "other jobs (so approximate).",
         "",
@@ -426,13 +445,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sets", default=",".join(SETS), help="comma-separated SETS names")
     parser.add_argument("--reuse", action="store_true", help="keep the models files and CPU "
                         "records already in --work (refit only what is missing)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each fit command "
+                        "for its CPU time, the least reported (while under "
+                        f"{TIMING_BUDGET:g} s of CPU in all; default 3)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         results = []
         for name in args.sets.split(","):
-            results.append(study_set(args.data, work, name, args.reuse))
+            results.append(study_set(args.data, work, name, args.reuse, args.repeat))
             print(f"{name}: done", file=sys.stderr)
         text = report(results)
     part = args.out.with_suffix(".part")
