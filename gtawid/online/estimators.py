@@ -242,10 +242,13 @@ class _Recursive:
         if phi.size != self.n_params:
             raise OnlineError(f"phi must have {self.n_params} elements, got {phi.size}")
         y = float(y)
-        if math.isfinite(y) and math.isfinite(phi @ phi):   # NaN or inf anywhere: skip
+        # ndarray.dot: the same BLAS products as @ (the same bits), about half numpy's
+        # per-call cost on these few-element vectors (the step runs once per sample)
+        if math.isfinite(y) and math.isfinite(phi.dot(phi)):   # NaN or inf anywhere: skip
             self._step(phi, y)
             trace = self._trace()
-            size = float(self.state @ self.state) + trace
+            state = self.state
+            size = float(state.dot(state)) + trace
             if not size <= DIVERGED:           # huge, inf or NaN in the state or P
                 self._restart()                # diverged: back to the prior, counted
                 self.n_resets += 1
@@ -263,7 +266,7 @@ class _Recursive:
 
     def quadratic(self, phi: np.ndarray) -> float:
         """``phi' P phi`` (the estimate's variance along ``phi``, sigma-free)."""
-        return float(phi @ (self.P @ phi))
+        return float(phi.dot(self.P.dot(phi)))
 
     def variances(self) -> np.ndarray:
         """``diag(P)``, shape (p,)."""
@@ -295,24 +298,26 @@ class _SquareRoot(_Recursive):
         super().__init__(theta0, P0, bounds, max_variance)
 
     def _step(self, phi: np.ndarray, y: float) -> None:
-        w = self._S.T @ phi
-        xi = float(w @ w)
+        S = self._S
+        w = S.T.dot(phi)
+        xi = float(w.dot(w))
         if not math.isfinite(xi):
             self.state = self.state * math.nan          # overflow: a divergence
             return
-        Sw = self._S @ w                      # = P phi
-        self.state = self.state + Sw * ((y - phi @ self.state) / self._denominator(xi))
+        Sw = S.dot(w)                         # = P phi
+        self.state = self.state + Sw * ((y - float(phi.dot(self.state)))
+                                        / self._denominator(xi))
         if xi > 0.0:
-            self._S = self._S - self._root(xi) * (Sw[:, None] * w)
+            self._S = S - self._root(xi) * (Sw[:, None] * w)
         self._after()
 
     def _trace(self) -> float:
         s = self._S.ravel()                       # trace(P) = |S|_F^2
-        return float(s @ s)
+        return float(s.dot(s))
 
     def quadratic(self, phi: np.ndarray) -> float:
-        w = self._S.T @ phi                       # O(p^2): P = S S' is never formed
-        return float(w @ w)
+        w = self._S.T.dot(phi)                    # O(p^2): P = S S' is never formed
+        return float(w.dot(w))
 
     def variances(self) -> np.ndarray:
         return np.einsum("ij,ij->i", self._S, self._S)
@@ -464,8 +469,9 @@ class WindowLS(_Recursive):
         self._filled = min(self._filled + 1, self.window)
         X, Y = self._X[:self._filled], self._y[:self._filled]
         info, rhs = X.T @ X, X.T @ Y
-        ev = np.linalg.eigvalsh(info)
-        if self._filled < self.window or ev[0] <= 1e-10 * max(ev[-1], 1e-300):
+        # the eigenvalues only once the window is full (before, the prior joins anyway)
+        if self._filled < self.window or (
+                (ev := np.linalg.eigvalsh(info))[0] <= 1e-10 * max(ev[-1], 1e-300)):
             info = info + self._info0
             rhs = rhs + self._info0 @ self._theta0
         P = np.linalg.inv(info)

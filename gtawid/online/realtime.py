@@ -327,7 +327,7 @@ class _Tracker:
             # the noise's (phi'P phi <= 1): before, it measures the prior, not the sample
             # (a flat prior's first innovations are ~0 and would shrink the gate's sigma)
             xi = est.quadratic(phi)
-            e = (y - phi @ est.state) / math.sqrt(1.0 + xi)
+            e = (y - float(phi.dot(est.state))) / math.sqrt(1.0 + xi)
             if self.gate is not None and xi <= 1.0 and not self.gate.admit(e):
                 self.gated = True
                 y = math.nan                             # refused: no update
