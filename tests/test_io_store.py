@@ -154,6 +154,31 @@ def test_same_bytes_twice_and_append_equals_one_write(tmp_path):
     assert a == (tmp_path / "c.h5").read_bytes()
 
 
+@pytest.mark.parametrize("sizes", [[30], [30, 30, 30], [30] * 8, [20_000, 0, 30]])
+def test_userblock_is_the_one_doubling_from_512_ends_with(sizes):
+    """The store is built once at a userblock above the header's lower bound; oracle: the
+    doubling from 512 B (build, grow the userblock past the header, build again) gives
+    the same bytes, the predicted chunk sizes are HDF5's own (h5py's chunk info) and the
+    bound is below the header's length."""
+    from gtawid.io.files import hdf5_image
+
+    exps = [make_experiment(str(i), n=n, seed=i) for i, n in enumerate(sizes)]
+    userblock = 512
+    while True:
+        image, index = hdf5_image(lambda f: store._fill(f, exps), track_order=True,
+                                  libver="latest", userblock_size=userblock)
+        head = store._header(image, userblock, index)
+        if len(head) < userblock:
+            break
+        userblock = 1 << len(head).bit_length()
+    data = store._store_bytes(exps)
+    assert data[userblock:] == image[userblock:]
+    assert data[:userblock].rstrip() == head
+    lengths = [length for _, length in json.loads(head)["chunks"]]
+    assert sorted(store._chunk_sizes(exps)) == sorted(lengths)
+    assert store._header_floor(exps) <= len(head)
+
+
 def test_no_overwrite_without_force(tmp_path):
     p = write_experiments(tmp_path / "s.h5", [make_experiment("1")])
     before = p.read_bytes()

@@ -292,13 +292,50 @@ def _fill(f: h5py.File, experiments: Sequence[Experiment]) -> dict[str, str]:
     return {e.name: _write_experiment(group, e) for e in experiments}
 
 
+def _chunk_sizes(experiments: Sequence[Experiment]) -> list[int]:
+    """The stored size (bytes) of every dataset chunk :func:`_write_experiment` makes:
+    h5py's chunk shape for ``chunks=True`` (``guess_chunk``), edge chunks stored whole,
+    plus Fletcher-32's 4 bytes."""
+    import h5py
+
+    guess_chunk = h5py.filters.guess_chunk
+    sizes = []
+    for e in experiments:
+        n = e.t.size
+        if not n:
+            continue
+        shapes = [((n,), 8)] * (1 + len(e.input_names) + len(e.output_names))
+        for shape, item in shapes + [(np.shape(e.measured), 1)]:
+            chunk = guess_chunk(shape, None, item)
+            count = math.prod(-(-s // c) for s, c in zip(shape, chunk))
+            sizes += [math.prod(chunk) * item + 4] * count
+    return sizes
+
+
+def _header_floor(experiments: Sequence[Experiment]) -> int:
+    """A lower bound of the header's length in any userblock (>= 512 B).
+
+    Exact but for the digits of the file size and of the chunk offsets: the k-th chunk
+    in file order starts past the userblock and k chunks, so at least at 512 + the sum
+    of the k smallest chunk sizes, and the file is at least 512 B + all chunks long."""
+    sizes = sorted(_chunk_sizes(experiments))
+    text = len(json.dumps({"format": STORE_FORMAT, "bytes": 0, "structure_sha256": "0" * 64,
+                           "chunks": [], "experiments": {e.name: "0" * 64
+                                                         for e in experiments}}))
+    before = 512
+    for size in sizes:                       # "[offset, length]" and ", " between
+        text += 4 + len(str(before)) + len(str(size)) + 2
+        before += size
+    return text - 1 + len(str(before)) - (2 if sizes else 0)
+
+
 def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
     """The whole store file, built in memory (so a disk error never reaches HDF5)."""
-    # the header holds the index and one "[offset, length], " (>= 10 characters: every
-    # offset is past the userblock) per chunked dataset, so a userblock no larger than
-    # that would fail: start above it (a store of many welds is built once, not twice)
-    floor = len(json.dumps({"experiments": {e.name: "0" * 64 for e in experiments}})) + 10 * sum(
-        2 + len(e.input_names) + len(e.output_names) for e in experiments if e.t.size)
+    # a userblock no larger than the header's lower bound would fail: start above it.
+    # The build is then the one the doubling from 512 B ends with (the header's length
+    # does not fall as the userblock grows: it only shifts the offsets), so the bytes do
+    # not depend on the bound; a store of many welds is built once, not twice
+    floor = _header_floor(experiments)
     userblock = 512
     while userblock <= floor:
         userblock *= 2
