@@ -229,7 +229,8 @@ class _Base:
     def _fresh(self, y: np.ndarray, dyn0: np.ndarray) -> np.ndarray:
         """``y`` unless the gate finds it a stale frame (NaN then): a repeat of the last
         frame although the model's output ``dyn0`` (its dynamic part at k) has moved."""
-        moved = self._dyn0 is not None and not np.array_equal(dyn0, self._dyn0)
+        moved = self._dyn0 is not None and (dyn0.shape != self._dyn0.shape
+                                            or bool((dyn0 != self._dyn0).any()))
         self._dyn0 = dyn0
         return self.gate.fresh(y, moved)
 
@@ -382,16 +383,16 @@ class GPC(_Base):
         model = self._model()
         dyn = model.free_dynamic(past, self.horizons.longest)
         y = self._fresh(np.asarray(y, float)[:self.fir.shape[0]], dyn[:, 0])
-        measured = bool(np.all(np.isfinite(y)))
+        measured = bool(np.isfinite(y).all())
         y_est = y
         if measured:
             y_est, y = self._screen(y, self._predicted(model, dyn))
         if self.adapt == "full" and measured:
+            lagged = np.zeros(self._structure.shape[1:])        # the same for every output
+            L = lagged.shape[1]
+            tail = past[:, max(0, k - L):][:, ::-1]               # u(k-1), u(k-2), ...
+            lagged[:, 1:1 + tail.shape[1]] = tail[:, :L - 1]
             for o, e in enumerate(self.estimators):
-                lagged = np.zeros(self._structure.shape[1:])
-                L = lagged.shape[1]
-                tail = past[:, max(0, k - L):][:, ::-1]           # u(k-1), u(k-2), ...
-                lagged[:, 1:1 + tail.shape[1]] = tail[:, :L - 1]
                 e.update(np.concatenate([[1.0], lagged[self._structure[o]]]), y_est[o])
             model = self._model()
             dyn = model.free_dynamic(past, self.horizons.longest)

@@ -86,7 +86,8 @@ class MeasurementGate:
         although the outputs should have ``moved`` (the model's prediction changed)."""
         y = np.asarray(y, float)
         prev, self._previous = self._previous, y.copy()
-        if moved and prev is not None and np.all(np.isfinite(y)) and np.array_equal(y, prev):
+        if (moved and prev is not None and prev.shape == y.shape and np.isfinite(y).all()
+                and (y == prev).all()):
             self.stale += 1
             return np.full_like(y, np.nan)
         return y

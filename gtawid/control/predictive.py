@@ -105,8 +105,10 @@ class FIRModel:
     def step_responses(self, horizon: int) -> np.ndarray:
         """``S[o, c, m]`` for ``m = 0..horizon``: the response at ``k+m`` to a unit step at k."""
         g = self.kernels
-        if g.shape[2] < horizon + 1:
-            g = np.pad(g, ((0, 0), (0, 0), (0, horizon + 1 - g.shape[2])))
+        if g.shape[2] < horizon + 1:      # zeros after the last lag (np.pad's, cheaper)
+            padded = np.zeros(g.shape[:2] + (horizon + 1,), g.dtype)
+            padded[:, :, :g.shape[2]] = g
+            g = padded
         return np.cumsum(g[:, :, :horizon + 1], axis=2)
 
     def static_gain(self) -> np.ndarray:
@@ -465,11 +467,13 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
         lim = None if constraints is None else constraints.limits()
         return _solve_block(A, rhs, n_c, nu, u_prev, lim).reshape(n_c, nu)
     flat = x.ravel()                   # a view: each loop's solve updates it in place
+    subs = [None if constraints is None else constraints.limits(slice(c, c + 1))
+            for c in range(n_c)]
+    prev = [u_prev[c:c + 1] for c in range(n_c)]
     for _ in range(iterations):
         for c, loop in enumerate(loops):
-            sub = None if constraints is None else constraints.limits(slice(c, c + 1))
             x[c] = _solve_block(loop.own, rhs[loop.rows] - loop.cross @ flat[loop.other],
-                                1, nu, u_prev[c:c + 1], sub, loop.gram)
+                                1, nu, prev[c], subs[c], loop.gram)
     return x
 
 
