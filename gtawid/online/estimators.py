@@ -468,15 +468,15 @@ class WindowLS(_Recursive):
         self._X[slot], self._y[slot] = phi, y
         self._filled = min(self._filled + 1, self.window)
         X, Y = self._X[:self._filled], self._y[:self._filled]
-        info, rhs = X.T @ X, X.T @ Y
+        info, rhs = X.T.dot(X), X.T.dot(Y)
         # the eigenvalues only once the window is full (before, the prior joins anyway)
         if self._filled < self.window or (
                 (ev := np.linalg.eigvalsh(info))[0] <= 1e-10 * max(ev[-1], 1e-300)):
             info = info + self._info0
-            rhs = rhs + self._info0 @ self._theta0
+            rhs = rhs + self._info0.dot(self._theta0)
         P = np.linalg.inv(info)
         self.P = 0.5 * (P + P.T)
-        self.state = self.P @ rhs
+        self.state = self.P.dot(rhs)
 
 
 def make_estimator(kind: str, theta0, P0, *, forgetting: float | None = None,
