@@ -212,7 +212,7 @@ class _Recursive:
     def _estimate(self) -> np.ndarray:
         """The reported estimate: the state projected into the box in the P^-1 metric."""
         x = self.state
-        if all(lo <= x[i] <= hi for i, lo, hi in self._limits):   # scalars: ~1 us
+        if not self._limits or all(lo <= x[i] <= hi for i, lo, hi in self._limits):
             return x.copy()
         low, high = self._box
         try:                                  # A'A = P^-1: min |A (t - state)|
