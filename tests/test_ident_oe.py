@@ -140,3 +140,15 @@ def test_fit_model_class_oe_writes_a_model_every_arx_reader_reads(tmp_path):
     for reader in (("rga", out), ("analyze", out, store)):
         r = run(*reader)
         assert r.exit_code == 0, r.output
+
+
+def test_an_oe_entry_is_not_at_the_na_edge_of_the_arx_search_it_started_from():
+    # the oe record's na is one pole per input; the ARX search's na (here at max_na) is
+    # not its own, so no "na = max_na (widen --max-na)" note; an ARX entry keeps its note
+    from types import SimpleNamespace
+
+    from gtawid.ident.identify import with_edges
+    search = SimpleNamespace(na=4, max_na=4, at_edge=lambda: {"u": ()})
+    entry = lambda na: {"channels": {"u": {}}, "ar": {"na": na}}  # noqa: E731
+    assert with_edges(entry(2), search)["ar"]["at_edge"] == []
+    assert with_edges(entry(4), search)["ar"]["at_edge"] == ["na"]

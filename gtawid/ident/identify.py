@@ -181,8 +181,10 @@ def with_edges(entry: dict, search: SearchResult) -> dict:
     for u, edges in search.at_edge().items():
         entry["channels"][u]["at_edge"] = list(edges)
     if "ar" in entry and hasattr(search, "max_na"):        # ARX: na at max_na too
-        entry["ar"]["at_edge"] = ["na"] if search.max_na and search.na >= search.max_na \
-            else []
+        # an oe entry's na is its own (one pole per input), not the searched na
+        searched = entry["ar"]["na"] == search.na
+        entry["ar"]["at_edge"] = ["na"] if (searched and search.max_na
+                                            and search.na >= search.max_na) else []
     return entry
 
 
