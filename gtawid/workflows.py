@@ -632,7 +632,7 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
     names = experiments or listed()
     first = first()
     chosen = with_grid(settings, first.process, max_delay, max_order, model_class, max_na)
-    if chosen.model_class != "ma":            # the process's default class
+    if chosen.model_class != "ma" or chosen.min_lag == 0:   # the process's class, lag 0
         return _fit_in_memory(store, out, settings, experiments, report, force,
                               process_file, max_delay, max_order, model_class, max_na,
                               held, held_out)
@@ -693,7 +693,8 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
     """``settings`` with the grid asked (``--max-delay``, ``--max-order``) and the model
     class (``--model-class``, ``--max-na``), the rest from the process's
     ``[process.search]``, else from ``settings`` (None: an unknown process, data that
-    record none and have not the paper's channels, as the store's reader resolves it)."""
+    record none and have not the paper's channels, as the store's reader resolves it);
+    ``settings.min_lag`` None (``--min-lag`` not given) too, else 1."""
     from dataclasses import replace
 
     from gtawid.ident.search import Grid
@@ -709,9 +710,11 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
         raise SearchError(f"--max-na is for the arx model class (or oe); the model class "
                           f"is {cls!r} (give --model-class arx)")
     na = search.get("max_na", settings.max_na) if max_na is None else max_na
-    if (grid, cls, na) == (settings.grid, settings.model_class, settings.max_na):
+    lag = search.get("min_lag", 1) if settings.min_lag is None else settings.min_lag
+    if (grid, cls, na, lag) == (settings.grid, settings.model_class, settings.max_na,
+                                settings.min_lag):
         return settings
-    return replace(settings, grid=grid, model_class=cls, max_na=na)
+    return replace(settings, grid=grid, model_class=cls, max_na=na, min_lag=lag)
 
 
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
@@ -743,6 +746,10 @@ def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *
     first = (experiments or list_experiments(store))[:1]
     process = _store_data(store, first, process_file)[1] if first else None
     settings = with_grid(settings, process, max_delay, max_order, model_class, max_na)
+    if settings.min_lag == 0:
+        raise SearchError("a batch (--out X.h5) fits channels from lag 1; min_lag 0 (a "
+                          "same-sample term) is for models.json: write models.json, or "
+                          "give --min-lag 1")
     if settings.model_class not in ("ma", "arx") or (settings.model_class == "arx"
                                                      and settings.general):
         raise SearchError(f"a batch (--out X.h5) fits the ma model class, or arx with "
@@ -1120,6 +1127,8 @@ def _control_models(models: PathLike | None, paper: Paper,
     process = mfile.check_process(given, str(process_file))
     if process is None:      # no process recorded, not the paper's channels
         process = mfile.check_process(paper_process(), process_source(None))
+    for name, m in mfile.models.models.items():
+        m.check_sampled_loop(f"gtawid control: {models}, model {name}")
     return Models.from_set(mfile.models, str(models)), process
 
 
@@ -1529,13 +1538,17 @@ def _write_online(result, out: PathLike, sources: dict, force: bool,
 def _model(models: PathLike, name: str):
     """The models file (:class:`~gtawid.io.models.ModelsFile`) holding model ``name``
     alone (with the operating point) of a ``models.json`` or of a batch results file,
-    where it is read without the other models (:func:`gtawid.io.models.read_models`)."""
+    where it is read without the other models (:func:`gtawid.io.models.read_models`);
+    a model with a same-sample channel is refused
+    (:meth:`~gtawid.core.model.MAModel.check_sampled_loop`)."""
     from gtawid.errors import OnlineError
 
     mfile = read_models(models, [name])               # a models.json is parsed whole
     if name not in mfile.models.models:
         raise OnlineError(f"--model: {models} has no model {name!r}; it has "
                           f"{', '.join(mfile.models.models)}")
+    # the on-line estimators' regressors and predictions act from lag 1, as a loop does
+    mfile.models.models[name].check_sampled_loop(f"gtawid online: {models}, model {name}")
     return mfile
 
 

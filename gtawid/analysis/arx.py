@@ -141,10 +141,10 @@ def fit_arx(exps: Sequence[Any], output: str, inputs: Sequence[str], na: int,
     on :func:`gtawid.ident.arx_search.arx_stack`'s rows: ``k >= lag_arx``, ``y(k-na) ..
     y(k)`` measured)."""
     from gtawid.ident.arx_search import arx_stack
-    from gtawid.ident.fit import fit_lagged
+    from gtawid.ident.fit import first_lag, fit_lagged
 
-    ad = arx_stack(exps, output, lag_arx, na)
     structure = {u: (d, m) for u, d, m in zip(inputs, delays, nb)}
+    ad = arx_stack(exps, output, lag_arx, na, first_lag(structure))
     p = len(exps) + na + sum(nb)
     if ad.n <= p:
         raise AnalysisError(f"{ad.n} samples cannot fit an ARX model of {p} parameters")

@@ -381,9 +381,9 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
                              max_lag=max_lag)
         else:       # ARX: its output lags too (rows with na measured lags)
             from gtawid.ident.arx_search import arx_stack, individual_lags
-            from gtawid.ident.fit import fit_lagged
+            from gtawid.ident.fit import first_lag, fit_lagged
 
-            ad = arx_stack(exps, output, max_lag, om.na)
+            ad = arx_stack(exps, output, max_lag, om.na, first_lag(structure))
             fit = fit_lagged(ad.data, structure, offsets=offsets, base=base,
                              ar_lags=individual_lags(ad, om.na, offsets, base))
         gain = np.array([fit.model.gain(u) for u in fit.model.channels])

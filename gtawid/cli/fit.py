@@ -111,6 +111,12 @@ class HeldOut(click.ParamType):
 @click.option("--max-na", type=int, default=None, metavar="NA",
               help="Largest number of output lags of the arx search (also oe's). Default: the "
                    f"process's [process.search] max_na, else {defaults.ARX_MAX_NA}.")
+@click.option("--min-lag", type=click.IntRange(0, 1), default=None, metavar="0|1",
+              help="The first lag an input may act from: 1 = delays 0..max-delay (the "
+                   "paper's; the first lag d + 1 >= 1); 0 = also a same-sample term u(k) "
+                   "in y(k) (delay -1, MATLAB's nk = 0: direct feedthrough; models.json "
+                   "only, not for control). Default: the process's [process.search] "
+                   "min_lag, else 1.")
 @click.option("--taps", type=int, default=None,
               help=f"fir-kernel (also the fir-kernel candidate of --validate FILE "
                    f"without --model-class): the longest lag per input (samples). Default: "
@@ -136,7 +142,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         max_order: int | None, grid_mode: str | None, general: bool, offsets: str,
         validate: float | str | None, plot_dir: str | None, experiments: str | None, top: int,
         jobs: int, estimator: str, model_class: str | None, max_na: int | None,
-        taps: int | None, executor: str,
+        min_lag: int | None, taps: int | None, executor: str,
         scheduler: str | None, fail_fast: bool, report_path: str | None, fmt: str,
         process_file: str | None, force: bool) -> None:
     """Find each output's delay and order per input, fit individual and general models.
@@ -186,7 +192,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         settings = workflows.Settings(criterion=criterion,        # the grid: workflows.with_grid
                             alpha=alpha, general=general, offsets=offsets,
                             validate=validate, top=top, jobs=jobs, estimator=estimator,
-                            taps=taps)
+                            taps=taps, min_lag=min_lag)
         names = experiment_names(experiments)
     unused = {}                 # after the values are checked, before any work
     if criterion != "ftest":

@@ -11,7 +11,10 @@ output (model class ``arx``, :data:`MODEL_CLASSES`) adds ``na`` output lags::
     y(k) = b0 + sum_{i=1..na} ar[i-1] * y(k-i) + (the channels, as above) + e(k)
 
 so that each channel's transfer function is ``q^-d B(q) / A(q)``, ``A(q) = 1 - sum_i
-ar[i-1] q^-i``, and its static gain ``B(1) / A(1)``. This module owns these types
+ar[i-1] q^-i``, and its static gain ``B(1) / A(1)``. The first lag that acts is ``d_c + 1``:
+``d_c >= 0`` (lag >= 1, MATLAB's ``nk = d + 1 >= 1``) unless a fit allowed a same-sample
+term (``fit --min-lag 0``), when ``d_c = -1`` (:data:`FEEDTHROUGH_DELAY`) says the first lag
+is 0, ``u_c(k)`` acting on ``y(k)`` (``nk = 0``, direct feedthrough). This module owns these types
 (:class:`Channel`, :class:`OutputModel`, :class:`MAModel`), their simulation, and the
 dict form of ``models.json`` (:class:`ModelSet`, ``gtawid.models/1``); reading and
 writing the file is :mod:`gtawid.io.models`.
@@ -45,6 +48,10 @@ ARX_SETTLE = 1e-6
 ARX_MAX_LENGTH = 5000
 """Longest ARX impulse response kept (samples; an unstable or very slow denominator)."""
 
+FEEDTHROUGH_DELAY = -1
+"""The smallest channel delay: ``-1``, the first lag that acts is 0 (a same-sample,
+direct-feedthrough term, MATLAB's ``nk = 0``); written only by fits that allow it."""
+
 GENERAL = "general"
 """The name of the pooled (general) model of a :class:`ModelSet`, beside the experiments'."""
 
@@ -76,7 +83,8 @@ class Channel:
     Parameters
     ----------
     delay : int
-        Subdelay d >= 0 in samples: the first lag that acts is ``d + 1``.
+        Subdelay d >= 0 in samples: the first lag that acts is ``d + 1``; ``-1``
+        (:data:`FEEDTHROUGH_DELAY`): the first lag is 0 (direct feedthrough).
     order : int
         Suborder M >= 1 in samples (the effect interval).
     coefficients : tuple of float
@@ -88,8 +96,9 @@ class Channel:
     coefficients: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "delay", check_int(self.delay, "delay", 0, whole=True,
-                                                          error=ValueError))
+        object.__setattr__(self, "delay", check_int(self.delay, "delay",
+                                                    FEEDTHROUGH_DELAY, whole=True,
+                                                    error=ValueError))
         object.__setattr__(self, "order", check_int(self.order, "order", 1, whole=True,
                                                           error=ValueError))
         object.__setattr__(self, "coefficients", tuple(float(c) for c in self.coefficients))
@@ -225,6 +234,11 @@ class OutputModel:
         sigma = (None if self.sigma is None else
                  float(self.sigma * np.sqrt(np.sum(lfilter([1.0], den, pulse) ** 2))))
         return OutputModel(chans, icpt, sigma, self.n_samples, self.criterion)
+
+    @property
+    def min_delay(self) -> int:
+        """The smallest channel delay (samples): -1 when a channel acts at lag 0."""
+        return min(c.delay for c in self.channels.values())
 
     @property
     def max_lag(self) -> int:
@@ -460,6 +474,26 @@ class MAModel:
         if self.model_class not in RATIONAL_CLASSES:
             return self
         return MAModel({k: m.as_fir() for k, m in self.outputs.items()}, self.experiments)
+
+    def check_sampled_loop(self, who: str) -> None:
+        """Refuse a model with a same-sample channel (delay -1, :data:`FEEDTHROUGH_DELAY`)
+        for ``who``, a sampled loop (a controller, a recursive estimator on the
+        controller's regressors): the input of sample ``k`` is decided from the outputs
+        up to ``k``, so it cannot act on ``y(k)``; GPC needs every delay >= 0 (first lag
+        >= 1).
+
+        Raises
+        ------
+        GtawidError
+            One line naming the output and input of a lag-0 channel.
+        """
+        for o, m in self.outputs.items():
+            for u, ch in m.channels.items():
+                if ch.delay < 0:
+                    raise GtawidError(
+                        f"{who}: channel {o} <- {u} acts at lag 0 (delay -1, a same-sample "
+                        "term); a sampled loop cannot act on the same sample (GPC needs "
+                        "delay >= 0, the first lag >= 1): fit the model without --min-lag 0")
 
     def static_gain(self) -> np.ndarray:
         """The static gain matrix Phi, shape (n_outputs, n_inputs), output per input unit

@@ -45,6 +45,8 @@ with them all. The TOML schema (README, "Process definitions")::
     max_delay = 25               # samples
     max_order = 15               # samples
     model_class = "ma"           # also "arx" (with max_na = 4 output lags), "fir-kernel", "oe"
+    min_lag = 1                  # the first lag a channel may act from; 0: also a
+                                 # same-sample term (delay -1, MATLAB's nk = 0)
 
 A name that is not an identifier (``"Heater power"``, ``"T [degC]"``) is mapped to one
 (:func:`identifier`: ``Heater_power``, ``T_degC``), which stores, models and options use;
@@ -110,7 +112,8 @@ _EXCITATION = {"samples": ("int", 20), "kind": ("choice", _KINDS), "min_hold": (
                "t95": ("interval", None), "t95_ratio": ("interval", None)}
 _MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")  # gtawid.core.model.MODEL_CLASSES (a test checks)
 _SEARCH = {"max_delay": ("int", 0), "max_order": ("int", 1),
-           "model_class": ("choice", _MODEL_CLASSES), "max_na": ("int", 0)}
+           "model_class": ("choice", _MODEL_CLASSES), "max_na": ("int", 0),
+           "min_lag": ("int_in", (0, 1))}
 
 
 class ProcessError(GtawidError):
@@ -529,6 +532,8 @@ def _option_check(kind: str, arg: Any, v: Any) -> tuple[bool, str]:
     """Whether an option value fits its kind, and what that kind expects."""
     if kind == "int":
         return is_int(v) and v >= arg, f"an int >= {arg}"
+    if kind == "int_in":
+        return is_int(v) and arg[0] <= v <= arg[1], f"{arg[0]} or {arg[1]}"
     if kind == "choice":
         return isinstance(v, str) and v in arg, "one of " + ", ".join(arg)
     if kind == "real>":

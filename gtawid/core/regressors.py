@@ -9,6 +9,8 @@ regressor row holds, for every input channel ``c`` and lag ``m = 1..max_lag``::
 Rows of several experiments are stacked; ``group[row]`` says which experiment a row is
 from, so that pooled models can carry one intercept per experiment. A structure
 ``(delay d, order M)`` of channel ``c`` selects the contiguous columns ``m = d+1 .. d+M``.
+Built with ``first_lag=0`` the lags are ``m = 0 .. max_lag`` (``lags[row, c, m]``), so that
+a same-sample channel (delay -1, :data:`gtawid.core.model.FEEDTHROUGH_DELAY`) can be fitted.
 """
 
 from __future__ import annotations
@@ -80,6 +82,9 @@ class LaggedData:
     measured : tuple of ndarray of int
         Per experiment, every sample ``k`` at which the output is measured (whatever the
         lag), to count the samples a smaller grid would score.
+    first_lag : int
+        The lag of column 0 of ``lags``: 1, or 0 (then ``lags[r, c, m] = u_c(k_r - m)``,
+        ``max_lag + 1`` columns).
     """
 
     output: str
@@ -91,6 +96,7 @@ class LaggedData:
     rows: np.ndarray
     max_lag: int
     measured: tuple[np.ndarray, ...] = ()
+    first_lag: int = 1
 
     def scored_count(self, max_lag: int) -> int:
         """Samples a grid whose longest lag is ``max_lag`` would score."""
@@ -108,7 +114,11 @@ class LaggedData:
             if d + m > self.max_lag:
                 raise SearchError(f"{name}: delay {d} + order {m} exceeds the "
                                   f"longest lag built, {self.max_lag}")
-            blocks.append(self.lags[:, c, d:d + m])
+            start = d + 1 - self.first_lag
+            if start < 0:
+                raise SearchError(f"{name}: delay {d} acts from lag {d + 1}, before the "
+                                  f"first lag built, {self.first_lag}")
+            blocks.append(self.lags[:, c, start:start + m])
         return np.hstack(blocks)
 
     def offset_matrix(self) -> np.ndarray:
@@ -118,8 +128,10 @@ class LaggedData:
         return z
 
 
-def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> LaggedData:
-    """Build :class:`LaggedData` for ``output`` over ``experiments`` (rows stacked).
+def stack(experiments: Sequence[Experiment], output: str, max_lag: int,
+          first_lag: int = 1) -> LaggedData:
+    """Build :class:`LaggedData` for ``output`` over ``experiments`` (rows stacked), the
+    lags ``first_lag .. max_lag`` (``first_lag`` 1, or 0 for a same-sample channel).
 
     Raises
     ------
@@ -141,9 +153,9 @@ def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> Lagge
         u = exp.input_deviations()
         if not np.all(np.isfinite(u)):
             raise SearchError(f"experiment {exp.name!r}: inputs contain NaN")
-        lag_idx = np.arange(1, max_lag + 1)
+        lag_idx = np.arange(first_lag, max_lag + 1)
         ls.append(np.stack([lag_matrix(u[c], lag_idx, k) for c in range(len(inputs))],
-                           axis=1) if k.size else np.zeros((0, len(inputs), max_lag)))
+                           axis=1) if k.size else np.zeros((0, len(inputs), lag_idx.size)))
         ys.append(exp.outputs[exp.output_names.index(output), k])
         gs.append(np.full(k.size, g))
         rs.append(k)
@@ -152,4 +164,4 @@ def stack(experiments: Sequence[Experiment], output: str, max_lag: int) -> Lagge
                       y=np.concatenate(ys), lags=np.concatenate(ls),
                       group=np.concatenate(gs).astype(int),
                       rows=np.concatenate(rs).astype(int), max_lag=max_lag,
-                      measured=tuple(ms))
+                      measured=tuple(ms), first_lag=first_lag)

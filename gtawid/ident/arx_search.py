@@ -95,9 +95,11 @@ class ArxData:
 
 
 def arx_stack(experiments: Sequence[Experiment], output: str, max_lag: int,
-              max_na: int = DEFAULT_MAX_NA) -> ArxData:
+              max_na: int = DEFAULT_MAX_NA, first_lag: int = 1) -> ArxData:
     """The ARX common sample of ``output`` over ``experiments`` (module docstring): input
-    lags ``1 .. max_lag`` (the grid's ``max_lag``) and output lags ``1 .. max_na``.
+    lags ``first_lag .. max_lag`` (the grid's ``max_lag``; ``first_lag`` 0 for a
+    same-sample channel, :func:`gtawid.core.regressors.stack`) and output lags
+    ``1 .. max_na``.
 
     Raises
     ------
@@ -106,7 +108,7 @@ def arx_stack(experiments: Sequence[Experiment], output: str, max_lag: int,
     """
     max_na = check_max_na(max_na)
     start = max(max_lag, max_na)
-    data = stack(experiments, output, start)
+    data = stack(experiments, output, start, first_lag)
     ys = []
     for g, exp in enumerate(experiments):
         j = exp.output_names.index(output)
@@ -115,8 +117,8 @@ def arx_stack(experiments: Sequence[Experiment], output: str, max_lag: int,
     ylags = np.concatenate(ys) if ys else np.zeros((0, max_na))
     keep = np.all(np.isfinite(ylags), axis=1)
     data = LaggedData(data.output, data.inputs, data.experiments, data.y[keep],
-                      data.lags[keep][:, :, :max_lag], data.group[keep],
-                      data.rows[keep], max_lag, data.measured)
+                      data.lags[keep][:, :, :max_lag + 1 - first_lag], data.group[keep],
+                      data.rows[keep], max_lag, data.measured, first_lag)
     return ArxData(data, ylags[keep])
 
 

@@ -262,6 +262,12 @@ def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
                      sample_index=data.rows)
 
 
+def first_lag(structure: Mapping[str, tuple[int, int]]) -> int:
+    """The first lag the regressors of ``structure`` need: 0 when a channel acts at lag 0
+    (delay -1), else 1."""
+    return 0 if min(d for d, _ in structure.values()) < 0 else 1
+
+
 def fit_output(experiments: Sequence[Experiment], output: str,
                structure: Mapping[str, tuple[int, int]], *, offsets: str = "joint",
                base: Mapping[str, float] | None = None, max_lag: int | None = None,
@@ -306,5 +312,5 @@ def fit_output(experiments: Sequence[Experiment], output: str,
     """
     if max_lag is None:
         max_lag = max(d + m for d, m in structure.values())
-    data = stack(experiments, output, max_lag)
+    data = stack(experiments, output, max_lag, first_lag(structure))
     return fit_lagged(data, structure, offsets=offsets, base=base, criterion=criterion)

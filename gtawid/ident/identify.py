@@ -83,6 +83,11 @@ class Settings:
         Largest number of output lags of the ARX search (``arx`` and ``oe``).
     taps : int, optional
         fir-kernel: the longest lag (samples); default :func:`firkernel.choose_taps`.
+    min_lag : {1, 0} or None
+        The first lag a channel may act from: 1 (delays ``0 .. max_delay``, the paper's)
+        or 0 (also a same-sample term, delay -1, MATLAB's ``nk = 0``:
+        :mod:`gtawid.ident.lagzero`). None: not asked (``gtawid fit`` takes the process's
+        ``[process.search] min_lag``, :func:`gtawid.workflows.with_grid`), which is 1.
     """
 
     grid: Grid = Grid()
@@ -97,6 +102,7 @@ class Settings:
     model_class: str = "ma"
     max_na: int = DEFAULT_MAX_NA
     taps: int | None = None
+    min_lag: int | None = None
     grid_auto: dict | None = None
     """What ``--grid auto`` did to reach ``grid`` (:meth:`gtawid.ident.autogrid.GridAuto.to_dict`);
     None: the grid is the one asked (then ``to_dict`` has no ``grid_auto`` key)."""
@@ -118,6 +124,8 @@ class Settings:
             check_fraction(self.validate, "validate", error=SearchError)
         check_int(self.top, "top", 1, error=SearchError)
         check_int(self.jobs, "jobs", 1, error=SearchError)
+        if self.min_lag is not None:
+            check_int(self.min_lag, "min_lag", 0, 1, error=SearchError)
 
     def to_dict(self) -> dict:
         return {"max_delay": self.grid.max_delay, "max_order": self.grid.max_order,
@@ -129,6 +137,7 @@ class Settings:
                 **({"max_na": self.max_na} if self.model_class in RATIONAL_CLASSES
                    else {}),
                 **({"taps": self.taps, "kernel": self.kernel} if self.fir_kernel else {}),
+                **({"min_lag": 0} if self.min_lag == 0 else {}),
                 **({} if self.grid_auto is None else {"grid_auto": self.grid_auto})}
 
     @property
@@ -157,6 +166,9 @@ class OutputResult:
     """The recorded static-gain intervals (:func:`gtawid.analysis.intervals.record`)."""
     kernel: dict | None = None
     """A fir-kernel's ``kernel`` entry (:meth:`FIRKernelFit.to_dict`); it has no search."""
+    min_lag: int = 1
+    """0: the search ran on advanced inputs (:mod:`gtawid.ident.lagzero`); its record is
+    said in the model's delays."""
 
     def to_dict(self, top: int = 10) -> dict:
         if self.search is None:   # fir-kernel: its kernel, no covariance of its many taps
@@ -168,6 +180,9 @@ class OutputResult:
         d["standard_errors"] = self.fit.bse.tolist()
         if self.search is not None:
             d["search"] = self.search.to_dict(top)
+            if self.min_lag == 0:
+                from gtawid.ident.lagzero import search_record
+                d["search"] = search_record(d["search"])
         d["diagnostics"] = self.diagnostics.to_dict()
         if self.gain_intervals is not None:
             d["gain_intervals"] = self.gain_intervals
@@ -514,17 +529,35 @@ offsets, base) -> (search result, OutputFit)``."""
 
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
          base: dict | None, full: list[Experiment], held: dict) -> OutputResult:
+    """The search, fit and check of one output (:func:`_checked`); with ``min_lag`` 0
+    the search and fit on the inputs advanced by one sample, moved back
+    (:mod:`gtawid.ident.lagzero`), and checked on the experiments themselves."""
+    if settings.min_lag != 0:
+        return _checked(*_searched(experiments, output, settings, offsets, base),
+                        experiments, output, settings, full, held)
+    from gtawid.ident.lagzero import advance, from_advanced, kernel_record, search_settings
+
+    res, fit, extra = _searched([advance(e) for e in experiments], output,
+                                search_settings(settings), offsets, base)
+    extra = {**extra, "kernel": kernel_record(extra.get("kernel"))}
+    return _checked(res, from_advanced(fit), extra, experiments, output, settings, full,
+                    held)
+
+
+def _searched(experiments: list[Experiment], output: str, settings: Settings,
+              offsets: str, base: dict | None
+              ) -> tuple[SearchResult | None, OutputFit, dict]:
+    """The search (None for a fir-kernel) and fit of one output, and what the
+    :class:`OutputResult` keeps besides (``gain_intervals``, ``kernel``)."""
     if settings.fir_kernel:
         from gtawid.ident.firkernel import fit_experiments
         fk = fit_experiments(experiments, output, settings.taps, settings.grid.max_delay,
                              settings.kernel, offsets=offsets, base=base)
-        return dataclasses.replace(
-            _checked(None, fk.fit, experiments, output, settings, full, held,
-                     fk.gains_record()), kernel=fk.to_dict())
+        return None, fk.fit, {"gain_intervals": fk.gains_record(), "kernel": fk.to_dict()}
     if settings.model_class != "ma":
         res, fit = MODEL_FITS[settings.model_class](experiments, output, settings, offsets,
                                                     base)
-        return _checked(res, fit, experiments, output, settings, full, held)
+        return res, fit, {}
     data = stack(experiments, output, settings.grid.max_lag)
     res = search_output(data, settings.grid, criterion=settings.criterion,
                         alpha=settings.alpha, offsets=offsets, base=base)
@@ -538,16 +571,16 @@ def _one(experiments: list[Experiment], output: str, settings: Settings, offsets
         fit = as_output_fit(kf, data, offsets=offsets, base=base,
                             criterion=settings.criterion)
     from gtawid.ident.average import output_gram, record
-    return _checked(res, fit, experiments, output, settings, full, held,
-                    record(output_gram(data, offsets, base, settings.grid.max_lag), res))
+    return res, fit, {"gain_intervals": record(output_gram(data, offsets, base,
+                                                           settings.grid.max_lag), res)}
 
 
-def _checked(res: SearchResult | None, fit: OutputFit, experiments: list[Experiment],
-             output: str, settings: Settings, full: list[Experiment], held: dict,
-             gain_intervals: dict | None = None) -> OutputResult:
-    """The :class:`OutputResult` of a search (None for a fir-kernel) and fit, with the
-    residual diagnostics and (``settings.validate``) the k-step errors on the held-out
-    samples."""
+def _checked(res: SearchResult | None, fit: OutputFit, extra: Mapping,
+             experiments: list[Experiment], output: str, settings: Settings,
+             full: list[Experiment], held: dict) -> OutputResult:
+    """The :class:`OutputResult` of a search (None for a fir-kernel) and fit, ``extra``
+    what it keeps besides (:func:`_searched`), with the residual diagnostics and
+    (``settings.validate``) the k-step errors on the held-out samples."""
     diag = residual_diagnostics(fit, experiments)
     if settings.validate is not None:
         lag = max(settings.max_lag, fit.model.na)
@@ -555,7 +588,9 @@ def _checked(res: SearchResult | None, fit: OutputFit, experiments: list[Experim
         val = kstep_errors(fit.model, full, output, rows)
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
     return OutputResult(search=res, fit=fit, diagnostics=diag,
-                        gain_intervals=gain_intervals)
+                        gain_intervals=extra.get("gain_intervals"),
+                        kernel=extra.get("kernel"),
+                        min_lag=0 if settings.min_lag == 0 else 1)
 
 
 def _recording(fn: Callable, *args) -> tuple:
@@ -629,7 +664,7 @@ def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Ident
             base = ({n: models[n].outputs[o].fit.model.level_for(None) for n in m.experiments}
                     if offsets == "individual" else None)
             fit = oe_output(train, r.fit, offsets=offsets, base=base)
-            outs[o] = _checked(r.search, fit, train, o, settings, full, held)
+            outs[o] = _checked(r.search, fit, {}, train, o, settings, full, held)
         models[name] = ModelFit(name, m.experiments, outs, MODEL_CLASS)
     return dataclasses.replace(arx, models=models, settings=settings,
                                seconds=time.perf_counter() - t0, n_structures=0)
@@ -666,9 +701,11 @@ def identify(experiments: Sequence[Experiment], settings: Settings = Settings()
     outputs = experiments[0].output_names
     if settings.fir_kernel:
         from gtawid.ident.firkernel import choose_taps
+        from gtawid.ident.lagzero import advance
+        records = [training_split(e, settings.validate)[0] for e in experiments]
         settings = dataclasses.replace(settings, taps=choose_taps(
-            [training_split(e, settings.validate)[0] for e in experiments], settings.taps,
-            settings.grid.max_delay))
+            [advance(e) for e in records] if settings.min_lag == 0 else records,
+            settings.taps, settings.grid.max_delay))
     check_experiments(experiments, settings)
     t0 = time.perf_counter()
     split = [training_split(e, settings.validate) for e in experiments]
