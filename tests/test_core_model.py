@@ -27,8 +27,9 @@ from gtawid.io.models import load_models, write_models
 
 
 @pytest.mark.parametrize("kwargs, fragment", [
-    ({"delay": -1, "order": 1, "coefficients": (1.0,)}, "delay must be an int >= 0, got -1"),
-    ({"delay": 1.5, "order": 1, "coefficients": (1.0,)}, "delay must be an int >= 0, got 1.5"),
+    # -1 is a same-sample channel (fit --min-lag 0): the first lag is 0
+    ({"delay": -2, "order": 1, "coefficients": (1.0,)}, "delay must be an int >= -1, got -2"),
+    ({"delay": 1.5, "order": 1, "coefficients": (1.0,)}, "delay must be an int >= -1, got 1.5"),
     ({"delay": 0, "order": 0, "coefficients": ()}, "order must be an int >= 1, got 0"),
     ({"delay": 0, "order": 2, "coefficients": (1.0,)},
      "a channel of order 2 needs 2 coefficients, got 1"),
@@ -221,11 +222,11 @@ def _set(d: dict, keys: tuple, value) -> None:
     (broken(lambda d: _set(d, ("models", "1", "experiments"), 5)),
      ["models.1.experiments", "expected a list of names, got 5"]),
     (broken(lambda d: _set(d, CH + ("delay",), True)),
-     ["models.1.outputs.depression.channels.current", "delay must be an int >= 0, got True"]),
+     ["models.1.outputs.depression.channels.current", "delay must be an int >= -1, got True"]),
     (broken(lambda d: _set(d, CH + ("coefficients",), [0.04, "x", 0.02])),
      ["models.1.outputs.depression.channels.current.coefficients", "'x'"]),
     (broken(lambda d: _set(d, CH + ("delay",), -2)),
-     ["models.1.outputs.depression.channels.current", "delay must be an int >= 0, got -2"]),
+     ["models.1.outputs.depression.channels.current", "delay must be an int >= -1, got -2"]),
     (broken(lambda d: _set(d, ("operating_point", "current"), None)),
      ["operating_point.current", "current must be a finite number, got None"]),
     ("[1, 2]", ["expected an object, got list"]),
