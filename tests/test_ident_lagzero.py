@@ -63,6 +63,12 @@ def test_direct_feedthrough_structure_is_the_brute_force_bic_minimum():
     top = entry["search"]["top"][0]
     assert (top["d_current"], top["d_arc_length"], top["chosen"]) == (-1, 1, True)
     assert res.settings.to_dict()["min_lag"] == 0
+    # the F-test procedure's moves are recorded in the model's delays too
+    ft = identify([exp], Settings(grid=grid, min_lag=0, general=False, criterion="ftest"))
+    rec = ft.models["1"].outputs["depression"].to_dict()["search"]
+    assert rec["tests"][-1]["to"] == [v for u in INS for v in (
+        rec["structure"][u]["delay"], rec["structure"][u]["order"])]
+    assert rec["tests"][0]["from"][0] == -1          # the search starts at the first lag
     # without min_lag 0 the record has no key (files as before) and no delay -1
     plain = identify([exp], Settings(grid=grid, general=False))
     assert "min_lag" not in plain.settings.to_dict()
