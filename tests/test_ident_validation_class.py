@@ -170,3 +170,19 @@ def test_a_small_choice_runs_in_this_process(tmp_path, monkeypatch):
     r = run("fit", train, "--out", tmp_path / "m.json", "--max-delay", "2", "--max-order",
             "2", "--no-general", *CHOOSE, "--jobs", "2", "--validate", held)
     assert r.exit_code == 0, r.output
+
+
+def test_a_diverging_candidate_is_scored_unstable_without_numpy_warnings():
+    # a pole of 3: the free run overflows to inf within 400 samples (the CD player's ARX
+    # printed "warning: invalid value encountered in scalar divide")
+    import warnings
+    exp = synthetic_experiment("h", _plant(None), 400, seed=3, sigma=0.02, hold=8)
+    ma = _plant(None)
+    wild = MAModel({o: OutputModel(m.channels, m.intercept, ar=(3.0,))
+                    for o, m in ma.outputs.items()}, model_class="arx")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = choose_class({"ma": {"m": ma}, "arx": {"m": wild}}, [exp], OPERATING_POINT,
+                         reference="m")
+    assert v.choice.chosen == {"depression": "ma", "width": "ma"}
+    assert all(s["unstable"] for s in v.choice.scores if s["model_class"] == "arx")

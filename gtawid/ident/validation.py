@@ -303,10 +303,13 @@ def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
                     raise SearchError(f"held-out experiment {e.name!r}: output {o!r} has "
                                       f"{rows_k.size} measured sample(s) after the first "
                                       f"{skip} (the longest lag); too short to validate on")
-                b0 = (_fitted_offset(om, devs[e.name], y, rows_k) if offset == "estimated"
-                      else _model_offset(om, e.name))
-                preds = {k: predict_ahead(om, devs[e.name], y, k, b0) for k in keys}
-                fits = {k: fit_percent(y[rows_k], preds[k][rows_k]) for k in keys}
+                # an unstable candidate's free run diverges: its scores come out
+                # non-finite (read as unstable by choose_class), without numpy's warnings
+                with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                    b0 = (_fitted_offset(om, devs[e.name], y, rows_k)
+                          if offset == "estimated" else _model_offset(om, e.name))
+                    preds = {k: predict_ahead(om, devs[e.name], y, k, b0) for k in keys}
+                    fits = {k: fit_percent(y[rows_k], preds[k][rows_k]) for k in keys}
                 rows.append(_row(name, o, e.name, rows_k.size, b0, fits, horizons))
                 shown = np.full(e.n, np.nan)
                 shown[rows_k] = preds[None][rows_k]
@@ -315,9 +318,11 @@ def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
                 for k in keys:
                     pooled[k].append(preds[k][rows_k])
             if len(experiments) > 1:
+                with np.errstate(over="ignore", invalid="ignore"):   # as above
+                    pooled_fits = {k: pooled_fit_percent(pooled["y"], pooled[k])
+                                   for k in keys}
                 rows.append(_row(name, o, "all", sum(y.size for y in pooled["y"]), None,
-                                 {k: pooled_fit_percent(pooled["y"], pooled[k])
-                                  for k in keys}, horizons))
+                                 pooled_fits, horizons))
     return Validation(rows=tuple(rows), horizons=horizons, offset=offset,
                       experiments=tuple(e.name for e in experiments), source=source,
                       traces=traces)
