@@ -120,6 +120,25 @@ def test_gradient_matches_central_differences(case, kind):
                                approx_fprime(z, f, 1e-6), rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("kind", ["tc", "dc"])
+def test_optimum_matches_bounded_lbfgsb(case, kind):
+    # BFGS stopped by FTOL reaches the NLL that scipy's L-BFGS-B (bounded, no clipping)
+    # reaches from the same starts
+    from scipy.optimize import minimize
+    _, _, data = case
+    x, y = centred(data, "joint", None)
+    gram, b, yy = x.T @ x, x.T @ y, float(y @ y)
+    idx = K._index([4, 2], GRID.max_lag)
+    k = 3 if kind == "dc" else 2
+    starts = K._starts(kind, gram, [4, 2], GRID.max_lag, data.n)
+    val = K._optimise(kind, gram, b, yy, data.n, [4, 2], GRID.max_lag, starts)[0]
+    f = lambda z: K._profiled(kind, z, gram[np.ix_(idx, idx)], b[idx], yy, data.n, [8, 10])
+    ref = min(minimize(f, z0, jac=True, method="L-BFGS-B", bounds=K.BOUNDS[:k] * 2,
+                       options={"ftol": 1e-15, "gtol": 1e-10}).fun for z0 in starts)
+    assert val == pytest.approx(ref, abs=1e-6 * abs(ref))
+    assert val <= ref + 1e-6 * abs(ref)
+
+
 def test_huge_prior_scale_gives_least_squares_on_the_same_window(case):
     u, y, data = case
     x, yc = centred(data, "joint", None)

@@ -29,8 +29,9 @@ The hyperparameters ``c_c, lambda_c (, rho_c)`` minimise the negative log margin
 with ``sigma^2`` profiled out (``sigma^2 = Y'(Phi P~ Phi' + I)^-1 Y / n`` for ``P = sigma^2
 P~``), by BFGS with the analytic gradient (:func:`_profiled`) on log scale, logit lambda
 (and artanh rho), clipped to :data:`BOUNDS`, from the starts :data:`LAMBDA_STARTS`
-(scipy.optimize). The delays are chosen by marginal likelihood over the grid's delays, one
-channel at a time, starting from the given delays (the structure search's), at most
+(scipy.optimize), stopped also when an iteration gains no more than :data:`FTOL`.
+The delays are chosen by marginal likelihood over the grid's delays, one channel at a time,
+starting from the given delays (the structure search's), at most
 :data:`ROUNDS` times round: every delay of a channel is scored at the current
 hyperparameters, then the hyperparameters are fitted again at the delays chosen.
 
@@ -61,6 +62,12 @@ ROUNDS = 2
 """Rounds of the coordinate delay search."""
 BOUNDS = [(-40.0, 40.0), (-7.0, 7.0), (-3.0, 3.0)]
 """Of log scale, logit lambda (lambda in 0.001 .. 0.999) and artanh rho, per channel."""
+FTOL = 2.220446049250313e-09
+"""A BFGS run also stops after an iteration that lowers the NLL by at most
+``FTOL * max(|f_k|, |f_k+1|, 1)`` (L-BFGS-B's default ``ftol`` and test): at a bound or in a
+flat direction the gradient test (``gtol``) can fail in rounding noise, and the line search
+then re-evaluates the same optimum (43 of 85 evaluations of one CD player output, one
+thread)."""
 
 
 def kernel_matrix(kind: str, n: int, lam: float, rho: float = 0.0) -> np.ndarray:
@@ -460,9 +467,22 @@ def _tc_gradient(sol: _Solve, hyper: Sequence[tuple], n: int, q: float) -> np.nd
     return np.array(grad)
 
 
+def _stalled():
+    """A BFGS callback that stops the run (StopIteration, scipy keeps the current point)
+    after an iteration that lowers the objective by at most :data:`FTOL` relative."""
+    last = [np.inf]
+
+    def callback(intermediate_result):
+        f = float(intermediate_result.fun)
+        if np.isfinite(last[0]) and last[0] - f <= FTOL * max(abs(last[0]), abs(f), 1.0):
+            raise StopIteration
+        last[0] = f
+    return callback
+
+
 def _optimise(kind, gram, b, yy, n, delays, max_lag, starts):
     """Minimise the profiled NLL over the hyperparameters (BFGS with the analytic
-    gradient, from each start; the best optimum)."""
+    gradient, from each start, stopped by ``gtol`` or :func:`_stalled`; the best optimum)."""
     from scipy.optimize import minimize
 
     idx = _index(delays, max_lag)
@@ -478,7 +498,7 @@ def _optimise(kind, gram, b, yy, n, delays, max_lag, starts):
             val, grad = _profiled(kind, zc, g, bb, yy, n, sizes, pre)
             return val, np.where((z == zc), grad, 0.0)
         res = minimize(f, np.clip(np.asarray(z0, dtype=float), lo, hi), jac=True,
-                       method="BFGS", options={"gtol": 1e-5})
+                       method="BFGS", options={"gtol": 1e-5}, callback=_stalled())
         z = np.clip(res.x, lo, hi)
         val = _profiled(kind, z, g, bb, yy, n, sizes, pre)[0]
         if best is None or val < best[0]:
