@@ -579,19 +579,24 @@ def _identify_in_memory(exps: Sequence[Experiment], settings: Settings) -> Ident
 
 def _memory_jobs(settings: Settings, exps: Sequence[Experiment]) -> Settings:
     """``settings`` with the workers an in-memory fit of ``exps`` is worth
-    (:func:`gtawid.ident.executor.workers_for` of the structures its searches score: per
-    output and model, the grid's, times ``max_na + 1`` for arx and oe; a fir-kernel
-    counted as its grid's MA search), the ``jobs`` asked at most: a small fit runs in this
-    process. Forked workers each import what their fit needs again (scipy.optimize, the
+    (:func:`_jobs_worth` of its models: one per experiment, and the general one of
+    several). Forked workers each import what their fit needs again (scipy.optimize, the
     kernel and diagnostics modules): on the CD player arm (1.3 million structures) the
     choice of the class took 7.4-9.6 s of CPU with two workers, 4.5-4.9 s in one process."""
+    return _jobs_worth(settings, len(exps) + (settings.general and len(exps) > 1), exps[0])
+
+
+def _jobs_worth(settings: Settings, models: int, weld: Experiment) -> Settings:
+    """``settings`` with the workers that ``models`` searches of welds like ``weld`` are
+    worth (:func:`gtawid.ident.executor.workers_for` of the structures scored: per output
+    and model, the grid's, times ``max_na + 1`` for arx and oe; a fir-kernel counted as
+    its grid's MA search), the ``jobs`` asked at most: a small fit runs in this process."""
     from gtawid.ident.executor import workers_for
 
-    models = len(exps) + (settings.general and len(exps) > 1)
-    per = settings.grid.n_structures(len(exps[0].input_names))
+    per = settings.grid.n_structures(len(weld.input_names))
     if settings.model_class in RATIONAL_CLASSES:
         per *= settings.max_na + 1
-    jobs = workers_for(settings.jobs, per * models * len(exps[0].output_names))
+    jobs = workers_for(settings.jobs, per * models * len(weld.output_names))
     return settings if jobs == settings.jobs else dataclasses.replace(settings, jobs=jobs)
 
 
@@ -622,9 +627,8 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
     ``first()``: the first weld (:func:`_first_weld`) and ``listed()`` the store's names,
     each read once per command. The welds' searches run in ``settings.jobs`` workers at
     most, fewer for a small fit (:func:`gtawid.ident.executor.workers_for`: the paper's
-    six experiments in this process)."""
+    six experiments in this process: :func:`_jobs_worth`)."""
     from gtawid.ident.batch import ModelsFit, identify_batch
-    from gtawid.ident.executor import workers_for
     from gtawid.io.batch import ModelsWriter
 
     from gtawid.ident.identify import check_grids
@@ -648,10 +652,8 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
             if held is not None:
                 models[name] = MAModel.from_dict(entry, f"model {name}")
 
-        structures = (len(names) * len(first.output_names)
-                      * settings.grid.n_structures(len(first.input_names)))
-        run = dataclasses.replace(settings, jobs=workers_for(settings.jobs, structures))
-        fitted.batch = identify_batch(store, run, write=write, fail=writer.fail,
+        fitted.batch = identify_batch(store, _jobs_worth(settings, len(names), first),
+                                      write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
                                       stacked=True)
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
