@@ -150,5 +150,8 @@ def test_an_oe_entry_is_not_at_the_na_edge_of_the_arx_search_it_started_from():
     from gtawid.ident.identify import with_edges
     search = SimpleNamespace(na=4, max_na=4, at_edge=lambda: {"u": ()})
     entry = lambda na: {"channels": {"u": {}}, "ar": {"na": na}}  # noqa: E731
-    assert with_edges(entry(2), search)["ar"]["at_edge"] == []
+    # an oe entry: not at the edge, whatever its na (also 4, as many poles as the
+    # ARX search's na); an ARX entry at max_na is
+    assert with_edges(entry(2), search, na_searched=False)["ar"]["at_edge"] == []
+    assert with_edges(entry(4), search, na_searched=False)["ar"]["at_edge"] == []
     assert with_edges(entry(4), search)["ar"]["at_edge"] == ["na"]

@@ -169,6 +169,9 @@ class OutputResult:
     min_lag: int = 1
     """0: the search ran on advanced inputs (:mod:`gtawid.ident.lagzero`); its record is
     said in the model's delays."""
+    na_searched: bool = True
+    """The fit's output lags are the search's (ARX); False for an oe fit, whose ``ar`` is
+    one pole per input on the ARX search's windows (:func:`oe_from_arx`)."""
 
     def to_dict(self, top: int = 10) -> dict:
         if self.search is None:   # fir-kernel: its kernel, no covariance of its many taps
@@ -176,7 +179,7 @@ class OutputResult:
             d.pop("covariance", None)      # the gains' posterior is in gain_intervals
             d["kernel"] = dict(self.kernel)
         else:
-            d = with_edges(self.fit.to_dict(), self.search)
+            d = with_edges(self.fit.to_dict(), self.search, self.na_searched)
         d["standard_errors"] = self.fit.bse.tolist()
         if self.search is not None:
             d["search"] = self.search.to_dict(top)
@@ -189,16 +192,15 @@ class OutputResult:
         return d
 
 
-def with_edges(entry: dict, search: SearchResult) -> dict:
+def with_edges(entry: dict, search: SearchResult, na_searched: bool = True) -> dict:
     """An output's ``models.json`` entry with ``at_edge`` in every channel: which of the
     delay and order the search chose is the grid's largest (:meth:`SearchResult.at_edge`;
-    ``[]``: neither). Returns ``entry``, changed."""
+    ``[]``: neither), and for an ARX fit (``na_searched``) whether its na is ``max_na``
+    (an oe fit's ``ar`` is not the search's: ``[]``). Returns ``entry``, changed."""
     for u, edges in search.at_edge().items():
         entry["channels"][u]["at_edge"] = list(edges)
     if "ar" in entry and hasattr(search, "max_na"):        # ARX: na at max_na too
-        # an oe entry's na is its own (one pole per input), not the searched na
-        searched = entry["ar"]["na"] == search.na
-        entry["ar"]["at_edge"] = ["na"] if (searched and search.max_na
+        entry["ar"]["at_edge"] = ["na"] if (na_searched and search.max_na
                                             and search.na >= search.max_na) else []
     return entry
 
@@ -592,7 +594,8 @@ def _checked(res: SearchResult | None, fit: OutputFit, extra: Mapping,
     return OutputResult(search=res, fit=fit, diagnostics=diag,
                         gain_intervals=extra.get("gain_intervals"),
                         kernel=extra.get("kernel"),
-                        min_lag=0 if settings.min_lag == 0 else 1)
+                        min_lag=0 if settings.min_lag == 0 else 1,
+                        na_searched=settings.model_class != "oe")
 
 
 def _recording(fn: Callable, *args) -> tuple:
