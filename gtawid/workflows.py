@@ -1420,10 +1420,22 @@ def _back_width(mods, process, paper, setpoint, bb_target, bb_every, bb_model):
 
 def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
                   plot: PathLike | None = None, params: PathLike | None = None,
-                  force: bool = False, paper: Paper | None = None) -> Written:
+                  force: bool = False, paper: Paper | None = None, seeds: int = 1,
+                  jobs: int = 1, progress=None) -> Written:
     """Set physics-plant welds and the models fitted on them beside the paper
     (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out`` and
     the figure (:func:`gtawid.report.physics_figures.plot_physics`) to ``plot``.
+
+    Parameters
+    ----------
+    seeds : int, default 1
+        ``--seeds K``: the Table 2 check on the store's seed S (its models) and on the
+        seeds S+1 .. S+K-1, each welded and fitted afresh (:func:`physics_seeds`);
+        1: the store's seed alone (no section "Across seeds").
+    jobs : int, default 1
+        Forked processes for those seeds (the same result for any number).
+    progress : callable, optional
+        ``progress(done, total)`` after each of those seeds.
 
     Returns
     -------
@@ -1431,12 +1443,15 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
         ``result`` the :class:`~gtawid.studies.physics.PhysicsStudy`; ``files`` what was
         written.
     """
+    from gtawid.core.validate import check_int
     from gtawid.io.models import load_models
     from gtawid.io.physics_params import load_physics
     from gtawid.report.plots import check_plot_path
-    from gtawid.studies.physics import check_physics_welds
+    from gtawid.studies.physics import check_physics_welds, store_seed
     from gtawid.studies.physics import physics_study as study
 
+    seeds = check_int(seeds, "--seeds", 1)
+    jobs = check_int(jobs, "--jobs", 1)
     for path in (out, plot):
         if path is not None:
             check_writable(path, force)
@@ -1446,7 +1461,11 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     welds, fitted = read_experiments(store), load_models(models)
     check_physics_welds(welds, f"STORE {store}")
     check_fitted_on(fitted, welds, models, store, PlantError)
-    result = study(welds, fitted, physics, paper or load_paper())
+    paper = paper or load_paper()
+    first = store_seed(welds)
+    others = physics_seeds(welds, range(first + 1, first + seeds), physics, paper,
+                           jobs=jobs, progress=progress)
+    result = study(welds, fitted, physics, paper, seeds=others)
     files = []
     if out is not None:
         files.append(str(write_text(out, result.to_markdown(), force)))
@@ -1455,6 +1474,69 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
 
         files.append(str(plot_physics(physics, plot, force)))
     return Written(result, tuple(files))
+
+
+def physics_seeds(welds: Sequence[Experiment], seeds: Sequence[int], params, paper: Paper,
+                  *, jobs: int = 1, progress=None, max_delay: int | None = None,
+                  max_order: int | None = None) -> list:
+    """The Table 2 check on other seeds of a physics store's welds.
+
+    For each seed, :func:`gtawid.studies.physics.seed_welds` (the welds' conditions and
+    disturbances with that seed's designed excitation and noise, as ``gtawid simulate
+    --plant physics --seed S`` writes them) go to a scratch store, are fitted there by
+    :func:`fit` as ``gtawid fit STORE --top 3`` fits them (the grid ``auto``; with
+    ``max_delay`` or ``max_order`` that fixed grid, as ``fit --max-delay``), and the models
+    read back are checked (:func:`gtawid.studies.physics.seed_check`). The scratch files
+    are removed.
+
+    Parameters
+    ----------
+    welds : sequence of Experiment
+        The physics store's welds (their conditions, disturbances and length).
+    seeds : sequence of int
+    params : PhysicsParams
+    jobs : int
+        Forked processes, one seed each at a time (the same checks for any number).
+    progress : callable, optional
+        ``progress(done, total)`` after each seed.
+
+    Returns
+    -------
+    list of SeedCheck
+        In the order of ``seeds``.
+    """
+    from gtawid.ident.identify import run_jobs
+
+    global _SEEDS_CONTEXT
+    seeds = list(seeds)
+    tick = None if progress is None else (lambda n: progress(n, len(seeds)))
+    _SEEDS_CONTEXT = (list(welds), params, paper, max_delay, max_order)
+    try:
+        return run_jobs(_physics_seed, [(s,) for s in seeds], jobs, tick)
+    finally:
+        _SEEDS_CONTEXT = None
+
+
+_SEEDS_CONTEXT: tuple | None = None
+"""What the forked workers of :func:`physics_seeds` share: the welds, the plant's and the
+paper's constants, the grid (they do not pickle: the workers inherit them)."""
+
+
+def _physics_seed(seed: int):
+    """One seed of :func:`physics_seeds` (a module-level function: it runs in a worker)."""
+    import tempfile
+
+    from gtawid.io.models import load_models
+    from gtawid.studies.physics import seed_check, seed_welds
+
+    welds, params, paper, max_delay, max_order = _SEEDS_CONTEXT
+    grid = "auto" if max_delay is None and max_order is None else "fixed"
+    with tempfile.TemporaryDirectory(prefix="gtawid-physics-seed-") as scratch:
+        store, models = Path(scratch) / "store.h5", Path(scratch) / "models.json"
+        write_experiments(store, seed_welds(welds, seed, params, paper))
+        fit(store, models, Settings(top=3, jobs=1), max_delay=max_delay,
+            max_order=max_order, grid=grid)
+        return seed_check(seed, load_models(models), paper)
 
 
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",

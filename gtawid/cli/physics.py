@@ -7,6 +7,7 @@ import json
 import click
 
 from gtawid.cli import library_errors, main, status
+from gtawid.cli.progress import progress_bar
 
 
 @main.command("physics")
@@ -23,10 +24,18 @@ from gtawid.cli import library_errors, main, status
               help="The plant's constants file (format gtawid.physics/1), as simulated.")
 @click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
               show_default=True, help="How the results are printed on stdout.")
+@click.option("--seeds", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Seeds (a count) on which the Table 2 check is repeated: the store's "
+                   "seed S (MODELS) and S+1 .. S+K-1, each six welds simulated and "
+                   "fitted afresh as `gtawid fit --top 3` (about 4 s of CPU per seed). "
+                   "1: the store's seed alone, no section \"Across seeds\".")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Forked processes for those seeds (the same results for any number).")
 @click.option("--force", is_flag=True,
               help="Overwrite existing --out and --plot files.")
 def physics(store: str, models: str, out: str | None, plot: str | None,
-            physics_params: str | None, fmt: str, force: bool) -> None:
+            physics_params: str | None, fmt: str, seeds: int, jobs: int,
+            force: bool) -> None:
     """Physics-plant welds beside the paper: steady state against the calibration targets,
     the fitted MA models against Table 2 (gains in its ranges with the general model's
     signs, delays in its ranges +- 2 samples) and on held-out welds, bb from (h, b), and the
@@ -36,6 +45,10 @@ def physics(store: str, models: str, out: str | None, plot: str | None,
     condition with the excitation and noise of the store's seed + 1; the disturbance
     welds (condition 1 before and after each scenario of experiments/scenarios.toml) take
     those of seed + 2 (28 welds in all, each about 1.5 s on an idle core, plus their fits).
+    With --seeds K > 1 the Table 2 check is repeated on the seeds after the store's (the
+    section "Across seeds", its count the first finding) beside Table 2 against itself
+    (each of its six rows against the other five's ranges); a progress bar of the seeds is
+    drawn on standard error when it is a terminal (not with -q).
 
     \b
       gtawid simulate --plant physics --out p.h5
@@ -44,9 +57,10 @@ def physics(store: str, models: str, out: str | None, plot: str | None,
     """
     from gtawid import workflows
 
-    with library_errors():
+    with library_errors(), progress_bar("seeds", ("seeds refitted",)) as progress:
         done = workflows.physics_study(store, models, out=out, plot=plot,
-                                       params=physics_params, force=force)
+                                       params=physics_params, force=force, seeds=seeds,
+                                       jobs=jobs, progress=progress)
     text = (done.result.to_markdown() if fmt == "md"
             else json.dumps(done.result.to_dict(), indent=1, default=float))
     click.echo(text)

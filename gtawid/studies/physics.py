@@ -75,6 +75,11 @@ class PhysicsStudy:
     disturbances : DataFrame
         Per scenario and channel: the gain, delay and order fitted before and after the
         disturbance, the relative change of the gain, and the noise-free step gains.
+    seed : int
+        The store's seed (of its welds' excitation and noise).
+    seeds : SeedsCheck or None
+        The Table 2 check on the store's seed and the next ones (``gtawid physics
+        --seeds K``, K > 1), beside Table 2 against itself; None: the store's seed alone.
     """
 
     steady: pd.DataFrame
@@ -86,16 +91,18 @@ class PhysicsStudy:
     table2_check: pd.DataFrame
     disturbances: pd.DataFrame
     seed: int
+    seeds: "SeedsCheck | None" = None
 
     def to_dict(self) -> dict:
         """The tables as lists of records (JSON; missing values None)."""
         def records(df: pd.DataFrame) -> list[dict]:
             return df.astype(object).where(df.notna(), None).to_dict("records")
 
+        across = {} if self.seeds is None else {"seeds": self.seeds.to_dict()}
         return {"seed": self.seed, "findings": self.findings(),
                 **{k: records(getattr(self, k)) for k in
                    ("steady", "conditions", "identified", "prediction", "curvature",
-                    "soft_sensor", "table2_check", "disturbances")}}
+                    "soft_sensor", "table2_check", "disturbances")}, **across}
 
     def findings(self) -> list[str]:
         """The headline numbers, read off the tables (one sentence each)."""
@@ -124,9 +131,12 @@ class PhysicsStudy:
         dist = self.disturbances
         true_change = dist.loc[dist.channel.isin(["d<-c", "d<-a", "w<-c", "w<-a"])]
         big = true_change.loc[true_change.true_phi_change_pct.abs().idxmax()]
+        first = (self.seeds.sentence() + f" On seed {self.seed}: {table2_verdict(chk)}."
+                 if self.seeds is not None else
+                 f"True to Table 2 on seed {self.seed} (every sign, gain and delay of the "
+                 f"six fitted models and the general one): {table2_verdict(chk)}.")
         return [
-            f"True to Table 2 on seed {self.seed} (every sign, gain and delay of the six "
-            f"fitted models and the general one): {table2_verdict(chk)}.",
+            first,
             f"Table 2 check of the fitted models: {int(chk.gain_ok.sum())} of {len(chk)} "
             f"static gains in Table 2's range with the general model's sign, "
             f"{int(chk.delay_ok.sum())} of {len(chk)} delays in Table 2's range +- 2; the "
@@ -153,6 +163,38 @@ class PhysicsStudy:
             f"{soft.bb_std_pixel_x.iloc[0]:.3g} pixel_x.",
         ]
 
+    def _across_seeds(self) -> list[str]:
+        """The section "Across seeds" (none without :attr:`seeds`)."""
+        from gtawid.report.tables import render
+
+        if self.seeds is None:
+            return []
+        cs = self.seeds.checks
+        n = cs[0].channels
+        return [
+            "## Across seeds",
+            "",
+            f"The check above repeated on seeds {cs[0].seed}-{cs[-1].seed}: seed "
+            f"{cs[0].seed} is the store and models above; each other seed's welds are the "
+            "store's conditions with that seed's designed excitation and noise, as "
+            "`gtawid simulate --plant physics --seed S` writes them, fitted as `gtawid "
+            f"fit --top 3` fits them (grid auto, the general model included). `signs`, "
+            f"`gains`, `delays` count the channels (of `channels`, {n} for six welds) that "
+            "pass each test; `met` is issue 22's Done-when on that seed; `missed` names "
+            "each failed test: model, channel, fitted gain (Table 2's range), or `d` and "
+            "the delay (Table 2's range +- 2).",
+            "",
+            render(self.seeds.table(), "md"),
+            "The yardstick: Table 2 against itself. Each of the paper's six rows "
+            "(individual models) and four channels of h and b, checked by the same tests "
+            "against the range of the other five rows' gains (with the general model's "
+            "sign, as above) and of their delays +- 2: the share of the channels a seventh "
+            "weld of the paper's own process would meet. "
+            + self.seeds.leave_one_out.sentence() + ".",
+            "",
+            render(self.seeds.leave_one_out.table, "md"),
+        ]
+
     def to_markdown(self) -> str:
         """``results/physics.md``: every table with what it shows."""
         from gtawid.report.tables import render
@@ -163,7 +205,10 @@ class PhysicsStudy:
             "A moving Gaussian arc on a finite 3 mm stainless plate (docs/physics.md, "
             "constants in experiments/physics.toml). Written by `gtawid physics` "
             f"(held-out welds from seed {self.seed + 1}, the disturbance welds from seed "
-            f"{self.seed + 2}).",
+            f"{self.seed + 2}" + ("" if self.seeds is None else
+                                  f"; the Table 2 check across seeds "
+                                  f"{self.seeds.checks[0].seed}-"
+                                  f"{self.seeds.checks[-1].seed}") + ").",
             "",
             *(f"- {line}" for line in self.findings()),
             "",
@@ -219,9 +264,12 @@ class PhysicsStudy:
             "positive row), and its delay against Table 2's range +- 2 samples. `sign_ok`: "
             f"the sign of Eq. 8's printed gain and at least {SIGN_MARGIN:g} of its size "
             "(clearly away from zero). Issue 22's Done-when (every row yes in all three): "
-            f"{table2_verdict(self.table2_check)}.",
+            f"{table2_verdict(self.table2_check)}" + (
+                f" on seed {self.seed}." if self.seeds is None else
+                f" on seed {self.seed}; on other seeds see \"Across seeds\" below."),
             "",
             render(self.table2_check, "md"),
+            *self._across_seeds(),
             "## Disturbances as physics: gains and delays before and after",
             "",
             "For each scenario of experiments/scenarios.toml with a disturbance: one "
@@ -453,37 +501,56 @@ SIGN_MARGIN = 0.25
 of Eq. 8's printed gain and at least this share of its size (h<-l: below -0.095 pixel_y/mm)."""
 
 
+def _table2_ranges(paper: Paper, output: str, input: str,
+                   rows: Sequence[str] | None = None) -> tuple[float, float, int, int, float]:
+    """Table 2's range of a channel over its experiments ``rows`` (default all six):
+    ``(lo, hi, d_lo, d_hi, general)``, the gains' range with the general model's sign
+    (a negative sign cuts ``hi`` at 0), the delays' range widened by 2 samples, and the
+    general model's printed gain (Eq. 8)."""
+    table = [paper.table2_row(output, e) for e in (rows or paper.conditions)]
+    gains = [r.printed_static_gain[input] for r in table]
+    delays = [r.delay[input] for r in table]
+    general = float(paper.printed_static_gain[("depression", "width").index(output),
+                                              INPUTS.index(input)])
+    lo, hi = min(gains), max(gains)
+    if general < 0:
+        hi = min(hi, 0.0)      # the general model's sign: negative, below zero
+    return lo, hi, min(delays) - 2, max(delays) + 2, general
+
+
+def _channel_ok(phi: float, delay: int, ranges: tuple[float, float, int, int, float]
+                ) -> tuple[bool, bool, bool]:
+    """Issue 22's three tests of one channel against :func:`_table2_ranges`: the sign of
+    the general model's gain clearly away from zero (:data:`SIGN_MARGIN`), the gain in
+    the range and of that sign, the delay in the range (+- 2 included)."""
+    lo, hi, d_lo, d_hi, general = ranges
+    sign = np.sign(general)
+    return (bool(np.sign(phi) == sign and abs(phi) >= SIGN_MARGIN * abs(general)),
+            bool(lo <= phi <= hi and np.sign(phi) == sign),
+            bool(d_lo <= delay <= d_hi))
+
+
 def _table2_check(models: ModelSet, paper: Paper) -> pd.DataFrame:
     """Each fitted channel of h and b against Table 2: the sign of the general model's
     printed gain (Eq. 8), clearly away from zero (:data:`SIGN_MARGIN`); the gain inside the
     range of the six printed phi and of that sign; the delay inside Table 2's range +- 2
-    samples (issue 22's Done-when, counted by :func:`table2_verdict`)."""
-    phi = paper.printed_static_gain
+    samples (issue 22's Done-when, counted by :func:`table2_verdict`; one channel's tests
+    :func:`_channel_ok`)."""
     rows = []
     for name, model in models.models.items():
         for output, input in _CHANNELS:
             if output not in model.outputs:
                 continue
             ch = model.outputs[output].channels[input]
-            table = [paper.table2_row(output, e) for e in paper.conditions]
-            gains = [r.printed_static_gain[input] for r in table]
-            delays = [r.delay[input] for r in table]
-            sign = float(np.sign(phi[("depression", "width").index(output),
-                                     INPUTS.index(input)]))
-            lo, hi = min(gains), max(gains)
-            if sign < 0:
-                hi = min(hi, 0.0)      # the general model's sign: negative, below zero
-            general = float(phi[("depression", "width").index(output), INPUTS.index(input)])
-            sign_ok = bool(np.sign(ch.static_gain) == sign
-                           and abs(ch.static_gain) >= SIGN_MARGIN * abs(general))
-            gain_ok = bool(lo <= ch.static_gain <= hi and np.sign(ch.static_gain) == sign)
-            delay_ok = bool(min(delays) - 2 <= ch.delay <= max(delays) + 2)
+            ranges = _table2_ranges(paper, output, input)
+            lo, hi, d_lo, d_hi, general = ranges
+            sign_ok, gain_ok, delay_ok = _channel_ok(ch.static_gain, ch.delay, ranges)
             rows.append({"model": name, "channel": _symbol(output, input),
                          "phi": ch.static_gain, "table2_phi": f"{lo:.3g} .. {hi:.3g}",
-                         "sign": "+" if sign > 0 else "-", "sign_ok": sign_ok,
+                         "sign": "+" if general > 0 else "-", "sign_ok": sign_ok,
                          "gain_ok": gain_ok,
                          "delay": ch.delay, "order": ch.order,
-                         "table2_delay": f"{min(delays) - 2} .. {max(delays) + 2}",
+                         "table2_delay": f"{d_lo} .. {d_hi}",
                          "delay_ok": delay_ok})
     return pd.DataFrame(rows)
 
@@ -501,6 +568,163 @@ def table2_verdict(check: pd.DataFrame) -> str:
     met = all(c == n for c in counts)
     return (f"Table 2's signs {counts[0]} of {n}, gains in range {counts[1]} of {n}, "
             f"delays in range +- 2 {counts[2]} of {n}: {'met' if met else 'not met'}")
+
+
+@dataclass(frozen=True)
+class SeedCheck:
+    """The Table 2 check (:func:`_table2_check`) of the models fitted on one seed's welds.
+
+    Attributes
+    ----------
+    seed : int
+        The seed of the welds' excitation and noise (``gtawid simulate --seed``).
+    channels : int
+        Channels checked: the four of h and b per model (28 for six welds and the
+        general model).
+    signs, gains, delays : int
+        Channels with Table 2's sign clearly away from zero, the gain in Table 2's range,
+        the delay in Table 2's range +- 2 samples.
+    missed : tuple of str
+        Each test a channel fails: ``"<model> <channel> <phi> (<range>)"`` for a gain,
+        ``"... sign <phi>"`` for a sign alone, ``"... d <delay> (<range>)"`` for a delay.
+    """
+
+    seed: int
+    channels: int
+    signs: int
+    gains: int
+    delays: int
+    missed: tuple[str, ...]
+
+    @property
+    def met(self) -> bool:
+        """Issue 22's Done-when on this seed: every channel passes all three tests."""
+        return self.signs == self.gains == self.delays == self.channels
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "missed": list(self.missed), "met": self.met}
+
+
+def seed_check(seed: int, models: ModelSet, paper: Paper) -> SeedCheck:
+    """Count :func:`_table2_check` of ``models`` (fitted on the welds of ``seed``) and name
+    what misses.
+
+    >>> from gtawid.io.paper import load_paper
+    >>> from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+    >>> h = OutputModel({"current": Channel(10, 1, [0.21]),
+    ...                  "arc_length": Channel(12, 1, [-0.3])}, intercept=8.0)
+    >>> b = OutputModel({"current": Channel(18, 1, [1.0]),
+    ...                  "arc_length": Channel(30, 1, [5.0])}, intercept=140.0)
+    >>> c = seed_check(7, ModelSet({"1": MAModel({"depression": h, "width": b})},
+    ...                            {"current": 120.0, "arc_length": 3.0}), load_paper())
+    >>> (c.signs, c.gains, c.delays, c.channels, c.met), c.missed
+    ((4, 3, 3, 4, False), ('1 d<-c 0.21 (0.22 .. 0.32)', '1 w<-a d 30 (9 .. 19)'))
+    """
+    chk = _table2_check(models, paper)
+    missed = []
+    for r in chk.itertuples():
+        where = f"{r.model} {r.channel}"
+        if not r.gain_ok:
+            missed.append(f"{where} {r.phi:.4g} ({r.table2_phi})")
+        elif not r.sign_ok:
+            missed.append(f"{where} sign {r.phi:.4g}")
+        if not r.delay_ok:
+            missed.append(f"{where} d {r.delay} ({r.table2_delay})")
+    return SeedCheck(seed=int(seed), channels=len(chk), signs=int(chk.sign_ok.sum()),
+                     gains=int(chk.gain_ok.sum()), delays=int(chk.delay_ok.sum()),
+                     missed=tuple(missed))
+
+
+@dataclass(frozen=True)
+class LeaveOneOut:
+    """Table 2 against itself: each of the paper's six rows and four channels of h and b
+    checked by :func:`_channel_ok` against the ranges of the other five rows
+    (:func:`_table2_ranges`), so the share a seventh weld of the paper's own process
+    would meet.
+
+    Attributes
+    ----------
+    table : DataFrame
+        experiment, channel, phi, others_phi (the other five's range with the general
+        model's sign), sign_ok, gain_ok, delay, others_delay (their range +- 2), delay_ok.
+    """
+
+    table: pd.DataFrame
+
+    @property
+    def counts(self) -> tuple[int, int, int, int]:
+        """(signs, gains, delays, rows): the rows that pass each test, and all rows."""
+        t = self.table
+        return (int(t.sign_ok.sum()), int(t.gain_ok.sum()), int(t.delay_ok.sum()), len(t))
+
+    def sentence(self) -> str:
+        s, g, d, n = self.counts
+        return (f"Table 2's six rows, each against the other five's ranges: signs {s}, "
+                f"gains {g}, delays (+- 2) {d} of {n}")
+
+
+def table2_leave_one_out(paper: Paper) -> LeaveOneOut:
+    """:class:`LeaveOneOut` of the printed Table 2 (experiments/paper1996.toml)."""
+    rows = []
+    for e in paper.conditions:
+        others = [o for o in paper.conditions if o != e]
+        for output, input in _CHANNELS:
+            own = paper.table2_row(output, e)
+            phi, delay = own.printed_static_gain[input], own.delay[input]
+            ranges = _table2_ranges(paper, output, input, others)
+            sign_ok, gain_ok, delay_ok = _channel_ok(phi, delay, ranges)
+            rows.append({"experiment": e, "channel": _symbol(output, input), "phi": phi,
+                         "others_phi": f"{ranges[0]:.3g} .. {ranges[1]:.3g}",
+                         "sign_ok": sign_ok, "gain_ok": gain_ok, "delay": delay,
+                         "others_delay": f"{ranges[2]} .. {ranges[3]}",
+                         "delay_ok": delay_ok})
+    return LeaveOneOut(pd.DataFrame(rows))
+
+
+@dataclass(frozen=True)
+class SeedsCheck:
+    """The Table 2 check repeated on several seeds, beside :class:`LeaveOneOut`.
+
+    Attributes
+    ----------
+    checks : tuple of SeedCheck
+        One per seed, the store's own first (the models given), then the next seeds'
+        welds fitted afresh.
+    leave_one_out : LeaveOneOut
+    """
+
+    checks: tuple[SeedCheck, ...]
+    leave_one_out: LeaveOneOut
+
+    def table(self) -> pd.DataFrame:
+        """Per seed: signs, gains, delays (of ``channels``), met, the misses."""
+        return pd.DataFrame([{"seed": c.seed, "signs": c.signs, "gains": c.gains,
+                              "delays": c.delays, "channels": c.channels,
+                              "met": "yes" if c.met else "no",
+                              "missed": "; ".join(c.missed) or "-"} for c in self.checks])
+
+    def sentence(self) -> str:
+        """How many seeds meet issue 22's Done-when, the totals, and the yardstick."""
+        cs = self.checks
+        met = [c.seed for c in cs if c.met]
+        each = {c.channels for c in cs}
+        each = f"all {each.pop()}" if len(each) == 1 else "all"
+        seeds = f"seeds {cs[0].seed}-{cs[-1].seed}" if len(cs) > 1 else f"seed {cs[0].seed}"
+        which = f": seed{'s' if len(met) > 1 else ''} {', '.join(map(str, met))}" if met else ""
+        s, g, d, rows = self.leave_one_out.counts
+        return (f"Issue 22's Done-when (Table 2's sign, gain range and delay range +- 2 on "
+                f"{each} channels) holds on {len(met)} of {len(cs)} {seeds} (each seed's "
+                f"welds fitted as `gtawid fit --top 3`){which}; over them signs "
+                f"{sum(c.signs for c in cs)}, gains {sum(c.gains for c in cs)}, delays "
+                f"{sum(c.delays for c in cs)} of {sum(c.channels for c in cs)}. The "
+                f"yardstick, {self.leave_one_out.sentence()}: a seventh weld of the "
+                f"paper's own process would have met {100 * g / rows:.0f} % of the gain "
+                f"ranges.")
+
+    def to_dict(self) -> dict:
+        s, g, d, n = self.leave_one_out.counts
+        return {"checks": [c.to_dict() for c in self.checks],
+                "leave_one_out": {"signs": s, "gains": g, "delays": d, "rows": n}}
 
 
 def scenario_windows(scen) -> tuple[dict[str, float], dict[str, float]]:
@@ -598,8 +822,33 @@ def check_physics_welds(welds: Sequence[Experiment], where: str = "the store") -
                               f"{', '.join(e.output_names)}")
 
 
+def _repeat(e: Experiment, inputs: np.ndarray, seed: int, noise: bool,
+            params: PhysicsParams, paper: Paper) -> Experiment:
+    """The stored weld ``e`` again: its condition and disturbances, these inputs, the noise
+    of ``seed`` (condition c's child of it, as :func:`simulate_physics` draws it)."""
+    return simulate_physics(inputs, seed=seed, conditions=[e.name], params=params,
+                            disturbances=e.attrs.get("disturbances"), paper=paper,
+                            noise=noise)[0]
+
+
+def store_seed(train: Sequence[Experiment]) -> int:
+    """The seed the store's welds were simulated with (its first weld's; 0 if none)."""
+    return int(train[0].attrs.get("seed", 0))
+
+
+def seed_welds(train: Sequence[Experiment], seed: int, params: PhysicsParams,
+               paper: Paper, noise: bool = True) -> list[Experiment]:
+    """The welds of ``train`` (their conditions and disturbances) with the designed
+    excitation (as long as ``train``'s first) and the noise of ``seed``: for the six
+    Table 1 conditions of ``gtawid simulate --plant physics --seed S``, the welds that
+    command writes (the held-out welds are those of the store's seed + 1)."""
+    spec = ExcitationSpec(seed=seed, samples=train[0].n, period=params.period)
+    u = design_excitation(spec, paper).inputs
+    return [_repeat(e, u, seed, noise, params, paper) for e in train]
+
+
 def physics_study(train: Sequence[Experiment], models: ModelSet, params: PhysicsParams,
-                  paper: Paper) -> PhysicsStudy:
+                  paper: Paper, seeds: Sequence[SeedCheck] = ()) -> PhysicsStudy:
     """The tables of ``results/physics.md``.
 
     Parameters
@@ -609,6 +858,11 @@ def physics_study(train: Sequence[Experiment], models: ModelSet, params: Physics
         physics``), with their condition names.
     models : ModelSet
         ``gtawid fit`` on ``train``.
+    seeds : sequence of SeedCheck
+        :func:`seed_check` of the models fitted on :func:`seed_welds` of the seeds after
+        the store's (``gtawid physics --seeds``): with any, the study's
+        :attr:`~PhysicsStudy.seeds` is the store's own check and these, beside
+        :func:`table2_leave_one_out`; none: None.
 
     The held-out welds repeat each stored weld's condition and disturbances with the
     designed excitation and the noise of the store's seed + 1.
@@ -622,19 +876,10 @@ def physics_study(train: Sequence[Experiment], models: ModelSet, params: Physics
     check_physics_welds(train)
     for e in train:
         condition_disturbances(e.name, 1, params, paper)  # a Table 1 name, or an error
-    seed = int(train[0].attrs.get("seed", 0))
-    spec = ExcitationSpec(seed=seed + 1, samples=train[0].n, period=params.period)
-    u = design_excitation(spec, paper).inputs
-
-    def weld(e: Experiment, inputs: np.ndarray, seed: int, noise: bool) -> Experiment:
-        # the same condition and disturbances as the stored weld
-        return simulate_physics(inputs, seed=seed, conditions=[e.name], params=params,
-                                disturbances=e.attrs.get("disturbances"), paper=paper,
-                                noise=noise)[0]
-
-    held = [weld(e, u, seed + 1, True) for e in train]
-    held_clean = [weld(e, u, seed + 1, False) for e in train]
-    train_clean = [weld(e, e.inputs, seed, False) for e in train]
+    seed = store_seed(train)
+    held = seed_welds(train, seed + 1, params, paper)
+    held_clean = seed_welds(train, seed + 1, params, paper, noise=False)
+    train_clean = [_repeat(e, e.inputs, seed, False, params, paper) for e in train]
     return PhysicsStudy(steady=_steady_table(params, paper),
                         conditions=_conditions_table(params, paper),
                         identified=_identified_table(models, paper),
@@ -644,4 +889,6 @@ def physics_study(train: Sequence[Experiment], models: ModelSet, params: Physics
                                                        params),
                         table2_check=_table2_check(models, paper),
                         disturbances=_disturbance_table(params, paper, seed + 2),
-                        seed=seed)
+                        seed=seed, seeds=None if not seeds else SeedsCheck(
+                            (seed_check(seed, models, paper), *seeds),
+                            table2_leave_one_out(paper)))
