@@ -25,11 +25,14 @@ from gtawid.cli.progress import progress_bar
 @click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
               show_default=True, help="How the results are printed on stdout.")
 @click.option("--seeds", type=click.IntRange(min=1), default=5, show_default=True,
-              help="Seeds (a count) on which the Table 2 check is repeated: the store's "
-                   "seed S (MODELS) and S+1 .. S+K-1, each six welds simulated and "
-                   "fitted afresh as `gtawid fit --top 3` (about 4 s of CPU per seed). "
-                   "1: the store's seed alone, no section \"Across seeds\".")
+              metavar="K",
+              help="How many seeds (a count, not a seed) the Table 2 check is repeated "
+                   "on: the store's seed S (with MODELS) and S+1 .. S+K-1, each seed's "
+                   "welds (the store's conditions) simulated and fitted afresh as `gtawid "
+                   "fit --top 3` (about 3-4 s of CPU per seed). 1: the store's seed "
+                   "alone, no section \"Across seeds\".")
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              metavar="N",
               help="Forked processes for those seeds (the same results for any number).")
 @click.option("--force", is_flag=True,
               help="Overwrite existing --out and --plot files.")
