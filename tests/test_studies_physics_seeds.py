@@ -59,7 +59,10 @@ def test_table_2_left_one_out_matches_a_hand_count():
     loo = table2_leave_one_out(load_paper())
     assert loo.counts == (23, 16, 23, 24)
     t = loo.table
-    pairs = lambda col: {(r.experiment, r.channel) for r in t.itertuples() if not getattr(r, col)}
+
+    def pairs(col: str) -> set:
+        return {(r.experiment, r.channel) for r in t.itertuples() if not getattr(r, col)}
+
     assert pairs("gain_ok") == {("3", "d<-c"), ("4", "d<-c"), ("2", "d<-a"), ("3", "d<-a"),
                                 ("3", "w<-c"), ("6", "w<-c"), ("3", "w<-a"), ("5", "w<-a")}
     assert pairs("delay_ok") == pairs("sign_ok") == {("2", "d<-a")}
@@ -88,7 +91,7 @@ def _recount(models_json) -> tuple[int, int, int, int, set]:
                 signs, gains, delays, n = signs + sign, gains + gain, delays + delay, n + 1
                 if not gain:
                     missed.add((name, f"{o}<-{i}", "gain"))
-                elif not sign:
+                if not sign:
                     missed.add((name, f"{o}<-{i}", "sign"))
                 if not delay:
                     missed.add((name, f"{o}<-{i}", "delay"))
@@ -97,9 +100,13 @@ def _recount(models_json) -> tuple[int, int, int, int, set]:
 
 def _missed(check) -> set:
     """The (model, channel, test) of each of ``check.missed``."""
-    kind = {"d": "delay", "sign": "sign"}
-    return {(m.split()[0], m.split()[1], kind.get(m.split()[2], "gain"))
-            for m in check.missed}
+    out = set()
+    for m in check.missed:
+        model, channel, what = m.split()[:3]
+        out.add((model, channel, {"d": "delay", "sign": "sign"}.get(what, "gain")))
+        if m.endswith("; sign)"):
+            out.add((model, channel, "sign"))
+    return out
 
 
 @pytest.fixture(scope="module")

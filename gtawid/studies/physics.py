@@ -14,7 +14,10 @@
 - **back-side width from (h, b)**: simple least-squares maps fitted on the training welds
   and tested on the held-out ones;
 - **Table 2 check**: every fitted channel's static gain against Table 2's range and the
-  general model's sign, every delay against Table 2's range +- 2 samples;
+  general model's sign, every delay against Table 2's range +- 2 samples; repeated on the
+  welds of other seeds (:func:`seed_welds`, counted by :func:`seed_check`; the fits are the
+  workflow's, ``gtawid physics --seeds``), beside Table 2 against itself (each of its six
+  rows against the other five's ranges, :func:`table2_leave_one_out`);
 - **disturbances as physics**: for each closed-loop scenario of ``experiments/scenarios.toml``
   with a disturbance, the gains and delays ``gtawid fit`` identifies on an excited weld at
   the condition before the disturbance and on one after it (same excitation and noise),
@@ -181,8 +184,8 @@ class PhysicsStudy:
             f"fit --top 3` fits them (grid auto, the general model included). `signs`, "
             f"`gains`, `delays` count the channels (of `channels`, {n} for six welds) that "
             "pass each test; `met` is issue 22's Done-when on that seed; `missed` names "
-            "each failed test: model, channel, fitted gain (Table 2's range), or `d` and "
-            "the delay (Table 2's range +- 2).",
+            "each failed test: model, channel, fitted gain (Table 2's range; `sign` when "
+            "the sign fails too), or `d` and the delay (Table 2's range +- 2).",
             "",
             render(self.seeds.table(), "md"),
             "The yardstick: Table 2 against itself. Each of the paper's six rows "
@@ -585,8 +588,9 @@ class SeedCheck:
         Channels with Table 2's sign clearly away from zero, the gain in Table 2's range,
         the delay in Table 2's range +- 2 samples.
     missed : tuple of str
-        Each test a channel fails: ``"<model> <channel> <phi> (<range>)"`` for a gain,
-        ``"... sign <phi>"`` for a sign alone, ``"... d <delay> (<range>)"`` for a delay.
+        Each test a channel fails: ``"<model> <channel> <phi> (<range>)"`` for a gain
+        (``"(<range>; sign)"`` when its sign fails too), ``"... sign <phi>"`` for a sign
+        alone, ``"... d <delay> (<range>)"`` for a delay.
     """
 
     seed: int
@@ -625,7 +629,8 @@ def seed_check(seed: int, models: ModelSet, paper: Paper) -> SeedCheck:
     for r in chk.itertuples():
         where = f"{r.model} {r.channel}"
         if not r.gain_ok:
-            missed.append(f"{where} {r.phi:.4g} ({r.table2_phi})")
+            sign = "" if r.sign_ok else "; sign"
+            missed.append(f"{where} {r.phi:.4g} ({r.table2_phi}{sign})")
         elif not r.sign_ok:
             missed.append(f"{where} sign {r.phi:.4g}")
         if not r.delay_ok:
@@ -710,15 +715,16 @@ class SeedsCheck:
         each = {c.channels for c in cs}
         each = f"all {each.pop()}" if len(each) == 1 else "all"
         seeds = f"seeds {cs[0].seed}-{cs[-1].seed}" if len(cs) > 1 else f"seed {cs[0].seed}"
-        which = f": seed{'s' if len(met) > 1 else ''} {', '.join(map(str, met))}" if met else ""
+        which = (f"seed{'s' if len(met) > 1 else ''} {', '.join(map(str, met))}; "
+                 if met else "")
         s, g, d, rows = self.leave_one_out.counts
         return (f"Issue 22's Done-when (Table 2's sign, gain range and delay range +- 2 on "
-                f"{each} channels) holds on {len(met)} of {len(cs)} {seeds} (each seed's "
-                f"welds fitted as `gtawid fit --top 3`){which}; over them signs "
+                f"{each} channels) holds on {len(met)} of the {len(cs)} {seeds} ({which}"
+                f"each seed's welds fitted as `gtawid fit --top 3`); over them signs "
                 f"{sum(c.signs for c in cs)}, gains {sum(c.gains for c in cs)}, delays "
                 f"{sum(c.delays for c in cs)} of {sum(c.channels for c in cs)}. The "
                 f"yardstick, {self.leave_one_out.sentence()}: a seventh weld of the "
-                f"paper's own process would have met {100 * g / rows:.0f} % of the gain "
+                f"paper's own process would meet about {100 * g / rows:.0f} % of the gain "
                 f"ranges.")
 
     def to_dict(self) -> dict:
