@@ -29,7 +29,7 @@ from gtawid.cli.progress import progress_bar
               help="How many seeds (a count, not a seed) the Table 2 check is repeated "
                    "on: the store's seed S (with MODELS) and S+1 .. S+K-1, each seed's "
                    "welds (the store's conditions) simulated and fitted afresh as `gtawid "
-                   "fit --top 3` (about 3-4 s of CPU per seed). 1: the store's seed "
+                   "fit --top 3` (about 2 s of CPU per seed). 1: the store's seed "
                    "alone, no section \"Across seeds\".")
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
               metavar="N",
