@@ -443,3 +443,139 @@ def test_the_reports_figure_links_name_the_plot_folder_from_the_report():
     assert _link_from("/a/b/report.md", Path("/a/c/figs")) == "../c/figs"
     assert _link_from("/a/report.md", Path("/a")) == "."
     assert _link_from("/a/report.md", None) is None
+
+
+# ---------------------------------------------------------------- issue 22: who wins where
+def _small_study(monkeypatch, controllers=("open-loop", "fixed", "adaptive-decoupling",
+                                           "adaptive-mimo", "full-rls")):
+    """A small study through tune and evaluate (3 replicates, two scenarios and a blended
+    plant), each run's metrics drawn from a generator seeded by its cell, controller and
+    replicate (no closed loop run): the runs and the PenetrationStudy on them."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), seeds=3, scenarios=("none", "gap-ramp"),
+                tuning_scenarios=("none",), replicates=1, move_scale=(1.0,),
+                offset_memory=(0.9,), alpha=(0.7,), controllers=controllers,
+                blend_plants=("blend:1>6@40-60",))
+    shift = {c: 0.05 * i for i, c in enumerate(controllers)}
+
+    def fake_run(ctx, c, point, s, r, inner=None, plant=None):
+        return SimpleNamespace(t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0,
+                               events=(), key=(c, plant or s, r))
+
+    def fake_metrics(ctx, run):
+        c, s, r = run.key
+        rng = np.random.default_rng([len(c), len(s), r, sum(map(ord, c + s))])
+        base = 1.0 + 0.1 * r                       # common noise: the replicate's level
+        bb = np.nan if s.startswith("blend") else base + shift[c] * (s == "gap-ramp") \
+            + rng.normal(0, 0.02)
+        return {"bb_rms_mm": bb, "score": base + rng.normal(0, 0.03),
+                "at_bound": 0.3 if c == "fixed" and s == "gap-ramp" else 0.02}
+
+    monkeypatch.setattr(P, "run_one", fake_run)
+    monkeypatch.setattr(P, "_metrics", fake_metrics)
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, tuning = P.tune(ctx, 1)
+    runs = P.evaluate(ctx, chosen, 1)
+    study = P.PenetrationStudy(d, None, np.zeros(2), 120.0, True, chosen, tuning, runs,
+                               comparisons(runs), reach(runs, d.reach))
+    return runs, study
+
+
+def test_winners_are_the_least_means_and_their_tests_those_of_scipy(monkeypatch):
+    """The winner of each cell and metric against numpy's argmin of the per-controller
+    means computed from the runs; best - runner-up, its standard error and p against
+    scipy.stats.ttest_rel on the per-replicate values; blends have no bb row."""
+    from scipy.stats import ttest_rel
+
+    runs, study = _small_study(monkeypatch)
+    win = study.winners()
+    names = list(study.design.controllers)
+    assert list(zip(win.scenario, win.metric)) == [
+        ("none", "bb_rms_mm"), ("none", "score"), ("gap-ramp", "bb_rms_mm"),
+        ("gap-ramp", "score"), ("blend:1>6@40-60", "score")]
+    for _, w in win.iterrows():
+        per = {c: runs[(runs.scenario == w.scenario) & (runs.controller == c)]
+               .sort_values("replicate")[w.metric].to_numpy() for c in names}
+        means = np.array([per[c].mean() for c in names])
+        order = np.argsort(means, kind="stable")
+        assert w.best == names[int(np.argmin(means))] and w.runner_up == names[order[1]]
+        assert w.mean_best == pytest.approx(means[order[0]], rel=1e-12)
+        assert w.mean_runner_up == pytest.approx(means[order[1]], rel=1e-12)
+        a, b = per[w.best], per[w.runner_up]
+        assert w["diff"] == pytest.approx(np.mean(a - b), rel=1e-12) and w["diff"] <= 0
+        assert w.se == pytest.approx(np.std(a - b, ddof=1) / math.sqrt(3), rel=1e-12)
+        assert w.p == pytest.approx(ttest_rel(a, b).pvalue, rel=1e-10)
+        assert w.open_loop == pytest.approx(per["open-loop"].mean(), rel=1e-12)
+        assert w.verdict == ("wins" if w.p_holm < 0.05 else f"tie with {w.runner_up}")
+    # the gap ramp's bb: open-loop's shift is 0, the others' 0.05 .. 0.2: open loop first
+    assert win.set_index(["scenario", "metric"]).loc[("gap-ramp", "bb_rms_mm"), "best"] \
+        == "open-loop"
+
+
+def test_winners_holm_by_hand_on_three_p_values(monkeypatch):
+    """Three rows (the h-b score of three cells): Holm's adjusted p by hand, sorted p
+    times 3, 2, 1, the running maximum, capped at 1; a cell out of reach names no best
+    and leaves Holm's family."""
+    from gtawid.control.study import OUT_OF_REACH
+    from gtawid.studies.penetration import winners
+
+    runs, _ = _small_study(monkeypatch)
+    win = winners(runs, metrics=("score",))
+    p = win.p.to_numpy()
+    assert len(p) == 3 and np.all((p > 0) & (p < 1))
+    i, j, k = np.argsort(p)
+    want = np.empty(3)
+    want[i] = min(1.0, 3 * p[i])
+    want[j] = min(1.0, max(want[i], 2 * p[j]))
+    want[k] = min(1.0, max(want[j], p[k]))
+    np.testing.assert_allclose(win.p_holm, want, rtol=1e-12)
+    two = winners(runs, {"gap-ramp": False}, metrics=("score",)).set_index("scenario")
+    assert two.loc["gap-ramp", "best"] == OUT_OF_REACH == two.loc["gap-ramp", "verdict"]
+    assert np.isnan(two.loc["gap-ramp", "p_holm"])
+    rest = p[win.scenario != "gap-ramp"]
+    lo, hi = sorted(rest)
+    np.testing.assert_allclose(sorted(two.p_holm.dropna()),
+                               [min(1, 2 * lo), min(1, max(2 * lo, hi))], rtol=1e-12)
+
+
+def test_saturation_marks_a_controllers_own_share_above_the_limit():
+    """Hand-built runs: per cell and controller the mean share at a bound and the mark
+    (strictly above the limit; the open loop marked like the rest)."""
+    from gtawid.control.study import saturation
+
+    runs = pd.DataFrame({"scenario": ["a"] * 6 + ["b"] * 2,
+                         "controller": ["x", "x", "y", "y", "open-loop", "open-loop",
+                                        "x", "y"],
+                         "at_bound": [0.05, 0.25, 0.1, 0.1, 0.0, 0.4, 0.0, 0.11]})
+    s = saturation(runs, 0.1)
+    assert list(zip(s.scenario, s.controller)) == [("a", "x"), ("a", "y"),
+                                                   ("a", "open-loop"), ("b", "x"), ("b", "y")]
+    np.testing.assert_allclose(s.at_bound, [0.15, 0.1, 0.2, 0.0, 0.11])
+    assert s.saturated.tolist() == [True, False, True, False, True]
+
+
+def test_report_marks_saturated_rows_and_counts_them(monkeypatch):
+    """fixed sits at a bound on 30 % of the gap ramp's samples in the small study: its row
+    of the bb table is marked, the verdict counts 1 of 15 scored rows, and the winner
+    table is in the report."""
+    from gtawid.report.penetration import penetration_markdown
+
+    runs, study = _small_study(monkeypatch)
+    runs = runs.assign(bb_within=0.5, bb_full=1.0, bb_mean_mm=6.0, rms_h=1.0, rms_b=2.0)
+    X, y = _xy()
+    model = BackWidthModel.fit(X, y, smooth=5).with_heldout(
+        [SimpleNamespace(outputs=np.vstack([X[:, 1], X[:, 2], y]))])
+    from dataclasses import replace
+
+    study = replace(study, runs=runs, model=model)
+    md = penetration_markdown(study)
+    rows = [line for line in md.splitlines() if line.startswith("| gap-ramp | fixed |")]
+    assert len(rows) == 1 and rows[0].endswith("| 0.3 | in reach | yes |")
+    assert sum(line.endswith("| in reach | yes |") for line in md.splitlines()) == 1
+    assert ("1 of the 15 scored rows (cell, controller), in 1 of 3 cells: gap-ramp "
+            "(fixed 30 %)") in md
+    assert "## Which controller wins where" in md
+    assert "bb RMS, least mean in 2 cells: " in md

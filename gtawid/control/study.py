@@ -576,6 +576,26 @@ def reach(runs: pd.DataFrame, limit: float = REACH,
     return out
 
 
+def saturation(runs: pd.DataFrame, limit: float = REACH,
+               by: Sequence[str] = ("scenario",)) -> pd.DataFrame:
+    """Per cell (the columns ``by``) and controller, the open loop included: the mean
+    share of its closed-loop samples at an input bound (column ``at_bound``) and whether
+    it exceeds ``limit`` (``saturated``). :func:`reach` keeps a cell in which one
+    controller stays within the bounds; a controller scored there that itself sits at a
+    bound on more than ``limit`` of its samples is marked by this, not dropped.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``by``, ``controller``, ``at_bound``, ``saturated``; one row per cell and
+        controller, in the order of ``runs``.
+    """
+    keys = list(by) + ["controller"]
+    out = runs.groupby(keys, sort=False).at_bound.mean().reset_index()
+    out["saturated"] = out.at_bound > limit
+    return out
+
+
 def at_bound(run: ClosedLoopRun) -> float:
     """The share of a run's closed-loop samples (from the loop closing on) at an input
     bound (its ``at_constraint`` count over them)."""
@@ -668,6 +688,10 @@ class ControlTable:
     def reach(self) -> pd.DataFrame:
         """:func:`reach` per plant and scenario (``reach_limit``)."""
         return reach(self.runs, self.reach_limit, by=("plant", "scenario"))
+
+    def saturation(self) -> pd.DataFrame:
+        """:func:`saturation` per plant, scenario and controller (``reach_limit``)."""
+        return saturation(self.runs, self.reach_limit, by=("plant", "scenario"))
 
     def out_of_reach(self) -> list[tuple[str, str]]:
         """The (plant, scenario) cells out of reach, in the order run."""

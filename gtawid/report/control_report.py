@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from gtawid.control.study import OPEN_LOOP, OUT_OF_REACH, SCORE, ControlTable
@@ -53,6 +54,15 @@ def control_markdown(table: ControlTable, *, command: str = "",
              "in the output's unit (" + ", ".join(f"{v.symbol} {v.unit}" for v in p.outputs)
              + "), iae in that unit x s")
     best = table.best()
+    sat = table.saturation()
+    marked = sat[sat.saturated]
+    flag = sat.set_index(["plant", "scenario", "controller"]).saturated
+    pivot = score_pivot(table)
+    pivot["saturated"] = [", ".join(marked.controller[(marked.plant == p_) & (marked.scenario
+                                                                              == s_)])
+                          or "none" for p_, s_ in zip(pivot.plant, pivot.scenario)]
+    best["saturated"] = [None if b == OUT_OF_REACH else bool(flag[(p_, s_, b)])
+                         for p_, s_, b in zip(best.plant, best.scenario, best["best"])]
     r = table.reach()
     gone = r[~r.within_reach]
     limit = f"{100 * table.reach_limit:g} %"
@@ -92,7 +102,12 @@ def control_markdown(table: ControlTable, *, command: str = "",
            "",
            "## Score per plant and scenario (mean over replicates)",
            "",
-           render(score_pivot(table), "md"),
+           f"saturated: the controllers (and the open loop) that sit at an input bound on "
+           f"more than {limit} of their own closed-loop samples in that cell; in a cell "
+           f"within reach they are scored, and their score measures the bound as much as "
+           f"the control.",
+           "",
+           render(pivot, "md"),
            "## Best controller per plant and scenario",
            "",
            "margin_pct: the runner-up's mean score above the best's, in %; t: paired t "
@@ -103,6 +118,8 @@ def control_markdown(table: ControlTable, *, command: str = "",
            f"on more than {limit} of the closed-loop samples (the setpoint needs inputs "
            f"beyond the permitted range): it compares saturation, not control, and names "
            f"no best.",
+           "",
+           "saturated: the best controller's own share at a bound above " + limit + ".",
            "",
            render(best, "md"),
            "Out of reach: " + ("none." if gone.empty else _and(
@@ -117,9 +134,19 @@ def control_markdown(table: ControlTable, *, command: str = "",
                   "md")]
     scored = best[best["best"] != OUT_OF_REACH]
     wins = scored["best"].value_counts()
+    inside = set(zip(scored.plant, scored.scenario))
+    cand = sat[np.array([(p_, s_) in inside for p_, s_ in zip(sat.plant, sat.scenario)])
+               & (sat.controller != OPEN_LOOP).to_numpy()]
     out += ["## Wins", "", ", ".join(f"{k}: {v}" for k, v in wins.items()) + " (cells won "
             f"of {len(scored)}" + (f" in reach; {len(gone)} out of reach" if len(gone) else "")
-            + ")", ""]
+            + ")", "",
+            f"Saturated (own share at an input bound above {limit}) among the scored "
+            f"cells: the best in {int(scored.saturated.sum())} of {len(scored)}; "
+            f"{int(cand.saturated.sum())} of the {len(cand)} scored (cell, controller) "
+            f"scores" + ("" if not cand.saturated.any() else ": " + _and(
+                [f"{c} on {p_} {s_} ({100 * v:.3g} %)" for p_, s_, c, v in
+                 zip(*(cand[cand.saturated][k] for k in ("plant", "scenario", "controller",
+                                                          "at_bound")))])) + ".", ""]
     if figures:
         out += ["## Figures", ""] + [f"- `{f}`" for f in figures] + [""]
     return "\n".join(out)

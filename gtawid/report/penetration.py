@@ -33,6 +33,34 @@ def _claim(study, a: str, b: str, scenarios) -> str:
     return "; ".join(parts)
 
 
+def _wins(win: pd.DataFrame, metric: str, label: str) -> str:
+    """One metric's winners by controller: ``"bb RMS, least mean in 6 cells: open-loop
+    in 5 (none wins, gas-step tie, ...); pi in 1 (...)"``."""
+    from gtawid.control.study import OUT_OF_REACH
+
+    r = win[(win.metric == metric) & (win.best != OUT_OF_REACH)]
+    if r.empty:
+        return f"{label}: no cell"
+    parts = [f"{c} in {len(g)} (" + ", ".join(
+        f"{s} {'wins' if v == 'wins' else 'tie'}" for s, v in zip(g.scenario, g.verdict))
+        + ")" for c, g in r.groupby("best", sort=False)]
+    return f"{label}, least mean in {len(r)} cells: " + "; ".join(parts)
+
+
+def _saturated(summ: pd.DataFrame, inside, limit: float) -> str:
+    """The verdict's line on the scored rows whose own share at a bound exceeds the
+    limit, grouped by cell."""
+    scored = summ[summ.scenario.isin(inside)]
+    sat = scored[scored.saturated]
+    if sat.empty:
+        return f"none of the {len(scored)} scored rows"
+    cells = [f"{s} (" + ", ".join(f"{c} {100 * v:.3g} %" for c, v in
+                                  zip(g.controller, g.at_bound)) + ")"
+             for s, g in sat.groupby("scenario", sort=False)]
+    return (f"{len(sat)} of the {len(scored)} scored rows (cell, controller), in "
+            f"{len(cells)} of {len(inside)} cells: " + "; ".join(cells))
+
+
 def penetration_markdown(study, command: str = "", figures: str | None = None) -> str:
     """The Markdown report of a :class:`~gtawid.studies.penetration.PenetrationStudy`.
 
@@ -46,6 +74,10 @@ def penetration_markdown(study, command: str = "", figures: str | None = None) -
     changing = [s for s in inside if s != "none"]
     summ = study.summary()
     summ["reach"] = summ.scenario.map(lambda s: "in reach" if s in inside else "OUT OF REACH")
+    sat = study.saturation().set_index(["scenario", "controller"]).saturated
+    summ["saturated"] = [bool(sat[k]) for k in zip(summ.scenario, summ.controller)]
+    win = study.winners()
+    win["saturated"] = [bool(sat.get((s_, c), False)) for s_, c in zip(win.scenario, win.best)]
     lines = [
         "# Holding full penetration: the back-side width bb in the loop",
         "",
@@ -76,6 +108,15 @@ def penetration_markdown(study, command: str = "", figures: str | None = None) -
         f"- Out of reach (every closed-loop controller more than {100 * d.reach:g} % of the "
         f"closed-loop samples at an input bound; reported, not scored as control): "
         f"{', '.join(s for s in cells if s not in inside) or 'none'}.",
+        f"- Saturated (a controller's own share of closed-loop samples at an input bound "
+        f"above {100 * d.reach:g} % in a cell within reach: scored, as the reach rule "
+        f"asks for one controller within the bounds only, but its numbers measure the "
+        f"bound as much as the control; column `saturated`): "
+        + _saturated(summ, inside, d.reach) + ".",
+        "- Which controller wins where (the least mean over the evaluation replicates, "
+        "the open loop a candidate; section below): "
+        + _wins(win, "bb_rms_mm", "bb RMS") + "; " + _wins(win, "score", "h, b score")
+        + f". The winner is saturated in {int(win.saturated.sum())} of {len(win)} rows.",
         "",
         "A negative difference is a lower error for the first controller. With few "
         "replicates Holm's correction over every cell leaves little significant: "
@@ -113,9 +154,24 @@ def penetration_markdown(study, command: str = "", figures: str | None = None) -
         "`bb_rms_sd` its sd over replicates), `bb_within` share of the seam within "
         f"+-{100 * d.band:g} % of the target, `bb_full` share with full penetration (bb > 0), "
         "`rms_h`, `rms_b` (pixel) against h*, b*, `score` their mean in sigmas, `at_bound` "
-        "share of closed-loop samples at an input bound.",
+        "share of closed-loop samples at an input bound, `saturated` that share above "
+        f"{100 * d.reach:g} % (the controller's own, whatever the cell's reach).",
         "",
         render(summ, "md", digits=3),
+        "",
+        "## Which controller wins where",
+        "",
+        "Per cell and metric (lower is better): `best` the controller of least mean over "
+        "the evaluation replicates among every one run in the cell, the open loop a "
+        "candidate like the closed loops (where it is best, `runner_up` is the best closed "
+        "loop); `open_loop` the open loop's mean beside it. `diff` = best - runner-up "
+        "paired on the common-noise replicates, `se` its standard error, `p` the paired "
+        "t-test's, `p_holm` Holm's adjustment over every row of this table (its own "
+        "family, not the paired comparisons'); `verdict` \"wins\" at Holm p < 0.05, else "
+        "a tie with the runner-up. `saturated`: the best's own share at an input bound "
+        f"above {100 * d.reach:g} %. A cell out of reach names no best.",
+        "",
+        render(win, "md", digits=3),
         "",
         "## Fair tuning",
         "",

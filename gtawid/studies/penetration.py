@@ -12,9 +12,13 @@ The design is data (``experiments/penetration.toml``, :func:`load_design`). The 
 4. evaluates every controller (and the open loop with the a priori inputs) on other
    replicates of every scenario, with common random numbers;
 5. compares pairs per scenario (paired t-tests over the replicates, Holm's correction over
-   every cell, :func:`comparisons`) and marks the scenarios out of reach (:func:`reach`).
+   every cell, :func:`comparisons`), names the winner of every cell and metric among all
+   the controllers (:func:`winners`, Holm over its own rows), marks the scenarios out of
+   reach (:func:`reach`) and the controllers that saturate in a cell within reach
+   (:meth:`PenetrationStudy.saturation`).
 
-Controllers: ``open-loop``; ``fixed``, ``adaptive-decoupling``, ``full-rls``, ``pi`` (fixed
+Controllers: ``open-loop``; ``fixed``, ``adaptive-decoupling``, ``adaptive-mimo``,
+``full-rls``, ``pi`` (fixed
 setpoints from the bb model); ``back-width`` (the outer loop of
 :class:`~gtawid.control.penetration.BackWidthLoop` on the model only) and
 ``back-width-measured`` (the same, c0 corrected from a bb measured every
@@ -37,7 +41,7 @@ from gtawid.control.closed_loop import back_width_metrics
 from gtawid.control.controllers import PAPER_INPUT_WEIGHT, Settings
 from gtawid.control.penetration import (BackWidthLoop, BackWidthModel, OpenLoop,
                                         SetpointLine, scale_pi)
-from gtawid.control.study import at_bound, reach
+from gtawid.control.study import at_bound, reach, saturation
 from gtawid.errors import ControlError
 from gtawid.io.paper import Paper, data_file, read_toml
 
@@ -45,7 +49,7 @@ DESIGN_FORMAT = "gtawid.penetration/1"
 DEFAULT_DESIGN = data_file("penetration.toml")
 
 BASE = {"open-loop": "fixed", "fixed": "fixed", "adaptive-decoupling": "adaptive-decoupling",
-        "full-rls": "full-rls", "pi": "pi", "back-width": "adaptive-decoupling",
+        "adaptive-mimo": "adaptive-mimo", "full-rls": "full-rls", "pi": "pi", "back-width": "adaptive-decoupling",
         "back-width-measured": "adaptive-decoupling"}
 """Study controller -> the controller of :mod:`gtawid.control.controllers` it is built on."""
 
@@ -350,13 +354,45 @@ def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1,
     return pd.DataFrame(_runs(ctx, args, jobs, tally))
 
 
+def _paired(g: pd.DataFrame, s: str, a: str, b: str, m: str) -> dict[str, Any] | None:
+    """a's ``m`` minus b's in cell ``s`` (its runs ``g``), paired on the replicate: the
+    means, the mean difference, its standard error, n and the paired t-test's p (scipy);
+    None when either has no value of ``m`` (no bb on a blended plant)."""
+    from scipy.stats import ttest_rel
+
+    A = g[g.controller == a].set_index("replicate")
+    B = g[g.controller == b].set_index("replicate")
+    if not (A.index.is_unique and B.index.is_unique):
+        raise ControlError(f"scenario {s!r}: more than one run of a replicate of "
+                           f"{a} or {b}; the pairs would not be paired")
+    x, y = A[m].align(B[m], join="inner")
+    if x.isna().all() or y.isna().all():
+        return None
+    diff = (x - y).to_numpy()
+    n = diff.size
+    se = float(diff.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    p = (float(ttest_rel(x, y).pvalue) if n > 1 and np.any(diff != diff[0])
+         else (1.0 if n > 1 and diff[0] == 0 else 0.0 if n > 1 else float("nan")))
+    return {"mean_a": float(x.mean()), "mean_b": float(y.mean()),
+            "diff": float(diff.mean()), "se": se, "n": n, "p": p}
+
+
+def _holm(p: pd.Series) -> np.ndarray:
+    """Holm's adjusted p over every finite p of ``p`` (statsmodels.stats.multitest);
+    NaN where p is NaN."""
+    from statsmodels.stats.multitest import multipletests
+
+    ok = p.notna().to_numpy()
+    adj = np.full(len(p), np.nan)
+    if ok.any():
+        adj[ok] = multipletests(p[ok], method="holm")[1]
+    return adj
+
+
 def comparisons(runs: pd.DataFrame, pairs=PAIRS, metrics=METRICS) -> pd.DataFrame:
     """Paired comparisons per scenario and metric: mean of a - b over the replicates (lower
     is better), its standard error, the change in % of b, the paired t-test's p and Holm's
     adjusted p over every row (statsmodels.stats.multitest)."""
-    from scipy.stats import ttest_rel
-    from statsmodels.stats.multitest import multipletests
-
     rows = []
     have = set(runs.controller)
     for s in dict.fromkeys(runs.scenario):
@@ -364,33 +400,85 @@ def comparisons(runs: pd.DataFrame, pairs=PAIRS, metrics=METRICS) -> pd.DataFram
         for a, b, what in pairs:
             if a not in have or b not in have:
                 continue
-            A = g[g.controller == a].set_index("replicate")
-            B = g[g.controller == b].set_index("replicate")
-            if not (A.index.is_unique and B.index.is_unique):
-                raise ControlError(f"scenario {s!r}: more than one run of a replicate of "
-                                   f"{a} or {b}; the pairs would not be paired")
             for m in metrics:
-                x, y = A[m].align(B[m], join="inner")
-                if x.isna().all() or y.isna().all():       # no bb on a blended plant
+                r = _paired(g, s, a, b, m)
+                if r is None:
                     continue
-                diff = (x - y).to_numpy()
-                n = diff.size
-                se = float(diff.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
-                p = (float(ttest_rel(x, y).pvalue) if n > 1 and np.any(diff != diff[0])
-                     else (1.0 if n > 1 and diff[0] == 0 else 0.0 if n > 1 else float("nan")))
                 rows.append({"scenario": s, "a": a, "b": b, "comparison": what, "metric": m,
-                             "mean_a": float(x.mean()), "mean_b": float(y.mean()),
-                             "diff": float(diff.mean()), "se": se,
-                             "change_pct": 100 * float(diff.mean() / y.mean()),
-                             "n": n, "p": p})
+                             "mean_a": r["mean_a"], "mean_b": r["mean_b"],
+                             "diff": r["diff"], "se": r["se"],
+                             "change_pct": 100 * r["diff"] / r["mean_b"],
+                             "n": r["n"], "p": r["p"]})
     out = pd.DataFrame(rows)
     if len(out):
-        ok = out.p.notna()
-        adj = np.full(len(out), np.nan)
-        adj[ok.to_numpy()] = multipletests(out.p[ok], method="holm")[1]
-        out["p_holm"] = adj
+        out["p_holm"] = _holm(out.p)
         out["verdict"] = [("a better" if d < 0 else "b better") if q < 0.05 else "no difference"
                           for d, q in zip(out["diff"], out.p_holm)]
+    return out
+
+
+def winners(runs: pd.DataFrame, within: Mapping[str, bool] | None = None,
+            metrics=METRICS) -> pd.DataFrame:
+    """Which controller wins where: per cell (scenario or blended plant) and metric, the
+    controller of least mean over the evaluation replicates among every one run there (the
+    open loop a candidate like the closed loops), the runner-up (the next least mean), best
+    minus runner-up paired on the replicates (:func:`comparisons`' test: mean difference,
+    standard error, paired t-test p) and Holm's adjusted p over every row of the table.
+
+    Parameters
+    ----------
+    runs : DataFrame
+        One row per run (:attr:`PenetrationStudy.runs`): scenario, controller, replicate
+        and the metrics.
+    within : mapping, optional
+        Cell -> within reach (:func:`reach`); a cell out of reach names no best (``best``
+        :data:`~gtawid.control.study.OUT_OF_REACH`, no test, left out of Holm's rows).
+    metrics : sequence of str
+        Lower is better; a cell without a metric (no bb on a blended plant) has no row
+        for it.
+
+    Returns
+    -------
+    DataFrame
+        Columns scenario, metric, best, mean_best, runner_up, mean_runner_up, diff
+        (best - runner-up), se, n, p, p_holm, verdict ("wins" at Holm p < 0.05, else
+        "tie with <runner-up>") and open_loop (the open loop's mean, NaN if not run).
+    """
+    from gtawid.control.study import OPEN_LOOP, OUT_OF_REACH
+
+    nan = float("nan")
+    rows = []
+    for s in dict.fromkeys(runs.scenario):
+        g = runs[runs.scenario == s]
+        for m in metrics:
+            mean = g.groupby("controller", sort=False)[m].mean().dropna()
+            if mean.empty:
+                continue
+            row: dict[str, Any] = {"scenario": s, "metric": m}
+            if within is not None and not within.get(s, True):
+                rows.append({**row, "best": OUT_OF_REACH, "mean_best": nan,
+                             "runner_up": None, "mean_runner_up": nan, "diff": nan,
+                             "se": nan, "n": 0, "p": nan,
+                             "open_loop": float(mean.get(OPEN_LOOP, nan))})
+                continue
+            order = mean.sort_values(kind="stable")
+            best = order.index[0]
+            second = order.index[1] if len(order) > 1 else None
+            r = _paired(g, s, best, second, m) if second is not None else None
+            rows.append({**row, "best": best, "mean_best": float(order.iloc[0]),
+                         "runner_up": second,
+                         "mean_runner_up": float(order.iloc[1]) if second else nan,
+                         "diff": r["diff"] if r else nan, "se": r["se"] if r else nan,
+                         "n": r["n"] if r else 0, "p": r["p"] if r else nan,
+                         "open_loop": float(mean.get(OPEN_LOOP, nan))})
+    out = pd.DataFrame(rows, columns=["scenario", "metric", "best", "mean_best",
+                                      "runner_up", "mean_runner_up", "diff", "se", "n", "p",
+                                      "open_loop"])
+    out.insert(len(out.columns) - 1, "p_holm", _holm(out.p))
+    out.insert(len(out.columns) - 1, "verdict", [
+        OUT_OF_REACH if b == OUT_OF_REACH else "alone" if ru is None else
+        "wins" if q < 0.05 else f"tie with {ru}"
+        for b, ru, q in zip(out.best, out.runner_up, out.p_holm)])
     return out
 
 
@@ -420,6 +508,17 @@ class PenetrationStudy:
         mean = g[cols].mean()
         mean.insert(1, "bb_rms_sd", g.bb_rms_mm.std(ddof=1))
         return mean.reset_index()
+
+    def winners(self) -> pd.DataFrame:
+        """Which controller wins where (:func:`winners`), no winner named in a cell out of
+        reach."""
+        return winners(self.runs, dict(zip(self.reach.scenario, self.reach.within_reach)))
+
+    def saturation(self) -> pd.DataFrame:
+        """Per cell and controller the mean share of closed-loop samples at an input bound
+        and whether it exceeds the design's reach limit
+        (:func:`gtawid.control.study.saturation`)."""
+        return saturation(self.runs, self.design.reach)
 
 
 def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
