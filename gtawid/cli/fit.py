@@ -46,13 +46,13 @@ class HeldOut(click.ParamType):
 
 @main.command()
 @click.argument("store", type=click.Path(dir_okay=False))
-@out_option("models.json to write (format gtawid.models/1, see README); a name ending in "
+@out_option("models.json to write (format gtawid.models/1, docs/models-json.md); a name ending in "
             ".h5 writes a batch results file instead (gtawid.batch/1: bounded memory for "
-            "thousands of welds, see README)", required=True, dir_okay=False)
+            "thousands of welds, docs/formats.md)", required=True, dir_okay=False)
 @click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
               show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
-                   "the classical order test, grown from single lags with a look-ahead (README).")
+                   "the classical order test, grown from single lags with a look-ahead (docs/methods.md).")
 @grid_options
 @click.option("--grid", "grid_mode", type=click.Choice(["auto", "fixed"]), default=None,
               help="auto: on the store's first 12 welds (all of a smaller store), while a "
@@ -110,8 +110,8 @@ class HeldOut(click.ParamType):
               help="ls = least squares on the chosen structure; tc, dc, ss = kernel-"
                    "regularized FIR (tuned/correlated, diagonal/correlated, stable spline) "
                    "from a marginal-likelihood delay to lag max-delay + max-order, "
-                   "posterior mean and covariance (README: Gain intervals and model "
-                   "selection).")
+                   "posterior mean and covariance (docs/methods.md, \"Gain intervals and "
+                   "model selection\").")
 @click.option("--model-class", type=click.Choice(MODEL_CLASSES), default=None,
               help="ma = the paper's moving-average model; arx = also na = 0..max-na "
                    "output lags, searched exhaustively with the inputs' delays and orders "
@@ -199,7 +199,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
         raise CliError(f"--max-na is for --model-class arx or oe, not {model_class}")
     if not batch and (executor != "processes" or scheduler is not None or fail_fast):
         raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
-                       "--out a name ending in .h5 (README, batch identification)")
+                       "--out a name ending in .h5 (docs/batch.md)")
     with library_errors():
         settings = workflows.Settings(criterion=criterion,        # the grid: workflows.with_grid
                             alpha=alpha, general=general, offsets=offsets,

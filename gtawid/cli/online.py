@@ -145,7 +145,7 @@ def _forgetting_defaults() -> str:
 @click.option("--experiments", default=None, metavar="A,B,...",
               help="Only these experiments of the store. Default: all.")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
-              help="online.h5 to write (format gtawid.online/1, see README); required "
+              help="online.h5 to write (format gtawid.online/1, docs/formats.md); required "
                    "with a STORE. Default: none.")
 @click.option("--plot", type=click.Path(file_okay=False), default=None, metavar="DIR",
               help="Write Fig. 8 (estimates) and Fig. 9 (predictions) into DIR. "

@@ -11,8 +11,8 @@ from gtawid.cli import CliError, REPORT_FORMATS, format_option, main, to_json
 def process() -> None:
     """Process definitions: the inputs, outputs, units, operating point and ranges.
 
-    A process file (TOML, format gtawid.process/1; README, "Process definitions") tells
-    every command what the channels of a weld are. The default is the paper's, the
+    A process file (TOML, format gtawid.process/1; docs/formats.md, "Process
+    definitions") tells every command what the channels of a weld are. The default is the paper's, the
     [process] table of experiments/paper1996.toml.
 
     A shipped process is found by its name from any folder: paper1996, travel_speed.
