@@ -257,7 +257,7 @@ def test_one_run_checks_the_figure_before_writing_the_run(tmp_path):
     assert not (tmp_path / "run.h5").exists()
 
 
-# ---------------------------------------------------------------- issue 22: bb on physics
+# ---------------------------------------------------------------- bb on physics
 def test_a_physics_run_reports_the_bb_metrics_numpy_computes(tmp_path):
     """``control --plant physics`` (heights objective) reports bb_rms_mm, bb_within and
     bb_full against experiments/penetration.toml's target (6 mm = 120 pixel_x at 0.05

@@ -1,4 +1,4 @@
-"""The CLI's defaults: the paths a user takes without options (issue 18, items 4 and 6).
+"""The CLI's defaults: the paths a user takes without options.
 
 - One default model: ``analyze`` and ``rga`` of a models file without ``--model`` take the
   general model, else the file's only model, else all. Oracle: the same command with the

@@ -273,7 +273,7 @@ def test_a_constant_output_is_refused(tmp_path, store_of, model):
 
 def test_the_first_weld_is_read_once_and_the_document_built_once(good_store, tmp_path,
                                                                  monkeypatch):
-    # issue 18 item 2: the streamed path (with --validate FILE, which reads the first
+    # the streamed path (with --validate FILE, which reads the first
     # weld's process too) reads the first weld once; the in-memory path (arx) builds its
     # models.json document once to write and once for the rows and edge notes
     from gtawid import workflows

@@ -114,7 +114,7 @@ def cli_modules_after(args: list[str]) -> list[str]:
 
 
 def test_a_command_imports_its_own_module_alone():
-    """`gtawid fit` builds the fit command, not the sixteen others (issue 20)."""
+    """`gtawid fit` builds the fit command, not the sixteen others."""
     assert cli_modules_after(["fit", "--help"]) == ["gtawid.cli.fit", "gtawid.cli.progress"]
     assert cli_modules_after(["batch-report", "--help"]) == ["gtawid.cli.batch_report"]
 
@@ -136,7 +136,7 @@ def test_fit_imports_neither_scipy_pandas_nor_statsmodels(fits):
 
 
 def test_fit_imports_no_excitation_simulation_or_reproduction_module(fits):
-    """The fit path (issue 20: six experiments in 0.4 s) leaves gtawid.sim, the
+    """The fit path (six experiments in well under a second) leaves gtawid.sim, the
     reproduction report and the paper's tables (io.paper) to the commands that use them."""
     _, seen = fits
     assert not {m for m in seen["m.json report"] if m.startswith("gtawid.")}
@@ -236,7 +236,7 @@ def test_rga_and_analyze_import_no_scipy_stats(fits):
 
 
 def test_a_moving_average_fit_imports_no_module_it_does_not_use(fits, tmp_path):
-    """The paper's fit (issue 20) leaves the ARX search, the kernel estimators, the
+    """The paper's fit leaves the ARX search, the kernel estimators, the
     held-out validation, the CSV log reader, the models.json reader (it writes through
     io.batch), the figures module and, in this process, multiprocessing and concurrent.futures to the fits
     and commands that use them. Oracle: sys.modules after the fit (gtawid.ident.identify

@@ -41,7 +41,7 @@ def test_jobs_give_the_same_report_bytes(tmp_path):
     assert strip(tmp_path / "a.md") == strip(tmp_path / "b.md")
 
 
-# ---------------------------------------------------------------- issue 22: reach
+# ---------------------------------------------------------------- reach
 def test_a_cell_with_every_controller_at_a_bound_is_out_of_reach():
     """Constructed runs: in cell (p, far) every controller sits at an input bound on 20 or
     12 % of its closed-loop samples (> 10 %), in (p, near) one controller on 5 %: (p, far)

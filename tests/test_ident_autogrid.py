@@ -1,4 +1,5 @@
-"""``fit --grid auto`` (issue 19 item 3) and the friction left over from issue 19.
+"""``fit --grid auto``: the grid widens where a chosen delay, order or na sits at its
+edge, within the record; and the smaller rough edges of the structure search.
 
 Oracles: the bounds of :mod:`gtawid.ident.autogrid` computed by hand (record length,
 persistence order of a sum of sinusoids: 2 per frequency, Soderstrom & Stoica); a slow
@@ -130,7 +131,7 @@ def test_grid_auto_is_refused_for_a_batch(tmp_path):
                       "--grid auto is for models.json")
 
 
-# ------------------------------------------------------- the friction of issue 19
+# ------------------------------------------- rough edges of the structure search
 
 def test_one_experiment_searches_once_and_its_general_model_is_its_own(tmp_path):
     store = _one_input_store(tmp_path / "one.h5", tau=2, n=150, sigma=0.02)
@@ -205,7 +206,7 @@ def test_control_refuses_an_input_without_a_permitted_range(tmp_path):
                           tmp_path / "r.h5"), "input 'u'", "no finite permitted range")
 
 
-# ------------------------------------ issue 18: the grid decided on a bounded sample
+# ---------------------------------------------- the grid decided on a bounded sample
 
 def _slow_and_fast_store(path, kinds: str):
     """One weld per letter of ``kinds``: ``s`` a slow plant (tau 5 samples, its order
@@ -295,7 +296,7 @@ def test_an_edge_left_in_the_stores_fit_is_said_not_searched_again(tmp_path, mon
     assert auto.read_bytes() == fixed.read_bytes()           # nothing widened: as fixed
 
 
-# ------------------------------------------- issue 19: the ARX output lags follow too
+# ---------------------------------------------------- the ARX output lags follow too
 
 def _arx_store(tmp_path, a, seed: int):
     """One weld of a one-input ARX plant ``y = sum a_i y(k-i) + 0.5 u(k-2) + 0.3 u(k-3)

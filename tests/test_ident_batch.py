@@ -337,7 +337,7 @@ def test_batch_report_plot_writes_the_four_histograms(tmp_path):
 
 
 def test_models_json_never_stacks_two_welds(welds, tmp_path, monkeypatch):
-    """Issue 18: ``fit --out models.json`` takes the streamed path, so its memory does
+    """``fit --out models.json`` takes the streamed path, so its memory does
     not grow with the welds: no regressor matrix ever holds more than one weld (the
     stacked general model held them all, with one intercept column per weld)."""
     import sys
@@ -367,7 +367,7 @@ def test_models_json_never_stacks_two_welds(welds, tmp_path, monkeypatch):
 
 def test_models_json_of_many_welds_holds_the_coefficients_covariance(welds, tmp_path,
                                                                      monkeypatch):
-    """Issue 18 item 2: beyond ``STACKED_COVARIANCE_MAX`` welds the general model's
+    """Beyond ``STACKED_COVARIANCE_MAX`` welds the general model's
     covariance in models.json leaves the welds' intercepts out (it would grow with their
     square); what it keeps is the full covariance's coefficient block and its offsets'
     standard errors are the square roots of the full one's diagonal (oracle: the same

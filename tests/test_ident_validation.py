@@ -1,4 +1,5 @@
-"""Validation on held-out data (:mod:`gtawid.ident.validation`, issue 19 item 2).
+"""Validation on held-out data (:mod:`gtawid.ident.validation`): fit %, free run and
+k-step predictions as MATLAB's ``compare`` reports them.
 
 Oracles: the fit % of a hand-computed case; the MA model's free run simulated
 independently with ``scipy.signal.lfilter`` (an FIR filter ``b = [0]*(d+1) + coefs``)

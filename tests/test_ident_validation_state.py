@@ -1,5 +1,5 @@
 """Held-out validation with the initial state estimated (``fit --validate FILE
---initial-state estimate``, :mod:`gtawid.ident.validation`, issue 19).
+--initial-state estimate``, :mod:`gtawid.ident.validation`).
 
 Oracles: a noise-free ARX(2) simulated by a plain Python loop from nonzero initial
 outputs (the free run from the fitted state must reproduce it: fit 100 % to 1e-9, the

@@ -1,4 +1,4 @@
-"""Issue 13, the process as data: process files, ``gtawid process show|check``, stores
+"""The process as data: process files, ``gtawid process show|check``, stores
 that record their process, and ``load -> fit`` for a process other than the paper's.
 
 Oracles: the paper's printed process (TRANSCRIPTION.md, Sections 2 and 4), statsmodels

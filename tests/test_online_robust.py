@@ -1,4 +1,5 @@
-"""On-line estimation that cannot be corrupted (issue 18 item 5), against independent oracles.
+"""On-line estimation that cannot be corrupted (bounds, divergence, the gate), against
+independent oracles.
 
 - bounds constrain the reported estimate, never the state: through the CLI a flat prior
   without forgetting is statsmodels OLS of the real-time model's regression ``y`` on

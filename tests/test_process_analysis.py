@@ -1,4 +1,4 @@
-"""``fit -> rga -> analyze`` under processes other than the paper's (issue 13).
+"""``fit -> rga -> analyze`` under processes other than the paper's.
 
 A 3-input, 3-output store is written from synthetic welds of
 ``experiments/travel_speed.toml`` (numpy, seeded), fitted with the CLI on a small grid, and
@@ -278,7 +278,7 @@ def test_batch_report_and_phi_take_names_and_units_from_the_process(three):
 
 
 def test_a_wide_coupling_table_is_one_row_per_output(three):
-    """Issue 19 item 5: a 3x3 gain matrix is printed one row per output (a column per
+    """A 3x3 gain matrix is printed one row per output (a column per
     input), not 18 matrix columns in one row; the values are rga's JSON static gains."""
     md = run("analyze", three["models"], "--model", "general").stdout
     coupling = md.split("## Coupling")[1].split("## Why MA")[0]

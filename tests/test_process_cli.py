@@ -1,4 +1,4 @@
-"""The command line under any process (issue 13): appending welds, the ``process`` key,
+"""The command line under any process: appending welds, the ``process`` key,
 a closed pipe, the help of per-channel options.
 
 - ``simulate --models --append`` numbers the new welds after the store's (weld k's data

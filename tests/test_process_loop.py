@@ -1,4 +1,4 @@
-"""``online`` and ``control`` under a process other than the paper's (issue 13).
+"""``online`` and ``control`` under a process other than the paper's.
 
 A synthetic 3-input, 3-output store of the worked example's process
 (``experiments/travel_speed.toml``: current, arc length, travel speed -> depression, width,

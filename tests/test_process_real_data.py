@@ -1,4 +1,4 @@
-"""A process file for real data (issue 19, item 4): descriptions optional, empty or
+"""A process file for real data: descriptions optional, empty or
 dimensionless units, permitted ranges optional or unbounded, names with spaces mapped to
 identifiers with the original kept, CSV logs without a ``t`` column, and dropped rows
 marked and filled. The oracles are hand-written expectations and numpy."""

@@ -1,4 +1,4 @@
-"""``excite`` and ``simulate`` for any process (issue 13): 1, 2 and 3 inputs, the worked
+"""``excite`` and ``simulate`` for any process: 1, 2 and 3 inputs, the worked
 example's welds (experiments/travel_speed.toml on experiments/travel_speed_truth.json).
 
 Oracles: the lagged cross-correlation written out with numpy (``np.corrcoef`` at lag 0,

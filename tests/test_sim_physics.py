@@ -172,7 +172,7 @@ def test_a_current_step_shows_after_the_delays_of_the_pool_geometry():
     # note 5.2 (computed): the top width is fixed ~2 mm behind the arc, so seen ~18 samples
     # after its cause; the depression where the pool ends, the conduction tail ~8 mm behind
     # plus solidification_lag (1.25 s = 2.5 mm): ~11 samples, in Table 2's d11 range 7-10
-    # +- 2 (issue 22's tolerance for every delay)
+    # +- 2 (the tolerance for every delay)
     from gtawid.io.paper import load_paper
 
     paper = load_paper()
@@ -736,7 +736,7 @@ def test_the_voltage_rises_with_current_below_the_iec_load_line():
 
 
 def test_the_noise_free_step_gains_lie_in_table_2s_ranges():
-    # proxy of issue 22's Done-when (a full fit per test is too slow): the noise-free
+    # proxy of a full fit's gains-in-range check (a full fit per test is too slow): the noise-free
     # static gains of condition 1 over the designed excitation's levels (the chords a fit
     # sees: 105 -> 135 A at 3 mm, 1 -> 5 mm at 120 A) inside the range of Table
     # 2's six printed phi (experiments/paper1996.toml) with Eq. 8's sign, clearly away from

@@ -68,7 +68,7 @@ def test_windup_exponential_grows_directional_stays(study):
 
 
 def test_windup_beyond_its_exact_range_is_printed_as_a_power_of_ten(study):
-    """Issue 18 item 1: the windup eigenvalue of exponential forgetting (4.3e87 on one CPU,
+    """The windup eigenvalue of exponential forgetting (4.3e87 on one CPU,
     4.6e87 on another) is printed as its power of ten; small ones keep their digits. On
     the study's windup table (mu = 0.98, as checked above)."""
     from gtawid.studies.online import WINDUP_EXACT, windup_shown

@@ -1,4 +1,4 @@
-"""Workers never outlive the command that started them (issue 18, item 7).
+"""Workers never outlive the command that started them, even when it is killed.
 
 The oracle is the kernel's process table: a parent is killed with SIGKILL (it can run no
 clean-up), and its workers' pids must be gone from /proc within a few seconds.
