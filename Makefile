@@ -1,5 +1,5 @@
 # gtawid: on a fresh machine `make reproduce` and `make test` are the only commands needed;
-# both create .venv and install the package (with its test and plot extras) first.
+# both create .venv and install the package (with its test, plot, dask and study extras) first.
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := help
