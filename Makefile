@@ -48,7 +48,8 @@ help:
 	@echo "make install    create $(VENV) and install gtawid[test,plot,dask,study] (editable),"
 	@echo "                every package at the version constraints.txt pins"
 	@echo "make constraints  rewrite constraints.txt from the installed $(VENV)"
-	@echo "make docs       regenerate docs/cli-reference.md from every command's --help"
+	@echo "make docs       regenerate docs/cli-reference.md from every command's --help,"
+	@echo "                docs/results.md's table from $(R)/, docs/performance.md's from bench.md"
 	@echo "make clean      remove $(VENV) and caches (results/ is kept: it is committed)"
 
 # constraints.txt pins every package to the version that wrote results/ (README,
@@ -273,11 +274,14 @@ bench: $(STAMP) | $(R)
 intervals: $(STAMP) | $(R)
 	$(BIN)/python benchmarks/intervals.py --seeds 77 --out $(R)/intervals.md
 
-# the CLI reference, generated from --help (tests/test_docs.py fails when it drifts)
+# the generated docs (tests/test_docs.py fails when one drifts): the CLI reference from
+# --help; docs/results.md's table from results/, docs/performance.md's numbers from
+# results/bench.md (gtawid.cli.docs_pages: only the blocks between their markers)
 docs: $(STAMP)
 	$(BIN)/python -c "from gtawid.cli.reference import cli_reference; \
 	  print(cli_reference(), end='')" > docs/cli-reference.md.tmp
 	mv docs/cli-reference.md.tmp docs/cli-reference.md
+	$(BIN)/python -m gtawid.cli.docs_pages
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
