@@ -55,7 +55,7 @@ def test_every_link_resolves(doc):
 
 
 def test_readme_is_a_front_door():
-    assert len((ROOT / "README.md").read_text().splitlines()) <= 220
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 200
 
 
 # ------------------------------------------------------------------ CONTRIBUTING's layout
