@@ -22,8 +22,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from gtawid.report.tables import to_markdown
-
 ROOT = Path(__file__).resolve().parents[2]
 """The checkout: ``results/`` and ``docs/`` are read from here."""
 
@@ -191,6 +189,8 @@ def results_table(results: Path) -> str:
         If a file of ``results`` is in no entry of :data:`RESULTS`, or an entry's pattern
         matches no file (the table would name a file that is not there).
     """
+    from gtawid.report.tables import to_markdown     # numpy: not on `gtawid --help`
+
     files = _files(results)
     loose = [f for f in files if not any(_matches(p, f) for e in RESULTS for p in e.files)]
     empty = [p for e in RESULTS for p in e.files if not any(_matches(p, f) for f in files)]
