@@ -162,7 +162,8 @@ def test_the_readme_pointer_check_can_fail():
 
 # ------------------------------------------------------------ no history in the docs
 
-HISTORY = re.compile(r"\bissue \d+|\bround \d|this session|other sessions", re.I)
+HISTORY = re.compile(r"\bissues? \d+|\bthe issue's|\bround \d|this session|other sessions",
+                     re.I)
 
 
 def _history(text: str) -> list[str]:
@@ -176,8 +177,11 @@ def test_the_docs_say_what_is_not_how_it_came(doc):
 
 
 def test_the_history_check_can_fail():
-    assert _history("before issue 21's change; round 2 (Issue\n20); other sessions") == [
-        "issue 21", "round 2", "Issue 20", "other sessions"]
+    assert _history("before issue 21's change; round 2 (Issue\n20); other sessions; "
+                    "issues 21, 22; at the issue's 2x; this session") == [
+        "issue 21", "round 2", "Issue 20", "other sessions", "issues 21", "the issue's",
+        "this session"]
+    assert _history("the tissue 3 rounds; around 5 s; the issue tracker") == []
 
 
 # --------------------------------- the generated pages: results.md and performance.md
