@@ -41,7 +41,7 @@ def test_jobs_give_the_same_report_bytes(tmp_path):
     assert strip(tmp_path / "a.md") == strip(tmp_path / "b.md")
 
 
-# ---------------------------------------------------------------- issue 22: reach
+# ---------------------------------------------------------------- reach
 def _constructed(cells):
     """A ControlTable of constructed runs on plant p: per (scenario, {controller: share at
     a bound}) three replicates, a's score 1 + r, b's 2 + r."""

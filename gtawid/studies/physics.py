@@ -183,7 +183,7 @@ class PhysicsStudy:
             "`gtawid simulate --plant physics --seed S` writes them, fitted as `gtawid "
             f"fit --top 3` fits them (grid auto, the general model included). `signs`, "
             f"`gains`, `delays` count the channels (of `channels`, {n} for six welds) that "
-            "pass each test; `met` is issue 22's Done-when on that seed; `missed` names "
+            "pass each test; `met`: every channel passes all three on that seed; `missed` names "
             "each failed test: model, channel, fitted gain (Table 2's range; `sign` when "
             "the sign fails too), or `d` and the delay (Table 2's range +- 2).",
             "",
@@ -266,7 +266,7 @@ class PhysicsStudy:
             "h<-l negative, so the range is cut at 0: experiment 2's +0.25 is the only "
             "positive row), and its delay against Table 2's range +- 2 samples. `sign_ok`: "
             f"the sign of Eq. 8's printed gain and at least {SIGN_MARGIN:g} of its size "
-            "(clearly away from zero). Issue 22's Done-when (every row yes in all three): "
+            "(clearly away from zero). Met (every row yes in all three): "
             f"{table2_verdict(self.table2_check)}" + (
                 f" on seed {self.seed}." if self.seeds is None else
                 f" on seed {self.seed}; on other seeds see \"Across seeds\" below."),
@@ -718,8 +718,8 @@ class SeedsCheck:
         which = (f"seed{'s' if len(met) > 1 else ''} {', '.join(map(str, met))}; "
                  if met else "")
         s, g, d, rows = self.leave_one_out.counts
-        return (f"Issue 22's Done-when (Table 2's sign, gain range and delay range +- 2 on "
-                f"{each} channels) holds on {len(met)} of the {len(cs)} {seeds} ({which}"
+        return (f"Table 2's sign, gain range and delay range +- 2 on {each} channels "
+                f"hold on {len(met)} of the {len(cs)} {seeds} ({which}"
                 f"each seed's welds fitted as `gtawid fit --top 3`); over them signs "
                 f"{sum(c.signs for c in cs)}, gains {sum(c.gains for c in cs)}, delays "
                 f"{sum(c.delays for c in cs)} of {sum(c.channels for c in cs)}. The "
