@@ -3,7 +3,8 @@
 ``gtawid.core`` does no I/O and imports no h5py, pandas or matplotlib; only
 ``gtawid.report`` imports matplotlib; ``analysis/`` and ``sim/`` open no files (they
 import no reader of :mod:`gtawid.io` and no h5py); every module imports only the rooms
-its row of CONTRIBUTING.md's table allows, and no private name of another module.
+its row of CONTRIBUTING.md's table allows, and no private name of another module (neither
+imported, ``from m import _x``, nor used as an attribute, ``obj._x``).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class _Parsed(NamedTuple):
     imports: set[str]
     gtawid_imports: list[tuple[str, list[str], int]]
     no_process: list[tuple[int, str]]
+    private_attributes: list[tuple[int, str]]
 
 
 @functools.cache
@@ -67,7 +69,7 @@ def _parsed(path: Path) -> _Parsed:
     tree = ast.parse(path.read_text())
     nodes = _import_nodes(tree)
     return _Parsed(ast.get_docstring(tree), _imports_in(nodes), _gtawid_imports(path, nodes),
-                   _no_process_places(tree))
+                   _no_process_places(tree), _private_attributes(tree))
 
 
 def _import_nodes(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
@@ -268,6 +270,85 @@ def test_every_exception_is_still_needed():
     seen = {(str(p.relative_to(PACKAGE)), m[len("gtawid."):])
             for p in MODULES for m, _, _ in _gtawid_imports(p)}
     assert not EXCEPTIONS - seen, f"no longer imported: {EXCEPTIONS - seen}"
+
+
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _private_attributes(source: str | ast.Module) -> list[tuple[int, str]]:
+    """``(line, expression)`` of every use of a private attribute (``obj._name``: one
+    leading underscore, not a dunder) that the module does not define itself, other than
+    on ``self``, ``cls`` or ``super()``. A module defines the names of its functions,
+    classes and methods, of what it assigns (``_x = ...``, ``self._x = ...``, a class's
+    ``_x: int``) and of ``setattr(self, "_x", ...)`` / ``object.__setattr__``: so
+    ``model._input_terms(...)`` in a module that did not define ``_input_terms`` is
+    seen, whichever module's it is (gtawid's or a third party's)."""
+    tree = ast.parse(source) if isinstance(source, str) else source
+    defined: set[str] = set()
+    uses = []
+    own = ("self", "cls")
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defined.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            for target in (node.targets if isinstance(node, ast.Assign) else [node.target]):
+                for part in ast.walk(target):
+                    if isinstance(part, ast.Name):
+                        defined.add(part.id)
+                    elif (isinstance(part, ast.Attribute) and isinstance(part.value, ast.Name)
+                          and part.value.id in own):
+                        defined.add(part.attr)
+        elif (isinstance(node, ast.Call) and len(node.args) >= 2
+              and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
+              and (isinstance(node.func, ast.Name) and node.func.id == "setattr"
+                   or isinstance(node.func, ast.Attribute) and node.func.attr == "__setattr__")):
+            defined.add(node.args[1].value)
+        if isinstance(node, ast.Attribute) and _is_private(node.attr) and not (
+                isinstance(node.value, ast.Name) and node.value.id in own
+                or isinstance(node.value, ast.Call) and isinstance(node.value.func, ast.Name)
+                and node.value.func.id == "super"):
+            uses.append((node.lineno, node.col_offset, node.attr, ast.unparse(node.value)))
+    return [(line, f"{value}.{name}") for line, _, name, value in sorted(uses)
+            if name not in defined]
+
+
+# Private attributes of a third party that a module may use, each with why: none of them
+# is gtawid's (a private name of gtawid is used only in the module that defines it).
+PRIVATE_ATTRIBUTES_ALLOWED = {
+    # os._exit is the documented exit without clean-up, for a worker whose parent died
+    ("ident/executor.py", "os._exit"),
+    # Dask's own flag that its forkserver preload list is set (so it keeps gtawid's)
+    ("ident/executor.py", "distributed.utils._forkserver_preload_set"),
+}
+
+
+@pytest.mark.parametrize("room", PACKAGE_ROOMS)
+def test_no_module_uses_a_private_attribute_of_another(room):
+    bad = [f"{p.relative_to(ROOT)}:{line}: {expr}" for p in _in_room(room)
+           for line, expr in _parsed(p).private_attributes
+           if (p.relative_to(PACKAGE).as_posix(), expr) not in PRIVATE_ATTRIBUTES_ALLOWED]
+    assert not bad, ("a private name used as an attribute outside the module that "
+                     "defines it (make it public, or list a third party's with why): "
+                     + ", ".join(bad))
+
+
+def test_every_allowed_private_attribute_is_still_used():
+    seen = {(p.relative_to(PACKAGE).as_posix(), expr)
+            for p in MODULES for _, expr in _parsed(p).private_attributes}
+    assert not PRIVATE_ATTRIBUTES_ALLOWED - seen, PRIVATE_ATTRIBUTES_ALLOWED - seen
+
+
+def test_the_private_attribute_check_sees_each_form():
+    src = ("class A:\n"
+           "    _n: int = 0\n"
+           "    def _own(self):\n"
+           "        self._cache = 1\n"
+           "        return self._cache, cls._n, super()._own(), other._own()\n"
+           "def f(model, b):\n"
+           "    b._n = 2\n"
+           "    return model._input_terms(1), store._lock, b._n, model.__class__\n")
+    assert _private_attributes(src) == [(8, "model._input_terms"), (8, "store._lock")]
 
 
 def test_the_check_sees_a_violation():

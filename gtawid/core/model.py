@@ -327,11 +327,25 @@ class OutputModel:
             for row, ch in zip(u, self.channels.values()):
                 y += lfilter(ch.impulse_response(), den, row)
             return y
-        return self._input_terms(u, intercept)
+        return self.input_terms(u, intercept)
 
-    def _input_terms(self, u: np.ndarray, intercept: float | None) -> np.ndarray:
+    def input_terms(self, u: np.ndarray, intercept: float | None) -> np.ndarray:
         """``b0 + sum_j B_j(q) u_j``: the intercept and every input channel's convolution
-        (the moving average's output; the known part of an ARX equation)."""
+        (the moving average's output; the known part of an ARX equation).
+
+        Parameters
+        ----------
+        u : ndarray, shape (n_inputs, n)
+            Input deviations from the operating point (input units; zero before the
+            first sample).
+        intercept : float or None
+            ``b0`` (output units); None: the model's.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The terms in output units (no output lags applied).
+        """
         n = u.shape[1]
         b0 = self.intercept_for(None) if intercept is None else intercept
         y = np.full(n, float(b0))
@@ -366,7 +380,7 @@ class OutputModel:
         if not self.na:
             return free
         u = np.asarray(inputs, dtype=float)
-        known = self._input_terms(u, intercept)
+        known = self.input_terms(u, intercept)
         targets = np.arange(k + self.na - 1, u.shape[1])
         out = free.copy()
         ahead = arx_kstep(np.asarray(outputs, dtype=float), known, np.asarray(self.ar),

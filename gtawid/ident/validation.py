@@ -404,7 +404,7 @@ def _fitted_start(model: Any, inputs: np.ndarray, y: np.ndarray, rows: np.ndarra
 
     den, t0, n = model.denominator, int(rows[0]), y.size
     steps = n - t0
-    w = lfilter([1.0], den, model._input_terms(np.asarray(inputs, float), 0.0)[t0:])
+    w = lfilter([1.0], den, model.input_terms(np.asarray(inputs, float), 0.0)[t0:])
     cols = [lfilter([1.0], den, np.ones(steps))]           # the response to a unit b0
     for i in range(na):                                     # to each unit initial output
         cols.append(lfilter([1.0], den, np.zeros(steps),
