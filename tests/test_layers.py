@@ -93,9 +93,11 @@ def _imports(path: Path) -> set[str]:
     return _parsed(path).imports
 
 
-def _code(path: Path) -> str:
-    """The source without doctest lines (examples may load the paper)."""
-    return "\n".join(line for line in path.read_text().splitlines()
+def _code(path: Path, source: str | None = None) -> str:
+    """The source (of ``path``, or ``source``) without doctest lines (examples may load
+    the paper)."""
+    text = path.read_text() if source is None else source
+    return "\n".join(line for line in text.splitlines()
                      if not line.lstrip().startswith((">>>", "...")))
 
 
@@ -103,24 +105,58 @@ def _modules(room: str) -> list[Path]:
     return sorted((PACKAGE / room).glob("*.py"))
 
 
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+PACKAGE_ROOMS = sorted({p.parent.relative_to(PACKAGE).as_posix() for p in MODULES})
+
+
+def _in_room(room: str) -> list[Path]:
+    """The modules of gtawid/<room>/ (``.``: the package's own)."""
+    return [p for p in MODULES if p.parent.relative_to(PACKAGE).as_posix() == room]
+
+
 # The checks of every module run one test per room, each naming every module that fails
 # (the ~300 modules x checks were a test each: pytest's own cost per test, ~1.5 ms in one
 # process and more through pytest-xdist, was most of what they cost).
 
-@pytest.mark.parametrize("room", ["core", "ident", "analysis", "sim", "io", "studies"])
+def _matplotlib_imports(paths: list[Path]) -> dict[str, list[str]]:
+    """The matplotlib modules each file of ``paths`` imports (anywhere), if any."""
+    bad = {str(p.relative_to(ROOT)): sorted(m for m in _imports(p)
+                                            if m.split(".")[0] == "matplotlib")
+           for p in paths}
+    return {k: v for k, v in bad.items() if v}
+
+
+@pytest.mark.parametrize("room", sorted(set(PACKAGE_ROOMS) - {"report"}))
 def test_only_report_imports_matplotlib(room):
-    bad = {p.name: sorted(m for m in _imports(p) if m.split(".")[0] == "matplotlib")
-           for p in _modules(room)}
-    assert not {k: v for k, v in bad.items() if v}
+    """Every room but report/ (the package's own modules, workflows.py among them, cli/,
+    online/, control/ too)."""
+    assert not _matplotlib_imports(_in_room(room))
 
 
-def _opens_files(path: Path) -> list[str]:
-    """What of a module of analysis/ or sim/ reads a file: an import of a reader, a call
-    that opens one, a packaged-constants loader given a path."""
+def test_of_report_only_its_figures_import_matplotlib():
+    """report.tables is a leaf room of its own (results' ``summary()`` use it): no
+    matplotlib; the figure modules of report/ do import it (so the check sees one)."""
+    report = _matplotlib_imports(_in_room("report"))
+    assert "gtawid/report/plots.py" in report, report
+    assert not {k for k in report if _room(_module_name(ROOT / k)) != "report"}, report
+
+
+def _opens_files(path: Path, source: str | None = None) -> list[str]:
+    """What of a module of a room without I/O (analysis/, sim/, online/, control/) reads
+    a file: an import of a reader, a call that opens one, a packaged-constants loader
+    given a path."""
     readers = {"h5py", "gtawid.io.store", "gtawid.io.logs", "gtawid.io.models",
-               "gtawid.io.files", "gtawid.workflows"}
-    bad = [f"{path.name} imports {m}" for m in sorted(_imports(path) & readers)]
-    code = _code(path)
+               "gtawid.io.files", "gtawid.io.series", "gtawid.io.batch", "gtawid.workflows"}
+    if source is None:
+        imports = _imports(path) | {m for m, _, _ in _gtawid_imports(path)}
+        code = _code(path)
+    else:
+        nodes = _import_nodes(ast.parse(source))
+        imports = _imports_in(nodes) | {m for m, _, _ in _gtawid_imports(path, nodes)}
+        code = _code(path, source)
+    bad = [f"{path.name} imports {m}" for m in sorted(imports & readers)]
     bad += [f"{path.name} calls {call}" for call in ("open(", "read_text(",
                                                      "read_experiments(", "read_csv(")
             if call in code]
@@ -131,10 +167,21 @@ def _opens_files(path: Path) -> list[str]:
     return bad
 
 
-@pytest.mark.parametrize("room", ["analysis", "sim"])
-def test_analysis_and_sim_open_no_files(room):
+@pytest.mark.parametrize("room", ["analysis", "sim", "online", "control"])
+def test_rooms_without_io_open_no_files(room):
+    """CONTRIBUTING.md: analysis/ and sim/ take objects and open no file, online/ and
+    control/ do no I/O (the packaged constants, read without a path, they may)."""
     bad = [b for p in _modules(room) for b in _opens_files(p)]
     assert not bad, bad
+
+
+def test_the_io_check_sees_each_form():
+    src = ("import h5py\nfrom gtawid.io import store\nfrom ..io.logs import read_log\n\n"
+           "def f(p):\n    return open(p), load_paper(p), load_paper()\n")
+    bad = _opens_files(PACKAGE / "online" / "fake.py", src)
+    assert bad == ["fake.py imports gtawid.io.logs", "fake.py imports gtawid.io.store",
+                   "fake.py imports h5py", "fake.py calls open(",
+                   "fake.py calls load_paper(PATH)"], bad
 
 
 # --- the table of rooms (CONTRIBUTING.md) -------------------------------------------------
@@ -212,9 +259,6 @@ def _gtawid_imports(path: Path, nodes: list[ast.Import | ast.ImportFrom] | None 
     return [(m, n, line) for m, n, line in out if m == "gtawid" or m.startswith("gtawid.")]
 
 
-MODULES = sorted(PACKAGE.rglob("*.py"))
-
-
 def _violations(path: Path, source: str | None = None) -> list[str]:
     here = _module_name(path)
     room = _room(here)
@@ -231,14 +275,6 @@ def _violations(path: Path, source: str | None = None) -> list[str]:
             bad.append(f"{path.relative_to(ROOT)}:{line}: imports the private "
                        f"{', '.join(private)} of {module}")
     return bad
-
-
-PACKAGE_ROOMS = sorted({p.parent.relative_to(PACKAGE).as_posix() for p in MODULES})
-
-
-def _in_room(room: str) -> list[Path]:
-    """The modules of gtawid/<room>/ (``.``: the package's own)."""
-    return [p for p in MODULES if p.parent.relative_to(PACKAGE).as_posix() == room]
 
 
 @pytest.mark.parametrize("room", PACKAGE_ROOMS)
