@@ -831,13 +831,13 @@ def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
     the caller writes the report to, is writable (:func:`check_out`), are checked before
     the file is read)."""
     from gtawid.io.batch import failed_welds
-    from gtawid.io.models import iter_model_entries, read_models
+    from gtawid.io.models import iter_models, read_models
     from gtawid.report.batch import batch_report as population_report
     from gtawid.report.batch import check_report_options, population_frame
 
     check_out(out, force)
     check_report_options(fence, alpha)
-    frame = population_frame(iter_model_entries(models))
+    frame = population_frame(iter_models(models))
     process = (None if frame.empty
                else read_models(models, [str(frame["weld"].iloc[0])]).process)
     return population_report(str(models), frame, failed_welds(models), process,

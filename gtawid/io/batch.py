@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gtawid import __version__
-from gtawid.core.model import MODELS_FORMAT, MAModel
+from gtawid.core.model import MODELS_FORMAT
 from gtawid.errors import DataFileError, GtawidError
 from gtawid.io.files import atomic_output, check_writable, existing_file
 
@@ -339,10 +339,6 @@ class BatchResults:
         if not isinstance(value, dict):
             raise DataFileError(f"{self.path}: models.{name}: expected an object")
         return value
-
-    def model(self, name: str) -> MAModel:
-        """Model ``name`` as an :class:`~gtawid.core.model.MAModel`."""
-        return MAModel.from_dict(self.entry(name), f"{self.path}: models.{name}")
 
     def iter_entries(self, names: Sequence[str] | None = None
                      ) -> Iterator[tuple[str, dict]]:

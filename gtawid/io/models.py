@@ -14,6 +14,7 @@ layer (``to_dict``/``from_dict``) stays with the types in :mod:`gtawid.core.mode
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gtawid.core.model import GENERAL, MODELS_FORMAT, ModelSet
+from gtawid.core.model import GENERAL, MODELS_FORMAT, MAModel, ModelSet
 from gtawid.core.process import Process, ProcessError, check_same_process
 from gtawid.io.process import default_process_for, process_entry
 from gtawid.errors import DataFileError
@@ -359,7 +360,7 @@ def models_document(path: str | os.PathLike, names: Sequence[str] | None = None)
     A batch file is read model by model: with ``names`` only those are read (``None``
     reads them all). A ``models.json`` is parsed whole, then cut to ``names``. Not
     validated: :func:`read_models` validates it (the one reader of both files), and
-    :func:`iter_model_entries` gives the raw entries one at a time.
+    :func:`iter_models` reads the models one at a time, validated too.
 
     Raises
     ------
@@ -380,18 +381,53 @@ def models_document(path: str | os.PathLike, names: Sequence[str] | None = None)
     return doc
 
 
-def iter_model_entries(path: str | os.PathLike) -> Iterator[tuple[str, dict]]:
-    """``(name, entry)`` of every model of a batch file (read one at a time) or of a
-    ``models.json`` (parsed whole), in file order."""
+def iter_models(path: str | os.PathLike
+                ) -> Iterator[tuple[str, MAModel, dict[str, float]]]:
+    """``(name, model, Ljung-Box p-value per output)`` of every model of a batch file
+    (read and validated one at a time) or of a ``models.json`` (read and validated whole,
+    as :func:`read_models` reads it), in file order. The p-value is NaN where the output
+    records none (``diagnostics.ljung_box.pvalue``).
+
+    Raises
+    ------
+    DataFileError
+        The file is missing, of neither format, or a model's entry is malformed (the
+        message names the file and the key path, as :func:`read_models`'s do).
+    """
+    where = str(path)
     if is_batch_file(path):
         with BatchResults(path) as r:
-            yield from r.iter_entries()
+            for name, entry in r.iter_entries():
+                key = f"{where}: models.{name}"
+                yield name, MAModel.from_dict(entry, key), _ljung_box(entry, key)
         return
-    doc = models_document(path)
-    models = doc.get("models") if isinstance(doc, dict) else None
-    if not isinstance(models, dict):
-        raise DataFileError(f"{path}: no 'models' object")
-    yield from models.items()
+    doc = _read_json(path)
+    models = ModelSet.from_dict(doc, where=where)
+    for name, model in models.models.items():
+        yield name, model, _ljung_box(doc["models"][name], f"{where}: models.{name}")
+
+
+def _ljung_box(entry: Mapping[str, Any], where: str) -> dict[str, float]:
+    """The ``diagnostics.ljung_box.pvalue`` of each output of a model's entry (a model's
+    entry already read by :meth:`MAModel.from_dict`), NaN where there is none (no such
+    object: the diagnostics are notes).
+
+    Raises
+    ------
+    DataFileError
+        A p-value that is not null or a number in [0, 1].
+    """
+    out = {}
+    for oname, o in entry["outputs"].items():
+        diagnostics = o.get("diagnostics")
+        test = diagnostics.get("ljung_box") if isinstance(diagnostics, Mapping) else None
+        lb = test.get("pvalue") if isinstance(test, Mapping) else None
+        if lb is not None and (isinstance(lb, bool) or not isinstance(lb, (int, float))
+                               or not 0 <= lb <= 1):
+            raise DataFileError(f"{where}.outputs.{oname}.diagnostics.ljung_box.pvalue: "
+                                f"expected null or a number in [0, 1], got {lb!r}")
+        out[oname] = math.nan if lb is None else float(lb)
+    return out
 
 
 def read_models(path: str | os.PathLike, names: Sequence[str] | None = None) -> ModelsFile:

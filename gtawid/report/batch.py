@@ -20,6 +20,7 @@ welds that stand out, each with its reason:
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ import pandas as pd
 
 from gtawid import defaults
 from gtawid.analysis.gains import gain_unit
+from gtawid.core.model import GENERAL, MAModel
 from gtawid.core.process import Process
 from gtawid.core.validate import check_real
 from gtawid.errors import GtawidError
@@ -38,7 +40,6 @@ from gtawid.io.files import atomic_output, check_writable
 from gtawid.io.process import is_default_process
 from gtawid.report.tables import render
 
-GENERAL = "general"
 STRUCTURE_SLACK = 2
 """Samples beyond the quartiles a delay or order may lie before it stands out."""
 MAX_FENCE = 1000.0
@@ -49,25 +50,27 @@ PAPER_UNITS = ("static gains in pixel per A (current) and per mm (arc_length), s
 """How the report states the units of the paper's process (as before processes)."""
 
 
-def population_frame(entries: Iterable[tuple[str, Mapping[str, Any]]]) -> pd.DataFrame:
-    """One row per individual model, output and input of ``(name, models.json entry)``
-    pairs (:func:`gtawid.io.models.iter_model_entries`: a batch file read one model at a
-    time; ``general`` is left out).
+def population_frame(models: Iterable[tuple[str, MAModel, Mapping[str, float]]]
+                     ) -> pd.DataFrame:
+    """One row per individual model, output and input of ``(name, model, Ljung-Box
+    p-value per output)`` triples (:func:`gtawid.io.models.iter_models`: a batch file
+    read and validated one model at a time; ``general`` is left out).
 
-    Columns: weld, output, input, delay, order, static_gain, sigma, n_samples, lb_pvalue.
+    Columns: weld, output, input, delay, order, static_gain (``B(1) / A(1)``: the sum of
+    the coefficients of a moving average; NaN for an ARX output with a pole at 1),
+    sigma, n_samples, lb_pvalue.
     """
     rows = []
-    for name, entry in entries:
+    for name, model, lb in models:
         if name == GENERAL:
             continue
-        for out, o in entry.get("outputs", {}).items():
-            lb = ((o.get("diagnostics") or {}).get("ljung_box") or {}).get("pvalue")
-            for inp, ch in o["channels"].items():
+        for out, o in model.outputs.items():
+            for inp, ch in o.channels.items():
                 rows.append({"weld": name, "output": out, "input": inp,
-                             "delay": int(ch["delay"]), "order": int(ch["order"]),
-                             "static_gain": float(np.sum(ch["coefficients"])),
-                             "sigma": o.get("sigma"), "n_samples": o.get("n_samples"),
-                             "lb_pvalue": np.nan if lb is None else float(lb)})
+                             "delay": ch.delay, "order": ch.order,
+                             "static_gain": math.nan if o.integrates() else o.gain(inp),
+                             "sigma": o.sigma, "n_samples": o.n_samples,
+                             "lb_pvalue": lb.get(out, np.nan)})
     cols = ["weld", "output", "input", "delay", "order", "static_gain", "sigma",
             "n_samples", "lb_pvalue"]
     return pd.DataFrame(rows, columns=cols)
