@@ -30,8 +30,8 @@ from gtawid.core.validate import check_choice
 from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
-from gtawid.io.process import (is_default_process, is_other_process, paper_process,
-                               process_entry, read_process)
+from gtawid.io.process import (constants_process, is_default_process, is_other_process,
+                               paper_process, process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              list_experiments, read_experiments, write_experiments)
 from gtawid.report.tables import render
@@ -984,7 +984,7 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
                          max_lags=mfile.max_lags, experiments=experiments, level=level,
                          bootstrap=bootstrap, seed=seed,
-                         input_scale=input_half_ranges(process or paper_process()),
+                         input_scale=input_half_ranges(constants_process(process)),
                          intervals=asked, refit=refit, grid=grid, pad=pad,
                          units=_stated_units(process), recorded=mfile.gain_intervals,
                          from_record=from_record)
@@ -1100,7 +1100,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
     experiments, process = _fitted_on(store, process, mfile, models)
     own = not is_other_process(process)    # None: as before processes, the paper's
     paper = (paper or load_paper()) if own else None
-    return analyze_models(mfile.models, process or paper.process, paper=paper,
+    return analyze_models(mfile.models, constants_process(process), paper=paper,
                           model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
                           horizons=HORIZONS if horizons is None else horizons,

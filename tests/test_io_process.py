@@ -664,3 +664,29 @@ def test_control_warns_of_a_setpoint_the_ranges_cannot_reach():
     need = [float(x) for x in re.search(r"with inputs \[([^]]+)\]", r.stderr)[1].split(",")]
     assert need[0] > 135 or need[1] > 5
     assert "warning" not in gtawid("-q", "control", "--noiseless").stderr
+
+
+def test_an_unknown_process_takes_the_papers_constants_in_one_place(tmp_path):
+    """``constants_process``: a process is its own constants, an unknown one (None) the
+    paper's. So ``rga`` of models of the paper's channels about another operating point
+    (the file resolves to no process) scales the inputs by the paper's half ranges,
+    (135 - 105) / 2 = 15 A and (5 - 1) / 2 = 2 mm (experiments/paper1996.toml), and
+    states no units."""
+    from gtawid import workflows
+    from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+    from gtawid.io.models import read_models, write_models
+    from gtawid.io.process import constants_process
+
+    other = read_process(one_input_process(tmp_path / "one.toml"))
+    assert constants_process(None) is paper_process()
+    assert constants_process(other) is other
+    out = lambda a, b: OutputModel({"current": Channel(1, 1, (a,)),
+                                    "arc_length": Channel(2, 1, (b,))}, 1.0, sigma=0.5)
+    models = ModelSet({"hand": MAModel({"depression": out(0.1, -0.3),
+                                        "width": out(0.3, 4.0)})},
+                      {"current": 130.0, "arc_length": 3.0})
+    path = write_models(tmp_path / "m.json", models.to_dict())
+    assert read_models(path).process is None
+    rga = workflows.run_rga(path).to_dict()
+    assert rga["normalization"]["input_scale"] == [15.0, 2.0]
+    assert "units" not in rga

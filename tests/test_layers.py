@@ -430,11 +430,25 @@ def _is_none(node: ast.AST) -> bool:
     return isinstance(node, ast.Constant) and node.value is None
 
 
+PROCESS_TESTS = ("is_default_process", "is_other_process", "constants_process")
+"""The functions of gtawid.io.process that test a process against the paper's (None is
+neither) or give the paper's for None: each call outside io is a place of the table."""
+
+
+def _tests_process(node: ast.AST) -> bool:
+    """A call of one of :data:`PROCESS_TESTS` (by name or as ``module.name``)."""
+    if not isinstance(node, ast.Call):
+        return False
+    f = node.func
+    return (f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute)
+            else None) in PROCESS_TESTS
+
+
 def _no_process_places(source: str | ast.Module) -> list[tuple[int, str]]:
     """``(line, function)`` of every test of a process for None (``process is None``,
-    ``is not None``, a call's ``process=None``) and every ``process or paper_process()``
-    in a source text or syntax tree, the function named as ``Class.method``
-    (``<module>`` at the top)."""
+    ``is not None``, a call's ``process=None``), every ``process or paper_process()`` and
+    every call of :data:`PROCESS_TESTS` in a source text or syntax tree, the function
+    named as ``Class.method`` (``<module>`` at the top)."""
     out = []
 
     def visit(node: ast.AST, scope: tuple[str, ...]) -> None:
@@ -449,7 +463,8 @@ def _no_process_places(source: str | ast.Module) -> list[tuple[int, str]]:
                     and any(map(_names_process, child.values[:-1]))
                     and _is_papers(child.values[-1])
                     or isinstance(child, ast.keyword) and child.arg == "process"
-                    and _is_none(child.value)):
+                    and _is_none(child.value)
+                    or _tests_process(child)):
                 out.append((child.lineno, ".".join(scope) or "<module>"))
             visit(child, inner)
 
@@ -486,6 +501,8 @@ def test_the_no_process_check_sees_each_form():
            "        def g(self):\n"
            "            return self.process is not None, ctx['process'] or paper.process\n"
            "    read(process=None)\n"
+           "    x = is_other_process(process), io.is_default_process(e.process)\n"
+           "    y = constants_process(process), is_process(process)\n"
            "    return process is e, process == None, process or other()\n")
     assert _no_process_places(src) == [(2, "f"), (3, "f"), (6, "f.C.g"), (6, "f.C.g"),
-                                       (7, "f")]
+                                       (7, "f"), (8, "f"), (8, "f"), (9, "f")]

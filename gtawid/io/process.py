@@ -190,6 +190,16 @@ def process_entry(process: Process | None) -> dict[str, Any]:
     return {"process": process.to_dict()} if is_other_process(process) else {}
 
 
+def constants_process(process: Process | None) -> Process:
+    """The process whose constants a computation on data of ``process`` takes: the
+    process itself, or for data of an unknown process (None) the paper's, as the versions
+    before processes did (its permitted ranges scale the inputs of its names, its period
+    and time constants). The one place outside a file's own key where an unknown process
+    is read as the paper's (``process`` stays None, unknown, for what a file records and
+    the units a table states)."""
+    return paper_process() if process is None else process
+
+
 def default_process_for(inputs, outputs) -> Process | None:
     """The process of data that records none: the paper's when the channels are its
     (``inputs``, ``outputs`` as sequences of names), else None (unknown)."""
