@@ -58,6 +58,26 @@ BB_FORGETTING = 0.8
 """Of the back-width loop's scalar RLS on c0, per measurement
 (:class:`gtawid.control.penetration.BackWidthLoop`)."""
 
+# --- the choice lists the library checks and the CLI offers ------------------------------
+CRITERIA: tuple[str, ...] = ("bic", "aic", "ftest")
+"""The criteria that choose a structure (``--criterion``, :mod:`gtawid.ident.criteria`)."""
+MODEL_CLASSES: tuple[str, ...] = ("ma", "arx", "fir-kernel", "oe")
+"""The model classes ``gtawid fit --model-class`` identifies
+(:data:`gtawid.core.model.MODEL_CLASSES`)."""
+KERNELS: tuple[str, ...] = ("tc", "dc", "ss")
+"""The kernels of the kernel-regularized FIR (:mod:`gtawid.ident.kernel`)."""
+FIT_ESTIMATORS: tuple[str, ...] = ("ls",) + KERNELS
+"""The estimators of ``gtawid fit --estimator``: least squares or a kernel."""
+EXECUTORS: tuple[str, ...] = ("processes", "dask")
+"""Where a batch's work runs (``--executor``, :mod:`gtawid.ident.executor`)."""
+CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls",
+                                "pi")
+"""The controllers, in the order of the results tables
+(:data:`gtawid.control.controllers.CONTROLLERS`)."""
+PLANTS: tuple[str, ...] = ("individual", "general")
+"""The moving-average plants ``gtawid simulate --plant`` simulates
+(:data:`gtawid.sim.ma_plant.PLANTS`)."""
+
 # --- identification (gtawid fit, gtawid.ident.identify.Settings) -------------------------
 MAX_DELAY = 25
 """The search grid's largest delay d per input channel, samples (``--max-delay``; a
@@ -74,6 +94,12 @@ FIT_TOP = 10
 """Structures per output kept in the search table (``--top``)."""
 FIT_JOBS = 2
 """Worker processes of ``fit`` (``--jobs``)."""
+FIT_ESTIMATOR = "ls"
+"""The estimator of the coefficients (``--estimator``): least squares."""
+EXECUTOR = "processes"
+"""Where a batch's work runs (``--executor``): a process pool."""
+INITIAL_STATE = "offset"
+"""How the free run on held-out welds starts (``--initial-state``): from the offset."""
 ARX_MAX_NA = 4
 """Largest number of output lags ``na`` of the ``arx`` search (``--max-na``; a process's
 ``[process.search] max_na`` may set its own): one or two poles per channel."""
@@ -84,6 +110,13 @@ FIR_TAPS = 200
 # --- the gain analysis (gtawid rga, gtawid.analysis.rga) ---------------------------------
 GAIN_LEVEL = 0.95
 """Confidence level of the gain and relative gain intervals (``--level``)."""
+BOOTSTRAP = 0
+"""Residual-bootstrap replicates of ``gtawid rga`` (``--bootstrap``): none."""
+INTERVAL_BOOTSTRAP = 200
+"""Replicates of ``--intervals bootstrap`` when ``--bootstrap N`` gives none."""
+INTERVAL_METHOD = "average-aicc"
+"""The selection-aware gain intervals ``gtawid fit`` records and ``rga`` refits
+(:data:`gtawid.ident.average.DEFAULT_METHOD`): the small-sample Akaike average."""
 
 # --- the population report (gtawid batch-report, gtawid.report.batch) --------------------
 BATCH_FENCE = 3.0
@@ -91,6 +124,23 @@ BATCH_FENCE = 3.0
 BATCH_ALPHA = 0.05
 """Whiteness test level over the population (``--alpha``)."""
 
-# --- the control study (gtawid control --all, gtawid.control.study) ----------------------
+# --- the closed loop and the control study (gtawid control, gtawid.control.study) --------
+CONTROLLER = "adaptive-decoupling"
+"""The controller of one closed-loop run (``--controller``)."""
+PLANT = "individual:3"
+"""The plant of one closed-loop run (``--plant``): experiment 3's model."""
 CONTROL_SEEDS = 10
 """Replicates (noise seeds) per cell of the control table (``--seeds``)."""
+STUDY_JOBS = 1
+"""Worker processes of the studies (``control --all``, ``penetration``; ``--jobs``)."""
+
+# --- the other commands ------------------------------------------------------------------
+LOAD_TOLERANCE = 0.01
+"""The sampling intervals of a CSV log may differ from their median by this much, relative
+(``gtawid load --tolerance``; a log followed live, :mod:`gtawid.online.follow`)."""
+LOAD_MIN_SAMPLES = 20
+"""Samples a CSV log needs at least (``gtawid load --min-samples``)."""
+RECOVERY_SEEDS = 20
+"""Seeds of the recovery benchmark (``gtawid recovery --seeds``)."""
+ONLINE_SEEDS = 0
+"""Seeds of the simulated study of ``gtawid online --report`` (``--seeds``): none."""

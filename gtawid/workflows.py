@@ -335,7 +335,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         max_delay: int | None = None, max_order: int | None = None,
         model_class: str | None = None, max_na: int | None = None,
         held_out: PathLike | None = None, plot: PathLike | None = None,
-        grid: str = "fixed", initial_state: str = "offset") -> Written:
+        grid: str = "fixed", initial_state: str = defaults.INITIAL_STATE) -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
@@ -502,7 +502,7 @@ def read_held_out(path: PathLike, process: Process | None,
 
 
 def _validation(models, held: Sequence[Experiment], operating_point, source,
-                initial_state: str = "offset"):
+                initial_state: str = defaults.INITIAL_STATE):
     """:func:`gtawid.ident.validation.validate` of ``models`` on ``held``."""
     from gtawid.ident.validation import validate
 
@@ -512,7 +512,7 @@ def _validation(models, held: Sequence[Experiment], operating_point, source,
 
 def _fit_choosing_class(store, out, settings, experiments, report, force, process_file,
                         max_delay, max_order, max_na, held, held_out, grid,
-                        initial_state: str = "offset") -> Written:
+                        initial_state: str = defaults.INITIAL_STATE) -> Written:
     """:func:`fit` with ``--validate FILE`` and no ``--model-class``: every class of
     :data:`~gtawid.core.model.MODEL_CLASSES` fitted in memory (each with its own
     structure search, and with ``grid="auto"`` its own widening, :func:`_grid_auto`:
@@ -619,7 +619,7 @@ def _jobs_worth(settings: Settings, models: int, weld: Experiment) -> Settings:
 
 def _fit_in_memory(store, out, settings, experiments, report, force, process_file,
                    max_delay, max_order, model_class, max_na, held=None,
-                   held_out=None, initial_state: str = "offset") -> Written:
+                   held_out=None, initial_state: str = defaults.INITIAL_STATE) -> Written:
     """:func:`fit` on the stacked experiments (a kernel estimator, a model class but
     ``ma``)."""
     from gtawid.io.models import write_models
@@ -639,7 +639,7 @@ def _fit_in_memory(store, out, settings, experiments, report, force, process_fil
 
 def _fit_streamed(store, out, settings, experiments, report, force, process_file,
                   max_delay, max_order, model_class=None, max_na=None, held=None,
-                  held_out=None, initial_state: str = "offset", *, first,
+                  held_out=None, initial_state: str = defaults.INITIAL_STATE, *, first,
                   listed) -> Written:
     """:func:`fit` by least squares: the batch's streamed path
     (:func:`gtawid.ident.batch.identify_batch`, the general model from the pooled Gram
@@ -742,7 +742,7 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
 
 
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
-              experiments: Sequence[str] | None = None, executor: str = "processes",
+              experiments: Sequence[str] | None = None, executor: str = defaults.EXECUTOR,
               scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
               progress=None, process_file: PathLike | None = None,
               max_delay: int | None = None, max_order: int | None = None,
@@ -845,7 +845,8 @@ def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
 
 
 def run_rga(models: PathLike | None = None, *, model: str | None = None,
-            phi: str | None = None, level: float = defaults.GAIN_LEVEL, bootstrap: int = 0,
+            phi: str | None = None, level: float = defaults.GAIN_LEVEL,
+            bootstrap: int = defaults.BOOTSTRAP,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
@@ -1160,13 +1161,13 @@ def _control_models(models: PathLike | None, paper: Paper,
     return Models.from_set(mfile.models, str(models)), process
 
 
-def control(*, plant: str = "individual:3", scenario: str = "none",
-            controller: str = "adaptive-decoupling", models: PathLike | None = None,
+def control(*, plant: str = defaults.PLANT, scenario: str = "none",
+            controller: str = defaults.CONTROLLER, models: PathLike | None = None,
             out: PathLike | None = None, seed: int = 0, plot: PathLike | None = None,
             settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
             controllers: Sequence[str] | None = None, seeds: int = defaults.CONTROL_SEEDS,
-            report: PathLike | None = None, command: str = "", jobs: int = 1,
+            report: PathLike | None = None, command: str = "", jobs: int = defaults.STUDY_JOBS,
             paper_set: bool = False, force: bool = False,
             paper: Paper | None = None, process_file: PathLike | None = None,
             objective: str = "heights", bb_target: float | None = None,
@@ -1460,7 +1461,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
            settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
-           report: PathLike | None = None, seeds: int = 0, force: bool = False,
+           report: PathLike | None = None, seeds: int = defaults.ONLINE_SEEDS, force: bool = False,
            paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Identify the real-time model of Eq. 10 on-line along every weld of ``store``
     (:func:`gtawid.online.summary.identify_online`) and write ``online.h5``; with
@@ -1667,7 +1668,7 @@ def _link_from(report: PathLike | None, folder: Path | None) -> str | None:
 
 def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
                 design: PathLike | None = None, full: bool = False, seeds: int | None = None,
-                jobs: int = 1, command: str = "", force: bool = False,
+                jobs: int = defaults.STUDY_JOBS, command: str = "", force: bool = False,
                 paper: Paper | None = None, progress=None) -> Written:
     """The penetration study (``gtawid penetration``,
     :func:`gtawid.studies.penetration.penetration_study`): the Markdown report to ``out``,
@@ -1793,11 +1794,11 @@ def run_fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
             experiments: Sequence[str] | None = None, force: bool = False,
             process_file: PathLike | None = None, max_delay: int | None = None,
             max_order: int | None = None, model_class: str | None = None,
-            max_na: int | None = None, executor: str = "processes",
+            max_na: int | None = None, executor: str = defaults.EXECUTOR,
             scheduler: str | None = None, fail_fast: bool = False, progress=None,
             report: PathLike | None = None, held_out: PathLike | None = None,
             plot: PathLike | None = None, grid: str = "fixed",
-            initial_state: str = "offset") -> Written:
+            initial_state: str = defaults.INITIAL_STATE) -> Written:
     """The ``gtawid fit`` command: a batch (:func:`fit_batch`; ``executor``,
     ``scheduler``, ``fail_fast``, ``progress``) when ``out`` is a batch results file
     (:func:`is_batch_path`), else a ``models.json`` (:func:`fit`; ``report``,

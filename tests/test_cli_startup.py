@@ -144,19 +144,31 @@ def test_fit_imports_no_excitation_simulation_or_reproduction_module(fits):
 
 
 def test_the_choices_the_cli_spells_out_are_the_librarys():
-    from gtawid import cli
+    from gtawid import cli, defaults
     from gtawid.analysis import intervals
-    from gtawid.cli import excite, fit, load, rga, simulate
+    from gtawid.cli import excite, load, main, rga
+    from gtawid.control import controllers
     from gtawid.core import model
-    from gtawid.ident import search
+    from gtawid.ident import executor, search
     from gtawid.io import logs
     from gtawid.report import tables
     from gtawid.sim import excitation, ma_plant
 
     assert excite.KINDS == excitation.KINDS
-    assert (fit.CRITERIA, fit.DEFAULT_CRITERION) == (search.CRITERIA, search.DEFAULT_CRITERION)
-    assert (fit.MODEL_CLASSES, fit.ESTIMATORS) == (model.MODEL_CLASSES, model.ESTIMATORS)
-    assert simulate.PLANTS == ma_plant.PLANTS
+    # the lists defined once in gtawid.defaults, which the CLI reads at start-up
+    assert (search.CRITERIA, search.DEFAULT_CRITERION) == (defaults.CRITERIA,
+                                                           defaults.FIT_CRITERION)
+    assert (model.MODEL_CLASSES, model.ESTIMATORS) == (defaults.MODEL_CLASSES,
+                                                       defaults.FIT_ESTIMATORS)
+    assert ma_plant.PLANTS is defaults.PLANTS and controllers.CONTROLLERS is defaults.CONTROLLERS
+    assert executor.EXECUTORS is defaults.EXECUTORS
+    choices = {o.name: tuple(o.type.choices) for o in main.get_command(None, "fit").params
+               if hasattr(o.type, "choices")}
+    assert (choices["criterion"], choices["model_class"], choices["estimator"],
+            choices["executor"]) == (defaults.CRITERIA, defaults.MODEL_CLASSES,
+                                     defaults.FIT_ESTIMATORS, defaults.EXECUTORS)
+    plant = next(o for o in main.get_command(None, "simulate").params if o.name == "plant")
+    assert tuple(plant.type.choices) == defaults.PLANTS + ("physics",)
     assert load.CSV_COLUMNS == logs.CSV_COLUMNS
     assert cli.FORMATS == tables.FORMATS
     assert rga.INTERVALS == intervals.METHODS

@@ -128,3 +128,147 @@ def test_the_scan_sees_a_literal_default(tmp_path):
     f.write_text("def f(x, forgetting=0.9, *, window: int = 40):\n    pass\n"
                  "class S:\n    forgetting: float = 0.95\n")
     assert len(_literal_defaults(f, {"forgetting", "window"})) == 3
+
+
+# --- a literal default equal to a defaults.py value of the same parameter ----------------
+
+PARAMETERS: dict[str, tuple[str, ...]] = {
+    "level": ("GAIN_LEVEL",), "offsets": ("FIT_OFFSETS",),
+    "alpha": ("FTEST_ALPHA", "BATCH_ALPHA"), "jobs": ("FIT_JOBS", "STUDY_JOBS"),
+    "initial_state": ("INITIAL_STATE",), "controller": ("CONTROLLER",), "plant": ("PLANT",),
+    "estimator": ("FIT_ESTIMATOR", "ONLINE_ESTIMATOR", "CONTROL_ESTIMATOR"),
+    "executor": ("EXECUTOR",), "tolerance": ("LOAD_TOLERANCE",),
+    "min_samples": ("LOAD_MIN_SAMPLES",), "bootstrap": ("BOOTSTRAP", "INTERVAL_BOOTSTRAP"),
+    "seeds": ("RECOVERY_SEEDS", "CONTROL_SEEDS", "ONLINE_SEEDS"),
+    "method": ("INTERVAL_METHOD",), "interval": ("INTERVAL_METHOD",),
+    "max_delay": ("MAX_DELAY",), "max_order": ("MAX_ORDER",), "criterion": ("FIT_CRITERION",),
+    "top": ("FIT_TOP",), "max_na": ("ARX_MAX_NA",), "taps": ("FIR_TAPS",),
+    "fence": ("BATCH_FENCE",), "horizon": ("ONLINE_HORIZON", "CONTROL_HORIZON"),
+    "control_horizon": ("CONTROL_HORIZON",), "p0": ("ONLINE_P0",), "gate": ("GATE_SIGMAS",),
+    "k_sigma": ("GATE_SIGMAS",), "p_max": ("ONLINE_P_MAX",), "prior": ("ONLINE_PRIOR",),
+    "iterations": ("CONTROL_ITERATIONS",), "t_filter": ("CONTROL_T_FILTER",),
+    "constraint": ("CONTROL_CONSTRAINT",), "loop_cost": ("CONTROL_LOOP_COST",),
+    "forgetting": ("RLS_FORGETTING", "DIRECTIONAL_FORGETTING", "CONTROL_FORGETTING",
+                   "BB_FORGETTING"),
+    "window": ("ONLINE_WINDOW", "CONTROL_WINDOW"),
+}
+"""Which defaults of :mod:`gtawid.defaults` each parameter name may take: a literal default
+of a parameter of that name (a signature's, a dataclass field's, a click option's
+``default=``, a module's ``DEFAULT_NAME = ...``) that equals one of them is that default
+written a second time."""
+
+CHOICES = ("CRITERIA", "MODEL_CLASSES", "KERNELS", "FIT_ESTIMATORS", "CONTROLLERS", "PLANTS",
+           "EXECUTORS")
+"""The choice lists of :mod:`gtawid.defaults` (no parameter takes one as its default)."""
+
+LITERALS_ALLOWED = {
+    # the alpha of a confidence interval (1 - level, statsmodels' conf_int), not the
+    # F-test's significance level
+    ("ident/fit.py", "alpha"), ("control/penetration.py", "alpha"),
+}
+"""``(module, parameter)`` whose literal default equals a defaults.py value by chance:
+another quantity of the same name."""
+
+
+def _default_pairs(tree: ast.Module) -> list[tuple[str, ast.expr]]:
+    """``(parameter name, default)`` of every signature, dataclass field, click option and
+    module-level ``DEFAULT_NAME = ...`` of a syntax tree."""
+    pairs: list[tuple[str, ast.expr]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            a = node.args
+            pos = a.posonlyargs + a.args
+            pairs += [(arg.arg, d) for arg, d in zip(pos[len(pos) - len(a.defaults):],
+                                                    a.defaults)]
+            pairs += [(k.arg, d) for k, d in zip(a.kwonlyargs, a.kw_defaults) if d is not None]
+        elif isinstance(node, ast.ClassDef):
+            pairs += [(s.target.id, s.value) for s in node.body
+                      if isinstance(s, ast.AnnAssign) and isinstance(s.target, ast.Name)
+                      and s.value is not None]
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr in ("option", "argument")):
+            names = [a.value for a in node.args if isinstance(a, ast.Constant)
+                     and isinstance(a.value, str)]
+            plain = [n for n in names if not n.startswith("-")]
+            longs = [n for n in names if n.startswith("--")]
+            name = plain[0] if plain else longs[0][2:] if longs else None
+            default = next((k.value for k in node.keywords if k.arg == "default"), None)
+            if name and default is not None:
+                pairs.append((name.replace("-", "_").split("/")[0], default))
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
+            for target in node.targets:
+                names = (target.elts if isinstance(target, ast.Tuple) else [target])
+                values = (node.value.elts if isinstance(node.value, ast.Tuple)
+                          and isinstance(target, ast.Tuple) else [node.value])
+                pairs += [(t.id[len("DEFAULT_"):].lower(), v) for t, v in zip(names, values)
+                          if isinstance(t, ast.Name) and t.id.startswith("DEFAULT_")]
+    return pairs
+
+
+def _repeated_defaults(path: Path, source: str | None = None) -> list[str]:
+    """``module:line name = value (NAME)`` of every literal default in a module that
+    equals a :data:`PARAMETERS` value of :mod:`gtawid.defaults` for its name."""
+    tree = ast.parse(path.read_text() if source is None else source)
+    rel = path.relative_to(PACKAGE).as_posix()
+    found = []
+    for name, d in _default_pairs(tree):
+        if name not in PARAMETERS or (rel, name) in LITERALS_ALLOWED:
+            continue
+        if not (isinstance(d, ast.Constant) and isinstance(d.value, (int, float, str))
+                and not isinstance(d.value, bool)):
+            continue
+        same = [c for c in PARAMETERS[name]
+                if (lambda v: type(v) is not bool and v == d.value
+                    and isinstance(v, str) == isinstance(d.value, str))(
+                        getattr(defaults, c))]
+        if same:
+            found.append(f"{rel}:{d.lineno} {name} = {d.value!r} ({', '.join(same)})")
+    return found
+
+
+@pytest.mark.parametrize("room", ROOMS)
+def test_no_default_written_beside_the_defaults(room):
+    """A parameter, field, click option or ``DEFAULT_`` constant whose literal default is
+    a value of :mod:`gtawid.defaults` for its name reads it from there instead."""
+    found = [hit for p in MODULES if p.parent.relative_to(PACKAGE).as_posix() == room
+             for hit in _repeated_defaults(p)]
+    assert not found, found
+
+
+def test_every_default_is_named_for_the_scan():
+    """Every setting of defaults.py is some parameter's (a new one is scanned too), and
+    every name the scan reads exists."""
+    settings = {n for n in vars(defaults) if n.isupper()} - set(CHOICES)
+    named = {c for cs in PARAMETERS.values() for c in cs}
+    assert named <= settings, named - settings
+    assert settings - named <= {"ONLINE_FORGETTING"}, settings - named   # a dict per method
+    assert all(isinstance(getattr(defaults, c), tuple) for c in CHOICES)
+
+
+def test_every_allowed_literal_is_still_there():
+    seen = set()
+    for rel, name in LITERALS_ALLOWED:
+        tree = ast.parse((PACKAGE / rel).read_text())
+        if any(n == name and isinstance(d, ast.Constant) for n, d in _default_pairs(tree)):
+            seen.add((rel, name))
+    assert seen == LITERALS_ALLOWED, LITERALS_ALLOWED - seen
+
+
+def test_the_default_scan_sees_each_form():
+    src = ("import click\n"
+           "DEFAULT_METHOD = 'average-aicc'\n"
+           "A, DEFAULT_PAD, DEFAULT_INTERVAL = 1, 3, 'average-aicc'\n"
+           "def f(x, level=0.95, *, offsets: str = 'joint', jobs=3, alpha=defaults.FTEST_ALPHA):\n"
+           "    pass\n"
+           "class S:\n    initial_state: str = 'offset'\n    top: int = 10\n"
+           "@click.option('--plant', default='individual:3')\n"
+           "@click.option('-j', '--jobs', default=2)\n"
+           "@click.option('--max-delay', 'max_delay', default=25)\n"
+           "@click.option('--seeds', default=True)\n"
+           "def cmd(): pass\n")
+    found = _repeated_defaults(PACKAGE / "fake.py", src)
+    assert [f.split(" ", 1)[1].split(" (")[0] for f in found] == [
+        "level = 0.95", "offsets = 'joint'", "initial_state = 'offset'", "top = 10",
+        "plant = 'individual:3'", "jobs = 2", "max_delay = 25",
+        "method = 'average-aicc'", "interval = 'average-aicc'"], found

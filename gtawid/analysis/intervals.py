@@ -36,6 +36,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.analysis.uncertainty import (GainIntervals, delta_intervals, gain_covariance,
                                          gain_selector)
 from gtawid.core.regressors import LaggedData
@@ -88,8 +89,9 @@ def pad_structure(structure: Mapping[str, tuple[int, int]], grid: Grid, pad: int
 
 
 def window_pad(data: LaggedData, structure: Mapping[str, tuple[int, int]], grid: Grid,
-               pad: int = DEFAULT_PAD, *, offsets: str = "joint",
-               base: Mapping[str, float] | None = None, level: float = 0.95) -> OutputGains:
+               pad: int = DEFAULT_PAD, *, offsets: str = defaults.FIT_OFFSETS,
+               base: Mapping[str, float] | None = None,
+               level: float = defaults.GAIN_LEVEL) -> OutputGains:
     """Least squares and the delta method on the selected windows widened by ``pad`` lags.
 
     Parameters
@@ -115,7 +117,7 @@ def window_pad(data: LaggedData, structure: Mapping[str, tuple[int, int]], grid:
                      "hit_edge": edge})
 
 
-def from_fit(fit, inputs: Sequence[str], method: str, level: float = 0.95,
+def from_fit(fit, inputs: Sequence[str], method: str, level: float = defaults.GAIN_LEVEL,
              info: dict | None = None, *, df: int | None = None) -> OutputGains:
     """The gains of a least-squares :class:`gtawid.ident.fit.OutputFit` and their delta
     covariance ``S C S'`` (``S`` the gain selector).
@@ -139,7 +141,8 @@ def from_fit(fit, inputs: Sequence[str], method: str, level: float = 0.95,
 
 # --------------------------------------------------------------------------- average
 
-def structure_gains(data: LaggedData, structures: np.ndarray, *, offsets: str = "joint",
+def structure_gains(data: LaggedData, structures: np.ndarray, *,
+                    offsets: str = defaults.FIT_OFFSETS,
                     base: Mapping[str, float] | None = None, max_lag: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares gains and their covariances of many structures from one Gram matrix.
@@ -163,8 +166,9 @@ def structure_gains(data: LaggedData, structures: np.ndarray, *, offsets: str = 
                       data.n, n_off)
 
 
-def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str = "joint",
-                  base: Mapping[str, float] | None = None, level: float = 0.95,
+def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *,
+                  offsets: str = defaults.FIT_OFFSETS,
+                  base: Mapping[str, float] | None = None, level: float = defaults.GAIN_LEVEL,
                   tail: float = AVERAGE_TAIL, weights: str = "bic",
                   shape: str = "wald") -> OutputGains:
     """BIC-weight (or AIC-weight) model averaging of the gains with Buckland's SE.
@@ -195,8 +199,9 @@ def model_average(data: LaggedData, rss: np.ndarray, grid: Grid, *, offsets: str
 # --------------------------------------------------------------------------- posterior
 
 def posterior(data: LaggedData, grid: Grid, kernel: str = "tc", *,
-              start: Mapping[str, int] | None = None, offsets: str = "joint",
-              base: Mapping[str, float] | None = None, level: float = 0.95) -> OutputGains:
+              start: Mapping[str, int] | None = None, offsets: str = defaults.FIT_OFFSETS,
+              base: Mapping[str, float] | None = None,
+              level: float = defaults.GAIN_LEVEL) -> OutputGains:
     """The gain's posterior under the delay-shifted kernel FIR (:func:`kernel_fit`)."""
     from gtawid.ident.kernel import kernel_fit, posterior_gains
 
@@ -206,7 +211,8 @@ def posterior(data: LaggedData, grid: Grid, kernel: str = "tc", *,
 
 # --------------------------------------------------------------------------- for rga
 
-def gain_intervals(per_output: Sequence[OutputGains], level: float = 0.95) -> GainIntervals:
+def gain_intervals(per_output: Sequence[OutputGains],
+                   level: float = defaults.GAIN_LEVEL) -> GainIntervals:
     """The :class:`GainIntervals` of one method from each output's gains (in output
     order): centred on their gains (``static_gain``), the gain intervals of
     :meth:`OutputGains.conf_int`, the relative-gain ones by the delta method on the
@@ -255,7 +261,7 @@ def settings_grid(settings: Mapping | None, where: str) -> Grid:
 def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
                         method: str, *, offsets: Mapping[str, tuple[str, Mapping | None]],
                         pad: int = DEFAULT_PAD, kernel: str = "tc",
-                        level: float = 0.95) -> GainIntervals:
+                        level: float = defaults.GAIN_LEVEL) -> GainIntervals:
     """``window-pad``, ``average`` or ``posterior`` intervals of one fitted model.
 
     Every output is stacked on the search's common sample (lags up to ``grid.max_lag``)

@@ -430,7 +430,7 @@ def select_models(models: ModelSet, name: str) -> list[str]:
 
 def analyze_model(model: MAModel, name: str, *,
                   parameters: Mapping[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
-                  fits: Sequence[Any] | None = None, bootstrap: int = 0,
+                  fits: Sequence[Any] | None = None, bootstrap: int = defaults.BOOTSTRAP,
                   rng: np.random.Generator | None = None, level: float = defaults.GAIN_LEVEL,
                   input_scale: Mapping[str, float] | None = None,
                   units: Mapping[str, str] | None = None) -> RGAResult:
@@ -549,7 +549,7 @@ def rga_of_models(models: ModelSet, model: str = GENERAL, *,
                   covariances: Mapping[str, Mapping[str, Any]] | None = None,
                   max_lags: Mapping[str, Mapping[str, int]] | None = None,
                   experiments: Sequence[Any] = (), level: float = defaults.GAIN_LEVEL,
-                  bootstrap: int = 0, seed: int = 0,
+                  bootstrap: int = defaults.BOOTSTRAP, seed: int = 0,
                   input_scale: Mapping[str, float] | None = None,
                   intervals: Sequence[str] = (), refit: Sequence[str] = (),
                   grid: Any = None, pad: int = DEFAULT_PAD,

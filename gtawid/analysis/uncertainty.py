@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.errors import AnalysisError, DataFileError, GtawidWarning
 from gtawid.ident.fit import fit_output
 from gtawid.analysis.gains import (Pairing, as_matrix, json_array, json_float, pairing,
@@ -192,7 +193,7 @@ def check_level(level: float, option: str = "--level") -> float:
 
 
 def delta_intervals(phi: np.ndarray, phi_cov: np.ndarray,
-                    level: float = 0.95) -> GainIntervals:
+                    level: float = defaults.GAIN_LEVEL) -> GainIntervals:
     """Normal-approximation intervals for ``Phi`` (exact variance) and ``Lambda`` (delta).
 
     With ``phi_cov`` from :func:`gain_covariance` (block diagonal) the intervals assume
@@ -282,7 +283,7 @@ def bootstrap_static_gains(fits: Sequence[Any], inputs: Sequence[str], n: int,
 
 
 def bootstrap_intervals(replicates: np.ndarray, recommended: Pairing,
-                        level: float = 0.95) -> GainIntervals:
+                        level: float = defaults.GAIN_LEVEL) -> GainIntervals:
     """Percentile intervals of ``Phi`` and ``Lambda`` from bootstrap replicates.
 
     Parameters

@@ -12,7 +12,7 @@ from gtawid.cli import (CliError, library_errors, main, process_option,
                         refuse_unused, status, to_json)
 from gtawid.cli.progress import progress_bar
 
-CONTROLLERS = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls", "pi")
+CONTROLLERS = defaults.CONTROLLERS
 
 
 def _numbers(value: str | None, name: str, cast=float) -> tuple | None:
@@ -46,13 +46,13 @@ another name (the others have the field's)."""
 
 
 @main.command("control")
-@click.option("--plant", default="individual:3", show_default=True,
+@click.option("--plant", default=defaults.PLANT, show_default=True,
               help="The plant: individual:N (experiment N's model), general[:N] (the "
                    "general model, mean or experiment N's intercepts) or physics[:N] (the "
                    "physics plant under welding condition N; the paper's process only).")
 @click.option("--scenario", default="none", show_default=True, metavar="NAME",
               help="A scenario of experiments/scenarios.toml (listed above).")
-@click.option("--controller", type=click.Choice(CONTROLLERS), default="adaptive-decoupling",
+@click.option("--controller", type=click.Choice(CONTROLLERS), default=defaults.CONTROLLER,
               show_default=True, metavar="NAME", help="A controller (listed above).")
 @click.option("--models", type=click.Path(dir_okay=False), default=None,
               show_default="the paper's Table 2 and Eq. 8",
@@ -133,7 +133,7 @@ another name (the others have the field's)."""
               show_default=True,
               help="fixed: c of the T-filter C = 1 - c q^-1 (smooths the DMC offset), "
                    "0 <= c < 1.")
-@click.option("--jobs", type=int, default=1, show_default=True,
+@click.option("--jobs", type=int, default=defaults.STUDY_JOBS, show_default=True,
               help="With --all: processes for the (plant, scenario) cells (the same "
                    "result for any number).")
 @click.option("--fault", "faults", multiple=True, metavar="NAME",

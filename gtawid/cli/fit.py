@@ -12,11 +12,6 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
                         process_option, refuse_unused, status)
 from gtawid.cli.progress import progress_bar
 
-CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
-# gtawid.core.model.MODEL_CLASSES and ESTIMATORS (a test checks; that module imports numpy)
-MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")
-ESTIMATORS = ("ls", "tc", "dc", "ss")
-DEFAULT_CRITERION = defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""
 EXIT_WELDS_FAILED = 3
@@ -49,8 +44,8 @@ class HeldOut(click.ParamType):
 @out_option("models.json to write (format gtawid.models/1, see README); a name ending in "
             ".h5 writes a batch results file instead (gtawid.batch/1: bounded memory for "
             "thousands of welds, see README)", required=True, dir_okay=False)
-@click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
-              show_default=True,
+@click.option("--criterion", type=click.Choice(defaults.CRITERIA),
+              default=defaults.FIT_CRITERION, show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test, grown from single lags with a look-ahead (README).")
 @grid_options
@@ -85,7 +80,7 @@ class HeldOut(click.ParamType):
                    "--initial-state estimate; "
                    "validation.class_choice). Default: none.")
 @click.option("--initial-state", type=click.Choice(["offset", "estimate"]),
-              default="offset", show_default=True,
+              default=defaults.INITIAL_STATE, show_default=True,
               help="With --validate FILE: how each free run starts. offset = from the "
                    "operating point, only an output offset fitted to the file; estimate "
                    "= for a model with output lags (arx, oe) also its initial state (the "
@@ -105,14 +100,15 @@ class HeldOut(click.ParamType):
                    "models.json fit starts one per 2.5 million structures scored (the "
                    "paper's six experiments, 1.8 million: none); with --executor dask, "
                    "the LocalCluster's workers.")
-@click.option("--estimator", type=click.Choice(ESTIMATORS), default="ls",
+@click.option("--estimator", type=click.Choice(defaults.FIT_ESTIMATORS),
+              default=defaults.FIT_ESTIMATOR,
               show_default=True,
               help="ls = least squares on the chosen structure; tc, dc, ss = kernel-"
                    "regularized FIR (tuned/correlated, diagonal/correlated, stable spline) "
                    "from a marginal-likelihood delay to lag max-delay + max-order, "
                    "posterior mean and covariance (README: Gain intervals and model "
                    "selection).")
-@click.option("--model-class", type=click.Choice(MODEL_CLASSES), default=None,
+@click.option("--model-class", type=click.Choice(defaults.MODEL_CLASSES), default=None,
               help="ma = the paper's moving-average model; arx = also na = 0..max-na "
                    "output lags, searched exhaustively with the inputs' delays and orders "
                    "(docs/methods.md); fir-kernel = kernel-regularized FIR; oe = output error, "
@@ -132,7 +128,7 @@ class HeldOut(click.ParamType):
               help=f"fir-kernel (also the fir-kernel candidate of --validate FILE "
                    f"without --model-class): the longest lag per input (samples). Default: "
                    f"{defaults.FIR_TAPS}, at most the shortest record / (inputs + 2).")
-@click.option("--executor", type=click.Choice(["processes", "dask"]), default="processes",
+@click.option("--executor", type=click.Choice(defaults.EXECUTORS), default=defaults.EXECUTOR,
               show_default=True,
               help="Batch (--out X.h5) only: processes = a local pool; dask = Dask tasks "
                    "on a LocalCluster, or on --scheduler (needs gtawid[dask]).")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid import INPUTS, OUTPUTS
 from gtawid.cli import (CliError, library_errors, main, out_option, process_option,
                         store_write_options)
@@ -35,7 +36,7 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
               help=f"File column for a canonical one (the paper's: {', '.join(CSV_COLUMNS)};"
                    f" with --process, t and its inputs and outputs); repeatable. Default: "
                    f"the canonical names.")
-@click.option("--tolerance", type=float, default=0.01, show_default=True,
+@click.option("--tolerance", type=float, default=defaults.LOAD_TOLERANCE, show_default=True,
               help="Allowed relative deviation of a sampling interval from the period.")
 @click.option("--period", type=float, default=None, show_default=True,
               help="Sampling period in s. Default: the median interval of the t column; "
@@ -46,7 +47,7 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
                    "cells are empty (a dropped row) holds the inputs of the row before "
                    "it, and a gap in t of k whole periods gets its k - 1 rows, inputs "
                    "held, outputs not measured. Default: such a row is an error.")
-@click.option("--min-samples", type=int, default=20, show_default=True,
+@click.option("--min-samples", type=int, default=defaults.LOAD_MIN_SAMPLES, show_default=True,
               help="Fewest samples (rows) accepted per file.")
 def load(csv_files: tuple[str, ...], out: str, force: bool, append: bool,
          lock_timeout: float, process_file: str | None, strict: bool,

@@ -153,7 +153,8 @@ def _forgetting_defaults() -> str:
 @click.option("--report", type=click.Path(dir_okay=False), default=None,
               help="Also write the summary as Markdown here (results/online.md). "
                    "Default: none.")
-@click.option("--seeds", type=click.IntRange(min=0), default=0, show_default=True,
+@click.option("--seeds", type=click.IntRange(min=0), default=defaults.ONLINE_SEEDS,
+              show_default=True,
               help="With --report: append the simulated study over this many seeds "
                    "(fits a general model per seed; ~3 s of CPU per seed). The paper's "
                    "process only.")

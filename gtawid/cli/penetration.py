@@ -7,6 +7,7 @@ import sys
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import library_errors, main, status
 from gtawid.cli.progress import progress_bar
 
@@ -26,7 +27,7 @@ from gtawid.cli.progress import progress_bar
                    "grid points; minutes of CPU).")
 @click.option("--seeds", type=int, default=None, show_default="the design's",
               help="Evaluation replicates per scenario and controller (>= 2).")
-@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+@click.option("--jobs", type=click.IntRange(min=1), default=defaults.STUDY_JOBS, show_default=True,
               help="Forked processes for the runs (the same results for any number).")
 @click.option("--force", is_flag=True, default=False, help="Overwrite existing files.")
 def penetration(out, plot, design, full, seeds, jobs, force) -> None:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (format_option, grid_options, library_errors, main,
                         out_option, print_table, status, to_json)
 
 
 @main.command()
-@click.option("--seeds", type=click.IntRange(1), default=20, show_default=True,
+@click.option("--seeds", type=click.IntRange(1), default=defaults.RECOVERY_SEEDS, show_default=True,
               help="Number of seeds (0..N-1); each draws its own excitation and noise.")
 @grid_options(from_process=False)
 @click.option("--intervals/--no-intervals", default=True, show_default=True,

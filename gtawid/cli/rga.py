@@ -13,7 +13,7 @@ INTERVALS = ("delta", "window-pad", "average", "average-aic", "average-hq",
              "average-aicc", "average-aic-mixture", "average-hq-mixture",
              "average-aicc-mixture", "posterior",
              "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
-DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD, DEFAULT_PAD
+DEFAULT_INTERVAL, DEFAULT_PAD = defaults.INTERVAL_METHOD, 3  # intervals.DEFAULT_METHOD, _PAD
 
 
 @main.command()
@@ -36,7 +36,7 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD,
 @format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=defaults.GAIN_LEVEL, show_default=True,
               help="Confidence level of the intervals (0 < level < 1); not with --phi.")
-@click.option("--bootstrap", type=int, default=0, show_default=True,
+@click.option("--bootstrap", type=int, default=defaults.BOOTSTRAP, show_default=True,
               help="Residual-bootstrap replicates (0: none); needs STORE.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the bootstrap's random draws; each model draws "

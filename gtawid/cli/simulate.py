@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (PAPER, CliError, experiment_names, experiments_option,
                         library_errors, main, out_option, process_option, refuse_unused,
                         store_write_options)
 
-PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test checks)
 
 
 @main.command()
@@ -20,7 +20,7 @@ PLANTS = ("individual", "general")      # gtawid.sim.ma_plant.PLANTS (a test che
                    "--plant physics: the store records it, and gtawid physics draws its "
                    "held-out welds from it).")
 @experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
-@click.option("--plant", type=click.Choice(PLANTS + ("physics",)), default="individual",
+@click.option("--plant", type=click.Choice(defaults.PLANTS + ("physics",)), default="individual",
               show_default=True,
               help="Each experiment's Table 2 model, the general model (Eq. 8) with its "
                    "Table 2 intercepts, or the physics plant (a moving arc on a 3 mm "

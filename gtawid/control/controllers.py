@@ -37,8 +37,7 @@ from gtawid.control.predictive import (Constraints, FIRModel, Horizons, costed,
 from gtawid.errors import ControlError
 from gtawid.online.estimators import make_estimator
 
-CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed", "full-rls",
-                                "pi")
+CONTROLLERS: tuple[str, ...] = defaults.CONTROLLERS
 """The controllers, in the order of the results tables."""
 
 PAPER_INPUT_WEIGHT: tuple[float, float] = (0.02, 2.0)

@@ -39,6 +39,7 @@ from typing import NamedTuple
 import daqp
 import numpy as np
 
+from gtawid import defaults
 from gtawid.control.gpc import check_horizons
 from gtawid.core import smalllinalg
 from gtawid.core.model import MAModel
@@ -425,7 +426,8 @@ def _differences(n_blocks: int, nu: int) -> np.ndarray:
 def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight: np.ndarray,
                input_weight: np.ndarray, horizons: Horizons, u_prev: np.ndarray,
                constraints: Constraints | None = None, pairing: Sequence[int] | None = None,
-               loop_cost: str = "paired", iterations: int = 2,
+               loop_cost: str = defaults.CONTROL_LOOP_COST,
+               iterations: int = defaults.CONTROL_ITERATIONS,
                start: np.ndarray | None = None, info: dict | None = None) -> np.ndarray:
     """The planned moves ``Delta u_c(k+i)``, shape (n_manipulated, Nu).
 

@@ -31,12 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError, SearchError
 
 MODELS_FORMAT = "gtawid.models/1"
 
-MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")
+MODEL_CLASSES = defaults.MODEL_CLASSES
 """The model classes ``gtawid fit --model-class`` identifies: moving average (the paper's),
 ARX (output lags, :mod:`gtawid.ident.arx_search`), the kernel-regularized FIR and the
 output-error model (:mod:`gtawid.ident.oe`, recorded in the ARX form)."""
@@ -44,11 +45,11 @@ output-error model (:mod:`gtawid.ident.oe`, recorded in the ARX form)."""
 RATIONAL_CLASSES = ("arx", "oe")
 """The classes whose outputs carry output lags (``ar``: the ARX form ``q^-d B / A``)."""
 
-KERNELS = ("tc", "dc", "ss")
+KERNELS = defaults.KERNELS
 """The kernels of the kernel-regularized FIR (:mod:`gtawid.ident.kernel`): tuned/correlated,
 diagonal/correlated and stable spline."""
 
-ESTIMATORS = ("ls",) + KERNELS
+ESTIMATORS = defaults.FIT_ESTIMATORS
 """``gtawid fit --estimator``: least squares, or a kernel-regularized FIR."""
 
 

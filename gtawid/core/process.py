@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from gtawid import defaults
 from gtawid.core.validate import is_int, is_real
 from gtawid.errors import GtawidError
 
@@ -110,7 +111,7 @@ _EXCITATION = {"samples": ("int", 20), "kind": ("choice", _KINDS), "min_hold": (
                "levels": ("int", 2), "amplitude": ("fraction", None),
                "max_xcorr": ("fraction", None), "max_lag": ("int", 0),
                "t95": ("interval", None), "t95_ratio": ("interval", None)}
-_MODEL_CLASSES = ("ma", "arx", "fir-kernel", "oe")  # gtawid.core.model.MODEL_CLASSES (a test checks)
+_MODEL_CLASSES = defaults.MODEL_CLASSES  # gtawid.core.model.MODEL_CLASSES
 _SEARCH = {"max_delay": ("int", 0), "max_order": ("int", 1),
            "model_class": ("choice", _MODEL_CLASSES), "max_na": ("int", 0),
            "min_lag": ("int_in", (0, 1))}

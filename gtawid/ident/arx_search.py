@@ -143,7 +143,7 @@ def individual_lags(ad: ArxData, na: int, offsets: str,
     return ad.ylags[:, :na]
 
 
-def arx_rss_table(ad: ArxData, grid: Grid, *, offsets: str = "joint",
+def arx_rss_table(ad: ArxData, grid: Grid, *, offsets: str = defaults.FIT_OFFSETS,
                   base: Mapping[str, float] | None = None) -> np.ndarray:
     """The RSS of every ARX structure, shape ``(max_na+1,) + (max_delay+1, max_order) *
     n_inputs``: ``rss[na, d1, M1-1, d2, M2-1, ...]`` in output units squared (the tables
@@ -157,7 +157,7 @@ def arx_rss_table(ad: ArxData, grid: Grid, *, offsets: str = "joint",
     return np.stack(list(arx_tables(ad, grid, offsets=offsets, base=base)))
 
 
-def arx_tables(ad: ArxData, grid: Grid, *, offsets: str = "joint",
+def arx_tables(ad: ArxData, grid: Grid, *, offsets: str = defaults.FIT_OFFSETS,
                base: Mapping[str, float] | None = None) -> Iterator[np.ndarray]:
     """The RSS table of each ``na = 0 .. max_na`` in turn, shape ``(max_delay+1,
     max_order) * n_inputs`` (``rss[d1, M1-1, ...]`` with ``na`` output lags, output
@@ -307,7 +307,7 @@ def _ranked(kept: tuple[np.ndarray, np.ndarray, np.ndarray], values: np.ndarray,
 
 
 def search_arx(ad: ArxData, grid: Grid = Grid(), *, criterion: str = DEFAULT_CRITERION,
-               alpha: float = 0.05, offsets: str = "joint",
+               alpha: float = defaults.FTEST_ALPHA, offsets: str = defaults.FIT_OFFSETS,
                base: Mapping[str, float] | None = None,
                top: int = defaults.FIT_TOP) -> ArxSearchResult:
     """Score every ARX structure of ``grid`` and ``na = 0 .. ad.max_na`` for one output

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import AnalysisError
 from gtawid.ident.criteria import fit_term, information_criterion
@@ -33,7 +34,7 @@ AVERAGES = {"average": ("bic", "wald"), "average-aic": ("aic", "wald"),
 RECORD_KEY = "gain_intervals"
 """The key of each output entry of ``models.json`` under which ``gtawid fit`` records the
 :data:`DEFAULT_METHOD` intervals of its static gains (:func:`record`)."""
-DEFAULT_METHOD = "average-aicc"
+DEFAULT_METHOD = defaults.INTERVAL_METHOD
 """The interval ``gtawid fit`` records and ``gtawid rga`` reports when none is asked
 (docs/intervals.md)."""
 AVERAGE_TAIL = 1e-3
@@ -91,7 +92,7 @@ class OutputGains:
     method: str
     static_gain: np.ndarray
     cov_params_: np.ndarray
-    level: float = 0.95
+    level: float = defaults.GAIN_LEVEL
     info: dict = field(default_factory=dict)
     bounds: np.ndarray | None = None
     """(n_inputs, 2) interval at ``level`` when it is not ``gain +- z bse`` (the
@@ -188,7 +189,7 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
     return ix, kept / kept.sum(), float(cum[keep - 1])
 
 
-def output_gram(data: LaggedData, offsets: str = "joint",
+def output_gram(data: LaggedData, offsets: str = defaults.FIT_OFFSETS,
                 base: Mapping[str, float] | None = None, max_lag: int | None = None
                 ) -> np.ndarray:
     """The Gram matrix ``[X | y]' [X | y]`` of one output's lag columns (lags 1..L, input
@@ -312,7 +313,7 @@ def buckland(gains: np.ndarray, covs: np.ndarray, weights: np.ndarray
 
 
 def mixture_bounds(gains: np.ndarray, covs: np.ndarray, weights: np.ndarray,
-                   level: float = 0.95) -> np.ndarray:
+                   level: float = defaults.GAIN_LEVEL) -> np.ndarray:
     """The ``(1 -+ level) / 2`` quantiles of the mixture ``sum_s w_s N(g_s, Var_s)``.
 
     Each bound solves ``sum_s w_s Phi((b - g_s) / se_s) = q`` (Turek and Fletcher 2012's
@@ -341,7 +342,7 @@ def mixture_bounds(gains: np.ndarray, covs: np.ndarray, weights: np.ndarray,
 
 
 def gram_average(gram: np.ndarray, rss: np.ndarray, grid: Grid, output: str,
-                 inputs: Sequence[str], n: int, n_off: int, *, level: float = 0.95,
+                 inputs: Sequence[str], n: int, n_off: int, *, level: float = defaults.GAIN_LEVEL,
                  tail: float = AVERAGE_TAIL, weights: str = "bic", shape: str = "wald",
                  method: str = "average", fit: np.ndarray | None = None) -> OutputGains:
     """:func:`model_average` from a Gram matrix (:func:`output_gram`, or a pooled one) of
@@ -359,7 +360,7 @@ def gram_average(gram: np.ndarray, rss: np.ndarray, grid: Grid, output: str,
                         "weight_kept": kept, "top_weight": float(w[0])}, bounds)
 
 
-def record(gram: np.ndarray, search, level: float = 0.95) -> dict:
+def record(gram: np.ndarray, search, level: float = defaults.GAIN_LEVEL) -> dict:
     """What ``gtawid fit`` records of one output under :data:`RECORD_KEY`: the
     :data:`DEFAULT_METHOD` gains from the search's Gram matrix (:func:`output_gram` of
     the data searched, or the pooled one) and its scored grid.

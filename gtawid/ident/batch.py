@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.errors import GtawidError, SearchError
 from gtawid.core.model import OutputModel
@@ -284,11 +285,11 @@ class GeneralOutput:
     fit: PooledFit
     diagnostics: Diagnostics | None = None
     moments: tuple[WeldMoments, ...] = ()
-    offsets: str = "joint"
+    offsets: str = defaults.FIT_OFFSETS
     gain_intervals: dict | None = None
     """The recorded static-gain intervals (:func:`gtawid.analysis.intervals.record`)."""
 
-    def to_dict(self, top: int = 10, stacked: bool = False) -> dict:
+    def to_dict(self, top: int = defaults.FIT_TOP, stacked: bool = False) -> dict:
         """The entry of a batch file (coefficients' covariance, ``intercept_se``), or with
         ``stacked`` that of ``models.json`` (:func:`gtawid.ident.pooled.stacked_entry`:
         every intercept a parameter, the covariance streamed by rows); beyond

@@ -24,7 +24,7 @@ from gtawid.errors import SearchError
 if TYPE_CHECKING:
     from gtawid.ident.search import Grid
 
-CRITERIA = ("bic", "aic", "ftest")
+CRITERIA = defaults.CRITERIA
 """The selection rules."""
 
 DEFAULT_CRITERION = defaults.FIT_CRITERION

@@ -39,13 +39,14 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
+from gtawid import defaults
 from gtawid.errors import GtawidError
 
 if TYPE_CHECKING:  # imported where a pool starts: a fit in this process imports none
     from concurrent.futures import ProcessPoolExecutor
 
-EXECUTORS = ("processes", "dask")
-DEFAULT_EXECUTOR = "processes"
+EXECUTORS = defaults.EXECUTORS
+DEFAULT_EXECUTOR = defaults.EXECUTOR
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 
 
@@ -175,7 +176,7 @@ def check_executor(executor: str, jobs: int, scheduler: str | None) -> None:
 
 def map_reduce(fn: Callable[..., tuple[Any, Any]], tasks: Sequence[tuple],
                add: Callable[[Any, Any], Any], consume: Callable[[Any], None], *,
-               executor: str = DEFAULT_EXECUTOR, jobs: int = 2,
+               executor: str = DEFAULT_EXECUTOR, jobs: int = defaults.FIT_JOBS,
                scheduler: str | None = None, window: int | None = None) -> Any:
     """Run ``fn(*task)`` for every task; hand each item to ``consume``; tree-sum the parts.
 
@@ -199,7 +200,7 @@ class Executor:
         LocalCluster is started on entry and closed on exit.
     """
 
-    def __init__(self, executor: str = DEFAULT_EXECUTOR, jobs: int = 2,
+    def __init__(self, executor: str = DEFAULT_EXECUTOR, jobs: int = defaults.FIT_JOBS,
                  scheduler: str | None = None) -> None:
         check_executor(executor, jobs, scheduler)
         self.executor, self.jobs, self.scheduler = executor, jobs, scheduler

@@ -147,7 +147,7 @@ class FIRKernelFit:
         """``g[m]``, the weight of ``u(k-m)`` for ``m = 0..taps`` (``g[0] = 0``)."""
         return self.fit.model.channels[name].impulse_response()
 
-    def gains_record(self, level: float = 0.95) -> dict:
+    def gains_record(self, level: float = defaults.GAIN_LEVEL) -> dict:
         """The posterior gain intervals as ``gtawid fit`` records them (``gain_intervals``,
         method ``posterior``; :func:`gtawid.ident.average.as_record`)."""
         from gtawid.ident.average import as_record
@@ -176,7 +176,7 @@ class FIRKernelFit:
 
 
 def fir_kernel_fit(data: LaggedData, taps: int, max_delay: int = 0,
-                   kernel: str = DEFAULT_KERNEL, *, offsets: str = "joint",
+                   kernel: str = DEFAULT_KERNEL, *, offsets: str = defaults.FIT_OFFSETS,
                    base: Mapping[str, float] | None = None,
                    criterion: str | None = None) -> FIRKernelFit:
     """Fit one output's ``fir-kernel`` model (module docstring).
@@ -230,7 +230,7 @@ def fir_kernel_fit(data: LaggedData, taps: int, max_delay: int = 0,
 
 def fit_experiments(experiments: Sequence[Experiment], output: str, taps: int | None = None,
                     max_delay: int = 0, kernel: str = DEFAULT_KERNEL, *,
-                    offsets: str = "joint", base: Mapping[str, float] | None = None
+                    offsets: str = defaults.FIT_OFFSETS, base: Mapping[str, float] | None = None
                     ) -> FIRKernelFit:
     """:func:`fir_kernel_fit` of ``output`` over ``experiments`` stacked (one intercept per
     experiment), with the taps of :func:`choose_taps`."""

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.errors import SearchError
 from gtawid.core.model import Channel, OutputModel
 from gtawid.core.regressors import LaggedData, stack
@@ -220,7 +221,7 @@ def output_model(data: LaggedData, structure: Mapping[str, tuple[int, int]],
 
 
 def fit_lagged(data: LaggedData, structure: Mapping[str, tuple[int, int]], *,
-               offsets: str = "joint", base: Mapping[str, float] | None = None,
+               offsets: str = defaults.FIT_OFFSETS, base: Mapping[str, float] | None = None,
                criterion: str | None = None, ar_lags: np.ndarray | None = None
                ) -> OutputFit:
     """Fit ``structure`` on prepared :class:`LaggedData` (see :func:`fit_output`).
@@ -269,7 +270,7 @@ def first_lag(structure: Mapping[str, tuple[int, int]]) -> int:
 
 
 def fit_output(experiments: Sequence[Experiment], output: str,
-               structure: Mapping[str, tuple[int, int]], *, offsets: str = "joint",
+               structure: Mapping[str, tuple[int, int]], *, offsets: str = defaults.FIT_OFFSETS,
                base: Mapping[str, float] | None = None, max_lag: int | None = None,
                criterion: str | None = None) -> OutputFit:
     """Least-squares fit of one output of one or more experiments on a fixed structure.

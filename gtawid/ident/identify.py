@@ -96,7 +96,7 @@ class Settings:
     validate: float | None = None
     top: int = defaults.FIT_TOP
     jobs: int = defaults.FIT_JOBS
-    estimator: str = "ls"
+    estimator: str = defaults.FIT_ESTIMATOR
     model_class: str = "ma"
     max_na: int = defaults.ARX_MAX_NA
     taps: int | None = None
@@ -169,7 +169,7 @@ class OutputResult:
     """The fit's output lags are the search's (ARX); False for an oe fit, whose ``ar`` is
     one pole per input on the ARX search's windows (:func:`oe_from_arx`)."""
 
-    def to_dict(self, top: int = 10) -> dict:
+    def to_dict(self, top: int = defaults.FIT_TOP) -> dict:
         if self.search is None:   # fir-kernel: its kernel, no covariance of its many taps
             d = self.fit.to_dict()
             d.pop("covariance", None)      # the gains' posterior is in gain_intervals

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.model import ESTIMATORS, KERNELS  # noqa: F401 (ESTIMATORS: re-exported)
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import SearchError
@@ -394,7 +395,7 @@ class KernelFit:
         return np.sqrt(np.clip(np.einsum("ip,pq,iq->i", a, self.cov_params_, a), 0, None))
 
 
-def posterior_gains(kf: KernelFit, level: float = 0.95):
+def posterior_gains(kf: KernelFit, level: float = defaults.GAIN_LEVEL):
     """The :class:`gtawid.ident.average.OutputGains` of the gains' posterior,
     ``a'theta +- z sqrt(sigma^2 a' M^-1 a)`` (method ``posterior``)."""
     from gtawid.ident.average import OutputGains
@@ -524,7 +525,7 @@ def _starts(kind: str, gram, delays, max_lag, n, lambdas: Sequence[float] = LAMB
 
 
 def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
-               offsets: str = "joint", base: Mapping[str, float] | None = None,
+               offsets: str = defaults.FIT_OFFSETS, base: Mapping[str, float] | None = None,
                delays: Mapping[str, int] | None = None,
                start: Mapping[str, int] | None = None, shift: bool = True,
                lambda_starts: Sequence[float] = LAMBDA_STARTS) -> KernelFit:
@@ -604,7 +605,7 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
                      nll=float(nll), n_samples=n)
 
 
-def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = "joint",
+def as_output_fit(kf: KernelFit, data: LaggedData, *, offsets: str = defaults.FIT_OFFSETS,
                   base: Mapping[str, float] | None = None,
                   criterion: str | None = None) -> OutputFit:
     """The kernel fit as an :class:`gtawid.ident.fit.OutputFit` (for ``models.json``).

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.model import Channel, OutputModel
 from gtawid.errors import SearchError
@@ -151,7 +152,7 @@ def _records(experiments: Sequence[Experiment], output: str):
 
 def fit_oe(experiments: Sequence[Experiment], output: str,
            windows: Mapping[str, tuple[int, int]], rows: Mapping[str, np.ndarray], *,
-           offsets: str = "joint", base: Mapping[str, float] | None = None,
+           offsets: str = defaults.FIT_OFFSETS, base: Mapping[str, float] | None = None,
            pole: float = 0.9, criterion: str | None = None) -> "OEFit":
     """Fit the OE model (module docstring) of ``output`` on the samples ``rows``.
 
@@ -311,7 +312,8 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
                  dict(zip(inputs, win)))
 
 
-def oe_output(experiments: Sequence[Experiment], arx: OutputFit, *, offsets: str = "joint",
+def oe_output(experiments: Sequence[Experiment], arx: OutputFit, *,
+              offsets: str = defaults.FIT_OFFSETS,
               base: Mapping[str, float] | None = None) -> OutputFit:
     """The ARX-form record (:attr:`OEFit.fit`) of the OE fit of the output of an ARX
     fit ``arx`` on its samples and input windows (its structure), every pole started at

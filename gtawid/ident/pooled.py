@@ -111,7 +111,7 @@ class PooledGram:
         return self.n_experiments if self.offsets == "joint" else 0
 
 
-def accumulate(exp: Experiment, output: str, max_lag: int, offsets: str = "joint",
+def accumulate(exp: Experiment, output: str, max_lag: int, offsets: str = defaults.FIT_OFFSETS,
                base: float | None = None, gram: np.ndarray | None = None
                ) -> tuple[PooledGram, WeldMoments]:
     """One experiment's term of the pooled Gram matrix and its moments.

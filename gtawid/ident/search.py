@@ -584,7 +584,7 @@ def check_excitation(gram: np.ndarray, n: int, peak: np.ndarray, inputs: tuple[s
                               "apart")
 
 
-def rss_table(data: LaggedData, grid: Grid, *, offsets: str = "joint",
+def rss_table(data: LaggedData, grid: Grid, *, offsets: str = defaults.FIT_OFFSETS,
               base: Mapping[str, float] | None = None) -> np.ndarray:
     """The residual sum of squares of every structure of the grid.
 

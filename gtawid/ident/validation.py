@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.errors import SearchError
 
@@ -190,7 +191,7 @@ class Validation:
     traces: Mapping[tuple[str, str, str], Trace] = field(default_factory=dict)
     choice: "ClassChoice | None" = None
     """How the model class was chosen on these welds (:func:`choose_class`), if it was."""
-    initial_state: str = "offset"
+    initial_state: str = defaults.INITIAL_STATE
 
     criterion = CRITERION
 
@@ -272,7 +273,7 @@ def _model_offset(model: Any, name: str) -> float:
 def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
              operating_point: Mapping[str, float], *,
              horizons: Sequence[int] = HORIZONS, offset: str = "estimated",
-             source: str | None = None, initial_state: str = "offset") -> Validation:
+             source: str | None = None, initial_state: str = defaults.INITIAL_STATE) -> Validation:
     """Free-run and k-step fit % of every model and output on held-out experiments.
 
     Parameters
@@ -526,7 +527,7 @@ def choose_class(candidates: Mapping[str, Mapping[str, Any]],
                  *, reference: str = "general", horizons: Sequence[int] = HORIZONS,
                  offset: str = "estimated", source: str | None = None,
                  skipped: Mapping[str, str] | None = None,
-                 initial_state: str = "offset") -> Validation:
+                 initial_state: str = defaults.INITIAL_STATE) -> Validation:
     """Choose the model class per output by the free-run fit % on held-out welds.
 
     Parameters

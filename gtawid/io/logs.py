@@ -47,6 +47,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid import INPUTS, OUTPUTS
 from gtawid.core.cells import parse_cells
 from gtawid.core.process import Process
@@ -192,7 +193,8 @@ def _check_csv_options(period: float | None, tolerance: float, min_samples: int)
 
 
 def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = None,
-             period: float | None = None, tolerance: float = 0.01, min_samples: int = 20,
+             period: float | None = None, tolerance: float = defaults.LOAD_TOLERANCE,
+             min_samples: int = defaults.LOAD_MIN_SAMPLES,
              operating_point: Mapping[str, float] | None = None,
              permitted_range: Mapping[str, Sequence[float]] | None = None,
              strict: bool = False, inputs_only: bool = False,

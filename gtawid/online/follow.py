@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
+from gtawid import defaults
 from gtawid.core.cells import parse_cells
 from gtawid.errors import DataFileError, GtawidWarning
 from gtawid.online.realtime import OnlineStream, StreamStep
@@ -46,7 +47,7 @@ def _numbers(cells: Sequence[str], where: str, columns: Sequence[str],
 
 def follow(lines: Iterable[str], stream: OnlineStream, source: str = "<stdin>", *,
            columns: Sequence[str] | None = None, period: float | None = None,
-           tolerance: float = 0.01) -> Iterator[FollowStep]:
+           tolerance: float = defaults.LOAD_TOLERANCE) -> Iterator[FollowStep]:
     """Feed the samples of a CSV log to ``stream`` as their lines arrive.
 
     Parameters

@@ -250,7 +250,8 @@ def _coefficients(model: OutputModel) -> np.ndarray:
     return np.concatenate([np.asarray(ch.coefficients) for ch in model.channels.values()])
 
 
-def prior_offset(model: OutputModel, experiment: str | None, prior: str = "own") -> float:
+def prior_offset(model: OutputModel, experiment: str | None,
+                 prior: str = defaults.ONLINE_PRIOR) -> float:
     """The prior offset: with ``prior="own"`` the experiment's own offset of ``model``
     where it has one, else (or with ``prior="mean"``) the mean of its offsets."""
     icpt = model.intercept

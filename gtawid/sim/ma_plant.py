@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gtawid import INPUTS, OUTPUTS
+from gtawid import INPUTS, OUTPUTS, defaults
 from gtawid.errors import GtawidWarning, PlantError
 from gtawid.core.model import MAModel
 from gtawid.io.paper import Paper, SeamProfile
@@ -48,7 +48,7 @@ from gtawid.core.process import Process
 from gtawid.core.seeds import noise_stream
 from gtawid.core.validate import check_choice, check_int
 
-PLANTS: tuple[str, ...] = ("individual", "general")
+PLANTS: tuple[str, ...] = defaults.PLANTS
 """The plants: each experiment's Table 2 model, or Eq. 8 with its Table 2 intercepts."""
 
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.analysis.intervals import (OutputGains, from_fit, model_average, posterior,
                                        window_pad)
 from gtawid.analysis.uncertainty import bootstrap_static_gains
@@ -61,7 +62,8 @@ GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
 
 
 def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: OutputFit,
-                   truth: OutputModel, rng: np.random.Generator, *, level: float = 0.95,
+                   truth: OutputModel, rng: np.random.Generator, *,
+                   level: float = defaults.GAIN_LEVEL,
                    bootstrap: int = BOOTSTRAP, methods: Sequence[str] | None = None
                    ) -> list[dict]:
     """The interval of every method for every channel of one output (module docstring).
@@ -127,7 +129,7 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
     return rows
 
 
-def reference(true_fit: OutputFit, inputs: Sequence[str], level: float = 0.95
+def reference(true_fit: OutputFit, inputs: Sequence[str], level: float = defaults.GAIN_LEVEL
               ) -> OutputGains:
     """The reference ``ls-true``: least squares on the true structure, Student's t interval
     of each static gain on the fit's ``n - p`` degrees of freedom (statsmodels'
@@ -154,7 +156,7 @@ class IntervalTable:
     """
 
     records: pd.DataFrame
-    level: float = 0.95
+    level: float = defaults.GAIN_LEVEL
 
     def to_frame(self) -> pd.DataFrame:
         """Per excitation, channel type and method: n, coverage % and its MC SE, mean
@@ -256,7 +258,7 @@ def coverage_study(paper, seeds: Sequence[int] = range(34), *, grid: Grid = Grid
 def reference_study(paper, seeds: Sequence[int] = range(400), *,
                     excitations: Sequence[str] = EXCITATIONS,
                     experiments: Sequence[str] | None = None, max_lag: int = Grid().max_lag,
-                    level: float = 0.95) -> IntervalTable:
+                    level: float = defaults.GAIN_LEVEL) -> IntervalTable:
     """``ls-true`` alone on the simulations of :func:`coverage_study` (no search: about
     0.01 s of CPU per experiment), to measure the reference's coverage on many more
     experiments than the study has (``benchmarks/intervals.py --reference``).

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gtawid import defaults
 from gtawid.control.closed_loop import back_width_metrics
 from gtawid.control.controllers import PAPER_INPUT_WEIGHT, Settings
 from gtawid.control.penetration import (BackWidthLoop, BackWidthModel, OpenLoop,
@@ -302,7 +303,7 @@ def n_runs(design: Design) -> int:
                                + len(d.blend_plants) * len(closed))
 
 
-def tune(ctx: _Context, jobs: int = 1, tally: _Tally | None = None
+def tune(ctx: _Context, jobs: int = defaults.STUDY_JOBS, tally: _Tally | None = None
          ) -> tuple[dict[str, dict], pd.DataFrame]:
     """Every controller's grid on the training replicates of the tuning scenarios: the
     chosen point per controller and the table of every point's mean bb RMS (mm) and score.
@@ -333,7 +334,7 @@ def tune(ctx: _Context, jobs: int = 1, tally: _Tally | None = None
     return chosen, pd.DataFrame(rows)
 
 
-def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = 1,
+def evaluate(ctx: _Context, chosen: Mapping[str, dict], jobs: int = defaults.STUDY_JOBS,
              tally: _Tally | None = None) -> pd.DataFrame:
     """Every controller at its chosen point on the evaluation replicates of every scenario
     (replicate 0's bb series kept for the figures), then every controller but the
@@ -422,7 +423,7 @@ class PenetrationStudy:
         return mean.reset_index()
 
 
-def penetration_study(*, paper: Paper, models, design: Design, jobs: int = 1,
+def penetration_study(*, paper: Paper, models, design: Design, jobs: int = defaults.STUDY_JOBS,
                       models_source: str = "",
                       progress: Callable[[int, int], None] | None = None) -> PenetrationStudy:
     """The study of the module docstring; ``progress(done, total)``, if given, after each
