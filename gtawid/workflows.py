@@ -955,7 +955,7 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
-        bootstrap = 200
+        bootstrap = defaults.INTERVAL_BOOTSTRAP
     if bootstrap and asked and "bootstrap" not in asked:
         asked.append("bootstrap")    # --bootstrap N asks for it too: shown, not dropped
     mfile, process, model = _chosen_models(models, model, process_file)
