@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -851,8 +851,13 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
             process_file: PathLike | None = None, fmt: str | None = None,
-            out: PathLike | None = None, force: bool = False) -> RGAResult | RGATable:
+            out: PathLike | None = None, force: bool = False,
+            given: Collection[str] = ()) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
+
+    Every option is checked here, once: with ``phi``, ``model``, ``level``, ``seed``,
+    ``bootstrap``, ``intervals`` and ``store`` are refused (they need a models file);
+    without a bootstrap, ``seed`` is (only the bootstrap draws at random).
 
     Parameters
     ----------
@@ -906,6 +911,10 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
         ``model="all"`` with ``intervals`` is refused before any refit.
     out, force : optional
         The file the caller writes the result to, checked first (:func:`check_out`).
+    given : collection of str
+        The options among ``--model``, ``--level`` and ``--seed`` the caller set (the
+        CLI's: an option the user gave counts, not its value); an option whose value is
+        not its default counts too.
 
     Returns
     -------
@@ -925,6 +934,19 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
 
     from gtawid.core.validate import check_int
 
+    set_ = [o for o, value, default in (("--model", model, None),
+                                        ("--level", level, defaults.GAIN_LEVEL),
+                                        ("--seed", seed, 0))
+            if o in given or value != default]
+    if phi is not None and set_:
+        raise AnalysisError(f"{set_[0]} does nothing with --phi: " + {
+            "--model": "it picks a model of MODELS.json",
+            "--level": "it is the level of the intervals, which need a models file",
+            "--seed": "it seeds the bootstrap, which needs a models file"}[set_[0]])
+    if (phi is None and "--seed" in set_ and not bootstrap
+            and "bootstrap" not in intervals):
+        raise AnalysisError("--seed does nothing without --bootstrap or --intervals "
+                            "bootstrap: only the bootstrap draws at random")
     check_out(out, force)
     if fmt == "csv" and model == "all" and intervals:
         raise AnalysisError(CSV_TWO_TABLES)

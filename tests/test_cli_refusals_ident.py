@@ -168,6 +168,31 @@ def test_rga_phi_refuses_options_that_do_nothing(extra, fragment):
     assert_user_error(run("rga", "--phi", PHI, *extra), fragment)
 
 
+@pytest.mark.parametrize("args, fragment", [
+    (("--phi", PHI, "--level", 0.95), "--level does nothing with --phi"),   # the default
+    (("--phi", PHI, "--seed", 0), "--seed does nothing with --phi"),
+    ((MODELS, "--seed", 0), "--seed does nothing without --bootstrap or --intervals "
+                            "bootstrap: only the bootstrap draws at random"),
+])
+def test_rga_refuses_an_option_given_at_its_default_value(args, fragment):
+    """An option the user gave counts, not its value (the CLI tells run_rga which)."""
+    assert_user_error(run("rga", *args), fragment)
+
+
+def test_rga_seed_without_a_bootstrap_is_refused_by_the_library_too():
+    """The checks live in workflows.run_rga, once: a library call is refused the same."""
+    from gtawid.workflows import run_rga
+
+    with pytest.raises(GtawidError, match="^--seed does nothing with --phi: it seeds"):
+        run_rga(phi=PHI, seed=3)
+    with pytest.raises(GtawidError, match="^--seed does nothing without --bootstrap"):
+        run_rga(MODELS, seed=3)
+    with pytest.raises(GtawidError, match="^--model does nothing with --phi"):
+        run_rga(phi=PHI, model="general")
+    # the library's own defaults, passed by value, are not an option given
+    assert run_rga(phi=PHI, level=0.95, seed=0, model=None).pairing
+
+
 def test_rga_seed_without_a_bootstrap_is_refused():
     assert_user_error(run("rga", MODELS, "--seed", 9), "--seed does nothing without "
                       "--bootstrap")

@@ -325,18 +325,26 @@ def either(value, alias, name: str, alias_name: str):
     return value if value is not None else alias
 
 
+def given_options(*names: str) -> list[str]:
+    """The options (``--seed``) of the parameters ``names`` (``seed``) that the user set,
+    on the command line or in a default map (not by their defaults), in that order."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    return [next(o for p in ctx.command.params if p.name == name
+                 for o in p.opts if o.startswith("--"))
+            for name in names
+            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+
+
 def refuse_unused(unused: dict[str, str]) -> None:
     """Refuse options given that would do nothing: ``unused`` maps a parameter name to
     why it does nothing here (``"--seeds"`` is read from its name). An option the user
     set counts (on the command line, or a default map), not its default."""
-    from click.core import ParameterSource
-
-    ctx = click.get_current_context()
     for name, why in unused.items():
-        if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None):
-            option = next(o for p in ctx.command.params if p.name == name
-                          for o in p.opts if o.startswith("--"))
-            raise CliError(f"{option} does nothing {why}")
+        option = given_options(name)
+        if option:
+            raise CliError(f"{option[0]} does nothing {why}")
 
 
 DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "

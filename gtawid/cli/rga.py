@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from gtawid import defaults
-from gtawid.cli import (either, emit, format_option, hidden_alias, library_errors,
-                        main, model_option, out_option, process_option, refuse_unused,
+from gtawid.cli import (either, emit, format_option, given_options, hidden_alias,
+                        library_errors, main, model_option, out_option, process_option,
                         to_json)
 
 INTERVALS = ("delta", "window-pad", "average", "average-aic", "average-hq",
@@ -101,20 +101,13 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     from gtawid.workflows import run_rga
 
     store = either(store, store_alias, "STORE", "--store")
-    if phi is not None:
-        refuse_unused({name: "with --phi: " + why for name, why in (
-            ("model_name", "it picks a model of MODELS.json"),
-            ("level", "it is the level of the intervals, which need a models file"),
-            ("seed", "it seeds the bootstrap, which needs a models file"))})
-    elif not bootstrap and "bootstrap" not in intervals:
-        refuse_unused({"seed": "without --bootstrap or --intervals bootstrap: only the "
-                               "bootstrap draws at random"})
     with library_errors():
         names = {k: None if v is None else [n.strip() for n in v.split(",")]
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store, **names,
                          intervals=intervals, pad=pad, process_file=process_file,
-                         fmt=fmt, out=out, force=force)
+                         fmt=fmt, out=out, force=force,
+                         given=given_options("model_name", "level", "seed"))
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)
