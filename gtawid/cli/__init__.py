@@ -32,9 +32,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import contextlib  # noqa: E402
 import functools  # noqa: E402
-import json  # noqa: E402
 import logging  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -375,22 +373,12 @@ _FORMAT_HELP = {"text": "text (aligned columns)", "md": "md (Markdown)",
                 "json": "json (the same values, machine-readable)"}
 
 
-def _plain(obj):
-    """``obj`` with NaN as None and numpy scalars as Python numbers (for JSON)."""
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else obj
-    return obj
-
-
 def to_json(obj) -> str:
-    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises)."""
-    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises):
+    :func:`gtawid.report.json_text.json_text`."""
+    from gtawid.report.json_text import json_text
+
+    return json_text(obj)
 
 
 def print_table(table, fmt: str, as_json=None) -> None:
