@@ -13,11 +13,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,7 @@ from gtawid.io.process import (constants_process, is_default_process, is_other_p
                                paper_process, process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              list_experiments, read_experiments, write_experiments)
+from gtawid.report.json_text import json_text
 from gtawid.report.tables import render
 
 if TYPE_CHECKING:  # the analysis, excitation, simulation and report modules are imported
@@ -1327,6 +1328,101 @@ def control(*, plant: str = defaults.PLANT, scenario: str = "none",
     return Written(table, tuple(files + figures))
 
 
+def run_control(*, fmt: str = "text", given: Mapping[str, str] | None = None,
+                settings: Mapping[str, Any] | None = None, all_runs: bool = False,
+                out: PathLike | None = None, force: bool = False,
+                controller: str = defaults.CONTROLLER,
+                controllers: Sequence[str] | None = None, noise: bool = True,
+                **kw) -> Written:
+    """``gtawid control``'s one call: the options checked, the settings built, the run
+    (or with ``all_runs`` the table) run by :func:`control` and written.
+
+    Parameters
+    ----------
+    fmt : {"text", "md", "json"}
+        How the result is printed or, with ``all_runs`` and ``out``, written (``md``:
+        the report of :func:`control`; ``text``, ``json``: the table as printed).
+    given : mapping of str to str, optional
+        ``{name: option}`` of the options the caller set (the CLI's: an option given
+        counts, not its value), by :class:`~gtawid.control.controllers.Settings` field
+        (``input_weight``: ``--weights``) or keyword name. A controller setting that none
+        of the controllers run reads is refused (a :class:`ControlError` naming the
+        option), as are ``forgetting`` with the ``window`` estimator, ``rate`` with the
+        constraint ``none`` and ``seed`` without noise.
+    settings : mapping, optional
+        The fields of :class:`~gtawid.control.controllers.Settings`.
+    all_runs, out, force, controller, controllers, noise, **kw
+        As for :func:`control` (with ``all_runs``, ``out`` is the table's file).
+
+    Returns
+    -------
+    Written
+        :func:`control`'s, with ``text`` what the command prints on standard output
+        (None: nothing, the table went to ``out``).
+    """
+    import pandas as pd
+
+    from gtawid.control.controllers import CONTROLLERS, Settings as ControlSettings
+    from gtawid.control.controllers import unused_settings
+
+    given = dict(given or {})
+    fields = dict(settings or {})
+
+    def refuse(unused: Mapping[str, str]) -> None:
+        for name, why in unused.items():
+            if name in given:
+                raise ControlError(f"{given[name]} does nothing {why}")
+
+    ran = ([controller] if not all_runs else list(CONTROLLERS) if controllers is None
+           else list(controllers))
+    if set(ran) <= set(CONTROLLERS):           # an unknown controller: control() says so
+        where = (f"with --controllers {','.join(ran)}" if all_runs
+                 else f"with --controller {ran[0]}")
+        refuse({name: f"{where} ({why})" for name, why in unused_settings(ran).items()})
+    refuse({**({"forgetting": f"with --estimator window (least squares on the last "
+                              f"{ControlSettings().window} samples)"}
+               if fields.get("estimator") == "window" else {}),
+            **({"rate": "with --constraint none (no constraint is imposed)"}
+               if fields.get("constraint") == "none" else {}),
+            **({"seed": "with --noiseless (the seed draws only the measurement noise)"}
+               if not noise else {})})
+    to_file = all_runs and out is not None and fmt != "md"
+    if to_file:
+        check_writable(out, force)             # before the table is run, not after
+    done = control(settings=ControlSettings(**fields), all_runs=all_runs,
+                   out=None if all_runs else out, force=force, controller=controller,
+                   controllers=controllers, noise=noise,
+                   report=out if all_runs and fmt == "md" else None, **kw)
+    result = done.result
+    if not all_runs:
+        text = (json_text({"plant": result.attrs["plant"],
+                           "scenario": result.attrs["scenario"]["name"],
+                           "controller": result.attrs["controller"],
+                           "seed": result.attrs["seed"], "metrics": dict(result.metrics),
+                           **process_entry(result.process)}) if fmt == "json"
+                else render(pd.DataFrame({"metric": list(result.metrics),
+                                          "value": list(result.metrics.values())}), fmt))
+    else:
+        text = control_table_text(result, fmt)
+        if to_file:
+            write_text(out, text, force)
+            text = None
+        elif out is not None:                  # md: the report control() wrote
+            text = None
+    return dataclasses.replace(done, text=text)
+
+
+def control_table_text(table, fmt: str) -> str:
+    """A control table as ``gtawid control --all`` prints it: ``json`` (with the process
+    entry of another process), ``md`` (:func:`control_markdown`), else text (the table,
+    then the best controller of each cell)."""
+    if fmt == "json":
+        return json_text({**table.to_dict(), **process_entry(table.process)})
+    if fmt == "md":
+        return control_markdown(table)
+    return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
+
+
 def write_run(path: PathLike, run, force: bool = False, timing: bool = False) -> Path:
     """Write one closed-loop run as a series file (``gtawid.control/1``): group ``run``
     with ``t`` (s), ``setpoint``, ``outputs`` (depression, width, back_width), ``inputs``
@@ -1876,22 +1972,6 @@ def _weld_lines(exps: Sequence[Experiment], written: str) -> list[str]:
                         for o in exps[0].output_names)
             + f" -> {written}"
             for row in summary_frame(exps).to_dict("records")]
-
-
-def control_settings(**fields):
-    """The controller settings of ``gtawid control``
-    (:class:`gtawid.control.controllers.Settings`; no ``fields``: the defaults)."""
-    from gtawid.control.controllers import Settings as ControlSettings
-
-    return ControlSettings(**fields)
-
-
-def unused_control_settings(controllers: Sequence[str]) -> dict[str, str]:
-    """``{setting: why}`` of the controller settings none of ``controllers`` reads
-    (:func:`gtawid.control.controllers.unused_settings`)."""
-    from gtawid.control.controllers import unused_settings
-
-    return unused_settings(controllers)
 
 
 def control_markdown(table) -> str:

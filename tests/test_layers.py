@@ -506,3 +506,37 @@ def test_the_no_process_check_sees_each_form():
            "    return process is e, process == None, process or other()\n")
     assert _no_process_places(src) == [(2, "f"), (3, "f"), (6, "f.C.g"), (6, "f.C.g"),
                                        (7, "f"), (8, "f"), (8, "f"), (9, "f")]
+
+
+# --- a command calls one function of workflows (CONTRIBUTING.md: cli/) ---------------------
+
+def _workflow_names(path: Path) -> set[str]:
+    """The names of :mod:`gtawid.workflows` a module uses: ``workflows.X`` and ``from
+    gtawid.workflows import X``."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id == "workflows"):
+            names.add(node.attr)
+        elif isinstance(node, ast.ImportFrom) and node.module == "gtawid.workflows":
+            names |= {a.name for a in node.names}
+    return names
+
+
+SEVERAL_WORKFLOW_CALLS = {
+    "__init__.py": {"write_text"},                       # emit: a file instead of stdout
+    "analyze.py": {"run_analyze", "analysis_markdown"},
+    "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
+    "fit.py": {"run_fit", "Settings", "is_batch_path"},
+    "online.py": {"run_online", "online_settings", "process_entry"},
+    "process.py": {"process_check", "process_show", "process_show_text"},  # 2 commands
+}
+"""The command modules that still use more than one name of workflows (the list only
+shrinks: a module that uses one, or other names, fails until it is updated)."""
+
+
+def test_every_command_calls_one_workflow_function():
+    found = {p.name: _workflow_names(p) for p in _in_room("cli")}
+    several = {k: v for k, v in found.items() if len(v) > 1 or k in SEVERAL_WORKFLOW_CALLS}
+    assert several == SEVERAL_WORKFLOW_CALLS, several
+    assert found["control.py"] == {"run_control"}

@@ -115,3 +115,27 @@ def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_
                          max_delay=8, max_order=6)
     assert done.result.settings.grid_auto is None       # not widened: one fit of the store
     assert opened == [str(store)] * (2 + 1 + 3)
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"settings": {"estimator": "window"}, "given": {"forgetting": "--forgetting"}},
+     "--forgetting does nothing with --estimator window (least squares on the last 40 "
+     "samples)"),                                     # defaults.CONTROL_WINDOW = 40
+    ({"noise": False, "given": {"seed": "--seed"}},
+     "--seed does nothing with --noiseless (the seed draws only the measurement noise)"),
+    ({"controller": "pi", "given": {"forgetting": "--forgetting"}},
+     "--forgetting does nothing with --controller pi"),
+    ({"all_runs": True, "controllers": ["fixed"], "given": {"input_weight": "--weights"}},
+     None),                                           # fixed reads the input weights
+])
+def test_run_control_checks_the_options_it_is_given(kw, message, tmp_path):
+    """``gtawid control``'s one workflow call refuses an option given that does nothing
+    (by name, whatever its value), before any run; none given, nothing is refused."""
+    if message is None:
+        with pytest.raises(GtawidError, match="^seeds must be an int"):   # control() ran
+            workflows.run_control(seeds=0, **kw)
+        return
+    with pytest.raises(GtawidError) as e:
+        workflows.run_control(out=tmp_path / "run.h5", **kw)
+    assert str(e.value).startswith(message), e.value
+    assert not (tmp_path / "run.h5").exists()

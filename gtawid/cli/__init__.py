@@ -329,9 +329,9 @@ def given_options(*names: str) -> list[str]:
     from click.core import ParameterSource
 
     ctx = click.get_current_context()
-    return [next(o for p in ctx.command.params if p.name == name
-                 for o in p.opts if o.startswith("--"))
-            for name in names
+    opts = {p.name: next((o for o in p.opts if o.startswith("--")), p.opts[0])
+            for p in ctx.command.params}
+    return [opts[name] for name in names
             if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
 
 

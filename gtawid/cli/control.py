@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 
 import click
 
 from gtawid import defaults
-from gtawid.cli import (CliError, library_errors, main, process_option,
-                        refuse_unused, status, to_json)
+from gtawid.cli import (CliError, given_options, library_errors, main, process_option,
+                        refuse_unused, status)
 from gtawid.cli.progress import progress_bar
 
 CONTROLLERS = defaults.CONTROLLERS
@@ -232,89 +233,41 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
                               if paper_set else
                               {"plant": "with --all but without --paper-set (--plants "
                                         "selects)"})})
+        fields = {v: k for k, v in SETTING_OPTIONS.items()}    # option name -> field
+        given = {fields.get(p.name, p.name): option for p in click.get_current_context(
+                 ).command.params for option in given_options(p.name)}
         plant_list, scenario_list, controller_list = (
             _names(plants, "--plants"), _names(scenarios, "--scenarios"),
             _names(controllers, "--controllers"))
-        _refuse_unread_settings([controller] if not all_runs else
-                                list(CONTROLLERS) if controller_list is None
-                                else controller_list, all_runs)
-        refuse_unused({**({"forgetting": f"with --estimator window (least squares on the "
-                                         f"last {workflows.control_settings().window} samples)"}
-                           if estimator == "window" else {}),
-                       **({"rate": "with --constraint none (no constraint is imposed)"}
-                          if constraint == "none" else {}),
-                       **({"seed": "with --noiseless (the seed draws only the measurement "
-                                   "noise)"} if noiseless else {})})
-        if all_runs and out is not None and fmt != "md":
-            workflows.check_writable(out, force)   # before the table is run, not after
-        settings = workflows.control_settings(
+        settings = dict(
             first=_numbers(first, "--first", int), horizon=_numbers(horizon, "--horizon", int),
             control_horizon=control_horizon, input_weight=_numbers(weights, "--weights"),
             alpha=_numbers(alpha, "--alpha"), constraint=constraint,
             rate=_numbers(rate, "--rate"), iterations=iterations, loop_cost=loop_cost,
             estimator=estimator, forgetting=forgetting, t_filter=t_filter)
-        done = _control_with_progress(workflows, all_runs, dict(
-            plant=plant, scenario=scenario, controller=controller, models=models,
-            out=None if all_runs else out, seed=seed, plot=plot, settings=settings,
-            setpoint=_numbers(setpoint, "--setpoint"), noise=not noiseless,
-            all_runs=all_runs, plants=plant_list, scenarios=scenario_list,
-            controllers=controller_list, seeds=seeds, jobs=jobs, paper_set=paper_set,
-            report=out if all_runs and fmt == "md" else None,
-            command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "", force=force,
-            process_file=process_file, objective=objective, bb_target=bb_target,
-            bb_every=bb_every, bb_model=bb_model, faults=faults,
-            **({} if all_runs else {"timing": timing})))
-        if all_runs and out is not None and fmt != "md":
-            workflows.write_text(out, _table_text(done.result, fmt), force)
+        with (progress_bar("runs", ("closed-loop runs",)) if all_runs
+              else contextlib.nullcontext()) as progress:
+            done = workflows.run_control(
+                fmt=fmt, given=given, settings=settings, plant=plant, scenario=scenario,
+                controller=controller, models=models, out=out, seed=seed, plot=plot,
+                setpoint=_numbers(setpoint, "--setpoint"), noise=not noiseless,
+                all_runs=all_runs, plants=plant_list, scenarios=scenario_list,
+                controllers=controller_list, seeds=seeds, jobs=jobs, paper_set=paper_set,
+                command="gtawid " + " ".join(sys.argv[1:]) if all_runs else "",
+                force=force, process_file=process_file, objective=objective,
+                bb_target=bb_target, bb_every=bb_every, bb_model=bb_model, faults=faults,
+                timing=timing, progress=progress)
     for f in done.files:
         status(f"wrote {f}")
-    if all_runs:
-        if out is None:
-            click.echo(_table_text(done.result, fmt), nl=False)
-        return
-    _print_run(done.result, fmt)
-
-
-def _control_with_progress(workflows, all_runs: bool, kw: dict):
-    """``workflows.control(**kw)``, with --all under a progress bar of the runs."""
     if not all_runs:
-        return workflows.control(**kw)
-    with progress_bar("runs", ("closed-loop runs",)) as progress:
-        return workflows.control(progress=progress, **kw)
+        _run_status(done.result, fmt)
+    if done.text is not None:
+        click.echo(done.text, nl=False)
 
 
-
-
-def _refuse_unread_settings(ran: list[str], all_runs: bool) -> None:
-    """Refuse a controller setting that none of the controllers run reads
-    (:data:`~gtawid.control.controllers.SETTING_USERS`; with --all every controller runs
-    unless --controllers selects). An unknown controller is left to the library."""
-    from gtawid import workflows
-
-    if not set(ran) <= set(CONTROLLERS):
-        return
-    where = f"with --controllers {','.join(ran)}" if all_runs else f"with --controller {ran[0]}"
-    refuse_unused({SETTING_OPTIONS.get(field, field): f"{where} ({why})"
-                   for field, why in workflows.unused_control_settings(ran).items()})
-
-
-def _table_text(table, fmt: str) -> str:
-    from gtawid import workflows
-    from gtawid.report.tables import render
-
-    if fmt == "json":
-        return to_json({**table.to_dict(), **workflows.process_entry(table.process)})
-    if fmt == "md":
-        return workflows.control_markdown(table)
-    return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
-
-
-def _print_run(run, fmt: str) -> None:
-    import pandas as pd
-
-    from gtawid import workflows
-    from gtawid.report.tables import render
-
+def _run_status(run, fmt: str) -> None:
+    """The status lines of one run on standard error: the controller's compute per sample
+    and (not with ``json``) where the loop closed."""
     tm = run.timing()          # the machine's, so on stderr: stdout stays reproducible
     if tm:
         status(f"controller compute per sample: first closed-loop sample "
@@ -322,16 +275,7 @@ def _print_run(run, fmt: str) -> None:
                f"{1e3 * tm['p99_s']:.3g} ms ({100 * tm['p99_period']:.2g} % of the "
                f"{run.t[1] - run.t[0]:g} s period), max {1e3 * tm['max_s']:.3g} ms; CPU "
                f"p99 {1e3 * tm['cpu_p99_s']:.3g} ms")
-    if fmt == "json":
-        click.echo(to_json({"plant": run.attrs["plant"],
-                            "scenario": run.attrs["scenario"]["name"],
-                            "controller": run.attrs["controller"],
-                            "seed": run.attrs["seed"], "metrics": dict(run.metrics),
-                            **workflows.process_entry(run.process)}),
-                   nl=False)
-        return
-    frame = pd.DataFrame({"metric": list(run.metrics), "value": list(run.metrics.values())})
-    status(f"{run.attrs['controller']} on {run.attrs['plant']}, scenario "
-           f"{run.attrs['scenario']['name']}, seed {run.attrs['seed']}: loop closed "
-           f"at t = {run.t[min(run.close, run.t.size - 1)]:g} s")
-    click.echo(render(frame, fmt), nl=False)
+    if fmt != "json":
+        status(f"{run.attrs['controller']} on {run.attrs['plant']}, scenario "
+               f"{run.attrs['scenario']['name']}, seed {run.attrs['seed']}: loop closed "
+               f"at t = {run.t[min(run.close, run.t.size - 1)]:g} s")
