@@ -68,6 +68,12 @@ class Written:
     """The report as the command prints it, where the library renders it
     (``penetration``: its Markdown)."""
 
+    @property
+    def process_entry(self) -> dict[str, Any]:
+        """``{"process": definition}`` of :attr:`process` for what the command prints as
+        JSON, ``{}`` for the paper's or none (:func:`gtawid.io.process.process_entry`)."""
+        return process_entry(self.process)
+
 
 def check_out(out: PathLike | None, force: bool) -> None:
     """Before any work: ``out`` (None: standard output) may be written, not over an
@@ -1989,22 +1995,20 @@ def analysis_markdown(report: AnalysisReport) -> str:
     return markdown(report)
 
 
-def online_settings(*args, **kwargs):
-    """The estimator settings of ``gtawid online``
-    (:class:`gtawid.online.realtime.OnlineSettings`)."""
-    from gtawid.online.realtime import OnlineSettings
-
-    return OnlineSettings(*args, **kwargs)
-
-
 def run_online(store: PathLike | None, models: PathLike, out: PathLike | None, *,
                follow: str | None = None, model: str = "general",
-               settings: OnlineSettings | None = None,
+               settings: OnlineSettings | Mapping[str, Any] | None = None,
                process_file: PathLike | None = None, **options) -> Written:
     """The ``gtawid online`` command: with ``follow`` (a log, ``"-"`` standard input) the
     steps along it (:func:`follow_log`; ``store`` and ``out`` None), else the welds of
     ``store`` into ``out`` (:func:`online`; ``options`` its ``experiments``, ``plot``,
-    ``report``, ``seeds``, ``force``)."""
+    ``report``, ``seeds``, ``force``). ``settings`` may be the fields of
+    :class:`gtawid.online.realtime.OnlineSettings` (the command's options), checked
+    first."""
+    if isinstance(settings, Mapping):
+        from gtawid.online.realtime import OnlineSettings
+
+        settings = OnlineSettings(**settings)
     if follow is not None:
         return follow_log(follow, models, model=model, settings=settings,
                           process_file=process_file)

@@ -528,7 +528,6 @@ SEVERAL_WORKFLOW_CALLS = {
     "analyze.py": {"run_analyze", "analysis_markdown"},
     "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
     "fit.py": {"run_fit", "Settings", "is_batch_path"},
-    "online.py": {"run_online", "online_settings", "process_entry"},
     "process.py": {"process_check", "process_show", "process_show_text"},  # 2 commands
 }
 """The command modules that still use more than one name of workflows (the list only

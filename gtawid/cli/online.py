@@ -59,18 +59,16 @@ def _json_line(fs, process: dict) -> str:
     return json.dumps(_finite({**out, **process}), allow_nan=False)
 
 
-def _follow(done, settings, fmt: str) -> None:
+def _follow(done, estimator: str, fmt: str) -> None:
     """The steps along a log (``workflows.run_online`` with ``follow``), a line each."""
-    from gtawid import workflows
-
     name = done.source
-    process = workflows.process_entry(done.process)
+    process = done.process_entry
     first, fs = True, None
     for fs in done.result:
         if first:
             exact = ", ".join(f"{o} 1..{d}" if d >= 1 else f"{o} none (delay 0)"
                               for o, d in fs.step.exact.items())
-            status(f"following {name} ({settings.estimator}): exact horizons {exact}"
+            status(f"following {name} ({estimator}): exact horizons {exact}"
                    f"; beyond, the last input is held ('held=')")
             first = False
         if not any(fs.step.measured.values()):
@@ -194,9 +192,9 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, gat
         if follow is not None and estimator != "window" and window is not None:
             raise CliError(f"--window {window} is for --estimator window, not {estimator} "
                            f"(--follow runs the chosen estimator alone)")
-        settings = workflows.online_settings(estimator, forgetting, window, horizon, p0,
-                                             prior=prior, gate=_gate(gate),
-                                             p_max=None if p_max == math.inf else p_max)
+        settings = dict(estimator=estimator, forgetting=forgetting, window=window,
+                        horizon=horizon, p0=p0, prior=prior, gate=_gate(gate),
+                        p_max=None if p_max == math.inf else p_max)
         if follow is not None and fmt == "md":
             raise CliError("--follow prints one line per sample: --format text or json, "
                            "not md")
@@ -213,7 +211,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, gat
                 raise CliError("--follow reads a log, not a STORE; give no STORE and no --out")
             _follow(workflows.run_online(None, models, None, follow=follow, model=model,
                                          settings=settings, process_file=process_file),
-                    settings, fmt)
+                    estimator, fmt)
             return
         if store is None or out is None:
             raise CliError("give a STORE and --out online.h5 (or --follow LOG.csv)")
@@ -225,8 +223,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, gat
                                     process_file=process_file)
     result = done.result
     if fmt == "json":
-        click.echo(json.dumps({**result.to_dict(),
-                               **workflows.process_entry(done.process)}, indent=1))
+        click.echo(json.dumps({**result.to_dict(), **done.process_entry}, indent=1))
     else:
         from gtawid.report.tables import render
 
@@ -234,7 +231,7 @@ def online(store, models, model, estimator, forgetting, window, horizon, p0, gat
         click.echo(table, nl=not table.endswith("\n"))
     held = ", ".join(f"{o} beyond {d}" for o, d in result.exact.items())
     status(f"horizons that hold the last input: {held}")
-    status(f"{settings.estimator}, all welds: "
+    status(f"{estimator}, all welds: "
            + "; ".join(f"{o}: {_events(c)}" for o, c in result.events().items()))
     for f in done.files:
         status(f"wrote {f}")
