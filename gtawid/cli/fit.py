@@ -12,6 +12,8 @@ from gtawid.cli import (CliError, experiment_names, experiments_option, format_o
                         process_option, refuse_unused, status)
 from gtawid.cli.progress import progress_bar
 
+CRITERIA, MODEL_CLASSES = defaults.CRITERIA, defaults.MODEL_CLASSES
+ESTIMATORS, DEFAULT_CRITERION = defaults.FIT_ESTIMATORS, defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""
 EXIT_WELDS_FAILED = 3
@@ -44,8 +46,8 @@ class HeldOut(click.ParamType):
 @out_option("models.json to write (format gtawid.models/1, see README); a name ending in "
             ".h5 writes a batch results file instead (gtawid.batch/1: bounded memory for "
             "thousands of welds, see README)", required=True, dir_okay=False)
-@click.option("--criterion", type=click.Choice(defaults.CRITERIA),
-              default=defaults.FIT_CRITERION, show_default=True,
+@click.option("--criterion", type=click.Choice(CRITERIA), default=DEFAULT_CRITERION,
+              show_default=True,
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test, grown from single lags with a look-ahead (README).")
 @grid_options
@@ -100,15 +102,14 @@ class HeldOut(click.ParamType):
                    "models.json fit starts one per 2.5 million structures scored (the "
                    "paper's six experiments, 1.8 million: none); with --executor dask, "
                    "the LocalCluster's workers.")
-@click.option("--estimator", type=click.Choice(defaults.FIT_ESTIMATORS),
-              default=defaults.FIT_ESTIMATOR,
+@click.option("--estimator", type=click.Choice(ESTIMATORS), default=defaults.FIT_ESTIMATOR,
               show_default=True,
               help="ls = least squares on the chosen structure; tc, dc, ss = kernel-"
                    "regularized FIR (tuned/correlated, diagonal/correlated, stable spline) "
                    "from a marginal-likelihood delay to lag max-delay + max-order, "
                    "posterior mean and covariance (README: Gain intervals and model "
                    "selection).")
-@click.option("--model-class", type=click.Choice(defaults.MODEL_CLASSES), default=None,
+@click.option("--model-class", type=click.Choice(MODEL_CLASSES), default=None,
               help="ma = the paper's moving-average model; arx = also na = 0..max-na "
                    "output lags, searched exhaustively with the inputs' delays and orders "
                    "(docs/methods.md); fir-kernel = kernel-regularized FIR; oe = output error, "
