@@ -1,10 +1,12 @@
 """The layering rules of the package, checked in fresh interpreters.
 
 ``gtawid.core`` does no I/O and imports no h5py, pandas or matplotlib; only
-``gtawid.report`` imports matplotlib; ``analysis/`` and ``sim/`` open no files (they
-import no reader of :mod:`gtawid.io` and no h5py); every module imports only the rooms
-its row of CONTRIBUTING.md's table allows, and no private name of another module (neither
-imported, ``from m import _x``, nor used as an attribute, ``obj._x``).
+``gtawid.report`` imports matplotlib (no other room, cli/ and workflows.py included);
+``analysis/``, ``sim/``, ``online/`` and ``control/`` open no files (they import no reader
+of :mod:`gtawid.io` and no h5py); every module imports only the rooms its row of
+CONTRIBUTING.md's table allows, and no private name of another module (neither imported,
+``from m import _x``, nor used as an attribute, ``obj._x``); no code outside ``io`` reads
+no process as the paper's; a command module uses one function of :mod:`gtawid.workflows`.
 """
 
 from __future__ import annotations
