@@ -13,11 +13,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,10 +30,11 @@ from gtawid.core.validate import check_choice
 from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
-from gtawid.io.process import (is_default_process, is_other_process, paper_process,
-                               process_entry, read_process)
+from gtawid.io.process import (constants_process, is_default_process, is_other_process,
+                               paper_process, process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
                              list_experiments, read_experiments, write_experiments)
+from gtawid.report.json_text import json_text
 from gtawid.report.tables import render
 
 if TYPE_CHECKING:  # the analysis, excitation, simulation and report modules are imported
@@ -66,6 +67,12 @@ class Written:
     text: str | None = None
     """The report as the command prints it, where the library renders it
     (``penetration``: its Markdown)."""
+
+    @property
+    def process_entry(self) -> dict[str, Any]:
+        """``{"process": definition}`` of :attr:`process` for what the command prints as
+        JSON, ``{}`` for the paper's or none (:func:`gtawid.io.process.process_entry`)."""
+        return process_entry(self.process)
 
 
 def check_out(out: PathLike | None, force: bool) -> None:
@@ -335,7 +342,7 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
         max_delay: int | None = None, max_order: int | None = None,
         model_class: str | None = None, max_na: int | None = None,
         held_out: PathLike | None = None, plot: PathLike | None = None,
-        grid: str = "fixed", initial_state: str = "offset") -> Written:
+        grid: str = "fixed", initial_state: str = defaults.INITIAL_STATE) -> Written:
     """Identify the experiments of ``store`` (:func:`gtawid.ident.identify.identify`) and write
     ``models.json`` (and, with ``report``, the diagnostics as Markdown).
 
@@ -502,7 +509,7 @@ def read_held_out(path: PathLike, process: Process | None,
 
 
 def _validation(models, held: Sequence[Experiment], operating_point, source,
-                initial_state: str = "offset"):
+                initial_state: str = defaults.INITIAL_STATE):
     """:func:`gtawid.ident.validation.validate` of ``models`` on ``held``."""
     from gtawid.ident.validation import validate
 
@@ -512,7 +519,7 @@ def _validation(models, held: Sequence[Experiment], operating_point, source,
 
 def _fit_choosing_class(store, out, settings, experiments, report, force, process_file,
                         max_delay, max_order, max_na, held, held_out, grid,
-                        initial_state: str = "offset") -> Written:
+                        initial_state: str = defaults.INITIAL_STATE) -> Written:
     """:func:`fit` with ``--validate FILE`` and no ``--model-class``: every class of
     :data:`~gtawid.core.model.MODEL_CLASSES` fitted in memory (each with its own
     structure search, and with ``grid="auto"`` its own widening, :func:`_grid_auto`:
@@ -619,7 +626,7 @@ def _jobs_worth(settings: Settings, models: int, weld: Experiment) -> Settings:
 
 def _fit_in_memory(store, out, settings, experiments, report, force, process_file,
                    max_delay, max_order, model_class, max_na, held=None,
-                   held_out=None, initial_state: str = "offset") -> Written:
+                   held_out=None, initial_state: str = defaults.INITIAL_STATE) -> Written:
     """:func:`fit` on the stacked experiments (a kernel estimator, a model class but
     ``ma``)."""
     from gtawid.io.models import write_models
@@ -639,7 +646,7 @@ def _fit_in_memory(store, out, settings, experiments, report, force, process_fil
 
 def _fit_streamed(store, out, settings, experiments, report, force, process_file,
                   max_delay, max_order, model_class=None, max_na=None, held=None,
-                  held_out=None, initial_state: str = "offset", *, first,
+                  held_out=None, initial_state: str = defaults.INITIAL_STATE, *, first,
                   listed) -> Written:
     """:func:`fit` by least squares: the batch's streamed path
     (:func:`gtawid.ident.batch.identify_batch`, the general model from the pooled Gram
@@ -742,7 +749,7 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
 
 
 def fit_batch(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
-              experiments: Sequence[str] | None = None, executor: str = "processes",
+              experiments: Sequence[str] | None = None, executor: str = defaults.EXECUTOR,
               scheduler: str | None = None, fail_fast: bool = False, force: bool = False,
               progress=None, process_file: PathLike | None = None,
               max_delay: int | None = None, max_order: int | None = None,
@@ -831,13 +838,13 @@ def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
     the caller writes the report to, is writable (:func:`check_out`), are checked before
     the file is read)."""
     from gtawid.io.batch import failed_welds
-    from gtawid.io.models import iter_model_entries, read_models
+    from gtawid.io.models import iter_models, read_models
     from gtawid.report.batch import batch_report as population_report
     from gtawid.report.batch import check_report_options, population_frame
 
     check_out(out, force)
     check_report_options(fence, alpha)
-    frame = population_frame(iter_model_entries(models))
+    frame = population_frame(iter_models(models))
     process = (None if frame.empty
                else read_models(models, [str(frame["weld"].iloc[0])]).process)
     return population_report(str(models), frame, failed_welds(models), process,
@@ -845,13 +852,19 @@ def batch_report(models: PathLike, *, fence: float = defaults.BATCH_FENCE,
 
 
 def run_rga(models: PathLike | None = None, *, model: str | None = None,
-            phi: str | None = None, level: float = defaults.GAIN_LEVEL, bootstrap: int = 0,
+            phi: str | None = None, level: float = defaults.GAIN_LEVEL,
+            bootstrap: int = defaults.BOOTSTRAP,
             seed: int = 0, store: PathLike | None = None,
             inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
             intervals: Sequence[str] = (), pad: int | None = None,
             process_file: PathLike | None = None, fmt: str | None = None,
-            out: PathLike | None = None, force: bool = False) -> RGAResult | RGATable:
+            out: PathLike | None = None, force: bool = False,
+            given: Collection[str] = ()) -> RGAResult | RGATable:
     """The ``gtawid rga`` computation: gains, relative gains, pairing and intervals.
+
+    Every option is checked here, once: with ``phi``, ``model``, ``level``, ``seed``,
+    ``bootstrap``, ``intervals`` and ``store`` are refused (they need a models file);
+    without a bootstrap, ``seed`` is (only the bootstrap draws at random).
 
     Parameters
     ----------
@@ -905,6 +918,10 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
         ``model="all"`` with ``intervals`` is refused before any refit.
     out, force : optional
         The file the caller writes the result to, checked first (:func:`check_out`).
+    given : collection of str
+        The options among ``--model``, ``--level`` and ``--seed`` the caller set (the
+        CLI's: an option the user gave counts, not its value); an option whose value is
+        not its default counts too.
 
     Returns
     -------
@@ -924,6 +941,19 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
 
     from gtawid.core.validate import check_int
 
+    set_ = [o for o, value, default in (("--model", model, None),
+                                        ("--level", level, defaults.GAIN_LEVEL),
+                                        ("--seed", seed, 0))
+            if o in given or value != default]
+    if phi is not None and set_:
+        raise AnalysisError(f"{set_[0]} does nothing with --phi: " + {
+            "--model": "it picks a model of MODELS.json",
+            "--level": "it is the level of the intervals, which need a models file",
+            "--seed": "it seeds the bootstrap, which needs a models file"}[set_[0]])
+    if (phi is None and "--seed" in set_ and not bootstrap
+            and "bootstrap" not in intervals):
+        raise AnalysisError("--seed does nothing without --bootstrap or --intervals "
+                            "bootstrap: only the bootstrap draws at random")
     check_out(out, force)
     if fmt == "csv" and model == "all" and intervals:
         raise AnalysisError(CSV_TWO_TABLES)
@@ -954,7 +984,7 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     if models is None:
         raise AnalysisError("give a models file (MODELS.json) or --phi")
     if "bootstrap" in asked and not bootstrap:
-        bootstrap = 200
+        bootstrap = defaults.INTERVAL_BOOTSTRAP
     if bootstrap and asked and "bootstrap" not in asked:
         asked.append("bootstrap")    # --bootstrap N asks for it too: shown, not dropped
     mfile, process, model = _chosen_models(models, model, process_file)
@@ -984,7 +1014,7 @@ def run_rga(models: PathLike | None = None, *, model: str | None = None,
     return rga_of_models(mfile.models, model, covariances=mfile.covariances,
                          max_lags=mfile.max_lags, experiments=experiments, level=level,
                          bootstrap=bootstrap, seed=seed,
-                         input_scale=input_half_ranges(process or paper_process()),
+                         input_scale=input_half_ranges(constants_process(process)),
                          intervals=asked, refit=refit, grid=grid, pad=pad,
                          units=_stated_units(process), recorded=mfile.gain_intervals,
                          from_record=from_record)
@@ -1100,7 +1130,7 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
     experiments, process = _fitted_on(store, process, mfile, models)
     own = not is_other_process(process)    # None: as before processes, the paper's
     paper = (paper or load_paper()) if own else None
-    return analyze_models(mfile.models, process or paper.process, paper=paper,
+    return analyze_models(mfile.models, constants_process(process), paper=paper,
                           model=model, covariances=mfile.covariances,
                           experiments=experiments, units=_stated_units(process),
                           horizons=HORIZONS if horizons is None else horizons,
@@ -1160,13 +1190,13 @@ def _control_models(models: PathLike | None, paper: Paper,
     return Models.from_set(mfile.models, str(models)), process
 
 
-def control(*, plant: str = "individual:3", scenario: str = "none",
-            controller: str = "adaptive-decoupling", models: PathLike | None = None,
+def control(*, plant: str = defaults.PLANT, scenario: str = "none",
+            controller: str = defaults.CONTROLLER, models: PathLike | None = None,
             out: PathLike | None = None, seed: int = 0, plot: PathLike | None = None,
             settings=None, setpoint=None, noise: bool = True, all_runs: bool = False,
             plants: Sequence[str] | None = None, scenarios: Sequence[str] | None = None,
             controllers: Sequence[str] | None = None, seeds: int = defaults.CONTROL_SEEDS,
-            report: PathLike | None = None, command: str = "", jobs: int = 1,
+            report: PathLike | None = None, command: str = "", jobs: int = defaults.STUDY_JOBS,
             paper_set: bool = False, force: bool = False,
             paper: Paper | None = None, process_file: PathLike | None = None,
             objective: str = "heights", bb_target: float | None = None,
@@ -1302,6 +1332,101 @@ def control(*, plant: str = "individual:3", scenario: str = "none",
         files.append(str(write_text(report, control_markdown(
             table, command=command, figures=tuple(figures)), force)))
     return Written(table, tuple(files + figures))
+
+
+def run_control(*, fmt: str = "text", given: Mapping[str, str] | None = None,
+                settings: Mapping[str, Any] | None = None, all_runs: bool = False,
+                out: PathLike | None = None, force: bool = False,
+                controller: str = defaults.CONTROLLER,
+                controllers: Sequence[str] | None = None, noise: bool = True,
+                **kw) -> Written:
+    """``gtawid control``'s one call: the options checked, the settings built, the run
+    (or with ``all_runs`` the table) run by :func:`control` and written.
+
+    Parameters
+    ----------
+    fmt : {"text", "md", "json"}
+        How the result is printed or, with ``all_runs`` and ``out``, written (``md``:
+        the report of :func:`control`; ``text``, ``json``: the table as printed).
+    given : mapping of str to str, optional
+        ``{name: option}`` of the options the caller set (the CLI's: an option given
+        counts, not its value), by :class:`~gtawid.control.controllers.Settings` field
+        (``input_weight``: ``--weights``) or keyword name. A controller setting that none
+        of the controllers run reads is refused (a :class:`ControlError` naming the
+        option), as are ``forgetting`` with the ``window`` estimator, ``rate`` with the
+        constraint ``none`` and ``seed`` without noise.
+    settings : mapping, optional
+        The fields of :class:`~gtawid.control.controllers.Settings`.
+    all_runs, out, force, controller, controllers, noise, **kw
+        As for :func:`control` (with ``all_runs``, ``out`` is the table's file).
+
+    Returns
+    -------
+    Written
+        :func:`control`'s, with ``text`` what the command prints on standard output
+        (None: nothing, the table went to ``out``).
+    """
+    import pandas as pd
+
+    from gtawid.control.controllers import CONTROLLERS, Settings as ControlSettings
+    from gtawid.control.controllers import unused_settings
+
+    given = dict(given or {})
+    fields = dict(settings or {})
+
+    def refuse(unused: Mapping[str, str]) -> None:
+        for name, why in unused.items():
+            if name in given:
+                raise ControlError(f"{given[name]} does nothing {why}")
+
+    ran = ([controller] if not all_runs else list(CONTROLLERS) if controllers is None
+           else list(controllers))
+    if set(ran) <= set(CONTROLLERS):           # an unknown controller: control() says so
+        where = (f"with --controllers {','.join(ran)}" if all_runs
+                 else f"with --controller {ran[0]}")
+        refuse({name: f"{where} ({why})" for name, why in unused_settings(ran).items()})
+    refuse({**({"forgetting": f"with --estimator window (least squares on the last "
+                              f"{ControlSettings().window} samples)"}
+               if fields.get("estimator") == "window" else {}),
+            **({"rate": "with --constraint none (no constraint is imposed)"}
+               if fields.get("constraint") == "none" else {}),
+            **({"seed": "with --noiseless (the seed draws only the measurement noise)"}
+               if not noise else {})})
+    to_file = all_runs and out is not None and fmt != "md"
+    if to_file:
+        check_writable(out, force)             # before the table is run, not after
+    done = control(settings=ControlSettings(**fields), all_runs=all_runs,
+                   out=None if all_runs else out, force=force, controller=controller,
+                   controllers=controllers, noise=noise,
+                   report=out if all_runs and fmt == "md" else None, **kw)
+    result = done.result
+    if not all_runs:
+        text = (json_text({"plant": result.attrs["plant"],
+                           "scenario": result.attrs["scenario"]["name"],
+                           "controller": result.attrs["controller"],
+                           "seed": result.attrs["seed"], "metrics": dict(result.metrics),
+                           **process_entry(result.process)}) if fmt == "json"
+                else render(pd.DataFrame({"metric": list(result.metrics),
+                                          "value": list(result.metrics.values())}), fmt))
+    else:
+        text = control_table_text(result, fmt)
+        if to_file:
+            write_text(out, text, force)
+            text = None
+        elif out is not None:                  # md: the report control() wrote
+            text = None
+    return dataclasses.replace(done, text=text)
+
+
+def control_table_text(table, fmt: str) -> str:
+    """A control table as ``gtawid control --all`` prints it: ``json`` (with the process
+    entry of another process), ``md`` (:func:`control_markdown`), else text (the table,
+    then the best controller of each cell)."""
+    if fmt == "json":
+        return json_text({**table.to_dict(), **process_entry(table.process)})
+    if fmt == "md":
+        return control_markdown(table)
+    return render(table.to_frame(), "text") + "\n" + render(table.best(), "text")
 
 
 def write_run(path: PathLike, run, force: bool = False, timing: bool = False) -> Path:
@@ -1542,7 +1667,7 @@ def _physics_seed(seed: int):
 def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "general",
            settings: OnlineSettings | None = None,
            experiments: Sequence[str] | None = None, plot: PathLike | None = None,
-           report: PathLike | None = None, seeds: int = 0, force: bool = False,
+           report: PathLike | None = None, seeds: int = defaults.ONLINE_SEEDS, force: bool = False,
            paper: Paper | None = None, process_file: PathLike | None = None) -> Written:
     """Identify the real-time model of Eq. 10 on-line along every weld of ``store``
     (:func:`gtawid.online.summary.identify_online`) and write ``online.h5``; with
@@ -1749,7 +1874,7 @@ def _link_from(report: PathLike | None, folder: Path | None) -> str | None:
 
 def penetration(*, out: PathLike | None = None, plot: PathLike | None = None,
                 design: PathLike | None = None, full: bool = False, seeds: int | None = None,
-                jobs: int = 1, command: str = "", force: bool = False,
+                jobs: int = defaults.STUDY_JOBS, command: str = "", force: bool = False,
                 paper: Paper | None = None, progress=None) -> Written:
     """The penetration study (``gtawid penetration``,
     :func:`gtawid.studies.penetration.penetration_study`): the Markdown report to ``out``,
@@ -1875,11 +2000,11 @@ def run_fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
             experiments: Sequence[str] | None = None, force: bool = False,
             process_file: PathLike | None = None, max_delay: int | None = None,
             max_order: int | None = None, model_class: str | None = None,
-            max_na: int | None = None, executor: str = "processes",
+            max_na: int | None = None, executor: str = defaults.EXECUTOR,
             scheduler: str | None = None, fail_fast: bool = False, progress=None,
             report: PathLike | None = None, held_out: PathLike | None = None,
             plot: PathLike | None = None, grid: str = "fixed",
-            initial_state: str = "offset") -> Written:
+            initial_state: str = defaults.INITIAL_STATE) -> Written:
     """The ``gtawid fit`` command: a batch (:func:`fit_batch`; ``executor``,
     ``scheduler``, ``fail_fast``, ``progress``) when ``out`` is a batch results file
     (:func:`is_batch_path`), else a ``models.json`` (:func:`fit`; ``report``,
@@ -1937,22 +2062,6 @@ def _weld_lines(exps: Sequence[Experiment], written: str) -> list[str]:
             for row in summary_frame(exps).to_dict("records")]
 
 
-def control_settings(**fields):
-    """The controller settings of ``gtawid control``
-    (:class:`gtawid.control.controllers.Settings`; no ``fields``: the defaults)."""
-    from gtawid.control.controllers import Settings as ControlSettings
-
-    return ControlSettings(**fields)
-
-
-def unused_control_settings(controllers: Sequence[str]) -> dict[str, str]:
-    """``{setting: why}`` of the controller settings none of ``controllers`` reads
-    (:func:`gtawid.control.controllers.unused_settings`)."""
-    from gtawid.control.controllers import unused_settings
-
-    return unused_settings(controllers)
-
-
 def control_markdown(table) -> str:
     """The Markdown report of a control table
     (:func:`gtawid.report.control_report.control_markdown`)."""
@@ -1968,22 +2077,20 @@ def analysis_markdown(report: AnalysisReport) -> str:
     return markdown(report)
 
 
-def online_settings(*args, **kwargs):
-    """The estimator settings of ``gtawid online``
-    (:class:`gtawid.online.realtime.OnlineSettings`)."""
-    from gtawid.online.realtime import OnlineSettings
-
-    return OnlineSettings(*args, **kwargs)
-
-
 def run_online(store: PathLike | None, models: PathLike, out: PathLike | None, *,
                follow: str | None = None, model: str = "general",
-               settings: OnlineSettings | None = None,
+               settings: OnlineSettings | Mapping[str, Any] | None = None,
                process_file: PathLike | None = None, **options) -> Written:
     """The ``gtawid online`` command: with ``follow`` (a log, ``"-"`` standard input) the
     steps along it (:func:`follow_log`; ``store`` and ``out`` None), else the welds of
     ``store`` into ``out`` (:func:`online`; ``options`` its ``experiments``, ``plot``,
-    ``report``, ``seeds``, ``force``)."""
+    ``report``, ``seeds``, ``force``). ``settings`` may be the fields of
+    :class:`gtawid.online.realtime.OnlineSettings` (the command's options), checked
+    first."""
+    if isinstance(settings, Mapping):
+        from gtawid.online.realtime import OnlineSettings
+
+        settings = OnlineSettings(**settings)
     if follow is not None:
         return follow_log(follow, models, model=model, settings=settings,
                           process_file=process_file)

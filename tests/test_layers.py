@@ -1,9 +1,12 @@
 """The layering rules of the package, checked in fresh interpreters.
 
 ``gtawid.core`` does no I/O and imports no h5py, pandas or matplotlib; only
-``gtawid.report`` imports matplotlib; ``analysis/`` and ``sim/`` open no files (they
-import no reader of :mod:`gtawid.io` and no h5py); every module imports only the rooms
-its row of CONTRIBUTING.md's table allows, and no private name of another module.
+``gtawid.report`` imports matplotlib (no other room, cli/ and workflows.py included);
+``analysis/``, ``sim/``, ``online/`` and ``control/`` open no files (they import no reader
+of :mod:`gtawid.io` and no h5py); every module imports only the rooms its row of
+CONTRIBUTING.md's table allows, and no private name of another module (neither imported,
+``from m import _x``, nor used as an attribute, ``obj._x``); no code outside ``io`` reads
+no process as the paper's; a command module uses one function of :mod:`gtawid.workflows`.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ class _Parsed(NamedTuple):
     imports: set[str]
     gtawid_imports: list[tuple[str, list[str], int]]
     no_process: list[tuple[int, str]]
+    private_attributes: list[tuple[int, str]]
 
 
 @functools.cache
@@ -67,7 +71,7 @@ def _parsed(path: Path) -> _Parsed:
     tree = ast.parse(path.read_text())
     nodes = _import_nodes(tree)
     return _Parsed(ast.get_docstring(tree), _imports_in(nodes), _gtawid_imports(path, nodes),
-                   _no_process_places(tree))
+                   _no_process_places(tree), _private_attributes(tree))
 
 
 def _import_nodes(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
@@ -91,9 +95,11 @@ def _imports(path: Path) -> set[str]:
     return _parsed(path).imports
 
 
-def _code(path: Path) -> str:
-    """The source without doctest lines (examples may load the paper)."""
-    return "\n".join(line for line in path.read_text().splitlines()
+def _code(path: Path, source: str | None = None) -> str:
+    """The source (of ``path``, or ``source``) without doctest lines (examples may load
+    the paper)."""
+    text = path.read_text() if source is None else source
+    return "\n".join(line for line in text.splitlines()
                      if not line.lstrip().startswith((">>>", "...")))
 
 
@@ -101,24 +107,58 @@ def _modules(room: str) -> list[Path]:
     return sorted((PACKAGE / room).glob("*.py"))
 
 
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+PACKAGE_ROOMS = sorted({p.parent.relative_to(PACKAGE).as_posix() for p in MODULES})
+
+
+def _in_room(room: str) -> list[Path]:
+    """The modules of gtawid/<room>/ (``.``: the package's own)."""
+    return [p for p in MODULES if p.parent.relative_to(PACKAGE).as_posix() == room]
+
+
 # The checks of every module run one test per room, each naming every module that fails
 # (the ~300 modules x checks were a test each: pytest's own cost per test, ~1.5 ms in one
 # process and more through pytest-xdist, was most of what they cost).
 
-@pytest.mark.parametrize("room", ["core", "ident", "analysis", "sim", "io", "studies"])
+def _matplotlib_imports(paths: list[Path]) -> dict[str, list[str]]:
+    """The matplotlib modules each file of ``paths`` imports (anywhere), if any."""
+    bad = {str(p.relative_to(ROOT)): sorted(m for m in _imports(p)
+                                            if m.split(".")[0] == "matplotlib")
+           for p in paths}
+    return {k: v for k, v in bad.items() if v}
+
+
+@pytest.mark.parametrize("room", sorted(set(PACKAGE_ROOMS) - {"report"}))
 def test_only_report_imports_matplotlib(room):
-    bad = {p.name: sorted(m for m in _imports(p) if m.split(".")[0] == "matplotlib")
-           for p in _modules(room)}
-    assert not {k: v for k, v in bad.items() if v}
+    """Every room but report/ (the package's own modules, workflows.py among them, cli/,
+    online/, control/ too)."""
+    assert not _matplotlib_imports(_in_room(room))
 
 
-def _opens_files(path: Path) -> list[str]:
-    """What of a module of analysis/ or sim/ reads a file: an import of a reader, a call
-    that opens one, a packaged-constants loader given a path."""
+def test_of_report_only_its_figures_import_matplotlib():
+    """report.tables is a leaf room of its own (results' ``summary()`` use it): no
+    matplotlib; the figure modules of report/ do import it (so the check sees one)."""
+    report = _matplotlib_imports(_in_room("report"))
+    assert "gtawid/report/plots.py" in report, report
+    assert not {k for k in report if _room(_module_name(ROOT / k)) != "report"}, report
+
+
+def _opens_files(path: Path, source: str | None = None) -> list[str]:
+    """What of a module of a room without I/O (analysis/, sim/, online/, control/) reads
+    a file: an import of a reader, a call that opens one, a packaged-constants loader
+    given a path."""
     readers = {"h5py", "gtawid.io.store", "gtawid.io.logs", "gtawid.io.models",
-               "gtawid.io.files", "gtawid.workflows"}
-    bad = [f"{path.name} imports {m}" for m in sorted(_imports(path) & readers)]
-    code = _code(path)
+               "gtawid.io.files", "gtawid.io.series", "gtawid.io.batch", "gtawid.workflows"}
+    if source is None:
+        imports = _imports(path) | {m for m, _, _ in _gtawid_imports(path)}
+        code = _code(path)
+    else:
+        nodes = _import_nodes(ast.parse(source))
+        imports = _imports_in(nodes) | {m for m, _, _ in _gtawid_imports(path, nodes)}
+        code = _code(path, source)
+    bad = [f"{path.name} imports {m}" for m in sorted(imports & readers)]
     bad += [f"{path.name} calls {call}" for call in ("open(", "read_text(",
                                                      "read_experiments(", "read_csv(")
             if call in code]
@@ -129,10 +169,21 @@ def _opens_files(path: Path) -> list[str]:
     return bad
 
 
-@pytest.mark.parametrize("room", ["analysis", "sim"])
-def test_analysis_and_sim_open_no_files(room):
+@pytest.mark.parametrize("room", ["analysis", "sim", "online", "control"])
+def test_rooms_without_io_open_no_files(room):
+    """CONTRIBUTING.md: analysis/ and sim/ take objects and open no file, online/ and
+    control/ do no I/O (the packaged constants, read without a path, they may)."""
     bad = [b for p in _modules(room) for b in _opens_files(p)]
     assert not bad, bad
+
+
+def test_the_io_check_sees_each_form():
+    src = ("import h5py\nfrom gtawid.io import store\nfrom ..io.logs import read_log\n\n"
+           "def f(p):\n    return open(p), load_paper(p), load_paper()\n")
+    bad = _opens_files(PACKAGE / "online" / "fake.py", src)
+    assert bad == ["fake.py imports gtawid.io.logs", "fake.py imports gtawid.io.store",
+                   "fake.py imports h5py", "fake.py calls open(",
+                   "fake.py calls load_paper(PATH)"], bad
 
 
 # --- the table of rooms (CONTRIBUTING.md) -------------------------------------------------
@@ -210,9 +261,6 @@ def _gtawid_imports(path: Path, nodes: list[ast.Import | ast.ImportFrom] | None 
     return [(m, n, line) for m, n, line in out if m == "gtawid" or m.startswith("gtawid.")]
 
 
-MODULES = sorted(PACKAGE.rglob("*.py"))
-
-
 def _violations(path: Path, source: str | None = None) -> list[str]:
     here = _module_name(path)
     room = _room(here)
@@ -229,14 +277,6 @@ def _violations(path: Path, source: str | None = None) -> list[str]:
             bad.append(f"{path.relative_to(ROOT)}:{line}: imports the private "
                        f"{', '.join(private)} of {module}")
     return bad
-
-
-PACKAGE_ROOMS = sorted({p.parent.relative_to(PACKAGE).as_posix() for p in MODULES})
-
-
-def _in_room(room: str) -> list[Path]:
-    """The modules of gtawid/<room>/ (``.``: the package's own)."""
-    return [p for p in MODULES if p.parent.relative_to(PACKAGE).as_posix() == room]
 
 
 @pytest.mark.parametrize("room", PACKAGE_ROOMS)
@@ -268,6 +308,85 @@ def test_every_exception_is_still_needed():
     seen = {(str(p.relative_to(PACKAGE)), m[len("gtawid."):])
             for p in MODULES for m, _, _ in _gtawid_imports(p)}
     assert not EXCEPTIONS - seen, f"no longer imported: {EXCEPTIONS - seen}"
+
+
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _private_attributes(source: str | ast.Module) -> list[tuple[int, str]]:
+    """``(line, expression)`` of every use of a private attribute (``obj._name``: one
+    leading underscore, not a dunder) that the module does not define itself, other than
+    on ``self``, ``cls`` or ``super()``. A module defines the names of its functions,
+    classes and methods, of what it assigns (``_x = ...``, ``self._x = ...``, a class's
+    ``_x: int``) and of ``setattr(self, "_x", ...)`` / ``object.__setattr__``: so
+    ``model._input_terms(...)`` in a module that did not define ``_input_terms`` is
+    seen, whichever module's it is (gtawid's or a third party's)."""
+    tree = ast.parse(source) if isinstance(source, str) else source
+    defined: set[str] = set()
+    uses = []
+    own = ("self", "cls")
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defined.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            for target in (node.targets if isinstance(node, ast.Assign) else [node.target]):
+                for part in ast.walk(target):
+                    if isinstance(part, ast.Name):
+                        defined.add(part.id)
+                    elif (isinstance(part, ast.Attribute) and isinstance(part.value, ast.Name)
+                          and part.value.id in own):
+                        defined.add(part.attr)
+        elif (isinstance(node, ast.Call) and len(node.args) >= 2
+              and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
+              and (isinstance(node.func, ast.Name) and node.func.id == "setattr"
+                   or isinstance(node.func, ast.Attribute) and node.func.attr == "__setattr__")):
+            defined.add(node.args[1].value)
+        if isinstance(node, ast.Attribute) and _is_private(node.attr) and not (
+                isinstance(node.value, ast.Name) and node.value.id in own
+                or isinstance(node.value, ast.Call) and isinstance(node.value.func, ast.Name)
+                and node.value.func.id == "super"):
+            uses.append((node.lineno, node.col_offset, node.attr, ast.unparse(node.value)))
+    return [(line, f"{value}.{name}") for line, _, name, value in sorted(uses)
+            if name not in defined]
+
+
+# Private attributes of a third party that a module may use, each with why: none of them
+# is gtawid's (a private name of gtawid is used only in the module that defines it).
+PRIVATE_ATTRIBUTES_ALLOWED = {
+    # os._exit is the documented exit without clean-up, for a worker whose parent died
+    ("ident/executor.py", "os._exit"),
+    # Dask's own flag that its forkserver preload list is set (so it keeps gtawid's)
+    ("ident/executor.py", "distributed.utils._forkserver_preload_set"),
+}
+
+
+@pytest.mark.parametrize("room", PACKAGE_ROOMS)
+def test_no_module_uses_a_private_attribute_of_another(room):
+    bad = [f"{p.relative_to(ROOT)}:{line}: {expr}" for p in _in_room(room)
+           for line, expr in _parsed(p).private_attributes
+           if (p.relative_to(PACKAGE).as_posix(), expr) not in PRIVATE_ATTRIBUTES_ALLOWED]
+    assert not bad, ("a private name used as an attribute outside the module that "
+                     "defines it (make it public, or list a third party's with why): "
+                     + ", ".join(bad))
+
+
+def test_every_allowed_private_attribute_is_still_used():
+    seen = {(p.relative_to(PACKAGE).as_posix(), expr)
+            for p in MODULES for _, expr in _parsed(p).private_attributes}
+    assert not PRIVATE_ATTRIBUTES_ALLOWED - seen, PRIVATE_ATTRIBUTES_ALLOWED - seen
+
+
+def test_the_private_attribute_check_sees_each_form():
+    src = ("class A:\n"
+           "    _n: int = 0\n"
+           "    def _own(self):\n"
+           "        self._cache = 1\n"
+           "        return self._cache, cls._n, super()._own(), other._own()\n"
+           "def f(model, b):\n"
+           "    b._n = 2\n"
+           "    return model._input_terms(1), store._lock, b._n, model.__class__\n")
+    assert _private_attributes(src) == [(8, "model._input_terms"), (8, "store._lock")]
 
 
 def test_the_check_sees_a_violation():
@@ -313,11 +432,25 @@ def _is_none(node: ast.AST) -> bool:
     return isinstance(node, ast.Constant) and node.value is None
 
 
+PROCESS_TESTS = ("is_default_process", "is_other_process", "constants_process")
+"""The functions of gtawid.io.process that test a process against the paper's (None is
+neither) or give the paper's for None: each call outside io is a place of the table."""
+
+
+def _tests_process(node: ast.AST) -> bool:
+    """A call of one of :data:`PROCESS_TESTS` (by name or as ``module.name``)."""
+    if not isinstance(node, ast.Call):
+        return False
+    f = node.func
+    return (f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute)
+            else None) in PROCESS_TESTS
+
+
 def _no_process_places(source: str | ast.Module) -> list[tuple[int, str]]:
     """``(line, function)`` of every test of a process for None (``process is None``,
-    ``is not None``, a call's ``process=None``) and every ``process or paper_process()``
-    in a source text or syntax tree, the function named as ``Class.method``
-    (``<module>`` at the top)."""
+    ``is not None``, a call's ``process=None``), every ``process or paper_process()`` and
+    every call of :data:`PROCESS_TESTS` in a source text or syntax tree, the function
+    named as ``Class.method`` (``<module>`` at the top)."""
     out = []
 
     def visit(node: ast.AST, scope: tuple[str, ...]) -> None:
@@ -332,7 +465,8 @@ def _no_process_places(source: str | ast.Module) -> list[tuple[int, str]]:
                     and any(map(_names_process, child.values[:-1]))
                     and _is_papers(child.values[-1])
                     or isinstance(child, ast.keyword) and child.arg == "process"
-                    and _is_none(child.value)):
+                    and _is_none(child.value)
+                    or _tests_process(child)):
                 out.append((child.lineno, ".".join(scope) or "<module>"))
             visit(child, inner)
 
@@ -369,6 +503,41 @@ def test_the_no_process_check_sees_each_form():
            "        def g(self):\n"
            "            return self.process is not None, ctx['process'] or paper.process\n"
            "    read(process=None)\n"
+           "    x = is_other_process(process), io.is_default_process(e.process)\n"
+           "    y = constants_process(process), is_process(process)\n"
            "    return process is e, process == None, process or other()\n")
     assert _no_process_places(src) == [(2, "f"), (3, "f"), (6, "f.C.g"), (6, "f.C.g"),
-                                       (7, "f")]
+                                       (7, "f"), (8, "f"), (8, "f"), (9, "f")]
+
+
+# --- a command calls one function of workflows (CONTRIBUTING.md: cli/) ---------------------
+
+def _workflow_names(path: Path) -> set[str]:
+    """The names of :mod:`gtawid.workflows` a module uses: ``workflows.X`` and ``from
+    gtawid.workflows import X``."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id == "workflows"):
+            names.add(node.attr)
+        elif isinstance(node, ast.ImportFrom) and node.module == "gtawid.workflows":
+            names |= {a.name for a in node.names}
+    return names
+
+
+SEVERAL_WORKFLOW_CALLS = {
+    "__init__.py": {"write_text"},                       # emit: a file instead of stdout
+    "analyze.py": {"run_analyze", "analysis_markdown"},
+    "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
+    "fit.py": {"run_fit", "Settings", "is_batch_path"},
+    "process.py": {"process_check", "process_show", "process_show_text"},  # 2 commands
+}
+"""The command modules that still use more than one name of workflows (the list only
+shrinks: a module that uses one, or other names, fails until it is updated)."""
+
+
+def test_every_command_calls_one_workflow_function():
+    found = {p.name: _workflow_names(p) for p in _in_room("cli")}
+    several = {k: v for k, v in found.items() if len(v) > 1 or k in SEVERAL_WORKFLOW_CALLS}
+    assert several == SEVERAL_WORKFLOW_CALLS, several
+    assert found["control.py"] == {"run_control"}

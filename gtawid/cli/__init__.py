@@ -32,9 +32,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import contextlib  # noqa: E402
 import functools  # noqa: E402
-import json  # noqa: E402
 import logging  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -325,18 +323,26 @@ def either(value, alias, name: str, alias_name: str):
     return value if value is not None else alias
 
 
+def given_options(*names: str) -> list[str]:
+    """The options (``--seed``) of the parameters ``names`` (``seed``) that the user set,
+    on the command line or in a default map (not by their defaults), in that order."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    opts = {p.name: next((o for o in p.opts if o.startswith("--")), p.opts[0])
+            for p in ctx.command.params}
+    return [opts[name] for name in names
+            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+
+
 def refuse_unused(unused: dict[str, str]) -> None:
     """Refuse options given that would do nothing: ``unused`` maps a parameter name to
     why it does nothing here (``"--seeds"`` is read from its name). An option the user
     set counts (on the command line, or a default map), not its default."""
-    from click.core import ParameterSource
-
-    ctx = click.get_current_context()
     for name, why in unused.items():
-        if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None):
-            option = next(o for p in ctx.command.params if p.name == name
-                          for o in p.opts if o.startswith("--"))
-            raise CliError(f"{option} does nothing {why}")
+        option = given_options(name)
+        if option:
+            raise CliError(f"{option[0]} does nothing {why}")
 
 
 DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "
@@ -367,22 +373,12 @@ _FORMAT_HELP = {"text": "text (aligned columns)", "md": "md (Markdown)",
                 "json": "json (the same values, machine-readable)"}
 
 
-def _plain(obj):
-    """``obj`` with NaN as None and numpy scalars as Python numbers (for JSON)."""
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else obj
-    return obj
-
-
 def to_json(obj) -> str:
-    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises)."""
-    return json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n"
+    """``obj`` as indented JSON (NaN as null; an infinity is a bug and raises):
+    :func:`gtawid.report.json_text.json_text`."""
+    from gtawid.report.json_text import json_text
+
+    return json_text(obj)
 
 
 def print_table(table, fmt: str, as_json=None) -> None:

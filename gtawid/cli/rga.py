@@ -5,15 +5,15 @@ from __future__ import annotations
 import click
 
 from gtawid import defaults
-from gtawid.cli import (either, emit, format_option, hidden_alias, library_errors,
-                        main, model_option, out_option, process_option, refuse_unused,
+from gtawid.cli import (either, emit, format_option, given_options, hidden_alias,
+                        library_errors, main, model_option, out_option, process_option,
                         to_json)
 
 INTERVALS = ("delta", "window-pad", "average", "average-aic", "average-hq",
              "average-aicc", "average-aic-mixture", "average-hq-mixture",
              "average-aicc-mixture", "posterior",
              "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
-DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD, DEFAULT_PAD
+DEFAULT_INTERVAL, DEFAULT_PAD = defaults.INTERVAL_METHOD, 3  # intervals.DEFAULT_METHOD, _PAD
 
 
 @main.command()
@@ -36,7 +36,7 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD,
 @format_option(("text", "md", "csv", "json"))
 @click.option("--level", type=float, default=defaults.GAIN_LEVEL, show_default=True,
               help="Confidence level of the intervals (0 < level < 1); not with --phi.")
-@click.option("--bootstrap", type=int, default=0, show_default=True,
+@click.option("--bootstrap", type=int, default=defaults.BOOTSTRAP, show_default=True,
               help="Residual-bootstrap replicates (0: none); needs STORE.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed (int >= 0) of the bootstrap's random draws; each model draws "
@@ -51,7 +51,8 @@ DEFAULT_INTERVAL, DEFAULT_PAD = "average-aicc", 3    # intervals.DEFAULT_METHOD,
                    "Akaike, Hannan-Quinn or small-sample Akaike (AICc) weights; -mixture: the quantiles of the weighted "
                    "mixture instead of gain +- z SE. posterior: TC kernel FIR, delays by "
                    "marginal likelihood. bootstrap: residual bootstrap of the fixed "
-                   "structure (--bootstrap N, or 200). All but delta and bootstrap refit "
+                   f"structure (--bootstrap N, or {defaults.INTERVAL_BOOTSTRAP}). All but "
+                   "delta and bootstrap refit "
                    "on STORE, except the method gtawid fit recorded in MODELS.json. "
                    f"Default: the recorded ones ({DEFAULT_INTERVAL} since gtawid fit "
                    f"records them), else {DEFAULT_INTERVAL} refitted on STORE, else none "
@@ -100,20 +101,13 @@ def rga(models: str | None, store: str | None, store_alias: str | None, model_na
     from gtawid.workflows import run_rga
 
     store = either(store, store_alias, "STORE", "--store")
-    if phi is not None:
-        refuse_unused({name: "with --phi: " + why for name, why in (
-            ("model_name", "it picks a model of MODELS.json"),
-            ("level", "it is the level of the intervals, which need a models file"),
-            ("seed", "it seeds the bootstrap, which needs a models file"))})
-    elif not bootstrap and "bootstrap" not in intervals:
-        refuse_unused({"seed": "without --bootstrap or --intervals bootstrap: only the "
-                               "bootstrap draws at random"})
     with library_errors():
         names = {k: None if v is None else [n.strip() for n in v.split(",")]
                  for k, v in (("inputs", input_names), ("outputs", output_names))}
         result = run_rga(models, model=model_name, phi=phi, level=level,
                          bootstrap=bootstrap, seed=seed, store=store, **names,
                          intervals=intervals, pad=pad, process_file=process_file,
-                         fmt=fmt, out=out, force=force)
+                         fmt=fmt, out=out, force=force,
+                         given=given_options("model_name", "level", "seed"))
         text = to_json(result.to_dict()) if fmt == "json" else result.summary(fmt)
     emit(text, out, force)
