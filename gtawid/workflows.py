@@ -1546,7 +1546,7 @@ def _back_width(mods, process, paper, setpoint, bb_target, bb_every, bb_model):
 def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
                   plot: PathLike | None = None, params: PathLike | None = None,
                   force: bool = False, paper: Paper | None = None, seeds: int = 1,
-                  jobs: int = 1, progress=None) -> Written:
+                  jobs: int = defaults.STUDY_JOBS, progress=None) -> Written:
     """Set physics-plant welds and the models fitted on them beside the paper
     (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out`` and
     the figure (:func:`gtawid.report.physics_figures.plot_physics`) to ``plot``.
@@ -1602,7 +1602,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
 
 
 def physics_seeds(welds: Sequence[Experiment], seeds: Sequence[int], params, paper: Paper,
-                  *, jobs: int = 1, progress=None, max_delay: int | None = None,
+                  *, jobs: int = defaults.STUDY_JOBS, progress=None, max_delay: int | None = None,
                   max_order: int | None = None) -> list:
     """The Table 2 check on other seeds of a physics store's welds.
 

@@ -6,6 +6,7 @@ import json
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import library_errors, main, status
 from gtawid.cli.progress import progress_bar
 
@@ -31,7 +32,7 @@ from gtawid.cli.progress import progress_bar
                    "welds (the store's conditions) simulated and fitted afresh as `gtawid "
                    "fit --top 3` (about 2 s of CPU per seed). 1: the store's seed "
                    "alone, no section \"Across seeds\".")
-@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+@click.option("--jobs", type=click.IntRange(min=1), default=defaults.STUDY_JOBS, show_default=True,
               metavar="N",
               help="Forked processes for those seeds (the same results for any number).")
 @click.option("--force", is_flag=True,
