@@ -1139,10 +1139,11 @@ def analyze(models: PathLike, *, store: PathLike | None = None, model: str | Non
 def run_analyze(models: PathLike, *, store: PathLike | None = None,
                 model: str | None = None, plot: PathLike | None = None,
                 force: bool = False, process_file: PathLike | None = None,
-                out: PathLike | None = None) -> Written:
+                out: PathLike | None = None, markdown: bool = False) -> Written:
     """The ``gtawid analyze`` command: :func:`analyze`, and with ``plot`` its figures
     (:func:`gtawid.report.plots.write_analysis_figures`) in that directory. ``out``, the
-    file the caller writes the report to, is checked first (:func:`check_out`).
+    file the caller writes the report to, is checked first (:func:`check_out`). With
+    ``markdown`` the report is also rendered (:func:`analysis_markdown`) into ``text``.
 
     The figures are checked before any work: matplotlib must be installed, ``plot`` must
     not be a file, and an existing figure is refused without ``force``
@@ -1152,7 +1153,7 @@ def run_analyze(models: PathLike, *, store: PathLike | None = None,
     -------
     Written
         ``result`` the :class:`~gtawid.analysis.dynamics.AnalysisReport`; ``files`` the
-        figures written.
+        figures written; ``text`` its Markdown (with ``markdown``, else None).
     """
     from gtawid.report.plots import check_analysis_figures, write_analysis_figures
 
@@ -1161,7 +1162,8 @@ def run_analyze(models: PathLike, *, store: PathLike | None = None,
         check_analysis_figures(plot, force, predictions=store is not None)
     report = analyze(models, store=store, model=model, process_file=process_file)
     files = [] if plot is None else write_analysis_figures(report, plot, force)
-    return Written(report, tuple(str(f) for f in files))
+    return Written(report, tuple(str(f) for f in files),
+                   text=analysis_markdown(report) if markdown else None)
 
 
 def _control_models(models: PathLike | None, paper: Paper,
@@ -1943,12 +1945,15 @@ def process_show(file: PathLike | None = None) -> Process:
     return read_process(file)
 
 
-def process_show_text(file: PathLike | None = None, markdown: bool = False) -> str:
-    """``gtawid process show --format text|md``: :func:`process_show`'s process as text
-    (:func:`gtawid.report.process.process_text`)."""
+def run_process_show(file: PathLike | None = None, fmt: str = "text") -> Written:
+    """``gtawid process show``: :func:`process_show`'s process as ``result``, and for
+    ``fmt`` ``"text"`` or ``"md"`` its text (:func:`gtawid.report.process.process_text`)
+    as ``text`` (``"json"``: None; the caller prints ``result.to_dict()``)."""
     from gtawid.report.process import process_text
 
-    return process_text(process_show(file), markdown=markdown)
+    proc = process_show(file)
+    return Written(proc, text=None if fmt == "json" else
+                   process_text(proc, markdown=fmt == "md"))
 
 
 def process_check(file: PathLike) -> tuple[list[str], Process | None]:

@@ -527,10 +527,9 @@ def _workflow_names(path: Path) -> set[str]:
 
 SEVERAL_WORKFLOW_CALLS = {
     "__init__.py": {"write_text"},                       # emit: a file instead of stdout
-    "analyze.py": {"run_analyze", "analysis_markdown"},
     "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
     "fit.py": {"run_fit", "Settings", "is_batch_path"},
-    "process.py": {"process_check", "process_show", "process_show_text"},  # 2 commands
+    "process.py": {"process_check", "run_process_show"},  # 2 commands, one call each
 }
 """The command modules that still use more than one name of workflows (the list only
 shrinks: a module that uses one, or other names, fails until it is updated)."""

@@ -53,14 +53,14 @@ def analyze(models: str, store: str | None, store_alias: str | None,
       gtawid analyze models.json --format json
       gtawid analyze models.json store.h5 --process experiments/travel_speed.toml
     """
-    from gtawid.workflows import analysis_markdown, run_analyze
+    from gtawid.workflows import run_analyze
 
     store = either(store, store_alias, "STORE", "--store")
     with library_errors():
         done = run_analyze(models, store=store, model=model_name, plot=plot_dir,
-                           force=force, process_file=process_file, out=out)
-        text = (to_json(done.result.to_dict()) if fmt == "json"
-                else analysis_markdown(done.result))
+                           force=force, process_file=process_file, out=out,
+                           markdown=fmt != "json")
+        text = to_json(done.result.to_dict()) if fmt == "json" else done.text
     emit(text, out, force)
     for f in done.files:
         status(f"wrote {f}")

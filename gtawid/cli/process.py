@@ -31,10 +31,8 @@ def show(file: str | None, fmt: str) -> None:
     """Print the process definition of FILE, or of a shipped process by name (default:
     the paper's)."""
     from gtawid import workflows
-    if fmt == "json":
-        click.echo(to_json(workflows.process_show(file).to_dict()), nl=False)
-    else:
-        click.echo(workflows.process_show_text(file, markdown=fmt == "md"), nl=False)
+    done = workflows.run_process_show(file, fmt)
+    click.echo(to_json(done.result.to_dict()) if fmt == "json" else done.text, nl=False)
 
 
 @process.command()
