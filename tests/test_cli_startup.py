@@ -247,3 +247,28 @@ def test_a_moving_average_fit_imports_no_module_it_does_not_use(fits, tmp_path):
              "gtawid.report.plots", "multiprocessing", "concurrent.futures")
     args = ["fit", str(store), *FIT, "--out", "m.json", "--report", "d.md"]
     assert modules_after(args, names, tmp_path) == ["gtawid.ident.identify"]
+
+
+def test_the_exit_of_a_command_skips_the_collections_of_what_it_holds(tmp_path):
+    """A command's process freezes its objects (``gc.freeze``) when it exits, so that
+    the interpreter's collections at exit do not traverse them (30-45 ms of the
+    six-experiment fit), after the exit functions registered once the command began.
+    Oracle: ``gc.get_freeze_count()`` seen by an exit function registered before the
+    command (``atexit`` runs it after the command's) and by one registered after it
+    (which runs before the freeze); a process that runs no command freezes nothing."""
+    probe = ("import atexit, contextlib, gc, io, sys\n"
+             "atexit.register(lambda: print('before', gc.get_freeze_count() > 0))\n"
+             "from gtawid.cli import main\n"
+             "if sys.argv[1] == 'run':\n"
+             "    with contextlib.redirect_stdout(io.StringIO()):\n"
+             "        try:\n            main(['excite', '--help'], prog_name='gtawid')\n"
+             "        except SystemExit as e:\n            assert not e.code, e.code\n"
+             "atexit.register(lambda: print('after', gc.get_freeze_count() > 0))\n")
+    seen = {}
+    for arg in ("run", "none"):
+        p = subprocess.run([sys.executable, "-c", probe, arg], cwd=tmp_path,
+                           capture_output=True, text=True, check=True, timeout=60,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+        seen[arg] = p.stdout.split()
+    assert seen["run"] == ["after", "False", "before", "True"]
+    assert seen["none"] == ["after", "False", "before", "False"]

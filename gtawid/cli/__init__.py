@@ -481,6 +481,29 @@ def _keep_heap() -> None:
     mallopt(m_trim_threshold, 2 * MALLOC_HEAP_BYTES)
 
 
+@functools.cache
+def _no_collection_at_exit() -> None:
+    """Let the interpreter's exit skip its garbage collections (once per process).
+
+    At exit CPython collects every generation, more than once, while it tears the
+    modules down: each pass traverses every object the process holds (numpy's, h5py's
+    and click's modules, the command's results), 30-45 ms of the six-experiment fit's
+    0.45 s, more than its store reads. ``gc.freeze()`` run by ``atexit`` moves them out
+    of the collector's reach first; they are still freed module by module as before, by
+    their reference counts. Registered before the command imports the library, it runs
+    after the exit functions the library registers (``atexit`` runs the last one first).
+    The files a command writes are closed by then (every writer is a ``with`` block);
+    objects left in reference cycles at exit are not collected (CPython does not promise
+    ``__del__`` at exit anyway). The command line owns its process, as for the BLAS
+    threads and :func:`_keep_heap`; a process that runs several commands (the tests)
+    freezes once, when it ends.
+    """
+    import atexit
+    import gc
+
+    atexit.register(gc.freeze)
+
+
 @click.group(cls=_Main,
              context_settings={"help_option_names": ["-h", "--help"],
                                "max_content_width": 100})
@@ -510,6 +533,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """
     ctx.meta["gtawid.quiet"] = quiet
     _keep_heap()
+    _no_collection_at_exit()
     level = (logging.WARNING, logging.INFO)[verbose] if verbose < 2 else logging.DEBUG
     handler = _EchoHandler()
     handler.setFormatter(logging.Formatter(
