@@ -122,6 +122,57 @@ def test_structure_gains_of_a_whole_grid_match_one_ols_per_structure(case):
         np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
 
 
+@pytest.mark.parametrize("chunk", [1, 4, 10_000])
+def test_gram_gains_factored_in_chunks_are_the_same_bits_and_each_ols(case, monkeypatch,
+                                                                       chunk):
+    """The window groups are gathered and factored GAINS_CHUNK at a time: 1, 4 (several
+    chunks, the last one short) and one chunk give the same bits, and every structure
+    still equals its own OLS (statsmodels)."""
+    import gtawid.ident.average as average
+
+    u, y, data = case
+    grid = Grid(3, 3)                                   # 48 groups of (d1, M1, d2)
+    every = np.array(list(itertools.product(range(4), (1, 2, 3), range(4), (1, 2, 3))))
+    structures = np.concatenate([every[::-1], every[[7, 0, 7, 100]]])
+    gram = average.output_gram(data, max_lag=grid.max_lag)
+    args = (gram, structures, 2, data.n, 1)
+    monkeypatch.setattr(average, "GAINS_CHUNK", 10_000)
+    one = average.gram_gains(*args)
+    monkeypatch.setattr(average, "GAINS_CHUNK", chunk)
+    gains, covs = average.gram_gains(*args)
+    assert np.array_equal(gains, one[0]) and np.array_equal(covs, one[1])
+    for (d1, m1, d2, m2), g, c in zip(structures[::9], gains[::9], covs[::9]):
+        x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
+                    GRID.max_lag)
+        ols = sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit()
+        a = np.zeros((2, m1 + m2 + 1))
+        a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
+        np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
+        np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
+
+
+def test_bic_weights_rank_tied_structures_in_index_order():
+    """Structures of equal RSS (and so equal weight) ranked as a stable sort ranks them:
+    best first, ties in their flat index order. Oracle: Python's sorted() by (-weight,
+    index) over the brute-force weights exp(-(bic - min)/2) of every structure; a table
+    without ties by the same oracle."""
+    grid, n = Grid(2, 2), 50
+    shape = (3, 2, 3, 2)
+    rng = np.random.default_rng(3)
+    tied = rng.choice([4.0, 4.5, 5.0, 9.0], size=shape)            # many equal values
+    distinct = rng.uniform(4.0, 9.0, size=shape)
+    for table in (tied, distinct):
+        s, w, _ = bic_weights(table, grid, n, 1, tail=0.0)
+        p = 1 + np.array([m1 + m2 for _, m1, _, m2 in np.ndindex(*shape)]) + 2
+        bic = n * np.log(table.ravel() / n) + np.log(n) * p
+        ref = np.exp(-(bic - bic.min()) / 2)
+        want = sorted(range(ref.size), key=lambda i: (-ref[i], i))
+        got = [int(np.ravel_multi_index(tuple(r - np.array([0, 1, 0, 1])), shape))
+               for r in s]
+        assert got == want[:len(got)] and len(got) == ref.size
+        np.testing.assert_allclose(w, ref[want] / ref.sum(), rtol=1e-12)
+
+
 def test_gram_gains_refuse_collinear_lag_columns():
     """Two inputs with the same samples: the structure whose windows coincide has the
     singular Gram block [[4, 4], [4, 4]] (by hand: x = 1 four times), a one-line

@@ -177,7 +177,7 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
     if big.size > max_structures:     # only the heaviest can be kept: sort those alone
         cut = np.partition(w[big], big.size - max_structures)[big.size - max_structures]
         big = big[w[big] >= cut]      # ... with their ties (the order is a prefix of all's)
-    order = big[np.argsort(-w[big], kind="stable")]
+    order = big[_ranked(-w[big])]
     cum = np.cumsum(w[order]) / w.sum()
     # tail 0 keeps every structure: cum can round to 1 before its last term
     reach = order.size if tail <= 0 else int(np.searchsorted(cum, 1 - tail)) + 1
@@ -186,6 +186,18 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
     ix[:, 1::2] += 1                                  # table index M-1 -> order M
     kept = w[order[:keep]]
     return ix, kept / kept.sum(), float(cum[keep - 1])
+
+
+def _ranked(values: np.ndarray) -> np.ndarray:
+    """``np.argsort(values, kind="stable")`` by numpy's default sort (its vectorized
+    introsort, about 3x faster on the 5,000 weights kept): without two equal values
+    every sort gives the one order there is; with ties (or a NaN) the stable sort itself
+    (ties in index order)."""
+    rank = np.argsort(values)
+    ranked = values[rank]
+    if ranked.size > 1 and (np.any(ranked[1:] == ranked[:-1]) or np.isnan(ranked[-1])):
+        return np.argsort(values, kind="stable")
+    return rank
 
 
 def output_gram(data: LaggedData, offsets: str = "joint",
@@ -200,6 +212,13 @@ def output_gram(data: LaggedData, offsets: str = "joint",
     x = x.reshape(data.n, len(data.inputs), data.max_lag)[:, :, :L].reshape(data.n, -1)
     a = np.hstack([x, y[:, None]])
     return a.T @ a
+
+
+GAINS_CHUNK = 128
+"""Window groups whose bordered Gram matrices :func:`gram_gains` gathers and factors at
+once: a chunk's matrices and gather index (about 2 MB at 33 x 33) stay in the processor's
+cache between the gather, the factorization and the copy of the rows kept. Each matrix is
+factored alone whatever the chunk, so the chunk changes no bit."""
 
 
 def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, n_off: int
@@ -218,7 +237,7 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     has ``z'`` below ``R`` for any ``D`` that keeps it positive definite
     (:data:`_BORDER`), so one batched factorization replaces a forward substitution.
     The groups are padded to one size with an identity block (which leaves the factor
-    of the rest unchanged) and factored in one batch.
+    of the rest unchanged) and factored in batches of :data:`GAINS_CHUNK`.
     """
     nin = int(n_inputs)
     L = (gram.shape[0] - 1) // nin
@@ -231,10 +250,11 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     radix = s.max(axis=0) + 1
     code = np.ravel_multi_index(s[:, :-1].T, radix[:-1])
     by = np.argsort(code, kind="stable")
+    ranked = code[by]
     first = np.ones(code.size, bool)
-    np.not_equal(code[by][1:], code[by][:-1], out=first[1:])
+    np.not_equal(ranked[1:], ranked[:-1], out=first[1:])
     starts = np.flatnonzero(first)
-    key = code[by][starts]
+    key = ranked[starts]
     inv = np.empty(code.size, int)
     inv[by] = np.cumsum(first) - 1
     head = np.array(np.unravel_index(key, radix[:-1])).T
@@ -252,8 +272,9 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     # slot j of channel c holds lag column c L + d_c + j - start_c: one offset per channel
     off = np.empty((n_groups, nin + 1), int)
     off[:, :nin] = np.arange(nin) * L + head[:, 0::2] - start[:, :nin]
+    pad = chan == nin
     idx = np.take_along_axis(off, chan, axis=1) + j
-    idx[chan == nin] = m                                              # m: the pad slot
+    idx[pad] = m                                                      # m: the pad slot
     # ext: the lag columns' Gram, a zero pad slot m, then the border [b | A] and D
     w = m + 2 + nin
     ext = np.zeros((w, w))
@@ -263,23 +284,37 @@ def gram_gains(gram: np.ndarray, structures: np.ndarray, n_inputs: int, n: int, 
     ext[:m, m + 2:] = ind
     ext[m + 2:, :m] = ind.T
     ext[m + 1:, m + 1:] = np.eye(nin + 1) * _BORDER
-    full = np.empty((n_groups, size + nin + 1), int)                   # (G, P + 1 + C)
+    q = size + nin + 1
+    full = np.empty((n_groups, q), int)                                # (G, P + 1 + C)
     full[:, :size] = idx
     full[:, size:] = np.arange(m + 1, w)
-    # g[k, a, b] = ext[full[k, a], full[k, b]], by one flat take
-    g = ext.ravel().take(full[:, :, None] * w + full[:, None, :])
-    g[:, j, j] += chan == nin                     # the pad's identity block
-    try:
-        low = np.linalg.cholesky(g)
-    except np.linalg.LinAlgError:
-        raise AnalysisError("a structure's lag columns are collinear: its gains cannot "
-                            "be estimated") from None
-    zb, za = low[:, size, :size], low[:, size + 1:, :size].transpose(0, 2, 1)
-    row = (inv, s[:, 1::2].sum(axis=1) - 1)                      # group, p - 1
-    p = row[1] + 1
-    s2 = (float(gram[m, m]) - np.cumsum(zb ** 2, axis=1)[row]) / (n - p - n_off)
-    gains = np.cumsum(za * zb[:, :, None], axis=1)[row]
-    covs = np.cumsum(za[:, :, :, None] * za[:, :, None, :], axis=1)[row]
+    flat, rows = ext.ravel(), full * w
+    # per chunk: g[k, a, b] = ext[full[k, a], full[k, b]] by one flat take, the pad's
+    # identity block, the factors; kept of each its y row z_b and A rows z_A (contiguous)
+    zb = np.empty((n_groups, size))
+    za = np.empty((n_groups, nin, size))
+    k = min(GAINS_CHUNK, n_groups)
+    index, g = np.empty((k, q, q), int), np.empty((k, q, q))
+    for lo in range(0, n_groups, GAINS_CHUNK):
+        hi = min(lo + GAINS_CHUNK, n_groups)
+        part, gk = index[:hi - lo], g[:hi - lo]
+        np.add(rows[lo:hi, :, None], full[lo:hi, None, :], out=part)
+        flat.take(part, out=gk, mode="clip")    # in range: "clip" writes out unbuffered
+        gk[:, j, j] += pad[lo:hi]
+        try:
+            low = np.linalg.cholesky(gk)
+        except np.linalg.LinAlgError:
+            raise AnalysisError("a structure's lag columns are collinear: its gains cannot "
+                                "be estimated") from None
+        zb[lo:hi] = low[:, size, :size]
+        za[lo:hi] = low[:, size + 1:, :size]
+    # each structure's sums down its group's first p rows (the running sums along the
+    # last axis add the same products in the same order as down the rows)
+    last = s[:, 1::2].sum(axis=1) - 1                                 # p - 1
+    p = last + 1
+    s2 = (float(gram[m, m]) - np.cumsum(zb ** 2, axis=1)[inv, last]) / (n - p - n_off)
+    gains = np.cumsum(za * zb[:, None, :], axis=2)[inv, :, last]
+    covs = np.cumsum(za[:, :, None, :] * za[:, None, :, :], axis=3)[inv, :, :, last]
     return gains, s2[:, None, None] * covs
 
 
