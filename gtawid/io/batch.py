@@ -170,8 +170,66 @@ class BatchWriter:
 
 
 def _json(value: Any, indent: int) -> str:
-    """``value`` as ``json.dumps(..., indent=2)`` writes it nested ``indent`` spaces deep."""
-    return json.dumps(value, indent=2, allow_nan=False).replace("\n", "\n" + " " * indent)
+    """``value`` as ``json.dumps(..., indent=2, allow_nan=False)`` writes it nested
+    ``indent`` spaces deep: by :func:`_indented` (the same text: json's indenting encoder
+    is pure Python, about 1.5x slower on models.json's entries), or by ``json.dumps``
+    itself for a value :func:`_indented` leaves to it (so its errors are json's)."""
+    try:
+        return _indented(value, " " * indent, 0)
+    except _NotPlain:
+        return json.dumps(value, indent=2, allow_nan=False).replace("\n", "\n" + " " * indent)
+
+
+class _NotPlain(Exception):
+    """A value :func:`_indented` leaves to ``json.dumps``."""
+
+
+_ENCODE_STR = json.encoder.encode_basestring_ascii     # json's own (C) string encoder
+_FLOAT_REPR = float.__repr__                           # json's float text (finite)
+_INF = float("inf")
+_DEPTH = 64
+"""Nesting beyond which :func:`_indented` leaves a value to ``json.dumps`` (which tells a
+circular reference)."""
+_LITERALS = {type(None): lambda v: "null", bool: lambda v: "true" if v else "false",
+             int: int.__repr__, str: _ENCODE_STR}
+"""json's text of the plain scalars other than floats, by exact type."""
+
+
+def _indented(value: Any, pad: str, depth: int) -> str:
+    """``json.dumps(value, indent=2, allow_nan=False)`` with every line after the first
+    indented by ``pad``, for values of exactly the types JSON's own are read back as:
+    str (``ensure_ascii``), None, bool, int, finite float, and lists, tuples and dicts
+    with str keys of them, in order. Anything else (a subclass, numpy's scalars, a NaN
+    or infinity, another key, nesting deeper than :data:`_DEPTH`) raises
+    :class:`_NotPlain`, for ``json.dumps`` to write or refuse."""
+    kind = type(value)
+    if kind is float:
+        if -_INF < value < _INF:
+            return _FLOAT_REPR(value)
+        raise _NotPlain
+    if kind is dict or kind is list or kind is tuple:
+        if not value:
+            return "{}" if kind is dict else "[]"
+        if depth >= _DEPTH:
+            raise _NotPlain
+        inner = pad + "  "
+        if kind is not dict:
+            items = [_FLOAT_REPR(v) if type(v) is float and -_INF < v < _INF
+                     else _indented(v, inner, depth + 1) for v in value]
+            return "[\n" + inner + (",\n" + inner).join(items) + "\n" + pad + "]"
+        items = [(_ENCODE_STR(k) if type(k) is str else _not_plain()) + ": "
+                 + (_FLOAT_REPR(v) if type(v) is float and -_INF < v < _INF
+                    else _indented(v, inner, depth + 1))
+                 for k, v in value.items()]
+        return "{\n" + inner + (",\n" + inner).join(items) + "\n" + pad + "}"
+    literal = _LITERALS.get(kind)
+    if literal is None:
+        raise _NotPlain
+    return literal(value)
+
+
+def _not_plain() -> str:
+    raise _NotPlain
 
 
 class ModelsWriter:
