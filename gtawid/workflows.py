@@ -33,7 +33,8 @@ from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.process import (is_default_process, is_other_process, paper_process,
                                process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
-                             list_experiments, read_experiments, write_experiments)
+                             kept_open, list_experiments, read_experiments,
+                             write_experiments)
 from gtawid.report.tables import render
 
 if TYPE_CHECKING:  # the analysis, excitation, simulation and report modules are imported
@@ -385,6 +386,17 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
+    with kept_open(store):      # every read of the store through one handle
+        return _fit(store, out, settings, experiments=experiments, report=report,
+                    force=force, process_file=process_file, max_delay=max_delay,
+                    max_order=max_order, model_class=model_class, max_na=max_na,
+                    held_out=held_out, plot=plot, grid=grid, initial_state=initial_state)
+
+
+def _fit(store, out, settings, *, experiments, report, force, process_file, max_delay,
+         max_order, model_class, max_na, held_out, plot, grid, initial_state) -> Written:
+    """:func:`fit` once its output paths are checked, the store kept open
+    (:func:`gtawid.io.store.kept_open`)."""
     # the store's names and first weld, each read once per command
     listed = functools.cache(lambda: list(experiments or list_experiments(store)))
     first = functools.cache(lambda: _first_weld(store, listed(), process_file))

@@ -60,6 +60,7 @@ import logging
 import math
 import numbers
 import os
+import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -721,7 +722,9 @@ def store_version(path: str | os.PathLike) -> tuple[StoreVersion, list[str], lis
     stat = _stat(p)
     with _open_store(p) as (f, index):
         names = list(f["experiments"].keys())
-        digest_ = None if index is None else _read_header(p, hashed=False)["structure_sha256"]
+        kept = _KEPT.get(str(p))
+        digest_ = (None if index is None else kept.digest if kept is not None
+                   and kept.file is f else _read_header(p, hashed=False)["structure_sha256"])
     shas = [None] * len(names) if index is None else [index[n] for n in names]
     return StoreVersion(str(p), stat, digest_), names, shas
 
@@ -772,6 +775,119 @@ def read_parts(version: StoreVersion, names: Sequence[str], shas: Sequence[str |
     return out
 
 
+@dataclass
+class _Kept:
+    """A store's open handle kept by :func:`kept_open` (this process's, checked when it
+    was opened: the file's stat then, its header's index and structure digest, None for
+    a handle opened by a batch task that trusted its version)."""
+
+    file: Any
+    pid: int
+    stat: tuple[int, ...]
+    index: dict[str, str] | None
+    digest: str
+    users: int = 0
+    stale: bool = False
+
+
+_KEPT: dict[str, _Kept] = {}
+"""The handles kept open, by the store's absolute path."""
+_KEEPING: dict[str, int] = {}
+"""The stores whose handles are kept (:func:`kept_open` blocks open, by absolute path)."""
+_KEPT_LOCK = threading.RLock()
+
+
+@contextlib.contextmanager
+def kept_open(path: str | os.PathLike) -> Iterator[None]:
+    """Within the block, this process reads the store at ``path`` through one open
+    handle: every :func:`list_experiments`, :func:`read_experiments`,
+    :func:`store_version` and :func:`read_parts` of it after the first opens nothing
+    (the six-experiment fit opened the file 9 times: a listing, its first weld, the
+    version, one per task).
+
+    Nothing is opened until the first read, which checks the file as any read does (the
+    header's size and structure SHA-256). A later read uses the handle only while the file
+    is the one checked (the same device, inode, size and modification and change times,
+    as for a batch task's :class:`StoreVersion`); a file written over since is opened and
+    checked again (and a batch's version told it changed, as without the block). Every
+    experiment read is still verified (its SHA-256 and Fletcher-32), however it is read.
+    A format-1 store (no checksums) is not kept: it warns at each read as before. The
+    handle is closed at the end of the outermost block of the store, and before this
+    process forks (:func:`os.register_at_fork`: a worker opens its own).
+    """
+    key = os.path.abspath(path)
+    with _KEPT_LOCK:
+        _KEEPING[key] = _KEEPING.get(key, 0) + 1
+    try:
+        yield
+    finally:
+        with _KEPT_LOCK:
+            _KEEPING[key] -= 1
+            if not _KEEPING[key]:
+                del _KEEPING[key]
+                _release(key)
+
+
+def _release(key: str) -> None:
+    """Close the kept handle of ``key`` (or, while a read uses it, once it is done)."""
+    kept = _KEPT.pop(key, None)
+    if kept is None:
+        return
+    if kept.users:
+        kept.stale = True
+    else:
+        _close_quietly(kept.file)
+
+
+def _close_quietly(f) -> None:
+    with contextlib.suppress(*_READ_ERRORS):  # read-only: nothing to lose
+        f.close()
+
+
+def _release_all_before_fork() -> None:
+    with _KEPT_LOCK:
+        for key in list(_KEPT):
+            _release(key)
+
+
+def _forget_all_in_child() -> None:
+    global _KEPT_LOCK
+    _KEPT.clear()           # the parent's handles, closed by it (or stale): not touched
+    _KEEPING.clear()
+    _KEPT_LOCK = threading.RLock()      # whichever thread held it is not in the child
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(before=_release_all_before_fork,
+                        after_in_child=_forget_all_in_child)
+
+
+def _kept_for(key: str, version: StoreVersion | None) -> _Kept | None:
+    """The kept handle that may serve a read of ``key`` (at ``version``), counted as in
+    use; None if there is none, or the file is no longer the one it was opened on."""
+    with _KEPT_LOCK:
+        kept = _KEPT.get(key)
+        if kept is None or kept.pid != os.getpid() or kept.stale:
+            return None
+        try:
+            if _stat(Path(key)) != kept.stat:
+                return None
+        except OSError:
+            return None
+        if (kept.index is None if version is None
+                else kept.digest != version.structure_sha256):
+            return None
+        kept.users += 1
+        return kept
+
+
+def _done_with(kept: _Kept) -> None:
+    with _KEPT_LOCK:
+        kept.users -= 1
+        if kept.stale and not kept.users:
+            _close_quietly(kept.file)
+
+
 @contextlib.contextmanager
 def _open_store(p: Path, version: StoreVersion | None = None
                 ) -> Iterator[tuple[h5py.File, dict[str, str] | None]]:
@@ -784,28 +900,58 @@ def _open_store(p: Path, version: StoreVersion | None = None
     With ``version`` (a batch task) the structure is not hashed again when the file is
     that version (:class:`StoreVersion`), and the index is None then; else the file is
     checked whole and must have the version's structure digest.
-    """
-    import h5py
 
+    Within :func:`kept_open` of ``p`` the handle an earlier read opened and checked
+    serves while the file is unchanged (:func:`_kept_for`), and a handle opened here is
+    kept for the reads after instead of closed.
+    """
     existing_file(p, StoreError)
-    trusted = version is not None and _is_checked(p, version)
+    key = os.path.abspath(p)
+    keeping = key in _KEEPING
+    kept = _kept_for(key, version) if keeping else None
     f = None
     try:
-        head = None if trusted else _read_header(p)
-        if version is not None and not trusted:
-            got = None if head is None else head["structure_sha256"]
-            if got != version.structure_sha256:
-                raise StoreError(f"{p}: changed since the batch began (another store was "
-                                 f"written over it); run the batch again")
-        legacy = head is None if version is None else version.structure_sha256 is None
-        try:
-            f = h5py.File(p, "r")
-        except _READ_ERRORS as e:
-            names = "" if head is None else (
-                "; experiments " + (", ".join(map(repr, head["experiments"])) or "none")
-                + " cannot be read")
-            raise StoreError(f"{p}: cannot be opened as HDF5 ({_one_line(e)}){names}"
-                             ) from None
+        if kept is not None:
+            f, index = kept.file, kept.index if version is None else None
+        else:
+            f, index, kept = _open_checked(p, version, keeping)
+        yield f, index
+    except StoreError:
+        raise
+    except (OSError, KeyError, RuntimeError) as e:  # h5py on a damaged file
+        raise StoreError(f"{p}: cannot be read ({_one_line(e)})") from None
+    finally:
+        if kept is not None:
+            _done_with(kept)
+        elif f is not None:
+            _close_quietly(f)
+
+
+def _open_checked(p: Path, version: StoreVersion | None, keep: bool
+                  ) -> tuple[h5py.File, dict[str, str] | None, _Kept | None]:
+    """:func:`_open_store`'s own open and checks: the file, the header's index, and with
+    ``keep`` (a format-2 store unchanged while it was checked and opened) the
+    :class:`_Kept` entry that now holds it (in use once), else None."""
+    import h5py
+
+    stat = _stat(p)
+    trusted = version is not None and _is_checked(p, version)
+    head = None if trusted else _read_header(p)
+    if version is not None and not trusted:
+        got = None if head is None else head["structure_sha256"]
+        if got != version.structure_sha256:
+            raise StoreError(f"{p}: changed since the batch began (another store was "
+                             f"written over it); run the batch again")
+    legacy = head is None if version is None else version.structure_sha256 is None
+    try:
+        f = h5py.File(p, "r")
+    except _READ_ERRORS as e:
+        names = "" if head is None else (
+            "; experiments " + (", ".join(map(repr, head["experiments"])) or "none")
+            + " cannot be read")
+        raise StoreError(f"{p}: cannot be opened as HDF5 ({_one_line(e)}){names}"
+                         ) from None
+    try:
         fmt = _attr_str(_attrs(f), "format", str(p))
         want = LEGACY_FORMAT if legacy else STORE_FORMAT
         if fmt != want:
@@ -820,20 +966,30 @@ def _open_store(p: Path, version: StoreVersion | None = None
         if legacy and version is None:
             warnings.warn(f"{p}: format {LEGACY_FORMAT} carries no checksums, so damage "
                           f"cannot be detected; rewrite it (e.g. gtawid load/simulate "
-                          f"--append) for {STORE_FORMAT}", GtawidWarning, stacklevel=4)
+                          f"--append) for {STORE_FORMAT}", GtawidWarning, stacklevel=5)
         if version is not None and not trusted:
             if len(_CHECKED) >= 16:
                 _CHECKED.clear()
             _CHECKED[(str(p), _stat(p))] = version.structure_sha256
-        yield f, index
-    except StoreError:
+        kept = None
+        if keep and not legacy and _stat(p) == stat:
+            kept = _Kept(f, os.getpid(), stat, index, version.structure_sha256
+                         if head is None else head["structure_sha256"], users=1)
+            with _KEPT_LOCK:
+                key = os.path.abspath(p)
+                if key not in _KEEPING:                 # the block ended meanwhile
+                    kept = None
+                else:
+                    old = _KEPT.pop(key, None)
+                    if old is not None:                 # a file written over since
+                        old.stale = True
+                        if not old.users:
+                            _close_quietly(old.file)
+                    _KEPT[key] = kept
+        return f, index, kept
+    except BaseException:
+        _close_quietly(f)
         raise
-    except (OSError, KeyError, RuntimeError) as e:  # h5py on a damaged file
-        raise StoreError(f"{p}: cannot be read ({_one_line(e)})") from None
-    finally:
-        if f is not None:
-            with contextlib.suppress(*_READ_ERRORS):  # read-only: nothing to lose
-                f.close()
 
 
 def _read_experiment(group: h5py.Group, name: str, store: str,
