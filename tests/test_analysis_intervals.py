@@ -390,6 +390,7 @@ def test_normal_quantile_is_statistics_and_scipy():
 
     ps = [1e-300, 1e-10, 0.025, 0.05, 0.3, 0.5, 0.8, 0.95, 0.975, 0.995, 1 - 1e-12]
     assert [normal_quantile(p) for p in ps] == [NormalDist().inv_cdf(p) for p in ps]
+    assert normal_quantile(0.5 + 0.95 / 2) == NormalDist().inv_cdf(0.5 + 0.95 / 2)
     np.testing.assert_allclose([normal_quantile(p) for p in ps[1:-1]], ndtri(ps[1:-1]),
                                rtol=1e-15, atol=1e-15)
     for p in (0.0, 1.0, -0.5, 2.0):

@@ -238,13 +238,14 @@ def test_rga_and_analyze_import_no_scipy_stats(fits):
 def test_a_moving_average_fit_imports_no_module_it_does_not_use(fits, tmp_path):
     """The paper's fit (issue 20) leaves the ARX search, the kernel estimators, the
     held-out validation, the CSV log reader, the models.json reader (it writes through
-    io.batch), the figures module and, in this process, multiprocessing and concurrent.futures to the fits
+    io.batch), the figures module, statistics (the recorded level's normal quantile is
+    known) and, in this process, multiprocessing and concurrent.futures to the fits
     and commands that use them. Oracle: sys.modules after the fit (gtawid.ident.identify
     there: the probe sees)."""
     store = fits[0] / "store.h5"                       # the fits' small store
     names = ("gtawid.ident.identify", "gtawid.ident.arx_search", "gtawid.ident.kernel",
              "gtawid.ident.validation", "gtawid.io.logs", "gtawid.io.models",
-             "gtawid.report.plots", "multiprocessing", "concurrent.futures")
+             "gtawid.report.plots", "multiprocessing", "concurrent.futures", "statistics")
     args = ["fit", str(store), *FIT, "--out", "m.json", "--report", "d.md"]
     assert modules_after(args, names, tmp_path) == ["gtawid.ident.identify"]
 

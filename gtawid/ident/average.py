@@ -57,9 +57,19 @@ Anal. 56, 2809)."""
 
 
 
+_QUANTILES = {0.975: 1.9599639845400536}
+"""``NormalDist().inv_cdf(p)`` of the level ``gtawid fit`` records (0.95: ``p = 0.5 +
+0.95 / 2``, which is 0.975 to the bit), so that the fit does not import ``statistics``
+(with ``fractions`` and ``decimal``, 4 ms of its start-up); tests check the float."""
+
+
 def normal_quantile(p: float) -> float:
     """The standard normal quantile, ``statistics.NormalDist().inv_cdf(p)`` (imported here,
-    where an interval is computed: no scipy on ``gtawid fit``'s path)."""
+    where an interval is computed: no scipy on ``gtawid fit``'s path; the recorded
+    level's from :data:`_QUANTILES`)."""
+    known = _QUANTILES.get(p)
+    if known is not None:
+        return known
     from statistics import NormalDist
 
     return NormalDist().inv_cdf(p)
