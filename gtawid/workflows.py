@@ -453,6 +453,7 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
     the welds of ``experiments`` (all of the store's), when the caller has listed them;
     ``welds``: those welds themselves, when the caller holds them (else read for the
     grid's bound)."""
+    import contextlib
     import tempfile
 
     from gtawid.ident.autogrid import (SAMPLE_WELDS, GridAuto, edges, extend, grid_bound,
@@ -462,7 +463,8 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
     names = list(names or experiments or ([e.name for e in welds] if welds is not None
                                           else list_experiments(store)))
     sample = names[:SAMPLE_WELDS] if len(names) > SAMPLE_WELDS else None
-    with tempfile.TemporaryDirectory(prefix="gtawid-grid-auto-") as scratch:
+    with (contextlib.nullcontext() if sample is None else       # a scratch file to sample
+          tempfile.TemporaryDirectory(prefix="gtawid-grid-auto-")) as scratch:
         trial = {} if sample is None else {"names": sample, "report": None, "held": None,
                                            "to": Path(scratch) / "sample.json"}
         done = once(settings, max_delay, max_order, force or sample is not None, **trial)
