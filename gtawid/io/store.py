@@ -775,19 +775,20 @@ def read_parts(version: StoreVersion, names: Sequence[str], shas: Sequence[str |
     return out
 
 
-@dataclass
 class _Kept:
-    """A store's open handle kept by :func:`kept_open` (this process's, checked when it
-    was opened: the file's stat then, its header's index and structure digest, None for
-    a handle opened by a batch task that trusted its version)."""
+    """A store's open handle kept by :func:`kept_open`: this process's (``pid``), checked
+    when it was opened (the file's ``stat`` then, its header's ``index``, None for a
+    handle a batch task opened trusting its version, and its structure ``digest``); the
+    reads using it (``users``), and ``stale`` once it may serve no more (closed when
+    its last user is done). A plain class: a dataclass costs the fit's start-up about
+    1 ms to build."""
 
-    file: Any
-    pid: int
-    stat: tuple[int, ...]
-    index: dict[str, str] | None
-    digest: str
-    users: int = 0
-    stale: bool = False
+    __slots__ = ("file", "pid", "stat", "index", "digest", "users", "stale")
+
+    def __init__(self, file: Any, pid: int, stat: tuple[int, ...],
+                 index: dict[str, str] | None, digest: str, users: int = 0) -> None:
+        self.file, self.pid, self.stat, self.index = file, pid, stat, index
+        self.digest, self.users, self.stale = digest, users, False
 
 
 _KEPT: dict[str, _Kept] = {}
