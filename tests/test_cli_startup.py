@@ -273,3 +273,36 @@ def test_the_exit_of_a_command_skips_the_collections_of_what_it_holds(tmp_path):
         seen[arg] = p.stdout.split()
     assert seen["run"] == ["after", "False", "before", "True"]
     assert seen["none"] == ["after", "False", "before", "False"]
+
+
+def test_the_library_is_imported_without_collections_and_frozen(tmp_path):
+    """A command's import of gtawid.workflows (numpy and the library) runs no garbage
+    collection and leaves what it built frozen (``gc.freeze``); the collector is enabled
+    again after it, and a second load neither imports nor freezes again. Oracles:
+    ``gc.callbacks`` (each collection reported), ``gc.get_freeze_count()`` and
+    ``gc.isenabled()``; without the loader the same import collects (the control)."""
+    probe = ("import gc, json, sys\n"
+             "runs = []\n"
+             "gc.callbacks.append(lambda phase, info: runs.append(phase))\n"
+             "from gtawid.cli import load_workflows\n"
+             "before = len(runs)\n"
+             "if sys.argv[1] == 'loader':\n"
+             "    w = load_workflows()\n"
+             "else:\n"
+             "    import gtawid.workflows as w\n"
+             "seen = [len(runs) - before, gc.get_freeze_count(), gc.isenabled(),\n"
+             "        w.__name__]\n"
+             "frozen = gc.get_freeze_count()\n"
+             "assert load_workflows() is w\n"
+             "seen.append(gc.get_freeze_count() == frozen)\n"
+             "print(json.dumps(seen))\n")
+    seen = {}
+    for arg in ("loader", "plain"):
+        p = subprocess.run([sys.executable, "-c", probe, arg], cwd=tmp_path,
+                           capture_output=True, text=True, check=True, timeout=60,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+        seen[arg] = json.loads(p.stdout.strip().splitlines()[-1])
+    collections, frozen, enabled, name, once = seen["loader"]
+    assert (collections, enabled, name, once) == (0, True, "gtawid.workflows", True)
+    assert frozen > 10_000
+    assert seen["plain"][0] > 0 and seen["plain"][1] == 0

@@ -8,8 +8,8 @@ import click
 
 from gtawid import defaults
 from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
-                        grid_options, library_errors, main, out_option, print_table,
-                        process_option, refuse_unused, status)
+                        grid_options, library_errors, load_workflows, main, out_option,
+                        print_table, process_option, refuse_unused, status)
 from gtawid.cli.progress import progress_bar
 
 CRITERIA = ("bic", "aic", "ftest")      # gtawid.ident.search.CRITERIA (a test checks)
@@ -173,8 +173,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
       gtawid fit store.h5 --out models.json --validate held.h5 --plot figures
       gtawid fit welds.h5 --out results.h5 --executor dask --jobs 4
     """
-    from gtawid import workflows
-
+    workflows = load_workflows()       # its imports left out of the collections
     batch = workflows.is_batch_path(out)
     held_out = validate if isinstance(validate, str) else None
     if held_out is not None:
