@@ -10,7 +10,9 @@ machine, as ratios against a baseline timed in the same run:
   fit results/store.h5`` (the paper's six experiments), each a fresh process, against
   ``python -c pass`` (median of ``--startup-runs`` runs), with the fit's CPU time, its
   own time (search + fits + diagnostics) and the CPU time of importing the modules it
-  loads (alone, in a fresh process) beside it, and the fit against its 0.4 s goal;
+  loads (alone, in a fresh process) beside it, and the fit against its 0.4 s goal; with
+  ``--startup-against DIR`` also the fit of this checkout and of another (a copy of main)
+  in turns, and the ratio of their CPU times;
 - ``search``: the search kernel (:func:`gtawid.ident.search.rss_table`) against the plain
   reference implementation kept in ``benchmarks/reference_search.py`` (nested Cholesky,
   numpy, one BLAS thread), CPU time per output on the same data, at the default grid and
@@ -50,7 +52,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -186,21 +188,43 @@ def physics_bench(repeat: int):
     return pd.DataFrame(rows, columns=["measure", "value"])
 
 
+def run_once(args: list[str], cwd: str, root: Path = ROOT) -> tuple[float, str, float]:
+    """Wall-clock time (s) of one fresh process ``python args`` importing gtawid from
+    ``root``, its standard error, and its CPU time (user + system of it and its children, s)."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True,
+                       text=True, check=True)
+    took = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return took, p.stderr, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+
+
 def wall(args: list[str], cwd: str, runs: int) -> tuple[float, str, float]:
     """Median wall-clock time (s) of ``runs`` fresh processes ``python args``, the standard
     error of the last one, and the median CPU time (user + system, s) of the processes."""
     times, cpus, err = [], [], ""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for _ in range(runs):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t = time.perf_counter()
-        p = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True,
-                           text=True, check=True)
-        times.append(time.perf_counter() - t)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-        err = p.stderr
+        t, err, cpu = run_once(args, cwd)
+        times.append(t)
+        cpus.append(cpu)
     return statistics.median(times), err, statistics.median(cpus)
+
+
+def interleaved(args: list[str], cwd: str, runs: int, roots: Sequence[Path]
+                ) -> list[tuple[float, float, float]]:
+    """Per checkout of ``roots``: the median wall, median CPU and minimum CPU (s) of
+    ``runs`` fresh processes ``python args``, the checkouts taking turns (first, second,
+    then second, first, ...), so that each sees the same load."""
+    got: list[tuple[list[float], list[float]]] = [([], []) for _ in roots]
+    for k in range(runs):
+        order = range(len(roots)) if k % 2 == 0 else reversed(range(len(roots)))
+        for i in order:
+            t, _, cpu = run_once(args, cwd, roots[i])
+            got[i][0].append(t)
+            got[i][1].append(cpu)
+    return [(statistics.median(w), statistics.median(c), min(c)) for w, c in got]
 
 
 FIT_GOAL = 0.4
@@ -233,9 +257,11 @@ def fit_imports(args: list[str], cwd: str, runs: int) -> float:
     return wall(["-c", code], cwd, runs)[2]
 
 
-def startup(runs: int, summary: list) -> list[tuple[str, str]]:
+def startup(runs: int, summary: list, against: Path | None = None) -> list[tuple[str, str]]:
     """Start-up of the command line against ``python -c pass``, and the six-experiment fit
-    (``gtawid fit results/store.h5 --out m.json``, the paper's job)."""
+    (``gtawid fit results/store.h5 --out m.json``, the paper's job); with ``against`` (the
+    folder of another checkout, e.g. a copy of main), the fit of this checkout and of that
+    one in turns."""
     store = ROOT / "results" / "store.h5"
     with tempfile.TemporaryDirectory() as tmp:
         base, _, base_cpu = wall(["-c", "pass"], tmp, runs)
@@ -264,13 +290,25 @@ def startup(runs: int, summary: list) -> list[tuple[str, str]]:
                     ("six-experiment fit, CPU (s)", f"{cpu:.3f}"),
                     ("six-experiment fit, its imports' CPU alone (s)", f"{imports:.3f}"),
                     ("six-experiment fit wall / `python -c pass` (x)", f"{t / base:.1f}")]
+        if against is not None:
+            here, there = interleaved(["-m", "gtawid", *fit], tmp, runs, [ROOT, against])
+            rows += [(f"... this checkout, in turns with {against} (median wall; median "
+                      "CPU; min CPU, s)", "; ".join(f"{v:.3f}" for v in here)),
+                     (f"... {against} (median wall; median CPU; min CPU, s)",
+                      "; ".join(f"{v:.3f}" for v in there)),
+                     ("... this checkout / that one, median CPU (x)",
+                      f"{here[1] / there[1]:.2f}")]
+            summary.append(("six-experiment fit CPU / the other checkout's, in turns (x)",
+                            f"{here[1] / there[1]:.2f}"))
     return rows
 
 
 @section("startup", "Start-up (fresh processes)")
 def startup_section(bench: Bench) -> pd.DataFrame:
     load = os.getloadavg()[0]
-    return measures(startup(bench.args.startup_runs, bench.summary),
+    against = bench.args.startup_against
+    return measures(startup(bench.args.startup_runs, bench.summary,
+                            None if against is None else Path(against).resolve()),
                     f"Median of {bench.args.startup_runs} runs; CPU is user + system time "
                     "of the process and its children (on a loaded machine the wall time "
                     "waits for the processor, the CPU time does not); load average "
@@ -506,6 +544,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="interleaved Dask x2 / local pool x2 pairs at --dask-welds")
     ap.add_argument("--startup-runs", type=int, default=7,
                     help="fresh processes per start-up measure (the median is reported)")
+    ap.add_argument("--startup-against", default=None, metavar="DIR",
+                    help="another checkout (e.g. a copy of main, byte-compiled) whose "
+                         "six-experiment fit the startup section runs in turns with this "
+                         "one's, --startup-runs each; default: none")
     ap.add_argument("--startup-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--only-batch", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -112,6 +112,11 @@ def test_structure_gains_of_a_whole_grid_match_one_ols_per_structure(case):
     every = np.array(list(itertools.product(range(3), (1, 2, 3), range(3), (1, 2, 3))))
     structures = np.concatenate([every[::-1], every[[5, 0, 5, 17]]])
     gains, covs = structure_gains(data, structures, max_lag=grid.max_lag)
+    assert_each_ols(u, y, structures, gains, covs)
+
+
+def assert_each_ols(u, y, structures, gains, covs) -> None:
+    """Each structure's gains and their covariance equal its own statsmodels OLS."""
     for (d1, m1, d2, m2), g, c in zip(structures, gains, covs):
         x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
                     GRID.max_lag)
@@ -141,14 +146,7 @@ def test_gram_gains_factored_in_chunks_are_the_same_bits_and_each_ols(case, monk
     monkeypatch.setattr(average, "GAINS_CHUNK", chunk)
     gains, covs = average.gram_gains(*args)
     assert np.array_equal(gains, one[0]) and np.array_equal(covs, one[1])
-    for (d1, m1, d2, m2), g, c in zip(structures[::9], gains[::9], covs[::9]):
-        x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
-                    GRID.max_lag)
-        ols = sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit()
-        a = np.zeros((2, m1 + m2 + 1))
-        a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
-        np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
-        np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
+    assert_each_ols(u, y, structures[::9], gains[::9], covs[::9])
 
 
 def test_bic_weights_rank_tied_structures_in_index_order():

@@ -250,6 +250,14 @@ def test_a_moving_average_fit_imports_no_module_it_does_not_use(fits, tmp_path):
     assert modules_after(args, names, tmp_path) == ["gtawid.ident.identify"]
 
 
+def fresh_output(probe: str, arg: str, cwd: Path) -> str:
+    """The standard output of ``python -c probe arg``, a fresh interpreter importing this
+    checkout's gtawid."""
+    return subprocess.run([sys.executable, "-c", probe, arg], cwd=cwd, capture_output=True,
+                          text=True, check=True, timeout=60,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}).stdout
+
+
 def test_the_exit_of_a_command_skips_the_collections_of_what_it_holds(tmp_path):
     """A command's process freezes its objects (``gc.freeze``) when it exits, so that
     the interpreter's collections at exit do not traverse them (30-45 ms of the
@@ -265,12 +273,7 @@ def test_the_exit_of_a_command_skips_the_collections_of_what_it_holds(tmp_path):
              "        try:\n            main(['excite', '--help'], prog_name='gtawid')\n"
              "        except SystemExit as e:\n            assert not e.code, e.code\n"
              "atexit.register(lambda: print('after', gc.get_freeze_count() > 0))\n")
-    seen = {}
-    for arg in ("run", "none"):
-        p = subprocess.run([sys.executable, "-c", probe, arg], cwd=tmp_path,
-                           capture_output=True, text=True, check=True, timeout=60,
-                           env={**os.environ, "PYTHONPATH": str(ROOT)})
-        seen[arg] = p.stdout.split()
+    seen = {arg: fresh_output(probe, arg, tmp_path).split() for arg in ("run", "none")}
     assert seen["run"] == ["after", "False", "before", "True"]
     assert seen["none"] == ["after", "False", "before", "False"]
 
@@ -296,12 +299,8 @@ def test_the_library_is_imported_without_collections_and_frozen(tmp_path):
              "assert load_workflows() is w\n"
              "seen.append(gc.get_freeze_count() == frozen)\n"
              "print(json.dumps(seen))\n")
-    seen = {}
-    for arg in ("loader", "plain"):
-        p = subprocess.run([sys.executable, "-c", probe, arg], cwd=tmp_path,
-                           capture_output=True, text=True, check=True, timeout=60,
-                           env={**os.environ, "PYTHONPATH": str(ROOT)})
-        seen[arg] = json.loads(p.stdout.strip().splitlines()[-1])
+    seen = {arg: json.loads(fresh_output(probe, arg, tmp_path).strip().splitlines()[-1])
+            for arg in ("loader", "plain")}
     collections, frozen, enabled, name, once = seen["loader"]
     assert (collections, enabled, name, once) == (0, True, "gtawid.workflows", True)
     assert frozen > 10_000
