@@ -140,8 +140,10 @@ def test_choosing_the_class_with_grid_auto_reads_the_training_store_once(tmp_pat
                                                                          monkeypatch):
     """`fit --validate FILE --grid auto` fits three classes, each widening its grid (the
     slow plant's choice at max_order 1 is at the edge): the training welds are read once
-    for all of them and the grid's bound (it opened the store 8 times, again per class). Oracle:
-    h5py's own File, counted; the same choice as `--grid auto` per class would make."""
+    for all of them and the grid's bound (it opened the store 8 times, again per class),
+    through the one handle the fit keeps open (gtawid.io.store.kept_open: 3 opens
+    before). Oracle: h5py's own File, counted; the same choice as `--grid auto` per class
+    would make."""
     from gtawid import workflows
     from gtawid.ident.identify import Settings
     from helpers import count_h5_opens
@@ -153,8 +155,9 @@ def test_choosing_the_class_with_grid_auto_reads_the_training_store_once(tmp_pat
                          max_delay=2, max_order=1, held_out=held)
     assert any("max_order 1 ->" in line for line in done.notes)     # a class widened
     # listed once and its first weld read once (the held-out file's process, as `fit`
-    # does for every class), the welds once for the three classes and their bounds
-    assert opened.count(str(train)) == 3
+    # does for every class), the welds once for the three classes and their bounds: one
+    # handle for all three reads
+    assert opened.count(str(train)) == 1
 
 
 def test_a_small_choice_runs_in_this_process(tmp_path, monkeypatch):

@@ -106,7 +106,9 @@ def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_
                                                                             monkeypatch):
     """`fit --grid auto` lists the store once and reads its first weld once (it listed
     it three times and opened it five); the batch then checks it whole once and each
-    task reads its weld. Oracle: h5py's own File, counted."""
+    task reads its weld, all through the one handle the fit keeps open
+    (gtawid.io.store.kept_open: it opened the file 2 + 1 + 3 times). Oracle: h5py's own
+    File, counted."""
     from helpers import count_h5_opens, simulated_case
 
     store, _, _ = simulated_case(tmp_path, names=("1", "2", "3"))
@@ -114,4 +116,4 @@ def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_
     done = workflows.fit(store, tmp_path / "m.json", Settings(jobs=1), grid="auto",
                          max_delay=8, max_order=6)
     assert done.result.settings.grid_auto is None       # not widened: one fit of the store
-    assert opened == [str(store)] * (2 + 1 + 3)
+    assert opened == [str(store)]
