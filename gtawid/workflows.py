@@ -687,10 +687,12 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
             if held is not None:
                 models[name] = MAModel.from_dict(entry, f"model {name}")
 
+        # the first weld as read (with --process it may carry the process): not read again
         fitted.batch = identify_batch(store, _jobs_worth(settings, len(names), first),
                                       write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
-                                      stacked=True)
+                                      stacked=True, have=None if process_file is not None
+                                      else {first.name: first})
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
         if held is not None:
             fitted.validation = _validation(models, held, first.operating_point, held_out,

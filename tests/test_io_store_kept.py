@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from helpers import simulate
+from helpers import count_h5_opens, simulate
 import gtawid.io.store as store_module
 from gtawid.errors import GtawidWarning, StoreError
 from gtawid.io.store import (kept_open, list_experiments, read_experiments, read_parts,
@@ -37,17 +37,8 @@ def store(tmp_path) -> Path:
 
 @pytest.fixture
 def opens(monkeypatch) -> list[str]:
-    """The paths h5py opens for reading, in order."""
-    seen: list[str] = []
-    real = h5py.File
-
-    def counting(name, mode="r", *args, **kwargs):
-        if mode == "r":
-            seen.append(str(name))
-        return real(name, mode, *args, **kwargs)
-
-    monkeypatch.setattr(h5py, "File", counting)
-    return seen
+    """The paths h5py opens, in order (:func:`helpers.count_h5_opens`)."""
+    return count_h5_opens(monkeypatch)
 
 
 def reads(store: Path) -> tuple:
@@ -99,7 +90,7 @@ def test_a_store_written_over_is_read_again_and_a_batch_told(store, tmp_path, op
         assert list_experiments(store) == ["d"]
         with pytest.raises(StoreError, match="changed since the batch began"):
             read_parts(version, names[:1], shas[:1])
-    assert len(opens) == 2
+    assert [p for p in opens if p == str(store)] == [str(store)] * 2   # (and the write's)
 
 
 def test_a_byte_flipped_in_place_is_refused_as_without_the_block(store, tmp_path):

@@ -102,6 +102,34 @@ def test_an_existing_store_offers_force_or_append(tmp_path, call):
     assert out.read_bytes() == b"keep"
 
 
+def test_fit_reads_its_first_weld_once(tmp_path, monkeypatch):
+    """The weld the fit reads first (for its process and the grid check) is handed to its
+    task when the tasks run in this process, not read again (and its warnings not said
+    twice); with a pool the tasks read it themselves. Oracles: the experiments the store's
+    reader builds, counted by a wrapper of io.store._read_experiment, and the bytes of the
+    models.json of a fit whose tasks read every weld (Executor.in_process made False)."""
+    import gtawid.ident.executor as executor
+    import gtawid.io.store as store_io
+    from helpers import simulated_case
+
+    store, _, _ = simulated_case(tmp_path, names=("1", "2", "3"))
+    real, reads = store_io._read_experiment, []
+
+    def counted(group, name, *args):
+        reads.append(name)
+        return real(group, name, *args)
+
+    monkeypatch.setattr(store_io, "_read_experiment", counted)
+    args = dict(grid="fixed", max_delay=6, max_order=4)
+    workflows.fit(store, tmp_path / "m.json", Settings(jobs=1), **args)
+    assert reads == ["1", "2", "3"]
+    del reads[:]
+    monkeypatch.setattr(executor.Executor, "in_process", property(lambda self: False))
+    workflows.fit(store, tmp_path / "pool.json", Settings(jobs=1), **args)
+    assert reads == ["1", "1", "2", "3"]
+    assert (tmp_path / "m.json").read_bytes() == (tmp_path / "pool.json").read_bytes()
+
+
 def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_path,
                                                                             monkeypatch):
     """`fit --grid auto` lists the store once and reads its first weld once (it listed

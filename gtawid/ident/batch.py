@@ -27,7 +27,7 @@ import logging
 import threading
 import time
 import warnings
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -208,12 +208,14 @@ def add_grams(a: dict | None, b: dict | None) -> dict | None:
 
 
 def identify_chunk(store: StoreVersion, names: Sequence[str], shas: Sequence[str | None],
-                   settings: Settings, keep: bool | str = False
+                   settings: Settings, keep: bool | str = False,
+                   have: Sequence[Experiment | None] | None = None
                    ) -> tuple[list[WeldResult], dict[str, PooledGram] | None]:
     """Identify the welds ``names`` of ``store`` (a task: it reads them itself; ``shas``
     their digests, from :func:`gtawid.io.store.store_version`; ``keep``: True hands back
     each weld read in its result, ``"worker"`` keeps it in this process, for the second
-    pass, :data:`KEEP_BYTES`).
+    pass, :data:`KEEP_BYTES`; ``have``: the welds already read, None for those to read,
+    given to a task that runs in the process that read them).
 
     Returns
     -------
@@ -222,7 +224,7 @@ def identify_chunk(store: StoreVersion, names: Sequence[str], shas: Sequence[str
         per output (None when no weld of the chunk was fitted).
     """
     results, total = [], None
-    for name, exp in _read_chunk(store, names, shas):
+    for name, exp in _read_chunk(store, names, shas, have):
         if isinstance(exp, str):
             results.append(WeldResult(name, error=exp))
             continue
@@ -451,7 +453,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                    executor: str = DEFAULT_EXECUTOR, scheduler: str | None = None,
                    fail_fast: bool = False, chunk: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   stacked: bool = False) -> BatchResult:
+                   stacked: bool = False,
+                   have: Mapping[str, Experiment] | None = None) -> BatchResult:
     """Identify every weld of ``store`` and the general model, streaming the results.
 
     Parameters
@@ -480,6 +483,11 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     stacked : bool
         Write the general model's entry as ``models.json`` holds it
         (:meth:`GeneralOutput.to_dict`), not as a batch file does.
+    have : mapping of str to Experiment, optional
+        Welds the caller has read from ``store`` as :func:`gtawid.io.store.read_parts`
+        reads them (the first weld it checked, say): when the tasks run in this process
+        they take these instead of reading them again; a pool's or a cluster's read
+        their own (no arrays travel).
 
     Returns
     -------
@@ -557,6 +565,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
 
     general: dict[str, GeneralOutput] = {}
     with Executor(executor, settings.jobs, scheduler) as pool:
+        if have and pool.in_process:
+            tasks = [(*t, [have.get(n) for n in t[1]]) for t in tasks]
         grams = pool.map_reduce(identify_chunk, tasks, add_grams, consume)
         if settings.general and grams is not None:
             try:

@@ -209,6 +209,12 @@ class Executor:
         """On Dask, the worker each task of the last :meth:`map_reduce` ran on (in task
         order), for a later call's ``where``; None on the local pool."""
 
+    @property
+    def in_process(self) -> bool:
+        """Whether the tasks run in this process (no pool, no cluster): a task may then be
+        handed what this process holds, nothing being pickled."""
+        return self._client is None and self._pool is None
+
     def __enter__(self) -> "Executor":
         if self.executor == "dask":
             self._client, self._cluster = dask_client(self.jobs, self.scheduler)
