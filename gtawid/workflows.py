@@ -691,8 +691,8 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
         fitted.batch = identify_batch(store, _jobs_worth(settings, len(names), first),
                                       write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
-                                      stacked=True, have=None if process_file is not None
-                                      else {first.name: first})
+                                      stacked=True, read_before=None
+                                      if process_file is not None else {first.name: first})
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
         if held is not None:
             fitted.validation = _validation(models, held, first.operating_point, held_out,

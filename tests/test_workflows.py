@@ -124,6 +124,10 @@ def test_fit_reads_its_first_weld_once(tmp_path, monkeypatch):
     workflows.fit(store, tmp_path / "m.json", Settings(jobs=1), **args)
     assert reads == ["1", "2", "3"]
     del reads[:]
+    workflows.fit(store, tmp_path / "some.json", Settings(jobs=1), experiments=["3", "2"],
+                  **args)
+    assert reads == ["3", "2"]        # the first asked (its process), then the other's task
+    del reads[:]
     monkeypatch.setattr(executor.Executor, "in_process", property(lambda self: False))
     workflows.fit(store, tmp_path / "pool.json", Settings(jobs=1), **args)
     assert reads == ["1", "1", "2", "3"]

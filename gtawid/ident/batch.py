@@ -454,7 +454,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                    fail_fast: bool = False, chunk: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    stacked: bool = False,
-                   have: Mapping[str, Experiment] | None = None) -> BatchResult:
+                   read_before: Mapping[str, Experiment] | None = None) -> BatchResult:
     """Identify every weld of ``store`` and the general model, streaming the results.
 
     Parameters
@@ -483,7 +483,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
     stacked : bool
         Write the general model's entry as ``models.json`` holds it
         (:meth:`GeneralOutput.to_dict`), not as a batch file does.
-    have : mapping of str to Experiment, optional
+    read_before : mapping of str to Experiment, optional
         Welds the caller has read from ``store`` as :func:`gtawid.io.store.read_parts`
         reads them (the first weld it checked, say): when the tasks run in this process
         they take these instead of reading them again; a pool's or a cluster's read
@@ -565,8 +565,8 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
 
     general: dict[str, GeneralOutput] = {}
     with Executor(executor, settings.jobs, scheduler) as pool:
-        if have and pool.in_process:
-            tasks = [(*t, [have.get(n) for n in t[1]]) for t in tasks]
+        if read_before and pool.in_process:
+            tasks = [(*t, [read_before.get(n) for n in t[1]]) for t in tasks]
         grams = pool.map_reduce(identify_chunk, tasks, add_grams, consume)
         if settings.general and grams is not None:
             try:
