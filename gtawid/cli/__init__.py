@@ -487,8 +487,9 @@ def _no_collection_at_exit() -> None:
 
     At exit CPython collects every generation, more than once, while it tears the
     modules down: each pass traverses every object the process holds (numpy's, h5py's
-    and click's modules, the command's results), 30-45 ms of the six-experiment fit's
-    0.45 s, more than its store reads. ``gc.freeze()`` run by ``atexit`` moves them out
+    and click's modules, the command's results). After the six-experiment fit the exit
+    took 63 ms of wall (min 45 of 9 fresh processes), 20 ms (min 16) with this, more
+    than the fit's store reads. ``gc.freeze()`` run by ``atexit`` moves them out
     of the collector's reach first; they are still freed module by module as before, by
     their reference counts. Registered before the command imports the library, it runs
     after the exit functions the library registers (``atexit`` runs the last one first).
