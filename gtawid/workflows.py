@@ -33,7 +33,8 @@ from gtawid.io.files import check_distinct_paths, check_writable, write_text
 from gtawid.io.process import (constants_process, is_default_process, is_other_process,
                                paper_process, process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
-                             list_experiments, read_experiments, write_experiments)
+                             kept_open, list_experiments, read_experiments,
+                             write_experiments)
 from gtawid.report.json_text import json_text
 from gtawid.report.tables import render
 
@@ -392,6 +393,17 @@ def fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
     for path in (out, report):
         if path is not None:
             check_writable(path, force)
+    with kept_open(store):      # every read of the store through one handle
+        return _fit(store, out, settings, experiments=experiments, report=report,
+                    force=force, process_file=process_file, max_delay=max_delay,
+                    max_order=max_order, model_class=model_class, max_na=max_na,
+                    held_out=held_out, plot=plot, grid=grid, initial_state=initial_state)
+
+
+def _fit(store, out, settings, *, experiments, report, force, process_file, max_delay,
+         max_order, model_class, max_na, held_out, plot, grid, initial_state) -> Written:
+    """:func:`fit` once its output paths are checked, the store kept open
+    (:func:`gtawid.io.store.kept_open`)."""
     # the store's names and first weld, each read once per command
     listed = functools.cache(lambda: list(experiments or list_experiments(store)))
     first = functools.cache(lambda: _first_weld(store, listed(), process_file))
@@ -448,6 +460,7 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
     the welds of ``experiments`` (all of the store's), when the caller has listed them;
     ``welds``: those welds themselves, when the caller holds them (else read for the
     grid's bound)."""
+    import contextlib
     import tempfile
 
     from gtawid.ident.autogrid import (SAMPLE_WELDS, GridAuto, edges, extend, grid_bound,
@@ -457,7 +470,8 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
     names = list(names or experiments or ([e.name for e in welds] if welds is not None
                                           else list_experiments(store)))
     sample = names[:SAMPLE_WELDS] if len(names) > SAMPLE_WELDS else None
-    with tempfile.TemporaryDirectory(prefix="gtawid-grid-auto-") as scratch:
+    with (contextlib.nullcontext() if sample is None else       # a scratch file to sample
+          tempfile.TemporaryDirectory(prefix="gtawid-grid-auto-")) as scratch:
         trial = {} if sample is None else {"names": sample, "report": None, "held": None,
                                            "to": Path(scratch) / "sample.json"}
         done = once(settings, max_delay, max_order, force or sample is not None, **trial)
@@ -680,10 +694,12 @@ def _fit_streamed(store, out, settings, experiments, report, force, process_file
             if held is not None:
                 models[name] = MAModel.from_dict(entry, f"model {name}")
 
+        # the first weld as read (with --process it may carry the process): not read again
         fitted.batch = identify_batch(store, _jobs_worth(settings, len(names), first),
                                       write=write, fail=writer.fail,
                                       experiments=experiments, fail_fast=True,
-                                      stacked=True)
+                                      stacked=True, read_before=None
+                                      if process_file is not None else {first.name: first})
         writer.attrs(settings=settings.to_dict(), **process_entry(first.process))
         if held is not None:
             fitted.validation = _validation(models, held, first.operating_point, held_out,

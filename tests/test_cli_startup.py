@@ -250,12 +250,70 @@ def test_rga_and_analyze_import_no_scipy_stats(fits):
 def test_a_moving_average_fit_imports_no_module_it_does_not_use(fits, tmp_path):
     """The paper's fit leaves the ARX search, the kernel estimators, the
     held-out validation, the CSV log reader, the models.json reader (it writes through
-    io.batch), the figures module and, in this process, multiprocessing and concurrent.futures to the fits
+    io.batch), the figures module, statistics (the recorded level's normal quantile is
+    known) and, in this process, multiprocessing and concurrent.futures to the fits
     and commands that use them. Oracle: sys.modules after the fit (gtawid.ident.identify
     there: the probe sees)."""
     store = fits[0] / "store.h5"                       # the fits' small store
     names = ("gtawid.ident.identify", "gtawid.ident.arx_search", "gtawid.ident.kernel",
              "gtawid.ident.validation", "gtawid.io.logs", "gtawid.io.models",
-             "gtawid.report.plots", "multiprocessing", "concurrent.futures")
+             "gtawid.report.plots", "multiprocessing", "concurrent.futures", "statistics")
     args = ["fit", str(store), *FIT, "--out", "m.json", "--report", "d.md"]
     assert modules_after(args, names, tmp_path) == ["gtawid.ident.identify"]
+
+
+def fresh_output(probe: str, arg: str, cwd: Path) -> str:
+    """The standard output of ``python -c probe arg``, a fresh interpreter importing this
+    checkout's gtawid."""
+    return subprocess.run([sys.executable, "-c", probe, arg], cwd=cwd, capture_output=True,
+                          text=True, check=True, timeout=60,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}).stdout
+
+
+def test_the_exit_of_a_command_skips_the_collections_of_what_it_holds(tmp_path):
+    """A command's process freezes its objects (``gc.freeze``) when it exits, so that
+    the interpreter's collections at exit do not traverse them (30-45 ms of the
+    six-experiment fit), after the exit functions registered once the command began.
+    Oracle: ``gc.get_freeze_count()`` seen by an exit function registered before the
+    command (``atexit`` runs it after the command's) and by one registered after it
+    (which runs before the freeze); a process that runs no command freezes nothing."""
+    probe = ("import atexit, contextlib, gc, io, sys\n"
+             "atexit.register(lambda: print('before', gc.get_freeze_count() > 0))\n"
+             "from gtawid.cli import main\n"
+             "if sys.argv[1] == 'run':\n"
+             "    with contextlib.redirect_stdout(io.StringIO()):\n"
+             "        try:\n            main(['excite', '--help'], prog_name='gtawid')\n"
+             "        except SystemExit as e:\n            assert not e.code, e.code\n"
+             "atexit.register(lambda: print('after', gc.get_freeze_count() > 0))\n")
+    seen = {arg: fresh_output(probe, arg, tmp_path).split() for arg in ("run", "none")}
+    assert seen["run"] == ["after", "False", "before", "True"]
+    assert seen["none"] == ["after", "False", "before", "False"]
+
+
+def test_the_library_is_imported_without_collections_and_frozen(tmp_path):
+    """A command's import of gtawid.workflows (numpy and the library) runs no garbage
+    collection and leaves what it built frozen (``gc.freeze``); the collector is enabled
+    again after it, and a second load neither imports nor freezes again. Oracles:
+    ``gc.callbacks`` (each collection reported), ``gc.get_freeze_count()`` and
+    ``gc.isenabled()``; without the loader the same import collects (the control)."""
+    probe = ("import gc, json, sys\n"
+             "runs = []\n"
+             "gc.callbacks.append(lambda phase, info: runs.append(phase))\n"
+             "from gtawid.cli import load_workflows\n"
+             "before = len(runs)\n"
+             "if sys.argv[1] == 'loader':\n"
+             "    w = load_workflows()\n"
+             "else:\n"
+             "    import gtawid.workflows as w\n"
+             "seen = [len(runs) - before, gc.get_freeze_count(), gc.isenabled(),\n"
+             "        w.__name__]\n"
+             "frozen = gc.get_freeze_count()\n"
+             "assert load_workflows() is w\n"
+             "seen.append(gc.get_freeze_count() == frozen)\n"
+             "print(json.dumps(seen))\n")
+    seen = {arg: json.loads(fresh_output(probe, arg, tmp_path).strip().splitlines()[-1])
+            for arg in ("loader", "plain")}
+    collections, frozen, enabled, name, once = seen["loader"]
+    assert (collections, enabled, name, once) == (0, True, "gtawid.workflows", True)
+    assert frozen > 10_000
+    assert seen["plain"][0] > 0 and seen["plain"][1] == 0

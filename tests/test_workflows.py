@@ -102,11 +102,45 @@ def test_an_existing_store_offers_force_or_append(tmp_path, call):
     assert out.read_bytes() == b"keep"
 
 
+def test_fit_reads_its_first_weld_once(tmp_path, monkeypatch):
+    """The weld the fit reads first (for its process and the grid check) is handed to its
+    task when the tasks run in this process, not read again (and its warnings not said
+    twice); with a pool the tasks read it themselves. Oracles: the experiments the store's
+    reader builds, counted by a wrapper of io.store._read_experiment, and the bytes of the
+    models.json of a fit whose tasks read every weld (Executor.in_process made False)."""
+    import gtawid.ident.executor as executor
+    import gtawid.io.store as store_io
+    from helpers import simulated_case
+
+    store, _, _ = simulated_case(tmp_path, names=("1", "2", "3"))
+    real, reads = store_io._read_experiment, []
+
+    def counted(group, name, *args):
+        reads.append(name)
+        return real(group, name, *args)
+
+    monkeypatch.setattr(store_io, "_read_experiment", counted)
+    args = dict(grid="fixed", max_delay=6, max_order=4)
+    workflows.fit(store, tmp_path / "m.json", Settings(jobs=1), **args)
+    assert reads == ["1", "2", "3"]
+    del reads[:]
+    workflows.fit(store, tmp_path / "some.json", Settings(jobs=1), experiments=["3", "2"],
+                  **args)
+    assert reads == ["3", "2"]        # the first asked (its process), then the other's task
+    del reads[:]
+    monkeypatch.setattr(executor.Executor, "in_process", property(lambda self: False))
+    workflows.fit(store, tmp_path / "pool.json", Settings(jobs=1), **args)
+    assert reads == ["1", "1", "2", "3"]
+    assert (tmp_path / "m.json").read_bytes() == (tmp_path / "pool.json").read_bytes()
+
+
 def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_path,
                                                                             monkeypatch):
     """`fit --grid auto` lists the store once and reads its first weld once (it listed
     it three times and opened it five); the batch then checks it whole once and each
-    task reads its weld. Oracle: h5py's own File, counted."""
+    task reads its weld, all through the one handle the fit keeps open
+    (gtawid.io.store.kept_open: it opened the file 2 + 1 + 3 times). Oracle: h5py's own
+    File, counted."""
     from helpers import count_h5_opens, simulated_case
 
     store, _, _ = simulated_case(tmp_path, names=("1", "2", "3"))
@@ -114,7 +148,7 @@ def test_fit_opens_the_store_once_for_its_names_and_once_for_its_first_weld(tmp_
     done = workflows.fit(store, tmp_path / "m.json", Settings(jobs=1), grid="auto",
                          max_delay=8, max_order=6)
     assert done.result.settings.grid_auto is None       # not widened: one fit of the store
-    assert opened == [str(store)] * (2 + 1 + 3)
+    assert opened == [str(store)]
 
 
 @pytest.mark.parametrize("kw, message", [
