@@ -2017,23 +2017,86 @@ def is_batch_path(out: PathLike) -> bool:
     return batch(out)
 
 
-def run_fit(store: PathLike, out: PathLike, settings: Settings = Settings(), *,
+def run_fit(store: PathLike, out: PathLike,
+            settings: Settings | Mapping[str, Any] = Settings(), *,
+            given: Mapping[str, str] | None = None, validate: float | str | None = None,
             experiments: Sequence[str] | None = None, force: bool = False,
             process_file: PathLike | None = None, max_delay: int | None = None,
             max_order: int | None = None, model_class: str | None = None,
             max_na: int | None = None, executor: str = defaults.EXECUTOR,
             scheduler: str | None = None, fail_fast: bool = False, progress=None,
             report: PathLike | None = None, held_out: PathLike | None = None,
-            plot: PathLike | None = None, grid: str = "fixed",
+            plot: PathLike | None = None, grid: str | None = "fixed",
             initial_state: str = defaults.INITIAL_STATE) -> Written:
-    """The ``gtawid fit`` command: a batch (:func:`fit_batch`; ``executor``,
-    ``scheduler``, ``fail_fast``, ``progress``) when ``out`` is a batch results file
-    (:func:`is_batch_path`), else a ``models.json`` (:func:`fit`; ``report``,
-    ``held_out``, ``plot``, ``grid``, ``initial_state``)."""
+    """The ``gtawid fit`` command, its options checked once: a batch (:func:`fit_batch`;
+    ``executor``, ``scheduler``, ``fail_fast``, ``progress``) when ``out`` is a batch
+    results file (:func:`is_batch_path`), else a ``models.json`` (:func:`fit`;
+    ``report``, ``held_out``, ``plot``, ``grid``, ``initial_state``).
+
+    Parameters
+    ----------
+    settings : Settings or mapping
+        The search and fit settings, or the fields of a :class:`Settings` (built here,
+        after the options that a batch cannot take are refused).
+    given : mapping of str to str, optional
+        ``{name: option}`` of the options the caller set (the CLI's: an option given
+        counts, not its value), by keyword or :class:`Settings` field name; one that
+        would do nothing here is refused (``alpha`` without the F test, ``taps`` without
+        a fir-kernel, ``offsets`` without the general model, ``plot`` and
+        ``initial_state`` without held-out welds).
+    validate : float or path, optional
+        A fraction of each weld to hold out (``settings.validate``), or a file of
+        held-out welds (``held_out``).
+    grid : {"fixed", "auto"} or None
+        None: ``auto`` for a models.json without ``max_delay`` or ``max_order``, else
+        ``fixed``.
+    progress
+        ``progress(done, total)`` of a batch's welds (a models.json fit reports none).
+    """
+    batch = is_batch_path(out)
+    if isinstance(validate, str):
+        held_out, validate = validate, None
+        if batch:
+            raise SearchError("--validate FILE is for models.json; a batch (--out X.h5) "
+                              "takes --validate FRACTION")
+    if batch and report is not None:
+        raise SearchError("--report is for models.json; for a batch use gtawid "
+                          "batch-report")
+    if grid is None:
+        grid = ("fixed" if batch or max_delay is not None or max_order is not None
+                else "auto")
+    if batch and grid == "auto":
+        raise SearchError("--grid auto is for models.json; a batch (--out X.h5) searches "
+                          "the grid as given")
+    estimator = (settings.estimator if isinstance(settings, Settings) else
+                 dict(settings).get("estimator", defaults.FIT_ESTIMATOR))
+    if batch and estimator != "ls":
+        raise SearchError("--estimator is for models.json; a batch fits by least squares")
+    if not batch and (executor != defaults.EXECUTOR or scheduler is not None or fail_fast):
+        raise SearchError("--executor, --scheduler and --fail-fast are for a batch: give "
+                          "--out a name ending in .h5 (docs/batch.md)")
+    if not isinstance(settings, Settings):
+        settings = Settings(**dict(settings), **({} if validate is None else
+                                                 {"validate": validate}))
+    given = dict(given or {})
+    choosing = model_class is None and held_out is not None   # fir-kernel a candidate
+    unused = {
+        **({"alpha": f"with --criterion {settings.criterion}: only ftest uses a "
+                     "significance level"} if settings.criterion != "ftest" else {}),
+        **({"taps": "without --model-class fir-kernel: only a fir-kernel has taps"}
+           if model_class != "fir-kernel" and not choosing else {}),
+        **({"offsets": "with --no-general: it sets the general model's offsets"}
+           if not settings.general else {}),
+        **({"plot": "without --validate FILE: it draws the held-out welds",
+            "initial_state": "without --validate FILE: it sets how the held-out free "
+                             "runs start"} if held_out is None else {})}
+    for name, why in unused.items():           # after the values are checked, before work
+        if name in given:
+            raise SearchError(f"{given[name]} does nothing {why}")
     common = dict(experiments=experiments, force=force, process_file=process_file,
                   max_delay=max_delay, max_order=max_order, model_class=model_class,
                   max_na=max_na)
-    if is_batch_path(out):
+    if batch:
         return fit_batch(store, out, settings, executor=executor, scheduler=scheduler,
                          fail_fast=fail_fast, progress=progress, **common)
     return fit(store, out, settings, report=report, held_out=held_out, plot=plot,

@@ -528,7 +528,6 @@ def _workflow_names(path: Path) -> set[str]:
 SEVERAL_WORKFLOW_CALLS = {
     "__init__.py": {"write_text"},                       # emit: a file instead of stdout
     "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
-    "fit.py": {"run_fit", "Settings", "is_batch_path"},
     "process.py": {"process_check", "run_process_show"},  # 2 commands, one call each
 }
 """The command modules that still use more than one name of workflows (the list only

@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-import contextlib
-
 import click
 
 from gtawid import defaults
-from gtawid.cli import (CliError, experiment_names, experiments_option, format_option,
-                        grid_options, library_errors, load_workflows, main, out_option,
-                        print_table, process_option, refuse_unused, status)
+from gtawid.cli import (experiment_names, experiments_option, format_option,
+                        given_options, grid_options, library_errors, load_workflows, main,
+                        out_option, print_table, process_option, status)
 from gtawid.cli.progress import progress_bar
 
 CRITERIA, MODEL_CLASSES = defaults.CRITERIA, defaults.MODEL_CLASSES
 ESTIMATORS, DEFAULT_CRITERION = defaults.FIT_ESTIMATORS, defaults.FIT_CRITERION
 WELD_PASSES = ("welds", "general model, 2nd pass")
 """The progress bar's labels: the welds, then the general model's second pass."""
+_LIBRARY_NAME = {"plot_dir": "plot"}
+"""The option parameters whose name in :func:`gtawid.workflows.run_fit` differs."""
 EXIT_WELDS_FAILED = 3
 """Exit status of a batch in which some welds (or all) failed and were reported: the
 batch file is written and records each failure; not 2 (the batch ran) nor 1 (a bug)."""
@@ -171,61 +171,21 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
       gtawid fit welds.h5 --out results.h5 --executor dask --jobs 4
     """
     workflows = load_workflows()       # its imports left out of the collections
-    batch = workflows.is_batch_path(out)
-    held_out = validate if isinstance(validate, str) else None
-    if held_out is not None:
-        validate = None
-        if batch:
-            raise CliError("--validate FILE is for models.json; a batch (--out X.h5) "
-                           "takes --validate FRACTION")
-    if batch and report_path is not None:
-        raise CliError("--report is for models.json; for a batch use gtawid batch-report")
-    if grid_mode is None:
-        grid_mode = ("fixed" if batch or max_delay is not None or max_order is not None
-                     else "auto")
-    if batch and grid_mode == "auto":
-        raise CliError("--grid auto is for models.json; a batch (--out X.h5) searches the "
-                       "grid as given")
-    if batch and estimator != "ls":
-        raise CliError("--estimator is for models.json; a batch fits by least squares")
-    if batch and model_class not in (None, "ma", "arx"):
-        raise CliError("--model-class is for models.json; a batch fits the ma class, or "
-                       "arx with --no-general")
-    if max_na is not None and model_class not in (None, "arx", "oe"):
-        raise CliError(f"--max-na is for --model-class arx or oe, not {model_class}")
-    if not batch and (executor != "processes" or scheduler is not None or fail_fast):
-        raise CliError("--executor, --scheduler and --fail-fast are for a batch: give "
-                       "--out a name ending in .h5 (docs/batch.md)")
-    with library_errors():
-        settings = workflows.Settings(criterion=criterion,        # the grid: workflows.with_grid
-                            alpha=alpha, general=general, offsets=offsets,
-                            validate=validate, top=top, jobs=jobs, estimator=estimator,
-                            taps=taps, min_lag=min_lag)
-        names = experiment_names(experiments)
-    unused = {}                 # after the values are checked, before any work
-    if criterion != "ftest":
-        unused["alpha"] = (f"with --criterion {criterion}: only ftest uses a significance "
-                           f"level")
-    choosing = model_class is None and held_out is not None   # fir-kernel a candidate
-    if taps is not None and model_class != "fir-kernel" and not choosing:
-        unused["taps"] = "without --model-class fir-kernel: only a fir-kernel has taps"
-    if not general:
-        unused["offsets"] = "with --no-general: it sets the general model's offsets"
-    if plot_dir is not None and held_out is None:
-        unused["plot_dir"] = "without --validate FILE: it draws the held-out welds"
-    if held_out is None:
-        unused["initial_state"] = ("without --validate FILE: it sets how the held-out "
-                                   "free runs start")
-    refuse_unused(unused)
-    with library_errors(), (progress_bar("welds", WELD_PASSES) if batch
-                            else contextlib.nullcontext()) as progress:
-        done = workflows.run_fit(store, out, settings, experiments=names, force=force,
+    names = experiment_names(experiments)
+    fields = dict(criterion=criterion, alpha=alpha, general=general, offsets=offsets,
+                  top=top, jobs=jobs, estimator=estimator, taps=taps, min_lag=min_lag)
+    given = {_LIBRARY_NAME.get(n, n): option for n in ("alpha", "taps", "offsets",
+             "plot_dir", "initial_state") for option in given_options(n)}
+    with library_errors(), progress_bar("welds", WELD_PASSES) as progress:
+        done = workflows.run_fit(store, out, fields, given=given, validate=validate,
+                                 experiments=names, force=force,
                                  process_file=process_file, max_delay=max_delay,
                                  max_order=max_order, model_class=model_class,
                                  max_na=max_na, executor=executor, scheduler=scheduler,
                                  fail_fast=fail_fast, progress=progress,
-                                 report=report_path, held_out=held_out, plot=plot_dir,
-                                 grid=grid_mode, initial_state=initial_state)
+                                 report=report_path, plot=plot_dir, grid=grid_mode,
+                                 initial_state=initial_state)
+    batch = hasattr(done.result, "failed")      # a BatchResult names its failed welds
     if batch:
         return _batch_summary(done.result, out, fmt)
     result = done.result

@@ -227,8 +227,14 @@ class Executor:
 
     def __exit__(self, kind, *exc) -> None:
         if self._pool is not None:
-            if kind is not None:    # leaving on an error (Ctrl-C, a timeout): the running
-                _kill_workers(self._pool)   # tasks are not waited for, nor is a stuck one
+            if kind is not None and not issubclass(kind, Exception):
+                # Ctrl-C, SystemExit, a test's timeout: the running tasks are not waited
+                # for, nor is a stuck one. Not on an ordinary error (a weld that failed
+                # with --fail-fast): a worker killed while it writes its result leaves a
+                # truncated message that the pool's manager thread waits on for ever
+                # (shutdown then hangs: seen in 4 of 40 --fail-fast runs); the running
+                # tasks finish instead, the others are cancelled.
+                _kill_workers(self._pool)
             self._pool.shutdown(cancel_futures=True)
         if self._client is not None:
             self._client.close()
