@@ -253,3 +253,42 @@ def test_feasibility_in_python_floats_is_the_numpy_test(seed, n_blocks, nu, rate
     expect = not ((u < cons.lower[:, None]).any() or (u > cons.upper[:, None]).any()
                   or (r is not None and (np.abs(moves) > r[:, None]).any()))
     assert _feasible(x, n_blocks, nu, u_prev, cons) == expect
+
+
+def test_weights_and_models_changed_between_samples_give_each_ones_plan():
+    """The weight rows are cached by the weights' bytes: weights and models that change
+    from call to call (an adaptive model, a retuning) each get the optimum of their own
+    J, the normal equations solved directly, and a repeated call the very same bits."""
+    from gtawid.control.predictive import plan_moves
+    problems = [problem(s) for s in (3, 4)]
+    weights = [(np.array([1.0, 0.5]), np.array([0.1, 0.2])),
+               (np.array([0.2, 3.0]), np.array([2.0, 0.05]))]
+    first = {}
+    for G, free, w, hz, owner in problems * 2:
+        for q, lam in weights * 2:
+            x = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
+                           u_prev=np.zeros(2))
+            Q = np.diag(q[owner])
+            want = np.linalg.solve(G.T @ Q @ G + np.diag(np.repeat(lam, 2)),
+                                   G.T @ Q @ (w - free))
+            assert x.ravel() == pytest.approx(want, abs=1e-10)
+            key = (id(G), q.tobytes(), lam.tobytes())
+            assert x.tobytes() == first.setdefault(key, x.tobytes())
+
+
+def test_each_constraints_gets_its_own_loop_limits():
+    """The decoupled loops' limits are made once per Constraints: a plan under narrower
+    ranges (a new Constraints) keeps within those, not within the first one's."""
+    from gtawid.control.predictive import Constraints, plan_moves
+    G, free, w, hz, owner = problem(5)
+    w = w + 50.0                                      # far away: the ranges bind
+    for half in (100.0, 0.5, 0.05, 0.5):
+        cons = Constraints(-np.full(2, half), np.full(2, half))
+        assert [tuple(lim.lower) for lim in cons.loop_limits()] == [(-half,), (-half,)]
+        x = plan_moves(G, free, w, output_weight=np.ones(2), input_weight=np.full(2, 0.1),
+                       horizons=hz, u_prev=np.zeros(2), constraints=cons, pairing=[0, 1],
+                       loop_cost="all", iterations=3)
+        u = np.cumsum(x, axis=1)
+        assert np.all(np.abs(u) <= half + 1e-9)
+        if half < 1.0:
+            assert np.isclose(np.abs(u).max(), half)  # it binds: the range was imposed

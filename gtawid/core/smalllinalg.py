@@ -7,7 +7,7 @@ LAPACK kernels of numpy (``numpy.linalg._umath_linalg``, the gufuncs ``np.linalg
 under the same error state, so they return the very same bits and raise the same
 :class:`numpy.linalg.LinAlgError`; they only skip the checks that hold by construction
 for a 2-D float64 argument. Any other argument (another dtype, a stack, an empty side)
-goes to ``np.linalg`` itself. ``tests/test_control_cache.py`` checks every function
+goes to ``np.linalg`` itself. ``tests/test_core_smalllinalg.py`` checks every function
 against ``np.linalg`` to the bit.
 """
 

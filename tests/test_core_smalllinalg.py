@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from gtawid.core import smalllinalg
-from test_control_predictive import problem as _problem
 
 
 def _cases():
@@ -86,42 +85,3 @@ def test_bounded_lstsq_gives_lsq_linears_bits(seed):
     _same(smalllinalg.bounded_lstsq(a, b, -wide, wide, tol=1e-12),
           lsq_linear(a, b, bounds=(-wide, wide), method="bvls", tol=1e-12).x)
     _same(smalllinalg.lstsq(a, b), np.linalg.lstsq(a, b, rcond=None)[0])
-
-
-def test_weights_and_models_changed_between_samples_give_each_ones_plan():
-    """The weight rows are cached by the weights' bytes: weights and models that change
-    from call to call (an adaptive model, a retuning) each get the optimum of their own
-    J, the normal equations solved directly, and a repeated call the very same bits."""
-    from gtawid.control.predictive import plan_moves
-    problems = [_problem(s) for s in (3, 4)]
-    weights = [(np.array([1.0, 0.5]), np.array([0.1, 0.2])),
-               (np.array([0.2, 3.0]), np.array([2.0, 0.05]))]
-    first = {}
-    for G, free, w, hz, owner in problems * 2:
-        for q, lam in weights * 2:
-            x = plan_moves(G, free, w, output_weight=q, input_weight=lam, horizons=hz,
-                           u_prev=np.zeros(2))
-            Q = np.diag(q[owner])
-            want = np.linalg.solve(G.T @ Q @ G + np.diag(np.repeat(lam, 2)),
-                                   G.T @ Q @ (w - free))
-            assert x.ravel() == pytest.approx(want, abs=1e-10)
-            key = (id(G), q.tobytes(), lam.tobytes())
-            assert x.tobytes() == first.setdefault(key, x.tobytes())
-
-
-def test_each_constraints_gets_its_own_loop_limits():
-    """The decoupled loops' limits are made once per Constraints: a plan under narrower
-    ranges (a new Constraints) keeps within those, not within the first one's."""
-    from gtawid.control.predictive import Constraints, plan_moves
-    G, free, w, hz, owner = _problem(5)
-    w = w + 50.0                                      # far away: the ranges bind
-    for half in (100.0, 0.5, 0.05, 0.5):
-        cons = Constraints(-np.full(2, half), np.full(2, half))
-        assert [tuple(lim.lower) for lim in cons.loop_limits()] == [(-half,), (-half,)]
-        x = plan_moves(G, free, w, output_weight=np.ones(2), input_weight=np.full(2, 0.1),
-                       horizons=hz, u_prev=np.zeros(2), constraints=cons, pairing=[0, 1],
-                       loop_cost="all", iterations=3)
-        u = np.cumsum(x, axis=1)
-        assert np.all(np.abs(u) <= half + 1e-9)
-        if half < 1.0:
-            assert np.isclose(np.abs(u).max(), half)  # it binds: the range was imposed
