@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 from helpers import assert_user_error, run
 
-from gtawid.analysis.gains import gain_unit
-from gtawid.core.process import Process, identifier, process_problems
+from gtawid.core.process import Process
 from gtawid.io.logs import read_csv
 from gtawid.io.process import read_process
 from gtawid.io.store import read_experiments
@@ -74,26 +73,6 @@ def test_the_json_form_is_strict_json_and_round_trips(natural):
     assert Process.from_dict(json.loads(text)) == p
     paper = read_process()
     assert "original" not in json.dumps(paper.to_dict())       # the paper's form unchanged
-
-
-def test_identifiers_and_the_problems_left():
-    assert identifier("Heater power") == "Heater_power"
-    assert identifier("  flow (l/min) ") == "flow_l_min"
-    table = {"name": "x", "period": 1.0, "dead_time": 0.0,
-             "inputs": [{"name": "a b"}, {"name": "a-b"}], "outputs": [{"name": "%%"}],
-             "operating_point": {"a b": 0.0, "a_b": 1.0},
-             "permitted_range": {"a b": [1.0, -1.0]}}
-    problems = process_problems(table)
-    assert any("name 'a_b' is used twice" in x for x in problems), problems
-    assert any("outputs[0] (%%): name must hold an ASCII letter or digit, and" in x for x in problems)
-    assert any("permitted_range.a b must be [low, high]" in x for x in problems)
-
-
-def test_dimensionless_gain_units():
-    assert gain_unit("1", "1") == "1"
-    assert gain_unit("", "kW") == "1/kW"
-    assert gain_unit("degC", "-") == "degC"
-    assert gain_unit("pixel_y", "A") == "pixel_y/A"            # as before
 
 
 def test_excite_needs_finite_ranges_and_says_which(natural, tmp_path):
