@@ -6,6 +6,8 @@
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
   and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output` on the true
   structure (used by the RGA, analysis and CLI tests).
+- :func:`one_output`: a model of one output (``depression``) from its channels (the
+  dynamics and ARX tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -121,6 +123,11 @@ NOISE = {"depression": 0.3, "width": 2.0}
 def true_model() -> MAModel:
     return MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
                                    intercept=B0[o]) for o, ch in TRUTH.items()})
+
+
+def one_output(**channels: Channel) -> MAModel:
+    """A model of the one output ``depression`` with the given channels."""
+    return MAModel({"depression": OutputModel(channels)})
 
 
 def truth_outputs(u: np.ndarray) -> np.ndarray:
