@@ -8,6 +8,9 @@
   structure (used by the RGA, analysis and CLI tests).
 - :func:`one_output`: a model of one output (``depression``) from its channels (the
   dynamics and ARX tests).
+- :func:`bb_data`, :func:`penetration_runs`, :func:`small_penetration_study`: the
+  back-width model's data, a penetration study's runs drawn by hand, and a small study
+  through tune and evaluate with each run's metrics drawn (the penetration tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -348,3 +351,73 @@ def assert_same_values(fresh: Path, committed: Path, *, rtol: float = VALUE_RTOL
                    committed.name, rtol, atol)
     else:
         _same_text(fresh.read_text(), committed.read_text(), committed.name)
+
+
+def bb_data(n=120, seed=3):
+    """Regressors [1, h, b] and a back-side width bb = -30 + 1.7 h + 0.9 b + N(0, 5) of
+    ``n`` samples (the back-width model's tests)."""
+    rng = np.random.default_rng(seed)
+    h = rng.normal(9, 2, n)
+    b = rng.normal(140, 10, n)
+    bb = -30 + 1.7 * h + 0.9 * b + rng.normal(0, 5, n)
+    return np.column_stack([np.ones(n), h, b]), bb
+
+
+def penetration_runs():
+    """Runs of a penetration study drawn by hand: two scenarios, five replicates, four
+    controllers (fixed 0.2 worse on the gap), the shares at a bound."""
+    import pandas as pd
+
+    rows = []
+    rng = np.random.default_rng(2)
+    for s in ("none", "gap"):
+        for r in range(5):
+            base = rng.normal(1.0, 0.1)
+            for c, shift in (("adaptive-decoupling", 0.0), ("fixed", 0.2 if s == "gap" else 0.0),
+                             ("full-rls", 0.01), ("open-loop", 0.5)):
+                rows.append({"scenario": s, "controller": c, "replicate": r,
+                             "bb_rms_mm": base + shift + rng.normal(0, 0.01),
+                             "score": base + rng.normal(0, 0.05),
+                             "at_bound": 0.2 if s == "gap" and c != "full-rls" else 0.05})
+    return pd.DataFrame(rows)
+
+
+def small_penetration_study(monkeypatch, controllers=("open-loop", "fixed",
+                                                    "adaptive-decoupling", "adaptive-mimo",
+                                                    "full-rls")):
+    """A small study through tune and evaluate (3 replicates, two scenarios and a blended
+    plant), each run's metrics drawn from a generator seeded by its cell, controller and
+    replicate (no closed loop run): the runs and the PenetrationStudy on them."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    import gtawid.studies.penetration as P
+    from gtawid.studies.penetration import comparisons, load_design, reach
+
+    d = replace(load_design(), seeds=3, scenarios=("none", "gap-ramp"),
+                tuning_scenarios=("none",), replicates=1, move_scale=(1.0,),
+                offset_memory=(0.9,), alpha=(0.7,), controllers=controllers,
+                blend_plants=("blend:1>6@40-60",))
+    shift = {c: 0.05 * i for i, c in enumerate(controllers)}
+
+    def fake_run(ctx, c, point, s, r, inner=None, plant=None):
+        return SimpleNamespace(t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0,
+                               events=(), key=(c, plant or s, r))
+
+    def fake_metrics(ctx, run):
+        c, s, r = run.key
+        rng = np.random.default_rng([len(c), len(s), r, sum(map(ord, c + s))])
+        base = 1.0 + 0.1 * r                       # common noise: the replicate's level
+        bb = np.nan if s.startswith("blend") else base + shift[c] * (s == "gap-ramp") \
+            + rng.normal(0, 0.02)
+        return {"bb_rms_mm": bb, "score": base + rng.normal(0, 0.03),
+                "at_bound": 0.3 if c == "fixed" and s == "gap-ramp" else 0.02}
+
+    monkeypatch.setattr(P, "run_one", fake_run)
+    monkeypatch.setattr(P, "_metrics", fake_metrics)
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, tuning = P.tune(ctx, 1)
+    runs = P.evaluate(ctx, chosen, 1)
+    study = P.PenetrationStudy(d, None, np.zeros(2), 120.0, True, chosen, tuning, runs,
+                               comparisons(runs), reach(runs, d.reach))
+    return runs, study

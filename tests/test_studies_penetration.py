@@ -1,0 +1,188 @@
+"""Tests of gtawid.studies.penetration: the back-side-width study's design file, its runs (each
+cell once on its plant, the progress counted), the paired comparisons with Holm's correction
+and the winners per cell and metric.
+
+Oracles: the paired t test by hand and against scipy.stats.ttest_rel, Holm's step-down by
+its definition; the runs counted by hand; each cell's least mean found by numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gtawid.errors import ControlError, DataFileError
+from gtawid.studies.penetration import comparisons, load_design
+from helpers import penetration_runs as _fake_runs
+from helpers import small_penetration_study as _small_study
+
+
+def test_comparisons_paired_t_and_holm_by_hand():
+    runs = _fake_runs()
+    c = comparisons(runs)
+    row = c[(c.scenario == "gap") & (c.a == "adaptive-decoupling") & (c.b == "fixed")
+            & (c.metric == "bb_rms_mm")].iloc[0]
+    g = runs[runs.scenario == "gap"]
+    d = (g[g.controller == "adaptive-decoupling"].bb_rms_mm.to_numpy()
+         - g[g.controller == "fixed"].bb_rms_mm.to_numpy())
+    t = d.mean() / (d.std(ddof=1) / math.sqrt(d.size))
+    from scipy.stats import t as tdist
+
+    assert row["diff"] == pytest.approx(d.mean())
+    assert row.p == pytest.approx(2 * tdist.sf(abs(t), d.size - 1))
+    # Holm by its definition: sorted p times (m - i), running maximum, capped at 1
+    p = c.p.to_numpy()
+    order = np.argsort(p)
+    adj = np.minimum(1, np.maximum.accumulate((len(p) - np.arange(len(p))) * p[order]))
+    want = np.empty_like(adj)
+    want[order] = adj
+    np.testing.assert_allclose(c.p_holm, want, rtol=1e-12)
+    assert row.verdict == "a better"
+
+
+def test_design_reads_and_refuses(tmp_path):
+    d = load_design()
+    assert d.target == pytest.approx(d.bb_target_mm / d.pixel_x)
+    full = load_design(full=True)
+    assert full.seeds > d.seeds and len(full.scenarios) >= len(d.scenarios)
+    text = open(load_design.__globals__["DEFAULT_DESIGN"]).read()
+    bad = tmp_path / "d.toml"
+    bad.write_text(text.replace("first_replicate = 1000", "first_replicate = 1"))
+    with pytest.raises(ControlError, match="overlap"):
+        load_design(bad)
+    bad.write_text(text.replace('bb_target_mm = 6.0', 'bb_target_mm = "six"'))
+    with pytest.raises(DataFileError, match="bb_target_mm"):
+        load_design(bad)
+    with pytest.raises(ControlError, match="seeds"):
+        load_design(seeds=1)
+
+
+def test_full_overrides_controllers_and_blends(tmp_path):
+    """[full] sets the study's controllers and blended plants too (make reproduce's small
+    [study] leaves pi and the back-width objective to it)."""
+    text = open(load_design.__globals__["DEFAULT_DESIGN"]).read()
+    small, full = load_design(), load_design(full=True)
+    assert set(small.controllers) < set(full.controllers)
+    assert {"pi", "back-width", "back-width-measured"} <= set(full.controllers)
+    mine = tmp_path / "d.toml"
+    mine.write_text(text.split("\n[full]\n")[0] + '\n[full]\ncontrollers = ["open-loop", "pi"]\n'
+                    'blend_plants = ["blend:2>5@50-50"]\n')
+    d = load_design(mine, full=True)
+    assert d.controllers == ("open-loop", "pi") and d.blend_plants == ("blend:2>5@50-50",)
+    assert load_design(mine).controllers == small.controllers
+
+
+def test_evaluate_runs_each_cell_once_on_its_plant(monkeypatch):
+    """Every (cell, controller, replicate) once, a blended plant's runs on that plant and
+    labelled by it (the forked jobs once lost their plant field, zipped off by the shorter
+    tuples of the other cells: every blend ran on physics)."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), seeds=2, scenarios=("none",),
+                controllers=("open-loop", "fixed", "back-width"),
+                blend_plants=("blend:1>6@40-60",))
+    def fake_run(ctx, c, point, s, r, inner=None, plant=None):
+        return SimpleNamespace(t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0,
+                               events=())
+
+    monkeypatch.setattr(P, "run_one", fake_run)
+    monkeypatch.setattr(P, "_metrics", lambda ctx, run: {"bb_rms_mm": 1.0, "score": 1.0,
+                                                        "at_bound": 0.0})
+    ctx = P._Context(None, None, d, None, None, None)
+    runs = P.evaluate(ctx, {"open-loop": {}, "fixed": {}, "back-width": {}}, jobs=2)
+    assert len(runs) == 2 * 3 + 2 * 2                     # no back-width on a blend
+    blend = runs[runs.plant == "blend:1>6@40-60"]
+    assert set(blend.scenario) == {"blend:1>6@40-60"} and len(blend) == 4
+    assert not runs.duplicated(["scenario", "controller", "replicate"]).any()
+    comparisons(runs)                                      # paired: no duplicate replicate
+
+
+def test_progress_counts_every_run_of_tuning_and_evaluation(monkeypatch):
+    """``penetration --progress``'s total (:func:`n_runs`) is the number of runs the study
+    makes: the last tick of tuning then evaluation is (total, total), counted by hand."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), seeds=2, scenarios=("none", "gas-step"),
+                tuning_scenarios=("none",), replicates=1, move_scale=(0.5, 1.0),
+                offset_memory=(0.9,), alpha=(0.7,), outer_gain=(0.1, 0.2, 0.3),
+                controllers=("open-loop", "pi", "fixed", "back-width"),
+                blend_plants=("blend:1>6@40-60",))
+    monkeypatch.setattr(P, "run_one", lambda *a, **k: SimpleNamespace(
+        t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0, events=()))
+    monkeypatch.setattr(P, "_metrics", lambda ctx, run: {"bb_rms_mm": 1.0, "score": 1.0,
+                                                        "at_bound": 0.0})
+    # tuning: pi 2 points + fixed 2 + back-width 3, one scenario, one replicate = 7;
+    # evaluation: 2 scenarios x 4 controllers x 2 seeds + 1 blend x 3 x 2 = 22
+    assert P.n_runs(d) == 7 + 22
+    ticks = []
+    tally = P._Tally(lambda done, total: ticks.append((done, total)), P.n_runs(d))
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, _ = P.tune(ctx, 1, tally)
+    runs = P.evaluate(ctx, chosen, 1, tally)
+    assert len(runs) == 22 and ticks[-1] == (29, 29)
+    assert [n for n, _ in ticks] == list(range(1, 30))
+
+
+# ---------------------------------------------------------------- issue 22: who wins where
+def test_winners_are_the_least_means_and_their_tests_those_of_scipy(monkeypatch):
+    """The winner of each cell and metric against numpy's argmin of the per-controller
+    means computed from the runs; best - runner-up, its standard error and p against
+    scipy.stats.ttest_rel on the per-replicate values; blends have no bb row."""
+    from scipy.stats import ttest_rel
+
+    runs, study = _small_study(monkeypatch)
+    win = study.winners()
+    names = list(study.design.controllers)
+    assert list(zip(win.scenario, win.metric)) == [
+        ("none", "bb_rms_mm"), ("none", "score"), ("gap-ramp", "bb_rms_mm"),
+        ("gap-ramp", "score"), ("blend:1>6@40-60", "score")]
+    for _, w in win.iterrows():
+        per = {c: runs[(runs.scenario == w.scenario) & (runs.controller == c)]
+               .sort_values("replicate")[w.metric].to_numpy() for c in names}
+        means = np.array([per[c].mean() for c in names])
+        order = np.argsort(means, kind="stable")
+        assert w.best == names[int(np.argmin(means))] and w.runner_up == names[order[1]]
+        assert w.mean_best == pytest.approx(means[order[0]], rel=1e-12)
+        assert w.mean_runner_up == pytest.approx(means[order[1]], rel=1e-12)
+        a, b = per[w.best], per[w.runner_up]
+        assert w["diff"] == pytest.approx(np.mean(a - b), rel=1e-12) and w["diff"] <= 0
+        assert w.se == pytest.approx(np.std(a - b, ddof=1) / math.sqrt(3), rel=1e-12)
+        assert w.p == pytest.approx(ttest_rel(a, b).pvalue, rel=1e-10)
+        assert w.open_loop == pytest.approx(per["open-loop"].mean(), rel=1e-12)
+        assert w.verdict == ("wins" if w.p_holm < 0.05 else f"tie with {w.runner_up}")
+    # the gap ramp's bb: open-loop's shift is 0, the others' 0.05 .. 0.2: open loop first
+    assert win.set_index(["scenario", "metric"]).loc[("gap-ramp", "bb_rms_mm"), "best"] \
+        == "open-loop"
+
+
+def test_winners_holm_by_hand_on_three_p_values(monkeypatch):
+    """Three rows (the h-b score of three cells): Holm's adjusted p by hand, sorted p
+    times 3, 2, 1, the running maximum, capped at 1; a cell out of reach names no best
+    and leaves Holm's family."""
+    from gtawid.control.study import OUT_OF_REACH
+    from gtawid.studies.penetration import winners
+
+    runs, _ = _small_study(monkeypatch)
+    win = winners(runs, metrics=("score",))
+    p = win.p.to_numpy()
+    assert len(p) == 3 and np.all((p > 0) & (p < 1))
+    i, j, k = np.argsort(p)
+    want = np.empty(3)
+    want[i] = min(1.0, 3 * p[i])
+    want[j] = min(1.0, max(want[i], 2 * p[j]))
+    want[k] = min(1.0, max(want[j], p[k]))
+    np.testing.assert_allclose(win.p_holm, want, rtol=1e-12)
+    two = winners(runs, {"gap-ramp": False}, metrics=("score",)).set_index("scenario")
+    assert two.loc["gap-ramp", "best"] == OUT_OF_REACH == two.loc["gap-ramp", "verdict"]
+    assert np.isnan(two.loc["gap-ramp", "p_holm"])
+    rest = p[win.scenario != "gap-ramp"]
+    lo, hi = sorted(rest)
+    np.testing.assert_allclose(sorted(two.p_holm.dropna()),
+                               [min(1, 2 * lo), min(1, max(2 * lo, hi))], rtol=1e-12)
