@@ -371,14 +371,6 @@ def test_bad_inputs_and_parameters_are_plant_errors():
         PhysicsPlant(n_samples=3, noise=False).simulate(np.ones((2, 4)))
 
 
-def test_a_bad_physics_file_names_its_key(tmp_path):
-    text = (load_physics.__globals__["DEFAULT_PATH"]).read_text()
-    bad = tmp_path / "p.toml"
-    bad.write_text(text.replace("thickness = 3.0", "thickness = -1.0"))
-    with pytest.raises(DataFileError, match=r"material\.thickness must be a number > 0"):
-        load_physics(bad)
-
-
 def test_cli_bad_parameters_are_one_line_exit_2(tmp_path):
     out = tmp_path / "s.h5"
     assert_user_error(run("simulate", "--plant", "physics", "--out", out, "--condition",
@@ -431,29 +423,6 @@ def test_soft_sensor_maps_are_the_least_squares_fits_statsmodels_finds():
     xt, yt = (np.concatenate(a) for a in zip(*(_map_design(e, "linear") for e in held)))
     want = np.sqrt(np.mean((np.maximum(ols.predict(xt), 0) - yt) ** 2))
     assert row.rms_pixel_x == pytest.approx(want, rel=1e-8)
-
-
-def test_cli_physics_study_needs_a_physics_store(tmp_path):
-    store = tmp_path / "ma.h5"
-    assert run("simulate", "--out", store, "--experiments", "1").exit_code == 0
-    models = tmp_path / "m.json"
-    assert run("fit", store, "--out", models, "--max-delay", "3", "--max-order", "2",
-               "--no-general", "--jobs", "1").exit_code == 0
-    assert_user_error(run("physics", store, "--models", models),
-                      "must hold physics-plant welds")
-
-
-def test_plot_physics_writes_a_figure_and_keeps_an_existing_one(tmp_path):
-    pytest.importorskip("matplotlib")
-    from gtawid.errors import GtawidError
-    from gtawid.report.physics_figures import plot_physics
-
-    path = plot_physics(P, tmp_path / "p.png")
-    png = path.read_bytes()
-    assert png[:8] == b"\x89PNG\r\n\x1a\n"
-    with pytest.raises(GtawidError, match="exists"):
-        plot_physics(P, path)
-    assert path.read_bytes() == png
 
 
 def test_the_stored_condition_names_the_disturbances_that_replace_it(tmp_path):

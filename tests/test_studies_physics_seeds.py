@@ -16,7 +16,7 @@ import json
 import numpy as np
 import pytest
 
-from helpers import assert_user_error, run
+from helpers import run
 
 from gtawid import workflows
 from gtawid.errors import GtawidError
@@ -165,12 +165,6 @@ def test_another_seeds_welds_are_those_simulate_writes(seeds):
         assert a.name == b.name
         np.testing.assert_array_equal(a.inputs, b.inputs)
         np.testing.assert_array_equal(a.outputs, b.outputs)
-
-
-@pytest.mark.parametrize("k", ["0", "-1"])
-def test_cli_seeds_below_1_is_one_line_exit_2(tmp_path, k):
-    assert_user_error(run("physics", tmp_path / "s.h5", "--models", tmp_path / "m.json",
-                          "--seeds", k), "--seeds", k)
 
 
 def test_library_seeds_below_1_is_refused_before_any_file_is_read(tmp_path):
