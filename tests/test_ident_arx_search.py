@@ -120,14 +120,6 @@ def test_search_ranks_every_na_as_the_brute_force_criterion(criterion):
         res.top_rows(3, other)
 
 
-def test_fit_term_in_one_array_has_the_bits_of_the_formula():
-    from gtawid.ident.criteria import fit_term
-
-    rss = np.random.default_rng(4).uniform(1e-6, 10.0, size=(5, 3, 4))
-    assert np.array_equal(fit_term(rss, 37), 37 * np.log(rss / 37))
-    assert fit_term(2.5, 37) == 37 * np.log(2.5 / 37)
-
-
 def hand_design(exps, output, fit, na, structure):
     """The ARX regressors of ``fit``'s rows written out from the experiments: one
     intercept column per experiment, y(k-1..k-na), u_c(k-d-1 .. k-d-M)."""

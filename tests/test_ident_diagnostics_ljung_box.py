@@ -1,24 +1,21 @@
-"""Tests of :func:`gtawid.ident.diagnostics.ljung_box` and the F-test p-value.
+"""Tests of :func:`gtawid.ident.diagnostics.ljung_box` and the chi-square tail.
 
 Oracles: statsmodels' ``acorr_ljungbox`` (the routine gtawid used before; it is not
 imported by gtawid any more, to keep `gtawid fit` quick to start), ``scipy.stats.chi2.sf``
-for :func:`gtawid.ident.diagnostics.chi2_sf`, statsmodels OLS ``compare_f_test``, and
-hand computations (in the doctests).
+for :func:`gtawid.ident.diagnostics.chi2_sf`, and hand computations (in the doctests). The
+F test is tested in test_ident_criteria.py.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from statsmodels.regression.linear_model import OLS
-from statsmodels.tools import add_constant
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy import stats
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
 from gtawid.ident.diagnostics import chi2_sf, ljung_box
-from gtawid.ident.search import f_test
 
 
 @given(n=st.integers(8, 300), lags=st.integers(1, 20), seed=st.integers(0, 2 ** 32 - 1),
@@ -53,14 +50,3 @@ def test_chi2_sf_edges():
 
 def test_a_constant_series_is_white():
     assert ljung_box(np.full(30, 4.2), 5) == (0.0, 1.0)
-
-
-def test_f_test_equals_statsmodels_compare_f_test():
-    rng = np.random.default_rng(3)
-    x = rng.normal(size=(60, 4))
-    y = x @ [0.5, 0.0, 0.2, 0.1] + rng.normal(size=60)
-    small = OLS(y, add_constant(x[:, :2])).fit()
-    large = OLS(y, add_constant(x)).fit()
-    f_ref, p_ref, _ = large.compare_f_test(small)
-    f, p = f_test(small.ssr, large.ssr, 3, 5, 60)
-    assert f == pytest.approx(f_ref, rel=1e-10) and p == pytest.approx(p_ref, rel=1e-9)
