@@ -165,6 +165,14 @@ def store_of(tmp_path: Path):
     return write
 
 
+@pytest.fixture
+def logs(tmp_path):
+    """Two valid CSV logs, w1 (24 samples) and w2 (30), by :func:`helpers.write_csv`."""
+    from helpers import write_csv
+
+    return [write_csv(tmp_path / "w1.csv"), write_csv(tmp_path / "w2.csv", n=30, seed=1)]
+
+
 def brute_design(experiments: Sequence[Experiment], output: str,
                  structure: Mapping[str, tuple[int, int]], max_lag: int,
                  offsets: str = "joint", base: Mapping[str, float] | None = None

@@ -3,6 +3,8 @@
 - :func:`run`, :func:`assert_user_error` and :func:`user_error`: invoke the ``gtawid`` CLI
   through :class:`click.testing.CliRunner` and check the one-line user error (exit code
   2), its key facts and, through ``-vv``, the class of the library error.
+- :func:`write_csv`: a valid CSV log of the paper's channels (the ``logs`` fixture of
+  ``conftest.py``: the load, export and info tests).
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
   and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output` on the true
   structure (used by the RGA, analysis and CLI tests).
@@ -101,6 +103,17 @@ def one_input_welds(process_path: Path, names=("a", "b")) -> list[Experiment]:
                                 m, t, input_names=("u",), output_names=("y",),
                                 operating_point={"u": 2.0}, process=p))
     return welds
+
+
+def write_csv(path: Path, n: int = 24, seed: int = 0,
+              header: str = "t,current,arc_length,depression,width") -> Path:
+    """A valid log: 0.5 s sampling, outputs missing in the first 4 samples."""
+    rng = np.random.default_rng(seed)
+    rows = [f"{k * 0.5},{120 + rng.integers(-10, 11)},{3 + rng.random():.3f},"
+            f"{'' if k < 4 else 8 + rng.random()},{'' if k < 4 else 140 + rng.random()}"
+            for k in range(n)]
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return path
 
 
 def assert_user_error(result, *fragments: str) -> None:

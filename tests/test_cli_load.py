@@ -1,18 +1,18 @@
-"""CLI tests of ``gtawid load``, ``gtawid export`` and ``gtawid info`` (CliRunner).
+"""CLI tests of ``gtawid load`` (CliRunner), and the help of load, export and info.
 
 Oracles: what the commands write is read back with the library (``read_experiments``,
 ``read_csv``) and compared with the inputs; the paper's operating point and permitted range
-come from :func:`gtawid.io.paper.load_paper` (experiments/paper1996.toml).
+come from :func:`gtawid.io.paper.load_paper` (experiments/paper1996.toml). ``gtawid
+export`` is tested in test_cli_export.py, ``gtawid info`` in test_cli_info.py.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run
+from helpers import assert_user_error, run, write_csv
 from numpy.testing import assert_array_equal
 
 from gtawid.io.logs import read_csv
@@ -20,22 +20,6 @@ from gtawid.io.paper import load_paper
 from gtawid.io.store import read_experiments
 
 BAD = Path(__file__).parent / "data" / "bad"
-
-
-def write_csv(path: Path, n: int = 24, seed: int = 0,
-              header: str = "t,current,arc_length,depression,width") -> Path:
-    """A valid log: 0.5 s sampling, outputs missing in the first 4 samples."""
-    rng = np.random.default_rng(seed)
-    rows = [f"{k * 0.5},{120 + rng.integers(-10, 11)},{3 + rng.random():.3f},"
-            f"{'' if k < 4 else 8 + rng.random()},{'' if k < 4 else 140 + rng.random()}"
-            for k in range(n)]
-    path.write_text(header + "\n" + "\n".join(rows) + "\n")
-    return path
-
-
-@pytest.fixture
-def logs(tmp_path):
-    return [write_csv(tmp_path / "w1.csv"), write_csv(tmp_path / "w2.csv", n=30, seed=1)]
 
 
 def test_load_writes_store_and_prints_one_line_each(tmp_path, logs):
@@ -106,57 +90,6 @@ def test_load_column_mapping_tolerance_and_bad_column_option(tmp_path):
                           "--column", "current=I_A", "--period", "0.4", "--tolerance",
                           "0.1"), "differs from the period 0.4 s")
     assert not (tmp_path / "x.h5").exists()
-
-
-def test_export_then_load_round_trip(tmp_path, logs):
-    store = tmp_path / "s.h5"
-    run("load", *logs, "--out", store)
-    r = run("export", store, tmp_path / "csv")
-    assert r.exit_code == 0, r.output
-    assert r.stderr.splitlines() == [f"wrote {tmp_path / 'csv' / 'w1.csv'}",
-                                     f"wrote {tmp_path / 'csv' / 'w2.csv'}"]
-    for a, b in zip(read_experiments(store), [read_csv(tmp_path / "csv" / f"{k}.csv")
-                                             for k in ("w1", "w2")]):
-        for key in ("t", "inputs", "outputs", "measured"):
-            assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
-    again = run("load", tmp_path / "csv" / "w1.csv", "--out", tmp_path / "again.h5")
-    assert again.exit_code == 0
-
-
-def test_export_selection_and_errors(tmp_path, logs):
-    store = tmp_path / "s.h5"
-    run("load", *logs, "--out", store)
-    d = tmp_path / "csv"
-    assert run("export", store, d, "--experiments", "w2").exit_code == 0
-    assert os.listdir(d) == ["w2.csv"]
-    assert_user_error(run("export", store, d), "w2.csv exists; use --force")
-    assert os.listdir(d) == ["w2.csv"]
-    assert_user_error(run("export", store, d, "--experiments", "w1,zz"),
-                      "no experiment 'zz'")
-    assert os.listdir(d) == ["w2.csv"]
-    assert run("export", store, d, "--force").exit_code == 0
-    assert sorted(os.listdir(d)) == ["w1.csv", "w2.csv"]
-    assert_user_error(run("export", tmp_path / "none.h5", d), "none.h5: no such file")
-    for value, fragment in (("", "must name at least one experiment"),
-                            ("w1,w1", "names 'w1' more than once")):
-        assert_user_error(run("export", store, tmp_path / "e", "--experiments", value),
-                          fragment)
-    assert not (tmp_path / "e").exists()
-
-
-def test_info_lists_experiments(tmp_path, logs):
-    store = tmp_path / "s.h5"
-    run("load", *logs, "--out", store)
-    r = run("info", store)
-    assert r.exit_code == 0, r.output
-    header, rule, *rows = r.stdout.splitlines()
-    assert header.split() == ["name", "samples", "period", "measured", "condition",
-                              "source"]
-    assert rows[0].split() == ["w1", "24", "0.5", "20", "-", str(logs[0])]
-    r = run("info", store, "--format", "csv")
-    assert r.stdout.splitlines()[2] == f"w2,30,0.5,26,,{logs[1]}"
-    (tmp_path / "x.h5").write_text("not hdf5")
-    assert_user_error(run("info", tmp_path / "x.h5"), "x.h5: not an HDF5 file")
 
 
 @pytest.mark.parametrize("command", ["load", "export", "info"])
