@@ -13,6 +13,8 @@
 - :func:`bb_data`, :func:`penetration_runs`, :func:`small_penetration_study`: the
   back-width model's data, a penetration study's runs drawn by hand, and a small study
   through tune and evaluate with each run's metrics drawn (the penetration tests).
+- :func:`constructed_control_table`: a ControlTable of constructed runs (the control
+  study's and its report's tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -434,3 +436,22 @@ def small_penetration_study(monkeypatch, controllers=("open-loop", "fixed",
     study = P.PenetrationStudy(d, None, np.zeros(2), 120.0, True, chosen, tuning, runs,
                                comparisons(runs), reach(runs, d.reach))
     return runs, study
+
+
+def constructed_control_table(cells):
+    """A ControlTable of constructed runs on plant p: per (scenario, {controller: share at
+    a bound}) three replicates, a's score 1 + r, b's 2 + r."""
+    import pandas as pd
+
+    from gtawid.control.controllers import Settings
+    from gtawid.control.study import ControlTable
+    from gtawid.io.process import paper_process
+
+    rows = []
+    for cell, share in cells:
+        for r in range(3):
+            for c, sc in (("a", 1.0 + r), ("b", 2.0 + r)):
+                rows.append({"plant": "p", "scenario": cell, "controller": c,
+                             "replicate": r, "score": sc, "rms_h": 0.1, "rms_b": 1.0,
+                             "at_constraint": share[c] * 179, "at_bound": share[c]})
+    return ControlTable(pd.DataFrame(rows), 3, 0, Settings(), "constructed", paper_process())

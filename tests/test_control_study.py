@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from helpers import run
+from helpers import constructed_control_table as _constructed, run
 
 from gtawid.control.study import Models, control_table
 from gtawid.io.paper import load_paper
@@ -42,23 +42,6 @@ def test_jobs_give_the_same_report_bytes(tmp_path):
 
 
 # ---------------------------------------------------------------- reach
-def _constructed(cells):
-    """A ControlTable of constructed runs on plant p: per (scenario, {controller: share at
-    a bound}) three replicates, a's score 1 + r, b's 2 + r."""
-    from gtawid.control.controllers import Settings
-    from gtawid.control.study import ControlTable
-    from gtawid.io.process import paper_process
-
-    rows = []
-    for cell, share in cells:
-        for r in range(3):
-            for c, sc in (("a", 1.0 + r), ("b", 2.0 + r)):
-                rows.append({"plant": "p", "scenario": cell, "controller": c,
-                             "replicate": r, "score": sc, "rms_h": 0.1, "rms_b": 1.0,
-                             "at_constraint": share[c] * 179, "at_bound": share[c]})
-    return ControlTable(pd.DataFrame(rows), 3, 0, Settings(), "constructed", paper_process())
-
-
 def test_a_cell_with_every_controller_at_a_bound_is_out_of_reach():
     """Constructed runs: in cell (p, far) every controller sits at an input bound on 20 or
     12 % of its closed-loop samples (> 10 %), in (p, near) one controller on 5 %: (p, far)
@@ -113,21 +96,3 @@ def test_the_open_loop_row_is_a_direct_simulation_with_the_a_priori_inputs():
     assert row.tv_current == 0 and row.tv_arc_length == 0
     assert row.rms_h > 0.1                  # the gas step moves h: not a trivial zero
     assert best_controllers(table)["best"].tolist() == ["fixed"]
-
-
-def test_report_marks_the_saturated_controllers_of_a_cell_in_reach():
-    """Constructed runs: in (p, near), within reach by b (5 %), a sits at a bound on 30 %
-    of its samples and has the least score; in (p, mid) neither exceeds 10 %. The score table lists a in near's row, the best table marks near's
-    best, and the wins line counts 1 of 2 cells and 1 of 4 scores. No number changes."""
-    from gtawid.report.control_report import control_markdown
-
-    table = _constructed((("near", {"a": 0.3, "b": 0.05}), ("mid", {"a": 0.08, "b": 0.0})))
-    sat = table.saturation().set_index(["scenario", "controller"])
-    assert sat.saturated.tolist() == [True, False, False, False]
-    md = control_markdown(table).splitlines()
-    assert "| p | near | 2 | 3 | a |" in md and "| p | mid | 2 | 3 | none |" in md
-    assert "| p | near | a | 2 | b | 50 | - | in reach | yes |" in md
-    assert "| p | mid | a | 2 | b | 50 | - | in reach | no |" in md
-    assert ("Saturated (own share at an input bound above 10 %) among the scored cells: "
-            "the best in 1 of 2; 1 of the 4 scored (cell, controller) scores: a on p near "
-            "(30 %).") in md
