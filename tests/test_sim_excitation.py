@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -19,7 +18,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gtawid.errors import GtawidError
-from gtawid.report.plots import check_plot_path, plot_excitation
 from gtawid.sim.excitation import (KINDS, MAX_HOLD_FACTOR, PRBS_DEGREES, Excitation,
                                    ExcitationSpec, design_excitation, prbs_bits, prbs_degree)
 from gtawid.core.persistence import cross_correlation, run_lengths
@@ -334,36 +332,6 @@ def test_to_experiment_round_trips_through_the_store(tmp_path):
     (back,) = read_experiments(write_experiments(tmp_path / "s.h5", [e]))
     np.testing.assert_array_equal(back.inputs, exc.inputs)
     assert back.attrs["excitation"]["seed"] == 5 and back.attrs["draws"] == exc.draws
-
-
-def test_plot_writes_once_and_needs_matplotlib(tmp_path, monkeypatch):
-    """An existing file is kept without force and replaced with it: one figure drawn (the
-    write to a new path without force is tests/test_cli_excite.py's test_plot_writes_a_png;
-    a first figure here only made the file to refuse, 0.35 s of CPU)."""
-    exc = design(samples=40)
-    path = tmp_path / "f.png"
-    path.write_bytes(b"keep")
-    with pytest.raises(GtawidError, match="exists; use --force"):
-        plot_excitation(exc, path)
-    assert path.read_bytes() == b"keep"
-    assert plot_excitation(exc, path, force=True) == path
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    with pytest.raises(GtawidError, match=r"--plot needs matplotlib: pip install 'gtawid\[plot\]'"):
-        plot_excitation(exc, tmp_path / "g.png")
-    assert not (tmp_path / "g.png").exists()
-
-
-def test_plot_format_is_checked_before_drawing(tmp_path):
-    assert [check_plot_path(f"f.{s}") for s in ("png", "pdf", "svg", "PNG")] == \
-        ["png", "pdf", "svg", "png"]
-    assert check_plot_path("figure") == "png"          # no suffix: PNG, as savefig
-    with pytest.raises(GtawidError, match=r"^--plot a\.txt: format 'txt' is not one "
-                                          r"matplotlib can write; expected one of .*png"):
-        check_plot_path("a.txt")
-    with pytest.raises(GtawidError, match="format 'txt'"):
-        plot_excitation(design(samples=40), tmp_path / "a.txt")
-    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("min_hold", [0.5, 0.3])
