@@ -21,9 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 NO_TEST_MODULE = {
     "errors.py": "the exception classes only: every refusal test matches one "
                  "(pytest.raises), and tests/test_cli_boundary.py the CLI's handling",
-    "cli/batch_report.py": "tests/test_cli_batch_report.py is being written (another "
-                           "developer); `gtawid batch-report` runs in "
-                           "tests/test_process_analysis.py and tests/test_ident_batch.py",
     "cli/docs_pages.py": "its pages are checked against results/ in tests/test_docs.py "
                          "(docs/results.md, docs/performance.md)",
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
@@ -46,9 +43,12 @@ NO_TEST_MODULE = {
     "report/analysis.py": "the Markdown of the analysis report, asserted with the report it "
                           "renders in tests/test_analysis_dynamics.py (its report tests)",
     "report/batch.py": "exercised only through `gtawid batch-report`; tested in "
-                       "tests/test_process_analysis.py and tests/test_ident_batch.py",
+                       "tests/test_cli_batch_report.py, tests/test_process_analysis.py and "
+                       "tests/test_ident_batch.py",
     "report/control_plots.py": "exercised only through `gtawid control --plot`; tested in "
                                "tests/test_cli_control.py",
+    "report/json_text.py": "tested by its doctests (pytest --doctest-modules gtawid) and "
+                           "through every command's --format json",
     "report/online_plots.py": "exercised only through `gtawid online --plot`; tested in "
                               "tests/test_cli_online.py",
     "report/process.py": "exercised only through `gtawid process show`; tested in "
