@@ -31,8 +31,6 @@ NO_TEST_MODULE = {
     "cli/reference.py": "docs/cli-reference.md against today's --help in tests/test_docs.py",
     "ident/average.py": "its tests are in tests/test_analysis_intervals.py (the averaged "
                         "gains beside the other intervals) and tests/test_cli_intervals.py",
-    "io/batch.py": "tests/test_io_batch.py is being written (another developer); the "
-                   "results file's round trip is in tests/test_ident_batch.py",
     "io/shipped.py": "where the shipped TOMLs are read from: read by every test of the "
                      "paper and the processes, the wheel's copies in tests/test_packaging.py",
     "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
