@@ -3,9 +3,18 @@
 - :func:`run`, :func:`assert_user_error` and :func:`user_error`: invoke the ``gtawid`` CLI
   through :class:`click.testing.CliRunner` and check the one-line user error (exit code
   2), its key facts and, through ``-vv``, the class of the library error.
+- :func:`write_csv`: a valid CSV log of the paper's channels (the ``logs`` fixture of
+  ``conftest.py``: the load, export and info tests).
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
   and a ``models.json`` fitted on it with :func:`gtawid.ident.fit.fit_output` on the true
   structure (used by the RGA, analysis and CLI tests).
+- :func:`one_output`: a model of one output (``depression``) from its channels (the
+  dynamics and ARX tests).
+- :func:`bb_data`, :func:`penetration_runs`, :func:`small_penetration_study`: the
+  back-width model's data, a penetration study's runs drawn by hand, and a small study
+  through tune and evaluate with each run's metrics drawn (the penetration tests).
+- :func:`constructed_control_table`: a ControlTable of constructed runs (the control
+  study's and its report's tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -98,6 +107,17 @@ def one_input_welds(process_path: Path, names=("a", "b")) -> list[Experiment]:
     return welds
 
 
+def write_csv(path: Path, n: int = 24, seed: int = 0,
+              header: str = "t,current,arc_length,depression,width") -> Path:
+    """A valid log: 0.5 s sampling, outputs missing in the first 4 samples."""
+    rng = np.random.default_rng(seed)
+    rows = [f"{k * 0.5},{120 + rng.integers(-10, 11)},{3 + rng.random():.3f},"
+            f"{'' if k < 4 else 8 + rng.random()},{'' if k < 4 else 140 + rng.random()}"
+            for k in range(n)]
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
 def assert_user_error(result, *fragments: str) -> None:
     """Exit 2, one line on stderr naming the problem, no traceback."""
     assert result.exit_code == 2, result.output
@@ -121,6 +141,11 @@ NOISE = {"depression": 0.3, "width": 2.0}
 def true_model() -> MAModel:
     return MAModel({o: OutputModel({u: Channel(d, len(c), c) for u, (d, c) in ch.items()},
                                    intercept=B0[o]) for o, ch in TRUTH.items()})
+
+
+def one_output(**channels: Channel) -> MAModel:
+    """A model of the one output ``depression`` with the given channels."""
+    return MAModel({"depression": OutputModel(channels)})
 
 
 def truth_outputs(u: np.ndarray) -> np.ndarray:
@@ -341,3 +366,92 @@ def assert_same_values(fresh: Path, committed: Path, *, rtol: float = VALUE_RTOL
                    committed.name, rtol, atol)
     else:
         _same_text(fresh.read_text(), committed.read_text(), committed.name)
+
+
+def bb_data(n=120, seed=3):
+    """Regressors [1, h, b] and a back-side width bb = -30 + 1.7 h + 0.9 b + N(0, 5) of
+    ``n`` samples (the back-width model's tests)."""
+    rng = np.random.default_rng(seed)
+    h = rng.normal(9, 2, n)
+    b = rng.normal(140, 10, n)
+    bb = -30 + 1.7 * h + 0.9 * b + rng.normal(0, 5, n)
+    return np.column_stack([np.ones(n), h, b]), bb
+
+
+def penetration_runs():
+    """Runs of a penetration study drawn by hand: two scenarios, five replicates, four
+    controllers (fixed 0.2 worse on the gap), the shares at a bound."""
+    import pandas as pd
+
+    rows = []
+    rng = np.random.default_rng(2)
+    for s in ("none", "gap"):
+        for r in range(5):
+            base = rng.normal(1.0, 0.1)
+            for c, shift in (("adaptive-decoupling", 0.0), ("fixed", 0.2 if s == "gap" else 0.0),
+                             ("full-rls", 0.01), ("open-loop", 0.5)):
+                rows.append({"scenario": s, "controller": c, "replicate": r,
+                             "bb_rms_mm": base + shift + rng.normal(0, 0.01),
+                             "score": base + rng.normal(0, 0.05),
+                             "at_bound": 0.2 if s == "gap" and c != "full-rls" else 0.05})
+    return pd.DataFrame(rows)
+
+
+def small_penetration_study(monkeypatch, controllers=("open-loop", "fixed",
+                                                    "adaptive-decoupling", "adaptive-mimo",
+                                                    "full-rls")):
+    """A small study through tune and evaluate (3 replicates, two scenarios and a blended
+    plant), each run's metrics drawn from a generator seeded by its cell, controller and
+    replicate (no closed loop run): the runs and the PenetrationStudy on them."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    import gtawid.studies.penetration as P
+    from gtawid.studies.penetration import comparisons, load_design, reach
+
+    d = replace(load_design(), seeds=3, scenarios=("none", "gap-ramp"),
+                tuning_scenarios=("none",), replicates=1, move_scale=(1.0,),
+                offset_memory=(0.9,), alpha=(0.7,), controllers=controllers,
+                blend_plants=("blend:1>6@40-60",))
+    shift = {c: 0.05 * i for i, c in enumerate(controllers)}
+
+    def fake_run(ctx, c, point, s, r, inner=None, plant=None):
+        return SimpleNamespace(t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0,
+                               events=(), key=(c, plant or s, r))
+
+    def fake_metrics(ctx, run):
+        c, s, r = run.key
+        rng = np.random.default_rng([len(c), len(s), r, sum(map(ord, c + s))])
+        base = 1.0 + 0.1 * r                       # common noise: the replicate's level
+        bb = np.nan if s.startswith("blend") else base + shift[c] * (s == "gap-ramp") \
+            + rng.normal(0, 0.02)
+        return {"bb_rms_mm": bb, "score": base + rng.normal(0, 0.03),
+                "at_bound": 0.3 if c == "fixed" and s == "gap-ramp" else 0.02}
+
+    monkeypatch.setattr(P, "run_one", fake_run)
+    monkeypatch.setattr(P, "_metrics", fake_metrics)
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, tuning = P.tune(ctx, 1)
+    runs = P.evaluate(ctx, chosen, 1)
+    study = P.PenetrationStudy(d, None, np.zeros(2), 120.0, True, chosen, tuning, runs,
+                               comparisons(runs), reach(runs, d.reach))
+    return runs, study
+
+
+def constructed_control_table(cells):
+    """A ControlTable of constructed runs on plant p: per (scenario, {controller: share at
+    a bound}) three replicates, a's score 1 + r, b's 2 + r."""
+    import pandas as pd
+
+    from gtawid.control.controllers import Settings
+    from gtawid.control.study import ControlTable
+    from gtawid.io.process import paper_process
+
+    rows = []
+    for cell, share in cells:
+        for r in range(3):
+            for c, sc in (("a", 1.0 + r), ("b", 2.0 + r)):
+                rows.append({"plant": "p", "scenario": cell, "controller": c,
+                             "replicate": r, "score": sc, "rms_h": 0.1, "rms_b": 1.0,
+                             "at_constraint": share[c] * 179, "at_bound": share[c]})
+    return ControlTable(pd.DataFrame(rows), 3, 0, Settings(), "constructed", paper_process())
