@@ -14,6 +14,10 @@ INPUTS: tuple[str, ...] = ("current", "arc_length")
 OUTPUTS: tuple[str, ...] = ("depression", "width")
 """Canonical output names: weld depression h (pixel_y) and top-side width b (pixel_x)."""
 
+CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
+"""The columns of the paper's CSV log, in the order ``gtawid export`` writes them
+(:data:`gtawid.io.logs.CSV_COLUMNS`)."""
+
 UNITS: dict[str, str] = {"t": "s", "current": "A", "arc_length": "mm",
                          "depression": "pixel_y", "width": "pixel_x"}
 """Units of the time axis and of every canonical channel."""

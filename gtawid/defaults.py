@@ -77,6 +77,24 @@ CONTROLLERS: tuple[str, ...] = ("adaptive-decoupling", "adaptive-mimo", "fixed",
 PLANTS: tuple[str, ...] = ("individual", "general")
 """The moving-average plants ``gtawid simulate --plant`` simulates
 (:data:`gtawid.sim.ma_plant.PLANTS`)."""
+EXCITATION_KINDS: tuple[str, ...] = ("multilevel", "prbs", "gbn")
+"""The kinds of excitation sequence (``gtawid excite --kind``, a process's
+``[process.excitation] kind``, :data:`gtawid.sim.excitation.KINDS`)."""
+ESTIMATOR_KINDS: tuple[str, ...] = ("rls", "directional", "window")
+"""The recursive estimators :func:`gtawid.online.estimators.make_estimator` builds
+(:data:`gtawid.online.estimators.KINDS`)."""
+ONLINE_ESTIMATORS: tuple[str, ...] = ESTIMATOR_KINDS + ("full",)
+"""The estimators of the on-line identification (``gtawid online --estimator``,
+:data:`gtawid.online.realtime.ESTIMATORS`): a real-time model's or full-parameter RLS."""
+RENDER_FORMATS: tuple[str, ...] = ("text", "md", "csv", "latex")
+"""The renderings of a table (``--format``, :data:`gtawid.report.tables.FORMATS`)."""
+INTERVAL_METHODS: tuple[str, ...] = (
+    "delta", "window-pad", "average", "average-aic", "average-hq", "average-aicc",
+    "average-aic-mixture", "average-hq-mixture", "average-aicc-mixture", "posterior",
+    "bootstrap")
+"""The gain interval methods (``gtawid rga --intervals``,
+:data:`gtawid.analysis.intervals.METHODS`; the averages are those of
+:data:`gtawid.ident.average.AVERAGES`)."""
 
 # --- identification (gtawid fit, gtawid.ident.identify.Settings) -------------------------
 MAX_DELAY = 25
@@ -114,9 +132,17 @@ BOOTSTRAP = 0
 """Residual-bootstrap replicates of ``gtawid rga`` (``--bootstrap``): none."""
 INTERVAL_BOOTSTRAP = 200
 """Replicates of ``--intervals bootstrap`` when ``--bootstrap N`` gives none."""
+INTERVAL_PAD = 3
+"""Lags added on each side of the chosen structure by ``--intervals window-pad``
+(``--pad``; chosen by the interval study, docs/intervals.md)."""
 INTERVAL_METHOD = "average-aicc"
 """The selection-aware gain intervals ``gtawid fit`` records and ``rga`` refits
 (:data:`gtawid.ident.average.DEFAULT_METHOD`): the small-sample Akaike average."""
+
+# --- the models file (gtawid analyze, rga, export: gtawid.io.models.default_model) -------
+MODEL_RULE = "the general model if the file has one, else its only model, else all"
+"""The model a command takes when no ``--model`` is given, in words for ``--help`` and the
+documentation (docs/models-json.md)."""
 
 # --- the population report (gtawid batch-report, gtawid.report.batch) --------------------
 BATCH_FENCE = 3.0
@@ -135,6 +161,8 @@ STUDY_JOBS = 1
 """Worker processes of the studies (``control --all``, ``penetration``; ``--jobs``)."""
 
 # --- the other commands ------------------------------------------------------------------
+SIMULATE_PLANT = "individual"
+"""The plant ``gtawid simulate`` welds on (``--plant``): each experiment's Table 2 model."""
 LOAD_TOLERANCE = 0.01
 """The sampling intervals of a CSV log may differ from their median by this much, relative
 (``gtawid load --tolerance``; a log followed live, :mod:`gtawid.online.follow`)."""

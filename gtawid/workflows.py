@@ -237,7 +237,7 @@ def read_excitation(path: PathLike, source: Paper | Process,
 
 
 def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0,
-             experiments: Sequence[str] | None = None, plant: str = "individual",
+             experiments: Sequence[str] | None = None, plant: str = defaults.SIMULATE_PLANT,
              seam: bool = True, noise: bool = True, append: bool = False,
              force: bool = False, paper: Paper | None = None, strict: bool = False,
              lock_timeout: float = LOCK_TIMEOUT, process_file: PathLike | None = None,
@@ -1773,7 +1773,7 @@ ONLINE_FORMAT = "gtawid.online/1"
 
 def _write_online(result, out: PathLike, sources: dict, force: bool,
                   process: Process | None = None) -> Path:
-    """``online.h5`` (schema in README): one group per experiment, datasets per output.
+    """``online.h5`` (schema in docs/formats.md, "online.h5"): one group per experiment, datasets per output.
 
     A process other than the paper's is recorded in the root attributes ``process`` (its
     definition) and ``labels`` (``{name: "symbol (unit)"}`` of every input and output);
@@ -2103,7 +2103,7 @@ def run_fit(store: PathLike, out: PathLike,
                grid=grid, initial_state=initial_state, **common)
 
 
-def run_simulate(out: PathLike, *, plant: str = "individual",
+def run_simulate(out: PathLike, *, plant: str = defaults.SIMULATE_PLANT,
                  model: PathLike | None = None, excitation: PathLike | None = None,
                  seed: int = 0, noise: bool = True, append: bool = False,
                  force: bool = False, strict: bool = False,

@@ -144,17 +144,18 @@ def test_fit_imports_no_excitation_simulation_or_reproduction_module(fits):
 
 
 def test_the_choices_the_cli_spells_out_are_the_librarys():
+    import gtawid
     from gtawid import cli, defaults
     from gtawid.analysis import intervals
     from gtawid.cli import excite, load, main, rga
     from gtawid.control import controllers
     from gtawid.core import model
-    from gtawid.ident import executor, search
-    from gtawid.io import logs
+    from gtawid.ident import average, executor, search
+    from gtawid.io import logs, models
+    from gtawid.online import estimators, realtime
     from gtawid.report import tables
     from gtawid.sim import excitation, ma_plant
 
-    assert excite.KINDS == excitation.KINDS
     # the lists defined once in gtawid.defaults, which the CLI reads at start-up
     assert (search.CRITERIA, search.DEFAULT_CRITERION) == (defaults.CRITERIA,
                                                            defaults.FIT_CRITERION)
@@ -169,11 +170,28 @@ def test_the_choices_the_cli_spells_out_are_the_librarys():
                                      defaults.FIT_ESTIMATORS, defaults.EXECUTORS)
     plant = next(o for o in main.get_command(None, "simulate").params if o.name == "plant")
     assert tuple(plant.type.choices) == defaults.PLANTS + ("physics",)
-    assert load.CSV_COLUMNS == logs.CSV_COLUMNS
-    assert cli.FORMATS == tables.FORMATS
-    assert rga.INTERVALS == intervals.METHODS
+    assert excite.KINDS is excitation.KINDS is defaults.EXCITATION_KINDS
+    assert estimators.KINDS is defaults.ESTIMATOR_KINDS
+    assert realtime.ESTIMATORS is defaults.ONLINE_ESTIMATORS
+    online = next(o for o in main.get_command(None, "online").params if o.name == "estimator")
+    assert tuple(online.type.choices) == defaults.ONLINE_ESTIMATORS
+    assert load.CSV_COLUMNS is logs.CSV_COLUMNS is gtawid.CSV_COLUMNS
+    assert cli.FORMATS is tables.FORMATS is defaults.RENDER_FORMATS
+    assert rga.INTERVALS is intervals.METHODS is defaults.INTERVAL_METHODS
     assert (rga.DEFAULT_INTERVAL, rga.DEFAULT_PAD) == (intervals.DEFAULT_METHOD,
                                                        intervals.DEFAULT_PAD)
+    assert cli.DEFAULT_MODEL_RULE is models.DEFAULT_MODEL_RULE is defaults.MODEL_RULE
+
+
+def test_every_interval_method_is_one_the_library_computes():
+    """The choice list names every model average of gtawid.ident.average, and beside
+    them only the four other methods of gtawid.analysis.intervals."""
+    from gtawid import defaults
+    from gtawid.ident import average
+
+    assert set(average.AVERAGES) <= set(defaults.INTERVAL_METHODS)
+    others = set(defaults.INTERVAL_METHODS) - set(average.AVERAGES)
+    assert others == {"delta", "window-pad", "posterior", "bootstrap"}
 
 
 @pytest.mark.parametrize("fmt", ["text", "md", "csv", "latex"])

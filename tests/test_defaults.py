@@ -135,7 +135,7 @@ def test_the_scan_sees_a_literal_default(tmp_path):
 PARAMETERS: dict[str, tuple[str, ...]] = {
     "level": ("GAIN_LEVEL",), "offsets": ("FIT_OFFSETS",),
     "alpha": ("FTEST_ALPHA", "BATCH_ALPHA"), "jobs": ("FIT_JOBS", "STUDY_JOBS"),
-    "initial_state": ("INITIAL_STATE",), "controller": ("CONTROLLER",), "plant": ("PLANT",),
+    "initial_state": ("INITIAL_STATE",), "controller": ("CONTROLLER",), "plant": ("PLANT", "SIMULATE_PLANT"),
     "estimator": ("FIT_ESTIMATOR", "ONLINE_ESTIMATOR", "CONTROL_ESTIMATOR"),
     "executor": ("EXECUTOR",), "tolerance": ("LOAD_TOLERANCE",),
     "min_samples": ("LOAD_MIN_SAMPLES",), "bootstrap": ("BOOTSTRAP", "INTERVAL_BOOTSTRAP"),
@@ -150,7 +150,8 @@ PARAMETERS: dict[str, tuple[str, ...]] = {
     "constraint": ("CONTROL_CONSTRAINT",), "loop_cost": ("CONTROL_LOOP_COST",),
     "forgetting": ("RLS_FORGETTING", "DIRECTIONAL_FORGETTING", "CONTROL_FORGETTING",
                    "BB_FORGETTING"),
-    "window": ("ONLINE_WINDOW", "CONTROL_WINDOW"),
+    "window": ("ONLINE_WINDOW", "CONTROL_WINDOW"), "pad": ("INTERVAL_PAD",),
+    "model_rule": ("MODEL_RULE",),
 }
 """Which defaults of :mod:`gtawid.defaults` each parameter name may take: a literal default
 of a parameter of that name (a signature's, a dataclass field's, a click option's
@@ -158,7 +159,8 @@ of a parameter of that name (a signature's, a dataclass field's, a click option'
 written a second time."""
 
 CHOICES = ("CRITERIA", "MODEL_CLASSES", "KERNELS", "FIT_ESTIMATORS", "CONTROLLERS", "PLANTS",
-           "EXECUTORS")
+           "EXECUTORS", "EXCITATION_KINDS", "ESTIMATOR_KINDS", "ONLINE_ESTIMATORS",
+           "RENDER_FORMATS", "INTERVAL_METHODS")
 """The choice lists of :mod:`gtawid.defaults` (no parameter takes one as its default)."""
 
 LITERALS_ALLOWED = {
@@ -271,4 +273,4 @@ def test_the_default_scan_sees_each_form():
     assert [f.split(" ", 1)[1].split(" (")[0] for f in found] == [
         "level = 0.95", "offsets = 'joint'", "initial_state = 'offset'", "top = 10",
         "plant = 'individual:3'", "jobs = 2", "max_delay = 25",
-        "method = 'average-aicc'", "interval = 'average-aicc'"], found
+        "method = 'average-aicc'", "pad = 3", "interval = 'average-aicc'"], found

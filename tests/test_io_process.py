@@ -130,10 +130,14 @@ def test_unknown_keys_are_problems_not_ignored():
 
 
 def test_excitation_kinds_are_the_generators():
-    from gtawid.core.process import _KINDS
+    """A process file may name exactly the kinds the generator makes."""
     from gtawid.sim.excitation import KINDS
 
-    assert _KINDS == KINDS
+    for kind in KINDS + ("sine",):
+        table = read_process(SPEED).to_dict()
+        table["excitation"] = {"kind": kind}
+        problems = process_problems(table)
+        assert any("kind" in p for p in problems) is (kind not in KINDS), (kind, problems)
 
 
 # ------------------------------------------------------------- store <-> process

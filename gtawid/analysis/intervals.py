@@ -49,10 +49,10 @@ from gtawid.ident.average import (AVERAGE_MAX, AVERAGE_TAIL, AVERAGES,  # noqa: 
 from gtawid.ident.fit import fit_lagged
 from gtawid.ident.search import Grid
 
-METHODS = ("delta", "window-pad") + tuple(AVERAGES) + ("posterior", "bootstrap")
-"""Interval methods of ``gtawid rga --intervals``."""
-DEFAULT_PAD = 3
-"""Lags added on each side by ``window-pad`` (chosen by the benchmark, README)."""
+METHODS = defaults.INTERVAL_METHODS
+"""Interval methods of ``gtawid rga --intervals`` (every average of :data:`AVERAGES`)."""
+DEFAULT_PAD = defaults.INTERVAL_PAD
+"""Lags added on each side by ``window-pad``."""
 
 
 def check_pad(pad: int) -> int:

@@ -48,9 +48,8 @@ log = logging.getLogger("gtawid")
 PAPER = "experiments/paper1996.toml"
 """The paper's constants (operating point, permitted range, period, Table 1 and 2)."""
 
-FORMATS = ("text", "md", "csv", "latex")
-"""The table renderings (:data:`gtawid.report.tables.FORMATS`, kept here so that parsing
-options imports no pandas; a test checks they agree)."""
+FORMATS = defaults.RENDER_FORMATS
+"""The table renderings (:data:`gtawid.report.tables.FORMATS`)."""
 
 TABLE_FORMATS = FORMATS + ("json",)
 """``--format`` of a command that prints a table: a rendering, or the rows as JSON."""
@@ -222,7 +221,7 @@ class _Main(Group):
     loading subcommands" pattern does with ``get_command`` and ``list_commands``. A look-up
     of one name imports the module of that name (``batch-report``: ``batch_report.py``)
     and, when that adds no such command, all of them; a listing (``gtawid --help``)
-    imports all. So ``gtawid fit`` builds the fit command alone (issue 20). Read the
+    imports all. So ``gtawid fit`` builds the fit command alone (a quick start-up). Read the
     commands through these two methods, not ``main.commands`` (filled as they load)."""
 
     group_class = Group             # a subgroup (``gtawid process``) loads nothing
@@ -345,8 +344,7 @@ def refuse_unused(unused: dict[str, str]) -> None:
             raise CliError(f"{option[0]} does nothing {why}")
 
 
-DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "
-                      "all")     # gtawid.io.models.DEFAULT_MODEL_RULE (a test checks)
+DEFAULT_MODEL_RULE = defaults.MODEL_RULE
 
 
 def model_option(func):
@@ -394,8 +392,8 @@ def print_table(table, fmt: str, as_json=None) -> None:
     click.echo(render(table, fmt), nl=False)
 
 def process_option(func):
-    """The ``--process FILE`` option: the process definition (README, "Process
-    definitions")."""
+    """The ``--process FILE`` option: the process definition (docs/formats.md,
+    "Process definitions")."""
     return click.option("--process", "process_file", type=click.Path(dir_okay=False),
                         default=None, metavar="FILE",
                         help="Process definition (TOML, gtawid.process/1), or a shipped "

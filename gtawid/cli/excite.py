@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import click
 
+from gtawid import defaults
 from gtawid.cli import (library_errors, lock_timeout_option, main, print_table,
                         process_option, refuse_unused, status)
 
-KINDS = ("multilevel", "prbs", "gbn")   # gtawid.sim.excitation.KINDS (a test checks)
+KINDS = defaults.EXCITATION_KINDS
 
 
 def _default(value: str) -> str:

@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import click
 
-from gtawid import defaults
-from gtawid import INPUTS, OUTPUTS
+from gtawid import CSV_COLUMNS, defaults
 from gtawid.cli import (CliError, library_errors, main, out_option, process_option,
                         store_write_options)
-
-CSV_COLUMNS = ("t",) + INPUTS + OUTPUTS     # gtawid.io.logs.CSV_COLUMNS (a test checks)
 
 
 def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:

@@ -106,7 +106,7 @@ def _forgetting_defaults() -> str:
 @click.option("--model", default="general", show_default=True,
               help="The model of models.json whose dynamic part y' of each output (the "
                    "paper's h', b') is used.")
-@click.option("--estimator", type=click.Choice(["rls", "directional", "window", "full"]),
+@click.option("--estimator", type=click.Choice(defaults.ONLINE_ESTIMATORS),
               default=defaults.ONLINE_ESTIMATOR, show_default=True,
               help="rls = exponential forgetting; directional = Kulhavy directional "
                    "forgetting; window = least squares on the last N samples; full = RLS "

@@ -9,11 +9,8 @@ from gtawid.cli import (either, emit, format_option, given_options, hidden_alias
                         library_errors, main, model_option, out_option, process_option,
                         to_json)
 
-INTERVALS = ("delta", "window-pad", "average", "average-aic", "average-hq",
-             "average-aicc", "average-aic-mixture", "average-hq-mixture",
-             "average-aicc-mixture", "posterior",
-             "bootstrap")                # gtawid.analysis.intervals.METHODS (a test checks)
-DEFAULT_INTERVAL, DEFAULT_PAD = defaults.INTERVAL_METHOD, 3  # intervals.DEFAULT_METHOD, _PAD
+INTERVALS = defaults.INTERVAL_METHODS
+DEFAULT_INTERVAL, DEFAULT_PAD = defaults.INTERVAL_METHOD, defaults.INTERVAL_PAD
 
 
 @main.command()

@@ -20,7 +20,7 @@ from gtawid.cli import (PAPER, CliError, experiment_names, experiments_option,
                    "--plant physics: the store records it, and gtawid physics draws its "
                    "held-out welds from it).")
 @experiments_option("Comma-separated Table 1 experiments to emulate, e.g. 1,4")
-@click.option("--plant", type=click.Choice(defaults.PLANTS + ("physics",)), default="individual",
+@click.option("--plant", type=click.Choice(defaults.PLANTS + ("physics",)), default=defaults.SIMULATE_PLANT,
               show_default=True,
               help="Each experiment's Table 2 model, the general model (Eq. 8) with its "
                    "Table 2 intercepts, or the physics plant (a moving arc on a 3 mm "

@@ -540,7 +540,7 @@ def _cell(plant: str, scenario: str) -> list[dict[str, Any]]:
 
 
 REACH = 0.1
-"""The reach rule's limit (``experiments/penetration.toml`` [study] ``reach``, the issue's
+"""The reach rule's limit (``experiments/penetration.toml`` [study] ``reach``:
 10 %): a cell is out of reach when every closed-loop controller spends more than this
 share of its closed-loop samples at an input bound (:func:`reach`)."""
 

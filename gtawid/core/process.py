@@ -10,7 +10,7 @@ default and is read from the ``[process]`` table of ``experiments/paper1996.toml
 
 :func:`process_problems` lists every problem of a table as it was read from TOML, one
 line each; :meth:`Process.from_table` builds a process or raises :class:`ProcessError`
-with them all. The TOML schema (README, "Process definitions")::
+with them all. The TOML schema (docs/formats.md, "Process definitions")::
 
     [process]
     name = "paper1996"           # a short identifier (letters, digits, _ . -)
@@ -106,8 +106,7 @@ def identifier(name: str) -> str:
 def is_dimensionless(unit: str) -> bool:
     """True for a unit of :data:`DIMENSIONLESS`."""
     return unit.strip() in DIMENSIONLESS
-_KINDS = ("multilevel", "prbs", "gbn")  # the kinds of gtawid.sim.excitation (a test checks)
-_EXCITATION = {"samples": ("int", 20), "kind": ("choice", _KINDS), "min_hold": ("real>", 0),
+_EXCITATION = {"samples": ("int", 20), "kind": ("choice", defaults.EXCITATION_KINDS), "min_hold": ("real>", 0),
                "levels": ("int", 2), "amplitude": ("fraction", None),
                "max_xcorr": ("fraction", None), "max_lag": ("int", 0),
                "t95": ("interval", None), "t95_ratio": ("interval", None)}

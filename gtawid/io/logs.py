@@ -48,7 +48,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from gtawid import defaults
-from gtawid import INPUTS, OUTPUTS
+from gtawid import CSV_COLUMNS, INPUTS, OUTPUTS
 from gtawid.core.cells import parse_cells
 from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
@@ -56,9 +56,6 @@ from gtawid.errors import DataFileError, GtawidError, GtawidWarning
 from gtawid.io.files import atomic_output, check_writable
 from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
                              check_store_target, read_experiments, write_experiments)
-
-CSV_COLUMNS: tuple[str, ...] = ("t",) + INPUTS + OUTPUTS
-"""The canonical CSV columns, in the order :func:`export_csv` writes them."""
 
 
 def _not_utf8(source: str | os.PathLike) -> DataFileError:

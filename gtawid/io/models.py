@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.model import GENERAL, MODELS_FORMAT, MAModel, ModelSet
 from gtawid.core.process import Process, ProcessError, check_same_process
 from gtawid.io.process import default_process_for, process_entry
@@ -464,8 +465,7 @@ def orders_at_edge(doc: Any) -> dict[str, dict[str, set[str]]]:
     return out
 
 
-DEFAULT_MODEL_RULE = ("the general model if the file has one, else its only model, else "
-                      "all")
+DEFAULT_MODEL_RULE = defaults.MODEL_RULE
 """The model a command takes when no ``--model`` is given (:func:`default_model`), in
 words for ``--help`` and the documentation (docs/models-json.md)."""
 

@@ -5,7 +5,7 @@ An installed package reads the copy shipped as package data (:data:`DEFAULT_PATH
 Zhang, Kovacevic & Wu (1996) print the process constants (Sections 2 and 4), the six
 welding conditions (Table 1), the twelve individual subsystem models (Table 2), the general
 model (Eq. 8) and the static and relative gain matrices (Section 7). The TOML keeps every
-value as printed; where ``../shared/paper/TRANSCRIPTION.md`` gives a correction, the
+value as printed; where a careful reading of the scan gives a correction, the
 corrected value sits beside the printed one and the row is flagged. :func:`load_paper`
 validates every field: a wrong or missing one raises :class:`~gtawid.errors.DataFileError`
 naming the file, the field and what was expected.

@@ -61,12 +61,12 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from gtawid.core import smalllinalg
-from gtawid.defaults import DIRECTIONAL_FORGETTING, RLS_FORGETTING
+from gtawid.defaults import DIRECTIONAL_FORGETTING, ESTIMATOR_KINDS, RLS_FORGETTING
 from gtawid.errors import OnlineError
 
 Bounds = Sequence["tuple[float | None, float | None] | None"] | None
 
-KINDS: tuple[str, ...] = ("rls", "directional", "window")
+KINDS: tuple[str, ...] = ESTIMATOR_KINDS
 """The estimator kinds :func:`make_estimator` knows."""
 
 

@@ -53,14 +53,15 @@ from gtawid.core.experiment import Experiment
 from gtawid.core.model import RATIONAL_CLASSES
 from gtawid.core.model import MAModel, OutputModel, arx_kstep
 from gtawid.errors import OnlineError
-from gtawid.online.estimators import KINDS, RecursiveEstimator, make_estimator
+from gtawid.online.estimators import RecursiveEstimator, make_estimator
 from gtawid.online.gate import K_SIGMA, InnovationGate
 
-METHODS: tuple[str, ...] = ("general",) + KINDS + ("full",)
-"""``general`` (fixed model), the real-time model per estimator kind, ``full``."""
+ESTIMATORS: tuple[str, ...] = defaults.ONLINE_ESTIMATORS
+"""The methods that identify on-line (the ``--estimator`` choices): the real-time model
+per estimator kind, ``full``."""
 
-ESTIMATORS: tuple[str, ...] = KINDS + ("full",)
-"""The methods that identify on-line (the ``--estimator`` choices)."""
+METHODS: tuple[str, ...] = ("general",) + ESTIMATORS
+"""``general`` (the fixed model) and the :data:`ESTIMATORS`."""
 
 DEFAULT_FORGETTING: Mapping[str, float] = MappingProxyType(defaults.ONLINE_FORGETTING)
 """Forgetting factor per method when none is given (chosen by ``results/online.md``)."""

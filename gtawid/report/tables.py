@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gtawid import defaults
+
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     from typing import TypeAlias
 
@@ -23,7 +25,7 @@ if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     Table: TypeAlias = "pd.DataFrame | Sequence[Mapping[str, object]]"
     """A table: a DataFrame, or rows as mappings with the same keys (the columns)."""
 
-FORMATS = ("text", "md", "csv", "latex")
+FORMATS = defaults.RENDER_FORMATS
 
 
 def format_value(x: object, digits: int = 4) -> str:

@@ -63,7 +63,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from gtawid import OUTPUTS, UNITS
+from gtawid import OUTPUTS, UNITS, defaults
 from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.seeds import excitation_stream
@@ -76,7 +76,7 @@ if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
 
 log = logging.getLogger("gtawid")
 
-KINDS: tuple[str, ...] = ("multilevel", "prbs", "gbn")
+KINDS: tuple[str, ...] = defaults.EXCITATION_KINDS
 """The kinds of excitation sequence."""
 
 T95_RATIO_MIN: float = 5.0

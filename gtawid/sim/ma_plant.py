@@ -103,7 +103,7 @@ def seam_effect(profile: SeamProfile, t: np.ndarray, torch_speed: float) -> Seam
                       gain_scale=np.array([1.0 + s.gain * dv for s in sens]))
 
 
-def plant_model(paper: Paper, experiment: str, plant: str = "individual") -> MAModel:
+def plant_model(paper: Paper, experiment: str, plant: str = defaults.SIMULATE_PLANT) -> MAModel:
     """The model that generates experiment ``experiment``'s data (at the seam reference).
 
     ``"individual"``: its Table 2 model. ``"general"``: Eq. 8 with the experiment's Table 2
@@ -188,7 +188,7 @@ def measure(t: np.ndarray, y: np.ndarray, rng: np.random.Generator | None,
 
 
 def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
-                        seed: int = 0, plant: str = "individual", seam: bool = True,
+                        seed: int = 0, plant: str = defaults.SIMULATE_PLANT, seam: bool = True,
                         noise: bool = True) -> Experiment:
     """Emulate one experiment; see :func:`simulate_experiments` (checked arguments)."""
     n = inputs.shape[1]
@@ -225,7 +225,7 @@ def simulate_experiment(paper: Paper, experiment: str, inputs: np.ndarray, *,
 
 def simulate_experiments(paper: Paper, excitation_inputs: np.ndarray | None = None, *,
                          seed: int = 0, experiments: Iterable[str | int] | None = None,
-                         plant: str = "individual", seam: bool = True,
+                         plant: str = defaults.SIMULATE_PLANT, seam: bool = True,
                          noise: bool = True) -> list[Experiment]:
     """Emulate the paper's experiments, all driven by the same excitation (Fig. 5).
 

@@ -49,7 +49,7 @@ from gtawid.ident.fit import OutputFit, fit_lagged
 from gtawid.ident.search import Grid, choose, n_offsets
 
 PADS = (1, 2, 3)
-BOOTSTRAP = 200
+BOOTSTRAP = defaults.INTERVAL_BOOTSTRAP
 REFERENCE = "ls-true"
 AVERAGES = ("average", "average-aic", "average-hq", "average-aicc")
 """The model averages measured (BIC, Akaike, Hannan-Quinn and small-sample Akaike weights,
@@ -58,7 +58,7 @@ mixture-quantile interval."""
 METHODS = (REFERENCE, "delta", "bootstrap") + tuple(f"window-pad-{k}" for k in PADS) + (
     tuple(m for a in AVERAGES for m in (a, f"{a}-mixture")) + ("posterior-tc",))
 GOAL = {"coverage_low": 93.0, "coverage_high": 97.0, "rmse_ratio": 1.2}
-"""The issue's goal: 95 % coverage within 93-97 % and gain RMSE within 1.2x of ls-true."""
+"""The goal (docs/intervals.md): 95 % coverage within 93-97 % and gain RMSE within 1.2x of ls-true."""
 
 
 def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: OutputFit,

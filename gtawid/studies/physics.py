@@ -2,8 +2,8 @@
 
 :func:`physics_study` sets the physics plant (:mod:`gtawid.sim.physics`) beside the paper:
 
-- **steady state** at constant inputs against the calibration targets of the note
-  (../shared/notes/control-online-physics.md 5.2: b about 6.9 mm at 120 A, full
+- **steady state** at constant inputs against the calibration targets of a steady
+  conduction estimate (b about 6.9 mm at 120 A, full
   penetration lost below about 540 W, the widest top width 2 mm and the pool tail 8 mm
   behind the arc, so b seen about 18 and h about 12 samples after the cause) and Table 2's
   ranges (intercepts, delays, static gains) and Section 2's time constants;
@@ -500,7 +500,7 @@ def _symbol(output: str, input: str) -> str:
 
 
 SIGN_MARGIN = 0.25
-"""A fitted gain has Table 2's sign "clearly away from zero" (issue 22) when it has the sign
+"""A fitted gain has Table 2's sign "clearly away from zero" when it has the sign
 of Eq. 8's printed gain and at least this share of its size (h<-l: below -0.095 pixel_y/mm)."""
 
 
@@ -523,7 +523,7 @@ def _table2_ranges(paper: Paper, output: str, input: str,
 
 def _channel_ok(phi: float, delay: int, ranges: tuple[float, float, int, int, float]
                 ) -> tuple[bool, bool, bool]:
-    """Issue 22's three tests of one channel against :func:`_table2_ranges`: the sign of
+    """The three tests of one channel against :func:`_table2_ranges`: the sign of
     the general model's gain clearly away from zero (:data:`SIGN_MARGIN`), the gain in
     the range and of that sign, the delay in the range (+- 2 included)."""
     lo, hi, d_lo, d_hi, general = ranges
@@ -537,7 +537,7 @@ def _table2_check(models: ModelSet, paper: Paper) -> pd.DataFrame:
     """Each fitted channel of h and b against Table 2: the sign of the general model's
     printed gain (Eq. 8), clearly away from zero (:data:`SIGN_MARGIN`); the gain inside the
     range of the six printed phi and of that sign; the delay inside Table 2's range +- 2
-    samples (issue 22's Done-when, counted by :func:`table2_verdict`; one channel's tests
+    samples (the calibration's goal, counted by :func:`table2_verdict`; one channel's tests
     :func:`_channel_ok`)."""
     rows = []
     for name, model in models.models.items():
@@ -559,7 +559,7 @@ def _table2_check(models: ModelSet, paper: Paper) -> pd.DataFrame:
 
 
 def table2_verdict(check: pd.DataFrame) -> str:
-    """Issue 22's Done-when read off :func:`_table2_check`'s table: every channel of every
+    """The calibration's goal read off :func:`_table2_check`'s table: every channel of every
     model with Table 2's sign, its gain in range and its delay in range +- 2.
 
     >>> table2_verdict(pd.DataFrame({"sign_ok": [True, True], "gain_ok": [True, False],
@@ -602,7 +602,7 @@ class SeedCheck:
 
     @property
     def met(self) -> bool:
-        """Issue 22's Done-when on this seed: every channel passes all three tests."""
+        """The calibration's goal on this seed: every channel passes all three tests."""
         return self.signs == self.gains == self.delays == self.channels
 
     def to_dict(self) -> dict:
@@ -709,7 +709,7 @@ class SeedsCheck:
                               "missed": "; ".join(c.missed) or "-"} for c in self.checks])
 
     def sentence(self) -> str:
-        """How many seeds meet issue 22's Done-when, the totals, and the yardstick."""
+        """How many seeds meet the calibration's goal, the totals, and the yardstick."""
         cs = self.checks
         met = [c.seed for c in cs if c.met]
         each = {c.channels for c in cs}
