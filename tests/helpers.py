@@ -3,6 +3,8 @@
 - :func:`run`, :func:`assert_user_error` and :func:`user_error`: invoke the ``gtawid`` CLI
   through :class:`click.testing.CliRunner` and check the one-line user error (exit code
   2), its key facts and, through ``-vv``, the class of the library error.
+- :func:`one_input_process` and :func:`write_file`: a 1-input process file and any
+  text written to a file (the process tests).
 - :func:`write_csv`: a valid CSV log of the paper's channels (the ``logs`` fixture of
   ``conftest.py``: the load, export and info tests).
 - :func:`simulated_case`: a store of simulated welds from a known 2x2 plant (:data:`TRUTH`)
@@ -81,6 +83,13 @@ description = "the output"
 {i} = [{lo!r}, {hi!r}]
 {extra}""")
     return path
+
+
+def write_file(folder: Path, text: str, name: str = "p.toml") -> Path:
+    """Write ``text`` to ``folder / name`` (a process file, by default) and return the path."""
+    p = folder / name
+    p.write_text(text)
+    return p
 
 
 def one_input_welds(process_path: Path, names=("a", "b")) -> list[Experiment]:

@@ -1,5 +1,6 @@
-"""The process as data: process files, ``gtawid process show|check``, stores
-that record their process, and ``load -> fit`` for a process other than the paper's.
+"""The process as data: process files, stores that record their process, and ``load ->
+fit`` for a process other than the paper's (``gtawid process show|check`` is
+tests/test_cli_process.py's).
 
 Oracles: the paper's printed process (TRANSCRIPTION.md, Sections 2 and 4), statsmodels
 OLS on lagged regressors built here with numpy, and hand-written bad files.
@@ -17,19 +18,13 @@ import pytest
 from gtawid.core.process import Process, ProcessError, process_problems
 from gtawid.io.process import paper_process, process_file_problems, read_process
 from gtawid.io.store import read_experiments, write_experiments
-from helpers import assert_same_values, one_input_process, run as gtawid
+from helpers import assert_same_values, one_input_process, run as gtawid, write_file as _write
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "experiments" / "paper1996.toml"
 SPEED = ROOT / "experiments" / "travel_speed.toml"
 
 GOOD = one_input_process(Path(tempfile.mkdtemp()) / "one.toml").read_text()
-
-
-def _write(tmp_path: Path, text: str, name: str = "p.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text)
-    return p
 
 
 # ------------------------------------------------------------------ the paper's process
@@ -49,18 +44,6 @@ def test_the_default_process_is_the_papers_as_printed():
     assert read_process(PAPER) == p          # the file is the default, read the same way
 
 
-def test_process_show_prints_the_definition_and_json_round_trips(tmp_path):
-    r = gtawid("process", "show")
-    assert r.exit_code == 0, r.output
-    for text in ("paper1996", "current", "arc_length", "pixel_y", "105", "135", "10.5 s"):
-        assert text in r.stdout, text
-    r = gtawid("process", "show", str(SPEED), "--format", "json")
-    assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
-    assert [v["name"] for v in doc["inputs"]] == ["current", "arc_length", "travel_speed"]
-    assert Process.from_dict(doc) == read_process(SPEED)
-
-
 def test_shipped_processes_check_clean():
     for path in (PAPER, SPEED):
         assert process_file_problems(path) == []
@@ -69,44 +52,6 @@ def test_shipped_processes_check_clean():
 
 
 # ------------------------------------------------------------------- bad process files
-
-@pytest.mark.parametrize("edit, needle", [
-    (lambda t: t.replace('unit = "W"\n', 'unit = 5\n'),
-     "process.inputs[0] (power): unit must be a string, got 5"),
-    (lambda t: t.replace("power = 500.0", "power = 700.0"),
-     "process.operating_point.power = 700 is outside permitted_range.power [400, 600]"),
-    (lambda t: t.replace('name = "gap"', 'name = "power"'),
-     "process.outputs[0]: name 'power' is used twice (inputs[0] too)"),
-    (lambda t: t.replace("period = 1.0", "period = 0"), "process.period must be a number > 0"),
-    (lambda t: t.replace("power = [400.0, 600.0]", "power = [600.0, 400.0]"),
-     "process.permitted_range.power must be [low, high] with low < high"),
-    (lambda t: t.replace("dead_time = 2.0", "dead_tme = 2.0"), "process.dead_time is missing"),
-])
-def test_one_bad_field_is_one_line_exit_2(tmp_path, edit, needle):
-    p = _write(tmp_path, edit(GOOD))
-    r = gtawid("process", "check", str(p))
-    assert r.exit_code == 2
-    lines = r.stderr.strip().splitlines()
-    assert any(needle in line for line in lines), r.stderr
-    assert all(line.startswith(f"Error: {p}: process.") for line in lines), r.stderr
-    assert "Traceback" not in r.output
-
-
-def test_three_problems_are_three_lines(tmp_path):
-    text = (GOOD.replace('unit = "W"\n', "unit = 5\n").replace("power = 500.0", "power = 700.0")
-            .replace('name = "gap"', 'name = "power"'))
-    p = _write(tmp_path, text)
-    r = gtawid("process", "check", str(p))
-    assert r.exit_code == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 3, r.stderr
-    assert ["unit must be a string" in lines[0], "used twice" in lines[1],
-            "is outside permitted_range" in lines[2]] == [True] * 3
-    # a command given the file stops at the first, in one line, and points to check
-    r = gtawid("process", "show", str(p))
-    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert "2 more problems" in r.stderr and "gtawid process check" in r.stderr
-
 
 def test_not_toml_missing_file_and_wrong_format(tmp_path):
     bad = _write(tmp_path, "this is = not [toml")
@@ -466,22 +411,6 @@ def test_simulate_cannot_append_welds_of_another_process(tmp_path):
     r = gtawid("simulate", "--plant", "physics", "-o", paper, "--append",
                "--experiments", "3")
     assert r.exit_code == 2 and "records no process" in r.stderr, r.output
-
-
-@pytest.mark.parametrize("edit, needle", [
-    (lambda t: t.replace('symbol = "g"', 'symbol = "P"'),
-     "process.outputs[0]: symbol 'P' is used twice (inputs[0] too)"),
-    (lambda t: t.replace('unit = "W"', 'unit = "US$ per h"'), "unit must not contain '$'"),
-    (lambda t: t + "[excitation]\nsamples = 400\n",
-     "excitation is not a table of a process file (only format and [process]; did you "
-     "mean [process.excitation]?)"),
-    (lambda t: t.replace("power", "t"), "not t or measured, got 't'"),
-])
-def test_more_bad_fields_are_one_line_each(tmp_path, edit, needle):
-    p = _write(tmp_path, edit(GOOD))
-    r = gtawid("process", "check", p)
-    lines = r.stderr.strip().splitlines()
-    assert r.exit_code == 2 and len(lines) == 1 and needle in lines[0], r.stderr
 
 
 def test_a_table_that_is_not_a_table_is_one_problem():

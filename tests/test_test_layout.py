@@ -26,8 +26,6 @@ NO_TEST_MODULE = {
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
-    "cli/process.py": "`gtawid process show/check` is tested in tests/test_io_process.py "
-                      "and tests/test_process_real_data.py",
     "cli/reference.py": "docs/cli-reference.md against today's --help in tests/test_docs.py",
     "ident/average.py": "its tests are in tests/test_analysis_intervals.py (the averaged "
                         "gains beside the other intervals) and tests/test_cli_intervals.py",
