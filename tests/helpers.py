@@ -17,6 +17,11 @@
   through tune and evaluate with each run's metrics drawn (the penetration tests).
 - :func:`constructed_control_table`: a ControlTable of constructed runs (the control
   study's and its report's tests).
+- :data:`INTERVALS_GRID`, :func:`intervals_simulate`, :func:`intervals_lagged`,
+  :func:`intervals_columns`, :func:`assert_each_ols`: one output of known summed gains
+  (``y = 2 + sum_j b_j u1(k-j) + sum_j c_j u2(k-j) + e``), its lagged data, its lag
+  columns built by hand and the statsmodels OLS of each structure (the tests of the
+  intervals and of the model average).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -35,6 +40,8 @@ from gtawid import INPUTS, OUTPUTS
 from gtawid.cli import main
 from gtawid.ident.fit import fit_output
 from gtawid.core.model import Channel, MAModel, ModelSet, OutputModel
+from gtawid.core.regressors import stack
+from gtawid.ident.search import Grid
 from gtawid.io.paper import Paper
 from gtawid.io.store import Experiment, write_experiments
 
@@ -228,6 +235,53 @@ def count_h5_opens(monkeypatch) -> list[str]:
 
     monkeypatch.setattr(h5py, "File", Counted)
     return opened
+
+
+# y(k) = 2 + sum_j b_j u1(k-j) + sum_j c_j u2(k-j) + e: current lags 3..6, arc lag 2
+INTERVALS_GRID = Grid(6, 5)                      # lags 1..11
+INTERVALS_N = 260
+INTERVALS_B = {3: 0.05, 4: 0.4, 5: 0.3, 6: 0.02}
+INTERVALS_C = {2: -0.8}
+
+
+def intervals_simulate(seed: int = 0, sigma: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    N, B, C = INTERVALS_N, INTERVALS_B, INTERVALS_C
+    rng = np.random.default_rng(seed)
+    u = np.sign(rng.normal(size=(2, N)))
+    y = np.full(N, 2.0) + sigma * rng.normal(size=N)
+    for j, b in B.items():
+        y[j:] += b * u[0, :-j]
+    for j, c in C.items():
+        y[j:] += c * u[1, :-j]
+    return u, y
+
+
+def intervals_lagged(u: np.ndarray, y: np.ndarray, grid: Grid = INTERVALS_GRID):
+    N = INTERVALS_N
+    exp = Experiment("a", 0.5, u, np.vstack([y, y]), np.ones((2, N), bool),
+                     np.arange(N) * 0.5, operating_point={"current": 0.0, "arc_length": 0.0})
+    return stack([exp], "depression", grid.max_lag)
+
+
+def intervals_columns(u: np.ndarray, lags: dict[int, range], start: int) -> np.ndarray:
+    """Hand-built lag columns u_c(k - j), rows k = start .. N-1."""
+    N = INTERVALS_N
+    return np.column_stack([u[c, start - j:N - j] for c, js in lags.items() for j in js])
+
+
+def assert_each_ols(u, y, structures, gains, covs) -> None:
+    """Each structure's gains and their covariance equal its own statsmodels OLS."""
+    import statsmodels.api as sm
+
+    columns, GRID = intervals_columns, INTERVALS_GRID
+    for (d1, m1, d2, m2), g, c in zip(structures, gains, covs):
+        x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
+                    GRID.max_lag)
+        ols = sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit()
+        a = np.zeros((2, m1 + m2 + 1))
+        a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
+        np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
+        np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
 
 
 def paper_model_set(paper: Paper) -> ModelSet:

@@ -27,8 +27,6 @@ NO_TEST_MODULE = {
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
     "cli/reference.py": "docs/cli-reference.md against today's --help in tests/test_docs.py",
-    "ident/average.py": "its tests are in tests/test_analysis_intervals.py (the averaged "
-                        "gains beside the other intervals) and tests/test_cli_intervals.py",
     "io/shipped.py": "where the shipped TOMLs are read from: read by every test of the "
                      "paper and the processes, the wheel's copies in tests/test_packaging.py",
     "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
