@@ -21,12 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 NO_TEST_MODULE = {
     "errors.py": "the exception classes only: every refusal test matches one "
                  "(pytest.raises), and tests/test_cli_boundary.py the CLI's handling",
-    "cli/docs_pages.py": "its pages are checked against results/ in tests/test_docs.py "
-                         "(docs/results.md, docs/performance.md)",
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
-    "cli/reference.py": "docs/cli-reference.md against today's --help in tests/test_docs.py",
     "io/shipped.py": "where the shipped TOMLs are read from: read by every test of the "
                      "paper and the processes, the wheel's copies in tests/test_packaging.py",
     "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
