@@ -19,8 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # gtawid/<path> -> why it has no tests/test_<room>_<module>*.py (yet).
 NO_TEST_MODULE = {
-    "errors.py": "the exception classes only: every refusal test matches one "
-                 "(pytest.raises), and tests/test_cli_boundary.py the CLI's handling",
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
