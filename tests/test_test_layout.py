@@ -22,8 +22,6 @@ NO_TEST_MODULE = {
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
-    "io/shipped.py": "where the shipped TOMLs are read from: read by every test of the "
-                     "paper and the processes, the wheel's copies in tests/test_packaging.py",
     "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
                         "tests/test_cli_online.py (a real pipe) and tests/test_process_loop.py",
     "online/summary.py": "exercised only through `gtawid online` on many welds and the "
@@ -36,12 +34,8 @@ NO_TEST_MODULE = {
                        "tests/test_ident_batch.py",
     "report/control_plots.py": "exercised only through `gtawid control --plot`; tested in "
                                "tests/test_cli_control.py",
-    "report/json_text.py": "tested by its doctests (pytest --doctest-modules gtawid) and "
-                           "through every command's --format json",
     "report/online_plots.py": "exercised only through `gtawid online --plot`; tested in "
                               "tests/test_cli_online.py",
-    "report/process.py": "exercised only through `gtawid process show`; tested in "
-                         "tests/test_io_process.py",
     "sim/welds.py": "exercised through `gtawid simulate --process`; tested in "
                     "tests/test_process_sim.py (on its module-scoped welds)",
 }
