@@ -22,11 +22,6 @@ NO_TEST_MODULE = {
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
-    "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
-                        "tests/test_cli_online.py (a real pipe) and tests/test_process_loop.py",
-    "online/summary.py": "exercised only through `gtawid online` on many welds and the "
-                         "on-line study; tested in tests/test_cli_online.py and "
-                         "tests/test_studies_online.py",
     "report/analysis.py": "the Markdown of the analysis report, asserted with the report it "
                           "renders in tests/test_analysis_dynamics.py (its report tests)",
     "report/batch.py": "exercised only through `gtawid batch-report`; tested in "
