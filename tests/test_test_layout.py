@@ -31,8 +31,6 @@ NO_TEST_MODULE = {
                                "tests/test_cli_control.py",
     "report/online_plots.py": "exercised only through `gtawid online --plot`; tested in "
                               "tests/test_cli_online.py",
-    "sim/welds.py": "exercised through `gtawid simulate --process`; tested in "
-                    "tests/test_process_sim.py (on its module-scoped welds)",
 }
 
 # tests/<pattern> -> the subject across modules that it tests.
