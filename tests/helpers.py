@@ -22,6 +22,9 @@
   (``y = 2 + sum_j b_j u1(k-j) + sum_j c_j u2(k-j) + e``), its lagged data, its lag
   columns built by hand and the statsmodels OLS of each structure (the tests of the
   intervals and of the model average).
+- :func:`captured_figures`, :func:`has_line` and :func:`png_size`: the matplotlib figures
+  a module saves (captured as they are saved), whether a panel draws a series, and a
+  PNG's width and height (the figures' tests).
 - :func:`paper_model_set`: the paper's own Table 2 individual models and Eq. 8 general
   model as a :class:`gtawid.core.model.ModelSet` (used by the report tests).
 
@@ -282,6 +285,38 @@ def assert_each_ols(u, y, structures, gains, covs) -> None:
         a[0, 1:1 + m1], a[1, 1 + m1:] = 1, 1
         np.testing.assert_allclose(g, a @ ols.params, rtol=1e-9)
         np.testing.assert_allclose(c, a @ ols.cov_params() @ a.T, rtol=1e-8, atol=1e-14)
+
+
+def captured_figures(monkeypatch, module, save: str) -> list:
+    """The figures handed to ``module.<save>(fig, path, force)``, appended as they are
+    saved (the function still saves them)."""
+    figures = []
+    original = getattr(module, save)
+
+    def keep(fig, path, force):
+        figures.append(fig)
+        return original(fig, path, force)
+
+    monkeypatch.setattr(module, save, keep)
+    return figures
+
+
+def has_line(ax, x, y) -> bool:
+    """Whether the matplotlib axes ``ax`` draws a line of exactly these x and y (NaN where
+    y has NaN)."""
+    return any(np.array_equal(np.asarray(ln.get_xdata(), float), np.asarray(x, float)) and
+               np.array_equal(np.asarray(ln.get_ydata(), float), np.asarray(y, float),
+                              equal_nan=True)
+               for ln in ax.lines)
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """Width and height (pixels) of a PNG, read from its IHDR chunk."""
+    import struct
+
+    head = Path(path).read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n", head[:8]
+    return struct.unpack(">II", head[16:24])
 
 
 def paper_model_set(paper: Paper) -> ModelSet:

@@ -27,10 +27,6 @@ NO_TEST_MODULE = {
     "report/batch.py": "exercised only through `gtawid batch-report`; tested in "
                        "tests/test_cli_batch_report.py, tests/test_process_analysis.py and "
                        "tests/test_ident_batch.py",
-    "report/control_plots.py": "exercised only through `gtawid control --plot`; tested in "
-                               "tests/test_cli_control.py",
-    "report/online_plots.py": "exercised only through `gtawid online --plot`; tested in "
-                              "tests/test_cli_online.py",
 }
 
 # tests/<pattern> -> the subject across modules that it tests.
