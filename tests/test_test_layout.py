@@ -24,9 +24,6 @@ NO_TEST_MODULE = {
                           "report in tests/test_report_penetration.py",
     "report/analysis.py": "the Markdown of the analysis report, asserted with the report it "
                           "renders in tests/test_analysis_dynamics.py (its report tests)",
-    "report/batch.py": "exercised only through `gtawid batch-report`; tested in "
-                       "tests/test_cli_batch_report.py, tests/test_process_analysis.py and "
-                       "tests/test_ident_batch.py",
 }
 
 # tests/<pattern> -> the subject across modules that it tests.
