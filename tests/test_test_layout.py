@@ -22,8 +22,6 @@ NO_TEST_MODULE = {
     "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
                           "the study is tested in tests/test_studies_penetration.py, its "
                           "report in tests/test_report_penetration.py",
-    "report/analysis.py": "the Markdown of the analysis report, asserted with the report it "
-                          "renders in tests/test_analysis_dynamics.py (its report tests)",
 }
 
 # tests/<pattern> -> the subject across modules that it tests.
