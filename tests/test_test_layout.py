@@ -18,11 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 # gtawid/<path> -> why it has no tests/test_<room>_<module>*.py (yet).
-NO_TEST_MODULE = {
-    "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
-                          "the study is tested in tests/test_studies_penetration.py, its "
-                          "report in tests/test_report_penetration.py",
-}
+NO_TEST_MODULE: dict[str, str] = {}
 
 # tests/<pattern> -> the subject across modules that it tests.
 CROSS_CUTTING = {
