@@ -18,42 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 # gtawid/<path> -> why it has no tests/test_<room>_<module>*.py (yet).
-NO_TEST_MODULE = {
-    "errors.py": "the exception classes only: every refusal test matches one "
-                 "(pytest.raises), and tests/test_cli_boundary.py the CLI's handling",
-    "cli/docs_pages.py": "its pages are checked against results/ in tests/test_docs.py "
-                         "(docs/results.md, docs/performance.md)",
-    "cli/penetration.py": "exercised only through `gtawid penetration` (make reproduce); "
-                          "the study is tested in tests/test_studies_penetration.py, its "
-                          "report in tests/test_report_penetration.py",
-    "cli/process.py": "`gtawid process show/check` is tested in tests/test_io_process.py "
-                      "and tests/test_process_real_data.py",
-    "cli/reference.py": "docs/cli-reference.md against today's --help in tests/test_docs.py",
-    "ident/average.py": "its tests are in tests/test_analysis_intervals.py (the averaged "
-                        "gains beside the other intervals) and tests/test_cli_intervals.py",
-    "io/shipped.py": "where the shipped TOMLs are read from: read by every test of the "
-                     "paper and the processes, the wheel's copies in tests/test_packaging.py",
-    "online/follow.py": "exercised only through `gtawid online --follow`; tested in "
-                        "tests/test_cli_online.py (a real pipe) and tests/test_process_loop.py",
-    "online/summary.py": "exercised only through `gtawid online` on many welds and the "
-                         "on-line study; tested in tests/test_cli_online.py and "
-                         "tests/test_studies_online.py",
-    "report/analysis.py": "the Markdown of the analysis report, asserted with the report it "
-                          "renders in tests/test_analysis_dynamics.py (its report tests)",
-    "report/batch.py": "exercised only through `gtawid batch-report`; tested in "
-                       "tests/test_cli_batch_report.py, tests/test_process_analysis.py and "
-                       "tests/test_ident_batch.py",
-    "report/control_plots.py": "exercised only through `gtawid control --plot`; tested in "
-                               "tests/test_cli_control.py",
-    "report/json_text.py": "tested by its doctests (pytest --doctest-modules gtawid) and "
-                           "through every command's --format json",
-    "report/online_plots.py": "exercised only through `gtawid online --plot`; tested in "
-                              "tests/test_cli_online.py",
-    "report/process.py": "exercised only through `gtawid process show`; tested in "
-                         "tests/test_io_process.py",
-    "sim/welds.py": "exercised through `gtawid simulate --process`; tested in "
-                    "tests/test_process_sim.py (on its module-scoped welds)",
-}
+NO_TEST_MODULE: dict[str, str] = {}
 
 # tests/<pattern> -> the subject across modules that it tests.
 CROSS_CUTTING = {
