@@ -62,6 +62,20 @@ def test_a_cell_with_every_controller_at_a_bound_is_out_of_reach():
     assert "a: 1 (cells won of 1 in reach; 1 out of reach)" in md
 
 
+def test_a_share_of_exactly_the_limit_is_within_it():
+    """Three runs at 19 of 190 samples at a bound: a share of 10 % each, whose mean
+    floating point makes 0.10000000000000002. The rule says at most 10 %: within reach,
+    not saturated. One sample more (20 of 190 in one run, mean 10.18 %) is above it."""
+    from gtawid.control.study import REACH, reach, saturation
+
+    at = [19 / 190] * 3
+    assert sum(at) / 3 > REACH                         # the rounding the rule must absorb
+    for shares, above in ((at, False), ([20 / 190] + at[1:], True)):
+        runs = pd.DataFrame({"scenario": "s", "controller": "a", "at_bound": shares})
+        assert bool(reach(runs).within_reach.iloc[0]) is not above
+        assert bool(saturation(runs).saturated.iloc[0]) is above
+
+
 def test_the_open_loop_row_is_a_direct_simulation_with_the_a_priori_inputs():
     """control_table's open-loop row (individual:3, gas-step, replicate 0) against the
     plant stepped by hand at the a priori inputs, with no controller: rms_h, rms_b, iae_h

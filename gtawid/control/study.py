@@ -544,6 +544,11 @@ REACH = 0.1
 10 %): a cell is out of reach when every closed-loop controller spends more than this
 share of its closed-loop samples at an input bound (:func:`reach`)."""
 
+SHARE_TOLERANCE = 1e-9
+"""How far above the limit a mean share may sit and still count as at it: a mean of
+shares is a sum of count / n that floating point rounds (three runs at 19 of 190
+samples average 0.10000000000000002, not 0.1); far below one sample in a billion."""
+
 OUT_OF_REACH = "out of reach"
 """What :func:`best_controllers` names instead of a best controller in a cell out of
 reach."""
@@ -572,7 +577,7 @@ def reach(runs: pd.DataFrame, limit: float = REACH,
     out = least.index.to_frame(index=False)
     out["least_at_bound"] = least.values
     out["controller"] = who.values
-    out["within_reach"] = (least <= limit).values
+    out["within_reach"] = (least <= limit + SHARE_TOLERANCE).values
     return out
 
 
@@ -592,7 +597,7 @@ def saturation(runs: pd.DataFrame, limit: float = REACH,
     """
     keys = list(by) + ["controller"]
     out = runs.groupby(keys, sort=False).at_bound.mean().reset_index()
-    out["saturated"] = out.at_bound > limit
+    out["saturated"] = out.at_bound > limit + SHARE_TOLERANCE
     return out
 
 
