@@ -62,6 +62,16 @@ def test_a_cell_with_every_controller_at_a_bound_is_out_of_reach():
     assert "a: 1 (cells won of 1 in reach; 1 out of reach)" in md
 
 
+def test_the_json_names_each_saturated_controller():
+    """The constructed cells above: shares 30 and 5 % (near), 20 and 12 % (far); the
+    JSON of the table marks a controller saturated exactly where its share is above 10 %."""
+    table = _constructed((("near", {"a": 0.3, "b": 0.05}), ("far", {"a": 0.2, "b": 0.12})))
+    marks = {(r["scenario"], r["controller"]): r["saturated"]
+             for r in table.to_dict()["saturation"]}
+    assert marks == {("near", "a"): True, ("near", "b"): False,
+                     ("far", "a"): True, ("far", "b"): True}
+
+
 def test_a_share_of_exactly_the_limit_is_within_it():
     """Three runs at 19 of 190 samples at a bound: a share of 10 % each, whose mean
     floating point makes 0.10000000000000002. The rule says at most 10 %: within reach,

@@ -720,7 +720,9 @@ class ControlTable:
                          for r in self.best().to_dict("records")],
                 "reach_limit": self.reach_limit,
                 "reach": [{k: clean(v) for k, v in r.items()}
-                          for r in self.reach().to_dict("records")]}
+                          for r in self.reach().to_dict("records")],
+                "saturation": [{k: clean(v) for k, v in r.items()}
+                               for r in self.saturation().to_dict("records")]}
 
 
 def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,
