@@ -538,10 +538,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--batch-grid", default="12,8", help="max_delay,max_order of the batch section")
     ap.add_argument("--stacked-max", type=int, default=600,
                     help="largest batch also fitted the stacked way (models.json)")
-    ap.add_argument("--dask-welds", type=int, default=300,
-                    help="batch size also run on Dask LocalClusters of 1 and 2 workers (0: none)")
+    ap.add_argument("--dask-welds", default="300,3000",
+                    help="batch sizes (of --batch-welds) also run on a Dask LocalCluster of "
+                         "2 workers, the first also on 1 worker (none: an empty string); "
+                         "the cluster's start and close are a fixed cost, so the ratio is "
+                         "given per size")
     ap.add_argument("--dask-pairs", type=int, default=2,
-                    help="interleaved Dask x2 / local pool x2 pairs at --dask-welds")
+                    help="interleaved Dask x2 / local pool x2 pairs at each --dask-welds")
     ap.add_argument("--startup-runs", type=int, default=7,
                     help="fresh processes per start-up measure (the median is reported)")
     ap.add_argument("--startup-against", default=None, metavar="DIR",
@@ -564,8 +567,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                  f"choose from {', '.join(SECTIONS)}")
     if args.batch_full:
         args.batch_welds = "1000,3000,10000"
-        if args.dask_welds == 300:
-            args.dask_welds = 1000
+        if args.dask_welds == "300,3000":
+            args.dask_welds = "1000,10000"
     args.sections = names or list(SECTIONS)
     if args.out is None and not names:
         args.out = "results/bench.md"
@@ -783,6 +786,7 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
     gtawid = [sys.executable, "-m", "gtawid", "-q", "fit"]
     grid = ["--max-delay", str(d), "--max-order", str(m), "--force"]
     rows, dask_rows = [], []
+    dask_sizes = [int(v) for v in args.dask_welds.split(",") if v.strip()]
     summary = bench.summary if bench is not None else []
     search_ms = bench.search_ms.get((d, m)) if bench is not None else None
     with tempfile.TemporaryDirectory() as tmp:
@@ -793,13 +797,14 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
             if n <= args.stacked_max:
                 runs.append(("stacked (models.json), processes x2",
                              [store, "-o", f"{tmp}/m.json", "--jobs", "2"]))
-            if n == args.dask_welds:
+            if n in dask_sizes:
                 dask = [(f"batch, dask LocalCluster x{j}",
                          [store, "-o", f"{tmp}/d{j}.h5", "--executor", "dask", "--jobs", str(j)])
                         for j in (1, 2)]
                 # Dask x2 and the local pool x2 interleaved, so that each pair of runs
                 # meets the same load (--dask-pairs of them; the ratio is their median)
-                runs += dask[:1] + [(f"{label} (pair {i})", cmd) for i in
+                runs += (dask[:1] if n == dask_sizes[0] else []) + [
+                    (f"{label} (pair {i})", cmd) for i in
                                     range(1, args.dask_pairs + 1) for label, cmd in
                                     (dask[1], local)]
             for label, cmd in runs:
@@ -841,18 +846,19 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
                           f"alone of its two outputs ({2 * search_ms:.1f} ms): {ratio:.2f}")
             summary.append((f"batch CPU per weld / search alone, {last['welds']:,} welds "
                             "(x; goal 1.3)", f"{ratio:.2f}"))
-    if dask_rows:
-        pairs = list(zip(dask_rows[0::2], dask_rows[1::2]))      # (dask x2, local x2)
+    for n in dict.fromkeys(r["welds"] for r in dask_rows):
+        mine = [r for r in dask_rows if r["welds"] == n]
+        pairs = list(zip(mine[0::2], mine[1::2]))              # (dask x2, local x2)
         ratios = sorted(d["welds_per_s"] / q["welds_per_s"] for d, q in pairs)
         ratio = float(np.median(ratios))
         cpu = float(np.median([d["cpu_ms_per_weld"] / q["cpu_ms_per_weld"] for d, q in pairs]))
         footer.append(
-            f"Dask x2 / local pool x2 throughput, {len(pairs)} interleaved pair(s): "
-            f"{', '.join(f'{r:.2f}' for r in ratios)} (median {ratio:.2f}); CPU per weld "
-            f"Dask / local {cpu:.2f} (the cluster's start and close, its event loops and "
-            f"scheduling; each weld is read once on both).")
-        summary.append((f"Dask x2 / local pool x2 throughput, {pairs[0][0]['welds']:,} "
-                        "welds, interleaved (x; goal 0.9)", f"{ratio:.2f}"))
+            f"Dask x2 / local pool x2 throughput at {n:,} welds, {len(pairs)} interleaved "
+            f"pair(s): {', '.join(f'{r:.2f}' for r in ratios)} (median {ratio:.2f}); CPU "
+            f"per weld Dask / local {cpu:.2f} (the cluster's start and close, its event "
+            f"loops and scheduling; each weld is read once on both).")
+        summary.append((f"Dask x2 / local pool x2 throughput, {n:,} welds, interleaved "
+                        "(x; goal 0.9)", f"{ratio:.2f}"))
     if footer:
         table.attrs["footer"] = "\n\n".join(footer)
     return table
