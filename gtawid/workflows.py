@@ -2072,12 +2072,16 @@ def run_fit(store: PathLike, out: PathLike,
                  dict(settings).get("estimator", defaults.FIT_ESTIMATOR))
     if batch and estimator != "ls":
         raise SearchError("--estimator is for models.json; a batch fits by least squares")
+    if batch and model_class not in (None, "ma", "arx"):
+        raise SearchError("--model-class is for models.json; a batch fits the ma class, or "
+                          "arx with --no-general")
     if not batch and (executor != defaults.EXECUTOR or scheduler is not None or fail_fast):
         raise SearchError("--executor, --scheduler and --fail-fast are for a batch: give "
                           "--out a name ending in .h5 (docs/batch.md)")
     if not isinstance(settings, Settings):
-        settings = Settings(**dict(settings), **({} if validate is None else
-                                                 {"validate": validate}))
+        settings = Settings(**dict(settings))
+    if validate is not None:                       # a fraction given beside the settings
+        settings = dataclasses.replace(settings, validate=validate)
     given = dict(given or {})
     choosing = model_class is None and held_out is not None   # fir-kernel a candidate
     unused = {

@@ -126,5 +126,5 @@ def test_bad_fir_kernel_options_are_one_line_errors(case, tmp_path):
     assert_user_error(run("fit", store, "--out", out, "--taps", 30),
                       "--taps does nothing without --model-class fir-kernel")
     assert_user_error(run("fit", store, "--out", tmp_path / "b.h5", "--model-class",
-                          "fir-kernel"), "a batch (--out X.h5) fits the ma model class")
+                          "fir-kernel"), "--model-class is for models.json; a batch fits the ma class")
     assert not out.exists()

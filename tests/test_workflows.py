@@ -173,3 +173,23 @@ def test_run_control_checks_the_options_it_is_given(kw, message, tmp_path):
         workflows.run_control(out=tmp_path / "run.h5", **kw)
     assert str(e.value).startswith(message), e.value
     assert not (tmp_path / "run.h5").exists()
+
+
+@pytest.mark.parametrize("settings", [Settings(jobs=1), {"jobs": 1},
+                                      {"jobs": 1, "validate": 0.5}])
+def test_run_fit_takes_a_validate_fraction_beside_any_settings(tmp_path, settings):
+    """``validate=0.3`` beside a Settings, beside its fields, or beside fields that hold
+    another fraction: the fit holds out 0.3 each time (models.json's settings say so) and
+    none is a TypeError. A batch refuses a model class it does not fit, by name."""
+    from helpers import simulated_case
+
+    store, _, _ = simulated_case(tmp_path, names=("1", "2"))
+    out = tmp_path / "m.json"
+    workflows.run_fit(store, out, settings, validate=0.3, max_delay=4, max_order=3)
+    assert json.loads(out.read_text())["settings"]["validate"] == 0.3
+    for model_class in ("oe", "fir-kernel"):
+        with pytest.raises(GtawidError, match="--model-class is for models.json; a batch "
+                                              "fits the ma class, or arx with --no-general"):
+            workflows.run_fit(store, tmp_path / "b.h5", dict(settings, general=False)
+                              if isinstance(settings, dict) else settings,
+                              model_class=model_class)

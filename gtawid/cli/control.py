@@ -125,7 +125,7 @@ another name (the others have the field's)."""
 @click.option("--iterations", type=int, default=defaults.CONTROL_ITERATIONS, show_default=True,
               help="Gauss-Seidel sweeps of the decoupled loops per sample "
                    "(adaptive-decoupling, fixed, full-rls).")
-@click.option("--estimator", type=click.Choice(["directional", "rls", "window"]),
+@click.option("--estimator", type=click.Choice(defaults.ESTIMATOR_KINDS),
               default=defaults.CONTROL_ESTIMATOR, show_default=True,
               help="On-line estimator of the adaptive controllers.")
 @click.option("--forgetting", type=float, default=defaults.CONTROL_FORGETTING, show_default=True,

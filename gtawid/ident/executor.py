@@ -131,9 +131,20 @@ def can_fork() -> bool:
 def _kill_workers(pool: ProcessPoolExecutor) -> None:
     """SIGKILL the worker processes of ``pool`` (its ``_processes``, the pid -> Process
     map concurrent.futures keeps; none if a later Python renames it: then shutting the
-    pool down waits for the running tasks, as before)."""
+    pool down waits for the running tasks, as before), and close this process's end of
+    the pool's result pipe.
+
+    A worker killed while it writes a result leaves part of a message in that pipe; the
+    pool's manager thread then reads on for the rest, and waits for ever: this process
+    holds a write end too (the workers inherit it; it never writes there), so the pipe
+    never reaches end of file, and shutting the pool down joins that thread (seen in 4
+    of 40 ``--fail-fast`` runs). With this end closed, the read ends once the killed
+    workers are gone: the manager thread marks the pool broken and ends."""
     for process in list((getattr(pool, "_processes", None) or {}).values()):
         process.kill()
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None:
+        writer.close()
 
 
 def local_pool(jobs: int) -> ProcessPoolExecutor:
@@ -227,13 +238,9 @@ class Executor:
 
     def __exit__(self, kind, *exc) -> None:
         if self._pool is not None:
-            if kind is not None and not issubclass(kind, Exception):
-                # Ctrl-C, SystemExit, a test's timeout: the running tasks are not waited
-                # for, nor is a stuck one. Not on an ordinary error (a weld that failed
-                # with --fail-fast): a worker killed while it writes its result leaves a
-                # truncated message that the pool's manager thread waits on for ever
-                # (shutdown then hangs: seen in 4 of 40 --fail-fast runs); the running
-                # tasks finish instead, the others are cancelled.
+            if kind is not None:
+                # leaving on an error (a weld that failed with --fail-fast, Ctrl-C, a
+                # timeout): neither the running tasks nor a stuck one are waited for
                 _kill_workers(self._pool)
             self._pool.shutdown(cancel_futures=True)
         if self._client is not None:
