@@ -54,6 +54,8 @@ CONTROL_CONSTRAINT = "qp"
 """How the permitted ranges are imposed."""
 CONTROL_LOOP_COST = "paired"
 """Outputs in a decoupled loop's cost."""
+CONTROL_OBJECTIVE = "heights"
+"""What one closed-loop run holds (``--objective``): the paper's setpoints h*, b*."""
 BB_FORGETTING = 0.8
 """Of the back-width loop's scalar RLS on c0, per measurement
 (:class:`gtawid.control.penetration.BackWidthLoop`)."""
@@ -88,6 +90,26 @@ ONLINE_ESTIMATORS: tuple[str, ...] = ESTIMATOR_KINDS + ("full",)
 :data:`gtawid.online.realtime.ESTIMATORS`): a real-time model's or full-parameter RLS."""
 RENDER_FORMATS: tuple[str, ...] = ("text", "md", "csv", "latex")
 """The renderings of a table (``--format``, :data:`gtawid.report.tables.FORMATS`)."""
+GRID_MODES: tuple[str, ...] = ("auto", "fixed")
+"""How ``gtawid fit --grid`` treats the search grid: extended until every choice is
+inside it, or searched as given (:mod:`gtawid.ident.autogrid`)."""
+OFFSET_MODES: tuple[str, ...] = ("joint", "individual")
+"""How the general model's offsets are fitted (``gtawid fit --offsets``)."""
+INITIAL_STATES: tuple[str, ...] = ("offset", "estimate")
+"""How a held-out free run starts (``gtawid fit --initial-state``,
+:mod:`gtawid.ident.validation`)."""
+FILLS: tuple[str, ...] = ("hold",)
+"""How ``gtawid load --fill`` fills a missing row (:func:`gtawid.io.logs.read_csv`)."""
+ONLINE_PRIORS: tuple[str, ...] = ("own", "mean")
+"""Where the on-line models' prior offset comes from (``gtawid online --prior``)."""
+CONSTRAINT_MODES: tuple[str, ...] = ("qp", "clip", "none")
+"""How a controller imposes the permitted ranges (``gtawid control --constraint``,
+:mod:`gtawid.control.predictive`)."""
+LOOP_COSTS: tuple[str, ...] = ("paired", "all")
+"""Outputs in a decoupled loop's cost (``gtawid control --loop-cost``)."""
+OBJECTIVES: tuple[str, ...] = ("heights", "back-width")
+"""What one closed-loop run holds (``gtawid control --objective``): the setpoints h*, b*,
+or the back-side width bb."""
 INTERVAL_METHODS: tuple[str, ...] = (
     "delta", "window-pad", "average", "average-aic", "average-hq", "average-aicc",
     "average-aic-mixture", "average-hq-mixture", "average-aicc-mixture", "posterior",

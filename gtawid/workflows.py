@@ -1217,7 +1217,7 @@ def control(*, plant: str = defaults.PLANT, scenario: str = "none",
             report: PathLike | None = None, command: str = "", jobs: int = defaults.STUDY_JOBS,
             paper_set: bool = False, force: bool = False,
             paper: Paper | None = None, process_file: PathLike | None = None,
-            objective: str = "heights", bb_target: float | None = None,
+            objective: str = defaults.CONTROL_OBJECTIVE, bb_target: float | None = None,
             bb_every: int = 0, bb_model: PathLike | None = None,
             faults: Sequence[str] = (), progress=None, timing: bool = False) -> Written:
     """Run the closed loop (``gtawid control``): one run, or with ``all_runs`` the table of
@@ -1302,8 +1302,9 @@ def control(*, plant: str = defaults.PLANT, scenario: str = "none",
         if objective == "back-width":
             wrap, setpoint, bbm = _back_width(mods, process, paper, setpoint, bb_target,
                                               bb_every, bb_model)
-        elif objective != "heights":
-            raise GtawidError(f"objective must be heights or back-width, got {objective!r}")
+        elif objective not in defaults.OBJECTIVES:
+            raise GtawidError(f"objective must be one of {', '.join(defaults.OBJECTIVES)}, "
+                              f"got {objective!r}")
         run = control_run(plant, scenario, controller, seed=seed, setpoint=setpoint,
                           noise=noise, wrap=wrap, bb=_bb_scoring(bb_target), **run_args)
         if out is not None:

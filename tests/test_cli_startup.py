@@ -181,6 +181,29 @@ def test_the_choices_the_cli_spells_out_are_the_librarys():
     assert (rga.DEFAULT_INTERVAL, rga.DEFAULT_PAD) == (intervals.DEFAULT_METHOD,
                                                        intervals.DEFAULT_PAD)
     assert cli.DEFAULT_MODEL_RULE is models.DEFAULT_MODEL_RULE is defaults.MODEL_RULE
+    from gtawid.control import predictive
+    from gtawid.ident import autogrid, validation
+
+    assert autogrid.GRID_MODES is defaults.GRID_MODES
+    assert validation.INITIAL_STATES is defaults.INITIAL_STATES
+    assert realtime.PRIORS is defaults.ONLINE_PRIORS
+    assert (predictive.CONSTRAINT_MODES, predictive.LOOP_COSTS) == (defaults.CONSTRAINT_MODES,
+                                                                    defaults.LOOP_COSTS)
+    # every choice the commands offer that the library also checks: the library's list
+    offered = {(c, o.name): tuple(o.type.choices) for c in ("fit", "online", "control", "load")
+               for o in main.get_command(None, c).params if hasattr(o.type, "choices")}
+    assert {k: offered[k] for k in [("fit", "grid_mode"), ("fit", "offsets"),
+                                    ("fit", "initial_state"), ("online", "prior"),
+                                    ("control", "constraint"), ("control", "loop_cost"),
+                                    ("control", "objective"), ("control", "estimator"),
+                                    ("load", "fill")]} == {
+        ("fit", "grid_mode"): defaults.GRID_MODES, ("fit", "offsets"): defaults.OFFSET_MODES,
+        ("fit", "initial_state"): defaults.INITIAL_STATES,
+        ("online", "prior"): defaults.ONLINE_PRIORS,
+        ("control", "constraint"): defaults.CONSTRAINT_MODES,
+        ("control", "loop_cost"): defaults.LOOP_COSTS,
+        ("control", "objective"): defaults.OBJECTIVES,
+        ("control", "estimator"): defaults.ESTIMATOR_KINDS, ("load", "fill"): defaults.FILLS}
 
 
 def test_every_interval_method_is_one_the_library_computes():

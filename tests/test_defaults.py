@@ -151,7 +151,7 @@ PARAMETERS: dict[str, tuple[str, ...]] = {
     "forgetting": ("RLS_FORGETTING", "DIRECTIONAL_FORGETTING", "CONTROL_FORGETTING",
                    "BB_FORGETTING"),
     "window": ("ONLINE_WINDOW", "CONTROL_WINDOW"), "pad": ("INTERVAL_PAD",),
-    "model_rule": ("MODEL_RULE",),
+    "model_rule": ("MODEL_RULE",), "objective": ("CONTROL_OBJECTIVE",),
 }
 """Which defaults of :mod:`gtawid.defaults` each parameter name may take: a literal default
 of a parameter of that name (a signature's, a dataclass field's, a click option's
@@ -160,7 +160,9 @@ written a second time."""
 
 CHOICES = ("CRITERIA", "MODEL_CLASSES", "KERNELS", "FIT_ESTIMATORS", "CONTROLLERS", "PLANTS",
            "EXECUTORS", "EXCITATION_KINDS", "ESTIMATOR_KINDS", "ONLINE_ESTIMATORS",
-           "RENDER_FORMATS", "INTERVAL_METHODS")
+           "RENDER_FORMATS", "INTERVAL_METHODS", "GRID_MODES", "OFFSET_MODES",
+           "INITIAL_STATES", "FILLS", "ONLINE_PRIORS", "CONSTRAINT_MODES", "LOOP_COSTS",
+           "OBJECTIVES")
 """The choice lists of :mod:`gtawid.defaults` (no parameter takes one as its default)."""
 
 LITERALS_ALLOWED = {

@@ -107,7 +107,7 @@ another name (the others have the field's)."""
 @click.option("--alpha", default=None, metavar="ALPHA,...",
               help="Reference smoothing, one per output, 0 <= alpha < 1. Default: 0.7 "
                    "each.")
-@click.option("--constraint", type=click.Choice(["qp", "clip", "none"]),
+@click.option("--constraint", type=click.Choice(defaults.CONSTRAINT_MODES),
               default=defaults.CONTROL_CONSTRAINT,
               show_default=True,
               help="Permitted ranges of the process's inputs (the paper's: 105-135 A, 1-5 "
@@ -116,7 +116,7 @@ another name (the others have the field's)."""
 @click.option("--rate", default=None, metavar="R1,R2,...",
               help="Rate limits |delta u| per sample, one per input, in its unit (the "
                    "paper's: A, mm). Default: none. Not with --constraint none.")
-@click.option("--loop-cost", type=click.Choice(["paired", "all"]),
+@click.option("--loop-cost", type=click.Choice(defaults.LOOP_COSTS),
               default=defaults.CONTROL_LOOP_COST,
               show_default=True,
               help="Decoupled loops (adaptive-decoupling, fixed, full-rls): cost the "
@@ -149,7 +149,8 @@ another name (the others have the field's)."""
                    "machine's, so the file's bytes then vary from run to run. Default: "
                    "off (the times are printed on standard error either way).")
 @click.option("--noiseless", is_flag=True, default=False, help="No measurement noise.")
-@click.option("--objective", type=click.Choice(["heights", "back-width"]), default="heights",
+@click.option("--objective", type=click.Choice(defaults.OBJECTIVES),
+              default=defaults.CONTROL_OBJECTIVE,
               show_default=True,
               help="One run: hold the setpoints h*, b* (the paper), or the back-side width "
                    "bb: h*, b* from the bb model for --bb-target, moved on line by an outer "

@@ -51,7 +51,7 @@ class HeldOut(click.ParamType):
               help="Structure selection: bic = n ln(RSS/n) + p ln n; aic = ... + 2p; ftest = "
                    "the classical order test, grown from single lags with a look-ahead (docs/methods.md).")
 @grid_options
-@click.option("--grid", "grid_mode", type=click.Choice(["auto", "fixed"]), default=None,
+@click.option("--grid", "grid_mode", type=click.Choice(defaults.GRID_MODES), default=None,
               help="auto: on the store's first 12 welds (all of a smaller store), while a "
                    "chosen delay or order is the grid's largest (or an arx na is "
                    "max-na), double that dimension and search again, within the record length (>= 4 scored "
@@ -63,7 +63,7 @@ class HeldOut(click.ParamType):
                    "--out is a batch.")
 @click.option("--general/--no-general", default=True, show_default=True,
               help="Also fit the pooled general model of all experiments (Eq. 8).")
-@click.option("--offsets", type=click.Choice(["joint", "individual"]),
+@click.option("--offsets", type=click.Choice(defaults.OFFSET_MODES),
               default=defaults.FIT_OFFSETS,
               show_default=True,
               help="General model offsets: joint = one intercept per experiment estimated "
@@ -81,7 +81,7 @@ class HeldOut(click.ParamType):
                    "same samples; an unstable ARX is never chosen but with "
                    "--initial-state estimate; "
                    "validation.class_choice). Default: none.")
-@click.option("--initial-state", type=click.Choice(["offset", "estimate"]),
+@click.option("--initial-state", type=click.Choice(defaults.INITIAL_STATES),
               default=defaults.INITIAL_STATE, show_default=True,
               help="With --validate FILE: how each free run starts. offset = from the "
                    "operating point, only an output offset fitted to the file; estimate "

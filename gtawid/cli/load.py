@@ -39,7 +39,7 @@ def _parse_columns(pairs: tuple[str, ...]) -> dict[str, str]:
               help="Sampling period in s. Default: the median interval of the t column; "
                    "without a t column, the process's period (samples one period apart "
                    "from t = 0).")
-@click.option("--fill", type=click.Choice(["hold"]), default=None, show_default=True,
+@click.option("--fill", type=click.Choice(defaults.FILLS), default=None, show_default=True,
               help="Fill missing rows instead of refusing the file: a row whose input "
                    "cells are empty (a dropped row) holds the inputs of the row before "
                    "it, and a gap in t of k whole periods gets its k - 1 rows, inputs "

@@ -135,7 +135,7 @@ def _forgetting_defaults() -> str:
               help="Covariance bound: the largest eigenvalue of P is kept at most "
                    "X * p0 (exponential forgetting winds P up where the input stops "
                    "moving); counted in the output. inf: no bound.")
-@click.option("--prior", type=click.Choice(["own", "mean"]), default=defaults.ONLINE_PRIOR,
+@click.option("--prior", type=click.Choice(defaults.ONLINE_PRIORS), default=defaults.ONLINE_PRIOR,
               show_default=True,
               help="Prior offset b0 of each output (the paper's b10, b20): the "
                    "experiment's own offset in the model (where it has one: the condition "

@@ -46,10 +46,10 @@ from gtawid.core.model import MAModel
 from gtawid.errors import ControlError
 from gtawid.sim.plants import kernels
 
-CONSTRAINT_MODES = ("qp", "clip", "none")
+CONSTRAINT_MODES = defaults.CONSTRAINT_MODES
 """How the permitted ranges and rate limits are imposed on the moves."""
 
-LOOP_COSTS = ("paired", "all")
+LOOP_COSTS = defaults.LOOP_COSTS
 """What a decoupled loop costs: its paired output only, or every output."""
 
 

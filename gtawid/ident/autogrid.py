@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gtawid import defaults
 from gtawid.core.experiment import Experiment
 from gtawid.ident.search import Grid
 
@@ -58,7 +59,7 @@ individual models and the general model pooled over them are fitted on each tria
 grid; the store is then fitted once. Each of the paper's three shipped stores (six
 welds) is its own sample."""
 
-GRID_MODES = ("auto", "fixed")
+GRID_MODES = defaults.GRID_MODES
 
 
 @dataclass(frozen=True, eq=False)

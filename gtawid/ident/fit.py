@@ -31,7 +31,7 @@ from gtawid.core.regressors import LaggedData, stack
 from gtawid.core.validate import check_fraction
 from gtawid.core.experiment import Experiment
 
-OFFSETS = ("joint", "individual", "none")
+OFFSETS = defaults.OFFSET_MODES + ("none",)
 
 
 class LeastSquaresInference:

@@ -138,7 +138,7 @@ def accumulate(exp: Experiment, output: str, max_lag: int, offsets: str = defaul
     -------
     (PooledGram, WeldMoments)
     """
-    if offsets not in ("joint", "individual"):
+    if offsets not in defaults.OFFSET_MODES:
         raise SearchError(f"offsets must be joint or individual, got {offsets!r}")
     data = stack([exp], output, max_lag)
     if gram is None:

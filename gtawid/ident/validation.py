@@ -58,7 +58,7 @@ HORIZONS = (1, 5, 10)
 
 OFFSETS = ("estimated", "model")
 
-INITIAL_STATES = ("offset", "estimate")
+INITIAL_STATES = defaults.INITIAL_STATES
 """How the free run of a model with output lags starts (module docstring): ``offset``
 from the operating point, b0 alone fitted; ``estimate`` from its initial state and b0
 fitted by least squares on the scored samples."""

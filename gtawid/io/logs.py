@@ -47,8 +47,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from gtawid import defaults
-from gtawid import CSV_COLUMNS, INPUTS, OUTPUTS
+from gtawid import CSV_COLUMNS, INPUTS, OUTPUTS, defaults
 from gtawid.core.cells import parse_cells
 from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
@@ -262,8 +261,9 @@ def read_csv(path: str | os.PathLike, *, columns: Mapping[str, str] | None = Non
     _check_csv_options(period, tolerance, min_samples)
     ins, outs = ((INPUTS, OUTPUTS) if process is None
                  else (process.input_names, process.output_names))
-    if fill not in (None, "hold"):
-        raise DataFileError(f"fill: expected 'hold' or None, got {fill!r}")
+    if fill is not None and fill not in defaults.FILLS:
+        raise DataFileError(f"fill: expected one of {', '.join(defaults.FILLS)} or None, "
+                            f"got {fill!r}")
     canonical = ("t",) + ins + outs
     header, rows = _read_rows(p, canonical)
     columns = {**_written_columns(process, header), **dict(columns or {})}

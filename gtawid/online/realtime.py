@@ -66,7 +66,7 @@ METHODS: tuple[str, ...] = ("general",) + ESTIMATORS
 DEFAULT_FORGETTING: Mapping[str, float] = MappingProxyType(defaults.ONLINE_FORGETTING)
 """Forgetting factor per method when none is given (chosen by ``results/online.md``)."""
 
-PRIORS: tuple[str, ...] = ("own", "mean")
+PRIORS: tuple[str, ...] = defaults.ONLINE_PRIORS
 """Where the prior offset comes from (:func:`prior_offset`)."""
 
 DEFAULT_WINDOW = defaults.ONLINE_WINDOW
