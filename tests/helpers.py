@@ -64,15 +64,22 @@ def user_error(*args: str) -> tuple[int, str | None, str]:
     return r.exit_code, cls, lines[-1] if lines else ""
 
 
-def one_input_process(path: Path, *, inputs=("power", "P", "W"), outputs=("gap", "g", "mm"),
-                      operating_point: float = 500.0,
-                      permitted_range: tuple[float, float] = (400.0, 600.0),
-                      period: float = 1.0, dead_time: float = 2.0, extra: str = "") -> Path:
-    """Write a 1-input 1-output process file (``gtawid.process/1``) and return its path;
-    ``inputs``/``outputs`` are (name, symbol, unit), ``extra`` TOML appended."""
+def one_input_process(path: Path, **kw) -> Path:
+    """Write :func:`one_input_process_text` (its keywords) to ``path`` and return it."""
+    path.write_text(one_input_process_text(**kw))
+    return path
+
+
+def one_input_process_text(*, inputs=("power", "P", "W"), outputs=("gap", "g", "mm"),
+                           operating_point: float = 500.0,
+                           permitted_range: tuple[float, float] = (400.0, 600.0),
+                           period: float = 1.0, dead_time: float = 2.0,
+                           extra: str = "") -> str:
+    """A 1-input 1-output process file (``gtawid.process/1``); ``inputs``/``outputs``
+    are (name, symbol, unit), ``extra`` TOML appended."""
     (i, i_sym, i_unit), (o, o_sym, o_unit) = inputs, outputs
     lo, hi = permitted_range
-    path.write_text(f"""format = "gtawid.process/1"
+    return (f"""format = "gtawid.process/1"
 [process]
 name = "one"
 period = {period!r}
@@ -92,7 +99,6 @@ description = "the output"
 [process.permitted_range]
 {i} = [{lo!r}, {hi!r}]
 {extra}""")
-    return path
 
 
 def write_file(folder: Path, text: str, name: str = "p.toml") -> Path:

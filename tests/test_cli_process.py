@@ -9,19 +9,18 @@ experiments/travel_speed.toml read back by gtawid.io.process, and hand-written b
 from __future__ import annotations
 
 import json
-import tempfile
 from pathlib import Path
 
 import pytest
 
 from gtawid.core.process import Process
 from gtawid.io.process import read_process
-from helpers import one_input_process, run as gtawid, write_file as _write
+from helpers import one_input_process_text, run as gtawid, write_file as _write
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEED = ROOT / "experiments" / "travel_speed.toml"
 
-GOOD = one_input_process(Path(tempfile.mkdtemp()) / "one.toml").read_text()
+GOOD = one_input_process_text()
 
 
 def test_process_show_prints_the_definition_and_json_round_trips(tmp_path):

@@ -9,7 +9,6 @@ OLS on lagged regressors built here with numpy, and hand-written bad files.
 from __future__ import annotations
 
 import json
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +17,14 @@ import pytest
 from gtawid.core.process import Process, ProcessError, process_problems
 from gtawid.io.process import paper_process, process_file_problems, read_process
 from gtawid.io.store import read_experiments, write_experiments
-from helpers import assert_same_values, one_input_process, run as gtawid, write_file as _write
+from helpers import (assert_same_values, one_input_process, one_input_process_text,
+                     run as gtawid, write_file as _write)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "experiments" / "paper1996.toml"
 SPEED = ROOT / "experiments" / "travel_speed.toml"
 
-GOOD = one_input_process(Path(tempfile.mkdtemp()) / "one.toml").read_text()
+GOOD = one_input_process_text()
 
 
 # ------------------------------------------------------------------ the paper's process
