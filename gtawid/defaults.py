@@ -192,5 +192,8 @@ LOAD_MIN_SAMPLES = 20
 """Samples a CSV log needs at least (``gtawid load --min-samples``)."""
 RECOVERY_SEEDS = 20
 """Seeds of the recovery benchmark (``gtawid recovery --seeds``)."""
+PHYSICS_SEEDS = 5
+"""Seeds the Table 2 check of ``gtawid physics`` runs on (``--seeds``): the store's and
+the next four."""
 ONLINE_SEEDS = 0
 """Seeds of the simulated study of ``gtawid online --report`` (``--seeds``): none."""

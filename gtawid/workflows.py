@@ -26,7 +26,7 @@ from gtawid.core.experiment import Experiment
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, MODEL_CLASSES, RATIONAL_CLASSES, MAModel, ModelSet
 from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
-from gtawid.core.validate import check_choice
+from gtawid.core.validate import check_choice, refuse_given
 from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
 from gtawid.io.files import check_distinct_paths, check_writable, write_text
@@ -1392,11 +1392,7 @@ def run_control(*, fmt: str = "text", given: Mapping[str, str] | None = None,
 
     given = dict(given or {})
     fields = dict(settings or {})
-
-    def refuse(unused: Mapping[str, str]) -> None:
-        for name, why in unused.items():
-            if name in given:
-                raise ControlError(f"{given[name]} does nothing {why}")
+    refuse = functools.partial(refuse_given, given=given, error=ControlError)
 
     ran = ([controller] if not all_runs else list(CONTROLLERS) if controllers is None
            else list(controllers))
@@ -1564,7 +1560,8 @@ def _back_width(mods, process, paper, setpoint, bb_target, bb_every, bb_model):
 
 def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = None,
                   plot: PathLike | None = None, params: PathLike | None = None,
-                  force: bool = False, paper: Paper | None = None, seeds: int = 1,
+                  force: bool = False, paper: Paper | None = None,
+                  seeds: int = defaults.PHYSICS_SEEDS,
                   jobs: int = defaults.STUDY_JOBS, progress=None) -> Written:
     """Set physics-plant welds and the models fitted on them beside the paper
     (:func:`gtawid.studies.physics.physics_study`); write the Markdown to ``out`` and
@@ -1572,7 +1569,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
 
     Parameters
     ----------
-    seeds : int, default 1
+    seeds : int, default :data:`gtawid.defaults.PHYSICS_SEEDS`
         ``--seeds K``: the Table 2 check on the store's seed S (its models) and on the
         seeds S+1 .. S+K-1, each welded and fitted afresh (:func:`physics_seeds`);
         1: the store's seed alone (no section "Across seeds").
@@ -2095,9 +2092,7 @@ def run_fit(store: PathLike, out: PathLike,
         **({"plot": "without --validate FILE: it draws the held-out welds",
             "initial_state": "without --validate FILE: it sets how the held-out free "
                              "runs start"} if held_out is None else {})}
-    for name, why in unused.items():           # after the values are checked, before work
-        if name in given:
-            raise SearchError(f"{given[name]} does nothing {why}")
+    refuse_given(unused, given, error=SearchError)   # after the values, before any work
     common = dict(experiments=experiments, force=force, process_file=process_file,
                   max_delay=max_delay, max_order=max_order, model_class=model_class,
                   max_na=max_na)

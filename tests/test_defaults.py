@@ -49,6 +49,7 @@ def test_the_cli_defaults_are_the_librarys(command, settings, names):
     ("rga", "run_rga", {"level": "level"}),
     ("batch-report", "batch_report", {"fence": "fence", "alpha": "alpha"}),
     ("control", "control", {"seeds": "seeds"}),
+    ("physics", "physics_study", {"seeds": "seeds", "jobs": "jobs"}),
 ])
 def test_the_cli_defaults_are_the_workflows(command, function, names):
     import inspect
@@ -139,7 +140,7 @@ PARAMETERS: dict[str, tuple[str, ...]] = {
     "estimator": ("FIT_ESTIMATOR", "ONLINE_ESTIMATOR", "CONTROL_ESTIMATOR"),
     "executor": ("EXECUTOR",), "tolerance": ("LOAD_TOLERANCE",),
     "min_samples": ("LOAD_MIN_SAMPLES",), "bootstrap": ("BOOTSTRAP", "INTERVAL_BOOTSTRAP"),
-    "seeds": ("RECOVERY_SEEDS", "CONTROL_SEEDS", "ONLINE_SEEDS"),
+    "seeds": ("RECOVERY_SEEDS", "CONTROL_SEEDS", "ONLINE_SEEDS", "PHYSICS_SEEDS"),
     "method": ("INTERVAL_METHOD",), "interval": ("INTERVAL_METHOD",),
     "max_delay": ("MAX_DELAY",), "max_order": ("MAX_ORDER",), "criterion": ("FIT_CRITERION",),
     "top": ("FIT_TOP",), "max_na": ("ARX_MAX_NA",), "taps": ("FIR_TAPS",),

@@ -36,7 +36,7 @@ import logging  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
-from collections.abc import Iterator  # noqa: E402
+from collections.abc import Iterator, Mapping  # noqa: E402
 
 import click  # noqa: E402
 
@@ -322,26 +322,35 @@ def either(value, alias, name: str, alias_name: str):
     return value if value is not None else alias
 
 
-def given_options(*names: str) -> list[str]:
-    """The options (``--seed``) of the parameters ``names`` (``seed``) that the user set,
-    on the command line or in a default map (not by their defaults), in that order."""
+def given_by_name(rename: Mapping[str, str] | None = None) -> dict[str, str]:
+    """``{parameter name: option}`` (``{"seed": "--seed"}``) of every parameter of the
+    current command that the user set, on the command line or in a default map (not by
+    its default), in the command's order; ``rename`` maps a parameter's name to the one
+    the library knows it by (``{"plot_dir": "plot"}``)."""
     from click.core import ParameterSource
 
-    ctx = click.get_current_context()
-    opts = {p.name: next((o for o in p.opts if o.startswith("--")), p.opts[0])
-            for p in ctx.command.params}
-    return [opts[name] for name in names
-            if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)]
+    ctx, rename = click.get_current_context(), rename or {}
+    return {rename.get(p.name, p.name): next((o for o in p.opts if o.startswith("--")),
+                                             p.opts[0])
+            for p in ctx.command.params
+            if ctx.get_parameter_source(p.name) not in (ParameterSource.DEFAULT, None)}
+
+
+def given_options(*names: str) -> list[str]:
+    """The options (``--seed``) of the parameters ``names`` (``seed``) that the user set
+    (:func:`given_by_name`), in that order."""
+    given = given_by_name()
+    return [given[name] for name in names if name in given]
 
 
 def refuse_unused(unused: dict[str, str]) -> None:
     """Refuse options given that would do nothing: ``unused`` maps a parameter name to
     why it does nothing here (``"--seeds"`` is read from its name). An option the user
     set counts (on the command line, or a default map), not its default."""
+    given = given_by_name()      # (core's refuse_given is a room the CLI may not import)
     for name, why in unused.items():
-        option = given_options(name)
-        if option:
-            raise CliError(f"{option[0]} does nothing {why}")
+        if name in given:
+            raise CliError(f"{given[name]} does nothing {why}")
 
 
 DEFAULT_MODEL_RULE = defaults.MODEL_RULE

@@ -9,7 +9,7 @@ import sys
 import click
 
 from gtawid import defaults
-from gtawid.cli import (CliError, given_options, library_errors, main, process_option,
+from gtawid.cli import (CliError, given_by_name, library_errors, main, process_option,
                         refuse_unused, status)
 from gtawid.cli.progress import progress_bar
 
@@ -234,9 +234,7 @@ def control(plant, scenario, controller, models, out, seed, plot, fmt, all_runs,
                               if paper_set else
                               {"plant": "with --all but without --paper-set (--plants "
                                         "selects)"})})
-        fields = {v: k for k, v in SETTING_OPTIONS.items()}    # option name -> field
-        given = {fields.get(p.name, p.name): option for p in click.get_current_context(
-                 ).command.params for option in given_options(p.name)}
+        given = given_by_name({v: k for k, v in SETTING_OPTIONS.items()})  # -> field
         plant_list, scenario_list, controller_list = (
             _names(plants, "--plants"), _names(scenarios, "--scenarios"),
             _names(controllers, "--controllers"))

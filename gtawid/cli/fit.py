@@ -6,7 +6,7 @@ import click
 
 from gtawid import defaults
 from gtawid.cli import (experiment_names, experiments_option, format_option,
-                        given_options, grid_options, library_errors, load_workflows, main,
+                        given_by_name, grid_options, library_errors, load_workflows, main,
                         out_option, print_table, process_option, status)
 from gtawid.cli.progress import progress_bar
 
@@ -174,8 +174,7 @@ def fit(store: str, out: str, criterion: str, alpha: float, max_delay: int | Non
     names = experiment_names(experiments)
     fields = dict(criterion=criterion, alpha=alpha, general=general, offsets=offsets,
                   top=top, jobs=jobs, estimator=estimator, taps=taps, min_lag=min_lag)
-    given = {_LIBRARY_NAME.get(n, n): option for n in ("alpha", "taps", "offsets",
-             "plot_dir", "initial_state") for option in given_options(n)}
+    given = given_by_name(_LIBRARY_NAME)
     with library_errors(), progress_bar("welds", WELD_PASSES) as progress:
         done = workflows.run_fit(store, out, fields, given=given, validate=validate,
                                  experiments=names, force=force,

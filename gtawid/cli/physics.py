@@ -25,7 +25,8 @@ from gtawid.cli.progress import progress_bar
               help="The plant's constants file (format gtawid.physics/1), as simulated.")
 @click.option("--format", "fmt", type=click.Choice(["md", "json"]), default="md",
               show_default=True, help="How the results are printed on stdout.")
-@click.option("--seeds", type=click.IntRange(min=1), default=5, show_default=True,
+@click.option("--seeds", type=click.IntRange(min=1), default=defaults.PHYSICS_SEEDS,
+              show_default=True,
               metavar="K",
               help="How many seeds (a count, not a seed) the Table 2 check is repeated "
                    "on: the store's seed S (with MODELS) and S+1 .. S+K-1, each seed's "

@@ -710,19 +710,14 @@ class ControlTable:
             r.within_reach.values, index=pd.MultiIndex.from_frame(r[["plant", "scenario"]])))
 
     def to_dict(self) -> dict[str, Any]:
-        frame = self.to_frame()
-        clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731
+        def rows(frame: pd.DataFrame) -> list[dict[str, Any]]:   # NaN and inf as None
+            return [{k: None if isinstance(v, float) and not math.isfinite(v) else v
+                     for k, v in r.items()} for r in frame.to_dict("records")]
+
         return {"seeds": self.seeds, "seed": self.seed, "models": self.models,
-                "settings": self.settings.to_dict(),
-                "summary": [{k: clean(v) for k, v in r.items()}
-                            for r in frame.to_dict("records")],
-                "best": [{k: clean(v) for k, v in r.items()}
-                         for r in self.best().to_dict("records")],
-                "reach_limit": self.reach_limit,
-                "reach": [{k: clean(v) for k, v in r.items()}
-                          for r in self.reach().to_dict("records")],
-                "saturation": [{k: clean(v) for k, v in r.items()}
-                               for r in self.saturation().to_dict("records")]}
+                "settings": self.settings.to_dict(), "summary": rows(self.to_frame()),
+                "best": rows(self.best()), "reach_limit": self.reach_limit,
+                "reach": rows(self.reach()), "saturation": rows(self.saturation())}
 
 
 def run_table(*, paper: Paper, models: Models, plants: Sequence[str] | None = None,

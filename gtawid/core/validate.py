@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 from gtawid.errors import GtawidError
@@ -125,3 +125,21 @@ def check_choice(value: Any, name: str, choices: Iterable[str], *,
     if value not in choices:
         raise invalid(name, "one of " + ", ".join(choices), value, error)
     return value
+
+
+def refuse_given(unused: Mapping[str, str], given: Mapping[str, str], *,
+                 error: type[GtawidError] = GtawidError) -> None:
+    """Refuse an option that would do nothing: for the first name of ``unused``
+    (``{name: why it does nothing here}``) that ``given`` holds (``{name: option}`` of
+    the options the user set; an option given counts, not its value), raise
+    ``error("<option> does nothing <why>")``.
+
+    >>> refuse_given({"alpha": "with --criterion bic"}, {"top": "--top"})
+    >>> refuse_given({"alpha": "with --criterion bic"}, {"alpha": "--alpha"})
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.GtawidError: --alpha does nothing with --criterion bic
+    """
+    for name, why in unused.items():
+        if name in given:
+            raise error(f"{given[name]} does nothing {why}")

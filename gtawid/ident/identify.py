@@ -28,7 +28,7 @@ from gtawid import defaults
 from gtawid.ident.diagnostics import (XCORR_Z, Diagnostics, kstep_errors,
                                       residual_diagnostics)
 from gtawid.errors import SearchError
-from gtawid.ident.fit import OFFSETS, OutputFit, fit_lagged
+from gtawid.ident.fit import OutputFit, fit_lagged
 from gtawid.core.model import (ESTIMATORS, GENERAL, MODEL_CLASSES, RATIONAL_CLASSES,
                                MAModel, ModelSet, OutputModel, check_max_na)
 from gtawid.core.regressors import scored_rows, stack
@@ -114,7 +114,7 @@ class Settings:
                               f"the {self.model_class} model class is fitted by least "
                               "squares (ls)")
         check_choice(self.criterion, "criterion", CRITERIA, error=SearchError)
-        check_choice(self.offsets, "offsets", OFFSETS[:2], error=SearchError)
+        check_choice(self.offsets, "offsets", defaults.OFFSET_MODES, error=SearchError)
         check_fraction(self.alpha, "alpha", error=SearchError)
         if self.validate is not None:
             check_fraction(self.validate, "validate", error=SearchError)

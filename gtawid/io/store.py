@@ -981,11 +981,7 @@ def _open_checked(p: Path, version: StoreVersion | None, keep: bool
                 if key not in _KEEPING:                 # the block ended meanwhile
                     kept = None
                 else:
-                    old = _KEPT.pop(key, None)
-                    if old is not None:                 # a file written over since
-                        old.stale = True
-                        if not old.users:
-                            _close_quietly(old.file)
+                    _release(key)                       # a file written over since
                     _KEPT[key] = kept
         return f, index, kept
     except BaseException:
