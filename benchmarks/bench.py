@@ -27,7 +27,9 @@ machine, as ratios against a baseline timed in the same run:
 - ``online``: the on-line estimators against a naive batch re-fit;
 - ``batch``: streamed batch identification, welds per second, CPU per weld against the
   smallest store and against the search alone, peak memory, and Dask LocalClusters of 1
-  and 2 workers against the local pool.
+  and 2 workers against the local pool; at the largest Dask size also a cluster started
+  before the runs (``--scheduler``: the batch's throughput without the cluster's start),
+  and Dask's fixed costs (importing distributed, starting and closing a LocalCluster).
 
 Every ratio of the run is also collected in the first table, ``Summary``.
 """
@@ -543,8 +545,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "2 workers, the first also on 1 worker (none: an empty string); "
                          "the cluster's start and close are a fixed cost, so the ratio is "
                          "given per size")
-    ap.add_argument("--dask-pairs", type=int, default=2,
-                    help="interleaved Dask x2 / local pool x2 pairs at each --dask-welds")
+    ap.add_argument("--dask-pairs", type=int, default=3,
+                    help="interleaved Dask x2 / local pool x2 pairs at each --dask-welds "
+                         "(the ratio is their median), and at the largest as many pairs "
+                         "on a cluster already running (--scheduler)")
     ap.add_argument("--startup-runs", type=int, default=7,
                     help="fresh processes per start-up measure (the median is reported)")
     ap.add_argument("--startup-against", default=None, metavar="DIR",
@@ -773,10 +777,76 @@ def measure(cmd: list[str], by_depth: dict[int, float] | None = None
     return wall, peak / 2 ** 20, cpu
 
 
+RUNNING_LABEL = "batch, dask running cluster x2"
+"""The label of the batch runs on a cluster started before them (:class:`RunningCluster`)."""
+
+_CLUSTER_SCRIPT = """\
+import sys
+from gtawid.ident.executor import dask_client
+
+if __name__ == "__main__":
+    client, cluster = dask_client(int(sys.argv[1]), None)
+    print(cluster.scheduler_address, flush=True)
+    sys.stdin.read()                     # until the benchmark closes the pipe
+    client.close()
+    cluster.close()
+"""
+
+
+class RunningCluster:
+    """A LocalCluster of ``jobs`` workers started the way ``gtawid fit --executor dask``
+    starts its own (:func:`gtawid.ident.executor.dask_client`, its configuration), in a
+    child process that keeps it until :meth:`close`: what a user with a running cluster
+    gives ``--scheduler``. :meth:`cpu` and :meth:`rss_mb` are its process tree's, from
+    /proc (:func:`_tree`)."""
+
+    def __init__(self, jobs: int, tmp: str) -> None:
+        script = os.path.join(tmp, "running_cluster.py")
+        with open(script, "w") as f:
+            f.write(_CLUSTER_SCRIPT)
+        self.proc = subprocess.Popen([sys.executable, script, str(jobs)], text=True,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL)
+        self.address = self.proc.stdout.readline().strip()
+        if not self.address.startswith("tcp://"):
+            self.proc.kill()
+            raise RuntimeError("the running cluster did not start")
+
+    def cpu(self) -> float:
+        return sum(s for _, s in _tree(self.proc.pid)[1].values())
+
+    def rss_mb(self) -> float:
+        return _tree(self.proc.pid)[0] / 2 ** 20
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+def dask_fixed_costs(runs: int = 3) -> tuple[float, float]:
+    """Median wall time (s) of a fresh process importing distributed, and of one starting
+    and closing a LocalCluster of 2 workers as ``gtawid fit`` does, less the import."""
+    code = ("import time; t = time.perf_counter(); import distributed; "
+            "from gtawid.ident.executor import dask_client; i = time.perf_counter(); "
+            "c, k = dask_client(2, None); c.close(); k.close(); "
+            "print(i - t, time.perf_counter() - i)")
+    got = []
+    with tempfile.TemporaryDirectory() as tmp:
+        script = os.path.join(tmp, "fixed.py")
+        with open(script, "w") as f:
+            f.write(f"if __name__ == '__main__':\n    {code}\n")
+        for _ in range(runs):
+            out = subprocess.run([sys.executable, script], capture_output=True, text=True,
+                                 check=True).stdout.split()
+            got.append((float(out[0]), float(out[1])))
+    return (statistics.median(g[0] for g in got), statistics.median(g[1] for g in got))
+
+
 def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
     """Batch identification (README, "Batch identification"): welds per second, CPU per
     weld and peak memory of the streamed batch (``--out X.h5``) beside the stacked
-    models.json path, and Dask LocalClusters of 1 and 2 workers against the local pool.
+    models.json path, and Dask LocalClusters of 1 and 2 workers against the local pool
+    (at the largest Dask size also a :class:`RunningCluster` given by ``--scheduler``).
 
     CPU per weld is compared with that of the smallest store (flat means linear) and, when
     the ``search`` section ran at the batch grid, with the search alone (two outputs).
@@ -785,7 +855,7 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
     d, m = (int(v) for v in args.batch_grid.split(","))
     gtawid = [sys.executable, "-m", "gtawid", "-q", "fit"]
     grid = ["--max-delay", str(d), "--max-order", str(m), "--force"]
-    rows, dask_rows = [], []
+    rows, dask_rows, running_rows = [], [], []
     dask_sizes = [int(v) for v in args.dask_welds.split(",") if v.strip()]
     summary = bench.summary if bench is not None else []
     search_ms = bench.search_ms.get((d, m)) if bench is not None else None
@@ -807,16 +877,37 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
                     (f"{label} (pair {i})", cmd) for i in
                                     range(1, args.dask_pairs + 1) for label, cmd in
                                     (dask[1], local)]
+                if n == dask_sizes[-1]:
+                    # the same on a cluster that is already running (--scheduler): the
+                    # batch's throughput without the cluster's start and close
+                    running = (RUNNING_LABEL, [store, "-o", f"{tmp}/r.h5", "--executor",
+                                               "dask"])
+                    runs += [(f"{label} (pair {i})", cmd) for i in
+                             range(1, args.dask_pairs + 1) for label, cmd in
+                             (running, local)]
+            cluster = None
             for label, cmd in runs:
-                wall, mb, cpu = measure(gtawid + cmd + grid)
+                if label.startswith(RUNNING_LABEL) and cluster is None:
+                    cluster = RunningCluster(2, tmp)
+                extra = ["--scheduler", cluster.address] if label.startswith(
+                    RUNNING_LABEL) else []
+                before = cluster.cpu() if extra else 0.0
+                wall, mb, cpu = measure(gtawid + cmd + extra + grid)
+                if extra:               # the cluster's CPU for this run, and its memory
+                    cpu += cluster.cpu() - before
+                    mb += cluster.rss_mb()
                 size = os.path.getsize(cmd[2]) / 2 ** 20
                 rows.append({"welds": n, "path": label, "wall_s": round(wall, 1),
                              "welds_per_s": round(n / wall, 2),
                              "cpu_ms_per_weld": round(1e3 * cpu / n, 1),
                              "peak_rss_mb": round(mb), "result_mb": round(size, 1)})
                 print(rows[-1], flush=True)
-                if "(pair" in label:
-                    dask_rows.append(rows[-1])
+                if "(pair" in label:    # a pair's local run joins its Dask run's list
+                    if label.startswith("batch, dask"):
+                        bucket = running_rows if extra else dask_rows
+                    bucket.append(rows[-1])
+            if cluster is not None:
+                cluster.close()
     table = pd.DataFrame(rows)
     table.attrs["note"] = (
         f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
@@ -846,19 +937,34 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
                           f"alone of its two outputs ({2 * search_ms:.1f} ms): {ratio:.2f}")
             summary.append((f"batch CPU per weld / search alone, {last['welds']:,} welds "
                             "(x; goal 1.3)", f"{ratio:.2f}"))
-    for n in dict.fromkeys(r["welds"] for r in dask_rows):
-        mine = [r for r in dask_rows if r["welds"] == n]
-        pairs = list(zip(mine[0::2], mine[1::2]))              # (dask x2, local x2)
-        ratios = sorted(d["welds_per_s"] / q["welds_per_s"] for d, q in pairs)
-        ratio = float(np.median(ratios))
-        cpu = float(np.median([d["cpu_ms_per_weld"] / q["cpu_ms_per_weld"] for d, q in pairs]))
-        footer.append(
-            f"Dask x2 / local pool x2 throughput at {n:,} welds, {len(pairs)} interleaved "
-            f"pair(s): {', '.join(f'{r:.2f}' for r in ratios)} (median {ratio:.2f}); CPU "
-            f"per weld Dask / local {cpu:.2f} (the cluster's start and close, its event "
-            f"loops and scheduling; each weld is read once on both).")
-        summary.append((f"Dask x2 / local pool x2 throughput, {n:,} welds, interleaved "
-                        "(x; goal 0.9)", f"{ratio:.2f}"))
+    for kind, found in (("LocalCluster", dask_rows), ("running", running_rows)):
+        for n in dict.fromkeys(r["welds"] for r in found):
+            mine = [r for r in found if r["welds"] == n]
+            pairs = list(zip(mine[0::2], mine[1::2]))          # (dask x2, local x2)
+            ratios = sorted(d["welds_per_s"] / q["welds_per_s"] for d, q in pairs)
+            ratio = float(np.median(ratios))
+            cpu = float(np.median([d["cpu_ms_per_weld"] / q["cpu_ms_per_weld"]
+                                   for d, q in pairs]))
+            what = ("Dask x2 (a LocalCluster the command starts) / local pool x2"
+                    if kind == "LocalCluster" else
+                    "Dask x2 on a running cluster (`--scheduler`) / local pool x2")
+            why = ("the cluster's start and close, its event loops and scheduling"
+                   if kind == "LocalCluster" else
+                   "importing distributed and connecting, the event loops and scheduling;"
+                   " the cluster's CPU during the run counted")
+            footer.append(
+                f"{what} throughput at {n:,} welds, {len(pairs)} interleaved pair(s): "
+                f"{', '.join(f'{r:.2f}' for r in ratios)} (median {ratio:.2f}); CPU per "
+                f"weld Dask / local {cpu:.2f} ({why}; each weld is read once on both).")
+            summary.append((f"{what} throughput, {n:,} welds, interleaved (x; goal 0.9)",
+                            f"{ratio:.2f}"))
+    if dask_sizes:
+        imp, start = dask_fixed_costs(3)
+        footer.append(f"Fixed costs of Dask (median of 3 fresh processes): importing "
+                      f"distributed {imp:.2f} s wall; starting and closing gtawid's "
+                      f"LocalCluster of 2 workers {start:.2f} s wall.")
+        summary.append(("Dask fixed costs: import distributed; start and close a "
+                        "LocalCluster x2 (s wall)", f"{imp:.2f}; {start:.2f}"))
     if footer:
         table.attrs["footer"] = "\n\n".join(footer)
     return table

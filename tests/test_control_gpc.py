@@ -1,6 +1,6 @@
 """GPC against textbook numbers, and the GPC = DMC identity for an FIR plant.
 
-Reference values (see ../shared/notes/control-online-physics.md section 3):
+Reference values (worked textbook cases, with the sources named in each):
 - B1 (billtubbs/mpc-code test_gpc_eqn.m, GEL-7029 hw 6): A = 1 - 0.8 q^-1, B = 0.4, C = 1,
   delay 2, Hp = 4, Hc = 1, lambda = 0.1.
 - B2 (GEL-7029 exercise 6.6): A = 1 - 0.9 q^-1, B = -0.6, C = 1 - 0.7 q^-1, delay 1,

@@ -112,6 +112,31 @@ def test_no_path_outside_the_repository(doc):
     assert not bad, f"{doc.name}: paths outside the repository: {bad}"
 
 
+def _docstrings(path: Path) -> list[str]:
+    """The module, class and function docstrings of a Python file."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    kinds = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+    return [d for n in ast.walk(tree) if isinstance(n, kinds)
+            if (d := ast.get_docstring(n))]
+
+
+SOURCES = sorted(p for folder in ("gtawid", "tests", "benchmarks")
+                 for p in (ROOT / folder).rglob("*.py") if p != Path(__file__).resolve())
+
+
+def test_no_docstring_or_data_file_points_outside_the_repository():
+    """Docstrings (of the package, the tests and the benchmarks) and the data files of
+    experiments/ name where things are inside the repository: an oracle typed from a
+    paper names the paper, not a path on the machine that typed it."""
+    bad = [f"{p.relative_to(ROOT)}: {b}" for p in SOURCES for d in _docstrings(p)
+           for b in _outside_paths(d)]
+    bad += [f"{p.relative_to(ROOT)}: {b}" for p in sorted((ROOT / "experiments").glob("*"))
+            if p.suffix in (".toml", ".json") for b in _outside_paths(p.read_text())]
+    assert not bad, f"paths outside the repository: {bad}"
+
+
 def test_the_outside_path_check_can_fail():
     text = ("in ../shared/notes, section 1.7; see /work/main (abc)\nand /tmp/x.h5; "
             "[ok](../CHANGELOG.md), experiments/a.toml, results/figures/x.png\n")

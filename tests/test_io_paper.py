@@ -1,7 +1,7 @@
 """Tests of gtawid.io.paper: the paper's numbers load as printed, and bad TOML fails clearly.
 
-Oracle: the values below are copied from ../shared/paper/TRANSCRIPTION.md (sections named
-beside each), independently of experiments/paper1996.toml; coefficient sums are recomputed
+Oracle: the values below are copied from a transcription of the paper (Zhang, Kovacevic and
+Wu 1996; the sections named beside each), independently of experiments/paper1996.toml; coefficient sums are recomputed
 here with numpy, and the relative gains of the printed Phi with numpy's inverse.
 """
 

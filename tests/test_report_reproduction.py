@@ -3,8 +3,8 @@
 Oracle: the paper's own models (``paper.individual`` and ``paper.general``) reported
 against the paper must agree with themselves everywhere except where the printed static
 gains phi disagree with the printed coefficients. Those sums are recomputed here from the
-coefficients as read in ../shared/paper/TRANSCRIPTION.md (Table 2, written out below with
-the corrections it gives), independently of experiments/paper1996.toml; Eq. 8 is written
+coefficients as read from the paper's Table 2 (written out below, with the corrections of
+its misprints that the transcription gives), independently of experiments/paper1996.toml; Eq. 8 is written
 out by hand.
 """
 

@@ -2,9 +2,9 @@
 
 Oracles: the quasi-steady moving-frame integral by scipy's adaptive quad (an independent
 path from the plant's Gauss nodes), Rosenthal's thin-plate line source with scipy's K0,
-the energy delivered (Q t) against a brute-force volume integral of the field, and the
-widths computed for ../shared/notes/control-online-physics.md section 5.2 (a separate
-computation by the note's author: b, bb at Q = 500-758 W, sigma = 1.16 mm).
+the energy delivered (Q t) against a brute-force volume integral of the field, and
+widths computed separately, by another author, for the physics design notes (b, bb at
+Q = 500-758 W, sigma = 1.16 mm).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 (gtawid/studies/physics.py: seed_check, seed_welds, table2_leave_one_out;
 gtawid/workflows.py: physics_seeds; gtawid physics --seeds).
 
-Oracles: the paper's Table 2 as typed below from ../shared/paper/TRANSCRIPTION.md (not read
+Oracles: the paper's Table 2 as typed below from a transcription of the paper (not read
 through gtawid.io.paper), a leave-one-out count made by hand from it, and a numpy recount
 of models.json files written by the CLI's own `gtawid fit` on stores of the plant's welds.
 The welds are short (80 samples, conditions 1 and 2) and the grid small (delays 0-20,

@@ -190,14 +190,16 @@ def ftest_select(rss: np.ndarray, grid: Grid, n: int, n_off: int,
 
 
 def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
-           alpha: float = defaults.FTEST_ALPHA, fit: np.ndarray | None = None
-           ) -> tuple[tuple[int, ...], list[dict]]:
+           alpha: float = defaults.FTEST_ALPHA, fit: np.ndarray | None = None,
+           values: np.ndarray | None = None) -> tuple[tuple[int, ...], list[dict]]:
     """The flat structure ``(d1, M1, ...)`` that ``criterion`` picks from an RSS table
-    (``fit``: its :func:`fit_term`, if already computed)."""
+    (``fit``: its :func:`fit_term`, ``values``: the criterion of every structure, if
+    already computed)."""
     check_choice(criterion, "criterion", CRITERIA, error=SearchError)
     check_fraction(alpha, "alpha", error=SearchError)
     if criterion == "ftest":
         return ftest_select(rss, grid, n, n_off, alpha)
-    pt = n_params_table(grid, rss.ndim // 2, n_off)
-    vals = information_criterion(rss, np.broadcast_to(pt, rss.shape), n, criterion, fit)
-    return flat_structure(np.unravel_index(int(np.argmin(vals)), rss.shape)), []
+    if values is None:
+        pt = n_params_table(grid, rss.ndim // 2, n_off)     # broadcast in the sum
+        values = information_criterion(rss, pt, n, criterion, fit)
+    return flat_structure(np.unravel_index(int(np.argmin(values)), rss.shape)), []

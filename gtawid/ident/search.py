@@ -762,15 +762,20 @@ class SearchResult:
         return self.__dict__.get("_gram")
 
     def __getstate__(self) -> dict:
-        """Pickled without the :meth:`fit_term` and :attr:`gram` caches (the first as
-        large as ``rss``)."""
-        return {k: v for k, v in self.__dict__.items() if k not in ("_fit_term", "_gram")}
+        """Pickled without the :meth:`fit_term`, :meth:`criterion_values` and
+        :attr:`gram` caches (the first two as large as ``rss``)."""
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_fit_term", "_gram", "_criteria")}
 
     def criterion_values(self, kind: str) -> np.ndarray:
-        """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
-        return information_criterion(self.rss, n_params_table(self.grid, len(self.inputs),
-                                                              self.n_offsets),
-                                     self.n_samples, kind, self.fit_term())  # p: small
+        """``aic`` or ``bic`` of every structure (same shape as ``rss``), computed once
+        per result and kind (:func:`search_table` hands over the table it chose by)."""
+        cache = self.__dict__.setdefault("_criteria", {})     # a cache, not a field
+        if kind not in cache:
+            cache[kind] = information_criterion(
+                self.rss, n_params_table(self.grid, len(self.inputs), self.n_offsets),
+                self.n_samples, kind, self.fit_term())       # p: the small table
+        return cache[kind]
 
     def top(self, k: int = 10, kind: str | None = None) -> pd.DataFrame:
         """The ``k`` best structures by ``kind`` (default: bic for ftest), ranked.
@@ -850,11 +855,15 @@ def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: 
     """Choose a structure from an RSS table scored on ``n`` samples with ``n_off``
     intercepts (by :func:`rss_table`, or from a pooled Gram matrix)."""
     fit = fit_term(table, n)
-    flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit)
+    values = None if criterion == "ftest" else information_criterion(
+        table, n_params_table(grid, len(inputs), n_off), n, criterion, fit)
+    flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit, values)
     structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(inputs)}
     log.info("%s: %s chose %s on %d samples", output, criterion, structure, n)
     res = SearchResult(output=output, inputs=tuple(inputs), grid=grid, n_samples=n,
                        n_offsets=n_off, rss=table, criterion=criterion, alpha=alpha,
                        structure=structure, tests=tests)
     object.__setattr__(res, "_fit_term", fit)
+    if values is not None:                       # what top_rows ranks: not computed again
+        object.__setattr__(res, "_criteria", {criterion: values})
     return res
