@@ -23,7 +23,7 @@ from scipy import stats
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.core.regressors import stack
 from gtawid.ident.criteria import choose, f_test, ftest_select, information_criterion
-from gtawid.ident.search import Grid, rss_table, search_output
+from gtawid.ident.search import RANKED, Grid, rss_table, search_output, smallest
 
 from conftest import (brute_design, random_model, shared_experiments, step_inputs,
                       synthetic_experiment)
@@ -288,6 +288,44 @@ def test_bad_grid_criterion_alpha_offsets():
         choose(table, Grid(1, 2), 50, 1, "ftest", alpha=1.5)
     with pytest.raises(SearchError, match="offsets must be one of"):
         rss_table(stack([short_experiment()], "width", 7), GRID, offsets="pooled")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_smallest_of_a_large_table_is_the_full_stable_argsort(seed):
+    """smallest() cuts at the k-th of a sample of the table (every s-th value, s > 1 for
+    tables above 1024 k values); oracle: np.argsort(kind="stable") of the whole table,
+    with ties, NaN (sometimes most of the table, so that the sample has fewer than k
+    numbers) and infinities."""
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        n, k = int(rng.integers(20_000, 200_000)), int(rng.integers(1, 30))
+        v = np.round(rng.normal(size=n), int(rng.integers(1, 4)))          # many ties
+        kind = rng.integers(4)
+        if kind == 1:
+            v[rng.random(n) < 0.3] = np.nan
+        elif kind == 2:                        # numbers only where the sample is not
+            v[:] = np.nan
+            v[rng.choice(n, size=k + 5, replace=False)] = rng.normal(size=k + 5)
+        elif kind == 3:
+            v[rng.random(n) < 0.999] = np.inf
+        assert n // (1024 * k) > 1 or k > 19            # the sampled path, mostly
+        assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])
+
+
+@pytest.mark.parametrize("criterion", ["bic", "aic"])
+def test_top_rows_ranked_at_the_choice_equal_a_fresh_ranking(exps, criterion):
+    """search_table ranks RANKED structures as it chooses; top_rows of up to that many
+    by its criterion reads them, of more (or by the other criterion) ranks afresh.
+    Oracle: a stable argsort of criterion_values."""
+    res = search_output(stack(exps, "width", 7), GRID, criterion=criterion)
+    other = "aic" if criterion == "bic" else "bic"
+    for kind, k in ((criterion, 5), (criterion, RANKED), (criterion, RANKED + 7),
+                    (other, 12)):
+        want = np.argsort(res.criterion_values(kind).ravel(), kind="stable")[:k]
+        got = [np.ravel_multi_index(
+            tuple(v for i in res.inputs for v in (r[f"d_{i}"], r[f"M_{i}"] - 1)),
+            res.rss.shape) for r in res.top_rows(k, kind)]
+        assert got == list(want), (kind, k)
 
 
 @pytest.mark.parametrize("criterion", ["bic", "aic", "ftest"])

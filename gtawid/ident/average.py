@@ -178,8 +178,8 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
         Flat structures (S, 2 n_inputs) ``(d1, M1, d2, M2, ...)``, best first; their
         weights renormalised to sum 1; the share of the whole weight they held.
     """
-    bic = criterion_table(rss, grid, n, n_off, kind, fit).ravel()
-    w = np.subtract(bic, bic.min())   # exp(-(bic - min) / 2) in one array: the same bits
+    w = criterion_table(rss, grid, n, n_off, kind, fit).ravel()    # a new array: its own
+    w -= w.min()                 # exp(-(bic - min) / 2) in that one array: the same bits
     w *= -0.5
     np.exp(w, out=w)
     # only structures above tail * 1e-9 of the best can matter (152,100 of them would

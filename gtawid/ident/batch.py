@@ -578,6 +578,7 @@ def identify_batch(store: str, settings: Settings = Settings(), *,
                         g, moments[o], res.structure, base=bases[o],
                         criterion=settings.criterion), moments=tuple(moments[o]),
                         offsets=settings.offsets, gain_intervals=record(g.gram, res))
+                    res.release()              # the table's fit term: not needed any more
                     state["structures"] += res.n_structures
             except GtawidError as e:           # the individual models are kept
                 general = {}

@@ -623,7 +623,9 @@ def _searched(experiments: list[Experiment], output: str, settings: Settings,
         fit = as_output_fit(kf, data, offsets=offsets, base=base,
                             criterion=settings.criterion)
     from gtawid.ident.average import record
-    return res, fit, {"gain_intervals": record(res.gram, res)}   # the search's Gram
+    extra = {"gain_intervals": record(res.gram, res)}            # the search's Gram
+    res.release()                           # the table's fit term: not needed any more
+    return res, fit, extra
 
 
 def _checked(res: SearchResult | None, fit: OutputFit, extra: Mapping,

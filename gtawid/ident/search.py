@@ -669,11 +669,24 @@ def smallest(values: np.ndarray, k: int) -> np.ndarray:
     """
     if k >= values.size:
         return np.argsort(values, kind="stable")[:k]
-    cut = np.partition(values, k - 1)[k - 1]
-    if np.isnan(cut):
-        return np.argsort(values, kind="stable")[:k]
-    pick = np.flatnonzero(values <= cut)               # the k smallest and their ties
+    # a cut at or above the k-th smallest: the k-th smallest of every s-th value (a copy
+    # of 1/s of the table to partition, not of all of it: a 3-input table is 475 MB)
+    step = max(1, values.size // (SMALLEST_SAMPLE * k))
+    sample = values[::step]
+    cut = np.partition(sample, k - 1)[k - 1] if sample.size > k else np.nan
+    if np.isnan(cut):                                  # too few numbers in the sample
+        cut = np.partition(values, k - 1)[k - 1]
+        if np.isnan(cut):
+            return np.argsort(values, kind="stable")[:k]
+    pick = np.flatnonzero(values <= cut)       # the k smallest, their ties and a few more
     return pick[np.argsort(values[pick], kind="stable")][:k]
+
+
+SMALLEST_SAMPLE = 1024
+""":func:`smallest` partitions every s-th value, s about ``size / (1024 k)``: the
+k-th smallest of that sample is at or above the table's, and about the (s k)-th
+smallest of it, so some ``s k`` values are ranked exactly (the result is
+``np.argsort``'s, whatever s)."""
 
 
 # ----------------------------------------------------------------------------- results
@@ -752,6 +765,12 @@ class SearchResult:
             object.__setattr__(self, "_fit_term", fit)       # a cache, not a field
         return fit
 
+    def release(self) -> None:
+        """Drop the :meth:`fit_term` cache (as large as ``rss``: 0.47 GB for three inputs
+        on the default grid) once the choice and the recorded intervals are made; a
+        later call computes it again (the same bits)."""
+        self.__dict__.pop("_fit_term", None)
+
     @property
     def gram(self) -> np.ndarray | None:
         """The Gram matrix the table was scored from (:func:`search_output`: the
@@ -762,20 +781,24 @@ class SearchResult:
         return self.__dict__.get("_gram")
 
     def __getstate__(self) -> dict:
-        """Pickled without the :meth:`fit_term`, :meth:`criterion_values` and
-        :attr:`gram` caches (the first two as large as ``rss``)."""
-        return {k: v for k, v in self.__dict__.items()
-                if k not in ("_fit_term", "_gram", "_criteria")}
+        """Pickled without the :meth:`fit_term` and :attr:`gram` caches (the first as
+        large as ``rss``)."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("_fit_term", "_gram")}
 
     def criterion_values(self, kind: str) -> np.ndarray:
-        """``aic`` or ``bic`` of every structure (same shape as ``rss``), computed once
-        per result and kind (:func:`search_table` hands over the table it chose by)."""
-        cache = self.__dict__.setdefault("_criteria", {})     # a cache, not a field
-        if kind not in cache:
-            cache[kind] = information_criterion(
-                self.rss, n_params_table(self.grid, len(self.inputs), self.n_offsets),
-                self.n_samples, kind, self.fit_term())       # p: the small table
-        return cache[kind]
+        """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
+        return information_criterion(self.rss, n_params_table(self.grid, len(self.inputs),
+                                                              self.n_offsets),
+                                     self.n_samples, kind, self.fit_term())  # p: small
+
+    def ranked(self, k: int, kind: str) -> np.ndarray:
+        """The flat indices of the ``k`` best structures by ``kind``, best first
+        (:func:`smallest`); those :func:`search_table` ranked when it chose are not
+        ranked again (a prefix of a ranking is the ranking of fewer: ties go by index)."""
+        kept_kind, kept = self.__dict__.get("_ranked", (None, None))
+        if kind == kept_kind and k <= kept.size:
+            return kept[:k]
+        return smallest(self.criterion_values(kind).ravel(), k)
 
     def top(self, k: int = 10, kind: str | None = None) -> pd.DataFrame:
         """The ``k`` best structures by ``kind`` (default: bic for ftest), ranked.
@@ -790,7 +813,7 @@ class SearchResult:
     def top_rows(self, k: int = 10, kind: str | None = None) -> list[dict]:
         """The rows of :meth:`top` as dicts (without importing pandas)."""
         kind = kind or ("bic" if self.criterion == "ftest" else self.criterion)
-        order = smallest(self.criterion_values(kind).ravel(), k)
+        order = self.ranked(k, kind)
         chosen = tuple(v for i in self.inputs for v in self.structure[i])
         p, r = self.n_params().ravel()[order], self.rss.ravel()[order]
         aic, bic = (information_criterion(r, p, self.n_samples, c) for c in ("aic", "bic"))
@@ -864,6 +887,12 @@ def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: 
                        n_offsets=n_off, rss=table, criterion=criterion, alpha=alpha,
                        structure=structure, tests=tests)
     object.__setattr__(res, "_fit_term", fit)
-    if values is not None:                       # what top_rows ranks: not computed again
-        object.__setattr__(res, "_criteria", {criterion: values})
+    if values is not None:      # what top_rows ranks, from the table chosen by (a cache)
+        object.__setattr__(res, "_ranked", (criterion, smallest(values.ravel(), RANKED)))
     return res
+
+
+RANKED = max(defaults.FIT_TOP, 25)
+"""Structures :func:`search_table` ranks by its criterion as it chooses, for
+:meth:`SearchResult.top_rows` (``fit --top`` up to this many: the criterion's table,
+as large as the RSS table, is not kept nor computed again)."""
