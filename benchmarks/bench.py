@@ -743,8 +743,8 @@ def _reap(before: set[int], timeout: float = 60.0) -> None:
         time.sleep(0.05)
 
 
-def measure(cmd: list[str], by_depth: dict[int, float] | None = None
-            ) -> tuple[float, float, float]:
+def measure(cmd: list[str], by_depth: dict[int, float] | None = None,
+            also: int | None = None) -> tuple[float, float, float]:
     """Wall time (s), peak resident memory of the process tree (MB) and CPU time (user +
     system of the process and every process of its tree, s) of ``cmd``; processes that
     outlive the command are waited for (:func:`_adopt_orphans`), and the wall time stops
@@ -753,7 +753,9 @@ def measure(cmd: list[str], by_depth: dict[int, float] | None = None
     ``by_depth``, if given, receives the CPU time (s) of the tree's processes by their
     depth below the command (0: the command itself, with a LocalCluster's scheduler,
     nannies and client; 1: the local pool's workers or the cluster's fork server; 2: the
-    cluster's workers), each process as last seen by the 0.1 s sampling before it exited."""
+    cluster's workers), each process as last seen by the 0.1 s sampling before it exited.
+    ``also``: the pid of another process tree (a running cluster) whose memory counts in
+    the peak at each sample (its CPU is the caller's to count)."""
     _adopt_orphans()
     children = _children()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -762,7 +764,7 @@ def measure(cmd: list[str], by_depth: dict[int, float] | None = None
     peak, seen = 0, {}
     while proc.poll() is None:
         rss, cpu = _tree(proc.pid)
-        peak = max(peak, rss)
+        peak = max(peak, rss + (_tree(also)[0] if also is not None else 0))
         seen.update(cpu)
         time.sleep(0.1)
     wall = time.perf_counter() - t0
@@ -820,7 +822,11 @@ class RunningCluster:
 
     def close(self) -> None:
         self.proc.stdin.close()
-        self.proc.wait(timeout=60)
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
 
 
 def dask_fixed_costs(runs: int = 3) -> tuple[float, float]:
@@ -863,57 +869,57 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
         for n in sizes:
             store = batch_store(f"{tmp}/s{n}.h5", n)
             local = ("batch (.h5), processes x2", [store, "-o", f"{tmp}/b.h5", "--jobs", "2"])
-            runs = [local]
+            runs = [(*local, None)]               # (label, command, the pair's list)
             if n <= args.stacked_max:
                 runs.append(("stacked (models.json), processes x2",
-                             [store, "-o", f"{tmp}/m.json", "--jobs", "2"]))
+                             [store, "-o", f"{tmp}/m.json", "--jobs", "2"], None))
             if n in dask_sizes:
                 dask = [(f"batch, dask LocalCluster x{j}",
                          [store, "-o", f"{tmp}/d{j}.h5", "--executor", "dask", "--jobs", str(j)])
                         for j in (1, 2)]
                 # Dask x2 and the local pool x2 interleaved, so that each pair of runs
                 # meets the same load (--dask-pairs of them; the ratio is their median)
-                runs += (dask[:1] if n == dask_sizes[0] else []) + [
-                    (f"{label} (pair {i})", cmd) for i in
-                                    range(1, args.dask_pairs + 1) for label, cmd in
-                                    (dask[1], local)]
-                if n == dask_sizes[-1]:
+                runs += ([(*dask[0], None)] if n == dask_sizes[0] else []) + [
+                    (f"{label} (pair {i})", cmd, dask_rows) for i in
+                    range(1, args.dask_pairs + 1) for label, cmd in (dask[1], local)]
+                if n == max(dask_sizes):
                     # the same on a cluster that is already running (--scheduler): the
                     # batch's throughput without the cluster's start and close
                     running = (RUNNING_LABEL, [store, "-o", f"{tmp}/r.h5", "--executor",
                                                "dask"])
-                    runs += [(f"{label} (pair {i})", cmd) for i in
-                             range(1, args.dask_pairs + 1) for label, cmd in
-                             (running, local)]
+                    runs += [(f"{label} (running pair {i})" if label == local[0] else
+                              f"{label} (pair {i})", cmd, running_rows)
+                             for i in range(1, args.dask_pairs + 1)
+                             for label, cmd in (running, local)]
             cluster = None
-            for label, cmd in runs:
-                if label.startswith(RUNNING_LABEL) and cluster is None:
-                    cluster = RunningCluster(2, tmp)
-                extra = ["--scheduler", cluster.address] if label.startswith(
-                    RUNNING_LABEL) else []
-                before = cluster.cpu() if extra else 0.0
-                wall, mb, cpu = measure(gtawid + cmd + extra + grid)
-                if extra:               # the cluster's CPU for this run, and its memory
-                    cpu += cluster.cpu() - before
-                    mb += cluster.rss_mb()
-                size = os.path.getsize(cmd[2]) / 2 ** 20
-                rows.append({"welds": n, "path": label, "wall_s": round(wall, 1),
-                             "welds_per_s": round(n / wall, 2),
-                             "cpu_ms_per_weld": round(1e3 * cpu / n, 1),
-                             "peak_rss_mb": round(mb), "result_mb": round(size, 1)})
-                print(rows[-1], flush=True)
-                if "(pair" in label:    # a pair's local run joins its Dask run's list
-                    if label.startswith("batch, dask"):
-                        bucket = running_rows if extra else dask_rows
-                    bucket.append(rows[-1])
-            if cluster is not None:
-                cluster.close()
+            try:
+                for label, cmd, pairs in runs:
+                    on = label.startswith(RUNNING_LABEL)
+                    if on and cluster is None:
+                        cluster = RunningCluster(2, tmp)
+                    before = cluster.cpu() if on else 0.0
+                    wall, mb, cpu = measure(gtawid + cmd + grid + (
+                        ["--scheduler", cluster.address] if on else []),
+                        also=cluster.proc.pid if on else None)
+                    if on:                      # the cluster's CPU during this run
+                        cpu += cluster.cpu() - before
+                    size = os.path.getsize(cmd[2]) / 2 ** 20
+                    rows.append({"welds": n, "path": label, "wall_s": round(wall, 1),
+                                 "welds_per_s": round(n / wall, 2),
+                                 "cpu_ms_per_weld": round(1e3 * cpu / n, 1),
+                                 "peak_rss_mb": round(mb), "result_mb": round(size, 1)})
+                    print(rows[-1], flush=True)
+                    if pairs is not None:
+                        pairs.append(rows[-1])
+            finally:
+                if cluster is not None:
+                    cluster.close()
     table = pd.DataFrame(rows)
     table.attrs["note"] = (
         f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
         f"(the stacked general model) on stores of simulated 200-sample welds, grid "
         f"max_delay {d}, max_order {m}; peak RSS of the whole process tree (workers and "
-        f"Dask cluster included), wall time including start-up, CPU time of the process "
+        f"Dask cluster included; a running cluster's sampled with it), wall time including start-up, CPU time of the process "
         f"and every process of its tree (a LocalCluster's workers included: their fork "
         f"server reaps them, and this benchmark, the subreaper of what outlives the "
         f"command, reaps the fork server).")

@@ -2,8 +2,8 @@
 Niederlinski's warnings, --phi parsing, and run_rga's intervals from a models file.
 
 Oracles: the paper's printed Phi -> Lambda pair and pairing (Section 7, via
-:func:`gtawid.io.paper.load_paper`, which reads experiments/paper1996.toml, transcribed from the
-paper's Section 7); 2x2 cases worked by hand (algebra in the tests); a 3x3
+:func:`gtawid.io.paper.load_paper`, which reads experiments/paper1996.toml, transcribed
+from the paper's Section 7); 2x2 cases worked by hand (algebra in the tests); a 3x3
 permuted diagonal. The functions of a gain matrix alone are tested in test_analysis_gains.py,
 the intervals in test_analysis_uncertainty.py.
 

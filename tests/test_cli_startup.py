@@ -231,7 +231,7 @@ def test_rows_render_as_their_dataframe_does(fmt):
 
 
 def test_top_rows_are_the_stable_ranking():
-    """SearchResult.top picks by partition; the oracle is a full stable argsort."""
+    """SearchResult.top ranks by search.smallest; the oracle is a full stable argsort."""
     import numpy as np
 
     from gtawid.ident.search import smallest

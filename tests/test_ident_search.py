@@ -23,7 +23,8 @@ from scipy import stats
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.core.regressors import stack
 from gtawid.ident.criteria import choose, f_test, ftest_select, information_criterion
-from gtawid.ident.search import RANKED, Grid, rss_table, search_output, smallest
+from gtawid.ident.search import (RANKED, Grid, _cut, rss_table, search_output,
+                                 smallest)
 
 from conftest import (brute_design, random_model, shared_experiments, step_inputs,
                       synthetic_experiment)
@@ -297,19 +298,40 @@ def test_smallest_of_a_large_table_is_the_full_stable_argsort(seed):
     with ties, NaN (sometimes most of the table, so that the sample has fewer than k
     numbers) and infinities."""
     rng = np.random.default_rng(seed)
-    for _ in range(6):
+    for _ in range(8):
         n, k = int(rng.integers(20_000, 200_000)), int(rng.integers(1, 30))
         v = np.round(rng.normal(size=n), int(rng.integers(1, 4)))          # many ties
-        kind = rng.integers(4)
+        kind = rng.integers(5)
         if kind == 1:
             v[rng.random(n) < 0.3] = np.nan
-        elif kind == 2:                        # numbers only where the sample is not
-            v[:] = np.nan
+        elif kind == 2:                 # a few numbers at random places: the sample may
+            v[:] = np.nan               # hold fewer than k of them
             v[rng.choice(n, size=k + 5, replace=False)] = rng.normal(size=k + 5)
         elif kind == 3:
             v[rng.random(n) < 0.999] = np.inf
-        assert n // (1024 * k) > 1 or k > 19            # the sampled path, mostly
+        elif kind == 4:                 # fewer numbers than k in the whole table
+            v[:] = np.nan
+            v[rng.choice(n, size=k // 2, replace=False)] = -np.inf
         assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])
+    assert smallest(v, 0).size == 0 and smallest(v, -1).size == 0
+
+
+def test_smallest_does_not_sample_along_one_axis_of_the_table():
+    """A table whose last axis (one input's orders) has a length the sample's step could
+    be a multiple of: every value with the last order 1 is poor. The step is prime, so
+    the sample meets every order and the cut is near the k-th smallest: few values are
+    ranked. Oracle: the stable argsort."""
+    rng = np.random.default_rng(3)
+    t = rng.normal(size=(8, 20, 8, 20, 8, 16))           # 16: 25-input-like orders
+    t[..., 0] += 100.0                                   # the order-1 slice is poor
+    v = t.ravel()
+    k = 25
+    assert np.array_equal(smallest(v, k), np.argsort(v, kind="stable")[:k])
+    step = max(1, v.size // (1024 * k))
+    assert step % 16 == 0                        # a plain step would run along one order
+    assert v[::step].min() > 50                  # ... and sample the poor slice alone
+    ranked = np.count_nonzero(v <= _cut(v, k))
+    assert k <= ranked < v.size // 1000, ranked
 
 
 @pytest.mark.parametrize("criterion", ["bic", "aic"])

@@ -1,8 +1,9 @@
 """Tests of gtawid.io.paper: the paper's numbers load as printed, and bad TOML fails clearly.
 
-Oracle: the values below are copied from a transcription of the paper (Zhang, Kovacevic and
-Wu 1996; the sections named beside each), independently of experiments/paper1996.toml; coefficient sums are recomputed
-here with numpy, and the relative gains of the printed Phi with numpy's inverse.
+Oracle: the values below are copied from a transcription of the paper (Zhang, Kovacevic
+and Wu 1996; the sections named beside each), independently of experiments/paper1996.toml;
+coefficient sums are recomputed here with numpy, and the relative gains of the printed
+Phi with numpy's inverse.
 """
 
 from __future__ import annotations

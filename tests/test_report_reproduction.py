@@ -4,8 +4,8 @@ Oracle: the paper's own models (``paper.individual`` and ``paper.general``) repo
 against the paper must agree with themselves everywhere except where the printed static
 gains phi disagree with the printed coefficients. Those sums are recomputed here from the
 coefficients as read from the paper's Table 2 (written out below, with the corrections of
-its misprints that the transcription gives), independently of experiments/paper1996.toml; Eq. 8 is written
-out by hand.
+its misprints that the transcription gives), independently of
+experiments/paper1996.toml; Eq. 8 is written out by hand.
 """
 
 from __future__ import annotations

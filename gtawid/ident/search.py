@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import threading
 import warnings
 from collections.abc import Mapping
@@ -667,26 +668,46 @@ def smallest(values: np.ndarray, k: int) -> np.ndarray:
     >>> smallest(np.array([3.0, 1.0, 2.0, 1.0, np.nan]), 3)
     array([1, 3, 2])
     """
-    if k >= values.size:
+    if k <= 0 or k >= values.size:
+        return np.argsort(values, kind="stable")[:max(k, 0)]
+    cut = _cut(values, k)
+    if np.isnan(cut):                                  # fewer than k numbers
         return np.argsort(values, kind="stable")[:k]
-    # a cut at or above the k-th smallest: the k-th smallest of every s-th value (a copy
-    # of 1/s of the table to partition, not of all of it: a 3-input table is 475 MB)
-    step = max(1, values.size // (SMALLEST_SAMPLE * k))
-    sample = values[::step]
-    cut = np.partition(sample, k - 1)[k - 1] if sample.size > k else np.nan
-    if np.isnan(cut):                                  # too few numbers in the sample
-        cut = np.partition(values, k - 1)[k - 1]
-        if np.isnan(cut):
-            return np.argsort(values, kind="stable")[:k]
     pick = np.flatnonzero(values <= cut)       # the k smallest, their ties and a few more
     return pick[np.argsort(values[pick], kind="stable")][:k]
 
 
+def _cut(values: np.ndarray, k: int) -> float:
+    """A value at or above the ``k``-th smallest of ``values`` (0 < k < size), NaN when
+    fewer than ``k`` are numbers: the k-th smallest of every s-th value (a copy of 1/s of
+    the table to partition, not of all of it: a 3-input table is 475 MB), or of all of
+    them when the sample holds fewer than k numbers. s is prime, so that the sample does
+    not run along one axis of a table whose count of orders or delays divides it (all of
+    one input's order 1, say: a cut near the top of the table)."""
+    step = _prime_at_least(values.size // (SMALLEST_SAMPLE * k))
+    sample = values[::step]
+    cut = np.partition(sample, k - 1)[k - 1] if sample.size > k else np.nan
+    return np.partition(values, k - 1)[k - 1] if np.isnan(cut) else cut
+
+
 SMALLEST_SAMPLE = 1024
-""":func:`smallest` partitions every s-th value, s about ``size / (1024 k)``: the
-k-th smallest of that sample is at or above the table's, and about the (s k)-th
-smallest of it, so some ``s k`` values are ranked exactly (the result is
-``np.argsort``'s, whatever s)."""
+""":func:`smallest` partitions every s-th value, s the least prime (or 1) at or above
+``size / (1024 k)``: the k-th smallest of that sample is at or above the table's, and
+about the (s k)-th smallest of it, so some ``s k`` values are ranked exactly (the result
+is ``np.argsort``'s, whatever s)."""
+
+
+def _prime_at_least(n: int) -> int:
+    """The least prime >= ``n`` (1 for ``n <= 1``).
+
+    >>> [_prime_at_least(n) for n in (0, 1, 2, 15, 16, 2317)]
+    [1, 1, 2, 17, 17, 2333]
+    """
+    if n <= 1:
+        return 1
+    while any(n % d == 0 for d in range(2, math.isqrt(n) + 1)):
+        n += 1
+    return n
 
 
 # ----------------------------------------------------------------------------- results
@@ -878,21 +899,31 @@ def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: 
     """Choose a structure from an RSS table scored on ``n`` samples with ``n_off``
     intercepts (by :func:`rss_table`, or from a pooled Gram matrix)."""
     fit = fit_term(table, n)
-    values = None if criterion == "ftest" else information_criterion(
-        table, n_params_table(grid, len(inputs), n_off), n, criterion, fit)
-    flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit, values)
+    # the criterion top_rows ranks by (bic for ftest), in one table made once
+    ranked_by = "bic" if criterion == "ftest" else criterion
+
+    def ranking() -> np.ndarray:
+        return information_criterion(table, n_params_table(grid, len(inputs), n_off), n,
+                                     ranked_by, fit)
+
+    if criterion == "ftest":                       # the F-tests first: one table at a time
+        flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit)
+        values = ranking()
+    else:
+        values = ranking()
+        flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit, values)
     structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(inputs)}
     log.info("%s: %s chose %s on %d samples", output, criterion, structure, n)
     res = SearchResult(output=output, inputs=tuple(inputs), grid=grid, n_samples=n,
                        n_offsets=n_off, rss=table, criterion=criterion, alpha=alpha,
                        structure=structure, tests=tests)
     object.__setattr__(res, "_fit_term", fit)
-    if values is not None:      # what top_rows ranks, from the table chosen by (a cache)
-        object.__setattr__(res, "_ranked", (criterion, smallest(values.ravel(), RANKED)))
+    # what top_rows ranks (a cache): the table is neither kept nor computed again
+    object.__setattr__(res, "_ranked", (ranked_by, smallest(values.ravel(), RANKED)))
     return res
 
 
 RANKED = max(defaults.FIT_TOP, 25)
-"""Structures :func:`search_table` ranks by its criterion as it chooses, for
-:meth:`SearchResult.top_rows` (``fit --top`` up to this many: the criterion's table,
-as large as the RSS table, is not kept nor computed again)."""
+"""Structures :func:`search_table` ranks as it chooses (by its criterion; by bic for
+ftest, as :meth:`SearchResult.top_rows` does), for ``top_rows`` of up to this many
+(``fit --top``)."""
