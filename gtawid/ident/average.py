@@ -21,7 +21,7 @@ import numpy as np
 from gtawid import defaults
 from gtawid.core.regressors import LaggedData
 from gtawid.errors import AnalysisError
-from gtawid.ident.criteria import fit_term, information_criterion
+from gtawid.ident.criteria import fit_term, table_criterion
 from gtawid.ident.search import Grid, centred, n_params_table
 
 AVERAGES = {"average": ("bic", "wald"), "average-aic": ("aic", "wald"),
@@ -152,9 +152,9 @@ def criterion_table(rss: np.ndarray, grid: Grid, n: int, n_off: int, kind: str =
     """
     if kind not in WEIGHTS:
         raise AnalysisError(f"weights must be one of {', '.join(WEIGHTS)}, got {kind!r}")
-    p = n_params_table(grid, rss.ndim // 2, n_off)     # broadcasts against rss
     if kind not in ("hq", "aicc"):
-        return information_criterion(rss, np.broadcast_to(p, rss.shape), n, kind, fit)
+        return table_criterion(rss, grid, n, n_off, kind, fit)
+    p = n_params_table(grid, rss.ndim // 2, n_off)     # broadcasts against rss
     fit = fit_term(rss, n) if fit is None else fit
     if kind == "hq":
         return fit + 2 * np.log(np.log(n)) * p

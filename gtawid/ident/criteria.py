@@ -48,6 +48,15 @@ def information_criterion(rss: np.ndarray, p: np.ndarray, n: int, kind: str,
     return (fit_term(rss, n) if fit is None else fit) + penalty(kind, n) * p
 
 
+def table_criterion(rss: np.ndarray, grid: Grid, n: int, n_off: int, kind: str,
+                    fit: np.ndarray | None = None) -> np.ndarray:
+    """``aic`` or ``bic`` (:func:`information_criterion`) of every structure of an RSS
+    table scored on ``n`` samples with ``n_off`` intercepts, ``p`` from the grid
+    (:func:`n_params_table`, broadcast in the sum); ``fit`` as there."""
+    return information_criterion(rss, n_params_table(grid, rss.ndim // 2, n_off), n, kind,
+                                 fit)
+
+
 def penalty(kind: str, n: int) -> float:
     """The penalty per parameter of criterion ``kind``: 2 (aic), ln(n) (bic)."""
     return {"aic": 2.0, "bic": float(np.log(n))}[kind]
@@ -200,6 +209,5 @@ def choose(rss: np.ndarray, grid: Grid, n: int, n_off: int, criterion: str,
     if criterion == "ftest":
         return ftest_select(rss, grid, n, n_off, alpha)
     if values is None:
-        pt = n_params_table(grid, rss.ndim // 2, n_off)     # broadcast in the sum
-        values = information_criterion(rss, pt, n, criterion, fit)
+        values = table_criterion(rss, grid, n, n_off, criterion, fit)
     return flat_structure(np.unravel_index(int(np.argmin(values)), rss.shape)), []

@@ -56,7 +56,7 @@ from gtawid.core.validate import check_int
 from gtawid.errors import GtawidWarning, SearchError
 from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, choose, f_test, fit_term,
                                    ftest_select, information_criterion,
-                                   n_params_table)
+                                   n_params_table, table_criterion)
 from gtawid.ident.fit import OFFSETS, target
 
 # the criteria lived here before ident.criteria; their names still import from here
@@ -808,9 +808,8 @@ class SearchResult:
 
     def criterion_values(self, kind: str) -> np.ndarray:
         """``aic`` or ``bic`` of every structure (same shape as ``rss``)."""
-        return information_criterion(self.rss, n_params_table(self.grid, len(self.inputs),
-                                                              self.n_offsets),
-                                     self.n_samples, kind, self.fit_term())  # p: small
+        return table_criterion(self.rss, self.grid, self.n_samples, self.n_offsets, kind,
+                               self.fit_term())
 
     def ranked(self, k: int, kind: str) -> np.ndarray:
         """The flat indices of the ``k`` best structures by ``kind``, best first
@@ -901,16 +900,11 @@ def search_table(table: np.ndarray, output: str, inputs: tuple[str, ...], grid: 
     fit = fit_term(table, n)
     # the criterion top_rows ranks by (bic for ftest), in one table made once
     ranked_by = "bic" if criterion == "ftest" else criterion
-
-    def ranking() -> np.ndarray:
-        return information_criterion(table, n_params_table(grid, len(inputs), n_off), n,
-                                     ranked_by, fit)
-
     if criterion == "ftest":                       # the F-tests first: one table at a time
         flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit)
-        values = ranking()
+        values = table_criterion(table, grid, n, n_off, ranked_by, fit)
     else:
-        values = ranking()
+        values = table_criterion(table, grid, n, n_off, ranked_by, fit)
         flat, tests = choose(table, grid, n, n_off, criterion, alpha, fit, values)
     structure = {name: (flat[2 * c], flat[2 * c + 1]) for c, name in enumerate(inputs)}
     log.info("%s: %s chose %s on %d samples", output, criterion, structure, n)
