@@ -2,9 +2,11 @@
 averaging over a grid and its coverage, the recorded intervals read back (the averages'
 core, gtawid.ident.average, is tests/test_ident_average.py's).
 
-Oracles: statsmodels OLS on hand-built lag columns (the widened window, each structure,
-OLS on the true structure for the coverage); the identity "one structure holds all the
-weight, so the average is that structure's fit" (against gtawid.ident.fit.fit_lagged).
+Oracles: statsmodels OLS on hand-built lag columns (the widened window and its normal
+interval with scipy's norm.ppf, each structure, OLS on the true structure for the
+coverage); the identity "one structure holds all the weight, so the average is that
+structure's fit" (against gtawid.ident.fit.fit_lagged); the posterior method against the
+dense Gaussian posterior (n x n, numpy) with the kernels written out by hand.
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ def test_pad_structure_clips_and_flags():
 
 
 def test_window_pad_equals_statsmodels_ols_on_the_widened_window(case):
+    """window-pad widens (d 3, M 2) and (d 2, M 1) by 2 lags each side to lags 2..7 and
+    1..5 (lag 0 clipped); its gains, covariance and 95 % normal interval equal
+    statsmodels OLS on those hand-built columns (a' params, a' Cov a', and
+    a' params -+ norm.ppf(0.975) sqrt(diag(a Cov a'))), to 1e-9."""
     u, y, data = case
     g = window_pad(data, {"current": (3, 2), "arc_length": (2, 1)}, GRID, 2)
     assert g.info["structure"] == {"current": [1, 6], "arc_length": [0, 5]}
@@ -54,11 +60,15 @@ def test_window_pad_equals_statsmodels_ols_on_the_widened_window(case):
     a[0, 1:7], a[1, 7:] = 1, 1
     np.testing.assert_allclose(g.static_gain, a @ ols.params, rtol=1e-10)
     np.testing.assert_allclose(g.cov_params(), a @ ols.cov_params() @ a.T, rtol=1e-9)
-    ci = np.asarray(sm.OLS(y[GRID.max_lag:], sm.add_constant(x)).fit().t_test(a)
-                    .conf_int(alpha=0.05))               # t quantiles: a little wider
-    half = (g.conf_int()[:, 1] - g.conf_int()[:, 0]) / 2
-    np.testing.assert_allclose(half, (ci[:, 1] - ci[:, 0]) / 2, rtol=0.02)
-    np.testing.assert_allclose(g.conf_int().mean(axis=1), ci.mean(axis=1), rtol=1e-9)
+    # window-pad's interval is the normal one (from_fit without df): gain +- z se with
+    # z = scipy's norm.ppf(0.975) at level 0.95, from statsmodels' params and covariance
+    from scipy import stats
+
+    assert g.level == 0.95
+    gain, se = a @ ols.params, np.sqrt(np.diag(a @ ols.cov_params() @ a.T))
+    z = stats.norm.ppf(1 - 0.05 / 2)
+    np.testing.assert_allclose(g.conf_int(), np.column_stack([gain - z * se, gain + z * se]),
+                               rtol=1e-9)
 
 
 def test_structure_gains_match_one_fit_per_structure(case):
@@ -109,6 +119,68 @@ def test_every_method_gives_the_same_bytes_twice(case):
             lambda: posterior(data, GRID, "tc", start={"current": 3, "arc_length": 1})]
     for f in make:
         assert json.dumps(f().to_dict()) == json.dumps(f().to_dict())
+
+
+def _hand_kernel(kind: str, m: int, lam: float, rho: float) -> np.ndarray:
+    """The unit-scale prior of taps i, j = 1..m written out from the kernels' definitions
+    (Chen, Ohlsson and Ljung 2012; Pillonetto and De Nicolao 2010): tc lambda^max(i, j),
+    dc lambda^((i+j)/2) rho^|i-j|, ss lambda^(i+j+max)/2 - lambda^(3 max)/6."""
+    i, j = np.meshgrid(np.arange(1, m + 1), np.arange(1, m + 1), indexing="ij")
+    mx = np.maximum(i, j)
+    if kind == "tc":
+        return lam ** mx
+    if kind == "dc":
+        return lam ** ((i + j) / 2) * rho ** np.abs(i - j)
+    return lam ** (i + j + mx) / 2 - lam ** (3 * mx) / 6
+
+
+@pytest.mark.parametrize("kernel", ["tc", "dc", "ss"])
+def test_posterior_gains_equal_the_dense_gaussian_posterior(case, kernel):
+    """The posterior method's gains, standard errors and interval against the Gaussian
+    posterior formed densely in the test at the fit's own hyperparameters and delays
+    (kernel_fit with the same arguments, whose delays and sigma posterior() reports):
+    Phi the hand-built lag columns d_c+1 .. L of each input (helpers.intervals_columns)
+    and y, both centred (one experiment, joint offsets: a flat prior on the intercept);
+    P block diagonal, scale_c times the kernel written out by hand (_hand_kernel);
+    S = Phi P Phi' + sigma^2 I (n x n), mean P Phi' S^-1 y and covariance
+    P - P Phi' S^-1 Phi P (the form without P^-1: the kernels' tails make P numerically
+    singular). Each channel's gain is the sum of its taps (a' mean, a' C a); the interval
+    is gain +- norm.ppf(0.975) se at level 0.95. Tolerance 1e-8 relative (the code
+    solves the p x p system, the test the n x n one; they agree to about 2e-11)."""
+    from scipy import stats
+
+    from gtawid.ident.kernel import kernel_fit
+
+    u, y, data = case
+    start = {"current": 3, "arc_length": 1}
+    g = posterior(data, GRID, kernel, start=start)
+    kf = kernel_fit(data, GRID, kernel, start=start)
+    assert g.method == "posterior" and g.level == 0.95 and g.info["kernel"] == kernel
+    assert g.info["delays"] == kf.delays and g.info["sigma"] == kf.sigma
+    L = GRID.max_lag
+    delays = [kf.delays[i] for i in data.inputs]
+    phi = columns(u, {c: range(d + 1, L + 1) for c, d in enumerate(delays)}, L)
+    phi = phi - phi.mean(axis=0)
+    yc = y[L:] - y[L:].mean()
+    sizes = [L - d for d in delays]
+    prior, a = np.zeros((sum(sizes),) * 2), np.zeros((len(sizes), sum(sizes)))
+    at = 0
+    for c, (name, m) in enumerate(zip(data.inputs, sizes)):
+        h = kf.hyperparameters[name]
+        prior[at:at + m, at:at + m] = h["scale"] * _hand_kernel(kernel, m, h["lambda"],
+                                                                h.get("rho", 0.0))
+        a[c, at:at + m] = 1.0
+        at += m
+    s = phi @ prior @ phi.T + kf.sigma ** 2 * np.eye(len(yc))
+    mean = prior @ phi.T @ np.linalg.solve(s, yc)
+    cov = prior - prior @ phi.T @ np.linalg.solve(s, phi @ prior)
+    gain, se = a @ mean, np.sqrt(np.diag(a @ cov @ a.T))
+    z = stats.norm.ppf(0.975)
+    np.testing.assert_allclose(g.static_gain, gain, rtol=1e-8)
+    np.testing.assert_allclose(g.cov_params(), a @ cov @ a.T, rtol=1e-8)
+    np.testing.assert_allclose(g.bse, se, rtol=1e-8)
+    np.testing.assert_allclose(g.conf_int(), np.column_stack([gain - z * se, gain + z * se]),
+                               rtol=1e-8)
 
 
 def test_default_average_covers_the_true_gain_as_ols_on_the_true_structure_does():

@@ -4,7 +4,8 @@ Niederlinski's warnings, --phi parsing, and run_rga's intervals from a models fi
 Oracles: the paper's printed Phi -> Lambda pair and pairing (Section 7, via
 :func:`gtawid.io.paper.load_paper`, which reads experiments/paper1996.toml, transcribed
 from the paper's Section 7); 2x2 cases worked by hand (algebra in the tests); a 3x3
-permuted diagonal. The functions of a gain matrix alone are tested in test_analysis_gains.py,
+permuted diagonal; non-square Phi by the pseudo-inverse in closed form (numpy's solve) and
+by hand. The functions of a gain matrix alone are tested in test_analysis_gains.py,
 the intervals in test_analysis_uncertainty.py.
 
 :func:`helpers.simulated_case` (also used by the analysis and CLI tests) writes a store of
@@ -87,12 +88,46 @@ def test_3x3_pairing_finds_a_permuted_diagonal():
 
 
 def test_non_square_uses_pseudo_inverse():
+    """A wide Phi (2 outputs, 3 inputs, full row rank): Lambda = Phi o pinv(Phi)' with the
+    pseudo-inverse written in closed form, pinv = Phi' (Phi Phi')^-1, so Lambda =
+    Phi o ((Phi Phi')^-1 Phi) (numpy's solve, not pinv), to 1e-12; its rows sum to 1
+    (Phi pinv(Phi) = I). Two cases by hand: Phi = [[1, 0, 0], [0, 2, 0]] has pinv
+    [[1, 0], [0, 1/2], [0, 0]], so Lambda = [[1, 0, 0], [0, 1, 0]]; Phi = [[1, 1, 0],
+    [0, 1, 1]] has Phi Phi' = [[2, 1], [1, 2]], (Phi Phi')^-1 Phi = [[2, 1, -1],
+    [-1, 1, 2]] / 3, so Lambda = [[2, 1, 0], [0, 1, 2]] / 3 (columns sum to 2/3: the
+    column sums are not 1 for a wide Phi, the total is its rank 2)."""
     phi = np.array([[1.0, 0.5, 0.2], [0.3, 2.0, 0.1]])      # 2 outputs, 3 inputs
     r = analyze_gains(phi, inputs=("a", "b", "c"))
     assert r.pseudo_inverse
-    assert_allclose(r.rga, phi * np.linalg.pinv(phi).T)
-    assert_allclose(r.rga.sum(axis=1), 1.0)   # Phi pinv(Phi) = I for full row rank
+    assert_allclose(r.rga, phi * np.linalg.solve(phi @ phi.T, phi), rtol=1e-12, atol=1e-15)
+    assert_allclose(r.rga.sum(axis=1), 1.0, rtol=1e-12)
     assert r.pairing == {"depression": "a", "width": "b"}
+    hand = analyze_gains(np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]), inputs=("a", "b", "c"))
+    assert_allclose(hand.rga, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], atol=1e-12)
+    assert hand.pairing == {"depression": "a", "width": "b"}
+    mixed = analyze_gains(np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]]), inputs=("a", "b", "c"))
+    assert_allclose(mixed.rga, np.array([[2.0, 1.0, 0.0], [0.0, 1.0, 2.0]]) / 3, atol=1e-12)
+    assert_allclose(mixed.rga.sum(axis=1), 1.0, rtol=1e-12)
+    assert_allclose(mixed.rga.sum(axis=0), 2 / 3, rtol=1e-12)
+    assert mixed.pairing == {"depression": "a", "width": "c"}   # the 2/3s
+
+
+def test_tall_non_square_uses_pseudo_inverse():
+    """A tall Phi (3 outputs, 2 inputs, full column rank): pinv = (Phi'Phi)^-1 Phi' in
+    closed form, so Lambda = Phi o (Phi (Phi'Phi)^-1) (numpy's solve, not pinv), to 1e-12;
+    its columns sum to 1 (pinv(Phi) Phi = I). By hand, the transpose of the wide case:
+    Phi = [[1, 0], [1, 1], [0, 1]] gives Lambda = [[2, 0], [1, 1], [0, 2]] / 3."""
+    phi = np.array([[1.0, 0.3], [0.5, 2.0], [0.2, 0.1]])
+    r = analyze_gains(phi, inputs=("a", "b"), outputs=OUT3)
+    assert r.pseudo_inverse
+    assert_allclose(r.rga, phi * np.linalg.solve(phi.T @ phi, phi.T).T, rtol=1e-12,
+                    atol=1e-15)
+    assert_allclose(r.rga.sum(axis=0), 1.0, rtol=1e-12)
+    mixed = analyze_gains(np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), inputs=("a", "b"),
+                          outputs=OUT3)
+    assert_allclose(mixed.rga, np.array([[2.0, 0.0], [1.0, 1.0], [0.0, 2.0]]) / 3, atol=1e-12)
+    assert_allclose(mixed.rga.sum(axis=0), 1.0, rtol=1e-12)
+    assert mixed.pairing == {"x": "a", "z": "b"}
     assert np.isnan(r.niederlinski)
     assert r.to_dict()["pseudo_inverse"] is True
 

@@ -1,7 +1,9 @@
 """``gtawid rga --phi`` of any size, with optional row and column names.
 
 Oracle: numpy, independently of gtawid: Bristol's relative gain array of a square Phi is
-``Phi * inv(Phi).T`` (elementwise product); of a non-square one, ``Phi * pinv(Phi).T``.
+``Phi * inv(Phi).T`` (elementwise product); of a non-square one, ``Phi * pinv(Phi).T`` with
+the pseudo-inverse written in closed form (``Phi' (Phi Phi')^-1`` wide, ``(Phi'Phi)^-1 Phi'``
+tall), and small non-square cases worked by hand.
 The pairing of a diagonally dominant 3x3 matrix is read off by hand (the diagonal).
 """
 
@@ -47,9 +49,31 @@ def test_default_names_and_a_4x4():
 
 @pytest.mark.parametrize("shape", [(2, 3), (3, 2)])
 def test_non_square_uses_the_pseudo_inverse(shape):
+    """The pseudo-inverse in closed form (numpy's solve, not pinv): Phi' (Phi Phi')^-1
+    for the wide Phi (full row rank; Lambda's rows sum to 1), (Phi'Phi)^-1 Phi' for the
+    tall one (full column rank; its columns sum to 1), to 1e-10."""
     phi = np.arange(1.0, 7.0).reshape(shape) + 3 * np.eye(*shape)
     d = rga_json("--phi", text(phi))
-    assert_allclose(d["rga"], phi * np.linalg.pinv(phi).T, rtol=1e-10)
+    wide = shape[0] < shape[1]
+    pinv = phi.T @ np.linalg.inv(phi @ phi.T) if wide else np.linalg.inv(phi.T @ phi) @ phi.T
+    assert_allclose(d["rga"], phi * pinv.T, rtol=1e-10)
+    assert_allclose(np.sum(d["rga"], axis=1 if wide else 0), 1.0, rtol=1e-10)
+    assert d["pseudo_inverse"] is True
+
+
+@pytest.mark.parametrize("phi, want", [
+    # pinv([[1, 0, 0], [0, 2, 0]]) = [[1, 0], [0, 1/2], [0, 0]]: Lambda by hand
+    ([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+    # Phi Phi' = [[2, 1], [1, 2]], (Phi Phi')^-1 Phi = [[2, 1, -1], [-1, 1, 2]] / 3
+    ([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]], [[2 / 3, 1 / 3, 0.0], [0.0, 1 / 3, 2 / 3]]),
+    # its transpose: Lambda transposed
+    ([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], [[2 / 3, 0.0], [1 / 3, 1 / 3], [0.0, 2 / 3]]),
+])
+def test_non_square_by_hand(phi, want):
+    """Relative gain arrays of non-square Phi worked by hand (the algebra in the
+    parameters), to 1e-12."""
+    d = rga_json("--phi", text(np.array(phi)))
+    assert_allclose(d["rga"], want, atol=1e-12)
     assert d["pseudo_inverse"] is True
 
 

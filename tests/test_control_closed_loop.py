@@ -1,7 +1,8 @@
 """The closed loop: offset-free tracking, the run file, the CLI.
 
-Oracles: for tracking, the static gain of the model (the steady state the inputs must reach
-is the solution of Phi du = r - b0, numpy). The stepping MA plant is tested in
+Oracles: for tracking, the static gain of the plant (on a plant other than the
+controllers' model, the steady state the inputs must reach is the solution of the
+plant's Phi du = r - b0, numpy) and the open loop (the offset feedback must remove). The stepping MA plant is tested in
 test_sim_plants.py.
 """
 
@@ -28,28 +29,64 @@ PAPER = load_paper()
 MODELS = Models.from_paper(PAPER)
 
 
-@pytest.mark.parametrize("controller", ["adaptive-decoupling", "adaptive-mimo", "fixed",
-                                        "full-rls"])
-def test_plant_equal_to_model_tracks_a_setpoint_step_without_offset(controller):
-    """Plant = the a priori (general) model, no noise, setpoints off the operating point."""
-    sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
-    r = control_run("general", "none", controller, paper=PAPER, process=PAPER.process,
-                    models=MODELS,
-                    setpoint=sp, noise=False, settings=Settings(forgetting=1.0))
-    assert r.clean[:, -1] == pytest.approx(sp, abs=1e-3)
-    # the inputs reach the static solution Phi du = r - b0
-    phi = MODELS.general.static_gain()
-    du = np.linalg.solve(phi, sp - MODELS.prior()[0].intercept)
-    assert r.inputs[:, -1] == pytest.approx(np.array([120.0, 3.0]) + du, abs=1e-2)
+MISMATCHED = "individual:2"
+"""A plant other than the model the controllers hold (the general model): its a priori
+inputs leave an offset, which only feedback removes."""
+
+STEP = np.array([0.8, -6.0])
+"""The setpoints' distance from the a priori model's b0 (pixel_y, pixel_x)."""
 
 
-def test_pi_integrates_the_error_away():
-    sp = MODELS.prior()[0].intercept + np.array([0.8, -6.0])
-    r = control_run("general", "none", "pi", paper=PAPER, process=PAPER.process,
-                    models=MODELS, setpoint=sp,
-                    noise=False)
-    e = np.abs(r.clean[:, -20:] - sp[:, None]).max(axis=1)
-    assert np.all(e < 0.2 * np.abs([0.8, 6.0]))
+def _tracking_run(controller: str, wrap=None):
+    """The setpoint and a noise-free run of ``controller`` on :data:`MISMATCHED`."""
+    sp = MODELS.prior()[0].intercept + STEP
+    return sp, control_run(MISMATCHED, "none", controller, paper=PAPER,
+                           process=PAPER.process, models=MODELS, setpoint=sp, noise=False,
+                           wrap=wrap)
+
+
+@pytest.fixture(scope="module")
+def open_loop_offset() -> np.ndarray:
+    """The offset the a priori inputs alone leave on :data:`MISMATCHED` (the open loop's
+    final error, pixel_y and pixel_x): about [1.66, 9.65]."""
+    sp, r = _tracking_run("open-loop")
+    return np.abs(r.clean[:, -1] - sp)
+
+
+def _plant_inputs(sp: np.ndarray) -> np.ndarray:
+    """The inputs (A, mm) at which the plant itself reaches ``sp`` in steady state:
+    ``Phi_2 du = r - b0_2`` with experiment 2's static gain and b0 (numpy)."""
+    plant = MODELS.individual[MISMATCHED.partition(":")[2]]
+    b0 = np.array([plant.outputs[o].intercept_for(None) for o in plant.output_names])
+    return np.array([120.0, 3.0]) + np.linalg.solve(plant.static_gain(), sp - b0)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_each_controller_removes_the_offset_of_a_mismatched_plant(controller,
+                                                                  open_loop_offset):
+    """Controllers holding the general model on experiment 2's plant, no noise: the a
+    priori inputs leave an offset (the open loop, above 1 pixel_y and 5 pixel_x); after
+    the 200 samples every controller is within 2 % of that offset of the setpoints
+    (measured: below 0.9 %), and its inputs are the plant's own static solution (numpy,
+    :func:`_plant_inputs`) to 0.1 A and 0.03 mm (measured: 0.04 A, 0.015 mm)."""
+    assert np.all(open_loop_offset > [1.0, 5.0])       # there is an offset to remove
+    sp, r = _tracking_run(controller)
+    assert np.all(np.abs(r.clean[:, -1] - sp) < 0.02 * open_loop_offset)
+    assert np.all(np.abs(r.inputs[:, -1] - _plant_inputs(sp)) < [0.1, 0.03])
+
+
+def test_pi_integrates_the_error_away(open_loop_offset):
+    """On the mismatched plant the PI's integral term removes the offset (within 2 % of
+    the open loop's) where the same loops without it (tau_I = 1e9 s: proportional only)
+    keep most of it (above 80 %; measured 96 %)."""
+    def proportional_only(controller):
+        controller.tuning = [replace(t, integral_time=1e9) for t in controller.tuning]
+        return controller
+
+    sp, pi = _tracking_run("pi")
+    _, p = _tracking_run("pi", wrap=proportional_only)
+    assert np.all(np.abs(pi.clean[:, -1] - sp) < 0.02 * open_loop_offset)
+    assert np.all(np.abs(p.clean[:, -1] - sp) > 0.8 * open_loop_offset)
 
 
 def test_inputs_stay_in_the_permitted_range_under_a_hard_setpoint():
@@ -220,14 +257,26 @@ def test_a_priori_inputs_reach_the_setpoint_on_the_model():
 
 
 def test_physics_plant_in_closed_loop(tmp_path):
-    """--plant physics (gtawid.sim.physics): the back-side width is measured and scored."""
-    pytest.importorskip("gtawid.sim.physics")
+    """--plant physics (gtawid.sim.physics): the back-side width is measured and scored.
+    The loop closes at the plant's first measurement (first_measurement / period = 10.5 s
+    / 0.5 s = sample 21 of the physics parameters; NaN before); bb_mean and bb_std are
+    numpy's mean and (population) std of the stored back-side width from there on."""
+    from gtawid.io.physics_params import load_physics
+    from gtawid.sim.physics import OUTPUTS_PHYSICS
+
+    params = load_physics()
     out = tmp_path / "run.h5"
     res = run("control", "--plant", "physics", "--scenario", "tip-angle", "--controller",
               "fixed", "--format", "json", "--out", out)
     assert res.exit_code == 0, res.output
     m = json.loads(res.stdout)["metrics"]
-    assert m["bb_mean"] > 0 and m["bb_std"] >= 0
     g = read_series(out, "gtawid.control/1").groups["run"]
-    assert np.isfinite(g.data["outputs"][2, 30:]).all() and "clean" not in g.data
+    close = round(params.first_measurement / params.period)
+    y = g.data["outputs"]
+    assert np.isnan(y[:, :close]).all() and np.isfinite(y[:, close:]).all()
+    assert g.attrs["close"] == close
+    bb = y[OUTPUTS_PHYSICS.index("back_width"), close:]
+    assert m["bb_mean"] == pytest.approx(np.mean(bb), rel=1e-12)
+    assert m["bb_std"] == pytest.approx(np.std(bb), rel=1e-12) and np.std(bb) > 0
+    assert "clean" not in g.data
     assert np.all((g.data["inputs"][0] >= 105) & (g.data["inputs"][0] <= 135))

@@ -53,13 +53,36 @@ def test_settling_time_zero_and_never():
     assert np.isnan(settling_time(t, e, 0.0, np.inf, band=1.0))      # out at the end
 
 
+def _settle_by_hand(r, o: int) -> float:
+    """The settling time of output ``o`` of a run without events, brute force: the
+    error of the true output where measured; the band twice the RMS of its last 20
+    errors from the closing; at each sample k the RMS of errors k-4..k; the first
+    sample from which every later one is inside, in seconds after the closing."""
+    err = np.where(np.isfinite(r.outputs[o]), r.clean[o] - r.setpoint[o], np.nan)
+    tail = [e for e in err[r.close:] if np.isfinite(e)][-20:]
+    band = 2 * np.sqrt(np.mean(np.square(tail)))
+    inside = [k >= 4 and all(np.isfinite(err[k - 4:k + 1]))
+              and np.sqrt(np.mean(err[k - 4:k + 1] ** 2)) <= band
+              for k in range(r.close, err.size)]
+    assert inside[-1]
+    last_out = max((i for i, ok in enumerate(inside) if not ok), default=-1)
+    return (last_out + 1) * T
+
+
 def test_settling_time_varies_across_controllers():
-    """Not pinned to a floor (t10_b is 2.0 s in every run of results/control.md)."""
+    """On one noisy run per controller: ``settle_b`` equals the brute-force settling
+    time (:func:`_settle_by_hand`) and is not pinned to a floor (the two controllers
+    differ, both above 2 s), where ``t10_b`` is at its floor: the first full 5-sample
+    window ends 4 samples (2.0 s) after the closing (in every run of
+    results/control.md)."""
     paper = load_paper()
     models = Models.from_paper(paper)
-    got = {c: control_run("individual:3", "none", c, paper=paper, process=paper.process,
-                          models=models,
-                          seed=1).metrics for c in ("adaptive-decoupling", "pi")}
-    assert got["adaptive-decoupling"]["t10_b"] == got["pi"]["t10_b"] == 2.0
+    runs = {c: control_run("individual:3", "none", c, paper=paper, process=paper.process,
+                           models=models, seed=1) for c in ("adaptive-decoupling", "pi")}
+    got = {c: r.metrics for c, r in runs.items()}
+    assert got["adaptive-decoupling"]["t10_b"] == got["pi"]["t10_b"] == (5 - 1) * T
+    for c, r in runs.items():
+        assert got[c]["settle_b"] == pytest.approx(_settle_by_hand(r, 1), abs=1e-12)
+        assert got[c]["settle_h"] == pytest.approx(_settle_by_hand(r, 0), abs=1e-12)
     settle = [m["settle_b"] for m in got.values()]
-    assert all(np.isfinite(settle)) and len(set(settle)) == 2 and min(settle) > 2.0
+    assert len(set(settle)) == 2 and min(settle) > 2.0

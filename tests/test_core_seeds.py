@@ -33,15 +33,19 @@ def test_nodes_are_spawned_children(seed):
 
 
 def test_excitation_draw_and_experiment_noise_never_share_a_stream():
+    """The first numbers of excitation draws 0-7, experiments 0-7's noise and three
+    bootstraps are all distinct; and neither draw d nor experiment d's noise is the old
+    scheme's ``default_rng([0, d])`` any more (the stream both of them used to draw)."""
     draws = {d: excitation_stream(0, d).random(16) for d in range(8)}
     noises = {k: noise_stream(0, k).random(16) for k in range(8)}
     boots = {n: bootstrap_stream(0, n).random(16) for n in ("1", "2", "general")}
     everything = list(draws.values()) + list(noises.values()) + list(boots.values())
     firsts = {float(a[0]) for a in everything}
     assert len(firsts) == len(everything)
-    # the old collision, for the record
-    assert np.array_equal(np.random.default_rng([0, 1]).random(4),
-                          np.random.default_rng([0, 1]).random(4))
+    # the old collision: both streams were this one
+    for d in range(8):
+        old = np.random.default_rng([0, d]).random(16)
+        assert not np.isin(draws[d], old).any() and not np.isin(noises[d], old).any(), d
 
 
 def test_simulated_noise_comes_from_the_noise_branch():

@@ -150,27 +150,36 @@ def test_mixture_bounds_solve_the_mixture_cdf_by_brentq():
                                                      gains[0] + z * se[0]]), atol=1e-10)
 
 
-def test_the_recorded_default_equals_statsmodels_fits_weighted_by_hand(case):
+def test_the_recorded_default_equals_statsmodels_fits_weighted_by_hand():
     """What gtawid fit records (record(), the default method) against an independent
     path over a small grid: one statsmodels OLS per structure (gain = the t_test of the
-    sum of its taps, with its variance), the default's weights from statsmodels'
-    criterion of each fit (eval_measures.aicc with k = p + 1, or -2 llf + penalty p),
-    normalised by numpy over the structures record() kept, then Buckland's average
-    and SE sum_s w_s sqrt(Var_s + (g_s - g)^2) and the Wald interval by hand."""
+    sum of its taps, with its variance), the default's weights exp(-criterion/2) from
+    statsmodels' criterion of each fit (eval_measures.aicc with k = p + 1, or -2 llf +
+    penalty p) over ALL 81 structures, then the truncation of docs/intervals.md by hand:
+    the k best structures, k the smallest whose cumulative share of the whole weight
+    reaches 1 - 0.1 %; record() must keep exactly k (n_averaged) and report that share
+    (weight_kept, to 1e-9). The k weights are renormalised by numpy, then Buckland's
+    average and SE sum_s w_s sqrt(Var_s + (g_s - g)^2) and the Wald interval by hand.
+
+    The data (seed 1, noise sigma 2) spread the weight so that the rule is exercised:
+    the tails 1e-2, 1e-3 and 1e-4 keep different numbers of structures, and the cut
+    lies more than 1e-4 of the weight from either neighbour (checked below), far above
+    the rounding of the criteria."""
     from scipy import stats
     from statsmodels.tools.eval_measures import aicc
 
-    from gtawid.ident.average import output_gram, record
+    from gtawid.ident.average import AVERAGE_TAIL, output_gram, record
     from gtawid.ident.search import search_output
 
-    u, y, _ = case
+    tail = 1e-3                      # docs/intervals.md: "all but 0.1 % of the weight"
+    assert AVERAGE_TAIL == tail
+    u, y = simulate(1, sigma=2.0)
     grid = Grid(2, 3)
     data = lagged(u, y, grid)
     res = search_output(data, grid)
     rec = record(output_gram(data, "joint", None, grid.max_lag), res)
     weights, shape = AVERAGES[DEFAULT_METHOD]
     assert rec["method"] == DEFAULT_METHOD and shape == "wald"
-    n_kept = rec["info"]["n_averaged"]
     ic, g, v = {}, {}, {}
     for d1, m1, d2, m2 in itertools.product(range(3), (1, 2, 3), range(3), (1, 2, 3)):
         x = columns(u, {0: range(d1 + 1, d1 + m1 + 1), 1: range(d2 + 1, d2 + m2 + 1)},
@@ -185,9 +194,19 @@ def test_the_recorded_default_equals_statsmodels_fits_weighted_by_hand(case):
         ic[key] = {"aicc": aicc(ols.llf, ols.nobs, p + 1), "aic": -2 * ols.llf + 2 * p,
                    "bic": -2 * ols.llf + np.log(ols.nobs) * p,
                    "hq": -2 * ols.llf + 2 * np.log(np.log(ols.nobs)) * p}[weights]
-    order = sorted(ic, key=ic.get)[:n_kept]              # the best n_kept structures
-    w = np.exp(-(np.array([ic[k] for k in order]) - ic[order[0]]) / 2)
-    w /= w.sum()
+    ranked = sorted(ic, key=ic.get)                       # best first, all 81
+    w_all = np.exp(-(np.array([ic[k] for k in ranked]) - ic[ranked[0]]) / 2)
+    share = np.cumsum(w_all) / w_all.sum()
+    cut = {t: next(i + 1 for i, c in enumerate(share) if c >= 1 - t)
+           for t in (1e-2, 1e-3, 1e-4)}
+    n_kept = cut[tail]
+    assert len(set(cut.values())) == 3 and 1 < n_kept < len(ic)    # the rule matters
+    assert share[n_kept - 2] < 1 - tail - 1e-4 and share[n_kept - 1] > 1 - tail + 1e-4
+    assert rec["info"]["n_averaged"] == n_kept
+    assert rec["info"]["weight_kept"] == pytest.approx(share[n_kept - 1], rel=1e-9)
+    order = ranked[:n_kept]
+    w = w_all[:n_kept] / w_all[:n_kept].sum()
+    assert rec["info"]["top_weight"] == pytest.approx(w[0], rel=1e-9)
     gs, vs = np.array([g[k] for k in order]), np.array([v[k] for k in order])
     avg = w @ gs
     se = w @ np.sqrt(vs + (gs - avg) ** 2)
@@ -199,7 +218,6 @@ def test_the_recorded_default_equals_statsmodels_fits_weighted_by_hand(case):
                                rtol=1e-8)
     np.testing.assert_allclose([rec["static_gain_high"][i] for i in inputs], avg + z * se,
                                rtol=1e-8)
-    assert rec["info"]["weight_kept"] >= 0.999 and 1 < n_kept < len(ic)
 
 
 def test_normal_quantile_is_statistics_and_scipy():

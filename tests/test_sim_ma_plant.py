@@ -120,15 +120,29 @@ def test_seam_moves_b0_in_the_documented_direction(paper):
 
 
 def test_seam_scales_the_moving_average_part(paper, excitation):
+    """Experiment 4 along the seam, with the excitation: the profile of
+    experiments/paper1996.toml [seam.4] written out by hand (x = 2 mm/s t; argon 15 l/min
+    to 30 mm, down linearly to 5 at 80 mm, held to 120 mm, back to 15 at 170 mm;
+    reference 15; depression +0.10 pixel_y and +0.02 relative gain per l/min, width -0.30
+    pixel_x and no gain change), applied as the file's comment says: y = b0 + s_i dv +
+    (1 + s_g dv) (y_seamless - b0), b0 Table 2's intercepts of experiment 4."""
     on, = simulate_experiments(paper, excitation, experiments=["4"], noise=False)
     off, = simulate_experiments(paper, excitation, experiments=["4"], noise=False, seam=False)
-    eff = seam_effect(paper.seam["4"], on.t, paper.torch_speed)
-    b0 = np.array([m.intercept for m in off.true_model.outputs.values()])[:, None]
-    want = b0 + eff.intercept_shift + eff.gain_scale * (off.outputs - b0)
+    x = 2.0 * on.t
+    flow = np.select([x <= 30.0, x <= 80.0, x <= 120.0, x <= 170.0],
+                     [15.0, 15.0 - 10.0 * (x - 30.0) / 50.0, 5.0,
+                      5.0 + 10.0 * (x - 120.0) / 50.0], 15.0)
+    dv = flow - 15.0
+    shift = np.vstack([0.10 * dv, -0.30 * dv])
+    scale = np.vstack([1.0 + 0.02 * dv, np.ones_like(dv)])
+    b0 = np.array([paper.individual["4"].outputs[o].intercept for o in OUTPUTS])[:, None]
+    want = b0 + shift + scale * (off.outputs - b0)
+    assert np.ptp(dv) == 10.0 and (np.abs(off.outputs - b0)[on.measured] > 1e-3).mean() > 0.5
     np.testing.assert_allclose(on.outputs[on.measured], want[on.measured], rtol=1e-12)
-    assert eff.gain_scale[0].min() == pytest.approx(0.8)  # 1 + 0.02 * (5 - 15)
-    assert_array_equal(eff.gain_scale[1], 1.0)
-    assert_array_equal(eff.distance, 2.0 * on.t)
+    eff = seam_effect(paper.seam["4"], on.t, paper.torch_speed)
+    np.testing.assert_allclose(eff.intercept_shift, shift, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(eff.gain_scale, scale, rtol=1e-12)
+    assert_array_equal(eff.distance, x)
 
 
 def test_seeds_reproducible_and_selection_independent(paper, excitation):

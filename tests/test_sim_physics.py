@@ -407,22 +407,71 @@ def test_cli_writes_a_physics_store(tmp_path):
 
 
 def test_soft_sensor_maps_are_the_least_squares_fits_statsmodels_finds():
+    """Every row of the soft-sensor table (both maps, measured and noise-free inputs): the
+    coefficients are statsmodels OLS on the designs [1, b, h] and [1, b, sqrt(max(h, 0))]
+    built here from the outputs by name (h depression, b width, bb back_width) on the
+    samples where all three are measured; the held-out RMS of the prediction clipped at
+    bb >= 0 (a width), in pixel_x and mm (P.pixel_x), numpy's std of the held-out bb and
+    their count. A few samples are marked unmeasured in one output only (their values
+    kept, finite), one h made negative and one held-out b made 20 pixel_x (both maps
+    then predict bb < 0 there), so a wrong mask, a sqrt or a prediction without its clip
+    shows; the noise-free pair is fitted on an input other than its held-out one."""
+    import dataclasses
+
     import statsmodels.api as sm
 
-    from gtawid.studies.physics import _map_design, _soft_sensor_table
+    from gtawid.studies.physics import _soft_sensor_table
+
+    def edited(e, unmeasured=(), **values):
+        m, y = e.measured.copy(), e.outputs.copy()
+        for row, k in unmeasured:
+            m[e.output_names.index(row), k] = False
+        for row, (k, value) in values.items():
+            y[e.output_names.index(row), k] = value
+        return dataclasses.replace(e, measured=m, outputs=y)
 
     u = np.tile([[120.0], [3.0]], 40)
     u[0, 25:] = 128.0
-    train = simulate_physics(u, seed=2, conditions=["1", "2"])
-    held = simulate_physics(u, seed=3, conditions=["1", "2"])
-    table = _soft_sensor_table(train, held, train, held, P)
-    row = table.iloc[0]                                 # linear map, measured (h, b)
-    x, y = (np.concatenate(a) for a in zip(*(_map_design(e, "linear") for e in train)))
-    ols = sm.OLS(y, x).fit()
-    np.testing.assert_allclose([row.c0, row.c1, row.c2], ols.params, rtol=1e-8)
-    xt, yt = (np.concatenate(a) for a in zip(*(_map_design(e, "linear") for e in held)))
-    want = np.sqrt(np.mean((np.maximum(ols.predict(xt), 0) - yt) ** 2))
-    assert row.rms_pixel_x == pytest.approx(want, rel=1e-8)
+    v = u.copy()
+    v[0, 25:], v[1, 32:] = 114.0, 3.6
+    t1, t2 = simulate_physics(u, seed=2, conditions=["1", "2"])
+    train = [edited(t1, [("back_width", 30)], depression=(26, -0.4)),
+             edited(t2, [("depression", 33), ("width", 35)])]
+    h1, h2 = simulate_physics(u, seed=3, conditions=["1", "2"])
+    held = [edited(h1, [("back_width", 28)]), edited(h2, width=(22, 20.0))]
+    train_clean = simulate_physics(u, conditions=["1", "2"], noise=False)
+    held_clean = simulate_physics(v, conditions=["1", "2"], noise=False)
+    table = _soft_sensor_table(train, held, train_clean, held_clean, P)
+
+    def design(exps, kind):
+        xs, ys = [], []
+        for e in exps:
+            ok = e.measured[0] & e.measured[1] & e.measured[2]
+            h, b, bb = (e.outputs[e.output_names.index(n), ok]
+                        for n in ("depression", "width", "back_width"))
+            hx = h if kind == "linear" else np.sqrt(np.where(h > 0, h, 0.0))
+            xs.append(np.column_stack([np.ones(h.size), b, hx]))
+            ys.append(bb)
+        return np.vstack(xs), np.concatenate(ys)
+
+    assert design(train, "linear")[1].size == 2 * 19 - 3     # the edits did take
+    expected = [("bb = c0 + c1 b + c2 h", "measured (noisy h, b)", "linear", train, held),
+                ("bb = c0 + c1 b + c2 h", "noise-free h, b", "linear", train_clean,
+                 held_clean),
+                ("bb = c0 + c1 b + c2 sqrt(h)", "measured (noisy h, b)", "sqrt", train, held),
+                ("bb = c0 + c1 b + c2 sqrt(h)", "noise-free h, b", "sqrt", train_clean,
+                 held_clean)]
+    assert len(table) == len(expected)
+    for row, (formula, label, kind, fit_on, test_on) in zip(table.itertuples(), expected):
+        assert (row.map, row.inputs) == (formula, label)
+        ols = sm.OLS(*design(fit_on, kind)[::-1]).fit()
+        np.testing.assert_allclose([row.c0, row.c1, row.c2], ols.params, rtol=1e-8)
+        xt, yt = design(test_on, kind)
+        rms = np.sqrt(np.mean((np.maximum(ols.predict(xt), 0.0) - yt) ** 2))
+        assert row.rms_pixel_x == pytest.approx(rms, rel=1e-8)
+        assert row.rms_mm == pytest.approx(rms * P.pixel_x, rel=1e-8)
+        assert row.bb_std_pixel_x == pytest.approx(np.std(yt), rel=1e-12)
+        assert row.test_samples == yt.size
 
 
 def test_the_stored_condition_names_the_disturbances_that_replace_it(tmp_path):

@@ -56,15 +56,16 @@ def test_the_physics_plant_takes_every_scenario():
     ``history`` (sources older than that are dropped, so later samples repeat the held
     state), at most 199 steps: the constant scenarios (none, tip-angle) take 160 steps,
     not 199; the others all 199."""
-    pytest.importorskip("gtawid.sim.physics")
     from gtawid.control.study import Models, make_plant
     from gtawid.io.paper import load_paper
     from gtawid.io.physics_params import load_physics
+    from gtawid.sim.physics import PhysicsPlant
 
     paper, history = load_paper(), load_physics().history
     for sc in load_scenarios().values():
         plant = make_plant("physics", Models.from_paper(paper), paper, sc, seed=0,
                            n_samples=200, noise=False, process=paper.process)
+        assert isinstance(plant, PhysicsPlant), sc.name
         last = max((max(d.time) for d in sc.disturbances), default=0.0)
         for _ in range(min(199, int(np.ceil((last + 2 * history) / paper.period)))):
             y = plant.step(120.0, 3.0)

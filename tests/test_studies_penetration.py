@@ -102,6 +102,68 @@ def test_evaluate_runs_each_cell_once_on_its_plant(monkeypatch):
     comparisons(runs)                                      # paired: no duplicate replicate
 
 
+def test_tune_chooses_each_controllers_point_of_least_mean_bb_rms(monkeypatch):
+    """tune's point per controller against numpy's argmin, over the grid, of the mean bb
+    RMS of its tuning runs (two scenarios, two replicates), with metrics made to depend
+    on the point: a bowl in move_scale, offset_memory and alpha (outer_gain for the
+    back-width controller) whose bottom differs per controller, plus a replicate's
+    common level and noise; the tuning table's means are the same numpy means."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), seeds=1, scenarios=("none",),
+                tuning_scenarios=("none", "gas-step"), replicates=2, first_replicate=0,
+                move_scale=(0.5, 1.0, 2.0), offset_memory=(0.8, 0.95), alpha=(0.5, 0.9),
+                outer_gain=(0.1, 0.2, 0.4),
+                controllers=("open-loop", "pi", "fixed", "adaptive-decoupling",
+                             "back-width"))
+    bottom = {"pi": {"move_scale": 2.0}, "fixed": {"move_scale": 0.5, "offset_memory": 0.95,
+                                                    "alpha": 0.5},
+              "adaptive-decoupling": {"move_scale": 1.0, "offset_memory": 0.8, "alpha": 0.9},
+              "back-width": {"outer_gain": 0.2}}
+
+    def bowl(c, point):
+        return sum((np.log(v) - np.log(bottom[c][k])) ** 2 for k, v in point.items())
+
+    def fake_run(ctx, c, point, s, r, inner=None, plant=None):
+        return SimpleNamespace(t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0,
+                               events=(), key=(c, dict(point), s, r))
+
+    def fake_metrics(ctx, run):
+        c, point, s, r = run.key
+        noise = np.random.default_rng([r, len(s), len(c)]).normal(0, 0.01)
+        bb = 1.0 + 0.2 * r + 0.05 * (s == "gas-step") + bowl(c, point) + noise
+        return {"bb_rms_mm": bb, "score": 2 * bb, "at_bound": 0.0}
+
+    monkeypatch.setattr(P, "run_one", fake_run)
+    monkeypatch.setattr(P, "_metrics", fake_metrics)
+    ctx = P._Context(None, None, d, None, None, None)
+    chosen, table = P.tune(ctx, 1)
+    for c in bottom:
+        points = P.grid(d, c)
+        means = [np.mean([fake_metrics(None, fake_run(None, c, p, s, r))["bb_rms_mm"]
+                          for s in d.tuning_scenarios for r in range(2)]) for p in points]
+        assert chosen[c] == points[int(np.argmin(means))] == bottom[c]
+        rows = table[table.controller == c]
+        np.testing.assert_allclose(rows.bb_rms_mm, means, rtol=1e-12)
+        assert rows.chosen.sum() == 1
+        assert rows.bb_rms_mm[rows.chosen].iloc[0] == pytest.approx(min(means), rel=1e-12)
+    assert chosen["open-loop"] == {}
+
+
+def test_score_and_at_bound_by_hand():
+    """The study's score is the mean of rms / sigma over the outputs (rms_h 2, rms_b 6,
+    sigma (1, 3): (2 + 2) / 2 = 2) and at_bound the share of the closed-loop samples at
+    a bound (30 of the 200 - 40 samples after the closing: 0.1875)."""
+    from gtawid.control.study import at_bound, score
+
+    assert score({"rms_h": 2.0, "rms_b": 6.0}, (1.0, 3.0)) == pytest.approx(2.0, abs=1e-15)
+    assert score({"rms_h": 1.0, "rms_b": 1.0}, (0.5, 4.0)) == pytest.approx(1.125, abs=1e-15)
+    run = SimpleNamespace(metrics={"at_constraint": 30}, t=np.arange(200) * 0.5, close=40)
+    assert at_bound(run) == pytest.approx(30 / 160, abs=1e-15)
+
+
 def test_progress_counts_every_run_of_tuning_and_evaluation(monkeypatch):
     """``penetration --progress``'s total (:func:`n_runs`) is the number of runs the study
     makes: the last tick of tuning then evaluation is (total, total), counted by hand."""

@@ -94,7 +94,9 @@ def paper():
 
 
 def small_run(paper) -> RecoveryResult:
-    return recovery_benchmark(paper, seeds=[0], criteria=("bic",), excitations=("gbn",))
+    """Two criteria on one seed and one excitation (0.1 s): AIC listed first, so that
+    :meth:`~RecoveryResult.best` has a ranking to make."""
+    return recovery_benchmark(paper, seeds=[0], criteria=("aic", "bic"), excitations=("gbn",))
 
 
 @pytest.fixture(scope="module")
@@ -103,28 +105,41 @@ def real(paper):
 
 
 def test_real_run_shape_and_invariants(real, paper):
+    """The records of a real run: 6 experiments x 2 outputs x 2 inputs per criterion, the
+    true gains the paper's Table 2 models' (``paper.individual``), the chosen fit the
+    true-structure fit wherever the whole structure is exact; ``best()`` the criterion a
+    ranking by hand of the records gives (exact structures, then exact delays). The
+    aggregation of to_frame itself is checked on hand records (test_to_frame_percentages,
+    test_best_*); here only that the real run's frame counts the same records."""
     r = real.records
-    # 6 experiments x 2 outputs x 2 inputs, one criterion, one seed, one excitation.
-    assert r.shape == (24, 11)
+    assert r.shape == (48, 11)
     assert set(r.columns) == {"excitation", "seed", "experiment", "output", "input",
                               "criterion", "exact", "delay_exact", "gain", "gain_true_ls",
                               "gain_true"}
     assert sorted(set(r.experiment)) == ["1", "2", "3", "4", "5", "6"]
-    assert (r.excitation == "gbn").all() and (r.criterion == "bic").all()
+    assert (r.excitation == "gbn").all() and r.criterion.tolist().count("aic") == 24
     assert (~r.exact | r.delay_exact).all()                      # exact implies delay
     # where the whole structure of an output is exact (every input), the chosen fit is
     # the true-structure fit; "exact" alone is per input, the other channel may differ
-    whole = r.groupby(["experiment", "output"]).exact.transform("all")
+    whole = r.groupby(["criterion", "experiment", "output"]).exact.transform("all")
     same = r[whole]
     assert len(same) > 0 and (same.gain == same.gain_true_ls).all()
     for row in r.itertuples():
         ch = paper.individual[row.experiment].outputs[row.output].channels[row.input]
         assert row.gain_true == ch.static_gain
     assert (real.seeds, real.grid) == ((0,), Grid())
-    f = real.to_frame()
-    assert f.shape == (1, 7) and f.channels[0] == 24
-    assert f.exact_structure_pct[0] == pytest.approx(100 * r.exact.mean())
-    assert real.best() == "bic"
+    count = {"aic": [0, 0], "bic": [0, 0]}                    # exact, delay_exact
+    for row in r.itertuples():
+        count[row.criterion][0] += bool(row.exact)
+        count[row.criterion][1] += bool(row.delay_exact)
+    f = real.to_frame().set_index("criterion")
+    assert f.shape == (2, 6) and (f.channels == 24).all()
+    for crit, (exact, delay) in count.items():
+        assert f.exact_structure_pct[crit] == pytest.approx(100 * exact / 24, abs=1e-9)
+        assert f.exact_delay_pct[crit] == pytest.approx(100 * delay / 24, abs=1e-9)
+    ranked = sorted(count, key=lambda c: tuple(count[c]), reverse=True)
+    assert tuple(count[ranked[0]]) != tuple(count[ranked[1]])   # a ranking, not a tie
+    assert real.best() == ranked[0]
 
 
 def test_real_run_is_deterministic(real, paper):
@@ -136,7 +151,7 @@ def test_markdown(real):
     assert md.startswith("# Structure recovery benchmark\n")
     assert render(real.to_frame(), "md") in md
     assert render(real.by_channel(), "md") in md
-    assert md.endswith("Best: **bic**.\n")
+    assert md.endswith(f"Best: **{real.best()}**.\n")
 
 
 def test_a_grid_too_small_for_table2_is_refused():
