@@ -831,8 +831,8 @@ def report(models: PathLike, out_dir: PathLike | None = None, force: bool = Fals
         ``result`` the :class:`~gtawid.report.reproduction.ReproductionReport`; ``files`` what was written.
     """
     from gtawid.core.process import ProcessError
-    from gtawid.io.models import read_models
-    chosen = read_models(models, names).models
+    from gtawid.io.models import models_document
+    chosen = ModelSet.from_dict(models_document(models, names), where=str(models))
     process = _models_process(models, list(chosen.models)[:1], process_file)[1]
     if is_other_process(process):
         raise ProcessError(f"{models}: gtawid report sets models beside the paper's Table 2 "
@@ -1550,9 +1550,10 @@ def _back_width(mods, process, paper, setpoint, bb_target, bb_every, bb_model):
         import json
 
         try:
-            model = BackWidthModel.from_dict(json.loads(Path(bb_model).read_text()))
+            doc = json.loads(Path(bb_model).read_text())
         except (OSError, ValueError) as err:
             raise GtawidError(f"--bb-model {bb_model}: {err}") from None
+        model = BackWidthModel.from_dict(doc, f"--bb-model {bb_model}")
     wrap, sp, model = back_width_objective(paper=paper, models=mods, bb_model=model,
                                            target_mm=bb_target, measure_every=bb_every)
     return wrap, sp.tolist(), model

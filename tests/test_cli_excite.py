@@ -128,6 +128,7 @@ def test_no_overwrite_without_force_and_nothing_else_written(cwd):
     (["--amplitude", "0"], "GtawidError", ("amplitude", "0.0")),
     (["--levels", "1"], "GtawidError", ("levels", "2", "1")),
     (["--period", "-0.5"], "GtawidError", ("period", "-0.5")),
+    (["--period", "1e308"], "GtawidError", ("period", "finite", "1e+308")),  # 200 x: inf
     (["--min-hold", "60"], "GtawidError", ("min_hold", "60")),
     (["--seed", "-1"], "GtawidError", ("seed", "-1")),
     (["--max-xcorr", "2"], "GtawidError", ("max_xcorr", "2.0")),

@@ -275,6 +275,67 @@ def test_fit_refuses_to_replace_its_store(tmp_path):
     assert store.read_bytes() == STORE.read_bytes()
 
 
+# (command's arguments with {store}, {models}, {csv}, {design}: copies; the clash named)
+_SELF = [
+    ("rga {models} -o {models}", "--out", "the input MODELS"),
+    ("analyze {models} {store} -o {store}", "--out", "the input STORE"),
+    ("online {store} --models {models} -o {models}", "--out", "the input --models"),
+    ("online {store} --models {models} -o {tmp}/o.h5 --report {store}", "--report",
+     "the input STORE"),
+    ("online {store} --models {models} -o {tmp}/o.h5 --report {tmp}/o.h5", "--report",
+     "is also --out"),
+    ("online {store} --models {models} -o {tmp}/o.h5 --plot {tmp}/o.h5", "--plot",
+     "is also --out"),
+    ("control --models {models} -o {models}", "--out", "the input --models"),
+    ("simulate --excitation {csv} -o {csv}", "--out", "the input --excitation"),
+    ("simulate --excitation {store} -o {store}", "--out", "the input --excitation"),
+    ("load {csv} -o {csv}", "--out", "the input CSV"),
+    ("batch-report {models} -o {models}", "--out", "the input MODELS"),
+    ("physics {store} --models {models} -o {models}", "--out", "the input --models"),
+    ("penetration --design {design} -o {design}", "--out", "the input --design"),
+    ("rga {models} -o {tmp}/r.txt", None, None),
+]
+
+
+@pytest.mark.parametrize("args, option, clash", _SELF)
+def test_no_command_replaces_its_input_or_writes_two_outputs_to_one_file(tmp_path, args,
+                                                                         option, clash):
+    """docs/cli.md: an output path equal to an input or to another output is refused
+    before any work, even with --force, by every command that writes (the class of
+    every command checks its path parameters: gtawid.cli.OUTPUT_PARAMS); the inputs are
+    left byte for byte and no output is written. (Once only fit and excite checked: rga,
+    analyze, online, control, simulate, load, batch-report, physics and penetration
+    replaced their own input with --force.) The last case is no clash: it writes."""
+    files = {"store": tmp_path / "s.h5", "models": tmp_path / "m.json",
+             "csv": tmp_path / "e.csv", "design": tmp_path / "d.toml"}
+    files["store"].write_bytes(STORE.read_bytes())
+    files["models"].write_bytes(MODELS.read_bytes())
+    files["csv"].write_bytes((ROOT / "results" / "excitation.csv").read_bytes())
+    files["design"].write_bytes((ROOT / "experiments" / "penetration.toml").read_bytes())
+    before = {k: p.read_bytes() for k, p in files.items()}
+    argv = args.format(tmp=tmp_path, **files).split() + ["--force"]
+    if option is None:                      # no clash: written
+        r = run(*argv)
+        assert r.exit_code == 0, r.output
+        assert (tmp_path / "r.txt").read_text().strip()
+        return
+    assert_user_error(run(*argv), option, clash)
+    assert {k: p.read_bytes() for k, p in files.items()} == before
+    assert not (tmp_path / "o.h5").exists()
+
+
+def test_a_fifo_or_device_is_not_replaced_by_force(tmp_path):
+    """--force onto a FIFO (or a device node) is refused in one line, the FIFO left a
+    FIFO: a file is written beside the target and renamed onto it, which would replace
+    the node itself."""
+    import stat
+
+    fifo = tmp_path / "ff"
+    os.mkfifo(fifo)
+    assert_user_error(run("rga", MODELS, "-o", fifo, "--force"), "is not a regular file")
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
 def test_check_distinct_paths_sees_links(tmp_path):
     from gtawid.io.files import check_distinct_paths
 

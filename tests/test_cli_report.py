@@ -69,6 +69,22 @@ def test_a_fitted_models_file(tmp_path):
     assert "## Eq. 8, the general model" in r.stdout
 
 
+def test_model_selects_the_models_of_a_models_json(tmp_path, models, paper):
+    """--model 1,general reports what the library reports of those two models alone (it
+    was ignored for a models.json: the whole file, whatever the names); an unknown name
+    is one line and exit 2."""
+    from gtawid.core.model import ModelSet
+
+    r = run("report", models, "--model", "1,general")
+    assert r.exit_code == 0, r.output
+    whole = load_models(models)
+    mine = ModelSet({n: whole.models[n] for n in ("1", "general")}, whole.operating_point)
+    assert r.stdout == reproduction_report(mine, paper).to_markdown()
+    table = r.stdout.split("## Table 2, width subsystem\n\n")[1].split("\n\n")[0]
+    assert [line.split(" | ")[0] for line in table.splitlines()[2:]] == ["| 1"]
+    assert_user_error(run("report", models, "--model", "9"), "no model '9'")
+
+
 def test_existing_files_need_force(tmp_path, models):
     out = tmp_path / "out"
     out.mkdir()

@@ -51,6 +51,27 @@ def test_bb_model_round_trips_and_refuses_bad_input():
         BackWidthModel.fit(X[:3], y[:3])
 
 
+@pytest.mark.parametrize("doc, facts", [
+    ([1, 2], ("m.json", "not a bb model", "a JSON list", "bb_model.json")),
+    ({"terms": 5}, ("m.json", "no key 'params', 'cov', 'sigma', 'nobs', 'smooth'",)),
+    ({"models": {}}, ("m.json", "no key 'terms'",)),
+    ("cov", ("m.json", "cov must be 3 x 3 finite numbers")),
+    ("nobs", ("m.json", "nobs must be an integer >= 1", "2.5")),
+])
+def test_a_file_that_is_no_bb_model_is_named_with_what_is_wrong(doc, facts):
+    """--bb-model of another file (a list, a models.json, a damaged bb_model.json) is one
+    ControlError naming the file and the key at fault (it once quoted Python's own
+    words: "list indices must be integers or slices, not str")."""
+    good = BackWidthModel.fit(*_xy(), smooth=4).to_dict()
+    if doc == "cov":
+        doc = {**good, "cov": [[1.0, 0.0], [0.0, 1.0]]}
+    elif doc == "nobs":
+        doc = {**good, "nobs": 2.5}
+    with pytest.raises(ControlError) as e:
+        BackWidthModel.from_dict(doc, "m.json")
+    assert all(f in str(e.value) for f in facts), str(e.value)
+
+
 def test_moving_average_against_a_loop():
     rng = np.random.default_rng(0)
     x = rng.normal(size=30)

@@ -526,7 +526,8 @@ def _workflow_names(path: Path) -> set[str]:
 
 
 SEVERAL_WORKFLOW_CALLS = {
-    "__init__.py": {"write_text"},                       # emit: a file instead of stdout
+    "__init__.py": {"write_text",                        # emit: a file instead of stdout
+                    "check_distinct_paths"},             # Command: no output is an input
     "chain.py": {"check_writable", "write_text"},        # the reproduction chain's steps
     "process.py": {"process_check", "run_process_show"},  # 2 commands, one call each
 }

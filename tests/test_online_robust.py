@@ -52,6 +52,18 @@ def _general(models) -> tuple[MAModel, dict]:
 
 
 # ------------------------------------------------------------------ bounds, not corruption
+def test_a_prior_too_wide_for_float64_is_refused_and_the_bound_is_taken(case):
+    """--p0 above gtawid.online.realtime.P0_MAX (1e12) is one line and exit 2 (1e20 once ended
+    in numpy's LinAlgError, a traceback: from about 1e16 the update 1 + phi' P phi loses
+    the data's digits); 1e12 itself runs."""
+    tmp, store, models, _ = case
+    assert_user_error(run("online", store, "--models", models, "--out", tmp / "w.h5",
+                          "--p0", "1e20"), "p0", "1e+12", "1e+20")
+    assert not (tmp / "w.h5").exists()
+    ok = run("online", store, "--models", models, "--out", tmp / "w.h5", "--p0", "1e12")
+    assert ok.exit_code == 0, ok.output
+
+
 def test_flat_prior_through_the_cli_is_statsmodels_ols_of_the_real_time_model(case):
     tmp, store, models, exps = case
     out = tmp / "flat.h5"

@@ -152,6 +152,47 @@ def test_tune_chooses_each_controllers_point_of_least_mean_bb_rms(monkeypatch):
     assert chosen["open-loop"] == {}
 
 
+@pytest.mark.parametrize("edit, facts", [
+    (("move_scale = [", "move_scale = [] #"), ("tuning.move_scale", "non-empty", "[]")),
+    (('plant = "physics"', 'plant = "individual:3"'), ("study.plant", "physics",
+                                                      "'individual:3'")),
+    (("[objective]", "[objective]\nbogus = 1"), ("[objective]", "unknown key 'bogus'",
+                                                "bb_target_mm")),
+    (("\n[full]\n", "\n[full]\nseedz = 3\n"), ("[full]", "unknown key 'seedz'",)),
+    (("\n[study]\n", "\n[studdy]\nx = 1\n[study]\n"), ("unknown key 'studdy'",)),
+])
+def test_a_design_that_cannot_be_studied_is_refused_on_reading(tmp_path, edit, facts):
+    """An empty tuning grid and a plant that measures no bb are refused when the design
+    is read, in one line naming the key (they once ended in pandas tracebacks after
+    the tuning runs); so is a key the design does not have (a typo once left its
+    setting at the default, silently)."""
+    text = open(load_design.__globals__["DEFAULT_DESIGN"]).read()
+    assert edit[0] in text
+    mine = tmp_path / "d.toml"
+    mine.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises((ControlError, DataFileError)) as e:
+        load_design(mine)
+    assert all(f in str(e.value) for f in facts), str(e.value)
+
+
+def test_tuning_runs_that_score_no_bb_are_one_error(monkeypatch):
+    """When no tuning run of a controller scores bb (objective.score_from after the runs'
+    end), tune stops with one ControlError naming score_from, not pandas' idxmin of an
+    all-NaN column."""
+    from dataclasses import replace
+
+    import gtawid.studies.penetration as P
+
+    d = replace(load_design(), tuning_scenarios=("none",), replicates=1,
+                move_scale=(1.0,), controllers=("open-loop", "pi"), score_from=1e9)
+    monkeypatch.setattr(P, "run_one", lambda *a, **k: SimpleNamespace(
+        t=np.arange(3.0), outputs=np.zeros((3, 3)), close=0, events=()))
+    monkeypatch.setattr(P, "_metrics", lambda ctx, run: {"bb_rms_mm": np.nan,
+                                                        "score": 1.0, "at_bound": 0.0})
+    with pytest.raises(ControlError, match="score_from 1e\\+09 s"):
+        P.tune(P._Context(None, None, d, None, None, None), 1)
+
+
 def test_score_and_at_bound_by_hand():
     """The study's score is the mean of rms / sigma over the outputs (rms_h 2, rms_b 6,
     sigma (1, 3): (2 + 2) / 2 = 2) and at_bound the share of the closed-loop samples at

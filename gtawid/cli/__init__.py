@@ -175,21 +175,40 @@ def _one_line_usage() -> Iterator[None]:
         raise OneLineUsageError(e.format_message(), e.ctx) from None
 
 
+OUTPUT_PARAMS = frozenset({"out", "report", "report_path", "plot", "plot_dir", "plot_path",
+                           "csv_path", "xcorr_path", "directory"})
+"""The path parameters (click's names) of the commands that name a file or folder the
+command writes; every other path parameter names one it reads (:class:`Command`)."""
+
+
 class Command(click.Command):
     """A ``gtawid`` command: an empty path (``''``) given to a path argument or option
     (a :class:`click.Path`) is a usage error naming it, never taken for the current
-    folder (``Path('')`` is ``.``)."""
+    folder (``Path('')`` is ``.``); an output (:data:`OUTPUT_PARAMS`) that names an input
+    or another output is refused before any work, even with ``--force``
+    (:func:`gtawid.io.files.check_distinct_paths`)."""
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         rest = super().parse_args(ctx, args)
+        outputs: dict[str, str] = {}
+        inputs: dict[str, str] = {}
         for param in self.params:
             if not isinstance(param.type, click.Path):
                 continue
             value = ctx.params.get(param.name)
-            if any(v is not None and str(v) == ""
-                   for v in (value if isinstance(value, (tuple, list)) else (value,))):
+            values = value if isinstance(value, (tuple, list)) else (value,)
+            if any(v is not None and str(v) == "" for v in values):
                 raise click.BadParameter("an empty path names no file or folder",
                                          ctx=ctx, param=param)
+            name = (next((o for o in param.opts if o.startswith("--")), None)
+                    or param.human_readable_name)
+            kept = outputs if param.name in OUTPUT_PARAMS else inputs
+            for i, v in enumerate(v for v in values if v is not None):
+                kept[name if i == 0 else f"{name} ({i + 1})"] = v
+        if outputs:
+            from gtawid.workflows import check_distinct_paths
+
+            check_distinct_paths(outputs, inputs)
         return rest
 
 

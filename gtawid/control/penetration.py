@@ -167,17 +167,46 @@ class BackWidthModel:
                 "heldout_nobs": self.heldout_nobs}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "BackWidthModel":
-        try:
-            if list(d["terms"]) != list(TERMS):
-                raise ValueError(f"terms {d['terms']}")
-            p, cov = np.asarray(d["params"], float), np.asarray(d["cov"], float)
-            if p.shape != (3,) or cov.shape != (3, 3) or not np.all(np.isfinite(p)):
-                raise ValueError("params/cov shapes")
-            return cls(p, cov, float(d["sigma"]), int(d["nobs"]), int(d["smooth"]),
-                       d.get("heldout_rms"), int(d.get("heldout_nobs", 0)))
-        except (KeyError, TypeError, ValueError) as err:
-            raise ControlError(f"not a bb model ({err})") from None
+    def from_dict(cls, d: Any, where: str = "the bb model") -> "BackWidthModel":
+        """The model of :meth:`to_dict` (``bb_model.json`` of ``gtawid penetration
+        --plot``); a :class:`ControlError` naming ``where`` and the key at fault."""
+        what = ("expected the bb_model.json gtawid penetration --plot writes "
+                "(keys terms, params, cov, sigma, nobs, smooth)")
+        if not isinstance(d, dict):
+            raise ControlError(f"{where}: not a bb model: a JSON {type(d).__name__}, "
+                               f"{what}")
+        missing = [k for k in ("terms", "params", "cov", "sigma", "nobs", "smooth")
+                   if k not in d]
+        if missing:
+            raise ControlError(f"{where}: not a bb model: no key "
+                               f"{', '.join(map(repr, missing))}; {what}")
+        if d["terms"] != list(TERMS):
+            raise ControlError(f"{where}: terms must be {list(TERMS)}, got {d['terms']!r}")
+
+        def array(key, shape):
+            try:
+                a = np.asarray(d[key], float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.shape != shape or not np.all(np.isfinite(a)):
+                raise ControlError(f"{where}: {key} must be {' x '.join(map(str, shape))} "
+                                   f"finite numbers, got {d[key]!r:.60}")
+            return a
+
+        def number(key, kind, low):
+            v = d[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= low \
+                    or (kind is int and v != int(v)) or not np.isfinite(v):
+                noun = "an integer" if kind is int else "a number"
+                raise ControlError(f"{where}: {key} must be {noun} >= {low}, got {v!r}")
+            return kind(v)
+
+        held = d.get("heldout_rms")
+        if held is not None:
+            held = number("heldout_rms", float, 0)
+        return cls(array("params", (3,)), array("cov", (3, 3)), number("sigma", float, 0),
+                   number("nobs", int, 1), number("smooth", int, 1), held,
+                   number("heldout_nobs", int, 0) if "heldout_nobs" in d else 0)
 
 
 @dataclass(frozen=True)

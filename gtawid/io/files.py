@@ -38,11 +38,17 @@ def check_writable(path: str | os.PathLike, force: bool) -> Path:
     Raises
     ------
     GtawidError
-        ``path`` exists and ``force`` is false, or ``path`` is a directory.
+        ``path`` exists and ``force`` is false, ``path`` is a directory, or it is no
+        regular file (a FIFO, a device, a socket: a file written here replaces what
+        is at its path, so ``--force`` would replace the device node itself).
     """
     p = Path(path)
     if p.is_dir():
         raise GtawidError(f"{p} is a directory, expected a file path")
+    if p.exists() and not p.is_file():
+        raise GtawidError(f"{p} is not a regular file (a FIFO, device or socket): gtawid "
+                          f"writes a file beside it and renames it into place; give a "
+                          f"file path")
     if p.exists() and not force:
         raise GtawidError(f"{p} exists; use --force to overwrite it")
     return p

@@ -266,6 +266,17 @@ class PhysicsParams:
         if doc.get("format") != PHYSICS_FORMAT:
             raise DataFileError(f"{file}: format must be {PHYSICS_FORMAT!r}, "
                                 f"got {doc.get('format')!r}")
+        known = {"format"} | {f"{section}.{key}" for section, key, _ in _SCHEMA.values()}
+
+        def keys(node: Any, prefix: str = "") -> list[str]:
+            return [k for name, v in node.items() for k in
+                    (keys(v, f"{prefix}{name}.") if isinstance(v, dict)
+                     else [f"{prefix}{name}"])]
+
+        unknown = [k for k in keys(doc) if k not in known]
+        if unknown:             # a typo would otherwise leave its constant at the default
+            raise DataFileError(f"{file}: unknown key {', '.join(map(repr, unknown))} (the "
+                                f"keys are those of experiments/physics.toml)")
         values: dict[str, Any] = {}
         for f, (section, key, kind) in _SCHEMA.items():
             node: Any = doc

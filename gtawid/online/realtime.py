@@ -75,6 +75,12 @@ DEFAULT_WINDOW = defaults.ONLINE_WINDOW
 DEFAULT_P_MAX = defaults.ONLINE_P_MAX
 """The largest eigenvalue of P, as a multiple of ``p0``, when none is given."""
 
+P0_MAX = 1e12
+"""The largest ``p0`` taken (``online --p0``): the RLS update of the paper's real-time
+model (``1 + phi' P phi`` with ``P = p0 I``) keeps its digits to 1e15 and loses them from
+1e16 (a singular matrix on results/store.h5); 1e12 leaves three digits of margin and is
+still a flat prior (docs/online.md checks batch least squares at 1e8 and 1e10)."""
+
 EVENTS: tuple[str, ...] = ("gated", "covariance_bounded", "resets")
 """What :attr:`OutputTrack.events` and the live output count, per output: samples the
 innovation gate refused, steps where the covariance bound acted, divergences that
@@ -130,8 +136,10 @@ class OnlineSettings:
         if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
             raise OnlineError(f"horizon must be an int >= 1 (samples), got {h!r}")
         if not (isinstance(self.p0, (int, float)) and math.isfinite(self.p0)
-                and self.p0 > 0):
-            raise OnlineError(f"p0 must be a number > 0, got {self.p0!r}")
+                and 0 < self.p0 <= P0_MAX):
+            raise OnlineError(f"p0 must be a number > 0 and <= {P0_MAX:g} "
+                              f"(a larger prior covariance loses the update to rounding), "
+                              f"got {self.p0!r}")
         for name in ("gate", "p_max"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool)

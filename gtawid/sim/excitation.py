@@ -149,6 +149,9 @@ class ExcitationSpec:
         check_int(self.samples, "samples", 20)
         check_real(self.period, "period", 0, low_open=True, unit="s")
         record = self.samples * self.period
+        if not math.isfinite(record):
+            raise invalid("period", f"a number > 0 whose record of {self.samples} samples "
+                                    f"is a finite duration (s)", self.period)
         if self.min_hold is not None and (not is_real(self.min_hold) or self.min_hold <= 0
                                           or self.min_hold > record / 4):
             raise invalid("min_hold", f"None or a number > 0 and <= samples*period/4 = "

@@ -43,7 +43,7 @@ from gtawid.control.controllers import PAPER_INPUT_WEIGHT, Settings
 from gtawid.control.penetration import (BackWidthLoop, BackWidthModel, OpenLoop,
                                         SetpointLine, scale_pi)
 from gtawid.control.study import at_bound, reach, saturation
-from gtawid.errors import ControlError
+from gtawid.errors import ControlError, DataFileError
 from gtawid.io.paper import Paper, data_file, read_toml
 
 DESIGN_FORMAT = "gtawid.penetration/1"
@@ -108,12 +108,36 @@ class Design:
         return asdict(self)
 
 
+DESIGN_KEYS: dict[str, tuple[str, ...]] = {
+    "objective": ("bb_target_mm", "band", "score_from", "pixel_x"),
+    "bb_model": ("smooth", "train_seed", "heldout_seed", "conditions"),
+    "study": ("plant", "scenarios", "blend_plants", "controllers", "seeds", "seed", "reach"),
+    "tuning": ("scenarios", "replicates", "first_replicate", "move_scale", "offset_memory",
+               "alpha", "outer_gain", "measure_every", "bb_forgetting"),
+}
+"""The keys of each table of a design TOML (:func:`load_design` refuses any other)."""
+
+FULL_KEYS: tuple[str, ...] = ("seeds", "scenarios", "controllers", "blend_plants",
+                              "conditions", "scenarios_tuning") + tuple(
+    k for k in DESIGN_KEYS["tuning"] if k != "scenarios")
+"""The keys ``[full]`` may override (``scenarios_tuning``: the tuning's ``scenarios``)."""
+
+
 def load_design(path: str | Path | None = None, full: bool = False,
                 seeds: int | None = None) -> Design:
     """Read the design TOML (default ``experiments/penetration.toml``); ``full``: with its
     ``[full]`` overrides; ``seeds`` replaces the evaluation replicates."""
     top = read_toml(Path(path) if path else DEFAULT_DESIGN, DESIGN_FORMAT,
                     "the penetration design TOML")
+    for section, known in (("", ("format",) + tuple(DESIGN_KEYS) + ("full",)),
+                           *DESIGN_KEYS.items(), ("full", FULL_KEYS)):
+        table = top.table if not section else top.table.get(section, {})
+        unknown = [k for k in (table if isinstance(table, dict) else ()) if k not in known]
+        if unknown:             # a typo would otherwise leave its setting at the default
+            where = f"[{section}] " if section else ""
+            raise DataFileError(f"{path or DEFAULT_DESIGN}: {where}unknown key "
+                                f"{', '.join(map(repr, unknown))}; the keys are "
+                                f"{', '.join(known)}")
     ob, bm, st, tu = (top.sub(k) for k in ("objective", "bb_model", "study", "tuning"))
     if full and "full" in top.table:
         over = top.sub("full")
@@ -128,6 +152,12 @@ def load_design(path: str | Path | None = None, full: bool = False,
             raise f.fail(key, "a non-empty list of names", v)
         return tuple(v)
 
+    def points(key):                         # a tuning grid: at least one point
+        v = tu.numbers(key)
+        if not v:
+            raise tu.fail(key, "a non-empty list of numbers (the grid tune searches)", [])
+        return v
+
     d = Design(bb_target_mm=ob.number("bb_target_mm", True), band=ob.number("band", True),
                score_from=ob.number("score_from"),
                pixel_x=ob.number("pixel_x", True), smooth=bm.integer("smooth", 1),
@@ -141,14 +171,18 @@ def load_design(path: str | Path | None = None, full: bool = False,
                reach=st.number("reach", True), tuning_scenarios=names(tu, "scenarios"),
                replicates=tu.integer("replicates", 1),
                first_replicate=tu.integer("first_replicate", 0),
-               move_scale=tu.numbers("move_scale"), offset_memory=tu.numbers("offset_memory"),
-               alpha=tu.numbers("alpha"), outer_gain=tu.numbers("outer_gain"),
+               move_scale=points("move_scale"), offset_memory=points("offset_memory"),
+               alpha=points("alpha"), outer_gain=points("outer_gain"),
                measure_every=tu.integer("measure_every", 1),
                bb_forgetting=tu.number("bb_forgetting", True))
     unknown = [c for c in d.controllers if c not in BASE]
     if unknown:
         raise ControlError(f"penetration design: controller {unknown[0]!r} is not one of "
                            f"{', '.join(BASE)}")
+    if d.plant.partition(":")[0] != "physics":
+        raise ControlError(f"penetration design: study.plant must be the physics plant "
+                           f"(physics or physics:N), the one that measures the back-side "
+                           f"width bb the study scores; got {d.plant!r}")
     if d.heldout_seed == d.train_seed:
         raise ControlError("penetration design: heldout_seed must differ from train_seed")
     if d.first_replicate < d.seeds:
@@ -327,6 +361,10 @@ def tune(ctx: _Context, jobs: int = defaults.STUDY_JOBS, tally: _Tally | None = 
             sub = frame[frame.controller == c]
             keyed = sub.assign(key=sub.point.map(lambda p: tuple(sorted(p.items()))))
             mean = keyed.groupby("key", sort=False)[["bb_rms_mm", "score"]].mean()
+            if not mean.bb_rms_mm.notna().any():
+                raise ControlError(f"penetration design: no tuning run of {c} scored the "
+                                   f"back-side width bb: objective.score_from "
+                                   f"{d.score_from:g} s is at or after the runs' end")
             best = mean.bb_rms_mm.idxmin()
             chosen[c] = dict(best)
             for key, r in mean.iterrows():
