@@ -914,6 +914,8 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
             finally:
                 if cluster is not None:
                     cluster.close()
+        # what every weld does beside its search, on the largest store (before it goes)
+        floor = batch_floor(store, Grid(d, m), args.repeat) if search_ms and sizes else None
     table = pd.DataFrame(rows)
     table.attrs["note"] = (
         f"`gtawid fit STORE -o X.h5` (streamed, bounded memory) against `-o models.json` "
@@ -936,13 +938,23 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
         for r in batch:
             summary.append((f"batch CPU per weld at {r['welds']:,} welds, grid {d}/{m} (ms)",
                             f"{r['cpu_ms_per_weld']:.1f}"))
-        if search_ms:
+        if floor:
             last = batch[-1]
             ratio = last["cpu_ms_per_weld"] / (2 * search_ms)
             footer.append(f"batch CPU per weld at {last['welds']:,} welds / the search "
                           f"alone of its two outputs ({2 * search_ms:.1f} ms): {ratio:.2f}")
             summary.append((f"batch CPU per weld / search alone, {last['welds']:,} welds "
                             "(x; goal 1.3)", f"{ratio:.2f}"))
+            parts = sum(floor.values())
+            footer.append(
+                "The batch's floor per weld, in this process (best of --repeat, the last "
+                "store's welds): " + ", ".join(f"{k} {v:.2f} ms" for k, v in floor.items())
+                + f"; (the search alone + these) / the search alone = "
+                f"{(2 * search_ms + parts) / (2 * search_ms):.2f}, before the results are "
+                "encoded and written, the general model's passes and the worker pool.")
+            summary.append(("batch floor: (search + read + fit + diagnostics + recorded "
+                            "intervals) per weld / search alone (x)",
+                            f"{(2 * search_ms + parts) / (2 * search_ms):.2f}"))
     for kind, found in (("LocalCluster", dask_rows), ("running", running_rows)):
         for n in dict.fromkeys(r["welds"] for r in found):
             mine = [r for r in found if r["welds"] == n]
@@ -974,6 +986,37 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
     if footer:
         table.attrs["footer"] = "\n\n".join(footer)
     return table
+
+def batch_floor(store: str, grid: Grid, repeat: int, welds: int = 300) -> dict[str, float]:
+    """CPU ms per weld (both outputs; the best of ``repeat`` passes over the first
+    ``welds`` welds of ``store``) of what every weld of a batch does beside its search:
+    reading and checking it (:func:`gtawid.io.store.read_experiments`), fitting the
+    chosen structure (:func:`fit_lagged`), its residual diagnostics and the recorded
+    gain intervals (:func:`gtawid.ident.average.record`); the searches (whose CPU the
+    search section measures) are run once, outside the clock."""
+    from gtawid.ident.average import record
+    from gtawid.ident.diagnostics import residual_diagnostics
+    from gtawid.ident.search import search_output
+    from gtawid.io.store import read_experiments
+
+    exps = read_experiments(store)[:welds]
+    names = [e.name for e in exps]
+    keys = [(e, o) for e in exps for o in e.output_names]
+    datas = [stack([e], o, grid.max_lag) for e, o in keys]
+    found = [search_output(x, grid) for x in datas]
+    fits = [fit_lagged(x, r.structure) for x, r in zip(datas, found)]
+    clock = time.process_time
+    ms = {
+        "read and check": best_of(lambda: read_experiments(store, names), repeat, clock),
+        "fit": best_of(lambda: [fit_lagged(stack([e], o, grid.max_lag), r.structure)
+                                for (e, o), r in zip(keys, found)], repeat, clock),
+        "diagnostics": best_of(lambda: [residual_diagnostics(f, [e]) for (e, _), f in
+                                        zip(keys, fits)], repeat, clock),
+        "recorded intervals": best_of(lambda: [record(r.gram, r) for r in found], repeat,
+                                      clock),
+    }
+    return {k: 1e3 * v / len(exps) for k, v in ms.items()}
+
 
 # ------------------------------------------------------------------------- control
 @section("control", "Control: one 200-sample closed-loop run")

@@ -358,3 +358,14 @@ def test_a_directory_given_as_store_says_so(tmp_path):
     with pytest.raises(StoreError, match="is a directory, expected a file"):
         read_experiments(tmp_path)
     assert_user_error(run("rga", MODELS, tmp_path), "is a directory, expected a file")
+
+
+def test_a_store_of_designs_is_said_to_have_no_outputs(tmp_path):
+    """fit of a store that `excite --out` wrote (inputs only, every output unmeasured)
+    names the output that is never measured, where it once said "the record is too
+    short" of a 200-sample record."""
+    store = tmp_path / "d.h5"
+    assert run("excite", "--out", store).exit_code == 0
+    assert_user_error(run("fit", store, "-o", tmp_path / "m.json"),
+                      "output 'depression' is never measured", "simulate or load")
+    assert not (tmp_path / "m.json").exists()

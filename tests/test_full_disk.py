@@ -59,7 +59,7 @@ def leftovers(folder: Path) -> list[str]:
 def assert_refused(result, path: Path, before: bytes | None) -> None:
     assert_user_error(result, str(path), "cannot be written",
                       "[Errno 28] No space left on device",
-                      "left as it was" if before is not None else "no file was written")
+                      "left as it was" if before is not None else "it was not written")
     if before is None:
         assert not path.exists()
     else:
@@ -111,6 +111,30 @@ def fill(disk: Path) -> None:
         assert e.errno == errno.ENOSPC
     finally:
         os.close(fd)
+
+
+def test_a_command_of_several_files_says_which_it_wrote_when_one_fails(tmp_path,
+                                                                       monkeypatch):
+    """export writes one CSV per weld: the disk filling at the third leaves the first two
+    (each complete) and the one-line error names them, where it once said "no file was
+    written" (report writes its tables through the same gtawid.io.files.write_each)."""
+    store = tmp_path / "s.h5"
+    assert run("simulate", "--out", store, "--experiments", "1,2,3").exit_code == 0
+    real, seen = open, []
+
+    def third_fails(path, mode="r", *args, **kw):
+        fh = real(path, mode, *args, **kw)
+        if str(path).endswith(".tmp") and "w" in mode:
+            seen.append(path)
+            return FullDisk(fh) if len(seen) == 3 else fh
+        return fh
+
+    monkeypatch.setattr(files, "open", third_fails, raising=False)
+    out = tmp_path / "csv"
+    r = run("export", store, out)
+    assert_user_error(r, str(out / "3.csv"), "it was not written",
+                      f"written before it: {out / '1.csv'}, {out / '2.csv'}")
+    assert sorted(p.name for p in out.iterdir()) == ["1.csv", "2.csv"]
 
 
 def test_a_real_64k_file_system(tmp_path, tiny_disk):

@@ -75,6 +75,8 @@ BAD_CASES = [
                            "depression)"),
     ("wrong_field_count.csv", " line 5: 4 fields, the header has 5"),
     ("duplicate_column.csv", " line 1: column 'current' appears more than once"),
+    ("no_header.csv", " line 1: no header (the line holds numbers): the first line must "
+                      "name the columns (t, current, arc_length, depression, width)"),
     ("empty_file.csv", ": empty file; expected a header line"),
     ("input_out_of_range.csv", " line 4: current 150 A is outside the permitted range "
                                "[105, 135] A (1 sample(s) outside)"),

@@ -340,6 +340,18 @@ def test_write_rejects_bad_experiments(tmp_path, change, message):
     assert not (tmp_path / "s.h5").exists()
 
 
+@pytest.mark.parametrize("name", ["a,b", " ", " a", "b "])
+def test_write_refuses_a_name_no_option_could_select(tmp_path, name):
+    """A name with a comma or a space at either end is refused on writing (--experiments
+    and --model split on ',' and strip spaces: 'a,b' was written, then 'export
+    --experiments a,b' found no 'a', 'b'); a space inside is a name like any other."""
+    with pytest.raises(StoreError, match="could not be selected"):
+        write_experiments(tmp_path / "s.h5", [make_experiment(name)])
+    assert not (tmp_path / "s.h5").exists()
+    write_experiments(tmp_path / "t.h5", [make_experiment("run 1")])
+    assert list_experiments(tmp_path / "t.h5") == ["run 1"]
+
+
 def test_write_rejects_nan_input_and_repeated_names(tmp_path):
     e = make_experiment("1", n=6)
     e.inputs[1, 2] = np.nan

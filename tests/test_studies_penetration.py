@@ -156,6 +156,10 @@ def test_tune_chooses_each_controllers_point_of_least_mean_bb_rms(monkeypatch):
     (("move_scale = [", "move_scale = [] #"), ("tuning.move_scale", "non-empty", "[]")),
     (('plant = "physics"', 'plant = "individual:3"'), ("study.plant", "physics",
                                                       "'individual:3'")),
+    (("move_scale = [1.0, 3.0]", "move_scale = [1.0, -1.0]"), ("tuning.move_scale",
+                                                              "> 0", "-1")),
+    (("offset_memory = [0.9]", "offset_memory = [1.5]"), ("tuning.offset_memory",
+                                                          "(0, 1)", "1.5")),
     (("[objective]", "[objective]\nbogus = 1"), ("[objective]", "unknown key 'bogus'",
                                                 "bb_target_mm")),
     (("\n[full]\n", "\n[full]\nseedz = 3\n"), ("[full]", "unknown key 'seedz'",)),
@@ -164,8 +168,9 @@ def test_tune_chooses_each_controllers_point_of_least_mean_bb_rms(monkeypatch):
 def test_a_design_that_cannot_be_studied_is_refused_on_reading(tmp_path, edit, facts):
     """An empty tuning grid and a plant that measures no bb are refused when the design
     is read, in one line naming the key (they once ended in pandas tracebacks after
-    the tuning runs); so is a key the design does not have (a typo once left its
-    setting at the default, silently)."""
+    the tuning runs); so are a key the design does not have (a typo once left its
+    setting at the default, silently) and a tuning value the controllers cannot take
+    (it was named by the controllers' option, "input_weight (--weights)")."""
     text = open(load_design.__globals__["DEFAULT_DESIGN"]).read()
     assert edit[0] in text
     mine = tmp_path / "d.toml"

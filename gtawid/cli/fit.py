@@ -100,7 +100,7 @@ class HeldOut(click.ParamType):
 @click.option("--jobs", type=int, default=defaults.FIT_JOBS, show_default=True,
               help="Worker processes for the searches, at most (1: in this process): a "
                    "models.json fit starts one per 2.5 million structures scored (the "
-                   "paper's six experiments, 1.8 million: none); with --executor dask, "
+                   "paper's six experiments, 2.1 million: none); with --executor dask, "
                    "the LocalCluster's workers.")
 @click.option("--estimator", type=click.Choice(ESTIMATORS), default=defaults.FIT_ESTIMATOR,
               show_default=True,

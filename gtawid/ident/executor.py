@@ -160,8 +160,8 @@ def local_pool(jobs: int) -> ProcessPoolExecutor:
 WORKER_MIN_STRUCTURES = 2_500_000
 """Structures scored per worker below which a local pool costs more than it saves: two
 forked workers cost about 0.15 s more CPU than the same fit in one process (measured on
-the paper's six experiments, 1.8 million structures: 1.05 -> 1.19 s CPU, fresh processes),
-about 10 % of the CPU of 2.5 million structures."""
+the paper's six experiments, 2.1 million structures in 14 searches of 152,100: 1.05 ->
+1.19 s CPU, fresh processes), about 10 % of the CPU of 2.5 million structures."""
 
 
 def workers_for(jobs: int, structures: int) -> int:

@@ -533,6 +533,13 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
         (training) record has scored samples of an output; the message gives the largest
         feasible grid.
     """
+    for e in experiments:       # before the grid: no record is long enough for none
+        for j, o in enumerate(e.output_names):
+            if not e.measured[j].any():
+                raise SearchError(f"experiment {e.name!r}: output {o!r} is never measured "
+                                  f"(a store of excitation designs holds inputs only: "
+                                  f"simulate or load the welds first, or leave the "
+                                  f"experiment out with --experiments)")
     train = [training_split(e, settings.validate)[0] for e in experiments]
     for o in train[0].output_names:
         failed = []

@@ -16,7 +16,7 @@ import io
 import json
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -56,7 +56,7 @@ def check_writable(path: str | os.PathLike, force: bool) -> Path:
 
 def _write_failed(target: Path, existed: bool, err: OSError) -> GtawidError:
     cause = " ".join(str(err).split()) or type(err).__name__
-    kept = "the existing file is left as it was" if existed else "no file was written"
+    kept = "the existing file is left as it was" if existed else "it was not written"
     return GtawidError(f"{target}: cannot be written ({cause}); {kept}")
 
 
@@ -208,6 +208,34 @@ def _same_path(a: str | os.PathLike, b: str | os.PathLike) -> bool:
 def _named(paths: dict[str, str | os.PathLike | None]) -> list[tuple[str, str | os.PathLike]]:
     """The (name, path) pairs of the paths given (not None, not empty)."""
     return [(k, v) for k, v in paths.items() if v is not None and str(v) != ""]
+
+
+def write_each(writes: Iterable[Callable[[], Path]]) -> list[Path]:
+    """Call each writer (each writes one file, atomically, and returns its path) in
+    turn: the paths written. When one fails, its one-line error also names the files
+    the writers before it wrote (they stay: each is complete), so that a message never
+    says less was written than was.
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> def bad():
+    ...     raise GtawidError(f"{d / 'b'}: cannot be written (disk full); it was not written")
+    >>> try:
+    ...     write_each([lambda: write_text(d / "a", "x"), bad])
+    ... except GtawidError as e:
+    ...     print(str(e).endswith(f"it was not written; written before it: {d / 'a'}"))
+    True
+    """
+    done: list[Path] = []
+    for write in writes:
+        try:
+            done.append(write())
+        except GtawidError as e:
+            if not done:
+                raise
+            raise GtawidError(f"{e}; written before it: {', '.join(map(str, done))}") \
+                from None
+    return done
 
 
 def check_distinct_paths(outputs: dict[str, str | os.PathLike | None],

@@ -52,7 +52,7 @@ from gtawid.core.cells import parse_cells
 from gtawid.core.process import Process
 from gtawid.core.validate import check_int, check_real
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning
-from gtawid.io.files import atomic_output, check_writable
+from gtawid.io.files import atomic_output, check_writable, write_each
 from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_range,
                              check_store_target, read_experiments, write_experiments)
 
@@ -114,6 +114,15 @@ def _read_rows(p: Path, canonical: Sequence[str] = CSV_COLUMNS
     return header, rows[1:]
 
 
+def _is_number_or_empty(cell: str) -> bool:
+    """Whether a header cell is a number or empty (a line of data, not of names)."""
+    try:
+        float(cell)
+    except ValueError:
+        return not cell.strip()
+    return True
+
+
 def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
                   optional: Sequence[str] = (), canonical: Sequence[str] = CSV_COLUMNS
                   ) -> dict[str, tuple[int, str]]:
@@ -125,6 +134,9 @@ def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
     if unknown:
         raise DataFileError(f"columns: unknown column {', '.join(map(repr, unknown))}; "
                             f"expected one of {', '.join(canonical)}")
+    if all(_is_number_or_empty(h) for h in header):
+        raise DataFileError(f"{p} line 1: no header (the line holds numbers): the first "
+                            f"line must name the columns ({', '.join(canonical)})")
     repeated = sorted({h for h in header if header.count(h) > 1})
     if repeated:
         raise DataFileError(f"{p} line 1: column {', '.join(map(repr, repeated))} "
@@ -436,4 +448,4 @@ def export_store(store: str | os.PathLike, directory: str | os.PathLike, *,
         raise GtawidError(f"{d} exists and is not a directory")
     exps = read_experiments(store, names)
     targets = [check_writable(d / f"{e.name}.csv", force) for e in exps]
-    return [export_csv(e, t, force) for e, t in zip(exps, targets)]
+    return write_each(lambda e=e, t=t: export_csv(e, t, force) for e, t in zip(exps, targets))

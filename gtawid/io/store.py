@@ -115,6 +115,16 @@ def _check_name(name: Any, where: str) -> None:
                          f"'/', got {name!r}")
 
 
+def _check_new_name(name: str, where: str) -> None:
+    """A name written to a store must be one ``--experiments`` and ``--model`` can
+    select (they split on commas and strip spaces): no comma, no space at either end
+    (a store written before this rule is still read)."""
+    if "," in name or name != name.strip():
+        raise StoreError(f"{where}: experiment name {name!r} could not be selected "
+                         f"(--experiments and --model split on ',' and strip spaces): "
+                         f"give a name without a comma or surrounding spaces")
+
+
 def _check_names(inputs: Sequence[Any], outputs: Sequence[Any], where: str) -> None:
     chans = list(inputs) + list(outputs)
     ok = (inputs and outputs and len(set(map(str, chans))) == len(chans)
@@ -485,6 +495,7 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
         raise StoreError(f"{p}: expected at least one experiment to write, got none")
     for e in new:
         _check_experiment(e, str(p))
+        _check_new_name(e.name, str(p))
     names = [e.name for e in new]
     _check_one_process([], new, str(p))
     repeated = sorted({k for k in names if names.count(k) > 1})

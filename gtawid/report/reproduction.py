@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gtawid.errors import AnalysisError
-from gtawid.io.files import check_writable, write_text
+from gtawid.io.files import check_writable, write_each, write_text
 from gtawid.core.model import GENERAL, MAModel, ModelSet, OutputModel
 from gtawid.io.paper import Paper
 from gtawid.report.tables import format_value, render
@@ -146,7 +146,8 @@ class ReproductionReport:
         files[d / "reproduction.md"] = self.to_markdown()
         for p in files:
             check_writable(p, force)
-        return [write_text(p, text, force) for p, text in files.items()]
+        return write_each(lambda p=p, text=text: write_text(p, text, force)
+                          for p, text in files.items())
 
 
 def check_paper_channels(models: ModelSet, paper: Paper) -> None:

@@ -123,6 +123,16 @@ FULL_KEYS: tuple[str, ...] = ("seeds", "scenarios", "controllers", "blend_plants
 """The keys ``[full]`` may override (``scenarios_tuning``: the tuning's ``scenarios``)."""
 
 
+TUNING_RANGES = (
+    ("move_scale", lambda v: v > 0, "numbers > 0 (the GPC's input weights' scale)"),
+    ("offset_memory", lambda v: 0 < v < 1,
+     "numbers in (0, 1) (the T-filter and the estimators' forgetting)"),
+    ("alpha", lambda v: 0 <= v < 1, "numbers in [0, 1) (the reference smoothing)"),
+    ("outer_gain", lambda v: v > 0, "numbers > 0 (the back-width loop's gain)"),
+)
+"""Each tuning grid's key, the test of each of its values, and the range in words."""
+
+
 def load_design(path: str | Path | None = None, full: bool = False,
                 seeds: int | None = None) -> Design:
     """Read the design TOML (default ``experiments/penetration.toml``); ``full``: with its
@@ -179,6 +189,11 @@ def load_design(path: str | Path | None = None, full: bool = False,
     if unknown:
         raise ControlError(f"penetration design: controller {unknown[0]!r} is not one of "
                            f"{', '.join(BASE)}")
+    for key, ok, what in TUNING_RANGES:    # what the controllers' settings take
+        bad = [v for v in getattr(d, key) if not ok(v)]
+        if bad:
+            raise DataFileError(f"{path or DEFAULT_DESIGN}: tuning.{key} must be {what}, "
+                                f"got {bad[0]:g}")
     if d.plant.partition(":")[0] != "physics":
         raise ControlError(f"penetration design: study.plant must be the physics plant "
                            f"(physics or physics:N), the one that measures the back-side "
