@@ -1426,7 +1426,8 @@ def run_control(*, fmt: str = "text", given: Mapping[str, str] | None = None,
     else:
         text = control_table_text(result, fmt)
         if to_file:
-            write_text(out, text, force)
+            done = dataclasses.replace(done, files=(*done.files,
+                                                    str(write_text(out, text, force))))
             text = None
         elif out is not None:                  # md: the report control() wrote
             text = None

@@ -216,6 +216,24 @@ def test_bad_weight_or_alpha_names_the_option(args, frags):
     assert other not in res.stderr
 
 
+def test_iterations_beyond_the_bound_are_one_line():
+    """--iterations above gtawid.control.predictive.MAX_ITERATIONS (1,000) is refused in
+    one line (100,000 sweeps per sample once ran for minutes); the bound itself runs."""
+    assert_user_error(run("control", "--iterations", "100000"), "iterations", "1..1000",
+                      "100000")
+    assert run("control", "--iterations", "1000", "--noiseless").exit_code == 0
+
+
+@pytest.mark.parametrize("fmt", ["text", "json"])
+def test_all_says_what_it_wrote(tmp_path, fmt):
+    """control --all -o F prints "wrote F" as every writer does (it printed nothing)."""
+    out = tmp_path / f"t.{fmt}"
+    res = run("control", "--all", *SMALL, "--controllers", "pi", "--format", fmt,
+              "--out", out)
+    assert res.exit_code == 0, res.output
+    assert f"wrote {out}" in res.stderr and out.read_text().strip()
+
+
 # ---------------------------------------------------------------- 34. outputs checked first
 @pytest.fixture
 def no_table(monkeypatch):

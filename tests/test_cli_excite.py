@@ -125,6 +125,7 @@ def test_no_overwrite_without_force_and_nothing_else_written(cwd):
 # the one line must name: the argument and the value)
 @pytest.mark.parametrize("args, cls, facts", [
     (["--samples", "5"], "GtawidError", ("samples", "20", "5")),
+    (["--samples", "100000000"], "GtawidError", ("samples", "1000000", "100000000")),
     (["--amplitude", "0"], "GtawidError", ("amplitude", "0.0")),
     (["--levels", "1"], "GtawidError", ("levels", "2", "1")),
     (["--period", "-0.5"], "GtawidError", ("period", "-0.5")),

@@ -324,6 +324,13 @@ def test_no_command_replaces_its_input_or_writes_two_outputs_to_one_file(tmp_pat
     assert not (tmp_path / "o.h5").exists()
 
 
+def test_a_path_ending_in_a_slash_is_a_folder_not_a_file(tmp_path):
+    """-o newdir/ (a folder that does not exist yet) is refused in one line: Path()
+    drops the slash, so a file named newdir was written."""
+    assert_user_error(run("rga", MODELS, "-o", f"{tmp_path / 'newdir'}/"), "names a folder")
+    assert not (tmp_path / "newdir").exists()
+
+
 def test_a_fifo_or_device_is_not_replaced_by_force(tmp_path):
     """--force onto a FIFO (or a device node) is refused in one line, the FIFO left a
     FIFO: a file is written beside the target and renamed onto it, which would replace

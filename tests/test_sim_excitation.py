@@ -54,8 +54,8 @@ def design(**kw) -> Excitation:
 
 @pytest.mark.parametrize("field, value, fragment", [
     ("kind", "sine", "kind must be one of multilevel, prbs, gbn, got 'sine'"),
-    ("samples", 5, "samples must be an int >= 20, got 5"),
-    ("samples", 20.0, "samples must be an int >= 20, got 20.0"),
+    ("samples", 5, "samples must be an int in 20..1000000, got 5"),
+    ("samples", 20.0, "samples must be an int in 20..1000000, got 20.0"),
     ("period", 0.0, "period must be a number > 0 (s), got 0.0"),
     ("period", math.nan, "period must be"),
     ("min_hold", -1.0, "min_hold must be None or a number > 0"),

@@ -49,8 +49,10 @@ another name (the others have the field's)."""
 @main.command("control")
 @click.option("--plant", default=defaults.PLANT, show_default=True,
               help="The plant: individual:N (experiment N's model), general[:N] (the "
-                   "general model, mean or experiment N's intercepts) or physics[:N] (the "
-                   "physics plant under welding condition N; the paper's process only).")
+                   "general model, mean or experiment N's intercepts), physics[:N] (the "
+                   "physics plant under welding condition N; the paper's process only) or "
+                   "blend:A>B@T1-T2 (experiment A's model blended into B's between T1 and "
+                   "T2 s).")
 @click.option("--scenario", default="none", show_default=True, metavar="NAME",
               help="A scenario of experiments/scenarios.toml (listed above).")
 @click.option("--controller", type=click.Choice(CONTROLLERS), default=defaults.CONTROLLER,

@@ -52,6 +52,11 @@ CONSTRAINT_MODES = defaults.CONSTRAINT_MODES
 LOOP_COSTS = defaults.LOOP_COSTS
 """What a decoupled loop costs: its paired output only, or every output."""
 
+MAX_ITERATIONS = 1000
+"""The most Gauss-Seidel sweeps of the decoupled loops per sample: they converge at the
+rate of the sweep's spectral radius (below 1, else the block solve is used), so 1,000
+sweeps leave 0.9^1000 of the first error; 100,000 were once taken and ran for minutes."""
+
 
 @dataclass(frozen=True, eq=False)
 class FIRModel:
@@ -479,8 +484,10 @@ def plan_moves(G: np.ndarray, free: np.ndarray, w: np.ndarray, *, output_weight:
     if loop_cost not in LOOP_COSTS:
         raise ControlError(f"loop_cost must be one of {', '.join(LOOP_COSTS)}, "
                            f"got {loop_cost!r}")
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise ControlError(f"decoupling iterations must be an int >= 1, got {iterations!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) \
+            or not 1 <= iterations <= MAX_ITERATIONS:
+        raise ControlError(f"decoupling iterations must be an int in 1..{MAX_ITERATIONS}, "
+                           f"got {iterations!r}")
     x = np.zeros((n_c, nu)) if start is None else np.array(start, float).reshape(n_c, nu)
     key = (n_c, nu, G.shape[0], owner_key, tuple(int(p) for p in pairing), loop_cost)
     loops, radius = _known_loops(A.tobytes(), A.shape, key)

@@ -45,6 +45,8 @@ def check_writable(path: str | os.PathLike, force: bool) -> Path:
     p = Path(path)
     if p.is_dir():
         raise GtawidError(f"{p} is a directory, expected a file path")
+    if str(path).endswith(("/", os.sep)):       # Path() drops the slash: "d/" became "d"
+        raise GtawidError(f"{path} names a folder (it ends with '/'), expected a file path")
     if p.exists() and not p.is_file():
         raise GtawidError(f"{p} is not a regular file (a FIFO, device or socket): gtawid "
                           f"writes a file beside it and renames it into place; give a "

@@ -102,6 +102,12 @@ class Limits(Protocol):
     permitted_range: Mapping[str, tuple[float, float]]
 
 
+
+MAX_SAMPLES = 1_000_000
+"""The longest design :class:`ExcitationSpec` takes (samples; 5.8 days at the paper's
+0.5 s): its draws and checks grow with it (1e5 samples take about 3 s; 1e8 ran for
+minutes before it was stopped)."""
+
 @dataclass(frozen=True)
 class ExcitationSpec:
     """What excitation to design.
@@ -146,7 +152,7 @@ class ExcitationSpec:
 
     def __post_init__(self) -> None:
         check_choice(self.kind, "kind", KINDS)
-        check_int(self.samples, "samples", 20)
+        check_int(self.samples, "samples", 20, MAX_SAMPLES)
         check_real(self.period, "period", 0, low_open=True, unit="s")
         record = self.samples * self.period
         if not math.isfinite(record):
