@@ -1590,7 +1590,7 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     from gtawid.io.models import load_models
     from gtawid.io.physics_params import load_physics
     from gtawid.report.plots import check_plot_path
-    from gtawid.studies.physics import check_physics_welds, store_seed
+    from gtawid.studies.physics import check_physics_params, check_physics_welds, store_seed
     from gtawid.studies.physics import physics_study as study
 
     seeds = check_int(seeds, "--seeds", 1)
@@ -1603,6 +1603,9 @@ def physics_study(store: PathLike, models: PathLike, *, out: PathLike | None = N
     physics = load_physics(params)
     welds, fitted = read_experiments(store), load_models(models)
     check_physics_welds(welds, f"STORE {store}")
+    check_physics_params(welds, physics, f"STORE {store}",
+                         f"--physics-params {params}" if params is not None else
+                         "the default experiments/physics.toml")
     check_fitted_on(fitted, welds, models, store, PlantError)
     paper = paper or load_paper()
     first = store_seed(welds)

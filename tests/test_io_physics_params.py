@@ -1,5 +1,7 @@
 """Tests of gtawid.io.physics_params: the physics plant's constants file, a bad value named by its
-key. (The plant's reading of bead_width is tested with the plant in test_sim_physics.py.)
+key, an unknown key refused, and the study's check that a store's welds were simulated
+with the constants given (gtawid.studies.physics.check_physics_params). (The plant's
+reading of bead_width is tested with the plant in test_sim_physics.py.)
 """
 
 from __future__ import annotations
@@ -35,3 +37,26 @@ def test_a_key_the_file_does_not_have_is_refused(tmp_path, edit, key):
     bad.write_text(text.replace(edit[0], edit[1], 1))
     with pytest.raises(DataFileError, match=f"unknown key '{key}'"):
         load_physics(bad)
+
+
+def test_welds_of_other_constants_are_refused_by_the_study():
+    """gtawid physics repeats a store's welds with the constants it is given: welds that
+    record other constants (each weld's attrs["params"]) are refused, naming the weld and
+    the keys that differ; welds of the same constants, or recording none, pass."""
+    from types import SimpleNamespace
+
+    from gtawid.errors import GtawidError
+    from gtawid.studies.physics import check_physics_params
+
+    p = load_physics()
+    same = SimpleNamespace(name="1", attrs={"params": p.to_dict()})
+    none = SimpleNamespace(name="2", attrs={})
+    doc = p.to_dict()
+    doc["process"] = {**doc["process"], "period": 0.25}
+    doc["disturbances"] = {**doc["disturbances"],
+                           "gap": {**doc["disturbances"]["gap"], "natural": 9.0}}
+    other = SimpleNamespace(name="3", attrs={"params": doc})
+    check_physics_params([same, none], p)
+    with pytest.raises(GtawidError, match=r"weld '3' .* differ in process\.period, "
+                                          r"disturbances\.gap\.natural\)"):
+        check_physics_params([same, other], p, given="the default")

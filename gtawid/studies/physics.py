@@ -26,7 +26,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 import dataclasses
 from dataclasses import dataclass
 
@@ -826,6 +826,33 @@ def check_physics_welds(welds: Sequence[Experiment], where: str = "the store") -
             raise GtawidError(f"{need}; weld {e.name!r} has inputs "
                               f"{', '.join(e.input_names)}; outputs "
                               f"{', '.join(e.output_names)}")
+
+
+def check_physics_params(welds: Sequence[Experiment], params: PhysicsParams,
+                         where: str = "the store", given: str = "the constants given"
+                         ) -> None:
+    """Refuse welds simulated with other physics constants than ``params`` (those each
+    weld records in its ``attrs["params"]``; a weld that records none is taken as it
+    is): the study repeats the welds on other seeds with ``params``, so it would set
+    other plants beside each other. A :class:`GtawidError` naming the weld and the
+    first keys that differ."""
+    want = params.to_dict()
+    for e in welds:
+        had = e.attrs.get("params") if isinstance(e.attrs, Mapping) else None
+        if not isinstance(had, Mapping) or had == want:
+            continue
+        keys = [f"{section}.{k}" for section, table in want.items() if isinstance(table, dict)
+                for k, v in table.items() if not isinstance(v, dict)
+                and (had.get(section) or {}).get(k) != v]
+        keys += [f"{section}.{sub}.{k}" for section, table in want.items()
+                 if isinstance(table, dict) for sub, inner in table.items()
+                 if isinstance(inner, dict) for k, v in inner.items()
+                 if ((had.get(section) or {}).get(sub) or {}).get(k) != v]
+        raise GtawidError(f"{where}: weld {e.name!r} was simulated with other physics "
+                          f"constants than {given} (they differ in "
+                          f"{', '.join(keys[:4]) or 'their layout'}"
+                          f"{', ...' if len(keys) > 4 else ''}): give --physics-params "
+                          f"the file the welds were simulated with")
 
 
 def _repeat(e: Experiment, inputs: np.ndarray, seed: int, noise: bool,
