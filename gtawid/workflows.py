@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import warnings
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -410,6 +411,11 @@ def _fit(store, out, settings, *, experiments, report, force, process_file, max_
     held = None
     if held_out is not None:
         held = read_held_out(held_out, first().process, first().operating_point)
+        if _same_file(held_out, store):
+            from gtawid.errors import GtawidWarning
+            warnings.warn(f"--validate {held_out} is the store fitted: its fit % is on the "
+                          f"data the models were fitted to, not on held-out welds",
+                          GtawidWarning, stacklevel=2)
         if plot is not None:
             from gtawid.report.plots import validation_figure_paths
             validation_figure_paths(plot, [e.name for e in held], force)
@@ -504,6 +510,14 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
                 once(done.result.settings, grid.max_delay, grid.max_order, force, na=na))
         auto = dataclasses.replace(auto, left=tuple(edges(done.result.to_rows(), na)[0]))
     return dataclasses.replace(done, notes=tuple(auto.lines()))
+
+
+def _same_file(a: PathLike, b: PathLike) -> bool:
+    """Whether two existing paths name one file (links followed)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def read_held_out(path: PathLike, process: Process | None,

@@ -192,6 +192,21 @@ def test_fit_validate_file_prints_and_records_the_fit(stores, tmp_path):
         (tmp_path / "f.json").read_text())
 
 
+def test_validating_on_the_store_fitted_is_said(stores, tmp_path):
+    """fit STORE --validate STORE runs (a user may want the in-sample number) but warns
+    that the fit % is on the data fitted, not held out; another file does not warn."""
+    from helpers import run
+
+    _, train, held = stores
+    r = run("fit", train, "--out", tmp_path / "a.json", *SMALL, "--model-class", "ma",
+            "--validate", train)
+    assert r.exit_code == 0, r.output
+    assert "is the store fitted" in r.stderr and "not on held-out welds" in r.stderr
+    r = run("fit", train, "--out", tmp_path / "b.json", *SMALL, "--model-class", "ma",
+            "--validate", held)
+    assert r.exit_code == 0 and "is the store fitted" not in r.stderr
+
+
 def test_fit_validate_csv_and_the_figure(stores, tmp_path):
     from helpers import run
 
