@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gtawid import defaults
-from gtawid.core.experiment import Experiment
+from gtawid.core.experiment import Experiment, check_outputs_measured
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, MODEL_CLASSES, RATIONAL_CLASSES, MAModel, ModelSet
 from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
@@ -1742,6 +1742,8 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     exps = read_experiments(store, experiments, process=given,
                             process_from=str(process_file))
     process = _online_process(mfile, given, process_file, exps, store)
+    from gtawid.errors import OnlineError
+    check_outputs_measured(exps, OnlineError)
     if report is not None and seeds > 0:
         check_study_process(process)
     chosen = mfile.models

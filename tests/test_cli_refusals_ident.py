@@ -368,11 +368,16 @@ def test_a_directory_given_as_store_says_so(tmp_path):
 
 
 def test_a_store_of_designs_is_said_to_have_no_outputs(tmp_path):
-    """fit of a store that `excite --out` wrote (inputs only, every output unmeasured)
-    names the output that is never measured, where it once said "the record is too
-    short" of a 200-sample record."""
+    """fit and online of a store that `excite --out` wrote (inputs only, every output
+    unmeasured) name the output that is never measured (gtawid.core.experiment.
+    check_outputs_measured), where fit once said "the record is too short" of a
+    200-sample record."""
     store = tmp_path / "d.h5"
     assert run("excite", "--out", store).exit_code == 0
     assert_user_error(run("fit", store, "-o", tmp_path / "m.json"),
                       "output 'depression' is never measured", "simulate or load")
     assert not (tmp_path / "m.json").exists()
+    # online too (it printed numpy's "Mean of empty slice" and a table of dashes, exit 0)
+    assert_user_error(run("online", store, "--models", MODELS, "-o", tmp_path / "o.h5"),
+                      "output 'depression' is never measured")
+    assert not (tmp_path / "o.h5").exists()

@@ -76,9 +76,10 @@ class HeldOut(click.ParamType):
                    "fitted model on it as MATLAB's compare does, free-run and k = 1, 5, 10 "
                    "step fit % = 100 (1 - |y - yhat| / |y - mean y|) per output, printed "
                    "and kept in models.json under validation. Without --model-class, "
-                   "also choose the class: fit ma, arx and fir-kernel and keep per output "
-                   "the one of the best free-run fit % on the file (all scored on the "
-                   "same samples; an unstable ARX is never chosen but with "
+                   "also choose the class: fit ma, arx, fir-kernel and oe (the arx fit "
+                   "refitted by free-run error) and keep per output the one of the best "
+                   "free-run fit % on the file (all scored on the same samples; an "
+                   "unstable ARX or OE is never chosen but with "
                    "--initial-state estimate; "
                    "validation.class_choice). Default: none.")
 @click.option("--initial-state", type=click.Choice(defaults.INITIAL_STATES),

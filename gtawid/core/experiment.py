@@ -126,3 +126,25 @@ class Experiment:
         data.update(zip(self.input_names, self.inputs))
         data.update(zip(self.output_names, outs))
         return pd.DataFrame(data)
+
+
+def check_outputs_measured(experiments, error: type[Exception] = GtawidError) -> None:
+    """Refuse an experiment with an output that is never measured (a store of excitation
+    designs holds inputs only): there is nothing to fit or estimate. ``error`` names the
+    experiment and the output.
+
+    >>> import numpy as np
+    >>> e = Experiment("d", 0.5, np.zeros((2, 30)), np.full((2, 30), np.nan),
+    ...                np.zeros((2, 30), bool), 0.5 * np.arange(30))
+    >>> check_outputs_measured([e])
+    Traceback (most recent call last):
+    ...
+    gtawid.errors.GtawidError: experiment 'd': output 'depression' is never measured (a store of excitation designs holds inputs only: simulate or load the welds first, or leave the experiment out with --experiments)
+    """
+    for e in experiments:
+        for j, o in enumerate(e.output_names):
+            if not e.measured[j].any():
+                raise error(f"experiment {e.name!r}: output {o!r} is never measured (a "
+                            f"store of excitation designs holds inputs only: simulate or "
+                            f"load the welds first, or leave the experiment out with "
+                            f"--experiments)")

@@ -35,7 +35,7 @@ from gtawid.core.regressors import scored_rows, stack
 from gtawid.core.validate import check_choice, check_fraction, check_int
 from gtawid.ident.criteria import CRITERIA, DEFAULT_CRITERION
 from gtawid.ident.search import Grid, SearchResult, check_grid, search_output
-from gtawid.core.experiment import Experiment
+from gtawid.core.experiment import Experiment, check_outputs_measured
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: quick start-up
     import pandas as pd
@@ -533,13 +533,7 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
         (training) record has scored samples of an output; the message gives the largest
         feasible grid.
     """
-    for e in experiments:       # before the grid: no record is long enough for none
-        for j, o in enumerate(e.output_names):
-            if not e.measured[j].any():
-                raise SearchError(f"experiment {e.name!r}: output {o!r} is never measured "
-                                  f"(a store of excitation designs holds inputs only: "
-                                  f"simulate or load the welds first, or leave the "
-                                  f"experiment out with --experiments)")
+    check_outputs_measured(experiments, SearchError)    # before the grid's lengths
     train = [training_split(e, settings.validate)[0] for e in experiments]
     for o in train[0].output_names:
         failed = []
