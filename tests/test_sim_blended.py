@@ -49,3 +49,17 @@ def test_blended_plant_is_the_weighted_sum_of_its_two_models():
     resid = np.array([noisy.step(*row)[:2] for row in u[:-1]]) - got
     sd0 = models.individual["1"].outputs["depression"].sigma
     assert np.nanstd(resid[t < 20, 0]) == pytest.approx(sd0, rel=0.4)
+
+
+def test_a_blend_of_an_experiment_there_is_not_names_the_blend():
+    """blend:1>9@40-60 names the plant typed and the missing model, not the
+    'individual:9' the blend builds inside."""
+    from gtawid.control.study import Models, make_plant
+    from gtawid.io.paper import load_paper
+    from gtawid.sim.scenarios import load_scenarios
+
+    paper = load_paper()
+    with pytest.raises(ControlError, match=r"plant 'blend:1>9@40-60': no individual model "
+                                           r"'9' .* to blend"):
+        make_plant("blend:1>9@40-60", Models.from_paper(paper), paper,
+                   load_scenarios()["none"], seed=0, n_samples=200, process=paper.process)

@@ -129,6 +129,11 @@ def make_plant(name: str, models: Models, paper: Paper, scenario: Scenario, *, s
         from gtawid.sim.blended import BlendedPlant, parse_blend
 
         a, b, t1, t2 = parse_blend(arg)
+        missing = [e for e in (a, b) if e not in models.individual]
+        if missing:
+            raise ControlError(f"plant {name!r}: no individual model {missing[0]!r} in "
+                               f"{models.source} to blend (have "
+                               f"{', '.join(models.individual) or 'none'})")
         ends = [make_plant(f"individual:{e}", models, paper, scenario, seed=None,
                            n_samples=n_samples, noise=False, process=process)
                 for e in (a, b)]
