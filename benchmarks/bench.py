@@ -947,13 +947,15 @@ def batch_section(args, bench: Bench | None = None) -> pd.DataFrame:
                             "(x; goal 1.3)", f"{ratio:.2f}"))
             parts = sum(floor.values())
             footer.append(
-                "The batch's floor per weld, in this process (best of --repeat, the last "
-                "store's welds): " + ", ".join(f"{k} {v:.2f} ms" for k, v in floor.items())
+                "The batch's floor per weld, in this process (best of --repeat, the first "
+                "300 welds of the largest store): "
+                + ", ".join(f"{k} {v:.2f} ms" for k, v in floor.items())
                 + f"; (the search alone + these) / the search alone = "
-                f"{(2 * search_ms + parts) / (2 * search_ms):.2f}, before the results are "
-                "encoded and written, the general model's passes and the worker pool.")
-            summary.append(("batch floor: (search + read + fit + diagnostics + recorded "
-                            "intervals) per weld / search alone (x)",
+                f"{(2 * search_ms + parts) / (2 * search_ms):.2f}: a lower bound, without "
+                "the search's ranking and result (search_output beyond rss_table), the "
+                "results' encoding and writing, the general model's passes and the pool.")
+            summary.append(("batch floor, a lower bound: (search + read + fit + diagnostics "
+                            "+ recorded intervals) per weld / search alone (x)",
                             f"{(2 * search_ms + parts) / (2 * search_ms):.2f}"))
     for kind, found in (("LocalCluster", dask_rows), ("running", running_rows)):
         for n in dict.fromkeys(r["welds"] for r in found):

@@ -164,7 +164,7 @@ def excite(*, samples: int | None = None, period: float | None = None,
         if path is not None:
             check_writable(path, force)
     if out is not None:
-        check_store_target(Path(out), force, append)
+        check_store_target(out, force, append)
     if plot is not None:
         check_plot_path(plot)
     from gtawid.sim.excitation import design_excitation, spec_for_process
@@ -263,7 +263,7 @@ def simulate(out: PathLike, *, excitation: PathLike | None = None, seed: int = 0
     Written
         ``result`` the list of :class:`~gtawid.core.experiment.Experiment`; ``files`` the store.
     """
-    check_store_target(Path(out), force, append)
+    check_store_target(out, force, append)
     if model is not None:
         first = 1
         if append and not force and Path(out).exists():
@@ -1513,7 +1513,7 @@ def simulate_physics(out: PathLike, *, excitation: PathLike | None = None, seed:
     from gtawid.io.physics_params import load_physics
     from gtawid.sim.physics import simulate_physics as run
 
-    check_store_target(Path(out), force, append)
+    check_store_target(out, force, append)
     paper = paper or load_paper()
     physics = load_physics(params)
     inputs = _excitation_inputs(excitation, paper, strict)

@@ -324,11 +324,36 @@ def test_no_command_replaces_its_input_or_writes_two_outputs_to_one_file(tmp_pat
     assert not (tmp_path / "o.h5").exists()
 
 
+def test_what_reads_and_writes_one_file_on_purpose_is_not_refused(tmp_path):
+    """The output check refuses no legitimate command line: a store added to (--append)
+    may also be read (simulate --excitation S --append -o S keeps the design and the
+    welds in one store), and export's two spellings of its folder given equal are one
+    output; an old spelling of an input (rga --store) is an input like STORE."""
+    store = tmp_path / "s.h5"
+    assert run("excite", "--out", store).exit_code == 0
+    r = run("simulate", "--excitation", store, "--append", "-o", store, "--experiments", "1")
+    assert r.exit_code == 0, r.output
+    assert list_experiments(store) == ["excitation", "1"]
+    logs = tmp_path / "logs"
+    r = run("export", store, logs, "--out", logs, "--experiments", "1")
+    assert r.exit_code == 0, r.output
+    assert (logs / "1.csv").exists()
+    copy = tmp_path / "c.h5"
+    copy.write_bytes(STORE.read_bytes())
+    assert_user_error(run("rga", MODELS, "--store", copy, "-o", copy, "--force"),
+                      "is also the input --store")
+    assert copy.read_bytes() == STORE.read_bytes()
+
+
 def test_a_path_ending_in_a_slash_is_a_folder_not_a_file(tmp_path):
     """-o newdir/ (a folder that does not exist yet) is refused in one line: Path()
     drops the slash, so a file named newdir was written."""
     assert_user_error(run("rga", MODELS, "-o", f"{tmp_path / 'newdir'}/"), "names a folder")
     assert not (tmp_path / "newdir").exists()
+    # the store writers too (simulate, excite, load wrote a store named newdir)
+    for argv in (("simulate", "--experiments", "1"), ("excite",)):
+        assert_user_error(run(*argv, "-o", f"{tmp_path / 'newdir'}/"), "names a folder")
+        assert not (tmp_path / "newdir").exists()
 
 
 def test_a_fifo_or_device_is_not_replaced_by_force(tmp_path):
@@ -377,6 +402,8 @@ def test_a_store_of_designs_is_said_to_have_no_outputs(tmp_path):
     assert_user_error(run("fit", store, "-o", tmp_path / "m.json"),
                       "output 'depression' is never measured", "simulate or load")
     assert not (tmp_path / "m.json").exists()
+    assert_user_error(run("fit", store, "-o", tmp_path / "m.json", "--model-class",
+                          "fir-kernel"), "output 'depression' is never measured")
     # online too (it printed numpy's "Mean of empty slice" and a table of dashes, exit 0)
     assert_user_error(run("online", store, "--models", MODELS, "-o", tmp_path / "o.h5"),
                       "output 'depression' is never measured")

@@ -95,6 +95,18 @@ def test_read_csv_errors(name, message):
     assert "\n" not in str(err.value)
 
 
+def test_numbered_column_names_mapped_by_columns_are_a_header(tmp_path):
+    """A header of numbers is a header when --column maps every needed column to it
+    (0..4 here); only when a needed column is then missing is it said to be no header."""
+    p = tmp_path / "numbered.csv"
+    p.write_text("0,1,2,3,4\n" + "".join(f"{0.5 * k},120,3,8,140\n" for k in range(30)))
+    e = read_csv(p, columns={"t": "0", "current": "1", "arc_length": "2",
+                             "depression": "3", "width": "4"}, min_samples=3)
+    assert e.n == 30 and e.inputs[0, 0] == 120.0
+    with pytest.raises(DataFileError, match="no header"):
+        read_csv(p, min_samples=3)
+
+
 def test_every_bad_file_has_a_case():
     assert sorted(p.name for p in BAD.glob("*.csv")) == sorted(
         n for n, _ in BAD_CASES if n != "no_such_file.csv")

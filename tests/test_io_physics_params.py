@@ -57,6 +57,18 @@ def test_welds_of_other_constants_are_refused_by_the_study():
                            "gap": {**doc["disturbances"]["gap"], "natural": 9.0}}
     other = SimpleNamespace(name="3", attrs={"params": doc})
     check_physics_params([same, none], p)
+    # a weld of an older gtawid records no key added since (here gap.bridge): it reads at
+    # that key's default (0), as a file without the key does, so it is the same
+    # constants as such a file's, and differs from the shipped file's bridge 1
+    import dataclasses
+
+    p0 = dataclasses.replace(p, gap_bridge=0.0)
+    older = p0.to_dict()
+    del older["disturbances"]["gap"]["bridge"]
+    was = SimpleNamespace(name="4", attrs={"params": older})
+    check_physics_params([was], p0)
+    with pytest.raises(GtawidError, match=r"weld '4' .* differ in disturbances\.gap\.bridge"):
+        check_physics_params([was], p)
     with pytest.raises(GtawidError, match=r"weld '3' .* differ in process\.period, "
                                           r"disturbances\.gap\.natural\)"):
         check_physics_params([same, other], p, given="the default")

@@ -176,9 +176,13 @@ def _one_line_usage() -> Iterator[None]:
 
 
 OUTPUT_PARAMS = frozenset({"out", "report", "report_path", "plot", "plot_dir", "plot_path",
-                           "csv_path", "xcorr_path", "directory"})
+                           "csv_path", "xcorr_path", "directory", "out_dir_alias"})
 """The path parameters (click's names) of the commands that name a file or folder the
 command writes; every other path parameter names one it reads (:class:`Command`)."""
+
+SAME_OUTPUT = {"directory": "out", "out_dir_alias": "out"}
+"""Outputs that are two spellings of one (``export STORE DIR`` or ``--out DIR``;
+``report --out-dir``): given equal, they are one output (:func:`either`)."""
 
 
 class Command(click.Command):
@@ -203,12 +207,23 @@ class Command(click.Command):
             name = (next((o for o in param.opts if o.startswith("--")), None)
                     or param.human_readable_name)
             kept = outputs if param.name in OUTPUT_PARAMS else inputs
+            same = SAME_OUTPUT.get(param.name)
+            if same is not None and value is not None and str(value) == str(
+                    ctx.params.get(same)):
+                continue                    # the other spelling of --out, given equal
             for i, v in enumerate(v for v in values if v is not None):
                 kept[name if i == 0 else f"{name} ({i + 1})"] = v
         if outputs:
             from gtawid.workflows import check_distinct_paths
 
-            check_distinct_paths(outputs, inputs)
+            if ctx.params.get("append") is True and "--out" in outputs:
+                # a store added to, not replaced: it may also be read (simulate
+                # --excitation S --append -o S); still no other output on it
+                check_distinct_paths(outputs)
+                check_distinct_paths({k: v for k, v in outputs.items() if k != "--out"},
+                                     inputs)
+            else:
+                check_distinct_paths(outputs, inputs)
         return rest
 
 
@@ -330,7 +345,7 @@ def hidden_alias(name: str, of: str):
     """An old spelling ``name`` of option ``of`` (e.g. ``--store`` of STORE), still
     accepted but not shown in --help: scripts that use it keep working."""
     dest = name.lstrip("-").replace("-", "_") + "_alias"
-    return click.option(name, dest, default=None, hidden=True,
+    return click.option(name, dest, default=None, hidden=True, type=click.Path(),
                         help=f"Old spelling of {of}.")
 
 

@@ -493,6 +493,7 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
         fewer than :data:`MIN_HELD_OUT` scored samples of an experiment; or the grid is
         too large for an experiment's record (:func:`check_grids`).
     """
+    check_outputs_measured(experiments, SearchError)    # before any length or grid
     for e in experiments:
         train, held = training_split(e, settings.validate)
         for j, o in enumerate(e.output_names):

@@ -134,7 +134,9 @@ def _column_index(p: Path, header: list[str], columns: Mapping[str, str] | None,
     if unknown:
         raise DataFileError(f"columns: unknown column {', '.join(map(repr, unknown))}; "
                             f"expected one of {', '.join(canonical)}")
-    if all(_is_number_or_empty(h) for h in header):
+    needed = [columns.get(c, c) for c in canonical if c not in optional]
+    if (all(_is_number_or_empty(h) for h in header)      # a line of data, and it is
+            and any(c not in header for c in needed)):   # not a header --column maps
         raise DataFileError(f"{p} line 1: no header (the line holds numbers): the first "
                             f"line must name the columns ({', '.join(canonical)})")
     repeated = sorted({h for h in header if header.count(h) > 1})
@@ -417,8 +419,8 @@ def load_csvs(paths: Sequence[str | os.PathLike], *, out: str | os.PathLike,
     """
     if not paths:
         raise DataFileError("paths: expected at least one CSV file, got none")
+    check_store_target(out, force, append)
     target = Path(out)
-    check_store_target(target, force, append)
     exps, seen = [], {}
     for path in paths:
         e = read_csv(path, **csv_options)

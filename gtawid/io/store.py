@@ -122,7 +122,8 @@ def _check_new_name(name: str, where: str) -> None:
     if "," in name or name != name.strip():
         raise StoreError(f"{where}: experiment name {name!r} could not be selected "
                          f"(--experiments and --model split on ',' and strip spaces): "
-                         f"give a name without a comma or surrounding spaces")
+                         f"give a name without a comma or surrounding spaces (gtawid "
+                         f"load names each weld after its CSV file: rename the file)")
 
 
 def _check_names(inputs: Sequence[Any], outputs: Sequence[Any], where: str) -> None:
@@ -370,8 +371,16 @@ def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
         userblock = 1 << len(head).bit_length()
 
 
-def check_store_target(path: Path, force: bool, append: bool) -> None:
-    """Refuse to write a store over a directory, or over a file without force or append."""
+def check_store_target(path: str | os.PathLike, force: bool, append: bool) -> None:
+    """Refuse to write a store over a directory, a path that names a folder (``d/``), a
+    FIFO or device, or over a file without force or append."""
+    if str(path).endswith(("/", os.sep)):       # Path() drops the slash: "d/" became "d"
+        raise StoreError(f"{path} names a folder (it ends with '/'), expected a store "
+                         f"file path")
+    path = Path(path)
+    if path.exists() and not (path.is_file() or path.is_dir()):
+        raise StoreError(f"{path} is not a regular file (a FIFO, device or socket): give "
+                         f"a store file path")
     if path.is_dir():
         raise StoreError(f"{path} is a directory, expected a store file path")
     if path.exists() and not (force or append):
@@ -502,7 +511,7 @@ def write_experiments(path: str | os.PathLike, experiments: Iterable[Experiment]
     if repeated:
         raise StoreError(f"{p}: experiment names must be unique; repeated: "
                          f"{', '.join(map(repr, repeated))}")
-    check_store_target(p, force, append)
+    check_store_target(path, force, append)
     with store_lock(p, lock_timeout):
         check_store_target(p, force, append)  # again: another writer may have made it
         merged = new

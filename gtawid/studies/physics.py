@@ -839,7 +839,13 @@ def check_physics_params(welds: Sequence[Experiment], params: PhysicsParams,
     want = params.to_dict()
     for e in welds:
         had = e.attrs.get("params") if isinstance(e.attrs, Mapping) else None
-        if not isinstance(had, Mapping) or had == want:
+        if not isinstance(had, Mapping):
+            continue
+        try:                    # as a file of it reads: a key added since at its default
+            had = PhysicsParams.from_dict(dict(had), "recorded").to_dict()
+        except GtawidError:
+            pass                # not a constants file now: compared as recorded
+        if had == want:
             continue
         keys = [f"{section}.{k}" for section, table in want.items() if isinstance(table, dict)
                 for k, v in table.items() if not isinstance(v, dict)
