@@ -26,11 +26,12 @@ from gtawid import defaults
 from gtawid.core.experiment import Experiment, check_outputs_measured
 from gtawid.core.process import Process
 from gtawid.core.model import GENERAL, MODEL_CLASSES, RATIONAL_CLASSES, MAModel, ModelSet
-from gtawid.errors import AnalysisError, ControlError, GtawidError, PlantError, SearchError
+from gtawid.errors import (AnalysisError, ControlError, GtawidError, GtawidWarning,
+                           OnlineError, PlantError, SearchError)
 from gtawid.core.validate import check_choice, refuse_given
 from gtawid.ident.autogrid import GRID_MODES
 from gtawid.ident.identify import Identification, Settings, identify, training_split
-from gtawid.io.files import check_distinct_paths, check_writable, write_text
+from gtawid.io.files import check_distinct_paths, check_writable, same_path, write_text
 from gtawid.io.process import (constants_process, is_default_process, is_other_process,
                                paper_process, process_entry, read_process)
 from gtawid.io.store import (LOCK_TIMEOUT, check_permitted_range, check_store_target,
@@ -175,10 +176,6 @@ def excite(*, samples: int | None = None, period: float | None = None,
                           f"multilevel")
     exc: Excitation = design_excitation(design, process)
     if period is not None and not np.isclose(period, process.period, rtol=1e-9):
-        import warnings
-
-        from gtawid.errors import GtawidWarning
-
         warnings.warn(f"--period {period:g} s is not the period of process "
                       f"{process.name!r}, {process.period:g} s: its plants (simulate) "
                       f"refuse this design", GtawidWarning, stacklevel=2)
@@ -411,8 +408,7 @@ def _fit(store, out, settings, *, experiments, report, force, process_file, max_
     held = None
     if held_out is not None:
         held = read_held_out(held_out, first().process, first().operating_point)
-        if _same_file(held_out, store):
-            from gtawid.errors import GtawidWarning
+        if same_path(held_out, store):
             warnings.warn(f"--validate {held_out} is the store fitted: its fit % is on the "
                           f"data the models were fitted to, not on held-out welds",
                           GtawidWarning, stacklevel=2)
@@ -510,14 +506,6 @@ def _grid_auto(once, settings: Settings, max_delay, max_order, force: bool,
                 once(done.result.settings, grid.max_delay, grid.max_order, force, na=na))
         auto = dataclasses.replace(auto, left=tuple(edges(done.result.to_rows(), na)[0]))
     return dataclasses.replace(done, notes=tuple(auto.lines()))
-
-
-def _same_file(a: PathLike, b: PathLike) -> bool:
-    """Whether two existing paths name one file (links followed)."""
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
 
 
 def read_held_out(path: PathLike, process: Process | None,
@@ -1742,7 +1730,6 @@ def online(store: PathLike, models: PathLike, out: PathLike, *, model: str = "ge
     exps = read_experiments(store, experiments, process=given,
                             process_from=str(process_file))
     process = _online_process(mfile, given, process_file, exps, store)
-    from gtawid.errors import OnlineError
     check_outputs_measured(exps, OnlineError)
     if report is not None and seeds > 0:
         check_study_process(process)
@@ -1774,7 +1761,6 @@ def _online_process(mfile, given: Process | None, process_file: PathLike | None,
     only; a store that records no process must have the model's channels
     (:func:`check_fitted_on`: an :class:`~gtawid.errors.OnlineError` naming both)."""
     from gtawid.core.process import check_same_process
-    from gtawid.errors import OnlineError
     from gtawid.io.store import store_process
 
     from_models = mfile.check_process(given, str(process_file))
@@ -1824,7 +1810,6 @@ def _model(models: PathLike, name: str):
     where it is read without the other models (:func:`gtawid.io.models.read_models`);
     a model with a same-sample channel is refused
     (:meth:`~gtawid.core.model.MAModel.check_sampled_loop`)."""
-    from gtawid.errors import OnlineError
     from gtawid.io.models import read_models
 
     mfile = read_models(models, [name])               # a models.json is parsed whole

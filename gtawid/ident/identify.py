@@ -513,7 +513,7 @@ def check_experiments(experiments: Sequence[Experiment], settings: Settings) -> 
                         f"samples); at least {MIN_HELD_OUT} are needed: raise --validate "
                         f"to >= {math.ceil(MIN_HELD_OUT / e.n * 1000) / 1000:g}")
     if not settings.fir_kernel:
-        check_grids(experiments, settings)
+        _check_grid_lengths(experiments, settings)     # measured: checked above
 
 
 def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
@@ -535,6 +535,12 @@ def check_grids(experiments: Sequence[Experiment], settings: Settings, *,
         feasible grid.
     """
     check_outputs_measured(experiments, SearchError)    # before the grid's lengths
+    _check_grid_lengths(experiments, settings, stands_for_all)
+
+
+def _check_grid_lengths(experiments: Sequence[Experiment], settings: Settings,
+                        stands_for_all: bool = False) -> None:
+    """:func:`check_grids` of experiments whose outputs are known to be measured."""
     train = [training_split(e, settings.validate)[0] for e in experiments]
     for o in train[0].output_names:
         failed = []

@@ -42,18 +42,34 @@ def check_writable(path: str | os.PathLike, force: bool) -> Path:
         regular file (a FIFO, a device, a socket: a file written here replaces what
         is at its path, so ``--force`` would replace the device node itself).
     """
+    problem = file_path_problem(path)
+    if problem is not None:
+        raise GtawidError(problem)
     p = Path(path)
-    if p.is_dir():
-        raise GtawidError(f"{p} is a directory, expected a file path")
-    if str(path).endswith(("/", os.sep)):       # Path() drops the slash: "d/" became "d"
-        raise GtawidError(f"{path} names a folder (it ends with '/'), expected a file path")
-    if p.exists() and not p.is_file():
-        raise GtawidError(f"{p} is not a regular file (a FIFO, device or socket): gtawid "
-                          f"writes a file beside it and renames it into place; give a "
-                          f"file path")
     if p.exists() and not force:
         raise GtawidError(f"{p} exists; use --force to overwrite it")
     return p
+
+
+def file_path_problem(path: str | os.PathLike, what: str = "file") -> str | None:
+    """Why ``path`` cannot be a file written here (a temporary file beside it renamed
+    onto it), or None: it is a directory, it names a folder (``d/``: ``Path()`` drops
+    the slash, so ``d`` would be written), or it is no regular file (a FIFO, a device,
+    a socket: the rename would replace the node itself). ``what`` names the file
+    (``"store file"``) in the message.
+
+    >>> file_path_problem("x/", "store file")
+    "x/ names a folder (it ends with '/'), expected a store file path"
+    """
+    p = Path(path)
+    if p.is_dir():
+        return f"{p} is a directory, expected a {what} path"
+    if str(path).endswith(("/", os.sep)):
+        return f"{path} names a folder (it ends with '/'), expected a {what} path"
+    if p.exists() and not p.is_file():
+        return (f"{p} is not a regular file (a FIFO, device or socket): gtawid writes a "
+                f"file beside it and renames it into place; give a {what} path")
+    return None
 
 
 def _write_failed(target: Path, existed: bool, err: OSError) -> GtawidError:
@@ -195,7 +211,7 @@ def existing_file(path: str | os.PathLike, error: type[GtawidError] | None = Non
     return p
 
 
-def _same_path(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+def same_path(a: str | os.PathLike, b: str | os.PathLike) -> bool:
     """``a`` and ``b`` name one file: the same absolute path, or (both existing) the same
     file through a link."""
     pa, pb = Path(a), Path(b)
@@ -270,10 +286,10 @@ def check_distinct_paths(outputs: dict[str, str | os.PathLike | None],
     given, read = _named(outputs), _named(inputs or {})
     for i, (name, path) in enumerate(given):
         for other, was in read:
-            if _same_path(path, was):
+            if same_path(path, was):
                 raise GtawidError(f"{name} {path} is also the input {other}: write the "
                                   f"result elsewhere")
         for other, was in given[:i]:
-            if _same_path(path, was):
+            if same_path(path, was):
                 raise GtawidError(f"{name} {path} is also {other}: give each output its "
                                   f"own file")

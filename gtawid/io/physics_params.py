@@ -18,6 +18,7 @@ import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 from gtawid.errors import DataFileError, PlantError
@@ -267,13 +268,7 @@ class PhysicsParams:
             raise DataFileError(f"{file}: format must be {PHYSICS_FORMAT!r}, "
                                 f"got {doc.get('format')!r}")
         known = {"format"} | {f"{section}.{key}" for section, key, _ in _SCHEMA.values()}
-
-        def keys(node: Any, prefix: str = "") -> list[str]:
-            return [k for name, v in node.items() for k in
-                    (keys(v, f"{prefix}{name}.") if isinstance(v, dict)
-                     else [f"{prefix}{name}"])]
-
-        unknown = [k for k in keys(doc) if k not in known]
+        unknown = [k for k in flat_keys(doc) if k not in known]
         if unknown:             # a typo would otherwise leave its constant at the default
             raise DataFileError(f"{file}: unknown key {', '.join(map(repr, unknown))} (the "
                                 f"keys are those of experiments/physics.toml)")
@@ -295,6 +290,22 @@ class PhysicsParams:
             object.__setattr__(params, f, v)
         params.check(lambda f: f"{file}: {where(f)}", DataFileError)
         return cls(**values)
+
+
+def flat_keys(doc: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The values of a constants document (the TOML's tables, or
+    :meth:`PhysicsParams.to_dict`) by dotted key, ``"disturbances.gap.bridge"``.
+
+    >>> flat_keys({"format": "f", "arc": {"sigma": [1], "x": {"y": 2}}})
+    {'format': 'f', 'arc.sigma': [1], 'arc.x.y': 2}
+    """
+    out: dict[str, Any] = {}
+    for name, v in doc.items():
+        if isinstance(v, Mapping):
+            out.update(flat_keys(v, f"{prefix}{name}."))
+        else:
+            out[f"{prefix}{name}"] = v
+    return out
 
 
 def load_physics(path: str | os.PathLike | None = None) -> PhysicsParams:

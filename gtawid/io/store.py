@@ -71,7 +71,7 @@ import numpy as np
 
 from gtawid import __version__
 from gtawid.errors import DataFileError, GtawidError, GtawidWarning, StoreError
-from gtawid.io.files import existing_file, hdf5_image, write_bytes
+from gtawid.io.files import existing_file, file_path_problem, hdf5_image, write_bytes
 from gtawid.core.experiment import WELD_UNITS, Experiment
 from gtawid.core.model import MAModel
 from gtawid.core.process import Process, ProcessError, check_same_process, is_dimensionless
@@ -374,15 +374,10 @@ def _store_bytes(experiments: Sequence[Experiment]) -> bytes:
 def check_store_target(path: str | os.PathLike, force: bool, append: bool) -> None:
     """Refuse to write a store over a directory, a path that names a folder (``d/``), a
     FIFO or device, or over a file without force or append."""
-    if str(path).endswith(("/", os.sep)):       # Path() drops the slash: "d/" became "d"
-        raise StoreError(f"{path} names a folder (it ends with '/'), expected a store "
-                         f"file path")
+    problem = file_path_problem(path, "store file")
+    if problem is not None:
+        raise StoreError(problem)
     path = Path(path)
-    if path.exists() and not (path.is_file() or path.is_dir()):
-        raise StoreError(f"{path} is not a regular file (a FIFO, device or socket): give "
-                         f"a store file path")
-    if path.is_dir():
-        raise StoreError(f"{path} is a directory, expected a store file path")
     if path.exists() and not (force or append):
         raise StoreError(f"{path} exists; use --force to overwrite or --append to add")
 

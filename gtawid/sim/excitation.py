@@ -101,12 +101,11 @@ class Limits(Protocol):
     operating_point: Mapping[str, float]
     permitted_range: Mapping[str, tuple[float, float]]
 
-
-
 MAX_SAMPLES = 1_000_000
 """The longest design :class:`ExcitationSpec` takes (samples; 5.8 days at the paper's
 0.5 s): its draws and checks grow with it (1e5 samples take about 3 s; 1e8 ran for
 minutes before it was stopped)."""
+
 
 @dataclass(frozen=True)
 class ExcitationSpec:

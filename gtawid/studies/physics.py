@@ -39,7 +39,7 @@ from gtawid.core.model import ModelSet
 from gtawid.errors import GtawidError
 from gtawid.ident.diagnostics import kstep_errors
 from gtawid.io.paper import Paper
-from gtawid.io.physics_params import PhysicsParams
+from gtawid.io.physics_params import PhysicsParams, flat_keys
 from gtawid.sim.excitation import ExcitationSpec, design_excitation
 from gtawid.sim.physics import (OUTPUTS_PHYSICS, PhysicsPlant, arc_state,
                                 condition_disturbances, pool_outline, simulate_physics,
@@ -847,13 +847,8 @@ def check_physics_params(welds: Sequence[Experiment], params: PhysicsParams,
             pass                # not a constants file now: compared as recorded
         if had == want:
             continue
-        keys = [f"{section}.{k}" for section, table in want.items() if isinstance(table, dict)
-                for k, v in table.items() if not isinstance(v, dict)
-                and (had.get(section) or {}).get(k) != v]
-        keys += [f"{section}.{sub}.{k}" for section, table in want.items()
-                 if isinstance(table, dict) for sub, inner in table.items()
-                 if isinstance(inner, dict) for k, v in inner.items()
-                 if ((had.get(section) or {}).get(sub) or {}).get(k) != v]
+        recorded = flat_keys(had)
+        keys = [k for k, v in flat_keys(want).items() if recorded.get(k) != v]
         raise GtawidError(f"{where}: weld {e.name!r} was simulated with other physics "
                           f"constants than {given} (they differ in "
                           f"{', '.join(keys[:4]) or 'their layout'}"
