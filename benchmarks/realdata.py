@@ -31,17 +31,16 @@ once.
 
     python benchmarks/realdata.py --data DIR --out results/realdata.md [--work DIR]
 
-`--initial-state estimate` passes `--initial-state estimate` to every `fit --validate`
-(the product then fits the initial state of an ARX/OE free run with its offset, as the
-baselines' is fitted, and may choose an unstable model; docs/methods.md, "Validation on
-held-out welds", has a run; the baselines' initial state is then fitted on the `n`
-scored samples alone, as the product fits its own);
-the default, `offset`, is what `make realdata` writes. The default run also runs the
-choice once more with `--initial-state estimate` (`ESTIMATED`; `--no-estimate` leaves it
-out) and reports it in a second table per set, beside baselines whose initial state is
-then fitted on the `n` scored samples alone (as the product fits its own) and, for the
-record, the default's baselines (the state fitted on the whole validation record): which
-option gives which number.
+`--initial-state` is passed to every `fit --validate`: `estimate` (the product's
+default, what `make realdata` writes) fits the initial state of an ARX, OE or subspace
+free run with its offset on the scored samples, as compare does, and may choose an
+unstable model; the baselines' initial state is then fitted on the same `n` scored
+samples alone. `offset` (the product's option) starts every free run from the operating
+point with an offset alone; the baselines' state is then fitted on the whole validation
+record. Each run also runs the choice once more with the other option (`SECOND`;
+`--no-second` leaves it out) and reports it in a second table per set, beside the
+baselines scored as that option scores them and, for the record, the first table's
+best: which option gives which number.
 
 DIR holds the DaISy files as distributed (heating_system.dat, CD_player_arm.dat,
 evaporator.dat, glassfurnace.dat, dryer2.dat, exchanger.dat, dryer.dat, ballbeam.dat,
@@ -67,9 +66,10 @@ import numpy as np
 import scipy.signal
 
 ROOT = Path(__file__).resolve().parents[1]
-CLASSES = ("ma", "arx", "fir-kernel", "oe")
+CLASSES = ("ma", "arx", "fir-kernel", "oe", "subspace")
 CHOSEN = "validated"      # `fit --validate VAL.csv` without --model-class: the class chosen
-ESTIMATED = "validated-estimate"   # the same with --initial-state estimate (a second column)
+SECOND = "validated-second"   # the same with the other --initial-state (a second table)
+NOT_SCORED = "n/a"        # a class that was no candidate of the choice (the JSON keeps it)
 ESTIMATION = 0.7          # the first 70 % estimates, the last 30 % validates
 
 # name: (DaISy file, process file, time column or None, input columns, output columns,
@@ -318,13 +318,18 @@ def gtawid(*args: str) -> tuple[float, str]:
     return (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime), run.stdout
 
 
+def other_state(initial_state: str) -> str:
+    """The `--initial-state` of the second table: the one the first run did not take."""
+    return "offset" if initial_state == "estimate" else "estimate"
+
+
 def study_set(data: Path, work: Path, name: str, reuse: bool = False,
-              repeat: int = 3, initial_state: str = "offset",
-              estimate: bool = True) -> dict:
-    """One set through the product and the baselines. With `reuse`, a class whose
-    models file and CPU record (`<set>_<class>.cpu`) are in `work` is not fitted again.
-    With `estimate` (and the default `initial_state`), the choice also with
-    `--initial-state estimate` (`ESTIMATED`)."""
+              repeat: int = 3, initial_state: str = "estimate",
+              second: bool = True) -> dict:
+    """One set through the product and the baselines, every `fit --validate` with
+    `--initial-state initial_state`. With `reuse`, a class whose models file and CPU
+    record (`<set>_<class>.cpu`) are in `work` is not fitted again. With `second`, the
+    choice also with the other option (`SECOND`, :func:`other_state`)."""
     u, y, meta = read_set(data, name)
     k = split(len(u))
     est, val = work / f"{name}_est.csv", work / f"{name}_val.csv"
@@ -336,20 +341,19 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False,
     default = tomllib.loads(Path(process).read_text())["process"].get("search", {}).get(
         "model_class", "ma")
     product, loaded = {}, False
-    extra = (ESTIMATED,) if estimate and initial_state == "offset" else ()
+    other = other_state(initial_state)
+    extra = (SECOND,) if second else ()
     for cls in (*CLASSES, CHOSEN, *extra):
-        out, cpu_file = work / f"{name}_{cls}.json", work / f"{name}_{cls}.cpu"
+        tag = f"{initial_state}_{cls}" if cls != SECOND else f"{other}_{CHOSEN}"
+        out, cpu_file = work / f"{name}_{tag}.json", work / f"{name}_{tag}.cpu"
         if reuse and out.exists() and cpu_file.exists():
             cpu = float(cpu_file.read_text())
         else:
             if not loaded:
                 gtawid("load", str(est), "--process", process, "--out", str(store), "--force")
                 loaded = True
-            given = () if cls in (CHOSEN, ESTIMATED) else ("--model-class", cls)
-            if initial_state != "offset":       # the default's commands as before
-                given += ("--initial-state", initial_state)
-            elif cls == ESTIMATED:
-                given += ("--initial-state", "estimate")
+            given = (() if cls in (CHOSEN, SECOND) else ("--model-class", cls)) + (
+                "--initial-state", other if cls == SECOND else initial_state)
             cpu = timed_fit("fit", str(store), "--process", process, *given, "--out",
                             str(out), "--validate", str(val), "--force", repeat=repeat)
             cpu_file.write_text(f"{cpu!r}\n")
@@ -388,21 +392,22 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False,
         arx_fit, n4_fit = scored(i, window, initial_state == "offset")
         scores = {s["model_class"]: s for s in choice["scores"] if s["output"] == out}
         if extra:
-            est = product[ESTIMATED]
-            arx_n, n4_n = scored(i, est["rows"][out]["n_samples"], whole=False)
-            also = {ESTIMATED: est["rows"][out]["fit_free"],
-                    f"{ESTIMATED}_chosen": est["choice"]["chosen"][out],
-                    f"{ESTIMATED}_n": est["rows"][out]["n_samples"],
-                    f"{ESTIMATED}_unstable": any(
+            est = product[SECOND]
+            arx_n, n4_n = scored(i, est["rows"][out]["n_samples"], whole=other == "offset")
+            also = {SECOND: est["rows"][out]["fit_free"],
+                    f"{SECOND}_chosen": est["choice"]["chosen"][out],
+                    f"{SECOND}_n": est["rows"][out]["n_samples"],
+                    f"{SECOND}_unstable": any(
                         s["unstable"] and s["chosen"] for s in est["choice"]["scores"]
                         if s["output"] == out),
-                    "arx_bic_on_n": arx_n, "n4sid_on_n": n4_n}
+                    "arx_bic_second": arx_n, "n4sid_second": n4_n}
         else:
             also = {}
         rows.append({
             "output": out, "window": window, "chosen": choice["chosen"][out],
             CHOSEN: product[CHOSEN]["rows"][out]["fit_free"],
-            **{f"{cls}_common": scores[cls]["fit_free"] for cls in CLASSES},
+            **{f"{cls}_common": scores[cls]["fit_free"] if cls in scores else NOT_SCORED
+               for cls in CLASSES},
             **{cls: product[cls]["rows"][out]["fit_free"] for cls in CLASSES},
             **{f"{cls}_n": product[cls]["rows"][out]["n_samples"] for cls in CLASSES},
             "arx_bic": arx_fit,
@@ -411,7 +416,8 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False,
             "n4sid": n4_fit, **also,
         })
     return {"name": name, "meta": meta, "n": len(u), "k": k, "default": default,
-            "initial_state": initial_state,
+            "initial_state": initial_state, "second_state": other if second else None,
+            "skipped": choice.get("skipped", {}),
             "product_cpu": {cls: product[cls]["cpu"] for cls in (*CLASSES, CHOSEN, *extra)},
             "arx_cpu": arx_cpu, "n4sid_cpu": n4_cpu, "n4sid_order": order, "rows": rows}
 
@@ -420,16 +426,19 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False,
 
 def pct(value: float | None) -> str:
     """A fit % as printed: one decimal; a diverging simulation as '< -999'; None (a
-    candidate the validated choice found unstable) as 'unstable'."""
+    candidate the validated choice found unstable) as 'unstable'; a class that was no
+    candidate (`NOT_SCORED`) as 'n/a'."""
     if value is None:
         return "unstable"
+    if value == NOT_SCORED:
+        return value
     return f"{value:.1f}" if value > -999 else "< -999"
 
 
 BASELINES = ("arx_bic", "n4sid")
-"""The baselines' fit % as the first table scores them (state on the whole record)."""
-ON_N = ("arx_bic_on_n", "n4sid_on_n")
-"""The same, each initial state fitted on the `n` scored samples alone."""
+"""The baselines' fit % as the first table scores them."""
+SECOND_BASELINES = ("arx_bic_second", "n4sid_second")
+"""The same as the second table scores them (its option's way)."""
 
 
 def best_baseline(row: dict, keys: tuple[str, str] = BASELINES) -> float:
@@ -445,10 +454,11 @@ def goal(res: dict, by: str = CHOSEN, keys: tuple[str, str] = BASELINES
     `keys`, whether issue 19's goal holds for it)."""
     cpu = res["product_cpu"]
     fast = cpu[by] <= 2 * cpu["arx"]
-    key = by if by in (CHOSEN, ESTIMATED) else f"{by}_common"
+    key = by if by in (CHOSEN, SECOND) else f"{by}_common"
     out = []
     for r in res["rows"]:
-        gap = (-np.inf if r[key] is None else r[key]) - best_baseline(r, keys)
+        v = r[key]
+        gap = (-np.inf if v is None or v == NOT_SCORED else v) - best_baseline(r, keys)
         out.append((r["output"], gap, bool(gap >= -1 and fast)))
     return out
 
@@ -458,53 +468,65 @@ def gap_text(gap: float) -> str:
     return f"{gap:+.1f}" if gap > -999 else "< -999"
 
 
-def estimate_summary(results: list[dict]) -> str:
-    """The headline's sentence on the choice with `--initial-state estimate` ('' when
-    the run has no such column)."""
-    runs = [res for res in results if ESTIMATED in res["product_cpu"]]
+STATE_WORDS = {
+    "estimate": ("gtawid's ARX, OE and subspace free runs start from an initial state "
+                 "fitted with the offset on the scored samples, as `compare` fits one, and "
+                 "an unstable candidate is scored and may be chosen; the baselines' "
+                 "initial state is fitted on the same `n` samples"),
+    "offset": ("every gtawid free run starts from the operating point, an output offset "
+               "alone fitted, and an unstable candidate is never chosen; the baselines' "
+               "initial state is fitted on the whole validation record, as `compare` "
+               "fits it (which favours them on slow processes)")}
+"""What each `--initial-state` means for a table's numbers."""
+
+
+def second_summary(results: list[dict]) -> str:
+    """The headline's sentence on the second table (the choice with the other
+    `--initial-state`; '' when the run has none)."""
+    runs = [res for res in results if SECOND in res["product_cpu"]]
     if not runs:
         return ""
-    on_n = [v for res in runs for v in goal(res, ESTIMATED, ON_N)]
-    first = [v for res in runs for v in goal(res, ESTIMATED)]
-    ratio = [res["product_cpu"][ESTIMATED] / res["product_cpu"]["arx"] for res in runs]
-    chosen = [(res["name"], r["output"], r[f"{ESTIMATED}_chosen"]
-               + (" (unstable)" if r[f"{ESTIMATED}_unstable"] else ""))
+    other = runs[0]["second_state"]
+    second = [v for res in runs for v in goal(res, SECOND, SECOND_BASELINES)]
+    first = [v for res in runs for v in goal(res, SECOND)]
+    ratio = [res["product_cpu"][SECOND] / res["product_cpu"]["arx"] for res in runs]
+    chosen = [(res["name"], r["output"], r[f"{SECOND}_chosen"]
+               + (" (unstable)" if r[f"{SECOND}_unstable"] else ""))
               for res in runs for r in res["rows"]]
     return (
-        f" **With `fit --validate VAL.csv --initial-state estimate`** (the second table "
-        "of each set: gtawid's ARX and OE free runs start from an initial state fitted "
-        "with the offset on the scored samples, as `compare` fits one, and an unstable "
-        "candidate is scored and may be chosen) the chosen model is within 1 point of "
-        f"the best baseline on {sum(g >= -1 for _, g, _ in on_n)} of {len(on_n)} outputs "
-        "when the baselines' initial state is fitted on the same `n` samples "
-        f"({sum(ok for _, _, ok in on_n)} of {len(on_n)} with the time test), and of the "
-        f"first table's baselines on {sum(g >= -1 for _, g, _ in first)} of {len(first)} "
-        f"({sum(ok for _, _, ok in first)} with the time test); that choice takes "
-        f"{min(ratio):.1f}-{max(ratio):.1f}x the CPU of `fit --model-class arx`. Chosen "
-        "per output: " + ", ".join(f"{n}/{o} {c}" for n, o, c in chosen) + ".")
+        f" **With `fit --validate VAL.csv --initial-state {other}`** (the second table "
+        f"of each set: {STATE_WORDS[other]}) the chosen model is within 1 point of the "
+        f"best baseline on {sum(g >= -1 for _, g, _ in second)} of {len(second)} outputs "
+        f"({sum(ok for _, _, ok in second)} of {len(second)} with the time test), and of "
+        f"the first table's baselines on {sum(g >= -1 for _, g, _ in first)} of "
+        f"{len(first)} ({sum(ok for _, _, ok in first)} with the time test); that choice "
+        f"takes {min(ratio):.1f}-{max(ratio):.1f}x the CPU of `fit --model-class arx`. "
+        "Chosen per output: " + ", ".join(f"{n}/{o} {c}" for n, o, c in chosen) + ".")
 
 
-def estimate_table(res: dict) -> list[str]:
-    """The second table of a set: the choice with `--initial-state estimate` ([] when
+def second_table(res: dict) -> list[str]:
+    """The second table of a set: the choice with the other `--initial-state` ([] when
     the run has none)."""
-    if ESTIMATED not in res["product_cpu"]:
+    if SECOND not in res["product_cpu"]:
         return []
-    cpu = res["product_cpu"]
-    lines = ["With `--initial-state estimate` (the choice's CPU "
-             f"{cpu[ESTIMATED]:.2f} s, {cpu[ESTIMATED] / cpu['arx']:.2f}x gtawid arx; the "
-             "baselines' initial state fitted on the same `n` samples, and the first "
-             "table's best for the record):", "",
-             "| output | n | chosen | chosen fit | ARX-BIC, state on n | N4SID, state on n "
-             "| best on n | chosen - best on n | goal | chosen - first table's best | goal |",
+    cpu, other = res["product_cpu"], res["second_state"]
+    on = "on n" if other == "estimate" else "on the record"
+    lines = [f"With `--initial-state {other}` (the choice's CPU "
+             f"{cpu[SECOND]:.2f} s, {cpu[SECOND] / cpu['arx']:.2f}x gtawid arx; the "
+             "baselines scored as this option scores them, and the first table's best "
+             "for the record):", "",
+             f"| output | n | chosen | chosen fit | ARX-BIC, state {on} | N4SID, state {on} "
+             "| best | chosen - best | goal | chosen - first table's best | goal |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r, (_, gap, ok), (_, gap1, ok1) in zip(res["rows"], goal(res, ESTIMATED, ON_N),
-                                               goal(res, ESTIMATED)):
+    for r, (_, gap, ok), (_, gap1, ok1) in zip(res["rows"],
+                                               goal(res, SECOND, SECOND_BASELINES),
+                                               goal(res, SECOND)):
         lines.append(
-            f"| {r['output']} | {r[ESTIMATED + '_n']} | {r[ESTIMATED + '_chosen']}"
-            + (" (unstable)" if r[ESTIMATED + "_unstable"] else "")
-            + f" | {pct(r[ESTIMATED])} | {pct(r['arx_bic_on_n'])} | {pct(r['n4sid_on_n'])} | "
-            f"{pct(best_baseline(r, ON_N))} | {gap_text(gap)} | "
-            f"{'holds' if ok else 'fails'} | {gap_text(gap1)} | "
+            f"| {r['output']} | {r[SECOND + '_n']} | {r[SECOND + '_chosen']}"
+            + (" (unstable)" if r[SECOND + "_unstable"] else "")
+            + f" | {pct(r[SECOND])} | {pct(r['arx_bic_second'])} | "
+            f"{pct(r['n4sid_second'])} | {pct(best_baseline(r, SECOND_BASELINES))} | "
+            f"{gap_text(gap)} | {'holds' if ok else 'fails'} | {gap_text(gap1)} | "
             f"{'holds' if ok1 else 'fails'} |")
     return lines + [""]
 
@@ -524,43 +546,38 @@ def report(results: list[dict]) -> str:
         "--validate VAL.csv`); fit % = free-run fit on the validation record (MATLAB's "
         "compare). gtawid's numbers are what `fit --validate` prints (model `general`). "
         "`chosen`: `fit --validate VAL.csv` without `--model-class`, which fits ma, arx and "
-        "fir-kernel (each with its own structure search) and oe (the arx fit refitted as "
-        "output error by free-run prediction error) and keeps per output the class of "
-        "the best free-run fit % on VAL.csv, every class scored on the same samples (those "
-        "after the longest lag of any class's model: `n`), an unstable ARX never chosen. "
-        "ARX-by-BIC (numpy sweep na 1..15, nb 1..15, nk 0..5) and N4SID (nfoursid, order by "
-        "the estimation fit) are scored on the same `n` final samples. The goal (issue 19): "
-        "the chosen model within 1 point of the best of ARX-by-BIC and N4SID on every "
-        "output, at <= 2x the ARX search's CPU time. CPU: user + system seconds of each "
-        "whole `gtawid fit` command (its default 2 worker processes included when the fit "
-        "is worth them), the least of up to `--repeat` (default 3) runs while they take under "
-        f"{TIMING_BUDGET:g} s of CPU in all (a fit of more runs once), and "
-        "`process_time` of the baselines, on the project's 2-core machine shared with "
-        "other jobs (so approximate).",
+        "fir-kernel (each with its own structure search), oe (the arx fit refitted as "
+        "output error by free-run prediction error) and subspace (a common denominator "
+        "per output on the arx fit's delays, its poles by PO-MOESP, refined by free-run "
+        "prediction error) and keeps per output the class of the best free-run fit % on "
+        "VAL.csv, every class scored on the same samples (those after the longest lag of "
+        "any class's model: `n`; a class whose longest lag leaves less than half of the "
+        "validation record is not a candidate). ARX-by-BIC (numpy sweep na 1..15, nb "
+        "1..15, nk 0..5) and N4SID (nfoursid, order by the estimation fit) are scored on "
+        "the same `n` final samples. The goal (issue 19): the chosen model within 1 point "
+        "of the best of ARX-by-BIC and N4SID on every output, at <= 2x the ARX search's "
+        "CPU time. CPU: user + system seconds of each whole `gtawid fit` command (its "
+        "default 2 worker processes included when the fit is worth them), the least of up "
+        f"to `--repeat` (default 3) runs while they take under {TIMING_BUDGET:g} s of CPU "
+        "in all (a fit of more runs once), and `process_time` of the baselines, on the "
+        "project's 2-core machine shared with other jobs (so approximate).",
         "",
+        f"**This run: `fit --validate VAL.csv --initial-state {results[0]['initial_state']}`"
+        f"** ({STATE_WORDS[results[0]['initial_state']]}). "
         f"**The chosen model is within 1 point of the best baseline on {fit_ok} of "
         f"{len(verdicts)} outputs; with the time test too the goal holds on {held} of "
-        f"{len(verdicts)}**: the choice (four fits) takes {min(ratio):.1f}-"
+        f"{len(verdicts)}**: the choice ({len(CLASSES)} fits) takes {min(ratio):.1f}-"
         f"{max(ratio):.1f}x the CPU of gtawid's own ARX search (`fit --model-class arx`). "
         f"The default class alone (`{results[0]['default']}`, no choice) is within 1 point "
         f"on {sum(gap >= -1 for _, gap, _ in default)} of {len(default)} on the same "
         "samples. Chosen per output: " + ", ".join(f"{n}/{o} {c}" for n, o, c in chosen)
-        + ". Read with it: (1) `ma`, `arx`, `fir-kernel`, `oe` under `on n` are the choice's "
-        "scores of each class on the common samples; `(own n)` columns are each class "
-        "fitted alone (`--model-class`), scored after its own longest lag; (2) gtawid's "
-        "validation fits an output offset, not an initial state, while the baselines' "
-        "initial state is fitted as `compare` does, which favours them on slow processes; "
-        "(3) `< -999` is a simulation that diverges, `unstable` an ARX or OE candidate with a "
-        "pole of magnitude >= 1 (never chosen); an ARX-by-BIC model with such a pole is "
-        "marked `unstable: pole` and still scored, its initial state fitted on the "
-        "validation record." + estimate_summary(results)
-        + ("" if all(r.get("initial_state", "offset") == "offset"
-                                          for r in results) else
-        " **This run: `fit --validate VAL.csv --initial-state estimate`**: gtawid's ARX "
-        "and OE free runs start from an initial state fitted with the offset, as the "
-        "baselines' do, and an unstable candidate is scored and may be chosen "
-        "(notes (2) and (3) on gtawid do not apply); every model's initial state (the "
-        "baselines' too) is fitted on the `n` scored samples alone."),
+        + ". Read with it: (1) " + ", ".join(f"`{c}`" for c in CLASSES) + " under `on n` "
+        "are the choice's scores of each class on the common samples (`n/a`: not a "
+        "candidate); `(own n)` columns are each class fitted alone (`--model-class`), "
+        "scored after its own longest lag; (2) `< -999` is a simulation that diverges, "
+        "`unstable` an ARX, OE or subspace candidate with a pole of magnitude >= 1 that the "
+        "option does not score; an ARX-by-BIC model with such a pole is marked `unstable: "
+        "pole` and still scored from its fitted initial state." + second_summary(results),
         "",
         PROVENANCE,
         "",
@@ -595,7 +612,10 @@ def report(results: list[dict]) -> str:
                   f"{res['n4sid_cpu']:.2f}. Ratios: chosen / gtawid arx = "
                   f"{cpu[CHOSEN] / cpu['arx']:.2f}, chosen / numpy ARX sweep = "
                   f"{cpu[CHOSEN] / res['arx_cpu']:.2f}.", ""]
-        lines += estimate_table(res)
+        if res.get("skipped"):
+            lines += ["Not candidates of the choice: " + "; ".join(
+                f"{c}: {why}" for c, why in res["skipped"].items()) + ".", ""]
+        lines += second_table(res)
     return "\n".join(lines)
 
 
@@ -608,11 +628,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sets", default=",".join(SETS), help="comma-separated SETS names")
     parser.add_argument("--reuse", action="store_true", help="keep the models files and CPU "
                         "records already in --work (refit only what is missing)")
-    parser.add_argument("--initial-state", choices=("offset", "estimate"), default="offset",
-                        help="gtawid fit --validate's --initial-state (default offset)")
-    parser.add_argument("--no-estimate", action="store_true", help="leave out the second "
-                        "run of the choice with --initial-state estimate (the default "
-                        "run's second table of each set)")
+    parser.add_argument("--initial-state", choices=("offset", "estimate"),
+                        default="estimate", help="gtawid fit --validate's --initial-state "
+                        "(default estimate, the product's)")
+    parser.add_argument("--no-second", action="store_true", help="leave out the second "
+                        "run of the choice with the other --initial-state (the second "
+                        "table of each set)")
     parser.add_argument("--repeat", type=int, default=3, help="runs of each fit command "
                         "for its CPU time, the least reported (while under "
                         f"{TIMING_BUDGET:g} s of CPU in all; default 3)")
@@ -625,7 +646,7 @@ def main(argv: list[str] | None = None) -> int:
         results = []
         for name in names:
             results.append(study_set(args.data, work, name, args.reuse, args.repeat,
-                                     args.initial_state, not args.no_estimate))
+                                     args.initial_state, not args.no_second))
             print(f"{name}: done", file=sys.stderr)
         text = report(results)
     part = args.out.with_suffix(".part")

@@ -63,7 +63,7 @@ BB_FORGETTING = 0.8
 # --- the choice lists the library checks and the CLI offers ------------------------------
 CRITERIA: tuple[str, ...] = ("bic", "aic", "ftest")
 """The criteria that choose a structure (``--criterion``, :mod:`gtawid.ident.criteria`)."""
-MODEL_CLASSES: tuple[str, ...] = ("ma", "arx", "fir-kernel", "oe")
+MODEL_CLASSES: tuple[str, ...] = ("ma", "arx", "fir-kernel", "oe", "subspace")
 """The model classes ``gtawid fit --model-class`` identifies
 (:data:`gtawid.core.model.MODEL_CLASSES`)."""
 KERNELS: tuple[str, ...] = ("tc", "dc", "ss")
@@ -138,8 +138,10 @@ FIT_ESTIMATOR = "ls"
 """The estimator of the coefficients (``--estimator``): least squares."""
 EXECUTOR = "processes"
 """Where a batch's work runs (``--executor``): a process pool."""
-INITIAL_STATE = "offset"
-"""How the free run on held-out welds starts (``--initial-state``): from the offset."""
+INITIAL_STATE = "estimate"
+"""How the free run on held-out welds starts (``--initial-state``): a model with output
+lags from an initial state fitted with the offset, as MATLAB's ``compare`` does by
+default (``offset``: from the operating point, the offset alone)."""
 ARX_MAX_NA = 4
 """Largest number of output lags ``na`` of the ``arx`` search (``--max-na``; a process's
 ``[process.search] max_na`` may set its own): one or two poles per channel."""

@@ -416,9 +416,8 @@ def _fit(store, out, settings, *, experiments, report, force, process_file, max_
             from gtawid.report.plots import validation_figure_paths
             validation_figure_paths(plot, [e.name for e in held], force)
     check_choice(grid, "grid", GRID_MODES, error=SearchError)
-    if initial_state != "offset":   # the default is valid: no import of ident.validation
-        from gtawid.ident.validation import INITIAL_STATES
-        check_choice(initial_state, "initial_state", INITIAL_STATES, error=SearchError)
+    # the names are defaults': a plain fit does not import ident.validation
+    check_choice(initial_state, "initial_state", defaults.INITIAL_STATES, error=SearchError)
 
     def once(settings: Settings, max_delay, max_order, force: bool, names=experiments,
              to=out, report=report, held=held, na=max_na) -> Written:
@@ -544,25 +543,59 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
     is ``validation.class_choice`` of models.json). A class but the first (``ma``) that
     cannot be fitted on these data (a grid, ``max_na`` or ``taps`` too large) is left out,
     its error in ``notes`` and in ``class_choice.skipped``. The ``oe`` class is the
-    ``arx`` fit refitted as output error (:func:`~gtawid.ident.identify.oe_from_arx`: no
-    second search). A model whose outputs are of several classes is written as ``arx``
-    when one of them is (the others read as ``na = 0``; an ``oe`` output is in the ARX
-    form), else ``oe`` when one is, else as the class most outputs chose; ``settings``
-    are that class's."""
-    from gtawid.ident.identify import ModelFit, oe_from_arx
+    ``arx`` fit refitted as output error, the ``subspace`` class a common denominator on
+    the ``arx`` fit's delays and samples (:func:`~gtawid.ident.identify.refit_from_arx`:
+    no second search). A model whose outputs are of several classes is written as
+    ``arx`` when one of them is (the others read as ``na = 0``; an ``oe`` or ``subspace``
+    output is in the ARX form), else ``oe``, else ``subspace`` when one is, else as the
+    class most outputs chose; ``settings`` are that class's."""
+    from gtawid.ident.executor import shared_pool
+    from gtawid.ident.identify import ModelFit
     from gtawid.ident.validation import choose_class
     from gtawid.io.models import write_models
 
     exps, process = _store_data(store, experiments, process_file)
+    with shared_pool(settings.jobs):             # one pool for the classes' fits
+        fits, notes, skipped = _fit_classes(settings, exps, process, store, experiments,
+                                            process_file, max_delay, max_order, max_na,
+                                            force, grid)
+    validation = choose_class({c: r.model_set().models for c, r in fits.items()}, held,
+                              fits["ma"].operating_point, source=str(held_out),
+                              skipped=skipped, initial_state=initial_state)
+    chosen = validation.choice.chosen
+    picks = list(chosen.values())
+    label = next((c for c in RATIONAL_CLASSES if c in picks),
+                 max(MODEL_CLASSES, key=picks.count))
+    models = {name: ModelFit(name, m.experiments,
+                             {o: fits[chosen[o]].models[name].outputs[o] for o in chosen},
+                             label)
+              for name, m in fits[label].models.items()}
+    result = dataclasses.replace(
+        fits[label], models=models, validation=validation,
+        seconds=sum(r.seconds for r in fits.values()),
+        n_structures=sum(r.n_structures for r in fits.values()))
+    files = [str(write_models(out, result.to_dict(), force, process))]
+    if report is not None:
+        files.append(str(write_text(report, result.to_markdown(), force)))
+    return Written(result, tuple(files), notes=tuple(notes))
+
+
+def _fit_classes(settings, exps, process, store, experiments, process_file, max_delay,
+                 max_order, max_na, force, grid) -> tuple[dict, list, dict]:
+    """The candidates of :func:`_fit_choosing_class`: per class of
+    :data:`~gtawid.core.model.MODEL_CLASSES` its identification (``fits``), the lines of
+    what was done (``notes``) and the classes left out with why (``skipped``)."""
+    from gtawid.ident.identify import REFITS, refit_from_arx
+
     fits, notes, skipped = {}, [], {}
     for cls in MODEL_CLASSES:
-        if cls == "oe":
+        if cls in REFITS:
             if "arx" not in fits:
                 skipped[cls] = "no arx fit to start from"
                 notes.append(f"{cls}: not a candidate: {skipped[cls]}")
                 continue
             try:
-                fits[cls] = oe_from_arx(fits["arx"], exps)
+                fits[cls] = refit_from_arx(fits["arx"], exps, cls)
             except GtawidError as e:
                 skipped[cls] = str(e)
                 notes.append(f"{cls}: not a candidate: {e}")
@@ -588,25 +621,7 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
             continue
         notes += [f"{cls}: {line}" for line in done.notes]
         fits[cls] = done.result
-    validation = choose_class({c: r.model_set().models for c, r in fits.items()}, held,
-                              fits["ma"].operating_point, source=str(held_out),
-                              skipped=skipped, initial_state=initial_state)
-    chosen = validation.choice.chosen
-    picks = list(chosen.values())
-    label = next((c for c in RATIONAL_CLASSES if c in picks),
-                 max(MODEL_CLASSES, key=picks.count))
-    models = {name: ModelFit(name, m.experiments,
-                             {o: fits[chosen[o]].models[name].outputs[o] for o in chosen},
-                             label)
-              for name, m in fits[label].models.items()}
-    result = dataclasses.replace(
-        fits[label], models=models, validation=validation,
-        seconds=sum(r.seconds for r in fits.values()),
-        n_structures=sum(r.n_structures for r in fits.values()))
-    files = [str(write_models(out, result.to_dict(), force, process))]
-    if report is not None:
-        files.append(str(write_text(report, result.to_markdown(), force)))
-    return Written(result, tuple(files), notes=tuple(notes))
+    return fits, notes, skipped
 
 
 def _identify_in_memory(exps: Sequence[Experiment], settings: Settings) -> Identification:

@@ -559,3 +559,31 @@ def constructed_control_table(cells):
                              "replicate": r, "score": sc, "rms_h": 0.1, "rms_b": 1.0,
                              "at_constraint": share[c] * 179, "at_bound": share[c]})
     return ControlTable(pd.DataFrame(rows), 3, 0, Settings(), "constructed", paper_process())
+
+
+def rows_after(exp: Experiment, start: int) -> dict:
+    """``{experiment name: samples start .. n - 1}``: the rows a free-run fit (oe,
+    subspace) minimises over."""
+    return {exp.name: np.arange(start, exp.n)}
+
+
+def fit_one_class(folder: Path, exp: Experiment, model_class: str, *grid) -> tuple:
+    """``gtawid fit --model-class model_class *grid`` of one weld (its own model only):
+    the store, the models file, its JSON and the weld's model as models.json's reader
+    reads it, after checking the class is recorded in the model and the settings; and
+    that ``rga`` and ``analyze`` read the file."""
+    from gtawid.io.models import load_models
+
+    store = write_experiments(folder / "s.h5", [exp])
+    out = folder / "m.json"
+    r = run("fit", store, "--out", out, "--model-class", model_class, *grid, "--jobs", 1,
+            "--no-general")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert doc["models"][exp.name]["model_class"] == model_class
+    assert doc["settings"]["model_class"] == model_class
+    model = load_models(out).models[exp.name]
+    for reader in (("rga", out), ("analyze", out, store)):
+        r = run(*reader)
+        assert r.exit_code == 0, r.output
+    return store, out, doc, model

@@ -266,7 +266,7 @@ def test_the_default_scan_sees_each_form():
            "A, DEFAULT_PAD, DEFAULT_INTERVAL = 1, 3, 'average-aicc'\n"
            "def f(x, level=0.95, *, offsets: str = 'joint', jobs=3, alpha=defaults.FTEST_ALPHA):\n"
            "    pass\n"
-           "class S:\n    initial_state: str = 'offset'\n    top: int = 10\n"
+           "class S:\n    initial_state: str = 'estimate'\n    top: int = 10\n"
            "@click.option('--plant', default='individual:3')\n"
            "@click.option('-j', '--jobs', default=2)\n"
            "@click.option('--max-delay', 'max_delay', default=25)\n"
@@ -274,6 +274,6 @@ def test_the_default_scan_sees_each_form():
            "def cmd(): pass\n")
     found = _repeated_defaults(PACKAGE / "fake.py", src)
     assert [f.split(" ", 1)[1].split(" (")[0] for f in found] == [
-        "level = 0.95", "offsets = 'joint'", "initial_state = 'offset'", "top = 10",
+        "level = 0.95", "offsets = 'joint'", "initial_state = 'estimate'", "top = 10",
         "plant = 'individual:3'", "jobs = 2", "max_delay = 25",
         "method = 'average-aicc'", "pad = 3", "interval = 'average-aicc'"], found

@@ -75,3 +75,17 @@ def test_leaving_on_an_error_returns_whatever_the_workers_were_doing(state):
                           text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "raised weld 2 failed after" in done.stdout, done.stdout + done.stderr
+
+
+def test_a_shared_pool_serves_every_fit_of_the_block_and_ends_with_it():
+    import os
+
+    with ex.shared_pool(2):
+        with ex.pool(2) as first:
+            pid = first.submit(os.getpid).result()
+        with ex.pool(1) as second:              # fewer workers asked: the same pool
+            assert second is first and not first._shutdown_thread   # left running
+            assert {pid, second.submit(os.getpid).result()} <= set(first._processes)
+    assert first._shutdown_thread                                     # ended with it
+    with ex.pool(1) as alone:                   # outside: a pool of its own
+        assert alone is not first

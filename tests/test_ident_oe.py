@@ -11,18 +11,15 @@ against the plant's ``B(1) / F(1)``).
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
 from conftest import synthetic_experiment
-from helpers import run
+from helpers import fit_one_class, rows_after
 from scipy.optimize import minimize
 
 from gtawid.core.model import Channel, MAModel, OutputModel
 from gtawid.ident.oe import arx_form, fit_oe
-from gtawid.io.models import load_models
-from gtawid.io.store import write_experiments
 
 WINDOWS = {"current": (0, 2), "arc_length": (1, 1)}
 POLES = {"current": 0.8, "arc_length": 0.5}
@@ -46,7 +43,7 @@ def _experiment(sigma: float, n: int = 400, seed: int = 11):
 
 
 def _rows(exp, start: int = 3) -> dict:
-    return {exp.name: np.arange(start, exp.n)}
+    return rows_after(exp, start)
 
 
 def test_the_fit_recovers_the_poles_and_numerators_of_an_oe_plant():
@@ -124,22 +121,12 @@ def test_the_recorded_model_simulates_as_the_oe_model():
 
 
 def test_fit_model_class_oe_writes_a_model_every_arx_reader_reads(tmp_path):
-    exp = _experiment(sigma=0.02, n=300)
-    store = write_experiments(tmp_path / "s.h5", [exp])
-    out = tmp_path / "m.json"
-    r = run("fit", store, "--out", out, "--model-class", "oe", "--max-delay", 1,
-            "--max-order", 2, "--max-na", 2, "--jobs", 1, "--no-general")
-    assert r.exit_code == 0, r.output
-    doc = json.loads(out.read_text())
-    assert doc["models"]["1"]["model_class"] == "oe"
-    assert doc["settings"]["model_class"] == "oe" and doc["settings"]["max_na"] == 2
-    m = load_models(out).models["1"]
+    _, _, doc, m = fit_one_class(tmp_path, _experiment(sigma=0.02, n=300), "oe",
+                                 "--max-delay", 1, "--max-order", 2, "--max-na", 2)
+    assert doc["settings"]["max_na"] == 2
     assert m.model_class == "oe" and m.outputs["depression"].na == 2
     # B(1) / F(1): 0.7 / 0.2 = 3.5 and -0.3 / 0.5 = -0.6 (the truth), within noise
     assert m.static_gain()[0] == pytest.approx([3.5, -0.6], abs=0.05)
-    for reader in (("rga", out), ("analyze", out, store)):
-        r = run(*reader)
-        assert r.exit_code == 0, r.output
 
 
 def test_an_oe_entry_is_not_at_the_na_edge_of_the_arx_search_it_started_from():

@@ -58,7 +58,9 @@ def _numpy_fit(om: OutputModel, exp, j: int, skip: int) -> float:
 def test_the_class_of_the_best_held_out_fit_is_chosen(tmp_path, ar, want):
     train, held = _stores(tmp_path, ar)
     out = tmp_path / "m.json"
-    r = run("fit", train, "--out", out, *SMALL, *CHOOSE, "--validate", held)
+    # the offset alone (the free run from rest): what _numpy_fit writes out
+    r = run("fit", train, "--out", out, *SMALL, *CHOOSE, "--validate", held,
+            "--initial-state", "offset")
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     choice = doc["validation"]["class_choice"]
@@ -101,7 +103,7 @@ def test_an_unstable_candidate_is_never_chosen():
     assert is_unstable(grow.outputs["width"]) and not is_unstable(ma.outputs["width"])
     # the unstable model first: it would win a tie, and nothing about it is finite
     v = choose_class({"arx": {"m": grow}, "ma": {"m": ma}}, [exp], OPERATING_POINT,
-                     reference="m")
+                     reference="m", initial_state="offset")
     assert v.choice.chosen == {"depression": "ma", "width": "ma"}
     arx = [s for s in v.choice.scores if s["model_class"] == "arx"]
     assert all(s["unstable"] and s["fit_free"] is None and not s["chosen"] for s in arx)
@@ -132,7 +134,7 @@ def test_a_class_that_cannot_be_fitted_is_left_out(tmp_path):
     assert r.exit_code == 0, r.output
     choice = json.loads(out.read_text())["validation"]["class_choice"]
     assert "taps 400 is too many" in choice["skipped"]["fir-kernel"]
-    assert {s["model_class"] for s in choice["scores"]} == {"ma", "arx", "oe"}
+    assert {s["model_class"] for s in choice["scores"]} == {"ma", "arx", "oe", "subspace"}
     assert "not a candidate: fir-kernel" in r.output
 
 

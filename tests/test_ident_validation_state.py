@@ -73,7 +73,7 @@ def test_an_arx_from_nonzero_initial_outputs_is_reproduced_only_with_the_estimat
     exp = _experiment(y, u)
     est = validate({"m": _model(b0=3.0)}, [exp], OPERATING_POINT,
                    initial_state="estimate")
-    off = validate({"m": _model(b0=3.0)}, [exp], OPERATING_POINT)
+    off = validate({"m": _model(b0=3.0)}, [exp], OPERATING_POINT, initial_state="offset")
     row, plain = est.rows[0], off.rows[0]
     assert row["fit_free"] == pytest.approx(100.0, abs=1e-9)
     assert row["offset"] == pytest.approx(0.4, abs=1e-9)
@@ -143,10 +143,16 @@ def test_a_moving_average_has_the_offset_alone():
     ma = MAModel({"depression": OutputModel(CHANNELS, 0.0)})
     y = ma.outputs["depression"].predict(u, 1.0) + stream(2, 1, 19).normal(0, 0.1, N)
     exp = _experiment(y, u)
-    a = validate({"m": ma}, [exp], OPERATING_POINT, initial_state="estimate").rows[0]
-    b = validate({"m": ma}, [exp], OPERATING_POINT).rows[0]
-    assert a["initial_state"] == []
-    assert {k: v for k, v in a.items() if k != "initial_state"} == b
+    # no output lags, no state: estimate is offset, and is recorded so (the rows as
+    # before, no initial_state column); beside a model with lags it is the offset alone
+    va = validate({"m": ma}, [exp], OPERATING_POINT, initial_state="estimate")
+    vb = validate({"m": ma}, [exp], OPERATING_POINT, initial_state="offset")
+    assert va.initial_state == "offset" and va.rows == vb.rows
+    both = validate({"m": ma, "x": _model()}, [exp], OPERATING_POINT,
+                    initial_state="estimate")
+    a = next(r for r in both.rows if r["model"] == "m")
+    assert both.initial_state == "estimate" and a["initial_state"] == []
+    assert {k: v for k, v in a.items() if k != "initial_state"} == vb.rows[0]
 
 
 @pytest.mark.parametrize("ar", [(1.001,), (1.0,)])
@@ -160,7 +166,8 @@ def test_an_integrating_model_is_chosen_only_with_the_estimate(ar):
     exp = _experiment(y, u)
     ma = MAModel({"depression": OutputModel(CHANNELS, 0.0)})
     cands = {"ma": {"m": ma}, "arx": {"m": _model(ar=ar)}}
-    plain = choose_class(cands, [exp], OPERATING_POINT, reference="m")
+    plain = choose_class(cands, [exp], OPERATING_POINT, reference="m",
+                         initial_state="offset")
     est = choose_class(cands, [exp], OPERATING_POINT, reference="m",
                        initial_state="estimate")
     assert _model(ar=ar).outputs["depression"].integrates() == (ar == (1.0,))
@@ -216,7 +223,8 @@ def test_too_few_scored_samples_for_the_state_are_refused():
     exp = _experiment(_loop(AR, CHANNELS, u, 0.4, 0, (0.0, 0.0)), u)
     with pytest.raises(SearchError, match="too few to estimate an initial state"):
         validate({"m": _model()}, [exp], OPERATING_POINT, initial_state="estimate")
-    assert validate({"m": _model()}, [exp], OPERATING_POINT).rows[0]["n_samples"] == 5
+    assert validate({"m": _model()}, [exp], OPERATING_POINT,
+                    initial_state="offset").rows[0]["n_samples"] == 5
 
 
 def test_the_default_choice_says_the_estimate_would_score_an_unstable_candidate():

@@ -122,21 +122,23 @@ def test_a_missing_file_or_unknown_set_is_one_line_before_any_work(realdata, tmp
     assert not (tmp_path / "r.md").exists()
 
 
-def test_the_estimate_column_is_judged_against_baselines_scored_on_the_same_samples(
-        realdata):
-    """The choice with --initial-state estimate against the baselines whose state is
-    fitted on the n samples (ON_N), and against the first table's (hand-computed gaps);
-    the time test on its own CPU."""
-    est = realdata.ESTIMATED
-    rows = [{"output": "y", est: 97.3, "arx_bic_on_n": 97.0, "n4sid_on_n": None,
-             "arx_bic": 92.7, "n4sid": None},
-            {"output": "z", est: 50.0, "arx_bic_on_n": 48.0, "n4sid_on_n": 51.5,
-             "arx_bic": 40.0, "n4sid": 49.2}]
-    res = {"product_cpu": {"arx": 2.0, est: 3.9}, "rows": rows}
-    on_n = realdata.goal(res, est, realdata.ON_N)
-    assert [(o, round(g, 6), ok) for o, g, ok in on_n] == [("y", 0.3, True),
-                                                           ("z", -1.5, False)]
+def test_the_second_table_is_judged_against_baselines_scored_its_way(realdata):
+    """The choice with the other --initial-state against the baselines scored as that
+    option scores them (SECOND_BASELINES), and against the first table's
+    (hand-computed gaps); the time test on its own CPU; a class that was no candidate
+    fails."""
+    est = realdata.SECOND
+    rows = [{"output": "y", est: 97.3, "arx_bic_second": 97.0, "n4sid_second": None,
+             "arx_bic": 92.7, "n4sid": None, "fir-kernel_common": realdata.NOT_SCORED},
+            {"output": "z", est: 50.0, "arx_bic_second": 48.0, "n4sid_second": 51.5,
+             "arx_bic": 40.0, "n4sid": 49.2, "fir-kernel_common": 45.0}]
+    res = {"product_cpu": {"arx": 2.0, est: 3.9, "fir-kernel": 1.0}, "rows": rows}
+    second = realdata.goal(res, est, realdata.SECOND_BASELINES)
+    assert [(o, round(g, 6), ok) for o, g, ok in second] == [("y", 0.3, True),
+                                                             ("z", -1.5, False)]
     assert [(o, round(g, 6), ok) for o, g, ok in realdata.goal(res, est)] == [
         ("y", 4.6, True), ("z", 0.8, True)]
+    assert [ok for *_, ok in realdata.goal(res, "fir-kernel")] == [False, False]
+    assert realdata.pct(realdata.NOT_SCORED) == "n/a"
     res["product_cpu"][est] = 4.1                    # over 2x the arx command's CPU
     assert not any(ok for *_, ok in realdata.goal(res, est))

@@ -76,21 +76,24 @@ class HeldOut(click.ParamType):
                    "fitted model on it as MATLAB's compare does, free-run and k = 1, 5, 10 "
                    "step fit % = 100 (1 - |y - yhat| / |y - mean y|) per output, printed "
                    "and kept in models.json under validation. Without --model-class, "
-                   "also choose the class: fit ma, arx, fir-kernel and oe (the arx fit "
-                   "refitted by free-run error) and keep per output the one of the best "
-                   "free-run fit % on the file (all scored on the same samples; an "
-                   "unstable ARX or OE is never chosen but with "
-                   "--initial-state estimate; "
-                   "validation.class_choice). Default: none.")
+                   "also choose the class: fit ma, arx, fir-kernel, oe (the arx fit "
+                   "refitted by free-run error) and subspace (a common denominator on "
+                   "the arx fit's delays) and keep per output the one of the best "
+                   "free-run fit % on the file (all scored on the same samples, a class "
+                   "whose lags leave less than half of the file unscored left out; an "
+                   "unstable ARX, OE or subspace model is scored from its fitted initial "
+                   "state and may be chosen, said, but never with --initial-state "
+                   "offset; validation.class_choice). Default: none.")
 @click.option("--initial-state", type=click.Choice(defaults.INITIAL_STATES),
               default=defaults.INITIAL_STATE, show_default=True,
-              help="With --validate FILE: how each free run starts. offset = from the "
-                   "operating point, only an output offset fitted to the file; estimate "
-                   "= for a model with output lags (arx, oe) also its initial state (the "
-                   "na outputs before the first scored sample), fitted with the offset "
-                   "by least squares, as MATLAB's compare does; then the class choice "
-                   "scores an unstable ARX or OE model too and may keep it (said; e.g. "
-                   "an integrating plant). ma and fir-kernel: the offset alone.")
+              help="With --validate FILE: how each free run starts. estimate = for a "
+                   "model with output lags (arx, oe, subspace) from its initial state "
+                   "(the na outputs before the first scored sample), fitted with the "
+                   "output offset by least squares on the scored samples, as MATLAB's "
+                   "compare does by default; the class choice then scores an unstable "
+                   "model too and may keep it (said; e.g. an integrating plant). offset "
+                   "= from the operating point, only an output offset fitted; an "
+                   "unstable model is never chosen. ma and fir-kernel: the offset alone.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False), default=None,
               help="With --validate FILE: a directory for validation_<weld>.png, the "
                    "measured vs simulated (free-run) outputs of each held-out weld "
@@ -115,10 +118,14 @@ class HeldOut(click.ParamType):
                    "output lags, searched exhaustively with the inputs' delays and orders "
                    "(docs/methods.md); fir-kernel = kernel-regularized FIR; oe = output error, "
                    "one first-order denominator per input on the arx search's windows, "
-                   "fitted by free-run prediction error (docs/methods.md). Default: "
+                   "fitted by free-run prediction error; subspace = one common "
+                   "denominator per output (MATLAB's ssest: poles by PO-MOESP, order "
+                   "1..10 by BIC, refined by free-run prediction error) on the arx "
+                   "search's delays (docs/methods.md). Default: "
                    "the process's [process.search] model_class, else ma.")
 @click.option("--max-na", type=int, default=None, metavar="NA",
-              help="Largest number of output lags of the arx search (also oe's). Default: the "
+              help="Largest number of output lags of the arx search (also oe's and "
+                   "subspace's). Default: the "
                    f"process's [process.search] max_na, else {defaults.ARX_MAX_NA}.")
 @click.option("--min-lag", type=click.IntRange(0, 1), default=None, metavar="0|1",
               help="The first lag an input may act from: 1 = delays 0..max-delay (the "

@@ -40,9 +40,10 @@ MODELS_FORMAT = "gtawid.models/1"
 MODEL_CLASSES = defaults.MODEL_CLASSES
 """The model classes ``gtawid fit --model-class`` identifies: moving average (the paper's),
 ARX (output lags, :mod:`gtawid.ident.arx_search`), the kernel-regularized FIR and the
-output-error model (:mod:`gtawid.ident.oe`, recorded in the ARX form)."""
+output-error model (:mod:`gtawid.ident.oe`) and the subspace-initialised common-denominator
+model (:mod:`gtawid.ident.subspace`), both recorded in the ARX form."""
 
-RATIONAL_CLASSES = ("arx", "oe")
+RATIONAL_CLASSES = ("arx", "oe", "subspace")
 """The classes whose outputs carry output lags (``ar``: the ARX form ``q^-d B / A``)."""
 
 KERNELS = defaults.KERNELS
@@ -488,7 +489,7 @@ class MAModel:
         Keyed by output name (``depression``, ``width``); all share the same inputs.
     experiments : tuple of str
         The experiments it was fitted on (or describes).
-    model_class : {"ma", "arx", "fir-kernel", "oe"}
+    model_class : {"ma", "arx", "fir-kernel", "oe", "subspace"}
         The class (:data:`MODEL_CLASSES`); an ``arx`` or ``oe`` model's outputs carry
         ``ar`` (:data:`RATIONAL_CLASSES`; outputs without it get ``na = 0``), the others'
         do not.

@@ -44,7 +44,8 @@ with them all. The TOML schema (docs/formats.md, "Process definitions")::
     [process.search]             # optional: the default grid of ``gtawid fit``
     max_delay = 25               # samples
     max_order = 15               # samples
-    model_class = "ma"           # also "arx" (with max_na = 4 output lags), "fir-kernel", "oe"
+    model_class = "ma"           # also "arx" (with max_na = 4 output lags), "fir-kernel", "oe",
+                                 # "subspace"
     min_lag = 1                  # the first lag a channel may act from; 0: also a
                                  # same-sample term (delay -1, MATLAB's nk = 0)
 

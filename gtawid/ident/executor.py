@@ -34,6 +34,7 @@ cluster when a scheduler address is given (``tcp://host:8786``) or set in
 from __future__ import annotations
 
 import collections
+import contextlib
 import os
 import threading
 from collections.abc import Callable, Iterator, Sequence
@@ -155,6 +156,53 @@ def local_pool(jobs: int) -> ProcessPoolExecutor:
 
     return ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"),
                                initializer=_exit_with, initargs=(os.getpid(),))
+
+
+class SharedPool:
+    """One local pool for the several fits of one command (:func:`shared_pool`): made
+    on the first request, of ``jobs`` workers, and reused, so that its workers fork and
+    import what the fits need once (the class choice fits five classes: a pool per fit
+    cost about a second of CPU more on the DaISy dryer)."""
+
+    active: "SharedPool | None" = None
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs, self._pool = jobs, None
+
+    def get(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = local_pool(self.jobs)
+        return self._pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+@contextlib.contextmanager
+def shared_pool(jobs: int) -> Iterator[None]:
+    """Within the block, :func:`pool` of at most ``jobs`` workers is one pool, made when
+    first asked for and shut down at the end (nested: the outer one serves)."""
+    if SharedPool.active is not None:
+        yield
+        return
+    SharedPool.active = holder = SharedPool(jobs)
+    try:
+        yield
+    finally:
+        SharedPool.active = None
+        holder.close()
+
+
+def pool(jobs: int):
+    """A context manager giving a pool of (at most) ``jobs`` forked workers: within
+    :func:`shared_pool` (of as many workers or more) the shared one, left running; else
+    a new :func:`local_pool`, shut down at its end."""
+    held = SharedPool.active
+    if held is not None and held.jobs >= jobs:
+        return contextlib.nullcontext(held.get())
+    return local_pool(jobs)
 
 
 WORKER_MIN_STRUCTURES = 2_500_000

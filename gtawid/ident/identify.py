@@ -70,15 +70,18 @@ class Settings:
         FIR of :mod:`gtawid.ident.kernel` (taps from a marginal-likelihood delay, started
         at the search's, to the grid's longest lag; posterior mean and covariance).
         With ``model_class="fir-kernel"``: the kernel (``ls`` means ``tc``).
-    model_class : {"ma", "arx", "fir-kernel", "oe"}
+    model_class : {"ma", "arx", "fir-kernel", "oe", "subspace"}
         ``ma``: the paper's moving-average model; ``arx``: output lags ``na = 0 ..
         max_na`` searched with the inputs' structure (:mod:`gtawid.ident.arx_search`);
         ``fir-kernel``: no search, an FIR of ``taps`` lags per input
         (:mod:`gtawid.ident.firkernel`), delays up to the grid's ``max_delay`` by
         marginal likelihood; ``oe``: the ARX search, then an output-error model on its
-        windows by free-run prediction error (:mod:`gtawid.ident.oe`).
+        windows by free-run prediction error (:mod:`gtawid.ident.oe`); ``subspace``: the
+        ARX search, then one common denominator per output on its delays, its poles
+        from a subspace estimate, refined by free-run prediction error
+        (:mod:`gtawid.ident.subspace`).
     max_na : int
-        Largest number of output lags of the ARX search (``arx`` and ``oe``).
+        Largest number of output lags of the ARX search (``arx``, ``oe``, ``subspace``).
     taps : int, optional
         fir-kernel: the longest lag (samples); default :func:`firkernel.choose_taps`.
     min_lag : {1, 0} or None
@@ -167,7 +170,8 @@ class OutputResult:
     said in the model's delays."""
     na_searched: bool = True
     """The fit's output lags are the search's (ARX); False for an oe fit, whose ``ar`` is
-    one pole per input on the ARX search's windows (:func:`oe_from_arx`)."""
+    one pole per input on the ARX search's windows, a subspace fit's its own order
+    (:func:`refit_from_arx`)."""
 
     def to_dict(self, top: int = defaults.FIT_TOP) -> dict:
         if self.search is None:   # fir-kernel: its kernel, no covariance of its many taps
@@ -581,7 +585,17 @@ def _oe(experiments: list[Experiment], output: str, settings: Settings, offsets:
     return res, oe_output(experiments, arx, offsets=offsets, base=base)
 
 
-MODEL_FITS = {"arx": _arx, "oe": _oe}
+def _subspace(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
+              base: dict | None) -> tuple[SearchResult, OutputFit]:
+    """The ARX search of one output (:func:`_arx`) and the subspace-class fit on its
+    delays and samples (:func:`gtawid.ident.subspace.subspace_output`)."""
+    from gtawid.ident.subspace import subspace_output
+
+    res, arx = _arx(experiments, output, settings, offsets, base)
+    return res, subspace_output(experiments, arx, offsets=offsets, base=base)
+
+
+MODEL_FITS = {"arx": _arx, "oe": _oe, "subspace": _subspace}
 """The search and fit of one output for each searched model class but ``ma`` (whose path
 is :func:`_one`'s own; a fir-kernel has no search): ``fn(experiments, output, settings,
 offsets, base) -> (search result, OutputFit)``."""
@@ -652,7 +666,7 @@ def _checked(res: SearchResult | None, fit: OutputFit, extra: Mapping,
                         gain_intervals=extra.get("gain_intervals"),
                         kernel=extra.get("kernel"),
                         min_lag=0 if settings.min_lag == 0 else 1,
-                        na_searched=settings.model_class != "oe")
+                        na_searched=settings.model_class not in REFITS)
 
 
 def _recording(fn: Callable, *args) -> tuple:
@@ -673,7 +687,7 @@ def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
     """
     args = list(args)
     tick = finished or (lambda n: None)
-    from gtawid.ident.executor import can_fork, local_pool  # workers die with this process
+    from gtawid.ident.executor import can_fork, pool  # workers die with this process
 
     if jobs <= 1 or len(args) <= 1 or not can_fork():
         done = []
@@ -683,8 +697,8 @@ def run_jobs(fn: Callable, args: Iterable[tuple], jobs: int,
     else:
         from concurrent.futures import as_completed
 
-        with local_pool(min(jobs, len(args))) as pool:
-            futures = [pool.submit(_recording, fn, *a) for a in args]
+        with pool(min(jobs, len(args))) as workers:
+            futures = [workers.submit(_recording, fn, *a) for a in args]
             for n, _ in enumerate(as_completed(futures), 1):
                 tick(n)
             done = [f.result() for f in futures]
@@ -702,14 +716,30 @@ def _as_general(r: OutputResult, name: str) -> OutputResult:
         model, intercept={name: model.intercept_for(None)})))
 
 
-def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Identification:
-    """The ``oe`` identification of the same data as an ``arx`` one, without a second
-    search: every output of every model refitted as OE on its ARX fit's windows and
-    samples (:func:`gtawid.ident.oe.oe_output`; the general model's offsets are the
-    settings', each experiment's joint), its search record the ARX search's."""
-    from gtawid.ident.oe import MODEL_CLASS, oe_output
+REFITS = ("oe", "subspace")
+"""The classes fitted on an ARX search's result (its windows or delays and samples), by
+:func:`refit_from_arx` without a second search."""
 
-    settings = dataclasses.replace(arx.settings, model_class=MODEL_CLASS)
+
+def _refit(model_class: str) -> Callable:
+    if model_class == "oe":
+        from gtawid.ident.oe import oe_output
+        return oe_output
+    from gtawid.ident.subspace import subspace_output
+    return subspace_output
+
+
+def refit_from_arx(arx: Identification, experiments: Sequence[Experiment],
+                   model_class: str = "oe") -> Identification:
+    """The ``oe`` or ``subspace`` identification (:data:`REFITS`) of the same data as an
+    ``arx`` one, without a second search: every output of every model refitted on its
+    ARX fit's windows and samples (:func:`gtawid.ident.oe.oe_output`,
+    :func:`gtawid.ident.subspace.subspace_output`; the general model's offsets are the
+    settings', each experiment's joint), its search record the ARX search's."""
+    if model_class not in REFITS:
+        raise ValueError(f"model_class must be one of {', '.join(REFITS)}")
+    output_fit = _refit(model_class)
+    settings = dataclasses.replace(arx.settings, model_class=model_class)
     split = {e.name: training_split(e, settings.validate) for e in experiments}
     held = {n: s[1] for n, s in split.items()}
     t0 = time.perf_counter()
@@ -721,15 +751,15 @@ def oe_from_arx(arx: Identification, experiments: Sequence[Experiment]) -> Ident
         if name == GENERAL and offsets == "joint" and len(m.experiments) == 1:
             models[name] = ModelFit(name, m.experiments, {   # identify's: the individual's
                 o: _as_general(r, m.experiments[0])
-                for o, r in models[m.experiments[0]].outputs.items()}, MODEL_CLASS)
+                for o, r in models[m.experiments[0]].outputs.items()}, model_class)
             continue
         outs = {}
         for o, r in m.outputs.items():
             base = ({n: models[n].outputs[o].fit.model.level_for(None) for n in m.experiments}
                     if offsets == "individual" else None)
-            fit = oe_output(train, r.fit, offsets=offsets, base=base)
+            fit = output_fit(train, r.fit, offsets=offsets, base=base)
             outs[o] = _checked(r.search, fit, {}, train, o, settings, full, held)
-        models[name] = ModelFit(name, m.experiments, outs, MODEL_CLASS)
+        models[name] = ModelFit(name, m.experiments, outs, model_class)
     return dataclasses.replace(arx, models=models, settings=settings,
                                seconds=time.perf_counter() - t0, n_structures=0)
 

@@ -150,6 +150,143 @@ def _records(experiments: Sequence[Experiment], output: str):
     return recs
 
 
+@dataclass(frozen=True, eq=False)
+class FreeRunTargets:
+    """The samples a free-run (output-error) fit of one output minimises over, shared by
+    the ``oe`` and ``subspace`` classes: per recording its inputs and output
+    (``recs``), the rows fitted (``idx``), the target ``y`` (after any ``base``), each
+    row's recording (``group``) and the levels fitted (``n_lev``: one per recording for
+    ``joint`` offsets, else 0)."""
+
+    output: str
+    names: tuple[str, ...]
+    recs: list
+    idx: list
+    y: np.ndarray
+    group: np.ndarray
+    n_lev: int
+    offsets: str
+    base: Mapping[str, float] | None
+
+    @classmethod
+    def of(cls, experiments: Sequence[Experiment], output: str,
+           rows: Mapping[str, np.ndarray], offsets: str,
+           base: Mapping[str, float] | None) -> "FreeRunTargets":
+        """The targets of ``output`` on ``rows`` (per experiment name, the samples).
+
+        Raises
+        ------
+        SearchError
+            An unmeasured output among ``rows``; ``individual`` offsets without a
+            ``base`` level for every experiment.
+        """
+        names = [e.name for e in experiments]
+        recs = _records(experiments, output)
+        idx = [np.asarray(rows[n], dtype=int) for n in names]
+        y = np.concatenate([r[1][k] for r, k in zip(recs, idx)])
+        group = np.concatenate([np.full(len(k), g) for g, k in enumerate(idx)])
+        if not np.all(np.isfinite(y)):
+            raise SearchError(f"{output}: the rows fitted must have the output measured")
+        if offsets == "individual":
+            if base is None or any(n not in base for n in names):
+                raise SearchError("offsets 'individual' needs each experiment's level b0")
+            y = y - np.array([base[n] for n in names])[group]
+        return cls(output, tuple(names), recs, idx, y, group,
+                   len(names) if offsets == "joint" else 0, offsets, base)
+
+    def check_size(self, p: int) -> None:
+        """Refuse ``p`` parameters on no more samples (SearchError)."""
+        if len(self.y) <= p:
+            raise SearchError(f"{self.output}: {len(self.y)} samples cannot fit {p} "
+                              "parameters")
+
+    @property
+    def level_names(self) -> list[str]:
+        """The names of the fitted levels (``b0``, or ``b0[<exp>]`` of several)."""
+        if not self.n_lev:
+            return []
+        return ["b0"] if len(self.names) == 1 else [f"b0[{n}]" for n in self.names]
+
+    def record(self, theta: np.ndarray, jac: np.ndarray, resid: np.ndarray,
+               inputs: Sequence[str], structure: Mapping[str, tuple[int, int]],
+               to_arx, criterion: str | None, what: str) -> tuple[OutputFit, np.ndarray]:
+        """The :class:`~gtawid.ident.fit.OutputFit` in the ARX form of a free-run fit.
+
+        Parameters
+        ----------
+        theta : ndarray
+            The fit's parameters, the levels first (output units).
+        jac : ndarray, shape (n, p)
+            The free-run errors' Jacobian at ``theta``.
+        resid : ndarray, shape (n,)
+            ``y`` minus the free run.
+        to_arx : callable
+            ``theta -> (ar, channels)``: the ARX form (multilinear in the parameters,
+            so that central differences give its derivative exactly).
+        what : str
+            The class, for the rank message.
+
+        Returns
+        -------
+        (OutputFit, ndarray)
+            The record, its covariance the delta method's ``G (J'J)^-1 G' sigma^2``
+            (``G`` the ARX form's derivative); and ``(J'J)^-1`` in ``theta``.
+
+        Raises
+        ------
+        SearchError
+            A Jacobian of deficient rank.
+        """
+        p = len(theta)
+        rss = float(resid @ resid)
+        s2 = rss / (len(self.y) - p)
+        _, r = np.linalg.qr(jac)
+        if np.min(np.abs(np.diag(r))) <= 1e-10 * np.max(np.abs(np.diag(r))):
+            raise SearchError(f"{self.output}: the {what} Jacobian is of deficient rank "
+                              f"for windows {dict(structure)}")
+        rinv = np.linalg.solve(r, np.eye(p))
+        cov = rinv @ rinv.T
+        n_lev = self.n_lev
+
+        def record(th):                 # the ARX form's parameters (fit_lagged's order)
+            ar, chans = to_arx(th)
+            a1 = 1.0 - float(np.sum(ar))
+            return np.r_[th[:n_lev] * a1, ar, np.concatenate([c.coefficients
+                                                              for c in chans])]
+
+        step = 1e-6
+        grad = np.column_stack([(record(theta + step * e) - record(theta - step * e))
+                                / (2 * step) for e in np.eye(p)])
+        ar, chans = to_arx(theta)
+        a1 = 1.0 - float(np.sum(ar))
+        levels = dict(zip(self.names, theta[:n_lev] * a1))
+        if self.offsets == "joint":
+            icpt = float(levels[self.names[0]]) if len(self.names) == 1 else levels
+        elif self.offsets == "individual":
+            icpt = {n: float(self.base[n]) * a1 for n in self.names}
+        else:
+            icpt = 0.0
+        model = OutputModel(dict(zip(inputs, chans)), icpt, float(np.sqrt(s2)),
+                            len(self.y), criterion, ar=ar)
+        names = (self.level_names + [f"{self.output}[{i}]" for i in range(1, len(ar) + 1)]
+                 + [f"{i}[{j}]" for i, c in zip(inputs, chans)
+                    for j in range(1, c.order + 1)])
+        fit = OutputFit(output=self.output, structure=dict(structure), model=model,
+                        params=record(theta), param_names=tuple(names),
+                        normalized_cov_params=(gr := grad @ rinv) @ gr.T,   # PSD
+                        sigma=float(np.sqrt(s2)), rss=rss, residuals=resid,
+                        fitted=self.y - resid, y=self.y, design=jac,
+                        experiment_of_row=np.array(self.names)[self.group],
+                        sample_index=np.concatenate(self.idx))
+        return fit, cov
+
+
+def rows_of_fit(fit: OutputFit) -> dict[str, np.ndarray]:
+    """The samples of a fit per experiment name (its common sample), in order."""
+    return {n: fit.sample_index[fit.experiment_of_row == n] for n in
+            dict.fromkeys(fit.experiment_of_row.tolist())}
+
+
 def fit_oe(experiments: Sequence[Experiment], output: str,
            windows: Mapping[str, tuple[int, int]], rows: Mapping[str, np.ndarray], *,
            offsets: str = defaults.FIT_OFFSETS, base: Mapping[str, float] | None = None,
@@ -193,22 +330,11 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
 
     inputs = experiments[0].input_names
     win = [(int(windows[i][0]), int(windows[i][1])) for i in inputs]
-    names = [e.name for e in experiments]
-    recs = _records(experiments, output)
-    idx = [np.asarray(rows[n], dtype=int) for n in names]
-    y = np.concatenate([r[1][k] for r, k in zip(recs, idx)])
-    group = np.concatenate([np.full(len(k), g) for g, k in enumerate(idx)])
-    if not np.all(np.isfinite(y)):
-        raise SearchError(f"{output}: the rows fitted must have the output measured")
-    if offsets == "individual":
-        if base is None or any(n not in base for n in names):
-            raise SearchError("offsets 'individual' needs each experiment's level b0")
-        y = y - np.array([base[n] for n in names])[group]
-    n_lev = len(names) if offsets == "joint" else 0
+    t = FreeRunTargets.of(experiments, output, rows, offsets, base)
+    recs, idx, y, group, n_lev = t.recs, t.idx, t.y, t.group, t.n_lev
     sizes = [1 + w[1] for w in win]
     p = n_lev + sum(sizes)
-    if len(y) <= p:
-        raise SearchError(f"{output}: {len(y)} samples cannot fit {p} parameters")
+    t.check_size(p)
 
     def unpack(theta):
         f, b, at = [], [], n_lev
@@ -263,51 +389,12 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
     res = least_squares(lambda z: residual(theta_of(z)), z0, jac=jacobian_z, method="lm",
                         x_scale="jac", ftol=FTOL, max_nfev=MAX_NFEV)
     theta = theta_of(res.x)
-    jac = jacobian(theta)
-    resid = -res.fun
-    rss = float(resid @ resid)
-    s2 = rss / (len(y) - p)
-    q, r = np.linalg.qr(jac)
-    if np.min(np.abs(np.diag(r))) <= 1e-10 * np.max(np.abs(np.diag(r))):
-        raise SearchError(f"{output}: the OE Jacobian is of deficient rank for windows "
-                          f"{dict(zip(inputs, win))}")
-    rinv = np.linalg.solve(r, np.eye(p))
-    oe_cov = rinv @ rinv.T
-
-    def record(theta):                      # the ARX form's parameters (fit_lagged's order)
-        f, b = unpack(theta)
-        ar, chans = arx_form(f, b, win)
-        a1 = 1.0 - float(np.sum(ar))
-        return np.r_[theta[:n_lev] * a1, ar, np.concatenate([c.coefficients for c in chans])]
-
-    # the ARX form is multilinear in each f_c and linear in b: central differences exact
-    step = 1e-6
-    grad = np.column_stack([(record(theta + step * e) - record(theta - step * e)) / (2 * step)
-                            for e in np.eye(p)])
-    f, b = unpack(theta)
-    ar, chans = arx_form(f, b, win)
-    levels = dict(zip(names, theta[:n_lev] * (1.0 - float(np.sum(ar)))))
-    if offsets == "joint":
-        icpt = float(levels[names[0]]) if len(names) == 1 else levels
-    elif offsets == "individual":
-        icpt = {n: float(base[n]) * (1.0 - float(np.sum(ar))) for n in names}
-    else:
-        icpt = 0.0
-    model = OutputModel(dict(zip(inputs, chans)), icpt, float(np.sqrt(s2)), len(y),
-                        criterion, ar=ar)
-    lev_names = ((["b0"] if len(names) == 1 else [f"b0[{n}]" for n in names])
-                 if n_lev else [])
-    arx_names = (lev_names + [f"{output}[{i}]" for i in range(1, len(ar) + 1)]
-                 + [f"{i}[{j}]" for i, c in zip(inputs, chans) for j in range(1, c.order + 1)])
-    oe_names = list(lev_names)
+    oe_names = list(t.level_names)
     for i, (_, order) in zip(inputs, win):
         oe_names += [f"F:{i}"] + [f"{i}[{j}]" for j in range(1, order + 1)]
-    fit = OutputFit(output=output, structure=dict(zip(inputs, win)), model=model,
-                    params=record(theta), param_names=tuple(arx_names),
-                    normalized_cov_params=grad @ oe_cov @ grad.T, sigma=float(np.sqrt(s2)),
-                    rss=rss, residuals=resid, fitted=y - resid, y=y, design=jac,
-                    experiment_of_row=np.array(names)[group],
-                    sample_index=np.concatenate(idx))
+    fit, oe_cov = t.record(theta, jacobian(theta), -res.fun, inputs, dict(zip(inputs, win)),
+                           lambda th: arx_form(*unpack(th), win), criterion, "OE")
+    s2 = fit.sigma ** 2
     return OEFit(fit, theta, tuple(oe_names), np.sqrt(s2 * np.diag(oe_cov)),
                  dict(zip(inputs, win)))
 
@@ -318,8 +405,7 @@ def oe_output(experiments: Sequence[Experiment], arx: OutputFit, *,
     """The ARX-form record (:attr:`OEFit.fit`) of the OE fit of the output of an ARX
     fit ``arx`` on its samples and input windows (its structure), every pole started at
     the ARX denominator's largest real root (0.9 when it has none in ``[0, 1)``)."""
-    rows = {n: arx.sample_index[arx.experiment_of_row == n] for n in
-            dict.fromkeys(arx.experiment_of_row.tolist())}
+    rows = rows_of_fit(arx)
     roots = np.roots(arx.model.denominator) if arx.model.na else np.zeros(0)
     real = [float(r.real) for r in roots if abs(r.imag) < 1e-9 and 0 <= r.real < 1]
     return fit_oe([e for e in experiments if e.name in rows], arx.output, arx.structure,

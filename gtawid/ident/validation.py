@@ -273,7 +273,7 @@ def _model_offset(model: Any, name: str) -> float:
 def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
              operating_point: Mapping[str, float], *,
              horizons: Sequence[int] = HORIZONS, offset: str = "estimated",
-             source: str | None = None, initial_state: str = defaults.INITIAL_STATE) -> Validation:
+             source: str | None = None, initial_state: str | None = None) -> Validation:
     """Free-run and k-step fit % of every model and output on held-out experiments.
 
     Parameters
@@ -293,9 +293,12 @@ def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
         The held-out welds' b0 (module docstring).
     source : str, optional
         Where the experiments came from, for the record.
-    initial_state : {"offset", "estimate"}
+    initial_state : {"offset", "estimate"} or None
         How the free run of a model with output lags starts (module docstring);
-        ``estimate`` needs ``offset="estimated"``.
+        ``estimate`` needs ``offset="estimated"``. None: the default
+        (:data:`gtawid.defaults.INITIAL_STATE`, ``estimate``) with an estimated offset,
+        ``offset`` with the model's own b0. Models without output lags have no state to
+        fit: ``estimate`` of them is ``offset`` (and is recorded so).
 
     Returns
     -------
@@ -314,6 +317,11 @@ def validate(models: Mapping[str, Any], experiments: Sequence[Experiment],
         raise SearchError("no held-out experiment to validate on")
     if offset not in OFFSETS:
         raise SearchError(f"offset must be one of {', '.join(OFFSETS)}; got {offset!r}")
+    if initial_state is None:
+        initial_state = defaults.INITIAL_STATE if offset == "estimated" else "offset"
+    if initial_state == "estimate" and not any(
+            getattr(om, "na", 0) for m in models.values() for om in m.outputs.values()):
+        initial_state = "offset"    # no output lags: no state, the offset alone (the same)
     if initial_state not in INITIAL_STATES:
         raise SearchError(f"initial_state must be one of {', '.join(INITIAL_STATES)}; "
                           f"got {initial_state!r}")
@@ -447,21 +455,46 @@ def _row(model: str, output: str, experiment: str, n: int, b0: float | None, fit
     return row if initial == () else {**row, "initial_state": initial}
 
 
+SCORED_SHARE = 0.5
+"""A class whose longest lag leaves less than this share of a held-out record to score
+is not a candidate of :func:`choose_class` (every class is scored after the longest lag
+of any candidate: one long FIR would leave the others a few samples; said in
+``skipped``), unless no class leaves as much."""
+
+
+def _short_scored(candidates: Mapping[str, Mapping[str, Any]],
+                  experiments: Sequence[Experiment]) -> dict[str, str]:
+    """The classes of ``candidates`` whose longest lag leaves less than
+    :data:`SCORED_SHARE` of the shortest held-out record to score, and why; none when
+    that would leave no class."""
+    n = min(e.n for e in experiments)
+    lags = {c: max(om.max_lag for m in models.values() for om in m.outputs.values())
+            for c, models in candidates.items()}
+    short = {c: (f"its longest lag, {lag} samples, leaves {n - lag} of the held-out "
+                 f"record's {n} to score, fewer than {100 * SCORED_SHARE:g} %")
+             for c, lag in lags.items() if n - lag < SCORED_SHARE * n}
+    return {} if len(short) == len(candidates) else short
+
+
 _CHOICE_RULE_HEAD = ("per output, the model class (ma, arx, fir-kernel, each with its "
-                     "own structure search, and oe, the arx fit refitted as output "
-                     "error) whose model has the best free-run fit % on the held-out "
+                     "own structure search, oe, the arx fit refitted as output "
+                     "error, and subspace, a common denominator on the arx fit's "
+                     "delays) whose model has the best free-run fit % on the held-out "
                      "welds (the general model's, else the mean of the individual "
                      "models'), every class scored on the same samples (after the "
-                     "longest lag of any candidate)")
+                     "longest lag of any candidate; a class whose longest lag leaves "
+                     "less than half of the held-out record is not one)")
 
 CHOICE_RULE = _CHOICE_RULE_HEAD + (
-    "; an unstable ARX or OE candidate (a pole of magnitude >= 1) scores as unstable and "
+    "; an unstable ARX, OE or subspace candidate (a pole of magnitude >= 1) scores as "
+    "unstable and "
     "is never chosen; a tie goes to the earlier class")
 """The rule of :func:`choose_class` in words, printed and kept in models.json."""
 
 CHOICE_RULE_STATE = _CHOICE_RULE_HEAD + (
     "; each free run from its initial state and b0 fitted on the scored samples (as "
-    "compare), so that an unstable ARX or OE candidate (a pole of magnitude >= 1) is "
+    "compare), so that an unstable ARX, OE or subspace candidate (a pole of magnitude "
+    ">= 1) is "
     "scored too and may be chosen; a tie goes to the earlier class")
 """The rule of :func:`choose_class` with ``initial_state="estimate"``."""
 
@@ -527,7 +560,7 @@ def choose_class(candidates: Mapping[str, Mapping[str, Any]],
                  *, reference: str = "general", horizons: Sequence[int] = HORIZONS,
                  offset: str = "estimated", source: str | None = None,
                  skipped: Mapping[str, str] | None = None,
-                 initial_state: str = defaults.INITIAL_STATE) -> Validation:
+                 initial_state: str | None = None) -> Validation:
     """Choose the model class per output by the free-run fit % on held-out welds.
 
     Parameters
@@ -555,6 +588,9 @@ def choose_class(candidates: Mapping[str, Mapping[str, Any]],
     SearchError
         As :func:`validate`; candidates of different model names.
     """
+    short = _short_scored(candidates, experiments)
+    candidates = {c: m for c, m in candidates.items() if c not in short}
+    skipped = {**(skipped or {}), **short}
     classes = list(candidates)
     names = list(next(iter(candidates.values())))
     if any(list(m) != names for m in candidates.values()):
@@ -563,7 +599,7 @@ def choose_class(candidates: Mapping[str, Mapping[str, Any]],
     joint = validate({key[n, c]: candidates[c][n] for c in classes for n in names},
                      experiments, operating_point, horizons=horizons, offset=offset,
                      source=source, initial_state=initial_state)
-    scores_unstable = initial_state == "estimate"
+    scores_unstable = joint.initial_state == "estimate"
     pooled = "all" if len(joint.experiments) > 1 else joint.experiments[0]
     rows = {(r["model"], r["output"]): r for r in joint.rows if r["experiment"] == pooled}
     scored = [reference] if reference in names else names
