@@ -286,12 +286,14 @@ def test_a_cross_coupled_three_by_three_is_recovered_output_by_output():
                                               abs=1e-3)
 
 
-def test_the_orders_widen_while_the_least_bic_is_the_largest():
-    # a second-order plant with max_states 1: order 1 is the largest and the least BIC,
-    # so 1..2, then 2 is, so 1..4, where 2 is interior: chosen, not at the edge
+def test_an_order_at_the_largest_considered_is_said():
+    # a second-order plant with max_states 1: the one order considered is chosen, at
+    # the edge; with 1..4 the plant's 2 is interior
     den, nums, delays, taps, hold, n = PLANTS["second order, nonminimum phase"]
     exp = synthetic_experiment("1", MAModel({"depression": _plant(den, nums, delays, taps)}),
                                n, seed=13, sigma=0.002, hold=hold)
-    sf = fit_subspace([exp], "depression", delays, _rows(exp), max_states=1)
-    assert (sf.states, sf.max_states, sf.at_edge) == (2, 4, False)
-    assert {n for _, n in sf.bic} == {1, 2, 3, 4}
+    low = fit_subspace([exp], "depression", delays, _rows(exp), max_states=1)
+    assert (low.states, low.max_states, low.at_edge) == (1, 1, True)
+    four = fit_subspace([exp], "depression", delays, _rows(exp), max_states=4)
+    assert (four.states, four.max_states, four.at_edge) == (2, 4, False)
+    assert {n for _, n in four.bic} == {1, 2, 3, 4}

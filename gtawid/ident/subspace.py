@@ -26,9 +26,9 @@ error of the output-error form (the noise is not modelled):
    numerators and levels given its poles by least squares (the inputs filtered by
    ``1 / A``: the free-run errors are linear in ``B`` given ``A``), and the candidate of
    the least BIC ``N ln(RSS / N) + k ln N`` (``k = n + n n_inputs`` plus the levels) of
-   their free-run errors on the fitted rows. While the least BIC is at the largest
-   order, the orders are doubled (the horizon with them) up to ``MAX_STATES_BOUND`` or
-   what the record holds (as ``--grid auto`` widens a grid).
+   their free-run errors on the fitted rows (``SubspaceFit.at_edge``: the order chosen
+   is the largest considered; the orders are not widened, doubling them lowered the
+   held-out fit of the DaISy evaporator's product temperature from 75.5 to 70.0 %).
 3. **Refinement.** Levenberg-Marquardt on all parameters (``a``, ``b``, the levels) of
    the free-run errors, the Jacobian analytic (``dx / db_cj`` the filtered input
    lagged, ``dx / da_i = -x(k - i) / A``); a refined model with a pole of magnitude >= 1
@@ -62,10 +62,7 @@ MODEL_CLASS = "subspace"
 
 MAX_STATES = 10
 """The largest number of states (the order ``n`` of ``A``) the order choice considers
-first; doubled while the least BIC is at it (module docstring, step 2)."""
-
-MAX_STATES_BOUND = 40
-"""The most states the widening reaches (the record may hold fewer: ``n < s``)."""
+(the record may hold fewer: ``n < s``, the horizon)."""
 
 OWN, JOINT = "output", "outputs"
 """The candidate poles of an output's fit: from its own subspace estimate, and (records
@@ -198,11 +195,10 @@ class SubspaceFit:
         Whether the prediction-error refinement was kept (False: it left the unit
         circle or did not lower the errors; the start is recorded).
     max_states : int
-        The largest order considered: ``max_states`` asked, doubled while the least
-        BIC was at the largest order, up to :data:`MAX_STATES_BOUND` and what the
-        record holds.
+        The largest order considered (``max_states`` asked, or fewer: what the record
+        holds).
     at_edge : bool
-        Whether the order chosen is that largest (a bound stopped the widening).
+        Whether the order chosen is that largest.
     """
 
     fit: OutputFit
@@ -332,18 +328,10 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
             starts[src, n] = np.r_[coef[:n_lev], den[1:], coef[n_lev:]]
         return starts, bic
 
-    top = max_states
-    cands, orders = candidates(top)
+    cands, orders = candidates(max_states)
     if not orders:
         raise SearchError(f"{output}: {n_rows} samples cannot fit a subspace model")
     starts, bic = scored(cands)
-    while bic and min(bic, key=lambda c: (bic[c], c[1]))[1] == max(orders):
-        wider = min(2 * top, MAX_STATES_BOUND)   # the least BIC at the largest order
-        more, more_orders = candidates(wider)
-        if wider == top or max(more_orders) <= max(orders):
-            break                               # the bound: the record, or the states
-        top, cands, orders = wider, more, more_orders
-        starts, bic = scored(cands)
     cands = {c: cands[c] for c in bic}
     last = SearchError(f"{output}: no subspace estimate of order 1..{max(orders)} is "
                        "stable")
