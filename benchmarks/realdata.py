@@ -324,7 +324,7 @@ def other_state(initial_state: str) -> str:
 
 
 def study_set(data: Path, work: Path, name: str, reuse: bool = False,
-              repeat: int = 3, initial_state: str = "estimate",
+              repeat: int = 5, initial_state: str = "estimate",
               second: bool = True) -> dict:
     """One set through the product and the baselines, every `fit --validate` with
     `--initial-state initial_state`. With `reuse`, a class whose models file and CPU
@@ -558,7 +558,7 @@ def report(results: list[dict]) -> str:
         "of the best of ARX-by-BIC and N4SID on every output, at <= 2x the ARX search's "
         "CPU time. CPU: user + system seconds of each whole `gtawid fit` command (its "
         "default 2 worker processes included when the fit is worth them), the least of up "
-        f"to `--repeat` (default 3) runs while they take under {TIMING_BUDGET:g} s of CPU "
+        f"to `--repeat` (default 5) runs while they take under {TIMING_BUDGET:g} s of CPU "
         "in all (a fit of more runs once), and `process_time` of the baselines, on the "
         "project's 2-core machine shared with other jobs (so approximate).",
         "",
@@ -634,9 +634,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-second", action="store_true", help="leave out the second "
                         "run of the choice with the other --initial-state (the second "
                         "table of each set)")
-    parser.add_argument("--repeat", type=int, default=3, help="runs of each fit command "
+    parser.add_argument("--repeat", type=int, default=5, help="runs of each fit command "
                         "for its CPU time, the least reported (while under "
-                        f"{TIMING_BUDGET:g} s of CPU in all; default 3)")
+                        f"{TIMING_BUDGET:g} s of CPU in all; default 5)")
     args = parser.parse_args(argv)
     names = args.sets.split(",")
     check_sets(args.data, names)

@@ -160,7 +160,8 @@ def test_the_order_is_the_least_bic_of_the_least_squares_models_on_the_subspace_
 def test_a_record_too_short_for_the_subspace_estimate_is_a_search_error():
     from gtawid.errors import SearchError
     exp = _experiment(sigma=0.1, n=12)
-    with pytest.raises(SearchError, match="subspace"):
+    with pytest.raises(SearchError, match="depression: the record is too short for the "
+                                          "subspace class"):
         fit_subspace([exp], "depression", DELAYS, _rows(exp))
 
 

@@ -156,8 +156,9 @@ def moesp_poles(records: Sequence[tuple[np.ndarray, np.ndarray]], orders: Sequen
     h = np.concatenate(blocks, axis=1)
     h = np.concatenate([h[:s * m], levels, h[s * m:]])
     if h.shape[1] < h.shape[0]:
-        raise SearchError(f"{h.shape[1]} windows of {2 * s} samples cannot give a subspace "
-                          f"estimate of {h.shape[0]} block rows")
+        raise SearchError(f"the subspace estimate needs more windows of {2 * s} samples "
+                          f"than its {h.shape[0]} Hankel rows; the record gives "
+                          f"{h.shape[1]}")
     r = np.linalg.qr(h.T, mode="r")            # H = L Q', L = R'
     low = r.T
     uf, wp = s * m + len(blocks), s * (m + n_out)
@@ -263,9 +264,14 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
             return {}, orders
         # a same-sample channel (delay -1) enters the subspace step undelayed, as a
         # direct feedthrough (the Hankel matrices' future inputs hold it)
-        cands = {(OWN, n): p for n, p in moesp_poles(
-            [(_delayed(u, [max(d, 0) for d in dl]), yk) for u, yk in recs], orders,
-            s).items()}
+        try:
+            own = moesp_poles([(_delayed(u, [max(d, 0) for d in dl]), yk)
+                               for u, yk in recs], orders, s)
+        except SearchError as e:
+            raise SearchError(f"{output}: the record is too short for the subspace "
+                              f"class ({e}): give a longer record or another "
+                              "--model-class") from None
+        cands = {(OWN, n): p for n, p in own.items()}
         if joint is not None:                  # the poles every output shares
             try:
                 cands.update({(JOINT, n): p
