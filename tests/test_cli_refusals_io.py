@@ -70,7 +70,17 @@ def test_1_following_a_log_that_is_not_utf8_says_what_load_says(tmp_path, conten
 
 def test_1_following_a_store_is_one_line():
     assert_user_error(run("online", "--models", MODELS, "--follow", STORE),
-                      f"{STORE}: not a UTF-8 text file")
+                      f"{STORE}: a gtawid store (HDF5), not a CSV log")
+
+
+def test_a_store_written_under_a_csv_name_is_said_to_be_a_store(tmp_path):
+    # excite --out writes a store whatever the name; simulate --excitation reads a
+    # *.csv as a log: the message names what the file is
+    design = tmp_path / "design.csv"
+    assert run("excite", "--out", design).exit_code == 0
+    assert_user_error(run("simulate", "--excitation", design, "-o", tmp_path / "s.h5"),
+                      f"{design}: a gtawid store (HDF5), not a CSV log (gtawid excite "
+                      "writes a CSV with --csv)")
 
 
 # -------------------------------------------------------------- simulate: 8, 9, 20, 31, 32

@@ -58,7 +58,17 @@ from gtawid.io.store import (LOCK_TIMEOUT, UNITS, Experiment, check_permitted_ra
 
 
 def _not_utf8(source: str | os.PathLike) -> DataFileError:
-    """The error of a log that is not UTF-8 text (a binary file, a bad byte)."""
+    """The error of a log that is not UTF-8 text (a binary file, a bad byte); a gtawid
+    store under another name (``excite --out design.csv`` writes one) is said to be
+    one."""
+    try:
+        with open(source, "rb") as fh:
+            head = fh.read(1024)
+    except OSError:
+        head = b""
+    if head.startswith(b'{"format": "gtawid.store') or b"\x89HDF\r\n\x1a\n" in head:
+        return DataFileError(f"{source}: a gtawid store (HDF5), not a CSV log "
+                             "(gtawid excite writes a CSV with --csv)")
     return DataFileError(f"{source}: not a UTF-8 text file")
 
 
