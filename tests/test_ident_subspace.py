@@ -166,9 +166,14 @@ def test_a_record_too_short_for_the_subspace_estimate_is_a_search_error():
 
 
 def test_fit_model_class_subspace_writes_a_model_every_arx_reader_reads(tmp_path):
-    _, _, _, m = fit_one_class(tmp_path, _experiment(sigma=0.02, n=400), "subspace",
-                               "--max-delay", 3, "--max-order", 3, "--max-na", 2)
+    _, _, doc, m = fit_one_class(tmp_path, _experiment(sigma=0.02, n=400), "subspace",
+                                 "--max-delay", 3, "--max-order", 3, "--max-na", 2)
     assert m.model_class == "subspace" and m.outputs["depression"].na >= 2
+    # the order is recorded beside the ARX form: the states are its na
+    entry = doc["models"]["1"]["outputs"]["depression"]
+    assert entry["subspace"]["states"] == entry["ar"]["na"] == m.outputs["depression"].na
+    assert entry["subspace"]["max_states"] == 10 and entry["subspace"]["at_edge"] is False
+    assert entry["subspace"]["poles_from"] == "output"
     assert m.static_gain()[0] == pytest.approx([_gain("current"), _gain("arc_length")],
                                                rel=0.03)
 

@@ -165,6 +165,8 @@ class OutputResult:
     """The recorded static-gain intervals (:func:`gtawid.analysis.intervals.record`)."""
     kernel: dict | None = None
     """A fir-kernel's ``kernel`` entry (:meth:`FIRKernelFit.to_dict`); it has no search."""
+    subspace: dict | None = None
+    """A subspace fit's ``subspace`` entry (:meth:`SubspaceFit.to_dict`: its order)."""
     min_lag: int = 1
     """0: the search ran on advanced inputs (:mod:`gtawid.ident.lagzero`); its record is
     said in the model's delays."""
@@ -189,6 +191,8 @@ class OutputResult:
         d["diagnostics"] = self.diagnostics.to_dict()
         if self.gain_intervals is not None:
             d["gain_intervals"] = self.gain_intervals
+        if self.subspace is not None:
+            d["subspace"] = dict(self.subspace)
         return d
 
 
@@ -575,30 +579,19 @@ def _arx(experiments: list[Experiment], output: str, settings: Settings, offsets
                            ar_lags=individual_lags(ad, res.na, offsets, base))
 
 
-def _oe(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
-        base: dict | None) -> tuple[SearchResult, OutputFit]:
-    """The ARX search of one output (:func:`_arx`) and the OE fit on its windows and
-    samples (:func:`gtawid.ident.oe.oe_output`)."""
-    from gtawid.ident.oe import oe_output
-
+def _refitted(experiments: list[Experiment], output: str, settings: Settings,
+              offsets: str, base: dict | None) -> tuple[SearchResult, OutputFit, dict]:
+    """The ARX search of one output (:func:`_arx`) and the fit of the class of
+    :data:`REFITS` on its windows or delays and samples (:func:`_refit`)."""
     res, arx = _arx(experiments, output, settings, offsets, base)
-    return res, oe_output(experiments, arx, offsets=offsets, base=base)
+    return (res, *_refit(settings.model_class)(experiments, arx, offsets=offsets,
+                                               base=base))
 
 
-def _subspace(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
-              base: dict | None) -> tuple[SearchResult, OutputFit]:
-    """The ARX search of one output (:func:`_arx`) and the subspace-class fit on its
-    delays and samples (:func:`gtawid.ident.subspace.subspace_output`)."""
-    from gtawid.ident.subspace import subspace_output
-
-    res, arx = _arx(experiments, output, settings, offsets, base)
-    return res, subspace_output(experiments, arx, offsets=offsets, base=base)
-
-
-MODEL_FITS = {"arx": _arx, "oe": _oe, "subspace": _subspace}
+MODEL_FITS = {"arx": lambda *a: (*_arx(*a), {}), "oe": _refitted, "subspace": _refitted}
 """The search and fit of one output for each searched model class but ``ma`` (whose path
 is :func:`_one`'s own; a fir-kernel has no search): ``fn(experiments, output, settings,
-offsets, base) -> (search result, OutputFit)``."""
+offsets, base) -> (search result, OutputFit, what the OutputResult keeps besides)``."""
 
 
 def _one(experiments: list[Experiment], output: str, settings: Settings, offsets: str,
@@ -629,9 +622,8 @@ def _searched(experiments: list[Experiment], output: str, settings: Settings,
                              settings.kernel, offsets=offsets, base=base)
         return None, fk.fit, {"gain_intervals": fk.gains_record(), "kernel": fk.to_dict()}
     if settings.model_class != "ma":
-        res, fit = MODEL_FITS[settings.model_class](experiments, output, settings, offsets,
-                                                    base)
-        return res, fit, {}
+        return MODEL_FITS[settings.model_class](experiments, output, settings, offsets,
+                                                base)
     data = stack(experiments, output, settings.grid.max_lag)
     res = search_output(data, settings.grid, criterion=settings.criterion,
                         alpha=settings.alpha, offsets=offsets, base=base)
@@ -664,7 +656,7 @@ def _checked(res: SearchResult | None, fit: OutputFit, extra: Mapping,
         diag = dataclasses.replace(diag, validation={"fraction": settings.validate, **val})
     return OutputResult(search=res, fit=fit, diagnostics=diag,
                         gain_intervals=extra.get("gain_intervals"),
-                        kernel=extra.get("kernel"),
+                        kernel=extra.get("kernel"), subspace=extra.get("subspace"),
                         min_lag=0 if settings.min_lag == 0 else 1,
                         na_searched=settings.model_class not in REFITS)
 
@@ -722,11 +714,18 @@ REFITS = ("oe", "subspace")
 
 
 def _refit(model_class: str) -> Callable:
+    """``fn(experiments, arx_fit, offsets=, base=) -> (OutputFit, extra)``: the class's
+    fit from an ARX fit, and what its :class:`OutputResult` keeps besides (the subspace
+    class: its ``subspace`` entry)."""
     if model_class == "oe":
         from gtawid.ident.oe import oe_output
-        return oe_output
-    from gtawid.ident.subspace import subspace_output
-    return subspace_output
+        return lambda *a, **k: (oe_output(*a, **k), {})
+    from gtawid.ident.subspace import subspace_from_arx
+
+    def subspace(*a, **k):
+        sf = subspace_from_arx(*a, **k)
+        return sf.fit, {"subspace": sf.to_dict()}
+    return subspace
 
 
 def refit_from_arx(arx: Identification, experiments: Sequence[Experiment],
@@ -757,8 +756,8 @@ def refit_from_arx(arx: Identification, experiments: Sequence[Experiment],
         for o, r in m.outputs.items():
             base = ({n: models[n].outputs[o].fit.model.level_for(None) for n in m.experiments}
                     if offsets == "individual" else None)
-            fit = output_fit(train, r.fit, offsets=offsets, base=base)
-            outs[o] = _checked(r.search, fit, {}, train, o, settings, full, held)
+            fit, extra = output_fit(train, r.fit, offsets=offsets, base=base)
+            outs[o] = _checked(r.search, fit, extra, train, o, settings, full, held)
         models[name] = ModelFit(name, m.experiments, outs, model_class)
     return dataclasses.replace(arx, models=models, settings=settings,
                                seconds=time.perf_counter() - t0, n_structures=0)

@@ -40,7 +40,7 @@ The model is recorded in the ARX form of :mod:`gtawid.core.model`: ``ar = -a``, 
 channels ``(d_c, n, b_c)`` and the intercept ``b0 = level A(1)``, so every command
 that reads an ARX model reads it, as for ``oe`` (:mod:`gtawid.ident.oe`). This module
 owns the subspace poles (:func:`moesp_poles`), the fit (:func:`fit_subspace`) and the
-class's entry from an ARX fit (:func:`subspace_output`).
+class's entry from an ARX fit (:func:`subspace_from_arx`, :func:`subspace_output`).
 """
 
 from __future__ import annotations
@@ -210,6 +210,13 @@ class SubspaceFit:
     max_states: int = MAX_STATES
     at_edge: bool = False
 
+    def to_dict(self) -> dict:
+        """The ``subspace`` entry of an output in models.json: ``states``,
+        ``poles_from``, ``max_states``, ``at_edge``, ``refined``."""
+        return {"states": self.states, "poles_from": self.poles_from,
+                "max_states": self.max_states, "at_edge": bool(self.at_edge),
+                "refined": bool(self.refined)}
+
 
 def fit_subspace(experiments: Sequence[Experiment], output: str,
                  delays: Mapping[str, int], rows: Mapping[str, np.ndarray], *,
@@ -364,13 +371,19 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
     raise last
 
 
-def subspace_output(experiments: Sequence[Experiment], arx: OutputFit, *,
-                    offsets: str = defaults.FIT_OFFSETS,
-                    base: Mapping[str, float] | None = None) -> OutputFit:
-    """The ARX-form record (:attr:`SubspaceFit.fit`) of the subspace-class fit of the
-    output of an ARX fit ``arx``, on its samples and its channels' delays."""
+def subspace_from_arx(experiments: Sequence[Experiment], arx: OutputFit, *,
+                      offsets: str = defaults.FIT_OFFSETS,
+                      base: Mapping[str, float] | None = None) -> SubspaceFit:
+    """The subspace-class fit (:func:`fit_subspace`) of the output of an ARX fit
+    ``arx``, on its samples and its channels' delays."""
     rows = rows_of_fit(arx)
     delays = {u: int(d) for u, (d, _) in arx.structure.items()}
     return fit_subspace([e for e in experiments if e.name in rows], arx.output, delays,
-                        rows, offsets=offsets, base=base,
-                        criterion=arx.model.criterion).fit
+                        rows, offsets=offsets, base=base, criterion=arx.model.criterion)
+
+
+def subspace_output(experiments: Sequence[Experiment], arx: OutputFit, *,
+                    offsets: str = defaults.FIT_OFFSETS,
+                    base: Mapping[str, float] | None = None) -> OutputFit:
+    """The ARX-form record (:attr:`SubspaceFit.fit`) of :func:`subspace_from_arx`."""
+    return subspace_from_arx(experiments, arx, offsets=offsets, base=base).fit
