@@ -4,9 +4,9 @@ Owns the study of `make realdata` (-> results/realdata.md): each DaISy set (KU L
 Database for the Identification of Systems) named in SETS is split into its first 70 %
 (estimation) and last 30 % (validation), written as the CSV logs `gtawid load` reads
 under the set's process file (experiments/daisy_*.toml), and run through the product as
-a user would (`process check`, `load`, `fit --model-class ma|arx|fir-kernel|oe
+a user would (`process check`, `load`, `fit --model-class ma|arx|fir-kernel|oe|subspace
 --validate VAL.csv`, and `fit --validate VAL.csv` without `--model-class`, which fits
-the four classes (oe as the arx fit refitted by free-run prediction error) and keeps per
+the five classes (oe and subspace on the arx fit) and keeps per
 output the one of the best free-run fit % on VAL.csv, every class
 scored on the same samples). Beside it, two baselines that are no part of the package:
 
@@ -562,12 +562,12 @@ def report(results: list[dict]) -> str:
         "in all (a fit of more runs once), and `process_time` of the baselines, on the "
         "project's 2-core machine shared with other jobs (so approximate).",
         "",
-        f"**This run: `fit --validate VAL.csv --initial-state {results[0]['initial_state']}`"
-        f"** ({STATE_WORDS[results[0]['initial_state']]}). "
         f"**The chosen model is within 1 point of the best baseline on {fit_ok} of "
         f"{len(verdicts)} outputs; with the time test too the goal holds on {held} of "
         f"{len(verdicts)}**: the choice ({len(CLASSES)} fits) takes {min(ratio):.1f}-"
         f"{max(ratio):.1f}x the CPU of gtawid's own ARX search (`fit --model-class arx`). "
+        f"This run: `fit --validate VAL.csv --initial-state {results[0]['initial_state']}` "
+        f"({STATE_WORDS[results[0]['initial_state']]}). "
         f"The default class alone (`{results[0]['default']}`, no choice) is within 1 point "
         f"on {sum(gap >= -1 for _, gap, _ in default)} of {len(default)} on the same "
         "samples. Chosen per output: " + ", ".join(f"{n}/{o} {c}" for n, o, c in chosen)

@@ -644,7 +644,7 @@ def _memory_jobs(settings: Settings, exps: Sequence[Experiment]) -> Settings:
 def _jobs_worth(settings: Settings, models: int, weld: Experiment) -> Settings:
     """``settings`` with the workers that ``models`` searches of welds like ``weld`` are
     worth (:func:`gtawid.ident.executor.workers_for` of the structures scored: per output
-    and model, the grid's, times ``max_na + 1`` for arx and oe; a fir-kernel counted as
+    and model, the grid's, times ``max_na + 1`` for arx, oe and subspace; a fir-kernel counted as
     its grid's MA search), the ``jobs`` asked at most: a small fit runs in this process."""
     from gtawid.ident.executor import workers_for
 
@@ -771,8 +771,8 @@ def with_grid(settings: Settings, process: Process | None, max_delay: int | None
     cls = search.get("model_class", settings.model_class) if model_class is None \
         else model_class
     if max_na is not None and cls not in RATIONAL_CLASSES:  # maybe the process's default
-        raise SearchError(f"--max-na is for the arx model class (or oe); the model class "
-                          f"is {cls!r} (give --model-class arx)")
+        raise SearchError(f"--max-na is for the arx model class (or oe, subspace); the "
+                          f"model class is {cls!r} (give --model-class arx)")
     na = search.get("max_na", settings.max_na) if max_na is None else max_na
     lag = search.get("min_lag", 1) if settings.min_lag is None else settings.min_lag
     if (grid, cls, na, lag) == (settings.grid, settings.model_class, settings.max_na,

@@ -80,7 +80,7 @@ def test_a_store_written_under_a_csv_name_is_said_to_be_a_store(tmp_path):
     assert run("excite", "--out", design).exit_code == 0
     assert_user_error(run("simulate", "--excitation", design, "-o", tmp_path / "s.h5"),
                       f"{design}: a gtawid store (HDF5), not a CSV log (gtawid excite "
-                      "writes a CSV with --csv)")
+                      "--out writes a store; --csv writes a CSV)")
 
 
 # -------------------------------------------------------------- simulate: 8, 9, 20, 31, 32

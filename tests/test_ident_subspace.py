@@ -13,6 +13,7 @@ simulation; ``gtawid fit --model-class subspace`` read back by models.json's rea
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -160,8 +161,8 @@ def test_the_order_is_the_least_bic_of_the_least_squares_models_on_the_subspace_
 def test_a_record_too_short_for_the_subspace_estimate_is_a_search_error():
     from gtawid.errors import SearchError
     exp = _experiment(sigma=0.1, n=12)
-    with pytest.raises(SearchError, match="depression: the record is too short for the "
-                                          "subspace class"):
+    with pytest.raises(SearchError, match="depression: too few runs of consecutive "
+                                          "measured samples for the subspace class"):
         fit_subspace([exp], "depression", DELAYS, _rows(exp))
 
 
@@ -303,3 +304,45 @@ def test_an_order_at_the_largest_considered_is_said():
     four = fit_subspace([exp], "depression", delays, _rows(exp), max_states=4)
     assert (four.states, four.max_states, four.at_edge) == (2, 4, False)
     assert {n for _, n in four.bic} == {1, 2, 3, 4}
+
+
+def test_records_of_other_levels_and_with_gaps_give_the_plants_poles():
+    # noiseless: two recordings at levels 1 and 3 (one constant input each in the
+    # Hankel matrices), and an output unmeasured at its first 21 samples and at every
+    # 20th (a window with a gap is left out): the poles exactly, to 1e-6
+    a = _experiment(sigma=0.0, seed=31)
+    b = dataclasses.replace(_experiment(sigma=0.0, seed=32), name="2")
+    b = dataclasses.replace(b, outputs=b.outputs + 2.0)
+    gappy = np.ones(b.n, bool)
+    gappy[:21] = False
+    gappy[::20] = False
+    b = dataclasses.replace(b, measured=gappy[None, :],
+                            outputs=np.where(gappy, b.outputs, np.nan))
+    poles = moesp_poles([(_shifted(e), e.outputs[0]) for e in (a, b)], [2], 8)
+    assert np.sort(poles[2].real) == pytest.approx(sorted(POLES), abs=1e-6)
+    # and the fit of both, each recording its own level (joint offsets)
+    rows = {"1": np.arange(4, a.n), "2": np.flatnonzero(gappy & (np.arange(b.n) >= 4))}
+    sf = fit_subspace([a, b], "depression", DELAYS, rows)
+    m = sf.fit.model
+    a1 = 1.0 - sum(m.ar)
+    assert {k: v / a1 for k, v in m.intercept.items()} == pytest.approx({"1": 1.0, "2": 3.0},
+                                                                        abs=1e-6)
+    assert m.gain("current") == pytest.approx(_gain("current"), rel=1e-6)
+
+
+def test_a_refinement_that_leaves_the_unit_circle_is_not_kept(monkeypatch):
+    import scipy.optimize
+
+    exp = _experiment(sigma=0.01)
+    honest = fit_subspace([exp], "depression", DELAYS, _rows(exp))
+
+    def unstable(fun, x0, **kw):            # a "refinement" with a pole at 1.5
+        x = np.array(x0, dtype=float)
+        x[1:3] = -np.poly([1.5, 0.5])[1:] * -1
+        return scipy.optimize.OptimizeResult(x=x, cost=0.0)
+    monkeypatch.setattr(scipy.optimize, "least_squares", unstable)
+    sf = fit_subspace([exp], "depression", DELAYS, _rows(exp))
+    assert not sf.refined and sf.fit.model.pole_radius() < 1
+    # the start is kept: the least-squares numerators on the subspace poles, near the fit
+    assert sf.fit.model.gain("current") == pytest.approx(honest.fit.model.gain("current"),
+                                                         rel=2e-2)

@@ -80,7 +80,7 @@ class HeldOut(click.ParamType):
                    "refitted by free-run error) and subspace (a common denominator on "
                    "the arx fit's delays) and keep per output the one of the best "
                    "free-run fit % on the file (all scored on the same samples, a class "
-                   "whose lags leave less than half of the file unscored left out; an "
+                   "whose lags leave less than half of the file to score left out; an "
                    "unstable ARX, OE or subspace model is scored from its fitted initial "
                    "state and may be chosen, said, but never with --initial-state "
                    "offset; validation.class_choice). Default: none.")
@@ -124,8 +124,9 @@ class HeldOut(click.ParamType):
                    "search's delays (docs/methods.md). Default: "
                    "the process's [process.search] model_class, else ma.")
 @click.option("--max-na", type=int, default=None, metavar="NA",
-              help="Largest number of output lags of the arx search (also oe's and "
-                   "subspace's). Default: the "
+              help="Largest number of output lags of the arx search (also the one oe "
+                   "and subspace start from; the subspace order is 1..10 whatever it "
+                   "is). Default: the "
                    f"process's [process.search] max_na, else {defaults.ARX_MAX_NA}.")
 @click.option("--min-lag", type=click.IntRange(0, 1), default=None, metavar="0|1",
               help="The first lag an input may act from: 1 = delays 0..max-delay (the "

@@ -529,7 +529,7 @@ class MAModel:
 
     def as_fir(self) -> "MAModel":
         """The moving-average form (:meth:`OutputModel.as_fir`) of every output: the model
-        itself unless it is ARX (or OE, in the ARX form). What the plant simulation and
+        itself unless it is ARX (or OE or subspace, in the ARX form). What the plant simulation and
         the predictive controller (DMC, which is GPC on ``A, B`` with the disturbance
         filter ``T = A``) run on."""
         if self.model_class not in RATIONAL_CLASSES:

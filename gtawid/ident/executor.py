@@ -198,7 +198,9 @@ def shared_pool(jobs: int) -> Iterator[None]:
 def pool(jobs: int):
     """A context manager giving a pool of (at most) ``jobs`` forked workers: within
     :func:`shared_pool` (of as many workers or more) the shared one, left running; else
-    a new :func:`local_pool`, shut down at its end."""
+    a new :func:`local_pool`, shut down at its end. The shared pool's workers were
+    forked when it was made: a caller whose tasks read module globals set just before
+    (a study's context) must take :func:`local_pool` itself, not this."""
     held = SharedPool.active
     if held is not None and held.jobs >= jobs:
         return contextlib.nullcontext(held.get())

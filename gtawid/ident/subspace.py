@@ -264,20 +264,28 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
 
     def candidates(top: int) -> tuple[dict, list[int]]:
         """The candidate poles of orders 1..top (module docstring, step 1): ``{(source,
-        n): poles}``, and the orders the record holds."""
+        n): poles}``, and the orders the record holds. The horizon ``s`` is lowered
+        while the record's runs of consecutive measured samples give too few windows of
+        ``2 s`` (unmeasured outputs, a gap), down to 3."""
         s = min(max(BLOCK_ROWS, top + 5), s_bound)
-        orders = [n for n in range(1, top + 1) if n < s and n_lev + n * (m + 1) < n_rows]
-        if not orders:
-            return {}, orders
-        # a same-sample channel (delay -1) enters the subspace step undelayed, as a
-        # direct feedthrough (the Hankel matrices' future inputs hold it)
-        try:
-            own = moesp_poles([(_delayed(u, [max(d, 0) for d in dl]), yk)
-                               for u, yk in recs], orders, s)
-        except SearchError as e:
-            raise SearchError(f"{output}: the record is too short for the subspace "
-                              f"class ({e}): give a longer record or another "
-                              "--model-class") from None
+        while True:
+            orders = [n for n in range(1, top + 1)
+                      if n < s and n_lev + n * (m + 1) < n_rows]
+            if not orders:
+                return {}, orders
+            # a same-sample channel (delay -1) enters the subspace step undelayed, as
+            # a direct feedthrough (the Hankel matrices' future inputs hold it)
+            try:
+                own = moesp_poles([(_delayed(u, [max(d, 0) for d in dl]), yk)
+                                   for u, yk in recs], orders, s)
+                break
+            except SearchError as e:
+                if s <= 3:
+                    raise SearchError(
+                        f"{output}: too few runs of consecutive measured samples for "
+                        f"the subspace class ({e}): give a longer record, one with "
+                        "fewer gaps, or another --model-class") from None
+                s -= 1
         cands = {(OWN, n): p for n, p in own.items()}
         if joint is not None:                  # the poles every output shares
             try:

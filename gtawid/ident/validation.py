@@ -27,11 +27,14 @@ general model's). No I/O: the CLI reads the held-out files (``gtawid fit --valid
 
 :func:`choose_class` is ``fit --validate FILE`` without ``--model-class``: every
 candidate class's models scored together (so on the same samples), and per output the
-class of the best free-run fit % kept (:data:`CHOICE_RULE`); an ARX candidate with an
-unstable denominator (a pole of magnitude >= 1, :func:`is_unstable`) is never chosen,
-unless the initial state is estimated (:data:`CHOICE_RULE_STATE`): then, as ``compare``,
-it is scored by its free run from the fitted initial state over the held-out record and
-may be chosen (what a model of an integrating plant needs), and the choice says so.
+class of the best free-run fit % kept. By default (``initial_state="estimate"``,
+:data:`CHOICE_RULE_STATE`, ``compare``'s way) a model with output lags is scored by its
+free run from an initial state fitted on the scored samples, so an unstable candidate (a
+pole of magnitude >= 1, :func:`is_unstable`) is scored too and may be chosen (what a
+model of an integrating plant needs), and the choice says so; with ``"offset"``
+(:data:`CHOICE_RULE`) every free run starts from rest and an unstable candidate is
+never chosen. A class whose lags leave less than half of a held-out record to score is
+no candidate (:data:`SCORED_SHARE`).
 """
 
 from __future__ import annotations
@@ -465,14 +468,22 @@ of any candidate: one long FIR would leave the others a few samples; said in
 def _short_scored(candidates: Mapping[str, Mapping[str, Any]],
                   experiments: Sequence[Experiment]) -> dict[str, str]:
     """The classes of ``candidates`` whose longest lag leaves less than
-    :data:`SCORED_SHARE` of the shortest held-out record to score, and why; none when
-    that would leave no class."""
-    n = min(e.n for e in experiments)
+    :data:`SCORED_SHARE` of a held-out record's measured samples (of any output) to
+    score, and why; none when that would leave no class."""
     lags = {c: max(om.max_lag for m in models.values() for om in m.outputs.values())
             for c, models in candidates.items()}
-    short = {c: (f"its longest lag, {lag} samples, leaves {n - lag} of the held-out "
-                 f"record's {n} to score, fewer than {100 * SCORED_SHARE:g} %")
-             for c, lag in lags.items() if n - lag < SCORED_SHARE * n}
+    short = {}
+    for c, lag in lags.items():
+        for e in experiments:
+            measured = e.measured.sum(axis=1)
+            after = e.measured[:, lag:].sum(axis=1)
+            j = int(np.argmin(after - SCORED_SHARE * measured))
+            if after[j] < SCORED_SHARE * measured[j]:
+                short[c] = (f"its longest lag, {lag} samples, leaves {int(after[j])} of "
+                            f"the {int(measured[j])} measured samples of output "
+                            f"{e.output_names[j]!r} of {e.name!r} to score, fewer than "
+                            f"{100 * SCORED_SHARE:g} %")
+                break
     return {} if len(short) == len(candidates) else short
 
 
@@ -625,7 +636,13 @@ def choose_class(candidates: Mapping[str, Mapping[str, Any]],
                  if rev[r["model"]][1] == chosen[r["output"]])
     traces = {(rev[m][0], o, e): t for (m, o, e), t in joint.traces.items()
               if rev[m][1] == chosen[o]}
+    lagged = any(getattr(candidates[chosen[o]][n].outputs[o], "na", 0)
+                 for o in outputs for n in names)
+    if not lagged and joint.initial_state == "estimate":    # no state kept: offset
+        kept = tuple({k: v for k, v in r.items() if k != "initial_state"} for r in kept)
     return dataclasses.replace(joint, rows=kept, traces=traces,
+                               initial_state=(joint.initial_state if lagged
+                                              else "offset"),
                                choice=ClassChoice(chosen, tuple(scores),
                                                   scored[0] if len(scored) == 1
                                                   else "mean of the individual models",

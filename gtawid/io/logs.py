@@ -66,9 +66,11 @@ def _not_utf8(source: str | os.PathLike) -> DataFileError:
             head = fh.read(1024)
     except OSError:
         head = b""
-    if head.startswith(b'{"format": "gtawid.store') or b"\x89HDF\r\n\x1a\n" in head:
-        return DataFileError(f"{source}: a gtawid store (HDF5), not a CSV log "
-                             "(gtawid excite writes a CSV with --csv)")
+    if head.startswith(b'{"format": "gtawid.store'):
+        return DataFileError(f"{source}: a gtawid store (HDF5), not a CSV log (gtawid "
+                             "excite --out writes a store; --csv writes a CSV)")
+    if b"\x89HDF\r\n\x1a\n" in head:
+        return DataFileError(f"{source}: an HDF5 file, not a CSV log")
     return DataFileError(f"{source}: not a UTF-8 text file")
 
 
