@@ -733,7 +733,7 @@ def refit_from_arx(arx: Identification, experiments: Sequence[Experiment],
     """The ``oe`` or ``subspace`` identification (:data:`REFITS`) of the same data as an
     ``arx`` one, without a second search: every output of every model refitted on its
     ARX fit's windows and samples (:func:`gtawid.ident.oe.oe_output`,
-    :func:`gtawid.ident.subspace.subspace_output`; the general model's offsets are the
+    :func:`gtawid.ident.subspace.subspace_from_arx`; the general model's offsets are the
     settings', each experiment's joint), its search record the ARX search's."""
     if model_class not in REFITS:
         raise ValueError(f"model_class must be one of {', '.join(REFITS)}")

@@ -141,6 +141,20 @@ def arx_form(f: Sequence[float], b: Sequence[np.ndarray],
     return tuple(-den[1:]), channels
 
 
+def shifted(x: np.ndarray, first: int, count: int) -> np.ndarray:
+    """The columns ``x(k - first - j)``, ``j = 0 .. count - 1``, of one recording, zero
+    before its first sample (a free run from rest): shape ``(len(x), count)``.
+
+    >>> shifted(np.arange(1.0, 4.0), 1, 2)
+    array([[0., 0.],
+           [1., 0.],
+           [2., 1.]])
+    """
+    n = len(x)
+    return np.column_stack([np.r_[np.zeros(min(first + j, n)), x[:max(n - first - j, 0)]]
+                            for j in range(count)]) if count else np.zeros((n, 0))
+
+
 def _records(experiments: Sequence[Experiment], output: str):
     """Per recording: its input deviations and its measured output (NaN unmeasured)."""
     recs = []
@@ -358,8 +372,7 @@ def fit_oe(experiments: Sequence[Experiment], output: str,
             cols = []
             for c, (fc, (d, order)) in enumerate(zip(f, win)):
                 filt = lfilter([1.0], [1.0, fc], u[c])      # u_c / F_c
-                lagged = np.stack([np.r_[np.zeros(d + j), filt[:len(filt) - d - j]]
-                                   for j in range(1, order + 1)], axis=1)
+                lagged = shifted(filt, d + 1, order)
                 dxdf = -lfilter([1.0], [1.0, fc], np.r_[0.0, x[c][:-1]])
                 cols += [dxdf[:, None], lagged]
             blocks.append(np.hstack(cols)[k])

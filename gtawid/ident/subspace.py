@@ -8,7 +8,7 @@ as transfer functions over its characteristic polynomial)::
 
 with ``A(q) = 1 + a_1 q^-1 + .. + a_n q^-n`` shared by every input (``n`` the number of
 states), ``B_c(q) = sum_{j=1..n} b_cj q^-j`` and ``d_c`` the channel's delay, taken from
-the ARX search as the ``oe`` class takes its windows (:func:`subspace_output`). It is
+the ARX search as the ``oe`` class takes its windows (:func:`subspace_from_arx`). It is
 what MATLAB's ``ssest`` does for one output: a subspace estimate, then the prediction
 error of the output-error form (the noise is not modelled):
 
@@ -40,7 +40,7 @@ The model is recorded in the ARX form of :mod:`gtawid.core.model`: ``ar = -a``, 
 channels ``(d_c, n, b_c)`` and the intercept ``b0 = level A(1)``, so every command
 that reads an ARX model reads it, as for ``oe`` (:mod:`gtawid.ident.oe`). This module
 owns the subspace poles (:func:`moesp_poles`), the fit (:func:`fit_subspace`) and the
-class's entry from an ARX fit (:func:`subspace_from_arx`, :func:`subspace_output`).
+class's fit from an ARX fit (:func:`subspace_from_arx`).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ from gtawid.core.experiment import Experiment
 from gtawid.core.model import Channel, OutputModel
 from gtawid.errors import SearchError
 from gtawid.ident.fit import OutputFit
-from gtawid.ident.oe import FTOL, MAX_NFEV, FreeRunTargets, rows_of_fit
+from gtawid.ident.oe import FTOL, MAX_NFEV, FreeRunTargets, rows_of_fit, shifted
 
 MODEL_CLASS = "subspace"
 """The name of the class in ``models.json`` (``model_class``) and ``gtawid fit``."""
@@ -75,15 +75,7 @@ BLOCK_ROWS = 15
 
 def _delayed(u: np.ndarray, delays: Sequence[int]) -> np.ndarray:
     """Each input row shifted by its delay (zeros before the record)."""
-    out = np.zeros_like(u)
-    for c, d in enumerate(delays):
-        out[c, d:] = u[c, :u.shape[1] - d] if d else u[c]
-    return out
-
-
-def _radius(den: np.ndarray) -> float:
-    """The largest magnitude of a root of ``A(q)`` (coefficients of ``q^0, q^-1, ..``)."""
-    return float(np.max(np.abs(np.roots(den)))) if len(den) > 1 else 0.0
+    return np.stack([shifted(row, d, 1)[:, 0] for row, d in zip(u, delays)])
 
 
 def _usable(den: np.ndarray) -> bool:
@@ -91,8 +83,8 @@ def _usable(den: np.ndarray) -> bool:
     circle (clustered poles near 1 may move outside in the polynomial) and ``A(1)``
     not zero to rounding (:meth:`OutputModel.integrates`: many poles near 1 make it
     vanish, a model without a steady state)."""
-    return (_radius(den) < 1.0
-            and not OutputModel({}, ar=tuple(-np.asarray(den[1:]))).integrates())
+    model = OutputModel({}, ar=tuple(-np.asarray(den[1:])))
+    return model.pole_radius() < 1.0 and not model.integrates()
 
 
 def _hankel(x: np.ndarray, first: int, rows: int, starts: np.ndarray) -> np.ndarray:
@@ -259,54 +251,43 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
     m, n_rows = len(inputs), len(y)
     total = sum(len(r[1]) for r in recs)     # H has 2 s (m + 1) rows: fewer than its columns
     s_bound = max(2, total // (2 * (m + 2)) - 1)
-    joint = ([(e.input_deviations(), np.where(e.measured, e.outputs, np.nan))
-              for e in experiments] if len(experiments[0].output_names) > 1 else None)
-
-    def candidates(top: int) -> tuple[dict, list[int]]:
-        """The candidate poles of orders 1..top (module docstring, step 1): ``{(source,
-        n): poles}``, and the orders the record holds. The horizon ``s`` is lowered
-        while the record's runs of consecutive measured samples give too few windows of
-        ``2 s`` (unmeasured outputs, a gap), down to 3."""
-        s = min(max(BLOCK_ROWS, top + 5), s_bound)
-        while True:
-            orders = [n for n in range(1, top + 1)
-                      if n < s and n_lev + n * (m + 1) < n_rows]
-            if not orders:
-                return {}, orders
-            # a same-sample channel (delay -1) enters the subspace step undelayed, as
-            # a direct feedthrough (the Hankel matrices' future inputs hold it)
-            try:
-                own = moesp_poles([(_delayed(u, [max(d, 0) for d in dl]), yk)
-                                   for u, yk in recs], orders, s)
-                break
-            except SearchError as e:
-                if s <= 3:
-                    raise SearchError(
-                        f"{output}: too few runs of consecutive measured samples for "
-                        f"the subspace class ({e}): give a longer record, one with "
-                        "fewer gaps, or another --model-class") from None
-                s -= 1
-        cands = {(OWN, n): p for n, p in own.items()}
-        if joint is not None:                  # the poles every output shares
-            try:
-                cands.update({(JOINT, n): p
-                              for n, p in moesp_poles(joint, orders, s).items()})
-            except SearchError:             # too few windows with every output measured
-                pass
-        return cands, orders
-
+    # the horizon s is lowered while the record's runs of consecutive measured samples
+    # give too few windows of 2 s (unmeasured outputs, a gap), down to 3
+    s = min(max(BLOCK_ROWS, max_states + 5), s_bound)
+    while True:
+        orders = [n for n in range(1, max_states + 1)
+                  if n < s and n_lev + n * (m + 1) < n_rows]
+        if not orders:
+            raise SearchError(f"{output}: {n_rows} samples cannot fit a subspace model")
+        # a same-sample channel (delay -1) enters the subspace step undelayed, as a
+        # direct feedthrough (the Hankel matrices' future inputs hold it)
+        try:
+            own = moesp_poles([(_delayed(u, [max(d, 0) for d in dl]), yk)
+                               for u, yk in recs], orders, s)
+            break
+        except SearchError as e:
+            if s <= 3:
+                raise SearchError(
+                    f"{output}: too few runs of consecutive measured samples for the "
+                    f"subspace class ({e}): give a longer record, one with fewer gaps, "
+                    "or another --model-class") from None
+            s -= 1
+    cands = {(OWN, n): p for n, p in own.items()}
+    if len(experiments[0].output_names) > 1:     # the poles every output shares
+        joint = [(e.input_deviations(), np.where(e.measured, e.outputs, np.nan))
+                 for e in experiments]
+        try:
+            cands.update({(JOINT, n): p for n, p in moesp_poles(joint, orders, s).items()})
+        except SearchError:                 # too few windows with every output measured
+            pass
     levels = np.eye(n_lev)[group] if n_lev else np.zeros((n_rows, 0))
 
     def design(den: np.ndarray, n: int) -> np.ndarray:
-        """The numerators' regressors given ``A`` (inputs filtered by 1 / A, lagged)."""
-        blocks = []
-        for (u, _), k in zip(recs, idx):
-            cols = []
-            for c, d in enumerate(dl):
-                f = lfilter([1.0], den, u[c])
-                cols += [np.r_[np.zeros(d + j), f[:len(f) - d - j]] for j in range(1, n + 1)]
-            blocks.append(np.column_stack(cols)[k])
-        return np.hstack([levels, np.vstack(blocks)])
+        """The levels' and numerators' regressors given ``A`` (the inputs filtered by
+        1 / A, lagged): the free-run errors' Jacobian in ``(levels, b)``."""
+        return np.hstack([levels, np.vstack([
+            np.hstack([shifted(lfilter([1.0], den, u[c]), d + 1, n)
+                       for c, d in enumerate(dl)])[k] for (u, _), k in zip(recs, idx)])])
 
     def unpack(theta: np.ndarray, n: int):
         den = np.r_[1.0, theta[n_lev:n_lev + n]]
@@ -323,45 +304,33 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
         return sim + (theta[:n_lev][group] if n_lev else 0.0) - y
 
     def jacobian(theta: np.ndarray, n: int) -> np.ndarray:
+        """``(levels, a, b)``: ``dx/da_i = -x(k - i) / A``, the rest :func:`design`'s."""
         den, _ = unpack(theta, n)
-        blocks = []
-        for x, (u, _), k in zip(simulate(theta, n), recs, idx):
-            fx = lfilter([1.0], den, x)
-            cols = [-np.r_[np.zeros(i), fx[:len(fx) - i]] for i in range(1, n + 1)]
-            for c, d in enumerate(dl):
-                f = lfilter([1.0], den, u[c])
-                cols += [np.r_[np.zeros(d + j), f[:len(f) - d - j]] for j in range(1, n + 1)]
-            blocks.append(np.column_stack(cols)[k])
-        return np.hstack([levels, np.vstack(blocks)])
+        da = np.vstack([-shifted(lfilter([1.0], den, x), 1, n)[k]
+                        for x, k in zip(simulate(theta, n), idx)])
+        rest = design(den, n)
+        return np.hstack([rest[:, :n_lev], da, rest[:, n_lev:]])
 
-    def scored(cands: dict) -> tuple[dict, dict]:
-        """The least-squares start and its BIC of each usable candidate (step 2)."""
-        starts, bic = {}, {}
-        for (src, n), poles in cands.items():
-            den = np.real(np.poly(poles))
-            if not _usable(den):
-                continue
-            x = design(den, n)
-            coef = np.linalg.lstsq(x, y, rcond=None)[0]
-            rss = float(np.sum((y - x @ coef) ** 2))
-            k = n_lev + n * (m + 1)
-            bic[src, n] = n_rows * np.log(max(rss, 1e-300) / n_rows) + k * np.log(n_rows)
-            starts[src, n] = np.r_[coef[:n_lev], den[1:], coef[n_lev:]]
-        return starts, bic
-
-    cands, orders = candidates(max_states)
-    if not orders:
-        raise SearchError(f"{output}: {n_rows} samples cannot fit a subspace model")
-    starts, bic = scored(cands)
-    cands = {c: cands[c] for c in bic}
+    starts, bic = {}, {}                # step 2: each usable candidate's start and BIC
+    for (src, n), poles in cands.items():
+        den = np.real(np.poly(poles))
+        if not _usable(den):
+            continue
+        x = design(den, n)
+        coef = np.linalg.lstsq(x, y, rcond=None)[0]
+        rss = float(np.sum((y - x @ coef) ** 2))
+        k = n_lev + n * (m + 1)
+        bic[src, n] = n_rows * np.log(max(rss, 1e-300) / n_rows) + k * np.log(n_rows)
+        starts[src, n] = np.r_[coef[:n_lev], den[1:], coef[n_lev:]]
     last = SearchError(f"{output}: no subspace estimate of order 1..{max(orders)} is "
                        "stable")
-    for src, n in sorted(cands, key=lambda c: (bic[c], c[1], c[0] != OWN)):
+    for src, n in sorted(bic, key=lambda c: (bic[c], c[1], c[0] != OWN)):
         start = starts[src, n]
         res = least_squares(lambda th: residual(th, n), start, jac=lambda th: jacobian(th, n),
                             method="lm", x_scale="jac", ftol=FTOL, max_nfev=MAX_NFEV)
         theta, refined = res.x, True
-        if not _usable(np.r_[1.0, theta[n_lev:n_lev + n]]) or 2 * res.cost > np.sum(residual(start, n) ** 2):
+        if (not _usable(np.r_[1.0, theta[n_lev:n_lev + n]])
+                or 2 * res.cost > np.sum(residual(start, n) ** 2)):
             theta, refined = start, False
 
         def to_arx(th, n=n):
@@ -370,7 +339,8 @@ def fit_subspace(experiments: Sequence[Experiment], output: str,
 
         try:
             fit, _ = t.record(theta, jacobian(theta, n), -residual(theta, n), inputs,
-                              {i: (d, n) for i, d in zip(inputs, dl)}, to_arx, criterion, "subspace")
+                              {i: (d, n) for i, d in zip(inputs, dl)}, to_arx, criterion,
+                              "subspace")
         except SearchError as e:            # a pole cancelled by a zero: the next order
             last = e
             continue
@@ -389,9 +359,3 @@ def subspace_from_arx(experiments: Sequence[Experiment], arx: OutputFit, *,
     return fit_subspace([e for e in experiments if e.name in rows], arx.output, delays,
                         rows, offsets=offsets, base=base, criterion=arx.model.criterion)
 
-
-def subspace_output(experiments: Sequence[Experiment], arx: OutputFit, *,
-                    offsets: str = defaults.FIT_OFFSETS,
-                    base: Mapping[str, float] | None = None) -> OutputFit:
-    """The ARX-form record (:attr:`SubspaceFit.fit`) of :func:`subspace_from_arx`."""
-    return subspace_from_arx(experiments, arx, offsets=offsets, base=base).fit
