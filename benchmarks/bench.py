@@ -512,6 +512,70 @@ def arx_section(bench: Bench) -> pd.DataFrame:
                     "simulated experiments and the general model; one BLAS thread.")
 
 
+@section("choice", "The class choice's shared work (`fit --validate FILE`)")
+def choice_section(bench: Bench) -> pd.DataFrame:
+    """Two savings of the class choice, each against the computation it replaces, runs
+    interleaved: the MA searches that take the ARX searches' ``na = 0`` tables
+    (:func:`gtawid.ident.search.shared_tables`) against MA searches of their own, and the
+    fir-kernel delay search's tc score from running sums (:func:`gtawid.ident.kernel._tc_score`)
+    against the general marginal likelihood on the copied Gram submatrix."""
+    from gtawid.ident import kernel as K
+    from gtawid.ident import search as search_module
+    from gtawid.ident.arx_search import arx_stack, search_arx
+    from gtawid.ident.search import search_output, shared_tables
+
+    grid, outputs = bench.grid, bench.exps[0].output_names
+    groups = [[e] for e in bench.exps]
+    arx = [arx_stack(g, o, grid.max_lag, 4) for g in groups for o in outputs]
+    mas = [stack(g, o, grid.max_lag) for g in groups for o in outputs]
+
+    def ma_searches():
+        for x in mas:
+            search_module._forget_sweep()
+            search_output(x, grid)
+    t = {"own": [], "shared": []}
+    for _ in range(bench.args.repeat):
+        t["own"].append(best_of(ma_searches, 1, time.process_time))
+        with shared_tables():
+            for x in arx:
+                search_arx(x, grid)
+            t["shared"].append(best_of(ma_searches, 1, time.process_time))
+    own, shared = (1e3 * min(t[k]) / len(mas) for k in ("own", "shared"))
+
+    taps, data = 100, stack(bench.exps[:1], outputs[0], 100)
+    gram, b, yy = K._gram(data, "joint", None)
+    nin, hyper = len(data.inputs), [(1.0, 0.9, 0.0)] * len(data.inputs)
+    trials = [[d, (3 * d) % 11] for d in range(11)]
+    prefix = K._tc_prefix(gram, b, nin, taps)
+
+    def general():
+        for tr in trials:
+            idx = K._index(tr, taps)
+            K._marginal(gram[np.ix_(idx, idx)], b[idx], yy, data.n,
+                        K._block_factor("tc", [taps - d for d in tr], hyper), None)
+    tk = {"general": [], "prefix": []}
+    for _ in range(bench.args.repeat):
+        tk["general"].append(best_of(general, 3, time.process_time))
+        tk["prefix"].append(best_of(lambda: [K._tc_score(prefix, yy, data.n, tr, taps, hyper)
+                                             for tr in trials], 3, time.process_time))
+    gen, pre = (1e3 * min(tk[k]) / len(trials) for k in ("general", "prefix"))
+    bench.summary.append(("class choice: MA search own / from the ARX table (x)",
+                          f"{own / shared:.1f}"))
+    bench.summary.append(("fir-kernel delay score: general / tc running sums (x)",
+                          f"{gen / pre:.2f}"))
+    return measures([
+        ("MA search of its own, CPU per output (ms)", f"{own:.2f}"),
+        ("MA search from the ARX search's na = 0 table, CPU per output (ms)", f"{shared:.2f}"),
+        ("ratio own / shared (x)", f"{own / shared:.1f}"),
+        (f"fir-kernel delay score, general path, {nin} x {taps} taps (ms per delay trial)",
+         f"{gen:.2f}"),
+        ("fir-kernel delay score, tc running sums (ms per delay trial)", f"{pre:.2f}"),
+        ("ratio general / running sums (x)", f"{gen / pre:.2f}"),
+    ], "CPU time (best of --repeat, interleaved) on the six simulated experiments (the "
+       "default grid, both outputs) and on experiment 1's depression (100 taps per input, "
+       "11 delay trials); one BLAS thread.")
+
+
 @section("batch", "Batch identification")
 def batch_table(bench: Bench) -> pd.DataFrame | None:
     return batch_section(bench.args, bench) if bench.args.batch_welds.strip() else None

@@ -26,8 +26,9 @@ baselines, reported as ratios to the ARX searches. On a machine shared with othe
 single run's CPU time moves by tens of per cent (cache and memory contention), so each
 `fit` command is repeated while its runs have taken less than `TIMING_BUDGET` seconds of
 CPU in all, up to `--repeat` runs, and the least CPU time is reported (the same models
-every run: the fits are deterministic); the evaporator's fits, each over a minute, run
-once.
+every run: the fits are deterministic); the two commands the time test compares (`fit
+--model-class arx` and the choice) run at least `TIMED_RUNS` times (the evaporator's
+other fits, each near a minute, run once).
 
     python benchmarks/realdata.py --data DIR --out results/realdata.md [--work DIR]
 
@@ -297,12 +298,18 @@ def n4sid_by_fit(u: np.ndarray, y: np.ndarray, max_order: int = 10) -> tuple[int
 
 TIMING_BUDGET = 30.0
 """CPU seconds of one `fit` command's runs after which it is not repeated."""
+TIMED_RUNS = 3
+"""Runs of the two commands the time test compares (`fit --model-class arx` and the
+choice) whatever their CPU time, when `--repeat` allows (a single run of the glass
+furnace's choice took 41 s in one run and 55 s in another)."""
 
 
-def timed_fit(*args: str, repeat: int) -> float:
-    """The least CPU seconds of up to `repeat` runs of `gtawid ARGS` (module docstring)."""
+def timed_fit(*args: str, repeat: int, least: int = 1) -> float:
+    """The least CPU seconds of up to `repeat` runs of `gtawid ARGS`: at least `least`
+    of them (at most `repeat`), more while under `TIMING_BUDGET` (module docstring)."""
     times: list[float] = []
-    while len(times) < max(1, repeat) and sum(times) < TIMING_BUDGET:
+    while len(times) < max(1, repeat) and (len(times) < least
+                                           or sum(times) < TIMING_BUDGET):
         times.append(gtawid(*args)[0])
     return min(times)
 
@@ -355,7 +362,8 @@ def study_set(data: Path, work: Path, name: str, reuse: bool = False,
             given = (() if cls in (CHOSEN, SECOND) else ("--model-class", cls)) + (
                 "--initial-state", other if cls == SECOND else initial_state)
             cpu = timed_fit("fit", str(store), "--process", process, *given, "--out",
-                            str(out), "--validate", str(val), "--force", repeat=repeat)
+                            str(out), "--validate", str(val), "--force", repeat=repeat,
+                            least=TIMED_RUNS if cls in ("arx", CHOSEN) else 1)
             cpu_file.write_text(f"{cpu!r}\n")
         models = json.loads(out.read_text())
         rows = {r["output"]: r for r in models["validation"]["rows"] if r["model"] == "general"}
@@ -559,7 +567,8 @@ def report(results: list[dict]) -> str:
         "CPU time. CPU: user + system seconds of each whole `gtawid fit` command (its "
         "default 2 worker processes included when the fit is worth them), the least of up "
         f"to `--repeat` (default 5) runs while they take under {TIMING_BUDGET:g} s of CPU "
-        "in all (a fit of more runs once), and `process_time` of the baselines, on the "
+        f"in all (a fit of more runs once; the ARX search and the choice at least "
+        f"{TIMED_RUNS} times), and `process_time` of the baselines, on the "
         "project's 2-core machine shared with other jobs (so approximate).",
         "",
         f"**The chosen model is within 1 point of the best baseline on {fit_ok} of "

@@ -555,6 +555,13 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
     from gtawid.io.models import write_models
 
     exps, process = _store_data(store, experiments, process_file)
+    # what the fits of every class import, imported before the pool's workers fork:
+    # else each worker imports them again (scipy.optimize, scipy.signal)
+    import gtawid.ident.firkernel  # noqa: F401
+    import gtawid.ident.oe  # noqa: F401
+    import gtawid.ident.subspace  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import scipy.signal  # noqa: F401
     with shared_pool(settings.jobs):             # one pool for the classes' fits
         fits, notes, skipped = _fit_classes(settings, exps, process, store, experiments,
                                             process_file, max_delay, max_order, max_na,
@@ -580,15 +587,37 @@ def _fit_choosing_class(store, out, settings, experiments, report, force, proces
     return Written(result, tuple(files), notes=tuple(notes))
 
 
+CHOICE_ORDER = ("arx", "ma") + tuple(c for c in MODEL_CLASSES if c not in ("arx", "ma"))
+"""The order in which the class choice fits the classes: ARX first, whose tables the MA
+searches take (:func:`_fit_classes`)."""
+
+
 def _fit_classes(settings, exps, process, store, experiments, process_file, max_delay,
                  max_order, max_na, force, grid) -> tuple[dict, list, dict]:
     """The candidates of :func:`_fit_choosing_class`: per class of
     :data:`~gtawid.core.model.MODEL_CLASSES` its identification (``fits``), the lines of
-    what was done (``notes``) and the classes left out with why (``skipped``)."""
+    what was done (``notes``) and the classes left out with why (``skipped``). The ARX
+    search runs first and its ``na = 0`` tables are the MA searches' on the same grids
+    (:func:`gtawid.ident.search.shared_tables`)."""
+    from gtawid.ident.search import shared_tables
+
+    with shared_tables():
+        fits, notes, skipped = _each_class(settings, exps, process, store, experiments,
+                                           process_file, max_delay, max_order, max_na,
+                                           force, grid)
+    order = {c: i for i, c in enumerate(MODEL_CLASSES)}
+    return ({c: fits[c] for c in sorted(fits, key=order.get)},
+            sorted(notes, key=lambda line: order[line.split(":")[0]]),
+            {c: skipped[c] for c in sorted(skipped, key=order.get)})
+
+
+def _each_class(settings, exps, process, store, experiments, process_file, max_delay,
+                max_order, max_na, force, grid) -> tuple[dict, list, dict]:
+    """:func:`_fit_classes` in the order :data:`CHOICE_ORDER`."""
     from gtawid.ident.identify import REFITS, refit_from_arx
 
     fits, notes, skipped = {}, [], {}
-    for cls in MODEL_CLASSES:
+    for cls in CHOICE_ORDER:
         if cls in REFITS:
             if "arx" not in fits:
                 skipped[cls] = "no arx fit to start from"

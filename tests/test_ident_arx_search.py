@@ -729,3 +729,56 @@ def test_max_na_without_the_arx_class_is_refused_before_any_file(tmp_path):
                           "--max-order", "2"), "--max-na is for the arx model class",
                       "'ma'")
     assert not out.exists()
+
+
+def _counting(monkeypatch):
+    """Count the RSS tables computed (not taken from a shared block)."""
+    from gtawid.ident import search as search_module
+
+    calls = []
+    real = search_module._rss_and_gram
+
+    def counted(*args):
+        calls.append(args[0].output)
+        return real(*args)
+    monkeypatch.setattr(search_module, "_rss_and_gram", counted)
+    return calls
+
+
+def test_ma_searches_in_a_shared_block_take_the_arx_searchs_na0_tables(monkeypatch):
+    from gtawid.core.regressors import stack
+    from gtawid.ident.search import rss_table, search_output, shared_tables
+
+    rng = np.random.default_rng(11)
+    truth = {"depression": ([0.6], {"current": (1, [0.5, 0.3]), "arc_length": (0, [-0.4])}),
+             "width": ([], {"current": (0, [0.2]), "arc_length": (2, [0.3, 0.1])})}
+    exps = [arx_plant(rng, truth, n=150, name=str(k)) for k in range(2)]
+    grid = Grid(2, 3)
+    own = {o: search_output(stack(exps, o, grid.max_lag), grid) for o in truth}
+    other_own = rss_table(stack(exps[:1], "width", grid.max_lag), grid)
+    calls = _counting(monkeypatch)
+    with shared_tables():
+        for o in truth:
+            search_arx(arx_stack(exps, o, grid.max_lag, max_na=2), grid)
+        assert calls == ["depression", "width"]             # the na = 0 tables
+        shared = {o: search_output(stack(exps, o, grid.max_lag), grid) for o in truth}
+        assert calls == ["depression", "width"]             # none computed again
+        other = search_output(stack(exps[:1], "width", grid.max_lag), grid)
+        assert calls[-1] == "width" and len(calls) == 3     # other data: its own table
+    for o in truth:
+        # the same bits as a search of its own, and the brute-force least squares
+        assert np.array_equal(shared[o].rss, own[o].rss)
+        assert np.array_equal(shared[o].gram, own[o].gram)
+        assert shared[o].structure == own[o].structure
+        assert not shared[o].rss.flags.writeable
+        oracle = brute_force_rss(arx_stack(exps, o, grid.max_lag, max_na=0), grid)
+        for (na, d1, m1, d2, m2), rss in oracle.items():
+            assert_allclose(shared[o].rss[d1, m1 - 1, d2, m2 - 1], rss, rtol=1e-10)
+    assert np.array_equal(other.rss, other_own)
+    # after the block nothing is kept; a block of no room keeps nothing
+    search_output(stack(exps, "width", grid.max_lag), grid)
+    assert len(calls) == 4
+    with shared_tables(max_bytes=0):
+        search_arx(arx_stack(exps, "width", grid.max_lag, max_na=2), grid)
+        search_output(stack(exps, "width", grid.max_lag), grid)
+    assert len(calls) == 6

@@ -179,3 +179,33 @@ def test_bad_kernel_and_delay_are_one_line_errors(case):
         K.kernel_fit(data, GRID, "xx")
     with pytest.raises(SearchError, match="delay of 'current' must be in 0..6, got 9"):
         K.kernel_fit(data, GRID, "tc", delays={"current": 9, "arc_length": 0})
+
+
+@pytest.mark.parametrize("delays", [(0, 0), (4, 2), (6, 0), (1, 6)])
+def test_tc_delay_score_from_running_sums_is_the_dense_profiled_logpdf(case, delays):
+    # the delay search's tc score: every block of T'GT from the running sums of the
+    # whole Gram matrix; the oracle is the n x n normal density with the profiled sigma^2
+    _, y_raw, data = case
+    x, y = centred(data, "joint", None)
+    L, hyper = GRID.max_lag, [(0.03, 0.8, 0.0), (0.2, 0.6, 0.0)]
+    gram, b, yy = x.T @ x, x.T @ y, float(y @ y)
+    score = K._tc_score(K._tc_prefix(gram, b, 2, L), yy, data.n, list(delays), L, hyper)
+    idx = np.concatenate([c * L + np.arange(d, L) for c, d in enumerate(delays)])
+    phi = x[:, idx]
+    prior = block_prior("tc", [L - d for d in delays], hyper)
+    s2 = (yy - y @ phi @ prior @ np.linalg.solve(np.eye(idx.size) + phi.T @ phi @ prior,
+                                                 phi.T @ y)) / data.n
+    ref = stats.multivariate_normal(np.zeros(data.n),
+                                    s2 * (phi @ prior @ phi.T + np.eye(data.n))).logpdf(y)
+    assert -score == pytest.approx(ref, rel=1e-10)
+
+
+def test_tc_delay_score_of_a_singular_prior_is_infinite_not_an_error(case):
+    _, _, data = case
+    x, y = centred(data, "joint", None)
+    L = GRID.max_lag
+    gram = x.T @ x
+    nan_gram = np.full_like(gram, np.nan)
+    prefix = K._tc_prefix(nan_gram, x.T @ y, 2, L)
+    assert K._tc_score(prefix, float(y @ y), data.n, [0, 0], L,
+                       [(0.03, 0.8, 0.0)] * 2) == np.inf

@@ -6,6 +6,7 @@ unstable candidate, and the explicit ``--model-class`` path left as it was."""
 from __future__ import annotations
 
 import json
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -191,3 +192,53 @@ def test_a_diverging_candidate_is_scored_unstable_without_numpy_warnings():
                          reference="m")
     assert v.choice.chosen == {"depression": "ma", "width": "ma"}
     assert all(s["unstable"] for s in v.choice.scores if s["model_class"] == "arx")
+
+
+@pytest.mark.parametrize("grid", ["fixed", "auto"])
+def test_the_choice_fits_each_class_as_its_own_fit_would(tmp_path, monkeypatch, grid):
+    """The choice runs the ARX search first and its MA searches take the ARX searches'
+    ``na = 0`` tables (gtawid.ident.search.shared_tables): the MA models it scores are
+    those of `fit --model-class ma` to the bit (with `--grid auto` each class widening its
+    own grid), and an MA search on a grid and sample the ARX search scored computes no
+    table."""
+    from gtawid.ident import search as search_module
+
+    train, held = _stores(tmp_path, None)
+    args = ("--max-delay", "3", "--max-order", "1", "--jobs", "1", "--no-general",
+            "--grid", grid)
+    alone = {}
+    for cls in ("ma", "arx"):
+        out = tmp_path / f"{cls}.json"
+        r = run("fit", train, "--out", out, *args, "--model-class", cls, "--validate", held,
+                "--initial-state", "offset")
+        assert r.exit_code == 0, r.output
+        alone[cls] = json.loads(out.read_text())
+    tables = []
+    real = search_module._rss_and_gram
+    monkeypatch.setattr(search_module, "_rss_and_gram",
+                        lambda data, g, *a: tables.append(g) or real(data, g, *a))
+    out = tmp_path / "m.json"
+    r = run("fit", train, "--out", out, *args, *CHOOSE, "--validate", held,
+            "--initial-state", "offset")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    scores = {(s["output"], s["model_class"]): s for s in
+              doc["validation"]["class_choice"]["scores"]}
+    exp = read_experiments(held)[0]
+    for cls in ("ma", "arx"):
+        # the choice's candidate is the class's own model: its free run, by numpy
+        own = load_models(tmp_path / f"{cls}.json").models["1"]
+        for j, o in enumerate(exp.output_names):
+            skip = exp.n - scores[o, cls]["n_samples"]
+            assert scores[o, cls]["fit_free"] == pytest.approx(
+                _numpy_fit(own.outputs[o], exp, j, skip), abs=1e-8)
+    if grid == "auto":
+        assert any(line.startswith("ma: ") and "max_order 1 ->" in line
+                   for line in r.output.splitlines())     # the MA class widened its grid
+    # the start grid's table computed once per output (two), by the ARX search: none
+    # again for the MA search (a wider grid with max_na 8 > its longest lag starts the
+    # ARX common sample later: the MA search's is its own)
+    counted = Counter(tables)
+    assert counted[tables[0]] == 2, counted
+    if grid == "fixed":
+        assert set(counted.values()) == {2}, counted

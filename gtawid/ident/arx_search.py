@@ -57,7 +57,7 @@ from gtawid.ident.criteria import (CRITERIA, DEFAULT_CRITERION, f_test, fit_term
                                    flat_structure, ftest_select, information_criterion,
                                    n_params_table, penalty)
 from gtawid.ident.search import (Grid, SearchResult, centred, check_data, gram_table,
-                                 n_offsets, smallest)
+                                 n_offsets, rss_and_gram, smallest)
 
 log = logging.getLogger("gtawid")
 
@@ -170,7 +170,7 @@ def arx_tables(ad: ArxData, grid: Grid, *, offsets: str = defaults.FIT_OFFSETS,
         collinear (a constant or periodic output) or the largest candidate has as many
         parameters as there are samples.
     """
-    return _tables(ad, grid, *_checked_gram(ad, grid, offsets, base))
+    return _tables(ad, grid, *_checked_gram(ad, grid, offsets, base), offsets, base)
 
 
 def _checked_gram(ad: ArxData, grid: Grid, offsets: str,
@@ -196,24 +196,25 @@ def _checked_gram(ad: ArxData, grid: Grid, offsets: str,
     return a.T @ a, norms
 
 
-def _tables(ad: ArxData, grid: Grid, G: np.ndarray, norms: np.ndarray
-            ) -> Iterator[np.ndarray]:
-    """:func:`arx_tables` from the checked Gram matrix and norms."""
+def _tables(ad: ArxData, grid: Grid, G: np.ndarray, norms: np.ndarray, offsets: str,
+            base: Mapping[str, float] | None) -> Iterator[np.ndarray]:
+    """:func:`arx_tables` from the checked Gram matrix and norms; the ``na = 0`` table is
+    the MA search's (:func:`gtawid.ident.search.rss_and_gram`, kept for the MA searches
+    of a :func:`~gtawid.ident.search.shared_tables` block)."""
     data, max_na, n_in = ad.data, ad.max_na, len(ad.data.inputs)
     rest = slice(max_na, None)
-    for na in range(max_na + 1):
-        S = G[rest, rest]
-        if na:
-            try:
-                C = np.linalg.cholesky(G[:na, :na])
-            except np.linalg.LinAlgError:
-                C = None
-            if C is None or not np.all(np.diag(C) ** 2 > 1e-10):
-                raise SearchError(f"output {data.output!r}: its lags 1..{na} are "
-                                  "collinear over the scored samples (a constant or "
-                                  "periodic output); use a smaller max_na")
-            V = np.linalg.solve(C, G[:na, rest])
-            S = S - V.T @ V
+    yield rss_and_gram(data, grid, offsets, base)[0]
+    for na in range(1, max_na + 1):
+        try:
+            C = np.linalg.cholesky(G[:na, :na])
+        except np.linalg.LinAlgError:
+            C = None
+        if C is None or not np.all(np.diag(C) ** 2 > 1e-10):
+            raise SearchError(f"output {data.output!r}: its lags 1..{na} are "
+                              "collinear over the scored samples (a constant or "
+                              "periodic output); use a smaller max_na")
+        V = np.linalg.solve(C, G[:na, rest])
+        S = G[rest, rest] - V.T @ V
         s = np.sqrt(np.maximum(np.diag(S), 0.0))
         if not np.all(s[:-1] > 1e-7):
             raise SearchError(f"output {data.output!r}: an input lag is explained by the "

@@ -31,19 +31,23 @@ remaining channels are searched on the Schur complement (:func:`_schur_order`). 
 centring (one per experiment for pooled ``joint`` offsets) before the Gram matrix is formed.
 
 This module owns the grid (:class:`Grid`), the RSS kernel (:func:`rss_table`), the
-search of one output (:func:`search_output`) and its result (:class:`SearchResult`). The
+tables kept for later searches on the same data (:func:`shared_tables`: the class
+choice's MA searches take the ARX searches' ``na = 0`` tables), the search of one output
+(:func:`search_output`) and its result (:class:`SearchResult`). The
 criteria that choose from the RSS table (aic, bic, the F-test procedure) are
 :mod:`gtawid.ident.criteria`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import itertools
 import logging
 import math
 import threading
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -608,11 +612,74 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = defaults.FIT_OFFSE
     return _rss_and_gram(data, grid, offsets, base)[0]
 
 
-def _rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
-                  base: Mapping[str, float] | None) -> tuple[np.ndarray, np.ndarray]:
+SHARED_TABLE_BYTES = 1 << 30
+"""The most bytes of RSS tables a :func:`shared_tables` block keeps (the glass furnace's
+class choice, three inputs and six outputs on two grids: 0.44 GB)."""
+
+_shared: dict | None = None     # the tables of the open shared_tables block, or None
+
+
+@contextlib.contextmanager
+def shared_tables(max_bytes: int = SHARED_TABLE_BYTES) -> Iterator[None]:
+    """Within the block, the RSS table and Gram matrix of every :func:`rss_and_gram` are
+    kept (tables of at most ``max_bytes`` in all, read-only) and given again to a later
+    call on the same data, grid and offsets: in the class choice
+    (:func:`gtawid.workflows.fit` without ``--model-class``) the MA searches take the
+    ARX searches' ``na = 0`` tables, which are the MA tables on the ARX common sample
+    (:mod:`gtawid.ident.arx_search`), the same bits as a search of their own. The tables
+    live in this process and in the workers it forks while they are kept; a table made
+    in a worker is not seen here. The tables are dropped when the block ends; a block
+    opened inside another shares the outer one's."""
+    global _shared
+    if _shared is not None:
+        yield
+        return
+    _shared = {"bytes": 0, "max": int(max_bytes), "tables": {}}
+    try:
+        yield
+    finally:
+        _shared = None
+
+
+def _data_key(data: LaggedData, grid: Grid, offsets: str,
+              base: Mapping[str, float] | None) -> tuple:
+    """What an RSS table depends on: the names, grid and offsets, and a digest of the
+    scored rows, their target and their lag columns."""
+    digest = hashlib.blake2b(digest_size=16)
+    for a in (data.y, data.lags, data.group, data.rows):
+        a = np.ascontiguousarray(a)
+        digest.update(f"{a.shape}{a.dtype.str}".encode())
+        digest.update(a.data)
+    return (data.output, tuple(data.inputs), tuple(data.experiments), data.max_lag,
+            data.first_lag, grid, offsets,
+            None if base is None else tuple(sorted(base.items())), digest.digest())
+
+
+def rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
+                 base: Mapping[str, float] | None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`rss_table` and the Gram matrix it was scored from, ``[X | y]' [X | y]`` of
     the lag columns and target with the intercepts partialled out (before the scaling to
-    unit-norm columns): :func:`gtawid.ident.average.output_gram`'s, the same bits."""
+    unit-norm columns): :func:`gtawid.ident.average.output_gram`'s, the same bits. Inside
+    a :func:`shared_tables` block, the kept ones of the same data and grid."""
+    if data.max_lag != grid.max_lag:
+        data = trim(data, grid.max_lag)
+    if _shared is None:
+        return _rss_and_gram(data, grid, offsets, base)
+    key = _data_key(data, grid, offsets, base)
+    if key not in _shared["tables"]:
+        table, gram = _rss_and_gram(data, grid, offsets, base)
+        if _shared["bytes"] + table.nbytes > _shared["max"]:
+            return table, gram
+        for a in (table, gram):
+            a.flags.writeable = False
+        _shared["tables"][key] = (table, gram)
+        _shared["bytes"] += table.nbytes
+    return _shared["tables"][key]
+
+
+def _rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
+                  base: Mapping[str, float] | None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rss_and_gram` computed."""
     if offsets not in OFFSETS:
         raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
     if data.max_lag != grid.max_lag:
@@ -885,7 +952,7 @@ def search_output(data: LaggedData, grid: Grid = Grid(), *, criterion: str = DEF
     """
     if data.max_lag != grid.max_lag:
         data = trim(data, grid.max_lag)
-    table, gram = _rss_and_gram(data, grid, offsets, base)
+    table, gram = rss_and_gram(data, grid, offsets, base)
     res = search_table(table, data.output, data.inputs, grid, data.n,
                        n_offsets(data, offsets), criterion=criterion, alpha=alpha)
     object.__setattr__(res, "_gram", gram)                  # a cache, not a field
