@@ -596,9 +596,11 @@ def _fit_classes(settings, exps, process, store, experiments, process_file, max_
                  max_order, max_na, force, grid) -> tuple[dict, list, dict]:
     """The candidates of :func:`_fit_choosing_class`: per class of
     :data:`~gtawid.core.model.MODEL_CLASSES` its identification (``fits``), the lines of
-    what was done (``notes``) and the classes left out with why (``skipped``). The ARX
-    search runs first and its ``na = 0`` tables are the MA searches' on the same grids
-    (:func:`gtawid.ident.search.shared_tables`)."""
+    what was done (``notes``) and the classes left out with why (``skipped``), each in
+    the order of :data:`~gtawid.core.model.MODEL_CLASSES`. The ARX search runs first
+    and an MA search on a grid and sample it scored takes its ``na = 0`` table
+    (:func:`gtawid.ident.search.shared_tables`); an MA fit that fails (an error the
+    command stops with) is then found after the ARX search."""
     from gtawid.ident.search import shared_tables
 
     with shared_tables():

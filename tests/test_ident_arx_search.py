@@ -782,3 +782,42 @@ def test_ma_searches_in_a_shared_block_take_the_arx_searchs_na0_tables(monkeypat
         search_arx(arx_stack(exps, "width", grid.max_lag, max_na=2), grid)
         search_output(stack(exps, "width", grid.max_lag), grid)
     assert len(calls) == 6
+
+
+def test_shared_tables_check_the_data_once_per_search_and_key_on_the_values(monkeypatch):
+    """The data check's warning (few residual degrees of freedom) once per search: once
+    for the ARX search (its own check; not again for its na = 0 table) and once for an MA
+    search that takes a kept table; and a kept table is given only to the same values
+    (the same names and grid, another output series: computed again)."""
+    import warnings
+
+    from gtawid.core.regressors import stack
+    from gtawid.ident.search import rss_table, search_output, shared_tables
+
+    rng = np.random.default_rng(11)
+    truth = {"depression": ([0.6], {"current": (1, [0.5, 0.3]), "arc_length": (0, [-0.4])})}
+    exps = [arx_plant(rng, truth, n=20, name="1")]
+    grid = Grid(1, 4)
+
+    def warned(fn):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fn()
+        return [str(w.message) for w in caught]
+    ad = arx_stack(exps, "depression", grid.max_lag, max_na=2)
+    alone = warned(lambda: search_output(stack(exps, "depression", grid.max_lag), grid))
+    assert len(alone) == 1 and len(warned(lambda: search_arx(ad, grid))) == 1
+    calls = _counting(monkeypatch)
+    with shared_tables():
+        assert len(warned(lambda: search_arx(ad, grid))) == 1
+        assert warned(lambda: search_output(stack(exps, "depression", grid.max_lag),
+                                            grid)) == alone
+        assert len(calls) == 1                              # the MA search's was kept
+        other = dataclasses.replace(exps[0], outputs=exps[0].outputs
+                                    + rng.normal(size=exps[0].outputs.shape))
+        res = []
+        warned(lambda: res.append(search_output(stack([other], "depression",
+                                                      grid.max_lag), grid)))
+        assert len(calls) == 2                              # other values: its own
+    warned(lambda: res.append(rss_table(stack([other], "depression", grid.max_lag), grid)))
+    assert np.array_equal(res[0].rss, res[1])

@@ -233,8 +233,16 @@ def test_the_choice_fits_each_class_as_its_own_fit_would(tmp_path, monkeypatch, 
             assert scores[o, cls]["fit_free"] == pytest.approx(
                 _numpy_fit(own.outputs[o], exp, j, skip), abs=1e-8)
     if grid == "auto":
+        lines = r.output.splitlines()
         assert any(line.startswith("ma: ") and "max_order 1 ->" in line
-                   for line in r.output.splitlines())     # the MA class widened its grid
+                   for line in lines)                      # the MA class widened its grid
+        # said in the classes' order, though the ARX class was fitted first
+        firsts = [next(i for i, ln in enumerate(lines) if ln.startswith(f"{c}: "))
+                  for c in ("ma", "arx")]
+        assert firsts == sorted(firsts)
+    for o in exp.output_names:      # scored in the classes' order
+        assert [s["model_class"] for s in doc["validation"]["class_choice"]["scores"]
+                if s["output"] == o] == list(MODEL_CLASSES)
     # the start grid's table computed once per output (two), by the ARX search: none
     # again for the MA search (a wider grid with max_na 8 > its longest lag starts the
     # ARX common sample later: the MA search's is its own)

@@ -203,7 +203,7 @@ def _tables(ad: ArxData, grid: Grid, G: np.ndarray, norms: np.ndarray, offsets: 
     of a :func:`~gtawid.ident.search.shared_tables` block)."""
     data, max_na, n_in = ad.data, ad.max_na, len(ad.data.inputs)
     rest = slice(max_na, None)
-    yield rss_and_gram(data, grid, offsets, base)[0]
+    yield rss_and_gram(data, grid, offsets, base, checked=True)[0]   # checked above
     for na in range(1, max_na + 1):
         try:
             C = np.linalg.cholesky(G[:na, :na])

@@ -613,8 +613,9 @@ def rss_table(data: LaggedData, grid: Grid, *, offsets: str = defaults.FIT_OFFSE
 
 
 SHARED_TABLE_BYTES = 1 << 30
-"""The most bytes of RSS tables a :func:`shared_tables` block keeps (the glass furnace's
-class choice, three inputs and six outputs on two grids: 0.44 GB)."""
+"""The most bytes of RSS tables and their Gram matrices a :func:`shared_tables` block
+keeps per process (the glass furnace's class choice, three inputs and six outputs on two
+grids: 0.44 GB)."""
 
 _shared: dict | None = None     # the tables of the open shared_tables block, or None
 
@@ -622,14 +623,17 @@ _shared: dict | None = None     # the tables of the open shared_tables block, or
 @contextlib.contextmanager
 def shared_tables(max_bytes: int = SHARED_TABLE_BYTES) -> Iterator[None]:
     """Within the block, the RSS table and Gram matrix of every :func:`rss_and_gram` are
-    kept (tables of at most ``max_bytes`` in all, read-only) and given again to a later
+    kept (at most ``max_bytes`` of them in all, read-only) and given again to a later
     call on the same data, grid and offsets: in the class choice
     (:func:`gtawid.workflows.fit` without ``--model-class``) the MA searches take the
     ARX searches' ``na = 0`` tables, which are the MA tables on the ARX common sample
-    (:mod:`gtawid.ident.arx_search`), the same bits as a search of their own. The tables
-    live in this process and in the workers it forks while they are kept; a table made
-    in a worker is not seen here. The tables are dropped when the block ends; a block
-    opened inside another shares the outer one's."""
+    (:mod:`gtawid.ident.arx_search`) when that is the MA sample (``max_na`` at most the
+    grid's longest lag, every output lag measured), the same bits as a search of their
+    own. The tables live in the process that made them: a worker forked inside the block
+    keeps its own (up to ``max_bytes`` more each, until its pool shuts down), so that
+    with several workers an MA search takes a table only where it runs in the worker
+    that made it. The parent's tables are dropped when the block ends; a block opened
+    inside another shares the outer one's."""
     global _shared
     if _shared is not None:
         yield
@@ -656,30 +660,39 @@ def _data_key(data: LaggedData, grid: Grid, offsets: str,
 
 
 def rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
-                 base: Mapping[str, float] | None) -> tuple[np.ndarray, np.ndarray]:
+                 base: Mapping[str, float] | None, *, checked: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`rss_table` and the Gram matrix it was scored from, ``[X | y]' [X | y]`` of
     the lag columns and target with the intercepts partialled out (before the scaling to
     unit-norm columns): :func:`gtawid.ident.average.output_gram`'s, the same bits. Inside
-    a :func:`shared_tables` block, the kept ones of the same data and grid."""
+    a :func:`shared_tables` block, the kept ones of the same data and grid. The data are
+    checked (:func:`check_data`: its errors and warnings) whether the table is computed
+    or kept, unless ``checked`` (the caller has checked them: the ARX search)."""
     if data.max_lag != grid.max_lag:
         data = trim(data, grid.max_lag)
     if _shared is None:
-        return _rss_and_gram(data, grid, offsets, base)
+        return _rss_and_gram(data, grid, offsets, base, not checked)
     key = _data_key(data, grid, offsets, base)
-    if key not in _shared["tables"]:
-        table, gram = _rss_and_gram(data, grid, offsets, base)
-        if _shared["bytes"] + table.nbytes > _shared["max"]:
-            return table, gram
+    kept = _shared["tables"].get(key)
+    if kept is not None:
+        if not checked:
+            check_data(data, grid, offsets, centred(data, offsets, base)[0],
+                       gram=kept[1][:-1, :-1])
+        return kept
+    table, gram = _rss_and_gram(data, grid, offsets, base, not checked)
+    size = table.nbytes + gram.nbytes
+    if _shared["bytes"] + size <= _shared["max"]:
         for a in (table, gram):
             a.flags.writeable = False
         _shared["tables"][key] = (table, gram)
-        _shared["bytes"] += table.nbytes
-    return _shared["tables"][key]
+        _shared["bytes"] += size
+    return table, gram
 
 
 def _rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
-                  base: Mapping[str, float] | None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`rss_and_gram` computed."""
+                  base: Mapping[str, float] | None, check: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rss_and_gram` computed (``check``: :func:`check_data` first)."""
     if offsets not in OFFSETS:
         raise SearchError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
     if data.max_lag != grid.max_lag:
@@ -687,7 +700,8 @@ def _rss_and_gram(data: LaggedData, grid: Grid, offsets: str,
     x, y = centred(data, offsets, base)
     a = np.hstack([x, y[:, None]])
     G = a.T @ a                               # then scaled to the unit-norm columns' Gram
-    check_data(data, grid, offsets, x, gram=G[:-1, :-1])
+    if check:
+        check_data(data, grid, offsets, x, gram=G[:-1, :-1])
     norms = np.sqrt(np.diagonal(G))           # |y| > 0: check_data refuses a constant one
     scale = 1.0 / np.where(norms > 0, norms, 1.0)
     unit = G * np.outer(scale, scale)         # symmetric to the bit
