@@ -479,12 +479,21 @@ def online_section(bench: Bench) -> pd.DataFrame:
     return online_speed(bench.exps, bench.paper, bench.args.repeat)
 
 
+def searches_apart(fn, datas, grid) -> None:
+    """``fn(x, grid)`` for each of ``datas``, the lag sweep forgotten before each, so that
+    no search reuses another's (:func:`gtawid.ident.search._forget_sweep`)."""
+    from gtawid.ident import search as search_module
+
+    for x in datas:
+        search_module._forget_sweep()
+        fn(x, grid)
+
+
 @section("arx", "ARX structure search (`fit --model-class arx`)")
 def arx_section(bench: Bench) -> pd.DataFrame:
     """CPU per output of the ARX search (na 0..4 with the default grid) against the MA
     search of the same outputs, runs interleaved (the lag sweep forgotten before every
     search, so that neither reuses the other's)."""
-    from gtawid.ident import search as search_module
     from gtawid.ident.arx_search import arx_stack, search_arx
     from gtawid.ident.search import search_output
 
@@ -493,14 +502,12 @@ def arx_section(bench: Bench) -> pd.DataFrame:
     outputs = bench.exps[0].output_names
     arx = [arx_stack(g, o, grid.max_lag, max_na) for g in groups for o in outputs]
 
-    def run(fn, datas):
-        for x in datas:
-            search_module._forget_sweep()
-            fn(x, grid)
     t = {"ma": [], "arx": []}
     for _ in range(bench.args.repeat):
-        t["ma"].append(best_of(lambda: run(search_output, bench.datas), 1, time.process_time))
-        t["arx"].append(best_of(lambda: run(search_arx, arx), 1, time.process_time))
+        t["ma"].append(best_of(lambda: searches_apart(search_output, bench.datas, grid), 1,
+                               time.process_time))
+        t["arx"].append(best_of(lambda: searches_apart(search_arx, arx, grid), 1,
+                                time.process_time))
     ma, ax = (1e3 * min(t[k]) / len(arx) for k in ("ma", "arx"))
     n_ma = grid.n_structures(2)
     rows = [("structures per output, MA / ARX (max_na 4)", f"{n_ma:,} / {(max_na + 1) * n_ma:,}"),
@@ -517,10 +524,9 @@ def choice_section(bench: Bench) -> pd.DataFrame:
     """Two savings of the class choice, each against the computation it replaces, runs
     interleaved: the MA searches that take the ARX searches' ``na = 0`` tables
     (:func:`gtawid.ident.search.shared_tables`) against MA searches of their own, and the
-    fir-kernel delay search's tc score from running sums (:func:`gtawid.ident.kernel._tc_score`)
+    fir-kernel delay search's tc score from running sums (:func:`gtawid.ident.kernel._tc_gram`)
     against the general marginal likelihood on the copied Gram submatrix."""
     from gtawid.ident import kernel as K
-    from gtawid.ident import search as search_module
     from gtawid.ident.arx_search import arx_stack, search_arx
     from gtawid.ident.search import search_output, shared_tables
 
@@ -530,9 +536,7 @@ def choice_section(bench: Bench) -> pd.DataFrame:
     mas = [stack(g, o, grid.max_lag) for g in groups for o in outputs]
 
     def ma_searches():
-        for x in mas:
-            search_module._forget_sweep()
-            search_output(x, grid)
+        searches_apart(search_output, mas, grid)
     t = {"own": [], "shared": []}
     for _ in range(bench.args.repeat):
         t["own"].append(best_of(ma_searches, 1, time.process_time))
@@ -546,18 +550,21 @@ def choice_section(bench: Bench) -> pd.DataFrame:
     gram, b, yy = K._gram(data, "joint", None)
     nin, hyper = len(data.inputs), [(1.0, 0.9, 0.0)] * len(data.inputs)
     trials = [[d, (3 * d) % 11] for d in range(11)]
-    prefix = K._tc_prefix(gram, b, nin, taps)
+    prefix = K._tc_prefix(gram, nin, taps)
 
-    def general():
+    def scores(sums: bool):             # kernel_fit's delay search, either way
         for tr in trials:
             idx = K._index(tr, taps)
-            K._marginal(gram[np.ix_(idx, idx)], b[idx], yy, data.n,
-                        K._block_factor("tc", [taps - d for d in tr], hyper), None)
+            fac = K._block_factor("tc", [taps - d for d in tr], hyper)
+            if sums:
+                K._marginal(None, b[idx], yy, data.n, fac, None,
+                            (K._tc_gram(prefix, tr, taps), None))
+            else:
+                K._marginal(gram[np.ix_(idx, idx)], b[idx], yy, data.n, fac, None)
     tk = {"general": [], "prefix": []}
     for _ in range(bench.args.repeat):
-        tk["general"].append(best_of(general, 3, time.process_time))
-        tk["prefix"].append(best_of(lambda: [K._tc_score(prefix, yy, data.n, tr, taps, hyper)
-                                             for tr in trials], 3, time.process_time))
+        tk["general"].append(best_of(lambda: scores(False), 3, time.process_time))
+        tk["prefix"].append(best_of(lambda: scores(True), 3, time.process_time))
     gen, pre = (1e3 * min(tk[k]) / len(trials) for k in ("general", "prefix"))
     bench.summary.append(("class choice: MA search own / from the ARX table (x)",
                           f"{own / shared:.1f}"))

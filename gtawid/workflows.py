@@ -607,29 +607,29 @@ def _fit_classes(settings, exps, process, store, experiments, process_file, max_
         fits, notes, skipped = _each_class(settings, exps, process, store, experiments,
                                            process_file, max_delay, max_order, max_na,
                                            force, grid)
-    order = {c: i for i, c in enumerate(MODEL_CLASSES)}
-    return ({c: fits[c] for c in sorted(fits, key=order.get)},
-            sorted(notes, key=lambda line: order[line.split(":")[0]]),
-            {c: skipped[c] for c in sorted(skipped, key=order.get)})
+    def in_order(per_class: dict) -> dict:
+        return {c: per_class[c] for c in MODEL_CLASSES if c in per_class}
+    return (in_order(fits), [line for lines in in_order(notes).values() for line in lines],
+            in_order(skipped))
 
 
 def _each_class(settings, exps, process, store, experiments, process_file, max_delay,
-                max_order, max_na, force, grid) -> tuple[dict, list, dict]:
-    """:func:`_fit_classes` in the order :data:`CHOICE_ORDER`."""
+                max_order, max_na, force, grid) -> tuple[dict, dict, dict]:
+    """:func:`_fit_classes` in the order :data:`CHOICE_ORDER`, its notes per class."""
     from gtawid.ident.identify import REFITS, refit_from_arx
 
-    fits, notes, skipped = {}, [], {}
+    fits, notes, skipped = {}, {}, {}
     for cls in CHOICE_ORDER:
         if cls in REFITS:
             if "arx" not in fits:
                 skipped[cls] = "no arx fit to start from"
-                notes.append(f"{cls}: not a candidate: {skipped[cls]}")
+                notes[cls] = [f"{cls}: not a candidate: {skipped[cls]}"]
                 continue
             try:
                 fits[cls] = refit_from_arx(fits["arx"], exps, cls)
             except GtawidError as e:
                 skipped[cls] = str(e)
-                notes.append(f"{cls}: not a candidate: {e}")
+                notes[cls] = [f"{cls}: not a candidate: {e}"]
             continue
 
         def once(s: Settings, max_delay, max_order, force: bool, cls=cls, names=None,
@@ -648,9 +648,9 @@ def _each_class(settings, exps, process, store, experiments, process_file, max_d
             if cls == MODEL_CLASSES[0]:
                 raise
             skipped[cls] = str(e)
-            notes.append(f"{cls}: not a candidate: {e}")
+            notes[cls] = [f"{cls}: not a candidate: {e}"]
             continue
-        notes += [f"{cls}: {line}" for line in done.notes]
+        notes[cls] = [f"{cls}: {line}" for line in done.notes]
         fits[cls] = done.result
     return fits, notes, skipped
 

@@ -181,6 +181,15 @@ def test_bad_kernel_and_delay_are_one_line_errors(case):
         K.kernel_fit(data, GRID, "tc", delays={"current": 9, "arc_length": 0})
 
 
+def tc_delay_score(gram, b, yy, n, delays, L, hyper):
+    """The delay search's tc score: T'GT from the running sums of the whole Gram matrix
+    (no submatrix of it), given to the marginal likelihood as its tc products."""
+    idx = K._index(delays, L)
+    factor = K._block_factor("tc", [L - d for d in delays], hyper)
+    pre = (K._tc_gram(K._tc_prefix(gram, 2, L), delays, L), None)
+    return K._marginal(None, b[idx], yy, n, factor, None, pre)[0]
+
+
 @pytest.mark.parametrize("delays", [(0, 0), (4, 2), (6, 0), (1, 6)])
 def test_tc_delay_score_from_running_sums_is_the_dense_profiled_logpdf(case, delays):
     # the delay search's tc score: every block of T'GT from the running sums of the
@@ -189,7 +198,7 @@ def test_tc_delay_score_from_running_sums_is_the_dense_profiled_logpdf(case, del
     x, y = centred(data, "joint", None)
     L, hyper = GRID.max_lag, [(0.03, 0.8, 0.0), (0.2, 0.6, 0.0)]
     gram, b, yy = x.T @ x, x.T @ y, float(y @ y)
-    score = K._tc_score(K._tc_prefix(gram, b, 2, L), yy, data.n, list(delays), L, hyper)
+    score = tc_delay_score(gram, b, yy, data.n, list(delays), L, hyper)
     idx = np.concatenate([c * L + np.arange(d, L) for c, d in enumerate(delays)])
     phi = x[:, idx]
     prior = block_prior("tc", [L - d for d in delays], hyper)
@@ -206,6 +215,5 @@ def test_tc_delay_score_of_a_singular_prior_is_infinite_not_an_error(case):
     L = GRID.max_lag
     gram = x.T @ x
     nan_gram = np.full_like(gram, np.nan)
-    prefix = K._tc_prefix(nan_gram, x.T @ y, 2, L)
-    assert K._tc_score(prefix, float(y @ y), data.n, [0, 0], L,
-                       [(0.03, 0.8, 0.0)] * 2) == np.inf
+    assert tc_delay_score(nan_gram, x.T @ y, float(y @ y), data.n, [0, 0], L,
+                          [(0.03, 0.8, 0.0)] * 2) == np.inf

@@ -35,7 +35,7 @@ starting from the given delays (the structure search's), at most
 :data:`ROUNDS` times round: every delay of a channel is scored at the current
 hyperparameters, then the hyperparameters are fitted again at the delays chosen. For tc,
 every delay's ``T'GT`` comes from one set of running sums of the whole Gram matrix
-(:func:`_tc_prefix`, :func:`_tc_score`: no submatrix copied and summed again per trial).
+(:func:`_tc_prefix`, :func:`_tc_gram`: no submatrix copied and summed again per trial).
 
 Where it is unsuitable: the kernels decay from the first tap after the delay, so an impulse
 response that rises before it decays (the depression-current channels) or a single tap (the
@@ -257,7 +257,8 @@ def _factorise(gram: np.ndarray, b: np.ndarray, factor: Blocks, s2: float,
     ``>= s2``, however ill-conditioned ``P = F F'`` is) gives both the determinant
     (``det A = det W`` for ``A = s2 I + G P``, Sylvester) and the solve
     (``P A^-1 = F W^-1 F'``, push-through); no inverse is formed. None if not finite.
-    ``pre``: :func:`_tc_products` of a tc factor (then ``GF`` is not formed: None)."""
+    ``pre``: :func:`_tc_products` of a tc factor (then ``GF`` is not formed: None);
+    ``gram`` None with it: ``v`` is not formed either (None; the delay search's score)."""
     from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
     if pre is None:
@@ -274,63 +275,45 @@ def _factorise(gram: np.ndarray, b: np.ndarray, factor: Blocks, s2: float,
     theta = _times(factor, cho_solve((chol, False), _times(factor, b, True),
                                      check_finite=False))
     logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
-    return _Solve(factor, gf, chol, logdet, theta, (b - gram @ theta) / s2)
+    return _Solve(factor, gf, chol, logdet, theta,
+                  None if gram is None else (b - gram @ theta) / s2)
 
 
-def _tc_prefix(gram: np.ndarray, b: np.ndarray, n_inputs: int, max_lag: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """The running sums that give ``T'GT`` and ``T'b`` of the tc blocks of any delays
-    (:func:`_tc_score`): of the Gram matrix of the lags ``1 .. max_lag`` of every channel
+def _tc_prefix(gram: np.ndarray, n_inputs: int, max_lag: int) -> np.ndarray:
+    """The running sums that give ``T'GT`` of the tc blocks of any delays
+    (:func:`_tc_gram`): of the Gram matrix of the lags ``1 .. max_lag`` of every channel,
     over each pair of channel blocks in both directions, ``q[c, i, c', j] = sum_{i' < i,
-    j' < j} G[(c, i'), (c', j')]``, and of ``b`` per block, each with a leading 0."""
+    j' < j} G[(c, i'), (c', j')]`` (a leading 0 in each)."""
     L = max_lag
     q = np.zeros((n_inputs, L + 1, n_inputs, L + 1))
     q[:, 1:, :, 1:] = np.cumsum(np.cumsum(gram.reshape(n_inputs, L, n_inputs, L), axis=1),
                                 axis=3)
-    pb = np.zeros((n_inputs, L + 1))
-    pb[:, 1:] = np.cumsum(b.reshape(n_inputs, L), axis=1)
-    return q, pb
+    return q
 
 
-def _tc_score(prefix: tuple[np.ndarray, np.ndarray], yy: float, n: int,
-              delays: Sequence[int], max_lag: int, hyper: Sequence[tuple]) -> float:
-    """The profiled negative log marginal likelihood (:func:`_marginal`, ``sigma2`` None)
-    of tc blocks with ``delays`` and ``hyper``, from :func:`_tc_prefix`: the block
-    ``(c, c')`` of ``T'GT`` is ``q[d+1:, d'+1:] - q[d, d'+1:] - q[d+1:, d'] + q[d, d']``
-    (the Gram matrix from the delays on, summed from the delay), so that no submatrix of
-    the Gram matrix is copied or summed again; ``W = diag(c) T'GT diag(c) + I = R'R`` and
-    ``b'P A^-1 b = |R^-T diag(c) T'b|^2``. The delay search's score."""
-    from scipy.linalg import LinAlgError, cho_factor, solve_triangular
-
-    q, pb = prefix
-    factor = _block_factor("tc", [max_lag - d for d in delays], hyper)
-    c = np.concatenate([f for _, f in factor])
-    w = np.empty((c.size, c.size))
-    for i, ((bi, _), di) in enumerate(zip(factor, delays)):
-        for j, ((bj, _), dj) in enumerate(zip(factor, delays)):
-            w[bi, bj] = (q[i, di + 1:, j, dj + 1:] - q[i, di, j, dj + 1:][None, :]
-                         - q[i, di + 1:, j, dj][:, None] + q[i, di, j, dj])
-    w *= c[:, None]
-    w *= c[None, :]
-    w[np.diag_indices(c.size)] += 1.0
-    fb = c * np.concatenate([pb[i, d + 1:] - pb[i, d] for i, d in enumerate(delays)])
-    try:
-        chol = cho_factor(w, lower=False, check_finite=True)[0]
-    except (LinAlgError, ValueError):
-        return np.inf
-    z = solve_triangular(chol, fb, trans="T", check_finite=False)
-    rest = yy - float(z @ z)
-    logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
-    if not (np.isfinite(logdet) and np.isfinite(rest)) or rest <= 0:
-        return np.inf
-    return 0.5 * (n * np.log(rest / n) + logdet + n + n * np.log(2 * np.pi))
+def _tc_gram(q: np.ndarray, delays: Sequence[int], max_lag: int) -> np.ndarray:
+    """``T'GT`` (:func:`_tc_products`' first) of the tc blocks of ``delays`` from the
+    running sums ``q`` (:func:`_tc_prefix`) of the whole Gram matrix: the block ``(c,
+    c')`` is ``q[d+1:, d'+1:] - q[d, d'+1:] - q[d+1:, d'] + q[d, d']`` (the Gram matrix
+    from the delays on, summed from the delay), so that the delay search copies and sums
+    no submatrix per trial."""
+    sizes = [max_lag - d for d in delays]
+    at = np.cumsum([0] + sizes)
+    out = np.empty((at[-1], at[-1]))
+    for i, di in enumerate(delays):
+        for j, dj in enumerate(delays):
+            out[at[i]:at[i + 1], at[j]:at[j + 1]] = (
+                q[i, di + 1:, j, dj + 1:] - q[i, di, j, dj + 1:][None, :]
+                - q[i, di + 1:, j, dj][:, None] + q[i, di, j, dj])
+    return out
 
 
 def _marginal(gram: np.ndarray, b: np.ndarray, yy: float, n: int, factor: Blocks,
               sigma2: float | None, pre: tuple | None = None) -> tuple:
     """:func:`neg_log_marginal` for ``P = F F'`` (``factor``), with its :class:`_Solve`
-    and ``q = Y'Y - b' P A^-1 b`` (None, None when not finite)."""
-    p = gram.shape[0]
+    and ``q = Y'Y - b' P A^-1 b`` (None, None when not finite); ``gram`` may be None
+    with ``pre`` (:func:`_factorise`)."""
+    p = b.shape[0]
     s2 = 1.0 if sigma2 is None else float(sigma2)
     sol = _factorise(gram, b, factor, s2, pre)
     q = np.nan if sol is None else yy - float(b @ sol.theta)
@@ -624,21 +607,22 @@ def kernel_fit(data: LaggedData, grid: Grid = Grid(), kernel: str = "tc", *,
     val, z = _optimise(kernel, gram, b, yy, n, ds, L,
                        _starts(kernel, gram, ds, L, n, lambda_starts))
     if shift and delays is None:
-        prefix = _tc_prefix(gram, b, nin, L) if kernel == "tc" else None
+        prefix = _tc_prefix(gram, nin, L) if kernel == "tc" else None
         for _ in range(ROUNDS):
-            moved = False
+            moved, hyper = False, _unpack(kernel, z)
             for c in range(nin):
                 scores = []
                 for d in range(grid.max_delay + 1):
                     trial = list(ds)
                     trial[c] = d
-                    if prefix is not None:
-                        scores.append(_tc_score(prefix, yy, n, trial, L, _unpack(kernel, z)))
-                        continue
                     idx = _index(trial, L)
-                    fac = _block_factor(kernel, [L - t for t in trial], _unpack(kernel, z))
-                    scores.append(_marginal(gram[np.ix_(idx, idx)], b[idx], yy, n, fac,
-                                            None)[0])
+                    fac = _block_factor(kernel, [L - t for t in trial], hyper)
+                    if prefix is None:
+                        score = _marginal(gram[np.ix_(idx, idx)], b[idx], yy, n, fac, None)
+                    else:
+                        score = _marginal(None, b[idx], yy, n, fac, None,
+                                          (_tc_gram(prefix, trial, L), None))
+                    scores.append(score[0])
                 d = int(np.argmin(scores))
                 moved |= d != ds[c]
                 ds[c] = d
