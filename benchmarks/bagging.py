@@ -23,13 +23,11 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
-from gtawid.core.regressors import stack
 from gtawid.ident.criteria import choose
 from gtawid.ident.fit import fit_lagged
 from gtawid.ident.search import Grid, n_offsets, rss_table
 from gtawid.io.paper import load_paper
-from gtawid.sim.excitation import ExcitationSpec, design_excitation
-from gtawid.sim.ma_plant import simulate_experiments
+from gtawid.studies.intervals import simulated_outputs
 
 EXCITATIONS = ("multilevel", "gbn", "prbs")
 
@@ -46,32 +44,28 @@ def records(kind: str, seeds, resamples: int, grid: Grid = Grid()) -> pd.DataFra
     paper = load_paper()
     rows = []
     for seed in seeds:
-        spec = ExcitationSpec(kind=kind, seed=seed, samples=paper.samples,
-                              period=paper.period)
-        u = design_excitation(spec, paper).inputs
-        for e, exp in enumerate(simulate_experiments(paper, u, seed=seed, seam=False)):
-            truth = exp.true_model
-            for o, out in enumerate(exp.output_names):
-                data = stack([exp], out, grid.max_lag)
-                k0 = n_offsets(data, "joint")
-                f = _bic_fit(data, grid, k0)
-                tf = fit_lagged(data, {i: (c.delay, c.order)
-                                       for i, c in truth.outputs[out].channels.items()})
-                rng = np.random.default_rng([seed, EXCITATIONS.index(kind), e, o])
-                res = (f.residuals - f.residuals.mean()) * np.sqrt(len(f.y) / f.df_resid)
-                boot = np.array([[_bic_fit(dataclasses.replace(
-                    data, y=f.fitted + rng.choice(res, size=res.size)), grid, k0)
-                    .model.channels[i].static_gain for i in data.inputs]
-                    for _ in range(resamples)])
-                for c, i in enumerate(data.inputs):
-                    g = boot[:, c]
-                    rows.append({"excitation": kind, "seed": seed, "experiment": exp.name,
-                                 "channel": f"{out}<-{i}",
-                                 "true": truth.outputs[out].channels[i].static_gain,
-                                 "ls_true": tf.model.channels[i].static_gain,
-                                 "delta": f.model.channels[i].static_gain,
-                                 "bag": g.mean(), "bag_sd": g.std(ddof=1),
-                                 "lo": np.quantile(g, 0.025), "hi": np.quantile(g, 0.975)})
+        names = []                              # the experiments met so far, in order
+        for exp, out, truth, data in simulated_outputs(paper, kind, seed,
+                                                       max_lag=grid.max_lag):
+            names += [exp.name] if exp.name not in names else []
+            e, o = len(names) - 1, exp.output_names.index(out)
+            k0 = n_offsets(data, "joint")
+            f = _bic_fit(data, grid, k0)
+            tf = fit_lagged(data, {i: (c.delay, c.order) for i, c in truth.channels.items()})
+            rng = np.random.default_rng([seed, EXCITATIONS.index(kind), e, o])
+            res = (f.residuals - f.residuals.mean()) * np.sqrt(len(f.y) / f.df_resid)
+            boot = np.array([[_bic_fit(dataclasses.replace(
+                data, y=f.fitted + rng.choice(res, size=res.size)), grid, k0)
+                .model.channels[i].static_gain for i in data.inputs]
+                for _ in range(resamples)])
+            for c, i in enumerate(data.inputs):
+                g = boot[:, c]
+                rows.append({"excitation": kind, "seed": seed, "experiment": exp.name,
+                             "channel": f"{out}<-{i}", "true": truth.channels[i].static_gain,
+                             "ls_true": tf.model.channels[i].static_gain,
+                             "delta": f.model.channels[i].static_gain,
+                             "bag": g.mean(), "bag_sd": g.std(ddof=1),
+                             "lo": np.quantile(g, 0.025), "hi": np.quantile(g, 0.975)})
     return pd.DataFrame(rows)
 
 

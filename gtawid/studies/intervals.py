@@ -32,7 +32,7 @@ mean width, the gain RMSE against the true gain and its ratio to that of ``ls-tr
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,7 +94,7 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
     flat, _ = choose(table, grid, data.n, n_offsets(data, "joint"), "bic")
     chosen = {i: (flat[2 * c], flat[2 * c + 1]) for c, i in enumerate(data.inputs)}
     chosen_fit = fit_lagged(data, chosen)
-    gain_true = {i: c.static_gain for i, c in truth.channels.items()}
+    gain_true = true_gains(truth)
     inputs = data.inputs
     want = set(METHODS if methods is None else methods) | {REFERENCE}
     est = [reference(true_fit, inputs, level),
@@ -111,22 +111,30 @@ def output_records(data: LaggedData, table: np.ndarray, grid: Grid, true_fit: Ou
         est.append(_renamed(posterior(data, grid, "tc", start={i: d for i, (d, _) in
                                                                 chosen.items()},
                                       level=level), "posterior-tc"))
-    rows = []
-    for g in (e for e in est if e.method in want):
-        ci = g.conf_int()
-        rows += [{"output": data.output, "input": i, "method": g.method,
-                  "gain": float(g.static_gain[c]), "low": float(ci[c, 0]),
-                  "high": float(ci[c, 1]), "gain_true": float(gain_true[i])}
-                 for c, i in enumerate(inputs)]
+    rows = [row for g in est if g.method in want for row in channel_rows(g, gain_true)]
     if "bootstrap" not in want:
         return rows
     reps = bootstrap_static_gains([chosen_fit], inputs, bootstrap, rng)[:, 0]
     lo, hi = np.percentile(reps, [50 * (1 - level), 50 * (1 + level)], axis=0)
-    gains = est[1].static_gain                        # the BIC fit's (delta's centre)
-    rows += [{"output": data.output, "input": i, "method": "bootstrap",
-              "gain": float(gains[c]), "low": float(lo[c]), "high": float(hi[c]),
-              "gain_true": float(gain_true[i])} for c, i in enumerate(inputs)]
-    return rows
+    # centred on the BIC fit's gains (delta's), its bounds the resamples' percentiles
+    boot = dataclasses.replace(est[1], method="bootstrap", bounds=np.column_stack([lo, hi]))
+    return rows + channel_rows(boot, gain_true)
+
+
+def true_gains(truth: OutputModel) -> dict[str, float]:
+    """``{input: static gain}`` of the plant's model of one output (the targets)."""
+    return {i: float(c.static_gain) for i, c in truth.channels.items()}
+
+
+def channel_rows(gains: OutputGains, gain_true: Mapping[str, float], **keys) -> list[dict]:
+    """One record per channel of ``gains`` (:attr:`IntervalTable.records`): ``keys``,
+    then ``output``, ``input``, ``method``, ``gain``, ``low``, ``high`` (the interval,
+    :meth:`OutputGains.conf_int`) and ``gain_true``."""
+    ci = gains.conf_int()
+    return [{**keys, "output": gains.output, "input": i, "method": gains.method,
+             "gain": float(gains.static_gain[c]), "low": float(ci[c, 0]),
+             "high": float(ci[c, 1]), "gain_true": float(gain_true[i])}
+            for c, i in enumerate(gains.inputs)]
 
 
 def reference(true_fit: OutputFit, inputs: Sequence[str], level: float = defaults.GAIN_LEVEL
@@ -285,26 +293,37 @@ def reference_study(paper, seeds: Sequence[int] = range(400), *,
     IntervalTable
         Records of the method ``ls-true`` only.
     """
+    rows = []
+    for kind, seed in ((k, int(s)) for k in excitations for s in seeds):
+        for exp, out, truth, data in simulated_outputs(paper, kind, seed, max_lag=max_lag,
+                                                       experiments=experiments):
+            fit = fit_lagged(data, {i: (c.delay, c.order) for i, c in truth.channels.items()})
+            rows += channel_rows(reference(fit, data.inputs, level), true_gains(truth),
+                                 excitation=kind, seed=seed, experiment=exp.name)
+    return IntervalTable(pd.DataFrame(rows), level)
+
+
+def simulated_outputs(paper, kind: str, seed: int, *, max_lag: int = Grid().max_lag,
+                      experiments: Sequence[str] | None = None):
+    """Every output of one seed's simulations under one excitation, as the recovery
+    benchmark simulates them: the excitation ``kind`` designed with its default options
+    and ``seed`` (``gtawid excite --kind KIND --seed SEED``), the Table 2 plants with
+    their white Gaussian noise and no change along the seam
+    (``simulate_experiments(paper, u, seed=seed, seam=False)``).
+
+    Yields
+    ------
+    (Experiment, str, OutputModel, LaggedData)
+        The experiment, the output's name, the plant's model of it (the truth) and its
+        regressors stacked on the common sample of ``max_lag`` lags.
+    """
     from gtawid.core.regressors import stack
     from gtawid.sim.excitation import ExcitationSpec, design_excitation
     from gtawid.sim.ma_plant import simulate_experiments
 
-    rows = []
-    for kind, seed in ((k, int(s)) for k in excitations for s in seeds):
-        u = design_excitation(ExcitationSpec(kind=kind, seed=seed, samples=paper.samples,
-                                             period=paper.period), paper).inputs
-        for exp in simulate_experiments(paper, u, seed=seed, experiments=experiments,
-                                        seam=False):
-            for out, truth in exp.true_model.outputs.items():
-                data = stack([exp], out, max_lag)
-                fit = fit_lagged(data, {i: (c.delay, c.order)
-                                        for i, c in truth.channels.items()})
-                g = reference(fit, data.inputs, level)
-                ci = g.conf_int()
-                rows += [{"excitation": kind, "seed": seed, "experiment": exp.name,
-                          "output": out, "input": i, "method": REFERENCE,
-                          "gain": float(g.static_gain[c]), "low": float(ci[c, 0]),
-                          "high": float(ci[c, 1]),
-                          "gain_true": float(truth.channels[i].static_gain)}
-                         for c, i in enumerate(data.inputs)]
-    return IntervalTable(pd.DataFrame(rows), level)
+    u = design_excitation(ExcitationSpec(kind=kind, seed=int(seed), samples=paper.samples,
+                                         period=paper.period), paper).inputs
+    for exp in simulate_experiments(paper, u, seed=int(seed), experiments=experiments,
+                                    seam=False):
+        for out, truth in exp.true_model.outputs.items():
+            yield exp, out, truth, stack([exp], out, max_lag)
