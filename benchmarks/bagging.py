@@ -42,16 +42,14 @@ def records(kind: str, seeds, resamples: int, grid: Grid = Grid()) -> pd.DataFra
     """One row per (seed, plant, output, input): the true gain, ls_true, delta, the
     bagged gain and its resamples' SD and 2.5 / 97.5 % quantiles."""
     paper = load_paper()
-    rows = []
+    rows, names = [], list(paper.conditions)        # every Table 1 experiment, in order
     for seed in seeds:
-        names = []                              # the experiments met so far, in order
         for exp, out, truth, data in simulated_outputs(paper, kind, seed,
                                                        max_lag=grid.max_lag):
-            names += [exp.name] if exp.name not in names else []
-            e, o = len(names) - 1, exp.output_names.index(out)
+            e, o = names.index(exp.name), exp.output_names.index(out)
             k0 = n_offsets(data, "joint")
             f = _bic_fit(data, grid, k0)
-            tf = fit_lagged(data, {i: (c.delay, c.order) for i, c in truth.channels.items()})
+            tf = fit_lagged(data, truth.structure)
             rng = np.random.default_rng([seed, EXCITATIONS.index(kind), e, o])
             res = (f.residuals - f.residuals.mean()) * np.sqrt(len(f.y) / f.df_resid)
             boot = np.array([[_bic_fit(dataclasses.replace(

@@ -23,14 +23,13 @@ but `TAIL` of the weight of six corner pairs (at most `KEEP` each). Not a make t
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 
 import numpy as np
 import pandas as pd
 
-from gtawid.analysis.intervals import model_average
-from gtawid.ident.average import OutputGains, buckland, gram_gains, output_gram
+from gtawid.ident.average import (OutputGains, buckland, criterion_weights, gram_average,
+                                  gram_gains, output_gram)
 from gtawid.ident.criteria import fit_term
 from gtawid.ident.fit import fit_lagged
 from gtawid.ident.search import Grid, n_offsets, rss_table
@@ -49,42 +48,34 @@ input's sum of squares, ``s^2 = RSS / n``)."""
 KEEP = 5000
 
 
-def _heavy(crit: np.ndarray) -> np.ndarray:
-    """Flat indices of the structures holding all but :data:`TAIL` of the weight
-    ``exp(-crit / 2)`` (at most :data:`KEEP`), heaviest first."""
-    w = np.exp(-(crit - crit.min()) / 2).ravel()
-    order = np.argsort(-w, kind="stable")[:KEEP]
-    share = np.cumsum(w[order]) / w.sum()
-    return order[: int(np.searchsorted(share, 1 - TAIL)) + 1]
-
-
 def output_rows(data, truth, grid: Grid, penalties, **keys) -> list[dict]:
-    """The records (:class:`IntervalTable`) of one output: ``ls-true``, ``average-aicc``
-    and one method ``pen-<a_1>-<a_2>`` per pair of penalties."""
+    """The records (:class:`IntervalTable`) of one output: ``ls-true``, ``average-aicc``,
+    one method ``pen-<a_1>-<a_2>`` per pair of penalties and the rule from the data
+    (:data:`EB`)."""
     n, k0, inputs = data.n, n_offsets(data, "joint"), data.inputs
     rss = rss_table(data, grid)
     fit = fit_term(rss, n)
+    gram = output_gram(data)
     orders = np.arange(1, grid.max_order + 1)
     taps = [orders.reshape([-1 if a == 2 * c + 1 else 1 for a in range(rss.ndim)])
             for c in range(len(inputs))]                 # M_c, broadcast to the table
-
-    def crit(pair):
-        return fit + sum(a * m for a, m in zip(pair, taps))
-
     lo, hi = min(penalties), max(penalties)
     corners = set(itertools.product((lo, hi), repeat=len(inputs))) | {
         (a,) * len(inputs) for a in (2.0, np.log(n))}
-    flat = np.unique(np.concatenate([_heavy(crit(c)) for c in corners]))
-    s = np.array(np.unravel_index(flat, rss.shape)).T
-    s[:, 1::2] += 1                                      # table index M - 1 -> order M
-    gains, covs = gram_gains(output_gram(data), s, len(inputs), n, k0)
+    s = np.unique(np.concatenate([
+        criterion_weights(fit + sum(a * m for a, m in zip(c, taps)), TAIL, KEEP)[0]
+        for c in corners]), axis=0)                      # (d_1, M_1, d_2, M_2, ...)
+    cells = tuple((s - np.tile([0, 1], len(inputs))).T)   # order M -> table index M - 1
+    fit_s = fit[cells]
+    gains, covs = gram_gains(gram, s, len(inputs), n, k0)
     true = true_gains(truth)
-    ls = fit_lagged(data, {i: (c.delay, c.order) for i, c in truth.channels.items()})
-    rows = channel_rows(reference(ls, inputs), true, **keys)
-    aicc = model_average(data, rss, grid, weights="aicc")
-    rows += channel_rows(dataclasses.replace(aicc, method="average-aicc"), true, **keys)
+    rows = channel_rows(reference(fit_lagged(data, truth.structure), inputs), true, **keys)
+    rows += channel_rows(gram_average(gram, rss, grid, data.output, inputs, n, k0,
+                                      weights="aicc", method="average-aicc", fit=fit),
+                         true, **keys)
+
     def average(pair, name):
-        c = crit(pair).ravel()[flat]
+        c = fit_s + s[:, 1::2] @ np.asarray(pair, dtype=float)
         w = np.exp(-(c - c.min()) / 2)
         g, cov = buckland(gains, covs, w / w.sum())
         return channel_rows(OutputGains(data.output, inputs, name, g, cov), true, **keys)
@@ -92,10 +83,9 @@ def output_rows(data, truth, grid: Grid, penalties, **keys) -> list[dict]:
     for pair in itertools.product(penalties, repeat=len(inputs)):
         rows += average(pair, "pen-" + "-".join(f"{a:g}" for a in pair))
     # from the data: a_c = ln(1 + snr_c), snr_c BIC's fit's per-tap signal-to-noise ratio
-    best = int(np.argmin(crit((np.log(n),) * len(inputs)).ravel()[flat]))
-    L = grid.max_lag
-    xx = np.diag(output_gram(data))[:-1:L][: len(inputs)]        # each input's lag 1
-    snr = (gains[best] / s[best, 1::2]) ** 2 * xx / (rss.ravel()[flat[best]] / n)
+    best = int(np.argmin(fit_s + np.log(n) * s[:, 1::2].sum(axis=1)))
+    xx = np.diag(gram)[:-1:grid.max_lag][: len(inputs)]          # each input's lag 1
+    snr = (gains[best] / s[best, 1::2]) ** 2 * xx / (rss[cells][best] / n)
     return rows + average(tuple(np.log1p(snr)), EB)
 
 

@@ -65,6 +65,7 @@ def test_predict_hand_computed_case():
     u = np.array([[1.0, 0, 0, 3, 0, 0], [0, 1, 0, 0, 0, 0]])
     assert_allclose(m.predict(u), [5, 5, 17, 4, 5, 11], atol=1e-12)
     assert_allclose(m.predict(u, intercept=0.0), [0, 0, 12, -1, 0, 6], atol=1e-12)
+    assert m.structure == {"current": (1, 2), "arc_length": (0, 1)}     # (d, M) by hand
 
 
 @settings(max_examples=25, deadline=None)

@@ -19,7 +19,7 @@ import statsmodels.api as sm
 
 from gtawid.errors import AnalysisError
 from gtawid.ident.average import (AVERAGES, DEFAULT_METHOD, bic_weights, buckland,
-                                  gram_gains, mixture_bounds)
+                                  criterion_weights, gram_gains, mixture_bounds)
 from gtawid.ident.search import Grid, rss_table
 from helpers import (assert_each_ols, intervals_columns as columns,
                      intervals_lagged as lagged, intervals_simulate as simulate)
@@ -51,6 +51,21 @@ def test_gram_gains_factored_in_chunks_are_the_same_bits_and_each_ols(case, monk
     gains, covs = average.gram_gains(*args)
     assert np.array_equal(gains, one[0]) and np.array_equal(covs, one[1])
     assert_each_ols(u, y, structures[::9], gains[::9], covs[::9])
+
+
+def test_criterion_weights_of_a_hand_made_criterion():
+    """Any criterion table (one input, delays 0-1, orders 1-2): weights exp(-c/2) by
+    hand, heaviest first, orders counted from 1; a tail that leaves the lightest out."""
+    crit = np.array([[2.0, 0.0], [100.0, 4.0]])           # (d, M-1)
+    s, w, kept = criterion_weights(crit.copy(), tail=0.0)
+    assert s.tolist() == [[0, 2], [0, 1], [1, 2], [1, 1]]
+    ref = np.exp(-np.array([0.0, 1.0, 2.0, 50.0]))
+    np.testing.assert_allclose(w, ref / ref.sum(), rtol=1e-14)
+    assert kept == pytest.approx(1.0)
+    s, w, kept = criterion_weights(crit.copy(), tail=1e-6)        # exp(-50) is < 1e-6
+    assert s.tolist() == [[0, 2], [0, 1], [1, 2]]
+    np.testing.assert_allclose(w, ref[:3] / ref[:3].sum(), rtol=1e-14)
+    assert kept == pytest.approx(ref[:3].sum() / ref.sum(), rel=1e-14)
 
 
 def test_bic_weights_rank_tied_structures_in_index_order():

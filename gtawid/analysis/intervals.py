@@ -296,7 +296,7 @@ def selection_intervals(model, name: str, experiments: Sequence, grid: Grid,
     pad = check_pad(pad)
     per_output = []
     for output, om in model.outputs.items():
-        structure = {u: (c.delay, c.order) for u, c in om.channels.items()}
+        structure = om.structure
         off, base = offsets[output]
         data = stack(list(experiments), output, grid.max_lag)
         if method == "window-pad":

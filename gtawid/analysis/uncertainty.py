@@ -373,7 +373,7 @@ def refit_outputs(model: MAModel, name: str, experiments: Sequence[Any],
     exps = model_experiments(model, name, experiments)
     fits = []
     for output, om in model.outputs.items():
-        structure = {u: (c.delay, c.order) for u, c in om.channels.items()}
+        structure = om.structure
         offsets, base = fitted_offsets(model, output,
                                        (parameters or {}).get(output, (None,))[0])
         max_lag = (max_lags or {}).get(output, om.max_lag)

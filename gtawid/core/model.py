@@ -202,6 +202,12 @@ class OutputModel:
         return tuple(self.channels)
 
     @property
+    def structure(self) -> dict[str, tuple[int, int]]:
+        """``{input: (delay d, order M)}`` of every channel: the structure
+        :func:`gtawid.ident.fit.fit_lagged` fits (:attr:`OutputFit.structure`'s form)."""
+        return {i: (c.delay, c.order) for i, c in self.channels.items()}
+
+    @property
     def na(self) -> int:
         """Output lags (0 for a moving-average output)."""
         return len(self.ar or ())

@@ -178,7 +178,17 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
         Flat structures (S, 2 n_inputs) ``(d1, M1, d2, M2, ...)``, best first; their
         weights renormalised to sum 1; the share of the whole weight they held.
     """
-    w = criterion_table(rss, grid, n, n_off, kind, fit).ravel()    # a new array: its own
+    return criterion_weights(criterion_table(rss, grid, n, n_off, kind, fit),  # its own
+                             tail, max_structures)
+
+
+def criterion_weights(criterion: np.ndarray, tail: float = AVERAGE_TAIL,
+                      max_structures: int = AVERAGE_MAX
+                      ) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`bic_weights` of any criterion table shaped as the RSS table (weights
+    ``exp(-criterion/2)``); ``criterion`` is overwritten by its weights (pass a copy to
+    keep it)."""
+    w = criterion.ravel()                        # the table itself, a view when contiguous
     w -= w.min()                 # exp(-(bic - min) / 2) in that one array: the same bits
     w *= -0.5
     np.exp(w, out=w)
@@ -193,7 +203,7 @@ def bic_weights(rss: np.ndarray, grid: Grid, n: int, n_off: int, tail: float = A
     # tail 0 keeps every structure: cum can round to 1 before its last term
     reach = order.size if tail <= 0 else int(np.searchsorted(cum, 1 - tail)) + 1
     keep = min(reach, max_structures, order.size)
-    ix = np.array(np.unravel_index(order[:keep], rss.shape)).T
+    ix = np.array(np.unravel_index(order[:keep], criterion.shape)).T
     ix[:, 1::2] += 1                                  # table index M-1 -> order M
     kept = w[order[:keep]]
     return ix, kept / kept.sum(), float(cum[keep - 1])

@@ -266,7 +266,7 @@ def diagnose_chunk(store: StoreVersion, names: Sequence[str], shas: Sequence[str
         terms, errors = {}, {}
         for o, om in models.items():
             data = stack([train], o, settings.grid.max_lag)
-            x = data.columns({k: (c.delay, c.order) for k, c in om.channels.items()})
+            x = data.columns(om.structure)
             coefs = np.concatenate([c.coefficients for c in om.channels.values()])
             resid = data.y - om.intercept_for(name) - x @ coefs
             terms[o] = residual_terms(resid, data.rows, train.input_deviations())

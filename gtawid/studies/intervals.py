@@ -297,7 +297,7 @@ def reference_study(paper, seeds: Sequence[int] = range(400), *,
     for kind, seed in ((k, int(s)) for k in excitations for s in seeds):
         for exp, out, truth, data in simulated_outputs(paper, kind, seed, max_lag=max_lag,
                                                        experiments=experiments):
-            fit = fit_lagged(data, {i: (c.delay, c.order) for i, c in truth.channels.items()})
+            fit = fit_lagged(data, truth.structure)
             rows += channel_rows(reference(fit, data.inputs, level), true_gains(truth),
                                  excitation=kind, seed=seed, experiment=exp.name)
     return IntervalTable(pd.DataFrame(rows), level)

@@ -174,7 +174,7 @@ def recovery_benchmark(paper: Paper, seeds: Sequence[int] = range(20), *,
             for o, out in enumerate(exp.output_names):
                 data = stack([exp], out, grid.max_lag)
                 table = rss_table(data, grid)
-                true_s = {i: (c.delay, c.order) for i, c in truth.outputs[out].channels.items()}
+                true_s = truth.outputs[out].structure
                 true_fit = fit_lagged(data, true_s)
                 k0 = n_offsets(data, "joint")
                 for crit in criteria:
